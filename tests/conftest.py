@@ -1,0 +1,38 @@
+"""Shared test fixtures: the reference data beside the checkout (``../shared``).
+
+The reference numbers (upstream uaibot 1.2.7 model and test vectors) and the meshes are test
+data only; the package never reads them. Set ``UAIBOT_DAVINCI_SHARED`` to point elsewhere.
+"""
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED = Path(os.environ.get("UAIBOT_DAVINCI_SHARED", ROOT.parent / "shared"))
+REFERENCE_JSON = SHARED / "reference" / "davinci_uaibot.json"
+MESH_DIR = SHARED / "meshes" / "davinci"
+
+
+@pytest.fixture(scope="session")
+def ref() -> dict:
+    if not REFERENCE_JSON.exists():
+        raise FileNotFoundError(
+            f"reference data not found at {REFERENCE_JSON}; set UAIBOT_DAVINCI_SHARED to the "
+            "folder that holds reference/ and meshes/")
+    return json.loads(REFERENCE_JSON.read_text())
+
+
+@pytest.fixture(scope="session")
+def mesh_dir() -> Path:
+    if not MESH_DIR.is_dir():
+        raise FileNotFoundError(f"reference meshes not found at {MESH_DIR}")
+    return MESH_DIR
+
+
+@pytest.fixture()
+def rng() -> np.random.Generator:
+    return np.random.default_rng(12345)

@@ -1,0 +1,3 @@
+"""Collision geometry: primitives, projections, bounding boxes and distances."""
+
+from .primitives import BALL, BOX, CYLINDER, Ball, Box, Cylinder, PrimitiveArrays, pack

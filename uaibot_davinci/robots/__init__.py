@@ -1,0 +1,8 @@
+"""Robots: a general DH chain, arms that carry collision primitives, and the da Vinci Si model."""
+
+from .chain import PRISMATIC, REVOLUTE, DHChain
+from .davinci import DaVinci, create_davinci, load_model_data
+from .manipulator import Coupling, LinkGeometry, Manipulator, MeshRef, RigidBody
+
+__all__ = ["DHChain", "REVOLUTE", "PRISMATIC", "Manipulator", "RigidBody", "LinkGeometry",
+           "MeshRef", "Coupling", "DaVinci", "create_davinci", "load_model_data"]

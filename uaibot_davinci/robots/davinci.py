@@ -1,0 +1,136 @@
+"""The da Vinci Si patient-side cart: four arms and the chest, loaded from package data.
+
+All numbers live in ``data/davinci_si.json`` (the upstream ``uaibot`` 1.2.7 model; see its
+``provenance`` field and ``tools/build_davinci_data.py``). This module only reads them into
+general :class:`~.manipulator.Manipulator` and :class:`~.manipulator.RigidBody` objects, and
+places the whole cart with one transform (upstream ignores its ``htm`` argument; here arms,
+chest, primitives and meshes all move together).
+"""
+
+from __future__ import annotations
+
+import json
+from functools import lru_cache
+from importlib import resources
+from typing import Any, Iterator
+
+import numpy as np
+
+from ..validation import as_htm
+from .manipulator import (Coupling, LinkGeometry, Manipulator, MeshRef, RigidBody,
+                          primitive_from_dict)
+
+__all__ = ["DaVinci", "create_davinci", "load_model_data"]
+
+
+@lru_cache(maxsize=1)
+def _model_text() -> str:
+    return resources.files("uaibot_davinci.robots").joinpath("data/davinci_si.json").read_text()
+
+
+def load_model_data() -> dict:
+    """The raw model data (a fresh copy of the package's JSON) as a dictionary."""
+    return json.loads(_model_text())
+
+
+class DaVinci:
+    """The cart: ``arms`` (four :class:`Manipulator`, indices 0..3) and ``chest`` (:class:`RigidBody`).
+
+    ``htm`` (4, 4) is the world pose of the cart; every arm's ``htm`` equals it.
+    """
+
+    def __init__(self, arms: list[Manipulator], chest: RigidBody, htm: np.ndarray) -> None:
+        self._arms = list(arms)
+        self.chest = chest
+        self.htm = htm
+
+    @property
+    def arms(self) -> "_ArmList":
+        """The four arms; ``arms[i]`` raises a ``ValueError`` for an unknown index."""
+        return _ArmList(self._arms)
+
+    def arm(self, index: int) -> Manipulator:
+        """Arm ``index`` (0..3)."""
+        return self.arms[index]
+
+    def __repr__(self) -> str:
+        arms = ", ".join(f"{a.name}: {a.n} joints, {a.n_primitives} primitives" for a in self._arms)
+        return f"DaVinci({arms}; chest: {len(self.chest.local_primitives)} primitives)"
+
+
+class _ArmList:
+    """A read-only list of arms with a clear error for an unknown index."""
+
+    def __init__(self, arms: list[Manipulator]) -> None:
+        self._arms = arms
+
+    def __getitem__(self, index: Any) -> Manipulator:
+        if isinstance(index, slice):
+            return self._arms[index]  # type: ignore[return-value]
+        if isinstance(index, bool) or not isinstance(index, (int, np.integer)) \
+                or not -len(self._arms) <= int(index) < len(self._arms):
+            raise ValueError(f"arm index must be an integer in 0..{len(self._arms) - 1}, got {index!r}")
+        return self._arms[int(index)]
+
+    def __len__(self) -> int:
+        return len(self._arms)
+
+    def __iter__(self) -> Iterator[Manipulator]:
+        return iter(self._arms)
+
+    def __repr__(self) -> str:
+        return repr(self._arms)
+
+
+def _mesh(d: dict) -> MeshRef:
+    return MeshRef(url=str(d["url"]), htm=np.asarray(d["htm"], dtype=np.float64),
+                   scale=float(d.get("scale", 1.0)))
+
+
+def _arm_from_data(d: dict, cart: np.ndarray) -> Manipulator:
+    links = [
+        LinkGeometry(
+            primitives=[primitive_from_dict(p, f"{d['name']} link {i} primitive {j}")
+                        for j, p in enumerate(link["primitives"])],
+            meshes=[_mesh(m) for m in link["meshes"]],
+        )
+        for i, link in enumerate(d["links"])
+    ]
+    dh = d["dh"]
+    return Manipulator(
+        dh["theta"], dh["d"], dh["alpha"], dh["a"], d["joint_types"],
+        htm=cart @ np.asarray(d["htm"], dtype=np.float64),
+        htm_base_0=d["htm_base_0"],
+        htm_n_eef=d["htm_n_eef"],
+        joint_limits=d["joint_limits"],
+        q0=d["q0"],
+        name=d["name"],
+        links=links,
+        joint_roles=d["joint_roles"],
+        couplings=[Coupling(int(c["follower"]), int(c["leader"]), float(c["ratio"]))
+                   for c in d["couplings"]],
+        chest_excluded=[tuple(x) for x in d.get("chest_excluded", [])],
+        self_excluded_pairs=[tuple(x) for x in d.get("self_excluded_pairs", [])],
+    )
+
+
+def create_davinci(htm: Any = None) -> DaVinci:
+    """Build the da Vinci Si cart (four arms on their setup joints, plus the chest).
+
+    Args:
+        htm: (4, 4) world pose of the cart (default identity). It places everything: arm
+            bases, chest, collision primitives and meshes.
+
+    Returns:
+        A :class:`DaVinci` with ``arms[0..3]`` (10, 9, 9, 9 joints) and ``chest``.
+    """
+    cart = np.eye(4) if htm is None else as_htm(htm, "htm")
+    data = load_model_data()
+    arms = [_arm_from_data(a, cart) for a in data["arms"]]
+    c = data["chest"]
+    chest = RigidBody(
+        c["name"], cart @ np.asarray(c["htm"], dtype=np.float64),
+        primitives=[primitive_from_dict(p, f"chest primitive {j}") for j, p in enumerate(c["primitives"])],
+        meshes=[_mesh(m) for m in c["meshes"]],
+    )
+    return DaVinci(arms, chest, cart)

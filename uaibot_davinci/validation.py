@@ -1,0 +1,88 @@
+"""Input checks shared by every layer.
+
+Each helper turns user input into a float64 ``numpy.ndarray`` of a known shape or raises a
+``ValueError`` that names the argument and the shape it expected. Checking at the public
+boundary keeps the hot paths free of checks and keeps wrong input from producing silently
+wrong numbers (NaN poses, matrices that are not rigid transforms).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+#: Tolerance of the rigid-transform check on R^T R = I, det R = 1 and the last row.
+HTM_TOL = 1e-6
+
+
+def as_finite_array(value: Any, name: str) -> np.ndarray:
+    """Return ``value`` as a float64 array; raise ``ValueError`` if it is not finite numbers."""
+    if isinstance(value, np.matrix):
+        value = np.asarray(value)
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be an array of real numbers, got {value!r}") from exc
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must contain only finite numbers (no NaN or inf)")
+    return arr
+
+
+def as_vector(value: Any, name: str, size: int | None = None) -> np.ndarray:
+    """Return ``value`` as a finite float64 vector of shape ``(size,)``.
+
+    A column or row vector (``(size, 1)`` or ``(1, size)``), as UAIBot users pass, is
+    flattened.
+    """
+    arr = as_finite_array(value, name)
+    if arr.ndim == 2 and 1 in arr.shape:
+        arr = arr.reshape(-1)
+    if arr.ndim != 1 or (size is not None and arr.shape[0] != size):
+        want = f"({size},)" if size is not None else "(k,)"
+        raise ValueError(f"{name} must have shape {want}, got shape {arr.shape}")
+    return arr
+
+
+def as_points(value: Any, name: str) -> np.ndarray:
+    """Return ``value`` as finite points of shape ``(k, 3)`` (a single ``(3,)`` point gives k=1)."""
+    arr = as_finite_array(value, name)
+    if arr.shape == (3,):
+        arr = arr.reshape(1, 3)
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        raise ValueError(f"{name} must have shape (3,) or (k, 3), got shape {arr.shape}")
+    return arr
+
+
+def as_positive(value: Any, name: str) -> float:
+    """Return ``value`` as a finite float > 0."""
+    arr = as_finite_array(value, name)
+    if arr.shape != () or not arr > 0:
+        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+    return float(arr)
+
+
+def is_htm(value: Any, tol: float = HTM_TOL) -> bool:
+    """True when ``value`` is a 4x4 rigid homogeneous transform (or a stack of them)."""
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.ndim < 2 or arr.shape[-2:] != (4, 4) or not np.all(np.isfinite(arr)):
+        return False
+    rot = arr[..., :3, :3]
+    eye = np.eye(3)
+    ortho = np.abs(np.swapaxes(rot, -1, -2) @ rot - eye).max() <= tol
+    det = np.abs(np.linalg.det(rot) - 1.0).max() <= tol
+    last = np.abs(arr[..., 3, :] - np.array([0.0, 0.0, 0.0, 1.0])).max() <= tol
+    return bool(ortho and det and last)
+
+
+def as_htm(value: Any, name: str) -> np.ndarray:
+    """Return ``value`` as a (4, 4) float64 rigid transform or raise ``ValueError``."""
+    arr = as_finite_array(value, name)
+    if arr.shape != (4, 4):
+        raise ValueError(f"{name} must be a (4, 4) homogeneous transform, got shape {arr.shape}")
+    if not is_htm(arr):
+        raise ValueError(
+            f"{name} is not a rigid transform: its rotation block must be orthonormal with "
+            f"determinant +1 and its last row [0, 0, 0, 1] (tolerance {HTM_TOL})"
+        )
+    return arr.copy()
