@@ -9,13 +9,16 @@ which joints are setup joints, active joints or coupled joints (the parallelogra
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Iterable, Sequence
+from typing import TYPE_CHECKING, Any, Iterable, Sequence
 
 import numpy as np
 
 from ..collision.primitives import Box, Ball, Cylinder, Primitive, PrimitiveArrays, pack
 from ..validation import as_htm
 from .chain import DHChain
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .distance_rows import DistanceRows
 
 __all__ = ["MeshRef", "Coupling", "LinkGeometry", "Manipulator", "RigidBody", "JOINT_ROLES"]
 
@@ -177,6 +180,43 @@ class Manipulator(DHChain):
         return [[F[i + 1] @ m.htm for m in geo.meshes] for i, geo in enumerate(self.links)]
 
 
+    # ---------------------------------------------------------- distances
+    def compute_dist(self, obstacles: Any, q: Any, max_dist: float = np.inf,
+                     tol: float = 1e-7, max_iter: int = 500) -> "DistanceRows":
+        """Distance rows between the arm at q (n,) and static ``obstacles`` (primitives or a
+        RigidBody): only pairs whose AABB distance is below ``max_dist`` (m) get a row.
+        Returns a :class:`~.distance_rows.DistanceRows` (fields dist, jac, point_robot, ...)."""
+        from .distance_rows import ArmDistances
+        eng = ArmDistances(self, obstacles=obstacles, max_dist=max_dist, tol=tol, max_iter=max_iter)
+        return eng.compute(q)["external"]
+
+    def compute_dist_chest(self, chest: RigidBody, q: Any, max_dist: float = np.inf,
+                           tol: float = 1e-7, max_iter: int = 500) -> "DistanceRows":
+        """Distance rows against the chest, leaving out the model's ``chest_excluded`` pairs."""
+        from .distance_rows import ArmDistances
+        eng = ArmDistances(self, chest=chest, max_dist=max_dist, tol=tol, max_iter=max_iter)
+        return eng.compute(q)["chest"]
+
+    def compute_dist_auto(self, q: Any, max_dist: float = np.inf,
+                          min_link_gap: int = 2, exclude_pairs: Iterable[tuple[int, int]] = (),
+                          tol: float = 1e-7, max_iter: int = 500) -> "DistanceRows":
+        """Self-collision rows: links i and j >= i + ``min_link_gap``, minus the model's
+        ``self_excluded_pairs`` and ``exclude_pairs``; rows carry both links' Jacobians."""
+        from .distance_rows import ArmDistances
+        eng = ArmDistances(self, self_collision=True, max_dist_self=max_dist,
+                           min_link_gap=min_link_gap, exclude_self_pairs=exclude_pairs,
+                           tol=tol, max_iter=max_iter)
+        return eng.compute(q)["self"]
+
+    def compute_dist_arm(self, other: Manipulator, q: Any, q_other: Any,
+                         max_dist: float = np.inf, tol: float = 1e-7, max_iter: int = 500) -> "DistanceRows":
+        """Rows between this arm at q and ``other`` at q_other; ``jac_other`` holds the other
+        arm's block d(dist)/dq_other."""
+        from .distance_rows import ArmDistances
+        eng = ArmDistances(self, other_arms=[other], max_dist_self=max_dist, tol=tol, max_iter=max_iter)
+        return eng.compute(q, q_others=[q_other])[f"arm:{other.name}"]
+
+
 class RigidBody:
     """A rigid object (the chest): world pose ``htm``, primitives and meshes relative to it."""
 
@@ -215,3 +255,4 @@ def primitive_from_dict(d: dict, name: str) -> Primitive:
     if kind == "ball":
         return Ball(htm, d["radius"], name=d.get("name", ""))
     raise ValueError(f"{name}: unknown primitive type {kind!r} (expected box, cylinder or ball)")
+

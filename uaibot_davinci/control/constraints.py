@@ -1,0 +1,161 @@
+"""Constraint families: each turns the state of one step into QP rows.
+
+A family returns :class:`Rows`: inequalities ``G qdot <= h`` or equalities ``A qdot = b``.
+The controller only stacks them (the split of mink's ``Limit``). Thesis equations:
+
+- :class:`CollisionRows` (3.8)-(3.9): -J_Psi qdot <= eta (Psi - d_safe), one row per pair that
+  survived AABB pruning, for the external obstacles, the chest, the arm itself or another arm.
+- :class:`JointLimitRows` (3.11): xi (q_min - q) <= qdot <= xi (q_max - q).
+- :class:`CouplingRows` (3.12)-(3.16): the parallelogram as true equalities
+  qdot_f - r qdot_l = -sigma ((q_f - r q_l) - delta), delta measured at the reference (initial)
+  configuration. (The thesis writes them as two inequalities each and drops one row.)
+- :class:`SetupLockRows`: qdot = 0 on the setup joints (the real robot's mode).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from typing import Mapping
+
+import numpy as np
+
+from ..robots.distance_rows import DistanceRows
+from ..robots.manipulator import Manipulator
+
+__all__ = ["Rows", "StepState", "Constraint", "CollisionRows", "JointLimitRows", "CouplingRows",
+           "SetupLockRows"]
+
+
+@dataclass(frozen=True)
+class Rows:
+    """QP rows of one family: ``G qdot <= h`` (``equality=False``) or ``G qdot = h``.
+
+    G: (m, n); h: (m,).
+    """
+
+    G: np.ndarray
+    h: np.ndarray
+    equality: bool = False
+
+    def __len__(self) -> int:
+        return int(self.h.shape[0])
+
+
+@dataclass
+class StepState:
+    """What a family may read in one step: the arm, q (n,), its frames (n+1, 4, 4), the
+    reference configuration q_ref (n,) and the distance rows of every pair family."""
+
+    arm: Manipulator
+    q: np.ndarray
+    F: np.ndarray
+    q_ref: np.ndarray
+    distances: Mapping[str, DistanceRows] = field(default_factory=dict)
+
+
+class Constraint(ABC):
+    """A family of rows. ``name`` identifies it in the per-step row counts."""
+
+    name: str = "constraint"
+
+    @abstractmethod
+    def rows(self, state: StepState) -> Rows:
+        """The family's rows at this step."""
+
+
+def _empty(n: int, equality: bool = False) -> Rows:
+    return Rows(np.zeros((0, n)), np.zeros(0), equality)
+
+
+class CollisionRows(Constraint):
+    """-J_Psi qdot <= eta (Psi - d_safe) for the pairs of one distance family (3.8)-(3.9).
+
+    Args:
+        family: which pairs: ``"external"``, ``"chest"``, ``"self"`` or ``"arm:<name>"``.
+        eta: the gain (1/s); d_safe: the distance kept, m.
+    """
+
+    def __init__(self, family: str, eta: float = 0.5, d_safe: float = 0.01) -> None:
+        if eta <= 0:
+            raise ValueError(f"eta must be positive, got {eta}")
+        if d_safe < 0:
+            raise ValueError(f"d_safe must be >= 0, got {d_safe}")
+        self.family, self.eta, self.d_safe = str(family), float(eta), float(d_safe)
+        self.name = family
+
+    def rows(self, state: StepState) -> Rows:
+        d = state.distances.get(self.family)
+        if d is None or len(d) == 0:
+            return _empty(state.arm.n)
+        return Rows(-d.jac, self.eta * (d.dist - self.d_safe))
+
+
+class JointLimitRows(Constraint):
+    """xi (q_min - q) <= qdot <= xi (q_max - q) (3.11); infinite limits give no row."""
+
+    name = "joint_limits"
+
+    def __init__(self, xi: float = 1.0) -> None:
+        if xi <= 0:
+            raise ValueError(f"xi must be positive, got {xi}")
+        self.xi = float(xi)
+
+    def rows(self, state: StepState) -> Rows:
+        arm, q = state.arm, state.q
+        lo, hi = arm.joint_limits[:, 0], arm.joint_limits[:, 1]
+        eye = np.eye(arm.n)
+        up, dn = np.isfinite(hi), np.isfinite(lo)
+        G = np.vstack([eye[up], -eye[dn]])
+        h = np.concatenate([self.xi * (hi - q)[up], -self.xi * (lo - q)[dn]])
+        return Rows(G, h)
+
+
+class CouplingRows(Constraint):
+    """Parallelogram equalities (3.12)-(3.16): qdot_f - r qdot_l = -sigma (e_f - delta_f).
+
+    e_f = q_f - r q_l; delta_f is e_f at the reference configuration (the run's start).
+    """
+
+    name = "coupling"
+
+    def __init__(self, sigma: float = 0.2) -> None:
+        if sigma < 0:
+            raise ValueError(f"sigma must be >= 0, got {sigma}")
+        self.sigma = float(sigma)
+
+    def rows(self, state: StepState) -> Rows:
+        arm, q, q0 = state.arm, state.q, state.q_ref
+        if not arm.couplings:
+            return _empty(arm.n, equality=True)
+        G = np.zeros((len(arm.couplings), arm.n))
+        h = np.zeros(len(arm.couplings))
+        for i, c in enumerate(arm.couplings):
+            G[i, c.follower] = 1.0
+            G[i, c.leader] = -c.ratio
+            err = (q[c.follower] - c.ratio * q[c.leader]) - (q0[c.follower] - c.ratio * q0[c.leader])
+            h[i] = -self.sigma * err
+        return Rows(G, h, equality=True)
+
+
+class SetupLockRows(Constraint):
+    """qdot = 0 on the setup joints: staff position them, the controller leaves them alone."""
+
+    name = "setup_lock"
+
+    def rows(self, state: StepState) -> Rows:
+        idx = state.arm.setup_joints
+        return Rows(np.eye(state.arm.n)[idx], np.zeros(len(idx)), equality=True)
+
+
+def stack(rows: list[Rows], n: int) -> tuple[np.ndarray | None, np.ndarray | None,
+                                             np.ndarray | None, np.ndarray | None]:
+    """Stack families into (G, h, A, b); None where there is no row of that kind."""
+    ineq = [r for r in rows if not r.equality and len(r)]
+    eq = [r for r in rows if r.equality and len(r)]
+    G = np.vstack([r.G for r in ineq]) if ineq else None
+    h = np.concatenate([r.h for r in ineq]) if ineq else None
+    A = np.vstack([r.G for r in eq]) if eq else None
+    b = np.concatenate([r.h for r in eq]) if eq else None
+    return G, h, A, b
+
