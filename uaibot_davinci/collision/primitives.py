@@ -61,6 +61,31 @@ class _PrimitiveBase:
         """This primitive alone in packed form (one row)."""
         return pack([self])  # type: ignore[list-item]
 
+    def project(self, points: Any) -> np.ndarray:
+        """Closest points of this primitive to ``points`` (3,) or (k, 3), world, m.
+
+        Returns the same shape as ``points``; points inside project to themselves.
+        """
+        from ..validation import as_points
+        from .projections import _project
+
+        pts = as_points(points, "points")
+        single = np.asarray(points).shape == (3,)
+        arr = self.to_arrays()
+        k = pts.shape[0]
+        rows = PrimitiveArrays(np.repeat(arr.kind, k), np.repeat(arr.rot, k, axis=0),
+                               np.repeat(arr.pos, k, axis=0), np.repeat(arr.half, k, axis=0))
+        out = _project(rows, pts)
+        return out[0] if single else out
+
+    def aabb(self) -> tuple[np.ndarray, np.ndarray]:
+        """Exact world axis-aligned bounding box ``(lo (3,), hi (3,))``, m."""
+        from .aabb import _extent
+
+        ext = _extent(self.to_arrays())[0]
+        c = self.htm[:3, 3]
+        return c - ext, c + ext
+
 
 class Box(_PrimitiveBase):
     """Box centred on ``htm`` with full side lengths ``width`` (x), ``depth`` (y), ``height`` (z), m."""

@@ -1,0 +1,370 @@
+"""Distances between primitives against cvxopt as independent truth, plus properties.
+
+The exact distance between primitives A and B is the second-order-cone program
+
+    min s  s.t.  ||x_a - x_b|| <= s,  x_a in A,  x_b in B
+
+(box: 6 linear inequalities; cylinder: 2 linear + one 3-dimensional cone; ball: one
+4-dimensional cone), solved by ``cvxopt.solvers.socp``.
+"""
+
+import numpy as np
+import pytest
+
+cvxopt = pytest.importorskip("cvxopt")
+from cvxopt import matrix, solvers  # noqa: E402
+
+from uaibot_davinci.collision import (  # noqa: E402
+    BOX, CYLINDER, Ball, Box, Cylinder, DistanceResult, PairDistances, distance,
+    distance_pairs, pack, project)
+
+N_RANDOM = 240        # 9 type combinations, random poses (some intersecting)
+N_TOUCH = 150         # random poses moved to gaps 1e-4 .. 1e-2 m
+N_PARALLEL = 150      # near-parallel faces / generatrices, tilt 1e-4 .. 1e-1 rad, same gaps
+
+
+# --- independent truth ------------------------------------------------------------------------
+
+def _constraints(prim, off, nvar):
+    rot, c = prim.htm[:3, :3], prim.htm[:3, 3]
+    gl, hl, cones = [], [], []
+
+    def sel(mat):
+        out = np.zeros((mat.shape[0], nvar))
+        out[:, off:off + 3] = mat
+        return out
+
+    if isinstance(prim, Box):
+        gl += [sel(rot.T), sel(-rot.T)]
+        hl += [prim.half + rot.T @ c, prim.half - rot.T @ c]
+    elif isinstance(prim, Cylinder):
+        hz = prim.height / 2
+        gl += [sel(rot.T[2:3]), sel(-rot.T[2:3])]
+        hl += [np.array([hz + rot.T[2] @ c]), np.array([hz - rot.T[2] @ c])]
+        g = np.zeros((3, nvar))
+        g[1:, off:off + 3] = -rot.T[:2]
+        cones.append((g, np.concatenate(([prim.radius], -rot.T[:2] @ c))))
+    else:
+        g = np.zeros((4, nvar))
+        g[1:, off:off + 3] = -np.eye(3)
+        cones.append((g, np.concatenate(([prim.radius], -c))))
+    return gl, hl, cones
+
+
+def exact_distance(pa, pb):
+    """(distance, x_a, x_b) of two primitives by cvxopt."""
+    nvar = 7
+    gl, hl, cones = _constraints(pa, 0, nvar)
+    g2, h2, c2 = _constraints(pb, 3, nvar)
+    gl, hl, cones = gl + g2, hl + h2, cones + c2
+    g = np.zeros((4, nvar))
+    g[0, 6] = -1.0
+    g[1:, 0:3] = -np.eye(3)
+    g[1:, 3:6] = np.eye(3)
+    c = np.zeros(nvar)
+    c[6] = 1.0
+    kw = {}
+    if gl:
+        kw = {"Gl": matrix(np.vstack(gl)), "hl": matrix(np.concatenate(hl))}
+    gq = [matrix(x) for x, _ in cones + [(g, np.zeros(4))]]
+    hq = [matrix(y) for _, y in cones + [(g, np.zeros(4))]]
+    saved = dict(solvers.options)
+    for tol in (1e-10, 3e-10, 1e-9, 1e-8):
+        solvers.options.update(show_progress=False, abstol=tol, reltol=tol, feastol=tol,
+                               maxiters=100)
+        try:
+            sol = solvers.socp(matrix(c), Gq=gq, hq=hq, **kw)
+        except (ValueError, ArithmeticError):
+            continue
+        finally:
+            solvers.options.clear()
+            solvers.options.update(saved)
+        if sol["status"] == "optimal":
+            z = np.array(sol["x"]).ravel()
+            return float(np.linalg.norm(z[:3] - z[3:6])), z[:3], z[3:6]
+    return 0.0, None, None          # the cone apex (overlap) defeats the solver: intersecting
+
+
+# --- random scenes ----------------------------------------------------------------------------
+
+def rand_rot(rng):
+    q = rng.standard_normal(4)
+    w, x, y, z = q / np.linalg.norm(q)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+def axis_rot(axis, th):
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + np.sin(th) * k + (1 - np.cos(th)) * k @ k
+
+
+def htm(rot, pos):
+    out = np.eye(4)
+    out[:3, :3] = rot
+    out[:3, 3] = pos
+    return out
+
+
+def make(kind, t, rng):
+    if kind == BOX:
+        return Box(t, *rng.uniform(0.02, 0.4, 3))
+    if kind == CYLINDER:
+        return Cylinder(t, rng.uniform(0.01, 0.15), rng.uniform(0.02, 0.5))
+    return Ball(t, rng.uniform(0.01, 0.2))
+
+
+def random_pair(rng, ka, kb):
+    a = make(ka, htm(rand_rot(rng), rng.uniform(-1, 1, 3)), rng)
+    d = rng.standard_normal(3)
+    d *= rng.uniform(0.05, 0.8) / np.linalg.norm(d)
+    return a, make(kb, htm(rand_rot(rng), a.center + d), rng)
+
+
+def with_gap(a, b, gap):
+    """b translated along the witness direction so that the distance becomes ``gap``
+    (a translation along the separating normal changes the distance by exactly its length)."""
+    d0, xa, xb = exact_distance(a, b)
+    if d0 < 1e-3:
+        return None
+    m = (xb - xa) / d0
+    t = np.eye(4)
+    t[:3, 3] = m * (gap - d0)
+    return b.moved(t)
+
+
+def parallel_pair(rng, case):
+    """Faces or generatrices nearly parallel (tilt 1e-4 .. 1e-1 rad), in contact-like poses."""
+    ra, ca = rand_rot(rng), rng.uniform(-1, 1, 3)
+    th = 10 ** rng.uniform(-4, -1) * rng.choice([-1, 1])
+    tilt = axis_rot(np.r_[rng.standard_normal(2), 0], th)
+    spin = axis_rot([0, 0, 1], rng.uniform(-np.pi, np.pi))
+    if case == 3:                                  # two cylinders side by side
+        a = Cylinder(htm(ra, ca), rng.uniform(0.02, 0.15), rng.uniform(0.05, 0.5))
+        b = Cylinder(np.eye(4), rng.uniform(0.02, 0.15), rng.uniform(0.05, 0.5))
+        rb = ra @ axis_rot(np.r_[rng.standard_normal(1), 0, rng.standard_normal(1)], th)
+        off = np.r_[a.radius + b.radius + 0.01, 0, rng.uniform(-1, 1) * a.height / 2]
+        return a, b.moved(htm(rb, ca + ra @ off))
+    a = Box(htm(ra, ca), *rng.uniform(0.05, 0.4, 3))
+    off = np.r_[rng.uniform(-1.2, 1.2, 2) * a.half[:2], 0]
+    if case == 0:                                  # box face on box face
+        b = Box(np.eye(4), *rng.uniform(0.05, 0.4, 3))
+        rb, up = ra @ tilt @ spin, b.half[2]
+    elif case == 1:                                # cylinder lying on a box face
+        b = Cylinder(np.eye(4), rng.uniform(0.02, 0.15), rng.uniform(0.05, 0.5))
+        rb, up = ra @ tilt @ spin @ axis_rot([0, 1, 0], np.pi / 2), b.radius
+    else:                                          # cylinder cap on a box face
+        b = Cylinder(np.eye(4), rng.uniform(0.02, 0.15), rng.uniform(0.05, 0.5))
+        rb, up = ra @ tilt, b.height / 2
+    return a, b.moved(htm(rb, ca + ra @ (off + np.r_[0, 0, a.half[2] + up + 0.01])))
+
+
+@pytest.fixture(scope="module")
+def scene():
+    rng = np.random.default_rng(2024)
+    pa, pb, tags = [], [], []
+    for i in range(N_RANDOM):
+        a, b = random_pair(rng, i % 3, (i // 3) % 3)
+        pa.append(a), pb.append(b), tags.append("random")
+    while tags.count("touch") < N_TOUCH:
+        a, b = random_pair(rng, rng.integers(3), rng.integers(3))
+        b = with_gap(a, b, 10 ** rng.uniform(-4, -2))
+        if b is not None:
+            pa.append(a), pb.append(b), tags.append("touch")
+    while sum(t.startswith("parallel") for t in tags) < N_PARALLEL:
+        c = int(rng.integers(4))
+        a, b = parallel_pair(rng, c)
+        b = with_gap(a, b, 10 ** rng.uniform(-4, -2))
+        if b is not None:
+            if rng.random() < 0.5:
+                a, b = b, a
+            pa.append(a), pb.append(b), tags.append(f"parallel{c}")
+    ref = np.array([exact_distance(a, b)[0] for a, b in zip(pa, pb)])
+    return pa, pb, np.array(tags), ref, distance_pairs(pack(pa), pack(pb))
+
+
+# --- accuracy against the convex program --------------------------------------------------------
+
+def test_distances_match_socp(scene):
+    pa, pb, tags, ref, res = scene
+    assert len(ref) >= 500
+    assert isinstance(res, PairDistances)
+    sep = ref > 1e-6
+    assert sep.sum() >= 450
+    err = np.abs(res.dist - ref)
+    assert res.converged.all()
+    assert err[sep].max() <= 1e-5, (tags[sep][np.argmax(err[sep])], err[sep].max())
+    # the hard cases are covered and are as accurate
+    for t in ("touch", "parallel0", "parallel1", "parallel2", "parallel3"):
+        m = (tags == t) & sep
+        assert m.sum() >= 20 and err[m].max() <= 1e-5
+    # converged pairs are certified: the reported gap bounds the error
+    assert np.all(err[sep] <= res.gap[sep] + 1e-8)
+    assert not res.intersecting[sep].any()
+    # all nine type combinations are present among the separated pairs
+    kinds = {(type(a).__name__, type(b).__name__) for a, b, s in zip(pa, pb, sep) if s}
+    assert len(kinds) == 9
+
+
+def test_witness_points_lie_on_the_surfaces(scene):
+    pa, pb, tags, ref, res = scene
+    sep = ~res.intersecting
+    a, b = pack(pa), pack(pb)
+    # in the primitive: projection onto it is the identity
+    assert np.allclose(project(a, res.point_a)[sep], res.point_a[sep], atol=1e-12)
+    assert np.allclose(project(b, res.point_b)[sep], res.point_b[sep], atol=1e-12)
+    # on the boundary (independent signed distance in the local frame)
+    for prims, pts in ((pa, res.point_a), (pb, res.point_b)):
+        for prim, p, s in zip(prims, pts, sep):
+            if not s:
+                continue
+            y = prim.htm[:3, :3].T @ (p - prim.center)
+            h = prim.half
+            if isinstance(prim, Box):
+                sd = np.max(np.abs(y) - h)
+            elif isinstance(prim, Cylinder):
+                sd = max(np.hypot(y[0], y[1]) - h[0], abs(y[2]) - h[2])
+            else:
+                sd = np.linalg.norm(y) - h[0]
+            assert abs(sd) <= 1e-12
+    # the distance is the witness distance, the normal points from b's witness to a's
+    d = np.linalg.norm(res.point_a - res.point_b, axis=1)
+    assert np.allclose(res.dist[sep], d[sep], atol=1e-15)
+    n = (res.point_a - res.point_b)[sep] / d[sep, None]
+    assert np.allclose(res.normal[sep], n, atol=1e-12)
+
+
+def test_never_nan_or_negative_and_unit_normals(scene):
+    *_, res = scene
+    for x in (res.dist, res.point_a, res.point_b, res.normal, res.gap):
+        assert np.all(np.isfinite(x))
+    assert np.all(res.dist >= 0.0)
+    assert np.allclose(np.linalg.norm(res.normal, axis=1), 1.0)
+
+
+def test_intersecting_pairs(scene):
+    pa, pb, tags, ref, res = scene
+    inter = res.intersecting
+    assert inter.sum() >= 20
+    assert np.all(ref[inter] <= 1e-6)                  # cvxopt agrees they overlap
+    assert np.all(res.dist[inter] == 0.0)
+    a, b = pack(pa), pack(pb)
+    # the witness is a common point (within tol) of both primitives
+    p = res.point_a[inter]
+    assert np.allclose(project(a.take(inter), p), p, atol=1e-12)
+    assert np.all(np.linalg.norm(project(b.take(inter), p) - p, axis=1) <= 1e-7)
+
+
+def test_overlap_normal_and_coincident_centres():
+    box = Box(np.eye(4), 0.2, 0.2, 0.2)
+    right = Box(htm(np.eye(3), [0.15, 0.0, 0.01]), 0.2, 0.2, 0.2)     # overlap 5 cm along x
+    r = distance(box, right)
+    assert r.intersecting and r.distance == 0.0
+    assert np.allclose(r.normal, [-1.0, 0.0, 0.0])                  # push a towards -x
+    for other in (Ball(np.eye(4), 0.05), Cylinder(np.eye(4), 0.05, 0.1), Box(np.eye(4), 0.1, 0.2, 0.3)):
+        r = distance(box, other)                                       # same centre
+        assert r.intersecting and r.distance == 0.0
+        assert np.all(np.isfinite(r.normal)) and np.linalg.norm(r.normal) == pytest.approx(1.0)
+    b1, b2 = Ball(np.eye(4), 0.1), Ball(htm(np.eye(3), [0.0, 0.05, 0.0]), 0.1)
+    assert np.allclose(distance(b1, b2).normal, [0.0, -1.0, 0.0])
+
+
+# --- properties -------------------------------------------------------------------------------
+
+def test_symmetry(scene):
+    pa, pb, tags, ref, res = scene
+    rev = distance_pairs(pack(pb), pack(pa))
+    assert np.all(np.abs(rev.dist - res.dist) <= 2e-7)
+    assert np.array_equal(rev.intersecting, res.intersecting)
+    # normals agree where the witness direction is well defined (not nearly touching: an
+    # error e in the witness points turns the normal by e / dist)
+    far = res.dist > 1e-3
+    assert np.all(np.linalg.norm(rev.normal[far] + res.normal[far], axis=1) <= 1e-3)
+
+
+def test_rigid_motion_invariance(scene):
+    pa, pb, tags, ref, res = scene
+    rng = np.random.default_rng(9)
+    motion = htm(rand_rot(rng), rng.uniform(-2, 2, 3))
+    moved = distance_pairs(pack([p.moved(motion) for p in pa]), pack([p.moved(motion) for p in pb]))
+    assert np.all(np.abs(moved.dist - res.dist) <= 2e-7)
+    sep = ~res.intersecting
+    pts = res.point_a[sep] @ motion[:3, :3].T + motion[:3, 3]
+    assert np.all(np.linalg.norm(moved.point_a[sep] - pts, axis=1)[ref[sep] > 1e-3] <= 1e-3)
+
+
+def test_warm_start(scene):
+    pa, pb, tags, ref, res = scene
+    a, b = pack(pa), pack(pb)
+    warm = distance_pairs(a, b, warm_a=res.point_a)
+    assert warm.converged.all()
+    assert np.all(warm.iterations <= 2) and np.mean(warm.iterations == 1) > 0.95
+    assert np.all(np.abs(warm.dist - res.dist) <= 2e-7)
+    # after a small motion (1e-4 m, 1e-4 rad) the warm start still needs only a few sweeps
+    rng = np.random.default_rng(4)
+    motion = [htm(axis_rot(rng.standard_normal(3), 1e-4), rng.uniform(-1e-4, 1e-4, 3))
+              for _ in pa]
+    pa2 = [p.moved(m) for p, m in zip(pa, motion)]
+    cold2 = distance_pairs(pack(pa2), b)
+    warm2 = distance_pairs(pack(pa2), b, warm_a=res.point_a)
+    assert warm2.converged.all()
+    assert np.abs(warm2.dist - cold2.dist).max() <= 2e-7
+    assert np.median(warm2.iterations) <= 2 and warm2.iterations.mean() < cold2.iterations.mean()
+    # warm_b alone is accepted too
+    wb = distance_pairs(a, b, warm_b=res.point_b)
+    assert np.all(np.abs(wb.dist - res.dist) <= 2e-7)
+
+
+def test_distance_user_function():
+    a = Box(htm(np.eye(3), [0.0, 0.0, 0.0]), 0.2, 0.2, 0.2)
+    b = Ball(htm(np.eye(3), [0.5, 0.0, 0.0]), 0.1)
+    r = distance(a, b)
+    assert isinstance(r, DistanceResult)
+    assert r.distance == pytest.approx(0.3, abs=1e-12)
+    assert np.allclose(r.point_a, [0.1, 0, 0]) and np.allclose(r.point_b, [0.4, 0, 0])
+    assert np.allclose(r.normal, [-1, 0, 0]) and r.converged and not r.intersecting
+    again = distance(a, b, warm_start=r)
+    assert again.iterations == 1 and again.distance == pytest.approx(r.distance, abs=1e-12)
+    assert distance(a, b, warm_start=[0.1, 0.0, 0.0]).distance == pytest.approx(0.3)
+    # exact on an analytic case: two balls
+    c = Ball(htm(np.eye(3), [0.3, 0.4, 0.0]), 0.1)
+    assert distance(Ball(np.eye(4), 0.2), c).distance == pytest.approx(0.2, abs=1e-12)
+
+
+def test_upper_bound_when_stopped_early(scene):
+    pa, pb, tags, ref, res = scene
+    m = np.flatnonzero(res.iterations > 3)
+    assert len(m) > 0
+    a, b = pack(pa).take(m), pack(pb).take(m)
+    early = distance_pairs(a, b, max_iter=1)
+    assert np.all(early.iterations == 1)
+    assert not early.converged.all()
+    assert np.all(early.dist >= ref[m] - 1e-7)               # feasible pair: upper bound
+    assert np.all(np.isfinite(early.normal))
+
+
+def test_empty_and_validation():
+    empty = distance_pairs(pack([]), pack([]))
+    assert empty.dist.shape == (0,) and empty.point_a.shape == (0, 3)
+    a = pack([Box(), Ball()])
+    b = pack([Ball(), Cylinder()])
+    with pytest.raises(ValueError, match="b must have 2 rows"):
+        distance_pairs(a, pack([Ball()]))
+    with pytest.raises(TypeError, match="PrimitiveArrays"):
+        distance_pairs([Box()], b)
+    with pytest.raises(ValueError, match=r"warm_a must have shape \(2, 3\)"):
+        distance_pairs(a, b, warm_a=np.zeros(3))
+    with pytest.raises(ValueError, match="warm_b"):
+        distance_pairs(a, b, warm_b=np.zeros((2, 4)))
+    with pytest.raises(ValueError, match="tol"):
+        distance_pairs(a, b, tol=0.0)
+    with pytest.raises(ValueError, match="max_iter"):
+        distance_pairs(a, b, max_iter=0)
+    with pytest.raises(TypeError, match="prim_a"):
+        distance("box", Ball())
+    with pytest.raises(TypeError, match="prim_b"):
+        distance(Ball(), np.eye(4))
+    with pytest.raises(ValueError, match="warm_start"):
+        distance(Ball(), Ball(), warm_start=np.zeros(2))

@@ -1,0 +1,49 @@
+"""Exact Euclidean projection of points onto Box / Cylinder / Ball primitives.
+
+``project(arrays, points)`` projects point i onto primitive i, for all rows at once and for
+mixed types, in a fixed number of numpy calls (no loop over rows; see ``_kernels``):
+
+- box: clip the local coordinates to ``[-half, half]``;
+- cylinder (axis local z): clip z to ``[-h/2, h/2]``; scale the radial part to the radius when
+  it is outside. A point on the axis has a zero radial part and projects to itself radially
+  (finite: no 0/0, unlike a normalise-then-scale formula);
+- ball: scale the centre-to-point vector to the radius when outside.
+
+Points inside (or on) a primitive project to themselves.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ._checks import check_arrays, check_points
+from ._kernels import consts, project_local
+from .primitives import PrimitiveArrays
+
+__all__ = ["project"]
+
+
+def project(arrays: PrimitiveArrays, points: Any) -> np.ndarray:
+    """Project point i onto primitive i, row-wise.
+
+    Args:
+        arrays: k primitives (:class:`PrimitiveArrays`).
+        points: (k, 3) world points, m (a (3,) point is accepted when k = 1).
+
+    Returns:
+        (k, 3) the closest point of primitive i to point i (world, m).
+    """
+    arrays = check_arrays(arrays, "arrays")
+    k = len(arrays)
+    pts = check_points(points, "points", k)
+    return _project(arrays, pts)
+
+
+def _project(arrays: PrimitiveArrays, pts: np.ndarray) -> np.ndarray:
+    """:func:`project` without input checks."""
+    d = pts - arrays.pos
+    q = np.einsum("kji,kj->ik", arrays.rot, d)             # local, (3, k)
+    y = project_local(q, consts(arrays.kind, arrays.half))
+    return arrays.pos + np.einsum("kij,jk->ki", arrays.rot, y)
