@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from ..robots.chain import cross_rows
 from ..robots.manipulator import Manipulator
 from ..validation import as_htm, as_vector
 
@@ -47,9 +48,12 @@ class Task(ABC):
 def _eef_and_jacobian(arm: Manipulator, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """End-effector pose (4, 4) and geometric Jacobian (6, n) from frames F."""
     T = F[arm.n] @ arm.htm_n_eef
-    Jv = arm.jac_points_from_frames(F, np.array([arm.n - 1]), T[None, :3, 3])[0]
-    Jw = (F[:-1, :3, 2] * arm._revolute[:, None]).T
-    return T, np.vstack([Jv, Jw])
+    Z, O = F[:-1, :3, 2], F[:-1, :3, 3]
+    rev = arm.revolute
+    J = np.empty((6, arm.n))
+    J[:3] = np.where(rev[:, None], cross_rows(Z, T[:3, 3] - O), Z).T
+    J[3:] = (Z * rev[:, None]).T
+    return T, J
 
 
 class PoseTask(Task):

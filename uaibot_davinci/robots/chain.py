@@ -94,6 +94,11 @@ class DHChain:
         return int(self.theta.shape[0])
 
     @property
+    def revolute(self) -> np.ndarray:
+        """(n,) bool: True for revolute joints, False for prismatic ones."""
+        return self._revolute
+
+    @property
     def htm_base(self) -> np.ndarray:
         """(4, 4) world pose of the frame before joint 0 (``htm @ htm_base_0``)."""
         return self.htm @ self.htm_base_0
@@ -193,6 +198,27 @@ class DHChain:
         lin = lin * mask[..., None]
         return np.swapaxes(lin, -1, -2)
 
+    def normal_jacobian_rows(self, F: np.ndarray, links: np.ndarray, points: np.ndarray,
+                             normals: np.ndarray) -> np.ndarray:
+        """Rows n_i^T J_{x_i} (k, n): how fast each point moves along its direction n_i.
+
+        Distance rows (thesis 3.4) need only this projection, never the full (k, 3, n) point
+        Jacobians. For a revolute joint j, n . (z_j x (x - o_j)) = z_j . (x x n) - n . (z_j x o_j),
+        so every row is two small matrix products with the joint axes z_j and their moments
+        z_j x o_j; for a prismatic joint it is n . z_j.
+
+        Args:
+            F: (n+1, 4, 4) frames from :meth:`frames` (one configuration).
+            links: (k,) link of each point; points, normals: (k, 3), world.
+        """
+        Z = F[:-1, :3, 2]
+        O = F[:-1, :3, 3]
+        M = cross_rows(Z, O)
+        xn = cross_rows(points, normals)
+        rows = np.where(self._revolute, xn @ Z.T - normals @ M.T, normals @ Z.T)
+        rows *= np.arange(self.n) <= np.asarray(links)[:, None]
+        return rows
+
     def jac_point(self, q: Any, link: int, point: Any) -> np.ndarray:
         """Jacobian (3, n) of a world point (3,) rigidly attached to ``link`` at configuration q.
 
@@ -261,6 +287,15 @@ class DHChain:
     def __repr__(self) -> str:
         types = "".join("R" if t == REVOLUTE else "P" for t in self.joint_types)
         return f"{type(self).__name__}(name={self.name!r}, n={self.n}, joints={types!r})"
+
+
+def cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of (k, 3) arrays (cheaper than np.cross for small k)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
 
 
 def _parse_joint_types(joint_types: Any, n: int) -> np.ndarray:

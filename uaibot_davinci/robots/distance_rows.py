@@ -20,8 +20,8 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from ..collision.aabb import aabb, aabb_distance
-from ..collision.distance import distance_pairs
+from ..collision.aabb import _extent, aabb
+from ..collision.distance import _distance_pairs, distance_pairs
 from ..collision.primitives import Ball, Box, Cylinder, PrimitiveArrays, pack
 from .manipulator import Manipulator, RigidBody
 
@@ -104,6 +104,7 @@ class _Family:
     static_lo: np.ndarray | None = None
     static_hi: np.ndarray | None = None
     offset: int = 0           # first row of this family in the warm-start cache
+    pool_offset: int = 0      # where its b primitives start in the per-step pool
 
 
 class ArmDistances:
@@ -172,8 +173,8 @@ class ArmDistances:
             offset += len(f.ia)
         self.families = fams
         self._warm_a = np.zeros((offset, 3))
-        self._warm_b = np.zeros((offset, 3))
         self._warm_ok = np.zeros(offset, dtype=bool)
+        self._build_pool()
 
     @staticmethod
     def _static_family(name: str, arr: PrimitiveArrays, ia: np.ndarray, ib: np.ndarray,
@@ -189,6 +190,61 @@ class ArmDistances:
     def reset_warm_start(self) -> None:
         """Forget the previous step's witness points."""
         self._warm_ok[:] = False
+
+    def _build_pool(self) -> None:
+        """Fix, once, where every candidate pair's primitives sit in one pool of primitives.
+
+        Pool layout: [arm primitives (this step) | static primitives of every static family
+        (constant) | each other arm's primitives (their step)]. Pair i of the concatenated
+        candidates is (arm primitive ``_ca[i]``, pool primitive ``_cb[i]``).
+        """
+        m = self.arm.n_primitives
+        statics = [f.statics for f in self.families if f.kind == STATIC]
+        start = m + sum(len(s) for s in statics)
+        sizes = [m] + [len(s) for s in statics]
+        s_off = m
+        ca, cb, mu, fam = [], [], [], []
+        self._other_slots: list[tuple[int, _Family, int]] = []
+        for fi, f in enumerate(self.families):
+            if f.kind == STATIC:
+                off, s_off = s_off, s_off + len(f.statics)
+            elif f.kind == SELF:
+                off = 0
+            else:
+                off = start
+                self._other_slots.append((fi, f, start))
+                start += f.other.n_primitives
+                sizes.append(f.other.n_primitives)
+            f.pool_offset = off
+            ca.append(f.ia)
+            cb.append(f.ib + off)
+            mu.append(np.full(len(f.ia), f.max_dist))
+            fam.append(np.full(len(f.ia), fi))
+        cat = (lambda xs, dt: np.concatenate(xs).astype(dt) if xs else np.zeros(0, dt))
+        self._ca, self._cb = cat(ca, np.int64), cat(cb, np.int64)
+        self._cmu, self._cfam = cat(mu, np.float64), cat(fam, np.int64)
+        total = sum(sizes)
+        self._pool_kind = np.zeros(total, dtype=np.int64)
+        self._pool_rot = np.zeros((total, 3, 3))
+        self._pool_pos = np.zeros((total, 3))
+        self._pool_half = np.zeros((total, 3))
+        self._pool_lo = np.zeros((total, 3))
+        self._pool_hi = np.zeros((total, 3))
+        self._pool_kind[:m] = self.arm._packed.kind
+        self._pool_half[:m] = self.arm._packed.half
+        off = m
+        for f in self.families:
+            if f.kind == STATIC:
+                sl = slice(off, off + len(f.statics))
+                self._pool_kind[sl], self._pool_rot[sl] = f.statics.kind, f.statics.rot
+                self._pool_pos[sl], self._pool_half[sl] = f.statics.pos, f.statics.half
+                self._pool_lo[sl], self._pool_hi[sl] = f.static_lo, f.static_hi
+                off += len(f.statics)
+        for _, f, o in self._other_slots:
+            sl = slice(o, o + f.other.n_primitives)
+            self._pool_kind[sl], self._pool_half[sl] = f.other._packed.kind, f.other._packed.half
+        self._fam_kind = np.array([f.kind for f in self.families], dtype=np.int64)
+        self._self_fams = [fi for fi, f in enumerate(self.families) if f.kind == SELF]
 
     def compute(self, q: Any, q_others: Mapping[str, Any] | Sequence[Any] | None = None,
                 F: np.ndarray | None = None, check: bool = True) -> dict[str, DistanceRows]:
@@ -211,95 +267,72 @@ class ArmDistances:
                 raise ValueError(f"q must have shape ({arm.n},), got {q.shape}")
         if F is None:
             F = arm.frames(q)
-        prims = arm.primitive_arrays_from_frames(F)
-        lo, hi = aabb(prims)
+        m = arm.n_primitives
+        # world primitives of the arm (and of other arms) written into the pool in place
+        H = F[arm._packed.link + 1] @ arm._packed.local
+        self._pool_rot[:m] = H[:, :3, :3]
+        self._pool_pos[:m] = H[:, :3, 3]
+        ext = _extent_of(self._pool_kind[:m], self._pool_rot[:m], self._pool_half[:m])
+        self._pool_lo[:m] = self._pool_pos[:m] - ext
+        self._pool_hi[:m] = self._pool_pos[:m] + ext
+        other_frames = {}
+        for fi, f, o in self._other_slots:
+            Fo = f.other.frames(self._other_q(f.other, fi, q_others))
+            other_frames[fi] = Fo
+            Ho = Fo[f.other._packed.link + 1] @ f.other._packed.local
+            sl = slice(o, o + f.other.n_primitives)
+            self._pool_rot[sl], self._pool_pos[sl] = Ho[:, :3, :3], Ho[:, :3, 3]
+            ext = _extent_of(self._pool_kind[sl], self._pool_rot[sl], self._pool_half[sl])
+            self._pool_lo[sl], self._pool_hi[sl] = self._pool_pos[sl] - ext, self._pool_pos[sl] + ext
 
-        others: dict[str, tuple[np.ndarray, PrimitiveArrays, np.ndarray, np.ndarray]] = {}
-        pools = [prims]
-        pool_start = [0] * len(self.families)  # where each family's "b" primitives sit in the pool
-        start = len(prims)
-        for fi, f in enumerate(self.families):
-            if f.kind == SELF:
-                continue
-            if f.kind == ARM:
-                qo = self._other_q(f.other, fi, q_others)
-                Fo = f.other.frames(qo)
-                po = f.other.primitive_arrays_from_frames(Fo)
-                olo, ohi = aabb(po)
-                others[f.name] = (Fo, po, olo, ohi)
-                pools.append(po)
-            else:
-                pools.append(f.statics)
-            pool_start[fi] = start
-            start += len(pools[-1])
-        # candidate pruning per family (a few vectorised calls per family)
-        sel_rows, sel_a, sel_b, sel_fam = [], [], [], []
-        for fi, f in enumerate(self.families):
-            if len(f.ia) == 0:
-                continue
-            if f.kind == STATIC:
-                blo, bhi = f.static_lo[f.ib], f.static_hi[f.ib]
-            elif f.kind == SELF:
-                blo, bhi = lo[f.ib], hi[f.ib]
-            else:
-                blo, bhi = others[f.name][2][f.ib], others[f.name][3][f.ib]
-            d_aabb = aabb_distance(lo[f.ia], hi[f.ia], blo, bhi)
-            idx = np.flatnonzero(d_aabb < f.max_dist)
-            sel_rows.append(idx + f.offset)
-            sel_a.append(f.ia[idx])
-            sel_b.append(f.ib[idx] + pool_start[fi])
-            sel_fam.append(np.full(idx.shape[0], fi))
-        if sel_rows:
-            rows = np.concatenate(sel_rows)
-            ia = np.concatenate(sel_a)
-            ib = np.concatenate(sel_b)
-            fam = np.concatenate(sel_fam)
-        else:
-            rows = ia = ib = fam = np.zeros(0, dtype=np.int64)
-        pool = _concat(pools)
-        A, B = prims.take(ia), pool.take(ib)
+        # broad phase: every family's candidates in one vectorised AABB test
+        lo, hi = self._pool_lo, self._pool_hi
+        ca, cb = self._ca, self._cb
+        gap = np.maximum(np.maximum(lo[ca] - hi[cb], lo[cb] - hi[ca]), 0.0)
+        rows = np.flatnonzero(np.einsum("ij,ij->i", gap, gap) < self._cmu * self._cmu)
+        ia, ib, fam = ca[rows], cb[rows], self._cfam[rows]
+        A = PrimitiveArrays(self._pool_kind[ia], self._pool_rot[ia], self._pool_pos[ia],
+                            self._pool_half[ia])
+        B = PrimitiveArrays(self._pool_kind[ib], self._pool_rot[ib], self._pool_pos[ib],
+                            self._pool_half[ib])
+        # narrow phase: one warm-started alternating-projection call for all pairs
         ok = self._warm_ok[rows]
-        warm_a = np.where(ok[:, None], self._warm_a[rows], A.pos)
-        warm_b = np.where(ok[:, None], self._warm_b[rows], B.pos)
-        res = distance_pairs(A, B, warm_a=warm_a, warm_b=warm_b, tol=self.tol, max_iter=self.max_iter)
+        start = np.where(ok[:, None], self._warm_a[rows], A.pos)
+        if len(rows):
+            res = _distance_pairs(A, B, start, self.tol, self.max_iter)
+        else:
+            res = distance_pairs(A, B)
         self._warm_a[rows] = res.point_a
-        self._warm_b[rows] = res.point_b
         self._warm_ok[:] = False
         self._warm_ok[rows] = True
 
-        # Jacobians: every witness point that rides on the arm, in one call
-        links = arm.primitive_link
-        is_self = np.zeros(len(rows), dtype=bool)
-        for fi, f in enumerate(self.families):
-            if f.kind == SELF:
-                is_self |= fam == fi
-        pts = np.concatenate([res.point_a, res.point_b[is_self]])
-        plinks = np.concatenate([links[ia], links[ib[is_self]]])
-        Jp = arm.jac_points_from_frames(F, plinks, pts)  # (k + s, 3, n)
-        k = len(rows)
-        jac = np.einsum("ki,kin->kn", res.normal, Jp[:k])
+        # rows n^T (J_xa - J_xb): the arm's witness points, and for self pairs the other one too
+        links = arm._packed.link
+        is_self = np.isin(fam, self._self_fams) if self._self_fams else np.zeros(len(rows), bool)
+        jac = arm.normal_jacobian_rows(F, links[ia], res.point_a, res.normal)
         if is_self.any():
-            jac[is_self] -= np.einsum("ki,kin->kn", res.normal[is_self], Jp[k:])
+            jac[is_self] -= arm.normal_jacobian_rows(F, links[ib[is_self]], res.point_b[is_self],
+                                                     res.normal[is_self])
 
         out: dict[str, DistanceRows] = {}
+        in_link = arm._packed.index_in_link
         for fi, f in enumerate(self.families):
             sl = np.flatnonzero(fam == fi)
             jac_other = None
             if f.kind == STATIC:
-                ob, ob_link = f.ib[rows[sl] - f.offset], np.full(len(sl), -1)
+                ob, ob_link = ib[sl] - f.pool_offset, np.full(len(sl), -1)
             elif f.kind == SELF:
                 jb = ib[sl]
-                ob, ob_link = arm.primitive_index_in_link[jb], links[jb]
+                ob, ob_link = in_link[jb], links[jb]
             else:
-                Fo, po, _, _ = others[f.name]
-                jb = ib[sl] - pool_start[fi]
-                ob, ob_link = f.other.primitive_index_in_link[jb], f.other.primitive_link[jb]
-                Jo = f.other.jac_points_from_frames(Fo, ob_link, res.point_b[sl])
-                jac_other = -np.einsum("ki,kin->kn", res.normal[sl], Jo)
+                jb = ib[sl] - f.pool_offset
+                ob, ob_link = f.other._packed.index_in_link[jb], f.other._packed.link[jb]
+                jac_other = -f.other.normal_jacobian_rows(other_frames[fi], ob_link,
+                                                          res.point_b[sl], res.normal[sl])
             out[f.name] = DistanceRows(
                 dist=res.dist[sl], jac=jac[sl], point_robot=res.point_a[sl],
                 point_obstacle=res.point_b[sl], normal=res.normal[sl], link=links[ia[sl]],
-                primitive=arm.primitive_index_in_link[ia[sl]], obstacle=ob, obstacle_link=ob_link,
+                primitive=in_link[ia[sl]], obstacle=ob, obstacle_link=ob_link,
                 intersecting=res.intersecting[sl], converged=res.converged[sl], jac_other=jac_other)
         return out
 
@@ -313,8 +346,7 @@ class ArmDistances:
         return other.check_q(q_others[pos], f"q_others[{pos}]")
 
 
-def _concat(sets: list[PrimitiveArrays]) -> PrimitiveArrays:
-    if len(sets) == 1:
-        return sets[0]
-    return PrimitiveArrays(np.concatenate([s.kind for s in sets]), np.concatenate([s.rot for s in sets]),
-                           np.concatenate([s.pos for s in sets]), np.concatenate([s.half for s in sets]))
+def _extent_of(kind: np.ndarray, rot: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """(k, 3) world AABB half extents (no checks)."""
+    return _extent(PrimitiveArrays(kind, rot, np.zeros((len(kind), 3)), half))
+

@@ -1,0 +1,150 @@
+"""Distance rows of the arms: upstream vectors, finite-difference Jacobians, pruning, warm start."""
+
+import numpy as np
+import pytest
+
+import uaibot_davinci as ud
+from uaibot_davinci import scenes
+from uaibot_davinci.robots.distance_rows import ArmDistances
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return scenes.thesis()
+
+
+TIGHT = dict(tol=1e-13, max_iter=20000)   # finite differences need distances far below h
+
+
+def smooth_fd(fun, q, h=1e-6):
+    """Central differences, and a mask of the rows where the distance is differentiable:
+    forward and backward differences agree (they differ at a kink, e.g. parallel faces whose
+    witness points are not unique)."""
+    d0 = fun(q)
+    plus = np.stack([fun(q + h * e) for e in np.eye(len(q))], -1)
+    minus = np.stack([fun(q - h * e) for e in np.eye(len(q))], -1)
+    fwd, bwd = (plus - d0[:, None]) / h, (d0[:, None] - minus) / h
+    return (plus - minus) / (2 * h), np.all(np.abs(fwd - bwd) < 1e-4, axis=1)
+
+
+def test_rows_reproduce_upstream_vectors(scene, ref):
+    tv = ref["distance_test_vectors_arm1_cpp_gjk"]
+    walls = {w.name: w for w in scene.walls}
+    n_checked = 0
+    for case in tv["cases"]:
+        arm = scene.davinci.arms[case["arm_index"]]
+        q = np.array(case["q"])
+        for wall_name, entries in case["per_wall"].items():
+            rows = arm.compute_dist([walls[wall_name]], q)          # max_dist = inf: every primitive
+            assert len(rows) == arm.n_primitives
+            for e in entries:
+                i = np.flatnonzero((rows.link == e["link"]) & (rows.primitive == e["prim"]))
+                assert len(i) == 1
+                i = i[0]
+                assert abs(rows.dist[i] - e["distance"]) <= 1e-5
+                if e["distance"] > 1e-3:   # witness points are unique unless faces are parallel:
+                    # compare the distance they realise and that they lie on the right primitives
+                    assert np.linalg.norm(rows.point_robot[i] - rows.point_obstacle[i]) == \
+                        pytest.approx(rows.dist[i], abs=1e-9)
+                n_checked += 1
+    assert n_checked == sum(len(v) for c in tv["cases"] for v in c["per_wall"].values())
+
+
+def test_external_and_chest_jacobians_equal_finite_differences(scene, rng):
+    arm = scene.arm
+    for q in [scene.q_start, scene.q_start + rng.normal(scale=0.1, size=arm.n)]:
+        for fun in (lambda x: arm.compute_dist(scene.walls, x, max_dist=0.5, **TIGHT),
+                    lambda x: arm.compute_dist_chest(scene.chest, x, max_dist=0.5, **TIGHT)):
+            rows = fun(q)
+            # pair sets must stay the same under the tiny perturbations: use all pairs (inf)
+            full = lambda x, f=fun: f(x)
+            fd, smooth = smooth_fd(lambda x: full(x).dist, q)
+            assert smooth.sum() >= 2
+            np.testing.assert_allclose(rows.jac[smooth], fd[smooth], atol=1e-5)
+
+
+def test_self_and_arm_to_arm_jacobians_equal_finite_differences(scene, rng):
+    arm, other = scene.davinci.arms[1], scene.davinci.arms[2]
+    q = scene.q_start
+    rows = arm.compute_dist_auto(q, **TIGHT)
+    fd, smooth = smooth_fd(lambda x: arm.compute_dist_auto(x, **TIGHT).dist, q)
+    assert smooth.sum() > 10
+    np.testing.assert_allclose(rows.jac[smooth], fd[smooth], atol=1e-5)
+    # both links move: at least some rows have non-zero entries beyond the first link's joints
+    q_o = other.q0 + rng.normal(scale=0.2, size=other.n)
+    rows = arm.compute_dist_arm(other, q, q_o, **TIGHT)
+    assert len(rows) == arm.n_primitives * other.n_primitives and rows.jac_other.shape == (len(rows), other.n)
+    fd, smooth = smooth_fd(lambda x: arm.compute_dist_arm(other, x, q_o, **TIGHT).dist, q)
+    np.testing.assert_allclose(rows.jac[smooth], fd[smooth], atol=1e-5)
+    fdo, smooth_o = smooth_fd(lambda x: arm.compute_dist_arm(other, q, x, **TIGHT).dist, q_o)
+    np.testing.assert_allclose(rows.jac_other[smooth_o], fdo[smooth_o], atol=1e-5)
+    assert np.abs(rows.jac_other).max() > 0.1
+
+
+def test_pruning_keeps_exactly_the_near_pairs(scene):
+    arm, q = scene.arm, scene.q_start
+    everything = arm.compute_dist(scene.walls, q)
+    near = arm.compute_dist(scene.walls, q, max_dist=0.5)
+    key = lambda r: set(zip(r.link.tolist(), r.primitive.tolist(), r.obstacle.tolist()))
+    assert key(near) <= key(everything)
+    # every pair truly closer than mu has a row (AABB distance <= true distance)
+    close = {k for k, d in zip(zip(everything.link.tolist(), everything.primitive.tolist(),
+                                   everything.obstacle.tolist()), everything.dist) if d < 0.5}
+    assert close <= key(near)
+    assert 0 < len(near) < len(everything)
+
+
+def test_self_pairs_and_exclusions(scene):
+    arm = scene.arm
+    rows = arm.compute_dist_auto(scene.q_start)
+    assert np.all(rows.obstacle_link - rows.link >= 2)
+    m = arm.primitive_link
+    expected = sum(1 for a in range(arm.n_primitives) for b in range(a + 1, arm.n_primitives)
+                   if m[b] - m[a] >= 2)
+    assert len(rows) == expected
+    fewer = arm.compute_dist_auto(scene.q_start, exclude_pairs=[(3, 8)])
+    assert not np.any((fewer.link == 3) & (fewer.obstacle_link == 8))
+    assert len(fewer) == expected - np.sum((m == 3)) * np.sum(m == 8)
+
+
+def test_chest_rows_leave_out_the_models_exclusions(scene):
+    arm = scene.arm
+    rows = arm.compute_dist_chest(scene.chest, scene.q_start)
+    assert not np.any(rows.link == 0)
+    assert not np.any((rows.link == 1) & (rows.primitive == 2))
+    assert len(rows) == (arm.n_primitives - 2 - 1) * 5   # link 0 has 2 primitives; one more left out
+
+
+def test_warm_start_gives_the_same_rows_with_fewer_iterations(scene, rng):
+    arm = scene.arm
+    eng = ArmDistances(arm, obstacles=scene.walls, chest=scene.chest, self_collision=True)
+    cold = ArmDistances(arm, obstacles=scene.walls, chest=scene.chest, self_collision=True)
+    q = scene.q_start.copy()
+    eng.compute(q)
+    dq = rng.normal(scale=1e-3, size=arm.n)
+    warm_rows = eng.compute(q + dq)
+    cold_rows = cold.compute(q + dq)
+    for name in warm_rows:
+        np.testing.assert_allclose(warm_rows[name].dist, cold_rows[name].dist, atol=1e-6)
+        np.testing.assert_allclose(warm_rows[name].jac, cold_rows[name].jac, atol=1e-4)
+
+
+def test_distances_follow_the_cart(scene):
+    cart = ud.trn([0.3, -0.2, 0.1]) @ ud.rotz(0.4)
+    moved = ud.create_davinci(htm=cart)
+    walls = [w.moved(cart) for w in scene.walls]
+    a = scene.arm.compute_dist(scene.walls, scene.q_start)
+    b = moved.arms[1].compute_dist(walls, scene.q_start)
+    np.testing.assert_allclose(a.dist, b.dist, atol=1e-7)
+    c = moved.arms[1].compute_dist_chest(moved.chest, scene.q_start)
+    d = scene.arm.compute_dist_chest(scene.chest, scene.q_start)
+    np.testing.assert_allclose(c.dist, d.dist, atol=1e-7)
+
+
+def test_bad_input(scene):
+    with pytest.raises(TypeError, match="obstacles"):
+        scene.arm.compute_dist(["wall"], scene.q_start)
+    with pytest.raises(ValueError, match="q must have shape"):
+        scene.arm.compute_dist(scene.walls, np.zeros(4))
+    with pytest.raises(ValueError, match="max_dist"):
+        scene.arm.compute_dist(scene.walls, scene.q_start, max_dist=-1)

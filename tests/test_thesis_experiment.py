@@ -1,0 +1,100 @@
+"""The thesis experiment end to end (METHOD.md, 'The experiment'), with and without collision rows."""
+
+import numpy as np
+import pytest
+
+import uaibot_davinci as ud
+from uaibot_davinci import scenes
+from uaibot_davinci.collision import distance_pairs, pack
+from uaibot_davinci.control import QPController
+
+
+def true_min_distance(arm, q_traj, obstacles):
+    """Unpruned minimum distance (T,) from every primitive of the arm to every obstacle."""
+    obs = pack(obstacles)
+    m, k = arm.n_primitives, len(obs)
+    ia, ib = [x.ravel() for x in np.meshgrid(np.arange(m), np.arange(k), indexing="ij")]
+    out = []
+    for q in q_traj:
+        prims = arm.primitive_arrays(q)
+        out.append(distance_pairs(prims.take(ia), obs.take(ib), max_iter=500).dist.min())
+    return np.array(out)
+
+
+def true_min_self_distance(arm, q_traj):
+    links = arm.primitive_link
+    ia, ib = np.triu_indices(arm.n_primitives, 1)
+    keep = links[ib] - links[ia] >= 2
+    ia, ib = ia[keep], ib[keep]
+    return np.array([distance_pairs(p.take(ia), p.take(ib), max_iter=500).dist.min()
+                     for p in (arm.primitive_arrays(q) for q in q_traj)])
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return scenes.thesis()
+
+
+def test_scene_matches_the_reference(scene, ref):
+    ts = ref["thesis_scene"]
+    np.testing.assert_allclose(scene.target, ts["pose_tg"], atol=1e-12)
+    for wall, r in zip(scene.walls, ts["walls"]):
+        np.testing.assert_allclose(wall.htm, r["htm"], atol=1e-12)
+        assert [wall.width, wall.depth, wall.height] == [r["width"], r["depth"], r["height"]]
+    assert scene.arm_index == ts["controlled_arm_index"]
+    np.testing.assert_allclose(np.rad2deg(scene.q_start[3:8]), [-179, -90, -120, -110, 0])
+
+
+@pytest.fixture(scope="module")
+def run_all(scene):
+    ctrl = QPController(scene.arm, target=scene.target, obstacles=scene.walls, chest=scene.chest)
+    return ctrl.run(scene.q_start, dt=0.03, max_steps=790)
+
+
+@pytest.fixture(scope="module")
+def run_free(scene):
+    ctrl = QPController(scene.arm, target=scene.target, obstacles=scene.walls, chest=scene.chest,
+                        external=False, chest_rows=False, self_collision=False)
+    return ctrl.run(scene.q_start, dt=0.03, max_steps=790)
+
+
+def test_all_rows_converge_and_keep_d_safe(scene, run_all):
+    assert run_all.status == "converged" and run_all.steps <= 790
+    d_true = true_min_distance(scene.arm, np.vstack([run_all.q, run_all.q_final]), scene.walls)
+    assert d_true.min() >= 0.01 - 1e-3
+    # upstream's C++ run: 259 steps, 0.041 m closest wall distance; ours should be close
+    assert abs(d_true.min() - 0.041) < 0.01
+    # the recorded (pruned) minimum is the true one wherever something is within mu
+    near = d_true[:-1] < 0.5
+    np.testing.assert_allclose(run_all.min_dist_external[near], d_true[:-1][near], atol=1e-6)
+    assert true_min_self_distance(scene.arm, run_all.q[::5]).min() > 0
+    assert np.abs(run_all.coupling_error).max() < 1e-6
+    T = scene.arm.fkm(run_all.q_final)
+    assert np.abs(T[:3, 3] - scene.target[:3, 3]).max() < 5e-4 + 1e-4
+
+
+def test_without_collision_rows_the_arm_goes_through_a_wall(scene, run_free):
+    assert run_free.status == "converged"
+    d_true = true_min_distance(scene.arm, run_free.q, scene.walls)
+    assert d_true.min() == 0.0
+    assert set(run_free.rows_by_family) == {"joint_limits", "coupling"}
+    assert run_free.n_rows.min() == run_free.n_rows.max() == 2 * scene.arm.n + 2
+
+
+def test_rows_per_step_are_reported(run_all):
+    s = run_all.summary()
+    assert s["rows"]["min"] >= 2 * 9 + 2 and s["rows"]["max"] <= 300
+    assert s["rows"]["min"] <= s["rows"]["mean"] <= s["rows"]["max"]
+    assert len(run_all.solver_status) == run_all.steps
+    assert run_all.build_time.shape == run_all.solve_time.shape == (run_all.steps,)
+
+
+def test_cvxopt_solves_the_same_qps(scene, run_all):
+    """The thesis's solver and the default one agree on the QPs of the run (same q, same rows)."""
+    ctrl = QPController(scene.arm, target=scene.target, obstacles=scene.walls, chest=scene.chest,
+                        solver="cvxopt")
+    ctrl.reset(scene.q_start)
+    for k in range(0, run_all.steps, 25):
+        res = ctrl.step(run_all.q[k])
+        assert res.found
+        np.testing.assert_allclose(res.qdot, run_all.qdot[k], atol=1e-3)
