@@ -1,13 +1,25 @@
 """uaibot_davinci: the da Vinci Si surgical robot for UAIBot users.
 
 Kinematics (DH chains, batched forward kinematics and Jacobians), the da Vinci Si model as
-data, collision primitives and distances, and a collision-avoiding QP velocity controller.
+data, collision primitives and distances (alternating projections with AABB pruning), a
+collision-avoiding QP velocity controller, and offline HTML animations and plotly figures.
 Everything is a float64 ``numpy.ndarray`` in SI units; poses are 4x4 homogeneous transforms.
+
+Data path: model data (JSON) -> DH chain (frames, point Jacobians) -> world primitives ->
+AABB broad phase -> batched alternating projections -> distance rows (d, J) -> constraint
+families + task objective -> qpsolvers -> qdot -> trajectory -> HTML and figures.
 """
 
-from .collision.primitives import Ball, Box, Cylinder, PrimitiveArrays, pack
+from . import scenes
+from .collision import (Ball, Box, Cylinder, DistanceResult, PairDistances, Primitive,
+                        PrimitiveArrays, aabb, distance, distance_pairs, pack, project)
+from .control import (CollisionRows, Constraint, CouplingRows, JointLimitRows, PoseTask,
+                      PositionTask, QPController, Rows, RunResult, SetupLockRows, StepResult,
+                      Task, default_solver)
+from .render import Frame, Simulation, result_figures, save_figures
 from .robots import (Coupling, DaVinci, DHChain, LinkGeometry, Manipulator, MeshRef, RigidBody,
                      create_davinci, load_model_data)
+from .robots.distance_rows import ArmDistances, DistanceRows
 from .spatial import S, axis_angle_error, inv_htm, rotx, roty, rotz, trn
 from .validation import as_htm, is_htm
 
@@ -21,5 +33,12 @@ __all__ = [
     "DHChain", "Manipulator", "RigidBody", "LinkGeometry", "MeshRef", "Coupling", "DaVinci",
     "create_davinci", "load_model_data",
     # collision
-    "Box", "Cylinder", "Ball", "PrimitiveArrays", "pack",
+    "Box", "Cylinder", "Ball", "Primitive", "PrimitiveArrays", "pack", "project", "aabb",
+    "distance", "distance_pairs", "DistanceResult", "PairDistances", "ArmDistances",
+    "DistanceRows",
+    # control
+    "QPController", "RunResult", "StepResult", "Task", "PoseTask", "PositionTask", "Constraint",
+    "Rows", "CollisionRows", "JointLimitRows", "CouplingRows", "SetupLockRows", "default_solver",
+    # scenes and rendering
+    "scenes", "Simulation", "Frame", "result_figures", "save_figures",
 ]
