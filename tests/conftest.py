@@ -12,7 +12,9 @@ import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-SHARED = Path(os.environ.get("UAIBOT_DAVINCI_SHARED", ROOT.parent / "shared"))
+_CANDIDATES = [Path(os.environ["UAIBOT_DAVINCI_SHARED"])] if "UAIBOT_DAVINCI_SHARED" in os.environ \
+    else [ROOT.parent / "shared", Path("/work/shared")]
+SHARED = next((p for p in _CANDIDATES if (p / "reference").is_dir()), _CANDIDATES[0])
 REFERENCE_JSON = SHARED / "reference" / "davinci_uaibot.json"
 MESH_DIR = SHARED / "meshes" / "davinci"
 
