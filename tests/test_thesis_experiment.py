@@ -90,11 +90,20 @@ def test_rows_per_step_are_reported(run_all):
 
 
 def test_cvxopt_solves_the_same_qps(scene, run_all):
-    """The thesis's solver and the default one agree on the QPs of the run (same q, same rows)."""
-    ctrl = QPController(scene.arm, target=scene.target, obstacles=scene.walls, chest=scene.chest,
-                        solver="cvxopt")
+    """The thesis's solver and the default one reach the same optimum on the QPs of the run.
+
+    (The objective is flat along the three task-free directions, where only the 0.001 I
+    damping acts, so cvxopt's interior-point x may differ there by ~1e-3 rad/s while the
+    optimal value agrees.)"""
+    from uaibot_davinci.control import solve_qp
+    ctrl = QPController(scene.arm, target=scene.target, obstacles=scene.walls, chest=scene.chest)
     ctrl.reset(scene.q_start)
     for k in range(0, run_all.steps, 25):
-        res = ctrl.step(run_all.q[k])
-        assert res.found
-        np.testing.assert_allclose(res.qdot, run_all.qdot[k], atol=1e-3)
+        qp = ctrl.build(run_all.q[k])
+        x = {s: solve_qp(qp.H, qp.f, qp.G, qp.h, qp.A, qp.b, s) for s in ("cvxopt", "daqp")}
+        assert all(sol.found for sol in x.values())
+        obj = {s: qp.objective(sol.x) for s, sol in x.items()}
+        assert abs(obj["cvxopt"] - obj["daqp"]) <= 1e-6 * max(1.0, abs(obj["daqp"]))
+        for sol in x.values():
+            assert np.all(qp.G @ sol.x <= qp.h + 1e-6)
+            np.testing.assert_allclose(qp.A @ sol.x, qp.b, atol=1e-6)

@@ -24,7 +24,28 @@ from .constraints import (CollisionRows, Constraint, CouplingRows, JointLimitRow
 from .qp import default_solver, objective, solve_qp
 from .tasks import PoseTask, Task
 
-__all__ = ["QPController", "StepResult", "RunResult"]
+__all__ = ["QPController", "QPProblem", "StepResult", "RunResult"]
+
+
+@dataclass(frozen=True)
+class QPProblem:
+    """The QP of one step: minimise 1/2 x^T H x + f^T x s.t. G x <= h, A x = b.
+
+    H: (n, n); f: (n,); G: (m, n) and h: (m,) or None; A: (p, n) and b: (p,) or None;
+    r: the task value (dim,) the objective was built from.
+    """
+
+    H: np.ndarray
+    f: np.ndarray
+    G: np.ndarray | None
+    h: np.ndarray | None
+    A: np.ndarray | None
+    b: np.ndarray | None
+    r: np.ndarray
+
+    def objective(self, x: np.ndarray) -> float:
+        """1/2 x^T H x + f^T x."""
+        return float(0.5 * x @ self.H @ x + self.f @ x)
 
 
 @dataclass(frozen=True)
@@ -217,9 +238,15 @@ class QPController:
             self.reset(q)
         return self._step(q)
 
-    def _step(self, q: np.ndarray) -> StepResult:
+    def build(self, q: Any) -> "QPProblem":
+        """The QP of one step at q (n,), without solving it (to inspect or to solve elsewhere)."""
+        q = self.arm.check_q(q)
+        if self.q_ref is None:
+            self.reset(q)
+        return self._build(q)[0]
+
+    def _build(self, q: np.ndarray) -> tuple["QPProblem", list[Rows], dict[str, DistanceRows]]:
         arm = self.arm
-        t0 = time.perf_counter()
         F = arm.frames(q)
         r, Jr = self.task.evaluate(arm, F)
         dist: dict[str, DistanceRows] = {}
@@ -229,14 +256,19 @@ class QPController:
         fam_rows: list[Rows] = [c.rows(state) for c in self.constraints]
         G, h, A, b = stack(fam_rows, arm.n)
         H, f = objective(Jr, r, self.K, self.damping)
+        return QPProblem(H, f, G, h, A, b, r), fam_rows, dist
+
+    def _step(self, q: np.ndarray) -> StepResult:
+        t0 = time.perf_counter()
+        qp, fam_rows, dist = self._build(q)
         t1 = time.perf_counter()
-        sol = solve_qp(H, f, G, h, A, b, self.solver, **self.solver_options)
+        sol = solve_qp(qp.H, qp.f, qp.G, qp.h, qp.A, qp.b, self.solver, **self.solver_options)
         t2 = time.perf_counter()
         if not self._collision_on:  # measure, outside the timed build, for the report
-            dist = self.distances.compute(q, q_others=self.q_others, F=F, check=False)
+            dist = self.distances.compute(q, q_others=self.q_others, check=False)
         rows = {c.name: len(rw) for c, rw in zip(self.constraints, fam_rows)}
         return StepResult(
-            qdot=sol.x, r=r, converged=self.task.converged(r), found=sol.found,
+            qdot=sol.x, r=qp.r, converged=self.task.converged(qp.r), found=sol.found,
             solver_status=sol.status, n_rows=int(sum(rows.values())), rows=rows,
             min_dist={k: v.min_dist for k, v in dist.items()},
             build_time=t1 - t0, solve_time=t2 - t1, distances=dist)
