@@ -103,11 +103,14 @@ class JointLimitRows(Constraint):
 
     def rows(self, state: StepState) -> Rows:
         arm, q = state.arm, state.q
-        lo, hi = arm.joint_limits[:, 0], arm.joint_limits[:, 1]
-        eye = np.eye(arm.n)
-        up, dn = np.isfinite(hi), np.isfinite(lo)
-        G = np.vstack([eye[up], -eye[dn]])
-        h = np.concatenate([self.xi * (hi - q)[up], -self.xi * (lo - q)[dn]])
+        cache = getattr(self, "_cache", None)
+        if cache is None or cache[0] is not arm:
+            lo, hi = arm.joint_limits[:, 0], arm.joint_limits[:, 1]
+            up, dn = np.isfinite(hi), np.isfinite(lo)
+            eye = np.eye(arm.n)
+            cache = self._cache = (arm, np.vstack([eye[up], -eye[dn]]), hi[up], up, lo[dn], dn)
+        _, G, hi, up, lo, dn = cache
+        h = np.concatenate([self.xi * (hi - q[up]), self.xi * (q[dn] - lo)])
         return Rows(G, h)
 
 

@@ -145,6 +145,23 @@ class RunResult:
             "solve_time_s": stats(self.solve_time),
         }
 
+    def _repr_html_(self) -> str:
+        """A summary table for Jupyter (the figures: ``res.figures()``)."""
+        import html
+        s = self.summary()
+        def fmt(v: Any) -> str:
+            if isinstance(v, float):
+                return f"{v:.4g}"
+            if isinstance(v, list):
+                return ", ".join(fmt(x) for x in v)
+            if isinstance(v, dict):
+                return ", ".join(f"{k} {fmt(x)}" for k, x in v.items())
+            return "-" if v is None else str(v)
+        rows = "".join(f"<tr><th style='text-align:left'>{html.escape(k)}</th>"
+                       f"<td style='text-align:left'>{html.escape(fmt(v))}</td></tr>"
+                       for k, v in s.items())
+        return f"<table><caption>RunResult of {html.escape(self.arm.name)}</caption>{rows}</table>"
+
     def figures(self) -> dict[str, Any]:
         """Plotly figures of the run (task error, distances, joints, rows, timings)."""
         from ..render import result_figures  # imported lazily: plotting is optional at run time

@@ -81,7 +81,7 @@ class PoseTask(Task):
         r[:3] = T[:3, 3] - self.target[:3, 3]
         r[3:] = 1.0 - np.einsum("ij,ij->j", Rt, Re)
         # row i: a_tg^T S(a_e) J_w = (a_tg x a_e)^T J_w  (scalar triple product)
-        rows = np.cross(Rt.T, Re.T)  # (3, 3): row i = a_tg,i x a_e,i
+        rows = cross_rows(Rt.T, Re.T)  # (3, 3): row i = a_tg,i x a_e,i
         Jr = np.empty((6, arm.n))
         Jr[:3] = J[:3]
         Jr[3:] = rows @ J[3:]

@@ -223,6 +223,7 @@ class ArmDistances:
         cat = (lambda xs, dt: np.concatenate(xs).astype(dt) if xs else np.zeros(0, dt))
         self._ca, self._cb = cat(ca, np.int64), cat(cb, np.int64)
         self._cmu, self._cfam = cat(mu, np.float64), cat(fam, np.int64)
+        self._cmu2 = self._cmu * self._cmu
         total = sum(sizes)
         self._pool_kind = np.zeros(total, dtype=np.int64)
         self._pool_rot = np.zeros((total, 3, 3))
@@ -244,7 +245,11 @@ class ArmDistances:
             sl = slice(o, o + f.other.n_primitives)
             self._pool_kind[sl], self._pool_half[sl] = f.other._packed.kind, f.other._packed.half
         self._fam_kind = np.array([f.kind for f in self.families], dtype=np.int64)
-        self._self_fams = [fi for fi, f in enumerate(self.families) if f.kind == SELF]
+        self._cself = self._fam_kind[self._cfam] == SELF if len(self._cfam) else np.zeros(0, bool)
+        self._fam_bounds = np.array([f.offset for f in self.families] + [len(self._ca)])
+        # AABBs as one (N, 2, 3) array [lo; hi] so the broad phase gathers once per side
+        self._pool_box = np.zeros((total, 2, 3))
+        self._pool_box[:, 0], self._pool_box[:, 1] = self._pool_lo, self._pool_hi
 
     def compute(self, q: Any, q_others: Mapping[str, Any] | Sequence[Any] | None = None,
                 F: np.ndarray | None = None, check: bool = True) -> dict[str, DistanceRows]:
@@ -273,8 +278,9 @@ class ArmDistances:
         self._pool_rot[:m] = H[:, :3, :3]
         self._pool_pos[:m] = H[:, :3, 3]
         ext = _extent_of(self._pool_kind[:m], self._pool_rot[:m], self._pool_half[:m])
-        self._pool_lo[:m] = self._pool_pos[:m] - ext
-        self._pool_hi[:m] = self._pool_pos[:m] + ext
+        box = self._pool_box
+        box[:m, 0] = self._pool_pos[:m] - ext
+        box[:m, 1] = self._pool_pos[:m] + ext
         other_frames = {}
         for fi, f, o in self._other_slots:
             Fo = f.other.frames(self._other_q(f.other, fi, q_others))
@@ -283,44 +289,55 @@ class ArmDistances:
             sl = slice(o, o + f.other.n_primitives)
             self._pool_rot[sl], self._pool_pos[sl] = Ho[:, :3, :3], Ho[:, :3, 3]
             ext = _extent_of(self._pool_kind[sl], self._pool_rot[sl], self._pool_half[sl])
-            self._pool_lo[sl], self._pool_hi[sl] = self._pool_pos[sl] - ext, self._pool_pos[sl] + ext
+            box[sl, 0], box[sl, 1] = self._pool_pos[sl] - ext, self._pool_pos[sl] + ext
 
         # broad phase: every family's candidates in one vectorised AABB test
-        lo, hi = self._pool_lo, self._pool_hi
         ca, cb = self._ca, self._cb
-        gap = np.maximum(np.maximum(lo[ca] - hi[cb], lo[cb] - hi[ca]), 0.0)
-        rows = np.flatnonzero(np.einsum("ij,ij->i", gap, gap) < self._cmu * self._cmu)
-        ia, ib, fam = ca[rows], cb[rows], self._cfam[rows]
+        ba, bb = box[ca], box[cb]
+        gap = np.maximum(np.maximum(ba[:, 0] - bb[:, 1], bb[:, 0] - ba[:, 1]), 0.0)
+        rows = np.flatnonzero(np.einsum("ij,ij->i", gap, gap) < self._cmu2)
+        ia, ib = ca[rows], cb[rows]
+        # candidates are stored family by family, so each family's rows are one slice
+        cut = np.searchsorted(rows, self._fam_bounds)
         A = PrimitiveArrays(self._pool_kind[ia], self._pool_rot[ia], self._pool_pos[ia],
                             self._pool_half[ia])
         B = PrimitiveArrays(self._pool_kind[ib], self._pool_rot[ib], self._pool_pos[ib],
                             self._pool_half[ib])
         # narrow phase: one warm-started alternating-projection call for all pairs
+        # warm start: last step's witness point on a, kept in a's own frame so that it moves
+        # with its link (world coordinates would lag behind by the link's motion)
         ok = self._warm_ok[rows]
-        start = np.where(ok[:, None], self._warm_a[rows], A.pos)
+        start = np.where(ok[:, None], A.pos + np.einsum("kij,kj->ki", A.rot, self._warm_a[rows]),
+                         A.pos)
         if len(rows):
             res = _distance_pairs(A, B, start, self.tol, self.max_iter)
         else:
             res = distance_pairs(A, B)
-        self._warm_a[rows] = res.point_a
+        self._warm_a[rows] = np.einsum("kji,kj->ki", A.rot, res.point_a - A.pos)
         self._warm_ok[:] = False
         self._warm_ok[rows] = True
 
         # rows n^T (J_xa - J_xb): the arm's witness points, and for self pairs the other one too
         links = arm._packed.link
-        is_self = np.isin(fam, self._self_fams) if self._self_fams else np.zeros(len(rows), bool)
-        jac = arm.normal_jacobian_rows(F, links[ia], res.point_a, res.normal)
+        is_self = self._cself[rows]
         if is_self.any():
-            jac[is_self] -= arm.normal_jacobian_rows(F, links[ib[is_self]], res.point_b[is_self],
-                                                     res.normal[is_self])
+            sb = np.flatnonzero(is_self)
+            both = arm.normal_jacobian_rows(
+                F, np.concatenate((links[ia], links[ib[sb]])),
+                np.concatenate((res.point_a, res.point_b[sb])),
+                np.concatenate((res.normal, res.normal[sb])))
+            jac = both[: len(rows)]
+            jac[sb] -= both[len(rows):]
+        else:
+            jac = arm.normal_jacobian_rows(F, links[ia], res.point_a, res.normal)
 
         out: dict[str, DistanceRows] = {}
         in_link = arm._packed.index_in_link
         for fi, f in enumerate(self.families):
-            sl = np.flatnonzero(fam == fi)
+            sl = slice(int(cut[fi]), int(cut[fi + 1]))
             jac_other = None
             if f.kind == STATIC:
-                ob, ob_link = ib[sl] - f.pool_offset, np.full(len(sl), -1)
+                ob, ob_link = ib[sl] - f.pool_offset, np.full(cut[fi + 1] - cut[fi], -1)
             elif f.kind == SELF:
                 jb = ib[sl]
                 ob, ob_link = in_link[jb], links[jb]

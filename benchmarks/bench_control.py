@@ -1,0 +1,99 @@
+"""Speed of the full control step (task + all rows + solve) on the thesis run (issue 4).
+
+For every installed QP backend: runs the thesis experiment with all rows and prints the
+median build, solve and full-step time per step (and the no-collision-rows run for the
+thesis's Table 2). The baseline measured in the same run is the thesis's own solver,
+cvxopt, on the same QPs; when the optional upstream package is installed
+(pip install uaibot==1.2.7), also upstream's C++ distances (compute_dist per obstacle +
+compute_dist_auto) plus a cvxopt solve, on the same configurations.
+
+Usage: python benchmarks/bench_control.py [--repeat 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import qpsolvers
+
+import uaibot_davinci as ud
+
+
+def run_once(scene, solver, **switches):
+    ctrl = ud.QPController(scene.arm, target=scene.target, obstacles=scene.walls,
+                           chest=scene.chest, solver=solver, **switches)
+    return ctrl.run(scene.q_start)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args()
+    scene = ud.scenes.thesis()
+    solvers = [s for s in ("daqp", "quadprog", "proxqp", "osqp", "cvxopt")
+               if s in qpsolvers.available_solvers]
+    print(f"thesis run, arm index 1, all rows; medians over {args.repeat} runs of every step")
+    print(f"{'solver':10s} {'status':10s} {'steps':>5s} {'build us':>9s} {'solve us':>9s} "
+          f"{'step us':>9s} {'rows min/mean/max':>18s}")
+    steps = {}
+    for solver in solvers:
+        b, s = [], []
+        for _ in range(args.repeat):
+            res = run_once(scene, solver)
+            b.append(res.build_time)
+            s.append(res.solve_time)
+        b, s = np.concatenate(b), np.concatenate(s)
+        steps[solver] = float(np.median(b + s))
+        rows = res.summary()["rows"]
+        print(f"{solver:10s} {res.status:10s} {res.steps:5d} {np.median(b) * 1e6:9.1f} "
+              f"{np.median(s) * 1e6:9.1f} {steps[solver] * 1e6:9.1f} "
+              f"{rows['min']:5.0f}/{rows['mean']:5.1f}/{rows['max']:4.0f}")
+    best = min(steps, key=steps.get)
+    if "cvxopt" in steps:
+        print(f"fastest: {best}, {steps[best] * 1e6:.0f} us per step = "
+              f"{steps['cvxopt'] / steps[best]:.1f}x faster than the same controller with cvxopt")
+    free = run_once(scene, best, external=False, chest_rows=False, self_collision=False)
+    print(f"no collision rows ({best}): build {np.mean(free.build_time) * 1e6:.1f} us "
+          f"({np.std(free.build_time) * 1e6:.1f}), solve {np.mean(free.solve_time) * 1e6:.1f} us "
+          f"({np.std(free.solve_time) * 1e6:.1f}) mean (std); thesis: 200 (50) / 1090 (440) us")
+    res = run_once(scene, best)
+    print(f"all rows ({best}): build {np.mean(res.build_time) * 1e6:.1f} us "
+          f"({np.std(res.build_time) * 1e6:.1f}), solve {np.mean(res.solve_time) * 1e6:.1f} us "
+          f"({np.std(res.solve_time) * 1e6:.1f}) mean (std); thesis: 323480 (21790) / 2090 (450) us")
+    try:
+        _upstream(scene, res, steps[best])
+    except ImportError:
+        print("upstream uaibot not installed (pip install uaibot==1.2.7): no C++ comparison")
+
+
+def _upstream(scene, res, t_ours):
+    import uaibot as ub  # optional, for this comparison only
+
+    robot = ub.Robot.create_davinci()
+    arm_u = robot.list_of_objects[1]
+    obstacles = [ub.Box(htm=np.matrix(b.htm), width=b.width, depth=b.depth, height=b.height)
+                 for b in list(scene.walls) + scene.chest.primitives]
+    ctrl = ud.QPController(scene.arm, target=scene.target, obstacles=scene.walls,
+                           chest=scene.chest, solver="cvxopt")
+    ctrl.reset(scene.q_start)
+    times = []
+    for q in res.q[:: max(1, res.steps // 40)]:
+        qm = np.matrix(q).reshape(-1, 1)
+        t = time.perf_counter()
+        for o in obstacles:
+            arm_u.compute_dist(o, q=qm, max_dist=0.5, mode="c++")
+        arm_u.compute_dist_auto(q=qm, max_dist=0.25, mode="c++")
+        t_dist = time.perf_counter() - t
+        qp = ctrl.build(q)
+        t = time.perf_counter()
+        ud.control.solve_qp(qp.H, qp.f, qp.G, qp.h, qp.A, qp.b, "cvxopt")
+        times.append(t_dist + time.perf_counter() - t)
+    t_up = float(np.median(times))
+    print(f"upstream C++ distances + cvxopt solve: {t_up * 1e3:.2f} ms per step -> ours is "
+          f"{t_up / t_ours:.1f}x faster")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,122 @@
+"""Speed of all distance rows of one control step on the thesis scene (issue 3).
+
+Rows of one step: arm index 1 against the 5 walls (mu = 0.5 m), the chest's 5 boxes
+(mu = 0.5 m) and itself (mu_auto = 0.25 m), warm-started from the previous step, computed
+(a) repeatedly at the start configuration and (b) along the thesis trajectory (the q of each
+step of the all-rows run). Prints the median per step, the pair counts and the per-pair cost.
+
+Baseline in the same run: the same rows computed pair by pair with the single-pair
+`ud.distance` in a Python loop (the thesis's structure, sampled and extrapolated) and, when
+the optional upstream package is installed (pip install uaibot==1.2.7), its C++
+compute_dist / compute_dist_auto on the same scene.
+
+Usage: python benchmarks/bench_distance.py
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+import uaibot_davinci as ud
+
+
+def median_time(fun, reps):
+    ts = []
+    for _ in range(reps):
+        t = time.perf_counter()
+        fun()
+        ts.append(time.perf_counter() - t)
+    return float(np.median(ts))
+
+
+def main() -> None:
+    scene = ud.scenes.thesis()
+    arm = scene.arm
+    run = ud.QPController(arm, target=scene.target, obstacles=scene.walls,
+                          chest=scene.chest).run(scene.q_start)
+    traj = run.q
+    eng = ud.ArmDistances(arm, obstacles=scene.walls, chest=scene.chest, self_collision=True,
+                          max_dist=0.5, max_dist_self=0.25, tol=1e-5, max_iter=100)
+
+    # (a) start configuration, warm
+    eng.compute(scene.q_start)
+    t_start = median_time(lambda: eng.compute(scene.q_start, check=False), 500)
+    rows = eng.compute(scene.q_start)
+    counts = {k: len(v) for k, v in rows.items()}
+
+    # (b) along the trajectory, each step warm-started from the previous one
+    per_step, n_pairs = [], []
+    for _ in range(3):
+        eng.reset_warm_start()
+        for q in traj:
+            t = time.perf_counter()
+            r = eng.compute(q, check=False)
+            per_step.append(time.perf_counter() - t)
+            n_pairs.append(sum(len(v) for v in r.values()))
+    t_traj = float(np.median(per_step))
+    mean_pairs = float(np.mean(n_pairs))
+
+    # baseline: the same pairs one by one (Python loop over pairs), sampled steps
+    def loop_rows(q):
+        prims = arm.primitives(q)
+        flat = [(l, p) for l, ps in enumerate(prims) for p in ps]
+        out = []
+        for fam, obstacles, mu in (("external", scene.walls, 0.5), ("chest", scene.chest.primitives, 0.5)):
+            for _, p in flat:
+                for o in obstacles:
+                    lo_a, hi_a = p.aabb()
+                    lo_b, hi_b = o.aabb()
+                    if ud.collision.aabb_distance(lo_a, hi_a, lo_b, hi_b)[0] < mu:
+                        out.append(ud.distance(p, o, tol=1e-6).distance)
+        for i, (la, pa) in enumerate(flat):
+            for lb, pb in flat[i + 1:]:
+                if lb - la >= 2:
+                    lo_a, hi_a = pa.aabb()
+                    lo_b, hi_b = pb.aabb()
+                    if ud.collision.aabb_distance(lo_a, hi_a, lo_b, hi_b)[0] < 0.25:
+                        out.append(ud.distance(pa, pb, tol=1e-6).distance)
+        return out
+    sample = traj[:: max(1, len(traj) // 10)]
+    t_loop = float(np.median([median_time(lambda q=q: loop_rows(q), 1) for q in sample]))
+
+    print("thesis scene, arm index 1: 5 walls (mu 0.5 m), chest 5 boxes (mu 0.5 m), self (mu 0.25 m)")
+    print(f"  rows at the start configuration: {counts} (total {sum(counts.values())})")
+    print(f"  start configuration, warm:  median {t_start * 1e6:7.1f} us per step")
+    print(f"  along the trajectory ({len(traj)} steps x 3), warm from the previous step: "
+          f"median {t_traj * 1e6:7.1f} us per step, {mean_pairs:.0f} pairs on average, "
+          f"{t_traj / mean_pairs * 1e6:.2f} us per pair")
+    print(f"  baseline, Python loop over pairs with ud.distance: median {t_loop * 1e3:.2f} ms per step"
+          f"  -> batched is {t_loop / t_traj:.0f}x faster")
+    try:
+        _upstream(scene, traj, t_traj)
+    except ImportError:
+        print("  upstream uaibot not installed (pip install uaibot==1.2.7): no C++ comparison")
+
+
+def _upstream(scene, traj, t_ours):
+    import uaibot as ub  # optional: only for this comparison
+
+    robot = ub.Robot.create_davinci()
+    arm_u = robot.list_of_objects[1] if hasattr(robot, "list_of_objects") else robot.arms[1]
+    walls = [ub.Box(htm=np.matrix(w.htm), width=w.width, depth=w.depth, height=w.height)
+             for w in scene.walls]
+    chest = [ub.Box(htm=np.matrix(b.htm), width=b.width, depth=b.depth, height=b.height)
+             for b in scene.chest.primitives]
+
+    def step(q):
+        qm = np.matrix(q).reshape(-1, 1)
+        for o in walls + chest:
+            arm_u.compute_dist(o, q=qm, max_dist=0.5, mode="c++")
+        arm_u.compute_dist_auto(q=qm, max_dist=0.25, mode="c++")
+
+    sample = traj[:: max(1, len(traj) // 30)]
+    step(sample[0])
+    t_up = float(np.median([median_time(lambda q=q: step(q), 1) for q in sample]))
+    print(f"  upstream uaibot 1.2.7 (C++ compute_dist x10 + compute_dist_auto): median "
+          f"{t_up * 1e3:.2f} ms per step -> ours is {t_up / t_ours:.1f}x faster")
+
+
+if __name__ == "__main__":
+    main()
