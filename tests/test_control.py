@@ -141,3 +141,10 @@ def test_bad_arguments_are_named(davinci):
         QPController(arm, target=np.eye(4)).step(np.zeros(3))
     with pytest.raises(ValueError, match="target"):
         PoseTask(np.ones((4, 4)))
+
+
+def test_run_result_shows_a_summary_in_jupyter(davinci):
+    arm = davinci.arms[1]
+    res = QPController(arm, target=arm.fkm(arm.q0) @ ud.trn([0, 0, 0.05])).run(arm.q0, max_steps=300)
+    html = res._repr_html_()
+    assert res.status in html and f"<td style='text-align:left'>{res.steps}</td>" in html

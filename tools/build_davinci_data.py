@@ -55,11 +55,14 @@ def main():
         dh = arm["dh"]
         theta = [0.0 if r["joint_type"] == 0 else r["theta"] for r in dh]
         d = [0.0 if r["joint_type"] == 1 else r["d"] for r in dh]
-        # thesis: the chest rows of the controlled arm leave out its first link and the third
-        # primitive of its second link (they touch the tower at the start pose)
-        chest_excluded = [[0, None]]
-        if arm["index"] == ref["thesis_scene"]["controlled_arm_index"]:
-            chest_excluded.append([1, 2])
+        # thesis: the chest rows of the controlled arm (index 1) leave out its first link and
+        # the third primitive of its second link: they touch the tower at the start pose. The
+        # same holds for every arm at q0 (measured with ArmDistances: these primitives lie
+        # within 2 cm of the tower box, 0.5 cm for arm 0's link 1), so the rule is applied
+        # to all arms; arm 0's link 1 has one more such primitive (index 1).
+        chest_excluded = [[0, None], [1, 2]]
+        if arm["index"] == 0:
+            chest_excluded.insert(1, [1, 1])
         arms.append({
             "name": f"arm{arm['index']}",
             "upstream_name": arm["name"],
