@@ -23,6 +23,7 @@ def test_trn_and_inverse(rng):
     p = rng.normal(size=3)
     T = ud.trn(p) @ ud.rotz(0.3) @ ud.rotx(-1.2) @ ud.roty(2.0)
     np.testing.assert_allclose(T[:3, 3], p)
+    np.testing.assert_array_equal(ud.trn(*p), ud.trn(p))
     np.testing.assert_allclose(ud.inv_htm(T), np.linalg.inv(T), atol=1e-12)
     stack = np.stack([T, ud.rotx(0.5) @ ud.trn([1, 2, 3])])
     np.testing.assert_allclose(ud.inv_htm(stack) @ stack, np.broadcast_to(np.eye(4), (2, 4, 4)), atol=1e-12)

@@ -10,7 +10,7 @@ AABB broad phase -> batched alternating projections -> distance rows (d, J) -> c
 families + task objective -> qpsolvers -> qdot -> trajectory -> HTML and figures.
 """
 
-from . import scenes
+from . import analysis, scenes
 from .collision import (Ball, Box, Cylinder, DistanceResult, PairDistances, Primitive,
                         PrimitiveArrays, aabb, distance, distance_pairs, pack, project)
 from .control import (CollisionRows, Constraint, CouplingRows, JointLimitRows, PoseTask,
@@ -40,5 +40,5 @@ __all__ = [
     "QPController", "RunResult", "StepResult", "Task", "PoseTask", "PositionTask", "Constraint",
     "Rows", "CollisionRows", "JointLimitRows", "CouplingRows", "SetupLockRows", "default_solver",
     # scenes and rendering
-    "scenes", "Simulation", "Frame", "result_figures", "save_figures",
+    "scenes", "analysis", "Simulation", "Frame", "result_figures", "save_figures",
 ]

@@ -17,8 +17,10 @@ from .validation import as_finite_array, as_vector
 __all__ = ["trn", "rotx", "roty", "rotz", "inv_htm", "S", "axis_angle_error"]
 
 
-def trn(p: Any) -> np.ndarray:
-    """Pure translation by ``p`` (3,), in metres. Returns (4, 4)."""
+def trn(p: Any, *yz: float) -> np.ndarray:
+    """Pure translation by ``p`` (3,), in metres: ``trn([x, y, z])`` or ``trn(x, y, z)``. (4, 4)."""
+    if yz:
+        p = (p, *yz)
     p = as_vector(p, "p", 3)
     out = np.eye(4)
     out[:3, 3] = p
