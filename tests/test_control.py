@@ -148,3 +148,19 @@ def test_run_result_shows_a_summary_in_jupyter(davinci):
     res = QPController(arm, target=arm.fkm(arm.q0) @ ud.trn([0, 0, 0.05])).run(arm.q0, max_steps=300)
     html = res._repr_html_()
     assert res.status in html and f"<td style='text-align:left'>{res.steps}</td>" in html
+
+
+def test_arm_to_arm_rows_keep_two_arms_apart(davinci):
+    """Arm 1 reaching for arm 2's tool tip: with arm-to-arm rows it stops d_safe away; without
+    them it gets there, through arm 2 (the thesis could not compute this distance)."""
+    a1, a2 = davinci.arms[1], davinci.arms[2]
+    target = a2.fkm(a2.q0)
+    for rows in (True, False):
+        ctrl = QPController(a1, task=PositionTask(target), other_arms=[a2], arm_rows=rows)
+        run = ctrl.run(a1.q0, max_steps=400)
+        d = np.array([a1.compute_dist_arm(a2, q, a2.q0).min_dist for q in run.q])
+        if rows:
+            assert "arm:arm2" in run.rows_by_family and run.rows_by_family["arm:arm2"].max() > 0
+            assert run.status != "converged" and d.min() >= 0.01 - 1e-3
+        else:
+            assert run.status == "converged" and d.min() == 0.0

@@ -30,7 +30,7 @@ def smooth_fd(fun, q, h=1e-6):
 def test_rows_reproduce_upstream_vectors(scene, ref):
     tv = ref["distance_test_vectors_arm1_cpp_gjk"]
     walls = {w.name: w for w in scene.walls}
-    n_checked = 0
+    n_checked = agree = 0
     for case in tv["cases"]:
         arm = scene.davinci.arms[case["arm_index"]]
         q = np.array(case["q"])
@@ -42,12 +42,21 @@ def test_rows_reproduce_upstream_vectors(scene, ref):
                 assert len(i) == 1
                 i = i[0]
                 assert abs(rows.dist[i] - e["distance"]) <= 1e-5
-                if e["distance"] > 1e-3:   # witness points are unique unless faces are parallel:
-                    # compare the distance they realise and that they lie on the right primitives
-                    assert np.linalg.norm(rows.point_robot[i] - rows.point_obstacle[i]) == \
-                        pytest.approx(rows.dist[i], abs=1e-9)
+                # witness points: ours where they are unique; where faces are parallel (not
+                # unique) upstream's pair must still lie on the same primitives (float32:
+                # 1e-5) and realise the same distance
+                prim = arm.primitives(q)[e["link"]][e["prim"]]
+                pa, pb = np.array(e["point_link"]), np.array(e["point_object"])
+                np.testing.assert_allclose(prim.project(pa), pa, atol=1e-5)
+                np.testing.assert_allclose(walls[wall_name].project(pb), pb, atol=1e-5)
+                assert abs(np.linalg.norm(pa - pb) - rows.dist[i]) <= 2e-5
+                assert abs(np.linalg.norm(rows.point_robot[i] - rows.point_obstacle[i])
+                           - rows.dist[i]) <= 1e-9
+                agree += np.allclose(rows.point_robot[i], pa, atol=1e-4) and \
+                    np.allclose(rows.point_obstacle[i], pb, atol=1e-4)
                 n_checked += 1
     assert n_checked == sum(len(v) for c in tv["cases"] for v in c["per_wall"].values())
+    assert agree / n_checked > 0.9        # the rest: parallel faces, several witness pairs
 
 
 def test_external_and_chest_jacobians_equal_finite_differences(scene, rng):
