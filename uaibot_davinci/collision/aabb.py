@@ -33,15 +33,27 @@ def aabb(arrays: PrimitiveArrays) -> tuple[np.ndarray, np.ndarray]:
     return arrays.pos - ext, arrays.pos + ext
 
 
+#: per type code: [1 - w, w] (clipped and radial masks), (2, 3 types, 3)
+_MASKS = np.stack((1.0 - RADIAL_MASK, RADIAL_MASK))
+
+
 def _extent(arrays: PrimitiveArrays) -> np.ndarray:
     """(k, 3) half extents of the world AABBs (no checks)."""
     rot, half = arrays.rot, arrays.half
-    w = RADIAL_MASK[arrays.kind]                            # (k, 3)
-    # support of each primitive along each world axis i: local direction rot[:, i, :]
-    rw = rot * w[:, None, :]
-    clipped = np.einsum("kij,kj->ki", np.abs(rot), (1.0 - w) * half)
-    radial = half[:, :1] * np.sqrt(np.einsum("kij,kij->ki", rw, rw))
-    return clipped + radial
+    # support of each primitive along each world axis i: local direction rot[:, i, :], i.e.
+    # sum_j |R_ij| wc_j half_j + r sqrt(sum_j R_ij^2 w_j) (w a 0/1 mask): both sums in one
+    # batched matrix-vector product of the stacked [|R|, R^2] with [wc * half, w]
+    k = rot.shape[0]
+    m = np.empty((2, k, 3, 3))
+    np.abs(rot, out=m[0])
+    np.multiply(rot, rot, out=m[1])
+    vec = _MASKS.take(arrays.kind, axis=1)                 # (2, k, 3)
+    vec[0] *= half
+    s = np.einsum("skij,skj->ski", m, vec)                  # (2, k, 3)
+    out = np.sqrt(s[1])
+    out *= half[:, :1]
+    out += s[0]
+    return out
 
 
 def _check_boxes(lo: Any, hi: Any, lo_name: str, hi_name: str) -> tuple[np.ndarray, np.ndarray]:

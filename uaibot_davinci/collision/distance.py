@@ -46,8 +46,7 @@ from typing import Any, Optional
 import numpy as np
 
 from ._checks import check_arrays, check_points
-from ._kernels import (Consts, consts, project_local, project_local_jac, soa_rot,
-                       soa_rot_t, support_local)
+from ._kernels import RADIAL_MASK, Consts, support_local
 from .primitives import Ball, Box, Cylinder, PrimitiveArrays, pack
 
 __all__ = ["PairDistances", "DistanceResult", "distance_pairs", "distance"]
@@ -151,8 +150,6 @@ def distance_pairs(a: PrimitiveArrays, b: PrimitiveArrays, warm_a: Any = None,
     return _distance_pairs(a, b, start, tol, max_iter)
 
 
-_R1 = [1, 2, 0]
-_R2 = [2, 0, 1]
 #: Levenberg-Marquardt damping of the Newton system (I - J + mu I) delta = F: start, floor
 #: (J has eigenvalue 1 along exactly parallel faces, where any step is as good as none) and
 #: ceiling (mu = 1e3 is practically the plain step).
@@ -162,85 +159,216 @@ _PLAIN_SWEEPS = 3
 _MU_MIN = 1e-9
 _MU_MAX = 1e3
 
+# --- implementation notes ---------------------------------------------------------------------
+# Small batches (50-150 pairs) are dominated by the ~0.3-1 us fixed cost of each numpy call
+# (more for broadcasting, strided operands and reductions along a short axis), so the kernel
+# below is organised to minimise the number of calls, not the arithmetic:
+#
+# * Per-pair data in three arrays (see _views): the homogeneous rotations [R | t] and
+#   [R^T | c_B] (with the start point appended) from two batched matmuls, and all constants
+#   of the projections and support functions of A and B as rows of one (_NR, n) array built
+#   by one ``take`` on a per-type-pair table. Restricting to the unconverged pairs is three
+#   ``take``, doubling for the two-candidate Newton sweep three ``concatenate``.
+# * Structure of arrays, every operand (3, n) or (2, 3, n) and contiguous along n: a
+#   rotation is one einsum, the radial norm of a projection one ``ones((3, 3)) @ x`` (already
+#   repeated on the three rows, so that no (n,) operand has to be broadcast), the sums of the
+#   lower bound one ``ones3 @ t``.
+# * Lower bound without extra rotations and with one support evaluation per normal: with
+#   g = P_A(q) (q outside A), g is A's support point in the direction q - g, so
+#   h_A(g - q) = -(g - q).g exactly; likewise for v = P_B(p) in B's frame. The bound of
+#   normal 1, e = g - q (A-local), is therefore (m.p' - h_B(m)) / |m| with p' = R g + t (the
+#   next sweep's point in B's frame, computed anyway) and m = p' - v = R e; that of normal 2,
+#   w = q - u, is (w.q - h_A(w)) / |w|. Both are one expression on stacked (2, 3, n) arrays
+#   D = X - Y with X = [p', q], Y = [v, u]; the same value as
+#   -(h_A(n) + h_B(R n) + n.c_B) up to rounding.
+# * The iteration itself (which pairs sweep when, the Newton safeguard) is unchanged.
 
-def _sweep(u, rs, rst, t, ta, cst_a, cst_b):
-    """One alternating-projection sweep from points ``u`` (A-local): onto B, back onto A.
+_ONES3 = np.ones(3)
+_ONES33 = np.ones((3, 3))
+_EYE3 = np.eye(3)[:, :, None]
 
-    Returns ``g`` (on A), ``q`` (on B, A-local coordinates) and the Jacobian factors of
-    both projections.
+
+def _const_tables():
+    """Row tables of the per-pair constant array (see :func:`_views`)."""
+    w = RADIAL_MASK                                   # [type, c]
+    one = np.ones((3, 3))
+    # rows: w_b, w_a, wc_b, wc_a, h_b, h_a, nh_b, nh_a, rr_b, rr_a, wr_b, wr_a, wch_b, wch_a
+    # (3 rows each)
+    fac = []                                          # (type factor, normal, half index)
+    for f in (w, 1.0 - w, one, -one, one):
+        for nrm in (0, 1):
+            fac += [(f, nrm, c) for c in range(3)]
+    for f in (w, 1.0 - w):
+        fac += [(f, nrm, c) for nrm in (0, 1) for c in range(3)]
+    tab = np.zeros((len(fac), 9))
+    for r, (f, nrm, c) in enumerate(fac):
+        for ka in range(3):
+            for kb in range(3):
+                tab[r, kb + 3 * ka] = f[kb if nrm == 0 else ka, c]
+    # half sizes multiplying rows 12: (index into [half_b, half_a] (6,)); rr uses half[0]
+    hidx = [3 * nrm + (0 if 24 <= r < 30 else c) for r, (f, nrm, c) in enumerate(fac)][12:]
+    return tab, np.array(hidx)
+
+
+#: _TYPE9[row, kind_b + 3 * kind_a]: the type factor of each constant row; _HIDX: the half
+#: size multiplying rows 12: (rows 24:30 get half[0] and are squared afterwards)
+_TYPE9, _HIDX = _const_tables()
+_NR = _TYPE9.shape[0]
+#: Cramer's rule: rows of a (3, 3) matrix flattened as 3 * i + j, for the four factors of
+#: the cofactors c[i, j] = a[i+1, j+1] a[i+2, j+2] - a[i+2, j+1] a[i+1, j+2]
+_I1 = (np.arange(3)[:, None] + 1) % 3
+_I2 = (np.arange(3)[:, None] + 2) % 3
+_J1 = (np.arange(3)[None, :] + 1) % 3
+_J2 = (np.arange(3)[None, :] + 2) % 3
+_CRAMER = np.stack((3 * _I1 + _J1, 3 * _I2 + _J2, 3 * _I2 + _J1, 3 * _I1 + _J2)).reshape(4, 9)
+
+
+def _views(pairs):
+    """Named views of the per-pair data ``(f5, b5, ct)``: f5 (3, 5, n) = [R | t | p0]
+    (B-local from A-local), b5 (3, 5, n) = [R^T | c_B | u0] (A-local from B-local), ct
+    (_NR, n) the constants of the projections and support functions."""
+    f5, b5, ct = pairs
+    return (f5[:, :4], b5[:, :4], ct[0:3], ct[3:6], ct[6:9], ct[9:12], ct[12:15], ct[15:18],
+            ct[18:21], ct[21:24], ct[24:27], ct[27:30],
+            ct[30:36].reshape(2, 3, -1), ct[36:42].reshape(2, 3, -1))
+
+
+def _take_pairs(pairs, idx):
+    f5, b5, ct = pairs
+    return f5.take(idx, axis=2), b5.take(idx, axis=2), ct.take(idx, axis=1)
+
+
+def _double_pairs(pairs):
+    f5, b5, ct = pairs
+    return (np.concatenate((f5, f5), axis=2), np.concatenate((b5, b5), axis=2),
+            np.concatenate((ct, ct), axis=1))
+
+
+def _project(x, w, wc, h, nh, rr, out):
+    """Projection of local points x (3, n) onto their primitives, written to ``out``.
+
+    Same formula as ``_kernels.project_local`` with ``wc + w * s`` written ``max(wc, s)``
+    (w is a 0/1 mask and 0 < s <= 1); every array is (3, n) (``rr`` = r^2 repeated on the
+    three rows, the radial norm summed into all three rows by one matrix product) since
+    broadcasting a (n,) operand costs more than the arithmetic.
     """
-    v, db, ovb, qwb = project_local_jac((rs * u).sum(1) + t, cst_b)
-    q = (rst * v).sum(1) + ta
-    g, da, ova, qwa = project_local_jac(q, cst_a)
-    return g, q, (db, ovb, qwb, da, ova, qwa)
+    xw = x * w
+    xw *= xw
+    rho2 = np.dot(_ONES33, xw)
+    np.maximum(rho2, rr, out=rho2)
+    np.divide(rr, rho2, out=rho2)
+    np.sqrt(rho2, out=rho2)
+    np.maximum(rho2, wc, out=rho2)
+    rho2 *= x
+    np.minimum(rho2, h, out=rho2)
+    np.maximum(rho2, nh, out=out)
 
 
-def _jacobian(jf, rs, rst):
-    """d g / d u = J_A(q) R^T J_B(p) R, (3, 3, k) with ``[i, j]`` = d g_i / d u_j."""
+def _project_jac(x, w, wc, h, nh, rr, out, jd, jov, jqw):
+    """:func:`_project` plus the Jacobian factors ``dy/dx = diag(jd) - jov (x) jqw``."""
+    np.multiply(x, w, out=jqw)
+    rho2 = np.dot(_ONES33, jqw * jqw)
+    mx = np.maximum(rho2, rr)
+    s = np.sqrt(rr / mx)
+    sc = np.maximum(wc, s)
+    pre = x * sc
+    y = np.minimum(pre, h)
+    np.maximum(y, nh, out=out)
+    msk = out == pre                              # not clipped
+    np.multiply(msk, sc, out=jd)
+    np.multiply(msk, jqw, out=jov)
+    s /= mx
+    s *= rho2 > rr
+    jov *= s
+
+
+def _rotate(mh, xh, out):
+    """``out (3, n) = M x + t`` for homogeneous ``mh`` (3, 4, n) = [M | t] and ``xh`` (4, n)."""
+    np.einsum("ijn,jn->in", mh, xh, out=out)
+
+
+def _bounds(x, y, wr2, wch2, t):
+    """Upper bound (n,) and dual lower bound (n,) of the sweep held in ``x``, ``y``.
+
+    ``x`` (2, 3, n) = [p', q], ``y`` (2, 4, n) = [v, u] homogeneous, ``t`` a (3, 2, 3, n)
+    work array. See the implementation notes above.
+    """
+    d = x - y[:, :3]
+    np.multiply(d, d, out=t[0])
+    np.multiply(d, wr2, out=t[1])
+    np.multiply(t[1], t[1], out=t[1])
+    np.multiply(d, x, out=t[2])
+    np.abs(d, out=d)
+    d *= wch2
+    t[2] -= d
+    s = _ONES3 @ t                                  # (3, 2, n): |d|^2, (r |w d|)^2, d.x - ...
+    sq = np.sqrt(s[:2])
+    lbs = s[2] - sq[1]
+    lbs /= np.maximum(sq[0], _TINY)
+    return sq[0, 0], np.maximum(lbs[0], lbs[1])
+
+
+def _sweep(v, p, x, y, yn, t):
+    """One alternating-projection sweep: from ``p`` (B-local) and ``u = y[1]`` (A-local,
+    homogeneous) writes ``v = y[0]``, ``q = x[1]``, ``g = yn[1]``, ``p' = x[0]``;
+    returns the upper and lower bounds."""
+    fh, bh, w_b, w_a, wc_b, wc_a, h_b, h_a, nh_b, nh_a, rr_b, rr_a, wr2, wch2 = v
+    _project(p, w_b, wc_b, h_b, nh_b, rr_b, y[0, :3])
+    _rotate(bh, y[0], x[1])
+    _project(x[1], w_a, wc_a, h_a, nh_a, rr_a, yn[1, :3])
+    _rotate(fh, yn[1], x[0])
+    return _bounds(x, y, wr2, wch2, t)
+
+
+def _sweep_jac(v, p, x, y, yn, t, jf):
+    """:func:`_sweep` plus the Jacobian factors of both projections in ``jf`` (6, 3, n)."""
+    fh, bh, w_b, w_a, wc_b, wc_a, h_b, h_a, nh_b, nh_a, rr_b, rr_a, wr2, wch2 = v
+    _project_jac(p, w_b, wc_b, h_b, nh_b, rr_b, y[0, :3], jf[0], jf[1], jf[2])
+    _rotate(bh, y[0], x[1])
+    _project_jac(x[1], w_a, wc_a, h_a, nh_a, rr_a, yn[1, :3], jf[3], jf[4], jf[5])
+    _rotate(fh, yn[1], x[0])
+    return _bounds(x, y, wr2, wch2, t)
+
+
+def _jacobian(jf, fh, bh):
+    """d g / d u = J_A(q) R^T J_B(p) R, (3, 3, n) with ``[i, j]`` = d g_i / d u_j."""
     db, ovb, qwb, da, ova, qwa = jf
-    qr = (qwb[:, None, :] * rs).sum(0)
-    m = db[:, None, :] * rs - ovb[:, None, :] * qr[None, :, :]          # J_B R
-    n = (rst[:, :, None, :] * m[None, :, :, :]).sum(1)                   # R^T J_B R
-    qn = (qwa[:, None, :] * n).sum(0)
-    return da[:, None, :] * n - ova[:, None, :] * qn[None, :, :]
+    rs = fh[:, :3]                                 # [i, j] = R[i, j]
+    rst = bh[:, :3]                                # [i, j] = R^T[i, j]
+    qr = _ONES3 @ (rst * qwb)                      # qr_j = sum_i qwb_i R_ij
+    m = db[:, None, :] * rs
+    m -= ovb[:, None, :] * qr                      # J_B R
+    n = _ONES3 @ (rst[:, None, :, :] * m.transpose(1, 0, 2))   # R^T J_B R, [i, j]
+    qn = _ONES3 @ (n.transpose(1, 0, 2) * qwa)     # qn_j = sum_i qwa_i n_ij
+    n *= da[:, None, :]
+    n -= ova[:, None, :] * qn
+    return n
 
 
-def _newton_step(jac, f, mu, max_len):
-    """Solve ((1 + mu) I - J) delta = f row-wise (Cramer's rule), ``mu`` (k,) the damping;
-    rescale to length <= max_len (k,)."""
-    a = -jac
-    a[0, 0] += mu
-    a[1, 1] += mu
-    a[2, 2] += mu
-    u = a[:, _R1]
-    v = a[:, _R2]
-    c = u[_R1] * v[_R2] - u[_R2] * v[_R1]          # c[:, j] = a_{j+1} x a_{j+2}
-    det = (a[:, 0] * c[:, 0]).sum(0)
+def _newton_step(jac, f, mu1, max_len):
+    """Solve (mu1 I - J) delta = f row-wise (Cramer's rule), ``mu1`` (n,) = 1 + damping;
+    rescale to length <= max_len (n,)."""
+    a = _EYE3 * mu1
+    a -= jac
+    c4 = a.reshape(9, -1).take(_CRAMER, axis=0)   # (4, 9, n)
+    c = c4[0] * c4[1]
+    c -= c4[2] * c4[3]                             # c[3 i + j] = cofactor (i, j)
+    c = c.reshape(3, 3, -1)
+    det = _ONES3 @ (a[:, 0] * c[:, 0])
     det = np.where(np.abs(det) > 1e-200, det, 1e-200)
-    delta = (c * f[:, None, :]).sum(0) / det
-    return delta * (max_len / np.maximum(np.sqrt((delta * delta).sum(0)), max_len))
+    delta = _ONES3 @ (c.transpose(1, 0, 2) * f)   # delta_j = sum_i c[i, j] f_i
+    delta /= det
+    nrm = np.sqrt(np.dot(_ONES3, delta * delta))
+    delta *= max_len / np.maximum(nrm, max_len)
+    return delta
 
 
-def _newton_phase(u, g, q, jf, rs, rst, t, ta, cst_a2, cst_b2, max_len, tol, n_iter, m):
-    """Safeguarded Newton-accelerated sweeps on m pairs (all arrays already restricted).
-
-    Each iteration sweeps two candidates per pair in one stacked pass: the plain step ``g``
-    and the damped Newton step ``P_A(u + delta)`` on the fixed-point equation
-    ``G(u) - u = 0``; the candidate whose new pair is closer is kept (so the upper bound
-    never increases), the damping adapts per pair (Levenberg-Marquardt).
-    Returns g, q, e, ub, lb, done and the iterations spent per pair.
-    """
-    rs2 = np.concatenate((rs, rs), axis=2)
-    rst2 = np.concatenate((rst, rst), axis=2)
-    t2 = np.concatenate((t, t), axis=1)
-    ta2 = np.concatenate((ta, ta), axis=1)
-    cst_a = Consts(*(x[..., :m] for x in cst_a2))
-    rows = np.arange(m)
-    mu = np.full(m, _MU0)
-    done = np.zeros(m, dtype=bool)
-    count = np.zeros(m, dtype=np.int64)
-    jac = _jacobian(jf, rs, rst)
-    for i in range(n_iter):
-        step = _newton_step(jac, g - u, 1.0 + mu, max_len) * ~done
-        cand = np.concatenate((g, project_local(u + step, cst_a)), axis=1)
-        g2, q2, jf2 = _sweep(cand, rs2, rst2, t2, ta2, cst_a2, cst_b2)
-        e2 = g2 - q2
-        ub2 = (e2 * e2).sum(0)
-        better = ub2[m:] < ub2[:m]
-        mu = np.where(better, np.maximum(0.25 * mu, _MU_MIN), np.minimum(4.0 * mu, _MU_MAX))
-        pick = rows + m * better
-        u = cand[:, pick]
-        g = g2[:, pick]
-        q = q2[:, pick]
-        e = e2[:, pick]
-        ub = np.sqrt(ub2[pick])
-        count += ~done
-        lb = _lower_bound2(u, q, e, ub, rs2, ta2, cst_a2, cst_b2)
-        done |= (ub - lb <= tol) | (ub <= tol)
-        if done.all() or i == n_iter - 1:
-            break
-        jac = _jacobian(jf2, rs2, rst2)[:, :, pick]
-    return g, q, e, ub, lb, done, count
+def _buffers(n):
+    """Work arrays of one batch of n columns: x (2, 3, n), y and yn (2, 4, n) with their
+    homogeneous row set to 1, t (3, 2, 3, n)."""
+    yy = np.empty((2, 2, 4, n))
+    yy[:, :, 3] = 1.0
+    return np.empty((2, 3, n)), yy[0], yy[1], np.empty((3, 2, 3, n))
 
 
 def _distance_pairs(a: PrimitiveArrays, b: PrimitiveArrays, start: Optional[np.ndarray],
@@ -248,103 +376,150 @@ def _distance_pairs(a: PrimitiveArrays, b: PrimitiveArrays, start: Optional[np.n
     """:func:`distance_pairs` without input checks (k >= 1)."""
     k = len(a)
     ra, ca = a.rot, a.pos
-    rb = b.rot
-    d = ca - b.pos
-    rel = np.matmul(rb.transpose(0, 2, 1), ra)            # A-local -> B-local rotation
-    rs = soa_rot(rel)                                     # (3, 3, k)
-    rst = soa_rot_t(rel)
-    t = np.einsum("kji,kj->ik", rb, d)                    # A's centre in B-local, (3, k)
-    ta = -np.einsum("kji,kj->ik", ra, d)                  # B's centre in A-local, (3, k)
-    # per-row constants computed once for the rows repeated twice (stacked passes); the
-    # first k columns are views used by the single passes
-    cst_a2 = consts(np.concatenate((a.kind, a.kind)), np.concatenate((a.half, a.half)))
-    cst_b2 = consts(np.concatenate((b.kind, b.kind)), np.concatenate((b.half, b.half)))
-    cst_a = Consts(*(x[..., :k] for x in cst_a2))
-    cst_b = Consts(*(x[..., :k] for x in cst_b2))
-
+    pb = b.pos
+    # --- per-pair constants -------------------------------------------------------------------
+    # rb^T [ra | c_A - c_B | s - c_B] = [R | t | p0] and ra^T [rb | c_B - c_A | s - c_A] =
+    # [R^T | c_B | u0]: R = rb^T ra (A-local -> B-local), t = c_A in B-local, c_B in A-local
+    # and the start point s (default c_A) in both frames
+    h = np.empty((2, k, 3, 5))
+    h[0, :, :, :3] = ra
+    h[1, :, :, :3] = b.rot
+    np.subtract(ca, pb, out=h[0, :, :, 3])
+    np.negative(h[0, :, :, 3], out=h[1, :, :, 3])
     if start is None:
-        u = np.zeros((3, k))
+        h[0, :, :, 4] = h[0, :, :, 3]
+        h[1, :, :, 4] = 0.0
     else:
-        u = np.einsum("kji,kj->ik", ra, start - ca)
+        np.subtract(start, pb, out=h[0, :, :, 4])
+        np.subtract(start, ca, out=h[1, :, :, 4])
+    f5 = np.matmul(b.rot.transpose(0, 2, 1), h[0]).transpose(1, 2, 0).copy()  # (3, 5, k)
+    b5 = np.matmul(ra.transpose(0, 2, 1), h[1]).transpose(1, 2, 0).copy()
+    ct = _TYPE9.take(b.kind + 3 * a.kind, axis=1)
+    ct[12:] *= np.concatenate((b.half.T, a.half.T)).take(_HIDX, axis=0)
+    np.multiply(ct[24:30], ct[24:30], out=ct[24:30])
+    pairs = (f5, b5, ct)
+    v = _views(pairs)
 
-    # --- plain sweeps (cheap; enough for most warm-started pairs) ---------------------------
-    q = (rst * project_local((rs * u).sum(1) + t, cst_b)).sum(1) + ta  # point on B, A-local
-    g = project_local(q, cst_a)                                         # point on A
-    e = g - q
-    ub = np.sqrt((e * e).sum(0))
-    rs2 = np.concatenate((rs, rs), axis=2)
-    ta2 = np.concatenate((ta, ta), axis=1)
-    lb = _lower_bound2(u, q, e, ub, rs2, ta2, cst_a2, cst_b2)
-    done = (ub - lb <= tol) | (ub <= tol)
-    count = np.ones(k, dtype=np.int64)
+    # --- plain sweeps on all pairs (cheap; enough for most warm-started pairs) ----------------
+    x, y, yn, t = _buffers(k)
+    y[1, :3] = b5[:, 4]
+    ub, lb = _sweep(v, f5[:, 4], x, y, yn, t)
+    y, yn = yn, y                            # y[1]: g, the next start; yn[1]: its start u
+    if (ub - lb).max() <= tol:
+        return _finish(a, y[1, :3], x[1], ub, lb, None, None, tol, pairs)
+    done = ub - np.maximum(lb, 0.0) <= tol   # certified (or intersecting)
+    cnt = np.ones(k, dtype=np.int64)
     it = 1
     jf = None
-    while not done.all() and it < max_iter and it < _PLAIN_SWEEPS:
-        u = g
+    while it < max_iter and it < _PLAIN_SWEEPS and not done.all():
         if it == _PLAIN_SWEEPS - 1:
-            g, q, jf = _sweep(u, rs, rst, t, ta, cst_a, cst_b)
+            jf = np.empty((6, 3, k))
+            ub, lb = _sweep_jac(v, x[0], x, y, yn, t, jf)
         else:
-            q = (rst * project_local((rs * u).sum(1) + t, cst_b)).sum(1) + ta
-            g = project_local(q, cst_a)
-        e = g - q
-        ub = np.sqrt((e * e).sum(0))
-        lb = _lower_bound2(u, q, e, ub, rs2, ta2, cst_a2, cst_b2)
-        count += ~done
+            ub, lb = _sweep(v, x[0], x, y, yn, t)
+        y, yn = yn, y
+        cnt += ~done
         it += 1
-        done |= (ub - lb <= tol) | (ub <= tol)
-    if not done.all() and it < max_iter:
+        done |= ub - np.maximum(lb, 0.0) <= tol
+    g, q = y[1, :3], x[1]
+    if it < max_iter and not done.all():
         # --- later sweeps, on the unconverged pairs only: plain and Newton candidates ------
         act = np.flatnonzero(~done)
-        rows_a, rows_b = a.take(act), b.take(act)
-        m = act.shape[0]
-        sub = np.concatenate((act, act + k))
-        res = _newton_phase(
-            u[:, act], g[:, act], q[:, act], tuple(x[..., act] for x in jf),
-            rs[:, :, act], rst[:, :, act], t[:, act], ta[:, act],
-            Consts(*(x[..., sub] for x in cst_a2)), Consts(*(x[..., sub] for x in cst_b2)),
-            2.0 * np.sqrt((rows_a.half ** 2).sum(1) + (rows_b.half ** 2).sum(1)),
-            tol, max_iter - it, m)
-        g[:, act], q[:, act], e[:, act], ub[act], lb[act], done[act], extra = res
-        count[act] += extra
-
-    # --- results in world coordinates -------------------------------------------------------
-    gap = np.maximum(ub - lb, 0.0)
-    inter = ub <= tol
-    world = np.einsum("kij,jmk->mki", ra, np.stack((g, q, e / np.maximum(ub, _TINY)), axis=1))
-    point_a = world[0] + ca
-    point_b = world[1] + ca
-    normal = world[2]
-    dist = np.where(inter, 0.0, ub)
-    if inter.any():
-        idx = np.flatnonzero(inter)
-        n_loc = _penetration_normal(rst[:, :, idx], ta[:, idx], _cst_take(cst_a, idx),
-                                    _cst_take(cst_b, idx))
-        normal[idx] = np.einsum("kij,jk->ki", ra[idx], n_loc)
-        gap[idx] = np.minimum(ub[idx], gap[idx])
-    return PairDistances(dist, point_a, point_b, normal, count, done, inter, gap)
+        sub = _take_pairs(pairs, act)
+        res = _newton_phase(sub, yn[1].take(act, axis=1), y[1].take(act, axis=1),
+                            jf.take(act, axis=2), tol, max_iter - it)
+        g[:, act], q[:, act], ub[act], lb[act], done[act], extra = res
+        cnt[act] += extra
+    return _finish(a, g, q, ub, lb, cnt, done, tol, pairs)
 
 
-def _lower_bound2(u: np.ndarray, q: np.ndarray, e: np.ndarray, ub: np.ndarray, rs2: np.ndarray,
-                  ta2: np.ndarray, cst_a2: Consts, cst_b2: Consts) -> np.ndarray:
-    """Best dual lower bound (k,) over two normals, evaluated in one stacked pass.
+def _newton_phase(pairs, u, g, jf, tol, n_iter):
+    """Safeguarded Newton-accelerated sweeps on m pairs (all arrays already restricted).
 
-    ``e = g - q`` (A's outward normal at g = P_A(q), reversed) and ``u - q`` (B's outward
-    normal at q = P_B(u)). When either witness lies inside a face its normal cone is that one
-    direction, so the bound is exact as soon as that face is identified. Inputs A-local,
-    the ``*2`` arrays are the per-pair data repeated twice.
+    Each iteration sweeps two candidates per pair in one stacked pass (columns [:m] and
+    [m:] of a doubled batch): the plain step ``g = G(u)`` and the damped Newton step
+    ``P_A(u + delta)`` on the fixed-point equation ``G(u) - u = 0``; the candidate whose new
+    pair is closer is kept (so the upper bound never increases), the damping adapts per
+    pair (Levenberg-Marquardt). ``u``, ``g`` homogeneous (4, m); ``jf`` the Jacobian factors
+    at ``u``. Returns g, q, ub, lb, done and the iterations spent per pair.
     """
-    w = u - q
-    nrm = np.concatenate((e / np.maximum(ub, _TINY),
-                          w / np.maximum(np.sqrt((w * w).sum(0)), _TINY)), axis=1)
-    lb2 = -(support_local(nrm, cst_a2) + support_local((rs2 * nrm).sum(1), cst_b2)
-            + (nrm * ta2).sum(0))
+    v = _views(pairs)
+    m = u.shape[1]
+    h_b, h_a = v[6], v[7]
+    max_len = 2.0 * np.sqrt(np.dot(_ONES3, h_a * h_a + h_b * h_b))
+    mu = np.full(m, _MU0)
+    v2 = _views(_double_pairs(pairs))
+    x, y, yn, t = _buffers(2 * m)
+    p = np.empty((3, 2 * m))
+    jf2 = np.empty((6, 3, 2 * m))
+    rows = np.arange(m)
+    done = np.zeros(m, dtype=bool)
+    live = np.ones(m)                                  # 1.0 while not done
+    count = np.zeros(m, dtype=np.int64)
+    jac = _jacobian(jf, v[0], v[1])
+    for i in range(n_iter):
+        step = _newton_step(jac, g[:3] - u[:3], 1.0 + mu, max_len)
+        step *= live
+        step += u[:3]
+        y[1, :3, :m] = g[:3]
+        _project(step, v[3], v[5], v[7], v[9], v[11], y[1, :3, m:])
+        _rotate(v2[0], y[1], p)
+        ub2, lb2 = _sweep_jac(v2, p, x, y, yn, t, jf2)
+        better = ub2[m:] < ub2[:m]
+        mu = np.where(better, np.maximum(0.25 * mu, _MU_MIN), np.minimum(4.0 * mu, _MU_MAX))
+        pick = rows + m * better
+        u = y[1].take(pick, axis=1)
+        g = yn[1].take(pick, axis=1)
+        q = x[1].take(pick, axis=1)
+        ub = ub2.take(pick)
+        lb = lb2.take(pick)
+        count += ~done
+        done |= ub - np.maximum(lb, 0.0) <= tol
+        if i == n_iter - 1 or done.all():
+            break
+        np.logical_not(done, out=live, casting="unsafe")
+        jac = _jacobian(jf2.take(pick, axis=2), v[0], v[1])
+    return g[:3], q, ub, lb, done, count
+
+
+def _finish(a, g, q, ub, lb, cnt, conv, tol, pairs):
+    """Results in world coordinates from the A-local answers g (on A), q (on B), (3, k)."""
     k = ub.shape[0]
-    return np.maximum(lb2[:k], lb2[k:])
-
-
-def _cst_take(c: Consts, idx: np.ndarray) -> Consts:
-    """Rows ``idx`` of per-row constants."""
-    return Consts(*(x[..., idx] for x in c))
+    ra, ca = a.rot, a.pos
+    vec = np.empty((3, 3, k))                      # [vector, coord, pair]: g, q, normal
+    vec[0] = g
+    vec[1] = q
+    np.subtract(g, q, out=vec[2])
+    vec[2] /= np.maximum(ub, _TINY)
+    world = np.einsum("ijn,vjn->vin", ra.transpose(1, 2, 0).copy(), vec)  # [vector, coord, pair]
+    world = world.transpose(0, 2, 1).copy()         # [vector, pair, coord]
+    point_a = world[0]
+    point_a += ca
+    point_b = world[1]
+    point_b += ca
+    normal = world[2]
+    gap = ub - lb
+    np.maximum(gap, 0.0, out=gap)
+    inter = ub <= tol
+    if cnt is None:
+        cnt = np.ones(k, dtype=np.int64)
+    if conv is None:
+        conv = np.ones(k, dtype=bool)
+    if not np.count_nonzero(inter):
+        return PairDistances(ub, point_a, point_b, normal, cnt, conv, inter, gap)
+    dist = np.where(inter, 0.0, ub)
+    idx = np.flatnonzero(inter)
+    f5, b5, ct = _take_pairs(pairs, idx)
+    w_b, w_a, wc_b, wc_a, h_b, h_a, nh_b, nh_a, rr_b, rr_a = _views((f5, b5, ct))[2:12]
+    wch = ct[36:42].reshape(2, 3, -1)
+    cst_a = Consts(w_a, wc_a, h_a, nh_a, np.sqrt(rr_a[0]), rr_a[0], wch[1])
+    cst_b = Consts(w_b, wc_b, h_b, nh_b, np.sqrt(rr_b[0]), rr_b[0], wch[0])
+    # rst[:, j] = B's axis j in A-local coordinates: rst[i, j] = R^T[i, j]
+    n_loc = _penetration_normal(np.ascontiguousarray(b5[:, :3]), np.ascontiguousarray(b5[:, 3]),
+                                cst_a, cst_b)
+    normal[idx] = np.einsum("kij,jk->ki", ra[idx], n_loc)
+    gap[idx] = np.minimum(ub[idx], gap[idx])
+    return PairDistances(dist, point_a, point_b, normal, cnt, conv, inter, gap)
 
 
 def _penetration_normal(rst: np.ndarray, ta: np.ndarray, cst_a: Consts,
