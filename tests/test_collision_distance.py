@@ -10,11 +10,11 @@ The exact distance between primitives A and B is the second-order-cone program
 
 import numpy as np
 import pytest
+from _geometry import rand_rot
 
-cvxopt = pytest.importorskip("cvxopt")
-from cvxopt import matrix, solvers  # noqa: E402
+from cvxopt import matrix, solvers
 
-from uaibot_davinci.collision import (  # noqa: E402
+from uaibot_davinci.collision import (
     BOX, CYLINDER, Ball, Box, Cylinder, DistanceResult, PairDistances, distance,
     distance_pairs, pack, project)
 
@@ -86,14 +86,6 @@ def exact_distance(pa, pb):
 
 
 # --- random scenes ----------------------------------------------------------------------------
-
-def rand_rot(rng):
-    q = rng.standard_normal(4)
-    w, x, y, z = q / np.linalg.norm(q)
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-
 
 def axis_rot(axis, th):
     axis = np.asarray(axis, float) / np.linalg.norm(axis)

@@ -8,11 +8,11 @@ along a world axis (for the AABB tightness) is an LP/SOCP solved with ``conelp``
 
 import numpy as np
 import pytest
+from _geometry import rand_rot
 
-cvxopt = pytest.importorskip("cvxopt")
-from cvxopt import matrix, solvers  # noqa: E402
+from cvxopt import matrix, solvers
 
-from uaibot_davinci.collision import (  # noqa: E402
+from uaibot_davinci.collision import (
     BALL, BOX, CYLINDER, Ball, Box, Cylinder, PrimitiveArrays, aabb, aabb_distance,
     aabb_distance_matrix, distance_pairs, pack, project)
 
@@ -28,14 +28,6 @@ def solve(fn, *args):
         if sol["status"] == "optimal":
             return np.array(sol["x"]).ravel()
     raise AssertionError("cvxopt did not converge")
-
-
-def rand_rot(rng):
-    q = rng.standard_normal(4)
-    w, x, y, z = q / np.linalg.norm(q)
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
 
 
 def htm(rot, pos):
