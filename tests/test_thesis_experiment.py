@@ -3,7 +3,6 @@
 import numpy as np
 import pytest
 
-import uaibot_davinci as ud
 from uaibot_davinci import scenes
 from uaibot_davinci.collision import distance_pairs, pack
 from uaibot_davinci.control import QPController
