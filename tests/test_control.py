@@ -79,9 +79,12 @@ def test_collision_rows_slow_the_approach():
                         K=10.0, mu=1.0)
     res = ctrl.step(q)
     assert res.found and res.qdot[0] == pytest.approx(0.32, abs=1e-6)
-    run = ctrl.run(q, dt=0.03, max_steps=400)
+    run = ctrl.run(q, dt=0.03, max_steps=1000)
     assert run.min_dist_external.min() >= 0.01 - 1e-4       # d_safe kept
-    assert run.status in ("stalled", "max_steps")            # blocked by the wall, not converged
+    # blocked by the wall: the gap to d_safe closes like exp(-eta t), the velocity vanishes
+    # with the task undone -> "stalled" (a local minimum), well before the step cap
+    assert run.status == "stalled" and run.steps < 1000
+    assert run.min_dist_external[-1] == pytest.approx(0.01, abs=1e-4)
 
 
 def three_joint_coupled():

@@ -229,8 +229,8 @@ class ArmDistances:
         self._pool_rot = np.zeros((total, 3, 3))
         self._pool_pos = np.zeros((total, 3))
         self._pool_half = np.zeros((total, 3))
-        self._pool_lo = np.zeros((total, 3))
-        self._pool_hi = np.zeros((total, 3))
+        # AABBs as one (N, 2, 3) array [lo; hi] so the broad phase gathers once per side
+        self._pool_box = np.zeros((total, 2, 3))
         self._pool_kind[:m] = self.arm._packed.kind
         self._pool_half[:m] = self.arm._packed.half
         off = m
@@ -239,7 +239,7 @@ class ArmDistances:
                 sl = slice(off, off + len(f.statics))
                 self._pool_kind[sl], self._pool_rot[sl] = f.statics.kind, f.statics.rot
                 self._pool_pos[sl], self._pool_half[sl] = f.statics.pos, f.statics.half
-                self._pool_lo[sl], self._pool_hi[sl] = f.static_lo, f.static_hi
+                self._pool_box[sl, 0], self._pool_box[sl, 1] = f.static_lo, f.static_hi
                 off += len(f.statics)
         for _, f, o in self._other_slots:
             sl = slice(o, o + f.other.n_primitives)
@@ -247,9 +247,6 @@ class ArmDistances:
         self._fam_kind = np.array([f.kind for f in self.families], dtype=np.int64)
         self._cself = self._fam_kind[self._cfam] == SELF if len(self._cfam) else np.zeros(0, bool)
         self._fam_bounds = np.array([f.offset for f in self.families] + [len(self._ca)])
-        # AABBs as one (N, 2, 3) array [lo; hi] so the broad phase gathers once per side
-        self._pool_box = np.zeros((total, 2, 3))
-        self._pool_box[:, 0], self._pool_box[:, 1] = self._pool_lo, self._pool_hi
 
     def compute(self, q: Any, q_others: Mapping[str, Any] | Sequence[Any] | None = None,
                 F: np.ndarray | None = None, check: bool = True) -> dict[str, DistanceRows]:
