@@ -84,7 +84,8 @@ def test_collision_rows_slow_the_approach():
     # blocked by the wall: the gap to d_safe closes like exp(-eta t), the velocity vanishes
     # with the task undone -> "stalled" (a local minimum), well before the step cap
     assert run.status == "stalled" and run.steps < 1000
-    assert run.min_dist_external[-1] == pytest.approx(0.01, abs=1e-4)
+    # it stops once eta (d - d_safe) < stall_speed = 1e-4 m/s: within 2e-4 m of d_safe
+    assert 0.01 <= run.min_dist_external[-1] <= 0.01 + 2e-4
 
 
 def three_joint_coupled():
