@@ -157,3 +157,15 @@ def test_bad_input(scene):
         scene.arm.compute_dist(scene.walls, np.zeros(4))
     with pytest.raises(ValueError, match="max_dist"):
         scene.arm.compute_dist(scene.walls, scene.q_start, max_dist=-1)
+
+
+def test_engine_names_its_families_and_packs_round_trip(scene):
+    eng = ArmDistances(scene.arm, obstacles=scene.walls, chest=scene.chest, self_collision=True,
+                       other_arms=[scene.davinci.arms[2]])
+    assert eng.family_names == ["external", "chest", "self", "arm:arm2"]
+    assert list(eng.compute(scene.q_start)) == eng.family_names
+    prims = scene.arm.primitive_arrays(scene.q_start)
+    back = ud.pack(prims.to_objects())
+    for a, b in ((back.kind, prims.kind), (back.rot, prims.rot), (back.pos, prims.pos),
+                 (back.half, prims.half)):
+        np.testing.assert_allclose(a, b, atol=1e-15)
