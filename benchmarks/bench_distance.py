@@ -2,8 +2,10 @@
 
 Rows of one step: arm index 1 against the 5 walls (mu = 0.5 m), the chest's 5 boxes
 (mu = 0.5 m) and itself (mu_auto = 0.25 m), warm-started from the previous step, computed
-(a) repeatedly at the start configuration and (b) along the thesis trajectory (the q of each
-step of the all-rows run). Prints the median per step, the pair counts and the per-pair cost.
+(a) repeatedly at the start configuration, (b) along the thesis trajectory (the q of each
+step of the all-rows run, dt = 30 ms as in the thesis) and (c) along the same experiment run
+at a kilohertz (dt = 1 ms, the rate a surgical controller runs at: smaller motion per step,
+better warm starts). Prints the median per step, the pair counts and the per-pair cost.
 
 Baseline in the same run: the same rows computed pair by pair with the single-pair
 `ud.distance` in a Python loop (the thesis's structure, sampled and extrapolated) and, when
@@ -58,6 +60,17 @@ def main() -> None:
     t_traj = float(np.median(per_step))
     mean_pairs = float(np.mean(n_pairs))
 
+    # (c) the experiment at 1 kHz: its own trajectory, every step
+    fast = ud.QPController(arm, target=scene.target, obstacles=scene.walls,
+                           chest=scene.chest).run(scene.q_start, dt=0.001, max_steps=30000)
+    eng.reset_warm_start()
+    per_ms = []
+    for q in fast.q:
+        t = time.perf_counter()
+        eng.compute(q, check=False)
+        per_ms.append(time.perf_counter() - t)
+    t_khz = float(np.median(per_ms))
+
     # baseline: the same pairs one by one (Python loop over pairs), sampled steps
     def loop_rows(q):
         prims = arm.primitives(q)
@@ -87,6 +100,8 @@ def main() -> None:
     print(f"  along the trajectory ({len(traj)} steps x 3), warm from the previous step: "
           f"median {t_traj * 1e6:7.1f} us per step, {mean_pairs:.0f} pairs on average, "
           f"{t_traj / mean_pairs * 1e6:.2f} us per pair")
+    print(f"  along the same experiment at 1 kHz ({fast.steps} steps, {fast.status}), warm: "
+          f"median {t_khz * 1e6:7.1f} us per step")
     print(f"  baseline, Python loop over pairs with ud.distance: median {t_loop * 1e3:.2f} ms per step"
           f"  -> batched is {t_loop / t_traj:.0f}x faster")
     try:

@@ -172,8 +172,10 @@ class ArmDistances:
             f.offset = offset
             offset += len(f.ia)
         self.families = fams
-        self._warm_a = np.zeros((offset, 3))
+        self._warm_a = np.zeros((offset, 3))       # last witness on a, in a's frame
+        self._warm_v = np.zeros((offset, 3))       # its change over the last step, a's frame
         self._warm_ok = np.zeros(offset, dtype=bool)
+        self._warm_ok2 = np.zeros(offset, dtype=bool)  # two consecutive steps known
         self._build_pool()
 
     @staticmethod
@@ -190,6 +192,7 @@ class ArmDistances:
     def reset_warm_start(self) -> None:
         """Forget the previous step's witness points."""
         self._warm_ok[:] = False
+        self._warm_ok2[:] = False
 
     def _build_pool(self) -> None:
         """Fix, once, where every candidate pair's primitives sit in one pool of primitives.
@@ -302,15 +305,21 @@ class ArmDistances:
                             self._pool_half[ib])
         # narrow phase: one warm-started alternating-projection call for all pairs
         # warm start: last step's witness point on a, kept in a's own frame so that it moves
-        # with its link (world coordinates would lag behind by the link's motion)
+        # with its link, plus its change over the step before (a constant-velocity predictor:
+        # along an edge the witness slides faster than the link moves). Only the start point
+        # changes; the certified stopping rule decides when a pair is done.
         ok = self._warm_ok[rows]
-        start = np.where(ok[:, None], A.pos + np.einsum("kij,kj->ki", A.rot, self._warm_a[rows]),
-                         A.pos)
+        local = self._warm_a[rows] + self._warm_v[rows] * self._warm_ok2[rows, None]
+        start = np.where(ok[:, None], A.pos + np.einsum("kij,kj->ki", A.rot, local), A.pos)
         if len(rows):
             res = _distance_pairs(A, B, start, self.tol, self.max_iter)
         else:
             res = distance_pairs(A, B)
-        self._warm_a[rows] = np.einsum("kji,kj->ki", A.rot, res.point_a - A.pos)
+        new_local = np.einsum("kji,kj->ki", A.rot, res.point_a - A.pos)
+        self._warm_v[rows] = new_local - self._warm_a[rows]
+        self._warm_a[rows] = new_local
+        self._warm_ok2[:] = False
+        self._warm_ok2[rows] = ok
         self._warm_ok[:] = False
         self._warm_ok[rows] = True
 
