@@ -54,6 +54,13 @@ def main() -> None:
     if "cvxopt" in steps:
         print(f"fastest: {best}, {steps[best] * 1e6:.0f} us per step = "
               f"{steps['cvxopt'] / steps[best]:.1f}x faster than the same controller with cvxopt")
+    ctrl = ud.QPController(scene.arm, target=scene.target, obstacles=scene.walls,
+                           chest=scene.chest, solver=best)
+    khz = ctrl.run(scene.q_start, dt=0.001, max_steps=30000)
+    print(f"the same experiment at 1 kHz (dt = 1 ms, {best}): {khz.status} after {khz.steps} steps, "
+          f"median step {np.median(khz.build_time + khz.solve_time) * 1e6:.0f} us "
+          f"(build {np.median(khz.build_time) * 1e6:.0f}, solve {np.median(khz.solve_time) * 1e6:.0f}), "
+          f"closest wall {khz.min_dist_external.min():.4f} m")
     free = run_once(scene, best, external=False, chest_rows=False, self_collision=False)
     print(f"no collision rows ({best}): build {np.mean(free.build_time) * 1e6:.1f} us "
           f"({np.std(free.build_time) * 1e6:.1f}), solve {np.mean(free.solve_time) * 1e6:.1f} us "
