@@ -168,3 +168,12 @@ def test_arm_to_arm_rows_keep_two_arms_apart(davinci):
             assert run.status != "converged" and d.min() >= 0.01 - 1e-3
         else:
             assert run.status == "converged" and d.min() == 0.0
+
+
+def test_solver_status_is_what_the_backend_reported(davinci):
+    arm = davinci.arms[1]
+    target = arm.fkm(arm.q0) @ ud.trn([0, 0, 0.05])
+    cvx = QPController(arm, target=target, solver="cvxopt").run(arm.q0, max_steps=3)
+    assert cvx.solver_status == ["optimal"] * 3          # cvxopt's own word
+    dq = QPController(arm, target=target, solver="daqp").run(arm.q0, max_steps=3)
+    assert dq.solver_status == ["found"] * 3             # daqp gives qpsolvers no status string

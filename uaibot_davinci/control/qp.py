@@ -34,7 +34,8 @@ def default_solver() -> str:
 
 @dataclass(frozen=True)
 class QPSolution:
-    """Outcome of one solve: ``x`` (n,) (zeros when not found), ``found``, the solver's ``status``."""
+    """Outcome of one solve: ``x`` (n,) (zeros when not found), ``found``, and ``status``: the
+    backend's own status string when it reports one, else "found" / "not found"."""
 
     x: np.ndarray
     found: bool
@@ -61,14 +62,16 @@ def solve_qp(H: np.ndarray, f: np.ndarray, G: np.ndarray | None, h: np.ndarray |
     status = _status(sol)
     x = sol.x
     if not sol.found or x is None or not np.all(np.isfinite(x)):
-        return QPSolution(np.zeros(n), False, status if status != "optimal" else "not found")
+        return QPSolution(np.zeros(n), False, status if status != "found" else "not found")
     return QPSolution(np.asarray(x, dtype=np.float64), True, status)
 
 
 def _status(sol: Any) -> str:
+    """The backend's own status when it gives one (cvxopt: "optimal", "unknown", ...), else
+    qpsolvers' verdict: "found" / "not found" (daqp and quadprog report no status string)."""
     extras = getattr(sol, "extras", None) or {}
     for key in ("status", "exitflag", "info"):
         if key in extras:
             val = extras[key]
             return str(val) if not isinstance(val, dict) else str(val.get("status", val))
-    return "optimal" if getattr(sol, "found", False) else "failed"
+    return "found" if getattr(sol, "found", False) else "not found"
