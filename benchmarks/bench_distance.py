@@ -36,11 +36,11 @@ def median_time(fun, reps):
 def main() -> None:
     scene = ud.scenes.thesis()
     arm = scene.arm
-    run = ud.QPController(arm, target=scene.target, obstacles=scene.walls,
-                          chest=scene.chest).run(scene.q_start)
+    ctrl = ud.QPController(arm, target=scene.target, obstacles=scene.walls, chest=scene.chest)
+    run = ctrl.run(scene.q_start)
     traj = run.q
-    eng = ud.ArmDistances(arm, obstacles=scene.walls, chest=scene.chest, self_collision=True,
-                          max_dist=0.5, max_dist_self=0.25, tol=1e-5, max_iter=100)
+    eng = ctrl.distances          # the controller's own engine: same mu, tol and max_iter
+    print(f"narrow phase settings of the controller: tol {eng.tol} m, max_iter {eng.max_iter}")
 
     # (a) start configuration, warm
     eng.compute(scene.q_start)

@@ -18,14 +18,18 @@ Two additions make it exact and fast:
 * **Safeguarded Newton acceleration.** Alternating projections are a fixed-point iteration
   ``u <- G(u) = P_A(P_B(u))``; when the sets meet at a shallow angle (near-parallel faces,
   near-touching curved surfaces) G is close to a map with an eigenvalue near 1 and the points
-  creep. After a few plain sweeps (all a warm start usually needs), each iteration evaluates
-  G at two candidates at once (one stacked numpy pass): the plain step ``G(u_n)`` and a
-  damped (Levenberg-Marquardt) Newton step on ``G(u) - u = 0``, using the closed-form
-  Jacobians of the projections, projected back onto A. The candidate whose resulting pair
-  is closer is kept, so the upper bound never increases and the answer is still a fixed
-  point of alternating projections (checked by the certificate above); the damping grows
-  when the Newton candidate loses and shrinks when it wins. Only the unconverged pairs take
-  part in these iterations.
+  creep. After a few plain sweeps (all a warm start usually needs) the unconverged pairs
+  take one sweep from the Aitken extrapolation of their last three iterates (where the last
+  two steps are parallel: a witness sliding along an edge, for which it is exact; the plain
+  step elsewhere), kept only if its pair is closer. Pairs still open (or extrapolated pairs
+  whose gap is above ``tol / 100``: a certified distance does not certify the witness
+  direction) go on with iterations that evaluate G at two candidates at once (one stacked
+  numpy pass): the plain step ``G(u_n)`` and a damped (Levenberg-Marquardt) Newton step on
+  ``G(u) - u = 0``, using the closed-form Jacobians of the projections, projected back
+  onto A. The candidate whose resulting pair is closer is kept, so the upper bound never
+  increases and the answer is still a fixed point of alternating projections (checked by
+  the certificate above); the damping grows when the Newton candidate loses and shrinks
+  when it wins. Only the unconverged pairs take part in these iterations.
 
 Everything is vectorised over pairs: one iteration is a fixed number of numpy calls
 whatever the number of pairs, computed in the local frame of A (the relative pose of B is
@@ -158,6 +162,13 @@ _MU0 = 1e-3
 _PLAIN_SWEEPS = 3
 _MU_MIN = 1e-9
 _MU_MAX = 1e3
+#: Largest convergence ratio the extrapolation takes: its step is at most 999 times the
+#: last sweep's (r ~ 1: a witness sliding at a steady rate towards the end of an edge).
+_R_MAX = 0.999
+#: The extrapolation is tried where the last two steps make an angle with cos^2 >= this.
+_COS2_MIN = 0.99
+#: An extrapolated pair stops at once only when its gap is <= _EXTRAP_TOL * tol.
+_EXTRAP_TOL = 1e-2
 
 # --- implementation notes ---------------------------------------------------------------------
 # Small batches (50-150 pairs) are dominated by the ~0.3-1 us fixed cost of each numpy call
@@ -181,7 +192,10 @@ _MU_MAX = 1e3
 #   w = q - u, is (w.q - h_A(w)) / |w|. Both are one expression on stacked (2, 3, n) arrays
 #   D = X - Y with X = [p', q], Y = [v, u]; the same value as
 #   -(h_A(n) + h_B(R n) + n.c_B) up to rounding.
-# * The iteration itself (which pairs sweep when, the Newton safeguard) is unchanged.
+# * All pairs take the plain sweeps (so every certified pair gets the same sweeps as before
+#   the extrapolation step existed); only the few unconverged ones (1-5 of ~100 on the
+#   thesis trajectory) take the extrapolation sweep: one sweep of a small batch (~50 numpy
+#   calls, ~50 us) instead of a stacked Newton iteration (~130 us).
 
 _ONES3 = np.ones(3)
 _ONES33 = np.ones((3, 3))
@@ -410,27 +424,116 @@ def _distance_pairs(a: PrimitiveArrays, b: PrimitiveArrays, start: Optional[np.n
     done = ub - np.maximum(lb, 0.0) <= tol   # certified (or intersecting)
     cnt = np.ones(k, dtype=np.int64)
     it = 1
-    jf = None
+    g_old = None
     while it < max_iter and it < _PLAIN_SWEEPS and not done.all():
         if it == _PLAIN_SWEEPS - 1:
-            jf = np.empty((6, 3, k))
-            ub, lb = _sweep_jac(v, x[0], x, y, yn, t, jf)
-        else:
-            ub, lb = _sweep(v, x[0], x, y, yn, t)
+            g_old = yn[1, :3].copy()         # the iterate before u: extrapolation history
+        ub, lb = _sweep(v, x[0], x, y, yn, t)
         y, yn = yn, y
         cnt += ~done
         it += 1
         done |= ub - np.maximum(lb, 0.0) <= tol
     g, q = y[1, :3], x[1]
     if it < max_iter and not done.all():
-        # --- later sweeps, on the unconverged pairs only: plain and Newton candidates ------
+        # --- later sweeps, on the unconverged pairs only: plain and accelerated candidates --
         act = np.flatnonzero(~done)
         sub = _take_pairs(pairs, act)
-        res = _newton_phase(sub, yn[1].take(act, axis=1), y[1].take(act, axis=1),
-                            jf.take(act, axis=2), tol, max_iter - it)
+        res = _accelerate(sub, g_old.take(act, axis=1), yn[1].take(act, axis=1),
+                          y[1].take(act, axis=1), q.take(act, axis=1), ub.take(act),
+                          lb.take(act), tol, max_iter - it)
         g[:, act], q[:, act], ub[act], lb[act], done[act], extra = res
         cnt[act] += extra
     return _finish(a, g, q, ub, lb, cnt, done, tol, pairs)
+
+
+def _accelerate(pairs, g0, u, g, q, ub, lb, tol, n_iter):
+    """Later iterations on the m unconverged pairs (arrays already restricted).
+
+    First one sweep from the Aitken extrapolation of the last three iterates
+    ``g0 -> u -> g`` (see :func:`_extrapolate`), projected onto A, kept where its pair is
+    closer than the current one (so the upper bound never increases): one sweep of a small
+    batch (with the Jacobian factors, for a Newton follow-up), pairs whose last two steps
+    are not parallel taking the plain step. Pairs still uncertified, and extrapolated pairs
+    with gap > _EXTRAP_TOL * tol, go on with :func:`_newton_phase` from the kept state. ``g0`` (3, m), ``u``, ``g`` homogeneous (4, m) with ``g = G(u)``, ``q``
+    (3, m) and ``ub``, ``lb`` (m,) the current pair and bounds. Returns g, q, ub, lb, done
+    and the iterations spent per pair.
+    """
+    v = _views(pairs)
+    m = ub.shape[0]
+    e, lin = _extrapolate(g0, u[:3], g[:3])
+    if not lin.any():                              # nothing to extrapolate: Newton at once
+        return _newton_phase(pairs, u, g, _jac_factors(pairs, u), tol, n_iter)
+    x, y, yn, t = _buffers(m)
+    _project(e, v[3], v[5], v[7], v[9], v[11], y[1, :3])
+    _rotate(v[0], y[1], x[0])
+    jf = np.empty((6, 3, m))
+    ub2, lb2 = _sweep_jac(v, x[0], x, y, yn, t, jf)
+    better = ub2 <= ub
+    if better.all():                               # the usual case: no selection needed
+        u, g, q, ub, lb = y[1], yn[1], x[1], ub2, lb2
+    else:
+        u = np.where(better, y[1], u)
+        g = np.where(better, yn[1], g)
+        q = np.where(better, x[1], q)
+        ub = np.where(better, ub2, ub)
+        lb = np.where(better, lb2, lb)
+    gap = ub - np.maximum(lb, 0.0)
+    done = gap <= tol
+    # a certified distance does not certify the witness direction (error up to
+    # sqrt(2 gap / dist)): an extrapolated pair that only just met tol takes one more
+    # (Newton) iteration, which lands it as close as the Newton iterations always did; the
+    # plain steps (not lin) stop by the usual rule
+    sure = gap <= np.where(lin, _EXTRAP_TOL * tol, tol)
+    count = np.ones(m, dtype=np.int64)
+    if n_iter > 1 and not sure.all():
+        act = np.flatnonzero(~sure)
+        sub = _take_pairs(pairs, act)
+        u = u.take(act, axis=1)
+        jf = jf.take(act, axis=2)
+        lost = np.flatnonzero(~better.take(act))
+        if lost.size:                              # kept u = the old start: its factors
+            jf[:, :, lost] = _jac_factors(_take_pairs(sub, lost), u.take(lost, axis=1))
+        res = _newton_phase(sub, u, g.take(act, axis=1), jf, tol, n_iter - 1)
+        g[:3, act], q[:, act], ub[act], lb[act], done[act], extra = res
+        count[act] += extra
+    return g[:3], q, ub, lb, done, count
+
+
+def _extrapolate(g0, u, g):
+    """Aitken extrapolation of the last three iterates g0 -> u -> g (A-local, (3, m)) of a
+    linearly converging iteration: ``g + r / (1 - r) (g - u)`` with the ratio
+    ``r = (g - u).(u - g0) / |u - g0|^2`` clipped to [0, _R_MAX] (so the step is at most
+    ``_R_MAX / (1 - _R_MAX)`` times the last one). Exact for an affine map with one slow
+    direction (a witness sliding along an edge or a face); for r ~ 1 (a witness sliding at
+    a steady rate) the step overshoots and the projection onto A stops it at the end of
+    the edge."""
+    d = np.empty((2, 3, g.shape[1]))
+    np.subtract(u, g0, out=d[0])
+    np.subtract(g, u, out=d[1])
+    s = _ONES3 @ (d[0] * d)                        # (2, m): |u - g0|^2, (g - u).(u - g0)
+    r = s[1] / np.maximum(s[0], _TINY)
+    # one slow direction: the last two steps (nearly) parallel; the others take the plain
+    # step (r = 0: the candidate is g itself, its sweep G(g))
+    lin = s[1] * s[1] >= _COS2_MIN * s[0] * (_ONES3 @ (d[1] * d[1]))
+    r *= lin
+    np.maximum(r, 0.0, out=r)
+    np.minimum(r, _R_MAX, out=r)
+    r /= 1.0 - r
+    step = d[1]
+    step *= r
+    step += g
+    return step, lin
+
+
+def _jac_factors(pairs, u):
+    """Jacobian factors (6, 3, m) of the sweep from ``u`` (homogeneous (4, m), A-local)."""
+    v = _views(pairs)
+    x, y, yn, t = _buffers(u.shape[1])
+    y[1] = u
+    _rotate(v[0], u, x[0])
+    jf = np.empty((6, 3, u.shape[1]))
+    _sweep_jac(v, x[0], x, y, yn, t, jf)
+    return jf
 
 
 def _newton_phase(pairs, u, g, jf, tol, n_iter):
@@ -440,8 +543,9 @@ def _newton_phase(pairs, u, g, jf, tol, n_iter):
     [m:] of a doubled batch): the plain step ``g = G(u)`` and the damped Newton step
     ``P_A(u + delta)`` on the fixed-point equation ``G(u) - u = 0``; the candidate whose new
     pair is closer is kept (so the upper bound never increases), the damping adapts per
-    pair (Levenberg-Marquardt). ``u``, ``g`` homogeneous (4, m); ``jf`` the Jacobian factors
-    at ``u``. Returns g, q, ub, lb, done and the iterations spent per pair.
+    pair (Levenberg-Marquardt). ``u``, ``g`` homogeneous (4, m) with ``g = G(u)``; ``jf``
+    the Jacobian factors at ``u``. Returns g, q, ub, lb, done and the iterations spent per
+    pair.
     """
     v = _views(pairs)
     m = u.shape[1]
