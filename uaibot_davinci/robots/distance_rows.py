@@ -173,9 +173,8 @@ class ArmDistances:
             offset += len(f.ia)
         self.families = fams
         self._warm_a = np.zeros((offset, 3))       # last witness on a, in a's frame
-        self._warm_v = np.zeros((offset, 3))       # its change over the last step, a's frame
+        self._warm_next = np.zeros((offset, 3))    # predicted next witness, a's frame
         self._warm_ok = np.zeros(offset, dtype=bool)
-        self._warm_ok2 = np.zeros(offset, dtype=bool)  # two consecutive steps known
         self._build_pool()
 
     @staticmethod
@@ -192,7 +191,6 @@ class ArmDistances:
     def reset_warm_start(self) -> None:
         """Forget the previous step's witness points."""
         self._warm_ok[:] = False
-        self._warm_ok2[:] = False
 
     def _build_pool(self) -> None:
         """Fix, once, where every candidate pair's primitives sit in one pool of primitives.
@@ -229,9 +227,18 @@ class ArmDistances:
         self._cmu2 = self._cmu * self._cmu
         total = sum(sizes)
         self._pool_kind = np.zeros(total, dtype=np.int64)
-        self._pool_rot = np.zeros((total, 3, 3))
-        self._pool_pos = np.zeros((total, 3))
-        self._pool_half = np.zeros((total, 3))
+        # one row per primitive [rot (9) | pos (3) | half (3)], so a pair batch is one gather;
+        # rot, pos and half are views into it
+        self._pool_f = np.zeros((total, 15))
+        self._pool_rot = self._pool_f[:, :9].reshape(total, 3, 3)
+        self._pool_pos = self._pool_f[:, 9:12]
+        self._pool_half = self._pool_f[:, 12:15]
+        # what each pool primitive is, for the rows' labels: its link (-1 for a static
+        # obstacle) and its index (within its link, or within its obstacle list)
+        self._pool_link = np.full(total, -1, dtype=np.int64)
+        self._pool_index = np.zeros(total, dtype=np.int64)
+        self._pool_link[:m] = self.arm._packed.link
+        self._pool_index[:m] = self.arm._packed.index_in_link
         # AABBs as one (N, 2, 3) array [lo; hi] so the broad phase gathers once per side
         self._pool_box = np.zeros((total, 2, 3))
         self._pool_kind[:m] = self.arm._packed.kind
@@ -243,10 +250,13 @@ class ArmDistances:
                 self._pool_kind[sl], self._pool_rot[sl] = f.statics.kind, f.statics.rot
                 self._pool_pos[sl], self._pool_half[sl] = f.statics.pos, f.statics.half
                 self._pool_box[sl, 0], self._pool_box[sl, 1] = f.static_lo, f.static_hi
+                self._pool_index[sl] = np.arange(len(f.statics))
                 off += len(f.statics)
         for _, f, o in self._other_slots:
             sl = slice(o, o + f.other.n_primitives)
             self._pool_kind[sl], self._pool_half[sl] = f.other._packed.kind, f.other._packed.half
+            self._pool_link[sl] = f.other._packed.link
+            self._pool_index[sl] = f.other._packed.index_in_link
         self._fam_kind = np.array([f.kind for f in self.families], dtype=np.int64)
         self._cself = self._fam_kind[self._cfam] == SELF if len(self._cfam) else np.zeros(0, bool)
         self._fam_bounds = np.array([f.offset for f in self.families] + [len(self._ca)])
@@ -299,63 +309,54 @@ class ArmDistances:
         ia, ib = ca[rows], cb[rows]
         # candidates are stored family by family, so each family's rows are one slice
         cut = np.searchsorted(rows, self._fam_bounds)
-        A = PrimitiveArrays(self._pool_kind[ia], self._pool_rot[ia], self._pool_pos[ia],
-                            self._pool_half[ia])
-        B = PrimitiveArrays(self._pool_kind[ib], self._pool_rot[ib], self._pool_pos[ib],
-                            self._pool_half[ib])
-        # narrow phase: one warm-started alternating-projection call for all pairs
-        # warm start: last step's witness point on a, kept in a's own frame so that it moves
-        # with its link, plus its change over the step before (a constant-velocity predictor:
-        # along an edge the witness slides faster than the link moves). Only the start point
+        k = len(rows)
+        fa, fb = self._pool_f[ia], self._pool_f[ib]
+        A = PrimitiveArrays(self._pool_kind[ia], fa[:, :9].reshape(k, 3, 3), fa[:, 9:12], fa[:, 12:15])
+        B = PrimitiveArrays(self._pool_kind[ib], fb[:, :9].reshape(k, 3, 3), fb[:, 9:12], fb[:, 12:15])
+        # narrow phase: one warm-started alternating-projection call for all pairs.
+        # Warm start: the witness point on a predicted from the last two steps (the last one
+        # plus its change: along an edge the witness slides faster than the link moves),
+        # kept in a's own frame so that it moves with its link. Only the start point
         # changes; the certified stopping rule decides when a pair is done.
         ok = self._warm_ok[rows]
-        local = self._warm_a[rows] + self._warm_v[rows] * self._warm_ok2[rows, None]
-        start = np.where(ok[:, None], A.pos + np.einsum("kij,kj->ki", A.rot, local), A.pos)
-        if len(rows):
+        start = A.pos + np.einsum("kij,kj->ki", A.rot, self._warm_next[rows])
+        if not ok.all():
+            start[~ok] = A.pos[~ok]
+        if k:
             res = _distance_pairs(A, B, start, self.tol, self.max_iter)
         else:
             res = distance_pairs(A, B)
         new_local = np.einsum("kji,kj->ki", A.rot, res.point_a - A.pos)
-        self._warm_v[rows] = new_local - self._warm_a[rows]
+        self._warm_next[rows] = new_local + ok[:, None] * (new_local - self._warm_a[rows])
         self._warm_a[rows] = new_local
-        self._warm_ok2[:] = False
-        self._warm_ok2[rows] = ok
         self._warm_ok[:] = False
         self._warm_ok[rows] = True
 
         # rows n^T (J_xa - J_xb): the arm's witness points, and for self pairs the other one too
-        links = arm._packed.link
+        la, pa = self._pool_link[ia], self._pool_index[ia]
+        lb, pb = self._pool_link[ib], self._pool_index[ib]
         is_self = self._cself[rows]
         if is_self.any():
             sb = np.flatnonzero(is_self)
             both = arm.normal_jacobian_rows(
-                F, np.concatenate((links[ia], links[ib[sb]])),
-                np.concatenate((res.point_a, res.point_b[sb])),
+                F, np.concatenate((la, lb[sb])), np.concatenate((res.point_a, res.point_b[sb])),
                 np.concatenate((res.normal, res.normal[sb])))
-            jac = both[: len(rows)]
-            jac[sb] -= both[len(rows):]
+            jac = both[:k]
+            jac[sb] -= both[k:]
         else:
-            jac = arm.normal_jacobian_rows(F, links[ia], res.point_a, res.normal)
+            jac = arm.normal_jacobian_rows(F, la, res.point_a, res.normal)
 
         out: dict[str, DistanceRows] = {}
-        in_link = arm._packed.index_in_link
         for fi, f in enumerate(self.families):
             sl = slice(int(cut[fi]), int(cut[fi + 1]))
             jac_other = None
-            if f.kind == STATIC:
-                ob, ob_link = ib[sl] - f.pool_offset, np.full(cut[fi + 1] - cut[fi], -1)
-            elif f.kind == SELF:
-                jb = ib[sl]
-                ob, ob_link = in_link[jb], links[jb]
-            else:
-                jb = ib[sl] - f.pool_offset
-                ob, ob_link = f.other._packed.index_in_link[jb], f.other._packed.link[jb]
-                jac_other = -f.other.normal_jacobian_rows(other_frames[fi], ob_link,
+            if f.kind == ARM:
+                jac_other = -f.other.normal_jacobian_rows(other_frames[fi], lb[sl],
                                                           res.point_b[sl], res.normal[sl])
             out[f.name] = DistanceRows(
                 dist=res.dist[sl], jac=jac[sl], point_robot=res.point_a[sl],
-                point_obstacle=res.point_b[sl], normal=res.normal[sl], link=links[ia[sl]],
-                primitive=in_link[ia[sl]], obstacle=ob, obstacle_link=ob_link,
+                point_obstacle=res.point_b[sl], normal=res.normal[sl], link=la[sl],
+                primitive=pa[sl], obstacle=pb[sl], obstacle_link=lb[sl],
                 intersecting=res.intersecting[sl], converged=res.converged[sl], jac_other=jac_other)
         return out
 
@@ -371,5 +372,5 @@ class ArmDistances:
 
 def _extent_of(kind: np.ndarray, rot: np.ndarray, half: np.ndarray) -> np.ndarray:
     """(k, 3) world AABB half extents (no checks)."""
-    return _extent(PrimitiveArrays(kind, rot, np.zeros((len(kind), 3)), half))
+    return _extent(PrimitiveArrays(kind, rot, None, half))  # type: ignore[arg-type]
 
