@@ -114,3 +114,11 @@ def test_bad_input_is_named():
         ud.DHChain([0], [0], [0], [1], "X")
     with pytest.raises(ValueError, match="joint_limits"):
         ud.DHChain([0], [0], [0], [1], "R", joint_limits=[[1, -1]])
+
+
+def test_per_step_eef_jacobian_equals_jac_geo(rng):
+    chain = random_chain(rng)
+    q = rng.uniform(-2, 2, chain.n)
+    T, J = chain.eef_jacobian_from_frames(chain.frames(q))
+    np.testing.assert_allclose(T, chain.fkm(q), atol=1e-14)
+    np.testing.assert_allclose(J, chain.jac_geo(q), atol=1e-14)

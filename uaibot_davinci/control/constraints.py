@@ -100,10 +100,11 @@ class JointLimitRows(Constraint):
         if xi <= 0:
             raise ValueError(f"xi must be positive, got {xi}")
         self.xi = float(xi)
+        self._cache: tuple | None = None  # (arm, G, finite upper limits, mask, lower, mask)
 
     def rows(self, state: StepState) -> Rows:
         arm, q = state.arm, state.q
-        cache = getattr(self, "_cache", None)
+        cache = self._cache
         if cache is None or cache[0] is not arm:
             lo, hi = arm.joint_limits[:, 0], arm.joint_limits[:, 1]
             up, dn = np.isfinite(hi), np.isfinite(lo)
@@ -151,7 +152,7 @@ class SetupLockRows(Constraint):
         return Rows(np.eye(state.arm.n)[idx], np.zeros(len(idx)), equality=True)
 
 
-def stack(rows: list[Rows], n: int) -> tuple[np.ndarray | None, np.ndarray | None,
+def stack(rows: list[Rows]) -> tuple[np.ndarray | None, np.ndarray | None,
                                              np.ndarray | None, np.ndarray | None]:
     """Stack families into (G, h, A, b); None where there is no row of that kind."""
     ineq = [r for r in rows if not r.equality and len(r)]

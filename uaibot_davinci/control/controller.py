@@ -271,7 +271,7 @@ class QPController:
             dist = self.distances.compute(q, q_others=self.q_others, F=F, check=False)
         state = StepState(arm, q, F, self.q_ref, dist)
         fam_rows: list[Rows] = [c.rows(state) for c in self.constraints]
-        G, h, A, b = stack(fam_rows, arm.n)
+        G, h, A, b = stack(fam_rows)
         H, f = objective(Jr, r, self.K, self.damping)
         return QPProblem(H, f, G, h, A, b, r), fam_rows, dist
 

@@ -45,17 +45,6 @@ class Task(ABC):
         return self.evaluate(arm, arm.frames(arm.check_q(q)))[1]
 
 
-def _eef_and_jacobian(arm: Manipulator, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """End-effector pose (4, 4) and geometric Jacobian (6, n) from frames F."""
-    T = F[arm.n] @ arm.htm_n_eef
-    Z, O = F[:-1, :3, 2], F[:-1, :3, 3]
-    rev = arm.revolute
-    J = np.empty((6, arm.n))
-    J[:3] = np.where(rev[:, None], cross_rows(Z, T[:3, 3] - O), Z).T
-    J[3:] = (Z * rev[:, None]).T
-    return T, J
-
-
 class PoseTask(Task):
     """Reach a target pose: r = [p_e - p_tg; 1 - x_tg.x_e; 1 - y_tg.y_e; 1 - z_tg.z_e] (3.1).
 
@@ -75,7 +64,7 @@ class PoseTask(Task):
         self.ang_tol = float(ang_tol)
 
     def evaluate(self, arm: Manipulator, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        T, J = _eef_and_jacobian(arm, F)
+        T, J = arm.eef_jacobian_from_frames(F)
         Rt, Re = self.target[:3, :3], T[:3, :3]
         r = np.empty(6)
         r[:3] = T[:3, 3] - self.target[:3, 3]
@@ -104,7 +93,7 @@ class PositionTask(Task):
         self.pos_tol = float(pos_tol)
 
     def evaluate(self, arm: Manipulator, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        T, J = _eef_and_jacobian(arm, F)
+        T, J = arm.eef_jacobian_from_frames(F)
         return T[:3, 3] - self.target, J[:3]
 
     def converged(self, r: np.ndarray) -> bool:

@@ -198,6 +198,18 @@ class DHChain:
         lin = lin * mask[..., None]
         return np.swapaxes(lin, -1, -2)
 
+    def eef_jacobian_from_frames(self, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """End-effector pose (4, 4) and geometric Jacobian (6, n) from the frames (n+1, 4, 4)
+        of one configuration (the controller's per-step path; :meth:`jac_geo` is the checked,
+        batched entry)."""
+        T = F[self.n] @ self.htm_n_eef
+        Z, O = F[:-1, :3, 2], F[:-1, :3, 3]
+        rev = self._revolute
+        J = np.empty((6, self.n))
+        J[:3] = np.where(rev[:, None], cross_rows(Z, T[:3, 3] - O), Z).T
+        J[3:] = (Z * rev[:, None]).T
+        return T, J
+
     def normal_jacobian_rows(self, F: np.ndarray, links: np.ndarray, points: np.ndarray,
                              normals: np.ndarray) -> np.ndarray:
         """Rows n_i^T J_{x_i} (k, n): how fast each point moves along its direction n_i.

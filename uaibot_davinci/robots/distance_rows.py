@@ -284,7 +284,7 @@ class ArmDistances:
             F = arm.frames(q)
         m = arm.n_primitives
         # world primitives of the arm (and of other arms) written into the pool in place
-        H = F[arm._packed.link + 1] @ arm._packed.local
+        H = arm.primitive_htm_from_frames(F)
         self._pool_rot[:m] = H[:, :3, :3]
         self._pool_pos[:m] = H[:, :3, 3]
         ext = _extent_of(self._pool_kind[:m], self._pool_rot[:m], self._pool_half[:m])
@@ -295,7 +295,7 @@ class ArmDistances:
         for fi, f, o in self._other_slots:
             Fo = f.other.frames(self._other_q(f.other, fi, q_others))
             other_frames[fi] = Fo
-            Ho = Fo[f.other._packed.link + 1] @ f.other._packed.local
+            Ho = f.other.primitive_htm_from_frames(Fo)
             sl = slice(o, o + f.other.n_primitives)
             self._pool_rot[sl], self._pool_pos[sl] = Ho[:, :3, :3], Ho[:, :3, 3]
             ext = _extent_of(self._pool_kind[sl], self._pool_rot[sl], self._pool_half[sl])

@@ -155,7 +155,7 @@ class Manipulator(DHChain):
 
     def primitive_arrays_from_frames(self, F: np.ndarray) -> PrimitiveArrays:
         """All primitives in world coordinates, packed (hot path; F from :meth:`frames`)."""
-        H = F[self._packed.link + 1] @ self._packed.local
+        H = self.primitive_htm_from_frames(F)
         return PrimitiveArrays(self._packed.kind, H[:, :3, :3], H[:, :3, 3], self._packed.half)
 
     def primitive_arrays(self, q: Any) -> PrimitiveArrays:
