@@ -122,3 +122,16 @@ def test_per_step_eef_jacobian_equals_jac_geo(rng):
     T, J = chain.eef_jacobian_from_frames(chain.frames(q))
     np.testing.assert_allclose(T, chain.fkm(q), atol=1e-14)
     np.testing.assert_allclose(J, chain.jac_geo(q), atol=1e-14)
+
+
+def test_moving_the_mount_moves_every_frame(rng):
+    chain = random_chain(rng)
+    q = rng.uniform(-2, 2, chain.n)
+    F = chain.frames(q)
+    M = ud.trn([0.3, -0.1, 0.2]) @ ud.rotz(0.7) @ ud.rotx(-0.4)
+    chain.htm = M @ chain.htm
+    np.testing.assert_allclose(chain.frames(q), M @ F, atol=1e-14)
+    np.testing.assert_allclose(chain.frames(q[None])[0], M @ F, atol=1e-14)
+    np.testing.assert_allclose(chain.htm_base, chain.htm @ chain.htm_base_0, atol=1e-15)
+    with pytest.raises(ValueError, match="htm"):
+        chain.htm = np.eye(3)

@@ -270,10 +270,22 @@ def test_symmetry(scene):
     rev = distance_pairs(pack(pb), pack(pa))
     assert np.all(np.abs(rev.dist - res.dist) <= 2e-7)
     assert np.array_equal(rev.intersecting, res.intersecting)
-    # normals agree where the witness direction is well defined (not nearly touching: an
-    # error e in the witness points turns the normal by e / dist)
+    # normals agree as far as the certificate bounds them: z* = a* - b* is the unique
+    # minimum-norm point of the convex set A - B, so any feasible z = a - b with
+    # |z| <= |z*| + gap has |z - z*|^2 <= gap (2 |z*| + gap), and z / |z| is within
+    # 2 |z - z*| / |z*| of the exact normal
+    sep = ~res.intersecting
+    err = np.linalg.norm(rev.normal[sep] + res.normal[sep], axis=1)
+    assert np.all(err <= _normal_bound(res, sep) + _normal_bound(rev, sep) + 1e-9)
     far = res.dist > 1e-3
-    assert np.all(np.linalg.norm(rev.normal[far] + res.normal[far], axis=1) <= 1e-3)
+    assert np.median(np.linalg.norm(rev.normal[far] + res.normal[far], axis=1)) <= 1e-6
+
+
+def _normal_bound(res, sel):
+    """Certified bound of the error of res.normal[sel] (see test_symmetry); the bounds
+    themselves are computed in floating point, to about 1e-15 m."""
+    d, gap = res.dist[sel], res.gap[sel] + 1e-15
+    return 2.0 * np.sqrt(gap * (2.0 * d + gap)) / np.maximum(d - gap, 1e-300)
 
 
 def test_rigid_motion_invariance(scene):

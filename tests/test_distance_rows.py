@@ -125,17 +125,24 @@ def test_chest_rows_leave_out_the_models_exclusions(scene):
 
 
 def test_warm_start_gives_the_same_rows_with_fewer_iterations(scene, rng):
+    # a tight tolerance, so that both answers are the exact rows (a certified distance does
+    # not certify the witness direction to better than about sqrt(2 tol / dist))
     arm = scene.arm
-    eng = ArmDistances(arm, obstacles=scene.walls, chest=scene.chest, self_collision=True)
-    cold = ArmDistances(arm, obstacles=scene.walls, chest=scene.chest, self_collision=True)
+    tight = dict(obstacles=scene.walls, chest=scene.chest, self_collision=True, tol=1e-12,
+                 max_iter=5000)
+    eng, cold = ArmDistances(arm, **tight), ArmDistances(arm, **tight)
     q = scene.q_start.copy()
     eng.compute(q)
     dq = rng.normal(scale=1e-3, size=arm.n)
     warm_rows = eng.compute(q + dq)
     cold_rows = cold.compute(q + dq)
     for name in warm_rows:
-        np.testing.assert_allclose(warm_rows[name].dist, cold_rows[name].dist, atol=1e-6)
-        np.testing.assert_allclose(warm_rows[name].jac, cold_rows[name].jac, atol=1e-4)
+        np.testing.assert_allclose(warm_rows[name].dist, cold_rows[name].dist, atol=1e-11)
+        np.testing.assert_allclose(warm_rows[name].jac, cold_rows[name].jac, atol=1e-5)
+        assert warm_rows[name].converged.all() and cold_rows[name].converged.all()
+    iters = {k: sum(int(r.iterations.sum()) for r in rows.values())
+             for k, rows in (("warm", warm_rows), ("cold", cold_rows))}
+    assert iters["warm"] < 0.7 * iters["cold"]
 
 
 def test_distances_follow_the_cart(scene):

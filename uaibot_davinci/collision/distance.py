@@ -17,19 +17,22 @@ Two additions make it exact and fast:
   far from the answer.
 * **Safeguarded Newton acceleration.** Alternating projections are a fixed-point iteration
   ``u <- G(u) = P_A(P_B(u))``; when the sets meet at a shallow angle (near-parallel faces,
-  near-touching curved surfaces) G is close to a map with an eigenvalue near 1 and the points
-  creep. After a few plain sweeps (all a warm start usually needs) the unconverged pairs
-  take one sweep from the Aitken extrapolation of their last three iterates (where the last
-  two steps are parallel: a witness sliding along an edge, for which it is exact; the plain
-  step elsewhere), kept only if its pair is closer. Pairs still open (or extrapolated pairs
-  whose gap is above ``tol / 100``: a certified distance does not certify the witness
-  direction) go on with iterations that evaluate G at two candidates at once (one stacked
-  numpy pass): the plain step ``G(u_n)`` and a damped (Levenberg-Marquardt) Newton step on
-  ``G(u) - u = 0``, using the closed-form Jacobians of the projections, projected back
-  onto A. The candidate whose resulting pair is closer is kept, so the upper bound never
-  increases and the answer is still a fixed point of alternating projections (checked by
-  the certificate above); the damping grows when the Newton candidate loses and shrinks
-  when it wins. Only the unconverged pairs take part in these iterations.
+  near-touching curved surfaces) or the witness slides along an edge, G is close to a map
+  with an eigenvalue near 1 and the points creep. The first sweep (all a good warm start
+  usually needs) also yields the closed-form Jacobians of its two projections; each pair it
+  leaves open takes one Newton step on ``G(u) - u = 0`` from there (exact where G is affine:
+  a witness on an edge or a face), projected onto A and kept only if its pair is closer. The
+  few pairs that step does not settle take two plain sweeps and one sweep from the Aitken
+  extrapolation of their last three iterates, and the ones still open go on with
+  iterations that evaluate G at two candidates at once (one stacked numpy pass): the plain
+  step ``G(u_n)`` and a damped (Levenberg-Marquardt) Newton step, projected back onto A.
+  Every accepted candidate has a closer pair, so the upper bound never increases and the
+  answer is still a fixed point of alternating projections (checked by the certificate
+  above); the damping grows when the Newton candidate loses and shrinks when it wins. Only
+  the unconverged pairs take part in the later stages. A pair settled by an extrapolation
+  or a Newton step stops only when its gap is below ``tol / 100``: a certified distance
+  does not certify the witness direction (for a gap g at distance d the normal is only
+  known to within about ``sqrt(2 g / d)``).
 
 Everything is vectorised over pairs: one iteration is a fixed number of numpy calls
 whatever the number of pairs, computed in the local frame of A (the relative pose of B is
@@ -45,7 +48,7 @@ separating-axis test; exact for two boxes, an estimate otherwise).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Optional
+from typing import Any, NamedTuple, Optional
 
 import numpy as np
 
@@ -158,8 +161,10 @@ def distance_pairs(a: PrimitiveArrays, b: PrimitiveArrays, warm_a: Any = None,
 #: (J has eigenvalue 1 along exactly parallel faces, where any step is as good as none) and
 #: ceiling (mu = 1e3 is practically the plain step).
 _MU0 = 1e-3
-#: Plain sweeps before the Newton-accelerated ones (warm starts rarely need more).
-_PLAIN_SWEEPS = 3
+#: Plain sweeps after a Newton start that did not settle a pair, before the extrapolation.
+_PLAIN_SWEEPS = 2
+#: Damping of the Newton step that follows the first sweep (the Jacobian is exact there).
+_MU_START = 1e-6
 _MU_MIN = 1e-9
 _MU_MAX = 1e3
 #: Largest convergence ratio the extrapolation takes: its step is at most 999 times the
@@ -192,10 +197,9 @@ _EXTRAP_TOL = 1e-2
 #   w = q - u, is (w.q - h_A(w)) / |w|. Both are one expression on stacked (2, 3, n) arrays
 #   D = X - Y with X = [p', q], Y = [v, u]; the same value as
 #   -(h_A(n) + h_B(R n) + n.c_B) up to rounding.
-# * All pairs take the plain sweeps (so every certified pair gets the same sweeps as before
-#   the extrapolation step existed); only the few unconverged ones (1-5 of ~100 on the
-#   thesis trajectory) take the extrapolation sweep: one sweep of a small batch (~50 numpy
-#   calls, ~50 us) instead of a stacked Newton iteration (~130 us).
+# * All pairs take the first sweep (with the Jacobian factors of its projections, a few
+#   calls more); only the few unconverged ones (1-5 of ~100 on the thesis trajectory) take
+#   the Newton step, one sweep of a small batch plus a 3x3 solve by Cramer's rule.
 
 _ONES3 = np.ones(3)
 _ONES33 = np.ones((3, 3))
@@ -387,63 +391,172 @@ def _buffers(n):
 
 def _distance_pairs(a: PrimitiveArrays, b: PrimitiveArrays, start: Optional[np.ndarray],
                     tol: float, max_iter: int) -> PairDistances:
-    """:func:`distance_pairs` without input checks (k >= 1)."""
-    k = len(a)
-    ra, ca = a.rot, a.pos
-    pb = b.pos
-    # --- per-pair constants -------------------------------------------------------------------
-    # rb^T [ra | c_A - c_B | s - c_B] = [R | t | p0] and ra^T [rb | c_B - c_A | s - c_A] =
-    # [R^T | c_B | u0]: R = rb^T ra (A-local -> B-local), t = c_A in B-local, c_B in A-local
-    # and the start point s (default c_A) in both frames
-    h = np.empty((2, k, 3, 5))
-    h[0, :, :, :3] = ra
-    h[1, :, :, :3] = b.rot
-    np.subtract(ca, pb, out=h[0, :, :, 3])
-    np.negative(h[0, :, :, 3], out=h[1, :, :, 3])
-    if start is None:
-        h[0, :, :, 4] = h[0, :, :, 3]
-        h[1, :, :, 4] = 0.0
-    else:
-        np.subtract(start, pb, out=h[0, :, :, 4])
-        np.subtract(start, ca, out=h[1, :, :, 4])
-    f5 = np.matmul(b.rot.transpose(0, 2, 1), h[0]).transpose(1, 2, 0).copy()  # (3, 5, k)
-    b5 = np.matmul(ra.transpose(0, 2, 1), h[1]).transpose(1, 2, 0).copy()
-    ct = _TYPE9.take(b.kind + 3 * a.kind, axis=1)
-    ct[12:] *= np.concatenate((b.half.T, a.half.T)).take(_HIDX, axis=0)
+    """:func:`distance_pairs` without input checks (k >= 1); ``start`` (k, 3) world or None."""
+    ra = np.ascontiguousarray(a.rot.transpose(1, 2, 0))
+    ca = np.ascontiguousarray(a.pos.T)
+    u0 = None
+    if start is not None:
+        u0 = np.einsum("jin,jn->in", ra, start.T - ca)     # A-local: ra^T (s - c_A)
+    raw = pairs_soa(ra, ca, np.ascontiguousarray(b.rot.transpose(1, 2, 0)),
+                    np.ascontiguousarray(b.pos.T), pair_consts(a.kind, a.half, b.kind, b.half),
+                    u0, tol, max_iter)
+    w = raw.world.transpose(0, 2, 1)
+    return PairDistances(raw.dist, w[0].copy(), w[1].copy(), w[2].copy(), raw.iterations,
+                         raw.converged, raw.intersecting, raw.gap)
+
+
+def pair_consts(kind_a: np.ndarray, half_a: np.ndarray, kind_b: np.ndarray,
+                half_b: np.ndarray) -> np.ndarray:
+    """Constant rows (_NR, k) of the projections and support functions of k pairs, from the
+    type codes (k,) and half sizes (k, 3) of both sides: pairs whose primitives keep their
+    shape (an arm's links against the walls) can compute them once and reuse them."""
+    ct = _TYPE9.take(kind_b + 3 * kind_a, axis=1)
+    ct[12:] *= np.concatenate((half_b.T, half_a.T)).take(_HIDX, axis=0)
     np.multiply(ct[24:30], ct[24:30], out=ct[24:30])
+    return ct
+
+
+class RawPairs(NamedTuple):
+    """Result of :func:`pairs_soa` in the structure-of-arrays layout (k pairs).
+
+    ``world`` (3, 3, k) holds [point_a, point_b, normal] as world columns ``world[v][:, i]``;
+    ``local_a`` (3, k) is point_a in A's own frame (what a warm start of the next call needs).
+    The other fields are those of :class:`PairDistances`.
+    """
+
+    dist: np.ndarray
+    world: np.ndarray
+    local_a: np.ndarray
+    iterations: np.ndarray
+    converged: np.ndarray
+    intersecting: np.ndarray
+    gap: np.ndarray
+
+
+def pairs_soa(ra: np.ndarray, ca: np.ndarray, rb: np.ndarray, cb: np.ndarray, ct: np.ndarray,
+              u0: Optional[np.ndarray], tol: float, max_iter: int) -> RawPairs:
+    """The distance kernel on k >= 1 pairs in the structure-of-arrays layout (no checks).
+
+    Args:
+        ra, rb: (3, 3, k) world rotations, ``ra[i, j, p]`` = R_A[i, j] of pair p.
+        ca, cb: (3, k) world centres.
+        ct: (_NR, k) from :func:`pair_consts`.
+        u0: (3, k) start points in A's frame (a previous ``local_a``), or None (centres).
+        tol, max_iter: see :func:`distance_pairs`.
+    """
+    k = ca.shape[1]
+    # --- per-pair frames: f5 = [R | t | p0] (B-local from A-local, R = rb^T ra, t = c_A in
+    # B-local, p0 the start in B-local), b5 = [R^T | c_B in A-local | u0] ---------------------
+    d = ca - cb
+    f5 = np.empty((3, 5, k))
+    b5 = np.empty((3, 5, k))
+    np.einsum("lin,ljn->ijn", rb, ra, out=f5[:, :3])
+    np.einsum("lin,ln->in", rb, d, out=f5[:, 3])
+    b5[:, :3] = f5[:, :3].transpose(1, 0, 2)
+    np.einsum("lin,ln->in", ra, d, out=b5[:, 3])
+    np.negative(b5[:, 3], out=b5[:, 3])
+    if u0 is None:
+        b5[:, 4] = 0.0
+        f5[:, 4] = f5[:, 3]
+    else:
+        b5[:, 4] = u0
+        np.einsum("ijn,jn->in", f5[:, :3], u0, out=f5[:, 4])
+        f5[:, 4] += f5[:, 3]
     pairs = (f5, b5, ct)
     v = _views(pairs)
 
-    # --- plain sweeps on all pairs (cheap; enough for most warm-started pairs) ----------------
+    # --- first sweep on all pairs (enough for most warm-started pairs), with the Jacobian
+    # factors of its projections for the Newton step of the few pairs it leaves open -------
     x, y, yn, t = _buffers(k)
     y[1, :3] = b5[:, 4]
-    ub, lb = _sweep(v, f5[:, 4], x, y, yn, t)
+    jf = np.empty((6, 3, k))
+    ub, lb = _sweep_jac(v, f5[:, 4], x, y, yn, t, jf)
     y, yn = yn, y                            # y[1]: g, the next start; yn[1]: its start u
+    g, q = y[1, :3], x[1]
     if (ub - lb).max() <= tol:
-        return _finish(a, y[1, :3], x[1], ub, lb, None, None, tol, pairs)
+        return _finish(ra, ca, g, q, ub, lb, None, None, tol, pairs)
     done = ub - np.maximum(lb, 0.0) <= tol   # certified (or intersecting)
     cnt = np.ones(k, dtype=np.int64)
-    it = 1
-    g_old = None
-    while it < max_iter and it < _PLAIN_SWEEPS and not done.all():
-        if it == _PLAIN_SWEEPS - 1:
-            g_old = yn[1, :3].copy()         # the iterate before u: extrapolation history
+    if max_iter > 1:
+        act = np.flatnonzero(~done)
+        res = _newton_start(_take_pairs(pairs, act), yn[1].take(act, axis=1),
+                            y[1].take(act, axis=1), q.take(act, axis=1), ub.take(act),
+                            lb.take(act), jf.take(act, axis=2), tol, max_iter - 1)
+        g[:, act], q[:, act], ub[act], lb[act], done[act], extra = res
+        cnt[act] += extra
+    return _finish(ra, ca, g, q, ub, lb, cnt, done, tol, pairs)
+
+
+def _newton_start(pairs, u, g, q, ub, lb, jf, tol, n_iter):
+    """The pairs the first sweep left open (arrays restricted to them): one Newton step.
+
+    From the first sweep ``u -> g = G(u)`` (homogeneous (4, m), A-local) and its Jacobian
+    factors ``jf``, the step solves (I - J) delta = G(u) - u (barely damped: _MU_START), is
+    projected onto A and swept, and is kept where its pair is closer than (q, g) (bounds
+    ``ub``, ``lb``), so the upper bound never increases. For a witness sliding along an edge
+    or a face (G affine there) it lands on the answer. Pairs whose gap is still above
+    _EXTRAP_TOL * tol (a certified distance does not certify the witness direction) go on
+    with :func:`_continue`. Returns g, q, ub, lb, done and the iterations spent per pair.
+    """
+    v = _views(pairs)
+    m = ub.shape[0]
+    h_b, h_a = v[6], v[7]
+    max_len = 2.0 * np.sqrt(np.dot(_ONES3, h_a * h_a + h_b * h_b))
+    step = _newton_step(_jacobian(jf, v[0], v[1]), g[:3] - u[:3], np.full(m, 1.0 + _MU_START),
+                        max_len)
+    step += u[:3]
+    x, y, yn, t = _buffers(m)
+    _project(step, v[3], v[5], v[7], v[9], v[11], y[1, :3])
+    _rotate(v[0], y[1], x[0])
+    ub2, lb2 = _sweep(v, x[0], x, y, yn, t)
+    better = ub2 <= ub
+    if better.all():                               # the usual case: no selection needed
+        g, q, ub, lb = yn[1], x[1], ub2, lb2
+    else:
+        g = np.where(better, yn[1], g)
+        q = np.where(better, x[1], q)
+        ub = np.where(better, ub2, ub)
+        lb = np.where(better, lb2, lb)
+    gap = ub - np.maximum(lb, 0.0)
+    done = gap <= tol
+    count = np.ones(m, dtype=np.int64)
+    if n_iter > 1:
+        act = np.flatnonzero(gap > _EXTRAP_TOL * tol)
+        if act.size:
+            res = _continue(_take_pairs(pairs, act), g[:3].take(act, axis=1), tol, n_iter - 1)
+            g[:3, act], q[:, act], ub[act], lb[act], done[act], extra = res
+            count[act] += extra
+    return g[:3], q, ub, lb, done, count
+
+
+def _continue(pairs, g, tol, n_iter):
+    """Pairs a Newton step did not settle: _PLAIN_SWEEPS plain sweeps from ``g`` (on A,
+    (3, m) A-local), then :func:`_accelerate` on the ones still open. Returns g, q, ub, lb,
+    done and the iterations spent per pair."""
+    v = _views(pairs)
+    m = g.shape[1]
+    x, y, yn, t = _buffers(m)
+    y[1, :3] = g
+    _rotate(v[0], y[1], x[0])
+    done = np.zeros(m, dtype=bool)
+    cnt = np.zeros(m, dtype=np.int64)
+    it = 0
+    while it < n_iter and it < _PLAIN_SWEEPS and not done.all():
         ub, lb = _sweep(v, x[0], x, y, yn, t)
         y, yn = yn, y
         cnt += ~done
         it += 1
         done |= ub - np.maximum(lb, 0.0) <= tol
-    g, q = y[1, :3], x[1]
-    if it < max_iter and not done.all():
-        # --- later sweeps, on the unconverged pairs only: plain and accelerated candidates --
+    g_new, q = y[1, :3], x[1]
+    if it == _PLAIN_SWEEPS and it < n_iter and not done.all():
+        # three iterates g -> yn[1] -> y[1] on A: the history of the extrapolation
         act = np.flatnonzero(~done)
-        sub = _take_pairs(pairs, act)
-        res = _accelerate(sub, g_old.take(act, axis=1), yn[1].take(act, axis=1),
+        res = _accelerate(_take_pairs(pairs, act), g.take(act, axis=1), yn[1].take(act, axis=1),
                           y[1].take(act, axis=1), q.take(act, axis=1), ub.take(act),
-                          lb.take(act), tol, max_iter - it)
-        g[:, act], q[:, act], ub[act], lb[act], done[act], extra = res
+                          lb.take(act), tol, n_iter - it)
+        g_new[:, act], q[:, act], ub[act], lb[act], done[act], extra = res
         cnt[act] += extra
-    return _finish(a, g, q, ub, lb, cnt, done, tol, pairs)
+    return g_new, q, ub, lb, done, cnt
 
 
 def _accelerate(pairs, g0, u, g, q, ub, lb, tol, n_iter):
@@ -586,22 +699,16 @@ def _newton_phase(pairs, u, g, jf, tol, n_iter):
     return g[:3], q, ub, lb, done, count
 
 
-def _finish(a, g, q, ub, lb, cnt, conv, tol, pairs):
-    """Results in world coordinates from the A-local answers g (on A), q (on B), (3, k)."""
+def _finish(ra, ca, g, q, ub, lb, cnt, conv, tol, pairs) -> RawPairs:
+    """World results from the A-local answers g (on A), q (on B), (3, k)."""
     k = ub.shape[0]
-    ra, ca = a.rot, a.pos
     vec = np.empty((3, 3, k))                      # [vector, coord, pair]: g, q, normal
     vec[0] = g
     vec[1] = q
     np.subtract(g, q, out=vec[2])
     vec[2] /= np.maximum(ub, _TINY)
-    world = np.einsum("ijn,vjn->vin", ra.transpose(1, 2, 0).copy(), vec)  # [vector, coord, pair]
-    world = world.transpose(0, 2, 1).copy()         # [vector, pair, coord]
-    point_a = world[0]
-    point_a += ca
-    point_b = world[1]
-    point_b += ca
-    normal = world[2]
+    world = np.einsum("ijn,vjn->vin", ra, vec)
+    world[:2] += ca
     gap = ub - lb
     np.maximum(gap, 0.0, out=gap)
     inter = ub <= tol
@@ -609,8 +716,8 @@ def _finish(a, g, q, ub, lb, cnt, conv, tol, pairs):
         cnt = np.ones(k, dtype=np.int64)
     if conv is None:
         conv = np.ones(k, dtype=bool)
-    if not np.count_nonzero(inter):
-        return PairDistances(ub, point_a, point_b, normal, cnt, conv, inter, gap)
+    if not inter.any():
+        return RawPairs(ub, world, vec[0], cnt, conv, inter, gap)
     dist = np.where(inter, 0.0, ub)
     idx = np.flatnonzero(inter)
     f5, b5, ct = _take_pairs(pairs, idx)
@@ -621,9 +728,9 @@ def _finish(a, g, q, ub, lb, cnt, conv, tol, pairs):
     # rst[:, j] = B's axis j in A-local coordinates: rst[i, j] = R^T[i, j]
     n_loc = _penetration_normal(np.ascontiguousarray(b5[:, :3]), np.ascontiguousarray(b5[:, 3]),
                                 cst_a, cst_b)
-    normal[idx] = np.einsum("kij,jk->ki", ra[idx], n_loc)
+    world[2][:, idx] = np.einsum("ijm,jm->im", ra[:, :, idx], n_loc)
     gap[idx] = np.minimum(ub[idx], gap[idx])
-    return PairDistances(dist, point_a, point_b, normal, cnt, conv, inter, gap)
+    return RawPairs(dist, world, vec[0], cnt, conv, inter, gap)
 
 
 def _penetration_normal(rst: np.ndarray, ta: np.ndarray, cst_a: Consts,

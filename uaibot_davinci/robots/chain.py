@@ -30,6 +30,11 @@ from ..validation import as_finite_array, as_htm, as_points, as_vector
 __all__ = ["DHChain", "REVOLUTE", "PRISMATIC"]
 
 REVOLUTE, PRISMATIC = 0, 1
+#: Which of (cos, sin) of theta each of the entries 0..7 of a DH transform multiplies.
+_DH_TRIG = np.array([0, 1, 1, 0, 1, 0, 0, 1])
+#: Index cycles of a row-wise cross product: (a x b)_i = a_{i+1} b_{i+2} - a_{i+2} b_{i+1}.
+_C1 = np.array([1, 2, 0])
+_C2 = np.array([2, 0, 1])
 
 
 class DHChain:
@@ -70,8 +75,8 @@ class DHChain:
         self.alpha = as_vector(alpha, "alpha", n)
         self.a = as_vector(a, "a", n)
         self.joint_types = _parse_joint_types(joint_types, n)
-        self.htm = np.eye(4) if htm is None else as_htm(htm, "htm")
-        self.htm_base_0 = np.eye(4) if htm_base_0 is None else as_htm(htm_base_0, "htm_base_0")
+        self._htm_base_0 = np.eye(4) if htm_base_0 is None else as_htm(htm_base_0, "htm_base_0")
+        self.htm = np.eye(4) if htm is None else htm
         self.htm_n_eef = np.eye(4) if htm_n_eef is None else as_htm(htm_n_eef, "htm_n_eef")
         if joint_limits is None:
             joint_limits = np.tile([-np.inf, np.inf], (n, 1))
@@ -83,9 +88,25 @@ class DHChain:
         self.joint_limits = lim
         self.q0 = np.zeros(n) if q0 is None else as_vector(q0, "q0", n)
         self.name = str(name)
+        self._refresh_fk_tables()
+
+    def _refresh_fk_tables(self) -> None:
+        """Constant tables of :meth:`_frames_one` (call again after changing the DH data)."""
+        n = self.n
         self._cos_alpha = np.cos(self.alpha)
         self._sin_alpha = np.sin(self.alpha)
         self._revolute = self.joint_types == REVOLUTE
+        self._rev_f = self._revolute.astype(np.float64)
+        self._pri_f = 1.0 - self._rev_f
+        self._phase = np.array([[0.0], [np.pi / 2]])
+        ca, sa, a = self._cos_alpha, self._sin_alpha, self.a
+        # row-major entries 0..7 of a DH transform: cos or sin of theta times a constant
+        self._dh_coef = np.stack((np.ones(n), -ca, sa, a, np.ones(n), ca, -sa, a))
+        const = np.zeros((n, 16))
+        const[:, 9], const[:, 10], const[:, 11], const[:, 15] = sa, ca, self.d, 1.0
+        self._dh_const = const
+        self._link_masks = np.tri(n + 1, n)
+        self._link_masks[n] = 0.0
 
     # ------------------------------------------------------------------ basics
     @property
@@ -99,9 +120,24 @@ class DHChain:
         return self._revolute
 
     @property
+    def htm(self) -> np.ndarray:
+        """(4, 4) world pose of the chain's mount; assigning it moves the chain."""
+        return self._htm
+
+    @htm.setter
+    def htm(self, value: Any) -> None:
+        self._htm = as_htm(value, "htm")
+        self._htm_base = self._htm @ self._htm_base_0
+
+    @property
+    def htm_base_0(self) -> np.ndarray:
+        """(4, 4) pose of the frame of joint 0 relative to ``htm``."""
+        return self._htm_base_0
+
+    @property
     def htm_base(self) -> np.ndarray:
         """(4, 4) world pose of the frame before joint 0 (``htm @ htm_base_0``)."""
-        return self.htm @ self.htm_base_0
+        return self._htm_base.copy()
 
     def check_q(self, q: Any, name: str = "q") -> np.ndarray:
         """Validate a configuration (n,) or batch (B, n); return it as float64."""
@@ -135,6 +171,8 @@ class DHChain:
         This is the hot-path entry (no input check); the public methods call it.
         """
         q = np.asarray(q, dtype=np.float64)
+        if q.ndim == 1:
+            return self._frames_one(q)
         batch = q.shape[:-1]
         theta = np.where(self._revolute, self.theta + q, self.theta)
         dd = np.where(self._revolute, self.d, self.d + q)
@@ -157,6 +195,28 @@ class DHChain:
         out[..., 0, :, :] = self.htm_base
         for i in range(self.n):
             out[..., i + 1, :, :] = out[..., i, :, :] @ T[..., i, :, :]
+        return out
+
+    def _frames_one(self, q: np.ndarray) -> np.ndarray:
+        """:meth:`frames` of one configuration (n,): the control step's path, a fixed handful
+        of numpy calls to build all n DH transforms plus one 4x4 product per joint."""
+        n = self.n
+        theta = self._rev_f * q
+        theta += self.theta
+        trig = np.cos(theta - self._phase)              # (2, n): cos, sin
+        entries = trig.take(_DH_TRIG, axis=0)          # (8, n): entries 0..7 of the rows 0, 1
+        entries *= self._dh_coef
+        T = self._dh_const.copy()                       # (n, 16): the q-independent entries
+        T[:, :8] = entries.T
+        T[:, 11] += self._pri_f * q                     # d (+ q for a prismatic joint)
+        T = T.reshape(n, 4, 4)
+        out = np.empty((n + 1, 4, 4))
+        out[0] = self._htm_base
+        prev = out[0]
+        for i in range(n):
+            nxt = out[i + 1]
+            np.matmul(prev, T[i], out=nxt)
+            prev = nxt
         return out
 
     def fkm(self, q: Any, axis: Literal["eef", "dh"] = "eef") -> np.ndarray:
@@ -210,25 +270,45 @@ class DHChain:
         J[3:] = (Z * rev[:, None]).T
         return T, J
 
+    def normal_row_weights(self, F: np.ndarray) -> np.ndarray:
+        """(6, n) weights W with ``n^T J_x = [x x n, n] @ W`` for a point x on the last link.
+
+        For a revolute joint j, n . (z_j x (x - o_j)) = z_j . (x x n) - n . (z_j x o_j), so
+        column j is [z_j, -(z_j x o_j)]; for a prismatic joint it is [0, z_j]. Multiply the
+        rows by ``link_masks[link]`` for points on earlier links. F: (n+1, 4, 4) frames of
+        one configuration.
+        """
+        Z = F[:-1, :3, 2]
+        O = F[:-1, :3, 3]
+        W = np.empty((6, self.n))
+        np.multiply(Z.T, self._rev_f, out=W[:3])
+        M = Z[:, _C2] * O[:, _C1]                 # -(z x o) = o x z, row-wise
+        M -= Z[:, _C1] * O[:, _C2]
+        M *= self._rev_f[:, None]
+        M += Z * self._pri_f[:, None]
+        W[3:] = M.T
+        return W
+
+    @property
+    def link_masks(self) -> np.ndarray:
+        """(n+1, n) 0/1 table: row l (< n) marks the joints that move link l, row n is zero
+        (the mask of a point that does not belong to this chain)."""
+        return self._link_masks
+
     def normal_jacobian_rows(self, F: np.ndarray, links: np.ndarray, points: np.ndarray,
                              normals: np.ndarray) -> np.ndarray:
         """Rows n_i^T J_{x_i} (k, n): how fast each point moves along its direction n_i.
 
         Distance rows (thesis 3.4) need only this projection, never the full (k, 3, n) point
-        Jacobians. For a revolute joint j, n . (z_j x (x - o_j)) = z_j . (x x n) - n . (z_j x o_j),
-        so every row is two small matrix products with the joint axes z_j and their moments
-        z_j x o_j; for a prismatic joint it is n . z_j.
+        Jacobians: every row is one product with :meth:`normal_row_weights`.
 
         Args:
             F: (n+1, 4, 4) frames from :meth:`frames` (one configuration).
             links: (k,) link of each point; points, normals: (k, 3), world.
         """
-        Z = F[:-1, :3, 2]
-        O = F[:-1, :3, 3]
-        M = cross_rows(Z, O)
-        xn = cross_rows(points, normals)
-        rows = np.where(self._revolute, xn @ Z.T - normals @ M.T, normals @ Z.T)
-        rows *= np.arange(self.n) <= np.asarray(links)[:, None]
+        X = np.concatenate((cross_rows(points, normals), normals), axis=1)
+        rows = X @ self.normal_row_weights(F)
+        rows *= self._link_masks.take(np.asarray(links), axis=0)
         return rows
 
     def jac_point(self, q: Any, link: int, point: Any) -> np.ndarray:

@@ -20,14 +20,19 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from ..collision.aabb import _extent, aabb
-from ..collision.distance import _distance_pairs, distance_pairs
+from ..collision._kernels import RADIAL_MASK
+from ..collision.aabb import aabb
+from ..collision.distance import pair_consts, pairs_soa
 from ..collision.primitives import Ball, Box, Cylinder, PrimitiveArrays, pack
 from .manipulator import Manipulator, RigidBody
 
 __all__ = ["DistanceRows", "ArmDistances", "as_obstacle_arrays"]
 
 STATIC, SELF, ARM = 0, 1, 2
+_ONES6 = np.ones(6)
+#: Index cycles of a column-wise cross product (see chain.normal_row_weights).
+_C1 = np.array([1, 2, 0])
+_C2 = np.array([2, 0, 1])
 
 
 @dataclass(frozen=True)
@@ -47,6 +52,7 @@ class DistanceRows:
         obstacle_link: (k,) the other primitive's link (self / other arm), -1 for static ones.
         intersecting: (k,) the pair overlaps.
         converged: (k,) alternating projections met the tolerance.
+        iterations: (k,) alternating-projection sweeps the pair took.
         jac_other: (k, n_other) d(dist)/dq_other for rows against another arm, else None.
     """
 
@@ -61,6 +67,7 @@ class DistanceRows:
     obstacle_link: np.ndarray
     intersecting: np.ndarray
     converged: np.ndarray
+    iterations: np.ndarray
     jac_other: np.ndarray | None = None
 
     def __len__(self) -> int:
@@ -172,9 +179,9 @@ class ArmDistances:
             f.offset = offset
             offset += len(f.ia)
         self.families = fams
-        self._warm_a = np.zeros((offset, 3))       # last witness on a, in a's frame
-        self._warm_next = np.zeros((offset, 3))    # predicted next witness, a's frame
-        self._warm_ok = np.zeros(offset, dtype=bool)
+        self._warm_a = np.zeros((3, offset))       # last witness on a, in a's frame
+        self._warm_next = np.zeros((3, offset))    # predicted next witness, a's frame
+        self._warm_ok = np.zeros(offset)           # 1.0 where the pair ran in the last step
         self._build_pool()
 
     @staticmethod
@@ -190,16 +197,20 @@ class ArmDistances:
 
     def reset_warm_start(self) -> None:
         """Forget the previous step's witness points."""
-        self._warm_ok[:] = False
+        self._warm_ok[:] = 0.0
 
     def _build_pool(self) -> None:
-        """Fix, once, where every candidate pair's primitives sit in one pool of primitives.
+        """Fix, once, where every candidate pair's primitives sit in one pool of primitives,
+        and everything about the candidates that does not change from step to step.
 
-        Pool layout: [arm primitives (this step) | static primitives of every static family
-        (constant) | each other arm's primitives (their step)]. Pair i of the concatenated
-        candidates is (arm primitive ``_ca[i]``, pool primitive ``_cb[i]``).
+        Pool layout (columns): [arm primitives (this step) | static primitives of every static
+        family (constant) | each other arm's primitives (their step)]. Pair i of the
+        concatenated candidates is (arm primitive ``_ca[i]``, pool primitive ``_cb[i]``).
+        Structure of arrays: ``_pool`` (15, N) rows [rot (9, row-major) | pos (3) | half (3)],
+        so that a pair batch is one gather per side and the kernel reads rows, not strides.
         """
-        m = self.arm.n_primitives
+        arm = self.arm
+        m = arm.n_primitives
         statics = [f.statics for f in self.families if f.kind == STATIC]
         start = m + sum(len(s) for s in statics)
         sizes = [m] + [len(s) for s in statics]
@@ -223,43 +234,71 @@ class ArmDistances:
             fam.append(np.full(len(f.ia), fi))
         cat = (lambda xs, dt: np.concatenate(xs).astype(dt) if xs else np.zeros(0, dt))
         self._ca, self._cb = cat(ca, np.int64), cat(cb, np.int64)
-        self._cmu, self._cfam = cat(mu, np.float64), cat(fam, np.int64)
-        self._cmu2 = self._cmu * self._cmu
+        self._cmu2 = cat(mu, np.float64) ** 2
+        cfam = cat(fam, np.int64)
         total = sum(sizes)
-        self._pool_kind = np.zeros(total, dtype=np.int64)
-        # one row per primitive [rot (9) | pos (3) | half (3)], so a pair batch is one gather;
-        # rot, pos and half are views into it
-        self._pool_f = np.zeros((total, 15))
-        self._pool_rot = self._pool_f[:, :9].reshape(total, 3, 3)
-        self._pool_pos = self._pool_f[:, 9:12]
-        self._pool_half = self._pool_f[:, 12:15]
+        kind = np.zeros(total, dtype=np.int64)
+        self._pool = np.zeros((15, total))
+        # world AABBs as [lo; -hi] and [-hi; lo] (6, N): the per-axis gaps of a pair are the
+        # positive parts of one sum, _box_s[:, a] + _box_t[:, b]
+        self._box_s = np.zeros((6, total))
+        self._box_t = np.zeros((6, total))
         # what each pool primitive is, for the rows' labels: its link (-1 for a static
         # obstacle) and its index (within its link, or within its obstacle list)
-        self._pool_link = np.full(total, -1, dtype=np.int64)
-        self._pool_index = np.zeros(total, dtype=np.int64)
-        self._pool_link[:m] = self.arm._packed.link
-        self._pool_index[:m] = self.arm._packed.index_in_link
-        # AABBs as one (N, 2, 3) array [lo; hi] so the broad phase gathers once per side
-        self._pool_box = np.zeros((total, 2, 3))
-        self._pool_kind[:m] = self.arm._packed.kind
-        self._pool_half[:m] = self.arm._packed.half
+        link = np.full(total, -1, dtype=np.int64)
+        index = np.zeros(total, dtype=np.int64)
+
+        def put(sl, packed_kind, half):
+            kind[sl] = packed_kind
+            self._pool[12:15, sl] = half.T
+
+        put(slice(0, m), arm._packed.kind, arm._packed.half)
+        link[:m], index[:m] = arm._packed.link, arm._packed.index_in_link
         off = m
         for f in self.families:
             if f.kind == STATIC:
                 sl = slice(off, off + len(f.statics))
-                self._pool_kind[sl], self._pool_rot[sl] = f.statics.kind, f.statics.rot
-                self._pool_pos[sl], self._pool_half[sl] = f.statics.pos, f.statics.half
-                self._pool_box[sl, 0], self._pool_box[sl, 1] = f.static_lo, f.static_hi
-                self._pool_index[sl] = np.arange(len(f.statics))
+                put(sl, f.statics.kind, f.statics.half)
+                self._pool[0:9, sl] = f.statics.rot.reshape(-1, 9).T
+                self._pool[9:12, sl] = f.statics.pos.T
+                self._set_boxes(sl, f.static_lo.T, f.static_hi.T)
+                index[sl] = np.arange(len(f.statics))
                 off += len(f.statics)
         for _, f, o in self._other_slots:
             sl = slice(o, o + f.other.n_primitives)
-            self._pool_kind[sl], self._pool_half[sl] = f.other._packed.kind, f.other._packed.half
-            self._pool_link[sl] = f.other._packed.link
-            self._pool_index[sl] = f.other._packed.index_in_link
-        self._fam_kind = np.array([f.kind for f in self.families], dtype=np.int64)
-        self._cself = self._fam_kind[self._cfam] == SELF if len(self._cfam) else np.zeros(0, bool)
-        self._fam_bounds = np.array([f.offset for f in self.families] + [len(self._ca)])
+            put(sl, f.other._packed.kind, f.other._packed.half)
+            link[sl], index[sl] = f.other._packed.link, f.other._packed.index_in_link
+        self._extent_consts = {id(arm): _extent_consts(arm)}
+        for _, f, _o in self._other_slots:
+            self._extent_consts[id(f.other)] = _extent_consts(f.other)
+        # per candidate: the kernel's constants, the labels [link, index] of both sides and
+        # which row of arm.link_masks each side's Jacobian rows take (the zero row n for a
+        # side that is not this arm's)
+        ca, cb = self._ca, self._cb
+        self._cand_ct = pair_consts(kind[ca], self._pool[12:15, ca].T, kind[cb],
+                                    self._pool[12:15, cb].T)
+        self._cand_labels = np.stack((link[ca], index[ca], link[cb], index[cb]))
+        fam_kind = np.array([f.kind for f in self.families] + [STATIC], dtype=np.int64)
+        is_self = fam_kind[cfam] == SELF
+        self._cand_mask = np.stack((link[ca], np.where(is_self, link[cb], arm.n)))
+        self._fam_bounds = np.array([f.offset for f in self.families] + [len(ca)])
+
+    def _set_boxes(self, sl: slice, lo: np.ndarray, hi: np.ndarray) -> None:
+        """Write world AABBs (3, s) of pool columns ``sl``."""
+        self._box_s[:3, sl] = lo
+        np.negative(hi, out=self._box_s[3:, sl])
+        self._box_t[:3, sl] = self._box_s[3:, sl]
+        self._box_t[3:, sl] = lo
+
+    def _place(self, chain: Manipulator, F: np.ndarray, sl: slice) -> None:
+        """World poses and AABBs of ``chain``'s primitives (frames F) into pool columns sl."""
+        H = chain.primitive_htm_from_frames(F)
+        rot = self._pool[0:9, sl]
+        rot[...] = H[:, :3, :3].reshape(-1, 9).T
+        pos = self._pool[9:12, sl]
+        pos[...] = H[:, :3, 3].T
+        ext = _extent_soa(rot, self._extent_consts[id(chain)])
+        self._set_boxes(sl, pos - ext, pos + ext)
 
     def compute(self, q: Any, q_others: Mapping[str, Any] | Sequence[Any] | None = None,
                 F: np.ndarray | None = None, check: bool = True) -> dict[str, DistanceRows]:
@@ -282,82 +321,87 @@ class ArmDistances:
                 raise ValueError(f"q must have shape ({arm.n},), got {q.shape}")
         if F is None:
             F = arm.frames(q)
-        m = arm.n_primitives
         # world primitives of the arm (and of other arms) written into the pool in place
-        H = arm.primitive_htm_from_frames(F)
-        self._pool_rot[:m] = H[:, :3, :3]
-        self._pool_pos[:m] = H[:, :3, 3]
-        ext = _extent_of(self._pool_kind[:m], self._pool_rot[:m], self._pool_half[:m])
-        box = self._pool_box
-        box[:m, 0] = self._pool_pos[:m] - ext
-        box[:m, 1] = self._pool_pos[:m] + ext
+        self._place(arm, F, slice(0, arm.n_primitives))
         other_frames = {}
         for fi, f, o in self._other_slots:
             Fo = f.other.frames(self._other_q(f.other, fi, q_others))
             other_frames[fi] = Fo
-            Ho = f.other.primitive_htm_from_frames(Fo)
-            sl = slice(o, o + f.other.n_primitives)
-            self._pool_rot[sl], self._pool_pos[sl] = Ho[:, :3, :3], Ho[:, :3, 3]
-            ext = _extent_of(self._pool_kind[sl], self._pool_rot[sl], self._pool_half[sl])
-            box[sl, 0], box[sl, 1] = self._pool_pos[sl] - ext, self._pool_pos[sl] + ext
+            self._place(f.other, Fo, slice(o, o + f.other.n_primitives))
 
         # broad phase: every family's candidates in one vectorised AABB test
-        ca, cb = self._ca, self._cb
-        ba, bb = box[ca], box[cb]
-        gap = np.maximum(np.maximum(ba[:, 0] - bb[:, 1], bb[:, 0] - ba[:, 1]), 0.0)
-        rows = np.flatnonzero(np.einsum("ij,ij->i", gap, gap) < self._cmu2)
-        ia, ib = ca[rows], cb[rows]
+        gap = self._box_s.take(self._ca, axis=1)
+        gap += self._box_t.take(self._cb, axis=1)
+        np.maximum(gap, 0.0, out=gap)
+        gap *= gap
+        rows = np.flatnonzero(np.dot(_ONES6, gap) < self._cmu2)
         # candidates are stored family by family, so each family's rows are one slice
         cut = np.searchsorted(rows, self._fam_bounds)
         k = len(rows)
-        fa, fb = self._pool_f[ia], self._pool_f[ib]
-        A = PrimitiveArrays(self._pool_kind[ia], fa[:, :9].reshape(k, 3, 3), fa[:, 9:12], fa[:, 12:15])
-        B = PrimitiveArrays(self._pool_kind[ib], fb[:, :9].reshape(k, 3, 3), fb[:, 9:12], fb[:, 12:15])
+        if k == 0:
+            return self._empty(other_frames)
+        pa = self._pool.take(self._ca.take(rows), axis=1)
+        pb = self._pool.take(self._cb.take(rows), axis=1)
         # narrow phase: one warm-started alternating-projection call for all pairs.
         # Warm start: the witness point on a predicted from the last two steps (the last one
         # plus its change: along an edge the witness slides faster than the link moves),
-        # kept in a's own frame so that it moves with its link. Only the start point
-        # changes; the certified stopping rule decides when a pair is done.
-        ok = self._warm_ok[rows]
-        start = A.pos + np.einsum("kij,kj->ki", A.rot, self._warm_next[rows])
-        if not ok.all():
-            start[~ok] = A.pos[~ok]
-        if k:
-            res = _distance_pairs(A, B, start, self.tol, self.max_iter)
-        else:
-            res = distance_pairs(A, B)
-        new_local = np.einsum("kji,kj->ki", A.rot, res.point_a - A.pos)
-        self._warm_next[rows] = new_local + ok[:, None] * (new_local - self._warm_a[rows])
-        self._warm_a[rows] = new_local
-        self._warm_ok[:] = False
-        self._warm_ok[rows] = True
+        # kept in a's own frame so that it moves with its link; the centre of a for pairs
+        # that were not computed in the previous step. Only the start point changes; the
+        # certified stopping rule decides when a pair is done.
+        ok = self._warm_ok.take(rows)
+        u0 = self._warm_next.take(rows, axis=1)
+        u0 *= ok
+        res = pairs_soa(pa[0:9].reshape(3, 3, k), pa[9:12], pb[0:9].reshape(3, 3, k), pb[9:12],
+                        self._cand_ct.take(rows, axis=1), u0, self.tol, self.max_iter)
+        new = res.local_a
+        nxt = new - self._warm_a.take(rows, axis=1)
+        nxt *= ok
+        nxt += new
+        self._warm_next[:, rows] = nxt
+        self._warm_a[:, rows] = new
+        self._warm_ok[:] = 0.0
+        self._warm_ok[rows] = 1.0
 
-        # rows n^T (J_xa - J_xb): the arm's witness points, and for self pairs the other one too
-        la, pa = self._pool_link[ia], self._pool_index[ia]
-        lb, pb = self._pool_link[ib], self._pool_index[ib]
-        is_self = self._cself[rows]
-        if is_self.any():
-            sb = np.flatnonzero(is_self)
-            both = arm.normal_jacobian_rows(
-                F, np.concatenate((la, lb[sb])), np.concatenate((res.point_a, res.point_b[sb])),
-                np.concatenate((res.normal, res.normal[sb])))
-            jac = both[:k]
-            jac[sb] -= both[k:]
-        else:
-            jac = arm.normal_jacobian_rows(F, la, res.point_a, res.normal)
+        # rows n^T (J_xa - J_xb), J_xb = 0 unless the b side is this arm's too (self pairs):
+        # both sides' [x x n, n] in one product with the arm's weights, masked per link
+        world = res.world                                   # [point_a, point_b, normal]
+        pts, nrm = world[:2], world[2]
+        X = np.empty((2, 6, k))
+        np.multiply(pts[:, _C1], nrm[_C2], out=X[:, :3])
+        X[:, :3] -= pts[:, _C2] * nrm[_C1]
+        X[:, 3:] = nrm
+        both = np.matmul(X.transpose(0, 2, 1), arm.normal_row_weights(F))   # (2, k, n)
+        both *= arm.link_masks.take(self._cand_mask.take(rows, axis=1), axis=0)
+        jac = both[0]
+        jac -= both[1]
 
+        wt = np.ascontiguousarray(world.transpose(0, 2, 1))  # (3, k, 3)
+        lab = self._cand_labels.take(rows, axis=1)
         out: dict[str, DistanceRows] = {}
         for fi, f in enumerate(self.families):
             sl = slice(int(cut[fi]), int(cut[fi + 1]))
             jac_other = None
             if f.kind == ARM:
-                jac_other = -f.other.normal_jacobian_rows(other_frames[fi], lb[sl],
-                                                          res.point_b[sl], res.normal[sl])
+                jac_other = -f.other.normal_jacobian_rows(other_frames[fi], lab[2, sl],
+                                                          wt[1, sl], wt[2, sl])
             out[f.name] = DistanceRows(
-                dist=res.dist[sl], jac=jac[sl], point_robot=res.point_a[sl],
-                point_obstacle=res.point_b[sl], normal=res.normal[sl], link=la[sl],
-                primitive=pa[sl], obstacle=pb[sl], obstacle_link=lb[sl],
-                intersecting=res.intersecting[sl], converged=res.converged[sl], jac_other=jac_other)
+                dist=res.dist[sl], jac=jac[sl], point_robot=wt[0, sl], point_obstacle=wt[1, sl],
+                normal=wt[2, sl], link=lab[0, sl], primitive=lab[1, sl], obstacle=lab[3, sl],
+                obstacle_link=lab[2, sl], intersecting=res.intersecting[sl],
+                converged=res.converged[sl], iterations=res.iterations[sl], jac_other=jac_other)
+        return out
+
+    def _empty(self, other_frames: dict) -> dict[str, DistanceRows]:
+        """Rows of a step where no candidate pair survived the broad phase."""
+        self._warm_ok[:] = 0.0
+        z3, zi = np.zeros((0, 3)), np.zeros(0, dtype=np.int64)
+        out = {}
+        for fi, f in enumerate(self.families):
+            out[f.name] = DistanceRows(
+                dist=np.zeros(0), jac=np.zeros((0, self.arm.n)), point_robot=z3,
+                point_obstacle=z3, normal=z3, link=zi, primitive=zi, obstacle=zi,
+                obstacle_link=zi, intersecting=np.zeros(0, bool), converged=np.zeros(0, bool), iterations=zi,
+                jac_other=np.zeros((0, f.other.n)) if f.kind == ARM else None)
         return out
 
     def _other_q(self, other: Manipulator, fi: int, q_others: Any) -> np.ndarray:
@@ -370,7 +414,24 @@ class ArmDistances:
         return other.check_q(q_others[pos], f"q_others[{pos}]")
 
 
-def _extent_of(kind: np.ndarray, rot: np.ndarray, half: np.ndarray) -> np.ndarray:
-    """(k, 3) world AABB half extents (no checks)."""
-    return _extent(PrimitiveArrays(kind, rot, None, half))  # type: ignore[arg-type]
+def _extent_consts(chain: Manipulator) -> np.ndarray:
+    """(2, 3, m) [wc * half; w] per primitive axis j of ``chain``'s primitives (see _extent_soa)."""
+    w = RADIAL_MASK[chain._packed.kind].T                  # (3, m)
+    half = chain._packed.half.T
+    return np.stack(((1.0 - w) * half, w, half[:1] * np.ones((3, 1))))
 
+
+def _extent_soa(rot: np.ndarray, cst: np.ndarray) -> np.ndarray:
+    """(3, m) world AABB half extents of m primitives, rotations ``rot`` (9, m) row-major.
+
+    Along world axis i: sum_j |R_ij| wc_j half_j + r sqrt(sum_j R_ij^2 w_j) (w the radial mask).
+    """
+    r3 = rot.reshape(3, 3, -1)
+    m2 = np.empty((2,) + r3.shape)
+    np.abs(r3, out=m2[0])
+    np.multiply(r3, r3, out=m2[1])
+    s = np.einsum("sijn,sjn->sin", m2, cst[:2])
+    ext = np.sqrt(s[1])
+    ext *= cst[2]
+    ext += s[0]
+    return ext
