@@ -477,7 +477,7 @@ def pairs_soa(ra: np.ndarray, ca: np.ndarray, rb: np.ndarray, cb: np.ndarray, ct
         return _finish(ra, ca, g, q, ub, lb, None, None, tol, pairs)
     done = ub - np.maximum(lb, 0.0) <= tol   # certified (or intersecting)
     cnt = np.ones(k, dtype=np.int64)
-    if max_iter > 1:
+    if max_iter > 1 and not done.all():
         act = np.flatnonzero(~done)
         res = _newton_start(_take_pairs(pairs, act), yn[1].take(act, axis=1),
                             y[1].take(act, axis=1), q.take(act, axis=1), ub.take(act),

@@ -278,15 +278,15 @@ class DHChain:
         rows by ``link_masks[link]`` for points on earlier links. F: (n+1, 4, 4) frames of
         one configuration.
         """
-        Z = F[:-1, :3, 2]
-        O = F[:-1, :3, 3]
+        zo = np.ascontiguousarray(F[:-1, :3, 2:].transpose(2, 1, 0))   # (2, 3, n): [z; o]
+        z1, z2 = zo.take(_C1, axis=1), zo.take(_C2, axis=1)
         W = np.empty((6, self.n))
-        np.multiply(Z.T, self._rev_f, out=W[:3])
-        M = Z[:, _C2] * O[:, _C1]                 # -(z x o) = o x z, row-wise
-        M -= Z[:, _C1] * O[:, _C2]
-        M *= self._rev_f[:, None]
-        M += Z * self._pri_f[:, None]
-        W[3:] = M.T
+        np.multiply(zo[0], self._rev_f, out=W[:3])
+        m = z1[1] * z2[0]                          # -(z x o) = o x z
+        m -= z2[1] * z1[0]
+        m *= self._rev_f
+        np.multiply(zo[0], self._pri_f, out=W[3:])
+        W[3:] += m
         return W
 
     @property

@@ -281,6 +281,7 @@ class ArmDistances:
         fam_kind = np.array([f.kind for f in self.families] + [STATIC], dtype=np.int64)
         is_self = fam_kind[cfam] == SELF
         self._cand_mask = np.stack((link[ca], np.where(is_self, link[cb], arm.n)))
+        self._masks_t = np.ascontiguousarray(arm.link_masks.T)
         self._fam_bounds = np.array([f.offset for f in self.families] + [len(ca)])
 
     def _set_boxes(self, sl: slice, lo: np.ndarray, hi: np.ndarray) -> None:
@@ -366,14 +367,17 @@ class ArmDistances:
         # both sides' [x x n, n] in one product with the arm's weights, masked per link
         world = res.world                                   # [point_a, point_b, normal]
         pts, nrm = world[:2], world[2]
-        X = np.empty((2, 6, k))
-        np.multiply(pts[:, _C1], nrm[_C2], out=X[:, :3])
-        X[:, :3] -= pts[:, _C2] * nrm[_C1]
-        X[:, 3:] = nrm
-        both = np.matmul(X.transpose(0, 2, 1), arm.normal_row_weights(F))   # (2, k, n)
-        both *= arm.link_masks.take(self._cand_mask.take(rows, axis=1), axis=0)
-        jac = both[0]
-        jac -= both[1]
+        cross = pts.take(_C1, axis=1)
+        cross *= nrm.take(_C2, axis=0)
+        rest = pts.take(_C2, axis=1)
+        rest *= nrm.take(_C1, axis=0)
+        cross -= rest
+        X = np.empty((6, 2, k))                             # [x x n; n] of both sides
+        X[:3] = cross.transpose(1, 0, 2)
+        X[3:] = nrm[:, None, :]
+        both = arm.normal_row_weights(F).T @ X.reshape(6, 2 * k)    # (n, 2k)
+        both *= self._masks_t.take(self._cand_mask.take(rows, axis=1).ravel(), axis=1)
+        jac = np.subtract(both[:, :k], both[:, k:]).T       # (k, n)
 
         wt = np.ascontiguousarray(world.transpose(0, 2, 1))  # (3, k, 3)
         lab = self._cand_labels.take(rows, axis=1)
