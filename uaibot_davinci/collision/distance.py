@@ -366,8 +366,7 @@ def _jacobian(jf, fh, bh):
 def _newton_step(jac, f, mu1, max_len):
     """Solve (mu1 I - J) delta = f row-wise (Cramer's rule), ``mu1`` (n,) = 1 + damping;
     rescale to length <= max_len (n,)."""
-    a = _EYE3 * mu1
-    a -= jac
+    a = _EYE3 * mu1 - jac
     c4 = a.reshape(9, -1).take(_CRAMER, axis=0)   # (4, 9, n)
     c = c4[0] * c4[1]
     c -= c4[2] * c4[3]                             # c[3 i + j] = cofactor (i, j)
@@ -407,12 +406,16 @@ def _distance_pairs(a: PrimitiveArrays, b: PrimitiveArrays, start: Optional[np.n
 
 def pair_consts(kind_a: np.ndarray, half_a: np.ndarray, kind_b: np.ndarray,
                 half_b: np.ndarray) -> np.ndarray:
-    """Constant rows (_NR, k) of the projections and support functions of k pairs, from the
+    """Constant rows (_NR + 1, k) of the projections and support functions of k pairs, from the
     type codes (k,) and half sizes (k, 3) of both sides: pairs whose primitives keep their
     shape (an arm's links against the walls) can compute them once and reuse them."""
-    ct = _TYPE9.take(kind_b + 3 * kind_a, axis=1)
-    ct[12:] *= np.concatenate((half_b.T, half_a.T)).take(_HIDX, axis=0)
+    ct = np.empty((_NR + 1, kind_a.shape[0]))
+    _TYPE9.take(kind_b + 3 * kind_a, axis=1, out=ct[:_NR])
+    ct[12:_NR] *= np.concatenate((half_b.T, half_a.T)).take(_HIDX, axis=0)
     np.multiply(ct[24:30], ct[24:30], out=ct[24:30])
+    # last row: the longest Newton step, twice the diagonal of the pair's boxes
+    np.sqrt(np.dot(_ONES3, ct[12:15] * ct[12:15] + ct[15:18] * ct[15:18]), out=ct[_NR])
+    ct[_NR] *= 2.0
     return ct
 
 
@@ -440,7 +443,7 @@ def pairs_soa(ra: np.ndarray, ca: np.ndarray, rb: np.ndarray, cb: np.ndarray, ct
     Args:
         ra, rb: (3, 3, k) world rotations, ``ra[i, j, p]`` = R_A[i, j] of pair p.
         ca, cb: (3, k) world centres.
-        ct: (_NR, k) from :func:`pair_consts`.
+        ct: (_NR + 1, k) from :func:`pair_consts`.
         u0: (3, k) start points in A's frame (a previous ``local_a``), or None (centres).
         tol, max_iter: see :func:`distance_pairs`.
     """
@@ -500,10 +503,8 @@ def _newton_start(pairs, u, g, q, ub, lb, jf, tol, n_iter):
     """
     v = _views(pairs)
     m = ub.shape[0]
-    h_b, h_a = v[6], v[7]
-    max_len = 2.0 * np.sqrt(np.dot(_ONES3, h_a * h_a + h_b * h_b))
-    step = _newton_step(_jacobian(jf, v[0], v[1]), g[:3] - u[:3], np.full(m, 1.0 + _MU_START),
-                        max_len)
+    step = _newton_step(_jacobian(jf, v[0], v[1]), g[:3] - u[:3], 1.0 + _MU_START,
+                        pairs[2][_NR])
     step += u[:3]
     x, y, yn, t = _buffers(m)
     _project(step, v[3], v[5], v[7], v[9], v[11], y[1, :3])
@@ -662,8 +663,7 @@ def _newton_phase(pairs, u, g, jf, tol, n_iter):
     """
     v = _views(pairs)
     m = u.shape[1]
-    h_b, h_a = v[6], v[7]
-    max_len = 2.0 * np.sqrt(np.dot(_ONES3, h_a * h_a + h_b * h_b))
+    max_len = pairs[2][_NR]
     mu = np.full(m, _MU0)
     v2 = _views(_double_pairs(pairs))
     x, y, yn, t = _buffers(2 * m)

@@ -35,7 +35,7 @@ _C1 = np.array([1, 2, 0])
 _C2 = np.array([2, 0, 1])
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class DistanceRows:
     """Distance rows of k primitive pairs that survived AABB pruning.
 
