@@ -398,7 +398,7 @@ def _distance_pairs(a: PrimitiveArrays, b: PrimitiveArrays, start: Optional[np.n
         u0 = np.einsum("jin,jn->in", ra, start.T - ca)     # A-local: ra^T (s - c_A)
     raw = pairs_soa(ra, ca, np.ascontiguousarray(b.rot.transpose(1, 2, 0)),
                     np.ascontiguousarray(b.pos.T), pair_consts(a.kind, a.half, b.kind, b.half),
-                    u0, tol, max_iter)
+                    u0, tol, max_iter, jac_first=start is None)
     w = raw.world.transpose(0, 2, 1)
     return PairDistances(raw.dist, w[0].copy(), w[1].copy(), w[2].copy(), raw.iterations,
                          raw.converged, raw.intersecting, raw.gap)
@@ -437,7 +437,8 @@ class RawPairs(NamedTuple):
 
 
 def pairs_soa(ra: np.ndarray, ca: np.ndarray, rb: np.ndarray, cb: np.ndarray, ct: np.ndarray,
-              u0: Optional[np.ndarray], tol: float, max_iter: int) -> RawPairs:
+              u0: Optional[np.ndarray], tol: float, max_iter: int,
+              jac_first: bool = True) -> RawPairs:
     """The distance kernel on k >= 1 pairs in the structure-of-arrays layout (no checks).
 
     Args:
@@ -446,6 +447,10 @@ def pairs_soa(ra: np.ndarray, ca: np.ndarray, rb: np.ndarray, cb: np.ndarray, ct
         ct: (_NR + 1, k) from :func:`pair_consts`.
         u0: (3, k) start points in A's frame (a previous ``local_a``), or None (centres).
         tol, max_iter: see :func:`distance_pairs`.
+        jac_first: compute the Jacobian factors of the projections in the first sweep, for
+            all pairs (a few calls more), rather than again for the pairs it leaves open
+            (a few calls more, only when there are such pairs): True when open pairs are
+            expected (cold starts, large motions between calls).
     """
     k = ca.shape[1]
     # --- per-pair frames: f5 = [R | t | p0] (B-local from A-local, R = rb^T ra, t = c_A in
@@ -468,12 +473,16 @@ def pairs_soa(ra: np.ndarray, ca: np.ndarray, rb: np.ndarray, cb: np.ndarray, ct
     pairs = (f5, b5, ct)
     v = _views(pairs)
 
-    # --- first sweep on all pairs (enough for most warm-started pairs), with the Jacobian
-    # factors of its projections for the Newton step of the few pairs it leaves open -------
+    # --- first sweep on all pairs (enough for most warm-started pairs); the Newton step of
+    # the few pairs it leaves open needs the Jacobian factors of its two projections ------
     x, y, yn, t = _buffers(k)
     y[1, :3] = b5[:, 4]
-    jf = np.empty((6, 3, k))
-    ub, lb = _sweep_jac(v, f5[:, 4], x, y, yn, t, jf)
+    if jac_first:
+        jf_all = np.empty((6, 3, k))
+        ub, lb = _sweep_jac(v, f5[:, 4], x, y, yn, t, jf_all)
+    else:
+        jf_all = None
+        ub, lb = _sweep(v, f5[:, 4], x, y, yn, t)
     y, yn = yn, y                            # y[1]: g, the next start; yn[1]: its start u
     g, q = y[1, :3], x[1]
     if (ub - lb).max() <= tol:
@@ -484,18 +493,20 @@ def pairs_soa(ra: np.ndarray, ca: np.ndarray, rb: np.ndarray, cb: np.ndarray, ct
         act = np.flatnonzero(~done)
         res = _newton_start(_take_pairs(pairs, act), yn[1].take(act, axis=1),
                             y[1].take(act, axis=1), q.take(act, axis=1), ub.take(act),
-                            lb.take(act), jf.take(act, axis=2), tol, max_iter - 1)
+                            lb.take(act), tol, max_iter - 1,
+                            None if jf_all is None else jf_all.take(act, axis=2))
         g[:, act], q[:, act], ub[act], lb[act], done[act], extra = res
         cnt[act] += extra
     return _finish(ra, ca, g, q, ub, lb, cnt, done, tol, pairs)
 
 
-def _newton_start(pairs, u, g, q, ub, lb, jf, tol, n_iter):
+def _newton_start(pairs, u, g, q, ub, lb, tol, n_iter, jf=None):
     """The pairs the first sweep left open (arrays restricted to them): one Newton step.
 
-    From the first sweep ``u -> g = G(u)`` (homogeneous (4, m), A-local) and its Jacobian
-    factors ``jf``, the step solves (I - J) delta = G(u) - u (barely damped: _MU_START), is
-    projected onto A and swept, and is kept where its pair is closer than (q, g) (bounds
+    From the first sweep ``u -> g = G(u)`` (homogeneous (4, m), A-local; q its point on B)
+    and the Jacobians of its two projections, the step solves (I - J) delta = G(u) - u
+    (barely damped: _MU_START); the sweep from u + delta is kept where its pair is closer
+    than (q, g) (bounds
     ``ub``, ``lb``), so the upper bound never increases. For a witness sliding along an edge
     or a face (G affine there) it lands on the answer. Pairs whose gap is still above
     _EXTRAP_TOL * tol (a certified distance does not certify the witness direction) go on
@@ -503,12 +514,18 @@ def _newton_start(pairs, u, g, q, ub, lb, jf, tol, n_iter):
     """
     v = _views(pairs)
     m = ub.shape[0]
+    # Jacobian factors of the first sweep's two projections, at their inputs: the start in
+    # B's frame (f5[:, 4]) and q (the point projected onto A)
+    if jf is None:
+        jf = np.empty((6, 3, m))
+        tmp = np.empty((3, m))
+        _project_jac(pairs[0][:, 4].copy(), v[2], v[4], v[6], v[8], v[10], tmp, jf[0], jf[1], jf[2])
+        _project_jac(q, v[3], v[5], v[7], v[9], v[11], tmp, jf[3], jf[4], jf[5])
     step = _newton_step(_jacobian(jf, v[0], v[1]), g[:3] - u[:3], 1.0 + _MU_START,
                         pairs[2][_NR])
-    step += u[:3]
     x, y, yn, t = _buffers(m)
-    _project(step, v[3], v[5], v[7], v[9], v[11], y[1, :3])
-    _rotate(v[0], y[1], x[0])
+    np.add(u[:3], step, out=y[1, :3])       # the sweep starts from the step itself: its pair
+    _rotate(v[0], y[1], x[0])               # (P_A(P_B(s)), P_B(s)) and bounds need no P_A(s)
     ub2, lb2 = _sweep(v, x[0], x, y, yn, t)
     better = ub2 <= ub
     if better.all():                               # the usual case: no selection needed

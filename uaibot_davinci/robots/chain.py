@@ -199,7 +199,7 @@ class DHChain:
 
     def _frames_one(self, q: np.ndarray) -> np.ndarray:
         """:meth:`frames` of one configuration (n,): the control step's path, a fixed handful
-        of numpy calls to build all n DH transforms plus one 4x4 product per joint."""
+        of numpy calls for all n DH transforms and their prefix products."""
         n = self.n
         theta = self._rev_f * q
         theta += self.theta
@@ -210,13 +210,15 @@ class DHChain:
         T[:, :8] = entries.T
         T[:, 11] += self._pri_f * q                     # d (+ q for a prismatic joint)
         T = T.reshape(n, 4, 4)
+        # prefix products T_0 ... T_i by doubling: log2(n) batched products instead of n
+        # small ones (the right-hand side is evaluated before it is written back)
+        off = 1
+        while off < n:
+            T[off:] = T[:-off] @ T[off:]
+            off *= 2
         out = np.empty((n + 1, 4, 4))
         out[0] = self._htm_base
-        prev = out[0]
-        for i in range(n):
-            nxt = out[i + 1]
-            np.matmul(prev, T[i], out=nxt)
-            prev = nxt
+        np.matmul(self._htm_base, T, out=out[1:])
         return out
 
     def fkm(self, q: Any, axis: Literal["eef", "dh"] = "eef") -> np.ndarray:

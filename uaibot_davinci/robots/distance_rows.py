@@ -182,6 +182,7 @@ class ArmDistances:
         self._warm_a = np.zeros((3, offset))       # last witness on a, in a's frame
         self._warm_next = np.zeros((3, offset))    # predicted next witness, a's frame
         self._warm_ok = np.zeros(offset)           # 1.0 where the pair ran in the last step
+        self._expect_open = True
         self._build_pool()
 
     @staticmethod
@@ -198,6 +199,7 @@ class ArmDistances:
     def reset_warm_start(self) -> None:
         """Forget the previous step's witness points."""
         self._warm_ok[:] = 0.0
+        self._expect_open = True
 
     def _build_pool(self) -> None:
         """Fix, once, where every candidate pair's primitives sit in one pool of primitives,
@@ -353,7 +355,11 @@ class ArmDistances:
         u0 = self._warm_next.take(rows, axis=1)
         u0 *= ok
         res = pairs_soa(pa[0:9].reshape(3, 3, k), pa[9:12], pb[0:9].reshape(3, 3, k), pb[9:12],
-                        self._cand_ct.take(rows, axis=1), u0, self.tol, self.max_iter)
+                        self._cand_ct.take(rows, axis=1), u0, self.tol, self.max_iter,
+                        jac_first=self._expect_open)
+        # open pairs come in runs (a witness sliding along an edge for many steps): expect
+        # them next step when this one had some
+        self._expect_open = bool(res.iterations.max() > 1)
         new = res.local_a
         nxt = new - self._warm_a.take(rows, axis=1)
         nxt *= ok
@@ -382,8 +388,9 @@ class ArmDistances:
         wt = np.ascontiguousarray(world.transpose(0, 2, 1))  # (3, k, 3)
         lab = self._cand_labels.take(rows, axis=1)
         out: dict[str, DistanceRows] = {}
+        cut = cut.tolist()
         for fi, f in enumerate(self.families):
-            sl = slice(int(cut[fi]), int(cut[fi + 1]))
+            sl = slice(cut[fi], cut[fi + 1])
             jac_other = None
             if f.kind == ARM:
                 jac_other = -f.other.normal_jacobian_rows(other_frames[fi], lab[2, sl],
@@ -398,6 +405,7 @@ class ArmDistances:
     def _empty(self, other_frames: dict) -> dict[str, DistanceRows]:
         """Rows of a step where no candidate pair survived the broad phase."""
         self._warm_ok[:] = 0.0
+        self._expect_open = True
         z3, zi = np.zeros((0, 3)), np.zeros(0, dtype=np.int64)
         out = {}
         for fi, f in enumerate(self.families):
