@@ -5,7 +5,9 @@ Rows of one step: arm index 1 against the 5 walls (mu = 0.5 m), the chest's 5 bo
 (a) repeatedly at the start configuration, (b) along the thesis trajectory (the q of each
 step of the all-rows run, dt = 30 ms as in the thesis) and (c) along the same experiment run
 at a kilohertz (dt = 1 ms, the rate a surgical controller runs at: smaller motion per step,
-better warm starts). Prints the median per step, the pair counts and the per-pair cost.
+better warm starts). Prints the median per step, with the arm's forward kinematics and
+given the step's frames (as the controller calls the engine), the pair counts, the per-pair
+cost and how many steps had a pair that the first sweep left open (those take a Newton step).
 
 Baseline in the same run: the same rows computed pair by pair with the single-pair
 `ud.distance` in a Python loop (the thesis's structure, sampled and extrapolated) and, when
@@ -33,6 +35,23 @@ def median_time(fun, reps):
     return float(np.median(ts))
 
 
+def along(eng, arm, traj, reps, frames):
+    """Median time per step (and mean pair count, share of steps with a pair the first sweep
+    left open) of the rows along ``traj``, each step warm-started from the previous one;
+    with ``frames`` the step's frames are given, as the controller passes them."""
+    per_step, n_pairs, open_steps = [], [], 0
+    for _ in range(reps):
+        eng.reset_warm_start()
+        for q in traj:
+            F = arm.frames(q) if frames else None
+            t = time.perf_counter()
+            r = eng.compute(q, F=F, check=False)
+            per_step.append(time.perf_counter() - t)
+            n_pairs.append(sum(len(v) for v in r.values()))
+            open_steps += max(int(v.iterations.max()) if len(v) else 1 for v in r.values()) > 1
+    return float(np.median(per_step)), float(np.mean(n_pairs)), open_steps / (reps * len(traj))
+
+
 def main() -> None:
     scene = ud.scenes.thesis()
     arm = scene.arm
@@ -45,31 +64,19 @@ def main() -> None:
     # (a) start configuration, warm
     eng.compute(scene.q_start)
     t_start = median_time(lambda: eng.compute(scene.q_start, check=False), 500)
+    F0 = arm.frames(scene.q_start)
+    t_start_f = median_time(lambda: eng.compute(scene.q_start, F=F0, check=False), 500)
+    t_fk = median_time(lambda: arm.frames(scene.q_start), 2000)
     rows = eng.compute(scene.q_start)
     counts = {k: len(v) for k, v in rows.items()}
 
-    # (b) along the trajectory, each step warm-started from the previous one
-    per_step, n_pairs = [], []
-    for _ in range(3):
-        eng.reset_warm_start()
-        for q in traj:
-            t = time.perf_counter()
-            r = eng.compute(q, check=False)
-            per_step.append(time.perf_counter() - t)
-            n_pairs.append(sum(len(v) for v in r.values()))
-    t_traj = float(np.median(per_step))
-    mean_pairs = float(np.mean(n_pairs))
-
-    # (c) the experiment at 1 kHz: its own trajectory, every step
+    # (b) along the thesis trajectory (dt = 30 ms), (c) the same experiment at 1 kHz
     fast = ud.QPController(arm, target=scene.target, obstacles=scene.walls,
                            chest=scene.chest).run(scene.q_start, dt=0.001, max_steps=30000)
-    eng.reset_warm_start()
-    per_ms = []
-    for q in fast.q:
-        t = time.perf_counter()
-        eng.compute(q, check=False)
-        per_ms.append(time.perf_counter() - t)
-    t_khz = float(np.median(per_ms))
+    t_traj, mean_pairs, open_traj = along(eng, arm, traj, 3, frames=False)
+    t_traj_f, _, _ = along(eng, arm, traj, 3, frames=True)
+    t_khz, _, open_khz = along(eng, arm, fast.q, 1, frames=False)
+    t_khz_f, _, _ = along(eng, arm, fast.q, 1, frames=True)
 
     # baseline: the same pairs one by one (Python loop over pairs), sampled steps
     def loop_rows(q):
@@ -94,16 +101,22 @@ def main() -> None:
     sample = traj[:: max(1, len(traj) // 10)]
     t_loop = float(np.median([median_time(lambda q=q: loop_rows(q), 1) for q in sample]))
 
+    us = 1e6
     print("thesis scene, arm index 1: 5 walls (mu 0.5 m), chest 5 boxes (mu 0.5 m), self (mu 0.25 m)")
     print(f"  rows at the start configuration: {counts} (total {sum(counts.values())})")
-    print(f"  start configuration, warm:  median {t_start * 1e6:7.1f} us per step")
-    print(f"  along the trajectory ({len(traj)} steps x 3), warm from the previous step: "
-          f"median {t_traj * 1e6:7.1f} us per step, {mean_pairs:.0f} pairs on average, "
-          f"{t_traj / mean_pairs * 1e6:.2f} us per pair")
-    print(f"  along the same experiment at 1 kHz ({fast.steps} steps, {fast.status}), warm: "
-          f"median {t_khz * 1e6:7.1f} us per step")
+    print("  median per step, all rows, warm-started; 'with FK' includes the arm's forward")
+    print(f"  kinematics ({t_fk * us:.1f} us), 'given frames' is how the controller calls it (its")
+    print("  step computes the frames once, for the task and the distances):")
+    print(f"    start configuration:                    with FK {t_start * us:6.1f} us   "
+          f"given frames {t_start_f * us:6.1f} us")
+    print(f"    thesis trajectory, dt 30 ms ({len(traj)} x 3):  with FK {t_traj * us:6.1f} us   "
+          f"given frames {t_traj_f * us:6.1f} us   ({mean_pairs:.0f} pairs on average, "
+          f"{t_traj / mean_pairs * us:.2f} us per pair; {open_traj:.0%} of the steps have a "
+          f"pair the first sweep leaves open)")
+    print(f"    same experiment at 1 kHz ({fast.steps}):     with FK {t_khz * us:6.1f} us   "
+          f"given frames {t_khz_f * us:6.1f} us   ({open_khz:.0%} of the steps have an open pair)")
     print(f"  baseline, Python loop over pairs with ud.distance: median {t_loop * 1e3:.2f} ms per step"
-          f"  -> batched is {t_loop / t_traj:.0f}x faster")
+          f"  -> batched (30 ms trajectory, with FK) is {t_loop / t_traj:.0f}x faster")
     try:
         _upstream(scene, traj, t_traj)
     except ImportError:

@@ -285,19 +285,21 @@ def _project(x, w, wc, h, nh, rr, out):
 def _project_jac(x, w, wc, h, nh, rr, out, jd, jov, jqw):
     """:func:`_project` plus the Jacobian factors ``dy/dx = diag(jd) - jov (x) jqw``."""
     np.multiply(x, w, out=jqw)
-    rho2 = np.dot(_ONES33, jqw * jqw)
+    np.multiply(jqw, jqw, out=jov)
+    rho2 = np.dot(_ONES33, jov)
     mx = np.maximum(rho2, rr)
-    s = np.sqrt(rr / mx)
-    sc = np.maximum(wc, s)
-    pre = x * sc
-    y = np.minimum(pre, h)
-    np.maximum(y, nh, out=out)
-    msk = out == pre                              # not clipped
-    np.multiply(msk, sc, out=jd)
-    np.multiply(msk, jqw, out=jov)
-    s /= mx
+    s = np.divide(rr, mx)
+    np.sqrt(s, out=s)
+    np.maximum(wc, s, out=jd)                     # the scale of each component
+    np.multiply(x, jd, out=jov)                   # before clipping
+    np.minimum(jov, h, out=out)
+    np.maximum(out, nh, out=out)
+    msk = out == jov                              # not clipped
+    jd *= msk
+    s /= mx                                       # d(scale)/d(rho2) factor, 0 inside
     s *= rho2 > rr
-    jov *= s
+    s *= msk
+    np.multiply(s, jqw, out=jov)
 
 
 def _rotate(mh, xh, out):

@@ -179,9 +179,10 @@ class ArmDistances:
             f.offset = offset
             offset += len(f.ia)
         self.families = fams
-        self._warm_a = np.zeros((3, offset))       # last witness on a, in a's frame
-        self._warm_next = np.zeros((3, offset))    # predicted next witness, a's frame
-        self._warm_ok = np.zeros(offset)           # 1.0 where the pair ran in the last step
+        # warm-start cache per candidate pair, one gather and one scatter per step: rows 0:3
+        # the last witness on a (a's frame), 3:6 the predicted next one, 6 is 1.0 where the
+        # pair ran in the last step
+        self._warm = np.zeros((7, offset))
         self._expect_open = True
         self._build_pool()
 
@@ -198,7 +199,7 @@ class ArmDistances:
 
     def reset_warm_start(self) -> None:
         """Forget the previous step's witness points."""
-        self._warm_ok[:] = 0.0
+        self._warm[6] = 0.0
         self._expect_open = True
 
     def _build_pool(self) -> None:
@@ -351,9 +352,9 @@ class ArmDistances:
         # kept in a's own frame so that it moves with its link; the centre of a for pairs
         # that were not computed in the previous step. Only the start point changes; the
         # certified stopping rule decides when a pair is done.
-        ok = self._warm_ok.take(rows)
-        u0 = self._warm_next.take(rows, axis=1)
-        u0 *= ok
+        warm = self._warm.take(rows, axis=1)
+        ok = warm[6]
+        u0 = warm[3:6] * ok
         res = pairs_soa(pa[0:9].reshape(3, 3, k), pa[9:12], pb[0:9].reshape(3, 3, k), pb[9:12],
                         self._cand_ct.take(rows, axis=1), u0, self.tol, self.max_iter,
                         jac_first=self._expect_open)
@@ -361,13 +362,14 @@ class ArmDistances:
         # them next step when this one had some
         self._expect_open = bool(res.iterations.max() > 1)
         new = res.local_a
-        nxt = new - self._warm_a.take(rows, axis=1)
+        nxt = warm[3:6]
+        np.subtract(new, warm[0:3], out=nxt)
         nxt *= ok
         nxt += new
-        self._warm_next[:, rows] = nxt
-        self._warm_a[:, rows] = new
-        self._warm_ok[:] = 0.0
-        self._warm_ok[rows] = 1.0
+        warm[0:3] = new
+        warm[6] = 1.0
+        self._warm[6] = 0.0
+        self._warm[:, rows] = warm
 
         # rows n^T (J_xa - J_xb), J_xb = 0 unless the b side is this arm's too (self pairs):
         # both sides' [x x n, n] in one product with the arm's weights, masked per link
@@ -404,7 +406,7 @@ class ArmDistances:
 
     def _empty(self, other_frames: dict) -> dict[str, DistanceRows]:
         """Rows of a step where no candidate pair survived the broad phase."""
-        self._warm_ok[:] = 0.0
+        self._warm[6] = 0.0
         self._expect_open = True
         z3, zi = np.zeros((0, 3)), np.zeros(0, dtype=np.int64)
         out = {}
