@@ -181,9 +181,10 @@ _EXTRAP_TOL = 1e-2
 # below is organised to minimise the number of calls, not the arithmetic:
 #
 # * Per-pair data in three arrays (see _views): the homogeneous rotations [R | t] and
-#   [R^T | c_B] (with the start point appended) from two batched matmuls, and all constants
-#   of the projections and support functions of A and B as rows of one (_NR, n) array built
-#   by one ``take`` on a per-type-pair table. Restricting to the unconverged pairs is three
+#   [R^T | c_B] (with the start point appended) from a few einsums on the world poses, and
+#   all constants of the projections and support functions of A and B as rows of one
+#   (_NR + 1, n) array (pair_consts: one ``take`` on a per-type-pair table; a caller whose
+#   pairs keep their shapes computes it once). Restricting to the unconverged pairs is three
 #   ``take``, doubling for the two-candidate Newton sweep three ``concatenate``.
 # * Structure of arrays, every operand (3, n) or (2, 3, n) and contiguous along n: a
 #   rotation is one einsum, the radial norm of a projection one ``ones((3, 3)) @ x`` (already
@@ -197,9 +198,10 @@ _EXTRAP_TOL = 1e-2
 #   w = q - u, is (w.q - h_A(w)) / |w|. Both are one expression on stacked (2, 3, n) arrays
 #   D = X - Y with X = [p', q], Y = [v, u]; the same value as
 #   -(h_A(n) + h_B(R n) + n.c_B) up to rounding.
-# * All pairs take the first sweep (with the Jacobian factors of its projections, a few
-#   calls more); only the few unconverged ones (1-5 of ~100 on the thesis trajectory) take
-#   the Newton step, one sweep of a small batch plus a 3x3 solve by Cramer's rule.
+# * All pairs take the first sweep (with the Jacobian factors of its projections when open
+#   pairs are expected, ``jac_first``); only the few unconverged ones (1-5 of ~100 on the
+#   thesis trajectory) take the Newton step: one sweep of a small batch plus a 3x3 solve by
+#   Cramer's rule. Everything a step costs beyond one sweep is that stage's ~100 calls.
 
 _ONES3 = np.ones(3)
 _ONES33 = np.ones((3, 3))
