@@ -504,6 +504,16 @@ def pairs_soa(ra: np.ndarray, ca: np.ndarray, rb: np.ndarray, cb: np.ndarray, ct
     return _finish(ra, ca, g, q, ub, lb, cnt, done, tol, pairs)
 
 
+def _keep_closer(ub_new, new, ub_old, old):
+    """Per pair, the candidate state ``new`` where its upper bound ``ub_new`` (m,) is <=
+    ``ub_old``, else ``old`` (tuples of arrays whose last axis is the pair), so that the
+    upper bound never increases; also returns that mask."""
+    better = ub_new <= ub_old
+    if better.all():                               # the usual case: no selection needed
+        return new, better
+    return tuple(np.where(better, a, b) for a, b in zip(new, old)), better
+
+
 def _newton_start(pairs, u, g, q, ub, lb, tol, n_iter, jf=None):
     """The pairs the first sweep left open (arrays restricted to them): one Newton step.
 
@@ -531,14 +541,7 @@ def _newton_start(pairs, u, g, q, ub, lb, tol, n_iter, jf=None):
     np.add(u[:3], step, out=y[1, :3])       # the sweep starts from the step itself: its pair
     _rotate(v[0], y[1], x[0])               # (P_A(P_B(s)), P_B(s)) and bounds need no P_A(s)
     ub2, lb2 = _sweep(v, x[0], x, y, yn, t)
-    better = ub2 <= ub
-    if better.all():                               # the usual case: no selection needed
-        g, q, ub, lb = yn[1], x[1], ub2, lb2
-    else:
-        g = np.where(better, yn[1], g)
-        q = np.where(better, x[1], q)
-        ub = np.where(better, ub2, ub)
-        lb = np.where(better, lb2, lb)
+    (g, q, ub, lb), _ = _keep_closer(ub2, (yn[1], x[1], ub2, lb2), ub, (g, q, ub, lb))
     gap = ub - np.maximum(lb, 0.0)
     done = gap <= tol
     count = np.ones(m, dtype=np.int64)
@@ -603,15 +606,8 @@ def _accelerate(pairs, g0, u, g, q, ub, lb, tol, n_iter):
     _rotate(v[0], y[1], x[0])
     jf = np.empty((6, 3, m))
     ub2, lb2 = _sweep_jac(v, x[0], x, y, yn, t, jf)
-    better = ub2 <= ub
-    if better.all():                               # the usual case: no selection needed
-        u, g, q, ub, lb = y[1], yn[1], x[1], ub2, lb2
-    else:
-        u = np.where(better, y[1], u)
-        g = np.where(better, yn[1], g)
-        q = np.where(better, x[1], q)
-        ub = np.where(better, ub2, ub)
-        lb = np.where(better, lb2, lb)
+    (u, g, q, ub, lb), better = _keep_closer(ub2, (y[1], yn[1], x[1], ub2, lb2), ub,
+                                             (u, g, q, ub, lb))
     gap = ub - np.maximum(lb, 0.0)
     done = gap <= tol
     # a certified distance does not certify the witness direction (error up to
