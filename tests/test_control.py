@@ -62,6 +62,18 @@ def test_joint_limit_rows():
     assert not rows.equality
 
 
+def test_joint_limit_rows_follow_a_change_of_limits():
+    arm = slider((-0.5, 0.8))
+    fam = JointLimitRows(xi=1.0)
+    fam.rows(state(arm, [0.3]))
+    arm.joint_limits[0, 1] = 0.4                   # edited in place between two steps
+    np.testing.assert_allclose(fam.rows(state(arm, [0.3])).h, [0.4 - 0.3, 0.3 + 0.5])
+    arm.joint_limits = np.array([[-np.inf, 0.6]])  # replaced: the lower row disappears
+    rows = fam.rows(state(arm, [0.3]))
+    np.testing.assert_allclose(rows.G, [[1.0]])
+    np.testing.assert_allclose(rows.h, [0.6 - 0.3])
+
+
 def test_collision_rows_slow_the_approach():
     arm = slider()
     wall = ud.Box(ud.trn([1.0, 0, 0]), 0.1, 1.0, 1.0)          # its face at x = 0.95

@@ -100,17 +100,20 @@ class JointLimitRows(Constraint):
         if xi <= 0:
             raise ValueError(f"xi must be positive, got {xi}")
         self.xi = float(xi)
-        self._cache: tuple | None = None  # (arm, G, finite upper limits, mask, lower, mask)
+        # (arm, its limits when cached, G, finite upper limits, mask, lower, mask): rebuilt
+        # when the arm or its limits change
+        self._cache: tuple | None = None
 
     def rows(self, state: StepState) -> Rows:
         arm, q = state.arm, state.q
         cache = self._cache
-        if cache is None or cache[0] is not arm:
-            lo, hi = arm.joint_limits[:, 0], arm.joint_limits[:, 1]
+        if cache is None or cache[0] is not arm or not np.array_equal(cache[1], arm.joint_limits):
+            lim = np.array(arm.joint_limits, dtype=np.float64)
+            lo, hi = lim[:, 0], lim[:, 1]
             up, dn = np.isfinite(hi), np.isfinite(lo)
             eye = np.eye(arm.n)
-            cache = self._cache = (arm, np.vstack([eye[up], -eye[dn]]), hi[up], up, lo[dn], dn)
-        _, G, hi, up, lo, dn = cache
+            cache = self._cache = (arm, lim, np.vstack([eye[up], -eye[dn]]), hi[up], up, lo[dn], dn)
+        _, _, G, hi, up, lo, dn = cache
         h = np.concatenate([self.xi * (hi - q[up]), self.xi * (q[dn] - lo)])
         return Rows(G, h)
 
