@@ -244,24 +244,23 @@ _CRAMER = np.stack((3 * _I1 + _J1, 3 * _I2 + _J2, 3 * _I2 + _J1, 3 * _I1 + _J2))
 
 
 def _views(pairs):
-    """Named views of the per-pair data ``(f5, b5, ct)``: f5 (3, 5, n) = [R | t | p0]
-    (B-local from A-local), b5 (3, 5, n) = [R^T | c_B | u0] (A-local from B-local), ct
-    (_NR, n) the constants of the projections and support functions."""
-    f5, b5, ct = pairs
-    return (f5[:, :4], b5[:, :4], ct[0:3], ct[3:6], ct[6:9], ct[9:12], ct[12:15], ct[15:18],
-            ct[18:21], ct[21:24], ct[24:27], ct[27:30],
+    """Named views of the per-pair data ``(fb, ct)``: fb (2, 3, 5, n) holds f5 = fb[0] =
+    [R | t | p0] (B-local from A-local) and b5 = fb[1] = [R^T | c_B | u0] (A-local from
+    B-local), ct (_NR + 1, n) the constants of the projections and support functions."""
+    fb, ct = pairs
+    return (fb[0, :, :4], fb[1, :, :4], ct[0:3], ct[3:6], ct[6:9], ct[9:12], ct[12:15],
+            ct[15:18], ct[18:21], ct[21:24], ct[24:27], ct[27:30],
             ct[30:36].reshape(2, 3, -1), ct[36:42].reshape(2, 3, -1))
 
 
 def _take_pairs(pairs, idx):
-    f5, b5, ct = pairs
-    return f5.take(idx, axis=2), b5.take(idx, axis=2), ct.take(idx, axis=1)
+    fb, ct = pairs
+    return fb.take(idx, axis=3), ct.take(idx, axis=1)
 
 
 def _double_pairs(pairs):
-    f5, b5, ct = pairs
-    return (np.concatenate((f5, f5), axis=2), np.concatenate((b5, b5), axis=2),
-            np.concatenate((ct, ct), axis=1))
+    fb, ct = pairs
+    return np.concatenate((fb, fb), axis=3), np.concatenate((ct, ct), axis=1)
 
 
 def _project(x, w, wc, h, nh, rr, out):
@@ -460,8 +459,8 @@ def pairs_soa(ra: np.ndarray, ca: np.ndarray, rb: np.ndarray, cb: np.ndarray, ct
     # --- per-pair frames: f5 = [R | t | p0] (B-local from A-local, R = rb^T ra, t = c_A in
     # B-local, p0 the start in B-local), b5 = [R^T | c_B in A-local | u0] ---------------------
     d = ca - cb
-    f5 = np.empty((3, 5, k))
-    b5 = np.empty((3, 5, k))
+    fb = np.empty((2, 3, 5, k))
+    f5, b5 = fb[0], fb[1]
     np.einsum("lin,ljn->ijn", rb, ra, out=f5[:, :3])
     np.einsum("lin,ln->in", rb, d, out=f5[:, 3])
     b5[:, :3] = f5[:, :3].transpose(1, 0, 2)
@@ -474,7 +473,7 @@ def pairs_soa(ra: np.ndarray, ca: np.ndarray, rb: np.ndarray, cb: np.ndarray, ct
         b5[:, 4] = u0
         np.einsum("ijn,jn->in", f5[:, :3], u0, out=f5[:, 4])
         f5[:, 4] += f5[:, 3]
-    pairs = (f5, b5, ct)
+    pairs = (fb, ct)
     v = _views(pairs)
 
     # --- first sweep on all pairs (enough for most warm-started pairs); the Newton step of
@@ -489,12 +488,14 @@ def pairs_soa(ra: np.ndarray, ca: np.ndarray, rb: np.ndarray, cb: np.ndarray, ct
         ub, lb = _sweep(v, f5[:, 4], x, y, yn, t)
     y, yn = yn, y                            # y[1]: g, the next start; yn[1]: its start u
     g, q = y[1, :3], x[1]
-    if (ub - lb).max() <= tol:
+    # open: neither certified nor intersecting (an intersecting pair has ub <= tol)
+    act = np.flatnonzero((ub - lb > tol) & (ub > tol))
+    if act.size == 0:
         return _finish(ra, ca, g, q, ub, lb, None, None, tol, pairs)
-    done = ub - np.maximum(lb, 0.0) <= tol   # certified (or intersecting)
+    done = np.ones(k, dtype=bool)
+    done[act] = False
     cnt = np.ones(k, dtype=np.int64)
-    if max_iter > 1 and not done.all():
-        act = np.flatnonzero(~done)
+    if max_iter > 1:
         res = _newton_start(_take_pairs(pairs, act), yn[1].take(act, axis=1),
                             y[1].take(act, axis=1), q.take(act, axis=1), ub.take(act),
                             lb.take(act), tol, max_iter - 1,
@@ -533,10 +534,11 @@ def _newton_start(pairs, u, g, q, ub, lb, tol, n_iter, jf=None):
     if jf is None:
         jf = np.empty((6, 3, m))
         tmp = np.empty((3, m))
-        _project_jac(pairs[0][:, 4].copy(), v[2], v[4], v[6], v[8], v[10], tmp, jf[0], jf[1], jf[2])
+        _project_jac(pairs[0][0, :, 4].copy(), v[2], v[4], v[6], v[8], v[10], tmp, jf[0], jf[1],
+                     jf[2])
         _project_jac(q, v[3], v[5], v[7], v[9], v[11], tmp, jf[3], jf[4], jf[5])
     step = _newton_step(_jacobian(jf, v[0], v[1]), g[:3] - u[:3], 1.0 + _MU_START,
-                        pairs[2][_NR])
+                        pairs[1][_NR])
     x, y, yn, t = _buffers(m)
     np.add(u[:3], step, out=y[1, :3])       # the sweep starts from the step itself: its pair
     _rotate(v[0], y[1], x[0])               # (P_A(P_B(s)), P_B(s)) and bounds need no P_A(s)
@@ -680,7 +682,7 @@ def _newton_phase(pairs, u, g, jf, tol, n_iter):
     """
     v = _views(pairs)
     m = u.shape[1]
-    max_len = pairs[2][_NR]
+    max_len = pairs[1][_NR]
     mu = np.full(m, _MU0)
     v2 = _views(_double_pairs(pairs))
     x, y, yn, t = _buffers(2 * m)
@@ -737,8 +739,9 @@ def _finish(ra, ca, g, q, ub, lb, cnt, conv, tol, pairs) -> RawPairs:
         return RawPairs(ub, world, vec[0], cnt, conv, inter, gap)
     dist = np.where(inter, 0.0, ub)
     idx = np.flatnonzero(inter)
-    f5, b5, ct = _take_pairs(pairs, idx)
-    w_b, w_a, wc_b, wc_a, h_b, h_a, nh_b, nh_a, rr_b, rr_a = _views((f5, b5, ct))[2:12]
+    sub = _take_pairs(pairs, idx)
+    b5, ct = sub[0][1], sub[1]
+    w_b, w_a, wc_b, wc_a, h_b, h_a, nh_b, nh_a, rr_b, rr_a = _views(sub)[2:12]
     wch = ct[36:42].reshape(2, 3, -1)
     cst_a = Consts(w_a, wc_a, h_a, nh_a, np.sqrt(rr_a[0]), rr_a[0], wch[1])
     cst_b = Consts(w_b, wc_b, h_b, nh_b, np.sqrt(rr_b[0]), rr_b[0], wch[0])
