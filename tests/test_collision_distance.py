@@ -372,3 +372,39 @@ def test_empty_and_validation():
         distance(Ball(), np.eye(4))
     with pytest.raises(ValueError, match="warm_start"):
         distance(Ball(), Ball(), warm_start=np.zeros(2))
+
+
+def test_projection_jacobian_factors_equal_finite_differences():
+    # the Newton steps of the narrow phase use dy/dx = diag(jd) - jov (x) jqw of each
+    # projection; check it against central differences of the projection itself, away from
+    # the kinks (points whose clipping pattern changes within the step)
+    import importlib
+    dist_mod = importlib.import_module("uaibot_davinci.collision.distance")
+    rng = np.random.default_rng(11)
+    n = 300
+    kind = rng.integers(0, 3, n)
+    half = rng.uniform(0.02, 0.3, (n, 3))
+    half[kind == 1, 1] = half[kind == 1, 0]
+    half[kind == 2, 1:] = half[kind == 2, :1]
+    ct = dist_mod.pair_consts(kind, half, kind, half)
+    v = dist_mod._views((np.zeros((2, 3, 5, n)), ct))
+    cst = v[3], v[5], v[7], v[9], v[11]                # A's side
+    x = rng.normal(scale=0.4, size=(3, n))
+
+    def proj(p):
+        out = np.empty((3, n))
+        dist_mod._project(p, *cst, out)
+        return out
+
+    y, jd, jov, jqw = (np.empty((3, n)) for _ in range(4))
+    dist_mod._project_jac(x.copy(), *cst, y, jd, jov, jqw)
+    np.testing.assert_allclose(y, proj(x), atol=1e-15)
+    h = 1e-7
+    fd = np.stack([(proj(x + h * e[:, None]) - proj(x - h * e[:, None])) / (2 * h)
+                   for e in np.eye(3)], axis=1)        # [i, j, pair] = dy_i / dx_j
+    jac = np.eye(3)[:, :, None] * jd[:, None, :] - jov[:, None, :] * jqw[None, :, :]
+    # a kink within the step: the one-sided differences disagree
+    fwd = np.stack([(proj(x + h * e[:, None]) - y) / h for e in np.eye(3)], axis=1)
+    smooth = np.all(np.abs(fwd - fd) < 1e-4, axis=(0, 1))
+    assert smooth.mean() > 0.9
+    np.testing.assert_allclose(jac[:, :, smooth], fd[:, :, smooth], atol=1e-6)

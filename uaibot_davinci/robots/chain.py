@@ -206,19 +206,20 @@ class DHChain:
         trig = np.cos(theta - self._phase)              # (2, n): cos, sin
         entries = trig.take(_DH_TRIG, axis=0)          # (8, n): entries 0..7 of the rows 0, 1
         entries *= self._dh_coef
-        T = self._dh_const.copy()                       # (n, 16): the q-independent entries
-        T[:, :8] = entries.T
-        T[:, 11] += self._pri_f * q                     # d (+ q for a prismatic joint)
-        T = T.reshape(n, 4, 4)
-        # prefix products T_0 ... T_i by doubling: log2(n) batched products instead of n
-        # small ones (the right-hand side is evaluated before it is written back)
+        Tn = self._dh_const.copy()                      # (n, 16): the q-independent entries
+        Tn[:, :8] = entries.T
+        Tn[:, 11] += self._pri_f * q                    # d (+ q for a prismatic joint)
+        out = np.empty((n + 1, 4, 4))
+        out[0] = self._htm_base
+        T = out[1:]
+        T[...] = Tn.reshape(n, 4, 4)
+        T[0] = self._htm_base @ T[0]
+        # prefix products base T_0 ... T_i by doubling: log2(n) batched products instead of
+        # n small ones (the right-hand side is evaluated before it is written back)
         off = 1
         while off < n:
             T[off:] = T[:-off] @ T[off:]
             off *= 2
-        out = np.empty((n + 1, 4, 4))
-        out[0] = self._htm_base
-        np.matmul(self._htm_base, T, out=out[1:])
         return out
 
     def fkm(self, q: Any, axis: Literal["eef", "dh"] = "eef") -> np.ndarray:
