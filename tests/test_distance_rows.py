@@ -164,6 +164,10 @@ def test_bad_input(scene):
         scene.arm.compute_dist(scene.walls, np.zeros(4))
     with pytest.raises(ValueError, match="max_dist"):
         scene.arm.compute_dist(scene.walls, scene.q_start, max_dist=-1)
+    with pytest.raises(ValueError, match="links must lie in"):
+        scene.arm.compute_dist_auto(scene.q_start, exclude_pairs=[(3, 42)])
+    with pytest.raises(ValueError, match="pairs of ints"):
+        scene.arm.compute_dist_auto(scene.q_start, exclude_pairs=[(3,)])
 
 
 def test_engine_names_its_families_and_packs_round_trip(scene):

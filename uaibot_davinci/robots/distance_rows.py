@@ -162,11 +162,13 @@ class ArmDistances:
                 keep &= ~hit
             fams.append(self._static_family("chest", carr, ia[keep], ib[keep], max_dist))
         if self_collision:
-            excluded = {tuple(sorted(p)) for p in list(arm.self_excluded_pairs) + list(exclude_self_pairs)}
+            excluded = {_link_pair(p, arm.n, "exclude_self_pairs")
+                        for p in list(arm.self_excluded_pairs) + list(exclude_self_pairs)}
             ia, ib = np.triu_indices(m, 1)
             keep = (links[ib] - links[ia]) >= min_link_gap
-            keep &= np.array([(int(links[a]), int(links[b])) not in excluded for a, b in zip(ia, ib)],
-                             dtype=bool) if len(ia) else keep
+            if excluded:                               # link pairs as codes lo * n + hi
+                codes = [a * arm.n + b for a, b in excluded]
+                keep &= ~np.isin(links[ia] * arm.n + links[ib], codes)
             fams.append(_Family("self", SELF, float(max_dist_self), ia[keep], ib[keep]))
         for k, other in enumerate(other_arms):
             if not isinstance(other, Manipulator) or other is arm:
@@ -426,6 +428,17 @@ class ArmDistances:
         arm_fams = [f for f in self.families if f.kind == ARM]
         pos = arm_fams.index(self.families[fi])
         return other.check_q(q_others[pos], f"q_others[{pos}]")
+
+
+def _link_pair(pair: Any, n_links: int, name: str) -> tuple[int, int]:
+    """A (link, link) pair as sorted ints, checked against the arm's n links."""
+    try:
+        a, b = (int(v) for v in pair)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must hold (link, link) pairs of ints, got {pair!r}") from exc
+    if not (0 <= a < n_links and 0 <= b < n_links):
+        raise ValueError(f"{name}: links must lie in 0..{n_links - 1}, got {pair!r}")
+    return (a, b) if a <= b else (b, a)
 
 
 def _extent_consts(chain: Manipulator) -> np.ndarray:
