@@ -180,3 +180,28 @@ def test_engine_names_its_families_and_packs_round_trip(scene):
     for a, b in ((back.kind, prims.kind), (back.rot, prims.rot), (back.pos, prims.pos),
                  (back.half, prims.half)):
         np.testing.assert_allclose(a, b, atol=1e-15)
+
+
+def test_warm_starts_after_large_jumps_never_certify_a_wrong_distance(scene):
+    # a random walk with jumps of 0.5 rad: the predicted witness of a pair can land inside
+    # the other primitive, where one of the sweep's two normals is rounding noise; every
+    # certified distance must still be within tol of the exact one (here: cold starts at a
+    # tight tolerance, which never start inside the other primitive)
+    arm = scene.arm
+    rng = np.random.default_rng(5)
+    lo, hi = np.maximum(arm.joint_limits[:, 0], -3), np.minimum(arm.joint_limits[:, 1], 3)
+    fams = dict(obstacles=scene.walls, chest=scene.chest, self_collision=True)
+    eng = ArmDistances(arm, tol=1e-6, max_iter=100, **fams)
+    ref = ArmDistances(arm, tol=1e-11, max_iter=2000, **fams)
+    q = scene.q_start.copy()
+    worst = 0.0
+    for i in range(100):
+        q = np.clip(q + rng.normal(scale=0.05 if i % 20 else 0.5, size=arm.n), lo, hi)
+        ref.reset_warm_start()
+        got, exact = eng.compute(q), ref.compute(q)
+        for name in got:
+            assert np.array_equal(got[name].intersecting, exact[name].intersecting), (i, name)
+            sep = got[name].converged & ~exact[name].intersecting
+            err = np.abs(got[name].dist - exact[name].dist)[sep]
+            worst = max(worst, float(err.max(initial=0.0)))
+    assert worst <= 1e-6

@@ -12,7 +12,9 @@ Two additions make it exact and fast:
   give the *lower* bound ``sep(n) = min_{a in A} n.a - max_{b in B} n.b`` (weak duality). A
   pair stops when ``upper - lower <= tol``; its returned distance is then within ``tol`` of
   the exact one, however slowly the plain iteration would have crept (near-parallel faces,
-  near-touching curved surfaces). "The points stopped moving" is *not* used: linear
+  near-touching curved surfaces). The lower bound is reduced by what rounding can do to it:
+  a normal that is itself rounding noise (a start point on the other primitive) would
+  otherwise certify any distance. "The points stopped moving" is *not* used: linear
   convergence at a shallow angle moves the points by less than ``tol`` per step while still
   far from the answer.
 * **Safeguarded Newton acceleration.** Alternating projections are a fixed-point iteration
@@ -131,7 +133,10 @@ def distance_pairs(a: PrimitiveArrays, b: PrimitiveArrays, warm_a: Any = None,
         tol: certified accuracy, m: a pair stops when the gap between its upper bound (the
             distance of the current feasible pair) and its dual lower bound is <= tol, so
             ``|dist - exact| <= tol`` for converged pairs. Pairs closer than tol count as
-            intersecting.
+            intersecting. The lower bound carries a rounding margin of about
+            ``4 eps S^2 / dist`` (S: the pair's size plus the distance of its centres), so a
+            tol much below 1e-12 m may not be certifiable for metre-sized pairs: those run
+            to ``max_iter`` and return ``converged = False`` with their best answer.
         max_iter: maximum number of iterations; pairs not certified by then have
             ``converged = False`` and their best (upper-bound) answer.
 
@@ -163,6 +168,8 @@ def distance_pairs(a: PrimitiveArrays, b: PrimitiveArrays, warm_a: Any = None,
 _MU0 = 1e-3
 #: Plain sweeps after a Newton start that did not settle a pair, before the extrapolation.
 _PLAIN_SWEEPS = 2
+#: Rounding margin of a lower bound, in units of S^2 (see pairs_soa): 4 eps.
+_ROUNDING = 4.0 * np.finfo(np.float64).eps
 #: Damping of the Newton step that follows the first sweep (the Jacobian is exact there).
 _MU_START = 1e-6
 _MU_MIN = 1e-9
@@ -246,11 +253,12 @@ _CRAMER = np.stack((3 * _I1 + _J1, 3 * _I2 + _J2, 3 * _I2 + _J1, 3 * _I1 + _J2))
 def _views(pairs):
     """Named views of the per-pair data ``(fb, ct)``: fb (2, 3, 5, n) holds f5 = fb[0] =
     [R | t | p0] (B-local from A-local) and b5 = fb[1] = [R^T | c_B | u0] (A-local from
-    B-local), ct (_NR + 1, n) the constants of the projections and support functions."""
+    B-local), ct (_NR + 2, n) the constants of the projections and support functions, the
+    bound on a Newton step and this call's rounding margin of the lower bounds."""
     fb, ct = pairs
     return (fb[0, :, :4], fb[1, :, :4], ct[0:3], ct[3:6], ct[6:9], ct[9:12], ct[12:15],
             ct[15:18], ct[18:21], ct[21:24], ct[24:27], ct[27:30],
-            ct[30:36].reshape(2, 3, -1), ct[36:42].reshape(2, 3, -1))
+            ct[30:36].reshape(2, 3, -1), ct[36:42].reshape(2, 3, -1), ct[_NR + 1])
 
 
 def _take_pairs(pairs, idx):
@@ -308,11 +316,15 @@ def _rotate(mh, xh, out):
     np.einsum("ijn,jn->in", mh, xh, out=out)
 
 
-def _bounds(x, y, wr2, wch2, t):
+def _bounds(x, y, wr2, wch2, margin, t):
     """Upper bound (n,) and dual lower bound (n,) of the sweep held in ``x``, ``y``.
 
     ``x`` (2, 3, n) = [p', q], ``y`` (2, 4, n) = [v, u] homogeneous, ``t`` a (3, 2, 3, n)
-    work array. See the implementation notes above.
+    work array. See the implementation notes above. ``margin`` (n,) is what rounding can
+    add to ``n . x - h(n)`` for a normal n whose own rounding error is that of a coordinate
+    (see pairs_soa): subtracted before the division by |n|, it invalidates the bound of a
+    normal that is rounding noise (a start point on B: q - u ~ 1e-17) and costs nothing for
+    a normal of useful length.
     """
     d = x - y[:, :3]
     np.multiply(d, d, out=t[0])
@@ -325,6 +337,7 @@ def _bounds(x, y, wr2, wch2, t):
     s = _ONES3 @ t                                  # (3, 2, n): |d|^2, (r |w d|)^2, d.x - ...
     sq = np.sqrt(s[:2])
     lbs = s[2] - sq[1]
+    lbs -= margin
     lbs /= np.maximum(sq[0], _TINY)
     return sq[0, 0], np.maximum(lbs[0], lbs[1])
 
@@ -333,22 +346,22 @@ def _sweep(v, p, x, y, yn, t):
     """One alternating-projection sweep: from ``p`` (B-local) and ``u = y[1]`` (A-local,
     homogeneous) writes ``v = y[0]``, ``q = x[1]``, ``g = yn[1]``, ``p' = x[0]``;
     returns the upper and lower bounds."""
-    fh, bh, w_b, w_a, wc_b, wc_a, h_b, h_a, nh_b, nh_a, rr_b, rr_a, wr2, wch2 = v
+    fh, bh, w_b, w_a, wc_b, wc_a, h_b, h_a, nh_b, nh_a, rr_b, rr_a, wr2, wch2, margin = v
     _project(p, w_b, wc_b, h_b, nh_b, rr_b, y[0, :3])
     _rotate(bh, y[0], x[1])
     _project(x[1], w_a, wc_a, h_a, nh_a, rr_a, yn[1, :3])
     _rotate(fh, yn[1], x[0])
-    return _bounds(x, y, wr2, wch2, t)
+    return _bounds(x, y, wr2, wch2, margin, t)
 
 
 def _sweep_jac(v, p, x, y, yn, t, jf):
     """:func:`_sweep` plus the Jacobian factors of both projections in ``jf`` (6, 3, n)."""
-    fh, bh, w_b, w_a, wc_b, wc_a, h_b, h_a, nh_b, nh_a, rr_b, rr_a, wr2, wch2 = v
+    fh, bh, w_b, w_a, wc_b, wc_a, h_b, h_a, nh_b, nh_a, rr_b, rr_a, wr2, wch2, margin = v
     _project_jac(p, w_b, wc_b, h_b, nh_b, rr_b, y[0, :3], jf[0], jf[1], jf[2])
     _rotate(bh, y[0], x[1])
     _project_jac(x[1], w_a, wc_a, h_a, nh_a, rr_a, yn[1, :3], jf[3], jf[4], jf[5])
     _rotate(fh, yn[1], x[0])
-    return _bounds(x, y, wr2, wch2, t)
+    return _bounds(x, y, wr2, wch2, margin, t)
 
 
 def _jacobian(jf, fh, bh):
@@ -409,16 +422,17 @@ def _distance_pairs(a: PrimitiveArrays, b: PrimitiveArrays, start: Optional[np.n
 
 def pair_consts(kind_a: np.ndarray, half_a: np.ndarray, kind_b: np.ndarray,
                 half_b: np.ndarray) -> np.ndarray:
-    """Constant rows (_NR + 1, k) of the projections and support functions of k pairs, from the
+    """Constant rows (_NR + 2, k) of the projections and support functions of k pairs, from the
     type codes (k,) and half sizes (k, 3) of both sides: pairs whose primitives keep their
     shape (an arm's links against the walls) can compute them once and reuse them."""
-    ct = np.empty((_NR + 1, kind_a.shape[0]))
+    ct = np.empty((_NR + 2, kind_a.shape[0]))
     _TYPE9.take(kind_b + 3 * kind_a, axis=1, out=ct[:_NR])
     ct[12:_NR] *= np.concatenate((half_b.T, half_a.T)).take(_HIDX, axis=0)
     np.multiply(ct[24:30], ct[24:30], out=ct[24:30])
     # last row: the longest Newton step, twice the diagonal of the pair's boxes
     np.sqrt(np.dot(_ONES3, ct[12:15] * ct[12:15] + ct[15:18] * ct[15:18]), out=ct[_NR])
     ct[_NR] *= 2.0
+    ct[_NR + 1] = 0.0                  # the kernel's rounding margin, set per call
     return ct
 
 
@@ -447,7 +461,8 @@ def pairs_soa(ra: np.ndarray, ca: np.ndarray, rb: np.ndarray, cb: np.ndarray, ct
     Args:
         ra, rb: (3, 3, k) world rotations, ``ra[i, j, p]`` = R_A[i, j] of pair p.
         ca, cb: (3, k) world centres.
-        ct: (_NR + 1, k) from :func:`pair_consts`.
+        ct: (_NR + 2, k) from :func:`pair_consts`; its last row is overwritten (this
+            call's rounding margin).
         u0: (3, k) start points in A's frame (a previous ``local_a``), or None (centres).
         tol, max_iter: see :func:`distance_pairs`.
         jac_first: compute the Jacobian factors of the projections in the first sweep, for
@@ -473,6 +488,13 @@ def pairs_soa(ra: np.ndarray, ca: np.ndarray, rb: np.ndarray, cb: np.ndarray, ct
         b5[:, 4] = u0
         np.einsum("ijn,jn->in", f5[:, :3], u0, out=f5[:, 4])
         f5[:, 4] += f5[:, 3]
+    # rounding margin of the lower bounds: coordinates of this pair are at most about
+    # S = |c_B| + 2 (|h_A| + |h_B|) in A's frame, so a normal built from two of them carries
+    # an error of a few eps S, which moves n . x - h(n) by up to a few eps S^2
+    cs = np.sqrt(np.dot(_ONES3, b5[:, 3] * b5[:, 3]))
+    cs += ct[_NR]
+    np.multiply(cs, cs, out=ct[_NR + 1])
+    ct[_NR + 1] *= _ROUNDING
     pairs = (fb, ct)
     v = _views(pairs)
 
