@@ -33,27 +33,36 @@ def aabb(arrays: PrimitiveArrays) -> tuple[np.ndarray, np.ndarray]:
     return arrays.pos - ext, arrays.pos + ext
 
 
-#: per type code: [1 - w, w] (clipped and radial masks), (2, 3 types, 3)
-_MASKS = np.stack((1.0 - RADIAL_MASK, RADIAL_MASK))
+def extent_consts(kind: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """(3, 3, k) constants of :func:`extent_soa` for k primitives (type codes (k,), packed
+    half sizes (k, 3)): [wc * half; w; r] per local axis j, with w the radial mask."""
+    w = RADIAL_MASK[kind].T                                 # (3, k)
+    h = half.T
+    return np.stack(((1.0 - w) * h, w, np.broadcast_to(h[:1], h.shape)))
+
+
+def extent_soa(rot: np.ndarray, cst: np.ndarray) -> np.ndarray:
+    """(3, k) half extents of the world AABBs of k primitives, structure of arrays.
+
+    ``rot`` (9, k): row-major world rotations (row 3 i + j is R_ij); ``cst`` from
+    :func:`extent_consts`. Along world axis i the extent is the support function in the local
+    direction R^T e_i: sum_j |R_ij| wc_j half_j + r sqrt(sum_j R_ij^2 w_j).
+    """
+    r3 = rot.reshape(3, 3, -1)
+    m2 = np.empty((2,) + r3.shape)
+    np.abs(r3, out=m2[0])
+    np.multiply(r3, r3, out=m2[1])
+    s = np.einsum("sijn,sjn->sin", m2, cst[:2])
+    ext = np.sqrt(s[1])
+    ext *= cst[2]
+    ext += s[0]
+    return ext
 
 
 def _extent(arrays: PrimitiveArrays) -> np.ndarray:
     """(k, 3) half extents of the world AABBs (no checks)."""
-    rot, half = arrays.rot, arrays.half
-    # support of each primitive along each world axis i: local direction rot[:, i, :], i.e.
-    # sum_j |R_ij| wc_j half_j + r sqrt(sum_j R_ij^2 w_j) (w a 0/1 mask): both sums in one
-    # batched matrix-vector product of the stacked [|R|, R^2] with [wc * half, w]
-    k = rot.shape[0]
-    m = np.empty((2, k, 3, 3))
-    np.abs(rot, out=m[0])
-    np.multiply(rot, rot, out=m[1])
-    vec = _MASKS.take(arrays.kind, axis=1)                 # (2, k, 3)
-    vec[0] *= half
-    s = np.einsum("skij,skj->ski", m, vec)                  # (2, k, 3)
-    out = np.sqrt(s[1])
-    out *= half[:, :1]
-    out += s[0]
-    return out
+    rot = arrays.rot.reshape(-1, 9).T
+    return extent_soa(rot, extent_consts(arrays.kind, arrays.half)).T
 
 
 def _check_boxes(lo: Any, hi: Any, lo_name: str, hi_name: str) -> tuple[np.ndarray, np.ndarray]:

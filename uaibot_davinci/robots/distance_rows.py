@@ -20,8 +20,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from ..collision._kernels import RADIAL_MASK
-from ..collision.aabb import aabb
+from ..collision.aabb import aabb, extent_consts, extent_soa
 from ..collision.distance import pair_consts, pairs_soa
 from ..collision.primitives import Ball, Box, Cylinder, PrimitiveArrays, pack
 from .manipulator import Manipulator, RigidBody
@@ -273,9 +272,8 @@ class ArmDistances:
             sl = slice(o, o + f.other.n_primitives)
             put(sl, f.other._packed.kind, f.other._packed.half)
             link[sl], index[sl] = f.other._packed.link, f.other._packed.index_in_link
-        self._extent_consts = {id(arm): _extent_consts(arm)}
-        for _, f, _o in self._other_slots:
-            self._extent_consts[id(f.other)] = _extent_consts(f.other)
+        self._extent_consts = {id(c): extent_consts(c._packed.kind, c._packed.half)
+                               for c in [arm] + [f.other for _, f, _o in self._other_slots]}
         # per candidate: the kernel's constants, the labels [link, index] of both sides and
         # which row of arm.link_masks each side's Jacobian rows take (the zero row n for a
         # side that is not this arm's)
@@ -303,7 +301,7 @@ class ArmDistances:
         rot[...] = H[:, :3, :3].reshape(-1, 9).T
         pos = self._pool[9:12, sl]
         pos[...] = H[:, :3, 3].T
-        ext = _extent_soa(rot, self._extent_consts[id(chain)])
+        ext = extent_soa(rot, self._extent_consts[id(chain)])
         self._set_boxes(sl, pos - ext, pos + ext)
 
     def compute(self, q: Any, q_others: Mapping[str, Any] | Sequence[Any] | None = None,
@@ -439,26 +437,3 @@ def _link_pair(pair: Any, n_links: int, name: str) -> tuple[int, int]:
     if not (0 <= a < n_links and 0 <= b < n_links):
         raise ValueError(f"{name}: links must lie in 0..{n_links - 1}, got {pair!r}")
     return (a, b) if a <= b else (b, a)
-
-
-def _extent_consts(chain: Manipulator) -> np.ndarray:
-    """(2, 3, m) [wc * half; w] per primitive axis j of ``chain``'s primitives (see _extent_soa)."""
-    w = RADIAL_MASK[chain._packed.kind].T                  # (3, m)
-    half = chain._packed.half.T
-    return np.stack(((1.0 - w) * half, w, half[:1] * np.ones((3, 1))))
-
-
-def _extent_soa(rot: np.ndarray, cst: np.ndarray) -> np.ndarray:
-    """(3, m) world AABB half extents of m primitives, rotations ``rot`` (9, m) row-major.
-
-    Along world axis i: sum_j |R_ij| wc_j half_j + r sqrt(sum_j R_ij^2 w_j) (w the radial mask).
-    """
-    r3 = rot.reshape(3, 3, -1)
-    m2 = np.empty((2,) + r3.shape)
-    np.abs(r3, out=m2[0])
-    np.multiply(r3, r3, out=m2[1])
-    s = np.einsum("sijn,sjn->sin", m2, cst[:2])
-    ext = np.sqrt(s[1])
-    ext *= cst[2]
-    ext += s[0]
-    return ext
