@@ -135,3 +135,22 @@ def test_moving_the_mount_moves_every_frame(rng):
     np.testing.assert_allclose(chain.htm_base, chain.htm @ chain.htm_base_0, atol=1e-15)
     with pytest.raises(ValueError, match="htm"):
         chain.htm = np.eye(3)
+
+
+def test_dh_data_change_through_set_dh_only(rng):
+    chain = random_chain(rng)
+    q = rng.uniform(-2, 2, chain.n)
+    with pytest.raises(ValueError, match="read-only"):
+        chain.d[1] = 0.5                      # the per-step kinematics caches tables of it
+    d = chain.d.copy()
+    d[1] += 0.25
+    moved = ud.DHChain(chain.theta, d, chain.alpha, chain.a, chain.joint_types, htm=chain.htm,
+                       htm_base_0=chain.htm_base_0, htm_n_eef=chain.htm_n_eef)
+    chain.set_dh(d=d)
+    np.testing.assert_allclose(chain.fkm(q), moved.fkm(q), atol=1e-14)
+    np.testing.assert_allclose(chain.fkm(q[None])[0], moved.fkm(q), atol=1e-14)
+    with pytest.raises(ValueError, match="set_dh takes"):
+        chain.set_dh(offset=d)
+    own = np.zeros(chain.n)
+    ud.DHChain(own, own, own, own, "R" * chain.n)
+    own[0] = 1.0                              # the caller's arrays stay writable

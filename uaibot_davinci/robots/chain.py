@@ -67,14 +67,17 @@ class DHChain:
         q0: Any = None,
         name: str = "chain",
     ) -> None:
-        self.theta = as_vector(theta, "theta")
-        n = self.theta.shape[0]
+        theta = as_vector(theta, "theta")
+        n = theta.shape[0]
         if n == 0:
             raise ValueError("a chain needs at least one joint (theta has shape (0,))")
-        self.d = as_vector(d, "d", n)
-        self.alpha = as_vector(alpha, "alpha", n)
-        self.a = as_vector(a, "a", n)
-        self.joint_types = _parse_joint_types(joint_types, n)
+        # the DH data are read-only arrays: the per-step kinematics caches tables built from
+        # them, so a change goes through set_dh, which rebuilds those tables
+        self._dh = {"theta": theta, "d": as_vector(d, "d", n), "alpha": as_vector(alpha, "alpha", n),
+                    "a": as_vector(a, "a", n), "joint_types": _parse_joint_types(joint_types, n)}
+        for key, v in self._dh.items():
+            self._dh[key] = v = v.copy()     # never freeze the caller's own array
+            v.setflags(write=False)
         self._htm_base_0 = np.eye(4) if htm_base_0 is None else as_htm(htm_base_0, "htm_base_0")
         self.htm = np.eye(4) if htm is None else htm
         self.htm_n_eef = np.eye(4) if htm_n_eef is None else as_htm(htm_n_eef, "htm_n_eef")
@@ -90,8 +93,27 @@ class DHChain:
         self.name = str(name)
         self._refresh_fk_tables()
 
+    theta = property(lambda self: self._dh["theta"], doc="(n,) DH theta offsets, rad (read-only).")
+    d = property(lambda self: self._dh["d"], doc="(n,) DH d offsets, m (read-only).")
+    alpha = property(lambda self: self._dh["alpha"], doc="(n,) DH alpha, rad (read-only).")
+    a = property(lambda self: self._dh["a"], doc="(n,) DH a, m (read-only).")
+    joint_types = property(lambda self: self._dh["joint_types"],
+                           doc="(n,) REVOLUTE (0) or PRISMATIC (1) per joint (read-only).")
+
+    def set_dh(self, **values: Any) -> None:
+        """Change DH data (``theta``, ``d``, ``alpha``, ``a``: (n,) arrays; ``joint_types``)."""
+        n = self.n
+        for key, value in values.items():
+            if key not in self._dh:
+                raise ValueError(f"set_dh takes theta, d, alpha, a, joint_types; got {key!r}")
+            arr = (_parse_joint_types(value, n) if key == "joint_types"
+                   else as_vector(value, key, n).copy())
+            arr.setflags(write=False)
+            self._dh[key] = arr
+        self._refresh_fk_tables()
+
     def _refresh_fk_tables(self) -> None:
-        """Constant tables of :meth:`_frames_one` (call again after changing the DH data)."""
+        """Constant tables of :meth:`_frames_one` and the joint masks, from the DH data."""
         n = self.n
         self._cos_alpha = np.cos(self.alpha)
         self._sin_alpha = np.sin(self.alpha)
