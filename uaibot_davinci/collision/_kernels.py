@@ -57,36 +57,7 @@ def project_local(q: np.ndarray, c: Consts) -> np.ndarray:
     return np.maximum(np.minimum(q * c.wc + qw * s, c.h), c.nh)
 
 
-def project_local_jac(q: np.ndarray, c: Consts):
-    """:func:`project_local` plus its Jacobian in factored form.
-
-    Returns ``(y, d, ov, qw)`` with ``dy/dq = diag(d) - ov (x) qw`` (outer product per row),
-    all (3, k). Boundary points count as clipped (zero derivative).
-    """
-    qw = q * c.w
-    rho2 = (qw * qw).sum(0)
-    mx = np.maximum(rho2, c.r2)
-    s = np.sqrt(c.r2 / mx)
-    scale = c.wc + c.w * s
-    pre = q * scale
-    y = np.maximum(np.minimum(pre, c.h), c.nh)
-    m = y == pre                                  # not clipped
-    d = m * scale
-    ov = (m * qw) * ((rho2 > c.r2) * (s / mx))
-    return y, d, ov, qw
-
-
 def support_local(n: np.ndarray, c: Consts) -> np.ndarray:
     """Centred support function ``max_{x in P} n . x`` (k,) for local directions ``n`` (3, k)."""
     nw = n * c.w
     return (np.abs(n) * c.wch).sum(0) + c.r * np.sqrt((nw * nw).sum(0))
-
-
-def soa_rot(rot: np.ndarray) -> np.ndarray:
-    """(k, 3, 3) rotations -> (3, 3, k) so that ``(R * v).sum(1)`` is ``R_k @ v_k``."""
-    return np.ascontiguousarray(rot.transpose(1, 2, 0))
-
-
-def soa_rot_t(rot: np.ndarray) -> np.ndarray:
-    """(k, 3, 3) rotations -> transposes in (3, 3, k) layout."""
-    return np.ascontiguousarray(rot.transpose(2, 1, 0))
