@@ -489,8 +489,8 @@ def pairs_soa(ra: np.ndarray, ca: np.ndarray, rb: np.ndarray, cb: np.ndarray, ct
         np.einsum("ijn,jn->in", f5[:, :3], u0, out=f5[:, 4])
         f5[:, 4] += f5[:, 3]
     # rounding margin of the lower bounds: coordinates of this pair are at most about
-    # S = |c_B| + 2 (|h_A| + |h_B|) in A's frame, so a normal built from two of them carries
-    # an error of a few eps S, which moves n . x - h(n) by up to a few eps S^2
+    # S = |c_B| + 2 sqrt(|h_A|^2 + |h_B|^2) (row _NR) in A's frame, so a normal built from
+    # two of them carries an error of a few eps S, which moves n . x - h(n) by a few eps S^2
     cs = np.sqrt(np.dot(_ONES3, b5[:, 3] * b5[:, 3]))
     cs += ct[_NR]
     np.multiply(cs, cs, out=ct[_NR + 1])
