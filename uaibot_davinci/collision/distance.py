@@ -543,8 +543,7 @@ def _newton_start(pairs, u, g, q, ub, lb, tol, n_iter, jf=None):
     From the first sweep ``u -> g = G(u)`` (homogeneous (4, m), A-local; q its point on B)
     and the Jacobians of its two projections, the step solves (I - J) delta = G(u) - u
     (barely damped: _MU_START); the sweep from u + delta is kept where its pair is closer
-    than (q, g) (bounds
-    ``ub``, ``lb``), so the upper bound never increases. For a witness sliding along an edge
+    than (q, g) (bounds ``ub``, ``lb``), so the upper bound never increases. For a witness sliding along an edge
     or a face (G affine there) it lands on the answer. Pairs whose gap is still above
     _EXTRAP_TOL * tol (a certified distance does not certify the witness direction) go on
     with :func:`_continue`. Returns g, q, ub, lb, done and the iterations spent per pair.

@@ -23,15 +23,13 @@ import numpy as np
 from ..collision.aabb import aabb, extent_consts, extent_soa
 from ..collision.distance import pair_consts, pairs_soa
 from ..collision.primitives import Ball, Box, Cylinder, PrimitiveArrays, pack
+from .chain import _C1, _C2
 from .manipulator import Manipulator, RigidBody
 
 __all__ = ["DistanceRows", "ArmDistances", "as_obstacle_arrays"]
 
 STATIC, SELF, ARM = 0, 1, 2
 _ONES6 = np.ones(6)
-#: Index cycles of a column-wise cross product (see chain.normal_row_weights).
-_C1 = np.array([1, 2, 0])
-_C2 = np.array([2, 0, 1])
 
 
 @dataclass(slots=True)
