@@ -1,11 +1,15 @@
-"""Speed of the full control step (task + all rows + solve) on the thesis run (issue 4).
+"""Speed of the full control step (task + all rows + solve) on the thesis run.
 
 For every installed QP backend: runs the thesis experiment with all rows and prints the
 median build, solve and full-step time per step (and the no-collision-rows run for the
-thesis's Table 2). The baseline measured in the same run is the thesis's own solver,
-cvxopt, on the same QPs; when the optional upstream package is installed
-(pip install uaibot==1.2.7), also upstream's C++ distances (compute_dist per obstacle +
-compute_dist_auto) plus a cvxopt solve, on the same configurations.
+thesis's Table 2). Baselines measured in the same process, each printed as a ratio:
+
+- the same controller with the thesis's solver, cvxopt;
+- mink 1.3.0 on the same scene (``benchmarks/mink_baseline.py``: an MJCF built from our model
+  data, FrameTask + ConfigurationLimit + CollisionAvoidanceLimit + coupling equalities, daqp),
+  when mink and mujoco are installed (pip install mink==1.3.0 mujoco);
+- upstream uaibot 1.2.7's C++ distances (compute_dist per obstacle + compute_dist_auto) plus a
+  cvxopt solve, on the same configurations, when it is installed (pip install uaibot==1.2.7).
 
 Usage: python benchmarks/bench_control.py [--repeat 3]
 """
@@ -15,10 +19,15 @@ from __future__ import annotations
 import argparse
 import time
 
+import sys
+from pathlib import Path
+
 import numpy as np
-import qpsolvers
 
 import uaibot_davinci as ud
+from uaibot_davinci.control.qp import available_solvers
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 
 def run_once(scene, solver, **switches):
@@ -32,8 +41,9 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
     scene = ud.scenes.thesis()
+    run_once(scene, None)                     # compiles (or loads) the kernels
     solvers = [s for s in ("daqp", "quadprog", "proxqp", "osqp", "cvxopt")
-               if s in qpsolvers.available_solvers]
+               if s in available_solvers()]
     print(f"thesis run, arm index 1, all rows; medians over {args.repeat} runs of every step")
     print(f"{'solver':10s} {'status':10s} {'steps':>5s} {'build us':>9s} {'solve us':>9s} "
           f"{'step us':>9s} {'rows min/mean/max':>18s}")
@@ -69,6 +79,15 @@ def main() -> None:
     print(f"all rows ({best}): build {np.mean(res.build_time) * 1e6:.1f} us "
           f"({np.std(res.build_time) * 1e6:.1f}), solve {np.mean(res.solve_time) * 1e6:.1f} us "
           f"({np.std(res.solve_time) * 1e6:.1f}) mean (std); thesis: 323480 (21790) / 2090 (450) us")
+    try:
+        from mink_baseline import mink_step_times
+        mk = mink_step_times(repeat=args.repeat)
+        print(f"mink 1.3.0, same scene ({mk['n_collision_pairs']} collision pairs, daqp): "
+              f"{mk['median_step_s'] * 1e6:.0f} us per step, {mk['steps']} steps -> ours "
+              f"({best}, {steps[best] * 1e6:.0f} us) is {mk['median_step_s'] / steps[best]:.1f}x "
+              "faster")
+    except ImportError as exc:
+        print(f"mink not installed ({exc}; pip install mink==1.3.0 mujoco): no mink comparison")
     try:
         _upstream(scene, res, steps[best])
     except ImportError:

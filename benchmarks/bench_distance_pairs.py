@@ -1,8 +1,10 @@
-"""Benchmark of collision.distance_pairs: ~150 random box/cylinder pairs, cold and warm.
+"""Benchmark of the narrow phase: ud.distance on one pair, collision.distance_pairs on ~150
+random box/cylinder pairs, cold and warm.
 
 Prints median wall times (no asserts). Warm = started from the previous call's witness points
 after a small random motion of every primitive (as between two 1 kHz control steps), and
-from the exact previous answer (no motion).
+from the exact previous answer (no motion). The kernels are compiled by numba on the first
+call (cached in __pycache__ afterwards); the timings are taken after a warm-up call.
 
     python3 benchmarks/bench_distance_pairs.py [n_pairs]
 """
@@ -18,6 +20,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from uaibot_davinci.collision import Box, Cylinder, distance_pairs, pack  # noqa: E402
+from uaibot_davinci.collision.distance import distance  # noqa: E402
 
 
 def random_rotation(rng: np.random.Generator) -> np.ndarray:
@@ -84,6 +87,16 @@ def main() -> None:
         return (f"iterations median {np.median(res.iterations):.0f}, max {res.iterations.max()}, "
                 f"converged {res.converged.sum()}/{len(res)}, intersecting {res.intersecting.sum()}")
 
+    # one pair from Python: the user function on two objects, cold and warm
+    box = Box(np.eye(4), 0.2, 0.2, 0.2)
+    cyl_htm = np.eye(4)
+    cyl_htm[:3, 3] = [0.5, 0.1, 0.05]
+    cyl = Cylinder(cyl_htm, 0.05, 0.3)
+    one = distance(box, cyl)
+    t_one = median_time(lambda: distance(box, cyl), repeat=5000)
+    t_one_w = median_time(lambda: distance(box, cyl, warm_start=one), repeat=5000)
+    print(f"ud.distance, one box/cylinder pair: cold {t_one * 1e6:.1f} us/call "
+          f"({one.iterations} iterations), warm {t_one_w * 1e6:.1f} us/call")
     print(f"distance_pairs, {n} random box/cylinder pairs (numpy {np.__version__})")
     print(f"  cold            : {t_cold * 1e6:8.1f} us  ({t_cold / n * 1e9:6.0f} ns/pair)  {it(cold)}")
     print(f"  warm, moved 1 mm: {t_moved * 1e6:8.1f} us  ({t_moved / n * 1e9:6.0f} ns/pair)  "

@@ -15,8 +15,9 @@ from _geometry import rand_rot
 from cvxopt import matrix, solvers
 
 from uaibot_davinci.collision import (
-    BOX, CYLINDER, Ball, Box, Cylinder, DistanceResult, PairDistances, distance,
-    distance_pairs, pack, project)
+    BOX, CYLINDER, Ball, Box, Cylinder, DistanceResult, PairDistances, distance_pairs, pack,
+    project)
+from uaibot_davinci.collision.distance import distance
 
 N_RANDOM = 240        # 9 type combinations, random poses (some intersecting)
 N_TOUCH = 150         # random poses moved to gaps 1e-4 .. 1e-2 m
@@ -374,37 +375,190 @@ def test_empty_and_validation():
         distance(Ball(), Ball(), warm_start=np.zeros(2))
 
 
-def test_projection_jacobian_factors_equal_finite_differences():
-    # the Newton steps of the narrow phase use dy/dx = diag(jd) - jov (x) jqw of each
-    # projection; check it against central differences of the projection itself, away from
-    # the kinks (points whose clipping pattern changes within the step)
-    import importlib
-    dist_mod = importlib.import_module("uaibot_davinci.collision.distance")
+def test_projection_jacobians_equal_finite_differences():
+    # the Newton steps of the narrow phase use the closed-form Jacobian dy/dx of each
+    # projection (kernels.project_local_jac); check it against central differences of the
+    # projection itself (kernels.project_local), away from the kinks (points whose clipping
+    # pattern changes within the step)
+    from uaibot_davinci.collision import kernels
     rng = np.random.default_rng(11)
     n = 300
     kind = rng.integers(0, 3, n)
     half = rng.uniform(0.02, 0.3, (n, 3))
     half[kind == 1, 1] = half[kind == 1, 0]
     half[kind == 2, 1:] = half[kind == 2, :1]
-    ct = dist_mod.pair_consts(kind, half, kind, half)
-    v = dist_mod._views((np.zeros((2, 3, 5, n)), ct))
-    cst = v[3], v[5], v[7], v[9], v[11]                # A's side
-    x = rng.normal(scale=0.4, size=(3, n))
+    x = rng.normal(scale=0.4, size=(n, 3))
 
-    def proj(p):
-        out = np.empty((3, n))
-        dist_mod._project(p, *cst, out)
+    def proj(i, p):
+        out = np.empty(3)
+        kernels.project_local(int(kind[i]), half[i], np.ascontiguousarray(p), out)
         return out
 
-    y, jd, jov, jqw = (np.empty((3, n)) for _ in range(4))
-    dist_mod._project_jac(x.copy(), *cst, y, jd, jov, jqw)
-    np.testing.assert_allclose(y, proj(x), atol=1e-15)
     h = 1e-7
-    fd = np.stack([(proj(x + h * e[:, None]) - proj(x - h * e[:, None])) / (2 * h)
-                   for e in np.eye(3)], axis=1)        # [i, j, pair] = dy_i / dx_j
-    jac = np.eye(3)[:, :, None] * jd[:, None, :] - jov[:, None, :] * jqw[None, :, :]
+    y = np.empty((n, 3))
+    jac, fd, fwd = (np.empty((n, 3, 3)) for _ in range(3))
+    for i in range(n):
+        kernels.project_local_jac(int(kind[i]), half[i], x[i].copy(), y[i], jac[i])
+        np.testing.assert_allclose(y[i], proj(i, x[i]), atol=1e-15)
+        for j, e in enumerate(np.eye(3)):             # [i, :, j] = dy / dx_j
+            fd[i, :, j] = (proj(i, x[i] + h * e) - proj(i, x[i] - h * e)) / (2 * h)
+            fwd[i, :, j] = (proj(i, x[i] + h * e) - y[i]) / h
     # a kink within the step: the one-sided differences disagree
-    fwd = np.stack([(proj(x + h * e[:, None]) - y) / h for e in np.eye(3)], axis=1)
-    smooth = np.all(np.abs(fwd - fd) < 1e-4, axis=(0, 1))
+    smooth = np.all(np.abs(fwd - fd) < 1e-4, axis=(1, 2))
     assert smooth.mean() > 0.9
-    np.testing.assert_allclose(jac[:, :, smooth], fd[:, :, smooth], atol=1e-6)
+    np.testing.assert_allclose(jac[smooth], fd[smooth], atol=1e-6)
+
+
+def test_support_functions_are_the_extreme_points():
+    # the dual lower bounds use each type's support function h(n) = max_{x in P} n . x:
+    # it must equal n . P(s n) for s large (the projection of a far point is the extreme
+    # point in that direction), exactly for the ball and up to the sampling for the others
+    from uaibot_davinci.collision import kernels
+    rng = np.random.default_rng(5)
+    for kind, half in ((0, np.array([0.1, 0.2, 0.3])), (1, np.array([0.1, 0.1, 0.3])),
+                       (2, np.array([0.2, 0.2, 0.2]))):
+        for _ in range(50):
+            nrm = rng.standard_normal(3)
+            nrm /= np.linalg.norm(nrm)
+            far = np.empty(3)
+            kernels.project_local(kind, half, 1e6 * nrm, far)
+            assert kernels.support_local(kind, half, nrm) == pytest.approx(nrm @ far, abs=1e-6)
+            # every point of the primitive is below it
+            pts = rng.uniform(-1, 1, (200, 3)) * half
+            inside = np.array([np.allclose(kernels_project(kernels, kind, half, p), p)
+                               for p in pts])
+            assert np.all(pts[inside] @ nrm <= kernels.support_local(kind, half, nrm) + 1e-15)
+
+
+def kernels_project(kernels, kind, half, p):
+    out = np.empty(3)
+    kernels.project_local(kind, half, np.ascontiguousarray(p), out)
+    return out
+
+
+# --- per-pair kernel: batch independence, validation, module layout ----------------------------
+
+def _random_arrays(rng, k):
+    """k random primitives as packed arrays (mixed types, random poses)."""
+    from uaibot_davinci.collision import PrimitiveArrays
+    q = rng.standard_normal((k, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    w, x, y, z = q.T
+    rows = ([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)])
+    rot = np.stack([np.stack(r, -1) for r in rows], axis=1)
+    kind = rng.integers(0, 3, k)
+    half = rng.uniform(0.01, 0.3, (k, 3))
+    half[kind == CYLINDER, 1] = half[kind == CYLINDER, 0]
+    half[kind == 2, 1:] = half[kind == 2, :1]
+    return PrimitiveArrays(kind.astype(np.int64), rot, rng.uniform(-0.6, 0.6, (k, 3)), half)
+
+
+def _concat(*sets):
+    from uaibot_davinci.collision import PrimitiveArrays
+    return PrimitiveArrays(*(np.concatenate([getattr(s, f) for s in sets])
+                             for f in ("kind", "rot", "pos", "half")))
+
+
+def test_batch_results_equal_single_pair_results():
+    # each pair stops when it is itself certified: its answer does not depend on the other
+    # pairs of its batch (random pairs, near-parallel faces, a hard pair, warm starts)
+    rng = np.random.default_rng(77)
+    a, b = _random_arrays(rng, 19_700), _random_arrays(rng, 19_700)
+    par_a, par_b = [], []
+    for i in range(300):
+        pa, pb = parallel_pair(rng, i % 4)
+        par_a.append(pa), par_b.append(pb)
+    # the hard pair: face on face, tilt 1e-4 rad (creeps for ~16,000 plain sweeps)
+    box = Box(np.eye(4), 0.3, 0.2, 0.1)
+    tilt = axis_rot([1.0, 0.3, 0.0], 1e-4) @ axis_rot([0, 0, 1], 0.4)
+    hard = Box(htm(tilt, [0.05, 0.02, 0.1 + 1e-3]), 0.25, 0.3, 0.1)
+    a = _concat(a, pack(par_a), pack([box]))
+    b = _concat(b, pack(par_b), pack([hard]))
+    k = len(a)
+    assert k == 20_001
+    warm = a.pos + rng.uniform(-0.1, 0.1, (k, 3))
+    batch = distance_pairs(a, b)
+    assert batch.iterations[-1] > 3 and batch.converged.all()
+    # shuffled batches and single pairs give the same bits
+    perm = rng.permutation(k)
+    shuffled = distance_pairs(a.take(perm), b.take(perm))
+    fields = ("dist", "point_a", "point_b", "normal", "iterations", "converged", "intersecting",
+              "gap")
+    for f in fields:
+        assert np.array_equal(getattr(shuffled, f), getattr(batch, f)[perm]), f
+    singles = [distance_pairs(a.take([i]), b.take([i])) for i in range(0, k, 7)] + \
+        [distance_pairs(a.take([k - 1]), b.take([k - 1]))]
+    idx = list(range(0, k, 7)) + [k - 1]
+    for f in fields:
+        got = np.concatenate([getattr(s, f) for s in singles])
+        assert np.array_equal(got, getattr(batch, f)[idx]), f
+    # with warm starts, and through the user function on objects
+    wb = distance_pairs(a, b, warm_a=warm)
+    objs_a, objs_b = a.take(idx[:500]).to_objects(), b.take(idx[:500]).to_objects()
+    for j, (i, oa, ob) in enumerate(zip(idx, objs_a, objs_b)):
+        r = distance(oa, ob, warm_start=warm[i])
+        s = distance_pairs(a.take([i]), b.take([i]), warm_a=warm[i:i + 1])
+        assert r.distance == wb.dist[i] == s.dist[0]
+        assert np.array_equal(r.point_a, wb.point_a[i]) and np.array_equal(r.normal, wb.normal[i])
+        assert r.iterations == wb.iterations[i] and r.gap == wb.gap[i]
+        cold = distance(oa, ob)
+        assert cold.distance == batch.dist[i] and np.array_equal(cold.point_b, batch.point_b[i])
+
+
+def test_rotations_must_be_rigid():
+    from uaibot_davinci.collision import PrimitiveArrays, aabb
+    # a box 3 m from a ball with rot = 2 I would read 1.5 m: refused
+    box = PrimitiveArrays(np.array([0]), 2.0 * np.eye(3)[None], np.zeros((1, 3)),
+                          np.full((1, 3), 0.1))
+    ball = pack([Ball(htm(np.eye(3), [3.0, 0, 0]), 0.1)])
+    with pytest.raises(ValueError, match=r"a\.rot must hold rotation matrices"):
+        distance_pairs(box, ball)
+    with pytest.raises(ValueError, match=r"b\.rot"):
+        distance_pairs(ball, box)
+    mirror = PrimitiveArrays(np.array([0]), np.diag([1.0, 1.0, -1.0])[None], np.zeros((1, 3)),
+                             np.full((1, 3), 0.1))                       # det -1
+    with pytest.raises(ValueError, match=r"arrays\.rot"):
+        project(mirror, np.zeros((1, 3)))
+    with pytest.raises(ValueError, match=r"arrays\.rot"):
+        aabb(mirror)
+    good = PrimitiveArrays(np.array([0]), np.eye(3)[None], np.zeros((1, 3)), np.full((1, 3), 0.1))
+    assert distance_pairs(good, ball).dist[0] == pytest.approx(2.8, abs=1e-9)
+
+
+def test_tol_and_max_iter_validation():
+    from uaibot_davinci.collision.options import DEFAULT_MAX_ITER, DEFAULT_TOL, TOL_FLOOR
+    a, b = pack([Box()]), pack([Ball(htm(np.eye(3), [2.0, 0, 0]), 0.1)])
+    for bad in (1e-13, 0.0, -1e-3, np.inf, np.nan, "x", True):
+        with pytest.raises(ValueError, match="tol"):
+            distance_pairs(a, b, tol=bad)
+        with pytest.raises(ValueError, match="tol"):
+            distance(Box(), Ball(), tol=bad)
+    for bad in (0, -3, 1.5, True, "10"):
+        with pytest.raises(ValueError, match="max_iter"):
+            distance_pairs(a, b, max_iter=bad)
+    assert distance_pairs(a, b, tol=TOL_FLOOR, max_iter=np.int32(5)).dist[0] == pytest.approx(1.4)
+    assert DEFAULT_TOL == 1e-7 and DEFAULT_MAX_ITER >= 100
+    import inspect
+    for fn in (distance, distance_pairs):
+        sig = inspect.signature(fn)
+        assert sig.parameters["tol"].default == DEFAULT_TOL
+        assert sig.parameters["max_iter"].default == DEFAULT_MAX_ITER
+
+
+def test_distance_submodule_is_the_module():
+    import types
+    import uaibot_davinci as ud
+    import uaibot_davinci.collision.distance as m
+    assert isinstance(m, types.ModuleType) and m.__name__ == "uaibot_davinci.collision.distance"
+    assert ud.collision.distance is m
+    assert ud.distance is m.distance is distance and callable(ud.distance)
+
+
+def test_import_does_not_load_numba():
+    import subprocess
+    import sys
+    code = "import sys, uaibot_davinci; print('numba' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"

@@ -188,4 +188,4 @@ def test_solver_status_is_what_the_backend_reported(davinci):
     cvx = QPController(arm, target=target, solver="cvxopt").run(arm.q0, max_steps=3)
     assert cvx.solver_status == ["optimal"] * 3          # cvxopt's own word
     dq = QPController(arm, target=target, solver="daqp").run(arm.q0, max_steps=3)
-    assert dq.solver_status == ["found"] * 3             # daqp gives qpsolvers no status string
+    assert dq.solver_status == ["optimal"] * 3           # daqp's exit flag 1, called directly

@@ -12,14 +12,16 @@ families + task objective -> qpsolvers -> qdot -> trajectory -> HTML and figures
 
 from . import analysis, scenes
 from .collision import (Ball, Box, Cylinder, DistanceResult, PairDistances, Primitive,
-                        PrimitiveArrays, aabb, distance, distance_pairs, pack, project)
+                        PrimitiveArrays, aabb, distance_pairs, pack, project)
+from .collision.distance import distance
 from .control import (CollisionRows, Constraint, CouplingRows, JointLimitRows, PoseTask,
                       PositionTask, QPController, Rows, RunResult, SetupLockRows, StepResult,
                       Task, default_solver)
 from .render import Frame, Simulation, result_figures, save_figures
 from .robots import (Coupling, DaVinci, DHChain, LinkGeometry, Manipulator, MeshRef, RigidBody,
                      create_davinci, load_model_data)
-from .robots.distance_rows import ArmDistances, DistanceRows
+from .robots.distance_rows import (ArmDistances, DistanceEngine, DistanceRows, OtherArm,
+                                    PairFamily, SelfPairs, StaticObstacles, StepDistances)
 from .spatial import S, axis_angle_error, inv_htm, rotx, roty, rotz, trn
 from .validation import as_htm, is_htm
 
@@ -35,7 +37,8 @@ __all__ = [
     # collision
     "Box", "Cylinder", "Ball", "Primitive", "PrimitiveArrays", "pack", "project", "aabb",
     "distance", "distance_pairs", "DistanceResult", "PairDistances", "ArmDistances",
-    "DistanceRows",
+    "DistanceRows", "DistanceEngine", "StepDistances", "PairFamily", "StaticObstacles",
+    "SelfPairs", "OtherArm",
     # control
     "QPController", "RunResult", "StepResult", "Task", "PoseTask", "PositionTask", "Constraint",
     "Rows", "CollisionRows", "JointLimitRows", "CouplingRows", "SetupLockRows", "default_solver",

@@ -18,12 +18,26 @@ from typing import Sequence
 __all__ = ["main"]
 
 
+def _prepare_kernels() -> None:
+    """Load the compiled kernels, saying so when this machine compiles them the first time."""
+    from .compiled import compile_kernels, kernels_cached
+
+    if not kernels_cached():
+        print("compiling the per-step kernels (first run on this machine only; cached "
+              "afterwards)...", file=sys.stderr, flush=True)
+        took = compile_kernels()
+        print(f"compiled in {took:.1f} s", file=sys.stderr, flush=True)
+    else:
+        compile_kernels()
+
+
 def _thesis(args: argparse.Namespace) -> int:
     from .control import QPController
     from .scenes import thesis
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    _prepare_kernels()
     runs = {"all_rows": {}, "no_collision_rows": dict(external=False, chest_rows=False,
                                                       self_collision=False)}
     for name, switches in runs.items():
@@ -65,7 +79,10 @@ def _render(scene, res, folder: Path) -> list[str]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``uaibot-davinci`` command."""
+    from . import __version__
+
     parser = argparse.ArgumentParser(prog="uaibot-davinci", description=__doc__.split("\n")[0])
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("thesis", help="run the thesis experiment with and without collision rows")
     p.add_argument("--out", default="out", help="output folder (default: out/)")

@@ -86,3 +86,19 @@ def as_htm(value: Any, name: str) -> np.ndarray:
             f"determinant +1 and its last row [0, 0, 0, 1] (tolerance {HTM_TOL})"
         )
     return arr.copy()
+
+
+def as_gain(value: Any, name: str, allow_zero: bool = False) -> float:
+    """``value`` as a finite float > 0 (>= 0 with ``allow_zero``): a gain, a distance, a step.
+
+    ``TypeError`` for what is not a real number (a string, a bool, None), ``ValueError`` for
+    NaN, inf or a value out of range; both name the argument.
+    """
+    if isinstance(value, (bool, np.bool_)) or not isinstance(
+            value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
+    v = float(value)
+    if not np.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
+        want = ">= 0" if allow_zero else "> 0"
+        raise ValueError(f"{name} must be a finite number {want}, got {value!r}")
+    return v

@@ -1,10 +1,18 @@
 """Collision geometry: convex primitives, projections, bounding boxes and distances.
 
-Pure geometry (numpy only): nothing here knows about robots or controllers.
+Pure geometry: nothing here knows about robots or controllers. The per-pair work runs in the
+compiled kernels of ``kernels.py`` (numba), which the public functions import on first use.
+
+Dependencies only point one way: ``types`` <- ``kernels``; ``types`` <- ``primitives`` <-
+``projections``, ``aabb``, ``distance`` (which call ``kernels``). The submodule
+``collision.distance`` is the module; its function is :func:`uaibot_davinci.distance`
+(``collision.distance.distance``).
 """
 
+from . import distance
 from .aabb import aabb, aabb_distance, aabb_distance_matrix
-from .distance import DistanceResult, PairDistances, distance, distance_pairs
+from .distance import DistanceResult, PairDistances, distance_pairs
+from .options import DEFAULT_MAX_ITER, DEFAULT_TOL
 from .primitives import BALL, BOX, CYLINDER, Ball, Box, Cylinder, Primitive, PrimitiveArrays, pack
 from .projections import project
 
@@ -22,8 +30,9 @@ __all__ = [
     "aabb",
     "aabb_distance",
     "aabb_distance_matrix",
-    "distance",
     "distance_pairs",
     "PairDistances",
     "DistanceResult",
+    "DEFAULT_TOL",
+    "DEFAULT_MAX_ITER",
 ]

@@ -6,15 +6,19 @@ from typing import Any
 
 import numpy as np
 
-from ..validation import as_finite_array
+from ..validation import HTM_TOL, as_finite_array
 from .primitives import PrimitiveArrays
+from .types import N_TYPES, TYPE_NAMES
+
+_CODES = ", ".join(f"{n.upper()}={i}" for i, n in enumerate(TYPE_NAMES))
 
 
 def check_arrays(arrays: Any, name: str, k: int | None = None) -> PrimitiveArrays:
-    """Check a :class:`PrimitiveArrays` (types, shapes, values); return it unchanged.
+    """Check a :class:`PrimitiveArrays` (types, shapes, values, rigid rotations).
 
-    Raises ``TypeError`` if it is not a PrimitiveArrays and ``ValueError`` naming ``name``
-    and the expected shape otherwise.
+    Returns it unchanged, or with its arrays made contiguous and ``kind`` int64 when they
+    were not (what the compiled kernels read). Raises ``TypeError`` if it is not a
+    PrimitiveArrays and ``ValueError`` naming ``name`` and the expected shape otherwise.
     """
     if not isinstance(arrays, PrimitiveArrays):
         raise TypeError(f"{name} must be a PrimitiveArrays (see collision.pack), "
@@ -34,8 +38,8 @@ def check_arrays(arrays: Any, name: str, k: int | None = None) -> PrimitiveArray
     if half.shape != (n, 3):
         raise ValueError(f"{name}.half must have shape ({n}, 3), got shape {half.shape}")
     if n:
-        if kind.dtype.kind not in "iu" or kind.min() < 0 or kind.max() > 2:
-            raise ValueError(f"{name}.kind must hold integer type codes BOX=0, CYLINDER=1, BALL=2")
+        if kind.dtype.kind not in "iu" or kind.min() < 0 or kind.max() >= N_TYPES:
+            raise ValueError(f"{name}.kind must hold integer type codes {_CODES}")
         if rot.dtype != np.float64 or pos.dtype != np.float64 or half.dtype != np.float64:
             raise ValueError(f"{name}: rot, pos and half must be float64 arrays")
         # one reduction each: a NaN or inf anywhere makes the sum non-finite
@@ -43,14 +47,25 @@ def check_arrays(arrays: Any, name: str, k: int | None = None) -> PrimitiveArray
             raise ValueError(f"{name}: rot and pos must contain only finite numbers")
         if not (half.min() > 0.0 and np.isfinite(half.sum())):
             raise ValueError(f"{name}.half must be positive finite half sizes")
+        from . import kernels
+
+        rot = np.ascontiguousarray(rot)
+        if kernels.rotation_error(rot) > HTM_TOL:
+            raise ValueError(f"{name}.rot must hold rotation matrices (orthonormal, "
+                             f"determinant +1, tolerance {HTM_TOL})")
+    if not (kind.dtype == np.int64 and all(x.flags.c_contiguous for x in (kind, rot, pos, half))):
+        arrays = PrimitiveArrays(np.ascontiguousarray(kind, dtype=np.int64),
+                                 np.ascontiguousarray(rot), np.ascontiguousarray(pos),
+                                 np.ascontiguousarray(half))
     return arrays
 
 
 def check_points(value: Any, name: str, k: int) -> np.ndarray:
-    """``value`` as finite float64 points of shape (k, 3) (a (3,) point is accepted for k=1)."""
+    """``value`` as finite float64 points of shape (k, 3) (a (3,) point is accepted for k=1),
+    C-contiguous."""
     arr = as_finite_array(value, name)
     if arr.shape == (3,) and k == 1:
         arr = arr.reshape(1, 3)
     if arr.shape != (k, 3):
         raise ValueError(f"{name} must have shape ({k}, 3), got shape {arr.shape}")
-    return arr
+    return np.ascontiguousarray(arr)

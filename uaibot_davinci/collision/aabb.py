@@ -5,7 +5,10 @@ function in direction e_i, i.e. the local direction ``R^T e_i`` (row i of R). He
 
 - box:      ``|R| @ half``;
 - cylinder: ``r * sqrt(1 - R[i, 2]^2) + (h/2) * |R[i, 2]|`` per world axis i;
-- ball:     ``r``.
+- ball:     ``r``
+
+(``kernels._box_extent`` etc.). The distances between boxes (the broad phase's test) are
+numpy: they are not on the per-pair path.
 """
 
 from __future__ import annotations
@@ -16,53 +19,24 @@ import numpy as np
 
 from ..validation import as_finite_array
 from ._checks import check_arrays
-from ._kernels import RADIAL_MASK
 from .primitives import PrimitiveArrays
 
 __all__ = ["aabb", "aabb_distance", "aabb_distance_matrix"]
 
 
 def aabb(arrays: PrimitiveArrays) -> tuple[np.ndarray, np.ndarray]:
-    """Exact world AABBs of k primitives.
+    """Exact world AABBs of k primitives (the compiled loop ``kernels.aabb_batch``).
 
     Returns:
         ``(lo, hi)``, each (k, 3), world, m.
     """
+    from . import kernels
+
     arrays = check_arrays(arrays, "arrays")
-    ext = _extent(arrays)
-    return arrays.pos - ext, arrays.pos + ext
-
-
-def extent_consts(kind: np.ndarray, half: np.ndarray) -> np.ndarray:
-    """(3, 3, k) constants of :func:`extent_soa` for k primitives (type codes (k,), packed
-    half sizes (k, 3)): [wc * half; w; r] per local axis j, with w the radial mask."""
-    w = RADIAL_MASK[kind].T                                 # (3, k)
-    h = half.T
-    return np.stack(((1.0 - w) * h, w, np.broadcast_to(h[:1], h.shape)))
-
-
-def extent_soa(rot: np.ndarray, cst: np.ndarray) -> np.ndarray:
-    """(3, k) half extents of the world AABBs of k primitives, structure of arrays.
-
-    ``rot`` (9, k): row-major world rotations (row 3 i + j is R_ij); ``cst`` from
-    :func:`extent_consts`. Along world axis i the extent is the support function in the local
-    direction R^T e_i: sum_j |R_ij| wc_j half_j + r sqrt(sum_j R_ij^2 w_j).
-    """
-    r3 = rot.reshape(3, 3, -1)
-    m2 = np.empty((2,) + r3.shape)
-    np.abs(r3, out=m2[0])
-    np.multiply(r3, r3, out=m2[1])
-    s = np.einsum("sijn,sjn->sin", m2, cst[:2])
-    ext = np.sqrt(s[1])
-    ext *= cst[2]
-    ext += s[0]
-    return ext
-
-
-def _extent(arrays: PrimitiveArrays) -> np.ndarray:
-    """(k, 3) half extents of the world AABBs (no checks)."""
-    rot = arrays.rot.reshape(-1, 9).T
-    return extent_soa(rot, extent_consts(arrays.kind, arrays.half)).T
+    k = len(arrays)
+    lo, hi = np.empty((k, 3)), np.empty((k, 3))
+    kernels.aabb_batch(arrays.kind, arrays.half, arrays.rot, arrays.pos, lo, hi)
+    return lo, hi
 
 
 def _check_boxes(lo: Any, hi: Any, lo_name: str, hi_name: str) -> tuple[np.ndarray, np.ndarray]:

@@ -5,7 +5,7 @@ Conventions follow UAIBot: every primitive is centred on its frame ``htm`` (4, 4
 its axis along local z and ``height`` is its full length; ``Ball`` is a sphere.
 
 The objects are for users; the per-step code works on :class:`PrimitiveArrays`, one row per
-primitive, so that projections and bounding boxes run over all primitives in one numpy call.
+primitive, so that the compiled kernels (``kernels.py``) run over all of them in one call.
 In the packed form every primitive has ``half`` (3,) with the shared meaning
 
 - box:      (width/2, depth/2, height/2)
@@ -20,7 +20,8 @@ from typing import Any, Sequence, Union
 
 import numpy as np
 
-from ..validation import as_htm, as_positive
+from ..validation import as_htm, as_points, as_positive
+from .types import BALL, BOX, CYLINDER
 
 __all__ = [
     "BOX",
@@ -34,24 +35,42 @@ __all__ = [
     "pack",
 ]
 
-#: Type codes of the packed form.
-BOX, CYLINDER, BALL = 0, 1, 2
+
+def _frozen(arr: np.ndarray) -> np.ndarray:
+    arr.flags.writeable = False
+    return arr
 
 
 class _PrimitiveBase:
-    """What every primitive shares: a world pose ``htm`` (4, 4) and a type code."""
+    """What every primitive shares: a world pose ``htm`` (4, 4) and a type code.
+
+    ``htm`` and the sizes are checked when set; the pose is kept as a read-only array and the
+    packed half sizes (see the module docstring) are cached, so that the distance of two
+    primitives reads them directly without packing.
+    """
 
     kind: int = -1
-    htm: np.ndarray
+    _htm: np.ndarray
+    _half: np.ndarray
+
+    @property
+    def htm(self) -> np.ndarray:
+        """World pose (4, 4), read-only (assign a new pose to move the primitive)."""
+        return self._htm
+
+    @htm.setter
+    def htm(self, value: Any) -> None:
+        self._htm = _frozen(np.eye(4) if value is None else as_htm(value, "htm"))
 
     @property
     def center(self) -> np.ndarray:
         """Centre (3,) in world coordinates, metres."""
-        return self.htm[:3, 3].copy()
+        return self._htm[:3, 3].copy()
 
     @property
-    def half(self) -> np.ndarray:  # pragma: no cover - defined by subclasses
-        raise NotImplementedError
+    def half(self) -> np.ndarray:
+        """Packed half sizes (3,), see the module docstring (a copy)."""
+        return self._half.copy()
 
     def moved(self, htm: Any) -> "_PrimitiveBase":
         """A copy placed at ``htm @ self.htm`` (a rigid motion applied on the left)."""
@@ -66,24 +85,24 @@ class _PrimitiveBase:
 
         Returns the same shape as ``points``; points inside project to themselves.
         """
-        from ..validation import as_points
-        from .projections import _project
+        from . import kernels
 
         pts = as_points(points, "points")
-        single = np.asarray(points).shape == (3,)
-        arr = self.to_arrays()
         k = pts.shape[0]
-        rows = PrimitiveArrays(np.repeat(arr.kind, k), np.repeat(arr.rot, k, axis=0),
-                               np.repeat(arr.pos, k, axis=0), np.repeat(arr.half, k, axis=0))
-        out = _project(rows, pts)
-        return out[0] if single else out
+        out = np.empty((k, 3))
+        kernels.project_batch(np.full(k, self.kind, dtype=np.int64),
+                              np.repeat(self._half[None], k, axis=0),
+                              np.repeat(self._htm[None, :3, :3], k, axis=0),
+                              np.repeat(self._htm[None, :3, 3], k, axis=0), pts, out)
+        return out[0] if np.shape(points) == (3,) else out
 
     def aabb(self) -> tuple[np.ndarray, np.ndarray]:
         """Exact world axis-aligned bounding box ``(lo (3,), hi (3,))``, m."""
-        from .aabb import _extent
+        from . import kernels
 
-        ext = _extent(self.to_arrays())[0]
-        c = self.htm[:3, 3]
+        ext = np.empty(3)
+        kernels.aabb_extent(self.kind, self._half, np.ascontiguousarray(self._htm[:3, :3]), ext)
+        c = self._htm[:3, 3]
         return c - ext, c + ext
 
 
@@ -94,16 +113,24 @@ class Box(_PrimitiveBase):
 
     def __init__(self, htm: Any = None, width: float = 1.0, depth: float = 1.0,
                  height: float = 1.0, name: str = "") -> None:
-        self.htm = np.eye(4) if htm is None else as_htm(htm, "htm")
-        self.width = as_positive(width, "width")
-        self.depth = as_positive(depth, "depth")
-        self.height = as_positive(height, "height")
+        self.htm = htm
+        self._size = (as_positive(width, "width"), as_positive(depth, "depth"),
+                      as_positive(height, "height"))
+        self._half = _frozen(np.array(self._size) / 2.0)
         self.name = str(name)
 
-    @property
-    def half(self) -> np.ndarray:
-        """Half side lengths (3,) along local x, y, z."""
-        return np.array([self.width, self.depth, self.height]) / 2.0
+    def _resize(self, i: int, value: Any, name: str) -> None:
+        size = list(self._size)
+        size[i] = as_positive(value, name)
+        self._size = tuple(size)
+        self._half = _frozen(np.array(self._size) / 2.0)
+
+    width = property(lambda self: self._size[0], lambda self, v: self._resize(0, v, "width"),
+                     doc="Full side length along local x, m.")
+    depth = property(lambda self: self._size[1], lambda self, v: self._resize(1, v, "depth"),
+                     doc="Full side length along local y, m.")
+    height = property(lambda self: self._size[2], lambda self, v: self._resize(2, v, "height"),
+                      doc="Full side length along local z, m.")
 
     def moved(self, htm: Any) -> "Box":
         return Box(as_htm(htm, "htm") @ self.htm, self.width, self.depth, self.height, self.name)
@@ -120,15 +147,21 @@ class Cylinder(_PrimitiveBase):
 
     def __init__(self, htm: Any = None, radius: float = 1.0, height: float = 1.0,
                  name: str = "") -> None:
-        self.htm = np.eye(4) if htm is None else as_htm(htm, "htm")
-        self.radius = as_positive(radius, "radius")
-        self.height = as_positive(height, "height")
+        self.htm = htm
+        self._size = (as_positive(radius, "radius"), as_positive(height, "height"))
+        self._half = _frozen(np.array([self._size[0], self._size[0], self._size[1] / 2.0]))
         self.name = str(name)
 
-    @property
-    def half(self) -> np.ndarray:
-        """(radius, radius, height/2)."""
-        return np.array([self.radius, self.radius, self.height / 2.0])
+    def _resize(self, i: int, value: Any, name: str) -> None:
+        size = list(self._size)
+        size[i] = as_positive(value, name)
+        self._size = tuple(size)
+        self._half = _frozen(np.array([self._size[0], self._size[0], self._size[1] / 2.0]))
+
+    radius = property(lambda self: self._size[0], lambda self, v: self._resize(0, v, "radius"),
+                      doc="Radius, m.")
+    height = property(lambda self: self._size[1], lambda self, v: self._resize(1, v, "height"),
+                      doc="Full length along local z, m.")
 
     def moved(self, htm: Any) -> "Cylinder":
         return Cylinder(as_htm(htm, "htm") @ self.htm, self.radius, self.height, self.name)
@@ -144,14 +177,19 @@ class Ball(_PrimitiveBase):
     kind = BALL
 
     def __init__(self, htm: Any = None, radius: float = 1.0, name: str = "") -> None:
-        self.htm = np.eye(4) if htm is None else as_htm(htm, "htm")
-        self.radius = as_positive(radius, "radius")
+        self.htm = htm
+        self.radius = radius
         self.name = str(name)
 
     @property
-    def half(self) -> np.ndarray:
-        """(radius, radius, radius)."""
-        return np.full(3, self.radius)
+    def radius(self) -> float:
+        """Radius, m."""
+        return self._radius
+
+    @radius.setter
+    def radius(self, value: Any) -> None:
+        self._radius = as_positive(value, "radius")
+        self._half = _frozen(np.full(3, self._radius))
 
     def moved(self, htm: Any) -> "Ball":
         return Ball(as_htm(htm, "htm") @ self.htm, self.radius, self.name)
@@ -220,5 +258,5 @@ def pack(primitives: Sequence[Primitive]) -> PrimitiveArrays:
                                np.zeros((0, 3)), np.zeros((0, 3)))
     kind = np.array([p.kind for p in prims], dtype=np.int64)
     htm = np.stack([p.htm for p in prims])
-    half = np.stack([p.half for p in prims])
+    half = np.stack([p._half for p in prims])
     return PrimitiveArrays(kind, htm[:, :3, :3].copy(), htm[:, :3, 3].copy(), half)

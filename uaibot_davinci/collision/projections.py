@@ -1,7 +1,7 @@
 """Exact Euclidean projection of points onto Box / Cylinder / Ball primitives.
 
-``project(arrays, points)`` projects point i onto primitive i, for all rows at once and for
-mixed types, in a fixed number of numpy calls (no loop over rows; see ``_kernels``):
+``project(arrays, points)`` projects point i onto primitive i, for mixed types, by the
+compiled per-row loop ``kernels.project_batch`` (each type's formula sits in ``kernels``):
 
 - box: clip the local coordinates to ``[-half, half]``;
 - cylinder (axis local z): clip z to ``[-h/2, h/2]``; scale the radial part to the radius when
@@ -19,7 +19,6 @@ from typing import Any
 import numpy as np
 
 from ._checks import check_arrays, check_points
-from ._kernels import consts, project_local
 from .primitives import PrimitiveArrays
 
 __all__ = ["project"]
@@ -35,15 +34,11 @@ def project(arrays: PrimitiveArrays, points: Any) -> np.ndarray:
     Returns:
         (k, 3) the closest point of primitive i to point i (world, m).
     """
+    from . import kernels
+
     arrays = check_arrays(arrays, "arrays")
     k = len(arrays)
     pts = check_points(points, "points", k)
-    return _project(arrays, pts)
-
-
-def _project(arrays: PrimitiveArrays, pts: np.ndarray) -> np.ndarray:
-    """:func:`project` without input checks."""
-    d = pts - arrays.pos
-    q = np.einsum("kji,kj->ik", arrays.rot, d)             # local, (3, k)
-    y = project_local(q, consts(arrays.kind, arrays.half))
-    return arrays.pos + np.einsum("kij,jk->ki", arrays.rot, y)
+    out = np.empty((k, 3))
+    kernels.project_batch(arrays.kind, arrays.half, arrays.rot, arrays.pos, pts, out)
+    return out

@@ -5,7 +5,8 @@ The controller only stacks them (the split of mink's ``Limit``). Thesis equation
 
 - :class:`CollisionRows` (3.8)-(3.9): -J_Psi qdot <= eta (Psi - d_safe), one row per pair that
   survived AABB pruning, for the external obstacles, the chest, the arm itself or another arm.
-- :class:`JointLimitRows` (3.11): xi (q_min - q) <= qdot <= xi (q_max - q).
+- :class:`JointLimitRows` (3.11): xi (q_min - q) <= qdot <= xi (q_max - q): simple bounds
+  on qdot (:meth:`JointLimitRows.bounds`), which the controller hands to the solver as such.
 - :class:`CouplingRows` (3.12)-(3.16): the parallelogram as true equalities
   qdot_f - r qdot_l = -sigma ((q_f - r q_l) - delta), delta measured at the reference (initial)
   configuration. (The thesis writes them as two inequalities each and drops one row.)
@@ -20,14 +21,15 @@ from typing import Mapping
 
 import numpy as np
 
-from ..robots.distance_rows import DistanceRows
+from ..robots.distance_rows import DistanceRows, PairFamily
 from ..robots.manipulator import Manipulator
+from ..validation import as_gain
 
 __all__ = ["Rows", "StepState", "Constraint", "CollisionRows", "JointLimitRows", "CouplingRows",
            "SetupLockRows"]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Rows:
     """QP rows of one family: ``G qdot <= h`` (``equality=False``) or ``G qdot = h``.
 
@@ -39,10 +41,10 @@ class Rows:
     equality: bool = False
 
     def __len__(self) -> int:
-        return int(self.h.shape[0])
+        return self.h.shape[0]
 
 
-@dataclass
+@dataclass(slots=True)
 class StepState:
     """What a family may read in one step: the arm, q (n,), its frames (n+1, 4, 4), the
     reference configuration q_ref (n,) and the distance rows of every pair family."""
@@ -72,23 +74,38 @@ class CollisionRows(Constraint):
     """-J_Psi qdot <= eta (Psi - d_safe) for the pairs of one distance family (3.8)-(3.9).
 
     Args:
-        family: which pairs: ``"external"``, ``"chest"``, ``"self"`` or ``"arm:<name>"``.
+        family: which pairs: a :class:`~uaibot_davinci.robots.distance_rows.PairFamily` of the
+            controller's engine, or its name (``"external"``, ``"chest"``, ``"self"``,
+            ``"arm:<name>"``).
         eta: the gain (1/s); d_safe: the distance kept, m.
     """
 
-    def __init__(self, family: str, eta: float = 0.5, d_safe: float = 0.01) -> None:
-        if eta <= 0:
-            raise ValueError(f"eta must be positive, got {eta}")
-        if d_safe < 0:
-            raise ValueError(f"d_safe must be >= 0, got {d_safe}")
-        self.family, self.eta, self.d_safe = str(family), float(eta), float(d_safe)
-        self.name = family
+    def __init__(self, family: "PairFamily | str", eta: float = 0.5, d_safe: float = 0.01) -> None:
+        self.eta = as_gain(eta, "eta")
+        self.d_safe = as_gain(d_safe, "d_safe", allow_zero=True)
+        if isinstance(family, PairFamily):
+            self.family: PairFamily | str = family
+            self.name = family.name
+        elif isinstance(family, str):
+            self.family = self.name = family
+        else:
+            raise TypeError(f"family must be a PairFamily or its name, got {type(family).__name__}")
 
     def rows(self, state: StepState) -> Rows:
-        d = state.distances.get(self.family)
-        if d is None or len(d) == 0:
-            return _empty(state.arm.n)
-        return Rows(-d.jac, self.eta * (d.dist - self.d_safe))
+        dist = state.distances
+        if hasattr(dist, "slice"):                      # the engine's StepDistances
+            try:
+                d, jac = dist.slice(self.family)
+            except KeyError:
+                return _empty(state.arm.n)
+        else:
+            rows = dist.get(self.name)
+            if rows is None:
+                return _empty(state.arm.n)
+            d, jac = rows.dist, rows.jac
+        h = d - self.d_safe
+        h *= self.eta
+        return Rows(-jac, h)
 
 
 class JointLimitRows(Constraint):
@@ -97,9 +114,7 @@ class JointLimitRows(Constraint):
     name = "joint_limits"
 
     def __init__(self, xi: float = 1.0) -> None:
-        if xi <= 0:
-            raise ValueError(f"xi must be positive, got {xi}")
-        self.xi = float(xi)
+        self.xi = as_gain(xi, "xi")
         # (arm, its limits when cached, G, finite upper limits, mask, lower, mask): rebuilt
         # when the arm or its limits change
         self._cache: tuple | None = None
@@ -117,6 +132,16 @@ class JointLimitRows(Constraint):
         h = np.concatenate([self.xi * (hi - q[up]), self.xi * (q[dn] - lo)])
         return Rows(G, h)
 
+    def bounds(self, state: StepState) -> tuple[np.ndarray, np.ndarray, int]:
+        """(lb, ub, rows): the same constraint as :meth:`rows` as bounds lb <= qdot <= ub (n,)
+        (infinite where a limit is), and how many rows it stands for."""
+        lim = state.arm.joint_limits
+        lb = lim[:, 0] - state.q
+        lb *= self.xi
+        ub = lim[:, 1] - state.q
+        ub *= self.xi
+        return lb, ub, int(np.isfinite(lim).sum())
+
 
 class CouplingRows(Constraint):
     """Parallelogram equalities (3.12)-(3.16): qdot_f - r qdot_l = -sigma (e_f - delta_f).
@@ -127,9 +152,7 @@ class CouplingRows(Constraint):
     name = "coupling"
 
     def __init__(self, sigma: float = 0.2) -> None:
-        if sigma < 0:
-            raise ValueError(f"sigma must be >= 0, got {sigma}")
-        self.sigma = float(sigma)
+        self.sigma = as_gain(sigma, "sigma", allow_zero=True)
 
     def rows(self, state: StepState) -> Rows:
         arm, q, q0 = state.arm, state.q, state.q_ref

@@ -17,22 +17,30 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from ..robots.distance_rows import ArmDistances, DistanceRows
+from ..collision.options import DEFAULT_MAX_ITER, DEFAULT_TOL
+from ..robots.distance_rows import (DistanceEngine, DistanceRows, PairFamily, SelfPairs,
+                                    StaticObstacles, other_arm_families)
 from ..robots.manipulator import Manipulator, RigidBody
-from .constraints import (CollisionRows, Constraint, CouplingRows, JointLimitRows, Rows,
-                          SetupLockRows, StepState, stack)
-from .qp import default_solver, objective, solve_qp
+from ..validation import as_gain
+from .constraints import (CollisionRows, Constraint, CouplingRows, JointLimitRows,
+                          SetupLockRows, StepState)
+from .._lazy import LazyModule
+from .qp import available_solvers, default_solver, solve_daqp, solve_qp
 from .tasks import PoseTask, Task
+
+#: the compiled kernels, imported on first use (numba loads then)
+kernels = LazyModule("uaibot_davinci.control.kernels")
 
 __all__ = ["QPController", "QPProblem", "StepResult", "RunResult"]
 
 
 @dataclass(frozen=True)
 class QPProblem:
-    """The QP of one step: minimise 1/2 x^T H x + f^T x s.t. G x <= h, A x = b.
+    """The QP of one step: minimise 1/2 x^T H x + f^T x s.t. G x <= h, A x = b, lb <= x <= ub.
 
     H: (n, n); f: (n,); G: (m, n) and h: (m,) or None; A: (p, n) and b: (p,) or None;
-    r: the task value (dim,) the objective was built from.
+    r: the task value (dim,) the objective was built from; lb, ub: (n,) bounds (the joint
+    limits, 3.11; infinite entries: no bound) or None.
     """
 
     H: np.ndarray
@@ -42,6 +50,8 @@ class QPProblem:
     A: np.ndarray | None
     b: np.ndarray | None
     r: np.ndarray
+    lb: np.ndarray | None = None
+    ub: np.ndarray | None = None
 
     def objective(self, x: np.ndarray) -> float:
         """1/2 x^T H x + f^T x."""
@@ -59,7 +69,7 @@ class StepResult:
         n_rows: total constraint rows; rows: rows per family name.
         min_dist: smallest distance per pair family (inf when no pair is within its mu).
         build_time, solve_time: seconds spent building the QP (task, distances, rows) and solving.
-        distances: the distance rows of each family.
+        distances: the distance rows of each family (a mapping: name -> DistanceRows).
     """
 
     qdot: np.ndarray
@@ -72,7 +82,7 @@ class StepResult:
     min_dist: dict[str, float]
     build_time: float
     solve_time: float
-    distances: dict[str, DistanceRows] = field(repr=False, default_factory=dict)
+    distances: Any = field(repr=False, default_factory=dict)
 
 
 @dataclass
@@ -174,10 +184,11 @@ class QPController:
     Args:
         arm: the arm to drive.
         target: (4, 4) target pose (a :class:`PoseTask`), or pass ``task=``.
-        obstacles: static obstacles (walls): primitives or a RigidBody.
+        obstacles: static obstacles (walls): primitives, a RigidBody, or None.
         chest: the cart's chest (RigidBody), or None.
         other_arms: arms to avoid (held at ``q_others`` or their q0).
-        solver: a qpsolvers backend name; default the fastest installed (see ``qp.default_solver``).
+        solver: ``"daqp"`` (the default when installed: called directly) or any qpsolvers
+            backend name (see ``qp.default_solver``).
         K: task gain K_r. eta, eta_auto: collision gains (external/chest, self/arm-to-arm).
         d_safe: distance kept, m. mu, mu_auto: AABB pruning distances, m.
         xi: joint-limit gain. sigma: coupling gain. damping: the 0.001 I of H.
@@ -185,6 +196,7 @@ class QPController:
             family on or off (all off but limits and coupling is the thesis's comparison run).
         lock_setup: hold the setup joints still (the real robot's mode).
         extra_constraints: more :class:`Constraint` families to stack.
+        tol, max_iter: the distances' stopping rule (``collision.options``).
     """
 
     def __init__(self, arm: Manipulator, target: Any = None, obstacles: Any = (),
@@ -196,99 +208,273 @@ class QPController:
                  damping: float = 1e-3, external: bool = True, chest_rows: bool = True,
                  self_collision: bool = True, arm_rows: bool = True, joint_limits: bool = True,
                  coupling: bool = True, lock_setup: bool = False,
-                 extra_constraints: Sequence[Constraint] = (), tol: float = 1e-6,
-                 max_iter: int = 100, solver_options: dict | None = None) -> None:
+                 extra_constraints: Sequence[Constraint] = (), tol: float = DEFAULT_TOL,
+                 max_iter: int = DEFAULT_MAX_ITER, solver_options: dict | None = None) -> None:
         if not isinstance(arm, Manipulator):
             raise TypeError(f"arm must be a Manipulator, got {type(arm).__name__}")
         if task is None:
             if target is None:
                 raise ValueError("give a target (4, 4) pose or a task")
             task = PoseTask(target)
+        if not isinstance(task, Task):
+            raise TypeError(f"task must be a Task, got {type(task).__name__}")
         self.arm, self.task = arm, task
+        if solver is not None and not isinstance(solver, str):
+            raise TypeError(f"solver must be a backend name (str), got {type(solver).__name__}")
         self.solver = solver or default_solver()
-        import qpsolvers
-        if self.solver not in qpsolvers.available_solvers:
-            raise ValueError(f"solver {self.solver!r} is not installed; available: "
-                             f"{qpsolvers.available_solvers}")
-        for nm, v in (("K", K), ("damping", damping)):
-            if not v > 0:
-                raise ValueError(f"{nm} must be positive, got {v}")
-        self.K, self.damping, self.d_safe = float(K), float(damping), float(d_safe)
+        if self.solver != "daqp" or not _daqp_installed():
+            names = available_solvers()
+            if self.solver not in names:
+                raise ValueError(f"solver {self.solver!r} is not installed; available: {names}")
+        self.K = as_gain(K, "K")
+        self.damping = as_gain(damping, "damping")
+        self.d_safe = as_gain(d_safe, "d_safe", allow_zero=True)
+        mu = as_gain(mu, "mu") if mu != np.inf else np.inf
+        mu_auto = as_gain(mu_auto, "mu_auto") if mu_auto != np.inf else np.inf
         self.solver_options = dict(solver_options or {})
-        self.q_others = q_others
         # the distance engine measures every family even when its rows are off, so that a run
         # without collision rows still reports how close it came (the thesis's comparison)
-        self.distances = ArmDistances(arm, obstacles=obstacles, chest=chest,
-                                      self_collision=True, other_arms=other_arms, max_dist=mu,
-                                      max_dist_self=mu_auto, tol=tol, max_iter=max_iter)
-        fams: list[Constraint] = []
-        if external:
-            fams.append(CollisionRows("external", eta, d_safe))
-        if chest_rows and chest is not None:
-            fams.append(CollisionRows("chest", eta, d_safe))
+        fams: list[PairFamily] = []
+        ext = StaticObstacles(obstacles, mu, name="external")
+        if len(ext.primitives):
+            fams.append(ext)
+        chest_fam = None
+        if chest is not None:
+            if not isinstance(chest, RigidBody):
+                raise TypeError(f"chest must be a RigidBody (e.g. davinci.chest), got "
+                                f"{type(chest).__name__}")
+            chest_fam = StaticObstacles(chest, mu, exclude=arm.chest_excluded, name="chest")
+            fams.append(chest_fam)
+        self_fam = SelfPairs(mu_auto)
+        fams.append(self_fam)
+        arm_fams = other_arm_families(arm, list(other_arms), mu_auto)
+        fams += arm_fams
+        self.distances = DistanceEngine(arm, fams, tol, max_iter)
+        rows: list[Constraint] = []
+        if external and len(ext.primitives):
+            rows.append(CollisionRows(ext, eta, d_safe))
+        if chest_rows and chest_fam is not None:
+            rows.append(CollisionRows(chest_fam, eta, d_safe))
         if self_collision:
-            fams.append(CollisionRows("self", eta_auto, d_safe))
+            rows.append(CollisionRows(self_fam, eta_auto, d_safe))
         if arm_rows:
-            fams += [CollisionRows(f"arm:{o.name}", eta_auto, d_safe) for o in other_arms]
+            rows += [CollisionRows(f, eta_auto, d_safe) for f in arm_fams]
         if joint_limits:
-            fams.append(JointLimitRows(xi))
+            rows.append(JointLimitRows(xi))
         if coupling:
-            fams.append(CouplingRows(sigma))
+            rows.append(CouplingRows(sigma))
         if lock_setup:
-            fams.append(SetupLockRows())
-        fams.extend(extra_constraints)
-        self.constraints = fams
-        self._collision_on = any(isinstance(c, CollisionRows) for c in fams)
+            rows.append(SetupLockRows())
+        for i, c in enumerate(extra_constraints):
+            if not isinstance(c, Constraint):
+                raise TypeError(f"extra_constraints[{i}] must be a Constraint, got "
+                                f"{type(c).__name__}")
+        rows.extend(extra_constraints)
+        names = [c.name for c in rows]
+        for nm in names:
+            if names.count(nm) > 1:
+                raise ValueError(f"two constraint families are named {nm!r}: give each a "
+                                 "distinct name (rows are counted per name)")
+        self.constraints = rows
+        self._bounds = [c for c in rows if _is_bounds(c)]
+        self._row_fams = [c for c in rows if not _is_bounds(c)]
+        self._collision_on = any(isinstance(c, CollisionRows) for c in rows)
+        self._collision = [c for c in rows if isinstance(c, CollisionRows)]
+        self.q_others = q_others
         self.q_ref: np.ndarray | None = None
+        self._allocate()
+
+    def __repr__(self) -> str:
+        fams = ", ".join(c.name for c in self.constraints)
+        return (f"QPController(arm={self.arm.name!r}, task={type(self.task).__name__}, "
+                f"solver={self.solver!r}, constraints=[{fams}])")
 
     def reset(self, q_ref: Any) -> None:
-        """Start afresh: the couplings' offsets are measured at ``q_ref`` (n,)."""
-        self.q_ref = self.arm.check_q(q_ref, "q_ref").copy()
+        """Start afresh: the couplings' offsets are measured at ``q_ref`` (n,); the other
+        arms are placed at ``q_others``."""
+        q_ref = self.arm.check_q(q_ref, "q_ref")
+        if q_ref.ndim != 1:
+            raise ValueError(f"q_ref must have shape ({self.arm.n},), got shape {q_ref.shape}")
+        self.q_ref = q_ref.copy()
         self.distances.reset_warm_start()
+        if self.distances._other_slots:
+            self.distances.set_others(self.distances._other_qs(self.q_others))
+
+    def _check_one(self, q: Any, name: str = "q") -> np.ndarray:
+        q = self.arm.check_q(q, name)
+        if q.ndim != 1:
+            raise ValueError(f"{name} must have shape ({self.arm.n},), got shape {q.shape}")
+        return q
 
     def step(self, q: Any) -> StepResult:
         """One control step at configuration q (n,). The first call fixes the coupling offsets."""
-        q = self.arm.check_q(q)
-        if q.ndim != 1:
-            raise ValueError(f"q must have shape ({self.arm.n},), got {q.shape}")
+        q = self._check_one(q)
         if self.q_ref is None:
             self.reset(q)
         return self._step(q)
 
     def build(self, q: Any) -> "QPProblem":
-        """The QP of one step at q (n,), without solving it (to inspect or to solve elsewhere)."""
-        q = self.arm.check_q(q)
+        """The QP of one step at q (n,), without solving it (to inspect or to solve elsewhere).
+
+        The joint limits appear both as bounds (``lb``, ``ub``) and, for solvers that want
+        rows, in ``G``, ``h`` (the last rows of G)."""
+        q = self._check_one(q)
         if self.q_ref is None:
             self.reset(q)
-        return self._build(q)[0]
+        m, r, _, _ = self._assemble(q)
+        qp = self._problem(m, r)
+        if qp.lb is None:
+            return qp
+        n = self.arm.n
+        G_lim = np.vstack([np.eye(n), -np.eye(n)])
+        h_lim = np.concatenate([qp.ub, -qp.lb])
+        keep = np.isfinite(h_lim)
+        G = G_lim[keep] if qp.G is None else np.vstack([qp.G, G_lim[keep]])
+        h = h_lim[keep] if qp.h is None else np.concatenate([qp.h, h_lim[keep]])
+        return QPProblem(qp.H, qp.f, G, h, qp.A, qp.b, qp.r, qp.lb, qp.ub)
 
-    def _build(self, q: np.ndarray) -> tuple["QPProblem", list[Rows], dict[str, DistanceRows]]:
+    def _allocate(self) -> None:
+        """The solver's arrays, once (see ``control.kernels`` for the layout), and which
+        families the compiled path writes: collision rows (by the distance kernel), joint
+        limits (bounds), coupling and setup lock (equalities). Any other family (a user's,
+        or a subclass that redefines ``rows``) is stacked from its :meth:`Constraint.rows`."""
         arm = self.arm
+        n = arm.n
+        self._limits = None
+        self._coupling = None
+        self._lock = None
+        self._python: list[Constraint] = []
+        n_eq = 0
+        for c in self.constraints:
+            if type(c) is CollisionRows and isinstance(c.family, PairFamily):
+                self.distances.set_row_gains(c.family, c.eta, c.d_safe)
+            elif type(c) is JointLimitRows:
+                self._limits = c
+            elif type(c) is CouplingRows:
+                self._coupling = c
+                n_eq += len(arm.couplings)
+            elif type(c) is SetupLockRows:
+                self._lock = c
+                n_eq += len(arm.setup_joints)
+            else:
+                self._python.append(c)
+        cp = arm.couplings
+        self._coup_arrays = (np.array([c.follower for c in cp], dtype=np.int64),
+                             np.array([c.leader for c in cp], dtype=np.int64),
+                             np.array([c.ratio for c in cp], dtype=np.float64))
+        self._lock_joints = np.ascontiguousarray(arm.setup_joints, dtype=np.int64)
+        self._n_eq = n_eq
+        self._resize(n_eq + self.distances.n_candidates)
+        self._H = np.empty((n, n))
+        self._f = np.empty(n)
+
+    def _resize(self, m: int) -> None:
+        """Solver arrays for up to m rows."""
+        n = self.arm.n
+        m = max(m, 1)
+        self._C = np.zeros((m, n))
+        self._bu = np.zeros(n + m)
+        self._bl = np.zeros(n + m)
+        self._sense = np.zeros(n + m, dtype=np.int32)
+        self._qp_views = (self._C[self._n_eq:], self._bu[self._n_eq:], self._bl[self._n_eq:],
+                          self._sense[self._n_eq:])
+
+    def _assemble(self, q: np.ndarray) -> tuple[int, np.ndarray, dict[str, int], Any]:
+        """Write this step's QP into the solver's arrays; returns the number of rows m, the
+        task value r, the rows per family and the step's distances."""
+        arm = self.arm
+        n = arm.n
         F = arm.frames(q)
         r, Jr = self.task.evaluate(arm, F)
-        dist: dict[str, DistanceRows] = {}
-        if self._collision_on:
-            dist = self.distances.compute(q, q_others=self.q_others, F=F, check=False)
-        state = StepState(arm, q, F, self.q_ref, dist)
-        fam_rows: list[Rows] = [c.rows(state) for c in self.constraints]
-        G, h, A, b = stack(fam_rows)
-        H, f = objective(Jr, r, self.K, self.damping)
-        return QPProblem(H, f, G, h, A, b, r), fam_rows, dist
+        kernels.objective(Jr, r, self.K, self.damping, self._H, self._f)
+        counts: dict[str, int] = {}
+        bl, bu, C, sense = self._bl, self._bu, self._C, self._sense
+        if self._limits is not None:
+            lim = arm.joint_limits
+            if not (lim.dtype == np.float64 and lim.flags.c_contiguous):
+                lim = np.ascontiguousarray(lim, dtype=np.float64)
+            counts[self._limits.name] = kernels.joint_limit_bounds(q, lim, self._limits.xi, bl,
+                                                                   bu)
+        else:
+            kernels.no_bounds(n, bl, bu)
+        row = 0
+        if self._coupling is not None:
+            fo, le, ra = self._coup_arrays
+            row = kernels.coupling_rows(q, self.q_ref, fo, le, ra, self._coupling.sigma, C, bu,
+                                        bl, sense, row)
+            counts[self._coupling.name] = row
+        if self._lock is not None:
+            r0 = row
+            row = kernels.lock_rows(self._lock_joints, n, C, bu, bl, sense, row)
+            counts[self._lock.name] = row - r0
+        dist = self.distances.compute_frames(F, self._qp_views)
+        row += self.distances.n_rows_written
+        for c in self._collision:
+            counts[c.name] = dist.counts.get(c.name, 0)
+        if self._python:
+            row = self._stack_python(F, q, dist, row, counts)
+        return row, r, counts, dist
+
+    def _stack_python(self, F: np.ndarray, q: np.ndarray, dist: Any, row: int,
+                      counts: dict[str, int]) -> int:
+        """Rows of the families without a compiled path, after the others."""
+        n = self.arm.n
+        state = StepState(self.arm, q, F, self.q_ref, dist)
+        for c in self._python:
+            rw = c.rows(state)
+            k = len(rw)
+            counts[c.name] = k
+            if not k:
+                continue
+            if rw.G.shape != (k, n):
+                raise ValueError(f"constraint {c.name!r}: G must have shape ({k}, {n}), got "
+                                 f"{rw.G.shape}")
+            if row + k > self._C.shape[0]:          # grow, keeping what is written
+                old = (self._C[:row].copy(), self._bu[:n + row].copy(),
+                       self._bl[:n + row].copy(), self._sense[:n + row].copy())
+                self._resize(2 * (row + k))
+                self._C[:row], self._bu[:n + row], self._bl[:n + row], \
+                    self._sense[:n + row] = old
+            self._C[row:row + k] = rw.G
+            self._bu[n + row:n + row + k] = rw.h
+            self._bl[n + row:n + row + k] = rw.h if rw.equality else -kernels.INF
+            self._sense[n + row:n + row + k] = kernels.EQUALITY if rw.equality else 0
+            row += k
+        return row
+
+    def _problem(self, m: int, r: np.ndarray) -> QPProblem:
+        """The step's QP in qpsolvers' form (copies of the solver arrays)."""
+        n = self.arm.n
+        eq = self._sense[n:n + m] == kernels.EQUALITY
+        ineq = ~eq
+        C, bu = self._C[:m], self._bu[n:n + m]
+        G = C[ineq].copy() if ineq.any() else None
+        h = bu[ineq].copy() if ineq.any() else None
+        A = C[eq].copy() if eq.any() else None
+        b = bu[eq].copy() if eq.any() else None
+        lb = np.where(self._bl[:n] <= -kernels.INF, -np.inf, self._bl[:n])
+        ub = np.where(self._bu[:n] >= kernels.INF, np.inf, self._bu[:n])
+        bounded = bool(np.isfinite(lb).any() or np.isfinite(ub).any())
+        return QPProblem(self._H.copy(), self._f.copy(), G, h, A, b, r,
+                         lb if bounded else None, ub if bounded else None)
 
     def _step(self, q: np.ndarray) -> StepResult:
         t0 = time.perf_counter()
-        qp, fam_rows, dist = self._build(q)
+        m, r, counts, dist = self._assemble(q)
         t1 = time.perf_counter()
-        sol = solve_qp(qp.H, qp.f, qp.G, qp.h, qp.A, qp.b, self.solver, **self.solver_options)
+        if self.solver == "daqp":
+            n = self.arm.n
+            sol = solve_daqp(self._H, self._f, self._C[:m], self._bu[:n + m], self._bl[:n + m],
+                             self._sense[:n + m], self.solver_options)
+        else:
+            qp = self._problem(m, r)
+            sol = solve_qp(qp.H, qp.f, qp.G, qp.h, qp.A, qp.b, self.solver, qp.lb, qp.ub,
+                           **self.solver_options)
         t2 = time.perf_counter()
-        if not self._collision_on:  # measure, outside the timed build, for the report
-            dist = self.distances.compute(q, q_others=self.q_others, check=False)
-        rows = {c.name: len(rw) for c, rw in zip(self.constraints, fam_rows)}
         return StepResult(
-            qdot=sol.x, r=qp.r, converged=self.task.converged(qp.r), found=sol.found,
-            solver_status=sol.status, n_rows=int(sum(rows.values())), rows=rows,
-            min_dist={k: v.min_dist for k, v in dist.items()},
-            build_time=t1 - t0, solve_time=t2 - t1, distances=dist)
+            qdot=sol.x, r=r, converged=self.task.converged(r), found=sol.found,
+            solver_status=sol.status, n_rows=sum(counts.values()), rows=counts,
+            min_dist=dist.min_dist, build_time=t1 - t0, solve_time=t2 - t1, distances=dist)
 
     def run(self, q0: Any, dt: float = 0.03, max_steps: int = 790, stall_speed: float = 1e-4,
             stall_steps: int = 20, progress: bool | Callable[[int, StepResult], None] = False
@@ -301,11 +487,15 @@ class QPController:
                 ``stall_steps`` steps while the task is not done.
             progress: True prints a progress line to stderr; a callable gets (step, result).
         """
-        q = self.arm.check_q(q0, "q0").astype(np.float64).copy()
-        if q.ndim != 1:
-            raise ValueError(f"q0 must have shape ({self.arm.n},), got {q.shape}")
-        if not dt > 0:
-            raise ValueError(f"dt must be positive, got {dt}")
+        q = self._check_one(q0, "q0").astype(np.float64).copy()
+        dt = as_gain(dt, "dt")
+        if isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) \
+                or max_steps < 0:
+            raise ValueError(f"max_steps must be an integer >= 0, got {max_steps!r}")
+        stall_speed = as_gain(stall_speed, "stall_speed", allow_zero=True)
+        if isinstance(stall_steps, bool) or not isinstance(stall_steps, (int, np.integer)) \
+                or stall_steps < 1:
+            raise ValueError(f"stall_steps must be an integer >= 1, got {stall_steps!r}")
         self.reset(q)
         rec: dict[str, list] = {k: [] for k in ("q", "qdot", "r", "ext", "chest", "self", "rows",
                                                  "build", "solve", "status")}
@@ -359,3 +549,19 @@ class QPController:
             coupling_error=self.arm.coupling_error(qs, self.q_ref) if self.arm.couplings
             else np.zeros((T, 0)),
             solver=self.solver)
+
+
+def _is_bounds(c: Constraint) -> bool:
+    """Whether a family goes to the solver as bounds: it has ``bounds()`` and that method comes
+    from the same class as its ``rows()`` (a subclass that redefines ``rows`` gives rows)."""
+    if not hasattr(c, "bounds"):
+        return False
+    mro = type(c).__mro__
+    rows_cls = next(k for k in mro if "rows" in k.__dict__)
+    bounds_cls = next(k for k in mro if "bounds" in k.__dict__)
+    return rows_cls is bounds_cls
+
+
+def _daqp_installed() -> bool:
+    import importlib.util
+    return importlib.util.find_spec("daqp") is not None

@@ -15,9 +15,13 @@ from typing import Any
 
 import numpy as np
 
-from ..robots.chain import cross_rows
+from .._lazy import LazyModule
+
 from ..robots.manipulator import Manipulator
-from ..validation import as_htm, as_vector
+from ..validation import as_gain, as_htm, as_vector
+
+#: the compiled kernels, imported on first use (numba loads then)
+kernels = LazyModule("uaibot_davinci.robots.kernels")
 
 __all__ = ["Task", "PoseTask", "PositionTask"]
 
@@ -60,20 +64,14 @@ class PoseTask(Task):
 
     def __init__(self, target: Any, pos_tol: float = 5e-4, ang_tol: float = np.deg2rad(5.0)) -> None:
         self.target = as_htm(target, "target")
-        self.pos_tol = float(pos_tol)
-        self.ang_tol = float(ang_tol)
+        self.pos_tol = as_gain(pos_tol, "pos_tol")
+        self.ang_tol = as_gain(ang_tol, "ang_tol")
 
     def evaluate(self, arm: Manipulator, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        T, J = arm.eef_jacobian_from_frames(F)
-        Rt, Re = self.target[:3, :3], T[:3, :3]
-        r = np.empty(6)
-        r[:3] = T[:3, 3] - self.target[:3, 3]
-        r[3:] = 1.0 - np.einsum("ij,ij->j", Rt, Re)
-        # row i: a_tg^T S(a_e) J_w = (a_tg x a_e)^T J_w  (scalar triple product)
-        rows = cross_rows(Rt.T, Re.T)  # (3, 3): row i = a_tg,i x a_e,i
-        Jr = np.empty((6, arm.n))
-        Jr[:3] = J[:3]
-        Jr[3:] = rows @ J[3:]
+        n = arm.n
+        T, J = np.empty((4, 4)), np.empty((6, n))
+        r, Jr = np.empty(6), np.empty((6, n))
+        kernels.pose_task(F, arm.kernel_arrays.revolute, arm.htm_n_eef, self.target, T, J, r, Jr)
         return r, Jr
 
     def converged(self, r: np.ndarray) -> bool:
@@ -90,7 +88,7 @@ class PositionTask(Task):
         target = np.asarray(target, dtype=np.float64)
         self.target = as_htm(target, "target")[:3, 3] if target.shape == (4, 4) \
             else as_vector(target, "target", 3)
-        self.pos_tol = float(pos_tol)
+        self.pos_tol = as_gain(pos_tol, "pos_tol")
 
     def evaluate(self, arm: Manipulator, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         T, J = arm.eef_jacobian_from_frames(F)

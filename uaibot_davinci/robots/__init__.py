@@ -2,7 +2,9 @@
 
 from .chain import PRISMATIC, REVOLUTE, DHChain
 from .davinci import DaVinci, create_davinci, load_model_data
-from .manipulator import Coupling, LinkGeometry, Manipulator, MeshRef, RigidBody
+from .body import RigidBody
+from .manipulator import Coupling, LinkGeometry, Manipulator
+from .mesh import MeshRef
 
 __all__ = ["DHChain", "REVOLUTE", "PRISMATIC", "Manipulator", "RigidBody", "LinkGeometry",
            "MeshRef", "Coupling", "DaVinci", "create_davinci", "load_model_data"]

@@ -25,16 +25,16 @@ from typing import Any, Literal, Sequence
 
 import numpy as np
 
+from .._lazy import LazyModule
+
 from ..validation import as_finite_array, as_htm, as_points, as_vector
+
+#: the compiled kernels, imported on first use (numba loads then)
+kernels = LazyModule("uaibot_davinci.robots.kernels")
 
 __all__ = ["DHChain", "REVOLUTE", "PRISMATIC"]
 
 REVOLUTE, PRISMATIC = 0, 1
-#: Which of (cos, sin) of theta each of the entries 0..7 of a DH transform multiplies.
-_DH_TRIG = np.array([0, 1, 1, 0, 1, 0, 0, 1])
-#: Index cycles of a row-wise cross product: (a x b)_i = a_{i+1} b_{i+2} - a_{i+2} b_{i+1}.
-_C1 = np.array([1, 2, 0])
-_C2 = np.array([2, 0, 1])
 
 
 class DHChain:
@@ -113,22 +113,16 @@ class DHChain:
         self._refresh_fk_tables()
 
     def _refresh_fk_tables(self) -> None:
-        """Constant tables of :meth:`_frames_one` and the joint masks, from the DH data."""
-        n = self.n
+        """Constant inputs of the compiled kinematics, from the DH data."""
         self._cos_alpha = np.cos(self.alpha)
         self._sin_alpha = np.sin(self.alpha)
-        self._revolute = self.joint_types == REVOLUTE
-        self._rev_f = self._revolute.astype(np.float64)
-        self._pri_f = 1.0 - self._rev_f
-        self._phase = np.array([[0.0], [np.pi / 2]])
-        ca, sa, a = self._cos_alpha, self._sin_alpha, self.a
-        # row-major entries 0..7 of a DH transform: cos or sin of theta times a constant
-        self._dh_coef = np.stack((np.ones(n), -ca, sa, a, np.ones(n), ca, -sa, a))
-        const = np.zeros((n, 16))
-        const[:, 9], const[:, 10], const[:, 11], const[:, 15] = sa, ca, self.d, 1.0
-        self._dh_const = const
-        self._link_masks = np.tri(n + 1, n)
-        self._link_masks[n] = 0.0
+        # writable contiguous copies for the kernels (numba's fast argument path skips
+        # read-only arrays); ``revolute`` gives users a read-only view
+        self._fk = tuple(np.ascontiguousarray(x).copy() for x in (
+            self.theta, self.d, self._cos_alpha, self._sin_alpha, self.a,
+            self.joint_types == REVOLUTE))
+        self._revolute = self._fk[5].view()
+        self._revolute.setflags(write=False)
 
     # ------------------------------------------------------------------ basics
     @property
@@ -187,62 +181,28 @@ class DHChain:
 
     # ------------------------------------------------------------ kinematics
     def frames(self, q: np.ndarray) -> np.ndarray:
-        """All frames of an already validated q: (..., n+1, 4, 4).
+        """All frames of an already validated q (n,) or (..., n): (..., n+1, 4, 4).
 
         Index 0 is the frame before joint 0 (``htm_base``), index i+1 is ``world_T_dh[i]``.
-        This is the hot-path entry (no input check); the public methods call it.
+        This is the hot-path entry (no input check; compiled, see ``robots.kernels``); the
+        public methods call it.
         """
         q = np.asarray(q, dtype=np.float64)
+        theta, d, ca, sa, a, rev = self._fk
         if q.ndim == 1:
-            return self._frames_one(q)
+            out = np.empty((self.n + 1, 4, 4))
+            kernels.dh_frames(theta, d, ca, sa, a, rev, self._htm_base, q, out)
+            return out
         batch = q.shape[:-1]
-        theta = np.where(self._revolute, self.theta + q, self.theta)
-        dd = np.where(self._revolute, self.d, self.d + q)
-        ct, st = np.cos(theta), np.sin(theta)
-        ca, sa = self._cos_alpha, self._sin_alpha
-        T = np.zeros(batch + (self.n, 4, 4))
-        T[..., 0, 0] = ct
-        T[..., 0, 1] = -st * ca
-        T[..., 0, 2] = st * sa
-        T[..., 0, 3] = self.a * ct
-        T[..., 1, 0] = st
-        T[..., 1, 1] = ct * ca
-        T[..., 1, 2] = -ct * sa
-        T[..., 1, 3] = self.a * st
-        T[..., 2, 1] = sa
-        T[..., 2, 2] = ca
-        T[..., 2, 3] = dd
-        T[..., 3, 3] = 1.0
-        out = np.empty(batch + (self.n + 1, 4, 4))
-        out[..., 0, :, :] = self.htm_base
-        for i in range(self.n):
-            out[..., i + 1, :, :] = out[..., i, :, :] @ T[..., i, :, :]
-        return out
+        Q = np.ascontiguousarray(q.reshape(-1, self.n))
+        out = np.empty((Q.shape[0], self.n + 1, 4, 4))
+        kernels.dh_frames_batch(theta, d, ca, sa, a, rev, self._htm_base, Q, out)
+        return out.reshape(batch + (self.n + 1, 4, 4))
 
-    def _frames_one(self, q: np.ndarray) -> np.ndarray:
-        """:meth:`frames` of one configuration (n,): the control step's path, a fixed handful
-        of numpy calls for all n DH transforms and their prefix products."""
-        n = self.n
-        theta = self._rev_f * q
-        theta += self.theta
-        trig = np.cos(theta - self._phase)              # (2, n): cos, sin
-        entries = trig.take(_DH_TRIG, axis=0)          # (8, n): entries 0..7 of the rows 0, 1
-        entries *= self._dh_coef
-        Tn = self._dh_const.copy()                      # (n, 16): the q-independent entries
-        Tn[:, :8] = entries.T
-        Tn[:, 11] += self._pri_f * q                    # d (+ q for a prismatic joint)
-        out = np.empty((n + 1, 4, 4))
-        out[0] = self._htm_base
-        T = out[1:]
-        T[...] = Tn.reshape(n, 4, 4)
-        T[0] = self._htm_base @ T[0]
-        # prefix products base T_0 ... T_i by doubling: log2(n) batched products instead of
-        # n small ones (the right-hand side is evaluated before it is written back)
-        off = 1
-        while off < n:
-            T[off:] = T[:-off] @ T[off:]
-            off *= 2
-        return out
+    def frames_into(self, q: np.ndarray, out: np.ndarray) -> None:
+        """:meth:`frames` of one validated q (n,) written into ``out`` (n+1, 4, 4)."""
+        theta, d, ca, sa, a, rev = self._fk
+        kernels.dh_frames(theta, d, ca, sa, a, rev, self._htm_base, q, out)
 
     def fkm(self, q: Any, axis: Literal["eef", "dh"] = "eef") -> np.ndarray:
         """Forward kinematics in world coordinates.
@@ -287,54 +247,10 @@ class DHChain:
         """End-effector pose (4, 4) and geometric Jacobian (6, n) from the frames (n+1, 4, 4)
         of one configuration (the controller's per-step path; :meth:`jac_geo` is the checked,
         batched entry)."""
-        T = F[self.n] @ self.htm_n_eef
-        Z, O = F[:-1, :3, 2], F[:-1, :3, 3]
-        rev = self._revolute
+        T = np.empty((4, 4))
         J = np.empty((6, self.n))
-        J[:3] = np.where(rev[:, None], cross_rows(Z, T[:3, 3] - O), Z).T
-        J[3:] = (Z * rev[:, None]).T
+        kernels.eef_jacobian(F, self._fk[5], self.htm_n_eef, T, J)
         return T, J
-
-    def normal_row_weights(self, F: np.ndarray) -> np.ndarray:
-        """(6, n) weights W with ``n^T J_x = [x x n, n] @ W`` for a point x on the last link.
-
-        For a revolute joint j, n . (z_j x (x - o_j)) = z_j . (x x n) - n . (z_j x o_j), so
-        column j is [z_j, -(z_j x o_j)]; for a prismatic joint it is [0, z_j]. Multiply the
-        rows by ``link_masks[link]`` for points on earlier links. F: (n+1, 4, 4) frames of
-        one configuration.
-        """
-        zo = np.ascontiguousarray(F[:-1, :3, 2:].transpose(2, 1, 0))   # (2, 3, n): [z; o]
-        z1, z2 = zo.take(_C1, axis=1), zo.take(_C2, axis=1)
-        W = np.empty((6, self.n))
-        np.multiply(zo[0], self._rev_f, out=W[:3])
-        m = z1[1] * z2[0]                          # -(z x o) = o x z
-        m -= z2[1] * z1[0]
-        m *= self._rev_f
-        np.multiply(zo[0], self._pri_f, out=W[3:])
-        W[3:] += m
-        return W
-
-    @property
-    def link_masks(self) -> np.ndarray:
-        """(n+1, n) 0/1 table: row l (< n) marks the joints that move link l, row n is zero
-        (the mask of a point that does not belong to this chain)."""
-        return self._link_masks
-
-    def normal_jacobian_rows(self, F: np.ndarray, links: np.ndarray, points: np.ndarray,
-                             normals: np.ndarray) -> np.ndarray:
-        """Rows n_i^T J_{x_i} (k, n): how fast each point moves along its direction n_i.
-
-        Distance rows (thesis 3.4) need only this projection, never the full (k, 3, n) point
-        Jacobians: every row is one product with :meth:`normal_row_weights`.
-
-        Args:
-            F: (n+1, 4, 4) frames from :meth:`frames` (one configuration).
-            links: (k,) link of each point; points, normals: (k, 3), world.
-        """
-        X = np.concatenate((cross_rows(points, normals), normals), axis=1)
-        rows = X @ self.normal_row_weights(F)
-        rows *= self._link_masks.take(np.asarray(links), axis=0)
-        return rows
 
     def jac_point(self, q: Any, link: int, point: Any) -> np.ndarray:
         """Jacobian (3, n) of a world point (3,) rigidly attached to ``link`` at configuration q.

@@ -1,35 +1,45 @@
 """Distance rows of an arm: pair distances turned into Jacobian rows (thesis 3.4-3.5, 3.8-3.9).
 
-One :class:`ArmDistances` object holds, for one arm, every *family* of primitive pairs whose
-distance the controller needs: static obstacles (walls), the chest, the arm itself, and other
-arms. Each control step then runs one data path with no Python loop over pairs:
+A *pair family* says which primitive pairs one kind of constraint needs, and its pruning
+distance mu:
 
-    frames -> world primitives -> AABBs -> prune every family's candidate pairs by its mu
-      -> ONE batched alternating-projection call for all surviving pairs (warm-started from the
-         previous step's witness points) -> point Jacobians -> rows d, J = n^T (J_xa - J_xb)
+- :class:`StaticObstacles`: the arm against fixed primitives (the walls; the chest, leaving out
+  the model's ``chest_excluded``);
+- :class:`SelfPairs`: the arm against itself, links j >= i + ``min_link_gap``;
+- :class:`OtherArm`: the arm against another arm, which moves with its own q.
 
-where n is the unit vector from the obstacle's witness point to the robot's (the gradient of
-the distance, equation 3.4). For a static obstacle J_xb = 0; for self-collision both terms are
-the arm's; for another arm J_xb belongs to that arm and its rows are kept in ``jac_other``.
+One :class:`DistanceEngine` runs every family of one arm in one compiled call per step:
+
+    frames -> world primitives and AABBs -> prune each candidate pair by its family's mu
+      -> alternating projections, warm-started from the last step's witness points
+      -> rows d, J = n^T (J_xa - J_xb)
+
+n being the unit vector from the other witness point to the arm's (the gradient of the
+distance, 3.4). J_xb is zero for a static obstacle, the arm's own for a self pair, and the
+other arm's block (``jac_other``) for an arm-to-arm pair.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Iterable, Iterator, Sequence
 
 import numpy as np
 
-from ..collision.aabb import aabb, extent_consts, extent_soa
-from ..collision.distance import pair_consts, pairs_soa
+from .._lazy import LazyModule
+
+from ..collision.options import DEFAULT_MAX_ITER, DEFAULT_TOL, check_options
 from ..collision.primitives import Ball, Box, Cylinder, PrimitiveArrays, pack
-from .chain import _C1, _C2
-from .manipulator import Manipulator, RigidBody
+from .body import RigidBody
+from .chain import DHChain
 
-__all__ = ["DistanceRows", "ArmDistances", "as_obstacle_arrays"]
+#: the compiled kernels, imported on first use (numba loads then)
+kernels = LazyModule("uaibot_davinci.robots.kernels")
+collision_kernels = LazyModule("uaibot_davinci.collision.kernels")
 
-STATIC, SELF, ARM = 0, 1, 2
-_ONES6 = np.ones(6)
+__all__ = ["DistanceRows", "PairFamily", "StaticObstacles", "SelfPairs", "OtherArm",
+           "DistanceEngine", "ArmDistances", "StepDistances", "as_obstacle_arrays"]
 
 
 @dataclass(slots=True)
@@ -44,12 +54,13 @@ class DistanceRows:
         normal: (k, 3) unit vector from point_obstacle to point_robot (usable when intersecting).
         link: (k,) link of the arm's primitive.
         primitive: (k,) index of the arm's primitive within its link (UAIBot's numbering).
-        obstacle: (k,) which obstacle: index in the obstacle list (static / chest: primitive
-            index), or the other primitive's index within its link (self / other arm).
+        obstacle: (k,) which obstacle: index in the obstacle list (static families), or the
+            other primitive's index within its link (self / other arm).
         obstacle_link: (k,) the other primitive's link (self / other arm), -1 for static ones.
         intersecting: (k,) the pair overlaps.
         converged: (k,) alternating projections met the tolerance.
         iterations: (k,) alternating-projection sweeps the pair took.
+        gap: (k,) certified bound on the error of ``dist``, m.
         jac_other: (k, n_other) d(dist)/dq_other for rows against another arm, else None.
     """
 
@@ -65,6 +76,7 @@ class DistanceRows:
     intersecting: np.ndarray
     converged: np.ndarray
     iterations: np.ndarray
+    gap: np.ndarray
     jac_other: np.ndarray | None = None
 
     def __len__(self) -> int:
@@ -75,15 +87,27 @@ class DistanceRows:
         """Smallest distance of the rows (inf when there is none)."""
         return float(self.dist.min()) if len(self) else float("inf")
 
+    def __repr__(self) -> str:
+        return f"DistanceRows({len(self)} pairs, min_dist={self.min_dist:.4g} m)"
+
 
 def as_obstacle_arrays(obstacles: Any, name: str = "obstacles") -> PrimitiveArrays:
-    """Pack obstacles (primitives, a RigidBody such as the chest, or packed arrays) into one set."""
+    """Pack obstacles (primitives, a RigidBody such as the chest, or packed arrays) into one set.
+
+    ``None`` or an empty sequence gives an empty set.
+    """
+    if obstacles is None:
+        return pack([])
     if isinstance(obstacles, PrimitiveArrays):
-        return obstacles
+        from ..collision._checks import check_arrays
+        return check_arrays(obstacles, name)
     if isinstance(obstacles, RigidBody):
         return obstacles.primitive_arrays()
     if isinstance(obstacles, (Box, Cylinder, Ball)):
         return pack([obstacles])
+    if isinstance(obstacles, (str, bytes)) or not isinstance(obstacles, Iterable):
+        raise TypeError(f"{name} must be a Box, Cylinder, Ball, RigidBody, PrimitiveArrays or a "
+                        f"sequence of them, got {type(obstacles).__name__}")
     prims = []
     for i, o in enumerate(obstacles):
         if isinstance(o, RigidBody):
@@ -96,334 +120,476 @@ def as_obstacle_arrays(obstacles: Any, name: str = "obstacles") -> PrimitiveArra
     return pack(prims)
 
 
-@dataclass
-class _Family:
-    name: str
-    kind: int
-    max_dist: float
-    ia: np.ndarray            # (P,) arm primitive (packed index) of each candidate pair
-    ib: np.ndarray            # (P,) other primitive: index into its own set
-    other: Manipulator | None = None
-    statics: PrimitiveArrays | None = None
-    static_lo: np.ndarray | None = None
-    static_hi: np.ndarray | None = None
-    offset: int = 0           # first row of this family in the warm-start cache
-    pool_offset: int = 0      # where its b primitives start in the per-step pool
+def _check_mu(mu: Any, name: str = "mu") -> float:
+    if isinstance(mu, bool) or not isinstance(mu, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name} must be a number of metres, got {type(mu).__name__}")
+    if not mu > 0:      # NaN fails too
+        raise ValueError(f"{name} must be a positive number of metres (inf allowed), got {mu!r}")
+    return float(mu)
 
 
-class ArmDistances:
-    """All distance rows one control step of ``arm`` needs, computed in one batch.
+def _check_arm(arm: Any, name: str = "arm") -> Any:
+    if not (isinstance(arm, DHChain) and hasattr(arm, "primitive_link")):
+        raise TypeError(f"{name} must be a Manipulator, got {type(arm).__name__}")
+    return arm
 
-    Args:
-        arm: the controlled arm.
-        obstacles: static obstacles (walls): primitives, a RigidBody, or packed arrays.
-        chest: the cart's chest (a RigidBody); its rows leave out ``arm.chest_excluded``.
-        self_collision: add the arm's own pairs with links j >= i + ``min_link_gap``,
-            leaving out ``arm.self_excluded_pairs`` and ``exclude_self_pairs`` (link pairs).
-        other_arms: arms whose primitives are obstacles that move with their own q.
-        max_dist: AABB pruning distance (mu) for the obstacles and the chest, m.
-        max_dist_self: mu_auto, for self and arm-to-arm pairs, m.
-        tol, max_iter: alternating-projection stopping rule (see collision.distance).
+
+class PairFamily:
+    """Which primitive pairs one constraint family needs, pruned at ``mu`` (m).
+
+    A subclass gives its candidate pairs (:meth:`candidates`) and, for pairs whose other side
+    is fixed or another arm, that side's primitives. ``name`` labels its rows.
     """
 
-    def __init__(self, arm: Manipulator, obstacles: Any = (), chest: RigidBody | None = None,
-                 self_collision: bool = False, other_arms: Sequence[Manipulator] = (),
-                 max_dist: float = 0.5, max_dist_self: float = 0.25, min_link_gap: int = 2,
-                 exclude_self_pairs: Iterable[tuple[int, int]] = (), tol: float = 1e-7,
-                 max_iter: int = 200) -> None:
-        if not isinstance(arm, Manipulator):
-            raise TypeError(f"arm must be a Manipulator, got {type(arm).__name__}")
-        for nm, v in (("max_dist", max_dist), ("max_dist_self", max_dist_self)):
-            if not (isinstance(v, (int, float)) and v > 0):
-                raise ValueError(f"{nm} must be a positive number of metres (inf allowed), got {v!r}")
-        self.arm = arm
-        self.tol, self.max_iter = float(tol), int(max_iter)
-        m = arm.n_primitives
-        links, in_link = arm.primitive_link, arm.primitive_index_in_link
-        fams: list[_Family] = []
+    name: str
+    mu: float
 
-        obst = as_obstacle_arrays(obstacles)
-        if len(obst):
-            ia, ib = [a.ravel() for a in np.meshgrid(np.arange(m), np.arange(len(obst)), indexing="ij")]
-            fams.append(self._static_family("external", obst, ia, ib, max_dist))
-        if chest is not None:
-            if not isinstance(chest, RigidBody):
-                raise TypeError(f"chest must be a RigidBody, got {type(chest).__name__}")
-            carr = chest.primitive_arrays()
-            ia, ib = [a.ravel() for a in np.meshgrid(np.arange(m), np.arange(len(carr)), indexing="ij")]
-            keep = np.ones(ia.shape, dtype=bool)
-            for link, prim in arm.chest_excluded:
-                hit = links[ia] == link
-                if prim is not None:
-                    hit &= in_link[ia] == prim
-                keep &= ~hit
-            fams.append(self._static_family("chest", carr, ia[keep], ib[keep], max_dist))
-        if self_collision:
-            excluded = {_link_pair(p, arm.n, "exclude_self_pairs")
-                        for p in list(arm.self_excluded_pairs) + list(exclude_self_pairs)}
-            ia, ib = np.triu_indices(m, 1)
-            keep = (links[ib] - links[ia]) >= min_link_gap
-            if excluded:                               # link pairs as codes lo * n + hi
-                codes = [a * arm.n + b for a, b in excluded]
-                keep &= ~np.isin(links[ia] * arm.n + links[ib], codes)
-            fams.append(_Family("self", SELF, float(max_dist_self), ia[keep], ib[keep]))
-        for k, other in enumerate(other_arms):
-            if not isinstance(other, Manipulator) or other is arm:
-                raise ValueError(f"other_arms[{k}] must be another Manipulator")
-            ia, ib = [a.ravel() for a in np.meshgrid(np.arange(m), np.arange(other.n_primitives),
-                                                      indexing="ij")]
-            fams.append(_Family(f"arm:{other.name}", ARM, float(max_dist_self), ia, ib, other=other))
-        offset = 0
-        for f in fams:
-            f.offset = offset
-            offset += len(f.ia)
+    def candidates(self, arm: Any) -> tuple[np.ndarray, np.ndarray]:
+        """(ia, ib): the arm's primitive (packed index) and the other side's index of every
+        candidate pair (the other side's primitives: this family's own set, or the arm's
+        for self pairs)."""
+        raise NotImplementedError  # pragma: no cover
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(name={self.name!r}, mu={self.mu})"
+
+
+def _grid(m: int, k: int) -> tuple[np.ndarray, np.ndarray]:
+    ia, ib = np.meshgrid(np.arange(m), np.arange(k), indexing="ij")
+    return ia.ravel(), ib.ravel()
+
+
+class StaticObstacles(PairFamily):
+    """The arm against fixed primitives (walls, the chest).
+
+    Args:
+        obstacles: Box / Cylinder / Ball objects, a RigidBody, packed arrays, or a sequence.
+        mu: AABB pruning distance, m (the thesis's 0.5).
+        exclude: (link, primitive index within the link or None for the whole link) of the
+            arm's primitives that get no row against these obstacles (the chest's
+            ``arm.chest_excluded``: parts that touch it by design).
+        name: the family's label (``"external"``; ``"chest"``).
+    """
+
+    def __init__(self, obstacles: Any, mu: float = 0.5,
+                 exclude: Iterable[tuple[int, int | None]] = (), name: str = "external") -> None:
+        self.primitives = as_obstacle_arrays(obstacles)
+        self.mu = _check_mu(mu)
+        self.exclude = tuple((int(l), None if p is None else int(p)) for l, p in exclude)
+        self.name = str(name)
+
+    def candidates(self, arm: Any) -> tuple[np.ndarray, np.ndarray]:
+        ia, ib = _grid(arm.n_primitives, len(self.primitives))
+        keep = np.ones(ia.shape, dtype=bool)
+        for link, prim in self.exclude:
+            hit = arm.primitive_link[ia] == link
+            if prim is not None:
+                hit &= arm.primitive_index_in_link[ia] == prim
+            keep &= ~hit
+        return ia[keep], ib[keep]
+
+
+class SelfPairs(PairFamily):
+    """The arm against itself: links i and j >= i + ``min_link_gap`` (adjacent links are kept
+    apart by the joint limits), leaving out the model's ``self_excluded_pairs`` and
+    ``excluded`` (link, link) pairs. ``mu``: the thesis's mu_auto, 0.25 m."""
+
+    def __init__(self, mu: float = 0.25, min_link_gap: int = 2,
+                 excluded: Iterable[tuple[int, int]] = (), name: str = "self") -> None:
+        self.mu = _check_mu(mu)
+        if isinstance(min_link_gap, bool) or not isinstance(min_link_gap, (int, np.integer)) \
+                or min_link_gap < 1:
+            raise ValueError(f"min_link_gap must be an integer >= 1, got {min_link_gap!r}")
+        self.min_link_gap = int(min_link_gap)
+        self.excluded = tuple(excluded)
+        self.name = str(name)
+
+    def candidates(self, arm: Any) -> tuple[np.ndarray, np.ndarray]:
+        links = arm.primitive_link
+        excluded = {_link_pair(p, arm.n, "excluded")
+                    for p in list(arm.self_excluded_pairs) + list(self.excluded)}
+        ia, ib = np.triu_indices(arm.n_primitives, 1)
+        keep = (links[ib] - links[ia]) >= self.min_link_gap
+        if excluded:
+            codes = [a * arm.n + b for a, b in excluded]
+            keep &= ~np.isin(links[ia] * arm.n + links[ib], codes)
+        return ia[keep], ib[keep]
+
+
+class OtherArm(PairFamily):
+    """The arm against another arm (``other``), which moves with its own configuration.
+    ``mu``: mu_auto, 0.25 m; ``name`` defaults to ``"arm:<other.name>"``."""
+
+    def __init__(self, other: Any, mu: float = 0.25, name: str | None = None) -> None:
+        self.other = _check_arm(other, "other")
+        self.mu = _check_mu(mu)
+        self.name = f"arm:{other.name}" if name is None else str(name)
+
+    def candidates(self, arm: Any) -> tuple[np.ndarray, np.ndarray]:
+        if self.other is arm:
+            raise ValueError(f"OtherArm {self.name!r}: the other arm is the arm itself "
+                             "(use SelfPairs)")
+        return _grid(arm.n_primitives, self.other.n_primitives)
+
+
+class StepDistances(Mapping):
+    """The distance rows of one step, per family: ``rows[name]`` (or ``rows[family]``) is a
+    :class:`DistanceRows`, built when asked for. ``min_dist[name]``: closest distance of each
+    family (inf when none of its pairs survived pruning)."""
+
+    __slots__ = ("_engine", "_fout", "_iout", "_starts", "_names", "min_dist", "counts",
+                 "_cache")
+
+    def __init__(self, engine: "DistanceEngine", fout: np.ndarray, iout: np.ndarray,
+                 counts: list[int], mins: list[float]) -> None:
+        self._engine = engine
+        self._fout, self._iout = fout, iout
+        starts = [0]
+        for c in counts:
+            starts.append(starts[-1] + c)
+        self._starts = starts
+        self._names = engine._names
+        self.min_dist = dict(zip(self._names, mins))
+        self.counts = dict(zip(self._names, counts))
+        self._cache: dict[str, DistanceRows] = {}
+
+    def _index(self, key: Any) -> int:
+        """Position of a family (object or name) in the engine, -1 if it has none."""
+        return self._engine._index.get(id(key) if isinstance(key, PairFamily) else key, -1)
+
+    def __getitem__(self, key: Any) -> DistanceRows:
+        i = self._index(key)
+        if i < 0:
+            raise KeyError(key)
+        name = self._names[i]
+        rows = self._cache.get(name)
+        if rows is None:
+            rows = self._cache[name] = self._build(i)
+        return rows
+
+    def slice(self, key: Any) -> tuple[np.ndarray, np.ndarray]:
+        """(dist (k,), jac (k, n)) of one family, without building its DistanceRows."""
+        i = self._index(key)
+        if i < 0:
+            raise KeyError(key)
+        s = slice(self._starts[i], self._starts[i + 1])
+        n = self._engine.arm.n
+        return self._fout[s, 0], self._fout[s, 11:11 + n]
+
+    def _build(self, i: int) -> DistanceRows:
+        eng = self._engine
+        s = slice(self._starts[i], self._starts[i + 1])
+        f, it = self._fout[s], self._iout[s]
+        n = eng.arm.n
+        lab = eng._labels[:, it[:, 0]]
+        jac_other = None
+        other = eng.families[i]
+        if isinstance(other, OtherArm):
+            jac_other = f[:, 11 + n:11 + n + other.other.n].copy()
+        return DistanceRows(
+            dist=f[:, 0].copy(), jac=f[:, 11:11 + n].copy(), point_robot=f[:, 2:5].copy(),
+            point_obstacle=f[:, 5:8].copy(), normal=f[:, 8:11].copy(), link=lab[0],
+            primitive=lab[1], obstacle=lab[3], obstacle_link=lab[2],
+            intersecting=it[:, 3].astype(bool), converged=it[:, 2].astype(bool),
+            iterations=it[:, 1].copy(), gap=f[:, 1].copy(), jac_other=jac_other)
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._names)
+
+    def __len__(self) -> int:
+        return len(self._names)
+
+    def __repr__(self) -> str:
+        parts = ", ".join(f"{k}: {self.counts[k]} rows, min {self.min_dist[k]:.4g} m"
+                          for k in self._names)
+        return f"StepDistances({parts})"
+
+
+class DistanceEngine:
+    """Every distance row one control step of ``arm`` needs, in one compiled call.
+
+    Args:
+        arm: the arm (a Manipulator).
+        families: :class:`PairFamily` objects (names must differ).
+        tol, max_iter: alternating-projection stopping rule (see ``collision.distance``).
+    """
+
+    def __init__(self, arm: Any, families: Sequence[PairFamily] = (), tol: float = DEFAULT_TOL,
+                 max_iter: int = DEFAULT_MAX_ITER) -> None:
+        self.arm = _check_arm(arm)
+        self.tol, self.max_iter = check_options(tol, max_iter)
+        fams = list(families)
+        names = [f.name for f in fams]
+        for i, f in enumerate(fams):
+            if not isinstance(f, PairFamily):
+                raise TypeError(f"families[{i}] must be a PairFamily, got {type(f).__name__}")
+            if names.count(f.name) > 1:
+                raise ValueError(f"families: two families are named {f.name!r}; give each a "
+                                 "distinct name")
         self.families = fams
-        # warm-start cache per candidate pair, one gather and one scatter per step: rows 0:3
-        # the last witness on a (a's frame), 3:6 the predicted next one, 6 is 1.0 where the
-        # pair ran in the last step
-        self._warm = np.zeros((7, offset))
-        self._expect_open = True
-        self._build_pool()
-
-    @staticmethod
-    def _static_family(name: str, arr: PrimitiveArrays, ia: np.ndarray, ib: np.ndarray,
-                       max_dist: float) -> _Family:
-        lo, hi = aabb(arr)
-        return _Family(name, STATIC, float(max_dist), ia, ib, statics=arr, static_lo=lo, static_hi=hi)
+        self._names = names
+        self._index: dict[Any, int] = {**{id(f): i for i, f in enumerate(fams)},
+                                       **{f.name: i for i, f in enumerate(fams)}}
+        self._build()
 
     @property
     def family_names(self) -> list[str]:
-        """Names of the pair families, in the order :meth:`compute` returns them."""
+        """Names of the pair families, in order."""
         return [f.name for f in self.families]
 
-    def reset_warm_start(self) -> None:
-        """Forget the previous step's witness points."""
-        self._warm[6] = 0.0
-        self._expect_open = True
+    def _build(self) -> None:
+        """Fix, once, where every candidate pair's primitives sit in one pool and everything
+        about the candidates that does not change from step to step.
 
-    def _build_pool(self) -> None:
-        """Fix, once, where every candidate pair's primitives sit in one pool of primitives,
-        and everything about the candidates that does not change from step to step.
-
-        Pool layout (columns): [arm primitives (this step) | static primitives of every static
-        family (constant) | each other arm's primitives (their step)]. Pair i of the
-        concatenated candidates is (arm primitive ``_ca[i]``, pool primitive ``_cb[i]``).
-        Structure of arrays: ``_pool`` (15, N) rows [rot (9, row-major) | pos (3) | half (3)],
-        so that a pair batch is one gather per side and the kernel reads rows, not strides.
+        Pool rows: [arm primitives (this step) | each static family's primitives (fixed) |
+        each other arm's primitives (their step)].
         """
         arm = self.arm
         m = arm.n_primitives
-        statics = [f.statics for f in self.families if f.kind == STATIC]
-        start = m + sum(len(s) for s in statics)
-        sizes = [m] + [len(s) for s in statics]
-        s_off = m
-        ca, cb, mu, fam = [], [], [], []
-        self._other_slots: list[tuple[int, _Family, int]] = []
-        for fi, f in enumerate(self.families):
-            if f.kind == STATIC:
-                off, s_off = s_off, s_off + len(f.statics)
-            elif f.kind == SELF:
-                off = 0
-            else:
-                off = start
-                self._other_slots.append((fi, f, start))
-                start += f.other.n_primitives
-                sizes.append(f.other.n_primitives)
-            f.pool_offset = off
-            ca.append(f.ia)
-            cb.append(f.ib + off)
-            mu.append(np.full(len(f.ia), f.max_dist))
-            fam.append(np.full(len(f.ia), fi))
-        cat = (lambda xs, dt: np.concatenate(xs).astype(dt) if xs else np.zeros(0, dt))
-        self._ca, self._cb = cat(ca, np.int64), cat(cb, np.int64)
-        self._cmu2 = cat(mu, np.float64) ** 2
-        cfam = cat(fam, np.int64)
-        total = sum(sizes)
-        kind = np.zeros(total, dtype=np.int64)
-        self._pool = np.zeros((15, total))
-        # world AABBs as [lo; -hi] and [-hi; lo] (6, N): the per-axis gaps of a pair are the
-        # positive parts of one sum, _box_s[:, a] + _box_t[:, b]
-        self._box_s = np.zeros((6, total))
-        self._box_t = np.zeros((6, total))
-        # what each pool primitive is, for the rows' labels: its link (-1 for a static
-        # obstacle) and its index (within its link, or within its obstacle list)
+        others = [f for f in self.families if isinstance(f, OtherArm)]
+        statics = [f for f in self.families if isinstance(f, StaticObstacles)]
+        total = m + sum(len(f.primitives) for f in statics) + sum(f.other.n_primitives
+                                                                  for f in others)
+        self._kind = np.zeros(total, dtype=np.int64)
+        self._half = np.ones((total, 3))
+        self._rot = np.zeros((total, 3, 3))
+        self._pos = np.zeros((total, 3))
+        self._lo = np.zeros((total, 3))
+        self._hi = np.zeros((total, 3))
         link = np.full(total, -1, dtype=np.int64)
         index = np.zeros(total, dtype=np.int64)
-
-        def put(sl, packed_kind, half):
-            kind[sl] = packed_kind
-            self._pool[12:15, sl] = half.T
-
-        put(slice(0, m), arm._packed.kind, arm._packed.half)
-        link[:m], index[:m] = arm._packed.link, arm._packed.index_in_link
+        self._kind[:m], self._half[:m] = arm.primitive_kind, arm.primitive_half
+        link[:m], index[:m] = arm.primitive_link, arm.primitive_index_in_link
         off = m
-        for f in self.families:
-            if f.kind == STATIC:
-                sl = slice(off, off + len(f.statics))
-                put(sl, f.statics.kind, f.statics.half)
-                self._pool[0:9, sl] = f.statics.rot.reshape(-1, 9).T
-                self._pool[9:12, sl] = f.statics.pos.T
-                self._set_boxes(sl, f.static_lo.T, f.static_hi.T)
-                index[sl] = np.arange(len(f.statics))
-                off += len(f.statics)
-        for _, f, o in self._other_slots:
-            sl = slice(o, o + f.other.n_primitives)
-            put(sl, f.other._packed.kind, f.other._packed.half)
-            link[sl], index[sl] = f.other._packed.link, f.other._packed.index_in_link
-        self._extent_consts = {id(c): extent_consts(c._packed.kind, c._packed.half)
-                               for c in [arm] + [f.other for _, f, _o in self._other_slots]}
-        # per candidate: the kernel's constants, the labels [link, index] of both sides and
-        # which row of arm.link_masks each side's Jacobian rows take (the zero row n for a
-        # side that is not this arm's)
-        ca, cb = self._ca, self._cb
-        self._cand_ct = pair_consts(kind[ca], self._pool[12:15, ca].T, kind[cb],
-                                    self._pool[12:15, cb].T)
-        self._cand_labels = np.stack((link[ca], index[ca], link[cb], index[cb]))
-        fam_kind = np.array([f.kind for f in self.families] + [STATIC], dtype=np.int64)
-        is_self = fam_kind[cfam] == SELF
-        self._cand_mask = np.stack((link[ca], np.where(is_self, link[cb], arm.n)))
-        self._masks_t = np.ascontiguousarray(arm.link_masks.T)
-        self._fam_bounds = np.array([f.offset for f in self.families] + [len(ca)])
+        offsets: dict[int, int] = {}
+        for f in statics:
+            p = f.primitives
+            sl = slice(off, off + len(p))
+            self._kind[sl], self._half[sl] = p.kind, p.half
+            self._rot[sl], self._pos[sl] = p.rot, p.pos
+            index[sl] = np.arange(len(p))
+            offsets[id(f)] = off
+            off += len(p)
+        self._other_slots: list[tuple[OtherArm, int]] = []
+        for f in others:
+            o = f.other
+            sl = slice(off, off + o.n_primitives)
+            self._kind[sl], self._half[sl] = o.primitive_kind, o.primitive_half
+            link[sl], index[sl] = o.primitive_link, o.primitive_index_in_link
+            offsets[id(f)] = off
+            self._other_slots.append((f, off))
+            off += o.n_primitives
+        if statics:      # their AABBs never change
+            sl = slice(m, off_static(statics, m))
+            collision_kernels.aabb_batch(self._kind[sl], self._half[sl], self._rot[sl], self._pos[sl],
+                               self._lo[sl], self._hi[sl])
+        ca, cb, mu2, fam, self_link, other, other_link = [], [], [], [], [], [], []
+        for fi, f in enumerate(self.families):
+            ia, ib = f.candidates(arm)
+            ia, ib = ia.astype(np.int64), ib.astype(np.int64)
+            ca.append(ia)
+            mu2.append(np.full(len(ia), f.mu * f.mu))
+            fam.append(np.full(len(ia), fi, dtype=np.int64))
+            none = np.full(len(ia), -1, dtype=np.int64)
+            if isinstance(f, SelfPairs):
+                cb.append(ib)
+                self_link.append(arm.primitive_link[ib])
+            else:
+                cb.append(ib + offsets[id(f)])
+                self_link.append(none)
+            if isinstance(f, OtherArm):
+                other.append(np.full(len(ia), others.index(f), dtype=np.int64))
+                other_link.append(f.other.primitive_link[ib])
+            else:
+                other.append(none)
+                other_link.append(none)
 
-    def _set_boxes(self, sl: slice, lo: np.ndarray, hi: np.ndarray) -> None:
-        """Write world AABBs (3, s) of pool columns ``sl``."""
-        self._box_s[:3, sl] = lo
-        np.negative(hi, out=self._box_s[3:, sl])
-        self._box_t[:3, sl] = self._box_s[3:, sl]
-        self._box_t[3:, sl] = lo
+        def cat(xs: list, dtype: Any) -> np.ndarray:
+            return np.concatenate(xs).astype(dtype) if xs else np.zeros(0, dtype)
 
-    def _place(self, chain: Manipulator, F: np.ndarray, sl: slice) -> None:
-        """World poses and AABBs of ``chain``'s primitives (frames F) into pool columns sl."""
-        H = chain.primitive_htm_from_frames(F)
-        rot = self._pool[0:9, sl]
-        rot[...] = H[:, :3, :3].reshape(-1, 9).T
-        pos = self._pool[9:12, sl]
-        pos[...] = H[:, :3, 3].T
-        ext = extent_soa(rot, self._extent_consts[id(chain)])
-        self._set_boxes(sl, pos - ext, pos + ext)
+        self._ca, self._cb = cat(ca, np.int64), cat(cb, np.int64)
+        self._mu2 = cat(mu2, np.float64)
+        self._fam = cat(fam, np.int64)
+        self._self_link = cat(self_link, np.int64)
+        self._other = cat(other, np.int64)
+        self._other_link = cat(other_link, np.int64)
+        P = len(self._ca)
+        # labels of both sides of every candidate: [link_a, index_a, link_b, index_b]
+        self._labels = np.stack((link[self._ca], index[self._ca], link[self._cb], index[self._cb]))
+        n_other = max([f.other.n for f in others], default=0)
+        self._n_other = n_other
+        self._F_others = np.zeros((max(1, len(others)), n_other + 1, 4, 4))
+        self._rev_others = np.zeros((max(1, len(others)), max(1, n_other)), dtype=np.bool_)
+        for i, f in enumerate(others):
+            self._rev_others[i, :f.other.n] = f.other.revolute
+        self._width = 11 + arm.n + max(1, n_other)
+        self._warm_last = np.zeros((P, 3))
+        self._warm_next = np.zeros((P, 3))
+        self._warm_ran = np.zeros(P, dtype=np.bool_)
+        self._ka = arm.kernel_arrays
+        nf = len(self.families)
+        self._fam_rows = np.zeros(nf, dtype=np.bool_)
+        self._rows_off = np.zeros(nf, dtype=np.bool_)
+        self._fam_gain = np.zeros(nf)
+        self._fam_dsafe = np.zeros(nf)
+        self._no_qp = (np.zeros((1, arm.n)), np.zeros(arm.n + 1), np.zeros(arm.n + 1),
+                       np.zeros(arm.n + 1, dtype=np.int32))
+        self.n_rows_written = 0
+        self._counts = np.zeros(len(self.families), dtype=np.int64)
+        self._mins = np.zeros(len(self.families))
 
-    def compute(self, q: Any, q_others: Mapping[str, Any] | Sequence[Any] | None = None,
-                F: np.ndarray | None = None, check: bool = True) -> dict[str, DistanceRows]:
+    def reset_warm_start(self) -> None:
+        """Forget the previous step's witness points."""
+        self._warm_ran[:] = False
+
+    @property
+    def n_candidates(self) -> int:
+        """Candidate pairs before pruning, over all families."""
+        return int(self._ca.shape[0])
+
+    def compute(self, q: Any, q_others: Any = None, F: np.ndarray | None = None,
+                check: bool = True) -> StepDistances:
         """Rows of every family at configuration ``q`` (n,).
 
         Args:
             q: the arm's configuration (n,).
-            q_others: configurations of ``other_arms`` (a sequence in their order, or a mapping
-                by arm name); default: their ``q0``.
-            F: frames of the arm at q (from ``arm.frames(q)``) when the caller has them.
+            q_others: configurations of the :class:`OtherArm` families' arms: a sequence in
+                their order, or a mapping by family name or arm name; default their ``q0``.
+            F: frames of the arm at q (``arm.frames(q)``) when the caller has them.
             check: validate q (the controller passes False in its loop).
 
         Returns:
-            ``{family name: DistanceRows}`` ("external", "chest", "self", "arm:<name>").
+            :class:`StepDistances` (a mapping: family name -> :class:`DistanceRows`).
         """
         arm = self.arm
         if check:
             q = arm.check_q(q)
             if q.ndim != 1:
-                raise ValueError(f"q must have shape ({arm.n},), got {q.shape}")
+                raise ValueError(f"q must have shape ({arm.n},), got shape {q.shape}")
         if F is None:
             F = arm.frames(q)
-        # world primitives of the arm (and of other arms) written into the pool in place
-        self._place(arm, F, slice(0, arm.n_primitives))
-        other_frames = {}
-        for fi, f, o in self._other_slots:
-            Fo = f.other.frames(self._other_q(f.other, fi, q_others))
-            other_frames[fi] = Fo
-            self._place(f.other, Fo, slice(o, o + f.other.n_primitives))
+        if self._other_slots:
+            self.set_others(self._other_qs(q_others))
+        return self.compute_frames(F)
 
-        # broad phase: every family's candidates in one vectorised AABB test
-        gap = self._box_s.take(self._ca, axis=1)
-        gap += self._box_t.take(self._cb, axis=1)
-        np.maximum(gap, 0.0, out=gap)
-        gap *= gap
-        rows = np.flatnonzero(np.dot(_ONES6, gap) < self._cmu2)
-        # candidates are stored family by family, so each family's rows are one slice
-        cut = np.searchsorted(rows, self._fam_bounds)
-        k = len(rows)
-        if k == 0:
-            return self._empty(other_frames)
-        pa = self._pool.take(self._ca.take(rows), axis=1)
-        pb = self._pool.take(self._cb.take(rows), axis=1)
-        # narrow phase: one warm-started alternating-projection call for all pairs.
-        # Warm start: the witness point on a predicted from the last two steps (the last one
-        # plus its change: along an edge the witness slides faster than the link moves),
-        # kept in a's own frame so that it moves with its link; the centre of a for pairs
-        # that were not computed in the previous step. Only the start point changes; the
-        # certified stopping rule decides when a pair is done.
-        warm = self._warm.take(rows, axis=1)
-        ok = warm[6]
-        u0 = warm[3:6] * ok
-        res = pairs_soa(pa[0:9].reshape(3, 3, k), pa[9:12], pb[0:9].reshape(3, 3, k), pb[9:12],
-                        self._cand_ct.take(rows, axis=1), u0, self.tol, self.max_iter,
-                        jac_first=self._expect_open)
-        # open pairs come in runs (a witness sliding along an edge for many steps): expect
-        # them next step when this one had some
-        self._expect_open = bool(res.iterations.max() > 1)
-        new = res.local_a
-        nxt = warm[3:6]
-        np.subtract(new, warm[0:3], out=nxt)
-        nxt *= ok
-        nxt += new
-        warm[0:3] = new
-        warm[6] = 1.0
-        self._warm[6] = 0.0
-        self._warm[:, rows] = warm
+    def set_others(self, qs: Sequence[np.ndarray]) -> None:
+        """Place the other arms at configurations ``qs`` (one checked (n_i,) per OtherArm)."""
+        for i, ((f, off), qo) in enumerate(zip(self._other_slots, qs)):
+            o = f.other
+            Fo = self._F_others[i, :o.n + 1]
+            o.frames_into(qo, Fo)
+            ka = o.kernel_arrays
+            kernels.place_primitives(Fo, ka.link, ka.local, ka.kind, ka.half, self._rot,
+                                     self._pos, self._lo, self._hi, off)
 
-        # rows n^T (J_xa - J_xb), J_xb = 0 unless the b side is this arm's too (self pairs):
-        # both sides' [x x n, n] in one product with the arm's weights, masked per link
-        world = res.world                                   # [point_a, point_b, normal]
-        pts, nrm = world[:2], world[2]
-        cross = pts.take(_C1, axis=1)
-        cross *= nrm.take(_C2, axis=0)
-        rest = pts.take(_C2, axis=1)
-        rest *= nrm.take(_C1, axis=0)
-        cross -= rest
-        X = np.empty((6, 2, k))                             # [x x n; n] of both sides
-        X[:3] = cross.transpose(1, 0, 2)
-        X[3:] = nrm[:, None, :]
-        both = arm.normal_row_weights(F).T @ X.reshape(6, 2 * k)    # (n, 2k)
-        both *= self._masks_t.take(self._cand_mask.take(rows, axis=1).ravel(), axis=1)
-        jac = np.subtract(both[:, :k], both[:, k:]).T       # (k, n)
+    def set_row_gains(self, family: PairFamily, gain: float, d_safe: float) -> None:
+        """Have :meth:`compute_frames` write the collision rows -J qdot <= gain (d - d_safe)
+        of ``family`` into the QP arrays it is given (the controller's fast path)."""
+        i = self._index[id(family)]
+        self._fam_rows[i] = True
+        self._fam_gain[i] = gain
+        self._fam_dsafe[i] = d_safe
 
-        wt = np.ascontiguousarray(world.transpose(0, 2, 1))  # (3, k, 3)
-        lab = self._cand_labels.take(rows, axis=1)
-        out: dict[str, DistanceRows] = {}
-        cut = cut.tolist()
-        for fi, f in enumerate(self.families):
-            sl = slice(cut[fi], cut[fi + 1])
-            jac_other = None
-            if f.kind == ARM:
-                jac_other = -f.other.normal_jacobian_rows(other_frames[fi], lab[2, sl],
-                                                          wt[1, sl], wt[2, sl])
-            out[f.name] = DistanceRows(
-                dist=res.dist[sl], jac=jac[sl], point_robot=wt[0, sl], point_obstacle=wt[1, sl],
-                normal=wt[2, sl], link=lab[0, sl], primitive=lab[1, sl], obstacle=lab[3, sl],
-                obstacle_link=lab[2, sl], intersecting=res.intersecting[sl],
-                converged=res.converged[sl], iterations=res.iterations[sl], jac_other=jac_other)
-        return out
+    def compute_frames(self, F: np.ndarray, qp: Any = None) -> StepDistances:
+        """Rows at the arm's frames F (n+1, 4, 4), the other arms where :meth:`set_others`
+        last put them (the controller's per-step entry). ``qp``: ``(C, bu, bl, sense)`` arrays that
+        receive the collision rows of the families given :meth:`set_row_gains`, from row 0
+        (their count: :attr:`n_rows_written`)."""
+        ka = self._ka
+        kernels.place_primitives(F, ka.link, ka.local, ka.kind, ka.half, self._rot, self._pos,
+                                 self._lo, self._hi, 0)
+        P = self._ca.shape[0]
+        fout = np.empty((P, self._width))
+        iout = np.empty((P, 4), dtype=np.int64)
+        C, bu, bl, sense = self._no_qp if qp is None else qp
+        k, self.n_rows_written = kernels.distance_rows_step(
+            self._ca, self._cb, self._mu2, self._fam, self._self_link, self._other,
+            self._other_link, ka.link, self._kind, self._half, self._rot, self._pos,
+            self._lo, self._hi, F, ka.revolute, self._F_others, self._rev_others,
+            self._warm_last, self._warm_next, self._warm_ran, self.tol, self.max_iter, fout,
+            iout, self._counts, self._mins, self._fam_rows if qp is not None else self._rows_off,
+            self._fam_gain, self._fam_dsafe, C, bu, bl, sense)
+        return StepDistances(self, fout[:k], iout[:k], self._counts.tolist(),
+                             self._mins.tolist())
 
-    def _empty(self, other_frames: dict) -> dict[str, DistanceRows]:
-        """Rows of a step where no candidate pair survived the broad phase."""
-        self._warm[6] = 0.0
-        self._expect_open = True
-        z3, zi = np.zeros((0, 3)), np.zeros(0, dtype=np.int64)
-        out = {}
-        for fi, f in enumerate(self.families):
-            out[f.name] = DistanceRows(
-                dist=np.zeros(0), jac=np.zeros((0, self.arm.n)), point_robot=z3,
-                point_obstacle=z3, normal=z3, link=zi, primitive=zi, obstacle=zi,
-                obstacle_link=zi, intersecting=np.zeros(0, bool), converged=np.zeros(0, bool), iterations=zi,
-                jac_other=np.zeros((0, f.other.n)) if f.kind == ARM else None)
-        return out
-
-    def _other_q(self, other: Manipulator, fi: int, q_others: Any) -> np.ndarray:
+    def _other_qs(self, q_others: Any) -> list[np.ndarray]:
+        fams = [f for f, _ in self._other_slots]
         if q_others is None:
-            return other.q0
+            return [f.other.q0 for f in fams]
         if isinstance(q_others, Mapping):
-            return other.check_q(q_others.get(other.name, other.q0), f"q_others[{other.name!r}]")
-        arm_fams = [f for f in self.families if f.kind == ARM]
-        pos = arm_fams.index(self.families[fi])
-        return other.check_q(q_others[pos], f"q_others[{pos}]")
+            out = []
+            for f in fams:
+                v = q_others.get(f.name, q_others.get(f.other.name, f.other.q0))
+                out.append(_one_q(f.other, v, f"q_others[{f.name!r}]"))
+            return out
+        seq = list(q_others)
+        if len(seq) != len(fams):
+            raise ValueError(f"q_others must hold {len(fams)} configurations (one per other "
+                             f"arm), got {len(seq)}")
+        return [_one_q(f.other, v, f"q_others[{i}]") for i, (f, v) in enumerate(zip(fams, seq))]
+
+
+def off_static(statics: Sequence[StaticObstacles], m: int) -> int:
+    """End of the static families' pool rows."""
+    return m + sum(len(f.primitives) for f in statics)
+
+
+def _one_q(arm: Any, q: Any, name: str) -> np.ndarray:
+    q = arm.check_q(q, name)
+    if q.ndim != 1:
+        raise ValueError(f"{name} must have shape ({arm.n},), got shape {q.shape}")
+    return q
+
+
+class ArmDistances(DistanceEngine):
+    """A :class:`DistanceEngine` with the controller's families, by keyword.
+
+    Args:
+        arm: the controlled arm.
+        obstacles: static obstacles (walls): family ``"external"`` (omitted when empty).
+        chest: the cart's chest (a RigidBody): family ``"chest"``, leaving out
+            ``arm.chest_excluded``.
+        self_collision: family ``"self"`` (links j >= i + ``min_link_gap``, leaving out
+            ``arm.self_excluded_pairs`` and ``exclude_self_pairs``).
+        other_arms: one family ``"arm:<name>"`` each.
+        max_dist: mu of the obstacles and the chest, m. max_dist_self: mu_auto, m.
+        tol, max_iter: the stopping rule of the alternating projections.
+    """
+
+    def __init__(self, arm: Any, obstacles: Any = (), chest: RigidBody | None = None,
+                 self_collision: bool = False, other_arms: Sequence[Any] = (),
+                 max_dist: float = 0.5, max_dist_self: float = 0.25, min_link_gap: int = 2,
+                 exclude_self_pairs: Iterable[tuple[int, int]] = (), tol: float = DEFAULT_TOL,
+                 max_iter: int = DEFAULT_MAX_ITER) -> None:
+        _check_arm(arm)
+        max_dist = _check_mu(max_dist, "max_dist")
+        max_dist_self = _check_mu(max_dist_self, "max_dist_self")
+        fams: list[PairFamily] = []
+        obst = StaticObstacles(obstacles, max_dist, name="external")
+        if len(obst.primitives):
+            fams.append(obst)
+        if chest is not None:
+            if not isinstance(chest, RigidBody):
+                raise TypeError(f"chest must be a RigidBody, got {type(chest).__name__}")
+            fams.append(StaticObstacles(chest, max_dist, exclude=arm.chest_excluded, name="chest"))
+        if self_collision:
+            fams.append(SelfPairs(max_dist_self, min_link_gap, exclude_self_pairs))
+        fams += other_arm_families(arm, other_arms, max_dist_self)
+        super().__init__(arm, fams, tol, max_iter)
+
+
+def other_arm_families(arm: Any, other_arms: Sequence[Any], mu: float) -> list[OtherArm]:
+    """One :class:`OtherArm` family per arm, named ``"arm:<name>"`` (``"arm:<name>#k"`` where
+    two arms share a name, so that no family loses its rows)."""
+    out: list[OtherArm] = []
+    names = [getattr(o, "name", "") for o in other_arms]
+    for k, o in enumerate(other_arms):
+        _check_arm(o, f"other_arms[{k}]")
+        if o is arm:
+            raise ValueError(f"other_arms[{k}] is the controlled arm itself")
+        name = f"arm:{o.name}" if names.count(o.name) == 1 else f"arm:{o.name}#{k}"
+        out.append(OtherArm(o, mu, name=name))
+    return out
 
 
 def _link_pair(pair: Any, n_links: int, name: str) -> tuple[int, int]:

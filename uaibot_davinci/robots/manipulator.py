@@ -9,16 +9,17 @@ which joints are setup joints, active joints or coupled joints (the parallelogra
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Iterable, Sequence
+from typing import Any, Iterable, NamedTuple, Sequence
 
 import numpy as np
 
+from ..collision.options import DEFAULT_MAX_ITER, DEFAULT_TOL
 from ..collision.primitives import Box, Ball, Cylinder, Primitive, PrimitiveArrays, pack
-from ..validation import as_htm
+from .body import RigidBody
 from .chain import DHChain
-
-if TYPE_CHECKING:  # pragma: no cover
-    from .distance_rows import DistanceRows
+from .distance_rows import (DistanceEngine, DistanceRows, OtherArm, SelfPairs, StaticObstacles,
+                            _check_mu, as_obstacle_arrays)
+from .mesh import MeshRef
 
 __all__ = ["MeshRef", "Coupling", "LinkGeometry", "Manipulator", "RigidBody", "JOINT_ROLES"]
 
@@ -26,14 +27,14 @@ __all__ = ["MeshRef", "Coupling", "LinkGeometry", "Manipulator", "RigidBody", "J
 JOINT_ROLES = ("setup", "active", "coupled")
 
 
-@dataclass(frozen=True)
-class MeshRef:
-    """A visual mesh: a public ``url`` (OBJ), its ``htm`` (4, 4) relative to its parent frame and
-    a uniform ``scale``. No mesh file ships with the package."""
+class KernelArrays(NamedTuple):
+    """See :attr:`Manipulator.kernel_arrays`."""
 
-    url: str
-    htm: np.ndarray
-    scale: float = 1.0
+    link: np.ndarray        # (m,) int64
+    local: np.ndarray       # (m, 4, 4)
+    kind: np.ndarray        # (m,) int64
+    half: np.ndarray        # (m, 3)
+    revolute: np.ndarray    # (n,) bool
 
 
 @dataclass(frozen=True)
@@ -63,8 +64,18 @@ class _PackedLocal:
             [j for geo in links for j in range(len(geo.primitives))], dtype=np.int64)
         packed = pack(prims)
         self.kind = packed.kind
-        self.half = packed.half
-        self.local = packed.htm  # (m, 4, 4) relative to the link frame
+        self.half = np.ascontiguousarray(packed.half)
+        self.local = np.ascontiguousarray(packed.htm)  # (m, 4, 4) relative to the link frame
+        # the kernels take these writable arrays (numba's fast argument path skips read-only
+        # ones); users get read-only views (:meth:`Manipulator.primitive_link` and friends)
+        self.views = {name: _readonly(getattr(self, name))
+                      for name in ("link", "index_in_link", "kind", "half", "local")}
+
+
+def _readonly(a: np.ndarray) -> np.ndarray:
+    v = a.view()
+    v.setflags(write=False)
+    return v
 
 
 class Manipulator(DHChain):
@@ -103,6 +114,8 @@ class Manipulator(DHChain):
         self.chest_excluded = tuple((int(l), None if p is None else int(p)) for l, p in chest_excluded)
         self.self_excluded_pairs = tuple((int(i), int(j)) for i, j in self_excluded_pairs)
         self._packed = _PackedLocal(self.links)
+        # compute_dist* engines, reused while their inputs are the same (see _engine)
+        self._engines: dict[Any, DistanceEngine] = {}
 
     # ------------------------------------------------------------- joint sets
     def joints_with_role(self, role: str) -> np.ndarray:
@@ -142,12 +155,35 @@ class Manipulator(DHChain):
     @property
     def primitive_link(self) -> np.ndarray:
         """(m,) the link each packed primitive rides on."""
-        return self._packed.link
+        return self._packed.views['link']
 
     @property
     def primitive_index_in_link(self) -> np.ndarray:
         """(m,) each packed primitive's index within its link's list."""
-        return self._packed.index_in_link
+        return self._packed.views['index_in_link']
+
+    @property
+    def kernel_arrays(self) -> "KernelArrays":
+        """The arrays the compiled kernels read: each primitive's link, local pose, type
+        code and half sizes, and the joints' revolute flags. Writable (numba's fast call path
+        skips read-only arrays) but never to be modified: use the read-only properties."""
+        p = self._packed
+        return KernelArrays(p.link, p.local, p.kind, p.half, self._fk[5])
+
+    @property
+    def primitive_kind(self) -> np.ndarray:
+        """(m,) type code of each packed primitive (``collision.BOX``, ``CYLINDER``, ``BALL``)."""
+        return self._packed.views['kind']
+
+    @property
+    def primitive_half(self) -> np.ndarray:
+        """(m, 3) packed half sizes of each primitive (see ``collision.primitives``)."""
+        return self._packed.views['half']
+
+    @property
+    def primitive_local(self) -> np.ndarray:
+        """(m, 4, 4) pose of each primitive relative to its link's frame."""
+        return self._packed.views['local']
 
     def primitive_htm_from_frames(self, F: np.ndarray) -> np.ndarray:
         """World poses (..., m, 4, 4) of every primitive from frames (..., n+1, 4, 4)."""
@@ -181,67 +217,97 @@ class Manipulator(DHChain):
 
 
     # ---------------------------------------------------------- distances
+    def _engine(self, key: tuple, make: Any) -> DistanceEngine:
+        """The engine for ``key``, built by ``make()`` the first time: a call in a user's
+        loop costs one compiled step, not an engine's construction. A few are kept."""
+        eng = self._engines.get(key)
+        if eng is None:
+            if len(self._engines) >= 8:
+                self._engines.pop(next(iter(self._engines)))
+            eng = self._engines[key] = make()
+        return eng
+
+    def _rows(self, make: Any, key: tuple, q: Any, q_other: Any = None,
+              other: "Manipulator | None" = None) -> DistanceRows | list[DistanceRows]:
+        """Rows of the engine's one family at q (n,), or a list of them for a batch (B, n)."""
+        q = self.check_q(q)
+        eng = self._engine(key, make)
+        if q.ndim == 1:
+            eng.reset_warm_start()
+            if other is not None:
+                eng.set_others([q_other])
+            return eng.compute_frames(self.frames(q))[eng.families[0]]
+        out = []
+        F = self.frames(q)
+        eng.reset_warm_start()             # a batch warm-starts each q from the previous one
+        if other is not None:
+            eng.set_others([q_other])
+        for b in range(q.shape[0]):
+            out.append(eng.compute_frames(F[b])[eng.families[0]])
+        return out
+
     def compute_dist(self, obstacles: Any, q: Any, max_dist: float = np.inf,
-                     tol: float = 1e-7, max_iter: int = 500) -> "DistanceRows":
-        """Distance rows between the arm at q (n,) and static ``obstacles`` (primitives or a
-        RigidBody): only pairs whose AABB distance is below ``max_dist`` (m) get a row.
-        Returns a :class:`~.distance_rows.DistanceRows` (fields dist, jac, point_robot, ...)."""
-        from .distance_rows import ArmDistances
-        eng = ArmDistances(self, obstacles=obstacles, max_dist=max_dist, tol=tol, max_iter=max_iter)
-        return eng.compute(q)["external"]
+                     tol: float = DEFAULT_TOL, max_iter: int = DEFAULT_MAX_ITER
+                     ) -> DistanceRows | list[DistanceRows]:
+        """Distance rows between the arm at q and static ``obstacles`` (primitives, a
+        RigidBody, packed arrays or a sequence; None or [] give no rows): only pairs whose
+        AABB distance is below ``max_dist`` (m) get a row.
+
+        q (n,) gives a :class:`~.distance_rows.DistanceRows` (fields dist, jac,
+        point_robot, ...); a batch Q (B, n) gives a list of B of them.
+        """
+        max_dist = _check_mu(max_dist, "max_dist")
+        obst = as_obstacle_arrays(obstacles)
+        key = ("external", _packed_key(obst), float(max_dist), tol, max_iter)
+        return self._rows(lambda: DistanceEngine(
+            self, [StaticObstacles(obst, max_dist, name="external")], tol, max_iter), key, q)
 
     def compute_dist_chest(self, chest: RigidBody, q: Any, max_dist: float = np.inf,
-                           tol: float = 1e-7, max_iter: int = 500) -> "DistanceRows":
-        """Distance rows against the chest, leaving out the model's ``chest_excluded`` pairs."""
-        from .distance_rows import ArmDistances
-        eng = ArmDistances(self, chest=chest, max_dist=max_dist, tol=tol, max_iter=max_iter)
-        return eng.compute(q)["chest"]
+                           tol: float = DEFAULT_TOL, max_iter: int = DEFAULT_MAX_ITER
+                           ) -> DistanceRows | list[DistanceRows]:
+        """Distance rows against the chest, leaving out the model's ``chest_excluded`` pairs
+        (q (n,) or a batch (B, n), as :meth:`compute_dist`)."""
+        if not isinstance(chest, RigidBody):
+            raise TypeError(f"chest must be a RigidBody (e.g. davinci.chest), got "
+                            f"{type(chest).__name__}")
+        max_dist = _check_mu(max_dist, "max_dist")
+        obst = chest.primitive_arrays()
+        key = ("chest", _packed_key(obst), float(max_dist), tol, max_iter)
+        return self._rows(lambda: DistanceEngine(
+            self, [StaticObstacles(obst, max_dist, exclude=self.chest_excluded, name="chest")],
+            tol, max_iter), key, q)
 
     def compute_dist_auto(self, q: Any, max_dist: float = np.inf,
                           min_link_gap: int = 2, exclude_pairs: Iterable[tuple[int, int]] = (),
-                          tol: float = 1e-7, max_iter: int = 500) -> "DistanceRows":
+                          tol: float = DEFAULT_TOL, max_iter: int = DEFAULT_MAX_ITER
+                          ) -> DistanceRows | list[DistanceRows]:
         """Self-collision rows: links i and j >= i + ``min_link_gap``, minus the model's
         ``self_excluded_pairs`` and ``exclude_pairs``; rows carry both links' Jacobians."""
-        from .distance_rows import ArmDistances
-        eng = ArmDistances(self, self_collision=True, max_dist_self=max_dist,
-                           min_link_gap=min_link_gap, exclude_self_pairs=exclude_pairs,
-                           tol=tol, max_iter=max_iter)
-        return eng.compute(q)["self"]
+        max_dist = _check_mu(max_dist, "max_dist")
+        excl = tuple(tuple(p) for p in exclude_pairs)
+        key = ("self", float(max_dist), min_link_gap, excl, tol, max_iter)
+        return self._rows(lambda: DistanceEngine(
+            self, [SelfPairs(max_dist, min_link_gap, excl)], tol, max_iter), key, q)
 
-    def compute_dist_arm(self, other: Manipulator, q: Any, q_other: Any,
-                         max_dist: float = np.inf, tol: float = 1e-7, max_iter: int = 500) -> "DistanceRows":
-        """Rows between this arm at q and ``other`` at q_other; ``jac_other`` holds the other
-        arm's block d(dist)/dq_other."""
-        from .distance_rows import ArmDistances
-        eng = ArmDistances(self, other_arms=[other], max_dist_self=max_dist, tol=tol, max_iter=max_iter)
-        return eng.compute(q, q_others=[q_other])[f"arm:{other.name}"]
+    def compute_dist_arm(self, other: "Manipulator", q: Any, q_other: Any,
+                         max_dist: float = np.inf, tol: float = DEFAULT_TOL,
+                         max_iter: int = DEFAULT_MAX_ITER) -> DistanceRows | list[DistanceRows]:
+        """Rows between this arm at q and ``other`` at q_other (n_other,); ``jac_other`` holds
+        the other arm's block d(dist)/dq_other."""
+        if not isinstance(other, Manipulator) or other is self:
+            raise TypeError("other must be another Manipulator")
+        q_other = other.check_q(q_other, "q_other")
+        if q_other.ndim != 1:
+            raise ValueError(f"q_other must have shape ({other.n},), got shape {q_other.shape}")
+        max_dist = _check_mu(max_dist, "max_dist")
+        key = ("arm", id(other), float(max_dist), tol, max_iter)
+        return self._rows(lambda: DistanceEngine(self, [OtherArm(other, max_dist)], tol, max_iter),
+                          key, q, q_other, other)
 
 
-class RigidBody:
-    """A rigid object (the chest): world pose ``htm``, primitives and meshes relative to it."""
-
-    def __init__(self, name: str, htm: Any, primitives: Sequence[Primitive] = (),
-                 meshes: Sequence[MeshRef] = ()) -> None:
-        self.name = str(name)
-        self.htm = as_htm(htm, "htm")
-        self.local_primitives = list(primitives)
-        self.meshes = list(meshes)
-
-    @property
-    def primitives(self) -> list[Primitive]:
-        """World primitives (Box / Cylinder / Ball objects)."""
-        return [p.moved(self.htm) for p in self.local_primitives]
-
-    def primitive_arrays(self) -> PrimitiveArrays:
-        """World primitives, packed."""
-        return pack(self.primitives)
-
-    def mesh_poses(self) -> list[np.ndarray]:
-        """World pose (4, 4) of each mesh."""
-        return [self.htm @ m.htm for m in self.meshes]
-
-    def __repr__(self) -> str:
-        return f"RigidBody(name={self.name!r}, primitives={len(self.local_primitives)})"
+def _packed_key(p: PrimitiveArrays) -> tuple:
+    """A key that changes whenever any of the packed primitives does."""
+    return (p.kind.tobytes(), p.half.tobytes(), p.rot.tobytes(), p.pos.tobytes())
 
 
 def primitive_from_dict(d: dict, name: str) -> Primitive:

@@ -1,0 +1,27 @@
+"""The one place where per-step kernels are compiled.
+
+Every kernel module does ``from .._numba import njit`` (or the right number of dots) and
+decorates plain-loop functions with ``@njit``: compiled once per machine by numba
+(``cache=True``: later processes load the machine code from ``__pycache__``), IEEE arithmetic
+(no fastmath: the distance certificate's rounding margin assumes it), numpy's error model (a
+division by zero gives inf/NaN instead of raising inside a kernel).
+
+``NUMBA_DISABLE_JIT=1`` in the environment turns numba off: the same source then runs as
+plain Python, for teaching and for stepping through a kernel in a debugger.
+
+Kernel modules import numba when they are imported; the public modules import kernel modules
+inside their functions, so ``import uaibot_davinci`` does not load numba.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+import numba
+
+__all__ = ["njit"]
+
+
+def njit(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """Compile ``fn`` with the project's settings (cached, nogil, numpy error model)."""
+    return numba.njit(cache=True, nogil=True, error_model="numpy")(fn)

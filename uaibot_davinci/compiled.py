@@ -1,0 +1,66 @@
+"""The compiled per-step kernels: whether this machine has them cached, and compiling them.
+
+numba compiles each kernel the first time it runs and caches the machine code (``cache=True``,
+in ``__pycache__`` beside the source, or numba's user cache folder where that is read-only),
+so only the first run on a machine pays for it (several seconds); later processes load the
+cache (well under a second). :func:`compile_kernels` runs one small step of every kernel, so
+that a notebook or a command can pay that cost up front, and say so.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+__all__ = ["kernels_cached", "compile_kernels", "KERNEL_MODULES"]
+
+#: The modules that hold compiled kernels.
+KERNEL_MODULES = ("uaibot_davinci.collision.kernels", "uaibot_davinci.robots.kernels",
+                  "uaibot_davinci.control.kernels")
+
+
+def _dispatchers() -> list:
+    import importlib
+    out = []
+    for name in KERNEL_MODULES:
+        mod = importlib.import_module(name)
+        out += [v for v in vars(mod).values() if hasattr(v, "_cache") and hasattr(v, "py_func")]
+    return out
+
+
+def kernels_cached() -> bool:
+    """True when every kernel has a cache entry on this machine (imports numba). Always True
+    with ``NUMBA_DISABLE_JIT=1`` (nothing to compile)."""
+    if os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0"):
+        return True
+    try:
+        return all(os.path.exists(d._cache._cache_file._index_path) for d in _dispatchers())
+    except AttributeError:          # another numba layout: assume the worst
+        return False
+
+
+def compile_kernels() -> float:
+    """Compile (or load from the cache) every per-step kernel by running a tiny controller
+    step and the public distance calls; returns the seconds it took."""
+    t0 = time.perf_counter()
+    import numpy as np
+
+    from . import scenes
+    from .collision import Ball, Box, Cylinder
+    from .collision.distance import distance
+    from .collision.projections import project
+    from .collision.aabb import aabb
+    from .collision.primitives import pack
+    from .control.controller import QPController
+
+    scene = scenes.thesis()
+    ctrl = QPController(scene.arm, target=scene.target, obstacles=scene.walls,
+                        chest=scene.chest, other_arms=[scene.davinci.arms[2]])
+    ctrl.run(scene.q_start, max_steps=2)
+    scene.arm.frames(np.stack([scene.q_start, scene.q_start]))
+    a, b = Box(width=0.1, depth=0.2, height=0.3), Cylinder(radius=0.1, height=0.2)
+    distance(a, b)
+    arr = pack([a, b, Ball(radius=0.1)])
+    project(arr, np.zeros((3, 3)))
+    aabb(arr)
+    return time.perf_counter() - t0

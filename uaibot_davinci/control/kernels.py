@@ -1,0 +1,94 @@
+"""Compiled per-step kernels of the controller: the objective and the fixed constraint rows,
+written straight into the solver's preallocated arrays (see ``_numba``).
+
+Layout of one step's QP (daqp's, which the other backends get split up): ``C`` (m, n) holds
+the constraint rows, ``bl <= (x, C x) <= bu`` with ``bl``, ``bu`` (n + m,): their first n
+entries are the simple bounds on x (the joint limits), the next m those of the rows;
+``sense`` (n + m,) marks equalities (5). Rows: collision rows first (written by the distance
+kernel), then other inequalities, then equalities.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._numba import njit
+
+#: What daqp reads as "no bound".
+INF = 1e30
+#: daqp's sense code of an equality row.
+EQUALITY = 5
+
+
+@njit
+def objective(Jr, r, K, damping, H, f):
+    """H = 2 Jr^T Jr + damping I (n, n) and f = 2 K Jr^T r (n,): thesis (2.2)."""
+    dim, n = Jr.shape
+    for i in range(n):
+        s = 0.0
+        for k in range(dim):
+            s += Jr[k, i] * r[k]
+        f[i] = 2.0 * K * s
+        for j in range(i, n):
+            s = 0.0
+            for k in range(dim):
+                s += Jr[k, i] * Jr[k, j]
+            H[i, j] = 2.0 * s
+            H[j, i] = 2.0 * s
+        H[i, i] += damping
+
+
+@njit
+def joint_limit_bounds(q, lim, xi, bl, bu):
+    """xi (q_min - q) <= qdot <= xi (q_max - q) (3.11) as the simple bounds bl[:n], bu[:n]
+    (an infinite limit gives no bound); returns the number of finite limits (the rows they
+    stand for)."""
+    count = 0
+    for i in range(q.shape[0]):
+        lo = xi * (lim[i, 0] - q[i])
+        hi = xi * (lim[i, 1] - q[i])
+        bl[i] = max(lo, -INF)
+        bu[i] = min(hi, INF)
+        count += (lim[i, 0] > -np.inf) + (lim[i, 1] < np.inf)
+    return count
+
+
+@njit
+def no_bounds(n, bl, bu):
+    """No simple bound on any of the n joints."""
+    for i in range(n):
+        bl[i] = -INF
+        bu[i] = INF
+
+
+@njit
+def coupling_rows(q, q_ref, follower, leader, ratio, sigma, C, bu, bl, sense, row):
+    """Parallelogram equalities (3.12)-(3.16) from row ``row`` on:
+    qdot_f - r qdot_l = -sigma ((q_f - r q_l) - (q_ref_f - r q_ref_l)); returns the next row."""
+    n = q.shape[0]
+    for c in range(follower.shape[0]):
+        fo, le, ra = follower[c], leader[c], ratio[c]
+        for j in range(n):
+            C[row, j] = 0.0
+        C[row, fo] = 1.0
+        C[row, le] -= ra
+        err = (q[fo] - ra * q[le]) - (q_ref[fo] - ra * q_ref[le])
+        bu[n + row] = -sigma * err
+        bl[n + row] = -sigma * err
+        sense[n + row] = EQUALITY
+        row += 1
+    return row
+
+
+@njit
+def lock_rows(joints, n, C, bu, bl, sense, row):
+    """qdot_j = 0 for each of ``joints`` from row ``row`` on; returns the next row."""
+    for c in range(joints.shape[0]):
+        for j in range(n):
+            C[row, j] = 0.0
+        C[row, joints[c]] = 1.0
+        bu[n + row] = 0.0
+        bl[n + row] = 0.0
+        sense[n + row] = EQUALITY
+        row += 1
+    return row

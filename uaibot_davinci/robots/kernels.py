@@ -1,0 +1,256 @@
+"""Compiled per-step kernels of a chain: frames, primitive world poses, point-Jacobian rows.
+
+Plain loops over joints and primitives (see ``_numba``); the public methods of
+:class:`~.chain.DHChain` and :class:`~.manipulator.Manipulator` check their input and call these.
+
+- :func:`dh_frames`: world frames of one configuration (standard DH, UAIBot's convention):
+  ``F[0] = htm @ htm_base_0``, ``F[i + 1] = F[i] @ Rz(theta_i) Tz(d_i) Rx(alpha_i) Tx(a_i)``.
+- :func:`place_primitives`: world pose and exact AABB of every primitive a chain carries.
+- :func:`normal_row`: ``n^T J_x`` for a point x fixed to a link, thesis (3.4)-(3.5): column j
+  is ``n . (z_j x (x - o_j))`` for a revolute joint j and ``n . z_j`` for a prismatic one,
+  zero for joints after the link.
+- :func:`pose_task`: the thesis's task function (3.1) and its Jacobian (3.2).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._numba import njit
+from ..collision.kernels import aabb_extent, pair_distance
+
+
+@njit
+def dh_frames(theta, d, cos_alpha, sin_alpha, a, revolute, base, q, out):
+    """Frames (n + 1, 4, 4) of configuration q (n,) written to ``out``; ``base`` (4, 4) is
+    ``htm @ htm_base_0``, the frame before joint 0."""
+    n = q.shape[0]
+    for r in range(4):
+        for c in range(4):
+            out[0, r, c] = base[r, c]
+    for i in range(n):
+        th = theta[i]
+        di = d[i]
+        if revolute[i]:
+            th += q[i]
+        else:
+            di += q[i]
+        ct = math.cos(th)
+        st = math.sin(th)
+        ca = cos_alpha[i]
+        sa = sin_alpha[i]
+        # T = Rz(th) Tz(d) Rx(alpha) Tx(a), rows 0..2 (row 3 is [0, 0, 0, 1])
+        t00, t01, t02, t03 = ct, -st * ca, st * sa, a[i] * ct
+        t10, t11, t12, t13 = st, ct * ca, -ct * sa, a[i] * st
+        t20, t21, t22, t23 = 0.0, sa, ca, di
+        for r in range(3):
+            p0 = out[i, r, 0]
+            p1 = out[i, r, 1]
+            p2 = out[i, r, 2]
+            out[i + 1, r, 0] = p0 * t00 + p1 * t10 + p2 * t20
+            out[i + 1, r, 1] = p0 * t01 + p1 * t11 + p2 * t21
+            out[i + 1, r, 2] = p0 * t02 + p1 * t12 + p2 * t22
+            out[i + 1, r, 3] = p0 * t03 + p1 * t13 + p2 * t23 + out[i, r, 3]
+        out[i + 1, 3, 0] = 0.0
+        out[i + 1, 3, 1] = 0.0
+        out[i + 1, 3, 2] = 0.0
+        out[i + 1, 3, 3] = 1.0
+
+
+@njit
+def dh_frames_batch(theta, d, cos_alpha, sin_alpha, a, revolute, base, Q, out):
+    """:func:`dh_frames` of every row of Q (B, n) into ``out`` (B, n + 1, 4, 4)."""
+    for b in range(Q.shape[0]):
+        dh_frames(theta, d, cos_alpha, sin_alpha, a, revolute, base, Q[b], out[b])
+
+
+@njit
+def place_primitives(F, link, local, kind, half, rot, pos, lo, hi, offset):
+    """World rotation, centre and AABB of a chain's m primitives, written to rows
+    ``offset .. offset + m`` of ``rot`` (N, 3, 3), ``pos``, ``lo``, ``hi`` (N, 3).
+
+    F (n + 1, 4, 4): frames; primitive p rides on ``F[link[p] + 1]`` at pose ``local[p]``.
+    """
+    ext = np.empty(3)
+    for p in range(link.shape[0]):
+        W = F[link[p] + 1]
+        L = local[p]
+        o = offset + p
+        for r in range(3):
+            for c in range(3):
+                rot[o, r, c] = W[r, 0] * L[0, c] + W[r, 1] * L[1, c] + W[r, 2] * L[2, c]
+            pos[o, r] = W[r, 0] * L[0, 3] + W[r, 1] * L[1, 3] + W[r, 2] * L[2, 3] + W[r, 3]
+        aabb_extent(kind[p], half[p], rot[o], ext)
+        for r in range(3):
+            lo[o, r] = pos[o, r] - ext[r]
+            hi[o, r] = pos[o, r] + ext[r]
+
+
+@njit
+def normal_row(F, revolute, link, x, nrm, sign, out):
+    """Add ``sign * n^T J_x`` (n,) to ``out``: x (3,) a world point fixed to ``link``,
+    nrm (3,) a world direction; joints after ``link`` contribute nothing (3.5)."""
+    for j in range(link + 1):
+        z0 = F[j, 0, 2]
+        z1 = F[j, 1, 2]
+        z2 = F[j, 2, 2]
+        if revolute[j]:
+            r0 = x[0] - F[j, 0, 3]
+            r1 = x[1] - F[j, 1, 3]
+            r2 = x[2] - F[j, 2, 3]
+            v = (nrm[0] * (z1 * r2 - z2 * r1) + nrm[1] * (z2 * r0 - z0 * r2)
+                 + nrm[2] * (z0 * r1 - z1 * r0))
+        else:
+            v = nrm[0] * z0 + nrm[1] * z1 + nrm[2] * z2
+        out[j] += sign * v
+
+
+@njit
+def eef_jacobian(F, revolute, eef, T, J):
+    """End-effector pose ``T = F[n] @ eef`` (4, 4) and geometric Jacobian J (6, n)
+    [linear; angular], world frame."""
+    n = revolute.shape[0]
+    for r in range(4):
+        for c in range(4):
+            T[r, c] = (F[n, r, 0] * eef[0, c] + F[n, r, 1] * eef[1, c]
+                       + F[n, r, 2] * eef[2, c] + F[n, r, 3] * eef[3, c])
+    for j in range(n):
+        z0 = F[j, 0, 2]
+        z1 = F[j, 1, 2]
+        z2 = F[j, 2, 2]
+        if revolute[j]:
+            r0 = T[0, 3] - F[j, 0, 3]
+            r1 = T[1, 3] - F[j, 1, 3]
+            r2 = T[2, 3] - F[j, 2, 3]
+            J[0, j] = z1 * r2 - z2 * r1
+            J[1, j] = z2 * r0 - z0 * r2
+            J[2, j] = z0 * r1 - z1 * r0
+            J[3, j] = z0
+            J[4, j] = z1
+            J[5, j] = z2
+        else:
+            J[0, j] = z0
+            J[1, j] = z1
+            J[2, j] = z2
+            J[3, j] = 0.0
+            J[4, j] = 0.0
+            J[5, j] = 0.0
+
+
+@njit
+def pose_task(F, revolute, eef, target, T, J, r, Jr):
+    """Task (3.1) r (6,) = [p_e - p_tg; 1 - x_tg.x_e; 1 - y_tg.y_e; 1 - z_tg.z_e] and its
+    Jacobian (3.2) Jr (6, n): row 3 + i is (a_tg,i x a_e,i)^T J_w. T (4, 4) and J (6, n)
+    receive the end-effector pose and Jacobian."""
+    eef_jacobian(F, revolute, eef, T, J)
+    n = revolute.shape[0]
+    for i in range(3):
+        r[i] = T[i, 3] - target[i, 3]
+        for j in range(n):
+            Jr[i, j] = J[i, j]
+    for i in range(3):
+        # column i of the rotations: the x, y or z axis
+        a0, a1, a2 = target[0, i], target[1, i], target[2, i]
+        e0, e1, e2 = T[0, i], T[1, i], T[2, i]
+        r[3 + i] = 1.0 - (a0 * e0 + a1 * e1 + a2 * e2)
+        c0 = a1 * e2 - a2 * e1
+        c1 = a2 * e0 - a0 * e2
+        c2 = a0 * e1 - a1 * e0
+        for j in range(n):
+            Jr[3 + i, j] = c0 * J[3, j] + c1 * J[4, j] + c2 * J[5, j]
+
+
+@njit
+def distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_other,
+                       cand_other_link, arm_link, kind, half, rot, pos, lo, hi, F, revolute,
+                       F_others, rev_others, warm_last, warm_next, warm_ran, tol, max_iter,
+                       fout, iout, fam_count, fam_min, fam_rows, fam_gain, fam_dsafe, C, bu, bl, sense):
+    """Broad phase, narrow phase and distance rows of one step; returns ``(k, rows)``: the
+    pairs measured and the constraint rows written.
+
+    Candidates c (P of them, stored family by family) pair the arm's primitive
+    ``cand_a[c]`` with the pool primitive ``cand_b[c]`` (pool: ``kind``, ``half``, ``rot``,
+    ``pos``, AABBs ``lo``/``hi``; the arm's own primitives first). For every candidate whose
+    AABBs are closer than its family's mu (``cand_mu2`` = mu^2):
+
+    1. alternating projections, warm-started from the pair's witness point of the last step
+       predicted with its last change (``warm_*``, kept in the arm primitive's own frame);
+    2. its row n^T (J_xa - J_xb), n the unit vector from the other witness point to the
+       arm's (3.4): J_xb is the arm's own for a self pair (``cand_self_link`` >= 0), zero for
+       a static obstacle; for another arm (``cand_other`` >= 0) -n^T J_xb goes to that arm's
+       block.
+
+    Row i is written to ``fout[i]`` = [dist, gap, point_a (3), point_b (3), normal (3),
+    jac (n), jac_other (n_other)] and ``iout[i]`` = [candidate, iterations, converged,
+    intersecting]; ``fam_count`` and ``fam_min`` receive rows and closest distance per family.
+
+    For a family f with ``fam_rows[f]`` the pair's collision row (3.8)-(3.9) is also written
+    straight into the QP's arrays: ``C[j] = -jac`` and ``bu[n + j] = fam_gain[f] (dist -
+    fam_dsafe[f])``, ``bl[n + j] = -1e30`` (no lower bound), ``sense[n + j] = 0`` (an
+    inequality), j = 0, 1, ... (the first n entries
+    of ``bu``, ``bl`` are the simple bounds).
+    """
+    n = revolute.shape[0]
+    n_other = rev_others.shape[1]
+    fam_count[:] = 0
+    fam_min[:] = np.inf
+    pa = np.empty(3)
+    pb = np.empty(3)
+    nrm = np.empty(3)
+    ua = np.empty(3)
+    k = 0
+    nr = 0
+    for c in range(cand_a.shape[0]):
+        a = cand_a[c]
+        b = cand_b[c]
+        g2 = 0.0
+        for r in range(3):
+            g = max(lo[a, r] - hi[b, r], lo[b, r] - hi[a, r], 0.0)
+            g2 += g * g
+        if g2 >= cand_mu2[c]:
+            warm_ran[c] = False
+            continue
+        dist, gap, it, conv, inter = pair_distance(
+            kind[a], half[a], rot[a], pos[a], kind[b], half[b], rot[b], pos[b],
+            warm_next[c], warm_ran[c], tol, max_iter, pa, pb, nrm, ua)
+        for r in range(3):
+            step = ua[r] - warm_last[c, r] if warm_ran[c] else 0.0
+            warm_last[c, r] = ua[r]
+            warm_next[c, r] = ua[r] + step
+        warm_ran[c] = True
+        row = fout[k]
+        row[0] = dist
+        row[1] = gap
+        for r in range(3):
+            row[2 + r] = pa[r]
+            row[5 + r] = pb[r]
+            row[8 + r] = nrm[r]
+        jac = row[11:11 + n]
+        jac[:] = 0.0
+        normal_row(F, revolute, arm_link[a], pa, nrm, 1.0, jac)
+        if cand_self_link[c] >= 0:
+            normal_row(F, revolute, cand_self_link[c], pb, nrm, -1.0, jac)
+        jo = row[11 + n:11 + n + n_other]
+        jo[:] = 0.0
+        o = cand_other[c]
+        if o >= 0:
+            normal_row(F_others[o], rev_others[o], cand_other_link[c], pb, nrm, -1.0, jo)
+        iout[k, 0] = c
+        iout[k, 1] = it
+        iout[k, 2] = 1 if conv else 0
+        iout[k, 3] = 1 if inter else 0
+        f = cand_fam[c]
+        fam_count[f] += 1
+        if dist < fam_min[f]:
+            fam_min[f] = dist
+        if fam_rows[f]:
+            for j in range(n):
+                C[nr, j] = -jac[j]
+            bu[n + nr] = fam_gain[f] * (dist - fam_dsafe[f])
+            bl[n + nr] = -1e30
+            sense[n + nr] = 0
+            nr += 1
+        k += 1
+    return k, nr
