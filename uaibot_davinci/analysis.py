@@ -34,7 +34,8 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .collision import PrimitiveArrays, aabb, distance_pairs
+from ._lazy import LazyModule
+from .collision import PrimitiveArrays, aabb
 from .robots.distance_rows import as_obstacle_arrays
 from .robots.manipulator import Manipulator, RigidBody
 
@@ -50,8 +51,9 @@ __all__ = [
     "comparison_figures",
 ]
 
-#: Pairs per exact-distance call and configurations per broad-phase chunk (memory bounds).
-_CHUNK_PAIRS = 400_000
+#: the compiled kernels, imported on first use (numba loads then)
+robot_kernels = LazyModule("uaibot_davinci.robots.kernels")
+
 _COLLISION_COLOR = "#d62728"
 _PATH_COLOR = "#ff7f0e"
 _DSAFE_COLOR = "#00d5ff"
@@ -434,57 +436,22 @@ class _Targets:
     def min_distance(self, Q: np.ndarray, prims: np.ndarray, max_dist: float, tol: float,
                      max_iter: int) -> tuple[np.ndarray, int]:
         """(B,) minimum over the pairs of arm primitives ``prims`` (p,) and every allowed
-        obstacle, for configurations Q (B, n); and the number of exact distances computed."""
-        B, p, K = Q.shape[0], prims.shape[0], len(self.obst)
-        allowed = self.allowed[prims]                             # (p, K)
-        out = np.full(B, np.inf)
-        exact = 0
-        if not allowed.any():
-            return out, 0
-        step = max(1, _CHUNK_PAIRS // max(1, p * K))
-        for s in range(0, B, step):
-            sl = slice(s, min(B, s + step))
-            d, e = self._chunk(Q[sl], prims, allowed, max_dist, tol, max_iter)
-            out[sl] = d
-            exact += e
-        return out, exact
-
-    def _chunk(self, Q, prims, allowed, max_dist, tol, max_iter):
-        arm = self.arm
-        B, p, K = Q.shape[0], prims.shape[0], len(self.obst)
-        H = arm.primitive_htm_from_frames(arm.frames(Q))[:, prims]   # (B, p, 4, 4) world
-        rot = np.ascontiguousarray(H[..., :3, :3]).reshape(B * p, 3, 3)
-        pos = np.ascontiguousarray(H[..., :3, 3]).reshape(B * p, 3)
-        kind = np.tile(self.kind[prims], B)
-        half = np.tile(self.half[prims], (B, 1))
-        world = PrimitiveArrays(kind, rot, pos, half)
-        lo, hi = aabb(world)
-        lo, hi = lo.reshape(B, p, 1, 3), hi.reshape(B, p, 1, 3)
-        gap = np.maximum(np.maximum(lo - self.hi, self.lo - hi), 0.0)    # (B, p, K, 3)
-        lb = np.sqrt(np.einsum("bpkx,bpkx->bpk", gap, gap))
-        lb = np.where(allowed[None] & (lb < max_dist), lb, np.inf).reshape(B, p * K)
-        order = np.argsort(lb, axis=1, kind="stable")
-        lbs = np.take_along_axis(lb, order, axis=1)
+        obstacle, for configurations Q (B, n); and the number of exact distances computed
+        (one compiled branch-and-bound pass, ``robots.kernels.min_distance_batch``)."""
+        arm, o = self.arm, self.obst
+        B = Q.shape[0]
         best = np.full(B, np.inf)
-        exact = 0
-        c0, width = 0, 1
-        while c0 < p * K:
-            c1 = min(p * K, c0 + width)
-            cand = lbs[:, c0:c1] < best[:, None]           # strictly: ties cannot lower best
-            if not cand.any():
-                break
-            bi, ci = np.nonzero(cand)
-            flat = order[bi, c0 + ci]
-            ia = bi * p + flat // K                        # row of ``world``
-            ib = flat % K
-            for u in range(0, bi.shape[0], _CHUNK_PAIRS):  # bounded memory per call
-                v = slice(u, u + _CHUNK_PAIRS)
-                res = distance_pairs(world.take(ia[v]), self.obst.take(ib[v]), tol=tol,
-                                     max_iter=max_iter)
-                np.minimum.at(best, bi[v], res.dist)
-            exact += int(bi.shape[0])
-            c0, width = c1, width * 4
-        return best, exact
+        exact = np.zeros(1, dtype=np.int64)
+        prims = np.ascontiguousarray(prims, dtype=np.int64)
+        allowed = np.ascontiguousarray(self.allowed[prims])
+        if B == 0 or not allowed.any():
+            return best, 0
+        ka = arm.kernel_arrays
+        robot_kernels.min_distance_batch(
+            np.ascontiguousarray(Q, dtype=np.float64), *ka.dh, ka.link, ka.local, ka.kind, ka.half, prims, o.kind, o.half, o.rot,
+            o.pos, self.lo, self.hi, allowed, float(max_dist), float(tol), int(max_iter), best,
+            exact)
+        return best, int(exact[0])
 
 
 # ------------------------------------------------------------------- map helpers (private)

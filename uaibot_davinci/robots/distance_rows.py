@@ -277,21 +277,20 @@ class StepDistances(Mapping):
         return self._fout[s, 0], self._fout[s, 11:11 + n]
 
     def _build(self, i: int) -> DistanceRows:
+        # views of this step's own output arrays (a new pair every step: nothing to copy)
         eng = self._engine
         s = slice(self._starts[i], self._starts[i + 1])
         f, it = self._fout[s], self._iout[s]
         n = eng.arm.n
         lab = eng._labels[:, it[:, 0]]
-        jac_other = None
-        other = eng.families[i]
-        if isinstance(other, OtherArm):
-            jac_other = f[:, 11 + n:11 + n + other.other.n].copy()
+        fam = eng.families[i]
+        jac_other = f[:, 11 + n:11 + n + fam.other.n] if isinstance(fam, OtherArm) else None
+        flags = it[:, 2:4].astype(bool)
         return DistanceRows(
-            dist=f[:, 0].copy(), jac=f[:, 11:11 + n].copy(), point_robot=f[:, 2:5].copy(),
-            point_obstacle=f[:, 5:8].copy(), normal=f[:, 8:11].copy(), link=lab[0],
-            primitive=lab[1], obstacle=lab[3], obstacle_link=lab[2],
-            intersecting=it[:, 3].astype(bool), converged=it[:, 2].astype(bool),
-            iterations=it[:, 1].copy(), gap=f[:, 1].copy(), jac_other=jac_other)
+            dist=f[:, 0], jac=f[:, 11:11 + n], point_robot=f[:, 2:5], point_obstacle=f[:, 5:8],
+            normal=f[:, 8:11], link=lab[0], primitive=lab[1], obstacle=lab[3],
+            obstacle_link=lab[2], intersecting=flags[:, 1], converged=flags[:, 0],
+            iterations=it[:, 1], gap=f[:, 1], jac_other=jac_other)
 
     def __iter__(self) -> Iterator[str]:
         return iter(self._names)
@@ -370,6 +369,7 @@ class DistanceEngine:
             index[sl] = np.arange(len(p))
             offsets[id(f)] = off
             off += len(p)
+        self._static_offsets = dict(offsets)
         self._other_slots: list[tuple[OtherArm, int]] = []
         for f in others:
             o = f.other
@@ -437,6 +437,24 @@ class DistanceEngine:
         self.n_rows_written = 0
         self._counts = np.zeros(len(self.families), dtype=np.int64)
         self._mins = np.zeros(len(self.families))
+
+    def update_static(self, family: "StaticObstacles", obstacles: Any) -> None:
+        """Move or resize a static family's obstacles (same number of primitives, in the same
+        order) without rebuilding the engine: a moving obstacle in a user's loop."""
+        i = self._index.get(id(family), -1)
+        if i < 0 or not isinstance(family, StaticObstacles):
+            raise ValueError("family must be one of this engine's StaticObstacles")
+        new = as_obstacle_arrays(obstacles)
+        if len(new) != len(family.primitives):
+            raise ValueError(f"obstacles must hold {len(family.primitives)} primitives like "
+                             f"{family.name!r}, got {len(new)}")
+        family.primitives = new
+        off = self._static_offsets[id(family)]
+        sl = slice(off, off + len(new))
+        self._kind[sl], self._half[sl], self._rot[sl], self._pos[sl] = (new.kind, new.half,
+                                                                        new.rot, new.pos)
+        collision_kernels.aabb_batch(self._kind[sl], self._half[sl], self._rot[sl],
+                                     self._pos[sl], self._lo[sl], self._hi[sl])
 
     def reset_warm_start(self) -> None:
         """Forget the previous step's witness points."""

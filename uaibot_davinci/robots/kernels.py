@@ -254,3 +254,82 @@ def distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_
             nr += 1
         k += 1
     return k, nr
+
+
+@njit
+def min_distance_batch(Q, theta, d, cos_alpha, sin_alpha, a, revolute, base, link, local, kind,
+                       half, prims, o_kind, o_half, o_rot, o_pos, o_lo, o_hi, allowed, max_dist,
+                       tol, max_iter, best, exact):
+    """Minimum distance between the arm primitives ``prims`` (p,) and the obstacles (K, packed
+    ``o_*`` with AABBs ``o_lo``/``o_hi``) for every configuration Q (B, n), written to
+    ``best`` (B,) (inf where no allowed pair's AABBs come within ``max_dist``).
+
+    Branch and bound per configuration: the AABB distance is a lower bound of each pair's
+    distance, so pairs are taken in increasing order of it and the exact (alternating
+    projections) distance is computed only while that bound is below the best distance so
+    far. A pair is warm-started from its witness point in the previous configuration (the
+    grid moves little from cell to cell). ``exact`` (1,) counts the exact distances.
+    """
+    B = Q.shape[0]
+    n = Q.shape[1]
+    p = prims.shape[0]
+    K = o_kind.shape[0]
+    F = np.empty((n + 1, 4, 4))
+    rot = np.empty((p, 3, 3))
+    pos = np.empty((p, 3))
+    lo = np.empty((p, 3))
+    hi = np.empty((p, 3))
+    ext = np.empty(3)
+    lb = np.empty(p * K)
+    warm = np.zeros((p * K, 3))
+    has_warm = np.zeros(p * K, dtype=np.bool_)
+    pa = np.empty(3)
+    pb = np.empty(3)
+    nrm = np.empty(3)
+    ua = np.empty(3)
+    md2 = max_dist * max_dist
+    for bq in range(B):
+        dh_frames(theta, d, cos_alpha, sin_alpha, a, revolute, base, Q[bq], F)
+        for i in range(p):
+            pr = prims[i]
+            W = F[link[pr] + 1]
+            L = local[pr]
+            for r in range(3):
+                for c in range(3):
+                    rot[i, r, c] = W[r, 0] * L[0, c] + W[r, 1] * L[1, c] + W[r, 2] * L[2, c]
+                pos[i, r] = W[r, 0] * L[0, 3] + W[r, 1] * L[1, 3] + W[r, 2] * L[2, 3] + W[r, 3]
+            aabb_extent(kind[pr], half[pr], rot[i], ext)
+            for r in range(3):
+                lo[i, r] = pos[i, r] - ext[r]
+                hi[i, r] = pos[i, r] + ext[r]
+        # lower bounds of every allowed pair (inf: pruned)
+        for i in range(p):
+            for j in range(K):
+                g2 = np.inf
+                if allowed[i, j]:
+                    g2 = 0.0
+                    for r in range(3):
+                        g = max(lo[i, r] - o_hi[j, r], o_lo[j, r] - hi[i, r], 0.0)
+                        g2 += g * g
+                    if g2 >= md2:
+                        g2 = np.inf
+                lb[i * K + j] = g2
+        order = np.argsort(lb)
+        b = np.inf
+        for t in range(p * K):
+            c = order[t]
+            if lb[c] == np.inf or math.sqrt(lb[c]) >= b:
+                break
+            i = c // K
+            j = c - i * K
+            pr = prims[i]
+            dist, gap, it, conv, inter = pair_distance(
+                kind[pr], half[pr], rot[i], pos[i], o_kind[j], o_half[j], o_rot[j], o_pos[j],
+                warm[c], has_warm[c], tol, max_iter, pa, pb, nrm, ua)
+            for r in range(3):
+                warm[c, r] = ua[r]
+            has_warm[c] = True
+            exact[0] += 1
+            if dist < b:
+                b = dist
+        best[bq] = b

@@ -35,6 +35,7 @@ class KernelArrays(NamedTuple):
     kind: np.ndarray        # (m,) int64
     half: np.ndarray        # (m, 3)
     revolute: np.ndarray    # (n,) bool
+    dh: tuple               # theta, d, cos(alpha), sin(alpha), a, revolute (n,); base (4, 4)
 
 
 @dataclass(frozen=True)
@@ -168,7 +169,8 @@ class Manipulator(DHChain):
         code and half sizes, and the joints' revolute flags. Writable (numba's fast call path
         skips read-only arrays) but never to be modified: use the read-only properties."""
         p = self._packed
-        return KernelArrays(p.link, p.local, p.kind, p.half, self._fk[5])
+        return KernelArrays(p.link, p.local, p.kind, p.half, self._fk[5],
+                            self._fk + (self._htm_base,))
 
     @property
     def primitive_kind(self) -> np.ndarray:
@@ -254,13 +256,34 @@ class Manipulator(DHChain):
         AABB distance is below ``max_dist`` (m) get a row.
 
         q (n,) gives a :class:`~.distance_rows.DistanceRows` (fields dist, jac,
-        point_robot, ...); a batch Q (B, n) gives a list of B of them.
+        point_robot, ...); a batch Q (B, n) gives a list of B of them. Calls in a loop reuse
+        one engine (obstacles that moved since the last call are re-placed, not rebuilt).
         """
         max_dist = _check_mu(max_dist, "max_dist")
-        obst = as_obstacle_arrays(obstacles)
-        key = ("external", _packed_key(obst), float(max_dist), tol, max_iter)
-        return self._rows(lambda: DistanceEngine(
-            self, [StaticObstacles(obst, max_dist, name="external")], tol, max_iter), key, q)
+        return self._static_rows("external", obstacles, (), q, max_dist, tol, max_iter)
+
+    def _static_rows(self, name: str, obstacles: Any, exclude: tuple, q: Any, max_dist: float,
+                     tol: float, max_iter: int) -> DistanceRows | list[DistanceRows]:
+        """compute_dist / compute_dist_chest: one cached engine per obstacle layout."""
+        ident = _identity(obstacles)
+        obst = None
+        if ident is None:                      # packed arrays or unknown: pack every call
+            obst = as_obstacle_arrays(obstacles)
+            layout: tuple = (len(obst),)
+        else:
+            layout = ident[1]
+        key = (name, layout, max_dist, tol, max_iter)
+        eng = self._engines.get(key)
+        if eng is None:
+            obst = as_obstacle_arrays(obstacles) if obst is None else obst
+            fam = StaticObstacles(obst, max_dist, exclude=exclude, name=name)
+            eng = self._engine(key, lambda: DistanceEngine(self, [fam], tol, max_iter))
+            eng._source = ident
+        elif ident is None or not _same(eng._source, ident):
+            eng.update_static(eng.families[0],
+                              as_obstacle_arrays(obstacles) if obst is None else obst)
+            eng._source = ident
+        return self._rows(lambda: eng, key, q)
 
     def compute_dist_chest(self, chest: RigidBody, q: Any, max_dist: float = np.inf,
                            tol: float = DEFAULT_TOL, max_iter: int = DEFAULT_MAX_ITER
@@ -271,11 +294,8 @@ class Manipulator(DHChain):
             raise TypeError(f"chest must be a RigidBody (e.g. davinci.chest), got "
                             f"{type(chest).__name__}")
         max_dist = _check_mu(max_dist, "max_dist")
-        obst = chest.primitive_arrays()
-        key = ("chest", _packed_key(obst), float(max_dist), tol, max_iter)
-        return self._rows(lambda: DistanceEngine(
-            self, [StaticObstacles(obst, max_dist, exclude=self.chest_excluded, name="chest")],
-            tol, max_iter), key, q)
+        return self._static_rows("chest", chest, self.chest_excluded, q, max_dist, tol,
+                                 max_iter)
 
     def compute_dist_auto(self, q: Any, max_dist: float = np.inf,
                           min_link_gap: int = 2, exclude_pairs: Iterable[tuple[int, int]] = (),
@@ -305,9 +325,28 @@ class Manipulator(DHChain):
                           key, q, q_other, other)
 
 
-def _packed_key(p: PrimitiveArrays) -> tuple:
-    """A key that changes whenever any of the packed primitives does."""
-    return (p.kind.tobytes(), p.half.tobytes(), p.rot.tobytes(), p.pos.tobytes())
+def _identity(obstacles: Any) -> tuple | None:
+    """``(objects, layout)`` of obstacles given as primitives or a RigidBody: the objects
+    whose identity fixes the packed arrays (a primitive's pose and size arrays are replaced,
+    never changed in place, when it moves or is resized), and the layout (type codes) that
+    fixes an engine's candidate pairs. None for packed arrays (no identity to trust)."""
+    if isinstance(obstacles, RigidBody):
+        arr = obstacles.primitive_arrays()            # cached by the body while unchanged
+        return (arr,), ("body", tuple(arr.kind.tolist()))
+    if isinstance(obstacles, (Box, Cylinder, Ball)):
+        obstacles = (obstacles,)
+    if obstacles is None:
+        return (), ()
+    if isinstance(obstacles, (list, tuple)) and all(
+            isinstance(o, (Box, Cylinder, Ball)) for o in obstacles):
+        objs = tuple(x for o in obstacles for x in (o, o._htm, o._half))
+        return objs, tuple(o.kind for o in obstacles)
+    return None
+
+
+def _same(a: tuple | None, b: tuple) -> bool:
+    """Both identities name the same objects."""
+    return a is not None and len(a[0]) == len(b[0]) and all(x is y for x, y in zip(a[0], b[0]))
 
 
 def primitive_from_dict(d: dict, name: str) -> Primitive:
