@@ -318,10 +318,11 @@ class DistanceEngine:
         self.arm = _check_arm(arm)
         self.tol, self.max_iter = check_options(tol, max_iter)
         fams = list(families)
-        names = [f.name for f in fams]
         for i, f in enumerate(fams):
             if not isinstance(f, PairFamily):
                 raise TypeError(f"families[{i}] must be a PairFamily, got {type(f).__name__}")
+        names = [f.name for f in fams]
+        for f in fams:
             if names.count(f.name) > 1:
                 raise ValueError(f"families: two families are named {f.name!r}; give each a "
                                  "distinct name")

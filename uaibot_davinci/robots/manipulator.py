@@ -241,10 +241,10 @@ class Manipulator(DHChain):
             return eng.compute_frames(self.frames(q))[eng.families[0]]
         out = []
         F = self.frames(q)
-        eng.reset_warm_start()             # a batch warm-starts each q from the previous one
         if other is not None:
             eng.set_others([q_other])
-        for b in range(q.shape[0]):
+        for b in range(q.shape[0]):        # each q as if alone: the same rows as one call
+            eng.reset_warm_start()
             out.append(eng.compute_frames(F[b])[eng.families[0]])
         return out
 
