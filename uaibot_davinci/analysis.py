@@ -36,6 +36,7 @@ import numpy as np
 
 from ._lazy import LazyModule
 from .collision import PrimitiveArrays, aabb
+from .collision.options import DEFAULT_MAX_ITER, DEFAULT_TOL, check_options
 from .robots.distance_rows import as_obstacle_arrays
 from .robots.manipulator import Manipulator, RigidBody
 
@@ -207,7 +208,7 @@ def default_joint_range(arm: Manipulator, joint: int) -> tuple[float, float]:
 def cspace_distance_map(arm: Manipulator, obstacles: Any, q: Any, joints: Sequence[int],
                         grid: Any = (100, 100), ranges: Any = None, max_dist: float = np.inf,
                         *, chest: RigidBody | None = None, follow_couplings: bool = False,
-                        tol: float = 1e-7, max_iter: int = 500) -> CSpaceMap:
+                        tol: float = DEFAULT_TOL, max_iter: int = DEFAULT_MAX_ITER) -> CSpaceMap:
     """Minimum distance between the arm's primitives and the obstacles over two joints.
 
     Args:
@@ -244,6 +245,7 @@ def cspace_distance_map(arm: Manipulator, obstacles: Any, q: Any, joints: Sequen
     n_i, n_j = _check_grid(grid)
     (lo_i, hi_i), (lo_j, hi_j) = _check_ranges(arm, ranges, (ji, jj))
     max_dist = _check_max_dist(max_dist)
+    tol, max_iter = check_options(tol, max_iter)
     couplings = tuple(arm.couplings) if follow_couplings else ()
     for c in couplings:
         if c.follower in (ji, jj):
@@ -368,8 +370,8 @@ def maps_figure(maps: Sequence[CSpaceMap], cols: int | None = None, trajectory: 
 
 
 def min_distance(arm: Manipulator, obstacles: Any, Q: Any, max_dist: float = np.inf, *,
-                 chest: RigidBody | None = None, tol: float = 1e-7,
-                 max_iter: int = 500) -> np.ndarray:
+                 chest: RigidBody | None = None, tol: float = DEFAULT_TOL,
+                 max_iter: int = DEFAULT_MAX_ITER) -> np.ndarray:
     """Minimum arm-obstacle distance of every configuration of a batch, with no Python loop
     over configurations (the engine of the maps; e.g. the true distance along ``res.q``).
 
@@ -389,6 +391,7 @@ def min_distance(arm: Manipulator, obstacles: Any, Q: Any, max_dist: float = np.
     single = Qa.ndim == 1
     Qa = np.atleast_2d(Qa)
     target = _Targets(arm, obstacles, chest)
+    tol, max_iter = check_options(tol, max_iter)
     d, _ = target.min_distance(Qa, np.arange(arm.n_primitives), _check_max_dist(max_dist),
                                tol, max_iter)
     return float(d[0]) if single else d

@@ -297,8 +297,7 @@ class QPController:
             raise ValueError(f"q_ref must have shape ({self.arm.n},), got shape {q_ref.shape}")
         self.q_ref = q_ref.copy()
         self.distances.reset_warm_start()
-        if self.distances._other_slots:
-            self.distances.set_others(self.distances._other_qs(self.q_others))
+        self.distances.place_others(self.q_others)
 
     def _check_one(self, q: Any, name: str = "q") -> np.ndarray:
         q = self.arm.check_q(q, name)

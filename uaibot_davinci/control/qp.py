@@ -14,6 +14,7 @@ controller commands zero velocity for that step.
 from __future__ import annotations
 
 import importlib.util
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -141,8 +142,8 @@ def solve_daqp(H: np.ndarray, f: np.ndarray, C: np.ndarray, bu: np.ndarray, bl: 
         x, _fval, flag, _info = daqp.solve(H, f, C, bu, bl, sense, **options)
     except Exception as exc:  # noqa: BLE001 - any backend error becomes a reported failure
         return QPSolution(np.zeros(n), False, f"error: {type(exc).__name__}: {exc}")
-    status = _DAQP_STATUS.get(int(flag), f"exitflag {int(flag)}")
-    if flag < 1 or not np.all(np.isfinite(x)):
+    status = _DAQP_STATUS.get(flag, f"exitflag {flag}")
+    if flag < 1 or not math.isfinite(x.sum()):
         return QPSolution(np.zeros(n), False, status)
     return QPSolution(x, True, status)
 

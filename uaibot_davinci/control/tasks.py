@@ -11,6 +11,7 @@ so that several tasks and constraint families share one forward-kinematics call 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+import math
 from typing import Any
 
 import numpy as np
@@ -66,6 +67,8 @@ class PoseTask(Task):
         self.target = as_htm(target, "target")
         self.pos_tol = as_gain(pos_tol, "pos_tol")
         self.ang_tol = as_gain(ang_tol, "ang_tol")
+        if self.ang_tol > np.pi:
+            raise ValueError(f"ang_tol must be an angle in (0, pi] rad, got {ang_tol!r}")
 
     def evaluate(self, arm: Manipulator, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         n = arm.n
@@ -75,8 +78,10 @@ class PoseTask(Task):
         return r, Jr
 
     def converged(self, r: np.ndarray) -> bool:
-        ang = np.arccos(np.clip(1.0 - r[3:], -1.0, 1.0))
-        return bool(np.max(np.abs(r[:3])) < self.pos_tol and np.max(ang) < self.ang_tol)
+        # arccos(1 - r_i) < ang_tol  <=>  r_i < 1 - cos(ang_tol)   (angles in [0, pi])
+        x, y, z, a, b, c = r.tolist()
+        lim = 1.0 - math.cos(self.ang_tol)
+        return max(abs(x), abs(y), abs(z)) < self.pos_tol and max(a, b, c) < lim
 
 
 class PositionTask(Task):
@@ -95,4 +100,4 @@ class PositionTask(Task):
         return T[:3, 3] - self.target, J[:3]
 
     def converged(self, r: np.ndarray) -> bool:
-        return bool(np.max(np.abs(r)) < self.pos_tol)
+        return max(abs(v) for v in r.tolist()) < self.pos_tol

@@ -274,7 +274,8 @@ class StepDistances(Mapping):
             raise KeyError(key)
         s = slice(self._starts[i], self._starts[i + 1])
         n = self._engine.arm.n
-        return self._fout[s, 0], self._fout[s, 11:11 + n]
+        c = kernels.COL_JAC
+        return self._fout[s, kernels.COL_DIST], self._fout[s, c:c + n]
 
     def _build(self, i: int) -> DistanceRows:
         # views of this step's own output arrays (a new pair every step: nothing to copy)
@@ -282,15 +283,19 @@ class StepDistances(Mapping):
         s = slice(self._starts[i], self._starts[i + 1])
         f, it = self._fout[s], self._iout[s]
         n = eng.arm.n
-        lab = eng._labels[:, it[:, 0]]
+        K = kernels
+        lab = eng._labels[:, it[:, K.ICOL_CAND]]
         fam = eng.families[i]
-        jac_other = f[:, 11 + n:11 + n + fam.other.n] if isinstance(fam, OtherArm) else None
-        flags = it[:, 2:4].astype(bool)
+        c = K.COL_JAC
+        jac_other = f[:, c + n:c + n + fam.other.n] if isinstance(fam, OtherArm) else None
+        flags = it[:, K.ICOL_CONV:K.ICOL_INTER + 1].astype(bool)
+        a, b, nr = K.COL_POINT_A, K.COL_POINT_B, K.COL_NORMAL
         return DistanceRows(
-            dist=f[:, 0], jac=f[:, 11:11 + n], point_robot=f[:, 2:5], point_obstacle=f[:, 5:8],
-            normal=f[:, 8:11], link=lab[0], primitive=lab[1], obstacle=lab[3],
-            obstacle_link=lab[2], intersecting=flags[:, 1], converged=flags[:, 0],
-            iterations=it[:, 1], gap=f[:, 1], jac_other=jac_other)
+            dist=f[:, K.COL_DIST], jac=f[:, c:c + n], point_robot=f[:, a:a + 3],
+            point_obstacle=f[:, b:b + 3], normal=f[:, nr:nr + 3], link=lab[0], primitive=lab[1],
+            obstacle=lab[3], obstacle_link=lab[2], intersecting=flags[:, 1],
+            converged=flags[:, 0], iterations=it[:, K.ICOL_ITER], gap=f[:, K.COL_GAP],
+            jac_other=jac_other)
 
     def __iter__(self) -> Iterator[str]:
         return iter(self._names)
@@ -423,7 +428,7 @@ class DistanceEngine:
         self._rev_others = np.zeros((max(1, len(others)), max(1, n_other)), dtype=np.bool_)
         for i, f in enumerate(others):
             self._rev_others[i, :f.other.n] = f.other.revolute
-        self._width = 11 + arm.n + max(1, n_other)
+        self._width = 11 + arm.n + max(1, n_other)     # kernels.COL_JAC + n + n_other
         self._warm_last = np.zeros((P, 3))
         self._warm_next = np.zeros((P, 3))
         self._warm_ran = np.zeros(P, dtype=np.bool_)
@@ -487,9 +492,18 @@ class DistanceEngine:
                 raise ValueError(f"q must have shape ({arm.n},), got shape {q.shape}")
         if F is None:
             F = arm.frames(q)
+        self.place_others(q_others)
+        return self.compute_frames(F)
+
+    @property
+    def has_other_arms(self) -> bool:
+        """Whether any family is an :class:`OtherArm`."""
+        return bool(self._other_slots)
+
+    def place_others(self, q_others: Any = None) -> None:
+        """Place the other arms at ``q_others`` (as :meth:`compute` takes them)."""
         if self._other_slots:
             self.set_others(self._other_qs(q_others))
-        return self.compute_frames(F)
 
     def set_others(self, qs: Sequence[np.ndarray]) -> None:
         """Place the other arms at configurations ``qs`` (one checked (n_i,) per OtherArm)."""

@@ -162,6 +162,14 @@ def pose_task(F, revolute, eef, target, T, J, r, Jr):
             Jr[3 + i, j] = c0 * J[3, j] + c1 * J[4, j] + c2 * J[5, j]
 
 
+#: Columns of a distance row in the per-step output (``fout``): distance, certified gap, the
+#: witness point on the arm, on the other side, the normal, then the arm's Jacobian row (n)
+#: and the other arm's block (n_other).
+COL_DIST, COL_GAP, COL_POINT_A, COL_POINT_B, COL_NORMAL, COL_JAC = 0, 1, 2, 5, 8, 11
+#: Columns of the integer output (``iout``): candidate index, iterations, converged, intersecting.
+ICOL_CAND, ICOL_ITER, ICOL_CONV, ICOL_INTER = 0, 1, 2, 3
+
+
 @njit
 def distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_other,
                        cand_other_link, arm_link, kind, half, rot, pos, lo, hi, F, revolute,
@@ -184,7 +192,7 @@ def distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_
 
     Row i is written to ``fout[i]`` = [dist, gap, point_a (3), point_b (3), normal (3),
     jac (n), jac_other (n_other)] and ``iout[i]`` = [candidate, iterations, converged,
-    intersecting]; ``fam_count`` and ``fam_min`` receive rows and closest distance per family.
+    intersecting] (columns ``COL_*``, ``ICOL_*``); ``fam_count`` and ``fam_min`` receive rows and closest distance per family.
 
     For a family f with ``fam_rows[f]`` the pair's collision row (3.8)-(3.9) is also written
     straight into the QP's arrays: ``C[j] = -jac`` and ``bu[n + j] = fam_gain[f] (dist -
@@ -221,26 +229,26 @@ def distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_
             warm_next[c, r] = ua[r] + step
         warm_ran[c] = True
         row = fout[k]
-        row[0] = dist
-        row[1] = gap
+        row[COL_DIST] = dist
+        row[COL_GAP] = gap
         for r in range(3):
-            row[2 + r] = pa[r]
-            row[5 + r] = pb[r]
-            row[8 + r] = nrm[r]
-        jac = row[11:11 + n]
+            row[COL_POINT_A + r] = pa[r]
+            row[COL_POINT_B + r] = pb[r]
+            row[COL_NORMAL + r] = nrm[r]
+        jac = row[COL_JAC:COL_JAC + n]
         jac[:] = 0.0
         normal_row(F, revolute, arm_link[a], pa, nrm, 1.0, jac)
         if cand_self_link[c] >= 0:
             normal_row(F, revolute, cand_self_link[c], pb, nrm, -1.0, jac)
-        jo = row[11 + n:11 + n + n_other]
+        jo = row[COL_JAC + n:COL_JAC + n + n_other]
         jo[:] = 0.0
         o = cand_other[c]
         if o >= 0:
             normal_row(F_others[o], rev_others[o], cand_other_link[c], pb, nrm, -1.0, jo)
-        iout[k, 0] = c
-        iout[k, 1] = it
-        iout[k, 2] = 1 if conv else 0
-        iout[k, 3] = 1 if inter else 0
+        iout[k, ICOL_CAND] = c
+        iout[k, ICOL_ITER] = it
+        iout[k, ICOL_CONV] = 1 if conv else 0
+        iout[k, ICOL_INTER] = 1 if inter else 0
         f = cand_fam[c]
         fam_count[f] += 1
         if dist < fam_min[f]:
