@@ -119,7 +119,8 @@ def test_subclass_that_redefines_rows_is_stacked_from_its_rows(scene):
             return type(rw)(rw.G, 0.5 * rw.h)
 
     ctrl = ud.QPController(scene.arm, target=scene.target, joint_limits=False,
-                           coupling=False, self_collision=False, extra_constraints=[Tighter()])
+                           velocity_limits=False, coupling=False, self_collision=False,
+                           extra_constraints=[Tighter()])
     qp = ctrl.build(scene.q_start)
     assert qp.lb is None
     ref = Tighter().rows(StepState(scene.arm, scene.q_start, scene.arm.frames(scene.q_start),

@@ -76,14 +76,26 @@ def test_without_collision_rows_the_arm_goes_through_a_wall(scene, run_free):
     assert run_free.status == "converged"
     d_true = true_min_distance(scene.arm, run_free.q, scene.walls)
     assert d_true.min() == 0.0
-    assert set(run_free.rows_by_family) == {"joint_limits", "coupling"}
-    assert run_free.n_rows.min() == run_free.n_rows.max() == 2 * scene.arm.n + 2
+    assert set(run_free.rows_by_family) == {"joint_limits", "velocity_limits", "coupling"}
+    # 2n joint-limit rows, 2n speed-limit rows, two coupling equalities
+    assert run_free.n_rows.min() == run_free.n_rows.max() == 4 * scene.arm.n + 2
 
 
-def test_rows_per_step_are_reported(run_all):
+def test_rows_per_step_are_reported(scene, run_all):
     s = run_all.summary()
-    assert s["rows"]["min"] >= 2 * 9 + 2 and s["rows"]["max"] <= 300
-    assert s["rows"]["min"] <= s["rows"]["mean"] <= s["rows"]["max"]
+    n_rows = run_all.n_rows
+    # the summary reports the run's own per-step counts
+    assert s["rows"] == {"min": n_rows.min(), "mean": pytest.approx(n_rows.mean()),
+                         "max": n_rows.max()}
+    # each step's count is the sum of its families', and the floor is limits + coupling
+    np.testing.assert_array_equal(sum(run_all.rows_by_family.values()), n_rows)
+    floor = 2 * scene.arm.n + 2
+    np.testing.assert_array_equal(run_all.rows_by_family["joint_limits"], 2 * scene.arm.n)
+    np.testing.assert_array_equal(run_all.rows_by_family["coupling"], 2)
+    # collision rows on every step of the thesis scene (walls within mu from the start), and
+    # counts of the thesis's order (it reports 22 / 121 / 144; README: ours 67 / 113 / 135)
+    assert n_rows.min() > floor and 90 <= n_rows.mean() <= 144 and n_rows.max() <= 160
+    assert len(set(n_rows.tolist())) > 5                      # the count changes along the run
     assert len(run_all.solver_status) == run_all.steps
     assert run_all.build_time.shape == run_all.solve_time.shape == (run_all.steps,)
 

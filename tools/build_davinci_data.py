@@ -59,6 +59,11 @@ def main():
         # same holds for every arm at q0 (measured with ArmDistances: these primitives lie
         # within 2 cm of the tower box, 0.5 cm for arm 0's link 1), so the rule is applied
         # to all arms; arm 0's link 1 has one more such primitive (index 1).
+        # joint speed limits (rad/s, m/s): the active joints after the dVRK PSM's (outer yaw
+        # and pitch 1 rad/s, insertion 0.2 m/s; the parallelogram's coupled joints move with
+        # the pitch); the setup joints, passive and braked on the real robot but driven in
+        # the thesis's experiment, get the same 1 rad/s and 0.2 m/s
+        velocity_limits = [0.2 if t == "P" else 1.0 for t in arm["joint_types"]]
         chest_excluded = [[0, None], [1, 2]]
         if arm["index"] == 0:
             chest_excluded.insert(1, [1, 1])
@@ -72,6 +77,7 @@ def main():
             "htm_n_eef": arm["htm_n_eef"],
             "q0": arm["q0"],
             "joint_limits": arm["joint_limits"],
+            "velocity_limits": velocity_limits,
             "joint_roles": roles,
             "couplings": [{"follower": j, "leader": leader, "ratio": 1.0} for j in coupled],
             "chest_excluded": chest_excluded,

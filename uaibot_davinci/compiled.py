@@ -19,23 +19,32 @@ KERNEL_MODULES = ("uaibot_davinci.collision.kernels", "uaibot_davinci.robots.ker
                   "uaibot_davinci.control.kernels")
 
 
-def _dispatchers() -> list:
+def _marker():
+    """The file that records a complete compilation of this version of the kernels: in the
+    folder numba caches them in, named after a digest of the kernels' source files."""
+    import hashlib
     import importlib
-    out = []
+    from pathlib import Path
+
+    digest = hashlib.sha1()
+    folder = None
     for name in KERNEL_MODULES:
         mod = importlib.import_module(name)
-        out += [v for v in vars(mod).values() if hasattr(v, "_cache") and hasattr(v, "py_func")]
-    return out
+        digest.update(Path(mod.__file__).read_bytes())
+        if folder is None:
+            disp = next(v for v in vars(mod).values() if hasattr(v, "_cache"))
+            folder = Path(disp._cache._cache_path)
+    return folder / f"uaibot_davinci-kernels-{digest.hexdigest()[:16]}.ok"
 
 
 def kernels_cached() -> bool:
-    """True when every kernel has a cache entry on this machine (imports numba). Always True
-    with ``NUMBA_DISABLE_JIT=1`` (nothing to compile)."""
+    """True when this machine has compiled this version of the kernels (imports numba).
+    Always True with ``NUMBA_DISABLE_JIT=1`` (nothing to compile)."""
     if os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0"):
         return True
     try:
-        return all(os.path.exists(d._cache._cache_file._index_path) for d in _dispatchers())
-    except AttributeError:          # another numba layout: assume the worst
+        return _marker().exists()
+    except (AttributeError, StopIteration, OSError):   # another numba layout: assume not
         return False
 
 
@@ -57,10 +66,20 @@ def compile_kernels() -> float:
     ctrl = QPController(scene.arm, target=scene.target, obstacles=scene.walls,
                         chest=scene.chest, other_arms=[scene.davinci.arms[2]])
     ctrl.run(scene.q_start, max_steps=2)
+    QPController(scene.arm, target=scene.target, solver="daqp", lock_setup=True).run(
+        scene.q_start, max_steps=1)
     scene.arm.frames(np.stack([scene.q_start, scene.q_start]))
     a, b = Box(width=0.1, depth=0.2, height=0.3), Cylinder(radius=0.1, height=0.2)
     distance(a, b)
     arr = pack([a, b, Ball(radius=0.1)])
     project(arr, np.zeros((3, 3)))
     aabb(arr)
-    return time.perf_counter() - t0
+    from .analysis import min_distance
+    min_distance(scene.arm, scene.walls, np.stack([scene.q_start, scene.q_start]))
+    took = time.perf_counter() - t0
+    if os.environ.get("NUMBA_DISABLE_JIT", "0") in ("", "0"):
+        try:
+            _marker().touch()
+        except (AttributeError, StopIteration, OSError):
+            pass
+    return took

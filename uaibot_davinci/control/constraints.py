@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from typing import Mapping
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -25,8 +25,8 @@ from ..robots.distance_rows import DistanceRows, PairFamily
 from ..robots.manipulator import Manipulator
 from ..validation import as_gain
 
-__all__ = ["Rows", "StepState", "Constraint", "CollisionRows", "JointLimitRows", "CouplingRows",
-           "SetupLockRows"]
+__all__ = ["Rows", "StepState", "Constraint", "CollisionRows", "JointLimitRows", "VelocityLimits",
+           "CouplingRows", "SetupLockRows"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -141,6 +141,41 @@ class JointLimitRows(Constraint):
         ub = lim[:, 1] - state.q
         ub *= self.xi
         return lb, ub, int(np.isfinite(lim).sum())
+
+
+class VelocityLimits(Constraint):
+    """|qdot_i| <= v_i: the joints' speed limits, as bounds on qdot.
+
+    ``limits``: (n,) speeds (rad/s or m/s; inf: none), or None for the arm's model data
+    (``arm.velocity_limits``). Bounding the speed bounds the motion of one step, hence the
+    error of the linearised collision rows. With the joint limits the controller clips both
+    to [-v, v], so a joint outside its limits returns at most at v.
+    """
+
+    name = "velocity_limits"
+
+    def __init__(self, limits: Any = None) -> None:
+        self.limits = None if limits is None else np.array(limits, dtype=np.float64).reshape(-1)
+        if self.limits is not None and (np.isnan(self.limits).any() or (self.limits <= 0).any()):
+            raise ValueError(f"velocity limits must be positive speeds (inf: none), got {limits!r}")
+
+    def speeds(self, arm: Manipulator) -> np.ndarray:
+        """(n,) the limits this family applies to ``arm``."""
+        v = arm.velocity_limits if self.limits is None else self.limits
+        if v.shape != (arm.n,):
+            raise ValueError(f"velocity limits must have shape ({arm.n},), got {v.shape}")
+        return v
+
+    def rows(self, state: StepState) -> Rows:
+        v = self.speeds(state.arm)
+        fin = np.isfinite(v)
+        eye = np.eye(state.arm.n)
+        return Rows(np.vstack([eye[fin], -eye[fin]]), np.concatenate([v[fin], v[fin]]))
+
+    def bounds(self, state: StepState) -> tuple[np.ndarray, np.ndarray, int]:
+        """(lb, ub, rows): -v <= qdot <= v (n,) and the rows that stands for."""
+        v = self.speeds(state.arm)
+        return -v, v.copy(), 2 * int(np.isfinite(v).sum())
 
 
 class CouplingRows(Constraint):

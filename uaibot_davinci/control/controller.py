@@ -23,9 +23,10 @@ from ..robots.distance_rows import (DistanceEngine, DistanceRows, PairFamily, Se
 from ..robots.manipulator import Manipulator, RigidBody
 from ..validation import as_gain
 from .constraints import (CollisionRows, Constraint, CouplingRows, JointLimitRows,
-                          SetupLockRows, StepState)
+                          SetupLockRows, StepState, VelocityLimits)
+from .guarantee import GuaranteeReport, enforce
 from .._lazy import LazyModule
-from .qp import available_solvers, default_solver, solve_daqp, solve_qp
+from .qp import QPSolution, available_solvers, default_solver, solve_daqp, solve_qp
 from .tasks import PoseTask, Task
 
 #: the compiled kernels, imported on first use (numba loads then)
@@ -69,6 +70,12 @@ class StepResult:
         n_rows: total constraint rows; rows: rows per family name.
         min_dist: smallest distance per pair family (inf when no pair is within its mu).
         build_time, solve_time: seconds spent building the QP (task, distances, rows) and solving.
+        check_time: seconds spent checking the step against the true distances (the
+            guarantee, see ``control.guarantee``) and correcting it.
+        guarantee: what that check did (:class:`GuaranteeReport`), None when it is off.
+        softened: the QP was infeasible and was solved with slack on the collision rows.
+        violations: for a softened step, the collision rows it violates (dicts: family, link,
+            primitive, obstacle, obstacle_link, distance (m), excess (m/s)).
         distances: the distance rows of each family (a mapping: name -> DistanceRows).
     """
 
@@ -82,6 +89,10 @@ class StepResult:
     min_dist: dict[str, float]
     build_time: float
     solve_time: float
+    check_time: float = 0.0
+    guarantee: GuaranteeReport | None = None
+    softened: bool = False
+    violations: tuple = ()
     distances: Any = field(repr=False, default_factory=dict)
 
 
@@ -197,6 +208,14 @@ class QPController:
         lock_setup: hold the setup joints still (the real robot's mode).
         extra_constraints: more :class:`Constraint` families to stack.
         tol, max_iter: the distances' stopping rule (``collision.options``).
+        velocity_limits: True: the arm's joint speed limits (model data,
+            ``arm.velocity_limits``) as bounds; False: none; or (n,) speeds.
+        guarantee: check every step's result against the true distances and correct it
+            (``control.guarantee``): with a clear start every controlled pair stays at
+            >= d_safe whatever dt. ``guarantee_passes``: re-solves before the step is
+            shortened instead.
+        soft_weight: weight of the slack of the collision rows when a step's QP is
+            infeasible (the step is then solved with the rows softened, and says which).
     """
 
     def __init__(self, arm: Manipulator, target: Any = None, obstacles: Any = (),
@@ -209,7 +228,9 @@ class QPController:
                  self_collision: bool = True, arm_rows: bool = True, joint_limits: bool = True,
                  coupling: bool = True, lock_setup: bool = False,
                  extra_constraints: Sequence[Constraint] = (), tol: float = DEFAULT_TOL,
-                 max_iter: int = DEFAULT_MAX_ITER, solver_options: dict | None = None) -> None:
+                 max_iter: int = DEFAULT_MAX_ITER, solver_options: dict | None = None,
+                 velocity_limits: Any = True, guarantee: bool = True,
+                 guarantee_passes: int = 3, soft_weight: float = 1e6) -> None:
         if not isinstance(arm, Manipulator):
             raise TypeError(f"arm must be a Manipulator, got {type(arm).__name__}")
         if task is None:
@@ -261,6 +282,9 @@ class QPController:
             rows += [CollisionRows(f, eta_auto, d_safe) for f in arm_fams]
         if joint_limits:
             rows.append(JointLimitRows(xi))
+        if velocity_limits is not False and velocity_limits is not None:
+            rows.append(VelocityLimits(None if velocity_limits is True else velocity_limits))
+            rows[-1].speeds(arm)                       # checks the shape now
         if coupling:
             rows.append(CouplingRows(sigma))
         if lock_setup:
@@ -280,6 +304,12 @@ class QPController:
         self._row_fams = [c for c in rows if not _is_bounds(c)]
         self._collision_on = any(isinstance(c, CollisionRows) for c in rows)
         self._collision = [c for c in rows if isinstance(c, CollisionRows)]
+        self.guarantee = bool(guarantee)
+        if isinstance(guarantee_passes, bool) or not isinstance(guarantee_passes, (int, np.integer)) \
+                or guarantee_passes < 0:
+            raise ValueError(f"guarantee_passes must be an integer >= 0, got {guarantee_passes!r}")
+        self.guarantee_passes = int(guarantee_passes)
+        self.soft_weight = as_gain(soft_weight, "soft_weight")
         self.q_others = q_others
         self.q_ref: np.ndarray | None = None
         self._allocate()
@@ -305,31 +335,36 @@ class QPController:
             raise ValueError(f"{name} must have shape ({self.arm.n},), got shape {q.shape}")
         return q
 
-    def step(self, q: Any) -> StepResult:
-        """One control step at configuration q (n,). The first call fixes the coupling offsets."""
+    def step(self, q: Any, dt: float = 0.03) -> StepResult:
+        """One control step at configuration q (n,), for a step of ``dt`` s (what the
+        guarantee checks the result over). The first call fixes the coupling offsets."""
         q = self._check_one(q)
+        dt = as_gain(dt, "dt")
         if self.q_ref is None:
             self.reset(q)
-        return self._step(q)
+        return self._step(q, dt)
 
     def build(self, q: Any) -> "QPProblem":
         """The QP of one step at q (n,), without solving it (to inspect or to solve elsewhere).
 
-        The joint limits appear both as bounds (``lb``, ``ub``) and, for solvers that want
-        rows, in ``G``, ``h`` (the last rows of G)."""
+        ``G``, ``h`` end with the rows of the bound families (joint limits, velocity limits:
+        their own :meth:`Constraint.rows`); ``lb``, ``ub`` are what the solver gets for
+        them: their intersection, clipped to the speed limits."""
         q = self._check_one(q)
         if self.q_ref is None:
             self.reset(q)
-        m, r, _, _ = self._assemble(q)
+        m, r, _, dist = self._assemble(q)
         qp = self._problem(m, r)
-        if qp.lb is None:
-            return qp
-        n = self.arm.n
-        G_lim = np.vstack([np.eye(n), -np.eye(n)])
-        h_lim = np.concatenate([qp.ub, -qp.lb])
-        keep = np.isfinite(h_lim)
-        G = G_lim[keep] if qp.G is None else np.vstack([qp.G, G_lim[keep]])
-        h = h_lim[keep] if qp.h is None else np.concatenate([qp.h, h_lim[keep]])
+        state = StepState(self.arm, q, self.arm.frames(q), self.q_ref, dist)
+        Gs = [] if qp.G is None else [qp.G]
+        hs = [] if qp.h is None else [qp.h]
+        for c in (self._limits, self._speeds):
+            if c is not None:
+                rw = c.rows(state)
+                Gs.append(rw.G)
+                hs.append(rw.h)
+        G = np.vstack(Gs) if Gs else None
+        h = np.concatenate(hs) if hs else None
         return QPProblem(qp.H, qp.f, G, h, qp.A, qp.b, qp.r, qp.lb, qp.ub)
 
     def _allocate(self) -> None:
@@ -340,6 +375,7 @@ class QPController:
         arm = self.arm
         n = arm.n
         self._limits = None
+        self._speeds = None
         self._coupling = None
         self._lock = None
         self._python: list[Constraint] = []
@@ -349,6 +385,8 @@ class QPController:
                 self.distances.set_row_gains(c.family, c.eta, c.d_safe)
             elif type(c) is JointLimitRows:
                 self._limits = c
+            elif type(c) is VelocityLimits:
+                self._speeds = c
             elif type(c) is CouplingRows:
                 self._coupling = c
                 n_eq += len(arm.couplings)
@@ -396,6 +434,10 @@ class QPController:
                                                                    bu)
         else:
             kernels.no_bounds(n, bl, bu)
+        if self._speeds is not None:
+            v = self._speeds.speeds(arm)
+            kernels.velocity_bounds(v, bl, bu)
+            counts[self._speeds.name] = self._speeds_count(v)
         row = 0
         if self._coupling is not None:
             fo, le, ra = self._coup_arrays
@@ -413,6 +455,12 @@ class QPController:
         if self._python:
             row = self._stack_python(F, q, dist, row, counts)
         return row, r, counts, dist
+
+    def _speeds_count(self, v: np.ndarray) -> int:
+        cached = getattr(self, "_speeds_cache", None)
+        if cached is None or cached[0] is not v:
+            cached = self._speeds_cache = (v, 2 * int(np.isfinite(v).sum()))
+        return cached[1]
 
     def _stack_python(self, F: np.ndarray, q: np.ndarray, dist: Any, row: int,
                       counts: dict[str, int]) -> int:
@@ -457,23 +505,105 @@ class QPController:
         return QPProblem(self._H.copy(), self._f.copy(), G, h, A, b, r,
                          lb if bounded else None, ub if bounded else None)
 
-    def _step(self, q: np.ndarray) -> StepResult:
+    def _solve(self, m: int, r: np.ndarray) -> QPSolution:
+        """Solve the QP held in the solver arrays (m rows)."""
+        if self.solver == "daqp":
+            n = self.arm.n
+            return solve_daqp(self._H, self._f, self._C[:m], self._bu[:n + m], self._bl[:n + m],
+                              self._sense[:n + m], self.solver_options)
+        qp = self._problem(m, r)
+        return solve_qp(qp.H, qp.f, qp.G, qp.h, qp.A, qp.b, self.solver, qp.lb, qp.ub,
+                        **self.solver_options)
+
+    def _append_rows(self, m: int, G: np.ndarray, h: np.ndarray) -> int:
+        """Add inequality rows G qdot <= h after row m; returns the new row count."""
+        n = self.arm.n
+        k = len(h)
+        if m + k > self._C.shape[0]:
+            old = (self._C[:m].copy(), self._bu[:n + m].copy(), self._bl[:n + m].copy(),
+                   self._sense[:n + m].copy())
+            self._resize(2 * (m + k))
+            self._C[:m], self._bu[:n + m], self._bl[:n + m], self._sense[:n + m] = old
+        self._C[m:m + k] = G
+        self._bu[n + m:n + m + k] = h
+        self._bl[n + m:n + m + k] = -kernels.INF
+        self._sense[n + m:n + m + k] = 0
+        return m + k
+
+    def _softened(self, m: int, r: np.ndarray, dist: Any) -> tuple[QPSolution, tuple]:
+        """The infeasible step's QP with one slack s >= 0 on every collision row
+        (G_c qdot - s <= h_c, objective + soft_weight s^2 / 2); every other row stays hard.
+        Returns its solution and the collision rows it violates."""
+        n = self.arm.n
+        n_c = self.distances.n_rows_written
+        c0 = self._n_eq
+        coll = np.zeros(m, dtype=bool)
+        coll[c0:c0 + n_c] = True
+        qp = self._problem(m, r)
+        eq = self._sense[n:n + m] == kernels.EQUALITY
+        ineq_coll = coll[~eq]                       # which rows of qp.G are collision rows
+        H = np.zeros((n + 1, n + 1))
+        H[:n, :n] = qp.H
+        H[n, n] = self.soft_weight
+        f = np.append(qp.f, 0.0)
+        G = np.hstack([qp.G, -ineq_coll[:, None].astype(float)])
+        G = np.vstack([G, np.append(np.zeros(n), -1.0)])          # s >= 0
+        h = np.append(qp.h, 0.0)
+        A = None if qp.A is None else np.hstack([qp.A, np.zeros((len(qp.b), 1))])
+        lb = None if qp.lb is None else np.append(qp.lb, 0.0)
+        ub = None if qp.ub is None else np.append(qp.ub, np.inf)
+        sol = solve_qp(H, f, G, h, A, qp.b, self.solver, lb, ub, **self.solver_options)
+        if not sol.found:
+            return QPSolution(np.zeros(n), False, f"softened: {sol.status}"), ()
+        x = sol.x[:n]
+        excess = self._C[c0:c0 + n_c] @ x - self._bu[n + c0:n + c0 + n_c]
+        bad = np.flatnonzero(excess > 1e-9)
+        return QPSolution(x, True, f"softened: {sol.status}"), self._describe(dist, bad, excess)
+
+    def _describe(self, dist: Any, rows: np.ndarray, excess: np.ndarray) -> tuple:
+        """The pairs behind collision rows ``rows`` (indices among the rows written)."""
+        eng = self.distances
+        cand, d = dist.candidates()
+        on = eng._fam_rows[eng._fam[cand]]
+        cand, d = cand[on], d[on]
+        out = []
+        for j in rows.tolist():
+            c = int(cand[j])
+            lab = eng._labels[:, c]
+            out.append({"family": eng.families[int(eng._fam[c])].name, "link": int(lab[0]),
+                        "primitive": int(lab[1]), "obstacle": int(lab[3]),
+                        "obstacle_link": int(lab[2]), "distance": float(d[j]),
+                        "excess": float(excess[j])})
+        return tuple(out)
+
+    def _step(self, q: np.ndarray, dt: float) -> StepResult:
         t0 = time.perf_counter()
         m, r, counts, dist = self._assemble(q)
         t1 = time.perf_counter()
-        if self.solver == "daqp":
-            n = self.arm.n
-            sol = solve_daqp(self._H, self._f, self._C[:m], self._bu[:n + m], self._bl[:n + m],
-                             self._sense[:n + m], self.solver_options)
-        else:
-            qp = self._problem(m, r)
-            sol = solve_qp(qp.H, qp.f, qp.G, qp.h, qp.A, qp.b, self.solver, qp.lb, qp.ub,
-                           **self.solver_options)
+        sol = self._solve(m, r)
+        softened, violations = False, ()
+        if not sol.found and not sol.status.startswith("error") and self._collision_on:
+            sol, violations = self._softened(m, r, dist)
+            softened = sol.found
         t2 = time.perf_counter()
+        report = None
+        x = sol.x
+        if self.guarantee and self._collision_on and sol.found and not softened:
+            rows = [m]
+
+            def add_rows(G: np.ndarray, h: np.ndarray) -> QPSolution:
+                rows[0] = self._append_rows(rows[0], G, h)
+                return self._solve(rows[0], r)
+
+            x, report = enforce(self.distances, self.arm, q, dt, x, dist, add_rows,
+                                self.guarantee_passes)
+        t3 = time.perf_counter()
         return StepResult(
-            qdot=sol.x, r=r, converged=self.task.converged(r), found=sol.found,
+            qdot=x, r=r, converged=self.task.converged(r), found=sol.found,
             solver_status=sol.status, n_rows=sum(counts.values()), rows=counts,
-            min_dist=dist.min_dist, build_time=t1 - t0, solve_time=t2 - t1, distances=dist)
+            min_dist=dist.min_dist, build_time=t1 - t0, solve_time=t2 - t1,
+            check_time=t3 - t2, guarantee=report, softened=softened, violations=violations,
+            distances=dist)
 
     def run(self, q0: Any, dt: float = 0.03, max_steps: int = 790, stall_speed: float = 1e-4,
             stall_steps: int = 20, progress: bool | Callable[[int, StepResult], None] = False
@@ -501,7 +631,7 @@ class QPController:
         by_family: dict[str, list[int]] = {c.name: [] for c in self.constraints}
         status, slow = "max_steps", 0
         for k in range(int(max_steps)):
-            res = self._step(q)
+            res = self._step(q, dt)
             rec["q"].append(q.copy())
             rec["qdot"].append(res.qdot)
             rec["r"].append(res.r)

@@ -54,6 +54,15 @@ def joint_limit_bounds(q, lim, xi, bl, bu):
 
 
 @njit
+def velocity_bounds(v, bl, bu):
+    """Clip the simple bounds to the speed limits [-v, v] (n,): a bound that asks for more
+    than v (a joint outside its limits, pulled back) becomes v, so bl <= bu always."""
+    for i in range(v.shape[0]):
+        bl[i] = min(max(bl[i], -v[i]), v[i])
+        bu[i] = max(min(bu[i], v[i]), -v[i])
+
+
+@njit
 def no_bounds(n, bl, bu):
     """No simple bound on any of the n joints."""
     for i in range(n):

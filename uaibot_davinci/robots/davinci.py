@@ -111,6 +111,7 @@ def _arm_from_data(d: dict, cart: np.ndarray) -> Manipulator:
                    for c in d["couplings"]],
         chest_excluded=[tuple(x) for x in d.get("chest_excluded", [])],
         self_excluded_pairs=[tuple(x) for x in d.get("self_excluded_pairs", [])],
+        velocity_limits=d.get("velocity_limits"),
     )
 
 

@@ -267,6 +267,15 @@ class StepDistances(Mapping):
             rows = self._cache[name] = self._build(i)
         return rows
 
+    def candidates(self) -> tuple[np.ndarray, np.ndarray]:
+        """(candidate index (k,), distance (k,)) of every row of the step, all families."""
+        return self._iout[:, kernels.ICOL_CAND], self._fout[:, kernels.COL_DIST]
+
+    def jacobians(self) -> np.ndarray:
+        """(k, n) the arm's Jacobian rows of every row of the step, all families."""
+        c = kernels.COL_JAC
+        return self._fout[:, c:c + self._engine.arm.n]
+
     def slice(self, key: Any) -> tuple[np.ndarray, np.ndarray]:
         """(dist (k,), jac (k, n)) of one family, without building its DistanceRows."""
         i = self._index(key)
@@ -461,6 +470,12 @@ class DistanceEngine:
                                                                         new.rot, new.pos)
         collision_kernels.aabb_batch(self._kind[sl], self._half[sl], self._rot[sl],
                                      self._pos[sl], self._lo[sl], self._hi[sl])
+
+    def candidate_d_safe(self) -> np.ndarray:
+        """(P,) per candidate pair: the d_safe of its family's collision rows (see
+        :meth:`set_row_gains`), inf for families without rows."""
+        d = np.where(self._fam_rows, self._fam_dsafe, np.inf)
+        return d[self._fam]
 
     def reset_warm_start(self) -> None:
         """Forget the previous step's witness points."""

@@ -89,6 +89,8 @@ class Manipulator(DHChain):
         couplings: the parallelogram's :class:`Coupling` list.
         chest_excluded: (link, primitive index or None) pairs left out of the chest rows.
         self_excluded_pairs: extra (link_i, link_j) pairs left out of self-collision rows.
+        velocity_limits: (n,) largest joint speed, rad/s or m/s (default inf: none); the
+            controller's velocity-limit bounds read them.
     """
 
     def __init__(self, *args: Any, links: Sequence[LinkGeometry] | None = None,
@@ -96,8 +98,9 @@ class Manipulator(DHChain):
                  couplings: Iterable[Coupling] = (),
                  chest_excluded: Iterable[tuple[int, int | None]] = (),
                  self_excluded_pairs: Iterable[tuple[int, int]] = (),
-                 **kwargs: Any) -> None:
+                 velocity_limits: Any = None, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
+        self.velocity_limits = velocity_limits
         links = list(links) if links is not None else [LinkGeometry([], []) for _ in range(self.n)]
         if len(links) != self.n:
             raise ValueError(f"links must have {self.n} entries (one per joint), got {len(links)}")
@@ -117,6 +120,22 @@ class Manipulator(DHChain):
         self._packed = _PackedLocal(self.links)
         # compute_dist* engines, reused while their inputs are the same (see _engine)
         self._engines: dict[Any, DistanceEngine] = {}
+
+    @property
+    def velocity_limits(self) -> np.ndarray:
+        """(n,) largest joint speed, rad/s or m/s (inf: no limit); assign to change."""
+        return self._velocity_limits
+
+    @velocity_limits.setter
+    def velocity_limits(self, value: Any) -> None:
+        if value is None:
+            v = np.full(self.n, np.inf)
+        else:
+            v = np.array(value, dtype=np.float64).reshape(-1)
+            if v.shape != (self.n,) or np.isnan(v).any() or (v <= 0).any():
+                raise ValueError(f"velocity_limits must be {self.n} positive speeds (inf: no "
+                                 f"limit), got {value!r}")
+        self._velocity_limits = v
 
     # ------------------------------------------------------------- joint sets
     def joints_with_role(self, role: str) -> np.ndarray:
