@@ -94,10 +94,16 @@ def test_collision_rows_slow_the_approach():
     run = ctrl.run(q, dt=0.03, max_steps=1000)
     assert run.min_dist_external.min() >= 0.01 - 1e-4       # d_safe kept
     # blocked by the wall: the gap to d_safe closes like exp(-eta t), the velocity vanishes
-    # with the task undone -> "stalled" (a local minimum), well before the step cap
-    assert run.status == "stalled" and run.steps < 1000
-    # it stops once eta (d - d_safe) < stall_speed = 1e-4 m/s: within 2e-4 m of d_safe
-    assert 0.01 <= run.min_dist_external[-1] <= 0.01 + 2e-4
+    # with the task undone -> a local minimum, well before the step cap
+    assert run.status == "local_minimum" and run.steps < 1000
+    # it stops when the last 2 s (progress_window) improved the task error by less than
+    # 0.1 % (progress_tol): the gap g to d_safe closes like exp(-eta t), so over the window
+    # the error drops by g (1 - exp(-2 eta)); the run ends once that is below 1e-3 |r|
+    assert run.end_reason == "no progress"
+    err = np.linalg.norm(run.r[-1])
+    bound = 1e-3 * err / (1.0 - np.exp(-0.5 * 2.0))
+    gap = run.min_dist_external[-1] - 0.01
+    assert 0.0 <= gap <= bound and gap > 0.2 * bound
 
 
 def three_joint_coupled():

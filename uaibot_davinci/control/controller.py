@@ -3,9 +3,11 @@
 Each step: frames -> task (r, J_r) -> distances of every enabled pair family in one batch ->
 rows of every constraint family -> H, f -> qpsolvers -> qdot. The loop integrates with explicit
 Euler, q <- q + qdot dt, and ends when the task converges (thesis test: position < 5e-4 m,
-axis angles < 5 deg), when the velocity has vanished before that (``"stalled"``, a local
-minimum), when a solve fails (``"solver_failed"``: that step commands zero velocity and the
-history so far is kept) or after ``max_steps``.
+axis angles < 5 deg), when it stops making progress (``"local_minimum"``: still, or no
+progress over a window), when a solve fails (``"solver_failed"``: that step commands zero
+velocity and the history so far is kept) or after ``max_steps``. Every step's result is
+checked against the true distances (``control.guarantee``); an infeasible step is solved
+with its collision rows softened, and says which rows it violates.
 """
 
 from __future__ import annotations
@@ -101,7 +103,8 @@ class RunResult:
     """A whole run; arrays over the T steps taken (step k starts at q[k], at time t[k]).
 
     Attributes:
-        status: ``"converged"``, ``"max_steps"``, ``"stalled"`` or ``"solver_failed"``.
+        status: ``"converged"``, ``"local_minimum"``, ``"max_steps"`` or ``"solver_failed"``
+            (see :meth:`QPController.run`); end_reason: why, for the last two.
         t: (T,) s; q: (T, n); qdot: (T, n); r: (T, dim); q_final: (n,) after the last step.
         min_dist_external, min_dist_chest, min_dist_self: (T,) smallest distance to the
             obstacles, chest and the arm itself (inf when nothing is within mu).
@@ -109,6 +112,12 @@ class RunResult:
         build_time, solve_time: (T,) s.
         solver_status: per step, as the solver reported it.
         coupling_error: (T, c) drift of each parallelogram coupling, rad.
+        min_dist_by_family: name -> (T,) smallest distance of every pair family (arm-to-arm
+            included).
+        check_time: (T,) s spent checking each step against the true distances;
+            step_fraction: (T,) fraction of the solved step kept (< 1: shortened).
+        softened: (T,) the step's QP was infeasible and solved with slack on the collision
+            rows; violations: (step, dict) for every collision row such a step violated.
     """
 
     status: str
@@ -130,6 +139,12 @@ class RunResult:
     solver_status: list[str]
     coupling_error: np.ndarray
     solver: str = ""
+    end_reason: str = ""
+    min_dist_by_family: dict[str, np.ndarray] = field(default_factory=dict)
+    check_time: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    step_fraction: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    softened: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    violations: list = field(default_factory=list)
 
     @property
     def steps(self) -> int:
@@ -145,8 +160,9 @@ class RunResult:
             return {"mean": float(x.mean()), "std": float(x.std()), "median": float(np.median(x)),
                     "min": float(x.min()), "max": float(x.max())}
 
-        r = self.r[-1] if self.steps else np.full(6, np.nan)
-        ang = np.degrees(np.arccos(np.clip(1.0 - r[3:], -1, 1))) if r.shape[0] == 6 else []
+        r = self.r[-1] if self.steps else None
+        ang = (np.degrees(np.arccos(np.clip(1.0 - r[3:], -1, 1)))
+               if r is not None and r.shape[0] == 6 else [])
         def mn(x: np.ndarray) -> float | None:
             v = float(np.min(x)) if x.size else float("inf")
             return v if np.isfinite(v) else None
@@ -155,7 +171,8 @@ class RunResult:
             "solver": self.solver,
             "steps": self.steps,
             "time_s": float(self.steps * self.dt),
-            "final_position_error_m": float(np.max(np.abs(r[:3]))),
+            "end_reason": self.end_reason,
+            "final_position_error_m": None if r is None else float(np.max(np.abs(r[:3]))),
             "final_axis_error_deg": [float(a) for a in ang],
             "min_dist_external_m": mn(self.min_dist_external),
             "min_dist_chest_m": mn(self.min_dist_chest),
@@ -164,6 +181,9 @@ class RunResult:
             "rows": {k: v for k, v in stats(self.n_rows).items() if k in ("min", "mean", "max")},
             "build_time_s": stats(self.build_time),
             "solve_time_s": stats(self.solve_time),
+            "check_time_s": stats(self.check_time),
+            "shortened_steps": int(np.sum(self.step_fraction < 1.0)),
+            "softened_steps": int(np.sum(self.softened)),
         }
 
     def _repr_html_(self) -> str:
@@ -606,14 +626,24 @@ class QPController:
             distances=dist)
 
     def run(self, q0: Any, dt: float = 0.03, max_steps: int = 790, stall_speed: float = 1e-4,
-            stall_steps: int = 20, progress: bool | Callable[[int, StepResult], None] = False
-            ) -> RunResult:
-        """Simulate from q0 (n,) with explicit Euler until converged / stalled / failed / max_steps.
+            stall_steps: int = 20, progress_window: float = 2.0, progress_tol: float = 1e-3,
+            progress: bool | Callable[[int, StepResult], None] = False) -> RunResult:
+        """Simulate from q0 (n,) with explicit Euler, q <- q + qdot dt, until the run ends.
+
+        Statuses (``RunResult.status``, with ``end_reason`` saying why):
+
+        - ``"converged"``: the task's test passed (thesis: position < 0.5 mm, axes < 5 deg);
+        - ``"local_minimum"``: the task stopped making progress before that. Either the arm
+          is still (||qdot|| < ``stall_speed`` for ``stall_steps`` steps: end_reason
+          ``"still"``), or the best task error ||r|| reached so far improved by less than
+          ``progress_tol`` (relative) over the last ``progress_window`` seconds while it
+          moves (oscillating in place, creeping along a wall: ``"no progress"``);
+        - ``"solver_failed"``: the backend returned nothing, even for the softened problem
+          (that step commands zero velocity; the history so far is kept);
+        - ``"max_steps"``: none of these within ``max_steps`` (thesis round(23.7 / dt) = 790).
 
         Args:
-            dt: time step, s (thesis 0.03). max_steps: thesis round(23.7 / dt) = 790.
-            stall_speed: ``"stalled"`` when ||qdot|| stays below this (rad/s) for
-                ``stall_steps`` steps while the task is not done.
+            dt: time step, s (thesis 0.03).
             progress: True prints a progress line to stderr; a callable gets (step, result).
         """
         q = self._check_one(q0, "q0").astype(np.float64).copy()
@@ -625,23 +655,33 @@ class QPController:
         if isinstance(stall_steps, bool) or not isinstance(stall_steps, (int, np.integer)) \
                 or stall_steps < 1:
             raise ValueError(f"stall_steps must be an integer >= 1, got {stall_steps!r}")
+        progress_window = as_gain(progress_window, "progress_window")
+        progress_tol = as_gain(progress_tol, "progress_tol")
+        window = max(int(stall_steps), int(round(progress_window / dt)))
         self.reset(q)
-        rec: dict[str, list] = {k: [] for k in ("q", "qdot", "r", "ext", "chest", "self", "rows",
-                                                 "build", "solve", "status")}
+        rec: dict[str, list] = {k: [] for k in ("q", "qdot", "r", "rows", "build", "solve",
+                                                 "check", "status", "alpha", "softened")}
+        fam_names = self.distances.family_names
+        by_dist: dict[str, list[float]] = {k: [] for k in fam_names}
         by_family: dict[str, list[int]] = {c.name: [] for c in self.constraints}
-        status, slow = "max_steps", 0
+        violations: list[tuple[int, dict]] = []
+        status, reason, slow = "max_steps", "", 0
+        best: list[float] = []                        # best ||r|| so far, per step
         for k in range(int(max_steps)):
             res = self._step(q, dt)
             rec["q"].append(q.copy())
             rec["qdot"].append(res.qdot)
             rec["r"].append(res.r)
-            rec["ext"].append(res.min_dist.get("external", np.inf))
-            rec["chest"].append(res.min_dist.get("chest", np.inf))
-            rec["self"].append(res.min_dist.get("self", np.inf))
+            for name in fam_names:
+                by_dist[name].append(res.min_dist.get(name, np.inf))
             rec["rows"].append(res.n_rows)
             rec["build"].append(res.build_time)
             rec["solve"].append(res.solve_time)
+            rec["check"].append(res.check_time)
             rec["status"].append(res.solver_status)
+            rec["alpha"].append(res.guarantee.alpha if res.guarantee is not None else 1.0)
+            rec["softened"].append(res.softened)
+            violations += [(k, v) for v in res.violations]
             for name in by_family:
                 by_family[name].append(res.rows.get(name, 0))
             if progress:
@@ -655,29 +695,38 @@ class QPController:
                 status = "converged"
                 break
             if not res.found:
-                status = "solver_failed"
+                status, reason = "solver_failed", res.solver_status
                 break
             q = q + res.qdot * dt
+            err = float(np.sqrt(res.r @ res.r))
+            best.append(min(err, best[-1]) if best else err)
             slow = slow + 1 if np.linalg.norm(res.qdot) < stall_speed else 0
             if slow >= stall_steps:
-                status = "stalled"
+                status, reason = "local_minimum", "still"
+                break
+            if k >= window and best[k - window] - best[k] < progress_tol * best[k - window]:
+                status, reason = "local_minimum", "no progress"
                 break
         T = len(rec["q"])
         qs = np.array(rec["q"]).reshape(T, self.arm.n)
+        dists = {k: np.array(v, dtype=float) for k, v in by_dist.items()}
+        inf = np.full(T, np.inf)
         return RunResult(
             status=status, arm=self.arm, dt=float(dt), d_safe=self.d_safe,
             t=np.arange(T) * dt, q=qs, qdot=np.array(rec["qdot"]).reshape(T, self.arm.n),
             r=np.array(rec["r"]).reshape(T, self.task.dim), q_final=q,
-            min_dist_external=np.array(rec["ext"], dtype=float),
-            min_dist_chest=np.array(rec["chest"], dtype=float),
-            min_dist_self=np.array(rec["self"], dtype=float),
+            min_dist_external=dists.get("external", inf),
+            min_dist_chest=dists.get("chest", inf),
+            min_dist_self=dists.get("self", inf),
             n_rows=np.array(rec["rows"], dtype=int),
             rows_by_family={k: np.array(v, dtype=int) for k, v in by_family.items()},
             build_time=np.array(rec["build"]), solve_time=np.array(rec["solve"]),
             solver_status=rec["status"],
             coupling_error=self.arm.coupling_error(qs, self.q_ref) if self.arm.couplings
             else np.zeros((T, 0)),
-            solver=self.solver)
+            solver=self.solver, end_reason=reason, min_dist_by_family=dists,
+            check_time=np.array(rec["check"]), step_fraction=np.array(rec["alpha"]),
+            softened=np.array(rec["softened"], dtype=bool), violations=violations)
 
 
 def _is_bounds(c: Constraint) -> bool:
