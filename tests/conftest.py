@@ -1,7 +1,9 @@
 """Shared test fixtures: the reference data beside the checkout (``../shared``).
 
 The reference numbers (upstream uaibot 1.2.7 model and test vectors) and the meshes are test
-data only; the package never reads them. Set ``UAIBOT_DAVINCI_SHARED`` to point elsewhere.
+data only; the package never reads them. They are looked for in exactly one place:
+``$UAIBOT_DAVINCI_SHARED`` when that variable is set, else ``shared/`` beside this checkout.
+Tests that need them fail with a ``FileNotFoundError`` that says so when they are missing.
 """
 
 import json
@@ -12,9 +14,8 @@ import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-_CANDIDATES = [Path(os.environ["UAIBOT_DAVINCI_SHARED"])] if "UAIBOT_DAVINCI_SHARED" in os.environ \
-    else [ROOT.parent / "shared", Path("/work/shared")]
-SHARED = next((p for p in _CANDIDATES if (p / "reference").is_dir()), _CANDIDATES[0])
+SHARED = Path(os.environ["UAIBOT_DAVINCI_SHARED"]) if os.environ.get("UAIBOT_DAVINCI_SHARED") \
+    else ROOT.parent / "shared"
 REFERENCE_JSON = SHARED / "reference" / "davinci_uaibot.json"
 MESH_DIR = SHARED / "meshes" / "davinci"
 
@@ -31,7 +32,9 @@ def ref() -> dict:
 @pytest.fixture(scope="session")
 def mesh_dir() -> Path:
     if not MESH_DIR.is_dir():
-        raise FileNotFoundError(f"reference meshes not found at {MESH_DIR}")
+        raise FileNotFoundError(
+            f"reference meshes not found at {MESH_DIR}; set UAIBOT_DAVINCI_SHARED to the "
+            "folder that holds reference/ and meshes/")
     return MESH_DIR
 
 

@@ -120,7 +120,8 @@ def test_coupling_rows_are_equalities():
     np.testing.assert_allclose(rows.G, [[0.0, -1.0, 1.0]])
     np.testing.assert_allclose(rows.h, [-0.2 * ((0.6 - 0.5) - (0.4 - 0.1))])
     lock = SetupLockRows().rows(state(arm, q))
-    np.testing.assert_allclose(lock.G, [[1.0, 0.0, 0.0]]) and np.testing.assert_allclose(lock.h, [0.0])
+    np.testing.assert_allclose(lock.G, [[1.0, 0.0, 0.0]])
+    np.testing.assert_allclose(lock.h, [0.0])
 
 
 def test_coupled_and_locked_joints_are_obeyed_by_the_controller():

@@ -61,13 +61,21 @@ def test_rows_reproduce_upstream_vectors(scene, ref):
 
 def test_external_and_chest_jacobians_equal_finite_differences(scene, rng):
     arm = scene.arm
+    key = lambda r: list(zip(r.link.tolist(), r.primitive.tolist(), r.obstacle.tolist()))
     for q in [scene.q_start, scene.q_start + rng.normal(scale=0.1, size=arm.n)]:
-        for fun in (lambda x: arm.compute_dist(scene.walls, x, max_dist=0.5, **TIGHT),
-                    lambda x: arm.compute_dist_chest(scene.chest, x, max_dist=0.5, **TIGHT)):
-            rows = fun(q)
-            # pair sets must stay the same under the tiny perturbations: use all pairs (inf)
-            full = lambda x, f=fun: f(x)
-            fd, smooth = smooth_fd(lambda x: full(x).dist, q)
+        for fun in (lambda x, mu: arm.compute_dist(scene.walls, x, max_dist=mu, **TIGHT),
+                    lambda x, mu: arm.compute_dist_chest(scene.chest, x, max_dist=mu, **TIGHT)):
+            rows = fun(q, 0.5)
+            # the pair set must stay the same under the perturbations of the finite
+            # differences: differentiate over all pairs (max_dist = inf), then take the pruned
+            # rows' pairs out of them
+            full = fun(q, np.inf)
+            where = {k: i for i, k in enumerate(key(full))}
+            idx = np.array([where[k] for k in key(rows)])
+            assert len(full) > len(rows) > 0
+            np.testing.assert_allclose(rows.dist, full.dist[idx], atol=1e-12)
+            fd, smooth = smooth_fd(lambda x: fun(x, np.inf).dist, q)
+            fd, smooth = fd[idx], smooth[idx]
             assert smooth.sum() >= 2
             np.testing.assert_allclose(rows.jac[smooth], fd[smooth], atol=1e-5)
 

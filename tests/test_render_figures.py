@@ -33,7 +33,13 @@ def test_all_figures_from_a_full_result():
     np.testing.assert_allclose(figs["task_error"].data[2].y, res.r[:, 2])
     np.testing.assert_allclose(figs["task_error"].data[0].x, res.t)
     assert len(figs["joint_positions"].data) == 9 and len(figs["joint_velocities"].data) == 9
-    assert "(m" in figs["joint_positions"].data[2].name or "(rad" in figs["joint_positions"].data[2].name
+    # each joint's unit follows its type: prismatic m (m/s), revolute rad (rad/s)
+    kinds = [("m" if int(t) == 1 else "rad") for t in res.arm.joint_types]
+    assert kinds[0] == kinds[-1] == "m" and "rad" in kinds     # both kinds are exercised
+    for i, unit in enumerate(kinds):
+        role = res.arm.joint_roles[i]
+        assert figs["joint_positions"].data[i].name == f"q{i + 1} ({unit}, {role})"
+        assert figs["joint_velocities"].data[i].name == f"q{i + 1}dot ({unit}/s, {role})"
     assert len(figs["distances"].data) == 2
     ys = [s.y0 for s in figs["distances"].layout.shapes]
     assert 0.01 in ys  # the d_safe line

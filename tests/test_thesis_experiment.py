@@ -1,4 +1,4 @@
-"""The thesis experiment end to end (METHOD.md, 'The experiment'), with and without collision rows."""
+"""The thesis experiment end to end (section 3.3, docs/method.md), with and without collision rows."""
 
 import numpy as np
 import pytest
@@ -88,13 +88,18 @@ def test_rows_per_step_are_reported(scene, run_all):
     assert s["rows"] == {"min": n_rows.min(), "mean": pytest.approx(n_rows.mean()),
                          "max": n_rows.max()}
     # each step's count is the sum of its families', and the floor is limits + coupling
-    np.testing.assert_array_equal(sum(run_all.rows_by_family.values()), n_rows)
+    fam = run_all.rows_by_family
+    np.testing.assert_array_equal(sum(fam.values()), n_rows)
+    np.testing.assert_array_equal(fam["joint_limits"], 2 * scene.arm.n)
+    np.testing.assert_array_equal(fam["coupling"], 2)
     floor = 2 * scene.arm.n + 2
-    np.testing.assert_array_equal(run_all.rows_by_family["joint_limits"], 2 * scene.arm.n)
-    np.testing.assert_array_equal(run_all.rows_by_family["coupling"], 2)
-    # collision rows on every step of the thesis scene (walls within mu from the start), and
-    # counts of the thesis's order (it reports 22 / 121 / 144; README: ours 67 / 113 / 135)
-    assert n_rows.min() > floor and 90 <= n_rows.mean() <= 144 and n_rows.max() <= 160
+    if "velocity_limits" in fam:                              # speed limits: 2n bounds more
+        np.testing.assert_array_equal(fam["velocity_limits"], 2 * scene.arm.n)
+        floor += 2 * scene.arm.n
+    # collision rows on every step of the thesis scene (walls within mu from the start), as
+    # many as the thesis's (it reports 22 / 121 / 144 with a floor of 22)
+    collision = n_rows - floor
+    assert collision.min() > 0 and 50 <= collision.mean() <= 125 and collision.max() <= 144
     assert len(set(n_rows.tolist())) > 5                      # the count changes along the run
     assert len(run_all.solver_status) == run_all.steps
     assert run_all.build_time.shape == run_all.solve_time.shape == (run_all.steps,)

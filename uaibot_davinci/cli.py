@@ -4,20 +4,109 @@ For each run (``all_rows``: every constraint family; ``no_collision_rows``: join
 coupling only, the thesis's comparison) it writes ``out/<run>/summary.json`` (status, steps,
 final errors, minimum distances, rows min/mean/max, build and solve time statistics) and, when
 the rendering extras are available, ``animation.html`` and ``plots.html``.
+
+Progress (kernel compilation, per-step lines) goes to stderr; the one-line result of each run
+goes to stdout. Bad arguments end, as with any argparse command, in a usage line and a
+one-line error with exit status 2. ``summary.json`` is always strict JSON: numbers rounded to
+:data:`SIGNIFICANT_DIGITS` significant digits, and ``null`` where a value does not exist
+(nothing within the pruning distance, no steps).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
-__all__ = ["main"]
+__all__ = ["main", "json_ready", "SIGNIFICANT_DIGITS"]
+
+#: Significant digits kept in ``summary.json`` (timings are not repeatable beyond that).
+SIGNIFICANT_DIGITS = 6
+
+_DESCRIPTION = "The da Vinci Si for UAIBot users: runs the thesis experiment of the package."
+_THESIS_HELP = "run the thesis experiment with and without collision rows"
+_THESIS_DESCRIPTION = (
+    "Run the thesis experiment twice: with every constraint family (all_rows), then with "
+    "joint limits and coupling only (no_collision_rows). Each run writes OUT/RUN/summary.json "
+    "and, unless --no-html, animation.html and plots.html.")
 
 
+def json_ready(value: Any, digits: int = SIGNIFICANT_DIGITS) -> Any:
+    """``value`` with every float rounded to ``digits`` significant digits and NaN / inf as
+    ``None``, so that ``json.dumps(..., allow_nan=False)`` always succeeds (dicts, lists and
+    tuples are walked; numpy scalars become Python numbers)."""
+    if isinstance(value, dict):
+        return {str(k): json_ready(v, digits) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_ready(v, digits) for v in value]
+    if isinstance(value, bool) or value is None or isinstance(value, str):
+        return value
+    if hasattr(value, "item") and getattr(value, "ndim", 1) == 0:  # numpy scalar
+        value = value.item()
+    if isinstance(value, int):
+        return value
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            return None
+        return float(f"{value:.{digits}g}")
+    return value
+
+
+# --------------------------------------------------------------- argument types
+def _time_step(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number of seconds, got {text!r}") from None
+    if not math.isfinite(v) or v <= 0:
+        raise argparse.ArgumentTypeError(f"must be a finite time step > 0 s, got {text!r}")
+    return v
+
+
+def _step_count(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number of steps, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1 step, got {text!r}")
+    return v
+
+
+def _solver(text: str) -> str:
+    from .control.qp import available_solvers
+
+    names = available_solvers()
+    if text not in names:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not an installed QP solver; installed: {', '.join(names) or 'none'}")
+    return text
+
+
+def _parser() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
+    from . import __version__
+
+    parser = argparse.ArgumentParser(prog="uaibot-davinci", description=_DESCRIPTION)
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    p = sub.add_parser("thesis", help=_THESIS_HELP, description=_THESIS_DESCRIPTION)
+    p.add_argument("--out", default="out", metavar="OUT",
+                   help="output folder, created if needed (default: out)")
+    p.add_argument("--solver", type=_solver, default=None,
+                   help="QP backend, one of the installed ones (default: the fastest, daqp)")
+    p.add_argument("--dt", type=_time_step, default=0.03, help="time step in s, > 0 (default 0.03)")
+    p.add_argument("--max-steps", type=_step_count, default=790,
+                   help="step cap, >= 1 (default 790, the thesis's 23.7 s at dt = 0.03 s)")
+    p.add_argument("--no-html", action="store_true", help="write only summary.json")
+    p.add_argument("--quiet", action="store_true", help="no per-step progress lines")
+    return parser, p
+
+
+# -------------------------------------------------------------------- the run
 def _prepare_kernels() -> None:
     """Load the compiled kernels, saying so when this machine compiles them the first time."""
     from .compiled import compile_kernels, kernels_cached
@@ -31,12 +120,41 @@ def _prepare_kernels() -> None:
         compile_kernels()
 
 
+def _check_out(out: Path) -> str | None:
+    """None when ``out`` can be created and written to, else the reason."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".uaibot-davinci-write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        return exc.strerror or str(exc)
+    return None
+
+
+def _metres(v: Any) -> str:
+    return "none within mu" if v is None else f"{v:.4f} m"
+
+
+def _error(v: Any) -> str:
+    return "-" if v is None else f"{v:.2e} m"
+
+
+def _result_line(name: str, s: dict[str, Any], wall: float, written: list[Path]) -> str:
+    rows = s.get("rows") or {}
+    rows_txt = (f"{rows['min']:.0f}/{rows['mean']:.0f}/{rows['max']:.0f}" if rows else "-")
+    return (f"[{name}] {s['status']} after {s['steps']} steps ({wall:.2f} s); "
+            f"final position error {_error(s.get('final_position_error_m'))}; "
+            f"closest wall {_metres(s['min_dist_external_m'])}; "
+            f"closest self {_metres(s['min_dist_self_m'])}; "
+            f"rows min/mean/max {rows_txt}; wrote {', '.join(str(w) for w in written)}")
+
+
 def _thesis(args: argparse.Namespace) -> int:
     from .control import QPController
     from .scenes import thesis
 
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     _prepare_kernels()
     runs = {"all_rows": {}, "no_collision_rows": dict(external=False, chest_rows=False,
                                                       self_collision=False)}
@@ -44,27 +162,24 @@ def _thesis(args: argparse.Namespace) -> int:
         scene = thesis()
         ctrl = QPController(scene.arm, target=scene.target, obstacles=scene.walls,
                             chest=scene.chest, solver=args.solver, **switches)
-        print(f"[{name}] solver {ctrl.solver}, dt {args.dt} s, at most {args.max_steps} steps",
+        print(f"[{name}] solver {ctrl.solver}, dt {args.dt:g} s, at most {args.max_steps} steps",
               file=sys.stderr, flush=True)
         t0 = time.perf_counter()
-        res = ctrl.run(scene.q_start, dt=args.dt, max_steps=args.max_steps, progress=not args.quiet)
+        res = ctrl.run(scene.q_start, dt=args.dt, max_steps=args.max_steps,
+                       progress=not args.quiet)
         wall = time.perf_counter() - t0
-        summary = res.summary()
-        summary["wall_clock_s"] = wall
+        summary = json_ready({**res.summary(), "wall_clock_s": wall})
         folder = out / name
         folder.mkdir(parents=True, exist_ok=True)
-        (folder / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-        written = ["summary.json"]
+        (folder / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
+        written = [folder / "summary.json"]
         if not args.no_html:
             written += _render(scene, res, folder)
-        print(f"[{name}] {summary['status']} after {summary['steps']} steps "
-              f"({wall:.2f} s); closest wall {summary['min_dist_external_m']} m; "
-              f"rows {summary['rows']}; wrote {', '.join(str(folder / w) for w in written)}",
-              file=sys.stderr, flush=True)
+        print(_result_line(name, summary, wall, written), flush=True)
     return 0
 
 
-def _render(scene, res, folder: Path) -> list[str]:
+def _render(scene: Any, res: Any, folder: Path) -> list[Path]:
     try:
         from .render import Frame, Simulation, result_figures, save_figures
     except ImportError as exc:  # rendering is optional for the command
@@ -72,27 +187,21 @@ def _render(scene, res, folder: Path) -> list[str]:
         return []
     sim = Simulation([scene.davinci, *scene.walls, Frame(scene.target)])
     sim.record(res)
-    sim.save(folder / "animation.html")
-    save_figures(result_figures(res), folder / "plots.html")
-    return ["animation.html", "plots.html"]
+    return [sim.save(folder / "animation.html"),
+            save_figures(result_figures(res), folder / "plots.html")]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``uaibot-davinci`` command."""
-    from . import __version__
-
-    parser = argparse.ArgumentParser(prog="uaibot-davinci", description=__doc__.split("\n")[0])
-    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("thesis", help="run the thesis experiment with and without collision rows")
-    p.add_argument("--out", default="out", help="output folder (default: out/)")
-    p.add_argument("--solver", default=None, help="qpsolvers backend (default: fastest installed)")
-    p.add_argument("--dt", type=float, default=0.03, help="time step, s (default 0.03)")
-    p.add_argument("--max-steps", type=int, default=790, help="step cap (default 790)")
-    p.add_argument("--no-html", action="store_true", help="write only summary.json")
-    p.add_argument("--quiet", action="store_true", help="no per-step progress lines")
-    args = parser.parse_args(argv)
+    """Entry point of the ``uaibot-davinci`` command; returns the exit status."""
+    parser, thesis_parser = _parser()
+    args, extra = parser.parse_known_args(argv)
+    if extra:  # the subcommand's own usage, not the top level's
+        (thesis_parser if args.command == "thesis" else parser).error(
+            f"unrecognized arguments: {' '.join(extra)}")
     if args.command == "thesis":
+        problem = _check_out(Path(args.out))
+        if problem is not None:
+            thesis_parser.error(f"argument --out: cannot write to {args.out!r}: {problem}")
         return _thesis(args)
     return 2  # pragma: no cover
 

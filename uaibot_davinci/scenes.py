@@ -1,7 +1,7 @@
 """Ready-made scenes. :func:`thesis` is the experiment of the thesis (section 3.3).
 
 Five walls (boxes rotated by roty(-pi/2)) that leave holes, the target below one of them, the
-chest's five boxes, and the start configuration of arm index 1. Values: METHOD.md.
+chest's five boxes, and the start configuration of arm index 1. Values: the thesis (docs/method.md).
 """
 
 from __future__ import annotations

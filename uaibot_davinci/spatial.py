@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from .validation import as_finite_array, as_vector
+from .validation import as_finite_array, as_htm, as_vector, is_htm
 
 __all__ = ["trn", "rotx", "roty", "rotz", "inv_htm", "S", "axis_angle_error"]
 
@@ -28,6 +28,7 @@ def trn(p: Any, *yz: float) -> np.ndarray:
 
 
 def _angle(theta: Any) -> float:
+    """One finite angle in radians (a number or a one-element array; not a bool or text)."""
     arr = as_finite_array(theta, "theta")
     if arr.size != 1:
         raise ValueError(f"theta must be a single angle in radians, got shape {arr.shape}")
@@ -53,10 +54,18 @@ def rotz(theta: Any) -> np.ndarray:
 
 
 def inv_htm(htm: Any) -> np.ndarray:
-    """Inverse of a rigid transform (or a stack ``(..., 4, 4)``), using R^T rather than a solve."""
+    """Inverse of a rigid transform (or a stack ``(..., 4, 4)``), using R^T rather than a solve.
+
+    A matrix that is not a rigid transform raises ``ValueError`` (R^T would not be its
+    inverse; use ``np.linalg.inv`` for a general matrix).
+    """
     htm = as_finite_array(htm, "htm")
     if htm.ndim < 2 or htm.shape[-2:] != (4, 4):
         raise ValueError(f"htm must have shape (4, 4) or (..., 4, 4), got shape {htm.shape}")
+    if htm.size and not is_htm(htm):
+        raise ValueError("htm is not a rigid transform (orthonormal rotation block with "
+                         "determinant +1, last row [0, 0, 0, 1]); use np.linalg.inv for a "
+                         "general matrix")
     out = np.zeros_like(htm)
     rt = np.swapaxes(htm[..., :3, :3], -1, -2)
     out[..., :3, :3] = rt
@@ -82,8 +91,13 @@ def S(v: Any) -> np.ndarray:
 
 
 def axis_angle_error(htm_a: Any, htm_b: Any) -> np.ndarray:
-    """Angles (3,) in radians between the x, y and z axes of two poses (4, 4)."""
-    a = as_finite_array(htm_a, "htm_a")
-    b = as_finite_array(htm_b, "htm_b")
+    """Angles (3,) in radians between the x, y and z axes of two poses (4, 4).
+
+    ``axis_angle_error(T, T_tg)[i]`` is arccos of the dot product of the i-th axes, the angle
+    that the pose task's convergence test compares with 5 degrees (r_i = 1 - cos of it,
+    thesis 3.1).
+    """
+    a = as_htm(htm_a, "htm_a")
+    b = as_htm(htm_b, "htm_b")
     dots = np.einsum("ij,ij->j", a[:3, :3], b[:3, :3])
     return np.arccos(np.clip(dots, -1.0, 1.0))

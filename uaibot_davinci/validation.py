@@ -16,10 +16,40 @@ import numpy as np
 HTM_TOL = 1e-6
 
 
+def _reject_non_real(value: Any, name: str) -> None:
+    """``TypeError`` naming ``name`` for what is not made of real numbers: None, text, bools,
+    complex numbers (numpy would turn ``"0.1"`` into 0.1, ``True`` into 1.0 and drop an
+    imaginary part with only a warning)."""
+    if value is None:
+        raise TypeError(f"{name} must be an array of real numbers, got None")
+    if isinstance(value, (str, bytes)):
+        raise TypeError(f"{name} must be an array of real numbers, got the text {value!r}")
+    kind = value.dtype.kind if isinstance(value, np.ndarray) else None
+    if kind is None and isinstance(value, (bool, np.bool_, complex, np.complexfloating)):
+        raise TypeError(f"{name} must be an array of real numbers, got {type(value).__name__}")
+    if kind is None and isinstance(value, (list, tuple)):
+        try:
+            kind = np.asarray(value).dtype.kind
+        except (TypeError, ValueError):  # ragged: reported by the conversion below
+            kind = None
+    if kind in ("U", "S"):
+        raise TypeError(f"{name} must be an array of real numbers, got text")
+    if kind == "b":
+        raise TypeError(f"{name} must be an array of real numbers, got booleans")
+    if kind == "c":
+        raise TypeError(f"{name} must be an array of real numbers, got complex numbers")
+
+
 def as_finite_array(value: Any, name: str) -> np.ndarray:
-    """Return ``value`` as a float64 array; raise ``ValueError`` if it is not finite numbers."""
+    """Return ``value`` as a float64 array.
+
+    ``TypeError`` for what is not real numbers (None, text, booleans, complex), ``ValueError``
+    for a ragged sequence or NaN / inf; both name the argument. An ``np.matrix`` (UAIBot's
+    type) becomes a plain array.
+    """
     if isinstance(value, np.matrix):
         value = np.asarray(value)
+    _reject_non_real(value, name)
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
@@ -55,16 +85,43 @@ def as_points(value: Any, name: str) -> np.ndarray:
 
 
 def as_positive(value: Any, name: str) -> float:
-    """Return ``value`` as a finite float > 0."""
+    """Return ``value`` (a real number, or a 0-d array of one) as a finite float > 0.
+
+    ``TypeError`` for text, bools, None or complex numbers, ``ValueError`` for NaN, inf, zero,
+    negative values or arrays of more than one number; both name the argument.
+    """
+    if value is None or isinstance(value, (str, bytes, bool, np.bool_, complex,
+                                           np.complexfloating)):
+        raise TypeError(f"{name} must be a positive real number, got {type(value).__name__}")
     arr = as_finite_array(value, name)
-    if arr.shape != () or not arr > 0:
+    if arr.shape != ():
+        raise ValueError(f"{name} must be a single positive number, got shape {arr.shape}")
+    if not arr > 0:
         raise ValueError(f"{name} must be a positive finite number, got {value!r}")
     return float(arr)
 
 
+def as_count(value: Any, name: str, minimum: int = 0) -> int:
+    """Return ``value`` as an int >= ``minimum`` (a step count, an index).
+
+    ``TypeError`` for what is not a whole number (a float, a bool, text), ``ValueError`` below
+    ``minimum``; both name the argument.
+    """
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise TypeError(f"{name} must be a whole number, got {type(value).__name__}")
+    if value < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
 def is_htm(value: Any, tol: float = HTM_TOL) -> bool:
     """True when ``value`` is a 4x4 rigid homogeneous transform (or a stack of them)."""
-    arr = np.asarray(value, dtype=np.float64)
+    if isinstance(value, np.matrix):
+        value = np.asarray(value)
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        return False
     if arr.ndim < 2 or arr.shape[-2:] != (4, 4) or not np.all(np.isfinite(arr)):
         return False
     rot = arr[..., :3, :3]
@@ -76,7 +133,11 @@ def is_htm(value: Any, tol: float = HTM_TOL) -> bool:
 
 
 def as_htm(value: Any, name: str) -> np.ndarray:
-    """Return ``value`` as a (4, 4) float64 rigid transform or raise ``ValueError``."""
+    """Return ``value`` as a (4, 4) float64 rigid transform or raise ``ValueError``.
+
+    UAIBot's poses (``np.matrix``, e.g. ``Utils.trn(...) * Utils.rotx(...)``, or the ``htm`` of
+    any of its objects) are accepted and returned as plain arrays.
+    """
     arr = as_finite_array(value, name)
     if arr.shape != (4, 4):
         raise ValueError(f"{name} must be a (4, 4) homogeneous transform, got shape {arr.shape}")

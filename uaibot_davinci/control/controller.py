@@ -262,12 +262,13 @@ class QPController:
         self.arm, self.task = arm, task
         if solver is not None and not isinstance(solver, str):
             raise TypeError(f"solver must be a backend name (str), got {type(solver).__name__}")
-        self.solver = solver or default_solver()
+        self.solver = default_solver() if solver is None else solver
         if self.solver != "daqp" or not _daqp_installed():
             names = available_solvers()
             if self.solver not in names:
                 raise ValueError(f"solver {self.solver!r} is not installed; available: {names}")
         self.K = as_gain(K, "K")
+        eta, eta_auto = as_gain(eta, "eta"), as_gain(eta_auto, "eta_auto")
         self.damping = as_gain(damping, "damping")
         self.d_safe = as_gain(d_safe, "d_safe", allow_zero=True)
         mu = as_gain(mu, "mu") if mu != np.inf else np.inf
@@ -347,10 +348,13 @@ class QPController:
             raise ValueError(f"q_ref must have shape ({self.arm.n},), got shape {q_ref.shape}")
         self.q_ref = q_ref.copy()
         self.distances.reset_warm_start()
+        self._ahead = None
         self.distances.place_others(self.q_others)
 
     def _check_one(self, q: Any, name: str = "q") -> np.ndarray:
         q = self.arm.check_q(q, name)
+        if q.shape == (1, self.arm.n):              # a row vector, as UAIBot users pass
+            q = q.reshape(self.arm.n)
         if q.ndim != 1:
             raise ValueError(f"{name} must have shape ({self.arm.n},), got shape {q.shape}")
         return q
@@ -422,8 +426,22 @@ class QPController:
         self._lock_joints = np.ascontiguousarray(arm.setup_joints, dtype=np.int64)
         self._n_eq = n_eq
         self._resize(n_eq + self.distances.n_candidates)
+        # a second set for the guarantee's check at the next configuration: when the step is
+        # taken as checked, the next step starts from those distances and rows (a swap)
+        self._spare = self._buffers()
+        self._ahead: tuple | None = None           # (q_next, StepDistances, rows written)
         self._H = np.empty((n, n))
         self._f = np.empty(n)
+
+    def _buffers(self) -> tuple:
+        """The current solver arrays, as one tuple (see :meth:`_swap`)."""
+        return self._C, self._bu, self._bl, self._sense, self._qp_views
+
+    def _swap(self) -> None:
+        """Exchange the current solver arrays with the spare set."""
+        current = self._buffers()
+        self._C, self._bu, self._bl, self._sense, self._qp_views = self._spare
+        self._spare = current
 
     def _resize(self, m: int) -> None:
         """Solver arrays for up to m rows."""
@@ -445,6 +463,13 @@ class QPController:
         r, Jr = self.task.evaluate(arm, F)
         kernels.objective(Jr, r, self.K, self.damping, self._H, self._f)
         counts: dict[str, int] = {}
+        ahead, self._ahead = self._ahead, None
+        dist, written = None, 0
+        if ahead is not None and np.array_equal(ahead[0], q):
+            # the guarantee measured this configuration last step, into the spare arrays:
+            # take them (their collision rows are this step's) and write the rest there
+            self._swap()
+            dist, written = ahead[1], ahead[2]
         bl, bu, C, sense = self._bl, self._bu, self._C, self._sense
         if self._limits is not None:
             lim = arm.joint_limits
@@ -468,8 +493,11 @@ class QPController:
             r0 = row
             row = kernels.lock_rows(self._lock_joints, n, C, bu, bl, sense, row)
             counts[self._lock.name] = row - r0
-        dist = self.distances.compute_frames(F, self._qp_views)
-        row += self.distances.n_rows_written
+        if dist is None:
+            dist = self.distances.compute_frames(F, self._qp_views)
+            written = self.distances.n_rows_written
+        self._rows_written = written
+        row += written
         for c in self._collision:
             counts[c.name] = dist.counts.get(c.name, 0)
         if self._python:
@@ -555,7 +583,7 @@ class QPController:
         (G_c qdot - s <= h_c, objective + soft_weight s^2 / 2); every other row stays hard.
         Returns its solution and the collision rows it violates."""
         n = self.arm.n
-        n_c = self.distances.n_rows_written
+        n_c = self._rows_written
         c0 = self._n_eq
         coll = np.zeros(m, dtype=bool)
         coll[c0:c0 + n_c] = True
@@ -615,8 +643,9 @@ class QPController:
                 rows[0] = self._append_rows(rows[0], G, h)
                 return self._solve(rows[0], r)
 
-            x, report = enforce(self.distances, self.arm, q, dt, x, dist, add_rows,
-                                self.guarantee_passes)
+            x, report, self._ahead = enforce(self.distances, self.arm, q, dt, x, dist,
+                                             add_rows, self.guarantee_passes,
+                                             self._spare[4])
         t3 = time.perf_counter()
         return StepResult(
             qdot=x, r=r, converged=self.task.converged(r), found=sol.found,

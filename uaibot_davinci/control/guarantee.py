@@ -14,10 +14,10 @@ distance after the step can drop a few millimetres below that. So, after each so
    alpha in [0, 1] (bisection on true distances) with every pair at its target at
    q + alpha dt qdot, and command alpha qdot.
 
-A pair's target is d_safe, or its current distance when it is already closer than d_safe
-(recovering pairs must not get worse). With a clear start and any dt, every step therefore
-ends with every controlled pair at >= d_safe, up to ``slack`` (1e-5 m) and the distances'
-tolerance.
+A pair's target is d_safe - SLACK (1e-5 m), or its current distance when it is already
+closer than that (recovering pairs must not get worse). With a clear start and any dt, every
+step therefore ends with every controlled pair at >= d_safe - 1e-5 m, to within the
+distances' tolerance.
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ __all__ = ["GuaranteeReport", "enforce"]
 
 #: Margin the added rows aim above a pair's target, m (absorbs their own linearisation).
 MARGIN = 2e-5
-#: A pair counts as short when it ends below its target by more than this, m.
+#: How far below d_safe a step may end a pair, m (rounding and the distances' tolerance).
 SLACK = 1e-5
 #: Bisection steps of the step shortening (alpha to within 2^-12).
 BISECTIONS = 12
@@ -50,34 +50,32 @@ class GuaranteeReport:
 
 
 def enforce(engine: Any, arm: Any, q: np.ndarray, dt: float, x: np.ndarray, step_dist: Any,
-            add_rows: Callable[[np.ndarray, np.ndarray], Any], passes: int
-            ) -> tuple[np.ndarray, GuaranteeReport]:
+            add_rows: Callable[[np.ndarray, np.ndarray], Any], passes: int, qp: Any = None
+            ) -> tuple[np.ndarray, GuaranteeReport, tuple]:
     """Check and, where needed, correct the step x (n,) = qdot from q (n,) over dt.
 
     ``engine``: the controller's DistanceEngine (its families with rows are checked);
-    ``step_dist``: the step's own StepDistances (the pairs' current distances);
+    ``step_dist``: the step's own StepDistances (the pairs' distances at q);
     ``add_rows(G, h)``: appends rows G qdot <= h to the step's QP, re-solves and returns the
-    new solution (``found``, ``x``). Returns the commanded qdot and a report.
+    new solution (``found``, ``x``); ``qp``: spare solver arrays the checks write their
+    collision rows into. Returns the commanded qdot, a report, and the last check
+    ``(q_next, StepDistances, rows written)``: the next step's distances and rows when it
+    starts from q_next = q + dt qdot exactly.
     """
-    P = engine.n_candidates
-    target = engine.candidate_d_safe()             # (P,) d_safe, inf for unchecked families
-    now = np.full(P, np.inf)
-    cand, d_now = step_dist.candidates()
-    now[cand] = d_now
-    # pairs already short: no worse; families without rows keep target inf (not checked)
-    target = np.where(np.isfinite(target), np.minimum(target, now), np.inf)
+    check = (step_dist.d_cand, SLACK)             # targets min(d_safe, distance at q)
     added = 0
     n_pass = 0
-    worst = np.inf
     for n_pass in range(passes + 1):
-        short, worst, rows = _short_pairs(engine, arm, q + dt * x, target)
-        if not short.size:
-            return x, GuaranteeReport(n_pass, added, 1.0, worst)
+        q_next = q + x * dt
+        dist = engine.compute_frames(arm.frames(q_next), qp, check)
+        if not dist.short:
+            return x, GuaranteeReport(n_pass, added, 1.0, dist.worst), \
+                (q_next, dist, engine.n_rows_written)
         if n_pass == passes:
             break
-        c, d_next, jac = rows
+        c, d_next, jac = _short_rows(engine, dist, step_dist.d_cand)
         G = -jac
-        h = (d_next - (target[c] + MARGIN)) / dt + G @ x
+        h = (d_next - (_targets(engine, c, step_dist.d_cand) + MARGIN)) / dt + G @ x
         sol = add_rows(G, h)
         added += len(h)
         if not sol.found:
@@ -87,26 +85,29 @@ def enforce(engine: Any, arm: Any, q: np.ndarray, dt: float, x: np.ndarray, step
     lo, hi = 0.0, 1.0
     for _ in range(BISECTIONS):
         mid = 0.5 * (lo + hi)
-        if _short_pairs(engine, arm, q + mid * dt * x, target)[0].size:
+        if engine.compute_frames(arm.frames(q + mid * dt * x), qp, check).short:
             hi = mid
         else:
             lo = mid
-    worst = _short_pairs(engine, arm, q + lo * dt * x, target)[1]
-    return lo * x, GuaranteeReport(n_pass, added, lo, worst)
+    x = lo * x
+    q_next = q + x * dt
+    dist = engine.compute_frames(arm.frames(q_next), qp, check)
+    return x, GuaranteeReport(n_pass, added, lo, dist.worst), (q_next, dist,
+                                                                engine.n_rows_written)
 
 
-def _short_pairs(engine: Any, arm: Any, q_next: np.ndarray, target: np.ndarray):
-    """Candidates that end below their target at q_next; the smallest margin; and their
-    (candidate, distance, Jacobian) rows at q_next."""
-    dist = engine.compute_frames(arm.frames(q_next))
+def _targets(engine: Any, cand: np.ndarray, d_ref: np.ndarray) -> np.ndarray:
+    """The targets of candidates ``cand`` (``robots.kernels.check_target``): d_safe - SLACK,
+    or the distance at q where that is already smaller."""
+    floor = engine.candidate_d_safe()[cand] - SLACK
+    ref = d_ref[cand]
+    return np.where(ref >= floor, floor, ref)
+
+
+def _short_rows(engine: Any, dist: Any, d_ref: np.ndarray):
+    """(candidate, distance, Jacobian row) at the checked configuration of every pair that
+    ends below its target (the rows the kernel counted as short)."""
     cand, d = dist.candidates()
-    t = target[cand]
-    checked = np.isfinite(t)
-    cand, d = cand[checked], d[checked]
-    gap = d - t[checked]
-    worst = float(gap.min()) if gap.size else np.inf
-    short = np.flatnonzero(gap < -SLACK)
-    if not short.size:
-        return short, worst, None
-    jac = dist.jacobians()[checked][short]
-    return short, worst, (cand[short], d[short], jac)
+    t = _targets(engine, cand, d_ref)
+    short = np.flatnonzero(np.isfinite(t) & (d - t < 0.0))
+    return cand[short], d[short], dist.jacobians()[short]

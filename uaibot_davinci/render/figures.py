@@ -70,7 +70,7 @@ def result_figures(res: Any) -> dict[str, Any]:
     Returns:
         An ordered dict name -> ``plotly.graph_objects.Figure`` with the keys that apply of
         ``task_error``, ``distances``, ``joint_positions``, ``joint_velocities``, ``rows``,
-        ``timing``.
+        ``timing`` (empty for a run of 0 steps).
     """
     import plotly.graph_objects as go
     from plotly.subplots import make_subplots
@@ -87,6 +87,8 @@ def result_figures(res: Any) -> dict[str, Any]:
         x, xtitle = t, "t (s)"
     steps = None if n_steps is None else np.arange(1, n_steps + 1)
     figs: dict[str, Any] = {}
+    if n_steps == 0:  # a run of 0 steps has nothing to plot
+        return figs
 
     r = _field(res, "r", n_steps, 2)
     if r is not None and r.shape[1] != 6:  # another task: its components on one plot
@@ -187,13 +189,23 @@ _HOOK = """<script>
 
 def save_figures(figs: Mapping[str, Any] | Iterable[Any], path: str | Path,
                  title: str = "uaibot_davinci results") -> Path:
-    """Write figures (a dict name -> Figure, or a list) to one HTML file with plotly.js inlined.
+    """Write figures (a dict name -> Figure, a list, or one Figure) to one HTML file with
+    plotly.js inlined.
 
-    The file opens with no network. Returns the path.
+    The file opens with no network; missing parent folders are created. Returns the path.
+    A control result is not figures: pass ``res.figures()`` (``TypeError`` says so).
     """
     import plotly.io as pio
     from plotly.offline import get_plotlyjs
 
+    if hasattr(figs, "to_plotly_json"):
+        figs = [figs]
+    if not isinstance(figs, Mapping) and hasattr(figs, "figures") and hasattr(figs, "t"):
+        raise TypeError(f"save_figures takes figures, got a {type(figs).__name__}: pass "
+                        "res.figures() (or result_figures(res))")
+    if isinstance(figs, (str, bytes)) or not isinstance(figs, (Mapping, Iterable)):
+        raise TypeError("figs must be a dict name -> plotly Figure, a list of Figures or one "
+                        f"Figure, got {type(figs).__name__}")
     items = list(figs.items()) if isinstance(figs, Mapping) else \
         [(f"figure{i}", f) for i, f in enumerate(figs)]
     body = []
@@ -211,5 +223,6 @@ def save_figures(figs: Mapping[str, Any] | Iterable[Any], path: str | Path,
             f"<script>{get_plotlyjs()}</script></head><body><h1>{_html.escape(title)}</h1>"
             + "\n".join(body) + "</body></html>")
     path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(page, encoding="utf-8")
     return path

@@ -28,6 +28,7 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 from ..collision.primitives import BALL, BOX, CYLINDER, Ball, Box, Cylinder
+from ..interop import from_uaibot, is_uaibot_object
 from ..robots.davinci import DaVinci
 from ..robots.manipulator import Manipulator, MeshRef, RigidBody
 from ..validation import as_htm
@@ -75,6 +76,7 @@ class _Track:
         self.t: list[np.ndarray] = []
         self.q: list[np.ndarray] = []
         self.witness: list[list[Any] | None] = []
+        self.last = -np.inf  # time of the latest keyframe, s
 
     def events(self) -> tuple[np.ndarray, np.ndarray, list[Any]]:
         """All keyframes sorted by time (stable: a later call wins at equal times)."""
@@ -193,7 +195,21 @@ class Simulation:
     # ----------------------------------------------------------------- scene
     def add(self, obj: Any, *, color: str | None = None, opacity: float | None = None,
             name: str | None = None) -> "Simulation":
-        """Add a DaVinci, Manipulator, RigidBody, Box / Cylinder / Ball or Frame; returns self."""
+        """Add a DaVinci, Manipulator, RigidBody, Box / Cylinder / Ball or Frame; returns self.
+
+        UAIBot's own ``Box``, ``Cylinder``, ``Ball`` and ``Frame`` are accepted too (converted,
+        see :mod:`uaibot_davinci.interop`). An obstacle's own ``color`` / ``opacity``
+        attributes (kept from UAIBot's objects) are used unless ``color`` / ``opacity`` are given.
+        """
+        if is_uaibot_object(obj):
+            if type(obj).__name__ == "Frame" and hasattr(obj, "htm"):
+                obj = Frame(np.asarray(obj.htm, dtype=np.float64),
+                            size=float(getattr(obj, "size", 0.1)), name=str(obj.name or ""))
+            else:
+                obj = from_uaibot(obj, "obj")
+        if isinstance(obj, (Box, Cylinder, Ball)):
+            color = getattr(obj, "color", None) if color is None else color
+            opacity = getattr(obj, "opacity", None) if opacity is None else opacity
         style = {"color": color, "opacity": opacity, "name": name}
         if isinstance(obj, DaVinci):
             for arm in obj.arms:
@@ -235,14 +251,20 @@ class Simulation:
 
         Other arms keep their last keyframe's configuration (their ``q0`` before the first).
         ``witness`` = (pa (k, 3), pb (k, 3)) draws k segments (closest-point pairs) in this frame.
+        Times of one arm must not go backwards (an equal time replaces that keyframe).
         """
         track = self._track(arm)
+        if isinstance(t, (bool, np.bool_)) or not isinstance(t, (int, float, np.integer,
+                                                                  np.floating)):
+            raise TypeError(f"t must be a time in seconds (a number), got {type(t).__name__}")
         t = float(t)
         if not np.isfinite(t):
             raise ValueError(f"t must be a finite time in seconds, got {t!r}")
+        self._check_after_last(track, t, "t")
         q = track.arm.check_q(q)
         if q.ndim != 1:
             raise ValueError(f"q must have shape ({track.arm.n},), got {q.shape}")
+        track.last = t
         track.t.append(np.array([t]))
         track.q.append(q[None, :].copy())
         track.witness.append([_as_witness(witness, "witness")])
@@ -269,6 +291,12 @@ class Simulation:
                              f"{t.shape} and {q.shape}")
         if not np.all(np.isfinite(t)):
             raise ValueError("res.t must be finite")
+        if np.any(np.diff(t) < 0):
+            k = int(np.flatnonzero(np.diff(t) < 0)[0])
+            raise ValueError(f"res.t must not go backwards: res.t[{k + 1}] = {t[k + 1]:g} s comes "
+                             f"after res.t[{k}] = {t[k]:g} s")
+        if t.size:
+            self._check_after_last(track, float(t[0]), "res.t[0] + t_offset")
         if witness is None:
             witness = getattr(res, "witness", None)
         if witness is not None:
@@ -277,9 +305,20 @@ class Simulation:
             wl: list[Any] | None = [_as_witness(w, f"witness[{i}]") for i, w in enumerate(witness)]
         else:
             wl = None
+        if not t.size:  # a run of 0 steps: nothing to animate (the arm stays at q0)
+            return
+        track.last = float(t[-1])
         track.t.append(t.copy())
         track.q.append(q.copy())
         track.witness.append(wl)
+
+    @staticmethod
+    def _check_after_last(track: _Track, t: float, name: str) -> None:
+        """ValueError when time ``t`` comes before the last keyframe of ``track``."""
+        if t < track.last:
+            raise ValueError(f"{name} = {t:g} s goes back in time: arm {track.label!r} already "
+                             f"has a keyframe at {track.last:g} s (add keyframes in time order, or "
+                             "use record(..., t_offset=...) for a later run)")
 
     @property
     def times(self) -> np.ndarray:
@@ -442,8 +481,12 @@ class Simulation:
         return page
 
     def save(self, path: str | Path) -> Path:
-        """Write the page to ``path`` (one self-contained file, opens with no network)."""
+        """Write the page to ``path`` (one self-contained file, opens with no network).
+
+        Missing parent folders are created. Returns the path.
+        """
         path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(self.to_html(), encoding="utf-8")
         return path
 

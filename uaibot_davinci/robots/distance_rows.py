@@ -31,6 +31,7 @@ from .._lazy import LazyModule
 
 from ..collision.options import DEFAULT_MAX_ITER, DEFAULT_TOL, check_options
 from ..collision.primitives import Ball, Box, Cylinder, PrimitiveArrays, pack
+from ..interop import accept_uaibot
 from .body import RigidBody
 from .chain import DHChain
 
@@ -98,6 +99,7 @@ def as_obstacle_arrays(obstacles: Any, name: str = "obstacles") -> PrimitiveArra
     """
     if obstacles is None:
         return pack([])
+    obstacles = accept_uaibot(obstacles, name)      # UAIBot's own Box / Cylinder / Ball
     if isinstance(obstacles, PrimitiveArrays):
         from ..collision._checks import check_arrays
         return check_arrays(obstacles, name)
@@ -238,7 +240,7 @@ class StepDistances(Mapping):
     family (inf when none of its pairs survived pruning)."""
 
     __slots__ = ("_engine", "_fout", "_iout", "_starts", "_names", "min_dist", "counts",
-                 "_cache")
+                 "_cache", "d_cand", "worst", "short")
 
     def __init__(self, engine: "DistanceEngine", fout: np.ndarray, iout: np.ndarray,
                  counts: list[int], mins: list[float]) -> None:
@@ -252,6 +254,11 @@ class StepDistances(Mapping):
         self.min_dist = dict(zip(self._names, mins))
         self.counts = dict(zip(self._names, counts))
         self._cache: dict[str, DistanceRows] = {}
+        #: (P,) distance of every candidate pair (inf: pruned); and the guarantee's check
+        #: when asked for (see DistanceEngine.compute_frames): worst margin, pairs short
+        self.d_cand: np.ndarray = np.zeros(0)
+        self.worst = np.inf
+        self.short = 0
 
     def _index(self, key: Any) -> int:
         """Position of a family (object or name) in the engine, -1 if it has none."""
@@ -450,6 +457,8 @@ class DistanceEngine:
         self._no_qp = (np.zeros((1, arm.n)), np.zeros(arm.n + 1), np.zeros(arm.n + 1),
                        np.zeros(arm.n + 1, dtype=np.int32))
         self.n_rows_written = 0
+        self._no_check = np.full(len(self._ca), np.inf)
+        self._cand_dsafe = self._no_check
         self._counts = np.zeros(len(self.families), dtype=np.int64)
         self._mins = np.zeros(len(self.families))
 
@@ -537,12 +546,15 @@ class DistanceEngine:
         self._fam_rows[i] = True
         self._fam_gain[i] = gain
         self._fam_dsafe[i] = d_safe
+        self._cand_dsafe = self.candidate_d_safe()
 
-    def compute_frames(self, F: np.ndarray, qp: Any = None) -> StepDistances:
+    def compute_frames(self, F: np.ndarray, qp: Any = None, check: Any = None) -> StepDistances:
         """Rows at the arm's frames F (n+1, 4, 4), the other arms where :meth:`set_others`
         last put them (the controller's per-step entry). ``qp``: ``(C, bu, bl, sense)`` arrays that
         receive the collision rows of the families given :meth:`set_row_gains`, from row 0
-        (their count: :attr:`n_rows_written`)."""
+        (their count: :attr:`n_rows_written`). ``check``: ``(d_ref, slack)`` for the
+        guarantee's check (see ``robots.kernels.distance_rows_step``; the result's
+        ``worst`` and ``short``)."""
         ka = self._ka
         kernels.place_primitives(F, ka.link, ka.local, ka.kind, ka.half, self._rot, self._pos,
                                  self._lo, self._hi, 0)
@@ -550,15 +562,23 @@ class DistanceEngine:
         fout = np.empty((P, self._width))
         iout = np.empty((P, 4), dtype=np.int64)
         C, bu, bl, sense = self._no_qp if qp is None else qp
-        k, self.n_rows_written = kernels.distance_rows_step(
+        d_cand = np.empty(P)
+        if check is None:
+            d_ref, cand_dsafe, slack = d_cand, self._no_check, 0.0
+        else:
+            d_ref, slack = check
+            cand_dsafe = self._cand_dsafe
+        k, self.n_rows_written, worst, short = kernels.distance_rows_step(
             self._ca, self._cb, self._mu2, self._fam, self._self_link, self._other,
             self._other_link, ka.link, self._kind, self._half, self._rot, self._pos,
             self._lo, self._hi, F, ka.revolute, self._F_others, self._rev_others,
             self._warm_last, self._warm_next, self._warm_ran, self.tol, self.max_iter, fout,
             iout, self._counts, self._mins, self._fam_rows if qp is not None else self._rows_off,
-            self._fam_gain, self._fam_dsafe, C, bu, bl, sense)
-        return StepDistances(self, fout[:k], iout[:k], self._counts.tolist(),
-                             self._mins.tolist())
+            self._fam_gain, self._fam_dsafe, C, bu, bl, sense, d_cand, d_ref, cand_dsafe,
+            slack)
+        out = StepDistances(self, fout[:k], iout[:k], self._counts.tolist(), self._mins.tolist())
+        out.d_cand, out.worst, out.short = d_cand, worst, short
+        return out
 
     def _other_qs(self, q_others: Any) -> list[np.ndarray]:
         fams = [f for f, _ in self._other_slots]

@@ -162,6 +162,15 @@ def pose_task(F, revolute, eef, target, T, J, r, Jr):
             Jr[3 + i, j] = c0 * J[3, j] + c1 * J[4, j] + c2 * J[5, j]
 
 
+@njit
+def check_target(d_safe, d_ref, slack):
+    """The distance a pair must keep at the end of a step: d_safe - slack, or, for a pair
+    already closer than that where the step starts (``d_ref``), d_ref itself (no worse; a
+    fixed floor, so that no pair can creep down by slack step after step)."""
+    floor = d_safe - slack
+    return floor if d_ref >= floor else d_ref
+
+
 #: Columns of a distance row in the per-step output (``fout``): distance, certified gap, the
 #: witness point on the arm, on the other side, the normal, then the arm's Jacobian row (n)
 #: and the other arm's block (n_other).
@@ -174,9 +183,10 @@ ICOL_CAND, ICOL_ITER, ICOL_CONV, ICOL_INTER = 0, 1, 2, 3
 def distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_other,
                        cand_other_link, arm_link, kind, half, rot, pos, lo, hi, F, revolute,
                        F_others, rev_others, warm_last, warm_next, warm_ran, tol, max_iter,
-                       fout, iout, fam_count, fam_min, fam_rows, fam_gain, fam_dsafe, C, bu, bl, sense):
-    """Broad phase, narrow phase and distance rows of one step; returns ``(k, rows)``: the
-    pairs measured and the constraint rows written.
+                       fout, iout, fam_count, fam_min, fam_rows, fam_gain, fam_dsafe, C, bu, bl, sense,
+                       d_cand, d_ref, cand_dsafe, slack):
+    """Broad phase, narrow phase and distance rows of one step; returns ``(k, rows, worst,
+    short)``: the pairs measured, the constraint rows written, and the check below.
 
     Candidates c (P of them, stored family by family) pair the arm's primitive
     ``cand_a[c]`` with the pool primitive ``cand_b[c]`` (pool: ``kind``, ``half``, ``rot``,
@@ -199,6 +209,11 @@ def distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_
     fam_dsafe[f])``, ``bl[n + j] = -1e30`` (no lower bound), ``sense[n + j] = 0`` (an
     inequality), j = 0, 1, ... (the first n entries
     of ``bu``, ``bl`` are the simple bounds).
+
+    ``d_cand`` (P,) receives every candidate's distance (inf where pruned). The check of the
+    guarantee (``control.guarantee``): a candidate with a finite ``cand_dsafe`` has the target
+    :func:`check_target` (``d_ref``: its distance where the step starts); ``worst`` is the
+    smallest distance - target, ``short`` how many are below their target.
     """
     n = revolute.shape[0]
     n_other = rev_others.shape[1]
@@ -210,6 +225,8 @@ def distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_
     ua = np.empty(3)
     k = 0
     nr = 0
+    worst = np.inf
+    short = 0
     for c in range(cand_a.shape[0]):
         a = cand_a[c]
         b = cand_b[c]
@@ -219,6 +236,7 @@ def distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_
             g2 += g * g
         if g2 >= cand_mu2[c]:
             warm_ran[c] = False
+            d_cand[c] = np.inf
             continue
         dist, gap, it, conv, inter = pair_distance(
             kind[a], half[a], rot[a], pos[a], kind[b], half[b], rot[b], pos[b],
@@ -228,6 +246,13 @@ def distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_
             warm_last[c, r] = ua[r]
             warm_next[c, r] = ua[r] + step
         warm_ran[c] = True
+        d_cand[c] = dist
+        if cand_dsafe[c] < np.inf:
+            margin = dist - check_target(cand_dsafe[c], d_ref[c], slack)
+            if margin < worst:
+                worst = margin
+            if margin < 0.0:
+                short += 1
         row = fout[k]
         row[COL_DIST] = dist
         row[COL_GAP] = gap
@@ -261,7 +286,7 @@ def distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_
             sense[n + nr] = 0
             nr += 1
         k += 1
-    return k, nr
+    return k, nr, worst, short
 
 
 @njit

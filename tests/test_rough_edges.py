@@ -1,0 +1,168 @@
+"""A newcomer's rough edges (issue 14): wrong input is refused with the argument's name, and
+the conveniences the command has (folders created for you) hold for the API too."""
+
+import json
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+import uaibot_davinci as ud
+from uaibot_davinci.cli import json_ready
+from uaibot_davinci.validation import as_count, as_finite_array, as_positive, as_vector
+
+
+pytestmark = pytest.mark.filterwarnings("ignore::PendingDeprecationWarning")  # np.matrix
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return ud.scenes.thesis()
+
+
+# ------------------------------------------------------------------ numbers
+@pytest.mark.parametrize("value, what", [
+    (None, "got None"), ("0.1", "text"), (["1", "2", "3"], "text"), ([True, False, True], "booleans"),
+    (np.array([1 + 2j, 0, 0]), "complex"), (True, "bool")])
+def test_what_is_not_real_numbers_is_a_type_error(value, what):
+    with pytest.raises(TypeError, match=rf"^p must be an array of real numbers, .*{what}"):
+        as_finite_array(value, "p")
+    with pytest.raises(TypeError, match="^p must"):
+        ud.trn(value)
+
+
+def test_numbers_that_are_fine_still_are():
+    np.testing.assert_array_equal(as_finite_array(np.matrix([[1, 2, 3]]), "p"), [[1, 2, 3]])
+    assert as_finite_array([np.float32(1), 2, np.int64(3)], "p").dtype == np.float64
+    np.testing.assert_array_equal(as_vector(np.ones((1, 4)), "q", 4), np.ones(4))
+    np.testing.assert_array_equal(as_vector(np.ones((4, 1)), "q", 4), np.ones(4))
+    with pytest.raises(ValueError, match="finite"):
+        as_finite_array([1.0, np.nan], "p")
+    with pytest.raises(ValueError, match="real numbers"):
+        as_finite_array([[1, 2], [3]], "p")
+
+
+def test_as_positive_and_as_count_name_the_argument():
+    assert as_positive(np.float32(0.5), "width") == 0.5 and as_positive(np.array(2), "w") == 2.0
+    for bad, err in (("0.1", TypeError), (True, TypeError), (None, TypeError), (1j, TypeError),
+                     (0, ValueError), (-1.0, ValueError), (np.inf, ValueError),
+                     (np.nan, ValueError), ([1.0, 2.0], ValueError)):
+        with pytest.raises(err, match="^width"):
+            as_positive(bad, "width")
+    assert as_count(np.int64(3), "max_steps", 1) == 3
+    for bad, err in ((2.0, TypeError), (True, TypeError), ("3", TypeError), (0, ValueError)):
+        with pytest.raises(err, match="^max_steps"):
+            as_count(bad, "max_steps", 1)
+
+
+@pytest.mark.parametrize("kind, sizes", [(ud.Box, ("width", "depth", "height")),
+                                         (ud.Cylinder, ("radius", "height")),
+                                         (ud.Ball, ("radius",))])
+def test_primitive_sizes_are_checked_and_named(kind, sizes):
+    for size in sizes:
+        for bad, err in (("0.1", TypeError), (True, TypeError), (None, TypeError),
+                         (0.0, ValueError), (-0.1, ValueError), (np.nan, ValueError),
+                         ([0.1, 0.2], ValueError)):
+            with pytest.raises(err, match=f"^{size} must"):
+                kind(**{size: bad})
+        prim = kind(**{size: 0.25})
+        assert getattr(prim, size) == 0.25 and type(getattr(prim, size)) is float
+        with pytest.raises(TypeError, match=f"^{size} must"):
+            setattr(prim, size, "1")                     # the setters check the same way
+        assert getattr(prim, size) == 0.25
+    with pytest.raises(ValueError, match="htm"):
+        kind(htm=np.diag([2.0, 1, 1, 1]))
+
+
+# ------------------------------------------------------------------ spatial
+def test_angles_and_transforms_blame_the_right_thing():
+    with pytest.raises(TypeError, match="^theta must"):
+        ud.rotx(None)
+    with pytest.raises(TypeError, match="^theta must"):
+        ud.roty(True)
+    with pytest.raises(ValueError, match="^theta must be a single angle"):
+        ud.rotz([0.1, 0.2])
+    with pytest.raises(ValueError, match="^htm is not a rigid transform"):
+        ud.inv_htm(np.diag([2.0, 1, 1, 1]))
+    with pytest.raises(ValueError, match="^htm is not a rigid transform"):
+        ud.inv_htm(np.stack([np.eye(4), np.diag([1.0, 1, 1, 2])]))
+    assert not ud.is_htm("not a matrix") and not ud.is_htm(None) and ud.is_htm(np.matrix(np.eye(4)))
+
+
+def test_axis_angle_error(rng):
+    T = ud.trn([0.1, 0.2, 0.3]) @ ud.rotz(0.4)
+    np.testing.assert_allclose(ud.axis_angle_error(T, T), 0, atol=1e-7)
+    # a rotation by a about x: x stays, y and z turn by a
+    np.testing.assert_allclose(ud.axis_angle_error(T, T @ ud.rotx(0.3)), [0, 0.3, 0.3], atol=1e-12)
+    np.testing.assert_allclose(ud.axis_angle_error(T, T @ ud.rotz(np.pi)), [np.pi, np.pi, 0],
+                               atol=1e-7)
+    # it is the arccos of the pose task's orientation rows (r_i = 1 - x_tg . x_e, thesis 3.1)
+    scene = ud.scenes.thesis()
+    task = ud.PoseTask(scene.target)
+    q = scene.q_start + rng.normal(scale=0.3, size=scene.arm.n)
+    r = task.value(scene.arm, q)
+    np.testing.assert_allclose(np.cos(ud.axis_angle_error(scene.arm.fkm(q), scene.target)),
+                               1 - r[3:6], atol=1e-12)
+    with pytest.raises(ValueError, match="htm_a"):
+        ud.axis_angle_error(np.eye(3), np.eye(4))
+    with pytest.raises(ValueError, match="htm_b"):
+        ud.axis_angle_error(np.eye(4), np.diag([1.0, 1, 2, 1]))
+
+
+# --------------------------------------------------------------- rendering
+def test_keyframes_must_not_go_back_in_time(scene):
+    sim = ud.Simulation([scene.davinci])
+    arm = scene.arm
+    sim.add_frame(0.0, arm, arm.q0)
+    sim.add_frame(0.5, arm, arm.q0)
+    sim.add_frame(0.5, arm, scene.q_start)                     # an equal time replaces
+    with pytest.raises(ValueError, match=r"^t = 0.2 s goes back in time: arm 'arm1'.*0.5 s"):
+        sim.add_frame(0.2, arm, arm.q0)
+    with pytest.raises(TypeError, match="^t must be a time"):
+        sim.add_frame("1", arm, arm.q0)
+    sim.add_frame(0.1, scene.davinci.arms[2], scene.davinci.arms[2].q0)   # other arms: own clock
+    np.testing.assert_array_equal(sim.configurations()["arm1"][-1], scene.q_start)
+    res = SimpleNamespace(arm=arm, t=np.array([0.0, 0.2, 0.1]), q=np.tile(arm.q0, (3, 1)))
+    with pytest.raises(ValueError, match=r"res.t must not go backwards: res.t\[2\]"):
+        sim.record(res, t_offset=1.0)
+    res.t = np.array([0.0, 0.1, 0.2])
+    with pytest.raises(ValueError, match="goes back in time"):
+        sim.record(res)
+    sim.record(res, t_offset=1.0)
+    assert sim.times[-1] == pytest.approx(1.2)
+
+
+def test_pages_go_into_folders_that_do_not_exist_yet(scene, tmp_path):
+    sim = ud.Simulation([scene.davinci, *scene.walls])
+    page = sim.save(tmp_path / "a" / "b" / "reach.html")
+    assert page.is_file() and page.stat().st_size > 10_000
+    res = SimpleNamespace(t=np.arange(5) * 0.1, q=np.zeros((5, 3)))
+    plots = ud.save_figures(ud.result_figures(res), tmp_path / "c" / "d" / "plots.html")
+    assert plots.is_file() and 'class="ud-fig"' in plots.read_text()
+
+
+def test_save_figures_says_what_to_pass(scene, tmp_path):
+    ctrl = ud.QPController(scene.arm, target=scene.target, obstacles=scene.walls)
+    res = ctrl.run(scene.q_start, max_steps=3)
+    with pytest.raises(TypeError, match=r"pass res.figures\(\)"):
+        ud.save_figures(res, tmp_path / "plots.html")
+    assert not (tmp_path / "plots.html").exists()
+    with pytest.raises(TypeError, match="^figs must be"):
+        ud.save_figures(5, tmp_path / "plots.html")
+    one = ud.save_figures(res.figures()["rows"], tmp_path / "one.html")   # a single Figure
+    assert one.read_text().count('class="ud-fig"') == 1
+
+
+def test_a_run_of_zero_steps_renders_and_summarises(scene, tmp_path):
+    ctrl = ud.QPController(scene.arm, target=scene.target, obstacles=scene.walls,
+                           chest=scene.chest)
+    res = ctrl.run(scene.q_start, max_steps=0)
+    assert res.steps == 0
+    sim = ud.Simulation([scene.davinci, *scene.walls])
+    sim.record(res)
+    assert sim.n_frames == 1
+    assert sim.save(tmp_path / "zero.html").stat().st_size > 10_000
+    assert res.figures() == {}
+    ud.save_figures(res.figures(), tmp_path / "zero_plots.html")
+    text = json.dumps(json_ready(res.summary()), allow_nan=False)   # the command's JSON
+    assert json.loads(text)["steps"] == 0
