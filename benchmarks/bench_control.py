@@ -45,22 +45,29 @@ def main() -> None:
     solvers = [s for s in ("daqp", "quadprog", "proxqp", "osqp", "cvxopt")
                if s in available_solvers()]
     print(f"thesis run, arm index 1, all rows; medians over {args.repeat} runs of every step")
+    print("step = build + solve + check (the guarantee: the result checked against the true "
+          "distances at q + dt qdot,\n  whose measurement is the next step's distances)")
     print(f"{'solver':10s} {'status':10s} {'steps':>5s} {'build us':>9s} {'solve us':>9s} "
-          f"{'step us':>9s} {'rows min/mean/max':>18s}")
+          f"{'check us':>9s} {'step us':>9s} {'rows min/mean/max':>18s}")
     steps = {}
     for solver in solvers:
-        b, s = [], []
+        b, s, c = [], [], []
         for _ in range(args.repeat):
             res = run_once(scene, solver)
             b.append(res.build_time)
             s.append(res.solve_time)
-        b, s = np.concatenate(b), np.concatenate(s)
-        steps[solver] = float(np.median(b + s))
+            c.append(res.check_time)
+        b, s, c = np.concatenate(b), np.concatenate(s), np.concatenate(c)
+        steps[solver] = float(np.median(b + s + c))
         rows = res.summary()["rows"]
         print(f"{solver:10s} {res.status:10s} {res.steps:5d} {np.median(b) * 1e6:9.1f} "
-              f"{np.median(s) * 1e6:9.1f} {steps[solver] * 1e6:9.1f} "
+              f"{np.median(s) * 1e6:9.1f} {np.median(c) * 1e6:9.1f} {steps[solver] * 1e6:9.1f} "
               f"{rows['min']:5.0f}/{rows['mean']:5.1f}/{rows['max']:4.0f}")
     best = min(steps, key=steps.get)
+    off = [run_once(scene, best, guarantee=False) for _ in range(args.repeat)]
+    t_off = float(np.median(np.concatenate([r.build_time + r.solve_time for r in off])))
+    print(f"without the guarantee ({best}): {t_off * 1e6:.0f} us per step, {off[0].steps} steps "
+          f"-> the guarantee costs {steps[best] / t_off:.2f}x the step without it")
     if "cvxopt" in steps:
         print(f"fastest: {best}, {steps[best] * 1e6:.0f} us per step = "
               f"{steps['cvxopt'] / steps[best]:.1f}x faster than the same controller with cvxopt")
@@ -68,7 +75,7 @@ def main() -> None:
                            chest=scene.chest, solver=best)
     khz = ctrl.run(scene.q_start, dt=0.001, max_steps=30000)
     print(f"the same experiment at 1 kHz (dt = 1 ms, {best}): {khz.status} after {khz.steps} steps, "
-          f"median step {np.median(khz.build_time + khz.solve_time) * 1e6:.0f} us "
+          f"median step {np.median(khz.build_time + khz.solve_time + khz.check_time) * 1e6:.0f} us "
           f"(build {np.median(khz.build_time) * 1e6:.0f}, solve {np.median(khz.solve_time) * 1e6:.0f}), "
           f"closest wall {khz.min_dist_external.min():.4f} m")
     free = run_once(scene, best, external=False, chest_rows=False, self_collision=False)

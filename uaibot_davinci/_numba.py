@@ -6,6 +6,10 @@ decorates plain-loop functions with ``@njit``: compiled once per machine by numb
 (no fastmath: the distance certificate's rounding margin assumes it), numpy's error model (a
 division by zero gives inf/NaN instead of raising inside a kernel).
 
+``@njit(inline="always")`` also inlines a function into its compiled callers (numba's IR
+inlining): for the small helpers of a hot loop, so that the loop makes no calls; it costs
+compile time in every caller, so it is kept for the narrow phase's inner functions.
+
 ``NUMBA_DISABLE_JIT=1`` in the environment turns numba off: the same source then runs as
 plain Python, for teaching and for stepping through a kernel in a debugger.
 
@@ -22,6 +26,9 @@ import numba
 __all__ = ["njit"]
 
 
-def njit(fn: Callable[..., Any]) -> Callable[..., Any]:
-    """Compile ``fn`` with the project's settings (cached, nogil, numpy error model)."""
-    return numba.njit(cache=True, nogil=True, error_model="numpy")(fn)
+def njit(fn: Callable[..., Any] | None = None, *, inline: str = "never") -> Any:
+    """Compile ``fn`` with the project's settings (cached, nogil, numpy error model);
+    ``@njit(inline="always")`` also inlines it into its compiled callers."""
+    if fn is None:
+        return lambda f: njit(f, inline=inline)
+    return numba.njit(cache=True, nogil=True, error_model="numpy", inline=inline)(fn)

@@ -10,8 +10,15 @@ Per primitive type (codes in ``types.py``), in its local frame, with the packed 
 (box (w/2, d/2, h/2), cylinder (r, r, h/2), ball (r, r, r)), four functions sit together:
 its Euclidean projection, the Jacobian of that projection, its (centred) support function
 ``h(n) = max_{x in P} n . x`` and its exact world AABB half extents. Dispatch functions
-``project_local``, ``project_local_jac``, ``support_local`` and ``aabb_extent`` select them
-by type code.
+``_project``, ``_project_jac``, ``_support`` and ``_extent`` select them by type code; the
+array-based ``project_local``, ``project_local_jac``, ``support_local`` and ``aabb_extent``
+wrap those for the other modules.
+
+Inside the kernels a 3-vector is a tuple of three floats and a 3x3 matrix a tuple of nine
+(row-major, ``M[3 * i + j]``): numba keeps such values in registers, while every array view
+(``x[0]`` of a 2-D array, a reshape, a row passed to a helper) costs reference counting and
+an ``np.empty`` an allocation. The narrow phase therefore reads its arrays once into tuples,
+works on values and writes its outputs once, so one sweep is its few hundred flops.
 
 The narrow phase, :func:`pair_distance`, is alternating projections (METHOD.md "Distances",
 thesis section 3.2.2) with a certified stopping rule and a safeguarded Newton acceleration;
@@ -22,8 +29,9 @@ a pair's answer never depends on the other pairs of its batch.
 # CHECKLIST: to add a primitive type (a capsule, say), touch every one of these places:
 #   1. types.py: a new type code (CAPSULE = 3), N_TYPES and TYPE_NAMES.
 #   2. this file: _capsule_project, _capsule_project_jac, _capsule_support, _capsule_extent
-#      (next to the other types, same signatures), and a branch for the new code in each of
-#      project_local, project_local_jac, support_local and aabb_extent.
+#      (next to the other types, same signatures: tuples in, tuples out), and a branch for
+#      the new code in each of _project, _project_jac, _support and _extent (the array
+#      wrappers project_local, project_local_jac, support_local, aabb_extent call those).
 #   3. this file, _sat_candidate: the separating-axis candidates of an overlapping pair. A
 #      capsule's axis is one of its frame axes (already candidates); a type whose faces are
 #      not normal to its frame axes (a prism, say) needs its face normals added there.
@@ -69,183 +77,237 @@ _SAT_MIN = 1e-9
 # --- box: clip each local coordinate to [-half, half] -----------------------------------------
 
 @njit
-def _box_project(half, x, out):
-    """Closest point of the box to local ``x`` (3,), written to ``out``."""
-    for i in range(3):
-        out[i] = min(max(x[i], -half[i]), half[i])
+def _box_project(h, x):
+    """Closest point of the box to local ``x`` (tuples of 3)."""
+    return (min(max(x[0], -h[0]), h[0]), min(max(x[1], -h[1]), h[1]),
+            min(max(x[2], -h[2]), h[2]))
 
 
 @njit
-def _box_project_jac(half, x, out, J):
-    """:func:`_box_project` and its Jacobian ``J[i, j] = d out_i / d x_j`` (diagonal: 1 on
-    the coordinates strictly inside their slab, 0 on the clipped ones)."""
-    for i in range(3):
-        out[i] = min(max(x[i], -half[i]), half[i])
-        for j in range(3):
-            J[i, j] = 0.0
-        J[i, i] = 1.0 if -half[i] < x[i] < half[i] else 0.0
+def _box_project_jac(h, x):
+    """:func:`_box_project` and its Jacobian ``J[3 i + j] = d out_i / d x_j`` (diagonal: 1
+    on the coordinates strictly inside their slab, 0 on the clipped ones)."""
+    d0 = 1.0 if -h[0] < x[0] < h[0] else 0.0
+    d1 = 1.0 if -h[1] < x[1] < h[1] else 0.0
+    d2 = 1.0 if -h[2] < x[2] < h[2] else 0.0
+    return _box_project(h, x), (d0, 0.0, 0.0, 0.0, d1, 0.0, 0.0, 0.0, d2)
 
 
 @njit
-def _box_support(half, n):
+def _box_support(h, n):
     """``max_{x in box} n . x = sum_i half_i |n_i|``."""
-    return half[0] * abs(n[0]) + half[1] * abs(n[1]) + half[2] * abs(n[2])
+    return h[0] * abs(n[0]) + h[1] * abs(n[1]) + h[2] * abs(n[2])
 
 
 @njit
-def _box_extent(half, R, out):
-    """World AABB half extents of the box with world rotation ``R``: along world axis i the
-    support function in the local direction R^T e_i (row i of R)."""
-    for i in range(3):
-        out[i] = half[0] * abs(R[i, 0]) + half[1] * abs(R[i, 1]) + half[2] * abs(R[i, 2])
+def _box_extent(h, R):
+    """World AABB half extents of the box with world rotation ``R`` (9-tuple): along world
+    axis i the support function in the local direction R^T e_i (row i of R)."""
+    return (h[0] * abs(R[0]) + h[1] * abs(R[1]) + h[2] * abs(R[2]),
+            h[0] * abs(R[3]) + h[1] * abs(R[4]) + h[2] * abs(R[5]),
+            h[0] * abs(R[6]) + h[1] * abs(R[7]) + h[2] * abs(R[8]))
 
 
 # --- cylinder (axis local z): scale the radial part to the radius, clip z --------------------
 
 @njit
-def _cylinder_project(half, x, out):
+def _cylinder_project(h, x):
     """Closest point of the cylinder to local ``x``. A point on the axis has a zero radial
     part and keeps it (no 0/0)."""
-    r = half[0]
+    r = h[0]
     rho2 = x[0] * x[0] + x[1] * x[1]
     s = r / math.sqrt(rho2) if rho2 > r * r else 1.0
-    out[0] = x[0] * s
-    out[1] = x[1] * s
-    out[2] = min(max(x[2], -half[2]), half[2])
+    return x[0] * s, x[1] * s, min(max(x[2], -h[2]), h[2])
 
 
 @njit
-def _cylinder_project_jac(half, x, out, J):
+def _cylinder_project_jac(h, x):
     """:func:`_cylinder_project` and its Jacobian: radially ``(r / rho)(I - x x^T / rho^2)``
     outside the radius, I inside; 1 or 0 along z."""
-    r = half[0]
+    r = h[0]
     rho2 = x[0] * x[0] + x[1] * x[1]
-    for i in range(3):
-        for j in range(3):
-            J[i, j] = 0.0
+    z = min(max(x[2], -h[2]), h[2])
+    dz = 1.0 if -h[2] < x[2] < h[2] else 0.0
     if rho2 > r * r:
         s = r / math.sqrt(rho2)
-        out[0] = x[0] * s
-        out[1] = x[1] * s
-        for i in range(2):
-            for j in range(2):
-                J[i, j] = -s * x[i] * x[j] / rho2
-            J[i, i] += s
-    else:
-        out[0] = x[0]
-        out[1] = x[1]
-        J[0, 0] = 1.0
-        J[1, 1] = 1.0
-    out[2] = min(max(x[2], -half[2]), half[2])
-    J[2, 2] = 1.0 if -half[2] < x[2] < half[2] else 0.0
+        j01 = -s * x[0] * x[1] / rho2
+        j10 = -s * x[1] * x[0] / rho2
+        return ((x[0] * s, x[1] * s, z),
+                (-s * x[0] * x[0] / rho2 + s, j01, 0.0,
+                 j10, -s * x[1] * x[1] / rho2 + s, 0.0,
+                 0.0, 0.0, dz))
+    return (x[0], x[1], z), (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, dz)
 
 
 @njit
-def _cylinder_support(half, n):
+def _cylinder_support(h, n):
     """``r ||(n_x, n_y)|| + (h/2) |n_z|``."""
-    return half[0] * math.sqrt(n[0] * n[0] + n[1] * n[1]) + half[2] * abs(n[2])
+    return h[0] * math.sqrt(n[0] * n[0] + n[1] * n[1]) + h[2] * abs(n[2])
 
 
 @njit
-def _cylinder_extent(half, R, out):
+def _cylinder_extent(h, R):
     """World AABB half extents: ``r sqrt(R_i0^2 + R_i1^2) + (h/2) |R_i2|`` along axis i."""
-    for i in range(3):
-        out[i] = half[0] * math.sqrt(R[i, 0] * R[i, 0] + R[i, 1] * R[i, 1]) \
-            + half[2] * abs(R[i, 2])
+    return (h[0] * math.sqrt(R[0] * R[0] + R[1] * R[1]) + h[2] * abs(R[2]),
+            h[0] * math.sqrt(R[3] * R[3] + R[4] * R[4]) + h[2] * abs(R[5]),
+            h[0] * math.sqrt(R[6] * R[6] + R[7] * R[7]) + h[2] * abs(R[8]))
 
 
 # --- ball: scale the centre-to-point vector to the radius ------------------------------------
 
 @njit
-def _ball_project(half, x, out):
+def _ball_project(h, x):
     """Closest point of the ball to local ``x`` (the centre projects to itself)."""
-    r = half[0]
+    r = h[0]
     rho2 = x[0] * x[0] + x[1] * x[1] + x[2] * x[2]
     s = r / math.sqrt(rho2) if rho2 > r * r else 1.0
-    for i in range(3):
-        out[i] = x[i] * s
+    return x[0] * s, x[1] * s, x[2] * s
 
 
 @njit
-def _ball_project_jac(half, x, out, J):
+def _ball_project_jac(h, x):
     """:func:`_ball_project` and its Jacobian ``(r / rho)(I - x x^T / rho^2)`` outside, I
     inside."""
-    r = half[0]
+    r = h[0]
     rho2 = x[0] * x[0] + x[1] * x[1] + x[2] * x[2]
     if rho2 > r * r:
         s = r / math.sqrt(rho2)
-        for i in range(3):
-            out[i] = x[i] * s
-            for j in range(3):
-                J[i, j] = -s * x[i] * x[j] / rho2
-            J[i, i] += s
-    else:
-        for i in range(3):
-            out[i] = x[i]
-            for j in range(3):
-                J[i, j] = 0.0
-            J[i, i] = 1.0
+        a0, a1, a2 = -s * x[0], -s * x[1], -s * x[2]
+        return ((x[0] * s, x[1] * s, x[2] * s),
+                (a0 * x[0] / rho2 + s, a0 * x[1] / rho2, a0 * x[2] / rho2,
+                 a1 * x[0] / rho2, a1 * x[1] / rho2 + s, a1 * x[2] / rho2,
+                 a2 * x[0] / rho2, a2 * x[1] / rho2, a2 * x[2] / rho2 + s))
+    return (x[0], x[1], x[2]), (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 
 
 @njit
-def _ball_support(half, n):
+def _ball_support(h, n):
     """``r ||n||``."""
-    return half[0] * math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+    return h[0] * math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
 
 
 @njit
-def _ball_extent(half, R, out):
+def _ball_extent(h, R):
     """World AABB half extents: the radius along every axis."""
-    for i in range(3):
-        out[i] = half[0]
+    return h[0], h[0], h[0]
 
 
 # --- dispatch on the type code ----------------------------------------------------------------
 
 @njit
+def _project(kind, h, x):
+    """Closest point of primitive (``kind``, ``h``) to the local point ``x`` (tuples)."""
+    if kind == BOX:
+        return _box_project(h, x)
+    if kind == CYLINDER:
+        return _cylinder_project(h, x)
+    return _ball_project(h, x)
+
+
+@njit(inline="always")
+def _project_jac(kind, h, x):
+    """:func:`_project` and its Jacobian (9-tuple, ``J[3 i + j] = d out_i / d x_j``)."""
+    if kind == BOX:
+        return _box_project_jac(h, x)
+    if kind == CYLINDER:
+        return _cylinder_project_jac(h, x)
+    return _ball_project_jac(h, x)
+
+
+@njit(inline="always")
+def _support(kind, h, n):
+    """Centred support function ``max_{x in P} n . x`` for a local direction ``n``."""
+    if kind == BOX:
+        return _box_support(h, n)
+    if kind == CYLINDER:
+        return _cylinder_support(h, n)
+    return _ball_support(h, n)
+
+
+@njit
+def _extent(kind, h, R):
+    """Exact world AABB half extents of a primitive with world rotation ``R`` (9-tuple)."""
+    if kind == BOX:
+        return _box_extent(h, R)
+    if kind == CYLINDER:
+        return _cylinder_extent(h, R)
+    return _ball_extent(h, R)
+
+
+# --- array <-> tuple (the only places the kernels touch arrays) -------------------------------
+
+@njit
+def _vec(a):
+    """Tuple of the 1-D array ``a`` (3,)."""
+    return a[0], a[1], a[2]
+
+
+@njit
+def _mat(M):
+    """Row-major 9-tuple of the 2-D array ``M`` (3, 3) (or the rotation of a 4x4 pose)."""
+    return (M[0, 0], M[0, 1], M[0, 2], M[1, 0], M[1, 1], M[1, 2], M[2, 0], M[2, 1], M[2, 2])
+
+
+@njit
+def _row(A, r):
+    """Tuple of row ``r`` of the 2-D array ``A`` (k, 3), without a view."""
+    return A[r, 0], A[r, 1], A[r, 2]
+
+
+@njit
+def _mat_at(A, r):
+    """Row-major 9-tuple of ``A[r]`` of the 3-D array ``A`` (k, 3, 3), without a view."""
+    return (A[r, 0, 0], A[r, 0, 1], A[r, 0, 2], A[r, 1, 0], A[r, 1, 1], A[r, 1, 2],
+            A[r, 2, 0], A[r, 2, 1], A[r, 2, 2])
+
+
+@njit
+def _store(out, v):
+    """``out[:] = v`` for a 1-D array (3,)."""
+    out[0] = v[0]
+    out[1] = v[1]
+    out[2] = v[2]
+
+
+@njit
+def _store_row(out, r, v):
+    """``out[r, :] = v`` for a 2-D array (k, 3), without a view."""
+    out[r, 0] = v[0]
+    out[r, 1] = v[1]
+    out[r, 2] = v[2]
+
+
+# --- dispatch on the type code, on arrays (for the other modules) -----------------------------
+
+@njit
 def project_local(kind, half, x, out):
     """Closest point of primitive (``kind``, ``half``) to the local point ``x`` (3,)."""
-    if kind == BOX:
-        _box_project(half, x, out)
-    elif kind == CYLINDER:
-        _cylinder_project(half, x, out)
-    else:
-        _ball_project(half, x, out)
+    _store(out, _project(kind, _vec(half), _vec(x)))
 
 
 @njit
 def project_local_jac(kind, half, x, out, J):
     """:func:`project_local` and its Jacobian ``J`` (3, 3), ``J[i, j] = d out_i / d x_j``."""
-    if kind == BOX:
-        _box_project_jac(half, x, out, J)
-    elif kind == CYLINDER:
-        _cylinder_project_jac(half, x, out, J)
-    else:
-        _ball_project_jac(half, x, out, J)
+    y, jac = _project_jac(kind, _vec(half), _vec(x))
+    _store(out, y)
+    for i in range(3):
+        for j in range(3):
+            J[i, j] = jac[3 * i + j]
 
 
 @njit
 def support_local(kind, half, n):
     """Centred support function ``max_{x in P} n . x`` for a local direction ``n`` (3,)."""
-    if kind == BOX:
-        return _box_support(half, n)
-    if kind == CYLINDER:
-        return _cylinder_support(half, n)
-    return _ball_support(half, n)
+    return _support(kind, _vec(half), _vec(n))
 
 
 @njit
 def aabb_extent(kind, half, R, out):
     """Exact world AABB half extents (3,) of a primitive with world rotation ``R`` (3, 3)."""
-    if kind == BOX:
-        _box_extent(half, R, out)
-    elif kind == CYLINDER:
-        _cylinder_extent(half, R, out)
-    else:
-        _ball_extent(half, R, out)
+    _store(out, _extent(kind, _vec(half), _mat(R)))
 
 
-# --- small vector helpers ---------------------------------------------------------------------
+# --- small vector helpers (3-vectors and row-major 3x3 matrices as tuples) --------------------
 
 @njit
 def _dot(a, b):
@@ -258,37 +320,98 @@ def _norm(a):
 
 
 @njit
-def _affine(M, x, t, out):
-    """``out = M x + t`` (M (3, 3))."""
-    for i in range(3):
-        out[i] = M[i, 0] * x[0] + M[i, 1] * x[1] + M[i, 2] * x[2] + t[i]
+def _add(a, b):
+    return a[0] + b[0], a[1] + b[1], a[2] + b[2]
 
 
 @njit
-def _affine_t(M, x, t, out):
-    """``out = M^T x + t``."""
-    for i in range(3):
-        out[i] = M[0, i] * x[0] + M[1, i] * x[1] + M[2, i] * x[2] + t[i]
+def _sub(a, b):
+    return a[0] - b[0], a[1] - b[1], a[2] - b[2]
+
+
+@njit
+def _mul(M, x):
+    """``M x``."""
+    return (M[0] * x[0] + M[1] * x[1] + M[2] * x[2],
+            M[3] * x[0] + M[4] * x[1] + M[5] * x[2],
+            M[6] * x[0] + M[7] * x[1] + M[8] * x[2])
+
+
+@njit
+def _mul_t(M, x):
+    """``M^T x``."""
+    return (M[0] * x[0] + M[3] * x[1] + M[6] * x[2],
+            M[1] * x[0] + M[4] * x[1] + M[7] * x[2],
+            M[2] * x[0] + M[5] * x[1] + M[8] * x[2])
+
+
+@njit
+def _affine(M, x, t):
+    """``M x + t``."""
+    return _add(_mul(M, x), t)
+
+
+@njit
+def _affine_t(M, x, t):
+    """``M^T x + t``."""
+    return _add(_mul_t(M, x), t)
+
+
+@njit
+def _transpose(A):
+    return A[0], A[3], A[6], A[1], A[4], A[7], A[2], A[5], A[8]
+
+
+@njit
+def _matmul(A, B):
+    """``A B``."""
+    return (A[0] * B[0] + A[1] * B[3] + A[2] * B[6],
+            A[0] * B[1] + A[1] * B[4] + A[2] * B[7],
+            A[0] * B[2] + A[1] * B[5] + A[2] * B[8],
+            A[3] * B[0] + A[4] * B[3] + A[5] * B[6],
+            A[3] * B[1] + A[4] * B[4] + A[5] * B[7],
+            A[3] * B[2] + A[4] * B[5] + A[5] * B[8],
+            A[6] * B[0] + A[7] * B[3] + A[8] * B[6],
+            A[6] * B[1] + A[7] * B[4] + A[8] * B[7],
+            A[6] * B[2] + A[7] * B[5] + A[8] * B[8])
+
+
+@njit
+def _unit(i):
+    """The unit vector e_i."""
+    return 1.0 if i == 0 else 0.0, 1.0 if i == 1 else 0.0, 1.0 if i == 2 else 0.0
+
+
+@njit
+def _mat_row(M, i):
+    """Row ``i`` of ``M``."""
+    return M[3 * i], M[3 * i + 1], M[3 * i + 2]
+
+
+@njit
+def _minus_along(a, b):
+    """``a - (a . b) b`` (b a unit vector): a Gram-Schmidt step."""
+    d = _dot(a, b)
+    return a[0] - d * b[0], a[1] - d * b[1], a[2] - d * b[2]
 
 
 @njit
 def to_local(rot, pos, x, out):
     """Local coordinates ``R^T (x - pos)`` of the world point ``x`` in frame (rot, pos)."""
-    for i in range(3):
-        out[i] = (rot[0, i] * (x[0] - pos[0]) + rot[1, i] * (x[1] - pos[1])
-                  + rot[2, i] * (x[2] - pos[2]))
-
-
-@njit
-def _to_world(rot, pos, x, out):
-    """World coordinates ``R x + pos`` of the local point ``x``."""
-    _affine(rot, x, pos, out)
+    _store(out, _mul_t(_mat(rot), _sub(_vec(x), _vec(pos))))
 
 
 # --- the narrow phase -------------------------------------------------------------------------
+#
+# The sweep's helpers (_lower_bound, _snap_normal, _is_flat and the dispatchers _project_jac,
+# _support) are inlined into _sweep, and _pair into its callers (@njit(inline="always")):
+# a one-sweep pair then makes a single call (to _sweep). A call between separately compiled
+# functions costs more than its arguments: numba resolves it to the callee's own copy in
+# another library, which measured up to 1.5x slower than the same code inlined. _sweep
+# itself is not inlined (three copies in _pair, in each caller: compile time).
 
-@njit
-def _lower_bound(kind_a, half_a, kind_b, half_b, R, c, n, nb, margin):
+@njit(inline="always")
+def _lower_bound(kind_a, half_a, kind_b, half_b, R, c, n, margin):
     """Dual lower bound of the distance from the direction ``n`` (A-local, pointing from B
     towards A, any length): with A centred at the origin and B at ``c`` (A-local),
 
@@ -296,18 +419,24 @@ def _lower_bound(kind_a, half_a, kind_b, half_b, R, c, n, nb, margin):
 
     minus ``margin`` (what rounding can add for a normal whose own error is that of a
     coordinate) and divided by |n|. A normal that is rounding noise (|n| ~ eps S) certifies
-    nothing: the margin then dominates. ``nb`` (3,) is work space (R n)."""
+    nothing: the margin then dominates."""
     length = _norm(n)
     if length <= _TINY:
         return -np.inf
-    for i in range(3):
-        nb[i] = R[i, 0] * n[0] + R[i, 1] * n[1] + R[i, 2] * n[2]
-    sep = -support_local(kind_a, half_a, n) - support_local(kind_b, half_b, nb) - _dot(n, c)
+    sep = -_support(kind_a, half_a, n) - _support(kind_b, half_b, _mul(R, n)) - _dot(n, c)
     return (sep - margin) / length
 
 
-@njit
-def _snap_normal(R, jac, n, basis, out):
+@njit(inline="always")
+def _is_flat(J, ax):
+    """Column ``ax`` of the projection Jacobian ``J`` is e_ax: the witness can slide along
+    that local axis (see :func:`_snap_normal`)."""
+    return (J[ax] == (1.0 if ax == 0 else 0.0) and J[3 + ax] == (1.0 if ax == 1 else 0.0)
+            and J[6 + ax] == (1.0 if ax == 2 else 0.0))
+
+
+@njit(inline="always")
+def _snap_normal(R, jac_b, jac_a, n):
     """``n`` (A-local) with its components along the pair's *flat* directions removed.
 
     A local axis along which a projection's Jacobian is the identity (column i of J equal
@@ -316,131 +445,108 @@ def _snap_normal(R, jac, n, basis, out):
     of the surface; there the support function has a kink, and a normal with a component
     along it loses that component times the half size in the lower bound (first order in
     the normal's error: near-parallel faces certify slowly). The exact normal is orthogonal
-    to every such direction of both witnesses, so ``out`` is ``n`` projected onto their
-    orthogonal complement (zero when they span space: nothing to snap). ``basis`` (3, 3) is
-    work space. Only a candidate direction for :func:`_lower_bound`, which is valid for any.
+    to every such direction of both witnesses (``jac_b`` = J_B(p), ``jac_a`` = J_A(q)), so
+    the result is ``n`` projected onto their orthogonal complement (zero when they span
+    space: nothing to snap). Only a candidate direction for :func:`_lower_bound`, which is
+    valid for any.
     """
-    # (indexing, not row views: a view costs a reference count in a compiled loop)
+    b0 = b1 = (0.0, 0.0, 0.0)                    # the orthonormal basis kept (rank of them)
     rank = 0
     for side in range(2):
         for ax in range(3):
-            flat = True
-            for i in range(3):
-                if jac[side, i, ax] != (1.0 if i == ax else 0.0):
-                    flat = False
-            if not flat or rank == 3:
+            if rank == 3 or not _is_flat(jac_b if side == 0 else jac_a, ax):
                 continue
-            for i in range(3):                   # the axis in A's frame (B: row ax of R)
-                basis[rank, i] = R[ax, i] if side == 0 else (1.0 if i == ax else 0.0)
-            for k in range(rank):                # Gram-Schmidt against the ones kept
-                d = basis[rank, 0] * basis[k, 0] + basis[rank, 1] * basis[k, 1] \
-                    + basis[rank, 2] * basis[k, 2]
-                for i in range(3):
-                    basis[rank, i] -= d * basis[k, i]
-            length = math.sqrt(basis[rank, 0] ** 2 + basis[rank, 1] ** 2 + basis[rank, 2] ** 2)
+            a = _mat_row(R, ax) if side == 0 else _unit(ax)   # the axis in A's frame
+            if rank > 0:                         # Gram-Schmidt against the ones kept
+                a = _minus_along(a, b0)
+            if rank > 1:
+                a = _minus_along(a, b1)
+            length = _norm(a)
             if length > _SAT_MIN:
-                for i in range(3):
-                    basis[rank, i] /= length
-                rank += 1
-    for i in range(3):
-        out[i] = n[i] if rank < 3 else 0.0
-    for k in range(rank if rank < 3 else 0):
-        d = out[0] * basis[k, 0] + out[1] * basis[k, 1] + out[2] * basis[k, 2]
-        for i in range(3):
-            out[i] -= d * basis[k, i]
+                a = (a[0] / length, a[1] / length, a[2] / length)
+                if rank == 0:
+                    b0 = a
+                elif rank == 1:
+                    b1 = a
+                rank += 1                        # (a third one spans space: nothing left)
+    if rank == 3:
+        return 0.0, 0.0, 0.0
+    if rank > 0:
+        n = _minus_along(n, b0)
+    if rank > 1:
+        n = _minus_along(n, b1)
+    return n
 
 
 @njit
-def _sweep(kind_a, half_a, kind_b, half_b, R, t, c, margin, st, jac, work, basis):
-    """One alternating-projection sweep of a pair, in A's local frame.
+def _sweep(kind_a, half_a, kind_b, half_b, R, t, c, margin, u):
+    """One alternating-projection sweep of a pair, in A's local frame, from ``u``
+    (A-local): ``p = R u + t`` (B-local), ``v = P_B(p)``, ``q`` (v in A-local, on B) and
+    ``g = P_A(q)`` (on A).
 
-    ``st`` (5, 3) holds the start ``u = st[0]`` (A-local) on input; writes ``p = R u + t``
-    (B-local), ``v = P_B(p)``, ``q`` (v in A-local, on B) and ``g = P_A(q)`` (on A) to rows
-    1..4, and the Jacobians of the two projections at their inputs, ``J_B(p)`` and
-    ``J_A(q)``, to ``jac[0]`` and ``jac[1]``. Returns the upper bound ``|g - q|`` (the
-    distance of the feasible pair (g, q)) and the largest dual lower bound of the normals
-    the sweep offers: ``g - q``, ``u - q`` and ``g - q`` snapped to the witnesses' flat
-    directions (:func:`_snap_normal`). ``work`` (3, 3) and ``basis`` (3, 3) are work space.
+    Returns ``(ub, lb, q, g, jac_b, jac_a)``: the upper bound ``|g - q|`` (the distance of
+    the feasible pair (g, q)), the largest dual lower bound of the normals the sweep offers
+    (``g - q``, ``u - q`` and ``g - q`` snapped to the witnesses' flat directions,
+    :func:`_snap_normal`), the pair and the Jacobians of the two projections at their
+    inputs, ``J_B(p)`` and ``J_A(q)``.
     """
-    u, p, v, q, g = st[0], st[1], st[2], st[3], st[4]
-    _affine(R, u, t, p)
-    project_local_jac(kind_b, half_b, p, v, jac[0])
-    _affine_t(R, v, c, q)
-    project_local_jac(kind_a, half_a, q, g, jac[1])
-    n, m = work[0], work[2]
-    for i in range(3):
-        n[i] = g[i] - q[i]
+    p = _affine(R, u, t)
+    v, jac_b = _project_jac(kind_b, half_b, p)
+    q = _affine_t(R, v, c)
+    g, jac_a = _project_jac(kind_a, half_a, q)
+    n = _sub(g, q)
     ub = _norm(n)
-    lb = _lower_bound(kind_a, half_a, kind_b, half_b, R, c, n, work[1], margin)
-    _snap_normal(R, jac, n, basis, m)
-    lb = max(lb, _lower_bound(kind_a, half_a, kind_b, half_b, R, c, m, work[1], margin))
-    for i in range(3):
-        n[i] = u[i] - q[i]
-    lb = max(lb, _lower_bound(kind_a, half_a, kind_b, half_b, R, c, n, work[1], margin))
-    return ub, lb
+    lb = _lower_bound(kind_a, half_a, kind_b, half_b, R, c, n, margin)
+    m = _snap_normal(R, jac_b, jac_a, n)
+    lb = max(lb, _lower_bound(kind_a, half_a, kind_b, half_b, R, c, m, margin))
+    lb = max(lb, _lower_bound(kind_a, half_a, kind_b, half_b, R, c, _sub(u, q), margin))
+    return ub, lb, q, g, jac_b, jac_a
 
 
 @njit
-def _sweep_jacobian(R, jac, M, out):
-    """Jacobian of the sweep map G(u) = P_A(R^T P_B(R u + t) + c) at its last start:
-    ``out = J_A(q) R^T J_B(p) R`` from the projection Jacobians ``jac`` (2, 3, 3); ``M``
-    (3, 3) is work space."""
-    jb, ja = jac[0], jac[1]
-    for i in range(3):                          # M = J_B R
-        for j in range(3):
-            M[i, j] = jb[i, 0] * R[0, j] + jb[i, 1] * R[1, j] + jb[i, 2] * R[2, j]
-    for i in range(3):                          # out = R^T M
-        for j in range(3):
-            out[i, j] = R[0, i] * M[0, j] + R[1, i] * M[1, j] + R[2, i] * M[2, j]
-    for i in range(3):                          # M = J_A out
-        for j in range(3):
-            M[i, j] = ja[i, 0] * out[0, j] + ja[i, 1] * out[1, j] + ja[i, 2] * out[2, j]
-    for i in range(3):
-        for j in range(3):
-            out[i, j] = M[i, j]
+def _sweep_jacobian(R, jac_b, jac_a):
+    """Jacobian of the sweep map G(u) = P_A(R^T P_B(R u + t) + c) at a start whose sweep
+    had the projection Jacobians ``jac_b``, ``jac_a``: ``J_A(q) R^T J_B(p) R``."""
+    return _matmul(jac_a, _matmul(_transpose(R), _matmul(jac_b, R)))
 
 
 @njit
-def _solve3(A, b, out):
-    """``out = A^{-1} b`` for a 3x3 ``A`` by Cramer's rule (the Newton matrix
-    ``(1 + mu) I - J`` has eigenvalues >= mu > 0; a determinant below 1e-200 is clamped)."""
-    c00 = A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1]
-    c01 = A[1, 2] * A[2, 0] - A[1, 0] * A[2, 2]
-    c02 = A[1, 0] * A[2, 1] - A[1, 1] * A[2, 0]
-    det = A[0, 0] * c00 + A[0, 1] * c01 + A[0, 2] * c02
+def _solve3(A, b):
+    """``A^{-1} b`` for a 3x3 ``A`` by Cramer's rule (the Newton matrix ``(1 + mu) I - J``
+    has eigenvalues >= mu > 0; a determinant below 1e-200 is clamped)."""
+    a00, a01, a02, a10, a11, a12, a20, a21, a22 = A
+    c00 = a11 * a22 - a12 * a21
+    c01 = a12 * a20 - a10 * a22
+    c02 = a10 * a21 - a11 * a20
+    det = a00 * c00 + a01 * c01 + a02 * c02
     if abs(det) < 1e-200:
         det = 1e-200
-    c10 = A[0, 2] * A[2, 1] - A[0, 1] * A[2, 2]
-    c11 = A[0, 0] * A[2, 2] - A[0, 2] * A[2, 0]
-    c12 = A[0, 1] * A[2, 0] - A[0, 0] * A[2, 1]
-    c20 = A[0, 1] * A[1, 2] - A[0, 2] * A[1, 1]
-    c21 = A[0, 2] * A[1, 0] - A[0, 0] * A[1, 2]
-    c22 = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
+    c10 = a02 * a21 - a01 * a22
+    c11 = a00 * a22 - a02 * a20
+    c12 = a01 * a20 - a00 * a21
+    c20 = a01 * a12 - a02 * a11
+    c21 = a02 * a10 - a00 * a12
+    c22 = a00 * a11 - a01 * a10
     # inverse = adjugate / det, adjugate[i, j] = cofactor[j, i]
-    out[0] = (c00 * b[0] + c10 * b[1] + c20 * b[2]) / det
-    out[1] = (c01 * b[0] + c11 * b[1] + c21 * b[2]) / det
-    out[2] = (c02 * b[0] + c12 * b[1] + c22 * b[2]) / det
+    return ((c00 * b[0] + c10 * b[1] + c20 * b[2]) / det,
+            (c01 * b[0] + c11 * b[1] + c21 * b[2]) / det,
+            (c02 * b[0] + c12 * b[1] + c22 * b[2]) / det)
 
 
 @njit
-def _newton_start(kind_a, half_a, R, st, jac, mu, max_len, M, J, rhs, out):
-    """Start of the Newton candidate from a state ``st`` (start u, sweep result g = G(u))
-    with its projection Jacobians ``jac``: the damped step solving
+def _newton_start(kind_a, half_a, R, u, g, jac_b, jac_a, mu, max_len):
+    """Start of the Newton candidate from a state (start u, sweep result g = G(u), its
+    projection Jacobians ``jac_b``, ``jac_a``): the damped step solving
     ``((1 + mu) I - J) delta = G(u) - u`` with ``J = dG/du``, cut to length ``max_len``,
-    projected onto A: ``out = P_A(u + delta)``. ``M``, ``J`` (3, 3), ``rhs`` (3,) work."""
-    u, g = st[0], st[4]
-    _sweep_jacobian(R, jac, M, J)
-    for i in range(3):
-        for j in range(3):
-            M[i, j] = -J[i, j]
-        M[i, i] += 1.0 + mu
-        rhs[i] = g[i] - u[i]
-    _solve3(M, rhs, out)
-    length = _norm(out)
+    projected onto A: ``P_A(u + delta)``."""
+    J = _sweep_jacobian(R, jac_b, jac_a)
+    d = 1.0 + mu
+    M = (d - J[0], -J[1], -J[2], -J[3], d - J[4], -J[5], -J[6], -J[7], d - J[8])
+    delta = _solve3(M, _sub(g, u))
+    length = _norm(delta)
     scale = max_len / length if length > max_len else 1.0
-    for i in range(3):
-        rhs[i] = u[i] + scale * out[i]
-    project_local(kind_a, half_a, rhs, out)
+    return _project(kind_a, half_a, (u[0] + scale * delta[0], u[1] + scale * delta[1],
+                                     u[2] + scale * delta[2]))
 
 
 @njit
@@ -455,58 +561,120 @@ def _settled(ub, lb, tol, by_newton):
 
 
 @njit
-def _sat_candidate(k, R, c, out):
+def _sat_candidate(k, R, c):
     """Separating-axis candidate ``k`` (0..15), A-local, not normalised: A's axes (0-2), B's
     axes (3-5: row j of R is B's axis j in A's frame), their cross products e_i x b_j
     (6-14) and the direction from B's centre to A's (15)."""
     if k < 3:
-        for i in range(3):
-            out[i] = 0.0
-        out[k] = 1.0
-    elif k < 6:
-        for i in range(3):
-            out[i] = R[k - 3, i]
-    elif k < 15:
+        return _unit(k)
+    if k < 6:
+        return _mat_row(R, k - 3)
+    if k < 15:
         i, j = (k - 6) // 3, (k - 6) % 3           # e_i x b_j, b_j = row j of R
+        b = _mat_row(R, j)
         if i == 0:                                  # e_x x b = (0, -b_z, b_y)
-            out[0], out[1], out[2] = 0.0, -R[j, 2], R[j, 1]
-        elif i == 1:                                # e_y x b = (b_z, 0, -b_x)
-            out[0], out[1], out[2] = R[j, 2], 0.0, -R[j, 0]
-        else:                                       # e_z x b = (-b_y, b_x, 0)
-            out[0], out[1], out[2] = -R[j, 1], R[j, 0], 0.0
-    else:
-        for i in range(3):
-            out[i] = -c[i]
+            return 0.0, -b[2], b[1]
+        if i == 1:                                  # e_y x b = (b_z, 0, -b_x)
+            return b[2], 0.0, -b[0]
+        return -b[1], b[0], 0.0                     # e_z x b = (-b_y, b_x, 0)
+    return -c[0], -c[1], -c[2]
 
 
 @njit
-def _penetration_normal(kind_a, half_a, kind_b, half_b, R, c, out, work):
+def _penetration_normal(kind_a, half_a, kind_b, half_b, R, c):
     """Separating-axis estimate (A-local unit vector) of the direction along which A must
     move least to stop overlapping B: among the candidates of :func:`_sat_candidate`, both
     signs, the one with the smallest depth ``h_A(n) + h_B(R n) + n . c``. Exact for two
-    boxes, an estimate otherwise; always finite (A's axes never degenerate). ``work``
-    (2, 3)."""
-    n, nb = work[0], work[1]
+    boxes, an estimate otherwise; always finite (A's axes never degenerate)."""
     best = np.inf
+    out = (1.0, 0.0, 0.0)
     for k in range(16):
-        _sat_candidate(k, R, c, n)
+        n = _sat_candidate(k, R, c)
         length = _norm(n)
         if length <= _SAT_MIN:
             continue
-        for i in range(3):
-            n[i] /= length
-        for i in range(3):
-            nb[i] = R[i, 0] * n[0] + R[i, 1] * n[1] + R[i, 2] * n[2]
+        n = (n[0] / length, n[1] / length, n[2] / length)
         # the primitives are centrally symmetric: h(-n) = h(n)
-        supp = support_local(kind_a, half_a, n) + support_local(kind_b, half_b, nb)
+        supp = _support(kind_a, half_a, n) + _support(kind_b, half_b, _mul(R, n))
         proj = _dot(n, c)
         for side in range(2):
             sign = 1.0 - 2.0 * side
             depth = supp + sign * proj
             if depth < best:
                 best = depth
-                for i in range(3):
-                    out[i] = sign * n[i]
+                out = (sign * n[0], sign * n[1], sign * n[2])
+    return out
+
+
+@njit(inline="always")
+def _pair(kind_a, half_a, rot_a, pos_a, kind_b, half_b, rot_b, pos_b, u0, tol, max_iter):
+    """:func:`pair_distance` on values: half sizes, centres and the start ``u0`` 3-tuples,
+    rotations 9-tuples. Returns ``(dist, gap, iterations, converged, intersecting,
+    point_a, point_b, normal, local_a)``."""
+    # relative pose: x_B = R x_A + t; B's centre in A's frame c = -R^T t
+    R = _matmul(_transpose(rot_b), rot_a)
+    t = _mul_t(rot_b, _sub(pos_a, pos_b))
+    c = _mul_t(rot_a, _sub(pos_b, pos_a))
+    # coordinates of this pair are at most about S in A's frame, so a normal built from two
+    # of them carries an error of a few eps S, which moves -h_A(n) - h_B(R n) - n.c by a
+    # few eps S^2: the rounding margin of the lower bounds
+    diag = 2.0 * math.sqrt(_dot(half_a, half_a) + _dot(half_b, half_b))
+    size = _norm(c) + diag
+    margin = ROUNDING * size * size
+    max_len = diag                               # longest Newton step
+
+    # the current state: start u, its sweep's pair (q, g) and projection Jacobians
+    u = u0
+    ub, lb, q, g, jac_b, jac_a = _sweep(kind_a, half_a, kind_b, half_b, R, t, c, margin, u)
+    best_ub = ub
+    best_g, best_q = g, q                        # the closest pair so far
+    by_newton = False                            # did the closest pair come from Newton?
+    iterations = 1
+    mu = MU_START
+    while iterations < max_iter and not _settled(best_ub, lb, tol, by_newton):
+        iterations += 1
+        # plain step: sweep from the current g
+        u_p = g
+        ub_p, lb_p, q_p, g_p, jb_p, ja_p = _sweep(kind_a, half_a, kind_b, half_b, R, t, c,
+                                                  margin, u_p)
+        lb = max(lb, lb_p)
+        if ub_p <= best_ub:
+            best_ub = ub_p
+            by_newton = False
+            best_g, best_q = g_p, q_p
+        if _settled(best_ub, lb, tol, by_newton) or ub_p - max(lb, 0.0) <= tol:
+            break
+        # creeping: the safeguarded Newton candidate from the current state
+        u_n = _newton_start(kind_a, half_a, R, u, g, jac_b, jac_a, mu, max_len)
+        ub_n, lb_n, q_n, g_n, jb_n, ja_n = _sweep(kind_a, half_a, kind_b, half_b, R, t, c,
+                                                  margin, u_n)
+        lb = max(lb, lb_n)
+        if ub_n < ub_p:                          # closer: keep it, trust the model more
+            u, g, jac_b, jac_a = u_n, g_n, jb_n, ja_n
+            mu = max(MU_DOWN * mu, MU_MIN)
+            if ub_n < best_ub:
+                best_ub = ub_n
+                by_newton = True
+                best_g, best_q = g_n, q_n
+        else:                                    # the plain step wins: damp the Newton step
+            u, g, jac_b, jac_a = u_p, g_p, jb_p, ja_p
+            mu = min(MU_UP * mu, MU_MAX)
+
+    # results
+    lb0 = max(lb, 0.0)
+    intersecting = best_ub <= tol
+    converged = best_ub - lb0 <= tol
+    if intersecting:
+        dist = 0.0
+        gap = best_ub                            # |0 - exact| <= ub
+        n = _penetration_normal(kind_a, half_a, kind_b, half_b, R, c)
+    else:
+        dist = best_ub
+        gap = best_ub - lb0
+        n = ((best_g[0] - best_q[0]) / best_ub, (best_g[1] - best_q[1]) / best_ub,
+             (best_g[2] - best_q[2]) / best_ub)
+    return (dist, gap, iterations, converged, intersecting, _affine(rot_a, best_g, pos_a),
+            _affine(rot_a, best_q, pos_a), _mul(rot_a, n), best_g)
 
 
 @njit
@@ -536,6 +704,9 @@ def pair_distance(kind_a, half_a, rot_a, pos_a, kind_b, half_b, rot_b, pos_b, u0
     only when its gap is <= ``NEWTON_TOL * tol`` or when a following plain sweep certifies
     it (always within ``max_iter``).
 
+    The work is done on values by :func:`_pair` (no array views, no allocations): this
+    function reads its arrays once and writes its outputs once.
+
     Args:
         kind_a, kind_b: type codes (int). half_a, half_b: (3,) packed half sizes.
         rot_a, rot_b: (3, 3) world rotations. pos_a, pos_b: (3,) world centres.
@@ -551,105 +722,27 @@ def pair_distance(kind_a, half_a, rot_a, pos_a, kind_b, half_b, rot_b, pos_b, u0
         intersecting pair), a certified bound on its error, the iterations used, whether
         the gap reached tol, whether the pair is closer than tol.
     """
-    # work space: two allocations, named views
-    vec = np.empty((24, 3))
-    mat = np.empty((10, 3, 3))
-    t, c, rhs, step = vec[0], vec[1], vec[2], vec[3]
-    work = vec[4:7]
-    states = vec[7:22].reshape((3, 5, 3))       # three sweep states: current, plain, Newton
-    keep = vec[22:24]                            # the closest pair so far: (g, q)
-    R, M, J, basis = mat[0], mat[1], mat[2], mat[3]
-    jacs = mat[4:10].reshape((3, 2, 3, 3))      # their projection Jacobians J_B(p), J_A(q)
+    start = _vec(u0) if has_u0 else (0.0, 0.0, 0.0)
+    dist, gap, it, conv, inter, pa, pb, nrm, la = _pair(
+        kind_a, _vec(half_a), _mat(rot_a), _vec(pos_a), kind_b, _vec(half_b), _mat(rot_b),
+        _vec(pos_b), start, tol, max_iter)
+    _store(point_a, pa)
+    _store(point_b, pb)
+    _store(normal, nrm)
+    _store(local_a, la)
+    return dist, gap, it, conv, inter
 
-    # relative pose: x_B = R x_A + t; B's centre in A's frame c = -R^T t
-    for i in range(3):
-        for j in range(3):
-            R[i, j] = rot_b[0, i] * rot_a[0, j] + rot_b[1, i] * rot_a[1, j] \
-                + rot_b[2, i] * rot_a[2, j]
-        t[i] = rot_b[0, i] * (pos_a[0] - pos_b[0]) + rot_b[1, i] * (pos_a[1] - pos_b[1]) \
-            + rot_b[2, i] * (pos_a[2] - pos_b[2])
-        c[i] = rot_a[0, i] * (pos_b[0] - pos_a[0]) + rot_a[1, i] * (pos_b[1] - pos_a[1]) \
-            + rot_a[2, i] * (pos_b[2] - pos_a[2])
-    # coordinates of this pair are at most about S in A's frame, so a normal built from two
-    # of them carries an error of a few eps S, which moves -h_A(n) - h_B(R n) - n.c by a
-    # few eps S^2: the rounding margin of the lower bounds
-    diag = 2.0 * math.sqrt(_dot(half_a, half_a) + _dot(half_b, half_b))
-    size = _norm(c) + diag
-    margin = ROUNDING * size * size
-    max_len = diag                               # longest Newton step
 
-    cur, plain, newt = 0, 1, 2
-    st = states[cur]
-    for i in range(3):
-        st[0, i] = u0[i] if has_u0 else 0.0
-    ub, lb = _sweep(kind_a, half_a, kind_b, half_b, R, t, c, margin, st, jacs[cur], work, basis)
-    best_ub = ub
-    by_newton = False                            # did the closest pair come from Newton?
-    iterations = 1
-    mu = MU_START
-    for i in range(3):
-        keep[0, i] = st[4, i]
-        keep[1, i] = st[3, i]
-    while iterations < max_iter and not _settled(best_ub, lb, tol, by_newton):
-        iterations += 1
-        # plain step: sweep from the current g
-        sp = states[plain]
-        for i in range(3):
-            sp[0, i] = states[cur, 4, i]
-        ub_p, lb_p = _sweep(kind_a, half_a, kind_b, half_b, R, t, c, margin, sp,
-                            jacs[plain], work, basis)
-        lb = max(lb, lb_p)
-        if ub_p <= best_ub:
-            best_ub = ub_p
-            by_newton = False
-            for i in range(3):
-                keep[0, i] = sp[4, i]
-                keep[1, i] = sp[3, i]
-        if _settled(best_ub, lb, tol, by_newton) or ub_p - max(lb, 0.0) <= tol:
-            break
-        # creeping: the safeguarded Newton candidate from the current state
-        sn = states[newt]
-        _newton_start(kind_a, half_a, R, states[cur], jacs[cur], mu, max_len, M, J, rhs,
-                      step)
-        for i in range(3):
-            sn[0, i] = step[i]
-        ub_n, lb_n = _sweep(kind_a, half_a, kind_b, half_b, R, t, c, margin, sn,
-                            jacs[newt], work, basis)
-        lb = max(lb, lb_n)
-        if ub_n < ub_p:                          # closer: keep it, trust the model more
-            cur, newt = newt, cur
-            mu = max(MU_DOWN * mu, MU_MIN)
-            if ub_n < best_ub:
-                best_ub = ub_n
-                by_newton = True
-                for i in range(3):
-                    keep[0, i] = sn[4, i]
-                    keep[1, i] = sn[3, i]
-        else:                                    # the plain step wins: damp the Newton step
-            cur, plain = plain, cur
-            mu = min(MU_UP * mu, MU_MAX)
-    best_g, best_q = keep[0], keep[1]
-
-    # results
-    lb0 = max(lb, 0.0)
-    intersecting = best_ub <= tol
-    converged = best_ub - lb0 <= tol
-    _to_world(rot_a, pos_a, best_g, point_a)
-    _to_world(rot_a, pos_a, best_q, point_b)
-    for i in range(3):
-        local_a[i] = best_g[i]
-    if intersecting:
-        dist = 0.0
-        gap = best_ub                            # |0 - exact| <= ub
-        _penetration_normal(kind_a, half_a, kind_b, half_b, R, c, step, work)
-    else:
-        dist = best_ub
-        gap = best_ub - lb0
-        for i in range(3):
-            step[i] = (best_g[i] - best_q[i]) / best_ub
-    for i in range(3):
-        normal[i] = rot_a[i, 0] * step[0] + rot_a[i, 1] * step[1] + rot_a[i, 2] * step[2]
-    return dist, gap, iterations, converged, intersecting
+@njit(inline="always")
+def pair_distance_at(kind, half, rot, pos, a, b, u0, row, has_u0, tol, max_iter):
+    """:func:`pair_distance` of rows ``a`` and ``b`` of one pool of primitives (kind (N,),
+    half, pos (N, 3), rot (N, 3, 3)), started from ``u0[row]`` (A-local) when ``has_u0``,
+    for a compiled caller's loop: no array views (each would cost reference counting) and
+    inlined into the caller. Returns ``(dist, gap, iterations, converged, intersecting,
+    point_a, point_b, normal, local_a)``, the last four 3-tuples (see pair_distance)."""
+    start = _row(u0, row) if has_u0 else (0.0, 0.0, 0.0)
+    return _pair(kind[a], _row(half, a), _mat_at(rot, a), _row(pos, a), kind[b], _row(half, b),
+                 _mat_at(rot, b), _row(pos, b), start, tol, max_iter)
 
 
 # --- batch drivers (plain loops over rows) ----------------------------------------------------
@@ -664,22 +757,26 @@ def distance_batch(kind_a, half_a, rot_a, pos_a, kind_b, half_b, rot_b, pos_b, u
     gap (k,), point_a, point_b, normal, local_a (k, 3), iterations (k,) int64, converged,
     intersecting (k,) bool. Each pair stops when it is certified, whatever the others do."""
     for i in range(kind_a.shape[0]):
-        d, g, it, conv, inter = pair_distance(
-            kind_a[i], half_a[i], rot_a[i], pos_a[i], kind_b[i], half_b[i], rot_b[i],
-            pos_b[i], u0[i], has_u0[i], tol, max_iter, point_a[i], point_b[i], normal[i],
-            local_a[i])
+        start = _row(u0, i) if has_u0[i] else (0.0, 0.0, 0.0)
+        d, g, it, conv, inter, pa, pb, nrm, la = _pair(
+            kind_a[i], _row(half_a, i), _mat_at(rot_a, i), _row(pos_a, i), kind_b[i],
+            _row(half_b, i), _mat_at(rot_b, i), _row(pos_b, i), start, tol, max_iter)
         dist[i] = d
         gap[i] = g
         iterations[i] = it
         converged[i] = conv
         intersecting[i] = inter
+        _store_row(point_a, i, pa)
+        _store_row(point_b, i, pb)
+        _store_row(normal, i, nrm)
+        _store_row(local_a, i, la)
 
 
 @njit
 def to_local_batch(rot, pos, points, out):
     """Row-wise local coordinates ``R_i^T (points_i - pos_i)`` (all (k, 3) / (k, 3, 3))."""
     for i in range(points.shape[0]):
-        to_local(rot[i], pos[i], points[i], out[i])
+        _store_row(out, i, _mul_t(_mat_at(rot, i), _sub(_row(points, i), _row(pos, i))))
 
 
 @njit
@@ -687,45 +784,41 @@ def distance_one(kind_a, half_a, htm_a, kind_b, half_b, htm_b, warm, has_warm, t
                  max_iter, out):
     """:func:`pair_distance` of one pair given by 4x4 poses ``htm_a``, ``htm_b`` (the user
     objects' own arrays) and an optional world warm start ``warm`` (3,) on A. The inputs
-    are copied into the same contiguous layout :func:`distance_batch` reads, so the answer
-    is bit-identical to that of the same pair in a batch. ``out`` (4, 3) receives point_a,
+    are read into the same values :func:`distance_batch` reads, so the answer is
+    bit-identical to that of the same pair in a batch. ``out`` (4, 3) receives point_a,
     point_b, normal and local_a."""
-    rot = np.empty((2, 3, 3))
-    vec = np.empty((6, 3))
-    for i in range(3):
-        for j in range(3):
-            rot[0, i, j] = htm_a[i, j]
-            rot[1, i, j] = htm_b[i, j]
-        vec[0, i] = htm_a[i, 3]
-        vec[1, i] = htm_b[i, 3]
-        vec[2, i] = half_a[i]
-        vec[3, i] = half_b[i]
-        vec[5, i] = warm[i]
-    to_local(rot[0], vec[0], vec[5], vec[4])
-    return pair_distance(kind_a, vec[2], rot[0], vec[0], kind_b, vec[3], rot[1], vec[1],
-                         vec[4], has_warm, tol, max_iter, out[0], out[1], out[2], out[3])
+    rot_a, rot_b = _mat(htm_a), _mat(htm_b)
+    pos_a = htm_a[0, 3], htm_a[1, 3], htm_a[2, 3]
+    pos_b = htm_b[0, 3], htm_b[1, 3], htm_b[2, 3]
+    start = _mul_t(rot_a, _sub(_vec(warm), pos_a)) if has_warm else (0.0, 0.0, 0.0)
+    dist, gap, it, conv, inter, pa, pb, nrm, la = _pair(
+        kind_a, _vec(half_a), rot_a, pos_a, kind_b, _vec(half_b), rot_b, pos_b, start, tol,
+        max_iter)
+    _store_row(out, 0, pa)
+    _store_row(out, 1, pb)
+    _store_row(out, 2, nrm)
+    _store_row(out, 3, la)
+    return dist, gap, it, conv, inter
 
 
 @njit
 def project_batch(kind, half, rot, pos, points, out):
     """Closest point of primitive i to the world point ``points[i]``, written to ``out[i]``
     (kind (k,), half (k, 3), rot (k, 3, 3), pos (k, 3), points and out (k, 3))."""
-    x = np.empty((2, 3))
     for r in range(kind.shape[0]):
-        to_local(rot[r], pos[r], points[r], x[0])
-        project_local(kind[r], half[r], x[0], x[1])
-        _to_world(rot[r], pos[r], x[1], out[r])
+        R, p = _mat_at(rot, r), _row(pos, r)
+        x = _mul_t(R, _sub(_row(points, r), p))
+        _store_row(out, r, _affine(R, _project(kind[r], _row(half, r), x), p))
 
 
 @njit
 def aabb_batch(kind, half, rot, pos, lo, hi):
     """Exact world AABBs ``[lo[i], hi[i]]`` (k, 3) of k primitives."""
-    ext = np.empty(3)
     for r in range(kind.shape[0]):
-        aabb_extent(kind[r], half[r], rot[r], ext)
-        for i in range(3):
-            lo[r, i] = pos[r, i] - ext[i]
-            hi[r, i] = pos[r, i] + ext[i]
+        ext = _extent(kind[r], _row(half, r), _mat_at(rot, r))
+        p = _row(pos, r)
+        _store_row(lo, r, _sub(p, ext))
+        _store_row(hi, r, _add(p, ext))
 
 
 @njit

@@ -23,7 +23,11 @@ import numpy as np
 
 from ..robots.distance_rows import DistanceRows, PairFamily
 from ..robots.manipulator import Manipulator
+from .._lazy import LazyModule
 from ..validation import as_gain
+
+#: the compiled row kernels, imported on first use
+robot_kernels = LazyModule("uaibot_davinci.robots.kernels")
 
 __all__ = ["Rows", "StepState", "Constraint", "CollisionRows", "JointLimitRows", "VelocityLimits",
            "CouplingRows", "SetupLockRows"]
@@ -73,16 +77,32 @@ def _empty(n: int, equality: bool = False) -> Rows:
 class CollisionRows(Constraint):
     """-J_Psi qdot <= eta (Psi - d_safe) for the pairs of one distance family (3.8)-(3.9).
 
+    A pair that is already violated (closer than d_safe - 0.1 mm, or inside: Psi is signed)
+    gets a recovery row instead: Psi' >= eta (d_safe - Psi) clipped to [v_min, v_max]
+    (``recovery``, m/s), so it leaves in finite time at a bounded speed
+    (``robots.kernels.collision_bound``).
+
     Args:
         family: which pairs: a :class:`~uaibot_davinci.robots.distance_rows.PairFamily` of the
             controller's engine, or its name (``"external"``, ``"chest"``, ``"self"``,
             ``"arm:<name>"``).
         eta: the gain (1/s); d_safe: the distance kept, m.
+        recovery: (v_min, v_max), m/s, of a violated pair's recovery.
     """
 
-    def __init__(self, family: "PairFamily | str", eta: float = 0.5, d_safe: float = 0.01) -> None:
+    def __init__(self, family: "PairFamily | str", eta: float = 0.5, d_safe: float = 0.01,
+                 recovery: tuple[float, float] = (0.01, 0.05)) -> None:
         self.eta = as_gain(eta, "eta")
         self.d_safe = as_gain(d_safe, "d_safe", allow_zero=True)
+        try:
+            v_min, v_max = recovery
+        except (TypeError, ValueError) as exc:
+            raise TypeError(f"recovery must be (v_min, v_max) in m/s, got {recovery!r}") from exc
+        v_min = as_gain(v_min, "recovery[0]", allow_zero=True)
+        v_max = as_gain(v_max, "recovery[1]")
+        if v_min > v_max:
+            raise ValueError(f"recovery must have v_min <= v_max, got {recovery!r}")
+        self.recovery = (v_min, v_max)
         if isinstance(family, PairFamily):
             self.family: PairFamily | str = family
             self.name = family.name
@@ -103,8 +123,9 @@ class CollisionRows(Constraint):
             if rows is None:
                 return _empty(state.arm.n)
             d, jac = rows.dist, rows.jac
-        h = d - self.d_safe
-        h *= self.eta
+        h = np.empty(len(d))
+        robot_kernels.collision_bounds(self.eta, self.d_safe, np.ascontiguousarray(d),
+                                       *self.recovery, h)
         return Rows(-jac, h)
 
 

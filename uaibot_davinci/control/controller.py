@@ -406,7 +406,7 @@ class QPController:
         n_eq = 0
         for c in self.constraints:
             if type(c) is CollisionRows and isinstance(c.family, PairFamily):
-                self.distances.set_row_gains(c.family, c.eta, c.d_safe)
+                self.distances.set_row_gains(c.family, c.eta, c.d_safe, c.recovery)
             elif type(c) is JointLimitRows:
                 self._limits = c
             elif type(c) is VelocityLimits:

@@ -454,6 +454,7 @@ class DistanceEngine:
         self._rows_off = np.zeros(nf, dtype=np.bool_)
         self._fam_gain = np.zeros(nf)
         self._fam_dsafe = np.zeros(nf)
+        self._fam_vrec = np.zeros((nf, 2))
         self._no_qp = (np.zeros((1, arm.n)), np.zeros(arm.n + 1), np.zeros(arm.n + 1),
                        np.zeros(arm.n + 1, dtype=np.int32))
         self.n_rows_written = 0
@@ -539,13 +540,17 @@ class DistanceEngine:
             kernels.place_primitives(Fo, ka.link, ka.local, ka.kind, ka.half, self._rot,
                                      self._pos, self._lo, self._hi, off)
 
-    def set_row_gains(self, family: PairFamily, gain: float, d_safe: float) -> None:
-        """Have :meth:`compute_frames` write the collision rows -J qdot <= gain (d - d_safe)
-        of ``family`` into the QP arrays it is given (the controller's fast path)."""
+    def set_row_gains(self, family: PairFamily, gain: float, d_safe: float,
+                      recovery: tuple[float, float] = (0.01, 0.05)) -> None:
+        """Have :meth:`compute_frames` write the collision rows of ``family`` into the QP
+        arrays it is given (the controller's fast path): -J qdot <= gain (d - d_safe), and
+        recovery at ``recovery`` = (v_min, v_max) m/s for violated pairs
+        (``robots.kernels.collision_bound``)."""
         i = self._index[id(family)]
         self._fam_rows[i] = True
         self._fam_gain[i] = gain
         self._fam_dsafe[i] = d_safe
+        self._fam_vrec[i] = recovery
         self._cand_dsafe = self.candidate_d_safe()
 
     def compute_frames(self, F: np.ndarray, qp: Any = None, check: Any = None) -> StepDistances:
@@ -574,8 +579,8 @@ class DistanceEngine:
             self._lo, self._hi, F, ka.revolute, self._F_others, self._rev_others,
             self._warm_last, self._warm_next, self._warm_ran, self.tol, self.max_iter, fout,
             iout, self._counts, self._mins, self._fam_rows if qp is not None else self._rows_off,
-            self._fam_gain, self._fam_dsafe, C, bu, bl, sense, d_cand, d_ref, cand_dsafe,
-            slack)
+            self._fam_gain, self._fam_dsafe, self._fam_vrec, C, bu, bl, sense, d_cand, d_ref,
+            cand_dsafe, slack)
         out = StepDistances(self, fout[:k], iout[:k], self._counts.tolist(), self._mins.tolist())
         out.d_cand, out.worst, out.short = d_cand, worst, short
         return out

@@ -6,9 +6,9 @@ Plain loops over joints and primitives (see ``_numba``); the public methods of
 - :func:`dh_frames`: world frames of one configuration (standard DH, UAIBot's convention):
   ``F[0] = htm @ htm_base_0``, ``F[i + 1] = F[i] @ Rz(theta_i) Tz(d_i) Rx(alpha_i) Tx(a_i)``.
 - :func:`place_primitives`: world pose and exact AABB of every primitive a chain carries.
-- :func:`normal_row`: ``n^T J_x`` for a point x fixed to a link, thesis (3.4)-(3.5): column j
-  is ``n . (z_j x (x - o_j))`` for a revolute joint j and ``n . z_j`` for a prismatic one,
-  zero for joints after the link.
+- :func:`add_normal_row`: ``n^T J_x`` for a point x fixed to a link, thesis (3.4)-(3.5):
+  column j is ``n . (z_j x (x - o_j))`` for a revolute joint j and ``n . z_j`` for a
+  prismatic one, zero for joints after the link.
 - :func:`pose_task`: the thesis's task function (3.1) and its Jacobian (3.2).
 """
 
@@ -19,7 +19,7 @@ import math
 import numpy as np
 
 from .._numba import njit
-from ..collision.kernels import aabb_extent, pair_distance
+from ..collision.kernels import aabb_extent, pair_distance, pair_distance_at
 
 
 @njit
@@ -88,10 +88,12 @@ def place_primitives(F, link, local, kind, half, rot, pos, lo, hi, offset):
             hi[o, r] = pos[o, r] + ext[r]
 
 
-@njit
-def normal_row(F, revolute, link, x, nrm, sign, out):
-    """Add ``sign * n^T J_x`` (n,) to ``out``: x (3,) a world point fixed to ``link``,
-    nrm (3,) a world direction; joints after ``link`` contribute nothing (3.5)."""
+@njit(inline="always")
+def add_normal_row(F, revolute, link, x, nrm, sign, out, row, col):
+    """Add ``sign * n^T J_x`` to ``out[row, col:col + link + 1]``: x a world point fixed to
+    ``link``, nrm a world direction (3-tuples or (3,) arrays); column j is
+    ``n . (z_j x (x - o_j))`` for a revolute joint, ``n . z_j`` for a prismatic one (3.5),
+    and joints after ``link`` add nothing. No array views: it runs in the per-pair loop."""
     for j in range(link + 1):
         z0 = F[j, 0, 2]
         z1 = F[j, 1, 2]
@@ -104,7 +106,7 @@ def normal_row(F, revolute, link, x, nrm, sign, out):
                  + nrm[2] * (z0 * r1 - z1 * r0))
         else:
             v = nrm[0] * z0 + nrm[1] * z1 + nrm[2] * z2
-        out[j] += sign * v
+        out[row, col + j] += sign * v
 
 
 @njit
@@ -162,6 +164,31 @@ def pose_task(F, revolute, eef, target, T, J, r, Jr):
             Jr[3 + i, j] = c0 * J[3, j] + c1 * J[4, j] + c2 * J[5, j]
 
 
+#: A pair counts as violated (and gets the recovery speed) below d_safe - this, m.
+RECOVERY_BAND = 1e-4
+
+
+@njit
+def collision_bound(gain, d_safe, dist, v_min, v_max):
+    """Right-hand side h of the collision row -J qdot <= h of a pair at ``dist`` (signed,
+    m): the thesis's damper h = gain (dist - d_safe) (3.8)-(3.9) while the pair keeps
+    d_safe; for a violated pair (dist < d_safe - RECOVERY_BAND: too close, or inside) the
+    row demands recovery, dist' >= gain (d_safe - dist) clipped to [v_min, v_max] m/s, so an
+    arm that starts inside an obstacle, or was pushed in, gets out in finite time and at a
+    bounded speed."""
+    h = gain * (dist - d_safe)
+    if dist < d_safe - RECOVERY_BAND:
+        h = -min(max(-h, v_min), v_max)
+    return h
+
+
+@njit
+def collision_bounds(gain, d_safe, dist, v_min, v_max, out):
+    """:func:`collision_bound` of every distance of ``dist`` (k,) into ``out`` (k,)."""
+    for i in range(dist.shape[0]):
+        out[i] = collision_bound(gain, d_safe, dist[i], v_min, v_max)
+
+
 @njit
 def check_target(d_safe, d_ref, slack):
     """The distance a pair must keep at the end of a step: d_safe - slack, or, for a pair
@@ -183,8 +210,8 @@ ICOL_CAND, ICOL_ITER, ICOL_CONV, ICOL_INTER = 0, 1, 2, 3
 def distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_other,
                        cand_other_link, arm_link, kind, half, rot, pos, lo, hi, F, revolute,
                        F_others, rev_others, warm_last, warm_next, warm_ran, tol, max_iter,
-                       fout, iout, fam_count, fam_min, fam_rows, fam_gain, fam_dsafe, C, bu, bl, sense,
-                       d_cand, d_ref, cand_dsafe, slack):
+                       fout, iout, fam_count, fam_min, fam_rows, fam_gain, fam_dsafe, fam_vrec, C, bu, bl,
+                       sense, d_cand, d_ref, cand_dsafe, slack):
     """Broad phase, narrow phase and distance rows of one step; returns ``(k, rows, worst,
     short)``: the pairs measured, the constraint rows written, and the check below.
 
@@ -205,8 +232,8 @@ def distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_
     intersecting] (columns ``COL_*``, ``ICOL_*``); ``fam_count`` and ``fam_min`` receive rows and closest distance per family.
 
     For a family f with ``fam_rows[f]`` the pair's collision row (3.8)-(3.9) is also written
-    straight into the QP's arrays: ``C[j] = -jac`` and ``bu[n + j] = fam_gain[f] (dist -
-    fam_dsafe[f])``, ``bl[n + j] = -1e30`` (no lower bound), ``sense[n + j] = 0`` (an
+    straight into the QP's arrays: ``C[j] = -jac`` and ``bu[n + j]`` = :func:`collision_bound`
+    of the family's gain, d_safe and recovery speeds ``fam_vrec[f]`` = (v_min, v_max), ``bl[n + j] = -1e30`` (no lower bound), ``sense[n + j] = 0`` (an
     inequality), j = 0, 1, ... (the first n entries
     of ``bu``, ``bl`` are the simple bounds).
 
@@ -219,10 +246,6 @@ def distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_
     n_other = rev_others.shape[1]
     fam_count[:] = 0
     fam_min[:] = np.inf
-    pa = np.empty(3)
-    pb = np.empty(3)
-    nrm = np.empty(3)
-    ua = np.empty(3)
     k = 0
     nr = 0
     worst = np.inf
@@ -238,9 +261,9 @@ def distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_
             warm_ran[c] = False
             d_cand[c] = np.inf
             continue
-        dist, gap, it, conv, inter = pair_distance(
-            kind[a], half[a], rot[a], pos[a], kind[b], half[b], rot[b], pos[b],
-            warm_next[c], warm_ran[c], tol, max_iter, pa, pb, nrm, ua)
+        # narrow phase (no array views in this loop: each would cost reference counting)
+        dist, gap, it, conv, inter, pa, pb, nrm, ua = pair_distance_at(
+            kind, half, rot, pos, a, b, warm_next, c, warm_ran[c], tol, max_iter)
         for r in range(3):
             step = ua[r] - warm_last[c, r] if warm_ran[c] else 0.0
             warm_last[c, r] = ua[r]
@@ -253,23 +276,22 @@ def distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_
                 worst = margin
             if margin < 0.0:
                 short += 1
-        row = fout[k]
-        row[COL_DIST] = dist
-        row[COL_GAP] = gap
+        fout[k, COL_DIST] = dist
+        fout[k, COL_GAP] = gap
         for r in range(3):
-            row[COL_POINT_A + r] = pa[r]
-            row[COL_POINT_B + r] = pb[r]
-            row[COL_NORMAL + r] = nrm[r]
-        jac = row[COL_JAC:COL_JAC + n]
-        jac[:] = 0.0
-        normal_row(F, revolute, arm_link[a], pa, nrm, 1.0, jac)
+            fout[k, COL_POINT_A + r] = pa[r]
+            fout[k, COL_POINT_B + r] = pb[r]
+            fout[k, COL_NORMAL + r] = nrm[r]
+        # the row n^T (J_xa - J_xb) (3.4), and the other arm's block
+        for j in range(n + n_other):
+            fout[k, COL_JAC + j] = 0.0
+        add_normal_row(F, revolute, arm_link[a], pa, nrm, 1.0, fout, k, COL_JAC)
         if cand_self_link[c] >= 0:
-            normal_row(F, revolute, cand_self_link[c], pb, nrm, -1.0, jac)
-        jo = row[COL_JAC + n:COL_JAC + n + n_other]
-        jo[:] = 0.0
+            add_normal_row(F, revolute, cand_self_link[c], pb, nrm, -1.0, fout, k, COL_JAC)
         o = cand_other[c]
         if o >= 0:
-            normal_row(F_others[o], rev_others[o], cand_other_link[c], pb, nrm, -1.0, jo)
+            add_normal_row(F_others[o], rev_others[o], cand_other_link[c], pb, nrm, -1.0, fout,
+                           k, COL_JAC + n)
         iout[k, ICOL_CAND] = c
         iout[k, ICOL_ITER] = it
         iout[k, ICOL_CONV] = 1 if conv else 0
@@ -280,8 +302,9 @@ def distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_
             fam_min[f] = dist
         if fam_rows[f]:
             for j in range(n):
-                C[nr, j] = -jac[j]
-            bu[n + nr] = fam_gain[f] * (dist - fam_dsafe[f])
+                C[nr, j] = -fout[k, COL_JAC + j]
+            bu[n + nr] = collision_bound(fam_gain[f], fam_dsafe[f], dist, fam_vrec[f, 0],
+                                         fam_vrec[f, 1])
             bl[n + nr] = -1e30
             sense[n + nr] = 0
             nr += 1
