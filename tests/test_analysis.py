@@ -53,9 +53,10 @@ def test_map_finds_collisions_and_free_cells(scene, rng):
     m = analysis.cspace_distance_map(scene.arm, scene.walls, scene.q_start, (4, 5), grid=25)
     assert 0.0 < m.collision_fraction < 0.5
     Q = m.configurations()
-    hit = np.argwhere(m.dist == 0.0)
+    hit = np.argwhere(m.dist <= 0.0)
     for a, b in hit[rng.choice(len(hit), 5, replace=False)]:
-        assert direct(scene.arm, scene.walls, Q[a, b]) == 0.0
+        assert direct(scene.arm, scene.walls, Q[a, b]) == pytest.approx(m.dist[a, b], abs=1e-6)
+        assert m.dist[a, b] < 0.0                      # signed: the penetration depth
     # the map prunes: far fewer exact distances than a brute-force map would compute
     assert m.exact_pairs < 0.2 * m.candidate_pairs
 
@@ -75,7 +76,7 @@ def test_map_with_chest_and_mixed_primitives(scene, rng):
     Q = only.configurations()
     for a, b in zip(*sampled_cells(only, rng, 6)):
         assert abs(only.dist[a, b] - arm.compute_dist_chest(scene.chest, Q[a, b]).min_dist) < 1e-6
-    assert analysis.min_distance(arm, scene.chest, q) == 0.0          # as a plain RigidBody
+    assert analysis.min_distance(arm, scene.chest, q) < 0.0           # as a plain RigidBody
     assert analysis.min_distance(arm, (), q, chest=scene.chest) > 0.05  # with the exclusions
 
 
@@ -177,7 +178,7 @@ def test_figure(scene):
     np.testing.assert_allclose(heat[0].y, np.degrees(m.values_i))      # revolute: degrees
     np.testing.assert_allclose(heat[0].x, m.values_j)                  # prismatic: metres
     assert len(heat) == 2                                              # + collision overlay
-    np.testing.assert_array_equal(np.isfinite(np.asarray(heat[1].z, dtype=float)), m.dist == 0)
+    np.testing.assert_array_equal(np.isfinite(np.asarray(heat[1].z, dtype=float)), m.dist <= 0)
     names = [t.name for t in fig.data]
     star = fig.data[names.index("q (other joints fixed here)")]
     assert star.y[0] == pytest.approx(np.degrees(scene.q_start[4]))

@@ -1,6 +1,7 @@
 """The ``uaibot-davinci`` command: its files, its output streams, and argparse-style errors."""
 
 import json
+import re
 import math
 import shutil
 import subprocess
@@ -50,10 +51,10 @@ def test_thesis_command_writes_both_runs(tmp_path, capsys):
     free = strict_json((root / "no_collision_rows" / "summary.json").read_text())
     # the printed distance is the summary's, rounded to 0.1 mm
     assert f"closest wall {all_rows['min_dist_external_m']:.4f} m" in lines[0]
-    assert "closest wall 0.0000 m" in lines[1]
+    assert re.search(r"closest wall -0\.\d{4} m", lines[1])      # inside a wall: its depth
     assert all_rows["status"] == free["status"] == "converged"
     assert all_rows["min_dist_external_m"] >= 0.009            # d_safe kept (within 1 mm)
-    assert free["min_dist_external_m"] == 0.0                   # through a wall without rows
+    assert free["min_dist_external_m"] < -0.05                  # through a wall without rows
     for key in ("steps", "final_position_error_m", "final_axis_error_deg", "rows",
                 "build_time_s", "solve_time_s", "min_dist_self_m", "wall_clock_s"):
         assert key in all_rows

@@ -229,39 +229,133 @@ def test_witness_points_lie_on_the_surfaces(scene):
     assert np.allclose(res.normal[sep], n, atol=1e-12)
 
 
-def test_never_nan_or_negative_and_unit_normals(scene):
+def test_never_nan_signed_and_unit_normals(scene):
     *_, res = scene
-    for x in (res.dist, res.point_a, res.point_b, res.normal, res.gap):
+    for x in (res.dist, res.point_a, res.point_b, res.normal):
         assert np.all(np.isfinite(x))
-    assert np.all(res.dist >= 0.0)
+    sep = ~res.intersecting
+    assert np.all(np.isfinite(res.gap[sep]))
+    assert np.all(res.dist[sep] >= 0.0) and np.all(res.dist[~sep] <= 0.0)
     assert np.allclose(np.linalg.norm(res.normal, axis=1), 1.0)
 
 
-def test_intersecting_pairs(scene):
+# --- penetration: an independent reference -------------------------------------------------------
+
+def _support_np(prim, n):
+    """max over the primitive of n . x, for world directions n (k, 3): written here from the
+    shapes' definitions, independently of the kernels."""
+    c, rot = prim.htm[:3, 3], prim.htm[:3, :3]
+    m = n @ rot                                              # local directions
+    if isinstance(prim, Box):
+        h = np.abs(m) @ (np.array([prim.width, prim.depth, prim.height]) / 2)
+    elif isinstance(prim, Cylinder):
+        h = prim.radius * np.hypot(m[:, 0], m[:, 1]) + prim.height / 2 * np.abs(m[:, 2])
+    else:
+        h = prim.radius * np.linalg.norm(m, axis=1)
+    return h + n @ c
+
+
+def translation_to_separate(pa, pb, n):
+    """(k,) how far A must move along unit directions n (k, 3) to stop overlapping B: the
+    highest point of B minus the lowest point of A along n (any n: >= the depth)."""
+    return _support_np(pb, n) + _support_np(pa, -n)
+
+
+def brute_depth(pa, pb, rng):
+    """Penetration depth by search: the smallest translation over 4000 directions spread on
+    the sphere, refined around the 6 best by shrinking random trials (an upper bound that
+    converges to the depth)."""
+    k = np.arange(4000) + 0.5
+    phi, z = np.pi * (1 + 5 ** 0.5) * k, 1 - 2 * k / 4000
+    n = np.column_stack([np.sqrt(1 - z * z) * np.cos(phi), np.sqrt(1 - z * z) * np.sin(phi), z])
+    t = translation_to_separate(pa, pb, n)
+    best = np.inf
+    for i in np.argsort(t)[:6]:
+        d, ti, step = n[i], t[i], 0.05
+        while step > 1e-9:
+            trial = d + step * rng.standard_normal((16, 3))
+            trial /= np.linalg.norm(trial, axis=1, keepdims=True)
+            tt = translation_to_separate(pa, pb, trial)
+            j = np.argmin(tt)
+            if tt[j] < ti:
+                d, ti = trial[j], tt[j]
+            else:
+                step *= 0.6
+        best = min(best, ti)
+    return best
+
+
+def sat_depth_boxes(pa, pb):
+    """Exact penetration depth of two boxes: the smallest translation over the 15 separating
+    axes (face normals of both, cross products of their edges)."""
+    ra, rb = pa.htm[:3, :3].T, pb.htm[:3, :3].T
+    axes = list(ra) + list(rb) + [np.cross(a, b) for a in ra for b in rb]
+    axes = np.array([a / np.linalg.norm(a) for a in axes if np.linalg.norm(a) > 1e-9])
+    axes = np.vstack([axes, -axes])
+    return translation_to_separate(pa, pb, axes).min()
+
+
+def test_intersecting_pairs_report_minus_the_penetration_depth(scene):
     pa, pb, tags, ref, res = scene
-    inter = res.intersecting
-    assert inter.sum() >= 20
+    rng = np.random.default_rng(3)
+    inter = np.flatnonzero(res.intersecting)
+    assert inter.size >= 20
     assert np.all(ref[inter] <= 1e-6)                  # cvxopt agrees they overlap
-    assert np.all(res.dist[inter] == 0.0)
-    a, b = pack(pa), pack(pb)
-    # the witness is a common point (within tol) of both primitives
-    p = res.point_a[inter]
-    assert np.allclose(project(a.take(inter), p), p, atol=1e-12)
-    assert np.all(np.linalg.norm(project(b.take(inter), p) - p, axis=1) <= 1e-7)
+    boxes = 0
+    for i in inter:
+        a, b = pa[i], pb[i]
+        depth = -res.dist[i]
+        n = res.normal[i]
+        # sound: the reported depth is a translation along n that separates them
+        assert translation_to_separate(a, b, n[None])[0] == pytest.approx(depth, abs=1e-12)
+        moved = distance(a.moved(trn_np((depth + 1e-6) * n)), b)
+        assert moved.distance >= -1e-7                       # out (touching, at worst)
+        # and as small as an independent search finds (exact for two boxes)
+        if isinstance(a, Box) and isinstance(b, Box):
+            assert depth == pytest.approx(sat_depth_boxes(a, b), abs=1e-12)
+            assert res.gap[i] == 0.0
+            boxes += 1
+        else:
+            # an estimate for curved primitives: sound (above), and within 1 % of the best
+            # way out an independent search finds (the separating axes alone were up to
+            # thousands of times worse)
+            assert depth <= 1.01 * brute_depth(a, b, rng) + 1e-7
+        # witness points: A's deepest point and B's, depth apart along n
+        assert np.allclose(project(pack([a]), res.point_a[i]), res.point_a[i], atol=1e-12)
+        assert np.allclose(project(pack([b]), res.point_b[i]), res.point_b[i], atol=1e-12)
+        assert n @ (res.point_b[i] - res.point_a[i]) == pytest.approx(depth, abs=1e-12)
+    assert boxes >= 3
 
 
-def test_overlap_normal_and_coincident_centres():
+def trn_np(p):
+    out = np.eye(4)
+    out[:3, 3] = p
+    return out
+
+
+def test_overlap_depth_and_direction_on_known_cases():
     box = Box(np.eye(4), 0.2, 0.2, 0.2)
     right = Box(htm(np.eye(3), [0.15, 0.0, 0.01]), 0.2, 0.2, 0.2)     # overlap 5 cm along x
     r = distance(box, right)
-    assert r.intersecting and r.distance == 0.0
+    assert r.intersecting and r.distance == pytest.approx(-0.05, abs=1e-15)
     assert np.allclose(r.normal, [-1.0, 0.0, 0.0])                  # push a towards -x
+    # same centre: a 0.15 m move along a face normal clears each of these
     for other in (Ball(np.eye(4), 0.05), Cylinder(np.eye(4), 0.05, 0.1), Box(np.eye(4), 0.1, 0.2, 0.3)):
-        r = distance(box, other)                                       # same centre
-        assert r.intersecting and r.distance == 0.0
+        r = distance(box, other)
+        assert r.intersecting and r.distance == pytest.approx(-0.15, abs=1e-9)
         assert np.all(np.isfinite(r.normal)) and np.linalg.norm(r.normal) == pytest.approx(1.0)
     b1, b2 = Ball(np.eye(4), 0.1), Ball(htm(np.eye(3), [0.0, 0.05, 0.0]), 0.1)
-    assert np.allclose(distance(b1, b2).normal, [0.0, -1.0, 0.0])
+    r = distance(b1, b2)
+    assert np.allclose(r.normal, [0.0, -1.0, 0.0], atol=1e-6)
+    assert r.distance == pytest.approx(-0.15, abs=1e-9)
+    # a ball in a box's corner leaves through the nearest face, not along the diagonal
+    corner = Ball(htm(np.eye(3), [0.09, 0.09, 0.09]), 0.05)
+    assert distance(box, corner).distance == pytest.approx(-0.06, abs=1e-9)
+    # two parallel cylinders side by side: out sideways, along the line of their axes
+    c1 = Cylinder(np.eye(4), 0.05, 0.4)
+    c2 = Cylinder(htm(np.eye(3), [0.08, 0.0, 0.0]), 0.05, 0.4)
+    r = distance(c1, c2)
+    assert r.distance == pytest.approx(-0.02, abs=1e-7) and abs(r.normal[0] + 1) < 1e-6
 
 
 # --- properties -------------------------------------------------------------------------------
@@ -269,12 +363,20 @@ def test_overlap_normal_and_coincident_centres():
 def test_symmetry(scene):
     pa, pb, tags, ref, res = scene
     rev = distance_pairs(pack(pb), pack(pa))
-    assert np.all(np.abs(rev.dist - res.dist) <= 2e-7)
+    sep0 = ~res.intersecting
+    assert np.all(np.abs(rev.dist[sep0] - res.dist[sep0]) <= 2e-7)
     assert np.array_equal(rev.intersecting, res.intersecting)
     # normals agree as far as the certificate bounds them: z* = a* - b* is the unique
     # minimum-norm point of the convex set A - B, so any feasible z = a - b with
     # |z| <= |z*| + gap has |z - z*|^2 <= gap (2 |z*| + gap), and z / |z| is within
     # 2 |z - z*| / |z*| of the exact normal
+    inter = res.intersecting
+    # overlaps: the same depth both ways for two boxes (exact), within 2 % otherwise (the
+    # estimate's search starts from each side's own candidates)
+    boxes = np.array([isinstance(a, Box) and isinstance(b, Box) for a, b in zip(pa, pb)])
+    diff = np.abs(rev.dist - res.dist)
+    assert np.all(diff[inter & boxes] <= 1e-12)
+    assert np.all(diff[inter] <= 0.02 * np.abs(res.dist[inter]) + 1e-7)
     sep = ~res.intersecting
     err = np.linalg.norm(rev.normal[sep] + res.normal[sep], axis=1)
     assert np.all(err <= _normal_bound(res, sep) + _normal_bound(rev, sep) + 1e-9)
@@ -294,7 +396,9 @@ def test_rigid_motion_invariance(scene):
     rng = np.random.default_rng(9)
     motion = htm(rand_rot(rng), rng.uniform(-2, 2, 3))
     moved = distance_pairs(pack([p.moved(motion) for p in pa]), pack([p.moved(motion) for p in pb]))
-    assert np.all(np.abs(moved.dist - res.dist) <= 2e-7)
+    diff, inter = np.abs(moved.dist - res.dist), res.intersecting
+    assert np.all(diff[~inter] <= 2e-7)
+    assert np.all(diff[inter] <= 0.02 * np.abs(res.dist[inter]) + 1e-7)   # the estimate
     sep = ~res.intersecting
     pts = res.point_a[sep] @ motion[:3, :3].T + motion[:3, 3]
     assert np.all(np.linalg.norm(moved.point_a[sep] - pts, axis=1)[ref[sep] > 1e-3] <= 1e-3)
@@ -305,7 +409,10 @@ def test_warm_start(scene):
     a, b = pack(pa), pack(pb)
     warm = distance_pairs(a, b, warm_a=res.point_a)
     assert warm.converged.all()
-    assert np.all(warm.iterations <= 2) and np.mean(warm.iterations == 1) > 0.95
+    # (an overlapping pair's point_a is A's deepest point, not a common point: its warm
+    # start may take a sweep more)
+    sep = ~res.intersecting
+    assert np.all(warm.iterations[sep] <= 2) and np.mean(warm.iterations[sep] == 1) > 0.95
     assert np.all(np.abs(warm.dist - res.dist) <= 2e-7)
     # after a small motion (1e-4 m, 1e-4 rad) the warm start still needs only a few sweeps
     rng = np.random.default_rng(4)

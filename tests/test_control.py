@@ -186,7 +186,7 @@ def test_arm_to_arm_rows_keep_two_arms_apart(davinci):
             assert "arm:arm2" in run.rows_by_family and run.rows_by_family["arm:arm2"].max() > 0
             assert run.status != "converged" and d.min() >= 0.01 - 1e-3
         else:
-            assert run.status == "converged" and d.min() == 0.0
+            assert run.status == "converged" and d.min() < -0.01          # into arm 2
 
 
 def test_solver_status_is_what_the_backend_reported(davinci):

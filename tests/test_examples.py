@@ -81,7 +81,7 @@ def test_results_of_the_examples_make_sense(ran):
     all_rows, free = runs["all"], runs["joint limits + passive only"]
     assert all_rows["status"] == free["status"] == "converged"
     assert all_rows["min_wall_dist_true_m"] >= 0.01 - 1e-3      # d_safe kept
-    assert free["min_wall_dist_true_m"] == 0.0                    # through a wall
+    assert free["min_wall_dist_true_m"] < -0.05                   # through a wall (its depth)
     assert all_rows["build_mean_s"] > free["build_mean_s"]
     assert free["rows_min"] == free["rows_max"] < all_rows["rows_min"]
     assert "| all | converged |" in stdout                        # the table is printed

@@ -75,7 +75,11 @@ def test_all_rows_converge_and_keep_d_safe(scene, run_all):
 def test_without_collision_rows_the_arm_goes_through_a_wall(scene, run_free):
     assert run_free.status == "converged"
     d_true = true_min_distance(scene.arm, run_free.q, scene.walls)
-    assert d_true.min() == 0.0
+    # through a wall, and the depth is shown (signed distances: the thesis drew it as 0)
+    assert d_true.min() < -0.05
+    near = d_true < 0.5
+    np.testing.assert_allclose(run_free.min_dist_external[near], d_true[near], atol=1e-6)
+    assert run_free.summary()["min_dist_external_m"] == pytest.approx(d_true.min(), abs=1e-6)
     assert set(run_free.rows_by_family) == {"joint_limits", "velocity_limits", "coupling"}
     # 2n joint-limit rows, 2n speed-limit rows, two coupling equalities
     assert run_free.n_rows.min() == run_free.n_rows.max() == 4 * scene.arm.n + 2

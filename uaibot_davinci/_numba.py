@@ -19,11 +19,48 @@ inside their functions, so ``import uaibot_davinci`` does not load numba.
 
 from __future__ import annotations
 
+import hashlib
+from pathlib import Path
 from typing import Any, Callable
 
 import numba
 
-__all__ = ["njit"]
+__all__ = ["njit", "KERNEL_SOURCES"]
+
+#: The kernel modules, relative to the package. numba's cache of a kernel is keyed on its own
+#: source file only, so a kernel that inlines one from another module (the row kernel and
+#: the narrow phase) would keep running the old code after that module changes: the caches
+#: of all of them are dropped together whenever any of their sources changes (below).
+KERNEL_SOURCES = ("collision/kernels.py", "robots/kernels.py", "control/kernels.py")
+
+
+def _drop_stale_caches() -> None:
+    """Delete the kernels' numba caches when the kernel sources differ from the ones they
+    were compiled from (a stamp named after a digest of the sources, in each cache folder).
+    A read-only install has no such folders to manage (numba then caches elsewhere, and the
+    sources do not change)."""
+    root = Path(__file__).resolve().parent
+    try:
+        digest = hashlib.sha1(b"".join((root / f).read_bytes() for f in KERNEL_SOURCES))
+    except OSError:
+        return
+    stamp = f"kernels-{digest.hexdigest()[:16]}.stamp"
+    for f in KERNEL_SOURCES:
+        cache = (root / f).parent / "__pycache__"
+        if (cache / stamp).exists():
+            continue
+        try:
+            cache.mkdir(exist_ok=True)
+            for old in cache.glob("kernels.*.nb[ic]"):
+                old.unlink()
+            for old in cache.glob("kernels-*.stamp"):
+                old.unlink()
+            (cache / stamp).touch()
+        except OSError:
+            pass
+
+
+_drop_stale_caches()
 
 
 def njit(fn: Callable[..., Any] | None = None, *, inline: str = "never") -> Any:

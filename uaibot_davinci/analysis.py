@@ -103,7 +103,7 @@ class CSpaceMap:
 
     @property
     def collision_fraction(self) -> float:
-        """Share of grid cells in collision (dist == 0), in [0, 1]."""
+        """Share of grid cells in collision (signed dist <= 0), in [0, 1]."""
         return float(np.mean(self.dist <= 0.0))
 
     def argmin(self) -> tuple[int, int]:
@@ -596,7 +596,7 @@ def _map_traces(m: CSpaceMap, trajectory: Any, d_safe: float | None, zmax: float
                                  colorscale=[[0, _COLLISION_COLOR], [1, _COLLISION_COLOR]],
                                  zmin=0, zmax=1, name="collision"))
     # legend entry for the collision colour (heat maps have no legend symbol of their own)
-    traces.append(go.Scatter(x=[None], y=[None], mode="markers", name="collision (d = 0)",
+    traces.append(go.Scatter(x=[None], y=[None], mode="markers", name="collision (d <= 0)",
                              marker=dict(symbol="square", size=12, color=_COLLISION_COLOR),
                              showlegend=legend, legendgroup="collision"))
     if d_safe is not None and np.nanmin(m.dist) < float(d_safe) < np.nanmax(z):

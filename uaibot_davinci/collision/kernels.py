@@ -28,10 +28,11 @@ a pair's answer never depends on the other pairs of its batch.
 
 # CHECKLIST: to add a primitive type (a capsule, say), touch every one of these places:
 #   1. types.py: a new type code (CAPSULE = 3), N_TYPES and TYPE_NAMES.
-#   2. this file: _capsule_project, _capsule_project_jac, _capsule_support, _capsule_extent
-#      (next to the other types, same signatures: tuples in, tuples out), and a branch for
-#      the new code in each of _project, _project_jac, _support and _extent (the array
-#      wrappers project_local, project_local_jac, support_local, aabb_extent call those).
+#   2. this file: _capsule_project, _capsule_project_jac, _capsule_support,
+#      _capsule_support_point, _capsule_extent (next to the other types, same signatures:
+#      tuples in, tuples out), and a branch for the new code in each of _project,
+#      _project_jac, _support, _support_point and _extent (the array wrappers
+#      project_local, project_local_jac, support_local, aabb_extent call those).
 #   3. this file, _sat_candidate: the separating-axis candidates of an overlapping pair. A
 #      capsule's axis is one of its frame axes (already candidates); a type whose faces are
 #      not normal to its frame axes (a prism, say) needs its face normals added there.
@@ -67,6 +68,20 @@ MU_UP = 4.0
 #: A pair whose best pair of points came from a Newton step stops only when its gap is at
 #: most NEWTON_TOL * tol (a certified distance does not certify the witness direction).
 NEWTON_TOL = 1e-2
+#: The penetration search on the sphere stops when its step (radians) falls below this, or
+#: after PENETRATION_MAX_ITER steps.
+PENETRATION_STEP_MIN = 1e-10
+PENETRATION_MAX_ITER = 200
+#: Directions spread evenly on the sphere (a Fibonacci lattice) where the penetration search
+#: of a pair with a curved primitive also starts, and how many of the best starts it follows.
+_K = np.arange(96) + 0.5
+_Z = 1.0 - 2.0 * _K / 96
+PENETRATION_SEEDS = np.column_stack((np.sqrt(1.0 - _Z * _Z) * np.cos(np.pi * (1 + 5 ** 0.5) * _K),
+                                     np.sqrt(1.0 - _Z * _Z) * np.sin(np.pi * (1 + 5 ** 0.5) * _K),
+                                     _Z))
+PENETRATION_STARTS = 6
+#: Tangent directions a round of the local search tries, besides the gradient's.
+DESCENT_DIRECTIONS = 8
 #: Smallest length of a direction used as a normal (below it the direction is noise).
 _TINY = 1e-300
 #: Separating-axis candidates shorter than this (parallel axes' cross product, coincident
@@ -97,6 +112,13 @@ def _box_project_jac(h, x):
 def _box_support(h, n):
     """``max_{x in box} n . x = sum_i half_i |n_i|``."""
     return h[0] * abs(n[0]) + h[1] * abs(n[1]) + h[2] * abs(n[2])
+
+
+@njit
+def _box_support_point(h, n):
+    """A point of the box where ``n . x`` is largest: ``half_i sign(n_i)`` (the centre of
+    the face or edge where n has zero components)."""
+    return (h[0] * _sign(n[0]), h[1] * _sign(n[1]), h[2] * _sign(n[2]))
 
 
 @njit
@@ -146,6 +168,15 @@ def _cylinder_support(h, n):
 
 
 @njit
+def _cylinder_support_point(h, n):
+    """A point of the cylinder where ``n . x`` is largest: the rim point along the radial
+    part of n (the axis when n has none), on the cap n points to (mid-height if n_z = 0)."""
+    rho = math.sqrt(n[0] * n[0] + n[1] * n[1])
+    s = h[0] / rho if rho > 0.0 else 0.0
+    return (n[0] * s, n[1] * s, h[2] * _sign(n[2]))
+
+
+@njit
 def _cylinder_extent(h, R):
     """World AABB half extents: ``r sqrt(R_i0^2 + R_i1^2) + (h/2) |R_i2|`` along axis i."""
     return (h[0] * math.sqrt(R[0] * R[0] + R[1] * R[1]) + h[2] * abs(R[2]),
@@ -187,6 +218,14 @@ def _ball_support(h, n):
 
 
 @njit
+def _ball_support_point(h, n):
+    """The point of the ball where ``n . x`` is largest: ``r n / |n|``."""
+    rho = math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+    s = h[0] / rho if rho > 0.0 else 0.0
+    return (n[0] * s, n[1] * s, n[2] * s)
+
+
+@njit
 def _ball_extent(h, R):
     """World AABB half extents: the radius along every axis."""
     return h[0], h[0], h[0]
@@ -222,6 +261,16 @@ def _support(kind, h, n):
     if kind == CYLINDER:
         return _cylinder_support(h, n)
     return _ball_support(h, n)
+
+
+@njit(inline="always")
+def _support_point(kind, h, n):
+    """A point of primitive (``kind``, ``h``) where ``n . x`` is largest (local, tuples)."""
+    if kind == BOX:
+        return _box_support_point(h, n)
+    if kind == CYLINDER:
+        return _cylinder_support_point(h, n)
+    return _ball_support_point(h, n)
 
 
 @njit
@@ -317,6 +366,28 @@ def _dot(a, b):
 @njit
 def _norm(a):
     return math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+
+
+@njit
+def _cross(a, b):
+    """a x b."""
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+@njit
+def _tangent_basis(n):
+    """Two unit vectors orthogonal to the unit vector n and to each other."""
+    a = (1.0, 0.0, 0.0) if abs(n[0]) < 0.9 else (0.0, 1.0, 0.0)
+    u = _cross(n, a)
+    lu = _norm(u)
+    u = (u[0] / lu, u[1] / lu, u[2] / lu)
+    return u, _cross(n, u)
+
+
+@njit
+def _sign(x):
+    """-1, 0 or 1."""
+    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
 
 
 @njit
@@ -581,29 +652,101 @@ def _sat_candidate(k, R, c):
 
 
 @njit
-def _penetration_normal(kind_a, half_a, kind_b, half_b, R, c):
-    """Separating-axis estimate (A-local unit vector) of the direction along which A must
-    move least to stop overlapping B: among the candidates of :func:`_sat_candidate`, both
-    signs, the one with the smallest depth ``h_A(n) + h_B(R n) + n . c``. Exact for two
-    boxes, an estimate otherwise; always finite (A's axes never degenerate)."""
-    best = np.inf
-    out = (1.0, 0.0, 0.0)
+def _separation(kind_a, half_a, kind_b, half_b, R, c, n):
+    """How far A (at the origin) must move along the unit direction ``n`` (A-local) to
+    stop overlapping B (centre ``c``, axes R): ``t(n) = h_A(n) + h_B(R n) + n . c``. Every
+    direction gives an upper bound of the penetration depth (the least such move)."""
+    return _support(kind_a, half_a, n) + _support(kind_b, half_b, _mul(R, n)) + _dot(n, c)
+
+
+@njit
+def _descend(kind_a, half_a, kind_b, half_b, R, c, n, t):
+    """Local search on the sphere from the unit direction n (with t = t(n)) for a smaller
+    :func:`_separation`: each round tries a step down the tangent part of its gradient
+    ``s_A(n) + R^T s_B(R n) + c`` (support points s) and a step along tangent directions (t is
+    not smooth where a box's support point jumps; a pattern search still descends there:
+    DESCENT_DIRECTIONS around n, turned by half their spacing every other round),
+    doubling the step on success and halving it on failure. Returns (t, n, rounds)."""
+    step = 0.25                                      # radians, roughly
+    it = 0
+    while step > PENETRATION_STEP_MIN and it < PENETRATION_MAX_ITER:
+        it += 1
+        gb = _mul_t(R, _support_point(kind_b, half_b, _mul(R, n)))
+        ga = _support_point(kind_a, half_a, n)
+        g = (ga[0] + gb[0] + c[0], ga[1] + gb[1] + c[1], ga[2] + gb[2] + c[2])
+        gn = _dot(g, n)
+        tang = (g[0] - gn * n[0], g[1] - gn * n[1], g[2] - gn * n[2])
+        u, v = _tangent_basis(n)
+        improved = False
+        for k in range(DESCENT_DIRECTIONS + 1):
+            if k == 0:
+                tl = _norm(tang)
+                if tl <= 1e-15 * (abs(gn) + 1.0):
+                    continue
+                d = (-tang[0] / tl, -tang[1] / tl, -tang[2] / tl)
+            else:                                   # directions around n, turned each round
+                ang = 2.0 * math.pi * (k - 1 + 0.5 * (it % 2)) / DESCENT_DIRECTIONS
+                ca, sa = math.cos(ang), math.sin(ang)
+                d = (ca * u[0] + sa * v[0], ca * u[1] + sa * v[1], ca * u[2] + sa * v[2])
+            trial = (n[0] + step * d[0], n[1] + step * d[1], n[2] + step * d[2])
+            tr = _norm(trial)
+            trial = (trial[0] / tr, trial[1] / tr, trial[2] / tr)
+            tt = _separation(kind_a, half_a, kind_b, half_b, R, c, trial)
+            if tt < t:
+                t = tt
+                n = trial
+                improved = True
+                break
+        step = min(2.0 * step, 0.5) if improved else 0.5 * step
+    return t, n, it
+
+
+@njit
+def _penetration(kind_a, half_a, kind_b, half_b, R, c):
+    """Penetration depth of an overlapping pair and the direction A leaves along: the
+    smallest translation ``t(n)`` (:func:`_separation`) over unit directions n.
+
+    First the separating-axis candidates (:func:`_sat_candidate`, both signs): for two
+    boxes the minimum over them is the exact depth (the faces of their Minkowski difference
+    are normal to the face normals and the edge cross products). A pair with a curved
+    primitive has its way out between those, and t has a local minimum per face of the
+    Minkowski difference: the candidates and PENETRATION_SEEDS directions spread on the
+    sphere are evaluated, and a local search (:func:`_descend`) runs from the best
+    PENETRATION_STARTS of them. Every direction gives a translation that separates the
+    pair, so the result is an upper bound of the depth (never an optimistic distance).
+    Returns ``(depth, n, rounds)``, n an A-local unit vector (pointing from B towards A)."""
+    n_seed = PENETRATION_SEEDS.shape[0]
+    m = 32 + (0 if kind_a == BOX and kind_b == BOX else n_seed)
+    ts = np.full(m, np.inf)
+    ns = np.zeros((m, 3))
     for k in range(16):
         n = _sat_candidate(k, R, c)
         length = _norm(n)
         if length <= _SAT_MIN:
             continue
         n = (n[0] / length, n[1] / length, n[2] / length)
-        # the primitives are centrally symmetric: h(-n) = h(n)
-        supp = _support(kind_a, half_a, n) + _support(kind_b, half_b, _mul(R, n))
-        proj = _dot(n, c)
         for side in range(2):
             sign = 1.0 - 2.0 * side
-            depth = supp + sign * proj
-            if depth < best:
-                best = depth
-                out = (sign * n[0], sign * n[1], sign * n[2])
-    return out
+            j = 2 * k + side
+            ns[j, 0], ns[j, 1], ns[j, 2] = sign * n[0], sign * n[1], sign * n[2]
+            ts[j] = _separation(kind_a, half_a, kind_b, half_b, R, c, _row(ns, j))
+    for j in range(32, m):
+        ns[j] = PENETRATION_SEEDS[j - 32]
+        ts[j] = _separation(kind_a, half_a, kind_b, half_b, R, c, _row(ns, j))
+    order = np.argsort(ts)
+    best, n_best = ts[order[0]], _row(ns, order[0])
+    if kind_a == BOX and kind_b == BOX:
+        return best, n_best, 0
+    rounds = 0
+    for s in range(min(PENETRATION_STARTS, m)):
+        j = order[s]
+        if ts[j] == np.inf:
+            break
+        t, n, it = _descend(kind_a, half_a, kind_b, half_b, R, c, _row(ns, j), ts[j])
+        rounds += it
+        if t < best:
+            best, n_best = t, n
+    return best, n_best, rounds
 
 
 @njit(inline="always")
@@ -665,16 +808,23 @@ def _pair(kind_a, half_a, rot_a, pos_a, kind_b, half_b, rot_b, pos_b, u0, tol, m
     intersecting = best_ub <= tol
     converged = best_ub - lb0 <= tol
     if intersecting:
-        dist = 0.0
-        gap = best_ub                            # |0 - exact| <= ub
-        n = _penetration_normal(kind_a, half_a, kind_b, half_b, R, c)
+        # signed: minus the penetration depth (exact for two boxes, an upper bound of the
+        # depth otherwise, so never an optimistic distance); the witness points are A's
+        # deepest point along -n and B's along +n: n . (point_b - point_a) = depth
+        depth, n, _ = _penetration(kind_a, half_a, kind_b, half_b, R, c)
+        dist = -max(depth, 0.0)
+        gap = 0.0 if (kind_a == BOX and kind_b == BOX) else np.inf
+        common = best_g                          # the next call's warm start
+        best_g = _support_point(kind_a, half_a, (-n[0], -n[1], -n[2]))
+        best_q = _add(c, _mul_t(R, _support_point(kind_b, half_b, _mul(R, n))))
     else:
         dist = best_ub
         gap = best_ub - lb0
         n = ((best_g[0] - best_q[0]) / best_ub, (best_g[1] - best_q[1]) / best_ub,
              (best_g[2] - best_q[2]) / best_ub)
+        common = best_g
     return (dist, gap, iterations, converged, intersecting, _affine(rot_a, best_g, pos_a),
-            _affine(rot_a, best_q, pos_a), _mul(rot_a, n), best_g)
+            _affine(rot_a, best_q, pos_a), _mul(rot_a, n), common)
 
 
 @njit
@@ -713,14 +863,19 @@ def pair_distance(kind_a, half_a, rot_a, pos_a, kind_b, half_b, rot_b, pos_b, u0
         u0: (3,) start point in A's local frame, used when ``has_u0`` (else A's centre).
         tol: certified accuracy, m (> 0). max_iter: iterations allowed (>= 1).
         point_a, point_b, normal, local_a: (3,) outputs: world witness points, the unit
-            normal from point_b to point_a (for intersecting pairs the separating-axis
-            penetration-direction estimate, :func:`_penetration_normal`), and point_a in
-            A's local frame (the next call's warm start).
+            normal from point_b to point_a (moving A along it increases the distance), and
+            point_a in A's local frame (the next call's warm start). For an intersecting
+            pair: the direction A leaves along (:func:`_penetration`), A's deepest point
+            along -normal and B's along +normal; local_a is then the common point the
+            projections found (a better warm start than the deepest point).
 
     Returns:
-        ``(dist, gap, iterations, converged, intersecting)``: the distance (>= 0, 0 for an
-        intersecting pair), a certified bound on its error, the iterations used, whether
-        the gap reached tol, whether the pair is closer than tol.
+        ``(dist, gap, iterations, converged, intersecting)``: the signed distance (minus
+        the penetration depth for an intersecting pair: exact for two boxes, else an upper
+        bound of the depth, so the distance is never optimistic), a certified bound on its
+        error (inf for an overlap involving a curved primitive: the depth is an estimate),
+        the iterations used, whether the gap reached tol, whether the pair overlaps (is
+        closer than tol).
     """
     start = _vec(u0) if has_u0 else (0.0, 0.0, 0.0)
     dist, gap, it, conv, inter, pa, pb, nrm, la = _pair(

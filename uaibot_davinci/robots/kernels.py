@@ -323,7 +323,7 @@ def min_distance_batch(Q, theta, d, cos_alpha, sin_alpha, a, revolute, base, lin
     Branch and bound per configuration: the AABB distance is a lower bound of each pair's
     distance, so pairs are taken in increasing order of it and the exact (alternating
     projections) distance is computed only while that bound is below the best distance so
-    far. A pair is warm-started from its witness point in the previous configuration (the
+    far; every pair whose AABBs overlap is measured (its signed distance can be negative). A pair is warm-started from its witness point in the previous configuration (the
     grid moves little from cell to cell). ``exact`` (1,) counts the exact distances.
     """
     B = Q.shape[0]
@@ -374,7 +374,9 @@ def min_distance_batch(Q, theta, d, cos_alpha, sin_alpha, a, revolute, base, lin
         b = np.inf
         for t in range(p * K):
             c = order[t]
-            if lb[c] == np.inf or math.sqrt(lb[c]) >= b:
+            # the AABB distance bounds a pair's distance from below, but an overlap's signed
+            # distance is negative: pairs whose AABBs overlap (lb = 0) are all measured
+            if lb[c] == np.inf or (lb[c] > 0.0 and math.sqrt(lb[c]) >= b):
                 break
             i = c // K
             j = c - i * K
