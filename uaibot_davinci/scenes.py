@@ -2,10 +2,15 @@
 
 Five walls (boxes rotated by roty(-pi/2)) that leave holes, the target below one of them, the
 chest's five boxes, and the start configuration of arm index 1. Values: the thesis (docs/method.md).
+
+:func:`random_thesis` draws thesis-like scenes (the walls moved, tilted and rescaled; random
+reachable targets) for safety tests and benchmarks; :func:`start_is_clear` says whether a
+scene's start keeps every controlled pair at d_safe.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -15,7 +20,7 @@ from .robots.davinci import DaVinci, create_davinci
 from .robots.manipulator import Manipulator, RigidBody
 from .spatial import rotx, roty, rotz, trn
 
-__all__ = ["Scene", "thesis", "THESIS_WALLS"]
+__all__ = ["Scene", "thesis", "random_thesis", "start_is_clear", "THESIS_WALLS"]
 
 #: (name, centre (m), width, depth, height) of the thesis's walls, before roty(-pi/2).
 THESIS_WALLS = (
@@ -54,3 +59,114 @@ def thesis() -> Scene:
     q = arm.q0.copy()
     q[3], q[4], q[5], q[6], q[7] = np.deg2rad([-179.0, -90.0, -120.0, -110.0, 0.0])
     return Scene(davinci, arm, 1, walls, davinci.chest, target, q)
+
+
+#: Half-width of the random target configurations around the start (:func:`random_thesis`):
+#: revolute joints in rad; prismatic joints as a fraction of their range.
+TARGET_SPREAD_REVOLUTE = 0.6
+TARGET_SPREAD_PRISMATIC = 0.25
+
+
+def _real(value: object, name: str) -> float:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer,
+                                                                     np.floating)):
+        raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ValueError(f"{name} must be a finite number, got {value!r}")
+    return v
+
+
+def random_thesis(seed: int, shift: float = 0.065, turn_deg: float = 15.0,
+                  scale: tuple[float, float] = (0.2, 2.0),
+                  thesis_target_prob: float = 0.3) -> Scene:
+    """A random thesis-like scene, the same for the same ``seed``.
+
+    Starts from :func:`thesis` (same cart, arm index 1, chest and start configuration) and
+    draws, with ``numpy.random.default_rng(seed)``:
+
+    - every wall moved by a uniform offset in [-shift, shift] per world axis (up to
+      sqrt(3) shift, about 11 cm by default), turned about its centre by two uniform angles
+      in [-turn_deg, turn_deg] about the world x and y axes (the thesis walls are horizontal
+      plates: this tilts them), and rescaled (all three sides) by one uniform factor in
+      ``scale`` per wall;
+    - the target: the thesis's with probability ``thesis_target_prob``, else the end
+      effector's pose at a random configuration near the start (each independent joint moved
+      by up to ``TARGET_SPREAD_REVOLUTE`` rad, or ``TARGET_SPREAD_PRISMATIC`` of a prismatic
+      joint's range; the coupled joints follow their leaders as at the start; then clipped to
+      the joint limits), so it is reachable by the arm (not necessarily without collision).
+
+    The start may touch or overlap a wall (a large wall moved onto the arm): check it with
+    :func:`start_is_clear`.
+
+    Args:
+        seed: a non-negative integer.
+        shift: maximum offset per axis, m (>= 0).
+        turn_deg: maximum tilt about each of the two axes, degrees, in [0, 180].
+        scale: (lo, hi) range of the size factor, 0 < lo <= hi.
+        thesis_target_prob: probability of the thesis target, in [0, 1].
+
+    Raises:
+        TypeError / ValueError naming the argument.
+    """
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)):
+        raise TypeError(f"seed must be an integer, got {type(seed).__name__}")
+    if seed < 0:
+        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+    shift = _real(shift, "shift")
+    if shift < 0:
+        raise ValueError(f"shift must be >= 0 m, got {shift!r}")
+    turn_deg = _real(turn_deg, "turn_deg")
+    if not 0 <= turn_deg <= 180:
+        raise ValueError(f"turn_deg must be in [0, 180] degrees, got {turn_deg!r}")
+    try:
+        lo, hi = scale
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"scale must be a pair (lo, hi) of factors, got {scale!r}") from exc
+    lo, hi = _real(lo, "scale[0]"), _real(hi, "scale[1]")
+    if not 0 < lo <= hi:
+        raise ValueError(f"scale must have 0 < lo <= hi, got {scale!r}")
+    p = _real(thesis_target_prob, "thesis_target_prob")
+    if not 0 <= p <= 1:
+        raise ValueError(f"thesis_target_prob must be in [0, 1], got {thesis_target_prob!r}")
+
+    rng = np.random.default_rng(int(seed))
+    base = thesis()
+    turn = np.deg2rad(turn_deg)
+    walls = []
+    for name, c, w, d, h in THESIS_WALLS:
+        offset = rng.uniform(-shift, shift, 3)
+        ax, ay = rng.uniform(-turn, turn, 2)
+        k = rng.uniform(lo, hi)
+        pose = trn(np.asarray(c) + offset) @ rotx(ax) @ roty(ay) @ roty(-np.pi / 2)
+        walls.append(Box(pose, k * w, k * d, k * h, name=name))
+    arm = base.arm
+    if rng.uniform() < p:
+        target = base.target
+    else:
+        q0 = base.q_start
+        lim = arm.joint_limits
+        rev = np.asarray(arm.kernel_arrays.revolute, dtype=bool)
+        span = np.where(rev, TARGET_SPREAD_REVOLUTE,
+                        TARGET_SPREAD_PRISMATIC * (lim[:, 1] - lim[:, 0]))
+        q = q0 + rng.uniform(-1.0, 1.0, arm.n) * span
+        for cp in arm.couplings:                 # followers keep their offset at the start
+            q[cp.follower] = (q0[cp.follower] - cp.ratio * q0[cp.leader]) + cp.ratio * q[cp.leader]
+        q = np.clip(q, lim[:, 0], lim[:, 1])
+        target = arm.fkm(q)
+    return Scene(base.davinci, arm, base.arm_index, walls, base.chest, target, base.q_start)
+
+
+def start_is_clear(scene: Scene, d_safe: float = 0.01) -> bool:
+    """Whether every pair the controller keeps apart is at >= ``d_safe`` (m) at the start
+    ``scene.q_start``: the arm against every wall and the chest (without the model's
+    ``arm.chest_excluded`` parts), and against itself (``arm.compute_dist_auto``)."""
+    from .analysis import min_distance
+
+    d_safe = _real(d_safe, "d_safe")
+    if d_safe < 0:
+        raise ValueError(f"d_safe must be >= 0 m, got {d_safe!r}")
+    arm, q = scene.arm, scene.q_start
+    if min_distance(arm, scene.walls, q, chest=scene.chest) < d_safe:
+        return False
+    return bool(arm.compute_dist_auto(q).min_dist >= d_safe)
