@@ -467,6 +467,7 @@ def test_status_solver_failed(thesis, collision_rows):
     assert res.status == "solver_failed" and res.steps == 1
     assert res.end_reason and res.end_reason == res.solver_status[-1]
     assert res.end_reason.startswith("softened") == collision_rows
+    assert res.end_reason.endswith("conflicting rows: contradiction")   # which family
     np.testing.assert_array_equal(res.qdot[-1], np.zeros(thesis.arm.n))
     np.testing.assert_array_equal(res.q_final, thesis.q_start)
     assert res.rows_by_family["contradiction"].tolist() == [2]
@@ -490,7 +491,8 @@ def test_a_softened_step_names_the_violated_pair(thesis):
     step = ctrl.step(thesis.q_start, 0.03)
     assert step.found and step.softened and step.solver_status.startswith("softened")
     names = {(v["family"], v["link"], v["primitive"], v["obstacle"]) for v in step.violations}
-    assert ("external", 0, 0, len(walls) - 1) in names
+    # one slack per row: only the pair in conflict gives way
+    assert names == {("external", 0, 0, len(walls) - 1)}
     for v in step.violations:
         assert v["excess"] > 0 and set(v) >= {"family", "link", "primitive", "obstacle",
                                               "obstacle_link", "distance", "excess"}
@@ -574,8 +576,6 @@ EXTREME = [
 ]
 
 
-@pytest.mark.xfail(strict=True, reason="issue 11 point 5: sizes float64 cannot handle are not "
-                   "refused yet (collision/primitives.py constructors, collision/_checks.py)")
 @pytest.mark.parametrize("label, make, name", EXTREME, ids=[e[0] for e in EXTREME])
 def test_extreme_sizes_are_refused_by_name(label, make, name):
     with pytest.raises(ValueError, match=name):

@@ -163,3 +163,20 @@ def as_gain(value: Any, name: str, allow_zero: bool = False) -> float:
         want = ">= 0" if allow_zero else "> 0"
         raise ValueError(f"{name} must be a finite number {want}, got {value!r}")
     return v
+
+
+#: The sizes a collision primitive may have, m: below MIN_SIZE or above MAX_SIZE the
+#: distances' rounding margin (4 eps S^2 for a pair of size S) or float64 itself (squares of
+#: 1e160 overflow) makes the answers meaningless, so such sizes are refused.
+MIN_SIZE = 1e-9
+MAX_SIZE = 1e4
+
+
+def as_size(value: Any, name: str) -> float:
+    """``value`` as a primitive's size in metres: a finite number in [MIN_SIZE, MAX_SIZE]
+    (``TypeError`` / ``ValueError`` naming the argument otherwise)."""
+    v = as_positive(value, name)
+    if not MIN_SIZE <= v <= MAX_SIZE:
+        raise ValueError(f"{name} must lie in [{MIN_SIZE:g}, {MAX_SIZE:g}] m (sizes float64 "
+                         f"distances cannot handle are refused), got {value!r}")
+    return v

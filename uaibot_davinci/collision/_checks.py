@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from ..validation import HTM_TOL, as_finite_array
+from ..validation import HTM_TOL, MAX_SIZE, MIN_SIZE, as_finite_array
 from .primitives import PrimitiveArrays
 from .types import N_TYPES, TYPE_NAMES
 
@@ -45,8 +45,10 @@ def check_arrays(arrays: Any, name: str, k: int | None = None) -> PrimitiveArray
         # one reduction each: a NaN or inf anywhere makes the sum non-finite
         if not np.isfinite(rot.sum() + pos.sum()):
             raise ValueError(f"{name}: rot and pos must contain only finite numbers")
-        if not (half.min() > 0.0 and np.isfinite(half.sum())):
-            raise ValueError(f"{name}.half must be positive finite half sizes")
+        if not (half.min() >= MIN_SIZE / 2 and half.max() <= MAX_SIZE / 2):
+            raise ValueError(f"{name}.half must hold half sizes in [{MIN_SIZE / 2:g}, "
+                             f"{MAX_SIZE / 2:g}] m (sizes float64 distances cannot handle are "
+                             "refused)")
         from . import kernels
 
         rot = np.ascontiguousarray(rot)

@@ -20,7 +20,7 @@ from typing import Any, Sequence, Union
 
 import numpy as np
 
-from ..validation import as_htm, as_points, as_positive
+from ..validation import as_htm, as_points, as_size
 from .types import BALL, BOX, CYLINDER
 
 __all__ = [
@@ -114,14 +114,14 @@ class Box(_PrimitiveBase):
     def __init__(self, htm: Any = None, width: float = 1.0, depth: float = 1.0,
                  height: float = 1.0, name: str = "") -> None:
         self.htm = htm
-        self._size = (as_positive(width, "width"), as_positive(depth, "depth"),
-                      as_positive(height, "height"))
+        self._size = (as_size(width, "width"), as_size(depth, "depth"),
+                      as_size(height, "height"))
         self._half = _frozen(np.array(self._size) / 2.0)
         self.name = str(name)
 
     def _resize(self, i: int, value: Any, name: str) -> None:
         size = list(self._size)
-        size[i] = as_positive(value, name)
+        size[i] = as_size(value, name)
         self._size = tuple(size)
         self._half = _frozen(np.array(self._size) / 2.0)
 
@@ -148,13 +148,13 @@ class Cylinder(_PrimitiveBase):
     def __init__(self, htm: Any = None, radius: float = 1.0, height: float = 1.0,
                  name: str = "") -> None:
         self.htm = htm
-        self._size = (as_positive(radius, "radius"), as_positive(height, "height"))
+        self._size = (as_size(radius, "radius"), as_size(height, "height"))
         self._half = _frozen(np.array([self._size[0], self._size[0], self._size[1] / 2.0]))
         self.name = str(name)
 
     def _resize(self, i: int, value: Any, name: str) -> None:
         size = list(self._size)
-        size[i] = as_positive(value, name)
+        size[i] = as_size(value, name)
         self._size = tuple(size)
         self._half = _frozen(np.array([self._size[0], self._size[0], self._size[1] / 2.0]))
 
@@ -188,7 +188,7 @@ class Ball(_PrimitiveBase):
 
     @radius.setter
     def radius(self, value: Any) -> None:
-        self._radius = as_positive(value, "radius")
+        self._radius = as_size(value, "radius")
         self._half = _frozen(np.full(3, self._radius))
 
     def moved(self, htm: Any) -> "Ball":

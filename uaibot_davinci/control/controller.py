@@ -463,6 +463,7 @@ class QPController:
         r, Jr = self.task.evaluate(arm, F)
         kernels.objective(Jr, r, self.K, self.damping, self._H, self._f)
         counts: dict[str, int] = {}
+        ranges: dict[str, tuple[int, int]] = {}
         ahead, self._ahead = self._ahead, None
         dist, written = None, 0
         if ahead is not None and np.array_equal(ahead[0], q):
@@ -489,19 +490,23 @@ class QPController:
             row = kernels.coupling_rows(q, self.q_ref, fo, le, ra, self._coupling.sigma, C, bu,
                                         bl, sense, row)
             counts[self._coupling.name] = row
+            ranges[self._coupling.name] = (0, row)
         if self._lock is not None:
             r0 = row
             row = kernels.lock_rows(self._lock_joints, n, C, bu, bl, sense, row)
             counts[self._lock.name] = row - r0
+            ranges[self._lock.name] = (r0, row)
         if dist is None:
             dist = self.distances.compute_frames(F, self._qp_views)
             written = self.distances.n_rows_written
         self._rows_written = written
+        ranges["collision rows"] = (row, row + written)
         row += written
         for c in self._collision:
             counts[c.name] = dist.counts.get(c.name, 0)
         if self._python:
-            row = self._stack_python(F, q, dist, row, counts)
+            row = self._stack_python(F, q, dist, row, counts, ranges)
+        self._ranges = ranges
         return row, r, counts, dist
 
     def _speeds_count(self, v: np.ndarray) -> int:
@@ -511,7 +516,7 @@ class QPController:
         return cached[1]
 
     def _stack_python(self, F: np.ndarray, q: np.ndarray, dist: Any, row: int,
-                      counts: dict[str, int]) -> int:
+                      counts: dict[str, int], ranges: dict[str, tuple[int, int]]) -> int:
         """Rows of the families without a compiled path, after the others."""
         n = self.arm.n
         state = StepState(self.arm, q, F, self.q_ref, dist)
@@ -534,6 +539,7 @@ class QPController:
             self._bu[n + row:n + row + k] = rw.h
             self._bl[n + row:n + row + k] = rw.h if rw.equality else -kernels.INF
             self._sense[n + row:n + row + k] = kernels.EQUALITY if rw.equality else 0
+            ranges[c.name] = (row, row + k)
             row += k
         return row
 
@@ -579,9 +585,10 @@ class QPController:
         return m + k
 
     def _softened(self, m: int, r: np.ndarray, dist: Any) -> tuple[QPSolution, tuple]:
-        """The infeasible step's QP with one slack s >= 0 on every collision row
-        (G_c qdot - s <= h_c, objective + soft_weight s^2 / 2); every other row stays hard.
-        Returns its solution and the collision rows it violates."""
+        """The infeasible step's QP with a slack s_i >= 0 on each collision row i
+        (G_c qdot - s <= h_c, objective + soft_weight |s|^2 / 2): each row gives way only as
+        much as the conflict needs, and every other row stays hard. Returns its solution
+        and the collision rows it violates."""
         n = self.arm.n
         n_c = self._rows_written
         c0 = self._n_eq
@@ -589,24 +596,44 @@ class QPController:
         coll[c0:c0 + n_c] = True
         qp = self._problem(m, r)
         eq = self._sense[n:n + m] == kernels.EQUALITY
-        ineq_coll = coll[~eq]                       # which rows of qp.G are collision rows
-        H = np.zeros((n + 1, n + 1))
+        ineq_coll = np.flatnonzero(coll[~eq])       # rows of qp.G that are collision rows
+        k = len(ineq_coll)
+        H = np.zeros((n + k, n + k))
         H[:n, :n] = qp.H
-        H[n, n] = self.soft_weight
-        f = np.append(qp.f, 0.0)
-        G = np.hstack([qp.G, -ineq_coll[:, None].astype(float)])
-        G = np.vstack([G, np.append(np.zeros(n), -1.0)])          # s >= 0
-        h = np.append(qp.h, 0.0)
-        A = None if qp.A is None else np.hstack([qp.A, np.zeros((len(qp.b), 1))])
-        lb = None if qp.lb is None else np.append(qp.lb, 0.0)
-        ub = None if qp.ub is None else np.append(qp.ub, np.inf)
-        sol = solve_qp(H, f, G, h, A, qp.b, self.solver, lb, ub, **self.solver_options)
+        H[n:, n:] = self.soft_weight * np.eye(k)
+        f = np.concatenate([qp.f, np.zeros(k)])
+        G = np.hstack([qp.G, np.zeros((len(qp.h), k))])
+        G[ineq_coll, n + np.arange(k)] = -1.0
+        A = None if qp.A is None else np.hstack([qp.A, np.zeros((len(qp.b), k))])
+        lb = np.concatenate([np.full(n, -np.inf) if qp.lb is None else qp.lb, np.zeros(k)])
+        ub = np.concatenate([np.full(n, np.inf) if qp.ub is None else qp.ub, np.full(k, np.inf)])
+        sol = solve_qp(H, f, G, qp.h, A, qp.b, self.solver, lb, ub, **self.solver_options)
         if not sol.found:
             return QPSolution(np.zeros(n), False, f"softened: {sol.status}"), ()
         x = sol.x[:n]
         excess = self._C[c0:c0 + n_c] @ x - self._bu[n + c0:n + c0 + n_c]
-        bad = np.flatnonzero(excess > 1e-9)
+        bad = np.flatnonzero(excess > VIOLATION_TOL)
         return QPSolution(x, True, f"softened: {sol.status}"), self._describe(dist, bad, excess)
+
+    def _conflicts(self, m: int, r: np.ndarray) -> list[str]:
+        """The families whose rows make an infeasible step's QP infeasible: those without
+        which it can be solved ("bounds" for the joint and speed limits together)."""
+        n = self.arm.n
+        qp = self._problem(m, r)
+        eq = self._sense[n:n + m] == kernels.EQUALITY
+        blame = []
+        for name, (a, b) in self._ranges.items():
+            keep = np.ones(m, dtype=bool)
+            keep[a:b] = False
+            G = qp.G[keep[~eq]] if qp.G is not None else None
+            h = qp.h[keep[~eq]] if qp.h is not None else None
+            A = qp.A[keep[eq]] if qp.A is not None else None
+            bb = qp.b[keep[eq]] if qp.b is not None else None
+            if solve_qp(qp.H, qp.f, G, h, A, bb, self.solver, qp.lb, qp.ub).found:
+                blame.append(name)
+        if qp.lb is not None and solve_qp(qp.H, qp.f, qp.G, qp.h, qp.A, qp.b, self.solver).found:
+            blame.append("bounds")
+        return blame
 
     def _describe(self, dist: Any, rows: np.ndarray, excess: np.ndarray) -> tuple:
         """The pairs behind collision rows ``rows`` (indices among the rows written)."""
@@ -633,18 +660,24 @@ class QPController:
         if not sol.found and not sol.status.startswith("error") and self._collision_on:
             sol, violations = self._softened(m, r, dist)
             softened = sol.found
+        if not sol.found and not sol.status.startswith("error"):
+            blame = self._conflicts(m, r)
+            if blame:
+                sol = QPSolution(sol.x, False, f"{sol.status}; conflicting rows: "
+                                               f"{', '.join(blame)}")
         t2 = time.perf_counter()
         report = None
         x = sol.x
-        if self.guarantee and self._collision_on and sol.found and not softened:
+        if self.guarantee and self._collision_on and sol.found:
             rows = [m]
 
             def add_rows(G: np.ndarray, h: np.ndarray) -> QPSolution:
                 rows[0] = self._append_rows(rows[0], G, h)
                 return self._solve(rows[0], r)
 
+            # (a softened step is only shortened: its QP has no solution to add rows to)
             x, report, self._ahead = enforce(self.distances, self.arm, q, dt, x, dist,
-                                             add_rows, self.guarantee_passes,
+                                             add_rows, 0 if softened else self.guarantee_passes,
                                              self._spare[4])
         t3 = time.perf_counter()
         return StepResult(
@@ -756,6 +789,11 @@ class QPController:
             solver=self.solver, end_reason=reason, min_dist_by_family=dists,
             check_time=np.array(rec["check"]), step_fraction=np.array(rec["alpha"]),
             softened=np.array(rec["softened"], dtype=bool), violations=violations)
+
+
+#: A softened collision row counts as violated when the step exceeds it by more than this,
+#: m/s (the slacks' finite weight lets other rows give way by about 1e-6 m/s).
+VIOLATION_TOL = 1e-5
 
 
 def _is_bounds(c: Constraint) -> bool:
