@@ -47,6 +47,11 @@ def as_finite_array(value: Any, name: str) -> np.ndarray:
     for a ragged sequence or NaN / inf; both name the argument. An ``np.matrix`` (UAIBot's
     type) becomes a plain array.
     """
+    if type(value) is np.ndarray and value.dtype == np.float64:
+        # the per-call path (a q in a user's loop): one reduction; x - x is 0 only if finite
+        total = value.sum()
+        if total - total == 0.0:
+            return value
     if isinstance(value, np.matrix):
         value = np.asarray(value)
     _reject_non_real(value, name)

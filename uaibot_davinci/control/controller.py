@@ -585,15 +585,29 @@ class QPController:
         return m + k
 
     def _softened(self, m: int, r: np.ndarray, dist: Any) -> tuple[QPSolution, tuple]:
-        """The infeasible step's QP with a slack s_i >= 0 on each collision row i
-        (G_c qdot - s <= h_c, objective + soft_weight |s|^2 / 2): each row gives way only as
-        much as the conflict needs, and every other row stays hard. Returns its solution
-        and the collision rows it violates."""
+        """The infeasible step's QP with a slack s_i >= 0 on collision rows (G_c qdot - s <=
+        h_c, objective + soft_weight |s|^2 / 2): each row gives way only as much as the
+        conflict needs, and every other row stays hard. First only the rows that demand
+        motion (h < 0: violated pairs, recovering) get a slack, the others being met by
+        standing still; if that is still infeasible, every collision row does. Returns the
+        solution and the collision rows it violates."""
+        n = self.arm.n
+        n_c = self._rows_written
+        c0 = self._n_eq
+        demanding = self._bu[n + c0:n + c0 + n_c] < 0.0
+        sol, bad = self._softened_on(m, r, c0 + np.flatnonzero(demanding), dist)
+        if not sol.found and not demanding.all():
+            sol, bad = self._softened_on(m, r, c0 + np.arange(n_c), dist)
+        return sol, bad
+
+    def _softened_on(self, m: int, r: np.ndarray, soft: np.ndarray, dist: Any
+                     ) -> tuple[QPSolution, tuple]:
+        """:meth:`_softened` with slack on rows ``soft`` (indices among the m rows)."""
         n = self.arm.n
         n_c = self._rows_written
         c0 = self._n_eq
         coll = np.zeros(m, dtype=bool)
-        coll[c0:c0 + n_c] = True
+        coll[soft] = True
         qp = self._problem(m, r)
         eq = self._sense[n:n + m] == kernels.EQUALITY
         ineq_coll = np.flatnonzero(coll[~eq])       # rows of qp.G that are collision rows

@@ -356,11 +356,15 @@ def _identity(obstacles: Any) -> tuple | None:
         obstacles = (obstacles,)
     if obstacles is None:
         return (), ()
-    if isinstance(obstacles, (list, tuple)) and all(
-            isinstance(o, (Box, Cylinder, Ball)) for o in obstacles):
-        objs = tuple(x for o in obstacles for x in (o, o._htm, o._half))
-        return objs, tuple(o.kind for o in obstacles)
-    return None
+    if not isinstance(obstacles, (list, tuple)):
+        return None
+    objs, layout = [], []
+    for o in obstacles:
+        if not isinstance(o, (Box, Cylinder, Ball)):
+            return None
+        objs += (o, o._htm, o._half)
+        layout.append(o.kind)
+    return objs, tuple(layout)
 
 
 def _same(a: tuple | None, b: tuple) -> bool:
