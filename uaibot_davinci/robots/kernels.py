@@ -312,6 +312,23 @@ def distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_
     return k, nr, worst, short
 
 
+@njit(inline="always")
+def _measure(c, K, prims, kind, half, rot, pos, o_kind, o_half, o_rot, o_pos, warm, has_warm,
+             tol, max_iter, pa, pb, nrm, ua):
+    """Distance of candidate c (arm primitive c // K against obstacle c % K) of
+    :func:`min_distance_batch`, warm-started from and updating its witness point."""
+    i = c // K
+    j = c - i * K
+    pr = prims[i]
+    dist, gap, it, conv, inter = pair_distance(
+        kind[pr], half[pr], rot[i], pos[i], o_kind[j], o_half[j], o_rot[j], o_pos[j], warm[c],
+        has_warm[c], tol, max_iter, pa, pb, nrm, ua)
+    for r in range(3):
+        warm[c, r] = ua[r]
+    has_warm[c] = True
+    return dist
+
+
 @njit
 def min_distance_batch(Q, theta, d, cos_alpha, sin_alpha, a, revolute, base, link, local, kind,
                        half, prims, o_kind, o_half, o_rot, o_pos, o_lo, o_hi, allowed, max_dist,
@@ -321,9 +338,10 @@ def min_distance_batch(Q, theta, d, cos_alpha, sin_alpha, a, revolute, base, lin
     ``best`` (B,) (inf where no allowed pair's AABBs come within ``max_dist``).
 
     Branch and bound per configuration: the AABB distance is a lower bound of each pair's
-    distance, so pairs are taken in increasing order of it and the exact (alternating
-    projections) distance is computed only while that bound is below the best distance so
-    far; every pair whose AABBs overlap is measured (its signed distance can be negative). A pair is warm-started from its witness point in the previous configuration (the
+    distance, so the exact (alternating projections) distance is computed only for pairs
+    whose bound is below the best distance so far, starting from the pair that was closest
+    in the previous configuration (or the one with the smallest bound); every pair whose
+    AABBs overlap is measured (its signed distance can be negative). A pair is warm-started from its witness point in the previous configuration (the
     grid moves little from cell to cell). ``exact`` (1,) counts the exact distances.
     """
     B = Q.shape[0]
@@ -344,6 +362,7 @@ def min_distance_batch(Q, theta, d, cos_alpha, sin_alpha, a, revolute, base, lin
     nrm = np.empty(3)
     ua = np.empty(3)
     md2 = max_dist * max_dist
+    last_best = -1
     for bq in range(B):
         dh_frames(theta, d, cos_alpha, sin_alpha, a, revolute, base, Q[bq], F)
         for i in range(p):
@@ -370,24 +389,29 @@ def min_distance_batch(Q, theta, d, cos_alpha, sin_alpha, a, revolute, base, lin
                     if g2 >= md2:
                         g2 = np.inf
                 lb[i * K + j] = g2
-        order = np.argsort(lb)
+        # start from the pair that was closest in the previous configuration (the grid
+        # moves little from cell to cell), then measure only the pairs that can beat it
         b = np.inf
-        for t in range(p * K):
-            c = order[t]
-            # the AABB distance bounds a pair's distance from below, but an overlap's signed
-            # distance is negative: pairs whose AABBs overlap (lb = 0) are all measured
-            if lb[c] == np.inf or (lb[c] > 0.0 and math.sqrt(lb[c]) >= b):
-                break
-            i = c // K
-            j = c - i * K
-            pr = prims[i]
-            dist, gap, it, conv, inter = pair_distance(
-                kind[pr], half[pr], rot[i], pos[i], o_kind[j], o_half[j], o_rot[j], o_pos[j],
-                warm[c], has_warm[c], tol, max_iter, pa, pb, nrm, ua)
-            for r in range(3):
-                warm[c, r] = ua[r]
-            has_warm[c] = True
+        first = last_best
+        if first < 0 or lb[first] == np.inf:
+            first = -1
+            for c in range(p * K):
+                if lb[c] < np.inf and (first < 0 or lb[c] < lb[first]):
+                    first = c
+        if first >= 0:
+            b = _measure(first, K, prims, kind, half, rot, pos, o_kind, o_half, o_rot, o_pos,
+                         warm, has_warm, tol, max_iter, pa, pb, nrm, ua)
             exact[0] += 1
-            if dist < b:
-                b = dist
+            last_best = first
+            for c in range(p * K):
+                # the AABB distance bounds a pair's distance from below, but an overlap's
+                # signed distance is negative: pairs whose AABBs overlap are all measured
+                if c == first or lb[c] == np.inf or (lb[c] > 0.0 and math.sqrt(lb[c]) >= b):
+                    continue
+                dc = _measure(c, K, prims, kind, half, rot, pos, o_kind, o_half, o_rot, o_pos,
+                              warm, has_warm, tol, max_iter, pa, pb, nrm, ua)
+                exact[0] += 1
+                if dc < b:
+                    b = dc
+                    last_best = c
         best[bq] = b
