@@ -82,3 +82,33 @@ def test_python_run_equals_compiled_run():
     # closed forms: two balls 0.5 apart (radii 0.2, 0.1); box face to ball
     assert abs(res.dist[0] - 0.2) <= 1e-12 and abs(res.dist[1] - 0.3) <= 1e-12
     assert res.intersecting[3] and not res.intersecting[:3].any()
+
+
+CONTROL = r"""
+import json
+import numba
+assert numba.config.DISABLE_JIT
+import numpy as np
+import uaibot_davinci as ud
+from uaibot_davinci.robots import kernels
+assert not hasattr(kernels.distance_rows_step, "py_func")  # a plain Python function
+s = ud.scenes.thesis()
+ctrl = ud.QPController(s.arm, target=s.target, obstacles=s.walls, chest=s.chest)
+res = ctrl.run(s.q_start, dt=0.03, max_steps=3)
+print(json.dumps({"qdot": res.qdot.tolist(), "dist": res.min_dist_external.tolist(),
+                  "rows": res.n_rows.tolist()}))
+"""
+
+
+def test_the_controller_runs_as_plain_python_with_the_same_steps():
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
+    out = subprocess.run([sys.executable, "-c", CONTROL], capture_output=True, text=True,
+                         env=env, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    py = json.loads(out.stdout.strip().splitlines()[-1])
+    s = ud.scenes.thesis()
+    res = ud.QPController(s.arm, target=s.target, obstacles=s.walls,
+                          chest=s.chest).run(s.q_start, dt=0.03, max_steps=3)
+    assert py["rows"] == res.n_rows.tolist()
+    np.testing.assert_allclose(py["dist"], res.min_dist_external, atol=1e-12)
+    np.testing.assert_allclose(py["qdot"], res.qdot, atol=1e-9)

@@ -49,7 +49,10 @@ def joint_limit_bounds(q, lim, xi, bl, bu):
         hi = xi * (lim[i, 1] - q[i])
         bl[i] = max(lo, -INF)
         bu[i] = min(hi, INF)
-        count += (lim[i, 0] > -np.inf) + (lim[i, 1] < np.inf)
+        if lim[i, 0] > -np.inf:
+            count += 1
+        if lim[i, 1] < np.inf:
+            count += 1
     return count
 
 
