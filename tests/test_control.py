@@ -196,3 +196,49 @@ def test_solver_status_is_what_the_backend_reported(davinci):
     assert cvx.solver_status == ["optimal"] * 3          # cvxopt's own word
     dq = QPController(arm, target=target, solver="daqp").run(arm.q0, max_steps=3)
     assert dq.solver_status == ["optimal"] * 3           # daqp's exit flag 1, called directly
+
+
+def _circle(T0, radius, period):
+    w = 2.0 * np.pi / period
+    return lambda t: ud.trn([radius * np.cos(w * t) - radius, radius * np.sin(w * t), 0.0]) @ T0
+
+
+def test_a_moving_target_is_tracked_with_its_velocity_as_feedforward(davinci):
+    """A circle of 3 cm radius in 6 s (3.1 cm/s): with the target's velocity as feedforward
+    the tool follows it to well under a millimetre once the transient is over; without it,
+    a first-order loop lags by speed / K (1.6 cm here)."""
+    arm = davinci.arms[1]
+    radius, period, K = 0.03, 6.0, 2.0
+    target = _circle(arm.fkm(arm.q0), radius, period)
+
+    class Lagging(PoseTask):                 # the same task with the feedforward left out
+        def feedforward(self):
+            return np.zeros(6)
+
+    lag = radius * 2 * np.pi / period / K
+    errs = {}
+    for task in (PoseTask(target), Lagging(target)):
+        run = QPController(arm, task=task, chest=davinci.chest, K=K).run(arm.q0, dt=0.03,
+                                                                         max_steps=300)
+        assert run.status == "max_steps"        # a target that keeps moving: no end
+        # the error is measured against the target at each step's own time
+        p = np.array([arm.fkm(q)[:3, 3] for q in run.q])
+        goal = np.array([target(t)[:3, 3] for t in run.t])
+        np.testing.assert_allclose(p - goal, run.r[:, :3], atol=1e-12)
+        errs[type(task).__name__] = np.linalg.norm(run.r[run.t > 2.0, :3], axis=1)
+    assert errs["PoseTask"].max() < 1e-3
+    assert 0.75 * lag < errs["Lagging"].mean() < 1.1 * lag
+
+
+def test_a_target_given_per_step_is_followed_then_reached(davinci):
+    arm = davinci.arms[1]
+    T0 = arm.fkm(arm.q0)
+    poses = np.stack([ud.trn([0.0, 0.0, -0.0005 * k]) @ T0 for k in range(60)])   # 1 cm/s
+    run = QPController(arm, target=poses, chest=davinci.chest).run(arm.q0, dt=0.03,
+                                                                   max_steps=400)
+    assert run.status == "converged" and run.steps >= 60     # not before the last pose
+    np.testing.assert_allclose(arm.fkm(run.q_final)[:3, 3], poses[-1][:3, 3], atol=6e-4)
+    with pytest.raises(ValueError, match="target"):
+        PoseTask(np.zeros((3, 4, 3)))
+    with pytest.raises(ValueError, match="target"):
+        PoseTask(lambda t: np.eye(3))

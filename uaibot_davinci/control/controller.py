@@ -359,13 +359,16 @@ class QPController:
             raise ValueError(f"{name} must have shape ({self.arm.n},), got shape {q.shape}")
         return q
 
-    def step(self, q: Any, dt: float = 0.03) -> StepResult:
+    def step(self, q: Any, dt: float = 0.03, t: float = 0.0) -> StepResult:
         """One control step at configuration q (n,), for a step of ``dt`` s (what the
-        guarantee checks the result over). The first call fixes the coupling offsets."""
+        guarantee checks the result over) at time ``t`` s (where a moving target is). The
+        first call fixes the coupling offsets."""
         q = self._check_one(q)
         dt = as_gain(dt, "dt")
+        t = as_gain(t, "t", allow_zero=True)
         if self.q_ref is None:
             self.reset(q)
+        self.task.at(t, dt)
         return self._step(q, dt)
 
     def build(self, q: Any) -> "QPProblem":
@@ -461,7 +464,11 @@ class QPController:
         n = arm.n
         F = arm.frames(q)
         r, Jr = self.task.evaluate(arm, F)
-        kernels.objective(Jr, r, self.K, self.damping, self._H, self._f)
+        if self.task.moving:       # ||J qdot + K r + r_t||^2: follow the target, not lag it
+            kernels.objective(Jr, r + self.task.feedforward() / self.K, self.K, self.damping,
+                              self._H, self._f)
+        else:
+            kernels.objective(Jr, r, self.K, self.damping, self._H, self._f)
         counts: dict[str, int] = {}
         ranges: dict[str, tuple[int, int]] = {}
         ahead, self._ahead = self._ahead, None
@@ -744,6 +751,7 @@ class QPController:
         status, reason, slow = "max_steps", "", 0
         best: list[float] = []                        # best ||r|| so far, per step
         for k in range(int(max_steps)):
+            self.task.at(k * dt, dt)
             res = self._step(q, dt)
             rec["q"].append(q.copy())
             rec["qdot"].append(res.qdot)
@@ -767,7 +775,7 @@ class QPController:
                     print(f"  step {k:4d}  |p err| {np.max(np.abs(res.r[:3])):.4f} m  rows {res.n_rows:3d}"
                           f"  min wall dist {res.min_dist.get('external', np.inf):.4f} m",
                           file=sys.stderr, flush=True)
-            if res.converged:
+            if res.converged and self.task.target_done():
                 status = "converged"
                 break
             if not res.found:
@@ -776,11 +784,15 @@ class QPController:
             q = q + res.qdot * dt
             err = float(np.sqrt(res.r @ res.r))
             best.append(min(err, best[-1]) if best else err)
+            if not self.task.target_done():     # tracking: no goal to stall short of yet
+                best.clear()
+                slow = 0
+                continue
             slow = slow + 1 if np.linalg.norm(res.qdot) < stall_speed else 0
             if slow >= stall_steps:
                 status, reason = "local_minimum", "still"
                 break
-            if k >= window and best[k - window] - best[k] < progress_tol * best[k - window]:
+            if len(best) > window and best[-1 - window] - best[-1] < progress_tol * best[-1 - window]:
                 status, reason = "local_minimum", "no progress"
                 break
         T = len(rec["q"])

@@ -28,10 +28,30 @@ __all__ = ["Task", "PoseTask", "PositionTask"]
 
 
 class Task(ABC):
-    """A task function r(q) with Jacobian dr/dq, evaluated from the arm's frames."""
+    """A task function r(q) with Jacobian dr/dq, evaluated from the arm's frames.
+
+    A task whose target moves also gives ``feedforward()``: the rate (dim,) at which r
+    changes because the target moves, so that the objective ||J qdot + K r + r_t||^2 asks the
+    arm to follow it rather than lag behind it by r_t / K. The controller calls
+    ``at(t, dt)`` before each step.
+    """
 
     #: Number of rows of r.
     dim: int
+    #: Whether the target moves (the controller then asks for ``feedforward()``).
+    moving: bool = False
+
+    def at(self, t: float, dt: float) -> None:
+        """Set the target for time t (s), the step being dt long (nothing for a fixed one)."""
+
+    def feedforward(self) -> np.ndarray:
+        """r_t (dim,): how fast r changes through the target's motion over the step, at the
+        last :meth:`evaluate` (zeros for a fixed target)."""
+        return np.zeros(self.dim)
+
+    def target_done(self) -> bool:
+        """Whether the target has stopped moving (the run may then end converged)."""
+        return True
 
     @abstractmethod
     def evaluate(self, arm: Manipulator, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -50,13 +70,58 @@ class Task(ABC):
         return self.evaluate(arm, arm.frames(arm.check_q(q)))[1]
 
 
+class TargetPath:
+    """Where a target is at time t: a fixed pose (4, 4), one pose per step (T, 4, 4: pose k
+    at t = k dt, the last one held), or a callable t -> (4, 4)."""
+
+    def __init__(self, target: Any, name: str = "target") -> None:
+        self.name = name
+        self.fn = None
+        self.poses = None
+        if callable(target):
+            self.fn = target
+            self.fixed = as_htm(target(0.0), f"{name}(0)")
+        else:
+            arr = np.asarray(target, dtype=np.float64) if not isinstance(target, np.matrix) \
+                else np.asarray(target)
+            if arr.ndim == 3:
+                if arr.shape[1:] != (4, 4) or arr.shape[0] < 1:
+                    raise ValueError(f"{name} must be a (4, 4) pose, a (T, 4, 4) array of "
+                                     f"poses or a callable t -> (4, 4); got shape {arr.shape}")
+                self.poses = np.stack([as_htm(p, f"{name}[{k}]") for k, p in enumerate(arr)])
+                self.fixed = self.poses[0]
+            else:
+                self.fixed = as_htm(target, name)
+        self.moving = self.fn is not None or (self.poses is not None and len(self.poses) > 1)
+
+    def pose(self, t: float, dt: float) -> np.ndarray:
+        """(4, 4) the target at time t."""
+        if self.fn is not None:
+            return as_htm(self.fn(t), f"{self.name}({t:g})")
+        if self.poses is not None:
+            k = min(int(round(t / dt)), len(self.poses) - 1)
+            return self.poses[max(k, 0)]
+        return self.fixed
+
+    def done(self, t: float, dt: float) -> bool:
+        """The target does not move after t."""
+        if self.fn is not None:
+            return False
+        if self.poses is not None:
+            return int(round(t / dt)) >= len(self.poses) - 1
+        return True
+
+
 class PoseTask(Task):
     """Reach a target pose: r = [p_e - p_tg; 1 - x_tg.x_e; 1 - y_tg.y_e; 1 - z_tg.z_e] (3.1).
 
     Jacobian (3.2): [J_v; x_tg^T S(x_e) J_w; y_tg^T S(y_e) J_w; z_tg^T S(z_e) J_w].
 
     Args:
-        target: (4, 4) target pose in the world.
+        target: the target pose in the world: (4, 4); or a moving target, as a surgeon's hands
+            move it: (T, 4, 4), one pose per control step (the last one held), or a callable
+            t -> (4, 4). A moving target is tracked with its velocity as feedforward
+            (:meth:`feedforward`); the run can only end converged once it has stopped.
         pos_tol: converged when every |position error| is below this (m; thesis 5e-4).
         ang_tol: and every axis misalignment arccos(1 - r_i) is below this (rad; thesis 5 deg).
     """
@@ -64,18 +129,45 @@ class PoseTask(Task):
     dim = 6
 
     def __init__(self, target: Any, pos_tol: float = 5e-4, ang_tol: float = np.deg2rad(5.0)) -> None:
-        self.target = as_htm(target, "target")
+        self.path = TargetPath(target)
+        self.target = self.path.fixed.copy()
+        self.moving = self.path.moving
+        self._next = self.target
+        self._dt = 1.0
+        self._t = 0.0
+        self._T = np.eye(4)
         self.pos_tol = as_gain(pos_tol, "pos_tol")
         self.ang_tol = as_gain(ang_tol, "ang_tol")
         if self.ang_tol > np.pi:
             raise ValueError(f"ang_tol must be an angle in (0, pi] rad, got {ang_tol!r}")
 
+    def at(self, t: float, dt: float) -> None:
+        if self.moving:
+            self._t, self._dt = float(t), float(dt)
+            self.target = self.path.pose(t, dt)
+            self._next = self.path.pose(t + dt, dt)
+
+    def target_done(self) -> bool:
+        return self.path.done(self._t, self._dt)
+
     def evaluate(self, arm: Manipulator, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         n = arm.n
-        T, J = np.empty((4, 4)), np.empty((6, n))
+        T, J = self._T, np.empty((6, n))
         r, Jr = np.empty(6), np.empty((6, n))
         kernels.pose_task(F, arm.kernel_arrays.revolute, arm.htm_n_eef, self.target, T, J, r, Jr)
         return r, Jr
+
+    def feedforward(self) -> np.ndarray:
+        """r_t = (r at the next step's target - r) / dt at the last evaluated pose: minus the
+        target's velocity for the position rows, -(a_tg' - a_tg) . a_e / dt for the axes."""
+        if not self.moving:
+            return np.zeros(6)
+        T, a, b = self._T, self.target, self._next
+        out = np.empty(6)
+        out[:3] = -(b[:3, 3] - a[:3, 3])
+        out[3:] = -np.einsum("ij,ij->j", b[:3, :3] - a[:3, :3], T[:3, :3])
+        out /= self._dt
+        return out
 
     def converged(self, r: np.ndarray) -> bool:
         # arccos(1 - r_i) < ang_tol  <=>  r_i < 1 - cos(ang_tol)   (angles in [0, pi])
