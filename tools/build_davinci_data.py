@@ -91,6 +91,12 @@ def main():
     chest = ref["chest"]
     data = {
         "model": "da Vinci Si patient-side cart",
+        # arm-to-arm pairs that overlap by design, left out of the arm-to-arm rows of every pair
+        # of arms: [link, primitive or null, other arm's link, its primitive or null]. The four
+        # arms' first links (the setup column's prismatic joint) share the column: at q0 their
+        # primitives are 3.4 mm into each other for arms 0-1, 5.0 mm for 1-3, 2.4 mm and
+        # 3.4 mm apart for 0-2 and 2-3 (measured with compute_dist_arm)
+        "arm_pairs_excluded": [[0, None, 0, None]],
         "provenance": (
             "Numbers of the upstream uaibot 1.2.7 model (Robot.create_davinci), exported to "
             "shared/reference/davinci_uaibot.json and converted by tools/build_davinci_data.py. "

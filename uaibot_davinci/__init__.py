@@ -14,7 +14,8 @@ from . import analysis, scenes
 from .collision import (Ball, Box, Cylinder, DistanceResult, PairDistances, Primitive,
                         PrimitiveArrays, aabb, distance_pairs, pack, project)
 from .collision.distance import distance
-from .control import (CollisionRows, Constraint, CouplingRows, JointLimitRows, PoseTask,
+from .control import (CollisionRows, Constraint, CouplingRows, JointLimitRows,
+                      MultiArmController, MultiRunResult, NoTask, PoseTask, VelocityLimits,
                       PositionTask, QPController, Rows, RunResult, SetupLockRows, StepResult,
                       Task, default_solver)
 from .render import Frame, Simulation, result_figures, save_figures
@@ -40,7 +41,8 @@ __all__ = [
     "DistanceRows", "DistanceEngine", "StepDistances", "PairFamily", "StaticObstacles",
     "SelfPairs", "OtherArm",
     # control
-    "QPController", "RunResult", "StepResult", "Task", "PoseTask", "PositionTask", "Constraint",
+    "QPController", "MultiArmController", "MultiRunResult", "NoTask", "VelocityLimits",
+    "RunResult", "StepResult", "Task", "PoseTask", "PositionTask", "Constraint",
     "Rows", "CollisionRows", "JointLimitRows", "CouplingRows", "SetupLockRows", "default_solver",
     # scenes and rendering
     "scenes", "analysis", "Simulation", "Frame", "result_figures", "save_figures",

@@ -1,11 +1,13 @@
 """Control: tasks, constraint families, the QP of each step and the simulation loop."""
 
 from .constraints import (CollisionRows, Constraint, CouplingRows, JointLimitRows, Rows,
-                          SetupLockRows, StepState)
+                          SetupLockRows, StepState, VelocityLimits)
 from .controller import QPController, QPProblem, RunResult, StepResult
+from .multi import MultiArmController, MultiRunResult, NoTask
 from .qp import QPSolution, default_solver, objective, solve_qp
 from .tasks import PoseTask, PositionTask, Task
 
 __all__ = ["Task", "PoseTask", "PositionTask", "Constraint", "Rows", "StepState", "CollisionRows",
-           "JointLimitRows", "CouplingRows", "SetupLockRows", "QPController", "QPProblem", "StepResult",
-           "RunResult", "QPSolution", "objective", "solve_qp", "default_solver"]
+           "JointLimitRows", "VelocityLimits", "CouplingRows", "SetupLockRows", "QPController",
+           "QPProblem", "StepResult", "RunResult", "MultiArmController", "MultiRunResult",
+           "NoTask", "QPSolution", "objective", "solve_qp", "default_solver"]

@@ -172,7 +172,8 @@ class RunResult:
             "steps": self.steps,
             "time_s": float(self.steps * self.dt),
             "end_reason": self.end_reason,
-            "final_position_error_m": None if r is None else float(np.max(np.abs(r[:3]))),
+            "final_position_error_m": None if r is None or r.size < 3
+            else float(np.max(np.abs(r[:3]))),
             "final_axis_error_deg": [float(a) for a in ang],
             "min_dist_external_m": mn(self.min_dist_external),
             "min_dist_chest_m": mn(self.min_dist_chest),

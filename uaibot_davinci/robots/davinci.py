@@ -39,10 +39,14 @@ class DaVinci:
     ``htm`` (4, 4) is the world pose of the cart; every arm's ``htm`` equals it.
     """
 
-    def __init__(self, arms: list[Manipulator], chest: RigidBody, htm: np.ndarray) -> None:
+    def __init__(self, arms: list[Manipulator], chest: RigidBody, htm: np.ndarray,
+                 arm_pairs_excluded: tuple = ()) -> None:
         self._arms = list(arms)
         self.chest = chest
         self.htm = htm
+        #: (link, primitive or None, other arm's link, primitive or None) pairs that overlap by
+        #: design between any two arms (the first links share the column): no rows for them
+        self.arm_pairs_excluded = tuple(tuple(e) for e in arm_pairs_excluded)
 
     @property
     def arms(self) -> "_ArmList":
@@ -134,4 +138,4 @@ def create_davinci(htm: Any = None) -> DaVinci:
         primitives=[primitive_from_dict(p, f"chest primitive {j}") for j, p in enumerate(c["primitives"])],
         meshes=[_mesh(m) for m in c["meshes"]],
     )
-    return DaVinci(arms, chest, cart)
+    return DaVinci(arms, chest, cart, tuple(tuple(e) for e in data.get("arm_pairs_excluded", [])))

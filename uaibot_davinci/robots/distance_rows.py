@@ -220,18 +220,36 @@ class SelfPairs(PairFamily):
 
 class OtherArm(PairFamily):
     """The arm against another arm (``other``), which moves with its own configuration.
-    ``mu``: mu_auto, 0.25 m; ``name`` defaults to ``"arm:<other.name>"``."""
+    ``mu``: mu_auto, 0.25 m; ``name`` defaults to ``"arm:<other.name>"``; ``exclude``:
+    (link, primitive or None, other_link, other_primitive or None) pairs that get no row
+    (parts that overlap by design, e.g. the arms' first links on the shared column)."""
 
-    def __init__(self, other: Any, mu: float = 0.25, name: str | None = None) -> None:
+    def __init__(self, other: Any, mu: float = 0.25, name: str | None = None,
+                 exclude: Iterable[tuple] = ()) -> None:
         self.other = _check_arm(other, "other")
         self.mu = _check_mu(mu)
         self.name = f"arm:{other.name}" if name is None else str(name)
+        self.exclude = tuple(tuple(None if v is None else int(v) for v in e) for e in exclude)
+        for e in self.exclude:
+            if len(e) != 4:
+                raise ValueError(f"exclude entries must be (link, primitive, other_link, "
+                                 f"other_primitive), got {e!r}")
 
     def candidates(self, arm: Any) -> tuple[np.ndarray, np.ndarray]:
         if self.other is arm:
             raise ValueError(f"OtherArm {self.name!r}: the other arm is the arm itself "
                              "(use SelfPairs)")
-        return _grid(arm.n_primitives, self.other.n_primitives)
+        ia, ib = _grid(arm.n_primitives, self.other.n_primitives)
+        keep = np.ones(ia.shape, dtype=bool)
+        o = self.other
+        for la, pa, lb, pb in self.exclude:
+            hit = (arm.primitive_link[ia] == la) & (o.primitive_link[ib] == lb)
+            if pa is not None:
+                hit &= arm.primitive_index_in_link[ia] == pa
+            if pb is not None:
+                hit &= o.primitive_index_in_link[ib] == pb
+            keep &= ~hit
+        return ia[keep], ib[keep]
 
 
 class StepDistances(Mapping):
