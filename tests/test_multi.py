@@ -73,3 +73,38 @@ def test_bad_arguments(cart):
         ud.MultiArmController([a, a], [None, None])
     with pytest.raises(TypeError, match="arms"):
         ud.MultiArmController(["arm"], [None])
+
+
+def test_the_four_arm_scene_keeps_every_pair_of_arms_apart(tmp_path):
+    """scenes.four_arms(): three arms sent towards one point. With arm-to-arm rows no pair of
+    arms comes closer than d_safe (certified, every step); without them they collide."""
+    scene = ud.scenes.four_arms()
+    cart = scene.davinci
+    arms, ex = cart.arms, cart.arm_pairs_excluded
+    kw = dict(obstacles=scene.obstacles, chest=scene.chest, arm_pairs_excluded=ex)
+    res = ud.MultiArmController(arms, scene.targets, **kw).run(scene.q_start, dt=0.03,
+                                                               max_steps=300)
+    Q = [np.vstack([r.q, r.q_final]) for r in res.runs]
+    worst = min(_closest_between(arms[i], arms[j], Q[i], Q[j], ex).min()
+                for i in range(4) for j in range(i + 1, 4))
+    assert worst >= 0.01 - 1e-4
+    assert min(v for v in res.summary()["min_dist_arms_m"].values()) < 0.02   # they do meet
+    free = ud.MultiArmController(arms, scene.targets, arm_rows=False, **kw).run(
+        scene.q_start, dt=0.03, max_steps=300)
+    assert min(v for v in free.summary()["min_dist_arms_m"].values()) < 0.0
+    # the run renders like one arm's
+    sim = ud.Simulation([cart, *scene.obstacles])
+    sim.record(res)
+    assert sim.save(tmp_path / "four.html").stat().st_size > 1e5
+
+
+def test_the_four_arms_command_writes_both_runs(tmp_path, capsys):
+    import json
+    from uaibot_davinci.cli import main
+    assert main(["four-arms", "--out", str(tmp_path), "--max-steps", "60"]) == 0
+    out = capsys.readouterr().out.strip().splitlines()
+    assert out[0].startswith("[arm_rows]") and out[1].startswith("[no_arm_rows]")
+    for run in ("arm_rows", "no_arm_rows"):
+        s = json.loads((tmp_path / run / "summary.json").read_text())
+        assert s["steps"] == 60 and len(s["arms"]) == 4
+        assert (tmp_path / run / "animation.html").exists() and (tmp_path / run / "plots.html").exists()

@@ -103,6 +103,19 @@ def _parser() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
                    help="step cap, >= 1 (default 790, the thesis's 23.7 s at dt = 0.03 s)")
     p.add_argument("--no-html", action="store_true", help="write only summary.json")
     p.add_argument("--quiet", action="store_true", help="no per-step progress lines")
+    f = sub.add_parser("four-arms", help="run the four-arm scene with and without arm-to-arm rows",
+                       description="Run scenes.four_arms() (three arms sent towards one point, "
+                       "the fourth only avoiding) twice: with arm-to-arm rows and without; "
+                       "write summary.json, animation.html and plots.html per run.")
+    f.add_argument("--out", default="out", metavar="OUT",
+                   help="output folder, created if needed (default: out)")
+    f.add_argument("--solver", type=_solver, default=None,
+                   help="QP backend, one of the installed ones (default: the fastest, daqp)")
+    f.add_argument("--dt", type=_time_step, default=0.03, help="time step in s, > 0 (default 0.03)")
+    f.add_argument("--max-steps", type=_step_count, default=500,
+                   help="step cap, >= 1 (default 500)")
+    f.add_argument("--no-html", action="store_true", help="write only summary.json")
+    parser.four_arms_parser = f
     return parser, p
 
 
@@ -179,6 +192,54 @@ def _thesis(args: argparse.Namespace) -> int:
     return 0
 
 
+def _four_arms(args: argparse.Namespace) -> int:
+    from .control import MultiArmController
+    from .scenes import four_arms
+
+    out = Path(args.out)
+    _prepare_kernels()
+    for name, rows in (("arm_rows", True), ("no_arm_rows", False)):
+        scene = four_arms()
+        cart = scene.davinci
+        ctrl = MultiArmController(cart.arms, scene.targets, obstacles=scene.obstacles,
+                                  chest=scene.chest, arm_rows=rows, solver=args.solver,
+                                  arm_pairs_excluded=cart.arm_pairs_excluded)
+        print(f"[{name}] four arms, solver {ctrl.solver}, dt {args.dt:g} s, at most "
+              f"{args.max_steps} steps", file=sys.stderr, flush=True)
+        t0 = time.perf_counter()
+        res = ctrl.run(scene.q_start, dt=args.dt, max_steps=args.max_steps)
+        wall = time.perf_counter() - t0
+        summary = json_ready({**res.summary(), "wall_clock_s": wall})
+        folder = out / name
+        folder.mkdir(parents=True, exist_ok=True)
+        (folder / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
+        written = [folder / "summary.json"]
+        if not args.no_html:
+            written += _render_multi(scene, res, folder)
+        pairs = summary["min_dist_arms_m"]
+        closest = min((v for v in pairs.values() if v is not None), default=None)
+        print(f"[{name}] {summary['status']} after {summary['steps']} steps ({wall:.2f} s); "
+              f"closest pair of arms {_metres(closest)}; wrote "
+              f"{', '.join(str(w) for w in written)}", flush=True)
+    return 0
+
+
+def _render_multi(scene: Any, res: Any, folder: Path) -> list[Path]:
+    try:
+        from .render import Frame, Simulation, result_figures, save_figures
+    except ImportError as exc:  # rendering is optional for the command
+        print(f"  (no HTML: {exc})", file=sys.stderr)
+        return []
+    frames = [Frame(T) for T in scene.targets if T is not None]
+    sim = Simulation([scene.davinci, *scene.obstacles, *frames])
+    sim.record(res)
+    figs = {}
+    for k, run in enumerate(res.runs):
+        if run.r.shape[1]:
+            figs.update({f"arm {k}: {name}": fig for name, fig in result_figures(run).items()})
+    return [sim.save(folder / "animation.html"), save_figures(figs, folder / "plots.html")]
+
+
 def _render(scene: Any, res: Any, folder: Path) -> list[Path]:
     try:
         from .render import Frame, Simulation, result_figures, save_figures
@@ -196,13 +257,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser, thesis_parser = _parser()
     args, extra = parser.parse_known_args(argv)
     if extra:  # the subcommand's own usage, not the top level's
-        (thesis_parser if args.command == "thesis" else parser).error(
+        {"thesis": thesis_parser, "four-arms": parser.four_arms_parser}.get(
+            args.command, parser).error(
             f"unrecognized arguments: {' '.join(extra)}")
-    if args.command == "thesis":
+    if args.command in ("thesis", "four-arms"):
+        sub = thesis_parser if args.command == "thesis" else parser.four_arms_parser
         problem = _check_out(Path(args.out))
         if problem is not None:
-            thesis_parser.error(f"argument --out: cannot write to {args.out!r}: {problem}")
-        return _thesis(args)
+            sub.error(f"argument --out: cannot write to {args.out!r}: {problem}")
+        return _thesis(args) if args.command == "thesis" else _four_arms(args)
     return 2  # pragma: no cover
 
 

@@ -20,7 +20,8 @@ from .robots.davinci import DaVinci, create_davinci
 from .robots.manipulator import Manipulator, RigidBody
 from .spatial import rotx, roty, rotz, trn
 
-__all__ = ["Scene", "thesis", "random_thesis", "start_is_clear", "THESIS_WALLS"]
+__all__ = ["Scene", "FourArmScene", "four_arms", "thesis", "random_thesis", "start_is_clear",
+           "THESIS_WALLS"]
 
 #: (name, centre (m), width, depth, height) of the thesis's walls, before roty(-pi/2).
 THESIS_WALLS = (
@@ -170,3 +171,47 @@ def start_is_clear(scene: Scene, d_safe: float = 0.01) -> bool:
     if min_distance(arm, scene.walls, q, chest=scene.chest) < d_safe:
         return False
     return bool(arm.compute_dist_auto(q).min_dist >= d_safe)
+
+
+@dataclass
+class FourArmScene:
+    """The whole cart at work: ``davinci`` (use ``davinci.arms``), ``obstacles`` (the patient
+    table), ``chest``, one target per arm (None: that arm only avoids) and one start
+    configuration per arm (``q_start``)."""
+
+    davinci: DaVinci
+    obstacles: list
+    chest: RigidBody
+    targets: list
+    q_start: list
+
+
+def four_arms(converge: float = 0.7) -> FourArmScene:
+    """Three arms (0, 1 and 3, on the same side of the cart) sent towards one point, as their
+    instruments meet at a surgical site, arm 2 without a task; a patient table below them.
+
+    The targets keep each tool's start orientation and move its tip ``converge`` of the way
+    to the centroid of the three tips (0.7: the tips end about 10-25 cm apart, so the arms
+    have to share a small space). The start is every arm's ``q0`` with arm 0's first setup
+    rotation (joint 1) turned by 0.05 rad: at q0 arm 0's link 7 is 6 mm from arm 1's link 8,
+    after the turn every arm-to-arm pair is >= 3.2 cm apart (the first links, which share
+    the column, excepted: ``DaVinci.arm_pairs_excluded``), every self pair >= 2.3 cm and the
+    chest >= 2.7 cm (measured).
+    """
+    if isinstance(converge, bool) or not isinstance(converge, (int, float)) \
+            or not 0.0 <= converge <= 1.0:
+        raise ValueError(f"converge must be a number in [0, 1], got {converge!r}")
+    davinci = create_davinci()
+    arms = davinci.arms
+    q = [a.q0.copy() for a in arms]
+    q[0][1] += 0.05
+    tips = [arms[k].fkm(q[k]) for k in range(4)]
+    meet = np.mean([tips[k][:3, 3] for k in (0, 1, 3)], axis=0)
+    targets: list = [None] * 4
+    for k in (0, 1, 3):
+        T = tips[k].copy()
+        T[:3, 3] += converge * (meet - T[:3, 3])
+        targets[k] = T
+    low = min(tips[k][2, 3] for k in (0, 1, 3))
+    table = Box(trn([meet[0], meet[1], low - 0.25]), 1.2, 0.8, 0.1, name="table")
+    return FourArmScene(davinci, [table], davinci.chest, targets, q)

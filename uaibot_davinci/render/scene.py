@@ -280,6 +280,10 @@ class Simulation:
                 ``res.witness`` when present.
             t_offset: added to every time, s.
         """
+        if arm is None and hasattr(res, "runs"):      # several arms (MultiRunResult)
+            for run in res.runs:
+                self.record(run, t_offset=t_offset)
+            return
         arm = getattr(res, "arm", None) if arm is None else arm
         if arm is None:
             raise ValueError("record needs res.arm (a Manipulator) or arm=...")
