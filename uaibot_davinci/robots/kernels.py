@@ -66,6 +66,22 @@ def dh_frames_batch(theta, d, cos_alpha, sin_alpha, a, revolute, base, Q, out):
         dh_frames(theta, d, cos_alpha, sin_alpha, a, revolute, base, Q[b], out[b])
 
 
+@njit(inline="always")
+def place_one(F, link, local, kind, half, p, rot, pos, lo, hi, o, ext):
+    """World rotation, centre and AABB of primitive p (on ``F[link[p] + 1]`` at pose
+    ``local[p]``) written to row o of ``rot``, ``pos``, ``lo``, ``hi``; ``ext`` (3,) work."""
+    W = F[link[p] + 1]
+    L = local[p]
+    for r in range(3):
+        for c in range(3):
+            rot[o, r, c] = W[r, 0] * L[0, c] + W[r, 1] * L[1, c] + W[r, 2] * L[2, c]
+        pos[o, r] = W[r, 0] * L[0, 3] + W[r, 1] * L[1, 3] + W[r, 2] * L[2, 3] + W[r, 3]
+    aabb_extent(kind[p], half[p], rot[o], ext)
+    for r in range(3):
+        lo[o, r] = pos[o, r] - ext[r]
+        hi[o, r] = pos[o, r] + ext[r]
+
+
 @njit
 def place_primitives(F, link, local, kind, half, rot, pos, lo, hi, offset):
     """World rotation, centre and AABB of a chain's m primitives, written to rows
@@ -75,17 +91,7 @@ def place_primitives(F, link, local, kind, half, rot, pos, lo, hi, offset):
     """
     ext = np.empty(3)
     for p in range(link.shape[0]):
-        W = F[link[p] + 1]
-        L = local[p]
-        o = offset + p
-        for r in range(3):
-            for c in range(3):
-                rot[o, r, c] = W[r, 0] * L[0, c] + W[r, 1] * L[1, c] + W[r, 2] * L[2, c]
-            pos[o, r] = W[r, 0] * L[0, 3] + W[r, 1] * L[1, 3] + W[r, 2] * L[2, 3] + W[r, 3]
-        aabb_extent(kind[p], half[p], rot[o], ext)
-        for r in range(3):
-            lo[o, r] = pos[o, r] - ext[r]
-            hi[o, r] = pos[o, r] + ext[r]
+        place_one(F, link, local, kind, half, p, rot, pos, lo, hi, offset + p, ext)
 
 
 @njit(inline="always")
@@ -366,17 +372,7 @@ def min_distance_batch(Q, theta, d, cos_alpha, sin_alpha, a, revolute, base, lin
     for bq in range(B):
         dh_frames(theta, d, cos_alpha, sin_alpha, a, revolute, base, Q[bq], F)
         for i in range(p):
-            pr = prims[i]
-            W = F[link[pr] + 1]
-            L = local[pr]
-            for r in range(3):
-                for c in range(3):
-                    rot[i, r, c] = W[r, 0] * L[0, c] + W[r, 1] * L[1, c] + W[r, 2] * L[2, c]
-                pos[i, r] = W[r, 0] * L[0, 3] + W[r, 1] * L[1, 3] + W[r, 2] * L[2, 3] + W[r, 3]
-            aabb_extent(kind[pr], half[pr], rot[i], ext)
-            for r in range(3):
-                lo[i, r] = pos[i, r] - ext[r]
-                hi[i, r] = pos[i, r] + ext[r]
+            place_one(F, link, local, kind, half, prims[i], rot, pos, lo, hi, i, ext)
         # lower bounds of every allowed pair (inf: pruned)
         for i in range(p):
             for j in range(K):
