@@ -65,18 +65,23 @@ class PairDistances:
     """Distances of k pairs (row i is pair i). All world coordinates, metres.
 
     Attributes:
-        dist: (k,) minimum distance, >= 0; 0 for intersecting pairs.
-        point_a: (k, 3) witness point on primitive a.
-        point_b: (k, 3) witness point on primitive b (``dist = ||point_a - point_b||``).
+        dist: (k,) signed distance: >= 0 for separated pairs, minus the penetration depth
+            for intersecting ones.
+        point_a: (k, 3) witness point on primitive a (for an intersecting pair: a's deepest
+            point along -normal).
+        point_b: (k, 3) witness point on primitive b (``dist = ||point_a - point_b||`` for
+            separated pairs; for an intersecting pair b's deepest point along +normal, so
+            ``normal . (point_b - point_a)`` is the depth).
         normal: (k, 3) unit vector from point_b to point_a: moving a along it increases the
-            distance (the gradient of ``dist`` w.r.t. point_a). For intersecting pairs an
-            estimate of the direction that separates a from b fastest.
+            distance (the gradient of ``dist`` w.r.t. point_a). For intersecting pairs the
+            direction a leaves b along (exact for two boxes, the best found otherwise).
         iterations: (k,) iterations used: each one B-then-A sweep, plus the sweep of a
             Newton candidate when the plain sweep did not certify the pair.
         converged: (k,) True when the certified error bound reached ``tol``.
         intersecting: (k,) True when the primitives overlap (or are closer than ``tol``).
-        gap: (k,) certified bound on the error of ``dist`` (upper minus lower bound; for an
-            intersecting pair the upper bound), m.
+        gap: (k,) certified bound on the error of ``dist`` (upper minus lower bound), m; for
+            an intersecting pair 0 for two boxes (exact depth) and inf otherwise (the depth
+            is an estimate: an upper bound, so ``dist`` is never optimistic).
     """
 
     dist: np.ndarray

@@ -48,7 +48,7 @@ class DistanceRows:
     """Distance rows of k primitive pairs that survived AABB pruning.
 
     Attributes:
-        dist: (k,) distance, m (0 for intersecting pairs).
+        dist: (k,) signed distance, m (minus the penetration depth for intersecting pairs).
         jac: (k, n) d(dist)/dq of the arm (equation 3.4).
         point_robot: (k, 3) witness point on the arm's primitive, world.
         point_obstacle: (k, 3) witness point on the other primitive, world.
