@@ -138,7 +138,7 @@ def to_uaibot(prim: Any, name: str | None = None, color: str | None = None,
     opacity = getattr(prim, "opacity", None) if opacity is None else opacity
     opacity = 1.0 if opacity is None else float(opacity)
     with _quiet_matrix():
-        kw = dict(htm=np.matrix(prim.htm), name=_uaibot_name(name or prim.name, ""),
+        kw = dict(htm=np.array(prim.htm), name=_uaibot_name(name or prim.name, ""),
                   color=color, opacity=opacity)
         if isinstance(prim, Box):
             return ub.Box(width=prim.width, depth=prim.depth, height=prim.height, **kw)
@@ -221,17 +221,17 @@ def to_uaibot_simulation(result: Any, davinci: Any = None, obstacles: Iterable[A
         t = np.append(t, t[-1] + dt)
         q = np.vstack([q, arm.check_q(result.q_final, "result.q_final")])
     with _quiet_matrix():
-        cart = np.matrix(as_htm(arm.htm, "result.arm.htm"))
+        cart = as_htm(arm.htm, "result.arm.htm")
         group = ub.Robot.create_davinci(name=_uaibot_name(name, "davinci"), color=color,
                                         opacity=opacity)
         robots, chest = group.list_of_objects[:4], group.list_of_objects[4]
         for i, robot in enumerate(robots):
             if i != index:
-                robot.add_ani_frame(0.0, q=np.matrix(q_rest[i]).T, htm=cart)
+                robot.add_ani_frame(0.0, q=np.reshape(q_rest[i], (-1, 1)), htm=cart)
         robot = robots[index]
         for tk, qk in zip(t, q):
-            robot.add_ani_frame(float(tk), q=np.matrix(qk).T, htm=cart)
-        chest.add_ani_frame(0.0, htm=cart @ np.matrix(chest.htm))
+            robot.add_ani_frame(float(tk), q=np.reshape(qk, (-1, 1)), htm=cart)
+        chest.add_ani_frame(0.0, htm=cart @ np.asarray(chest.htm))
         objects: list[Any] = [group]
         for i, obj in enumerate(obstacles):
             if is_uaibot_object(obj):
@@ -245,6 +245,6 @@ def to_uaibot_simulation(result: Any, davinci: Any = None, obstacles: Iterable[A
                 raise TypeError(f"obstacles[{i}] must be a Box, Cylinder, Ball or a uaibot object, "
                                 f"got {type(obj).__name__}")
         if target is not None:
-            objects.append(ub.Frame(htm=np.matrix(as_htm(target, "target")), name="target",
+            objects.append(ub.Frame(htm=as_htm(target, "target"), name="target",
                                     size=0.1))
         return ub.Simulation(objects, **simulation_options)
