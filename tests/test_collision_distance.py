@@ -1,18 +1,11 @@
-"""Distances between primitives against cvxopt as independent truth, plus properties.
-
-The exact distance between primitives A and B is the second-order-cone program
-
-    min s  s.t.  ||x_a - x_b|| <= s,  x_a in A,  x_b in B
-
-(box: 6 linear inequalities; cylinder: 2 linear + one 3-dimensional cone; ball: one
-4-dimensional cone), solved by ``cvxopt.solvers.socp``.
-"""
+"""Distances between primitives against independent truths (``_references``: cvxopt's
+second-order-cone program for distances, separating axes and a direction search for
+penetration depths), plus properties."""
 
 import numpy as np
 import pytest
 from _geometry import rand_rot
-
-from cvxopt import matrix, solvers
+from _references import brute_depth, exact_distance, sat_depth, translation_to_separate
 
 from uaibot_davinci.collision import (
     BOX, CYLINDER, Ball, Box, Cylinder, DistanceResult, PairDistances, distance_pairs, pack,
@@ -25,66 +18,6 @@ N_PARALLEL = 150      # near-parallel faces / generatrices, tilt 1e-4 .. 1e-1 ra
 
 
 # --- independent truth ------------------------------------------------------------------------
-
-def _constraints(prim, off, nvar):
-    rot, c = prim.htm[:3, :3], prim.htm[:3, 3]
-    gl, hl, cones = [], [], []
-
-    def sel(mat):
-        out = np.zeros((mat.shape[0], nvar))
-        out[:, off:off + 3] = mat
-        return out
-
-    if isinstance(prim, Box):
-        gl += [sel(rot.T), sel(-rot.T)]
-        hl += [prim.half + rot.T @ c, prim.half - rot.T @ c]
-    elif isinstance(prim, Cylinder):
-        hz = prim.height / 2
-        gl += [sel(rot.T[2:3]), sel(-rot.T[2:3])]
-        hl += [np.array([hz + rot.T[2] @ c]), np.array([hz - rot.T[2] @ c])]
-        g = np.zeros((3, nvar))
-        g[1:, off:off + 3] = -rot.T[:2]
-        cones.append((g, np.concatenate(([prim.radius], -rot.T[:2] @ c))))
-    else:
-        g = np.zeros((4, nvar))
-        g[1:, off:off + 3] = -np.eye(3)
-        cones.append((g, np.concatenate(([prim.radius], -c))))
-    return gl, hl, cones
-
-
-def exact_distance(pa, pb):
-    """(distance, x_a, x_b) of two primitives by cvxopt."""
-    nvar = 7
-    gl, hl, cones = _constraints(pa, 0, nvar)
-    g2, h2, c2 = _constraints(pb, 3, nvar)
-    gl, hl, cones = gl + g2, hl + h2, cones + c2
-    g = np.zeros((4, nvar))
-    g[0, 6] = -1.0
-    g[1:, 0:3] = -np.eye(3)
-    g[1:, 3:6] = np.eye(3)
-    c = np.zeros(nvar)
-    c[6] = 1.0
-    kw = {}
-    if gl:
-        kw = {"Gl": matrix(np.vstack(gl)), "hl": matrix(np.concatenate(hl))}
-    gq = [matrix(x) for x, _ in cones + [(g, np.zeros(4))]]
-    hq = [matrix(y) for _, y in cones + [(g, np.zeros(4))]]
-    saved = dict(solvers.options)
-    for tol in (1e-10, 3e-10, 1e-9, 1e-8):
-        solvers.options.update(show_progress=False, abstol=tol, reltol=tol, feastol=tol,
-                               maxiters=100)
-        try:
-            sol = solvers.socp(matrix(c), Gq=gq, hq=hq, **kw)
-        except (ValueError, ArithmeticError):
-            continue
-        finally:
-            solvers.options.clear()
-            solvers.options.update(saved)
-        if sol["status"] == "optimal":
-            z = np.array(sol["x"]).ravel()
-            return float(np.linalg.norm(z[:3] - z[3:6])), z[:3], z[3:6]
-    return 0.0, None, None          # the cone apex (overlap) defeats the solver: intersecting
-
 
 # --- random scenes ----------------------------------------------------------------------------
 
@@ -241,60 +174,6 @@ def test_never_nan_signed_and_unit_normals(scene):
 
 # --- penetration: an independent reference -------------------------------------------------------
 
-def _support_np(prim, n):
-    """max over the primitive of n . x, for world directions n (k, 3): written here from the
-    shapes' definitions, independently of the kernels."""
-    c, rot = prim.htm[:3, 3], prim.htm[:3, :3]
-    m = n @ rot                                              # local directions
-    if isinstance(prim, Box):
-        h = np.abs(m) @ (np.array([prim.width, prim.depth, prim.height]) / 2)
-    elif isinstance(prim, Cylinder):
-        h = prim.radius * np.hypot(m[:, 0], m[:, 1]) + prim.height / 2 * np.abs(m[:, 2])
-    else:
-        h = prim.radius * np.linalg.norm(m, axis=1)
-    return h + n @ c
-
-
-def translation_to_separate(pa, pb, n):
-    """(k,) how far A must move along unit directions n (k, 3) to stop overlapping B: the
-    highest point of B minus the lowest point of A along n (any n: >= the depth)."""
-    return _support_np(pb, n) + _support_np(pa, -n)
-
-
-def brute_depth(pa, pb, rng):
-    """Penetration depth by search: the smallest translation over 4000 directions spread on
-    the sphere, refined around the 6 best by shrinking random trials (an upper bound that
-    converges to the depth)."""
-    k = np.arange(4000) + 0.5
-    phi, z = np.pi * (1 + 5 ** 0.5) * k, 1 - 2 * k / 4000
-    n = np.column_stack([np.sqrt(1 - z * z) * np.cos(phi), np.sqrt(1 - z * z) * np.sin(phi), z])
-    t = translation_to_separate(pa, pb, n)
-    best = np.inf
-    for i in np.argsort(t)[:6]:
-        d, ti, step = n[i], t[i], 0.05
-        while step > 1e-9:
-            trial = d + step * rng.standard_normal((16, 3))
-            trial /= np.linalg.norm(trial, axis=1, keepdims=True)
-            tt = translation_to_separate(pa, pb, trial)
-            j = np.argmin(tt)
-            if tt[j] < ti:
-                d, ti = trial[j], tt[j]
-            else:
-                step *= 0.6
-        best = min(best, ti)
-    return best
-
-
-def sat_depth_boxes(pa, pb):
-    """Exact penetration depth of two boxes: the smallest translation over the 15 separating
-    axes (face normals of both, cross products of their edges)."""
-    ra, rb = pa.htm[:3, :3].T, pb.htm[:3, :3].T
-    axes = list(ra) + list(rb) + [np.cross(a, b) for a in ra for b in rb]
-    axes = np.array([a / np.linalg.norm(a) for a in axes if np.linalg.norm(a) > 1e-9])
-    axes = np.vstack([axes, -axes])
-    return translation_to_separate(pa, pb, axes).min()
-
-
 def test_intersecting_pairs_report_minus_the_penetration_depth(scene):
     pa, pb, tags, ref, res = scene
     rng = np.random.default_rng(3)
@@ -312,7 +191,7 @@ def test_intersecting_pairs_report_minus_the_penetration_depth(scene):
         assert moved.distance >= -1e-7                       # out (touching, at worst)
         # and as small as an independent search finds (exact for two boxes)
         if isinstance(a, Box) and isinstance(b, Box):
-            assert depth == pytest.approx(sat_depth_boxes(a, b), abs=1e-12)
+            assert depth == pytest.approx(sat_depth(a, b), abs=1e-12)
             assert res.gap[i] == 0.0
             boxes += 1
         else:

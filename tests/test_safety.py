@@ -5,13 +5,13 @@ References, independent of the controller:
 
 - our certified distances at a tight tolerance (``arm.compute_dist(..., tol=1e-10)`` and the
   chest / self versions): ``dist - gap`` is a certified lower bound of each pair's distance;
-- a second-order-cone program solved by cvxopt for the exact distance of separated pairs
-  (:func:`socp_distance`);
-- support functions for signed distances and penetration depths (:func:`signed_distance`):
-  for convex A, B, sd(A, B) = max over unit v of (min_{a in A} v.a - max_{b in B} v.b), which
-  is the distance when they are apart and minus the penetration depth when they overlap;
-  every v gives a lower bound, a search over the sphere gives the value;
-- the separating-axis test for two boxes (:func:`sat_depth`, exact penetration depth).
+- from ``_references`` (shared with the distance tests): a second-order-cone program solved
+  by cvxopt for the exact distance of separated pairs (``exact_distance``); support
+  functions for signed distances and penetration depths (``signed_distance``: for convex A,
+  B, sd(A, B) = max over unit v of (min_{a in A} v.a - max_{b in B} v.b), the distance when
+  they are apart and minus the penetration depth when they overlap; every v gives a lower
+  bound, a search over the sphere gives the value); the separating-axis test for two boxes
+  (``sat_depth``, exact penetration depth).
 
 The benchmark ``benchmarks/bench_safety.py`` runs the same checks on >= 100 scenes against
 coal (GJK/EPA).
@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 import pytest
-from cvxopt import matrix, solvers
+from _references import exact_distance, sat_depth, signed_distance
 
 import uaibot_davinci as ud
 from uaibot_davinci.cli import json_ready
@@ -39,130 +39,13 @@ SEEDS = (10, 22, 27, 30, 45, 107, 110, 127, 1070, 1131, 1260, 1271)
 
 
 # ------------------------------------------------------------------ independent references
-def _prim_socp(prim, off, nvar):
-    """Linear rows (G, h) and cones [(Gq, hq)] of 'x in prim' for x = z[off:off + 3]."""
-    R, c = prim.htm[:3, :3], prim.htm[:3, 3]
-    G, h, cones = [], [], []
-    if isinstance(prim, ud.Box):
-        for sgn in (1.0, -1.0):
-            g = np.zeros((3, nvar))
-            g[:, off:off + 3] = sgn * R.T
-            G.append(g)
-            h.append(prim.half + sgn * (R.T @ c))
-        return G, h, cones
-    if isinstance(prim, ud.Cylinder):
-        for sgn in (1.0, -1.0):
-            g = np.zeros((1, nvar))
-            g[0, off:off + 3] = sgn * R[:, 2]
-            G.append(g)
-            h.append(np.array([prim.height / 2 + sgn * (R[:, 2] @ c)]))
-        g = np.zeros((3, nvar))
-        g[1:, off:off + 3] = -R[:, :2].T
-        cones.append((g, np.concatenate(([prim.radius], -R[:, :2].T @ c))))
-        return G, h, cones
-    g = np.zeros((4, nvar))
-    g[1:, off:off + 3] = -np.eye(3)
-    cones.append((g, np.concatenate(([prim.radius], -c))))
-    return G, h, cones
-
-
-def socp_distance(a, b):
-    """Exact distance of two separated primitives: min s s.t. ||x_a - x_b|| <= s, x_a in a,
-    x_b in b (cvxopt.solvers.socp)."""
-    nvar = 7
-    G1, h1, c1 = _prim_socp(a, 0, nvar)
-    G2, h2, c2 = _prim_socp(b, 3, nvar)
-    g = np.zeros((4, nvar))
-    g[0, 6] = -1.0
-    g[1:, 0:3] = -np.eye(3)
-    g[1:, 3:6] = np.eye(3)
-    cones = c1 + c2 + [(g, np.zeros(4))]
-    kw = {}
-    if G1 + G2:
-        kw = {"Gl": matrix(np.vstack(G1 + G2)), "hl": matrix(np.concatenate(h1 + h2))}
-    cost = np.zeros(nvar)
-    cost[6] = 1.0
-    saved = dict(solvers.options)
-    sol = None
-    for tol in (1e-10, 3e-10, 1e-9, 1e-8):      # the tightest the interior point reaches
-        solvers.options.update(show_progress=False, abstol=tol, reltol=tol, feastol=tol,
-                               maxiters=200)
-        try:
-            sol = solvers.socp(matrix(cost), Gq=[matrix(x) for x, _ in cones],
-                               hq=[matrix(y) for _, y in cones], **kw)
-        except (ValueError, ArithmeticError):
-            continue
-        finally:
-            solvers.options.clear()
-            solvers.options.update(saved)
-        if sol["status"] == "optimal":
-            break
-    assert sol is not None and sol["status"] == "optimal"
-    z = np.array(sol["x"]).ravel()
-    return float(np.linalg.norm(z[:3] - z[3:6]))
-
-
-def _support(prim, V):
-    """h_prim(v) = max_{x in prim} v.x for unit directions V (k, 3)."""
-    R, c = prim.htm[:3, :3], prim.htm[:3, 3]
-    L = V @ R
-    if isinstance(prim, ud.Box):
-        return V @ c + np.abs(L) @ prim.half
-    if isinstance(prim, ud.Cylinder):
-        z = L[:, 2]
-        return V @ c + prim.radius * np.sqrt(np.clip(1 - z * z, 0, None)) \
-            + prim.height / 2 * np.abs(z)
-    return V @ c + prim.radius
-
-
-def signed_distance(a, b, n_dir=6000, rounds=80, seed=0):
-    """Signed distance of two convex primitives by their support functions:
-    max over unit v of (-h_a(-v) - h_b(v)) (a lower bound for every v; a global grid on the
-    sphere, then a shrinking random search around the best direction)."""
-    i = np.arange(n_dir) + 0.5
-    phi = np.arccos(1 - 2 * i / n_dir)
-    th = np.pi * (1 + 5 ** 0.5) * i
-    V = np.column_stack([np.cos(th) * np.sin(phi), np.sin(th) * np.sin(phi), np.cos(phi)])
-
-    def f(V):
-        return _support(a, -V) + _support(b, V)
-
-    vals = f(V)
-    k = int(np.argmin(vals))
-    v, best, step = V[k], float(vals[k]), 0.05
-    rng = np.random.default_rng(seed)
-    for _ in range(rounds):
-        C = v + step * rng.standard_normal((300, 3))
-        C /= np.linalg.norm(C, axis=1)[:, None]
-        fv = f(C)
-        k = int(np.argmin(fv))
-        if fv[k] < best:
-            best, v = float(fv[k]), C[k]
-        else:
-            step *= 0.6
-    return -best
-
-
-def sat_depth(a, b):
-    """Penetration depth of two boxes by the separating-axis test (> 0: they overlap)."""
-    Ra, Rb = a.htm[:3, :3], b.htm[:3, :3]
-    t = b.htm[:3, 3] - a.htm[:3, 3]
-    axes = [Ra[:, i] for i in range(3)] + [Rb[:, i] for i in range(3)]
-    for i in range(3):
-        for j in range(3):
-            cr = np.cross(Ra[:, i], Rb[:, j])
-            if np.linalg.norm(cr) > 1e-9:
-                axes.append(cr / np.linalg.norm(cr))
-    return min(np.abs(Ra.T @ u) @ a.half + np.abs(Rb.T @ u) @ b.half - abs(t @ u) for u in axes)
-
-
 def test_the_references_agree():
     """SOCP, support functions, SAT and our distance on a few known pairs."""
     box = ud.Box(ud.trn([0.1, 0.2, 0.3]) @ ud.rotx(0.3), 0.2, 0.3, 0.4)
     cyl = ud.Cylinder(ud.trn([0.5, 0.1, 0.2]) @ ud.roty(0.7), 0.05, 0.3)
     ball = ud.Ball(ud.trn([0.1, -0.3, 0.4]), 0.1)
     for a, b in ((box, cyl), (cyl, ball), (box, ball)):
-        d = socp_distance(a, b)
+        d = exact_distance(a, b)[0]
         assert d > 0.01
         assert signed_distance(a, b) == pytest.approx(d, abs=1e-7)
         assert ud.distance(a, b, tol=1e-10).distance == pytest.approx(d, abs=1e-7)
@@ -281,7 +164,7 @@ def test_random_scenes_keep_d_safe_at_every_configuration(random_runs, dt):
             assert bad.size == 0, (f"seed {seed} dt {dt}: {fam} at {1e3 * d[bad[0]]:.3f} mm "
                                    f"at step {bad[0]} ({res.status})")
         a, b = pair_objects(scene.arm, scene.walls, scene.chest, Q[k], name, r, j)
-        exact = socp_distance(a, b)
+        exact = exact_distance(a, b)[0]
         assert exact >= PROMISE, (seed, dt, name, k)
         assert r.dist[j] == pytest.approx(exact, abs=1e-7)
         assert not res.softened.any() and res.status != "solver_failed"
@@ -302,7 +185,7 @@ def test_the_reproducer_keeps_d_safe_and_needs_the_guarantee(moved_walls, dt):
     low, (lb, name, k, (r, j)) = certified(scene.arm, walls, scene.chest, configurations(res))
     assert min(d.min() for d in low.values()) >= PROMISE
     a, b = pair_objects(scene.arm, walls, scene.chest, configurations(res)[k], name, r, j)
-    assert socp_distance(a, b) >= PROMISE
+    assert exact_distance(a, b)[0] >= PROMISE
     # without the check the linearised rows let the tool come closer (measured: 9.36 mm at
     # dt 0.03, 8.18 mm at dt 0.1)
     off = run(scene, dt, walls, guarantee=False)
@@ -358,7 +241,7 @@ def test_a_start_10_mm_inside_a_wall_gets_out(shaft_in_a_box, dt):
     assert (walls_lb[t >= 1.0 - 1e-9] > 0.0).all(), "still inside after 1 s"
     for fam, d in low.items():
         assert (d[late] >= PROMISE).all(), f"{fam} below d_safe after 3 s"
-    sd = np.array([signed_distance(scene.arm.primitives(q)[8][1], box, n_dir=2000, rounds=40)
+    sd = np.array([signed_distance(scene.arm.primitives(q)[8][1], box, n_dir=2000)
                    for q in Q[::3]])
     ts = t[::3]
     assert sd[0] == pytest.approx(-0.01, abs=1e-6)

@@ -1,0 +1,137 @@
+"""Independent references for the distance tests: written from the shapes' definitions,
+sharing no code with the library's kernels.
+
+- :func:`exact_distance`: the distance of two primitives as the second-order-cone program
+  min s s.t. ||x_a - x_b|| <= s, x_a in A, x_b in B (box: 6 linear inequalities; cylinder:
+  2 linear + one 3-dimensional cone; ball: one 4-dimensional cone), by cvxopt;
+- :func:`support`, :func:`translation_to_separate`, :func:`brute_depth`,
+  :func:`signed_distance`: support functions and a direction search for penetration depth;
+- :func:`sat_depth`: the exact penetration depth of two boxes (separating axes).
+"""
+
+import numpy as np
+from cvxopt import matrix, solvers
+
+from uaibot_davinci.collision import Box, Cylinder
+
+
+def _constraints(prim, off, nvar):
+    rot, c = prim.htm[:3, :3], prim.htm[:3, 3]
+    gl, hl, cones = [], [], []
+
+    def sel(mat):
+        out = np.zeros((mat.shape[0], nvar))
+        out[:, off:off + 3] = mat
+        return out
+
+    if isinstance(prim, Box):
+        gl += [sel(rot.T), sel(-rot.T)]
+        hl += [prim.half + rot.T @ c, prim.half - rot.T @ c]
+    elif isinstance(prim, Cylinder):
+        hz = prim.height / 2
+        gl += [sel(rot.T[2:3]), sel(-rot.T[2:3])]
+        hl += [np.array([hz + rot.T[2] @ c]), np.array([hz - rot.T[2] @ c])]
+        g = np.zeros((3, nvar))
+        g[1:, off:off + 3] = -rot.T[:2]
+        cones.append((g, np.concatenate(([prim.radius], -rot.T[:2] @ c))))
+    else:
+        g = np.zeros((4, nvar))
+        g[1:, off:off + 3] = -np.eye(3)
+        cones.append((g, np.concatenate(([prim.radius], -c))))
+    return gl, hl, cones
+
+
+def exact_distance(pa, pb):
+    """(distance, x_a, x_b) of two primitives by cvxopt."""
+    nvar = 7
+    gl, hl, cones = _constraints(pa, 0, nvar)
+    g2, h2, c2 = _constraints(pb, 3, nvar)
+    gl, hl, cones = gl + g2, hl + h2, cones + c2
+    g = np.zeros((4, nvar))
+    g[0, 6] = -1.0
+    g[1:, 0:3] = -np.eye(3)
+    g[1:, 3:6] = np.eye(3)
+    c = np.zeros(nvar)
+    c[6] = 1.0
+    kw = {}
+    if gl:
+        kw = {"Gl": matrix(np.vstack(gl)), "hl": matrix(np.concatenate(hl))}
+    gq = [matrix(x) for x, _ in cones + [(g, np.zeros(4))]]
+    hq = [matrix(y) for _, y in cones + [(g, np.zeros(4))]]
+    saved = dict(solvers.options)
+    for tol in (1e-10, 3e-10, 1e-9, 1e-8):
+        solvers.options.update(show_progress=False, abstol=tol, reltol=tol, feastol=tol,
+                               maxiters=100)
+        try:
+            sol = solvers.socp(matrix(c), Gq=gq, hq=hq, **kw)
+        except (ValueError, ArithmeticError):
+            continue
+        finally:
+            solvers.options.clear()
+            solvers.options.update(saved)
+        if sol["status"] == "optimal":
+            z = np.array(sol["x"]).ravel()
+            return float(np.linalg.norm(z[:3] - z[3:6])), z[:3], z[3:6]
+    return 0.0, None, None          # the cone apex (overlap) defeats the solver: intersecting
+
+
+def support(prim, n):
+    """max over the primitive of n . x, for world directions n (k, 3): written here from the
+    shapes' definitions, independently of the kernels."""
+    c, rot = prim.htm[:3, 3], prim.htm[:3, :3]
+    m = n @ rot                                              # local directions
+    if isinstance(prim, Box):
+        h = np.abs(m) @ (np.array([prim.width, prim.depth, prim.height]) / 2)
+    elif isinstance(prim, Cylinder):
+        h = prim.radius * np.hypot(m[:, 0], m[:, 1]) + prim.height / 2 * np.abs(m[:, 2])
+    else:
+        h = prim.radius * np.linalg.norm(m, axis=1)
+    return h + n @ c
+
+
+def translation_to_separate(pa, pb, n):
+    """(k,) how far A must move along unit directions n (k, 3) to stop overlapping B: the
+    highest point of B minus the lowest point of A along n (any n: >= the depth)."""
+    return support(pb, n) + support(pa, -n)
+
+
+def brute_depth(pa, pb, rng=None, n_dir=4000):
+    """Penetration depth by search: the smallest translation over ``n_dir`` directions spread
+    on the sphere, refined around the 6 best by shrinking random trials, 64 a round (an upper bound that
+    converges to the depth). For separated primitives the result is minus their distance
+    (weak duality: every direction gives a lower bound of it, the best one the distance)."""
+    rng = np.random.default_rng(0) if rng is None else rng
+    k = np.arange(n_dir) + 0.5
+    phi, z = np.pi * (1 + 5 ** 0.5) * k, 1 - 2 * k / n_dir
+    n = np.column_stack([np.sqrt(1 - z * z) * np.cos(phi), np.sqrt(1 - z * z) * np.sin(phi), z])
+    t = translation_to_separate(pa, pb, n)
+    best = np.inf
+    for i in np.argsort(t)[:6]:
+        d, ti, step = n[i], t[i], 0.05
+        while step > 1e-9:
+            trial = d + step * rng.standard_normal((64, 3))
+            trial /= np.linalg.norm(trial, axis=1, keepdims=True)
+            tt = translation_to_separate(pa, pb, trial)
+            j = np.argmin(tt)
+            if tt[j] < ti:
+                d, ti = trial[j], tt[j]
+            else:
+                step *= 0.6
+        best = min(best, ti)
+    return best
+
+
+def signed_distance(pa, pb, rng=None, n_dir=4000):
+    """Signed distance of two primitives from their support functions alone (minus
+    :func:`brute_depth`): the distance when separated, minus the penetration depth when not."""
+    return -brute_depth(pa, pb, rng, n_dir)
+
+
+def sat_depth(pa, pb):
+    """Exact penetration depth of two boxes: the smallest translation over the 15 separating
+    axes (face normals of both, cross products of their edges)."""
+    ra, rb = pa.htm[:3, :3].T, pb.htm[:3, :3].T
+    axes = list(ra) + list(rb) + [np.cross(a, b) for a in ra for b in rb]
+    axes = np.array([a / np.linalg.norm(a) for a in axes if np.linalg.norm(a) > 1e-9])
+    axes = np.vstack([axes, -axes])
+    return translation_to_separate(pa, pb, axes).min()
