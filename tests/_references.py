@@ -97,8 +97,8 @@ def translation_to_separate(pa, pb, n):
 
 def brute_depth(pa, pb, rng=None, n_dir=4000):
     """Penetration depth by search: the smallest translation over ``n_dir`` directions spread
-    on the sphere, refined around the 6 best by shrinking random trials, 64 a round (an upper bound that
-    converges to the depth). For separated primitives the result is minus their distance
+    on the sphere, refined around the 6 best by shrinking random trials, 64 a round (an
+    upper bound that converges to the depth). For separated primitives the result is minus their distance
     (weak duality: every direction gives a lower bound of it, the best one the distance)."""
     rng = np.random.default_rng(0) if rng is None else rng
     k = np.arange(n_dir) + 0.5

@@ -25,13 +25,19 @@ from typing import Any, Callable
 
 import numba
 
-__all__ = ["njit", "KERNEL_SOURCES"]
+__all__ = ["njit", "KERNEL_SOURCES", "kernel_digest"]
 
 #: The kernel modules, relative to the package. numba's cache of a kernel is keyed on its own
 #: source file only, so a kernel that inlines one from another module (the row kernel and
 #: the narrow phase) would keep running the old code after that module changes: the caches
 #: of all of them are dropped together whenever any of their sources changes (below).
 KERNEL_SOURCES = ("collision/kernels.py", "robots/kernels.py", "control/kernels.py")
+
+
+def kernel_digest() -> str:
+    """A digest (16 hex digits) of the kernel sources: it changes whenever any of them does."""
+    root = Path(__file__).resolve().parent
+    return hashlib.sha1(b"".join((root / f).read_bytes() for f in KERNEL_SOURCES)).hexdigest()[:16]
 
 
 def _drop_stale_caches() -> None:
@@ -41,10 +47,10 @@ def _drop_stale_caches() -> None:
     sources do not change)."""
     root = Path(__file__).resolve().parent
     try:
-        digest = hashlib.sha1(b"".join((root / f).read_bytes() for f in KERNEL_SOURCES))
+        digest = kernel_digest()
     except OSError:
         return
-    stamp = f"kernels-{digest.hexdigest()[:16]}.stamp"
+    stamp = f"kernels-{digest}.stamp"
     for f in KERNEL_SOURCES:
         cache = (root / f).parent / "__pycache__"
         if (cache / stamp).exists():

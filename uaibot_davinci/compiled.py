@@ -21,20 +21,15 @@ KERNEL_MODULES = ("uaibot_davinci.collision.kernels", "uaibot_davinci.robots.ker
 
 def _marker():
     """The file that records a complete compilation of this version of the kernels: in the
-    folder numba caches them in, named after a digest of the kernels' source files."""
-    import hashlib
+    folder numba caches them in, named after the digest of the kernels' sources."""
     import importlib
     from pathlib import Path
 
-    digest = hashlib.sha1()
-    folder = None
-    for name in KERNEL_MODULES:
-        mod = importlib.import_module(name)
-        digest.update(Path(mod.__file__).read_bytes())
-        if folder is None:
-            disp = next(v for v in vars(mod).values() if hasattr(v, "_cache"))
-            folder = Path(disp._cache._cache_path)
-    return folder / f"uaibot_davinci-kernels-{digest.hexdigest()[:16]}.ok"
+    from ._numba import kernel_digest
+
+    mod = importlib.import_module(KERNEL_MODULES[0])
+    disp = next(v for v in vars(mod).values() if hasattr(v, "_cache"))
+    return Path(disp._cache._cache_path) / f"uaibot_davinci-kernels-{kernel_digest()}.ok"
 
 
 def kernels_cached() -> bool:

@@ -154,8 +154,9 @@ def as_htm(value: Any, name: str) -> np.ndarray:
     return arr.copy()
 
 
-def as_gain(value: Any, name: str, allow_zero: bool = False) -> float:
-    """``value`` as a finite float > 0 (>= 0 with ``allow_zero``): a gain, a distance, a step.
+def as_gain(value: Any, name: str, allow_zero: bool = False, allow_inf: bool = False) -> float:
+    """``value`` as a finite float > 0 (>= 0 with ``allow_zero``; inf too with ``allow_inf``,
+    as for a pruning distance): a gain, a distance, a step.
 
     ``TypeError`` for what is not a real number (a string, a bool, None), ``ValueError`` for
     NaN, inf or a value out of range; both name the argument.
@@ -164,9 +165,11 @@ def as_gain(value: Any, name: str, allow_zero: bool = False) -> float:
             value, (int, float, np.integer, np.floating)):
         raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
     v = float(value)
-    if not np.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
-        want = ">= 0" if allow_zero else "> 0"
-        raise ValueError(f"{name} must be a finite number {want}, got {value!r}")
+    if np.isnan(v) or (np.isinf(v) and not (allow_inf and v > 0)) or v < 0 \
+            or (v == 0 and not allow_zero):
+        want = (">= 0" if allow_zero else "> 0") + (" (inf allowed)" if allow_inf else "")
+        raise ValueError(f"{name} must be a {'' if allow_inf else 'finite '}number {want}, "
+                         f"got {value!r}")
     return v
 
 

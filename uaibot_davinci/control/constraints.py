@@ -6,7 +6,8 @@ The controller only stacks them (the split of mink's ``Limit``). Thesis equation
 - :class:`CollisionRows` (3.8)-(3.9): -J_Psi qdot <= eta (Psi - d_safe), one row per pair that
   survived AABB pruning, for the external obstacles, the chest, the arm itself or another arm.
 - :class:`JointLimitRows` (3.11): xi (q_min - q) <= qdot <= xi (q_max - q): simple bounds
-  on qdot (:meth:`JointLimitRows.bounds`), which the controller hands to the solver as such.
+  on qdot, which the controller's compiled path hands to the solver as such
+  (``control.kernels.joint_limit_bounds``); :meth:`JointLimitRows.rows` gives them as rows.
 - :class:`CouplingRows` (3.12)-(3.16): the parallelogram as true equalities
   qdot_f - r qdot_l = -sigma ((q_f - r q_l) - delta), delta measured at the reference (initial)
   configuration. (The thesis writes them as two inequalities each and drops one row.)
@@ -153,16 +154,6 @@ class JointLimitRows(Constraint):
         h = np.concatenate([self.xi * (hi - q[up]), self.xi * (q[dn] - lo)])
         return Rows(G, h)
 
-    def bounds(self, state: StepState) -> tuple[np.ndarray, np.ndarray, int]:
-        """(lb, ub, rows): the same constraint as :meth:`rows` as bounds lb <= qdot <= ub (n,)
-        (infinite where a limit is), and how many rows it stands for."""
-        lim = state.arm.joint_limits
-        lb = lim[:, 0] - state.q
-        lb *= self.xi
-        ub = lim[:, 1] - state.q
-        ub *= self.xi
-        return lb, ub, int(np.isfinite(lim).sum())
-
 
 class VelocityLimits(Constraint):
     """|qdot_i| <= v_i: the joints' speed limits, as bounds on qdot.
@@ -192,11 +183,6 @@ class VelocityLimits(Constraint):
         fin = np.isfinite(v)
         eye = np.eye(state.arm.n)
         return Rows(np.vstack([eye[fin], -eye[fin]]), np.concatenate([v[fin], v[fin]]))
-
-    def bounds(self, state: StepState) -> tuple[np.ndarray, np.ndarray, int]:
-        """(lb, ub, rows): -v <= qdot <= v (n,) and the rows that stands for."""
-        v = self.speeds(state.arm)
-        return -v, v.copy(), 2 * int(np.isfinite(v).sum())
 
 
 class CouplingRows(Constraint):
@@ -232,16 +218,3 @@ class SetupLockRows(Constraint):
     def rows(self, state: StepState) -> Rows:
         idx = state.arm.setup_joints
         return Rows(np.eye(state.arm.n)[idx], np.zeros(len(idx)), equality=True)
-
-
-def stack(rows: list[Rows]) -> tuple[np.ndarray | None, np.ndarray | None,
-                                             np.ndarray | None, np.ndarray | None]:
-    """Stack families into (G, h, A, b); None where there is no row of that kind."""
-    ineq = [r for r in rows if not r.equality and len(r)]
-    eq = [r for r in rows if r.equality and len(r)]
-    G = np.vstack([r.G for r in ineq]) if ineq else None
-    h = np.concatenate([r.h for r in ineq]) if ineq else None
-    A = np.vstack([r.G for r in eq]) if eq else None
-    b = np.concatenate([r.h for r in eq]) if eq else None
-    return G, h, A, b
-

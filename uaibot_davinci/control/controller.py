@@ -20,8 +20,8 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from ..collision.options import DEFAULT_MAX_ITER, DEFAULT_TOL
-from ..robots.distance_rows import (DistanceEngine, DistanceRows, PairFamily, SelfPairs,
-                                    StaticObstacles, other_arm_families)
+from ..robots.distance_rows import (DistanceEngine, PairFamily, SelfPairs, StaticObstacles,
+                                    other_arm_families)
 from ..robots.manipulator import Manipulator, RigidBody
 from ..validation import as_gain
 from .constraints import (CollisionRows, Constraint, CouplingRows, JointLimitRows,
@@ -272,8 +272,8 @@ class QPController:
         eta, eta_auto = as_gain(eta, "eta"), as_gain(eta_auto, "eta_auto")
         self.damping = as_gain(damping, "damping")
         self.d_safe = as_gain(d_safe, "d_safe", allow_zero=True)
-        mu = as_gain(mu, "mu") if mu != np.inf else np.inf
-        mu_auto = as_gain(mu_auto, "mu_auto") if mu_auto != np.inf else np.inf
+        mu = as_gain(mu, "mu", allow_inf=True)
+        mu_auto = as_gain(mu_auto, "mu_auto", allow_inf=True)
         self.solver_options = dict(solver_options or {})
         # the distance engine measures every family even when its rows are off, so that a run
         # without collision rows still reports how close it came (the thesis's comparison)
@@ -322,8 +322,6 @@ class QPController:
                 raise ValueError(f"two constraint families are named {nm!r}: give each a "
                                  "distinct name (rows are counted per name)")
         self.constraints = rows
-        self._bounds = [c for c in rows if _is_bounds(c)]
-        self._row_fams = [c for c in rows if not _is_bounds(c)]
         self._collision_on = any(isinstance(c, CollisionRows) for c in rows)
         self._collision = [c for c in rows if isinstance(c, CollisionRows)]
         self.guarantee = bool(guarantee)
@@ -821,17 +819,6 @@ class QPController:
 #: A softened collision row counts as violated when the step exceeds it by more than this,
 #: m/s (the slacks' finite weight lets other rows give way by about 1e-6 m/s).
 VIOLATION_TOL = 1e-5
-
-
-def _is_bounds(c: Constraint) -> bool:
-    """Whether a family goes to the solver as bounds: it has ``bounds()`` and that method comes
-    from the same class as its ``rows()`` (a subclass that redefines ``rows`` gives rows)."""
-    if not hasattr(c, "bounds"):
-        return False
-    mro = type(c).__mro__
-    rows_cls = next(k for k in mro if "rows" in k.__dict__)
-    bounds_cls = next(k for k in mro if "bounds" in k.__dict__)
-    return rows_cls is bounds_cls
 
 
 def _daqp_installed() -> bool:

@@ -32,6 +32,7 @@ from .._lazy import LazyModule
 from ..collision.options import DEFAULT_MAX_ITER, DEFAULT_TOL, check_options
 from ..collision.primitives import Ball, Box, Cylinder, PrimitiveArrays, pack
 from ..interop import accept_uaibot
+from ..validation import as_gain
 from .body import RigidBody
 from .chain import DHChain
 
@@ -123,11 +124,8 @@ def as_obstacle_arrays(obstacles: Any, name: str = "obstacles") -> PrimitiveArra
 
 
 def _check_mu(mu: Any, name: str = "mu") -> float:
-    if isinstance(mu, bool) or not isinstance(mu, (int, float, np.integer, np.floating)):
-        raise TypeError(f"{name} must be a number of metres, got {type(mu).__name__}")
-    if not mu > 0:      # NaN fails too
-        raise ValueError(f"{name} must be a positive number of metres (inf allowed), got {mu!r}")
-    return float(mu)
+    """A pruning distance: a positive number of metres, inf allowed (no pruning)."""
+    return as_gain(mu, name, allow_inf=True)
 
 
 def _check_arm(arm: Any, name: str = "arm") -> Any:
@@ -410,6 +408,7 @@ class DistanceEngine:
             offsets[id(f)] = off
             off += len(p)
         self._static_offsets = dict(offsets)
+        static_end = off
         self._other_slots: list[tuple[OtherArm, int]] = []
         for f in others:
             o = f.other
@@ -420,7 +419,7 @@ class DistanceEngine:
             self._other_slots.append((f, off))
             off += o.n_primitives
         if statics:      # their AABBs never change
-            sl = slice(m, off_static(statics, m))
+            sl = slice(m, static_end)
             collision_kernels.aabb_batch(self._kind[sl], self._half[sl], self._rot[sl], self._pos[sl],
                                self._lo[sl], self._hi[sl])
         ca, cb, mu2, fam, self_link, other, other_link = [], [], [], [], [], [], []
@@ -618,11 +617,6 @@ class DistanceEngine:
             raise ValueError(f"q_others must hold {len(fams)} configurations (one per other "
                              f"arm), got {len(seq)}")
         return [_one_q(f.other, v, f"q_others[{i}]") for i, (f, v) in enumerate(zip(fams, seq))]
-
-
-def off_static(statics: Sequence[StaticObstacles], m: int) -> int:
-    """End of the static families' pool rows."""
-    return m + sum(len(f.primitives) for f in statics)
 
 
 def _one_q(arm: Any, q: Any, name: str) -> np.ndarray:
