@@ -27,7 +27,12 @@ from typing import Any, Callable
 
 import numpy as np
 
+from .._lazy import LazyModule
+
 __all__ = ["GuaranteeReport", "enforce"]
+
+#: the compiled row kernels, imported on first use
+robot_kernels = LazyModule("uaibot_davinci.robots.kernels")
 
 #: Margin the added rows aim above a pair's target, m (absorbs their own linearisation).
 MARGIN = 2e-5
@@ -97,17 +102,19 @@ def enforce(engine: Any, arm: Any, q: np.ndarray, dt: float, x: np.ndarray, step
 
 
 def _targets(engine: Any, cand: np.ndarray, d_ref: np.ndarray) -> np.ndarray:
-    """The targets of candidates ``cand`` (``robots.kernels.check_target``): d_safe - SLACK,
-    or the distance at q where that is already smaller."""
-    floor = engine.candidate_d_safe()[cand] - SLACK
-    ref = d_ref[cand]
-    return np.where(ref >= floor, floor, ref)
+    """The targets of candidates ``cand``, as the kernel's check computes them
+    (``robots.kernels.check_target``: d_safe - SLACK, or the distance at q where that is
+    already smaller)."""
+    out = np.empty(len(cand))
+    robot_kernels.check_targets(np.ascontiguousarray(engine.candidate_d_safe()[cand]),
+                                np.ascontiguousarray(d_ref[cand]), SLACK, out)
+    return out
 
 
 def _short_rows(engine: Any, dist: Any, d_ref: np.ndarray):
     """(candidate, distance, Jacobian row) at the checked configuration of every pair that
     ends below its target (the rows the kernel counted as short)."""
     cand, d = dist.candidates()
-    t = _targets(engine, cand, d_ref)
-    short = np.flatnonzero(np.isfinite(t) & (d - t < 0.0))
+    checked = np.isfinite(engine.candidate_d_safe()[cand])     # families with rows, as the
+    short = np.flatnonzero(checked & (d < _targets(engine, cand, d_ref)))   # kernel gates it
     return cand[short], d[short], dist.jacobians()[short]

@@ -204,6 +204,13 @@ def check_target(d_safe, d_ref, slack):
     return floor if d_ref >= floor else d_ref
 
 
+@njit
+def check_targets(d_safe, d_ref, slack, out):
+    """:func:`check_target` of every pair: d_safe (k,), d_ref (k,) into ``out`` (k,)."""
+    for i in range(d_safe.shape[0]):
+        out[i] = check_target(d_safe[i], d_ref[i], slack)
+
+
 #: Columns of a distance row in the per-step output (``fout``): distance, certified gap, the
 #: witness point on the arm, on the other side, the normal, then the arm's Jacobian row (n)
 #: and the other arm's block (n_other).
