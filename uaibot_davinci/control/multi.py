@@ -171,12 +171,14 @@ class MultiArmController:
         for _, _, eng, _ in self.pairs:
             eng.reset_warm_start()
 
-    def _pair_distances(self, qs: list[np.ndarray], check: Any = None) -> list:
+    def _pair_distances(self, qs: list[np.ndarray], frames: list[np.ndarray],
+                        check: Any = None) -> list:
+        """Every pair of arms' distances at qs (``frames``: each arm's frames there)."""
         out = []
         for p, (i, j, eng, fam) in enumerate(self.pairs):
             eng.set_others([qs[j]])
             ck = None if check is None else (check[p], SLACK)
-            out.append(eng.compute_frames(self.arms[i].frames(qs[i]), None, ck))
+            out.append(eng.compute_frames(frames[i], None, ck))
         return out
 
     def _assemble(self, qs: list[np.ndarray]) -> tuple:
@@ -184,7 +186,7 @@ class MultiArmController:
         pair distances)."""
         N = self.n
         parts = [c._assemble(q) for c, q in zip(self.controllers, qs)]   # (m, r, counts, dist)
-        pair_dist = self._pair_distances(qs)
+        pair_dist = self._pair_distances(qs, [a.frames(q) for a, q in zip(self.arms, qs)])
         blocks, rows_u, rows_l, senses, soft = [], [], [], [], []
         H = np.zeros((N, N))
         f = np.zeros(N)
@@ -259,14 +261,14 @@ class MultiArmController:
 
     def _short(self, qs: list[np.ndarray], parts: list, pair_dist: list) -> int:
         """Controlled pairs that would end below their target at configurations qs."""
+        frames = [a.frames(q) for a, q in zip(self.arms, qs)]
         short = 0
-        for c, q, part in zip(self.controllers, qs, parts):
+        for c, F, part in zip(self.controllers, frames, parts):
             if c._collision_on:
-                short += c.distances.compute_frames(c.arm.frames(q), None,
-                                                    (part[3].d_cand, SLACK)).short
+                short += c.distances.compute_frames(F, None, (part[3].d_cand, SLACK)).short
         if self.arm_rows:
             refs = [d.d_cand for d in pair_dist]
-            short += sum(d.short for d in self._pair_distances(qs, refs))
+            short += sum(d.short for d in self._pair_distances(qs, frames, refs))
         return short
 
     def step(self, qs: Sequence[Any], dt: float = 0.03, t: float = 0.0) -> dict[str, Any]:
