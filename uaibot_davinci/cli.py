@@ -87,36 +87,33 @@ def _solver(text: str) -> str:
     return text
 
 
-def _parser() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
+def _add_run_options(p: argparse.ArgumentParser, max_steps: int, steps_help: str) -> None:
+    """The options every run command takes."""
+    p.add_argument("--out", default="out", metavar="OUT",
+                   help="output folder, created if needed (default: out)")
+    p.add_argument("--solver", type=_solver, default=None,
+                   help="QP backend, one of the installed ones (default: the fastest, daqp)")
+    p.add_argument("--dt", type=_time_step, default=0.03, help="time step in s, > 0 (default 0.03)")
+    p.add_argument("--max-steps", type=_step_count, default=max_steps, help=steps_help)
+    p.add_argument("--no-html", action="store_true", help="write only summary.json")
+
+
+def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParser]]:
+    """The top-level parser and each command's own (for its usage in error messages)."""
     from . import __version__
 
     parser = argparse.ArgumentParser(prog="uaibot-davinci", description=_DESCRIPTION)
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     p = sub.add_parser("thesis", help=_THESIS_HELP, description=_THESIS_DESCRIPTION)
-    p.add_argument("--out", default="out", metavar="OUT",
-                   help="output folder, created if needed (default: out)")
-    p.add_argument("--solver", type=_solver, default=None,
-                   help="QP backend, one of the installed ones (default: the fastest, daqp)")
-    p.add_argument("--dt", type=_time_step, default=0.03, help="time step in s, > 0 (default 0.03)")
-    p.add_argument("--max-steps", type=_step_count, default=790,
-                   help="step cap, >= 1 (default 790, the thesis's 23.7 s at dt = 0.03 s)")
-    p.add_argument("--no-html", action="store_true", help="write only summary.json")
+    _add_run_options(p, 790, "step cap, >= 1 (default 790, the thesis's 23.7 s at dt = 0.03 s)")
     p.add_argument("--quiet", action="store_true", help="no per-step progress lines")
     f = sub.add_parser("four-arms", help="run the four-arm scene with and without arm-to-arm rows",
                        description="Run scenes.four_arms() (three arms sent towards one point, "
                        "the fourth only avoiding) twice: with arm-to-arm rows and without; "
                        "write summary.json, animation.html and plots.html per run.")
-    f.add_argument("--out", default="out", metavar="OUT",
-                   help="output folder, created if needed (default: out)")
-    f.add_argument("--solver", type=_solver, default=None,
-                   help="QP backend, one of the installed ones (default: the fastest, daqp)")
-    f.add_argument("--dt", type=_time_step, default=0.03, help="time step in s, > 0 (default 0.03)")
-    f.add_argument("--max-steps", type=_step_count, default=500,
-                   help="step cap, >= 1 (default 500)")
-    f.add_argument("--no-html", action="store_true", help="write only summary.json")
-    parser.four_arms_parser = f
-    return parser, p
+    _add_run_options(f, 500, "step cap, >= 1 (default 500)")
+    return parser, {"thesis": p, "four-arms": f}
 
 
 # -------------------------------------------------------------------- the run
@@ -163,6 +160,27 @@ def _result_line(name: str, s: dict[str, Any], wall: float, written: list[Path])
             f"rows min/mean/max {rows_txt}; wrote {', '.join(str(w) for w in written)}")
 
 
+def _write(folder: Path, summary: dict[str, Any], html: bool, objects: Any, res: Any,
+           figures: Any) -> list[Path]:
+    """summary.json, and unless ``html`` is off the animation of ``res`` among
+    ``objects(render)`` and the page of ``figures(render)`` (callables given the render
+    module: rendering is imported only then, and a missing part only skips the pages)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
+    written = [folder / "summary.json"]
+    if not html:
+        return written
+    try:
+        from . import render
+    except ImportError as exc:  # rendering is optional for the command
+        print(f"  (no HTML: {exc})", file=sys.stderr)
+        return written
+    sim = render.Simulation(objects(render))
+    sim.record(res)
+    return written + [sim.save(folder / "animation.html"),
+                      render.save_figures(figures(render), folder / "plots.html")]
+
+
 def _thesis(args: argparse.Namespace) -> int:
     from .control import QPController
     from .scenes import thesis
@@ -182,12 +200,9 @@ def _thesis(args: argparse.Namespace) -> int:
                        progress=not args.quiet)
         wall = time.perf_counter() - t0
         summary = json_ready({**res.summary(), "wall_clock_s": wall})
-        folder = out / name
-        folder.mkdir(parents=True, exist_ok=True)
-        (folder / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
-        written = [folder / "summary.json"]
-        if not args.no_html:
-            written += _render(scene, res, folder)
+        written = _write(out / name, summary, not args.no_html,
+                         lambda r: [scene.davinci, *scene.walls, r.Frame(scene.target)], res,
+                         lambda r: r.result_figures(res))
         print(_result_line(name, summary, wall, written), flush=True)
     return 0
 
@@ -210,12 +225,15 @@ def _four_arms(args: argparse.Namespace) -> int:
         res = ctrl.run(scene.q_start, dt=args.dt, max_steps=args.max_steps)
         wall = time.perf_counter() - t0
         summary = json_ready({**res.summary(), "wall_clock_s": wall})
-        folder = out / name
-        folder.mkdir(parents=True, exist_ok=True)
-        (folder / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
-        written = [folder / "summary.json"]
-        if not args.no_html:
-            written += _render_multi(scene, res, folder)
+
+        def objects(r: Any) -> list:
+            return [cart, *scene.obstacles, *(r.Frame(T) for T in scene.targets if T is not None)]
+
+        def figures(r: Any) -> dict[str, Any]:
+            return {f"arm {k}: {fig_name}": fig for k, run in enumerate(res.runs)
+                    if run.r.shape[1] for fig_name, fig in r.result_figures(run).items()}
+
+        written = _write(out / name, summary, not args.no_html, objects, res, figures)
         pairs = summary["min_dist_arms_m"]
         closest = min((v for v in pairs.values() if v is not None), default=None)
         print(f"[{name}] {summary['status']} after {summary['steps']} steps ({wall:.2f} s); "
@@ -224,49 +242,17 @@ def _four_arms(args: argparse.Namespace) -> int:
     return 0
 
 
-def _render_multi(scene: Any, res: Any, folder: Path) -> list[Path]:
-    try:
-        from .render import Frame, Simulation, result_figures, save_figures
-    except ImportError as exc:  # rendering is optional for the command
-        print(f"  (no HTML: {exc})", file=sys.stderr)
-        return []
-    frames = [Frame(T) for T in scene.targets if T is not None]
-    sim = Simulation([scene.davinci, *scene.obstacles, *frames])
-    sim.record(res)
-    figs = {}
-    for k, run in enumerate(res.runs):
-        if run.r.shape[1]:
-            figs.update({f"arm {k}: {name}": fig for name, fig in result_figures(run).items()})
-    return [sim.save(folder / "animation.html"), save_figures(figs, folder / "plots.html")]
-
-
-def _render(scene: Any, res: Any, folder: Path) -> list[Path]:
-    try:
-        from .render import Frame, Simulation, result_figures, save_figures
-    except ImportError as exc:  # rendering is optional for the command
-        print(f"  (no HTML: {exc})", file=sys.stderr)
-        return []
-    sim = Simulation([scene.davinci, *scene.walls, Frame(scene.target)])
-    sim.record(res)
-    return [sim.save(folder / "animation.html"),
-            save_figures(result_figures(res), folder / "plots.html")]
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``uaibot-davinci`` command; returns the exit status."""
-    parser, thesis_parser = _parser()
+    parser, commands = _parser()
     args, extra = parser.parse_known_args(argv)
-    if extra:  # the subcommand's own usage, not the top level's
-        {"thesis": thesis_parser, "four-arms": parser.four_arms_parser}.get(
-            args.command, parser).error(
-            f"unrecognized arguments: {' '.join(extra)}")
-    if args.command in ("thesis", "four-arms"):
-        sub = thesis_parser if args.command == "thesis" else parser.four_arms_parser
-        problem = _check_out(Path(args.out))
-        if problem is not None:
-            sub.error(f"argument --out: cannot write to {args.out!r}: {problem}")
-        return _thesis(args) if args.command == "thesis" else _four_arms(args)
-    return 2  # pragma: no cover
+    sub = commands.get(args.command, parser)
+    if extra:  # the command's own usage, not the top level's
+        sub.error(f"unrecognized arguments: {' '.join(extra)}")
+    problem = _check_out(Path(args.out))
+    if problem is not None:
+        sub.error(f"argument --out: cannot write to {args.out!r}: {problem}")
+    return {"thesis": _thesis, "four-arms": _four_arms}[args.command](args)
 
 
 if __name__ == "__main__":  # pragma: no cover
