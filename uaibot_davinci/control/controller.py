@@ -487,9 +487,8 @@ class QPController:
         else:
             kernels.no_bounds(n, bl, bu)
         if self._speeds is not None:
-            v = self._speeds.speeds(arm)
-            kernels.velocity_bounds(v, bl, bu)
-            counts[self._speeds.name] = self._speeds_count(v)
+            counts[self._speeds.name] = kernels.velocity_bounds(self._speeds.speeds(arm), bl,
+                                                                bu)
         row = 0
         if self._coupling is not None:
             fo, le, ra = self._coup_arrays
@@ -515,12 +514,6 @@ class QPController:
         self._ranges = ranges
         return row, r, counts, dist
 
-    def _speeds_count(self, v: np.ndarray) -> int:
-        cached = getattr(self, "_speeds_cache", None)
-        if cached is None or cached[0] is not v:
-            cached = self._speeds_cache = (v, 2 * int(np.isfinite(v).sum()))
-        return cached[1]
-
     def _stack_python(self, F: np.ndarray, q: np.ndarray, dist: Any, row: int,
                       counts: dict[str, int], ranges: dict[str, tuple[int, int]]) -> int:
         """Rows of the families without a compiled path, after the others."""
@@ -535,18 +528,8 @@ class QPController:
             if rw.G.shape != (k, n):
                 raise ValueError(f"constraint {c.name!r}: G must have shape ({k}, {n}), got "
                                  f"{rw.G.shape}")
-            if row + k > self._C.shape[0]:          # grow, keeping what is written
-                old = (self._C[:row].copy(), self._bu[:n + row].copy(),
-                       self._bl[:n + row].copy(), self._sense[:n + row].copy())
-                self._resize(2 * (row + k))
-                self._C[:row], self._bu[:n + row], self._bl[:n + row], \
-                    self._sense[:n + row] = old
-            self._C[row:row + k] = rw.G
-            self._bu[n + row:n + row + k] = rw.h
-            self._bl[n + row:n + row + k] = rw.h if rw.equality else -kernels.INF
-            self._sense[n + row:n + row + k] = kernels.EQUALITY if rw.equality else 0
             ranges[c.name] = (row, row + k)
-            row += k
+            row = self._append_rows(row, rw.G, rw.h, rw.equality)
         return row
 
     def _problem(self, m: int, r: np.ndarray) -> QPProblem:
@@ -575,8 +558,9 @@ class QPController:
         return solve_qp(qp.H, qp.f, qp.G, qp.h, qp.A, qp.b, self.solver, qp.lb, qp.ub,
                         **self.solver_options)
 
-    def _append_rows(self, m: int, G: np.ndarray, h: np.ndarray) -> int:
-        """Add inequality rows G qdot <= h after row m; returns the new row count."""
+    def _append_rows(self, m: int, G: np.ndarray, h: np.ndarray, equality: bool = False) -> int:
+        """Add rows G qdot <= h (or = h) after row m, growing the solver arrays if needed
+        (what is written is kept); returns the new row count."""
         n = self.arm.n
         k = len(h)
         if m + k > self._C.shape[0]:
@@ -586,8 +570,8 @@ class QPController:
             self._C[:m], self._bu[:n + m], self._bl[:n + m], self._sense[:n + m] = old
         self._C[m:m + k] = G
         self._bu[n + m:n + m + k] = h
-        self._bl[n + m:n + m + k] = -kernels.INF
-        self._sense[n + m:n + m + k] = 0
+        self._bl[n + m:n + m + k] = h if equality else -kernels.INF
+        self._sense[n + m:n + m + k] = kernels.EQUALITY if equality else 0
         return m + k
 
     def _softened(self, m: int, r: np.ndarray, dist: Any) -> tuple[QPSolution, tuple]:

@@ -59,10 +59,15 @@ def joint_limit_bounds(q, lim, xi, bl, bu):
 @njit
 def velocity_bounds(v, bl, bu):
     """Clip the simple bounds to the speed limits [-v, v] (n,): a bound that asks for more
-    than v (a joint outside its limits, pulled back) becomes v, so bl <= bu always."""
+    than v (a joint outside its limits, pulled back) becomes v, so bl <= bu always; returns
+    the rows the finite limits stand for (two each)."""
+    count = 0
     for i in range(v.shape[0]):
         bl[i] = min(max(bl[i], -v[i]), v[i])
         bu[i] = max(min(bu[i], v[i]), -v[i])
+        if v[i] < np.inf:
+            count += 2
+    return count
 
 
 @njit
