@@ -643,15 +643,11 @@ class QPController:
         """The pairs behind collision rows ``rows`` (indices among the rows written)."""
         eng = self.distances
         cand, d = dist.candidates()
-        on = eng._fam_rows[eng._fam[cand]]
+        on = eng.has_rows(cand)
         cand, d = cand[on], d[on]
         out = []
         for j in rows.tolist():
-            c = int(cand[j])
-            lab = eng._labels[:, c]
-            out.append({"family": eng.families[int(eng._fam[c])].name, "link": int(lab[0]),
-                        "primitive": int(lab[1]), "obstacle": int(lab[3]),
-                        "obstacle_link": int(lab[2]), "distance": float(d[j]),
+            out.append({**eng.describe(int(cand[j])), "distance": float(d[j]),
                         "excess": float(excess[j])})
         return tuple(out)
 

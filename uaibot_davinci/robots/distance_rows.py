@@ -498,6 +498,16 @@ class DistanceEngine:
         collision_kernels.aabb_batch(self._kind[sl], self._half[sl], self._rot[sl],
                                      self._pos[sl], self._lo[sl], self._hi[sl])
 
+    def has_rows(self, cand: np.ndarray) -> np.ndarray:
+        """(k,) bool: candidates ``cand`` whose family writes collision rows."""
+        return self._fam_rows[self._fam[cand]]
+
+    def describe(self, c: int) -> dict[str, Any]:
+        """Which pair candidate c is: its family's name and both sides' link and index."""
+        link_a, index_a, link_b, index_b = self._labels[:, c].tolist()
+        return {"family": self.families[int(self._fam[c])].name, "link": link_a,
+                "primitive": index_a, "obstacle": index_b, "obstacle_link": link_b}
+
     def candidate_d_safe(self) -> np.ndarray:
         """(P,) per candidate pair: the d_safe of its family's collision rows (see
         :meth:`set_row_gains`), inf for families without rows."""
