@@ -111,10 +111,26 @@ def _targets(engine: Any, cand: np.ndarray, d_ref: np.ndarray) -> np.ndarray:
     return out
 
 
+def short_index(engine: Any, dist: Any, d_ref: np.ndarray) -> np.ndarray:
+    """Indices among the rows of ``dist`` (a check's StepDistances) of every pair that ends
+    below its target (the rows the kernel counted as short); ``d_ref``: the distances where
+    the step starts."""
+    cand, d = dist.candidates()
+    checked = np.isfinite(engine.candidate_d_safe()[cand])     # families with rows, as the
+    return np.flatnonzero(checked & (d < _targets(engine, cand, d_ref)))   # kernel gates it
+
+
+def added_row_bounds(engine: Any, dist: Any, d_ref: np.ndarray, idx: np.ndarray,
+                     dt: float) -> np.ndarray:
+    """The first term of the added rows' bounds, (d(q+) - (target + MARGIN)) / dt, of rows
+    ``idx`` of a check (see :func:`enforce`; the caller adds G qdot)."""
+    cand, d = dist.candidates()
+    return (d[idx] - (_targets(engine, cand[idx], d_ref) + MARGIN)) / dt
+
+
 def _short_rows(engine: Any, dist: Any, d_ref: np.ndarray):
     """(candidate, distance, Jacobian row) at the checked configuration of every pair that
     ends below its target (the rows the kernel counted as short)."""
     cand, d = dist.candidates()
-    checked = np.isfinite(engine.candidate_d_safe()[cand])     # families with rows, as the
-    short = np.flatnonzero(checked & (d < _targets(engine, cand, d_ref)))   # kernel gates it
+    short = short_index(engine, dist, d_ref)
     return cand[short], d[short], dist.jacobians()[short]

@@ -109,3 +109,43 @@ def lock_rows(joints, n, C, bu, bl, sense, row):
         sense[n + row] = EQUALITY
         row += 1
     return row
+
+
+@njit
+def gather_rows(C, C2, bu, bl, sense, off, m, col, col2, x, scale, margin, force, taken,
+                Cs, bus, bls, ses, row):
+    """Copy rows i < m of one source that are not ``taken`` yet into the stacked arrays
+    (``Cs`` (M, N): zeros outside the source's blocks; ``bus``, ``bls``, ``ses`` at N + row)
+    from row ``row`` on, when ``force``, or an equality, or a row whose value v at x passes
+    ``v >= scale bu - margin`` (or ``v <= scale bl + margin``); returns the next row."""
+    N = Cs.shape[1]
+    na = C.shape[1]
+    nb = C2.shape[1]
+    for i in range(m):
+        if taken[i]:
+            continue
+        take = force or sense[off + i] == EQUALITY
+        if not take:
+            v = 0.0
+            for j in range(na):
+                v += C[i, j] * x[col + j]
+            for j in range(nb):
+                v += C2[i, j] * x[col2 + j]
+            u = bu[off + i]
+            lo = bl[off + i]
+            take = (u < INF and v >= scale * u - margin) or \
+                (lo > -INF and v <= scale * lo + margin)
+        if not take:
+            continue
+        for j in range(N):
+            Cs[row, j] = 0.0
+        for j in range(na):
+            Cs[row, col + j] = C[i, j]
+        for j in range(nb):
+            Cs[row, col2 + j] = C2[i, j]
+        bus[N + row] = bu[off + i]
+        bls[N + row] = bl[off + i]
+        ses[N + row] = sense[off + i]
+        taken[i] = True
+        row += 1
+    return row

@@ -30,8 +30,9 @@ from ..robots.distance_rows import DistanceEngine, OtherArm
 from ..robots.manipulator import Manipulator, RigidBody
 from ..validation import as_gain
 from .controller import QPController, RunResult
-from .guarantee import BISECTIONS, SLACK
+from .guarantee import BISECTIONS, SLACK, added_row_bounds, short_index
 from .qp import QPSolution, solve_daqp, solve_qp
+from .stacked import StackedQP
 from .tasks import PoseTask, Task
 
 __all__ = ["MultiArmController", "MultiRunResult", "NoTask"]
@@ -88,9 +89,23 @@ class MultiRunResult:
                 "softened_steps": int(np.sum(self.softened))}
 
     def __repr__(self) -> str:
-        d = {k: (round(v, 4) if v is not None else None)
-             for k, v in self.summary()["min_dist_arms_m"].items()}
-        return f"MultiRunResult(status={self.status!r}, steps={self.steps}, min_dist_arms={d})"
+        """A few lines: status and steps, the closest pair of arms, then one line per arm
+        (final position error, closest distance per family)."""
+        s = self.summary()
+        pairs = {k: v for k, v in s["min_dist_arms_m"].items() if v is not None}
+        near = min(pairs, key=pairs.get) if pairs else None
+        lines = [f"MultiRunResult({s['status']} after {s['steps']} steps"
+                 + (f", {s['end_reason']}" if s["end_reason"] else "") + f"; {len(self.runs)} arms)",
+                 "  closest pair of arms: " + (f"{near} at {pairs[near]:.4g} m" if near
+                                               else "none within mu")]
+        for k, (run, a) in enumerate(zip(self.runs, s["arms"])):
+            err = a["final_position_error_m"]
+            fams = ", ".join(f"{n} {float(np.min(d)):.4g} m" for n, d in run.min_dist_by_family.items()
+                             if np.size(d) and np.isfinite(np.min(d)))
+            lines.append(f"  runs[{k}] {run.arm.name}: "
+                         + ("no task" if err is None else f"final position error {err:.3g} m")
+                         + (f"; closest {fams}" if fams else ""))
+        return "\n".join(lines)
 
 
 class MultiArmController:
@@ -154,6 +169,14 @@ class MultiArmController:
                 eng.set_row_gains(fam, eta_auto, self.d_safe, self.recovery)
                 self.pairs.append((i, j, eng, fam))
         self._off = np.cumsum([0] + [a.n for a in arms])
+        # per pair of arms two sets of row arrays (the step's, and the check's: the next
+        # step's when it starts where the check measured), and the stacked QP
+        self._pair_bufs = [[self._pair_buffers(eng, arms[i].n, arms[j].n),
+                            self._pair_buffers(eng, arms[i].n, arms[j].n)]
+                           for i, j, eng, _ in self.pairs]
+        self.qp = StackedQP(int(self._off[-1]))
+        self._pair_ahead = [None] * len(self.pairs)
+        self._x_prev = np.zeros(int(self._off[-1]))
 
     @property
     def n(self) -> int:
@@ -170,70 +193,71 @@ class MultiArmController:
             c.reset(q)
         for _, _, eng, _ in self.pairs:
             eng.reset_warm_start()
+        self._pair_ahead: list[tuple | None] = [None] * len(self.pairs)
+        self._x_prev = np.zeros(self.n)
 
-    def _pair_distances(self, qs: list[np.ndarray], frames: list[np.ndarray],
-                        check: Any = None) -> list:
-        """Every pair of arms' distances at qs (``frames``: each arm's frames there)."""
+    def _pair_buffers(self, eng: DistanceEngine, n_i: int, n_j: int) -> tuple:
+        """Solver arrays for one pair of arms' rows: (C (cap, n_i), bu, bl, sense (n_i + cap),
+        C_other (cap, n_j)): the layout the distance kernel writes."""
+        cap = max(1, eng.n_candidates)
+        return (np.zeros((cap, n_i)), np.zeros(n_i + cap), np.zeros(n_i + cap),
+                np.zeros(n_i + cap, dtype=np.int32), np.zeros((cap, n_j)))
+
+    def _pair_rows(self, qs: list[np.ndarray], frames: list[np.ndarray]) -> list:
+        """Every pair of arms' distances and rows at qs (written into the pair's current
+        arrays), taken from the last check when it measured exactly these configurations."""
         out = []
         for p, (i, j, eng, fam) in enumerate(self.pairs):
+            ahead = self._pair_ahead[p]
+            self._pair_ahead[p] = None
+            if ahead is not None and np.array_equal(ahead[0], qs[i]) \
+                    and np.array_equal(ahead[1], qs[j]):
+                self._pair_bufs[p].reverse()            # the check wrote into the spare set
+                out.append((ahead[2], ahead[3]))
+                continue
             eng.set_others([qs[j]])
-            ck = None if check is None else (check[p], SLACK)
-            out.append(eng.compute_frames(frames[i], None, ck))
+            d = eng.compute_frames(frames[i], self._pair_bufs[p][0])
+            out.append((d, eng.n_rows_written))
         return out
 
     def _assemble(self, qs: list[np.ndarray]) -> tuple:
-        """The stacked QP of one step: (H, f, C, bu, bl, sense, soft rows, per-arm parts,
-        pair distances)."""
-        N = self.n
-        parts = [c._assemble(q) for c, q in zip(self.controllers, qs)]   # (m, r, counts, dist)
-        pair_dist = self._pair_distances(qs, [a.frames(q) for a, q in zip(self.arms, qs)])
-        blocks, rows_u, rows_l, senses, soft = [], [], [], [], []
-        H = np.zeros((N, N))
-        f = np.zeros(N)
-        bl_x, bu_x = np.empty(N), np.empty(N)
-        row = 0
-        for k, (c, (m, r, counts, dist)) in enumerate(zip(self.controllers, parts)):
+        """Write the step's QP: the objective blocks and simple bounds into the stacked
+        arrays, each arm's rows into its controller's arrays, each pair's into its own;
+        returns (row sources, per-arm parts (m, r, counts, dist), pair distances)."""
+        st = self.qp
+        bl_x, bu_x = st.bounds
+        parts = []
+        sources = []
+        for k, (c, q) in enumerate(zip(self.controllers, qs)):
             a, b = self._off[k], self._off[k + 1]
             n = b - a
-            H[a:b, a:b] = c._H
-            f[a:b] = c._f
+            part = c._assemble(q)                      # (m, r, counts, dist)
+            parts.append(part)
+            st.H[a:b, a:b] = c._H
+            st.f[a:b] = c._f
             bl_x[a:b], bu_x[a:b] = c._bl[:n], c._bu[:n]
-            Ck = np.zeros((m, N))
-            Ck[:, a:b] = c._C[:m]
-            blocks.append(Ck)
-            rows_u.append(c._bu[n:n + m])
-            rows_l.append(c._bl[n:n + m])
-            senses.append(c._sense[n:n + m])
-            soft.append(row + c._n_eq + np.arange(c._rows_written))
-            row += m
+            m = part[0]
+            fixed = c._n_eq + c._rows_written             # equalities, then collision rows
+            sources.append(st.source(c._C, c._bu, c._bl, c._sense, n, fixed, a, soft=True))
+            if m > fixed:                                 # a user's families: never softened
+                sources.append(st.source(c._C[fixed:], c._bu, c._bl, c._sense, n + fixed,
+                                         m - fixed, a))
+        frames = [a.frames(q) for a, q in zip(self.arms, qs)]
+        pair_dist = self._pair_rows(qs, frames)
         if self.arm_rows:
-            for (i, j, eng, fam), d in zip(self.pairs, pair_dist):
-                rw = d[fam]
-                k = len(rw)
-                if not k:
-                    continue
-                G = np.zeros((k, N))
-                G[:, self._off[i]:self._off[i + 1]] = -rw.jac
-                G[:, self._off[j]:self._off[j + 1]] = -rw.jac_other
-                h = np.empty(k)
-                robot_kernels.collision_bounds(self.eta_auto, self.d_safe,
-                                               np.ascontiguousarray(rw.dist), *self.recovery, h)
-                blocks.append(G)
-                rows_u.append(h)
-                rows_l.append(np.full(k, -kernels.INF))
-                senses.append(np.zeros(k, dtype=np.int32))
-                soft.append(row + np.arange(k))
-                row += k
-        C = np.vstack(blocks) if blocks else np.zeros((0, N))
-        bu = np.concatenate([bu_x] + rows_u)
-        bl = np.concatenate([bl_x] + rows_l)
-        sense = np.concatenate([np.zeros(N, dtype=np.int32)] + senses).astype(np.int32)
-        return H, f, C, bu, bl, sense, np.concatenate(soft).astype(np.int64), parts, pair_dist
+            for (i, j, _, _), buf, (d, written) in zip(self.pairs, self._pair_bufs, pair_dist):
+                C, bu, bl, sense, C_other = buf[0]
+                sources.append(st.source(C, bu, bl, sense, self.arms[i].n, written,
+                                         self._off[i], C_other, self._off[j], soft=True))
+        return sources, parts, [d for d, _ in pair_dist]
 
-    def _solve(self, H, f, C, bu, bl, sense) -> QPSolution:
+    def _solve(self, sources: list, x_pred: np.ndarray) -> QPSolution:
+        st = self.qp
         if self.solver == "daqp":
-            return solve_daqp(H, f, np.ascontiguousarray(C), bu, bl, sense, {})
+            return st.solve(sources, x_pred)
+        rows, _ = st.gather_all(sources)
         N = self.n
+        C, bu, bl, sense = st.C[:rows], st.bu[:N + rows], st.bl[:N + rows], st.sense[:N + rows]
         eq = sense[N:] == kernels.EQUALITY
         lb = np.where(bl[:N] <= -kernels.INF, -np.inf, bl[:N])
         ub = np.where(bu[:N] >= kernels.INF, np.inf, bu[:N])
@@ -241,35 +265,81 @@ class MultiArmController:
         h = bu[N:][~eq] if (~eq).any() else None
         A = C[eq] if eq.any() else None
         b = bu[N:][eq] if eq.any() else None
-        return solve_qp(H, f, G, h, A, b, self.solver, lb, ub)
+        return solve_qp(st.H, st.f, G, h, A, b, self.solver, lb, ub)
 
-    def _softened(self, H, f, C, bu, bl, sense, soft) -> QPSolution:
-        """The QP with a slack s_i >= 0 on each collision row (weight 1e6)."""
+    def _softened(self, sources: list) -> QPSolution:
+        """The QP with a slack s_i >= 0 on each collision row (weight ``soft_weight``)."""
+        st = self.qp
+        rows, soft = st.gather_all(sources)
         N, k = self.n, len(soft)
         Hs = np.zeros((N + k, N + k))
-        Hs[:N, :N] = H
-        Hs[N:, N:] = 1e6 * np.eye(k)
-        Cs = np.hstack([C, np.zeros((C.shape[0], k))])
+        Hs[:N, :N] = st.H
+        Hs[N:, N:] = self.controllers[0].soft_weight * np.eye(k)
+        Cs = np.hstack([st.C[:rows], np.zeros((rows, k))])
         Cs[soft, N + np.arange(k)] = -1.0
+        bu, bl, sense = st.bu[:N + rows], st.bl[:N + rows], st.sense[:N + rows]
         bus = np.concatenate([bu[:N], np.full(k, kernels.INF), bu[N:]])
         bls = np.concatenate([bl[:N], np.zeros(k), bl[N:]])
         ses = np.concatenate([sense[:N], np.zeros(k, dtype=np.int32), sense[N:]]).astype(np.int32)
-        sol = solve_daqp(Hs, np.concatenate([f, np.zeros(k)]), Cs, bus, bls, ses, {})
+        sol = solve_daqp(Hs, np.concatenate([st.f, np.zeros(k)]), Cs, bus, bls, ses, {})
         if not sol.found:
             return QPSolution(np.zeros(N), False, f"softened: {sol.status}")
         return QPSolution(sol.x[:N], True, f"softened: {sol.status}")
 
-    def _short(self, qs: list[np.ndarray], parts: list, pair_dist: list) -> int:
-        """Controlled pairs that would end below their target at configurations qs."""
+    def _check(self, qs: list[np.ndarray], parts: list, pair_dist: list) -> tuple:
+        """Measure every controlled pair at configurations qs into the spare arrays, with the
+        guarantee's targets; returns (pairs short, per-arm checks, per-pair checks)."""
         frames = [a.frames(q) for a, q in zip(self.arms, qs)]
         short = 0
+        arm_checks = []
         for c, F, part in zip(self.controllers, frames, parts):
             if c._collision_on:
-                short += c.distances.compute_frames(F, None, (part[3].d_cand, SLACK)).short
+                d = c.distances.compute_frames(F, c._spare[4], (part[3].d_cand, SLACK))
+                arm_checks.append((d, c.distances.n_rows_written))
+                short += d.short
+            else:
+                arm_checks.append(None)
+        pair_checks = []
         if self.arm_rows:
-            refs = [d.d_cand for d in pair_dist]
-            short += sum(d.short for d in self._pair_distances(qs, frames, refs))
-        return short
+            for p, ((i, j, eng, _), d0) in enumerate(zip(self.pairs, pair_dist)):
+                eng.set_others([qs[j]])
+                d = eng.compute_frames(frames[i], self._pair_bufs[p][1], (d0.d_cand, SLACK))
+                pair_checks.append((d, eng.n_rows_written))
+                short += d.short
+        return short, arm_checks, pair_checks
+
+    def _keep_checks(self, qs: list[np.ndarray], arm_checks: list, pair_checks: list) -> None:
+        """The last check measured the next step's start: hand its rows over."""
+        for c, q, ck in zip(self.controllers, qs, arm_checks):
+            if ck is not None:
+                c._ahead = (q, ck[0], ck[1])
+        for p, ((i, j, _, _), ck) in enumerate(zip(self.pairs, pair_checks)):
+            self._pair_ahead[p] = (qs[i], qs[j], ck[0], ck[1])
+
+    def _added_rows(self, x: np.ndarray, dt: float, parts: list, pair_dist: list,
+                    arm_checks: list, pair_checks: list) -> tuple[np.ndarray, np.ndarray]:
+        """The guarantee's rows (see ``control.guarantee``) for every pair a check found
+        short: -J(q+) qdot' <= (d(q+) - target - MARGIN)/dt - J(q+) qdot, with both arms'
+        blocks for a pair of arms."""
+        Gs, hs = [], []
+        for k, (c, part, ck) in enumerate(zip(self.controllers, parts, arm_checks)):
+            if ck is None or not ck[0].short:
+                continue
+            idx = short_index(c.distances, ck[0], part[3].d_cand)
+            G = np.zeros((len(idx), self.n))
+            G[:, self._off[k]:self._off[k + 1]] = -ck[0].jacobians()[idx]
+            Gs.append(G)
+            hs.append(added_row_bounds(c.distances, ck[0], part[3].d_cand, idx, dt) + G @ x)
+        for (i, j, eng, _), d0, ck in zip(self.pairs, pair_dist, pair_checks):
+            if not ck[0].short:
+                continue
+            idx = short_index(eng, ck[0], d0.d_cand)
+            G = np.zeros((len(idx), self.n))
+            G[:, self._off[i]:self._off[i + 1]] = -ck[0].jacobians()[idx]
+            G[:, self._off[j]:self._off[j + 1]] = -ck[0].jacobians_other()[idx][:, :self.arms[j].n]
+            Gs.append(G)
+            hs.append(added_row_bounds(eng, ck[0], d0.d_cand, idx, dt) + G @ x)
+        return np.vstack(Gs), np.concatenate(hs)
 
     def step(self, qs: Sequence[Any], dt: float = 0.03, t: float = 0.0) -> dict[str, Any]:
         """One step from configurations ``qs`` (one (n_i,) per arm); returns a dict with
@@ -277,45 +347,77 @@ class MultiArmController:
         ``softened``, ``r`` (list), ``converged``, ``n_rows``, ``pair_min`` (per arm pair),
         the times, and the per-arm distances."""
         qs = [c._check_one(q, f"qs[{k}]") for k, (c, q) in enumerate(zip(self.controllers, qs))]
+        dt = as_gain(dt, "dt")
         if any(c.q_ref is None for c in self.controllers):
             self._reset(qs)
         return self._step(qs, dt, t)
+
+    def _split(self, x: np.ndarray) -> list[np.ndarray]:
+        return [x[self._off[k]:self._off[k + 1]] for k in range(len(self.arms))]
 
     def _step(self, qs: list[np.ndarray], dt: float, t: float) -> dict[str, Any]:
         for c in self.controllers:
             c.task.at(t, dt)
         t0 = time.perf_counter()
-        H, f, C, bu, bl, sense, soft, parts, pair_dist = self._assemble(qs)
+        sources, parts, pair_dist = self._assemble(qs)
         t1 = time.perf_counter()
-        sol = self._solve(H, f, C, bu, bl, sense)
+        sol = self._solve(sources, self._x_prev)
         softened = False
-        if not sol.found and not sol.status.startswith("error") and len(soft):
-            sol = self._softened(H, f, C, bu, bl, sense, soft)
+        if not sol.found and not sol.status.startswith("error") and \
+                any(s.soft and s.m for s in sources):
+            sol = self._softened(sources)
             softened = sol.found
         t2 = time.perf_counter()
-        x, alpha = sol.x, 1.0
-        if self.guarantee and sol.found:
-            split = lambda v: [v[self._off[k]:self._off[k + 1]] for k in range(len(self.arms))]
-            if self._short([q + dt * v for q, v in zip(qs, split(x))], parts, pair_dist):
+        x, alpha, added = sol.x, 1.0, 0
+        collision_on = self.arm_rows or any(c._collision_on for c in self.controllers)
+        if self.guarantee and sol.found and collision_on:
+            passes = 0 if softened else self.controllers[0].guarantee_passes
+            extra = None
+            for n_pass in range(passes + 1):
+                q_next = [q + dt * v for q, v in zip(qs, self._split(x))]
+                short, arm_checks, pair_checks = self._check(q_next, parts, pair_dist)
+                if not short:
+                    self._keep_checks(q_next, arm_checks, pair_checks)
+                    break
+                if n_pass == passes:
+                    break
+                G, h = self._added_rows(x, dt, parts, pair_dist, arm_checks, pair_checks)
+                extra = (G, h) if extra is None else (np.vstack([extra[0], G]),
+                                                      np.concatenate([extra[1], h]))
+                added += len(h)
+                k = len(extra[1])
+                src = self.qp.source(extra[0], extra[1], np.full(k, -kernels.INF),
+                                     np.zeros(k, dtype=np.int32), 0, k, 0)
+                re = self._solve(sources + [src], x)
+                if not re.found:
+                    break
+                x = re.x
+            if short:      # still short: keep the largest safe fraction of the step
                 lo, hi = 0.0, 1.0
                 for _ in range(BISECTIONS):
                     mid = 0.5 * (lo + hi)
-                    if self._short([q + mid * dt * v for q, v in zip(qs, split(x))], parts,
-                                   pair_dist):
+                    qm = [q + mid * dt * v for q, v in zip(qs, self._split(x))]
+                    if self._check(qm, parts, pair_dist)[0]:
                         hi = mid
                     else:
                         lo = mid
                 x, alpha = lo * x, lo
+                q_next = [q + dt * v for q, v in zip(qs, self._split(x))]
+                _, arm_checks, pair_checks = self._check(q_next, parts, pair_dist)
+                self._keep_checks(q_next, arm_checks, pair_checks)
+        if sol.found:
+            self._x_prev = x
         t3 = time.perf_counter()
-        xs = [x[self._off[k]:self._off[k + 1]] for k in range(len(self.arms))]
+        xs = self._split(x)
         rs = [p[1] for p in parts]
         conv = all(c.task.converged(r) and c.task.target_done()
                    for c, r in zip(self.controllers, rs))
+        n_rows = sum(sum(p[2].values()) for p in parts)
+        if self.arm_rows:
+            n_rows += sum(d.counts[fam.name] for (_, _, _, fam), d in zip(self.pairs, pair_dist))
         return {"qdot": xs, "found": sol.found, "status": sol.status, "alpha": alpha,
-                "softened": softened, "r": rs, "converged": conv,
-                "n_rows": sum(sum(p[2].values()) for p in parts) + sum(
-                    len(d[fam]) for (_, _, _, fam), d in zip(self.pairs, pair_dist))
-                if self.arm_rows else sum(sum(p[2].values()) for p in parts),
+                "softened": softened, "r": rs, "converged": conv, "n_rows": n_rows,
+                "added": added,
                 "pair_min": [d.min_dist[fam.name] for (_, _, _, fam), d in zip(self.pairs, pair_dist)],
                 "build": t1 - t0, "solve": t2 - t1, "check": t3 - t2, "parts": parts}
 

@@ -90,7 +90,16 @@ class DistanceRows:
         return float(self.dist.min()) if len(self) else float("inf")
 
     def __repr__(self) -> str:
-        return f"DistanceRows({len(self)} pairs, min_dist={self.min_dist:.4g} m)"
+        """One line: the pair count, the closest pair (which link and primitive, against
+        which obstacle) and how many pairs intersect; the arrays are the attributes."""
+        if not len(self):
+            return "DistanceRows(0 pairs)"
+        k = int(np.argmin(self.dist))
+        other = (f"obstacle {int(self.obstacle[k])}" if int(self.obstacle_link[k]) < 0 else
+                 f"link {int(self.obstacle_link[k])} primitive {int(self.obstacle[k])}")
+        return (f"DistanceRows({len(self)} pairs, min_dist={self.min_dist:.4g} m: link "
+                f"{int(self.link[k])} primitive {int(self.primitive[k])} - {other}; "
+                f"{int(np.count_nonzero(self.intersecting))} intersecting)")
 
 
 def as_obstacle_arrays(obstacles: Any, name: str = "obstacles") -> PrimitiveArrays:
@@ -299,6 +308,12 @@ class StepDistances(Mapping):
         c = kernels.COL_JAC
         return self._fout[:, c:c + self._engine.arm.n]
 
+    def jacobians_other(self) -> np.ndarray:
+        """(k, n_other) the other arm's block of every row of the step (zero for rows that
+        are not with another arm; n_other: the largest other arm's joints)."""
+        c = kernels.COL_JAC + self._engine.arm.n
+        return self._fout[:, c:c + self._engine._n_other]
+
     def slice(self, key: Any) -> tuple[np.ndarray, np.ndarray]:
         """(dist (k,), jac (k, n)) of one family, without building its DistanceRows."""
         i = self._index(key)
@@ -368,6 +383,10 @@ class DistanceEngine:
         self._index: dict[Any, int] = {**{id(f): i for i, f in enumerate(fams)},
                                        **{f.name: i for i, f in enumerate(fams)}}
         self._build()
+
+    def __repr__(self) -> str:
+        return (f"{type(self).__name__}({self.arm.name!r}: "
+                + ", ".join(f"{f.name} (mu {f.mu:g} m)" for f in self.families) + ")")
 
     @property
     def family_names(self) -> list[str]:
@@ -474,6 +493,7 @@ class DistanceEngine:
         self._fam_vrec = np.zeros((nf, 2))
         self._no_qp = (np.zeros((1, arm.n)), np.zeros(arm.n + 1), np.zeros(arm.n + 1),
                        np.zeros(arm.n + 1, dtype=np.int32))
+        self._no_other = np.zeros((1, 0))
         self.n_rows_written = 0
         self._no_check = np.full(len(self._ca), np.inf)
         self._cand_dsafe = self._no_check
@@ -584,7 +604,8 @@ class DistanceEngine:
         """Rows at the arm's frames F (n+1, 4, 4), the other arms where :meth:`set_others`
         last put them (the controller's per-step entry). ``qp``: ``(C, bu, bl, sense)`` arrays that
         receive the collision rows of the families given :meth:`set_row_gains`, from row 0
-        (their count: :attr:`n_rows_written`). ``check``: ``(d_ref, slack)`` for the
+        (their count: :attr:`n_rows_written`); a fifth array ``C_other`` (rows, n_other)
+        receives the other arm's block of rows with another arm (a multi-arm QP). ``check``: ``(d_ref, slack)`` for the
         guarantee's check (see ``robots.kernels.distance_rows_step``; the result's
         ``worst`` and ``short``)."""
         ka = self._ka
@@ -593,7 +614,8 @@ class DistanceEngine:
         P = self._ca.shape[0]
         fout = np.empty((P, self._width))
         iout = np.empty((P, 4), dtype=np.int64)
-        C, bu, bl, sense = self._no_qp if qp is None else qp
+        C, bu, bl, sense = self._no_qp[:4] if qp is None else qp[:4]
+        C_other = qp[4] if qp is not None and len(qp) > 4 else self._no_other
         d_cand = np.empty(P)
         if check is None:
             d_ref, cand_dsafe, slack = d_cand, self._no_check, 0.0
@@ -606,7 +628,7 @@ class DistanceEngine:
             self._lo, self._hi, F, ka.revolute, self._F_others, self._rev_others,
             self._warm_last, self._warm_next, self._warm_ran, self.tol, self.max_iter, fout,
             iout, self._counts, self._mins, self._fam_rows if qp is not None else self._rows_off,
-            self._fam_gain, self._fam_dsafe, self._fam_vrec, C, bu, bl, sense, d_cand, d_ref,
+            self._fam_gain, self._fam_dsafe, self._fam_vrec, C, bu, bl, sense, C_other, d_cand, d_ref,
             cand_dsafe, slack)
         out = StepDistances(self, fout[:k], iout[:k], self._counts.tolist(), self._mins.tolist())
         out.d_cand, out.worst, out.short = d_cand, worst, short
