@@ -6,12 +6,17 @@ chest's five boxes, and the start configuration of arm index 1. Values: the thes
 :func:`random_thesis` draws thesis-like scenes (the walls moved, tilted and rescaled; random
 reachable targets) for safety tests and benchmarks; :func:`start_is_clear` says whether a
 scene's start keeps every controlled pair at d_safe.
+
+:func:`four_arms` is the whole cart at work (three arms sent towards one point);
+:func:`random_four_arms` draws held-out four-arm scenes like it (random starts and targets in
+a shared workspace, every start clear); :func:`four_arm_clearance` measures a four-arm start.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -20,8 +25,8 @@ from .robots.davinci import DaVinci, create_davinci
 from .robots.manipulator import Manipulator, RigidBody
 from .spatial import rotx, roty, rotz, trn
 
-__all__ = ["Scene", "FourArmScene", "four_arms", "thesis", "random_thesis", "start_is_clear",
-           "THESIS_WALLS"]
+__all__ = ["Scene", "FourArmScene", "four_arms", "random_four_arms", "thesis", "random_thesis",
+           "start_is_clear", "four_arm_clearance", "THESIS_WALLS"]
 
 #: (name, centre (m), width, depth, height) of the thesis's walls, before roty(-pi/2).
 THESIS_WALLS = (
@@ -215,3 +220,174 @@ def four_arms(converge: float = 0.7) -> FourArmScene:
     low = min(tips[k][2, 3] for k in (0, 1, 3))
     table = Box(trn([meet[0], meet[1], low - 0.25]), 1.2, 0.8, 0.1, name="table")
     return FourArmScene(davinci, [table], davinci.chest, targets, q)
+
+
+def four_arm_clearance(davinci: DaVinci, q: list, obstacles: Any = (),
+                       chest: RigidBody | None = None) -> dict[str, float]:
+    """The closest certified distance (m, ``dist - gap`` at a tight tolerance: a lower bound
+    of the true distance; minus the depth for an overlap) of every family of pairs a
+    :class:`~.control.multi.MultiArmController` keeps apart, for the four arms at ``q`` (one
+    configuration per arm): ``"arms"`` (every pair of arms, without
+    ``davinci.arm_pairs_excluded``), ``"obstacles"``, ``"chest"`` (without each arm's
+    ``chest_excluded``) and ``"self"``. A family without pairs gives inf."""
+    arms = list(davinci.arms)
+    if not isinstance(q, (list, tuple)) or len(q) != len(arms):
+        raise ValueError(f"q must hold one configuration per arm ({len(arms)})")
+
+    def low(rows: Any, keep: np.ndarray | None = None) -> float:
+        if not len(rows):
+            return float("inf")
+        v = np.where(rows.intersecting, rows.dist, rows.dist - rows.gap)
+        if keep is not None:
+            v = v[keep]
+        return float(v.min()) if v.size else float("inf")
+
+    out = {"arms": np.inf, "obstacles": np.inf, "chest": np.inf, "self": np.inf}
+    tol = 1e-10
+    for i, a in enumerate(arms):
+        if obstacles is not None and len(obstacles):
+            out["obstacles"] = min(out["obstacles"], low(a.compute_dist(obstacles, q[i],
+                                                                        tol=tol)))
+        if chest is not None:
+            out["chest"] = min(out["chest"], low(a.compute_dist_chest(chest, q[i], tol=tol)))
+        out["self"] = min(out["self"], low(a.compute_dist_auto(q[i], tol=tol)))
+        for j in range(i + 1, len(arms)):
+            r = a.compute_dist_arm(arms[j], q[i], q[j], tol=tol)
+            keep = np.ones(len(r), dtype=bool)
+            for la, pa, lb, pb in davinci.arm_pairs_excluded:
+                hit = (r.link == la) & (r.obstacle_link == lb)
+                if pa is not None:
+                    hit &= r.primitive == pa
+                if pb is not None:
+                    hit &= r.obstacle == pb
+                keep &= ~hit
+            out["arms"] = min(out["arms"], low(r, keep))
+    return {k: float(v) for k, v in out.items()}
+
+
+#: Half-width of the random start around :func:`four_arms`'s start (:func:`random_four_arms`):
+#: active revolute joints, rad; active prismatic joints, fraction of their range.
+START_SPREAD_REVOLUTE = 0.15
+START_SPREAD_PRISMATIC = 0.05
+
+
+def _near(arm: Manipulator, q0: np.ndarray, rng: np.random.Generator, rev_spread: float,
+          pri_spread: float, joints: np.ndarray) -> np.ndarray:
+    """q0 with ``joints`` moved by uniform amounts (revolute: up to ``rev_spread`` rad,
+    prismatic: ``pri_spread`` of the range), the coupled joints following their leaders
+    (their offsets at q0 kept), clipped to the joint limits."""
+    lim = arm.joint_limits
+    rev = np.asarray(arm.kernel_arrays.revolute, dtype=bool)
+    span = np.where(rev, rev_spread, pri_spread * (lim[:, 1] - lim[:, 0]))
+    move = np.zeros(arm.n)
+    move[joints] = 1.0
+    q = q0 + rng.uniform(-1.0, 1.0, arm.n) * span * move
+    for cp in arm.couplings:
+        q[cp.follower] = (q0[cp.follower] - cp.ratio * q0[cp.leader]) + cp.ratio * q[cp.leader]
+    return np.clip(q, lim[:, 0], lim[:, 1])
+
+
+def random_four_arms(seed: int, converge: tuple[float, float] = (0.5, 0.85),
+                     meet_shift: float = 0.05, none_prob: float = 0.25,
+                     sharing: Sequence[int] = (0, 1, 3), d_safe: float = 0.01,
+                     max_tries: int = 200) -> FourArmScene:
+    """A held-out four-arm scene like :func:`four_arms`, the same for the same ``seed``: for
+    checking that :class:`~.control.multi.MultiArmController` keeps every pair apart on scenes
+    nobody tuned it on (issue 12, "How it will be checked").
+
+    Drawn with ``numpy.random.default_rng(seed)``:
+
+    - the start: :func:`four_arms`'s start with every arm's active joints moved by up to
+      ``START_SPREAD_REVOLUTE`` rad (``START_SPREAD_PRISMATIC`` of a prismatic joint's
+      range; the coupled joints follow their leaders; setup joints as they are, since staff
+      place them), redrawn until every pair the controller keeps apart is at >= ``d_safe``
+      (:func:`four_arm_clearance`: arm-to-arm without ``arm_pairs_excluded``, the table, the
+      chest without ``chest_excluded``, self);
+    - a target per arm: the tool's pose at a random configuration near the start (as
+      :func:`random_thesis`: active joints moved by up to ``TARGET_SPREAD_REVOLUTE`` rad or
+      ``TARGET_SPREAD_PRISMATIC`` of the range), so its orientation is one the arm can take;
+      the ``sharing`` arms (by default 0, 1 and 3, on the same side of the cart; arm 2 faces
+      them from the other side, 3.5 m away) then have their tips pulled a uniform fraction in
+      ``converge`` of the way to one common point (the centroid of their tips plus a uniform
+      offset of up to ``meet_shift`` per axis), so they have to share a small space; each
+      target is then None (that arm only avoids) with probability ``none_prob``, but at least
+      two sharing arms keep theirs;
+    - a patient table (1.2 x 0.8 x 0.1 m) under the common point, its top 20 cm below the
+      lowest tool tip of the start and of the targets.
+
+    Args:
+        seed: a non-negative integer.
+        converge: (lo, hi), 0 <= lo <= hi <= 1: how far each sharing tip is pulled.
+        meet_shift: largest offset of the common point per axis, m (>= 0).
+        none_prob: probability that an arm has no task, in [0, 1].
+        sharing: indices (at least two, distinct, in 0..3) of the arms sent towards it.
+        d_safe: the clearance the start keeps, m (>= 0).
+        max_tries: starts drawn before giving up (RuntimeError), integer >= 1.
+
+    Raises:
+        TypeError / ValueError naming the argument; RuntimeError when no clear start is found.
+    """
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)):
+        raise TypeError(f"seed must be an integer, got {type(seed).__name__}")
+    if seed < 0:
+        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+    try:
+        lo, hi = converge
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"converge must be a pair (lo, hi) of fractions, got {converge!r}") \
+            from exc
+    lo, hi = _real(lo, "converge[0]"), _real(hi, "converge[1]")
+    if not 0.0 <= lo <= hi <= 1.0:
+        raise ValueError(f"converge must have 0 <= lo <= hi <= 1, got {converge!r}")
+    meet_shift = _real(meet_shift, "meet_shift")
+    if meet_shift < 0:
+        raise ValueError(f"meet_shift must be >= 0 m, got {meet_shift!r}")
+    none_prob = _real(none_prob, "none_prob")
+    if not 0.0 <= none_prob <= 1.0:
+        raise ValueError(f"none_prob must be in [0, 1], got {none_prob!r}")
+    if isinstance(sharing, (str, bytes)) or not isinstance(sharing, (list, tuple, np.ndarray)):
+        raise TypeError(f"sharing must be a sequence of arm indices, got "
+                        f"{type(sharing).__name__}")
+    for k in sharing:
+        if isinstance(k, (bool, np.bool_)) or not isinstance(k, (int, np.integer)):
+            raise TypeError(f"sharing must hold arm indices (integers), got {k!r}")
+    share = [int(k) for k in sharing]
+    if len(share) < 2 or len(set(share)) != len(share) or not all(0 <= k <= 3 for k in share):
+        raise ValueError(f"sharing must hold at least two distinct arm indices in 0..3, got "
+                         f"{sharing!r}")
+    d_safe = _real(d_safe, "d_safe")
+    if d_safe < 0:
+        raise ValueError(f"d_safe must be >= 0 m, got {d_safe!r}")
+    if isinstance(max_tries, (bool, np.bool_)) or not isinstance(max_tries, (int, np.integer)) \
+            or max_tries < 1:
+        raise ValueError(f"max_tries must be an integer >= 1, got {max_tries!r}")
+
+    rng = np.random.default_rng(int(seed))
+    base = four_arms()
+    davinci, arms = base.davinci, list(base.davinci.arms)
+    active = [a.active_joints for a in arms]
+    # targets first (they fix the table), from configurations near the base start
+    tips = [a.fkm(q)[:3, 3] for a, q in zip(arms, base.q_start)]
+    targets: list = []
+    for a, q, act in zip(arms, base.q_start, active):
+        targets.append(a.fkm(_near(a, q, rng, TARGET_SPREAD_REVOLUTE, TARGET_SPREAD_PRISMATIC,
+                                   act)))
+    meet = np.mean([tips[k] for k in share], axis=0) + rng.uniform(-meet_shift, meet_shift, 3)
+    for k in share:
+        targets[k][:3, 3] += rng.uniform(lo, hi) * (meet - targets[k][:3, 3])
+    keep = rng.uniform(size=4) >= none_prob
+    if keep[share].sum() < 2:                       # at least two sharing arms meet
+        for k in rng.permutation(share)[:2]:
+            keep[k] = True
+    targets = [T if kp else None for T, kp in zip(targets, keep)]
+    for tries in range(int(max_tries)):
+        q = [_near(a, q0, rng, START_SPREAD_REVOLUTE, START_SPREAD_PRISMATIC, act)
+             for a, q0, act in zip(arms, base.q_start, active)]
+        low = min([a.fkm(qk)[2, 3] for k, (a, qk) in enumerate(zip(arms, q)) if k in share]
+                  + [T[2, 3] for k, T in enumerate(targets) if T is not None and k in share])
+        table = Box(trn([meet[0], meet[1], low - 0.25]), 1.2, 0.8, 0.1, name="table")
+        clear = four_arm_clearance(davinci, q, [table], davinci.chest)
+        if min(clear.values()) >= d_safe:
+            return FourArmScene(davinci, [table], davinci.chest, targets, q)
+    raise RuntimeError(f"random_four_arms(seed={seed}): no start with every pair at >= "
+                       f"d_safe = {d_safe} m in {max_tries} tries")
