@@ -135,3 +135,78 @@ def sat_depth(pa, pb):
     axes = np.array([a / np.linalg.norm(a) for a in axes if np.linalg.norm(a) > 1e-9])
     axes = np.vstack([axes, -axes])
     return translation_to_separate(pa, pb, axes).min()
+
+
+# ------------------------------------------------------------------ many pairs at once
+#: type codes of :class:`Shapes` (this module's own, not the library's)
+_BOX, _CYL, _BALL = 0, 1, 2
+
+
+class Shapes:
+    """Primitives for vectorised support functions: each one's type, size (box: half
+    widths; cylinder: radius, half height; ball: radius), world rotation and centre.
+    Built from the primitive objects' own sizes (``width``, ``radius``, ...)."""
+
+    def __init__(self, prims, poses=None):
+        prims = list(prims)
+        self.kind = np.array([_BOX if isinstance(p, Box) else _CYL if isinstance(p, Cylinder)
+                              else _BALL for p in prims], dtype=np.int64)
+        self.size = np.array([[p.width / 2, p.depth / 2, p.height / 2] if isinstance(p, Box)
+                              else [p.radius, p.height / 2, 0.0] if isinstance(p, Cylinder)
+                              else [p.radius, 0.0, 0.0] for p in prims]).reshape(-1, 3)
+        H = np.array([p.htm for p in prims]).reshape(-1, 4, 4) if poses is None else poses
+        self.rot, self.pos = H[:, :3, :3], H[:, :3, 3]
+
+    def placed(self, poses):
+        """The same shapes at world poses (k, 4, 4) (their local poses already applied)."""
+        out = object.__new__(Shapes)
+        out.kind, out.size = self.kind, self.size
+        out.rot, out.pos = poses[:, :3, :3], poses[:, :3, 3]
+        return out
+
+    def __len__(self):
+        return len(self.kind)
+
+    def support(self, idx, n):
+        """max over shape idx[k] of n[k] . x, for (..., 3) directions n and (...) indices."""
+        m = np.einsum("...ji,...j->...i", self.rot[idx], n)           # R^T n: local
+        s, kind = self.size[idx], self.kind[idx]
+        box = np.einsum("...i,...i->...", np.abs(m), s)
+        cyl = s[..., 0] * np.hypot(m[..., 0], m[..., 1]) + s[..., 1] * np.abs(m[..., 2])
+        ball = s[..., 0] * np.linalg.norm(m, axis=-1)
+        h = np.where(kind == _BOX, box, np.where(kind == _CYL, cyl, ball))
+        return h + np.einsum("...i,...i->...", n, self.pos[idx])
+
+
+def separation(A, ia, B, ib, v):
+    """min over A[ia] of v . x  -  max over B[ib] of v . x for unit directions v (..., 3): a
+    lower bound of the signed distance of every pair, for every v (weak duality; the best v
+    gives the signed distance, as :func:`signed_distance`)."""
+    return -A.support(ia, -v) - B.support(ib, v)
+
+
+def certified_lower_bounds(A, ia, B, ib, target, rng=None, trials=32, min_step=1e-7):
+    """A lower bound (p,) of the signed distance of each pair (A[ia[k]], B[ib[k]]), proved by
+    a direction v (:func:`separation`): first the line between the centres, then, for the
+    pairs still below ``target``, a search that moves each pair's direction by shrinking
+    random trials until its bound reaches ``target`` or the step is below ``min_step``."""
+    rng = np.random.default_rng(0) if rng is None else rng
+    v = A.pos[ia] - B.pos[ib]
+    nv = np.linalg.norm(v, axis=1, keepdims=True)
+    v = np.where(nv > 1e-12, v / np.where(nv > 1e-12, nv, 1.0), np.array([0.0, 0.0, 1.0]))
+    low = separation(A, ia, B, ib, v)
+    todo = np.flatnonzero(low < target)
+    step = np.full(todo.size, 0.3)
+    while todo.size:
+        d = v[todo][:, None, :] + step[:, None, None] * rng.standard_normal((todo.size, trials, 3))
+        d /= np.linalg.norm(d, axis=2, keepdims=True)
+        val = separation(A, ia[todo][:, None], B, ib[todo][:, None], d)
+        j = np.argmax(val, axis=1)
+        best = val[np.arange(todo.size), j]
+        up = best > low[todo]
+        low[todo[up]] = best[up]
+        v[todo[up]] = d[np.flatnonzero(up), j[up]]
+        step = np.where(up, step, step * 0.6)
+        keep = (low[todo] < target) & (step > min_step)
+        todo, step = todo[keep], step[keep]
+    return low

@@ -108,3 +108,212 @@ def test_the_four_arms_command_writes_both_runs(tmp_path, capsys):
         s = json.loads((tmp_path / run / "summary.json").read_text())
         assert s["steps"] == 60 and len(s["arms"]) == 4
         assert (tmp_path / run / "animation.html").exists() and (tmp_path / run / "plots.html").exists()
+
+
+# ====================================================================== issue 12's checks
+# References, independent of the library's distance engine (tests/_references.py): support
+# functions written from the shapes' definitions prove a lower bound of a pair's signed
+# distance with any direction v (min over A of v.x - max over B of v.x <= sd(A, B)); a pair
+# the search cannot prove clear is decided by the second-order-cone program (cvxopt) for
+# separated pairs, or the direction search for the depth of overlapping ones. From the
+# library the checks only read the arms' frames and the primitives' sizes and local poses.
+from _references import (Shapes, certified_lower_bounds, exact_distance,  # noqa: E402
+                         signed_distance)
+from uaibot_davinci.scenes import four_arm_clearance, random_four_arms  # noqa: E402
+
+D_SAFE = 0.01
+PROMISE = D_SAFE - 1e-3          # issue 12: no pair below d_safe - 1 mm
+
+
+class CartReference:
+    """Every pair of primitives a MultiArmController keeps apart, for arms ``arms``:
+    arm-to-arm (all pairs of arms, without ``excluded``: (link, primitive or None, link,
+    primitive or None) as ``DaVinci.arm_pairs_excluded``), arm-to-``obstacles``, arm-to-chest
+    (without each arm's ``chest_excluded``) and self (links j >= i + 2, without the model's
+    ``self_excluded_pairs``)."""
+
+    def __init__(self, arms, excluded, obstacles=(), chest=None):
+        self.arms = list(arms)
+        self.shapes, self.local, self.link, self.index = [], [], [], []
+        for a in self.arms:
+            prims = [(i, j, p) for i, geo in enumerate(a.links)
+                     for j, p in enumerate(geo.primitives)]
+            self.shapes.append(Shapes([p for _, _, p in prims]))
+            self.local.append(np.array([p.htm for _, _, p in prims]))
+            self.link.append(np.array([i for i, _, _ in prims]))
+            self.index.append(np.array([j for _, j, _ in prims]))
+        self.fixed = {}
+        if len(obstacles):
+            self.fixed["obstacles"] = (list(obstacles), [()] * len(self.arms))
+        if chest is not None:
+            self.fixed["chest"] = (chest.primitives, [a.chest_excluded for a in self.arms])
+        self.families = {}           # name -> (arm i, arm j or fixed name, ia, ib)
+        for i in range(len(self.arms)):
+            for j in range(i + 1, len(self.arms)):
+                ia, ib = self._grid(len(self.link[i]), len(self.link[j]))
+                keep = np.ones(ia.size, dtype=bool)
+                for la, pa, lb, pb in excluded:
+                    hit = (self.link[i][ia] == la) & (self.link[j][ib] == lb)
+                    if pa is not None:
+                        hit &= self.index[i][ia] == pa
+                    if pb is not None:
+                        hit &= self.index[j][ib] == pb
+                    keep &= ~hit
+                self.families["arms", i, j] = (i, j, ia[keep], ib[keep])
+        for name, (objs, excl) in self.fixed.items():
+            for k in range(len(self.arms)):
+                ia, ib = self._grid(len(self.link[k]), len(objs))
+                keep = np.ones(ia.size, dtype=bool)
+                for link, p in excl[k]:
+                    hit = self.link[k][ia] == link
+                    if p is not None:
+                        hit &= self.index[k][ia] == p
+                    keep &= ~hit
+                self.families[name, k] = (k, name, ia[keep], ib[keep])
+        for k, a in enumerate(self.arms):
+            ia, ib = np.triu_indices(len(self.link[k]), 1)
+            la, lb = self.link[k][ia], self.link[k][ib]
+            keep = (lb - la) >= 2
+            for x, y in a.self_excluded_pairs:
+                keep &= ~(((la == x) & (lb == y)) | ((la == y) & (lb == x)))
+            self.families["self", k] = (k, k, ia[keep], ib[keep])
+
+    @staticmethod
+    def _grid(m, k):
+        ia, ib = np.meshgrid(np.arange(m), np.arange(k), indexing="ij")
+        return ia.ravel(), ib.ravel()
+
+    def describe(self, k, a):
+        """(link, primitive within the link) of packed primitive a of arm k."""
+        return int(self.link[k][a]), int(self.index[k][a])
+
+    def check(self, qs, target, skip=()):
+        """Family -> (closest value, pair) for one configuration per arm: the value is a proved
+        lower bound of the pair's signed distance when it is >= ``target``, else the pair's
+        exact signed distance. ``skip``: (family, a, b) primitive pairs left out."""
+        S = [self.shapes[k].placed(self.arms[k].frames(q)[self.link[k] + 1] @ self.local[k])
+             for k, q in enumerate(qs)]
+        fixed = {name: Shapes(objs) for name, (objs, _) in self.fixed.items()}
+        out = {}
+        for fam, (i, j, ia, ib) in self.families.items():
+            if skip:
+                keep = np.array([(fam, a, b) not in skip for a, b in zip(ia, ib)], dtype=bool)
+                ia, ib = ia[keep], ib[keep]
+            if not ia.size:
+                continue
+            B = fixed[j] if isinstance(j, str) else S[j]
+            low = certified_lower_bounds(S[i], ia, B, ib, target)
+            w = int(np.argmin(low))
+            v = float(low[w])
+            if v < target:                          # not proved clear: the exact value
+                pa = self.arms[i].primitives(qs[i])[self.link[i][ia[w]]][self.index[i][ia[w]]]
+                if isinstance(j, str):
+                    pb = self.fixed[j][0][ib[w]]
+                else:
+                    pb = self.arms[j].primitives(qs[j])[self.link[j][ib[w]]][self.index[j][ib[w]]]
+                d = exact_distance(pa, pb)[0]
+                v = d if d > 1e-6 else signed_distance(pa, pb, n_dir=1000)
+            out[fam] = (v, (int(ia[w]), int(ib[w])))
+        return out
+
+
+def configurations(res):
+    """Every configuration of a multi-arm run, per step: [q_arm0, q_arm1, ...] (the final one
+    included)."""
+    Q = [np.vstack([r.q, r.q_final[None]]) for r in res.runs]
+    return [[Q[k][s] for k in range(len(Q))] for s in range(len(Q[0]))]
+
+
+def assert_clear(ref, res, target=PROMISE, skip=(), label=""):
+    """Every configuration of the run keeps every checked pair at >= target."""
+    worst = {}
+    for s, qs in enumerate(configurations(res)):
+        for fam, (v, pair) in ref.check(qs, target, skip).items():
+            assert v >= target, (f"{label} step {s}: {fam} pair {pair} at {1e3 * v:.3f} mm "
+                                 f"(status {res.status})")
+            worst[fam[0]] = min(worst.get(fam[0], np.inf), v)
+    return worst
+
+
+# ------------------------------------------------------------------ the scene generator
+def test_random_four_arms_is_deterministic_clear_and_checks_its_arguments():
+    a, b, c = random_four_arms(3), random_four_arms(3), random_four_arms(4)
+    for x, y in zip(a.q_start, b.q_start):
+        np.testing.assert_array_equal(x, y)
+    assert all((x is None and y is None) or np.array_equal(x, y)
+               for x, y in zip(a.targets, b.targets))
+    np.testing.assert_array_equal(a.obstacles[0].htm, b.obstacles[0].htm)
+    assert not all(np.array_equal(x, y) for x, y in zip(a.q_start, c.q_start))
+    cart = a.davinci
+    assert len(a.q_start) == len(a.targets) == 4 and a.chest is cart.chest
+    # the setup joints stay where staff put them (four_arms()); active joints move
+    base = ud.scenes.four_arms()
+    for arm, q, q0 in zip(cart.arms, a.q_start, base.q_start):
+        np.testing.assert_array_equal(q[arm.setup_joints], q0[arm.setup_joints])
+        lim = arm.joint_limits
+        assert ((q >= lim[:, 0]) & (q <= lim[:, 1])).all()
+    # the start is clear by the independent reference, not just by the library's own check
+    for sc in (a, c, random_four_arms(5)):
+        ref = CartReference(sc.davinci.arms, sc.davinci.arm_pairs_excluded, sc.obstacles,
+                            sc.chest)
+        for fam, (v, pair) in ref.check(sc.q_start, D_SAFE).items():
+            assert v >= D_SAFE - 1e-9, (fam, pair, v)
+        assert min(four_arm_clearance(sc.davinci, sc.q_start, sc.obstacles, sc.chest)
+                   .values()) >= D_SAFE
+    # the sharing arms' targets lie in a small common space; arms without a task exist
+    scenes = [random_four_arms(s) for s in range(6)]
+    assert any(t is None for sc in scenes for t in sc.targets)
+    for sc in scenes:
+        tips = [T[:3, 3] for k, T in enumerate(sc.targets) if T is not None and k in (0, 1, 3)]
+        assert len(tips) >= 2
+        assert max(np.linalg.norm(p - q) for p in tips for q in tips) < 0.6
+        assert sc.obstacles[0].htm[2, 3] + 0.05 < min(p[2] for p in tips) - 0.19
+    full = random_four_arms(1, converge=(1.0, 1.0), meet_shift=0.0, none_prob=0.0)
+    tips = [T[:3, 3] for T in full.targets[:2] + full.targets[3:]]
+    assert max(np.linalg.norm(p - tips[0]) for p in tips) < 1e-12   # pulled all the way
+    assert all(T is not None for T in full.targets)
+    with pytest.raises(RuntimeError, match="d_safe"):
+        random_four_arms(0, d_safe=0.5, max_tries=3)
+    for kw, name in (({"seed": -1}, "seed"), ({"converge": (0.9, 0.1)}, "converge"),
+                     ({"converge": (-0.1, 0.5)}, "converge"), ({"meet_shift": -1.0}, "meet_shift"),
+                     ({"meet_shift": np.inf}, "meet_shift"), ({"none_prob": 1.5}, "none_prob"),
+                     ({"sharing": (0,)}, "sharing"), ({"sharing": (0, 0)}, "sharing"),
+                     ({"sharing": (0, 4)}, "sharing"), ({"d_safe": -0.01}, "d_safe"),
+                     ({"max_tries": 0}, "max_tries")):
+        with pytest.raises(ValueError, match=name):
+            random_four_arms(**{"seed": 0, **kw})
+    for kw, name in (({"seed": 1.5}, "seed"), ({"seed": True}, "seed"),
+                     ({"converge": 0.5}, "converge"), ({"none_prob": "a"}, "none_prob"),
+                     ({"sharing": "013"}, "sharing"), ({"sharing": (0, 1.0)}, "sharing")):
+        with pytest.raises(TypeError, match=name):
+            random_four_arms(**{"seed": 0, **kw})
+
+
+# ------------------------------------------------------------------ held-out random scenes
+#: Seeds of random_four_arms (drawn once, not tuned on): with the rows their closest pairs end
+#: at d_safe (21: arm 0 to arm 1 and the table; 24: arms 0-1, the table and the chest, arm 2
+#: without a task; 26: arms 1-3 and the chest); without them arms run through each other.
+HELD_OUT = (21, 24, 26)
+
+
+@pytest.mark.parametrize("seed", HELD_OUT)
+def test_held_out_four_arm_scenes_keep_every_pair_at_d_safe(seed):
+    """Four arms, default options, 400 steps of 0.03 s: every configuration of every arm
+    keeps every arm-to-arm pair of primitives (the design overlaps excluded), every table,
+    chest and self pair at >= d_safe - 1 mm by the independent reference; the arms do meet
+    (some arm pair and the table or chest come within 2 cm); without arm-to-arm rows the same
+    scene collides (so the check is not vacuous: the reference finds the overlap)."""
+    sc = random_four_arms(seed)
+    cart = sc.davinci
+    kw = dict(obstacles=sc.obstacles, chest=sc.chest, arm_pairs_excluded=cart.arm_pairs_excluded)
+    res = ud.MultiArmController(cart.arms, sc.targets, **kw).run(sc.q_start, max_steps=400)
+    assert res.status != "solver_failed" and not res.softened.any()
+    ref = CartReference(cart.arms, cart.arm_pairs_excluded, sc.obstacles, sc.chest)
+    worst = assert_clear(ref, res, label=f"seed {seed}")
+    assert set(worst) == {"arms", "obstacles", "chest", "self"}
+    assert min(v.min() for v in res.min_dist_arms.values()) < 0.02          # they meet
+    free = ud.MultiArmController(cart.arms, sc.targets, arm_rows=False, **kw).run(
+        sc.q_start, max_steps=400)
+    k = int(np.argmin(np.min(list(free.min_dist_arms.values()), axis=0)))
+    found = ref.check(configurations(free)[k], PROMISE)
+    assert min(v for (fam, *_), (v, _) in found.items() if fam == "arms") < 0.0
