@@ -317,3 +317,86 @@ def test_held_out_four_arm_scenes_keep_every_pair_at_d_safe(seed):
     k = int(np.argmin(np.min(list(free.min_dist_arms.values()), axis=0)))
     found = ref.check(configurations(free)[k], PROMISE)
     assert min(v for (fam, *_), (v, _) in found.items() if fam == "arms") < 0.0
+
+
+# ------------------------------------------------------------------ rows = finite differences
+@pytest.fixture(scope="module")
+def close_pair():
+    """Arms 0 and 1 of the four-arm scene with arm 0's first setup rotation back at q0 (its
+    link 7 then comes within 6 mm of arm 1's tool) and every active joint of both arms moved
+    by a fixed random amount (up to 0.05 rad), so that no pair is in a special alignment."""
+    sc = ud.scenes.four_arms()
+    a0, a1 = sc.davinci.arms[0], sc.davinci.arms[1]
+    rng = np.random.default_rng(5)
+    q0, q1 = sc.q_start[0].copy(), sc.q_start[1].copy()
+    q0[1] = 0.0
+    q0[a0.active_joints] += rng.uniform(-0.05, 0.05, len(a0.active_joints))
+    q1[a1.active_joints] += rng.uniform(-0.05, 0.05, len(a1.active_joints))
+    return sc, a0, a1, q0, q1
+
+
+def test_arm_to_arm_rows_equal_finite_differences_in_both_arms_joints(close_pair):
+    """The rows' coefficients (``compute_dist_arm``: ``jac`` d(dist)/dq_i, ``jac_other``
+    d(dist)/dq_j) of the four closest separated pairs within the controller's pruning
+    distance (mu_auto = 0.25 m) equal central differences (h = 1e-5) of the exact distance of
+    the same two primitives (SOCP, cvxopt, tolerance 1e-10) in every joint of both arms, to
+    1e-4 (coefficients are 0.6-1.2 m/rad; a row that left out one arm's block would be off
+    by its size). Joints after a primitive's link do not move it: exactly zero there."""
+    sc, a0, a1, q0, q1 = close_pair
+    rows = a0.compute_dist_arm(a1, q0, q1, max_dist=0.25, tol=1e-12)
+    design = (rows.link == 0) & (rows.obstacle_link == 0)       # arm_pairs_excluded
+    pick = np.flatnonzero(~design & ~rows.intersecting & (rows.dist > 1e-3))
+    pick = pick[np.argsort(rows.dist[pick])][:4]
+    assert len(pick) == 4 and rows.dist[pick].max() < 0.05      # close pairs, several links
+    h = 1e-5
+
+    def dist(k, qa, qb):
+        la, lb = int(rows.link[k]), int(rows.obstacle_link[k])
+        pa = a0.links[la].primitives[int(rows.primitive[k])].moved(a0.frames(qa)[la + 1])
+        pb = a1.links[lb].primitives[int(rows.obstacle[k])].moved(a1.frames(qb)[lb + 1])
+        return exact_distance(pa, pb)[0]
+
+    for k in pick:
+        la, lb = int(rows.link[k]), int(rows.obstacle_link[k])
+        assert dist(k, q0, q1) == pytest.approx(rows.dist[k], abs=1e-7)
+        np.testing.assert_array_equal(rows.jac[k, la + 1:], 0.0)
+        np.testing.assert_array_equal(rows.jac_other[k, lb + 1:], 0.0)
+        for arm, q, J, last, which in ((a0, q0, rows.jac[k], la, 0), (a1, q1, rows.jac_other[k], lb, 1)):
+            fd = np.zeros(arm.n)
+            for j in range(last + 1):
+                e = np.zeros(arm.n)
+                e[j] = h
+                plus = dist(k, q + e, q1) if which == 0 else dist(k, q0, q + e)
+                minus = dist(k, q - e, q1) if which == 0 else dist(k, q0, q - e)
+                fd[j] = (plus - minus) / (2 * h)
+            np.testing.assert_allclose(J, fd, atol=1e-4, err_msg=f"row {k}, arm {which}")
+            assert np.abs(fd).max() > 0.3                        # both arms' joints matter
+
+
+def test_the_multi_arm_step_keeps_the_two_block_rows(close_pair):
+    """Through the controller (there is no public ``MultiArmController.build``): arms 0 and 1
+    sent to one point from the four-arm start (pairs 32 mm apart), one step without the
+    guarantee. Its qdot meets every arm-to-arm row computed independently of the controller
+    with both arms' blocks, -(J_0 qdot_0 + J_1 qdot_1) <= eta_auto (d - d_safe); some row is
+    active with both blocks moving the pair; with one arm's block only, the same qdot would
+    break an active row (the issue's bug: ``jac_other`` unused)."""
+    sc, a0, a1, _, _ = close_pair
+    meet = ud.scenes.four_arms(converge=1.0).targets
+    q0, q1 = sc.q_start[0], sc.q_start[1]
+    ctrl = ud.MultiArmController([a0, a1], [meet[0], meet[1]], chest=sc.chest,
+                                 arm_pairs_excluded=sc.davinci.arm_pairs_excluded,
+                                 guarantee=False)
+    out = ctrl.step([q0, q1], dt=0.03)
+    assert out["found"] and not out["softened"]
+    v0, v1 = out["qdot"]
+    rows = a0.compute_dist_arm(a1, q0, q1, max_dist=0.25, tol=1e-12)
+    keep = ~((rows.link == 0) & (rows.obstacle_link == 0))
+    assert rows.dist[keep].min() >= D_SAFE
+    lhs = -(rows.jac[keep] @ v0 + rows.jac_other[keep] @ v1)
+    rhs = 0.5 * (rows.dist[keep] - D_SAFE)
+    assert (lhs <= rhs + 1e-5).all(), (lhs - rhs).max()
+    active = np.flatnonzero(np.abs(lhs - rhs) < 1e-5)
+    assert active.size, "no arm-to-arm row is active: the step does not test the rows"
+    b0, b1 = -(rows.jac[keep] @ v0)[active], -(rows.jac_other[keep] @ v1)[active]
+    assert (np.abs(b0) > 1e-3).any() and (np.abs(b1) > 1e-3).any()
+    assert ((b0 > rhs[active] + 1e-4) | (b1 > rhs[active] + 1e-4)).any()
