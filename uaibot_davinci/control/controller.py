@@ -204,10 +204,40 @@ class RunResult:
                        for k, v in s.items())
         return f"<table><caption>RunResult of {html.escape(self.arm.name)}</caption>{rows}</table>"
 
-    def figures(self) -> dict[str, Any]:
-        """Plotly figures of the run (task error, distances, joints, rows, timings)."""
+    def __repr__(self) -> str:
+        """A few lines (the dataclass's own repr printed every array: 40 KB); the rich
+        table is :meth:`_repr_html_`, the numbers :meth:`summary`."""
+        s = self.summary()
+        head = f"RunResult({self.arm.name!r}: {s['status']} after {s['steps']} steps"
+        head += f", {s['time_s']:.3g} s" + (f", {s['end_reason']}" if s["end_reason"] else "")
+        head += f", solver {s['solver']})" if s["solver"] else ")"
+        err = s["final_position_error_m"]
+        axes = "/".join(f"{a:.3g}" for a in s["final_axis_error_deg"])
+        final = ("  final error: -" if err is None else f"  final error: position {err:.3g} m"
+                 + (f", axes {axes} deg" if axes else ""))
+        fams = self.min_dist_by_family or {"external": self.min_dist_external,
+                                           "chest": self.min_dist_chest, "self": self.min_dist_self}
+        closest = []
+        for name, d in fams.items():
+            v = float(np.min(d)) if np.size(d) else float("inf")
+            closest.append(f"{name} {v:.4g} m" if np.isfinite(v) else f"{name} none within mu")
+        rows, b, sv = s["rows"], s["build_time_s"], s["solve_time_s"]
+        lines = [head, final, f"  closest: {', '.join(closest)} (d_safe {self.d_safe:g} m)"]
+        if rows:
+            lines.append(f"  rows min/mean/max {rows['min']:.0f}/{rows['mean']:.0f}/{rows['max']:.0f}"
+                         f"; median per step: build {1e3 * b['median']:.3g} ms, solve "
+                         f"{1e3 * sv['median']:.3g} ms")
+        if s["shortened_steps"] or s["softened_steps"]:
+            lines.append(f"  shortened steps {s['shortened_steps']}, softened steps "
+                         f"{s['softened_steps']}")
+        return "\n".join(lines)
+
+    def figures(self, degrees: bool = False, label: str | None = None) -> dict[str, Any]:
+        """Plotly figures of the run (task error, distances, joints, rows, timings); see
+        :func:`render.result_figures` (``degrees``: revolute joints in degrees; ``label``:
+        prefix of the titles)."""
         from ..render import result_figures  # imported lazily: plotting is optional at run time
-        return result_figures(self)
+        return result_figures(self, degrees=degrees, label=label)
 
 
 class QPController:
@@ -335,9 +365,25 @@ class QPController:
         self._allocate()
 
     def __repr__(self) -> str:
-        fams = ", ".join(c.name for c in self.constraints)
-        return (f"QPController(arm={self.arm.name!r}, task={type(self.task).__name__}, "
-                f"solver={self.solver!r}, constraints=[{fams}])")
+        """A few lines: arm, task, solver and gains, then each row family with its gains
+        (and the families only measured, without rows)."""
+        fams = {f.name: f for f in self.distances.families}
+        lines = [f"QPController({self.arm.name!r}, task {type(self.task).__name__}, solver "
+                 f"{self.solver!r}, K {self.K:g}, damping {self.damping:g}, guarantee "
+                 f"{'on' if self.guarantee else 'off'})"]
+        for c in self.constraints:
+            gains = [f"{k} {getattr(c, k):g}" for k in ("eta", "xi", "sigma")
+                     if isinstance(getattr(c, k, None), (int, float))]
+            if isinstance(c, CollisionRows):
+                gains.append(f"d_safe {c.d_safe:g} m")
+                fam = fams.get(c.name)
+                if fam is not None:
+                    gains.append(f"mu {fam.mu:g} m")
+            lines.append(f"  {c.name}" + (f": {', '.join(gains)}" if gains else ""))
+        rowless = [n for n in fams if n not in {c.name for c in self._collision}]
+        if rowless:
+            lines.append(f"  measured, no rows: {', '.join(rowless)}")
+        return "\n".join(lines)
 
     def reset(self, q_ref: Any) -> None:
         """Start afresh: the couplings' offsets are measured at ``q_ref`` (n,); the other
@@ -431,7 +477,7 @@ class QPController:
         # a second set for the guarantee's check at the next configuration: when the step is
         # taken as checked, the next step starts from those distances and rows (a swap)
         self._spare = self._buffers()
-        self._ahead: tuple | None = None           # (q_next, StepDistances, rows written)
+        self._ahead: tuple | None = None    # (q_next, StepDistances, rows written, frames)
         self._H = np.empty((n, n))
         self._f = np.empty(n)
 
@@ -461,7 +507,13 @@ class QPController:
         task value r, the rows per family and the step's distances."""
         arm = self.arm
         n = arm.n
-        F = arm.frames(q)
+        ahead, self._ahead = self._ahead, None
+        if ahead is not None and not kernels.same_vector(ahead[0], q):
+            ahead = None
+        # the guarantee measured this configuration last step: its frames, and (below) its
+        # distances and rows, are this step's
+        F = arm.frames(q) if ahead is None else ahead[3]
+        self._frames = F                     # (n+1, 4, 4) at q: the step's kinematics, once
         r, Jr = self.task.evaluate(arm, F)
         if self.task.moving:       # ||J qdot + K r + r_t||^2: follow the target, not lag it
             kernels.objective(Jr, r + self.task.feedforward() / self.K, self.K, self.damping,
@@ -470,11 +522,10 @@ class QPController:
             kernels.objective(Jr, r, self.K, self.damping, self._H, self._f)
         counts: dict[str, int] = {}
         ranges: dict[str, tuple[int, int]] = {}
-        ahead, self._ahead = self._ahead, None
         dist, written = None, 0
-        if ahead is not None and np.array_equal(ahead[0], q):
-            # the guarantee measured this configuration last step, into the spare arrays:
-            # take them (their collision rows are this step's) and write the rest there
+        if ahead is not None:
+            # it wrote into the spare arrays: take them (their collision rows are this
+            # step's) and write the rest there
             self._swap()
             dist, written = ahead[1], ahead[2]
         bl, bu, C, sense = self._bl, self._bu, self._C, self._sense

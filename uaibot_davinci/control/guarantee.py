@@ -64,18 +64,19 @@ def enforce(engine: Any, arm: Any, q: np.ndarray, dt: float, x: np.ndarray, step
     ``add_rows(G, h)``: appends rows G qdot <= h to the step's QP, re-solves and returns the
     new solution (``found``, ``x``); ``qp``: spare solver arrays the checks write their
     collision rows into. Returns the commanded qdot, a report, and the last check
-    ``(q_next, StepDistances, rows written)``: the next step's distances and rows when it
-    starts from q_next = q + dt qdot exactly.
+    ``(q_next, StepDistances, rows written, frames at q_next)``: the next step's distances,
+    rows and frames when it starts from q_next = q + dt qdot exactly.
     """
     check = (step_dist.d_cand, SLACK)             # targets min(d_safe, distance at q)
     added = 0
     n_pass = 0
     for n_pass in range(passes + 1):
         q_next = q + x * dt
-        dist = engine.compute_frames(arm.frames(q_next), qp, check)
+        F = arm.frames(q_next)
+        dist = engine.compute_frames(F, qp, check)
         if not dist.short:
             return x, GuaranteeReport(n_pass, added, 1.0, dist.worst), \
-                (q_next, dist, engine.n_rows_written)
+                (q_next, dist, engine.n_rows_written, F)
         if n_pass == passes:
             break
         c, d_next, jac = _short_rows(engine, dist, step_dist.d_cand)
@@ -96,9 +97,10 @@ def enforce(engine: Any, arm: Any, q: np.ndarray, dt: float, x: np.ndarray, step
             lo = mid
     x = lo * x
     q_next = q + x * dt
-    dist = engine.compute_frames(arm.frames(q_next), qp, check)
+    F = arm.frames(q_next)
+    dist = engine.compute_frames(F, qp, check)
     return x, GuaranteeReport(n_pass, added, lo, dist.worst), (q_next, dist,
-                                                                engine.n_rows_written)
+                                                                engine.n_rows_written, F)
 
 
 def _targets(engine: Any, cand: np.ndarray, d_ref: np.ndarray) -> np.ndarray:

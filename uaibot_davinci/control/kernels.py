@@ -39,6 +39,18 @@ def objective(Jr, r, K, damping, H, f):
 
 
 @njit
+def same_vector(a, b):
+    """Whether vectors a and b (n,) hold the same values (a step starts where the last check
+    measured)."""
+    if a.shape[0] != b.shape[0]:
+        return False
+    for i in range(a.shape[0]):
+        if a[i] != b[i]:
+            return False
+    return True
+
+
+@njit
 def joint_limit_bounds(q, lim, xi, bl, bu):
     """xi (q_min - q) <= qdot <= xi (q_max - q) (3.11) as the simple bounds bl[:n], bu[:n]
     (an infinite limit gives no bound); returns the number of finite limits (the rows they

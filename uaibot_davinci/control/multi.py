@@ -210,8 +210,8 @@ class MultiArmController:
         for p, (i, j, eng, fam) in enumerate(self.pairs):
             ahead = self._pair_ahead[p]
             self._pair_ahead[p] = None
-            if ahead is not None and np.array_equal(ahead[0], qs[i]) \
-                    and np.array_equal(ahead[1], qs[j]):
+            if ahead is not None and kernels.same_vector(ahead[0], qs[i]) \
+                    and kernels.same_vector(ahead[1], qs[j]):
                 self._pair_bufs[p].reverse()            # the check wrote into the spare set
                 out.append((ahead[2], ahead[3]))
                 continue
@@ -242,7 +242,7 @@ class MultiArmController:
             if m > fixed:                                 # a user's families: never softened
                 sources.append(st.source(c._C[fixed:], c._bu, c._bl, c._sense, n + fixed,
                                          m - fixed, a))
-        frames = [a.frames(q) for a, q in zip(self.arms, qs)]
+        frames = [c._frames for c in self.controllers]        # each arm's, from its step
         pair_dist = self._pair_rows(qs, frames)
         if self.arm_rows:
             for (i, j, _, _), buf, (d, written) in zip(self.pairs, self._pair_bufs, pair_dist):
@@ -288,7 +288,8 @@ class MultiArmController:
 
     def _check(self, qs: list[np.ndarray], parts: list, pair_dist: list) -> tuple:
         """Measure every controlled pair at configurations qs into the spare arrays, with the
-        guarantee's targets; returns (pairs short, per-arm checks, per-pair checks)."""
+        guarantee's targets; returns (pairs short, per-arm checks, per-pair checks, the arms'
+        frames at qs)."""
         frames = [a.frames(q) for a, q in zip(self.arms, qs)]
         short = 0
         arm_checks = []
@@ -306,13 +307,14 @@ class MultiArmController:
                 d = eng.compute_frames(frames[i], self._pair_bufs[p][1], (d0.d_cand, SLACK))
                 pair_checks.append((d, eng.n_rows_written))
                 short += d.short
-        return short, arm_checks, pair_checks
+        return short, arm_checks, pair_checks, frames
 
-    def _keep_checks(self, qs: list[np.ndarray], arm_checks: list, pair_checks: list) -> None:
+    def _keep_checks(self, qs: list[np.ndarray], arm_checks: list, pair_checks: list,
+                     frames: list) -> None:
         """The last check measured the next step's start: hand its rows over."""
-        for c, q, ck in zip(self.controllers, qs, arm_checks):
+        for c, q, ck, F in zip(self.controllers, qs, arm_checks, frames):
             if ck is not None:
-                c._ahead = (q, ck[0], ck[1])
+                c._ahead = (q, ck[0], ck[1], F)
         for p, ((i, j, _, _), ck) in enumerate(zip(self.pairs, pair_checks)):
             self._pair_ahead[p] = (qs[i], qs[j], ck[0], ck[1])
 
@@ -375,9 +377,9 @@ class MultiArmController:
             extra = None
             for n_pass in range(passes + 1):
                 q_next = [q + dt * v for q, v in zip(qs, self._split(x))]
-                short, arm_checks, pair_checks = self._check(q_next, parts, pair_dist)
+                short, arm_checks, pair_checks, F = self._check(q_next, parts, pair_dist)
                 if not short:
-                    self._keep_checks(q_next, arm_checks, pair_checks)
+                    self._keep_checks(q_next, arm_checks, pair_checks, F)
                     break
                 if n_pass == passes:
                     break
@@ -403,8 +405,8 @@ class MultiArmController:
                         lo = mid
                 x, alpha = lo * x, lo
                 q_next = [q + dt * v for q, v in zip(qs, self._split(x))]
-                _, arm_checks, pair_checks = self._check(q_next, parts, pair_dist)
-                self._keep_checks(q_next, arm_checks, pair_checks)
+                _, arm_checks, pair_checks, F = self._check(q_next, parts, pair_dist)
+                self._keep_checks(q_next, arm_checks, pair_checks, F)
         if sol.found:
             self._x_prev = x
         t3 = time.perf_counter()
