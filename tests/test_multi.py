@@ -400,3 +400,87 @@ def test_the_multi_arm_step_keeps_the_two_block_rows(close_pair):
     b0, b1 = -(rows.jac[keep] @ v0)[active], -(rows.jac_other[keep] @ v1)[active]
     assert (np.abs(b0) > 1e-3).any() and (np.abs(b1) > 1e-3).any()
     assert ((b0 > rhs[active] + 1e-4) | (b1 > rhs[active] + 1e-4)).any()
+
+
+# ------------------------------------------------------------------ moving targets
+#: The circle: radius 2 cm, tangential speed 1 cm/s (0.5 rad/s, one turn in 12.6 s, about a
+#: surgeon's slow hand), the tool's orientation held; the tip starts on it.
+RADIUS, SPEED = 0.02, 0.01
+#: K = 2 (the thesis's gain), dt = 0.03 s. Without feedforward the error obeys
+#: r_{k+1} = (1 - K dt) r_k + v dt: a lag of v / K = 5 mm. With it, r_{k+1} = (1 - K dt) r_k
+#: + (second-order terms): the chord-versus-arc and linearisation error of a step is about
+#: a dt^2 / 2 with a = v^2 / R = 5 mm/s^2, 2.3e-6 m, so r stays near 2.3e-6 / (K dt) = 38 um;
+#: the bound allows 2.5 times that for the damping (0.001 I) and the arm's curvature.
+LAG_BOUND = 1e-4
+SETTLE = 2.0                     # s, after which the bound must hold (the start is on the circle)
+
+
+def circle(T0, plane=((1.0, 0.0, 0.0), (0.0, 1.0, 0.0))):
+    """t -> (4, 4): T0's tip moved on the circle through it (centre T0's tip - R e1)."""
+    e1, e2 = (np.asarray(e, dtype=float) for e in plane)
+    w = SPEED / RADIUS
+    centre = T0[:3, 3] - RADIUS * e1
+
+    def pose(t):
+        T = T0.copy()
+        T[:3, 3] = centre + RADIUS * (np.cos(w * t) * e1 + np.sin(w * t) * e2)
+        return T
+    return pose
+
+
+class WithoutFeedforward(ud.PoseTask):
+    """The same moving target tracked without its velocity (what the feedforward removes)."""
+
+    def feedforward(self):
+        return np.zeros(6)
+
+
+def position_lag(res, dt=0.03):
+    err = np.linalg.norm(res.r[:, :3], axis=1)
+    return err[np.arange(len(err)) * dt >= SETTLE - 1e-9]
+
+
+def test_qp_controller_tracks_a_moving_circle_with_bounded_lag(cart):
+    """Arm 1 from q0, its target a callable t -> (4, 4) on the circle (RADIUS, SPEED), 9 s:
+    after SETTLE the position error stays below LAG_BOUND (derived above) and the axes stay
+    aligned; the same target given as a (T, 4, 4) array (one pose per step) gives the same
+    steps; without the feedforward the error is the predicted lag v / K (5 mm, +-10%)."""
+    arm = cart.arms[1]
+    path = circle(arm.fkm(arm.q0))
+    ctrl = ud.QPController(arm, target=path, chest=cart.chest)
+    res = ctrl.run(arm.q0, dt=0.03, max_steps=300)
+    assert res.status == "max_steps" and res.steps == 300     # a moving target never ends
+    lag = position_lag(res)
+    assert lag.max() < LAG_BOUND, lag.max()
+    assert res.r[res.t >= SETTLE, 3:].max() < 1e-3            # 1 - cos: < 2.6 deg
+    # the tip really went round: after 9 s (4.5 rad) the target is 3.1 cm from the start
+    tip = [arm.fkm(q)[:3, 3] for q in res.q]
+    assert np.linalg.norm(tip[-1] - path(res.t[-1])[:3, 3]) < LAG_BOUND
+    assert np.linalg.norm(tip[-1] - tip[0]) > 0.025
+    poses = np.stack([path(k * 0.03) for k in range(301)])
+    arr = ud.QPController(arm, target=poses, chest=cart.chest).run(arm.q0, dt=0.03,
+                                                                   max_steps=300)
+    np.testing.assert_allclose(arr.q, res.q, atol=1e-10)
+    slow = ud.QPController(arm, task=WithoutFeedforward(path), chest=cart.chest).run(
+        arm.q0, dt=0.03, max_steps=300)
+    assert position_lag(slow).min() == pytest.approx(SPEED / 2.0, rel=0.1)
+
+
+def test_multi_arm_controller_tracks_moving_circles_with_bounded_lag():
+    """The four-arm scene (table, chest, arm-to-arm rows): arms 1 and 3 follow circles
+    (arm 1's horizontal, arm 3's vertical), arms 0 and 2 have no task; 9 s. After SETTLE
+    both position errors stay below LAG_BOUND, and the arms not tracking stay still."""
+    sc = ud.scenes.four_arms()
+    cart = sc.davinci
+    arms = cart.arms
+    paths = [None, circle(arms[1].fkm(sc.q_start[1])), None,
+             circle(arms[3].fkm(sc.q_start[3]), ((0.0, 1.0, 0.0), (0.0, 0.0, 1.0)))]
+    res = ud.MultiArmController(arms, paths, obstacles=sc.obstacles, chest=sc.chest,
+                                arm_pairs_excluded=cart.arm_pairs_excluded).run(
+        sc.q_start, dt=0.03, max_steps=300)
+    assert res.status == "max_steps" and res.steps == 300
+    for k in (1, 3):
+        lag = position_lag(res.runs[k])
+        assert lag.max() < LAG_BOUND, (k, lag.max())
+    for k in (0, 2):
+        assert np.abs(res.runs[k].q - sc.q_start[k]).max() < 1e-9
