@@ -1,4 +1,4 @@
-"""plotly figures of a control run, as the thesis draws them, and one offline HTML for them.
+"""plotly figures of a control run, as the thesis draws them, and offline HTML for them.
 
 :func:`result_figures` reads the fields of a control result that are present (a figure whose
 fields are missing or None is skipped):
@@ -6,24 +6,34 @@ fields are missing or None is skipped):
 - ``t`` (T,) s; without it the x axis is the step number;
 - ``r`` (T, 6) task error (3.1): position p_e - p_tg (m), then 1 - x_tg.x_e, 1 - y_tg.y_e,
   1 - z_tg.z_e;
-- ``q``, ``qdot`` (T, n) joint positions and velocities (rad or m, per joint type of ``arm``);
-- ``min_dist_external``, ``min_dist_self`` (and ``min_dist_chest``) (T,) m, with a ``d_safe``
-  line when present (inf, nothing within range, leaves a gap);
+- ``q``, ``qdot`` (T, n) joint positions and velocities: revolute joints in rad (or degrees
+  with ``degrees=True``), prismatic ones in m, each kind on its own axis (its joint type from
+  ``arm.joint_types``);
+- ``min_dist_external``, ``min_dist_self`` (and ``min_dist_chest``, and any other family of
+  ``min_dist_by_family``) (T,) m, *signed*: a penetration is drawn below 0, with a 0 line and
+  a ``d_safe`` line when present (inf, nothing within range, leaves a gap);
 - ``n_rows`` (T,) constraint rows per step (the thesis reports min 22, max 144, mean 121);
 - ``build_time``, ``solve_time`` (T,) s per step (Table 2: building costs ~150x the solve).
 
-:func:`save_figures` writes them to one HTML file with plotly.js embedded (opens offline).
+:func:`save_figures` writes them to one HTML file with plotly.js embedded once (opens offline).
+
+:func:`notebook_figures` makes a notebook's plotly figures survive sharing: every figure's
+output then carries, besides plotly's own mimetype (what JupyterLab draws), an HTML version
+that ``jupyter nbconvert --to html`` keeps and that runs with no network, no require.js and no
+MathJax; plotly.js is embedded once per notebook, in the first figure's output.
 """
 
 from __future__ import annotations
 
 import html as _html
+import sys
+import uuid
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
 import numpy as np
 
-__all__ = ["result_figures", "save_figures"]
+__all__ = ["result_figures", "save_figures", "notebook_figures", "NOTEBOOK_RENDERER"]
 
 _COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#17becf", "#8c564b",
            "#e377c2", "#7f7f7f", "#bcbd22")
@@ -52,20 +62,93 @@ def _layout(fig: Any, title: str, xtitle: str | None, ytitle: str | None = None)
         fig.update_yaxes(title_text=ytitle)
 
 
-def _joint_label(res: Any, i: int, velocity: bool) -> str:
+def _joint_kinds(res: Any, n: int, degrees: bool) -> tuple[np.ndarray, tuple[str, ...] | None]:
+    """(n,) True for a prismatic joint, and the joint roles (None when unknown), from
+    ``res.arm``; without an arm every joint counts as revolute (rad), unless ``degrees``
+    asks for a conversion that cannot be done safely without knowing the types."""
     arm = getattr(res, "arm", None)
-    unit = "rad"
-    role = ""
-    if arm is not None and hasattr(arm, "joint_types") and i < len(arm.joint_types):
-        unit = "m" if int(arm.joint_types[i]) == 1 else "rad"
-        roles = getattr(arm, "joint_roles", None)
-        role = f", {roles[i]}" if roles is not None and i < len(roles) else ""
-    unit = unit + "/s" if velocity else unit
-    return f"q{i + 1}{'dot' if velocity else ''} ({unit}{role})"
+    types = getattr(arm, "joint_types", None)
+    if types is None or len(types) != n:
+        if degrees:
+            raise ValueError("degrees=True needs res.arm.joint_types (one per joint of res.q) "
+                             "to tell the revolute joints (converted) from the prismatic ones (m)")
+        return np.zeros(n, dtype=bool), None
+    roles = getattr(arm, "joint_roles", None)
+    roles = tuple(str(r) for r in roles) if roles is not None and len(roles) == n else None
+    return np.asarray(types, dtype=int) == 1, roles
 
 
-def result_figures(res: Any) -> dict[str, Any]:
+def _joint_figure(go: Any, make_subplots: Any, x: np.ndarray, xtitle: str, arr: np.ndarray,
+                  prismatic: np.ndarray, roles: tuple[str, ...] | None, title: str,
+                  velocity: bool, degrees: bool) -> Any:
+    """One joint figure: the revolute joints (rad or deg) and the prismatic ones (m) each on
+    their own y axis, so that every axis has one unit."""
+    ang = "deg" if degrees else "rad"
+    per_s = "/s" if velocity else ""
+    kinds = [k for k, sel in ((False, ~prismatic), (True, prismatic)) if sel.any()]
+    fig = make_subplots(rows=len(kinds), cols=1, shared_xaxes=True, vertical_spacing=0.1,
+                        subplot_titles=[("prismatic joints (m" + per_s + ")") if k else
+                                        ("revolute joints (" + ang + per_s + ")") for k in kinds]
+                        ) if len(kinds) > 1 else go.Figure()
+    for i in range(arr.shape[1]):
+        unit = ("m" if prismatic[i] else ang) + per_s
+        y = np.rad2deg(arr[:, i]) if degrees and not prismatic[i] else arr[:, i]
+        role = f", {roles[i]}" if roles is not None else ""
+        trace = go.Scatter(x=x, y=y, name=f"q{i + 1}{'dot' if velocity else ''} ({unit}{role})",
+                           mode="lines", line=dict(color=_COLORS[i % len(_COLORS)]))
+        if len(kinds) > 1:
+            fig.add_trace(trace, row=kinds.index(bool(prismatic[i])) + 1, col=1)
+        else:
+            fig.add_trace(trace)
+    quantity = "speed" if velocity else "position"
+    _layout(fig, title, None)
+    for row, k in enumerate(kinds, start=1):
+        ytitle = f"{quantity} (m{per_s})" if k else f"angle{' rate' if velocity else ''} ({ang}{per_s})"
+        if len(kinds) > 1:
+            fig.update_yaxes(title_text=ytitle, row=row, col=1)
+        else:
+            fig.update_yaxes(title_text=ytitle)
+    if len(kinds) > 1:
+        fig.update_layout(height=620)
+        fig.update_xaxes(title_text=xtitle, row=len(kinds), col=1)
+    else:
+        fig.update_xaxes(title_text=xtitle)
+    return fig
+
+
+def _log_ticks(arrays: list[np.ndarray]) -> tuple[list[float], list[str], list[float]]:
+    """Labelled ticks of a log axis covering the (positive) data: 1-2-5 per decade when the
+    data spans at most two decades, else one per decade; and the axis range (log10) from
+    the tick below the data to the tick above, so that labels are few and never crowded."""
+    lo = min(float(a.min()) for a in arrays)
+    hi = max(float(a.max()) for a in arrays)
+    k0, k1 = int(np.floor(np.log10(lo))), int(np.ceil(np.log10(hi)))
+    steps = (1.0, 2.0, 5.0) if k1 - k0 <= 2 else (1.0,)
+    ticks = [m * 10.0 ** k for k in range(k0, k1 + 1) for m in steps]
+    below = [v for v in ticks if v <= lo * (1 + 1e-12)]
+    above = [v for v in ticks if v >= hi * (1 - 1e-12)]
+    first, last = (below[-1] if below else ticks[0]), (above[0] if above else ticks[-1])
+    vals = [v for v in ticks if first <= v <= last]
+    return vals, [f"{v:g}" for v in vals], [float(np.log10(first)), float(np.log10(last))]
+
+
+def _check_flag(value: Any, name: str) -> bool:
+    if not isinstance(value, (bool, np.bool_)):
+        raise TypeError(f"{name} must be True or False, got {type(value).__name__}")
+    return bool(value)
+
+
+def result_figures(res: Any, degrees: bool = False, label: str | None = None) -> dict[str, Any]:
     """plotly figures of a control result (see the module docstring for the fields used).
+
+    Args:
+        res: a control result (``RunResult``, one of ``MultiRunResult.runs``, or any object
+            with those fields).
+        degrees: draw the revolute joints in degrees (deg, deg/s) instead of rad; prismatic
+            joints stay in m. The data is converted with ``np.rad2deg``; needs
+            ``res.arm.joint_types``.
+        label: prefix of every figure title (e.g. the run's name), so that figures of two
+            runs are told apart when shared.
 
     Returns:
         An ordered dict name -> ``plotly.graph_objects.Figure`` with the keys that apply of
@@ -75,6 +158,10 @@ def result_figures(res: Any) -> dict[str, Any]:
     import plotly.graph_objects as go
     from plotly.subplots import make_subplots
 
+    degrees = _check_flag(degrees, "degrees")
+    if label is not None and not isinstance(label, str):
+        raise TypeError(f"label must be a str or None, got {type(label).__name__}")
+    prefix = f"{label}: " if label else ""
     t = _field(res, "t", None, 1)
     sizes = [np.shape(getattr(res, f))[0] for f in ("r", "q", "qdot", "min_dist_external",
                                                      "min_dist_self", "n_rows", "build_time",
@@ -96,7 +183,7 @@ def result_figures(res: Any) -> dict[str, Any]:
         for i in range(r.shape[1]):
             fig.add_trace(go.Scatter(x=x, y=r[:, i], name=f"r{i + 1}", mode="lines",
                                      line=dict(color=_COLORS[i % len(_COLORS)])))
-        _layout(fig, "Task error", xtitle, "r")
+        _layout(fig, prefix + "Task error", xtitle, "r")
         figs["task_error"] = fig
     elif r is not None:
         fig = make_subplots(rows=2, cols=1, shared_xaxes=True, vertical_spacing=0.08,
@@ -108,48 +195,67 @@ def result_figures(res: Any) -> dict[str, Any]:
         for i, name in enumerate(("1 - x_tg.x_e", "1 - y_tg.y_e", "1 - z_tg.z_e")):
             fig.add_trace(go.Scatter(x=x, y=r[:, 3 + i], name=f"r{4 + i} ({name})", mode="lines",
                                      line=dict(color=_COLORS[i], dash="dash")), row=2, col=1)
-        _layout(fig, "Task error", None)
+        _layout(fig, prefix + "Task error", None)
         fig.update_layout(height=560)
         fig.update_xaxes(title_text=xtitle, row=2, col=1)
         fig.update_yaxes(title_text="m", row=1, col=1)
         fig.update_yaxes(title_text="-", row=2, col=1)
         figs["task_error"] = fig
 
-    dists = [(name, label, color, _field(res, name, n_steps, 1)) for name, label, color in (
-        ("min_dist_external", "closest external distance", _COLORS[0]),
-        ("min_dist_chest", "closest chest distance", _COLORS[2]),
-        ("min_dist_self", "closest self distance", _COLORS[3]))]
-    if any(d is not None for *_, d in dists):
+    fams = [("min_dist_external", "closest external distance"),
+            ("min_dist_chest", "closest chest distance"),
+            ("min_dist_self", "closest self distance")]
+    known = {"external", "chest", "self"}
+    by_family = getattr(res, "min_dist_by_family", None) or {}
+    dists = [(label_, _field(res, name, n_steps, 1)) for name, label_ in fams]
+    for name in by_family:                          # arm-to-arm and user families
+        if name not in known:
+            arr = np.asarray(by_family[name], dtype=np.float64)
+            if arr.shape != (n_steps,):
+                raise ValueError(f"res.min_dist_by_family[{name!r}] must have shape (T,) with "
+                                 f"T = {n_steps}, got {arr.shape}")
+            dists.append((f"closest {name} distance", arr))
+    if any(d is not None for _, d in dists):
         fig = go.Figure()
-        for _, label, color, d in dists:
-            if d is not None:  # inf (nothing within range) leaves a gap
-                fig.add_trace(go.Scatter(x=x, y=np.where(np.isfinite(d), d, np.nan), name=label,
-                                         mode="lines", line=dict(color=color)))
+        lows = [0.0]
+        for k, (name, d) in enumerate(dists):
+            if d is None:
+                continue
+            y = np.where(np.isfinite(d), d, np.nan)  # inf (nothing within range) leaves a gap
+            if np.isfinite(y).any():
+                lows.append(float(np.nanmin(y)))
+            fig.add_trace(go.Scatter(x=x, y=y, name=name, mode="lines",
+                                     line=dict(color=_COLORS[(0, 2, 3, 4, 5, 6, 7)[k % 7]])))
+        if min(lows) < 0:  # shade the penetrations: signed distances, never clipped to 0
+            fig.add_hrect(y0=min(lows) * 1.05, y1=0.0, fillcolor="#d62728", opacity=0.08,
+                          line_width=0, annotation_text="penetration (< 0)",
+                          annotation_position="bottom left")
         d_safe = getattr(res, "d_safe", None)
         if d_safe is not None:
             fig.add_hline(y=float(d_safe), line=dict(color="#d62728", dash="dash"),
                           annotation_text=f"d_safe = {float(d_safe):g} m", annotation_position="top left")
-        fig.add_hline(y=0.0, line=dict(color="#555", width=1))
-        _layout(fig, "Closest distances", xtitle, "distance (m)")
+        fig.add_hline(y=0.0, line=dict(color="#555", width=1), annotation_text="0 (contact)",
+                      annotation_position="bottom right")
+        _layout(fig, prefix + "Closest distances (signed: below 0 is a penetration)", xtitle,
+                "distance (m)")
         figs["distances"] = fig
 
+    prismatic = roles = None
     for key, field, title, vel in (("joint_positions", "q", "Joint positions", False),
                                    ("joint_velocities", "qdot", "Joint velocities", True)):
         arr = _field(res, field, n_steps, 2)
         if arr is None:
             continue
-        fig = go.Figure()
-        for i in range(arr.shape[1]):
-            fig.add_trace(go.Scatter(x=x, y=arr[:, i], name=_joint_label(res, i, vel), mode="lines",
-                                     line=dict(color=_COLORS[i % len(_COLORS)])))
-        _layout(fig, title, xtitle, "rad/s or m/s" if vel else "rad or m")
-        figs[key] = fig
+        if prismatic is None or len(prismatic) != arr.shape[1]:
+            prismatic, roles = _joint_kinds(res, arr.shape[1], degrees)
+        figs[key] = _joint_figure(go, make_subplots, x, xtitle, arr, prismatic, roles,
+                                  prefix + title, vel, degrees)
 
     rows = _field(res, "n_rows", n_steps, 1)
     if rows is not None:
         fig = go.Figure(go.Scatter(x=steps, y=rows, mode="lines", line=dict(color=_COLORS[0], shape="hv"),
                                    name="constraint rows"))
-        _layout(fig, f"Constraint rows per step (min {rows.min():.0f}, max {rows.max():.0f}, "
+        _layout(fig, f"{prefix}Constraint rows per step (min {rows.min():.0f}, max {rows.max():.0f}, "
                      f"mean {rows.mean():.0f})", "step", "rows")
         figs["rows"] = fig
 
@@ -157,13 +263,25 @@ def result_figures(res: Any) -> dict[str, Any]:
     solve = _field(res, "solve_time", n_steps, 1)
     if build is not None or solve is not None:
         fig = go.Figure()
+        present = [a for a in (build, solve) if a is not None]
         for arr, name, color in ((build, "build", _COLORS[4]), (solve, "solve", _COLORS[0])):
-            if arr is not None:
-                fig.add_trace(go.Scatter(x=steps, y=arr, mode="lines", line=dict(color=color),
-                                         name=f"{name}: mean {arr.mean():.5f} s (std {arr.std():.5f})"))
-        _layout(fig, "Time per step: building the QP vs solving it", "step", "time (s)")
-        if all(a is None or np.all(a > 0) for a in (build, solve)):
-            fig.update_yaxes(type="log")
+            if arr is not None:  # drawn in ms; the dotted line is the median (the first
+                # steps, compiling or warming caches, can weigh on the mean)
+                med = float(np.median(arr))
+                fig.add_trace(go.Scatter(x=steps, y=1e3 * arr, mode="lines",
+                                         line=dict(color=color, width=1),
+                                         name=f"{name}: median {1e3 * med:.3g} ms, mean "
+                                              f"{arr.mean():.5f} s (std {arr.std():.5f})"))
+                fig.add_hline(y=1e3 * med, line=dict(color=color, dash="dot", width=1))
+        ratio = ""
+        if build is not None and solve is not None and np.median(solve) > 0:
+            ratio = f" (medians: building costs {np.median(build) / np.median(solve):.2g}x the solve)"
+        _layout(fig, prefix + "Time per step: building the QP vs solving it" + ratio, "step",
+                "time per step (ms, log scale)")
+        if all(np.all(a > 0) for a in present):
+            vals, text, yrange = _log_ticks([1e3 * a for a in present])
+            # few labelled ticks (1-2-5 or decades), a grid line at each and no others
+            fig.update_yaxes(type="log", tickvals=vals, ticktext=text, range=yrange)
         figs["timing"] = fig
     return figs
 
@@ -188,16 +306,23 @@ _HOOK = """<script>
 
 
 def save_figures(figs: Mapping[str, Any] | Iterable[Any], path: str | Path,
-                 title: str = "uaibot_davinci results") -> Path:
+                 title: str = "uaibot_davinci results", description: str | None = None) -> Path:
     """Write figures (a dict name -> Figure, a list, or one Figure) to one HTML file with
-    plotly.js inlined.
+    plotly.js inlined once for all of them.
 
-    The file opens with no network; missing parent folders are created. Returns the path.
-    A control result is not figures: pass ``res.figures()`` (``TypeError`` says so).
+    ``title`` names the page (its ``<title>`` and heading: give each run its own, e.g. the
+    run's name, so that two runs' pages are told apart); ``description``, when given, is a
+    line under the heading (e.g. the run's status). The file opens with no network; missing
+    parent folders are created. Returns the path. A control result is not figures: pass
+    ``res.figures()`` (``TypeError`` says so).
     """
     import plotly.io as pio
     from plotly.offline import get_plotlyjs
 
+    if not isinstance(title, str) or not title.strip():
+        raise ValueError(f"title must be a non-empty str, got {title!r}")
+    if description is not None and not isinstance(description, str):
+        raise TypeError(f"description must be a str or None, got {type(description).__name__}")
     if hasattr(figs, "to_plotly_json"):
         figs = [figs]
     if not isinstance(figs, Mapping) and hasattr(figs, "figures") and hasattr(figs, "t"):
@@ -215,14 +340,150 @@ def save_figures(figs: Mapping[str, Any] | Iterable[Any], path: str | Path,
         div = pio.to_html(fig, full_html=False, include_plotlyjs=False, include_mathjax=False,
                           div_id=f"ud-fig-{name}", config={"displaylogo": False, "responsive": True})
         body.append(f'<section class="ud-fig" data-name="{_html.escape(name)}">{div}</section>')
+    sub = "" if description is None else f'<p class="ud-desc">{_html.escape(description)}</p>'
     page = ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
             f"<title>{_html.escape(title)}</title>{_HOOK}"
             "<style>body{margin:16px;font:14px system-ui,sans-serif;background:#fff}"
-            ".ud-fig{max-width:1100px;margin:0 auto 18px}h1{font-size:18px;max-width:1100px;"
-            "margin:0 auto 12px}</style>"
-            f"<script>{get_plotlyjs()}</script></head><body><h1>{_html.escape(title)}</h1>"
+            ".ud-fig{max-width:1100px;margin:0 auto 18px}h1,.ud-desc{max-width:1100px;"
+            "margin:0 auto 12px}h1{font-size:18px}.ud-desc{color:#444}</style>"
+            f"<script>{get_plotlyjs()}</script></head><body><h1>{_html.escape(title)}</h1>{sub}"
             + "\n".join(body) + "</body></html>")
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(page, encoding="utf-8")
     return path
+
+
+# ------------------------------------------------------------------ notebook figures
+#: The name of the plotly renderer :func:`notebook_figures` registers and makes the default.
+NOTEBOOK_RENDERER = "uaibot_davinci"
+
+# before plotly.js: plotly leaves the page's MathJax (if any) alone, and an AMD loader (the
+# require.js of nbconvert's template, when it loads) is hidden so that plotly.js sets
+# window.Plotly instead of registering an anonymous module (older plotly.js bundles do)
+_PLOTLY_CONFIG = ("<script>window.PlotlyConfig = {MathJaxConfig: 'local'};"
+                  " window.udSavedDefine = window.define; window.define = undefined;</script>")
+# after plotly.js: the loader back, and the figures whose output came first drawn
+_FLUSH = ("<script>(function () { window.define = window.udSavedDefine;"
+          " var q = window.udPlotlyQueue || []; window.udPlotlyQueue = [];"
+          " q.forEach(function (f) { f(); }); })();</script>")
+_NOTE = ("plotly.js is embedded in the notebook's first figure output: run the notebook from "
+         "the top (or re-run the cell calling notebook_figures()) to draw this figure.")
+
+
+def _figure_html(fig_json: str, div_id: str, height: int, plotlyjs: str | None) -> str:
+    """The text/html version of one figure: a div, plotly.js (when given) and a script that
+    draws the figure as soon as ``window.Plotly`` exists, with no require.js and no MathJax."""
+    safe = fig_json.replace("</", "<\\/")           # no "</script>" inside the JSON
+    lib = "" if plotlyjs is None else f"{_PLOTLY_CONFIG}<script>{plotlyjs}</script>{_FLUSH}"
+    return (f'<div class="ud-nb-figure"><div id="{div_id}-note" style="font:13px sans-serif;'
+            f'color:#777">{_html.escape(_NOTE)}</div>'
+            f'<div id="{div_id}" class="plotly-graph-div" style="height:{height}px;width:100%">'
+            f"</div></div>{lib}<script>(function () {{\n"
+            f"var fig = {safe};\n"
+            f"function draw() {{ var gd = document.getElementById('{div_id}');\n"
+            "  if (!gd || !window.Plotly || gd.getAttribute('data-ud-drawn')) return;\n"
+            "  gd.setAttribute('data-ud-drawn', '1');\n"
+            f"  var note = document.getElementById('{div_id}-note'); if (note) note.remove();\n"
+            "  window.Plotly.newPlot(gd, fig.data, fig.layout || {}, fig.config || {}); }\n"
+            "if (window.Plotly) draw(); else {\n"
+            "  (window.udPlotlyQueue = window.udPlotlyQueue || []).push(draw);\n"
+            "  window.addEventListener('load', draw); }\n"
+            "})();</script>")
+
+
+def _cell_key() -> tuple[Any, Any]:
+    """(cell id, execution count) of the running notebook cell, None where unknown."""
+    try:
+        from IPython import get_ipython
+    except ImportError:  # pragma: no cover - plotly's renderers need IPython anyway
+        return None, None
+    ip = get_ipython()
+    if ip is None:
+        return None, None
+    cell = None
+    try:
+        parent = ip.kernel.get_parent("shell") if hasattr(ip, "kernel") else {}
+        cell = (parent or {}).get("metadata", {}).get("cellId")
+    except Exception:  # noqa: BLE001 - older kernels: no cell ids, once per kernel then
+        cell = None
+    return cell, getattr(ip, "execution_count", None)
+
+
+def _make_renderer() -> Any:
+    """The renderer class, made when plotly is imported (plotly is imported lazily)."""
+    from plotly.io import to_json
+    from plotly.io._base_renderers import MimetypeRenderer, PlotlyRenderer
+
+    class ShareableRenderer(MimetypeRenderer):
+        """plotly's own mimetype (drawn by JupyterLab, VS Code, nteract) plus a text/html
+        version (kept by nbconvert) that embeds plotly.js in the first output only."""
+
+        def __init__(self) -> None:
+            self.config = {"displaylogo": False, "responsive": True}
+            # (cell, count) of the output holding plotly.js; in a dict because plotly renders
+            # with a shallow copy of the renderer, which shares it
+            self.state: dict[str, Any] = {"carrier": None}
+
+        def reset(self) -> None:
+            """The next figure embeds plotly.js again."""
+            self.state["carrier"] = None
+
+        def _needs_plotlyjs(self) -> bool:
+            key = _cell_key()
+            carrier = self.state["carrier"]
+            # first figure, or the cell that held plotly.js ran again (its output is replaced)
+            if carrier is None or (key[0] is not None and key[0] == carrier[0]
+                                   and key[1] != carrier[1]):
+                self.state["carrier"] = key
+                return True
+            return False
+
+        def to_mimebundle(self, fig_dict: dict) -> dict:
+            from plotly.offline import get_plotlyjs
+
+            bundle = PlotlyRenderer(config=self.config).to_mimebundle(dict(fig_dict))
+            spec = dict(bundle["application/vnd.plotly.v1+json"])
+            height = (spec.get("layout") or {}).get("height") or 450
+            div_id = f"ud-nb-{uuid.uuid4().hex[:12]}"
+            fig_json = to_json({"data": spec.get("data", []), "layout": spec.get("layout", {}),
+                                "config": spec.get("config", self.config)}, validate=False)
+            lib = get_plotlyjs() if self._needs_plotlyjs() else None
+            bundle["text/html"] = _figure_html(fig_json, div_id, int(height), lib)
+            return bundle
+
+    return ShareableRenderer()
+
+
+def notebook_figures(enable: bool = True) -> str:
+    """Make the plotly figures of this notebook survive sharing (nbconvert HTML, offline).
+
+    Registers the plotly renderer :data:`NOTEBOOK_RENDERER` and makes it the default: every
+    figure displayed afterwards (a cell's last line, ``display(fig)``, ``fig.show()``) gets
+    an output with plotly's own mimetype (what JupyterLab draws) *and* a ``text/html``
+    version that ``jupyter nbconvert --to html`` keeps. That version needs no network, no
+    require.js and no MathJax: plotly.js (about 5 MB) is embedded once, in the first
+    figure's output, and the later figures wait for it. Call it at the top of the notebook;
+    calling it again (or re-running the cell that holds plotly.js) embeds plotly.js in the
+    next figure again. On Colab, whose outputs are separate frames, nothing is changed.
+
+    Args:
+        enable: False restores plotly's own default (``plotly_mimetype`` in Jupyter).
+
+    Returns:
+        The name of the default renderer now in force.
+    """
+    enable = _check_flag(enable, "enable")
+    import plotly.io as pio
+
+    if "google.colab" in sys.modules:  # every output is its own frame: keep plotly's colab
+        return str(pio.renderers.default)
+    if not enable:
+        if pio.renderers.default == NOTEBOOK_RENDERER:
+            pio.renderers.default = "plotly_mimetype"
+        return str(pio.renderers.default)
+    if NOTEBOOK_RENDERER not in pio.renderers:
+        pio.renderers[NOTEBOOK_RENDERER] = _make_renderer()
+    pio.renderers[NOTEBOOK_RENDERER].reset()
+    pio.renderers.default = NOTEBOOK_RENDERER
+    return NOTEBOOK_RENDERER
