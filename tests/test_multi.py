@@ -484,3 +484,110 @@ def test_multi_arm_controller_tracks_moving_circles_with_bounded_lag():
         assert lag.max() < LAG_BOUND, (k, lag.max())
     for k in (0, 2):
         assert np.abs(res.runs[k].q - sc.q_start[k]).max() < 1e-9
+
+
+# ------------------------------------------------------------------ a start in collision
+@pytest.fixture(scope="module")
+def arms_inside():
+    """The four-arm scene with arm 0's first setup rotation at -0.03 rad: arm 0's link 7
+    (primitives 5, a cylinder, and 2, a box) is 7.4 and 6.3 mm deep in arm 1's tool (link 8,
+    primitive 0), and six more arm 0 / arm 1 pairs (links 5, 7 and 8) are 2.5-8.8 mm apart,
+    below d_safe; every other pair is clear (all by the reference). Returns the scene, the
+    start, the reference, those eight pairs (packed indices) and them as CartReference's
+    skip."""
+    sc = ud.scenes.four_arms()
+    cart = sc.davinci
+    q = [x.copy() for x in sc.q_start]
+    q[0][1] = -0.03
+    ref = CartReference(cart.arms, cart.arm_pairs_excluded, sc.obstacles, sc.chest)
+    fam = ("arms", 0, 1)
+    _, _, ia, ib = ref.families[fam]
+    S0 = ref.shapes[0].placed(cart.arms[0].frames(q[0])[ref.link[0] + 1] @ ref.local[0])
+    S1 = ref.shapes[1].placed(cart.arms[1].frames(q[1])[ref.link[1] + 1] @ ref.local[1])
+    low = certified_lower_bounds(S0, ia, S1, ib, D_SAFE)
+    P0 = [p for link in cart.arms[0].primitives(q[0]) for p in link]
+    P1 = [p for link in cart.arms[1].primitives(q[1]) for p in link]
+    pick = [(int(a), int(b)) for a, b in zip(ia[low < D_SAFE], ib[low < D_SAFE])
+            if signed_distance(P0[a], P1[b], n_dir=1000) < D_SAFE]
+    assert len(pick) == 8
+    assert sorted({ref.describe(0, a)[0] for a, _ in pick}) == [5, 7, 8]
+    inside = [(ref.describe(0, a), ref.describe(1, b)) for a, b in pick
+              if signed_distance(P0[a], P1[b], n_dir=1000) < 0]
+    assert sorted(inside) == [((7, 2), (8, 0)), ((7, 5), (8, 0))]
+    skip = {(fam, a, b) for a, b in pick}
+    for f, (v, pair) in ref.check(q, D_SAFE, skip).items():
+        assert v >= D_SAFE, (f, pair, v)
+    return sc, q, ref, pick, skip
+
+
+def _pair_depths(ref, qs, pick):
+    """Signed distance (a lower bound converged to about 1e-6 m by the direction search) of
+    the arm 0 / arm 1 pairs ``pick`` at qs."""
+    S0 = ref.shapes[0].placed(ref.arms[0].frames(qs[0])[ref.link[0] + 1] @ ref.local[0])
+    S1 = ref.shapes[1].placed(ref.arms[1].frames(qs[1])[ref.link[1] + 1] @ ref.local[1])
+    ia, ib = np.array([a for a, _ in pick]), np.array([b for _, b in pick])
+    return certified_lower_bounds(S0, ia, S1, ib, np.inf, min_step=1e-9)
+
+
+@pytest.mark.parametrize("dt", [0.03, 0.1])
+def test_a_start_with_two_arms_inside_each_other_gets_out(arms_inside, dt):
+    """Issue 12 (with issue 11's rules): the run does not fail; its record shows the depth at
+    the start (the closest arm-0/arm-1 distance = the reference's -7.4 mm, not 0); the
+    recovery rows push the pairs apart (the closest of the eight pairs below d_safe at the
+    start never gets closer while below d_safe - 1 mm, and all eight are above it from 1 s
+    on); every other pair stays at >= d_safe - 1 mm at every configuration."""
+    sc, q, ref, pick, skip = arms_inside
+    cart = sc.davinci
+    depth0 = _pair_depths(ref, q, pick)
+    assert depth0.min() == pytest.approx(-0.00742, abs=1e-5)
+    pa = cart.arms[0].primitives(q[0])[7][5]
+    pb = cart.arms[1].primitives(q[1])[8][0]
+    assert signed_distance(pa, pb) == pytest.approx(depth0.min(), abs=1e-6)
+    res = ud.MultiArmController(cart.arms, sc.targets, obstacles=sc.obstacles, chest=sc.chest,
+                                arm_pairs_excluded=cart.arm_pairs_excluded).run(
+        q, dt=dt, max_steps=int(round(3.0 / dt)))
+    assert res.status in ("converged", "local_minimum", "max_steps"), res.end_reason
+    assert res.min_dist_arms[(0, 1)][0] == pytest.approx(depth0.min(), abs=1e-5)
+    assert res.summary()["min_dist_arms_m"]["0-1"] == pytest.approx(depth0.min(), abs=1e-5)
+    Q = configurations(res)
+    d = np.array([_pair_depths(ref, qs, pick).min() for qs in Q])
+    t = np.arange(len(d)) * dt
+    below = d[:-1] < PROMISE
+    assert (d[1:][below] >= d[:-1][below] - 1e-6).all(), np.round(1e3 * d, 3)
+    assert d[-1] > d[0] and (d[t >= 1.0 - 1e-9] >= PROMISE).all(), np.round(1e3 * d, 3)
+    assert_clear(ref, res, skip=skip, label=f"dt {dt}")
+
+
+class Hold(ud.Constraint):
+    """qdot = 0 on every joint (equalities): with a pair inside, no step is feasible."""
+
+    name = "hold"
+
+    def rows(self, state):
+        n = state.arm.n
+        return ud.Rows(np.eye(n), np.zeros(n), equality=True)
+
+
+def test_an_infeasible_multi_arm_step_is_softened_named_and_names_its_pairs(arms_inside):
+    """Issue 12, scope 5 (issue 11's rules): arms inside each other and held still (qdot = 0
+    as equalities on every arm), so the recovery rows cannot be met. Every step is solved
+    softened (not ``solver_failed``), its status says so, and the result names the pairs that
+    caused it, as one arm's RunResult.violations does: arm 0's link 7 against arm 1's link 8
+    (primitive 0), with the depth (-7.4 mm) and the excess."""
+    sc, q, ref, pick, skip = arms_inside
+    cart = sc.davinci
+    res = ud.MultiArmController(cart.arms, sc.targets, obstacles=sc.obstacles, chest=sc.chest,
+                                arm_pairs_excluded=cart.arm_pairs_excluded,
+                                extra_constraints=[Hold()]).run(q, dt=0.03, max_steps=5)
+    assert res.status != "solver_failed" and res.steps == 5
+    assert res.softened.all() and res.summary()["softened_steps"] == 5
+    assert all(s.startswith("softened") for s in res.runs[0].solver_status)
+    for k in range(4):                                          # held: nobody moved
+        assert np.abs(res.runs[k].qdot).max() < 1e-6
+    # the pairs behind it, per step, in either arm's record (arm 0's rows or arm 1's)
+    named = [(step, v) for k in (0, 1) for step, v in res.runs[k].violations]
+    assert named, "a softened multi-arm step does not say which pairs caused it"
+    at0 = [v for step, v in named if step == 0]
+    assert any({v.get("link"), v.get("obstacle_link")} == {7, 8} and "arm" in v["family"]
+               and v["distance"] == pytest.approx(-0.00742, abs=1e-4) and v["excess"] > 0
+               for v in at0), at0
