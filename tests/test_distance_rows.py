@@ -216,3 +216,36 @@ def test_warm_starts_after_large_jumps_never_certify_a_wrong_distance(scene):
             err = np.abs(got[name].dist - exact[name].dist)[sep]
             worst = max(worst, float(err.max(initial=0.0)))
     assert worst <= 1e-6
+
+
+def test_repeated_calls_follow_obstacles_that_change_between_them(scene):
+    """compute_dist in a user's loop reuses its engine while the obstacles are the same
+    objects; a wall moved through its setter, a list changed in place, a new list and a
+    resized box must each give the rows of a fresh engine over the new obstacles."""
+    arm, q = scene.arm, scene.q_start
+    walls = [w.moved(np.eye(4)) for w in scene.walls]
+
+    def fresh():
+        eng = ArmDistances(arm, obstacles=list(walls), max_dist=0.5)
+        return eng.compute(q)["external"]
+
+    def same(a, b):
+        assert len(a) == len(b)
+        np.testing.assert_allclose(np.sort(a.dist), np.sort(b.dist), atol=1e-9)
+
+    same(arm.compute_dist(walls, q, 0.5), fresh())
+    same(arm.compute_dist(walls, q, 0.5), fresh())            # cached path
+    before = arm.compute_dist(walls, q, 0.5).min_dist
+    T = walls[0].htm.copy()
+    T[:3, 3] += np.array([0.05, -0.03, 0.02])
+    walls[0].htm = T                                          # moved through the setter
+    same(arm.compute_dist(walls, q, 0.5), fresh())
+    walls[1] = walls[1].moved(ud.spatial.trn([0.1, 0.0, 0.0]))  # replaced in the same list
+    same(arm.compute_dist(walls, q, 0.5), fresh())
+    closest = int(np.argmin([arm.compute_dist([w], q, 0.5).min_dist for w in walls]))
+    walls[closest] = walls[closest].moved(ud.spatial.trn([0.0, 0.0, 0.3]))
+    after = arm.compute_dist(walls, q, 0.5)
+    same(after, fresh())
+    assert after.min_dist != before                           # the change is seen
+    walls = walls[:-1]                                        # a new, shorter list
+    same(arm.compute_dist(walls, q, 0.5), fresh())

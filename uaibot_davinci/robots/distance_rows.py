@@ -326,23 +326,8 @@ class StepDistances(Mapping):
 
     def _build(self, i: int) -> DistanceRows:
         # views of this step's own output arrays (a new pair every step: nothing to copy)
-        eng = self._engine
         s = slice(self._starts[i], self._starts[i + 1])
-        f, it = self._fout[s], self._iout[s]
-        n = eng.arm.n
-        K = kernels
-        lab = eng._labels[:, it[:, K.ICOL_CAND]]
-        fam = eng.families[i]
-        c = K.COL_JAC
-        jac_other = f[:, c + n:c + n + fam.other.n] if isinstance(fam, OtherArm) else None
-        flags = it[:, K.ICOL_CONV:K.ICOL_INTER + 1].astype(bool)
-        a, b, nr = K.COL_POINT_A, K.COL_POINT_B, K.COL_NORMAL
-        return DistanceRows(
-            dist=f[:, K.COL_DIST], jac=f[:, c:c + n], point_robot=f[:, a:a + 3],
-            point_obstacle=f[:, b:b + 3], normal=f[:, nr:nr + 3], link=lab[0], primitive=lab[1],
-            obstacle=lab[3], obstacle_link=lab[2], intersecting=flags[:, 1],
-            converged=flags[:, 0], iterations=it[:, K.ICOL_ITER], gap=f[:, K.COL_GAP],
-            jac_other=jac_other)
+        return _family_rows(self._engine, self._fout[s], self._iout[s], i)
 
     def __iter__(self) -> Iterator[str]:
         return iter(self._names)
@@ -354,6 +339,24 @@ class StepDistances(Mapping):
         parts = ", ".join(f"{k}: {self.counts[k]} rows, min {self.min_dist[k]:.4g} m"
                           for k in self._names)
         return f"StepDistances({parts})"
+
+
+def _family_rows(eng: "DistanceEngine", f: np.ndarray, it: np.ndarray, i: int) -> DistanceRows:
+    """The :class:`DistanceRows` of family i from its rows of the kernel's outputs (views)."""
+    n = eng.arm.n
+    K = kernels
+    lab = eng._labels[:, it[:, K.ICOL_CAND]]
+    fam = eng.families[i]
+    c = K.COL_JAC
+    jac_other = f[:, c + n:c + n + fam.other.n] if isinstance(fam, OtherArm) else None
+    flags = it[:, K.ICOL_CONV:K.ICOL_INTER + 1].astype(bool)
+    a, b, nr = K.COL_POINT_A, K.COL_POINT_B, K.COL_NORMAL
+    return DistanceRows(
+        dist=f[:, K.COL_DIST], jac=f[:, c:c + n], point_robot=f[:, a:a + 3],
+        point_obstacle=f[:, b:b + 3], normal=f[:, nr:nr + 3], link=lab[0], primitive=lab[1],
+        obstacle=lab[3], obstacle_link=lab[2], intersecting=flags[:, 1],
+        converged=flags[:, 0], iterations=it[:, K.ICOL_ITER], gap=f[:, K.COL_GAP],
+        jac_other=jac_other)
 
 
 class DistanceEngine:
@@ -602,12 +605,20 @@ class DistanceEngine:
 
     def compute_frames(self, F: np.ndarray, qp: Any = None, check: Any = None) -> StepDistances:
         """Rows at the arm's frames F (n+1, 4, 4), the other arms where :meth:`set_others`
-        last put them (the controller's per-step entry). ``qp``: ``(C, bu, bl, sense)`` arrays that
-        receive the collision rows of the families given :meth:`set_row_gains`, from row 0
-        (their count: :attr:`n_rows_written`); a fifth array ``C_other`` (rows, n_other)
-        receives the other arm's block of rows with another arm (a multi-arm QP). ``check``: ``(d_ref, slack)`` for the
-        guarantee's check (see ``robots.kernels.distance_rows_step``; the result's
+        last put them (the controller's per-step entry). ``qp``: ``(C, bu, bl, sense)``
+        arrays that receive the collision rows of the families given :meth:`set_row_gains`,
+        from row 0 (their count: :attr:`n_rows_written`); a fifth array ``C_other``
+        (rows, n_other) receives the other arm's block of rows with another arm (a multi-arm
+        QP). ``check``: ``(d_ref, slack)`` for the guarantee's check (see ``robots.kernels.distance_rows_step``; the result's
         ``worst`` and ``short``)."""
+        fout, iout, d_cand, k, worst, short = self._run(F, qp, check)
+        out = StepDistances(self, fout[:k], iout[:k], self._counts.tolist(), self._mins.tolist())
+        out.d_cand, out.worst, out.short = d_cand, worst, short
+        return out
+
+    def _run(self, F: np.ndarray, qp: Any, check: Any) -> tuple:
+        """One compiled call (see :meth:`compute_frames`): (fout, iout, d_cand, rows
+        measured, worst, short)."""
         ka = self._ka
         kernels.place_primitives(F, ka.link, ka.local, ka.kind, ka.half, self._rot, self._pos,
                                  self._lo, self._hi, 0)
@@ -630,9 +641,14 @@ class DistanceEngine:
             iout, self._counts, self._mins, self._fam_rows if qp is not None else self._rows_off,
             self._fam_gain, self._fam_dsafe, self._fam_vrec, C, bu, bl, sense, C_other, d_cand, d_ref,
             cand_dsafe, slack)
-        out = StepDistances(self, fout[:k], iout[:k], self._counts.tolist(), self._mins.tolist())
-        out.d_cand, out.worst, out.short = d_cand, worst, short
-        return out
+        return fout, iout, d_cand, k, worst, short
+
+    def family_rows(self, F: np.ndarray) -> DistanceRows:
+        """The rows of this engine's first family at frames F (n+1, 4, 4), the other arms
+        where :meth:`set_others` put them: a user's one-family call, without the per-step
+        mapping."""
+        fout, iout, _, k, _, _ = self._run(F, None, None)
+        return _family_rows(self, fout[:k], iout[:k], 0)
 
     def _other_qs(self, q_others: Any) -> list[np.ndarray]:
         fams = [f for f, _ in self._other_slots]

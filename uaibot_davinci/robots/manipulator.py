@@ -120,6 +120,8 @@ class Manipulator(DHChain):
         self._packed = _PackedLocal(self.links)
         # compute_dist* engines, reused while their inputs are the same (see _engine)
         self._engines: dict[Any, DistanceEngine] = {}
+        #: per static family name, the last call's (obstacles, options, engine, key)
+        self._last_static: dict[str, tuple] = {}
 
     @property
     def velocity_limits(self) -> np.ndarray:
@@ -165,6 +167,24 @@ class Manipulator(DHChain):
         q, q_ref = self.check_q(q), self.check_q(q_ref, "q_ref")
         return np.array([(q[..., c.follower] - c.ratio * q[..., c.leader])
                          - (q_ref[c.follower] - c.ratio * q_ref[c.leader]) for c in self.couplings]).T
+
+    def __repr__(self) -> str:
+        """One line: name, joints (types; roles and couplings, 1-based like the thesis),
+        primitives, meshes and the base position."""
+        types = "".join("P" if int(t) == 1 else "R" for t in self.joint_types)
+        parts = [f"{self.n} joints {types}"]
+        for role in ("setup", "active", "coupled"):
+            idx = self.joints_with_role(role)
+            if idx.size:
+                parts.append(f"{role} " + " ".join(f"q{i + 1}" for i in idx))
+        if self.couplings:
+            parts[-1] += " (" + ", ".join(
+                f"q{c.follower + 1} = " + ("" if c.ratio == 1 else f"{c.ratio:g} ") + f"q{c.leader + 1}"
+                for c in self.couplings) + ")"
+        meshes = sum(len(g.meshes) for g in self.links)
+        base = ", ".join(f"{v:.3g}" for v in np.asarray(self.htm)[:3, 3] + 0.0)
+        return (f"Manipulator({self.name!r}: {'; '.join(parts)}; {self.n_primitives} "
+                f"primitives, {meshes} meshes; base at [{base}] m)")
 
     # ------------------------------------------------------------ primitives
     @property
@@ -257,14 +277,14 @@ class Manipulator(DHChain):
             eng.reset_warm_start()
             if other is not None:
                 eng.set_others([q_other])
-            return eng.compute_frames(self.frames(q))[eng.families[0]]
+            return eng.family_rows(self.frames(q))
         out = []
         F = self.frames(q)
         if other is not None:
             eng.set_others([q_other])
         for b in range(q.shape[0]):        # each q as if alone: the same rows as one call
             eng.reset_warm_start()
-            out.append(eng.compute_frames(F[b])[eng.families[0]])
+            out.append(eng.family_rows(F[b]))
         return out
 
     def compute_dist(self, obstacles: Any, q: Any, max_dist: float = np.inf,
@@ -284,6 +304,11 @@ class Manipulator(DHChain):
     def _static_rows(self, name: str, obstacles: Any, exclude: tuple, q: Any, max_dist: float,
                      tol: float, max_iter: int) -> DistanceRows | list[DistanceRows]:
         """compute_dist / compute_dist_chest: one cached engine per obstacle layout."""
+        last = self._last_static.get(name)
+        if last is not None and last[0] is obstacles and last[1] == (max_dist, tol, max_iter) \
+                and _unchanged(last[2]._source, obstacles):
+            eng = last[2]                              # the same objects as the last call
+            return self._rows(lambda: eng, last[3], q)
         ident = _identity(obstacles)
         obst = None
         if ident is None:                      # packed arrays or unknown: pack every call
@@ -302,6 +327,7 @@ class Manipulator(DHChain):
             eng.update_static(eng.families[0],
                               as_obstacle_arrays(obstacles) if obst is None else obst)
             eng._source = ident
+        self._last_static[name] = (obstacles, (max_dist, tol, max_iter), eng, key)
         return self._rows(lambda: eng, key, q)
 
     def compute_dist_chest(self, chest: RigidBody, q: Any, max_dist: float = np.inf,
@@ -365,6 +391,28 @@ def _identity(obstacles: Any) -> tuple | None:
         objs += (o, o._htm, o._half)
         layout.append(o.kind)
     return objs, tuple(layout)
+
+
+def _unchanged(source: tuple | None, obstacles: Any) -> bool:
+    """Whether ``obstacles`` still consists of the objects (and their pose and size arrays)
+    that :func:`_identity` recorded as ``source`` (without building a new identity)."""
+    if source is None:
+        return False
+    objs = source[0]
+    if isinstance(obstacles, RigidBody):
+        return obstacles.primitive_arrays() is objs[0]
+    if isinstance(obstacles, (Box, Cylinder, Ball)):
+        obstacles = (obstacles,)
+    if obstacles is None:
+        return not objs
+    if not isinstance(obstacles, (list, tuple)) or 3 * len(obstacles) != len(objs):
+        return False
+    i = 0
+    for o in obstacles:
+        if objs[i] is not o or objs[i + 1] is not o._htm or objs[i + 2] is not o._half:
+            return False
+        i += 3
+    return True
 
 
 def _same(a: tuple | None, b: tuple) -> bool:
