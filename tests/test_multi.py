@@ -361,7 +361,8 @@ def test_arm_to_arm_rows_equal_finite_differences_in_both_arms_joints(close_pair
         assert dist(k, q0, q1) == pytest.approx(rows.dist[k], abs=1e-7)
         np.testing.assert_array_equal(rows.jac[k, la + 1:], 0.0)
         np.testing.assert_array_equal(rows.jac_other[k, lb + 1:], 0.0)
-        for arm, q, J, last, which in ((a0, q0, rows.jac[k], la, 0), (a1, q1, rows.jac_other[k], lb, 1)):
+        for arm, q, J, last, which in ((a0, q0, rows.jac[k], la, 0),
+                                       (a1, q1, rows.jac_other[k], lb, 1)):
             fd = np.zeros(arm.n)
             for j in range(last + 1):
                 e = np.zeros(arm.n)
