@@ -1,12 +1,16 @@
 """The examples run: every script in a subprocess (into a temporary ``--out``) and the thesis
-walkthrough notebook executed with nbclient (kernel ``python3``). Needs ``nbclient``,
-``nbformat`` and ``ipykernel``.
+walkthrough notebook executed with nbclient (kernel ``python3``), once, then exported with
+``nbconvert --to html`` and opened in headless chromium with the network blocked. Needs
+``nbclient``, ``nbformat``, ``ipykernel``, ``nbconvert`` (the ``test`` extra) and chromium.
 """
 
 import json
 import os
+import re
+import shutil
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -106,19 +110,102 @@ def test_committed_notebook_has_no_outputs():
     assert sum(c.cell_type == "markdown" for c in nb.cells) >= 8
 
 
-def test_notebook_executes(tmp_path, monkeypatch):
+@pytest.fixture(scope="module")
+def executed_notebook(tmp_path_factory):
+    """The walkthrough executed once (about 15 s), for the tests that read its outputs."""
     import nbclient
     import nbformat
 
-    monkeypatch.setenv("PYTHONPATH", _env()["PYTHONPATH"])     # the kernel inherits it
+    work = tmp_path_factory.mktemp("notebook")
     nb = nbformat.read(NOTEBOOK, as_version=4)
-    client = nbclient.NotebookClient(nb, timeout=180, kernel_name="python3",
-                                     resources={"metadata": {"path": str(tmp_path)}})
-    client.execute()                                          # raises on any cell error
+    env = {"PYTHONPATH": _env()["PYTHONPATH"]}              # the kernel inherits it
+    old = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)
+    try:
+        client = nbclient.NotebookClient(nb, timeout=180, kernel_name="python3",
+                                         resources={"metadata": {"path": str(work)}})
+        client.execute()                                      # raises on any cell error
+    finally:
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    return nb
+
+
+PLOTLY_MIME = "application/vnd.plotly.v1+json"
+
+
+def _rich(cell):
+    return [o for o in cell.get("outputs", []) if o.output_type in ("execute_result", "display_data")]
+
+
+def test_notebook_executes(executed_notebook):
+    nb = executed_notebook
     outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs]
     assert not [o for o in outputs if o.output_type == "error"]
     rich = [o for o in outputs if o.output_type in ("execute_result", "display_data")]
     animations = [o for o in rich if "<iframe srcdoc=" in o.get("data", {}).get("text/html", "")]
-    plots = [o for o in rich if "application/vnd.plotly.v1+json" in o.get("data", {})
-             or "plotly" in o.get("data", {}).get("text/html", "")]
-    assert len(animations) >= 4 and len(plots) >= 5
+    plots = [o for o in rich if PLOTLY_MIME in o.get("data", {})]
+    assert len(animations) >= 4 and len(plots) >= 7
+    # every figure also carries its HTML version (what nbconvert and other viewers keep)
+    assert all("text/html" in o.data and "Plotly.newPlot" in o.data["text/html"] for o in plots)
+
+
+def _chromium_dom(page: Path, work: Path, timeout: float = 120) -> tuple[str, str]:
+    """(DOM after the scripts ran, stderr) of ``page`` in headless chromium, with every
+    network request failing (a proxy where nothing listens)."""
+    exe = next((shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome")
+                if shutil.which(n)), None)
+    if exe is None:
+        pytest.fail("chromium not found: this test needs it (apt-get install -y chromium)")
+    profile = tempfile.mkdtemp(prefix="profile-", dir=work)
+    args = [exe, "--headless", "--no-sandbox", "--disable-gpu", "--no-first-run",
+            "--disable-background-networking", "--disable-component-update", "--disable-sync",
+            "--disable-extensions", "--proxy-server=127.0.0.1:9",
+            "--proxy-bypass-list=<-loopback>", f"--user-data-dir={profile}",
+            "--window-size=1100,900", "--virtual-time-budget=15000", "--enable-logging=stderr",
+            "--v=0", "--dump-dom", page.resolve().as_uri()]
+    proc = subprocess.run(args, capture_output=True, text=True, timeout=timeout)
+    shutil.rmtree(profile, ignore_errors=True)
+    assert proc.returncode == 0, f"chromium failed: {proc.stderr[-2000:]}"
+    return proc.stdout, proc.stderr
+
+
+#: what require.js does once it has loaded (online): an AMD ``define`` that a library must not
+#: call anonymously outside require's own loading
+AMD_STUB = ("<script>window.define = function () { throw new Error('anonymous define() "
+            "outside require.js'); }; window.define.amd = {};</script>")
+
+
+def test_notebook_figures_render_in_nbconvert_html_offline(executed_notebook, tmp_path):
+    """``jupyter nbconvert --to html`` of the executed notebook: with the network cut (the
+    template's require.js and MathJax do not load) every plot cell draws its plotly
+    figures, plotly.js is in the page once, and no figure waits for it; the same with an AMD
+    loader present (the template's require.js when online)."""
+    from nbconvert import HTMLExporter
+    from plotly.offline import get_plotlyjs
+
+    nb = executed_notebook
+    html, _ = HTMLExporter().from_notebook_node(nb)
+    assert html.count(get_plotlyjs()) == 1                    # plotly.js once per page
+    assert re.search(r"<script[^>]+src=[^>]*require", html)  # the template asks for require.js
+    want = [len([o for o in _rich(c) if PLOTLY_MIME in o.get("data", {})]) for c in nb.cells]
+    assert sum(want) >= 7 and sum(n > 0 for n in want) >= 6
+    offline = tmp_path / "walkthrough.html"
+    offline.write_text(html, encoding="utf-8")
+    amd = tmp_path / "walkthrough_amd.html"
+    amd.write_text(html.replace("<head>", "<head>" + AMD_STUB, 1), encoding="utf-8")
+    for page in (offline, amd):
+        dom, err = _chromium_dom(page, tmp_path)
+        cells = re.split(r'<div class="jp-Cell jp-', dom)[1:]
+        assert len(cells) == len(nb.cells), "the exported page lost or added cells"
+        for i, (cell, n) in enumerate(zip(cells, want)):
+            drawn = len(re.findall(r'class="[^"]*\bjs-plotly-plot\b', cell))
+            assert drawn == n, f"{page.name}, cell {i}: {drawn} plotly figures drawn, {n} expected"
+            if n:
+                assert "main-svg" in cell and 'data-ud-drawn="1"' in cell
+        assert not re.search(r'id="ud-nb-[0-9a-f]+-note"', dom)   # no figure left waiting
+        uncaught = [line for line in err.splitlines() if "Uncaught" in line]
+        assert not uncaught, f"{page.name}: {uncaught[:3]}"
