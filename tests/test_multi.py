@@ -290,9 +290,10 @@ def test_random_four_arms_is_deterministic_clear_and_checks_its_arguments():
 
 
 # ------------------------------------------------------------------ held-out random scenes
-#: Seeds of random_four_arms (drawn once, not tuned on): with the rows their closest pairs end
-#: at d_safe (21: arm 0 to arm 1 and the table; 24: arms 0-1, the table and the chest, arm 2
-#: without a task; 26: arms 1-3 and the chest); without them arms run through each other.
+#: Seeds of random_four_arms, picked among 20-31 (no gain was tuned on any of them) so that
+#: together they bring every family to d_safe: 21, arm 0 to arm 1 and the table; 24, arms
+#: 0-1, the table and the chest, arm 2 without a task; 26, arms 1-3 and the chest (measured
+#: with the library's records). Without arm-to-arm rows every one of them collides.
 HELD_OUT = (21, 24, 26)
 
 
@@ -301,8 +302,8 @@ def test_held_out_four_arm_scenes_keep_every_pair_at_d_safe(seed):
     """Four arms, default options, 400 steps of 0.03 s: every configuration of every arm
     keeps every arm-to-arm pair of primitives (the design overlaps excluded), every table,
     chest and self pair at >= d_safe - 1 mm by the independent reference; the arms do meet
-    (some arm pair and the table or chest come within 2 cm); without arm-to-arm rows the same
-    scene collides (so the check is not vacuous: the reference finds the overlap)."""
+    (some pair of arms comes within 2 cm); without arm-to-arm rows the same scene collides,
+    and the reference finds that overlap (the check is not vacuous)."""
     sc = random_four_arms(seed)
     cart = sc.davinci
     kw = dict(obstacles=sc.obstacles, chest=sc.chest, arm_pairs_excluded=cart.arm_pairs_excluded)
