@@ -29,7 +29,7 @@ from .._lazy import LazyModule
 from ..robots.distance_rows import DistanceEngine, OtherArm
 from ..robots.manipulator import Manipulator, RigidBody
 from ..validation import as_gain
-from .controller import QPController, RunResult
+from .controller import VIOLATION_TOL, QPController, RunResult
 from .guarantee import BISECTIONS, SLACK, added_row_bounds, short_index
 from .qp import QPSolution, solve_daqp, solve_qp
 from .stacked import StackedQP
@@ -228,6 +228,9 @@ class MultiArmController:
         bl_x, bu_x = st.bounds
         parts = []
         sources = []
+        #: per source: (arm whose record names its pairs, engine, distances, first collision
+        #: row) for the rows of a pair family, else None
+        self._source_pairs: list = []
         for k, (c, q) in enumerate(zip(self.controllers, qs)):
             a, b = self._off[k], self._off[k + 1]
             n = b - a
@@ -239,16 +242,19 @@ class MultiArmController:
             m = part[0]
             fixed = c._n_eq + c._rows_written             # equalities, then collision rows
             sources.append(st.source(c._C, c._bu, c._bl, c._sense, n, fixed, a, soft=True))
+            self._source_pairs.append((k, c.distances, part[3], c._n_eq))
             if m > fixed:                                 # a user's families: never softened
                 sources.append(st.source(c._C[fixed:], c._bu, c._bl, c._sense, n + fixed,
                                          m - fixed, a))
+                self._source_pairs.append(None)
         frames = [c._frames for c in self.controllers]        # each arm's, from its step
         pair_dist = self._pair_rows(qs, frames)
         if self.arm_rows:
-            for (i, j, _, _), buf, (d, written) in zip(self.pairs, self._pair_bufs, pair_dist):
+            for (i, j, eng, _), buf, (d, written) in zip(self.pairs, self._pair_bufs, pair_dist):
                 C, bu, bl, sense, C_other = buf[0]
                 sources.append(st.source(C, bu, bl, sense, self.arms[i].n, written,
                                          self._off[i], C_other, self._off[j], soft=True))
+                self._source_pairs.append((i, eng, d, 0))
         return sources, parts, [d for d, _ in pair_dist]
 
     def _solve(self, sources: list, x_pred: np.ndarray) -> QPSolution:
@@ -266,6 +272,30 @@ class MultiArmController:
         A = C[eq] if eq.any() else None
         b = bu[N:][eq] if eq.any() else None
         return solve_qp(st.H, st.f, G, h, A, b, self.solver, lb, ub)
+
+    def _violations(self, sources: list, x: np.ndarray) -> list[list[dict]]:
+        """Per arm, the pairs whose collision rows a softened step violates (as one arm's
+        ``StepResult.violations``: family, both sides' link and index, distance, excess);
+        a pair of arms is named in the first arm's record."""
+        out: list[list[dict]] = [[] for _ in self.arms]
+        for s, info in zip(sources, self._source_pairs):
+            if info is None or not s.m:
+                continue
+            k, eng, dist, r0 = info
+            v = s.C[:s.m] @ x[s.col:s.col + s.C.shape[1]]
+            if s.C2.shape[1]:
+                v = v + s.C2[:s.m] @ x[s.col2:s.col2 + s.C2.shape[1]]
+            excess = v - s.bu[s.off:s.off + s.m]
+            bad = [i for i in np.flatnonzero(excess > VIOLATION_TOL).tolist() if i >= r0]
+            if not bad:
+                continue
+            cand, d = dist.candidates()
+            on = eng.has_rows(cand)
+            cand, d = cand[on], d[on]
+            for i in bad:
+                out[k].append({**eng.describe(int(cand[i - r0])), "distance": float(d[i - r0]),
+                               "excess": float(excess[i])})
+        return out
 
     def _softened(self, sources: list) -> QPSolution:
         """The QP with a slack s_i >= 0 on each collision row (weight ``soft_weight``)."""
@@ -364,11 +394,13 @@ class MultiArmController:
         sources, parts, pair_dist = self._assemble(qs)
         t1 = time.perf_counter()
         sol = self._solve(sources, self._x_prev)
-        softened = False
+        softened, violations = False, [[] for _ in self.arms]
         if not sol.found and not sol.status.startswith("error") and \
                 any(s.soft and s.m for s in sources):
             sol = self._softened(sources)
             softened = sol.found
+            if softened:
+                violations = self._violations(sources, sol.x)
         t2 = time.perf_counter()
         x, alpha, added = sol.x, 1.0, 0
         collision_on = self.arm_rows or any(c._collision_on for c in self.controllers)
@@ -418,7 +450,8 @@ class MultiArmController:
         if self.arm_rows:
             n_rows += sum(d.counts[fam.name] for (_, _, _, fam), d in zip(self.pairs, pair_dist))
         return {"qdot": xs, "found": sol.found, "status": sol.status, "alpha": alpha,
-                "softened": softened, "r": rs, "converged": conv, "n_rows": n_rows,
+                "softened": softened, "violations": violations, "r": rs, "converged": conv,
+                "n_rows": n_rows,
                 "added": added,
                 "pair_min": [d.min_dist[fam.name] for (_, _, _, fam), d in zip(self.pairs, pair_dist)],
                 "build": t1 - t0, "solve": t2 - t1, "check": t3 - t2, "parts": parts}
@@ -443,7 +476,8 @@ class MultiArmController:
         K = len(self.arms)
         rec: dict[str, list] = {k: [] for k in ("build", "solve", "check", "alpha", "soft",
                                                  "rows")}
-        per = [{k: [] for k in ("q", "qdot", "r", "status", "dist")} for _ in range(K)]
+        per = [{k: [] for k in ("q", "qdot", "r", "status", "dist", "violations")}
+               for _ in range(K)]
         pair_min: dict[tuple[int, int], list] = {(i, j): [] for i, j, _, _ in self.pairs}
         status, reason, best = "max_steps", "", []
         for step in range(int(max_steps)):
@@ -454,6 +488,7 @@ class MultiArmController:
                 per[k]["r"].append(res["r"][k])
                 per[k]["status"].append(res["status"])
                 per[k]["dist"].append(res["parts"][k][3].min_dist)
+                per[k]["violations"] += [(step, v) for v in res["violations"][k]]
             for (i, j, _, _), v in zip(self.pairs, res["pair_min"]):
                 pair_min[(i, j)].append(v)
             for key, v in (("build", res["build"]), ("solve", res["solve"]),
@@ -498,7 +533,7 @@ class MultiArmController:
                 else np.zeros((T, 0)), solver=self.solver, end_reason=reason,
                 min_dist_by_family=dists, check_time=np.array(rec["check"]),
                 step_fraction=np.array(rec["alpha"]),
-                softened=np.array(rec["soft"], dtype=bool)))
+                softened=np.array(rec["soft"], dtype=bool), violations=per[k]["violations"]))
         return MultiRunResult(status=status, end_reason=reason, runs=runs, t=t,
                               min_dist_arms={k: np.array(v, dtype=float)
                                              for k, v in pair_min.items()},
