@@ -269,11 +269,16 @@ def test_rerunning_the_cell_holding_plotlyjs_embeds_it_again(renderer, monkeypat
     from uaibot_davinci.render import figures as figures_module
 
     lib, fig = get_plotlyjs(), go.Figure(go.Scatter(x=[0, 1], y=[1, 0]))
-    def shown_in(cell, count):
-        monkeypatch.setattr(figures_module, "_cell_key", lambda: (cell, count))
+    def shown_in(cell, count, deleted=()):
+        monkeypatch.setattr(figures_module, "_cell_key", lambda: (cell, count, deleted))
         return fig._repr_mimebundle_()["text/html"].count(lib)
     assert shown_in("a", 1) == 1     # first figure of the notebook
     assert shown_in("a", 1) == 0     # a second figure in the same cell
     assert shown_in("b", 2) == 0     # another cell
     assert shown_in("a", 3) == 1     # cell "a" ran again: its old output (and plotly.js) is gone
     assert shown_in("b", 4) == 0
+    assert shown_in("c", 5, deleted=("x",)) == 0
+    assert shown_in("c", 6, deleted=("a",)) == 1   # the cell holding plotly.js was deleted
+    assert shown_in("d", 7) == 0
+    # a front end without cell ids (nbclient): once per kernel
+    assert shown_in(None, 8) == 0 and shown_in(None, 9) == 0

@@ -367,8 +367,11 @@ _PLOTLY_CONFIG = ("<script>window.PlotlyConfig = {MathJaxConfig: 'local'};"
 _FLUSH = ("<script>(function () { window.define = window.udSavedDefine;"
           " var q = window.udPlotlyQueue || []; window.udPlotlyQueue = [];"
           " q.forEach(function (f) { f(); }); })();</script>")
-_NOTE = ("plotly.js is embedded in the notebook's first figure output: run the notebook from "
-         "the top (or re-run the cell calling notebook_figures()) to draw this figure.")
+# shown until the figure is drawn: where scripts do not run (a sanitizing viewer), or when the
+# output holding plotly.js was cleared
+_NOTE = ("Interactive plotly figure: it draws where the page's scripts run (JupyterLab, "
+         "nbconvert HTML, a browser), with plotly.js from the notebook's first figure output "
+         "(cleared? run the notebook from the top).")
 
 
 def _figure_html(fig_json: str, div_id: str, height: int, plotlyjs: str | None) -> str:
@@ -392,22 +395,25 @@ def _figure_html(fig_json: str, div_id: str, height: int, plotlyjs: str | None) 
             "})();</script>")
 
 
-def _cell_key() -> tuple[Any, Any]:
-    """(cell id, execution count) of the running notebook cell, None where unknown."""
+def _cell_key() -> tuple[Any, Any, tuple]:
+    """(cell id, execution count, ids of the cells deleted since the last request) of the
+    running notebook cell; None / () where the front end does not say (JupyterLab and
+    Notebook 7 send cell ids, nbclient does not)."""
     try:
         from IPython import get_ipython
     except ImportError:  # pragma: no cover - plotly's renderers need IPython anyway
-        return None, None
+        return None, None, ()
     ip = get_ipython()
     if ip is None:
-        return None, None
-    cell = None
+        return None, None, ()
+    meta: dict = {}
     try:
         parent = ip.kernel.get_parent("shell") if hasattr(ip, "kernel") else {}
-        cell = (parent or {}).get("metadata", {}).get("cellId")
+        meta = (parent or {}).get("metadata") or {}
     except Exception:  # noqa: BLE001 - older kernels: no cell ids, once per kernel then
-        cell = None
-    return cell, getattr(ip, "execution_count", None)
+        meta = {}
+    return meta.get("cellId"), getattr(ip, "execution_count", None), \
+        tuple(meta.get("deletedCells") or ())
 
 
 def _make_renderer() -> Any:
@@ -430,12 +436,13 @@ def _make_renderer() -> Any:
             self.state["carrier"] = None
 
         def _needs_plotlyjs(self) -> bool:
-            key = _cell_key()
+            cell, count, deleted = _cell_key()
             carrier = self.state["carrier"]
-            # first figure, or the cell that held plotly.js ran again (its output is replaced)
-            if carrier is None or (key[0] is not None and key[0] == carrier[0]
-                                   and key[1] != carrier[1]):
-                self.state["carrier"] = key
+            # first figure; or the cell that held plotly.js ran again (its output, plotly.js
+            # with it, is replaced) or was deleted
+            if carrier is None or (carrier[0] is not None and carrier[0] in deleted) or (
+                    cell is not None and cell == carrier[0] and count != carrier[1]):
+                self.state["carrier"] = (cell, count)
                 return True
             return False
 
