@@ -166,8 +166,11 @@ def test_degrees_convert_the_revolute_joints_only(thesis_runs):
                                                          else "(deg/s)")
     with pytest.raises(TypeError, match="degrees"):
         res.figures(degrees="yes")
-    with pytest.raises(ValueError, match="joint_types"):   # which joints are angles? unknown
-        result_figures(SimpleNamespace(t=np.arange(3.0), q=np.zeros((3, 2))), degrees=True)
+    bare = SimpleNamespace(t=np.arange(3.0), q=np.zeros((3, 2)))   # no arm: types unknown
+    with pytest.raises(ValueError, match="joint_types"):   # which joints are angles?
+        result_figures(bare, degrees=True)
+    title = result_figures(bare)["joint_positions"].layout.yaxis.title.text
+    assert title == "angle (rad) - no res.arm: all joints taken as revolute"
 
 
 def test_labels_prefix_every_title(thesis_runs):

@@ -250,6 +250,10 @@ def result_figures(res: Any, degrees: bool = False, label: str | None = None) ->
             prismatic, roles = _joint_kinds(res, arr.shape[1], degrees)
         figs[key] = _joint_figure(go, make_subplots, x, xtitle, arr, prismatic, roles,
                                   prefix + title, vel, degrees)
+        if roles is None and getattr(getattr(res, "arm", None), "joint_types", None) is None:
+            # no arm: the types are unknown, so the unit is an assumption and says so
+            figs[key].update_yaxes(title_text=figs[key].layout.yaxis.title.text
+                                   + " - no res.arm: all joints taken as revolute")
 
     rows = _field(res, "n_rows", n_steps, 1)
     if rows is not None:
