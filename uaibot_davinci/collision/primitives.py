@@ -15,6 +15,8 @@ In the packed form every primitive has ``half`` (3,) with the shared meaning
 
 from __future__ import annotations
 
+import math
+import re
 from dataclasses import dataclass
 from typing import Any, Sequence, Union
 
@@ -33,7 +35,86 @@ __all__ = [
     "Primitive",
     "PrimitiveArrays",
     "pack",
+    "check_color",
+    "check_opacity",
 ]
+
+# the CSS named colours (CSS Color Module Level 4), which UAIBot and three.js both understand
+_CSS_NAMES = frozenset("""
+aliceblue antiquewhite aqua aquamarine azure beige bisque black blanchedalmond blue blueviolet
+brown burlywood cadetblue chartreuse chocolate coral cornflowerblue cornsilk crimson cyan
+darkblue darkcyan darkgoldenrod darkgray darkgreen darkgrey darkkhaki darkmagenta
+darkolivegreen darkorange darkorchid darkred darksalmon darkseagreen darkslateblue
+darkslategray darkslategrey darkturquoise darkviolet deeppink deepskyblue dimgray dimgrey
+dodgerblue firebrick floralwhite forestgreen fuchsia gainsboro ghostwhite gold goldenrod gray
+green greenyellow grey honeydew hotpink indianred indigo ivory khaki lavender lavenderblush
+lawngreen lemonchiffon lightblue lightcoral lightcyan lightgoldenrodyellow lightgray
+lightgreen lightgrey lightpink lightsalmon lightseagreen lightskyblue lightslategray
+lightslategrey lightsteelblue lightyellow lime limegreen linen magenta maroon
+mediumaquamarine mediumblue mediumorchid mediumpurple mediumseagreen mediumslateblue
+mediumspringgreen mediumturquoise mediumvioletred midnightblue mintcream mistyrose moccasin
+navajowhite navy oldlace olive olivedrab orange orangered orchid palegoldenrod palegreen
+paleturquoise palevioletred papayawhip peachpuff peru pink plum powderblue purple
+rebeccapurple red rosybrown royalblue saddlebrown salmon sandybrown seagreen seashell sienna
+silver skyblue slateblue slategray slategrey snow springgreen steelblue tan teal thistle
+tomato turquoise violet wheat white whitesmoke yellow yellowgreen""".split())
+_HEX = re.compile(r"#(?:[0-9a-fA-F]{3}|[0-9a-fA-F]{6})")
+
+
+def check_color(value: Any, name: str = "color") -> str | None:
+    """A colour for drawing: ``None`` (the viewer's default), ``"#rgb"`` / ``"#rrggbb"`` or a
+    CSS colour name (``"steelblue"``, case-insensitive; returned in lower case).
+
+    Raises:
+        TypeError: ``value`` is not a string (or None); ValueError: not a colour we know.
+    """
+    if value is None:
+        return None
+    if not isinstance(value, str):
+        raise TypeError(f"{name} must be a colour string ('#rrggbb', '#rgb' or a CSS name), "
+                        f"got {type(value).__name__}")
+    text = value.strip()
+    if _HEX.fullmatch(text):
+        return text
+    if text.lower() in _CSS_NAMES:
+        return text.lower()
+    raise ValueError(f"{name} must be '#rrggbb', '#rgb' or a CSS colour name, got {value!r}")
+
+
+def check_opacity(value: Any, name: str = "opacity") -> float | None:
+    """``None`` (the viewer's default) or a finite opacity in [0, 1] (0 invisible, 1 opaque).
+
+    Raises:
+        TypeError: not a real number; ValueError: not finite or outside [0, 1].
+    """
+    if value is None:
+        return None
+    if isinstance(value, (bool, str)) or not isinstance(value, (int, float)) and \
+            not (hasattr(value, "dtype") and getattr(value, "ndim", 1) == 0
+                 and value.dtype.kind in "iuf"):
+        raise TypeError(f"{name} must be a number in [0, 1], got {type(value).__name__}")
+    v = float(value)
+    if not math.isfinite(v) or not 0.0 <= v <= 1.0:
+        raise ValueError(f"{name} must be a finite number in [0, 1], got {value!r}")
+    return v
+
+
+def _fmt(x: float) -> str:
+    """A length or angle with at most 4 significant decimals, no trailing zeros."""
+    text = f"{float(x):.4f}".rstrip("0").rstrip(".")
+    return "0" if text in ("-0", "") else text
+
+
+def _rpy_deg(rot: np.ndarray) -> list[float]:
+    """Roll, pitch, yaw (deg) of a rotation ``rot`` (3, 3) = rotz(yaw) @ roty(pitch) @ rotx(roll)."""
+    pitch = math.asin(max(-1.0, min(1.0, -float(rot[2, 0]))))
+    if abs(rot[2, 0]) < 1.0 - 1e-9:
+        roll = math.atan2(rot[2, 1], rot[2, 2])
+        yaw = math.atan2(rot[1, 0], rot[0, 0])
+    else:  # gimbal lock: yaw carries the whole rotation about z
+        roll = 0.0
+        yaw = math.atan2(-rot[0, 1], rot[1, 1])
+    return [math.degrees(a) for a in (roll, pitch, yaw)]
 
 
 def _frozen(arr: np.ndarray) -> np.ndarray:
@@ -52,6 +133,47 @@ class _PrimitiveBase:
     kind: int = -1
     _htm: np.ndarray
     _half: np.ndarray
+    _color: str | None = None
+    _opacity: float | None = None
+
+    @property
+    def color(self) -> str | None:
+        """Drawing colour (``"#rrggbb"``, ``"#rgb"`` or a CSS name) or None (the viewer's
+        default); used by :class:`~uaibot_davinci.render.Simulation` and kept by ``moved``."""
+        return self._color
+
+    @color.setter
+    def color(self, value: Any) -> None:
+        self._color = check_color(value, "color")
+
+    @property
+    def opacity(self) -> float | None:
+        """Drawing opacity in [0, 1] (1 opaque) or None (the viewer's default)."""
+        return self._opacity
+
+    @opacity.setter
+    def opacity(self, value: Any) -> None:
+        self._opacity = check_opacity(value, "opacity")
+
+    def _style_from(self, other: "_PrimitiveBase") -> "_PrimitiveBase":
+        self._color, self._opacity = other._color, other._opacity
+        return self
+
+    def _size_text(self) -> str:  # pragma: no cover - every subclass has its own
+        raise NotImplementedError
+
+    def __repr__(self) -> str:
+        """One short line: type, name, size, centre (m), roll-pitch-yaw (deg) and the colour /
+        opacity when set. rpy: ``R = rotz(yaw) @ roty(pitch) @ rotx(roll)``."""
+        parts = ([repr(self.name)] if self.name else []) + [self._size_text()]
+        parts.append("at [" + ", ".join(_fmt(x) for x in self._htm[:3, 3]) + "] m")
+        parts.append("rpy [" + ", ".join(_fmt(round(a, 2)) for a in _rpy_deg(self._htm[:3, :3]))
+                     + "] deg")
+        if self._color:
+            parts.append(f"color {self._color}")
+        if self._opacity is not None:
+            parts.append(f"opacity {_fmt(self._opacity)}")
+        return f"{type(self).__name__}({', '.join(parts)})"
 
     @property
     def htm(self) -> np.ndarray:
@@ -112,8 +234,10 @@ class Box(_PrimitiveBase):
     kind = BOX
 
     def __init__(self, htm: Any = None, width: float = 1.0, depth: float = 1.0,
-                 height: float = 1.0, name: str = "") -> None:
+                 height: float = 1.0, name: str = "", *, color: str | None = None,
+                 opacity: float | None = None) -> None:
         self.htm = htm
+        self.color, self.opacity = color, opacity
         self._size = (as_size(width, "width"), as_size(depth, "depth"),
                       as_size(height, "height"))
         self._half = _frozen(np.array(self._size) / 2.0)
@@ -133,11 +257,11 @@ class Box(_PrimitiveBase):
                       doc="Full side length along local z, m.")
 
     def moved(self, htm: Any) -> "Box":
-        return Box(as_htm(htm, "htm") @ self.htm, self.width, self.depth, self.height, self.name)
+        return Box(as_htm(htm, "htm") @ self.htm, self.width, self.depth, self.height,
+                   self.name)._style_from(self)  # type: ignore[return-value]
 
-    def __repr__(self) -> str:
-        p = np.round(self.htm[:3, 3], 4).tolist()
-        return f"Box(center={p}, width={self.width}, depth={self.depth}, height={self.height})"
+    def _size_text(self) -> str:
+        return f"{_fmt(self.width)} x {_fmt(self.depth)} x {_fmt(self.height)} m"
 
 
 class Cylinder(_PrimitiveBase):
@@ -146,8 +270,10 @@ class Cylinder(_PrimitiveBase):
     kind = CYLINDER
 
     def __init__(self, htm: Any = None, radius: float = 1.0, height: float = 1.0,
-                 name: str = "") -> None:
+                 name: str = "", *, color: str | None = None,
+                 opacity: float | None = None) -> None:
         self.htm = htm
+        self.color, self.opacity = color, opacity
         self._size = (as_size(radius, "radius"), as_size(height, "height"))
         self._half = _frozen(np.array([self._size[0], self._size[0], self._size[1] / 2.0]))
         self.name = str(name)
@@ -164,11 +290,11 @@ class Cylinder(_PrimitiveBase):
                       doc="Full length along local z, m.")
 
     def moved(self, htm: Any) -> "Cylinder":
-        return Cylinder(as_htm(htm, "htm") @ self.htm, self.radius, self.height, self.name)
+        return Cylinder(as_htm(htm, "htm") @ self.htm, self.radius, self.height,
+                        self.name)._style_from(self)  # type: ignore[return-value]
 
-    def __repr__(self) -> str:
-        p = np.round(self.htm[:3, 3], 4).tolist()
-        return f"Cylinder(center={p}, radius={self.radius}, height={self.height})"
+    def _size_text(self) -> str:
+        return f"r {_fmt(self.radius)} m, h {_fmt(self.height)} m"
 
 
 class Ball(_PrimitiveBase):
@@ -176,8 +302,10 @@ class Ball(_PrimitiveBase):
 
     kind = BALL
 
-    def __init__(self, htm: Any = None, radius: float = 1.0, name: str = "") -> None:
+    def __init__(self, htm: Any = None, radius: float = 1.0, name: str = "", *,
+                 color: str | None = None, opacity: float | None = None) -> None:
         self.htm = htm
+        self.color, self.opacity = color, opacity
         self.radius = radius
         self.name = str(name)
 
@@ -192,11 +320,11 @@ class Ball(_PrimitiveBase):
         self._half = _frozen(np.full(3, self._radius))
 
     def moved(self, htm: Any) -> "Ball":
-        return Ball(as_htm(htm, "htm") @ self.htm, self.radius, self.name)
+        return Ball(as_htm(htm, "htm") @ self.htm, self.radius,
+                    self.name)._style_from(self)  # type: ignore[return-value]
 
-    def __repr__(self) -> str:
-        p = np.round(self.htm[:3, 3], 4).tolist()
-        return f"Ball(center={p}, radius={self.radius})"
+    def _size_text(self) -> str:
+        return f"r {_fmt(self.radius)} m"
 
 
 Primitive = Union[Box, Cylinder, Ball]
