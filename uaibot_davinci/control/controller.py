@@ -267,6 +267,9 @@ class QPController:
             shortened instead.
         soft_weight: weight of the slack of the collision rows when a step's QP is
             infeasible (the step is then solved with the rows softened, and says which).
+        arm_pairs_excluded: (link, primitive or None, link, primitive or None) pairs between
+            this arm and any other arm left without rows (pass ``cart.arm_pairs_excluded``:
+            the first links, which share the column).
     """
 
     def __init__(self, arm: Manipulator, target: Any = None, obstacles: Any = (),
@@ -281,7 +284,8 @@ class QPController:
                  extra_constraints: Sequence[Constraint] = (), tol: float = DEFAULT_TOL,
                  max_iter: int = DEFAULT_MAX_ITER, solver_options: dict | None = None,
                  velocity_limits: Any = True, guarantee: bool = True,
-                 guarantee_passes: int = 3, soft_weight: float = 1e6) -> None:
+                 guarantee_passes: int = 3, soft_weight: float = 1e6,
+                 arm_pairs_excluded: Sequence[tuple] = ()) -> None:
         if not isinstance(arm, Manipulator):
             raise TypeError(f"arm must be a Manipulator, got {type(arm).__name__}")
         if task is None:
@@ -320,7 +324,7 @@ class QPController:
             fams.append(chest_fam)
         self_fam = SelfPairs(mu_auto)
         fams.append(self_fam)
-        arm_fams = other_arm_families(arm, list(other_arms), mu_auto)
+        arm_fams = other_arm_families(arm, list(other_arms), mu_auto, arm_pairs_excluded)
         fams += arm_fams
         self.distances = DistanceEngine(arm, fams, tol, max_iter)
         rows: list[Constraint] = []
@@ -362,6 +366,9 @@ class QPController:
         self.soft_weight = as_gain(soft_weight, "soft_weight")
         self.q_others = q_others
         self.q_ref: np.ndarray | None = None
+        # a multi-arm QP moves the other arms too: their blocks of the arm-to-arm rows are
+        # then written as well (see MultiArmController)
+        self._other_blocks = False
         self._allocate()
 
     def __repr__(self) -> str:
@@ -473,22 +480,26 @@ class QPController:
                              np.array([c.ratio for c in cp], dtype=np.float64))
         self._lock_joints = np.ascontiguousarray(arm.setup_joints, dtype=np.int64)
         self._n_eq = n_eq
+        # a second set for the guarantee's check at the next configuration (its own arrays:
+        # a re-solve after the check still needs this step's rows): when the step is taken
+        # as checked, the next step starts from those distances and rows (a swap)
         self._resize(n_eq + self.distances.n_candidates)
-        # a second set for the guarantee's check at the next configuration: when the step is
-        # taken as checked, the next step starts from those distances and rows (a swap)
         self._spare = self._buffers()
+        self._resize(n_eq + self.distances.n_candidates)
         self._ahead: tuple | None = None    # (q_next, StepDistances, rows written, frames)
         self._H = np.empty((n, n))
         self._f = np.empty(n)
 
     def _buffers(self) -> tuple:
         """The current solver arrays, as one tuple (see :meth:`_swap`)."""
-        return self._C, self._bu, self._bl, self._sense, self._qp_views
+        return (self._C, self._bu, self._bl, self._sense, self._qp_views,
+                getattr(self, "_C_other", None), getattr(self, "_row_other", None))
 
     def _swap(self) -> None:
         """Exchange the current solver arrays with the spare set."""
         current = self._buffers()
-        self._C, self._bu, self._bl, self._sense, self._qp_views = self._spare
+        (self._C, self._bu, self._bl, self._sense, self._qp_views, self._C_other,
+         self._row_other) = self._spare
         self._spare = current
 
     def _resize(self, m: int) -> None:
@@ -499,8 +510,12 @@ class QPController:
         self._bu = np.zeros(n + m)
         self._bl = np.zeros(n + m)
         self._sense = np.zeros(n + m, dtype=np.int32)
-        self._qp_views = (self._C[self._n_eq:], self._bu[self._n_eq:], self._bl[self._n_eq:],
-                          self._sense[self._n_eq:])
+        e = self._n_eq
+        self._qp_views = (self._C[e:], self._bu[e:], self._bl[e:], self._sense[e:])
+        if self._other_blocks:
+            self._C_other = np.zeros((m, self.distances.n_other))
+            self._row_other = np.full(m, -1, dtype=np.int64)
+            self._qp_views += (self._C_other[e:], self._row_other[e:])
 
     def _assemble(self, q: np.ndarray) -> tuple[int, np.ndarray, dict[str, int], Any]:
         """Write this step's QP into the solver's arrays; returns the number of rows m, the
@@ -617,12 +632,18 @@ class QPController:
         if m + k > self._C.shape[0]:
             old = (self._C[:m].copy(), self._bu[:n + m].copy(), self._bl[:n + m].copy(),
                    self._sense[:n + m].copy())
+            blocks = (self._C_other[:m].copy(), self._row_other[:m].copy()) \
+                if self._other_blocks else None
             self._resize(2 * (m + k))
             self._C[:m], self._bu[:n + m], self._bl[:n + m], self._sense[:n + m] = old
+            if blocks is not None:
+                self._C_other[:m], self._row_other[:m] = blocks
         self._C[m:m + k] = G
         self._bu[n + m:n + m + k] = h
         self._bl[n + m:n + m + k] = h if equality else -kernels.INF
         self._sense[n + m:n + m + k] = kernels.EQUALITY if equality else 0
+        if self._other_blocks:
+            self._row_other[m:m + k] = -1
         return m + k
 
     def _softened(self, m: int, r: np.ndarray, dist: Any) -> tuple[QPSolution, tuple]:

@@ -497,6 +497,7 @@ class DistanceEngine:
         self._no_qp = (np.zeros((1, arm.n)), np.zeros(arm.n + 1), np.zeros(arm.n + 1),
                        np.zeros(arm.n + 1, dtype=np.int32))
         self._no_other = np.zeros((1, 0))
+        self._no_row_other = np.zeros(1, dtype=np.int64)
         self.n_rows_written = 0
         self._no_check = np.full(len(self._ca), np.inf)
         self._cand_dsafe = self._no_check
@@ -590,6 +591,31 @@ class DistanceEngine:
             kernels.place_primitives(Fo, ka.link, ka.local, ka.kind, ka.half, self._rot,
                                      self._pos, self._lo, self._hi, off)
 
+    def set_other_frames(self, frames: Sequence[np.ndarray]) -> None:
+        """Place the other arms by their frames (one (n_i+1, 4, 4) per OtherArm, in order),
+        computed by the caller (a multi-arm step computes each arm's kinematics once)."""
+        for i, ((f, off), F) in enumerate(zip(self._other_slots, frames)):
+            o = f.other
+            Fo = self._F_others[i, :o.n + 1]
+            Fo[...] = F
+            ka = o.kernel_arrays
+            kernels.place_primitives(Fo, ka.link, ka.local, ka.kind, ka.half, self._rot,
+                                     self._pos, self._lo, self._hi, off)
+
+    @property
+    def other_arms(self) -> list:
+        """The arms of the :class:`OtherArm` families, in the order the rows index them."""
+        return [f.other for f, _ in self._other_slots]
+
+    def other_slot(self, cand: np.ndarray) -> np.ndarray:
+        """(k,) which of :attr:`other_arms` candidates ``cand`` pair with (-1: none)."""
+        return self._other[cand]
+
+    @property
+    def n_other(self) -> int:
+        """Columns of the other arms' blocks (the largest other arm's joints)."""
+        return self._n_other
+
     def set_row_gains(self, family: PairFamily, gain: float, d_safe: float,
                       recovery: tuple[float, float] = (0.01, 0.05)) -> None:
         """Have :meth:`compute_frames` write the collision rows of ``family`` into the QP
@@ -607,9 +633,9 @@ class DistanceEngine:
         """Rows at the arm's frames F (n+1, 4, 4), the other arms where :meth:`set_others`
         last put them (the controller's per-step entry). ``qp``: ``(C, bu, bl, sense)``
         arrays that receive the collision rows of the families given :meth:`set_row_gains`,
-        from row 0 (their count: :attr:`n_rows_written`); a fifth array ``C_other``
-        (rows, n_other) receives the other arm's block of rows with another arm (a multi-arm
-        QP). ``check``: ``(d_ref, slack)`` for the guarantee's check (see ``robots.kernels.distance_rows_step``; the result's
+        from row 0 (their count: :attr:`n_rows_written`); two more arrays, ``C_other``
+        (rows, n_other) and ``row_other`` (rows,), receive the other arm's block of rows with
+        another arm and which of the engine's other arms it is (-1: none): a multi-arm QP. ``check``: ``(d_ref, slack)`` for the guarantee's check (see ``robots.kernels.distance_rows_step``; the result's
         ``worst`` and ``short``)."""
         fout, iout, d_cand, k, worst, short = self._run(F, qp, check)
         out = StepDistances(self, fout[:k], iout[:k], self._counts.tolist(), self._mins.tolist())
@@ -626,7 +652,10 @@ class DistanceEngine:
         fout = np.empty((P, self._width))
         iout = np.empty((P, 4), dtype=np.int64)
         C, bu, bl, sense = self._no_qp[:4] if qp is None else qp[:4]
-        C_other = qp[4] if qp is not None and len(qp) > 4 else self._no_other
+        if qp is not None and len(qp) > 4:
+            C_other, row_other = qp[4], qp[5]
+        else:
+            C_other, row_other = self._no_other, self._no_row_other
         d_cand = np.empty(P)
         if check is None:
             d_ref, cand_dsafe, slack = d_cand, self._no_check, 0.0
@@ -639,7 +668,7 @@ class DistanceEngine:
             self._lo, self._hi, F, ka.revolute, self._F_others, self._rev_others,
             self._warm_last, self._warm_next, self._warm_ran, self.tol, self.max_iter, fout,
             iout, self._counts, self._mins, self._fam_rows if qp is not None else self._rows_off,
-            self._fam_gain, self._fam_dsafe, self._fam_vrec, C, bu, bl, sense, C_other, d_cand, d_ref,
+            self._fam_gain, self._fam_dsafe, self._fam_vrec, C, bu, bl, sense, C_other, row_other, d_cand, d_ref,
             cand_dsafe, slack)
         return fout, iout, d_cand, k, worst, short
 
@@ -711,9 +740,11 @@ class ArmDistances(DistanceEngine):
         super().__init__(arm, fams, tol, max_iter)
 
 
-def other_arm_families(arm: Any, other_arms: Sequence[Any], mu: float) -> list[OtherArm]:
+def other_arm_families(arm: Any, other_arms: Sequence[Any], mu: float,
+                       exclude: Sequence[tuple] = ()) -> list[OtherArm]:
     """One :class:`OtherArm` family per arm, named ``"arm:<name>"`` (``"arm:<name>#k"`` where
-    two arms share a name, so that no family loses its rows)."""
+    two arms share a name, so that no family loses its rows), each without the pairs
+    ``exclude`` ((link, primitive or None, other link, primitive or None))."""
     out: list[OtherArm] = []
     names = [getattr(o, "name", "") for o in other_arms]
     for k, o in enumerate(other_arms):
@@ -721,7 +752,7 @@ def other_arm_families(arm: Any, other_arms: Sequence[Any], mu: float) -> list[O
         if o is arm:
             raise ValueError(f"other_arms[{k}] is the controlled arm itself")
         name = f"arm:{o.name}" if names.count(o.name) == 1 else f"arm:{o.name}#{k}"
-        out.append(OtherArm(o, mu, name=name))
+        out.append(OtherArm(o, mu, name=name, exclude=exclude))
     return out
 
 

@@ -224,7 +224,7 @@ def distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_
                        cand_other_link, arm_link, kind, half, rot, pos, lo, hi, F, revolute,
                        F_others, rev_others, warm_last, warm_next, warm_ran, tol, max_iter,
                        fout, iout, fam_count, fam_min, fam_rows, fam_gain, fam_dsafe, fam_vrec, C, bu, bl,
-                       sense, C_other, d_cand, d_ref, cand_dsafe, slack):
+                       sense, C_other, row_other, d_cand, d_ref, cand_dsafe, slack):
     """Broad phase, narrow phase and distance rows of one step; returns ``(k, rows, worst,
     short)``: the pairs measured, the constraint rows written, and the check below.
 
@@ -248,9 +248,10 @@ def distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_
     straight into the QP's arrays: ``C[j] = -jac`` and ``bu[n + j]`` = :func:`collision_bound`
     of the family's gain, d_safe and recovery speeds ``fam_vrec[f]`` = (v_min, v_max), ``bl[n + j] = -1e30`` (no lower bound), ``sense[n + j] = 0`` (an
     inequality), j = 0, 1, ... (the first n entries
-    of ``bu``, ``bl`` are the simple bounds). A row of a pair with another arm also gets that
-    arm's block, ``C_other[j] = -jac_other``, where ``C_other`` has columns (a (1, 0) array:
-    the other arm is held still, its block unused).
+    of ``bu``, ``bl`` are the simple bounds). Where ``C_other`` has columns (a multi-arm QP;
+    a (1, 0) array when the other arms are held still), a row of a pair with another arm
+    also gets that arm's block, ``C_other[j] = -jac_other``, and ``row_other[j]`` the other
+    arm's index among the engine's (-1 for every other row).
 
     ``d_cand`` (P,) receives every candidate's distance (inf where pruned). The check of the
     guarantee (``control.guarantee``): a candidate with a finite ``cand_dsafe`` has the target
@@ -322,9 +323,11 @@ def distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_
                                          fam_vrec[f, 1])
             bl[n + nr] = -1e30
             sense[n + nr] = 0
-            if o >= 0:
-                for j in range(C_other.shape[1]):
-                    C_other[nr, j] = -fout[k, COL_JAC + n + j]
+            if C_other.shape[1] > 0:
+                row_other[nr] = o
+                if o >= 0:
+                    for j in range(C_other.shape[1]):
+                        C_other[nr, j] = -fout[k, COL_JAC + n + j]
             nr += 1
         k += 1
     return k, nr, worst, short
