@@ -201,7 +201,8 @@ class MultiArmController:
         C_other (cap, n_j)): the layout the distance kernel writes."""
         cap = max(1, eng.n_candidates)
         return (np.zeros((cap, n_i)), np.zeros(n_i + cap), np.zeros(n_i + cap),
-                np.zeros(n_i + cap, dtype=np.int32), np.zeros((cap, n_j)))
+                np.zeros(n_i + cap, dtype=np.int32), np.zeros((cap, n_j)),
+                np.full(cap, -1, dtype=np.int64))
 
     def _pair_rows(self, qs: list[np.ndarray], frames: list[np.ndarray]) -> list:
         """Every pair of arms' distances and rows at qs (written into the pair's current
@@ -251,7 +252,7 @@ class MultiArmController:
         pair_dist = self._pair_rows(qs, frames)
         if self.arm_rows:
             for (i, j, eng, _), buf, (d, written) in zip(self.pairs, self._pair_bufs, pair_dist):
-                C, bu, bl, sense, C_other = buf[0]
+                C, bu, bl, sense, C_other, _ = buf[0]
                 sources.append(st.source(C, bu, bl, sense, self.arms[i].n, written,
                                          self._off[i], C_other, self._off[j], soft=True))
                 self._source_pairs.append((i, eng, d, 0))
