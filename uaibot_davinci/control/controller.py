@@ -517,9 +517,11 @@ class QPController:
             self._row_other = np.full(m, -1, dtype=np.int64)
             self._qp_views += (self._C_other[e:], self._row_other[e:])
 
-    def _assemble(self, q: np.ndarray) -> tuple[int, np.ndarray, dict[str, int], Any]:
+    def _assemble(self, q: np.ndarray, F: np.ndarray | None = None
+                  ) -> tuple[int, np.ndarray, dict[str, int], Any]:
         """Write this step's QP into the solver's arrays; returns the number of rows m, the
-        task value r, the rows per family and the step's distances."""
+        task value r, the rows per family and the step's distances. ``F``: the frames at q
+        when the caller has them."""
         arm = self.arm
         n = arm.n
         ahead, self._ahead = self._ahead, None
@@ -527,7 +529,10 @@ class QPController:
             ahead = None
         # the guarantee measured this configuration last step: its frames, and (below) its
         # distances and rows, are this step's
-        F = arm.frames(q) if ahead is None else ahead[3]
+        if ahead is not None:
+            F = ahead[3]
+        elif F is None:
+            F = arm.frames(q)
         self._frames = F                     # (n+1, 4, 4) at q: the step's kinematics, once
         r, Jr = self.task.evaluate(arm, F)
         if self.task.moving:       # ||J qdot + K r + r_t||^2: follow the target, not lag it

@@ -124,25 +124,32 @@ def lock_rows(joints, n, C, bu, bl, sense, row):
 
 
 @njit
-def gather_rows(C, C2, bu, bl, sense, off, m, col, col2, x, scale, margin, force, taken,
-                Cs, bus, bls, ses, row):
+def gather_rows(C, C2, row_other, other_col, other_n, bu, bl, sense, off, m, col, x, scale,
+                margin, force, taken, Cs, bus, bls, ses, row):
     """Copy rows i < m of one source that are not ``taken`` yet into the stacked arrays
-    (``Cs`` (M, N): zeros outside the source's blocks; ``bus``, ``bls``, ``ses`` at N + row)
-    from row ``row`` on, when ``force``, or an equality, or a row whose value v at x passes
-    ``v >= scale bu - margin`` (or ``v <= scale bl + margin``); returns the next row."""
+    (``Cs`` (M, N): zeros outside the row's blocks; ``bus``, ``bls``, ``ses`` at N + row)
+    from row ``row`` on, when ``force``, or an equality, or a row whose value v at x (N,)
+    passes ``v >= scale bu - margin`` (or ``v <= scale bl + margin``); returns the next row.
+
+    Row i lies on columns ``col:col + C.shape[1]``; where ``C2`` has columns and
+    ``row_other[i] = o >= 0`` also on ``other_col[o]:other_col[o] + other_n[o]`` (from
+    ``C2[i]``): a row between two arms (see ``control.stacked``)."""
     N = Cs.shape[1]
     na = C.shape[1]
-    nb = C2.shape[1]
+    blocks = C2.shape[1] > 0
     for i in range(m):
         if taken[i]:
             continue
+        o = row_other[i] if blocks else -1
+        c2 = other_col[o] if o >= 0 else 0
+        n2 = other_n[o] if o >= 0 else 0
         take = force or sense[off + i] == EQUALITY
         if not take:
             v = 0.0
             for j in range(na):
                 v += C[i, j] * x[col + j]
-            for j in range(nb):
-                v += C2[i, j] * x[col2 + j]
+            for j in range(n2):
+                v += C2[i, j] * x[c2 + j]
             u = bu[off + i]
             lo = bl[off + i]
             take = (u < INF and v >= scale * u - margin) or \
@@ -153,8 +160,8 @@ def gather_rows(C, C2, bu, bl, sense, off, m, col, col2, x, scale, margin, force
             Cs[row, j] = 0.0
         for j in range(na):
             Cs[row, col + j] = C[i, j]
-        for j in range(nb):
-            Cs[row, col2 + j] = C2[i, j]
+        for j in range(n2):
+            Cs[row, c2 + j] = C2[i, j]
         bus[N + row] = bu[off + i]
         bls[N + row] = bl[off + i]
         ses[N + row] = sense[off + i]

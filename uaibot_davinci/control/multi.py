@@ -26,7 +26,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from .._lazy import LazyModule
-from ..robots.distance_rows import DistanceEngine, OtherArm
+from ..robots.distance_rows import OtherArm
 from ..robots.manipulator import Manipulator, RigidBody
 from ..validation import as_gain
 from .controller import VIOLATION_TOL, QPController, RunResult
@@ -145,37 +145,37 @@ class MultiArmController:
             if bad in kwargs:
                 raise TypeError(f"MultiArmController does not take {bad!r}")
         self.arms = arms
+        self.arm_rows = bool(arm_rows)
+        self.guarantee = bool(guarantee)
+        # each arm's controller measures, in its one compiled call per step, its walls,
+        # the chest, itself and the arms after it (so each pair of arms once), and writes
+        # the arm-to-arm rows with both arms' blocks (the other's into its C_other)
         self.controllers = []
         for i, (arm, tg) in enumerate(zip(arms, targets)):
             task = tg if isinstance(tg, Task) else (NoTask() if tg is None else PoseTask(tg))
-            self.controllers.append(QPController(arm, task=task, obstacles=obstacles,
-                                                 chest=chest, guarantee=False, **kwargs))
+            c = QPController(arm, task=task, obstacles=obstacles, chest=chest,
+                             other_arms=arms[i + 1:], arm_rows=self.arm_rows,
+                             arm_pairs_excluded=arm_pairs_excluded, guarantee=False, **kwargs)
+            if i + 1 < len(arms):
+                c._other_blocks = True
+                c._allocate()
+            self.controllers.append(c)
         c0 = self.controllers[0]
         self.solver = c0.solver
         self.d_safe = c0.d_safe
-        eta_auto = as_gain(kwargs.get("eta_auto", 0.5), "eta_auto")
-        mu_auto = kwargs.get("mu_auto", 0.25)
-        self.arm_rows = bool(arm_rows)
-        self.guarantee = bool(guarantee)
-        self.eta_auto = eta_auto
-        self.recovery = (0.01, 0.05)
-        # one engine per pair of arms (i < j): arm i against arm j, rows with both blocks
-        self.pairs: list[tuple[int, int, DistanceEngine, OtherArm]] = []
-        for i in range(len(arms)):
-            for j in range(i + 1, len(arms)):
-                fam = OtherArm(arms[j], mu_auto, name=f"arm{i}-arm{j}",
-                               exclude=arm_pairs_excluded)
-                eng = DistanceEngine(arms[i], [fam], c0.distances.tol, c0.distances.max_iter)
-                eng.set_row_gains(fam, eta_auto, self.d_safe, self.recovery)
-                self.pairs.append((i, j, eng, fam))
         self._off = np.cumsum([0] + [a.n for a in arms])
-        # per pair of arms two sets of row arrays (the step's, and the check's: the next
-        # step's when it starts where the check measured), and the stacked QP
-        self._pair_bufs = [[self._pair_buffers(eng, arms[i].n, arms[j].n),
-                            self._pair_buffers(eng, arms[i].n, arms[j].n)]
-                           for i, j, eng, _ in self.pairs]
+        #: per arm: the columns and joints of the arms after it (its engine's other arms)
+        self._other_col = [np.ascontiguousarray(self._off[i + 1:-1], dtype=np.int64)
+                           for i in range(len(arms))]
+        self._other_n = [np.array([a.n for a in arms[i + 1:]], dtype=np.int64)
+                         for i in range(len(arms))]
+        #: (i, j) -> the family of arm i's engine that measures arm j
+        self.pair_families = {}
+        for i, c in enumerate(self.controllers):
+            fams = [f for f in c.distances.families if isinstance(f, OtherArm)]
+            for j, f in zip(range(i + 1, len(arms)), fams):
+                self.pair_families[(i, j)] = f.name
         self.qp = StackedQP(int(self._off[-1]))
-        self._pair_ahead = [None] * len(self.pairs)
         self._x_prev = np.zeros(int(self._off[-1]))
 
     @property
@@ -191,72 +191,64 @@ class MultiArmController:
     def _reset(self, qs: list[np.ndarray]) -> None:
         for c, q in zip(self.controllers, qs):
             c.reset(q)
-        for _, _, eng, _ in self.pairs:
-            eng.reset_warm_start()
-        self._pair_ahead: list[tuple | None] = [None] * len(self.pairs)
         self._x_prev = np.zeros(self.n)
 
-    def _pair_buffers(self, eng: DistanceEngine, n_i: int, n_j: int) -> tuple:
-        """Solver arrays for one pair of arms' rows: (C (cap, n_i), bu, bl, sense (n_i + cap),
-        C_other (cap, n_j)): the layout the distance kernel writes."""
-        cap = max(1, eng.n_candidates)
-        return (np.zeros((cap, n_i)), np.zeros(n_i + cap), np.zeros(n_i + cap),
-                np.zeros(n_i + cap, dtype=np.int32), np.zeros((cap, n_j)),
-                np.full(cap, -1, dtype=np.int64))
+    def _frames(self, qs: list[np.ndarray]) -> list[np.ndarray]:
+        """Each arm's frames at qs: the last check's when every arm starts where it
+        measured (its rows are then this step's), else computed (and the checks dropped)."""
+        aheads = [c._ahead for c in self.controllers]
+        if all(a is not None and kernels.same_vector(a[0], q) for a, q in zip(aheads, qs)):
+            return [a[3] for a in aheads]
+        for c in self.controllers:
+            c._ahead = None
+        return [a.frames(q) for a, q in zip(self.arms, qs)]
 
-    def _pair_rows(self, qs: list[np.ndarray], frames: list[np.ndarray]) -> list:
-        """Every pair of arms' distances and rows at qs (written into the pair's current
-        arrays), taken from the last check when it measured exactly these configurations."""
-        out = []
-        for p, (i, j, eng, fam) in enumerate(self.pairs):
-            ahead = self._pair_ahead[p]
-            self._pair_ahead[p] = None
-            if ahead is not None and kernels.same_vector(ahead[0], qs[i]) \
-                    and kernels.same_vector(ahead[1], qs[j]):
-                self._pair_bufs[p].reverse()            # the check wrote into the spare set
-                out.append((ahead[2], ahead[3]))
-                continue
-            eng.set_others([qs[j]])
-            d = eng.compute_frames(frames[i], self._pair_bufs[p][0])
-            out.append((d, eng.n_rows_written))
-        return out
+    def _place(self, frames: list[np.ndarray]) -> None:
+        """Place, in each arm's engine, the arms after it."""
+        for k, c in enumerate(self.controllers):
+            if k + 1 < len(self.arms):
+                c.distances.set_other_frames(frames[k + 1:])
 
-    def _assemble(self, qs: list[np.ndarray]) -> tuple:
-        """Write the step's QP: the objective blocks and simple bounds into the stacked
-        arrays, each arm's rows into its controller's arrays, each pair's into its own;
-        returns (row sources, per-arm parts (m, r, counts, dist), pair distances)."""
+    def _sources(self, parts: list) -> list:
+        """The row sources of the stacked QP: per arm, its equalities and collision rows
+        (arm-to-arm rows with the other arm's block), then any user family's rows."""
         st = self.qp
-        bl_x, bu_x = st.bounds
-        parts = []
         sources = []
-        #: per source: (arm whose record names its pairs, engine, distances, first collision
-        #: row) for the rows of a pair family, else None
-        self._source_pairs: list = []
-        for k, (c, q) in enumerate(zip(self.controllers, qs)):
-            a, b = self._off[k], self._off[k + 1]
-            n = b - a
-            part = c._assemble(q)                      # (m, r, counts, dist)
-            parts.append(part)
-            st.H[a:b, a:b] = c._H
-            st.f[a:b] = c._f
-            bl_x[a:b], bu_x[a:b] = c._bl[:n], c._bu[:n]
+        #: per source: (arm, its engine, its distances, first collision row), or None
+        self._source_pairs = []
+        for k, (c, part) in enumerate(zip(self.controllers, parts)):
+            n = self.arms[k].n
             m = part[0]
             fixed = c._n_eq + c._rows_written             # equalities, then collision rows
-            sources.append(st.source(c._C, c._bu, c._bl, c._sense, n, fixed, a, soft=True))
+            blocks = (c._C_other, c._row_other, self._other_col[k], self._other_n[k]) \
+                if c._other_blocks else None
+            sources.append(st.source(c._C, c._bu, c._bl, c._sense, n, fixed, self._off[k],
+                                     blocks, soft=True))
             self._source_pairs.append((k, c.distances, part[3], c._n_eq))
             if m > fixed:                                 # a user's families: never softened
                 sources.append(st.source(c._C[fixed:], c._bu, c._bl, c._sense, n + fixed,
-                                         m - fixed, a))
+                                         m - fixed, self._off[k]))
                 self._source_pairs.append(None)
-        frames = [c._frames for c in self.controllers]        # each arm's, from its step
-        pair_dist = self._pair_rows(qs, frames)
-        if self.arm_rows:
-            for (i, j, eng, _), buf, (d, written) in zip(self.pairs, self._pair_bufs, pair_dist):
-                C, bu, bl, sense, C_other, _ = buf[0]
-                sources.append(st.source(C, bu, bl, sense, self.arms[i].n, written,
-                                         self._off[i], C_other, self._off[j], soft=True))
-                self._source_pairs.append((i, eng, d, 0))
-        return sources, parts, [d for d, _ in pair_dist]
+        return sources
+
+    def _assemble(self, qs: list[np.ndarray]) -> tuple:
+        """Write the step's QP: each arm's objective block and simple bounds into the stacked
+        arrays, its rows into its controller's arrays; returns (row sources, per-arm parts
+        (m, r, counts, distances))."""
+        st = self.qp
+        bl_x, bu_x = st.bounds
+        frames = self._frames(qs)
+        if self.controllers[0]._ahead is None:
+            self._place(frames)
+        parts = []
+        for k, (c, q, F) in enumerate(zip(self.controllers, qs, frames)):
+            a, b = self._off[k], self._off[k + 1]
+            n = b - a
+            parts.append(c._assemble(q, F))              # (m, r, counts, dist)
+            st.H[a:b, a:b] = c._H
+            st.f[a:b] = c._f
+            bl_x[a:b], bu_x[a:b] = c._bl[:n], c._bu[:n]
+        return self._sources(parts), parts
 
     def _solve(self, sources: list, x_pred: np.ndarray) -> QPSolution:
         st = self.qp
@@ -274,19 +266,26 @@ class MultiArmController:
         b = bu[N:][eq] if eq.any() else None
         return solve_qp(st.H, st.f, G, h, A, b, self.solver, lb, ub)
 
+    def _row_values(self, s: Any, x: np.ndarray) -> np.ndarray:
+        """(m,) G x of a source's rows, both blocks."""
+        v = s.C[:s.m] @ x[s.col:s.col + s.C.shape[1]]
+        if s.C2.shape[1]:
+            for i in np.flatnonzero(s.row_other[:s.m] >= 0).tolist():
+                o = int(s.row_other[i])
+                c2, n2 = int(s.other_col[o]), int(s.other_n[o])
+                v[i] += s.C2[i, :n2] @ x[c2:c2 + n2]
+        return v
+
     def _violations(self, sources: list, x: np.ndarray) -> list[list[dict]]:
         """Per arm, the pairs whose collision rows a softened step violates (as one arm's
         ``StepResult.violations``: family, both sides' link and index, distance, excess);
-        a pair of arms is named in the first arm's record."""
+        a pair of arms is named in the record of the arm whose engine measures it."""
         out: list[list[dict]] = [[] for _ in self.arms]
         for s, info in zip(sources, self._source_pairs):
             if info is None or not s.m:
                 continue
             k, eng, dist, r0 = info
-            v = s.C[:s.m] @ x[s.col:s.col + s.C.shape[1]]
-            if s.C2.shape[1]:
-                v = v + s.C2[:s.m] @ x[s.col2:s.col2 + s.C2.shape[1]]
-            excess = v - s.bu[s.off:s.off + s.m]
+            excess = self._row_values(s, x) - s.bu[s.off:s.off + s.m]
             bad = [i for i in np.flatnonzero(excess > VIOLATION_TOL).tolist() if i >= r0]
             if not bad:
                 continue
@@ -317,68 +316,55 @@ class MultiArmController:
             return QPSolution(np.zeros(N), False, f"softened: {sol.status}")
         return QPSolution(sol.x[:N], True, f"softened: {sol.status}")
 
-    def _check(self, qs: list[np.ndarray], parts: list, pair_dist: list) -> tuple:
+    def _check(self, qs: list[np.ndarray], parts: list) -> tuple:
         """Measure every controlled pair at configurations qs into the spare arrays, with the
-        guarantee's targets; returns (pairs short, per-arm checks, per-pair checks, the arms'
-        frames at qs)."""
+        guarantee's targets; returns (pairs short, per-arm checks, the frames at qs)."""
         frames = [a.frames(q) for a, q in zip(self.arms, qs)]
+        self._place(frames)
         short = 0
-        arm_checks = []
+        checks = []
         for c, F, part in zip(self.controllers, frames, parts):
             if c._collision_on:
                 d = c.distances.compute_frames(F, c._spare[4], (part[3].d_cand, SLACK))
-                arm_checks.append((d, c.distances.n_rows_written))
+                checks.append((d, c.distances.n_rows_written))
                 short += d.short
             else:
-                arm_checks.append(None)
-        pair_checks = []
-        if self.arm_rows:
-            for p, ((i, j, eng, _), d0) in enumerate(zip(self.pairs, pair_dist)):
-                eng.set_others([qs[j]])
-                d = eng.compute_frames(frames[i], self._pair_bufs[p][1], (d0.d_cand, SLACK))
-                pair_checks.append((d, eng.n_rows_written))
-                short += d.short
-        return short, arm_checks, pair_checks, frames
+                checks.append(None)
+        return short, checks, frames
 
-    def _keep_checks(self, qs: list[np.ndarray], arm_checks: list, pair_checks: list,
-                     frames: list) -> None:
+    def _keep_checks(self, qs: list[np.ndarray], checks: list, frames: list) -> None:
         """The last check measured the next step's start: hand its rows over."""
-        for c, q, ck, F in zip(self.controllers, qs, arm_checks, frames):
-            if ck is not None:
-                c._ahead = (q, ck[0], ck[1], F)
-        for p, ((i, j, _, _), ck) in enumerate(zip(self.pairs, pair_checks)):
-            self._pair_ahead[p] = (qs[i], qs[j], ck[0], ck[1])
+        for c, q, ck, F in zip(self.controllers, qs, checks, frames):
+            c._ahead = None if ck is None else (q, ck[0], ck[1], F)
 
-    def _added_rows(self, x: np.ndarray, dt: float, parts: list, pair_dist: list,
-                    arm_checks: list, pair_checks: list) -> tuple[np.ndarray, np.ndarray]:
+    def _added_rows(self, x: np.ndarray, dt: float, parts: list, checks: list
+                    ) -> tuple[np.ndarray, np.ndarray]:
         """The guarantee's rows (see ``control.guarantee``) for every pair a check found
         short: -J(q+) qdot' <= (d(q+) - target - MARGIN)/dt - J(q+) qdot, with both arms'
         blocks for a pair of arms."""
         Gs, hs = [], []
-        for k, (c, part, ck) in enumerate(zip(self.controllers, parts, arm_checks)):
+        for k, (c, part, ck) in enumerate(zip(self.controllers, parts, checks)):
             if ck is None or not ck[0].short:
                 continue
-            idx = short_index(c.distances, ck[0], part[3].d_cand)
+            eng, d = c.distances, ck[0]
+            idx = short_index(eng, d, part[3].d_cand)
             G = np.zeros((len(idx), self.n))
-            G[:, self._off[k]:self._off[k + 1]] = -ck[0].jacobians()[idx]
+            G[:, self._off[k]:self._off[k + 1]] = -d.jacobians()[idx]
+            slots = eng.other_slot(d.candidates()[0][idx])
+            jo = d.jacobians_other()[idx]
+            for r, o in enumerate(slots.tolist()):
+                if o >= 0:
+                    j = k + 1 + o
+                    G[r, self._off[j]:self._off[j + 1]] = -jo[r, :self.arms[j].n]
             Gs.append(G)
-            hs.append(added_row_bounds(c.distances, ck[0], part[3].d_cand, idx, dt) + G @ x)
-        for (i, j, eng, _), d0, ck in zip(self.pairs, pair_dist, pair_checks):
-            if not ck[0].short:
-                continue
-            idx = short_index(eng, ck[0], d0.d_cand)
-            G = np.zeros((len(idx), self.n))
-            G[:, self._off[i]:self._off[i + 1]] = -ck[0].jacobians()[idx]
-            G[:, self._off[j]:self._off[j + 1]] = -ck[0].jacobians_other()[idx][:, :self.arms[j].n]
-            Gs.append(G)
-            hs.append(added_row_bounds(eng, ck[0], d0.d_cand, idx, dt) + G @ x)
+            hs.append(added_row_bounds(eng, d, part[3].d_cand, idx, dt) + G @ x)
         return np.vstack(Gs), np.concatenate(hs)
 
     def step(self, qs: Sequence[Any], dt: float = 0.03, t: float = 0.0) -> dict[str, Any]:
         """One step from configurations ``qs`` (one (n_i,) per arm); returns a dict with
         ``qdot`` (list per arm), ``found``, ``status``, ``alpha`` (step fraction kept),
-        ``softened``, ``r`` (list), ``converged``, ``n_rows``, ``pair_min`` (per arm pair),
-        the times, and the per-arm distances."""
+        ``softened``, ``violations`` (per arm), ``r`` (list), ``converged``, ``n_rows``,
+        ``pair_min`` (closest distance per pair of arms), the times, and the per-arm parts."""
         qs = [c._check_one(q, f"qs[{k}]") for k, (c, q) in enumerate(zip(self.controllers, qs))]
         dt = as_gain(dt, "dt")
         if any(c.q_ref is None for c in self.controllers):
@@ -392,7 +378,7 @@ class MultiArmController:
         for c in self.controllers:
             c.task.at(t, dt)
         t0 = time.perf_counter()
-        sources, parts, pair_dist = self._assemble(qs)
+        sources, parts = self._assemble(qs)
         t1 = time.perf_counter()
         sol = self._solve(sources, self._x_prev)
         softened, violations = False, [[] for _ in self.arms]
@@ -404,19 +390,18 @@ class MultiArmController:
                 violations = self._violations(sources, sol.x)
         t2 = time.perf_counter()
         x, alpha, added = sol.x, 1.0, 0
-        collision_on = self.arm_rows or any(c._collision_on for c in self.controllers)
-        if self.guarantee and sol.found and collision_on:
+        if self.guarantee and sol.found and any(c._collision_on for c in self.controllers):
             passes = 0 if softened else self.controllers[0].guarantee_passes
             extra = None
             for n_pass in range(passes + 1):
                 q_next = [q + dt * v for q, v in zip(qs, self._split(x))]
-                short, arm_checks, pair_checks, F = self._check(q_next, parts, pair_dist)
+                short, checks, F = self._check(q_next, parts)
                 if not short:
-                    self._keep_checks(q_next, arm_checks, pair_checks, F)
+                    self._keep_checks(q_next, checks, F)
                     break
                 if n_pass == passes:
                     break
-                G, h = self._added_rows(x, dt, parts, pair_dist, arm_checks, pair_checks)
+                G, h = self._added_rows(x, dt, parts, checks)
                 extra = (G, h) if extra is None else (np.vstack([extra[0], G]),
                                                       np.concatenate([extra[1], h]))
                 added += len(h)
@@ -432,14 +417,14 @@ class MultiArmController:
                 for _ in range(BISECTIONS):
                     mid = 0.5 * (lo + hi)
                     qm = [q + mid * dt * v for q, v in zip(qs, self._split(x))]
-                    if self._check(qm, parts, pair_dist)[0]:
+                    if self._check(qm, parts)[0]:
                         hi = mid
                     else:
                         lo = mid
                 x, alpha = lo * x, lo
                 q_next = [q + dt * v for q, v in zip(qs, self._split(x))]
-                _, arm_checks, pair_checks, F = self._check(q_next, parts, pair_dist)
-                self._keep_checks(q_next, arm_checks, pair_checks, F)
+                _, checks, F = self._check(q_next, parts)
+                self._keep_checks(q_next, checks, F)
         if sol.found:
             self._x_prev = x
         t3 = time.perf_counter()
@@ -448,13 +433,10 @@ class MultiArmController:
         conv = all(c.task.converged(r) and c.task.target_done()
                    for c, r in zip(self.controllers, rs))
         n_rows = sum(sum(p[2].values()) for p in parts)
-        if self.arm_rows:
-            n_rows += sum(d.counts[fam.name] for (_, _, _, fam), d in zip(self.pairs, pair_dist))
+        pair_min = [parts[i][3].min_dist[name] for (i, _), name in self.pair_families.items()]
         return {"qdot": xs, "found": sol.found, "status": sol.status, "alpha": alpha,
                 "softened": softened, "violations": violations, "r": rs, "converged": conv,
-                "n_rows": n_rows,
-                "added": added,
-                "pair_min": [d.min_dist[fam.name] for (_, _, _, fam), d in zip(self.pairs, pair_dist)],
+                "n_rows": n_rows, "added": added, "pair_min": pair_min,
                 "build": t1 - t0, "solve": t2 - t1, "check": t3 - t2, "parts": parts}
 
     # ------------------------------------------------------------------ the loop
@@ -479,7 +461,7 @@ class MultiArmController:
                                                  "rows")}
         per = [{k: [] for k in ("q", "qdot", "r", "status", "dist", "violations")}
                for _ in range(K)]
-        pair_min: dict[tuple[int, int], list] = {(i, j): [] for i, j, _, _ in self.pairs}
+        pair_min: dict[tuple[int, int], list] = {key: [] for key in self.pair_families}
         status, reason, best = "max_steps", "", []
         for step in range(int(max_steps)):
             res = self._step(qs, dt, step * dt)
@@ -490,8 +472,8 @@ class MultiArmController:
                 per[k]["status"].append(res["status"])
                 per[k]["dist"].append(res["parts"][k][3].min_dist)
                 per[k]["violations"] += [(step, v) for v in res["violations"][k]]
-            for (i, j, _, _), v in zip(self.pairs, res["pair_min"]):
-                pair_min[(i, j)].append(v)
+            for key, v in zip(self.pair_families, res["pair_min"]):
+                pair_min[key].append(v)
             for key, v in (("build", res["build"]), ("solve", res["solve"]),
                            ("check", res["check"]), ("alpha", res["alpha"]),
                            ("soft", res["softened"]), ("rows", res["n_rows"])):

@@ -15,8 +15,8 @@ optimal for the full problem (it is strictly convex: one optimum). An infeasible
 means an infeasible full problem.
 
 A source is one block of rows: ``C`` (m, n_a) on the columns ``col:col + n_a`` of the
-stacked x, optionally a second block ``C2`` (m, n_b) on ``col2:col2 + n_b`` (a pair of arms'
-rows), and the rows' bounds ``bu``, ``bl``, ``sense`` at ``off + i`` (the source's own
+stacked x; rows with another arm also have that arm's block (in ``C2``, on that arm's
+columns), and the rows' bounds ``bu``, ``bl``, ``sense`` lie at ``off + i`` (the source's own
 arrays start with its simple bounds: ``off`` entries).
 """
 
@@ -46,7 +46,9 @@ _EQUALITY = 5
 @dataclass
 class RowSource:
     """One block of rows (see the module): arrays, where its rows' bounds start (``off``),
-    how many rows it holds now (``m``), its columns, and whether its inequality rows are
+    how many rows it holds now (``m``), its columns (``col``), the other arms' blocks
+    (``C2`` (m, n_other), ``row_other`` (m,): which other arm, -1 none; ``other_col``,
+    ``other_n``: that arm's first column and joints), and whether its inequality rows are
     collision rows (``soft``: given a slack when the step is infeasible)."""
 
     C: np.ndarray
@@ -57,11 +59,15 @@ class RowSource:
     m: int
     col: int
     C2: np.ndarray
-    col2: int = 0
+    row_other: np.ndarray
+    other_col: np.ndarray
+    other_n: np.ndarray
     soft: bool = False
 
 
 _NO_BLOCK = np.zeros((1, 0))
+_NO_ROW = np.full(1, -1, dtype=np.int64)
+_NO_COL = np.zeros(1, dtype=np.int64)
 
 
 class StackedQP:
@@ -97,19 +103,24 @@ class StackedQP:
 
     @staticmethod
     def source(C: np.ndarray, bu: np.ndarray, bl: np.ndarray, sense: np.ndarray, off: int,
-               m: int, col: int, C2: np.ndarray | None = None, col2: int = 0,
-               soft: bool = False) -> RowSource:
-        """A :class:`RowSource` (``C2`` None: one block)."""
-        return RowSource(C, bu, bl, sense, int(off), int(m), int(col),
-                         _NO_BLOCK if C2 is None else C2, int(col2), soft)
+               m: int, col: int, blocks: tuple | None = None, soft: bool = False) -> RowSource:
+        """A :class:`RowSource`; ``blocks``: (C2, row_other, other_col, other_n), or None for
+        rows on the source's own columns only."""
+        if blocks is None:
+            return RowSource(C, bu, bl, sense, int(off), int(m), int(col), _NO_BLOCK, _NO_ROW,
+                             _NO_COL, _NO_COL, soft)
+        C2, row_other, other_col, other_n = blocks
+        return RowSource(C, bu, bl, sense, int(off), int(m), int(col), C2, row_other,
+                         other_col, other_n, soft)
 
     def _gather(self, sources: list[RowSource], taken: list[np.ndarray], x: np.ndarray,
                 scale: float, margin: float, force: bool, row: int) -> int:
         for s, tk in zip(sources, taken):
             if s.m:
-                row = kernels.gather_rows(s.C, s.C2, s.bu, s.bl, s.sense, s.off, s.m, s.col, s.col2, x,
-                                  scale, margin, force, tk, self.C, self.bu, self.bl,
-                                  self.sense, row)
+                row = kernels.gather_rows(s.C, s.C2, s.row_other, s.other_col, s.other_n,
+                                          s.bu, s.bl, s.sense, s.off, s.m, s.col, x, scale,
+                                          margin, force, tk, self.C, self.bu, self.bl,
+                                          self.sense, row)
         return row
 
     def solve(self, sources: list[RowSource], x_pred: np.ndarray,
