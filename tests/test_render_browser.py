@@ -16,6 +16,13 @@ How it works (no browser-automation package needed):
 - ``--screenshot`` of ``page.html#frame=N`` (the page shows frame N, paused) gives PNGs,
   decoded here with zlib + numpy, to check that the picture is not blank, that the first and
   last frames differ, and that embedded meshes change the picture.
+- the pages the CLI writes (``uaibot-davinci thesis`` and ``four-arms``): at the frame where
+  the run without collision rows is deepest in a wall (found from the distances the
+  controller recorded, not from the page) red is on screen, at frame 0 none is; the pixel
+  under the closest pair's witness point (projected to the screen by the page's own camera,
+  ``data-ud-closest``) is red, or amber for a pair just closer than d_safe; the readout
+  prints the closest distance; at 460 x 400 the control bar is one row on screen and the
+  robot is not covered.
 
 chromium is required: install it with ``apt-get install -y chromium`` (``.ci/run`` does).
 """
@@ -35,6 +42,7 @@ import pytest
 
 import uaibot_davinci as ud
 from uaibot_davinci.render import Frame, Simulation, result_figures, save_figures
+from uaibot_davinci.render._encoding import unb64
 
 WIDTH, HEIGHT = 640, 480
 BACKGROUND = np.array([0xF4, 0xF5, 0xF7])
@@ -50,7 +58,8 @@ def chromium() -> str:
                 ".ci/run installs it)")
 
 
-def run_browser(url: str, work: Path, *, screenshot: Path | None = None) -> SimpleNamespace:
+def run_browser(url: str, work: Path, *, screenshot: Path | None = None,
+                size: tuple[int, int] = (WIDTH, HEIGHT)) -> SimpleNamespace:
     """One headless chromium run with the network blocked; returns dom, stderr, page requests."""
     work.mkdir(parents=True, exist_ok=True)
     profile = Path(tempfile.mkdtemp(prefix="profile-", dir=work))
@@ -59,7 +68,7 @@ def run_browser(url: str, work: Path, *, screenshot: Path | None = None) -> Simp
             "--use-angle=swiftshader", "--no-first-run", "--disable-background-networking",
             "--disable-component-update", "--disable-sync", "--disable-extensions",
             "--proxy-server=127.0.0.1:9", "--proxy-bypass-list=<-loopback>",
-            f"--user-data-dir={profile}", f"--window-size={WIDTH},{HEIGHT}",
+            f"--user-data-dir={profile}", f"--window-size={size[0]},{size[1]}",
             "--hide-scrollbars", "--virtual-time-budget=5000", f"--log-net-log={netlog}",
             "--enable-logging=stderr", "--v=0"]
     args += [f"--screenshot={screenshot}"] if screenshot is not None else ["--dump-dom"]
@@ -244,6 +253,10 @@ def test_url_meshes_fall_back_offline(pages):
     run = run_browser(url(pages["url"], "#frame=0"), pages["work"])
     attrs = assert_clean(run, allow_requests=True)
     assert attrs["data-ud-meshes"] == "0/45/45"
+    # and the page says so, visibly (not only in the console)
+    assert "45 of 45 meshes could not be loaded from their URLs" in attrs["data-ud-note"]
+    note = re.search(r'<div id="ud-note"[^>]*>', run.dom).group(0)
+    assert "display: block" in note, note
     fetched = {u for _, u in run.requests}
     assert len(fetched) == 45 and all(u.startswith("https://") and u.endswith(".obj") for u in fetched)
 
@@ -268,3 +281,259 @@ def test_jupyter_iframe_srcdoc_renders(pages, tmp_path):
     assert_clean(run)
     view = scene_region(read_png(shot))
     assert (np.abs(view - BACKGROUND).sum(axis=2) > 40).mean() > 0.03, "the iframe shows nothing"
+
+
+
+# ------------------------------------------------------------ what the pages explain
+def is_red(img: np.ndarray) -> np.ndarray:
+    """Pixels of the penetration red (#e0101a, shaded or blended over the background)."""
+    r, g, b = (img[..., i].astype(int) for i in range(3))
+    return (r > 150) & (g < 90) & (b < 90) & (r - g > 100)
+
+
+def is_amber(img: np.ndarray) -> np.ndarray:
+    """Pixels of the d_safe amber (#ffb000, shaded)."""
+    r, g, b = (img[..., i].astype(int) for i in range(3))
+    return (r > 180) & (g > 110) & (g < 215) & (b < 70) & (r - g > 30)
+
+
+def closest_px(attrs: dict[str, str]) -> list[tuple[float, float, float]]:
+    """data-ud-closest: per recorded arm (distance m, x px, y px) of the robot-side point."""
+    out = []
+    for part in attrs["data-ud-closest"].split(";"):
+        d, xy = part.split("@")
+        x, y = xy.split(",")
+        out.append((float(d), float(x), float(y)))
+    return out
+
+
+def patch(img: np.ndarray, x: float, y: float, r: int = 2) -> np.ndarray:
+    xi, yi = int(round(x)), int(round(y))
+    return img[max(0, yi - r):yi + r + 1, max(0, xi - r):xi + r + 1]
+
+
+def framed(page: Path, size: tuple[int, int], *, frame: int | None = None,
+           view: str | None = None) -> Path:
+    """A host page showing ``page`` in an iframe of exactly ``size`` CSS px at the top left.
+
+    Headless chromium lays a page out at its own window size first (``--dump-dom``: 640 x 337
+    for 640 x 480, at least 500 px wide) and resizes only for ``--screenshot``; inside a
+    fixed-size iframe the viewer sees the same viewport in both runs, so that a point it
+    projects (``data-ud-closest``) lands on the same pixel of the screenshot. The iframe's
+    attributes (state, errors, layout) are copied to the host's ``<html>`` once it is ready;
+    ``frame`` / ``view`` are set through the viewer's hooks (what ``#frame=`` / ``#view=`` do).
+    """
+    import html as html_lib
+
+    w, h = size
+    host = page.with_name(f"{page.stem}-{w}x{h}-{frame}-{view}.html")
+    steps = (f"v.showFrame({frame}); v.pause();" if frame is not None else "") + \
+        (f"v.view({json.dumps(view)});" if view else "")
+    host.write_text(
+        "<!DOCTYPE html><html><body style='margin:0;overflow:hidden;background:#fff'>"
+        f"<iframe id='f' style='position:absolute;left:0;top:0;width:{w}px;height:{h}px;border:0' "
+        f"srcdoc=\"{html_lib.escape(page.read_text(encoding='utf-8'), quote=True)}\"></iframe>"
+        "<script>var f = document.getElementById('f');"
+        "function copy() { var d = f.contentDocument && f.contentDocument.documentElement;"
+        " if (!d || d.getAttribute('data-ud-status') !== 'ready') return setTimeout(copy, 50);"
+        f" var v = f.contentWindow.udViewer; {steps}"
+        " setTimeout(function () { for (var i = 0; i < d.attributes.length; i++)"
+        "  document.documentElement.setAttribute(d.attributes[i].name, d.attributes[i].value); }, 300); }"
+        "copy();</script></body></html>", encoding="utf-8")
+    return host
+
+
+@pytest.fixture(scope="module")
+def cli_pages(tmp_path_factory):
+    """The pages of 'uaibot-davinci thesis' (both runs) and of a short 'four-arms' run."""
+    from uaibot_davinci.cli import main
+
+    out = tmp_path_factory.mktemp("cli_pages")
+    assert main(["thesis", "--out", str(out / "thesis"), "--quiet"]) == 0
+    assert main(["four-arms", "--out", str(out / "four"), "--max-steps", "40"]) == 0
+    return out
+
+
+def recorded_wall_distance() -> np.ndarray:
+    """The truth for the no-collision-rows page: the controller's recorded wall distance."""
+    from uaibot_davinci.control import QPController
+    from uaibot_davinci.scenes import thesis
+
+    scene = thesis()
+    res = QPController(scene.arm, target=scene.target, obstacles=scene.walls, chest=scene.chest,
+                       external=False, chest_rows=False, self_collision=False
+                       ).run(scene.q_start, max_steps=790)
+    return res.min_dist_external
+
+
+def test_cli_pages_offline_paused_at_step_0(cli_pages):
+    for page in ("thesis/all_rows", "thesis/no_collision_rows", "four/arm_rows", "four/no_arm_rows"):
+        run = run_browser(url(cli_pages / page / "animation.html"), cli_pages / "runs")
+        attrs = assert_clean(run)                     # no request, no script error
+        assert attrs["data-ud-resources"] == "0"
+        assert attrs["data-ud-frame"] == "0" and attrs["data-ud-playing"] == "0", page
+        assert attrs["data-ud-red"] == "0", page      # nothing in penetration at the start
+        assert "closest:" in run.dom and "task error:" in run.dom
+        title = re.search(r"<title>(.*?)</title>", run.dom).group(1)
+        assert page.split("/")[1] in title, title     # each run its own title
+
+
+def test_penetration_is_red_where_the_distance_says(cli_pages):
+    """The run without collision rows, deepest in a wall: red around the witness point, the
+    readout's closest wall distance is the recorded one; frame 0: no red anywhere."""
+    page = cli_pages / "thesis" / "no_collision_rows" / "animation.html"
+    work = cli_pages / "runs"
+    wall = recorded_wall_distance()
+    inside = np.flatnonzero(wall < 0)
+    assert 0.4 < 0.03 * inside[0] < 0.5 and 1.85 < 0.03 * inside[-1] < 1.95   # 0.48 .. 1.92 s
+    k = int(np.argmin(wall))
+    host = framed(page, (WIDTH, HEIGHT), frame=k)
+    attrs = assert_clean(run_browser(url(host), work))
+    assert attrs["data-ud-frame"] == str(k) and int(attrs["data-ud-red"]) >= 2
+    assert f"obstacles {1000 * wall[k]:.1f} mm" in attrs["data-ud-readout"]   # "-115.0 mm"
+    (d, x, y), = closest_px(attrs)
+    assert abs(d - wall[k]) < 1e-4
+    shot = run_browser(url(host), work, screenshot=work / "inside.png")
+    assert_clean(shot)
+    img = read_png(work / "inside.png")
+    view = scene_region(img)
+    assert is_red(view).mean() > 0.005, f"too little red on screen ({is_red(view).mean():.4f})"
+    assert 0 <= x < WIDTH and 0 <= y < HEIGHT
+    assert is_red(patch(img, x, y)).mean() > 0.5, patch(img, x, y)
+    # a frame in the wall near its start (about 0.5 s) is red too; frame 0 is not
+    k0 = int(inside[2])
+    for frame, expect in ((k0, True), (0, False)):
+        run_browser(url(page, f"#frame={frame}"), work, screenshot=work / f"f{frame}.png")
+        red = is_red(read_png(work / f"f{frame}.png")).sum()
+        assert (red > 300) == expect and (expect or red < 40), (frame, red)
+
+
+def test_pair_closer_than_d_safe_is_amber(tmp_path, pages):
+    """A ball 4 mm from the resting arm's tool (bisection on the true distance): the pixel
+    under the closest pair's witness point is amber, and nothing is red."""
+    davinci = ud.create_davinci()
+    arm = davinci.arms[1]
+    c = arm.primitives(arm.q0)[-1][-1].center
+    u = np.array([0.6, -0.3, -0.74]) / np.linalg.norm([0.6, -0.3, -0.74])
+    a, b = 0.0, 0.5
+    for _ in range(50):
+        m = (a + b) / 2
+        near = arm.compute_dist([ud.Ball(ud.trn(c + m * u), 0.02)], arm.q0).min_dist < 0.004
+        a, b = (m, b) if near else (a, m)
+    ball = ud.Ball(ud.trn(c + b * u), 0.02, name="ball")
+    sim = Simulation([davinci, ball], d_safe=0.01, camera=(c + np.array([0.5, -0.6, 0.35]), c))
+    sim.add_frame(0.0, arm, arm.q0)
+    host = framed(sim.save(tmp_path / "amber.html"), (WIDTH, HEIGHT))
+    attrs = assert_clean(run_browser(url(host), pages["work"]))
+    assert attrs["data-ud-red"] == "0" and int(attrs["data-ud-amber"]) >= 2
+    (d, x, y), = closest_px(attrs)
+    assert abs(d - 0.004) < 1e-5
+    run_browser(url(host), pages["work"], screenshot=tmp_path / "amber.png")
+    img = read_png(tmp_path / "amber.png")
+    assert is_amber(patch(img, x, y)).mean() > 0.5, patch(img, x, y)
+    assert is_amber(scene_region(img)).mean() > 0.002
+    assert is_red(scene_region(img)).sum() < 40
+
+
+def test_four_arms_page_highlights_arm_pairs(cli_pages):
+    from uaibot_davinci.render import load_scene_data
+
+    page = cli_pages / "four" / "no_arm_rows" / "animation.html"
+    summary = json.loads((cli_pages / "four" / "no_arm_rows" / "summary.json").read_text())
+    data = load_scene_data(page)
+    assert [a["controlled"] for a in data["arms"]] == [True] * 4
+    assert len({a["color"] for a in data["arms"]}) == 4
+    assert summary["min_dist_arms_m"]["0-1"] < 0                    # two arms collide
+    nf = data["nFrames"]
+    arms = unb64(data["analysis"]["dist"], "f4").reshape(nf, -1)[:, -1]
+    k = int(np.argmin(arms))
+    assert abs(arms[k] - min(v for v in summary["min_dist_arms_m"].values())) < 1e-5
+    work = cli_pages / "runs"
+    attrs = assert_clean(run_browser(url(page, f"#frame={k}"), work))
+    assert int(attrs["data-ud-red"]) >= 2
+    run_browser(url(page, f"#frame={k}"), work, screenshot=work / "four.png")
+    assert is_red(scene_region(read_png(work / "four.png"))).mean() > 0.002
+
+
+def test_usable_at_460_by_400(cli_pages):
+    """A notebook's output cell: the control bar is one row inside the window, the readout
+    and the legend leave the robot visible, the help text is not drawn over the geometry."""
+    page = cli_pages / "thesis" / "no_collision_rows" / "animation.html"
+    work = cli_pages / "runs"
+    w, h = 460, 400
+    attrs = assert_clean(run_browser(url(framed(page, (w, h), frame=40)), work))
+    lay = json.loads(attrs["data-ud-layout"])
+    assert lay["window"] == [w, h]
+    left, top, right, bottom = lay["bar"]
+    assert bottom == h and bottom - top <= 40 and lay["barScroll"][0] <= lay["barScroll"][1]
+    for c in lay["controls"]:                 # one row, every control inside the window
+        assert 0 <= c[0] and c[2] <= w and top <= c[1] and c[3] <= bottom, (c, lay)
+        assert c[2] - c[0] >= 24 or c == lay["controls"][4], c   # big enough to hit
+    assert lay["help"] == "none" and attrs["data-ud-legend"] == "closed"
+    assert lay["top"][3] < 0.35 * h                   # the readout leaves the view open
+    assert lay["legend"][1] > 0.75 * h                # the closed legend sits above the bar
+    # the page itself in a 460 x 400 window (laid out wider first, then resized: it re-frames)
+    run_browser(url(page, "#frame=40"), work, screenshot=work / "narrow.png", size=(w, h))
+    img = read_png(work / "narrow.png")
+    assert img.shape == (h, w, 3)
+    middle = img[lay["top"][3]:top].astype(int)
+    assert (np.abs(middle - BACKGROUND).sum(axis=2) > 40).mean() > 0.1   # the robot is there
+    assert is_red(middle).sum() > 200                                    # and the penetration
+    bar = img[top + 3:bottom - 3].astype(int)
+    assert (bar.min(axis=2) > 200).mean() > 0.6       # the bar is a light strip, readable
+
+
+def pinhole(p: np.ndarray, eye: np.ndarray, target: np.ndarray, size: tuple[int, int],
+            shift: float, fov_deg: float = 40.0) -> tuple[float, float]:
+    """CSS pixel of world point p for a camera at eye looking at target, z up, vertical field
+    of view fov_deg, the picture moved up by ``shift`` px (the viewer centres it above its
+    control bar): the reference the page's camera is checked against."""
+    w, h = size
+    f = (target - eye) / np.linalg.norm(target - eye)
+    right = np.cross(f, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, f)
+    v = p - eye
+    t = np.tan(np.radians(fov_deg) / 2)
+    nx = (v @ right) / ((v @ f) * t * w / h)
+    ny = (v @ up) / ((v @ f) * t)
+    return (nx + 1) / 2 * w, (1 - ny) / 2 * h - min(h / 4, shift)
+
+
+def test_camera_parameter_and_preset_views(tmp_path, pages):
+    davinci = ud.create_davinci()
+    arm = davinci.arms[1]
+    eye, target = np.array([1.2, 2.5, 1.6]), np.array([-0.3, 0.6, 0.8])
+    marker = target + np.array([0.15, -0.1, 0.12])
+    sim = Simulation([davinci, Frame(ud.trn(marker), size=0.2, color="cyan")], camera=(eye, target))
+    sim.add_frame(0.0, arm, arm.q0)
+    page = sim.save(tmp_path / "camera.html")
+    host = framed(page, (WIDTH, HEIGHT))
+    attrs = assert_clean(run_browser(url(host), pages["work"]))
+    cam = json.loads(attrs["data-ud-camera"])
+    np.testing.assert_allclose(cam["eye"], eye, atol=1e-5)
+    np.testing.assert_allclose(cam["target"], target, atol=1e-5)
+    # and the picture is that camera's: a marker lands where a pinhole camera puts it
+    bar = json.loads(attrs["data-ud-layout"])["bar"]
+    x, y = pinhole(marker, eye, target, (WIDTH, HEIGHT), shift=(bar[3] - bar[1]) / 2)
+    run_browser(url(host), pages["work"], screenshot=tmp_path / "marker.png")
+    px = patch(read_png(tmp_path / "marker.png"), x, y, 1).astype(int)
+    cyan = (px[..., 1] > 120) & (px[..., 2] > 120) & (px[..., 0] < 110)
+    assert cyan[1, 1] and cyan.sum() >= 5, px        # the cyan origin ball is where it must be
+    top = json.loads(assert_clean(run_browser(url(page, "#view=top"), pages["work"]))["data-ud-camera"])
+    d = np.array(top["eye"]) - np.array(top["target"])
+    assert d[2] > 0.99 * np.linalg.norm(d)          # looking straight down
+    side = json.loads(assert_clean(run_browser(url(page, "#view=side"), pages["work"]))["data-ud-camera"])
+    d = np.array(side["eye"]) - np.array(side["target"])
+    assert abs(d[2]) < 0.3 * np.linalg.norm(d)      # from the side, nearly level
+
+
+def test_autoplay_option(tmp_path, pages):
+    davinci = ud.create_davinci()
+    arm = davinci.arms[1]
+    res = SimpleNamespace(arm=arm, t=np.arange(200) * 0.03, q=np.tile(arm.q0, (200, 1)))
+    for autoplay in (False, True):
+        sim = Simulation([davinci], autoplay=autoplay)
+        sim.record(res)
+        attrs = assert_clean(run_browser(url(sim.save(tmp_path / f"a{autoplay}.html")), pages["work"]))
+        assert (int(attrs["data-ud-frame"]) > 0) == autoplay, attrs["data-ud-frame"]

@@ -231,3 +231,213 @@ def test_input_errors(davinci, rng):
         sim.add_frame(0.0, davinci.arms[1], davinci.arms[1].q0, witness=np.zeros((2, 3)))
     with pytest.raises(ValueError, match="size"):
         Frame(np.eye(4), size=-1)
+
+
+# --------------------------------------------------------------- what the page explains
+from uaibot_davinci.render._encoding import unb64  # noqa: E402
+
+
+def analysis_of(data):
+    """The page's distance data decoded: dist (F, nfam), closest (F, A, 2, 3), closest_d
+    (F, A), err (F, A, 2), and per frame {body: level}."""
+    an = data["analysis"]
+    nf, A = data["nFrames"], len(an["arms"])
+    off, code = unb64(an["hl"]["off"], "u4"), unb64(an["hl"]["code"], "u4")
+    lit = [{int(c) >> 2: int(c) & 3 for c in code[off[k]:off[k + 1]]} for k in range(nf)]
+    return SimpleNamespace(
+        families=an["families"], d_safe=an["dSafe"],
+        dist=unb64(an["dist"], "f4").reshape(nf, -1),
+        closest=unb64(an["closest"], "f4").reshape(nf, A, 2, 3),
+        closest_d=unb64(an["closest_d"], "f4").reshape(nf, A),
+        err=unb64(an["err"], "f4").reshape(nf, A, 2), lit=lit)
+
+
+@pytest.fixture(scope="module")
+def thesis_runs():
+    """The thesis experiment without collision rows (inside a wall from 0.48 s to 1.92 s)."""
+    from uaibot_davinci.control import QPController
+    from uaibot_davinci.scenes import thesis
+
+    scene = thesis()
+    ctrl = QPController(scene.arm, target=scene.target, obstacles=scene.walls, chest=scene.chest,
+                        external=False, chest_rows=False, self_collision=False)
+    res = ctrl.run(scene.q_start, max_steps=790)
+    return scene, res
+
+
+def test_highlights_follow_the_recorded_distances(thesis_runs):
+    """The controller's own record (min_dist_by_family, from its engine) is the truth: the
+    readout's closest distance per family equals it, a wall body is red exactly in the frames
+    where the recorded wall distance is negative, and red bodies are the arm's and a wall's."""
+    scene, res = thesis_runs
+    sim = Simulation([scene.davinci, *scene.walls, Frame(scene.target, name="target")])
+    sim.record(res)
+    data = load_scene_data(sim.to_html())
+    an = analysis_of(data)
+    assert data["nFrames"] == res.steps and an.d_safe == res.d_safe == 0.01
+    assert an.families == ["external", "chest", "self"]
+    for i, fam in enumerate(an.families):
+        rec = res.min_dist_by_family[fam]
+        fin = np.isfinite(rec)              # the controller prunes beyond its mu
+        assert fin.sum() > 0.5 * res.steps
+        np.testing.assert_allclose(an.dist[fin, i], rec[fin], atol=1e-5)
+    bodies = data["bodies"]
+    walls = {i for i, b in enumerate(bodies) if b["r"] == "obst"}
+    inside = res.min_dist_external < 0
+    assert 40 < inside.sum() < res.steps and not inside[0]
+    for k in range(res.steps):
+        red = {b for b, lv in an.lit[k].items() if lv == 2}
+        assert bool(red & walls) == bool(inside[k]), k
+        assert all(bodies[b]["own"] in ("arm1", *(w.name for w in scene.walls)) for b in red)
+        amber = {b for b, lv in an.lit[k].items() if lv == 1}
+        near = min(res.min_dist_by_family[f][k] for f in an.families)
+        assert bool(amber | red) == bool(near < res.d_safe), k
+    # the closest pair: its witness points are |d| apart and lie on an arm primitive
+    k = int(np.argmin(res.min_dist_external))
+    d = an.closest_d[k, 0]
+    np.testing.assert_allclose(d, res.min_dist_external[k], atol=1e-5)
+    pa, pb = an.closest[k, 0].astype(float)
+    np.testing.assert_allclose(np.linalg.norm(pa - pb), abs(d), atol=1e-5)
+    prims = [p for link in scene.arm.primitives(res.q[k]) for p in link]
+    assert min(np.linalg.norm(p.project(pa) - pa) for p in prims) < 1e-5   # in the arm
+    # in penetration: pb is on the surface of a wall (inside it, and just past it outside)
+    n = (pb - pa) / np.linalg.norm(pb - pa)
+    assert any(np.linalg.norm(w.project(pb) - pb) < 1e-5 and
+               np.linalg.norm(w.project(pb + 1e-4 * n) - (pb + 1e-4 * n)) > 5e-5
+               for w in scene.walls)
+    # task error: the recorded r (pose task: position error m, axis error deg)
+    np.testing.assert_allclose(an.err[:, 0, 0], np.linalg.norm(res.r[:, :3], axis=1), rtol=1e-6)
+    ang = np.degrees(np.arccos(np.clip(1 - res.r[:, 3:], -1, 1))).max(axis=1)
+    np.testing.assert_allclose(an.err[:, 0, 1], ang, rtol=1e-5, atol=1e-4)
+
+
+def test_amber_pair_closer_than_d_safe(davinci):
+    """A ball placed 4 mm from the tool tip's primitive (found by bisection on the true
+    distance) is amber with that primitive, and not red; at 20 mm nothing is lit."""
+    arm = davinci.arms[1]
+    last = arm.primitives(arm.q0)[-1][-1]
+    lo_c = last.center
+    direction = np.array([0.3, -0.2, -1.0]) / np.linalg.norm([0.3, -0.2, -1.0])
+
+    def ball_at(gap):
+        a, b = 0.0, 0.5
+        for _ in range(60):
+            m = (a + b) / 2
+            ball = ud.Ball(ud.trn(lo_c + m * direction), 0.02)
+            (a, b) = (m, b) if arm.compute_dist([ball], arm.q0).min_dist < gap else (a, m)
+        return ud.Ball(ud.trn(lo_c + b * direction), 0.02, name="ball")
+
+    for gap, expect in ((0.004, 1), (0.02, 0)):
+        ball = ball_at(gap)
+        sim = Simulation([davinci, ball], d_safe=0.01)
+        sim.add_frame(0.0, arm, arm.q0)
+        data = load_scene_data(sim.to_html())
+        an = analysis_of(data)
+        np.testing.assert_allclose(an.dist[0, 0], gap, atol=1e-6)
+        lit = an.lit[0]
+        (ib,), = [[i for i, b in enumerate(data["bodies"]) if b["own"] == "ball"]]
+        assert lit.get(ib, 0) == expect
+        assert max(lit.values(), default=0) <= 1
+
+
+def test_multi_run_draws_each_arm_and_arm_pairs():
+    from uaibot_davinci.control import MultiArmController
+    from uaibot_davinci.scenes import four_arms
+
+    scene = four_arms()
+    cart = scene.davinci
+    ctrl = MultiArmController(cart.arms, scene.targets, obstacles=scene.obstacles,
+                              chest=scene.chest, arm_rows=False,
+                              arm_pairs_excluded=cart.arm_pairs_excluded)
+    res = ctrl.run(scene.q_start, max_steps=40)
+    sim = Simulation([cart, *scene.obstacles])
+    sim.record(res)
+    data = load_scene_data(sim.to_html())
+    an = analysis_of(data)
+    assert an.families[-1] == "arms" and data["analysis"]["arms"] == [a.name for a in cart.arms]
+    colors = [a["color"] for a in data["arms"]]
+    assert all(a["controlled"] for a in data["arms"]) and len(set(colors)) == 4
+    for arm, color in zip(cart.arms, colors):   # every primitive of an arm in its own hue
+        own = {b["c"] for b in data["bodies"] if b["own"] == arm.name and b["r"] == "prim"}
+        assert color in own and not own & set(colors[:0] + [c for c in colors if c != color])
+    truth = np.min(np.stack(list(res.min_dist_arms.values())), axis=0)
+    fin = np.isfinite(truth)
+    np.testing.assert_allclose(an.dist[fin, -1], truth[fin], atol=1e-5)
+    red_frames = [k for k in range(res.steps) if 2 in an.lit[k].values()]
+    assert red_frames and red_frames[0] == int(np.flatnonzero(truth < 0)[0])
+    k = red_frames[0]
+    owners = {data["bodies"][b]["own"] for b, lv in an.lit[k].items() if lv == 2}
+    (i, j), = [p for p, v in res.min_dist_arms.items() if v[k] < 0][:1] or [(None, None)]
+    assert {cart.arms[i].name, cart.arms[j].name} <= owners
+
+
+def test_camera_and_playback_options(davinci):
+    eye, target = np.array([2.0, 1.0, 1.5]), np.array([0.0, 0.5, 0.8])
+    data = load_scene_data(Simulation([davinci], camera=(eye, target)).to_html())
+    assert data["options"]["camera"] == {"eye": eye.tolist(), "target": target.tolist()}
+    assert data["options"]["autoplay"] is False          # paused at step 0 by default
+    assert load_scene_data(Simulation([davinci], camera="top", autoplay=True).to_html()
+                           )["options"]["camera"] == {"view": "top"}
+    for bad, err in (("diagonal", ValueError), (np.zeros(3), TypeError),
+                     ((np.zeros(3), np.zeros(3)), ValueError), (([0, 0, np.nan], [1, 1, 1]), ValueError),
+                     ((np.zeros(2), np.ones(3)), ValueError)):
+        with pytest.raises(err, match="camera"):
+            Simulation([davinci], camera=bad)
+    with pytest.raises(TypeError, match="autoplay"):
+        Simulation([davinci], autoplay="yes")
+    with pytest.raises(ValueError, match="d_safe"):
+        Simulation([davinci], d_safe=-0.01)
+    with pytest.raises(ValueError, match="height"):
+        Simulation([davinci], height=0)
+    with pytest.raises(ValueError, match="color"):
+        Simulation([davinci]).add(ud.Ball(np.eye(4), 0.1), color="not-a-colour")
+    with pytest.raises(ValueError, match="opacity"):
+        Simulation([davinci]).add(ud.Ball(np.eye(4), 0.1), opacity=1.5)
+
+
+def test_view_is_framed_on_the_moving_arm_and_target(davinci, rng):
+    arm = davinci.arms[1]
+    res = fake_result(arm, 30, rng)
+    target = ud.trn([-0.5, 0.7, 0.7])
+    sim = Simulation([davinci, Frame(target)])
+    sim.record(res)
+    view = load_scene_data(sim.to_html())["options"]["view"]
+    c, r = np.array(view["center"]), view["radius"]
+    assert np.linalg.norm(target[:3, 3] - c) <= r            # the target is in the frame
+    tips = arm.fkm(res.q)[:, :3, 3]
+    assert np.all(np.linalg.norm(tips - c, axis=1) <= r)    # so is the tool's path
+    whole = np.concatenate([a.frames(a.q0)[:, :3, 3] for a in davinci.arms])
+    assert r < 0.45 * np.linalg.norm(np.ptp(whole, axis=0))  # tighter than the whole cart
+    # with nothing recorded the page frames everything (no work to frame on)
+    assert load_scene_data(Simulation([davinci]).to_html())["options"]["view"] is None
+
+
+def test_primitive_color_opacity_and_repr():
+    box = ud.Box(ud.trn([0.1, -0.2, 0.3]) @ ud.roty(-np.pi / 2), 0.05, 0.2, 1.4, name="wall",
+                 color="SteelBlue", opacity=0.4)
+    assert (box.color, box.opacity) == ("steelblue", 0.4)
+    moved = box.moved(ud.trn([1, 0, 0]))
+    assert (moved.color, moved.opacity) == ("steelblue", 0.4)
+    text = repr(box)
+    assert "\n" not in text and len(text) < 120
+    for part in ("Box('wall'", "0.05 x 0.2 x 1.4 m", "at [0.1, -0.2, 0.3] m",
+                 "rpy [0, -90, 0] deg", "color steelblue", "opacity 0.4"):
+        assert part in text, (part, text)
+    # rpy read back: R = rotz(yaw) roty(pitch) rotx(roll)
+    R = ud.rotz(0.4) @ ud.roty(0.3) @ ud.rotx(-1.1)
+    m = re.search(r"rpy \[([^\]]*)\]", repr(ud.Ball(R, 0.1)))
+    np.testing.assert_allclose([float(x) for x in m.group(1).split(",")],
+                               np.degrees([-1.1, 0.3, 0.4]), atol=0.01)
+    assert repr(ud.Cylinder(np.eye(4), 0.1, 0.3)).startswith("Cylinder(r 0.1 m, h 0.3 m, at [0, 0, 0] m")
+    for bad, err, name in ((dict(color=3), TypeError, "color"), (dict(color="#12"), ValueError, "color"),
+                           (dict(opacity=-0.1), ValueError, "opacity"),
+                           (dict(opacity=float("inf")), ValueError, "opacity"),
+                           (dict(opacity="0.5"), TypeError, "opacity")):
+        with pytest.raises(err, match=name):
+            ud.Ball(np.eye(4), 0.1, **bad)
+    with pytest.raises(ValueError, match="opacity"):
+        box.opacity = 2
+    # the page uses them
+    data = load_scene_data(Simulation([box]).to_html())
+    (b,) = [b for b in data["bodies"] if b["r"] == "obst"]
+    assert (b["c"], b["o"]) == ("steelblue", 0.4)

@@ -4,9 +4,19 @@
    axes or a mesh), its scale, colour and a pose: static (one 3x4) or moving (one 3x4 per
    frame). This file only places bodies; it never evaluates the robot's kinematics.
 
-   URL hash: #frame=N (0-based; negative counts from the end; "last") shows frame N paused.
+   With D.analysis (distances Python measured per frame) bodies of pairs closer than d_safe
+   turn amber, of pairs in penetration red; each recorded arm's closest pair is drawn (line
+   and end points, on top of everything) and a readout shows t, the closest distance of each
+   family and the task error.
+
+   URL hash: #frame=N (0-based; negative counts from the end; "last") shows frame N paused;
+   #view=front|top|side starts from that preset view.
    State for tests on <html>: data-ud-status ("ready"), data-ud-frame, data-ud-errors,
-   data-ud-bodies, data-ud-meshes ("loaded/failed/total"), data-ud-resources. */
+   data-ud-bodies, data-ud-meshes ("loaded/failed/total"), data-ud-resources, data-ud-red /
+   data-ud-amber (bodies lit in the shown frame), data-ud-closest (per recorded arm: distance
+   m, and the robot-side witness point in CSS px "d@x,y"), data-ud-note (the mesh note),
+   data-ud-readout (its text), data-ud-camera (eye, target), data-ud-layout (boxes, px).
+   window.udViewer.project([x, y, z]) gives CSS pixel coordinates of a world point. */
 (function () {
   "use strict";
   var root = document.documentElement;
@@ -68,12 +78,14 @@
   };
   var edgeMat = new THREE.LineBasicMaterial({ color: 0x2d3440, transparent: true, opacity: 0.35 });
 
-  function makeAxes() {
-    var g = new THREE.Group(), colors = [0xd62728, 0x2ca02c, 0x1f77b4];
-    var shaft = new THREE.CylinderGeometry(0.025, 0.025, 1, 10).rotateX(Math.PI / 2).translate(0, 0, 0.5);
-    var tip = new THREE.ConeGeometry(0.06, 0.18, 12).rotateX(Math.PI / 2).translate(0, 0, 1.0);
+  // x magenta, y green, z blue: red is kept for penetration, amber for "closer than d_safe"
+  var AXIS_COLORS = [0xe8459a, 0x1f9d3a, 0x2563eb];
+  function makeAxes(bold, originColor) {
+    var g = new THREE.Group(), colors = AXIS_COLORS, w = bold ? 0.045 : 0.025;
+    var shaft = new THREE.CylinderGeometry(w, w, 1, 10).rotateX(Math.PI / 2).translate(0, 0, 0.5);
+    var tip = new THREE.ConeGeometry(bold ? 0.1 : 0.06, bold ? 0.22 : 0.18, 12).rotateX(Math.PI / 2).translate(0, 0, 1.0);
     for (var i = 0; i < 3; i++) {
-      var mat = new THREE.MeshPhongMaterial({ color: colors[i] });
+      var mat = new THREE.MeshPhongMaterial({ color: colors[i], emissive: colors[i], emissiveIntensity: 0.25 });
       var a = new THREE.Group();
       a.add(new THREE.Mesh(shaft, mat));
       a.add(new THREE.Mesh(tip, mat));
@@ -81,7 +93,8 @@
       if (i === 1) a.rotation.x = -Math.PI / 2;      // z -> y
       g.add(a);
     }
-    g.add(new THREE.Mesh(new THREE.SphereGeometry(0.05, 12, 8), new THREE.MeshPhongMaterial({ color: 0x444444 })));
+    g.add(new THREE.Mesh(new THREE.SphereGeometry(bold ? 0.11 : 0.05, 16, 10),
+                         new THREE.MeshPhongMaterial({ color: new THREE.Color(originColor || "#3a3f47") })));
     return g;
   }
 
@@ -117,7 +130,7 @@
   D.bodies.forEach(function (b) {
     var obj;
     if (b.k === "axes") {
-      obj = makeAxes();
+      obj = makeAxes(b.r === "frame", b.c);
     } else if (b.k === "mesh") {
       obj = new THREE.Mesh(new THREE.BufferGeometry(), material(b.c || "#d9dde3", b.o, true));
       obj.visible = false;   // shown once its geometry is there
@@ -127,7 +140,7 @@
     }
     obj.matrixAutoUpdate = false;
     obj.userData.body = b;
-    var entry = { obj: obj, b: b, slot: b.p[0] === 1 ? b.p[1] : -1, scale: new THREE.Vector3(b.s[0], b.s[1], b.s[2]) };
+    var entry = { obj: obj, b: b, slot: b.p[0] === 1 ? b.p[1] : -1, scale: new THREE.Vector3(b.s[0], b.s[1], b.s[2]), hl: 0 };
     if (entry.slot < 0) setPose(obj, staticPoses, 12 * b.p[1], entry.scale);
     else setPose(obj, movingPoses, 12 * entry.slot, entry.scale);   // frame 0
     bodies.push(entry);
@@ -137,6 +150,15 @@
   });
   var moving = bodies.filter(function (e) { return e.slot >= 0; });
 
+  // ------------------------------------------------------------------ notes
+  var noteBox = document.getElementById("ud-note");
+  function showNote(text) {
+    document.getElementById("ud-note-text").textContent = text;
+    noteBox.style.display = "block";
+    root.setAttribute("data-ud-note", text);
+  }
+  document.getElementById("ud-note-close").addEventListener("click", function () { noteBox.style.display = "none"; });
+
   // ------------------------------------------------------------- witnesses
   var witness = null;
   if (D.witness) {
@@ -144,8 +166,8 @@
     var wpos = new Float32Array(Math.max(1, D.witness.max) * 6);
     var wgeom = new THREE.BufferGeometry();
     wgeom.setAttribute("position", new THREE.BufferAttribute(wpos, 3));
-    var wlines = new THREE.LineSegments(wgeom, new THREE.LineBasicMaterial({ color: 0xe6007e, depthTest: false, transparent: true }));
-    var wpts = new THREE.Points(wgeom, new THREE.PointsMaterial({ color: 0xe6007e, size: 5, sizeAttenuation: false, depthTest: false, transparent: true }));
+    var wlines = new THREE.LineSegments(wgeom, new THREE.LineBasicMaterial({ color: 0x8a2be2, depthTest: false, transparent: true }));
+    var wpts = new THREE.Points(wgeom, new THREE.PointsMaterial({ color: 0x8a2be2, size: 5, sizeAttenuation: false, depthTest: false, transparent: true }));
     wlines.renderOrder = wpts.renderOrder = 10;
     wlines.frustumCulled = wpts.frustumCulled = false;
     var wgroup = new THREE.Group();
@@ -154,6 +176,134 @@
     witness = { seg: seg, off: off, pos: wpos, geom: wgeom, group: wgroup };
     document.getElementById("ud-witness-label").style.display = "";
   }
+
+  // ------------------------------------------------ distances: highlights, closest pairs
+  var C = D.colors || { amber: "#ffb000", red: "#e0101a" };
+  var AMBER = new THREE.Color(C.amber), RED = new THREE.Color(C.red), CALM = new THREE.Color("#30343b");
+  var AN = D.analysis, nArms = 0, nFam = 0, dist = null, cl = null, clD = null, clF = null, err = null;
+  var hlOff = null, hlCode = null, lit = [], closestGroup = null, closestParts = [];
+  if (AN) {
+    nArms = AN.arms.length; nFam = AN.families.length;
+    dist = arr(AN.dist, "f4"); cl = arr(AN.closest, "f4"); clD = arr(AN.closest_d, "f4");
+    clF = arr(AN.closest_f, "f4"); err = arr(AN.err, "f4");
+    hlOff = arr(AN.hl.off, "u4"); hlCode = arr(AN.hl.code, "u4");
+    closestGroup = new THREE.Group();
+    for (var a = 0; a < nArms; a++) {
+      var g = new THREE.BufferGeometry(), pos = new Float32Array(6);
+      g.setAttribute("position", new THREE.BufferAttribute(pos, 3));
+      var lm = new THREE.LineBasicMaterial({ color: CALM, depthTest: false, transparent: true });
+      var pm = new THREE.PointsMaterial({ color: CALM, size: 9, sizeAttenuation: false, depthTest: false, transparent: true });
+      var line = new THREE.LineSegments(g, lm), pts = new THREE.Points(g, pm);
+      line.renderOrder = pts.renderOrder = 20;
+      line.frustumCulled = pts.frustumCulled = false;
+      closestGroup.add(line); closestGroup.add(pts);
+      closestParts.push({ pos: pos, geom: g, line: line, pts: pts, lm: lm, pm: pm });
+    }
+    world.add(closestGroup);
+    document.getElementById("ud-highlight-label").style.display = "";
+  }
+  function showHighlight() {
+    var box = document.getElementById("ud-show-highlight");
+    return !!AN && (!box || box.checked);
+  }
+  function levelColor(d) {
+    return d < 0 ? RED : (d < AN.dSafe ? AMBER : CALM);
+  }
+  function paint(e) {   // a body's colour for its current highlight level
+    var m = e.obj.material;
+    if (!m || !m.color) return;
+    if (e.hl > 0 && showHighlight()) {
+      m.color.copy(e.hl === 2 ? RED : AMBER);
+      m.emissive && m.emissive.copy(e.hl === 2 ? RED : AMBER).multiplyScalar(0.45);
+    } else {
+      m.color.set(e.b.c || "#d9dde3");
+      m.emissive && m.emissive.setRGB(0, 0, 0);
+    }
+  }
+  function applyHighlights(k) {
+    var i, before = lit, regroup = {}, nRed = 0, nAmber = 0;
+    for (i = 0; i < lit.length; i++) lit[i].hl = 0;
+    lit = [];
+    if (AN) {
+      for (i = hlOff[k]; i < hlOff[k + 1]; i++) {
+        var e = bodies[hlCode[i] >> 2];
+        e.hl = hlCode[i] & 3;
+        lit.push(e);
+        if (e.hl === 2) nRed++; else nAmber++;
+      }
+    }
+    before.concat(lit).forEach(function (e) {
+      paint(e);
+      if (e.b.r === "obst") setOpacity(e.obj.material, e.hl > 0 && showHighlight() ? Math.max(e.b.o, 0.85) : e.b.o);
+      if (e.b.r === "prim" && e.b.g && groups[e.b.g]) regroup[e.b.g] = true;
+    });
+    Object.keys(regroup).forEach(function (gname) { refreshGroup(groups[gname]); });
+    var on = showHighlight();
+    root.setAttribute("data-ud-red", String(on ? nRed : 0));
+    root.setAttribute("data-ud-amber", String(on ? nAmber : 0));
+  }
+  function fmtDist(d) {
+    if (!isFinite(d)) return "&gt; " + Math.round(1000 * AN.measure) + " mm";
+    return (Math.abs(d) < 0.9995 ? (1000 * d).toFixed(1) + " mm" : d.toFixed(3) + " m");
+  }
+  function chip(d, text) {
+    var cls = d < 0 ? "ud-chip ud-red" : (d < AN.dSafe ? "ud-chip ud-amber" : "");
+    return cls ? '<span class="' + cls + '">' + text + "</span>" : text;
+  }
+  var readout = document.getElementById("ud-readout");
+  function showReadout(k) {
+    var lines = ["<div class=row><b>t = " + times[k].toFixed(3) + " s</b> &middot; step " + (k + 1) + " / " + nFrames + "</div>"];
+    if (AN) {
+      var parts = [];
+      for (var f = 0; f < nFam; f++) {
+        var d = dist[k * nFam + f];
+        parts.push(AN.labels[f] + " " + chip(d, fmtDist(d)));
+      }
+      lines.push("<div class=row>closest: " + parts.join(" &middot; ") + "</div>");
+      var errs = [];
+      for (var a = 0; a < nArms; a++) {
+        var p = err[(k * nArms + a) * 2], ang = err[(k * nArms + a) * 2 + 1];
+        if (isNaN(p)) continue;
+        var txt = (AN.errPose[a] ? (1000 * p).toFixed(1) + " mm" : "|r| " + p.toPrecision(3)) + (isNaN(ang) ? "" : ", " + ang.toFixed(1) + "&deg;");
+        errs.push((nArms > 1 ? AN.arms[a] + " " : "") + txt);
+      }
+      if (errs.length) lines.push("<div class=row>task error: " + errs.join(" &middot; ") + "</div>");
+    }
+    readout.innerHTML = lines.join("");
+    root.setAttribute("data-ud-readout", readout.textContent);
+  }
+  function showClosest(k) {
+    if (!AN) return;
+    var out = [];
+    for (var a = 0; a < nArms; a++) {
+      var c = closestParts[a], d = clD[k * nArms + a], o = (k * nArms + a) * 6;
+      var ok = isFinite(d) && !isNaN(cl[o]);
+      c.line.visible = c.pts.visible = ok;
+      if (!ok) { out.push("none"); continue; }
+      c.pos.set(cl.subarray(o, o + 6));
+      c.geom.attributes.position.needsUpdate = true;
+      c.geom.computeBoundingSphere();
+      var col = levelColor(d);
+      c.lm.color.copy(col); c.pm.color.copy(col);
+      var px = project([cl[o], cl[o + 1], cl[o + 2]]);
+      out.push(d.toFixed(5) + "@" + px[0].toFixed(1) + "," + px[1].toFixed(1));
+    }
+    closestGroup.visible = showHighlight();
+    root.setAttribute("data-ud-closest", out.join(";"));
+  }
+
+  // ----------------------------------------------------------------- tool paths
+  var pathLines = [];
+  (D.paths || []).forEach(function (s, i) {
+    var pts = arr(s, "f4"), color = new THREE.Color((D.arms.filter(function (a) { return a.controlled; })[i] || {}).color || "#555");
+    var g = new THREE.BufferGeometry();
+    g.setAttribute("position", new THREE.BufferAttribute(pts, 3));
+    var all = new THREE.Line(g, new THREE.LineBasicMaterial({ color: color, transparent: true, opacity: 0.35 }));
+    var done = new THREE.Line(g.clone(), new THREE.LineBasicMaterial({ color: color }));
+    all.frustumCulled = done.frustumCulled = false;
+    world.add(all); world.add(done);
+    pathLines.push({ all: all, done: done });
+  });
 
   // ------------------------------------------------------------------ frames
   var current = -1;
@@ -170,9 +320,13 @@
       witness.geom.setDrawRange(0, 2 * n);
       witness.geom.attributes.position.needsUpdate = true;
     }
+    pathLines.forEach(function (p) { p.done.geometry.setDrawRange(0, k + 1); });
     current = k;
+    applyHighlights(k);
+    world.updateMatrixWorld(true);
+    showReadout(k);
     slider.value = String(k);
-    timeLabel.textContent = "t = " + times[k].toFixed(3) + " s   step " + (k + 1) + " / " + nFrames;
+    timeLabel.textContent = times[k].toFixed(2) + " s";
     root.setAttribute("data-ud-frame", String(k));
     dirty = true;
   }
@@ -219,8 +373,17 @@
     return geometryFrom(pos, arr(m.f, m.ft));
   }
   var meshStats = { loaded: 0, failed: 0, total: D.meshes.length };
+  var missingFiles = D.meshes.filter(function (m) { return m.missing; }).length;
   function noteMeshes() {
     root.setAttribute("data-ud-meshes", meshStats.loaded + "/" + meshStats.failed + "/" + meshStats.total);
+    if (meshStats.failed && meshStats.loaded + meshStats.failed === meshStats.total) {
+      var how = opts.meshMode === "url"
+        ? " could not be loaded from their URLs (offline, or the server refused)"
+        : " were not found in the mesh folder when the page was written";
+      if (missingFiles && opts.meshMode === "url") how += "";
+      showNote(meshStats.failed + " of " + meshStats.total + " meshes" + how +
+               "; those links are drawn as their collision primitives.");
+    }
   }
   noteMeshes();
   function refreshGroup(g) {
@@ -229,9 +392,9 @@
     var showMeshes = document.getElementById("ud-show-meshes").checked;
     g.meshes.forEach(function (e) { e.obj.visible = ready && showMeshes && !!meshGeoms[e.b.m]; });
     g.prims.forEach(function (e) {
-      var overlay = ready && showMeshes;
-      e.obj.visible = showPrims && (!overlay || !!opts.overlay);
-      setOpacity(e.obj.material, overlay ? Math.min(e.b.o, 0.3) : e.b.o);
+      var overlay = ready && showMeshes, lit = e.hl > 0 && showHighlight();
+      e.obj.visible = lit || (showPrims && (!overlay || !!opts.overlay));
+      setOpacity(e.obj.material, lit ? (overlay ? 0.9 : Math.max(e.b.o, 0.9)) : (overlay ? Math.min(e.b.o, 0.3) : e.b.o));
     });
     dirty = true;
   }
@@ -281,41 +444,106 @@
   grid.rotation.x = Math.PI / 2;   // three.js grids lie in XZ; ours in XY (z = 0)
   grid.position.set(Math.round(center.x), Math.round(center.y), 0);
   scene.add(grid);
-  var axes = new THREE.AxesHelper(0.3);
-  axes.material.depthTest = false; axes.renderOrder = 5;
+  var axes = (function () {   // world axes at the origin, in the frames' colours
+    var g = new THREE.BufferGeometry(), p = [], c = [];
+    for (var i = 0; i < 3; i++) {
+      var col = new THREE.Color(AXIS_COLORS[i]), v = [0, 0, 0];
+      v[i] = 0.3;
+      p.push(0, 0, 0, v[0], v[1], v[2]);
+      c.push(col.r, col.g, col.b, col.r, col.g, col.b);
+    }
+    g.setAttribute("position", new THREE.Float32BufferAttribute(p, 3));
+    g.setAttribute("color", new THREE.Float32BufferAttribute(c, 3));
+    var l = new THREE.LineSegments(g, new THREE.LineBasicMaterial({ vertexColors: true, depthTest: false }));
+    l.renderOrder = 5;
+    return l;
+  })();
   scene.add(axes);
 
   // ------------------------------------------------------- Z-up orbit controls
-  var target = center.clone(), spherical = { r: 1.5 * extent + 0.2, theta: -0.9, phi: 1.05 };
-  if (opts.camera) {
-    var eye = new THREE.Vector3().fromArray(opts.camera[0]);
-    target = new THREE.Vector3().fromArray(opts.camera[1]);
-    var d = eye.clone().sub(target);
-    spherical.r = Math.max(1e-3, d.length());
-    spherical.theta = Math.atan2(d.y, d.x);
-    spherical.phi = Math.acos(Math.max(-1, Math.min(1, d.z / spherical.r)));
+  // the work: opts.view (Python framed it on the moving arms, the frames and the near pairs)
+  var work = opts.view, home = { target: center.clone(), r: 1.5 * extent + 0.2, theta: -0.9, phi: 1.05 };
+  function fitDistance(radius) {
+    var vfov = camera.fov * Math.PI / 180, aspect = Math.max(0.2, camera.aspect);
+    var hfov = 2 * Math.atan(Math.tan(vfov / 2) * aspect);
+    return 1.08 * radius / Math.sin(Math.min(vfov, hfov) / 2);
+  }
+  function presetView(name) {
+    var az = work ? work.azimuth : -0.9;
+    var v = { target: work ? new THREE.Vector3().fromArray(work.center) : center.clone(),
+              r: work ? fitDistance(work.radius) : 1.5 * extent + 0.2, theta: az + 0.6, phi: 1.0 };
+    if (name === "front") { v.theta = az; v.phi = 1.35; }
+    else if (name === "side") { v.theta = az + Math.PI / 2; v.phi = 1.35; }
+    else if (name === "top") { v.theta = az; v.phi = 0.03; }
+    return v;
+  }
+  function startView() {
+    var hv = /(?:^|[#&])view=(front|top|side)/.exec(window.location.hash || "");
+    if (hv) return presetView(hv[1]);
+    var c = opts.camera;
+    if (c && c.eye) {
+      var eye = new THREE.Vector3().fromArray(c.eye), t = new THREE.Vector3().fromArray(c.target);
+      var d = eye.clone().sub(t), r = Math.max(1e-3, d.length());
+      return { target: t, r: r, theta: Math.atan2(d.y, d.x), phi: Math.acos(Math.max(-1, Math.min(1, d.z / r))) };
+    }
+    return presetView(c && c.view);
+  }
+  var target = new THREE.Vector3(), spherical = { r: 1, theta: 0, phi: 1 };
+  var userMoved = false;   // until the user moves the camera, a resize frames the work again
+  function setView(v) {
+    target.copy(v.target);
+    spherical.r = v.r; spherical.theta = v.theta; spherical.phi = Math.max(0.02, Math.min(Math.PI - 0.02, v.phi));
+    placeCamera();
   }
   function placeCamera() {
     var s = Math.sin(spherical.phi);
     camera.position.set(target.x + spherical.r * s * Math.cos(spherical.theta),
                         target.y + spherical.r * s * Math.sin(spherical.theta),
                         target.z + spherical.r * Math.cos(spherical.phi));
+    camera.up.set(0, 0, 1);
+    if (spherical.phi < 0.05) camera.up.set(-Math.cos(spherical.theta), -Math.sin(spherical.theta), 0);
     camera.lookAt(target);
     camera.near = Math.max(0.005, spherical.r / 500); camera.far = spherical.r * 50 + 20;
     // centre the picture in the part of the window above the control bar
     var w = window.innerWidth, h = window.innerHeight, bar = document.getElementById("ud-bar");
     camera.setViewOffset(w, h, 0, Math.min(h / 4, (bar ? bar.offsetHeight : 0) / 2), w, h);
     camera.updateProjectionMatrix();
+    camera.updateMatrixWorld(true);
+    root.setAttribute("data-ud-camera", JSON.stringify({
+      eye: camera.position.toArray().map(function (x) { return +x.toFixed(6); }),
+      target: target.toArray().map(function (x) { return +x.toFixed(6); }) }));
     dirty = true;
+  }
+  function noteLayout() {   // for tests and users: is everything on screen, the bar one row?
+    function rect(id) {
+      var r = document.getElementById(id).getBoundingClientRect();
+      return [Math.round(r.left), Math.round(r.top), Math.round(r.right), Math.round(r.bottom)];
+    }
+    var bar = document.getElementById("ud-bar"), kids = [];
+    for (var i = 0; i < bar.children.length; i++) {
+      var c = bar.children[i].getBoundingClientRect();
+      kids.push([Math.round(c.left), Math.round(c.top), Math.round(c.right), Math.round(c.bottom)]);
+    }
+    root.setAttribute("data-ud-layout", JSON.stringify({
+      window: [window.innerWidth, window.innerHeight], bar: rect("ud-bar"),
+      barScroll: [bar.scrollWidth, bar.clientWidth], controls: kids, top: rect("ud-top"),
+      legend: rect("ud-legend"), help: getComputedStyle(document.getElementById("ud-help")).display }));
+  }
+  function project(p) {   // world point (3) -> CSS pixels [x, y] of the view
+    camera.updateMatrixWorld(true);
+    var v = new THREE.Vector3(p[0], p[1], p[2]).project(camera);
+    return [(v.x + 1) / 2 * window.innerWidth, (1 - v.y) / 2 * window.innerHeight];
   }
   var drag = null, el = renderer.domElement;
   el.addEventListener("contextmenu", function (e) { e.preventDefault(); });
   el.addEventListener("pointerdown", function (e) {
     drag = { x: e.clientX, y: e.clientY, pan: e.button === 2 || e.button === 1 || e.shiftKey };
     el.setPointerCapture && el.setPointerCapture(e.pointerId);
+    menu.classList.remove("open");
   });
   el.addEventListener("pointermove", function (e) {
     if (!drag) return;
+    userMoved = true;
     var dx = e.clientX - drag.x, dy = e.clientY - drag.y;
     drag.x = e.clientX; drag.y = e.clientY;
     if (drag.pan) {
@@ -334,23 +562,31 @@
   el.addEventListener("pointercancel", endDrag);
   el.addEventListener("wheel", function (e) {
     e.preventDefault();
+    userMoved = true;
     spherical.r = Math.max(0.02, Math.min(100, spherical.r * Math.exp(0.0012 * e.deltaY)));
     placeCamera();
   }, { passive: false });
-  el.addEventListener("dblclick", function () {
-    target.copy(center); spherical.r = 1.5 * extent + 0.2; placeCamera();
+  var viewSel = document.getElementById("ud-views");
+  var preset = null;      // the preset view chosen last (kept framed on a resize)
+  function resetView() { viewSel.value = ""; preset = null; userMoved = false; setView(startView()); }
+  el.addEventListener("dblclick", resetView);
+  document.getElementById("ud-reset").addEventListener("click", resetView);
+  viewSel.addEventListener("change", function () {
+    if (viewSel.value) { preset = viewSel.value; userMoved = false; setView(presetView(preset)); }
+    viewSel.blur();
   });
 
   // ---------------------------------------------------------------- playback
   var slider = document.getElementById("ud-slider"), timeLabel = document.getElementById("ud-time");
   var playBtn = document.getElementById("ud-play"), speedSel = document.getElementById("ud-speed");
-  var loopBox = document.getElementById("ud-loop");
+  var loopBox = document.getElementById("ud-loop"), menu = document.getElementById("ud-menu");
   slider.max = String(Math.max(0, nFrames - 1));
   loopBox.checked = !!opts.loop;
   var playing = false, simTime = times[0], lastNow = null, dirty = true;
   function setPlaying(p) {
     playing = p && nFrames > 1;
     playBtn.innerHTML = playing ? "&#10073;&#10073;" : "&#9654;";
+    root.setAttribute("data-ud-playing", playing ? "1" : "0");
     lastNow = null;
   }
   function frameAt(t) {   // last frame whose time is <= t
@@ -367,18 +603,28 @@
   document.getElementById("ud-prev").addEventListener("click", function () { step(-1); });
   document.getElementById("ud-next").addEventListener("click", function () { step(1); });
   slider.addEventListener("input", function () { setPlaying(false); showFrame(+slider.value); simTime = times[current]; });
+  document.getElementById("ud-more").addEventListener("click", function () { menu.classList.toggle("open"); });
   window.addEventListener("keydown", function (e) {
     var tag = e.target && e.target.tagName;
     if (tag === "SELECT" || tag === "INPUT" || tag === "BUTTON") return;
     if (e.key === " ") { e.preventDefault(); playBtn.click(); }
     else if (e.key === "ArrowLeft") step(-1);
     else if (e.key === "ArrowRight") step(1);
+    else if (e.key === "r" || e.key === "R") resetView();
+    else if (e.key === "Escape") menu.classList.remove("open");
   });
   ["ud-show-prims", "ud-show-meshes"].forEach(function (id) {
     document.getElementById(id).addEventListener("change", refreshAll);
   });
+  document.getElementById("ud-show-highlight").addEventListener("change", function () {
+    showFrame(current); refreshAll();
+  });
   document.getElementById("ud-show-frames").addEventListener("change", function (e) {
     bodies.forEach(function (b) { if (b.b.k === "axes") b.obj.visible = e.target.checked; });
+    dirty = true;
+  });
+  document.getElementById("ud-show-paths").addEventListener("change", function (e) {
+    pathLines.forEach(function (p) { p.all.visible = p.done.visible = e.target.checked; });
     dirty = true;
   });
   document.getElementById("ud-show-grid").addEventListener("change", function (e) {
@@ -387,6 +633,48 @@
   document.getElementById("ud-show-witness").addEventListener("change", function (e) {
     if (witness) witness.group.visible = e.target.checked; dirty = true;
   });
+  var legend = document.getElementById("ud-legend"), topBox = document.getElementById("ud-top");
+  document.getElementById("ud-show-legend").addEventListener("change", function (e) {
+    legend.style.display = e.target.checked ? "" : "none";
+    readout.style.display = e.target.checked ? "" : "none";
+  });
+  var legendChosen = false;
+  document.getElementById("ud-legend-head").addEventListener("click", function () {
+    legendChosen = true;
+    legend.classList.toggle("closed");
+    root.setAttribute("data-ud-legend", legend.classList.contains("closed") ? "closed" : "open");
+  });
+
+  // ------------------------------------------------------------------ legend
+  (function () {
+    var items = [];
+    function sw(color, text, bar) {   // bar: a thin line sample (the highlight colours stay rare on screen)
+      items.push('<div class="item"><span class="sw' + (bar ? " bar" : "") + '" style="background:' + color +
+                 '"></span>' + text + "</div>");
+    }
+    var rec = D.arms.filter(function (a) { return a.controlled; });
+    rec.forEach(function (a) { sw(a.color, a.label + (rec.length === 1 ? " (recorded)" : "")); });
+    if (rec.length) items.push('<div class="item">ball: tool tip &middot; line: its path</div>');
+    var idle = D.arms.filter(function (a) { return !a.controlled; });
+    if (idle.length) sw(idle[0].color, idle.length === 1 ? idle[0].label : "other arms");
+    if (D.bodies.some(function (b) { return b.r === "obst"; })) sw(D.bodies.filter(function (b) { return b.r === "obst"; })[0].c, "obstacles");
+    if (AN) {
+      sw(C.amber, "amber: closer than d_safe = " + (1000 * AN.dSafe).toFixed(0) + " mm", true);
+      sw(C.red, "red: in penetration (signed distance &lt; 0)", true);
+      sw("#30343b", "closest pair per arm (witness points)", true);
+    }
+    if (D.frames && D.frames.length)
+      items.push('<div class="item">big axes: ' + D.frames.map(function (f) { return f.label; }).join(", ") + "; small: tool</div>");
+    items.push('<div class="item">axes: <span style="color:#e8459a">x</span> <span style="color:#1f9d3a">y</span> <span style="color:#2563eb">z</span></div>');
+    document.getElementById("ud-legend-body").innerHTML = items.join("");
+    fitLegend();
+  })();
+  function fitLegend() {   // open on a roomy view, closed on a small one, until the user chooses
+    if (legendChosen) return;
+    var narrow = window.innerWidth < 600 || window.innerHeight < 450;
+    legend.classList.toggle("closed", narrow);
+    root.setAttribute("data-ud-legend", narrow ? "closed" : "open");
+  }
 
   function applyHash() {
     var m = /(?:^|[#&])frame=(-?\d+|last)/.exec(window.location.hash || "");
@@ -398,11 +686,17 @@
     simTime = times[current];
     return true;
   }
-  window.addEventListener("hashchange", applyHash);
+  window.addEventListener("hashchange", function () {
+    applyHash();
+    if (/view=/.test(window.location.hash)) resetView();
+  });
   window.addEventListener("resize", function () {
     renderer.setSize(window.innerWidth, window.innerHeight);
     camera.aspect = window.innerWidth / Math.max(1, window.innerHeight);
-    placeCamera();
+    if (userMoved) placeCamera(); else setView(preset ? presetView(preset) : startView());
+    fitLegend();
+    noteLayout();
+    dirty = true;
   });
 
   function tick(now) {
@@ -420,17 +714,21 @@
     }
     if (dirty) {
       dirty = false;
+      showClosest(current);
       renderer.render(scene, camera);
       root.setAttribute("data-ud-rendered", String(current));
     }
   }
 
   // ------------------------------------------------------------------ start
-  placeCamera();
+  camera.aspect = window.innerWidth / Math.max(1, window.innerHeight);
+  setView(startView());
   refreshAll();
   showFrame(0);
   if (!applyHash()) setPlaying(!!opts.autoplay);
+  showClosest(current);
   renderer.render(scene, camera);
+  noteLayout();
   root.setAttribute("data-ud-bodies", String(bodies.length));
   root.setAttribute("data-ud-status", "ready");
   requestAnimationFrame(tick);
@@ -438,6 +736,7 @@
     var res = (performance.getEntriesByType && performance.getEntriesByType("resource")) || [];
     root.setAttribute("data-ud-resources", String(res.length));
   });
-  window.udViewer = { showFrame: showFrame, scene: scene, camera: camera, bodies: bodies,
+  window.udViewer = { showFrame: showFrame, scene: scene, camera: camera, bodies: bodies, project: project,
+                      view: function (name) { preset = name || null; userMoved = false; setView(name ? presetView(name) : startView()); },
                       play: function () { setPlaying(true); }, pause: function () { setPlaying(false); } };
 })();
