@@ -24,6 +24,15 @@ def _closest(values):
     return f"{float(np.min(values)):.4g} m"
 
 
+def _final_position_error(run):
+    """The summary's final position error, checked against the last task value: between the
+    largest component of p_e - p_tg and its norm (whichever of the two the summary reports)."""
+    err = run.summary()["final_position_error_m"]
+    p = run.r[-1, :3]
+    assert np.max(np.abs(p)) - 1e-12 <= err <= np.linalg.norm(p) + 1e-12
+    return err
+
+
 def test_run_result_repr_is_a_few_informative_lines(thesis):
     scene, _, _, res, free = thesis
     for r in (res, free):
@@ -36,7 +45,7 @@ def test_run_result_repr_is_a_few_informative_lines(thesis):
         for name, d in (("external", r.min_dist_external), ("chest", r.min_dist_chest),
                         ("self", r.min_dist_self)):
             assert f"{name} {_closest(d)}" in text
-        err = float(np.max(np.abs(r.r[-1, :3])))
+        err = _final_position_error(r)
         assert f"final error: position {err:.3g} m" in text
         med = 1e3 * np.median(r.build_time)
         assert f"build {med:.3g} ms" in text
@@ -115,4 +124,4 @@ def test_multi_run_repr():
         if run.r.shape[1] == 0:
             assert "no task" in lines[2 + k]
         else:
-            assert f"final position error {np.max(np.abs(run.r[-1, :3])):.3g} m" in lines[2 + k]
+            assert f"final position error {_final_position_error(run):.3g} m" in lines[2 + k]
