@@ -441,3 +441,30 @@ def test_primitive_color_opacity_and_repr():
     data = load_scene_data(Simulation([box]).to_html())
     (b,) = [b for b in data["bodies"] if b["r"] == "obst"]
     assert (b["c"], b["o"]) == ("steelblue", 0.4)
+
+
+def test_cli_pages_embed_meshes_on_request(tmp_path, mesh_dir, capsys):
+    """'--meshes DIR' embeds the OBJ files in the CLI's animation (titled per run); a folder
+    that does not exist is a usage error (exit status 2) naming the option."""
+    from uaibot_davinci.cli import main
+
+    assert main(["thesis", "--out", str(tmp_path), "--quiet", "--max-steps", "5",
+                 "--meshes", str(mesh_dir)]) == 0
+    for run in ("all_rows", "no_collision_rows"):
+        data = load_scene_data(tmp_path / run / "animation.html")
+        assert data["options"]["meshMode"] == "embedded"
+        assert len(data["meshes"]) == 45 and all("v" in m for m in data["meshes"])
+        assert run in data["title"] and data["options"]["autoplay"] is False
+        assert data["analysis"] is not None and [f["label"] for f in data["frames"]] == ["target"]
+    with pytest.raises(SystemExit) as exc:
+        main(["thesis", "--out", str(tmp_path), "--meshes", str(tmp_path / "nope")])
+    assert exc.value.code == 2 and "--meshes" in capsys.readouterr().err
+
+
+def test_frame_options():
+    f = Frame(np.eye(4), name="target", color="#0a0")
+    assert (f.size, f.color) == (0.15, "#0a0")
+    with pytest.raises(ValueError, match="color"):
+        Frame(np.eye(4), color="bright")
+    with pytest.raises(TypeError, match="size"):
+        Frame(np.eye(4), size="big")

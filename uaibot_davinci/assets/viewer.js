@@ -654,7 +654,7 @@
     }
     var rec = D.arms.filter(function (a) { return a.controlled; });
     rec.forEach(function (a) { sw(a.color, a.label + (rec.length === 1 ? " (recorded)" : "")); });
-    if (rec.length) items.push('<div class="item">ball: tool tip &middot; line: its path</div>');
+
     var idle = D.arms.filter(function (a) { return !a.controlled; });
     if (idle.length) sw(idle[0].color, idle.length === 1 ? idle[0].label : "other arms");
     if (D.bodies.some(function (b) { return b.r === "obst"; })) sw(D.bodies.filter(function (b) { return b.r === "obst"; })[0].c, "obstacles");
@@ -663,15 +663,15 @@
       sw(C.red, "red: in penetration (signed distance &lt; 0)", true);
       sw("#30343b", "closest pair per arm (witness points)", true);
     }
-    if (D.frames && D.frames.length)
-      items.push('<div class="item">big axes: ' + D.frames.map(function (f) { return f.label; }).join(", ") + "; small: tool</div>");
-    items.push('<div class="item">axes: <span style="color:#e8459a">x</span> <span style="color:#1f9d3a">y</span> <span style="color:#2563eb">z</span></div>');
+    var axesText = '<span style="color:#e8459a">x</span> <span style="color:#1f9d3a">y</span> <span style="color:#2563eb">z</span>';
+    items.push('<div class="item">' + (D.frames && D.frames.length ? "big axes: " + (D.frames.length === 1 ? D.frames[0].label : "targets") + " &middot; " : "") +
+               (rec.length ? "small axes, ball, line: tool, tip, path" : "axes") + " (" + axesText + ")</div>");
     document.getElementById("ud-legend-body").innerHTML = items.join("");
     fitLegend();
   })();
   function fitLegend() {   // open on a roomy view, closed on a small one, until the user chooses
     if (legendChosen) return;
-    var narrow = window.innerWidth < 600 || window.innerHeight < 450;
+    var narrow = window.innerWidth < 760 || window.innerHeight < 520;
     legend.classList.toggle("closed", narrow);
     root.setAttribute("data-ud-legend", narrow ? "closed" : "open");
   }

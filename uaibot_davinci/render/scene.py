@@ -655,6 +655,11 @@ class Simulation:
                 focus.append(obj.htm[None, :3, 3] + obj.size * np.array([[0, 0, 0], [1, 1, 1],
                                                                          [-1, -1, -1]]))
 
+        missing = [m["missing"] for m in meshes if "missing" in m]
+        if missing:
+            warnings.warn(f"{len(missing)} of {len(meshes)} mesh files not found in {self.meshes} "
+                          f"(e.g. {', '.join(missing[:3])}); their links keep the primitives and "
+                          "the page says so", stacklevel=3)
         analysis = self._analyse(moving_tracks, configs, frames_H, obstacles, obstacle_body,
                                  chests, chest_body, prim_body) if self.highlight else None
         static = np.stack(bodies.static) if bodies.static else np.zeros((0, 3, 4))
@@ -845,9 +850,7 @@ class Simulation:
             return {"url": ref.url}
         name = mesh_file_name(ref.url)
         path = Path(self.meshes) / name  # type: ignore[arg-type]
-        if not path.is_file():
-            warnings.warn(f"mesh {name} not found in {self.meshes}; its link keeps the primitives",
-                          stacklevel=3)
+        if not path.is_file():     # said once per page, in scene_data
             return {"missing": name}
         v, f = load_mesh(path)
         if self.mesh_decimate is not None:
