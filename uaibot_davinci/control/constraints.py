@@ -52,13 +52,16 @@ class Rows:
 @dataclass(slots=True)
 class StepState:
     """What a family may read in one step: the arm, q (n,), its frames (n+1, 4, 4), the
-    reference configuration q_ref (n,) and the distance rows of every pair family."""
+    reference configuration q_ref (n,), the distance rows of every pair family, and the step's
+    length dt (s; None when the QP is built outside a run, e.g. ``QPController.build``), so
+    that a row may speak of where the step ends, q + dt qdot (a position limit, say)."""
 
     arm: Manipulator
     q: np.ndarray
     F: np.ndarray
     q_ref: np.ndarray
     distances: Mapping[str, DistanceRows] = field(default_factory=dict)
+    dt: float | None = None
 
 
 class Constraint(ABC):

@@ -105,15 +105,17 @@ class RunResult:
     Attributes:
         status: ``"converged"``, ``"local_minimum"``, ``"max_steps"`` or ``"solver_failed"``
             (see :meth:`QPController.run`); end_reason: why, for the last two.
-        t: (T,) s; q: (T, n); qdot: (T, n); r: (T, dim); q_final: (n,) after the last step.
-        min_dist_external, min_dist_chest, min_dist_self: (T,) smallest distance to the
-            obstacles, chest and the arm itself (inf when nothing is within mu).
+        t: (T,) s; q: (T, n); qdot: (T, n); q_final: (n,) after the last step.
+        r: (T, dim) the tasks' values, stacked in the controller's task order;
+        task_errors: ``"<task>:<error>"`` -> (T,) each task's own errors
+            (:meth:`~.tasks.Task.errors`: ``"pose:position_m"``, ``"pose:axis_deg"``, ...).
+        min_dist_by_family: name -> (T,) smallest signed distance of every pair family
+            (walls, chest, self, other arms; inf when nothing is within mu);
+            ``min_dist_external``, ``min_dist_chest``, ``min_dist_self``: the thesis's three.
         n_rows: (T,) constraint rows; rows_by_family: name -> (T,).
         build_time, solve_time: (T,) s.
         solver_status: per step, as the solver reported it.
         coupling_error: (T, c) drift of each parallelogram coupling, rad.
-        min_dist_by_family: name -> (T,) smallest distance of every pair family (arm-to-arm
-            included).
         check_time: (T,) s spent checking each step against the true distances;
             step_fraction: (T,) fraction of the solved step kept (< 1: shortened).
         softened: (T,) the step's QP was infeasible and solved with slack on the collision
@@ -129,9 +131,6 @@ class RunResult:
     qdot: np.ndarray
     r: np.ndarray
     q_final: np.ndarray
-    min_dist_external: np.ndarray
-    min_dist_chest: np.ndarray
-    min_dist_self: np.ndarray
     n_rows: np.ndarray
     rows_by_family: dict[str, np.ndarray]
     build_time: np.ndarray
@@ -145,11 +144,31 @@ class RunResult:
     step_fraction: np.ndarray = field(default_factory=lambda: np.zeros(0))
     softened: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
     violations: list = field(default_factory=list)
+    task_errors: dict[str, np.ndarray] = field(default_factory=dict)
 
     @property
     def steps(self) -> int:
         """Number of steps taken."""
         return int(self.t.shape[0])
+
+    def _family(self, name: str) -> np.ndarray:
+        v = self.min_dist_by_family.get(name)
+        return np.full(self.steps, np.inf) if v is None else v
+
+    @property
+    def min_dist_external(self) -> np.ndarray:
+        """(T,) closest signed distance to the static obstacles (family ``"external"``)."""
+        return self._family("external")
+
+    @property
+    def min_dist_chest(self) -> np.ndarray:
+        """(T,) closest signed distance to the chest."""
+        return self._family("chest")
+
+    @property
+    def min_dist_self(self) -> np.ndarray:
+        """(T,) closest signed distance between the arm's own links."""
+        return self._family("self")
 
     def summary(self) -> dict[str, Any]:
         """Plain-number summary (JSON-ready): status, steps, final errors, distances, rows, times."""
@@ -160,9 +179,11 @@ class RunResult:
             return {"mean": float(x.mean()), "std": float(x.std()), "median": float(np.median(x)),
                     "min": float(x.min()), "max": float(x.max())}
 
-        r = self.r[-1] if self.steps else None
-        ang = (np.degrees(np.arccos(np.clip(1.0 - r[3:], -1, 1)))
-               if r is not None and r.shape[0] == 6 else [])
+        final = {k: float(v[-1]) for k, v in self.task_errors.items() if len(v)}
+        # the thesis's two numbers, from the first task that has them (a pose task)
+        pos = next((v for k, v in final.items() if k.endswith(":position_m")), None)
+        task = next((k.split(":")[0] for k in final if k.endswith(":x_axis_deg")), None)
+        ang = [final[f"{task}:{a}_axis_deg"] for a in "xyz"] if task else []
         def mn(x: np.ndarray) -> float | None:
             v = float(np.min(x)) if x.size else float("inf")
             return v if np.isfinite(v) else None
@@ -172,9 +193,10 @@ class RunResult:
             "steps": self.steps,
             "time_s": float(self.steps * self.dt),
             "end_reason": self.end_reason,
-            "final_position_error_m": None if r is None or r.size < 3
-            else float(np.max(np.abs(r[:3]))),
-            "final_axis_error_deg": [float(a) for a in ang],
+            "final_task_errors": final,
+            "final_position_error_m": pos,
+            "final_axis_error_deg": ang,
+            "min_dist_m": {k: mn(v) for k, v in self.min_dist_by_family.items()},
             "min_dist_external_m": mn(self.min_dist_external),
             "min_dist_chest_m": mn(self.min_dist_chest),
             "min_dist_self_m": mn(self.min_dist_self),
@@ -285,16 +307,35 @@ class QPController:
                  max_iter: int = DEFAULT_MAX_ITER, solver_options: dict | None = None,
                  velocity_limits: Any = True, guarantee: bool = True,
                  guarantee_passes: int = 3, soft_weight: float = 1e6,
-                 arm_pairs_excluded: Sequence[tuple] = ()) -> None:
+                 arm_pairs_excluded: Sequence[tuple] = (), tasks: Sequence[Task] | None = None,
+                 constraints: Sequence[Constraint] | None = None) -> None:
         if not isinstance(arm, Manipulator):
             raise TypeError(f"arm must be a Manipulator, got {type(arm).__name__}")
-        if task is None:
-            if target is None:
-                raise ValueError("give a target (4, 4) pose or a task")
-            task = PoseTask(target)
-        if not isinstance(task, Task):
-            raise TypeError(f"task must be a Task, got {type(task).__name__}")
-        self.arm, self.task = arm, task
+        if tasks is not None:
+            if task is not None or target is not None:
+                raise TypeError("give either tasks=[...] or target / task, not both")
+            tasks = list(tasks)
+            if not tasks:
+                raise ValueError("tasks must hold at least one Task")
+        else:
+            if task is None:
+                if target is None:
+                    raise ValueError("give a target (4, 4) pose, a task or tasks")
+                task = PoseTask(target)
+            tasks = [task]
+        for i, tk in enumerate(tasks):
+            if not isinstance(tk, Task):
+                raise TypeError(f"tasks[{i}] must be a Task, got {type(tk).__name__}")
+        tnames = [tk.name for tk in tasks]
+        for nm in tnames:
+            if tnames.count(nm) > 1:
+                raise ValueError(f"two tasks are named {nm!r}: give each a distinct name "
+                                 "(task.weighted(name=...)); results are kept per name")
+        self.arm = arm
+        #: the tasks, summed into the objective (``task``: the first)
+        self.tasks = tasks
+        self.task = tasks[0]
+        self._task_dims = np.cumsum([0] + [tk.dim for tk in tasks])
         if solver is not None and not isinstance(solver, str):
             raise TypeError(f"solver must be a backend name (str), got {type(solver).__name__}")
         self.solver = default_solver() if solver is None else solver
@@ -326,8 +367,28 @@ class QPController:
         fams.append(self_fam)
         arm_fams = other_arm_families(arm, list(other_arms), mu_auto, arm_pairs_excluded)
         fams += arm_fams
+        if constraints is not None:
+            # the composed form: these rows and no others; the keyword families are still
+            # measured (reported in results) unless a constraint's family takes their name
+            constraints = list(constraints)
+            for i, c in enumerate(constraints):
+                if not isinstance(c, Constraint):
+                    raise TypeError(f"constraints[{i}] must be a Constraint, got "
+                                    f"{type(c).__name__}")
+            own = []
+            for c in constraints:
+                if isinstance(c, CollisionRows) and isinstance(c.family, PairFamily) \
+                        and all(c.family is not f for f in own):
+                    own.append(c.family)
+            taken = {f.name for f in own}
+            fams = [f for f in fams if f.name not in taken] + own
         self.distances = DistanceEngine(arm, fams, tol, max_iter)
         rows: list[Constraint] = []
+        if constraints is not None:
+            rows = constraints
+            external = chest_rows = self_collision = arm_rows = joint_limits = False
+            coupling = lock_setup = False
+            velocity_limits = False
         if external and len(ext.primitives):
             rows.append(CollisionRows(ext, eta, d_safe))
         if chest_rows and chest_fam is not None:
@@ -369,6 +430,7 @@ class QPController:
         # a multi-arm QP moves the other arms too: their blocks of the arm-to-arm rows are
         # then written as well (see MultiArmController)
         self._other_blocks = False
+        self._dt: float | None = None              # the step being built (StepState.dt)
         self._allocate()
 
     def __repr__(self) -> str:
@@ -420,31 +482,70 @@ class QPController:
         t = as_gain(t, "t", allow_zero=True)
         if self.q_ref is None:
             self.reset(q)
-        self.task.at(t, dt)
+        self._tasks_at(t, dt)
         return self._step(q, dt)
 
-    def build(self, q: Any) -> "QPProblem":
-        """The QP of one step at q (n,), without solving it (to inspect or to solve elsewhere).
+    # ------------------------------------------------------------------ the tasks
+    def _tasks_at(self, t: float, dt: float) -> None:
+        for task in self.tasks:
+            task.at(t, dt)
+
+    def _split_r(self, r: np.ndarray) -> list[np.ndarray]:
+        """The stacked task value r (sum of dims,) per task."""
+        d = self._task_dims
+        return [r[d[i]:d[i + 1]] for i in range(len(self.tasks))]
+
+    def _converged(self, r: np.ndarray) -> bool:
+        """Every task's own test passes at r (stacked)."""
+        return all(tk.converged(ri) for tk, ri in zip(self.tasks, self._split_r(r)))
+
+    def _target_done(self) -> bool:
+        return all(tk.target_done() for tk in self.tasks)
+
+    def task_errors(self, r: np.ndarray) -> dict[str, float]:
+        """Each task's errors (:meth:`Task.errors`) at the stacked value r, keyed
+        ``"<task name>:<error>"`` (e.g. ``"pose:position_m"``)."""
+        out: dict[str, float] = {}
+        for tk, ri in zip(self.tasks, self._split_r(r)):
+            for k, v in tk.errors(ri).items():
+                out[f"{tk.name}:{k}"] = v
+        return out
+
+    def _record_errors(self, rs: list[np.ndarray]) -> dict[str, np.ndarray]:
+        """(T,) per task error over a run's task values."""
+        per = [self.task_errors(r) for r in rs]
+        keys = list(per[0]) if per else list(self.task_errors(np.zeros(int(self._task_dims[-1]))))
+        return {k: np.array([p[k] for p in per], dtype=float) for k in keys}
+
+    def build(self, q: Any, dt: float | None = None) -> "QPProblem":
+        """The QP of one step at q (n,), without solving it (to inspect or to solve elsewhere);
+        ``dt``: the step's length the families may read (``StepState.dt``; None: not given).
 
         ``G``, ``h`` end with the rows of the bound families (joint limits, velocity limits:
-        their own :meth:`Constraint.rows`); ``lb``, ``ub`` are what the solver gets for
-        them: their intersection, clipped to the speed limits."""
+        their own :meth:`Constraint.rows`), ``A``, ``b`` with the setup lock's; ``lb``,
+        ``ub`` are what the solver gets for them: their intersection, clipped to the speed
+        limits, 0 on locked joints."""
         q = self._check_one(q)
+        self._dt = None if dt is None else as_gain(dt, "dt")
         if self.q_ref is None:
             self.reset(q)
         m, r, _, dist = self._assemble(q)
         qp = self._problem(m, r)
-        state = StepState(self.arm, q, self.arm.frames(q), self.q_ref, dist)
+        state = StepState(self.arm, q, self.arm.frames(q), self.q_ref, dist, self._dt)
         Gs = [] if qp.G is None else [qp.G]
         hs = [] if qp.h is None else [qp.h]
-        for c in (self._limits, self._speeds):
+        As = [] if qp.A is None else [qp.A]
+        bs = [] if qp.b is None else [qp.b]
+        for c in (self._limits, self._speeds, self._lock):
             if c is not None:
                 rw = c.rows(state)
-                Gs.append(rw.G)
-                hs.append(rw.h)
+                (As if rw.equality else Gs).append(rw.G)
+                (bs if rw.equality else hs).append(rw.h)
         G = np.vstack(Gs) if Gs else None
         h = np.concatenate(hs) if hs else None
-        return QPProblem(qp.H, qp.f, G, h, qp.A, qp.b, qp.r, qp.lb, qp.ub)
+        A = np.vstack(As) if As else None
+        b = np.concatenate(bs) if bs else None
+        return QPProblem(qp.H, qp.f, G, h, A, b, qp.r, qp.lb, qp.ub)
 
     def _allocate(self) -> None:
         """The solver's arrays, once (see ``control.kernels`` for the layout), and which
@@ -470,8 +571,7 @@ class QPController:
                 self._coupling = c
                 n_eq += len(arm.couplings)
             elif type(c) is SetupLockRows:
-                self._lock = c
-                n_eq += len(arm.setup_joints)
+                self._lock = c                  # a simple bound lb = ub = 0 per setup joint
             else:
                 self._python.append(c)
         cp = arm.couplings
@@ -534,12 +634,15 @@ class QPController:
         elif F is None:
             F = arm.frames(q)
         self._frames = F                     # (n+1, 4, 4) at q: the step's kinematics, once
-        r, Jr = self.task.evaluate(arm, F)
-        if self.task.moving:       # ||J qdot + K r + r_t||^2: follow the target, not lag it
-            kernels.objective(Jr, r + self.task.feedforward() / self.K, self.K, self.damping,
-                              self._H, self._f)
-        else:
-            kernels.objective(Jr, r, self.K, self.damping, self._H, self._f)
+        rs = []
+        for i, task in enumerate(self.tasks):      # sum_i w_i ||J_i qdot + K_i r_i||^2
+            r, Jr = task.evaluate(arm, F)
+            K = self.K if task.gain is None else task.gain
+            # a moving target: ||J qdot + K r + r_t||^2, to follow it rather than lag it
+            r_obj = r + task.feedforward() / K if task.moving else r
+            kernels.objective(Jr, r_obj, K, task.weight, self.damping, self._H, self._f, i > 0)
+            rs.append(r)
+        r = rs[0] if len(rs) == 1 else np.concatenate(rs)
         counts: dict[str, int] = {}
         ranges: dict[str, tuple[int, int]] = {}
         dist, written = None, 0
@@ -560,6 +663,8 @@ class QPController:
         if self._speeds is not None:
             counts[self._speeds.name] = kernels.velocity_bounds(self._speeds.speeds(arm), bl,
                                                                 bu)
+        if self._lock is not None:
+            counts[self._lock.name] = kernels.lock_bounds(self._lock_joints, bl, bu, sense)
         row = 0
         if self._coupling is not None:
             fo, le, ra = self._coup_arrays
@@ -567,11 +672,6 @@ class QPController:
                                         bl, sense, row)
             counts[self._coupling.name] = row
             ranges[self._coupling.name] = (0, row)
-        if self._lock is not None:
-            r0 = row
-            row = kernels.lock_rows(self._lock_joints, n, C, bu, bl, sense, row)
-            counts[self._lock.name] = row - r0
-            ranges[self._lock.name] = (r0, row)
         if dist is None:
             dist = self.distances.compute_frames(F, self._qp_views)
             written = self.distances.n_rows_written
@@ -589,7 +689,7 @@ class QPController:
                       counts: dict[str, int], ranges: dict[str, tuple[int, int]]) -> int:
         """Rows of the families without a compiled path, after the others."""
         n = self.arm.n
-        state = StepState(self.arm, q, F, self.q_ref, dist)
+        state = StepState(self.arm, q, F, self.q_ref, dist, self._dt)
         for c in self._python:
             rw = c.rows(state)
             k = len(rw)
@@ -729,6 +829,7 @@ class QPController:
         return tuple(out)
 
     def _step(self, q: np.ndarray, dt: float) -> StepResult:
+        self._dt = dt
         t0 = time.perf_counter()
         m, r, counts, dist = self._assemble(q)
         t1 = time.perf_counter()
@@ -758,7 +859,7 @@ class QPController:
                                              self._spare[4])
         t3 = time.perf_counter()
         return StepResult(
-            qdot=x, r=r, converged=self.task.converged(r), found=sol.found,
+            qdot=x, r=r, converged=self._converged(r), found=sol.found,
             solver_status=sol.status, n_rows=sum(counts.values()), rows=counts,
             min_dist=dist.min_dist, build_time=t1 - t0, solve_time=t2 - t1,
             check_time=t3 - t2, guarantee=report, softened=softened, violations=violations,
@@ -807,7 +908,7 @@ class QPController:
         status, reason, slow = "max_steps", "", 0
         best: list[float] = []                        # best ||r|| so far, per step
         for k in range(int(max_steps)):
-            self.task.at(k * dt, dt)
+            self._tasks_at(k * dt, dt)
             res = self._step(q, dt)
             rec["q"].append(q.copy())
             rec["qdot"].append(res.qdot)
@@ -831,7 +932,7 @@ class QPController:
                     print(f"  step {k:4d}  |p err| {np.max(np.abs(res.r[:3])):.4f} m  rows {res.n_rows:3d}"
                           f"  min wall dist {res.min_dist.get('external', np.inf):.4f} m",
                           file=sys.stderr, flush=True)
-            if res.converged and self.task.target_done():
+            if res.converged and self._target_done():
                 status = "converged"
                 break
             if not res.found:
@@ -840,7 +941,7 @@ class QPController:
             q = q + res.qdot * dt
             err = float(np.sqrt(res.r @ res.r))
             best.append(min(err, best[-1]) if best else err)
-            if not self.task.target_done():     # tracking: no goal to stall short of yet
+            if not self._target_done():         # tracking: no goal to stall short of yet
                 best.clear()
                 slow = 0
                 continue
@@ -854,14 +955,11 @@ class QPController:
         T = len(rec["q"])
         qs = np.array(rec["q"]).reshape(T, self.arm.n)
         dists = {k: np.array(v, dtype=float) for k, v in by_dist.items()}
-        inf = np.full(T, np.inf)
         return RunResult(
             status=status, arm=self.arm, dt=float(dt), d_safe=self.d_safe,
             t=np.arange(T) * dt, q=qs, qdot=np.array(rec["qdot"]).reshape(T, self.arm.n),
-            r=np.array(rec["r"]).reshape(T, self.task.dim), q_final=q,
-            min_dist_external=dists.get("external", inf),
-            min_dist_chest=dists.get("chest", inf),
-            min_dist_self=dists.get("self", inf),
+            r=np.array(rec["r"]).reshape(T, int(self._task_dims[-1])), q_final=q,
+            task_errors=self._record_errors(rec["r"]),
             n_rows=np.array(rec["rows"], dtype=int),
             rows_by_family={k: np.array(v, dtype=int) for k, v in by_family.items()},
             build_time=np.array(rec["build"]), solve_time=np.array(rec["solve"]),

@@ -21,21 +21,31 @@ EQUALITY = 5
 
 
 @njit
-def objective(Jr, r, K, damping, H, f):
-    """H = 2 Jr^T Jr + damping I (n, n) and f = 2 K Jr^T r (n,): thesis (2.2)."""
+def objective(Jr, r, K, weight, damping, H, f, accumulate):
+    """One task's term of the objective, w ||Jr qdot + K r||^2: H = 2 w Jr^T Jr + damping I
+    (n, n) and f = 2 w K Jr^T r (n,), thesis (2.2); with ``accumulate`` added to H and f
+    instead (a further task; the damping counted once)."""
     dim, n = Jr.shape
     for i in range(n):
         s = 0.0
         for k in range(dim):
             s += Jr[k, i] * r[k]
-        f[i] = 2.0 * K * s
+        fi = 2.0 * weight * K * s
+        f[i] = f[i] + fi if accumulate else fi
         for j in range(i, n):
             s = 0.0
             for k in range(dim):
                 s += Jr[k, i] * Jr[k, j]
-            H[i, j] = 2.0 * s
-            H[j, i] = 2.0 * s
-        H[i, i] += damping
+            h = 2.0 * weight * s
+            if accumulate:
+                H[i, j] += h
+                if j != i:
+                    H[j, i] += h
+            else:
+                H[i, j] = h
+                H[j, i] = h
+        if not accumulate:
+            H[i, i] += damping
 
 
 @njit
@@ -110,17 +120,15 @@ def coupling_rows(q, q_ref, follower, leader, ratio, sigma, C, bu, bl, sense, ro
 
 
 @njit
-def lock_rows(joints, n, C, bu, bl, sense, row):
-    """qdot_j = 0 for each of ``joints`` from row ``row`` on; returns the next row."""
+def lock_bounds(joints, bl, bu, sense):
+    """qdot_j = 0 for each of ``joints`` as simple bounds bl[j] = bu[j] = 0 (an equality to
+    daqp: sense 5); returns the number of rows they stand for."""
     for c in range(joints.shape[0]):
-        for j in range(n):
-            C[row, j] = 0.0
-        C[row, joints[c]] = 1.0
-        bu[n + row] = 0.0
-        bl[n + row] = 0.0
-        sense[n + row] = EQUALITY
-        row += 1
-    return row
+        j = joints[c]
+        bl[j] = 0.0
+        bu[j] = 0.0
+        sense[j] = EQUALITY
+    return joints.shape[0]
 
 
 @njit

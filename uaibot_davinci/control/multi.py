@@ -52,6 +52,9 @@ class NoTask(Task):
     def converged(self, r: np.ndarray) -> bool:
         return True
 
+    def errors(self, r: np.ndarray) -> dict[str, float]:
+        return {}
+
 
 @dataclass
 class MultiRunResult:
@@ -376,7 +379,8 @@ class MultiArmController:
 
     def _step(self, qs: list[np.ndarray], dt: float, t: float) -> dict[str, Any]:
         for c in self.controllers:
-            c.task.at(t, dt)
+            c._tasks_at(t, dt)
+            c._dt = dt
         t0 = time.perf_counter()
         sources, parts = self._assemble(qs)
         t1 = time.perf_counter()
@@ -430,8 +434,7 @@ class MultiArmController:
         t3 = time.perf_counter()
         xs = self._split(x)
         rs = [p[1] for p in parts]
-        conv = all(c.task.converged(r) and c.task.target_done()
-                   for c, r in zip(self.controllers, rs))
+        conv = all(c._converged(r) and c._target_done() for c, r in zip(self.controllers, rs))
         n_rows = sum(sum(p[2].values()) for p in parts)
         pair_min = [parts[i][3].min_dist[name] for (i, _), name in self.pair_families.items()]
         return {"qdot": xs, "found": sol.found, "status": sol.status, "alpha": alpha,
@@ -485,7 +488,7 @@ class MultiArmController:
                 status, reason = "solver_failed", res["status"]
                 break
             qs = [q + v * dt for q, v in zip(qs, res["qdot"])]
-            if all(c.task.target_done() for c in self.controllers):
+            if all(c._target_done() for c in self.controllers):
                 err = float(sum(np.sqrt(r @ r) for r in res["r"]))
                 best.append(min(err, best[-1]) if best else err)
                 if len(best) > window and best[-1 - window] - best[-1] <= progress_tol * best[-1 - window]:
@@ -502,14 +505,12 @@ class MultiArmController:
                 if k in (i, j):
                     other = self.arms[j if k == i else i].name
                     dists[f"arm:{other}"] = np.array(v, dtype=float)
-            inf = np.full(T, np.inf)
             q_arr = np.array(per[k]["q"]).reshape(T, c.arm.n)
             runs.append(RunResult(
                 status=status, arm=c.arm, dt=float(dt), d_safe=self.d_safe, t=t, q=q_arr,
                 qdot=np.array(per[k]["qdot"]).reshape(T, c.arm.n),
-                r=np.array(per[k]["r"]).reshape(T, c.task.dim), q_final=qs[k],
-                min_dist_external=dists.get("external", inf), min_dist_chest=dists.get("chest", inf),
-                min_dist_self=dists.get("self", inf), n_rows=np.array(rec["rows"], dtype=int),
+                r=np.array(per[k]["r"]).reshape(T, int(c._task_dims[-1])), q_final=qs[k],
+                task_errors=c._record_errors(per[k]["r"]), n_rows=np.array(rec["rows"], dtype=int),
                 rows_by_family={}, build_time=np.array(rec["build"]),
                 solve_time=np.array(rec["solve"]), solver_status=per[k]["status"],
                 coupling_error=c.arm.coupling_error(q_arr, c.q_ref) if c.arm.couplings

@@ -1,7 +1,9 @@
 """Tasks: what the controller drives to zero. Each task gives its value r and Jacobian J_r.
 
-The controller's objective is ||J_r qdot + K_r r||^2 (thesis 2.2), so a task only has to say
-how its error depends on the joints. Tasks read precomputed frames (the arm's ``frames(q)``)
+The controller's objective is sum_i w_i ||J_i qdot + K_i r_i||^2 (thesis 2.2 for one task), so
+a task only has to say how its error depends on the joints; each task may carry its own gain
+K_i (``gain``, default the controller's K) and weight w_i (``weight``), as in mink, and says
+what its error means in plain numbers (:meth:`Task.errors`, recorded per step in a run). Tasks read precomputed frames (the arm's ``frames(q)``)
 so that several tasks and constraint families share one forward-kinematics call per step.
 
 - :class:`PoseTask`: thesis (3.1)-(3.2), target position and the three target axes.
@@ -40,6 +42,28 @@ class Task(ABC):
     dim: int
     #: Whether the target moves (the controller then asks for ``feedforward()``).
     moving: bool = False
+    #: The task's own gain K_i (1/s), or None for the controller's K.
+    gain: float | None = None
+    #: Its weight w_i in the summed objective.
+    weight: float = 1.0
+    #: Its name in results (``RunResult.task_errors``).
+    name: str = "task"
+
+    def weighted(self, gain: float | None = None, weight: float = 1.0,
+                 name: str | None = None) -> "Task":
+        """Set the task's gain (None: the controller's K), weight and name; returns the task."""
+        self.gain = None if gain is None else as_gain(gain, "gain")
+        self.weight = as_gain(weight, "weight")
+        if name is not None:
+            if not isinstance(name, str) or not name:
+                raise TypeError(f"name must be a non-empty str, got {name!r}")
+            self.name = name
+        return self
+
+    def errors(self, r: np.ndarray) -> dict[str, float]:
+        """The task's error at value r (dim,) in plain numbers, with units in the keys (a run
+        records each per step): by default ``{"norm": ||r||}``."""
+        return {"norm": float(np.sqrt(r @ r))}
 
     def at(self, t: float, dt: float) -> None:
         """Set the target for time t (s), the step being dt long (nothing for a fixed one)."""
@@ -128,7 +152,11 @@ class PoseTask(Task):
 
     dim = 6
 
-    def __init__(self, target: Any, pos_tol: float = 5e-4, ang_tol: float = np.deg2rad(5.0)) -> None:
+    name = "pose"
+
+    def __init__(self, target: Any, pos_tol: float = 5e-4, ang_tol: float = np.deg2rad(5.0),
+                 gain: float | None = None, weight: float = 1.0, name: str = "pose") -> None:
+        self.weighted(gain, weight, name)
         self.path = TargetPath(target)
         self.target = self.path.fixed.copy()
         self.moving = self.path.moving
@@ -169,6 +197,15 @@ class PoseTask(Task):
         out /= self._dt
         return out
 
+    def errors(self, r: np.ndarray) -> dict[str, float]:
+        """``position_m``: the tool tip's distance to the target, m; ``x_axis_deg``,
+        ``y_axis_deg``, ``z_axis_deg``: each axis's misalignment arccos(1 - r_i), degrees."""
+        p = r[:3]
+        out = {"position_m": float(np.sqrt(p @ p))}
+        for axis, v in zip("xyz", r[3:].tolist()):
+            out[f"{axis}_axis_deg"] = math.degrees(math.acos(min(1.0, max(-1.0, 1.0 - v))))
+        return out
+
     def converged(self, r: np.ndarray) -> bool:
         # arccos(1 - r_i) < ang_tol  <=>  r_i < 1 - cos(ang_tol)   (angles in [0, pi])
         x, y, z, a, b, c = r.tolist()
@@ -180,8 +217,11 @@ class PositionTask(Task):
     """Reach a target position (3,) with the end effector: r = p_e - p_tg."""
 
     dim = 3
+    name = "position"
 
-    def __init__(self, target: Any, pos_tol: float = 5e-4) -> None:
+    def __init__(self, target: Any, pos_tol: float = 5e-4, gain: float | None = None,
+                 weight: float = 1.0, name: str = "position") -> None:
+        self.weighted(gain, weight, name)
         target = np.asarray(target, dtype=np.float64)
         self.target = as_htm(target, "target")[:3, 3] if target.shape == (4, 4) \
             else as_vector(target, "target", 3)
@@ -190,6 +230,10 @@ class PositionTask(Task):
     def evaluate(self, arm: Manipulator, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         T, J = arm.eef_jacobian_from_frames(F)
         return T[:3, 3] - self.target, J[:3]
+
+    def errors(self, r: np.ndarray) -> dict[str, float]:
+        """``position_m``: the tool tip's distance to the target, m."""
+        return {"position_m": float(np.sqrt(r @ r))}
 
     def converged(self, r: np.ndarray) -> bool:
         return max(abs(v) for v in r.tolist()) < self.pos_tol

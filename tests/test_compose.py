@@ -1,0 +1,169 @@
+"""The controller composed from lists (issue 12): tasks=[...] summed into the objective with
+their own gains and weights, constraints=[...] as the only rows, StepState.dt, the setup lock
+as bounds, and results that say each task's error and every family's distance."""
+
+import numpy as np
+import pytest
+
+import uaibot_davinci as ud
+from uaibot_davinci.control import (CollisionRows, CouplingRows, JointLimitRows, PoseTask,
+                                    PositionTask, QPController, Rows, StepState)
+from uaibot_davinci.control.constraints import Constraint, VelocityLimits
+from uaibot_davinci.robots.distance_rows import SelfPairs, StaticObstacles
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return ud.scenes.thesis()
+
+
+def test_the_thesis_composed_from_lists_takes_the_keyword_controllers_steps(scene):
+    """The keyword form is a factory: the same tasks and rows given as lists (walls, chest,
+    self, joint limits, speed limits, coupling) give the same run, step for step."""
+    arm = scene.arm
+    kw = QPController(arm, target=scene.target, obstacles=scene.walls, chest=scene.chest)
+    rows = [CollisionRows(StaticObstacles(scene.walls, 0.5, name="external"), 0.5, 0.01),
+            CollisionRows(StaticObstacles(scene.chest, 0.5, exclude=arm.chest_excluded,
+                                          name="chest"), 0.5, 0.01),
+            CollisionRows(SelfPairs(0.25), 0.5, 0.01), JointLimitRows(1.0), VelocityLimits(),
+            CouplingRows(0.2)]
+    composed = QPController(arm, tasks=[PoseTask(scene.target)], constraints=rows)
+    a = kw.run(scene.q_start, max_steps=120)
+    b = composed.run(scene.q_start, max_steps=120)
+    assert b.steps == a.steps == 120
+    np.testing.assert_allclose(b.q, a.q, atol=1e-12)
+    for fam in ("external", "chest", "self"):
+        np.testing.assert_allclose(b.min_dist_by_family[fam], a.min_dist_by_family[fam],
+                                   atol=1e-12)
+    assert [c.name for c in composed.constraints] == [c.name for c in kw.constraints]
+
+
+def _fd_jacobian(task, arm, q, h=1e-6):
+    cols = []
+    for i in range(arm.n):
+        e = np.zeros(arm.n)
+        e[i] = h
+        cols.append((task.value(arm, q + e) - task.value(arm, q - e)) / (2 * h))
+    return np.array(cols).T
+
+
+def test_several_tasks_are_summed_with_their_gains_and_weights(scene):
+    """H = 2 sum_i w_i J_i^T J_i + damping I and f = 2 sum_i w_i K_i J_i^T r_i, with each
+    J_i by finite differences of the task's value."""
+    arm, q = scene.arm, scene.q_start
+    T2 = arm.fkm(q)
+    T2[:3, 3] += [0.03, -0.02, 0.01]
+    tasks = [PoseTask(scene.target, gain=3.0, weight=2.0),
+             PositionTask(T2, weight=0.5, name="tip")]
+    ctrl = QPController(arm, tasks=tasks, K=1.5, self_collision=False)
+    qp = ctrl.build(q)
+    H = ctrl.damping * np.eye(arm.n)
+    f = np.zeros(arm.n)
+    for tk, K in zip(tasks, (3.0, 1.5)):               # PositionTask: the controller's K
+        J = _fd_jacobian(tk, arm, q)
+        r = tk.value(arm, q)
+        H += 2 * tk.weight * J.T @ J
+        f += 2 * tk.weight * K * J.T @ r
+    np.testing.assert_allclose(qp.H, H, atol=1e-6)
+    np.testing.assert_allclose(qp.f, f, atol=1e-6)
+    np.testing.assert_allclose(qp.r, np.concatenate([tk.value(arm, q) for tk in tasks]),
+                               atol=1e-12)
+
+
+def test_two_weighted_position_tasks_meet_at_their_weighted_mean(scene):
+    """Two position tasks pulling the tip to A and B with weights 3 and 1 (same gain): the
+    run comes to rest where sum_i w_i (p - t_i) = 0, the weighted mean (3A + B) / 4."""
+    arm, q0 = scene.arm, scene.q_start
+    p0 = arm.fkm(q0)[:3, 3]
+    A, B = p0 + [0.02, 0.01, -0.01], p0 + [-0.02, 0.03, 0.01]
+    ctrl = QPController(arm, tasks=[PositionTask(A, weight=3.0, name="a"),
+                                    PositionTask(B, weight=1.0, name="b")],
+                        self_collision=False)
+    res = ctrl.run(q0, max_steps=600)
+    assert res.status == "local_minimum"           # neither task can be met: they rest
+    p = arm.fkm(res.q_final)[:3, 3]
+    np.testing.assert_allclose(p, (3 * A + B) / 4, atol=2e-4)
+    # each task reports its own error, from the forward kinematics
+    np.testing.assert_allclose(res.task_errors["a:position_m"][-1],
+                               np.linalg.norm(arm.fkm(res.q[-1])[:3, 3] - A), atol=1e-12)
+    np.testing.assert_allclose(res.task_errors["b:position_m"][-1],
+                               np.linalg.norm(arm.fkm(res.q[-1])[:3, 3] - B), atol=1e-12)
+
+
+def test_a_run_records_each_tasks_errors_and_every_familys_distance(scene):
+    ctrl = QPController(scene.arm, target=scene.target, obstacles=scene.walls,
+                        chest=scene.chest)
+    res = ctrl.run(scene.q_start, max_steps=40)
+    tip = np.array([scene.arm.fkm(q)[:3, 3] for q in res.q])
+    np.testing.assert_allclose(res.task_errors["pose:position_m"],
+                               np.linalg.norm(tip - scene.target[:3, 3], axis=1), atol=1e-12)
+    z = np.array([scene.arm.fkm(q)[:3, 2] for q in res.q])
+    ang = np.degrees(np.arccos(np.clip(z @ scene.target[:3, 2], -1, 1)))
+    np.testing.assert_allclose(res.task_errors["pose:z_axis_deg"], ang, atol=1e-6)
+    assert set(res.min_dist_by_family) == {"external", "chest", "self"}
+    np.testing.assert_array_equal(res.min_dist_external, res.min_dist_by_family["external"])
+    s = res.summary()
+    assert s["final_task_errors"]["pose:position_m"] == res.task_errors["pose:position_m"][-1]
+    assert s["min_dist_m"]["chest"] == pytest.approx(res.min_dist_chest.min())
+
+
+class EndInsideLimits(Constraint):
+    """q + dt qdot stays inside the joint limits: a row that needs the step's length."""
+
+    name = "end inside limits"
+
+    def __init__(self):
+        self.seen = []
+
+    def rows(self, state: StepState) -> Rows:
+        self.seen.append(state.dt)
+        n = state.arm.n
+        lim = state.arm.joint_limits
+        G = np.vstack([np.eye(n), -np.eye(n)])
+        h = np.concatenate([(lim[:, 1] - state.q), (state.q - lim[:, 0])]) / state.dt
+        return Rows(G, h)
+
+
+def test_a_constraint_reads_the_steps_length(scene):
+    arm = scene.arm
+    c = EndInsideLimits()
+    ctrl = QPController(arm, target=scene.target, self_collision=False, joint_limits=False,
+                        extra_constraints=[c])
+    res = ctrl.run(scene.q_start, dt=0.05, max_steps=30)
+    assert c.seen == [0.05] * res.steps
+    lim = arm.joint_limits
+    Q = np.vstack([res.q, res.q_final])
+    assert (Q >= lim[:, 0] - 1e-9).all() and (Q <= lim[:, 1] + 1e-9).all()
+    assert ctrl.build(scene.q_start, dt=0.02).G is not None and c.seen[-1] == 0.02
+
+
+def test_the_setup_lock_is_a_bound(scene):
+    """lock_setup: lb = ub = 0 on the setup joints (no equality rows), and the run keeps them."""
+    arm = scene.arm
+    ctrl = QPController(arm, target=scene.target, obstacles=scene.walls, lock_setup=True)
+    qp = ctrl.build(scene.q_start)
+    setup = arm.setup_joints
+    assert np.all(qp.lb[setup] == 0.0) and np.all(qp.ub[setup] == 0.0)
+    assert len(qp.b) == len(arm.couplings) + len(setup)   # build() also lists them as rows
+    res = ctrl.run(scene.q_start, max_steps=60)
+    np.testing.assert_allclose(res.q[:, setup], np.broadcast_to(scene.q_start[setup],
+                                                                 (res.steps, len(setup))),
+                               atol=1e-12)
+
+
+def test_bad_compositions_are_named(scene):
+    arm = scene.arm
+    with pytest.raises(TypeError, match="not both"):
+        QPController(arm, target=scene.target, tasks=[PoseTask(scene.target)])
+    with pytest.raises(ValueError, match="tasks"):
+        QPController(arm, tasks=[])
+    with pytest.raises(TypeError, match=r"tasks\[1\]"):
+        QPController(arm, tasks=[PoseTask(scene.target), "pose"])
+    with pytest.raises(ValueError, match="named 'pose'"):
+        QPController(arm, tasks=[PoseTask(scene.target), PoseTask(scene.target)])
+    with pytest.raises(TypeError, match=r"constraints\[0\]"):
+        QPController(arm, target=scene.target, constraints=[object()])
+    with pytest.raises(ValueError, match="weight"):
+        PoseTask(scene.target, weight=-1.0)
+    with pytest.raises(ValueError, match="gain"):
+        PositionTask(scene.target, gain=float("nan"))
