@@ -5,12 +5,14 @@
   the page (three.js from the installed ``trimesh``, viewer in ``uaibot_davinci/assets/``)
   only places bodies. ``save`` writes one offline file; ``_repr_html_`` shows it in Jupyter.
 - :func:`result_figures` / :func:`save_figures` (``figures.py``): task error, distances,
-  joints, constraint rows and timing per step, saved to one offline HTML.
+  joints, constraint rows and timing per step, saved to one offline HTML;
+  :func:`notebook_figures` makes a notebook's figures render in nbconvert HTML too, offline.
 - :func:`load_scene_data` / :func:`body_poses`: read the scene back from a saved page.
 """
 
 from ._encoding import body_poses, load_scene_data
-from .figures import result_figures, save_figures
+from .figures import notebook_figures, result_figures, save_figures
 from .scene import Frame, Simulation
 
-__all__ = ["Simulation", "Frame", "result_figures", "save_figures", "load_scene_data", "body_poses"]
+__all__ = ["Simulation", "Frame", "result_figures", "save_figures", "notebook_figures",
+           "load_scene_data", "body_poses"]

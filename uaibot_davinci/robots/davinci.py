@@ -58,8 +58,17 @@ class DaVinci:
         return self.arms[index]
 
     def __repr__(self) -> str:
-        arms = ", ".join(f"{a.name}: {a.n} joints, {a.n_primitives} primitives" for a in self._arms)
-        return f"DaVinci({arms}; chest: {len(self.chest.local_primitives)} primitives)"
+        """A line for the cart (pose, chest) and one per arm (its joints and primitives)."""
+        base = ", ".join(f"{v:.3g}" for v in np.asarray(self.htm)[:3, 3] + 0.0)
+        lines = [f"DaVinci(cart at [{base}] m; chest: {len(self.chest.local_primitives)} "
+                 f"primitives; {len(self._arms)} arms, "
+                 f"{sum(a.n_primitives for a in self._arms)} arm primitives)"]
+        for i, a in enumerate(self._arms):
+            types = "".join("P" if int(t) == 1 else "R" for t in a.joint_types)
+            lines.append(f"  arms[{i}] {a.name}: {a.n} joints {types} (active "
+                         + " ".join(f"q{j + 1}" for j in a.active_joints)
+                         + f"), {a.n_primitives} primitives")
+        return "\n".join(lines)
 
 
 class _ArmList:
