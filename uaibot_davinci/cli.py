@@ -87,6 +87,13 @@ def _solver(text: str) -> str:
     return text
 
 
+def _mesh_folder(text: str) -> Path:
+    path = Path(text).expanduser()
+    if not path.is_dir():
+        raise argparse.ArgumentTypeError(f"must be an existing folder of OBJ files, got {text!r}")
+    return path
+
+
 def _add_run_options(p: argparse.ArgumentParser, max_steps: int, steps_help: str) -> None:
     """The options every run command takes."""
     p.add_argument("--out", default="out", metavar="OUT",
@@ -96,6 +103,9 @@ def _add_run_options(p: argparse.ArgumentParser, max_steps: int, steps_help: str
     p.add_argument("--dt", type=_time_step, default=0.03, help="time step in s, > 0 (default 0.03)")
     p.add_argument("--max-steps", type=_step_count, default=max_steps, help=steps_help)
     p.add_argument("--no-html", action="store_true", help="write only summary.json")
+    p.add_argument("--meshes", type=_mesh_folder, default=None, metavar="DIR",
+                   help="embed the da Vinci's OBJ meshes from this folder in animation.html "
+                   "(e.g. RobotModels/DaVinci of a uaibot_data clone); default: primitives")
 
 
 def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParser]]:
@@ -161,10 +171,15 @@ def _result_line(name: str, s: dict[str, Any], wall: float, written: list[Path])
 
 
 def _write(folder: Path, summary: dict[str, Any], html: bool, objects: Any, res: Any,
-           figures: Any) -> list[Path]:
+           figures: Any, title: str = "uaibot_davinci results",
+           meshes: Path | None = None) -> list[Path]:
     """summary.json, and unless ``html`` is off the animation of ``res`` among
     ``objects(render)`` and the page of ``figures(render)`` (callables given the render
-    module: rendering is imported only then, and a missing part only skips the pages)."""
+    module: rendering is imported only then, and a missing part only skips the pages),
+    titled ``title`` (each run its own) with the run's status under it. The animation opens
+    paused at step 0, framed on the moving arms and the targets, with the pairs closer than
+    d_safe and in penetration highlighted; ``meshes``: a folder of the da Vinci's OBJ files
+    to embed (decimated and quantized: the thesis pages grow by about 0.75 MB)."""
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
     written = [folder / "summary.json"]
@@ -175,10 +190,13 @@ def _write(folder: Path, summary: dict[str, Any], html: bool, objects: Any, res:
     except ImportError as exc:  # rendering is optional for the command
         print(f"  (no HTML: {exc})", file=sys.stderr)
         return written
-    sim = render.Simulation(objects(render))
+    sim = render.Simulation(objects(render), title=title, meshes=meshes,
+                            mesh_decimate=None if meshes is None else 0.004, mesh_quantize=True)
     sim.record(res)
     return written + [sim.save(folder / "animation.html"),
-                      render.save_figures(figures(render), folder / "plots.html")]
+                      render.save_figures(figures(render), folder / "plots.html", title=title,
+                                          description=f"{summary['status']} after "
+                                          f"{summary['steps']} steps")]
 
 
 def _thesis(args: argparse.Namespace) -> int:
@@ -189,6 +207,8 @@ def _thesis(args: argparse.Namespace) -> int:
     _prepare_kernels()
     runs = {"all_rows": {}, "no_collision_rows": dict(external=False, chest_rows=False,
                                                       self_collision=False)}
+    titles = {"all_rows": "every constraint family",
+              "no_collision_rows": "joint limits and coupling only, no collision rows"}
     for name, switches in runs.items():
         scene = thesis()
         ctrl = QPController(scene.arm, target=scene.target, obstacles=scene.walls,
@@ -201,8 +221,11 @@ def _thesis(args: argparse.Namespace) -> int:
         wall = time.perf_counter() - t0
         summary = json_ready({**res.summary(), "wall_clock_s": wall})
         written = _write(out / name, summary, not args.no_html,
-                         lambda r: [scene.davinci, *scene.walls, r.Frame(scene.target)], res,
-                         lambda r: r.result_figures(res))
+                         lambda r: [scene.davinci, *scene.walls,
+                                    r.Frame(scene.target, name="target")], res,
+                         lambda r: r.result_figures(res, label=name),
+                         title=f"uaibot_davinci thesis, {name}: {titles[name]}",
+                         meshes=args.meshes)
         print(_result_line(name, summary, wall, written), flush=True)
     return 0
 
@@ -227,13 +250,18 @@ def _four_arms(args: argparse.Namespace) -> int:
         summary = json_ready({**res.summary(), "wall_clock_s": wall})
 
         def objects(r: Any) -> list:
-            return [cart, *scene.obstacles, *(r.Frame(T) for T in scene.targets if T is not None)]
+            return [cart, *scene.obstacles, *(r.Frame(T, name=f"target {cart.arms[k].name}")
+                                              for k, T in enumerate(scene.targets) if T is not None)]
 
         def figures(r: Any) -> dict[str, Any]:
             return {f"arm {k}: {fig_name}": fig for k, run in enumerate(res.runs)
-                    if run.r.shape[1] for fig_name, fig in r.result_figures(run).items()}
+                    if run.r.shape[1] for fig_name, fig in
+                    r.result_figures(run, label=f"{name}, {run.arm.name}").items()}
 
-        written = _write(out / name, summary, not args.no_html, objects, res, figures)
+        written = _write(out / name, summary, not args.no_html, objects, res, figures,
+                         title=f"uaibot_davinci four arms, {name}: "
+                         + ("with" if rows else "without") + " arm-to-arm rows",
+                         meshes=args.meshes)
         pairs = summary["min_dist_arms_m"]
         closest = min((v for v in pairs.values() if v is not None), default=None)
         print(f"[{name}] {summary['status']} after {summary['steps']} steps ({wall:.2f} s); "
