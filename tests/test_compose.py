@@ -167,3 +167,89 @@ def test_bad_compositions_are_named(scene):
         PoseTask(scene.target, weight=-1.0)
     with pytest.raises(ValueError, match="gain"):
         PositionTask(scene.target, gain=float("nan"))
+
+
+def test_the_lazy_stacked_solve_is_the_full_problems_optimum():
+    """control.stacked solves with only the rows that can matter, gathered from a predicted
+    step; whatever the prediction, its answer must be the optimum of the QP with every row:
+    random block-diagonal problems (three 'arms', rows on one arm or on two, equalities,
+    bounds, hundreds of rows, many active) against quadprog on the dense full problem."""
+    from uaibot_davinci.control.qp import solve_qp
+    from uaibot_davinci.control.stacked import StackedQP
+    rng = np.random.default_rng(7)
+    ns = [4, 5, 3]
+    off = np.cumsum([0] + ns)
+    N = int(off[-1])
+    for trial in range(20):
+        st = StackedQP(N, capacity=8)
+        H = np.zeros((N, N))
+        for k, n in enumerate(ns):
+            M = rng.normal(size=(n, n))
+            H[off[k]:off[k + 1], off[k]:off[k + 1]] = M @ M.T + 0.1 * np.eye(n)
+        st.H[:] = H
+        st.f[:] = 5 * rng.normal(size=N)
+        bl, bu = st.bounds
+        bl[:], bu[:] = -1.0, 1.0
+        sources, G, h, A, b = [], [], [], [], []
+        x0 = rng.uniform(-0.5, 0.5, N)                  # a feasible point: rows hold at x0
+        for k, n in enumerate(ns):
+            m, m_eq = 60 + 10 * k, 1
+            C = rng.normal(size=(m, n))
+            others = list(range(k + 1, len(ns)))
+            C2 = np.zeros((m, max([ns[j] for j in others], default=0)))
+            row_other = np.full(m, -1, dtype=np.int64)
+            hb = np.zeros(n + m)
+            lb = np.concatenate([np.zeros(n), np.full(m, -1e30)])
+            sense = np.zeros(n + m, dtype=np.int32)
+            sense[n:n + m_eq] = 5
+            for i in range(m):
+                if others and i % 2:
+                    o = int(rng.integers(len(others)))
+                    row_other[i] = o
+                    C2[i, :ns[others[o]]] = rng.normal(size=ns[others[o]])
+                row = np.zeros(N)
+                row[off[k]:off[k + 1]] = C[i]
+                if row_other[i] >= 0:
+                    j = others[row_other[i]]
+                    row[off[j]:off[j + 1]] = C2[i, :ns[j]]
+                hb[n + i] = row @ x0 + (0.0 if i < m_eq else rng.uniform(0.0, 1.0))
+                (A if i < m_eq else G).append(row)
+                (b if i < m_eq else h).append(hb[n + i])
+            lb[n:n + m_eq] = hb[n:n + m_eq]
+            blocks = (C2, row_other, np.array(off[k + 1:-1], dtype=np.int64),
+                      np.array(ns[k + 1:], dtype=np.int64)) if others else None
+            sources.append(st.source(C, hb, lb, sense, n, m, int(off[k]), blocks))
+        full = solve_qp(H, st.f.copy(), np.array(G), np.array(h), np.array(A), np.array(b),
+                        "quadprog", np.full(N, -1.0), np.full(N, 1.0))
+        assert full.found
+        x_pred = rng.normal(size=N) * (trial % 3)           # zero, rough and wild guesses
+        sol = st.solve(sources, x_pred)
+        assert sol.found
+        np.testing.assert_allclose(sol.x, full.x, atol=1e-7)
+        assert st.rows < sum(s.m for s in sources)         # it did leave rows out
+        assert np.sum(np.array(G) @ sol.x >= np.array(h) - 1e-8) >= 1
+
+
+def test_the_multi_arm_build_holds_every_row_and_its_optimum_is_the_step():
+    """MultiArmController.build(qs) gives the stacked QP with every row (hundreds, arm-to-arm
+    rows on both arms' columns); solved by another backend (quadprog) it gives the step a
+    controller with that backend takes (the lazy daqp solve is checked above)."""
+    sc = ud.scenes.four_arms()
+    cart = sc.davinci
+    kw = dict(obstacles=sc.obstacles, chest=sc.chest, arm_pairs_excluded=cart.arm_pairs_excluded,
+              guarantee=False)
+    ctrl = ud.MultiArmController(cart.arms, sc.targets, **kw)
+    res = ctrl.run(sc.q_start, max_steps=60)
+    qs = [r.q[-1] for r in res.runs]
+    qp = ctrl.build(qs)
+    assert qp.G.shape[1] == ctrl.n == sum(a.n for a in cart.arms) and qp.G.shape[0] > 300
+    off = np.cumsum([0] + [a.n for a in cart.arms])
+    two = [i for i in range(qp.G.shape[0])
+           if sum(np.abs(qp.G[i, off[k]:off[k + 1]]).max() > 0 for k in range(4)) == 2]
+    assert len(two) > 20                                 # arm-to-arm rows span two arms
+    # both from a fresh start at qs (witness points of parallel faces are not unique: the
+    # rows depend on where the projections start)
+    qp = ud.MultiArmController(cart.arms, sc.targets, **kw).build(qs)
+    other = ud.MultiArmController(cart.arms, sc.targets, solver="quadprog", **kw)
+    x = np.concatenate(other.step(qs)["qdot"])
+    assert (qp.G @ x <= qp.h + 1e-6).all() and np.abs(qp.A @ x - qp.b).max() < 1e-8

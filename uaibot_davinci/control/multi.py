@@ -29,7 +29,7 @@ from .._lazy import LazyModule
 from ..robots.distance_rows import OtherArm
 from ..robots.manipulator import Manipulator, RigidBody
 from ..validation import as_gain
-from .controller import VIOLATION_TOL, QPController, RunResult
+from .controller import VIOLATION_TOL, QPController, QPProblem, RunResult
 from .guarantee import BISECTIONS, SLACK, added_row_bounds, short_index
 from .qp import QPSolution, solve_daqp, solve_qp
 from .stacked import StackedQP
@@ -251,23 +251,48 @@ class MultiArmController:
             st.H[a:b, a:b] = c._H
             st.f[a:b] = c._f
             bl_x[a:b], bu_x[a:b] = c._bl[:n], c._bu[:n]
+            st.sense[a:b] = c._sense[:n]              # locked joints: equal bounds
         return self._sources(parts), parts
 
-    def _solve(self, sources: list, x_pred: np.ndarray) -> QPSolution:
+    def _problem(self, sources: list, r: np.ndarray) -> QPProblem:
+        """The stacked QP with every row, in qpsolvers' form (copies)."""
         st = self.qp
-        if self.solver == "daqp":
-            return st.solve(sources, x_pred)
         rows, _ = st.gather_all(sources)
         N = self.n
         C, bu, bl, sense = st.C[:rows], st.bu[:N + rows], st.bl[:N + rows], st.sense[:N + rows]
         eq = sense[N:] == kernels.EQUALITY
+        bound_eq = sense[:N] == kernels.EQUALITY          # locked joints: lb = ub = 0
         lb = np.where(bl[:N] <= -kernels.INF, -np.inf, bl[:N])
         ub = np.where(bu[:N] >= kernels.INF, np.inf, bu[:N])
-        G = C[~eq] if (~eq).any() else None
-        h = bu[N:][~eq] if (~eq).any() else None
-        A = C[eq] if eq.any() else None
-        b = bu[N:][eq] if eq.any() else None
-        return solve_qp(st.H, st.f, G, h, A, b, self.solver, lb, ub)
+        lb[bound_eq] = ub[bound_eq] = bu[:N][bound_eq]
+        G = C[~eq].copy() if (~eq).any() else None
+        h = bu[N:][~eq].copy() if (~eq).any() else None
+        A = C[eq].copy() if eq.any() else None
+        b = bu[N:][eq].copy() if eq.any() else None
+        return QPProblem(st.H.copy(), st.f.copy(), G, h, A, b, r, lb, ub)
+
+    def build(self, qs: Sequence[Any], dt: float | None = None) -> QPProblem:
+        """The stacked QP of one step from configurations ``qs`` (one (n_i,) per arm), without
+        solving it: H (N, N) block-diagonal, f (N,), G, h with every collision row (arm-to-arm
+        rows on both arms' columns), A, b the equalities, lb, ub the simple bounds, r the
+        tasks' values stacked arm by arm (N = :attr:`n`; columns arm by arm, ``arms[k]``'s
+        from ``sum(n_i for i < k)``)."""
+        qs = [c._check_one(q, f"qs[{k}]") for k, (c, q) in enumerate(zip(self.controllers, qs))]
+        if len(qs) != len(self.arms):
+            raise ValueError(f"qs must hold one configuration per arm ({len(self.arms)})")
+        if any(c.q_ref is None for c in self.controllers):
+            self._reset(qs)
+        for c in self.controllers:
+            c._dt = None if dt is None else as_gain(dt, "dt")
+            c._ahead = None
+        sources, parts = self._assemble(qs)
+        return self._problem(sources, np.concatenate([p[1] for p in parts]))
+
+    def _solve(self, sources: list, x_pred: np.ndarray) -> QPSolution:
+        if self.solver == "daqp":
+            return self.qp.solve(sources, x_pred)
+        qp = self._problem(sources, np.zeros(0))
+        return solve_qp(qp.H, qp.f, qp.G, qp.h, qp.A, qp.b, self.solver, qp.lb, qp.ub)
 
     def _row_values(self, s: Any, x: np.ndarray) -> np.ndarray:
         """(m,) G x of a source's rows, both blocks."""
