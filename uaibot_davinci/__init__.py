@@ -16,8 +16,8 @@ from .collision import (Ball, Box, Cylinder, DistanceResult, PairDistances, Prim
 from .collision.distance import distance
 from .control import (CollisionRows, Constraint, CouplingRows, JointLimitRows,
                       MultiArmController, MultiRunResult, NoTask, PoseTask, VelocityLimits,
-                      PositionTask, QPController, Rows, RunResult, SetupLockRows, StepResult,
-                      Task, default_solver)
+                      PositionTask, QPController, QPProblem, Rows, RunResult, SetupLockRows,
+                      StepResult, StepState, Task, default_solver)
 from .render import Frame, Simulation, result_figures, save_figures
 from .robots import (Coupling, DaVinci, DHChain, LinkGeometry, Manipulator, MeshRef, RigidBody,
                      create_davinci, load_model_data)
@@ -44,6 +44,7 @@ __all__ = [
     "QPController", "MultiArmController", "MultiRunResult", "NoTask", "VelocityLimits",
     "RunResult", "StepResult", "Task", "PoseTask", "PositionTask", "Constraint",
     "Rows", "CollisionRows", "JointLimitRows", "CouplingRows", "SetupLockRows", "default_solver",
+    "StepState", "QPProblem",
     # scenes and rendering
     "scenes", "analysis", "Simulation", "Frame", "result_figures", "save_figures",
 ]

@@ -497,6 +497,7 @@ class DistanceEngine:
         self._no_qp = (np.zeros((1, arm.n)), np.zeros(arm.n + 1), np.zeros(arm.n + 1),
                        np.zeros(arm.n + 1, dtype=np.int32))
         self._no_other = np.zeros((1, 0))
+        self._place_args: list | None = None       # set_other_frames' per-arm arguments
         self._no_row_other = np.zeros(1, dtype=np.int64)
         self.n_rows_written = 0
         self._no_check = np.full(len(self._ca), np.inf)
@@ -594,13 +595,14 @@ class DistanceEngine:
     def set_other_frames(self, frames: Sequence[np.ndarray]) -> None:
         """Place the other arms by their frames (one (n_i+1, 4, 4) per OtherArm, in order),
         computed by the caller (a multi-arm step computes each arm's kinematics once)."""
-        for i, ((f, off), F) in enumerate(zip(self._other_slots, frames)):
-            o = f.other
-            Fo = self._F_others[i, :o.n + 1]
+        if self._place_args is None:
+            self._place_args = [(self._F_others[i, :f.other.n + 1], f.other.kernel_arrays, off)
+                                for i, (f, off) in enumerate(self._other_slots)]
+        rot, pos, lo, hi = self._rot, self._pos, self._lo, self._hi
+        for (Fo, ka, off), F in zip(self._place_args, frames):
             Fo[...] = F
-            ka = o.kernel_arrays
-            kernels.place_primitives(Fo, ka.link, ka.local, ka.kind, ka.half, self._rot,
-                                     self._pos, self._lo, self._hi, off)
+            kernels.place_primitives(Fo, ka.link, ka.local, ka.kind, ka.half, rot, pos, lo, hi,
+                                     off)
 
     @property
     def other_arms(self) -> list:
