@@ -405,7 +405,7 @@ def test_penetration_is_red_where_the_distance_says(cli_pages):
     for frame, expect in ((k0, True), (0, False)):
         run_browser(url(page, f"#frame={frame}"), work, screenshot=work / f"f{frame}.png")
         red = is_red(read_png(work / f"f{frame}.png")).sum()
-        assert (red > 300) == expect and (expect or red < 40), (frame, red)
+        assert (red > 300) == expect and (expect or red < 10), (frame, red)
 
 
 def test_pair_closer_than_d_safe_is_amber(tmp_path, pages):

@@ -241,6 +241,15 @@
     var on = showHighlight();
     root.setAttribute("data-ud-red", String(on ? nRed : 0));
     root.setAttribute("data-ud-amber", String(on ? nAmber : 0));
+    legendCount("red", on ? nRed : 0);
+    legendCount("amber", on ? nAmber : 0);
+  }
+  function legendCount(which, n) {
+    var box = document.getElementById("ud-leg-" + which), text = document.getElementById("ud-leg-" + which + "-n");
+    if (!box) return;
+    box.style.background = n ? C[which] : "transparent";
+    box.style.borderColor = n ? "rgba(0,0,0,0.25)" : "#8a8f98";
+    text.textContent = n ? "(" + n + " bodies now)" : "(none now)";
   }
   function fmtDist(d) {
     if (!isFinite(d)) return "&gt; " + Math.round(1000 * AN.measure) + " mm";
@@ -248,7 +257,8 @@
   }
   function chip(d, text) {
     var cls = d < 0 ? "ud-chip ud-red" : (d < AN.dSafe ? "ud-chip ud-amber" : "");
-    return cls ? '<span class="' + cls + '">' + text + "</span>" : text;
+    return '<span class="' + cls + '" title="' + (isFinite(d) ? d.toFixed(6) + " m" : "no pair within " + AN.measure + " m") +
+           '">' + text + "</span>";
   }
   var readout = document.getElementById("ud-readout");
   function showReadout(k) {
@@ -648,9 +658,9 @@
   // ------------------------------------------------------------------ legend
   (function () {
     var items = [];
-    function sw(color, text, bar) {   // bar: a thin line sample (the highlight colours stay rare on screen)
-      items.push('<div class="item"><span class="sw' + (bar ? " bar" : "") + '" style="background:' + color +
-                 '"></span>' + text + "</div>");
+    function sw(color, text, bar, id) {   // bar: a thin line sample
+      items.push('<div class="item"><span class="sw' + (bar ? " bar" : "") + '"' + (id ? ' id="' + id + '"' : "") +
+                 ' style="background:' + color + '"></span>' + text + "</div>");
     }
     var rec = D.arms.filter(function (a) { return a.controlled; });
     rec.forEach(function (a) { sw(a.color, a.label + (rec.length === 1 ? " (recorded)" : "")); });
@@ -659,8 +669,10 @@
     if (idle.length) sw(idle[0].color, idle.length === 1 ? idle[0].label : "other arms");
     if (D.bodies.some(function (b) { return b.r === "obst"; })) sw(D.bodies.filter(function (b) { return b.r === "obst"; })[0].c, "obstacles");
     if (AN) {
-      sw(C.amber, "amber: closer than d_safe = " + (1000 * AN.dSafe).toFixed(0) + " mm", true);
-      sw(C.red, "red: in penetration (signed distance &lt; 0)", true);
+      // the highlight samples are coloured only while that highlight is on screen (so that
+      // red / amber on the page always mean a pair, never the legend)
+      sw("transparent", "amber: closer than d_safe = " + (1000 * AN.dSafe).toFixed(0) + " mm <span id=ud-leg-amber-n></span>", false, "ud-leg-amber");
+      sw("transparent", "red: in penetration (signed distance &lt; 0) <span id=ud-leg-red-n></span>", false, "ud-leg-red");
       sw("#30343b", "closest pair per arm (witness points)", true);
     }
     var axesText = '<span style="color:#e8459a">x</span> <span style="color:#1f9d3a">y</span> <span style="color:#2563eb">z</span>';
