@@ -180,12 +180,12 @@
   // ------------------------------------------------ distances: highlights, closest pairs
   var C = D.colors || { amber: "#ffb000", red: "#e0101a" };
   var AMBER = new THREE.Color(C.amber), RED = new THREE.Color(C.red), CALM = new THREE.Color("#30343b");
-  var AN = D.analysis, nArms = 0, nFam = 0, dist = null, cl = null, clD = null, clF = null, err = null;
+  var AN = D.analysis, nArms = 0, nFam = 0, dist = null, cl = null, clD = null, err = null;
   var hlOff = null, hlCode = null, lit = [], closestGroup = null, closestParts = [];
   if (AN) {
     nArms = AN.arms.length; nFam = AN.families.length;
     dist = arr(AN.dist, "f4"); cl = arr(AN.closest, "f4"); clD = arr(AN.closest_d, "f4");
-    clF = arr(AN.closest_f, "f4"); err = arr(AN.err, "f4");
+    err = arr(AN.err, "f4");
     hlOff = arr(AN.hl.off, "u4"); hlCode = arr(AN.hl.code, "u4");
     closestGroup = new THREE.Group();
     for (var a = 0; a < nArms; a++) {

@@ -566,7 +566,6 @@ class Simulation:
         chests: list[RigidBody] = []
         focus: list[np.ndarray] = []                       # (k, 3) points to frame
         arms_meta: list[dict[str, Any]] = []
-        frames_H: dict[int, np.ndarray] = {}
         frames_meta: list[dict[str, Any]] = []
         paths: list[np.ndarray] = []
         n_rigid = n_obst = n_frame = 0
@@ -579,7 +578,6 @@ class Simulation:
                 Q = configs[tr.label] if moving else arm.q0[None, :]
                 F = arm.frames(Q)  # (F, n+1, 4, 4) from our kinematics
                 H = arm.primitive_htm_from_frames(F)  # (F, m, 4, 4)
-                frames_H[id(arm)] = F
                 packed = arm.primitive_arrays_from_frames(F[0])  # kinds and half sizes per row
                 kinds, halves = packed.kind, packed.half
                 for j in range(arm.n_primitives):
@@ -660,8 +658,8 @@ class Simulation:
             warnings.warn(f"{len(missing)} of {len(meshes)} mesh files not found in {self.meshes} "
                           f"(e.g. {', '.join(missing[:3])}); their links keep the primitives and "
                           "the page says so", stacklevel=3)
-        analysis = self._analyse(moving_tracks, configs, frames_H, obstacles, obstacle_body,
-                                 chests, chest_body, prim_body) if self.highlight else None
+        analysis = self._analyse(moving_tracks, configs, obstacles, obstacle_body, chests,
+                                 chest_body, prim_body) if self.highlight else None
         static = np.stack(bodies.static) if bodies.static else np.zeros((0, 3, 4))
         moving = np.stack(bodies.moving, axis=1) if bodies.moving else np.zeros((nf, 0, 3, 4))
         view = None
@@ -717,7 +715,7 @@ class Simulation:
         return data
 
     def _analyse(self, tracks: list[_Track], configs: dict[str, np.ndarray],
-                 frames_H: dict[int, np.ndarray], obstacles: list[Any], obstacle_body: list[int],
+                 obstacles: list[Any], obstacle_body: list[int],
                  chests: list[RigidBody], chest_body: dict[tuple[int, int], int],
                  prim_body: dict[tuple[int, int, int], int]) -> dict[str, Any] | None:
         """Distances of the recorded arms at every frame: the page's highlights, closest pairs
@@ -728,23 +726,24 @@ class Simulation:
 
         Per frame k: ``hl`` codes ``4 * body + level`` (level 1: 0 <= d < d_safe, amber;
         2: d < 0, red) for both bodies of every such pair; per recorded arm the closest pair
-        (``closest``: (F, A, 2, 3) witness points, ``closest_d`` (F, A) m, ``closest_f`` (F, A)
-        family index); per family the closest distance (``dist`` (F, nfam) m, inf: no pair)
-        and per arm the task error (``err`` (F, A, 2): m, deg; NaN: none).
+        (``closest``: (F, A, 2, 3) witness points, ``closest_d`` (F, A) m); per family the
+        scene has (``families``) the closest distance (``dist`` (F, nfam) m, inf: no pair
+        within :data:`MEASURE_DIST`) and per arm the task error (``err`` (F, A, 2): m, deg;
+        NaN: none).
         """
         if not tracks:
             return None
         times = self.times
         nf = times.shape[0]
         d_safe = self._d_safe()
-        families = ["external", "chest", "self"] + (["arms"] if self._arm_pairs else [])
+        families = (["external"] if obstacles else []) + (["chest"] if chests else []) + \
+            ["self"] + (["arms"] if self._arm_pairs else [])
         fam_index = {f: i for i, f in enumerate(families)}
         A = len(tracks)
         arm_slot = {id(tr.arm): a for a, tr in enumerate(tracks)}
         dist = np.full((nf, len(families)), np.inf)
         closest = np.full((nf, A, 2, 3), np.nan)
         closest_d = np.full((nf, A), np.inf)
-        closest_f = np.full((nf, A), -1.0)
         levels: list[dict[int, int]] = [{} for _ in range(nf)]
         near: list[np.ndarray] = []
 
@@ -764,7 +763,6 @@ class Simulation:
                     # where the separating translation (depth along the normal) takes it
                     closest[k, a, 1] = rows.point_obstacle[i] if d[i] >= 0 else \
                         rows.point_robot[i] - d[i] * rows.normal[i]
-                    closest_f[k, a] = fi
             close = np.flatnonzero(d < 0.1)
             if close.size and k % 4 == 0:
                 near.append(rows.point_robot[close])
@@ -824,22 +822,16 @@ class Simulation:
                  for lv_k in levels]
         off = np.concatenate([[0], np.cumsum([len(c) for c in codes])])
         allc = np.concatenate(codes) if off[-1] else np.zeros(0, dtype=np.int64)
-        used = [f for f in families if np.isfinite(dist[:, fam_index[f]]).any()] or families[:1]
-        cols = [fam_index[f] for f in used]
-        remap = {fam_index[f]: i for i, f in enumerate(used)}
-        cf = np.vectorize(lambda x: remap.get(int(x), -1), otypes=[float])(closest_f) \
-            if closest_f.size else closest_f
         return {
             "dSafe": d_safe,
             "measure": MEASURE_DIST,
-            "families": used,
-            "labels": [_FAMILY_LABEL.get(f, f) for f in used],
+            "families": families,
+            "labels": [_FAMILY_LABEL.get(f, f) for f in families],
             "arms": [tr.label for tr in tracks],
             "errPose": [bool(tr.err_pose) for tr in tracks],
-            "dist": b64(dist[:, cols], "f4"),
+            "dist": b64(dist, "f4"),
             "closest": b64(closest, "f4"),
             "closest_d": b64(closest_d, "f4"),
-            "closest_f": b64(cf, "f4"),
             "err": b64(err, "f4"),
             "hl": {"off": b64(off, "u4"), "code": b64(allc, "u4")},
             "near": np.concatenate(near) if near else np.zeros((0, 3)),
