@@ -253,3 +253,24 @@ def test_the_multi_arm_build_holds_every_row_and_its_optimum_is_the_step():
     other = ud.MultiArmController(cart.arms, sc.targets, solver="quadprog", **kw)
     x = np.concatenate(other.step(qs)["qdot"])
     assert (qp.G @ x <= qp.h + 1e-6).all() and np.abs(qp.A @ x - qp.b).max() < 1e-8
+
+
+def test_figures_and_comparisons_read_each_tasks_errors(scene):
+    """With two tasks r is their values stacked: the task figure plots each task's recorded
+    errors (lengths and angles on their own axes), not r as if it were one pose."""
+    arm = scene.arm
+    tip = arm.fkm(scene.q_start)
+    tip[:3, 3] += [0.01, 0.0, -0.01]
+    ctrl = QPController(arm, tasks=[PoseTask(scene.target), PositionTask(tip, weight=0.2,
+                                                                         name="tip")])
+    res = ctrl.run(scene.q_start, max_steps=30)
+    fig = res.figures()["task_error"]
+    names = [tr.name for tr in fig.data]
+    assert names == ["pose:position_m (m)", "tip:position_m (m)", "pose:x_axis_deg (deg)",
+                     "pose:y_axis_deg (deg)", "pose:z_axis_deg (deg)"]
+    np.testing.assert_allclose(fig.data[1].y, np.linalg.norm(
+        np.array([arm.fkm(q)[:3, 3] for q in res.q]) - tip[:3, 3], axis=1), atol=1e-12)
+    row = ud.analysis.comparison_rows({"two tasks": res})[0]
+    assert row["final_position_error_m"] == pytest.approx(res.task_errors["pose:position_m"][-1])
+    cmp = ud.analysis.comparison_figures({"two tasks": res})["task_error"]
+    np.testing.assert_allclose(cmp.data[0].y, res.task_errors["pose:position_m"])

@@ -635,6 +635,30 @@ def _stat(x: np.ndarray) -> tuple[float, float]:
     return (float(x.mean()), float(x.std())) if x.size else (float("nan"), float("nan"))
 
 
+def _pose_errors(res: Any) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """(T,) position error (m) and largest axis angle (deg) of a run's first pose-like task:
+    from its recorded ``task_errors``, or, for a result without them, from r laid out as
+    the thesis's pose task (3.1)."""
+    errs = getattr(res, "task_errors", None) or {}
+    if errs:
+        pos = next((np.asarray(v) for k, v in errs.items() if k.endswith(":position_m")), None)
+        task = next((k.split(":")[0] for k in errs if k.endswith(":x_axis_deg")), None)
+        ang = None if task is None else np.max([errs[f"{task}:{a}_axis_deg"] for a in "xyz"],
+                                               axis=0)
+        return pos, ang
+    r = np.asarray(res.r, dtype=float)
+    if r.ndim != 2 or r.shape[1] < 3:
+        return None, None
+    ang = np.degrees(np.arccos(np.clip(1.0 - r[:, 3:6], -1.0, 1.0))).max(axis=1) \
+        if r.shape[1] >= 6 else None
+    return np.linalg.norm(r[:, :3], axis=1), ang
+
+
+def _final_position_error(res: Any) -> float | None:
+    pos, _ = _pose_errors(res)
+    return float(pos[-1]) if pos is not None and len(pos) else None
+
+
 def comparison_rows(runs: Mapping[str, Any], obstacles: Any = None) -> list[dict[str, Any]]:
     """One dict per run (thesis Table 2 and the numbers of section 4).
 
@@ -660,7 +684,7 @@ def comparison_rows(runs: Mapping[str, Any], obstacles: Any = None) -> list[dict
             "min_wall_dist_m": float(ext.min()) if ext.size and np.isfinite(ext.min()) else None,
             "rows_min": int(res.n_rows.min()), "rows_mean": float(res.n_rows.mean()),
             "rows_max": int(res.n_rows.max()),
-            "final_position_error_m": float(np.max(np.abs(res.r[-1, :3]))) if res.steps else None,
+            "final_position_error_m": _final_position_error(res),
         }
         if obstacles is not None:
             Q = np.vstack([res.q, res.q_final[None, :]])
@@ -739,9 +763,13 @@ def comparison_figures(runs: Mapping[str, Any], obstacles: Any = None) -> dict[s
                                         "largest axis misalignment (deg)"))
     for k, (label, res) in enumerate(runs.items()):
         c = colors[k % len(colors)]
-        fig.add_trace(go.Scatter(x=res.t, y=np.linalg.norm(res.r[:, :3], axis=1), mode="lines",
+        pos, ang = _pose_errors(res)
+        if pos is None:
+            continue
+        fig.add_trace(go.Scatter(x=res.t, y=pos, mode="lines",
                                  name=label, line=dict(color=c), legendgroup=label), row=1, col=1)
-        ang = np.degrees(np.arccos(np.clip(1.0 - res.r[:, 3:], -1.0, 1.0))).max(axis=1)
+        if ang is None:
+            continue
         fig.add_trace(go.Scatter(x=res.t, y=ang, mode="lines", name=label, showlegend=False,
                                  line=dict(color=c), legendgroup=label), row=2, col=1)
     fig.update_layout(title="Task error over time", **{**layout, "height": 560})

@@ -5,7 +5,8 @@ fields are missing or None is skipped):
 
 - ``t`` (T,) s; without it the x axis is the step number;
 - ``r`` (T, 6) task error (3.1): position p_e - p_tg (m), then 1 - x_tg.x_e, 1 - y_tg.y_e,
-  1 - z_tg.z_e;
+  1 - z_tg.z_e; with several tasks, ``task_errors`` (``"<task>:<error>"`` -> (T,)) instead,
+  lengths and angles on their own axes;
 - ``q``, ``qdot`` (T, n) joint positions and velocities: revolute joints in rad (or degrees
   with ``degrees=True``), prismatic ones in m, each kind on its own axis (its joint type from
   ``arm.joint_types``);
@@ -178,7 +179,29 @@ def result_figures(res: Any, degrees: bool = False, label: str | None = None) ->
         return figs
 
     r = _field(res, "r", n_steps, 2)
-    if r is not None and r.shape[1] != 6:  # another task: its components on one plot
+    errs = getattr(res, "task_errors", None) or {}
+    if len({k.split(":")[0] for k in errs}) > 1:
+        # several tasks: r is their values stacked; plot each task's own errors instead,
+        # lengths (m) and angles (deg) on their own axes
+        groups = [("m", [k for k in errs if k.endswith("_m")]),
+                  ("deg", [k for k in errs if k.endswith("_deg")])]
+        groups.append(("-", [k for k in errs if not k.endswith(("_m", "_deg"))]))
+        groups = [(u, ks) for u, ks in groups if ks]
+        fig = make_subplots(rows=len(groups), cols=1, shared_xaxes=True, vertical_spacing=0.08)
+        for row, (unit, keys) in enumerate(groups, start=1):
+            for i, k in enumerate(keys):
+                y = np.asarray(errs[k], dtype=float)
+                if y.shape != (n_steps,):
+                    raise ValueError(f"res.task_errors[{k!r}] must have shape ({n_steps},), "
+                                     f"got {y.shape}")
+                fig.add_trace(go.Scatter(x=x, y=y, name=f"{k} ({unit})", mode="lines",
+                                         line=dict(color=_COLORS[i % len(_COLORS)])),
+                              row=row, col=1)
+            fig.update_yaxes(title_text=unit, row=row, col=1)
+        _layout(fig, prefix + "Task errors", None)
+        fig.update_xaxes(title_text=xtitle, row=len(groups), col=1)
+        figs["task_error"] = fig
+    elif r is not None and r.shape[1] != 6:  # another task: its components on one plot
         fig = go.Figure()
         for i in range(r.shape[1]):
             fig.add_trace(go.Scatter(x=x, y=r[:, i], name=f"r{i + 1}", mode="lines",
