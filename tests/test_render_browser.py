@@ -22,7 +22,10 @@ How it works (no browser-automation package needed):
   under the closest pair's witness point (projected to the screen by the page's own camera,
   ``data-ud-closest``) is red, or amber for a pair just closer than d_safe; the readout
   prints the closest distance; at 460 x 400 the control bar is one row on screen and the
-  robot is not covered.
+  robot is not covered; every button, key and layer switch does what it says.
+- pixel positions: ``--dump-dom`` lays a page out at a smaller window than ``--screenshot``
+  shows it (chromium's headless window), so the tests that compare a projected point with a
+  pixel show the page in a fixed-size iframe (:func:`framed`) in both runs.
 
 chromium is required: install it with ``apt-get install -y chromium`` (``.ci/run`` does).
 """
@@ -313,7 +316,7 @@ def patch(img: np.ndarray, x: float, y: float, r: int = 2) -> np.ndarray:
 
 
 def framed(page: Path, size: tuple[int, int], *, frame: int | None = None,
-           view: str | None = None) -> Path:
+           view: str | None = None, script: str = "") -> Path:
     """A host page showing ``page`` in an iframe of exactly ``size`` CSS px at the top left.
 
     Headless chromium lays a page out at its own window size first (``--dump-dom``: 640 x 337
@@ -321,14 +324,17 @@ def framed(page: Path, size: tuple[int, int], *, frame: int | None = None,
     fixed-size iframe the viewer sees the same viewport in both runs, so that a point it
     projects (``data-ud-closest``) lands on the same pixel of the screenshot. The iframe's
     attributes (state, errors, layout) are copied to the host's ``<html>`` once it is ready;
-    ``frame`` / ``view`` are set through the viewer's hooks (what ``#frame=`` / ``#view=`` do).
+    ``frame`` / ``view`` are set through the viewer's hooks (what ``#frame=`` / ``#view=`` do);
+    ``script`` runs next, with ``v`` (the viewer's hooks), ``doc`` (the iframe's document) and
+    ``win`` (its window) defined.
     """
     import html as html_lib
 
     w, h = size
-    host = page.with_name(f"{page.stem}-{w}x{h}-{frame}-{view}.html")
+    host = page.with_name(f"{page.stem}-{w}x{h}-{frame}-{view}-{abs(hash(script))}.html")
     steps = (f"v.showFrame({frame}); v.pause();" if frame is not None else "") + \
-        (f"v.view({json.dumps(view)});" if view else "")
+        (f"v.view({json.dumps(view)});" if view else "") + \
+        "var doc = f.contentDocument, win = f.contentWindow;" + script
     host.write_text(
         "<!DOCTYPE html><html><body style='margin:0;overflow:hidden;background:#fff'>"
         f"<iframe id='f' style='position:absolute;left:0;top:0;width:{w}px;height:{h}px;border:0' "
@@ -537,3 +543,52 @@ def test_autoplay_option(tmp_path, pages):
         sim.record(res)
         attrs = assert_clean(run_browser(url(sim.save(tmp_path / f"a{autoplay}.html")), pages["work"]))
         assert (int(attrs["data-ud-frame"]) > 0) == autoplay, attrs["data-ud-frame"]
+
+
+
+def test_every_control_works_without_errors(cli_pages):
+    """Click, type and toggle everything in the bar and the menu (what a user does first),
+    then check the state each step should have left and that no script error happened."""
+    page = cli_pages / "thesis" / "no_collision_rows" / "animation.html"
+    script = """
+      function el(id) { return doc.getElementById(id); }
+      function click(id) { el(id).click(); }
+      function key(k) { win.dispatchEvent(new win.KeyboardEvent('keydown', {key: k})); }
+      function note(name, value) { doc.documentElement.setAttribute('data-t-' + name, String(value)); }
+      var html = doc.documentElement;
+      click('ud-next'); click('ud-next'); click('ud-prev'); note('after-steps', html.getAttribute('data-ud-frame'));
+      var s = el('ud-slider'); s.value = '40'; s.dispatchEvent(new win.Event('input'));
+      note('after-slider', html.getAttribute('data-ud-frame') + '/' + html.getAttribute('data-ud-red'));
+      key('ArrowRight'); note('after-key', html.getAttribute('data-ud-frame'));
+      var start = html.getAttribute('data-ud-camera');
+      var sel = el('ud-views'); sel.value = 'top'; sel.dispatchEvent(new win.Event('change'));
+      note('top', html.getAttribute('data-ud-camera'));
+      click('ud-reset'); note('reset-same', html.getAttribute('data-ud-camera') === start);
+      sel.value = 'side'; sel.dispatchEvent(new win.Event('change')); key('r');
+      note('key-reset-same', html.getAttribute('data-ud-camera') === start);
+      click('ud-more'); note('menu', el('ud-menu').classList.contains('open'));
+      ['ud-show-prims', 'ud-show-highlight', 'ud-show-paths', 'ud-show-frames', 'ud-show-grid',
+       'ud-show-legend', 'ud-loop'].forEach(function (id) { el(id).click(); });
+      note('red-off', html.getAttribute('data-ud-red'));
+      ['ud-show-prims', 'ud-show-highlight', 'ud-show-paths', 'ud-show-frames', 'ud-show-grid',
+       'ud-show-legend', 'ud-loop'].forEach(function (id) { el(id).click(); });
+      note('red-on', html.getAttribute('data-ud-red'));
+      el('ud-speed').value = '4'; el('ud-speed').dispatchEvent(new win.Event('change'));
+      el('ud-legend-head').click(); note('legend', html.getAttribute('data-ud-legend'));
+      click('ud-play'); note('playing', html.getAttribute('data-ud-playing'));
+      key(' '); note('paused', html.getAttribute('data-ud-playing'));
+      click('ud-note-close');
+    """
+    host = framed(page, (800, 560), script=script)
+    attrs = assert_clean(run_browser(url(host), cli_pages / "runs"))
+    assert attrs["data-t-after-steps"] == "1" and attrs["data-t-after-key"] == "41"
+    frame, red = attrs["data-t-after-slider"].split("/")
+    assert frame == "40" and int(red) >= 2          # 1.2 s: inside the wall
+    top = json.loads(attrs["data-t-top"])
+    d = np.array(top["eye"]) - np.array(top["target"])
+    assert d[2] > 0.99 * np.linalg.norm(d)
+    assert attrs["data-t-reset-same"] == "true" and attrs["data-t-key-reset-same"] == "true"
+    assert attrs["data-t-menu"] == "true"
+    assert attrs["data-t-red-off"] == "0" and int(attrs["data-t-red-on"]) >= 2   # the layer switch
+    assert attrs["data-t-legend"] == "closed"       # 800 x 560 opens it; the click closed it
+    assert attrs["data-t-playing"] == "1" and attrs["data-t-paused"] == "0"
