@@ -579,6 +579,15 @@ class QPController:
                              np.array([c.leader for c in cp], dtype=np.int64),
                              np.array([c.ratio for c in cp], dtype=np.float64))
         self._lock_joints = np.ascontiguousarray(arm.setup_joints, dtype=np.int64)
+        # the fixed rows' kernel (control.kernels.fixed_rows): which families, their gains
+        self._fixed_families = (self._limits, self._speeds, self._lock, self._coupling)
+        self._fixed_flags = np.array([c is not None for c in self._fixed_families],
+                                     dtype=np.bool_)
+        self._fixed_counts = np.zeros(4, dtype=np.int64)
+        self._no_speeds = np.zeros(n)
+        self._revolute = arm.kernel_arrays.revolute
+        self._J6 = np.empty((6, n))
+        self._Jr6 = np.empty((6, n))
         self._n_eq = n_eq
         # a second set for the guarantee's check at the next configuration (its own arrays:
         # a re-solve after the check still needs this step's rows): when the step is taken
@@ -623,7 +632,6 @@ class QPController:
         task value r, the rows per family and the step's distances. ``F``: the frames at q
         when the caller has them."""
         arm = self.arm
-        n = arm.n
         ahead, self._ahead = self._ahead, None
         if ahead is not None and not kernels.same_vector(ahead[0], q):
             ahead = None
@@ -634,15 +642,25 @@ class QPController:
         elif F is None:
             F = arm.frames(q)
         self._frames = F                     # (n+1, 4, 4) at q: the step's kinematics, once
-        rs = []
-        for i, task in enumerate(self.tasks):      # sum_i w_i ||J_i qdot + K_i r_i||^2
-            r, Jr = task.evaluate(arm, F)
-            K = self.K if task.gain is None else task.gain
-            # a moving target: ||J qdot + K r + r_t||^2, to follow it rather than lag it
-            r_obj = r + task.feedforward() / K if task.moving else r
-            kernels.objective(Jr, r_obj, K, task.weight, self.damping, self._H, self._f, i > 0)
-            rs.append(r)
-        r = rs[0] if len(rs) == 1 else np.concatenate(rs)
+        task = self.task
+        if len(self.tasks) == 1 and type(task) is PoseTask and not task.moving:
+            # the thesis's case, in one compiled call
+            r = np.empty(6)
+            kernels.pose_objective(F, self._revolute, arm.htm_n_eef, task.target,
+                                   self.K if task.gain is None else task.gain, task.weight,
+                                   self.damping, task._T, self._J6, r, self._Jr6, self._H,
+                                   self._f)
+        else:
+            rs = []
+            for i, task in enumerate(self.tasks):      # sum_i w_i ||J_i qdot + K_i r_i||^2
+                r, Jr = task.evaluate(arm, F)
+                K = self.K if task.gain is None else task.gain
+                # a moving target: ||J qdot + K r + r_t||^2, to follow it rather than lag it
+                r_obj = r + task.feedforward() / K if task.moving else r
+                kernels.objective(Jr, r_obj, K, task.weight, self.damping, self._H, self._f,
+                                  i > 0)
+                rs.append(r)
+            r = rs[0] if len(rs) == 1 else np.concatenate(rs)
         counts: dict[str, int] = {}
         ranges: dict[str, tuple[int, int]] = {}
         dist, written = None, 0
@@ -652,25 +670,20 @@ class QPController:
             self._swap()
             dist, written = ahead[1], ahead[2]
         bl, bu, C, sense = self._bl, self._bu, self._C, self._sense
-        if self._limits is not None:
-            lim = arm.joint_limits
-            if not (lim.dtype == np.float64 and lim.flags.c_contiguous):
-                lim = np.ascontiguousarray(lim, dtype=np.float64)
-            counts[self._limits.name] = kernels.joint_limit_bounds(q, lim, self._limits.xi, bl,
-                                                                   bu)
-        else:
-            kernels.no_bounds(n, bl, bu)
-        if self._speeds is not None:
-            counts[self._speeds.name] = kernels.velocity_bounds(self._speeds.speeds(arm), bl,
-                                                                bu)
-        if self._lock is not None:
-            counts[self._lock.name] = kernels.lock_bounds(self._lock_joints, bl, bu, sense)
-        row = 0
+        lim = arm.joint_limits
+        if not (lim.dtype == np.float64 and lim.flags.c_contiguous):
+            lim = np.ascontiguousarray(lim, dtype=np.float64)
+        v = self._speeds.speeds(arm) if self._speeds is not None else self._no_speeds
+        fo, le, ra = self._coup_arrays
+        fixed = self._fixed_counts
+        xi = self._limits.xi if self._limits is not None else 0.0
+        sigma = self._coupling.sigma if self._coupling is not None else 0.0
+        row = kernels.fixed_rows(q, self.q_ref, lim, xi, v, self._lock_joints, fo, le, ra,
+                                 sigma, self._fixed_flags, bl, bu, C, sense, fixed)
+        for i, c in enumerate(self._fixed_families):
+            if c is not None:
+                counts[c.name] = int(fixed[i])
         if self._coupling is not None:
-            fo, le, ra = self._coup_arrays
-            row = kernels.coupling_rows(q, self.q_ref, fo, le, ra, self._coupling.sigma, C, bu,
-                                        bl, sense, row)
-            counts[self._coupling.name] = row
             ranges[self._coupling.name] = (0, row)
         if dist is None:
             dist = self.distances.compute_frames(F, self._qp_views)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._numba import njit
+from ..robots.kernels import pose_task
 
 #: What daqp reads as "no bound".
 INF = 1e30
@@ -176,3 +177,37 @@ def gather_rows(C, C2, row_other, other_col, other_n, bu, bl, sense, off, m, col
         taken[i] = True
         row += 1
     return row
+
+
+@njit
+def pose_objective(F, revolute, eef, target, K, weight, damping, T, J, r, Jr, H, f):
+    """One pose task (3.1)-(3.2) and its objective term (2.2) in one call: r (6,), Jr (6, n),
+    T (4, 4), J (6, n) as :func:`~uaibot_davinci.robots.kernels.pose_task`, then H and f as
+    :func:`objective` (the thesis's single task, fixed target: the hot path)."""
+    pose_task(F, revolute, eef, target, T, J, r, Jr)
+    objective(Jr, r, K, weight, damping, H, f, False)
+
+
+@njit
+def fixed_rows(q, q_ref, lim, xi, v, lock, follower, leader, ratio, sigma, flags, bl, bu, C,
+               sense, counts):
+    """Every bound and row that does not come from distances, in one call: the joint-limit
+    bounds (``flags[0]``; else none), the speed limits (``flags[1]``), the setup lock
+    (``flags[2]``) and the coupling equalities from row 0 (``flags[3]``), as
+    :func:`joint_limit_bounds`, :func:`velocity_bounds`, :func:`lock_bounds` and
+    :func:`coupling_rows`; ``counts`` (4,) receives the rows each stands for. Returns the
+    next row."""
+    n = q.shape[0]
+    if flags[0]:
+        counts[0] = joint_limit_bounds(q, lim, xi, bl, bu)
+    else:
+        no_bounds(n, bl, bu)
+        counts[0] = 0
+    counts[1] = velocity_bounds(v, bl, bu) if flags[1] else 0
+    counts[2] = lock_bounds(lock, bl, bu, sense) if flags[2] else 0
+    row = 0
+    if flags[3]:
+        row = coupling_rows(q, q_ref, follower, leader, ratio, sigma, C, bu, bl, sense, 0)
+    counts[3] = row
+    return row
+
