@@ -154,3 +154,16 @@ def test_dh_data_change_through_set_dh_only(rng):
     own = np.zeros(chain.n)
     ud.DHChain(own, own, own, own, "R" * chain.n)
     own[0] = 1.0                              # the caller's arrays stay writable
+
+
+def test_frames_of_a_wrong_length_q_raise_instead_of_writing_out_of_bounds():
+    import uaibot_davinci as ud
+    cart = ud.create_davinci()
+    a0, a1 = cart.arms[0], cart.arms[1]
+    assert a0.n != a1.n
+    with pytest.raises(ValueError, match="shape"):
+        a1.frames(a0.q0)
+    with pytest.raises(ValueError, match="shape"):
+        a1.frames(np.zeros((3, a0.n)))
+    with pytest.raises(ValueError):
+        a1.frames_into(a0.q0, np.empty((a1.n + 1, 4, 4)))

@@ -188,6 +188,9 @@ class DHChain:
         public methods call it.
         """
         q = np.asarray(q, dtype=np.float64)
+        if q.ndim == 0 or q.shape[-1] != self.n:       # the kernel would write out of bounds
+            raise ValueError(f"q must have shape ({self.n},) or (..., {self.n}) for "
+                             f"{self.name!r}, got shape {q.shape}")
         theta, d, ca, sa, a, rev = self._fk
         if q.ndim == 1:
             out = np.empty((self.n + 1, 4, 4))
@@ -201,6 +204,9 @@ class DHChain:
 
     def frames_into(self, q: np.ndarray, out: np.ndarray) -> None:
         """:meth:`frames` of one validated q (n,) written into ``out`` (n+1, 4, 4)."""
+        if q.shape != (self.n,) or out.shape != (self.n + 1, 4, 4):
+            raise ValueError(f"frames_into needs q ({self.n},) and out ({self.n + 1}, 4, 4), "
+                             f"got {q.shape} and {out.shape}")
         theta, d, ca, sa, a, rev = self._fk
         kernels.dh_frames(theta, d, ca, sa, a, rev, self._htm_base, q, out)
 
