@@ -274,3 +274,21 @@ def test_figures_and_comparisons_read_each_tasks_errors(scene):
     assert row["final_position_error_m"] == pytest.approx(res.task_errors["pose:position_m"][-1])
     cmp = ud.analysis.comparison_figures({"two tasks": res})["task_error"]
     np.testing.assert_allclose(cmp.data[0].y, res.task_errors["pose:position_m"])
+
+
+def test_an_arm_of_the_multi_arm_controller_takes_a_list_of_tasks(scene):
+    """targets[i] may be a list of tasks: with one arm the multi-arm controller then takes the
+    steps of QPController(tasks=...) (guarantee on in both)."""
+    arm = scene.arm
+    tip = arm.fkm(scene.q_start)
+    tip[:3, 3] += [0.01, 0.01, 0.0]
+    make = lambda: [PoseTask(scene.target), PositionTask(tip, weight=0.3, name="tip")]
+    a = QPController(arm, tasks=make(), obstacles=scene.walls, chest=scene.chest).run(
+        scene.q_start, max_steps=80)
+    b = ud.MultiArmController([arm], [make()], obstacles=scene.walls, chest=scene.chest).run(
+        [scene.q_start], max_steps=80)
+    assert b.steps == a.steps
+    np.testing.assert_allclose(b.runs[0].q, a.q, atol=1e-9)
+    assert set(b.runs[0].task_errors) == set(a.task_errors)
+    with pytest.raises(TypeError, match="tasks"):
+        ud.MultiArmController([arm], [None], tasks=make())

@@ -117,7 +117,8 @@ class MultiArmController:
     Args:
         arms: the arms to drive together (Manipulators, e.g. ``cart.arms``).
         targets: one per arm: a pose (4, 4), a pose per step (T, 4, 4), a callable t -> (4, 4),
-            a :class:`Task`, or None (no task: the arm only avoids).
+            a :class:`Task`, a list of Tasks (summed with their gains and weights), or None
+            (no task: the arm only avoids).
         obstacles, chest: as for :class:`QPController` (every arm avoids them).
         arm_rows: add the arm-to-arm rows (False: each arm ignores the others).
         arm_pairs_excluded: (link, primitive or None, link, primitive or None) pairs of any
@@ -144,7 +145,7 @@ class MultiArmController:
         if len(targets) != len(arms):
             raise ValueError(f"targets must hold one entry per arm ({len(arms)}), got "
                              f"{len(targets)}")
-        for bad in ("other_arms", "q_others", "task", "target", "guarantee"):
+        for bad in ("other_arms", "q_others", "task", "target", "tasks", "guarantee"):
             if bad in kwargs:
                 raise TypeError(f"MultiArmController does not take {bad!r}")
         self.arms = arms
@@ -155,8 +156,12 @@ class MultiArmController:
         # the arm-to-arm rows with both arms' blocks (the other's into its C_other)
         self.controllers = []
         for i, (arm, tg) in enumerate(zip(arms, targets)):
-            task = tg if isinstance(tg, Task) else (NoTask() if tg is None else PoseTask(tg))
-            c = QPController(arm, task=task, obstacles=obstacles, chest=chest,
+            if isinstance(tg, (list, tuple)) and tg and all(isinstance(t, Task) for t in tg):
+                tasks = list(tg)                          # several tasks for this arm
+            else:
+                tasks = [tg if isinstance(tg, Task) else (NoTask() if tg is None
+                                                           else PoseTask(tg))]
+            c = QPController(arm, tasks=tasks, obstacles=obstacles, chest=chest,
                              other_arms=arms[i + 1:], arm_rows=self.arm_rows,
                              arm_pairs_excluded=arm_pairs_excluded, guarantee=False, **kwargs)
             if i + 1 < len(arms):
