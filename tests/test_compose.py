@@ -169,7 +169,8 @@ def test_bad_compositions_are_named(scene):
         PositionTask(scene.target, gain=float("nan"))
 
 
-def test_the_lazy_stacked_solve_is_the_full_problems_optimum():
+@pytest.mark.parametrize("blocks", [False, True])
+def test_the_lazy_stacked_solve_is_the_full_problems_optimum(blocks):
     """control.stacked solves with only the rows that can matter, gathered from a predicted
     step; whatever the prediction, its answer must be the optimum of the QP with every row:
     random block-diagonal problems (three 'arms', rows on one arm or on two, equalities,
@@ -181,7 +182,7 @@ def test_the_lazy_stacked_solve_is_the_full_problems_optimum():
     off = np.cumsum([0] + ns)
     N = int(off[-1])
     for trial in range(20):
-        st = StackedQP(N, capacity=8)
+        st = StackedQP(N, capacity=8, blocks=off if blocks else None)   # (in u = T^-1 x)
         H = np.zeros((N, N))
         for k, n in enumerate(ns):
             M = rng.normal(size=(n, n))
@@ -190,8 +191,12 @@ def test_the_lazy_stacked_solve_is_the_full_problems_optimum():
         st.f[:] = 5 * rng.normal(size=N)
         bl, bu = st.bounds
         bl[:], bu[:] = -1.0, 1.0
+        lock = int(rng.integers(N))                   # one joint held: lb = ub = 0
+        bl[lock] = bu[lock] = 0.0
+        st.sense[lock] = 5
         sources, G, h, A, b = [], [], [], [], []
         x0 = rng.uniform(-0.5, 0.5, N)                  # a feasible point: rows hold at x0
+        x0[lock] = 0.0
         for k, n in enumerate(ns):
             m, m_eq = 60 + 10 * k, 1
             C = rng.normal(size=(m, n))
@@ -219,8 +224,10 @@ def test_the_lazy_stacked_solve_is_the_full_problems_optimum():
             blocks = (C2, row_other, np.array(off[k + 1:-1], dtype=np.int64),
                       np.array(ns[k + 1:], dtype=np.int64)) if others else None
             sources.append(st.source(C, hb, lb, sense, n, m, int(off[k]), blocks))
+        lo, hi = np.full(N, -1.0), np.full(N, 1.0)
+        lo[lock] = hi[lock] = 0.0
         full = solve_qp(H, st.f.copy(), np.array(G), np.array(h), np.array(A), np.array(b),
-                        "quadprog", np.full(N, -1.0), np.full(N, 1.0))
+                        "quadprog", lo, hi)
         assert full.found
         x_pred = rng.normal(size=N) * (trial % 3)           # zero, rough and wild guesses
         sol = st.solve(sources, x_pred)

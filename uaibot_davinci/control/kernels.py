@@ -211,3 +211,85 @@ def fixed_rows(q, q_ref, lim, xi, v, lock, follower, leader, ratio, sigma, flags
     counts[3] = row
     return row
 
+
+
+@njit
+def unit_hessian(H, off, T):
+    """T (N, N) with T^T H T = I for a block-diagonal H (blocks off[k]:off[k+1]): per block
+    H_k = L L^T (Cholesky) and T_k = L^-T. Returns False when a block is not positive
+    definite. Zeros of T outside the blocks are left as they are (the caller's)."""
+    for k in range(off.shape[0] - 1):
+        a, b = off[k], off[k + 1]
+        n = b - a
+        L = np.zeros((n, n))
+        for i in range(n):
+            for j in range(i + 1):
+                s = H[a + i, a + j]
+                for p in range(j):
+                    s -= L[i, p] * L[j, p]
+                if i == j:
+                    if s <= 0.0:
+                        return False
+                    L[i, i] = np.sqrt(s)
+                else:
+                    L[i, j] = s / L[j, j]
+        # W = L^-1 (lower), column by column; T_k = W^T
+        for c in range(n):
+            for i in range(n):
+                s = 1.0 if i == c else 0.0
+                for p in range(c, i):
+                    s -= L[i, p] * T[a + c, a + p]
+                T[a + c, a + i] = s / L[i, i] if i >= c else 0.0
+    return True
+
+
+@njit
+def unit_problem(T, off, f, Cs, rows, bu, bl, sense, Ct, ft, bt, blt, st):
+    """The stacked QP in u = T^-1 x (``unit_hessian``): 1/2 u^T u + (T^T f)^T u, its rows
+    Cs T and the simple bounds of x as the rows of T, written to ``Ct`` (N + rows, N),
+    ``ft``, ``bt``, ``blt``, ``st`` (daqp's form, without simple bounds)."""
+    N = f.shape[0]
+    K = off.shape[0] - 1
+    for k in range(K):
+        a, b = off[k], off[k + 1]
+        for i in range(a, b):
+            s = 0.0
+            for j in range(a, b):
+                s += T[j, i] * f[j]
+            ft[i] = s
+    for i in range(N):
+        for j in range(N):
+            Ct[i, j] = T[i, j]
+        bt[i] = bu[i]
+        blt[i] = bl[i]
+        st[i] = sense[i]
+    for r in range(rows):
+        o = N + r
+        for k in range(K):
+            a, b = off[k], off[k + 1]
+            used = False
+            for j in range(a, b):
+                if Cs[r, j] != 0.0:
+                    used = True
+                    break
+            for i in range(a, b):
+                s = 0.0
+                if used:
+                    for j in range(a, i + 1):
+                        s += Cs[r, j] * T[j, i]
+                Ct[o, i] = s
+        bt[o] = bu[N + r]
+        blt[o] = bl[N + r]
+        st[o] = sense[N + r]
+
+
+@njit
+def from_unit(T, off, u, x):
+    """x = T u (block upper triangular T)."""
+    for k in range(off.shape[0] - 1):
+        a, b = off[k], off[k + 1]
+        for i in range(a, b):
+            s = 0.0
+            for j in range(i, b):
+                s += T[i, j] * u[j]
+            x[i] = s

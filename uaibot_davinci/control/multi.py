@@ -183,7 +183,7 @@ class MultiArmController:
             fams = [f for f in c.distances.families if isinstance(f, OtherArm)]
             for j, f in zip(range(i + 1, len(arms)), fams):
                 self.pair_families[(i, j)] = f.name
-        self.qp = StackedQP(int(self._off[-1]))
+        self.qp = StackedQP(int(self._off[-1]), blocks=self._off)
         self._x_prev = np.zeros(int(self._off[-1]))
 
     @property

@@ -23,6 +23,7 @@ arrays start with its simple bounds: ``off`` entries).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -73,11 +74,18 @@ _NO_COL = np.zeros(1, dtype=np.int64)
 class StackedQP:
     """The stacked arrays of a QP over N variables and the lazy solve over row sources."""
 
-    def __init__(self, N: int, capacity: int = 64) -> None:
+    def __init__(self, N: int, capacity: int = 64, blocks: Any = None) -> None:
         self.N = int(N)
+        #: the blocks of H (offsets, e.g. one per arm): solved in u = T^-1 x with T^T H T = I
+        #: (each block's Cholesky factor), which spares daqp factoring H (N^3) every step
+        self.blocks = None if blocks is None else np.ascontiguousarray(blocks, dtype=np.int64)
         self._alloc(max(int(capacity), 1))
         self.H = np.zeros((self.N, self.N))
         self.f = np.zeros(self.N)
+        self._T = np.zeros((self.N, self.N))
+        self._I = np.eye(self.N)
+        self._ft = np.zeros(self.N)
+        self._x = np.zeros(self.N)
         #: rows gathered by the last solve, and solves it took
         self.rows = 0
         self.solves = 0
@@ -88,6 +96,11 @@ class StackedQP:
         self.bu = np.zeros(N + M)
         self.bl = np.zeros(N + M)
         self.sense = np.zeros(N + M, dtype=np.int32)
+        # the same problem in u (see ``blocks``): the bounds of x become rows
+        self._Ct = np.zeros((N + M, N))
+        self._bt = np.zeros(N + M)
+        self._blt = np.zeros(N + M)
+        self._st = np.zeros(N + M, dtype=np.int32)
 
     @property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -132,9 +145,13 @@ class StackedQP:
         opts = options or {}
         N = self.N
         self.solves = 0
+        unit = self.blocks is not None and kernels.unit_hessian(self.H, self.blocks, self._T)
         while True:
-            sol = solve_daqp(self.H, self.f, self.C[:row], self.bu[:N + row],
-                             self.bl[:N + row], self.sense[:N + row], opts)
+            if unit:
+                sol = self._solve_unit(row, opts)
+            else:
+                sol = solve_daqp(self.H, self.f, self.C[:row], self.bu[:N + row],
+                                 self.bl[:N + row], self.sense[:N + row], opts)
             self.solves += 1
             if not sol.found:
                 self.rows = row
@@ -144,6 +161,21 @@ class StackedQP:
             if row == before:
                 self.rows = row
                 return sol
+
+    def _solve_unit(self, row: int, opts: dict) -> QPSolution:
+        """daqp on the problem in u = T^-1 x (H = I: nothing to factor; the bounds of x are
+        rows), its answer mapped back to x."""
+        N, T, off = self.N, self._T, self.blocks
+        kernels.unit_problem(T, off, self.f, self.C, row, self.bu, self.bl, self.sense,
+                             self._Ct, self._ft, self._bt, self._blt, self._st)
+        m = N + row
+        sol = solve_daqp(self._I, self._ft, self._Ct[:m], self._bt[:m], self._blt[:m],
+                         self._st[:m], opts)
+        if not sol.found:
+            return sol
+        x = np.empty(N)
+        kernels.from_unit(T, off, sol.x, x)
+        return QPSolution(x, True, sol.status)
 
     def gather_all(self, sources: list[RowSource]) -> tuple[int, np.ndarray]:
         """Stack every row (for another backend, or the softened problem); returns the row
