@@ -220,3 +220,15 @@ def test_to_uaibot_simulation_names_bad_input(scene, short_run):
         interop.to_uaibot_simulation(short_run, scene.davinci, obstacles=[5])
     with pytest.raises(ValueError, match="q_others"):
         interop.to_uaibot_simulation(short_run, scene.davinci, q_others=[None])
+
+
+def test_uaibots_default_red_is_not_carried_over():
+    """uaibot colours every object red unless told otherwise; red marks penetration in our
+    pages, so an object left at uaibot's default comes over without a colour (a chosen one
+    is kept, see above)."""
+    import uaibot as ub
+    plain = interop.from_uaibot(ub.Box(htm=np.eye(4), width=0.1, depth=0.1, height=0.1))
+    assert plain.color is None
+    chosen = interop.from_uaibot(ub.Box(htm=np.eye(4), width=0.1, depth=0.1, height=0.1,
+                                        color="blue"))
+    assert chosen.color == "blue"

@@ -76,7 +76,8 @@ def from_uaibot(obj: Any, name: str = "obj") -> Any:
 
     The pose (``np.matrix``) becomes a float64 (4, 4) array, the sizes and the name are kept,
     and the colour and opacity are set as the ``color`` and ``opacity`` attributes of the
-    returned primitive. ``TypeError`` (naming ``name``) for anything else.
+    returned primitive (uaibot's default colour, red, is left out: red marks penetration in
+    the animation). ``TypeError`` (naming ``name``) for anything else.
     """
     from .collision.primitives import Ball, Box, Cylinder
 
@@ -93,9 +94,17 @@ def from_uaibot(obj: Any, name: str = "obj") -> Any:
     else:
         prim = Ball(htm, obj.radius, name=label)
     material = getattr(obj, "mesh_material", None)
-    prim.color = getattr(material, "color", None)
+    color = getattr(material, "color", None)
+    # uaibot colours every object red unless told otherwise; in our pages red marks a pair in
+    # penetration, so uaibot's default is not carried over (any other colour is)
+    prim.color = None if color == UAIBOT_DEFAULT_COLOR else color
     prim.opacity = getattr(material, "opacity", None)
     return prim
+
+
+#: The colour uaibot gives an object when none is asked for (not carried over by
+#: :func:`from_uaibot`: red marks penetration in the animation).
+UAIBOT_DEFAULT_COLOR = "red"
 
 
 def accept_uaibot(value: Any, name: str = "obstacles") -> Any:
