@@ -299,3 +299,24 @@ def test_an_arm_of_the_multi_arm_controller_takes_a_list_of_tasks(scene):
     assert set(b.runs[0].task_errors) == set(a.task_errors)
     with pytest.raises(TypeError, match="tasks"):
         ud.MultiArmController([arm], [None], tasks=make())
+
+
+def test_a_multi_arm_step_is_a_result_object_with_short_repr():
+    sc = ud.scenes.four_arms()
+    cart = sc.davinci
+    ctrl = ud.MultiArmController(cart.arms, sc.targets, obstacles=sc.obstacles, chest=sc.chest,
+                                 arm_pairs_excluded=cart.arm_pairs_excluded)
+    out = ctrl.step(sc.q_start, dt=0.03)
+    assert isinstance(out, ud.MultiStepResult) and out.found and out["found"]
+    assert [v.shape for v in out.qdot] == [(a.n,) for a in cart.arms]
+    assert set(out.pair_min) == {(i, j) for i in range(4) for j in range(i + 1, 4)}
+    # each pair of arms' closest distance, from an independent engine call
+    d01 = cart.arms[0].compute_dist_arm(cart.arms[1], sc.q_start[0], sc.q_start[1],
+                                        max_dist=0.25, tol=1e-10)
+    keep = ~((d01.link == 0) & (d01.obstacle_link == 0))
+    assert out.pair_min[(0, 1)] == pytest.approx(d01.dist[keep].min(), abs=1e-6)
+    assert len(repr(out)) < 300 and "rows" in repr(out)
+    with pytest.raises(ValueError, match="one configuration per arm"):
+        ctrl.step(sc.q_start[:3])
+    with pytest.raises(ValueError, match="t"):
+        ctrl.step(sc.q_start, t=float("nan"))

@@ -15,7 +15,7 @@ from .collision import (Ball, Box, Cylinder, DistanceResult, PairDistances, Prim
                         PrimitiveArrays, aabb, distance_pairs, pack, project)
 from .collision.distance import distance
 from .control import (CollisionRows, Constraint, CouplingRows, JointLimitRows,
-                      MultiArmController, MultiRunResult, NoTask, PoseTask, VelocityLimits,
+                      MultiArmController, MultiRunResult, MultiStepResult, NoTask, PoseTask, VelocityLimits,
                       PositionTask, QPController, QPProblem, Rows, RunResult, SetupLockRows,
                       StepResult, StepState, Task, default_solver)
 from .render import Frame, Simulation, result_figures, save_figures
@@ -41,7 +41,7 @@ __all__ = [
     "DistanceRows", "DistanceEngine", "StepDistances", "PairFamily", "StaticObstacles",
     "SelfPairs", "OtherArm",
     # control
-    "QPController", "MultiArmController", "MultiRunResult", "NoTask", "VelocityLimits",
+    "QPController", "MultiArmController", "MultiRunResult", "MultiStepResult", "NoTask", "VelocityLimits",
     "RunResult", "StepResult", "Task", "PoseTask", "PositionTask", "Constraint",
     "Rows", "CollisionRows", "JointLimitRows", "CouplingRows", "SetupLockRows", "default_solver",
     "StepState", "QPProblem",

@@ -3,11 +3,11 @@
 from .constraints import (CollisionRows, Constraint, CouplingRows, JointLimitRows, Rows,
                           SetupLockRows, StepState, VelocityLimits)
 from .controller import QPController, QPProblem, RunResult, StepResult
-from .multi import MultiArmController, MultiRunResult, NoTask
+from .multi import MultiArmController, MultiRunResult, MultiStepResult, NoTask
 from .qp import QPSolution, default_solver, objective, solve_qp
 from .tasks import PoseTask, PositionTask, Task
 
 __all__ = ["Task", "PoseTask", "PositionTask", "Constraint", "Rows", "StepState", "CollisionRows",
            "JointLimitRows", "VelocityLimits", "CouplingRows", "SetupLockRows", "QPController",
            "QPProblem", "StepResult", "RunResult", "MultiArmController", "MultiRunResult",
-           "NoTask", "QPSolution", "objective", "solve_qp", "default_solver"]
+           "MultiStepResult", "NoTask", "QPSolution", "objective", "solve_qp", "default_solver"]

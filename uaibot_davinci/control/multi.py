@@ -35,7 +35,7 @@ from .qp import QPSolution, solve_daqp, solve_qp
 from .stacked import StackedQP
 from .tasks import PoseTask, Task
 
-__all__ = ["MultiArmController", "MultiRunResult", "NoTask"]
+__all__ = ["MultiArmController", "MultiRunResult", "MultiStepResult", "NoTask"]
 
 kernels = LazyModule("uaibot_davinci.control.kernels")
 robot_kernels = LazyModule("uaibot_davinci.robots.kernels")
@@ -54,6 +54,43 @@ class NoTask(Task):
 
     def errors(self, r: np.ndarray) -> dict[str, float]:
         return {}
+
+
+@dataclass
+class MultiStepResult:
+    """One step of several arms: ``qdot`` (per arm, (n_i,)), whether the QP was solved
+    (``found``, the solver's ``status``; ``softened`` with ``violations`` per arm when its
+    collision rows had to give way), ``alpha`` (fraction of the step kept by the check;
+    ``added``: rows the check added), each arm's task value ``r`` and whether every task has
+    converged, the rows, the closest distance of every pair of arms (``pair_min[(i, j)]``),
+    the times (s) and each arm's :class:`~.distance_rows.StepDistances` (``distances``).
+    Also readable by key (``res["qdot"]``)."""
+
+    qdot: list
+    found: bool
+    status: str
+    alpha: float
+    softened: bool
+    violations: list
+    r: list
+    converged: bool
+    n_rows: int
+    added: int
+    pair_min: dict
+    build: float
+    solve: float
+    check: float
+    distances: list
+
+    def __getitem__(self, key: str) -> Any:
+        return getattr(self, key)
+
+    def __repr__(self) -> str:
+        close = {f"{i}-{j}": round(v, 4) for (i, j), v in self.pair_min.items()
+                 if np.isfinite(v)}
+        return (f"MultiStepResult({self.status}, {len(self.qdot)} arms, {self.n_rows} rows, "
+                f"alpha {self.alpha:g}{', softened' if self.softened else ''}; closest pairs "
+                f"of arms {close}; {1e6 * (self.build + self.solve + self.check):.0f} us)")
 
 
 @dataclass
@@ -393,13 +430,15 @@ class MultiArmController:
             hs.append(added_row_bounds(eng, d, part[3].d_cand, idx, dt) + G @ x)
         return np.vstack(Gs), np.concatenate(hs)
 
-    def step(self, qs: Sequence[Any], dt: float = 0.03, t: float = 0.0) -> dict[str, Any]:
-        """One step from configurations ``qs`` (one (n_i,) per arm); returns a dict with
-        ``qdot`` (list per arm), ``found``, ``status``, ``alpha`` (step fraction kept),
-        ``softened``, ``violations`` (per arm), ``r`` (list), ``converged``, ``n_rows``,
-        ``pair_min`` (closest distance per pair of arms), the times, and the per-arm parts."""
+    def step(self, qs: Sequence[Any], dt: float = 0.03, t: float = 0.0) -> MultiStepResult:
+        """One step from configurations ``qs`` (one (n_i,) per arm), of ``dt`` s at time
+        ``t`` s (where moving targets are); the first call fixes the coupling offsets."""
+        qs = list(qs)
+        if len(qs) != len(self.arms):
+            raise ValueError(f"qs must hold one configuration per arm ({len(self.arms)})")
         qs = [c._check_one(q, f"qs[{k}]") for k, (c, q) in enumerate(zip(self.controllers, qs))]
         dt = as_gain(dt, "dt")
+        t = as_gain(t, "t", allow_zero=True)
         if any(c.q_ref is None for c in self.controllers):
             self._reset(qs)
         return self._step(qs, dt, t)
@@ -407,7 +446,7 @@ class MultiArmController:
     def _split(self, x: np.ndarray) -> list[np.ndarray]:
         return [x[self._off[k]:self._off[k + 1]] for k in range(len(self.arms))]
 
-    def _step(self, qs: list[np.ndarray], dt: float, t: float) -> dict[str, Any]:
+    def _step(self, qs: list[np.ndarray], dt: float, t: float) -> MultiStepResult:
         for c in self.controllers:
             c._tasks_at(t, dt)
             c._dt = dt
@@ -466,11 +505,11 @@ class MultiArmController:
         rs = [p[1] for p in parts]
         conv = all(c._converged(r) and c._target_done() for c, r in zip(self.controllers, rs))
         n_rows = sum(sum(p[2].values()) for p in parts)
-        pair_min = [parts[i][3].min_dist[name] for (i, _), name in self.pair_families.items()]
-        return {"qdot": xs, "found": sol.found, "status": sol.status, "alpha": alpha,
-                "softened": softened, "violations": violations, "r": rs, "converged": conv,
-                "n_rows": n_rows, "added": added, "pair_min": pair_min,
-                "build": t1 - t0, "solve": t2 - t1, "check": t3 - t2, "parts": parts}
+        pair_min = {key: parts[key[0]][3].min_dist[name]
+                    for key, name in self.pair_families.items()}
+        return MultiStepResult(xs, sol.found, sol.status, alpha, softened, violations, rs, conv,
+                               n_rows, added, pair_min, t1 - t0, t2 - t1, t3 - t2,
+                               [p[3] for p in parts])
 
     # ------------------------------------------------------------------ the loop
     def run(self, q0: Sequence[Any], dt: float = 0.03, max_steps: int = 790,
@@ -500,26 +539,26 @@ class MultiArmController:
             res = self._step(qs, dt, step * dt)
             for k in range(K):
                 per[k]["q"].append(qs[k].copy())
-                per[k]["qdot"].append(res["qdot"][k])
-                per[k]["r"].append(res["r"][k])
-                per[k]["status"].append(res["status"])
-                per[k]["dist"].append(res["parts"][k][3].min_dist)
-                per[k]["violations"] += [(step, v) for v in res["violations"][k]]
-            for key, v in zip(self.pair_families, res["pair_min"]):
+                per[k]["qdot"].append(res.qdot[k])
+                per[k]["r"].append(res.r[k])
+                per[k]["status"].append(res.status)
+                per[k]["dist"].append(res.distances[k].min_dist)
+                per[k]["violations"] += [(step, v) for v in res.violations[k]]
+            for key, v in res.pair_min.items():
                 pair_min[key].append(v)
-            for key, v in (("build", res["build"]), ("solve", res["solve"]),
-                           ("check", res["check"]), ("alpha", res["alpha"]),
-                           ("soft", res["softened"]), ("rows", res["n_rows"])):
+            for key, v in (("build", res.build), ("solve", res.solve),
+                           ("check", res.check), ("alpha", res.alpha),
+                           ("soft", res.softened), ("rows", res.n_rows)):
                 rec[key].append(v)
-            if res["converged"]:
+            if res.converged:
                 status = "converged"
                 break
-            if not res["found"]:
-                status, reason = "solver_failed", res["status"]
+            if not res.found:
+                status, reason = "solver_failed", res.status
                 break
-            qs = [q + v * dt for q, v in zip(qs, res["qdot"])]
+            qs = [q + v * dt for q, v in zip(qs, res.qdot)]
             if all(c._target_done() for c in self.controllers):
-                err = float(sum(np.sqrt(r @ r) for r in res["r"]))
+                err = float(sum(np.sqrt(r @ r) for r in res.r))
                 best.append(min(err, best[-1]) if best else err)
                 if len(best) > window and best[-1 - window] - best[-1] <= progress_tol * best[-1 - window]:
                     status, reason = "local_minimum", "no progress"
