@@ -249,3 +249,19 @@ def test_repeated_calls_follow_obstacles_that_change_between_them(scene):
     assert after.min_dist != before                           # the change is seen
     walls = walls[:-1]                                        # a new, shorter list
     same(arm.compute_dist(walls, q, 0.5), fresh())
+
+
+def test_arm_to_arm_rows_leave_out_the_given_pairs(scene):
+    """compute_dist_arm(exclude=...) gives the rows of the call without it, minus exactly the
+    rows matching an excluded (link, primitive or None, other link, primitive or None)."""
+    cart = scene.davinci
+    a, b = cart.arms[0], cart.arms[1]
+    full = a.compute_dist_arm(b, a.q0, b.q0)
+    ex = [(0, None, 0, None), (7, 5, 8, 0)]
+    part = a.compute_dist_arm(b, a.q0, b.q0, exclude=ex)
+    hit = ((full.link == 0) & (full.obstacle_link == 0)) | (
+        (full.link == 7) & (full.primitive == 5) & (full.obstacle_link == 8) & (full.obstacle == 0))
+    assert hit.sum() > 1 and len(part) == len(full) - hit.sum()
+    np.testing.assert_allclose(np.sort(part.dist), np.sort(full.dist[~hit]), atol=1e-9)
+    with pytest.raises(ValueError, match="exclude"):
+        a.compute_dist_arm(b, a.q0, b.q0, exclude=[(0, 1)])

@@ -252,16 +252,9 @@ def four_arm_clearance(davinci: DaVinci, q: list, obstacles: Any = (),
             out["chest"] = min(out["chest"], low(a.compute_dist_chest(chest, q[i], tol=tol)))
         out["self"] = min(out["self"], low(a.compute_dist_auto(q[i], tol=tol)))
         for j in range(i + 1, len(arms)):
-            r = a.compute_dist_arm(arms[j], q[i], q[j], tol=tol)
-            keep = np.ones(len(r), dtype=bool)
-            for la, pa, lb, pb in davinci.arm_pairs_excluded:
-                hit = (r.link == la) & (r.obstacle_link == lb)
-                if pa is not None:
-                    hit &= r.primitive == pa
-                if pb is not None:
-                    hit &= r.obstacle == pb
-                keep &= ~hit
-            out["arms"] = min(out["arms"], low(r, keep))
+            r = a.compute_dist_arm(arms[j], q[i], q[j], tol=tol,
+                                   exclude=davinci.arm_pairs_excluded)
+            out["arms"] = min(out["arms"], low(r))
     return {k: float(v) for k, v in out.items()}
 
 

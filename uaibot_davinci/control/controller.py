@@ -326,11 +326,8 @@ class QPController:
         for i, tk in enumerate(tasks):
             if not isinstance(tk, Task):
                 raise TypeError(f"tasks[{i}] must be a Task, got {type(tk).__name__}")
-        tnames = [tk.name for tk in tasks]
-        for nm in tnames:
-            if tnames.count(nm) > 1:
-                raise ValueError(f"two tasks are named {nm!r}: give each a distinct name "
-                                 "(task.weighted(name=...)); results are kept per name")
+        _distinct([tk.name for tk in tasks], "tasks",
+                  "(task.weighted(name=...)); results are kept per name")
         self.arm = arm
         #: the tasks, summed into the objective (``task``: the first)
         self.tasks = tasks
@@ -411,11 +408,7 @@ class QPController:
                 raise TypeError(f"extra_constraints[{i}] must be a Constraint, got "
                                 f"{type(c).__name__}")
         rows.extend(extra_constraints)
-        names = [c.name for c in rows]
-        for nm in names:
-            if names.count(nm) > 1:
-                raise ValueError(f"two constraint families are named {nm!r}: give each a "
-                                 "distinct name (rows are counted per name)")
+        _distinct([c.name for c in rows], "constraint families", "(rows are counted per name)")
         self.constraints = rows
         self._collision_on = any(isinstance(c, CollisionRows) for c in rows)
         self._collision = [c for c in rows if isinstance(c, CollisionRows)]
@@ -987,6 +980,13 @@ class QPController:
 #: A softened collision row counts as violated when the step exceeds it by more than this,
 #: m/s (the slacks' finite weight lets other rows give way by about 1e-6 m/s).
 VIOLATION_TOL = 1e-5
+
+
+def _distinct(names: list[str], what: str, why: str) -> None:
+    """ValueError when two of ``names`` are equal (they key the results)."""
+    for nm in names:
+        if names.count(nm) > 1:
+            raise ValueError(f"two {what} are named {nm!r}: give each a distinct name {why}")
 
 
 def _daqp_installed() -> bool:

@@ -208,32 +208,6 @@ def _blend(a: str, b: str, w: float) -> str:
     return "#" + "".join(f"{v:02x}" for v in c)
 
 
-def _keep_arm_rows(rows: Any, excluded: Sequence[tuple]) -> np.ndarray:
-    """(k,) bool: the arm-to-arm rows not matching a design overlap (link, primitive or None,
-    other link, primitive or None), as the multi-arm controller leaves them out."""
-    keep = np.ones(len(rows), dtype=bool)
-    for la, pa, lb, pb in excluded:
-        hit = (rows.link == la) & (rows.obstacle_link == lb)
-        if pa is not None:
-            hit &= rows.primitive == pa
-        if pb is not None:
-            hit &= rows.obstacle == pb
-        keep &= ~hit
-    return keep
-
-
-class _Rows:
-    """A subset of a DistanceRows' fields (the ones the page reads)."""
-
-    def __init__(self, rows: Any, keep: np.ndarray) -> None:
-        for f in ("dist", "point_robot", "point_obstacle", "normal", "link", "primitive",
-                  "obstacle", "obstacle_link"):
-            setattr(self, f, getattr(rows, f)[keep])
-
-    def __len__(self) -> int:
-        return int(self.dist.shape[0])
-
-
 def _flag(value: Any, name: str) -> bool:
     """A bool option (numpy bools too); TypeError naming ``name`` otherwise."""
     if not isinstance(value, (bool, np.bool_)):
@@ -804,10 +778,8 @@ class Simulation:
             Qa, Qb = configs[ta.label], configs[tb.label]
             excluded = self._arm_excluded.get(ida, ())
             for k in range(nf):
-                rows = ta.arm.compute_dist_arm(tb.arm, Qa[k], Qb[k], max_dist=MEASURE_DIST)
-                keep = _keep_arm_rows(rows, excluded)
-                if not keep.all():
-                    rows = _Rows(rows, keep)
+                rows = ta.arm.compute_dist_arm(tb.arm, Qa[k], Qb[k], max_dist=MEASURE_DIST,
+                                               exclude=excluded)
                 take(k, "arms", rows, (arm_slot[ida], arm_slot[idb]),
                      lambda r, rw=rows: prim_body.get((ida, int(rw.link[r]), int(rw.primitive[r]))),
                      lambda r, rw=rows: prim_body.get((idb, int(rw.obstacle_link[r]),

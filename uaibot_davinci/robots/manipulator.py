@@ -356,18 +356,22 @@ class Manipulator(DHChain):
 
     def compute_dist_arm(self, other: "Manipulator", q: Any, q_other: Any,
                          max_dist: float = np.inf, tol: float = DEFAULT_TOL,
-                         max_iter: int = DEFAULT_MAX_ITER) -> DistanceRows | list[DistanceRows]:
+                         max_iter: int = DEFAULT_MAX_ITER, exclude: Iterable[tuple] = ()
+                         ) -> DistanceRows | list[DistanceRows]:
         """Rows between this arm at q and ``other`` at q_other (n_other,); ``jac_other`` holds
-        the other arm's block d(dist)/dq_other."""
+        the other arm's block d(dist)/dq_other. ``exclude``: (link, primitive or None, other
+        link, primitive or None) pairs left out (e.g. ``cart.arm_pairs_excluded``, the pairs
+        that overlap by design, as the multi-arm controller leaves them out)."""
         if not isinstance(other, Manipulator) or other is self:
             raise TypeError("other must be another Manipulator")
         q_other = other.check_q(q_other, "q_other")
         if q_other.ndim != 1:
             raise ValueError(f"q_other must have shape ({other.n},), got shape {q_other.shape}")
         max_dist = _check_mu(max_dist, "max_dist")
-        key = ("arm", id(other), float(max_dist), tol, max_iter)
-        return self._rows(lambda: DistanceEngine(self, [OtherArm(other, max_dist)], tol, max_iter),
-                          key, q, q_other, other)
+        fam = OtherArm(other, max_dist, exclude=exclude)       # checks the entries
+        key = ("arm", id(other), float(max_dist), tol, max_iter, fam.exclude)
+        return self._rows(lambda: DistanceEngine(self, [fam], tol, max_iter), key, q, q_other,
+                          other)
 
 
 def _identity(obstacles: Any) -> tuple | None:
