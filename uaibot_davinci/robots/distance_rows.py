@@ -637,8 +637,9 @@ class DistanceEngine:
         arrays that receive the collision rows of the families given :meth:`set_row_gains`,
         from row 0 (their count: :attr:`n_rows_written`); two more arrays, ``C_other``
         (rows, n_other) and ``row_other`` (rows,), receive the other arm's block of rows with
-        another arm and which of the engine's other arms it is (-1: none): a multi-arm QP. ``check``: ``(d_ref, slack)`` for the guarantee's check (see ``robots.kernels.distance_rows_step``; the result's
-        ``worst`` and ``short``)."""
+        another arm and which of the engine's other arms it is (-1: none): a multi-arm QP.
+        ``check``: ``(d_ref, slack)`` for the guarantee's check (see
+        ``robots.kernels.distance_rows_step``; the result's ``worst`` and ``short``)."""
         fout, iout, d_cand, k, worst, short = self._run(F, qp, check)
         out = StepDistances(self, fout[:k], iout[:k], self._counts.tolist(), self._mins.tolist())
         out.d_cand, out.worst, out.short = d_cand, worst, short
@@ -648,8 +649,6 @@ class DistanceEngine:
         """One compiled call (see :meth:`compute_frames`): (fout, iout, d_cand, rows
         measured, worst, short)."""
         ka = self._ka
-        kernels.place_primitives(F, ka.link, ka.local, ka.kind, ka.half, self._rot, self._pos,
-                                 self._lo, self._hi, 0)
         P = self._ca.shape[0]
         fout = np.empty((P, self._width))
         iout = np.empty((P, 4), dtype=np.int64)
@@ -666,7 +665,7 @@ class DistanceEngine:
             cand_dsafe = self._cand_dsafe
         k, self.n_rows_written, worst, short = kernels.distance_rows_step(
             self._ca, self._cb, self._mu2, self._fam, self._self_link, self._other,
-            self._other_link, ka.link, self._kind, self._half, self._rot, self._pos,
+            self._other_link, ka.link, ka.local, self._kind, self._half, self._rot, self._pos,
             self._lo, self._hi, F, ka.revolute, self._F_others, self._rev_others,
             self._warm_last, self._warm_next, self._warm_ran, self.tol, self.max_iter, fout,
             iout, self._counts, self._mins, self._fam_rows if qp is not None else self._rows_off,

@@ -221,7 +221,8 @@ ICOL_CAND, ICOL_ITER, ICOL_CONV, ICOL_INTER = 0, 1, 2, 3
 
 @njit
 def distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_other,
-                       cand_other_link, arm_link, kind, half, rot, pos, lo, hi, F, revolute,
+                       cand_other_link, arm_link, arm_local, kind, half, rot, pos, lo, hi, F,
+                       revolute,
                        F_others, rev_others, warm_last, warm_next, warm_ran, tol, max_iter,
                        fout, iout, fam_count, fam_min, fam_rows, fam_gain, fam_dsafe, fam_vrec, C, bu, bl,
                        sense, C_other, row_other, d_cand, d_ref, cand_dsafe, slack):
@@ -230,7 +231,8 @@ def distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_
 
     Candidates c (P of them, stored family by family) pair the arm's primitive
     ``cand_a[c]`` with the pool primitive ``cand_b[c]`` (pool: ``kind``, ``half``, ``rot``,
-    ``pos``, AABBs ``lo``/``hi``; the arm's own primitives first). For every candidate whose
+    ``pos``, AABBs ``lo``/``hi``; the arm's own primitives first, placed here from F:
+    primitive p rides on link ``arm_link[p]`` at pose ``arm_local[p]``). For every candidate whose
     AABBs are closer than its family's mu (``cand_mu2`` = mu^2):
 
     1. alternating projections, warm-started from the pair's witness point of the last step
@@ -260,6 +262,8 @@ def distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_
     """
     n = revolute.shape[0]
     n_other = rev_others.shape[1]
+    # the arm's own primitives at F (pool rows 0 .. m; kind and half are the pool's)
+    place_primitives(F, arm_link, arm_local, kind, half, rot, pos, lo, hi, 0)
     fam_count[:] = 0
     fam_min[:] = np.inf
     k = 0
