@@ -24,6 +24,7 @@ import time
 import numpy as np
 
 import uaibot_davinci as ud
+from uaibot_davinci.robots.distance_rows import ArmDistances
 
 
 def median_time(fun, reps):
@@ -117,10 +118,33 @@ def main() -> None:
           f"given frames {t_khz_f * us:6.1f} us   ({open_khz:.0%} of the steps have an open pair)")
     print(f"  baseline, Python loop over pairs with ud.distance: median {t_loop * 1e3:.2f} ms per step"
           f"  -> batched (30 ms trajectory, with FK) is {t_loop / t_traj:.0f}x faster")
+    _user_calls(scene, traj)
     try:
         _upstream(scene, traj, t_traj)
     except ImportError:
         print("  upstream uaibot not installed (pip install uaibot==1.2.7): no C++ comparison")
+
+
+def _user_calls(scene, traj):
+    """The calls a user loops over: compute_dist (walls, max_dist 0.5) and ud.distance (one
+    pair), against the same computation through a fresh engine per call (what each
+    compute_dist call cost before engines were cached)."""
+    arm, walls = scene.arm, scene.walls
+    sample = traj[:: max(1, len(traj) // 30)]
+    arm.compute_dist(walls, sample[0], 0.5)
+    t_call = float(np.median([median_time(lambda q=q: arm.compute_dist(walls, q, 0.5), 200)
+                              for q in sample]))
+
+    def fresh(q):
+        return ArmDistances(arm, obstacles=walls, max_dist=0.5).compute(q)["external"]
+
+    t_fresh = float(np.median([median_time(lambda q=q: fresh(q), 5) for q in sample[:10]]))
+    a, b = walls[0], arm.primitives(sample[0])[8][0]
+    ud.distance(a, b)
+    t_pair = median_time(lambda: ud.distance(a, b), 2000)
+    print(f"  arm.compute_dist(walls, q, 0.5) in a loop: median {t_call * 1e6:.1f} us per call "
+          f"(a fresh engine per call: {t_fresh * 1e6:.0f} us, {t_fresh / t_call:.0f}x); "
+          f"ud.distance(wall, tool cylinder): {t_pair * 1e6:.1f} us")
 
 
 def _upstream(scene, traj, t_ours):

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from typing import Any
 
+import math
+
 import numpy as np
 
 #: Tolerance of the rigid-transform check on R^T R = I, det R = 1 and the last row.
@@ -165,7 +167,7 @@ def as_gain(value: Any, name: str, allow_zero: bool = False, allow_inf: bool = F
             value, (int, float, np.integer, np.floating)):
         raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
     v = float(value)
-    if np.isnan(v) or (np.isinf(v) and not (allow_inf and v > 0)) or v < 0 \
+    if math.isnan(v) or (math.isinf(v) and not (allow_inf and v > 0)) or v < 0 \
             or (v == 0 and not allow_zero):
         want = (">= 0" if allow_zero else "> 0") + (" (inf allowed)" if allow_inf else "")
         raise ValueError(f"{name} must be a {'' if allow_inf else 'finite '}number {want}, "

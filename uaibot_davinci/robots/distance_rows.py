@@ -345,7 +345,8 @@ def _family_rows(eng: "DistanceEngine", f: np.ndarray, it: np.ndarray, i: int) -
     """The :class:`DistanceRows` of family i from its rows of the kernel's outputs (views)."""
     n = eng.arm.n
     K = kernels
-    lab = eng._labels[:, it[:, K.ICOL_CAND]]
+    L = K.ICOL_LABELS
+    lab = (it[:, L], it[:, L + 1], it[:, L + 2], it[:, L + 3])
     fam = eng.families[i]
     c = K.COL_JAC
     jac_other = f[:, c + n:c + n + fam.other.n] if isinstance(fam, OtherArm) else None
@@ -651,7 +652,7 @@ class DistanceEngine:
         ka = self._ka
         P = self._ca.shape[0]
         fout = np.empty((P, self._width))
-        iout = np.empty((P, 4), dtype=np.int64)
+        iout = np.empty((P, kernels.ICOL_LABELS + 4), dtype=np.int64)
         C, bu, bl, sense = self._no_qp[:4] if qp is None else qp[:4]
         if qp is not None and len(qp) > 4:
             C_other, row_other = qp[4], qp[5]
@@ -665,7 +666,7 @@ class DistanceEngine:
             cand_dsafe = self._cand_dsafe
         k, self.n_rows_written, worst, short = kernels.distance_rows_step(
             self._ca, self._cb, self._mu2, self._fam, self._self_link, self._other,
-            self._other_link, ka.link, ka.local, self._kind, self._half, self._rot, self._pos,
+            self._other_link, self._labels, ka.link, ka.local, self._kind, self._half, self._rot, self._pos,
             self._lo, self._hi, F, ka.revolute, self._F_others, self._rev_others,
             self._warm_last, self._warm_next, self._warm_ran, self.tol, self.max_iter, fout,
             iout, self._counts, self._mins, self._fam_rows if qp is not None else self._rows_off,

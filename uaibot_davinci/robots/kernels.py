@@ -217,11 +217,15 @@ def check_targets(d_safe, d_ref, slack, out):
 COL_DIST, COL_GAP, COL_POINT_A, COL_POINT_B, COL_NORMAL, COL_JAC = 0, 1, 2, 5, 8, 11
 #: Columns of the integer output (``iout``): candidate index, iterations, converged, intersecting.
 ICOL_CAND, ICOL_ITER, ICOL_CONV, ICOL_INTER = 0, 1, 2, 3
+#: ... then the pair's labels: the arm's link and primitive index, the other side's link and
+#: index (``cand_labels``).
+ICOL_LABELS = 4
 
 
 @njit
 def distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_other,
-                       cand_other_link, arm_link, arm_local, kind, half, rot, pos, lo, hi, F,
+                       cand_other_link, cand_labels, arm_link, arm_local, kind, half, rot, pos,
+                       lo, hi, F,
                        revolute,
                        F_others, rev_others, warm_last, warm_next, warm_ran, tol, max_iter,
                        fout, iout, fam_count, fam_min, fam_rows, fam_gain, fam_dsafe, fam_vrec, C, bu, bl,
@@ -244,7 +248,7 @@ def distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_
 
     Row i is written to ``fout[i]`` = [dist, gap, point_a (3), point_b (3), normal (3),
     jac (n), jac_other (n_other)] and ``iout[i]`` = [candidate, iterations, converged,
-    intersecting] (columns ``COL_*``, ``ICOL_*``); ``fam_count`` and ``fam_min`` receive rows and closest distance per family.
+    intersecting, its four labels ``cand_labels[:, c]``] (columns ``COL_*``, ``ICOL_*``); ``fam_count`` and ``fam_min`` receive rows and closest distance per family.
 
     For a family f with ``fam_rows[f]`` the pair's collision row (3.8)-(3.9) is also written
     straight into the QP's arrays: ``C[j] = -jac`` and ``bu[n + j]`` = :func:`collision_bound`
@@ -316,6 +320,8 @@ def distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_
         iout[k, ICOL_ITER] = it
         iout[k, ICOL_CONV] = 1 if conv else 0
         iout[k, ICOL_INTER] = 1 if inter else 0
+        for r in range(4):
+            iout[k, ICOL_LABELS + r] = cand_labels[r, c]
         f = cand_fam[c]
         fam_count[f] += 1
         if dist < fam_min[f]:
