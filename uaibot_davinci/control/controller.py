@@ -860,7 +860,7 @@ class QPController:
                 return self._solve(rows[0], r)
 
             # (a softened step is only shortened: its QP has no solution to add rows to)
-            x, report, self._ahead = enforce(self.distances, self.arm, q, dt, x, dist,
+            x, report, self._ahead = enforce(self.distances, q, dt, x, dist,
                                              add_rows, 0 if softened else self.guarantee_passes,
                                              self._spare[4])
         t3 = time.perf_counter()

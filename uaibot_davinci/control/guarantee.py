@@ -54,7 +54,7 @@ class GuaranteeReport:
     worst: float
 
 
-def enforce(engine: Any, arm: Any, q: np.ndarray, dt: float, x: np.ndarray, step_dist: Any,
+def enforce(engine: Any, q: np.ndarray, dt: float, x: np.ndarray, step_dist: Any,
             add_rows: Callable[[np.ndarray, np.ndarray], Any], passes: int, qp: Any = None
             ) -> tuple[np.ndarray, GuaranteeReport, tuple]:
     """Check and, where needed, correct the step x (n,) = qdot from q (n,) over dt.
@@ -72,8 +72,7 @@ def enforce(engine: Any, arm: Any, q: np.ndarray, dt: float, x: np.ndarray, step
     n_pass = 0
     for n_pass in range(passes + 1):
         q_next = q + x * dt
-        F = arm.frames(q_next)
-        dist = engine.compute_frames(F, qp, check)
+        dist, F = engine.compute_q(q_next, qp, check)
         if not dist.short:
             return x, GuaranteeReport(n_pass, added, 1.0, dist.worst), \
                 (q_next, dist, engine.n_rows_written, F)
@@ -91,14 +90,13 @@ def enforce(engine: Any, arm: Any, q: np.ndarray, dt: float, x: np.ndarray, step
     lo, hi = 0.0, 1.0
     for _ in range(BISECTIONS):
         mid = 0.5 * (lo + hi)
-        if engine.compute_frames(arm.frames(q + mid * dt * x), qp, check).short:
+        if engine.compute_q(q + mid * dt * x, qp, check)[0].short:
             hi = mid
         else:
             lo = mid
     x = lo * x
     q_next = q + x * dt
-    F = arm.frames(q_next)
-    dist = engine.compute_frames(F, qp, check)
+    dist, F = engine.compute_q(q_next, qp, check)
     return x, GuaranteeReport(n_pass, added, lo, dist.worst), (q_next, dist,
                                                                 engine.n_rows_written, F)
 

@@ -389,17 +389,22 @@ class MultiArmController:
     def _check(self, qs: list[np.ndarray], parts: list) -> tuple:
         """Measure every controlled pair at configurations qs into the spare arrays, with the
         guarantee's targets; returns (pairs short, per-arm checks, the frames at qs)."""
-        frames = [a.frames(q) for a, q in zip(self.arms, qs)]
-        self._place(frames)
+        K = len(self.arms)
+        frames: list = [None] * K
+        checks: list = [None] * K
         short = 0
-        checks = []
-        for c, F, part in zip(self.controllers, frames, parts):
+        # the last arm first: each engine computes its arm's frames in its own call, and
+        # places the arms after it from theirs
+        for k in range(K - 1, -1, -1):
+            c, q = self.controllers[k], qs[k]
+            if k + 1 < K:
+                c.distances.set_other_frames(frames[k + 1:])
             if c._collision_on:
-                d = c.distances.compute_frames(F, c._spare[4], (part[3].d_cand, SLACK))
-                checks.append((d, c.distances.n_rows_written))
+                d, frames[k] = c.distances.compute_q(q, c._spare[4], (parts[k][3].d_cand, SLACK))
+                checks[k] = (d, c.distances.n_rows_written)
                 short += d.short
             else:
-                checks.append(None)
+                frames[k] = self.arms[k].frames(q)
         return short, checks, frames
 
     def _keep_checks(self, qs: list[np.ndarray], checks: list, frames: list) -> None:

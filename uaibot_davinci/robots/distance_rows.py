@@ -646,9 +646,9 @@ class DistanceEngine:
         out.d_cand, out.worst, out.short = d_cand, worst, short
         return out
 
-    def _run(self, F: np.ndarray, qp: Any, check: Any) -> tuple:
+    def _run(self, F: np.ndarray, qp: Any, check: Any, q: np.ndarray | None = None) -> tuple:
         """One compiled call (see :meth:`compute_frames`): (fout, iout, d_cand, rows
-        measured, worst, short)."""
+        measured, worst, short); with ``q`` the kernel first writes the frames at q into F."""
         ka = self._ka
         P = self._ca.shape[0]
         fout = np.empty((P, self._width))
@@ -664,15 +664,32 @@ class DistanceEngine:
         else:
             d_ref, slack = check
             cand_dsafe = self._cand_dsafe
-        k, self.n_rows_written, worst, short = kernels.distance_rows_step(
-            self._ca, self._cb, self._mu2, self._fam, self._self_link, self._other,
-            self._other_link, self._labels, ka.link, ka.local, self._kind, self._half, self._rot, self._pos,
-            self._lo, self._hi, F, ka.revolute, self._F_others, self._rev_others,
-            self._warm_last, self._warm_next, self._warm_ran, self.tol, self.max_iter, fout,
-            iout, self._counts, self._mins, self._fam_rows if qp is not None else self._rows_off,
-            self._fam_gain, self._fam_dsafe, self._fam_vrec, C, bu, bl, sense, C_other, row_other, d_cand, d_ref,
-            cand_dsafe, slack)
+        args = (self._ca, self._cb, self._mu2, self._fam, self._self_link, self._other,
+                self._other_link, self._labels, ka.link, ka.local, self._kind, self._half,
+                self._rot, self._pos, self._lo, self._hi, F, ka.revolute, self._F_others,
+                self._rev_others, self._warm_last, self._warm_next, self._warm_ran, self.tol,
+                self.max_iter, fout, iout, self._counts, self._mins,
+                self._fam_rows if qp is not None else self._rows_off, self._fam_gain,
+                self._fam_dsafe, self._fam_vrec, C, bu, bl, sense, C_other, row_other, d_cand,
+                d_ref, cand_dsafe, slack)
+        if q is None:
+            k, self.n_rows_written, worst, short = kernels.distance_rows_step(*args)
+        else:
+            theta, d, ca, sa, a, _, base = ka.dh
+            k, self.n_rows_written, worst, short = kernels.frames_rows_step(
+                theta, d, ca, sa, a, base, q, *args)
         return fout, iout, d_cand, k, worst, short
+
+    def compute_q(self, q: np.ndarray, qp: Any = None, check: Any = None
+                  ) -> tuple[StepDistances, np.ndarray]:
+        """:meth:`compute_frames` at configuration q (n,), already checked, with the arm's
+        forward kinematics in the same compiled call; returns the distances and the frames
+        (n+1, 4, 4) at q."""
+        F = np.empty((self.arm.n + 1, 4, 4))
+        fout, iout, d_cand, k, worst, short = self._run(F, qp, check, q)
+        out = StepDistances(self, fout[:k], iout[:k], self._counts.tolist(), self._mins.tolist())
+        out.d_cand, out.worst, out.short = d_cand, worst, short
+        return out, F
 
     def family_rows(self, F: np.ndarray) -> DistanceRows:
         """The rows of this engine's first family at frames F (n+1, 4, 4), the other arms

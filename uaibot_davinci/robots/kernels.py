@@ -343,6 +343,24 @@ def distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_
     return k, nr, worst, short
 
 
+@njit
+def frames_rows_step(theta, d, cos_alpha, sin_alpha, a, base, q, cand_a, cand_b, cand_mu2,
+                     cand_fam, cand_self_link, cand_other, cand_other_link, cand_labels,
+                     arm_link, arm_local, kind, half, rot, pos, lo, hi, F, revolute, F_others,
+                     rev_others, warm_last, warm_next, warm_ran, tol, max_iter, fout, iout,
+                     fam_count, fam_min, fam_rows, fam_gain, fam_dsafe, fam_vrec, C, bu, bl,
+                     sense, C_other, row_other, d_cand, d_ref, cand_dsafe, slack):
+    """:func:`dh_frames` of q into F, then :func:`distance_rows_step` there (the guarantee's
+    check at the step's end: its kinematics and distances in one call)."""
+    dh_frames(theta, d, cos_alpha, sin_alpha, a, revolute, base, q, F)
+    return distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_other,
+                              cand_other_link, cand_labels, arm_link, arm_local, kind, half,
+                              rot, pos, lo, hi, F, revolute, F_others, rev_others, warm_last,
+                              warm_next, warm_ran, tol, max_iter, fout, iout, fam_count,
+                              fam_min, fam_rows, fam_gain, fam_dsafe, fam_vrec, C, bu, bl,
+                              sense, C_other, row_other, d_cand, d_ref, cand_dsafe, slack)
+
+
 @njit(inline="always")
 def _measure(c, K, prims, kind, half, rot, pos, o_kind, o_half, o_rot, o_pos, warm, has_warm,
              tol, max_iter, pa, pb, nrm, ua):
