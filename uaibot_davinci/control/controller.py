@@ -935,9 +935,11 @@ class QPController:
                 if callable(progress):
                     progress(k, res)
                 elif k % 50 == 0:
-                    print(f"  step {k:4d}  |p err| {np.max(np.abs(res.r[:3])):.4f} m  rows {res.n_rows:3d}"
-                          f"  min wall dist {res.min_dist.get('external', np.inf):.4f} m",
-                          file=sys.stderr, flush=True)
+                    errs = ", ".join(f"{name} {v:.4g}" for name, v in
+                                     list(self.task_errors(res.r).items())[:2])
+                    close = min(res.min_dist.values(), default=np.inf)
+                    print(f"  step {k:4d}  {errs}  rows {res.n_rows:3d}  closest "
+                          f"{close:.4f} m", file=sys.stderr, flush=True)
             if res.converged and self._target_done():
                 status = "converged"
                 break
