@@ -221,6 +221,10 @@ class MultiArmController:
             for j, f in zip(range(i + 1, len(arms)), fams):
                 self.pair_families[(i, j)] = f.name
         self.qp = StackedQP(int(self._off[-1]), blocks=self._off)
+        # each arm's objective block is written straight into the stacked H and f
+        for k, c in enumerate(self.controllers):
+            a, b = int(self._off[k]), int(self._off[k + 1])
+            c._H, c._f = self.qp.H[a:b, a:b], self.qp.f[a:b]
         self._x_prev = np.zeros(int(self._off[-1]))
 
     @property
@@ -289,9 +293,7 @@ class MultiArmController:
         for k, (c, q, F) in enumerate(zip(self.controllers, qs, frames)):
             a, b = self._off[k], self._off[k + 1]
             n = b - a
-            parts.append(c._assemble(q, F))              # (m, r, counts, dist)
-            st.H[a:b, a:b] = c._H
-            st.f[a:b] = c._f
+            parts.append(c._assemble(q, F))              # (m, r, counts, dist); H, f in place
             bl_x[a:b], bu_x[a:b] = c._bl[:n], c._bu[:n]
             st.sense[a:b] = c._sense[:n]              # locked joints: equal bounds
         return self._sources(parts), parts
