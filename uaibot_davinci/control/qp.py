@@ -136,16 +136,25 @@ def solve_daqp(H: np.ndarray, f: np.ndarray, C: np.ndarray, bu: np.ndarray, bl: 
                sense: np.ndarray, options: dict) -> QPSolution:
     """daqp on arrays already in its layout: ``bl <= (x, C x) <= bu`` (the first n entries
     the simple bounds, infinite at +-1e30), ``sense`` 5 on equality rows."""
-    import daqp
-    n = f.shape[0]
+    global _daqp_solve
+    if _daqp_solve is None:
+        import daqp
+        _daqp_solve = daqp.solve
     try:
-        x, _fval, flag, _info = daqp.solve(H, f, C, bu, bl, sense, **options)
+        # (no keyword arguments unless there are options: daqp's keyword path costs ~5 us)
+        x, fval, flag, _info = _daqp_solve(H, f, C, bu, bl, sense, **options) if options \
+            else _daqp_solve(H, f, C, bu, bl, sense)
     except Exception as exc:  # noqa: BLE001 - any backend error becomes a reported failure
-        return QPSolution(np.zeros(n), False, f"error: {type(exc).__name__}: {exc}")
+        return QPSolution(np.zeros(f.shape[0]), False, f"error: {type(exc).__name__}: {exc}")
     status = _DAQP_STATUS.get(flag, f"exitflag {flag}")
-    if flag < 1 or not math.isfinite(x.sum()):
-        return QPSolution(np.zeros(n), False, status)
+    # the objective 1/2 x'Hx + f'x is finite exactly when x is (H, f are): one float to test
+    if flag < 1 or not math.isfinite(fval):
+        return QPSolution(np.zeros(f.shape[0]), False, status)
     return QPSolution(x, True, status)
+
+
+#: daqp.solve, imported on the first solve
+_daqp_solve: Any = None
 
 
 def _status(sol: Any) -> str:
