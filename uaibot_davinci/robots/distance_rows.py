@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from itertools import accumulate
 from typing import Any, Iterable, Iterator, Sequence
 
 import numpy as np
@@ -259,6 +260,9 @@ class OtherArm(PairFamily):
         return ia[keep], ib[keep]
 
 
+_NO_CANDIDATES = np.zeros(0)
+
+
 class StepDistances(Mapping):
     """The distance rows of one step, per family: ``rows[name]`` (or ``rows[family]``) is a
     :class:`DistanceRows`, built when asked for. ``min_dist[name]``: closest distance of each
@@ -268,22 +272,20 @@ class StepDistances(Mapping):
                  "_cache", "d_cand", "worst", "short")
 
     def __init__(self, engine: "DistanceEngine", fout: np.ndarray, iout: np.ndarray,
-                 counts: list[int], mins: list[float]) -> None:
+                 counts: list[int], mins: list[float], d_cand: np.ndarray | None = None,
+                 worst: float = np.inf, short: int = 0) -> None:
         self._engine = engine
         self._fout, self._iout = fout, iout
-        starts = [0]
-        for c in counts:
-            starts.append(starts[-1] + c)
-        self._starts = starts
-        self._names = engine._names
-        self.min_dist = dict(zip(self._names, mins))
-        self.counts = dict(zip(self._names, counts))
+        self._starts = list(accumulate(counts, initial=0))
+        names = self._names = engine._names
+        self.min_dist = dict(zip(names, mins))
+        self.counts = dict(zip(names, counts))
         self._cache: dict[str, DistanceRows] = {}
         #: (P,) distance of every candidate pair (inf: pruned); and the guarantee's check
         #: when asked for (see DistanceEngine.compute_frames): worst margin, pairs short
-        self.d_cand: np.ndarray = np.zeros(0)
-        self.worst = np.inf
-        self.short = 0
+        self.d_cand: np.ndarray = _NO_CANDIDATES if d_cand is None else d_cand
+        self.worst = worst
+        self.short = short
 
     def _index(self, key: Any) -> int:
         """Position of a family (object or name) in the engine, -1 if it has none."""
@@ -642,9 +644,8 @@ class DistanceEngine:
         ``check``: ``(d_ref, slack)`` for the guarantee's check (see
         ``robots.kernels.distance_rows_step``; the result's ``worst`` and ``short``)."""
         fout, iout, d_cand, k, worst, short = self._run(F, qp, check)
-        out = StepDistances(self, fout[:k], iout[:k], self._counts.tolist(), self._mins.tolist())
-        out.d_cand, out.worst, out.short = d_cand, worst, short
-        return out
+        return StepDistances(self, fout[:k], iout[:k], self._counts.tolist(),
+                             self._mins.tolist(), d_cand, worst, short)
 
     def _run(self, F: np.ndarray, qp: Any, check: Any, q: np.ndarray | None = None) -> tuple:
         """One compiled call (see :meth:`compute_frames`): (fout, iout, d_cand, rows
@@ -687,9 +688,8 @@ class DistanceEngine:
         (n+1, 4, 4) at q."""
         F = np.empty((self.arm.n + 1, 4, 4))
         fout, iout, d_cand, k, worst, short = self._run(F, qp, check, q)
-        out = StepDistances(self, fout[:k], iout[:k], self._counts.tolist(), self._mins.tolist())
-        out.d_cand, out.worst, out.short = d_cand, worst, short
-        return out, F
+        return StepDistances(self, fout[:k], iout[:k], self._counts.tolist(),
+                             self._mins.tolist(), d_cand, worst, short), F
 
     def family_rows(self, F: np.ndarray) -> DistanceRows:
         """The rows of this engine's first family at frames F (n+1, 4, 4), the other arms
