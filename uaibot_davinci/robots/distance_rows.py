@@ -598,14 +598,23 @@ class DistanceEngine:
     def set_other_frames(self, frames: Sequence[np.ndarray]) -> None:
         """Place the other arms by their frames (one (n_i+1, 4, 4) per OtherArm, in order),
         computed by the caller (a multi-arm step computes each arm's kinematics once)."""
-        if self._place_args is None:
-            self._place_args = [(self._F_others[i, :f.other.n + 1], f.other.kernel_arrays, off)
-                                for i, (f, off) in enumerate(self._other_slots)]
-        rot, pos, lo, hi = self._rot, self._pos, self._lo, self._hi
-        for (Fo, ka, off), F in zip(self._place_args, frames):
+        if self._place_args is None:           # every other arm's primitives, in one table
+            kas = [f.other.kernel_arrays for f, _ in self._other_slots]
+            self._place_args = (
+                [self._F_others[i, :f.other.n + 1] for i, (f, _) in enumerate(self._other_slots)],
+                np.concatenate([np.full(len(ka.link), i, dtype=np.int64)
+                                for i, ka in enumerate(kas)]),
+                np.ascontiguousarray(np.concatenate([ka.link for ka in kas]), dtype=np.int64),
+                np.ascontiguousarray(np.concatenate([ka.local for ka in kas])),
+                np.ascontiguousarray(np.concatenate([ka.kind for ka in kas]), dtype=np.int64),
+                np.ascontiguousarray(np.concatenate([ka.half for ka in kas])),
+                np.concatenate([off + np.arange(len(ka.link), dtype=np.int64)
+                                for (_, off), ka in zip(self._other_slots, kas)]))
+        views, slot, link, local, kind, half, pool = self._place_args
+        for Fo, F in zip(views, frames):
             Fo[...] = F
-            kernels.place_primitives(Fo, ka.link, ka.local, ka.kind, ka.half, rot, pos, lo, hi,
-                                     off)
+        kernels.place_other_arms(self._F_others, slot, link, local, kind, half, pool, self._rot,
+                                 self._pos, self._lo, self._hi)
 
     @property
     def other_arms(self) -> list:

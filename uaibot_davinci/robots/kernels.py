@@ -94,6 +94,15 @@ def place_primitives(F, link, local, kind, half, rot, pos, lo, hi, offset):
         place_one(F, link, local, kind, half, p, rot, pos, lo, hi, offset + p, ext)
 
 
+@njit
+def place_other_arms(F_others, slot, link, local, kind, half, pool, rot, pos, lo, hi):
+    """Place other arms' primitives (one per row r: on arm ``slot[r]``'s frames
+    ``F_others[slot[r]]``, link ``link[r]``, pose ``local[r]``) into pool rows ``pool[r]``."""
+    ext = np.empty(3)
+    for r in range(slot.shape[0]):
+        place_one(F_others[slot[r]], link, local, kind, half, r, rot, pos, lo, hi, pool[r], ext)
+
+
 @njit(inline="always")
 def add_normal_row(F, revolute, link, x, nrm, sign, out, row, col):
     """Add ``sign * n^T J_x`` to ``out[row, col:col + link + 1]``: x a world point fixed to
