@@ -221,6 +221,7 @@ class MultiArmController:
             for j, f in zip(range(i + 1, len(arms)), fams):
                 self.pair_families[(i, j)] = f.name
         self.qp = StackedQP(int(self._off[-1]), blocks=self._off)
+        self._source_cache: dict[int, Any] = {}
         # each arm's objective block is written straight into the stacked H and f
         for k, c in enumerate(self.controllers):
             a, b = int(self._off[k]), int(self._off[k + 1])
@@ -269,10 +270,15 @@ class MultiArmController:
             n = self.arms[k].n
             m = part[0]
             fixed = c._n_eq + c._rows_written             # equalities, then collision rows
-            blocks = (c._C_other, c._row_other, self._other_col[k], self._other_n[k]) \
-                if c._other_blocks else None
-            sources.append(st.source(c._C, c._bu, c._bl, c._sense, n, fixed, self._off[k],
-                                     blocks, soft=True))
+            # one source per buffer set of the arm (its arrays swap with the spare set)
+            src = self._source_cache.get(id(c._C))
+            if src is None or src.C is not c._C:
+                blocks = (c._C_other, c._row_other, self._other_col[k], self._other_n[k]) \
+                    if c._other_blocks else None
+                src = self._source_cache[id(c._C)] = st.source(
+                    c._C, c._bu, c._bl, c._sense, n, fixed, self._off[k], blocks, soft=True)
+            src.m = fixed
+            sources.append(src)
             self._source_pairs.append((k, c.distances, part[3], c._n_eq))
             if m > fixed:                                 # a user's families: never softened
                 sources.append(st.source(c._C[fixed:], c._bu, c._bl, c._sense, n + fixed,
