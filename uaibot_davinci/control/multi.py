@@ -1,20 +1,25 @@
-"""Several arms, one QP: the patient-side cart moving together (issue 12, first part).
+"""Several arms, one QP: the patient-side cart moving together.
 
-Each step stacks, over the joints of all arms (qdot = [qdot_0; qdot_1; ...]):
+Each step stacks, over the joints of all arms (qdot = [qdot_0; qdot_1; ...], N = sum n_i):
 
-- per arm, what :class:`~.controller.QPController` builds for it alone: its task's objective
-  block, its joint and speed limits (bounds), coupling and setup rows, and its collision rows
-  against the walls, the chest and itself (its own compiled engine writes them);
-- per pair of arms (i < j), computed once: the arm-to-arm rows (3.9) with both arms'
-  Jacobian blocks, -(J_i qdot_i + J_j qdot_j) <= eta_auto (d - d_safe) (a violated pair:
-  the recovery row of ``robots.kernels.collision_bound``), leaving out the pairs that overlap
-  by design (``DaVinci.arm_pairs_excluded``: the first links on the shared column).
+- per arm, what :class:`~.controller.QPController` builds for it alone: its tasks' objective
+  block (written straight into the block-diagonal H), its joint and speed limits and setup
+  lock (simple bounds), coupling rows, and its collision rows against the walls, the chest
+  and itself;
+- per pair of arms (i < j), measured once, by arm i's engine in its one compiled call: the
+  arm-to-arm rows (3.9) with both arms' Jacobian blocks, -(J_i qdot_i + J_j qdot_j) <=
+  eta_auto (d - d_safe) (a violated pair: the recovery row of
+  ``robots.kernels.collision_bound``), leaving out the pairs that overlap by design
+  (``DaVinci.arm_pairs_excluded``: the first links on the shared column).
 
+The stacked QP is solved with only the rows that can matter, exactly (``control.stacked``).
 The step's result is checked against the true distances of every controlled pair at
-q + dt qdot (all arms moved), and shortened (bisection) where a pair would end below its
-target (d_safe, or no worse for a pair already closer); an infeasible QP is solved again with
-a slack on each collision row. Targets may be fixed, given per step or callables (moving
-targets, tracked with their velocity as feedforward); an arm without a target only avoids.
+q + dt qdot (all arms moved) as for one arm (``control.guarantee``): rows added for the
+pairs that fall short, at most 3 re-solves, then the step shortened for all arms together;
+the check's measurement is the next step's rows. An infeasible QP is solved again with a
+slack on each collision row and names the pairs that gave way. Targets may be fixed, given
+per step or callables (moving targets, tracked with their velocity as feedforward), tasks or
+lists of tasks; an arm without a target only avoids.
 """
 
 from __future__ import annotations
