@@ -165,7 +165,8 @@ class MultiArmController:
         arm_rows: add the arm-to-arm rows (False: each arm ignores the others).
         arm_pairs_excluded: (link, primitive or None, link, primitive or None) pairs of any
             two arms without rows; default: none (pass ``cart.arm_pairs_excluded``).
-        guarantee: check each step against the true distances and shorten it where needed.
+        guarantee: check each step against the true distances and correct it where needed
+            (rows added and the QP solved again, then the step shortened), as for one arm.
         **kwargs: gains and switches of :class:`QPController` (K, eta, eta_auto, d_safe, mu,
             mu_auto, xi, sigma, damping, velocity_limits, self_collision, lock_setup, solver,
             tol, max_iter, ...), the same for every arm.
