@@ -320,3 +320,42 @@ def test_a_multi_arm_step_is_a_result_object_with_short_repr():
         ctrl.step(sc.q_start[:3])
     with pytest.raises(ValueError, match="t"):
         ctrl.step(sc.q_start, t=float("nan"))
+
+
+def test_a_multi_arm_step_measures_each_arm_and_each_pair_of_arms_once(monkeypatch):
+    """One compiled distance call per arm per step (its walls, chest, itself and the arms
+    after it: so each pair of arms once), and each arm's kinematics once: the check's
+    measurement at the step's end is the next step's rows and frames."""
+    from uaibot_davinci.robots.distance_rows import DistanceEngine
+    from uaibot_davinci.robots.chain import DHChain
+    sc = ud.scenes.four_arms()
+    cart = sc.davinci
+    ctrl = ud.MultiArmController(cart.arms, sc.targets, obstacles=sc.obstacles, chest=sc.chest,
+                                 arm_pairs_excluded=cart.arm_pairs_excluded)
+    res = ctrl.run(sc.q_start, max_steps=3)                  # warm: the first step measures
+    calls = {"run": [], "fk": 0}
+    real_run, real_frames = DistanceEngine._run, DHChain.frames
+
+    def run(self, *a, **k):
+        calls["run"].append(self.arm.name)
+        return real_run(self, *a, **k)
+
+    def frames(self, q):
+        calls["fk"] += 1
+        return real_frames(self, q)
+
+    monkeypatch.setattr(DistanceEngine, "_run", run)
+    monkeypatch.setattr(DHChain, "frames", frames)
+    qs = [r.q_final for r in res.runs]
+    n_steps = 20
+    for k in range(n_steps):
+        out = ctrl.step(qs, dt=0.03, t=(3 + k) * 0.03)
+        assert out.alpha == 1.0 and out.added == 0           # (no correction in these steps)
+        qs = [q + 0.03 * v for q, v in zip(qs, out.qdot)]
+    assert len(calls["run"]) == 4 * n_steps
+    assert sorted(set(calls["run"])) == sorted(a.name for a in cart.arms)
+    assert calls["fk"] == 0                  # every frame computed inside the distance calls
+    fams = {f.name for f in ctrl.controllers[0].distances.families}
+    assert {"arm:arm1", "arm:arm2", "arm:arm3"} <= fams      # arm 0 measures the arms after it
+    assert not any(f.startswith("arm:") for f in
+                   (g.name for g in ctrl.controllers[3].distances.families))
