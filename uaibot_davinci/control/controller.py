@@ -594,8 +594,8 @@ class QPController:
 
     def _buffers(self) -> tuple:
         """The current solver arrays, as one tuple (see :meth:`_swap`)."""
-        return (self._C, self._bu, self._bl, self._sense, self._qp_views,
-                getattr(self, "_C_other", None), getattr(self, "_row_other", None))
+        return (self._C, self._bu, self._bl, self._sense, self._qp_views, self._C_other,
+                self._row_other)
 
     def _swap(self) -> None:
         """Exchange the current solver arrays with the spare set."""
@@ -614,6 +614,7 @@ class QPController:
         self._sense = np.zeros(n + m, dtype=np.int32)
         e = self._n_eq
         self._qp_views = (self._C[e:], self._bu[e:], self._bl[e:], self._sense[e:])
+        self._C_other = self._row_other = None
         if self._other_blocks:
             self._C_other = np.zeros((m, self.distances.n_other))
             self._row_other = np.full(m, -1, dtype=np.int64)
@@ -784,23 +785,12 @@ class QPController:
         qp = self._problem(m, r)
         eq = self._sense[n:n + m] == kernels.EQUALITY
         ineq_coll = np.flatnonzero(coll[~eq])       # rows of qp.G that are collision rows
-        k = len(ineq_coll)
-        H = np.zeros((n + k, n + k))
-        H[:n, :n] = qp.H
-        H[n:, n:] = self.soft_weight * np.eye(k)
-        f = np.concatenate([qp.f, np.zeros(k)])
-        G = np.hstack([qp.G, np.zeros((len(qp.h), k))])
-        G[ineq_coll, n + np.arange(k)] = -1.0
-        A = None if qp.A is None else np.hstack([qp.A, np.zeros((len(qp.b), k))])
-        lb = np.concatenate([np.full(n, -np.inf) if qp.lb is None else qp.lb, np.zeros(k)])
-        ub = np.concatenate([np.full(n, np.inf) if qp.ub is None else qp.ub, np.full(k, np.inf)])
-        sol = solve_qp(H, f, G, qp.h, A, qp.b, self.solver, lb, ub, **self.solver_options)
+        sol = solve_softened(qp, ineq_coll, self.soft_weight, self.solver, self.solver_options)
         if not sol.found:
-            return QPSolution(np.zeros(n), False, f"softened: {sol.status}"), ()
-        x = sol.x[:n]
-        excess = self._C[c0:c0 + n_c] @ x - self._bu[n + c0:n + c0 + n_c]
+            return sol, ()
+        excess = self._C[c0:c0 + n_c] @ sol.x - self._bu[n + c0:n + c0 + n_c]
         bad = np.flatnonzero(excess > VIOLATION_TOL)
-        return QPSolution(x, True, f"softened: {sol.status}"), self._describe(dist, bad, excess)
+        return sol, self._describe(dist, bad, excess)
 
     def _conflicts(self, m: int, r: np.ndarray) -> list[str]:
         """The families whose rows make an infeasible step's QP infeasible: those without
@@ -977,6 +967,28 @@ class QPController:
             solver=self.solver, end_reason=reason, min_dist_by_family=dists,
             check_time=np.array(rec["check"]), step_fraction=np.array(rec["alpha"]),
             softened=np.array(rec["softened"], dtype=bool), violations=violations)
+
+
+def solve_softened(qp: QPProblem, soft: np.ndarray, weight: float, solver: str,
+                   options: dict) -> QPSolution:
+    """``qp`` with a slack s_i >= 0 on each of its inequality rows ``soft`` (indices into
+    ``qp.G``): G_i x - s_i <= h_i, objective + weight |s|^2 / 2, so each of those rows gives
+    way only as much as a conflict needs and every other row stays hard. Returns x (n,) and
+    the solver's status prefixed with "softened: "."""
+    n, k = qp.f.shape[0], len(soft)
+    H = np.zeros((n + k, n + k))
+    H[:n, :n] = qp.H
+    H[n:, n:] = weight * np.eye(k)
+    f = np.concatenate([qp.f, np.zeros(k)])
+    G = np.hstack([qp.G, np.zeros((len(qp.h), k))])
+    G[soft, n + np.arange(k)] = -1.0
+    A = None if qp.A is None else np.hstack([qp.A, np.zeros((len(qp.b), k))])
+    lb = np.concatenate([np.full(n, -np.inf) if qp.lb is None else qp.lb, np.zeros(k)])
+    ub = np.concatenate([np.full(n, np.inf) if qp.ub is None else qp.ub, np.full(k, np.inf)])
+    sol = solve_qp(H, f, G, qp.h, A, qp.b, solver, lb, ub, **options)
+    if not sol.found:
+        return QPSolution(np.zeros(n), False, f"softened: {sol.status}")
+    return QPSolution(sol.x[:n], True, f"softened: {sol.status}")
 
 
 #: A softened collision row counts as violated when the step exceeds it by more than this,

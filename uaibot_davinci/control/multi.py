@@ -34,16 +34,15 @@ from .._lazy import LazyModule
 from ..robots.distance_rows import OtherArm
 from ..robots.manipulator import Manipulator, RigidBody
 from ..validation import as_gain
-from .controller import VIOLATION_TOL, QPController, QPProblem, RunResult
+from .controller import VIOLATION_TOL, QPController, QPProblem, RunResult, solve_softened
 from .guarantee import BISECTIONS, SLACK, added_row_bounds, short_index
-from .qp import QPSolution, solve_daqp, solve_qp
+from .qp import QPSolution, solve_qp
 from .stacked import StackedQP
 from .tasks import PoseTask, Task
 
 __all__ = ["MultiArmController", "MultiRunResult", "MultiStepResult", "NoTask"]
 
 kernels = LazyModule("uaibot_davinci.control.kernels")
-robot_kernels = LazyModule("uaibot_davinci.robots.kernels")
 
 
 class NoTask(Task):
@@ -310,10 +309,11 @@ class MultiArmController:
             st.sense[a:b] = c._sense[:n]              # locked joints: equal bounds
         return self._sources(parts), parts
 
-    def _problem(self, sources: list, r: np.ndarray) -> QPProblem:
-        """The stacked QP with every row, in qpsolvers' form (copies)."""
+    def _problem(self, sources: list, r: np.ndarray) -> tuple[QPProblem, np.ndarray]:
+        """The stacked QP with every row, in qpsolvers' form (copies), and which rows of its
+        G are collision rows (the ones a softened step gives a slack)."""
         st = self.qp
-        rows, _ = st.gather_all(sources)
+        rows, soft = st.gather_all(sources)
         N = self.n
         C, bu, bl, sense = st.C[:rows], st.bu[:N + rows], st.bl[:N + rows], st.sense[:N + rows]
         eq = sense[N:] == kernels.EQUALITY
@@ -325,7 +325,8 @@ class MultiArmController:
         h = bu[N:][~eq].copy() if (~eq).any() else None
         A = C[eq].copy() if eq.any() else None
         b = bu[N:][eq].copy() if eq.any() else None
-        return QPProblem(st.H.copy(), st.f.copy(), G, h, A, b, r, lb, ub)
+        soft_g = (np.cumsum(~eq) - 1)[soft]            # stacked row -> row of G
+        return QPProblem(st.H.copy(), st.f.copy(), G, h, A, b, r, lb, ub), soft_g
 
     def build(self, qs: Sequence[Any], dt: float | None = None) -> QPProblem:
         """The stacked QP of one step from configurations ``qs`` (one (n_i,) per arm), without
@@ -333,22 +334,22 @@ class MultiArmController:
         rows on both arms' columns), A, b the equalities, lb, ub the simple bounds, r the
         tasks' values stacked arm by arm (N = :attr:`n`; columns arm by arm, ``arms[k]``'s
         from ``sum(n_i for i < k)``)."""
-        qs = [c._check_one(q, f"qs[{k}]") for k, (c, q) in enumerate(zip(self.controllers, qs))]
-        if len(qs) != len(self.arms):
-            raise ValueError(f"qs must hold one configuration per arm ({len(self.arms)})")
+        qs = self._check_qs(qs)
         if any(c.q_ref is None for c in self.controllers):
             self._reset(qs)
+        dt = None if dt is None else as_gain(dt, "dt")
         for c in self.controllers:
-            c._dt = None if dt is None else as_gain(dt, "dt")
+            c._dt = dt
             c._ahead = None
         sources, parts = self._assemble(qs)
-        return self._problem(sources, np.concatenate([p[1] for p in parts]))
+        return self._problem(sources, np.concatenate([p[1] for p in parts]))[0]
 
     def _solve(self, sources: list, x_pred: np.ndarray) -> QPSolution:
         if self.solver == "daqp":
             return self.qp.solve(sources, x_pred)
-        qp = self._problem(sources, np.zeros(0))
-        return solve_qp(qp.H, qp.f, qp.G, qp.h, qp.A, qp.b, self.solver, qp.lb, qp.ub)
+        qp, _ = self._problem(sources, np.zeros(0))
+        return solve_qp(qp.H, qp.f, qp.G, qp.h, qp.A, qp.b, self.solver, qp.lb, qp.ub,
+                        **self.controllers[0].solver_options)
 
     def _row_values(self, s: Any, x: np.ndarray) -> np.ndarray:
         """(m,) G x of a source's rows, both blocks."""
@@ -368,37 +369,17 @@ class MultiArmController:
         for s, info in zip(sources, self._source_pairs):
             if info is None or not s.m:
                 continue
-            k, eng, dist, r0 = info
-            excess = self._row_values(s, x) - s.bu[s.off:s.off + s.m]
-            bad = [i for i in np.flatnonzero(excess > VIOLATION_TOL).tolist() if i >= r0]
-            if not bad:
-                continue
-            cand, d = dist.candidates()
-            on = eng.has_rows(cand)
-            cand, d = cand[on], d[on]
-            for i in bad:
-                out[k].append({**eng.describe(int(cand[i - r0])), "distance": float(d[i - r0]),
-                               "excess": float(excess[i])})
+            k, _, dist, r0 = info
+            excess = (self._row_values(s, x) - s.bu[s.off:s.off + s.m])[r0:]
+            bad = np.flatnonzero(excess > VIOLATION_TOL)
+            out[k] += self.controllers[k]._describe(dist, bad, excess)
         return out
 
     def _softened(self, sources: list) -> QPSolution:
-        """The QP with a slack s_i >= 0 on each collision row (weight ``soft_weight``)."""
-        st = self.qp
-        rows, soft = st.gather_all(sources)
-        N, k = self.n, len(soft)
-        Hs = np.zeros((N + k, N + k))
-        Hs[:N, :N] = st.H
-        Hs[N:, N:] = self.controllers[0].soft_weight * np.eye(k)
-        Cs = np.hstack([st.C[:rows], np.zeros((rows, k))])
-        Cs[soft, N + np.arange(k)] = -1.0
-        bu, bl, sense = st.bu[:N + rows], st.bl[:N + rows], st.sense[:N + rows]
-        bus = np.concatenate([bu[:N], np.full(k, kernels.INF), bu[N:]])
-        bls = np.concatenate([bl[:N], np.zeros(k), bl[N:]])
-        ses = np.concatenate([sense[:N], np.zeros(k, dtype=np.int32), sense[N:]]).astype(np.int32)
-        sol = solve_daqp(Hs, np.concatenate([st.f, np.zeros(k)]), Cs, bus, bls, ses, {})
-        if not sol.found:
-            return QPSolution(np.zeros(N), False, f"softened: {sol.status}")
-        return QPSolution(sol.x[:N], True, f"softened: {sol.status}")
+        """The QP with a slack on each collision row (``controller.solve_softened``)."""
+        qp, soft = self._problem(sources, np.zeros(0))
+        c0 = self.controllers[0]
+        return solve_softened(qp, soft, c0.soft_weight, self.solver, c0.solver_options)
 
     def _check(self, qs: list[np.ndarray], parts: list) -> tuple:
         """Measure every controlled pair at configurations qs into the spare arrays, with the
@@ -449,13 +430,17 @@ class MultiArmController:
             hs.append(added_row_bounds(eng, d, part[3].d_cand, idx, dt) + G @ x)
         return np.vstack(Gs), np.concatenate(hs)
 
-    def step(self, qs: Sequence[Any], dt: float = 0.03, t: float = 0.0) -> MultiStepResult:
-        """One step from configurations ``qs`` (one (n_i,) per arm), of ``dt`` s at time
-        ``t`` s (where moving targets are); the first call fixes the coupling offsets."""
+    def _check_qs(self, qs: Sequence[Any]) -> list[np.ndarray]:
+        """One checked configuration (n_i,) per arm."""
         qs = list(qs)
         if len(qs) != len(self.arms):
             raise ValueError(f"qs must hold one configuration per arm ({len(self.arms)})")
-        qs = [c._check_one(q, f"qs[{k}]") for k, (c, q) in enumerate(zip(self.controllers, qs))]
+        return [c._check_one(q, f"qs[{k}]") for k, (c, q) in enumerate(zip(self.controllers, qs))]
+
+    def step(self, qs: Sequence[Any], dt: float = 0.03, t: float = 0.0) -> MultiStepResult:
+        """One step from configurations ``qs`` (one (n_i,) per arm), of ``dt`` s at time
+        ``t`` s (where moving targets are); the first call fixes the coupling offsets."""
+        qs = self._check_qs(qs)
         dt = as_gain(dt, "dt")
         t = as_gain(t, "t", allow_zero=True)
         if any(c.q_ref is None for c in self.controllers):
