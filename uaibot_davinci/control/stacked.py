@@ -40,10 +40,6 @@ SCALE = 0.6
 MARGIN = 1e-4
 #: A row the solution violates by more than this is gathered and the QP solved again.
 VIOLATION = 1e-9
-#: daqp's equality sense (as ``control.kernels.EQUALITY``).
-_EQUALITY = 5
-
-
 @dataclass
 class RowSource:
     """One block of rows (see the module): arrays, where its rows' bounds start (``off``),
@@ -85,7 +81,6 @@ class StackedQP:
         self._T = np.zeros((self.N, self.N))
         self._I = np.eye(self.N)
         self._ft = np.zeros(self.N)
-        self._x = np.zeros(self.N)
         #: rows gathered by the last solve, and solves it took
         self.rows = 0
         self.solves = 0
@@ -188,6 +183,6 @@ class StackedQP:
             row = self._gather([s], [tk], self.f, 1.0, 0.0, True, row)
             if s.soft:
                 idx = np.arange(start, row)
-                soft.append(idx[self.sense[self.N + idx] != _EQUALITY])
+                soft.append(idx[self.sense[self.N + idx] != kernels.EQUALITY])
         self.rows = row
         return row, (np.concatenate(soft) if soft else np.zeros(0, dtype=np.int64))
