@@ -500,7 +500,7 @@ class DistanceEngine:
         self._no_qp = (np.zeros((1, arm.n)), np.zeros(arm.n + 1), np.zeros(arm.n + 1),
                        np.zeros(arm.n + 1, dtype=np.int32))
         self._no_other = np.zeros((1, 0))
-        self._place_args: list | None = None       # set_other_frames' per-arm arguments
+        self._place_args: tuple | None = None      # set_other_frames' table, built once
         self._no_row_other = np.zeros(1, dtype=np.int64)
         self.n_rows_written = 0
         self._no_check = np.full(len(self._ca), np.inf)

@@ -323,7 +323,7 @@ class Manipulator(DHChain):
             fam = StaticObstacles(obst, max_dist, exclude=exclude, name=name)
             eng = self._engine(key, lambda: DistanceEngine(self, [fam], tol, max_iter))
             eng._source = ident
-        elif ident is None or not _same(eng._source, ident):
+        elif ident is None or not _unchanged(eng._source, obstacles):
             eng.update_static(eng.families[0],
                               as_obstacle_arrays(obstacles) if obst is None else obst)
             eng._source = ident
@@ -417,11 +417,6 @@ def _unchanged(source: tuple | None, obstacles: Any) -> bool:
             return False
         i += 3
     return True
-
-
-def _same(a: tuple | None, b: tuple) -> bool:
-    """Both identities name the same objects."""
-    return a is not None and len(a[0]) == len(b[0]) and all(x is y for x, y in zip(a[0], b[0]))
 
 
 def primitive_from_dict(d: dict, name: str) -> Primitive:
