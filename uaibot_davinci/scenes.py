@@ -150,16 +150,8 @@ def random_thesis(seed: int, shift: float = 0.065, turn_deg: float = 15.0,
     if rng.uniform() < p:
         target = base.target
     else:
-        q0 = base.q_start
-        lim = arm.joint_limits
-        rev = np.asarray(arm.kernel_arrays.revolute, dtype=bool)
-        span = np.where(rev, TARGET_SPREAD_REVOLUTE,
-                        TARGET_SPREAD_PRISMATIC * (lim[:, 1] - lim[:, 0]))
-        q = q0 + rng.uniform(-1.0, 1.0, arm.n) * span
-        for cp in arm.couplings:                 # followers keep their offset at the start
-            q[cp.follower] = (q0[cp.follower] - cp.ratio * q0[cp.leader]) + cp.ratio * q[cp.leader]
-        q = np.clip(q, lim[:, 0], lim[:, 1])
-        target = arm.fkm(q)
+        target = arm.fkm(_near(arm, base.q_start, rng, TARGET_SPREAD_REVOLUTE,
+                               TARGET_SPREAD_PRISMATIC, np.arange(arm.n)))
     return Scene(base.davinci, arm, base.arm_index, walls, base.chest, target, base.q_start)
 
 
