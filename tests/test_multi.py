@@ -117,6 +117,7 @@ def test_the_four_arms_command_writes_both_runs(tmp_path, capsys):
 # the search cannot prove clear is decided by the second-order-cone program (cvxopt) for
 # separated pairs, or the direction search for the depth of overlapping ones. From the
 # library the checks only read the arms' frames and the primitives' sizes and local poses.
+from _constraints import Hold  # noqa: E402
 from _references import (Shapes, certified_lower_bounds, exact_distance,  # noqa: E402
                          signed_distance)
 from uaibot_davinci.scenes import four_arm_clearance, random_four_arms  # noqa: E402
@@ -558,16 +559,6 @@ def test_a_start_with_two_arms_inside_each_other_gets_out(arms_inside, dt):
     assert (d[1:][below] >= d[:-1][below] - 1e-6).all(), np.round(1e3 * d, 3)
     assert d[-1] > d[0] and (d[t >= 1.0 - 1e-9] >= PROMISE).all(), np.round(1e3 * d, 3)
     assert_clear(ref, res, skip=skip, label=f"dt {dt}")
-
-
-class Hold(ud.Constraint):
-    """qdot = 0 on every joint (equalities): with a pair inside, no step is feasible."""
-
-    name = "hold"
-
-    def rows(self, state):
-        n = state.arm.n
-        return ud.Rows(np.eye(n), np.zeros(n), equality=True)
 
 
 def test_an_infeasible_multi_arm_step_is_softened_named_and_names_its_pairs(arms_inside):

@@ -22,6 +22,7 @@ import math
 
 import numpy as np
 import pytest
+from _constraints import Hold
 from _references import exact_distance, sat_depth, signed_distance
 
 import uaibot_davinci as ud
@@ -279,16 +280,6 @@ def test_status_converged(thesis):
     low, _ = certified(thesis.arm, thesis.walls, thesis.chest, configurations(res))
     assert min(d.min() for d in low.values()) >= PROMISE
     assert res.min_dist_external.min() == pytest.approx(0.041, abs=2e-3)
-
-
-class Hold(ud.Constraint):
-    """qdot = 0 on every joint (equalities)."""
-
-    name = "hold"
-
-    def rows(self, state):
-        n = state.arm.n
-        return ud.Rows(np.eye(n), np.zeros(n), equality=True)
 
 
 def test_status_local_minimum_still(thesis):
