@@ -38,6 +38,7 @@ from ._lazy import LazyModule
 from .collision import PrimitiveArrays, aabb
 from .collision.options import DEFAULT_MAX_ITER, DEFAULT_TOL, check_options
 from .robots.distance_rows import as_obstacle_arrays
+from .control.controller import pose_errors
 from .robots.manipulator import Manipulator, RigidBody
 
 __all__ = [
@@ -637,15 +638,13 @@ def _stat(x: np.ndarray) -> tuple[float, float]:
 
 def _pose_errors(res: Any) -> tuple[np.ndarray | None, np.ndarray | None]:
     """(T,) position error (m) and largest axis angle (deg) of a run's first pose-like task:
-    from its recorded ``task_errors``, or, for a result without them, from r laid out as
-    the thesis's pose task (3.1)."""
+    from its recorded ``task_errors`` (``control.controller.pose_errors``), or, for a result
+    without them, from r laid out as the thesis's pose task (3.1)."""
     errs = getattr(res, "task_errors", None) or {}
     if errs:
-        pos = next((np.asarray(v) for k, v in errs.items() if k.endswith(":position_m")), None)
-        task = next((k.split(":")[0] for k in errs if k.endswith(":x_axis_deg")), None)
-        ang = None if task is None else np.max([errs[f"{task}:{a}_axis_deg"] for a in "xyz"],
-                                               axis=0)
-        return pos, ang
+        pos, axes = pose_errors(errs)
+        return (None if pos is None else np.asarray(pos)), \
+            (None if axes is None else axes.max(axis=-1))
     r = np.asarray(res.r, dtype=float)
     if r.ndim != 2 or r.shape[1] < 3:
         return None, None

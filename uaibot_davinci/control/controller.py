@@ -181,9 +181,8 @@ class RunResult:
 
         final = {k: float(v[-1]) for k, v in self.task_errors.items() if len(v)}
         # the thesis's two numbers, from the first task that has them (a pose task)
-        pos = next((v for k, v in final.items() if k.endswith(":position_m")), None)
-        task = next((k.split(":")[0] for k in final if k.endswith(":x_axis_deg")), None)
-        ang = [final[f"{task}:{a}_axis_deg"] for a in "xyz"] if task else []
+        pos, axes = pose_errors(final)
+        ang = [] if axes is None else [float(a) for a in axes]
         def mn(x: np.ndarray) -> float | None:
             v = float(np.min(x)) if x.size else float("inf")
             return v if np.isfinite(v) else None
@@ -967,6 +966,17 @@ class QPController:
             solver=self.solver, end_reason=reason, min_dist_by_family=dists,
             check_time=np.array(rec["check"]), step_fraction=np.array(rec["alpha"]),
             softened=np.array(rec["softened"], dtype=bool), violations=violations)
+
+
+def pose_errors(task_errors: dict) -> tuple[Any, Any]:
+    """The first pose-like task's errors among ``task_errors`` (``"<task>:<error>"`` -> a
+    value or a (T,) array): its ``position_m``, and its ``x/y/z_axis_deg`` stacked on the
+    last axis ((3,) or (T, 3)); None for what no task reports."""
+    pos = next((v for k, v in task_errors.items() if k.endswith(":position_m")), None)
+    task = next((k.split(":")[0] for k in task_errors if k.endswith(":x_axis_deg")), None)
+    axes = None if task is None else np.stack(
+        [np.asarray(task_errors[f"{task}:{a}_axis_deg"], dtype=float) for a in "xyz"], axis=-1)
+    return pos, axes
 
 
 def solve_softened(qp: QPProblem, soft: np.ndarray, weight: float, solver: str,
