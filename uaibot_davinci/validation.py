@@ -156,6 +156,14 @@ def as_htm(value: Any, name: str) -> np.ndarray:
     return arr.copy()
 
 
+def as_flag(value: Any, name: str) -> bool:
+    """``value`` as a bool (numpy bools too); ``TypeError`` naming ``name`` otherwise (so that
+    a string such as "no" is not taken as True)."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise TypeError(f"{name} must be True or False, got {type(value).__name__}")
+    return bool(value)
+
+
 def as_gain(value: Any, name: str, allow_zero: bool = False, allow_inf: bool = False) -> float:
     """``value`` as a finite float > 0 (>= 0 with ``allow_zero``; inf too with ``allow_inf``,
     as for a pruning distance): a gain, a distance, a step.

@@ -34,6 +34,8 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
+from ..validation import as_flag
+
 __all__ = ["result_figures", "save_figures", "notebook_figures", "NOTEBOOK_RENDERER"]
 
 _COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#17becf", "#8c564b",
@@ -133,12 +135,6 @@ def _log_ticks(arrays: list[np.ndarray]) -> tuple[list[float], list[str], list[f
     return vals, [f"{v:g}" for v in vals], [float(np.log10(first)), float(np.log10(last))]
 
 
-def _check_flag(value: Any, name: str) -> bool:
-    if not isinstance(value, (bool, np.bool_)):
-        raise TypeError(f"{name} must be True or False, got {type(value).__name__}")
-    return bool(value)
-
-
 def result_figures(res: Any, degrees: bool = False, label: str | None = None) -> dict[str, Any]:
     """plotly figures of a control result (see the module docstring for the fields used).
 
@@ -159,7 +155,7 @@ def result_figures(res: Any, degrees: bool = False, label: str | None = None) ->
     import plotly.graph_objects as go
     from plotly.subplots import make_subplots
 
-    degrees = _check_flag(degrees, "degrees")
+    degrees = as_flag(degrees, "degrees")
     if label is not None and not isinstance(label, str):
         raise TypeError(f"label must be a str or None, got {type(label).__name__}")
     prefix = f"{label}: " if label else ""
@@ -507,7 +503,7 @@ def notebook_figures(enable: bool = True) -> str:
     Returns:
         The name of the default renderer now in force.
     """
-    enable = _check_flag(enable, "enable")
+    enable = as_flag(enable, "enable")
     import plotly.io as pio
 
     if "google.colab" in sys.modules:  # every output is its own frame: keep plotly's colab

@@ -46,7 +46,7 @@ from ..collision.primitives import BALL, BOX, CYLINDER, Ball, Box, Cylinder, che
 from ..interop import from_uaibot, is_uaibot_object
 from ..robots.davinci import DaVinci
 from ..robots.manipulator import Manipulator, MeshRef, RigidBody
-from ..validation import as_htm
+from ..validation import as_flag, as_htm
 from ._encoding import b64
 from ._meshes import cluster_vertices, encode_mesh, load_mesh, mesh_file_name
 from ._threejs import THREEJS_LICENSE, threejs_source
@@ -208,13 +208,6 @@ def _blend(a: str, b: str, w: float) -> str:
     return "#" + "".join(f"{v:02x}" for v in c)
 
 
-def _flag(value: Any, name: str) -> bool:
-    """A bool option (numpy bools too); TypeError naming ``name`` otherwise."""
-    if not isinstance(value, (bool, np.bool_)):
-        raise TypeError(f"{name} must be True or False, got {type(value).__name__}")
-    return bool(value)
-
-
 def _as_camera(camera: Any) -> str | tuple[np.ndarray, np.ndarray] | None:
     """None, a preset name or (eye (3,), target (3,)) finite and apart; errors name camera."""
     if camera is None or (isinstance(camera, str) and camera == "auto"):
@@ -294,18 +287,18 @@ class Simulation:
                                  f"got {str(meshes)!r}")
             meshes = folder
         self.meshes = meshes
-        self.overlay = _flag(overlay, "overlay")
+        self.overlay = as_flag(overlay, "overlay")
         self.mesh_decimate = None if mesh_decimate is None else float(mesh_decimate)
         if self.mesh_decimate is not None and not self.mesh_decimate > 0:
             raise ValueError(f"mesh_decimate must be a positive cell size in metres, got {mesh_decimate!r}")
-        self.mesh_quantize = _flag(mesh_quantize, "mesh_quantize")
-        self.eef_axes = _flag(eef_axes, "eef_axes")
+        self.mesh_quantize = as_flag(mesh_quantize, "mesh_quantize")
+        self.eef_axes = as_flag(eef_axes, "eef_axes")
         if not isinstance(title, str):
             raise TypeError(f"title must be a string, got {type(title).__name__}")
         self.title = title
-        self.autoplay, self.loop = _flag(autoplay, "autoplay"), _flag(loop, "loop")
+        self.autoplay, self.loop = as_flag(autoplay, "autoplay"), as_flag(loop, "loop")
         self.camera = _as_camera(camera)
-        self.highlight = _flag(highlight, "highlight")
+        self.highlight = as_flag(highlight, "highlight")
         if d_safe is not None:
             if isinstance(d_safe, (bool, str)) or not isinstance(d_safe, (int, float, np.integer,
                                                                          np.floating)):
