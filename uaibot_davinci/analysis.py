@@ -38,7 +38,7 @@ from ._lazy import LazyModule
 from .collision import PrimitiveArrays, aabb
 from .collision.options import DEFAULT_MAX_ITER, DEFAULT_TOL, check_options
 from .robots.distance_rows import as_obstacle_arrays
-from .control.controller import pose_errors
+from .control.controller import pose_error_series
 from .robots.manipulator import Manipulator, RigidBody
 
 __all__ = [
@@ -636,25 +636,8 @@ def _stat(x: np.ndarray) -> tuple[float, float]:
     return (float(x.mean()), float(x.std())) if x.size else (float("nan"), float("nan"))
 
 
-def _pose_errors(res: Any) -> tuple[np.ndarray | None, np.ndarray | None]:
-    """(T,) position error (m) and largest axis angle (deg) of a run's first pose-like task:
-    from its recorded ``task_errors`` (``control.controller.pose_errors``), or, for a result
-    without them, from r laid out as the thesis's pose task (3.1)."""
-    errs = getattr(res, "task_errors", None) or {}
-    if errs:
-        pos, axes = pose_errors(errs)
-        return (None if pos is None else np.asarray(pos)), \
-            (None if axes is None else axes.max(axis=-1))
-    r = np.asarray(res.r, dtype=float)
-    if r.ndim != 2 or r.shape[1] < 3:
-        return None, None
-    ang = np.degrees(np.arccos(np.clip(1.0 - r[:, 3:6], -1.0, 1.0))).max(axis=1) \
-        if r.shape[1] >= 6 else None
-    return np.linalg.norm(r[:, :3], axis=1), ang
-
-
 def _final_position_error(res: Any) -> float | None:
-    pos, _ = _pose_errors(res)
+    pos, _ = pose_error_series(res)
     return float(pos[-1]) if pos is not None and len(pos) else None
 
 
@@ -762,7 +745,7 @@ def comparison_figures(runs: Mapping[str, Any], obstacles: Any = None) -> dict[s
                                         "largest axis misalignment (deg)"))
     for k, (label, res) in enumerate(runs.items()):
         c = colors[k % len(colors)]
-        pos, ang = _pose_errors(res)
+        pos, ang = pose_error_series(res)
         if pos is None:
             continue
         fig.add_trace(go.Scatter(x=res.t, y=pos, mode="lines",

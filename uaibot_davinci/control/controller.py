@@ -979,6 +979,24 @@ def pose_errors(task_errors: dict) -> tuple[Any, Any]:
     return pos, axes
 
 
+def pose_error_series(res: Any) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """(T,) position error (m) and largest axis angle (deg) of a run's first pose-like task:
+    from its recorded ``task_errors`` (:func:`pose_errors`), or, for a result without them,
+    from its r laid out as the thesis's pose task (3.1); None for what the run has not."""
+    errs = getattr(res, "task_errors", None) or {}
+    if errs:
+        pos, axes = pose_errors(errs)
+        return (None if pos is None else np.asarray(pos, dtype=float)), \
+            (None if axes is None else axes.max(axis=-1))
+    r = getattr(res, "r", None)
+    r = None if r is None else np.asarray(r, dtype=float)
+    if r is None or r.ndim != 2 or r.shape[1] < 3:
+        return None, None
+    ang = np.degrees(np.arccos(np.clip(1.0 - r[:, 3:6], -1.0, 1.0))).max(axis=1) \
+        if r.shape[1] >= 6 else None
+    return np.linalg.norm(r[:, :3], axis=1), ang
+
+
 def solve_softened(qp: QPProblem, soft: np.ndarray, weight: float, solver: str,
                    options: dict) -> QPSolution:
     """``qp`` with a slack s_i >= 0 on each of its inequality rows ``soft`` (indices into

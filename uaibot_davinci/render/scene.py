@@ -43,6 +43,7 @@ import numpy as np
 
 from ..collision.primitives import BALL, BOX, CYLINDER, Ball, Box, Cylinder, check_color, \
     check_opacity
+from ..control.controller import pose_error_series
 from ..interop import from_uaibot, is_uaibot_object
 from ..robots.davinci import DaVinci
 from ..robots.manipulator import Manipulator, MeshRef, RigidBody
@@ -136,22 +137,26 @@ class _Track:
         return e[np.argsort(t, kind="stable")]
 
 
-def _task_error(r: Any, steps: int) -> np.ndarray:
-    """(T, 2) from a result's task value r (T, dim): for a pose task (dim 6: position error,
-    then 1 - cos of the axis errors) the position error (m) and the largest axis error (deg);
-    for another task |r| and NaN; NaN where there is no task."""
+def _task_error(res: Any, steps: int) -> tuple[np.ndarray, bool]:
+    """(T, 2) from a result: the first pose task's position error (m) and largest axis error
+    (deg) (``control.controller.pose_error_series``: its recorded task errors, or r laid out
+    as the thesis's pose task); for another task |r| and NaN; NaN where there is no task.
+    And whether it was a pose task (both columns)."""
     out = np.full((steps, 2), np.nan)
-    if r is None:
-        return out
-    r = np.asarray(r, dtype=np.float64)
-    if r.ndim != 2 or r.shape[0] != steps or r.shape[1] == 0 or not np.all(np.isfinite(r)):
-        return out
-    if r.shape[1] == 6:
-        out[:, 0] = np.linalg.norm(r[:, :3], axis=1)
-        out[:, 1] = np.degrees(np.arccos(np.clip(1.0 - r[:, 3:], -1.0, 1.0))).max(axis=1)
-    else:
+    pos, ang = pose_error_series(res)
+    ok = lambda v: v is not None and v.shape == (steps,) and np.all(np.isfinite(v))
+    if ok(pos):
+        out[:, 0] = pos
+        if ok(ang):
+            out[:, 1] = ang
+            return out, True
+        return out, False
+    r = getattr(res, "r", None)
+    r = None if r is None else np.asarray(r, dtype=np.float64)
+    if r is not None and r.ndim == 2 and r.shape[0] == steps and r.shape[1] and \
+            np.all(np.isfinite(r)):
         out[:, 0] = np.linalg.norm(r, axis=1)
-    return out
+    return out, False
 
 
 class _Bodies:
@@ -458,9 +463,9 @@ class Simulation:
         track.t.append(t.copy())
         track.q.append(q.copy())
         track.witness.append(wl)
-        track.err.append(_task_error(getattr(res, "r", None), t.shape[0]))
-        r = getattr(res, "r", None)
-        track.err_pose = track.err_pose or (np.ndim(r) == 2 and np.shape(r)[1] == 6)
+        err, pose = _task_error(res, t.shape[0])
+        track.err.append(err)
+        track.err_pose = track.err_pose or pose
         d = getattr(res, "d_safe", None)
         if isinstance(d, (int, float, np.integer, np.floating)) and np.isfinite(d) and d >= 0:
             track.d_safe = float(d)
