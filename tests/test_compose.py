@@ -359,3 +359,54 @@ def test_a_multi_arm_step_measures_each_arm_and_each_pair_of_arms_once(monkeypat
     assert {"arm:arm1", "arm:arm2", "arm:arm3"} <= fams      # arm 0 measures the arms after it
     assert not any(f.startswith("arm:") for f in
                    (g.name for g in ctrl.controllers[3].distances.families))
+
+
+def test_the_multi_arm_guarantee_adds_rows_for_pairs_of_arms_and_keeps_them_apart():
+    """With arm-to-arm rows only within 2 cm (mu_auto = 0.02) and long steps (dt = 0.2 s) the
+    step's own rows miss approaches the check then finds: rows are added (with both arms'
+    blocks) and solved again, or the step shortened. Every configuration keeps the pair of
+    arms at >= d_safe (certified lower bounds, an engine of its own at a tight tolerance)."""
+    cart = ud.create_davinci()
+    a1, a2 = cart.arms[1], cart.arms[2]
+    ctrl = ud.MultiArmController([a1, a2], [a2.fkm(a2.q0), None], chest=cart.chest,
+                                 arm_pairs_excluded=cart.arm_pairs_excluded, mu_auto=0.02)
+    qs, added, by_rows, Q = [a1.q0, a2.q0], 0, 0, []
+    for k in range(80):
+        Q.append(qs)
+        out = ctrl.step(qs, dt=0.2, t=0.2 * k)
+        added += out.added
+        by_rows += out.added > 0 and out.alpha == 1.0     # the added rows alone sufficed
+        qs = [q + 0.2 * v for q, v in zip(qs, out.qdot)]
+    Q.append(qs)
+    assert added > 0 and by_rows > 0
+    # the added rows of a pair of arms are -[J_1, J_2] of that pair at the step's end
+    seen = []
+    real_check, real_added = ctrl._check, ctrl._added_rows
+
+    def check(q_next, parts):
+        seen.append([q.copy() for q in q_next])
+        return real_check(q_next, parts)
+
+    def added_rows(x, dt, parts, checks):
+        G, h = real_added(x, dt, parts, checks)
+        q1, q2 = seen[-1]
+        ref = a1.compute_dist_arm(a2, q1, q2, exclude=cart.arm_pairs_excluded)
+        both = np.flatnonzero((np.abs(G[:, :a1.n]).sum(1) > 0) & (np.abs(G[:, a1.n:]).sum(1) > 0))
+        for i in both:
+            j = int(np.argmin(np.abs(ref.jac + G[i, :a1.n]).sum(1)))
+            np.testing.assert_allclose(G[i, :a1.n], -ref.jac[j], atol=1e-6)
+            np.testing.assert_allclose(G[i, a1.n:], -ref.jac_other[j], atol=1e-6)
+        two_block.append(len(both))
+        return G, h
+
+    two_block: list = []
+    ctrl._check, ctrl._added_rows = check, added_rows       # the same run again, watched
+    qs = [a1.q0, a2.q0]
+    for k in range(80):
+        out = ctrl.step(qs, dt=0.2, t=0.2 * k)
+        qs = [q + 0.2 * v for q, v in zip(qs, out.qdot)]
+    assert sum(two_block) > 0
+    low = [np.min(np.where(r.intersecting, r.dist, r.dist - r.gap))
+           for r in (a1.compute_dist_arm(a2, q1, q2, tol=1e-10,
+                                         exclude=cart.arm_pairs_excluded) for q1, q2 in Q)]
+    assert min(low) >= 0.01 - 1e-4

@@ -355,10 +355,10 @@ class MultiArmController:
         """(m,) G x of a source's rows, both blocks."""
         v = s.C[:s.m] @ x[s.col:s.col + s.C.shape[1]]
         if s.C2.shape[1]:
-            for i in np.flatnonzero(s.row_other[:s.m] >= 0).tolist():
-                o = int(s.row_other[i])
-                c2, n2 = int(s.other_col[o]), int(s.other_n[o])
-                v[i] += s.C2[i, :n2] @ x[c2:c2 + n2]
+            ro = s.row_other[:s.m]
+            for o, (c2, n2) in enumerate(zip(s.other_col.tolist(), s.other_n.tolist())):
+                rows = ro == o                            # the rows with other arm o
+                v[rows] += s.C2[:s.m][rows, :n2] @ x[c2:c2 + n2]
         return v
 
     def _violations(self, sources: list, x: np.ndarray) -> list[list[dict]]:
@@ -422,10 +422,9 @@ class MultiArmController:
             G[:, self._off[k]:self._off[k + 1]] = -d.jacobians()[idx]
             slots = eng.other_slot(d.candidates()[0][idx])
             jo = d.jacobians_other()[idx]
-            for r, o in enumerate(slots.tolist()):
-                if o >= 0:
-                    j = k + 1 + o
-                    G[r, self._off[j]:self._off[j + 1]] = -jo[r, :self.arms[j].n]
+            for o, j in enumerate(range(k + 1, len(self.arms))):   # the rows with arm j
+                rows = slots == o
+                G[rows, self._off[j]:self._off[j + 1]] = -jo[rows, :self.arms[j].n]
             Gs.append(G)
             hs.append(added_row_bounds(eng, d, part[3].d_cand, idx, dt) + G @ x)
         return np.vstack(Gs), np.concatenate(hs)
