@@ -4,8 +4,9 @@ every run checked with ``scenes.four_arm_clearance`` at a tight tolerance (certi
 bounds: dist - gap; minus the depth for an overlap), and the same scenes without arm-to-arm
 rows as the baseline that shows the check can fail.
 
-Prints, per family, the closest distance over all runs and how many runs came below
-d_safe - 1 mm, with and without the arm-to-arm rows.
+Prints, with and without the arm-to-arm rows, the statuses and how many runs came below
+d_safe - 0.1 mm (the guarantee's promise), below d_safe - 1 mm (issue 12's check) and inside
+(< 0), then per family the closest distance over all runs.
 
 Usage: python benchmarks/bench_multi_safety.py [--seeds 0 20] [--steps 300] [--dt 0.03]
 """
@@ -20,7 +21,9 @@ import numpy as np
 import uaibot_davinci as ud
 
 D_SAFE = 0.01
-PROMISE = D_SAFE - 1e-3
+#: the promise of the guarantee (d_safe - 0.1 mm, as bench_safety), and issue 12's check
+PROMISE = D_SAFE - 1e-4
+CHECK = D_SAFE - 1e-3
 
 
 def check(scene, res) -> dict[str, float]:
@@ -59,13 +62,18 @@ def main() -> None:
     print(f"\n{args.seeds[1] - args.seeds[0]} scenes, dt {args.dt}, up to {args.steps} steps "
           f"({time.perf_counter() - t0:.0f} s)")
     for arm_rows, label in ((True, "with arm-to-arm rows"), (False, "without them")):
-        fams = rows[arm_rows][0][3].keys()
-        parts = []
-        for f in fams:
-            vals = np.array([w[f] for _, _, _, w in rows[arm_rows]])
-            parts.append(f"{f}: worst {1e3 * vals.min():.2f} mm, runs below d_safe - 1 mm "
-                         f"{int(np.sum(vals < PROMISE))}")
-        print(f"  {label:22s} " + "; ".join(parts))
+        runs = rows[arm_rows]
+        worst = np.array([min(w.values()) for _, _, _, w in runs])
+        statuses = {}
+        for _, st, _, _ in runs:
+            statuses[st] = statuses.get(st, 0) + 1
+        print(f"  {label}: statuses {statuses}; runs below d_safe - 0.1 mm "
+              f"{int(np.sum(worst < PROMISE))}, below d_safe - 1 mm {int(np.sum(worst < CHECK))}, "
+              f"inside (< 0) {int(np.sum(worst < 0))}")
+        for f in runs[0][3]:
+            vals = np.array([w[f] for _, _, _, w in runs])
+            print(f"    {f:9s} worst {1e3 * vals.min():8.2f} mm; runs below d_safe - 0.1 mm "
+                  f"{int(np.sum(vals < PROMISE))}, inside {int(np.sum(vals < 0))}")
 
 
 if __name__ == "__main__":
