@@ -323,9 +323,11 @@ def test_a_multi_arm_step_is_a_result_object_with_short_repr():
 
 
 def test_a_multi_arm_step_measures_each_arm_and_each_pair_of_arms_once(monkeypatch):
-    """One compiled distance call per arm per step (its walls, chest, itself and the arms
-    after it: so each pair of arms once), and each arm's kinematics once: the check's
-    measurement at the step's end is the next step's rows and frames."""
+    """One compiled distance call per step for the whole cart (each arm's engine: its walls,
+    chest, itself and the arms after it, so each pair of arms once), no engine called on its
+    own, and each arm's kinematics once: the check's measurement at the step's end is the
+    next step's rows and frames."""
+    from uaibot_davinci.robots.cart_rows import CartRows
     from uaibot_davinci.robots.distance_rows import DistanceEngine
     from uaibot_davinci.robots.chain import DHChain
     sc = ud.scenes.four_arms()
@@ -333,18 +335,23 @@ def test_a_multi_arm_step_measures_each_arm_and_each_pair_of_arms_once(monkeypat
     ctrl = ud.MultiArmController(cart.arms, sc.targets, obstacles=sc.obstacles, chest=sc.chest,
                                  arm_pairs_excluded=cart.arm_pairs_excluded)
     res = ctrl.run(sc.q_start, max_steps=3)                  # warm: the first step measures
-    calls = {"run": [], "fk": 0}
-    real_run, real_frames = DistanceEngine._run, DHChain.frames
+    calls = {"run": [], "cart": 0, "fk": 0}
+    real_run, real_cart, real_frames = DistanceEngine._run, CartRows.compute, DHChain.frames
 
     def run(self, *a, **k):
         calls["run"].append(self.arm.name)
         return real_run(self, *a, **k)
+
+    def cart_compute(self, *a, **k):
+        calls["cart"] += 1
+        return real_cart(self, *a, **k)
 
     def frames(self, q):
         calls["fk"] += 1
         return real_frames(self, q)
 
     monkeypatch.setattr(DistanceEngine, "_run", run)
+    monkeypatch.setattr(CartRows, "compute", cart_compute)
     monkeypatch.setattr(DHChain, "frames", frames)
     qs = [r.q_final for r in res.runs]
     n_steps = 20
@@ -352,8 +359,7 @@ def test_a_multi_arm_step_measures_each_arm_and_each_pair_of_arms_once(monkeypat
         out = ctrl.step(qs, dt=0.03, t=(3 + k) * 0.03)
         assert out.alpha == 1.0 and out.added == 0           # (no correction in these steps)
         qs = [q + 0.03 * v for q, v in zip(qs, out.qdot)]
-    assert len(calls["run"]) == 4 * n_steps
-    assert sorted(set(calls["run"])) == sorted(a.name for a in cart.arms)
+    assert calls["cart"] == n_steps and calls["run"] == []
     assert calls["fk"] == 0                  # every frame computed inside the distance calls
     fams = {f.name for f in ctrl.controllers[0].distances.families}
     assert {"arm:arm1", "arm:arm2", "arm:arm3"} <= fams      # arm 0 measures the arms after it
@@ -383,12 +389,12 @@ def test_the_multi_arm_guarantee_adds_rows_for_pairs_of_arms_and_keeps_them_apar
     seen = []
     real_check, real_added = ctrl._check, ctrl._added_rows
 
-    def check(q_next, parts):
+    def check(q_next):
         seen.append([q.copy() for q in q_next])
-        return real_check(q_next, parts)
+        return real_check(q_next)
 
-    def added_rows(x, dt, parts, checks):
-        G, h = real_added(x, dt, parts, checks)
+    def added_rows(x, dt, parts, check):
+        G, h = real_added(x, dt, parts, check)
         q1, q2 = seen[-1]
         ref = a1.compute_dist_arm(a2, q1, q2, exclude=cart.arm_pairs_excluded)
         both = np.flatnonzero((np.abs(G[:, :a1.n]).sum(1) > 0) & (np.abs(G[:, a1.n:]).sum(1) > 0))

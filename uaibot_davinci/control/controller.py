@@ -619,14 +619,16 @@ class QPController:
             self._row_other = np.full(m, -1, dtype=np.int64)
             self._qp_views += (self._C_other[e:], self._row_other[e:])
 
-    def _assemble(self, q: np.ndarray, F: np.ndarray | None = None
+    def _assemble(self, q: np.ndarray, F: np.ndarray | None = None, measured: Any = None
                   ) -> tuple[int, np.ndarray, dict[str, int], Any]:
         """Write this step's QP into the solver's arrays; returns the number of rows m, the
         task value r, the rows per family and the step's distances. ``F``: the frames at q
-        when the caller has them."""
+        when the caller has them; ``measured``: the step's distances when the caller measured
+        them and wrote their collision rows elsewhere (a cart's step: ``robots.cart_rows``),
+        F then required."""
         arm = self.arm
         ahead, self._ahead = self._ahead, None
-        if ahead is not None and not kernels.same_vector(ahead[0], q):
+        if measured is not None or (ahead is not None and not kernels.same_vector(ahead[0], q)):
             ahead = None
         # the guarantee measured this configuration last step: its frames, and (below) its
         # distances and rows, are this step's
@@ -678,7 +680,9 @@ class QPController:
                 counts[c.name] = int(fixed[i])
         if self._coupling is not None:
             ranges[self._coupling.name] = (0, row)
-        if dist is None:
+        if measured is not None:
+            dist = measured
+        elif dist is None:
             dist = self.distances.compute_frames(F, self._qp_views)
             written = self.distances.n_rows_written
         self._rows_written = written

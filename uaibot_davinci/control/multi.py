@@ -31,6 +31,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from .._lazy import LazyModule
+from ..robots.cart_rows import CartRows, CartStep
 from ..robots.distance_rows import OtherArm
 from ..robots.manipulator import Manipulator, RigidBody
 from ..validation import as_gain
@@ -206,19 +207,19 @@ class MultiArmController:
             c = QPController(arm, tasks=tasks, obstacles=obstacles, chest=chest,
                              other_arms=arms[i + 1:], arm_rows=self.arm_rows,
                              arm_pairs_excluded=arm_pairs_excluded, guarantee=False, **kwargs)
-            if i + 1 < len(arms):
-                c._other_blocks = True
-                c._allocate()
             self.controllers.append(c)
         c0 = self.controllers[0]
         self.solver = c0.solver
         self.d_safe = c0.d_safe
         self._off = np.cumsum([0] + [a.n for a in arms])
-        #: per arm: the columns and joints of the arms after it (its engine's other arms)
-        self._other_col = [np.ascontiguousarray(self._off[i + 1:-1], dtype=np.int64)
-                           for i in range(len(arms))]
-        self._other_n = [np.array([a.n for a in arms[i + 1:]], dtype=np.int64)
-                         for i in range(len(arms))]
+        #: every arm's engine measured in one compiled call per step; its collision rows go
+        #: to one stacked block (two sets: the step's, and the check's of the next step)
+        self.cart = CartRows([c.distances for c in self.controllers], self._off[:-1])
+        M, N = max(self.cart.n_candidates, 1), int(self._off[-1])
+        self._row_sets = [(np.zeros((M, N)), np.zeros(M), np.zeros(M), np.zeros(M, dtype=np.int32))
+                          for _ in range(2)]
+        self._ahead: CartStep | None = None       # the last check, at the next step's start
+        self._measured: CartStep | None = None    # the step's own measurement
         #: (i, j) -> the family of arm i's engine that measures arm j
         self.pair_families = {}
         for i, c in enumerate(self.controllers):
@@ -227,6 +228,8 @@ class MultiArmController:
                 self.pair_families[(i, j)] = f.name
         self.qp = StackedQP(int(self._off[-1]), blocks=self._off)
         self._source_cache: dict[int, Any] = {}
+        self._cart_sources = [self.qp.source(C, bu, bl, sense, 0, 0, 0, soft=True)
+                              for C, bu, bl, sense in self._row_sets]
         # each arm's objective block is written straight into the stacked H and f
         for k, c in enumerate(self.controllers):
             a, b = int(self._off[k]), int(self._off[k + 1])
@@ -247,67 +250,52 @@ class MultiArmController:
         for c, q in zip(self.controllers, qs):
             c.reset(q)
         self._x_prev = np.zeros(self.n)
+        self._ahead = None
 
-    def _frames(self, qs: list[np.ndarray]) -> list[np.ndarray]:
-        """Each arm's frames at qs: the last check's when every arm starts where it
-        measured (its rows are then this step's), else computed (and the checks dropped)."""
-        aheads = [c._ahead for c in self.controllers]
-        if all(a is not None and kernels.same_vector(a[0], q) for a, q in zip(aheads, qs)):
-            return [a[3] for a in aheads]
-        for c in self.controllers:
-            c._ahead = None
-        return [a.frames(q) for a, q in zip(self.arms, qs)]
+    def _measure(self, qs: list[np.ndarray]) -> CartStep:
+        """Every arm's distances, frames and collision rows at qs: the last check's when
+        every arm starts where it measured (its rows are then this step's), else measured."""
+        ahead, self._ahead = self._ahead, None
+        if ahead is not None and all(kernels.same_vector(a, q) for a, q in zip(ahead.qs, qs)):
+            self._row_sets.reverse()              # the check wrote into the spare set
+            self._cart_sources.reverse()
+            return ahead
+        return self.cart.compute(qs, self._row_sets[0])
 
-    def _place(self, frames: list[np.ndarray]) -> None:
-        """Place, in each arm's engine, the arms after it."""
-        for k, c in enumerate(self.controllers):
-            if k + 1 < len(self.arms):
-                c.distances.set_other_frames(frames[k + 1:])
-
-    def _sources(self, parts: list) -> list:
-        """The row sources of the stacked QP: per arm, its equalities and collision rows
-        (arm-to-arm rows with the other arm's block), then any user family's rows."""
+    def _sources(self, parts: list, meas: CartStep) -> list:
+        """The row sources of the stacked QP: per arm, its equalities and any user family's
+        rows; then every arm's collision rows (one block, both arms' columns on a row with
+        another arm)."""
         st = self.qp
         sources = []
-        #: per source: (arm, its engine, its distances, first collision row), or None
-        self._source_pairs = []
         for k, (c, part) in enumerate(zip(self.controllers, parts)):
-            n = self.arms[k].n
-            m = part[0]
-            fixed = c._n_eq + c._rows_written             # equalities, then collision rows
-            # one source per buffer set of the arm (its arrays swap with the spare set)
-            src = self._source_cache.get(id(c._C))
-            if src is None or src.C is not c._C:
-                blocks = (c._C_other, c._row_other, self._other_col[k], self._other_n[k]) \
-                    if c._other_blocks else None
-                src = self._source_cache[id(c._C)] = st.source(
-                    c._C, c._bu, c._bl, c._sense, n, fixed, self._off[k], blocks, soft=True)
-            src.m = fixed
+            src = self._source_cache.get(k)
+            if src is None or src.C is not c._C:       # (its arrays grow with a user's rows)
+                src = self._source_cache[k] = st.source(c._C, c._bu, c._bl, c._sense,
+                                                        self.arms[k].n, 0, self._off[k])
+            src.m = part[0]
             sources.append(src)
-            self._source_pairs.append((k, c.distances, part[3], c._n_eq))
-            if m > fixed:                                 # a user's families: never softened
-                sources.append(st.source(c._C[fixed:], c._bu, c._bl, c._sense, n + fixed,
-                                         m - fixed, self._off[k]))
-                self._source_pairs.append(None)
+        cart = self._cart_sources[0]
+        cart.m = meas.n_rows
+        sources.append(cart)
         return sources
 
     def _assemble(self, qs: list[np.ndarray]) -> tuple:
         """Write the step's QP: each arm's objective block and simple bounds into the stacked
-        arrays, its rows into its controller's arrays; returns (row sources, per-arm parts
-        (m, r, counts, distances))."""
+        arrays, its equalities into its controller's arrays, every collision row into the
+        cart's block; returns (row sources, per-arm parts (m, r, counts, distances))."""
         st = self.qp
         bl_x, bu_x = st.bounds
-        frames = self._frames(qs)
-        if self.controllers[0]._ahead is None:
-            self._place(frames)
+        meas = self._measured = self._measure(qs)
         parts = []
-        for k, (c, q, F) in enumerate(zip(self.controllers, qs, frames)):
+        for k, (c, q, F, dist) in enumerate(zip(self.controllers, qs, meas.frames,
+                                                meas.distances)):
             a, b = self._off[k], self._off[k + 1]
             n = b - a
-            parts.append(c._assemble(q, F))              # (m, r, counts, dist); H, f in place
+            parts.append(c._assemble(q, F, dist))        # (m, r, counts, dist); H, f in place
             bl_x[a:b], bu_x[a:b] = c._bl[:n], c._bu[:n]
             st.sense[a:b] = c._sense[:n]              # locked joints: equal bounds
-        return self._sources(parts), parts
+        return self._sources(parts, meas), parts
 
     def _problem(self, sources: list, r: np.ndarray) -> tuple[QPProblem, np.ndarray]:
         """The stacked QP with every row, in qpsolvers' form (copies), and which rows of its
@@ -340,7 +328,7 @@ class MultiArmController:
         dt = None if dt is None else as_gain(dt, "dt")
         for c in self.controllers:
             c._dt = dt
-            c._ahead = None
+        self._ahead = None
         sources, parts = self._assemble(qs)
         return self._problem(sources, np.concatenate([p[1] for p in parts]))[0]
 
@@ -351,28 +339,18 @@ class MultiArmController:
         return solve_qp(qp.H, qp.f, qp.G, qp.h, qp.A, qp.b, self.solver, qp.lb, qp.ub,
                         **self.controllers[0].solver_options)
 
-    def _row_values(self, s: Any, x: np.ndarray) -> np.ndarray:
-        """(m,) G x of a source's rows, both blocks."""
-        v = s.C[:s.m] @ x[s.col:s.col + s.C.shape[1]]
-        if s.C2.shape[1]:
-            ro = s.row_other[:s.m]
-            for o, (c2, n2) in enumerate(zip(s.other_col.tolist(), s.other_n.tolist())):
-                rows = ro == o                            # the rows with other arm o
-                v[rows] += s.C2[:s.m][rows, :n2] @ x[c2:c2 + n2]
-        return v
-
     def _violations(self, sources: list, x: np.ndarray) -> list[list[dict]]:
         """Per arm, the pairs whose collision rows a softened step violates (as one arm's
         ``StepResult.violations``: family, both sides' link and index, distance, excess);
         a pair of arms is named in the record of the arm whose engine measures it."""
         out: list[list[dict]] = [[] for _ in self.arms]
-        for s, info in zip(sources, self._source_pairs):
-            if info is None or not s.m:
-                continue
-            k, _, dist, r0 = info
-            excess = (self._row_values(s, x) - s.bu[s.off:s.off + s.m])[r0:]
-            bad = np.flatnonzero(excess > VIOLATION_TOL)
-            out[k] += self.controllers[k]._describe(dist, bad, excess)
+        cart, meas = sources[-1], self._measured
+        excess = cart.C[:cart.m] @ x - cart.bu[:cart.m]
+        start = 0
+        for k, (c, d, rows) in enumerate(zip(self.controllers, meas.distances, meas.rows)):
+            seg = excess[start:start + rows]
+            out[k] += c._describe(d, np.flatnonzero(seg > VIOLATION_TOL), seg)
+            start += rows
         return out
 
     def _softened(self, sources: list) -> QPSolution:
@@ -381,42 +359,21 @@ class MultiArmController:
         c0 = self.controllers[0]
         return solve_softened(qp, soft, c0.soft_weight, self.solver, c0.solver_options)
 
-    def _check(self, qs: list[np.ndarray], parts: list) -> tuple:
-        """Measure every controlled pair at configurations qs into the spare arrays, with the
-        guarantee's targets; returns (pairs short, per-arm checks, the frames at qs)."""
-        K = len(self.arms)
-        frames: list = [None] * K
-        checks: list = [None] * K
-        short = 0
-        # the last arm first: each engine computes its arm's frames in its own call, and
-        # places the arms after it from theirs
-        for k in range(K - 1, -1, -1):
-            c, q = self.controllers[k], qs[k]
-            if k + 1 < K:
-                c.distances.set_other_frames(frames[k + 1:])
-            if c._collision_on:
-                d, frames[k] = c.distances.compute_q(q, c._spare[4], (parts[k][3].d_cand, SLACK))
-                checks[k] = (d, c.distances.n_rows_written)
-                short += d.short
-            else:
-                frames[k] = self.arms[k].frames(q)
-        return short, checks, frames
+    def _check(self, qs: list[np.ndarray]) -> CartStep:
+        """Measure every controlled pair at configurations qs into the spare rows, with the
+        guarantee's targets (the step's distances where it starts)."""
+        return self.cart.compute(qs, self._row_sets[1], (self._measured.d_cand, SLACK))
 
-    def _keep_checks(self, qs: list[np.ndarray], checks: list, frames: list) -> None:
-        """The last check measured the next step's start: hand its rows over."""
-        for c, q, ck, F in zip(self.controllers, qs, checks, frames):
-            c._ahead = None if ck is None else (q, ck[0], ck[1], F)
-
-    def _added_rows(self, x: np.ndarray, dt: float, parts: list, checks: list
+    def _added_rows(self, x: np.ndarray, dt: float, parts: list, check: CartStep
                     ) -> tuple[np.ndarray, np.ndarray]:
         """The guarantee's rows (see ``control.guarantee``) for every pair a check found
         short: -J(q+) qdot' <= (d(q+) - target - MARGIN)/dt - J(q+) qdot, with both arms'
         blocks for a pair of arms."""
         Gs, hs = [], []
-        for k, (c, part, ck) in enumerate(zip(self.controllers, parts, checks)):
-            if ck is None or not ck[0].short:
+        for k, (c, part, d) in enumerate(zip(self.controllers, parts, check.distances)):
+            if not d.short:
                 continue
-            eng, d = c.distances, ck[0]
+            eng = c.distances
             idx = short_index(eng, d, part[3].d_cand)
             G = np.zeros((len(idx), self.n))
             G[:, self._off[k]:self._off[k + 1]] = -d.jacobians()[idx]
@@ -471,13 +428,14 @@ class MultiArmController:
             extra = None
             for n_pass in range(passes + 1):
                 q_next = [q + dt * v for q, v in zip(qs, self._split(x))]
-                short, checks, F = self._check(q_next, parts)
+                check = self._check(q_next)
+                short = check.short
                 if not short:
-                    self._keep_checks(q_next, checks, F)
+                    self._ahead = check
                     break
                 if n_pass == passes:
                     break
-                G, h = self._added_rows(x, dt, parts, checks)
+                G, h = self._added_rows(x, dt, parts, check)
                 extra = (G, h) if extra is None else (np.vstack([extra[0], G]),
                                                       np.concatenate([extra[1], h]))
                 added += len(h)
@@ -493,14 +451,13 @@ class MultiArmController:
                 for _ in range(BISECTIONS):
                     mid = 0.5 * (lo + hi)
                     qm = [q + mid * dt * v for q, v in zip(qs, self._split(x))]
-                    if self._check(qm, parts)[0]:
+                    if self._check(qm).short:
                         hi = mid
                     else:
                         lo = mid
                 x, alpha = lo * x, lo
                 q_next = [q + dt * v for q, v in zip(qs, self._split(x))]
-                _, checks, F = self._check(q_next, parts)
-                self._keep_checks(q_next, checks, F)
+                self._ahead = self._check(q_next)
         if sol.found:
             self._x_prev = x
         t3 = time.perf_counter()

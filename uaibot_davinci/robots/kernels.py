@@ -231,6 +231,64 @@ ICOL_CAND, ICOL_ITER, ICOL_CONV, ICOL_INTER = 0, 1, 2, 3
 ICOL_LABELS = 4
 
 
+@njit(inline="always")
+def aabb_gap2(lo, hi, a, b):
+    """Squared distance between the AABBs of pool rows a and b (0 when they overlap): the
+    broad phase's lower bound of the pair's distance."""
+    g2 = 0.0
+    for r in range(3):
+        g = max(lo[a, r] - hi[b, r], lo[b, r] - hi[a, r], 0.0)
+        g2 += g * g
+    return g2
+
+
+@njit(inline="always")
+def measure_pair(kind, half, rot, pos, a, b, c, c_out, warm_last, warm_next, warm_ran, tol,
+                 max_iter, F, revolute, link_a, self_link, jac_width, fout, k, iout, labels, f,
+                 fam_count, fam_min, d_cand, d_ref, cand_dsafe, slack):
+    """The narrow phase of candidate c (pool rows a, b) that survived the broad phase, and
+    all that is written for it (see :func:`distance_rows_step`): its distance (warm-started,
+    the warm start advanced), ``d_cand[c]``, row k of ``fout`` (distance, gap, witness
+    points, normal, the arm's Jacobian row with a self pair's other side; the next
+    ``jac_width`` columns from ``COL_JAC`` zeroed first) and of ``iout`` (``c_out``: the
+    candidate's index as the caller numbers it, then the labels), and family f's count and
+    minimum. Returns ``(dist, margin, point_b, normal)``: margin = dist - the check's target
+    (inf without one)."""
+    dist, gap, it, conv, inter, pa, pb, nrm, ua = pair_distance_at(
+        kind, half, rot, pos, a, b, warm_next, c, warm_ran[c], tol, max_iter)
+    for r in range(3):
+        step = ua[r] - warm_last[c, r] if warm_ran[c] else 0.0
+        warm_last[c, r] = ua[r]
+        warm_next[c, r] = ua[r] + step
+    warm_ran[c] = True
+    d_cand[c] = dist
+    margin = np.inf
+    if cand_dsafe[c] < np.inf:
+        margin = dist - check_target(cand_dsafe[c], d_ref[c], slack)
+    fout[k, COL_DIST] = dist
+    fout[k, COL_GAP] = gap
+    for r in range(3):
+        fout[k, COL_POINT_A + r] = pa[r]
+        fout[k, COL_POINT_B + r] = pb[r]
+        fout[k, COL_NORMAL + r] = nrm[r]
+    # the row n^T (J_xa - J_xb) (3.4)
+    for j in range(jac_width):
+        fout[k, COL_JAC + j] = 0.0
+    add_normal_row(F, revolute, link_a, pa, nrm, 1.0, fout, k, COL_JAC)
+    if self_link >= 0:
+        add_normal_row(F, revolute, self_link, pb, nrm, -1.0, fout, k, COL_JAC)
+    iout[k, ICOL_CAND] = c_out
+    iout[k, ICOL_ITER] = it
+    iout[k, ICOL_CONV] = 1 if conv else 0
+    iout[k, ICOL_INTER] = 1 if inter else 0
+    for r in range(4):
+        iout[k, ICOL_LABELS + r] = labels[r, c]
+    fam_count[f] += 1
+    if dist < fam_min[f]:
+        fam_min[f] = dist
+    return dist, margin, pb, nrm
+
+
 @njit
 def distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_other,
                        cand_other_link, cand_labels, arm_link, arm_local, kind, half, rot, pos,
@@ -286,55 +344,23 @@ def distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_
     for c in range(cand_a.shape[0]):
         a = cand_a[c]
         b = cand_b[c]
-        g2 = 0.0
-        for r in range(3):
-            g = max(lo[a, r] - hi[b, r], lo[b, r] - hi[a, r], 0.0)
-            g2 += g * g
-        if g2 >= cand_mu2[c]:
+        if aabb_gap2(lo, hi, a, b) >= cand_mu2[c]:
             warm_ran[c] = False
             d_cand[c] = np.inf
             continue
-        # narrow phase (no array views in this loop: each would cost reference counting)
-        dist, gap, it, conv, inter, pa, pb, nrm, ua = pair_distance_at(
-            kind, half, rot, pos, a, b, warm_next, c, warm_ran[c], tol, max_iter)
-        for r in range(3):
-            step = ua[r] - warm_last[c, r] if warm_ran[c] else 0.0
-            warm_last[c, r] = ua[r]
-            warm_next[c, r] = ua[r] + step
-        warm_ran[c] = True
-        d_cand[c] = dist
-        if cand_dsafe[c] < np.inf:
-            margin = dist - check_target(cand_dsafe[c], d_ref[c], slack)
-            if margin < worst:
-                worst = margin
-            if margin < 0.0:
-                short += 1
-        fout[k, COL_DIST] = dist
-        fout[k, COL_GAP] = gap
-        for r in range(3):
-            fout[k, COL_POINT_A + r] = pa[r]
-            fout[k, COL_POINT_B + r] = pb[r]
-            fout[k, COL_NORMAL + r] = nrm[r]
-        # the row n^T (J_xa - J_xb) (3.4), and the other arm's block
-        for j in range(n + n_other):
-            fout[k, COL_JAC + j] = 0.0
-        add_normal_row(F, revolute, arm_link[a], pa, nrm, 1.0, fout, k, COL_JAC)
-        if cand_self_link[c] >= 0:
-            add_normal_row(F, revolute, cand_self_link[c], pb, nrm, -1.0, fout, k, COL_JAC)
+        f = cand_fam[c]
+        dist, margin, pb, nrm = measure_pair(
+            kind, half, rot, pos, a, b, c, c, warm_last, warm_next, warm_ran, tol, max_iter,
+            F, revolute, arm_link[a], cand_self_link[c], n + n_other, fout, k, iout,
+            cand_labels, f, fam_count, fam_min, d_cand, d_ref, cand_dsafe, slack)
+        if margin < worst:
+            worst = margin
+        if margin < 0.0:
+            short += 1
         o = cand_other[c]
-        if o >= 0:
+        if o >= 0:       # the other arm's block
             add_normal_row(F_others[o], rev_others[o], cand_other_link[c], pb, nrm, -1.0, fout,
                            k, COL_JAC + n)
-        iout[k, ICOL_CAND] = c
-        iout[k, ICOL_ITER] = it
-        iout[k, ICOL_CONV] = 1 if conv else 0
-        iout[k, ICOL_INTER] = 1 if inter else 0
-        for r in range(4):
-            iout[k, ICOL_LABELS + r] = cand_labels[r, c]
-        f = cand_fam[c]
-        fam_count[f] += 1
-        if dist < fam_min[f]:
-            fam_min[f] = dist
         if fam_rows[f]:
             for j in range(n):
                 C[nr, j] = -fout[k, COL_JAC + j]
@@ -368,6 +394,107 @@ def frames_rows_step(theta, d, cos_alpha, sin_alpha, a, base, q, cand_a, cand_b,
                               warm_next, warm_ran, tol, max_iter, fout, iout, fam_count,
                               fam_min, fam_rows, fam_gain, fam_dsafe, fam_vrec, C, bu, bl,
                               sense, C_other, row_other, d_cand, d_ref, cand_dsafe, slack)
+
+
+@njit
+def cart_rows_step(theta, d, cos_alpha, sin_alpha, a, revolute, base, q, n_joints, arm_link,
+                   arm_local, n_prims, pool_start, kind, half, rot, pos, lo, hi, copy_dst,
+                   copy_src, copy_len, cand_start, cand_a, cand_b, cand_mu2, cand_fam,
+                   cand_self_link, cand_other_arm, cand_other_link, cand_labels, warm_last,
+                   warm_next, warm_ran, tol, max_iter, F, fout, iout, fam_count, fam_min,
+                   fam_rows, fam_gain, fam_dsafe, fam_vrec, col, C, bu, bl, sense, d_cand,
+                   d_ref, cand_dsafe, slack, measured, rows, worst, short):
+    """:func:`distance_rows_step` of K arms at once (a cart), each with its own engine, in
+    one call: every arm's frames and primitives once, each engine's candidates, and the
+    collision rows of all arms in one stacked block with both arms' columns.
+
+    Per arm k (arrays padded to the largest arm): DH tables ``theta`` ... ``revolute``
+    (K, n_max), ``base`` (K, 4, 4), configuration ``q`` (K, n_max) of ``n_joints[k]``
+    joints, its primitives ``arm_link``, ``arm_local`` (K, m_max, ...) of ``n_prims[k]``.
+    ``F`` (K, n_max + 1, 4, 4) receives the frames. The pool holds each engine's own pool
+    from ``pool_start[k]`` (its arm's primitives first, as for one engine); the other arms'
+    primitives in it are copied from their own engines' rows (``copy_src`` -> ``copy_dst``,
+    ``copy_len`` rows each), so every arm is placed once.
+
+    Candidates ``cand_start[k] .. cand_start[k + 1]`` are engine k's, with pool rows and
+    families numbered over the cart; ``cand_other_arm`` is the other arm (-1 none). Row i of
+    ``fout`` / ``iout`` (P, ...) is engine k's row i - cand_start[k] (``iout``'s candidate
+    index is the engine's own), the other arm's block from column ``COL_JAC + n_k``.
+    Collision rows go to ``C`` (rows, N) in the stacked columns (arm k's from ``col[k]``),
+    ``bu``, ``bl``, ``sense`` (rows,), engine after engine. Per arm: ``measured`` pairs,
+    ``rows`` written, the check's ``worst`` and ``short`` (see :func:`distance_rows_step`).
+    """
+    K = n_joints.shape[0]
+    N = C.shape[1]
+    for k in range(K):
+        nk = n_joints[k]
+        p0 = pool_start[k]
+        dh_frames(theta[k, :nk], d[k, :nk], cos_alpha[k, :nk], sin_alpha[k, :nk], a[k, :nk],
+                  revolute[k, :nk], base[k], q[k, :nk], F[k])
+        place_primitives(F[k], arm_link[k, :n_prims[k]], arm_local[k], kind[p0:], half[p0:],
+                         rot, pos, lo, hi, p0)
+    for s in range(copy_dst.shape[0]):
+        for i in range(copy_len[s]):
+            dst = copy_dst[s] + i
+            src = copy_src[s] + i
+            for r in range(3):
+                pos[dst, r] = pos[src, r]
+                lo[dst, r] = lo[src, r]
+                hi[dst, r] = hi[src, r]
+                for c in range(3):
+                    rot[dst, r, c] = rot[src, r, c]
+    fam_count[:] = 0
+    fam_min[:] = np.inf
+    nr = 0
+    for k in range(K):
+        nk = n_joints[k]
+        p0 = pool_start[k]
+        c0 = cand_start[k]
+        Fk = F[k]
+        rev = revolute[k, :nk]
+        row = c0
+        rows_before = nr
+        wk = np.inf
+        sk = 0
+        for c in range(c0, cand_start[k + 1]):
+            pa_ = cand_a[c]
+            pb_ = cand_b[c]
+            if aabb_gap2(lo, hi, pa_, pb_) >= cand_mu2[c]:
+                warm_ran[c] = False
+                d_cand[c] = np.inf
+                continue
+            f = cand_fam[c]
+            dist, margin, pb, nrm = measure_pair(
+                kind, half, rot, pos, pa_, pb_, c, c - c0, warm_last, warm_next, warm_ran, tol,
+                max_iter, Fk, rev, arm_link[k, pa_ - p0], cand_self_link[c],
+                fout.shape[1] - COL_JAC, fout, row, iout, cand_labels, f, fam_count, fam_min,
+                d_cand, d_ref, cand_dsafe, slack)
+            if margin < wk:
+                wk = margin
+            if margin < 0.0:
+                sk += 1
+            o = cand_other_arm[c]
+            if o >= 0:       # the other arm's block
+                add_normal_row(F[o], revolute[o], cand_other_link[c], pb, nrm, -1.0, fout, row,
+                               COL_JAC + nk)
+            if fam_rows[f]:
+                for j in range(N):
+                    C[nr, j] = 0.0
+                for j in range(nk):
+                    C[nr, col[k] + j] = -fout[row, COL_JAC + j]
+                if o >= 0:
+                    for j in range(n_joints[o]):
+                        C[nr, col[o] + j] = -fout[row, COL_JAC + nk + j]
+                bu[nr] = collision_bound(fam_gain[f], fam_dsafe[f], dist, fam_vrec[f, 0],
+                                         fam_vrec[f, 1])
+                bl[nr] = -1e30
+                sense[nr] = 0
+                nr += 1
+            row += 1
+        measured[k] = row - c0
+        rows[k] = nr - rows_before
+        worst[k] = wk
+        short[k] = sk
 
 
 @njit(inline="always")

@@ -1,0 +1,235 @@
+"""The distance rows of several arms in one compiled call: a cart's step.
+
+A multi-arm step needs, for every arm, what its :class:`~.distance_rows.DistanceEngine`
+measures (its walls, the chest, itself, the arms after it). Calling the engines one by one
+costs each call its own entry into compiled code and each arm its placement once per engine
+that sees it. :class:`CartRows` runs all the engines' candidates in one call
+(``robots.kernels.cart_rows_step``): every arm's frames and primitives once, then each
+engine's pairs, exactly as the engine's own kernel measures them (the same per-pair code),
+and the collision rows of all arms written into one stacked block whose rows carry both
+arms' columns.
+
+The engines stay what the rest of the code reads (families, labels, ``StepDistances``); their
+warm starts and primitive pool become views of the cart's arrays, so that what an engine
+resets or moves (``reset_warm_start``, ``update_static``) is what the cart measures.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import numpy as np
+
+from .._lazy import LazyModule
+from .distance_rows import DistanceEngine, StepDistances
+
+kernels = LazyModule("uaibot_davinci.robots.kernels")
+
+__all__ = ["CartRows", "CartStep"]
+
+
+@dataclass(slots=True)
+class CartStep:
+    """One measurement of the cart: per arm its ``distances`` (a StepDistances), its
+    ``frames`` (n_k+1, 4, 4) and the collision ``rows`` it wrote (in arm order, from row 0 of
+    the stacked block: arm k's rows start at ``sum(rows[:k])``); ``n_rows`` in all,
+    ``d_cand`` (P,) every candidate's distance (the next check's reference), the check's
+    ``short`` pairs in all (0 without a check) and the configurations measured."""
+
+    distances: list
+    frames: list
+    rows: list
+    n_rows: int
+    d_cand: np.ndarray
+    short: int
+    qs: list
+
+
+class CartRows:
+    """The engines of a cart's arms, measured together.
+
+    Args:
+        engines: one DistanceEngine per arm; an engine's :class:`~.distance_rows.OtherArm`
+            families must be against arms of the other engines.
+        columns: (K,) the first column of each arm's joints in the stacked qdot.
+    """
+
+    def __init__(self, engines: Sequence[DistanceEngine], columns: Sequence[int]) -> None:
+        engines = list(engines)
+        if not engines or not all(isinstance(e, DistanceEngine) for e in engines):
+            raise TypeError("engines must be a non-empty sequence of DistanceEngine")
+        K = len(engines)
+        self.engines = engines
+        self.arms = [e.arm for e in engines]
+        arm_index = {id(a): k for k, a in enumerate(self.arms)}
+        self.columns = np.ascontiguousarray(columns, dtype=np.int64)
+        if self.columns.shape != (K,):
+            raise ValueError(f"columns must hold one offset per engine ({K})")
+        self.N = int(self.columns[-1] + self.arms[-1].n)
+        n = np.array([a.n for a in self.arms], dtype=np.int64)
+        m = np.array([a.n_primitives for a in self.arms], dtype=np.int64)
+        self._n, self._m = n, m
+        n_max, m_max = int(n.max()), int(max(m.max(), 1))
+        self._m_max = m_max
+        # the arms' tables, padded to the largest arm (refreshed when an arm's DH changes)
+        self._theta = np.zeros((K, n_max))
+        self._d = np.zeros((K, n_max))
+        self._ca = np.zeros((K, n_max))
+        self._sa = np.zeros((K, n_max))
+        self._a = np.zeros((K, n_max))
+        self._rev = np.zeros((K, n_max), dtype=np.bool_)
+        self._base = np.zeros((K, 4, 4))
+        self._dh_seen: list[Any] = [None] * K
+        self._link = np.zeros((K, m_max), dtype=np.int64)
+        self._local = np.zeros((K, m_max, 4, 4))
+        for k, arm in enumerate(self.arms):
+            ka = arm.kernel_arrays
+            self._link[k, :m[k]] = ka.link
+            self._local[k, :m[k]] = ka.local
+        self._refresh_dh()
+        self._q = np.zeros((K, n_max))
+        # one pool: each engine's own, one after the other
+        sizes = [len(e._kind) for e in engines]
+        self._pool_start = np.cumsum([0] + sizes[:-1]).astype(np.int64)
+        cat = np.concatenate
+        self._kind = cat([e._kind for e in engines])
+        self._half = cat([e._half for e in engines])
+        self._rot = cat([e._rot for e in engines])
+        self._pos = cat([e._pos for e in engines])
+        self._lo = cat([e._lo for e in engines])
+        self._hi = cat([e._hi for e in engines])
+        dst, src, ln = [], [], []
+        for k, e in enumerate(engines):
+            for f, off in e._other_slots:
+                j = arm_index.get(id(f.other))
+                if j is None:
+                    raise ValueError(f"engine {k}'s family {f.name!r} is against an arm that "
+                                     "has no engine here")
+                dst.append(self._pool_start[k] + off)
+                src.append(self._pool_start[j])
+                ln.append(f.other.n_primitives)
+        self._copy = tuple(np.array(v, dtype=np.int64) for v in (dst, src, ln))
+        # candidates, engine after engine, in the cart's pool rows and family numbers
+        P = [e.n_candidates for e in engines]
+        self._cand_start = np.cumsum([0] + P).astype(np.int64)
+        nf = [len(e.families) for e in engines]
+        fam_start = np.cumsum([0] + nf[:-1])
+        self._fam_start = np.cumsum([0] + nf).astype(np.int64)
+        self._cand_a = cat([e._ca + s for e, s in zip(engines, self._pool_start)])
+        self._cand_b = cat([e._cb + s for e, s in zip(engines, self._pool_start)])
+        self._mu2 = cat([e._mu2 for e in engines])
+        self._fam = cat([e._fam + s for e, s in zip(engines, fam_start)]).astype(np.int64)
+        self._self_link = cat([e._self_link for e in engines])
+        other_arm = []
+        for e in engines:
+            glob = np.array([arm_index[id(f.other)] for f, _ in e._other_slots] + [-1],
+                            dtype=np.int64)
+            other_arm.append(glob[e._other])          # -1 (no other arm) reads the last
+        self._other_arm = cat(other_arm)
+        self._other_link = cat([e._other_link for e in engines])
+        self._labels = np.ascontiguousarray(np.concatenate([e._labels for e in engines], axis=1))
+        self._warm_last = cat([e._warm_last for e in engines])
+        self._warm_next = cat([e._warm_next for e in engines])
+        self._warm_ran = cat([e._warm_ran for e in engines])
+        self._fam_rows = cat([e._fam_rows for e in engines])
+        self._fam_gain = cat([e._fam_gain for e in engines])
+        self._fam_dsafe = cat([e._fam_dsafe for e in engines])
+        self._fam_vrec = cat([e._fam_vrec for e in engines])
+        self._cand_dsafe = cat([e.candidate_d_safe() for e in engines])
+        self._no_check = np.full(len(self._cand_a), np.inf)
+        # the engines keep reading and writing what the cart measures
+        for k, e in enumerate(engines):
+            p = slice(self._pool_start[k], self._pool_start[k] + sizes[k])
+            c = slice(self._cand_start[k], self._cand_start[k + 1])
+            f = slice(self._fam_start[k], self._fam_start[k + 1])
+            e._kind, e._half, e._rot = self._kind[p], self._half[p], self._rot[p]
+            e._pos, e._lo, e._hi = self._pos[p], self._lo[p], self._hi[p]
+            e._warm_last, e._warm_next = self._warm_last[c], self._warm_next[c]
+            e._warm_ran = self._warm_ran[c]
+            e._fam_rows, e._fam_gain = self._fam_rows[f], self._fam_gain[f]
+            e._fam_dsafe, e._fam_vrec = self._fam_dsafe[f], self._fam_vrec[f]
+        self._width = max(e._width for e in engines)
+        self._counts = np.zeros(int(self._fam_start[-1]), dtype=np.int64)
+        self._mins = np.zeros(int(self._fam_start[-1]))
+        self._measured = np.zeros(K, dtype=np.int64)
+        self._rows = np.zeros(K, dtype=np.int64)
+        self._worst = np.zeros(K)
+        self._short = np.zeros(K, dtype=np.int64)
+        self._n_frames = n_max + 1
+        self.tol = min(e.tol for e in engines)
+        self.max_iter = max(e.max_iter for e in engines)
+        if any(e.tol != self.tol or e.max_iter != self.max_iter for e in engines):
+            raise ValueError("the engines must share tol and max_iter")
+
+    @property
+    def n_candidates(self) -> int:
+        """Candidate pairs of all engines: the most rows one measurement can write."""
+        return int(self._cand_a.shape[0])
+
+    def _refresh_dh(self) -> None:
+        """Copy an arm's DH tables and base again when they changed (set_dh, a new htm)."""
+        for k, arm in enumerate(self.arms):
+            dh = arm.kernel_arrays.dh
+            seen = self._dh_seen[k]
+            if seen is not None and all(x is y for x, y in zip(seen, dh)):
+                continue
+            nk = arm.n
+            theta, d, ca, sa, a, rev, base = dh
+            self._theta[k, :nk], self._d[k, :nk] = theta, d
+            self._ca[k, :nk], self._sa[k, :nk], self._a[k, :nk] = ca, sa, a
+            self._rev[k, :nk], self._base[k] = rev, base
+            self._dh_seen[k] = dh
+
+    def compute(self, qs: Sequence[np.ndarray], rows: tuple, check: tuple | None = None
+                ) -> CartStep:
+        """Measure every engine at configurations ``qs`` (one checked (n_k,) per arm).
+
+        ``rows``: (C (M, N), bu, bl, sense (M,)) that receive the collision rows of the
+        families with rows, M >= :attr:`n_candidates`; ``check``: ``(d_ref (P,), slack)``,
+        the guarantee's check against the distances ``d_ref`` where the step starts (see
+        ``robots.kernels.distance_rows_step``)."""
+        self._refresh_dh()
+        Q = self._q
+        for k, q in enumerate(qs):
+            Q[k, :q.shape[0]] = q
+        K = len(self.arms)
+        P = self._cand_a.shape[0]
+        F = np.empty((K, self._n_frames, 4, 4))
+        fout = np.empty((P, self._width))
+        iout = np.empty((P, kernels.ICOL_LABELS + 4), dtype=np.int64)
+        d_cand = np.empty(P)
+        if check is None:
+            d_ref, cand_dsafe, slack = d_cand, self._no_check, 0.0
+        else:
+            d_ref, slack = check
+            cand_dsafe = self._cand_dsafe
+        C, bu, bl, sense = rows
+        dst, src, ln = self._copy
+        kernels.cart_rows_step(
+            self._theta, self._d, self._ca, self._sa, self._a, self._rev, self._base, Q,
+            self._n, self._link, self._local, self._m, self._pool_start, self._kind,
+            self._half, self._rot, self._pos, self._lo, self._hi,
+            dst, src, ln, self._cand_start, self._cand_a, self._cand_b, self._mu2, self._fam,
+            self._self_link, self._other_arm, self._other_link, self._labels,
+            self._warm_last, self._warm_next, self._warm_ran, self.tol, self.max_iter, F,
+            fout, iout, self._counts, self._mins, self._fam_rows, self._fam_gain,
+            self._fam_dsafe, self._fam_vrec, self.columns, C, bu, bl, sense, d_cand, d_ref,
+            cand_dsafe, slack, self._measured, self._rows, self._worst, self._short)
+        dists, frames = [], []
+        counts, mins = self._counts.tolist(), self._mins.tolist()
+        measured, written = self._measured.tolist(), self._rows.tolist()
+        worst, short = self._worst.tolist(), self._short.tolist()
+        cs, fs = self._cand_start.tolist(), self._fam_start.tolist()
+        for k, e in enumerate(self.engines):
+            c0 = cs[k]
+            dists.append(StepDistances(e, fout[c0:c0 + measured[k], :e._width],
+                                       iout[c0:c0 + measured[k]], counts[fs[k]:fs[k + 1]],
+                                       mins[fs[k]:fs[k + 1]], d_cand[c0:cs[k + 1]], worst[k],
+                                       short[k]))
+            frames.append(F[k, :self.arms[k].n + 1])
+        return CartStep(dists, frames, written, sum(written), d_cand, sum(short), list(qs))
+
+    def reset_warm_start(self) -> None:
+        """Forget every engine's previous witness points."""
+        self._warm_ran[:] = False
