@@ -234,6 +234,26 @@ def test_the_lazy_stacked_solve_is_the_full_problems_optimum(blocks):
         assert sol.found
         np.testing.assert_allclose(sol.x, full.x, atol=1e-7)
         assert st.rows < sum(s.m for s in sources)         # it did leave rows out
+        # the same rows as one source of rows of several arms (each row on its own arm's
+        # columns, as a cart's collision rows come), in a shuffled order
+        merged = [(k, i) for k, s in enumerate(sources) for i in range(s.m)]
+        merged = [merged[i] for i in rng.permutation(len(merged))]
+        M_all, n_max = len(merged), max(ns)
+        C_all, C2_all = np.zeros((M_all, n_max)), np.zeros((M_all, n_max))
+        arm_of, other_of = np.zeros(M_all, dtype=np.int64), np.full(M_all, -1, dtype=np.int64)
+        bu_all, bl_all = np.zeros(M_all), np.zeros(M_all)
+        se_all = np.zeros(M_all, dtype=np.int32)
+        for r, (k, i) in enumerate(merged):
+            s = sources[k]
+            C_all[r, :ns[k]], arm_of[r] = s.C[i], k
+            if s.C2.shape[1] and s.row_other[i] >= 0:
+                j = k + 1 + int(s.row_other[i])
+                C2_all[r, :ns[j]], other_of[r] = s.C2[i, :ns[j]], j
+            bu_all[r], bl_all[r], se_all[r] = s.bu[s.off + i], s.bl[s.off + i], s.sense[s.off + i]
+        one = st.source(C_all, bu_all, bl_all, se_all, 0, M_all, 0,
+                        (C2_all, other_of, np.array(off[:-1], dtype=np.int64),
+                         np.array(ns, dtype=np.int64)), row_arm=arm_of)
+        np.testing.assert_allclose(st.solve([one], x_pred).x, full.x, atol=1e-7)
         assert np.sum(np.array(G) @ sol.x >= np.array(h) - 1e-8) >= 1
 
 

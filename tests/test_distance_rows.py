@@ -265,3 +265,98 @@ def test_arm_to_arm_rows_leave_out_the_given_pairs(scene):
     np.testing.assert_allclose(np.sort(part.dist), np.sort(full.dist[~hit]), atol=1e-9)
     with pytest.raises(ValueError, match="exclude"):
         a.compute_dist_arm(b, a.q0, b.q0, exclude=[(0, 1)])
+
+
+def _engine_for(arms, k, sc):
+    return ArmDistances(arms[k], sc.obstacles, sc.chest, self_collision=True,
+                        other_arms=arms[k + 1:])
+
+
+def test_grouped_broad_phase_measures_exactly_the_pairs_whose_aabbs_are_within_mu():
+    """The broad phase tests pairs of bodies (links, static primitives) before their pairs
+    of primitives; a pair must be measured exactly when its two primitives' world AABBs
+    (``collision.aabb`` of the placed primitives, an independent placement) are closer than
+    its family's mu: four arms, random configurations."""
+    from uaibot_davinci.collision.aabb import aabb, aabb_distance_matrix
+    sc = scenes.four_arms()
+    arms = list(sc.davinci.arms)
+    rng = np.random.default_rng(3)
+    for trial in range(4):
+        qs = [q + rng.normal(scale=0.15, size=q.shape) for q in sc.q_start]
+        boxes = [aabb(a.primitive_arrays_from_frames(a.frames(q))) for a, q in zip(arms, qs)]
+        for k in range(len(arms)):
+            eng = _engine_for(arms, k, sc)
+            res = eng.compute(qs[k], qs[k + 1:])
+            arm = arms[k]
+            for f in eng.families:
+                ia, ib = f.candidates(arm)
+                if hasattr(f, "other"):
+                    j = arms.index(f.other)
+                    other_box, other = boxes[j], f.other
+                elif hasattr(f, "primitives"):
+                    other_box, other = aabb(f.primitives), None
+                else:
+                    other_box, other = boxes[k], arm
+                D = aabb_distance_matrix(boxes[k][0], boxes[k][1], other_box[0], other_box[1])
+                near = D[ia, ib] < f.mu
+                lab = lambda p, on: ((on.primitive_link[p], on.primitive_index_in_link[p])
+                                     if on is not None else (-1, p))
+                want = {(int(arm.primitive_link[a]), int(arm.primitive_index_in_link[a]))
+                        + tuple(int(v) for v in lab(b, other))
+                        for a, b in zip(ia[near], ib[near])}
+                r = res[f.name]
+                got = set(zip(r.link.tolist(), r.primitive.tolist(), r.obstacle_link.tolist(),
+                              r.obstacle.tolist()))
+                assert got == want, (trial, k, f.name)
+
+
+def test_a_carts_one_call_gives_each_engines_own_rows():
+    """robots.cart_rows measures every arm's engine in one compiled call; each engine's
+    rows must be exactly what the engine gives on its own (distances, Jacobians of both
+    arms, labels), and the cart's stacked rows must be -J on the arm's columns and -J_other
+    on the other arm's."""
+    from uaibot_davinci.robots.cart_rows import CartRows
+    sc = scenes.four_arms()
+    arms = list(sc.davinci.arms)
+    engines = [_engine_for(arms, k, sc) for k in range(len(arms))]
+    alone = [_engine_for(arms, k, sc) for k in range(len(arms))]
+    for eng in engines:
+        for f in eng.families:
+            eng.set_row_gains(f, 0.5, 0.01)
+    off = np.cumsum([0] + [a.n for a in arms])
+    cart = CartRows(engines, off[:-1])
+    M, n_max = cart.n_candidates, max(a.n for a in arms)
+    rows = (np.zeros((M, n_max)), np.zeros((M, n_max)), np.zeros(M, dtype=np.int64),
+            np.full(M, -1, dtype=np.int64), np.zeros(M), np.zeros(M), np.zeros(M, dtype=np.int32))
+    rng = np.random.default_rng(5)
+    for trial in range(3):
+        qs = [q + rng.normal(scale=0.1, size=q.shape) for q in sc.q_start]
+        step = cart.compute(qs, rows)
+        start = 0
+        for k, eng in enumerate(alone):
+            ref = eng.compute(qs[k], qs[k + 1:])
+            got = step.distances[k]
+            np.testing.assert_allclose(step.frames[k], arms[k].frames(qs[k]), atol=1e-14)
+            for name in eng.family_names:
+                a, b = ref[name], got[name]
+                np.testing.assert_array_equal(a.dist, b.dist)
+                np.testing.assert_array_equal(a.jac, b.jac)
+                np.testing.assert_array_equal(a.obstacle, b.obstacle)
+                if a.jac_other is not None:
+                    np.testing.assert_array_equal(a.jac_other, b.jac_other)
+            # the stacked rows, family by family in the engine's order
+            n = arms[k].n
+            for name in eng.family_names:
+                r = got[name]
+                sl = slice(start, start + len(r.dist))
+                np.testing.assert_array_equal(rows[2][sl], k)
+                np.testing.assert_array_equal(rows[0][sl, :n], -r.jac)
+                if r.jac_other is not None:
+                    j = arms.index(eng.families[eng.family_names.index(name)].other)
+                    np.testing.assert_array_equal(rows[3][sl], j)
+                    np.testing.assert_array_equal(rows[1][sl, :arms[j].n], -r.jac_other)
+                else:
+                    np.testing.assert_array_equal(rows[3][sl], -1)
+                start += len(r.dist)
+            assert step.rows[k] == sum(len(got[nm].dist) for nm in eng.family_names)
+        assert step.n_rows == start

@@ -133,22 +133,29 @@ def lock_bounds(joints, bl, bu, sense):
 
 
 @njit
-def gather_rows(C, C2, row_other, other_col, other_n, bu, bl, sense, off, m, col, x, scale,
-                margin, force, taken, Cs, bus, bls, ses, row):
+def gather_rows(C, C2, row_other, row_arm, other_col, other_n, bu, bl, sense, off, m, col, x,
+                scale, margin, force, taken, Cs, bus, bls, ses, row):
     """Copy rows i < m of one source that are not ``taken`` yet into the stacked arrays
     (``Cs`` (M, N): zeros outside the row's blocks; ``bus``, ``bls``, ``ses`` at N + row)
     from row ``row`` on, when ``force``, or an equality, or a row whose value v at x (N,)
     passes ``v >= scale bu - margin`` (or ``v <= scale bl + margin``); returns the next row.
 
-    Row i lies on columns ``col:col + C.shape[1]``; where ``C2`` has columns and
-    ``row_other[i] = o >= 0`` also on ``other_col[o]:other_col[o] + other_n[o]`` (from
-    ``C2[i]``): a row between two arms (see ``control.stacked``)."""
+    Row i lies on columns ``col:col + C.shape[1]``, or, where ``row_arm`` has entries
+    (rows of several arms), on arm ``row_arm[i]``'s: ``other_col[a]:other_col[a] +
+    other_n[a]``; where ``C2`` has columns and ``row_other[i] = o >= 0`` also on
+    ``other_col[o]:other_col[o] + other_n[o]`` (from ``C2[i]``): a row between two arms (see
+    ``control.stacked``)."""
     N = Cs.shape[1]
-    na = C.shape[1]
     blocks = C2.shape[1] > 0
+    per_row = row_arm.shape[0] > 0
+    c1 = col
+    na = C.shape[1]
     for i in range(m):
         if taken[i]:
             continue
+        if per_row:
+            c1 = other_col[row_arm[i]]
+            na = other_n[row_arm[i]]
         o = row_other[i] if blocks else -1
         c2 = other_col[o] if o >= 0 else 0
         n2 = other_n[o] if o >= 0 else 0
@@ -156,7 +163,7 @@ def gather_rows(C, C2, row_other, other_col, other_n, bu, bl, sense, off, m, col
         if not take:
             v = 0.0
             for j in range(na):
-                v += C[i, j] * x[col + j]
+                v += C[i, j] * x[c1 + j]
             for j in range(n2):
                 v += C2[i, j] * x[c2 + j]
             u = bu[off + i]
@@ -168,7 +175,7 @@ def gather_rows(C, C2, row_other, other_col, other_n, bu, bl, sense, off, m, col
         for j in range(N):
             Cs[row, j] = 0.0
         for j in range(na):
-            Cs[row, col + j] = C[i, j]
+            Cs[row, c1 + j] = C[i, j]
         for j in range(n2):
             Cs[row, c2 + j] = C2[i, j]
         bus[N + row] = bu[off + i]
@@ -245,9 +252,10 @@ def unit_hessian(H, off, T):
 
 @njit
 def unit_problem(T, off, f, Cs, rows, bu, bl, sense, Ct, ft, bt, blt, st):
-    """The stacked QP in u = T^-1 x (``unit_hessian``): 1/2 u^T u + (T^T f)^T u, its rows
-    Cs T and the simple bounds of x as the rows of T, written to ``Ct`` (N + rows, N),
-    ``ft``, ``bt``, ``blt``, ``st`` (daqp's form, without simple bounds)."""
+    """The stacked QP in u = T^-1 x (``unit_hessian``): 1/2 u^T u + (T^T f)^T u and its
+    rows Cs T (a simple bound of x gathered as a row e_i^T becomes row i of T), written to
+    ``Ct`` (rows, N), ``ft``, ``bt``, ``blt``, ``st`` (daqp's form, without simple
+    bounds)."""
     N = f.shape[0]
     K = off.shape[0] - 1
     for k in range(K):
@@ -257,14 +265,7 @@ def unit_problem(T, off, f, Cs, rows, bu, bl, sense, Ct, ft, bt, blt, st):
             for j in range(a, b):
                 s += T[j, i] * f[j]
             ft[i] = s
-    for i in range(N):
-        for j in range(N):
-            Ct[i, j] = T[i, j]
-        bt[i] = bu[i]
-        blt[i] = bl[i]
-        st[i] = sense[i]
     for r in range(rows):
-        o = N + r
         for k in range(K):
             a, b = off[k], off[k + 1]
             used = False
@@ -277,10 +278,10 @@ def unit_problem(T, off, f, Cs, rows, bu, bl, sense, Ct, ft, bt, blt, st):
                 if used:
                     for j in range(a, i + 1):
                         s += Cs[r, j] * T[j, i]
-                Ct[o, i] = s
-        bt[o] = bu[N + r]
-        blt[o] = bl[N + r]
-        st[o] = sense[N + r]
+                Ct[r, i] = s
+        bt[r] = bu[N + r]
+        blt[r] = bl[N + r]
+        st[r] = sense[N + r]
 
 
 @njit

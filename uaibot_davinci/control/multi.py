@@ -215,9 +215,13 @@ class MultiArmController:
         #: every arm's engine measured in one compiled call per step; its collision rows go
         #: to one stacked block (two sets: the step's, and the check's of the next step)
         self.cart = CartRows([c.distances for c in self.controllers], self._off[:-1])
-        M, N = max(self.cart.n_candidates, 1), int(self._off[-1])
-        self._row_sets = [(np.zeros((M, N)), np.zeros(M), np.zeros(M), np.zeros(M, dtype=np.int32))
+        M, n_max = max(self.cart.n_candidates, 1), max(a.n for a in arms)
+        self._row_sets = [(np.zeros((M, n_max)), np.zeros((M, n_max)),
+                           np.zeros(M, dtype=np.int64), np.full(M, -1, dtype=np.int64),
+                           np.zeros(M), np.zeros(M), np.zeros(M, dtype=np.int32))
                           for _ in range(2)]
+        cols = np.ascontiguousarray(self._off[:-1], dtype=np.int64)
+        joints = np.array([a.n for a in arms], dtype=np.int64)
         self._ahead: CartStep | None = None       # the last check, at the next step's start
         self._measured: CartStep | None = None    # the step's own measurement
         #: (i, j) -> the family of arm i's engine that measures arm j
@@ -228,8 +232,9 @@ class MultiArmController:
                 self.pair_families[(i, j)] = f.name
         self.qp = StackedQP(int(self._off[-1]), blocks=self._off)
         self._source_cache: dict[int, Any] = {}
-        self._cart_sources = [self.qp.source(C, bu, bl, sense, 0, 0, 0, soft=True)
-                              for C, bu, bl, sense in self._row_sets]
+        self._cart_sources = [self.qp.source(C, bu, bl, sense, 0, 0, 0,
+                                             (C2, row_other, cols, joints), True, row_arm)
+                              for C, C2, row_arm, row_other, bu, bl, sense in self._row_sets]
         # each arm's objective block is written straight into the stacked H and f
         for k, c in enumerate(self.controllers):
             a, b = int(self._off[k]), int(self._off[k + 1])
@@ -339,13 +344,13 @@ class MultiArmController:
         return solve_qp(qp.H, qp.f, qp.G, qp.h, qp.A, qp.b, self.solver, qp.lb, qp.ub,
                         **self.controllers[0].solver_options)
 
-    def _violations(self, sources: list, x: np.ndarray) -> list[list[dict]]:
-        """Per arm, the pairs whose collision rows a softened step violates (as one arm's
-        ``StepResult.violations``: family, both sides' link and index, distance, excess);
-        a pair of arms is named in the record of the arm whose engine measures it."""
+    def _violations(self, excess: np.ndarray) -> list[list[dict]]:
+        """Per arm, the pairs whose collision rows a softened step violates by ``excess``
+        (one per collision row, G x - h) (as one arm's ``StepResult.violations``: family,
+        both sides' link and index, distance, excess); a pair of arms is named in the record
+        of the arm whose engine measures it."""
         out: list[list[dict]] = [[] for _ in self.arms]
-        cart, meas = sources[-1], self._measured
-        excess = cart.C[:cart.m] @ x - cart.bu[:cart.m]
+        meas = self._measured
         start = 0
         for k, (c, d, rows) in enumerate(zip(self.controllers, meas.distances, meas.rows)):
             seg = excess[start:start + rows]
@@ -353,11 +358,13 @@ class MultiArmController:
             start += rows
         return out
 
-    def _softened(self, sources: list) -> QPSolution:
-        """The QP with a slack on each collision row (``controller.solve_softened``)."""
+    def _softened(self, sources: list) -> tuple[QPSolution, np.ndarray]:
+        """The QP with a slack on each collision row (``controller.solve_softened``), and by
+        how much its solution exceeds each collision row (G x - h, the rows in order)."""
         qp, soft = self._problem(sources, np.zeros(0))
         c0 = self.controllers[0]
-        return solve_softened(qp, soft, c0.soft_weight, self.solver, c0.solver_options)
+        sol = solve_softened(qp, soft, c0.soft_weight, self.solver, c0.solver_options)
+        return sol, (qp.G[soft] @ sol.x - qp.h[soft]) if sol.found else np.zeros(0)
 
     def _check(self, qs: list[np.ndarray]) -> CartStep:
         """Measure every controlled pair at configurations qs into the spare rows, with the
@@ -417,10 +424,10 @@ class MultiArmController:
         softened, violations = False, [[] for _ in self.arms]
         if not sol.found and not sol.status.startswith("error") and \
                 any(s.soft and s.m for s in sources):
-            sol = self._softened(sources)
+            sol, excess = self._softened(sources)
             softened = sol.found
             if softened:
-                violations = self._violations(sources, sol.x)
+                violations = self._violations(excess)
         t2 = time.perf_counter()
         x, alpha, added = sol.x, 1.0, 0
         if self.guarantee and sol.found and any(c._collision_on for c in self.controllers):

@@ -12,17 +12,19 @@ rows are gathered lazily, and the answer is still the full problem's:
 
 The final x satisfies every row and is optimal for a relaxation of the full problem, hence
 optimal for the full problem (it is strictly convex: one optimum). An infeasible relaxation
-means an infeasible full problem.
+means an infeasible full problem. In the H = I form (see ``StackedQP.blocks``) the simple
+bounds of x are rows too, gathered the same way (a locked joint's, an equality, always).
 
 A source is one block of rows: ``C`` (m, n_a) on the columns ``col:col + n_a`` of the
-stacked x; rows with another arm also have that arm's block (in ``C2``, on that arm's
-columns), and the rows' bounds ``bu``, ``bl``, ``sense`` lie at ``off + i`` (the source's own
-arrays start with its simple bounds: ``off`` entries).
+stacked x (or, for rows of several arms, each row on its own arm's columns); rows with
+another arm also have that arm's block (in ``C2``, on that arm's columns), and the rows'
+bounds ``bu``, ``bl``, ``sense`` lie at ``off + i`` (the source's own arrays start with its
+simple bounds: ``off`` entries).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -45,8 +47,9 @@ class RowSource:
     """One block of rows (see the module): arrays, where its rows' bounds start (``off``),
     how many rows it holds now (``m``), its columns (``col``), the other arms' blocks
     (``C2`` (m, n_other), ``row_other`` (m,): which other arm, -1 none; ``other_col``,
-    ``other_n``: that arm's first column and joints), and whether its inequality rows are
-    collision rows (``soft``: given a slack when the step is infeasible)."""
+    ``other_n``: that arm's first column and joints; ``row_arm`` (m,), when not empty: the
+    arm (in the same tables) whose columns row i's ``C`` lies on), and whether its
+    inequality rows are collision rows (``soft``: given a slack when the step is infeasible)."""
 
     C: np.ndarray
     bu: np.ndarray
@@ -60,11 +63,13 @@ class RowSource:
     other_col: np.ndarray
     other_n: np.ndarray
     soft: bool = False
+    row_arm: np.ndarray = field(default_factory=lambda: _NO_ARM)
 
 
 _NO_BLOCK = np.zeros((1, 0))
 _NO_ROW = np.full(1, -1, dtype=np.int64)
 _NO_COL = np.zeros(1, dtype=np.int64)
+_NO_ARM = np.zeros(0, dtype=np.int64)
 
 
 class StackedQP:
@@ -81,8 +86,11 @@ class StackedQP:
         self._T = np.zeros((self.N, self.N))
         self._I = np.eye(self.N)
         self._ft = np.zeros(self.N)
-        #: rows gathered by the last solve, and solves it took
+        self._bounds_source: RowSource | None = None
+        #: rows of the sources gathered by the last solve, simple bounds gathered as rows
+        #: (H = I form), and solves it took
         self.rows = 0
+        self.bound_rows = 0
         self.solves = 0
 
     def _alloc(self, M: int) -> None:
@@ -111,36 +119,56 @@ class StackedQP:
 
     @staticmethod
     def source(C: np.ndarray, bu: np.ndarray, bl: np.ndarray, sense: np.ndarray, off: int,
-               m: int, col: int, blocks: tuple | None = None, soft: bool = False) -> RowSource:
+               m: int, col: int, blocks: tuple | None = None, soft: bool = False,
+               row_arm: np.ndarray | None = None) -> RowSource:
         """A :class:`RowSource`; ``blocks``: (C2, row_other, other_col, other_n), or None for
-        rows on the source's own columns only."""
+        rows on the source's own columns only; ``row_arm``: each row's arm in those tables
+        (rows of several arms; ``col`` is then unused)."""
+        arm = _NO_ARM if row_arm is None else row_arm
         if blocks is None:
             return RowSource(C, bu, bl, sense, int(off), int(m), int(col), _NO_BLOCK, _NO_ROW,
-                             _NO_COL, _NO_COL, soft)
+                             _NO_COL, _NO_COL, soft, arm)
         C2, row_other, other_col, other_n = blocks
         return RowSource(C, bu, bl, sense, int(off), int(m), int(col), C2, row_other,
-                         other_col, other_n, soft)
+                         other_col, other_n, soft, arm)
 
-    def _gather(self, sources: list[RowSource], taken: list[np.ndarray], x: np.ndarray,
-                scale: float, margin: float, force: bool, row: int) -> int:
-        for s, tk in zip(sources, taken):
-            if s.m:
-                row = kernels.gather_rows(s.C, s.C2, s.row_other, s.other_col, s.other_n,
-                                          s.bu, s.bl, s.sense, s.off, s.m, s.col, x, scale,
-                                          margin, force, tk, self.C, self.bu, self.bl,
-                                          self.sense, row)
+    def _gather(self, sources: list[RowSource], taken: list[np.ndarray], left: list[int],
+                x: np.ndarray, scale: float, margin: float, row: int, force: bool = False
+                ) -> int:
+        """Gather the rows of ``sources`` that x brings to ``scale`` of their bound less
+        ``margin`` (every row with ``force``) and are not ``taken`` yet (``left[i]``: how many
+        of source i are not; a source with none left is skipped)."""
+        for i, (s, tk) in enumerate(zip(sources, taken)):
+            if left[i]:
+                start = row
+                row = kernels.gather_rows(s.C, s.C2, s.row_other, s.row_arm, s.other_col,
+                                          s.other_n, s.bu, s.bl, s.sense, s.off, s.m, s.col,
+                                          x, scale, margin, force, tk, self.C, self.bu,
+                                          self.bl, self.sense, row)
+                left[i] -= row - start
         return row
+
+    def _bounds(self) -> RowSource:
+        """The simple bounds of x as a source of rows (the identity's), for the H = I form."""
+        src = self._bounds_source
+        if src is None or src.bu is not self.bu:
+            src = self._bounds_source = self.source(self._I, self.bu, self.bl, self.sense, 0,
+                                                    self.N, 0)
+        return src
 
     def solve(self, sources: list[RowSource], x_pred: np.ndarray,
               options: dict | None = None) -> QPSolution:
         """The full problem's solution with daqp, gathering rows lazily (see the module)."""
-        self._ensure(sum(s.m for s in sources))
-        taken = [np.zeros(s.m, dtype=np.bool_) for s in sources]
-        row = self._gather(sources, taken, x_pred, SCALE, MARGIN, False, 0)
-        opts = options or {}
         N = self.N
-        self.solves = 0
+        self._ensure(sum(s.m for s in sources) + N)
         unit = self.blocks is not None and kernels.unit_hessian(self.H, self.blocks, self._T)
+        if unit:
+            sources = [self._bounds()] + sources
+        taken = [np.zeros(s.m, dtype=np.bool_) for s in sources]
+        left = [s.m for s in sources]            # rows of each source not gathered yet
+        row = self._gather(sources, taken, left, x_pred, SCALE, MARGIN, 0)
+        opts = options or {}
+        self.solves = 0
         while True:
             if unit:
                 sol = self._solve_unit(row, opts)
@@ -148,24 +176,22 @@ class StackedQP:
                 sol = solve_daqp(self.H, self.f, self.C[:row], self.bu[:N + row],
                                  self.bl[:N + row], self.sense[:N + row], opts)
             self.solves += 1
-            if not sol.found:
-                self.rows = row
-                return sol
             before = row
-            row = self._gather(sources, taken, sol.x, 1.0, -VIOLATION, False, row)
-            if row == before:
-                self.rows = row
+            if sol.found:
+                row = self._gather(sources, taken, left, sol.x, 1.0, -VIOLATION, row)
+            if not sol.found or row == before:
+                self.bound_rows = int(np.count_nonzero(taken[0])) if unit else 0
+                self.rows = row - self.bound_rows
                 return sol
 
     def _solve_unit(self, row: int, opts: dict) -> QPSolution:
-        """daqp on the problem in u = T^-1 x (H = I: nothing to factor; the bounds of x are
-        rows), its answer mapped back to x."""
+        """daqp on the problem in u = T^-1 x (H = I: nothing to factor; the gathered bounds
+        of x are among the rows), its answer mapped back to x."""
         N, T, off = self.N, self._T, self.blocks
         kernels.unit_problem(T, off, self.f, self.C, row, self.bu, self.bl, self.sense,
                              self._Ct, self._ft, self._bt, self._blt, self._st)
-        m = N + row
-        sol = solve_daqp(self._I, self._ft, self._Ct[:m], self._bt[:m], self._blt[:m],
-                         self._st[:m], opts)
+        sol = solve_daqp(self._I, self._ft, self._Ct[:row], self._bt[:row], self._blt[:row],
+                         self._st[:row], opts)
         if not sol.found:
             return sol
         x = np.empty(N)
@@ -180,7 +206,7 @@ class StackedQP:
         row, soft = 0, []
         for s, tk in zip(sources, taken):
             start = row
-            row = self._gather([s], [tk], self.f, 1.0, 0.0, True, row)
+            row = self._gather([s], [tk], [s.m], self.f, 1.0, 0.0, row, force=True)
             if s.soft:
                 idx = np.arange(start, row)
                 soft.append(idx[self.sense[self.N + idx] != kernels.EQUALITY])

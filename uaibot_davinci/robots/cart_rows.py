@@ -6,8 +6,8 @@ costs each call its own entry into compiled code and each arm its placement once
 that sees it. :class:`CartRows` runs all the engines' candidates in one call
 (``robots.kernels.cart_rows_step``): every arm's frames and primitives once, then each
 engine's pairs, exactly as the engine's own kernel measures them (the same per-pair code),
-and the collision rows of all arms written into one stacked block whose rows carry both
-arms' columns.
+and the collision rows of all arms written into one block of rows, each on its arm's
+columns and, with another arm, on that arm's too.
 
 The engines stay what the rest of the code reads (families, labels, ``StepDistances``); their
 warm starts and primitive pool become views of the cart's arrays, so that what an engine
@@ -116,6 +116,19 @@ class CartRows:
         nf = [len(e.families) for e in engines]
         fam_start = np.cumsum([0] + nf[:-1])
         self._fam_start = np.cumsum([0] + nf).astype(np.int64)
+        # bodies and groups of pairs of bodies (see the engine), numbered over the cart
+        nb = [len(e._body_lo) for e in engines]
+        body_start = np.cumsum([0] + nb[:-1])
+        self._body = cat([e._body + s for e, s in zip(engines, body_start)])
+        self._body_lo, self._body_hi = np.zeros((sum(nb), 3)), np.zeros((sum(nb), 3))
+        ng = [len(e._grp_a) for e in engines]
+        self._grp_range = np.cumsum([0] + ng).astype(np.int64)
+        self._grp_start = np.append(cat([e._grp_start[:-1] + s for e, s in
+                                         zip(engines, self._cand_start)]),
+                                    self._cand_start[-1]).astype(np.int64)
+        self._grp_a = cat([e._grp_a + s for e, s in zip(engines, body_start)])
+        self._grp_b = cat([e._grp_b + s for e, s in zip(engines, body_start)])
+        self._grp_mu2 = cat([e._grp_mu2 for e in engines])
         self._cand_a = cat([e._ca + s for e, s in zip(engines, self._pool_start)])
         self._cand_b = cat([e._cb + s for e, s in zip(engines, self._pool_start)])
         self._mu2 = cat([e._mu2 for e in engines])
@@ -185,8 +198,10 @@ class CartRows:
                 ) -> CartStep:
         """Measure every engine at configurations ``qs`` (one checked (n_k,) per arm).
 
-        ``rows``: (C (M, N), bu, bl, sense (M,)) that receive the collision rows of the
-        families with rows, M >= :attr:`n_candidates`; ``check``: ``(d_ref (P,), slack)``,
+        ``rows``: (C (M, n_max), C_other (M, n_max), row_arm, row_other, bu, bl, sense (M,))
+        that receive the collision rows of the families with rows (the arm's block, the
+        other arm's, which arms: ``robots.kernels.cart_rows_step``), M >=
+        :attr:`n_candidates`, n_max the largest arm's joints; ``check``: ``(d_ref (P,), slack)``,
         the guarantee's check against the distances ``d_ref`` where the step starts (see
         ``robots.kernels.distance_rows_step``)."""
         self._refresh_dh()
@@ -204,18 +219,20 @@ class CartRows:
         else:
             d_ref, slack = check
             cand_dsafe = self._cand_dsafe
-        C, bu, bl, sense = rows
+        C, C_other, row_arm, row_other, bu, bl, sense = rows
         dst, src, ln = self._copy
         kernels.cart_rows_step(
             self._theta, self._d, self._ca, self._sa, self._a, self._rev, self._base, Q,
             self._n, self._link, self._local, self._m, self._pool_start, self._kind,
             self._half, self._rot, self._pos, self._lo, self._hi,
-            dst, src, ln, self._cand_start, self._cand_a, self._cand_b, self._mu2, self._fam,
+            dst, src, ln, self._body, self._body_lo, self._body_hi, self._grp_range,
+            self._grp_start, self._grp_a, self._grp_b, self._grp_mu2, self._cand_start,
+            self._cand_a, self._cand_b, self._mu2, self._fam,
             self._self_link, self._other_arm, self._other_link, self._labels,
             self._warm_last, self._warm_next, self._warm_ran, self.tol, self.max_iter, F,
             fout, iout, self._counts, self._mins, self._fam_rows, self._fam_gain,
-            self._fam_dsafe, self._fam_vrec, self.columns, C, bu, bl, sense, d_cand, d_ref,
-            cand_dsafe, slack, self._measured, self._rows, self._worst, self._short)
+            self._fam_dsafe, self._fam_vrec, C, C_other, row_arm, row_other, bu, bl, sense,
+            d_cand, d_ref, cand_dsafe, slack, self._measured, self._rows, self._worst, self._short)
         dists, frames = [], []
         counts, mins = self._counts.tolist(), self._mins.tolist()
         measured, written = self._measured.tolist(), self._rows.tolist()

@@ -471,13 +471,38 @@ class DistanceEngine:
         def cat(xs: list, dtype: Any) -> np.ndarray:
             return np.concatenate(xs).astype(dtype) if xs else np.zeros(0, dtype)
 
-        self._ca, self._cb = cat(ca, np.int64), cat(cb, np.int64)
-        self._mu2 = cat(mu2, np.float64)
-        self._fam = cat(fam, np.int64)
-        self._self_link = cat(self_link, np.int64)
-        self._other = cat(other, np.int64)
-        self._other_link = cat(other_link, np.int64)
+        # bodies for the broad phase: each link of the arm and of every other arm (its
+        # primitives' AABBs united per step), each static primitive on its own
+        body = np.empty(total, dtype=np.int64)
+        body[:m] = arm.primitive_link + 1
+        nb = arm.n + 1
+        body[m:static_end] = nb + np.arange(static_end - m)
+        nb += static_end - m
+        for f, off in self._other_slots:
+            body[off:off + f.other.n_primitives] = nb + f.other.primitive_link + 1
+            nb += f.other.n + 1
+        self._body = body
+        self._body_lo = np.zeros((max(nb, 1), 3))
+        self._body_hi = np.zeros((max(nb, 1), 3))
+        # candidates family by family, and within a family by pair of bodies: a group whose
+        # bodies' AABBs are mu apart is pruned in one test (its pairs' AABBs lie inside)
+        ca_, cb_, fam_ = cat(ca, np.int64), cat(cb, np.int64), cat(fam, np.int64)
+        ba, bb = body[ca_], body[cb_]
+        order = np.lexsort((cb_, ca_, bb, ba, fam_))
+        self._ca, self._cb, self._fam = ca_[order], cb_[order], fam_[order]
+        self._mu2 = cat(mu2, np.float64)[order]
+        self._self_link = cat(self_link, np.int64)[order]
+        self._other = cat(other, np.int64)[order]
+        self._other_link = cat(other_link, np.int64)[order]
         P = len(self._ca)
+        ba, bb = ba[order], bb[order]
+        new_group = np.ones(P, dtype=bool)
+        new_group[1:] = ((self._fam[1:] != self._fam[:-1]) | (ba[1:] != ba[:-1])
+                         | (bb[1:] != bb[:-1]))
+        first = np.flatnonzero(new_group)
+        self._grp_start = np.append(first, P).astype(np.int64)
+        self._grp_a, self._grp_b = ba[first], bb[first]
+        self._grp_mu2 = self._mu2[first]
         # labels of both sides of every candidate: [link_a, index_a, link_b, index_b]
         self._labels = np.stack((link[self._ca], index[self._ca], link[self._cb], index[self._cb]))
         n_other = max([f.other.n for f in others], default=0)
@@ -675,7 +700,8 @@ class DistanceEngine:
             d_ref, slack = check
             cand_dsafe = self._cand_dsafe
         args = (self._ca, self._cb, self._mu2, self._fam, self._self_link, self._other,
-                self._other_link, self._labels, ka.link, ka.local, self._kind, self._half,
+                self._other_link, self._labels, self._body, self._body_lo, self._body_hi,
+                self._grp_start, self._grp_a, self._grp_b, self._grp_mu2, ka.link, ka.local, self._kind, self._half,
                 self._rot, self._pos, self._lo, self._hi, F, ka.revolute, self._F_others,
                 self._rev_others, self._warm_last, self._warm_next, self._warm_ran, self.tol,
                 self.max_iter, fout, iout, self._counts, self._mins,

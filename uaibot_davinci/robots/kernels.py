@@ -243,6 +243,31 @@ def aabb_gap2(lo, hi, a, b):
 
 
 @njit(inline="always")
+def body_bounds(lo, hi, body, p0, p1, body_lo, body_hi, b0, b1):
+    """The AABB of bodies b0 .. b1 (``body_lo``, ``body_hi`` rows): the union of the AABBs
+    of pool rows p0 .. p1 (row p belongs to body ``body[p]``)."""
+    for b in range(b0, b1):
+        for r in range(3):
+            body_lo[b, r] = np.inf
+            body_hi[b, r] = -np.inf
+    for p in range(p0, p1):
+        b = body[p]
+        for r in range(3):
+            if lo[p, r] < body_lo[b, r]:
+                body_lo[b, r] = lo[p, r]
+            if hi[p, r] > body_hi[b, r]:
+                body_hi[b, r] = hi[p, r]
+
+
+@njit(inline="always")
+def prune_group(g, grp_start, warm_ran, d_cand):
+    """Every candidate of group g pruned: no warm start next time, distance inf."""
+    for c in range(grp_start[g], grp_start[g + 1]):
+        warm_ran[c] = False
+        d_cand[c] = np.inf
+
+
+@njit(inline="always")
 def measure_pair(kind, half, rot, pos, a, b, c, c_out, warm_last, warm_next, warm_ran, tol,
                  max_iter, F, revolute, link_a, self_link, jac_width, fout, k, iout, labels, f,
                  fam_count, fam_min, d_cand, d_ref, cand_dsafe, slack):
@@ -291,7 +316,8 @@ def measure_pair(kind, half, rot, pos, a, b, c, c_out, warm_last, warm_next, war
 
 @njit
 def distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_other,
-                       cand_other_link, cand_labels, arm_link, arm_local, kind, half, rot, pos,
+                       cand_other_link, cand_labels, body, body_lo, body_hi, grp_start, grp_a,
+                       grp_b, grp_mu2, arm_link, arm_local, kind, half, rot, pos,
                        lo, hi, F,
                        revolute,
                        F_others, rev_others, warm_last, warm_next, warm_ran, tol, max_iter,
@@ -303,8 +329,12 @@ def distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_
     Candidates c (P of them, stored family by family) pair the arm's primitive
     ``cand_a[c]`` with the pool primitive ``cand_b[c]`` (pool: ``kind``, ``half``, ``rot``,
     ``pos``, AABBs ``lo``/``hi``; the arm's own primitives first, placed here from F:
-    primitive p rides on link ``arm_link[p]`` at pose ``arm_local[p]``). For every candidate whose
-    AABBs are closer than its family's mu (``cand_mu2`` = mu^2):
+    primitive p rides on link ``arm_link[p]`` at pose ``arm_local[p]``). They come in groups
+    g (candidates ``grp_start[g] .. grp_start[g + 1]``, one family) of one pair of bodies
+    ``grp_a[g]``, ``grp_b[g]`` (pool row p belongs to body ``body[p]``: a link, or a static
+    primitive; ``body_lo``, ``body_hi`` receive the bodies' AABBs): a group whose bodies'
+    AABBs are ``grp_mu2`` = mu^2 apart is pruned whole, exactly as its pairs would be. For
+    every candidate whose AABBs are closer than its family's mu (``cand_mu2`` = mu^2):
 
     1. alternating projections, warm-started from the pair's witness point of the last step
        predicted with its last change (``warm_*``, kept in the arm primitive's own frame);
@@ -335,53 +365,59 @@ def distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_
     n_other = rev_others.shape[1]
     # the arm's own primitives at F (pool rows 0 .. m; kind and half are the pool's)
     place_primitives(F, arm_link, arm_local, kind, half, rot, pos, lo, hi, 0)
+    body_bounds(lo, hi, body, 0, body.shape[0], body_lo, body_hi, 0, body_lo.shape[0])
     fam_count[:] = 0
     fam_min[:] = np.inf
     k = 0
     nr = 0
     worst = np.inf
     short = 0
-    for c in range(cand_a.shape[0]):
-        a = cand_a[c]
-        b = cand_b[c]
-        if aabb_gap2(lo, hi, a, b) >= cand_mu2[c]:
-            warm_ran[c] = False
-            d_cand[c] = np.inf
+    for g in range(grp_a.shape[0]):
+        if aabb_gap2(body_lo, body_hi, grp_a[g], grp_b[g]) >= grp_mu2[g]:
+            prune_group(g, grp_start, warm_ran, d_cand)
             continue
-        f = cand_fam[c]
-        dist, margin, pb, nrm = measure_pair(
-            kind, half, rot, pos, a, b, c, c, warm_last, warm_next, warm_ran, tol, max_iter,
-            F, revolute, arm_link[a], cand_self_link[c], n + n_other, fout, k, iout,
-            cand_labels, f, fam_count, fam_min, d_cand, d_ref, cand_dsafe, slack)
-        if margin < worst:
-            worst = margin
-        if margin < 0.0:
-            short += 1
-        o = cand_other[c]
-        if o >= 0:       # the other arm's block
-            add_normal_row(F_others[o], rev_others[o], cand_other_link[c], pb, nrm, -1.0, fout,
-                           k, COL_JAC + n)
-        if fam_rows[f]:
-            for j in range(n):
-                C[nr, j] = -fout[k, COL_JAC + j]
-            bu[n + nr] = collision_bound(fam_gain[f], fam_dsafe[f], dist, fam_vrec[f, 0],
-                                         fam_vrec[f, 1])
-            bl[n + nr] = -1e30
-            sense[n + nr] = 0
-            if C_other.shape[1] > 0:
-                row_other[nr] = o
-                if o >= 0:
-                    for j in range(C_other.shape[1]):
-                        C_other[nr, j] = -fout[k, COL_JAC + n + j]
-            nr += 1
-        k += 1
+        for c in range(grp_start[g], grp_start[g + 1]):
+            a = cand_a[c]
+            b = cand_b[c]
+            if aabb_gap2(lo, hi, a, b) >= cand_mu2[c]:
+                warm_ran[c] = False
+                d_cand[c] = np.inf
+                continue
+            f = cand_fam[c]
+            dist, margin, pb, nrm = measure_pair(
+                kind, half, rot, pos, a, b, c, c, warm_last, warm_next, warm_ran, tol, max_iter,
+                F, revolute, arm_link[a], cand_self_link[c], n + n_other, fout, k, iout,
+                cand_labels, f, fam_count, fam_min, d_cand, d_ref, cand_dsafe, slack)
+            if margin < worst:
+                worst = margin
+            if margin < 0.0:
+                short += 1
+            o = cand_other[c]
+            if o >= 0:       # the other arm's block
+                add_normal_row(F_others[o], rev_others[o], cand_other_link[c], pb, nrm, -1.0,
+                               fout, k, COL_JAC + n)
+            if fam_rows[f]:
+                for j in range(n):
+                    C[nr, j] = -fout[k, COL_JAC + j]
+                bu[n + nr] = collision_bound(fam_gain[f], fam_dsafe[f], dist, fam_vrec[f, 0],
+                                             fam_vrec[f, 1])
+                bl[n + nr] = -1e30
+                sense[n + nr] = 0
+                if C_other.shape[1] > 0:
+                    row_other[nr] = o
+                    if o >= 0:
+                        for j in range(C_other.shape[1]):
+                            C_other[nr, j] = -fout[k, COL_JAC + n + j]
+                nr += 1
+            k += 1
     return k, nr, worst, short
 
 
 @njit
 def frames_rows_step(theta, d, cos_alpha, sin_alpha, a, base, q, cand_a, cand_b, cand_mu2,
-                     cand_fam, cand_self_link, cand_other, cand_other_link, cand_labels,
-                     arm_link, arm_local, kind, half, rot, pos, lo, hi, F, revolute, F_others,
+                     cand_fam, cand_self_link, cand_other, cand_other_link, cand_labels, body,
+                     body_lo, body_hi, grp_start, grp_a, grp_b, grp_mu2, arm_link, arm_local,
+                     kind, half, rot, pos, lo, hi, F, revolute, F_others,
                      rev_others, warm_last, warm_next, warm_ran, tol, max_iter, fout, iout,
                      fam_count, fam_min, fam_rows, fam_gain, fam_dsafe, fam_vrec, C, bu, bl,
                      sense, C_other, row_other, d_cand, d_ref, cand_dsafe, slack):
@@ -389,8 +425,9 @@ def frames_rows_step(theta, d, cos_alpha, sin_alpha, a, base, q, cand_a, cand_b,
     check at the step's end: its kinematics and distances in one call)."""
     dh_frames(theta, d, cos_alpha, sin_alpha, a, revolute, base, q, F)
     return distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_other,
-                              cand_other_link, cand_labels, arm_link, arm_local, kind, half,
-                              rot, pos, lo, hi, F, revolute, F_others, rev_others, warm_last,
+                              cand_other_link, cand_labels, body, body_lo, body_hi, grp_start,
+                              grp_a, grp_b, grp_mu2, arm_link, arm_local, kind, half, rot, pos,
+                              lo, hi, F, revolute, F_others, rev_others, warm_last,
                               warm_next, warm_ran, tol, max_iter, fout, iout, fam_count,
                               fam_min, fam_rows, fam_gain, fam_dsafe, fam_vrec, C, bu, bl,
                               sense, C_other, row_other, d_cand, d_ref, cand_dsafe, slack)
@@ -399,11 +436,12 @@ def frames_rows_step(theta, d, cos_alpha, sin_alpha, a, base, q, cand_a, cand_b,
 @njit
 def cart_rows_step(theta, d, cos_alpha, sin_alpha, a, revolute, base, q, n_joints, arm_link,
                    arm_local, n_prims, pool_start, kind, half, rot, pos, lo, hi, copy_dst,
-                   copy_src, copy_len, cand_start, cand_a, cand_b, cand_mu2, cand_fam,
+                   copy_src, copy_len, body, body_lo, body_hi, grp_range, grp_start, grp_a,
+                   grp_b, grp_mu2, cand_start, cand_a, cand_b, cand_mu2, cand_fam,
                    cand_self_link, cand_other_arm, cand_other_link, cand_labels, warm_last,
                    warm_next, warm_ran, tol, max_iter, F, fout, iout, fam_count, fam_min,
-                   fam_rows, fam_gain, fam_dsafe, fam_vrec, col, C, bu, bl, sense, d_cand,
-                   d_ref, cand_dsafe, slack, measured, rows, worst, short):
+                   fam_rows, fam_gain, fam_dsafe, fam_vrec, C, C_other, row_arm, row_other, bu,
+                   bl, sense, d_cand, d_ref, cand_dsafe, slack, measured, rows, worst, short):
     """:func:`distance_rows_step` of K arms at once (a cart), each with its own engine, in
     one call: every arm's frames and primitives once, each engine's candidates, and the
     collision rows of all arms in one stacked block with both arms' columns.
@@ -414,18 +452,20 @@ def cart_rows_step(theta, d, cos_alpha, sin_alpha, a, revolute, base, q, n_joint
     ``F`` (K, n_max + 1, 4, 4) receives the frames. The pool holds each engine's own pool
     from ``pool_start[k]`` (its arm's primitives first, as for one engine); the other arms'
     primitives in it are copied from their own engines' rows (``copy_src`` -> ``copy_dst``,
-    ``copy_len`` rows each), so every arm is placed once.
+    ``copy_len`` rows each), so every arm is placed once. Bodies and groups as for one
+    engine, numbered over the cart (engine k's groups: ``grp_range[k] .. grp_range[k + 1]``).
 
     Candidates ``cand_start[k] .. cand_start[k + 1]`` are engine k's, with pool rows and
     families numbered over the cart; ``cand_other_arm`` is the other arm (-1 none). Row i of
     ``fout`` / ``iout`` (P, ...) is engine k's row i - cand_start[k] (``iout``'s candidate
     index is the engine's own), the other arm's block from column ``COL_JAC + n_k``.
-    Collision rows go to ``C`` (rows, N) in the stacked columns (arm k's from ``col[k]``),
-    ``bu``, ``bl``, ``sense`` (rows,), engine after engine. Per arm: ``measured`` pairs,
-    ``rows`` written, the check's ``worst`` and ``short`` (see :func:`distance_rows_step`).
+    Collision rows go, engine after engine, to ``C`` (rows, n_max): -J of the row's arm
+    (``row_arm``, its first n_k columns), ``C_other`` (rows, n_max): the other arm's block
+    (arm ``row_other``, -1 none), and ``bu``, ``bl``, ``sense`` (rows,) (a source of rows of
+    several arms: ``control.stacked``). Per arm: ``measured`` pairs, ``rows`` written, the
+    check's ``worst`` and ``short`` (see :func:`distance_rows_step`).
     """
     K = n_joints.shape[0]
-    N = C.shape[1]
     for k in range(K):
         nk = n_joints[k]
         p0 = pool_start[k]
@@ -443,6 +483,7 @@ def cart_rows_step(theta, d, cos_alpha, sin_alpha, a, revolute, base, q, n_joint
                 hi[dst, r] = hi[src, r]
                 for c in range(3):
                     rot[dst, r, c] = rot[src, r, c]
+    body_bounds(lo, hi, body, 0, body.shape[0], body_lo, body_hi, 0, body_lo.shape[0])
     fam_count[:] = 0
     fam_min[:] = np.inf
     nr = 0
@@ -456,41 +497,45 @@ def cart_rows_step(theta, d, cos_alpha, sin_alpha, a, revolute, base, q, n_joint
         rows_before = nr
         wk = np.inf
         sk = 0
-        for c in range(c0, cand_start[k + 1]):
-            pa_ = cand_a[c]
-            pb_ = cand_b[c]
-            if aabb_gap2(lo, hi, pa_, pb_) >= cand_mu2[c]:
-                warm_ran[c] = False
-                d_cand[c] = np.inf
+        for g in range(grp_range[k], grp_range[k + 1]):
+            if aabb_gap2(body_lo, body_hi, grp_a[g], grp_b[g]) >= grp_mu2[g]:
+                prune_group(g, grp_start, warm_ran, d_cand)
                 continue
-            f = cand_fam[c]
-            dist, margin, pb, nrm = measure_pair(
-                kind, half, rot, pos, pa_, pb_, c, c - c0, warm_last, warm_next, warm_ran, tol,
-                max_iter, Fk, rev, arm_link[k, pa_ - p0], cand_self_link[c],
-                fout.shape[1] - COL_JAC, fout, row, iout, cand_labels, f, fam_count, fam_min,
-                d_cand, d_ref, cand_dsafe, slack)
-            if margin < wk:
-                wk = margin
-            if margin < 0.0:
-                sk += 1
-            o = cand_other_arm[c]
-            if o >= 0:       # the other arm's block
-                add_normal_row(F[o], revolute[o], cand_other_link[c], pb, nrm, -1.0, fout, row,
-                               COL_JAC + nk)
-            if fam_rows[f]:
-                for j in range(N):
-                    C[nr, j] = 0.0
-                for j in range(nk):
-                    C[nr, col[k] + j] = -fout[row, COL_JAC + j]
-                if o >= 0:
-                    for j in range(n_joints[o]):
-                        C[nr, col[o] + j] = -fout[row, COL_JAC + nk + j]
-                bu[nr] = collision_bound(fam_gain[f], fam_dsafe[f], dist, fam_vrec[f, 0],
-                                         fam_vrec[f, 1])
-                bl[nr] = -1e30
-                sense[nr] = 0
-                nr += 1
-            row += 1
+            for c in range(grp_start[g], grp_start[g + 1]):
+                pa_ = cand_a[c]
+                pb_ = cand_b[c]
+                if aabb_gap2(lo, hi, pa_, pb_) >= cand_mu2[c]:
+                    warm_ran[c] = False
+                    d_cand[c] = np.inf
+                    continue
+                f = cand_fam[c]
+                dist, margin, pb, nrm = measure_pair(
+                    kind, half, rot, pos, pa_, pb_, c, c - c0, warm_last, warm_next, warm_ran,
+                    tol, max_iter, Fk, rev, arm_link[k, pa_ - p0], cand_self_link[c],
+                    fout.shape[1] - COL_JAC, fout, row, iout, cand_labels, f, fam_count,
+                    fam_min, d_cand, d_ref, cand_dsafe, slack)
+                if margin < wk:
+                    wk = margin
+                if margin < 0.0:
+                    sk += 1
+                o = cand_other_arm[c]
+                if o >= 0:       # the other arm's block
+                    add_normal_row(F[o], revolute[o], cand_other_link[c], pb, nrm, -1.0, fout,
+                                   row, COL_JAC + nk)
+                if fam_rows[f]:
+                    for j in range(nk):
+                        C[nr, j] = -fout[row, COL_JAC + j]
+                    row_arm[nr] = k
+                    row_other[nr] = o
+                    if o >= 0:
+                        for j in range(n_joints[o]):
+                            C_other[nr, j] = -fout[row, COL_JAC + nk + j]
+                    bu[nr] = collision_bound(fam_gain[f], fam_dsafe[f], dist, fam_vrec[f, 0],
+                                             fam_vrec[f, 1])
+                    bl[nr] = -1e30
+                    sense[nr] = 0
+                    nr += 1
+                row += 1
         measured[k] = row - c0
         rows[k] = nr - rows_before
         worst[k] = wk
