@@ -9,6 +9,7 @@ import uaibot_davinci as ud
 from uaibot_davinci.control import (CollisionRows, CouplingRows, JointLimitRows, PoseTask,
                                     PositionTask, QPController, Rows, StepState)
 from uaibot_davinci.control.constraints import Constraint, VelocityLimits
+from uaibot_davinci.control.tasks import Task
 from uaibot_davinci.robots.distance_rows import SelfPairs, StaticObstacles
 
 
@@ -301,6 +302,25 @@ def test_figures_and_comparisons_read_each_tasks_errors(scene):
     assert row["final_position_error_m"] == pytest.approx(res.task_errors["pose:position_m"][-1])
     cmp = ud.analysis.comparison_figures({"two tasks": res})["task_error"]
     np.testing.assert_allclose(cmp.data[0].y, res.task_errors["pose:position_m"])
+
+
+def test_a_tasks_error_series_is_its_errors_row_by_row(scene, rng):
+    """A run records each task's errors for all its steps at once (``Task.error_series``);
+    they must be the per-step ``errors`` (and the default's), with exact angles at the
+    arccos's edges (r_i = 0 and 2)."""
+    class Norm(PositionTask):          # the base class's generic series over its errors
+        error_series = Task.error_series
+    R6 = rng.normal(scale=0.5, size=(40, 6))
+    R6[0, 3:] = [0.0, 2.0, 1.0]
+    R3 = rng.normal(size=(40, 3))
+    for task, R in ((PoseTask(scene.target), R6), (PositionTask(scene.target), R3),
+                    (Norm(scene.target), R3)):
+        series = task.error_series(R)
+        for t, r in enumerate(R):
+            for k, v in task.errors(r).items():
+                assert series[k][t] == pytest.approx(v, rel=1e-12, abs=1e-12), (k, t)
+        assert set(series) == set(task.errors(R[0]))
+        assert all(v.shape == (0,) for v in task.error_series(R[:0]).values())
 
 
 def test_an_arm_of_the_multi_arm_controller_takes_a_list_of_tasks(scene):

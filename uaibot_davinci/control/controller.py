@@ -504,10 +504,14 @@ class QPController:
         return out
 
     def _record_errors(self, rs: list[np.ndarray]) -> dict[str, np.ndarray]:
-        """(T,) per task error over a run's task values."""
-        per = [self.task_errors(r) for r in rs]
-        keys = list(per[0]) if per else list(self.task_errors(np.zeros(int(self._task_dims[-1]))))
-        return {k: np.array([p[k] for p in per], dtype=float) for k in keys}
+        """(T,) per task error over a run's task values (keyed as :meth:`task_errors`)."""
+        d = self._task_dims
+        R = np.array(rs, dtype=float).reshape(len(rs), int(d[-1]))
+        out: dict[str, np.ndarray] = {}
+        for i, tk in enumerate(self.tasks):
+            for k, v in tk.error_series(R[:, d[i]:d[i + 1]]).items():
+                out[f"{tk.name}:{k}"] = v
+        return out
 
     def build(self, q: Any, dt: float | None = None) -> "QPProblem":
         """The QP of one step at q (n,), without solving it (to inspect or to solve elsewhere);

@@ -24,6 +24,7 @@ lists of tasks; an arm without a target only avoids.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Any, Sequence
@@ -240,6 +241,10 @@ class MultiArmController:
             a, b = int(self._off[k]), int(self._off[k + 1])
             c._H, c._f = self.qp.H[a:b, a:b], self.qp.f[a:b]
         self._x_prev = np.zeros(int(self._off[-1]))
+        #: each arm's columns of the stacked x, and whether any arm has collision rows
+        self._cols = [slice(int(a), int(b)) for a, b in zip(self._off[:-1], self._off[1:])]
+        self._collision_on = any(c._collision_on for c in self.controllers)
+        self._shapes = [(a.n,) for a in arms]
 
     @property
     def n(self) -> int:
@@ -293,13 +298,12 @@ class MultiArmController:
         bl_x, bu_x = st.bounds
         meas = self._measured = self._measure(qs)
         parts = []
-        for k, (c, q, F, dist) in enumerate(zip(self.controllers, qs, meas.frames,
-                                                meas.distances)):
-            a, b = self._off[k], self._off[k + 1]
-            n = b - a
+        for c, q, F, dist, cols in zip(self.controllers, qs, meas.frames, meas.distances,
+                                       self._cols):
+            n = cols.stop - cols.start
             parts.append(c._assemble(q, F, dist))        # (m, r, counts, dist); H, f in place
-            bl_x[a:b], bu_x[a:b] = c._bl[:n], c._bu[:n]
-            st.sense[a:b] = c._sense[:n]              # locked joints: equal bounds
+            bl_x[cols], bu_x[cols] = c._bl[:n], c._bu[:n]
+            st.sense[cols] = c._sense[:n]             # locked joints: equal bounds
         return self._sources(parts, meas), parts
 
     def _problem(self, sources: list, r: np.ndarray) -> tuple[QPProblem, np.ndarray]:
@@ -394,11 +398,19 @@ class MultiArmController:
         return np.vstack(Gs), np.concatenate(hs)
 
     def _check_qs(self, qs: Sequence[Any]) -> list[np.ndarray]:
-        """One checked configuration (n_i,) per arm."""
+        """One checked configuration (n_i,) per arm (a float64 vector of the right length
+        with finite entries passes as it is: the per-step path)."""
         qs = list(qs)
         if len(qs) != len(self.arms):
             raise ValueError(f"qs must hold one configuration per arm ({len(self.arms)})")
-        return [c._check_one(q, f"qs[{k}]") for k, (c, q) in enumerate(zip(self.controllers, qs))]
+        out = []
+        for k, (q, shape) in enumerate(zip(qs, self._shapes)):
+            if type(q) is np.ndarray and q.dtype == np.float64 and q.shape == shape \
+                    and math.isfinite(q @ q):           # (an overflow only takes the long way)
+                out.append(q)
+                continue
+            out.append(self.controllers[k]._check_one(q, f"qs[{k}]"))
+        return out
 
     def step(self, qs: Sequence[Any], dt: float = 0.03, t: float = 0.0) -> MultiStepResult:
         """One step from configurations ``qs`` (one (n_i,) per arm), of ``dt`` s at time
@@ -411,7 +423,7 @@ class MultiArmController:
         return self._step(qs, dt, t)
 
     def _split(self, x: np.ndarray) -> list[np.ndarray]:
-        return [x[self._off[k]:self._off[k + 1]] for k in range(len(self.arms))]
+        return [x[cols] for cols in self._cols]
 
     def _step(self, qs: list[np.ndarray], dt: float, t: float) -> MultiStepResult:
         for c in self.controllers:
@@ -430,7 +442,7 @@ class MultiArmController:
                 violations = self._violations(excess)
         t2 = time.perf_counter()
         x, alpha, added = sol.x, 1.0, 0
-        if self.guarantee and sol.found and any(c._collision_on for c in self.controllers):
+        if self.guarantee and sol.found and self._collision_on:
             passes = 0 if softened else self.controllers[0].guarantee_passes
             extra = None
             for n_pass in range(passes + 1):

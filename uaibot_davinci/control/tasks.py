@@ -65,6 +65,13 @@ class Task(ABC):
         records each per step): by default ``{"norm": ||r||}``."""
         return {"norm": float(np.sqrt(r @ r))}
 
+    def error_series(self, R: np.ndarray) -> dict[str, np.ndarray]:
+        """:meth:`errors` of every row of R (T, dim), as (T,) arrays (what a run records; a
+        task may compute them for all rows at once)."""
+        rows = [self.errors(r) for r in R]
+        keys = list(rows[0]) if rows else list(self.errors(np.zeros(self.dim)))
+        return {k: np.array([e[k] for e in rows], dtype=float) for k in keys}
+
     def at(self, t: float, dt: float) -> None:
         """Set the target for time t (s), the step being dt long (nothing for a fixed one)."""
 
@@ -206,6 +213,14 @@ class PoseTask(Task):
             out[f"{axis}_axis_deg"] = math.degrees(math.acos(min(1.0, max(-1.0, 1.0 - v))))
         return out
 
+    def error_series(self, R: np.ndarray) -> dict[str, np.ndarray]:
+        R = np.asarray(R, dtype=float).reshape(-1, 6)
+        out = {"position_m": np.sqrt(np.einsum("ij,ij->i", R[:, :3], R[:, :3]))}
+        ang = np.degrees(np.arccos(np.clip(1.0 - R[:, 3:], -1.0, 1.0)))
+        for i, axis in enumerate("xyz"):
+            out[f"{axis}_axis_deg"] = ang[:, i].copy()
+        return out
+
     def converged(self, r: np.ndarray) -> bool:
         # arccos(1 - r_i) < ang_tol  <=>  r_i < 1 - cos(ang_tol)   (angles in [0, pi])
         x, y, z, a, b, c = r.tolist()
@@ -234,6 +249,10 @@ class PositionTask(Task):
     def errors(self, r: np.ndarray) -> dict[str, float]:
         """``position_m``: the tool tip's distance to the target, m."""
         return {"position_m": float(np.sqrt(r @ r))}
+
+    def error_series(self, R: np.ndarray) -> dict[str, np.ndarray]:
+        R = np.asarray(R, dtype=float).reshape(-1, 3)
+        return {"position_m": np.sqrt(np.einsum("ij,ij->i", R, R))}
 
     def converged(self, r: np.ndarray) -> bool:
         return max(abs(v) for v in r.tolist()) < self.pos_tol

@@ -174,6 +174,25 @@ class CartRows:
         self.max_iter = max(e.max_iter for e in engines)
         if any(e.tol != self.tol or e.max_iter != self.max_iter for e in engines):
             raise ValueError("the engines must share tol and max_iter")
+        self._frames_shape = (K, self._n_frames, 4, 4)
+        # the kernel's arguments that stay the same arrays from call to call, in its order
+        self._tables = (self._theta, self._d, self._ca, self._sa, self._a, self._rev,
+                        self._base)
+        self._pool = (self._n, self._link, self._local, self._m, self._pool_start, self._kind,
+                      self._half, self._rot, self._pos, self._lo, self._hi, *self._copy,
+                      self._body, self._body_lo, self._body_hi, self._grp_range,
+                      self._grp_start, self._grp_a, self._grp_b, self._grp_mu2,
+                      self._cand_start, self._cand_a, self._cand_b, self._mu2, self._fam,
+                      self._self_link, self._other_arm, self._other_link, self._labels,
+                      self._warm_last, self._warm_next, self._warm_ran, self.tol,
+                      self.max_iter)
+        self._families = (self._counts, self._mins, self._fam_rows, self._fam_gain,
+                          self._fam_dsafe, self._fam_vrec)
+        self._outputs = (self._measured, self._rows, self._worst, self._short)
+        cs, fs = self._cand_start.tolist(), self._fam_start.tolist()
+        #: per engine: its candidates' and families' ranges, its fout width, its frames
+        self._slices = [(e, cs[k], cs[k + 1], fs[k], fs[k + 1], e._width, self.arms[k].n + 1)
+                        for k, e in enumerate(engines)]
 
     @property
     def n_candidates(self) -> int:
@@ -181,18 +200,18 @@ class CartRows:
         return int(self._cand_a.shape[0])
 
     def _refresh_dh(self) -> None:
-        """Copy an arm's DH tables and base again when they changed (set_dh, a new htm)."""
+        """Copy an arm's DH tables and base again when they changed (``set_dh`` makes new
+        tables, a new ``htm`` a new base: compared by identity, once per call)."""
         for k, arm in enumerate(self.arms):
-            dh = arm.kernel_arrays.dh
             seen = self._dh_seen[k]
-            if seen is not None and all(x is y for x, y in zip(seen, dh)):
+            if seen is not None and seen[0] is arm._fk and seen[1] is arm._htm_base:
                 continue
             nk = arm.n
-            theta, d, ca, sa, a, rev, base = dh
+            theta, d, ca, sa, a, rev = arm._fk
             self._theta[k, :nk], self._d[k, :nk] = theta, d
             self._ca[k, :nk], self._sa[k, :nk], self._a[k, :nk] = ca, sa, a
-            self._rev[k, :nk], self._base[k] = rev, base
-            self._dh_seen[k] = dh
+            self._rev[k, :nk], self._base[k] = rev, arm._htm_base
+            self._dh_seen[k] = (arm._fk, arm._htm_base)
 
     def compute(self, qs: Sequence[np.ndarray], rows: tuple, check: tuple | None = None
                 ) -> CartStep:
@@ -201,16 +220,15 @@ class CartRows:
         ``rows``: (C (M, n_max), C_other (M, n_max), row_arm, row_other, bu, bl, sense (M,))
         that receive the collision rows of the families with rows (the arm's block, the
         other arm's, which arms: ``robots.kernels.cart_rows_step``), M >=
-        :attr:`n_candidates`, n_max the largest arm's joints; ``check``: ``(d_ref (P,), slack)``,
-        the guarantee's check against the distances ``d_ref`` where the step starts (see
-        ``robots.kernels.distance_rows_step``)."""
+        :attr:`n_candidates`, n_max the largest arm's joints; ``check``: ``(d_ref (P,),
+        slack)``, the guarantee's check against the distances ``d_ref`` where the step
+        starts (see ``robots.kernels.distance_rows_step``)."""
         self._refresh_dh()
         Q = self._q
         for k, q in enumerate(qs):
             Q[k, :q.shape[0]] = q
-        K = len(self.arms)
         P = self._cand_a.shape[0]
-        F = np.empty((K, self._n_frames, 4, 4))
+        F = np.empty(self._frames_shape)
         fout = np.empty((P, self._width))
         iout = np.empty((P, kernels.ICOL_LABELS + 4), dtype=np.int64)
         d_cand = np.empty(P)
@@ -219,32 +237,17 @@ class CartRows:
         else:
             d_ref, slack = check
             cand_dsafe = self._cand_dsafe
-        C, C_other, row_arm, row_other, bu, bl, sense = rows
-        dst, src, ln = self._copy
-        kernels.cart_rows_step(
-            self._theta, self._d, self._ca, self._sa, self._a, self._rev, self._base, Q,
-            self._n, self._link, self._local, self._m, self._pool_start, self._kind,
-            self._half, self._rot, self._pos, self._lo, self._hi,
-            dst, src, ln, self._body, self._body_lo, self._body_hi, self._grp_range,
-            self._grp_start, self._grp_a, self._grp_b, self._grp_mu2, self._cand_start,
-            self._cand_a, self._cand_b, self._mu2, self._fam,
-            self._self_link, self._other_arm, self._other_link, self._labels,
-            self._warm_last, self._warm_next, self._warm_ran, self.tol, self.max_iter, F,
-            fout, iout, self._counts, self._mins, self._fam_rows, self._fam_gain,
-            self._fam_dsafe, self._fam_vrec, C, C_other, row_arm, row_other, bu, bl, sense,
-            d_cand, d_ref, cand_dsafe, slack, self._measured, self._rows, self._worst, self._short)
-        dists, frames = [], []
+        kernels.cart_rows_step(*self._tables, Q, *self._pool, F, fout, iout, *self._families,
+                               *rows, d_cand, d_ref, cand_dsafe, slack, *self._outputs)
         counts, mins = self._counts.tolist(), self._mins.tolist()
         measured, written = self._measured.tolist(), self._rows.tolist()
         worst, short = self._worst.tolist(), self._short.tolist()
-        cs, fs = self._cand_start.tolist(), self._fam_start.tolist()
-        for k, e in enumerate(self.engines):
-            c0 = cs[k]
-            dists.append(StepDistances(e, fout[c0:c0 + measured[k], :e._width],
-                                       iout[c0:c0 + measured[k]], counts[fs[k]:fs[k + 1]],
-                                       mins[fs[k]:fs[k + 1]], d_cand[c0:cs[k + 1]], worst[k],
-                                       short[k]))
-            frames.append(F[k, :self.arms[k].n + 1])
+        dists, frames = [], []
+        for k, (e, c0, c1, f0, f1, w, nf) in enumerate(self._slices):
+            r1 = c0 + measured[k]
+            dists.append(StepDistances(e, fout[c0:r1, :w], iout[c0:r1], counts[f0:f1],
+                                       mins[f0:f1], d_cand[c0:c1], worst[k], short[k]))
+            frames.append(F[k, :nf])
         return CartStep(dists, frames, written, sum(written), d_cand, sum(short), list(qs))
 
     def reset_warm_start(self) -> None:

@@ -497,6 +497,11 @@ def cart_rows_step(theta, d, cos_alpha, sin_alpha, a, revolute, base, q, n_joint
         rows_before = nr
         wk = np.inf
         sk = 0
+        # the other arm of the group's family, and its views (made when it changes, never
+        # per pair: each view costs reference counting)
+        o_cur = -1
+        Fo = F[0]
+        rev_o = revolute[0, :n_joints[0]]
         for g in range(grp_range[k], grp_range[k + 1]):
             if aabb_gap2(body_lo, body_hi, grp_a[g], grp_b[g]) >= grp_mu2[g]:
                 prune_group(g, grp_start, warm_ran, d_cand)
@@ -520,8 +525,12 @@ def cart_rows_step(theta, d, cos_alpha, sin_alpha, a, revolute, base, q, n_joint
                     sk += 1
                 o = cand_other_arm[c]
                 if o >= 0:       # the other arm's block
-                    add_normal_row(F[o], revolute[o], cand_other_link[c], pb, nrm, -1.0, fout,
-                                   row, COL_JAC + nk)
+                    if o != o_cur:
+                        o_cur = o
+                        Fo = F[o]
+                        rev_o = revolute[o, :n_joints[o]]
+                    add_normal_row(Fo, rev_o, cand_other_link[c], pb, nrm, -1.0, fout, row,
+                                   COL_JAC + nk)
                 if fam_rows[f]:
                     for j in range(nk):
                         C[nr, j] = -fout[row, COL_JAC + j]
