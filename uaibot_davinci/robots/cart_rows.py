@@ -162,6 +162,10 @@ class CartRows:
             e._warm_ran = self._warm_ran[c]
             e._fam_rows, e._fam_gain = self._fam_rows[f], self._fam_gain[f]
             e._fam_dsafe, e._fam_vrec = self._fam_dsafe[f], self._fam_vrec[f]
+        # the per-candidate tables in 32-bit integers: half the memory the kernel streams
+        for name in ("_body", "_grp_start", "_grp_a", "_grp_b", "_cand_a", "_cand_b", "_fam",
+                     "_self_link", "_other_arm", "_other_link", "_labels"):
+            setattr(self, name, np.ascontiguousarray(getattr(self, name), dtype=np.int32))
         self._width = max(e._width for e in engines)
         self._counts = np.zeros(int(self._fam_start[-1]), dtype=np.int64)
         self._mins = np.zeros(int(self._fam_start[-1]))
