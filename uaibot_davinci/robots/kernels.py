@@ -267,53 +267,6 @@ def prune_group(g, grp_start, warm_ran, d_cand):
         d_cand[c] = np.inf
 
 
-@njit(inline="always")
-def measure_pair(kind, half, rot, pos, a, b, c, c_out, warm_last, warm_next, warm_ran, tol,
-                 max_iter, F, revolute, link_a, self_link, jac_width, fout, k, iout, labels, f,
-                 fam_count, fam_min, d_cand, d_ref, cand_dsafe, slack):
-    """The narrow phase of candidate c (pool rows a, b) that survived the broad phase, and
-    all that is written for it (see :func:`distance_rows_step`): its distance (warm-started,
-    the warm start advanced), ``d_cand[c]``, row k of ``fout`` (distance, gap, witness
-    points, normal, the arm's Jacobian row with a self pair's other side; the next
-    ``jac_width`` columns from ``COL_JAC`` zeroed first) and of ``iout`` (``c_out``: the
-    candidate's index as the caller numbers it, then the labels), and family f's count and
-    minimum. Returns ``(dist, margin, point_b, normal)``: margin = dist - the check's target
-    (inf without one)."""
-    dist, gap, it, conv, inter, pa, pb, nrm, ua = pair_distance_at(
-        kind, half, rot, pos, a, b, warm_next, c, warm_ran[c], tol, max_iter)
-    for r in range(3):
-        step = ua[r] - warm_last[c, r] if warm_ran[c] else 0.0
-        warm_last[c, r] = ua[r]
-        warm_next[c, r] = ua[r] + step
-    warm_ran[c] = True
-    d_cand[c] = dist
-    margin = np.inf
-    if cand_dsafe[c] < np.inf:
-        margin = dist - check_target(cand_dsafe[c], d_ref[c], slack)
-    fout[k, COL_DIST] = dist
-    fout[k, COL_GAP] = gap
-    for r in range(3):
-        fout[k, COL_POINT_A + r] = pa[r]
-        fout[k, COL_POINT_B + r] = pb[r]
-        fout[k, COL_NORMAL + r] = nrm[r]
-    # the row n^T (J_xa - J_xb) (3.4)
-    for j in range(jac_width):
-        fout[k, COL_JAC + j] = 0.0
-    add_normal_row(F, revolute, link_a, pa, nrm, 1.0, fout, k, COL_JAC)
-    if self_link >= 0:
-        add_normal_row(F, revolute, self_link, pb, nrm, -1.0, fout, k, COL_JAC)
-    iout[k, ICOL_CAND] = c_out
-    iout[k, ICOL_ITER] = it
-    iout[k, ICOL_CONV] = 1 if conv else 0
-    iout[k, ICOL_INTER] = 1 if inter else 0
-    for r in range(4):
-        iout[k, ICOL_LABELS + r] = labels[r, c]
-    fam_count[f] += 1
-    if dist < fam_min[f]:
-        fam_min[f] = dist
-    return dist, margin, pb, nrm
-
-
 @njit
 def distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_other,
                        cand_other_link, cand_labels, body, body_lo, body_hi, grp_start, grp_a,
@@ -383,15 +336,44 @@ def distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_
                 warm_ran[c] = False
                 d_cand[c] = np.inf
                 continue
+            # the pair's distance, its outputs and its row n^T (J_xa - J_xb) (3.4), written
+            # out here and in cart_rows_step: an inlined helper taking these arrays costs
+            # reference counting per pair (measured: 20 % of this kernel)
             f = cand_fam[c]
-            dist, margin, pb, nrm = measure_pair(
-                kind, half, rot, pos, a, b, c, c, warm_last, warm_next, warm_ran, tol, max_iter,
-                F, revolute, arm_link[a], cand_self_link[c], n + n_other, fout, k, iout,
-                cand_labels, f, fam_count, fam_min, d_cand, d_ref, cand_dsafe, slack)
-            if margin < worst:
-                worst = margin
-            if margin < 0.0:
-                short += 1
+            dist, gap, it, conv, inter, pa, pb, nrm, ua = pair_distance_at(
+                kind, half, rot, pos, a, b, warm_next, c, warm_ran[c], tol, max_iter)
+            for r in range(3):
+                step = ua[r] - warm_last[c, r] if warm_ran[c] else 0.0
+                warm_last[c, r] = ua[r]
+                warm_next[c, r] = ua[r] + step
+            warm_ran[c] = True
+            d_cand[c] = dist
+            if cand_dsafe[c] < np.inf:
+                margin = dist - check_target(cand_dsafe[c], d_ref[c], slack)
+                if margin < worst:
+                    worst = margin
+                if margin < 0.0:
+                    short += 1
+            fout[k, COL_DIST] = dist
+            fout[k, COL_GAP] = gap
+            for r in range(3):
+                fout[k, COL_POINT_A + r] = pa[r]
+                fout[k, COL_POINT_B + r] = pb[r]
+                fout[k, COL_NORMAL + r] = nrm[r]
+            for j in range(n + n_other):
+                fout[k, COL_JAC + j] = 0.0
+            add_normal_row(F, revolute, arm_link[a], pa, nrm, 1.0, fout, k, COL_JAC)
+            if cand_self_link[c] >= 0:
+                add_normal_row(F, revolute, cand_self_link[c], pb, nrm, -1.0, fout, k, COL_JAC)
+            iout[k, ICOL_CAND] = c
+            iout[k, ICOL_ITER] = it
+            iout[k, ICOL_CONV] = 1 if conv else 0
+            iout[k, ICOL_INTER] = 1 if inter else 0
+            for r in range(4):
+                iout[k, ICOL_LABELS + r] = cand_labels[r, c]
+            fam_count[f] += 1
+            if dist < fam_min[f]:
+                fam_min[f] = dist
             o = cand_other[c]
             if o >= 0:       # the other arm's block
                 add_normal_row(F_others[o], rev_others[o], cand_other_link[c], pb, nrm, -1.0,
@@ -513,12 +495,39 @@ def cart_rows_step(theta, d, cos_alpha, sin_alpha, a, revolute, base, q, n_joint
                     warm_ran[c] = False
                     d_cand[c] = np.inf
                     continue
+                # as in distance_rows_step (written out: see there)
                 f = cand_fam[c]
-                dist, margin, pb, nrm = measure_pair(
-                    kind, half, rot, pos, pa_, pb_, c, c - c0, warm_last, warm_next, warm_ran,
-                    tol, max_iter, Fk, rev, arm_link[k, pa_ - p0], cand_self_link[c],
-                    fout.shape[1] - COL_JAC, fout, row, iout, cand_labels, f, fam_count,
-                    fam_min, d_cand, d_ref, cand_dsafe, slack)
+                dist, gap, it, conv, inter, pa, pb, nrm, ua = pair_distance_at(
+                    kind, half, rot, pos, pa_, pb_, warm_next, c, warm_ran[c], tol, max_iter)
+                for r in range(3):
+                    step = ua[r] - warm_last[c, r] if warm_ran[c] else 0.0
+                    warm_last[c, r] = ua[r]
+                    warm_next[c, r] = ua[r] + step
+                warm_ran[c] = True
+                d_cand[c] = dist
+                margin = np.inf
+                if cand_dsafe[c] < np.inf:
+                    margin = dist - check_target(cand_dsafe[c], d_ref[c], slack)
+                fout[row, COL_DIST] = dist
+                fout[row, COL_GAP] = gap
+                for r in range(3):
+                    fout[row, COL_POINT_A + r] = pa[r]
+                    fout[row, COL_POINT_B + r] = pb[r]
+                    fout[row, COL_NORMAL + r] = nrm[r]
+                for j in range(fout.shape[1] - COL_JAC):
+                    fout[row, COL_JAC + j] = 0.0
+                add_normal_row(Fk, rev, arm_link[k, pa_ - p0], pa, nrm, 1.0, fout, row, COL_JAC)
+                if cand_self_link[c] >= 0:
+                    add_normal_row(Fk, rev, cand_self_link[c], pb, nrm, -1.0, fout, row, COL_JAC)
+                iout[row, ICOL_CAND] = c - c0
+                iout[row, ICOL_ITER] = it
+                iout[row, ICOL_CONV] = 1 if conv else 0
+                iout[row, ICOL_INTER] = 1 if inter else 0
+                for r in range(4):
+                    iout[row, ICOL_LABELS + r] = cand_labels[r, c]
+                fam_count[f] += 1
+                if dist < fam_min[f]:
+                    fam_min[f] = dist
                 if margin < wk:
                     wk = margin
                 if margin < 0.0:
