@@ -421,7 +421,6 @@ class QPController:
         self.q_ref: np.ndarray | None = None
         # a multi-arm QP moves the other arms too: their blocks of the arm-to-arm rows are
         # then written as well (see MultiArmController)
-        self._other_blocks = False
         self._dt: float | None = None              # the step being built (StepState.dt)
         self._allocate()
 
@@ -597,14 +596,12 @@ class QPController:
 
     def _buffers(self) -> tuple:
         """The current solver arrays, as one tuple (see :meth:`_swap`)."""
-        return (self._C, self._bu, self._bl, self._sense, self._qp_views, self._C_other,
-                self._row_other)
+        return self._C, self._bu, self._bl, self._sense, self._qp_views
 
     def _swap(self) -> None:
         """Exchange the current solver arrays with the spare set."""
         current = self._buffers()
-        (self._C, self._bu, self._bl, self._sense, self._qp_views, self._C_other,
-         self._row_other) = self._spare
+        self._C, self._bu, self._bl, self._sense, self._qp_views = self._spare
         self._spare = current
 
     def _resize(self, m: int) -> None:
@@ -617,11 +614,6 @@ class QPController:
         self._sense = np.zeros(n + m, dtype=np.int32)
         e = self._n_eq
         self._qp_views = (self._C[e:], self._bu[e:], self._bl[e:], self._sense[e:])
-        self._C_other = self._row_other = None
-        if self._other_blocks:
-            self._C_other = np.zeros((m, self.distances.n_other))
-            self._row_other = np.full(m, -1, dtype=np.int64)
-            self._qp_views += (self._C_other[e:], self._row_other[e:])
 
     def _assemble(self, q: np.ndarray, F: np.ndarray | None = None, measured: Any = None
                   ) -> tuple[int, np.ndarray, dict[str, int], Any]:
@@ -751,18 +743,12 @@ class QPController:
         if m + k > self._C.shape[0]:
             old = (self._C[:m].copy(), self._bu[:n + m].copy(), self._bl[:n + m].copy(),
                    self._sense[:n + m].copy())
-            blocks = (self._C_other[:m].copy(), self._row_other[:m].copy()) \
-                if self._other_blocks else None
             self._resize(2 * (m + k))
             self._C[:m], self._bu[:n + m], self._bl[:n + m], self._sense[:n + m] = old
-            if blocks is not None:
-                self._C_other[:m], self._row_other[:m] = blocks
         self._C[m:m + k] = G
         self._bu[n + m:n + m + k] = h
         self._bl[n + m:n + m + k] = h if equality else -kernels.INF
         self._sense[n + m:n + m + k] = kernels.EQUALITY if equality else 0
-        if self._other_blocks:
-            self._row_other[m:m + k] = -1
         return m + k
 
     def _softened(self, m: int, r: np.ndarray, dist: Any) -> tuple[QPSolution, tuple]:

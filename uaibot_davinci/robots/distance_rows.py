@@ -524,9 +524,6 @@ class DistanceEngine:
         self._fam_vrec = np.zeros((nf, 2))
         self._no_qp = (np.zeros((1, arm.n)), np.zeros(arm.n + 1), np.zeros(arm.n + 1),
                        np.zeros(arm.n + 1, dtype=np.int32))
-        self._no_other = np.zeros((1, 0))
-        self._place_args: tuple | None = None      # set_other_frames' table, built once
-        self._no_row_other = np.zeros(1, dtype=np.int64)
         self.n_rows_written = 0
         self._no_check = np.full(len(self._ca), np.inf)
         self._cand_dsafe = self._no_check
@@ -620,27 +617,6 @@ class DistanceEngine:
             kernels.place_primitives(Fo, ka.link, ka.local, ka.kind, ka.half, self._rot,
                                      self._pos, self._lo, self._hi, off)
 
-    def set_other_frames(self, frames: Sequence[np.ndarray]) -> None:
-        """Place the other arms by their frames (one (n_i+1, 4, 4) per OtherArm, in order),
-        computed by the caller (a multi-arm step computes each arm's kinematics once)."""
-        if self._place_args is None:           # every other arm's primitives, in one table
-            kas = [f.other.kernel_arrays for f, _ in self._other_slots]
-            self._place_args = (
-                [self._F_others[i, :f.other.n + 1] for i, (f, _) in enumerate(self._other_slots)],
-                np.concatenate([np.full(len(ka.link), i, dtype=np.int64)
-                                for i, ka in enumerate(kas)]),
-                np.ascontiguousarray(np.concatenate([ka.link for ka in kas]), dtype=np.int64),
-                np.ascontiguousarray(np.concatenate([ka.local for ka in kas])),
-                np.ascontiguousarray(np.concatenate([ka.kind for ka in kas]), dtype=np.int64),
-                np.ascontiguousarray(np.concatenate([ka.half for ka in kas])),
-                np.concatenate([off + np.arange(len(ka.link), dtype=np.int64)
-                                for (_, off), ka in zip(self._other_slots, kas)]))
-        views, slot, link, local, kind, half, pool = self._place_args
-        for Fo, F in zip(views, frames):
-            Fo[...] = F
-        kernels.place_other_arms(self._F_others, slot, link, local, kind, half, pool, self._rot,
-                                 self._pos, self._lo, self._hi)
-
     @property
     def other_arms(self) -> list:
         """The arms of the :class:`OtherArm` families, in the order the rows index them."""
@@ -672,11 +648,10 @@ class DistanceEngine:
         """Rows at the arm's frames F (n+1, 4, 4), the other arms where :meth:`set_others`
         last put them (the controller's per-step entry). ``qp``: ``(C, bu, bl, sense)``
         arrays that receive the collision rows of the families given :meth:`set_row_gains`,
-        from row 0 (their count: :attr:`n_rows_written`); two more arrays, ``C_other``
-        (rows, n_other) and ``row_other`` (rows,), receive the other arm's block of rows with
-        another arm and which of the engine's other arms it is (-1: none): a multi-arm QP.
-        ``check``: ``(d_ref, slack)`` for the guarantee's check (see
-        ``robots.kernels.distance_rows_step``; the result's ``worst`` and ``short``)."""
+        from row 0 (their count: :attr:`n_rows_written`; the other arms are held still: a
+        cart moving together is ``robots.cart_rows``). ``check``: ``(d_ref, slack)`` for
+        the guarantee's check (see ``robots.kernels.distance_rows_step``; the result's
+        ``worst`` and ``short``)."""
         fout, iout, d_cand, k, worst, short = self._run(F, qp, check)
         return StepDistances(self, fout[:k], iout[:k], self._counts.tolist(),
                              self._mins.tolist(), d_cand, worst, short)
@@ -688,11 +663,7 @@ class DistanceEngine:
         P = self._ca.shape[0]
         fout = np.empty((P, self._width))
         iout = np.empty((P, kernels.ICOL_LABELS + 4), dtype=np.int64)
-        C, bu, bl, sense = self._no_qp[:4] if qp is None else qp[:4]
-        if qp is not None and len(qp) > 4:
-            C_other, row_other = qp[4], qp[5]
-        else:
-            C_other, row_other = self._no_other, self._no_row_other
+        C, bu, bl, sense = self._no_qp if qp is None else qp
         d_cand = np.empty(P)
         if check is None:
             d_ref, cand_dsafe, slack = d_cand, self._no_check, 0.0
@@ -701,12 +672,13 @@ class DistanceEngine:
             cand_dsafe = self._cand_dsafe
         args = (self._ca, self._cb, self._mu2, self._fam, self._self_link, self._other,
                 self._other_link, self._labels, self._body, self._body_lo, self._body_hi,
-                self._grp_start, self._grp_a, self._grp_b, self._grp_mu2, ka.link, ka.local, self._kind, self._half,
-                self._rot, self._pos, self._lo, self._hi, F, ka.revolute, self._F_others,
+                self._grp_start, self._grp_a, self._grp_b, self._grp_mu2, ka.link, ka.local,
+                self._kind, self._half, self._rot, self._pos, self._lo, self._hi, F,
+                ka.revolute, self._F_others,
                 self._rev_others, self._warm_last, self._warm_next, self._warm_ran, self.tol,
                 self.max_iter, fout, iout, self._counts, self._mins,
                 self._fam_rows if qp is not None else self._rows_off, self._fam_gain,
-                self._fam_dsafe, self._fam_vrec, C, bu, bl, sense, C_other, row_other, d_cand,
+                self._fam_dsafe, self._fam_vrec, C, bu, bl, sense, d_cand,
                 d_ref, cand_dsafe, slack)
         if q is None:
             k, self.n_rows_written, worst, short = kernels.distance_rows_step(*args)

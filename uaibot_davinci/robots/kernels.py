@@ -94,15 +94,6 @@ def place_primitives(F, link, local, kind, half, rot, pos, lo, hi, offset):
         place_one(F, link, local, kind, half, p, rot, pos, lo, hi, offset + p, ext)
 
 
-@njit
-def place_other_arms(F_others, slot, link, local, kind, half, pool, rot, pos, lo, hi):
-    """Place other arms' primitives (one per row r: on arm ``slot[r]``'s frames
-    ``F_others[slot[r]]``, link ``link[r]``, pose ``local[r]``) into pool rows ``pool[r]``."""
-    ext = np.empty(3)
-    for r in range(slot.shape[0]):
-        place_one(F_others[slot[r]], link, local, kind, half, r, rot, pos, lo, hi, pool[r], ext)
-
-
 @njit(inline="always")
 def add_normal_row(F, revolute, link, x, nrm, sign, out, row, col):
     """Add ``sign * n^T J_x`` to ``out[row, col:col + link + 1]``: x a world point fixed to
@@ -270,12 +261,10 @@ def prune_group(g, grp_start, warm_ran, d_cand):
 @njit
 def distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_other,
                        cand_other_link, cand_labels, body, body_lo, body_hi, grp_start, grp_a,
-                       grp_b, grp_mu2, arm_link, arm_local, kind, half, rot, pos,
-                       lo, hi, F,
-                       revolute,
-                       F_others, rev_others, warm_last, warm_next, warm_ran, tol, max_iter,
-                       fout, iout, fam_count, fam_min, fam_rows, fam_gain, fam_dsafe, fam_vrec, C, bu, bl,
-                       sense, C_other, row_other, d_cand, d_ref, cand_dsafe, slack):
+                       grp_b, grp_mu2, arm_link, arm_local, kind, half, rot, pos, lo, hi, F,
+                       revolute, F_others, rev_others, warm_last, warm_next, warm_ran, tol,
+                       max_iter, fout, iout, fam_count, fam_min, fam_rows, fam_gain, fam_dsafe,
+                       fam_vrec, C, bu, bl, sense, d_cand, d_ref, cand_dsafe, slack):
     """Broad phase, narrow phase and distance rows of one step; returns ``(k, rows, worst,
     short)``: the pairs measured, the constraint rows written, and the check below.
 
@@ -304,10 +293,8 @@ def distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_
     straight into the QP's arrays: ``C[j] = -jac`` and ``bu[n + j]`` = :func:`collision_bound`
     of the family's gain, d_safe and recovery speeds ``fam_vrec[f]`` = (v_min, v_max), ``bl[n + j] = -1e30`` (no lower bound), ``sense[n + j] = 0`` (an
     inequality), j = 0, 1, ... (the first n entries
-    of ``bu``, ``bl`` are the simple bounds). Where ``C_other`` has columns (a multi-arm QP;
-    a (1, 0) array when the other arms are held still), a row of a pair with another arm
-    also gets that arm's block, ``C_other[j] = -jac_other``, and ``row_other[j]`` the other
-    arm's index among the engine's (-1 for every other row).
+    of ``bu``, ``bl`` are the simple bounds; the other arms are held still: a cart's arms
+    moving together are :func:`cart_rows_step`'s).
 
     ``d_cand`` (P,) receives every candidate's distance (inf where pruned). The check of the
     guarantee (``control.guarantee``): a candidate with a finite ``cand_dsafe`` has the target
@@ -385,11 +372,6 @@ def distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_
                                              fam_vrec[f, 1])
                 bl[n + nr] = -1e30
                 sense[n + nr] = 0
-                if C_other.shape[1] > 0:
-                    row_other[nr] = o
-                    if o >= 0:
-                        for j in range(C_other.shape[1]):
-                            C_other[nr, j] = -fout[k, COL_JAC + n + j]
                 nr += 1
             k += 1
     return k, nr, worst, short
@@ -402,7 +384,7 @@ def frames_rows_step(theta, d, cos_alpha, sin_alpha, a, base, q, cand_a, cand_b,
                      kind, half, rot, pos, lo, hi, F, revolute, F_others,
                      rev_others, warm_last, warm_next, warm_ran, tol, max_iter, fout, iout,
                      fam_count, fam_min, fam_rows, fam_gain, fam_dsafe, fam_vrec, C, bu, bl,
-                     sense, C_other, row_other, d_cand, d_ref, cand_dsafe, slack):
+                     sense, d_cand, d_ref, cand_dsafe, slack):
     """:func:`dh_frames` of q into F, then :func:`distance_rows_step` there (the guarantee's
     check at the step's end: its kinematics and distances in one call)."""
     dh_frames(theta, d, cos_alpha, sin_alpha, a, revolute, base, q, F)
@@ -412,7 +394,7 @@ def frames_rows_step(theta, d, cos_alpha, sin_alpha, a, base, q, cand_a, cand_b,
                               lo, hi, F, revolute, F_others, rev_others, warm_last,
                               warm_next, warm_ran, tol, max_iter, fout, iout, fam_count,
                               fam_min, fam_rows, fam_gain, fam_dsafe, fam_vrec, C, bu, bl,
-                              sense, C_other, row_other, d_cand, d_ref, cand_dsafe, slack)
+                              sense, d_cand, d_ref, cand_dsafe, slack)
 
 
 @njit
