@@ -253,8 +253,15 @@ def test_the_lazy_stacked_solve_is_the_full_problems_optimum(blocks):
             bu_all[r], bl_all[r], se_all[r] = s.bu[s.off + i], s.bl[s.off + i], s.sense[s.off + i]
         one = st.source(C_all, bu_all, bl_all, se_all, 0, M_all, 0,
                         (C2_all, other_of, np.array(off[:-1], dtype=np.int64),
-                         np.array(ns, dtype=np.int64)), row_arm=arm_of)
+                         np.array(ns, dtype=np.int64)), row_arm=arm_of,
+                        keys=(rng.permutation(M_all), N, M_all))
         np.testing.assert_allclose(st.solve([one], x_pred).x, full.x, atol=1e-7)
+        # warm-started from the last solve's active rows (by key), and from a wrong guess
+        np.testing.assert_allclose(st.solve([one], x_pred).x, full.x, atol=1e-7)
+        if blocks:
+            assert st._n_last >= 1                        # (it did record a working set)
+            st._side[:] = rng.integers(0, 3, size=st._side.shape[0])
+            np.testing.assert_allclose(st.solve([one], x_pred).x, full.x, atol=1e-7)
         assert np.sum(np.array(G) @ sol.x >= np.array(h) - 1e-8) >= 1
 
 
@@ -438,10 +445,13 @@ def test_the_multi_arm_guarantee_adds_rows_for_pairs_of_arms_and_keeps_them_apar
         q1, q2 = seen[-1]
         ref = a1.compute_dist_arm(a2, q1, q2, exclude=cart.arm_pairs_excluded)
         both = np.flatnonzero((np.abs(G[:, :a1.n]).sum(1) > 0) & (np.abs(G[:, a1.n:]).sum(1) > 0))
+        ref_rows = -np.hstack([ref.jac, ref.jac_other[:, :a2.n]])
         for i in both:
-            j = int(np.argmin(np.abs(ref.jac + G[i, :a1.n]).sum(1)))
-            np.testing.assert_allclose(G[i, :a1.n], -ref.jac[j], atol=1e-6)
-            np.testing.assert_allclose(G[i, a1.n:], -ref.jac_other[j], atol=1e-6)
+            j = int(np.argmin(np.abs(ref_rows - G[i]).sum(1)))
+            # (to 1e-4: near parallel faces the witness points are not unique, and a fresh
+            # engine may settle on another valid pair of them than the warm-started one)
+            np.testing.assert_allclose(G[i, :a1.n], ref_rows[j, :a1.n], atol=1e-4)
+            np.testing.assert_allclose(G[i, a1.n:], ref_rows[j, a1.n:], atol=1e-4)
         two_block.append(len(both))
         return G, h
 

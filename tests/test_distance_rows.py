@@ -327,7 +327,8 @@ def test_a_carts_one_call_gives_each_engines_own_rows():
     cart = CartRows(engines, off[:-1])
     M, n_max = cart.n_candidates, max(a.n for a in arms)
     rows = (np.zeros((M, n_max)), np.zeros((M, n_max)), np.zeros(M, dtype=np.int64),
-            np.full(M, -1, dtype=np.int64), np.zeros(M), np.zeros(M), np.zeros(M, dtype=np.int32))
+            np.full(M, -1, dtype=np.int64), np.zeros(M, dtype=np.int64), np.zeros(M),
+            np.zeros(M), np.zeros(M, dtype=np.int32))
     rng = np.random.default_rng(5)
     for trial in range(3):
         qs = [q + rng.normal(scale=0.1, size=q.shape) for q in sc.q_start]
@@ -344,8 +345,12 @@ def test_a_carts_one_call_gives_each_engines_own_rows():
                 np.testing.assert_array_equal(a.obstacle, b.obstacle)
                 if a.jac_other is not None:
                     np.testing.assert_array_equal(a.jac_other, b.jac_other)
-            # the stacked rows, family by family in the engine's order
+            # the stacked rows, family by family in the engine's order; each row's key is its
+            # candidate, numbered over the cart
             n = arms[k].n
+            first = start
+            np.testing.assert_array_equal(rows[4][first:first + len(got.candidates()[0])],
+                                          cart._cand_start[k] + got.candidates()[0])
             for name in eng.family_names:
                 r = got[name]
                 sl = slice(start, start + len(r.dist))

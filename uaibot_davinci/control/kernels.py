@@ -134,7 +134,7 @@ def lock_bounds(joints, bl, bu, sense):
 
 @njit
 def gather_rows(C, C2, row_other, row_arm, other_col, other_n, bu, bl, sense, off, m, col, x,
-                scale, margin, force, taken, Cs, bus, bls, ses, row):
+                scale, margin, force, taken, Cs, bus, bls, ses, row, keys, key_base, origin):
     """Copy rows i < m of one source that are not ``taken`` yet into the stacked arrays
     (``Cs`` (M, N): zeros outside the row's blocks; ``bus``, ``bls``, ``ses`` at N + row)
     from row ``row`` on, when ``force``, or an equality, or a row whose value v at x (N,)
@@ -144,7 +144,8 @@ def gather_rows(C, C2, row_other, row_arm, other_col, other_n, bu, bl, sense, of
     (rows of several arms), on arm ``row_arm[i]``'s: ``other_col[a]:other_col[a] +
     other_n[a]``; where ``C2`` has columns and ``row_other[i] = o >= 0`` also on
     ``other_col[o]:other_col[o] + other_n[o]`` (from ``C2[i]``): a row between two arms (see
-    ``control.stacked``)."""
+    ``control.stacked``). ``origin[row]`` receives the row's key, ``key_base + keys[i]`` (-1
+    when ``keys`` is empty): what stays the same constraint from one step to the next."""
     N = Cs.shape[1]
     blocks = C2.shape[1] > 0
     per_row = row_arm.shape[0] > 0
@@ -181,9 +182,42 @@ def gather_rows(C, C2, row_other, row_arm, other_col, other_n, bu, bl, sense, of
         bus[N + row] = bu[off + i]
         bls[N + row] = bl[off + i]
         ses[N + row] = sense[off + i]
+        origin[row] = key_base + keys[i] if keys.shape[0] > 0 else -1
         taken[i] = True
         row += 1
     return row
+
+
+@njit
+def warm_start(origin, rows, side, st):
+    """daqp's working set to start from (its sense bits: 1 active, 2 at the lower bound):
+    each inequality row r < rows whose key ``origin[r]`` was active in the last solve
+    (``side[key]``: 1 at its upper bound, 2 at its lower) starts active on that side."""
+    for r in range(rows):
+        k = origin[r]
+        if k >= 0 and st[r] == 0:
+            s = side[k]
+            if s == 1:
+                st[r] = 1
+            elif s == 2:
+                st[r] = 3
+
+
+@njit
+def remember_active(origin, rows, lam, st, side, last, n_last):
+    """Record the active inequality rows of a solve (daqp's multipliers ``lam``: < 0 at the
+    lower bound) by key in ``side``, after clearing the ``n_last`` keys recorded last time
+    (``last``, which receives this solve's); returns how many were recorded."""
+    for i in range(n_last):
+        side[last[i]] = 0
+    n = 0
+    for r in range(rows):
+        k = origin[r]
+        if k >= 0 and (st[r] & 4) == 0 and lam[r] != 0.0:
+            side[k] = 2 if lam[r] < 0.0 else 1
+            last[n] = k
+            n += 1
+    return n
 
 
 @njit

@@ -219,8 +219,8 @@ class MultiArmController:
         M, n_max = max(self.cart.n_candidates, 1), max(a.n for a in arms)
         self._row_sets = [(np.zeros((M, n_max)), np.zeros((M, n_max)),
                            np.zeros(M, dtype=np.int64), np.full(M, -1, dtype=np.int64),
-                           np.zeros(M), np.zeros(M), np.zeros(M, dtype=np.int32))
-                          for _ in range(2)]
+                           np.zeros(M, dtype=np.int64), np.zeros(M), np.zeros(M),
+                           np.zeros(M, dtype=np.int32)) for _ in range(2)]
         cols = np.ascontiguousarray(self._off[:-1], dtype=np.int64)
         joints = np.array([a.n for a in arms], dtype=np.int64)
         self._ahead: CartStep | None = None       # the last check, at the next step's start
@@ -233,9 +233,13 @@ class MultiArmController:
                 self.pair_families[(i, j)] = f.name
         self.qp = StackedQP(int(self._off[-1]), blocks=self._off)
         self._source_cache: dict[int, Any] = {}
+        # (a collision row's key is its pair: the warm start's same constraint next step)
+        keys = lambda row_key: (row_key, int(self._off[-1]), self.cart.n_candidates)
         self._cart_sources = [self.qp.source(C, bu, bl, sense, 0, 0, 0,
-                                             (C2, row_other, cols, joints), True, row_arm)
-                              for C, C2, row_arm, row_other, bu, bl, sense in self._row_sets]
+                                             (C2, row_other, cols, joints), True, row_arm,
+                                             keys(row_key))
+                              for C, C2, row_arm, row_other, row_key, bu, bl, sense
+                              in self._row_sets]
         # each arm's objective block is written straight into the stacked H and f
         for k, c in enumerate(self.controllers):
             a, b = int(self._off[k]), int(self._off[k + 1])

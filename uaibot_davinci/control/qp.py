@@ -62,11 +62,14 @@ def default_solver() -> str:
 @dataclass(frozen=True)
 class QPSolution:
     """Outcome of one solve: ``x`` (n,) (zeros when not found), ``found``, and ``status``: the
-    backend's own status string when it reports one, else "found" / "not found"."""
+    backend's own status string when it reports one, else "found" / "not found"; ``duals``:
+    daqp's multiplier of each bound and row (0: inactive, < 0: at its lower bound), when the
+    backend gives them."""
 
     x: np.ndarray
     found: bool
     status: str
+    duals: np.ndarray | None = None
 
 
 def objective(Jr: np.ndarray, r: np.ndarray, K: float, damping: float) -> tuple[np.ndarray, np.ndarray]:
@@ -142,7 +145,7 @@ def solve_daqp(H: np.ndarray, f: np.ndarray, C: np.ndarray, bu: np.ndarray, bl: 
         _daqp_solve = daqp.solve
     try:
         # (no keyword arguments unless there are options: daqp's keyword path costs ~5 us)
-        x, fval, flag, _info = _daqp_solve(H, f, C, bu, bl, sense, **options) if options \
+        x, fval, flag, info = _daqp_solve(H, f, C, bu, bl, sense, **options) if options \
             else _daqp_solve(H, f, C, bu, bl, sense)
     except Exception as exc:  # noqa: BLE001 - any backend error becomes a reported failure
         return QPSolution(np.zeros(f.shape[0]), False, f"error: {type(exc).__name__}: {exc}")
@@ -150,7 +153,7 @@ def solve_daqp(H: np.ndarray, f: np.ndarray, C: np.ndarray, bu: np.ndarray, bl: 
     # the objective 1/2 x'Hx + f'x is finite exactly when x is (H, f are): one float to test
     if flag < 1 or not math.isfinite(fval):
         return QPSolution(np.zeros(f.shape[0]), False, status)
-    return QPSolution(x, True, status)
+    return QPSolution(x, True, status, info.get("lam"))
 
 
 #: daqp.solve, imported on the first solve

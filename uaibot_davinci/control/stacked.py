@@ -15,6 +15,11 @@ optimal for the full problem (it is strictly convex: one optimum). An infeasible
 means an infeasible full problem. In the H = I form (see ``StackedQP.blocks``) the simple
 bounds of x are rows too, gathered the same way (a locked joint's, an equality, always).
 
+Rows with a key (a source's ``keys``: the same constraint from step to step, e.g. a pair of
+primitives) warm-start daqp: the rows active in the last solve start in its working set.
+daqp's active-set method still ends at the optimum from any working set; a good one only
+saves it the iterations of finding the set again.
+
 A source is one block of rows: ``C`` (m, n_a) on the columns ``col:col + n_a`` of the
 stacked x (or, for rows of several arms, each row on its own arm's columns); rows with
 another arm also have that arm's block (in ``C2``, on that arm's columns), and the rows'
@@ -48,8 +53,9 @@ class RowSource:
     how many rows it holds now (``m``), its columns (``col``), the other arms' blocks
     (``C2`` (m, n_other), ``row_other`` (m,): which other arm, -1 none; ``other_col``,
     ``other_n``: that arm's first column and joints; ``row_arm`` (m,), when not empty: the
-    arm (in the same tables) whose columns row i's ``C`` lies on), and whether its
-    inequality rows are collision rows (``soft``: given a slack when the step is infeasible)."""
+    arm (in the same tables) whose columns row i's ``C`` lies on), whether its inequality
+    rows are collision rows (``soft``: given a slack when the step is infeasible), and the
+    rows' keys (see the module)."""
 
     C: np.ndarray
     bu: np.ndarray
@@ -64,6 +70,11 @@ class RowSource:
     other_n: np.ndarray
     soft: bool = False
     row_arm: np.ndarray = field(default_factory=lambda: _NO_ARM)
+    #: each row's key (empty: no keys), added to ``key_base``; keys lie below
+    #: ``key_base + key_space``
+    keys: np.ndarray = field(default_factory=lambda: _NO_ARM)
+    key_base: int = 0
+    key_space: int = 0
 
 
 _NO_BLOCK = np.zeros((1, 0))
@@ -87,6 +98,11 @@ class StackedQP:
         self._I = np.eye(self.N)
         self._ft = np.zeros(self.N)
         self._bounds_source: RowSource | None = None
+        #: the warm start: per key, the side it was active on in the last solve (0: not);
+        #: the keys recorded then
+        self._side = np.zeros(0, dtype=np.int8)
+        self._last = np.zeros(0, dtype=np.int64)
+        self._n_last = 0
         #: rows of the sources gathered by the last solve, simple bounds gathered as rows
         #: (H = I form), and solves it took
         self.rows = 0
@@ -104,6 +120,7 @@ class StackedQP:
         self._bt = np.zeros(N + M)
         self._blt = np.zeros(N + M)
         self._st = np.zeros(N + M, dtype=np.int32)
+        self._origin = np.full(N + M, -1, dtype=np.int64)
 
     @property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -120,17 +137,19 @@ class StackedQP:
     @staticmethod
     def source(C: np.ndarray, bu: np.ndarray, bl: np.ndarray, sense: np.ndarray, off: int,
                m: int, col: int, blocks: tuple | None = None, soft: bool = False,
-               row_arm: np.ndarray | None = None) -> RowSource:
+               row_arm: np.ndarray | None = None, keys: tuple | None = None) -> RowSource:
         """A :class:`RowSource`; ``blocks``: (C2, row_other, other_col, other_n), or None for
         rows on the source's own columns only; ``row_arm``: each row's arm in those tables
-        (rows of several arms; ``col`` is then unused)."""
+        (rows of several arms; ``col`` is then unused); ``keys``: (keys (m,), key_base,
+        key_space) for the warm start."""
         arm = _NO_ARM if row_arm is None else row_arm
+        k, base, space = (_NO_ARM, 0, 0) if keys is None else keys
         if blocks is None:
             return RowSource(C, bu, bl, sense, int(off), int(m), int(col), _NO_BLOCK, _NO_ROW,
-                             _NO_COL, _NO_COL, soft, arm)
+                             _NO_COL, _NO_COL, soft, arm, k, int(base), int(space))
         C2, row_other, other_col, other_n = blocks
         return RowSource(C, bu, bl, sense, int(off), int(m), int(col), C2, row_other,
-                         other_col, other_n, soft, arm)
+                         other_col, other_n, soft, arm, k, int(base), int(space))
 
     def _gather(self, sources: list[RowSource], taken: list[np.ndarray], left: list[int],
                 x: np.ndarray, scale: float, margin: float, row: int, force: bool = False
@@ -144,7 +163,8 @@ class StackedQP:
                 row = kernels.gather_rows(s.C, s.C2, s.row_other, s.row_arm, s.other_col,
                                           s.other_n, s.bu, s.bl, s.sense, s.off, s.m, s.col,
                                           x, scale, margin, force, tk, self.C, self.bu,
-                                          self.bl, self.sense, row)
+                                          self.bl, self.sense, row, s.keys, s.key_base,
+                                          self._origin)
                 left[i] -= row - start
         return row
 
@@ -152,8 +172,9 @@ class StackedQP:
         """The simple bounds of x as a source of rows (the identity's), for the H = I form."""
         src = self._bounds_source
         if src is None or src.bu is not self.bu:
-            src = self._bounds_source = self.source(self._I, self.bu, self.bl, self.sense, 0,
-                                                    self.N, 0)
+            src = self._bounds_source = self.source(
+                self._I, self.bu, self.bl, self.sense, 0, self.N, 0,
+                keys=(np.arange(self.N, dtype=np.int64), 0, self.N))
         return src
 
     def solve(self, sources: list[RowSource], x_pred: np.ndarray,
@@ -164,6 +185,11 @@ class StackedQP:
         unit = self.blocks is not None and kernels.unit_hessian(self.H, self.blocks, self._T)
         if unit:
             sources = [self._bounds()] + sources
+            space = max(s.key_base + s.key_space for s in sources)
+            if space > self._side.shape[0]:          # (a larger key space: start afresh)
+                self._side = np.zeros(space, dtype=np.int8)
+                self._last = np.zeros(space, dtype=np.int64)
+                self._n_last = 0
         taken = [np.zeros(s.m, dtype=np.bool_) for s in sources]
         left = [s.m for s in sources]            # rows of each source not gathered yet
         row = self._gather(sources, taken, left, x_pred, SCALE, MARGIN, 0)
@@ -190,8 +216,12 @@ class StackedQP:
         N, T, off = self.N, self._T, self.blocks
         kernels.unit_problem(T, off, self.f, self.C, row, self.bu, self.bl, self.sense,
                              self._Ct, self._ft, self._bt, self._blt, self._st)
+        kernels.warm_start(self._origin, row, self._side, self._st)
         sol = solve_daqp(self._I, self._ft, self._Ct[:row], self._bt[:row], self._blt[:row],
                          self._st[:row], opts)
+        if sol.found and sol.duals is not None:
+            self._n_last = kernels.remember_active(self._origin, row, sol.duals, self._st,
+                                                   self._side, self._last, self._n_last)
         if not sol.found:
             return sol
         x = np.empty(N)

@@ -222,9 +222,10 @@ class CartRows:
                 ) -> CartStep:
         """Measure every engine at configurations ``qs`` (one checked (n_k,) per arm).
 
-        ``rows``: (C (M, n_max), C_other (M, n_max), row_arm, row_other, bu, bl, sense (M,))
-        that receive the collision rows of the families with rows (the arm's block, the
-        other arm's, which arms: ``robots.kernels.cart_rows_step``), M >=
+        ``rows``: (C (M, n_max), C_other (M, n_max), row_arm, row_other, row_key, bu, bl,
+        sense (M,)) that receive the collision rows of the families with rows (the arm's
+        block, the other arm's, which arms, which candidate: see
+        ``robots.kernels.cart_rows_step``), M >=
         :attr:`n_candidates`, n_max the largest arm's joints; ``check``: ``(d_ref (P,),
         slack)``, the guarantee's check against the distances ``d_ref`` where the step
         starts (see ``robots.kernels.distance_rows_step``)."""

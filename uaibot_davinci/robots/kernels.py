@@ -404,8 +404,9 @@ def cart_rows_step(theta, d, cos_alpha, sin_alpha, a, revolute, base, q, n_joint
                    grp_b, grp_mu2, cand_start, cand_a, cand_b, cand_mu2, cand_fam,
                    cand_self_link, cand_other_arm, cand_other_link, cand_labels, warm_last,
                    warm_next, warm_ran, tol, max_iter, F, fout, iout, fam_count, fam_min,
-                   fam_rows, fam_gain, fam_dsafe, fam_vrec, C, C_other, row_arm, row_other, bu,
-                   bl, sense, d_cand, d_ref, cand_dsafe, slack, measured, rows, worst, short):
+                   fam_rows, fam_gain, fam_dsafe, fam_vrec, C, C_other, row_arm, row_other,
+                   row_key, bu, bl, sense, d_cand, d_ref, cand_dsafe, slack, measured, rows,
+                   worst, short):
     """:func:`distance_rows_step` of K arms at once (a cart), each with its own engine, in
     one call: every arm's frames and primitives once, each engine's candidates, and the
     collision rows of all arms in one stacked block with both arms' columns.
@@ -425,7 +426,8 @@ def cart_rows_step(theta, d, cos_alpha, sin_alpha, a, revolute, base, q, n_joint
     index is the engine's own), the other arm's block from column ``COL_JAC + n_k``.
     Collision rows go, engine after engine, to ``C`` (rows, n_max): -J of the row's arm
     (``row_arm``, its first n_k columns), ``C_other`` (rows, n_max): the other arm's block
-    (arm ``row_other``, -1 none), and ``bu``, ``bl``, ``sense`` (rows,) (a source of rows of
+    (arm ``row_other``, -1 none), ``row_key``: its candidate (the same pair from step to
+    step), and ``bu``, ``bl``, ``sense`` (rows,) (a source of rows of
     several arms: ``control.stacked``). Per arm: ``measured`` pairs, ``rows`` written, the
     check's ``worst`` and ``short`` (see :func:`distance_rows_step`).
     """
@@ -527,6 +529,7 @@ def cart_rows_step(theta, d, cos_alpha, sin_alpha, a, revolute, base, q, n_joint
                         C[nr, j] = -fout[row, COL_JAC + j]
                     row_arm[nr] = k
                     row_other[nr] = o
+                    row_key[nr] = c
                     if o >= 0:
                         for j in range(n_joints[o]):
                             C_other[nr, j] = -fout[row, COL_JAC + nk + j]
