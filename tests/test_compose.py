@@ -290,6 +290,41 @@ def test_the_multi_arm_build_holds_every_row_and_its_optimum_is_the_step():
     assert (qp.G @ x <= qp.h + 1e-6).all() and np.abs(qp.A @ x - qp.b).max() < 1e-8
 
 
+def test_the_fused_cart_build_writes_each_arms_own_qp():
+    """When every arm is the common case, one compiled call writes all arms' objectives,
+    bounds and equalities (control.cart_objective); its stacked QP must be, number for
+    number, the one the arms' own controllers write, along a run (pose tasks, an arm without
+    a task, limits, speeds, couplings), and its runs the same; several tasks on an arm or a
+    moving target keep each arm's own path."""
+    sc = ud.scenes.four_arms()
+    cart = sc.davinci
+    kw = dict(obstacles=sc.obstacles, chest=sc.chest, arm_pairs_excluded=cart.arm_pairs_excluded)
+    fused = ud.MultiArmController(cart.arms, sc.targets, **kw)
+    own = ud.MultiArmController(cart.arms, sc.targets, **kw)
+    assert fused._fused is not None
+    own._fused = None                                  # each arm's controller writes its own
+    res = fused.run(sc.q_start, max_steps=40)
+    for t in (0, 17, 39):
+        qs = [r.q[t] for r in res.runs]
+        a, b = fused.build(qs), own.build(qs)
+        # (G, h: the collision rows, measured by the cart in both, each from its own warm
+        # start, are not what differs)
+        for name in ("H", "f", "A", "b", "lb", "ub", "r"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+        assert a.G.shape == b.G.shape
+    stepped = [ud.MultiArmController(cart.arms, sc.targets, **kw) for _ in range(2)]
+    stepped[1]._fused = None
+    outs = [c.run(sc.q_start, max_steps=25) for c in stepped]
+    for ra, rb in zip(outs[0].runs, outs[1].runs):
+        np.testing.assert_allclose(ra.q, rb.q, atol=1e-9)
+    # several tasks on an arm, or a moving target: each arm's controller writes its own
+    two = [PoseTask(sc.targets[1]), PositionTask(sc.targets[1][:3, 3], name="tip")]
+    assert ud.MultiArmController(cart.arms, [sc.targets[0], two] + list(sc.targets[2:]),
+                                 **kw)._fused is None
+    path = np.stack([sc.targets[0]] * 3)
+    assert ud.MultiArmController(cart.arms, [path] + list(sc.targets[1:]), **kw)._fused is None
+
+
 def test_figures_and_comparisons_read_each_tasks_errors(scene):
     """With two tasks r is their values stacked: the task figure plots each task's recorded
     errors (lengths and angles on their own axes), not r as if it were one pose."""

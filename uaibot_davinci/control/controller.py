@@ -671,9 +671,7 @@ class QPController:
         sigma = self._coupling.sigma if self._coupling is not None else 0.0
         row = kernels.fixed_rows(q, self.q_ref, lim, xi, v, self._lock_joints, fo, le, ra,
                                  sigma, self._fixed_flags, bl, bu, C, sense, fixed)
-        for i, c in enumerate(self._fixed_families):
-            if c is not None:
-                counts[c.name] = int(fixed[i])
+        self._fixed_counts_into(counts, fixed)
         if self._coupling is not None:
             ranges[self._coupling.name] = (0, row)
         if measured is not None:
@@ -684,12 +682,23 @@ class QPController:
         self._rows_written = written
         ranges["collision rows"] = (row, row + written)
         row += written
-        for c in self._collision:
-            counts[c.name] = dist.counts.get(c.name, 0)
+        self._collision_counts_into(counts, dist)
         if self._python:
             row = self._stack_python(F, q, dist, row, counts, ranges)
         self._ranges = ranges
         return row, r, counts, dist
+
+    def _fixed_counts_into(self, counts: dict[str, int], fixed: Any) -> None:
+        """The rows the fixed families stand for (``fixed`` (4,): limits, speeds, lock,
+        coupling, as ``kernels.fixed_rows`` counts them) into ``counts`` by name."""
+        for c, k in zip(self._fixed_families, fixed.tolist()):
+            if c is not None:
+                counts[c.name] = k
+
+    def _collision_counts_into(self, counts: dict[str, int], dist: Any) -> None:
+        """The rows of each collision family at the step's distances into ``counts``."""
+        for c in self._collision:
+            counts[c.name] = dist.counts.get(c.name, 0)
 
     def _stack_python(self, F: np.ndarray, q: np.ndarray, dist: Any, row: int,
                       counts: dict[str, int], ranges: dict[str, tuple[int, int]]) -> int:

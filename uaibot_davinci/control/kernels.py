@@ -328,3 +328,56 @@ def from_unit(T, off, u, x):
             for j in range(i, b):
                 s += T[i, j] * u[j]
             x[i] = s
+
+
+@njit
+def cart_objective_rows(F, revolute, n_joints, cols, pose, eef, target, gain, weight, damping,
+                        T, J6, r, Jr6, q, q_ref, lim, xi, v, lock, n_lock, follower, leader,
+                        ratio, n_coup, sigma, flags, H, f, bl_x, bu_x, sense_x, bl_k, bu_k,
+                        sense_k, C_k, C_eq, row_arm, bu_eq, bl_eq, sense_eq, counts):
+    """Each arm's objective and fixed rows of a cart's step in one call, as each arm's
+    controller writes them (:func:`pose_objective` or, for an arm without a task, the
+    damping alone through :func:`objective`; :func:`fixed_rows`), straight into the stacked
+    QP: arm k's block of ``H`` (N, N) and ``f``, its simple bounds ``bl_x``, ``bu_x``,
+    ``sense_x`` at its columns ``cols[k]``, its coupling equalities into one block of rows of
+    several arms (``C_eq`` (rows, n_max) on arm ``row_arm``'s columns, ``bu_eq``, ``bl_eq``,
+    ``sense_eq``); ``counts`` (K, 4) the rows each family stands for, ``r`` (K, 6) the pose
+    tasks' values. Per arm (padded to the largest): frames ``F`` (K, n_max + 1, 4, 4),
+    ``revolute``, ``pose[k]`` (whether it has a pose task), ``eef``, ``target``, ``gain``,
+    ``weight``, work arrays ``T``, ``J6``, ``Jr6``, ``bl_k``, ``bu_k``, ``sense_k``, ``C_k``;
+    q, q_ref, limits, xi, speeds, setup joints (``n_lock[k]`` of them), couplings
+    (``n_coup[k]``), sigma and which fixed families are on (``flags``). Returns the rows of
+    the equality block."""
+    K = n_joints.shape[0]
+    no_task = np.zeros((0, n_joints.max()))
+    no_r = np.zeros(0)
+    row = 0
+    for k in range(K):
+        nk = n_joints[k]
+        a = cols[k]
+        Hk = H[a:a + nk, a:a + nk]
+        fk = f[a:a + nk]
+        if pose[k]:
+            pose_objective(F[k, :nk + 1], revolute[k, :nk], eef[k], target[k], gain[k],
+                           weight[k], damping, T[k], J6[k, :, :nk], r[k], Jr6[k, :, :nk], Hk,
+                           fk)
+        else:
+            objective(no_task[:, :nk], no_r, gain[k], weight[k], damping, Hk, fk, False)
+        nc = n_coup[k]
+        m = fixed_rows(q[k, :nk], q_ref[k, :nk], lim[k, :nk], xi[k], v[k, :nk],
+                       lock[k, :n_lock[k]], follower[k, :nc], leader[k, :nc], ratio[k, :nc],
+                       sigma[k], flags[k], bl_k[k, :nk + nc], bu_k[k, :nk + nc],
+                       C_k[k, :nc, :nk], sense_k[k, :nk + nc], counts[k])
+        for j in range(nk):
+            bl_x[a + j] = bl_k[k, j]
+            bu_x[a + j] = bu_k[k, j]
+            sense_x[a + j] = sense_k[k, j]
+        for i in range(m):
+            for j in range(nk):
+                C_eq[row, j] = C_k[k, i, j]
+            row_arm[row] = k
+            bu_eq[row] = bu_k[k, nk + i]
+            bl_eq[row] = bl_k[k, nk + i]
+            sense_eq[row] = sense_k[k, nk + i]
+            row += 1
+    return row

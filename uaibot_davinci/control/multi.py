@@ -39,12 +39,14 @@ from ..validation import as_gain
 from .controller import VIOLATION_TOL, QPController, QPProblem, RunResult, solve_softened
 from .guarantee import BISECTIONS, SLACK, added_row_bounds, short_index
 from .qp import QPSolution, solve_qp
-from .stacked import StackedQP
+from .cart_objective import CartObjective
+from .stacked import _NO_BLOCK, _NO_ROW, StackedQP
 from .tasks import PoseTask, Task
 
 __all__ = ["MultiArmController", "MultiRunResult", "MultiStepResult", "NoTask"]
 
 kernels = LazyModule("uaibot_davinci.control.kernels")
+_NO_TASK = np.zeros(0)            # the value of an arm without a task
 
 
 class NoTask(Task):
@@ -232,6 +234,14 @@ class MultiArmController:
             for j, f in zip(range(i + 1, len(arms)), fams):
                 self.pair_families[(i, j)] = f.name
         self.qp = StackedQP(int(self._off[-1]), blocks=self._off)
+        #: every arm's objective and fixed rows in one call, when every arm is the common
+        #: case (else each arm's controller writes its own); the equalities' source
+        self._fused = CartObjective.make(self.controllers, cols)
+        if self._fused is not None:
+            fu = self._fused
+            self._eq_source = self.qp.source(fu.C_eq, fu.bu_eq, fu.bl_eq, fu.sense_eq, 0, 0,
+                                             0, (_NO_BLOCK, _NO_ROW, cols, joints),
+                                             row_arm=fu.row_arm)
         self._source_cache: dict[int, Any] = {}
         # (a collision row's key is its pair: the warm start's same constraint next step)
         keys = lambda row_key: (row_key, int(self._off[-1]), self.cart.n_candidates)
@@ -249,6 +259,7 @@ class MultiArmController:
         self._cols = [slice(int(a), int(b)) for a, b in zip(self._off[:-1], self._off[1:])]
         self._collision_on = any(c._collision_on for c in self.controllers)
         self._shapes = [(a.n,) for a in arms]
+        self._targets_done = True           # every task's target still (the last step's)
 
     @property
     def n(self) -> int:
@@ -278,17 +289,21 @@ class MultiArmController:
 
     def _sources(self, parts: list, meas: CartStep) -> list:
         """The row sources of the stacked QP: per arm, its equalities and any user family's
-        rows; then every arm's collision rows (one block, both arms' columns on a row with
-        another arm)."""
+        rows (or, written in one call, every arm's equalities as one block); then every
+        arm's collision rows (one block, both arms' columns on a row with another arm)."""
         st = self.qp
-        sources = []
-        for k, (c, part) in enumerate(zip(self.controllers, parts)):
-            src = self._source_cache.get(k)
-            if src is None or src.C is not c._C:       # (its arrays grow with a user's rows)
-                src = self._source_cache[k] = st.source(c._C, c._bu, c._bl, c._sense,
-                                                        self.arms[k].n, 0, self._off[k])
-            src.m = part[0]
-            sources.append(src)
+        if self._fused is not None:
+            self._eq_source.m = self._eq_rows
+            sources = [self._eq_source]
+        else:
+            sources = []
+            for k, (c, part) in enumerate(zip(self.controllers, parts)):
+                src = self._source_cache.get(k)
+                if src is None or src.C is not c._C:   # (its arrays grow with a user's rows)
+                    src = self._source_cache[k] = st.source(c._C, c._bu, c._bl, c._sense,
+                                                            self.arms[k].n, 0, self._off[k])
+                src.m = part[0]
+                sources.append(src)
         cart = self._cart_sources[0]
         cart.m = meas.n_rows
         sources.append(cart)
@@ -301,6 +316,8 @@ class MultiArmController:
         st = self.qp
         bl_x, bu_x = st.bounds
         meas = self._measured = self._measure(qs)
+        if self._fused is not None:
+            return self._assemble_fused(qs, meas)
         parts = []
         for c, q, F, dist, cols in zip(self.controllers, qs, meas.frames, meas.distances,
                                        self._cols):
@@ -308,6 +325,23 @@ class MultiArmController:
             parts.append(c._assemble(q, F, dist))        # (m, r, counts, dist); H, f in place
             bl_x[cols], bu_x[cols] = c._bl[:n], c._bu[:n]
             st.sense[cols] = c._sense[:n]             # locked joints: equal bounds
+        return self._sources(parts, meas), parts
+
+    def _assemble_fused(self, qs: list[np.ndarray], meas: CartStep) -> tuple:
+        """:meth:`_assemble` in one compiled call for every arm (``control.cart_objective``):
+        the same QP as each arm's controller would write."""
+        st = self.qp
+        bl_x, bu_x = st.bounds
+        self._eq_rows, r = self._fused.write(qs, meas.F, self.cart._rev, st.H, st.f, bl_x,
+                                             bu_x, st.sense)
+        parts = []
+        for k, (c, dist) in enumerate(zip(self.controllers, meas.distances)):
+            c._frames = meas.frames[k]
+            c._rows_written = 0
+            counts: dict[str, int] = {}
+            c._fixed_counts_into(counts, self._fused.counts[k])
+            c._collision_counts_into(counts, dist)
+            parts.append((0, r[k] if self._fused.pose[k] else _NO_TASK, counts, dist))
         return self._sources(parts, meas), parts
 
     def _problem(self, sources: list, r: np.ndarray) -> tuple[QPProblem, np.ndarray]:
@@ -486,7 +520,8 @@ class MultiArmController:
         t3 = time.perf_counter()
         xs = self._split(x)
         rs = [p[1] for p in parts]
-        conv = all(c._converged(r) and c._target_done() for c, r in zip(self.controllers, rs))
+        self._targets_done = done = all(c._target_done() for c in self.controllers)
+        conv = done and all(c._converged(r) for c, r in zip(self.controllers, rs))
         n_rows = sum(sum(p[2].values()) for p in parts)
         pair_min = {key: parts[key[0]][3].min_dist[name]
                     for key, name in self.pair_families.items()}
@@ -540,8 +575,8 @@ class MultiArmController:
                 status, reason = "solver_failed", res.status
                 break
             qs = [q + v * dt for q, v in zip(qs, res.qdot)]
-            if all(c._target_done() for c in self.controllers):
-                err = float(sum(np.sqrt(r @ r) for r in res.r))
+            if self._targets_done:                  # (as the step found them)
+                err = sum(math.sqrt(float(r @ r)) for r in res.r)
                 best.append(min(err, best[-1]) if best else err)
                 if len(best) > window and best[-1 - window] - best[-1] <= progress_tol * best[-1 - window]:
                     status, reason = "local_minimum", "no progress"

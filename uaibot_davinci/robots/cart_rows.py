@@ -36,7 +36,8 @@ class CartStep:
     ``frames`` (n_k+1, 4, 4) and the collision ``rows`` it wrote (in arm order, from row 0 of
     the stacked block: arm k's rows start at ``sum(rows[:k])``); ``n_rows`` in all,
     ``d_cand`` (P,) every candidate's distance (the next check's reference), the check's
-    ``short`` pairs in all (0 without a check) and the configurations measured."""
+    ``short`` pairs in all (0 without a check), the configurations measured and all the
+    frames, padded (``F`` (K, n_max + 1, 4, 4): ``frames[k]`` is ``F[k, :n_k + 1]``)."""
 
     distances: list
     frames: list
@@ -45,6 +46,7 @@ class CartStep:
     d_cand: np.ndarray
     short: int
     qs: list
+    F: np.ndarray
 
 
 class CartRows:
@@ -254,7 +256,7 @@ class CartRows:
             dists.append(StepDistances(e, fout[c0:r1, :w], iout[c0:r1], counts[f0:f1],
                                        mins[f0:f1], d_cand[c0:c1], worst[k], short[k]))
             frames.append(F[k, :nf])
-        return CartStep(dists, frames, written, sum(written), d_cand, sum(short), list(qs))
+        return CartStep(dists, frames, written, sum(written), d_cand, sum(short), list(qs), F)
 
     def reset_warm_start(self) -> None:
         """Forget every engine's previous witness points."""

@@ -1,0 +1,145 @@
+"""Every arm's objective and fixed rows of a cart's step in one compiled call.
+
+Each arm's :class:`~.controller.QPController` writes its objective block and its bounds and
+equalities in two compiled calls of its own plus their Python around them; for four arms
+that is most of a step's build. When every arm is the common case (one fixed pose task, or
+none, and only the compiled constraint families) :class:`CartObjective` writes the same
+numbers (``control.kernels.cart_objective_rows``: the same kernels, arm after arm) straight
+into the stacked QP, and the arms' coupling equalities into one block of rows. Anything
+else (several tasks, a moving target, a user's constraint family) keeps each arm's own
+path.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import numpy as np
+
+from .._lazy import LazyModule
+from .tasks import PoseTask
+
+kernels = LazyModule("uaibot_davinci.control.kernels")
+
+__all__ = ["CartObjective"]
+
+
+def _fast(c: Any) -> bool:
+    """Whether controller c is the common case the fused call covers."""
+    from .multi import NoTask
+    if len(c.tasks) != 1 or c._python:
+        return False
+    t = c.tasks[0]
+    return type(t) is NoTask or (type(t) is PoseTask and not t.moving)
+
+
+class CartObjective:
+    """The fused build of a cart's arms (see the module), or None from :meth:`make` when some
+    arm is not the common case.
+
+    Args:
+        controllers: one QPController per arm (``_allocate`` done).
+        cols: (K,) each arm's first column in the stacked x.
+    """
+
+    @classmethod
+    def make(cls, controllers: Sequence[Any], cols: np.ndarray) -> "CartObjective | None":
+        return cls(controllers, cols) if all(_fast(c) for c in controllers) else None
+
+    def __init__(self, controllers: Sequence[Any], cols: np.ndarray) -> None:
+        self.controllers = list(controllers)
+        arms = [c.arm for c in self.controllers]
+        K = len(arms)
+        n = np.array([a.n for a in arms], dtype=np.int64)
+        nm = int(n.max())
+        self.cols = np.ascontiguousarray(cols, dtype=np.int64)
+        self.n = n
+        self.pose = np.array([type(c.tasks[0]) is PoseTask for c in self.controllers])
+        self.eef = np.zeros((K, 4, 4))
+        self.target = np.zeros((K, 4, 4))
+        self.gain = np.zeros(K)
+        self.weight = np.zeros(K)
+        self.damping = float(self.controllers[0].damping)
+        if any(c.damping != self.damping for c in self.controllers):
+            raise ValueError("the arms must share damping")
+        self.T = np.zeros((K, 4, 4))
+        self.J6 = np.zeros((K, 6, nm))
+        self.Jr6 = np.zeros((K, 6, nm))
+        self.q = np.zeros((K, nm))
+        self.q_ref = np.zeros((K, nm))
+        self.lim = np.zeros((K, nm, 2))
+        self.v = np.zeros((K, nm))
+        self.xi = np.array([c._limits.xi if c._limits is not None else 0.0
+                            for c in self.controllers])
+        self.sigma = np.array([c._coupling.sigma if c._coupling is not None else 0.0
+                               for c in self.controllers])
+        self.flags = np.array([c._fixed_flags for c in self.controllers], dtype=np.bool_)
+        locks = [c._lock_joints for c in self.controllers]
+        coup = [c._coup_arrays for c in self.controllers]
+        ml, mc = max(max(len(x) for x in locks), 1), max(max(len(x[0]) for x in coup), 1)
+        self.lock = np.zeros((K, ml), dtype=np.int64)
+        self.n_lock = np.array([len(x) for x in locks], dtype=np.int64)
+        self.follower = np.zeros((K, mc), dtype=np.int64)
+        self.leader = np.zeros((K, mc), dtype=np.int64)
+        self.ratio = np.zeros((K, mc))
+        self.n_coup = np.array([len(x[0]) for x in coup], dtype=np.int64)
+        for k, (lk, (fo, le, ra)) in enumerate(zip(locks, coup)):
+            self.lock[k, :len(lk)] = lk
+            self.follower[k, :len(fo)], self.leader[k, :len(le)] = fo, le
+            self.ratio[k, :len(ra)] = ra
+        # work arrays of each arm's fixed rows (simple bounds, then its equalities)
+        self.bl_k = np.zeros((K, nm + mc))
+        self.bu_k = np.zeros((K, nm + mc))
+        self.sense_k = np.zeros((K, nm + mc), dtype=np.int32)
+        self.C_k = np.zeros((K, mc, nm))
+        self.counts = np.zeros((K, 4), dtype=np.int64)
+        #: the arms' equalities, one block of rows (each on its arm's columns)
+        E = K * mc
+        self.C_eq = np.zeros((E, nm))
+        self.row_arm = np.zeros(E, dtype=np.int64)
+        self.bu_eq = np.zeros(E)
+        self.bl_eq = np.zeros(E)
+        self.sense_eq = np.zeros(E, dtype=np.int32)
+        self._seen: list[tuple] = [()] * K
+
+    def _refresh(self) -> None:
+        """Copy what an arm, its task or its controller may have changed since the last step
+        (compared by identity; the gains are read every step)."""
+        for k, c in enumerate(self.controllers):
+            arm, task = c.arm, c.tasks[0]
+            nk = arm.n
+            v = c._speeds.speeds(arm) if c._speeds is not None else c._no_speeds
+            tg = task.target if self.pose[k] else None
+            now = (arm.htm_n_eef, tg, c.q_ref, arm.joint_limits, v)
+            seen = self._seen[k]
+            if len(seen) != len(now) or any(a is not b for a, b in zip(now, seen)):
+                self.eef[k] = arm.htm_n_eef
+                if tg is not None:
+                    self.target[k] = tg
+                self.q_ref[k, :nk] = c.q_ref
+                self.lim[k, :nk] = arm.joint_limits
+                self.v[k, :nk] = v
+                self._seen[k] = now
+            self.gain[k] = c.K if task.gain is None else task.gain
+            self.weight[k] = task.weight
+
+    def write(self, qs: Sequence[np.ndarray], F: np.ndarray, revolute: np.ndarray, H: np.ndarray,
+              f: np.ndarray, bl_x: np.ndarray, bu_x: np.ndarray, sense_x: np.ndarray
+              ) -> tuple[int, np.ndarray]:
+        """Write the step at configurations ``qs`` (the frames ``F`` (K, n_max + 1, 4, 4),
+        ``revolute`` (K, n_max) padded as the cart's) into the stacked H, f and simple
+        bounds, and the arms' equalities into the block; returns (its rows, the pose tasks'
+        values (K, 6))."""
+        self._refresh()
+        Q = self.q
+        for k, q in enumerate(qs):
+            Q[k, :q.shape[0]] = q
+        r = np.zeros((len(qs), 6))
+        rows = kernels.cart_objective_rows(
+            F, revolute, self.n, self.cols, self.pose, self.eef, self.target, self.gain,
+            self.weight, self.damping, self.T, self.J6, r, self.Jr6, Q, self.q_ref, self.lim,
+            self.xi, self.v, self.lock, self.n_lock, self.follower, self.leader, self.ratio,
+            self.n_coup, self.sigma, self.flags, H, f, bl_x, bu_x, sense_x, self.bl_k,
+            self.bu_k, self.sense_k, self.C_k, self.C_eq, self.row_arm, self.bu_eq,
+            self.bl_eq, self.sense_eq, self.counts)
+        return rows, r
