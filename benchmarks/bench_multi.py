@@ -3,7 +3,9 @@
 Runs ``scenes.four_arms()`` with MultiArmController (all four arms in one QP: their walls,
 chest, self and arm-to-arm rows, the guarantee on) and the thesis run with QPController, each
 ``--repeat`` times, and prints the median step (build + solve + check) of each and their ratio.
-Also the four-arm step's parts and how many rows the lazy solve gathered.
+Also the four-arm step's parts, how many rows the lazy solve gathered, the whole loop per
+step (``run``: recording included) and ``step()`` called from Python in a loop (its input
+checks and result object included).
 
 Usage: python benchmarks/bench_multi.py [--repeat 3] [--steps 300]
 """
@@ -41,7 +43,7 @@ def main() -> None:
 
     multi().run(four.q_start, max_steps=5)           # compiles (or loads) the kernels
     single().run(thesis.q_start, max_steps=5)
-    m_steps, s_steps, parts, wall = [], [], [], []
+    m_steps, s_steps, parts, wall, calls = [], [], [], [], []
     for _ in range(args.repeat):
         ctrl = multi()
         t0 = time.perf_counter()
@@ -50,6 +52,12 @@ def main() -> None:
         m_steps.append(step_times(res))
         parts.append(np.vstack([res.build_time, res.solve_time, res.check_time]))
         s_steps.append(step_times(single().run(thesis.q_start)))
+        ctrl, qs = multi(), [q.copy() for q in four.q_start]
+        for k in range(args.steps):
+            t0 = time.perf_counter()
+            out = ctrl.step(qs, 0.03, k * 0.03)
+            calls.append(time.perf_counter() - t0)
+            qs = [q + 0.03 * v for q, v in zip(qs, out.qdot)]
     m = float(np.median(np.concatenate(m_steps)))
     s = float(np.median(np.concatenate(s_steps)))
     b, so, c = np.median(np.hstack(parts), axis=1)
@@ -57,7 +65,8 @@ def main() -> None:
           f"median {int(np.median(res.n_rows))}, closest pair of arms "
           f"{min(v.min() for v in res.min_dist_arms.values()):.4f} m")
     print(f"  four-arm step median {m * 1e6:7.1f} us  (build {b * 1e6:.0f}, solve {so * 1e6:.0f}, "
-          f"check {c * 1e6:.0f}; whole loop {np.median(wall) * 1e6:.0f} us per step)")
+          f"check {c * 1e6:.0f}; whole loop {np.median(wall) * 1e6:.0f} us per step; step() "
+          f"from Python {np.median(calls) * 1e6:.0f} us)")
     print(f"  thesis step median   {s * 1e6:7.1f} us  (one arm, same process)")
     print(f"  ratio four-arm / one arm: {m / s:.2f}x")
 
