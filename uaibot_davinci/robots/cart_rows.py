@@ -23,7 +23,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from .._lazy import LazyModule
-from .distance_rows import DistanceEngine, StepDistances
+from .distance_rows import DistanceEngine, StepDistances, check_arguments
 
 kernels = LazyModule("uaibot_davinci.robots.kernels")
 
@@ -240,11 +240,8 @@ class CartRows:
         fout = np.empty((P, self._width))
         iout = np.empty((P, kernels.ICOL_LABELS + 4), dtype=np.int64)
         d_cand = np.empty(P)
-        if check is None:
-            d_ref, cand_dsafe, slack = d_cand, self._no_check, 0.0
-        else:
-            d_ref, slack = check
-            cand_dsafe = self._cand_dsafe
+        d_ref, cand_dsafe, slack = check_arguments(check, d_cand, self._no_check,
+                                                   self._cand_dsafe)
         kernels.cart_rows_step(*self._tables, Q, *self._pool, F, fout, iout, *self._families,
                                *rows, d_cand, d_ref, cand_dsafe, slack, *self._outputs)
         counts, mins = self._counts.tolist(), self._mins.tolist()

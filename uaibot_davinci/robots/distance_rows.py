@@ -665,11 +665,8 @@ class DistanceEngine:
         iout = np.empty((P, kernels.ICOL_LABELS + 4), dtype=np.int64)
         C, bu, bl, sense = self._no_qp if qp is None else qp
         d_cand = np.empty(P)
-        if check is None:
-            d_ref, cand_dsafe, slack = d_cand, self._no_check, 0.0
-        else:
-            d_ref, slack = check
-            cand_dsafe = self._cand_dsafe
+        d_ref, cand_dsafe, slack = check_arguments(check, d_cand, self._no_check,
+                                                   self._cand_dsafe)
         args = (self._ca, self._cb, self._mu2, self._fam, self._self_link, self._other,
                 self._other_link, self._labels, self._body, self._body_lo, self._body_hi,
                 self._grp_start, self._grp_a, self._grp_b, self._grp_mu2, ka.link, ka.local,
@@ -720,6 +717,16 @@ class DistanceEngine:
             raise ValueError(f"q_others must hold {len(fams)} configurations (one per other "
                              f"arm), got {len(seq)}")
         return [_one_q(f.other, v, f"q_others[{i}]") for i, (f, v) in enumerate(zip(fams, seq))]
+
+
+def check_arguments(check: Any, d_cand: np.ndarray, no_check: np.ndarray,
+                    cand_dsafe: np.ndarray) -> tuple:
+    """The row kernels' check arguments (d_ref, candidates' d_safe, slack) for ``check`` =
+    ``(d_ref, slack)``, or for none (no candidate has a target: ``no_check``, all inf)."""
+    if check is None:
+        return d_cand, no_check, 0.0
+    d_ref, slack = check
+    return d_ref, cand_dsafe, slack
 
 
 def _one_q(arm: Any, q: Any, name: str) -> np.ndarray:
