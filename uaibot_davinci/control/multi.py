@@ -6,11 +6,15 @@ Each step stacks, over the joints of all arms (qdot = [qdot_0; qdot_1; ...], N =
   block (written straight into the block-diagonal H), its joint and speed limits and setup
   lock (simple bounds), coupling rows, and its collision rows against the walls, the chest
   and itself;
-- per pair of arms (i < j), measured once, by arm i's engine in its one compiled call: the
-  arm-to-arm rows (3.9) with both arms' Jacobian blocks, -(J_i qdot_i + J_j qdot_j) <=
-  eta_auto (d - d_safe) (a violated pair: the recovery row of
-  ``robots.kernels.collision_bound``), leaving out the pairs that overlap by design
-  (``DaVinci.arm_pairs_excluded``: the first links on the shared column).
+- per pair of arms (i < j), measured once, by arm i's engine: the arm-to-arm rows (3.9)
+  with both arms' Jacobian blocks, -(J_i qdot_i + J_j qdot_j) <= eta_auto (d - d_safe) (a
+  violated pair: the recovery row of ``robots.kernels.collision_bound``), leaving out the
+  pairs that overlap by design (``DaVinci.arm_pairs_excluded``: the first links on the
+  shared column).
+
+All engines run in one compiled call per step (``robots.cart_rows``); when every arm is the
+common case, every arm's objective and fixed rows are written in one more
+(``control.cart_objective``).
 
 The stacked QP is solved with only the rows that can matter, exactly (``control.stacked``).
 The step's result is checked against the true distances of every controlled pair at
