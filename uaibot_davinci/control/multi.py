@@ -553,19 +553,20 @@ class MultiArmController:
         K = len(self.arms)
         rec: dict[str, list] = {k: [] for k in ("build", "solve", "check", "alpha", "soft",
                                                  "rows")}
-        per = [{k: [] for k in ("q", "qdot", "r", "status", "dist", "violations")}
-               for _ in range(K)]
+        per = [{k: [] for k in ("q", "qdot", "r", "dist", "violations")} for _ in range(K)]
+        statuses: list[str] = []                  # the solver's status per step (all arms)
         pair_min: dict[tuple[int, int], list] = {key: [] for key in self.pair_families}
         status, reason, best = "max_steps", "", []
         for step in range(int(max_steps)):
             res = self._step(qs, dt, step * dt)
-            for k in range(K):
-                per[k]["q"].append(qs[k].copy())
+            for k in range(K):             # (each step's qs and qdot are new arrays)
+                per[k]["q"].append(qs[k])
                 per[k]["qdot"].append(res.qdot[k])
                 per[k]["r"].append(res.r[k])
-                per[k]["status"].append(res.status)
                 per[k]["dist"].append(res.distances[k].min_dist)
-                per[k]["violations"] += [(step, v) for v in res.violations[k]]
+                if res.violations[k]:
+                    per[k]["violations"] += [(step, v) for v in res.violations[k]]
+            statuses.append(res.status)
             for key, v in res.pair_min.items():
                 pair_min[key].append(v)
             for key, v in (("build", res.build), ("solve", res.solve),
@@ -603,7 +604,7 @@ class MultiArmController:
                 r=np.array(per[k]["r"]).reshape(T, int(c._task_dims[-1])), q_final=qs[k],
                 task_errors=c._record_errors(per[k]["r"]), n_rows=np.array(rec["rows"], dtype=int),
                 rows_by_family={}, build_time=np.array(rec["build"]),
-                solve_time=np.array(rec["solve"]), solver_status=per[k]["status"],
+                solve_time=np.array(rec["solve"]), solver_status=list(statuses),
                 coupling_error=c.arm.coupling_error(q_arr, c.q_ref) if c.arm.couplings
                 else np.zeros((T, 0)), solver=self.solver, end_reason=reason,
                 min_dist_by_family=dists, check_time=np.array(rec["check"]),
