@@ -317,6 +317,21 @@ def test_the_fused_cart_build_writes_each_arms_own_qp():
     outs = [c.run(sc.q_start, max_steps=25) for c in stepped]
     for ra, rb in zip(outs[0].runs, outs[1].runs):
         np.testing.assert_allclose(ra.q, rb.q, atol=1e-9)
+    # a target and a joint limit edited in place between steps are seen by both paths
+    targets = [c.controllers[0].tasks[0].target for c in (fused, own)]
+    saved = [t.copy() for t in targets] + [cart.arms[1].joint_limits.copy()]
+    try:
+        for t, t0 in zip(targets, saved):
+            t[2, 3] = t0[2, 3] - 0.02
+        cart.arms[1].joint_limits[6, 1] = float(res.runs[1].q[-1][6]) + 0.01
+        qs = [r.q[-1] for r in res.runs]
+        a, b = fused.build(qs), own.build(qs)
+        for name in ("H", "f", "lb", "ub", "r"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    finally:
+        for t, t0 in zip(targets, saved):
+            t[...] = t0
+        cart.arms[1].joint_limits[...] = saved[-1]
     # several tasks on an arm, or a moving target: each arm's controller writes its own
     two = [PoseTask(sc.targets[1]), PositionTask(sc.targets[1][:3, 3], name="tip")]
     assert ud.MultiArmController(cart.arms, [sc.targets[0], two] + list(sc.targets[2:]),

@@ -103,21 +103,22 @@ class CartObjective:
         self._seen: list[tuple] = [()] * K
 
     def _refresh(self) -> None:
-        """Copy what an arm, its task or its controller may have changed since the last step
-        (compared by identity; the gains are read every step)."""
+        """Copy what an arm, its task or its controller may have changed since the last step:
+        the target and the joint limits every step (a user may edit them in place), the rest
+        when it is another array (a new end-effector pose, speed limits, q_ref); the gains
+        are read every step."""
         for k, c in enumerate(self.controllers):
             arm, task = c.arm, c.tasks[0]
             nk = arm.n
+            if self.pose[k]:
+                self.target[k] = task.target
+            self.lim[k, :nk] = arm.joint_limits
             v = c._speeds.speeds(arm) if c._speeds is not None else c._no_speeds
-            tg = task.target if self.pose[k] else None
-            now = (arm.htm_n_eef, tg, c.q_ref, arm.joint_limits, v)
+            now = (arm.htm_n_eef, c.q_ref, v)
             seen = self._seen[k]
             if len(seen) != len(now) or any(a is not b for a, b in zip(now, seen)):
                 self.eef[k] = arm.htm_n_eef
-                if tg is not None:
-                    self.target[k] = tg
                 self.q_ref[k, :nk] = c.q_ref
-                self.lim[k, :nk] = arm.joint_limits
                 self.v[k, :nk] = v
                 self._seen[k] = now
             self.gain[k] = c.K if task.gain is None else task.gain
