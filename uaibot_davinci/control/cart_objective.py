@@ -100,27 +100,21 @@ class CartObjective:
         self.bu_eq = np.zeros(E)
         self.bl_eq = np.zeros(E)
         self.sense_eq = np.zeros(E, dtype=np.int32)
-        self._seen: list[tuple] = [()] * K
 
     def _refresh(self) -> None:
-        """Copy what an arm, its task or its controller may have changed since the last step:
-        the target and the joint limits every step (a user may edit them in place), the rest
-        when it is another array (a new end-effector pose, speed limits, q_ref); the gains
-        are read every step."""
+        """Copy what an arm, its task or its controller may have changed since the last step,
+        as each arm's own path reads it every step (a user may edit a target or a limit in
+        place): the target, the end-effector pose, q_ref, the joint and speed limits and the
+        gains."""
         for k, c in enumerate(self.controllers):
             arm, task = c.arm, c.tasks[0]
             nk = arm.n
             if self.pose[k]:
                 self.target[k] = task.target
+            self.eef[k] = arm.htm_n_eef
             self.lim[k, :nk] = arm.joint_limits
-            v = c._speeds.speeds(arm) if c._speeds is not None else c._no_speeds
-            now = (arm.htm_n_eef, c.q_ref, v)
-            seen = self._seen[k]
-            if len(seen) != len(now) or any(a is not b for a, b in zip(now, seen)):
-                self.eef[k] = arm.htm_n_eef
-                self.q_ref[k, :nk] = c.q_ref
-                self.v[k, :nk] = v
-                self._seen[k] = now
+            self.v[k, :nk] = c._speeds.speeds(arm) if c._speeds is not None else c._no_speeds
+            self.q_ref[k, :nk] = c.q_ref
             self.gain[k] = c.K if task.gain is None else task.gain
             self.weight[k] = task.weight
 
