@@ -17,7 +17,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from .._lazy import LazyModule
-from .tasks import PoseTask
+from .tasks import NoTask, PoseTask
 
 kernels = LazyModule("uaibot_davinci.control.kernels")
 
@@ -26,7 +26,6 @@ __all__ = ["CartObjective"]
 
 def _fast(c: Any) -> bool:
     """Whether controller c is the common case the fused call covers."""
-    from .multi import NoTask
     if len(c.tasks) != 1 or c._python:
         return False
     t = c.tasks[0]

@@ -44,28 +44,13 @@ from .controller import VIOLATION_TOL, QPController, QPProblem, RunResult, solve
 from .guarantee import BISECTIONS, SLACK, added_row_bounds, short_index
 from .qp import QPSolution, solve_qp
 from .cart_objective import CartObjective
-from .stacked import _NO_BLOCK, _NO_ROW, StackedQP
-from .tasks import PoseTask, Task
+from .stacked import StackedQP
+from .tasks import NoTask, PoseTask, Task
 
-__all__ = ["MultiArmController", "MultiRunResult", "MultiStepResult", "NoTask"]
+__all__ = ["MultiArmController", "MultiRunResult", "MultiStepResult"]
 
 kernels = LazyModule("uaibot_davinci.control.kernels")
 _NO_TASK = np.zeros(0)            # the value of an arm without a task
-
-
-class NoTask(Task):
-    """No task: the arm stays where it is unless its rows move it (it still avoids)."""
-
-    dim = 0
-
-    def evaluate(self, arm: Manipulator, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return np.zeros(0), np.zeros((0, arm.n))
-
-    def converged(self, r: np.ndarray) -> bool:
-        return True
-
-    def errors(self, r: np.ndarray) -> dict[str, float]:
-        return {}
 
 
 @dataclass
@@ -244,7 +229,7 @@ class MultiArmController:
         if self._fused is not None:
             fu = self._fused
             self._eq_source = self.qp.source(fu.C_eq, fu.bu_eq, fu.bl_eq, fu.sense_eq, 0, 0,
-                                             0, (_NO_BLOCK, _NO_ROW, cols, joints),
+                                             0, (None, None, cols, joints),
                                              row_arm=fu.row_arm)
         self._source_cache: dict[int, Any] = {}
         # (a collision row's key is its pair: the warm start's same constraint next step)

@@ -139,15 +139,18 @@ class StackedQP:
                m: int, col: int, blocks: tuple | None = None, soft: bool = False,
                row_arm: np.ndarray | None = None, keys: tuple | None = None) -> RowSource:
         """A :class:`RowSource`; ``blocks``: (C2, row_other, other_col, other_n), or None for
-        rows on the source's own columns only; ``row_arm``: each row's arm in those tables
-        (rows of several arms; ``col`` is then unused); ``keys``: (keys (m,), key_base,
-        key_space) for the warm start."""
+        rows on the source's own columns only (C2 and row_other None: no row has another
+        arm's block, the tables serve ``row_arm``); ``row_arm``: each row's arm in those
+        tables (rows of several arms; ``col`` is then unused); ``keys``: (keys (m,),
+        key_base, key_space) for the warm start."""
         arm = _NO_ARM if row_arm is None else row_arm
         k, base, space = (_NO_ARM, 0, 0) if keys is None else keys
         if blocks is None:
             return RowSource(C, bu, bl, sense, int(off), int(m), int(col), _NO_BLOCK, _NO_ROW,
                              _NO_COL, _NO_COL, soft, arm, k, int(base), int(space))
         C2, row_other, other_col, other_n = blocks
+        if C2 is None:
+            C2, row_other = _NO_BLOCK, _NO_ROW
         return RowSource(C, bu, bl, sense, int(off), int(m), int(col), C2, row_other,
                          other_col, other_n, soft, arm, k, int(base), int(space))
 

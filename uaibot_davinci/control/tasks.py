@@ -26,7 +26,7 @@ from ..validation import as_gain, as_htm, as_vector
 #: the compiled kernels, imported on first use (numba loads then)
 kernels = LazyModule("uaibot_davinci.robots.kernels")
 
-__all__ = ["Task", "PoseTask", "PositionTask"]
+__all__ = ["Task", "NoTask", "PoseTask", "PositionTask"]
 
 
 class Task(ABC):
@@ -141,6 +141,21 @@ class TargetPath:
         if self.poses is not None:
             return int(round(t / dt)) >= len(self.poses) - 1
         return True
+
+
+class NoTask(Task):
+    """No task: the arm stays where it is unless its rows move it (it still avoids)."""
+
+    dim = 0
+
+    def evaluate(self, arm: Manipulator, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return np.zeros(0), np.zeros((0, arm.n))
+
+    def converged(self, r: np.ndarray) -> bool:
+        return True
+
+    def errors(self, r: np.ndarray) -> dict[str, float]:
+        return {}
 
 
 class PoseTask(Task):
