@@ -12,7 +12,8 @@ that does not use this package's distance code: coal's GJK/EPA
 on every controlled pair:
 
 - walls: every arm primitive against every wall;
-- chest: every arm primitive against every chest box, except ``arm.chest_excluded``;
+- chest: every arm primitive against every chest box, except ``arm.chest_excluded`` (link,
+  primitive or None, chest box or None);
 - self: primitives of links i and j >= i + 2, except ``arm.self_excluded_pairs``.
 
 Pairs whose axis-aligned boxes are more than ``PRUNE`` (0.1 m) apart are skipped (their
@@ -110,11 +111,14 @@ class CoalReference:
             self.olo, self.ohi = opos - oext, opos + oext
         # pair lists: (arm primitive a, other b, family, b is an arm primitive)
         pa, pb, pf, ps = [], [], [], []
+        # arm.chest_excluded: (link, primitive or None, chest primitive or None)
         excl = set(arm.chest_excluded)
+        n_walls = fam_of.count(0)
         for i in range(m):
             for j, f in enumerate(fam_of):
-                if f == 1 and ((int(self.link[i]), None) in excl
-                               or (int(self.link[i]), int(self.index[i])) in excl):
+                if f == 1 and excl & {(int(self.link[i]), p, o)
+                                      for p in (None, int(self.index[i]))
+                                      for o in (None, j - n_walls)}:
                     continue
                 pa.append(i); pb.append(j); pf.append(f); ps.append(False)
         sx = {tuple(sorted(p)) for p in arm.self_excluded_pairs}

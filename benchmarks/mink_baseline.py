@@ -329,12 +329,14 @@ def _gid(model, name):
 def external_pairs(model, names, arm) -> list[tuple[int, int]]:
     """(arm geom, wall/chest geom) id pairs: all walls, the chest minus ``chest_excluded``."""
     pairs = []
+    # chest_excluded: (link, primitive or None, chest primitive or None) (robots.exclusions)
+    excl = {(e[0], e[1], e[2] if len(e) > 2 else None) for e in arm.chest_excluded}
     for k, link in enumerate(names["links"]):
-        for g in link:
+        for i, g in enumerate(link):
             a = _gid(model, g)
             pairs += [(a, _gid(model, w)) for w in names["walls"]]
             for j, c in enumerate(names["chest"]):
-                if (k, None) in arm.chest_excluded or (k, j) in arm.chest_excluded:
+                if excl & {(k, p, o) for p in (None, i) for o in (None, j)}:
                     continue
                 pairs.append((a, _gid(model, c)))
     return sorted((min(p), max(p)) for p in pairs)

@@ -77,7 +77,11 @@ def test_map_with_chest_and_mixed_primitives(scene, rng):
     for a, b in zip(*sampled_cells(only, rng, 6)):
         assert abs(only.dist[a, b] - arm.compute_dist_chest(scene.chest, Q[a, b]).min_dist) < 1e-6
     assert analysis.min_distance(arm, scene.chest, q) < 0.0           # as a plain RigidBody
-    assert analysis.min_distance(arm, (), q, chest=scene.chest) > 0.05  # with the exclusions
+    # with the exclusions (the tower pairs whose distance is constant): the closest
+    # controlled pair, arm 1's column cylinder 10.85 mm from the tower
+    low = analysis.min_distance(arm, (), q, chest=scene.chest)
+    assert low == pytest.approx(arm.compute_dist_chest(scene.chest, q).min_dist, abs=1e-6)
+    assert low > 0.01
 
 
 def test_max_dist_prunes_like_compute_dist(scene, rng):

@@ -125,11 +125,17 @@ def test_self_pairs_and_exclusions(scene):
 
 
 def test_chest_rows_leave_out_the_models_exclusions(scene):
+    """Arm 1 leaves out only its column box against the tower (chest primitive 4): a pair
+    whose distance cannot change (tests/test_exclusions.py); every other pair has a row,
+    the column's other primitive and link 1's primitive 2 against the tower among them."""
     arm = scene.arm
+    assert arm.chest_excluded == ((0, 0, 4),)
     rows = arm.compute_dist_chest(scene.chest, scene.q_start)
-    assert not np.any(rows.link == 0)
-    assert not np.any((rows.link == 1) & (rows.primitive == 2))
-    assert len(rows) == (arm.n_primitives - 2 - 1) * 5   # link 0 has 2 primitives; one more left out
+    box_tower = (rows.link == 0) & (rows.primitive == 0) & (rows.obstacle == 4)
+    assert not np.any(box_tower)
+    assert np.any((rows.link == 0) & (rows.primitive == 0))          # the box and the feet
+    assert np.any((rows.link == 1) & (rows.primitive == 2) & (rows.obstacle == 4))
+    assert len(rows) == arm.n_primitives * 5 - 1
 
 
 def test_warm_start_gives_the_same_rows_with_fewer_iterations(scene, rng):

@@ -55,12 +55,13 @@ def test_arm_to_arm_rows_keep_two_moving_arms_apart(cart, dt):
                                                                    max_steps=200)
     d = _closest_between(a1, a2, np.vstack([res.runs[0].q, res.runs[0].q_final]),
                          np.vstack([res.runs[1].q, res.runs[1].q_final]),
-                         cart.arm_pairs_excluded)
+                         cart.arm_pair_exclusions(a1, a2))
     assert d.min() >= 0.01 - 1e-4
     assert np.abs(res.runs[1].qdot).max() > 1e-3          # arm 2 moved out of the way
     free = ud.MultiArmController([a1, a2], [goal, None], arm_rows=False, **kw).run(
         [a1.q0, a2.q0], dt=dt, max_steps=200)
-    d_free = _closest_between(a1, a2, free.runs[0].q, free.runs[1].q, cart.arm_pairs_excluded)
+    d_free = _closest_between(a1, a2, free.runs[0].q, free.runs[1].q,
+                              cart.arm_pair_exclusions(a1, a2))
     assert d_free.min() < 0.0                             # through each other
     assert free.summary()["min_dist_arms_m"]["0-1"] < 0.0
 
@@ -85,7 +86,8 @@ def test_the_four_arm_scene_keeps_every_pair_of_arms_apart(tmp_path):
     res = ud.MultiArmController(arms, scene.targets, **kw).run(scene.q_start, dt=0.03,
                                                                max_steps=300)
     Q = [np.vstack([r.q, r.q_final]) for r in res.runs]
-    worst = min(_closest_between(arms[i], arms[j], Q[i], Q[j], ex).min()
+    worst = min(_closest_between(arms[i], arms[j], Q[i], Q[j],
+                                 cart.arm_pair_exclusions(i, j)).min()
                 for i in range(4) for j in range(i + 1, 4))
     assert worst >= 0.01 - 1e-4
     assert min(v for v in res.summary()["min_dist_arms_m"].values()) < 0.02   # they do meet
@@ -129,8 +131,10 @@ PROMISE = D_SAFE - 1e-3          # issue 12: no pair below d_safe - 1 mm
 class CartReference:
     """Every pair of primitives a MultiArmController keeps apart, for arms ``arms``:
     arm-to-arm (all pairs of arms, without ``excluded``: (link, primitive or None, link,
-    primitive or None) as ``DaVinci.arm_pairs_excluded``), arm-to-``obstacles``, arm-to-chest
-    (without each arm's ``chest_excluded``) and self (links j >= i + 2, without the model's
+    primitive or None) for every pair of arms, or (arm, link, primitive, other arm, link,
+    primitive) for that pair only, as ``DaVinci.arm_pairs_excluded``), arm-to-``obstacles``,
+    arm-to-chest (without each arm's ``chest_excluded``: (link, primitive or None, chest
+    primitive or None)) and self (links j >= i + 2, without the model's
     ``self_excluded_pairs``)."""
 
     def __init__(self, arms, excluded, obstacles=(), chest=None):
@@ -153,7 +157,10 @@ class CartReference:
             for j in range(i + 1, len(self.arms)):
                 ia, ib = self._grid(len(self.link[i]), len(self.link[j]))
                 keep = np.ones(ia.size, dtype=bool)
-                for la, pa, lb, pb in excluded:
+                pair = [e for e in excluded if len(e) == 4]
+                pair += [e[1:3] + e[4:] for e in excluded if len(e) == 6 and e[::3] == (i, j)]
+                pair += [e[4:] + e[1:3] for e in excluded if len(e) == 6 and e[::3] == (j, i)]
+                for la, pa, lb, pb in pair:
                     hit = (self.link[i][ia] == la) & (self.link[j][ib] == lb)
                     if pa is not None:
                         hit &= self.index[i][ia] == pa
@@ -165,10 +172,13 @@ class CartReference:
             for k in range(len(self.arms)):
                 ia, ib = self._grid(len(self.link[k]), len(objs))
                 keep = np.ones(ia.size, dtype=bool)
-                for link, p in excl[k]:
+                for e in excl[k]:
+                    link, p, o = tuple(e) + (None,) * (3 - len(e))
                     hit = self.link[k][ia] == link
                     if p is not None:
                         hit &= self.index[k][ia] == p
+                    if o is not None:
+                        hit &= ib == o
                     keep &= ~hit
                 self.families[name, k] = (k, name, ia[keep], ib[keep])
         for k, a in enumerate(self.arms):

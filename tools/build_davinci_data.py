@@ -54,19 +54,24 @@ def main():
         dh = arm["dh"]
         theta = [0.0 if r["joint_type"] == 0 else r["theta"] for r in dh]
         d = [0.0 if r["joint_type"] == 1 else r["d"] for r in dh]
-        # thesis: the chest rows of the controlled arm (index 1) leave out its first link and
-        # the third primitive of its second link: they touch the tower at the start pose. The
-        # same holds for every arm at q0 (measured with ArmDistances: these primitives lie
-        # within 2 cm of the tower box, 0.5 cm for arm 0's link 1), so the rule is applied
-        # to all arms; arm 0's link 1 has one more such primitive (index 1).
+        # exclusions by construction only (robots/exclusions.py, tests/test_exclusions.py):
+        # [link, primitive, chest primitive] pairs whose distance cannot change over the
+        # whole joint range. The thesis left out of the chest rows the first link and the
+        # third primitive of the second link (they touch the tower at the start pose); of
+        # these only the pairs with the tower (chest primitive 4) that joint 0 slides
+        # parallel to its faces keep a constant distance: every arm's column box (link 0,
+        # primitive 0; 27.6-42.2 mm inside the tower by design), the column cylinder of arms
+        # 0 and 3 (link 0, primitive 1: 5.0 and 12.8 mm) and arm 0's cylinder on joint 1's
+        # axis (link 1, primitive 1: 5.0 mm, turned about its own axis). The others move
+        # (arm 0's link 1 primitive 2 reaches 160 mm into the tower; every pair with the
+        # feet and the cable rest changes by 14-79 cm) and get rows.
         # joint speed limits (rad/s, m/s): the active joints after the dVRK PSM's (outer yaw
         # and pitch 1 rad/s, insertion 0.2 m/s; the parallelogram's coupled joints move with
         # the pitch); the setup joints, passive and braked on the real robot but driven in
         # the thesis's experiment, get the same 1 rad/s and 0.2 m/s
         velocity_limits = [0.2 if t == "P" else 1.0 for t in arm["joint_types"]]
-        chest_excluded = [[0, None], [1, 2]]
-        if arm["index"] == 0:
-            chest_excluded.insert(1, [1, 1])
+        chest_excluded = {0: [[0, 0, 4], [0, 1, 4], [1, 1, 4]], 1: [[0, 0, 4]], 2: [[0, 0, 4]],
+                          3: [[0, 0, 4], [0, 1, 4]]}[arm["index"]]
         arms.append({
             "name": f"arm{arm['index']}",
             "upstream_name": arm["name"],
@@ -91,12 +96,15 @@ def main():
     chest = ref["chest"]
     data = {
         "model": "da Vinci Si patient-side cart",
-        # arm-to-arm pairs that overlap by design, left out of the arm-to-arm rows of every pair
-        # of arms: [link, primitive or null, other arm's link, its primitive or null]. The four
-        # arms' first links (the setup column's prismatic joint) share the column: at q0 their
-        # primitives are 3.4 mm into each other for arms 0-1, 5.0 mm for 1-3, 2.4 mm and
-        # 3.4 mm apart for 0-2 and 2-3 (measured with compute_dist_arm)
-        "arm_pairs_excluded": [[0, None, 0, None]],
+        # arm-to-arm pairs that touch by design, left out of the rows of that pair of arms:
+        # [arm, link, primitive, other arm, other link, other primitive]. The column boxes
+        # (link 0, primitive 0) of neighbouring arms: 3.4 mm into each other for arms 0-1,
+        # 5.0 mm for 1-3, 2.4 mm and 3.4 mm apart for 0-2 and 2-3 at q0 (compute_dist_arm);
+        # each rides only its arm's joint 0, all vertical, so they only slide past each other
+        # and never come closer than that. Every other pair of the first links moves and is
+        # farther (the column boxes of arms 1-2 and 0-3: >= 138 and 108 mm) and gets rows.
+        "arm_pairs_excluded": [[0, 0, 0, 1, 0, 0], [0, 0, 0, 2, 0, 0], [1, 0, 0, 3, 0, 0],
+                               [2, 0, 0, 3, 0, 0]],
         "provenance": (
             "Numbers of the upstream uaibot 1.2.7 model (Robot.create_davinci), exported to "
             "shared/reference/davinci_uaibot.json and converted by tools/build_davinci_data.py. "

@@ -415,11 +415,14 @@ class _Targets:
                                  f"{type(chest).__name__}")
             carr = chest.primitive_arrays()
             ok = np.ones((m, len(carr)), dtype=bool)
-            for lk, prim in arm.chest_excluded:
+            for lk, prim, obst in arm.chest_excluded:
                 hit = arm.primitive_link == lk
                 if prim is not None:
                     hit &= arm.primitive_index_in_link == prim
-                ok[hit] = False
+                if obst is None:
+                    ok[hit] = False
+                elif obst < len(carr):
+                    ok[hit, obst] = False
             parts.append(carr)
             allowed.append(ok)
         if not parts:

@@ -191,9 +191,10 @@ def four_arms(converge: float = 0.7) -> FourArmScene:
     to the centroid of the three tips (0.7: the tips end about 10-25 cm apart, so the arms
     have to share a small space). The start is every arm's ``q0`` with arm 0's first setup
     rotation (joint 1) turned by 0.05 rad: at q0 arm 0's link 7 is 6 mm from arm 1's link 8,
-    after the turn every arm-to-arm pair is >= 3.2 cm apart (the first links, which share
-    the column, excepted: ``DaVinci.arm_pairs_excluded``), every self pair >= 2.3 cm and the
-    chest >= 2.7 cm (measured).
+    after the turn every arm-to-arm pair is >= 3.2 cm apart (the column boxes of
+    neighbouring arms, which touch by design, excepted: ``DaVinci.arm_pairs_excluded``),
+    every self pair >= 2.3 cm and the chest >= 1.08 cm (arm 1's column cylinder by the
+    tower; arm 0's link 1 box is 1.49 cm from it) (measured).
     """
     if isinstance(converge, bool) or not isinstance(converge, (int, float)) \
             or not 0.0 <= converge <= 1.0:

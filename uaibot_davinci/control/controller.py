@@ -288,9 +288,12 @@ class QPController:
             shortened instead.
         soft_weight: weight of the slack of the collision rows when a step's QP is
             infeasible (the step is then solved with the rows softened, and says which).
-        arm_pairs_excluded: (link, primitive or None, link, primitive or None) pairs between
-            this arm and any other arm left without rows (pass ``cart.arm_pairs_excluded``:
-            the first links, which share the column).
+        arm_pairs_excluded: the pairs between this arm and the other arms left without
+            rows. None (default): the cart's own (``DaVinci.arm_pairs_excluded``, the columns
+            of neighbouring arms, which touch by design) for the other arms of this arm's
+            cart, none otherwise; or a sequence of (link, primitive or None, other link,
+            primitive or None) for every other arm and/or (arm, link, primitive, other arm,
+            other link, primitive) with cart indices (``robots.exclusions``); ``()``: none.
     """
 
     def __init__(self, arm: Manipulator, target: Any = None, obstacles: Any = (),
@@ -306,7 +309,8 @@ class QPController:
                  max_iter: int = DEFAULT_MAX_ITER, solver_options: dict | None = None,
                  velocity_limits: Any = True, guarantee: bool = True,
                  guarantee_passes: int = 3, soft_weight: float = 1e6,
-                 arm_pairs_excluded: Sequence[tuple] = (), tasks: Sequence[Task] | None = None,
+                 arm_pairs_excluded: Sequence[tuple] | None = None,
+                 tasks: Sequence[Task] | None = None,
                  constraints: Sequence[Constraint] | None = None) -> None:
         if not isinstance(arm, Manipulator):
             raise TypeError(f"arm must be a Manipulator, got {type(arm).__name__}")

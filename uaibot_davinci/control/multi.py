@@ -38,6 +38,7 @@ import numpy as np
 from .._lazy import LazyModule
 from ..robots.cart_rows import CartRows, CartStep
 from ..robots.distance_rows import OtherArm
+from ..robots.exclusions import arm_pair_entries, pair_exclusions
 from ..robots.manipulator import Manipulator, RigidBody
 from ..validation import as_gain
 from .controller import VIOLATION_TOL, QPController, QPProblem, RunResult, solve_softened
@@ -155,8 +156,14 @@ class MultiArmController:
             (no task: the arm only avoids).
         obstacles, chest: as for :class:`QPController` (every arm avoids them).
         arm_rows: add the arm-to-arm rows (False: each arm ignores the others).
-        arm_pairs_excluded: (link, primitive or None, link, primitive or None) pairs of any
-            two arms without rows; default: none (pass ``cart.arm_pairs_excluded``).
+        arm_pairs_excluded: the arm-to-arm pairs without rows. None (default): each pair of
+            arms of one cart leaves out the cart's own (``DaVinci.arm_pairs_excluded``: the
+            columns of neighbouring arms, which touch by design; arms of no cart leave out
+            nothing). Or a sequence of (link, primitive or None, other link, primitive or
+            None), for every pair of arms (the first two on the arm earlier in ``arms``),
+            and/or (arm, link, primitive, other arm, other link, primitive) with cart
+            indices (see ``robots.exclusions``); ``()`` gives every pair its rows (then the
+            by-design overlaps make every step infeasible and softened).
         guarantee: check each step against the true distances and correct it where needed
             (rows added and the QP solved again, then the step shortened), as for one arm.
         **kwargs: gains and switches of :class:`QPController` (K, eta, eta_auto, d_safe, mu,
@@ -166,7 +173,7 @@ class MultiArmController:
 
     def __init__(self, arms: Sequence[Manipulator], targets: Sequence[Any],
                  obstacles: Any = (), chest: RigidBody | None = None, arm_rows: bool = True,
-                 arm_pairs_excluded: Sequence[tuple] = (), guarantee: bool = True,
+                 arm_pairs_excluded: Sequence[tuple] | None = None, guarantee: bool = True,
                  **kwargs: Any) -> None:
         arms = list(arms)
         if not arms:
@@ -185,6 +192,7 @@ class MultiArmController:
                 raise TypeError(f"MultiArmController does not take {bad!r}")
         self.arms = arms
         self.arm_rows = bool(arm_rows)
+        arm_pairs_excluded = _pair_exclusions(arms, arm_pairs_excluded)
         self.guarantee = bool(guarantee)
         # each arm's controller measures, in its one compiled call per step, its walls,
         # the chest, itself and the arms after it (so each pair of arms once), and writes
@@ -604,3 +612,16 @@ class MultiArmController:
                               check_time=np.array(rec["check"]),
                               step_fraction=np.array(rec["alpha"]),
                               softened=np.array(rec["soft"], dtype=bool))
+
+
+def _pair_exclusions(arms: list, value: Any) -> Any:
+    """``arm_pairs_excluded`` checked against every pair of ``arms`` (errors name it): None
+    stays None (each arm's controller then takes its cart's own), a sequence becomes its
+    entries (``robots.exclusions.arm_pair_entries``)."""
+    if value is None:
+        return None
+    entries = arm_pair_entries(value, "arm_pairs_excluded")
+    for i, a in enumerate(arms):
+        for b in arms[i + 1:]:
+            pair_exclusions(entries, a, b, "arm_pairs_excluded")
+    return entries

@@ -17,6 +17,7 @@ from typing import Any, Iterator
 import numpy as np
 
 from ..validation import as_htm
+from .exclusions import arm_pair_entries, pair_exclusions
 from .manipulator import (Coupling, LinkGeometry, Manipulator, MeshRef, RigidBody,
                           primitive_from_dict)
 
@@ -44,9 +45,41 @@ class DaVinci:
         self._arms = list(arms)
         self.chest = chest
         self.htm = htm
-        #: (link, primitive or None, other arm's link, primitive or None) pairs that overlap by
-        #: design between any two arms (the first links share the column): no rows for them
-        self.arm_pairs_excluded = tuple(tuple(e) for e in arm_pairs_excluded)
+        for a in self._arms:
+            a.cart = self                     # the arms know their cart (its exclusions)
+        entries = arm_pair_entries(arm_pairs_excluded, "arm_pairs_excluded")
+        for k, e in enumerate(entries):
+            if len(e) == 6 and max(e[0], e[3]) >= len(self._arms):
+                raise ValueError(f"arm_pairs_excluded[{k}] = {e!r}: the cart has arms 0.."
+                                 f"{len(self._arms) - 1}")
+        for i, a in enumerate(self._arms):        # every entry's links and primitives exist
+            for b in self._arms[i + 1:]:
+                pair_exclusions(entries, a, b, "arm_pairs_excluded")
+        #: the arm-to-arm pairs without rows, by construction (``robots.exclusions``):
+        #: (arm, link, primitive or None, other arm, other link, primitive or None), arms by
+        #: index; the model's are the columns of neighbouring arms, which touch or overlap by
+        #: design and only slide past each other. The controllers of this cart's arms leave
+        #: them out by default; :meth:`arm_pair_exclusions` gives one pair of arms' own.
+        self.arm_pairs_excluded = entries
+
+    def arm_index(self, arm: Any) -> int | None:
+        """The index of ``arm`` (the Manipulator object itself) in :attr:`arms`, or None."""
+        for i, a in enumerate(self._arms):
+            if a is arm:
+                return i
+        return None
+
+    def arm_pair_exclusions(self, a: Any, b: Any) -> tuple[tuple, ...]:
+        """The (link of ``a``, primitive or None, link of ``b``, primitive or None) pairs of
+        :attr:`arm_pairs_excluded` between arms ``a`` and ``b`` (indices or the arms), in the
+        form ``compute_dist_arm(exclude=...)`` and ``OtherArm`` take."""
+        arms = [self.arm(x) if not isinstance(x, Manipulator) else x for x in (a, b)]
+        for x, arm in zip((a, b), arms):
+            if self.arm_index(arm) is None:
+                raise ValueError(f"{x!r} is not an arm of this cart")
+        if arms[0] is arms[1]:
+            raise ValueError("a and b must be two different arms")
+        return pair_exclusions(self.arm_pairs_excluded, arms[0], arms[1], "arm_pairs_excluded")
 
     @property
     def arms(self) -> "_ArmList":
@@ -122,7 +155,7 @@ def _arm_from_data(d: dict, cart: np.ndarray) -> Manipulator:
         joint_roles=d["joint_roles"],
         couplings=[Coupling(int(c["follower"]), int(c["leader"]), float(c["ratio"]))
                    for c in d["couplings"]],
-        chest_excluded=[tuple(x) for x in d.get("chest_excluded", [])],
+        chest_excluded=d.get("chest_excluded", []),
         self_excluded_pairs=[tuple(x) for x in d.get("self_excluded_pairs", [])],
         velocity_limits=d.get("velocity_limits"),
     )
@@ -147,4 +180,4 @@ def create_davinci(htm: Any = None) -> DaVinci:
         primitives=[primitive_from_dict(p, f"chest primitive {j}") for j, p in enumerate(c["primitives"])],
         meshes=[_mesh(m) for m in c["meshes"]],
     )
-    return DaVinci(arms, chest, cart, tuple(tuple(e) for e in data.get("arm_pairs_excluded", [])))
+    return DaVinci(arms, chest, cart, data.get("arm_pairs_excluded", []))

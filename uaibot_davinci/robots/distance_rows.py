@@ -36,6 +36,7 @@ from ..interop import accept_uaibot
 from ..validation import as_gain
 from .body import RigidBody
 from .chain import DHChain
+from .exclusions import arm_pair_entries, check_static_ranges, pair_exclusions, static_exclusions
 
 #: the compiled kernels, imported on first use (numba loads then)
 kernels = LazyModule("uaibot_davinci.robots.kernels")
@@ -175,9 +176,10 @@ class StaticObstacles(PairFamily):
     Args:
         obstacles: Box / Cylinder / Ball objects, a RigidBody, packed arrays, or a sequence.
         mu: AABB pruning distance, m (the thesis's 0.5).
-        exclude: (link, primitive index within the link or None for the whole link) of the
-            arm's primitives that get no row against these obstacles (the chest's
-            ``arm.chest_excluded``: parts that touch it by design).
+        exclude: (link, primitive index within the link or None for the whole link,
+            obstacle index or None for every obstacle) entries that get no row (the chest's
+            ``arm.chest_excluded``: pairs whose distance cannot change; see
+            ``robots.exclusions``; a pair (link, primitive) means every obstacle).
         name: the family's label (``"external"``; ``"chest"``).
     """
 
@@ -185,16 +187,19 @@ class StaticObstacles(PairFamily):
                  exclude: Iterable[tuple[int, int | None]] = (), name: str = "external") -> None:
         self.primitives = as_obstacle_arrays(obstacles)
         self.mu = _check_mu(mu)
-        self.exclude = tuple((int(l), None if p is None else int(p)) for l, p in exclude)
+        self.exclude = static_exclusions(exclude, "exclude")
         self.name = str(name)
 
     def candidates(self, arm: Any) -> tuple[np.ndarray, np.ndarray]:
         ia, ib = _grid(arm.n_primitives, len(self.primitives))
         keep = np.ones(ia.shape, dtype=bool)
-        for link, prim in self.exclude:
+        check_static_ranges(self.exclude, arm, len(self.primitives), "exclude")
+        for link, prim, obst in self.exclude:
             hit = arm.primitive_link[ia] == link
             if prim is not None:
                 hit &= arm.primitive_index_in_link[ia] == prim
+            if obst is not None:
+                hit &= ib == obst
             keep &= ~hit
         return ia[keep], ib[keep]
 
@@ -229,19 +234,17 @@ class SelfPairs(PairFamily):
 class OtherArm(PairFamily):
     """The arm against another arm (``other``), which moves with its own configuration.
     ``mu``: mu_auto, 0.25 m; ``name`` defaults to ``"arm:<other.name>"``; ``exclude``:
-    (link, primitive or None, other_link, other_primitive or None) pairs that get no row
-    (parts that overlap by design, e.g. the arms' first links on the shared column)."""
+    (link, primitive or None, other_link, other_primitive or None) pairs that get no row, or
+    (arm, link, primitive, other arm, other link, other primitive) entries with cart indices
+    that apply only to that pair of arms of one cart (``DaVinci.arm_pairs_excluded``: the
+    columns of neighbouring arms, which touch by design); see ``robots.exclusions``."""
 
     def __init__(self, other: Any, mu: float = 0.25, name: str | None = None,
                  exclude: Iterable[tuple] = ()) -> None:
         self.other = _check_arm(other, "other")
         self.mu = _check_mu(mu)
         self.name = f"arm:{other.name}" if name is None else str(name)
-        self.exclude = tuple(tuple(None if v is None else int(v) for v in e) for e in exclude)
-        for e in self.exclude:
-            if len(e) != 4:
-                raise ValueError(f"exclude entries must be (link, primitive, other_link, "
-                                 f"other_primitive), got {e!r}")
+        self.exclude = arm_pair_entries(exclude, "exclude")
 
     def candidates(self, arm: Any) -> tuple[np.ndarray, np.ndarray]:
         if self.other is arm:
@@ -250,7 +253,7 @@ class OtherArm(PairFamily):
         ia, ib = _grid(arm.n_primitives, self.other.n_primitives)
         keep = np.ones(ia.shape, dtype=bool)
         o = self.other
-        for la, pa, lb, pb in self.exclude:
+        for la, pa, lb, pb in pair_exclusions(self.exclude, arm, o, "exclude"):
             hit = (arm.primitive_link[ia] == la) & (o.primitive_link[ib] == lb)
             if pa is not None:
                 hit &= arm.primitive_index_in_link[ia] == pa
@@ -774,18 +777,25 @@ class ArmDistances(DistanceEngine):
 
 
 def other_arm_families(arm: Any, other_arms: Sequence[Any], mu: float,
-                       exclude: Sequence[tuple] = ()) -> list[OtherArm]:
+                       exclude: Sequence[tuple] | None = None,
+                       name: str = "arm_pairs_excluded") -> list[OtherArm]:
     """One :class:`OtherArm` family per arm, named ``"arm:<name>"`` (``"arm:<name>#k"`` where
     two arms share a name, so that no family loses its rows), each without the pairs
-    ``exclude`` ((link, primitive or None, other link, primitive or None))."""
+    ``exclude`` (entries of ``robots.exclusions.arm_pair_entries``; None: the cart's
+    ``arm.cart.arm_pairs_excluded`` when the arm belongs to one, else none), checked here
+    (errors name ``name``)."""
+    if exclude is None:
+        exclude = () if getattr(arm, "cart", None) is None else arm.cart.arm_pairs_excluded
+    exclude = arm_pair_entries(exclude, name)
     out: list[OtherArm] = []
     names = [getattr(o, "name", "") for o in other_arms]
     for k, o in enumerate(other_arms):
         _check_arm(o, f"other_arms[{k}]")
         if o is arm:
             raise ValueError(f"other_arms[{k}] is the controlled arm itself")
-        name = f"arm:{o.name}" if names.count(o.name) == 1 else f"arm:{o.name}#{k}"
-        out.append(OtherArm(o, mu, name=name, exclude=exclude))
+        pair_exclusions(exclude, arm, o, name)        # links and primitives exist
+        label = f"arm:{o.name}" if names.count(o.name) == 1 else f"arm:{o.name}#{k}"
+        out.append(OtherArm(o, mu, name=label, exclude=exclude))
     return out
 
 

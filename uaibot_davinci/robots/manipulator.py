@@ -17,6 +17,7 @@ from ..collision.options import DEFAULT_MAX_ITER, DEFAULT_TOL
 from ..collision.primitives import Box, Ball, Cylinder, Primitive, PrimitiveArrays, pack
 from .body import RigidBody
 from .chain import DHChain
+from .exclusions import check_static_ranges, static_exclusions
 from .distance_rows import (DistanceEngine, DistanceRows, OtherArm, SelfPairs, StaticObstacles,
                             _check_mu, as_obstacle_arrays)
 from .mesh import MeshRef
@@ -87,7 +88,9 @@ class Manipulator(DHChain):
             ``world_T_dh[i]``.
         joint_roles: (n,) of ``"setup"``, ``"active"`` or ``"coupled"``.
         couplings: the parallelogram's :class:`Coupling` list.
-        chest_excluded: (link, primitive index or None) pairs left out of the chest rows.
+        chest_excluded: (link, primitive index or None, chest primitive index or None)
+            entries left out of the chest rows, by construction only (``robots.exclusions``;
+            a pair (link, primitive) means every chest primitive).
         self_excluded_pairs: extra (link_i, link_j) pairs left out of self-collision rows.
         velocity_limits: (n,) largest joint speed, rad/s or m/s (default inf: none); the
             controller's velocity-limit bounds read them.
@@ -115,9 +118,13 @@ class Manipulator(DHChain):
                 raise ValueError(f"coupling {c} must name two different joints in 0..{self.n - 1}")
             if roles[c.follower] != "coupled":
                 raise ValueError(f"coupling follower {c.follower} must have joint role 'coupled'")
-        self.chest_excluded = tuple((int(l), None if p is None else int(p)) for l, p in chest_excluded)
+        self.chest_excluded = static_exclusions(chest_excluded, "chest_excluded")
         self.self_excluded_pairs = tuple((int(i), int(j)) for i, j in self_excluded_pairs)
         self._packed = _PackedLocal(self.links)
+        check_static_ranges(self.chest_excluded, self, 1 << 30, "chest_excluded")
+        #: the :class:`~.davinci.DaVinci` this arm belongs to (set by the cart), or None: its
+        #: ``arm_pairs_excluded`` are the default exclusions against the cart's other arms
+        self.cart: Any = None
         # compute_dist* engines, reused while their inputs are the same (see _engine)
         self._engines: dict[Any, DistanceEngine] = {}
         #: per static family name, the last call's (obstacles, options, engine, key)
