@@ -3,6 +3,8 @@
 Runs ``scenes.four_arms()`` with MultiArmController (all four arms in one QP: their walls,
 chest, self and arm-to-arm rows, the guarantee on) and the thesis run with QPController, each
 ``--repeat`` times, and prints the median step (build + solve + check) of each and their ratio.
+Last, a softened four-arm step: the same scene with ``arm_pairs_excluded=()`` (the columns'
+by-design overlaps given rows: every step infeasible), against the normal four-arm step.
 Also the four-arm step's parts, how many rows the lazy solve gathered, the whole loop per
 step (``run``: recording included) and ``step()`` called from Python in a loop (its input
 checks and result object included).
@@ -33,9 +35,9 @@ def main() -> None:
     cart = four.davinci
     thesis = ud.scenes.thesis()
 
-    def multi():
+    def multi(**kw):                # (the cart's by-design exclusions by default)
         return ud.MultiArmController(cart.arms, four.targets, obstacles=four.obstacles,
-                                     chest=four.chest, arm_pairs_excluded=cart.arm_pairs_excluded)
+                                     chest=four.chest, **kw)
 
     def single():
         return ud.QPController(thesis.arm, target=thesis.target, obstacles=thesis.walls,
@@ -69,6 +71,12 @@ def main() -> None:
           f"from Python {np.median(calls) * 1e6:.0f} us)")
     print(f"  thesis step median   {s * 1e6:7.1f} us  (one arm, same process)")
     print(f"  ratio four-arm / one arm: {m / s:.2f}x")
+    # an infeasible start: every by-design overlap given a row, so every step is softened
+    soft = multi(arm_pairs_excluded=()).run(four.q_start, max_steps=60)
+    sm = float(np.median(step_times(soft)))
+    print(f"  softened four-arm step (arm_pairs_excluded=(): {int(soft.softened.sum())}/"
+          f"{soft.steps} softened) median {sm * 1e6:7.1f} us (solve "
+          f"{np.median(soft.solve_time) * 1e6:.0f}): {sm / m:.2f}x the four-arm step")
 
 
 if __name__ == "__main__":

@@ -29,6 +29,7 @@ from .constraints import (CollisionRows, Constraint, CouplingRows, JointLimitRow
 from .guarantee import GuaranteeReport, enforce
 from .._lazy import LazyModule
 from .qp import QPSolution, available_solvers, default_solver, solve_daqp, solve_qp
+from .soften import solve_softened_daqp
 from .tasks import PoseTask, Task
 
 #: the compiled kernels, imported on first use (numba loads then)
@@ -1005,11 +1006,20 @@ def pose_error_series(res: Any) -> tuple[np.ndarray | None, np.ndarray | None]:
 
 
 def solve_softened(qp: QPProblem, soft: np.ndarray, weight: float, solver: str,
-                   options: dict) -> QPSolution:
+                   options: dict, x_start: np.ndarray | None = None) -> QPSolution:
     """``qp`` with a slack s_i >= 0 on each of its inequality rows ``soft`` (indices into
     ``qp.G``): G_i x - s_i <= h_i, objective + weight |s|^2 / 2, so each of those rows gives
     way only as much as a conflict needs and every other row stays hard. Returns x (n,) and
-    the solver's status prefixed with "softened: "."""
+    the solver's status prefixed with "softened: ".
+
+    With daqp the problem is solved by growing a small one (``control.soften``: the rows the
+    answer needs and slacks only where a row gives way), exactly this problem's optimum at the
+    cost of a few ordinary solves, from the rows ``x_start`` (n,) (a guess such as the last
+    step's answer; optional) nearly meets; any other backend gets it written out whole."""
+    if solver == "daqp":
+        sol = solve_softened_daqp(qp.H, qp.f, qp.G, qp.h, qp.A, qp.b, qp.lb, qp.ub, soft,
+                                  weight, options, x_start)
+        return QPSolution(sol.x, sol.found, f"softened: {sol.status}")
     n, k = qp.f.shape[0], len(soft)
     H = np.zeros((n + k, n + k))
     H[:n, :n] = qp.H

@@ -402,7 +402,9 @@ class MultiArmController:
         how much its solution exceeds each collision row (G x - h, the rows in order)."""
         qp, soft = self._problem(sources, np.zeros(0))
         c0 = self.controllers[0]
-        sol = solve_softened(qp, soft, c0.soft_weight, self.solver, c0.solver_options)
+        # (daqp: grown from the rows the last step's answer nearly meets, see control.soften)
+        sol = solve_softened(qp, soft, c0.soft_weight, self.solver, c0.solver_options,
+                             self._x_prev)
         return sol, (qp.G[soft] @ sol.x - qp.h[soft]) if sol.found else np.zeros(0)
 
     def _check(self, qs: list[np.ndarray]) -> CartStep:
