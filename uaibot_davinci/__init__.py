@@ -11,7 +11,8 @@ families + task objective -> qpsolvers -> qdot -> trajectory -> HTML and figures
 """
 
 from . import analysis, scenes
-from .collision import (Ball, Box, Cylinder, DistanceResult, PairDistances, Primitive,
+from .collision import (Ball, Box, Cylinder, DistanceResult, MovingObstacle, PairDistances,
+                        Primitive,
                         PrimitiveArrays, aabb, distance_pairs, pack, project)
 from .collision.distance import distance
 from .control import (CollisionRows, Constraint, CouplingRows, JointLimitRows,
@@ -36,7 +37,7 @@ __all__ = [
     "DHChain", "Manipulator", "RigidBody", "LinkGeometry", "MeshRef", "Coupling", "DaVinci",
     "create_davinci", "load_model_data",
     # collision
-    "Box", "Cylinder", "Ball", "Primitive", "PrimitiveArrays", "pack", "project", "aabb",
+    "Box", "Cylinder", "Ball", "MovingObstacle", "Primitive", "PrimitiveArrays", "pack", "project", "aabb",
     "distance", "distance_pairs", "DistanceResult", "PairDistances", "ArmDistances",
     "DistanceRows", "DistanceEngine", "StepDistances", "PairFamily", "StaticObstacles",
     "SelfPairs", "OtherArm",

@@ -12,6 +12,7 @@ Dependencies only point one way: ``types`` <- ``kernels``; ``types`` <- ``primit
 from . import distance
 from .aabb import aabb, aabb_distance, aabb_distance_matrix
 from .distance import DistanceResult, PairDistances, distance_pairs
+from .moving import MovingObstacle
 from .options import DEFAULT_MAX_ITER, DEFAULT_TOL
 from .primitives import BALL, BOX, CYLINDER, Ball, Box, Cylinder, Primitive, PrimitiveArrays, pack
 from .projections import project
@@ -23,6 +24,7 @@ __all__ = [
     "Box",
     "Cylinder",
     "Ball",
+    "MovingObstacle",
     "Primitive",
     "PrimitiveArrays",
     "pack",

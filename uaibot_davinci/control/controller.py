@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Callable, Sequence
 
 import numpy as np
@@ -26,7 +26,9 @@ from ..robots.manipulator import Manipulator, RigidBody
 from ..validation import as_gain
 from .constraints import (CollisionRows, Constraint, CouplingRows, JointLimitRows,
                           SetupLockRows, StepState, VelocityLimits)
-from .guarantee import GuaranteeReport, enforce
+from .guarantee import PATH_SLACK as GUARANTEE_PATH_SLACK
+from .guarantee import SLACK as GUARANTEE_SLACK
+from .guarantee import GuaranteeReport, certify_path, enforce
 from .._lazy import LazyModule
 from .qp import QPSolution, available_solvers, default_solver, solve_daqp, solve_qp
 from .soften import solve_softened_daqp
@@ -479,7 +481,7 @@ class QPController:
         if self.q_ref is None:
             self.reset(q)
         self._tasks_at(t, dt)
-        return self._step(q, dt)
+        return self._step(q, dt, t)
 
     # ------------------------------------------------------------------ the tasks
     def _tasks_at(self, t: float, dt: float) -> None:
@@ -596,6 +598,7 @@ class QPController:
         self._spare = self._buffers()
         self._resize(n_eq + self.distances.n_candidates)
         self._ahead: tuple | None = None    # (q_next, StepDistances, rows written, frames)
+        self._ahead_version = -1            # the engine's pose_version when it was measured
         self._H = np.empty((n, n))
         self._f = np.empty(n)
 
@@ -629,8 +632,10 @@ class QPController:
         F then required."""
         arm = self.arm
         ahead, self._ahead = self._ahead, None
-        if measured is not None or (ahead is not None and not kernels.same_vector(ahead[0], q)):
-            ahead = None
+        if measured is not None or (ahead is not None and (
+                not kernels.same_vector(ahead[0], q)
+                or self._ahead_version != self.distances.pose_version)):
+            ahead = None                   # another configuration, or an obstacle moved
         # the guarantee measured this configuration last step: its frames, and (below) its
         # distances and rows, are this step's
         if ahead is not None:
@@ -685,6 +690,11 @@ class QPController:
             dist = self.distances.compute_frames(F, self._qp_views)
             written = self.distances.n_rows_written
         self._rows_written = written
+        if written and self._dt is not None and self.distances.has_moving:
+            # rows against a moving obstacle: d' = n . (J qdot - v_obstacle)
+            speeds = self.distances.obstacle_speeds(dist, self._dt)
+            on = self.distances.has_rows(dist.candidates()[0])
+            self._bu[self.arm.n + row:self.arm.n + row + written] -= speeds[on]
         ranges["collision rows"] = (row, row + written)
         row += written
         self._collision_counts_into(counts, dist)
@@ -831,9 +841,12 @@ class QPController:
                         "excess": float(excess[j])})
         return tuple(out)
 
-    def _step(self, q: np.ndarray, dt: float) -> StepResult:
+    def _step(self, q: np.ndarray, dt: float, t: float = 0.0) -> StepResult:
         self._dt = dt
         t0 = time.perf_counter()
+        moving = self.distances.has_moving
+        if moving:
+            self.distances.set_motion(t, dt)        # at their poses at t, moving to t + dt
         m, r, counts, dist = self._assemble(q)
         t1 = time.perf_counter()
         sol = self._solve(m, r)
@@ -857,9 +870,24 @@ class QPController:
                 return self._solve(rows[0], r)
 
             # (a softened step is only shortened: its QP has no solution to add rows to)
+            if moving:
+                self.distances.place_moving(1.0)   # the step's end: where they will be
             x, report, self._ahead = enforce(self.distances, q, dt, x, dist,
                                              add_rows, 0 if softened else self.guarantee_passes,
                                              self._spare[4])
+            # the whole straight path of the step, not only its end
+            ahead = self._ahead
+            frac, meas = certify_path(self.distances, q, dt, x, (dist, self._frames),
+                                      (ahead[1], ahead[3]), dist.d_cand, self._spare[4])
+            if frac < 1.0 or meas is not None:
+                x = frac * x
+                self._ahead = meas
+                report = replace(report, alpha=report.alpha * frac)
+            if moving and frac < 1.0:
+                # the part certified was timed against the obstacles' whole step: the
+                # shortened step, taken over all of dt, is checked again
+                x, report = self._recheck_moving(q, dt, x, dist, report)
+            self._ahead_version = self.distances.pose_version
         t3 = time.perf_counter()
         return StepResult(
             qdot=x, r=r, converged=self._converged(r), found=sol.found,
@@ -867,6 +895,27 @@ class QPController:
             min_dist=dist.min_dist, build_time=t1 - t0, solve_time=t2 - t1,
             check_time=t3 - t2, guarantee=report, softened=softened, violations=violations,
             distances=dist)
+
+    def _recheck_moving(self, q: np.ndarray, dt: float, x: np.ndarray, dist: Any,
+                        report: GuaranteeReport) -> tuple[np.ndarray, GuaranteeReport]:
+        """A step shortened by the path check among moving obstacles, checked again as it will
+        be taken (the arm along q + s dt x while the obstacles make their whole step): halved
+        up to three times, then stopped; the check at the end is the next step's."""
+        eng = self.distances
+        check = (dist.d_cand, GUARANTEE_SLACK)
+        eng.place_moving(1.0)
+        scale = 1.0
+        for attempt in range(4):
+            if attempt == 3:
+                scale = 0.0
+            q_next = q + (scale * x) * dt
+            end, F = eng.compute_q(q_next, self._spare[4], check,
+                                   (-dt * scale * x, GUARANTEE_PATH_SLACK, -1.0))
+            self._ahead = (q_next, end, eng.n_rows_written, F)
+            if not end.short and end.sweep_short == 0:
+                break
+            scale *= 0.5
+        return scale * x, replace(report, alpha=report.alpha * scale, worst=end.worst)
 
     def run(self, q0: Any, dt: float = 0.03, max_steps: int = 790, stall_speed: float = 1e-4,
             stall_steps: int = 20, progress_window: float = 2.0, progress_tol: float = 1e-3,
@@ -912,7 +961,7 @@ class QPController:
         best: list[float] = []                        # best ||r|| so far, per step
         for k in range(int(max_steps)):
             self._tasks_at(k * dt, dt)
-            res = self._step(q, dt)
+            res = self._step(q, dt, k * dt)
             rec["q"].append(q.copy())
             rec["qdot"].append(res.qdot)
             rec["r"].append(res.r)
@@ -937,7 +986,9 @@ class QPController:
                     close = min(res.min_dist.values(), default=np.inf)
                     print(f"  step {k:4d}  {errs}  rows {res.n_rows:3d}  closest "
                           f"{close:.4f} m", file=sys.stderr, flush=True)
-            if res.converged and self._target_done():
+            # while an obstacle moves the run goes on: converged or stuck may not last
+            holding = self.distances.obstacles_moving
+            if res.converged and self._target_done() and not holding:
                 status = "converged"
                 break
             if not res.found:
@@ -946,7 +997,7 @@ class QPController:
             q = q + res.qdot * dt
             err = float(np.sqrt(res.r @ res.r))
             best.append(min(err, best[-1]) if best else err)
-            if not self._target_done():         # tracking: no goal to stall short of yet
+            if not self._target_done() or holding:   # tracking: no goal to stall short of
                 best.clear()
                 slow = 0
                 continue

@@ -15,9 +15,17 @@ distance after the step can drop a few millimetres below that. So, after each so
    q + alpha dt qdot, and command alpha qdot.
 
 A pair's target is d_safe - SLACK (1e-5 m), or its current distance when it is already
-closer than that (recovering pairs must not get worse). With a clear start and any dt, every
-step therefore ends with every controlled pair at >= d_safe - 1e-5 m, to within the
-distances' tolerance.
+closer than that (recovering pairs must not get worse), and what meets it is the pair's
+certified lower bound (distance - gap). With a clear start and any dt, every step therefore
+ends with every controlled pair's true distance at >= d_safe - 1e-5 m: a fixed floor, which
+no run creeps below however long it presses against a wall.
+
+4. then the whole step, not only its end: :func:`certify_path` proves that along the straight
+   joint path q + s dt qdot, s in [0, 1], no pair comes below its target - PATH_SLACK
+   (conservative advancement: lower bounds from the distances measured at points of the
+   path and a bound on how far and how fast any point can move between them,
+   ``robots.kernels.sweep_margin``), measuring more points where it must, and shortens the
+   step to the part it certified otherwise. A thin plate cannot be crossed inside a step.
 """
 
 from __future__ import annotations
@@ -29,7 +37,7 @@ import numpy as np
 
 from .._lazy import LazyModule
 
-__all__ = ["GuaranteeReport", "enforce"]
+__all__ = ["GuaranteeReport", "enforce", "certify_path"]
 
 #: the compiled row kernels, imported on first use
 robot_kernels = LazyModule("uaibot_davinci.robots.kernels")
@@ -40,6 +48,12 @@ MARGIN = 2e-5
 SLACK = 1e-5
 #: Bisection steps of the step shortening (alpha to within 2^-12).
 BISECTIONS = 12
+#: How far below its end-of-step target a pair may come inside a step, m (what the path
+#: check certifies: the promise d_safe - 0.1 mm holds along the whole path).
+PATH_SLACK = 5e-5
+#: The shortest piece of a step the path check measures, as a fraction of the step: where
+#: even that cannot be certified the step ends at the part certified so far.
+PATH_MIN_PIECE = 1.0 / 64
 
 
 @dataclass(frozen=True, slots=True)
@@ -72,7 +86,7 @@ def enforce(engine: Any, q: np.ndarray, dt: float, x: np.ndarray, step_dist: Any
     n_pass = 0
     for n_pass in range(passes + 1):
         q_next = q + x * dt
-        dist, F = engine.compute_q(q_next, qp, check)
+        dist, F = engine.compute_q(q_next, qp, check, (-dt * x, PATH_SLACK, -1.0))
         if not dist.short:
             return x, GuaranteeReport(n_pass, added, 1.0, dist.worst), \
                 (q_next, dist, engine.n_rows_written, F)
@@ -96,7 +110,7 @@ def enforce(engine: Any, q: np.ndarray, dt: float, x: np.ndarray, step_dist: Any
             lo = mid
     x = lo * x
     q_next = q + x * dt
-    dist, F = engine.compute_q(q_next, qp, check)
+    dist, F = engine.compute_q(q_next, qp, check, (-dt * x, PATH_SLACK, -1.0))
     return x, GuaranteeReport(n_pass, added, lo, dist.worst), (q_next, dist,
                                                                 engine.n_rows_written, F)
 
@@ -111,11 +125,19 @@ def _targets(engine: Any, cand: np.ndarray, d_ref: np.ndarray) -> np.ndarray:
     return out
 
 
+def _certain(dist: Any) -> tuple[np.ndarray, np.ndarray]:
+    """(candidate (k,), distance the check compares (k,)) of every row of a check: the
+    certified lower bound, as ``robots.kernels.certain``."""
+    cand, d = dist.candidates()
+    gap = dist.gaps()
+    return cand, np.where(np.isfinite(gap), d - gap, d)
+
+
 def short_index(engine: Any, dist: Any, d_ref: np.ndarray) -> np.ndarray:
     """Indices among the rows of ``dist`` (a check's StepDistances) of every pair that ends
     below its target (the rows the kernel counted as short); ``d_ref``: the distances where
     the step starts."""
-    cand, d = dist.candidates()
+    cand, d = _certain(dist)
     checked = np.isfinite(engine.candidate_d_safe()[cand])     # families with rows, as the
     return np.flatnonzero(checked & (d < _targets(engine, cand, d_ref)))   # kernel gates it
 
@@ -124,13 +146,88 @@ def added_row_bounds(engine: Any, dist: Any, d_ref: np.ndarray, idx: np.ndarray,
                      dt: float) -> np.ndarray:
     """The first term of the added rows' bounds, (d(q+) - (target + MARGIN)) / dt, of rows
     ``idx`` of a check (see :func:`enforce`; the caller adds G qdot)."""
-    cand, d = dist.candidates()
+    cand, d = _certain(dist)
     return (d[idx] - (_targets(engine, cand[idx], d_ref) + MARGIN)) / dt
 
 
 def _short_rows(engine: Any, dist: Any, d_ref: np.ndarray):
     """(candidate, distance, Jacobian row) at the checked configuration of every pair that
     ends below its target (the rows the kernel counted as short)."""
-    cand, d = dist.candidates()
+    cand, d = _certain(dist)
     short = short_index(engine, dist, d_ref)
     return cand[short], d[short], dist.jacobians()[short]
+
+
+def certify_path(engine: Any, q: np.ndarray, dt: float, x: np.ndarray, start: tuple,
+                 end: tuple, d_ref: np.ndarray, qp: Any = None) -> tuple[float, tuple | None]:
+    """The part of the step x (n,) = qdot from q (n,) over dt that is certified: every pair
+    of the checked families keeps its target - :data:`PATH_SLACK` at every point of the
+    straight joint path q + s dt x for s in [0, s*]; returns (s*, the measurement at its end).
+
+    ``start``: ``(StepDistances, frames)`` at q; ``end``: ``(StepDistances, frames)`` at
+    q + dt x (the step's check, which met its targets); ``d_ref`` (P,): the distances where
+    the step starts (the targets' reference). A piece [s, s + h] is certified in two halves,
+    the first from the measurement at s and the second, backwards, from the one at s + h
+    (``DistanceEngine.sweep_margin``). Usually the whole step is one piece and nothing more
+    is measured; otherwise pieces halve (to :data:`PATH_MIN_PIECE`) and grow again, each
+    end measured (with ``qp`` as the check's arrays) and required to meet its targets.
+    The measurement returned is ``(q_s, StepDistances, rows written, frames)`` at the
+    certified end, as :func:`enforce` returns its check, when the pieces measured anything
+    (None: the step was certified whole from its two ends, the check stands; or nothing
+    could be certified, s* = 0).
+    """
+    dx = x * dt
+    q_end = q + dx
+
+    moving = engine.has_moving
+
+    def certified(qa: np.ndarray, at: tuple, dq: np.ndarray, s_at: float, share: float
+                  ) -> bool:
+        """The path qa + t dq from the measurement ``at`` taken at the fraction s_at of the
+        step (the moving obstacles there, making ``share`` of their step)."""
+        if moving:
+            engine.place_moving(s_at)
+        return engine.sweep_margin(qa, at[1], at[0], dq, d_ref, SLACK, PATH_SLACK,
+                                   share)[1] == 0
+
+    # usually the whole step, walked back from its end by the check itself; else in two
+    # halves from both ends
+    if end[0].sweep_short == 0 or (certified(q, start, 0.5 * dx, 0.0, 0.5)
+                                   and certified(q_end, end, -0.5 * dx, 1.0, -0.5)):
+        if moving:
+            engine.place_moving(1.0)
+        return 1.0, None
+    check = (d_ref, SLACK)
+    s, h = 0.0, 0.5
+    cur_q, cur = q, start
+    ahead: tuple | None = None
+    while s < 1.0:
+        h = min(h, 1.0 - s)
+        ok = certified(cur_q, cur, 0.5 * h * dx, s, 0.5 * h)
+        if ok:
+            if s + h >= 1.0:
+                nxt_q, nxt, meas = q_end, end, None
+            else:
+                nxt_q = q + ((s + h) * x) * dt          # as the loop will integrate it
+                if moving:
+                    engine.place_moving(s + h)
+                dist, F = engine.compute_q(nxt_q, qp, check,
+                                           (-0.5 * h * dx, PATH_SLACK, -0.5 * h))
+                nxt, meas = (dist, F), (nxt_q, dist, engine.n_rows_written, F)
+                ok = not dist.short and dist.sweep_short == 0
+            if ok and (meas is not None or certified(nxt_q, nxt, -0.5 * h * dx, 1.0,
+                                                     -0.5 * h)):
+                s = 1.0 if s + h >= 1.0 else s + h
+                cur_q, cur, ahead = nxt_q, nxt, meas
+                h *= 2.0
+                continue
+        h *= 0.5
+        if h < PATH_MIN_PIECE:
+            break
+    if moving:
+        engine.place_moving(1.0)
+    if s >= 1.0:
+        # the pieces' measurements overwrote the check's arrays: measure its end again
+        dist, F = engine.compute_q(q_end, qp, check)
+        return 1.0, (q_end, dist, engine.n_rows_written, F)
+    return s, ahead

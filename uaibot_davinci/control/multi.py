@@ -223,6 +223,10 @@ class MultiArmController:
         cols = np.ascontiguousarray(self._off[:-1], dtype=np.int64)
         joints = np.array([a.n for a in arms], dtype=np.int64)
         self._ahead: CartStep | None = None       # the last check, at the next step's start
+        self._ahead_versions: list[int] = []      # the engines' pose versions it saw
+        #: whether any arm's obstacles move (MovingObstacle), and the step being taken
+        self._moving = any(c.distances.has_moving for c in self.controllers)
+        self._dt_now: float | None = None
         self._measured: CartStep | None = None    # the step's own measurement
         #: (i, j) -> the family of arm i's engine that measures arm j
         self.pair_families = {}
@@ -278,7 +282,8 @@ class MultiArmController:
         """Every arm's distances, frames and collision rows at qs: the last check's when
         every arm starts where it measured (its rows are then this step's), else measured."""
         ahead, self._ahead = self._ahead, None
-        if ahead is not None and all(kernels.same_vector(a, q) for a, q in zip(ahead.qs, qs)):
+        if ahead is not None and all(kernels.same_vector(a, q) for a, q in zip(ahead.qs, qs)) \
+                and self._ahead_versions == self._pose_versions():   # (no obstacle moved)
             self._row_sets.reverse()              # the check wrote into the spare set
             self._cart_sources.reverse()
             return ahead
@@ -313,6 +318,8 @@ class MultiArmController:
         st = self.qp
         bl_x, bu_x = st.bounds
         meas = self._measured = self._measure(qs)
+        if self._moving and self._dt_now is not None:
+            self._obstacle_speeds(meas)
         if self._fused is not None:
             return self._assemble_fused(qs, meas)
         parts = []
@@ -372,6 +379,7 @@ class MultiArmController:
         dt = None if dt is None else as_gain(dt, "dt")
         for c in self.controllers:
             c._dt = dt
+        self._dt_now = dt
         self._ahead = None
         sources, parts = self._assemble(qs)
         return self._problem(sources, np.concatenate([p[1] for p in parts]))[0]
@@ -462,10 +470,34 @@ class MultiArmController:
     def _split(self, x: np.ndarray) -> list[np.ndarray]:
         return [x[cols] for cols in self._cols]
 
+    def _pose_versions(self) -> list[int]:
+        return [c.distances.pose_version for c in self.controllers]
+
+    def _place_moving(self, s: float) -> None:
+        """Every arm's moving obstacles at the fraction s of the step (0: start, 1: end)."""
+        for c in self.controllers:
+            c.distances.place_moving(s)
+
+    def _obstacle_speeds(self, meas: CartStep) -> None:
+        """Rows against a moving obstacle: d' = n . (J qdot - v_obstacle), so each such row's
+        bound in the cart's block gives way to the obstacle's approach (n . v_b)."""
+        bu = self._row_sets[0][5]
+        start = 0
+        for c, d, rows in zip(self.controllers, meas.distances, meas.rows):
+            eng = c.distances
+            if rows and eng.has_moving:
+                speeds = eng.obstacle_speeds(d, self._dt_now)
+                bu[start:start + rows] -= speeds[eng.has_rows(d.candidates()[0])]
+            start += rows
+
     def _step(self, qs: list[np.ndarray], dt: float, t: float) -> MultiStepResult:
         for c in self.controllers:
             c._tasks_at(t, dt)
             c._dt = dt
+        self._dt_now = dt
+        if self._moving:
+            for c in self.controllers:
+                c.distances.set_motion(t, dt)      # at their poses at t, moving to t + dt
         t0 = time.perf_counter()
         sources, parts = self._assemble(qs)
         t1 = time.perf_counter()
@@ -479,6 +511,8 @@ class MultiArmController:
                 violations = self._violations(excess)
         t2 = time.perf_counter()
         x, alpha, added = sol.x, 1.0, 0
+        if self._moving:
+            self._place_moving(1.0)                # the checks: where they will be
         if self.guarantee and sol.found and self._collision_on:
             passes = 0 if softened else self.controllers[0].guarantee_passes
             extra = None
@@ -516,6 +550,7 @@ class MultiArmController:
                 self._ahead = self._check(q_next)
         if sol.found:
             self._x_prev = x
+        self._ahead_versions = self._pose_versions()
         t3 = time.perf_counter()
         xs = self._split(x)
         rs = [p[1] for p in parts]
@@ -568,14 +603,17 @@ class MultiArmController:
                            ("check", res.check), ("alpha", res.alpha),
                            ("soft", res.softened), ("rows", res.n_rows)):
                 rec[key].append(v)
-            if res.converged:
+            # while an obstacle moves the run goes on: converged or stuck may not last
+            holding = self._moving and any(c.distances.obstacles_moving
+                                           for c in self.controllers)
+            if res.converged and not holding:
                 status = "converged"
                 break
             if not res.found:
                 status, reason = "solver_failed", res.status
                 break
             qs = [q + v * dt for q, v in zip(qs, res.qdot)]
-            if self._targets_done:                  # (as the step found them)
+            if self._targets_done and not holding:   # (as the step found them)
                 err = sum(math.sqrt(float(r @ r)) for r in res.r)
                 best.append(min(err, best[-1]) if best else err)
                 if len(best) > window and best[-1 - window] - best[-1] <= progress_tol * best[-1 - window]:

@@ -43,6 +43,7 @@ import numpy as np
 
 from ..collision.primitives import BALL, BOX, CYLINDER, Ball, Box, Cylinder, check_color, \
     check_opacity
+from ..collision.moving import MovingObstacle
 from ..control.controller import pose_error_series
 from ..interop import from_uaibot, is_uaibot_object
 from ..robots.davinci import DaVinci
@@ -357,11 +358,13 @@ class Simulation:
             self._items.append(("rigid", obj, style))
         elif isinstance(obj, (Box, Cylinder, Ball)):
             self._items.append(("obstacle", obj, style))
+        elif isinstance(obj, MovingObstacle):
+            self._items.append(("moving", obj, style))
         elif isinstance(obj, Frame):
             self._items.append(("frame", obj, style))
         else:
             raise TypeError("Simulation objects must be DaVinci, Manipulator, RigidBody, Box, "
-                            f"Cylinder, Ball or Frame, got {type(obj).__name__}")
+                            f"Cylinder, Ball, MovingObstacle or Frame, got {type(obj).__name__}")
         return self
 
     def _add_arm(self, arm: Manipulator, style: dict[str, Any]) -> None:
@@ -613,6 +616,18 @@ class Simulation:
                 obstacle_body.append(len(bodies.meta))
                 obstacles.append(obj)
                 bodies.add(obj.htm, k=_KIND[obj.kind], s=_shape_size(obj.kind, obj.half),
+                           c=style["color"] or _OBSTACLE_COLOR,
+                           o=0.55 if style["opacity"] is None else float(style["opacity"]),
+                           r="obst", own=label, g=f"obstacle:{label}")
+            elif kind == "moving":
+                # drawn where it is at every frame (the frames' times: k dt of the run); the
+                # near-miss readout measures the still obstacles only
+                label = style["name"] or obj.name or f"obstacle{n_obst}"
+                n_obst += 1
+                dt = float(np.median(np.diff(times))) if nf > 1 else 1.0
+                prim = obj.primitive
+                bodies.add(np.stack([obj.htm_at(float(t), dt) for t in times]),
+                           k=_KIND[prim.kind], s=_shape_size(prim.kind, prim.half),
                            c=style["color"] or _OBSTACLE_COLOR,
                            o=0.55 if style["opacity"] is None else float(style["opacity"]),
                            r="obst", own=label, g=f"obstacle:{label}")

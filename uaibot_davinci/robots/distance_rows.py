@@ -31,6 +31,7 @@ import numpy as np
 from .._lazy import LazyModule
 
 from ..collision.options import DEFAULT_MAX_ITER, DEFAULT_TOL, check_options
+from ..collision.moving import Motion, MovingObstacle
 from ..collision.primitives import Ball, Box, Cylinder, PrimitiveArrays, pack
 from ..interop import accept_uaibot
 from ..validation import as_gain
@@ -122,16 +123,37 @@ def as_obstacle_arrays(obstacles: Any, name: str = "obstacles") -> PrimitiveArra
     if isinstance(obstacles, (str, bytes)) or not isinstance(obstacles, Iterable):
         raise TypeError(f"{name} must be a Box, Cylinder, Ball, RigidBody, PrimitiveArrays or a "
                         f"sequence of them, got {type(obstacles).__name__}")
+    if isinstance(obstacles, MovingObstacle):
+        return pack([obstacles.primitive_at(0.0, 1.0)])
     prims = []
     for i, o in enumerate(obstacles):
         if isinstance(o, RigidBody):
             prims.extend(o.primitives)
         elif isinstance(o, (Box, Cylinder, Ball)):
             prims.append(o)
+        elif isinstance(o, MovingObstacle):
+            prims.append(o.primitive_at(0.0, 1.0))       # placed each step (set_motion)
         else:
-            raise TypeError(f"{name}[{i}] must be a Box, Cylinder, Ball or RigidBody, "
-                            f"got {type(o).__name__}")
+            raise TypeError(f"{name}[{i}] must be a Box, Cylinder, Ball, MovingObstacle or "
+                            f"RigidBody, got {type(o).__name__}")
     return pack(prims)
+
+
+def moving_obstacles(obstacles: Any) -> list[tuple[int, MovingObstacle]]:
+    """(index among the packed primitives, obstacle) of every MovingObstacle in
+    ``obstacles`` (as :func:`as_obstacle_arrays` packs them)."""
+    if isinstance(obstacles, MovingObstacle):
+        return [(0, obstacles)]
+    if obstacles is None or isinstance(obstacles, (PrimitiveArrays, RigidBody, Box, Cylinder,
+                                                   Ball, str, bytes)) \
+            or not isinstance(obstacles, Iterable):
+        return []
+    out, k = [], 0
+    for o in obstacles:
+        if isinstance(o, MovingObstacle):
+            out.append((k, o))
+        k += len(o.primitives) if isinstance(o, RigidBody) else 1
+    return out
 
 
 def _check_mu(mu: Any, name: str = "mu") -> float:
@@ -186,6 +208,8 @@ class StaticObstacles(PairFamily):
     def __init__(self, obstacles: Any, mu: float = 0.5,
                  exclude: Iterable[tuple[int, int | None]] = (), name: str = "external") -> None:
         self.primitives = as_obstacle_arrays(obstacles)
+        #: (index, MovingObstacle) of the obstacles that move (placed each step)
+        self.moving = moving_obstacles(obstacles)
         self.mu = _check_mu(mu)
         self.exclude = static_exclusions(exclude, "exclude")
         self.name = str(name)
@@ -272,11 +296,11 @@ class StepDistances(Mapping):
     family (inf when none of its pairs survived pruning)."""
 
     __slots__ = ("_engine", "_fout", "_iout", "_starts", "_names", "min_dist", "counts",
-                 "_cache", "d_cand", "worst", "short")
+                 "_cache", "d_cand", "worst", "short", "sweep_short")
 
     def __init__(self, engine: "DistanceEngine", fout: np.ndarray, iout: np.ndarray,
                  counts: list[int], mins: list[float], d_cand: np.ndarray | None = None,
-                 worst: float = np.inf, short: int = 0) -> None:
+                 worst: float = np.inf, short: int = 0, sweep_short: int = -1) -> None:
         self._engine = engine
         self._fout, self._iout = fout, iout
         self._starts = list(accumulate(counts, initial=0))
@@ -289,6 +313,9 @@ class StepDistances(Mapping):
         self.d_cand: np.ndarray = _NO_CANDIDATES if d_cand is None else d_cand
         self.worst = worst
         self.short = short
+        #: pairs the path check asked of the measurement could not certify (-1: not asked;
+        #: see DistanceEngine.compute_q)
+        self.sweep_short = sweep_short
 
     def _index(self, key: Any) -> int:
         """Position of a family (object or name) in the engine, -1 if it has none."""
@@ -307,6 +334,21 @@ class StepDistances(Mapping):
     def candidates(self) -> tuple[np.ndarray, np.ndarray]:
         """(candidate index (k,), distance (k,)) of every row of the step, all families."""
         return self._iout[:, kernels.ICOL_CAND], self._fout[:, kernels.COL_DIST]
+
+    def gaps(self) -> np.ndarray:
+        """(k,) certified bound on the error of every row's distance (inf: an overlap's
+        depth, an estimate)."""
+        return self._fout[:, kernels.COL_GAP]
+
+    def witness_points_other(self) -> np.ndarray:
+        """(k, 3) witness point on the other side of every row of the step."""
+        c = kernels.COL_POINT_B
+        return self._fout[:, c:c + 3]
+
+    def normals(self) -> np.ndarray:
+        """(k, 3) unit normal of every row of the step (from the other side to the arm)."""
+        c = kernels.COL_NORMAL
+        return self._fout[:, c:c + 3]
 
     def jacobians(self) -> np.ndarray:
         """(k, n) the arm's Jacobian rows of every row of the step, all families."""
@@ -515,6 +557,7 @@ class DistanceEngine:
         for i, f in enumerate(others):
             self._rev_others[i, :f.other.n] = f.other.revolute
         self._width = 11 + arm.n + max(1, n_other)     # kernels.COL_JAC + n + n_other
+        ka = arm.kernel_arrays
         self._warm_last = np.zeros((P, 3))
         self._warm_next = np.zeros((P, 3))
         self._warm_ran = np.zeros(P, dtype=np.bool_)
@@ -532,6 +575,24 @@ class DistanceEngine:
         self._cand_dsafe = self._no_check
         self._counts = np.zeros(len(self.families), dtype=np.int64)
         self._mins = np.zeros(len(self.families))
+        # the path check (sweep_margin): each arm primitive's reach from its link frame (its
+        # offset plus the half diagonal of its local AABB), and how every pool row moves over
+        # a step (zero: still; see set_pool_motion)
+        ext = np.empty(3)
+        self._arm_radius = np.empty(m)
+        for p in range(m):
+            collision_kernels.aabb_extent(self._kind[p], self._half[p], np.eye(3), ext)
+            self._arm_radius[p] = np.linalg.norm(ka.local[p, :3, 3]) + np.linalg.norm(ext)
+        self._pool_v = np.zeros((total, 3))
+        self._pool_w = np.zeros((total, 3))
+        self._pool_acc = np.zeros(total)
+        self._pool_reach = np.zeros(total)
+        self._row_of = np.empty(P, dtype=np.int64)
+        self._no_sweep = np.zeros(0)
+        self._moving = self._moving_rows()
+        self._motions: list = []
+        #: changes whenever an obstacle moves (a measurement from before is stale)
+        self.pose_version = 0
 
     def update_static(self, family: "StaticObstacles", obstacles: Any) -> None:
         """Move or resize a static family's obstacles (same number of primitives, in the same
@@ -550,6 +611,76 @@ class DistanceEngine:
                                                                         new.rot, new.pos)
         collision_kernels.aabb_batch(self._kind[sl], self._half[sl], self._rot[sl],
                                      self._pos[sl], self._lo[sl], self._hi[sl])
+        family.moving = moving_obstacles(obstacles)
+        self._moving = self._moving_rows()
+        self.pose_version += 1
+
+    def _moving_rows(self) -> list[tuple[int, MovingObstacle]]:
+        """(pool row, obstacle) of every MovingObstacle of the static families."""
+        return [(self._static_offsets[id(f)] + i, mo) for f in self.families
+                if isinstance(f, StaticObstacles) for i, mo in f.moving]
+
+    @property
+    def has_moving(self) -> bool:
+        """Whether any static family holds a :class:`~uaibot_davinci.MovingObstacle`."""
+        return bool(self._moving)
+
+    def set_motion(self, t: float, dt: float) -> None:
+        """The moving obstacles' step from time t to t + dt (s): each is placed at its pose at
+        t, and its motion over the step (centre shift, turn, and the bounds the path check
+        reads) recorded; see :meth:`place_moving`."""
+        self._motions = []
+        for row, mo in self._moving:
+            motion = Motion(mo.htm_at(t, dt), mo.htm_at(t + dt, dt))
+            radius = float(np.linalg.norm(self._half[row]))
+            turn = float(np.linalg.norm(motion.w))
+            self._pool_v[row] = motion.dc
+            self._pool_w[row] = motion.w
+            self._pool_acc[row] = turn * turn * radius
+            self._pool_reach[row] = float(np.linalg.norm(motion.dc)) + turn * radius
+            self._motions.append((row, motion))
+        self.place_moving(0.0)
+
+    @property
+    def obstacles_moving(self) -> bool:
+        """Whether a moving obstacle moves during the step :meth:`set_motion` set."""
+        return any(np.any(m.dc) or np.any(m.w) for _, m in self._motions)
+
+    def place_moving(self, s: float) -> None:
+        """Place the moving obstacles at the fraction s in [0, 1] of the step
+        :meth:`set_motion` set (0: its start, 1: its end); :attr:`pose_version` changes when
+        anything moved."""
+        for row, motion in self._motions:
+            H = motion.at(s)
+            if np.array_equal(H[:3, 3], self._pos[row]) and np.array_equal(H[:3, :3],
+                                                                           self._rot[row]):
+                continue
+            self._rot[row], self._pos[row] = H[:3, :3], H[:3, 3]
+            sl = slice(row, row + 1)
+            collision_kernels.aabb_batch(self._kind[sl], self._half[sl], self._rot[sl],
+                                         self._pos[sl], self._lo[sl], self._hi[sl])
+            self.pose_version += 1
+
+    def obstacle_speeds(self, dist: "StepDistances", dt: float) -> np.ndarray | None:
+        """(k,) per row of ``dist``: n . v_b, the speed (m/s) at which its obstacle's witness
+        point moves along the row's normal during the step :meth:`set_motion` set (n from the
+        obstacle to the arm: a positive speed approaches); None when nothing moves."""
+        if not self._motions:
+            return None
+        cand, _ = dist.candidates()
+        b = self._cb[cand]
+        out = np.zeros(len(cand))
+        nrm = dist.normals()
+        pb = dist.witness_points_other()
+        for row, motion in self._motions:
+            hit = np.flatnonzero((b == row) & (self._self_link[cand] < 0)
+                                 & (self._other[cand] < 0))
+            if not len(hit):
+                continue
+            r = pb[hit] - self._pos[row]
+            v = (motion.dc + np.cross(motion.w, r)) / dt
+            out[hit] = np.einsum("ij,ij->i", nrm[hit], v)
+        return out
 
     def has_rows(self, cand: np.ndarray) -> np.ndarray:
         """(k,) bool: candidates ``cand`` whose family writes collision rows."""
@@ -566,6 +697,28 @@ class DistanceEngine:
         :meth:`set_row_gains`), inf for families without rows."""
         d = np.where(self._fam_rows, self._fam_dsafe, np.inf)
         return d[self._fam]
+
+    def sweep_margin(self, q: np.ndarray, F: np.ndarray, dist: "StepDistances",
+                     dq: np.ndarray, d_ref: np.ndarray, slack: float, path_slack: float,
+                     obstacle_share: float = 1.0) -> tuple[float, int]:
+        """Certified margin of the straight joint path q + t dq, t in [0, 1], over every pair
+        of the families with rows: ``(worst, short)``, the smallest (lower bound of the
+        distance along the path - target) and how many pairs are not certified (conservative
+        advancement, ``robots.kernels.sweep_margin``). A pair's target is its end-of-step
+        target (``robots.kernels.check_target``: d_safe - ``slack``, or ``d_ref`` (P,), its
+        distance where the step starts, when already closer) less ``path_slack`` m. ``F``
+        (n+1, 4, 4) and ``dist``: the arm's frames and this engine's measurement at q (the
+        other sides where that measurement put them). The moving obstacles make
+        ``obstacle_share`` of their step (:meth:`set_motion`) along the path (negative: back
+        in time)."""
+        ka = self._ka
+        theta, d, ca, sa, a, rev, base = ka.dh
+        cand, _ = dist.candidates()
+        return kernels.sweep_margin(
+            q, dq, d, a, rev, F, ka.link, ka.local, self._arm_radius, self._kind, self._half,
+            self._rot, self._pos, self._pool_v, self._pool_w, self._pool_acc, self._pool_reach,
+            float(obstacle_share), self._ca, self._cb, self._self_link, self._mu2, self._cand_dsafe, d_ref, slack,
+            path_slack, dist.d_cand, cand, dist.normals(), self._row_of)
 
     def reset_warm_start(self) -> None:
         """Forget the previous step's witness points."""
@@ -655,13 +808,15 @@ class DistanceEngine:
         cart moving together is ``robots.cart_rows``). ``check``: ``(d_ref, slack)`` for
         the guarantee's check (see ``robots.kernels.distance_rows_step``; the result's
         ``worst`` and ``short``)."""
-        fout, iout, d_cand, k, worst, short = self._run(F, qp, check)
+        fout, iout, d_cand, k, worst, short, _ = self._run(F, qp, check)
         return StepDistances(self, fout[:k], iout[:k], self._counts.tolist(),
                              self._mins.tolist(), d_cand, worst, short)
 
-    def _run(self, F: np.ndarray, qp: Any, check: Any, q: np.ndarray | None = None) -> tuple:
+    def _run(self, F: np.ndarray, qp: Any, check: Any, q: np.ndarray | None = None,
+             sweep: Any = None) -> tuple:
         """One compiled call (see :meth:`compute_frames`): (fout, iout, d_cand, rows
-        measured, worst, short); with ``q`` the kernel first writes the frames at q into F."""
+        measured, worst, short, sweep_short); with ``q`` the kernel first writes the frames at
+        q into F, and with ``sweep`` (see :meth:`compute_q`) checks that path too."""
         ka = self._ka
         P = self._ca.shape[0]
         fout = np.empty((P, self._width))
@@ -680,29 +835,38 @@ class DistanceEngine:
                 self._fam_rows if qp is not None else self._rows_off, self._fam_gain,
                 self._fam_dsafe, self._fam_vrec, C, bu, bl, sense, d_cand,
                 d_ref, cand_dsafe, slack)
+        sweep_short = -1
         if q is None:
             k, self.n_rows_written, worst, short = kernels.distance_rows_step(*args)
         else:
             theta, d, ca, sa, a, _, base = ka.dh
-            k, self.n_rows_written, worst, short = kernels.frames_rows_step(
-                theta, d, ca, sa, a, base, q, *args)
-        return fout, iout, d_cand, k, worst, short
+            dq, path_slack, share = (self._no_sweep, 0.0, 0.0) if sweep is None else sweep
+            k, self.n_rows_written, worst, short, _, sweep_short = kernels.frames_rows_step(
+                theta, d, ca, sa, a, base, q, *args, dq, self._arm_radius, self._pool_v,
+                self._pool_w, self._pool_acc, self._pool_reach, float(share), path_slack,
+                self._row_of)
+            if sweep is None:
+                sweep_short = -1
+        return fout, iout, d_cand, k, worst, short, sweep_short
 
-    def compute_q(self, q: np.ndarray, qp: Any = None, check: Any = None
+    def compute_q(self, q: np.ndarray, qp: Any = None, check: Any = None,
+                  sweep: tuple[np.ndarray, float, float] | None = None
                   ) -> tuple[StepDistances, np.ndarray]:
         """:meth:`compute_frames` at configuration q (n,), already checked, with the arm's
         forward kinematics in the same compiled call; returns the distances and the frames
-        (n+1, 4, 4) at q."""
+        (n+1, 4, 4) at q. ``sweep``: ``(dq (n,), path_slack, obstacle_share)`` with a
+        ``check``: also check the straight path q + t dq, t in [0, 1], from the pairs just
+        measured, as :meth:`sweep_margin` does (the result's ``sweep_short``)."""
         F = np.empty((self.arm.n + 1, 4, 4))
-        fout, iout, d_cand, k, worst, short = self._run(F, qp, check, q)
+        fout, iout, d_cand, k, worst, short, sweep_short = self._run(F, qp, check, q, sweep)
         return StepDistances(self, fout[:k], iout[:k], self._counts.tolist(),
-                             self._mins.tolist(), d_cand, worst, short), F
+                             self._mins.tolist(), d_cand, worst, short, sweep_short), F
 
     def family_rows(self, F: np.ndarray) -> DistanceRows:
         """The rows of this engine's first family at frames F (n+1, 4, 4), the other arms
         where :meth:`set_others` put them: a user's one-family call, without the per-step
         mapping."""
-        fout, iout, _, k, _, _ = self._run(F, None, None)
+        fout, iout, _, k, _, _, _ = self._run(F, None, None)
         return _family_rows(self, fout[:k], iout[:k], 0)
 
     def _other_qs(self, q_others: Any) -> list[np.ndarray]:

@@ -19,7 +19,8 @@ import math
 import numpy as np
 
 from .._numba import njit
-from ..collision.kernels import aabb_extent, pair_distance, pair_distance_at
+from ..collision.kernels import aabb_extent, pair_distance, pair_distance_at, support_local
+from ..collision.types import BALL, BOX, CYLINDER
 
 
 @njit
@@ -199,9 +200,19 @@ def collision_bounds(gain, d_safe, dist, v_min, v_max, out):
 def check_target(d_safe, d_ref, slack):
     """The distance a pair must keep at the end of a step: d_safe - slack, or, for a pair
     already closer than that where the step starts (``d_ref``), d_ref itself (no worse; a
-    fixed floor, so that no pair can creep down by slack step after step)."""
+    fixed floor, so that no pair can creep down by slack step after step). The check
+    compares it with the pair's :func:`certain` distance."""
     floor = d_safe - slack
     return floor if d_ref >= floor else d_ref
+
+
+@njit(inline="always")
+def certain(dist, gap):
+    """The distance a check compares with its target: the certified lower bound dist - gap
+    (an overlap's depth, whose gap is not finite, as it is: never optimistic), so that a
+    pair's true distance never ends a step below its target and the floor cannot creep
+    down by the distances' tolerance step after step."""
+    return dist - gap if gap < np.inf else dist
 
 
 @njit
@@ -336,7 +347,7 @@ def distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_
             warm_ran[c] = True
             d_cand[c] = dist
             if cand_dsafe[c] < np.inf:
-                margin = dist - check_target(cand_dsafe[c], d_ref[c], slack)
+                margin = certain(dist, gap) - check_target(cand_dsafe[c], d_ref[c], slack)
                 if margin < worst:
                     worst = margin
                 if margin < 0.0:
@@ -384,17 +395,28 @@ def frames_rows_step(theta, d, cos_alpha, sin_alpha, a, base, q, cand_a, cand_b,
                      kind, half, rot, pos, lo, hi, F, revolute, F_others,
                      rev_others, warm_last, warm_next, warm_ran, tol, max_iter, fout, iout,
                      fam_count, fam_min, fam_rows, fam_gain, fam_dsafe, fam_vrec, C, bu, bl,
-                     sense, d_cand, d_ref, cand_dsafe, slack):
+                     sense, d_cand, d_ref, cand_dsafe, slack, sweep_dq, arm_radius, pool_v,
+                     pool_w, pool_acc, pool_reach, pool_scale, path_slack, row_of):
     """:func:`dh_frames` of q into F, then :func:`distance_rows_step` there (the guarantee's
-    check at the step's end: its kinematics and distances in one call)."""
+    check at the step's end: its kinematics and distances in one call); returns its
+    ``(k, rows, worst, short)`` and then, when ``sweep_dq`` (n,) is given (else (0,)), the
+    :func:`sweep_margin` ``(worst, short)`` of the path q + t sweep_dq from the pairs just
+    measured (the step's path, walked backwards from its end), else ``(inf, 0)``."""
     dh_frames(theta, d, cos_alpha, sin_alpha, a, revolute, base, q, F)
-    return distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_other,
-                              cand_other_link, cand_labels, body, body_lo, body_hi, grp_start,
-                              grp_a, grp_b, grp_mu2, arm_link, arm_local, kind, half, rot, pos,
-                              lo, hi, F, revolute, F_others, rev_others, warm_last,
-                              warm_next, warm_ran, tol, max_iter, fout, iout, fam_count,
-                              fam_min, fam_rows, fam_gain, fam_dsafe, fam_vrec, C, bu, bl,
-                              sense, d_cand, d_ref, cand_dsafe, slack)
+    k, nr, worst, short = distance_rows_step(
+        cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_other, cand_other_link,
+        cand_labels, body, body_lo, body_hi, grp_start, grp_a, grp_b, grp_mu2, arm_link,
+        arm_local, kind, half, rot, pos, lo, hi, F, revolute, F_others, rev_others, warm_last,
+        warm_next, warm_ran, tol, max_iter, fout, iout, fam_count, fam_min, fam_rows, fam_gain,
+        fam_dsafe, fam_vrec, C, bu, bl, sense, d_cand, d_ref, cand_dsafe, slack)
+    sw_worst, sw_short = np.inf, 0
+    if sweep_dq.shape[0] > 0:
+        sw_worst, sw_short = sweep_margin(
+            q, sweep_dq, d, a, revolute, F, arm_link, arm_local, arm_radius, kind, half, rot,
+            pos, pool_v, pool_w, pool_acc, pool_reach, pool_scale, cand_a, cand_b, cand_self_link,
+            cand_mu2, cand_dsafe, d_ref, slack, path_slack, d_cand, iout[:k, ICOL_CAND],
+            fout[:k, COL_NORMAL:COL_NORMAL + 3], row_of)
+    return k, nr, worst, short, sw_worst, sw_short
 
 
 @njit
@@ -491,7 +513,7 @@ def cart_rows_step(theta, d, cos_alpha, sin_alpha, a, revolute, base, q, n_joint
                 d_cand[c] = dist
                 margin = np.inf
                 if cand_dsafe[c] < np.inf:
-                    margin = dist - check_target(cand_dsafe[c], d_ref[c], slack)
+                    margin = certain(dist, gap) - check_target(cand_dsafe[c], d_ref[c], slack)
                 fout[row, COL_DIST] = dist
                 fout[row, COL_GAP] = gap
                 for r in range(3):
@@ -638,3 +660,234 @@ def min_distance_batch(Q, theta, d, cos_alpha, sin_alpha, a, revolute, base, lin
                     b = dc
                     last_best = c
         best[bq] = b
+
+
+@njit
+def sweep_margin(q, dq, dh_d, dh_a, revolute, F, arm_link, arm_local, arm_radius, kind, half,
+                 rot, pos, pool_v, pool_w, pool_acc, pool_reach, pool_scale, cand_a, cand_b,
+                 cand_self_link, cand_mu2, cand_dsafe, d_ref, slack, path_slack, d_cand,
+                 row_cand, row_normal, row_of):
+    """Certified lower bound of every checked pair's distance along a straight joint path,
+    minus its target: returns ``(worst, short)``, the smallest margin and how many pairs may
+    end below their target somewhere on the path (conservative advancement, METHOD.md).
+
+    The path starts at q (n,), where the arm's frames are F (n + 1, 4, 4) and the pairs were
+    measured (``d_cand`` (P,) per candidate, inf where pruned; rows ``row_cand`` (k,) with
+    unit normals ``row_normal`` (k, 3) from the other side to the arm), and moves the joints
+    by ``dq`` (n,) (q + t dq, t in [0, 1]). The other side of a pair that is not the arm's
+    own is pool row ``cand_b``: it moves by ``pool_scale`` times ``pool_v`` (N, 3) and turns
+    by ``pool_scale`` times ``pool_w`` (N, 3) (rad) over the path, its points accelerating
+    by at most ``pool_scale^2 pool_acc`` (N,) and moving at most ``|pool_scale| pool_reach``
+    (N,) (all zero for a still obstacle; the scale: the path's share of the obstacle's
+    step, negative when the path runs back in time). A pair with a finite
+    ``cand_dsafe`` (P,) must keep its step's target :func:`check_target` (``d_ref`` (P,): its
+    distance where the step starts; a pair already closer than that keeps at least its own
+    bound here, and one more than RECOVERY_BAND closer, recovering from an overlap, is held
+    to "no worse" at the step's ends only) less ``path_slack``; the others are not checked.
+
+    For a point a of an arm primitive on link L the path's velocity is
+    a' = sum_j dq_j z_j x (a - o_j) (revolute; z_j for prismatic) and, with
+    W_j = sum_{revolute k < j} |dq_k| and rho_j >= |a - o_j| along the path,
+    |a''| <= A = sum_{revolute j} |dq_j| (2 W_j rho_j + V_j) + sum_{prismatic j} |dq_j| W_j,
+    V_j = sum_{k >= j} |dq_k| (rho_k or 1) (so |a'| <= V_0). A measured pair with normal n
+    then keeps, for every t, d(t) >= sep_n(t) >= min(sep_n^lin(0), sep_n^lin(1)) - (A_a +
+    A_b) / 2: sep_n is the support-function gap of both primitives along n, which bounds
+    the signed distance from below for any unit n, and sep_n^lin, the gap of the primitives
+    moved to first order (concave in t: a minimum of affine functions), lies above its chord.
+    A pruned pair's AABBs were at least mu apart: d(t) >= mu - V_a - V_b.
+    """
+    n = q.shape[0]
+    m = arm_link.shape[0]
+    P = cand_a.shape[0]
+    # per-joint prefix of the turning speeds and the links' lengths along the path
+    w_pre = np.zeros(n + 1)
+    seg = np.empty(n)
+    for j in range(n):
+        w_pre[j + 1] = w_pre[j] + (abs(dq[j]) if revolute[j] else 0.0)
+        if revolute[j]:
+            seg[j] = abs(dh_a[j]) + abs(dh_d[j])
+        else:
+            seg[j] = abs(dh_a[j]) + abs(dh_d[j] + q[j]) + abs(dq[j])
+    c_arm = np.empty((m, 3))
+    r_arm = np.empty((m, 3, 3))
+    v_arm = np.zeros((m, 3))
+    w_arm = np.zeros((m, 3))
+    acc = np.empty(m)
+    reach = np.empty(m)
+    for p in range(m):
+        L = arm_link[p]
+        W = F[L + 1]
+        Lp = arm_local[p]
+        for r in range(3):
+            for c in range(3):
+                r_arm[p, r, c] = W[r, 0] * Lp[0, c] + W[r, 1] * Lp[1, c] + W[r, 2] * Lp[2, c]
+            c_arm[p, r] = W[r, 0] * Lp[0, 3] + W[r, 1] * Lp[1, 3] + W[r, 2] * Lp[2, 3] + W[r, 3]
+        rho = arm_radius[p]
+        v_suf = 0.0
+        a_p = 0.0
+        for j in range(L, -1, -1):
+            rho += seg[j]
+            s = abs(dq[j])
+            if revolute[j]:
+                v_suf += s * rho
+                a_p += s * (2.0 * w_pre[j] * rho + v_suf)
+            else:
+                v_suf += s
+                a_p += s * w_pre[j]
+        acc[p] = a_p
+        reach[p] = v_suf
+        for j in range(L + 1):
+            z0, z1, z2 = F[j, 0, 2], F[j, 1, 2], F[j, 2, 2]
+            if revolute[j]:
+                e0 = c_arm[p, 0] - F[j, 0, 3]
+                e1 = c_arm[p, 1] - F[j, 1, 3]
+                e2 = c_arm[p, 2] - F[j, 2, 3]
+                v_arm[p, 0] += dq[j] * (z1 * e2 - z2 * e1)
+                v_arm[p, 1] += dq[j] * (z2 * e0 - z0 * e2)
+                v_arm[p, 2] += dq[j] * (z0 * e1 - z1 * e0)
+                w_arm[p, 0] += dq[j] * z0
+                w_arm[p, 1] += dq[j] * z1
+                w_arm[p, 2] += dq[j] * z2
+            else:
+                v_arm[p, 0] += dq[j] * z0
+                v_arm[p, 1] += dq[j] * z1
+                v_arm[p, 2] += dq[j] * z2
+    for c in range(P):
+        row_of[c] = -1
+    for i in range(row_cand.shape[0]):
+        row_of[row_cand[i]] = i
+    u = np.empty(3)
+    worst = np.inf
+    short = 0
+    for c in range(P):
+        if cand_dsafe[c] == np.inf or d_ref[c] < cand_dsafe[c] - slack - RECOVERY_BAND:
+            continue          # not checked; or recovering from deep, held at the ends only
+        a = cand_a[c]
+        b = cand_b[c]
+        own = cand_self_link[c] >= 0          # the other side is the arm's primitive b
+        if d_cand[c] == np.inf:
+            lb = math.sqrt(cand_mu2[c]) - reach[a] - (reach[b] if own else
+                                                      abs(pool_scale) * pool_reach[b])
+        else:
+            i = row_of[c]
+            nrm = (row_normal[i, 0], row_normal[i, 1], row_normal[i, 2])
+            ca = (c_arm[a, 0], c_arm[a, 1], c_arm[a, 2])
+            va = (v_arm[a, 0], v_arm[a, 1], v_arm[a, 2])
+            wa = (w_arm[a, 0], w_arm[a, 1], w_arm[a, 2])
+            if own:
+                cb = (c_arm[b, 0], c_arm[b, 1], c_arm[b, 2])
+                vb = (v_arm[b, 0], v_arm[b, 1], v_arm[b, 2])
+                wb = (w_arm[b, 0], w_arm[b, 1], w_arm[b, 2])
+                Rb = r_arm[b]
+                acc_b = acc[b]
+            else:
+                cb = (pos[b, 0], pos[b, 1], pos[b, 2])
+                vb = (pool_scale * pool_v[b, 0], pool_scale * pool_v[b, 1],
+                      pool_scale * pool_v[b, 2])
+                wb = (pool_scale * pool_w[b, 0], pool_scale * pool_w[b, 1],
+                      pool_scale * pool_w[b, 2])
+                Rb = rot[b]
+                acc_b = pool_scale * pool_scale * pool_acc[b]
+            Ra = r_arm[a]
+            now, sep = _sweep_gap(nrm, ca, va, wa, Ra, kind[a], half[a], cb, vb, wb, Rb,
+                                  kind[b], half[b], u)
+            # the witness normal is certified less well than the distance (by about
+            # sqrt(gap / d)), and a face or an edge turns that error into a loss of the
+            # gap: the normal snapped to the faces and edges it nearly is gives another bound
+            snapped = _snap_normal(nrm, Ra, kind[a], Rb, kind[b])
+            if snapped[0] != nrm[0] or snapped[1] != nrm[1] or snapped[2] != nrm[2]:
+                now2, sep2 = _sweep_gap(snapped, ca, va, wa, Ra, kind[a], half[a], cb, vb, wb,
+                                        Rb, kind[b], half[b], u)
+                now, sep = max(now, now2), max(sep, sep2)
+            lb = sep - 0.5 * (acc[a] + acc_b)
+        target = check_target(cand_dsafe[c], d_ref[c], slack)
+        if target < cand_dsafe[c] - slack and d_cand[c] < np.inf:
+            # recovering (closer than d_safe where the step starts): no worse than its bound
+            # here (an overlap's depth is an estimate, its bound along n may be lower)
+            target = min(target, now)
+        margin = lb - (target - path_slack)
+        if margin < worst:
+            worst = margin
+        if margin < 0.0:
+            short += 1
+    return worst, short
+
+
+#: A witness normal within this (sine of an angle) of a primitive's axis, or of the plane
+#: normal to it, is also tried snapped onto it (``sweep_margin``).
+SNAP = 1e-2
+
+
+@njit(inline="always")
+def _sweep_gap(n, ca, va, wa, Ra, kind_a, half_a, cb, vb, wb, Rb, kind_b, half_b, u):
+    """(sep(0), min(sep(0), sep(1))) along the unit direction n of two primitives (centres c,
+    world rotations R, moved by v and turned by w to first order over the path): sep(t) =
+    min of n . x over side a - max of n . x over side b, the primitives moved to first order
+    (:func:`sweep_margin`)."""
+    n0, n1, n2 = n
+    lo0 = n0 * ca[0] + n1 * ca[1] + n2 * ca[2]
+    lo1 = lo0 + n0 * va[0] + n1 * va[1] + n2 * va[2]
+    lo0 -= _world_support(kind_a, half_a, Ra, -n0, -n1, -n2, u)
+    lo1 -= _world_support(kind_a, half_a, Ra, -(n0 + n1 * wa[2] - n2 * wa[1]),
+                          -(n1 + n2 * wa[0] - n0 * wa[2]), -(n2 + n0 * wa[1] - n1 * wa[0]), u)
+    hi0 = n0 * cb[0] + n1 * cb[1] + n2 * cb[2]
+    hi1 = hi0 + n0 * vb[0] + n1 * vb[1] + n2 * vb[2]
+    hi0 += _world_support(kind_b, half_b, Rb, n0, n1, n2, u)
+    hi1 += _world_support(kind_b, half_b, Rb, n0 + n1 * wb[2] - n2 * wb[1],
+                          n1 + n2 * wb[0] - n0 * wb[2], n2 + n0 * wb[1] - n1 * wb[0], u)
+    return lo0 - hi0, min(lo0 - hi0, lo1 - hi1)
+
+
+@njit(inline="always")
+def _snap_normal(n, Ra, kind_a, Rb, kind_b):
+    """n (unit 3-tuple) made exactly parallel to a face normal it is within SNAP of, else
+    exactly normal to the (at most two) edge directions it is nearly normal to: the frame
+    axes of a box, the axis of a cylinder (a ball has none)."""
+    n0, n1, n2 = n
+    # up to two directions n is nearly normal to, orthonormalised
+    m = 0
+    b00 = b01 = b02 = b10 = b11 = b12 = 0.0
+    for side in range(2):
+        R = Ra if side == 0 else Rb
+        kd = kind_a if side == 0 else kind_b
+        if kd == BALL:
+            continue
+        for k in range(3):
+            if kd == CYLINDER and k < 2:
+                continue
+            e0, e1, e2 = R[0, k], R[1, k], R[2, k]
+            c = n0 * e0 + n1 * e1 + n2 * e2
+            if abs(c) > 1.0 - 0.5 * SNAP * SNAP and kd == BOX:
+                sg = 1.0 if c > 0.0 else -1.0
+                return sg * e0, sg * e1, sg * e2
+            if abs(c) < SNAP and m < 2:
+                if m == 1:
+                    p = e0 * b00 + e1 * b01 + e2 * b02
+                    e0, e1, e2 = e0 - p * b00, e1 - p * b01, e2 - p * b02
+                r = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+                if r < SNAP:
+                    continue                       # parallel to the first: nothing new
+                if m == 0:
+                    b00, b01, b02 = e0 / r, e1 / r, e2 / r
+                else:
+                    b10, b11, b12 = e0 / r, e1 / r, e2 / r
+                m += 1
+    if m == 0:
+        return n0, n1, n2
+    c = n0 * b00 + n1 * b01 + n2 * b02
+    n0, n1, n2 = n0 - c * b00, n1 - c * b01, n2 - c * b02
+    if m == 2:
+        c = n0 * b10 + n1 * b11 + n2 * b12
+        n0, n1, n2 = n0 - c * b10, n1 - c * b11, n2 - c * b12
+    r = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+    return n0 / r, n1 / r, n2 / r
+
+
+@njit(inline="always")
+def _world_support(kind, half, R, u0, u1, u2, work):
+    """max over the centred primitive (type ``kind``, ``half``, world rotation R (3, 3)) of
+    u . x for the world direction u: its local support at R^T u."""
+    work[0] = R[0, 0] * u0 + R[1, 0] * u1 + R[2, 0] * u2
+    work[1] = R[0, 1] * u0 + R[1, 1] * u1 + R[2, 1] * u2
+    work[2] = R[0, 2] * u0 + R[1, 2] * u1 + R[2, 2] * u2
+    return support_local(kind, half, work)

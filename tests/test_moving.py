@@ -1,0 +1,162 @@
+"""Moving obstacles (issue 19): ``ud.MovingObstacle`` wherever an obstacle goes.
+
+References, independent of the controller's engine: each arm primitive against the obstacle
+placed at its pose at the step's time, measured with ``ud.distance`` at a tight tolerance
+(the truth a reported distance is compared with; a reported distance above it would be
+stale or wrong).
+"""
+
+import numpy as np
+import pytest
+
+import uaibot_davinci as ud
+
+D_SAFE = 0.01
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return ud.scenes.thesis()
+
+
+def _approaching(arm, q, speed, stop=3.0, away=0.08):
+    """A 4 cm cube ``away`` m from the tool's tip, moving towards it at ``speed`` m/s until
+    ``stop`` s, then still."""
+    tip = arm.fkm(q)[:3, 3]
+    start = tip + np.array([0.0, -away, 0.0])
+    u = np.array([0.0, 1.0, 0.0])
+    cube = ud.Box(ud.trn(start), 0.04, 0.04, 0.04)
+    return ud.MovingObstacle(cube, lambda t: ud.trn(start + speed * min(t, stop) * u),
+                             name="cube")
+
+
+def _true_min(arm, q, obstacle, t, dt):
+    o = obstacle.primitive_at(t, dt)
+    return min(ud.distance(p, o, tol=1e-10).distance for link in arm.primitives(q)
+               for p in link)
+
+
+@pytest.mark.parametrize("speed", [0.02, 0.05])
+def test_a_holding_arm_keeps_d_safe_from_a_box_coming_at_it(scene, speed):
+    arm, q0 = scene.arm, scene.q_start
+    cube = _approaching(arm, q0, speed)
+    dt = 0.1
+    ctrl = ud.QPController(arm, target=arm.fkm(q0), obstacles=[cube], chest=scene.chest)
+    res = ctrl.run(q0, dt=dt, max_steps=60)
+    assert res.steps == 60                  # it holds on while the cube moves (no early end)
+    Q = np.vstack([res.q, res.q_final[None]])
+    truth = np.array([_true_min(arm, q, cube, k * dt, dt) for k, q in enumerate(Q)])
+    assert truth.min() >= D_SAFE - 1e-4
+    assert truth.min() < D_SAFE + 2e-3      # the cube did push it (the rows were active)
+    reported = res.min_dist_external
+    finite = np.isfinite(reported)
+    assert finite.all()
+    assert np.max(reported - truth[:-1]) <= 1e-6        # never stale
+    # along every step's path too: the arm moves while the cube moves (5 points a step)
+    s = np.linspace(0.0, 1.0, 5)
+    along = min(_true_min(arm, Q[k] + si * (Q[k + 1] - Q[k]), cube, (k + si) * dt, dt)
+                for k in range(0, len(Q) - 1, 3) for si in s)
+    assert along >= D_SAFE - 1e-4
+
+
+def test_an_obstacle_faster_than_the_arm_is_reported(scene):
+    """A cube at 3 m/s: no speed the arm may take gets it away; the step is softened and
+    names the cube's pair."""
+    arm, q0 = scene.arm, scene.q_start
+    cube = _approaching(arm, q0, 3.0)
+    ctrl = ud.QPController(arm, target=arm.fkm(q0), obstacles=[cube])
+    res = ctrl.step(q0, dt=0.1, t=0.0)
+    assert res.softened
+    assert any(v["family"] == "external" and v["obstacle"] == 0 for v in res.violations)
+
+
+def test_a_pose_table_is_the_same_obstacle_as_its_function(scene):
+    arm, q0 = scene.arm, scene.q_start
+    cube = _approaching(arm, q0, 0.05)
+    dt = 0.1
+    table = ud.MovingObstacle(cube.primitive, np.stack([cube.htm_at(k * dt, dt)
+                                                        for k in range(40)]))
+    runs = [ud.QPController(arm, target=arm.fkm(q0), obstacles=[o]).run(q0, dt=dt,
+                                                                        max_steps=40)
+            for o in (cube, table)]
+    # (the table's pose k + 1 is pose((k + 1) dt), the function's pose(k dt + dt): they
+    # differ in the last bit, which a long run amplifies)
+    np.testing.assert_allclose(runs[0].q[:6], runs[1].q[:6], atol=1e-9)
+    np.testing.assert_allclose(runs[0].q, runs[1].q, atol=1e-3)
+    for k in range(40):
+        np.testing.assert_array_equal(table.htm_at(k * dt, dt), cube.htm_at(k * dt, dt))
+    # past the table's end its last pose holds
+    np.testing.assert_array_equal(table.htm_at(100.0, dt), cube.htm_at(39 * dt, dt))
+
+
+def test_a_pose_set_between_steps_is_measured_fresh(scene):
+    """A user's loop that moves a still obstacle between step() calls: each step's reported
+    distance is the new pose's, not the last step's check."""
+    arm, q0 = scene.arm, scene.q_start
+    tip = arm.fkm(q0)[:3, 3]
+    wall = ud.Box(ud.trn(tip + [0.0, -0.1, 0.0]), 0.2, 0.02, 0.2)
+    ctrl = ud.QPController(arm, target=arm.fkm(q0), obstacles=[wall])
+    fam = ctrl.distances.families[0]
+    q = q0.copy()
+    for k in range(8):
+        moved = wall.moved(ud.trn([0.0, 0.01 * k, 0.0]))
+        ctrl.distances.update_static(fam, [moved])
+        res = ctrl.step(q, dt=0.1)
+        truth = min(ud.distance(p, moved, tol=1e-10).distance
+                    for link in arm.primitives(q) for p in link)
+        assert res.min_dist["external"] == pytest.approx(truth, abs=1e-6)
+        q = q + 0.1 * res.qdot
+
+
+def test_four_arms_take_moving_obstacles():
+    sc = ud.scenes.four_arms()
+    cart = sc.davinci
+    arm = cart.arms[1]
+    cube = _approaching(arm, sc.q_start[1], 0.05, away=0.12)
+    assert _true_min(arm, sc.q_start[1], cube, 0.0, 0.1) > 0.03
+    targets = [arm_.fkm(q) for arm_, q in zip(cart.arms, sc.q_start)]
+    ctrl = ud.MultiArmController(cart.arms, targets, obstacles=list(sc.obstacles) + [cube],
+                                 chest=sc.chest)
+    dt = 0.1
+    res = ctrl.run(sc.q_start, dt=dt, max_steps=40)
+    run = res.runs[1]
+    Q = np.vstack([run.q, run.q_final[None]])
+    truth = np.array([_true_min(arm, q, cube, k * dt, dt) for k, q in enumerate(Q)])
+    assert truth.min() >= D_SAFE - 1e-4
+    rep = run.min_dist_external
+    assert np.max(rep - np.minimum(truth[:-1], rep)) <= 1e-6
+    # the reported closest obstacle is the cube whenever it is the closest
+    near = truth[:-1] < 0.05
+    assert near.any()
+    np.testing.assert_allclose(rep[near], truth[:-1][near], atol=1e-6)
+
+
+def test_moving_obstacle_arguments_are_checked():
+    box = ud.Box(np.eye(4), 0.1, 0.1, 0.1)
+    with pytest.raises(TypeError, match="primitive"):
+        ud.MovingObstacle("box", lambda t: np.eye(4))
+    with pytest.raises(ValueError, match=r"\(T, 4, 4\)"):
+        ud.MovingObstacle(box, np.eye(4))
+    with pytest.raises(ValueError, match="rigid"):
+        ud.MovingObstacle(box, np.full((3, 4, 4), 2.0))
+    with pytest.raises(ValueError, match="pose"):
+        ud.MovingObstacle(box, lambda t: np.zeros((3, 3)))
+    with pytest.raises(ValueError, match="raised"):
+        ud.MovingObstacle(box, lambda t: 1 / 0)
+
+
+def test_the_page_draws_it_where_it_is(scene):
+    arm, q0 = scene.arm, scene.q_start
+    cube = _approaching(arm, q0, 0.05)
+    res = ud.QPController(arm, target=arm.fkm(q0), obstacles=[cube]).run(q0, dt=0.1,
+                                                                         max_steps=10)
+    sim = ud.Simulation([scene.davinci, cube])
+    sim.record(res)
+    data = sim.scene_data()
+    mine = [b for b in data["bodies"] if b.get("own") == "cube"]
+    assert len(mine) == 1 and mine[0]["p"][0] == 1           # a moving body
+    from uaibot_davinci.render._encoding import load_scene_data
+    loaded = load_scene_data(sim.to_html())
+    poses = loaded["moving"][:, mine[0]["p"][1]]            # (F, 3, 4)
+    for k, t in enumerate(sim.times):
+        np.testing.assert_allclose(poses[k], cube.htm_at(t, 0.1)[:3], atol=1e-6)
