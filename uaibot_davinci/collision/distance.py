@@ -36,10 +36,13 @@ stops when it is itself certified: a pair's answer does not depend on the other 
 batch, and one hard pair does not keep the others iterating.
 
 Intersecting pairs (alternating projections reach a common point, upper bound <= tol) get
-``dist = 0``, ``intersecting = True`` and a penetration-direction estimate as ``normal``: the
-direction, among the face axes of both primitives, their pairwise cross products and the
-centre-to-centre direction, along which A must move least to stop overlapping B (the
-separating-axis test; exact for two boxes, an estimate otherwise).
+``intersecting = True``, a signed ``dist``, minus the penetration depth (the shortest
+translation of A that separates the pair), and the direction of that translation as
+``normal`` (``kernels._penetration``): exact for a pair with a ball (the ball's radius minus
+the signed distance of its centre to the other primitive) and for two boxes (the separating
+axes); for a pair with a cylinder the smallest translation a search over directions finds,
+an upper bound of the depth (so ``dist`` is never optimistic) that ``docs/method.md``
+measures against an independent certified search.
 """
 
 from __future__ import annotations
@@ -74,14 +77,16 @@ class PairDistances:
             ``normal . (point_b - point_a)`` is the depth).
         normal: (k, 3) unit vector from point_b to point_a: moving a along it increases the
             distance (the gradient of ``dist`` w.r.t. point_a). For intersecting pairs the
-            direction a leaves b along (exact for two boxes, the best found otherwise).
+            direction a leaves b along (exact with a ball or for two boxes, the best found
+            otherwise).
         iterations: (k,) iterations used: each one B-then-A sweep, plus the sweep of a
             Newton candidate when the plain sweep did not certify the pair.
         converged: (k,) True when the certified error bound reached ``tol``.
         intersecting: (k,) True when the primitives overlap (or are closer than ``tol``).
         gap: (k,) certified bound on the error of ``dist`` (upper minus lower bound), m; for
-            an intersecting pair 0 for two boxes (exact depth) and inf otherwise (the depth
-            is an estimate: an upper bound, so ``dist`` is never optimistic).
+            an intersecting pair 0 when its depth is exact (a pair with a ball, two boxes)
+            and inf for a pair with a cylinder (its depth is the best found, an upper
+            bound, so ``dist`` is never optimistic).
     """
 
     dist: np.ndarray
@@ -126,9 +131,11 @@ def distance_pairs(a: PrimitiveArrays, b: PrimitiveArrays, warm_a: Any = None,
         tol: certified accuracy, m (see ``options``): a pair stops when the gap between its
             upper bound (the distance of its closest feasible pair) and its dual lower
             bound is <= tol, so ``|dist - exact| <= tol`` for converged pairs. Pairs closer
-            than tol count as intersecting. At least ``options.TOL_FLOOR``.
-        max_iter: maximum number of iterations; pairs not certified by then have
-            ``converged = False`` and their best (upper-bound) answer.
+            than tol count as intersecting. In [``options.TOL_FLOOR``, ``options.TOL_CEIL``]
+            (1e-12 to 1e-3 m).
+        max_iter: maximum number of iterations (1 to ``options.MAX_ITER_CEIL``); pairs not
+            certified by then have ``converged = False`` and their best (upper-bound)
+            answer.
 
     Returns:
         :class:`PairDistances`.

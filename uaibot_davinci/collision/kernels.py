@@ -29,13 +29,16 @@ a pair's answer never depends on the other pairs of its batch.
 # CHECKLIST: to add a primitive type (a capsule, say), touch every one of these places:
 #   1. types.py: a new type code (CAPSULE = 3), N_TYPES and TYPE_NAMES.
 #   2. this file: _capsule_project, _capsule_project_jac, _capsule_support,
-#      _capsule_support_point, _capsule_extent (next to the other types, same signatures:
-#      tuples in, tuples out), and a branch for the new code in each of _project,
-#      _project_jac, _support, _support_point and _extent (the array wrappers
+#      _capsule_support_point, _capsule_support_jac, _capsule_signed_distance,
+#      _capsule_extent (next to the other types, same signatures: tuples in, tuples out),
+#      and a branch for the new code in each of _project, _project_jac, _support,
+#      _support_point, _support_jac, _signed_distance and _extent (the array wrappers
 #      project_local, project_local_jac, support_local, aabb_extent call those).
-#   3. this file, _sat_candidate: the separating-axis candidates of an overlapping pair. A
-#      capsule's axis is one of its frame axes (already candidates); a type whose faces are
-#      not normal to its frame axes (a prism, say) needs its face normals added there.
+#   3. this file, _sat_candidate and _penetration: the separating-axis candidates of an
+#      overlapping pair and the kink circles of its support function (the great circles
+#      orthogonal to a box's axes, to a cylinder's axis). A capsule's axis is one of its
+#      frame axes (already candidates; its support function has no kink); a type whose
+#      faces are not normal to its frame axes (a prism, say) needs its face normals added.
 #   4. primitives.py: the user class (constructor, its packed ``half``, moved, repr), the
 #      isinstance tuples, pack() and PrimitiveArrays.to_objects(); _checks.py takes any code
 #      below N_TYPES.
@@ -68,20 +71,26 @@ MU_UP = 4.0
 #: A pair whose best pair of points came from a Newton step stops only when its gap is at
 #: most NEWTON_TOL * tol (a certified distance does not certify the witness direction).
 NEWTON_TOL = 1e-2
-#: The penetration search on the sphere stops when its step (radians) falls below this, or
-#: after PENETRATION_MAX_ITER steps.
-PENETRATION_STEP_MIN = 1e-6
-PENETRATION_MAX_ITER = 40
+#: The penetration search of a pair with a cylinder (see _penetration). Its local search on
+#: the sphere (_descend) takes steps of at most PENETRATION_STEP radians and stops when a
+#: step falls below PENETRATION_STEP_MIN, or after PENETRATION_MAX_ITER steps.
+PENETRATION_STEP = 0.25
+PENETRATION_STEP_MIN = 1e-10
+PENETRATION_MAX_ITER = 16
 #: Directions spread evenly on the sphere (a Fibonacci lattice) where the penetration search
-#: of a pair with a curved primitive also starts, and how many of the best starts it follows.
+#: also starts, and how many of the best starts (among them and the separating axes) the
+#: local search follows.
 _K = np.arange(96) + 0.5
 _Z = 1.0 - 2.0 * _K / 96
 PENETRATION_SEEDS = np.column_stack((np.sqrt(1.0 - _Z * _Z) * np.cos(np.pi * (1 + 5 ** 0.5) * _K),
                                      np.sqrt(1.0 - _Z * _Z) * np.sin(np.pi * (1 + 5 ** 0.5) * _K),
                                      _Z))
 PENETRATION_STARTS = 2
-#: Tangent directions a round of the local search tries, besides the gradient's.
-DESCENT_DIRECTIONS = 6
+#: Along each kink circle (_kink_circle): evenly spaced samples, how many of the best are
+#: refined by a golden-section search, and the arc (radians) at which that search stops.
+CIRCLE_SAMPLES = 24
+CIRCLE_STARTS = 2
+CIRCLE_ANGLE_TOL = 1e-9
 #: Smallest length of a direction used as a normal (below it the direction is noise).
 _TINY = 1e-300
 #: Separating-axis candidates shorter than this (parallel axes' cross product, coincident
@@ -119,6 +128,32 @@ def _box_support_point(h, n):
     """A point of the box where ``n . x`` is largest: ``half_i sign(n_i)`` (the centre of
     the face or edge where n has zero components)."""
     return (h[0] * _sign(n[0]), h[1] * _sign(n[1]), h[2] * _sign(n[2]))
+
+
+@njit
+def _box_support_jac(h, n):
+    """Jacobian of :func:`_box_support_point` in n: zero (the point is piecewise constant;
+    its jumps, where some n_i = 0, are the support function's kinks)."""
+    return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+@njit
+def _box_signed_distance(h, x):
+    """Signed distance of the local point ``x`` to the box (negative inside) and the outward
+    unit normal at the box's nearest boundary point. Outside: ``|x - P(x)|``; inside: minus
+    the smallest margin ``half_i - |x_i|`` (the nearest face), exact."""
+    p = _box_project(h, x)
+    d = (x[0] - p[0], x[1] - p[1], x[2] - p[2])
+    length = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+    if length > 0.0:
+        return length, (d[0] / length, d[1] / length, d[2] / length)
+    i = 0
+    margin = h[0] - abs(x[0])
+    for k in (1, 2):
+        if h[k] - abs(x[k]) < margin:
+            i, margin = k, h[k] - abs(x[k])
+    s = -1.0 if x[i] < 0.0 else 1.0
+    return -margin, (s if i == 0 else 0.0, s if i == 1 else 0.0, s if i == 2 else 0.0)
 
 
 @njit
@@ -177,6 +212,41 @@ def _cylinder_support_point(h, n):
 
 
 @njit
+def _cylinder_support_jac(h, n):
+    """Jacobian of :func:`_cylinder_support_point` in n: the rim point turns with the radial
+    part m = n_xy / |n_xy|, ``(r / |n_xy|) (I - m m^T)`` on the local xy block, zero along
+    z (the cap it is on changes only at n_z = 0, a kink); zero on the axis (a kink)."""
+    rho = math.sqrt(n[0] * n[0] + n[1] * n[1])
+    if rho <= _TINY:
+        return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    s = h[0] / rho
+    m0, m1 = n[0] / rho, n[1] / rho
+    return (s * (1.0 - m0 * m0), -s * m0 * m1, 0.0,
+            -s * m0 * m1, s * (1.0 - m1 * m1), 0.0,
+            0.0, 0.0, 0.0)
+
+
+@njit
+def _cylinder_signed_distance(h, x):
+    """Signed distance of the local point ``x`` to the cylinder (negative inside) and the
+    outward unit normal at its nearest boundary point. Outside: ``|x - P(x)|``; inside:
+    minus the smaller of the margins to the side, ``r - |x_xy|``, and to the nearer cap,
+    ``h/2 - |x_z|``, exact (a point on the axis leaves the side along local x)."""
+    p = _cylinder_project(h, x)
+    d = (x[0] - p[0], x[1] - p[1], x[2] - p[2])
+    length = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+    if length > 0.0:
+        return length, (d[0] / length, d[1] / length, d[2] / length)
+    rho = math.sqrt(x[0] * x[0] + x[1] * x[1])
+    side, cap = h[0] - rho, h[2] - abs(x[2])
+    if side < cap:
+        if rho > 0.0:
+            return -side, (x[0] / rho, x[1] / rho, 0.0)
+        return -side, (1.0, 0.0, 0.0)
+    return -cap, (0.0, 0.0, -1.0 if x[2] < 0.0 else 1.0)
+
+
+@njit
 def _cylinder_extent(h, R):
     """World AABB half extents: ``r sqrt(R_i0^2 + R_i1^2) + (h/2) |R_i2|`` along axis i."""
     return (h[0] * math.sqrt(R[0] * R[0] + R[1] * R[1]) + h[2] * abs(R[2]),
@@ -226,6 +296,29 @@ def _ball_support_point(h, n):
 
 
 @njit
+def _ball_support_jac(h, n):
+    """Jacobian of :func:`_ball_support_point` in n: ``(r / |n|) (I - m m^T)``, m = n / |n|."""
+    rho = math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+    if rho <= _TINY:
+        return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    s = h[0] / rho
+    m0, m1, m2 = n[0] / rho, n[1] / rho, n[2] / rho
+    return (s * (1.0 - m0 * m0), -s * m0 * m1, -s * m0 * m2,
+            -s * m1 * m0, s * (1.0 - m1 * m1), -s * m1 * m2,
+            -s * m2 * m0, -s * m2 * m1, s * (1.0 - m2 * m2))
+
+
+@njit
+def _ball_signed_distance(h, x):
+    """Signed distance of the local point ``x`` to the ball, ``|x| - r``, and the outward
+    unit normal ``x / |x|`` (local z for the centre)."""
+    rho = math.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2])
+    if rho > 0.0:
+        return rho - h[0], (x[0] / rho, x[1] / rho, x[2] / rho)
+    return -h[0], (0.0, 0.0, 1.0)
+
+
+@njit
 def _ball_extent(h, R):
     """World AABB half extents: the radius along every axis."""
     return h[0], h[0], h[0]
@@ -271,6 +364,28 @@ def _support_point(kind, h, n):
     if kind == CYLINDER:
         return _cylinder_support_point(h, n)
     return _ball_support_point(h, n)
+
+
+@njit
+def _support_jac(kind, h, n):
+    """Jacobian (9-tuple) of :func:`_support_point` in the local direction ``n``: the
+    Hessian of the support function, where it is smooth."""
+    if kind == BOX:
+        return _box_support_jac(h, n)
+    if kind == CYLINDER:
+        return _cylinder_support_jac(h, n)
+    return _ball_support_jac(h, n)
+
+
+@njit
+def _signed_distance(kind, h, x):
+    """Signed distance (negative inside) of the local point ``x`` to primitive (``kind``,
+    ``h``) and the outward unit normal at its nearest boundary point, both exact."""
+    if kind == BOX:
+        return _box_signed_distance(h, x)
+    if kind == CYLINDER:
+        return _cylinder_signed_distance(h, x)
+    return _ball_signed_distance(h, x)
 
 
 @njit
@@ -342,6 +457,13 @@ def project_local_jac(kind, half, x, out, J):
     for i in range(3):
         for j in range(3):
             J[i, j] = jac[3 * i + j]
+
+
+@njit(inline="always")
+def support(kind, h, n):
+    """Centred support function ``max_{x in P} n . x`` for a local direction ``n`` and the
+    packed half sizes ``h`` (3-tuples: no array, for per-pair loops)."""
+    return _support(kind, h, n)
 
 
 @njit
@@ -660,66 +782,158 @@ def _separation(kind_a, half_a, kind_b, half_b, R, c, n):
 
 
 @njit
+def _on_arc(p, q, a):
+    """``cos(a) p + sin(a) q``: the point at angle ``a`` of the great circle through the
+    orthonormal p, q."""
+    ca, sa = math.cos(a), math.sin(a)
+    return ca * p[0] + sa * q[0], ca * p[1] + sa * q[1], ca * p[2] + sa * q[2]
+
+
+@njit
+def _arc_min(kind_a, half_a, kind_b, half_b, R, c, p, q, lo, hi):
+    """Golden-section search for the smallest :func:`_separation` on the arc
+    ``_on_arc(p, q, a)``, a in [lo, hi], down to CIRCLE_ANGLE_TOL radians. Returns (t, n)
+    at the best direction it evaluated (a separating translation, whatever the arc's
+    shape)."""
+    g = 0.6180339887498949                        # (sqrt(5) - 1) / 2
+    a1, a2 = hi - g * (hi - lo), lo + g * (hi - lo)
+    n1, n2 = _on_arc(p, q, a1), _on_arc(p, q, a2)
+    t1 = _separation(kind_a, half_a, kind_b, half_b, R, c, n1)
+    t2 = _separation(kind_a, half_a, kind_b, half_b, R, c, n2)
+    while hi - lo > CIRCLE_ANGLE_TOL:
+        if t1 < t2:                               # the minimum is in [lo, a2]
+            hi, a2, n2, t2 = a2, a1, n1, t1
+            a1 = hi - g * (hi - lo)
+            n1 = _on_arc(p, q, a1)
+            t1 = _separation(kind_a, half_a, kind_b, half_b, R, c, n1)
+        else:                                     # in [a1, hi]
+            lo, a1, n1, t1 = a1, a2, n2, t2
+            a2 = lo + g * (hi - lo)
+            n2 = _on_arc(p, q, a2)
+            t2 = _separation(kind_a, half_a, kind_b, half_b, R, c, n2)
+    if t1 < t2:
+        return t1, n1
+    return t2, n2
+
+
+@njit
+def _kink_circle(kind_a, half_a, kind_b, half_b, R, c, axis):
+    """Smallest :func:`_separation` on the great circle of the directions orthogonal to the
+    unit ``axis`` (A-local): a box's support function has a kink where n is orthogonal to
+    one of its axes, a cylinder's where n is orthogonal to its axis, and the way out of a
+    pair often lies on such a circle (a face of the Minkowski difference that is flat in
+    one direction: a box edge against a cylinder's side, say). CIRCLE_SAMPLES evenly spaced
+    directions, then a golden-section search (:func:`_arc_min`) between the neighbours of
+    each of the best CIRCLE_STARTS. Returns (t, n)."""
+    p, q = _tangent_basis(axis)
+    step = 2.0 * math.pi / CIRCLE_SAMPLES
+    ts = np.empty(CIRCLE_SAMPLES)
+    for k in range(CIRCLE_SAMPLES):
+        ts[k] = _separation(kind_a, half_a, kind_b, half_b, R, c, _on_arc(p, q, k * step))
+    order = np.argsort(ts)
+    best, n_best = np.inf, axis
+    for s in range(CIRCLE_STARTS):
+        a = order[s] * step
+        t, n = _arc_min(kind_a, half_a, kind_b, half_b, R, c, p, q, a - step, a + step)
+        if t < best:
+            best, n_best = t, n
+    return best, n_best
+
+
+@njit
 def _descend(kind_a, half_a, kind_b, half_b, R, c, n, t):
-    """Local search on the sphere from the unit direction n (with t = t(n)) for a smaller
-    :func:`_separation`: each round tries a step down the tangent part of its gradient
-    ``s_A(n) + R^T s_B(R n) + c`` (support points s) and a step along tangent directions (t is
-    not smooth where a box's support point jumps; a pattern search still descends there:
-    DESCENT_DIRECTIONS around n, turned by half their spacing every other round),
-    doubling the step on success and halving it on failure. Returns (t, n, rounds)."""
-    step = 0.25                                      # radians, roughly
+    """Local search for a smaller :func:`_separation` t from the unit direction n (t = t(n)):
+    Newton's method on the sphere, for the smooth parts of t (two cylinders' rims, say).
+
+    In the tangent basis (u, v) of n, the gradient of t is the tangent part of
+    ``x = s_A(n) + R^T s_B(R n) + c`` (support points s), and its Hessian the tangent block of
+    ``D_A(n) + R^T D_B(R n) R - t I`` (D: the support points' Jacobians, :func:`_support_jac`;
+    ``- t I``: the sphere's curvature). Where that Hessian is not positive definite (a
+    direction in which t is flat or concave: its minimum there lies on a kink, which
+    :func:`_kink_circle` searches) the step goes down the gradient instead. A step is at most
+    PENETRATION_STEP radians and is halved until t decreases; the search stops when it falls
+    below PENETRATION_STEP_MIN (converged, or nothing better nearby) or after
+    PENETRATION_MAX_ITER steps. Returns (t, n, steps)."""
     it = 0
-    while step > PENETRATION_STEP_MIN and it < PENETRATION_MAX_ITER:
+    step = PENETRATION_STEP                      # the next gradient step's length
+    while it < PENETRATION_MAX_ITER:
         it += 1
-        gb = _mul_t(R, _support_point(kind_b, half_b, _mul(R, n)))
-        ga = _support_point(kind_a, half_a, n)
-        g = (ga[0] + gb[0] + c[0], ga[1] + gb[1] + c[1], ga[2] + gb[2] + c[2])
-        gn = _dot(g, n)
-        tang = (g[0] - gn * n[0], g[1] - gn * n[1], g[2] - gn * n[2])
+        m = _mul(R, n)
+        sa, sb = _support_point(kind_a, half_a, n), _mul_t(R, _support_point(kind_b, half_b, m))
+        x = (sa[0] + sb[0] + c[0], sa[1] + sb[1] + c[1], sa[2] + sb[2] + c[2])
+        ja = _support_jac(kind_a, half_a, n)
+        jb = _matmul(_transpose(R), _matmul(_support_jac(kind_b, half_b, m), R))
+        D = (ja[0] + jb[0], ja[1] + jb[1], ja[2] + jb[2], ja[3] + jb[3], ja[4] + jb[4],
+             ja[5] + jb[5], ja[6] + jb[6], ja[7] + jb[7], ja[8] + jb[8])
         u, v = _tangent_basis(n)
-        improved = False
-        for k in range(DESCENT_DIRECTIONS + 1):
-            if k == 0:
-                tl = _norm(tang)
-                if tl <= 1e-15 * (abs(gn) + 1.0):
-                    continue
-                d = (-tang[0] / tl, -tang[1] / tl, -tang[2] / tl)
-            else:                                   # directions around n, turned each round
-                ang = 2.0 * math.pi * (k - 1 + 0.5 * (it % 2)) / DESCENT_DIRECTIONS
-                ca, sa = math.cos(ang), math.sin(ang)
-                d = (ca * u[0] + sa * v[0], ca * u[1] + sa * v[1], ca * u[2] + sa * v[2])
-            trial = (n[0] + step * d[0], n[1] + step * d[1], n[2] + step * d[2])
-            tr = _norm(trial)
-            trial = (trial[0] / tr, trial[1] / tr, trial[2] / tr)
+        gu, gv = _dot(u, x), _dot(v, x)
+        du, dv = _mul(D, u), _mul(D, v)
+        huu, huv, hvv = _dot(u, du) - t, _dot(u, dv), _dot(v, dv) - t
+        det = huu * hvv - huv * huv
+        if huu > 0.0 and det > 0.0:               # Newton: w = -H^-1 g
+            wu, wv = -(hvv * gu - huv * gv) / det, -(huu * gv - huv * gu) / det
+        else:                                     # down the gradient
+            gl = math.sqrt(gu * gu + gv * gv)
+            if gl <= _TINY:
+                break
+            wu, wv = -step * gu / gl, -step * gv / gl
+        wl = math.sqrt(wu * wu + wv * wv)
+        if wl > PENETRATION_STEP:
+            wu, wv, wl = wu * PENETRATION_STEP / wl, wv * PENETRATION_STEP / wl, PENETRATION_STEP
+        moved = False
+        while wl > PENETRATION_STEP_MIN:
+            trial = (n[0] + wu * u[0] + wv * v[0], n[1] + wu * u[1] + wv * v[1],
+                     n[2] + wu * u[2] + wv * v[2])
+            tl = _norm(trial)
+            trial = (trial[0] / tl, trial[1] / tl, trial[2] / tl)
             tt = _separation(kind_a, half_a, kind_b, half_b, R, c, trial)
             if tt < t:
-                t = tt
-                n = trial
-                improved = True
+                t, n, moved = tt, trial, True
+                step = min(2.0 * wl, PENETRATION_STEP)
                 break
-        step = min(2.0 * step, 0.5) if improved else 0.5 * step
+            wu, wv, wl = 0.5 * wu, 0.5 * wv, 0.5 * wl
+        if not moved:
+            break
     return t, n, it
 
 
 @njit
-def _penetration(kind_a, half_a, kind_b, half_b, R, c):
+def _penetration(kind_a, half_a, kind_b, half_b, R, c, common):
     """Penetration depth of an overlapping pair and the direction A leaves along: the
     smallest translation ``t(n)`` (:func:`_separation`) over unit directions n.
 
-    First the separating-axis candidates (:func:`_sat_candidate`, both signs): for two
-    boxes the minimum over them is the exact depth (the faces of their Minkowski difference
-    are normal to the face normals and the edge cross products). A pair with a curved
-    primitive has its way out between those, and t has a local minimum per face of the
-    Minkowski difference: the candidates and PENETRATION_SEEDS directions spread on the
-    sphere are evaluated, and a local search (:func:`_descend`) runs from the best
-    PENETRATION_STARTS of them. Every direction gives a translation that separates the
-    pair, so the result is an upper bound of the depth (never an optimistic distance); on
-    300 random overlapping pairs it was within 3 % of an independent dense search (0.8 % at
-    the 99th percentile), at about 30 us a pair. (An expanding-polytope search on the
-    Minkowski difference would make it exact; not done.)
-    Returns ``(depth, n, rounds)``, n an A-local unit vector (pointing from B towards A)."""
+    - With a ball, in closed form: A ball of radius r and centre o clears a convex set C
+      exactly when the distance of o to C reaches r, so the depth is ``r - sd_C(o)`` with
+      sd_C the signed distance (negative inside, :func:`_signed_distance`, exact for every
+      type), along C's outward normal at o's nearest boundary point. Exact.
+    - Two boxes: the separating-axis candidates (:func:`_sat_candidate`, both signs): the
+      faces of their Minkowski difference are normal to those, so their minimum is exact.
+    - With a cylinder: t is smooth but for kinks on the great circles orthogonal to a box
+      axis or a cylinder axis, so its minimum lies at a point where two kink circles cross
+      (the separating axes again: face normals, cross products, the cylinders' axes), on a
+      kink circle (:func:`_kink_circle`: a 1-D search on each) or where t is smooth
+      (:func:`_descend`, Newton's method, from the best PENETRATION_STARTS of the axes and
+      PENETRATION_SEEDS directions, and from the two primitives' outward normals at the
+      common point the projections found, ``common`` (A-local): in a shallow overlap they
+      are close to the way out). The smallest t found is the depth.
+
+    Every direction gives a translation that does separate the pair, so the result is an
+    upper bound of the depth whatever the search finds (never an optimistic distance);
+    ``docs/method.md`` gives its measured accuracy. Returns ``(depth, n, exact)``, n an
+    A-local unit vector (pointing from B towards A), ``exact`` True for the closed forms
+    (a ball, two boxes)."""
+    if kind_a == BALL:
+        # A's centre in B's frame is -R c; A leaves along B's outward normal there
+        mc = _mul(R, c)
+        sd, out = _signed_distance(kind_b, half_b, (-mc[0], -mc[1], -mc[2]))
+        return half_a[0] - sd, _mul_t(R, out), True
+    if kind_b == BALL:
+        # B's centre is c; A leaves opposite to its own outward normal there
+        sd, out = _signed_distance(kind_a, half_a, c)
+        return half_b[0] - sd, (-out[0], -out[1], -out[2]), True
+    boxes = kind_a == BOX and kind_b == BOX
     n_seed = PENETRATION_SEEDS.shape[0]
-    m = 32 + (0 if kind_a == BOX and kind_b == BOX else n_seed)
+    m = 32 + (0 if boxes else n_seed)
     ts = np.full(m, np.inf)
     ns = np.zeros((m, 3))
     for k in range(16):
@@ -738,18 +952,36 @@ def _penetration(kind_a, half_a, kind_b, half_b, R, c):
         ts[j] = _separation(kind_a, half_a, kind_b, half_b, R, c, _row(ns, j))
     order = np.argsort(ts)
     best, n_best = ts[order[0]], _row(ns, order[0])
-    if kind_a == BOX and kind_b == BOX:
-        return best, n_best, 0
-    rounds = 0
-    for s in range(min(PENETRATION_STARTS, m)):
-        j = order[s]
-        if ts[j] == np.inf:
-            break
-        t, n, it = _descend(kind_a, half_a, kind_b, half_b, R, c, _row(ns, j), ts[j])
-        rounds += it
+    if boxes:
+        return best, n_best, True
+    # the kink circles: a box's three axes, a cylinder's own (B's axes are the rows of R)
+    for side in range(2):
+        kind = kind_a if side == 0 else kind_b
+        for ax in range(3):
+            if kind == CYLINDER and ax != 2:
+                continue
+            axis = _unit(ax) if side == 0 else _mat_row(R, ax)
+            t, n = _kink_circle(kind_a, half_a, kind_b, half_b, R, c, axis)
+            if t < best:
+                best, n_best = t, n
+    # the smooth parts: Newton from the best starts and from the normals at the common point
+    mb = _mul(R, _sub(common, c))                 # the common point in B's frame
+    n_out_b = _mul_t(R, _signed_distance(kind_b, half_b, mb)[1])
+    n_out_a = _signed_distance(kind_a, half_a, common)[1]
+    for s in range(PENETRATION_STARTS + 2):
+        if s < PENETRATION_STARTS:
+            n0 = _row(ns, order[s])
+        elif s == PENETRATION_STARTS:
+            n0 = n_out_b
+        else:
+            n0 = (-n_out_a[0], -n_out_a[1], -n_out_a[2])
+        t0 = _separation(kind_a, half_a, kind_b, half_b, R, c, n0)
+        if not t0 < np.inf:
+            continue
+        t, n, _ = _descend(kind_a, half_a, kind_b, half_b, R, c, n0, t0)
         if t < best:
             best, n_best = t, n
-    return best, n_best, rounds
+    return best, n_best, False
 
 
 @njit(inline="always")
@@ -811,12 +1043,12 @@ def _pair(kind_a, half_a, rot_a, pos_a, kind_b, half_b, rot_b, pos_b, u0, tol, m
     intersecting = best_ub <= tol
     converged = best_ub - lb0 <= tol
     if intersecting:
-        # signed: minus the penetration depth (exact for two boxes, an upper bound of the
-        # depth otherwise, so never an optimistic distance); the witness points are A's
-        # deepest point along -n and B's along +n: n . (point_b - point_a) = depth
-        depth, n, _ = _penetration(kind_a, half_a, kind_b, half_b, R, c)
+        # signed: minus the penetration depth (exact with a ball or for two boxes, an upper
+        # bound of the depth otherwise, so never an optimistic distance); the witness points
+        # are A's deepest point along -n and B's along +n: n . (point_b - point_a) = depth
+        depth, n, exact = _penetration(kind_a, half_a, kind_b, half_b, R, c, best_g)
         dist = -max(depth, 0.0)
-        gap = 0.0 if (kind_a == BOX and kind_b == BOX) else np.inf
+        gap = 0.0 if exact else np.inf
         common = best_g                          # the next call's warm start
         best_g = _support_point(kind_a, half_a, (-n[0], -n[1], -n[2]))
         best_q = _add(c, _mul_t(R, _support_point(kind_b, half_b, _mul(R, n))))
@@ -874,9 +1106,9 @@ def pair_distance(kind_a, half_a, rot_a, pos_a, kind_b, half_b, rot_b, pos_b, u0
 
     Returns:
         ``(dist, gap, iterations, converged, intersecting)``: the signed distance (minus
-        the penetration depth for an intersecting pair: exact for two boxes, else an upper
-        bound of the depth, so the distance is never optimistic), a certified bound on its
-        error (inf for an overlap involving a curved primitive: the depth is an estimate),
+        the penetration depth for an intersecting pair: exact with a ball or for two boxes,
+        else an upper bound of the depth, so the distance is never optimistic), a certified
+        bound on its error (0 for an exact depth, inf for an overlap with a cylinder),
         the iterations used, whether the gap reached tol, whether the pair overlaps (is
         closer than tol).
     """
