@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
@@ -31,7 +31,7 @@ from ..validation import as_gain
 robot_kernels = LazyModule("uaibot_davinci.robots.kernels")
 
 __all__ = ["Rows", "StepState", "Constraint", "CollisionRows", "JointLimitRows", "VelocityLimits",
-           "CouplingRows", "SetupLockRows"]
+           "CouplingRows", "SetupLockRows", "check_collision_families"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -131,6 +131,50 @@ class CollisionRows(Constraint):
         robot_kernels.collision_bounds(self.eta, self.d_safe, np.ascontiguousarray(d),
                                        *self.recovery, h)
         return Rows(-jac, h)
+
+
+def check_collision_families(constraints: Sequence[Constraint], families: Sequence[PairFamily],
+                             mu_names: Mapping[int, str] | None = None) -> None:
+    """Refuse collision rows that would silently leave pairs unguarded.
+
+    Each :class:`CollisionRows` among ``constraints`` must refer to a family of
+    ``families`` (the controller's distance engine): the very object, or the name of one. A
+    name that matches none (``CollisionRows("externl")``) would write no rows and raise
+    nothing, the arm driving through the walls. And the family's pruning distance mu must
+    exceed the rows' d_safe: a pair whose AABBs are farther apart than mu gets no row and no
+    check, so pairs between mu and d_safe could close in unseen.
+
+    Args:
+        constraints: the controller's constraint families (others are skipped).
+        families: the distance engine's pair families.
+        mu_names: ``id(family) -> the argument that set its mu`` (``"mu"``, ``"mu_auto"``),
+            so that the error names what the user passed; otherwise it names the family.
+
+    Raises:
+        ValueError: naming the unknown family and the known names, or the mu that is too
+            small.
+    """
+    names = [f.name for f in families]
+    for c in constraints:
+        if not isinstance(c, CollisionRows):
+            continue
+        fam = c.family
+        if isinstance(fam, PairFamily):
+            found = next((f for f in families if f is fam), None)
+            if found is None:
+                raise ValueError(f"CollisionRows family {fam.name!r} is not one of this "
+                                 f"controller's distance families {names}: give it in "
+                                 "constraints=[...], whose families the controller measures")
+        else:
+            found = next((f for f in families if f.name == fam), None)
+            if found is None:
+                raise ValueError(f"CollisionRows family {fam!r} matches no family of this "
+                                 f"controller; the known names are {names}")
+        if not found.mu > c.d_safe:
+            what = (mu_names or {}).get(id(found), f"mu of family {found.name!r}")
+            raise ValueError(f"{what} ({found.mu:g} m) must be larger than d_safe "
+                             f"({c.d_safe:g} m) of the {found.name!r} rows: pairs between "
+                             "mu and d_safe would get no row and no check")
 
 
 class JointLimitRows(Constraint):

@@ -25,7 +25,7 @@ from ..robots.distance_rows import (DistanceEngine, PairFamily, SelfPairs, Stati
 from ..robots.manipulator import Manipulator, RigidBody
 from ..validation import as_gain
 from .constraints import (CollisionRows, Constraint, CouplingRows, JointLimitRows,
-                          SetupLockRows, StepState, VelocityLimits)
+                          SetupLockRows, StepState, VelocityLimits, check_collision_families)
 from .guarantee import PATH_SLACK as GUARANTEE_PATH_SLACK
 from .guarantee import SLACK as GUARANTEE_SLACK
 from .guarantee import GuaranteeReport, certify_path, enforce
@@ -276,7 +276,10 @@ class QPController:
         solver: ``"daqp"`` (the default when installed: called directly) or any qpsolvers
             backend name (see ``qp.default_solver``).
         K: task gain K_r. eta, eta_auto: collision gains (external/chest, self/arm-to-arm).
-        d_safe: distance kept, m. mu, mu_auto: AABB pruning distances, m.
+        d_safe: distance kept, m. mu, mu_auto: AABB pruning distances, m, each larger
+            than d_safe (a pair farther than mu gets no row and no check). The same holds
+            for the families of ``constraints=[...]``, and a ``CollisionRows`` naming a
+            family the controller does not measure is refused.
         xi: joint-limit gain. sigma: coupling gain. damping: the 0.001 I of H.
         external, chest_rows, self_collision, arm_rows, joint_limits, coupling: switch each
             family on or off (all off but limits and coupling is the thesis's comparison run).
@@ -353,6 +356,12 @@ class QPController:
         mu = as_gain(mu, "mu", allow_inf=True)
         mu_auto = as_gain(mu_auto, "mu_auto", allow_inf=True)
         self.solver_options = dict(solver_options or {})
+        for flag, value in (("external", external), ("chest_rows", chest_rows),
+                            ("self_collision", self_collision), ("arm_rows", arm_rows),
+                            ("joint_limits", joint_limits), ("coupling", coupling),
+                            ("lock_setup", lock_setup), ("guarantee", guarantee)):
+            if not isinstance(value, (bool, np.bool_)):     # "no" would switch it on
+                raise TypeError(f"{flag} must be True or False, got {value!r}")
         # the distance engine measures every family even when its rows are off, so that a run
         # without collision rows still reports how close it came (the thesis's comparison)
         fams: list[PairFamily] = []
@@ -415,6 +424,11 @@ class QPController:
                                 f"{type(c).__name__}")
         rows.extend(extra_constraints)
         _distinct([c.name for c in rows], "constraint families", "(rows are counted per name)")
+        # a family name that matches none, or a mu not above d_safe, would leave pairs
+        # without rows and without checks, silently: refused (errors name mu / mu_auto)
+        mu_names = {id(f): "mu_auto" for f in [self_fam] + arm_fams}
+        mu_names.update({id(f): "mu" for f in (ext, chest_fam) if f is not None})
+        check_collision_families(rows, self.distances.families, mu_names)
         self.constraints = rows
         self._collision_on = any(isinstance(c, CollisionRows) for c in rows)
         self._collision = [c for c in rows if isinstance(c, CollisionRows)]

@@ -167,6 +167,34 @@ def _check_arm(arm: Any, name: str = "arm") -> Any:
     return arm
 
 
+def _check_name(name: Any) -> str:
+    """A family's label: a non-empty string (it keys the rows, results and CollisionRows)."""
+    if not isinstance(name, str):
+        raise TypeError(f"name must be a string, got {type(name).__name__}: {name!r}")
+    if not name:
+        raise ValueError("name must be a non-empty string")
+    return name
+
+
+def _link_pairs(value: Any, name: str) -> tuple[tuple[int, int], ...]:
+    """``value`` as (link, link) pairs of integers >= 0 (their range is checked against the
+    arm by :func:`_link_pair`); TypeError / ValueError naming ``name`` otherwise."""
+    if isinstance(value, (str, bytes, dict)) or not isinstance(value, Iterable):
+        raise TypeError(f"{name} must be a sequence of (link, link) pairs, got "
+                        f"{type(value).__name__}: {value!r}")
+    out = []
+    for i, pair in enumerate(value):
+        ok = (not isinstance(pair, (str, bytes)) and isinstance(pair, (tuple, list, np.ndarray))
+              and len(pair) == 2)
+        ok = ok and all(not isinstance(v, (bool, np.bool_)) and isinstance(v, (int, np.integer))
+                        and v >= 0 for v in pair)
+        if not ok:
+            raise ValueError(f"{name} must hold (link, link) pairs of ints >= 0, got "
+                             f"{name}[{i}] = {pair!r}")
+        out.append((int(pair[0]), int(pair[1])))
+    return tuple(out)
+
+
 class PairFamily:
     """Which primitive pairs one constraint family needs, pruned at ``mu`` (m).
 
@@ -212,7 +240,7 @@ class StaticObstacles(PairFamily):
         self.moving = moving_obstacles(obstacles)
         self.mu = _check_mu(mu)
         self.exclude = static_exclusions(exclude, "exclude")
-        self.name = str(name)
+        self.name = _check_name(name)
 
     def candidates(self, arm: Any) -> tuple[np.ndarray, np.ndarray]:
         ia, ib = _grid(arm.n_primitives, len(self.primitives))
@@ -240,8 +268,8 @@ class SelfPairs(PairFamily):
                 or min_link_gap < 1:
             raise ValueError(f"min_link_gap must be an integer >= 1, got {min_link_gap!r}")
         self.min_link_gap = int(min_link_gap)
-        self.excluded = tuple(excluded)
-        self.name = str(name)
+        self.excluded = _link_pairs(excluded, "excluded")
+        self.name = _check_name(name)
 
     def candidates(self, arm: Any) -> tuple[np.ndarray, np.ndarray]:
         links = arm.primitive_link
@@ -267,7 +295,7 @@ class OtherArm(PairFamily):
                  exclude: Iterable[tuple] = ()) -> None:
         self.other = _check_arm(other, "other")
         self.mu = _check_mu(mu)
-        self.name = f"arm:{other.name}" if name is None else str(name)
+        self.name = f"arm:{other.name}" if name is None else _check_name(name)
         self.exclude = arm_pair_entries(exclude, "exclude")
 
     def candidates(self, arm: Any) -> tuple[np.ndarray, np.ndarray]:
