@@ -84,16 +84,19 @@ def test_sweep_bound_is_below_the_distance_along_the_path(scene):
         eng = DistanceEngine(arm, [StaticObstacles(obst, 0.3, name="external"),
                                    SelfPairs(0.25)], tol=1e-9)
         for f in eng.families:
-            eng.set_row_gains(f, 0.5, 0.0)            # d_safe 0: the margin is the bound
+            # a target of 1 m for every pair: no pair is certified early, and the margin is
+            # the bound less 1 m
+            eng.set_row_gains(f, 0.5, 1.0)
         dist0, F0 = eng.compute_q(q0)
         if any(d < 1e-3 for d in dist0.min_dist.values()):
             continue                                  # overlaps: depths are estimates
         d_ref = np.full(eng.n_candidates, np.inf)
         still, _ = eng.sweep_margin(q0, F0, dist0, np.zeros(arm.n), d_ref, 0.0, 0.0)
         measured = min(dist0.min_dist.values())
-        assert still == pytest.approx(measured, abs=1e-6)
+        assert still + 1.0 == pytest.approx(measured, abs=1e-6)
         dq = rng.normal(size=arm.n) * rng.uniform(0.02, 0.25)
         bound, _ = eng.sweep_margin(q0, F0, dist0, dq, d_ref, 0.0, 0.0)
+        bound += 1.0
         Q = q0 + np.linspace(0.0, 1.0, 21)[:, None] * dq
         truth = _true_min(arm, obst, Q)
         assert bound <= truth + 1e-9, (trial, bound, truth)
@@ -185,3 +188,49 @@ def test_the_check_compares_the_certified_lower_bound(scene):
     check, _ = eng.compute_q(q, None, (d_ref, SLACK))
     assert check.short == 1
     assert check.worst == pytest.approx(-0.5 * gap[k], rel=1e-3)
+
+
+def test_cart_sweep_bound_is_below_the_distance_along_both_paths():
+    """Two arms moving together (a cart's step): the certified bound of every controlled
+    pair, arm-to-arm pairs with both arms moving, never exceeds the distance measured at 11
+    points of the paths (``compute_dist_arm`` at a tight tolerance: the pair's upper bound)."""
+    from uaibot_davinci.robots.cart_rows import CartRows
+    cart = ud.create_davinci()
+    a1, a2 = cart.arms[1], cart.arms[3]
+    fam = ud.OtherArm(a2, 0.3)
+    e1 = DistanceEngine(a1, [fam], tol=1e-9)       # the pairs of arms only
+    e2 = DistanceEngine(a2, [SelfPairs(0.25)], tol=1e-9)
+    for e in (e1, e2):
+        for f in e.families:
+            e.set_row_gains(f, 0.5, 0.0)              # d_safe 0: the margin is the bound
+    rows_cart = CartRows([e1, e2], [0, a1.n])
+    M, n_max = rows_cart.n_candidates, rows_cart.max_joints
+    rows = (np.zeros((M, n_max)), np.zeros((M, n_max)), np.zeros(M, dtype=np.int64),
+            np.full(M, -1, dtype=np.int64), np.zeros(M, dtype=np.int64), np.zeros(M),
+            np.zeros(M), np.zeros(M, dtype=np.int32))
+    rng = np.random.default_rng(3)
+    checked = 0
+    for trial in range(20):
+        q1 = a1.q0 + rng.uniform(-0.3, 0.3, a1.n) * (a1.joint_limits[:, 1] > a1.joint_limits[:, 0])
+        q2 = a2.q0 + rng.uniform(-0.3, 0.3, a2.n)
+        q1 = np.clip(q1, a1.joint_limits[:, 0], a1.joint_limits[:, 1])
+        q2 = np.clip(q2, a2.joint_limits[:, 0], a2.joint_limits[:, 1])
+        d_ref = np.full(rows_cart.n_candidates, np.inf)
+        step = rows_cart.compute([q1, q2], rows, (d_ref, 0.0))
+        ref = a1.compute_dist_arm(a2, q1, q2, tol=1e-10)
+        if ref.dist.min() < 1e-3:
+            continue                                  # overlaps: depths are estimates
+        dq1 = rng.normal(size=a1.n) * 0.05
+        dq2 = rng.normal(size=a2.n) * 0.05
+        dqs = np.zeros((2, n_max))
+        dqs[0, :a1.n], dqs[1, :a2.n] = dq1, dq2
+        worst, _ = rows_cart.sweep(step, dqs, d_ref, 0.0, 0.0, 1.0)
+        truth, own = np.inf, np.inf
+        for s in np.linspace(0.0, 1.0, 11):
+            p1, p2 = q1 + s * dq1, q2 + s * dq2
+            truth = min(truth, a1.compute_dist_arm(a2, p1, p2, tol=1e-10).dist.min())
+            own = min(own, a2.compute_dist_auto(p2, tol=1e-10).dist.min())
+        assert worst[0] <= truth + 1e-9, (trial, worst, truth)
+        assert worst[1] <= own + 1e-9, (trial, worst, own)      # arm 2's self pairs
+        checked += 1
+    assert checked >= 5

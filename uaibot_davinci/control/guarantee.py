@@ -158,6 +158,38 @@ def _short_rows(engine: Any, dist: Any, d_ref: np.ndarray):
     return cand[short], d[short], dist.jacobians()[short]
 
 
+def march(whole: bool, start: Any, end: Any, measure: Callable[[float], Any],
+          certified: Callable[[Any, float, float], bool]) -> tuple[float, Any, bool]:
+    """Conservative advancement over one step, whatever measures it (one arm or a cart):
+    the largest s* in [0, 1] such that the path is certified on [0, s*].
+
+    ``whole``: the step is already certified from its end alone (the check did it);
+    ``start``, ``end``: the measurements at s = 0 and s = 1; ``measure(s)``: a measurement
+    at s, or None when it misses its targets there; ``certified(m, s, h)``: the path from
+    the measurement m at s over the signed share h of the step is certified. A piece
+    [s, s + h] is certified in two halves, the first from s and the second, backwards, from
+    s + h; pieces halve (to :data:`PATH_MIN_PIECE`) and grow again. Returns (s*, the
+    measurement at s*, whether anything was measured)."""
+    if whole or (certified(start, 0.0, 0.5) and certified(end, 1.0, -0.5)):
+        return 1.0, end, False
+    s, h = 0.0, 0.5
+    cur = start
+    while s < 1.0:
+        h = min(h, 1.0 - s)
+        if certified(cur, s, 0.5 * h):
+            last = s + h >= 1.0
+            nxt = end if last else measure(s + h)
+            if nxt is not None and certified(nxt, 1.0 if last else s + h, -0.5 * h):
+                s = 1.0 if last else s + h
+                cur = nxt
+                h *= 2.0
+                continue
+        h *= 0.5
+        if h < PATH_MIN_PIECE:
+            break
+    return s, cur, True
+
+
 def certify_path(engine: Any, q: np.ndarray, dt: float, x: np.ndarray, start: tuple,
                  end: tuple, d_ref: np.ndarray, qp: Any = None) -> tuple[float, tuple | None]:
     """The part of the step x (n,) = qdot from q (n,) over dt that is certified: every pair
@@ -165,69 +197,44 @@ def certify_path(engine: Any, q: np.ndarray, dt: float, x: np.ndarray, start: tu
     straight joint path q + s dt x for s in [0, s*]; returns (s*, the measurement at its end).
 
     ``start``: ``(StepDistances, frames)`` at q; ``end``: ``(StepDistances, frames)`` at
-    q + dt x (the step's check, which met its targets); ``d_ref`` (P,): the distances where
-    the step starts (the targets' reference). A piece [s, s + h] is certified in two halves,
-    the first from the measurement at s and the second, backwards, from the one at s + h
-    (``DistanceEngine.sweep_margin``). Usually the whole step is one piece and nothing more
-    is measured; otherwise pieces halve (to :data:`PATH_MIN_PIECE`) and grow again, each
-    end measured (with ``qp`` as the check's arrays) and required to meet its targets.
-    The measurement returned is ``(q_s, StepDistances, rows written, frames)`` at the
-    certified end, as :func:`enforce` returns its check, when the pieces measured anything
-    (None: the step was certified whole from its two ends, the check stands; or nothing
-    could be certified, s* = 0).
+    q + dt x (the step's check, which met its targets, and walked the step back from there:
+    its ``sweep_short``); ``d_ref`` (P,): the distances where the step starts (the targets'
+    reference); pieces as :func:`march` makes them (``DistanceEngine.sweep_margin``), each
+    end measured with ``qp`` as the check's arrays. The measurement returned is ``(q_s,
+    StepDistances, rows written, frames)`` at the certified end, as :func:`enforce` returns
+    its check, when the pieces measured anything (None: the check stands).
     """
+    if end[0].sweep_short == 0:
+        return 1.0, None                 # walked back from its end by the check: certified
     dx = x * dt
-    q_end = q + dx
-
     moving = engine.has_moving
-
-    def certified(qa: np.ndarray, at: tuple, dq: np.ndarray, s_at: float, share: float
-                  ) -> bool:
-        """The path qa + t dq from the measurement ``at`` taken at the fraction s_at of the
-        step (the moving obstacles there, making ``share`` of their step)."""
-        if moving:
-            engine.place_moving(s_at)
-        return engine.sweep_margin(qa, at[1], at[0], dq, d_ref, SLACK, PATH_SLACK,
-                                   share)[1] == 0
-
-    # usually the whole step, walked back from its end by the check itself; else in two
-    # halves from both ends
-    if end[0].sweep_short == 0 or (certified(q, start, 0.5 * dx, 0.0, 0.5)
-                                   and certified(q_end, end, -0.5 * dx, 1.0, -0.5)):
-        if moving:
-            engine.place_moving(1.0)
-        return 1.0, None
     check = (d_ref, SLACK)
-    s, h = 0.0, 0.5
-    cur_q, cur = q, start
-    ahead: tuple | None = None
-    while s < 1.0:
-        h = min(h, 1.0 - s)
-        ok = certified(cur_q, cur, 0.5 * h * dx, s, 0.5 * h)
-        if ok:
-            if s + h >= 1.0:
-                nxt_q, nxt, meas = q_end, end, None
-            else:
-                nxt_q = q + ((s + h) * x) * dt          # as the loop will integrate it
-                if moving:
-                    engine.place_moving(s + h)
-                dist, F = engine.compute_q(nxt_q, qp, check,
-                                           (-0.5 * h * dx, PATH_SLACK, -0.5 * h))
-                nxt, meas = (dist, F), (nxt_q, dist, engine.n_rows_written, F)
-                ok = not dist.short and dist.sweep_short == 0
-            if ok and (meas is not None or certified(nxt_q, nxt, -0.5 * h * dx, 1.0,
-                                                     -0.5 * h)):
-                s = 1.0 if s + h >= 1.0 else s + h
-                cur_q, cur, ahead = nxt_q, nxt, meas
-                h *= 2.0
-                continue
-        h *= 0.5
-        if h < PATH_MIN_PIECE:
-            break
+
+    def at(s: float) -> np.ndarray:
+        return q if s == 0.0 else (q + dx if s == 1.0 else q + (s * x) * dt)
+
+    def measure(s: float) -> tuple | None:
+        qs = at(s)                                   # as the loop will integrate it
+        if moving:
+            engine.place_moving(s)
+        dist, F = engine.compute_q(qs, qp, check)
+        return None if dist.short else (qs, dist, engine.n_rows_written, F)
+
+    def certified(m: tuple, s: float, h: float) -> bool:
+        if moving:
+            engine.place_moving(s)                   # (the obstacles where m saw them)
+        return engine.sweep_margin(m[0], m[3], m[1], h * dx, d_ref, SLACK, PATH_SLACK,
+                                   h)[1] == 0
+
+    first = (q, start[0], 0, start[1])
+    last = (q + dx, end[0], 0, end[1])
+    frac, meas, measured = march(False, first, last, measure, certified)
     if moving:
         engine.place_moving(1.0)
-    if s >= 1.0:
+    if not measured:
+        return 1.0, None
+    if frac >= 1.0:
         # the pieces' measurements overwrote the check's arrays: measure its end again
-        dist, F = engine.compute_q(q_end, qp, check)
-        return 1.0, (q_end, dist, engine.n_rows_written, F)
-    return s, ahead
+        dist, F = engine.compute_q(q + dx, qp, check)
+        return 1.0, (q + dx, dist, engine.n_rows_written, F)
+    return frac, (meas if frac > 0.0 else None)

@@ -42,7 +42,7 @@ from ..robots.exclusions import arm_pair_entries, pair_exclusions
 from ..robots.manipulator import Manipulator, RigidBody
 from ..validation import as_gain
 from .controller import VIOLATION_TOL, QPController, QPProblem, RunResult, solve_softened
-from .guarantee import BISECTIONS, SLACK, added_row_bounds, short_index
+from .guarantee import BISECTIONS, PATH_SLACK, SLACK, added_row_bounds, march, short_index
 from .qp import QPSolution, solve_qp
 from .cart_objective import CartObjective
 from .stacked import StackedQP
@@ -415,6 +415,41 @@ class MultiArmController:
                              self._x_prev)
         return sol, (qp.G[soft] @ sol.x - qp.h[soft]) if sol.found else np.zeros(0)
 
+    def _certify_path(self, qs: list[np.ndarray], dt: float, x: np.ndarray) -> float:
+        """The fraction of the step x (N,) that the path check certifies for the whole cart
+        (``guarantee.march`` with ``CartRows.sweep``: every arm along q_k + s dt x_k while the
+        others move along theirs); the check kept (``_ahead``) is the one where it ends."""
+        xs = self._split(x)
+        d_ref = self._measured.d_cand
+        dqs = np.zeros((len(self.arms), self.cart.max_joints))
+
+        def at(s: float) -> list[np.ndarray]:
+            return [q + dt * (s * v) for q, v in zip(qs, xs)]
+
+        def measure(s: float) -> CartStep | None:
+            if self._moving:
+                self._place_moving(s)
+            m = self._check(at(s))
+            return None if m.short else m
+
+        def certified(m: CartStep, s: float, h: float) -> bool:
+            if self._moving:
+                self._place_moving(s)
+            for k, v in enumerate(xs):
+                dqs[k, :v.shape[0]] = (h * dt) * v
+            return not self.cart.sweep(m, dqs, d_ref, SLACK, PATH_SLACK, h)[1].any()
+
+        end = self._ahead
+        frac, meas, measured = march(certified(end, 1.0, -1.0), self._measured, end,
+                                     measure, certified)
+        if self._moving:
+            self._place_moving(1.0)
+        if measured:
+            # the pieces' checks overwrote the spare rows: measure where the step ends
+            self._ahead = self._check(at(1.0) if frac >= 1.0 else at(frac)) if frac > 0.0 \
+                else self._check(list(qs))
+        return frac
+
     def _check(self, qs: list[np.ndarray]) -> CartStep:
         """Measure every controlled pair at configurations qs into the spare rows, with the
         guarantee's targets (the step's distances where it starts)."""
@@ -548,6 +583,10 @@ class MultiArmController:
                 x, alpha = lo * x, lo
                 q_next = [q + dt * v for q, v in zip(qs, self._split(x))]
                 self._ahead = self._check(q_next)
+            # the whole straight path of the step, every arm along its own
+            frac = self._certify_path(qs, dt, x)
+            if frac < 1.0:
+                x, alpha = frac * x, alpha * frac
         if sol.found:
             self._x_prev = x
         self._ahead_versions = self._pose_versions()

@@ -37,7 +37,9 @@ class CartStep:
     the stacked block: arm k's rows start at ``sum(rows[:k])``); ``n_rows`` in all,
     ``d_cand`` (P,) every candidate's distance (the next check's reference), the check's
     ``short`` pairs in all (0 without a check), the configurations measured and all the
-    frames, padded (``F`` (K, n_max + 1, 4, 4): ``frames[k]`` is ``F[k, :n_k + 1]``)."""
+    frames, padded (``F`` (K, n_max + 1, 4, 4): ``frames[k]`` is ``F[k, :n_k + 1]``); the
+    kernel's outputs ``fout``, ``iout`` (P, ...) and the pairs ``measured`` per arm (K,), which
+    :meth:`CartRows.sweep` reads."""
 
     distances: list
     frames: list
@@ -47,6 +49,9 @@ class CartStep:
     short: int
     qs: list
     F: np.ndarray
+    fout: np.ndarray
+    iout: np.ndarray
+    measured: np.ndarray
 
 
 class CartRows:
@@ -154,6 +159,28 @@ class CartRows:
         self._fam_vrec = cat([e._fam_vrec for e in engines])
         self._cand_dsafe = cat([e.candidate_d_safe() for e in engines])
         self._no_check = np.full(len(self._cand_a), np.inf)
+        # the path check (sweep): each candidate's primitive within the other arm (-1: none),
+        # the arms' primitive reaches, and how every pool row moves over a step (the engines'
+        # moving obstacles write their views)
+        other_prim = []
+        for e in engines:
+            op = np.full(e.n_candidates, -1, dtype=np.int64)
+            for i, (f, off) in enumerate(e._other_slots):
+                hit = e._other == i
+                op[hit] = e._cb[hit] - off
+            other_prim.append(op)
+        self._other_prim = cat(other_prim)
+        self._radius = np.zeros((K, m_max))
+        for k, e in enumerate(engines):
+            self._radius[k, :m[k]] = e._arm_radius
+        self._pool_v = cat([e._pool_v for e in engines])
+        self._pool_w = cat([e._pool_w for e in engines])
+        self._pool_acc = cat([e._pool_acc for e in engines])
+        self._pool_reach = cat([e._pool_reach for e in engines])
+        self._pool_radius = cat([e._pool_radius for e in engines])
+        self._row_of = np.empty(len(self._cand_a), dtype=np.int64)
+        self._sweep_worst = np.zeros(K)
+        self._sweep_short = np.zeros(K, dtype=np.int64)
         # the engines keep reading and writing what the cart measures
         for k, e in enumerate(engines):
             p = slice(self._pool_start[k], self._pool_start[k] + sizes[k])
@@ -161,13 +188,16 @@ class CartRows:
             f = slice(self._fam_start[k], self._fam_start[k + 1])
             e._kind, e._half, e._rot = self._kind[p], self._half[p], self._rot[p]
             e._pos, e._lo, e._hi = self._pos[p], self._lo[p], self._hi[p]
+            e._pool_v, e._pool_w = self._pool_v[p], self._pool_w[p]
+            e._pool_acc, e._pool_reach = self._pool_acc[p], self._pool_reach[p]
+            e._pool_radius = self._pool_radius[p]
             e._warm_last, e._warm_next = self._warm_last[c], self._warm_next[c]
             e._warm_ran = self._warm_ran[c]
             e._fam_rows, e._fam_gain = self._fam_rows[f], self._fam_gain[f]
             e._fam_dsafe, e._fam_vrec = self._fam_dsafe[f], self._fam_vrec[f]
         # the per-candidate tables in 32-bit integers: half the memory the kernel streams
         for name in ("_body", "_grp_start", "_grp_a", "_grp_b", "_cand_a", "_cand_b", "_fam",
-                     "_self_link", "_other_arm", "_other_link", "_labels"):
+                     "_self_link", "_other_arm", "_other_link", "_labels", "_other_prim"):
             setattr(self, name, np.ascontiguousarray(getattr(self, name), dtype=np.int32))
         self._width = max(e._width for e in engines)
         self._counts = np.zeros(int(self._fam_start[-1]), dtype=np.int64)
@@ -200,6 +230,11 @@ class CartRows:
         #: per engine: its candidates' and families' ranges, its fout width, its frames
         self._slices = [(e, cs[k], cs[k + 1], fs[k], fs[k + 1], e._width, self.arms[k].n + 1)
                         for k, e in enumerate(engines)]
+
+    @property
+    def max_joints(self) -> int:
+        """The largest arm's joints (the padded tables' width)."""
+        return int(self._q.shape[1])
 
     @property
     def n_candidates(self) -> int:
@@ -253,7 +288,28 @@ class CartRows:
             dists.append(StepDistances(e, fout[c0:r1, :w], iout[c0:r1], counts[f0:f1],
                                        mins[f0:f1], d_cand[c0:c1], worst[k], short[k]))
             frames.append(F[k, :nf])
-        return CartStep(dists, frames, written, sum(written), d_cand, sum(short), list(qs), F)
+        return CartStep(dists, frames, written, sum(written), d_cand, sum(short), list(qs), F,
+                        fout, iout, self._measured.copy())
+
+    def sweep(self, step: CartStep, dqs: np.ndarray, d_ref: np.ndarray, slack: float,
+              path_slack: float, obstacle_share: float) -> tuple[np.ndarray, np.ndarray]:
+        """The path check of the whole cart (``robots.kernels.cart_sweep_margin``): every arm
+        k along ``step.qs[k] + t dqs[k]`` (dqs (K, n_max), padded), t in [0, 1], from the
+        measurement ``step``; targets as the check's (``d_ref`` (P,), ``slack``) less
+        ``path_slack``; the moving obstacles make ``obstacle_share`` of their step. Returns
+        per arm (worst margin (K,), pairs not certified (K,))."""
+        Q = np.zeros_like(self._q)
+        for k, q in enumerate(step.qs):
+            Q[k, :q.shape[0]] = q
+        kernels.cart_sweep_margin(
+            Q, dqs, self._n, self._d, self._a, self._rev, step.F, self._link, self._local,
+            self._m, self._radius, self._pool_start, self._kind, self._half, self._rot,
+            self._pos, self._pool_v, self._pool_w, self._pool_acc, self._pool_reach,
+            self._pool_radius, float(obstacle_share), self._cand_start, self._cand_a, self._cand_b,
+            self._self_link, self._other_arm, self._other_prim, self._mu2, self._cand_dsafe,
+            d_ref, slack, path_slack, step.d_cand, step.fout, step.iout, step.measured,
+            self._row_of, self._sweep_worst, self._sweep_short)
+        return self._sweep_worst.copy(), self._sweep_short.copy()
 
     def reset_warm_start(self) -> None:
         """Forget every engine's previous witness points."""

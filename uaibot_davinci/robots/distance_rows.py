@@ -32,7 +32,7 @@ from .._lazy import LazyModule
 
 from ..collision.options import DEFAULT_MAX_ITER, DEFAULT_TOL, check_options
 from ..collision.moving import Motion, MovingObstacle
-from ..collision.primitives import Ball, Box, Cylinder, PrimitiveArrays, pack
+from ..collision.primitives import BOX, CYLINDER, Ball, Box, Cylinder, PrimitiveArrays, pack
 from ..interop import accept_uaibot
 from ..validation import as_gain
 from .body import RigidBody
@@ -615,6 +615,7 @@ class DistanceEngine:
         self._pool_w = np.zeros((total, 3))
         self._pool_acc = np.zeros(total)
         self._pool_reach = np.zeros(total)
+        self._pool_radius = ball_radii(self._kind, self._half)
         self._row_of = np.empty(P, dtype=np.int64)
         self._no_sweep = np.zeros(0)
         self._moving = self._moving_rows()
@@ -639,6 +640,7 @@ class DistanceEngine:
                                                                         new.rot, new.pos)
         collision_kernels.aabb_batch(self._kind[sl], self._half[sl], self._rot[sl],
                                      self._pos[sl], self._lo[sl], self._hi[sl])
+        self._pool_radius[sl] = ball_radii(new.kind, new.half)
         family.moving = moving_obstacles(obstacles)
         self._moving = self._moving_rows()
         self.pose_version += 1
@@ -745,7 +747,7 @@ class DistanceEngine:
         return kernels.sweep_margin(
             q, dq, d, a, rev, F, ka.link, ka.local, self._arm_radius, self._kind, self._half,
             self._rot, self._pos, self._pool_v, self._pool_w, self._pool_acc, self._pool_reach,
-            float(obstacle_share), self._ca, self._cb, self._self_link, self._mu2, self._cand_dsafe, d_ref, slack,
+            self._pool_radius, float(obstacle_share), self._ca, self._cb, self._self_link, self._mu2, self._cand_dsafe, d_ref, slack,
             path_slack, dist.d_cand, cand, dist.normals(), self._row_of)
 
     def reset_warm_start(self) -> None:
@@ -871,8 +873,8 @@ class DistanceEngine:
             dq, path_slack, share = (self._no_sweep, 0.0, 0.0) if sweep is None else sweep
             k, self.n_rows_written, worst, short, _, sweep_short = kernels.frames_rows_step(
                 theta, d, ca, sa, a, base, q, *args, dq, self._arm_radius, self._pool_v,
-                self._pool_w, self._pool_acc, self._pool_reach, float(share), path_slack,
-                self._row_of)
+                self._pool_w, self._pool_acc, self._pool_reach, self._pool_radius,
+                float(share), path_slack, self._row_of)
             if sweep is None:
                 sweep_short = -1
         return fout, iout, d_cand, k, worst, short, sweep_short
@@ -912,6 +914,13 @@ class DistanceEngine:
             raise ValueError(f"q_others must hold {len(fams)} configurations (one per other "
                              f"arm), got {len(seq)}")
         return [_one_q(f.other, v, f"q_others[{i}]") for i, (f, v) in enumerate(zip(fams, seq))]
+
+
+def ball_radii(kind: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """(k,) radius of a ball about each primitive's centre that holds it (packed form)."""
+    box = np.sqrt((half * half).sum(axis=1))
+    cyl = np.sqrt(half[:, 0] ** 2 + half[:, 2] ** 2)
+    return np.where(kind == BOX, box, np.where(kind == CYLINDER, cyl, half[:, 0]))
 
 
 def check_arguments(check: Any, d_cand: np.ndarray, no_check: np.ndarray,

@@ -19,7 +19,7 @@ import math
 import numpy as np
 
 from .._numba import njit
-from ..collision.kernels import aabb_extent, pair_distance, pair_distance_at, support_local
+from ..collision.kernels import aabb_extent, pair_distance, pair_distance_at, support
 from ..collision.types import BALL, BOX, CYLINDER
 
 
@@ -396,7 +396,8 @@ def frames_rows_step(theta, d, cos_alpha, sin_alpha, a, base, q, cand_a, cand_b,
                      rev_others, warm_last, warm_next, warm_ran, tol, max_iter, fout, iout,
                      fam_count, fam_min, fam_rows, fam_gain, fam_dsafe, fam_vrec, C, bu, bl,
                      sense, d_cand, d_ref, cand_dsafe, slack, sweep_dq, arm_radius, pool_v,
-                     pool_w, pool_acc, pool_reach, pool_scale, path_slack, row_of):
+                     pool_w, pool_acc, pool_reach, pool_radius, pool_scale, path_slack,
+                     row_of):
     """:func:`dh_frames` of q into F, then :func:`distance_rows_step` there (the guarantee's
     check at the step's end: its kinematics and distances in one call); returns its
     ``(k, rows, worst, short)`` and then, when ``sweep_dq`` (n,) is given (else (0,)), the
@@ -413,7 +414,8 @@ def frames_rows_step(theta, d, cos_alpha, sin_alpha, a, base, q, cand_a, cand_b,
     if sweep_dq.shape[0] > 0:
         sw_worst, sw_short = sweep_margin(
             q, sweep_dq, d, a, revolute, F, arm_link, arm_local, arm_radius, kind, half, rot,
-            pos, pool_v, pool_w, pool_acc, pool_reach, pool_scale, cand_a, cand_b, cand_self_link,
+            pos, pool_v, pool_w, pool_acc, pool_reach, pool_radius, pool_scale, cand_a, cand_b,
+            cand_self_link,
             cand_mu2, cand_dsafe, d_ref, slack, path_slack, d_cand, iout[:k, ICOL_CAND],
             fout[:k, COL_NORMAL:COL_NORMAL + 3], row_of)
     return k, nr, worst, short, sw_worst, sw_short
@@ -664,7 +666,8 @@ def min_distance_batch(Q, theta, d, cos_alpha, sin_alpha, a, revolute, base, lin
 
 @njit
 def sweep_margin(q, dq, dh_d, dh_a, revolute, F, arm_link, arm_local, arm_radius, kind, half,
-                 rot, pos, pool_v, pool_w, pool_acc, pool_reach, pool_scale, cand_a, cand_b,
+                 rot, pos, pool_v, pool_w, pool_acc, pool_reach, pool_radius, pool_scale,
+                 cand_a, cand_b,
                  cand_self_link, cand_mu2, cand_dsafe, d_ref, slack, path_slack, d_cand,
                  row_cand, row_normal, row_of):
     """Certified lower bound of every checked pair's distance along a straight joint path,
@@ -679,7 +682,8 @@ def sweep_margin(q, dq, dh_d, dh_a, revolute, F, arm_link, arm_local, arm_radius
     by ``pool_scale`` times ``pool_w`` (N, 3) (rad) over the path, its points accelerating
     by at most ``pool_scale^2 pool_acc`` (N,) and moving at most ``|pool_scale| pool_reach``
     (N,) (all zero for a still obstacle; the scale: the path's share of the obstacle's
-    step, negative when the path runs back in time). A pair with a finite
+    step, negative when the path runs back in time); ``pool_radius`` (N,): a ball about
+    each pool row's centre that holds it. A pair with a finite
     ``cand_dsafe`` (P,) must keep its step's target :func:`check_target` (``d_ref`` (P,): its
     distance where the step starts; a pair already closer than that keeps at least its own
     bound here, and one more than RECOVERY_BAND closer, recovering from an overlap, is held
@@ -694,11 +698,119 @@ def sweep_margin(q, dq, dh_d, dh_a, revolute, F, arm_link, arm_local, arm_radius
     A_b) / 2: sep_n is the support-function gap of both primitives along n, which bounds
     the signed distance from below for any unit n, and sep_n^lin, the gap of the primitives
     moved to first order (concave in t: a minimum of affine functions), lies above its chord.
-    A pruned pair's AABBs were at least mu apart: d(t) >= mu - V_a - V_b.
+    A pruned pair's AABBs were at least mu apart, and the balls that hold its primitives as
+    far as they are: d(t) >= max(mu, ball gap) - V_a - V_b.
     """
     n = q.shape[0]
     m = arm_link.shape[0]
     P = cand_a.shape[0]
+    c_arm = np.empty((m, 3))
+    r_arm = np.empty((m, 3, 3))
+    v_arm = np.empty((m, n + 1, 3))
+    w_arm = np.empty((m, n + 1, 3))
+    acc = np.empty((m, n + 1))
+    reach = np.empty((m, n + 1))
+    rad = np.empty(m)
+    chain_motion(q, dq, dh_d, dh_a, revolute, F, arm_link, arm_local, arm_radius, kind[:m],
+                 half[:m], c_arm, r_arm, v_arm, w_arm, acc, reach, rad)
+    for c in range(P):
+        row_of[c] = -1
+    for i in range(row_cand.shape[0]):
+        row_of[row_cand[i]] = i
+    # how far any point of either side of any pair can move: a pruned pair farther apart
+    # than that needs no more
+    far = 2.0 * _max_reach(reach) + abs(pool_scale) * _max_of(pool_reach)
+    worst = np.inf
+    short = 0
+    # (no array is passed to a helper in this loop: tuples and numbers only)
+    for c in range(P):
+        if cand_dsafe[c] == np.inf or d_ref[c] < cand_dsafe[c] - slack - RECOVERY_BAND:
+            continue          # not checked; or recovering from deep, held at the ends only
+        if d_cand[c] == np.inf:
+            need = _path_target(cand_dsafe[c], d_ref[c], slack, path_slack, np.inf) + far
+            if need <= 0.0 or need * need <= cand_mu2[c]:
+                continue
+        a = cand_a[c]
+        b = cand_b[c]
+        own = cand_self_link[c] >= 0          # the other side is the arm's primitive b
+        # which motion each side makes: a self pair is seen from its lower link (the joints
+        # up to it move both sides alike, and a distance does not change with a rigid
+        # motion of both): the other side moves by the joints after it (index i), n: still
+        ia, ib = 0, n
+        if own:
+            if arm_link[a] <= cand_self_link[c]:
+                ia, ib = n, arm_link[a] + 1
+            else:
+                ia, ib = cand_self_link[c] + 1, n
+        ca = (c_arm[a, 0], c_arm[a, 1], c_arm[a, 2])
+        if own:
+            cb = (c_arm[b, 0], c_arm[b, 1], c_arm[b, 2])
+        else:
+            cb = (pos[b, 0], pos[b, 1], pos[b, 2])
+        now = np.inf
+        if d_cand[c] == np.inf:
+            moves = reach[a, ia] + (reach[b, ib] if own else abs(pool_scale) * pool_reach[b])
+            need = _path_target(cand_dsafe[c], d_ref[c], slack, path_slack, now) + moves
+            if need <= 0.0 or need * need <= cand_mu2[c]:
+                continue                      # mu apart, and neither side moves that far
+            lb = _apart(cand_mu2[c], ca, rad[a], cb, rad[b] if own else pool_radius[b]) \
+                - moves
+        else:
+            i = row_of[c]
+            nrm = (row_normal[i, 0], row_normal[i, 1], row_normal[i, 2])
+            Ra = (r_arm[a, 0, 0], r_arm[a, 0, 1], r_arm[a, 0, 2], r_arm[a, 1, 0],
+                  r_arm[a, 1, 1], r_arm[a, 1, 2], r_arm[a, 2, 0], r_arm[a, 2, 1],
+                  r_arm[a, 2, 2])
+            va = (v_arm[a, ia, 0], v_arm[a, ia, 1], v_arm[a, ia, 2])
+            wa = (w_arm[a, ia, 0], w_arm[a, ia, 1], w_arm[a, ia, 2])
+            ha = (half[a, 0], half[a, 1], half[a, 2])
+            hb = (half[b, 0], half[b, 1], half[b, 2])
+            if own:
+                Rb = (r_arm[b, 0, 0], r_arm[b, 0, 1], r_arm[b, 0, 2], r_arm[b, 1, 0],
+                      r_arm[b, 1, 1], r_arm[b, 1, 2], r_arm[b, 2, 0], r_arm[b, 2, 1],
+                      r_arm[b, 2, 2])
+                vb = (v_arm[b, ib, 0], v_arm[b, ib, 1], v_arm[b, ib, 2])
+                wb = (w_arm[b, ib, 0], w_arm[b, ib, 1], w_arm[b, ib, 2])
+                acc_b = acc[b, ib]
+            else:
+                Rb = (rot[b, 0, 0], rot[b, 0, 1], rot[b, 0, 2], rot[b, 1, 0], rot[b, 1, 1],
+                      rot[b, 1, 2], rot[b, 2, 0], rot[b, 2, 1], rot[b, 2, 2])
+                vb = (pool_scale * pool_v[b, 0], pool_scale * pool_v[b, 1],
+                      pool_scale * pool_v[b, 2])
+                wb = (pool_scale * pool_w[b, 0], pool_scale * pool_w[b, 1],
+                      pool_scale * pool_w[b, 2])
+                acc_b = pool_scale * pool_scale * pool_acc[b]
+            now, lb = _pair_bound(nrm, ca, Ra, va, wa, kind[a], ha, cb, Rb, vb, wb, kind[b],
+                                  hb, acc[a, ia] + acc_b,
+                                  _enough(cand_dsafe[c], d_ref[c], slack, path_slack))
+        margin = lb - _path_target(cand_dsafe[c], d_ref[c], slack, path_slack, now)
+        if margin < worst:
+            worst = margin
+        if margin < 0.0:
+            short += 1
+    return worst, short
+
+
+@njit
+def chain_motion(q, dq, dh_d, dh_a, revolute, F, arm_link, arm_local, arm_radius, kind, half,
+                 c_arm, r_arm, v_arm, w_arm, acc, reach, radius):
+    """How each of an arm's m primitives moves along the joint path q + t dq, t in [0, 1],
+    seen from the frames F at q (:func:`sweep_margin`): its centre ``c_arm`` (m, 3) and
+    rotation ``r_arm`` (m, 3, 3) at q and ``radius`` (m,) of a ball about its centre that
+    holds it; and, for the motion the joints i .. n - 1 give it (the motion relative to link
+    i - 1; i = 0: the whole motion), the velocity of its centre ``v_arm[:, i]`` and its
+    angular velocity ``w_arm[:, i]`` (m, n + 1, 3) per unit t, a bound ``acc[:, i]``
+    (m, n + 1) on the second derivative of any of its points along the path and
+    ``reach[:, i]`` on how far any of them moves (``kind``, ``half``: the primitives' types
+    and sizes; ``arm_radius``: their reach from their link's frame).
+
+    With W_i^j = sum of |dq_k| over revolute joints i <= k < j and rho_j >= |a - o_j|:
+    |a''| <= sum_{j >= i} |dq_j| (2 W_i^j rho_j + V_j) over revolute joints, + |dq_j| W_i^j
+    over prismatic ones, V_j = sum_{k >= j} |dq_k| (rho_k, or 1 for a prismatic joint)."""
+    n = q.shape[0]
+    m = arm_link.shape[0]
+    rho_s = np.empty(n)
+    v_s = np.empty(n)
     # per-joint prefix of the turning speeds and the links' lengths along the path
     w_pre = np.zeros(n + 1)
     seg = np.empty(n)
@@ -708,12 +820,6 @@ def sweep_margin(q, dq, dh_d, dh_a, revolute, F, arm_link, arm_local, arm_radius
             seg[j] = abs(dh_a[j]) + abs(dh_d[j])
         else:
             seg[j] = abs(dh_a[j]) + abs(dh_d[j] + q[j]) + abs(dq[j])
-    c_arm = np.empty((m, 3))
-    r_arm = np.empty((m, 3, 3))
-    v_arm = np.zeros((m, 3))
-    w_arm = np.zeros((m, 3))
-    acc = np.empty(m)
-    reach = np.empty(m)
     for p in range(m):
         L = arm_link[p]
         W = F[L + 1]
@@ -722,95 +828,58 @@ def sweep_margin(q, dq, dh_d, dh_a, revolute, F, arm_link, arm_local, arm_radius
             for c in range(3):
                 r_arm[p, r, c] = W[r, 0] * Lp[0, c] + W[r, 1] * Lp[1, c] + W[r, 2] * Lp[2, c]
             c_arm[p, r] = W[r, 0] * Lp[0, 3] + W[r, 1] * Lp[1, 3] + W[r, 2] * Lp[2, 3] + W[r, 3]
+        for i in range(L + 1, n + 1):          # joints after the link move it not at all
+            acc[p, i] = 0.0
+            reach[p, i] = 0.0
+            for r in range(3):
+                v_arm[p, i, r] = 0.0
+                w_arm[p, i, r] = 0.0
+        # rho_j >= |a - o_j| along the path for every point a of the primitive: the links'
+        # lengths from joint j on (any configuration), or, tighter, the distance now plus
+        # how far a can move about o_j along the path (|a' - o_j'| <= W_0^j rho_j + V_j)
         rho = arm_radius[p]
         v_suf = 0.0
-        a_p = 0.0
         for j in range(L, -1, -1):
             rho += seg[j]
+            rho_s[j] = rho
+            v_suf += abs(dq[j]) * (rho if revolute[j] else 1.0)
+            v_s[j] = v_suf
+        r_p = _radius(kind[p], half[p, 0], half[p, 1], half[p, 2])
+        radius[p] = r_p
+        v_suf = 0.0
+        s1 = 0.0                       # suffix sums: acc[p, i] = s1 - W_0^i s2
+        s2 = 0.0
+        v0 = v1 = v2 = 0.0
+        w0 = w1 = w2 = 0.0
+        for j in range(L, -1, -1):
+            z0, z1, z2 = F[j, 0, 2], F[j, 1, 2], F[j, 2, 2]
+            e0 = c_arm[p, 0] - F[j, 0, 3]
+            e1 = c_arm[p, 1] - F[j, 1, 3]
+            e2 = c_arm[p, 2] - F[j, 2, 3]
+            rho = min(rho_s[j], math.sqrt(e0 * e0 + e1 * e1 + e2 * e2) + r_p
+                      + w_pre[j] * rho_s[j] + v_s[j])
             s = abs(dq[j])
             if revolute[j]:
                 v_suf += s * rho
-                a_p += s * (2.0 * w_pre[j] * rho + v_suf)
+                s1 += s * (2.0 * w_pre[j] * rho + v_suf)
+                s2 += 2.0 * s * rho
+                v0 += dq[j] * (z1 * e2 - z2 * e1)
+                v1 += dq[j] * (z2 * e0 - z0 * e2)
+                v2 += dq[j] * (z0 * e1 - z1 * e0)
+                w0 += dq[j] * z0
+                w1 += dq[j] * z1
+                w2 += dq[j] * z2
             else:
                 v_suf += s
-                a_p += s * w_pre[j]
-        acc[p] = a_p
-        reach[p] = v_suf
-        for j in range(L + 1):
-            z0, z1, z2 = F[j, 0, 2], F[j, 1, 2], F[j, 2, 2]
-            if revolute[j]:
-                e0 = c_arm[p, 0] - F[j, 0, 3]
-                e1 = c_arm[p, 1] - F[j, 1, 3]
-                e2 = c_arm[p, 2] - F[j, 2, 3]
-                v_arm[p, 0] += dq[j] * (z1 * e2 - z2 * e1)
-                v_arm[p, 1] += dq[j] * (z2 * e0 - z0 * e2)
-                v_arm[p, 2] += dq[j] * (z0 * e1 - z1 * e0)
-                w_arm[p, 0] += dq[j] * z0
-                w_arm[p, 1] += dq[j] * z1
-                w_arm[p, 2] += dq[j] * z2
-            else:
-                v_arm[p, 0] += dq[j] * z0
-                v_arm[p, 1] += dq[j] * z1
-                v_arm[p, 2] += dq[j] * z2
-    for c in range(P):
-        row_of[c] = -1
-    for i in range(row_cand.shape[0]):
-        row_of[row_cand[i]] = i
-    u = np.empty(3)
-    worst = np.inf
-    short = 0
-    for c in range(P):
-        if cand_dsafe[c] == np.inf or d_ref[c] < cand_dsafe[c] - slack - RECOVERY_BAND:
-            continue          # not checked; or recovering from deep, held at the ends only
-        a = cand_a[c]
-        b = cand_b[c]
-        own = cand_self_link[c] >= 0          # the other side is the arm's primitive b
-        if d_cand[c] == np.inf:
-            lb = math.sqrt(cand_mu2[c]) - reach[a] - (reach[b] if own else
-                                                      abs(pool_scale) * pool_reach[b])
-        else:
-            i = row_of[c]
-            nrm = (row_normal[i, 0], row_normal[i, 1], row_normal[i, 2])
-            ca = (c_arm[a, 0], c_arm[a, 1], c_arm[a, 2])
-            va = (v_arm[a, 0], v_arm[a, 1], v_arm[a, 2])
-            wa = (w_arm[a, 0], w_arm[a, 1], w_arm[a, 2])
-            if own:
-                cb = (c_arm[b, 0], c_arm[b, 1], c_arm[b, 2])
-                vb = (v_arm[b, 0], v_arm[b, 1], v_arm[b, 2])
-                wb = (w_arm[b, 0], w_arm[b, 1], w_arm[b, 2])
-                Rb = r_arm[b]
-                acc_b = acc[b]
-            else:
-                cb = (pos[b, 0], pos[b, 1], pos[b, 2])
-                vb = (pool_scale * pool_v[b, 0], pool_scale * pool_v[b, 1],
-                      pool_scale * pool_v[b, 2])
-                wb = (pool_scale * pool_w[b, 0], pool_scale * pool_w[b, 1],
-                      pool_scale * pool_w[b, 2])
-                Rb = rot[b]
-                acc_b = pool_scale * pool_scale * pool_acc[b]
-            Ra = r_arm[a]
-            now, sep = _sweep_gap(nrm, ca, va, wa, Ra, kind[a], half[a], cb, vb, wb, Rb,
-                                  kind[b], half[b], u)
-            # the witness normal is certified less well than the distance (by about
-            # sqrt(gap / d)), and a face or an edge turns that error into a loss of the
-            # gap: the normal snapped to the faces and edges it nearly is gives another bound
-            snapped = _snap_normal(nrm, Ra, kind[a], Rb, kind[b])
-            if snapped[0] != nrm[0] or snapped[1] != nrm[1] or snapped[2] != nrm[2]:
-                now2, sep2 = _sweep_gap(snapped, ca, va, wa, Ra, kind[a], half[a], cb, vb, wb,
-                                        Rb, kind[b], half[b], u)
-                now, sep = max(now, now2), max(sep, sep2)
-            lb = sep - 0.5 * (acc[a] + acc_b)
-        target = check_target(cand_dsafe[c], d_ref[c], slack)
-        if target < cand_dsafe[c] - slack and d_cand[c] < np.inf:
-            # recovering (closer than d_safe where the step starts): no worse than its bound
-            # here (an overlap's depth is an estimate, its bound along n may be lower)
-            target = min(target, now)
-        margin = lb - (target - path_slack)
-        if margin < worst:
-            worst = margin
-        if margin < 0.0:
-            short += 1
-    return worst, short
+                s1 += s * w_pre[j]
+                s2 += s
+                v0 += dq[j] * z0
+                v1 += dq[j] * z1
+                v2 += dq[j] * z2
+            acc[p, j] = s1 - w_pre[j] * s2
+            reach[p, j] = v_suf
+            v_arm[p, j, 0], v_arm[p, j, 1], v_arm[p, j, 2] = v0, v1, v2
+            w_arm[p, j, 0], w_arm[p, j, 1], w_arm[p, j, 2] = w0, w1, w2
 
 
 #: A witness normal within this (sine of an angle) of a primitive's axis, or of the plane
@@ -819,22 +888,31 @@ SNAP = 1e-2
 
 
 @njit(inline="always")
-def _sweep_gap(n, ca, va, wa, Ra, kind_a, half_a, cb, vb, wb, Rb, kind_b, half_b, u):
-    """(sep(0), min(sep(0), sep(1))) along the unit direction n of two primitives (centres c,
-    world rotations R, moved by v and turned by w to first order over the path): sep(t) =
-    min of n . x over side a - max of n . x over side b, the primitives moved to first order
-    (:func:`sweep_margin`)."""
+def _world_support(kind, h, R, u0, u1, u2):
+    """max over the centred primitive (type ``kind``, half sizes h, world rotation R, a
+    row-major 9-tuple) of u . x for the world direction u: its local support at R^T u."""
+    return support(kind, h, (R[0] * u0 + R[3] * u1 + R[6] * u2,
+                             R[1] * u0 + R[4] * u1 + R[7] * u2,
+                             R[2] * u0 + R[5] * u1 + R[8] * u2))
+
+
+@njit(inline="always")
+def _sweep_gap(n, ca, va, wa, Ra, kind_a, ha, cb, vb, wb, Rb, kind_b, hb):
+    """(sep(0), min(sep(0), sep(1))) along the unit direction n of two primitives (centres
+    c, rotations R, half sizes h, moved by v and turned by w to first order over the path;
+    all tuples): sep(t) = min of n . x over side a - max of n . x over side b, the
+    primitives moved to first order (:func:`sweep_margin`)."""
     n0, n1, n2 = n
     lo0 = n0 * ca[0] + n1 * ca[1] + n2 * ca[2]
     lo1 = lo0 + n0 * va[0] + n1 * va[1] + n2 * va[2]
-    lo0 -= _world_support(kind_a, half_a, Ra, -n0, -n1, -n2, u)
-    lo1 -= _world_support(kind_a, half_a, Ra, -(n0 + n1 * wa[2] - n2 * wa[1]),
-                          -(n1 + n2 * wa[0] - n0 * wa[2]), -(n2 + n0 * wa[1] - n1 * wa[0]), u)
+    lo0 -= _world_support(kind_a, ha, Ra, -n0, -n1, -n2)
+    lo1 -= _world_support(kind_a, ha, Ra, -(n0 + n1 * wa[2] - n2 * wa[1]),
+                          -(n1 + n2 * wa[0] - n0 * wa[2]), -(n2 + n0 * wa[1] - n1 * wa[0]))
     hi0 = n0 * cb[0] + n1 * cb[1] + n2 * cb[2]
     hi1 = hi0 + n0 * vb[0] + n1 * vb[1] + n2 * vb[2]
-    hi0 += _world_support(kind_b, half_b, Rb, n0, n1, n2, u)
-    hi1 += _world_support(kind_b, half_b, Rb, n0 + n1 * wb[2] - n2 * wb[1],
-                          n1 + n2 * wb[0] - n0 * wb[2], n2 + n0 * wb[1] - n1 * wb[0], u)
+    hi0 += _world_support(kind_b, hb, Rb, n0, n1, n2)
+    hi1 += _world_support(kind_b, hb, Rb, n0 + n1 * wb[2] - n2 * wb[1],
+                          n1 + n2 * wb[0] - n0 * wb[2], n2 + n0 * wb[1] - n1 * wb[0])
     return lo0 - hi0, min(lo0 - hi0, lo1 - hi1)
 
 
@@ -842,7 +920,7 @@ def _sweep_gap(n, ca, va, wa, Ra, kind_a, half_a, cb, vb, wb, Rb, kind_b, half_b
 def _snap_normal(n, Ra, kind_a, Rb, kind_b):
     """n (unit 3-tuple) made exactly parallel to a face normal it is within SNAP of, else
     exactly normal to the (at most two) edge directions it is nearly normal to: the frame
-    axes of a box, the axis of a cylinder (a ball has none)."""
+    axes of a box, the axis of a cylinder (a ball has none); R: row-major 9-tuples."""
     n0, n1, n2 = n
     # up to two directions n is nearly normal to, orthonormalised
     m = 0
@@ -855,7 +933,7 @@ def _snap_normal(n, Ra, kind_a, Rb, kind_b):
         for k in range(3):
             if kd == CYLINDER and k < 2:
                 continue
-            e0, e1, e2 = R[0, k], R[1, k], R[2, k]
+            e0, e1, e2 = R[k], R[3 + k], R[6 + k]
             c = n0 * e0 + n1 * e1 + n2 * e2
             if abs(c) > 1.0 - 0.5 * SNAP * SNAP and kd == BOX:
                 sg = 1.0 if c > 0.0 else -1.0
@@ -884,10 +962,199 @@ def _snap_normal(n, Ra, kind_a, Rb, kind_b):
 
 
 @njit(inline="always")
-def _world_support(kind, half, R, u0, u1, u2, work):
-    """max over the centred primitive (type ``kind``, ``half``, world rotation R (3, 3)) of
-    u . x for the world direction u: its local support at R^T u."""
-    work[0] = R[0, 0] * u0 + R[1, 0] * u1 + R[2, 0] * u2
-    work[1] = R[0, 1] * u0 + R[1, 1] * u1 + R[2, 1] * u2
-    work[2] = R[0, 2] * u0 + R[1, 2] * u1 + R[2, 2] * u2
-    return support_local(kind, half, work)
+def _pair_bound(nrm, ca, Ra, va, wa, kind_a, ha, cb, Rb, vb, wb, kind_b, hb, acc, enough):
+    """(gap now, lower bound along the path) of primitive a against primitive b (centres,
+    rotations, velocities, half sizes: tuples; ``acc``: both sides' acceleration bounds
+    summed) along the unit normal ``nrm`` and, unless that bound is already ``enough``,
+    along that normal snapped to the faces and edges it nearly is (the better of the two):
+    the witness normal is certified less well than the distance (by about sqrt(gap / d)),
+    and a face or an edge turns that error into a loss of the gap."""
+    now, sep = _sweep_gap(nrm, ca, va, wa, Ra, kind_a, ha, cb, vb, wb, Rb, kind_b, hb)
+    if sep - 0.5 * acc >= enough:
+        return now, sep - 0.5 * acc
+    snapped = _snap_normal(nrm, Ra, kind_a, Rb, kind_b)
+    if snapped[0] != nrm[0] or snapped[1] != nrm[1] or snapped[2] != nrm[2]:
+        now2, sep2 = _sweep_gap(snapped, ca, va, wa, Ra, kind_a, ha, cb, vb, wb, Rb, kind_b,
+                                hb)
+        now, sep = max(now, now2), max(sep, sep2)
+    return now, sep - 0.5 * acc
+
+
+@njit(inline="always")
+def _apart(mu2, ca, ra, cb, rb):
+    """A lower bound of the distance of a pair the broad phase pruned: its AABBs were at
+    least mu apart (``mu2`` = mu^2), and the balls of radii ra, rb about its centres ca, cb
+    (3-tuples) that hold each primitive are as far apart as they are."""
+    e0 = ca[0] - cb[0]
+    e1 = ca[1] - cb[1]
+    e2 = ca[2] - cb[2]
+    return max(math.sqrt(mu2), math.sqrt(e0 * e0 + e1 * e1 + e2 * e2) - ra - rb)
+
+
+@njit(inline="always")
+def _radius(kind, h0, h1, h2):
+    """Radius of a ball about a primitive's centre that holds it (packed half sizes h)."""
+    if kind == BOX:
+        return math.sqrt(h0 * h0 + h1 * h1 + h2 * h2)
+    if kind == CYLINDER:
+        return math.sqrt(h0 * h0 + h2 * h2)
+    return h0
+
+
+@njit
+def _max_reach(reach):
+    """The largest entry of a chain_motion reach table ((m, n + 1) or (K, m, n + 1)): how
+    far any point of the arms moves."""
+    out = 0.0
+    for v in reach.flat:
+        if v > out:
+            out = v
+    return out
+
+
+@njit
+def _max_of(x):
+    """The largest entry of x (k,), 0 if none is larger."""
+    out = 0.0
+    for v in x:
+        if v > out:
+            out = v
+    return out
+
+
+@njit(inline="always")
+def _enough(d_safe, d_ref, slack, path_slack):
+    """A bound that certifies a pair's path at once (:func:`_path_target` without the bound
+    of a recovering pair, which needs both normals: inf)."""
+    target = check_target(d_safe, d_ref, slack)
+    return np.inf if target < d_safe - slack else target - path_slack
+
+
+@njit(inline="always")
+def _path_target(d_safe, d_ref, slack, path_slack, now):
+    """What a pair's bound along a path must keep: its step's target (:func:`check_target`)
+    less ``path_slack``; a pair already closer than d_safe - slack where the step starts
+    keeps at least its own bound ``now`` at the path's start (an overlap's depth is an
+    estimate: its bound along one direction may be lower)."""
+    target = check_target(d_safe, d_ref, slack)
+    if target < d_safe - slack:
+        target = min(target, now)
+    return target - path_slack
+
+
+@njit
+def cart_sweep_margin(q, dq, n_joints, dh_d, dh_a, revolute, F, arm_link, arm_local, n_prims,
+                      arm_radius, pool_start, kind, half, rot, pos, pool_v, pool_w, pool_acc,
+                      pool_reach, pool_radius, pool_scale, cand_start, cand_a, cand_b,
+                      cand_self_link, cand_other_arm, cand_other_prim, cand_mu2, cand_dsafe,
+                      d_ref, slack, path_slack, d_cand, fout, iout, measured, row_of, worst,
+                      short):
+    """:func:`sweep_margin` of K arms moving together (a cart, as :func:`cart_rows_step`
+    measured them): arm k along q[k] + t dq[k] (padded (K, n_max) tables, frames F (K,
+    n_max + 1, 4, 4)), every engine's candidates against the pairs just measured (engine
+    k's rows ``cand_start[k] ..`` of ``fout`` / ``iout``, ``measured[k]`` of them). A pair
+    with another arm (``cand_other_arm``) has that arm's primitive ``cand_other_prim`` move
+    along that arm's own path. Per arm: ``worst`` margin and ``short`` pairs not certified."""
+    K = n_joints.shape[0]
+    m_max = arm_link.shape[1]
+    n_max = q.shape[1]
+    c_arm = np.empty((K, m_max, 3))
+    r_arm = np.empty((K, m_max, 3, 3))
+    v_arm = np.empty((K, m_max, n_max + 1, 3))
+    w_arm = np.empty((K, m_max, n_max + 1, 3))
+    acc = np.zeros((K, m_max, n_max + 1))
+    reach = np.zeros((K, m_max, n_max + 1))            # (padding rows stay 0)
+    rad = np.empty((K, m_max))
+    for k in range(K):
+        nk = n_joints[k]
+        mk = n_prims[k]
+        p0 = pool_start[k]
+        chain_motion(q[k, :nk], dq[k, :nk], dh_d[k, :nk], dh_a[k, :nk], revolute[k, :nk], F[k],
+                     arm_link[k, :mk], arm_local[k, :mk], arm_radius[k, :mk],
+                     kind[p0:p0 + mk], half[p0:p0 + mk], c_arm[k], r_arm[k],
+                     v_arm[k, :, :nk + 1], w_arm[k, :, :nk + 1], acc[k, :, :nk + 1],
+                     reach[k, :, :nk + 1], rad[k])
+    far = 2.0 * _max_reach(reach) + abs(pool_scale) * _max_of(pool_reach)
+    for k in range(K):
+        nk = n_joints[k]
+        c0 = cand_start[k]
+        c1 = cand_start[k + 1]
+        p0 = pool_start[k]
+        for c in range(c0, c1):
+            row_of[c] = -1
+        for i in range(c0, c0 + measured[k]):
+            row_of[c0 + iout[i, ICOL_CAND]] = i
+        wk = np.inf
+        sk = 0
+        # (no array is passed to a helper in this loop: tuples and numbers only)
+        for c in range(c0, c1):
+            if cand_dsafe[c] == np.inf or d_ref[c] < cand_dsafe[c] - slack - RECOVERY_BAND:
+                continue
+            if d_cand[c] == np.inf:
+                need = _path_target(cand_dsafe[c], d_ref[c], slack, path_slack, np.inf) + far
+                if need <= 0.0 or need * need <= cand_mu2[c]:
+                    continue
+            a = cand_a[c] - p0                  # arm k's primitive
+            b = cand_b[c]                       # pool row of the other side
+            o = cand_other_arm[c]
+            # the other side: arm k's own primitive, another arm's, or a pool row; which
+            # motion each side makes (index i of chain_motion's tables; n_k: still): a
+            # self pair is seen from its lower link, as in sweep_margin
+            ia, ib = 0, 0
+            if cand_self_link[c] >= 0:
+                ob, jb, sc = k, b - p0, 1.0
+                if arm_link[k, a] <= cand_self_link[c]:
+                    ia, ib = nk, arm_link[k, a] + 1
+                else:
+                    ia, ib = cand_self_link[c] + 1, nk
+            elif o >= 0:
+                ob, jb, sc = o, cand_other_prim[c], 1.0
+            else:
+                ob, jb, sc = -1, b, pool_scale
+            ca = (c_arm[k, a, 0], c_arm[k, a, 1], c_arm[k, a, 2])
+            if ob >= 0:
+                cb = (c_arm[ob, jb, 0], c_arm[ob, jb, 1], c_arm[ob, jb, 2])
+                rb, hb_, ab = rad[ob, jb], reach[ob, jb, ib], acc[ob, jb, ib]
+            else:
+                cb = (pos[b, 0], pos[b, 1], pos[b, 2])
+                rb, hb_, ab = pool_radius[b], abs(sc) * pool_reach[b], sc * sc * pool_acc[b]
+            now = np.inf
+            if d_cand[c] == np.inf:
+                moves = reach[k, a, ia] + hb_
+                need = _path_target(cand_dsafe[c], d_ref[c], slack, path_slack, now) + moves
+                if need <= 0.0 or need * need <= cand_mu2[c]:
+                    continue                  # mu apart, and neither side moves that far
+                lb = _apart(cand_mu2[c], ca, rad[k, a], cb, rb) - moves
+            else:
+                i = row_of[c]
+                nrm = (fout[i, COL_NORMAL], fout[i, COL_NORMAL + 1], fout[i, COL_NORMAL + 2])
+                Ra = (r_arm[k, a, 0, 0], r_arm[k, a, 0, 1], r_arm[k, a, 0, 2],
+                      r_arm[k, a, 1, 0], r_arm[k, a, 1, 1], r_arm[k, a, 1, 2],
+                      r_arm[k, a, 2, 0], r_arm[k, a, 2, 1], r_arm[k, a, 2, 2])
+                va = (v_arm[k, a, ia, 0], v_arm[k, a, ia, 1], v_arm[k, a, ia, 2])
+                wa = (w_arm[k, a, ia, 0], w_arm[k, a, ia, 1], w_arm[k, a, ia, 2])
+                pa = a + p0
+                ha = (half[pa, 0], half[pa, 1], half[pa, 2])
+                hb = (half[b, 0], half[b, 1], half[b, 2])
+                if ob >= 0:
+                    Rb = (r_arm[ob, jb, 0, 0], r_arm[ob, jb, 0, 1], r_arm[ob, jb, 0, 2],
+                          r_arm[ob, jb, 1, 0], r_arm[ob, jb, 1, 1], r_arm[ob, jb, 1, 2],
+                          r_arm[ob, jb, 2, 0], r_arm[ob, jb, 2, 1], r_arm[ob, jb, 2, 2])
+                    vb = (v_arm[ob, jb, ib, 0], v_arm[ob, jb, ib, 1], v_arm[ob, jb, ib, 2])
+                    wb = (w_arm[ob, jb, ib, 0], w_arm[ob, jb, ib, 1], w_arm[ob, jb, ib, 2])
+                else:
+                    Rb = (rot[b, 0, 0], rot[b, 0, 1], rot[b, 0, 2], rot[b, 1, 0],
+                          rot[b, 1, 1], rot[b, 1, 2], rot[b, 2, 0], rot[b, 2, 1],
+                          rot[b, 2, 2])
+                    vb = (sc * pool_v[b, 0], sc * pool_v[b, 1], sc * pool_v[b, 2])
+                    wb = (sc * pool_w[b, 0], sc * pool_w[b, 1], sc * pool_w[b, 2])
+                now, lb = _pair_bound(nrm, ca, Ra, va, wa, kind[pa], ha, cb, Rb, vb, wb,
+                                      kind[b], hb, acc[k, a, ia] + ab,
+                                      _enough(cand_dsafe[c], d_ref[c], slack, path_slack))
+            margin = lb - _path_target(cand_dsafe[c], d_ref[c], slack, path_slack, now)
+            if margin < wk:
+                wk = margin
+            if margin < 0.0:
+                sk += 1
+        worst[k] = wk
+        short[k] = sk
