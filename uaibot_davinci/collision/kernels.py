@@ -850,8 +850,9 @@ def _descend(kind_a, half_a, kind_b, half_b, R, c, n, t):
     ``D_A(n) + R^T D_B(R n) R - t I`` (D: the support points' Jacobians, :func:`_support_jac`;
     ``- t I``: the sphere's curvature). Where that Hessian is not positive definite (a
     direction in which t is flat or concave: its minimum there lies on a kink, which
-    :func:`_kink_circle` searches) the step goes down the gradient instead. A step is at most
-    PENETRATION_STEP radians and is halved until t decreases; the search stops when it falls
+    :func:`_kink_circle` searches) the step goes down the gradient instead, starting at twice
+    the length of the last step taken. A step is at most PENETRATION_STEP radians and is
+    halved until t decreases; the search stops when it falls
     below PENETRATION_STEP_MIN (converged, or nothing better nearby) or after
     PENETRATION_MAX_ITER steps. Returns (t, n, steps)."""
     it = 0
