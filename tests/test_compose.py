@@ -486,9 +486,9 @@ def test_the_multi_arm_guarantee_adds_rows_for_pairs_of_arms_and_keeps_them_apar
     seen = []
     real_check, real_added = ctrl._check, ctrl._added_rows
 
-    def check(q_next):
+    def check(q_next, *step):
         seen.append([q.copy() for q in q_next])
-        return real_check(q_next)
+        return real_check(q_next, *step)
 
     def added_rows(x, dt, parts, check):
         G, h = real_added(x, dt, parts, check)

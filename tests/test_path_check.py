@@ -202,7 +202,7 @@ def test_cart_sweep_bound_is_below_the_distance_along_both_paths():
     e2 = DistanceEngine(a2, [SelfPairs(0.25)], tol=1e-9)
     for e in (e1, e2):
         for f in e.families:
-            e.set_row_gains(f, 0.5, 0.0)              # d_safe 0: the margin is the bound
+            e.set_row_gains(f, 0.5, 1.0)     # targets of 1 m: no pair certified early
     rows_cart = CartRows([e1, e2], [0, a1.n])
     M, n_max = rows_cart.n_candidates, rows_cart.max_joints
     rows = (np.zeros((M, n_max)), np.zeros((M, n_max)), np.zeros(M, dtype=np.int64),
@@ -230,7 +230,7 @@ def test_cart_sweep_bound_is_below_the_distance_along_both_paths():
             p1, p2 = q1 + s * dq1, q2 + s * dq2
             truth = min(truth, a1.compute_dist_arm(a2, p1, p2, tol=1e-10).dist.min())
             own = min(own, a2.compute_dist_auto(p2, tol=1e-10).dist.min())
-        assert worst[0] <= truth + 1e-9, (trial, worst, truth)
-        assert worst[1] <= own + 1e-9, (trial, worst, own)      # arm 2's self pairs
+        assert worst[0] + 1.0 <= truth + 1e-9, (trial, worst, truth)
+        assert worst[1] + 1.0 <= own + 1e-9, (trial, worst, own)      # arm 2's self pairs
         checked += 1
     assert checked >= 5

@@ -15,10 +15,10 @@ distance after the step can drop a few millimetres below that. So, after each so
    q + alpha dt qdot, and command alpha qdot.
 
 A pair's target is d_safe - SLACK (1e-5 m), or its current distance when it is already
-closer than that (recovering pairs must not get worse), and what meets it is the pair's
-certified lower bound (distance - gap). With a clear start and any dt, every step therefore
-ends with every controlled pair's true distance at >= d_safe - 1e-5 m: a fixed floor, which
-no run creeps below however long it presses against a wall.
+closer than that (recovering pairs must not get worse, as measured); a clear pair meets the
+floor with its certified lower bound (distance - gap). With a clear start and any dt, every
+step therefore ends with every controlled pair's true distance at >= d_safe - 1e-5 m: a
+fixed floor, which no run creeps below however long it presses against a wall.
 
 4. then the whole step, not only its end: :func:`certify_path` proves that along the straight
    joint path q + s dt qdot, s in [0, 1], no pair comes below its target - PATH_SLACK
@@ -125,35 +125,39 @@ def _targets(engine: Any, cand: np.ndarray, d_ref: np.ndarray) -> np.ndarray:
     return out
 
 
-def _certain(dist: Any) -> tuple[np.ndarray, np.ndarray]:
-    """(candidate (k,), distance the check compares (k,)) of every row of a check: the
-    certified lower bound, as ``robots.kernels.certain``."""
+def _compared(engine: Any, dist: Any, d_ref: np.ndarray) -> tuple:
+    """(candidate (k,), distance the check compares (k,), target (k,)) of every row of a
+    check, as ``robots.kernels.check_margin`` compares them: the certified lower bound
+    against the floor, the measured distance against a recovering pair's own."""
     cand, d = dist.candidates()
     gap = dist.gaps()
-    return cand, np.where(np.isfinite(gap), d - gap, d)
+    target = _targets(engine, cand, d_ref)
+    floor = engine.candidate_d_safe()[cand] - SLACK
+    lower = np.isfinite(gap) & (target >= floor)
+    return cand, np.where(lower, d - gap, d), target
 
 
 def short_index(engine: Any, dist: Any, d_ref: np.ndarray) -> np.ndarray:
     """Indices among the rows of ``dist`` (a check's StepDistances) of every pair that ends
     below its target (the rows the kernel counted as short); ``d_ref``: the distances where
     the step starts."""
-    cand, d = _certain(dist)
+    cand, d, target = _compared(engine, dist, d_ref)
     checked = np.isfinite(engine.candidate_d_safe()[cand])     # families with rows, as the
-    return np.flatnonzero(checked & (d < _targets(engine, cand, d_ref)))   # kernel gates it
+    return np.flatnonzero(checked & (d < target))              # kernel gates it
 
 
 def added_row_bounds(engine: Any, dist: Any, d_ref: np.ndarray, idx: np.ndarray,
                      dt: float) -> np.ndarray:
     """The first term of the added rows' bounds, (d(q+) - (target + MARGIN)) / dt, of rows
     ``idx`` of a check (see :func:`enforce`; the caller adds G qdot)."""
-    cand, d = _certain(dist)
-    return (d[idx] - (_targets(engine, cand[idx], d_ref) + MARGIN)) / dt
+    _, d, target = _compared(engine, dist, d_ref)
+    return (d[idx] - (target[idx] + MARGIN)) / dt
 
 
 def _short_rows(engine: Any, dist: Any, d_ref: np.ndarray):
     """(candidate, distance, Jacobian row) at the checked configuration of every pair that
     ends below its target (the rows the kernel counted as short)."""
-    cand, d = _certain(dist)
+    cand, d, _ = _compared(engine, dist, d_ref)
     short = short_index(engine, dist, d_ref)
     return cand[short], d[short], dist.jacobians()[short]
 

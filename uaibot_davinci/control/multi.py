@@ -440,8 +440,9 @@ class MultiArmController:
             return not self.cart.sweep(m, dqs, d_ref, SLACK, PATH_SLACK, h)[1].any()
 
         end = self._ahead
-        frac, meas, measured = march(certified(end, 1.0, -1.0), self._measured, end,
-                                     measure, certified)
+        if end.sweep_short is not None and not end.sweep_short.any():
+            return 1.0                       # walked back from its end by the check itself
+        frac, meas, measured = march(False, self._measured, end, measure, certified)
         if self._moving:
             self._place_moving(1.0)
         if measured:
@@ -450,10 +451,18 @@ class MultiArmController:
                 else self._check(list(qs))
         return frac
 
-    def _check(self, qs: list[np.ndarray]) -> CartStep:
+    def _check(self, qs: list[np.ndarray], x: np.ndarray | None = None,
+               dt: float = 0.0) -> CartStep:
         """Measure every controlled pair at configurations qs into the spare rows, with the
-        guarantee's targets (the step's distances where it starts)."""
-        return self.cart.compute(qs, self._row_sets[1], (self._measured.d_cand, SLACK))
+        guarantee's targets (the step's distances where it starts); with the step x (N,)
+        over dt that ends there, also check its path back from there (``sweep_short``)."""
+        sweep = None
+        if x is not None:
+            dqs = np.zeros((len(self.arms), self.cart.max_joints))
+            for k, v in enumerate(self._split(x)):
+                dqs[k, :v.shape[0]] = -dt * v
+            sweep = (dqs, PATH_SLACK, -1.0)
+        return self.cart.compute(qs, self._row_sets[1], (self._measured.d_cand, SLACK), sweep)
 
     def _added_rows(self, x: np.ndarray, dt: float, parts: list, check: CartStep
                     ) -> tuple[np.ndarray, np.ndarray]:
@@ -553,7 +562,7 @@ class MultiArmController:
             extra = None
             for n_pass in range(passes + 1):
                 q_next = [q + dt * v for q, v in zip(qs, self._split(x))]
-                check = self._check(q_next)
+                check = self._check(q_next, x, dt)
                 short = check.short
                 if not short:
                     self._ahead = check
@@ -582,7 +591,7 @@ class MultiArmController:
                         lo = mid
                 x, alpha = lo * x, lo
                 q_next = [q + dt * v for q, v in zip(qs, self._split(x))]
-                self._ahead = self._check(q_next)
+                self._ahead = self._check(q_next, x, dt)
             # the whole straight path of the step, every arm along its own
             frac = self._certify_path(qs, dt, x)
             if frac < 1.0:

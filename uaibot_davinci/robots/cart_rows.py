@@ -39,7 +39,8 @@ class CartStep:
     ``short`` pairs in all (0 without a check), the configurations measured and all the
     frames, padded (``F`` (K, n_max + 1, 4, 4): ``frames[k]`` is ``F[k, :n_k + 1]``); the
     kernel's outputs ``fout``, ``iout`` (P, ...) and the pairs ``measured`` per arm (K,), which
-    :meth:`CartRows.sweep` reads."""
+    :meth:`CartRows.sweep` reads; ``sweep_short`` (K,): per arm, the pairs whose path the
+    check asked of it could not certify (None: not asked)."""
 
     distances: list
     frames: list
@@ -52,6 +53,7 @@ class CartStep:
     fout: np.ndarray
     iout: np.ndarray
     measured: np.ndarray
+    sweep_short: np.ndarray | None = None
 
 
 class CartRows:
@@ -181,6 +183,7 @@ class CartRows:
         self._row_of = np.empty(len(self._cand_a), dtype=np.int64)
         self._sweep_worst = np.zeros(K)
         self._sweep_short = np.zeros(K, dtype=np.int64)
+        self._last: CartStep | None = None
         # the engines keep reading and writing what the cart measures
         for k, e in enumerate(engines):
             p = slice(self._pool_start[k], self._pool_start[k] + sizes[k])
@@ -255,8 +258,8 @@ class CartRows:
             self._rev[k, :nk], self._base[k] = rev, arm._htm_base
             self._dh_seen[k] = (arm._fk, arm._htm_base)
 
-    def compute(self, qs: Sequence[np.ndarray], rows: tuple, check: tuple | None = None
-                ) -> CartStep:
+    def compute(self, qs: Sequence[np.ndarray], rows: tuple, check: tuple | None = None,
+                sweep: tuple | None = None) -> CartStep:
         """Measure every engine at configurations ``qs`` (one checked (n_k,) per arm).
 
         ``rows``: (C (M, n_max), C_other (M, n_max), row_arm, row_other, row_key, bu, bl,
@@ -265,7 +268,9 @@ class CartRows:
         ``robots.kernels.cart_rows_step``), M >=
         :attr:`n_candidates`, n_max the largest arm's joints; ``check``: ``(d_ref (P,),
         slack)``, the guarantee's check against the distances ``d_ref`` where the step
-        starts (see ``robots.kernels.distance_rows_step``)."""
+        starts (see ``robots.kernels.distance_rows_step``); ``sweep``: ``(dqs (K, n_max),
+        path_slack, obstacle_share)`` with a check: also check the arms' paths from what was
+        just measured, as :meth:`sweep` does (the result's ``sweep_short``)."""
         self._refresh_dh()
         Q = self._q
         for k, q in enumerate(qs):
@@ -277,8 +282,18 @@ class CartRows:
         d_cand = np.empty(P)
         d_ref, cand_dsafe, slack = check_arguments(check, d_cand, self._no_check,
                                                    self._cand_dsafe)
-        kernels.cart_rows_step(*self._tables, Q, *self._pool, F, fout, iout, *self._families,
-                               *rows, d_cand, d_ref, cand_dsafe, slack, *self._outputs)
+        if sweep is None:
+            kernels.cart_rows_step(*self._tables, Q, *self._pool, F, fout, iout,
+                                   *self._families, *rows, d_cand, d_ref, cand_dsafe, slack,
+                                   *self._outputs)
+        else:
+            dqs, path_slack, share = sweep
+            kernels.cart_rows_sweep_step(
+                *self._tables, Q, *self._pool, F, fout, iout, *self._families, *rows, d_cand,
+                d_ref, cand_dsafe, slack, *self._outputs, dqs, self._radius, self._pool_v,
+                self._pool_w, self._pool_acc, self._pool_reach, self._pool_radius,
+                float(share), self._other_prim, path_slack, self._row_of, self._sweep_worst,
+                self._sweep_short)
         counts, mins = self._counts.tolist(), self._mins.tolist()
         measured, written = self._measured.tolist(), self._rows.tolist()
         worst, short = self._worst.tolist(), self._short.tolist()
@@ -288,8 +303,11 @@ class CartRows:
             dists.append(StepDistances(e, fout[c0:r1, :w], iout[c0:r1], counts[f0:f1],
                                        mins[f0:f1], d_cand[c0:c1], worst[k], short[k]))
             frames.append(F[k, :nf])
-        return CartStep(dists, frames, written, sum(written), d_cand, sum(short), list(qs), F,
-                        fout, iout, self._measured.copy())
+        step = CartStep(dists, frames, written, sum(written), d_cand, sum(short), list(qs), F,
+                        fout, iout, self._measured.copy(),
+                        None if sweep is None else self._sweep_short.copy())
+        self._last = step                   # (its bodies' AABBs are the ones the pool holds)
+        return step
 
     def sweep(self, step: CartStep, dqs: np.ndarray, d_ref: np.ndarray, slack: float,
               path_slack: float, obstacle_share: float) -> tuple[np.ndarray, np.ndarray]:
@@ -308,7 +326,9 @@ class CartRows:
             self._pool_radius, float(obstacle_share), self._cand_start, self._cand_a, self._cand_b,
             self._self_link, self._other_arm, self._other_prim, self._mu2, self._cand_dsafe,
             d_ref, slack, path_slack, step.d_cand, step.fout, step.iout, step.measured,
-            self._row_of, self._sweep_worst, self._sweep_short)
+            self._grp_range, self._grp_start, self._grp_a, self._grp_b, self._grp_mu2,
+            self._body_lo, self._body_hi, step is self._last, self._row_of,
+            self._sweep_worst, self._sweep_short)
         return self._sweep_worst.copy(), self._sweep_short.copy()
 
     def reset_warm_start(self) -> None:

@@ -747,8 +747,9 @@ class DistanceEngine:
         return kernels.sweep_margin(
             q, dq, d, a, rev, F, ka.link, ka.local, self._arm_radius, self._kind, self._half,
             self._rot, self._pos, self._pool_v, self._pool_w, self._pool_acc, self._pool_reach,
-            self._pool_radius, float(obstacle_share), self._ca, self._cb, self._self_link, self._mu2, self._cand_dsafe, d_ref, slack,
-            path_slack, dist.d_cand, cand, dist.normals(), self._row_of)
+            self._pool_radius, float(obstacle_share), self._ca, self._cb, self._self_link,
+            self._mu2, self._cand_dsafe, d_ref, slack, path_slack, dist.d_cand, cand,
+            dist.normals(), dist.gaps(), self._row_of)
 
     def reset_warm_start(self) -> None:
         """Forget the previous step's witness points."""

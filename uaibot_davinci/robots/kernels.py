@@ -201,18 +201,23 @@ def check_target(d_safe, d_ref, slack):
     """The distance a pair must keep at the end of a step: d_safe - slack, or, for a pair
     already closer than that where the step starts (``d_ref``), d_ref itself (no worse; a
     fixed floor, so that no pair can creep down by slack step after step). The check
-    compares it with the pair's :func:`certain` distance."""
+    compares it as :func:`check_margin` says."""
     floor = d_safe - slack
     return floor if d_ref >= floor else d_ref
 
 
 @njit(inline="always")
-def certain(dist, gap):
-    """The distance a check compares with its target: the certified lower bound dist - gap
-    (an overlap's depth, whose gap is not finite, as it is: never optimistic), so that a
-    pair's true distance never ends a step below its target and the floor cannot creep
-    down by the distances' tolerance step after step."""
-    return dist - gap if gap < np.inf else dist
+def check_margin(dist, gap, d_safe, d_ref, slack):
+    """How far a pair at ``dist`` (certified to ``gap``) ends above its step's target
+    (:func:`check_target`). Against the floor d_safe - slack the certified lower bound dist -
+    gap counts, so that a clear pair's true distance never ends a step below the floor and
+    the floor cannot creep down by the distances' tolerance step after step; a pair already
+    closer where the step starts (``d_ref``) must end no worse than it was measured there,
+    and is compared as it was measured."""
+    target = check_target(d_safe, d_ref, slack)
+    if target < d_safe - slack or not gap < np.inf:
+        return dist - target
+    return dist - gap - target
 
 
 @njit
@@ -347,7 +352,7 @@ def distance_rows_step(cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_
             warm_ran[c] = True
             d_cand[c] = dist
             if cand_dsafe[c] < np.inf:
-                margin = certain(dist, gap) - check_target(cand_dsafe[c], d_ref[c], slack)
+                margin = check_margin(dist, gap, cand_dsafe[c], d_ref[c], slack)
                 if margin < worst:
                     worst = margin
                 if margin < 0.0:
@@ -417,7 +422,7 @@ def frames_rows_step(theta, d, cos_alpha, sin_alpha, a, base, q, cand_a, cand_b,
             pos, pool_v, pool_w, pool_acc, pool_reach, pool_radius, pool_scale, cand_a, cand_b,
             cand_self_link,
             cand_mu2, cand_dsafe, d_ref, slack, path_slack, d_cand, iout[:k, ICOL_CAND],
-            fout[:k, COL_NORMAL:COL_NORMAL + 3], row_of)
+            fout[:k, COL_NORMAL:COL_NORMAL + 3], fout[:k, COL_GAP], row_of)
     return k, nr, worst, short, sw_worst, sw_short
 
 
@@ -515,7 +520,7 @@ def cart_rows_step(theta, d, cos_alpha, sin_alpha, a, revolute, base, q, n_joint
                 d_cand[c] = dist
                 margin = np.inf
                 if cand_dsafe[c] < np.inf:
-                    margin = certain(dist, gap) - check_target(cand_dsafe[c], d_ref[c], slack)
+                    margin = check_margin(dist, gap, cand_dsafe[c], d_ref[c], slack)
                 fout[row, COL_DIST] = dist
                 fout[row, COL_GAP] = gap
                 for r in range(3):
@@ -667,16 +672,17 @@ def min_distance_batch(Q, theta, d, cos_alpha, sin_alpha, a, revolute, base, lin
 @njit
 def sweep_margin(q, dq, dh_d, dh_a, revolute, F, arm_link, arm_local, arm_radius, kind, half,
                  rot, pos, pool_v, pool_w, pool_acc, pool_reach, pool_radius, pool_scale,
-                 cand_a, cand_b,
-                 cand_self_link, cand_mu2, cand_dsafe, d_ref, slack, path_slack, d_cand,
-                 row_cand, row_normal, row_of):
+                 cand_a, cand_b, cand_self_link, cand_mu2, cand_dsafe, d_ref, slack,
+                 path_slack, d_cand, row_cand, row_normal, row_gap, row_of):
     """Certified lower bound of every checked pair's distance along a straight joint path,
-    minus its target: returns ``(worst, short)``, the smallest margin and how many pairs may
-    end below their target somewhere on the path (conservative advancement, METHOD.md).
+    minus its target: returns ``(worst, short)``, the smallest margin of the pairs it had to
+    bound closely (inf: every pair cleared at once) and how many pairs may come below their
+    target somewhere on the path (conservative advancement, docs/method.md).
 
     The path starts at q (n,), where the arm's frames are F (n + 1, 4, 4) and the pairs were
     measured (``d_cand`` (P,) per candidate, inf where pruned; rows ``row_cand`` (k,) with
-    unit normals ``row_normal`` (k, 3) from the other side to the arm), and moves the joints
+    unit normals ``row_normal`` (k, 3) from the other side to the arm and certified gaps
+    ``row_gap`` (k,)), and moves the joints
     by ``dq`` (n,) (q + t dq, t in [0, 1]). The other side of a pair that is not the arm's
     own is pool row ``cand_b``: it moves by ``pool_scale`` times ``pool_v`` (N, 3) and turns
     by ``pool_scale`` times ``pool_w`` (N, 3) (rad) over the path, its points accelerating
@@ -719,7 +725,10 @@ def sweep_margin(q, dq, dh_d, dh_a, revolute, F, arm_link, arm_local, arm_radius
         row_of[row_cand[i]] = i
     # how far any point of either side of any pair can move: a pruned pair farther apart
     # than that needs no more
-    far = 2.0 * _max_reach(reach) + abs(pool_scale) * _max_of(pool_reach)
+    far = 0.0
+    for p in range(m):
+        far = max(far, reach[p, 0])
+    far = 2.0 * far + abs(pool_scale) * _max_of(pool_reach)
     worst = np.inf
     short = 0
     # (no array is passed to a helper in this loop: tuples and numbers only)
@@ -757,6 +766,12 @@ def sweep_margin(q, dq, dh_d, dh_a, revolute, F, arm_link, arm_local, arm_radius
                 - moves
         else:
             i = row_of[c]
+            # no point moves farther than the two sides' reach: a pair that far clear of
+            # its target needs no more (a gap of inf: an overlap's estimate, measured on)
+            moves = reach[a, ia] + (reach[b, ib] if own else abs(pool_scale) * pool_reach[b])
+            if d_cand[c] - row_gap[i] - moves >= _enough(cand_dsafe[c], d_ref[c], slack,
+                                                          path_slack):
+                continue
             nrm = (row_normal[i, 0], row_normal[i, 1], row_normal[i, 2])
             Ra = (r_arm[a, 0, 0], r_arm[a, 0, 1], r_arm[a, 0, 2], r_arm[a, 1, 0],
                   r_arm[a, 1, 1], r_arm[a, 1, 2], r_arm[a, 2, 0], r_arm[a, 2, 1],
@@ -802,7 +817,8 @@ def chain_motion(q, dq, dh_d, dh_a, revolute, F, arm_link, arm_local, arm_radius
     angular velocity ``w_arm[:, i]`` (m, n + 1, 3) per unit t, a bound ``acc[:, i]``
     (m, n + 1) on the second derivative of any of its points along the path and
     ``reach[:, i]`` on how far any of them moves (``kind``, ``half``: the primitives' types
-    and sizes; ``arm_radius``: their reach from their link's frame).
+    and sizes; ``arm_radius``: their reach from their link's frame). The tables may be wider
+    than n + 1: only i <= n is written.
 
     With W_i^j = sum of |dq_k| over revolute joints i <= k < j and rho_j >= |a - o_j|:
     |a''| <= sum_{j >= i} |dq_j| (2 W_i^j rho_j + V_j) over revolute joints, + |dq_j| W_i^j
@@ -1002,17 +1018,6 @@ def _radius(kind, h0, h1, h2):
 
 
 @njit
-def _max_reach(reach):
-    """The largest entry of a chain_motion reach table ((m, n + 1) or (K, m, n + 1)): how
-    far any point of the arms moves."""
-    out = 0.0
-    for v in reach.flat:
-        if v > out:
-            out = v
-    return out
-
-
-@njit
 def _max_of(x):
     """The largest entry of x (k,), 0 if none is larger."""
     out = 0.0
@@ -1047,114 +1052,168 @@ def cart_sweep_margin(q, dq, n_joints, dh_d, dh_a, revolute, F, arm_link, arm_lo
                       arm_radius, pool_start, kind, half, rot, pos, pool_v, pool_w, pool_acc,
                       pool_reach, pool_radius, pool_scale, cand_start, cand_a, cand_b,
                       cand_self_link, cand_other_arm, cand_other_prim, cand_mu2, cand_dsafe,
-                      d_ref, slack, path_slack, d_cand, fout, iout, measured, row_of, worst,
-                      short):
+                      d_ref, slack, path_slack, d_cand, fout, iout, measured, grp_range,
+                      grp_start, grp_a, grp_b, grp_mu2, body_lo, body_hi, fresh, row_of,
+                      worst, short):
     """:func:`sweep_margin` of K arms moving together (a cart, as :func:`cart_rows_step`
     measured them): arm k along q[k] + t dq[k] (padded (K, n_max) tables, frames F (K,
     n_max + 1, 4, 4)), every engine's candidates against the pairs just measured (engine
     k's rows ``cand_start[k] ..`` of ``fout`` / ``iout``, ``measured[k]`` of them). A pair
     with another arm (``cand_other_arm``) has that arm's primitive ``cand_other_prim`` move
-    along that arm's own path. Per arm: ``worst`` margin and ``short`` pairs not certified."""
+    along that arm's own path. With ``fresh`` (the measurement is the cart's last: its
+    bodies' AABBs ``body_lo``, ``body_hi`` are still there) a group of candidates pruned whole
+    (``grp_*``, as :func:`cart_rows_step` has them) is certified in one test. Per arm:
+    ``worst`` margin and ``short`` pairs not certified."""
     K = n_joints.shape[0]
     m_max = arm_link.shape[1]
     n_max = q.shape[1]
+    # (entries past an arm's joints and primitives are never read)
     c_arm = np.empty((K, m_max, 3))
     r_arm = np.empty((K, m_max, 3, 3))
     v_arm = np.empty((K, m_max, n_max + 1, 3))
     w_arm = np.empty((K, m_max, n_max + 1, 3))
-    acc = np.zeros((K, m_max, n_max + 1))
-    reach = np.zeros((K, m_max, n_max + 1))            # (padding rows stay 0)
+    acc = np.empty((K, m_max, n_max + 1))
+    reach = np.empty((K, m_max, n_max + 1))
     rad = np.empty((K, m_max))
+    far = 0.0
     for k in range(K):
         nk = n_joints[k]
         mk = n_prims[k]
         p0 = pool_start[k]
         chain_motion(q[k, :nk], dq[k, :nk], dh_d[k, :nk], dh_a[k, :nk], revolute[k, :nk], F[k],
                      arm_link[k, :mk], arm_local[k, :mk], arm_radius[k, :mk],
-                     kind[p0:p0 + mk], half[p0:p0 + mk], c_arm[k], r_arm[k],
-                     v_arm[k, :, :nk + 1], w_arm[k, :, :nk + 1], acc[k, :, :nk + 1],
-                     reach[k, :, :nk + 1], rad[k])
-    far = 2.0 * _max_reach(reach) + abs(pool_scale) * _max_of(pool_reach)
+                     kind[p0:p0 + mk], half[p0:p0 + mk], c_arm[k], r_arm[k], v_arm[k],
+                     w_arm[k], acc[k], reach[k], rad[k])
+        for p in range(mk):
+            far = max(far, reach[k, p, 0])
+    far = 2.0 * far + abs(pool_scale) * _max_of(pool_reach)
     for k in range(K):
         nk = n_joints[k]
         c0 = cand_start[k]
         c1 = cand_start[k + 1]
         p0 = pool_start[k]
-        for c in range(c0, c1):
-            row_of[c] = -1
-        for i in range(c0, c0 + measured[k]):
+        for i in range(c0, c0 + measured[k]):      # (read only for measured candidates)
             row_of[c0 + iout[i, ICOL_CAND]] = i
         wk = np.inf
         sk = 0
         # (no array is passed to a helper in this loop: tuples and numbers only)
-        for c in range(c0, c1):
-            if cand_dsafe[c] == np.inf or d_ref[c] < cand_dsafe[c] - slack - RECOVERY_BAND:
+        for g in range(grp_range[k], grp_range[k + 1]):
+            ds = cand_dsafe[grp_start[g]]           # (one family per group)
+            if ds == np.inf:
                 continue
-            if d_cand[c] == np.inf:
-                need = _path_target(cand_dsafe[c], d_ref[c], slack, path_slack, np.inf) + far
-                if need <= 0.0 or need * need <= cand_mu2[c]:
+            if fresh:
+                # every pair of the group is at least its bodies' AABB gap apart, and no
+                # point moves farther than far: a group that far clear needs no more
+                gap2 = aabb_gap2(body_lo, body_hi, grp_a[g], grp_b[g])
+                need = ds - slack - path_slack + far
+                if need <= 0.0 or need * need <= gap2:
                     continue
-            a = cand_a[c] - p0                  # arm k's primitive
-            b = cand_b[c]                       # pool row of the other side
-            o = cand_other_arm[c]
-            # the other side: arm k's own primitive, another arm's, or a pool row; which
-            # motion each side makes (index i of chain_motion's tables; n_k: still): a
-            # self pair is seen from its lower link, as in sweep_margin
-            ia, ib = 0, 0
-            if cand_self_link[c] >= 0:
-                ob, jb, sc = k, b - p0, 1.0
-                if arm_link[k, a] <= cand_self_link[c]:
-                    ia, ib = nk, arm_link[k, a] + 1
+            for c in range(grp_start[g], grp_start[g + 1]):
+                if cand_dsafe[c] == np.inf or d_ref[c] < cand_dsafe[c] - slack - RECOVERY_BAND:
+                    continue
+                if d_cand[c] == np.inf:
+                    need = _path_target(cand_dsafe[c], d_ref[c], slack, path_slack, np.inf) + far
+                    if need <= 0.0 or need * need <= cand_mu2[c]:
+                        continue
+                a = cand_a[c] - p0                  # arm k's primitive
+                b = cand_b[c]                       # pool row of the other side
+                o = cand_other_arm[c]
+                # the other side: arm k's own primitive, another arm's, or a pool row; which
+                # motion each side makes (index i of chain_motion's tables; n_k: still): a
+                # self pair is seen from its lower link, as in sweep_margin
+                ia, ib = 0, 0
+                if cand_self_link[c] >= 0:
+                    ob, jb, sc = k, b - p0, 1.0
+                    if arm_link[k, a] <= cand_self_link[c]:
+                        ia, ib = nk, arm_link[k, a] + 1
+                    else:
+                        ia, ib = cand_self_link[c] + 1, nk
+                elif o >= 0:
+                    ob, jb, sc = o, cand_other_prim[c], 1.0
                 else:
-                    ia, ib = cand_self_link[c] + 1, nk
-            elif o >= 0:
-                ob, jb, sc = o, cand_other_prim[c], 1.0
-            else:
-                ob, jb, sc = -1, b, pool_scale
-            ca = (c_arm[k, a, 0], c_arm[k, a, 1], c_arm[k, a, 2])
-            if ob >= 0:
-                cb = (c_arm[ob, jb, 0], c_arm[ob, jb, 1], c_arm[ob, jb, 2])
-                rb, hb_, ab = rad[ob, jb], reach[ob, jb, ib], acc[ob, jb, ib]
-            else:
-                cb = (pos[b, 0], pos[b, 1], pos[b, 2])
-                rb, hb_, ab = pool_radius[b], abs(sc) * pool_reach[b], sc * sc * pool_acc[b]
-            now = np.inf
-            if d_cand[c] == np.inf:
-                moves = reach[k, a, ia] + hb_
-                need = _path_target(cand_dsafe[c], d_ref[c], slack, path_slack, now) + moves
-                if need <= 0.0 or need * need <= cand_mu2[c]:
-                    continue                  # mu apart, and neither side moves that far
-                lb = _apart(cand_mu2[c], ca, rad[k, a], cb, rb) - moves
-            else:
-                i = row_of[c]
-                nrm = (fout[i, COL_NORMAL], fout[i, COL_NORMAL + 1], fout[i, COL_NORMAL + 2])
-                Ra = (r_arm[k, a, 0, 0], r_arm[k, a, 0, 1], r_arm[k, a, 0, 2],
-                      r_arm[k, a, 1, 0], r_arm[k, a, 1, 1], r_arm[k, a, 1, 2],
-                      r_arm[k, a, 2, 0], r_arm[k, a, 2, 1], r_arm[k, a, 2, 2])
-                va = (v_arm[k, a, ia, 0], v_arm[k, a, ia, 1], v_arm[k, a, ia, 2])
-                wa = (w_arm[k, a, ia, 0], w_arm[k, a, ia, 1], w_arm[k, a, ia, 2])
-                pa = a + p0
-                ha = (half[pa, 0], half[pa, 1], half[pa, 2])
-                hb = (half[b, 0], half[b, 1], half[b, 2])
+                    ob, jb, sc = -1, b, pool_scale
+                ca = (c_arm[k, a, 0], c_arm[k, a, 1], c_arm[k, a, 2])
                 if ob >= 0:
-                    Rb = (r_arm[ob, jb, 0, 0], r_arm[ob, jb, 0, 1], r_arm[ob, jb, 0, 2],
-                          r_arm[ob, jb, 1, 0], r_arm[ob, jb, 1, 1], r_arm[ob, jb, 1, 2],
-                          r_arm[ob, jb, 2, 0], r_arm[ob, jb, 2, 1], r_arm[ob, jb, 2, 2])
-                    vb = (v_arm[ob, jb, ib, 0], v_arm[ob, jb, ib, 1], v_arm[ob, jb, ib, 2])
-                    wb = (w_arm[ob, jb, ib, 0], w_arm[ob, jb, ib, 1], w_arm[ob, jb, ib, 2])
+                    cb = (c_arm[ob, jb, 0], c_arm[ob, jb, 1], c_arm[ob, jb, 2])
+                    rb, hb_, ab = rad[ob, jb], reach[ob, jb, ib], acc[ob, jb, ib]
                 else:
-                    Rb = (rot[b, 0, 0], rot[b, 0, 1], rot[b, 0, 2], rot[b, 1, 0],
-                          rot[b, 1, 1], rot[b, 1, 2], rot[b, 2, 0], rot[b, 2, 1],
-                          rot[b, 2, 2])
-                    vb = (sc * pool_v[b, 0], sc * pool_v[b, 1], sc * pool_v[b, 2])
-                    wb = (sc * pool_w[b, 0], sc * pool_w[b, 1], sc * pool_w[b, 2])
-                now, lb = _pair_bound(nrm, ca, Ra, va, wa, kind[pa], ha, cb, Rb, vb, wb,
-                                      kind[b], hb, acc[k, a, ia] + ab,
-                                      _enough(cand_dsafe[c], d_ref[c], slack, path_slack))
-            margin = lb - _path_target(cand_dsafe[c], d_ref[c], slack, path_slack, now)
-            if margin < wk:
-                wk = margin
-            if margin < 0.0:
-                sk += 1
+                    cb = (pos[b, 0], pos[b, 1], pos[b, 2])
+                    rb, hb_, ab = pool_radius[b], abs(sc) * pool_reach[b], sc * sc * pool_acc[b]
+                now = np.inf
+                if d_cand[c] == np.inf:
+                    moves = reach[k, a, ia] + hb_
+                    need = _path_target(cand_dsafe[c], d_ref[c], slack, path_slack, now) + moves
+                    if need <= 0.0 or need * need <= cand_mu2[c]:
+                        continue                  # mu apart, and neither side moves that far
+                    lb = _apart(cand_mu2[c], ca, rad[k, a], cb, rb) - moves
+                else:
+                    i = row_of[c]
+                    # as in sweep_margin: far enough clear of its target for its reach
+                    if d_cand[c] - fout[i, COL_GAP] - reach[k, a, ia] - hb_ >= _enough(
+                            cand_dsafe[c], d_ref[c], slack, path_slack):
+                        continue
+                    nrm = (fout[i, COL_NORMAL], fout[i, COL_NORMAL + 1], fout[i, COL_NORMAL + 2])
+                    Ra = (r_arm[k, a, 0, 0], r_arm[k, a, 0, 1], r_arm[k, a, 0, 2],
+                          r_arm[k, a, 1, 0], r_arm[k, a, 1, 1], r_arm[k, a, 1, 2],
+                          r_arm[k, a, 2, 0], r_arm[k, a, 2, 1], r_arm[k, a, 2, 2])
+                    va = (v_arm[k, a, ia, 0], v_arm[k, a, ia, 1], v_arm[k, a, ia, 2])
+                    wa = (w_arm[k, a, ia, 0], w_arm[k, a, ia, 1], w_arm[k, a, ia, 2])
+                    pa = a + p0
+                    ha = (half[pa, 0], half[pa, 1], half[pa, 2])
+                    hb = (half[b, 0], half[b, 1], half[b, 2])
+                    if ob >= 0:
+                        Rb = (r_arm[ob, jb, 0, 0], r_arm[ob, jb, 0, 1], r_arm[ob, jb, 0, 2],
+                              r_arm[ob, jb, 1, 0], r_arm[ob, jb, 1, 1], r_arm[ob, jb, 1, 2],
+                              r_arm[ob, jb, 2, 0], r_arm[ob, jb, 2, 1], r_arm[ob, jb, 2, 2])
+                        vb = (v_arm[ob, jb, ib, 0], v_arm[ob, jb, ib, 1], v_arm[ob, jb, ib, 2])
+                        wb = (w_arm[ob, jb, ib, 0], w_arm[ob, jb, ib, 1], w_arm[ob, jb, ib, 2])
+                    else:
+                        Rb = (rot[b, 0, 0], rot[b, 0, 1], rot[b, 0, 2], rot[b, 1, 0],
+                              rot[b, 1, 1], rot[b, 1, 2], rot[b, 2, 0], rot[b, 2, 1],
+                              rot[b, 2, 2])
+                        vb = (sc * pool_v[b, 0], sc * pool_v[b, 1], sc * pool_v[b, 2])
+                        wb = (sc * pool_w[b, 0], sc * pool_w[b, 1], sc * pool_w[b, 2])
+                    now, lb = _pair_bound(nrm, ca, Ra, va, wa, kind[pa], ha, cb, Rb, vb, wb,
+                                          kind[b], hb, acc[k, a, ia] + ab,
+                                          _enough(cand_dsafe[c], d_ref[c], slack, path_slack))
+                margin = lb - _path_target(cand_dsafe[c], d_ref[c], slack, path_slack, now)
+                if margin < wk:
+                    wk = margin
+                if margin < 0.0:
+                    sk += 1
         worst[k] = wk
         short[k] = sk
+
+
+@njit
+def cart_rows_sweep_step(theta, d, cos_alpha, sin_alpha, a, revolute, base, q, n_joints,
+                         arm_link, arm_local, n_prims, pool_start, kind, half, rot, pos, lo,
+                         hi, copy_dst, copy_src, copy_len, body, body_lo, body_hi, grp_range,
+                         grp_start, grp_a, grp_b, grp_mu2, cand_start, cand_a, cand_b,
+                         cand_mu2, cand_fam, cand_self_link, cand_other_arm, cand_other_link,
+                         cand_labels, warm_last, warm_next, warm_ran, tol, max_iter, F, fout,
+                         iout, fam_count, fam_min, fam_rows, fam_gain, fam_dsafe, fam_vrec, C,
+                         C_other, row_arm, row_other, row_key, bu, bl, sense, d_cand, d_ref,
+                         cand_dsafe, slack, measured, rows, worst, short, sweep_dq,
+                         arm_radius, pool_v, pool_w, pool_acc, pool_reach, pool_radius,
+                         pool_scale, cand_other_prim, path_slack, row_of, sweep_worst,
+                         sweep_short):
+    """:func:`cart_rows_step` (the guarantee's check of a cart's step at its end), then
+    :func:`cart_sweep_margin` of the arms' paths q[k] + t sweep_dq[k] from the pairs just
+    measured (the step walked back from its end), in one call."""
+    cart_rows_step(theta, d, cos_alpha, sin_alpha, a, revolute, base, q, n_joints, arm_link,
+                   arm_local, n_prims, pool_start, kind, half, rot, pos, lo, hi, copy_dst,
+                   copy_src, copy_len, body, body_lo, body_hi, grp_range, grp_start, grp_a,
+                   grp_b, grp_mu2, cand_start, cand_a, cand_b, cand_mu2, cand_fam,
+                   cand_self_link, cand_other_arm, cand_other_link, cand_labels, warm_last,
+                   warm_next, warm_ran, tol, max_iter, F, fout, iout, fam_count, fam_min,
+                   fam_rows, fam_gain, fam_dsafe, fam_vrec, C, C_other, row_arm, row_other,
+                   row_key, bu, bl, sense, d_cand, d_ref, cand_dsafe, slack, measured, rows,
+                   worst, short)
+    cart_sweep_margin(q, sweep_dq, n_joints, d, a, revolute, F, arm_link, arm_local, n_prims,
+                      arm_radius, pool_start, kind, half, rot, pos, pool_v, pool_w, pool_acc,
+                      pool_reach, pool_radius, pool_scale, cand_start, cand_a, cand_b,
+                      cand_self_link, cand_other_arm, cand_other_prim, cand_mu2, cand_dsafe,
+                      d_ref, slack, path_slack, d_cand, fout, iout, measured, grp_range,
+                      grp_start, grp_a, grp_b, grp_mu2, body_lo, body_hi, True, row_of,
+                      sweep_worst, sweep_short)
