@@ -26,7 +26,6 @@ from ..robots.manipulator import Manipulator, RigidBody
 from ..validation import as_gain
 from .constraints import (CollisionRows, Constraint, CouplingRows, JointLimitRows,
                           SetupLockRows, StepState, VelocityLimits, check_collision_families)
-from .guarantee import PATH_SLACK as GUARANTEE_PATH_SLACK
 from .guarantee import SLACK as GUARANTEE_SLACK
 from .guarantee import GuaranteeReport, certify_path, enforce
 from .._lazy import LazyModule
@@ -893,14 +892,20 @@ class QPController:
             ahead = self._ahead
             frac, meas = certify_path(self.distances, q, dt, x, (dist, self._frames),
                                       (ahead[1], ahead[3]), dist.d_cand, self._spare[4])
-            if frac < 1.0 or meas is not None:
+            if moving and frac < 1.0:
+                # among moving obstacles a shorter step is no safer (they keep coming while
+                # the arm stays nearer): the step the check certified at its end is kept,
+                # and the report says its path was not certified whole
+                self.distances.place_moving(1.0)
+                q_next = q + x * dt
+                end, F = self.distances.compute_q(q_next, self._spare[4],
+                                                  (dist.d_cand, GUARANTEE_SLACK))
+                self._ahead = (q_next, end, self.distances.n_rows_written, F)
+                report = replace(report, path=False)
+            elif frac < 1.0 or meas is not None:
                 x = frac * x
                 self._ahead = meas
                 report = replace(report, alpha=report.alpha * frac)
-            if moving and frac < 1.0:
-                # the part certified was timed against the obstacles' whole step: the
-                # shortened step, taken over all of dt, is checked again
-                x, report = self._recheck_moving(q, dt, x, dist, report)
             self._ahead_version = self.distances.pose_version
         t3 = time.perf_counter()
         return StepResult(
@@ -909,27 +914,6 @@ class QPController:
             min_dist=dist.min_dist, build_time=t1 - t0, solve_time=t2 - t1,
             check_time=t3 - t2, guarantee=report, softened=softened, violations=violations,
             distances=dist)
-
-    def _recheck_moving(self, q: np.ndarray, dt: float, x: np.ndarray, dist: Any,
-                        report: GuaranteeReport) -> tuple[np.ndarray, GuaranteeReport]:
-        """A step shortened by the path check among moving obstacles, checked again as it will
-        be taken (the arm along q + s dt x while the obstacles make their whole step): halved
-        up to three times, then stopped; the check at the end is the next step's."""
-        eng = self.distances
-        check = (dist.d_cand, GUARANTEE_SLACK)
-        eng.place_moving(1.0)
-        scale = 1.0
-        for attempt in range(4):
-            if attempt == 3:
-                scale = 0.0
-            q_next = q + (scale * x) * dt
-            end, F = eng.compute_q(q_next, self._spare[4], check,
-                                   (-dt * scale * x, GUARANTEE_PATH_SLACK, -1.0))
-            self._ahead = (q_next, end, eng.n_rows_written, F)
-            if not end.short and end.sweep_short == 0:
-                break
-            scale *= 0.5
-        return scale * x, replace(report, alpha=report.alpha * scale, worst=end.worst)
 
     def run(self, q0: Any, dt: float = 0.03, max_steps: int = 790, stall_speed: float = 1e-4,
             stall_steps: int = 20, progress_window: float = 2.0, progress_tol: float = 1e-3,

@@ -60,12 +60,15 @@ PATH_MIN_PIECE = 1.0 / 64
 class GuaranteeReport:
     """What the check did in one step: ``passes`` re-solves with added rows, ``added`` rows
     in all, ``alpha`` the fraction of the step kept (1: none shortened), ``worst`` the
-    smallest (true distance - target) at the commanded step's end, m (inf: no pair)."""
+    smallest (true distance - target) at the commanded step's end, m (inf: no pair);
+    ``path``: the step's whole straight path was certified (False only among moving
+    obstacles, where the step is kept rather than cut: see :func:`certify_path`)."""
 
     passes: int
     added: int
     alpha: float
     worst: float
+    path: bool = True
 
 
 def enforce(engine: Any, q: np.ndarray, dt: float, x: np.ndarray, step_dist: Any,
