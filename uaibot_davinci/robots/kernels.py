@@ -806,7 +806,7 @@ def sweep_margin(q, dq, dh_d, dh_a, revolute, F, arm_link, arm_local, arm_radius
     return worst, short
 
 
-@njit
+@njit(inline="always")
 def chain_motion(q, dq, dh_d, dh_a, revolute, F, arm_link, arm_local, arm_radius, kind, half,
                  c_arm, r_arm, v_arm, w_arm, acc, reach, radius):
     """How each of an arm's m primitives moves along the joint path q + t dq, t in [0, 1],
@@ -825,8 +825,13 @@ def chain_motion(q, dq, dh_d, dh_a, revolute, F, arm_link, arm_local, arm_radius
     over prismatic ones, V_j = sum_{k >= j} |dq_k| (rho_k, or 1 for a prismatic joint)."""
     n = q.shape[0]
     m = arm_link.shape[0]
-    rho_s = np.empty(n)
-    v_s = np.empty(n)
+    # an arm that does not move (dq = 0: no task) needs only its primitives' poses and
+    # radii: every motion table is zero (what the sums below give)
+    still = True
+    for j in range(n):
+        if dq[j] != 0.0:
+            still = False
+            break
     # per-joint prefix of the turning speeds and the links' lengths along the path
     w_pre = np.zeros(n + 1)
     seg = np.empty(n)
@@ -844,37 +849,38 @@ def chain_motion(q, dq, dh_d, dh_a, revolute, F, arm_link, arm_local, arm_radius
             for c in range(3):
                 r_arm[p, r, c] = W[r, 0] * Lp[0, c] + W[r, 1] * Lp[1, c] + W[r, 2] * Lp[2, c]
             c_arm[p, r] = W[r, 0] * Lp[0, 3] + W[r, 1] * Lp[1, 3] + W[r, 2] * Lp[2, 3] + W[r, 3]
-        for i in range(L + 1, n + 1):          # joints after the link move it not at all
+        r_p = _radius(kind[p], half[p, 0], half[p, 1], half[p, 2])
+        radius[p] = r_p
+        for i in range(0 if still else L + 1, n + 1):   # joints after the link: no motion
             acc[p, i] = 0.0
             reach[p, i] = 0.0
             for r in range(3):
                 v_arm[p, i, r] = 0.0
                 w_arm[p, i, r] = 0.0
+        if still:
+            continue
         # rho_j >= |a - o_j| along the path for every point a of the primitive: the links'
         # lengths from joint j on (any configuration), or, tighter, the distance now plus
         # how far a can move about o_j along the path (|a' - o_j'| <= W_0^j rho_j + V_j)
-        rho = arm_radius[p]
-        v_suf = 0.0
-        for j in range(L, -1, -1):
-            rho += seg[j]
-            rho_s[j] = rho
-            v_suf += abs(dq[j]) * (rho if revolute[j] else 1.0)
-            v_s[j] = v_suf
-        r_p = _radius(kind[p], half[p, 0], half[p, 1], half[p, 2])
-        radius[p] = r_p
+        # (rho_any: those lengths, v_any: V_j; both suffixes over j = L .. 0, summed below)
+        rho_any = arm_radius[p]
+        v_any = 0.0
         v_suf = 0.0
         s1 = 0.0                       # suffix sums: acc[p, i] = s1 - W_0^i s2
         s2 = 0.0
         v0 = v1 = v2 = 0.0
         w0 = w1 = w2 = 0.0
+        cp0, cp1, cp2 = c_arm[p, 0], c_arm[p, 1], c_arm[p, 2]   # (locals: not reloaded)
         for j in range(L, -1, -1):
             z0, z1, z2 = F[j, 0, 2], F[j, 1, 2], F[j, 2, 2]
-            e0 = c_arm[p, 0] - F[j, 0, 3]
-            e1 = c_arm[p, 1] - F[j, 1, 3]
-            e2 = c_arm[p, 2] - F[j, 2, 3]
-            rho = min(rho_s[j], math.sqrt(e0 * e0 + e1 * e1 + e2 * e2) + r_p
-                      + w_pre[j] * rho_s[j] + v_s[j])
+            e0 = cp0 - F[j, 0, 3]
+            e1 = cp1 - F[j, 1, 3]
+            e2 = cp2 - F[j, 2, 3]
             s = abs(dq[j])
+            rho_any += seg[j]
+            v_any += s * (rho_any if revolute[j] else 1.0)
+            rho = min(rho_any, math.sqrt(e0 * e0 + e1 * e1 + e2 * e2) + r_p
+                      + w_pre[j] * rho_any + v_any)
             if revolute[j]:
                 v_suf += s * rho
                 s1 += s * (2.0 * w_pre[j] * rho + v_suf)
