@@ -1109,10 +1109,21 @@ def cart_sweep_margin(q, dq, n_joints, dh_d, dh_a, revolute, F, arm_link, arm_lo
                 continue
             if fresh:
                 # every pair of the group is at least its bodies' AABB gap apart, and no
-                # point moves farther than far: a group that far clear needs no more
-                gap2 = aabb_gap2(body_lo, body_hi, grp_a[g], grp_b[g])
+                # point moves farther than far: a group that far clear needs no more (the
+                # squared gap summed axis by axis, as aabb_gap2, stopping once it is enough)
                 need = ds - slack - path_slack + far
-                if need <= 0.0 or need * need <= gap2:
+                if need <= 0.0:
+                    continue
+                ga, gb = grp_a[g], grp_b[g]
+                need2 = need * need
+                gap2 = 0.0
+                for r in range(3):
+                    gr = max(body_lo[ga, r] - body_hi[gb, r], body_lo[gb, r] - body_hi[ga, r],
+                             0.0)
+                    gap2 += gr * gr
+                    if need2 <= gap2:
+                        break
+                if need2 <= gap2:
                     continue
             for c in range(grp_start[g], grp_start[g + 1]):
                 if cand_dsafe[c] == np.inf or d_ref[c] < cand_dsafe[c] - slack - RECOVERY_BAND:
