@@ -215,6 +215,7 @@ class MultiArmController:
         #: every arm's engine measured in one compiled call per step; its collision rows go
         #: to one stacked block (two sets: the step's, and the check's of the next step)
         self.cart = CartRows([c.distances for c in self.controllers], self._off[:-1])
+        self._check_dqs: np.ndarray | None = None     # (_check: the sweep's steps, reused)
         M, n_max = max(self.cart.n_candidates, 1), max(a.n for a in arms)
         self._row_sets = [(np.zeros((M, n_max)), np.zeros((M, n_max)),
                            np.zeros(M, dtype=np.int64), np.full(M, -1, dtype=np.int64),
@@ -419,6 +420,9 @@ class MultiArmController:
         """The fraction of the step x (N,) that the path check certifies for the whole cart
         (``guarantee.march`` with ``CartRows.sweep``: every arm along q_k + s dt x_k while the
         others move along theirs); the check kept (``_ahead``) is the one where it ends."""
+        end = self._ahead
+        if end.sweep_short is not None and not end.sweep_short.any():
+            return 1.0                       # walked back from its end by the check itself
         xs = self._split(x)
         d_ref = self._measured.d_cand
         dqs = np.zeros((len(self.arms), self.cart.max_joints))
@@ -439,9 +443,6 @@ class MultiArmController:
                 dqs[k, :v.shape[0]] = (h * dt) * v
             return not self.cart.sweep(m, dqs, d_ref, SLACK, PATH_SLACK, h)[1].any()
 
-        end = self._ahead
-        if end.sweep_short is not None and not end.sweep_short.any():
-            return 1.0                       # walked back from its end by the check itself
         frac, meas, measured = march(False, self._measured, end, measure, certified)
         if self._moving:
             self._place_moving(1.0)
@@ -458,7 +459,11 @@ class MultiArmController:
         over dt that ends there, also check its path back from there (``sweep_short``)."""
         sweep = None
         if x is not None:
-            dqs = np.zeros((len(self.arms), self.cart.max_joints))
+            # (one array for every check: the kernel only reads it, and each arm writes the
+            # same columns each time, so the padding stays zero)
+            dqs = self._check_dqs
+            if dqs is None:
+                dqs = self._check_dqs = np.zeros((len(self.arms), self.cart.max_joints))
             for k, v in enumerate(self._split(x)):
                 dqs[k, :v.shape[0]] = -dt * v
             sweep = (dqs, PATH_SLACK, -1.0)
