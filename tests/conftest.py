@@ -3,7 +3,8 @@
 The reference numbers (upstream uaibot 1.2.7 model and test vectors) and the meshes are test
 data only; the package never reads them. They are looked for in exactly one place:
 ``$UAIBOT_DAVINCI_SHARED`` when that variable is set, else ``shared/`` beside this checkout.
-Tests that need them fail with a ``FileNotFoundError`` that says so when they are missing.
+Tests that need them are skipped, saying so, when they are missing (in CI they fail: see
+``_requirements.missing``).
 """
 
 import json
@@ -12,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _requirements import missing
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ["UAIBOT_DAVINCI_SHARED"]) if os.environ.get("UAIBOT_DAVINCI_SHARED") \
@@ -23,18 +25,16 @@ MESH_DIR = SHARED / "meshes" / "davinci"
 @pytest.fixture(scope="session")
 def ref() -> dict:
     if not REFERENCE_JSON.exists():
-        raise FileNotFoundError(
-            f"reference data not found at {REFERENCE_JSON}; set UAIBOT_DAVINCI_SHARED to the "
-            "folder that holds reference/ and meshes/")
+        missing(f"reference data not found at {REFERENCE_JSON}; set UAIBOT_DAVINCI_SHARED to "
+                "the folder that holds reference/ and meshes/")
     return json.loads(REFERENCE_JSON.read_text())
 
 
 @pytest.fixture(scope="session")
 def mesh_dir() -> Path:
     if not MESH_DIR.is_dir():
-        raise FileNotFoundError(
-            f"reference meshes not found at {MESH_DIR}; set UAIBOT_DAVINCI_SHARED to the "
-            "folder that holds reference/ and meshes/")
+        missing(f"reference meshes not found at {MESH_DIR}; set UAIBOT_DAVINCI_SHARED to the "
+                "folder that holds reference/ and meshes/")
     return MESH_DIR
 
 

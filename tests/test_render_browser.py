@@ -27,7 +27,8 @@ How it works (no browser-automation package needed):
   shows it (chromium's headless window), so the tests that compare a projected point with a
   pixel show the page in a fixed-size iframe (:func:`framed`) in both runs.
 
-chromium is required: install it with ``apt-get install -y chromium`` (``.ci/run`` does).
+chromium is required (the tests are skipped without it, and fail in CI): install it with
+``apt-get install -y chromium`` (``.ci/run`` does).
 """
 
 import json
@@ -42,6 +43,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from _requirements import missing
 
 import uaibot_davinci as ud
 from uaibot_davinci.render import Frame, Simulation, result_figures, save_figures
@@ -57,8 +59,8 @@ def chromium() -> str:
         path = shutil.which(name)
         if path:
             return path
-    pytest.fail("chromium not found: the browser tests need it (apt-get install -y chromium; "
-                ".ci/run installs it)")
+    missing("chromium not found: the browser tests need it (apt-get install -y chromium; "
+            ".ci/run installs it)")
 
 
 def run_browser(url: str, work: Path, *, screenshot: Path | None = None,
