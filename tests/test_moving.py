@@ -155,7 +155,7 @@ def test_the_page_draws_it_where_it_is(scene):
     data = sim.scene_data()
     mine = [b for b in data["bodies"] if b.get("own") == "cube"]
     assert len(mine) == 1 and mine[0]["p"][0] == 1           # a moving body
-    from uaibot_davinci.render._encoding import load_scene_data
+    from uaibot_davinci.render import load_scene_data
     loaded = load_scene_data(sim.to_html())
     poses = loaded["moving"][:, mine[0]["p"][1]]            # (F, 3, 4)
     for k, t in enumerate(sim.times):

@@ -895,8 +895,8 @@ class QPController:
             if moving and frac < 1.0:
                 # among moving obstacles a shorter step is no safer (they keep coming while
                 # the arm stays nearer): the step the check certified at its end is kept,
-                # and the report says its path was not certified whole
-                self.distances.place_moving(1.0)
+                # and the report says its path was not certified whole (the pieces'
+                # measurements overwrote the check's arrays: measured again)
                 q_next = q + x * dt
                 end, F = self.distances.compute_q(q_next, self._spare[4],
                                                   (dist.d_cand, GUARANTEE_SLACK))

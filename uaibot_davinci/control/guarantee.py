@@ -165,19 +165,19 @@ def _short_rows(engine: Any, dist: Any, d_ref: np.ndarray):
     return cand[short], d[short], dist.jacobians()[short]
 
 
-def march(whole: bool, start: Any, end: Any, measure: Callable[[float], Any],
+def march(start: Any, end: Any, measure: Callable[[float], Any],
           certified: Callable[[Any, float, float], bool]) -> tuple[float, Any, bool]:
     """Conservative advancement over one step, whatever measures it (one arm or a cart):
-    the largest s* in [0, 1] such that the path is certified on [0, s*].
+    the largest s* in [0, 1] such that the path is certified on [0, s*] (the caller has
+    tried the whole step from its end first: the check's own sweep).
 
-    ``whole``: the step is already certified from its end alone (the check did it);
     ``start``, ``end``: the measurements at s = 0 and s = 1; ``measure(s)``: a measurement
     at s, or None when it misses its targets there; ``certified(m, s, h)``: the path from
     the measurement m at s over the signed share h of the step is certified. A piece
     [s, s + h] is certified in two halves, the first from s and the second, backwards, from
     s + h; pieces halve (to :data:`PATH_MIN_PIECE`) and grow again. Returns (s*, the
     measurement at s*, whether anything was measured)."""
-    if whole or (certified(start, 0.0, 0.5) and certified(end, 1.0, -0.5)):
+    if certified(start, 0.0, 0.5) and certified(end, 1.0, -0.5):
         return 1.0, end, False
     s, h = 0.0, 0.5
     cur = start
@@ -209,7 +209,8 @@ def certify_path(engine: Any, q: np.ndarray, dt: float, x: np.ndarray, start: tu
     reference); pieces as :func:`march` makes them (``DistanceEngine.sweep_margin``), each
     end measured with ``qp`` as the check's arrays. The measurement returned is ``(q_s,
     StepDistances, rows written, frames)`` at the certified end, as :func:`enforce` returns
-    its check, when the pieces measured anything (None: the check stands).
+    its check, when the pieces measured anything (None: the check stands). The moving
+    obstacles are back where the check saw them (s = 1) when it returns.
     """
     if end[0].sweep_short == 0:
         return 1.0, None                 # walked back from its end by the check: certified
@@ -235,7 +236,7 @@ def certify_path(engine: Any, q: np.ndarray, dt: float, x: np.ndarray, start: tu
 
     first = (q, start[0], 0, start[1])
     last = (q + dx, end[0], 0, end[1])
-    frac, meas, measured = march(False, first, last, measure, certified)
+    frac, meas, measured = march(first, last, measure, certified)
     if moving:
         engine.place_moving(1.0)
     if not measured:

@@ -439,17 +439,20 @@ class MultiArmController:
         def certified(m: CartStep, s: float, h: float) -> bool:
             if self._moving:
                 self._place_moving(s)
-            for k, v in enumerate(xs):
-                dqs[k, :v.shape[0]] = (h * dt) * v
+            _padded(xs, h * dt, dqs)
             return not self.cart.sweep(m, dqs, d_ref, SLACK, PATH_SLACK, h)[1].any()
 
-        frac, meas, measured = march(False, self._measured, end, measure, certified)
+        frac, _, measured = march(self._measured, end, measure, certified)
         if self._moving:
             self._place_moving(1.0)
+            if frac < 1.0:
+                # among moving obstacles a shorter step is no safer (they keep coming while
+                # the arms stay nearer): the step its end check certified is kept, as for
+                # one arm (QPController._step)
+                frac = 1.0
         if measured:
             # the pieces' checks overwrote the spare rows: measure where the step ends
-            self._ahead = self._check(at(1.0) if frac >= 1.0 else at(frac)) if frac > 0.0 \
-                else self._check(list(qs))
+            self._ahead = self._check(at(frac) if frac > 0.0 else list(qs))
         return frac
 
     def _check(self, qs: list[np.ndarray], x: np.ndarray | None = None,
@@ -464,8 +467,7 @@ class MultiArmController:
             dqs = self._check_dqs
             if dqs is None:
                 dqs = self._check_dqs = np.zeros((len(self.arms), self.cart.max_joints))
-            for k, v in enumerate(self._split(x)):
-                dqs[k, :v.shape[0]] = -dt * v
+            _padded(self._split(x), -dt, dqs)
             sweep = (dqs, PATH_SLACK, -1.0)
         return self.cart.compute(qs, self._row_sets[1], (self._measured.d_cand, SLACK), sweep)
 
@@ -705,6 +707,13 @@ class MultiArmController:
                               check_time=np.array(rec["check"]),
                               step_fraction=np.array(rec["alpha"]),
                               softened=np.array(rec["soft"], dtype=bool))
+
+
+def _padded(xs: list[np.ndarray], scale: float, out: np.ndarray) -> None:
+    """Each arm's scale * x_k into row k of ``out`` (K, n_max) (the padding is left alone:
+    every arm writes the same columns each time)."""
+    for k, v in enumerate(xs):
+        out[k, :v.shape[0]] = scale * v
 
 
 def _pair_exclusions(arms: list, value: Any) -> Any:
