@@ -132,8 +132,11 @@ def main(argv: list[str] | None = None) -> None:
         stale = np.array([r[6] for r in rr])
         print(f"dt {dt} s, {len(rr)} scenes with a moving cube ({args.speeds[0]:g}-"
               f"{args.speeds[1]:g} m/s): " + ", ".join(f"{k} {v}" for k, v in sorted(st.items())))
+        d_safe = 0.01
         print(f"  runs below d_safe - 0.1 mm at steps' ends {int(np.sum(ends < -TOL_PROMISE))}, "
-              f"along steps' paths {int(np.sum(along < -TOL_PROMISE))}; worst margin ends "
+              f"along steps' paths {int(np.sum(along < -TOL_PROMISE))}; inside an obstacle "
+              f"(< 0) at ends {int(np.sum(ends + d_safe < 0))}, along paths "
+              f"{int(np.sum(along + d_safe < 0))}; worst margin ends "
               f"{1e3 * ends.min():+.3f} mm, paths {1e3 * along.min():+.3f} mm")
         print(f"  closest the cube came (over runs: min / median) "
               f"{1e3 * min(r[7] for r in rr):.3f} / {1e3 * np.median([r[7] for r in rr]):.3f}"

@@ -1096,7 +1096,6 @@ def cart_sweep_margin(q, dq, n_joints, dh_d, dh_a, revolute, F, arm_link, arm_lo
     for k in range(K):
         nk = n_joints[k]
         c0 = cand_start[k]
-        c1 = cand_start[k + 1]
         p0 = pool_start[k]
         for i in range(c0, c0 + measured[k]):      # (read only for measured candidates)
             row_of[c0 + iout[i, ICOL_CAND]] = i
