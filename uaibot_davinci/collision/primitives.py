@@ -131,6 +131,8 @@ class _PrimitiveBase:
     """
 
     kind: int = -1
+    #: The shape's name ("box", "cylinder", "ball"): what the viewer and the messages call it.
+    shape_name: str = ""
     _htm: np.ndarray
     _half: np.ndarray
     _color: str | None = None
@@ -232,6 +234,7 @@ class Box(_PrimitiveBase):
     """Box centred on ``htm`` with full side lengths ``width`` (x), ``depth`` (y), ``height`` (z), m."""
 
     kind = BOX
+    shape_name = "box"
 
     def __init__(self, htm: Any = None, width: float = 1.0, depth: float = 1.0,
                  height: float = 1.0, name: str = "", *, color: str | None = None,
@@ -268,6 +271,7 @@ class Cylinder(_PrimitiveBase):
     """Solid cylinder centred on ``htm``, axis along local z, full length ``height``, m."""
 
     kind = CYLINDER
+    shape_name = "cylinder"
 
     def __init__(self, htm: Any = None, radius: float = 1.0, height: float = 1.0,
                  name: str = "", *, color: str | None = None,
@@ -301,6 +305,7 @@ class Ball(_PrimitiveBase):
     """Solid sphere of ``radius`` (m) centred on the origin of ``htm``."""
 
     kind = BALL
+    shape_name = "ball"
 
     def __init__(self, htm: Any = None, radius: float = 1.0, name: str = "", *,
                  color: str | None = None, opacity: float | None = None) -> None:
