@@ -1,77 +1,169 @@
 """The one place where per-step kernels are compiled.
 
 Every kernel module does ``from .._numba import njit`` (or the right number of dots) and
-decorates plain-loop functions with ``@njit``: compiled once per machine by numba
-(``cache=True``: later processes load the machine code from ``__pycache__``), IEEE arithmetic
-(no fastmath: the distance certificate's rounding margin assumes it), numpy's error model (a
-division by zero gives inf/NaN instead of raising inside a kernel).
+decorates plain-loop functions with ``@njit``: compiled once per machine by numba and cached
+(later processes load the machine code), IEEE arithmetic (no fastmath: the distance
+certificate's rounding margin assumes it), numpy's error model (a division by zero gives
+inf/NaN instead of raising inside a kernel).
 
 ``@njit(inline="always")`` also inlines a function into its compiled callers (numba's IR
 inlining): for the small helpers of a hot loop, so that the loop makes no calls; it costs
-compile time in every caller, so it is kept for the narrow phase's inner functions.
+compile time in every caller, so it is kept for tiny helpers only.
+
+The cache. numba keys a function's cache on its own source file, so a kernel that calls or
+inlines one from another file would keep running old code after that file changed. Here every
+kernel's cache is stamped with a digest of *all* kernel sources (:func:`kernel_digest`): when
+any of them changes, every kernel's cached entry reads as stale and is recompiled and
+overwritten on first use; nothing is deleted. The kernel sources are found, not listed: every
+module of the package that imports :func:`njit` from here.
+
+The first compilation of a kernel on a machine takes seconds; each says so with one line on
+stderr (``UAIBOT_DAVINCI_COMPILE_NOTICE=0`` silences it), and :func:`compile_seconds` counts
+the time spent compiling in this process, so that a controller can keep it out of the build
+times it records.
 
 ``NUMBA_DISABLE_JIT=1`` in the environment turns numba off: the same source then runs as
 plain Python, for teaching and for stepping through a kernel in a debugger.
 
-Kernel modules import numba when they are imported; the public modules import kernel modules
-inside their functions, so ``import uaibot_davinci`` does not load numba.
+Kernel modules import numba when they are imported; the public modules reach them through
+:class:`uaibot_davinci._lazy.LazyModule`, so ``import uaibot_davinci`` does not load numba.
 """
 
 from __future__ import annotations
 
 import hashlib
+import os
+import sys
+import time
+from functools import lru_cache
 from pathlib import Path
 from typing import Any, Callable
 
 import numba
+from numba.core import caching
 
-__all__ = ["njit", "KERNEL_SOURCES", "kernel_digest"]
+__all__ = ["njit", "kernel_sources", "kernel_digest", "cache_folder", "compile_seconds"]
 
-#: The kernel modules, relative to the package. numba's cache of a kernel is keyed on its own
-#: source file only, so a kernel that inlines one from another module (the row kernel and
-#: the narrow phase) would keep running the old code after that module changes: the caches
-#: of all of them are dropped together whenever any of their sources changes (below).
-KERNEL_SOURCES = ("collision/kernels.py", "robots/kernels.py", "control/kernels.py")
+_ROOT = Path(__file__).resolve().parent
+_MARK = "_numba import njit"
 
 
+@lru_cache(maxsize=1)
+def kernel_sources() -> tuple[str, ...]:
+    """The package's kernel modules (paths relative to the package, sorted): every module
+    that imports :func:`njit` from this one."""
+    found = []
+    for path in sorted(_ROOT.rglob("*.py")):
+        if path.name != "_numba.py" and _MARK in path.read_text(encoding="utf-8"):
+            found.append(path.relative_to(_ROOT).as_posix())
+    return tuple(found)
+
+
+@lru_cache(maxsize=1)
 def kernel_digest() -> str:
     """A digest (16 hex digits) of the kernel sources: it changes whenever any of them does."""
-    root = Path(__file__).resolve().parent
-    return hashlib.sha1(b"".join((root / f).read_bytes() for f in KERNEL_SOURCES)).hexdigest()[:16]
+    h = hashlib.sha1()
+    for rel in kernel_sources():
+        h.update(rel.encode())
+        h.update((_ROOT / rel).read_bytes())
+    return h.hexdigest()[:16]
 
 
-def _drop_stale_caches() -> None:
-    """Delete the kernels' numba caches when the kernel sources differ from the ones they
-    were compiled from (a stamp named after a digest of the sources, in each cache folder).
-    A read-only install has no such folders to manage (numba then caches elsewhere, and the
-    sources do not change)."""
-    root = Path(__file__).resolve().parent
-    try:
-        digest = kernel_digest()
-    except OSError:
-        return
-    stamp = f"kernels-{digest}.stamp"
-    for f in KERNEL_SOURCES:
-        cache = (root / f).parent / "__pycache__"
-        if (cache / stamp).exists():
-            continue
+class _DigestStamp:
+    """A numba cache locator whose source stamp is the digest of all kernel sources (instead
+    of the one file's modification time and size), for the package's own files only."""
+
+    def get_source_stamp(self) -> str:
+        return kernel_digest()
+
+    @classmethod
+    def from_function(cls, py_func: Any, py_file: str) -> Any:
         try:
-            cache.mkdir(exist_ok=True)
-            for old in cache.glob("kernels.*.nb[ic]"):
-                old.unlink()
-            for old in cache.glob("kernels-*.stamp"):
-                old.unlink()
-            (cache / stamp).touch()
-        except OSError:
-            pass
+            Path(py_file).resolve().relative_to(_ROOT)
+        except (ValueError, OSError):
+            return None
+        return super().from_function(py_func, py_file)  # type: ignore[misc]
 
 
-_drop_stale_caches()
+_LOCATORS = [type(f"Digest{base.__name__}", (_DigestStamp, base), {})
+             for base in caching.CacheImpl._locator_classes]
+
+
+class _KernelCacheImpl(caching.CompileResultCacheImpl):
+    _locator_classes = _LOCATORS
+
+
+class _Compiling:
+    """Counts the time spent compiling in this process (outermost compilations only: a
+    kernel's callees compile inside it) and announces each compilation once."""
+
+    def __init__(self) -> None:
+        self.depth = 0
+        self.started = 0.0
+        self.total = 0.0
+
+    def begin(self, name: str) -> None:
+        if self.depth == 0:
+            self.started = time.perf_counter()
+            if os.environ.get("UAIBOT_DAVINCI_COMPILE_NOTICE", "1") != "0":
+                print(f"uaibot_davinci: compiling {name} for this machine (first use only: "
+                      "numba caches it)", file=sys.stderr, flush=True)
+        self.depth += 1
+
+    def end(self) -> None:
+        if self.depth == 0:
+            return
+        self.depth -= 1
+        if self.depth == 0:
+            self.total += time.perf_counter() - self.started
+
+
+_COMPILING = _Compiling()
+_CACHES: list[Any] = []
+
+
+class _KernelCache(caching.FunctionCache):
+    """numba's per-function cache with the digest stamp, which also reports compilations."""
+
+    _impl_class = _KernelCacheImpl
+
+    def load_overload(self, sig: Any, target_context: Any) -> Any:
+        data = super().load_overload(sig, target_context)
+        if data is None:           # not cached: numba compiles it now, then saves it
+            _COMPILING.begin(self._py_func.__name__)
+        return data
+
+    def save_overload(self, sig: Any, data: Any) -> None:
+        try:
+            super().save_overload(sig, data)
+        finally:
+            _COMPILING.end()
+
+
+def compile_seconds() -> float:
+    """Seconds this process has spent compiling kernels so far (0 when all came from the
+    cache); a difference of two readings is the compile time of what ran in between."""
+    return _COMPILING.total + (time.perf_counter() - _COMPILING.started
+                               if _COMPILING.depth else 0.0)
+
+
+def cache_folder() -> Path | None:
+    """The folder numba caches this package's kernels in (None before any kernel module is
+    imported, or with ``NUMBA_DISABLE_JIT=1``)."""
+    return Path(_CACHES[0].cache_path) if _CACHES else None
 
 
 def njit(fn: Callable[..., Any] | None = None, *, inline: str = "never") -> Any:
-    """Compile ``fn`` with the project's settings (cached, nogil, numpy error model);
-    ``@njit(inline="always")`` also inlines it into its compiled callers."""
+    """Compile ``fn`` with the project's settings (cached with the digest stamp, nogil, numpy
+    error model); ``@njit(inline="always")`` also inlines it into its compiled callers."""
     if fn is None:
         return lambda f: njit(f, inline=inline)
-    return numba.njit(cache=True, nogil=True, error_model="numpy", inline=inline)(fn)
+    disp = numba.njit(nogil=True, error_model="numpy", inline=inline)(fn)
+    if isinstance(disp, numba.core.dispatcher.Dispatcher):   # not with NUMBA_DISABLE_JIT=1
+        try:
+            cache = _KernelCache(fn)
+        except RuntimeError:       # no writable cache folder anywhere: compile every time
+            return disp
+        disp._cache = cache        # what numba's own enable_caching() sets (cache=True)
+        _CACHES.append(cache)
+    return disp

@@ -127,17 +127,14 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
 
 
 # -------------------------------------------------------------------- the run
-def _prepare_kernels() -> None:
-    """Load the compiled kernels, saying so when this machine compiles them the first time."""
-    from .compiled import compile_kernels, kernels_cached
+def _report_compiling() -> None:
+    """One line on stderr when this process compiled kernels (a first run on this machine)."""
+    from .compiled import compile_seconds
 
-    if not kernels_cached():
-        print("compiling the per-step kernels (first run on this machine only; cached "
-              "afterwards)...", file=sys.stderr, flush=True)
-        took = compile_kernels()
-        print(f"compiled in {took:.1f} s", file=sys.stderr, flush=True)
-    else:
-        compile_kernels()
+    took = compile_seconds()
+    if took > 0:
+        print(f"compiled the kernels this run needs in {took:.1f} s (first run on this "
+              "machine only: numba caches them)", file=sys.stderr, flush=True)
 
 
 def _check_out(out: Path) -> str | None:
@@ -204,7 +201,6 @@ def _thesis(args: argparse.Namespace) -> int:
     from .scenes import thesis
 
     out = Path(args.out)
-    _prepare_kernels()
     runs = {"all_rows": {}, "no_collision_rows": dict(external=False, chest_rows=False,
                                                       self_collision=False)}
     titles = {"all_rows": "every constraint family",
@@ -227,6 +223,7 @@ def _thesis(args: argparse.Namespace) -> int:
                          title=f"uaibot_davinci thesis, {name}: {titles[name]}",
                          meshes=args.meshes)
         print(_result_line(name, summary, wall, written), flush=True)
+    _report_compiling()
     return 0
 
 
@@ -235,7 +232,6 @@ def _four_arms(args: argparse.Namespace) -> int:
     from .scenes import four_arms
 
     out = Path(args.out)
-    _prepare_kernels()
     for name, rows in (("arm_rows", True), ("no_arm_rows", False)):
         scene = four_arms()
         cart = scene.davinci
@@ -267,6 +263,7 @@ def _four_arms(args: argparse.Namespace) -> int:
         print(f"[{name}] {summary['status']} after {summary['steps']} steps ({wall:.2f} s); "
               f"closest pair of arms {_metres(closest)}; wrote "
               f"{', '.join(str(w) for w in written)}", flush=True)
+    _report_compiling()
     return 0
 
 

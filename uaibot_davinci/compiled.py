@@ -12,7 +12,7 @@ from __future__ import annotations
 import os
 import time
 
-__all__ = ["kernels_cached", "compile_kernels", "KERNEL_MODULES"]
+__all__ = ["kernels_cached", "compile_kernels", "compile_seconds", "KERNEL_MODULES"]
 
 #: The modules that hold compiled kernels.
 KERNEL_MODULES = ("uaibot_davinci.collision.kernels", "uaibot_davinci.robots.kernels",
@@ -23,13 +23,25 @@ def _marker():
     """The file that records a complete compilation of this version of the kernels: in the
     folder numba caches them in, named after the digest of the kernels' sources."""
     import importlib
-    from pathlib import Path
 
-    from ._numba import kernel_digest
+    from ._numba import cache_folder, kernel_digest
 
-    mod = importlib.import_module(KERNEL_MODULES[0])
-    disp = next(v for v in vars(mod).values() if hasattr(v, "_cache"))
-    return Path(disp._cache._cache_path) / f"uaibot_davinci-kernels-{kernel_digest()}.ok"
+    importlib.import_module(KERNEL_MODULES[0])
+    folder = cache_folder()
+    if folder is None:
+        raise OSError("no kernel cache folder")
+    return folder / f"uaibot_davinci-kernels-{kernel_digest()}.ok"
+
+
+def compile_seconds() -> float:
+    """Seconds this process has spent compiling kernels (0.0 when every kernel it used came
+    from the cache); each compilation also prints one line on stderr
+    (``UAIBOT_DAVINCI_COMPILE_NOTICE=0`` silences them)."""
+    if os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0"):
+        return 0.0
+    from ._numba import compile_seconds as seconds
+
+    return seconds()
 
 
 def kernels_cached() -> bool:
