@@ -44,12 +44,12 @@ import numpy as np
 from ..collision.primitives import BALL, BOX, CYLINDER, Ball, Box, Cylinder, check_color, \
     check_opacity
 from ..collision.moving import MovingObstacle
-from ..control.controller import pose_error_series
 from ..interop import from_uaibot, is_uaibot_object
 from ..robots.davinci import DaVinci
 from ..robots.manipulator import Manipulator, MeshRef, RigidBody
 from ..validation import as_flag, as_htm
 from ._encoding import b64
+from .results import task_error
 from ._meshes import cluster_vertices, encode_mesh, load_mesh, mesh_file_name
 from ._threejs import THREEJS_LICENSE, threejs_source
 
@@ -136,28 +136,6 @@ class _Track:
         t = np.concatenate(self.t)
         e = np.concatenate(self.err)
         return e[np.argsort(t, kind="stable")]
-
-
-def _task_error(res: Any, steps: int) -> tuple[np.ndarray, bool]:
-    """(T, 2) from a result: the first pose task's position error (m) and largest axis error
-    (deg) (``control.controller.pose_error_series``: its recorded task errors, or r laid out
-    as the thesis's pose task); for another task |r| and NaN; NaN where there is no task.
-    And whether it was a pose task (both columns)."""
-    out = np.full((steps, 2), np.nan)
-    pos, ang = pose_error_series(res)
-    ok = lambda v: v is not None and v.shape == (steps,) and np.all(np.isfinite(v))
-    if ok(pos):
-        out[:, 0] = pos
-        if ok(ang):
-            out[:, 1] = ang
-            return out, True
-        return out, False
-    r = getattr(res, "r", None)
-    r = None if r is None else np.asarray(r, dtype=np.float64)
-    if r is not None and r.ndim == 2 and r.shape[0] == steps and r.shape[1] and \
-            np.all(np.isfinite(r)):
-        out[:, 0] = np.linalg.norm(r, axis=1)
-    return out, False
 
 
 class _Bodies:
@@ -466,7 +444,7 @@ class Simulation:
         track.t.append(t.copy())
         track.q.append(q.copy())
         track.witness.append(wl)
-        err, pose = _task_error(res, t.shape[0])
+        err, pose = task_error(res, t.shape[0])
         track.err.append(err)
         track.err_pose = track.err_pose or pose
         d = getattr(res, "d_safe", None)
