@@ -41,11 +41,9 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from ..collision.primitives import BALL, BOX, CYLINDER, Ball, Box, Cylinder, check_color, \
-    check_opacity
+from ..collision.primitives import BALL, BOX, CYLINDER, Primitive, check_color, check_opacity
 from ..collision.moving import MovingObstacle
 from ..interop import from_uaibot, is_uaibot_object
-from ..robots.davinci import DaVinci
 from ..robots.manipulator import Manipulator, MeshRef, RigidBody
 from ..validation import as_flag, as_htm
 from ._encoding import b64
@@ -218,6 +216,23 @@ def _as_camera(camera: Any) -> str | tuple[np.ndarray, np.ndarray] | None:
     return eye, target
 
 
+def is_cart(obj: Any) -> bool:
+    """Whether ``obj`` is drawn as a cart: it has ``arms`` (a non-empty sequence of
+    :class:`Manipulator`) and ``chest`` (a :class:`RigidBody`), as
+    :class:`~uaibot_davinci.robots.davinci.DaVinci` has; an optional ``arm_pairs_excluded``
+    (the pairs of arm links never measured against each other) is kept."""
+    if isinstance(obj, (Manipulator, RigidBody)):
+        return False
+    arms, chest = getattr(obj, "arms", None), getattr(obj, "chest", None)
+    if not isinstance(chest, RigidBody) or isinstance(arms, (str, bytes)):
+        return False
+    try:
+        arms = list(arms)
+    except TypeError:
+        return False
+    return bool(arms) and all(isinstance(a, Manipulator) for a in arms)
+
+
 @lru_cache(maxsize=None)
 def _asset(name: str) -> str:
     return resources.files("uaibot_davinci").joinpath("assets").joinpath(name).read_text(encoding="utf-8")
@@ -227,8 +242,9 @@ class Simulation:
     """An animation of robots, obstacles and frames, saved as one self-contained HTML file.
 
     Args:
-        objects: what to draw: :class:`~uaibot_davinci.robots.davinci.DaVinci` (its four arms
-            and the chest), :class:`Manipulator`, :class:`RigidBody`, ``Box`` / ``Cylinder`` /
+        objects: what to draw: a cart such as :class:`~uaibot_davinci.robots.davinci.DaVinci`
+            (any object with ``arms``, Manipulators, and ``chest``, a RigidBody: see
+            :func:`is_cart`), :class:`Manipulator`, :class:`RigidBody`, ``Box`` / ``Cylinder`` /
             ``Ball`` obstacles and :class:`Frame` poses.
         meshes: ``None`` (draw the collision primitives), ``"url"`` (the page fetches each
             mesh's public URL; where that fails the link keeps its primitives and the page
@@ -296,7 +312,7 @@ class Simulation:
         self.height = int(height)
         self._items: list[tuple[str, Any, dict[str, Any]]] = []
         self._tracks: dict[int, _Track] = {}
-        self._chests: set[int] = set()            # ids of DaVinci chests (their own exclusions)
+        self._chests: set[int] = set()            # ids of the carts' chests (their own family)
         self._arm_excluded: dict[int, tuple] = {}  # arm id -> its cart's arm_pairs_excluded
         self._arm_pairs: list[tuple[int, int]] = []  # (arm id, arm id) pairs to measure
         for obj in objects:
@@ -305,7 +321,8 @@ class Simulation:
     # ----------------------------------------------------------------- scene
     def add(self, obj: Any, *, color: str | None = None, opacity: float | None = None,
             name: str | None = None) -> "Simulation":
-        """Add a DaVinci, Manipulator, RigidBody, Box / Cylinder / Ball or Frame; returns self.
+        """Add a cart (e.g. a DaVinci), Manipulator, RigidBody, primitive, MovingObstacle or Frame;
+        returns self.
 
         UAIBot's own ``Box``, ``Cylinder``, ``Ball`` and ``Frame`` are accepted too (converted,
         see :mod:`uaibot_davinci.interop`). An obstacle's own ``color`` / ``opacity``
@@ -320,29 +337,32 @@ class Simulation:
         color, opacity = check_color(color, "color"), check_opacity(opacity, "opacity")
         if name is not None and not isinstance(name, str):
             raise TypeError(f"name must be a string, got {type(name).__name__}")
-        if isinstance(obj, (Box, Cylinder, Ball)):
+        if isinstance(obj, Primitive):
             color = getattr(obj, "color", None) if color is None else color
             opacity = getattr(obj, "opacity", None) if opacity is None else opacity
         style = {"color": color, "opacity": opacity, "name": name}
-        if isinstance(obj, DaVinci):
+        if is_cart(obj):
+            excluded = tuple(getattr(obj, "arm_pairs_excluded", ()) or ())
             for arm in obj.arms:
                 self._add_arm(arm, style)
-                self._arm_excluded[id(arm)] = tuple(obj.arm_pairs_excluded)
+                self._arm_excluded[id(arm)] = excluded
             self._items.append(("rigid", obj.chest, style))
             self._chests.add(id(obj.chest))
         elif isinstance(obj, Manipulator):
             self._add_arm(obj, style)
         elif isinstance(obj, RigidBody):
             self._items.append(("rigid", obj, style))
-        elif isinstance(obj, (Box, Cylinder, Ball)):
+        elif isinstance(obj, Primitive):
             self._items.append(("obstacle", obj, style))
         elif isinstance(obj, MovingObstacle):
             self._items.append(("moving", obj, style))
         elif isinstance(obj, Frame):
             self._items.append(("frame", obj, style))
         else:
-            raise TypeError("Simulation objects must be DaVinci, Manipulator, RigidBody, Box, "
-                            f"Cylinder, Ball, MovingObstacle or Frame, got {type(obj).__name__}")
+            raise TypeError("Simulation objects must be a cart (an object with .arms, a "
+                            "sequence of Manipulator, and .chest, a RigidBody, e.g. DaVinci), "
+                            "Manipulator, RigidBody, a primitive (Box, Cylinder, Ball, ...), "
+                            f"MovingObstacle or Frame, got {type(obj).__name__}")
         return self
 
     def _add_arm(self, arm: Manipulator, style: dict[str, Any]) -> None:
