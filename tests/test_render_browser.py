@@ -594,3 +594,38 @@ def test_every_control_works_without_errors(cli_pages):
     assert attrs["data-t-red-off"] == "0" and int(attrs["data-t-red-on"]) >= 2   # the layer switch
     assert attrs["data-t-legend"] == "closed"       # 800 x 560 opens it; the click closed it
     assert attrs["data-t-playing"] == "1" and attrs["data-t-paused"] == "0"
+
+
+def test_capsule_silhouette_is_a_capsules(tmp_path):
+    """A capsule (the registry's own three.js geometry, drawn from a stand-in primitive with
+    a capsule's shape_name) seen from the side covers the pixels a pinhole camera puts between
+    its two tips (height + 2 radius) and across its width (2 radius)."""
+    from test_render_shapes import BallDrawnAsCapsule
+
+    c, radius, height = np.array([0.0, 0.0, 0.5]), 0.04, 0.3
+    cap = BallDrawnAsCapsule(ud.trn(c), radius, height, color="#ff00ff")
+    eye = c + np.array([1.2, 0.0, 0.0])
+    page = Simulation([cap], camera=(eye, c)).save(tmp_path / "capsule.html")
+    host = framed(page, (WIDTH, HEIGHT))
+    attrs = assert_clean(run_browser(url(host), tmp_path))
+    bar = json.loads(attrs["data-ud-layout"])["bar"]
+    shift = (bar[3] - bar[1]) / 2
+    run_browser(url(host), tmp_path, screenshot=tmp_path / "capsule.png")
+    img = read_png(tmp_path / "capsule.png").astype(int)
+    # magenta, lit or in shade (the lower end faces away from the lights)
+    magenta = (img[..., 0] - img[..., 1] > 20) & (img[..., 2] - img[..., 1] > 20)
+    ys, xs = np.nonzero(magenta)
+    assert ys.size > 200, "no capsule on screen"
+    tip = lambda s: pinhole(c + s * np.array([0, 0, height / 2 + radius]), eye, c,
+                            (WIDTH, HEIGHT), shift)
+    side = lambda s: pinhole(c + s * np.array([0, radius, 0]), eye, c, (WIDTH, HEIGHT), shift)
+    (_, y_top), (_, y_bot) = tip(1), tip(-1)
+    (x_a, _), (x_b, _) = side(1), side(-1)
+    # the silhouette of a ball / cylinder edge seen from 1.2 m is a little wider than its
+    # projected radius (the tangent rays): a pixel or two at this size
+    assert abs(ys.min() - y_top) <= 3 and abs(ys.max() - y_bot) <= 3, (ys.min(), ys.max(), y_top, y_bot)
+    assert abs(xs.min() - min(x_a, x_b)) <= 3 and abs(xs.max() - max(x_a, x_b)) <= 3
+    # rounded ends: the top row is much narrower than the middle (a cylinder's would not be)
+    top_row = xs[ys == ys.min() + 1]
+    mid_row = xs[ys == int(round((y_top + y_bot) / 2))]
+    assert np.ptp(top_row) < 0.6 * np.ptp(mid_row)

@@ -1,7 +1,8 @@
 /* uaibot_davinci viewer (MIT). Draws bodies whose world poses Python computed per frame.
 
-   The page data (script#ud-data) holds, per body, a unit shape (box, cylinder along z, ball,
-   axes or a mesh), its scale, colour and a pose: static (one 3x4) or moving (one 3x4 per
+   The page data (script#ud-data) holds, per body, a shape (a primitive's, built by the SHAPES
+   registry that Python writes in below, axes or a mesh), its scale (and, for shapes such as
+   the capsule, the parameters of its own geometry), colour and a pose: static (one 3x4) or moving (one 3x4 per
    frame). This file only places bodies; it never evaluates the robot's kinematics.
 
    With D.analysis (distances Python measured per frame) bodies of pairs closer than d_safe
@@ -65,17 +66,20 @@
   var world = new THREE.Group();
   scene.add(world);
 
-  // unit shapes: cube of side 1, cylinder radius 1 length 1 along z, ball radius 1
-  var unitGeom = {
-    box: new THREE.BoxGeometry(1, 1, 1),
-    cylinder: new THREE.CylinderGeometry(1, 1, 1, 32, 1).rotateX(Math.PI / 2),
-    ball: new THREE.SphereGeometry(1, 24, 16)
-  };
-  var edgeGeom = {
-    box: new THREE.EdgesGeometry(unitGeom.box),
-    cylinder: new THREE.EdgesGeometry(unitGeom.cylinder, 30),
-    ball: null
-  };
+  // primitive shapes, from the Python registry (uaibot_davinci/render/shapes.py): name ->
+  // {geom: function (params) -> geometry in the local frame, edges: crease angle or null}
+  var SHAPES = /*@UD_SHAPES@*/;
+  var shapeCache = {};      // shape name and parameters -> {mesh, edges}
+  function shapeGeom(b) {
+    var key = b.k + (b.d ? ":" + b.d.join(",") : "");
+    if (!shapeCache[key]) {
+      var sh = SHAPES[b.k];
+      if (!sh) throw new Error("uaibot_davinci viewer: unknown shape " + b.k);
+      var g = sh.geom(b.d || []);
+      shapeCache[key] = { mesh: g, edges: sh.edges === null ? null : new THREE.EdgesGeometry(g, sh.edges) };
+    }
+    return shapeCache[key];
+  }
   var edgeMat = new THREE.LineBasicMaterial({ color: 0x2d3440, transparent: true, opacity: 0.35 });
 
   // x magenta, y green, z blue: red is kept for penetration, amber for "closer than d_safe"
@@ -135,8 +139,9 @@
       obj = new THREE.Mesh(new THREE.BufferGeometry(), material(b.c || "#d9dde3", b.o, true));
       obj.visible = false;   // shown once its geometry is there
     } else {
-      obj = new THREE.Mesh(unitGeom[b.k], material(b.c, b.o, false));
-      if (edgeGeom[b.k]) obj.add(new THREE.LineSegments(edgeGeom[b.k], edgeMat));
+      var geom = shapeGeom(b);
+      obj = new THREE.Mesh(geom.mesh, material(b.c, b.o, false));
+      if (geom.edges) obj.add(new THREE.LineSegments(geom.edges, edgeMat));
     }
     obj.matrixAutoUpdate = false;
     obj.userData.body = b;

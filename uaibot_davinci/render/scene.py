@@ -41,7 +41,7 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from ..collision.primitives import BALL, BOX, CYLINDER, Primitive, check_color, check_opacity
+from ..collision.primitives import Primitive, check_color, check_opacity
 from ..collision.moving import MovingObstacle
 from ..interop import from_uaibot, is_uaibot_object
 from ..robots.manipulator import Manipulator, MeshRef, RigidBody
@@ -49,11 +49,11 @@ from ..validation import as_flag, as_htm
 from ._encoding import b64
 from .results import task_error
 from ._meshes import cluster_vertices, encode_mesh, load_mesh, mesh_file_name
+from .shapes import shape_entry, shapes_js
 from ._threejs import THREEJS_LICENSE, threejs_source
 
 __all__ = ["Frame", "Simulation"]
 
-_KIND = {BOX: "box", CYLINDER: "cylinder", BALL: "ball"}
 # arms that were recorded (controlled), one hue each (dark, light for alternate links); none
 # is red or amber, which mean "penetration" and "closer than d_safe"
 _ARM_COLORS = (("#1f5fc4", "#5b8fe0"), ("#0b8a7e", "#45b8ad"), ("#6a47bd", "#9f86e0"),
@@ -157,17 +157,6 @@ class _Bodies:
         self.meta.append(meta)
 
 
-def _shape_size(kind: int, half: np.ndarray) -> list[float]:
-    """Scale of the page's unit shape: unit cube, cylinder of radius 1 and length 1, unit ball."""
-    if kind == BOX:
-        s = 2.0 * half
-    elif kind == CYLINDER:
-        s = np.array([half[0], half[1], 2.0 * half[2]])
-    else:
-        s = np.full(3, half[0])
-    return [float(x) for x in s]
-
-
 def _as_witness(w: Any, name: str) -> np.ndarray | None:
     """(k, 2, 3) float64 from a pair (pa (k, 3), pb (k, 3)); None stays None."""
     if w is None:
@@ -231,6 +220,16 @@ def is_cart(obj: Any) -> bool:
     except TypeError:
         return False
     return bool(arms) and all(isinstance(a, Manipulator) for a in arms)
+
+
+def _fill(template: str, parts: dict[str, str]) -> str:
+    """``template`` with each placeholder key replaced (once, in order) by its text."""
+    for key, value in parts.items():
+        head, sep, tail = template.partition(key)
+        if not sep:
+            raise RuntimeError(f"viewer template lacks {key}")
+        template = head + value + tail
+    return template
 
 
 @lru_cache(maxsize=None)
@@ -551,12 +550,11 @@ class Simulation:
                 Q = configs[tr.label] if moving else arm.q0[None, :]
                 F = arm.frames(Q)  # (F, n+1, 4, 4) from our kinematics
                 H = arm.primitive_htm_from_frames(F)  # (F, m, 4, 4)
-                packed = arm.primitive_arrays_from_frames(F[0])  # kinds and half sizes per row
-                kinds, halves = packed.kind, packed.half
                 for j in range(arm.n_primitives):
                     link = int(arm.primitive_link[j])
+                    local = arm.links[link].primitives[int(arm.primitive_index_in_link[j])]
                     prim_body[(id(arm), link, int(arm.primitive_index_in_link[j]))] = len(bodies.meta)
-                    bodies.add(H[:, j], k=_KIND[int(kinds[j])], s=_shape_size(int(kinds[j]), halves[j]),
+                    bodies.add(H[:, j], **shape_entry(local),
                                c=style["color"] or colors[link % 2],
                                o=1.0 if style["opacity"] is None else style["opacity"],
                                r="prim", own=tr.label, l=link, j=int(arm.primitive_index_in_link[j]),
@@ -600,7 +598,7 @@ class Simulation:
                     else:                       # another rigid body: one more obstacle
                         obstacle_body.append(len(bodies.meta))
                         obstacles.append(p)
-                    bodies.add(p.htm, k=_KIND[p.kind], s=_shape_size(p.kind, p.half),
+                    bodies.add(p.htm, **shape_entry(p),
                                c=style["color"] or _CHEST_COLOR,
                                o=1.0 if style["opacity"] is None else style["opacity"],
                                r="prim", own=label, l=-1, j=j, g=label)
@@ -613,7 +611,7 @@ class Simulation:
                 n_obst += 1
                 obstacle_body.append(len(bodies.meta))
                 obstacles.append(obj)
-                bodies.add(obj.htm, k=_KIND[obj.kind], s=_shape_size(obj.kind, obj.half),
+                bodies.add(obj.htm, **shape_entry(obj),
                            c=style["color"] or _OBSTACLE_COLOR,
                            o=0.55 if style["opacity"] is None else float(style["opacity"]),
                            r="obst", own=label, g=f"obstacle:{label}")
@@ -625,7 +623,7 @@ class Simulation:
                 dt = float(np.median(np.diff(times))) if nf > 1 else 1.0
                 prim = obj.primitive
                 bodies.add(np.stack([obj.htm_at(float(t), dt) for t in times]),
-                           k=_KIND[prim.kind], s=_shape_size(prim.kind, prim.half),
+                           **shape_entry(prim),
                            c=style["color"] or _OBSTACLE_COLOR,
                            o=0.55 if style["opacity"] is None else float(style["opacity"]),
                            r="obst", own=label, g=f"obstacle:{label}")
@@ -842,15 +840,10 @@ class Simulation:
         parts = {
             "/*@UD_TITLE@*/": _html.escape(self.title),
             "/*@UD_THREE@*/": threejs_source(),
-            "/*@UD_VIEWER@*/": _asset("viewer.js"),
+            "/*@UD_VIEWER@*/": _fill(_asset("viewer.js"), {"/*@UD_SHAPES@*/": shapes_js()}),
             "/*@UD_DATA@*/": data,
         }
-        for key, value in parts.items():
-            head, sep, tail = page.partition(key)
-            if not sep:
-                raise RuntimeError(f"viewer template lacks {key}")
-            page = head + value + tail
-        return page
+        return _fill(page, parts)
 
     def save(self, path: str | Path) -> Path:
         """Write the page to ``path`` (one self-contained file, opens with no network).
