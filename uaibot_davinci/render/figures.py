@@ -135,6 +135,149 @@ def _log_ticks(arrays: list[np.ndarray]) -> tuple[list[float], list[str], list[f
     return vals, [f"{v:g}" for v in vals], [float(np.log10(first)), float(np.log10(last))]
 
 
+def _task_error_figure(go: Any, make_subplots: Any, res: Any, x: np.ndarray, xtitle: str,
+                       n_steps: int, prefix: str) -> Any:
+    """The task error: each task's own errors (several tasks), r's components (another task
+    than the thesis's pose task) or the pose task's position and orientation rows; None when
+    the run records none."""
+    r = _field(res, "r", n_steps, 2)
+    errs = getattr(res, "task_errors", None) or {}
+    if len({k.split(":")[0] for k in errs}) > 1:
+        # several tasks: r is their values stacked; plot each task's own errors instead,
+        # lengths (m) and angles (deg) on their own axes
+        groups = [("m", [k for k in errs if k.endswith("_m")]),
+                  ("deg", [k for k in errs if k.endswith("_deg")])]
+        groups.append(("-", [k for k in errs if not k.endswith(("_m", "_deg"))]))
+        groups = [(u, ks) for u, ks in groups if ks]
+        fig = make_subplots(rows=len(groups), cols=1, shared_xaxes=True, vertical_spacing=0.08)
+        for row, (unit, keys) in enumerate(groups, start=1):
+            for i, k in enumerate(keys):
+                y = np.asarray(errs[k], dtype=float)
+                if y.shape != (n_steps,):
+                    raise ValueError(f"res.task_errors[{k!r}] must have shape ({n_steps},), "
+                                     f"got {y.shape}")
+                fig.add_trace(go.Scatter(x=x, y=y, name=f"{k} ({unit})", mode="lines",
+                                         line=dict(color=_COLORS[i % len(_COLORS)])),
+                              row=row, col=1)
+            fig.update_yaxes(title_text=unit, row=row, col=1)
+        _layout(fig, prefix + "Task errors", None)
+        fig.update_xaxes(title_text=xtitle, row=len(groups), col=1)
+        return fig
+    elif r is not None and r.shape[1] != 6:  # another task: its components on one plot
+        fig = go.Figure()
+        for i in range(r.shape[1]):
+            fig.add_trace(go.Scatter(x=x, y=r[:, i], name=f"r{i + 1}", mode="lines",
+                                     line=dict(color=_COLORS[i % len(_COLORS)])))
+        _layout(fig, prefix + "Task error", xtitle, "r")
+        return fig
+    elif r is not None:
+        fig = make_subplots(rows=2, cols=1, shared_xaxes=True, vertical_spacing=0.08,
+                            subplot_titles=("position error p_e - p_tg (m)",
+                                            "orientation error 1 - cos (axis angles)"))
+        for i, name in enumerate(("x", "y", "z")):
+            fig.add_trace(go.Scatter(x=x, y=r[:, i], name=f"r{i + 1} ({name}, m)", mode="lines",
+                                     line=dict(color=_COLORS[i])), row=1, col=1)
+        for i, name in enumerate(("1 - x_tg.x_e", "1 - y_tg.y_e", "1 - z_tg.z_e")):
+            fig.add_trace(go.Scatter(x=x, y=r[:, 3 + i], name=f"r{4 + i} ({name})", mode="lines",
+                                     line=dict(color=_COLORS[i], dash="dash")), row=2, col=1)
+        _layout(fig, prefix + "Task error", None)
+        fig.update_layout(height=560)
+        fig.update_xaxes(title_text=xtitle, row=2, col=1)
+        fig.update_yaxes(title_text="m", row=1, col=1)
+        fig.update_yaxes(title_text="-", row=2, col=1)
+        return fig
+
+    return None
+
+
+def _distances_figure(go: Any, res: Any, x: np.ndarray, xtitle: str, n_steps: int,
+                      prefix: str) -> Any:
+    """The closest signed distance of each family over the run, with d_safe and the
+    penetrations shaded; None when the run records none."""
+    fams = [("min_dist_external", "closest external distance"),
+            ("min_dist_chest", "closest chest distance"),
+            ("min_dist_self", "closest self distance")]
+    known = {"external", "chest", "self"}
+    by_family = getattr(res, "min_dist_by_family", None) or {}
+    dists = [(label_, _field(res, name, n_steps, 1)) for name, label_ in fams]
+    for name in by_family:                          # arm-to-arm and user families
+        if name not in known:
+            arr = np.asarray(by_family[name], dtype=np.float64)
+            if arr.shape != (n_steps,):
+                raise ValueError(f"res.min_dist_by_family[{name!r}] must have shape (T,) with "
+                                 f"T = {n_steps}, got {arr.shape}")
+            dists.append((f"closest {name} distance", arr))
+    if any(d is not None for _, d in dists):
+        fig = go.Figure()
+        lows = [0.0]
+        for k, (name, d) in enumerate(dists):
+            if d is None:
+                continue
+            y = np.where(np.isfinite(d), d, np.nan)  # inf (nothing within range) leaves a gap
+            if np.isfinite(y).any():
+                lows.append(float(np.nanmin(y)))
+            fig.add_trace(go.Scatter(x=x, y=y, name=name, mode="lines",
+                                     line=dict(color=_COLORS[(0, 2, 3, 4, 5, 6, 7)[k % 7]])))
+        if min(lows) < 0:  # shade the penetrations: signed distances, never clipped to 0
+            fig.add_hrect(y0=min(lows) * 1.05, y1=0.0, fillcolor="#d62728", opacity=0.08,
+                          line_width=0, annotation_text="penetration (< 0)",
+                          annotation_position="bottom left")
+        d_safe = getattr(res, "d_safe", None)
+        if d_safe is not None:
+            fig.add_hline(y=float(d_safe), line=dict(color="#d62728", dash="dash"),
+                          annotation_text=f"d_safe = {float(d_safe):g} m", annotation_position="top left")
+        fig.add_hline(y=0.0, line=dict(color="#555", width=1), annotation_text="0 (contact)",
+                      annotation_position="bottom right")
+        _layout(fig, prefix + "Closest distances (signed: below 0 is a penetration)", xtitle,
+                "distance (m)")
+        return fig
+
+    return None
+
+
+def _rows_figure(go: Any, res: Any, steps: np.ndarray, n_steps: int, prefix: str) -> Any:
+    """The number of constraint rows per step; None when the run records none."""
+    rows = _field(res, "n_rows", n_steps, 1)
+    if rows is not None:
+        fig = go.Figure(go.Scatter(x=steps, y=rows, mode="lines", line=dict(color=_COLORS[0], shape="hv"),
+                                   name="constraint rows"))
+        _layout(fig, f"{prefix}Constraint rows per step (min {rows.min():.0f}, max {rows.max():.0f}, "
+                     f"mean {rows.mean():.0f})", "step", "rows")
+        return fig
+
+    return None
+
+
+def _timing_figure(go: Any, res: Any, steps: np.ndarray, n_steps: int, prefix: str) -> Any:
+    """Time per step building the QP and solving it (ms, log scale, medians dotted); None
+    when the run records neither."""
+    build = _field(res, "build_time", n_steps, 1)
+    solve = _field(res, "solve_time", n_steps, 1)
+    if build is not None or solve is not None:
+        fig = go.Figure()
+        present = [a for a in (build, solve) if a is not None]
+        for arr, name, color in ((build, "build", _COLORS[4]), (solve, "solve", _COLORS[0])):
+            if arr is not None:  # drawn in ms; the dotted line is the median (the first
+                # steps, compiling or warming caches, can weigh on the mean)
+                med = float(np.median(arr))
+                fig.add_trace(go.Scatter(x=steps, y=1e3 * arr, mode="lines",
+                                         line=dict(color=color, width=1),
+                                         name=f"{name}: median {1e3 * med:.3g} ms, mean "
+                                              f"{arr.mean():.5f} s (std {arr.std():.5f})"))
+                fig.add_hline(y=1e3 * med, line=dict(color=color, dash="dot", width=1))
+        ratio = ""
+        if build is not None and solve is not None and np.median(solve) > 0:
+            ratio = f" (medians: building costs {np.median(build) / np.median(solve):.2g}x the solve)"
+        _layout(fig, prefix + "Time per step: building the QP vs solving it" + ratio, "step",
+                "time per step (ms, log scale)")
+        if all(np.all(a > 0) for a in present):
+            vals, text, yrange = _log_ticks([1e3 * a for a in present])
+            # few labelled ticks (1-2-5 or decades), a grid line at each and no others
+            fig.update_yaxes(type="log", tickvals=vals, ticktext=text, range=yrange)
+        return fig
+    return None
+
+
 def result_figures(res: Any, degrees: bool = False, label: str | None = None) -> dict[str, Any]:
     """plotly figures of a control result (see the module docstring for the fields used).
 
@@ -174,91 +317,11 @@ def result_figures(res: Any, degrees: bool = False, label: str | None = None) ->
     if n_steps == 0:  # a run of 0 steps has nothing to plot
         return figs
 
-    r = _field(res, "r", n_steps, 2)
-    errs = getattr(res, "task_errors", None) or {}
-    if len({k.split(":")[0] for k in errs}) > 1:
-        # several tasks: r is their values stacked; plot each task's own errors instead,
-        # lengths (m) and angles (deg) on their own axes
-        groups = [("m", [k for k in errs if k.endswith("_m")]),
-                  ("deg", [k for k in errs if k.endswith("_deg")])]
-        groups.append(("-", [k for k in errs if not k.endswith(("_m", "_deg"))]))
-        groups = [(u, ks) for u, ks in groups if ks]
-        fig = make_subplots(rows=len(groups), cols=1, shared_xaxes=True, vertical_spacing=0.08)
-        for row, (unit, keys) in enumerate(groups, start=1):
-            for i, k in enumerate(keys):
-                y = np.asarray(errs[k], dtype=float)
-                if y.shape != (n_steps,):
-                    raise ValueError(f"res.task_errors[{k!r}] must have shape ({n_steps},), "
-                                     f"got {y.shape}")
-                fig.add_trace(go.Scatter(x=x, y=y, name=f"{k} ({unit})", mode="lines",
-                                         line=dict(color=_COLORS[i % len(_COLORS)])),
-                              row=row, col=1)
-            fig.update_yaxes(title_text=unit, row=row, col=1)
-        _layout(fig, prefix + "Task errors", None)
-        fig.update_xaxes(title_text=xtitle, row=len(groups), col=1)
-        figs["task_error"] = fig
-    elif r is not None and r.shape[1] != 6:  # another task: its components on one plot
-        fig = go.Figure()
-        for i in range(r.shape[1]):
-            fig.add_trace(go.Scatter(x=x, y=r[:, i], name=f"r{i + 1}", mode="lines",
-                                     line=dict(color=_COLORS[i % len(_COLORS)])))
-        _layout(fig, prefix + "Task error", xtitle, "r")
-        figs["task_error"] = fig
-    elif r is not None:
-        fig = make_subplots(rows=2, cols=1, shared_xaxes=True, vertical_spacing=0.08,
-                            subplot_titles=("position error p_e - p_tg (m)",
-                                            "orientation error 1 - cos (axis angles)"))
-        for i, name in enumerate(("x", "y", "z")):
-            fig.add_trace(go.Scatter(x=x, y=r[:, i], name=f"r{i + 1} ({name}, m)", mode="lines",
-                                     line=dict(color=_COLORS[i])), row=1, col=1)
-        for i, name in enumerate(("1 - x_tg.x_e", "1 - y_tg.y_e", "1 - z_tg.z_e")):
-            fig.add_trace(go.Scatter(x=x, y=r[:, 3 + i], name=f"r{4 + i} ({name})", mode="lines",
-                                     line=dict(color=_COLORS[i], dash="dash")), row=2, col=1)
-        _layout(fig, prefix + "Task error", None)
-        fig.update_layout(height=560)
-        fig.update_xaxes(title_text=xtitle, row=2, col=1)
-        fig.update_yaxes(title_text="m", row=1, col=1)
-        fig.update_yaxes(title_text="-", row=2, col=1)
-        figs["task_error"] = fig
-
-    fams = [("min_dist_external", "closest external distance"),
-            ("min_dist_chest", "closest chest distance"),
-            ("min_dist_self", "closest self distance")]
-    known = {"external", "chest", "self"}
-    by_family = getattr(res, "min_dist_by_family", None) or {}
-    dists = [(label_, _field(res, name, n_steps, 1)) for name, label_ in fams]
-    for name in by_family:                          # arm-to-arm and user families
-        if name not in known:
-            arr = np.asarray(by_family[name], dtype=np.float64)
-            if arr.shape != (n_steps,):
-                raise ValueError(f"res.min_dist_by_family[{name!r}] must have shape (T,) with "
-                                 f"T = {n_steps}, got {arr.shape}")
-            dists.append((f"closest {name} distance", arr))
-    if any(d is not None for _, d in dists):
-        fig = go.Figure()
-        lows = [0.0]
-        for k, (name, d) in enumerate(dists):
-            if d is None:
-                continue
-            y = np.where(np.isfinite(d), d, np.nan)  # inf (nothing within range) leaves a gap
-            if np.isfinite(y).any():
-                lows.append(float(np.nanmin(y)))
-            fig.add_trace(go.Scatter(x=x, y=y, name=name, mode="lines",
-                                     line=dict(color=_COLORS[(0, 2, 3, 4, 5, 6, 7)[k % 7]])))
-        if min(lows) < 0:  # shade the penetrations: signed distances, never clipped to 0
-            fig.add_hrect(y0=min(lows) * 1.05, y1=0.0, fillcolor="#d62728", opacity=0.08,
-                          line_width=0, annotation_text="penetration (< 0)",
-                          annotation_position="bottom left")
-        d_safe = getattr(res, "d_safe", None)
-        if d_safe is not None:
-            fig.add_hline(y=float(d_safe), line=dict(color="#d62728", dash="dash"),
-                          annotation_text=f"d_safe = {float(d_safe):g} m", annotation_position="top left")
-        fig.add_hline(y=0.0, line=dict(color="#555", width=1), annotation_text="0 (contact)",
-                      annotation_position="bottom right")
-        _layout(fig, prefix + "Closest distances (signed: below 0 is a penetration)", xtitle,
-                "distance (m)")
-        figs["distances"] = fig
-
+    for key, fig in (("task_error", _task_error_figure(go, make_subplots, res, x, xtitle,
+                                                        n_steps, prefix)),
+                     ("distances", _distances_figure(go, res, x, xtitle, n_steps, prefix))):
+        if fig is not None:
+            figs[key] = fig
     prismatic = roles = None
     for key, field, title, vel in (("joint_positions", "q", "Joint positions", False),
                                    ("joint_velocities", "qdot", "Joint velocities", True)):
@@ -274,38 +337,10 @@ def result_figures(res: Any, degrees: bool = False, label: str | None = None) ->
             figs[key].update_yaxes(title_text=figs[key].layout.yaxis.title.text
                                    + " - no res.arm: all joints taken as revolute")
 
-    rows = _field(res, "n_rows", n_steps, 1)
-    if rows is not None:
-        fig = go.Figure(go.Scatter(x=steps, y=rows, mode="lines", line=dict(color=_COLORS[0], shape="hv"),
-                                   name="constraint rows"))
-        _layout(fig, f"{prefix}Constraint rows per step (min {rows.min():.0f}, max {rows.max():.0f}, "
-                     f"mean {rows.mean():.0f})", "step", "rows")
-        figs["rows"] = fig
-
-    build = _field(res, "build_time", n_steps, 1)
-    solve = _field(res, "solve_time", n_steps, 1)
-    if build is not None or solve is not None:
-        fig = go.Figure()
-        present = [a for a in (build, solve) if a is not None]
-        for arr, name, color in ((build, "build", _COLORS[4]), (solve, "solve", _COLORS[0])):
-            if arr is not None:  # drawn in ms; the dotted line is the median (the first
-                # steps, compiling or warming caches, can weigh on the mean)
-                med = float(np.median(arr))
-                fig.add_trace(go.Scatter(x=steps, y=1e3 * arr, mode="lines",
-                                         line=dict(color=color, width=1),
-                                         name=f"{name}: median {1e3 * med:.3g} ms, mean "
-                                              f"{arr.mean():.5f} s (std {arr.std():.5f})"))
-                fig.add_hline(y=1e3 * med, line=dict(color=color, dash="dot", width=1))
-        ratio = ""
-        if build is not None and solve is not None and np.median(solve) > 0:
-            ratio = f" (medians: building costs {np.median(build) / np.median(solve):.2g}x the solve)"
-        _layout(fig, prefix + "Time per step: building the QP vs solving it" + ratio, "step",
-                "time per step (ms, log scale)")
-        if all(np.all(a > 0) for a in present):
-            vals, text, yrange = _log_ticks([1e3 * a for a in present])
-            # few labelled ticks (1-2-5 or decades), a grid line at each and no others
-            fig.update_yaxes(type="log", tickvals=vals, ticktext=text, range=yrange)
-        figs["timing"] = fig
+    for key, fig in (("rows", _rows_figure(go, res, steps, n_steps, prefix)),
+                     ("timing", _timing_figure(go, res, steps, n_steps, prefix))):
+        if fig is not None:
+            figs[key] = fig
     return figs
 
 
