@@ -8,6 +8,10 @@
   joints, constraint rows and timing per step, saved to one offline HTML;
   :func:`notebook_figures` makes a notebook's figures render in nbconvert HTML too, offline.
 - :func:`load_scene_data` / :func:`body_poses`: read the scene back from a saved page.
+
+The rendering layer imports nothing of :mod:`uaibot_davinci.control`: it reads a control
+result by its fields (:mod:`.results` writes the protocol down), and draws any primitive whose
+``shape_name`` :mod:`.shapes` knows (:func:`~.shapes.register_shape` adds one).
 """
 
 from ._encoding import body_poses, load_scene_data

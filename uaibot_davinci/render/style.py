@@ -1,0 +1,28 @@
+"""The page's colours: one hue per recorded arm, greys for what only stands there, and the
+two colours that carry meaning (amber: closer than d_safe; red: in penetration)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["ARM_COLORS", "IDLE_COLORS", "CHEST_COLOR", "OBSTACLE_COLOR", "MESH_COLOR", "AMBER",
+           "RED", "blend"]
+
+#: arms that were recorded (controlled), one hue each (dark, light for alternate links); none
+#: is red or amber, which mean "penetration" and "closer than d_safe"
+ARM_COLORS = (("#1f5fc4", "#5b8fe0"), ("#0b8a7e", "#45b8ad"), ("#6a47bd", "#9f86e0"),
+              ("#8a5a2b", "#b9875a"))
+IDLE_COLORS = ("#a9b0ba", "#c8cdd4")   #: arms that only stand there
+CHEST_COLOR = "#858b95"
+OBSTACLE_COLOR = "#9c8f80"
+MESH_COLOR = "#d9dde3"
+AMBER = "#ffb000"   #: pairs closer than d_safe
+RED = "#e0101a"     #: pairs in penetration (signed distance < 0)
+
+
+def blend(a: str, b: str, w: float) -> str:
+    """``#rrggbb`` between colours ``a`` and ``b`` (both ``#rrggbb``), ``w`` of the way to b."""
+    ca = np.array([int(a[i:i + 2], 16) for i in (1, 3, 5)], dtype=float)
+    cb = np.array([int(b[i:i + 2], 16) for i in (1, 3, 5)], dtype=float)
+    c = np.round((1 - w) * ca + w * cb).astype(int)
+    return "#" + "".join(f"{v:02x}" for v in c)
