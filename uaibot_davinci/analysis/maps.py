@@ -1,0 +1,256 @@
+"""A configuration-space map (:class:`CSpaceMap`) and its plotly figures: one map as a heat
+map, several sharing one colour scale (:func:`maps_figure`, the thesis's Figure 28)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+
+from .grid import grid_configurations
+
+__all__ = ["CSpaceMap", "maps_figure", "color_top", "axis_range", "map_traces"]
+
+COLLISION_COLOR = "#d62728"
+PATH_COLOR = "#ff7f0e"
+DSAFE_COLOR = "#00d5ff"
+
+
+@dataclass(frozen=True)
+class CSpaceMap:
+    """Minimum arm-obstacle distance over a grid of two joints, the others fixed at ``q``.
+
+    Attributes:
+        joints: (i, j), 0-based joint indices: rows of ``dist`` follow joint i, columns joint j.
+        values_i: (n_i,) values of joint i, rad (revolute) or m (prismatic).
+        values_j: (n_j,) values of joint j.
+        dist: (n_i, n_j) minimum distance, m, over every pair (arm primitive, obstacle);
+            0 where they overlap (a collision); inf where no pair's AABBs come within
+            ``max_dist``.
+        q: (n,) the configuration of the other joints (and the marked point of the figure).
+        revolute: (2,) whether joints i and j are revolute.
+        max_dist: the pruning distance used, m (inf: every pair counts).
+        arm_name: the arm's name.
+        follow_couplings: coupled joints followed their leader (see
+            :func:`cspace_distance_map`).
+        exact_pairs: number of exact pair distances computed; candidate_pairs: pairs a
+            brute-force map would compute (configurations x primitive-obstacle pairs).
+        couplings: the arm's couplings that were followed (empty unless follow_couplings).
+    """
+
+    joints: tuple[int, int]
+    values_i: np.ndarray
+    values_j: np.ndarray
+    dist: np.ndarray
+    q: np.ndarray
+    revolute: tuple[bool, bool]
+    max_dist: float
+    arm_name: str = ""
+    follow_couplings: bool = False
+    exact_pairs: int = 0
+    candidate_pairs: int = 0
+    couplings: tuple = field(default=(), repr=False)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(n_i, n_j)."""
+        return self.dist.shape  # type: ignore[return-value]
+
+    @property
+    def collision_fraction(self) -> float:
+        """Share of grid cells in collision (signed dist <= 0), in [0, 1]."""
+        return float(np.mean(self.dist <= 0.0))
+
+    def argmin(self) -> tuple[int, int]:
+        """Grid index (a, b) of the smallest distance (the first one on ties)."""
+        a, b = np.unravel_index(int(np.argmin(self.dist)), self.dist.shape)
+        return int(a), int(b)
+
+    def axis_values(self, which: int) -> np.ndarray:
+        """Plot values of axis ``which`` (0: joint i, 1: joint j): degrees if revolute, else m."""
+        v = self.values_i if which == 0 else self.values_j
+        return np.degrees(v) if self.revolute[which] else v
+
+    def axis_title(self, which: int) -> str:
+        """Axis label, e.g. ``"q2 (deg)"`` (1-based joint number, as in the thesis)."""
+        unit = "deg" if self.revolute[which] else "m"
+        return f"q{self.joints[which] + 1} ({unit})"
+
+    def to_plot(self, Q: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Plot coordinates (x = joint j, y = joint i) of configurations Q (T, n) or (n,).
+
+        Revolute values in degrees; a revolute joint whose map spans a full turn is wrapped
+        into it (q and q + 2 pi are the same pose). The map is a slice with the other joints
+        fixed at ``q``: a trajectory that moves other joints leaves the slice (its points show
+        where the two mapped joints went, not a distance).
+        """
+        Q = np.atleast_2d(np.asarray(Q, dtype=np.float64))
+        i, j = self.joints
+        if Q.ndim != 2 or Q.shape[1] <= max(i, j):
+            raise ValueError(f"Q must have shape (T, n) with n > {max(i, j)}, got {Q.shape}")
+        out = []
+        for which, col in ((1, j), (0, i)):
+            v = Q[:, col]
+            vals = self.values_i if which == 0 else self.values_j
+            if self.revolute[which] and vals[-1] - vals[0] >= 2 * np.pi - 1e-9:
+                v = vals[0] + np.mod(v - vals[0], 2 * np.pi)
+            out.append(np.degrees(v) if self.revolute[which] else v)
+        return out[0], out[1]
+
+    def configurations(self) -> np.ndarray:
+        """(n_i, n_j, n) the configuration of every cell (couplings applied if they were)."""
+        return grid_configurations(self.q, self.joints, self.values_i, self.values_j,
+                                    self.couplings)
+
+    def figure(self, trajectory: Any = None, d_safe: float | None = None, zmax: float | None = None,
+               title: str | None = None, mark_q: bool = True) -> Any:
+        """plotly heat map of the distance over the two joints.
+
+        Args:
+            trajectory: optional (T, n) configurations (e.g. ``res.q``) drawn as a line of the
+                two mapped joints (see :meth:`to_plot` for what it means).
+            d_safe: draw the contour dist = d_safe (m), e.g. the controller's 0.01.
+            zmax: top of the colour scale, m (default: the largest finite distance).
+            title: figure title (default: arm, joints and the fixed configuration's role).
+            mark_q: mark the configuration ``q`` (a star).
+
+        Returns:
+            ``plotly.graph_objects.Figure``: x is joint j, y is joint i; collision cells
+            (dist = 0) are drawn in solid red on top of the colour scale.
+        """
+        import plotly.graph_objects as go
+
+        fig = go.Figure()
+        zmax = color_top([self]) if zmax is None else float(zmax)
+        for tr in map_traces(self, trajectory, d_safe, zmax, coloraxis=None, legend=True,
+                              mark_q=mark_q):
+            fig.add_trace(tr)
+        fig.update_layout(
+            title=dict(text=title or self._title(), x=0.01), template="plotly_white",
+            height=520, width=640, margin=dict(l=70, r=20, t=60, b=60),
+            legend=dict(orientation="h", yanchor="bottom", y=-0.28, x=0.0))
+        fig.update_xaxes(title_text=self.axis_title(1), range=axis_range(self, 1))
+        fig.update_yaxes(title_text=self.axis_title(0), range=axis_range(self, 0))
+        return fig
+
+    def _title(self) -> str:
+        name = f"{self.arm_name}: " if self.arm_name else ""
+        return (f"{name}min distance to the obstacles over (q{self.joints[0] + 1}, "
+                f"q{self.joints[1] + 1}), other joints fixed "
+                f"({100 * self.collision_fraction:.0f}% in collision)")
+
+
+def maps_figure(maps: Sequence[CSpaceMap], cols: int | None = None, trajectory: Any = None,
+                d_safe: float | None = None, zmax: float | None = None,
+                title: str = "Obstacle in configuration space: min distance over joint pairs") -> Any:
+    """Several maps as subplots sharing one colour scale (the thesis's Figure 28).
+
+    Args:
+        maps: the :class:`CSpaceMap` list (e.g. from :func:`cspace_distance_maps`).
+        cols: subplots per row (default: up to 3).
+        trajectory: optional (T, n) configurations drawn on every map (see
+            :meth:`CSpaceMap.to_plot`).
+        d_safe: draw the contour dist = d_safe (m) on every map.
+        zmax: top of the shared colour scale, m (default: the largest finite distance).
+        title: figure title.
+
+    Returns:
+        ``plotly.graph_objects.Figure``.
+    """
+    from plotly.subplots import make_subplots
+
+    maps = list(maps)
+    if not maps or not all(isinstance(m, CSpaceMap) for m in maps):
+        raise ValueError("maps must be a non-empty list of CSpaceMap")
+    cols = min(3, len(maps)) if cols is None else int(cols)
+    if cols < 1:
+        raise ValueError(f"cols must be >= 1, got {cols}")
+    rows = -(-len(maps) // cols)
+    fig = make_subplots(rows=rows, cols=cols, horizontal_spacing=0.08, vertical_spacing=0.1,
+                        subplot_titles=[f"q{m.joints[0] + 1} vs q{m.joints[1] + 1}" for m in maps])
+    zmax = color_top(maps) if zmax is None else float(zmax)
+    for k, m in enumerate(maps):
+        r, c = k // cols + 1, k % cols + 1
+        for tr in map_traces(m, trajectory, d_safe, zmax, coloraxis="coloraxis",
+                              legend=(k == 0), mark_q=True):
+            fig.add_trace(tr, row=r, col=c)
+        fig.update_xaxes(title_text=m.axis_title(1), range=axis_range(m, 1), row=r, col=c)
+        fig.update_yaxes(title_text=m.axis_title(0), range=axis_range(m, 0), row=r, col=c)
+    fig.update_layout(
+        title=dict(text=title, x=0.01), template="plotly_white", height=330 * rows + 120,
+        coloraxis=dict(colorscale="Viridis", cmin=0.0, cmax=zmax,
+                       colorbar=dict(title="distance (m)")),
+        legend=dict(orientation="h", yanchor="bottom", y=-0.12 if rows > 1 else -0.3, x=0.0),
+        margin=dict(l=60, r=20, t=80, b=60))
+    return fig
+
+
+def color_top(maps: Sequence[CSpaceMap]) -> float:
+    """Top of the colour scale, m: the largest finite distance of the maps (1 if none)."""
+    finite = [m.dist[np.isfinite(m.dist)] for m in maps]
+    vals = np.concatenate(finite) if finite else np.zeros(0)
+    top = float(vals.max()) if vals.size else 1.0
+    return top if top > 0 else 1.0
+
+
+def axis_range(m: CSpaceMap, which: int) -> list[float]:
+    """Plot range of axis ``which`` (0: joint i, 1: joint j): the values and half a cell."""
+    v = m.axis_values(which)
+    h = 0.5 * (v[1] - v[0])
+    return [float(v[0] - h), float(v[-1] + h)]
+
+
+def map_traces(m: CSpaceMap, trajectory: Any, d_safe: float | None, zmax: float,
+                coloraxis: str | None, legend: bool, mark_q: bool) -> list[Any]:
+    """Heat map, collision overlay, optional d_safe contour, q marker and trajectory."""
+    import plotly.graph_objects as go
+
+    x, y = m.axis_values(1), m.axis_values(0)
+    ux, uy = ("deg" if m.revolute[1] else "m"), ("deg" if m.revolute[0] else "m")
+    z = np.where(np.isfinite(m.dist), m.dist, zmax)        # beyond max_dist: top colour
+    hover = (f"q{m.joints[1] + 1} = %{{x:.4g}} {ux}<br>q{m.joints[0] + 1} = %{{y:.4g}} {uy}"
+             "<br>distance %{z:.4f} m<extra></extra>")
+    heat = dict(x=x, y=y, z=z, hovertemplate=hover, name="distance")
+    if coloraxis is None:
+        heat.update(colorscale="Viridis", zmin=0.0, zmax=zmax, colorbar=dict(title="distance (m)"))
+    else:
+        heat.update(coloraxis=coloraxis)
+    traces = [go.Heatmap(**heat)]
+    hit = np.where(m.dist <= 0.0, 1.0, np.nan)
+    if np.isfinite(hit).any():
+        traces.append(go.Heatmap(x=x, y=y, z=hit, showscale=False, hoverinfo="skip",
+                                 colorscale=[[0, COLLISION_COLOR], [1, COLLISION_COLOR]],
+                                 zmin=0, zmax=1, name="collision"))
+    # legend entry for the collision colour (heat maps have no legend symbol of their own)
+    traces.append(go.Scatter(x=[None], y=[None], mode="markers", name="collision (d <= 0)",
+                             marker=dict(symbol="square", size=12, color=COLLISION_COLOR),
+                             showlegend=legend, legendgroup="collision"))
+    if d_safe is not None and np.nanmin(m.dist) < float(d_safe) < np.nanmax(z):
+        traces.append(go.Contour(x=x, y=y, z=z, showscale=False, hoverinfo="skip",
+                                 contours=dict(coloring="none", start=float(d_safe),
+                                               end=float(d_safe), size=1.0),
+                                 line=dict(color=DSAFE_COLOR, width=2, dash="dot"),
+                                 name=f"d = d_safe ({float(d_safe):g} m)", showlegend=legend,
+                                 legendgroup="dsafe"))
+    if trajectory is not None:
+        tx, ty = m.to_plot(trajectory)
+        # break the line where a wrapped revolute joint jumps across the map
+        span = [abs(x[-1] - x[0]), abs(y[-1] - y[0])]
+        jump = np.flatnonzero((np.abs(np.diff(tx)) > 0.5 * span[0]) |
+                              (np.abs(np.diff(ty)) > 0.5 * span[1])) + 1
+        lx, ly = np.insert(tx, jump, np.nan), np.insert(ty, jump, np.nan)
+        traces.append(go.Scatter(x=lx, y=ly, mode="lines", line=dict(color=PATH_COLOR, width=3),
+                                 name="trajectory (other joints move too)", showlegend=legend,
+                                 legendgroup="traj"))
+        traces.append(go.Scatter(x=tx[-1:], y=ty[-1:], mode="markers", showlegend=legend,
+                                 marker=dict(symbol="x", size=11, color=PATH_COLOR,
+                                             line=dict(color="black", width=1)),
+                                 name="trajectory end", legendgroup="trajend"))
+    if mark_q:
+        qx, qy = m.to_plot(m.q)
+        traces.append(go.Scatter(x=qx, y=qy, mode="markers", name="q (other joints fixed here)",
+                                 marker=dict(symbol="star", size=15, color="white",
+                                             line=dict(color="black", width=1.5)),
+                                 showlegend=legend, legendgroup="q"))
+    return traces
