@@ -79,6 +79,13 @@ def test_register_shape_checks_its_argument():
         register_shape(ShapeDrawing("two words", lambda p: [1, 1, 1], "return null;"))
     with pytest.raises(ValueError, match="kept"):
         register_shape(ShapeDrawing("mesh", lambda p: [1, 1, 1], "return null;"))
+    with pytest.raises(TypeError, match="scale"):
+        register_shape(ShapeDrawing("blob", [1, 1, 1], "return null;"))
+    with pytest.raises(TypeError, match="geometry_js"):
+        register_shape(ShapeDrawing("blob", lambda p: [1, 1, 1], None))
+    with pytest.raises(ValueError, match="edges"):
+        register_shape(ShapeDrawing("blob", lambda p: [1, 1, 1], "return null;", edges=0))
+    assert "blob" not in SHAPES
     assert set(SHAPES) >= {"box", "cylinder", "ball", "capsule"}
 
 
@@ -89,3 +96,24 @@ def test_capsule_on_the_page(tmp_path):
     (i, body), = [(i, b) for i, b in enumerate(data["bodies"]) if b["k"] == "capsule"]
     assert body["s"] == [1.0, 1.0, 1.0] and body["d"] == [0.03, 0.2] and body["c"] == "#ff00ff"
     np.testing.assert_allclose(body_poses(data, i)[0], htm, atol=2e-6)
+
+
+def test_a_registered_shape_reaches_the_page():
+    class Torus:
+        shape_name = "torus"
+
+        def __init__(self):
+            self.htm, self.r_major, self.r_minor = np.eye(4), 0.2, 0.03
+
+    try:
+        register_shape(ShapeDrawing(
+            "torus", lambda p: [1.0, 1.0, 1.0],
+            "return new THREE.TorusGeometry(d[0], d[1], 12, 32);",
+            params=lambda p: [p.r_major, p.r_minor]))
+        assert shape_entry(Torus()) == {"k": "torus", "s": [1.0, 1.0, 1.0], "d": [0.2, 0.03]}
+        page = Simulation([ud.Ball(np.eye(4), 0.1)]).to_html()
+        assert '"torus": {geom: function (d) { return new THREE.TorusGeometry(d[0], d[1]' in page
+    finally:
+        SHAPES.pop("torus", None)
+    registry = Simulation([ud.Ball(np.eye(4), 0.1)]).to_html().split("var SHAPES = ", 1)[1][:2000]
+    assert '"capsule"' in registry and "TorusGeometry" not in registry

@@ -55,6 +55,16 @@ def register_shape(drawing: ShapeDrawing) -> ShapeDrawing:
     if not isinstance(drawing.name, str) or not drawing.name.isidentifier():
         raise ValueError(f"drawing.name must be an identifier such as 'capsule', got "
                          f"{drawing.name!r}")
+    if not callable(drawing.scale) or (drawing.params is not None and not callable(drawing.params)):
+        raise TypeError("drawing.scale (and drawing.params when given) must be callables "
+                        "primitive -> list of numbers")
+    if not isinstance(drawing.geometry_js, str) or "return" not in drawing.geometry_js:
+        raise TypeError("drawing.geometry_js must be the body of a JavaScript function (d) that "
+                        "returns a THREE.BufferGeometry")
+    if drawing.edges is not None and not (isinstance(drawing.edges, (int, float))
+                                          and 0 < drawing.edges < 180):
+        raise ValueError(f"drawing.edges must be None or a crease angle in (0, 180) deg, got "
+                         f"{drawing.edges!r}")
     if drawing.name in ("axes", "mesh"):
         raise ValueError(f"drawing.name {drawing.name!r} is kept for the page's own bodies")
     SHAPES[drawing.name] = drawing
