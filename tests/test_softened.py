@@ -131,8 +131,8 @@ def test_one_arms_softened_step_is_its_softened_problems_optimum(monkeypatch):
     """Arm 0 against arm 1 with the column overlap given a row: softened with a slack on
     exactly the collision rows that demand motion (h < 0; the first pass), and its qdot is
     quadprog's solve of that softened problem to 1e-6."""
-    from uaibot_davinci.control import controller
-    seen = _watch(monkeypatch, controller)
+    from uaibot_davinci.control import soften       # (one arm's softening lives there)
+    seen = _watch(monkeypatch, soften)
     sc = ud.scenes.four_arms()
     a0, a1 = sc.davinci.arms[0], sc.davinci.arms[1]
     ctrl = ud.QPController(a0, target=sc.targets[0], chest=sc.chest, other_arms=[a1],

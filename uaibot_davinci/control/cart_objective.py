@@ -26,7 +26,7 @@ __all__ = ["CartObjective"]
 
 def _fast(c: Any) -> bool:
     """Whether controller c is the common case the fused call covers."""
-    if len(c.tasks) != 1 or c._python:
+    if len(c.tasks) != 1 or c.fast.python:
         return False
     t = c.tasks[0]
     return type(t) is NoTask or (type(t) is PoseTask and not t.moving)
@@ -37,7 +37,7 @@ class CartObjective:
     arm is not the common case.
 
     Args:
-        controllers: one QPController per arm (``_allocate`` done).
+        controllers: one QPController per arm (their ``fast`` tables: ``control.dispatch``).
         cols: (K,) each arm's first column in the stacked x.
     """
 
@@ -68,13 +68,11 @@ class CartObjective:
         self.q_ref = np.zeros((K, nm))
         self.lim = np.zeros((K, nm, 2))
         self.v = np.zeros((K, nm))
-        self.xi = np.array([c._limits.xi if c._limits is not None else 0.0
-                            for c in self.controllers])
-        self.sigma = np.array([c._coupling.sigma if c._coupling is not None else 0.0
-                               for c in self.controllers])
-        self.flags = np.array([c._fixed_flags for c in self.controllers], dtype=np.bool_)
-        locks = [c._lock_joints for c in self.controllers]
-        coup = [c._coup_arrays for c in self.controllers]
+        self.xi = np.array([c.fast.xi for c in self.controllers])
+        self.sigma = np.array([c.fast.sigma for c in self.controllers])
+        self.flags = np.array([c.fast.flags for c in self.controllers], dtype=np.bool_)
+        locks = [c.fast.lock_joints for c in self.controllers]
+        coup = [c.fast.coupling_arrays for c in self.controllers]
         ml, mc = max(max(len(x) for x in locks), 1), max(max(len(x[0]) for x in coup), 1)
         self.lock = np.zeros((K, ml), dtype=np.int64)
         self.n_lock = np.array([len(x) for x in locks], dtype=np.int64)
@@ -112,7 +110,7 @@ class CartObjective:
                 self.target[k] = task.target
             self.eef[k] = arm.htm_n_eef
             self.lim[k, :nk] = arm.joint_limits
-            self.v[k, :nk] = c._speeds.speeds(arm) if c._speeds is not None else c._no_speeds
+            self.v[k, :nk] = c.fast.speed_limits()
             self.q_ref[k, :nk] = c.q_ref
             self.gain[k] = c.K if task.gain is None else task.gain
             self.weight[k] = task.weight

@@ -51,10 +51,11 @@ class Rows:
 
 @dataclass(slots=True)
 class StepState:
-    """What a family may read in one step: the arm, q (n,), its frames (n+1, 4, 4), the
-    reference configuration q_ref (n,), the distance rows of every pair family, and the step's
-    length dt (s; None when the QP is built outside a run, e.g. ``QPController.build``), so
-    that a row may speak of where the step ends, q + dt qdot (a position limit, say)."""
+    """What a family or a task may read in one step: the arm, q (n,), its frames (n+1, 4, 4),
+    the reference configuration q_ref (n,), the distance rows of every pair family, the
+    step's length dt (s; None when the QP is built outside a run, e.g.
+    ``QPController.build``), so that a row may speak of where the step ends, q + dt qdot (a
+    position limit, say), and the time t (s) the step starts at."""
 
     arm: Manipulator
     q: np.ndarray
@@ -62,16 +63,36 @@ class StepState:
     q_ref: np.ndarray
     distances: Mapping[str, DistanceRows] = field(default_factory=dict)
     dt: float | None = None
+    t: float = 0.0
 
 
 class Constraint(ABC):
-    """A family of rows. ``name`` identifies it in the per-step row counts."""
+    """A family of rows. ``name`` identifies it in the per-step row counts.
+
+    A built-in family also names the compiled path that writes the same rows without
+    calling :meth:`rows` (``compiled``: ``"collision"``, ``"joint_limits"``,
+    ``"velocity_limits"``, ``"coupling"``, ``"setup_lock"``); the controller dispatches by
+    :meth:`compiled_family`, so a subclass keeps the fast path unless it redefines
+    :meth:`rows` (its rows are then stacked from :meth:`rows`, as a user's family's).
+    """
 
     name: str = "constraint"
+    #: the compiled path that writes this class's rows (None: :meth:`rows`, in Python)
+    compiled: str | None = None
 
     @abstractmethod
     def rows(self, state: StepState) -> Rows:
         """The family's rows at this step."""
+
+    def compiled_family(self) -> str | None:
+        """The compiled path the controller may write this family's rows with: ``compiled``,
+        when this object's :meth:`rows` is the one of the class that declared it (the
+        compiled path writes exactly those rows); None otherwise."""
+        name = self.compiled
+        if name is None:
+            return None
+        owner = next(k for k in type(self).__mro__ if "compiled" in vars(k))
+        return name if type(self).rows is owner.rows else None
 
 
 def _empty(n: int, equality: bool = False) -> Rows:
@@ -114,6 +135,13 @@ class CollisionRows(Constraint):
             self.family = self.name = family
         else:
             raise TypeError(f"family must be a PairFamily or its name, got {type(family).__name__}")
+
+    compiled = "collision"
+
+    def compiled_family(self) -> str | None:
+        """``"collision"`` for rows of one of the engine's :class:`PairFamily` objects (the
+        distance kernel writes them); a family given by name is stacked from :meth:`rows`."""
+        return super().compiled_family() if isinstance(self.family, PairFamily) else None
 
     def rows(self, state: StepState) -> Rows:
         dist = state.distances
@@ -181,6 +209,7 @@ class JointLimitRows(Constraint):
     """xi (q_min - q) <= qdot <= xi (q_max - q) (3.11); infinite limits give no row."""
 
     name = "joint_limits"
+    compiled = "joint_limits"
 
     def __init__(self, xi: float = 1.0) -> None:
         self.xi = as_gain(xi, "xi")
@@ -212,6 +241,7 @@ class VelocityLimits(Constraint):
     """
 
     name = "velocity_limits"
+    compiled = "velocity_limits"
 
     def __init__(self, limits: Any = None) -> None:
         self.limits = None if limits is None else np.array(limits, dtype=np.float64).reshape(-1)
@@ -239,6 +269,7 @@ class CouplingRows(Constraint):
     """
 
     name = "coupling"
+    compiled = "coupling"
 
     def __init__(self, sigma: float = 0.2) -> None:
         self.sigma = as_gain(sigma, "sigma", allow_zero=True)
@@ -261,6 +292,7 @@ class SetupLockRows(Constraint):
     """qdot = 0 on the setup joints: staff position them, the controller leaves them alone."""
 
     name = "setup_lock"
+    compiled = "setup_lock"
 
     def rows(self, state: StepState) -> Rows:
         idx = state.arm.setup_joints

@@ -30,120 +30,32 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
 from typing import Any, Sequence
 
 import numpy as np
 
 from .._lazy import LazyModule
+from ..interop import accept_uaibot
 from ..robots.cart_rows import CartRows, CartStep
 from ..robots.distance_rows import OtherArm
 from ..robots.exclusions import arm_pair_entries, pair_exclusions
 from ..robots.manipulator import Manipulator, RigidBody
 from ..validation import as_gain
-from .controller import VIOLATION_TOL, QPController, QPProblem, RunResult, solve_softened
-from .guarantee import BISECTIONS, PATH_SLACK, SLACK, added_row_bounds, march, short_index
-from .qp import QPSolution, solve_qp
 from .cart_objective import CartObjective
+from .controller import QPController
+from .guarantee import BISECTIONS, PATH_SLACK, SLACK, added_row_bounds, march, short_index
+from .loop import CartRun, run_limits, run_loop
+from .qp import QPSolution, solve_qp
+from .results import MultiRunResult, MultiStepResult, QPProblem
+from .soften import VIOLATION_TOL, solve_softened
 from .stacked import StackedQP
 from .tasks import NoTask, PoseTask, Task
+from .workspace import ArmBlock
 
 __all__ = ["MultiArmController", "MultiRunResult", "MultiStepResult"]
 
 kernels = LazyModule("uaibot_davinci.control.kernels")
 _NO_TASK = np.zeros(0)            # the value of an arm without a task
-
-
-@dataclass
-class MultiStepResult:
-    """One step of several arms: ``qdot`` (per arm, (n_i,)), whether the QP was solved
-    (``found``, the solver's ``status``; ``softened`` with ``violations`` per arm when its
-    collision rows had to give way), ``alpha`` (fraction of the step kept by the check;
-    ``added``: rows the check added), each arm's task value ``r`` and whether every task has
-    converged, the rows, the closest distance of every pair of arms (``pair_min[(i, j)]``),
-    the times (s) and each arm's :class:`~.distance_rows.StepDistances` (``distances``).
-    Also readable by key (``res["qdot"]``)."""
-
-    qdot: list
-    found: bool
-    status: str
-    alpha: float
-    softened: bool
-    violations: list
-    r: list
-    converged: bool
-    n_rows: int
-    added: int
-    pair_min: dict
-    build: float
-    solve: float
-    check: float
-    distances: list
-
-    def __getitem__(self, key: str) -> Any:
-        return getattr(self, key)
-
-    def __repr__(self) -> str:
-        close = {f"{i}-{j}": round(v, 4) for (i, j), v in self.pair_min.items()
-                 if np.isfinite(v)}
-        return (f"MultiStepResult({self.status}, {len(self.qdot)} arms, {self.n_rows} rows, "
-                f"alpha {self.alpha:g}{', softened' if self.softened else ''}; closest pairs "
-                f"of arms {close}; {1e6 * (self.build + self.solve + self.check):.0f} us)")
-
-
-@dataclass
-class MultiRunResult:
-    """A run of several arms: ``status`` and ``end_reason`` for the whole cart (as for one
-    arm), ``runs[i]`` a :class:`RunResult` per arm (figures and summaries work on it), the
-    closest distance of every pair of arms per step (``min_dist_arms[(i, j)]``, (T,)), and
-    the step's rows and times (shared by the arms)."""
-
-    status: str
-    end_reason: str
-    runs: list[RunResult]
-    t: np.ndarray
-    min_dist_arms: dict[tuple[int, int], np.ndarray]
-    n_rows: np.ndarray
-    build_time: np.ndarray
-    solve_time: np.ndarray
-    check_time: np.ndarray
-    step_fraction: np.ndarray
-    softened: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
-
-    @property
-    def steps(self) -> int:
-        """Number of steps taken."""
-        return int(self.t.shape[0])
-
-    def summary(self) -> dict[str, Any]:
-        """Plain numbers: status, steps, per arm its summary, closest distance per arm pair."""
-        def mn(x: np.ndarray) -> float | None:
-            v = float(np.min(x)) if x.size else float("inf")
-            return v if np.isfinite(v) else None
-        return {"status": self.status, "end_reason": self.end_reason, "steps": self.steps,
-                "arms": [r.summary() for r in self.runs],
-                "min_dist_arms_m": {f"{i}-{j}": mn(v) for (i, j), v in self.min_dist_arms.items()},
-                "shortened_steps": int(np.sum(self.step_fraction < 1.0)),
-                "softened_steps": int(np.sum(self.softened))}
-
-    def __repr__(self) -> str:
-        """A few lines: status and steps, the closest pair of arms, then one line per arm
-        (final position error, closest distance per family)."""
-        s = self.summary()
-        pairs = {k: v for k, v in s["min_dist_arms_m"].items() if v is not None}
-        near = min(pairs, key=pairs.get) if pairs else None
-        lines = [f"MultiRunResult({s['status']} after {s['steps']} steps"
-                 + (f", {s['end_reason']}" if s["end_reason"] else "") + f"; {len(self.runs)} arms)",
-                 "  closest pair of arms: " + (f"{near} at {pairs[near]:.4g} m" if near
-                                               else "none within mu")]
-        for k, (run, a) in enumerate(zip(self.runs, s["arms"])):
-            err = a["final_position_error_m"]
-            fams = ", ".join(f"{n} {float(np.min(d)):.4g} m" for n, d in run.min_dist_by_family.items()
-                             if np.size(d) and np.isfinite(np.min(d)))
-            lines.append(f"  runs[{k}] {run.arm.name}: "
-                         + ("no task" if err is None else f"final position error {err:.3g} m")
-                         + (f"; closest {fams}" if fams else ""))
-        return "\n".join(lines)
 
 
 class MultiArmController:
@@ -191,6 +103,9 @@ class MultiArmController:
             if bad in kwargs:
                 raise TypeError(f"MultiArmController does not take {bad!r}")
         self.arms = arms
+        # UAIBot's own primitives become ours here, once for every arm
+        obstacles = accept_uaibot(obstacles, "obstacles")
+        chest = accept_uaibot(chest, "chest")
         self.arm_rows = bool(arm_rows)
         arm_pairs_excluded = _pair_exclusions(arms, arm_pairs_excluded)
         self.guarantee = bool(guarantee)
@@ -215,6 +130,10 @@ class MultiArmController:
         #: every arm's engine measured in one compiled call per step; its collision rows go
         #: to one stacked block (two sets: the step's, and the check's of the next step)
         self.cart = CartRows([c.distances for c in self.controllers], self._off[:-1])
+        # (K, n_max) which joints are revolute, padded as the cart's frames (the fused build)
+        self._revolute = np.zeros((len(arms), max(self.cart.max_joints, 1)), dtype=np.bool_)
+        for k, a in enumerate(arms):
+            self._revolute[k, :a.n] = a.kernel_arrays.revolute
         self._check_dqs: np.ndarray | None = None     # (_check: the sweep's steps, reused)
         M, n_max = max(self.cart.n_candidates, 1), max(a.n for a in arms)
         self._row_sets = [(np.zeros((M, n_max)), np.zeros((M, n_max)),
@@ -255,11 +174,11 @@ class MultiArmController:
         # each arm's objective block is written straight into the stacked H and f
         for k, c in enumerate(self.controllers):
             a, b = int(self._off[k]), int(self._off[k + 1])
-            c._H, c._f = self.qp.H[a:b, a:b], self.qp.f[a:b]
+            c.workspace.use_objective(self.qp.H[a:b, a:b], self.qp.f[a:b])
         self._x_prev = np.zeros(int(self._off[-1]))
         #: each arm's columns of the stacked x, and whether any arm has collision rows
         self._cols = [slice(int(a), int(b)) for a, b in zip(self._off[:-1], self._off[1:])]
-        self._collision_on = any(c._collision_on for c in self.controllers)
+        self._collision_on = any(c.collision_on for c in self.controllers)
         self._shapes = [(a.n,) for a in arms]
         self._targets_done = True           # every task's target still (the last step's)
 
@@ -301,9 +220,10 @@ class MultiArmController:
         else:
             sources = []
             for k, (c, part) in enumerate(zip(self.controllers, parts)):
+                ws = c.workspace
                 src = self._source_cache.get(k)
-                if src is None or src.C is not c._C:   # (its arrays grow with a user's rows)
-                    src = self._source_cache[k] = st.source(c._C, c._bu, c._bl, c._sense,
+                if src is None or src.C is not ws.C:   # (its arrays grow with a user's rows)
+                    src = self._source_cache[k] = st.source(ws.C, ws.bu, ws.bl, ws.sense,
                                                             self.arms[k].n, 0, self._off[k])
                 src.m = part[0]
                 sources.append(src)
@@ -327,9 +247,10 @@ class MultiArmController:
         for c, q, F, dist, cols in zip(self.controllers, qs, meas.frames, meas.distances,
                                        self._cols):
             n = cols.stop - cols.start
-            parts.append(c._assemble(q, F, dist))        # (m, r, counts, dist); H, f in place
-            bl_x[cols], bu_x[cols] = c._bl[:n], c._bu[:n]
-            st.sense[cols] = c._sense[:n]             # locked joints: equal bounds
+            parts.append(c.assemble(q, F, dist))     # its ArmBlock; H, f written in place
+            ws = c.workspace
+            bl_x[cols], bu_x[cols] = ws.bl[:n], ws.bu[:n]
+            st.sense[cols] = ws.sense[:n]             # locked joints: equal bounds
         return self._sources(parts, meas), parts
 
     def _assemble_fused(self, qs: list[np.ndarray], meas: CartStep) -> tuple:
@@ -337,16 +258,14 @@ class MultiArmController:
         the same QP as each arm's controller would write."""
         st = self.qp
         bl_x, bu_x = st.bounds
-        self._eq_rows, r = self._fused.write(qs, meas.F, self.cart._rev, st.H, st.f, bl_x,
+        self._eq_rows, r = self._fused.write(qs, meas.F, self._revolute, st.H, st.f, bl_x,
                                              bu_x, st.sense)
         parts = []
         for k, (c, dist) in enumerate(zip(self.controllers, meas.distances)):
-            c._frames = meas.frames[k]
-            c._rows_written = 0
             counts: dict[str, int] = {}
-            c._fixed_counts_into(counts, self._fused.counts[k])
-            c._collision_counts_into(counts, dist)
-            parts.append((0, r[k] if self._fused.pose[k] else _NO_TASK, counts, dist))
+            c.fast.counts_into(counts, self._fused.counts[k])
+            c.collision_counts_into(counts, dist)
+            parts.append(ArmBlock(0, r[k] if self._fused.pose[k] else _NO_TASK, counts, dist))
         return self._sources(parts, meas), parts
 
     def _problem(self, sources: list, r: np.ndarray) -> tuple[QPProblem, np.ndarray]:
@@ -379,7 +298,7 @@ class MultiArmController:
             self._reset(qs)
         dt = None if dt is None else as_gain(dt, "dt")
         for c in self.controllers:
-            c._dt = dt
+            c.set_step_length(dt)
         self._dt_now = dt
         self._ahead = None
         sources, parts = self._assemble(qs)
@@ -402,7 +321,7 @@ class MultiArmController:
         start = 0
         for k, (c, d, rows) in enumerate(zip(self.controllers, meas.distances, meas.rows)):
             seg = excess[start:start + rows]
-            out[k] += c._describe(d, np.flatnonzero(seg > VIOLATION_TOL), seg)
+            out[k] += c.describe_rows(d, np.flatnonzero(seg > VIOLATION_TOL), seg)
             start += rows
         return out
 
@@ -505,7 +424,7 @@ class MultiArmController:
                     and math.isfinite(q @ q):           # (an overflow only takes the long way)
                 out.append(q)
                 continue
-            out.append(self.controllers[k]._check_one(q, f"qs[{k}]"))
+            out.append(self.controllers[k].check_configuration(q, f"qs[{k}]"))
         return out
 
     def step(self, qs: Sequence[Any], dt: float = 0.03, t: float = 0.0) -> MultiStepResult:
@@ -543,8 +462,7 @@ class MultiArmController:
 
     def _step(self, qs: list[np.ndarray], dt: float, t: float) -> MultiStepResult:
         for c in self.controllers:
-            c._tasks_at(t, dt)
-            c._dt = dt
+            c.tasks_at(t, dt)
         self._dt_now = dt
         if self._moving:
             for c in self.controllers:
@@ -609,104 +527,52 @@ class MultiArmController:
         t3 = time.perf_counter()
         xs = self._split(x)
         rs = [p[1] for p in parts]
-        self._targets_done = done = all(c._target_done() for c in self.controllers)
-        conv = done and all(c._converged(r) for c, r in zip(self.controllers, rs))
+        self._targets_done = done = all(c.target_done() for c in self.controllers)
+        conv = done and all(c.converged(r) for c, r in zip(self.controllers, rs))
         n_rows = sum(sum(p[2].values()) for p in parts)
         pair_min = {key: parts[key[0]][3].min_dist[name]
                     for key, name in self.pair_families.items()}
         return MultiStepResult(xs, sol.found, sol.status, alpha, softened, violations, rs, conv,
                                n_rows, added, pair_min, t1 - t0, t2 - t1, t3 - t2,
-                               [p[3] for p in parts])
+                               [p[3] for p in parts], [p[2] for p in parts])
 
     # ------------------------------------------------------------------ the loop
     def run(self, q0: Sequence[Any], dt: float = 0.03, max_steps: int = 790,
-            progress_window: float = 2.0, progress_tol: float = 1e-3) -> MultiRunResult:
+            stall_speed: float = 1e-4, stall_steps: int = 20, progress_window: float = 2.0,
+            progress_tol: float = 1e-3, progress: Any = False) -> MultiRunResult:
         """Simulate all arms from ``q0`` (one start configuration per arm) with explicit
-        Euler; statuses as :meth:`QPController.run` for the whole cart (converged: every arm
-        with a task has reached it; local_minimum: the summed task error stopped improving)."""
-        qs = [c._check_one(q, f"q0[{k}]").astype(np.float64).copy()
-              for k, (c, q) in enumerate(zip(self.controllers, q0))]
-        if len(qs) != len(self.arms):
+        Euler, in the loop of :meth:`QPController.run` (``control.loop``), with the same
+        statuses for the whole cart: converged when every arm with a task has reached it;
+        local_minimum when every joint is still (||qdot|| < ``stall_speed`` for
+        ``stall_steps`` steps) or the summed task error stopped improving; ``progress``:
+        True prints a line to stderr every 50 steps, a callable gets (step,
+        :class:`MultiStepResult`)."""
+        q0 = list(q0)
+        if len(q0) != len(self.arms):
             raise ValueError(f"q0 must hold one configuration per arm ({len(self.arms)})")
-        dt = as_gain(dt, "dt")
-        if isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) \
-                or max_steps < 0:
-            raise ValueError(f"max_steps must be an integer >= 0, got {max_steps!r}")
-        window = max(1, int(round(as_gain(progress_window, "progress_window") / dt)))
-        progress_tol = as_gain(progress_tol, "progress_tol")
+        qs = [c.check_configuration(q, f"q0[{k}]").astype(np.float64).copy()
+              for k, (c, q) in enumerate(zip(self.controllers, q0))]
+        limits = run_limits(dt, max_steps, stall_speed, stall_steps, progress_window,
+                            progress_tol)
         self._reset(qs)
-        K = len(self.arms)
-        rec: dict[str, list] = {k: [] for k in ("build", "solve", "check", "alpha", "soft",
-                                                 "rows")}
-        per = [{k: [] for k in ("q", "qdot", "r", "dist", "violations")} for _ in range(K)]
-        statuses: list[str] = []                  # the solver's status per step (all arms)
-        pair_min: dict[tuple[int, int], list] = {key: [] for key in self.pair_families}
-        status, reason, best = "max_steps", "", []
-        for step in range(int(max_steps)):
-            res = self._step(qs, dt, step * dt)
-            for k in range(K):             # (each step's qs and qdot are new arrays)
-                per[k]["q"].append(qs[k])
-                per[k]["qdot"].append(res.qdot[k])
-                per[k]["r"].append(res.r[k])
-                per[k]["dist"].append(res.distances[k].min_dist)
-                if res.violations[k]:
-                    per[k]["violations"] += [(step, v) for v in res.violations[k]]
-            statuses.append(res.status)
-            for key, v in res.pair_min.items():
-                pair_min[key].append(v)
-            for key, v in (("build", res.build), ("solve", res.solve),
-                           ("check", res.check), ("alpha", res.alpha),
-                           ("soft", res.softened), ("rows", res.n_rows)):
-                rec[key].append(v)
-            # while an obstacle moves the run goes on: converged or stuck may not last
-            holding = self._moving and any(c.distances.obstacles_moving
-                                           for c in self.controllers)
-            if res.converged and not holding:
-                status = "converged"
-                break
-            if not res.found:
-                status, reason = "solver_failed", res.status
-                break
-            qs = [q + v * dt for q, v in zip(qs, res.qdot)]
-            if self._targets_done and not holding:   # (as the step found them)
-                err = sum(math.sqrt(float(r @ r)) for r in res.r)
-                best.append(min(err, best[-1]) if best else err)
-                if len(best) > window and best[-1 - window] - best[-1] <= progress_tol * best[-1 - window]:
-                    status, reason = "local_minimum", "no progress"
-                    break
-        T = len(rec["build"])
-        t = np.arange(T) * dt
-        runs = []
-        for k, c in enumerate(self.controllers):
-            names = c.distances.family_names
-            dists = {nm: np.array([d.get(nm, np.inf) for d in per[k]["dist"]], dtype=float)
-                     for nm in names}
-            for (i, j), v in pair_min.items():
-                if k in (i, j):
-                    other = self.arms[j if k == i else i].name
-                    dists[f"arm:{other}"] = np.array(v, dtype=float)
-            q_arr = np.array(per[k]["q"]).reshape(T, c.arm.n)
-            runs.append(RunResult(
-                status=status, arm=c.arm, dt=float(dt), d_safe=self.d_safe, t=t, q=q_arr,
-                qdot=np.array(per[k]["qdot"]).reshape(T, c.arm.n),
-                r=np.array(per[k]["r"]).reshape(T, int(c._task_dims[-1])), q_final=qs[k],
-                task_errors=c._record_errors(per[k]["r"]), n_rows=np.array(rec["rows"], dtype=int),
-                rows_by_family={}, build_time=np.array(rec["build"]),
-                solve_time=np.array(rec["solve"]), solver_status=list(statuses),
-                coupling_error=c.arm.coupling_error(q_arr, c.q_ref) if c.arm.couplings
-                else np.zeros((T, 0)), solver=self.solver, end_reason=reason,
-                min_dist_by_family=dists, check_time=np.array(rec["check"]),
-                step_fraction=np.array(rec["alpha"]),
-                softened=np.array(rec["soft"], dtype=bool), violations=per[k]["violations"]))
-        return MultiRunResult(status=status, end_reason=reason, runs=runs, t=t,
-                              min_dist_arms={k: np.array(v, dtype=float)
-                                             for k, v in pair_min.items()},
-                              n_rows=np.array(rec["rows"], dtype=int),
-                              build_time=np.array(rec["build"]),
-                              solve_time=np.array(rec["solve"]),
-                              check_time=np.array(rec["check"]),
-                              step_fraction=np.array(rec["alpha"]),
-                              softened=np.array(rec["soft"], dtype=bool))
+        sim = CartRun(self, qs)
+        status, reason = run_loop(sim, limits, progress)
+        return sim.result(status, reason, limits.dt)
+
+    def step_from(self, qs: list[np.ndarray], dt: float, t: float) -> MultiStepResult:
+        """One step from checked configurations ``qs`` (one float (n_i,) per arm), of ``dt``
+        s at time ``t`` s, without checking them (the run loop's path; :meth:`step` checks)."""
+        return self._step(qs, dt, t)
+
+    @property
+    def obstacles_moving(self) -> bool:
+        """Whether an obstacle of any arm still moves (a run then goes on)."""
+        return self._moving and any(c.distances.obstacles_moving for c in self.controllers)
+
+    @property
+    def targets_done(self) -> bool:
+        """Whether every arm's targets had stopped at the last step."""
+        return self._targets_done
 
 
 def _padded(xs: list[np.ndarray], scale: float, out: np.ndarray) -> None:

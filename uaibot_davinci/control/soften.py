@@ -1,6 +1,6 @@
 """The softened QP of an infeasible step, solved exactly with daqp at the cost of a few steps.
 
-The softened problem (``controller.solve_softened``) gives each of its ``soft`` rows a slack
+The softened problem (:func:`solve_softened`) gives each of its ``soft`` rows a slack
 s_i >= 0:
 
     minimise 1/2 x'Hx + f'x + w/2 |s|^2   s.t.  G_i x - s_i <= h_i (i soft),
@@ -35,9 +35,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from .qp import QPSolution, solve_daqp
+from typing import Any
 
-__all__ = ["solve_softened_daqp"]
+from .qp import QPSolution, solve_daqp, solve_qp
+from .results import QPProblem
+
+__all__ = ["solve_softened_daqp", "solve_softened", "soften_collision_rows",
+           "conflicting_families", "VIOLATION_TOL"]
+
+#: A softened collision row counts as violated when the step exceeds it by more than this,
+#: m/s (the slacks' finite weight lets other rows give way by about 1e-6 m/s).
+VIOLATION_TOL = 1e-5
 
 #: What daqp takes as "no bound".
 _INF = 1e30
@@ -163,3 +171,92 @@ def _whole(H: np.ndarray, f: np.ndarray, G: np.ndarray | None, h: np.ndarray | N
                  options, np.zeros(m, dtype=bool))
     return QPSolution(sol.x[:n].copy(), True, sol.status) if sol.found else \
         QPSolution(np.zeros(n), False, sol.status)
+
+
+def solve_softened(qp: QPProblem, soft: np.ndarray, weight: float, solver: str,
+                   options: dict, x_start: np.ndarray | None = None) -> QPSolution:
+    """``qp`` with a slack s_i >= 0 on each of its inequality rows ``soft`` (indices into
+    ``qp.G``): G_i x - s_i <= h_i, objective + weight |s|^2 / 2, so each of those rows gives
+    way only as much as a conflict needs and every other row stays hard. Returns x (n,) and
+    the solver's status prefixed with "softened: ".
+
+    With daqp the problem is solved by growing a small one (``control.soften``: the rows the
+    answer needs and slacks only where a row gives way), exactly this problem's optimum at the
+    cost of a few ordinary solves, from the rows ``x_start`` (n,) (a guess such as the last
+    step's answer; optional) nearly meets; any other backend gets it written out whole."""
+    if solver == "daqp":
+        sol = solve_softened_daqp(qp.H, qp.f, qp.G, qp.h, qp.A, qp.b, qp.lb, qp.ub, soft,
+                                  weight, options, x_start)
+        return QPSolution(sol.x, sol.found, f"softened: {sol.status}")
+    n, k = qp.f.shape[0], len(soft)
+    H = np.zeros((n + k, n + k))
+    H[:n, :n] = qp.H
+    H[n:, n:] = weight * np.eye(k)
+    f = np.concatenate([qp.f, np.zeros(k)])
+    G = np.hstack([qp.G, np.zeros((len(qp.h), k))])
+    G[soft, n + np.arange(k)] = -1.0
+    A = None if qp.A is None else np.hstack([qp.A, np.zeros((len(qp.b), k))])
+    lb = np.concatenate([np.full(n, -np.inf) if qp.lb is None else qp.lb, np.zeros(k)])
+    ub = np.concatenate([np.full(n, np.inf) if qp.ub is None else qp.ub, np.full(k, np.inf)])
+    sol = solve_qp(H, f, G, qp.h, A, qp.b, solver, lb, ub, **options)
+    if not sol.found:
+        return QPSolution(np.zeros(n), False, f"softened: {sol.status}")
+    return QPSolution(sol.x[:n], True, f"softened: {sol.status}")
+
+
+def soften_collision_rows(ws: Any, m: int, r: np.ndarray, c0: int, n_c: int, weight: float,
+                          solver: str, options: dict) -> tuple[QPSolution, np.ndarray,
+                                                               np.ndarray]:
+    """An infeasible step's QP (m rows in workspace ``ws``, a :class:`~.workspace.QPWorkspace`)
+    solved with a slack s_i >= 0 on its collision rows (rows c0 .. c0 + n_c): G_c qdot - s <=
+    h_c, objective + weight |s|^2 / 2; each row gives way only as much as the conflict needs,
+    every other row stays hard. First only the rows that demand motion (h < 0: violated pairs,
+    recovering) get a slack, the others being met by standing still; if that is still
+    infeasible, every collision row does. Returns the solution, the collision rows it violates
+    (indices among the n_c, by more than ``VIOLATION_TOL``) and its excess over every
+    collision row (n_c,), m/s (empty when not found)."""
+    n = ws.n
+    demanding = ws.bu[n + c0:n + c0 + n_c] < 0.0
+    out = _softened_on(ws, m, r, c0 + np.flatnonzero(demanding), c0, n_c, weight, solver,
+                       options)
+    if not out[0].found and not demanding.all():
+        out = _softened_on(ws, m, r, c0 + np.arange(n_c), c0, n_c, weight, solver, options)
+    return out
+
+
+def _softened_on(ws: Any, m: int, r: np.ndarray, soft: np.ndarray, c0: int, n_c: int,
+                 weight: float, solver: str, options: dict) -> tuple:
+    """:func:`soften_collision_rows` with slack on rows ``soft`` (indices among the m rows)."""
+    n = ws.n
+    coll = np.zeros(m, dtype=bool)
+    coll[soft] = True
+    qp = ws.problem(m, r)
+    eq = ws.equalities(m)
+    ineq_coll = np.flatnonzero(coll[~eq])       # rows of qp.G that are collision rows
+    sol = solve_softened(qp, ineq_coll, weight, solver, options)
+    if not sol.found:
+        return sol, np.zeros(0, dtype=np.int64), np.zeros(0)
+    excess = ws.C[c0:c0 + n_c] @ sol.x - ws.bu[n + c0:n + c0 + n_c]
+    return sol, np.flatnonzero(excess > VIOLATION_TOL), excess
+
+
+def conflicting_families(ws: Any, m: int, r: np.ndarray, ranges: dict, solver: str
+                         ) -> list[str]:
+    """The families whose rows make an infeasible step's QP (m rows in workspace ``ws``)
+    infeasible: those without which it can be solved (``ranges``: name -> (first row, end)),
+    and "bounds" for the joint and speed limits together."""
+    qp = ws.problem(m, r)
+    eq = ws.equalities(m)
+    blame = []
+    for name, (a, b) in ranges.items():
+        keep = np.ones(m, dtype=bool)
+        keep[a:b] = False
+        G = qp.G[keep[~eq]] if qp.G is not None else None
+        h = qp.h[keep[~eq]] if qp.h is not None else None
+        A = qp.A[keep[eq]] if qp.A is not None else None
+        bb = qp.b[keep[eq]] if qp.b is not None else None
+        if solve_qp(qp.H, qp.f, G, h, A, bb, solver, qp.lb, qp.ub).found:
+            blame.append(name)
+    if qp.lb is not None and solve_qp(qp.H, qp.f, qp.G, qp.h, qp.A, qp.b, solver).found:
+        blame.append("bounds")
+    return blame

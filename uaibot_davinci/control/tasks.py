@@ -21,6 +21,7 @@ import numpy as np
 from .._lazy import LazyModule
 
 from ..robots.manipulator import Manipulator
+from .constraints import StepState
 from ..validation import as_gain, as_htm, as_vector
 
 #: the compiled kernels, imported on first use (numba loads then)
@@ -84,9 +85,18 @@ class Task(ABC):
         """Whether the target has stopped moving (the run may then end converged)."""
         return True
 
-    @abstractmethod
     def evaluate(self, arm: Manipulator, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Value (dim,) and Jacobian (dim, n) at the configuration whose frames are F (n+1, 4, 4)."""
+        """Value (dim,) and Jacobian (dim, n) at the configuration whose frames are F (n+1, 4, 4).
+        A task overrides this or :meth:`evaluate_state` (one that reads q)."""
+        raise NotImplementedError(f"{type(self).__name__} must override evaluate(arm, F) or "
+                                  "evaluate_state(state)")
+
+    def evaluate_state(self, state: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Value (dim,) and Jacobian (dim, n) at the step's state (a
+        :class:`~.constraints.StepState`: the arm, q, its frames, t, dt, ...), what the
+        controller calls. By default :meth:`evaluate` of the arm and frames; a task that
+        reads q itself (a posture task) or the step's length overrides this instead."""
+        return self.evaluate(state.arm, state.F)
 
     @abstractmethod
     def converged(self, r: np.ndarray) -> bool:
@@ -94,11 +104,17 @@ class Task(ABC):
 
     def value(self, arm: Manipulator, q: Any) -> np.ndarray:
         """r (dim,) at configuration q (n,)."""
-        return self.evaluate(arm, arm.frames(arm.check_q(q)))[0]
+        return self.evaluate_state(_state(arm, q))[0]
 
     def jacobian(self, arm: Manipulator, q: Any) -> np.ndarray:
         """J_r (dim, n) at configuration q (n,)."""
-        return self.evaluate(arm, arm.frames(arm.check_q(q)))[1]
+        return self.evaluate_state(_state(arm, q))[1]
+
+
+def _state(arm: Manipulator, q: Any) -> StepState:
+    """The step state at q (n,) alone (q_ref = q, no distances): what a task reads."""
+    q = np.asarray(arm.check_q(q), dtype=np.float64)
+    return StepState(arm, q, arm.frames(q), q)
 
 
 class TargetPath:
@@ -185,7 +201,8 @@ class PoseTask(Task):
         self._next = self.target
         self._dt = 1.0
         self._t = 0.0
-        self._T = np.eye(4)
+        #: (4, 4) the end effector's pose at the last evaluation (the feedforward reads it)
+        self.eef_pose = np.eye(4)
         self.pos_tol = as_gain(pos_tol, "pos_tol")
         self.ang_tol = as_gain(ang_tol, "ang_tol")
         if self.ang_tol > np.pi:
@@ -202,7 +219,7 @@ class PoseTask(Task):
 
     def evaluate(self, arm: Manipulator, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         n = arm.n
-        T, J = self._T, np.empty((6, n))
+        T, J = self.eef_pose, np.empty((6, n))
         r, Jr = np.empty(6), np.empty((6, n))
         kernels.pose_task(F, arm.kernel_arrays.revolute, arm.htm_n_eef, self.target, T, J, r, Jr)
         return r, Jr
@@ -212,7 +229,7 @@ class PoseTask(Task):
         target's velocity for the position rows, -(a_tg' - a_tg) . a_e / dt for the axes."""
         if not self.moving:
             return np.zeros(6)
-        T, a, b = self._T, self.target, self._next
+        T, a, b = self.eef_pose, self.target, self._next
         out = np.empty(6)
         out[:3] = -(b[:3, 3] - a[:3, 3])
         out[3:] = -np.einsum("ij,ij->j", b[:3, :3] - a[:3, :3], T[:3, :3])

@@ -1,0 +1,98 @@
+"""Which constraint families of a controller the compiled path writes, and its tables.
+
+A family reaches the compiled path by what it declares (:meth:`Constraint.compiled_family`):
+collision rows of one of the engine's pair families are written by the distance kernel;
+joint limits and speed limits become simple bounds, the setup lock equal bounds, the
+couplings equality rows, all in one call (``control.kernels.fixed_rows``). Every other family
+(a user's, or a subclass that redefines ``rows``) is stacked from its ``rows``, after them.
+Both controllers read these tables (``QPController.fast``; ``control.cart_objective`` packs
+the arms' into one call).
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from ..robots.manipulator import Manipulator
+from .constraints import CollisionRows, Constraint, CouplingRows, JointLimitRows, VelocityLimits
+
+__all__ = ["CompiledFamilies"]
+
+
+class CompiledFamilies:
+    """The compiled path's families of one controller (see the module).
+
+    Args:
+        arm: the controller's arm. constraints: its families, in order.
+
+    Attributes:
+        collision: every collision family (their rows are the ones a softened step gives
+            way on); kernel_collision: those the distance kernel writes.
+        limits, speeds, lock, coupling: the fixed families (None when absent).
+        python: every other family, stacked from its ``rows``.
+        flags: (4,) which of limits, speeds, lock, coupling are present (the kernel's order).
+        lock_joints: (s,) the setup joints; coupling_arrays: (follower, leader, ratio) of the
+            arm's couplings; n_eq: the equality rows they write.
+    """
+
+    def __init__(self, arm: Manipulator, constraints: Sequence[Constraint]) -> None:
+        self.arm = arm
+        self.collision = [c for c in constraints if isinstance(c, CollisionRows)]
+        self.kernel_collision: list[CollisionRows] = []
+        self.limits: JointLimitRows | None = None
+        self.speeds: VelocityLimits | None = None
+        self.lock: Constraint | None = None
+        self.coupling: CouplingRows | None = None
+        self.python: list[Constraint] = []
+        for c in constraints:
+            kind = c.compiled_family()
+            if kind == "collision":
+                self.kernel_collision.append(c)  # type: ignore[arg-type]
+            elif kind == "joint_limits":
+                self.limits = c                # type: ignore[assignment]
+            elif kind == "velocity_limits":
+                self.speeds = c                # type: ignore[assignment]
+            elif kind == "coupling":
+                self.coupling = c              # type: ignore[assignment]
+            elif kind == "setup_lock":
+                self.lock = c                  # a simple bound lb = ub = 0 per setup joint
+            else:
+                self.python.append(c)
+        cp = arm.couplings
+        self.coupling_arrays = (np.array([c.follower for c in cp], dtype=np.int64),
+                                np.array([c.leader for c in cp], dtype=np.int64),
+                                np.array([c.ratio for c in cp], dtype=np.float64))
+        self.n_eq = len(cp) if self.coupling is not None else 0
+        self.lock_joints = np.ascontiguousarray(arm.setup_joints, dtype=np.int64)
+        #: the fixed rows' kernel's families, in its order
+        self.fixed = (self.limits, self.speeds, self.lock, self.coupling)
+        self.flags = np.array([c is not None for c in self.fixed], dtype=np.bool_)
+        self._no_speeds = np.zeros(arm.n)
+
+    @property
+    def xi(self) -> float:
+        """The joint limits' gain (0 without them)."""
+        return self.limits.xi if self.limits is not None else 0.0
+
+    @property
+    def sigma(self) -> float:
+        """The couplings' gain (0 without them)."""
+        return self.coupling.sigma if self.coupling is not None else 0.0
+
+    def speed_limits(self) -> np.ndarray:
+        """(n,) the speed limits the fixed rows apply (zeros, unread, without them)."""
+        return self.speeds.speeds(self.arm) if self.speeds is not None else self._no_speeds
+
+    def counts_into(self, counts: dict[str, int], fixed: np.ndarray) -> None:
+        """The rows the fixed families stand for (``fixed`` (4,): limits, speeds, lock,
+        coupling, as ``kernels.fixed_rows`` counts them) into ``counts`` by name."""
+        for c, k in zip(self.fixed, fixed.tolist()):
+            if c is not None:
+                counts[c.name] = k
+
+    def collision_counts_into(self, counts: dict[str, int], dist: object) -> None:
+        """The rows of each collision family at the step's distances into ``counts``."""
+        for c in self.collision:
+            counts[c.name] = dist.counts.get(c.name, 0)  # type: ignore[attr-defined]
