@@ -15,10 +15,11 @@ from .collision import (Ball, Box, Cylinder, DistanceResult, MovingObstacle, Pai
                         Primitive,
                         PrimitiveArrays, aabb, distance_pairs, pack, project)
 from .collision.distance import distance
-from .control import (CollisionRows, Constraint, CouplingRows, JointLimitRows,
-                      MultiArmController, MultiRunResult, MultiStepResult, NoTask, PoseTask, VelocityLimits,
-                      PositionTask, QPController, QPProblem, Rows, RunResult, SetupLockRows,
-                      StepResult, StepState, Task, default_solver)
+from .control import (CollisionRows, Constraint, CouplingRows, DistanceConstraint,
+                      JointLimitRows, MultiArmController, MultiRunResult, MultiStepResult, NoTask,
+                      PoseTask, PositionTask, PostureTask, QPController, QPProblem, Rows,
+                      RunResult, SetupLockRows, StepResult, StepState, Task, VelocityLimits,
+                      build_qp, default_solver, thesis_setup)
 from .render import Frame, Simulation, result_figures, save_figures
 from .robots import (Coupling, DaVinci, DHChain, LinkGeometry, Manipulator, MeshRef, RigidBody,
                      create_davinci, load_model_data)
@@ -45,7 +46,7 @@ __all__ = [
     "QPController", "MultiArmController", "MultiRunResult", "MultiStepResult", "NoTask", "VelocityLimits",
     "RunResult", "StepResult", "Task", "PoseTask", "PositionTask", "Constraint",
     "Rows", "CollisionRows", "JointLimitRows", "CouplingRows", "SetupLockRows", "default_solver",
-    "StepState", "QPProblem",
+    "StepState", "QPProblem", "PostureTask", "DistanceConstraint", "build_qp", "thesis_setup",
     # scenes and rendering
     "scenes", "analysis", "Simulation", "Frame", "result_figures", "save_figures",
 ]

@@ -30,8 +30,9 @@ from ..validation import as_gain
 #: the compiled row kernels, imported on first use
 robot_kernels = LazyModule("uaibot_davinci.robots.kernels")
 
-__all__ = ["Rows", "StepState", "Constraint", "CollisionRows", "JointLimitRows", "VelocityLimits",
-           "CouplingRows", "SetupLockRows", "check_collision_families"]
+__all__ = ["Rows", "StepState", "Constraint", "CollisionRows", "DistanceConstraint",
+           "JointLimitRows", "VelocityLimits", "CouplingRows", "SetupLockRows",
+           "check_collision_families"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -79,6 +80,10 @@ class Constraint(ABC):
     name: str = "constraint"
     #: the compiled path that writes this class's rows (None: :meth:`rows`, in Python)
     compiled: str | None = None
+    #: the family measures distances (``distance(state)``, ``d_safe``) that the controller
+    #: checks at every step's end, as the built-in collision families' (a
+    #: :class:`DistanceConstraint`)
+    checks_distance: bool = False
 
     @abstractmethod
     def rows(self, state: StepState) -> Rows:
@@ -159,6 +164,54 @@ class CollisionRows(Constraint):
         robot_kernels.collision_bounds(self.eta, self.d_safe, np.ascontiguousarray(d),
                                        *self.recovery, h)
         return Rows(-jac, h)
+
+
+class DistanceConstraint(Constraint):
+    """A family of collision-like rows from distances it measures itself (a port's, a
+    plane's, ...): -grad d qdot <= eta (d - d_safe), one row per distance, with the recovery
+    rows of :class:`CollisionRows` for a distance already below d_safe.
+
+    A subclass gives :meth:`distance`: the distances (m,) and their gradients (m, n) at the
+    step's state. Because the family declares them (``checks_distance``), the controller
+    checks every step's end against them as it checks the built-in families (the true
+    distances at q + dt qdot: rows added and the QP solved again, then the step shortened;
+    ``guarantee.enforce_measured``), so the bound holds beyond first order.
+
+    Args:
+        eta: the gain (1/s); d_safe: the distance kept, m; recovery: (v_min, v_max), m/s.
+        name: the family's name in row counts.
+    """
+
+    checks_distance = True
+
+    def __init__(self, eta: float = 0.5, d_safe: float = 0.01,
+                 recovery: tuple[float, float] = (0.01, 0.05), name: str = "distance") -> None:
+        self.eta = as_gain(eta, "eta")
+        self.d_safe = as_gain(d_safe, "d_safe", allow_zero=True)
+        try:
+            v_min, v_max = recovery
+        except (TypeError, ValueError) as exc:
+            raise TypeError(f"recovery must be (v_min, v_max) in m/s, got {recovery!r}") from exc
+        v_min, v_max = as_gain(v_min, "recovery[0]", allow_zero=True), as_gain(v_max, "recovery[1]")
+        if v_min > v_max:
+            raise ValueError(f"recovery must have v_min <= v_max, got {recovery!r}")
+        self.recovery = (v_min, v_max)
+        if not isinstance(name, str) or not name:
+            raise TypeError(f"name must be a non-empty str, got {name!r}")
+        self.name = name
+
+    @abstractmethod
+    def distance(self, state: StepState) -> tuple[np.ndarray, np.ndarray]:
+        """The distances d (m,), m, and their gradients dd/dq (m, n) at the state's q (the
+        same m at every q)."""
+
+    def rows(self, state: StepState) -> Rows:
+        d, grad = self.distance(state)
+        d = np.ascontiguousarray(d, dtype=np.float64).reshape(-1)
+        grad = np.asarray(grad, dtype=np.float64).reshape(len(d), state.arm.n)
+        h = np.empty(len(d))
+        robot_kernels.collision_bounds(self.eta, self.d_safe, d, *self.recovery, h)
+        return Rows(-grad, h)
 
 
 def check_collision_families(constraints: Sequence[Constraint], families: Sequence[PairFamily],

@@ -32,7 +32,8 @@ from .._lazy import LazyModule
 from .constraints import Constraint, StepState, check_collision_families
 from .dispatch import CompiledFamilies
 from .guarantee import SLACK as GUARANTEE_SLACK
-from .guarantee import certify_path, enforce
+from .guarantee import (GuaranteeReport, certify_path, enforce, enforce_measured,
+                        measured_targets)
 from .loop import ArmRun, run_limits, run_loop
 from .qp import QPSolution, available_solvers, default_solver
 from .results import QPProblem, RunResult, StepResult, pose_error_series, pose_errors
@@ -167,6 +168,8 @@ class QPController:
         self.workspace = QPWorkspace(self.arm.n, fast.n_eq, fast.n_eq + self.distances.n_candidates)
         self._ranges: dict[str, tuple[int, int]] = {}
         self._rows_written = 0
+        #: the families whose own distances each step's end is checked against
+        self._measured_families = [c for c in fast.python if c.checks_distance]
 
     @property
     def collision_on(self) -> bool:
@@ -291,8 +294,8 @@ class QPController:
             self.reset(q)
         block = self.assemble(q)
         qp = self.workspace.problem(block.m, block.r)
-        state = StepState(self.arm, q, self.arm.frames(q), self.q_ref, block.distances,
-                          self._dt)
+        state = StepState(self.arm, q, self._frames, self.q_ref, block.distances, self._dt,
+                          self._t)
         Gs = [] if qp.G is None else [qp.G]
         hs = [] if qp.h is None else [qp.h]
         As = [] if qp.A is None else [qp.A]
@@ -306,7 +309,7 @@ class QPController:
         h = np.concatenate(hs) if hs else None
         A = np.vstack(As) if As else None
         b = np.concatenate(bs) if bs else None
-        return QPProblem(qp.H, qp.f, G, h, A, b, qp.r, qp.lb, qp.ub)
+        return QPProblem(qp.H, qp.f, G, h, A, b, qp.r, qp.lb, qp.ub, state)
 
     def assemble(self, q: np.ndarray, F: np.ndarray | None = None, measured: Any = None
                  ) -> ArmBlock:
@@ -463,8 +466,18 @@ class QPController:
         t2 = time.perf_counter()
         report = None
         x = sol.x
+        if self.guarantee and sol.found and self._measured_families:
+            # a family's own distances: checked first (rows added), and again at the end
+            x, m, added, alpha = self._check_measured(q, dt, x, m, r, softened)
         if self.guarantee and self.collision_on and sol.found:
             x, report = self._guarantee(q, dt, x, m, r, dist, softened, moving)
+        if self.guarantee and sol.found and self._measured_families:
+            x, _, more, frac = self._check_measured(q, dt, x, m, r, True)
+            if frac < 1.0:
+                self._ahead = None               # (the check measured a longer step)
+            report = GuaranteeReport(0, added + more, alpha * frac, np.inf) if report is None \
+                else replace(report, added=report.added + added + more,
+                             alpha=report.alpha * alpha * frac)
         t3 = time.perf_counter()
         return StepResult(
             qdot=x, r=r, converged=self.converged(r), found=sol.found,
@@ -472,6 +485,32 @@ class QPController:
             min_dist=dist.min_dist, build_time=t1 - t0, solve_time=t2 - t1,
             check_time=t3 - t2, guarantee=report, softened=softened, violations=violations,
             distances=dist)
+
+    def _check_measured(self, q: np.ndarray, dt: float, x: np.ndarray, m: int, r: np.ndarray,
+                        shorten_only: bool) -> tuple:
+        """The step x checked against the distances the families measure themselves
+        (``DistanceConstraint``; ``guarantee.enforce_measured``): rows added and re-solved
+        (unless ``shorten_only``), then shortened. Returns (x, rows, rows added, fraction)."""
+        arm, fams, ws = self.arm, self._measured_families, self.workspace
+        start = StepState(arm, q, self._frames, self.q_ref, {}, dt, self._t)
+        targets = np.concatenate([measured_targets(np.asarray(c.distance(start)[0], float),
+                                                   c.d_safe) for c in fams])
+
+        def measure(qn: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            state = StepState(arm, qn, arm.frames(qn), self.q_ref, {}, dt, self._t + dt)
+            out = [c.distance(state) for c in fams]
+            return (np.concatenate([np.asarray(d, float).reshape(-1) for d, _ in out]),
+                    np.vstack([np.asarray(g, float).reshape(-1, arm.n) for _, g in out]))
+
+        rows = [m]
+
+        def add_rows(G: np.ndarray, h: np.ndarray) -> QPSolution:
+            rows[0] = ws.append_rows(rows[0], G, h)
+            return self._solve(rows[0], r)
+
+        passes = 0 if shorten_only else self.guarantee_passes
+        x, added, frac = enforce_measured(measure, q, dt, x, targets, add_rows, passes)
+        return x, rows[0], added, frac
 
     def _guarantee(self, q: np.ndarray, dt: float, x: np.ndarray, m: int, r: np.ndarray,
                    dist: Any, softened: bool, moving: bool) -> tuple:

@@ -37,7 +37,7 @@ import numpy as np
 
 from .._lazy import LazyModule
 
-__all__ = ["GuaranteeReport", "enforce", "certify_path"]
+__all__ = ["GuaranteeReport", "enforce", "enforce_measured", "measured_targets", "certify_path"]
 
 #: the compiled row kernels, imported on first use
 robot_kernels = LazyModule("uaibot_davinci.robots.kernels")
@@ -246,3 +246,46 @@ def certify_path(engine: Any, q: np.ndarray, dt: float, x: np.ndarray, start: tu
         dist, F = engine.compute_q(q + dx, qp, check)
         return 1.0, (q + dx, dist, engine.n_rows_written, F)
     return frac, (meas if frac > 0.0 else None)
+
+
+def measured_targets(d: np.ndarray, d_safe: float) -> np.ndarray:
+    """The targets (m,) of distances ``d`` (m,) at the step's start, as the kernel's check
+    sets them: d_safe - SLACK, or the distance itself where it is already smaller (a
+    recovering pair must not get worse)."""
+    return np.minimum(d_safe - SLACK, d)
+
+
+def enforce_measured(measure: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
+                     q: np.ndarray, dt: float, x: np.ndarray, targets: np.ndarray,
+                     add_rows: Callable[[np.ndarray, np.ndarray], Any], passes: int
+                     ) -> tuple[np.ndarray, int, float]:
+    """:func:`enforce` for distances a constraint family measures itself
+    (``constraints.DistanceConstraint``): ``measure(q)`` -> (d (m,), grad (m, n)) at q;
+    every distance must end the step x (n,) from q over dt at or above its target
+    (``targets`` (m,): :func:`measured_targets`). Short ones get the row linearised at the
+    step's end, -grad(q+) qdot' <= (d(q+) - target - MARGIN)/dt - grad(q+) qdot
+    (``add_rows(G, h)`` appends and re-solves, at most ``passes`` times); if still short, the
+    step is shortened by bisection. Returns (qdot, rows added, fraction kept)."""
+    added = 0
+    for n_pass in range(passes + 1):
+        d, grad = measure(q + dt * x)
+        short = d < targets
+        if not short.any():
+            return x, added, 1.0
+        if n_pass == passes:
+            break
+        G = -grad[short]
+        h = (d[short] - (targets[short] + MARGIN)) / dt + G @ x
+        sol = add_rows(G, h)
+        added += len(h)
+        if not sol.found:
+            break
+        x = sol.x
+    lo, hi = 0.0, 1.0
+    for _ in range(BISECTIONS):
+        mid = 0.5 * (lo + hi)
+        if (measure(q + mid * dt * x)[0] < targets).any():
+            hi = mid
+        else:
+            lo = mid
+    return lo * x, added, lo

@@ -37,6 +37,9 @@ class QPProblem:
     r: np.ndarray
     lb: np.ndarray | None = None
     ub: np.ndarray | None = None
+    #: the :class:`~.constraints.StepState` it was built at (``QPController.build``: q, frames,
+    #: distances; valid until the controller's next step), or None
+    state: Any = field(default=None, repr=False, compare=False)
 
     def objective(self, x: np.ndarray) -> float:
         """1/2 x^T H x + f^T x."""

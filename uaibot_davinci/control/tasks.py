@@ -8,6 +8,8 @@ so that several tasks and constraint families share one forward-kinematics call 
 
 - :class:`PoseTask`: thesis (3.1)-(3.2), target position and the three target axes.
 - :class:`PositionTask`: the end-effector position only.
+- :class:`PostureTask`: keep joints near a reference configuration (reads q from the step's
+  state, :meth:`Task.evaluate_state`).
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ from ..validation import as_gain, as_htm, as_vector
 #: the compiled kernels, imported on first use (numba loads then)
 kernels = LazyModule("uaibot_davinci.robots.kernels")
 
-__all__ = ["Task", "NoTask", "PoseTask", "PositionTask"]
+__all__ = ["Task", "NoTask", "PoseTask", "PositionTask", "PostureTask"]
 
 
 class Task(ABC):
@@ -288,3 +290,54 @@ class PositionTask(Task):
 
     def converged(self, r: np.ndarray) -> bool:
         return max(abs(v) for v in r.tolist()) < self.pos_tol
+
+
+class PostureTask(Task):
+    """Keep joints near a reference configuration: r = q[joints] - q_ref[joints], J_r the
+    rows ``joints`` of the identity (a regulariser in joint space, as mink's posture task;
+    with a small weight it picks, among the motions the other tasks allow, the one nearest
+    the reference).
+
+    Args:
+        q_ref: (n,) the reference configuration (rad or m per joint).
+        weight, gain: as every task's (gain None: the controller's K).
+        joints: the joint indices held (None: every joint of q_ref).
+        tol: converged when every |q_i - q_ref_i| is below this (rad or m).
+        name: its name in results.
+    """
+
+    name = "posture"
+
+    def __init__(self, q_ref: Any, weight: float = 1.0, gain: float | None = None,
+                 joints: Any = None, tol: float = 1e-3, name: str = "posture") -> None:
+        self.weighted(gain, weight, name)
+        q_ref = np.array(q_ref, dtype=np.float64)
+        if q_ref.ndim != 1 or q_ref.size == 0 or not np.isfinite(q_ref).all():
+            raise ValueError(f"q_ref must be a finite (n,) configuration, got {q_ref!r}")
+        self.q_ref = q_ref
+        n = q_ref.shape[0]
+        if joints is None:
+            joints = np.arange(n)
+        joints = np.asarray(joints)
+        if joints.ndim != 1 or joints.size == 0 or joints.dtype.kind not in "iu" \
+                or joints.min() < 0 or joints.max() >= n or len(set(joints.tolist())) != joints.size:
+            raise ValueError(f"joints must be distinct joint indices in [0, {n}), got {joints!r}")
+        self.joints = joints.astype(np.int64)
+        self.dim = int(self.joints.size)
+        self.tol = as_gain(tol, "tol")
+        self._J: tuple | None = None               # (n, rows of the identity)
+
+    def evaluate_state(self, state: Any) -> tuple[np.ndarray, np.ndarray]:
+        n = state.arm.n
+        if n != self.q_ref.shape[0]:
+            raise ValueError(f"PostureTask q_ref has {self.q_ref.shape[0]} joints, the arm {n}")
+        if self._J is None or self._J[0] != n:
+            self._J = (n, np.eye(n)[self.joints])
+        return state.q[self.joints] - self.q_ref[self.joints], self._J[1].copy()
+
+    def errors(self, r: np.ndarray) -> dict[str, float]:
+        """``max_abs``: the largest |q_i - q_ref_i| of the held joints (rad or m)."""
+        return {"max_abs": float(np.max(np.abs(r))) if r.size else 0.0}
+
+    def converged(self, r: np.ndarray) -> bool:
+        return bool(np.max(np.abs(r)) < self.tol) if r.size else True

@@ -72,6 +72,9 @@ class ControllerSetup:
 def _tasks(tasks: Any, task: Any, target: Any) -> list[Task]:
     """The task list from ``tasks=``, or ``task=``, or ``target=`` (a pose task)."""
     if tasks is not None:
+        if isinstance(tasks, np.ndarray) or callable(tasks):
+            raise TypeError("tasks must be a Task or a list of Tasks; give a pose (4, 4) or a "
+                            "moving target as target=...")
         if task is not None or target is not None:
             raise TypeError("give either tasks=[...] or target / task, not both")
         if isinstance(tasks, Task):
