@@ -91,3 +91,23 @@ def test_a_posture_task_holds_the_joints_it_is_given(scene):
     moved = lambda r: np.abs(r.q[-1, [1, 2]] - scene.q_start[[1, 2]]).max()
     assert moved(held) < 0.5 * moved(free)
     assert "posture:max_abs" in held.task_errors
+
+
+def test_the_controllers_convert_uaibot_obstacles_at_their_entry(scene, monkeypatch):
+    """UAIBot's Box given as obstacles (and a chest primitive) to either controller: converted
+    where the controller takes them, not by the robots layer (whose conversion is switched
+    off here), and the steps equal those with our own boxes."""
+    ub = pytest.importorskip("uaibot")
+    from uaibot_davinci.robots import distance_rows
+    monkeypatch.setattr(distance_rows, "accept_uaibot", lambda value, name="obstacles": value,
+                        raising=False)
+    ub_walls = [ub.Box(htm=np.matrix(w.htm), name=w.name, width=w.width, depth=w.depth,
+                       height=w.height) for w in scene.walls]
+    ours = QPController(scene.arm, target=scene.target, obstacles=scene.walls).step(scene.q_start)
+    theirs = QPController(scene.arm, target=scene.target, obstacles=ub_walls).step(scene.q_start)
+    np.testing.assert_allclose(theirs.qdot, ours.qdot, atol=1e-12)
+    arm = scene.arm
+    a = MultiArmController([arm], [scene.target], obstacles=ub_walls).step([scene.q_start])
+    b = MultiArmController([arm], [scene.target], obstacles=scene.walls).step([scene.q_start])
+    np.testing.assert_allclose(a.qdot[0], b.qdot[0], atol=1e-12)
+    assert a.n_rows == b.n_rows > 0
