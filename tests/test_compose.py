@@ -301,8 +301,8 @@ def test_the_fused_cart_build_writes_each_arms_own_qp():
     kw = dict(obstacles=sc.obstacles, chest=sc.chest, arm_pairs_excluded=cart.arm_pairs_excluded)
     fused = ud.MultiArmController(cart.arms, sc.targets, **kw)
     own = ud.MultiArmController(cart.arms, sc.targets, **kw)
-    assert fused._fused is not None
-    own._fused = None                                  # each arm's controller writes its own
+    assert fused.fused is not None
+    own.fused = None                                  # each arm's controller writes its own
     res = fused.run(sc.q_start, max_steps=40)
     for t in (0, 17, 39):
         qs = [r.q[t] for r in res.runs]
@@ -313,7 +313,7 @@ def test_the_fused_cart_build_writes_each_arms_own_qp():
             np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
         assert a.G.shape == b.G.shape
     stepped = [ud.MultiArmController(cart.arms, sc.targets, **kw) for _ in range(2)]
-    stepped[1]._fused = None
+    stepped[1].fused = None
     outs = [c.run(sc.q_start, max_steps=25) for c in stepped]
     for ra, rb in zip(outs[0].runs, outs[1].runs):
         np.testing.assert_allclose(ra.q, rb.q, atol=1e-9)
@@ -335,9 +335,9 @@ def test_the_fused_cart_build_writes_each_arms_own_qp():
     # several tasks on an arm, or a moving target: each arm's controller writes its own
     two = [PoseTask(sc.targets[1]), PositionTask(sc.targets[1][:3, 3], name="tip")]
     assert ud.MultiArmController(cart.arms, [sc.targets[0], two] + list(sc.targets[2:]),
-                                 **kw)._fused is None
+                                 **kw).fused is None
     path = np.stack([sc.targets[0]] * 3)
-    assert ud.MultiArmController(cart.arms, [path] + list(sc.targets[1:]), **kw)._fused is None
+    assert ud.MultiArmController(cart.arms, [path] + list(sc.targets[1:]), **kw).fused is None
 
 
 def test_figures_and_comparisons_read_each_tasks_errors(scene):

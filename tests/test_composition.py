@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import uaibot_davinci as ud
-from uaibot_davinci.control import (MultiArmController, PositionTask, PostureTask, QPController,
+from uaibot_davinci.control import (MultiArmController, PostureTask, QPController,
                                     THESIS_KEYWORDS, thesis_setup)
 
 
@@ -93,6 +93,7 @@ def test_a_posture_task_holds_the_joints_it_is_given(scene):
     assert "posture:max_abs" in held.task_errors
 
 
+@pytest.mark.filterwarnings("ignore::PendingDeprecationWarning")     # (uaibot's np.matrix)
 def test_the_controllers_convert_uaibot_obstacles_at_their_entry(scene, monkeypatch):
     """UAIBot's Box given as obstacles (and a chest primitive) to either controller: converted
     where the controller takes them, not by the robots layer (whose conversion is switched

@@ -12,7 +12,6 @@ import uaibot_davinci as ud
 from uaibot_davinci.control import (CollisionRows, CouplingRows, JointLimitRows, PoseTask,
                                     PositionTask, PostureTask, QPController, Rows,
                                     SetupLockRows, VelocityLimits, build_qp)
-from uaibot_davinci.control.constraints import Constraint
 from uaibot_davinci.robots.distance_rows import SelfPairs, StaticObstacles
 
 
@@ -176,7 +175,7 @@ def test_the_carts_fused_build_is_each_arms_plain_qp():
     sc = ud.scenes.four_arms()
     multi = ud.MultiArmController(sc.davinci.arms, sc.targets, obstacles=sc.obstacles,
                                   chest=sc.chest)
-    assert multi._fused is not None                      # (the cart's fused path is on)
+    assert multi.fused is not None                      # (the cart's fused path is on)
     qs = [q + 0.01 for q in sc.q_start]
     qp = multi.build(qs, dt=0.03)
     col = 0

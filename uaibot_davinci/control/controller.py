@@ -39,7 +39,7 @@ from .qp import QPSolution, available_solvers, default_solver
 from .results import QPProblem, RunResult, StepResult, pose_error_series, pose_errors
 from .soften import (VIOLATION_TOL, conflicting_families, soften_collision_rows,
                      solve_softened)
-from .tasks import PoseTask, Task
+from .tasks import PoseTask, Task, TaskStack
 from .thesis import ControllerSetup, thesis_setup
 from .workspace import ArmBlock, QPWorkspace
 
@@ -135,14 +135,13 @@ class QPController:
         self._ahead_version = -1            # the engine's pose_version when it was measured
 
     def _set_tasks(self, tasks: list[Task]) -> None:
-        _distinct([tk.name for tk in tasks], "tasks",
-                  "(task.weighted(name=...)); results are kept per name")
-        #: the tasks, summed into the objective (``task``: the first)
-        self.tasks = tasks
-        self.task = tasks[0]
-        self._task_dims = np.cumsum([0] + [tk.dim for tk in tasks])
+        #: the tasks summed into the objective, with their stacked value's layout
+        self.task_stack = TaskStack(tasks)
+        #: the tasks (``task``: the first)
+        self.tasks = self.task_stack.tasks
+        self.task = self.tasks[0]
         #: the tasks' stacked value's length (sum of their dims)
-        self.task_dim = int(self._task_dims[-1])
+        self.task_dim = self.task_stack.dim
 
     def _set_constraints(self, setup: ControllerSetup) -> None:
         """The distance engine over the setup's pair families, the constraint families (checked:
@@ -236,48 +235,30 @@ class QPController:
         length the families read (``StepState.dt``)."""
         self._dt = dt
         self._t = t
-        for task in self.tasks:
-            task.at(t, dt)
+        self.task_stack.at(t, dt)
 
     def set_step_length(self, dt: float | None) -> None:
         """The length (s) of the step being built, as the families read it (``StepState.dt``;
         None: not given)."""
         self._dt = dt
 
-    def _split_r(self, r: np.ndarray) -> list[np.ndarray]:
-        """The stacked task value r (sum of dims,) per task."""
-        d = self._task_dims
-        return [r[d[i]:d[i + 1]] for i in range(len(self.tasks))]
-
     def converged(self, r: np.ndarray) -> bool:
         """Every task's own test passes at r (stacked)."""
-        if len(self.tasks) == 1:
-            return self.task.converged(r)
-        return all(tk.converged(ri) for tk, ri in zip(self.tasks, self._split_r(r)))
+        return self.task_stack.converged(r)
 
     def target_done(self) -> bool:
         """Every task's target has stopped moving."""
-        return all(tk.target_done() for tk in self.tasks)
+        return self.task_stack.target_done()
 
     def task_errors(self, r: np.ndarray) -> dict[str, float]:
         """Each task's errors (:meth:`Task.errors`) at the stacked value r, keyed
         ``"<task name>:<error>"`` (e.g. ``"pose:position_m"``)."""
-        out: dict[str, float] = {}
-        for tk, ri in zip(self.tasks, self._split_r(r)):
-            for k, v in tk.errors(ri).items():
-                out[f"{tk.name}:{k}"] = v
-        return out
+        return self.task_stack.errors(r)
 
     def task_error_series(self, rs: Sequence[np.ndarray]) -> dict[str, np.ndarray]:
         """(T,) per task error over a run's task values rs (T of (task_dim,)), keyed as
         :meth:`task_errors`."""
-        d = self._task_dims
-        R = np.array(rs, dtype=float).reshape(len(rs), self.task_dim)
-        out: dict[str, np.ndarray] = {}
-        for i, tk in enumerate(self.tasks):
-            for k, v in tk.error_series(R[:, d[i]:d[i + 1]]).items():
-                out[f"{tk.name}:{k}"] = v
-        return out
+        return self.task_stack.error_series(rs)
 
     # ------------------------------------------------------------------ the QP
     def build(self, q: Any, dt: float | None = None) -> QPProblem:

@@ -155,11 +155,12 @@ class MultiArmController:
             for j, f in zip(range(i + 1, len(arms)), fams):
                 self.pair_families[(i, j)] = f.name
         self.qp = StackedQP(int(self._off[-1]), blocks=self._off)
-        #: every arm's objective and fixed rows in one call, when every arm is the common
-        #: case (else each arm's controller writes its own); the equalities' source
-        self._fused = CartObjective.make(self.controllers, cols)
-        if self._fused is not None:
-            fu = self._fused
+        #: every arm's objective and fixed rows in one call (a ``CartObjective``), when every
+        #: arm is the common case; None: each arm's controller writes its own (setting it to
+        #: None switches the fused build off, e.g. to compare the two)
+        self.fused = CartObjective.make(self.controllers, cols)
+        if self.fused is not None:
+            fu = self.fused
             self._eq_source = self.qp.source(fu.C_eq, fu.bu_eq, fu.bl_eq, fu.sense_eq, 0, 0,
                                              0, (None, None, cols, joints),
                                              row_arm=fu.row_arm)
@@ -214,7 +215,7 @@ class MultiArmController:
         rows (or, written in one call, every arm's equalities as one block); then every
         arm's collision rows (one block, both arms' columns on a row with another arm)."""
         st = self.qp
-        if self._fused is not None:
+        if self.fused is not None:
             self._eq_source.m = self._eq_rows
             sources = [self._eq_source]
         else:
@@ -241,7 +242,7 @@ class MultiArmController:
         meas = self._measured = self._measure(qs)
         if self._moving and self._dt_now is not None:
             self._obstacle_speeds(meas)
-        if self._fused is not None:
+        if self.fused is not None:
             return self._assemble_fused(qs, meas)
         parts = []
         for c, q, F, dist, cols in zip(self.controllers, qs, meas.frames, meas.distances,
@@ -258,14 +259,14 @@ class MultiArmController:
         the same QP as each arm's controller would write."""
         st = self.qp
         bl_x, bu_x = st.bounds
-        self._eq_rows, r = self._fused.write(qs, meas.F, self._revolute, st.H, st.f, bl_x,
+        self._eq_rows, r = self.fused.write(qs, meas.F, self._revolute, st.H, st.f, bl_x,
                                              bu_x, st.sense)
         parts = []
         for k, (c, dist) in enumerate(zip(self.controllers, meas.distances)):
             counts: dict[str, int] = {}
-            c.fast.counts_into(counts, self._fused.counts[k])
+            c.fast.counts_into(counts, self.fused.counts[k])
             c.collision_counts_into(counts, dist)
-            parts.append(ArmBlock(0, r[k] if self._fused.pose[k] else _NO_TASK, counts, dist))
+            parts.append(ArmBlock(0, r[k] if self.fused.pose[k] else _NO_TASK, counts, dist))
         return self._sources(parts, meas), parts
 
     def _problem(self, sources: list, r: np.ndarray) -> tuple[QPProblem, np.ndarray]:

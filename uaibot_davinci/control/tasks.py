@@ -29,7 +29,7 @@ from ..validation import as_gain, as_htm, as_vector
 #: the compiled kernels, imported on first use (numba loads then)
 kernels = LazyModule("uaibot_davinci.robots.kernels")
 
-__all__ = ["Task", "NoTask", "PoseTask", "PositionTask", "PostureTask"]
+__all__ = ["Task", "TaskStack", "NoTask", "PoseTask", "PositionTask", "PostureTask"]
 
 
 class Task(ABC):
@@ -117,6 +117,71 @@ def _state(arm: Manipulator, q: Any) -> StepState:
     """The step state at q (n,) alone (q_ref = q, no distances): what a task reads."""
     q = np.asarray(arm.check_q(q), dtype=np.float64)
     return StepState(arm, q, arm.frames(q), q)
+
+
+class TaskStack:
+    """Tasks summed into one objective: their values stacked in order (r, sum of their dims),
+    and what the controller asks of them all (targets at a time, convergence, errors).
+
+    Args:
+        tasks: the tasks, with distinct names (results are kept per name).
+    """
+
+    def __init__(self, tasks: Any) -> None:
+        tasks = list(tasks)
+        if not tasks:
+            raise ValueError("tasks must hold at least one Task")
+        for i, tk in enumerate(tasks):
+            if not isinstance(tk, Task):
+                raise TypeError(f"tasks[{i}] must be a Task, got {type(tk).__name__}")
+        names = [tk.name for tk in tasks]
+        for nm in names:
+            if names.count(nm) > 1:
+                raise ValueError(f"two tasks are named {nm!r}: give each a distinct name "
+                                 "(task.weighted(name=...)); results are kept per name")
+        self.tasks = tasks
+        #: where each task's rows start in the stacked value (and, last, its length)
+        self.offsets = np.cumsum([0] + [tk.dim for tk in tasks])
+        self.dim = int(self.offsets[-1])
+
+    def at(self, t: float, dt: float) -> None:
+        """Every task's target at time t (s), the step being dt long."""
+        for task in self.tasks:
+            task.at(t, dt)
+
+    def split(self, r: np.ndarray) -> list[np.ndarray]:
+        """The stacked value r (dim,) per task."""
+        d = self.offsets
+        return [r[d[i]:d[i + 1]] for i in range(len(self.tasks))]
+
+    def converged(self, r: np.ndarray) -> bool:
+        """Every task's own test passes at r (stacked)."""
+        if len(self.tasks) == 1:
+            return self.tasks[0].converged(r)
+        return all(tk.converged(ri) for tk, ri in zip(self.tasks, self.split(r)))
+
+    def target_done(self) -> bool:
+        """Every task's target has stopped moving."""
+        return all(tk.target_done() for tk in self.tasks)
+
+    def errors(self, r: np.ndarray) -> dict[str, float]:
+        """Each task's errors (:meth:`Task.errors`) at the stacked value r, keyed
+        ``"<task name>:<error>"``."""
+        out: dict[str, float] = {}
+        for tk, ri in zip(self.tasks, self.split(r)):
+            for k, v in tk.errors(ri).items():
+                out[f"{tk.name}:{k}"] = v
+        return out
+
+    def error_series(self, rs: Any) -> dict[str, np.ndarray]:
+        """(T,) per task error over T stacked values rs, keyed as :meth:`errors`."""
+        d = self.offsets
+        R = np.array(rs, dtype=float).reshape(len(rs), self.dim)
+        out: dict[str, np.ndarray] = {}
+        for i, tk in enumerate(self.tasks):
+            for k, v in tk.error_series(R[:, d[i]:d[i + 1]]).items():
+                out[f"{tk.name}:{k}"] = v
+        return out
 
 
 class TargetPath:
