@@ -237,7 +237,7 @@ class ArmRun:
         self.q = self.q + res.qdot * dt
 
     def speed(self, res: Any) -> float:
-        return float(np.linalg.norm(res.qdot))
+        return math.sqrt(float(res.qdot @ res.qdot))
 
     def progress_line(self, k: int, res: Any) -> str:
         errs = ", ".join(f"{name} {v:.4g}" for name, v in
