@@ -247,11 +247,9 @@ class MultiArmController:
         parts = []
         for c, q, F, dist, cols in zip(self.controllers, qs, meas.frames, meas.distances,
                                        self._cols):
-            n = cols.stop - cols.start
             parts.append(c.assemble(q, F, dist))     # its ArmBlock; H, f written in place
-            ws = c.workspace
-            bl_x[cols], bu_x[cols] = ws.bl[:n], ws.bu[:n]
-            st.sense[cols] = ws.sense[:n]             # locked joints: equal bounds
+            # (a locked joint: equal bounds, sense 5)
+            bl_x[cols], bu_x[cols], st.sense[cols] = c.workspace.simple_bounds
         return self._sources(parts, meas), parts
 
     def _assemble_fused(self, qs: list[np.ndarray], meas: CartStep) -> tuple:

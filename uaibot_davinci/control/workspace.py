@@ -77,6 +77,13 @@ class QPWorkspace:
                              f"{H.shape} and {f.shape}")
         self.H, self.f = H, f
 
+    @property
+    def simple_bounds(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(bl, bu, sense) (n,) views: the bounds of qdot itself (sense 5: a locked joint,
+        lb = ub)."""
+        n = self.n
+        return self.bl[:n], self.bu[:n], self.sense[:n]
+
     def buffers(self) -> tuple:
         """The current row arrays as one tuple (C, bu, bl, sense, views)."""
         return self.C, self.bu, self.bl, self.sense, self.views
