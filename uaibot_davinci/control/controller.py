@@ -160,6 +160,7 @@ class QPController:
         for c in fast.kernel_collision:
             self.distances.set_row_gains(c.family, c.eta, c.d_safe, c.recovery)
         self._fixed_counts = np.zeros(4, dtype=np.int64)
+        self._no_speeds = np.zeros(self.arm.n)
         self._revolute = self.arm.kernel_arrays.revolute
         self._J6 = np.empty((6, self.arm.n))
         self._Jr6 = np.empty((6, self.arm.n))
@@ -337,9 +338,13 @@ class QPController:
             lim = np.ascontiguousarray(lim, dtype=np.float64)
         fo, le, ra = fast.coupling_arrays
         fixed = self._fixed_counts
-        row = kernels.fixed_rows(q, self.q_ref, lim, fast.xi, fast.speed_limits(),
-                                 fast.lock_joints, fo, le, ra, fast.sigma, fast.flags, ws.bl,
-                                 ws.bu, ws.C, ws.sense, fixed)
+        # (the gains and speeds read each step, as a user may change them; inline: hot path)
+        limits, coupling, speeds = fast.limits, fast.coupling, fast.speeds
+        row = kernels.fixed_rows(q, self.q_ref, lim, limits.xi if limits is not None else 0.0,
+                                 speeds.speeds(arm) if speeds is not None else self._no_speeds,
+                                 fast.lock_joints, fo, le, ra,
+                                 coupling.sigma if coupling is not None else 0.0, fast.flags,
+                                 ws.bl, ws.bu, ws.C, ws.sense, fixed)
         fast.counts_into(counts, fixed)
         if fast.coupling is not None:
             ranges[fast.coupling.name] = (0, row)
