@@ -110,7 +110,9 @@ class CartObjective:
                 self.target[k] = task.target
             self.eef[k] = arm.htm_n_eef
             self.lim[k, :nk] = arm.joint_limits
-            self.v[k, :nk] = c.fast.speed_limits()
+            speeds = c.fast.speeds
+            if speeds is not None:                       # (else zeros, unread)
+                self.v[k, :nk] = speeds.speeds(arm)
             self.q_ref[k, :nk] = c.q_ref
             self.gain[k] = c.K if task.gain is None else task.gain
             self.weight[k] = task.weight

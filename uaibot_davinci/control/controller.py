@@ -45,6 +45,8 @@ from .workspace import ArmBlock, QPWorkspace
 
 #: the compiled kernels, imported on first use (numba loads then)
 kernels = LazyModule("uaibot_davinci.control.kernels")
+#: builds a named tuple from its fields without the generated __new__ (a hot path's 0.3 us)
+_new_tuple = tuple.__new__
 
 __all__ = ["QPController", "QPProblem", "StepResult", "RunResult", "ArmBlock", "QPWorkspace",
            "pose_errors", "pose_error_series", "solve_softened", "VIOLATION_TOL"]
@@ -370,7 +372,7 @@ class QPController:
         if fast.python:
             row = self._stack_python(state, row, counts, ranges)
         self._ranges = ranges
-        return ArmBlock(row, r, counts, dist)
+        return _new_tuple(ArmBlock, (row, r, counts, dist))   # (ArmBlock(...), 0.3 us sooner)
 
     def _objective(self, state: StepState) -> np.ndarray:
         """sum_i w_i ||J_i qdot + K_i r_i||^2 + damping ||qdot||^2 into the workspace's H, f;

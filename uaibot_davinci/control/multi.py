@@ -56,6 +56,7 @@ __all__ = ["MultiArmController", "MultiRunResult", "MultiStepResult"]
 
 kernels = LazyModule("uaibot_davinci.control.kernels")
 _NO_TASK = np.zeros(0)            # the value of an arm without a task
+_new_tuple = tuple.__new__
 
 
 class MultiArmController:
@@ -262,9 +263,12 @@ class MultiArmController:
         parts = []
         for k, (c, dist) in enumerate(zip(self.controllers, meas.distances)):
             counts: dict[str, int] = {}
-            c.fast.counts_into(counts, self.fused.counts[k])
-            c.collision_counts_into(counts, dist)
-            parts.append(ArmBlock(0, r[k] if self.fused.pose[k] else _NO_TASK, counts, dist))
+            fast = c.fast
+            fast.counts_into(counts, self.fused.counts[k])
+            fast.collision_counts_into(counts, dist)
+            # (an ArmBlock built without its generated __new__: 0.3 us sooner per arm)
+            parts.append(_new_tuple(ArmBlock, (0, r[k] if self.fused.pose[k] else _NO_TASK,
+                                               counts, dist)))
         return self._sources(parts, meas), parts
 
     def _problem(self, sources: list, r: np.ndarray) -> tuple[QPProblem, np.ndarray]:
