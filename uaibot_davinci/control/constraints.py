@@ -30,8 +30,9 @@ from ..validation import as_gain
 #: the compiled row kernels, imported on first use
 robot_kernels = LazyModule("uaibot_davinci.robots.kernels")
 
-__all__ = ["Rows", "StepState", "Constraint", "CollisionRows", "JointLimitRows", "VelocityLimits",
-           "CouplingRows", "SetupLockRows", "check_collision_families"]
+__all__ = ["Rows", "StepState", "Constraint", "CollisionRows", "DistanceConstraint",
+           "JointLimitRows", "VelocityLimits", "CouplingRows", "SetupLockRows",
+           "check_collision_families"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -51,10 +52,11 @@ class Rows:
 
 @dataclass(slots=True)
 class StepState:
-    """What a family may read in one step: the arm, q (n,), its frames (n+1, 4, 4), the
-    reference configuration q_ref (n,), the distance rows of every pair family, and the step's
-    length dt (s; None when the QP is built outside a run, e.g. ``QPController.build``), so
-    that a row may speak of where the step ends, q + dt qdot (a position limit, say)."""
+    """What a family or a task may read in one step: the arm, q (n,), its frames (n+1, 4, 4),
+    the reference configuration q_ref (n,), the distance rows of every pair family, the
+    step's length dt (s; None when the QP is built outside a run, e.g.
+    ``QPController.build``), so that a row may speak of where the step ends, q + dt qdot (a
+    position limit, say), and the time t (s) the step starts at."""
 
     arm: Manipulator
     q: np.ndarray
@@ -62,16 +64,40 @@ class StepState:
     q_ref: np.ndarray
     distances: Mapping[str, DistanceRows] = field(default_factory=dict)
     dt: float | None = None
+    t: float = 0.0
 
 
 class Constraint(ABC):
-    """A family of rows. ``name`` identifies it in the per-step row counts."""
+    """A family of rows. ``name`` identifies it in the per-step row counts.
+
+    A built-in family also names the compiled path that writes the same rows without
+    calling :meth:`rows` (``compiled``: ``"collision"``, ``"joint_limits"``,
+    ``"velocity_limits"``, ``"coupling"``, ``"setup_lock"``); the controller dispatches by
+    :meth:`compiled_family`, so a subclass keeps the fast path unless it redefines
+    :meth:`rows` (its rows are then stacked from :meth:`rows`, as a user's family's).
+    """
 
     name: str = "constraint"
+    #: the compiled path that writes this class's rows (None: :meth:`rows`, in Python)
+    compiled: str | None = None
+    #: the family measures distances (``distance(state)``, ``d_safe``) that the controller
+    #: checks at every step's end, as the built-in collision families' (a
+    #: :class:`DistanceConstraint`)
+    checks_distance: bool = False
 
     @abstractmethod
     def rows(self, state: StepState) -> Rows:
         """The family's rows at this step."""
+
+    def compiled_family(self) -> str | None:
+        """The compiled path the controller may write this family's rows with: ``compiled``,
+        when this object's :meth:`rows` is the one of the class that declared it (the
+        compiled path writes exactly those rows); None otherwise."""
+        name = self.compiled
+        if name is None:
+            return None
+        owner = next(k for k in type(self).__mro__ if "compiled" in vars(k))
+        return name if type(self).rows is owner.rows else None
 
 
 def _empty(n: int, equality: bool = False) -> Rows:
@@ -115,6 +141,13 @@ class CollisionRows(Constraint):
         else:
             raise TypeError(f"family must be a PairFamily or its name, got {type(family).__name__}")
 
+    compiled = "collision"
+
+    def compiled_family(self) -> str | None:
+        """``"collision"`` for rows of one of the engine's :class:`PairFamily` objects (the
+        distance kernel writes them); a family given by name is stacked from :meth:`rows`."""
+        return super().compiled_family() if isinstance(self.family, PairFamily) else None
+
     def rows(self, state: StepState) -> Rows:
         dist = state.distances
         if hasattr(dist, "slice"):                      # the engine's StepDistances
@@ -131,6 +164,54 @@ class CollisionRows(Constraint):
         robot_kernels.collision_bounds(self.eta, self.d_safe, np.ascontiguousarray(d),
                                        *self.recovery, h)
         return Rows(-jac, h)
+
+
+class DistanceConstraint(Constraint):
+    """A family of collision-like rows from distances it measures itself (a port's, a
+    plane's, ...): -grad d qdot <= eta (d - d_safe), one row per distance, with the recovery
+    rows of :class:`CollisionRows` for a distance already below d_safe.
+
+    A subclass gives :meth:`distance`: the distances (m,) and their gradients (m, n) at the
+    step's state. Because the family declares them (``checks_distance``), the controller
+    checks every step's end against them as it checks the built-in families (the true
+    distances at q + dt qdot: rows added and the QP solved again, then the step shortened;
+    ``guarantee.enforce_measured``), so the bound holds beyond first order.
+
+    Args:
+        eta: the gain (1/s); d_safe: the distance kept, m; recovery: (v_min, v_max), m/s.
+        name: the family's name in row counts.
+    """
+
+    checks_distance = True
+
+    def __init__(self, eta: float = 0.5, d_safe: float = 0.01,
+                 recovery: tuple[float, float] = (0.01, 0.05), name: str = "distance") -> None:
+        self.eta = as_gain(eta, "eta")
+        self.d_safe = as_gain(d_safe, "d_safe", allow_zero=True)
+        try:
+            v_min, v_max = recovery
+        except (TypeError, ValueError) as exc:
+            raise TypeError(f"recovery must be (v_min, v_max) in m/s, got {recovery!r}") from exc
+        v_min, v_max = as_gain(v_min, "recovery[0]", allow_zero=True), as_gain(v_max, "recovery[1]")
+        if v_min > v_max:
+            raise ValueError(f"recovery must have v_min <= v_max, got {recovery!r}")
+        self.recovery = (v_min, v_max)
+        if not isinstance(name, str) or not name:
+            raise TypeError(f"name must be a non-empty str, got {name!r}")
+        self.name = name
+
+    @abstractmethod
+    def distance(self, state: StepState) -> tuple[np.ndarray, np.ndarray]:
+        """The distances d (m,), m, and their gradients dd/dq (m, n) at the state's q (the
+        same m at every q)."""
+
+    def rows(self, state: StepState) -> Rows:
+        d, grad = self.distance(state)
+        d = np.ascontiguousarray(d, dtype=np.float64).reshape(-1)
+        grad = np.asarray(grad, dtype=np.float64).reshape(len(d), state.arm.n)
+        h = np.empty(len(d))
+        robot_kernels.collision_bounds(self.eta, self.d_safe, d, *self.recovery, h)
+        return Rows(-grad, h)
 
 
 def check_collision_families(constraints: Sequence[Constraint], families: Sequence[PairFamily],
@@ -181,6 +262,7 @@ class JointLimitRows(Constraint):
     """xi (q_min - q) <= qdot <= xi (q_max - q) (3.11); infinite limits give no row."""
 
     name = "joint_limits"
+    compiled = "joint_limits"
 
     def __init__(self, xi: float = 1.0) -> None:
         self.xi = as_gain(xi, "xi")
@@ -212,6 +294,7 @@ class VelocityLimits(Constraint):
     """
 
     name = "velocity_limits"
+    compiled = "velocity_limits"
 
     def __init__(self, limits: Any = None) -> None:
         self.limits = None if limits is None else np.array(limits, dtype=np.float64).reshape(-1)
@@ -239,6 +322,7 @@ class CouplingRows(Constraint):
     """
 
     name = "coupling"
+    compiled = "coupling"
 
     def __init__(self, sigma: float = 0.2) -> None:
         self.sigma = as_gain(sigma, "sigma", allow_zero=True)
@@ -261,6 +345,7 @@ class SetupLockRows(Constraint):
     """qdot = 0 on the setup joints: staff position them, the controller leaves them alone."""
 
     name = "setup_lock"
+    compiled = "setup_lock"
 
     def rows(self, state: StepState) -> Rows:
         idx = state.arm.setup_joints

@@ -8,6 +8,8 @@ so that several tasks and constraint families share one forward-kinematics call 
 
 - :class:`PoseTask`: thesis (3.1)-(3.2), target position and the three target axes.
 - :class:`PositionTask`: the end-effector position only.
+- :class:`PostureTask`: keep joints near a reference configuration (reads q from the step's
+  state, :meth:`Task.evaluate_state`).
 """
 
 from __future__ import annotations
@@ -21,12 +23,13 @@ import numpy as np
 from .._lazy import LazyModule
 
 from ..robots.manipulator import Manipulator
+from .constraints import StepState
 from ..validation import as_gain, as_htm, as_vector
 
 #: the compiled kernels, imported on first use (numba loads then)
 kernels = LazyModule("uaibot_davinci.robots.kernels")
 
-__all__ = ["Task", "NoTask", "PoseTask", "PositionTask"]
+__all__ = ["Task", "TaskStack", "NoTask", "PoseTask", "PositionTask", "PostureTask"]
 
 
 class Task(ABC):
@@ -84,9 +87,18 @@ class Task(ABC):
         """Whether the target has stopped moving (the run may then end converged)."""
         return True
 
-    @abstractmethod
     def evaluate(self, arm: Manipulator, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Value (dim,) and Jacobian (dim, n) at the configuration whose frames are F (n+1, 4, 4)."""
+        """Value (dim,) and Jacobian (dim, n) at the configuration whose frames are F (n+1, 4, 4).
+        A task overrides this or :meth:`evaluate_state` (one that reads q)."""
+        raise NotImplementedError(f"{type(self).__name__} must override evaluate(arm, F) or "
+                                  "evaluate_state(state)")
+
+    def evaluate_state(self, state: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Value (dim,) and Jacobian (dim, n) at the step's state (a
+        :class:`~.constraints.StepState`: the arm, q, its frames, t, dt, ...), what the
+        controller calls. By default :meth:`evaluate` of the arm and frames; a task that
+        reads q itself (a posture task) or the step's length overrides this instead."""
+        return self.evaluate(state.arm, state.F)
 
     @abstractmethod
     def converged(self, r: np.ndarray) -> bool:
@@ -94,11 +106,82 @@ class Task(ABC):
 
     def value(self, arm: Manipulator, q: Any) -> np.ndarray:
         """r (dim,) at configuration q (n,)."""
-        return self.evaluate(arm, arm.frames(arm.check_q(q)))[0]
+        return self.evaluate_state(_state(arm, q))[0]
 
     def jacobian(self, arm: Manipulator, q: Any) -> np.ndarray:
         """J_r (dim, n) at configuration q (n,)."""
-        return self.evaluate(arm, arm.frames(arm.check_q(q)))[1]
+        return self.evaluate_state(_state(arm, q))[1]
+
+
+def _state(arm: Manipulator, q: Any) -> StepState:
+    """The step state at q (n,) alone (q_ref = q, no distances): what a task reads."""
+    q = np.asarray(arm.check_q(q), dtype=np.float64)
+    return StepState(arm, q, arm.frames(q), q)
+
+
+class TaskStack:
+    """Tasks summed into one objective: their values stacked in order (r, sum of their dims),
+    and what the controller asks of them all (targets at a time, convergence, errors).
+
+    Args:
+        tasks: the tasks, with distinct names (results are kept per name).
+    """
+
+    def __init__(self, tasks: Any) -> None:
+        tasks = list(tasks)
+        if not tasks:
+            raise ValueError("tasks must hold at least one Task")
+        for i, tk in enumerate(tasks):
+            if not isinstance(tk, Task):
+                raise TypeError(f"tasks[{i}] must be a Task, got {type(tk).__name__}")
+        names = [tk.name for tk in tasks]
+        for nm in names:
+            if names.count(nm) > 1:
+                raise ValueError(f"two tasks are named {nm!r}: give each a distinct name "
+                                 "(task.weighted(name=...)); results are kept per name")
+        self.tasks = tasks
+        #: where each task's rows start in the stacked value (and, last, its length)
+        self.offsets = np.cumsum([0] + [tk.dim for tk in tasks])
+        self.dim = int(self.offsets[-1])
+
+    def at(self, t: float, dt: float) -> None:
+        """Every task's target at time t (s), the step being dt long."""
+        for task in self.tasks:
+            task.at(t, dt)
+
+    def split(self, r: np.ndarray) -> list[np.ndarray]:
+        """The stacked value r (dim,) per task."""
+        d = self.offsets
+        return [r[d[i]:d[i + 1]] for i in range(len(self.tasks))]
+
+    def converged(self, r: np.ndarray) -> bool:
+        """Every task's own test passes at r (stacked)."""
+        if len(self.tasks) == 1:
+            return self.tasks[0].converged(r)
+        return all(tk.converged(ri) for tk, ri in zip(self.tasks, self.split(r)))
+
+    def target_done(self) -> bool:
+        """Every task's target has stopped moving."""
+        return all(tk.target_done() for tk in self.tasks)
+
+    def errors(self, r: np.ndarray) -> dict[str, float]:
+        """Each task's errors (:meth:`Task.errors`) at the stacked value r, keyed
+        ``"<task name>:<error>"``."""
+        out: dict[str, float] = {}
+        for tk, ri in zip(self.tasks, self.split(r)):
+            for k, v in tk.errors(ri).items():
+                out[f"{tk.name}:{k}"] = v
+        return out
+
+    def error_series(self, rs: Any) -> dict[str, np.ndarray]:
+        """(T,) per task error over T stacked values rs, keyed as :meth:`errors`."""
+        d = self.offsets
+        R = np.array(rs, dtype=float).reshape(len(rs), self.dim)
+        out: dict[str, np.ndarray] = {}
+        for i, tk in enumerate(self.tasks):
+            for k, v in tk.error_series(R[:, d[i]:d[i + 1]]).items():
+                out[f"{tk.name}:{k}"] = v
+        return out
 
 
 class TargetPath:
@@ -185,7 +268,8 @@ class PoseTask(Task):
         self._next = self.target
         self._dt = 1.0
         self._t = 0.0
-        self._T = np.eye(4)
+        #: (4, 4) the end effector's pose at the last evaluation (the feedforward reads it)
+        self.eef_pose = np.eye(4)
         self.pos_tol = as_gain(pos_tol, "pos_tol")
         self.ang_tol = as_gain(ang_tol, "ang_tol")
         if self.ang_tol > np.pi:
@@ -202,7 +286,7 @@ class PoseTask(Task):
 
     def evaluate(self, arm: Manipulator, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         n = arm.n
-        T, J = self._T, np.empty((6, n))
+        T, J = self.eef_pose, np.empty((6, n))
         r, Jr = np.empty(6), np.empty((6, n))
         kernels.pose_task(F, arm.kernel_arrays.revolute, arm.htm_n_eef, self.target, T, J, r, Jr)
         return r, Jr
@@ -212,7 +296,7 @@ class PoseTask(Task):
         target's velocity for the position rows, -(a_tg' - a_tg) . a_e / dt for the axes."""
         if not self.moving:
             return np.zeros(6)
-        T, a, b = self._T, self.target, self._next
+        T, a, b = self.eef_pose, self.target, self._next
         out = np.empty(6)
         out[:3] = -(b[:3, 3] - a[:3, 3])
         out[3:] = -np.einsum("ij,ij->j", b[:3, :3] - a[:3, :3], T[:3, :3])
@@ -271,3 +355,54 @@ class PositionTask(Task):
 
     def converged(self, r: np.ndarray) -> bool:
         return max(abs(v) for v in r.tolist()) < self.pos_tol
+
+
+class PostureTask(Task):
+    """Keep joints near a reference configuration: r = q[joints] - q_ref[joints], J_r the
+    rows ``joints`` of the identity (a regulariser in joint space, as mink's posture task;
+    with a small weight it picks, among the motions the other tasks allow, the one nearest
+    the reference).
+
+    Args:
+        q_ref: (n,) the reference configuration (rad or m per joint).
+        weight, gain: as every task's (gain None: the controller's K).
+        joints: the joint indices held (None: every joint of q_ref).
+        tol: converged when every |q_i - q_ref_i| is below this (rad or m).
+        name: its name in results.
+    """
+
+    name = "posture"
+
+    def __init__(self, q_ref: Any, weight: float = 1.0, gain: float | None = None,
+                 joints: Any = None, tol: float = 1e-3, name: str = "posture") -> None:
+        self.weighted(gain, weight, name)
+        q_ref = np.array(q_ref, dtype=np.float64)
+        if q_ref.ndim != 1 or q_ref.size == 0 or not np.isfinite(q_ref).all():
+            raise ValueError(f"q_ref must be a finite (n,) configuration, got {q_ref!r}")
+        self.q_ref = q_ref
+        n = q_ref.shape[0]
+        if joints is None:
+            joints = np.arange(n)
+        joints = np.asarray(joints)
+        if joints.ndim != 1 or joints.size == 0 or joints.dtype.kind not in "iu" \
+                or joints.min() < 0 or joints.max() >= n or len(set(joints.tolist())) != joints.size:
+            raise ValueError(f"joints must be distinct joint indices in [0, {n}), got {joints!r}")
+        self.joints = joints.astype(np.int64)
+        self.dim = int(self.joints.size)
+        self.tol = as_gain(tol, "tol")
+        self._J: tuple | None = None               # (n, rows of the identity)
+
+    def evaluate_state(self, state: Any) -> tuple[np.ndarray, np.ndarray]:
+        n = state.arm.n
+        if n != self.q_ref.shape[0]:
+            raise ValueError(f"PostureTask q_ref has {self.q_ref.shape[0]} joints, the arm {n}")
+        if self._J is None or self._J[0] != n:
+            self._J = (n, np.eye(n)[self.joints])
+        return state.q[self.joints] - self.q_ref[self.joints], self._J[1].copy()
+
+    def errors(self, r: np.ndarray) -> dict[str, float]:
+        """``max_abs``: the largest |q_i - q_ref_i| of the held joints (rad or m)."""
+        return {"max_abs": float(np.max(np.abs(r))) if r.size else 0.0}
+
+    def converged(self, r: np.ndarray) -> bool:
+        return bool(np.max(np.abs(r)) < self.tol) if r.size else True
