@@ -50,3 +50,19 @@ def test_first_compilation_is_announced_and_counted_then_cached(tmp_path):
                                     UAIBOT_DAVINCI_COMPILE_NOTICE="0"),
                            capture_output=True, text=True, check=True)
     assert float(quiet.stdout) > 0.0 and "compiling" not in quiet.stderr
+
+
+def test_a_first_steps_compilation_stays_out_of_its_recorded_times(tmp_path):
+    """With an empty cache the first step compiles for seconds; the step's recorded build,
+    solve and check times leave that out (they are a step's, not the compiler's)."""
+    code = ("import uaibot_davinci as ud; from uaibot_davinci.compiled import compile_seconds; "
+            "s = ud.scenes.thesis(); r = ud.QPController(s.arm, target=s.target, "
+            "obstacles=s.walls, chest=s.chest).run(s.q_start, max_steps=2); "
+            "print(compile_seconds(), (r.build_time + r.solve_time + r.check_time).max())")
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path), UAIBOT_DAVINCI_COMPILE_NOTICE="0")
+    env.pop("NUMBA_DISABLE_JIT", None)
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         check=True)
+    compiling, slowest_step = map(float, out.stdout.split())
+    assert compiling > 1.0
+    assert slowest_step < 0.05 * compiling

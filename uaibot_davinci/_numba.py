@@ -18,9 +18,9 @@ overwritten on first use; nothing is deleted. The kernel sources are found, not 
 module of the package that imports :func:`njit` from here.
 
 The first compilation of a kernel on a machine takes seconds; each says so with one line on
-stderr (``UAIBOT_DAVINCI_COMPILE_NOTICE=0`` silences it), and :func:`compile_seconds` counts
-the time spent compiling in this process, so that a controller can keep it out of the build
-times it records.
+stderr (``UAIBOT_DAVINCI_COMPILE_NOTICE=0`` silences it), and
+:mod:`uaibot_davinci.compile_clock` counts the time spent compiling in this process, so that
+a controller can keep it out of the build times it records.
 
 ``NUMBA_DISABLE_JIT=1`` in the environment turns numba off: the same source then runs as
 plain Python, for teaching and for stepping through a kernel in a debugger.
@@ -32,15 +32,14 @@ Kernel modules import numba when they are imported; the public modules reach the
 from __future__ import annotations
 
 import hashlib
-import os
-import sys
-import time
 from functools import lru_cache
 from pathlib import Path
 from typing import Any, Callable
 
 import numba
 from numba.core import caching
+
+from .compile_clock import compile_seconds, compiling_ended, compiling_started
 
 __all__ = ["njit", "kernel_sources", "kernel_digest", "cache_folder", "compile_seconds"]
 
@@ -93,32 +92,6 @@ class _KernelCacheImpl(caching.CompileResultCacheImpl):
     _locator_classes = _LOCATORS
 
 
-class _Compiling:
-    """Counts the time spent compiling in this process (outermost compilations only: a
-    kernel's callees compile inside it) and announces each compilation once."""
-
-    def __init__(self) -> None:
-        self.depth = 0
-        self.started = 0.0
-        self.total = 0.0
-
-    def begin(self, name: str) -> None:
-        if self.depth == 0:
-            self.started = time.perf_counter()
-            if os.environ.get("UAIBOT_DAVINCI_COMPILE_NOTICE", "1") != "0":
-                print(f"uaibot_davinci: compiling {name} for this machine (first use only: "
-                      "numba caches it)", file=sys.stderr, flush=True)
-        self.depth += 1
-
-    def end(self) -> None:
-        if self.depth == 0:
-            return
-        self.depth -= 1
-        if self.depth == 0:
-            self.total += time.perf_counter() - self.started
-
-
-_COMPILING = _Compiling()
 _CACHES: list[Any] = []
 
 
@@ -130,21 +103,14 @@ class _KernelCache(caching.FunctionCache):
     def load_overload(self, sig: Any, target_context: Any) -> Any:
         data = super().load_overload(sig, target_context)
         if data is None:           # not cached: numba compiles it now, then saves it
-            _COMPILING.begin(self._py_func.__name__)
+            compiling_started(self._py_func.__name__)
         return data
 
     def save_overload(self, sig: Any, data: Any) -> None:
         try:
             super().save_overload(sig, data)
         finally:
-            _COMPILING.end()
-
-
-def compile_seconds() -> float:
-    """Seconds this process has spent compiling kernels so far (0 when all came from the
-    cache); a difference of two readings is the compile time of what ran in between."""
-    return _COMPILING.total + (time.perf_counter() - _COMPILING.started
-                               if _COMPILING.depth else 0.0)
+            compiling_ended()
 
 
 def cache_folder() -> Path | None:

@@ -37,9 +37,7 @@ def compile_seconds() -> float:
     """Seconds this process has spent compiling kernels (0.0 when every kernel it used came
     from the cache); each compilation also prints one line on stderr
     (``UAIBOT_DAVINCI_COMPILE_NOTICE=0`` silences them)."""
-    if os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0"):
-        return 0.0
-    from ._numba import compile_seconds as seconds
+    from .compile_clock import compile_seconds as seconds
 
     return seconds()
 

@@ -19,11 +19,12 @@ blame (``control.soften``) and the loop (``control.loop``).
 
 from __future__ import annotations
 
-import time
 from dataclasses import replace
 from typing import Any, Callable, Sequence
 
 import numpy as np
+
+from ..compile_clock import step_clock
 
 from ..robots.distance_rows import DistanceEngine
 from ..robots.manipulator import Manipulator
@@ -431,12 +432,12 @@ class QPController:
     # ------------------------------------------------------------------ one step
     def _step(self, q: np.ndarray, dt: float, t: float = 0.0) -> StepResult:
         self._dt = dt
-        t0 = time.perf_counter()
+        t0 = step_clock()
         moving = self.distances.has_moving
         if moving:
             self.distances.set_motion(t, dt)        # at their poses at t, moving to t + dt
         m, r, counts, dist = self.assemble(q)
-        t1 = time.perf_counter()
+        t1 = step_clock()
         sol = self._solve(m, r)
         softened, violations = False, ()
         if not sol.found and not sol.status.startswith("error") and self.collision_on:
@@ -451,7 +452,7 @@ class QPController:
             if blame:
                 sol = QPSolution(sol.x, False, f"{sol.status}; conflicting rows: "
                                                f"{', '.join(blame)}")
-        t2 = time.perf_counter()
+        t2 = step_clock()
         report = None
         x = sol.x
         if self.guarantee and sol.found and self._measured_families:
@@ -466,7 +467,7 @@ class QPController:
             report = GuaranteeReport(0, added + more, alpha * frac, np.inf) if report is None \
                 else replace(report, added=report.added + added + more,
                              alpha=report.alpha * alpha * frac)
-        t3 = time.perf_counter()
+        t3 = step_clock()
         return StepResult(
             qdot=x, r=r, converged=self.converged(r), found=sol.found,
             solver_status=sol.status, n_rows=sum(counts.values()), rows=counts,

@@ -29,10 +29,11 @@ lists of tasks; an arm without a target only avoids.
 from __future__ import annotations
 
 import math
-import time
 from typing import Any, Sequence
 
 import numpy as np
+
+from ..compile_clock import step_clock
 
 from .._lazy import LazyModule
 from ..interop import accept_uaibot
@@ -470,9 +471,9 @@ class MultiArmController:
         if self._moving:
             for c in self.controllers:
                 c.distances.set_motion(t, dt)      # at their poses at t, moving to t + dt
-        t0 = time.perf_counter()
+        t0 = step_clock()
         sources, parts = self._assemble(qs)
-        t1 = time.perf_counter()
+        t1 = step_clock()
         sol = self._solve(sources, self._x_prev)
         softened, violations = False, [[] for _ in self.arms]
         if not sol.found and not sol.status.startswith("error") and \
@@ -481,7 +482,7 @@ class MultiArmController:
             softened = sol.found
             if softened:
                 violations = self._violations(excess)
-        t2 = time.perf_counter()
+        t2 = step_clock()
         x, alpha, added = sol.x, 1.0, 0
         if self._moving:
             self._place_moving(1.0)                # the checks: where they will be
@@ -527,7 +528,7 @@ class MultiArmController:
         if sol.found:
             self._x_prev = x
         self._ahead_versions = self._pose_versions()
-        t3 = time.perf_counter()
+        t3 = step_clock()
         xs = self._split(x)
         rs = [p[1] for p in parts]
         self._targets_done = done = all(c.target_done() for c in self.controllers)
