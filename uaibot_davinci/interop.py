@@ -13,6 +13,20 @@ For users who already work with the upstream ``uaibot`` package (1.2.7):
   (``uaibot.Robot.create_davinci()``) and objects, animated with our trajectory: a user can
   keep their UAIBot pages and still run our controller.
 
+**The public API's edge.** The library's core (``robots``, ``collision``) takes our own types
+only; UAIBot's objects are converted where they enter, by the public entries (the
+controllers, the viewer), with the three functions below, whose names are stable:
+
+- :func:`is_uaibot_object` (obj) -> bool: an instance of a ``uaibot`` class;
+- :func:`from_uaibot` (obj, name) -> our primitive: one uaibot Box / Cylinder / Ball
+  (``TypeError`` naming ``name`` for anything else);
+- :func:`accept_uaibot` (value, name) -> value: an obstacle, or a list or tuple of them, with
+  every uaibot primitive in it converted and everything else left as it is (for the
+  caller's own checks): the obstacle-list converter the entries call first.
+
+This module imports the core (``robots.davinci``, ``collision.primitives``), never the other
+way round.
+
 UAIBot objects are recognised by the module of their class (``uaibot.simobjects.box``, or
 ``simobjects.box`` for the copies uaibot itself imports through its own folder), so the
 ``uaibot`` package is never imported unless :func:`to_uaibot` or :func:`to_uaibot_simulation`
@@ -31,6 +45,10 @@ from pathlib import Path
 from typing import Any, Iterable, Sequence
 
 import numpy as np
+
+from .collision.primitives import Ball, Box, Cylinder, Primitive
+from .robots.davinci import create_davinci
+from .validation import as_htm
 
 __all__ = ["is_uaibot_object", "from_uaibot", "accept_uaibot", "to_uaibot",
            "to_uaibot_simulation", "UAIBOT_PRIMITIVES"]
@@ -79,8 +97,6 @@ def from_uaibot(obj: Any, name: str = "obj") -> Any:
     returned primitive (uaibot's default colour, red, is left out: red marks penetration in
     the animation). ``TypeError`` (naming ``name``) for anything else.
     """
-    from .collision.primitives import Ball, Box, Cylinder
-
     kind = _uaibot_kind(obj)
     if kind is None:
         what = f"uaibot.{type(obj).__name__}" if is_uaibot_object(obj) else type(obj).__name__
@@ -139,9 +155,7 @@ def to_uaibot(prim: Any, name: str | None = None, color: str | None = None,
     """
     import uaibot as ub
 
-    from .collision.primitives import Ball, Box, Cylinder
-
-    if not isinstance(prim, (Box, Cylinder, Ball)):
+    if not isinstance(prim, Primitive):
         raise TypeError(f"prim must be a Box, Cylinder or Ball, got {type(prim).__name__}")
     color = color or getattr(prim, "color", None) or "red"
     opacity = getattr(prim, "opacity", None) if opacity is None else opacity
@@ -157,8 +171,6 @@ def to_uaibot(prim: Any, name: str | None = None, color: str | None = None,
 
 
 def _arm_index(arm: Any, davinci: Any) -> int:
-    from .robots.davinci import create_davinci
-
     if davinci is not None:
         for i, a in enumerate(davinci.arms):
             if a is arm:
@@ -200,9 +212,6 @@ def to_uaibot_simulation(result: Any, davinci: Any = None, obstacles: Iterable[A
     """
     import uaibot as ub
 
-    from .collision.primitives import Ball, Box, Cylinder
-    from .validation import as_htm
-
     arm = getattr(result, "arm", None)
     if arm is None or not hasattr(arm, "check_q"):
         raise TypeError(f"result must be a run with .arm, .t and .q (a RunResult), got "
@@ -216,7 +225,6 @@ def to_uaibot_simulation(result: Any, davinci: Any = None, obstacles: Iterable[A
         raise ValueError("result.t must be finite, >= 0 and non-decreasing (uaibot's frame times)")
     index = _arm_index(arm, davinci)
     if davinci is None:
-        from .robots.davinci import create_davinci
         arms = list(create_davinci().arms)
     else:
         arms = list(davinci.arms)
@@ -245,7 +253,7 @@ def to_uaibot_simulation(result: Any, davinci: Any = None, obstacles: Iterable[A
         for i, obj in enumerate(obstacles):
             if is_uaibot_object(obj):
                 objects.append(obj)
-            elif isinstance(obj, (Box, Cylinder, Ball)):
+            elif isinstance(obj, Primitive):
                 own = getattr(obj, "opacity", None)
                 objects.append(to_uaibot(obj, name=obj.name or f"obstacle{i}",
                                          color=getattr(obj, "color", None) or obstacle_color,

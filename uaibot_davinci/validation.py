@@ -183,6 +183,12 @@ def as_gain(value: Any, name: str, allow_zero: bool = False, allow_inf: bool = F
     return v
 
 
+def as_mu(value: Any, name: str = "mu") -> float:
+    """``value`` as a pruning distance mu, m: a number > 0, inf allowed (no pruning); pairs
+    whose AABBs are mu or more apart get no row. Errors name ``name``."""
+    return as_gain(value, name, allow_inf=True)
+
+
 #: The sizes a collision primitive may have, m: below MIN_SIZE or above MAX_SIZE the
 #: distances' rounding margin (4 eps S^2 for a pair of size S) or float64 itself (squares of
 #: 1e160 overflow) makes the answers meaningless, so such sizes are refused.

@@ -24,6 +24,7 @@ import numpy as np
 
 from .._lazy import LazyModule
 from .distance_rows import DistanceEngine, StepDistances, check_arguments
+from .engine_tables import STATE_FIELDS, EngineState
 
 kernels = LazyModule("uaibot_davinci.robots.kernels")
 
@@ -72,17 +73,30 @@ class CartRows:
         K = len(engines)
         self.engines = engines
         self.arms = [e.arm for e in engines]
-        arm_index = {id(a): k for k, a in enumerate(self.arms)}
         self.columns = np.ascontiguousarray(columns, dtype=np.int64)
         if self.columns.shape != (K,):
             raise ValueError(f"columns must hold one offset per engine ({K})")
+        self.tol = min(e.tol for e in engines)
+        self.max_iter = max(e.max_iter for e in engines)
+        if any(e.tol != self.tol or e.max_iter != self.max_iter for e in engines):
+            raise ValueError("the engines must share tol and max_iter")
         self.N = int(self.columns[-1] + self.arms[-1].n)
+        tabs = [e.tables() for e in engines]
+        self._arm_tables()
+        self._pool_tables(tabs)
+        self._candidate_tables(tabs)
+        self._share(tabs)
+        self._outputs_and_arguments(tabs)
+
+    def _arm_tables(self) -> None:
+        """The arms' DH and primitive tables, padded to the largest arm."""
+        K = len(self.arms)
         n = np.array([a.n for a in self.arms], dtype=np.int64)
         m = np.array([a.n_primitives for a in self.arms], dtype=np.int64)
         self._n, self._m = n, m
         n_max, m_max = int(n.max()), int(max(m.max(), 1))
         self._m_max = m_max
-        # the arms' tables, padded to the largest arm (refreshed when an arm's DH changes)
+        # (refreshed when an arm's DH changes)
         self._theta = np.zeros((K, n_max))
         self._d = np.zeros((K, n_max))
         self._ca = np.zeros((K, n_max))
@@ -99,19 +113,32 @@ class CartRows:
             self._local[k, :m[k]] = ka.local
         self._refresh_dh()
         self._q = np.zeros((K, n_max))
-        # one pool: each engine's own, one after the other
-        sizes = [len(e._kind) for e in engines]
+        self._n_frames = n_max + 1
+        self._frames_shape = (K, self._n_frames, 4, 4)
+
+    def _pool_tables(self, tabs: list) -> None:
+        """One pool: each engine's own, one after the other; which rows of it are copies of
+        another arm's primitives."""
+        arm_index = {id(a): k for k, a in enumerate(self.arms)}
+        sizes = [t.n_pool for t in tabs]
+        self._pool_sizes = sizes
         self._pool_start = np.cumsum([0] + sizes[:-1]).astype(np.int64)
-        cat = np.concatenate
-        self._kind = cat([e._kind for e in engines])
-        self._half = cat([e._half for e in engines])
-        self._rot = cat([e._rot for e in engines])
-        self._pos = cat([e._pos for e in engines])
-        self._lo = cat([e._lo for e in engines])
-        self._hi = cat([e._hi for e in engines])
+        st = self._state = EngineState(*(np.concatenate([getattr(t.state, f) for t in tabs])
+                                         for f in STATE_FIELDS))
+        self._kind, self._half, self._rot, self._pos = st.kind, st.half, st.rot, st.pos
+        self._lo, self._hi = st.lo, st.hi
+        self._pool_v, self._pool_w, self._pool_acc = st.pool_v, st.pool_w, st.pool_acc
+        self._pool_reach, self._pool_radius = st.pool_reach, st.pool_radius
+        self._warm_last, self._warm_next, self._warm_ran = (st.warm_last, st.warm_next,
+                                                            st.warm_ran)
+        self._fam_rows, self._fam_gain = st.fam_rows, st.fam_gain
+        self._fam_dsafe, self._fam_vrec = st.fam_dsafe, st.fam_vrec
         dst, src, ln = [], [], []
-        for k, e in enumerate(engines):
-            for f, off in e._other_slots:
+        other_arm, other_prim = [], []
+        for k, t in enumerate(tabs):
+            glob = []
+            op = np.full(t.n_candidates, -1, dtype=np.int64)
+            for i, (f, off) in enumerate(t.other_slots):
                 j = arm_index.get(id(f.other))
                 if j is None:
                     raise ValueError(f"engine {k}'s family {f.name!r} is against an arm that "
@@ -119,103 +146,85 @@ class CartRows:
                 dst.append(self._pool_start[k] + off)
                 src.append(self._pool_start[j])
                 ln.append(f.other.n_primitives)
+                glob.append(j)
+                hit = t.other == i
+                op[hit] = t.cand_b[hit] - off
+            glob = np.array(glob + [-1], dtype=np.int64)
+            other_arm.append(glob[t.other])          # -1 (no other arm) reads the last
+            other_prim.append(op)
         self._copy = tuple(np.array(v, dtype=np.int64) for v in (dst, src, ln))
-        # candidates, engine after engine, in the cart's pool rows and family numbers
-        P = [e.n_candidates for e in engines]
+        # per candidate: the cart's number of its other arm, and the other side's primitive
+        # within that arm (the path check; -1: none)
+        self._other_arm = np.concatenate(other_arm)
+        self._other_prim = np.concatenate(other_prim)
+        self._radius = np.zeros((len(tabs), self._m_max))
+        for k, t in enumerate(tabs):
+            self._radius[k, :self._m[k]] = t.arm_radius
+
+    def _candidate_tables(self, tabs: list) -> None:
+        """Candidates, engine after engine, in the cart's pool rows and family numbers;
+        bodies and groups of pairs of bodies (see the engine), numbered over the cart."""
+        cat = np.concatenate
+        P = [t.n_candidates for t in tabs]
         self._cand_start = np.cumsum([0] + P).astype(np.int64)
-        nf = [len(e.families) for e in engines]
+        nf = [len(t.state.fam_rows) for t in tabs]
         fam_start = np.cumsum([0] + nf[:-1])
         self._fam_start = np.cumsum([0] + nf).astype(np.int64)
-        # bodies and groups of pairs of bodies (see the engine), numbered over the cart
-        nb = [len(e._body_lo) for e in engines]
+        nb = [t.n_bodies for t in tabs]
         body_start = np.cumsum([0] + nb[:-1])
-        self._body = cat([e._body + s for e, s in zip(engines, body_start)])
+        self._body = cat([t.body + s for t, s in zip(tabs, body_start)])
         self._body_lo, self._body_hi = np.zeros((sum(nb), 3)), np.zeros((sum(nb), 3))
-        ng = [len(e._grp_a) for e in engines]
+        ng = [len(t.grp_a) for t in tabs]
         self._grp_range = np.cumsum([0] + ng).astype(np.int64)
-        self._grp_start = np.append(cat([e._grp_start[:-1] + s for e, s in
-                                         zip(engines, self._cand_start)]),
+        self._grp_start = np.append(cat([t.grp_start[:-1] + s for t, s in
+                                         zip(tabs, self._cand_start)]),
                                     self._cand_start[-1]).astype(np.int64)
-        self._grp_a = cat([e._grp_a + s for e, s in zip(engines, body_start)])
-        self._grp_b = cat([e._grp_b + s for e, s in zip(engines, body_start)])
-        self._grp_mu2 = cat([e._grp_mu2 for e in engines])
-        self._cand_a = cat([e._ca + s for e, s in zip(engines, self._pool_start)])
-        self._cand_b = cat([e._cb + s for e, s in zip(engines, self._pool_start)])
-        self._mu2 = cat([e._mu2 for e in engines])
-        self._fam = cat([e._fam + s for e, s in zip(engines, fam_start)]).astype(np.int64)
-        self._self_link = cat([e._self_link for e in engines])
-        other_arm = []
-        for e in engines:
-            glob = np.array([arm_index[id(f.other)] for f, _ in e._other_slots] + [-1],
-                            dtype=np.int64)
-            other_arm.append(glob[e._other])          # -1 (no other arm) reads the last
-        self._other_arm = cat(other_arm)
-        self._other_link = cat([e._other_link for e in engines])
-        self._labels = np.ascontiguousarray(np.concatenate([e._labels for e in engines], axis=1))
-        self._warm_last = cat([e._warm_last for e in engines])
-        self._warm_next = cat([e._warm_next for e in engines])
-        self._warm_ran = cat([e._warm_ran for e in engines])
-        self._fam_rows = cat([e._fam_rows for e in engines])
-        self._fam_gain = cat([e._fam_gain for e in engines])
-        self._fam_dsafe = cat([e._fam_dsafe for e in engines])
-        self._fam_vrec = cat([e._fam_vrec for e in engines])
-        self._cand_dsafe = cat([e.candidate_d_safe() for e in engines])
+        self._grp_a = cat([t.grp_a + s for t, s in zip(tabs, body_start)])
+        self._grp_b = cat([t.grp_b + s for t, s in zip(tabs, body_start)])
+        self._grp_mu2 = cat([t.grp_mu2 for t in tabs])
+        self._cand_a = cat([t.cand_a + s for t, s in zip(tabs, self._pool_start)])
+        self._cand_b = cat([t.cand_b + s for t, s in zip(tabs, self._pool_start)])
+        self._mu2 = cat([t.mu2 for t in tabs])
+        self._fam = cat([t.fam + s for t, s in zip(tabs, fam_start)]).astype(np.int64)
+        self._self_link = cat([t.self_link for t in tabs])
+        self._other_link = cat([t.other_link for t in tabs])
+        self._labels = np.ascontiguousarray(cat([t.labels for t in tabs], axis=1))
+        self._cand_dsafe = cat([e.candidate_d_safe() for e in self.engines])
         self._no_check = np.full(len(self._cand_a), np.inf)
-        # the path check (sweep): each candidate's primitive within the other arm (-1: none),
-        # the arms' primitive reaches, and how every pool row moves over a step (the engines'
-        # moving obstacles write their views)
-        other_prim = []
-        for e in engines:
-            op = np.full(e.n_candidates, -1, dtype=np.int64)
-            for i, (f, off) in enumerate(e._other_slots):
-                hit = e._other == i
-                op[hit] = e._cb[hit] - off
-            other_prim.append(op)
-        self._other_prim = cat(other_prim)
-        self._radius = np.zeros((K, m_max))
-        for k, e in enumerate(engines):
-            self._radius[k, :m[k]] = e._arm_radius
-        self._pool_v = cat([e._pool_v for e in engines])
-        self._pool_w = cat([e._pool_w for e in engines])
-        self._pool_acc = cat([e._pool_acc for e in engines])
-        self._pool_reach = cat([e._pool_reach for e in engines])
-        self._pool_radius = cat([e._pool_radius for e in engines])
         self._row_of = np.empty(len(self._cand_a), dtype=np.int64)
-        self._sweep_worst = np.zeros(K)
-        self._sweep_short = np.zeros(K, dtype=np.int64)
-        self._last: CartStep | None = None
-        # the engines keep reading and writing what the cart measures
-        for k, e in enumerate(engines):
-            p = slice(self._pool_start[k], self._pool_start[k] + sizes[k])
-            c = slice(self._cand_start[k], self._cand_start[k + 1])
-            f = slice(self._fam_start[k], self._fam_start[k + 1])
-            e._kind, e._half, e._rot = self._kind[p], self._half[p], self._rot[p]
-            e._pos, e._lo, e._hi = self._pos[p], self._lo[p], self._hi[p]
-            e._pool_v, e._pool_w = self._pool_v[p], self._pool_w[p]
-            e._pool_acc, e._pool_reach = self._pool_acc[p], self._pool_reach[p]
-            e._pool_radius = self._pool_radius[p]
-            e._warm_last, e._warm_next = self._warm_last[c], self._warm_next[c]
-            e._warm_ran = self._warm_ran[c]
-            e._fam_rows, e._fam_gain = self._fam_rows[f], self._fam_gain[f]
-            e._fam_dsafe, e._fam_vrec = self._fam_dsafe[f], self._fam_vrec[f]
         # the per-candidate tables in 32-bit integers: half the memory the kernel streams
         for name in ("_body", "_grp_start", "_grp_a", "_grp_b", "_cand_a", "_cand_b", "_fam",
                      "_self_link", "_other_arm", "_other_link", "_labels", "_other_prim"):
             setattr(self, name, np.ascontiguousarray(getattr(self, name), dtype=np.int32))
-        self._width = max(e._width for e in engines)
+
+    def _share(self, tabs: list) -> None:
+        """The engines keep reading and writing what the cart measures: each works on views
+        of the cart's pool, warm starts and family gains."""
+        for k, e in enumerate(self.engines):
+            p = slice(self._pool_start[k], self._pool_start[k] + self._pool_sizes[k])
+            c = slice(self._cand_start[k], self._cand_start[k + 1])
+            f = slice(self._fam_start[k], self._fam_start[k + 1])
+            views = {}
+            for name in STATE_FIELDS:
+                rows = (c if name.startswith("warm") else f if name.startswith("fam")
+                        else p)
+                views[name] = getattr(self._state, name)[rows]
+            e.share_state(EngineState(**views))
+
+    def _outputs_and_arguments(self, tabs: list) -> None:
+        """The kernel's outputs, and its arguments that stay the same arrays from call to
+        call, in its order."""
+        K = len(self.engines)
+        self._width = max(t.width for t in tabs)
         self._counts = np.zeros(int(self._fam_start[-1]), dtype=np.int64)
         self._mins = np.zeros(int(self._fam_start[-1]))
         self._measured = np.zeros(K, dtype=np.int64)
         self._rows = np.zeros(K, dtype=np.int64)
         self._worst = np.zeros(K)
         self._short = np.zeros(K, dtype=np.int64)
-        self._n_frames = n_max + 1
-        self.tol = min(e.tol for e in engines)
-        self.max_iter = max(e.max_iter for e in engines)
-        if any(e.tol != self.tol or e.max_iter != self.max_iter for e in engines):
-            raise ValueError("the engines must share tol and max_iter")
-        self._frames_shape = (K, self._n_frames, 4, 4)
-        # the kernel's arguments that stay the same arrays from call to call, in its order
+        self._sweep_worst = np.zeros(K)
+        self._sweep_short = np.zeros(K, dtype=np.int64)
+        self._last: CartStep | None = None
         self._tables = (self._theta, self._d, self._ca, self._sa, self._a, self._rev,
                         self._base)
         self._pool = (self._n, self._link, self._local, self._m, self._pool_start, self._kind,
@@ -231,8 +240,14 @@ class CartRows:
         self._outputs = (self._measured, self._rows, self._worst, self._short)
         cs, fs = self._cand_start.tolist(), self._fam_start.tolist()
         #: per engine: its candidates' and families' ranges, its fout width, its frames
-        self._slices = [(e, cs[k], cs[k + 1], fs[k], fs[k + 1], e._width, self.arms[k].n + 1)
-                        for k, e in enumerate(engines)]
+        self._slices = [(e, cs[k], cs[k + 1], fs[k], fs[k + 1], tabs[k].width,
+                         self.arms[k].n + 1) for k, e in enumerate(self.engines)]
+
+    @property
+    def revolute(self) -> np.ndarray:
+        """(K, n_max) bool: each arm's revolute joints, padded with False (the kernels'
+        table; never to be modified)."""
+        return self._rev
 
     @property
     def max_joints(self) -> int:
@@ -248,15 +263,15 @@ class CartRows:
         """Copy an arm's DH tables and base again when they changed (``set_dh`` makes new
         tables, a new ``htm`` a new base: compared by identity, once per call)."""
         for k, arm in enumerate(self.arms):
-            seen = self._dh_seen[k]
-            if seen is not None and seen[0] is arm._fk and seen[1] is arm._htm_base:
+            dh = arm.kernel_dh
+            if dh is self._dh_seen[k]:
                 continue
             nk = arm.n
-            theta, d, ca, sa, a, rev = arm._fk
+            theta, d, ca, sa, a, rev, base = dh
             self._theta[k, :nk], self._d[k, :nk] = theta, d
             self._ca[k, :nk], self._sa[k, :nk], self._a[k, :nk] = ca, sa, a
-            self._rev[k, :nk], self._base[k] = rev, arm._htm_base
-            self._dh_seen[k] = (arm._fk, arm._htm_base)
+            self._rev[k, :nk], self._base[k] = rev, base
+            self._dh_seen[k] = dh
 
     def compute(self, qs: Sequence[np.ndarray], rows: tuple, check: tuple | None = None,
                 sweep: tuple | None = None) -> CartStep:

@@ -123,6 +123,19 @@ class DHChain:
             self.joint_types == REVOLUTE))
         self._revolute = self._fk[5].view()
         self._revolute.setflags(write=False)
+        self._kernel_dh = self._fk + (self._htm_base,)
+
+    @property
+    def kernel_dh(self) -> tuple:
+        """The arrays the compiled kinematics read: ``(theta, d, cos_alpha, sin_alpha, a,
+        revolute)`` (n,) and ``base`` (4, 4) = ``htm @ htm_base_0``.
+
+        One tuple, the same object until :meth:`set_dh` or a new ``htm`` replaces it (a
+        caller that copies the tables into its own may compare it by identity to know when
+        to copy again). Writable (numba's fast argument path skips read-only arrays) but
+        never to be modified: the read-only properties are for users.
+        """
+        return self._kernel_dh
 
     # ------------------------------------------------------------------ basics
     @property
@@ -144,6 +157,8 @@ class DHChain:
     def htm(self, value: Any) -> None:
         self._htm = as_htm(value, "htm")
         self._htm_base = self._htm @ self._htm_base_0
+        if hasattr(self, "_fk"):
+            self._kernel_dh = self._fk + (self._htm_base,)
 
     @property
     def htm_base_0(self) -> np.ndarray:

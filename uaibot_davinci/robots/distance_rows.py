@@ -30,13 +30,14 @@ import numpy as np
 
 from .._lazy import LazyModule
 
+from ..collision._checks import check_arrays
 from ..collision.options import DEFAULT_MAX_ITER, DEFAULT_TOL, check_options
 from ..collision.moving import Motion, MovingObstacle
-from ..collision.primitives import BOX, CYLINDER, Ball, Box, Cylinder, PrimitiveArrays, pack
-from ..interop import accept_uaibot
-from ..validation import as_gain
+from ..collision.primitives import BOX, CYLINDER, Primitive, PrimitiveArrays, pack
+from ..validation import as_mu
 from .body import RigidBody
 from .chain import DHChain
+from .engine_tables import STATE_FIELDS, EngineState, EngineTables
 from .exclusions import arm_pair_entries, check_static_ranges, pair_exclusions, static_exclusions
 
 #: the compiled kernels, imported on first use (numba loads then)
@@ -108,35 +109,46 @@ class DistanceRows:
 def as_obstacle_arrays(obstacles: Any, name: str = "obstacles") -> PrimitiveArrays:
     """Pack obstacles (primitives, a RigidBody such as the chest, or packed arrays) into one set.
 
-    ``None`` or an empty sequence gives an empty set.
+    ``None`` or an empty sequence gives an empty set. Our own types only: UAIBot's objects
+    are converted at the public API's edge (``uaibot_davinci.interop.accept_uaibot``, which
+    the controllers call), never in this layer.
     """
     if obstacles is None:
         return pack([])
-    obstacles = accept_uaibot(obstacles, name)      # UAIBot's own Box / Cylinder / Ball
     if isinstance(obstacles, PrimitiveArrays):
-        from ..collision._checks import check_arrays
         return check_arrays(obstacles, name)
     if isinstance(obstacles, RigidBody):
         return obstacles.primitive_arrays()
-    if isinstance(obstacles, (Box, Cylinder, Ball)):
+    if isinstance(obstacles, Primitive):
         return pack([obstacles])
     if isinstance(obstacles, (str, bytes)) or not isinstance(obstacles, Iterable):
         raise TypeError(f"{name} must be a Box, Cylinder, Ball, RigidBody, PrimitiveArrays or a "
-                        f"sequence of them, got {type(obstacles).__name__}")
+                        f"sequence of them, got {_foreign(obstacles)}")
     if isinstance(obstacles, MovingObstacle):
         return pack([obstacles.primitive_at(0.0, 1.0)])
     prims = []
     for i, o in enumerate(obstacles):
         if isinstance(o, RigidBody):
             prims.extend(o.primitives)
-        elif isinstance(o, (Box, Cylinder, Ball)):
+        elif isinstance(o, Primitive):
             prims.append(o)
         elif isinstance(o, MovingObstacle):
             prims.append(o.primitive_at(0.0, 1.0))       # placed each step (set_motion)
         else:
             raise TypeError(f"{name}[{i}] must be a Box, Cylinder, Ball, MovingObstacle or "
-                            f"RigidBody, got {type(o).__name__}")
+                            f"RigidBody, got {_foreign(o)}")
     return pack(prims)
+
+
+def _foreign(obj: Any) -> str:
+    """The type of ``obj`` for an error message: module-qualified when it is not ours (a
+    uaibot Box and ours share a name), with where another library's objects are converted."""
+    cls = type(obj)
+    mod = getattr(cls, "__module__", "") or ""
+    if mod.split(".")[0] in ("uaibot_davinci", "builtins", "numpy"):
+        return cls.__name__
+    return (f"{mod}.{cls.__qualname__} (objects of other libraries are converted where they "
+            "enter: uaibot_davinci.interop.accept_uaibot)")
 
 
 def moving_obstacles(obstacles: Any) -> list[tuple[int, MovingObstacle]]:
@@ -144,8 +156,8 @@ def moving_obstacles(obstacles: Any) -> list[tuple[int, MovingObstacle]]:
     ``obstacles`` (as :func:`as_obstacle_arrays` packs them)."""
     if isinstance(obstacles, MovingObstacle):
         return [(0, obstacles)]
-    if obstacles is None or isinstance(obstacles, (PrimitiveArrays, RigidBody, Box, Cylinder,
-                                                   Ball, str, bytes)) \
+    if obstacles is None or isinstance(obstacles, (PrimitiveArrays, RigidBody, Primitive, str,
+                                                   bytes)) \
             or not isinstance(obstacles, Iterable):
         return []
     out, k = [], 0
@@ -154,11 +166,6 @@ def moving_obstacles(obstacles: Any) -> list[tuple[int, MovingObstacle]]:
             out.append((k, o))
         k += len(o.primitives) if isinstance(o, RigidBody) else 1
     return out
-
-
-def _check_mu(mu: Any, name: str = "mu") -> float:
-    """A pruning distance: a positive number of metres, inf allowed (no pruning)."""
-    return as_gain(mu, name, allow_inf=True)
 
 
 def _check_arm(arm: Any, name: str = "arm") -> Any:
@@ -238,7 +245,7 @@ class StaticObstacles(PairFamily):
         self.primitives = as_obstacle_arrays(obstacles)
         #: (index, MovingObstacle) of the obstacles that move (placed each step)
         self.moving = moving_obstacles(obstacles)
-        self.mu = _check_mu(mu)
+        self.mu = as_mu(mu)
         self.exclude = static_exclusions(exclude, "exclude")
         self.name = _check_name(name)
 
@@ -263,7 +270,7 @@ class SelfPairs(PairFamily):
 
     def __init__(self, mu: float = 0.25, min_link_gap: int = 2,
                  excluded: Iterable[tuple[int, int]] = (), name: str = "self") -> None:
-        self.mu = _check_mu(mu)
+        self.mu = as_mu(mu)
         if isinstance(min_link_gap, bool) or not isinstance(min_link_gap, (int, np.integer)) \
                 or min_link_gap < 1:
             raise ValueError(f"min_link_gap must be an integer >= 1, got {min_link_gap!r}")
@@ -294,7 +301,7 @@ class OtherArm(PairFamily):
     def __init__(self, other: Any, mu: float = 0.25, name: str | None = None,
                  exclude: Iterable[tuple] = ()) -> None:
         self.other = _check_arm(other, "other")
-        self.mu = _check_mu(mu)
+        self.mu = as_mu(mu)
         self.name = f"arm:{other.name}" if name is None else _check_name(name)
         self.exclude = arm_pair_entries(exclude, "exclude")
 
@@ -622,6 +629,28 @@ class DistanceEngine:
         self._motions: list = []
         #: changes whenever an obstacle moves (a measurement from before is stale)
         self.pose_version = 0
+
+    def _state(self) -> EngineState:
+        return EngineState(*(getattr(self, "_" + f) for f in STATE_FIELDS))
+
+    def tables(self) -> EngineTables:
+        """This engine's pool and candidate tables (:class:`~.engine_tables.EngineTables`),
+        as a cart copies them; the arrays are the engine's own: never to be modified."""
+        return EngineTables(
+            self._state(), self._ca, self._cb, self._mu2, self._fam, self._self_link,
+            self._other, self._other_link, self._labels, self._body, len(self._body_lo),
+            self._grp_start, self._grp_a, self._grp_b, self._grp_mu2,
+            tuple(self._other_slots), self._arm_radius, self._width)
+
+    def share_state(self, state: EngineState) -> None:
+        """Work from now on on ``state``'s arrays (same shapes and dtypes as
+        ``tables().state``, whose values they must hold: views of a cart's arrays, so that
+        what this engine resets or moves is what the cart measures)."""
+        if not isinstance(state, EngineState):
+            raise TypeError(f"state must be an EngineState, got {type(state).__name__}")
+        state.check_like(self._state(), "state")
+        for f in STATE_FIELDS:
+            setattr(self, "_" + f, getattr(state, f))
 
     def update_static(self, family: "StaticObstacles", obstacles: Any) -> None:
         """Move or resize a static family's obstacles (same number of primitives, in the same
@@ -962,8 +991,8 @@ class ArmDistances(DistanceEngine):
                  exclude_self_pairs: Iterable[tuple[int, int]] = (), tol: float = DEFAULT_TOL,
                  max_iter: int = DEFAULT_MAX_ITER) -> None:
         _check_arm(arm)
-        max_dist = _check_mu(max_dist, "max_dist")
-        max_dist_self = _check_mu(max_dist_self, "max_dist_self")
+        max_dist = as_mu(max_dist, "max_dist")
+        max_dist_self = as_mu(max_dist_self, "max_dist_self")
         fams: list[PairFamily] = []
         obst = StaticObstacles(obstacles, max_dist, name="external")
         if len(obst.primitives):

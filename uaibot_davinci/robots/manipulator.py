@@ -18,8 +18,9 @@ from ..collision.primitives import Box, Ball, Cylinder, Primitive, PrimitiveArra
 from .body import RigidBody
 from .chain import DHChain
 from .exclusions import check_static_ranges, static_exclusions
+from ..validation import as_mu
 from .distance_rows import (DistanceEngine, DistanceRows, OtherArm, SelfPairs, StaticObstacles,
-                            _check_mu, as_obstacle_arrays)
+                            as_obstacle_arrays)
 from .mesh import MeshRef
 
 __all__ = ["MeshRef", "Coupling", "LinkGeometry", "Manipulator", "RigidBody", "JOINT_ROLES"]
@@ -129,6 +130,8 @@ class Manipulator(DHChain):
         self._engines: dict[Any, DistanceEngine] = {}
         #: per static family name, the last call's (obstacles, options, engine, key)
         self._last_static: dict[str, tuple] = {}
+        #: per static engine key, what its obstacles were made of (see _identity)
+        self._sources: dict[Any, tuple | None] = {}
 
     @property
     def velocity_limits(self) -> np.ndarray:
@@ -215,8 +218,8 @@ class Manipulator(DHChain):
         code and half sizes, and the joints' revolute flags. Writable (numba's fast call path
         skips read-only arrays) but never to be modified: use the read-only properties."""
         p = self._packed
-        return KernelArrays(p.link, p.local, p.kind, p.half, self._fk[5],
-                            self._fk + (self._htm_base,))
+        dh = self.kernel_dh
+        return KernelArrays(p.link, p.local, p.kind, p.half, dh[5], dh)
 
     @property
     def primitive_kind(self) -> np.ndarray:
@@ -305,7 +308,7 @@ class Manipulator(DHChain):
         point_robot, ...); a batch Q (B, n) gives a list of B of them. Calls in a loop reuse
         one engine (obstacles that moved since the last call are re-placed, not rebuilt).
         """
-        max_dist = _check_mu(max_dist, "max_dist")
+        max_dist = as_mu(max_dist, "max_dist")
         return self._static_rows("external", obstacles, (), q, max_dist, tol, max_iter)
 
     def _static_rows(self, name: str, obstacles: Any, exclude: tuple, q: Any, max_dist: float,
@@ -313,7 +316,7 @@ class Manipulator(DHChain):
         """compute_dist / compute_dist_chest: one cached engine per obstacle layout."""
         last = self._last_static.get(name)
         if last is not None and last[0] is obstacles and last[1] == (max_dist, tol, max_iter) \
-                and _unchanged(last[2]._source, obstacles):
+                and _unchanged(self._sources.get(last[3]), obstacles):
             eng = last[2]                              # the same objects as the last call
             return self._rows(lambda: eng, last[3], q)
         ident = _identity(obstacles)
@@ -329,11 +332,11 @@ class Manipulator(DHChain):
             obst = as_obstacle_arrays(obstacles) if obst is None else obst
             fam = StaticObstacles(obst, max_dist, exclude=exclude, name=name)
             eng = self._engine(key, lambda: DistanceEngine(self, [fam], tol, max_iter))
-            eng._source = ident
-        elif ident is None or not _unchanged(eng._source, obstacles):
+            self._sources[key] = ident
+        elif ident is None or not _unchanged(self._sources.get(key), obstacles):
             eng.update_static(eng.families[0],
                               as_obstacle_arrays(obstacles) if obst is None else obst)
-            eng._source = ident
+            self._sources[key] = ident
         self._last_static[name] = (obstacles, (max_dist, tol, max_iter), eng, key)
         return self._rows(lambda: eng, key, q)
 
@@ -345,7 +348,7 @@ class Manipulator(DHChain):
         if not isinstance(chest, RigidBody):
             raise TypeError(f"chest must be a RigidBody (e.g. davinci.chest), got "
                             f"{type(chest).__name__}")
-        max_dist = _check_mu(max_dist, "max_dist")
+        max_dist = as_mu(max_dist, "max_dist")
         return self._static_rows("chest", chest, self.chest_excluded, q, max_dist, tol,
                                  max_iter)
 
@@ -355,7 +358,7 @@ class Manipulator(DHChain):
                           ) -> DistanceRows | list[DistanceRows]:
         """Self-collision rows: links i and j >= i + ``min_link_gap``, minus the model's
         ``self_excluded_pairs`` and ``exclude_pairs``; rows carry both links' Jacobians."""
-        max_dist = _check_mu(max_dist, "max_dist")
+        max_dist = as_mu(max_dist, "max_dist")
         excl = tuple(tuple(p) for p in exclude_pairs)
         key = ("self", float(max_dist), min_link_gap, excl, tol, max_iter)
         return self._rows(lambda: DistanceEngine(
@@ -374,7 +377,7 @@ class Manipulator(DHChain):
         q_other = other.check_q(q_other, "q_other")
         if q_other.ndim != 1:
             raise ValueError(f"q_other must have shape ({other.n},), got shape {q_other.shape}")
-        max_dist = _check_mu(max_dist, "max_dist")
+        max_dist = as_mu(max_dist, "max_dist")
         fam = OtherArm(other, max_dist, exclude=exclude)       # checks the entries
         key = ("arm", id(other), float(max_dist), tol, max_iter, fam.exclude)
         return self._rows(lambda: DistanceEngine(self, [fam], tol, max_iter), key, q, q_other,
@@ -382,14 +385,14 @@ class Manipulator(DHChain):
 
 
 def _identity(obstacles: Any) -> tuple | None:
-    """``(objects, layout)`` of obstacles given as primitives or a RigidBody: the objects
-    whose identity fixes the packed arrays (a primitive's pose and size arrays are replaced,
-    never changed in place, when it moves or is resized), and the layout (type codes) that
-    fixes an engine's candidate pairs. None for packed arrays (no identity to trust)."""
+    """``(objects, layout)`` of obstacles given as primitives or a RigidBody: what fixes the
+    packed arrays (each primitive, its pose array ``htm``, which is replaced, never changed
+    in place, when it moves, and its half sizes), and the layout (type codes) that fixes an
+    engine's candidate pairs. None for packed arrays (no identity to trust)."""
     if isinstance(obstacles, RigidBody):
         arr = obstacles.primitive_arrays()            # cached by the body while unchanged
         return (arr,), ("body", tuple(arr.kind.tolist()))
-    if isinstance(obstacles, (Box, Cylinder, Ball)):
+    if isinstance(obstacles, Primitive):
         obstacles = (obstacles,)
     if obstacles is None:
         return (), ()
@@ -397,22 +400,22 @@ def _identity(obstacles: Any) -> tuple | None:
         return None
     objs, layout = [], []
     for o in obstacles:
-        if not isinstance(o, (Box, Cylinder, Ball)):
+        if not isinstance(o, Primitive):
             return None
-        objs += (o, o._htm, o._half)
+        objs += (o, o.htm, o.half.tobytes())
         layout.append(o.kind)
     return objs, tuple(layout)
 
 
 def _unchanged(source: tuple | None, obstacles: Any) -> bool:
-    """Whether ``obstacles`` still consists of the objects (and their pose and size arrays)
-    that :func:`_identity` recorded as ``source`` (without building a new identity)."""
+    """Whether ``obstacles`` still consists of the objects (the same pose arrays, the same
+    half sizes) that :func:`_identity` recorded as ``source``."""
     if source is None:
         return False
     objs = source[0]
     if isinstance(obstacles, RigidBody):
         return obstacles.primitive_arrays() is objs[0]
-    if isinstance(obstacles, (Box, Cylinder, Ball)):
+    if isinstance(obstacles, Primitive):
         obstacles = (obstacles,)
     if obstacles is None:
         return not objs
@@ -420,7 +423,7 @@ def _unchanged(source: tuple | None, obstacles: Any) -> bool:
         return False
     i = 0
     for o in obstacles:
-        if objs[i] is not o or objs[i + 1] is not o._htm or objs[i + 2] is not o._half:
+        if objs[i] is not o or objs[i + 1] is not o.htm or objs[i + 2] != o.half.tobytes():
             return False
         i += 3
     return True
