@@ -23,8 +23,9 @@ from typing import Any, Sequence
 import numpy as np
 
 from .._lazy import LazyModule
-from .distance_rows import DistanceEngine, StepDistances, check_arguments
-from .engine_tables import STATE_FIELDS, EngineState
+from .engine import DistanceEngine
+from .step_rows import StepDistances
+from .engine_tables import STATE_FIELDS, EngineState, check_arguments
 
 kernels = LazyModule("uaibot_davinci.robots.kernels")
 

@@ -19,7 +19,9 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["EngineState", "EngineTables", "STATE_FIELDS"]
+from ..collision.types import BOX, CYLINDER
+
+__all__ = ["EngineState", "EngineTables", "STATE_FIELDS", "ball_radii", "check_arguments"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -114,3 +116,19 @@ class EngineTables:
         """N, the pool rows."""
         return int(self.state.kind.shape[0])
 
+
+def ball_radii(kind: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """(k,) radius of a ball about each primitive's centre that holds it (packed form)."""
+    box = np.sqrt((half * half).sum(axis=1))
+    cyl = np.sqrt(half[:, 0] ** 2 + half[:, 2] ** 2)
+    return np.where(kind == BOX, box, np.where(kind == CYLINDER, cyl, half[:, 0]))
+
+
+def check_arguments(check: Any, d_cand: np.ndarray, no_check: np.ndarray,
+                    cand_dsafe: np.ndarray) -> tuple:
+    """The row kernels' check arguments (d_ref, candidates' d_safe, slack) for ``check`` =
+    ``(d_ref, slack)``, or for none (no candidate has a target: ``no_check``, all inf)."""
+    if check is None:
+        return d_cand, no_check, 0.0
+    d_ref, slack = check
+    return d_ref, cand_dsafe, slack
