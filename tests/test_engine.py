@@ -191,3 +191,36 @@ def test_import_loads_neither_numba_nor_qpsolvers():
             "print(','.join(m for m in ('numba', 'qpsolvers', 'scipy') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == ""
+
+
+def test_a_batch_is_one_call_whose_rows_equal_single_calls_bit_for_bit(scene, rng):
+    """compute_dist* of Q (B, n) runs every configuration in one compiled call; each
+    configuration's rows are those of a single call at it, exactly (no warm start carried
+    from one configuration to the next), and the flat view agrees with the items."""
+    arm, other = scene.arm, scene.davinci.arms[2]
+    Q = scene.q_start + rng.normal(scale=0.1, size=(6, arm.n))
+    Q[3] = Q[2]                                           # a repeat: still measured cold
+    fields = ("dist", "jac", "point_robot", "point_obstacle", "normal", "link", "primitive",
+              "obstacle", "obstacle_link", "intersecting", "converged", "iterations", "gap",
+              "jac_other")
+    for fun in (lambda x: arm.compute_dist(scene.walls, x),
+                lambda x: arm.compute_dist(scene.walls, x, max_dist=0.3),
+                lambda x: arm.compute_dist_chest(scene.chest, x),
+                lambda x: arm.compute_dist_auto(x, max_dist=0.25),
+                lambda x: arm.compute_dist_arm(other, x, other.q0)):
+        batch = fun(Q)
+        assert len(batch) == len(Q) and batch.offsets.shape == (len(Q) + 1,)
+        singles = [fun(q) for q in Q]
+        for b, one in enumerate(singles):
+            for f in fields:
+                x, y = getattr(one, f), getattr(batch[b], f)
+                assert (x is None and y is None) or np.array_equal(x, y), (f, b)
+        assert batch[-1].dist.tolist() == singles[-1].dist.tolist()
+        np.testing.assert_array_equal(batch.min_dist, [one.min_dist for one in singles])
+        np.testing.assert_array_equal(batch.rows.dist, np.concatenate([o.dist for o in singles]))
+        np.testing.assert_array_equal(np.bincount(batch.config, minlength=len(Q)),
+                                      [len(o) for o in singles])
+    empty = arm.compute_dist([], Q)
+    assert len(empty) == len(Q) and len(empty.rows) == 0 and np.all(empty.min_dist == np.inf)
+    with pytest.raises(IndexError):
+        empty[len(Q)]

@@ -20,7 +20,7 @@ from ..collision.options import DEFAULT_MAX_ITER, DEFAULT_TOL, check_options
 from .engine_tables import STATE_FIELDS, EngineState, EngineTables, ball_radii, check_arguments
 from .families import (OtherArm, PairFamily, SelfPairs, StaticObstacles, as_obstacle_arrays,
                        check_arm, moving_obstacles)
-from .step_rows import DistanceRows, StepDistances, family_rows_of
+from .step_rows import DistanceRows, DistanceRowsBatch, StepDistances, family_rows_of
 
 #: the compiled kernels, imported on first use (numba loads then)
 kernels = LazyModule("uaibot_davinci.robots.kernels")
@@ -542,6 +542,34 @@ class DistanceEngine:
         mapping."""
         fout, iout, _, k, _, _, _ = self._run(F, None, None)
         return family_rows_of(self, fout[:k], iout[:k], 0)
+
+    def batch_rows(self, Q: np.ndarray) -> DistanceRowsBatch:
+        """The rows of this engine's first family at every configuration Q (B, n), already
+        checked, each as if alone (no warm start from one to the next: the rows
+        :meth:`family_rows` gives at the arm's frames at Q[b], bit for bit), the other arms
+        where :meth:`set_others` put them, in one compiled call."""
+        ka = self._ka
+        theta, d, ca, sa, a, _, base = ka.dh
+        Q = np.ascontiguousarray(Q, dtype=np.float64)
+        B, P = Q.shape[0], self._ca.shape[0]
+        fout = np.empty((B * P, self._width))
+        iout = np.empty((B * P, kernels.ICOL_LABELS + 4), dtype=np.int64)
+        nf = len(self.families)
+        counts = np.empty(B, dtype=np.int64)
+        C, bu, bl, sense = self._no_qp
+        R = kernels.distance_rows_batch(
+            theta, d, ca, sa, a, base, Q, self._ca, self._cb, self._mu2, self._fam,
+            self._self_link, self._other, self._other_link, self._labels, self._body,
+            self._body_lo, self._body_hi, self._grp_start, self._grp_a, self._grp_b,
+            self._grp_mu2, ka.link, ka.local, self._kind, self._half, self._rot, self._pos,
+            self._lo, self._hi, ka.revolute, self._F_others, self._rev_others,
+            self._warm_last, self._warm_next, self._warm_ran, self.tol, self.max_iter, fout,
+            iout, np.empty((B, nf), dtype=np.int64), np.empty((B, nf)), self._rows_off,
+            self._fam_gain, self._fam_dsafe, self._fam_vrec, C, bu, bl, sense, np.empty(P),
+            self._no_check, counts)
+        offsets = np.zeros(B + 1, dtype=np.int64)
+        np.cumsum(counts, out=offsets[1:])
+        return DistanceRowsBatch(family_rows_of(self, fout[:R], iout[:R], 0), offsets)
 
     def _other_qs(self, q_others: Any) -> list[np.ndarray]:
         fams = [f for f, _ in self._other_slots]

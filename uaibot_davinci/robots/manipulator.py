@@ -21,6 +21,7 @@ from .exclusions import check_static_ranges, static_exclusions
 from ..validation import as_mu
 from .distance_rows import (DistanceEngine, DistanceRows, OtherArm, SelfPairs, StaticObstacles,
                             as_obstacle_arrays)
+from .step_rows import DistanceRowsBatch
 from .mesh import MeshRef
 
 __all__ = ["MeshRef", "Coupling", "LinkGeometry", "Manipulator", "RigidBody", "JOINT_ROLES"]
@@ -279,40 +280,38 @@ class Manipulator(DHChain):
         return eng
 
     def _rows(self, make: Any, key: tuple, q: Any, q_other: Any = None,
-              other: "Manipulator | None" = None) -> DistanceRows | list[DistanceRows]:
-        """Rows of the engine's one family at q (n,), or a list of them for a batch (B, n)."""
+              other: "Manipulator | None" = None) -> DistanceRows | DistanceRowsBatch:
+        """Rows of the engine's one family at q (n,), or of a batch (B, n) in one compiled
+        call (a :class:`~.step_rows.DistanceRowsBatch`)."""
         q = self.check_q(q)
         eng = self._engine(key, make)
-        if q.ndim == 1:
-            eng.reset_warm_start()
-            if other is not None:
-                eng.set_others([q_other])
-            return eng.family_rows(self.frames(q))
-        out = []
-        F = self.frames(q)
         if other is not None:
             eng.set_others([q_other])
-        for b in range(q.shape[0]):        # each q as if alone: the same rows as one call
+        if q.ndim == 1:
             eng.reset_warm_start()
-            out.append(eng.family_rows(F[b]))
-        return out
+            return eng.family_rows(self.frames(q))
+        return eng.batch_rows(q)        # each q as if alone: the same rows as one call
 
     def compute_dist(self, obstacles: Any, q: Any, max_dist: float = np.inf,
                      tol: float = DEFAULT_TOL, max_iter: int = DEFAULT_MAX_ITER
-                     ) -> DistanceRows | list[DistanceRows]:
+                     ) -> DistanceRows | DistanceRowsBatch:
         """Distance rows between the arm at q and static ``obstacles`` (primitives, a
         RigidBody, packed arrays or a sequence; None or [] give no rows): only pairs whose
         AABB distance is below ``max_dist`` (m) get a row.
 
-        q (n,) gives a :class:`~.distance_rows.DistanceRows` (fields dist, jac,
-        point_robot, ...); a batch Q (B, n) gives a list of B of them. Calls in a loop reuse
-        one engine (obstacles that moved since the last call are re-placed, not rebuilt).
+        q (n,) gives a :class:`~.step_rows.DistanceRows` (fields dist (k,), jac (k, n),
+        point_robot (k, 3), ...); a batch Q (B, n) gives a
+        :class:`~.step_rows.DistanceRowsBatch`, measured in one compiled call: a sequence of
+        B DistanceRows (``batch[b]``: the rows a call at Q[b] gives, bit for bit), and the same
+        rows flat (``batch.rows``, ``batch.offsets`` (B + 1,), ``batch.min_dist`` (B,)). Calls
+        in a loop reuse one engine (obstacles that moved since the last call are re-placed,
+        not rebuilt).
         """
         max_dist = as_mu(max_dist, "max_dist")
         return self._static_rows("external", obstacles, (), q, max_dist, tol, max_iter)
 
     def _static_rows(self, name: str, obstacles: Any, exclude: tuple, q: Any, max_dist: float,
-                     tol: float, max_iter: int) -> DistanceRows | list[DistanceRows]:
+                     tol: float, max_iter: int) -> DistanceRows | DistanceRowsBatch:
         """compute_dist / compute_dist_chest: one cached engine per obstacle layout."""
         last = self._last_static.get(name)
         if last is not None and last[0] is obstacles and last[1] == (max_dist, tol, max_iter) \
@@ -342,7 +341,7 @@ class Manipulator(DHChain):
 
     def compute_dist_chest(self, chest: RigidBody, q: Any, max_dist: float = np.inf,
                            tol: float = DEFAULT_TOL, max_iter: int = DEFAULT_MAX_ITER
-                           ) -> DistanceRows | list[DistanceRows]:
+                           ) -> DistanceRows | DistanceRowsBatch:
         """Distance rows against the chest, leaving out the model's ``chest_excluded`` pairs
         (q (n,) or a batch (B, n), as :meth:`compute_dist`)."""
         if not isinstance(chest, RigidBody):
@@ -355,7 +354,7 @@ class Manipulator(DHChain):
     def compute_dist_auto(self, q: Any, max_dist: float = np.inf,
                           min_link_gap: int = 2, exclude_pairs: Iterable[tuple[int, int]] = (),
                           tol: float = DEFAULT_TOL, max_iter: int = DEFAULT_MAX_ITER
-                          ) -> DistanceRows | list[DistanceRows]:
+                          ) -> DistanceRows | DistanceRowsBatch:
         """Self-collision rows: links i and j >= i + ``min_link_gap``, minus the model's
         ``self_excluded_pairs`` and ``exclude_pairs``; rows carry both links' Jacobians."""
         max_dist = as_mu(max_dist, "max_dist")
@@ -367,7 +366,7 @@ class Manipulator(DHChain):
     def compute_dist_arm(self, other: "Manipulator", q: Any, q_other: Any,
                          max_dist: float = np.inf, tol: float = DEFAULT_TOL,
                          max_iter: int = DEFAULT_MAX_ITER, exclude: Iterable[tuple] = ()
-                         ) -> DistanceRows | list[DistanceRows]:
+                         ) -> DistanceRows | DistanceRowsBatch:
         """Rows between this arm at q and ``other`` at q_other (n_other,); ``jac_other`` holds
         the other arm's block d(dist)/dq_other. ``exclude``: (link, primitive or None, other
         link, primitive or None) pairs left out (e.g. ``cart.arm_pairs_excluded``, the pairs

@@ -4,8 +4,8 @@ every family of one step (:class:`StepDistances`, built lazily from the kernel's
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, fields
 from itertools import accumulate
 from typing import Any, Iterator
 
@@ -17,7 +17,7 @@ from .families import OtherArm
 #: the compiled kernels' column layout (``robots.kernels.bounds``), imported on first use
 kernels = LazyModule("uaibot_davinci.robots.kernels")
 
-__all__ = ["DistanceRows", "StepDistances", "family_rows_of"]
+__all__ = ["DistanceRows", "DistanceRowsBatch", "StepDistances", "family_rows_of"]
 
 
 @dataclass(slots=True)
@@ -76,6 +76,62 @@ class DistanceRows:
         return (f"DistanceRows({len(self)} pairs, min_dist={self.min_dist:.4g} m: link "
                 f"{int(self.link[k])} primitive {int(self.primitive[k])} - {other}; "
                 f"{int(np.count_nonzero(self.intersecting))} intersecting)")
+
+
+_ROW_FIELDS = tuple(f.name for f in fields(DistanceRows))
+
+
+class DistanceRowsBatch(Sequence):
+    """The rows of B configurations, measured in one call (``compute_dist`` of a batch).
+
+    A sequence of B :class:`DistanceRows` (``batch[b]``: configuration b's rows, views of
+    the flat arrays, built when asked for), and the same rows flat: ``rows`` is one
+    :class:`DistanceRows` of all R rows, configuration after configuration, ``config`` (R,)
+    the configuration of each row and ``offsets`` (B + 1,) where each configuration's rows
+    start (configuration b: rows ``offsets[b] .. offsets[b + 1]``). ``min_dist`` (B,): each
+    configuration's closest distance (inf when none of its pairs survived pruning).
+    """
+
+    __slots__ = ("rows", "offsets", "_bounds", "_columns")
+
+    def __init__(self, rows: DistanceRows, offsets: np.ndarray) -> None:
+        self.rows = rows
+        self.offsets = offsets
+        self._bounds = offsets.tolist()
+        self._columns = [getattr(rows, f) for f in _ROW_FIELDS]
+
+    def __len__(self) -> int:
+        return len(self._bounds) - 1
+
+    def __getitem__(self, b: Any) -> Any:
+        if isinstance(b, slice):
+            return [self[i] for i in range(*b.indices(len(self)))]
+        B = len(self)
+        if isinstance(b, (bool, np.bool_)) or not isinstance(b, (int, np.integer)):
+            raise TypeError(f"a batch is indexed by configuration (an int), got "
+                            f"{type(b).__name__}")
+        if not -B <= b < B:
+            raise IndexError(f"configuration {b} of a batch of {B}")
+        b = int(b) % B
+        s = slice(self._bounds[b], self._bounds[b + 1])
+        return DistanceRows(*[None if v is None else v[s] for v in self._columns])
+
+    @property
+    def config(self) -> np.ndarray:
+        """(R,) which configuration each row of :attr:`rows` belongs to."""
+        return np.repeat(np.arange(len(self)), np.diff(self.offsets))
+
+    @property
+    def min_dist(self) -> np.ndarray:
+        """(B,) each configuration's smallest distance (inf when it has no row)."""
+        out = np.full(len(self), np.inf)
+        has = np.diff(self.offsets) > 0
+        if has.any():
+            out[has] = np.minimum.reduceat(self.rows.dist, self.offsets[:-1][has])
+        return out
+
+    def __repr__(self) -> str:
+        return f"DistanceRowsBatch({len(self)} configurations, {len(self.rows)} rows)"
 
 
 _NO_CANDIDATES = np.zeros(0)

@@ -13,7 +13,7 @@ distance engine and the controllers check their input and call these; every name
 re-exported here (``robots.kernels.<name>``).
 """
 
-from .batch import measure_candidate, min_distance_batch
+from .batch import distance_rows_batch, measure_candidate, min_distance_batch
 from .bounds import (COL_DIST, COL_GAP, COL_JAC, COL_NORMAL, COL_POINT_A, COL_POINT_B,
                      ICOL_CAND, ICOL_CONV, ICOL_INTER, ICOL_ITER, ICOL_LABELS, RECOVERY_BAND,
                      aabb_gap2, body_bounds, check_margin, check_target, check_targets,
@@ -26,7 +26,8 @@ from .motion import (SNAP, apart_bound, ball_radius, chain_motion, enough_bound,
 from .rows import distance_rows_step, frames_rows_step
 from .sweep import cart_sweep_margin, sweep_margin
 
-__all__ = ['measure_candidate', 'min_distance_batch', 'COL_DIST', 'COL_GAP', 'COL_JAC',
+__all__ = ['distance_rows_batch', 'measure_candidate', 'min_distance_batch', 'COL_DIST',
+           'COL_GAP', 'COL_JAC',
            'COL_NORMAL', 'COL_POINT_A', 'COL_POINT_B', 'ICOL_CAND', 'ICOL_CONV', 'ICOL_INTER',
            'ICOL_ITER', 'ICOL_LABELS', 'RECOVERY_BAND', 'aabb_gap2', 'body_bounds',
            'check_margin', 'check_target', 'check_targets', 'collision_bound',

@@ -1,5 +1,6 @@
 """Kernels over many configurations at once: the branch-and-bound minimum distance of a
-C-space map (:func:`min_distance_batch`)."""
+C-space map (:func:`min_distance_batch`), and an engine's rows at every configuration of a
+batch (:func:`distance_rows_batch`, ``Manipulator.compute_dist`` of a (B, n) batch)."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import numpy as np
 from ..._numba import njit
 from ...collision.kernels import pair_distance
 from .kinematics import dh_frames, place_one
+from .rows import distance_rows_step
 
 @njit(inline="always")
 def measure_candidate(c, K, prims, kind, half, rot, pos, o_kind, o_half, o_rot, o_pos, warm, has_warm,
@@ -105,3 +107,37 @@ def min_distance_batch(Q, theta, d, cos_alpha, sin_alpha, a, revolute, base, lin
                     last_best = c
         best[bq] = b
 
+
+
+@njit
+def distance_rows_batch(theta, d, cos_alpha, sin_alpha, a, base, Q, cand_a, cand_b, cand_mu2,
+                        cand_fam, cand_self_link, cand_other, cand_other_link, cand_labels,
+                        body, body_lo, body_hi, grp_start, grp_a, grp_b, grp_mu2, arm_link,
+                        arm_local, kind, half, rot, pos, lo, hi, revolute, F_others,
+                        rev_others, warm_last, warm_next, warm_ran, tol, max_iter, fout, iout,
+                        fam_count, fam_min, fam_rows, fam_gain, fam_dsafe, fam_vrec, C, bu, bl,
+                        sense, d_cand, no_check, counts):
+    """:func:`~.rows.distance_rows_step` at every configuration Q (B, n) in one call, each as
+    if alone (frames :func:`~.kinematics.dh_frames` of Q[b], no warm start: the rows a
+    single call at Q[b] gives, bit for bit). Configuration b's rows go to ``fout`` /
+    ``iout`` (at least B P rows) after those of the configurations before it; ``counts``
+    (B,) receives how many, ``fam_count``, ``fam_min`` (B, F) its rows and closest distance
+    per family. No collision rows are written (``fam_rows`` all False) and no check is made
+    (``no_check``: every candidate's d_safe inf). Returns the rows in all."""
+    n = revolute.shape[0]
+    F = np.empty((n + 1, 4, 4))
+    off = 0
+    for b in range(Q.shape[0]):
+        dh_frames(theta, d, cos_alpha, sin_alpha, a, revolute, base, Q[b], F)
+        for c in range(warm_ran.shape[0]):
+            warm_ran[c] = False
+        k, _, _, _ = distance_rows_step(
+            cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_other, cand_other_link,
+            cand_labels, body, body_lo, body_hi, grp_start, grp_a, grp_b, grp_mu2, arm_link,
+            arm_local, kind, half, rot, pos, lo, hi, F, revolute, F_others, rev_others,
+            warm_last, warm_next, warm_ran, tol, max_iter, fout[off:], iout[off:],
+            fam_count[b], fam_min[b], fam_rows, fam_gain, fam_dsafe, fam_vrec, C, bu, bl, sense,
+            d_cand, d_cand, no_check, 0.0)
+        counts[b] = k
+        off += k
+    return off
