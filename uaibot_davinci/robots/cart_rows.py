@@ -26,6 +26,7 @@ from .._lazy import LazyModule
 from .engine import DistanceEngine
 from .step_rows import StepDistances
 from .engine_tables import STATE_FIELDS, EngineState, check_arguments
+from .packing import Packed
 
 kernels = LazyModule("uaibot_davinci.robots.kernels")
 
@@ -86,8 +87,9 @@ class CartRows:
         self._arm_tables()
         self._pool_tables(tabs)
         self._candidate_tables(tabs)
-        self._share(tabs)
-        self._outputs_and_arguments(tabs)
+        self._outputs(tabs)
+        self._pack()
+        self._share()
 
     def _arm_tables(self) -> None:
         """The arms' DH and primitive tables, padded to the largest arm."""
@@ -124,8 +126,8 @@ class CartRows:
         sizes = [t.n_pool for t in tabs]
         self._pool_sizes = sizes
         self._pool_start = np.cumsum([0] + sizes[:-1]).astype(np.int64)
-        st = self._state = EngineState(*(np.concatenate([getattr(t.state, f) for t in tabs])
-                                         for f in STATE_FIELDS))
+        st = EngineState(*(np.concatenate([getattr(t.state, f) for t in tabs])
+                           for f in STATE_FIELDS))
         self._kind, self._half, self._rot, self._pos = st.kind, st.half, st.rot, st.pos
         self._lo, self._hi = st.lo, st.hi
         self._pool_v, self._pool_w, self._pool_acc = st.pool_v, st.pool_w, st.pool_acc
@@ -198,23 +200,34 @@ class CartRows:
                      "_self_link", "_other_arm", "_other_link", "_labels", "_other_prim"):
             setattr(self, name, np.ascontiguousarray(getattr(self, name), dtype=np.int32))
 
-    def _share(self, tabs: list) -> None:
-        """The engines keep reading and writing what the cart measures: each works on views
-        of the cart's pool, warm starts and family gains."""
+    def _share(self) -> None:
+        """The engines keep reading and writing what the cart measures: each works on its
+        block of the cart's pool, warm starts and family gains, in the cart's buffers."""
         for k, e in enumerate(self.engines):
-            p = slice(self._pool_start[k], self._pool_start[k] + self._pool_sizes[k])
-            c = slice(self._cand_start[k], self._cand_start[k + 1])
-            f = slice(self._fam_start[k], self._fam_start[k + 1])
-            views = {}
-            for name in STATE_FIELDS:
-                rows = (c if name.startswith("warm") else f if name.startswith("fam")
-                        else p)
-                views[name] = getattr(self._state, name)[rows]
-            e.share_state(EngineState(**views))
+            p = (int(self._pool_start[k]), self._pool_sizes[k])
+            c = (int(self._cand_start[k]), int(self._cand_start[k + 1] - self._cand_start[k]))
+            f = (int(self._fam_start[k]), int(self._fam_start[k + 1] - self._fam_start[k]))
+            rows = {name: c if name.startswith("warm") else f if name.startswith("fam") else p
+                    for name in STATE_FIELDS}
+            e.share_state(self._packed.buffers, self._packed.sub_layout(STATE_FIELDS, rows))
 
-    def _outputs_and_arguments(self, tabs: list) -> None:
-        """The kernel's outputs, and its arguments that stay the same arrays from call to
-        call, in its order."""
+    def _pack(self) -> None:
+        """Lay every table in a few buffers (``robots.packing``, slots ``tables.CART``: a
+        call hands numba five arrays for them, not sixty), the cart's arrays views of them."""
+        attr = {"cos_alpha": "_ca", "sin_alpha": "_sa", "copy_dst": None, "copy_src": None,
+                "copy_len": None}
+        copies = dict(zip(("copy_dst", "copy_src", "copy_len"), self._copy))
+        arrays = {name: copies[name] if name in copies else
+                  getattr(self, attr.get(name) or "_" + name) for name in kernels.CART}
+        packed = self._packed = Packed(kernels.CART, arrays)
+        for name in kernels.CART:
+            if name not in copies:
+                setattr(self, attr.get(name) or "_" + name, packed.view(name))
+        tf, t8, t4, tb = packed.buffers
+        self._bufs = (tf, t8, t4, tb, packed.layout)
+
+    def _outputs(self, tabs: list) -> None:
+        """The kernel's outputs, and how the result is cut per engine."""
         K = len(self.engines)
         self._width = max(t.width for t in tabs)
         self._counts = np.zeros(int(self._fam_start[-1]), dtype=np.int64)
@@ -226,19 +239,6 @@ class CartRows:
         self._sweep_worst = np.zeros(K)
         self._sweep_short = np.zeros(K, dtype=np.int64)
         self._last: CartStep | None = None
-        self._tables = (self._theta, self._d, self._ca, self._sa, self._a, self._rev,
-                        self._base)
-        self._pool = (self._n, self._link, self._local, self._m, self._pool_start, self._kind,
-                      self._half, self._rot, self._pos, self._lo, self._hi, *self._copy,
-                      self._body, self._body_lo, self._body_hi, self._grp_range,
-                      self._grp_start, self._grp_a, self._grp_b, self._grp_mu2,
-                      self._cand_start, self._cand_a, self._cand_b, self._mu2, self._fam,
-                      self._self_link, self._other_arm, self._other_link, self._labels,
-                      self._warm_last, self._warm_next, self._warm_ran, self.tol,
-                      self.max_iter)
-        self._families = (self._counts, self._mins, self._fam_rows, self._fam_gain,
-                          self._fam_dsafe, self._fam_vrec)
-        self._outputs = (self._measured, self._rows, self._worst, self._short)
         cs, fs = self._cand_start.tolist(), self._fam_start.tolist()
         #: per engine: its candidates' and families' ranges, its fout width, its frames
         self._slices = [(e, cs[k], cs[k + 1], fs[k], fs[k + 1], tabs[k].width,
@@ -299,17 +299,13 @@ class CartRows:
         d_ref, cand_dsafe, slack = check_arguments(check, d_cand, self._no_check,
                                                    self._cand_dsafe)
         if sweep is None:
-            kernels.cart_rows_step(*self._tables, Q, *self._pool, F, fout, iout,
-                                   *self._families, *rows, d_cand, d_ref, cand_dsafe, slack,
-                                   *self._outputs)
+            kernels.cart_rows_step(*self._bufs, F, fout, iout, *rows, d_cand, d_ref, cand_dsafe,
+                                   slack, self.tol, self.max_iter)
         else:
             dqs, path_slack, share = sweep
-            kernels.cart_rows_sweep_step(
-                *self._tables, Q, *self._pool, F, fout, iout, *self._families, *rows, d_cand,
-                d_ref, cand_dsafe, slack, *self._outputs, dqs, self._radius, self._pool_v,
-                self._pool_w, self._pool_acc, self._pool_reach, self._pool_radius,
-                float(share), self._other_prim, path_slack, self._row_of, self._sweep_worst,
-                self._sweep_short)
+            kernels.cart_rows_sweep_step(*self._bufs, F, fout, iout, *rows, d_cand, d_ref,
+                                         cand_dsafe, slack, self.tol, self.max_iter, dqs,
+                                         float(share), path_slack)
         counts, mins = self._counts.tolist(), self._mins.tolist()
         measured, written = self._measured.tolist(), self._rows.tolist()
         worst, short = self._worst.tolist(), self._short.tolist()
@@ -335,16 +331,9 @@ class CartRows:
         Q = np.zeros_like(self._q)
         for k, q in enumerate(step.qs):
             Q[k, :q.shape[0]] = q
-        kernels.cart_sweep_margin(
-            Q, dqs, self._n, self._d, self._a, self._rev, step.F, self._link, self._local,
-            self._m, self._radius, self._pool_start, self._kind, self._half, self._rot,
-            self._pos, self._pool_v, self._pool_w, self._pool_acc, self._pool_reach,
-            self._pool_radius, float(obstacle_share), self._cand_start, self._cand_a, self._cand_b,
-            self._self_link, self._other_arm, self._other_prim, self._mu2, self._cand_dsafe,
-            d_ref, slack, path_slack, step.d_cand, step.fout, step.iout, step.measured,
-            self._grp_range, self._grp_start, self._grp_a, self._grp_b, self._grp_mu2,
-            self._body_lo, self._body_hi, step is self._last, self._row_of,
-            self._sweep_worst, self._sweep_short)
+        kernels.cart_sweep(*self._bufs, Q, dqs, step.F, step.d_cand, step.fout, step.iout,
+                           step.measured, d_ref, self._cand_dsafe, slack, path_slack,
+                           float(obstacle_share), step is self._last)
         return self._sweep_worst.copy(), self._sweep_short.copy()
 
     def reset_warm_start(self) -> None:

@@ -18,6 +18,7 @@ from .._lazy import LazyModule
 from ..collision.moving import Motion, MovingObstacle
 from ..collision.options import DEFAULT_MAX_ITER, DEFAULT_TOL, check_options
 from .engine_tables import STATE_FIELDS, EngineState, EngineTables, ball_radii, check_arguments
+from .packing import DTYPES, Packed, views_of
 from .families import (OtherArm, PairFamily, SelfPairs, StaticObstacles, as_obstacle_arrays,
                        check_arm, moving_obstacles)
 from .step_rows import DistanceRows, DistanceRowsBatch, StepDistances, family_rows_of
@@ -243,6 +244,55 @@ class DistanceEngine:
         self._motions: list = []
         #: changes whenever an obstacle moves (a measurement from before is stale)
         self.pose_version = 0
+        self._pack()
+
+    def _pack(self) -> None:
+        """Lay the kernels' tables in a few buffers (``robots.packing``: a call hands numba
+        eight arrays and a layout, not fifty), and make the engine's arrays views of them."""
+        ka = self._ka
+        theta, d, ca, sa, a, rev, base = ka.dh
+        own = {"arm_local": ka.local, "theta": theta, "d": d, "cos_alpha": ca,
+               "sin_alpha": sa, "a": a, "base": base, "arm_link": ka.link, "revolute": rev,
+               "cand_a": self._ca, "cand_b": self._cb}
+        const = Packed(kernels.ENGINE_CONST, {
+            name: own[name] if name in own else getattr(self, "_" + name)
+            for name in kernels.ENGINE_CONST})
+        self._const = const
+        (self._mu2, self._grp_mu2, self._body_lo, self._body_hi, self._F_others, self._mins,
+         self._arm_radius, self._no_check, self._ca, self._cb, self._fam, self._self_link,
+         self._other, self._other_link, self._labels, self._body, self._grp_start,
+         self._grp_a, self._grp_b, self._counts, self._row_of, self._rev_others,
+         self._rows_off) = (const.view(name) for name in (
+             "mu2", "grp_mu2", "body_lo", "body_hi", "F_others", "mins", "arm_radius",
+             "no_check", "cand_a", "cand_b", "fam", "self_link", "other", "other_link",
+             "labels", "body", "grp_start", "grp_a", "grp_b", "counts", "row_of",
+             "rev_others", "rows_off"))
+        self._cand_dsafe = self._no_check
+        self._dh_seen = self.arm.kernel_dh
+        cf, ci, _, cb = const.buffers
+        self._cargs = (cf, ci, cb, const.layout)
+        state = Packed(kernels.ENGINE_STATE, {f: getattr(self, "_" + f) for f in STATE_FIELDS})
+        self._adopt(state.buffers, state.layout)
+
+    def _adopt(self, buffers: tuple, layout: np.ndarray) -> None:
+        """Read and write the state (``robots.kernels.tables.ENGINE_STATE``) in ``buffers``
+        (float64, int64, int32, bool) at ``layout`` (one row per state field)."""
+        own = [getattr(self, "_" + f) for f in STATE_FIELDS]
+        for name, view in zip(STATE_FIELDS, views_of(buffers, layout, own)):
+            setattr(self, "_" + name, view)
+        sf, si, _, sb = buffers
+        self._sargs = (sf, si, sb, np.ascontiguousarray(layout, dtype=np.int64))
+
+    def _refresh_dh(self) -> None:
+        """Copy the arm's DH tables and base again when they changed (``set_dh``, a new
+        ``htm``: compared by identity)."""
+        dh = self.arm.kernel_dh
+        if dh is self._dh_seen:
+            return
+        for name, v in zip(("theta", "d", "cos_alpha", "sin_alpha", "a", "revolute", "base"),
+                           dh):
+            self._const.view(name)[...] = v
+        self._dh_seen = dh
 
     def _state(self) -> EngineState:
         return EngineState(*(getattr(self, "_" + f) for f in STATE_FIELDS))
@@ -256,15 +306,15 @@ class DistanceEngine:
             self._grp_start, self._grp_a, self._grp_b, self._grp_mu2,
             tuple(self._other_slots), self._arm_radius, self._width)
 
-    def share_state(self, state: EngineState) -> None:
-        """Work from now on on ``state``'s arrays (same shapes and dtypes as
-        ``tables().state``, whose values they must hold: views of a cart's arrays, so that
-        what this engine resets or moves is what the cart measures)."""
-        if not isinstance(state, EngineState):
-            raise TypeError(f"state must be an EngineState, got {type(state).__name__}")
-        state.check_like(self._state(), "state")
-        for f in STATE_FIELDS:
-            setattr(self, "_" + f, getattr(state, f))
+    def share_state(self, buffers: tuple, layout: np.ndarray) -> None:
+        """Work from now on on the state in another's packed ``buffers`` (float64, int64,
+        int32, bool, as ``robots.packing.Packed.buffers``) at ``layout`` (one row per field
+        of :class:`~.engine_tables.EngineState`, as ``Packed.sub_layout`` gives it: each of
+        this engine's shape, holding its values): a cart's, so that what this engine resets
+        or moves is what the cart measures, and the cart's call is what it reads."""
+        if not (isinstance(buffers, tuple) and len(buffers) == len(DTYPES)):
+            raise TypeError("buffers must be a tuple of 4 arrays (float64, int64, int32, bool)")
+        self._adopt(buffers, layout)
 
     def update_static(self, family: "StaticObstacles", obstacles: Any) -> None:
         """Move or resize a static family's obstacles (same number of primitives, in the same
@@ -384,15 +434,10 @@ class DistanceEngine:
         other sides where that measurement put them). The moving obstacles make
         ``obstacle_share`` of their step (:meth:`set_motion`) along the path (negative: back
         in time)."""
-        ka = self._ka
-        theta, d, ca, sa, a, rev, base = ka.dh
         fout, iout = dist.kernel_outputs
-        return kernels.sweep_margin(
-            q, dq, d, a, rev, F, ka.link, ka.local, self._arm_radius, self._kind, self._half,
-            self._rot, self._pos, self._pool_v, self._pool_w, self._pool_acc, self._pool_reach,
-            self._pool_radius, float(obstacle_share), self._ca, self._cb, self._self_link,
-            self._mu2, self._cand_dsafe, d_ref, slack, path_slack, dist.d_cand, fout,
-            iout, len(fout), self._grp_start, self._row_of)
+        return kernels.engine_sweep(*self._cargs, *self._sargs, q, dq, F, fout, iout,
+                                    len(fout), dist.d_cand, d_ref, self._cand_dsafe, slack,
+                                    path_slack, float(obstacle_share))
 
     def reset_warm_start(self) -> None:
         """Forget the previous step's witness points."""
@@ -491,7 +536,7 @@ class DistanceEngine:
         """One compiled call (see :meth:`compute_frames`): (fout, iout, d_cand, rows
         measured, worst, short, sweep_short); with ``q`` the kernel first writes the frames at
         q into F, and with ``sweep`` (see :meth:`compute_q`) checks that path too."""
-        ka = self._ka
+        self._refresh_dh()
         P = self._ca.shape[0]
         fout = np.empty((P, self._width))
         iout = np.empty((P, kernels.ICOL_LABELS + 4), dtype=np.int64)
@@ -499,26 +544,17 @@ class DistanceEngine:
         d_cand = np.empty(P)
         d_ref, cand_dsafe, slack = check_arguments(check, d_cand, self._no_check,
                                                    self._cand_dsafe)
-        args = (self._ca, self._cb, self._mu2, self._fam, self._self_link, self._other,
-                self._other_link, self._labels, self._body, self._body_lo, self._body_hi,
-                self._grp_start, self._grp_a, self._grp_b, self._grp_mu2, ka.link, ka.local,
-                self._kind, self._half, self._rot, self._pos, self._lo, self._hi, F,
-                ka.revolute, self._F_others,
-                self._rev_others, self._warm_last, self._warm_next, self._warm_ran, self.tol,
-                self.max_iter, fout, iout, self._counts, self._mins,
-                self._fam_rows if qp is not None else self._rows_off, self._fam_gain,
-                self._fam_dsafe, self._fam_vrec, C, bu, bl, sense, d_cand,
-                d_ref, cand_dsafe, slack)
         sweep_short = -1
         if q is None:
-            k, self.n_rows_written, worst, short = kernels.distance_rows_step(*args)
+            k, self.n_rows_written, worst, short = kernels.distance_rows_step(
+                *self._cargs, *self._sargs, F, fout, iout, qp is not None, C, bu, bl, sense,
+                d_cand, d_ref, cand_dsafe, slack, self.tol, self.max_iter)
         else:
-            theta, d, ca, sa, a, _, base = ka.dh
             dq, path_slack, share = (self._no_sweep, 0.0, 0.0) if sweep is None else sweep
             k, self.n_rows_written, worst, short, _, sweep_short = kernels.frames_rows_step(
-                theta, d, ca, sa, a, base, q, *args, dq, self._arm_radius, self._pool_v,
-                self._pool_w, self._pool_acc, self._pool_reach, self._pool_radius,
-                float(share), path_slack, self._row_of)
+                *self._cargs, *self._sargs, q, F, fout, iout, qp is not None, C, bu, bl, sense,
+                d_cand, d_ref, cand_dsafe, slack, self.tol, self.max_iter, dq, float(share),
+                path_slack)
             if sweep is None:
                 sweep_short = -1
         return fout, iout, d_cand, k, worst, short, sweep_short
@@ -548,8 +584,7 @@ class DistanceEngine:
         checked, each as if alone (no warm start from one to the next: the rows
         :meth:`family_rows` gives at the arm's frames at Q[b], bit for bit), the other arms
         where :meth:`set_others` put them, in one compiled call."""
-        ka = self._ka
-        theta, d, ca, sa, a, _, base = ka.dh
+        self._refresh_dh()
         Q = np.ascontiguousarray(Q, dtype=np.float64)
         B, P = Q.shape[0], self._ca.shape[0]
         fout = np.empty((B * P, self._width))
@@ -558,15 +593,8 @@ class DistanceEngine:
         counts = np.empty(B, dtype=np.int64)
         C, bu, bl, sense = self._no_qp
         R = kernels.distance_rows_batch(
-            theta, d, ca, sa, a, base, Q, self._ca, self._cb, self._mu2, self._fam,
-            self._self_link, self._other, self._other_link, self._labels, self._body,
-            self._body_lo, self._body_hi, self._grp_start, self._grp_a, self._grp_b,
-            self._grp_mu2, ka.link, ka.local, self._kind, self._half, self._rot, self._pos,
-            self._lo, self._hi, ka.revolute, self._F_others, self._rev_others,
-            self._warm_last, self._warm_next, self._warm_ran, self.tol, self.max_iter, fout,
-            iout, np.empty((B, nf), dtype=np.int64), np.empty((B, nf)), self._rows_off,
-            self._fam_gain, self._fam_dsafe, self._fam_vrec, C, bu, bl, sense, np.empty(P),
-            self._no_check, counts)
+            *self._cargs, *self._sargs, Q, fout, iout, np.empty((B, nf), dtype=np.int64),
+            np.empty((B, nf)), counts, C, bu, bl, sense, np.empty(P), self.tol, self.max_iter)
         offsets = np.zeros(B + 1, dtype=np.int64)
         np.cumsum(counts, out=offsets[1:])
         return DistanceRowsBatch(family_rows_of(self, fout[:R], iout[:R], 0), offsets)

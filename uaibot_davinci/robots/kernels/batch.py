@@ -11,7 +11,9 @@ import numpy as np
 from ..._numba import njit
 from ...collision.kernels import pair_distance
 from .kinematics import dh_frames, place_one
-from .rows import distance_rows_step
+from .rows import (EC_A, EC_BASE, EC_COS_ALPHA, EC_COUNTS, EC_D, EC_MINS, EC_NO_CHECK,
+                   EC_REVOLUTE, EC_SIN_ALPHA, EC_THETA, ES_WARM_RAN, distance_rows_step)
+from .tables import v1, v2
 
 @njit(inline="always")
 def measure_candidate(c, K, prims, kind, half, rot, pos, o_kind, o_half, o_rot, o_pos, warm, has_warm,
@@ -42,7 +44,8 @@ def min_distance_batch(Q, theta, d, cos_alpha, sin_alpha, a, revolute, base, lin
     distance, so the exact (alternating projections) distance is computed only for pairs
     whose bound is below the best distance so far, starting from the pair that was closest
     in the previous configuration (or the one with the smallest bound); every pair whose
-    AABBs overlap is measured (its signed distance can be negative). A pair is warm-started from its witness point in the previous configuration (the
+    AABBs overlap is measured (its signed distance can be negative). A pair is warm-started
+    from its witness point in the previous configuration (the
     grid moves little from cell to cell). ``exact`` (1,) counts the exact distances.
     """
     B = Q.shape[0]
@@ -110,20 +113,23 @@ def min_distance_batch(Q, theta, d, cos_alpha, sin_alpha, a, revolute, base, lin
 
 
 @njit
-def distance_rows_batch(theta, d, cos_alpha, sin_alpha, a, base, Q, cand_a, cand_b, cand_mu2,
-                        cand_fam, cand_self_link, cand_other, cand_other_link, cand_labels,
-                        body, body_lo, body_hi, grp_start, grp_a, grp_b, grp_mu2, arm_link,
-                        arm_local, kind, half, rot, pos, lo, hi, revolute, F_others,
-                        rev_others, warm_last, warm_next, warm_ran, tol, max_iter, fout, iout,
-                        fam_count, fam_min, fam_rows, fam_gain, fam_dsafe, fam_vrec, C, bu, bl,
-                        sense, d_cand, no_check, counts):
-    """:func:`~.rows.distance_rows_step` at every configuration Q (B, n) in one call, each as
-    if alone (frames :func:`~.kinematics.dh_frames` of Q[b], no warm start: the rows a
-    single call at Q[b] gives, bit for bit). Configuration b's rows go to ``fout`` /
-    ``iout`` (at least B P rows) after those of the configurations before it; ``counts``
-    (B,) receives how many, ``fam_count``, ``fam_min`` (B, F) its rows and closest distance
-    per family. No collision rows are written (``fam_rows`` all False) and no check is made
-    (``no_check``: every candidate's d_safe inf). Returns the rows in all."""
+def distance_rows_batch(cf, ci, cb, clay, sf, si, sb, slay, Q, fout, iout, fam_count, fam_min,
+                        counts, C, bu, bl, sense, d_cand, tol, max_iter):
+    """:func:`~.rows.distance_rows_step` of an engine (its packed tables, as there) at every
+    configuration Q (B, n) in one call, each as if alone (frames
+    :func:`~.kinematics.dh_frames` of Q[b], no warm start: the rows a single call at Q[b]
+    gives, bit for bit). Configuration b's rows go to ``fout`` / ``iout`` (at least B P
+    rows) after those of the configurations before it; ``counts`` (B,) receives how many,
+    ``fam_count``, ``fam_min`` (B, F) its rows and closest distance per family. No collision
+    rows are written and no check is made (every candidate's d_safe inf). Returns the rows
+    in all."""
+    revolute = v1(cb, clay, EC_REVOLUTE)
+    theta, d, a = v1(cf, clay, EC_THETA), v1(cf, clay, EC_D), v1(cf, clay, EC_A)
+    cos_alpha, sin_alpha = v1(cf, clay, EC_COS_ALPHA), v1(cf, clay, EC_SIN_ALPHA)
+    base = v2(cf, clay, EC_BASE)
+    warm_ran = v1(sb, slay, ES_WARM_RAN)
+    counts_e, mins_e = v1(ci, clay, EC_COUNTS), v1(cf, clay, EC_MINS)
+    no_check = v1(cf, clay, EC_NO_CHECK)
     n = revolute.shape[0]
     F = np.empty((n + 1, 4, 4))
     off = 0
@@ -131,13 +137,12 @@ def distance_rows_batch(theta, d, cos_alpha, sin_alpha, a, base, Q, cand_a, cand
         dh_frames(theta, d, cos_alpha, sin_alpha, a, revolute, base, Q[b], F)
         for c in range(warm_ran.shape[0]):
             warm_ran[c] = False
-        k, _, _, _ = distance_rows_step(
-            cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_other, cand_other_link,
-            cand_labels, body, body_lo, body_hi, grp_start, grp_a, grp_b, grp_mu2, arm_link,
-            arm_local, kind, half, rot, pos, lo, hi, F, revolute, F_others, rev_others,
-            warm_last, warm_next, warm_ran, tol, max_iter, fout[off:], iout[off:],
-            fam_count[b], fam_min[b], fam_rows, fam_gain, fam_dsafe, fam_vrec, C, bu, bl, sense,
-            d_cand, d_cand, no_check, 0.0)
+        k, _, _, _ = distance_rows_step(cf, ci, cb, clay, sf, si, sb, slay, F, fout[off:],
+                                        iout[off:], False, C, bu, bl, sense, d_cand, d_cand,
+                                        no_check, 0.0, tol, max_iter)
+        for f in range(counts_e.shape[0]):
+            fam_count[b, f] = counts_e[f]
+            fam_min[b, f] = mins_e[f]
         counts[b] = k
         off += k
     return off

@@ -2,8 +2,9 @@
 the path check after it (:func:`cart_rows_sweep_step`).
 
 :func:`cart_rows_step` is :func:`~.rows.distance_rows_step` of K arms at once (a cart),
-each with its own engine, in one call: every arm's frames and primitives once, each engine's candidates, and the
-collision rows of all arms in one stacked block with both arms' columns.
+each with its own engine, in one call: every arm's frames and primitives once, each
+engine's candidates, and the collision rows of all arms in one stacked block with both
+arms' columns.
 
 Per arm k (arrays padded to the largest arm): DH tables ``theta`` ... ``revolute``
 (K, n_max), ``base`` (K, 4, 4), configuration ``q`` (K, n_max) of ``n_joints[k]``
@@ -37,14 +38,86 @@ from .bounds import (COL_DIST, COL_GAP, COL_JAC, COL_NORMAL, COL_POINT_A, COL_PO
                      check_margin, collision_bound, prune_group)
 from .kinematics import add_normal_row, dh_frames, place_primitives
 from .sweep import cart_sweep_margin
+from .tables import CART, slot, v1, v2, v3, v4
+
+#: slot numbers of a cart's packed tables (``tables.CART``)
+C_THETA = slot(CART, 'theta')
+C_D = slot(CART, 'd')
+C_COS_ALPHA = slot(CART, 'cos_alpha')
+C_SIN_ALPHA = slot(CART, 'sin_alpha')
+C_A = slot(CART, 'a')
+C_BASE = slot(CART, 'base')
+C_LOCAL = slot(CART, 'local')
+C_Q = slot(CART, 'q')
+C_HALF = slot(CART, 'half')
+C_ROT = slot(CART, 'rot')
+C_POS = slot(CART, 'pos')
+C_LO = slot(CART, 'lo')
+C_HI = slot(CART, 'hi')
+C_BODY_LO = slot(CART, 'body_lo')
+C_BODY_HI = slot(CART, 'body_hi')
+C_GRP_MU2 = slot(CART, 'grp_mu2')
+C_MU2 = slot(CART, 'mu2')
+C_WARM_LAST = slot(CART, 'warm_last')
+C_WARM_NEXT = slot(CART, 'warm_next')
+C_FAM_GAIN = slot(CART, 'fam_gain')
+C_FAM_DSAFE = slot(CART, 'fam_dsafe')
+C_FAM_VREC = slot(CART, 'fam_vrec')
+C_MINS = slot(CART, 'mins')
+C_WORST = slot(CART, 'worst')
+C_RADIUS = slot(CART, 'radius')
+C_POOL_V = slot(CART, 'pool_v')
+C_POOL_W = slot(CART, 'pool_w')
+C_POOL_ACC = slot(CART, 'pool_acc')
+C_POOL_REACH = slot(CART, 'pool_reach')
+C_POOL_RADIUS = slot(CART, 'pool_radius')
+C_SWEEP_WORST = slot(CART, 'sweep_worst')
+C_N = slot(CART, 'n')
+C_LINK = slot(CART, 'link')
+C_M = slot(CART, 'm')
+C_POOL_START = slot(CART, 'pool_start')
+C_COPY_DST = slot(CART, 'copy_dst')
+C_COPY_SRC = slot(CART, 'copy_src')
+C_COPY_LEN = slot(CART, 'copy_len')
+C_GRP_RANGE = slot(CART, 'grp_range')
+C_CAND_START = slot(CART, 'cand_start')
+C_KIND = slot(CART, 'kind')
+C_COUNTS = slot(CART, 'counts')
+C_MEASURED = slot(CART, 'measured')
+C_ROWS = slot(CART, 'rows')
+C_SHORT = slot(CART, 'short')
+C_SWEEP_SHORT = slot(CART, 'sweep_short')
+C_ROW_OF = slot(CART, 'row_of')
+C_BODY = slot(CART, 'body')
+C_GRP_START = slot(CART, 'grp_start')
+C_GRP_A = slot(CART, 'grp_a')
+C_GRP_B = slot(CART, 'grp_b')
+C_CAND_A = slot(CART, 'cand_a')
+C_CAND_B = slot(CART, 'cand_b')
+C_FAM = slot(CART, 'fam')
+C_SELF_LINK = slot(CART, 'self_link')
+C_OTHER_ARM = slot(CART, 'other_arm')
+C_OTHER_LINK = slot(CART, 'other_link')
+C_LABELS = slot(CART, 'labels')
+C_OTHER_PRIM = slot(CART, 'other_prim')
+C_REV = slot(CART, 'rev')
+C_WARM_RAN = slot(CART, 'warm_ran')
+C_FAM_ROWS = slot(CART, 'fam_rows')
 
 @njit
-def place_cart(theta, d, cos_alpha, sin_alpha, a, revolute, base, q, n_joints, arm_link,
-               arm_local, n_prims, pool_start, kind, half, rot, pos, lo, hi, copy_dst,
-               copy_src, copy_len, F):
+def place_cart(tf, i8, i4, tb, lay, F):
     """Every arm's frames (into F) and primitives (into its engine's pool rows) once, then
     the copies of them that other engines' pools hold (``copy_src`` -> ``copy_dst``,
     ``copy_len`` rows each): see :func:`cart_rows_step`."""
+    theta, d, a = v2(tf, lay, C_THETA), v2(tf, lay, C_D), v2(tf, lay, C_A)
+    cos_alpha, sin_alpha = v2(tf, lay, C_COS_ALPHA), v2(tf, lay, C_SIN_ALPHA)
+    revolute, base, q = v2(tb, lay, C_REV), v3(tf, lay, C_BASE), v2(tf, lay, C_Q)
+    n_joints, arm_link, n_prims = v1(i8, lay, C_N), v2(i8, lay, C_LINK), v1(i8, lay, C_M)
+    arm_local, pool_start = v4(tf, lay, C_LOCAL), v1(i8, lay, C_POOL_START)
+    kind, half, rot = v1(i8, lay, C_KIND), v2(tf, lay, C_HALF), v3(tf, lay, C_ROT)
+    pos, lo, hi = v2(tf, lay, C_POS), v2(tf, lay, C_LO), v2(tf, lay, C_HI)
+    copy_dst, copy_src = v1(i8, lay, C_COPY_DST), v1(i8, lay, C_COPY_SRC)
+    copy_len = v1(i8, lay, C_COPY_LEN)
     for k in range(n_joints.shape[0]):
         nk = n_joints[k]
         p0 = pool_start[k]
@@ -65,26 +138,37 @@ def place_cart(theta, d, cos_alpha, sin_alpha, a, revolute, base, q, n_joints, a
 
 
 @njit
-def cart_rows_step(theta, d, cos_alpha, sin_alpha, a, revolute, base, q, n_joints, arm_link,
-                   arm_local, n_prims, pool_start, kind, half, rot, pos, lo, hi, copy_dst,
-                   copy_src, copy_len, body, body_lo, body_hi, grp_range, grp_start, grp_a,
-                   grp_b, grp_mu2, cand_start, cand_a, cand_b, cand_mu2, cand_fam,
-                   cand_self_link, cand_other_arm, cand_other_link, cand_labels, warm_last,
-                   warm_next, warm_ran, tol, max_iter, F, fout, iout, fam_count, fam_min,
-                   fam_rows, fam_gain, fam_dsafe, fam_vrec, C, C_other, row_arm, row_other,
-                   row_key, bu, bl, sense, d_cand, d_ref, cand_dsafe, slack, measured, rows,
-                   worst, short):
-    """:func:`~.rows.distance_rows_step` of K arms at once (a cart), each with its own
-    engine: the arguments and outputs are described in this module's docstring."""
-    K = n_joints.shape[0]
-    place_cart(theta, d, cos_alpha, sin_alpha, a, revolute, base, q, n_joints, arm_link,
-               arm_local, n_prims, pool_start, kind, half, rot, pos, lo, hi, copy_dst,
-               copy_src, copy_len, F)
+def cart_rows_step(tf, i8, i4, tb, lay, F, fout, iout, C, C_other, row_arm, row_other, row_key,
+                   bu, bl, sense, d_cand, d_ref, cand_dsafe, slack, tol, max_iter):
+    """:func:`~.rows.distance_rows_step` of K arms at once (this module's docstring; its
+    tables packed: float64, int64, int32, bool buffers and the layout of ``tables.CART``)."""
+    n_joints, pool_start, cand_start = (v1(i8, lay, C_N), v1(i8, lay, C_POOL_START),
+                                        v1(i8, lay, C_CAND_START))
+    revolute, arm_link, grp_range = v2(tb, lay, C_REV), v2(i8, lay, C_LINK), v1(i8, lay,
+                                                                               C_GRP_RANGE)
+    kind, half, rot = v1(i8, lay, C_KIND), v2(tf, lay, C_HALF), v3(tf, lay, C_ROT)
+    pos, lo, hi = v2(tf, lay, C_POS), v2(tf, lay, C_LO), v2(tf, lay, C_HI)
+    body, body_lo, body_hi = v1(i4, lay, C_BODY), v2(tf, lay, C_BODY_LO), v2(tf, lay, C_BODY_HI)
+    grp_start, grp_a, grp_b = v1(i4, lay, C_GRP_START), v1(i4, lay, C_GRP_A), v1(i4, lay,
+                                                                                 C_GRP_B)
+    grp_mu2, cand_a, cand_b = v1(tf, lay, C_GRP_MU2), v1(i4, lay, C_CAND_A), v1(i4, lay,
+                                                                              C_CAND_B)
+    cand_mu2, cand_fam = v1(tf, lay, C_MU2), v1(i4, lay, C_FAM)
+    cand_self_link, cand_other_arm = v1(i4, lay, C_SELF_LINK), v1(i4, lay, C_OTHER_ARM)
+    cand_other_link, cand_labels = v1(i4, lay, C_OTHER_LINK), v2(i4, lay, C_LABELS)
+    warm_last, warm_next = v2(tf, lay, C_WARM_LAST), v2(tf, lay, C_WARM_NEXT)
+    warm_ran, fam_rows = v1(tb, lay, C_WARM_RAN), v1(tb, lay, C_FAM_ROWS)
+    fam_count, fam_min = v1(i8, lay, C_COUNTS), v1(tf, lay, C_MINS)
+    fam_gain, fam_dsafe, fam_vrec = (v1(tf, lay, C_FAM_GAIN), v1(tf, lay, C_FAM_DSAFE),
+                                     v2(tf, lay, C_FAM_VREC))
+    measured, rows, worst, short = (v1(i8, lay, C_MEASURED), v1(i8, lay, C_ROWS),
+                                    v1(tf, lay, C_WORST), v1(i8, lay, C_SHORT))
+    place_cart(tf, i8, i4, tb, lay, F)
     body_bounds(lo, hi, body, 0, body.shape[0], body_lo, body_hi, 0, body_lo.shape[0])
     fam_count[:] = 0
     fam_min[:] = np.inf
     nr = 0
-    for k in range(K):
+    for k in range(n_joints.shape[0]):
         nk = n_joints[k]
         p0 = pool_start[k]
         c0 = cand_start[k]
@@ -177,34 +261,35 @@ def cart_rows_step(theta, d, cos_alpha, sin_alpha, a, revolute, base, q, n_joint
 
 
 @njit
-def cart_rows_sweep_step(theta, d, cos_alpha, sin_alpha, a, revolute, base, q, n_joints,
-                         arm_link, arm_local, n_prims, pool_start, kind, half, rot, pos, lo,
-                         hi, copy_dst, copy_src, copy_len, body, body_lo, body_hi, grp_range,
-                         grp_start, grp_a, grp_b, grp_mu2, cand_start, cand_a, cand_b,
-                         cand_mu2, cand_fam, cand_self_link, cand_other_arm, cand_other_link,
-                         cand_labels, warm_last, warm_next, warm_ran, tol, max_iter, F, fout,
-                         iout, fam_count, fam_min, fam_rows, fam_gain, fam_dsafe, fam_vrec, C,
-                         C_other, row_arm, row_other, row_key, bu, bl, sense, d_cand, d_ref,
-                         cand_dsafe, slack, measured, rows, worst, short, sweep_dq,
-                         arm_radius, pool_v, pool_w, pool_acc, pool_reach, pool_radius,
-                         pool_scale, cand_other_prim, path_slack, row_of, sweep_worst,
-                         sweep_short):
+def cart_rows_sweep_step(tf, i8, i4, tb, lay, F, fout, iout, C, C_other, row_arm, row_other,
+                         row_key, bu, bl, sense, d_cand, d_ref, cand_dsafe, slack, tol,
+                         max_iter, sweep_dq, pool_scale, path_slack):
     """:func:`cart_rows_step` (the guarantee's check of a cart's step at its end), then
-    :func:`cart_sweep_margin` of the arms' paths q[k] + t sweep_dq[k] from the pairs just
-    measured (the step walked back from its end), in one call."""
-    cart_rows_step(theta, d, cos_alpha, sin_alpha, a, revolute, base, q, n_joints, arm_link,
-                   arm_local, n_prims, pool_start, kind, half, rot, pos, lo, hi, copy_dst,
-                   copy_src, copy_len, body, body_lo, body_hi, grp_range, grp_start, grp_a,
-                   grp_b, grp_mu2, cand_start, cand_a, cand_b, cand_mu2, cand_fam,
-                   cand_self_link, cand_other_arm, cand_other_link, cand_labels, warm_last,
-                   warm_next, warm_ran, tol, max_iter, F, fout, iout, fam_count, fam_min,
-                   fam_rows, fam_gain, fam_dsafe, fam_vrec, C, C_other, row_arm, row_other,
-                   row_key, bu, bl, sense, d_cand, d_ref, cand_dsafe, slack, measured, rows,
-                   worst, short)
-    cart_sweep_margin(q, sweep_dq, n_joints, d, a, revolute, F, arm_link, arm_local, n_prims,
-                      arm_radius, pool_start, kind, half, rot, pos, pool_v, pool_w, pool_acc,
-                      pool_reach, pool_radius, pool_scale, cand_start, cand_a, cand_b,
-                      cand_self_link, cand_other_arm, cand_other_prim, cand_mu2, cand_dsafe,
-                      d_ref, slack, path_slack, d_cand, fout, iout, measured, grp_range,
-                      grp_start, grp_a, grp_b, grp_mu2, body_lo, body_hi, True, row_of,
-                      sweep_worst, sweep_short)
+    :func:`cart_sweep` of the arms' paths q[k] + t sweep_dq[k] from the pairs just measured
+    (the step walked back from its end), in one call."""
+    cart_rows_step(tf, i8, i4, tb, lay, F, fout, iout, C, C_other, row_arm, row_other, row_key,
+                   bu, bl, sense, d_cand, d_ref, cand_dsafe, slack, tol, max_iter)
+    cart_sweep(tf, i8, i4, tb, lay, v2(tf, lay, C_Q), sweep_dq, F, d_cand, fout, iout,
+               v1(i8, lay, C_MEASURED), d_ref, cand_dsafe, slack, path_slack, pool_scale, True)
+
+
+@njit
+def cart_sweep(tf, i8, i4, tb, lay, q, dq, F, d_cand, fout, iout, measured, d_ref, cand_dsafe,
+               slack, path_slack, pool_scale, fresh):
+    """:func:`~.sweep.cart_sweep_margin` of a cart's packed tables: arm k along q[k] + t dq[k]
+    (padded (K, n_max)) from the measurement (F, ``fout`` / ``iout``, ``measured`` per arm,
+    ``d_cand``); with ``fresh`` the bodies' AABBs the tables hold are that measurement's.
+    Writes per arm the slots ``sweep_worst`` and ``sweep_short``."""
+    cart_sweep_margin(
+        q, dq, v1(i8, lay, C_N), v2(tf, lay, C_D), v2(tf, lay, C_A), v2(tb, lay, C_REV), F,
+        v2(i8, lay, C_LINK), v4(tf, lay, C_LOCAL), v1(i8, lay, C_M), v2(tf, lay, C_RADIUS),
+        v1(i8, lay, C_POOL_START), v1(i8, lay, C_KIND), v2(tf, lay, C_HALF), v3(tf, lay, C_ROT),
+        v2(tf, lay, C_POS), v2(tf, lay, C_POOL_V), v2(tf, lay, C_POOL_W), v1(tf, lay, C_POOL_ACC),
+        v1(tf, lay, C_POOL_REACH), v1(tf, lay, C_POOL_RADIUS), pool_scale,
+        v1(i8, lay, C_CAND_START), v1(i4, lay, C_CAND_A), v1(i4, lay, C_CAND_B),
+        v1(i4, lay, C_SELF_LINK), v1(i4, lay, C_OTHER_ARM), v1(i4, lay, C_OTHER_PRIM),
+        v1(tf, lay, C_MU2), cand_dsafe, d_ref, slack, path_slack, d_cand, fout, iout, measured,
+        v1(i8, lay, C_GRP_RANGE), v1(i4, lay, C_GRP_START), v1(i4, lay, C_GRP_A),
+        v1(i4, lay, C_GRP_B), v1(tf, lay, C_GRP_MU2), v2(tf, lay, C_BODY_LO),
+        v2(tf, lay, C_BODY_HI), fresh, v1(i8, lay, C_ROW_OF), v1(tf, lay, C_SWEEP_WORST),
+        v1(i8, lay, C_SWEEP_SHORT))
