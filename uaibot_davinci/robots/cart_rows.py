@@ -302,10 +302,11 @@ class CartRows:
             kernels.cart_rows_step(*self._bufs, F, fout, iout, *rows, d_cand, d_ref, cand_dsafe,
                                    slack, self.tol, self.max_iter)
         else:
+            kernels.cart_rows_step(*self._bufs, F, fout, iout, *rows, d_cand, d_ref, cand_dsafe,
+                                   slack, self.tol, self.max_iter)
             dqs, path_slack, share = sweep
-            kernels.cart_rows_sweep_step(*self._bufs, F, fout, iout, *rows, d_cand, d_ref,
-                                         cand_dsafe, slack, self.tol, self.max_iter, dqs,
-                                         float(share), path_slack)
+            self._sweep_core(Q, dqs, F, d_cand, fout, iout, self._measured, d_ref, slack,
+                             path_slack, share, True)
         counts, mins = self._counts.tolist(), self._mins.tolist()
         measured, written = self._measured.tolist(), self._rows.tolist()
         worst, short = self._worst.tolist(), self._short.tolist()
@@ -331,10 +332,27 @@ class CartRows:
         Q = np.zeros_like(self._q)
         for k, q in enumerate(step.qs):
             Q[k, :q.shape[0]] = q
-        kernels.cart_sweep(*self._bufs, Q, dqs, step.F, step.d_cand, step.fout, step.iout,
-                           step.measured, d_ref, self._cand_dsafe, slack, path_slack,
-                           float(obstacle_share), step is self._last)
+        self._sweep_core(Q, dqs, step.F, step.d_cand, step.fout, step.iout, step.measured,
+                         d_ref, slack, path_slack, obstacle_share, step is self._last)
         return self._sweep_worst.copy(), self._sweep_short.copy()
+
+    def _sweep_core(self, Q: np.ndarray, dqs: np.ndarray, F: np.ndarray, d_cand: np.ndarray,
+                    fout: np.ndarray, iout: np.ndarray, measured: np.ndarray,
+                    d_ref: np.ndarray, slack: float, path_slack: float, share: float,
+                    fresh: bool) -> None:
+        """``robots.kernels.cart_sweep_margin`` on the cart's tables (views of its buffers,
+        handed one by one: measured, a packed entry that took the cart's buffers and called
+        it ran this check at about twice its time, so the path check keeps the separate
+        arrays)."""
+        kernels.cart_sweep_margin(
+            Q, dqs, self._n, self._d, self._a, self._rev, F, self._link, self._local, self._m,
+            self._radius, self._pool_start, self._kind, self._half, self._rot, self._pos,
+            self._pool_v, self._pool_w, self._pool_acc, self._pool_reach, self._pool_radius,
+            float(share), self._cand_start, self._cand_a, self._cand_b, self._self_link,
+            self._other_arm, self._other_prim, self._mu2, self._cand_dsafe, d_ref, slack,
+            path_slack, d_cand, fout, iout, measured, self._grp_range, self._grp_start,
+            self._grp_a, self._grp_b, self._grp_mu2, self._body_lo, self._body_hi, fresh,
+            self._row_of, self._sweep_worst, self._sweep_short)
 
     def reset_warm_start(self) -> None:
         """Forget every engine's previous witness points."""

@@ -1,5 +1,6 @@
-"""The row kernel of a cart: every arm's rows in one call (:func:`cart_rows_step`), and with
-the path check after it (:func:`cart_rows_sweep_step`).
+"""The row kernel of a cart: every arm's rows in one call (:func:`cart_rows_step`; the
+cart's path check is ``sweep.cart_sweep_margin``, called with the tables one by one:
+through a packed entry it ran at about twice its time).
 
 :func:`cart_rows_step` is :func:`~.rows.distance_rows_step` of K arms at once (a cart),
 each with its own engine, in one call: every arm's frames and primitives once, each
@@ -37,7 +38,6 @@ from .bounds import (COL_DIST, COL_GAP, COL_JAC, COL_NORMAL, COL_POINT_A, COL_PO
                      ICOL_CONV, ICOL_INTER, ICOL_ITER, ICOL_LABELS, aabb_gap2, body_bounds,
                      check_margin, collision_bound, prune_group)
 from .kinematics import add_normal_row, dh_frames, place_primitives
-from .sweep import cart_sweep_margin
 from .tables import CART, slot, v1, v2, v3, v4
 
 #: slot numbers of a cart's packed tables (``tables.CART``)
@@ -258,38 +258,3 @@ def cart_rows_step(tf, i8, i4, tb, lay, F, fout, iout, C, C_other, row_arm, row_
         rows[k] = nr - rows_before
         worst[k] = wk
         short[k] = sk
-
-
-@njit
-def cart_rows_sweep_step(tf, i8, i4, tb, lay, F, fout, iout, C, C_other, row_arm, row_other,
-                         row_key, bu, bl, sense, d_cand, d_ref, cand_dsafe, slack, tol,
-                         max_iter, sweep_dq, pool_scale, path_slack):
-    """:func:`cart_rows_step` (the guarantee's check of a cart's step at its end), then
-    :func:`cart_sweep` of the arms' paths q[k] + t sweep_dq[k] from the pairs just measured
-    (the step walked back from its end), in one call."""
-    cart_rows_step(tf, i8, i4, tb, lay, F, fout, iout, C, C_other, row_arm, row_other, row_key,
-                   bu, bl, sense, d_cand, d_ref, cand_dsafe, slack, tol, max_iter)
-    cart_sweep(tf, i8, i4, tb, lay, v2(tf, lay, C_Q), sweep_dq, F, d_cand, fout, iout,
-               v1(i8, lay, C_MEASURED), d_ref, cand_dsafe, slack, path_slack, pool_scale, True)
-
-
-@njit
-def cart_sweep(tf, i8, i4, tb, lay, q, dq, F, d_cand, fout, iout, measured, d_ref, cand_dsafe,
-               slack, path_slack, pool_scale, fresh):
-    """:func:`~.sweep.cart_sweep_margin` of a cart's packed tables: arm k along q[k] + t dq[k]
-    (padded (K, n_max)) from the measurement (F, ``fout`` / ``iout``, ``measured`` per arm,
-    ``d_cand``); with ``fresh`` the bodies' AABBs the tables hold are that measurement's.
-    Writes per arm the slots ``sweep_worst`` and ``sweep_short``."""
-    cart_sweep_margin(
-        q, dq, v1(i8, lay, C_N), v2(tf, lay, C_D), v2(tf, lay, C_A), v2(tb, lay, C_REV), F,
-        v2(i8, lay, C_LINK), v4(tf, lay, C_LOCAL), v1(i8, lay, C_M), v2(tf, lay, C_RADIUS),
-        v1(i8, lay, C_POOL_START), v1(i8, lay, C_KIND), v2(tf, lay, C_HALF), v3(tf, lay, C_ROT),
-        v2(tf, lay, C_POS), v2(tf, lay, C_POOL_V), v2(tf, lay, C_POOL_W), v1(tf, lay, C_POOL_ACC),
-        v1(tf, lay, C_POOL_REACH), v1(tf, lay, C_POOL_RADIUS), pool_scale,
-        v1(i8, lay, C_CAND_START), v1(i4, lay, C_CAND_A), v1(i4, lay, C_CAND_B),
-        v1(i4, lay, C_SELF_LINK), v1(i4, lay, C_OTHER_ARM), v1(i4, lay, C_OTHER_PRIM),
-        v1(tf, lay, C_MU2), cand_dsafe, d_ref, slack, path_slack, d_cand, fout, iout, measured,
-        v1(i8, lay, C_GRP_RANGE), v1(i4, lay, C_GRP_START), v1(i4, lay, C_GRP_A),
-        v1(i4, lay, C_GRP_B), v1(tf, lay, C_GRP_MU2), v2(tf, lay, C_BODY_LO),
-        v2(tf, lay, C_BODY_HI), fresh, v1(i8, lay, C_ROW_OF), v1(tf, lay, C_SWEEP_WORST),
-        v1(i8, lay, C_SWEEP_SHORT))

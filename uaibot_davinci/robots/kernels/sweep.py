@@ -1,5 +1,16 @@
 """The path check: a certified lower bound of every checked pair's distance along a straight
-joint path, for one arm (:func:`sweep_margin`) and for a cart (:func:`cart_sweep_margin`)."""
+joint path, for one arm (:func:`sweep_margin`) and for a cart (:func:`cart_sweep_margin`).
+
+:func:`cart_sweep_margin`: :func:`sweep_margin` of K arms moving together (a cart, as
+``cart.cart_rows_step`` measured them): arm k along q[k] + t dq[k] (padded (K, n_max) tables, frames F (K,
+n_max + 1, 4, 4)), every engine's candidates against the pairs just measured (engine
+k's rows ``cand_start[k] ..`` of ``fout`` / ``iout``, ``measured[k]`` of them). A pair
+with another arm (``cand_other_arm``) has that arm's primitive ``cand_other_prim`` move
+along that arm's own path. With ``fresh`` (the measurement is the cart's last: its
+bodies' AABBs ``body_lo``, ``body_hi`` are still there) a group of candidates pruned whole
+(``grp_*``, as ``cart_rows_step`` has them) is certified in one test. Per arm:
+``worst`` margin and ``short`` pairs not certified.
+"""
 
 from __future__ import annotations
 
@@ -8,6 +19,7 @@ import numpy as np
 from ..._numba import njit
 from .bounds import COL_GAP, COL_NORMAL, ICOL_CAND, RECOVERY_BAND
 from .motion import apart_bound, chain_motion, enough_bound, max_of, pair_bound, path_target
+
 
 @njit
 def sweep_margin(q, dq, dh_d, dh_a, revolute, F, arm_link, arm_local, arm_radius, kind, half,
@@ -103,20 +115,6 @@ def arm_motions(q, dq, n_joints, dh_d, dh_a, revolute, F, arm_link, arm_local, n
     return c_arm, r_arm, v_arm, w_arm, acc, reach, rad, far
 
 
-@njit(inline="always")
-def group_clear(body_lo, body_hi, ga, gb, need):
-    """Whether bodies ga and gb are at least ``need`` apart (their AABBs' squared gap summed
-    axis by axis, as ``aabb_gap2``, stopping once it is enough)."""
-    need2 = need * need
-    gap2 = 0.0
-    for r in range(3):
-        gr = max(body_lo[ga, r] - body_hi[gb, r], body_lo[gb, r] - body_hi[ga, r], 0.0)
-        gap2 += gr * gr
-        if need2 <= gap2:
-            break
-    return need2 <= gap2
-
-
 @njit
 def cart_sweep_margin(q, dq, n_joints, dh_d, dh_a, revolute, F, arm_link, arm_local, n_prims,
                       arm_radius, pool_start, kind, half, rot, pos, pool_v, pool_w, pool_acc,
@@ -125,15 +123,7 @@ def cart_sweep_margin(q, dq, n_joints, dh_d, dh_a, revolute, F, arm_link, arm_lo
                       d_ref, slack, path_slack, d_cand, fout, iout, measured, grp_range,
                       grp_start, grp_a, grp_b, grp_mu2, body_lo, body_hi, fresh, row_of,
                       worst, short):
-    """:func:`sweep_margin` of K arms moving together (a cart, as :func:`cart_rows_step`
-    measured them): arm k along q[k] + t dq[k] (padded (K, n_max) tables, frames F (K,
-    n_max + 1, 4, 4)), every engine's candidates against the pairs just measured (engine
-    k's rows ``cand_start[k] ..`` of ``fout`` / ``iout``, ``measured[k]`` of them). A pair
-    with another arm (``cand_other_arm``) has that arm's primitive ``cand_other_prim`` move
-    along that arm's own path. With ``fresh`` (the measurement is the cart's last: its
-    bodies' AABBs ``body_lo``, ``body_hi`` are still there) a group of candidates pruned whole
-    (``grp_*``, as :func:`cart_rows_step` has them) is certified in one test. Per arm:
-    ``worst`` margin and ``short`` pairs not certified."""
+    """:func:`sweep_margin` of K arms moving together (this module's docstring)."""
     c_arm, r_arm, v_arm, w_arm, acc, reach, rad, far = arm_motions(
         q, dq, n_joints, dh_d, dh_a, revolute, F, arm_link, arm_local, n_prims, arm_radius,
         pool_start, kind, half, pool_reach, pool_scale)
@@ -152,10 +142,21 @@ def cart_sweep_margin(q, dq, n_joints, dh_d, dh_a, revolute, F, arm_link, arm_lo
                 continue
             # every pair of the group is at least its bodies' AABB gap apart, and no point
             # moves farther than far: a group that far clear needs no more
-            need = ds - slack - path_slack + far
-            if fresh and (need <= 0.0 or group_clear(body_lo, body_hi, grp_a[g], grp_b[g],
-                                                     need)):
-                continue
+            if fresh:        # (written out: a helper taking the arrays costs twice the time)
+                need = ds - slack - path_slack + far
+                if need <= 0.0:
+                    continue
+                ga, gb = grp_a[g], grp_b[g]
+                need2 = need * need
+                gap2 = 0.0
+                for r in range(3):
+                    gr = max(body_lo[ga, r] - body_hi[gb, r], body_lo[gb, r] - body_hi[ga, r],
+                             0.0)
+                    gap2 += gr * gr
+                    if need2 <= gap2:
+                        break
+                if need2 <= gap2:
+                    continue
             for c in range(grp_start[g], grp_start[g + 1]):
                 if cand_dsafe[c] == np.inf or d_ref[c] < cand_dsafe[c] - slack - RECOVERY_BAND:
                     continue      # not checked; or recovering from deep, held at the ends only
