@@ -142,18 +142,21 @@ class StepDistances(Mapping):
     :class:`DistanceRows`, built when asked for. ``min_dist[name]``: closest distance of each
     family (inf when none of its pairs survived pruning)."""
 
-    __slots__ = ("_engine", "_fout", "_iout", "_starts", "_names", "min_dist", "counts",
-                 "_cache", "d_cand", "worst", "short", "sweep_short")
+    __slots__ = ("_engine", "_fout", "_iout", "_counts", "_mins", "_starts", "_names",
+                 "_min_dist", "_count_map", "_cache", "d_cand", "worst", "short",
+                 "sweep_short")
 
     def __init__(self, engine: Any, fout: np.ndarray, iout: np.ndarray,
                  counts: list[int], mins: list[float], d_cand: np.ndarray | None = None,
                  worst: float = np.inf, short: int = 0, sweep_short: int = -1) -> None:
         self._engine = engine
         self._fout, self._iout = fout, iout
-        self._starts = list(accumulate(counts, initial=0))
-        names = self._names = engine.names
-        self.min_dist = dict(zip(names, mins))
-        self.counts = dict(zip(names, counts))
+        # (the per-family mappings are built when first read: a step's check reads few)
+        self._counts, self._mins = counts, mins
+        self._starts: list[int] | None = None
+        self._min_dist: dict[str, float] | None = None
+        self._count_map: dict[str, int] | None = None
+        self._names = engine.names
         self._cache: dict[str, DistanceRows] = {}
         #: (P,) distance of every candidate pair (inf: pruned); and the guarantee's check
         #: when asked for (see DistanceEngine.compute_frames): worst margin, pairs short
@@ -163,6 +166,27 @@ class StepDistances(Mapping):
         #: pairs the path check asked of the measurement could not certify (-1: not asked;
         #: see DistanceEngine.compute_q)
         self.sweep_short = sweep_short
+
+    @property
+    def min_dist(self) -> dict[str, float]:
+        """Family name -> its closest distance, m (inf when none of its pairs survived
+        pruning)."""
+        if self._min_dist is None:
+            self._min_dist = dict(zip(self._names, self._mins))
+        return self._min_dist
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Family name -> how many rows it has."""
+        if self._count_map is None:
+            self._count_map = dict(zip(self._names, self._counts))
+        return self._count_map
+
+    def _family_slice(self, i: int) -> slice:
+        """The rows of family i."""
+        if self._starts is None:
+            self._starts = list(accumulate(self._counts, initial=0))
+        return slice(self._starts[i], self._starts[i + 1])
 
     def _index(self, key: Any) -> int:
         """Position of a family (object or name) in the engine, -1 if it has none."""
@@ -220,14 +244,14 @@ class StepDistances(Mapping):
         i = self._index(key)
         if i < 0:
             raise KeyError(key)
-        s = slice(self._starts[i], self._starts[i + 1])
+        s = self._family_slice(i)
         n = self._engine.arm.n
         c = kernels.COL_JAC
         return self._fout[s, kernels.COL_DIST], self._fout[s, c:c + n]
 
     def _build(self, i: int) -> DistanceRows:
         # views of this step's own output arrays (a new pair every step: nothing to copy)
-        s = slice(self._starts[i], self._starts[i + 1])
+        s = self._family_slice(i)
         return family_rows_of(self._engine, self._fout[s], self._iout[s], i)
 
     def __iter__(self) -> Iterator[str]:
