@@ -9,7 +9,6 @@ tables and shares its state through ``robots.engine_tables``.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from typing import Any, Sequence
 
 import numpy as np
@@ -20,7 +19,7 @@ from ..collision.options import DEFAULT_MAX_ITER, DEFAULT_TOL, check_options
 from .engine_tables import STATE_FIELDS, EngineState, EngineTables, ball_radii, check_arguments
 from .packing import DTYPES, Packed, views_of
 from .families import (OtherArm, PairFamily, SelfPairs, StaticObstacles, as_obstacle_arrays,
-                       check_arm, moving_obstacles)
+                       check_arm, moving_obstacles, other_configurations)
 from .step_rows import DistanceRows, DistanceRowsBatch, StepDistances, family_rows_of
 
 #: the compiled kernels, imported on first use (numba loads then)
@@ -480,7 +479,7 @@ class DistanceEngine:
     def place_others(self, q_others: Any = None) -> None:
         """Place the other arms at ``q_others`` (as :meth:`compute` takes them)."""
         if self._other_slots:
-            self.set_others(self._other_qs(q_others))
+            self.set_others(other_configurations([f for f, _ in self._other_slots], q_others))
 
     def set_others(self, qs: Sequence[np.ndarray]) -> None:
         """Place the other arms at configurations ``qs`` (one checked (n_i,) per OtherArm)."""
@@ -598,26 +597,3 @@ class DistanceEngine:
         offsets = np.zeros(B + 1, dtype=np.int64)
         np.cumsum(counts, out=offsets[1:])
         return DistanceRowsBatch(family_rows_of(self, fout[:R], iout[:R], 0), offsets)
-
-    def _other_qs(self, q_others: Any) -> list[np.ndarray]:
-        fams = [f for f, _ in self._other_slots]
-        if q_others is None:
-            return [f.other.q0 for f in fams]
-        if isinstance(q_others, Mapping):
-            out = []
-            for f in fams:
-                v = q_others.get(f.name, q_others.get(f.other.name, f.other.q0))
-                out.append(_one_q(f.other, v, f"q_others[{f.name!r}]"))
-            return out
-        seq = list(q_others)
-        if len(seq) != len(fams):
-            raise ValueError(f"q_others must hold {len(fams)} configurations (one per other "
-                             f"arm), got {len(seq)}")
-        return [_one_q(f.other, v, f"q_others[{i}]") for i, (f, v) in enumerate(zip(fams, seq))]
-
-
-def _one_q(arm: Any, q: Any, name: str) -> np.ndarray:
-    q = arm.check_q(q, name)
-    if q.ndim != 1:
-        raise ValueError(f"{name} must have shape ({arm.n},), got shape {q.shape}")
-    return q

@@ -12,6 +12,7 @@ a :class:`~.distance_rows.DistanceEngine` measures them.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any, Iterable, Sequence
 
 import numpy as np
@@ -25,7 +26,8 @@ from .chain import DHChain
 from .exclusions import arm_pair_entries, check_static_ranges, pair_exclusions, static_exclusions
 
 __all__ = ["PairFamily", "StaticObstacles", "SelfPairs", "OtherArm", "as_obstacle_arrays",
-           "moving_obstacles", "other_arm_families", "check_arm", "check_name"]
+           "moving_obstacles", "other_arm_families", "other_configurations", "check_arm",
+           "check_name"]
 
 
 def as_obstacle_arrays(obstacles: Any, name: str = "obstacles") -> PrimitiveArrays:
@@ -276,3 +278,26 @@ def _link_pair(pair: Any, n_links: int, name: str) -> tuple[int, int]:
     if not (0 <= a < n_links and 0 <= b < n_links):
         raise ValueError(f"{name}: links must lie in 0..{n_links - 1}, got {pair!r}")
     return (a, b) if a <= b else (b, a)
+
+
+def other_configurations(families: Sequence[OtherArm], q_others: Any) -> list[np.ndarray]:
+    """One checked configuration (n_i,) per :class:`OtherArm` family, from ``q_others``: a
+    sequence in the families' order, a mapping by family name or arm name, or None (each
+    arm's ``q0``); errors name the entry."""
+    if q_others is None:
+        return [f.other.q0 for f in families]
+    if isinstance(q_others, Mapping):
+        return [_one_q(f.other, q_others.get(f.name, q_others.get(f.other.name, f.other.q0)),
+                       f"q_others[{f.name!r}]") for f in families]
+    seq = list(q_others)
+    if len(seq) != len(families):
+        raise ValueError(f"q_others must hold {len(families)} configurations (one per other "
+                         f"arm), got {len(seq)}")
+    return [_one_q(f.other, v, f"q_others[{i}]") for i, (f, v) in enumerate(zip(families, seq))]
+
+
+def _one_q(arm: Any, q: Any, name: str) -> np.ndarray:
+    q = arm.check_q(q, name)
+    if q.ndim != 1:
+        raise ValueError(f"{name} must have shape ({arm.n},), got shape {q.shape}")
+    return q
