@@ -18,8 +18,10 @@ from ..collision.primitives import Box, Ball, Cylinder, Primitive, PrimitiveArra
 from .body import RigidBody
 from .chain import DHChain
 from .exclusions import check_static_ranges, static_exclusions
+from ..validation import as_mu
 from .distance_rows import (DistanceEngine, DistanceRows, OtherArm, SelfPairs, StaticObstacles,
-                            _check_mu, as_obstacle_arrays)
+                            as_obstacle_arrays)
+from .step_rows import DistanceRowsBatch
 from .mesh import MeshRef
 
 __all__ = ["MeshRef", "Coupling", "LinkGeometry", "Manipulator", "RigidBody", "JOINT_ROLES"]
@@ -129,6 +131,8 @@ class Manipulator(DHChain):
         self._engines: dict[Any, DistanceEngine] = {}
         #: per static family name, the last call's (obstacles, options, engine, key)
         self._last_static: dict[str, tuple] = {}
+        #: per static engine key, what its obstacles were made of (see _identity)
+        self._sources: dict[Any, tuple | None] = {}
 
     @property
     def velocity_limits(self) -> np.ndarray:
@@ -215,8 +219,8 @@ class Manipulator(DHChain):
         code and half sizes, and the joints' revolute flags. Writable (numba's fast call path
         skips read-only arrays) but never to be modified: use the read-only properties."""
         p = self._packed
-        return KernelArrays(p.link, p.local, p.kind, p.half, self._fk[5],
-                            self._fk + (self._htm_base,))
+        dh = self.kernel_dh
+        return KernelArrays(p.link, p.local, p.kind, p.half, dh[5], dh)
 
     @property
     def primitive_kind(self) -> np.ndarray:
@@ -276,44 +280,42 @@ class Manipulator(DHChain):
         return eng
 
     def _rows(self, make: Any, key: tuple, q: Any, q_other: Any = None,
-              other: "Manipulator | None" = None) -> DistanceRows | list[DistanceRows]:
-        """Rows of the engine's one family at q (n,), or a list of them for a batch (B, n)."""
+              other: "Manipulator | None" = None) -> DistanceRows | DistanceRowsBatch:
+        """Rows of the engine's one family at q (n,), or of a batch (B, n) in one compiled
+        call (a :class:`~.step_rows.DistanceRowsBatch`)."""
         q = self.check_q(q)
         eng = self._engine(key, make)
-        if q.ndim == 1:
-            eng.reset_warm_start()
-            if other is not None:
-                eng.set_others([q_other])
-            return eng.family_rows(self.frames(q))
-        out = []
-        F = self.frames(q)
         if other is not None:
             eng.set_others([q_other])
-        for b in range(q.shape[0]):        # each q as if alone: the same rows as one call
+        if q.ndim == 1:
             eng.reset_warm_start()
-            out.append(eng.family_rows(F[b]))
-        return out
+            return eng.family_rows(self.frames(q))
+        return eng.batch_rows(q)        # each q as if alone: the same rows as one call
 
     def compute_dist(self, obstacles: Any, q: Any, max_dist: float = np.inf,
                      tol: float = DEFAULT_TOL, max_iter: int = DEFAULT_MAX_ITER
-                     ) -> DistanceRows | list[DistanceRows]:
+                     ) -> DistanceRows | DistanceRowsBatch:
         """Distance rows between the arm at q and static ``obstacles`` (primitives, a
         RigidBody, packed arrays or a sequence; None or [] give no rows): only pairs whose
         AABB distance is below ``max_dist`` (m) get a row.
 
-        q (n,) gives a :class:`~.distance_rows.DistanceRows` (fields dist, jac,
-        point_robot, ...); a batch Q (B, n) gives a list of B of them. Calls in a loop reuse
-        one engine (obstacles that moved since the last call are re-placed, not rebuilt).
+        q (n,) gives a :class:`~.step_rows.DistanceRows` (fields dist (k,), jac (k, n),
+        point_robot (k, 3), ...); a batch Q (B, n) gives a
+        :class:`~.step_rows.DistanceRowsBatch`, measured in one compiled call: a sequence of
+        B DistanceRows (``batch[b]``: the rows a call at Q[b] gives, bit for bit), and the same
+        rows flat (``batch.rows``, ``batch.offsets`` (B + 1,), ``batch.min_dist`` (B,)). Calls
+        in a loop reuse one engine (obstacles that moved since the last call are re-placed,
+        not rebuilt).
         """
-        max_dist = _check_mu(max_dist, "max_dist")
+        max_dist = as_mu(max_dist, "max_dist")
         return self._static_rows("external", obstacles, (), q, max_dist, tol, max_iter)
 
     def _static_rows(self, name: str, obstacles: Any, exclude: tuple, q: Any, max_dist: float,
-                     tol: float, max_iter: int) -> DistanceRows | list[DistanceRows]:
+                     tol: float, max_iter: int) -> DistanceRows | DistanceRowsBatch:
         """compute_dist / compute_dist_chest: one cached engine per obstacle layout."""
         last = self._last_static.get(name)
         if last is not None and last[0] is obstacles and last[1] == (max_dist, tol, max_iter) \
-                and _unchanged(last[2]._source, obstacles):
+                and _unchanged(self._sources.get(last[3]), obstacles):
             eng = last[2]                              # the same objects as the last call
             return self._rows(lambda: eng, last[3], q)
         ident = _identity(obstacles)
@@ -329,33 +331,33 @@ class Manipulator(DHChain):
             obst = as_obstacle_arrays(obstacles) if obst is None else obst
             fam = StaticObstacles(obst, max_dist, exclude=exclude, name=name)
             eng = self._engine(key, lambda: DistanceEngine(self, [fam], tol, max_iter))
-            eng._source = ident
-        elif ident is None or not _unchanged(eng._source, obstacles):
+            self._sources[key] = ident
+        elif ident is None or not _unchanged(self._sources.get(key), obstacles):
             eng.update_static(eng.families[0],
                               as_obstacle_arrays(obstacles) if obst is None else obst)
-            eng._source = ident
+            self._sources[key] = ident
         self._last_static[name] = (obstacles, (max_dist, tol, max_iter), eng, key)
         return self._rows(lambda: eng, key, q)
 
     def compute_dist_chest(self, chest: RigidBody, q: Any, max_dist: float = np.inf,
                            tol: float = DEFAULT_TOL, max_iter: int = DEFAULT_MAX_ITER
-                           ) -> DistanceRows | list[DistanceRows]:
+                           ) -> DistanceRows | DistanceRowsBatch:
         """Distance rows against the chest, leaving out the model's ``chest_excluded`` pairs
         (q (n,) or a batch (B, n), as :meth:`compute_dist`)."""
         if not isinstance(chest, RigidBody):
             raise TypeError(f"chest must be a RigidBody (e.g. davinci.chest), got "
                             f"{type(chest).__name__}")
-        max_dist = _check_mu(max_dist, "max_dist")
+        max_dist = as_mu(max_dist, "max_dist")
         return self._static_rows("chest", chest, self.chest_excluded, q, max_dist, tol,
                                  max_iter)
 
     def compute_dist_auto(self, q: Any, max_dist: float = np.inf,
                           min_link_gap: int = 2, exclude_pairs: Iterable[tuple[int, int]] = (),
                           tol: float = DEFAULT_TOL, max_iter: int = DEFAULT_MAX_ITER
-                          ) -> DistanceRows | list[DistanceRows]:
+                          ) -> DistanceRows | DistanceRowsBatch:
         """Self-collision rows: links i and j >= i + ``min_link_gap``, minus the model's
         ``self_excluded_pairs`` and ``exclude_pairs``; rows carry both links' Jacobians."""
-        max_dist = _check_mu(max_dist, "max_dist")
+        max_dist = as_mu(max_dist, "max_dist")
         excl = tuple(tuple(p) for p in exclude_pairs)
         key = ("self", float(max_dist), min_link_gap, excl, tol, max_iter)
         return self._rows(lambda: DistanceEngine(
@@ -364,7 +366,7 @@ class Manipulator(DHChain):
     def compute_dist_arm(self, other: "Manipulator", q: Any, q_other: Any,
                          max_dist: float = np.inf, tol: float = DEFAULT_TOL,
                          max_iter: int = DEFAULT_MAX_ITER, exclude: Iterable[tuple] = ()
-                         ) -> DistanceRows | list[DistanceRows]:
+                         ) -> DistanceRows | DistanceRowsBatch:
         """Rows between this arm at q and ``other`` at q_other (n_other,); ``jac_other`` holds
         the other arm's block d(dist)/dq_other. ``exclude``: (link, primitive or None, other
         link, primitive or None) pairs left out (e.g. ``cart.arm_pairs_excluded``, the pairs
@@ -374,7 +376,7 @@ class Manipulator(DHChain):
         q_other = other.check_q(q_other, "q_other")
         if q_other.ndim != 1:
             raise ValueError(f"q_other must have shape ({other.n},), got shape {q_other.shape}")
-        max_dist = _check_mu(max_dist, "max_dist")
+        max_dist = as_mu(max_dist, "max_dist")
         fam = OtherArm(other, max_dist, exclude=exclude)       # checks the entries
         key = ("arm", id(other), float(max_dist), tol, max_iter, fam.exclude)
         return self._rows(lambda: DistanceEngine(self, [fam], tol, max_iter), key, q, q_other,
@@ -382,14 +384,14 @@ class Manipulator(DHChain):
 
 
 def _identity(obstacles: Any) -> tuple | None:
-    """``(objects, layout)`` of obstacles given as primitives or a RigidBody: the objects
-    whose identity fixes the packed arrays (a primitive's pose and size arrays are replaced,
-    never changed in place, when it moves or is resized), and the layout (type codes) that
-    fixes an engine's candidate pairs. None for packed arrays (no identity to trust)."""
+    """``(objects, layout)`` of obstacles given as primitives or a RigidBody: what fixes the
+    packed arrays (each primitive, its pose array ``htm``, which is replaced, never changed
+    in place, when it moves, and its half sizes), and the layout (type codes) that fixes an
+    engine's candidate pairs. None for packed arrays (no identity to trust)."""
     if isinstance(obstacles, RigidBody):
         arr = obstacles.primitive_arrays()            # cached by the body while unchanged
         return (arr,), ("body", tuple(arr.kind.tolist()))
-    if isinstance(obstacles, (Box, Cylinder, Ball)):
+    if isinstance(obstacles, Primitive):
         obstacles = (obstacles,)
     if obstacles is None:
         return (), ()
@@ -397,22 +399,22 @@ def _identity(obstacles: Any) -> tuple | None:
         return None
     objs, layout = [], []
     for o in obstacles:
-        if not isinstance(o, (Box, Cylinder, Ball)):
+        if not isinstance(o, Primitive):
             return None
-        objs += (o, o._htm, o._half)
+        objs += (o, o.htm, o.half.tobytes())
         layout.append(o.kind)
     return objs, tuple(layout)
 
 
 def _unchanged(source: tuple | None, obstacles: Any) -> bool:
-    """Whether ``obstacles`` still consists of the objects (and their pose and size arrays)
-    that :func:`_identity` recorded as ``source`` (without building a new identity)."""
+    """Whether ``obstacles`` still consists of the objects (the same pose arrays, the same
+    half sizes) that :func:`_identity` recorded as ``source``."""
     if source is None:
         return False
     objs = source[0]
     if isinstance(obstacles, RigidBody):
         return obstacles.primitive_arrays() is objs[0]
-    if isinstance(obstacles, (Box, Cylinder, Ball)):
+    if isinstance(obstacles, Primitive):
         obstacles = (obstacles,)
     if obstacles is None:
         return not objs
@@ -420,7 +422,7 @@ def _unchanged(source: tuple | None, obstacles: Any) -> bool:
         return False
     i = 0
     for o in obstacles:
-        if objs[i] is not o or objs[i + 1] is not o._htm or objs[i + 2] is not o._half:
+        if objs[i] is not o or objs[i + 1] is not o.htm or objs[i + 2] != o.half.tobytes():
             return False
         i += 3
     return True

@@ -1,0 +1,260 @@
+"""The row kernel of a cart: every arm's rows in one call (:func:`cart_rows_step`; the
+cart's path check is ``sweep.cart_sweep_margin``, called with the tables one by one:
+through a packed entry it ran at about twice its time).
+
+:func:`cart_rows_step` is :func:`~.rows.distance_rows_step` of K arms at once (a cart),
+each with its own engine, in one call: every arm's frames and primitives once, each
+engine's candidates, and the collision rows of all arms in one stacked block with both
+arms' columns.
+
+Per arm k (arrays padded to the largest arm): DH tables ``theta`` ... ``revolute``
+(K, n_max), ``base`` (K, 4, 4), configuration ``q`` (K, n_max) of ``n_joints[k]``
+joints, its primitives ``arm_link``, ``arm_local`` (K, m_max, ...) of ``n_prims[k]``.
+``F`` (K, n_max + 1, 4, 4) receives the frames. The pool holds each engine's own pool
+from ``pool_start[k]`` (its arm's primitives first, as for one engine); the other arms'
+primitives in it are copied from their own engines' rows (``copy_src`` -> ``copy_dst``,
+``copy_len`` rows each), so every arm is placed once. Bodies and groups as for one
+engine, numbered over the cart (engine k's groups: ``grp_range[k] .. grp_range[k + 1]``).
+
+Candidates ``cand_start[k] .. cand_start[k + 1]`` are engine k's, with pool rows and
+families numbered over the cart; ``cand_other_arm`` is the other arm (-1 none). Row i of
+``fout`` / ``iout`` (P, ...) is engine k's row i - cand_start[k] (``iout``'s candidate
+index is the engine's own), the other arm's block from column ``COL_JAC + n_k``.
+Collision rows go, engine after engine, to ``C`` (rows, n_max): -J of the row's arm
+(``row_arm``, its first n_k columns), ``C_other`` (rows, n_max): the other arm's block
+(arm ``row_other``, -1 none), ``row_key``: its candidate (the same pair from step to
+step), and ``bu``, ``bl``, ``sense`` (rows,) (a source of rows of
+several arms: ``control.stacked``). Per arm: ``measured`` pairs, ``rows`` written, the
+check's ``worst`` and ``short`` (see :func:`~.rows.distance_rows_step`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..._numba import njit
+from ...collision.kernels import pair_distance_at
+from .bounds import (COL_DIST, COL_GAP, COL_JAC, COL_NORMAL, COL_POINT_A, COL_POINT_B, ICOL_CAND,
+                     ICOL_CONV, ICOL_INTER, ICOL_ITER, ICOL_LABELS, aabb_gap2, body_bounds,
+                     check_margin, collision_bound, prune_group)
+from .kinematics import add_normal_row, dh_frames, place_primitives
+from .tables import CART, slot, v1, v2, v3, v4
+
+#: slot numbers of a cart's packed tables (``tables.CART``)
+C_THETA = slot(CART, 'theta')
+C_D = slot(CART, 'd')
+C_COS_ALPHA = slot(CART, 'cos_alpha')
+C_SIN_ALPHA = slot(CART, 'sin_alpha')
+C_A = slot(CART, 'a')
+C_BASE = slot(CART, 'base')
+C_LOCAL = slot(CART, 'local')
+C_Q = slot(CART, 'q')
+C_HALF = slot(CART, 'half')
+C_ROT = slot(CART, 'rot')
+C_POS = slot(CART, 'pos')
+C_LO = slot(CART, 'lo')
+C_HI = slot(CART, 'hi')
+C_BODY_LO = slot(CART, 'body_lo')
+C_BODY_HI = slot(CART, 'body_hi')
+C_GRP_MU2 = slot(CART, 'grp_mu2')
+C_MU2 = slot(CART, 'mu2')
+C_WARM_LAST = slot(CART, 'warm_last')
+C_WARM_NEXT = slot(CART, 'warm_next')
+C_FAM_GAIN = slot(CART, 'fam_gain')
+C_FAM_DSAFE = slot(CART, 'fam_dsafe')
+C_FAM_VREC = slot(CART, 'fam_vrec')
+C_MINS = slot(CART, 'mins')
+C_WORST = slot(CART, 'worst')
+C_RADIUS = slot(CART, 'radius')
+C_POOL_V = slot(CART, 'pool_v')
+C_POOL_W = slot(CART, 'pool_w')
+C_POOL_ACC = slot(CART, 'pool_acc')
+C_POOL_REACH = slot(CART, 'pool_reach')
+C_POOL_RADIUS = slot(CART, 'pool_radius')
+C_SWEEP_WORST = slot(CART, 'sweep_worst')
+C_N = slot(CART, 'n')
+C_LINK = slot(CART, 'link')
+C_M = slot(CART, 'm')
+C_POOL_START = slot(CART, 'pool_start')
+C_COPY_DST = slot(CART, 'copy_dst')
+C_COPY_SRC = slot(CART, 'copy_src')
+C_COPY_LEN = slot(CART, 'copy_len')
+C_GRP_RANGE = slot(CART, 'grp_range')
+C_CAND_START = slot(CART, 'cand_start')
+C_KIND = slot(CART, 'kind')
+C_COUNTS = slot(CART, 'counts')
+C_MEASURED = slot(CART, 'measured')
+C_ROWS = slot(CART, 'rows')
+C_SHORT = slot(CART, 'short')
+C_SWEEP_SHORT = slot(CART, 'sweep_short')
+C_ROW_OF = slot(CART, 'row_of')
+C_BODY = slot(CART, 'body')
+C_GRP_START = slot(CART, 'grp_start')
+C_GRP_A = slot(CART, 'grp_a')
+C_GRP_B = slot(CART, 'grp_b')
+C_CAND_A = slot(CART, 'cand_a')
+C_CAND_B = slot(CART, 'cand_b')
+C_FAM = slot(CART, 'fam')
+C_SELF_LINK = slot(CART, 'self_link')
+C_OTHER_ARM = slot(CART, 'other_arm')
+C_OTHER_LINK = slot(CART, 'other_link')
+C_LABELS = slot(CART, 'labels')
+C_OTHER_PRIM = slot(CART, 'other_prim')
+C_REV = slot(CART, 'rev')
+C_WARM_RAN = slot(CART, 'warm_ran')
+C_FAM_ROWS = slot(CART, 'fam_rows')
+
+@njit
+def place_cart(tf, i8, i4, tb, lay, F):
+    """Every arm's frames (into F) and primitives (into its engine's pool rows) once, then
+    the copies of them that other engines' pools hold (``copy_src`` -> ``copy_dst``,
+    ``copy_len`` rows each): see :func:`cart_rows_step`."""
+    theta, d, a = v2(tf, lay, C_THETA), v2(tf, lay, C_D), v2(tf, lay, C_A)
+    cos_alpha, sin_alpha = v2(tf, lay, C_COS_ALPHA), v2(tf, lay, C_SIN_ALPHA)
+    revolute, base, q = v2(tb, lay, C_REV), v3(tf, lay, C_BASE), v2(tf, lay, C_Q)
+    n_joints, arm_link, n_prims = v1(i8, lay, C_N), v2(i8, lay, C_LINK), v1(i8, lay, C_M)
+    arm_local, pool_start = v4(tf, lay, C_LOCAL), v1(i8, lay, C_POOL_START)
+    kind, half, rot = v1(i8, lay, C_KIND), v2(tf, lay, C_HALF), v3(tf, lay, C_ROT)
+    pos, lo, hi = v2(tf, lay, C_POS), v2(tf, lay, C_LO), v2(tf, lay, C_HI)
+    copy_dst, copy_src = v1(i8, lay, C_COPY_DST), v1(i8, lay, C_COPY_SRC)
+    copy_len = v1(i8, lay, C_COPY_LEN)
+    for k in range(n_joints.shape[0]):
+        nk = n_joints[k]
+        p0 = pool_start[k]
+        dh_frames(theta[k, :nk], d[k, :nk], cos_alpha[k, :nk], sin_alpha[k, :nk], a[k, :nk],
+                  revolute[k, :nk], base[k], q[k, :nk], F[k])
+        place_primitives(F[k], arm_link[k, :n_prims[k]], arm_local[k], kind[p0:], half[p0:],
+                         rot, pos, lo, hi, p0)
+    for s in range(copy_dst.shape[0]):
+        for i in range(copy_len[s]):
+            dst = copy_dst[s] + i
+            src = copy_src[s] + i
+            for r in range(3):
+                pos[dst, r] = pos[src, r]
+                lo[dst, r] = lo[src, r]
+                hi[dst, r] = hi[src, r]
+                for c in range(3):
+                    rot[dst, r, c] = rot[src, r, c]
+
+
+@njit
+def cart_rows_step(tf, i8, i4, tb, lay, F, fout, iout, C, C_other, row_arm, row_other, row_key,
+                   bu, bl, sense, d_cand, d_ref, cand_dsafe, slack, tol, max_iter):
+    """:func:`~.rows.distance_rows_step` of K arms at once (this module's docstring; its
+    tables packed: float64, int64, int32, bool buffers and the layout of ``tables.CART``)."""
+    n_joints, pool_start, cand_start = (v1(i8, lay, C_N), v1(i8, lay, C_POOL_START),
+                                        v1(i8, lay, C_CAND_START))
+    revolute, arm_link, grp_range = v2(tb, lay, C_REV), v2(i8, lay, C_LINK), v1(i8, lay,
+                                                                               C_GRP_RANGE)
+    kind, half, rot = v1(i8, lay, C_KIND), v2(tf, lay, C_HALF), v3(tf, lay, C_ROT)
+    pos, lo, hi = v2(tf, lay, C_POS), v2(tf, lay, C_LO), v2(tf, lay, C_HI)
+    body, body_lo, body_hi = v1(i4, lay, C_BODY), v2(tf, lay, C_BODY_LO), v2(tf, lay, C_BODY_HI)
+    grp_start, grp_a, grp_b = v1(i4, lay, C_GRP_START), v1(i4, lay, C_GRP_A), v1(i4, lay,
+                                                                                 C_GRP_B)
+    grp_mu2, cand_a, cand_b = v1(tf, lay, C_GRP_MU2), v1(i4, lay, C_CAND_A), v1(i4, lay,
+                                                                              C_CAND_B)
+    cand_mu2, cand_fam = v1(tf, lay, C_MU2), v1(i4, lay, C_FAM)
+    cand_self_link, cand_other_arm = v1(i4, lay, C_SELF_LINK), v1(i4, lay, C_OTHER_ARM)
+    cand_other_link, cand_labels = v1(i4, lay, C_OTHER_LINK), v2(i4, lay, C_LABELS)
+    warm_last, warm_next = v2(tf, lay, C_WARM_LAST), v2(tf, lay, C_WARM_NEXT)
+    warm_ran, fam_rows = v1(tb, lay, C_WARM_RAN), v1(tb, lay, C_FAM_ROWS)
+    fam_count, fam_min = v1(i8, lay, C_COUNTS), v1(tf, lay, C_MINS)
+    fam_gain, fam_dsafe, fam_vrec = (v1(tf, lay, C_FAM_GAIN), v1(tf, lay, C_FAM_DSAFE),
+                                     v2(tf, lay, C_FAM_VREC))
+    measured, rows, worst, short = (v1(i8, lay, C_MEASURED), v1(i8, lay, C_ROWS),
+                                    v1(tf, lay, C_WORST), v1(i8, lay, C_SHORT))
+    place_cart(tf, i8, i4, tb, lay, F)
+    body_bounds(lo, hi, body, 0, body.shape[0], body_lo, body_hi, 0, body_lo.shape[0])
+    fam_count[:] = 0
+    fam_min[:] = np.inf
+    nr = 0
+    for k in range(n_joints.shape[0]):
+        nk = n_joints[k]
+        p0 = pool_start[k]
+        c0 = cand_start[k]
+        Fk = F[k]
+        rev = revolute[k, :nk]
+        row = c0
+        rows_before = nr
+        wk = np.inf
+        sk = 0
+        # the other arm of the group's family, and its views (made when it changes, never
+        # per pair: each view costs reference counting)
+        o_cur = -1
+        Fo = F[0]
+        rev_o = revolute[0, :n_joints[0]]
+        for g in range(grp_range[k], grp_range[k + 1]):
+            if aabb_gap2(body_lo, body_hi, grp_a[g], grp_b[g]) >= grp_mu2[g]:
+                prune_group(g, grp_start, warm_ran, d_cand)
+                continue
+            for c in range(grp_start[g], grp_start[g + 1]):
+                pa_ = cand_a[c]
+                pb_ = cand_b[c]
+                if aabb_gap2(lo, hi, pa_, pb_) >= cand_mu2[c]:
+                    warm_ran[c] = False
+                    d_cand[c] = np.inf
+                    continue
+                # as in distance_rows_step (written out: see there)
+                f = cand_fam[c]
+                dist, gap, it, conv, inter, pa, pb, nrm, ua = pair_distance_at(
+                    kind, half, rot, pos, pa_, pb_, warm_next, c, warm_ran[c], tol, max_iter)
+                for r in range(3):
+                    step = ua[r] - warm_last[c, r] if warm_ran[c] else 0.0
+                    warm_last[c, r] = ua[r]
+                    warm_next[c, r] = ua[r] + step
+                warm_ran[c] = True
+                d_cand[c] = dist
+                margin = np.inf
+                if cand_dsafe[c] < np.inf:
+                    margin = check_margin(dist, gap, cand_dsafe[c], d_ref[c], slack)
+                fout[row, COL_DIST] = dist
+                fout[row, COL_GAP] = gap
+                for r in range(3):
+                    fout[row, COL_POINT_A + r] = pa[r]
+                    fout[row, COL_POINT_B + r] = pb[r]
+                    fout[row, COL_NORMAL + r] = nrm[r]
+                for j in range(fout.shape[1] - COL_JAC):
+                    fout[row, COL_JAC + j] = 0.0
+                add_normal_row(Fk, rev, arm_link[k, pa_ - p0], pa, nrm, 1.0, fout, row, COL_JAC)
+                if cand_self_link[c] >= 0:
+                    add_normal_row(Fk, rev, cand_self_link[c], pb, nrm, -1.0, fout, row, COL_JAC)
+                iout[row, ICOL_CAND] = c - c0
+                iout[row, ICOL_ITER] = it
+                iout[row, ICOL_CONV] = 1 if conv else 0
+                iout[row, ICOL_INTER] = 1 if inter else 0
+                for r in range(4):
+                    iout[row, ICOL_LABELS + r] = cand_labels[r, c]
+                fam_count[f] += 1
+                if dist < fam_min[f]:
+                    fam_min[f] = dist
+                if margin < wk:
+                    wk = margin
+                if margin < 0.0:
+                    sk += 1
+                o = cand_other_arm[c]
+                if o >= 0:       # the other arm's block
+                    if o != o_cur:
+                        o_cur = o
+                        Fo = F[o]
+                        rev_o = revolute[o, :n_joints[o]]
+                    add_normal_row(Fo, rev_o, cand_other_link[c], pb, nrm, -1.0, fout, row,
+                                   COL_JAC + nk)
+                if fam_rows[f]:
+                    for j in range(nk):
+                        C[nr, j] = -fout[row, COL_JAC + j]
+                    row_arm[nr] = k
+                    row_other[nr] = o
+                    row_key[nr] = c
+                    if o >= 0:
+                        for j in range(n_joints[o]):
+                            C_other[nr, j] = -fout[row, COL_JAC + nk + j]
+                    bu[nr] = collision_bound(fam_gain[f], fam_dsafe[f], dist, fam_vrec[f, 0],
+                                             fam_vrec[f, 1])
+                    bl[nr] = -1e30
+                    sense[nr] = 0
+                    nr += 1
+                row += 1
+        measured[k] = row - c0
+        rows[k] = nr - rows_before
+        worst[k] = wk
+        short[k] = sk
