@@ -24,8 +24,10 @@ controllers, the viewer), with the three functions below, whose names are stable
   every uaibot primitive in it converted and everything else left as it is (for the
   caller's own checks): the obstacle-list converter the entries call first.
 
-This module imports the core (``robots.davinci``, ``collision.primitives``), never the other
-way round.
+The three live in :mod:`uaibot_davinci.collision.uaibot_objects` (they need nothing but our
+primitives, so every layer's public entry can call them without an import cycle) and are
+re-exported here. This module imports the core (``robots.davinci``, ``collision``), never the
+other way round.
 
 UAIBot objects are recognised by the module of their class (``uaibot.simobjects.box``, or
 ``simobjects.box`` for the copies uaibot itself imports through its own folder), so the
@@ -39,25 +41,20 @@ from __future__ import annotations
 
 import contextlib
 import re
-import sys
 import warnings
-from pathlib import Path
 from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from .collision.primitives import Ball, Box, Cylinder, Primitive
+from .collision.primitives import Box, Cylinder, Primitive
+from .collision.uaibot_objects import (UAIBOT_DEFAULT_COLOR, UAIBOT_PRIMITIVES, accept_uaibot,
+                                        from_uaibot, is_uaibot_object)
 from .robots.davinci import create_davinci
 from .validation import as_htm
 
 __all__ = ["is_uaibot_object", "from_uaibot", "accept_uaibot", "to_uaibot",
-           "to_uaibot_simulation", "UAIBOT_PRIMITIVES"]
+           "to_uaibot_simulation", "UAIBOT_PRIMITIVES", "UAIBOT_DEFAULT_COLOR"]
 
-#: The uaibot classes that :func:`from_uaibot` converts.
-UAIBOT_PRIMITIVES = ("Box", "Cylinder", "Ball")
-
-# uaibot puts its own folder on sys.path, so some of its objects come from these modules
-_UAIBOT_INTERNAL = ("simobjects", "robot", "simulation", "graphics", "utils")
 _NAME_BAD = re.compile(r"[^A-Za-z0-9_]")
 
 
@@ -67,75 +64,6 @@ def _quiet_matrix() -> Any:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", PendingDeprecationWarning)
         yield
-
-
-def is_uaibot_object(obj: Any) -> bool:
-    """True when ``obj`` is an instance of a class of the ``uaibot`` package (no import)."""
-    mod = getattr(type(obj), "__module__", None) or ""
-    root = mod.split(".")[0]
-    if root == "uaibot":
-        return True
-    if root not in _UAIBOT_INTERNAL:
-        return False
-    file = getattr(sys.modules.get(mod), "__file__", None)
-    return file is not None and "uaibot" in Path(file).parts
-
-
-def _uaibot_kind(obj: Any) -> str | None:
-    """"Box", "Cylinder" or "Ball" for a uaibot primitive, else None."""
-    if not is_uaibot_object(obj):
-        return None
-    name = type(obj).__name__
-    return name if name in UAIBOT_PRIMITIVES else None
-
-
-def from_uaibot(obj: Any, name: str = "obj") -> Any:
-    """Our :class:`Box` / :class:`Cylinder` / :class:`Ball` from a uaibot one.
-
-    The pose (``np.matrix``) becomes a float64 (4, 4) array, the sizes and the name are kept,
-    and the colour and opacity are set as the ``color`` and ``opacity`` attributes of the
-    returned primitive (uaibot's default colour, red, is left out: red marks penetration in
-    the animation). ``TypeError`` (naming ``name``) for anything else.
-    """
-    kind = _uaibot_kind(obj)
-    if kind is None:
-        what = f"uaibot.{type(obj).__name__}" if is_uaibot_object(obj) else type(obj).__name__
-        raise TypeError(f"{name} must be a uaibot Box, Cylinder or Ball, got {what}")
-    htm = np.asarray(obj.htm, dtype=np.float64)
-    label = str(getattr(obj, "name", "") or "")
-    if kind == "Box":
-        prim: Any = Box(htm, obj.width, obj.depth, obj.height, name=label)
-    elif kind == "Cylinder":
-        prim = Cylinder(htm, obj.radius, obj.height, name=label)
-    else:
-        prim = Ball(htm, obj.radius, name=label)
-    material = getattr(obj, "mesh_material", None)
-    color = getattr(material, "color", None)
-    # uaibot colours every object red unless told otherwise; in our pages red marks a pair in
-    # penetration, so uaibot's default is not carried over (any other colour is)
-    prim.color = None if color == UAIBOT_DEFAULT_COLOR else color
-    prim.opacity = getattr(material, "opacity", None)
-    return prim
-
-
-#: The colour uaibot gives an object when none is asked for (not carried over by
-#: :func:`from_uaibot`: red marks penetration in the animation).
-UAIBOT_DEFAULT_COLOR = "red"
-
-
-def accept_uaibot(value: Any, name: str = "obstacles") -> Any:
-    """``value`` with every uaibot Box / Cylinder / Ball in it replaced by ours.
-
-    A single uaibot primitive gives ours; a list or tuple gives a list in which only the
-    uaibot primitives are converted; anything else is returned unchanged (for the caller's
-    own checks). Never imports ``uaibot``.
-    """
-    if _uaibot_kind(value) is not None:
-        return from_uaibot(value, name)
-    if isinstance(value, (list, tuple)) and any(_uaibot_kind(v) for v in value):
-        return [from_uaibot(v, f"{name}[{i}]") if _uaibot_kind(v) else v
-                for i, v in enumerate(value)]
-    return value
 
 
 def _uaibot_name(text: str, fallback: str) -> str:

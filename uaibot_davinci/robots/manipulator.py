@@ -15,6 +15,7 @@ import numpy as np
 
 from ..collision.options import DEFAULT_MAX_ITER, DEFAULT_TOL
 from ..collision.primitives import Box, Ball, Cylinder, Primitive, PrimitiveArrays, pack
+from ..collision.uaibot_objects import accept_uaibot
 from .body import RigidBody
 from .chain import DHChain
 from .exclusions import check_static_ranges, static_exclusions
@@ -308,6 +309,7 @@ class Manipulator(DHChain):
         not rebuilt).
         """
         max_dist = as_mu(max_dist, "max_dist")
+        obstacles = accept_uaibot(obstacles, "obstacles")     # UAIBot's objects, at the edge
         return self._static_rows("external", obstacles, (), q, max_dist, tol, max_iter)
 
     def _static_rows(self, name: str, obstacles: Any, exclude: tuple, q: Any, max_dist: float,
