@@ -1,0 +1,174 @@
+"""Escape from local minima (issue 21): hard scenes, the bare controller, the planner, OMPL.
+
+Hard scenes of its own: ``scenes.random_thesis(seed)`` walls (moved, turned, rescaled; the
+start as in the thesis, clear), a target configuration drawn across the joint range
+(prismatic joints over their range, revolute joints within pi of the start, the coupled
+joints following), every pair clear by >= ``--clear`` (2 cm), whose straight joint path
+from the start passes through a wall (a point of it inside one). The target pose is the
+tool's pose there.
+
+For each scene it reports whether ``QPController(...).run(...)`` alone converges, whether
+the planner (``planning.plan`` from the start to the pose, the goal configurations from
+inverse kinematics) finds a certified path and how long it took, and OMPL's RRTConnect on
+the same problem (the same goal configurations, the same ``PathChecker`` as state validity
+checker and as motion validator: OMPL calls the certified edge check), in the same run.
+
+Prints numbers, no pass/fail:
+
+    python benchmarks/bench_escape.py [--scenes 39] [--seed0 0] [--no-controller] [--no-ompl]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+import uaibot_davinci as ud
+from uaibot_davinci.planning import PathChecker, plan
+
+
+def hard_scene(seed: int, clear: float = 0.02, tries: int = 200):
+    """(scene, q_target) of a hard scene, or None: see the module."""
+    scene = ud.scenes.random_thesis(seed, thesis_target_prob=0.0)
+    if not ud.scenes.start_is_clear(scene):
+        return None
+    arm = scene.arm
+    ctrl = ud.QPController(arm, target=scene.target, obstacles=scene.walls, chest=scene.chest)
+    checker = PathChecker.from_controller(ctrl, margin=0.0)
+    space = checker.reset(scene.q_start)
+    rng = np.random.default_rng(10_000 + seed)
+    x0 = space.reduce(scene.q_start)
+    lo, hi = space.sampling_box(x0[None])
+    walls = PathChecker(arm, scene.walls, self_collision=False, margin=0.0, mu=0.05)
+    walls.reset(scene.q_start)
+    s = np.linspace(0.0, 1.0, 201)[:, None]
+    for _ in range(tries):
+        x = rng.uniform(lo, hi)
+        if checker.clearance(x) < clear - checker.d_safe:
+            continue
+        # through a wall: some point of the straight path inside one
+        inside = min(walls.clearance(xs) for xs in x0 + s * (x - x0)) + walls.d_safe
+        if inside < 0.0:
+            return scene, space.full(x)
+    return None
+
+
+def run_controller(scene, target) -> str:
+    ctrl = ud.QPController(scene.arm, target=target, obstacles=scene.walls, chest=scene.chest)
+    return ctrl.run(scene.q_start).status
+
+
+def ompl_plan(checker, x0, xg, time_budget, step, seed):
+    """OMPL's RRTConnect on the checker's space: (success, seconds, path (m, k))."""
+    from ompl import base as ob, geometric as og, util as ou
+
+    space = checker.space
+    k = space.k
+    lo, hi = space.sampling_box(np.vstack([x0[None], xg]))
+    ss = ob.RealVectorStateSpace(k)
+    b = ob.RealVectorBounds(k)
+    for i in range(k):
+        b.setLow(i, float(lo[i]))
+        b.setHigh(i, float(hi[i]))
+    ss.setBounds(b)
+    si = ob.SpaceInformation(ss)
+
+    def vec(state):
+        return np.array([state[i] for i in range(k)])
+
+    si.setStateValidityChecker(ob.StateValidityCheckerFn(lambda st: checker.state_valid(vec(st))))
+
+    class Motion(ob.MotionValidator):
+        def checkMotion(self, s1, s2, *args):
+            return checker.edge_valid(vec(s1), vec(s2))
+
+    mv = Motion(si)
+    si.setMotionValidator(mv)
+    si.setup()
+    pdef = ob.ProblemDefinition(si)
+    st = ob.State(ss)
+    for i in range(k):
+        st[i] = float(x0[i])
+    pdef.addStartState(st)
+    goal = ob.GoalStates(si)
+    for g in xg:
+        gs = ob.State(ss)
+        for i in range(k):
+            gs[i] = float(g[i])
+        goal.addState(gs)
+    pdef.setGoal(goal)
+    planner = og.RRTConnect(si)
+    planner.setRange(float(step))
+    planner.setProblemDefinition(pdef)
+    planner.setup()
+    ou.RNG.setSeed(int(seed) + 1)
+    t0 = time.perf_counter()
+    solved = planner.solve(float(time_budget))
+    dt = time.perf_counter() - t0
+    ok = bool(solved) and pdef.hasExactSolution()
+    return ok, dt
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenes", type=int, default=39)
+    ap.add_argument("--seed0", type=int, default=0)
+    ap.add_argument("--budget", type=float, default=1.0, help="planning time budget, s")
+    ap.add_argument("--no-controller", action="store_true")
+    ap.add_argument("--no-ompl", action="store_true")
+    args = ap.parse_args(argv)
+    try:
+        import ompl  # noqa: F401
+        have_ompl = not args.no_ompl
+    except ImportError:
+        have_ompl = False
+        print("OMPL is not installed (pip install ompl): its column is skipped")
+    rows = []
+    seed = args.seed0
+    while len(rows) < args.scenes:
+        hs = hard_scene(seed)
+        seed += 1
+        if hs is None:
+            continue
+        scene, q_goal = hs
+        target = scene.arm.fkm(q_goal)
+        status = "-" if args.no_controller else run_controller(scene, target)
+        ctrl = ud.QPController(scene.arm, target=target, obstacles=scene.walls, chest=scene.chest)
+        checker = PathChecker.from_controller(ctrl)
+        res = plan(checker, scene.q_start, target, seed=seed, time_budget=args.budget)
+        o_ok, o_t = None, None
+        if have_ompl and res.goals is not None and res.goals.found:
+            checker.reset(scene.q_start)
+            o_ok, o_t = ompl_plan(checker, checker.space.reduce(scene.q_start), res.goals.x,
+                                  args.budget, 0.4, seed)
+        rows.append((seed - 1, status, res, o_ok, o_t))
+        print(f"seed {seed - 1:3d}: controller {status:14s} planner "
+              f"{'ok' if res.success else res.reason:24s} {1e3 * res.time:7.1f} ms "
+              f"(goals {1e3 * res.time_goals:5.1f}, search {1e3 * res.time_search:6.1f}, "
+              f"shortcut {1e3 * res.time_shortcut:5.1f}) nodes {res.nodes:4d}"
+              + ("" if o_ok is None else f"  OMPL {'ok' if o_ok else 'fail'} {1e3 * o_t:7.1f} ms"),
+              flush=True)
+    n = len(rows)
+    conv = sum(r[1] == "converged" for r in rows)
+    ok = [r for r in rows if r[2].success]
+    t = np.array([r[2].time for r in rows])
+    ts = np.array([r[2].time_search + r[2].time_shortcut for r in rows])
+    print(f"{n} hard scenes: bare controller converges on {conv}; planner solves {len(ok)}")
+    print(f"planner time (goals + search + shortcut): median {1e3 * np.median(t):.1f} ms, "
+          f"p95 {1e3 * np.percentile(t, 95):.1f} ms; search + shortcut median "
+          f"{1e3 * np.median(ts):.1f} ms; nodes median {np.median([r[2].nodes for r in rows]):.0f}")
+    if have_ompl:
+        oo = [r for r in rows if r[3] is not None]
+        if oo:
+            ot = np.array([r[4] for r in oo])
+            our = np.array([r[2].time_search + r[2].time_shortcut for r in oo])
+            print(f"OMPL RRTConnect (same checker, same goals): solves {sum(r[3] for r in oo)} "
+                  f"of {len(oo)}; median {1e3 * np.median(ot):.1f} ms, p95 "
+                  f"{1e3 * np.percentile(ot, 95):.1f} ms; ratio of medians (OMPL / ours, "
+                  f"search + shortcut) {np.median(ot) / np.median(our):.2f}")
+
+
+if __name__ == "__main__":
+    main()
