@@ -3,7 +3,8 @@
 Hard scenes of its own: ``scenes.random_thesis(seed)`` walls (moved, turned, rescaled; the
 start as in the thesis, clear), a target configuration drawn across the joint range
 (prismatic joints over their range, revolute joints within pi of the start, the coupled
-joints following), every pair clear by >= ``--clear`` (2 cm), whose straight joint path
+joints following), clear of every wall by >= 2 cm and of the chest and itself by d_safe
+(one chest pair is 10.85 mm from the tower by design, whatever the configuration), whose straight joint path
 from the start passes through a wall (a point of it inside one). The target pose is the
 tool's pose there.
 
@@ -21,6 +22,8 @@ Prints numbers, no pass/fail:
 from __future__ import annotations
 
 import argparse
+import os
+import sys
 import time
 
 import numpy as np
@@ -46,7 +49,9 @@ def hard_scene(seed: int, clear: float = 0.02, tries: int = 200):
     s = np.linspace(0.0, 1.0, 201)[:, None]
     for _ in range(tries):
         x = rng.uniform(lo, hi)
-        if checker.clearance(x) < clear - checker.d_safe:
+        # clear of the walls by `clear`, of the chest and itself by d_safe (one chest pair is
+        # 10.85 mm from the tower by design, whatever the configuration)
+        if walls.clearance(x) < clear - walls.d_safe or not checker.state_valid(x):
             continue
         # through a wall: some point of the straight path inside one
         inside = min(walls.clearance(xs) for xs in x0 + s * (x - x0)) + walls.d_safe
@@ -61,9 +66,12 @@ def run_controller(scene, target) -> str:
 
 
 def ompl_plan(checker, x0, xg, time_budget, step, seed):
-    """OMPL's RRTConnect on the checker's space: (success, seconds, path (m, k))."""
+    """OMPL's RRTConnect on the checker's space (the same sampling box, range ``step``, the
+    checker's state check and its certified edge check as the motion validator):
+    (success, seconds in solve)."""
     from ompl import base as ob, geometric as og, util as ou
 
+    ou.setLogLevel(ou.LOG_NONE)
     space = checker.space
     k = space.k
     lo, hi = space.sampling_box(np.vstack([x0[None], xg]))
@@ -74,30 +82,28 @@ def ompl_plan(checker, x0, xg, time_budget, step, seed):
         b.setHigh(i, float(hi[i]))
     ss.setBounds(b)
     si = ob.SpaceInformation(ss)
-
-    def vec(state):
-        return np.array([state[i] for i in range(k)])
-
-    si.setStateValidityChecker(ob.StateValidityCheckerFn(lambda st: checker.state_valid(vec(st))))
+    si.setStateValidityChecker(lambda st: checker.state_valid(np.array(st[0:k])))
 
     class Motion(ob.MotionValidator):
         def checkMotion(self, s1, s2, *args):
-            return checker.edge_valid(vec(s1), vec(s2))
+            return checker.edge_valid(np.array(s1[0:k]), np.array(s2[0:k]))
 
     mv = Motion(si)
     si.setMotionValidator(mv)
     si.setup()
     pdef = ob.ProblemDefinition(si)
-    st = ob.State(ss)
-    for i in range(k):
-        st[i] = float(x0[i])
-    pdef.addStartState(st)
-    goal = ob.GoalStates(si)
-    for g in xg:
-        gs = ob.State(ss)
+
+    def state(x):
+        st = ss.allocState()
         for i in range(k):
-            gs[i] = float(g[i])
-        goal.addState(gs)
+            st[i] = float(x[i])
+        return st
+
+    keep = [state(x0)] + [state(g) for g in xg]
+    pdef.addStartState(keep[0])
+    goal = ob.GoalStates(si)
+    for st in keep[1:]:
+        goal.addState(st)
     pdef.setGoal(goal)
     planner = og.RRTConnect(si)
     planner.setRange(float(step))
@@ -107,8 +113,7 @@ def ompl_plan(checker, x0, xg, time_budget, step, seed):
     t0 = time.perf_counter()
     solved = planner.solve(float(time_budget))
     dt = time.perf_counter() - t0
-    ok = bool(solved) and pdef.hasExactSolution()
-    return ok, dt
+    return bool(solved) and pdef.hasExactSolution(), dt
 
 
 def main(argv=None) -> None:
@@ -172,3 +177,5 @@ def main(argv=None) -> None:
 
 if __name__ == "__main__":
     main()
+    sys.stdout.flush()
+    os._exit(0)          # (OMPL's bindings report leaked instances at a normal exit)

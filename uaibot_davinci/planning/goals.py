@@ -20,9 +20,18 @@ from typing import Any
 
 import numpy as np
 
+from .._lazy import LazyModule
 from ..validation import as_gain, as_htm
 
 __all__ = ["GoalSet", "goal_configurations", "pose_error"]
+
+#: The longest step of the solver, in the planner's metric.
+STEP_MAX = 0.5
+#: Weight of the orientation error against the position's, m per rad.
+W_ANG = 0.1
+
+#: the compiled solver, imported on first use
+kernels = LazyModule("uaibot_davinci.planning.kernels")
 
 
 @dataclass
@@ -91,31 +100,25 @@ def pose_error(T: np.ndarray, target: np.ndarray, position_only: bool = False) -
 def _solve(arm: Any, space: Any, x: np.ndarray, target: np.ndarray, position_only: bool,
            iters: int, damping: float, pos_tol: float, ang_tol: float
            ) -> tuple[np.ndarray, float, float]:
-    """Damped least squares from x; returns (x, position error, angle error)."""
-    M = space.M
-    dim = 3 if position_only else 6
-    step_max = 0.3
-    pe = ae = np.inf
-    for _ in range(iters):
-        q = space.full(x)
-        T, J = arm.eef_jacobian_from_frames(arm.frames(q))
-        e = pose_error(T, target, position_only)
-        pe = float(np.linalg.norm(e[:3]))
-        ae = 0.0 if position_only else float(np.linalg.norm(e[3:]))
-        if pe < pos_tol and ae < ang_tol:
-            break
-        Jx = J[:dim] @ M
-        dx = Jx.T @ np.linalg.solve(Jx @ Jx.T + damping ** 2 * np.eye(dim), e)
-        nrm = np.linalg.norm(dx * space.weights)
-        if nrm > step_max:
-            dx *= step_max / nrm
-        x = np.clip(x + dx, space.lo, space.hi)
+    """The position first, then (unless ``position_only``) the whole pose, from x
+    (``planning.kernels.lm_solve``; orientation weighted by W_ANG m/rad, so that it does not
+    settle the orientation far from the position); returns (x, position error, angle
+    error)."""
+    theta, d, ca, sa, a, rev, base = arm.kernel_arrays.dh
+    x = np.array(x, dtype=np.float64)
+    args = (theta, d, ca, sa, a, rev, base, np.ascontiguousarray(arm.htm_n_eef), space.base,
+            np.ascontiguousarray(space.M), x, target, space.lo, space.hi, space.weights)
+    pe, ae = kernels.lm_solve(*args, True, iters, damping, STEP_MAX, max(pos_tol, 1e-3),
+                              ang_tol, 1.0)
+    if not position_only:
+        pe, ae = kernels.lm_solve(*args, False, iters, damping, STEP_MAX, pos_tol, ang_tol,
+                                  W_ANG)
     return x, pe, ae
 
 
 def goal_configurations(checker: Any, target: Any, seeds: int = 16, n_goals: int = 3,
                         rng: Any = None, position_only: bool = False, iters: int = 60,
-                        damping: float = 0.05, pos_tol: float = 1e-4,
+                        damping: float = 0.01, pos_tol: float = 1e-4,
                         ang_tol: float = 1e-3) -> GoalSet:
     """Valid configurations of the checker's arm (in its current space: ``reset`` first)
     that put the tool at ``target`` (4, 4).
