@@ -147,7 +147,7 @@ def main(argv=None) -> None:
         if have_ompl and res.goals is not None and res.goals.found:
             checker.reset(scene.q_start)
             o_ok, o_t = ompl_plan(checker, checker.space.reduce(scene.q_start), res.goals.x,
-                                  args.budget, 0.4, seed)
+                                  args.budget, 0.8, seed)
         rows.append((seed - 1, status, res, o_ok, o_t))
         print(f"seed {seed - 1:3d}: controller {status:14s} planner "
               f"{'ok' if res.success else res.reason:24s} {1e3 * res.time:7.1f} ms "

@@ -25,7 +25,7 @@ The checks run in the compiled kernels of the distance engine; this module only 
 
 from __future__ import annotations
 
-from collections import OrderedDict
+from collections import OrderedDict, deque
 from typing import Any, Sequence
 
 import numpy as np
@@ -71,7 +71,7 @@ class PathChecker:
     def __init__(self, arm: Any, obstacles: Any = (), chest: Any = None,
                  other_arms: Sequence[Any] = (), q_others: Any = None,
                  self_collision: bool = True, d_safe: float = 0.01, margin: float = 0.002,
-                 mu: float = 0.15, mu_auto: float = 0.15,
+                 mu: float = 0.25, mu_auto: float = 0.25,
                  arm_pairs_excluded: Sequence[tuple] | None = None, min_piece: float = 1e-4,
                  tol: float = DEFAULT_TOL, max_iter: int = DEFAULT_MAX_ITER,
                  families: Sequence[PairFamily] | None = None,
@@ -255,10 +255,12 @@ class PathChecker:
     def _certify(self, xa: np.ndarray, ma: tuple, xb: np.ndarray, mb: tuple,
                  back_ok: bool) -> bool:
         """Certify the piece xa -> xb from both measured ends (``back_ok``: the half at xb is
-        certified already), halving where needed (each middle measured)."""
-        pieces = [(xa, ma, xb, mb, None, back_ok)]
+        certified already), halving where needed (each middle measured). Breadth first:
+        every piece of one length before any shorter one, so that a point in collision is
+        found at the coarsest level that has one (a refused edge costs little)."""
+        pieces = deque([(xa, ma, xb, mb, None, back_ok)])
         while pieces:
-            xa, ma, xb, mb, fwd, back = pieces.pop()
+            xa, ma, xb, mb, fwd, back = pieces.popleft()
             dq = mb[0] - ma[0]
             if back is None:
                 back = self._swept(mb, -0.5 * dq)
@@ -271,8 +273,8 @@ class PathChecker:
             mm = self._measure(xm, 0.25 * dq)
             if mm is None:
                 return False
-            pieces.append((xm, mm, xb, mb, mm[3], None))
             pieces.append((xa, ma, xm, mm, None, None))
+            pieces.append((xm, mm, xb, mb, mm[3], None))
         return True
 
     def path_valid(self, X: Any) -> bool:
