@@ -118,8 +118,8 @@ class PathChecker:
         self.n_swept = 0
 
     @classmethod
-    def from_controller(cls, ctrl: Any, margin: float = 0.002, mu: float = 0.15,
-                        mu_auto: float = 0.15, min_piece: float = 1e-4) -> "PathChecker":
+    def from_controller(cls, ctrl: Any, margin: float = 0.002, mu: float = 0.25,
+                        mu_auto: float = 0.25, min_piece: float = 1e-4) -> "PathChecker":
         """The checker of what ``ctrl`` (a QPController) keeps apart: every family it writes
         collision rows for, at that row's d_safe, pruned at the planner's ``mu`` /
         ``mu_auto`` (walls and chest / self and other arms), the other arms at its
