@@ -19,6 +19,7 @@ from .control import (CollisionRows, Constraint, CouplingRows, JointLimitRows,
                       MultiArmController, MultiRunResult, MultiStepResult, NoTask, PoseTask, VelocityLimits,
                       PositionTask, QPController, QPProblem, Rows, RunResult, SetupLockRows,
                       StepResult, StepState, Task, default_solver)
+from .planning import GoalSet, JointSpace, PathChecker, PlanResult, goal_configurations, plan
 from .render import Frame, Simulation, result_figures, save_figures
 from .robots import (Coupling, DaVinci, DHChain, LinkGeometry, Manipulator, MeshRef, RigidBody,
                      create_davinci, load_model_data)
@@ -46,6 +47,8 @@ __all__ = [
     "RunResult", "StepResult", "Task", "PoseTask", "PositionTask", "Constraint",
     "Rows", "CollisionRows", "JointLimitRows", "CouplingRows", "SetupLockRows", "default_solver",
     "StepState", "QPProblem",
+    # planning (issue 21)
+    "PathChecker", "JointSpace", "GoalSet", "goal_configurations", "PlanResult", "plan",
     # scenes and rendering
     "scenes", "analysis", "Simulation", "Frame", "result_figures", "save_figures",
 ]

@@ -151,7 +151,7 @@ def _count(name: str, v: Any) -> int:
 
 def plan(checker: Any, q_start: Any, target: Any = None, goals: Any = None,
          lock_setup: bool = False, seed: Any = 0, time_budget: float = 1.0,
-         max_nodes: int = 4000, step: float = 0.8, shortcut_rounds: int = 40,
+         max_nodes: int = 4000, step: float = 0.8, shortcut_rounds: int = 16,
          position_only: bool = False, goal_seeds: int = 32, n_goals: int = 3) -> PlanResult:
     """A certified path for the checker's arm from ``q_start`` (n,) to the target pose.
 

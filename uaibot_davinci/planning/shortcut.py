@@ -27,16 +27,22 @@ def path_length(X: np.ndarray, weights: np.ndarray) -> float:
     return float(np.sqrt((d * d).sum(axis=1)).sum())
 
 
+#: Later waypoints the greedy pass tries from each kept one (the farthest first).
+GREEDY_TRIES = 3
+
+
 def _greedy(checker: Any, X: list, deadline: float) -> list:
     """From the start, join each kept waypoint to the farthest later one reachable by one
-    certified edge (tries from the far end down)."""
+    certified edge (tries the GREEDY_TRIES farthest, else the next waypoint)."""
     out = [X[0]]
     i = 0
     while i < len(X) - 1 and time.perf_counter() < deadline:
         j = len(X) - 1
+        tries = 0
         while j > i + 1 and not checker.edge_valid(X[i], X[j]):
             j -= 1
-            if time.perf_counter() >= deadline:
+            tries += 1
+            if tries >= GREEDY_TRIES or time.perf_counter() >= deadline:
                 j = i + 1
         out.append(X[j])
         i = j
@@ -45,7 +51,7 @@ def _greedy(checker: Any, X: list, deadline: float) -> list:
     return out
 
 
-def shortcut(checker: Any, X: np.ndarray, rng: Any, rounds: int = 40,
+def shortcut(checker: Any, X: np.ndarray, rng: Any, rounds: int = 16,
              deadline: float = float("inf")) -> np.ndarray:
     """The path X (m, k) (planned joints, every edge certified) shortened: a greedy pass,
     then ``rounds`` random attempts (``rng``: a numpy Generator), each kept only when its
