@@ -218,3 +218,27 @@ def test_arguments_are_checked(thesis):
         plan(ch, thesis.q_start, thesis.target, max_nodes=0)
     with pytest.raises(ValueError, match="time_budget"):
         plan(ch, thesis.q_start, thesis.target, time_budget=-1.0)
+
+
+def test_start_stalled_against_a_wall(thesis):
+    """A start 5 um inside d_safe (where a stalled run stands: the controller's floor is
+    d_safe - 1e-5 m): the start is valid, the plan leaves it, and every edge keeps every
+    pair at >= d_safe - 0.1 mm (dense reference)."""
+    arm, plate, qa, qb = _plate_scene(thesis)
+    prims = [p for link in arm.primitives(qa) for p in link]
+    for _ in range(4):           # move the plate along the closest pair's normal
+        res = min((ud.distance(p, plate, tol=1e-10) for p in prims), key=lambda r: r.distance)
+        u = (res.point_a - res.point_b) / res.distance
+        H = plate.htm.copy()
+        H[:3, 3] += (res.distance - (D_SAFE - 5e-6)) * u
+        plate = ud.Box(H, 0.08, 0.08, 0.002)
+    d = min(ud.distance(p, plate, tol=1e-10).distance for p in prims)
+    assert d == pytest.approx(D_SAFE - 5e-6, abs=2e-7)
+    ch = PathChecker(arm, [plate], chest=thesis.chest, d_safe=D_SAFE)
+    sp = ch.reset(qa)
+    assert ch.state_valid(sp.reduce(qa))
+    res = plan(ch, qa, goals=[qb], seed=2, time_budget=10.0)
+    assert res.success, res.reason
+    truth = TruePairs(arm, [plate], thesis.chest)
+    for q0, q1 in zip(res.path[:-1], res.path[1:]):
+        assert truth.along(q0, q1, 5e-4) >= D_SAFE - 1e-4

@@ -7,10 +7,11 @@ arms held where they are) and asks it what the controller's step check asks it
 
 - a *state* q is valid when q lies within the joint limits and every controlled pair keeps
   its target: the certified lower bound of its distance (``dist - gap``) at least
-  d_safe - SLACK, or, for a pair already closer than that where the plan starts, no less
-  than it was there (the step check's rule, ``robots.kernels.check_target``); and, a
-  preference that keeps the path followable, every pair at least ``margin`` above d_safe
-  unless it started closer (then it may lose ``margin`` down to d_safe);
+  d_safe - SLACK, or, for a pair already closer than that where the plan starts (a run
+  stalled against a wall), no less than it was there (the step check's rule,
+  ``robots.kernels.check_target``; less twice the distances' tolerance); and, a preference
+  that keeps the path followable, every pair at least ``margin`` above d_safe unless it
+  started closer (then it may lose ``margin``, down to d_safe or to where it started);
 - an *edge* q_a -> q_b (the straight joint path q_a + s (q_b - q_a), s in [0, 1], which is
   what the controller follows) is valid when both ends are and the path is *certified*:
   conservative advancement (``DistanceEngine.sweep_margin``: the support-function gap along
@@ -155,11 +156,13 @@ class PathChecker:
         P = self.engine.n_candidates
         inf = np.full(P, np.inf)
         dist, _ = self.engine.compute_q(self.space.q_ref, None, (inf, SLACK))
-        d0 = dist.d_cand.copy()
+        # the start's distances, less twice the tolerance (a pair the controller left just
+        # above its floor may be measured a little lower here: another warm start)
+        d0 = dist.d_cand - 2.0 * self.engine.tol
         self._d_ref = d0
         self._check = (d0, SLACK)
         ds = self._dsafe
-        req = np.clip(d0 - self.margin, ds, ds + self.margin)
+        req = np.minimum(np.clip(d0 - self.margin, ds, ds + self.margin), d0)
         self._req = np.where(np.isfinite(ds), req, -np.inf)
         self.start_worst = float(dist.worst)
         return self.space
