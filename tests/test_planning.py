@@ -73,6 +73,12 @@ class TruePairs:
         keep = link[sb] - link[sa] >= 2
         self.sa, self.sb = sa[keep], sb[keep]
 
+    def minimum_static(self, q):
+        """Smallest distance of the arm to the obstacles and the chest alone."""
+        P = self.arm.primitive_arrays(q)
+        return float(ud.distance_pairs(P.take(self.ia), self.others.take(self.ib),
+                                       tol=1e-9).dist.min())
+
     def minimum(self, q):
         P = self.arm.primitive_arrays(q)
         d1 = ud.distance_pairs(P.take(self.ia), self.others.take(self.ib), tol=1e-9).dist
@@ -242,3 +248,27 @@ def test_start_stalled_against_a_wall(thesis):
     truth = TruePairs(arm, [plate], thesis.chest)
     for q0, q1 in zip(res.path[:-1], res.path[1:]):
         assert truth.along(q0, q1, 5e-4) >= D_SAFE - 1e-4
+
+
+def test_overlap_precheck_only_refuses_overlaps(thesis):
+    """The compiled pre-check refuses a state only when some controlled pair truly overlaps
+    (the dense reference's signed distance < 0), and it does refuse some random states."""
+    from uaibot_davinci.planning import kernels
+    from uaibot_davinci.planning.checker import _overlap_tables
+
+    arm = thesis.arm
+    ch = PathChecker(arm, thesis.walls, chest=thesis.chest)
+    sp = ch.reset(thesis.q_start)
+    kind, rot, pos, half, allowed = _overlap_tables(arm, ch.engine.families)
+    truth = TruePairs(arm, thesis.walls, thesis.chest)
+    ka = arm.kernel_arrays
+    rng = np.random.default_rng(11)
+    lo, hi = sp.sampling_box(sp.reduce(thesis.q_start)[None])
+    refused = 0
+    for _ in range(150):
+        q = sp.full(rng.uniform(lo, hi))
+        if kernels.overlap_pairs(arm.frames(q), ka.link, ka.local, ka.kind, ka.half, kind, rot,
+                                 pos, half, allowed, allowed, False):
+            refused += 1
+            assert truth.minimum_static(q) < 0.0
+    assert refused >= 10

@@ -21,7 +21,13 @@ arms held where they are) and asks it what the controller's step check asks it
   (its middle measured) until it is, or until a piece is shorter than ``min_piece``
   (then the edge is refused). So a 2 mm plate between two clear ends is never skipped.
 
-The checks run in the compiled kernels of the distance engine; this module only orders them.
+Before a state is measured, a compiled pre-check (``planning.kernels.overlap_pairs``) looks
+for a ball inside one of the arm's primitives that reaches into a static obstacle: such a
+state surely overlaps it and is refused without measuring (a random state deep in a wall
+would cost the engine its penetration depths). The pre-check only ever refuses states the
+engine would refuse; pairs that overlap already at the start are left to the engine.
+
+The checks run in compiled kernels; this module only orders them.
 """
 
 from __future__ import annotations
@@ -34,8 +40,12 @@ import numpy as np
 from ..collision.options import DEFAULT_MAX_ITER, DEFAULT_TOL
 from ..robots.distance_rows import (DistanceEngine, OtherArm, PairFamily, SelfPairs,
                                     StaticObstacles, other_arm_families)
+from .._lazy import LazyModule
 from ..validation import as_gain
 from .space import JointSpace
+
+#: the compiled overlap pre-check, imported on first use
+kernels = LazyModule("uaibot_davinci.planning.kernels")
 
 __all__ = ["PathChecker", "SLACK", "PATH_SLACK"]
 
@@ -111,6 +121,8 @@ class PathChecker:
         for f, ds in zip(families, d_safes):
             self.engine.set_row_gains(f, 1.0, ds)
         self._dsafe = self.engine.candidate_d_safe()
+        self._overlap = _overlap_tables(arm, families)
+        self.n_rejected = 0
         self.q_others = q_others
         self.engine.place_others(q_others)
         self.space: JointSpace | None = None
@@ -165,6 +177,14 @@ class PathChecker:
         req = np.minimum(np.clip(d0 - self.margin, ds, ds + self.margin), d0)
         self._req = np.where(np.isfinite(ds), req, -np.inf)
         self.start_worst = float(dist.worst)
+        kind, rot, pos, half, allowed = self._overlap
+        self._allowed = allowed.copy()
+        if len(kind):                      # pairs that overlap already: left to the engine
+            hits = np.zeros_like(allowed)
+            ka = self.arm.kernel_arrays
+            kernels.overlap_pairs(self.arm.frames(self.space.q_ref), ka.link, ka.local,
+                                  ka.kind, ka.half, kind, rot, pos, half, allowed, hits, True)
+            self._allowed &= ~hits
         return self.space
 
     def _space(self) -> JointSpace:
@@ -180,6 +200,14 @@ class PathChecker:
         q = sp.full(x)
         if not sp.within_limits(q):
             return None
+        kind, rot, pos, half, _ = self._overlap
+        if len(kind):
+            ka = self.arm.kernel_arrays
+            if kernels.overlap_pairs(self.arm.frames(q), ka.link, ka.local, ka.kind, ka.half,
+                                     kind, rot, pos, half, self._allowed, self._allowed,
+                                     False):
+                self.n_rejected += 1          # surely inside an obstacle: no need to measure
+                return None
         sweep = None if back is None else (back, PATH_SLACK, 0.0)
         dist, F = self.engine.compute_q(q, None, self._check, sweep)
         self.n_measured += 1
@@ -298,4 +326,35 @@ class PathChecker:
 
     def stats(self) -> dict[str, int]:
         """How many measurements and path bounds the checks made so far."""
-        return {"measured": self.n_measured, "swept": self.n_swept}
+        return {"measured": self.n_measured, "swept": self.n_swept,
+                "rejected": self.n_rejected}
+
+
+def _overlap_tables(arm: Any, families: Sequence[PairFamily]) -> tuple:
+    """The static obstacles of ``families`` packed for ``planning.kernels.overlap_pairs``:
+    (kind, rot, pos, half) and the (m, n_o) pairs it may test (each family's exclusions,
+    e.g. the chest's by-design overlaps, left out)."""
+    kinds, rots, poss, halves, masks = [], [], [], [], []
+    link, index = arm.primitive_link, arm.primitive_index_in_link
+    for f in families:
+        if type(f) is not StaticObstacles or not len(f.primitives):
+            continue
+        p = f.primitives
+        ok = np.ones((arm.n_primitives, len(p)), dtype=np.bool_)
+        for lk, pr, ob in f.exclude:
+            rows = (link == lk) if pr is None else ((link == lk) & (index == pr))
+            if ob is None:
+                ok[rows, :] = False
+            else:
+                ok[rows, ob] = False
+        kinds.append(p.kind)
+        rots.append(p.rot)
+        poss.append(p.pos)
+        halves.append(p.half)
+        masks.append(ok)
+    if not kinds:
+        return (np.zeros(0, np.int64), np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros((0, 3)),
+                np.zeros((arm.n_primitives, 0), dtype=np.bool_))
+    return (np.ascontiguousarray(np.concatenate(kinds), dtype=np.int64),
+            np.ascontiguousarray(np.concatenate(rots)), np.ascontiguousarray(np.concatenate(poss)),
+            np.ascontiguousarray(np.concatenate(halves)), np.ascontiguousarray(np.hstack(masks)))

@@ -11,9 +11,10 @@ import math
 import numpy as np
 
 from .._numba import njit
+from ..collision.types import BALL, BOX, CYLINDER
 from ..robots.kernels import dh_frames, eef_jacobian
 
-__all__ = ["pose_error_into", "lm_solve"]
+__all__ = ["pose_error_into", "lm_solve", "overlap_pairs"]
 
 
 @njit(inline="always")
@@ -187,3 +188,80 @@ def lm_solve(theta, d, ca, sa, a, rev, base, eef, qbase, M, x, target, lo, hi, w
         else:
             lam = min(4.0 * lam, 1e3)
     return pe, ae
+
+
+#: Balls per arm primitive of the overlap pre-check (along its longest axis).
+MAX_BALLS = 8
+
+
+@njit(inline="always")
+def _point_gap(kind, R, c, h, x0, x1, x2):
+    """Unsigned distance (0 inside) of the world point x to a primitive (type ``kind``,
+    rotation R (3, 3), centre c (3,), packed half sizes h (3,))."""
+    e0, e1, e2 = x0 - c[0], x1 - c[1], x2 - c[2]
+    u0 = R[0, 0] * e0 + R[1, 0] * e1 + R[2, 0] * e2
+    u1 = R[0, 1] * e0 + R[1, 1] * e1 + R[2, 1] * e2
+    u2 = R[0, 2] * e0 + R[1, 2] * e1 + R[2, 2] * e2
+    if kind == BOX:
+        g0 = max(abs(u0) - h[0], 0.0)
+        g1 = max(abs(u1) - h[1], 0.0)
+        g2 = max(abs(u2) - h[2], 0.0)
+        return math.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
+    if kind == CYLINDER:                            # (axis local z)
+        gr = max(math.sqrt(u0 * u0 + u1 * u1) - h[0], 0.0)
+        gz = max(abs(u2) - h[2], 0.0)
+        return math.sqrt(gr * gr + gz * gz)
+    return max(math.sqrt(u0 * u0 + u1 * u1 + u2 * u2) - h[0], 0.0)   # ball
+
+
+@njit
+def overlap_pairs(F, link, local, kind, half, o_kind, o_rot, o_pos, o_half, allowed, hits,
+                  record):
+    """Whether, at the frames F (n+1, 4, 4), some arm primitive (``link``, ``local``,
+    ``kind``, ``half``: ``arm.kernel_arrays``) surely overlaps an obstacle o (packed
+    ``o_*``) of an ``allowed`` (m, n_o) pair: a ball inside the primitive (along its longest
+    axis; a cylinder's radius, a box's smaller half sizes) reaches into the obstacle
+    (its centre nearer to it than its radius). Sound: a hit is an overlap (a state no pair
+    target allows), a miss says nothing. With ``record`` every hit pair is written to
+    ``hits`` (m, n_o) and the search goes on; else it stops at the first."""
+    m = link.shape[0]
+    n_o = o_kind.shape[0]
+    any_hit = False
+    W = np.empty((4, 4))
+    for p in range(m):
+        L = F[link[p] + 1]
+        for r in range(4):
+            for c in range(4):
+                W[r, c] = (L[r, 0] * local[p, 0, c] + L[r, 1] * local[p, 1, c]
+                           + L[r, 2] * local[p, 2, c] + L[r, 3] * local[p, 3, c])
+        h0, h1, h2 = half[p, 0], half[p, 1], half[p, 2]
+        if kind[p] == BALL:                         # a ball: itself
+            ax, rad, length = 2, h0, 0.0
+        elif kind[p] == CYLINDER:                   # along its axis
+            ax, rad = 2, h0
+            length = max(h2 - h0, 0.0)
+            rad = min(rad, h2) if h2 < h0 else rad
+        else:                                       # box: along its longest side
+            ax = 0
+            if h1 > h0 and h1 >= h2:
+                ax = 1
+            elif h2 > h0 and h2 > h1:
+                ax = 2
+            hs = (h0, h1, h2)
+            rad = min(hs[(ax + 1) % 3], hs[(ax + 2) % 3])
+            length = max(hs[ax] - rad, 0.0)
+        nb = 1 if length == 0.0 else min(MAX_BALLS, int(math.ceil(2.0 * length / rad)) + 1)
+        for b in range(nb):
+            s = 0.0 if nb == 1 else -length + 2.0 * length * b / (nb - 1)
+            x0 = W[0, 3] + s * W[0, ax]
+            x1 = W[1, 3] + s * W[1, ax]
+            x2 = W[2, 3] + s * W[2, ax]
+            for o in range(n_o):
+                if not allowed[p, o]:
+                    continue
+                if _point_gap(o_kind[o], o_rot[o], o_pos[o], o_half[o], x0, x1, x2) < rad:
+                    any_hit = True
+                    if not record:
+                        return True
+                    hits[p, o] = True
+    return any_hit
