@@ -272,3 +272,22 @@ def test_overlap_precheck_only_refuses_overlaps(thesis):
             refused += 1
             assert truth.minimum_static(q) < 0.0
     assert refused >= 10
+
+
+def test_other_arm_held_still_is_an_obstacle():
+    """Four arms at the cart's start: arm 1's checker sees arm 0 where it is placed (clear);
+    with arm 0 back at its q0 (its link 7 then 6 mm from arm 1's link 8) arm 1's clearance
+    over d_safe becomes negative."""
+    sc = ud.scenes.four_arms()
+    arms = sc.davinci.arms
+    ch = PathChecker(arms[1], other_arms=[arms[0]], q_others=[sc.q_start[0]],
+                     self_collision=False)
+    sp = ch.reset(sc.q_start[1])
+    assert ch.state_valid(sp.reduce(sc.q_start[1]))
+    far = ch.clearance(sp.reduce(sc.q_start[1]))
+    assert far > 0.0
+    q0 = sc.q_start[0].copy()
+    q0[1] -= 0.05                                   # arm 0 back to its q0: 6 mm from arm 1
+    ch.place_others([q0])
+    sp = ch.reset(sc.q_start[1])
+    assert ch.clearance(sp.reduce(sc.q_start[1])) < 0.0

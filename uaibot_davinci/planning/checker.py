@@ -157,6 +157,14 @@ class PathChecker:
                    min_piece=min_piece, families=fams, d_safes=dsafes, tol=ctrl.distances.tol,
                    max_iter=ctrl.distances.max_iter)
 
+    def place_others(self, q_others: Any) -> None:
+        """Hold the other arms at ``q_others`` (as ``DistanceEngine.place_others`` takes
+        them: a sequence in the OtherArm families' order or a mapping by name), e.g. where
+        a cart's arms stand when one of them plans; call :meth:`reset` afterwards."""
+        self.engine.place_others(q_others)
+        self.q_others = q_others
+        self.space = None
+
     # ------------------------------------------------------------------ reference
     def reset(self, q_start: Any, lock_setup: bool = False) -> JointSpace:
         """Start a plan from ``q_start`` (n,): the couplings' offsets and the locked setup
