@@ -173,6 +173,7 @@ class PathChecker:
         self.space = JointSpace(self.arm, q_start, lock_setup)
         self.engine.reset_warm_start()
         self._cache.clear()
+        self._exempt: set = set()
         P = self.engine.n_candidates
         inf = np.full(P, np.inf)
         dist, _ = self.engine.compute_q(self.space.q_ref, None, (inf, SLACK))
@@ -239,7 +240,7 @@ class PathChecker:
         if m is not None:
             return m
         m = self._measure(x)
-        if m is not None and self._clear(m):
+        if m is not None and (self._clear(m) or x.tobytes() in self._exempt):
             self._keep(x, m)
             return m
         return None
@@ -259,6 +260,18 @@ class PathChecker:
         """Whether the planned joints x (k,) give a valid state (limits, targets, margin)."""
         x = np.ascontiguousarray(x, dtype=np.float64)
         return self._node(x) is not None
+
+    def accept(self, x: Any) -> bool:
+        """Accept the planned joints x (k,) as a state without the margin when every pair
+        keeps its target (a goal configuration with no clearance to spare: the target pose
+        allows no more); returns whether it does."""
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        m = self._measure(x)
+        if m is None:
+            return False
+        self._exempt.add(x.tobytes())
+        self._keep(x, m)
+        return True
 
     def q_valid(self, q: Any) -> bool:
         """:meth:`state_valid` of a whole configuration q (n,), which must honour the
@@ -283,7 +296,7 @@ class PathChecker:
         mb = self._cache.get(xb.tobytes())
         if mb is None:
             mb = self._measure(xb, -half)
-            if mb is None or not self._clear(mb):
+            if mb is None or not (self._clear(mb) or xb.tobytes() in self._exempt):
                 return False
             self._keep(xb, mb[:3] + (True,))
             back_ok = mb[3]

@@ -8,7 +8,8 @@ vector of R_target R^T) and the geometric Jacobian J (6, n) mapped to x (J M, M 
 
 clipped to a step and to the joint limits, until the tool is within ``pos_tol`` and
 ``ang_tol`` of the target. Each converged configuration is then checked by the
-:class:`~.checker.PathChecker` (limits, every controlled pair at its target, the margin). The
+:class:`~.checker.PathChecker` (limits, every controlled pair at its target, the margin; when
+no configuration keeps the margin, those that keep d_safe are accepted without it). The
 answer says which seeds converged, which were valid, and, when none is valid, that the target
 pose is blocked and how close the best attempt came (its smallest clearance over d_safe).
 """
@@ -144,6 +145,7 @@ def goal_configurations(checker: Any, target: Any, seeds: int = 16, n_goals: int
     x0 = space.reduce(space.q_ref)
     lo, hi = space.sampling_box(x0[None])
     found: list[np.ndarray] = []
+    tight: list[np.ndarray] = []           # valid but for the margin
     best_err = (np.inf, np.inf)
     best_clear = None
     converged = tried = 0
@@ -166,6 +168,11 @@ def goal_configurations(checker: Any, target: Any, seeds: int = 16, n_goals: int
         else:
             c = checker.clearance(x)
             best_clear = c if best_clear is None else max(best_clear, c)
+            if c >= 0.0:
+                tight.append(x)
+    if not found:          # none with the margin: those that keep d_safe, without it
+        found = [x for x in tight if checker.accept(x)][:n_goals]
+        best_clear = None if found else best_clear
     found.sort(key=lambda g: space.distance(x0, g))
     X = np.array(found).reshape(len(found), space.k)
     reason = "" if found else ("target pose is blocked" if converged else
