@@ -25,11 +25,17 @@ import argparse
 import os
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
-import uaibot_davinci as ud
-from uaibot_davinci.planning import PathChecker, plan
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import uaibot_davinci as ud  # noqa: E402
+from uaibot_davinci.planning import PathChecker, plan  # noqa: E402
+
+#: a bound on how far any point of the arm is from any joint's axis, m (--verify)
+REACH = 2.5
 
 
 def hard_scene(seed: int, clear: float = 0.02, tries: int = 200):
@@ -58,6 +64,25 @@ def hard_scene(seed: int, clear: float = 0.02, tries: int = 200):
         if inside < 0.0:
             return scene, space.full(x)
     return None
+
+
+def verify(scene, path, spacing=1e-3) -> float:
+    """Smallest (signed distance - d_safe) of every controlled pair over every edge of
+    ``path`` (m, n), with coal (bench_safety's CoalReference: walls, chest, self) at points
+    so close that no point of the arm moves more than ``spacing`` m between two."""
+    from bench_safety import CoalReference
+
+    ref = CoalReference(scene.arm, scene.walls, scene.chest)
+    rev = np.asarray(scene.arm.kernel_arrays.revolute, dtype=bool)
+    worst = np.inf
+    for q0, q1 in zip(path[:-1], path[1:]):
+        dq = np.abs(q1 - q0)
+        m = max(2, int(np.ceil(np.sum(np.where(rev, REACH * dq, dq)) / spacing)) + 1)
+        s = np.linspace(0.0, 1.0, m)[:, None]
+        for k in range(0, m, 256):
+            best, _ = ref.min_by_family(q0 + s[k:k + 256] * (q1 - q0))
+            worst = min(worst, float(best.min()))
+    return worst - 0.01
 
 
 def run_controller(scene, target) -> str:
@@ -123,6 +148,8 @@ def main(argv=None) -> None:
     ap.add_argument("--budget", type=float, default=1.0, help="planning time budget, s")
     ap.add_argument("--no-controller", action="store_true")
     ap.add_argument("--no-ompl", action="store_true")
+    ap.add_argument("--verify", action="store_true",
+                    help="check every planned edge with coal (no point moves > 2 mm between samples)")
     args = ap.parse_args(argv)
     try:
         import ompl  # noqa: F401
@@ -148,19 +175,33 @@ def main(argv=None) -> None:
             checker.reset(scene.q_start)
             o_ok, o_t = ompl_plan(checker, checker.space.reduce(scene.q_start), res.goals.x,
                                   args.budget, 0.8, seed)
-        rows.append((seed - 1, status, res, o_ok, o_t))
+        margin = verify(scene, res.path, 2e-3) if args.verify and res.success else None
+        rows.append((seed - 1, status, res, o_ok, o_t, margin))
         print(f"seed {seed - 1:3d}: controller {status:14s} planner "
               f"{'ok' if res.success else res.reason:24s} {1e3 * res.time:7.1f} ms "
               f"(goals {1e3 * res.time_goals:5.1f}, search {1e3 * res.time_search:6.1f}, "
               f"shortcut {1e3 * res.time_shortcut:5.1f}) nodes {res.nodes:4d}"
-              + ("" if o_ok is None else f"  OMPL {'ok' if o_ok else 'fail'} {1e3 * o_t:7.1f} ms"),
-              flush=True)
+              + ("" if o_ok is None else f"  OMPL {'ok' if o_ok else 'fail'} {1e3 * o_t:7.1f} ms")
+              + ("" if margin is None else f"  path min {1e3 * margin:+.3f} mm"), flush=True)
     n = len(rows)
     conv = sum(r[1] == "converged" for r in rows)
     ok = [r for r in rows if r[2].success]
     t = np.array([r[2].time for r in rows])
     ts = np.array([r[2].time_search + r[2].time_shortcut for r in rows])
-    print(f"{n} hard scenes: bare controller converges on {conv}; planner solves {len(ok)}")
+    stuck = [r for r in rows if r[1] not in ("converged", "-")]
+    print(f"{n} hard scenes: bare controller converges on {conv}; planner solves {len(ok)} "
+          f"(of the {len(stuck)} the controller does not converge on: "
+          f"{sum(r[2].success for r in stuck)}); failures: "
+          + ", ".join(f"{r[2].reason} (seed {r[0]})" for r in rows if not r[2].success))
+    meas = [r[2].checks.get("measured", 0) for r in rows]
+    print(f"measurements per plan (machine-independent): median {np.median(meas):.0f}, p95 "
+          f"{np.percentile(meas, 95):.0f}; states refused by the overlap pre-check median "
+          f"{np.median([r[2].checks.get('rejected', 0) for r in rows]):.0f}")
+    if args.verify:
+        mv = [r[5] for r in rows if r[5] is not None]
+        print(f"every planned edge checked with coal (2 mm spacing): worst distance - d_safe "
+              f"{1e3 * min(mv):+.3f} mm over {len(mv)} paths; below -0.1 mm: "
+              f"{sum(v < -1e-4 for v in mv)}")
     print(f"planner time (goals + search + shortcut): median {1e3 * np.median(t):.1f} ms, "
           f"p95 {1e3 * np.percentile(t, 95):.1f} ms; search + shortcut median "
           f"{1e3 * np.median(ts):.1f} ms; nodes median {np.median([r[2].nodes for r in rows]):.0f}")
