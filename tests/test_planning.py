@@ -291,3 +291,14 @@ def test_other_arm_held_still_is_an_obstacle():
     ch.place_others([q0])
     sp = ch.reset(sc.q_start[1])
     assert ch.clearance(sp.reduce(sc.q_start[1])) < 0.0
+
+
+def test_invalid_goal_configurations_are_refused(thesis):
+    """A goal inside a wall, or one that breaks the start's coupling offsets, is dropped;
+    with none left the plan says so."""
+    arm = thesis.arm
+    ch = PathChecker(arm, thesis.walls, chest=thesis.chest)
+    bad = thesis.q_start.copy()
+    bad[6] += 0.3                                  # joint 6 no longer follows joint 5
+    res = plan(ch, thesis.q_start, goals=[bad], seed=0)
+    assert not res.success and res.reason == "no goal configuration is valid"

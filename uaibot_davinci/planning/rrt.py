@@ -28,6 +28,7 @@ __all__ = ["PlanResult", "plan", "rrt_connect"]
 #: Reasons a plan fails.
 NO_PATH = "no path within budget"
 START_INVALID = "start configuration is not valid"
+GOALS_INVALID = "no goal configuration is valid"
 
 
 @dataclass
@@ -39,7 +40,9 @@ class PlanResult:
         path: (m, n) whole configurations (couplings exact), start first; (0, n) on failure.
         x: (m, k) the same path in the planned joints.
         reason: "" on success, else "target pose is blocked", "target pose is
-            unreachable", "no path within budget" or "start configuration is not valid".
+            unreachable", "no path within budget", "start configuration is not valid" or
+            "no goal configuration is valid" (given ``goals=``: each must keep every pair's
+            target and honour the start's coupling offsets and locked joints).
         time: seconds in all (goals, search, shortcut); ``time_goals``, ``time_search``,
             ``time_shortcut`` its parts.
         nodes: nodes of both trees.
@@ -193,7 +196,7 @@ def plan(checker: Any, q_start: Any, target: Any = None, goals: Any = None,
     else:
         G = np.atleast_2d(space.arm.check_q(goals, "goals"))
         xg = np.array([space.reduce(g) for g in G if checker.q_valid(g)]).reshape(-1, k)
-        reason = "" if len(xg) else "target pose is blocked"
+        reason = "" if len(xg) else GOALS_INVALID
     t1 = time.perf_counter()
     empty.goals, empty.time_goals = goal_set, t1 - t0
     if not len(xg):
