@@ -294,8 +294,8 @@ def test_other_arm_held_still_is_an_obstacle():
 
 
 def test_invalid_goal_configurations_are_refused(thesis):
-    """A goal inside a wall, or one that breaks the start's coupling offsets, is dropped;
-    with none left the plan says so."""
+    """A goal that breaks the start's coupling offsets is dropped; with none left the plan
+    says so."""
     arm = thesis.arm
     ch = PathChecker(arm, thesis.walls, chest=thesis.chest)
     bad = thesis.q_start.copy()
