@@ -302,3 +302,34 @@ def test_invalid_goal_configurations_are_refused(thesis):
     bad[6] += 0.3                                  # joint 6 no longer follows joint 5
     res = plan(ch, thesis.q_start, goals=[bad], seed=0)
     assert not res.success and res.reason == "no goal configuration is valid"
+
+
+def test_path_reference_moves_along_the_path_within_the_speed_limits(thesis):
+    from uaibot_davinci.planning import PathReference
+
+    arm = thesis.arm
+    rng = np.random.default_rng(4)
+    P = thesis.q_start + np.cumsum(rng.normal(0.0, 0.2, (5, arm.n)), axis=0)
+    v = arm.velocity_limits
+    ref = PathReference(P, v, speed=0.5, t0=2.0)
+    assert ref.times[0] == 2.0 and np.all(np.diff(ref.times) > 0)
+    for i, t in enumerate(ref.times):                      # at the waypoints
+        assert np.allclose(ref.at(t)[0], P[i], atol=1e-12)
+    h = 1e-6
+    for t in np.linspace(1.0, ref.times[-1] + 1.0, 97):
+        q, qd = ref.at(t)
+        assert np.all(np.abs(qd) <= 0.5 * v + 1e-12)       # within half the limits
+        k = int(np.clip(np.searchsorted(ref.times, t) - 1, 0, len(P) - 2))
+        a, b = P[k], P[k + 1]                              # on the segment it is in
+        s = np.dot(q - a, b - a) / np.dot(b - a, b - a)
+        assert np.allclose(q, a + np.clip(s, 0, 1) * (b - a), atol=1e-9)
+        if ref.times[0] < t - h and t + h < ref.times[-1] and \
+                not np.any(np.abs(ref.times - t) < 2 * h):
+            fd = (ref.at(t + h)[0] - ref.at(t - h)[0]) / (2 * h)
+            assert np.allclose(fd, qd, atol=1e-6)           # qdot_ref is dq_ref/dt
+    assert np.array_equal(ref.at(0.0)[1], np.zeros(arm.n))
+    assert np.allclose(ref.at(1e9)[0], P[-1])
+    with pytest.raises(ValueError, match="speed"):
+        PathReference(P, v, speed=1.5)
+    with pytest.raises(ValueError, match="velocity_limits"):
+        PathReference(P, v[:3])

@@ -19,7 +19,8 @@ from .control import (CollisionRows, Constraint, CouplingRows, JointLimitRows,
                       MultiArmController, MultiRunResult, MultiStepResult, NoTask, PoseTask, VelocityLimits,
                       PositionTask, QPController, QPProblem, Rows, RunResult, SetupLockRows,
                       StepResult, StepState, Task, default_solver)
-from .planning import GoalSet, JointSpace, PathChecker, PlanResult, goal_configurations, plan
+from .planning import (GoalSet, JointSpace, PathChecker, PathReference, PlanResult,
+                       goal_configurations, plan)
 from .render import Frame, Simulation, result_figures, save_figures
 from .robots import (Coupling, DaVinci, DHChain, LinkGeometry, Manipulator, MeshRef, RigidBody,
                      create_davinci, load_model_data)
@@ -49,6 +50,7 @@ __all__ = [
     "StepState", "QPProblem",
     # planning (issue 21)
     "PathChecker", "JointSpace", "GoalSet", "goal_configurations", "PlanResult", "plan",
+    "PathReference",
     # scenes and rendering
     "scenes", "analysis", "Simulation", "Frame", "result_figures", "save_figures",
 ]
