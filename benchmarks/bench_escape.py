@@ -14,9 +14,15 @@ inverse kinematics) finds a certified path and how long it took, and OMPL's RRTC
 the same problem (the same goal configurations, the same ``PathChecker`` as state validity
 checker and as motion validator: OMPL calls the certified edge check), in the same run.
 
-Prints numbers, no pass/fail:
+With ``--verify`` every edge of every planned path is also checked with coal's exact signed
+distances (``bench_safety.CoalReference``: walls, chest, self) at points so close that no
+point of the arm moves more than 2 mm between two.
 
-    python benchmarks/bench_escape.py [--scenes 39] [--seed0 0] [--no-controller] [--no-ompl]
+Timings depend on the machine's load; the measurements per plan (distance-engine calls) do
+not. Prints numbers, no pass/fail:
+
+    python benchmarks/bench_escape.py [--scenes 39] [--seed0 0] [--budget 1.0] [--verify]
+                                      [--no-controller] [--no-ompl]
 """
 
 from __future__ import annotations
