@@ -154,6 +154,8 @@ def main(argv=None) -> None:
     ap.add_argument("--budget", type=float, default=1.0, help="planning time budget, s")
     ap.add_argument("--no-controller", action="store_true")
     ap.add_argument("--no-ompl", action="store_true")
+    ap.add_argument("--lazy", action="store_true",
+                    help="the lazy search (edges certified once the trees meet)")
     ap.add_argument("--verify", action="store_true",
                     help="check every planned edge with coal (no point moves > 2 mm between samples)")
     args = ap.parse_args(argv)
@@ -175,7 +177,8 @@ def main(argv=None) -> None:
         status = "-" if args.no_controller else run_controller(scene, target)
         ctrl = ud.QPController(scene.arm, target=target, obstacles=scene.walls, chest=scene.chest)
         checker = PathChecker.from_controller(ctrl)
-        res = plan(checker, scene.q_start, target, seed=seed, time_budget=args.budget)
+        res = plan(checker, scene.q_start, target, seed=seed, time_budget=args.budget,
+                   lazy=args.lazy)
         o_ok, o_t = None, None
         if have_ompl and res.goals is not None and res.goals.found:
             checker.reset(scene.q_start)

@@ -132,13 +132,15 @@ def test_short_clear_edges_are_certified_and_truly_clear(thesis):
     assert ch.edge_valid(x0, tiny)
 
 
-def test_planned_path_goes_around_the_plate_and_every_edge_is_clear(thesis):
-    """The planner finds a way around the plate; every edge of its path, sampled so that no
-    point moves more than 0.5 mm (a quarter of the plate) between samples, keeps every pair
-    at >= d_safe - 0.1 mm; the path honours the coupling and starts and ends where asked."""
+@pytest.mark.parametrize("lazy", [False, True])
+def test_planned_path_goes_around_the_plate_and_every_edge_is_clear(thesis, lazy):
+    """The planner finds a way around the plate (eager, and lazy: edges certified once the
+    trees meet); every edge of its path, sampled so that no point moves more than 0.5 mm (a
+    quarter of the plate) between samples, keeps every pair at >= d_safe - 0.1 mm; the path
+    honours the coupling and starts and ends where asked."""
     arm, plate, qa, qb = _plate_scene(thesis)
     ch = PathChecker(arm, [plate], chest=thesis.chest, d_safe=D_SAFE)
-    res = plan(ch, qa, goals=[qb], seed=1, time_budget=10.0)
+    res = plan(ch, qa, goals=[qb], seed=1, time_budget=10.0, lazy=lazy)
     assert res.success, res.reason
     assert np.allclose(res.path[0], qa) and np.allclose(res.path[-1], qb)
     assert len(res.path) >= 3                         # not the straight edge

@@ -146,6 +146,76 @@ def rrt_connect(checker: Any, x_start: np.ndarray, x_goals: np.ndarray, rng: Any
     return None, ta.n + tb.n
 
 
+def _cut(tree: _Tree, i: int) -> None:
+    """Drop node i and every node below it (their coordinates become inf: never nearest;
+    children come after their parents)."""
+    dead = np.zeros(tree.n, dtype=bool)
+    dead[i] = True
+    for j in range(i + 1, tree.n):
+        p = tree.parent[j]
+        if p >= 0 and dead[p]:
+            dead[j] = True
+    tree.X[:tree.n][dead] = np.inf
+
+
+def _certify_branch(checker: Any, tree: _Tree, i: int, ok: np.ndarray) -> bool:
+    """Certify the edges from node i to its root (``ok``: the node's edge to its parent is
+    certified already); the first that fails is cut from the tree with what hangs on it."""
+    while tree.parent[i] >= 0:
+        p = int(tree.parent[i])
+        if not ok[i]:
+            if not checker.edge_valid(tree.X[p], tree.X[i]):
+                _cut(tree, i)
+                return False
+            ok[i] = True
+        i = p
+    return True
+
+
+def rrt_connect_lazy(checker: Any, x_start: np.ndarray, x_goals: np.ndarray, rng: Any,
+                     step: float, max_nodes: int, deadline: float
+                     ) -> tuple[np.ndarray | None, int]:
+    """RRT-Connect that checks only the states while the trees grow, and certifies the
+    edges of a path once the trees meet (lazy collision checking): an edge that fails is
+    cut from its tree with what hangs on it, and the search goes on. The path returned has
+    every edge certified, as :func:`rrt_connect`'s."""
+    space = checker.space
+    w = space.weights
+    lo, hi = space.sampling_box(np.vstack([x_start[None], x_goals]))
+    cap = max_nodes + len(x_goals) + 2
+    ta, tb = _Tree(x_start[None], w, cap), _Tree(x_goals, w, cap)
+    oka, okb = np.zeros(cap, dtype=bool), np.zeros(cap, dtype=bool)
+    a_is_start = True
+    while ta.n + tb.n < max_nodes and time.perf_counter() < deadline:
+        x_rand = rng.uniform(lo, hi)
+        i = ta.nearest(x_rand)
+        x_new = _steer(ta.X[i], x_rand, step, w)
+        if np.isfinite(ta.X[i, 0]) and checker.state_valid(x_new):
+            i_new = ta.add(x_new, i)
+            j = tb.nearest(x_new)
+            while ta.n + tb.n < max_nodes and np.isfinite(tb.X[j, 0]):
+                x_next = _steer(tb.X[j], x_new, step, w)
+                if not checker.state_valid(x_next):
+                    break
+                reached = np.array_equal(x_next, x_new)
+                if not reached:
+                    j = tb.add(x_next, j)
+                    continue
+                if not (_certify_branch(checker, ta, i_new, oka)
+                        and _certify_branch(checker, tb, j, okb)):
+                    break
+                if not checker.edge_valid(tb.X[j], x_new):
+                    break
+                pa, pb = ta.branch(i_new), tb.branch(j)
+                if not a_is_start:
+                    pa, pb = pb, pa
+                return np.array(pa[::-1] + pb), ta.n + tb.n
+        ta, tb = tb, ta
+        oka, okb = okb, oka
+        a_is_start = not a_is_start
+    return None, ta.n + tb.n
+
+
 def _count(name: str, v: Any) -> int:
     if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
         raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
@@ -155,7 +225,8 @@ def _count(name: str, v: Any) -> int:
 def plan(checker: Any, q_start: Any, target: Any = None, goals: Any = None,
          lock_setup: bool = False, seed: Any = 0, time_budget: float = 1.0,
          max_nodes: int = 4000, step: float = 0.8, shortcut_rounds: int = 16,
-         position_only: bool = False, goal_seeds: int = 32, n_goals: int = 3) -> PlanResult:
+         position_only: bool = False, goal_seeds: int = 32, n_goals: int = 3,
+         lazy: bool = False) -> PlanResult:
     """A certified path for the checker's arm from ``q_start`` (n,) to the target pose.
 
     Args:
@@ -171,6 +242,9 @@ def plan(checker: Any, q_start: Any, target: Any = None, goals: Any = None,
         step: the longest edge a tree grows, in the planner's metric.
         shortcut_rounds: attempts at replacing a stretch of the path by one certified edge.
         position_only, goal_seeds, n_goals: passed to :func:`goal_configurations`.
+        lazy: grow the trees checking states only and certify the edges of a path when the
+            trees meet (:func:`rrt_connect_lazy`); either way every edge of the path
+            returned is certified.
     """
     t0 = time.perf_counter()
     time_budget = as_gain(time_budget, "time_budget")
@@ -211,7 +285,8 @@ def plan(checker: Any, q_start: Any, target: Any = None, goals: Any = None,
             X = np.array([x0, g])
             break
     if X is None:
-        X, nodes = rrt_connect(checker, x0, xg, rng, step, max_nodes, deadline)
+        search = rrt_connect_lazy if lazy else rrt_connect
+        X, nodes = search(checker, x0, xg, rng, step, max_nodes, deadline)
     t2 = time.perf_counter()
     empty.time_search = t2 - t1
     if X is None:
