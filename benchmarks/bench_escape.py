@@ -219,10 +219,12 @@ def main(argv=None) -> None:
         if oo:
             ot = np.array([r[4] for r in oo])
             our = np.array([r[2].time_search + r[2].time_shortcut for r in oo])
+            srch = np.array([r[2].time_search for r in oo])
             print(f"OMPL RRTConnect (same checker, same goals): solves {sum(r[3] for r in oo)} "
                   f"of {len(oo)}; median {1e3 * np.median(ot):.1f} ms, p95 "
                   f"{1e3 * np.percentile(ot, 95):.1f} ms; ratio of medians (OMPL / ours, "
-                  f"search + shortcut) {np.median(ot) / np.median(our):.2f}")
+                  f"search + shortcut) {np.median(ot) / np.median(our):.2f}, (search alone) "
+                  f"{np.median(ot) / np.median(srch):.2f}")
 
 
 if __name__ == "__main__":
