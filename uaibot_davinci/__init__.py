@@ -20,6 +20,8 @@ from .control import (CollisionRows, Constraint, CouplingRows, DistanceConstrain
                       PoseTask, PositionTask, PostureTask, QPController, QPProblem, Rows,
                       RunResult, SetupLockRows, StepResult, StepState, Task, VelocityLimits,
                       build_qp, default_solver, thesis_setup)
+from .planning import (GoalSet, JointSpace, PathChecker, PathReference, PlanResult,
+                       goal_configurations, plan)
 from .render import Frame, Simulation, result_figures, save_figures
 from .robots import (Coupling, DaVinci, DHChain, LinkGeometry, Manipulator, MeshRef, RigidBody,
                      create_davinci, load_model_data)
@@ -47,6 +49,9 @@ __all__ = [
     "RunResult", "StepResult", "Task", "PoseTask", "PositionTask", "Constraint",
     "Rows", "CollisionRows", "JointLimitRows", "CouplingRows", "SetupLockRows", "default_solver",
     "StepState", "QPProblem", "PostureTask", "DistanceConstraint", "build_qp", "thesis_setup",
+    # planning (issue 21)
+    "PathChecker", "JointSpace", "GoalSet", "goal_configurations", "PlanResult", "plan",
+    "PathReference",
     # scenes and rendering
     "scenes", "analysis", "Simulation", "Frame", "result_figures", "save_figures",
 ]
