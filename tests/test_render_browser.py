@@ -629,3 +629,72 @@ def test_capsule_silhouette_is_a_capsules(tmp_path):
     top_row = xs[ys == ys.min() + 1]
     mid_row = xs[ys == int(round((y_top + y_bot) / 2))]
     assert np.ptp(top_row) < 0.6 * np.ptp(mid_row)
+
+
+def family_px(attrs: dict[str, str]) -> dict[str, tuple[float, np.ndarray, np.ndarray]]:
+    """data-ud-family: per family (distance m, robot-side end px, other end px)."""
+    out = {}
+    for part in attrs["data-ud-family"].split(";"):
+        fam, rest = part.split(":")
+        if rest == "none":
+            continue
+        d, xy = rest.split("@")
+        v = np.array([float(x) for x in xy.split(",")])
+        out[fam] = (float(d), v[:2], v[2:])
+    return out
+
+
+def test_near_miss_visible_on_the_avoiding_thesis_run(cli_pages):
+    """'uaibot-davinci thesis', every constraint family: at the frame of the run's closest
+    wall approach (the controller's recorded minimum) the wall's witness segment is on screen
+    (dark pixels between its projected ends, which are |d| apart on the arm and the wall) with
+    its distance, the near band (2 d_safe) lights bodies amber although nothing is closer than
+    d_safe, and the slider's mark for the walls sits at that frame and takes the page there."""
+    from uaibot_davinci.render import load_scene_data
+
+    folder = cli_pages / "thesis" / "all_rows"
+    summary = json.loads((folder / "summary.json").read_text())
+    page = folder / "animation.html"
+    data = load_scene_data(page)
+    an = data["analysis"]
+    (ext,) = [r for r in an["runClosest"] if r["family"] == "external"]
+    assert abs(ext["d"] - summary["min_dist_external_m"]) < 1e-5
+    assert an["nearBand"] == 2 * an["dSafe"] == 0.02
+    chest = summary["min_dist_chest_m"]
+    assert an["dSafe"] <= chest < an["nearBand"]          # the near miss: the chest, 10.8 mm
+    k = ext["frame"]
+    script = """
+      var m = doc.querySelectorAll('.ud-mark');
+      doc.documentElement.setAttribute('data-t-marks', String(m.length));
+      doc.documentElement.setAttribute('data-t-frame-before', doc.documentElement.getAttribute('data-ud-frame'));
+      m[0].click();
+      doc.documentElement.setAttribute('data-t-frame-after', doc.documentElement.getAttribute('data-ud-frame'));
+      v.showFrame(%d);
+    """ % k
+    host = framed(page, (WIDTH, HEIGHT), frame=k, script=script)
+    work = cli_pages / "runs"
+    attrs = assert_clean(run_browser(url(host), work))
+    assert attrs["data-ud-frame"] == str(k) and attrs["data-ud-red"] == "0"
+    assert int(attrs["data-ud-near"]) >= 2 and int(attrs["data-ud-amber"]) >= 2
+    fams = family_px(attrs)
+    d, pa, pb = fams["external"]
+    assert abs(d - summary["min_dist_external_m"]) < 1e-4
+    assert "obstacles 41.3 mm" in attrs["data-ud-readout"]
+    marks = json.loads(attrs["data-ud-marks"])
+    assert [m["family"] for m in marks] == an["families"]
+    lay = json.loads(attrs["data-ud-layout"])
+    slider = lay["controls"][3]
+    for m in marks:
+        expect = slider[0] + 8 + (slider[2] - slider[0] - 16) * m["frame"] / (data["nFrames"] - 1)
+        assert abs(m["x"] - expect) < 2 and slider[0] <= m["x"] <= slider[2], (m, slider)
+    assert int(attrs["data-t-marks"]) == len(marks)
+    assert attrs["data-t-frame-after"] == str(marks[0]["frame"])   # a mark takes the page there
+    shot = work / "near-miss.png"
+    run_browser(url(host), work, screenshot=shot)
+    img = read_png(shot).astype(int)
+    assert 0 <= min(pa[0], pb[0]) and max(pa[0], pb[0]) < WIDTH
+    dark = lambda px: px.max(axis=-1) < 80
+    samples = [patch(img, *(pa + s * (pb - pa)), r=1) for s in np.linspace(0.0, 1.0, 7)]
+    assert all(dark(s).any() for s in samples), [s.max(axis=-1).min() for s in samples]
+    assert is_amber(scene_region(img)).mean() > 0.003, "the near band is not on screen"
+    assert is_red(scene_region(img)).sum() < 40

@@ -468,3 +468,92 @@ def test_frame_options():
         Frame(np.eye(4), color="bright")
     with pytest.raises(TypeError, match="size"):
         Frame(np.eye(4), size="big")
+
+
+# ------------------------------------------------------------ the near band, per family
+def family_segments(data):
+    """famClosest (F, nfam, 2, 3) and the near-band-only bodies per frame, decoded."""
+    an = data["analysis"]
+    nf = data["nFrames"]
+    off, body = unb64(an["hlNear"]["off"], "u4"), unb64(an["hlNear"]["body"], "u4")
+    return (unb64(an["famClosest"], "f4").reshape(nf, len(an["families"]), 2, 3),
+            [set(body[off[k]:off[k + 1]].tolist()) for k in range(nf)])
+
+
+@pytest.fixture(scope="module")
+def avoiding_run():
+    """The thesis experiment with every constraint family (it keeps every pair beyond d_safe)."""
+    from uaibot_davinci.control import QPController
+    from uaibot_davinci.scenes import thesis
+
+    scene = thesis()
+    res = QPController(scene.arm, target=scene.target, obstacles=scene.walls,
+                       chest=scene.chest).run(scene.q_start)
+    return scene, res
+
+
+def test_near_band_and_closest_pair_per_family(avoiding_run):
+    """The collision-avoiding run: nothing is closer than d_safe (the controller's record),
+    but the pairs in the near band (2 d_safe by default) are lit, exactly in the frames where
+    the recorded closest distance is in [d_safe, 2 d_safe); every family's witness segment is
+    |d| long, starts on the arm and (for the walls) ends on a wall's surface; the run's
+    closest approach per family is the recorded minimum."""
+    scene, res = avoiding_run
+    sim = Simulation([scene.davinci, *scene.walls, Frame(scene.target, name="target")])
+    sim.record(res)
+    data = load_scene_data(sim.to_html())
+    an, base = data["analysis"], analysis_of(data)
+    seg, band = family_segments(data)
+    assert an["nearBand"] == pytest.approx(2 * res.d_safe) and an["dSafe"] == res.d_safe
+    rec = {f: res.min_dist_by_family[f] for f in base.families}
+    near = np.min(np.stack(list(rec.values())), axis=0)
+    assert np.all(near >= res.d_safe - 1e-3)                    # the controller kept d_safe
+    in_band = near < 2 * res.d_safe
+    assert in_band.any()
+    for k in range(res.steps):
+        assert bool(band[k]) == bool(in_band[k]), k
+        assert not band[k] & set(base.lit[k]), k                 # a body is listed once
+    walls = {i for i, b in enumerate(data["bodies"]) if b["r"] == "obst"}
+    assert all(data["bodies"][b]["own"] in ("arm1", "chest") or b in walls
+               for k in range(res.steps) for b in band[k])
+    for fi, fam in enumerate(base.families):
+        fin = np.isfinite(rec[fam]) & (rec[fam] < 0.2)   # both measure pairs this close
+        assert fin.sum() > 0.3 * res.steps
+        np.testing.assert_allclose(base.dist[fin, fi], rec[fam][fin], atol=1e-5)
+        for k in np.flatnonzero(fin)[::25]:
+            pa, pb = seg[k, fi].astype(float)
+            np.testing.assert_allclose(np.linalg.norm(pb - pa), abs(rec[fam][k]), atol=1e-5)
+            prims = [p for link in scene.arm.primitives(res.q[k]) for p in link]
+            assert min(np.linalg.norm(p.project(pa) - pa) for p in prims) < 1e-5
+            if fam == "external":
+                assert min(np.linalg.norm(w.project(pb) - pb) for w in scene.walls) < 1e-5
+    (ext,) = [r for r in an["runClosest"] if r["family"] == "external"]
+    assert ext["d"] == pytest.approx(np.nanmin(rec["external"]), abs=1e-6)
+    assert base.dist[ext["frame"], 0] == pytest.approx(ext["d"], abs=1e-6)
+    assert {r["family"] for r in an["runClosest"]} == set(base.families)
+    # the wall segment is drawn even though a self pair inside the instrument is closer
+    k = ext["frame"]
+    assert base.closest_d[k, 0] < base.dist[k, 0] and np.isfinite(seg[k, 0]).all()
+
+
+def test_near_band_option(avoiding_run, davinci):
+    scene, res = avoiding_run
+    sim = Simulation([scene.davinci, *scene.walls], near_band=0.01)   # = d_safe: no band
+    sim.record(res)
+    _, band = family_segments(load_scene_data(sim.to_html()))
+    assert not any(band)
+    sim = Simulation([scene.davinci, *scene.walls], near_band=0.05)
+    sim.record(res)
+    data = load_scene_data(sim.to_html())
+    _, wide = family_segments(data)
+    assert data["analysis"]["nearBand"] == 0.05
+    assert sum(map(len, wide)) > 0
+    for bad, err in (("2 cm", TypeError), (-0.01, ValueError), (np.inf, ValueError)):
+        with pytest.raises(err, match="near_band"):
+            Simulation([davinci], near_band=bad)
+    with pytest.raises(ValueError, match="near_band"):
+        Simulation([davinci], d_safe=0.02, near_band=0.01)
+    sim = Simulation([scene.davinci], near_band=0.005)     # below the result's d_safe (0.01)
+    sim.record(res)
+    with pytest.raises(ValueError, match="near_band"):
+        sim.scene_data()

@@ -5,17 +5,21 @@
    the capsule, the parameters of its own geometry), colour and a pose: static (one 3x4) or moving (one 3x4 per
    frame). This file only places bodies; it never evaluates the robot's kinematics.
 
-   With D.analysis (distances Python measured per frame) bodies of pairs closer than d_safe
-   turn amber, of pairs in penetration red; each recorded arm's closest pair is drawn (line
-   and end points, on top of everything) and a readout shows t, the closest distance of each
+   With D.analysis (distances Python measured per frame) bodies of pairs closer than the near
+   band (AN.nearBand, >= d_safe) turn amber, of pairs in penetration red; each family's closest
+   pair is drawn (a witness segment a few pixels wide, its end points, on top of everything,
+   and a label with its distance), the run's closest approach of each family is marked over
+   the time slider (click: go there) and a readout shows t, the closest distance of each
    family and the task error.
 
    URL hash: #frame=N (0-based; negative counts from the end; "last") shows frame N paused;
    #view=front|top|side starts from that preset view.
    State for tests on <html>: data-ud-status ("ready"), data-ud-frame, data-ud-errors,
    data-ud-bodies, data-ud-meshes ("loaded/failed/total"), data-ud-resources, data-ud-red /
-   data-ud-amber (bodies lit in the shown frame), data-ud-closest (per recorded arm: distance
-   m, and the robot-side witness point in CSS px "d@x,y"), data-ud-note (the mesh note),
+   data-ud-amber / data-ud-near (bodies lit in the shown frame: red, amber, amber only by the
+   near band), data-ud-closest (per recorded arm: distance m, and the robot-side witness point
+   in CSS px "d@x,y"), data-ud-family (per family "family:d@xa,ya,xb,yb", the segment's ends
+   in CSS px), data-ud-marks (the slider's marks: family, frame, d, x px), data-ud-note (the mesh note),
    data-ud-readout (its text), data-ud-camera (eye, target), data-ud-layout (boxes, px).
    window.udViewer.project([x, y, z]) gives CSS pixel coordinates of a world point. */
 (function () {
@@ -184,25 +188,37 @@
 
   // ------------------------------------------------ distances: highlights, closest pairs
   var C = D.colors || { amber: "#ffb000", red: "#e0101a" };
-  var AMBER = new THREE.Color(C.amber), RED = new THREE.Color(C.red), CALM = new THREE.Color("#30343b");
-  var AN = D.analysis, nArms = 0, nFam = 0, dist = null, cl = null, clD = null, err = null;
-  var hlOff = null, hlCode = null, lit = [], closestGroup = null, closestParts = [];
+  var AMBER = new THREE.Color(C.amber), RED = new THREE.Color(C.red), CALM = new THREE.Color("#1b1f26");
+  var AN = D.analysis, nArms = 0, nFam = 0, dist = null, cl = null, clD = null, err = null, famCl = null;
+  var hlOff = null, hlCode = null, nearOff = null, nearBody = null, lit = [], closestGroup = null, famParts = [], band = 0;
+  var tagBox = document.getElementById("ud-tags");
   if (AN) {
     nArms = AN.arms.length; nFam = AN.families.length;
+    band = AN.nearBand === undefined ? AN.dSafe : AN.nearBand;
     dist = arr(AN.dist, "f4"); cl = arr(AN.closest, "f4"); clD = arr(AN.closest_d, "f4");
+    famCl = AN.famClosest ? arr(AN.famClosest, "f4") : null;
     err = arr(AN.err, "f4");
     hlOff = arr(AN.hl.off, "u4"); hlCode = arr(AN.hl.code, "u4");
+    if (AN.hlNear) { nearOff = arr(AN.hlNear.off, "u4"); nearBody = arr(AN.hlNear.body, "u4"); }
     closestGroup = new THREE.Group();
-    for (var a = 0; a < nArms; a++) {
-      var g = new THREE.BufferGeometry(), pos = new Float32Array(6);
-      g.setAttribute("position", new THREE.BufferAttribute(pos, 3));
-      var lm = new THREE.LineBasicMaterial({ color: CALM, depthTest: false, transparent: true });
+    // per family: the closest pair's witness segment as a band a few pixels wide (rebuilt
+    // facing the camera at every render), its two witness points, and a label with the distance
+    for (var f = 0; f < (famCl ? nFam : 0); f++) {
+      var qg = new THREE.BufferGeometry(), qpos = new Float32Array(12);
+      qg.setAttribute("position", new THREE.BufferAttribute(qpos, 3));
+      qg.setIndex([0, 1, 2, 2, 1, 3]);
+      var qm = new THREE.MeshBasicMaterial({ color: CALM, depthTest: false, transparent: true, side: THREE.DoubleSide });
+      var pg = new THREE.BufferGeometry(), ppos = new Float32Array(6);
+      pg.setAttribute("position", new THREE.BufferAttribute(ppos, 3));
       var pm = new THREE.PointsMaterial({ color: CALM, size: 9, sizeAttenuation: false, depthTest: false, transparent: true });
-      var line = new THREE.LineSegments(g, lm), pts = new THREE.Points(g, pm);
-      line.renderOrder = pts.renderOrder = 20;
-      line.frustumCulled = pts.frustumCulled = false;
-      closestGroup.add(line); closestGroup.add(pts);
-      closestParts.push({ pos: pos, geom: g, line: line, pts: pts, lm: lm, pm: pm });
+      var quad = new THREE.Mesh(qg, qm), pts = new THREE.Points(pg, pm);
+      quad.renderOrder = pts.renderOrder = 20;
+      quad.frustumCulled = pts.frustumCulled = false;
+      closestGroup.add(quad); closestGroup.add(pts);
+      var tag = document.createElement("span");
+      tag.className = "ud-tag";
+      tagBox.appendChild(tag);
+      famParts.push({ qpos: qpos, qg: qg, qm: qm, ppos: ppos, pg: pg, pm: pm, quad: quad, pts: pts, tag: tag });
     }
     world.add(closestGroup);
     document.getElementById("ud-highlight-label").style.display = "";
@@ -212,21 +228,21 @@
     return !!AN && (!box || box.checked);
   }
   function levelColor(d) {
-    return d < 0 ? RED : (d < AN.dSafe ? AMBER : CALM);
+    return d < 0 ? RED : (d < band ? AMBER : CALM);
   }
-  function paint(e) {   // a body's colour for its current highlight level
+  function paint(e) {   // a body's colour for its current highlight level (1, 3: amber; 2: red)
     var m = e.obj.material;
     if (!m || !m.color) return;
     if (e.hl > 0 && showHighlight()) {
       m.color.copy(e.hl === 2 ? RED : AMBER);
-      m.emissive && m.emissive.copy(e.hl === 2 ? RED : AMBER).multiplyScalar(0.45);
+      m.emissive && m.emissive.copy(e.hl === 2 ? RED : AMBER).multiplyScalar(e.hl === 3 ? 0.3 : 0.45);
     } else {
       m.color.set(e.b.c || "#d9dde3");
       m.emissive && m.emissive.setRGB(0, 0, 0);
     }
   }
   function applyHighlights(k) {
-    var i, before = lit, regroup = {}, nRed = 0, nAmber = 0;
+    var i, before = lit, regroup = {}, nRed = 0, nAmber = 0, nBand = 0;
     for (i = 0; i < lit.length; i++) lit[i].hl = 0;
     lit = [];
     if (AN) {
@@ -235,6 +251,12 @@
         e.hl = hlCode[i] & 3;
         lit.push(e);
         if (e.hl === 2) nRed++; else nAmber++;
+      }
+      for (i = nearOff ? nearOff[k] : 0; nearOff && i < nearOff[k + 1]; i++) {   // the near band only
+        var eb = bodies[nearBody[i]];
+        eb.hl = 3;
+        lit.push(eb);
+        nAmber++; nBand++;
       }
     }
     before.concat(lit).forEach(function (e) {
@@ -246,6 +268,7 @@
     var on = showHighlight();
     root.setAttribute("data-ud-red", String(on ? nRed : 0));
     root.setAttribute("data-ud-amber", String(on ? nAmber : 0));
+    root.setAttribute("data-ud-near", String(on ? nBand : 0));
     legendCount("red", on ? nRed : 0);
     legendCount("amber", on ? nAmber : 0);
   }
@@ -254,16 +277,17 @@
     if (!box) return;
     box.style.background = n ? C[which] : "transparent";
     box.style.borderColor = n ? "rgba(0,0,0,0.25)" : "#8a8f98";
-    text.textContent = n ? "(" + n + " bodies now)" : "(none now)";
+    text.textContent = n ? "(" + n + (n === 1 ? " body" : " bodies") + " now)" : "(none now)";
   }
   function fmtDist(d) {
     if (!isFinite(d)) return "&gt; " + Math.round(1000 * AN.measure) + " mm";
     return (Math.abs(d) < 0.9995 ? (1000 * d).toFixed(1) + " mm" : d.toFixed(3) + " m");
   }
   function chip(d, text) {
-    var cls = d < 0 ? "ud-chip ud-red" : (d < AN.dSafe ? "ud-chip ud-amber" : "");
-    return '<span class="' + cls + '" title="' + (isFinite(d) ? d.toFixed(6) + " m" : "no pair within " + AN.measure + " m") +
-           '">' + text + "</span>";
+    var cls = d < 0 ? "ud-chip ud-red" : (d < band ? "ud-chip ud-amber" : "");
+    var why = d < 0 ? " (in penetration)" : (d < AN.dSafe ? " (closer than d_safe)" : (d < band ? " (in the near band)" : ""));
+    return '<span class="' + cls + '" title="' + (isFinite(d) ? d.toFixed(6) + " m" + why : "no pair within " + AN.measure + " m") +
+           '">' + text + (d >= 0 && d < AN.dSafe ? " &lt; d_safe" : "") + "</span>";
   }
   var readout = document.getElementById("ud-readout");
   function showReadout(k) {
@@ -287,24 +311,98 @@
     readout.innerHTML = lines.join("");
     root.setAttribute("data-ud-readout", readout.textContent);
   }
+  var SEG_HALF_PX = 1.6;   // half the width of a witness segment on screen, CSS px
+  function pxSize(p) {     // world length of one CSS pixel at world point p (3)
+    var dcam = camera.position.distanceTo(p);
+    return 2 * dcam * Math.tan(camera.fov * Math.PI / 360) / Math.max(1, window.innerHeight);
+  }
+  function placeSegment(c, A, B) {   // the band from A to B, facing the camera
+    var dir = B.clone().sub(A), mid = A.clone().add(B).multiplyScalar(0.5);
+    var side = dir.clone().cross(mid.clone().sub(camera.position));
+    if (side.lengthSq() < 1e-18) side.set(1, 0, 0).cross(camera.position.clone().sub(mid));
+    side.normalize();
+    var wa = SEG_HALF_PX * pxSize(A), wb = SEG_HALF_PX * pxSize(B), q = c.qpos;
+    [[A, wa], [A, -wa], [B, wb], [B, -wb]].forEach(function (v, i) {
+      q[3 * i] = v[0].x + side.x * v[1]; q[3 * i + 1] = v[0].y + side.y * v[1]; q[3 * i + 2] = v[0].z + side.z * v[1];
+    });
+    c.qg.attributes.position.needsUpdate = true;
+    c.qg.computeBoundingSphere();
+    c.ppos.set([A.x, A.y, A.z, B.x, B.y, B.z]);
+    c.pg.attributes.position.needsUpdate = true;
+    c.pg.computeBoundingSphere();
+  }
   function showClosest(k) {
     if (!AN) return;
-    var out = [];
-    for (var a = 0; a < nArms; a++) {
-      var c = closestParts[a], d = clD[k * nArms + a], o = (k * nArms + a) * 6;
-      var ok = isFinite(d) && !isNaN(cl[o]);
-      c.line.visible = c.pts.visible = ok;
-      if (!ok) { out.push("none"); continue; }
-      c.pos.set(cl.subarray(o, o + 6));
-      c.geom.attributes.position.needsUpdate = true;
-      c.geom.computeBoundingSphere();
-      var col = levelColor(d);
-      c.lm.color.copy(col); c.pm.color.copy(col);
+    var out = [], fam = [], on = showHighlight(), placed = [];
+    for (var a = 0; a < nArms; a++) {    // per recorded arm (for tests and tools): distance and robot-side point
+      var d = clD[k * nArms + a], o = (k * nArms + a) * 6;
+      if (!isFinite(d) || isNaN(cl[o])) { out.push("none"); continue; }
       var px = project([cl[o], cl[o + 1], cl[o + 2]]);
       out.push(d.toFixed(5) + "@" + px[0].toFixed(1) + "," + px[1].toFixed(1));
     }
-    closestGroup.visible = showHighlight();
+    for (var f = 0; f < famParts.length; f++) {
+      var c = famParts[f], df = dist[k * nFam + f], of = (k * nFam + f) * 6;
+      var ok = on && isFinite(df) && !isNaN(famCl[of]);
+      c.quad.visible = c.pts.visible = ok;
+      c.tag.style.display = ok ? "" : "none";
+      if (!ok) { fam.push(AN.families[f] + ":none"); continue; }
+      var A = new THREE.Vector3(famCl[of], famCl[of + 1], famCl[of + 2]);
+      var B = new THREE.Vector3(famCl[of + 3], famCl[of + 4], famCl[of + 5]);
+      placeSegment(c, A, B);
+      var col = levelColor(df);
+      c.qm.color.copy(col); c.pm.color.copy(col);
+      var pa = project(A.toArray()), pb = project(B.toArray());
+      // the label past the segment's far end (away from the arm's witness point, which it
+      // must not hide), its corner nearest the segment there; moved on while it would
+      // cover another label
+      c.tag.innerHTML = AN.labels[f] + " " + fmtDist(df);
+      c.tag.className = "ud-tag" + (df < 0 ? " ud-red" : (df < band ? " ud-amber" : ""));
+      var w = c.tag.offsetWidth || 80, h = c.tag.offsetHeight || 15;
+      var ux = pb[0] - pa[0], uy = pb[1] - pa[1], ul = Math.hypot(ux, uy);
+      if (ul < 1) { ux = 0.7; uy = -0.7; ul = 1; }
+      ux /= ul; uy /= ul;
+      var ex = pb[0] + 10 * ux, ey = pb[1] + 10 * uy;
+      var x = ux >= 0 ? ex : ex - w, y = uy >= 0 ? ey : ey - h;
+      for (var tries = 0; tries < 8 && placed.some(function (r) {
+        return x < r[2] && x + w > r[0] && y < r[3] && y + h > r[1]; }); tries++) y += (uy >= 0 ? 1 : -1) * (h + 2);
+      placed.push([x, y, x + w, y + h]);
+      c.tag.style.left = Math.round(x) + "px"; c.tag.style.top = Math.round(y) + "px";
+      fam.push(AN.families[f] + ":" + df.toFixed(5) + "@" + [pa[0], pa[1], pb[0], pb[1]].map(function (v) { return v.toFixed(1); }).join(","));
+    }
+    closestGroup.visible = on;
     root.setAttribute("data-ud-closest", out.join(";"));
+    root.setAttribute("data-ud-family", fam.join(";"));
+  }
+
+  // ----------------------------------------- the run's closest approach, on the slider
+  var marks = [];
+  function buildMarks() {
+    var box = document.getElementById("ud-marks");
+    if (!AN || !AN.runClosest || nFrames < 2) return;
+    var best = null;
+    AN.runClosest.forEach(function (r) { if (!best || r.d < best.d) best = r; });
+    AN.runClosest.forEach(function (r) {
+      var m = document.createElement("div"), fi = AN.families.indexOf(r.family);
+      m.className = "ud-mark" + (r === best ? " best" : "");
+      var col = r.d < 0 ? C.red : (r.d < band ? C.amber : "#1b1f26");
+      m.style.borderTopColor = col;
+      m.title = "closest " + AN.labels[fi] + " of the run: " + fmtDist(r.d).replace("&gt;", ">") + " at t = " +
+                times[r.frame].toFixed(2) + " s (step " + (r.frame + 1) + "); click to go there";
+      m.addEventListener("click", function () { setPlaying(false); showFrame(r.frame); simTime = times[current]; });
+      box.appendChild(m);
+      marks.push({ el: m, r: r });
+    });
+  }
+  function placeMarks() {   // over the slider's track, at each mark's frame
+    if (!marks.length) return;
+    var s = slider.getBoundingClientRect(), thumb = 8, out = [];
+    marks.forEach(function (m) {
+      var x = s.left + thumb + (s.width - 2 * thumb) * m.r.frame / (nFrames - 1);
+      m.el.style.left = Math.round(x - 5) + "px";
+      m.el.style.top = Math.round(s.top - 6) + "px";
+      out.push({ family: m.r.family, frame: m.r.frame, d: m.r.d, x: +x.toFixed(1), best: m.el.className.indexOf("best") >= 0 });
+    });
+    root.setAttribute("data-ud-marks", JSON.stringify(out));
   }
 
   // ----------------------------------------------------------------- tool paths
@@ -530,6 +628,7 @@
     dirty = true;
   }
   function noteLayout() {   // for tests and users: is everything on screen, the bar one row?
+    placeMarks();
     function rect(id) {
       var r = document.getElementById(id).getBoundingClientRect();
       return [Math.round(r.left), Math.round(r.top), Math.round(r.right), Math.round(r.bottom)];
@@ -676,12 +775,19 @@
     if (AN) {
       // the highlight samples are coloured only while that highlight is on screen (so that
       // red / amber on the page always mean a pair, never the legend)
-      sw("transparent", "amber: closer than d_safe = " + (1000 * AN.dSafe).toFixed(0) + " mm <span id=ud-leg-amber-n></span>", false, "ud-leg-amber");
+      var mm = function (x) { return +(1000 * x).toFixed(1) + " mm"; };
+      sw("transparent", "amber: closer than " + mm(band) + (band > AN.dSafe ? " (the near band; d_safe = " + mm(AN.dSafe) + ")" : " (d_safe)") +
+         " <span id=ud-leg-amber-n></span>", false, "ud-leg-amber");
       sw("transparent", "red: in penetration (signed distance &lt; 0) <span id=ud-leg-red-n></span>", false, "ud-leg-red");
-      sw("#30343b", "closest pair per arm (witness points)", true);
+      sw("#1b1f26", "closest pair of each family (" + AN.labels.join(", ") + "): witness segment and distance", true);
+      if (AN.runClosest && AN.runClosest.length && nFrames > 1) {
+        var best = AN.runClosest.reduce(function (x, y) { return y.d < x.d ? y : x; });
+        items.push('<div class="item">&#9660; on the slider: each family\'s closest approach (closest: ' +
+                   AN.labels[AN.families.indexOf(best.family)] + " " + fmtDist(best.d) + " at " + times[best.frame].toFixed(2) + " s)</div>");
+      }
     }
     var axesText = '<span style="color:#e8459a">x</span> <span style="color:#1f9d3a">y</span> <span style="color:#2563eb">z</span>';
-    items.push('<div class="item">' + (D.frames && D.frames.length ? "big axes: " + (D.frames.length === 1 ? D.frames[0].label : "targets") + " &middot; " : "") +
+    items.push('<div class="item">' + (D.frames && D.frames.length ? "big axes: " + (D.frames.length === 1 ? D.frames[0].label : "frames (" + D.frames.length + ")") + " &middot; " : "") +
                (rec.length ? "small axes, ball, line: tool, tip, path" : "axes") + " (" + axesText + ")</div>");
     document.getElementById("ud-legend-body").innerHTML = items.join("");
     fitLegend();
@@ -739,6 +845,7 @@
 
   // ------------------------------------------------------------------ start
   camera.aspect = window.innerWidth / Math.max(1, window.innerHeight);
+  buildMarks();
   setView(startView());
   refreshAll();
   showFrame(0);

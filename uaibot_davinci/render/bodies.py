@@ -202,15 +202,18 @@ class SceneBodies:
                         c=style["color"] or OBSTACLE_COLOR, o=_opacity(style, 0.55),
                         r="obst", own=label, g=f"obstacle:{label}")
 
-    def add_frame(self, obj: Any, style: dict[str, Any]) -> None:
-        """A pose drawn as axes (a :class:`~.scene.Frame`), e.g. the target."""
+    def add_frame(self, obj: Any, style: dict[str, Any], pose: np.ndarray | None = None) -> None:
+        """A pose drawn as axes (a :class:`~.scene.Frame`), e.g. the target; ``pose``
+        (F, 4, 4) or (1, 4, 4): where it is in every frame (a frame riding on an arm), None:
+        ``obj.htm``. A frame that rides on an arm is not framed by the first view (the arm is)."""
         label = style["name"] or obj.name or f"frame{self.n_frame_items}"
         self.n_frame_items += 1
-        self.bodies.add(obj.htm, k="axes", s=[obj.size] * 3, r="frame", own=label, n=label,
-                        o=1.0, c=style["color"] or obj.color or "")
+        self.bodies.add(obj.htm if pose is None else pose, k="axes", s=[obj.size] * 3,
+                        r="frame", own=label, n=label, o=1.0, c=style["color"] or obj.color or "")
         self.frames_meta.append({"label": label})
-        self.focus.append(obj.htm[None, :3, 3] + obj.size * np.array([[0, 0, 0], [1, 1, 1],
-                                                                      [-1, -1, -1]]))
+        if pose is None:
+            self.focus.append(obj.htm[None, :3, 3] + obj.size * np.array([[0, 0, 0], [1, 1, 1],
+                                                                          [-1, -1, -1]]))
 
     def view(self, near: np.ndarray | None) -> dict[str, Any] | None:
         """The first view's framing: centre and radius around the moving parts, the frames and

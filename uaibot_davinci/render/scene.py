@@ -9,10 +9,13 @@ once. three.js comes from the installed ``trimesh`` package (see :mod:`._threejs
 viewer's own JavaScript lives in ``uaibot_davinci/assets/``.
 
 What the page explains (``highlight=True``, the default): for every arm that has keyframes
-the pairs of primitives closer than ``d_safe`` are drawn amber and the pairs in penetration
-(signed distance < 0) red, frame by frame; the closest pair's witness segment is drawn; a
-readout gives t, the closest distance of each pair family (obstacles, chest, self, arms) and
-the task error; a legend names the colours. The distances are computed once per page
+the pairs of primitives closer than the near band (``near_band``, by default 2 ``d_safe``:
+a collision-avoiding run keeps every pair beyond d_safe, and its near misses are what it has
+to show) are drawn amber and the pairs in penetration (signed distance < 0) red, frame by
+frame; the closest pair of every family (obstacles, chest, self, other arms) is drawn with its
+witness segment and its distance at every frame, and the run's closest approach of each family
+is marked on the time slider; a readout gives t, the closest distance of each family and the
+task error; a legend names the colours. The distances are computed once per page
 (:mod:`.highlights`) with the arms' own distance calls at the drawn configurations.
 
 The page is put together by job: :mod:`.results` (what is read from a control result, by duck
@@ -66,19 +69,38 @@ _VIEWS = ("front", "top", "side")
 
 class Frame:
     """A pose drawn as thick axes (x magenta, y green, z blue; red is kept for penetration)
-    of length ``size`` m with a ball at its origin, e.g. a target.
+    of length ``size`` m with a ball at its origin, e.g. a target, or a frame riding on an arm.
 
     Args:
-        htm: (4, 4) world pose.
+        htm: (4, 4) world pose; with ``arm``, the pose relative to that arm's frame ``link``.
         size: axis length, m (> 0); the default 0.15 m reads well at the cart's scale.
         name: a label (the legend and the page data show it).
         color: colour of the origin ball (``"#rrggbb"``, ``"#rgb"`` or a CSS name); None:
             dark grey.
+        arm: a :class:`Manipulator` of the Simulation: the frame moves with it, drawn at
+            ``F_link(q) @ htm`` in every frame (e.g. the DH frames of a sweeping arm).
+        link: with ``arm``: the frame after joint ``link`` (0-based, as
+            ``arm.fkm(q, axis="dh")[link]``), or -1 for the arm's base.
     """
 
-    def __init__(self, htm: Any, size: float = 0.15, name: str = "",
-                 color: str | None = None) -> None:
-        self.htm = as_htm(htm, "htm")
+    def __init__(self, htm: Any = None, size: float = 0.15, name: str = "",
+                 color: str | None = None, *, arm: Manipulator | None = None,
+                 link: int | None = None) -> None:
+        if arm is not None and not isinstance(arm, Manipulator):
+            raise TypeError(f"arm must be a Manipulator (or None), got {type(arm).__name__}")
+        if (arm is None) != (link is None):
+            raise ValueError("arm and link go together: give both (a frame riding on the arm's "
+                             "frame link) or neither (a pose in the world)")
+        if arm is not None:
+            if isinstance(link, bool) or not isinstance(link, (int, np.integer)) or \
+                    not -1 <= int(link) < arm.n:
+                raise ValueError(f"link must be a joint index -1..{arm.n - 1} of {arm.name!r} "
+                                 f"(-1: its base), got {link!r}")
+            link = int(link)
+        if htm is None and arm is None:
+            raise TypeError("Frame needs htm (a (4, 4) world pose), or arm and link")
+        self.htm = np.eye(4) if htm is None else as_htm(htm, "htm")
+        self.arm, self.link = arm, link
         if isinstance(size, (bool, str)) or not isinstance(size, (int, float, np.integer,
                                                                  np.floating)):
             raise TypeError(f"size must be a length in metres (a number), got {type(size).__name__}")
@@ -89,7 +111,16 @@ class Frame:
         self.name = str(name)
         self.color = check_color(color, "color")
 
+    def poses(self, Q: np.ndarray) -> np.ndarray:
+        """(F, 4, 4) the world pose at the arm's configurations ``Q`` (F, n); (1, 4, 4) the
+        world pose of a frame that rides on no arm."""
+        if self.arm is None:
+            return self.htm[None]
+        return self.arm.frames(Q)[:, self.link + 1] @ self.htm
+
     def __repr__(self) -> str:
+        if self.arm is not None:
+            return f"Frame(arm={self.arm.name!r}, link={self.link}, size={self.size})"
         return f"Frame(origin={np.round(self.htm[:3, 3], 4).tolist()}, size={self.size})"
 
 
@@ -117,6 +148,19 @@ def _as_camera(camera: Any) -> str | tuple[np.ndarray, np.ndarray] | None:
     if np.linalg.norm(eye - target) < 1e-6:
         raise ValueError("camera eye and target must be apart (they are the same point)")
     return eye, target
+
+
+def _as_distance(value: Any, name: str) -> float | None:
+    """None or a finite distance >= 0 m as a float; errors name the parameter."""
+    if value is None:
+        return None
+    if isinstance(value, (bool, str)) or not isinstance(value, (int, float, np.integer,
+                                                                np.floating)):
+        raise TypeError(f"{name} must be a distance in metres, got {type(value).__name__}")
+    value = float(value)
+    if not np.isfinite(value) or value < 0:
+        raise ValueError(f"{name} must be a finite distance >= 0 m, got {value!r}")
+    return value
 
 
 def is_cart(obj: Any) -> bool:
@@ -179,8 +223,9 @@ class Simulation:
             returns to it.
         highlight: compute the distances of the recorded arms and show them (amber pairs,
             red penetrations, closest pair, readout); False draws the motion only.
-        d_safe: the distance below which a pair is amber, m (>= 0); None: the recorded
+        d_safe: the safety distance the readout compares with, m (>= 0); None: the recorded
             result's ``d_safe`` (0.01 m when it has none).
+        near_band: pairs closer than this are amber, m (>= d_safe); None: 2 d_safe.
         height: height of the Jupyter view, px.
     """
 
@@ -189,7 +234,8 @@ class Simulation:
                  mesh_quantize: bool = False, eef_axes: bool = True,
                  title: str = "uaibot_davinci", autoplay: bool = False, loop: bool = False,
                  camera: str | tuple[Any, Any] | None = None, highlight: bool = True,
-                 d_safe: float | None = None, height: int = 560) -> None:
+                 d_safe: float | None = None, near_band: float | None = None,
+                 height: int = 560) -> None:
         if meshes is not None and str(meshes) != "url":
             if not isinstance(meshes, (str, Path)):
                 raise TypeError(f"meshes must be None, 'url' or a folder path, got "
@@ -212,14 +258,11 @@ class Simulation:
         self.autoplay, self.loop = as_flag(autoplay, "autoplay"), as_flag(loop, "loop")
         self.camera = _as_camera(camera)
         self.highlight = as_flag(highlight, "highlight")
-        if d_safe is not None:
-            if isinstance(d_safe, (bool, str)) or not isinstance(d_safe, (int, float, np.integer,
-                                                                         np.floating)):
-                raise TypeError(f"d_safe must be a distance in metres, got {type(d_safe).__name__}")
-            d_safe = float(d_safe)
-            if not np.isfinite(d_safe) or d_safe < 0:
-                raise ValueError(f"d_safe must be a finite distance >= 0 m, got {d_safe!r}")
+        d_safe = _as_distance(d_safe, "d_safe")
         self.d_safe = d_safe
+        self.near_band = _as_distance(near_band, "near_band")
+        if near_band is not None and d_safe is not None and self.near_band < d_safe:
+            raise ValueError(f"near_band must be >= d_safe ({d_safe:g} m), got {near_band!r}")
         if isinstance(height, bool) or not isinstance(height, (int, np.integer)) or height < 100:
             raise ValueError(f"height must be a whole number of pixels >= 100, got {height!r}")
         self.height = int(height)
@@ -270,6 +313,9 @@ class Simulation:
         elif isinstance(obj, MovingObstacle):
             self._items.append(("moving", obj, style))
         elif isinstance(obj, Frame):
+            if obj.arm is not None and id(obj.arm) not in self._tracks:
+                raise ValueError(f"the frame rides on arm {obj.arm.name!r}, which is not part of "
+                                 "this Simulation; add it (or the DaVinci that holds it) first")
             self._items.append(("frame", obj, style))
         else:
             raise TypeError("Simulation objects must be a cart (an object with .arms, a "
@@ -418,6 +464,15 @@ class Simulation:
                 return tr.d_safe
         return 0.01
 
+    def _near_band(self, d_safe: float) -> float:
+        """The near band: the option, else 2 d_safe; never below d_safe."""
+        if self.near_band is None:
+            return 2.0 * d_safe
+        if self.near_band < d_safe:
+            raise ValueError(f"near_band ({self.near_band:g} m) must be >= d_safe ({d_safe:g} m, "
+                             "the recorded result's)")
+        return self.near_band
+
     def scene_data(self) -> dict[str, Any]:
         """The page's JSON (arrays already base64); see :func:`~._encoding.load_scene_data`."""
         times = self.times
@@ -436,17 +491,20 @@ class Simulation:
                 layout.add_obstacle(obj, style)
             elif kind == "moving":
                 layout.add_moving(obj, style)
-            else:  # frame
-                layout.add_frame(obj, style)
+            else:  # frame (riding on an arm: at that arm's drawn configurations)
+                tr = self._tracks.get(id(obj.arm)) if obj.arm is not None else None
+                Q = None if tr is None else (configs[tr.label] if tr.t else obj.arm.q0[None, :])
+                layout.add_frame(obj, style, None if Q is None else obj.poses(Q))
         meshes = layout.meshes
         missing = [m["missing"] for m in meshes if "missing" in m]
         if missing:
             warnings.warn(f"{len(missing)} of {len(meshes)} mesh files not found in {self.meshes} "
                           f"(e.g. {', '.join(missing[:3])}); their links keep the primitives and "
                           "the page says so", stacklevel=3)
-        analysis = measure_highlights(moving_tracks, configs, times, self._d_safe(), layout,
-                                      self._arm_pairs, self._arm_excluded) \
-            if self.highlight else None
+        d_safe = self._d_safe()
+        analysis = measure_highlights(moving_tracks, configs, times, d_safe, layout,
+                                      self._arm_pairs, self._arm_excluded,
+                                      self._near_band(d_safe)) if self.highlight else None
         return self._page_data(layout, analysis)
 
     def _page_data(self, layout: SceneBodies, analysis: dict[str, Any] | None) -> dict[str, Any]:
