@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import time
 from pathlib import Path
 
 import numpy as np
@@ -35,18 +36,22 @@ def main() -> None:
     ctrl = ud.QPController(scene.arm, target=scene.target, obstacles=scene.walls,
                            chest=scene.chest)
     print(f"solver {ctrl.solver}; families {[c.name for c in ctrl.constraints]}")
+    t0 = time.perf_counter()
     res = ctrl.run(scene.q_start, dt=0.03, max_steps=790)   # explicit Euler, thesis's dt
+    wall = time.perf_counter() - t0     # the run's wall-clock time (kernels already compiled)
 
     s = res.summary()
-    print(f"{res.status} after {res.steps} steps ({s['time_s']:.2f} s simulated)")
+    print(f"{res.status} after {res.steps} steps: {wall:.2f} s wall for {s['time_s']:.2f} s "
+          "simulated")
     print(f"final position error {s['final_position_error_m'] * 1e3:.3f} mm, axis errors "
           f"{np.round(s['final_axis_error_deg'], 2)} deg")
     print(f"closest wall {s['min_dist_external_m']:.4f} m, chest {s['min_dist_chest_m']:.4f} m, "
           f"self {s['min_dist_self_m']:.4f} m (d_safe {res.d_safe} m)")
     print(f"rows per step min/mean/max {s['rows']['min']:.0f} / {s['rows']['mean']:.1f} / "
           f"{s['rows']['max']:.0f} (thesis: 22 / 121 / 144)")
-    print(f"build {s['build_time_s']['mean'] * 1e3:.2f} ms, solve "
-          f"{s['solve_time_s']['mean'] * 1e3:.3f} ms per step")
+    # medians: what a step costs (the first step loads caches and would dominate a mean)
+    print(f"per step (medians): build {s['build_time_s']['median'] * 1e3:.4f} ms, solve "
+          f"{s['solve_time_s']['median'] * 1e3:.4f} ms")
 
     # the animation: the whole cart, the walls and the target frame; one frame per step
     sim = ud.Simulation([scene.davinci, *scene.walls, ud.Frame(scene.target, name="target")],

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import time
 from pathlib import Path
 
 import numpy as np
@@ -50,15 +51,19 @@ def main() -> None:
     for label, switches in RUNS.items():
         ctrl = ud.QPController(scene.arm, target=scene.target, obstacles=scene.walls,
                                chest=scene.chest, **switches)
-        results[label] = ctrl.run(scene.q_start)
-        print(f"[{label}] {results[label].status} after {results[label].steps} steps")
+        t0 = time.perf_counter()
+        res = results[label] = ctrl.run(scene.q_start)
+        wall = time.perf_counter() - t0
+        print(f"[{label}] {res.status} after {res.steps} steps: {wall:.2f} s wall for "
+              f"{res.steps * res.dt:.2f} s simulated")
 
-    # Table 2 (mean (std) per step) with steps, closest wall and rows; the wall distance is
-    # recomputed over every pair (no pruning) along the whole trajectory
-    table = analysis.comparison_table(results, obstacles=scene.walls)
+    # Table 2 with the median build and solve time per step (what a step costs: the first
+    # step loads caches and would dominate a mean), steps, closest wall and rows; the wall
+    # distance is recomputed over every pair (no pruning) along the whole trajectory
+    table = analysis.comparison_table(results, obstacles=scene.walls, timing="median")
     print("\n" + table)
-    print("\nthesis Table 2: all 0.32348 (0.02179) / 0.00209 (0.00045) s; joint limits + passive "
-          "0.00020 (0.00005) / 0.00109 (0.00044) s")
+    print("\nthesis Table 2 (pure Python, mean (std) per step): all 0.32348 (0.02179) / 0.00209 "
+          "(0.00045) s; joint limits + passive 0.00020 (0.00005) / 0.00109 (0.00044) s")
 
     # when did the run without collision rows hit a wall, and with which primitive?
     # (the thesis sees two collisions: the needle through a wall, a primitive at the end)

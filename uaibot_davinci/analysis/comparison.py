@@ -24,6 +24,11 @@ def _stat(x: np.ndarray) -> tuple[float, float]:
     return (float(x.mean()), float(x.std())) if x.size else (float("nan"), float("nan"))
 
 
+def _median(x: Any) -> float:
+    x = np.asarray(x, dtype=float)
+    return float(np.median(x)) if x.size else float("nan")
+
+
 def _final_position_error(res: Any) -> float | None:
     pos, _ = pose_error_series(res)
     return float(pos[-1]) if pos is not None and len(pos) else None
@@ -39,7 +44,8 @@ def comparison_rows(runs: Mapping[str, Any], obstacles: Any = None) -> list[dict
             controller's recorded distances.
 
     Returns:
-        dicts with label, status, steps, build/solve mean and std (s per step), min wall
+        dicts with label, status, steps, build/solve mean, std and median (s per step; the
+        median is what a step costs, the mean carries the first steps' cache loads), min wall
         distance recorded by the controller (m, None if nothing was within mu), rows
         min/mean/max, final position error (m).
     """
@@ -51,6 +57,7 @@ def comparison_rows(runs: Mapping[str, Any], obstacles: Any = None) -> list[dict
         row = {
             "label": str(label), "status": res.status, "steps": int(res.steps),
             "build_mean_s": bm, "build_std_s": bs, "solve_mean_s": sm, "solve_std_s": ss,
+            "build_median_s": _median(res.build_time), "solve_median_s": _median(res.solve_time),
             "min_wall_dist_m": float(ext.min()) if ext.size and np.isfinite(ext.min()) else None,
             "rows_min": int(res.n_rows.min()), "rows_mean": float(res.n_rows.mean()),
             "rows_max": int(res.n_rows.max()),
@@ -63,24 +70,38 @@ def comparison_rows(runs: Mapping[str, Any], obstacles: Any = None) -> list[dict
     return out
 
 
-def comparison_table(runs: Mapping[str, Any], obstacles: Any = None) -> str:
+def comparison_table(runs: Mapping[str, Any], obstacles: Any = None,
+                     timing: str = "mean") -> str:
     """The comparison as a Markdown table (prints readably as plain text too).
 
-    Columns: constraints, status, steps, build and solve time per step as mean (std) in s,
-    build / solve ratio, min wall distance (m), rows min / mean / max. Args as
-    :func:`comparison_rows`.
+    Columns: constraints, status, steps, build and solve time per step, their ratio, min wall
+    distance (m), rows min / mean / max. ``timing="median"``: the medians per step in ms (what
+    a step costs: the first steps load caches and weigh on a mean), the ratio of the medians;
+    ``"mean"``: mean (std) in s as the thesis's Table 2 prints them, the ratio of the means.
+    Other args as :func:`comparison_rows`.
     """
+    if timing not in ("mean", "median"):
+        raise ValueError(f"timing must be 'mean' or 'median', got {timing!r}")
     rows = comparison_rows(runs, obstacles)
     wall_key = "min_wall_dist_true_m" if obstacles is not None else "min_wall_dist_m"
-    head = ["constraints", "status", "steps", "build (s/step)", "solve (s/step)",
-            "build/solve", "min wall dist (m)", "rows min/mean/max"]
+    if timing == "median":
+        head = ["constraints", "status", "steps", "build (ms/step, median)",
+                "solve (ms/step, median)", "build/solve (medians)"]
+    else:
+        head = ["constraints", "status", "steps", "build (s/step)", "solve (s/step)",
+                "build/solve"]
+    head += ["min wall dist (m)", "rows min/mean/max"]
     lines = ["| " + " | ".join(head) + " |", "|" + "|".join(" --- " for _ in head) + "|"]
     for r in rows:
         wall = r.get(wall_key)
-        cells = [r["label"], r["status"], str(r["steps"]),
-                 f"{r['build_mean_s']:.5f} ({r['build_std_s']:.5f})",
-                 f"{r['solve_mean_s']:.5f} ({r['solve_std_s']:.5f})",
-                 f"{r['build_mean_s'] / r['solve_mean_s']:.2f}" if r["solve_mean_s"] > 0 else "-",
+        if timing == "median":
+            b, sv = r["build_median_s"], r["solve_median_s"]
+            times = [f"{1e3 * b:.4f}", f"{1e3 * sv:.4f}"]
+        else:
+            b, sv = r["build_mean_s"], r["solve_mean_s"]
+            times = [f"{b:.5f} ({r['build_std_s']:.5f})", f"{sv:.5f} ({r['solve_std_s']:.5f})"]
+        cells = [r["label"], r["status"], str(r["steps"]), *times,
+                 f"{b / sv:.2f}" if sv > 0 else "-",
                  "-" if wall is None else f"{wall:.4f}",
                  f"{r['rows_min']} / {r['rows_mean']:.1f} / {r['rows_max']}"]
         lines.append("| " + " | ".join(cells) + " |")

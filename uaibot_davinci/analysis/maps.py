@@ -126,12 +126,17 @@ class CSpaceMap:
         for tr in map_traces(self, trajectory, d_safe, zmax, coloraxis=None, legend=True,
                               mark_q=mark_q):
             fig.add_trace(tr)
+        # the width follows the page (no fixed width: no half-empty page); the legend sits
+        # in the figure's bottom strip (container coordinates), below the x axis's tick
+        # labels and title, which automargin keeps inside the figure
         fig.update_layout(
             title=dict(text=title or self._title(), x=0.01), template="plotly_white",
-            height=520, width=640, margin=dict(l=70, r=20, t=60, b=60),
-            legend=dict(orientation="h", yanchor="bottom", y=-0.28, x=0.0))
-        fig.update_xaxes(title_text=self.axis_title(1), range=axis_range(self, 1))
-        fig.update_yaxes(title_text=self.axis_title(0), range=axis_range(self, 0))
+            height=600, margin=dict(l=70, r=20, t=60, b=LEGEND_STRIP + 20),
+            legend=bottom_legend())
+        fig.update_xaxes(title_text=self.axis_title(1), range=axis_range(self, 1),
+                         automargin=True, title_standoff=6)
+        fig.update_yaxes(title_text=self.axis_title(0), range=axis_range(self, 0),
+                         automargin=True)
         return fig
 
     def _title(self) -> str:
@@ -177,13 +182,26 @@ def maps_figure(maps: Sequence[CSpaceMap], cols: int | None = None, trajectory: 
             fig.add_trace(tr, row=r, col=c)
         fig.update_xaxes(title_text=m.axis_title(1), range=axis_range(m, 1), row=r, col=c)
         fig.update_yaxes(title_text=m.axis_title(0), range=axis_range(m, 0), row=r, col=c)
+    fig.update_xaxes(automargin=True, title_standoff=4)
+    fig.update_yaxes(automargin=True)
     fig.update_layout(
-        title=dict(text=title, x=0.01), template="plotly_white", height=330 * rows + 120,
+        title=dict(text=title, x=0.01), template="plotly_white",
+        height=330 * rows + 80 + LEGEND_STRIP,
         coloraxis=dict(colorscale="Viridis", cmin=0.0, cmax=zmax,
-                       colorbar=dict(title="distance (m)")),
-        legend=dict(orientation="h", yanchor="bottom", y=-0.12 if rows > 1 else -0.3, x=0.0),
-        margin=dict(l=60, r=20, t=80, b=60))
+                       colorbar=dict(title=dict(text="distance (m)", side="right"))),
+        legend=bottom_legend(), margin=dict(l=60, r=20, t=80, b=LEGEND_STRIP + 30))
     return fig
+
+
+#: px kept at the bottom of a map figure for its legend (up to three rows of entries)
+LEGEND_STRIP = 70
+
+
+def bottom_legend() -> dict[str, Any]:
+    """The maps' legend: horizontal, in the figure's bottom strip (container coordinates: it
+    never overlaps the axes, their tick labels or titles, whatever the figure's size)."""
+    return dict(orientation="h", yref="container", yanchor="bottom", y=0.0, x=0.0,
+                xanchor="left", font=dict(size=12))
 
 
 def color_top(maps: Sequence[CSpaceMap]) -> float:

@@ -36,10 +36,27 @@ import numpy as np
 
 from ..validation import as_flag
 
-__all__ = ["result_figures", "save_figures", "notebook_figures", "NOTEBOOK_RENDERER"]
+__all__ = ["Figures", "result_figures", "save_figures", "notebook_figures", "NOTEBOOK_RENDERER"]
 
 _COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#17becf", "#8c564b",
            "#e377c2", "#7f7f7f", "#bcbd22")
+
+
+class Figures(dict):
+    """The figures of a run: an ordered dict name -> plotly Figure (``figs["distances"]``),
+    with a one-line repr (a dict's would print every figure's JSON) and, as the last line of
+    a notebook cell, every figure shown in turn."""
+
+    def __repr__(self) -> str:
+        return f"Figures({len(self)} plotly figures: {', '.join(self)})"
+
+    def _ipython_display_(self) -> None:
+        from IPython.display import display
+
+        if not self:
+            print(repr(self))
+        for fig in self.values():
+            display(fig)
 
 
 def _field(res: Any, name: str, n_steps: int | None, ndim: int, width: int | None = None) -> np.ndarray | None:
@@ -263,7 +280,8 @@ def _timing_figure(go: Any, res: Any, steps: np.ndarray, n_steps: int, prefix: s
                 fig.add_trace(go.Scatter(x=steps, y=1e3 * arr, mode="lines",
                                          line=dict(color=color, width=1),
                                          name=f"{name}: median {1e3 * med:.3g} ms, mean "
-                                              f"{arr.mean():.5f} s (std {arr.std():.5f})"))
+                                              f"{1e3 * arr.mean():.3g} ms (std "
+                                              f"{1e3 * arr.std():.3g} ms)"))
                 fig.add_hline(y=1e3 * med, line=dict(color=color, dash="dot", width=1))
         ratio = ""
         if build is not None and solve is not None and np.median(solve) > 0:
@@ -278,7 +296,7 @@ def _timing_figure(go: Any, res: Any, steps: np.ndarray, n_steps: int, prefix: s
     return None
 
 
-def result_figures(res: Any, degrees: bool = False, label: str | None = None) -> dict[str, Any]:
+def result_figures(res: Any, degrees: bool = False, label: str | None = None) -> "Figures":
     """plotly figures of a control result (see the module docstring for the fields used).
 
     Args:
@@ -291,9 +309,9 @@ def result_figures(res: Any, degrees: bool = False, label: str | None = None) ->
             runs are told apart when shared.
 
     Returns:
-        An ordered dict name -> ``plotly.graph_objects.Figure`` with the keys that apply of
-        ``task_error``, ``distances``, ``joint_positions``, ``joint_velocities``, ``rows``,
-        ``timing`` (empty for a run of 0 steps).
+        :class:`Figures`, an ordered dict name -> ``plotly.graph_objects.Figure`` with the
+        keys that apply of ``task_error``, ``distances``, ``joint_positions``,
+        ``joint_velocities``, ``rows``, ``timing`` (empty for a run of 0 steps).
     """
     import plotly.graph_objects as go
     from plotly.subplots import make_subplots
@@ -313,7 +331,7 @@ def result_figures(res: Any, degrees: bool = False, label: str | None = None) ->
     else:
         x, xtitle = t, "t (s)"
     steps = None if n_steps is None else np.arange(1, n_steps + 1)
-    figs: dict[str, Any] = {}
+    figs = Figures()
     if n_steps == 0:  # a run of 0 steps has nothing to plot
         return figs
 
@@ -372,11 +390,19 @@ def save_figures(figs: Mapping[str, Any] | Iterable[Any], path: str | Path,
     run's name, so that two runs' pages are told apart); ``description``, when given, is a
     line under the heading (e.g. the run's status). The file opens with no network; missing
     parent folders are created. Returns the path. A control result is not figures: pass
-    ``res.figures()`` (``TypeError`` says so).
+    ``res.figures()`` (``TypeError`` says so); ``path`` must end in ``.html`` or ``.htm``
+    (``ValueError`` naming the suffix otherwise: this writes no picture).
     """
     import plotly.io as pio
     from plotly.offline import get_plotlyjs
 
+    if not isinstance(path, (str, Path)):
+        raise TypeError(f"path must be a str or Path, got {type(path).__name__}")
+    suffix = Path(path).suffix.lower()
+    if suffix not in (".html", ".htm"):
+        raise ValueError(f"save_figures writes one HTML page: path must end in .html (or .htm), "
+                         f"got the suffix {Path(path).suffix or '(none)'!r} in {str(path)!r}; "
+                         "for a picture, write one figure with fig.write_image (needs kaleido)")
     if not isinstance(title, str) or not title.strip():
         raise ValueError(f"title must be a non-empty str, got {title!r}")
     if description is not None and not isinstance(description, str):
