@@ -6,6 +6,7 @@ configuration at a time) and ``arm.compute_dist_chest``: a different code path f
 batched, pruned engine.
 """
 
+import json
 from types import SimpleNamespace
 
 import numpy as np
@@ -236,3 +237,55 @@ def test_comparison_helpers(scene):
     figs = analysis.comparison_figures(runs)
     assert set(figs) == {"distances", "task_error", "rows", "timing"}
     assert len(figs["distances"].data) == 4
+
+
+# ------------------------------------------------------------ the maps' layout, as drawn
+BOXES_JS = """<script>
+window.addEventListener('load', function () { setTimeout(function () {
+  function box(el) { var r = el.getBoundingClientRect(); return [r.left, r.top, r.right, r.bottom]; }
+  function all(sel) { return Array.prototype.map.call(document.querySelectorAll(sel), box); }
+  document.documentElement.setAttribute('data-t-boxes', JSON.stringify({
+    svg: all('.main-svg')[0], legend: all('.legend .bg'), legendItems: all('.legend .traces'),
+    titles: all('.g-xtitle text, .g-ytitle text, [class*="xtitle"], [class*="ytitle"]'),
+    ticks: all('.xtick text, .ytick text'), colorbar: all('.colorbar'),
+    plots: all('.cartesianlayer .subplot .bg, .nsewdrag')}));
+}, 300); });
+</script>"""
+
+
+def drawn_boxes(fig, work, width):
+    """Boxes (CSS px: left, top, right, bottom) of what plotly drew for ``fig`` in headless
+    chromium, the page ``width`` px wide, offline."""
+    import plotly.io as pio
+    from test_render_browser import html_attrs, run_browser
+
+    page = work / f"fig-{width}.html"
+    page.write_text(pio.to_html(fig, full_html=True, include_plotlyjs=True)
+                    .replace("</body>", BOXES_JS + "</body>"), encoding="utf-8")
+    run = run_browser(page.resolve().as_uri(), work, size=(width, 1400))
+    return json.loads(html_attrs(run.dom)["data-t-boxes"])
+
+
+def overlap(a, b, tol=0.5):
+    return a[0] < b[2] - tol and b[0] < a[2] - tol and a[1] < b[3] - tol and b[1] < a[3] - tol
+
+
+@pytest.mark.parametrize("width", [1100, 640])
+def test_map_figures_layout_as_drawn(scene, tmp_path, width):
+    """As drawn by plotly.js: the legend covers no axis title and no tick label, every tick
+    label and title lies inside the figure, and the map uses the width it is given."""
+    m = analysis.cspace_distance_map(scene.arm, scene.walls, scene.q_start, (4, 5), grid=(12, 12))
+    traj = np.tile(scene.q_start, (4, 1))
+    maps = analysis.cspace_distance_maps(scene.arm, scene.walls, scene.q_start,
+                                         joints=[1, 2, 4, 5], grid=6)
+    for fig in (m.figure(trajectory=traj, d_safe=0.01), analysis.maps_figure(maps, trajectory=traj)):
+        b = drawn_boxes(fig, tmp_path, width)
+        svg = b["svg"]
+        assert svg[2] - svg[0] > 0.9 * (width - 20)               # no half-empty page
+        assert b["legend"] and b["titles"] and b["ticks"]
+        (legend,) = b["legend"]
+        for box in b["titles"] + b["ticks"]:
+            assert not overlap(box, legend), (box, legend)
+            assert svg[0] - 0.5 <= box[0] and box[2] <= svg[2] + 0.5, (box, svg)   # not clipped
+            assert svg[1] - 0.5 <= box[1] and box[3] <= svg[3] + 0.5, (box, svg)
+        assert svg[1] <= legend[1] and legend[3] <= svg[3] + 0.5

@@ -698,3 +698,46 @@ def test_near_miss_visible_on_the_avoiding_thesis_run(cli_pages):
     assert all(dark(s).any() for s in samples), [s.max(axis=-1).min() for s in samples]
     assert is_amber(scene_region(img)).mean() > 0.003, "the near band is not on screen"
     assert is_red(scene_region(img)).sum() < 40
+
+
+def test_framing_keeps_arms_and_chest_clear_of_the_panels(cli_pages):
+    """At 460 x 400 the first view puts every primitive of the moving arm below the readout
+    panel and above the bar (projected by the page's own camera); the top view shows the
+    whole chest tower (every corner of its bodies' boxes inside that band)."""
+    page = cli_pages / "thesis" / "all_rows" / "animation.html"
+    script = """
+      var T = win.THREE, out = {arm: [], chest: []};
+      function corners(o) {
+        var b = new T.Box3().setFromObject(o), c = [];
+        [b.min.x, b.max.x].forEach(function (x) { [b.min.y, b.max.y].forEach(function (y) {
+          [b.min.z, b.max.z].forEach(function (z) { c.push(v.project([x, y, z])); }); }); });
+        return c;
+      }
+      function collect(key) {
+        var pts = [];
+        v.bodies.forEach(function (e) {
+          var own = e.b.own || '';
+          if (e.b.r !== 'prim') return;
+          if ((key === 'arm' && own === 'arm1') || (key === 'chest' && own === 'chest'))
+            pts = pts.concat(corners(e.obj));
+        });
+        return pts;
+      }
+      out.arm = collect('arm');
+      v.view('top');
+      out.chest = collect('chest');
+      out.topTop = doc.getElementById('ud-top').getBoundingClientRect().bottom;
+      doc.documentElement.setAttribute('data-t-points', JSON.stringify(out));
+    """
+    w, h = 460, 400
+    attrs = assert_clean(run_browser(url(framed(page, (w, h), frame=40, script=script)),
+                                     cli_pages / "runs"))
+    pts = json.loads(attrs["data-t-points"])
+    bar_top = json.loads(attrs["data-ud-layout"])["bar"][1]
+    arm = np.array(pts["arm"])
+    assert arm.shape[0] >= 8 * 20
+    assert arm[:, 1].min() > pts["topTop"], (arm[:, 1].min(), pts["topTop"])   # the arm's top
+    assert arm[:, 1].max() < bar_top
+    chest = np.array(pts["chest"])
+    assert chest[:, 1].min() > pts["topTop"] - 1 and chest[:, 1].max() < bar_top + 1
+    assert chest[:, 0].min() >= 0 and chest[:, 0].max() <= w

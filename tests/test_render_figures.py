@@ -285,3 +285,38 @@ def test_rerunning_the_cell_holding_plotlyjs_embeds_it_again(renderer, monkeypat
     assert shown_in("d", 7) == 0
     # a front end without cell ids (nbclient): once per kernel
     assert shown_in(None, 8) == 0 and shown_in(None, 9) == 0
+
+
+def test_figures_mapping_repr_and_display():
+    """res.figures() as a cell's last line: a one-line repr (not every figure's JSON) and, in
+    IPython, each figure displayed in turn."""
+    from unittest import mock
+
+    from uaibot_davinci.render.figures import Figures
+
+    figs = result_figures(full_result())
+    assert isinstance(figs, Figures) and isinstance(figs, dict)
+    text = repr(figs)
+    assert "\n" not in text and len(text) < 200 and all(k in text for k in figs)
+    shown = []
+    with mock.patch("IPython.display.display", side_effect=shown.append):
+        figs._ipython_display_()
+    assert shown == list(figs.values())
+
+
+def test_save_figures_refuses_a_picture_suffix(tmp_path):
+    figs = result_figures(full_result())
+    for name in ("x.png", "x.svg", "plots", "x.PDF"):
+        with pytest.raises(ValueError, match="suffix"):
+            save_figures(figs, tmp_path / name)
+        assert not (tmp_path / name).exists()
+    assert save_figures(figs, tmp_path / "x.HTM").is_file()
+    with pytest.raises(TypeError, match="path"):
+        save_figures(figs, 3)
+
+
+def test_timing_legend_in_one_unit():
+    fig = result_figures(full_result())["timing"]
+    for tr in fig.data:
+        units = re.findall(r"\d\s*(ms|s|us)\b", tr.name)
+        assert units and set(units) == {"ms"}, tr.name

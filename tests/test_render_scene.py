@@ -557,3 +557,53 @@ def test_near_band_option(avoiding_run, davinci):
     sim.record(res)
     with pytest.raises(ValueError, match="near_band"):
         sim.scene_data()
+
+
+def test_frame_rides_on_the_arm(davinci):
+    """Frame(arm=, link=): drawn at the arm's DH frame (fkm(q, axis="dh")[link], our own
+    kinematics' independent entry point) times its relative pose, in every frame; link -1
+    is the base; an arm that is not in the Simulation, a bad link or half the pair are refused."""
+    arm = davinci.arms[1]
+    offset = ud.trn([0.0, 0.0, 0.05])
+    sim = Simulation([davinci], eef_axes=False)
+    sim.add(Frame(offset, arm=arm, link=4, size=0.1, name="f5"))
+    sim.add(Frame(arm=arm, link=-1, name="base"))
+    qs = [arm.q0.copy() for _ in range(5)]
+    for k, qk in enumerate(qs):
+        qk[4] += 0.3 * k
+        sim.add_frame(0.1 * k, arm, qk)
+    data = load_scene_data(sim.to_html())
+    (f5,), (base,) = ([i for i, b in enumerate(data["bodies"]) if b.get("n") == n]
+                      for n in ("f5", "base"))
+    P = body_poses(data, f5)
+    for k, qk in enumerate(qs):
+        np.testing.assert_allclose(P[k], arm.fkm(qk, axis="dh")[4] @ offset, atol=1e-5)
+    assert np.ptp(P[:, :3, 3], axis=0).max() > 0.01                 # it moves with the arm
+    np.testing.assert_allclose(body_poses(data, base)[0], arm.frames(arm.q0[None])[0, 0], atol=1e-5)
+    assert "arm=" in repr(Frame(arm=arm, link=2))
+    with pytest.raises(ValueError, match="not part of this Simulation"):
+        Simulation([]).add(Frame(arm=arm, link=0))
+    with pytest.raises(ValueError, match="link"):
+        Frame(arm=arm, link=arm.n)
+    with pytest.raises(ValueError, match="arm and link"):
+        Frame(np.eye(4), link=1)
+    with pytest.raises(TypeError, match="arm"):
+        Frame(np.eye(4), arm="arm1", link=1)
+    with pytest.raises(TypeError, match="htm"):
+        Frame()
+
+
+def test_top_view_frames_the_chest(davinci):
+    """The top view's framing holds the whole chest (its primitives' bounding boxes, from
+    their own aabb) as well as the work."""
+    arm = davinci.arms[1]
+    sim = Simulation([davinci])
+    sim.add_frame(0.0, arm, arm.q0)
+    sim.add_frame(1.0, arm, arm.q0 + 0.2)
+    view = load_scene_data(sim.to_html())["options"]["view"]
+    c, r = np.array(view["top"]["center"]), view["top"]["radius"]
+    for p in davinci.chest.primitives:
+        lo, hi = p.aabb()
+        for x in (lo[0], hi[0]):
+            for y in (lo[1], hi[1]):
+                assert np.hypot(x - c[0], y - c[1]) <= r + 1e-9

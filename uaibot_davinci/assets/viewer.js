@@ -85,6 +85,8 @@
     return shapeCache[key];
   }
   var edgeMat = new THREE.LineBasicMaterial({ color: 0x2d3440, transparent: true, opacity: 0.35 });
+  // obstacles: dark, nearly opaque outlines over a translucent fill (the holes of a plate read)
+  var obstEdgeMat = new THREE.LineBasicMaterial({ color: 0x1f2d38, transparent: true, opacity: 0.85 });
 
   // x magenta, y green, z blue: red is kept for penetration, amber for "closer than d_safe"
   var AXIS_COLORS = [0xe8459a, 0x1f9d3a, 0x2563eb];
@@ -145,7 +147,7 @@
     } else {
       var geom = shapeGeom(b);
       obj = new THREE.Mesh(geom.mesh, material(b.c, b.o, false));
-      if (geom.edges) obj.add(new THREE.LineSegments(geom.edges, edgeMat));
+      if (geom.edges) obj.add(new THREE.LineSegments(geom.edges, b.r === "obst" ? obstEdgeMat : edgeMat));
     }
     obj.matrixAutoUpdate = false;
     obj.userData.body = b;
@@ -384,8 +386,8 @@
     AN.runClosest.forEach(function (r) {
       var m = document.createElement("div"), fi = AN.families.indexOf(r.family);
       m.className = "ud-mark" + (r === best ? " best" : "");
-      var col = r.d < 0 ? C.red : (r.d < band ? C.amber : "#1b1f26");
-      m.style.borderTopColor = col;
+      // dark whatever the distance: red and amber on the page mean a pair on screen now
+      m.style.borderTopColor = "#1b1f26";
       m.title = "closest " + AN.labels[fi] + " of the run: " + fmtDist(r.d).replace("&gt;", ">") + " at t = " +
                 times[r.frame].toFixed(2) + " s (step " + (r.frame + 1) + "); click to go there";
       m.addEventListener("click", function () { setPlaying(false); showFrame(r.frame); simTime = times[current]; });
@@ -576,15 +578,23 @@
   // ------------------------------------------------------- Z-up orbit controls
   // the work: opts.view (Python framed it on the moving arms, the frames and the near pairs)
   var work = opts.view, home = { target: center.clone(), r: 1.5 * extent + 0.2, theta: -0.9, phi: 1.05 };
+  function freeBand() {   // the rows of the window the picture is framed in: below the top
+    // panel (title and readout), above the control bar; [top, bottom] in CSS px
+    var h = window.innerHeight, bar = document.getElementById("ud-bar"), top = document.getElementById("ud-top");
+    var b = h - (bar ? bar.offsetHeight : 0), t = top && top.style.display !== "none" ? top.getBoundingClientRect().bottom : 0;
+    t = Math.max(0, Math.min(t, 0.45 * h));
+    return b - t > 0.3 * h ? [t, b] : [0, b];
+  }
   function fitDistance(radius) {
-    var vfov = camera.fov * Math.PI / 180, aspect = Math.max(0.2, camera.aspect);
-    var hfov = 2 * Math.atan(Math.tan(vfov / 2) * aspect);
+    var band = freeBand(), frac = (band[1] - band[0]) / Math.max(1, window.innerHeight);
+    var vfov = 2 * Math.atan(Math.tan(camera.fov * Math.PI / 360) * frac), aspect = Math.max(0.2, camera.aspect);
+    var hfov = 2 * Math.atan(Math.tan(camera.fov * Math.PI / 360) * aspect);
     return 1.08 * radius / Math.sin(Math.min(vfov, hfov) / 2);
   }
   function presetView(name) {
-    var az = work ? work.azimuth : -0.9;
-    var v = { target: work ? new THREE.Vector3().fromArray(work.center) : center.clone(),
-              r: work ? fitDistance(work.radius) : 1.5 * extent + 0.2, theta: az + 0.6, phi: 1.0 };
+    var az = work ? work.azimuth : -0.9, frame = work && name === "top" && work.top ? work.top : work;
+    var v = { target: frame ? new THREE.Vector3().fromArray(frame.center) : center.clone(),
+              r: frame ? fitDistance(frame.radius) : 1.5 * extent + 0.2, theta: az + 0.6, phi: 1.0, framed: true };
     if (name === "front") { v.theta = az; v.phi = 1.35; }
     else if (name === "side") { v.theta = az + Math.PI / 2; v.phi = 1.35; }
     else if (name === "top") { v.theta = az; v.phi = 0.03; }
@@ -603,7 +613,9 @@
   }
   var target = new THREE.Vector3(), spherical = { r: 1, theta: 0, phi: 1 };
   var userMoved = false;   // until the user moves the camera, a resize frames the work again
+  var framedView = false;  // a view the page framed (auto, presets): centred in freeBand()
   function setView(v) {
+    framedView = !!v.framed;
     target.copy(v.target);
     spherical.r = v.r; spherical.theta = v.theta; spherical.phi = Math.max(0.02, Math.min(Math.PI - 0.02, v.phi));
     placeCamera();
@@ -617,9 +629,12 @@
     if (spherical.phi < 0.05) camera.up.set(-Math.cos(spherical.theta), -Math.sin(spherical.theta), 0);
     camera.lookAt(target);
     camera.near = Math.max(0.005, spherical.r / 500); camera.far = spherical.r * 50 + 20;
-    // centre the picture in the part of the window above the control bar
+    // centre the picture in the part of the window above the control bar (and, for a view
+    // the page framed, below the top panel too: the readout does not cover the arms' tops)
     var w = window.innerWidth, h = window.innerHeight, bar = document.getElementById("ud-bar");
-    camera.setViewOffset(w, h, 0, Math.min(h / 4, (bar ? bar.offsetHeight : 0) / 2), w, h);
+    var shift = (bar ? bar.offsetHeight : 0) / 2;
+    if (framedView) { var fb = freeBand(); shift = h / 2 - (fb[0] + fb[1]) / 2; }
+    camera.setViewOffset(w, h, 0, Math.max(-h / 4, Math.min(h / 4, shift)), w, h);
     camera.updateProjectionMatrix();
     camera.updateMatrixWorld(true);
     root.setAttribute("data-ud-camera", JSON.stringify({
@@ -849,6 +864,7 @@
   setView(startView());
   refreshAll();
   showFrame(0);
+  setView(startView());     // again, now that the readout (and so the top panel) is filled
   if (!applyHash()) setPlaying(!!opts.autoplay);
   showClosest(current);
   renderer.render(scene, camera);

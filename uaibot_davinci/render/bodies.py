@@ -18,7 +18,7 @@ import numpy as np
 from ..robots.manipulator import Manipulator, MeshRef, RigidBody
 from ._meshes import cluster_vertices, encode_mesh, load_mesh, mesh_file_name
 from .shapes import shape_entry
-from .style import CHEST_COLOR, MESH_COLOR, OBSTACLE_COLOR, blend
+from .style import CHEST_COLOR, MESH_COLOR, OBSTACLE_COLOR, OBSTACLE_OPACITY, blend
 from .tracks import Track
 
 __all__ = ["Bodies", "SceneBodies", "mesh_entry", "CONST_TOL"]
@@ -186,7 +186,7 @@ class SceneBodies:
         self.obstacle_body.append(len(self.bodies.meta))
         self.obstacles.append(obj)
         self.bodies.add(obj.htm, **shape_entry(obj),
-                        c=style["color"] or OBSTACLE_COLOR, o=_opacity(style, 0.55),
+                        c=style["color"] or OBSTACLE_COLOR, o=_opacity(style, OBSTACLE_OPACITY),
                         r="obst", own=label, g=f"obstacle:{label}")
 
     def add_moving(self, obj: Any, style: dict[str, Any]) -> None:
@@ -199,7 +199,7 @@ class SceneBodies:
         prim = obj.primitive
         self.bodies.add(np.stack([obj.htm_at(float(t), dt) for t in times]),
                         **shape_entry(prim),
-                        c=style["color"] or OBSTACLE_COLOR, o=_opacity(style, 0.55),
+                        c=style["color"] or OBSTACLE_COLOR, o=_opacity(style, OBSTACLE_OPACITY),
                         r="obst", own=label, g=f"obstacle:{label}")
 
     def add_frame(self, obj: Any, style: dict[str, Any], pose: np.ndarray | None = None) -> None:
@@ -218,7 +218,8 @@ class SceneBodies:
     def view(self, near: np.ndarray | None) -> dict[str, Any] | None:
         """The first view's framing: centre and radius around the moving parts, the frames and
         the ``near`` points (k, 3) of close pairs, seen from the side away from the cart
-        (azimuth, rad); None when nothing asks to be framed."""
+        (azimuth, rad), and with a chest ``top``: the framing of the top view, chests
+        included; None when nothing asks to be framed."""
         if not self.focus:
             return None
         pts = np.concatenate(self.focus)
@@ -232,6 +233,25 @@ class SceneBodies:
         away = None if cart is None else center[:2] - cart[:2]
         azimuth = float(np.arctan2(away[1], away[0])) if away is not None and \
             np.linalg.norm(away) > 0.05 else -0.9
-        return {"center": [float(x) for x in center],
-                "radius": float(max(0.5 * np.linalg.norm(hi - lo), 0.15)),
-                "azimuth": azimuth}
+        out = {"center": [float(x) for x in center],
+               "radius": float(max(0.5 * np.linalg.norm(hi - lo), 0.15)),
+               "azimuth": azimuth}
+        if chests:   # the top view: the work and the cart's chest (its tower) seen whole
+            pts = np.concatenate([pts, *(_corners(p) for c in chests for p in c.primitives)])
+            lo, hi = pts.min(axis=0), pts.max(axis=0)
+            out["top"] = {"center": [float(x) for x in (lo + hi) / 2],
+                          "radius": float(max(0.5 * np.linalg.norm((hi - lo)[:2]), 0.15))}
+        return out
+
+
+def _corners(p: Any) -> np.ndarray:
+    """(8, 3) corners of primitive ``p``'s world bounding box (its centre when it has no
+    ``aabb``)."""
+    box = getattr(p, "aabb", None)
+    if callable(box):
+        box = box()
+    if box is None:
+        return p.htm[None, :3, 3]
+    lo, hi = (np.asarray(b, dtype=np.float64).reshape(3) for b in box)
+    return np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                     for z in (lo[2], hi[2])])

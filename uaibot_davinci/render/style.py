@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["ARM_COLORS", "IDLE_COLORS", "CHEST_COLOR", "OBSTACLE_COLOR", "MESH_COLOR", "AMBER",
+__all__ = ["ARM_COLORS", "IDLE_COLORS", "CHEST_COLOR", "OBSTACLE_COLOR", "OBSTACLE_OPACITY",
+           "MESH_COLOR", "AMBER",
            "RED", "blend"]
 
 #: arms that were recorded (controlled), one hue each (dark, light for alternate links); none
@@ -14,7 +15,10 @@ ARM_COLORS = (("#1f5fc4", "#5b8fe0"), ("#0b8a7e", "#45b8ad"), ("#6a47bd", "#9f86
               ("#8a5a2b", "#b9875a"))
 IDLE_COLORS = ("#a9b0ba", "#c8cdd4")   #: arms that only stand there
 CHEST_COLOR = "#858b95"
-OBSTACLE_COLOR = "#9c8f80"
+#: obstacles: a cool slate, translucent, with dark opaque outlines (the page draws them), so
+#: that a plate with holes reads as one (the holes' edges show) and not as a table top
+OBSTACLE_COLOR = "#6f8796"
+OBSTACLE_OPACITY = 0.38
 MESH_COLOR = "#d9dde3"
 AMBER = "#ffb000"   #: pairs closer than d_safe
 RED = "#e0101a"     #: pairs in penetration (signed distance < 0)
