@@ -13,6 +13,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -209,3 +210,41 @@ def test_notebook_figures_render_in_nbconvert_html_offline(executed_notebook, tm
         assert not re.search(r'id="ud-nb-[0-9a-f]+-note"', dom)   # no figure left waiting
         uncaught = [line for line in err.splitlines() if "Uncaught" in line]
         assert not uncaught, f"{page.name}: {uncaught[:3]}"
+
+
+def test_notebook_formulas_render_offline(executed_notebook, tmp_path):
+    """The walkthrough's formulas are text (Unicode and HTML sub/superscripts), not TeX for
+    MathJax: in the nbconvert HTML opened offline they are in the DOM as rendered text, and no
+    markdown cell holds a $...$ formula or a TeX command left for MathJax."""
+    from nbconvert import HTMLExporter
+
+    nb = executed_notebook
+    for cell in nb.cells:
+        if cell.cell_type == "markdown":
+            assert not re.search(r"\$[^$\n]+\$|\\(theta|alpha|partial|dot|Psi|mu|le)\b", cell.source), \
+                cell.source[:200]
+    html, _ = HTMLExporter().from_notebook_node(nb)
+    page = tmp_path / "formulas.html"
+    page.write_text(html, encoding="utf-8")
+    dom, _ = _chromium_dom(page, tmp_path)
+    for text in ("T<sub>i</sub> = R<sub>z</sub>(θ<sub>i</sub>)", "J<sub>Ψ</sub> = ∂Ψ / ∂q",
+                 "W q̇ ≤ w", "x magenta, y green, z blue"):
+        assert text in dom, text
+
+
+def test_notebook_dh_frames_ride_on_the_arm(executed_notebook):
+    """The DH-frames animation: one frame per joint of arm 1, big enough to see (0.1 m), and
+    those from the swept joint q5 on move with the arm (their poses change over the frames)
+    while those before it stay."""
+    import html as html_lib
+
+    from uaibot_davinci.render import body_poses, load_scene_data
+
+    pages = [html_lib.unescape(m.group(1)) for c in executed_notebook.cells if c.cell_type == "code"
+             for o in _rich(c) for m in [re.search(r'srcdoc="(.*?)"', o.get("data", {}).get("text/html", ""), re.S)]
+             if m]
+    (data,) = [d for d in map(load_scene_data, pages) if d["title"].startswith("DH frames")]
+    frames = [i for i, b in enumerate(data["bodies"]) if b["r"] == "frame"]
+    assert len(frames) == 9 and all(data["bodies"][i]["s"][0] >= 0.1 for i in frames)
+    moves = [np.ptp(body_poses(data, i)[:, :3, :], axis=0).max() > 1e-3 for i in frames]
+    assert moves == [False] * 4 + [True] * 5, moves
