@@ -1,0 +1,336 @@
+"""The primitive types in the kernels: each type's formulas and the dispatch on its code.
+
+Per primitive type (codes in ``collision/types.py``), in its local frame, with the packed
+``half`` (3,) (box (w/2, d/2, h/2), cylinder (r, r, h/2), ball (r, r, r)), these functions
+sit together: its Euclidean projection, the Jacobian of that projection, its (centred)
+support function ``h(n) = max_{x in P} n . x``, a support point and its Jacobian, the signed
+distance of a point and its exact world AABB half extents. The dispatchers ``project``,
+``project_jac``, ``support``, ``support_point``, ``support_jac``, ``signed_distance`` and
+``extent`` select them by type code; the rest of the kernels call only those.
+"""
+
+# CHECKLIST: to add a primitive type (a capsule, say), touch every one of these places:
+#   1. types.py: a new type code (CAPSULE = 3), N_TYPES and TYPE_NAMES.
+#   2. this file: _capsule_project, _capsule_project_jac, _capsule_support,
+#      _capsule_support_point, _capsule_support_jac, _capsule_signed_distance,
+#      _capsule_extent (next to the other types, same signatures: tuples in, tuples out),
+#      and a branch for the new code in each of project, project_jac, support,
+#      support_point, support_jac, signed_distance and extent.
+#   3. penetration.py, _sat_candidate and penetration: the separating-axis candidates of an
+#      overlapping pair and the kink circles of its support function.
+#   4. primitives.py: the user class (constructor, its packed ``half``, moved, repr), the
+#      isinstance tuples, pack() and PrimitiveArrays.to_objects(); _checks.py takes any code
+#      below N_TYPES.
+#   5. render/scene.py: _KIND (the name of the page's unit shape) and _shape_size (its
+#      scale), and assets/viewer.js: the unit shape's three.js geometry (unitGeom, edges).
+#   6. tests: tests/test_collision_projections.py (cvxopt constraints of the new set in
+#      cone_constraints, rand_prim, surface_samples), tests/test_collision_distance.py
+#      (_constraints of the SOCP truth, make, the boundary check of the witness test).
+
+from __future__ import annotations
+
+import math
+
+from ..._numba import njit
+from ..types import BOX, CYLINDER
+from .algebra import TINY, sign
+
+
+# --- box: clip each local coordinate to [-half, half] -----------------------------------------
+
+@njit
+def _box_project(h, x):
+    """Closest point of the box to local ``x`` (tuples of 3)."""
+    return (min(max(x[0], -h[0]), h[0]), min(max(x[1], -h[1]), h[1]),
+            min(max(x[2], -h[2]), h[2]))
+
+
+@njit
+def _box_project_jac(h, x):
+    """:func:`_box_project` and its Jacobian ``J[3 i + j] = d out_i / d x_j`` (diagonal: 1
+    on the coordinates strictly inside their slab, 0 on the clipped ones)."""
+    d0 = 1.0 if -h[0] < x[0] < h[0] else 0.0
+    d1 = 1.0 if -h[1] < x[1] < h[1] else 0.0
+    d2 = 1.0 if -h[2] < x[2] < h[2] else 0.0
+    return _box_project(h, x), (d0, 0.0, 0.0, 0.0, d1, 0.0, 0.0, 0.0, d2)
+
+
+@njit
+def _box_support(h, n):
+    """``max_{x in box} n . x = sum_i half_i |n_i|``."""
+    return h[0] * abs(n[0]) + h[1] * abs(n[1]) + h[2] * abs(n[2])
+
+
+@njit
+def _box_support_point(h, n):
+    """A point of the box where ``n . x`` is largest: ``half_i sign(n_i)`` (the centre of
+    the face or edge where n has zero components)."""
+    return (h[0] * sign(n[0]), h[1] * sign(n[1]), h[2] * sign(n[2]))
+
+
+@njit
+def _box_support_jac(h, n):
+    """Jacobian of :func:`_box_support_point` in n: zero (the point is piecewise constant;
+    its jumps, where some n_i = 0, are the support function's kinks)."""
+    return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+@njit
+def _box_signed_distance(h, x):
+    """Signed distance of the local point ``x`` to the box (negative inside) and the outward
+    unit normal at the box's nearest boundary point. Outside: ``|x - P(x)|``; inside: minus
+    the smallest margin ``half_i - |x_i|`` (the nearest face), exact."""
+    p = _box_project(h, x)
+    d = (x[0] - p[0], x[1] - p[1], x[2] - p[2])
+    length = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+    if length > 0.0:
+        return length, (d[0] / length, d[1] / length, d[2] / length)
+    i = 0
+    margin = h[0] - abs(x[0])
+    for k in (1, 2):
+        if h[k] - abs(x[k]) < margin:
+            i, margin = k, h[k] - abs(x[k])
+    s = -1.0 if x[i] < 0.0 else 1.0
+    return -margin, (s if i == 0 else 0.0, s if i == 1 else 0.0, s if i == 2 else 0.0)
+
+
+@njit
+def _box_extent(h, R):
+    """World AABB half extents of the box with world rotation ``R`` (9-tuple): along world
+    axis i the support function in the local direction R^T e_i (row i of R)."""
+    return (h[0] * abs(R[0]) + h[1] * abs(R[1]) + h[2] * abs(R[2]),
+            h[0] * abs(R[3]) + h[1] * abs(R[4]) + h[2] * abs(R[5]),
+            h[0] * abs(R[6]) + h[1] * abs(R[7]) + h[2] * abs(R[8]))
+
+
+# --- cylinder (axis local z): scale the radial part to the radius, clip z --------------------
+
+@njit
+def _cylinder_project(h, x):
+    """Closest point of the cylinder to local ``x``. A point on the axis has a zero radial
+    part and keeps it (no 0/0)."""
+    r = h[0]
+    rho2 = x[0] * x[0] + x[1] * x[1]
+    s = r / math.sqrt(rho2) if rho2 > r * r else 1.0
+    return x[0] * s, x[1] * s, min(max(x[2], -h[2]), h[2])
+
+
+@njit
+def _cylinder_project_jac(h, x):
+    """:func:`_cylinder_project` and its Jacobian: radially ``(r / rho)(I - x x^T / rho^2)``
+    outside the radius, I inside; 1 or 0 along z."""
+    r = h[0]
+    rho2 = x[0] * x[0] + x[1] * x[1]
+    z = min(max(x[2], -h[2]), h[2])
+    dz = 1.0 if -h[2] < x[2] < h[2] else 0.0
+    if rho2 > r * r:
+        s = r / math.sqrt(rho2)
+        j01 = -s * x[0] * x[1] / rho2
+        j10 = -s * x[1] * x[0] / rho2
+        return ((x[0] * s, x[1] * s, z),
+                (-s * x[0] * x[0] / rho2 + s, j01, 0.0,
+                 j10, -s * x[1] * x[1] / rho2 + s, 0.0,
+                 0.0, 0.0, dz))
+    return (x[0], x[1], z), (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, dz)
+
+
+@njit
+def _cylinder_support(h, n):
+    """``r ||(n_x, n_y)|| + (h/2) |n_z|``."""
+    return h[0] * math.sqrt(n[0] * n[0] + n[1] * n[1]) + h[2] * abs(n[2])
+
+
+@njit
+def _cylinder_support_point(h, n):
+    """A point of the cylinder where ``n . x`` is largest: the rim point along the radial
+    part of n (the axis when n has none), on the cap n points to (mid-height if n_z = 0)."""
+    rho = math.sqrt(n[0] * n[0] + n[1] * n[1])
+    s = h[0] / rho if rho > 0.0 else 0.0
+    return (n[0] * s, n[1] * s, h[2] * sign(n[2]))
+
+
+@njit
+def _cylinder_support_jac(h, n):
+    """Jacobian of :func:`_cylinder_support_point` in n: the rim point turns with the radial
+    part m = n_xy / |n_xy|, ``(r / |n_xy|) (I - m m^T)`` on the local xy block, zero along
+    z (the cap it is on changes only at n_z = 0, a kink); zero on the axis (a kink)."""
+    rho = math.sqrt(n[0] * n[0] + n[1] * n[1])
+    if rho <= TINY:
+        return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    s = h[0] / rho
+    m0, m1 = n[0] / rho, n[1] / rho
+    return (s * (1.0 - m0 * m0), -s * m0 * m1, 0.0,
+            -s * m0 * m1, s * (1.0 - m1 * m1), 0.0,
+            0.0, 0.0, 0.0)
+
+
+@njit
+def _cylinder_signed_distance(h, x):
+    """Signed distance of the local point ``x`` to the cylinder (negative inside) and the
+    outward unit normal at its nearest boundary point. Outside: ``|x - P(x)|``; inside:
+    minus the smaller of the margins to the side, ``r - |x_xy|``, and to the nearer cap,
+    ``h/2 - |x_z|``, exact (a point on the axis leaves the side along local x)."""
+    p = _cylinder_project(h, x)
+    d = (x[0] - p[0], x[1] - p[1], x[2] - p[2])
+    length = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+    if length > 0.0:
+        return length, (d[0] / length, d[1] / length, d[2] / length)
+    rho = math.sqrt(x[0] * x[0] + x[1] * x[1])
+    side, cap = h[0] - rho, h[2] - abs(x[2])
+    if side < cap:
+        if rho > 0.0:
+            return -side, (x[0] / rho, x[1] / rho, 0.0)
+        return -side, (1.0, 0.0, 0.0)
+    return -cap, (0.0, 0.0, -1.0 if x[2] < 0.0 else 1.0)
+
+
+@njit
+def _cylinder_extent(h, R):
+    """World AABB half extents: ``r sqrt(R_i0^2 + R_i1^2) + (h/2) |R_i2|`` along axis i."""
+    return (h[0] * math.sqrt(R[0] * R[0] + R[1] * R[1]) + h[2] * abs(R[2]),
+            h[0] * math.sqrt(R[3] * R[3] + R[4] * R[4]) + h[2] * abs(R[5]),
+            h[0] * math.sqrt(R[6] * R[6] + R[7] * R[7]) + h[2] * abs(R[8]))
+
+
+# --- ball: scale the centre-to-point vector to the radius ------------------------------------
+
+@njit
+def _ball_project(h, x):
+    """Closest point of the ball to local ``x`` (the centre projects to itself)."""
+    r = h[0]
+    rho2 = x[0] * x[0] + x[1] * x[1] + x[2] * x[2]
+    s = r / math.sqrt(rho2) if rho2 > r * r else 1.0
+    return x[0] * s, x[1] * s, x[2] * s
+
+
+@njit
+def _ball_project_jac(h, x):
+    """:func:`_ball_project` and its Jacobian ``(r / rho)(I - x x^T / rho^2)`` outside, I
+    inside."""
+    r = h[0]
+    rho2 = x[0] * x[0] + x[1] * x[1] + x[2] * x[2]
+    if rho2 > r * r:
+        s = r / math.sqrt(rho2)
+        a0, a1, a2 = -s * x[0], -s * x[1], -s * x[2]
+        return ((x[0] * s, x[1] * s, x[2] * s),
+                (a0 * x[0] / rho2 + s, a0 * x[1] / rho2, a0 * x[2] / rho2,
+                 a1 * x[0] / rho2, a1 * x[1] / rho2 + s, a1 * x[2] / rho2,
+                 a2 * x[0] / rho2, a2 * x[1] / rho2, a2 * x[2] / rho2 + s))
+    return (x[0], x[1], x[2]), (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+
+
+@njit
+def _ball_support(h, n):
+    """``r ||n||``."""
+    return h[0] * math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+
+
+@njit
+def _ball_support_point(h, n):
+    """The point of the ball where ``n . x`` is largest: ``r n / |n|``."""
+    rho = math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+    s = h[0] / rho if rho > 0.0 else 0.0
+    return (n[0] * s, n[1] * s, n[2] * s)
+
+
+@njit
+def _ball_support_jac(h, n):
+    """Jacobian of :func:`_ball_support_point` in n: ``(r / |n|) (I - m m^T)``, m = n / |n|."""
+    rho = math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+    if rho <= TINY:
+        return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    s = h[0] / rho
+    m0, m1, m2 = n[0] / rho, n[1] / rho, n[2] / rho
+    return (s * (1.0 - m0 * m0), -s * m0 * m1, -s * m0 * m2,
+            -s * m1 * m0, s * (1.0 - m1 * m1), -s * m1 * m2,
+            -s * m2 * m0, -s * m2 * m1, s * (1.0 - m2 * m2))
+
+
+@njit
+def _ball_signed_distance(h, x):
+    """Signed distance of the local point ``x`` to the ball, ``|x| - r``, and the outward
+    unit normal ``x / |x|`` (local z for the centre)."""
+    rho = math.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2])
+    if rho > 0.0:
+        return rho - h[0], (x[0] / rho, x[1] / rho, x[2] / rho)
+    return -h[0], (0.0, 0.0, 1.0)
+
+
+@njit
+def _ball_extent(h, R):
+    """World AABB half extents: the radius along every axis."""
+    return h[0], h[0], h[0]
+
+
+# --- dispatch on the type code ----------------------------------------------------------------
+
+@njit
+def project(kind, h, x):
+    """Closest point of primitive (``kind``, ``h``) to the local point ``x`` (tuples)."""
+    if kind == BOX:
+        return _box_project(h, x)
+    if kind == CYLINDER:
+        return _cylinder_project(h, x)
+    return _ball_project(h, x)
+
+
+@njit(inline="always")
+def project_jac(kind, h, x):
+    """:func:`project` and its Jacobian (9-tuple, ``J[3 i + j] = d out_i / d x_j``)."""
+    if kind == BOX:
+        return _box_project_jac(h, x)
+    if kind == CYLINDER:
+        return _cylinder_project_jac(h, x)
+    return _ball_project_jac(h, x)
+
+
+@njit(inline="always")
+def support(kind, h, n):
+    """Centred support function ``max_{x in P} n . x`` for a local direction ``n``."""
+    if kind == BOX:
+        return _box_support(h, n)
+    if kind == CYLINDER:
+        return _cylinder_support(h, n)
+    return _ball_support(h, n)
+
+
+@njit(inline="always")
+def support_point(kind, h, n):
+    """A point of primitive (``kind``, ``h``) where ``n . x`` is largest (local, tuples)."""
+    if kind == BOX:
+        return _box_support_point(h, n)
+    if kind == CYLINDER:
+        return _cylinder_support_point(h, n)
+    return _ball_support_point(h, n)
+
+
+@njit
+def support_jac(kind, h, n):
+    """Jacobian (9-tuple) of :func:`support_point` in the local direction ``n``: the
+    Hessian of the support function, where it is smooth."""
+    if kind == BOX:
+        return _box_support_jac(h, n)
+    if kind == CYLINDER:
+        return _cylinder_support_jac(h, n)
+    return _ball_support_jac(h, n)
+
+
+@njit
+def signed_distance(kind, h, x):
+    """Signed distance (negative inside) of the local point ``x`` to primitive (``kind``,
+    ``h``) and the outward unit normal at its nearest boundary point, both exact."""
+    if kind == BOX:
+        return _box_signed_distance(h, x)
+    if kind == CYLINDER:
+        return _cylinder_signed_distance(h, x)
+    return _ball_signed_distance(h, x)
+
+
+@njit
+def extent(kind, h, R):
+    """Exact world AABB half extents of a primitive with world rotation ``R`` (9-tuple)."""
+    if kind == BOX:
+        return _box_extent(h, R)
+    if kind == CYLINDER:
+        return _cylinder_extent(h, R)
+    return _ball_extent(h, R)
