@@ -1,10 +1,12 @@
 """Collision geometry: convex primitives, projections, bounding boxes and distances.
 
 Pure geometry: nothing here knows about robots or controllers. The per-pair work runs in the
-compiled kernels of ``kernels.py`` (numba), which the public functions import on first use.
+compiled kernels of the ``kernels`` package (numba), which the public functions import on
+first use (``LazyModule``).
 
-Dependencies only point one way: ``types`` <- ``kernels``; ``types`` <- ``primitives`` <-
-``projections``, ``aabb``, ``distance`` (which call ``kernels``). The submodule
+Dependencies only point one way: ``types`` (the registry of the primitive types) <-
+``kernels``; ``types`` <- ``primitives`` <- ``projections``, ``aabb``, ``distance`` (which
+call ``kernels``). The submodule
 ``collision.distance`` is the module; its function is :func:`uaibot_davinci.distance`
 (``collision.distance.distance``).
 """
@@ -14,7 +16,8 @@ from .aabb import aabb, aabb_distance, aabb_distance_matrix
 from .distance import DistanceResult, PairDistances, distance_pairs
 from .moving import MovingObstacle
 from .options import DEFAULT_MAX_ITER, DEFAULT_TOL
-from .primitives import BALL, BOX, CYLINDER, Ball, Box, Cylinder, Primitive, PrimitiveArrays, pack
+from .primitives import (BALL, BOX, CYLINDER, Ball, Box, Cylinder, Primitive, PrimitiveArrays,
+                         pack, primitive_class)
 from .projections import project
 
 __all__ = [
@@ -28,6 +31,7 @@ __all__ = [
     "Primitive",
     "PrimitiveArrays",
     "pack",
+    "primitive_class",
     "project",
     "aabb",
     "aabb_distance",

@@ -6,9 +6,12 @@ from typing import Any
 
 import numpy as np
 
+from .._lazy import LazyModule
 from ..validation import HTM_TOL, MAX_SIZE, MIN_SIZE, as_finite_array
 from .primitives import PrimitiveArrays
 from .types import N_TYPES, TYPE_NAMES
+
+kernels = LazyModule("uaibot_davinci.collision.kernels")
 
 _CODES = ", ".join(f"{n.upper()}={i}" for i, n in enumerate(TYPE_NAMES))
 
@@ -49,8 +52,6 @@ def check_arrays(arrays: Any, name: str, k: int | None = None) -> PrimitiveArray
             raise ValueError(f"{name}.half must hold half sizes in [{MIN_SIZE / 2:g}, "
                              f"{MAX_SIZE / 2:g}] m (sizes float64 distances cannot handle are "
                              "refused)")
-        from . import kernels
-
         rot = np.ascontiguousarray(rot)
         if kernels.rotation_error(rot) > HTM_TOL:
             raise ValueError(f"{name}.rot must hold rotation matrices (orthonormal, "

@@ -7,7 +7,7 @@ function in direction e_i, i.e. the local direction ``R^T e_i`` (row i of R). He
 - cylinder: ``r * sqrt(1 - R[i, 2]^2) + (h/2) * |R[i, 2]|`` per world axis i;
 - ball:     ``r``
 
-(``kernels._box_extent`` etc.). The distances between boxes (the broad phase's test) are
+(``kernels/shapes.py``, each type's ``_extent``). The distances between boxes (the broad phase's test) are
 numpy: they are not on the per-pair path.
 """
 
@@ -17,9 +17,12 @@ from typing import Any
 
 import numpy as np
 
+from .._lazy import LazyModule
 from ..validation import as_finite_array
 from ._checks import check_arrays
 from .primitives import PrimitiveArrays
+
+kernels = LazyModule("uaibot_davinci.collision.kernels")
 
 __all__ = ["aabb", "aabb_distance", "aabb_distance_matrix"]
 
@@ -30,8 +33,6 @@ def aabb(arrays: PrimitiveArrays) -> tuple[np.ndarray, np.ndarray]:
     Returns:
         ``(lo, hi)``, each (k, 3), world, m.
     """
-    from . import kernels
-
     arrays = check_arrays(arrays, "arrays")
     k = len(arrays)
     lo, hi = np.empty((k, 3)), np.empty((k, 3))

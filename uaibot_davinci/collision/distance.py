@@ -6,7 +6,7 @@ converges to witness points whose distance is the minimum distance. Every pair
 (x_a in A, x_b in B) the iteration produces is feasible, so ``||x_a - x_b||`` is an *upper*
 bound of the distance; the closest pair seen is kept, so it never increases.
 
-Two additions make it exact and fast (both in ``kernels.pair_distance``, one plain loop per
+Two additions make it exact and fast (both in ``kernels.pair_distance``, ``kernels/narrow.py``, one plain loop per
 pair; this module checks the input and packs the output):
 
 * **Certified stopping rule.** With ``n = (x_a - x_b) / ||x_a - x_b||`` the support functions
@@ -38,7 +38,7 @@ batch, and one hard pair does not keep the others iterating.
 Intersecting pairs (alternating projections reach a common point, upper bound <= tol) get
 ``intersecting = True``, a signed ``dist``, minus the penetration depth (the shortest
 translation of A that separates the pair), and the direction of that translation as
-``normal`` (``kernels._penetration``): exact for a pair with a ball (the ball's radius minus
+``normal`` (``kernels.penetration``): exact for a pair with a ball (the ball's radius minus
 the signed distance of its centre to the other primitive) and for two boxes (the separating
 axes); for a pair with a cylinder the smallest translation a search over directions finds,
 an upper bound of the depth (so ``dist`` is never optimistic) that ``docs/method.md``
@@ -52,13 +52,14 @@ from typing import Any
 
 import numpy as np
 
+from .._lazy import LazyModule
 from ._checks import check_arrays, check_points
 from .options import DEFAULT_MAX_ITER, DEFAULT_TOL, check_options
-from .primitives import Ball, Box, Cylinder, PrimitiveArrays
+from .primitives import KINDS_TEXT, Primitive, PrimitiveArrays
 
 __all__ = ["PairDistances", "DistanceResult", "distance_pairs", "distance"]
 
-_PRIMITIVE_TYPES = (Box, Cylinder, Ball)
+kernels = LazyModule("uaibot_davinci.collision.kernels")
 _NO_WARM = np.zeros(3)
 _NO_WARM.flags.writeable = False
 
@@ -140,8 +141,6 @@ def distance_pairs(a: PrimitiveArrays, b: PrimitiveArrays, warm_a: Any = None,
     Returns:
         :class:`PairDistances`.
     """
-    from . import kernels
-
     a = check_arrays(a, "a")
     k = len(a)
     b = check_arrays(b, "b", k)
@@ -170,7 +169,7 @@ def distance_pairs(a: PrimitiveArrays, b: PrimitiveArrays, warm_a: Any = None,
 
 def distance(prim_a: Any, prim_b: Any, tol: float = DEFAULT_TOL,
              max_iter: int = DEFAULT_MAX_ITER, warm_start: Any = None) -> DistanceResult:
-    """Minimum distance between two primitives (Box, Cylinder or Ball).
+    """Minimum distance between two primitives (any :class:`Primitive`).
 
     The same kernel as :func:`distance_pairs` (bit-identical answers), reading the
     primitives' poses and cached half sizes directly (no packing).
@@ -184,10 +183,10 @@ def distance(prim_a: Any, prim_b: Any, tol: float = DEFAULT_TOL,
     Returns:
         :class:`DistanceResult`; ``normal`` points from ``point_b`` to ``point_a``.
     """
-    if not isinstance(prim_a, _PRIMITIVE_TYPES):
-        raise TypeError(f"prim_a must be a Box, Cylinder or Ball, got {type(prim_a).__name__}")
-    if not isinstance(prim_b, _PRIMITIVE_TYPES):
-        raise TypeError(f"prim_b must be a Box, Cylinder or Ball, got {type(prim_b).__name__}")
+    if not isinstance(prim_a, Primitive):
+        raise TypeError(f"prim_a must be a Primitive ({KINDS_TEXT}), got {type(prim_a).__name__}")
+    if not isinstance(prim_b, Primitive):
+        raise TypeError(f"prim_b must be a Primitive ({KINDS_TEXT}), got {type(prim_b).__name__}")
     tol, max_iter = check_options(tol, max_iter)
     if isinstance(warm_start, DistanceResult):
         warm_start = warm_start.point_a
@@ -195,20 +194,8 @@ def distance(prim_a: Any, prim_b: Any, tol: float = DEFAULT_TOL,
     if warm_start is not None:
         warm = check_points(warm_start, "warm_start", 1)[0]
     out = np.empty((4, 3))
-    d, gap, it, conv, inter = _kernels().distance_one(
-        prim_a.kind, prim_a._half, prim_a._htm, prim_b.kind, prim_b._half, prim_b._htm, warm,
-        warm_start is not None, tol, max_iter, out)
+    d, gap, it, conv, inter = kernels.distance_one(
+        prim_a.kind, prim_a.packed_half, prim_a.htm, prim_b.kind, prim_b.packed_half,
+        prim_b.htm, warm, warm_start is not None, tol, max_iter, out)
     return DistanceResult(d, out[0], out[1], out[2], it, conv, inter, gap)
 
-
-_KERNELS = None
-
-
-def _kernels():
-    """The kernel module, imported on first use (it loads numba)."""
-    global _KERNELS
-    if _KERNELS is None:
-        from . import kernels
-
-        _KERNELS = kernels
-    return _KERNELS

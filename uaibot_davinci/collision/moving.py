@@ -17,8 +17,10 @@ from typing import Any, Callable
 
 import numpy as np
 
+from ..interop import accept_uaibot
 from ..spatial import inv_htm
 from ..validation import as_htm
+from .primitives import KINDS_TEXT, Primitive
 
 __all__ = ["MovingObstacle", "Motion", "rotation_vector", "rotation_about"]
 
@@ -76,7 +78,7 @@ class Motion:
 
 
 class MovingObstacle:
-    """A primitive (Box, Cylinder or Ball) that moves.
+    """A primitive (any :class:`~uaibot_davinci.collision.primitives.Primitive`) that moves.
 
     Args:
         primitive: the obstacle's shape (its own ``htm`` is replaced by ``pose``).
@@ -87,11 +89,9 @@ class MovingObstacle:
 
     def __init__(self, primitive: Any, pose: Callable[[float], Any] | Any,
                  name: str | None = None) -> None:
-        from ..interop import accept_uaibot
-        from .primitives import Ball, Box, Cylinder
         primitive = accept_uaibot(primitive, "primitive")
-        if not isinstance(primitive, (Box, Cylinder, Ball)):
-            raise TypeError(f"primitive must be a Box, Cylinder or Ball, got "
+        if not isinstance(primitive, Primitive):
+            raise TypeError(f"primitive must be a Primitive ({KINDS_TEXT}), got "
                             f"{type(primitive).__name__}")
         if callable(pose):
             self._table = None

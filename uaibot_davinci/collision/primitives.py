@@ -5,12 +5,16 @@ Conventions follow UAIBot: every primitive is centred on its frame ``htm`` (4, 4
 its axis along local z and ``height`` is its full length; ``Ball`` is a sphere.
 
 The objects are for users; the per-step code works on :class:`PrimitiveArrays`, one row per
-primitive, so that the compiled kernels (``kernels.py``) run over all of them in one call.
+primitive, so that the compiled kernels (``kernels/``) run over all of them in one call.
 In the packed form every primitive has ``half`` (3,) with the shared meaning
 
 - box:      (width/2, depth/2, height/2)
 - cylinder: (radius, radius, height/2)
 - ball:     (radius, radius, radius)
+
+(the registry of the types, ``types.PRIMITIVE_TYPES``, lists them). Every class derives from
+:class:`Primitive`: ``isinstance(x, Primitive)`` is the test for "a collision primitive", and
+``shape_name`` names its shape.
 """
 
 from __future__ import annotations
@@ -18,12 +22,15 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass
-from typing import Any, Sequence, Union
+from typing import Any, Sequence
 
 import numpy as np
 
+from .._lazy import LazyModule
 from ..validation import as_htm, as_points, as_size
-from .types import BALL, BOX, CYLINDER
+from .types import BALL, BOX, CYLINDER, N_TYPES, PRIMITIVE_TYPES, TYPE_NAMES
+
+kernels = LazyModule("uaibot_davinci.collision.kernels")
 
 __all__ = [
     "BOX",
@@ -35,6 +42,7 @@ __all__ = [
     "Primitive",
     "PrimitiveArrays",
     "pack",
+    "primitive_class",
     "check_color",
     "check_opacity",
 ]
@@ -122,17 +130,41 @@ def _frozen(arr: np.ndarray) -> np.ndarray:
     return arr
 
 
-class _PrimitiveBase:
-    """What every primitive shares: a world pose ``htm`` (4, 4) and a type code.
+#: The user class of each type code (filled as the classes are defined, checked at the end).
+_CLASSES: dict[int, type] = {}
+#: "Box, Cylinder or Ball" (for messages).
+KINDS_TEXT = ", ".join(TYPE_NAMES[:-1]) + " or " + TYPE_NAMES[-1]
+
+
+class Primitive:
+    """The base class of the collision primitives: a world pose ``htm`` (4, 4) and a type.
+
+    ``isinstance(x, Primitive)`` tells a collision primitive (any registered type). A
+    subclass sets ``kind`` (its code in ``types.PRIMITIVE_TYPES``) and ``shape_name`` (the
+    registry's name for that code, checked when the class is defined) and implements
+    ``from_packed``, ``moved``, ``bounding_radii`` and ``_size_text``.
 
     ``htm`` and the sizes are checked when set; the pose is kept as a read-only array and the
     packed half sizes (see the module docstring) are cached, so that the distance of two
-    primitives reads them directly without packing.
+    primitives reads them directly without packing (:attr:`packed_half`).
     """
 
     kind: int = -1
     #: The shape's name ("box", "cylinder", "ball"): what the viewer and the messages call it.
     shape_name: str = ""
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if cls.kind < 0:                       # an abstract intermediate class
+            return
+        if not 0 <= cls.kind < N_TYPES or cls.kind in _CLASSES:
+            raise TypeError(f"{cls.__name__}.kind = {cls.kind} is not a free code of "
+                            "types.PRIMITIVE_TYPES")
+        entry = PRIMITIVE_TYPES[cls.kind]
+        if (cls.__name__, cls.shape_name) != (entry.class_name, entry.shape_name):
+            raise TypeError(f"{cls.__name__} (shape_name {cls.shape_name!r}) does not match "
+                            f"its registry entry {entry}")
+        _CLASSES[cls.kind] = cls
     _htm: np.ndarray
     _half: np.ndarray
     _color: str | None = None
@@ -157,7 +189,7 @@ class _PrimitiveBase:
     def opacity(self, value: Any) -> None:
         self._opacity = check_opacity(value, "opacity")
 
-    def _style_from(self, other: "_PrimitiveBase") -> "_PrimitiveBase":
+    def _style_from(self, other: "Primitive") -> "Primitive":
         self._color, self._opacity = other._color, other._opacity
         return self
 
@@ -196,7 +228,23 @@ class _PrimitiveBase:
         """Packed half sizes (3,), see the module docstring (a copy)."""
         return self._half.copy()
 
-    def moved(self, htm: Any) -> "_PrimitiveBase":
+    @property
+    def packed_half(self) -> np.ndarray:
+        """Packed half sizes (3,), read-only and not copied (for per-pair calls)."""
+        return self._half
+
+    @classmethod
+    def from_packed(cls, htm: Any, half: np.ndarray) -> "Primitive":
+        """The primitive of this type at ``htm`` (4, 4) with packed half sizes ``half`` (3,)."""
+        raise NotImplementedError  # pragma: no cover - every subclass has its own
+
+    @staticmethod
+    def bounding_radii(half: np.ndarray) -> np.ndarray:
+        """(k,) radius of the ball about the centre that holds each of k primitives of this
+        type with packed half sizes ``half`` (k, 3)."""
+        raise NotImplementedError  # pragma: no cover - every subclass has its own
+
+    def moved(self, htm: Any) -> "Primitive":
         """A copy placed at ``htm @ self.htm`` (a rigid motion applied on the left)."""
         raise NotImplementedError  # pragma: no cover
 
@@ -209,8 +257,6 @@ class _PrimitiveBase:
 
         Returns the same shape as ``points``; points inside project to themselves.
         """
-        from . import kernels
-
         pts = as_points(points, "points")
         k = pts.shape[0]
         out = np.empty((k, 3))
@@ -222,15 +268,13 @@ class _PrimitiveBase:
 
     def aabb(self) -> tuple[np.ndarray, np.ndarray]:
         """Exact world axis-aligned bounding box ``(lo (3,), hi (3,))``, m."""
-        from . import kernels
-
         ext = np.empty(3)
         kernels.aabb_extent(self.kind, self._half, np.ascontiguousarray(self._htm[:3, :3]), ext)
         c = self._htm[:3, 3]
         return c - ext, c + ext
 
 
-class Box(_PrimitiveBase):
+class Box(Primitive):
     """Box centred on ``htm`` with full side lengths ``width`` (x), ``depth`` (y), ``height`` (z), m."""
 
     kind = BOX
@@ -259,6 +303,14 @@ class Box(_PrimitiveBase):
     height = property(lambda self: self._size[2], lambda self, v: self._resize(2, v, "height"),
                       doc="Full side length along local z, m.")
 
+    @classmethod
+    def from_packed(cls, htm: Any, half: np.ndarray) -> "Box":
+        return cls(htm, *(2.0 * np.asarray(half)))
+
+    @staticmethod
+    def bounding_radii(half: np.ndarray) -> np.ndarray:
+        return np.sqrt((half * half).sum(axis=1))
+
     def moved(self, htm: Any) -> "Box":
         return Box(as_htm(htm, "htm") @ self.htm, self.width, self.depth, self.height,
                    self.name)._style_from(self)  # type: ignore[return-value]
@@ -267,7 +319,7 @@ class Box(_PrimitiveBase):
         return f"{_fmt(self.width)} x {_fmt(self.depth)} x {_fmt(self.height)} m"
 
 
-class Cylinder(_PrimitiveBase):
+class Cylinder(Primitive):
     """Solid cylinder centred on ``htm``, axis along local z, full length ``height``, m."""
 
     kind = CYLINDER
@@ -293,6 +345,14 @@ class Cylinder(_PrimitiveBase):
     height = property(lambda self: self._size[1], lambda self, v: self._resize(1, v, "height"),
                       doc="Full length along local z, m.")
 
+    @classmethod
+    def from_packed(cls, htm: Any, half: np.ndarray) -> "Cylinder":
+        return cls(htm, half[0], 2.0 * half[2])
+
+    @staticmethod
+    def bounding_radii(half: np.ndarray) -> np.ndarray:
+        return np.sqrt(half[:, 0] ** 2 + half[:, 2] ** 2)
+
     def moved(self, htm: Any) -> "Cylinder":
         return Cylinder(as_htm(htm, "htm") @ self.htm, self.radius, self.height,
                         self.name)._style_from(self)  # type: ignore[return-value]
@@ -301,7 +361,7 @@ class Cylinder(_PrimitiveBase):
         return f"r {_fmt(self.radius)} m, h {_fmt(self.height)} m"
 
 
-class Ball(_PrimitiveBase):
+class Ball(Primitive):
     """Solid sphere of ``radius`` (m) centred on the origin of ``htm``."""
 
     kind = BALL
@@ -324,6 +384,14 @@ class Ball(_PrimitiveBase):
         self._radius = as_size(value, "radius")
         self._half = _frozen(np.full(3, self._radius))
 
+    @classmethod
+    def from_packed(cls, htm: Any, half: np.ndarray) -> "Ball":
+        return cls(htm, half[0])
+
+    @staticmethod
+    def bounding_radii(half: np.ndarray) -> np.ndarray:
+        return np.asarray(half)[:, 0].copy()
+
     def moved(self, htm: Any) -> "Ball":
         return Ball(as_htm(htm, "htm") @ self.htm, self.radius,
                     self.name)._style_from(self)  # type: ignore[return-value]
@@ -332,7 +400,20 @@ class Ball(_PrimitiveBase):
         return f"r {_fmt(self.radius)} m"
 
 
-Primitive = Union[Box, Cylinder, Ball]
+assert sorted(_CLASSES) == list(range(N_TYPES)), "every registered type needs its class"
+
+
+def primitive_class(code: int) -> type:
+    """The user class of the type ``code`` (see ``types.PRIMITIVE_TYPES``).
+
+    Raises:
+        ValueError: not a registered code.
+    """
+    try:
+        return _CLASSES[int(code)]
+    except (KeyError, TypeError, ValueError):
+        raise ValueError(f"code must be a primitive type code 0 .. {N_TYPES - 1}, "
+                         f"got {code!r}") from None
 
 
 @dataclass(frozen=True)
@@ -340,7 +421,7 @@ class PrimitiveArrays:
     """k primitives packed into arrays (the hot-path form).
 
     Attributes:
-        kind: (k,) int, ``BOX``, ``CYLINDER`` or ``BALL``.
+        kind: (k,) int, a type code (``BOX``, ``CYLINDER``, ``BALL``: ``types``).
         rot: (k, 3, 3) world rotation of each primitive frame.
         pos: (k, 3) world centre, m.
         half: (k, 3) half sizes, see the module docstring.
@@ -368,15 +449,17 @@ class PrimitiveArrays:
         return PrimitiveArrays(self.kind[index], self.rot[index], self.pos[index], self.half[index])
 
     def to_objects(self) -> list[Primitive]:
-        """The rows as Box / Cylinder / Ball objects (for users and plots, not for the hot path)."""
-        out: list[Primitive] = []
-        for kind, htm, half in zip(self.kind, self.htm, self.half):
-            if kind == BOX:
-                out.append(Box(htm, *(2.0 * half)))
-            elif kind == CYLINDER:
-                out.append(Cylinder(htm, half[0], 2.0 * half[2]))
-            else:
-                out.append(Ball(htm, half[0]))
+        """The rows as primitive objects (for users and plots, not for the hot path)."""
+        return [primitive_class(kind).from_packed(htm, half)
+                for kind, htm, half in zip(self.kind, self.htm, self.half)]
+
+    def bounding_radii(self) -> np.ndarray:
+        """(k,) radius of a ball about each row's centre that holds it."""
+        out = np.empty(len(self))
+        for code, cls in _CLASSES.items():
+            rows = self.kind == code
+            if rows.any():
+                out[rows] = cls.bounding_radii(self.half[rows])
         return out
 
 
@@ -384,8 +467,9 @@ def pack(primitives: Sequence[Primitive]) -> PrimitiveArrays:
     """Pack a sequence of primitives into :class:`PrimitiveArrays` (k rows, same order)."""
     prims = list(primitives)
     for i, p in enumerate(prims):
-        if not isinstance(p, (Box, Cylinder, Ball)):
-            raise TypeError(f"primitives[{i}] must be a Box, Cylinder or Ball, got {type(p).__name__}")
+        if not isinstance(p, Primitive):
+            raise TypeError(f"primitives[{i}] must be a Primitive ({KINDS_TEXT}), got "
+                            f"{type(p).__name__}")
     if not prims:
         return PrimitiveArrays(np.zeros(0, dtype=np.int64), np.zeros((0, 3, 3)),
                                np.zeros((0, 3)), np.zeros((0, 3)))

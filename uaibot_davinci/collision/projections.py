@@ -18,8 +18,11 @@ from typing import Any
 
 import numpy as np
 
+from .._lazy import LazyModule
 from ._checks import check_arrays, check_points
 from .primitives import PrimitiveArrays
+
+kernels = LazyModule("uaibot_davinci.collision.kernels")
 
 __all__ = ["project"]
 
@@ -34,8 +37,6 @@ def project(arrays: PrimitiveArrays, points: Any) -> np.ndarray:
     Returns:
         (k, 3) the closest point of primitive i to point i (world, m).
     """
-    from . import kernels
-
     arrays = check_arrays(arrays, "arrays")
     k = len(arrays)
     pts = check_points(points, "points", k)

@@ -14,10 +14,11 @@ import math
 import numpy as np
 
 from ..._numba import njit
-from ..types import BALL, BOX, CYLINDER
+from ..types import BALL
 from .algebra import (SAT_MIN, TINY, dot, mat_row, matmul, mul, mul_t, norm, row3, sub,
                       tangent_basis, transpose, unit)
-from .shapes import signed_distance, support, support_jac, support_point
+from .shapes import (has_kink, is_polytope, signed_distance, support, support_jac,
+                     support_point)
 
 #: The penetration search of a pair with a cylinder (see penetration). Its local search on
 #: the sphere (_descend) takes steps of at most PENETRATION_STEP radians and stops when a
@@ -220,7 +221,7 @@ def penetration(kind_a, half_a, kind_b, half_b, R, c, common):
         # B's centre is c; A leaves opposite to its own outward normal there
         sd, out = signed_distance(kind_a, half_a, c)
         return half_b[0] - sd, (-out[0], -out[1], -out[2]), True
-    boxes = kind_a == BOX and kind_b == BOX
+    boxes = is_polytope(kind_a) and is_polytope(kind_b)
     n_seed = PENETRATION_SEEDS.shape[0]
     m = 32 + (0 if boxes else n_seed)
     ts = np.full(m, np.inf)
@@ -243,11 +244,12 @@ def penetration(kind_a, half_a, kind_b, half_b, R, c, common):
     best, n_best = ts[order[0]], row3(ns, order[0])
     if boxes:
         return best, n_best, True
-    # the kink circles: a box's three axes, a cylinder's own (B's axes are the rows of R)
+    # the kink circles (shapes.has_kink: a box's three axes, a cylinder's own; B's axes are
+    # the rows of R)
     for side in range(2):
         kind = kind_a if side == 0 else kind_b
         for ax in range(3):
-            if kind == CYLINDER and ax != 2:
+            if not has_kink(kind, ax):
                 continue
             axis = unit(ax) if side == 0 else mat_row(R, ax)
             t, n = _kink_circle(kind_a, half_a, kind_b, half_b, R, c, axis)

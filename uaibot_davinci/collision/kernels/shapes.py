@@ -9,31 +9,48 @@ distance of a point and its exact world AABB half extents. The dispatchers ``pro
 ``extent`` select them by type code; the rest of the kernels call only those.
 """
 
-# CHECKLIST: to add a primitive type (a capsule, say), touch every one of these places:
-#   1. types.py: a new type code (CAPSULE = 3), N_TYPES and TYPE_NAMES.
-#   2. this file: _capsule_project, _capsule_project_jac, _capsule_support,
-#      _capsule_support_point, _capsule_support_jac, _capsule_signed_distance,
-#      _capsule_extent (next to the other types, same signatures: tuples in, tuples out),
-#      and a branch for the new code in each of project, project_jac, support,
-#      support_point, support_jac, signed_distance and extent.
-#   3. penetration.py, _sat_candidate and penetration: the separating-axis candidates of an
-#      overlapping pair and the kink circles of its support function.
-#   4. primitives.py: the user class (constructor, its packed ``half``, moved, repr), the
-#      isinstance tuples, pack() and PrimitiveArrays.to_objects(); _checks.py takes any code
-#      below N_TYPES.
-#   5. render/scene.py: _KIND (the name of the page's unit shape) and _shape_size (its
-#      scale), and assets/viewer.js: the unit shape's three.js geometry (unitGeom, edges).
-#   6. tests: tests/test_collision_projections.py (cvxopt constraints of the new set in
-#      cone_constraints, rand_prim, surface_samples), tests/test_collision_distance.py
-#      (_constraints of the SOCP truth, make, the boundary check of the witness test).
+# CHECKLIST: to add a primitive type, touch every one of these places (the capsule did):
+#   1. collision/types.py: its row in PRIMITIVE_TYPES (code = the next integer, shape_name,
+#      class name, the meaning of its packed half (3,)) and a code constant (CAPSULE = 3).
+#   2. collision/primitives.py: its class, a subclass of Primitive with ``kind`` and
+#      ``shape_name`` (checked against the registry when defined), a constructor that
+#      validates its sizes and sets ``_half``, its size properties, ``from_packed``,
+#      ``bounding_radii``, ``moved`` and ``_size_text``. pack(), to_objects(),
+#      PrimitiveArrays.bounding_radii(), _checks.py and every isinstance(x, Primitive) take
+#      it from there.
+#   3. this file: _NAME_project, _NAME_project_jac, _NAME_support, _NAME_support_point,
+#      _NAME_support_jac, _NAME_signed_distance, _NAME_extent (next to the other types, same
+#      signatures: tuples in, tuples out), and a branch for its code in each dispatcher:
+#      project, project_jac, support, support_point, support_jac, signed_distance, extent,
+#      has_kink, is_polytope, bounding_radius (a code without a branch raises ValueError).
+#   4. kernels/penetration.py: nothing, unless the type's faces are not normal to its frame
+#      axes (a prism, say: add its face normals to _sat_candidate) or it has a closed-form
+#      depth worth a branch in penetration (the ball has one).
+#   5. collision/__init__.py and uaibot_davinci/__init__.py: export the class.
+#   6. robots/kernels.py: _radius (a bounding ball per type; shapes.bounding_radius is the
+#      same) and _snap_normal (the axes a witness normal may be snapped to: a box's three, a
+#      cylinder's or capsule's own); robots/distance_rows.py: ball_radii (numpy;
+#      PrimitiveArrays.bounding_radii is the same); robots/manipulator.py:
+#      primitive_from_dict (the robot model files' "kind" names).
+#   7. render/scene.py: the page's unit shape and its scale, keyed on shape_name, and
+#      assets/viewer.js: its three.js geometry (unitGeom, edges).
+#   8. interop.py: the conversion to and from UAIBot's objects (a type UAIBot lacks:
+#      refuse it, or approximate it, with a message).
+#   9. tests: tests/test_collision_registry.py runs over every registered type by itself;
+#      accuracy tests of its formulas against an independent truth (a closed-form
+#      projection, brute-force or SOCP distances, witnesses on the surfaces, depth never
+#      optimistic, AABB holds it: tests/test_capsule.py for the capsule).
 
 from __future__ import annotations
 
 import math
 
 from ..._numba import njit
-from ..types import BOX, CYLINDER
+from ..types import BALL, BOX, CYLINDER
 from .algebra import TINY, sign
+
+#: The message of a dispatcher given a code no type has (never a silent fallback).
+UNKNOWN = "unknown primitive type code"
 
 
 # --- box: clip each local coordinate to [-half, half] -----------------------------------------
@@ -271,7 +288,9 @@ def project(kind, h, x):
         return _box_project(h, x)
     if kind == CYLINDER:
         return _cylinder_project(h, x)
-    return _ball_project(h, x)
+    if kind == BALL:
+        return _ball_project(h, x)
+    raise ValueError(UNKNOWN)
 
 
 @njit(inline="always")
@@ -281,7 +300,9 @@ def project_jac(kind, h, x):
         return _box_project_jac(h, x)
     if kind == CYLINDER:
         return _cylinder_project_jac(h, x)
-    return _ball_project_jac(h, x)
+    if kind == BALL:
+        return _ball_project_jac(h, x)
+    raise ValueError(UNKNOWN)
 
 
 @njit(inline="always")
@@ -291,7 +312,9 @@ def support(kind, h, n):
         return _box_support(h, n)
     if kind == CYLINDER:
         return _cylinder_support(h, n)
-    return _ball_support(h, n)
+    if kind == BALL:
+        return _ball_support(h, n)
+    raise ValueError(UNKNOWN)
 
 
 @njit(inline="always")
@@ -301,7 +324,9 @@ def support_point(kind, h, n):
         return _box_support_point(h, n)
     if kind == CYLINDER:
         return _cylinder_support_point(h, n)
-    return _ball_support_point(h, n)
+    if kind == BALL:
+        return _ball_support_point(h, n)
+    raise ValueError(UNKNOWN)
 
 
 @njit
@@ -312,7 +337,9 @@ def support_jac(kind, h, n):
         return _box_support_jac(h, n)
     if kind == CYLINDER:
         return _cylinder_support_jac(h, n)
-    return _ball_support_jac(h, n)
+    if kind == BALL:
+        return _ball_support_jac(h, n)
+    raise ValueError(UNKNOWN)
 
 
 @njit
@@ -323,7 +350,9 @@ def signed_distance(kind, h, x):
         return _box_signed_distance(h, x)
     if kind == CYLINDER:
         return _cylinder_signed_distance(h, x)
-    return _ball_signed_distance(h, x)
+    if kind == BALL:
+        return _ball_signed_distance(h, x)
+    raise ValueError(UNKNOWN)
 
 
 @njit
@@ -333,4 +362,46 @@ def extent(kind, h, R):
         return _box_extent(h, R)
     if kind == CYLINDER:
         return _cylinder_extent(h, R)
-    return _ball_extent(h, R)
+    if kind == BALL:
+        return _ball_extent(h, R)
+    raise ValueError(UNKNOWN)
+
+
+# --- per-type properties the other kernels read -----------------------------------------------
+
+@njit(inline="always")
+def has_kink(kind, ax):
+    """True when the support function of the type ``kind`` has a kink on the great circle of
+    the directions orthogonal to its local axis ``ax`` (0, 1, 2): there its support point
+    jumps (a box's faces normal to each axis, a cylinder's caps, a capsule's end spheres).
+    The penetration search follows those circles (``penetration.py``)."""
+    if kind == BOX:
+        return True
+    if kind == CYLINDER:
+        return ax == 2
+    if kind == BALL:
+        return False
+    raise ValueError(UNKNOWN)
+
+
+@njit(inline="always")
+def is_polytope(kind):
+    """True for a type whose faces are normal to its frame axes (a box): for two of them the
+    separating-axis candidates (the axes and their cross products) give the exact depth."""
+    if kind == BOX:
+        return True
+    if kind == CYLINDER or kind == BALL:
+        return False
+    raise ValueError(UNKNOWN)
+
+
+@njit
+def bounding_radius(kind, h):
+    """Radius of the ball about a primitive's centre that holds it (packed half sizes h)."""
+    if kind == BOX:
+        return math.sqrt(h[0] * h[0] + h[1] * h[1] + h[2] * h[2])
+    if kind == CYLINDER:
+        return math.sqrt(h[0] * h[0] + h[2] * h[2])
+    if kind == BALL:
+        return h[0]
+    raise ValueError(UNKNOWN)
