@@ -14,6 +14,7 @@ from . import analysis, scenes
 from .collision import (Ball, Box, Cylinder, DistanceResult, MovingObstacle, PairDistances,
                         Primitive,
                         PrimitiveArrays, aabb, distance_pairs, pack, project)
+from .collision import Capsule
 from .collision.distance import distance
 from .control import (CollisionRows, Constraint, CouplingRows, JointLimitRows,
                       MultiArmController, MultiRunResult, MultiStepResult, NoTask, PoseTask, VelocityLimits,
@@ -37,7 +38,7 @@ __all__ = [
     "DHChain", "Manipulator", "RigidBody", "LinkGeometry", "MeshRef", "Coupling", "DaVinci",
     "create_davinci", "load_model_data",
     # collision
-    "Box", "Cylinder", "Ball", "MovingObstacle", "Primitive", "PrimitiveArrays", "pack", "project", "aabb",
+    "Box", "Cylinder", "Ball", "Capsule", "MovingObstacle", "Primitive", "PrimitiveArrays", "pack", "project", "aabb",
     "distance", "distance_pairs", "DistanceResult", "PairDistances", "ArmDistances",
     "DistanceRows", "DistanceEngine", "StepDistances", "PairFamily", "StaticObstacles",
     "SelfPairs", "OtherArm",

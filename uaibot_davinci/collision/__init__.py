@@ -16,17 +16,19 @@ from .aabb import aabb, aabb_distance, aabb_distance_matrix
 from .distance import DistanceResult, PairDistances, distance_pairs
 from .moving import MovingObstacle
 from .options import DEFAULT_MAX_ITER, DEFAULT_TOL
-from .primitives import (BALL, BOX, CYLINDER, Ball, Box, Cylinder, Primitive, PrimitiveArrays,
-                         pack, primitive_class)
+from .primitives import (BALL, BOX, CAPSULE, CYLINDER, Ball, Box, Capsule, Cylinder, Primitive,
+                         PrimitiveArrays, pack, primitive_class)
 from .projections import project
 
 __all__ = [
     "BOX",
     "CYLINDER",
     "BALL",
+    "CAPSULE",
     "Box",
     "Cylinder",
     "Ball",
+    "Capsule",
     "MovingObstacle",
     "Primitive",
     "PrimitiveArrays",

@@ -1,8 +1,10 @@
-"""Convex collision primitives: Box, Cylinder and Ball, and their packed array form.
+"""Convex collision primitives: Box, Cylinder, Ball and Capsule, and their packed array form.
 
 Conventions follow UAIBot: every primitive is centred on its frame ``htm`` (4, 4, world);
 ``Box(width, depth, height)`` has full side lengths along its local x, y, z; ``Cylinder`` has
-its axis along local z and ``height`` is its full length; ``Ball`` is a sphere.
+its axis along local z and ``height`` is its full length; ``Ball`` is a sphere; ``Capsule``
+is the set of points within ``radius`` of the segment of length ``height`` along local z
+(total length ``height + 2 radius``: an instrument shaft).
 
 The objects are for users; the per-step code works on :class:`PrimitiveArrays`, one row per
 primitive, so that the compiled kernels (``kernels/``) run over all of them in one call.
@@ -11,6 +13,7 @@ In the packed form every primitive has ``half`` (3,) with the shared meaning
 - box:      (width/2, depth/2, height/2)
 - cylinder: (radius, radius, height/2)
 - ball:     (radius, radius, radius)
+- capsule:  (radius, radius, height/2)
 
 (the registry of the types, ``types.PRIMITIVE_TYPES``, lists them). Every class derives from
 :class:`Primitive`: ``isinstance(x, Primitive)`` is the test for "a collision primitive", and
@@ -28,7 +31,7 @@ import numpy as np
 
 from .._lazy import LazyModule
 from ..validation import as_htm, as_points, as_size
-from .types import BALL, BOX, CYLINDER, N_TYPES, PRIMITIVE_TYPES, TYPE_NAMES
+from .types import BALL, BOX, CAPSULE, CYLINDER, N_TYPES, PRIMITIVE_TYPES, TYPE_NAMES
 
 kernels = LazyModule("uaibot_davinci.collision.kernels")
 
@@ -36,9 +39,11 @@ __all__ = [
     "BOX",
     "CYLINDER",
     "BALL",
+    "CAPSULE",
     "Box",
     "Cylinder",
     "Ball",
+    "Capsule",
     "Primitive",
     "PrimitiveArrays",
     "pack",
@@ -398,6 +403,50 @@ class Ball(Primitive):
 
     def _size_text(self) -> str:
         return f"r {_fmt(self.radius)} m"
+
+
+class Capsule(Primitive):
+    """Capsule centred on ``htm``: the points within ``radius`` of the segment of length
+    ``height`` along local z centred at the origin (total length ``height + 2 radius``), m."""
+
+    kind = CAPSULE
+    shape_name = "capsule"
+
+    def __init__(self, htm: Any = None, radius: float = 1.0, height: float = 1.0,
+                 name: str = "", *, color: str | None = None,
+                 opacity: float | None = None) -> None:
+        self.htm = htm
+        self.color, self.opacity = color, opacity
+        self._size = (as_size(radius, "radius"), as_size(height, "height"))
+        self._half = _frozen(np.array([self._size[0], self._size[0], self._size[1] / 2.0]))
+        self.name = str(name)
+
+    def _resize(self, i: int, value: Any, name: str) -> None:
+        size = list(self._size)
+        size[i] = as_size(value, name)
+        self._size = tuple(size)
+        self._half = _frozen(np.array([self._size[0], self._size[0], self._size[1] / 2.0]))
+
+    radius = property(lambda self: self._size[0], lambda self, v: self._resize(0, v, "radius"),
+                      doc="Radius (of the shaft and of the two end half-spheres), m.")
+    height = property(lambda self: self._size[1], lambda self, v: self._resize(1, v, "height"),
+                      doc="Length of the axis segment along local z (the total length is "
+                          "height + 2 radius), m.")
+
+    @classmethod
+    def from_packed(cls, htm: Any, half: np.ndarray) -> "Capsule":
+        return cls(htm, half[0], 2.0 * half[2])
+
+    @staticmethod
+    def bounding_radii(half: np.ndarray) -> np.ndarray:
+        return half[:, 0] + half[:, 2]
+
+    def moved(self, htm: Any) -> "Capsule":
+        return Capsule(as_htm(htm, "htm") @ self.htm, self.radius, self.height,
+                       self.name)._style_from(self)  # type: ignore[return-value]
+
+    def _size_text(self) -> str:
+        return f"r {_fmt(self.radius)} m, h {_fmt(self.height)} m"
 
 
 assert sorted(_CLASSES) == list(range(N_TYPES)), "every registered type needs its class"

@@ -11,8 +11,8 @@ user classes share it. The checklist of everything a new type touches is at the 
 
 from typing import NamedTuple
 
-__all__ = ["PrimitiveType", "PRIMITIVE_TYPES", "BOX", "CYLINDER", "BALL", "N_TYPES",
-           "TYPE_NAMES", "SHAPE_NAMES"]
+__all__ = ["PrimitiveType", "PRIMITIVE_TYPES", "BOX", "CYLINDER", "BALL", "CAPSULE",
+           "N_TYPES", "TYPE_NAMES", "SHAPE_NAMES"]
 
 
 class PrimitiveType(NamedTuple):
@@ -25,13 +25,14 @@ class PrimitiveType(NamedTuple):
 
 
 #: Type codes of the packed form.
-BOX, CYLINDER, BALL = 0, 1, 2
+BOX, CYLINDER, BALL, CAPSULE = 0, 1, 2, 3
 
 #: The registry, indexed by code.
 PRIMITIVE_TYPES = (
     PrimitiveType(BOX, "box", "Box", "(width/2, depth/2, height/2)"),
     PrimitiveType(CYLINDER, "cylinder", "Cylinder", "(radius, radius, height/2)"),
     PrimitiveType(BALL, "ball", "Ball", "(radius, radius, radius)"),
+    PrimitiveType(CAPSULE, "capsule", "Capsule", "(radius, radius, height/2)"),
 )
 #: Number of primitive types (valid codes are 0 .. N_TYPES - 1).
 N_TYPES = len(PRIMITIVE_TYPES)

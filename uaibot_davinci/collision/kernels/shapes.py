@@ -1,7 +1,8 @@
 """The primitive types in the kernels: each type's formulas and the dispatch on its code.
 
 Per primitive type (codes in ``collision/types.py``), in its local frame, with the packed
-``half`` (3,) (box (w/2, d/2, h/2), cylinder (r, r, h/2), ball (r, r, r)), these functions
+``half`` (3,) (box (w/2, d/2, h/2), cylinder (r, r, h/2), ball (r, r, r), capsule
+(r, r, h/2)), these functions
 sit together: its Euclidean projection, the Jacobian of that projection, its (centred)
 support function ``h(n) = max_{x in P} n . x``, a support point and its Jacobian, the signed
 distance of a point and its exact world AABB half extents. The dispatchers ``project``,
@@ -46,7 +47,7 @@ from __future__ import annotations
 import math
 
 from ..._numba import njit
-from ..types import BALL, BOX, CYLINDER
+from ..types import BALL, BOX, CAPSULE, CYLINDER
 from .algebra import TINY, sign
 
 #: The message of a dispatcher given a code no type has (never a silent fallback).
@@ -279,6 +280,86 @@ def _ball_extent(h, R):
     return h[0], h[0], h[0]
 
 
+# --- capsule (axis local z): the points within r of the segment z in [-h/2, h/2] -------------
+
+@njit
+def _capsule_project(h, x):
+    """Closest point of the capsule to local ``x``: the closest point s of the segment (z
+    clipped to [-h/2, h/2]), then the ball of radius r about s (a point within r of the
+    segment projects to itself)."""
+    r = h[0]
+    s = min(max(x[2], -h[2]), h[2])
+    d0, d1, d2 = x[0], x[1], x[2] - s
+    rho2 = d0 * d0 + d1 * d1 + d2 * d2
+    if rho2 > r * r:
+        k = r / math.sqrt(rho2)
+        return d0 * k, d1 * k, s + d2 * k
+    return x[0], x[1], x[2]
+
+
+@njit
+def _capsule_project_jac(h, x):
+    """:func:`_capsule_project` and its Jacobian: with d = x - s e_z (s the clipped z, ds/dz
+    = 1 inside the segment's span, else 0), ``J = dz e_z e_z^T + B (I - dz e_z e_z^T)``,
+    B = (r / rho)(I - d d^T / rho^2) the ball's; I within r of the segment."""
+    r = h[0]
+    s = min(max(x[2], -h[2]), h[2])
+    dz = 1.0 if -h[2] < x[2] < h[2] else 0.0
+    d0, d1, d2 = x[0], x[1], x[2] - s
+    rho2 = d0 * d0 + d1 * d1 + d2 * d2
+    if rho2 > r * r:
+        k = r / math.sqrt(rho2)
+        a0, a1, a2 = -k * d0 / rho2, -k * d1 / rho2, -k * d2 / rho2
+        c = 1.0 - dz                              # column 2 of B survives off the span only
+        return ((d0 * k, d1 * k, s + d2 * k),
+                (a0 * d0 + k, a0 * d1, c * a0 * d2,
+                 a1 * d0, a1 * d1 + k, c * a1 * d2,
+                 a2 * d0, a2 * d1, c * (a2 * d2 + k) + dz))
+    return (x[0], x[1], x[2]), (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+
+
+@njit
+def _capsule_support(h, n):
+    """``r ||n|| + (h/2) |n_z|`` (the segment's support plus the ball's)."""
+    return h[0] * math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]) + h[2] * abs(n[2])
+
+
+@njit
+def _capsule_support_point(h, n):
+    """A point of the capsule where ``n . x`` is largest: ``r n / |n|`` on the end sphere n
+    points to (the segment's middle if n_z = 0)."""
+    rho = math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+    s = h[0] / rho if rho > 0.0 else 0.0
+    return (n[0] * s, n[1] * s, n[2] * s + h[2] * sign(n[2]))
+
+
+@njit
+def _capsule_support_jac(h, n):
+    """Jacobian of :func:`_capsule_support_point` in n: the ball's, ``(r / |n|)(I - m m^T)``
+    (the end it is on changes only at n_z = 0, a kink)."""
+    return _ball_support_jac(h, n)
+
+
+@njit
+def _capsule_signed_distance(h, x):
+    """Signed distance of the local point ``x`` to the capsule, ``|x - s| - r`` with s the
+    closest point of its segment, and the outward unit normal ``(x - s) / |x - s|`` (local x
+    for a point on the segment), exact."""
+    s = min(max(x[2], -h[2]), h[2])
+    d0, d1, d2 = x[0], x[1], x[2] - s
+    rho = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    if rho > 0.0:
+        return rho - h[0], (d0 / rho, d1 / rho, d2 / rho)
+    return -h[0], (1.0, 0.0, 0.0)
+
+
+@njit
+def _capsule_extent(h, R):
+    """World AABB half extents: ``r + (h/2) |R_i2|`` along axis i (the segment's extent plus
+    the radius)."""
+    return h[0] + h[2] * abs(R[2]), h[0] + h[2] * abs(R[5]), h[0] + h[2] * abs(R[8])
+
+
 # --- dispatch on the type code ----------------------------------------------------------------
 
 @njit
@@ -290,6 +371,8 @@ def project(kind, h, x):
         return _cylinder_project(h, x)
     if kind == BALL:
         return _ball_project(h, x)
+    if kind == CAPSULE:
+        return _capsule_project(h, x)
     raise ValueError(UNKNOWN)
 
 
@@ -302,6 +385,8 @@ def project_jac(kind, h, x):
         return _cylinder_project_jac(h, x)
     if kind == BALL:
         return _ball_project_jac(h, x)
+    if kind == CAPSULE:
+        return _capsule_project_jac(h, x)
     raise ValueError(UNKNOWN)
 
 
@@ -314,6 +399,8 @@ def support(kind, h, n):
         return _cylinder_support(h, n)
     if kind == BALL:
         return _ball_support(h, n)
+    if kind == CAPSULE:
+        return _capsule_support(h, n)
     raise ValueError(UNKNOWN)
 
 
@@ -326,6 +413,8 @@ def support_point(kind, h, n):
         return _cylinder_support_point(h, n)
     if kind == BALL:
         return _ball_support_point(h, n)
+    if kind == CAPSULE:
+        return _capsule_support_point(h, n)
     raise ValueError(UNKNOWN)
 
 
@@ -339,6 +428,8 @@ def support_jac(kind, h, n):
         return _cylinder_support_jac(h, n)
     if kind == BALL:
         return _ball_support_jac(h, n)
+    if kind == CAPSULE:
+        return _capsule_support_jac(h, n)
     raise ValueError(UNKNOWN)
 
 
@@ -352,6 +443,8 @@ def signed_distance(kind, h, x):
         return _cylinder_signed_distance(h, x)
     if kind == BALL:
         return _ball_signed_distance(h, x)
+    if kind == CAPSULE:
+        return _capsule_signed_distance(h, x)
     raise ValueError(UNKNOWN)
 
 
@@ -364,6 +457,8 @@ def extent(kind, h, R):
         return _cylinder_extent(h, R)
     if kind == BALL:
         return _ball_extent(h, R)
+    if kind == CAPSULE:
+        return _capsule_extent(h, R)
     raise ValueError(UNKNOWN)
 
 
@@ -379,6 +474,8 @@ def has_kink(kind, ax):
         return True
     if kind == CYLINDER:
         return ax == 2
+    if kind == CAPSULE:
+        return ax == 2
     if kind == BALL:
         return False
     raise ValueError(UNKNOWN)
@@ -390,7 +487,7 @@ def is_polytope(kind):
     separating-axis candidates (the axes and their cross products) give the exact depth."""
     if kind == BOX:
         return True
-    if kind == CYLINDER or kind == BALL:
+    if kind == CYLINDER or kind == BALL or kind == CAPSULE:
         return False
     raise ValueError(UNKNOWN)
 
@@ -404,4 +501,6 @@ def bounding_radius(kind, h):
         return math.sqrt(h[0] * h[0] + h[2] * h[2])
     if kind == BALL:
         return h[0]
+    if kind == CAPSULE:
+        return h[0] + h[2]
     raise ValueError(UNKNOWN)
