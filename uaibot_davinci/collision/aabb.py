@@ -5,10 +5,11 @@ function in direction e_i, i.e. the local direction ``R^T e_i`` (row i of R). He
 
 - box:      ``|R| @ half``;
 - cylinder: ``r * sqrt(1 - R[i, 2]^2) + (h/2) * |R[i, 2]|`` per world axis i;
-- ball:     ``r``
+- ball:     ``r``;
+- capsule:  ``r + (h/2) * |R[i, 2]|``
 
-(``kernels/shapes.py``, each type's ``_extent``). The distances between boxes (the broad phase's test) are
-numpy: they are not on the per-pair path.
+(``kernels/shapes.py``, each type's ``_extent``). The distances between boxes (the broad
+phase's test) are numpy: they are not on the per-pair path.
 """
 
 from __future__ import annotations

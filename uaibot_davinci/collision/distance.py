@@ -6,8 +6,8 @@ converges to witness points whose distance is the minimum distance. Every pair
 (x_a in A, x_b in B) the iteration produces is feasible, so ``||x_a - x_b||`` is an *upper*
 bound of the distance; the closest pair seen is kept, so it never increases.
 
-Two additions make it exact and fast (both in ``kernels.pair_distance``, ``kernels/narrow.py``, one plain loop per
-pair; this module checks the input and packs the output):
+Two additions make it exact and fast (both in ``kernels.pair_distance``, ``kernels/narrow.py``,
+one plain loop per pair; this module checks the input and packs the output):
 
 * **Certified stopping rule.** With ``n = (x_a - x_b) / ||x_a - x_b||`` the support functions
   give the *lower* bound ``sep(n) = min_{a in A} n.a - max_{b in B} n.b`` (weak duality). A

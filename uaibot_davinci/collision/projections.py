@@ -1,4 +1,4 @@
-"""Exact Euclidean projection of points onto Box / Cylinder / Ball primitives.
+"""Exact Euclidean projection of points onto primitives (Box, Cylinder, Ball, Capsule).
 
 ``project(arrays, points)`` projects point i onto primitive i, for mixed types, by the
 compiled per-row loop ``kernels.project_batch`` (each type's formula sits in ``kernels``):
@@ -7,7 +7,9 @@ compiled per-row loop ``kernels.project_batch`` (each type's formula sits in ``k
 - cylinder (axis local z): clip z to ``[-h/2, h/2]``; scale the radial part to the radius when
   it is outside. A point on the axis has a zero radial part and projects to itself radially
   (finite: no 0/0, unlike a normalise-then-scale formula);
-- ball: scale the centre-to-point vector to the radius when outside.
+- ball: scale the centre-to-point vector to the radius when outside;
+- capsule (axis local z): the closest point of its axis segment (z clipped to
+  ``[-h/2, h/2]``), then the ball of radius r about it.
 
 Points inside (or on) a primitive project to themselves.
 """

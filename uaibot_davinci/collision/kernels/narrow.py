@@ -40,11 +40,12 @@ NEWTON_TOL = 1e-2
 # --- the narrow phase -------------------------------------------------------------------------
 #
 # The sweep's helpers (_lower_bound, _snap_normal, _is_flat and the dispatchers project_jac,
-# support) are inlined into _sweep, and narrow_phase into its callers (@njit(inline="always")):
-# a one-sweep pair then makes a single call (to _sweep). A call between separately compiled
-# functions costs more than its arguments: numba resolves it to the callee's own copy in
-# another library, which measured up to 1.5x slower than the same code inlined. _sweep
-# itself is not inlined (three copies in narrow_phase, in each caller: compile time).
+# support) are inlined into _sweep (@njit(inline="always")): one sweep then makes no calls.
+# _sweep itself is not inlined (three copies in narrow_phase: compile time), and neither is
+# narrow_phase: it is compiled once, here, and called by every entry (the batch loops, the
+# robots' row kernels through pair_distance_at), instead of being compiled again inside
+# each of them (numba's IR inlining repeats the whole compilation per caller: most of a cold
+# start's time).
 
 @njit(inline="always")
 def _lower_bound(kind_a, half_a, kind_b, half_b, R, c, n, margin):
@@ -196,7 +197,7 @@ def _settled(ub, lb, tol, by_newton):
     return ub - max(lb, 0.0) <= (NEWTON_TOL * tol if by_newton else tol)
 
 
-@njit(inline="always")
+@njit
 def narrow_phase(kind_a, half_a, rot_a, pos_a, kind_b, half_b, rot_b, pos_b, u0, tol, max_iter):
     """:func:`pair_distance` on values: half sizes, centres and the start ``u0`` 3-tuples,
     rotations 9-tuples. Returns ``(dist, gap, iterations, converged, intersecting,
@@ -343,5 +344,5 @@ def pair_distance_at(kind, half, rot, pos, a, b, u0, row, has_u0, tol, max_iter)
     inlined into the caller. Returns ``(dist, gap, iterations, converged, intersecting,
     point_a, point_b, normal, local_a)``, the last four 3-tuples (see pair_distance)."""
     start = row3(u0, row) if has_u0 else (0.0, 0.0, 0.0)
-    return narrow_phase(kind[a], row3(half, a), mat9_at(rot, a), row3(pos, a), kind[b], row3(half, b),
-                 mat9_at(rot, b), row3(pos, b), start, tol, max_iter)
+    return narrow_phase(kind[a], row3(half, a), mat9_at(rot, a), row3(pos, a), kind[b],
+                        row3(half, b), mat9_at(rot, b), row3(pos, b), start, tol, max_iter)

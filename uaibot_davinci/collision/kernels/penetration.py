@@ -106,6 +106,28 @@ def _arc_min(kind_a, half_a, kind_b, half_b, R, c, p, q, lo, hi):
 
 
 @njit
+def _smallest(ts, k):
+    """Indices (k,) of the k smallest entries of ``ts`` (k <= its length), ascending, ties
+    in index order, NaNs never: a partial insertion sort (the searches need only their best
+    few starts, and numba's full sort costs compile time)."""
+    order = np.empty(k, dtype=np.int64)
+    n = 0
+    for i in range(ts.shape[0]):
+        v = ts[i]
+        if v != v or n == k and not v < ts[order[k - 1]]:
+            continue
+        j = min(n, k - 1)
+        while j > 0 and v < ts[order[j - 1]]:
+            order[j] = order[j - 1]
+            j -= 1
+        order[j] = i
+        n = min(n + 1, k)
+    for j in range(n, k):                         # fewer entries than k (NaNs): repeat
+        order[j] = order[n - 1] if n > 0 else 0
+    return order
+
+
+@njit
 def _kink_circle(kind_a, half_a, kind_b, half_b, R, c, axis):
     """Smallest :func:`_separation` on the great circle of the directions orthogonal to the
     unit ``axis`` (A-local): a box's support function has a kink where n is orthogonal to
@@ -119,7 +141,7 @@ def _kink_circle(kind_a, half_a, kind_b, half_b, R, c, axis):
     ts = np.empty(CIRCLE_SAMPLES)
     for k in range(CIRCLE_SAMPLES):
         ts[k] = _separation(kind_a, half_a, kind_b, half_b, R, c, _on_arc(p, q, k * step))
-    order = np.argsort(ts)
+    order = _smallest(ts, CIRCLE_STARTS)
     best, n_best = np.inf, axis
     for s in range(CIRCLE_STARTS):
         a = order[s] * step
@@ -240,7 +262,7 @@ def penetration(kind_a, half_a, kind_b, half_b, R, c, common):
     for j in range(32, m):
         ns[j] = PENETRATION_SEEDS[j - 32]
         ts[j] = _separation(kind_a, half_a, kind_b, half_b, R, c, row3(ns, j))
-    order = np.argsort(ts)
+    order = _smallest(ts, max(PENETRATION_STARTS, 1))
     best, n_best = ts[order[0]], row3(ns, order[0])
     if boxes:
         return best, n_best, True
