@@ -54,6 +54,8 @@ def test_bounding_radii_hold_the_primitive():
         far = obj.project(obj.center + 1e3 * dirs)
         reach = np.linalg.norm(far - obj.center, axis=1).max()
         assert reach <= r + 1e-12 and reach >= r * (1 - 1e-3)
+        # the kernels' own (for the compiled broad phase) is the same radius
+        assert kernels.bounding_radius(code, tuple(obj.half)) == pytest.approx(r, abs=1e-15)
 
 
 @pytest.mark.parametrize("code", [-1, N_TYPES, 99])
@@ -67,6 +69,8 @@ def test_kernels_refuse_an_unknown_type_code(code):
         kernels.support_local(code, half, x)
     with pytest.raises(ValueError, match="unknown primitive type code"):
         kernels.aabb_extent(code, half, np.eye(3), out)
+    with pytest.raises(ValueError, match="unknown primitive type code"):
+        kernels.bounding_radius(code, (0.1, 0.1, 0.1))
     with pytest.raises(ValueError, match="unknown primitive type code"):
         kernels.pair_distance(code, half, np.eye(3), np.zeros(3), 0, half, np.eye(3),
                               np.ones(3), np.zeros(3), False, 1e-9, 50, out, out.copy(),

@@ -25,11 +25,11 @@ from .batch import (aabb_batch, aabb_extent, distance_batch, distance_one, proje
                     to_local_batch)
 from .narrow import narrow_phase, pair_distance, pair_distance_at
 from .penetration import penetration
-from .shapes import support
+from .shapes import bounding_radius, support
 
 __all__ = [
     "aabb_batch", "aabb_extent", "distance_batch", "distance_one", "project_batch",
     "project_local", "project_local_jac", "rotation_error", "support_local", "to_local",
     "to_local_batch", "narrow_phase", "pair_distance", "pair_distance_at", "penetration",
-    "support",
+    "support", "bounding_radius",
 ]
