@@ -39,8 +39,10 @@ NEWTON_TOL = 1e-2
 
 # --- the narrow phase -------------------------------------------------------------------------
 #
-# The sweep's helpers (_lower_bound, _snap_normal, _is_flat and the dispatchers project_jac,
-# support) are inlined into _sweep (@njit(inline="always")): one sweep then makes no calls.
+# The sweep's helpers (_lower_bound, _snap_normal, _is_flat and the dispatcher project_jac)
+# are inlined into _sweep (@njit(inline="always")); the support function is called, compiled
+# once (inlined, it was compiled again at every one of its call sites, many of them in the
+# robots' path-check kernels; called, the step measured no slower).
 # _sweep itself is not inlined (three copies in narrow_phase: compile time), and neither is
 # narrow_phase: it is compiled once, here, and called by every entry (the batch loops, the
 # robots' row kernels through pair_distance_at), instead of being compiled again inside

@@ -390,7 +390,7 @@ def project_jac(kind, h, x):
     raise ValueError(UNKNOWN)
 
 
-@njit(inline="always")
+@njit
 def support(kind, h, n):
     """Centred support function ``max_{x in P} n . x`` for a local direction ``n``."""
     if kind == BOX:
