@@ -306,3 +306,33 @@ def test_capsule_inside_a_box_leaves_through_the_nearer_face():
     # its near side, x = 0.25, must reach the +x face at 0.5 (the others are farther)
     assert r.distance == pytest.approx(-(0.5 - 0.25), abs=1e-9)
     np.testing.assert_allclose(r.normal, [1.0, 0.0, 0.0], atol=1e-6)
+
+
+def test_a_capsule_obstacle_keeps_the_controlled_arm_at_d_safe():
+    """A capsule across the thesis arm's way to its target: the controller's rows, its
+    broad phase (bounding radius r + h/2) and its step check all see it; every recorded
+    configuration, measured with ud.distance between each link primitive and the capsule,
+    stays >= d_safe - 0.1 mm; the capsule is really in the way (the run that does not know
+    it goes through it)."""
+    scene = ud.scenes.thesis()
+    arm = scene.arm
+    free = ud.QPController(arm, target=scene.target).run(scene.q_start, max_steps=300)
+    k = len(free.q) // 2                   # put it where the tool tip goes half way
+    mid = arm.fkm(free.q[k])[:3, 3]
+    axis = np.cross(arm.fkm(free.q[k + 1])[:3, 3] - arm.fkm(free.q[k - 1])[:3, 3],
+                    [0.0, 0.0, 1.0])
+    axis /= np.linalg.norm(axis)
+    z = np.array([0.0, 0.0, 1.0])
+    v = np.cross(z, axis)
+    R = np.eye(3) + ud.S(v) + ud.S(v) @ ud.S(v) / (1.0 + z @ axis)   # z onto axis
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, mid
+    cap = ud.Capsule(T, radius=0.02, height=0.3)
+    res = ud.QPController(arm, target=scene.target, obstacles=[cap]).run(scene.q_start,
+                                                                          max_steps=300)
+    def closest(Q):
+        return min(ud.distance(prim, cap).distance for q in Q for links in arm.primitives(q)
+                   for prim in links)
+
+    assert closest(free.q) < 0.0           # without it in the model, the arm goes through it
+    assert closest(res.q) >= 0.01 - 1e-4

@@ -17,7 +17,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ..interop import accept_uaibot
+from .uaibot_objects import accept_uaibot
 from ..spatial import inv_htm
 from ..validation import as_htm
 from .primitives import KINDS_TEXT, Primitive

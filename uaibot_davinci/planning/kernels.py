@@ -11,7 +11,7 @@ import math
 import numpy as np
 
 from .._numba import njit
-from ..collision.types import BALL, BOX, CYLINDER
+from ..collision.types import BALL, BOX, CAPSULE, CYLINDER
 from ..robots.kernels import dh_frames, eef_jacobian
 
 __all__ = ["pose_error_into", "lm_solve", "overlap_pairs"]
@@ -211,7 +211,12 @@ def _point_gap(kind, R, c, h, x0, x1, x2):
         gr = max(math.sqrt(u0 * u0 + u1 * u1) - h[0], 0.0)
         gz = max(abs(u2) - h[2], 0.0)
         return math.sqrt(gr * gr + gz * gz)
-    return max(math.sqrt(u0 * u0 + u1 * u1 + u2 * u2) - h[0], 0.0)   # ball
+    if kind == CAPSULE:                             # (segment along local z, half length h[2])
+        z = min(max(u2, -h[2]), h[2])
+        return max(math.sqrt(u0 * u0 + u1 * u1 + (u2 - z) * (u2 - z)) - h[0], 0.0)
+    if kind == BALL:
+        return max(math.sqrt(u0 * u0 + u1 * u1 + u2 * u2) - h[0], 0.0)
+    raise ValueError("unknown primitive type code")
 
 
 @njit

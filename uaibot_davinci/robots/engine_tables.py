@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from ..collision.types import BOX, CYLINDER
+from ..collision.types import BOX, CAPSULE, CYLINDER
 
 __all__ = ["EngineState", "EngineTables", "STATE_FIELDS", "ball_radii", "check_arguments"]
 
@@ -121,7 +121,9 @@ def ball_radii(kind: np.ndarray, half: np.ndarray) -> np.ndarray:
     """(k,) radius of a ball about each primitive's centre that holds it (packed form)."""
     box = np.sqrt((half * half).sum(axis=1))
     cyl = np.sqrt(half[:, 0] ** 2 + half[:, 2] ** 2)
-    return np.where(kind == BOX, box, np.where(kind == CYLINDER, cyl, half[:, 0]))
+    cap = half[:, 0] + half[:, 2]
+    return np.where(kind == BOX, box, np.where(kind == CYLINDER, cyl,
+                                               np.where(kind == CAPSULE, cap, half[:, 0])))
 
 
 def check_arguments(check: Any, d_cand: np.ndarray, no_check: np.ndarray,

@@ -14,7 +14,8 @@ from typing import Any, Iterable, NamedTuple, Sequence
 import numpy as np
 
 from ..collision.options import DEFAULT_MAX_ITER, DEFAULT_TOL
-from ..collision.primitives import Box, Ball, Cylinder, Primitive, PrimitiveArrays, pack
+from ..collision.primitives import (Ball, Box, Capsule, Cylinder, Primitive, PrimitiveArrays,
+                                    pack)
 from ..collision.uaibot_objects import accept_uaibot
 from .body import RigidBody
 from .chain import DHChain
@@ -431,7 +432,7 @@ def _unchanged(source: tuple | None, obstacles: Any) -> bool:
 
 
 def primitive_from_dict(d: dict, name: str) -> Primitive:
-    """Build a Box / Cylinder / Ball from the model data's dictionary form."""
+    """Build a Box / Cylinder / Ball / Capsule from the model data's dictionary form."""
     kind = d.get("type")
     htm = np.asarray(d["htm"], dtype=np.float64)
     if kind == "box":
@@ -440,5 +441,8 @@ def primitive_from_dict(d: dict, name: str) -> Primitive:
         return Cylinder(htm, d["radius"], d["height"], name=d.get("name", ""))
     if kind == "ball":
         return Ball(htm, d["radius"], name=d.get("name", ""))
-    raise ValueError(f"{name}: unknown primitive type {kind!r} (expected box, cylinder or ball)")
+    if kind == "capsule":
+        return Capsule(htm, d["radius"], d["height"], name=d.get("name", ""))
+    raise ValueError(f"{name}: unknown primitive type {kind!r} (expected box, cylinder, ball "
+                     "or capsule)")
 

@@ -28,13 +28,14 @@ distance of a point and its exact world AABB half extents. The dispatchers ``pro
 #      axes (a prism, say: add its face normals to _sat_candidate) or it has a closed-form
 #      depth worth a branch in penetration (the ball has one).
 #   5. collision/__init__.py and uaibot_davinci/__init__.py: export the class.
-#   6. robots/kernels.py: _radius (a bounding ball per type; shapes.bounding_radius is the
-#      same) and _snap_normal (the axes a witness normal may be snapped to: a box's three, a
-#      cylinder's or capsule's own); robots/distance_rows.py: ball_radii (numpy;
-#      PrimitiveArrays.bounding_radii is the same); robots/manipulator.py:
-#      primitive_from_dict (the robot model files' "kind" names).
-#   7. render/scene.py: the page's unit shape and its scale, keyed on shape_name, and
-#      assets/viewer.js: its three.js geometry (unitGeom, edges).
+#   6. robots/kernels/motion.py: ball_radius (a bounding ball per type; shapes.bounding_radius
+#      is the same) and snap_normal (the axes a witness normal may be snapped to: a box's
+#      three, a cylinder's own; a type left out is not snapped, which is safe);
+#      robots/engine_tables.py: ball_radii (numpy; PrimitiveArrays.bounding_radii is the
+#      same); robots/manipulator.py: primitive_from_dict (the model files' "type" names);
+#      planning/kernels.py: _point_gap (the overlap pre-check's point distance).
+#   7. render/shapes.py: one register_shape(ShapeDrawing(...)) entry keyed on shape_name
+#      (the page's scale and its three.js geometry).
 #   8. interop.py: the conversion to and from UAIBot's objects (a type UAIBot lacks:
 #      refuse it, or approximate it, with a message).
 #   9. tests: tests/test_collision_registry.py runs over every registered type by itself;

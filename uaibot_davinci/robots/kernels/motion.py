@@ -9,7 +9,7 @@ import numpy as np
 
 from ..._numba import njit
 from ...collision.kernels import support
-from ...collision.types import BALL, BOX, CYLINDER
+from ...collision.types import BALL, BOX, CAPSULE, CYLINDER
 from .bounds import check_target
 
 @njit(inline="always")
@@ -226,6 +226,8 @@ def ball_radius(kind, h0, h1, h2):
         return math.sqrt(h0 * h0 + h1 * h1 + h2 * h2)
     if kind == CYLINDER:
         return math.sqrt(h0 * h0 + h2 * h2)
+    if kind == CAPSULE:
+        return h0 + h2
     return h0
 
 
