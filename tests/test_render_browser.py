@@ -597,13 +597,11 @@ def test_every_control_works_without_errors(cli_pages):
 
 
 def test_capsule_silhouette_is_a_capsules(tmp_path):
-    """A capsule (the registry's own three.js geometry, drawn from a stand-in primitive with
-    a capsule's shape_name) seen from the side covers the pixels a pinhole camera puts between
+    """A capsule (``ud.Capsule``, drawn with the registry's own three.js geometry) seen from
+    the side covers the pixels a pinhole camera puts between
     its two tips (height + 2 radius) and across its width (2 radius)."""
-    from test_render_shapes import BallDrawnAsCapsule
-
     c, radius, height = np.array([0.0, 0.0, 0.5]), 0.04, 0.3
-    cap = BallDrawnAsCapsule(ud.trn(c), radius, height, color="#ff00ff")
+    cap = ud.Capsule(ud.trn(c), radius, height, color="#ff00ff")
     eye = c + np.array([1.2, 0.0, 0.0])
     page = Simulation([cap], camera=(eye, c)).save(tmp_path / "capsule.html")
     host = framed(page, (WIDTH, HEIGHT))

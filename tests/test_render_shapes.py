@@ -1,8 +1,7 @@
 """The viewer's shape registry: every primitive drawn by its shape_name, a capsule included.
 
-The real ``Capsule`` primitive lives in the collision package; the viewer reads only what the
-registry names (``htm``, ``radius``, ``height``, ``shape_name``), so a stand-in with those
-attributes checks its drawing here.
+The viewer reads only what the registry names (``htm``, ``radius``, ``height``,
+``shape_name``): a stand-in with those attributes is drawn as the real ``ud.Capsule`` is.
 """
 
 import numpy as np
@@ -23,17 +22,6 @@ class StandInCapsule:
 
     def __init__(self, htm, radius, height):
         self.htm, self.radius, self.height = np.asarray(htm, dtype=float), radius, height
-
-
-class BallDrawnAsCapsule(ud.Ball):
-    """A primitive the Simulation accepts (it is a Ball for the distances) whose drawing is a
-    capsule's: to put a capsule on a page before the collision package has one."""
-
-    shape_name = "capsule"
-
-    def __init__(self, htm, radius, height, **kw):
-        super().__init__(htm, radius, **kw)
-        self.height = height
 
 
 def test_unit_shapes_are_scaled_to_the_primitive():
@@ -91,7 +79,7 @@ def test_register_shape_checks_its_argument():
 
 def test_capsule_on_the_page(tmp_path):
     htm = ud.trn([0.3, -0.2, 0.5]) @ ud.rotx(0.4)
-    cap = BallDrawnAsCapsule(htm, 0.03, 0.2, color="#ff00ff")
+    cap = ud.Capsule(htm, 0.03, 0.2, color="#ff00ff")
     data = load_scene_data(Simulation([cap, ud.Box(np.eye(4), 0.1, 0.1, 0.1)]).to_html())
     (i, body), = [(i, b) for i, b in enumerate(data["bodies"]) if b["k"] == "capsule"]
     assert body["s"] == [1.0, 1.0, 1.0] and body["d"] == [0.03, 0.2] and body["c"] == "#ff00ff"
