@@ -543,19 +543,13 @@ class DistanceEngine:
         d_cand = np.empty(P)
         d_ref, cand_dsafe, slack = check_arguments(check, d_cand, self._no_check,
                                                    self._cand_dsafe)
-        sweep_short = -1
-        if q is None:
-            k, self.n_rows_written, worst, short = kernels.distance_rows_step(
-                *self._cargs, *self._sargs, F, fout, iout, qp is not None, C, bu, bl, sense,
-                d_cand, d_ref, cand_dsafe, slack, self.tol, self.max_iter)
-        else:
-            dq, path_slack, share = (self._no_sweep, 0.0, 0.0) if sweep is None else sweep
-            k, self.n_rows_written, worst, short, _, sweep_short = kernels.frames_rows_step(
-                *self._cargs, *self._sargs, q, F, fout, iout, qp is not None, C, bu, bl, sense,
-                d_cand, d_ref, cand_dsafe, slack, self.tol, self.max_iter, dq, float(share),
-                path_slack)
-            if sweep is None:
-                sweep_short = -1
+        dq, path_slack, share = (self._no_sweep, 0.0, 0.0) if sweep is None else sweep
+        k, self.n_rows_written, worst, short, _, sweep_short = kernels.frames_rows_step(
+            *self._cargs, *self._sargs, self._no_sweep if q is None else q, F, fout, iout,
+            qp is not None, C, bu, bl, sense, d_cand, d_ref, cand_dsafe, slack, self.tol,
+            self.max_iter, dq, float(share), path_slack)
+        if sweep is None or q is None:
+            sweep_short = -1
         return fout, iout, d_cand, k, worst, short, sweep_short
 
     def compute_q(self, q: np.ndarray, qp: Any = None, check: Any = None,

@@ -107,7 +107,7 @@ ES_FAM_DSAFE = slot(ENGINE_STATE, 'fam_dsafe')
 ES_FAM_VREC = slot(ENGINE_STATE, 'fam_vrec')
 
 
-@njit
+@njit(inline="always")
 def distance_rows_step(cf, ci, cb, clay, sf, si, sb, slay, F, fout, iout, rows_on, C, bu, bl,
                        sense, d_cand, d_ref, cand_dsafe, slack, tol, max_iter):
     """Broad phase, narrow phase and distance rows of one step of an engine (this module's
@@ -216,19 +216,23 @@ def distance_rows_step(cf, ci, cb, clay, sf, si, sb, slay, F, fout, iout, rows_o
 def frames_rows_step(cf, ci, cb, clay, sf, si, sb, slay, q, F, fout, iout, rows_on, C, bu, bl,
                      sense, d_cand, d_ref, cand_dsafe, slack, tol, max_iter, sweep_dq,
                      pool_scale, path_slack):
-    """:func:`dh_frames` of q into F, then :func:`distance_rows_step` there (the guarantee's
-    check at the step's end: its kinematics and distances in one call); returns its
-    ``(k, rows, worst, short)`` and then, when ``sweep_dq`` (n,) is given (else (0,)), the
-    :func:`engine_sweep` ``(worst, short)`` of the path q + t sweep_dq from the pairs just
-    measured (the step's path, walked backwards from its end), else ``(inf, 0)``."""
-    dh_frames(v1(cf, clay, EC_THETA), v1(cf, clay, EC_D), v1(cf, clay, EC_COS_ALPHA),
-              v1(cf, clay, EC_SIN_ALPHA), v1(cf, clay, EC_A), v1(cb, clay, EC_REVOLUTE),
-              v2(cf, clay, EC_BASE), q, F)
+    """The engine's one per-step entry: :func:`dh_frames` of q into F (when q has the arm's
+    n joints; q of shape (0,): F already holds the frames), then :func:`distance_rows_step`
+    there (the step's start, and the guarantee's check at its end: kinematics and distances
+    in one call); returns its ``(k, rows, worst, short)`` and then, when ``sweep_dq`` (n,) is
+    given (else (0,)), the :func:`engine_sweep` ``(worst, short)`` of the path
+    q + t sweep_dq from the pairs just measured (the step's path, walked backwards from its
+    end), else ``(inf, 0)``. One entry for both, so that numba compiles (and LLVM
+    optimises) the row kernel once, not once per caller."""
+    if q.shape[0] > 0:
+        dh_frames(v1(cf, clay, EC_THETA), v1(cf, clay, EC_D), v1(cf, clay, EC_COS_ALPHA),
+                  v1(cf, clay, EC_SIN_ALPHA), v1(cf, clay, EC_A), v1(cb, clay, EC_REVOLUTE),
+                  v2(cf, clay, EC_BASE), q, F)
     k, nr, worst, short = distance_rows_step(cf, ci, cb, clay, sf, si, sb, slay, F, fout, iout,
                                              rows_on, C, bu, bl, sense, d_cand, d_ref,
                                              cand_dsafe, slack, tol, max_iter)
     sw_worst, sw_short = np.inf, 0
-    if sweep_dq.shape[0] > 0:
+    if sweep_dq.shape[0] > 0 and q.shape[0] > 0:
         sw_worst, sw_short = engine_sweep(cf, ci, cb, clay, sf, si, sb, slay, q, sweep_dq, F,
                                           fout, iout, k, d_cand, d_ref, cand_dsafe, slack,
                                           path_slack, pool_scale)
