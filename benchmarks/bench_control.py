@@ -11,6 +11,9 @@ thesis's Table 2). Baselines measured in the same process, each printed as a rat
 - upstream uaibot 1.2.7's C++ distances (compute_dist per obstacle + compute_dist_auto) plus a
   cvxopt solve, on the same configurations, when it is installed (pip install uaibot==1.2.7).
 
+And the step's floor (``benchmarks/step_floor.py``): its compiled kernels' own time plus
+daqp's own setup and solve time, and the ratio step / floor.
+
 Usage: python benchmarks/bench_control.py [--repeat 3]
 """
 
@@ -86,6 +89,8 @@ def main() -> None:
     print(f"all rows ({best}): build {np.mean(res.build_time) * 1e6:.1f} us "
           f"({np.std(res.build_time) * 1e6:.1f}), solve {np.mean(res.solve_time) * 1e6:.1f} us "
           f"({np.std(res.solve_time) * 1e6:.1f}) mean (std); thesis: 323480 (21790) / 2090 (450) us")
+    if "daqp" in steps:
+        _floor(steps["daqp"])
     try:
         from mink_baseline import mink_step_times
         mk = mink_step_times(repeat=args.repeat)
@@ -99,6 +104,23 @@ def main() -> None:
         _upstream(scene, res, steps[best])
     except ImportError:
         print("upstream uaibot not installed (pip install uaibot==1.2.7): no C++ comparison")
+
+
+def _floor(t_step):
+    """The step's floor (``benchmarks/step_floor.py``, in its own process: it wraps the
+    kernels before first use) and the step's ratio to it."""
+    import subprocess
+
+    out = subprocess.run([sys.executable, str(Path(__file__).resolve().parent / "step_floor.py")],
+                         capture_output=True, text=True, check=False)
+    try:
+        floor, kern, solve, n = out.stdout.split()[-4:]
+    except ValueError:
+        print(f"floor: not measured ({out.stderr.strip().splitlines()[-1:]})")
+        return
+    print(f"floor (daqp): {float(floor):.1f} us per step = compiled kernels {float(kern):.1f} "
+          f"+ daqp's own setup and solve {float(solve):.1f} (median over {n} steps) -> step / "
+          f"floor = {t_step * 1e6 / float(floor):.2f}")
 
 
 def _upstream(scene, res, t_ours):
