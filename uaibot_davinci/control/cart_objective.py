@@ -97,25 +97,32 @@ class CartObjective:
         self.bu_eq = np.zeros(E)
         self.bl_eq = np.zeros(E)
         self.sense_eq = np.zeros(E, dtype=np.int32)
+        # per arm: (controller, pose task?, the views _refresh copies into), made once
+        self._refresh_views = [
+            (c, bool(self.pose[k]), self.target[k], self.eef[k], self.lim[k, :a.n],
+             self.v[k, :a.n], self.q_ref[k, :a.n]) for k, (c, a) in
+            enumerate(zip(self.controllers, arms))]
 
     def _refresh(self) -> None:
         """Copy what an arm, its task or its controller may have changed since the last step,
         as each arm's own path reads it every step (a user may edit a target or a limit in
         place): the target, the end-effector pose, q_ref, the joint and speed limits and the
         gains."""
-        for k, c in enumerate(self.controllers):
+        gains, weights = [], []
+        for c, pose, target, eef, lim, v, q_ref in self._refresh_views:
             arm, task = c.arm, c.tasks[0]
-            nk = arm.n
-            if self.pose[k]:
-                self.target[k] = task.target
-            self.eef[k] = arm.htm_n_eef
-            self.lim[k, :nk] = arm.joint_limits
+            if pose:
+                target[...] = task.target
+            eef[...] = arm.htm_n_eef
+            lim[...] = arm.joint_limits
             speeds = c.fast.speeds
             if speeds is not None:                       # (else zeros, unread)
-                self.v[k, :nk] = speeds.speeds(arm)
-            self.q_ref[k, :nk] = c.q_ref
-            self.gain[k] = c.K if task.gain is None else task.gain
-            self.weight[k] = task.weight
+                v[...] = speeds.speeds(arm)
+            q_ref[...] = c.q_ref
+            gains.append(c.K if task.gain is None else task.gain)
+            weights.append(task.weight)
+        self.gain[:] = gains
+        self.weight[:] = weights
 
     def write(self, qs: Sequence[np.ndarray], F: np.ndarray, revolute: np.ndarray, H: np.ndarray,
               f: np.ndarray, bl_x: np.ndarray, bu_x: np.ndarray, sense_x: np.ndarray
