@@ -28,10 +28,11 @@ from ..compile_clock import step_clock
 
 from ..robots.distance_rows import DistanceEngine
 from ..robots.manipulator import Manipulator
-from ..validation import as_gain
+from ..validation import as_flag, as_gain
 from .._lazy import LazyModule
 from .constraints import Constraint, StepState, check_collision_families
 from .dispatch import CompiledFamilies
+from .escape import EscapeRun, escape_target
 from .guarantee import SLACK as GUARANTEE_SLACK
 from .guarantee import (GuaranteeReport, certify_path, enforce, enforce_measured,
                         measured_targets)
@@ -99,13 +100,16 @@ class QPController:
             cart, none otherwise; or a sequence of (link, primitive or None, other link,
             primitive or None) for every other arm and/or (arm, link, primitive, other arm,
             other link, primitive) with cart indices (``robots.exclusions``); ``()``: none.
+        escape: on a stall, plan a certified path and follow it (``control.escape``);
+            False: the thesis's purely reactive controller.
     """
 
     def __init__(self, arm: Manipulator, tasks: Sequence[Task] | None = None,
                  constraints: Sequence[Constraint] | None = None, *, solver: str | None = None,
                  K: float = 2.0, damping: float = 1e-3, guarantee: bool = True,
                  guarantee_passes: int = 3, soft_weight: float = 1e6,
-                 solver_options: dict | None = None, **options: Any) -> None:
+                 solver_options: dict | None = None, escape: bool = True,
+                 **options: Any) -> None:
         if not isinstance(arm, Manipulator):
             raise TypeError(f"arm must be a Manipulator, got {type(arm).__name__}")
         setup = thesis_setup(arm, tasks, constraints, **options)
@@ -121,14 +125,13 @@ class QPController:
         self.K = as_gain(K, "K")
         self.damping = as_gain(damping, "damping")
         self.solver_options = dict(solver_options or {})
-        if not isinstance(guarantee, (bool, np.bool_)):
-            raise TypeError(f"guarantee must be True or False, got {guarantee!r}")
-        self.guarantee = bool(guarantee)
+        self.guarantee = as_flag(guarantee, "guarantee")
         if isinstance(guarantee_passes, bool) or not isinstance(guarantee_passes, (int, np.integer)) \
                 or guarantee_passes < 0:
             raise ValueError(f"guarantee_passes must be an integer >= 0, got {guarantee_passes!r}")
         self.guarantee_passes = int(guarantee_passes)
         self.soft_weight = as_gain(soft_weight, "soft_weight")
+        self.escape = as_flag(escape, "escape")
         self._set_constraints(setup)
         self.q_others = setup.q_others
         self.q_ref: np.ndarray | None = None
@@ -145,6 +148,10 @@ class QPController:
         self.task = self.tasks[0]
         #: the tasks' stacked value's length (sum of their dims)
         self.task_dim = self.task_stack.dim
+
+    def swap_tasks(self, tasks: Sequence[Task]) -> None:
+        """Replace the objective's tasks (an escape's path tracking, then the task back)."""
+        self._set_tasks(list(tasks))
 
     def _set_constraints(self, setup: ControllerSetup) -> None:
         """The distance engine over the setup's pair families, the constraint families (checked:
@@ -571,6 +578,9 @@ class QPController:
         limits = run_limits(dt, max_steps, stall_speed, stall_steps, progress_window,
                             progress_tol)
         self.reset(q)
+        if self.escape and escape_target(self.tasks) is not None:
+            esc = EscapeRun(self, q)
+            return esc.result(*run_loop(esc, limits, progress), limits)
         sim = ArmRun(self, q)
         status, reason = run_loop(sim, limits, progress)
         return sim.record.result(status, reason, sim.steps, limits.dt, sim.q)

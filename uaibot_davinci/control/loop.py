@@ -6,7 +6,9 @@ every task converges (and no target or obstacle still moves), when a solve fails
 (``"solver_failed"``), when the task stops making progress (``"local_minimum"``: the arm is
 still, ||qdot|| < stall_speed for stall_steps steps, or the best task error so far improved
 by less than progress_tol (relative) over the last progress window while it moves), or after
-max_steps. Otherwise q <- q + qdot dt (explicit Euler).
+max_steps. Otherwise q <- q + qdot dt (explicit Euler). A simulation with a ``stalled(k, t,
+why)`` method (``control.escape``) is asked first when the run stalls: it may escape (the
+run goes on, its stall test afresh) or give the end reason.
 
 A simulation (:class:`Simulation`) gives the loop its steps; :class:`ArmRecord` collects one
 arm's arrays of a run and makes its :class:`~.results.RunResult`.
@@ -97,6 +99,7 @@ def run_loop(sim: Simulation, limits: RunLimits,
     status, reason, slow = "max_steps", "", 0
     best: list[float] = []                        # best task error so far, per step
     window, tol = limits.window, limits.progress_tol
+    stalled = getattr(sim, "stalled", None)       # (k, t, why) -> None (escaping) or reason
     for k in range(limits.max_steps):
         res, out = sim.loop_step(k, k * dt, dt)
         if progress:
@@ -120,11 +123,19 @@ def run_loop(sim: Simulation, limits: RunLimits,
             continue
         slow = slow + 1 if sim.speed(res) < limits.stall_speed else 0
         if slow >= limits.stall_steps:
-            status, reason = "local_minimum", "still"
-            break
-        if len(best) > window and best[-1 - window] - best[-1] < tol * best[-1 - window]:
-            status, reason = "local_minimum", "no progress"
-            break
+            why = "still"
+        elif len(best) > window and best[-1 - window] - best[-1] < tol * best[-1 - window]:
+            why = "no progress"
+        else:
+            continue
+        # a simulation that can escape (control.escape) goes on, or says why it cannot
+        end = why if stalled is None else stalled(k, (k + 1) * dt, why)
+        if end is None:
+            best.clear()
+            slow = 0
+            continue
+        status, reason = "local_minimum", end
+        break
     return status, reason
 
 

@@ -16,7 +16,7 @@ from ..robots.manipulator import Manipulator
 from .guarantee import GuaranteeReport
 
 __all__ = ["QPProblem", "StepResult", "RunResult", "MultiStepResult", "MultiRunResult",
-           "pose_errors", "pose_error_series"]
+           "EscapeRecord", "pose_errors", "pose_error_series"]
 
 
 @dataclass(frozen=True)
@@ -84,6 +84,57 @@ class StepResult:
 
 
 @dataclass
+class EscapeRecord:
+    """One escape from a local minimum (``control.escape``).
+
+    Attributes:
+        step, t: the step after which the run stalled (its index) and when the escape
+            started, s. why: the stall ("still", "no progress"; "lagging": re-planned
+            because the arm fell behind the reference).
+        success: a certified path was found; reason: the planner's reason when not.
+        plan_time: seconds planning; nodes: the planner's tree nodes; length: the path's
+            length in the planner's metric (nan when none); path: (m, n) the path.
+        best_clearance: for a blocked target, the best attempt's clearance over d_safe, m.
+        end_step: the step the escape handed back to the task (-1: it did not end).
+        followed: the arm reached the path's end; reached: the run converged after it.
+    """
+
+    step: int
+    t: float
+    why: str
+    success: bool
+    reason: str
+    plan_time: float
+    nodes: int
+    length: float
+    path: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((0, 0)))
+    best_clearance: float | None = None
+    end_step: int = -1
+    followed: bool = False
+    reached: bool = False
+
+    def summary(self) -> dict[str, Any]:
+        """Plain numbers (JSON-ready; the path left out)."""
+        length = float(self.length) if np.isfinite(self.length) else None
+        return {"step": int(self.step), "t_s": float(self.t), "why": self.why,
+                "success": bool(self.success), "reason": self.reason,
+                "plan_time_s": float(self.plan_time), "nodes": int(self.nodes),
+                "path_length": length, "waypoints": int(len(self.path)),
+                "best_clearance_m": self.best_clearance, "end_step": int(self.end_step),
+                "followed": bool(self.followed), "reached": bool(self.reached)}
+
+    def line(self) -> str:
+        """One line of text."""
+        head = f"escape at step {self.step} (t {self.t:.3g} s, {self.why}): "
+        if not self.success:
+            return head + f"failed, {self.reason}; {self.nodes} nodes, {1e3 * self.plan_time:.1f} ms"
+        return (head + f"{len(self.path)} waypoints, length {self.length:.3g}, {self.nodes} "
+                f"nodes, {1e3 * self.plan_time:.1f} ms; "
+                + ("goal reached" if self.reached else
+                   "path followed" if self.followed else "goal not reached"))
+
+
+@dataclass
 class RunResult:
     """A whole run; arrays over the T steps taken (step k starts at q[k], at time t[k]).
 
@@ -105,6 +156,8 @@ class RunResult:
             step_fraction: (T,) fraction of the solved step kept (< 1: shortened).
         softened: (T,) the step's QP was infeasible and solved with slack on the collision
             rows; violations: (step, dict) for every collision row such a step violated.
+        escapes: the escapes from local minima the run made (:class:`EscapeRecord`, in
+            order; empty when it never stalled or ran with ``escape=False``).
     """
 
     status: str
@@ -130,6 +183,7 @@ class RunResult:
     softened: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
     violations: list = field(default_factory=list)
     task_errors: dict[str, np.ndarray] = field(default_factory=dict)
+    escapes: list = field(default_factory=list)
 
     @property
     def steps(self) -> int:
@@ -191,6 +245,7 @@ class RunResult:
             "check_time_s": stats(self.check_time),
             "shortened_steps": int(np.sum(self.step_fraction < 1.0)),
             "softened_steps": int(np.sum(self.softened)),
+            "escapes": [e.summary() for e in self.escapes],
         }
 
     def _repr_html_(self) -> str:
@@ -236,6 +291,7 @@ class RunResult:
         if s["shortened_steps"] or s["softened_steps"]:
             lines.append(f"  shortened steps {s['shortened_steps']}, softened steps "
                          f"{s['softened_steps']}")
+        lines += [f"  {e.line()}" for e in self.escapes]
         return "\n".join(lines)
 
     def figures(self, degrees: bool = False, label: str | None = None) -> dict[str, Any]:

@@ -1,0 +1,257 @@
+"""The way out of a local minimum (issue 21): plan a certified path, follow it, go on.
+
+When a run stalls (the loop's ``local_minimum`` test: the arm still, or no progress), an
+:class:`EscapeRun` plans a collision-free path in the configuration space of the independent
+joints (``planning.plan``: goal configurations from inverse kinematics of the target, then
+RRT-Connect with shortcutting, every edge certified by the controller's own motion check)
+from where the arm stands to a configuration that reaches the target, and hands it to the QP
+as a moving reference: while it escapes, the objective's tasks are replaced by a
+:class:`TrackingTask`, r = q - q_ref(t) with the reference's velocity as feedforward, so the
+QP asks qdot = qdot_ref - K (q - q_ref). Every collision row, the limits, the couplings and
+the step check stay as they are: the path guides, the QP stays the safety layer.
+
+The pose task comes back when the reference has reached the path's end and the arm is near
+it (or when the arm lags the reference too far: the escape is re-planned from where it is,
+within the escape budget); the loop's stall test starts afresh. When planning fails, the run
+ends ``local_minimum`` with the planner's reason: the target pose is blocked (and how close
+the best attempt came) or no path was found within the budget. Each escape is recorded
+(:class:`~.results.EscapeRecord`) in the run's ``escapes``.
+
+A run that never stalls (the thesis's) never gets here: a step costs what it did.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from ..planning import PathChecker, PathReference, plan
+from .constraints import SetupLockRows
+from .loop import ArmRun, RunLimits, StepOutcome
+from .results import EscapeRecord, RunResult
+from .tasks import PoseTask, PositionTask, Task, TaskStack
+
+__all__ = ["TrackingTask", "EscapeRun", "EscapeSettings", "escape_target", "MAX_ESCAPES"]
+
+#: How many escapes (plans) a run may start.
+MAX_ESCAPES = 3
+
+
+class EscapeSettings:
+    """How an escape plans and follows (defaults: what the hard scenes of
+    ``benchmarks/bench_escape.py`` were measured with).
+
+    Attributes:
+        time_budget: seconds per plan. max_nodes: the trees' node budget per plan.
+        speed: the fraction of each joint's speed limit the reference uses.
+        lag: the largest joint error |q - q_ref(t)| (rad or m) before re-planning.
+        arrive: the largest joint error at the path's end that hands back to the pose task.
+        max_escapes: plans per run.
+    """
+
+    def __init__(self, time_budget: float = 1.0, max_nodes: int = 4000, speed: float = 0.5,
+                 lag: float = 0.25, arrive: float = 0.02, max_escapes: int = MAX_ESCAPES,
+                 seed: int = 0) -> None:
+        self.time_budget = time_budget
+        self.max_nodes = max_nodes
+        self.speed = speed
+        self.lag = lag
+        self.arrive = arrive
+        self.max_escapes = max_escapes
+        self.seed = seed
+
+
+class TrackingTask(Task):
+    """Follow a moving joint reference: r = q - q_ref(t), J_r = I, feedforward -qdot_ref(t)
+    (the objective ||qdot + K r - qdot_ref||^2 then asks qdot = qdot_ref - K r).
+
+    Args:
+        reference: a :class:`~uaibot_davinci.planning.PathReference` (q_ref(t), qdot_ref(t)).
+        n: the arm's joint count.
+    """
+
+    moving = True
+    name = "escape"
+
+    def __init__(self, reference: PathReference, n: int) -> None:
+        self.reference = reference
+        self.dim = int(n)
+        self._eye = np.eye(n)
+        self.q_ref, self.qdot_ref = reference.at(reference.times[0])
+
+    def at(self, t: float, dt: float) -> None:
+        self.q_ref, self.qdot_ref = self.reference.at(t)
+
+    def evaluate_state(self, state: Any) -> tuple[np.ndarray, np.ndarray]:
+        return state.q - self.q_ref, self._eye.copy()
+
+    def feedforward(self) -> np.ndarray:
+        return -self.qdot_ref
+
+    def target_done(self) -> bool:
+        return False
+
+    def errors(self, r: np.ndarray) -> dict[str, float]:
+        """``max_abs``: the largest joint error to the reference (rad or m)."""
+        return {"max_abs": float(np.max(np.abs(r))) if r.size else 0.0}
+
+    def converged(self, r: np.ndarray) -> bool:
+        return False
+
+
+def escape_target(tasks: list[Task]) -> tuple[np.ndarray, bool] | None:
+    """(target pose (4, 4), position_only) of the first task when it is a fixed pose or
+    position task (what an escape can plan for), else None."""
+    task = tasks[0] if tasks else None
+    if isinstance(task, PoseTask) and not task.moving:
+        return task.target.copy(), False
+    if isinstance(task, PositionTask):
+        T = np.eye(4)
+        T[:3, 3] = task.target
+        return T, True
+    return None
+
+
+class EscapeRun:
+    """One arm's run with escapes (a :class:`~.loop.Simulation`): an :class:`~.loop.ArmRun`
+    of ``ctrl`` (a QPController) from q (n,), which on a stall plans and follows a path (see
+    the module). ``settings``: an :class:`EscapeSettings`."""
+
+    def __init__(self, ctrl: Any, q: np.ndarray, settings: EscapeSettings | None = None) -> None:
+        self.ctrl = ctrl
+        self.base = ArmRun(ctrl, q)
+        self.settings = settings or EscapeSettings()
+        self.goal = escape_target(list(ctrl.tasks))
+        self.lock = any(isinstance(c, SetupLockRows) for c in ctrl.constraints)
+        self.checker: PathChecker | None = None
+        self.escapes: list[EscapeRecord] = []
+        self.own_tasks = list(ctrl.tasks)
+        self.own_stack = TaskStack(self.own_tasks)
+        self.tracking: TrackingTask | None = None
+        self.last_dt = 0.0
+
+    @property
+    def q(self) -> np.ndarray:
+        """The current configuration (n,)."""
+        return self.base.q
+
+    # -------------------------------------------------------------- the Simulation
+    def loop_step(self, k: int, t: float, dt: float) -> tuple[Any, StepOutcome]:
+        self.last_dt = dt
+        if self.tracking is None:
+            return self.base.loop_step(k, t, dt)
+        c, q = self.ctrl, self.base.q
+        res = c.step_from(q, dt, t)
+        r = np.concatenate([tk.value(c.arm, q) for tk in self.own_tasks]) \
+            if len(self.own_tasks) > 1 else self.own_tasks[0].value(c.arm, q)
+        self.base.record.add(k, q, res.qdot, r, res.min_dist, res.rows, res.violations)
+        self.base.steps.add(res.n_rows, res.build_time, res.solve_time, res.check_time,
+                            res.guarantee.alpha if res.guarantee is not None else 1.0,
+                            res.softened, res.solver_status)
+        done = self.own_stack.converged(r)
+        if done:
+            self._finish(k, followed=False)
+        else:
+            self._follow(k, t)
+        # while escaping the run is tracking (no stall test): it ends only converged
+        out = StepOutcome(res.found, res.solver_status, done, done,
+                          c.distances.obstacles_moving, math.sqrt(float(r @ r)))
+        return res, out
+
+    def advance(self, res: Any, dt: float) -> None:
+        self.base.advance(res, dt)
+
+    def speed(self, res: Any) -> float:
+        return self.base.speed(res)
+
+    def progress_line(self, k: int, res: Any) -> str:
+        line = self.base.progress_line(k, res) if self.tracking is None else \
+            f"  step {k:4d}  escaping: joint error {self.tracking.errors(res.r)['max_abs']:.3g}"
+        return line
+
+    def stalled(self, k: int, t: float, why: str) -> str | None:
+        """The loop found the run stalled after step k (``why``: "still" / "no progress");
+        the next step is at time t. Plan and start following (returns None), or say why the
+        run ends (the end reason)."""
+        if self.goal is None:
+            return why
+        if len(self.escapes) >= self.settings.max_escapes:
+            return f"{why}; {len(self.escapes)} escapes tried"
+        return self._plan(k, t, why)
+
+    # -------------------------------------------------------------- the escape
+    def _plan(self, k: int, t: float, why: str) -> str | None:
+        s, c = self.settings, self.ctrl
+        if self.checker is None:                 # built once, on the first stall
+            self.checker = PathChecker.from_controller(c)
+        target, position_only = self.goal
+        q = self.base.q.copy()
+        res = plan(self.checker, q, target=target, lock_setup=self.lock,
+                   seed=s.seed + len(self.escapes), time_budget=s.time_budget,
+                   max_nodes=s.max_nodes, position_only=position_only)
+        rec = EscapeRecord(step=k, t=float(t), why=why, success=res.success,
+                           reason=res.reason, plan_time=res.time, nodes=res.nodes,
+                           length=res.length if res.success else float("nan"),
+                           path=res.path, best_clearance=None if res.goals is None
+                           else res.goals.best_clearance)
+        self.escapes.append(rec)
+        if not res.success:
+            self._restore()
+            return f"{why}; {_reason_text(res)}"
+        ref = PathReference(res.path, c.arm.velocity_limits, speed=s.speed, t0=float(t))
+        if self.tracking is None:
+            c.swap_tasks([TrackingTask(ref, c.arm.n)])
+        self.tracking = c.tasks[0]
+        self.tracking.reference = ref
+        self.tracking.at(t, self.last_dt)
+        return None
+
+    def _follow(self, k: int, t: float) -> None:
+        """After step k at time t: hand back at the path's end, re-plan when lagging."""
+        s, tr = self.settings, self.tracking
+        err = float(np.max(np.abs(self.base.q - tr.q_ref)))
+        t_next = t + self.last_dt
+        if t_next >= tr.reference.times[-1]:
+            end = float(np.max(np.abs(self.base.q - tr.reference.path[-1])))
+            if end <= s.arrive or t_next >= tr.reference.times[-1] + 2.0:
+                self._finish(k, followed=end <= s.arrive)
+        elif err > s.lag:
+            self._finish(k, followed=False)
+            if len(self.escapes) < s.max_escapes:
+                self._plan(k, t_next, "lagging")
+
+    def _finish(self, k: int, followed: bool) -> None:
+        rec = self.escapes[-1]
+        rec.end_step = k
+        rec.followed = followed
+        self._restore()
+
+    def _restore(self) -> None:
+        if self.tracking is not None:
+            self.ctrl.swap_tasks(self.own_tasks)
+            self.tracking = None
+
+    def result(self, status: str, reason: str, limits: RunLimits) -> RunResult:
+        """The run's :class:`RunResult`, with its escapes (each says whether the goal was
+        reached after it)."""
+        self._restore()
+        res = self.base.record.result(status, reason, self.base.steps, limits.dt, self.base.q)
+        ok = [e for e in self.escapes if e.success]
+        if ok and status == "converged":
+            ok[-1].reached = True
+        res.escapes = list(self.escapes)
+        return res
+
+
+def _reason_text(res: Any) -> str:
+    """The planner's failure in words."""
+    if res.reason == "target pose is blocked":
+        best = None if res.goals is None else res.goals.best_clearance
+        return "the target pose is blocked" + ("" if best is None else
+                                               f" (best attempt {1e3 * best:+.2f} mm from "
+                                               "d_safe)")
+    if res.reason == "no path within budget":
+        return f"no path found within the budget ({res.nodes} nodes, {res.time:.2f} s)"
+    return res.reason
