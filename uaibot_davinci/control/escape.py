@@ -49,17 +49,23 @@ class EscapeSettings:
         lag: the largest joint error |q - q_ref(t)| (rad or m) before re-planning.
         arrive: the largest joint error at the path's end that hands back to the pose task.
         max_escapes: plans per run.
+        early: the stall predicted: the best task error improved by less than this fraction
+            over the last ``window`` seconds (the loop's own test asks 1e-3 of the same
+            window, so an arm creeping along a wall would use up the run first).
+        seed: the planner's seed (the n-th escape of a run uses seed + n).
     """
 
-    def __init__(self, time_budget: float = 1.0, max_nodes: int = 4000, speed: float = 0.5,
-                 lag: float = 0.25, arrive: float = 0.02, max_escapes: int = MAX_ESCAPES,
-                 seed: int = 0) -> None:
+    def __init__(self, time_budget: float = 1.0, max_nodes: int = 4000, speed: float = 1.0,
+                 lag: float = 0.4, arrive: float = 0.02, max_escapes: int = MAX_ESCAPES,
+                 early: float = 0.03, window: float = 1.0, seed: int = 0) -> None:
         self.time_budget = time_budget
         self.max_nodes = max_nodes
         self.speed = speed
         self.lag = lag
         self.arrive = arrive
         self.max_escapes = max_escapes
+        self.early = early
+        self.window = window
         self.seed = seed
 
 
@@ -131,6 +137,8 @@ class EscapeRun:
         self.own_stack = TaskStack(self.own_tasks)
         self.tracking: TrackingTask | None = None
         self.last_dt = 0.0
+        self._best: list[float] = []              # best task error so far (early test)
+        self._k = 0
 
     @property
     def q(self) -> np.ndarray:
@@ -140,8 +148,11 @@ class EscapeRun:
     # -------------------------------------------------------------- the Simulation
     def loop_step(self, k: int, t: float, dt: float) -> tuple[Any, StepOutcome]:
         self.last_dt = dt
+        self._k = k
         if self.tracking is None:
-            return self.base.loop_step(k, t, dt)
+            res, out = self.base.loop_step(k, t, dt)
+            self._watch(out)
+            return res, out
         c, q = self.ctrl, self.base.q
         res = c.step_from(q, dt, t)
         r = np.concatenate([tk.value(c.arm, q) for tk in self.own_tasks]) \
@@ -162,6 +173,23 @@ class EscapeRun:
 
     def advance(self, res: Any, dt: float) -> None:
         self.base.advance(res, dt)
+        if self._best and self._predicted(dt):
+            self._best.clear()
+            self._plan(self._k, (self._k + 1) * dt, "slow progress")
+
+    def _watch(self, out: StepOutcome) -> None:
+        """The early stall test's history (a fixed target only)."""
+        if not out.target_done or out.holding or self.goal is None:
+            self._best.clear()
+            return
+        b = self._best
+        b.append(min(out.error, b[-1]) if b else out.error)
+
+    def _predicted(self, dt: float) -> bool:
+        """The run is stalling (see EscapeSettings.early), and an escape may still start."""
+        b, w = self._best, max(1, int(round(self.settings.window / dt)))
+        return (len(b) > w and b[-1 - w] - b[-1] < self.settings.early * b[-1 - w]
+                and len(self.escapes) < self.settings.max_escapes)
 
     def speed(self, res: Any) -> float:
         return self.base.speed(res)
