@@ -138,6 +138,8 @@ class EscapeRun:
         self.tracking: TrackingTask | None = None
         self.last_dt = 0.0
         self._best: list[float] = []              # best task error so far (early test)
+        self.failed: str | None = None            # the last plan's failure in words
+        self.blocked = False                      # ... and it was a blocked target pose
         self._k = 0
 
     @property
@@ -189,7 +191,7 @@ class EscapeRun:
         """The run is stalling (see EscapeSettings.early), and an escape may still start."""
         b, w = self._best, max(1, int(round(self.settings.window / dt)))
         return (len(b) > w and b[-1 - w] - b[-1] < self.settings.early * b[-1 - w]
-                and len(self.escapes) < self.settings.max_escapes)
+                and len(self.escapes) < self.settings.max_escapes and not self.blocked)
 
     def speed(self, res: Any) -> float:
         return self.base.speed(res)
@@ -205,6 +207,9 @@ class EscapeRun:
         run ends (the end reason)."""
         if self.goal is None:
             return why
+        if self.failed is not None and (self.blocked or
+                                        len(self.escapes) >= self.settings.max_escapes):
+            return f"{why}; {self.failed}"
         if len(self.escapes) >= self.settings.max_escapes:
             return f"{why}; {len(self.escapes)} escapes tried"
         return self._plan(k, t, why)
@@ -227,7 +232,10 @@ class EscapeRun:
         self.escapes.append(rec)
         if not res.success:
             self._restore()
-            return f"{why}; {_reason_text(res)}"
+            # a blocked pose stays blocked wherever the arm stands: no more plans
+            self.failed, self.blocked = _reason_text(res), res.reason == "target pose is blocked"
+            return f"{why}; {self.failed}"
+        self.failed = None
         ref = PathReference(res.path, c.arm.velocity_limits, speed=s.speed, t0=float(t))
         if self.tracking is None:
             c.swap_tasks([TrackingTask(ref, c.arm.n)])

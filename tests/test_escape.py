@@ -1,0 +1,125 @@
+"""The escape from local minima in the run loop (issue 21): through the public API.
+
+Independent truth: every recorded configuration of a run measured with the library's narrow
+phase on primitives placed at the arm's frames (``test_planning.TruePairs``:
+``ud.distance_pairs`` on ``arm.primitive_arrays(q)``, no distance engine, no broad phase),
+and forward kinematics (``arm.fkm``) for the goal. Hard scenes as ``benchmarks/bench_escape``
+makes them: thesis-like walls moved and turned, a target configuration clear of them whose
+straight joint path from the start passes through a wall.
+"""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import uaibot_davinci as ud
+from test_planning import TruePairs
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+from bench_escape import hard_scene  # noqa: E402
+
+D_SAFE = 0.01
+#: hard scenes (bench_escape's seeds) where the bare controller stalls
+STUCK_SEEDS = (2, 9)
+
+
+def _ctrl(scene, target, **kw):
+    return ud.QPController(scene.arm, target=target, obstacles=scene.walls, chest=scene.chest,
+                           **kw)
+
+
+@pytest.mark.parametrize("seed", STUCK_SEEDS)
+def test_hard_scene_escapes_and_stays_clear(seed):
+    """The bare controller ends local_minimum; the default run converges to the pose (forward
+    kinematics), every recorded configuration keeps every pair at >= d_safe - 0.1 mm (the
+    exact reference), and its escapes say what happened."""
+    scene, q_goal = hard_scene(seed)
+    target = scene.arm.fkm(q_goal)
+    bare = _ctrl(scene, target, escape=False).run(scene.q_start)
+    assert bare.status == "local_minimum"
+    assert bare.escapes == []
+    res = _ctrl(scene, target).run(scene.q_start)
+    assert res.status == "converged", repr(res)
+    p = scene.arm.fkm(res.q[-1])[:3, 3]
+    assert np.max(np.abs(p - target[:3, 3])) < 5e-4
+    truth = TruePairs(scene.arm, scene.walls, scene.chest)
+    worst = min(truth.minimum(q) for q in res.q)
+    assert worst >= D_SAFE - 1e-4
+    assert res.escapes
+    first, last = res.escapes[0], res.escapes[-1]
+    assert first.success and first.nodes >= 2 and first.plan_time > 0.0
+    assert first.why in ("still", "no progress", "slow progress")
+    assert 0 <= first.step < res.steps and first.t == pytest.approx((first.step + 1) * res.dt)
+    assert np.allclose(first.path[0], res.q[first.step + 1])    # planned from where it stood
+    assert last.reached and not any(e.reached for e in res.escapes[:-1])
+    s = res.summary()
+    assert len(s["escapes"]) == len(res.escapes)
+    assert s["escapes"][0]["nodes"] == first.nodes
+    assert s["escapes"][0]["path_length"] == pytest.approx(first.length)
+    assert "escape at step" in repr(res)
+    # the path's waypoints honour the coupling and the limits, and are clear (exact)
+    for q in first.path:
+        assert scene.arm.within_limits(q)
+        assert truth.minimum(q) >= D_SAFE - 1e-4
+
+
+def test_blocked_target_ends_local_minimum_with_the_reason():
+    """A box around the thesis target's tool tip: the run stalls in front of it, plans, and
+    ends local_minimum saying the target pose is blocked (and how close the best came)."""
+    th = ud.scenes.thesis()
+    block = ud.Box(ud.trn(th.target[:3, 3]), 0.1, 0.1, 0.1)
+    res = ud.QPController(th.arm, target=th.target, obstacles=list(th.walls) + [block],
+                          chest=th.chest).run(th.q_start)
+    assert res.status == "local_minimum"
+    assert "the target pose is blocked" in res.end_reason
+    assert res.escapes and not res.escapes[0].success
+    assert res.escapes[0].reason == "target pose is blocked"
+    assert res.escapes[0].best_clearance is not None and res.escapes[0].best_clearance < 0.0
+    assert "blocked" in repr(res)
+
+
+def test_thesis_run_never_escapes_and_is_unchanged():
+    """The thesis run converges without a stall: no escape, and the same trajectory as with
+    escape=False (bit for bit)."""
+    th = ud.scenes.thesis()
+    a = ud.QPController(th.arm, target=th.target, obstacles=th.walls, chest=th.chest)
+    b = ud.QPController(th.arm, target=th.target, obstacles=th.walls, chest=th.chest,
+                        escape=False)
+    ra, rb = a.run(th.q_start), b.run(th.q_start)
+    assert ra.status == rb.status == "converged"
+    assert ra.escapes == [] and ra.summary()["escapes"] == []
+    assert np.array_equal(ra.q, rb.q)
+    assert a.tasks == b.tasks or len(a.tasks) == 1
+
+
+def test_escape_is_validated():
+    th = ud.scenes.thesis()
+    with pytest.raises(TypeError, match="escape"):
+        ud.QPController(th.arm, target=th.target, escape="yes")
+    with pytest.raises(TypeError, match="escape"):
+        ud.QPController(th.arm, target=th.target, escape=1)
+
+
+def test_tracking_task_follows_the_reference():
+    """TrackingTask: r = q - q_ref(t), J = I, feedforward -qdot_ref(t) (finite difference of
+    the reference)."""
+    from uaibot_davinci.control.escape import TrackingTask
+    from uaibot_davinci.planning import PathReference
+
+    th = ud.scenes.thesis()
+    arm = th.arm
+    qa = th.q_start
+    qb = qa.copy()
+    qb[4] += 0.5
+    ref = PathReference(np.array([qa, qb]), arm.velocity_limits, speed=0.5, t0=1.0)
+    tk = TrackingTask(ref, arm.n)
+    t, h = 1.3, 1e-6
+    tk.at(t, 0.03)
+    q = qa + 0.01
+    r, J = tk.evaluate_state(ud.control.StepState(arm, q, arm.frames(q), q))
+    assert np.allclose(r, q - ref.at(t)[0]) and np.array_equal(J, np.eye(arm.n))
+    fd = (ref.at(t + h)[0] - ref.at(t - h)[0]) / (2 * h)
+    assert np.allclose(-tk.feedforward(), fd, atol=1e-6)
+    assert not tk.converged(r)
