@@ -20,6 +20,8 @@ from .control import (CollisionRows, Constraint, CouplingRows, DistanceConstrain
                       PoseTask, PositionTask, PostureTask, QPController, QPProblem, Rows,
                       RunResult, SetupLockRows, StepResult, StepState, Task, VelocityLimits,
                       build_qp, default_solver, thesis_setup)
+from .control.escape import EscapeSettings, TrackingTask
+from .control.results import EscapeRecord
 from .planning import (GoalSet, JointSpace, PathChecker, PathReference, PlanResult,
                        goal_configurations, plan)
 from .render import Frame, Simulation, result_figures, save_figures
@@ -51,7 +53,7 @@ __all__ = [
     "StepState", "QPProblem", "PostureTask", "DistanceConstraint", "build_qp", "thesis_setup",
     # planning (issue 21)
     "PathChecker", "JointSpace", "GoalSet", "goal_configurations", "PlanResult", "plan",
-    "PathReference",
+    "PathReference", "EscapeRecord", "EscapeSettings", "TrackingTask",
     # scenes and rendering
     "scenes", "analysis", "Simulation", "Frame", "result_figures", "save_figures",
 ]

@@ -164,7 +164,19 @@ def _result_line(name: str, s: dict[str, Any], wall: float, written: list[Path])
             f"final position error {_error(s.get('final_position_error_m'))}; "
             f"closest wall {_metres(s['min_dist_external_m'])}; "
             f"closest self {_metres(s['min_dist_self_m'])}; "
-            f"rows min/mean/max {rows_txt}; wrote {', '.join(str(w) for w in written)}")
+            f"rows min/mean/max {rows_txt}; {_escapes(s.get('escapes') or [])}"
+            f"wrote {', '.join(str(w) for w in written)}")
+
+
+def _escapes(escapes: list[dict[str, Any]]) -> str:
+    """The run's escapes in a few words (nothing when it made none)."""
+    if not escapes:
+        return ""
+    ok = sum(e["success"] for e in escapes)
+    ms = sum(e["plan_time_s"] for e in escapes) * 1e3
+    reached = any(e["reached"] for e in escapes)
+    return (f"escapes {len(escapes)} ({ok} planned, {ms:.0f} ms, goal "
+            f"{'reached' if reached else 'not reached'}); ")
 
 
 def _write(folder: Path, summary: dict[str, Any], html: bool, objects: Any, res: Any,
