@@ -8,7 +8,9 @@ joints following), clear of every wall by >= 2 cm and of the chest and itself by
 from the start passes through a wall (a point of it inside one). The target pose is the
 tool's pose there.
 
-For each scene it reports whether ``QPController(...).run(...)`` alone converges, whether
+For each scene it reports whether ``QPController(...).run(...)`` converges, with
+``escape=False`` (the thesis's purely reactive controller) and as it is by default (the
+escape on; with ``--verify`` every recorded configuration checked with coal), whether
 the planner (``planning.plan`` from the start to the pose, the goal configurations from
 inverse kinematics) finds a certified path and how long it took, and OMPL's RRTConnect on
 the same problem (the same goal configurations, the same ``PathChecker`` as state validity
@@ -91,9 +93,36 @@ def verify(scene, path, spacing=1e-3) -> float:
     return worst - 0.01
 
 
-def run_controller(scene, target) -> str:
-    ctrl = ud.QPController(scene.arm, target=target, obstacles=scene.walls, chest=scene.chest)
-    return ctrl.run(scene.q_start).status
+def run_controller(scene, target, escape: bool = False):
+    """``QPController(...).run(...)``, the default public API (``escape``: its default,
+    True, or the thesis's purely reactive run): the RunResult."""
+    ctrl = ud.QPController(scene.arm, target=target, obstacles=scene.walls, chest=scene.chest,
+                           escape=escape)
+    return ctrl.run(scene.q_start)
+
+
+def recorded_margin(scene, res) -> float:
+    """Smallest (signed distance - d_safe) over every recorded configuration of the run
+    ``res``, with coal's exact distances (walls, chest, self)."""
+    from bench_safety import CoalReference
+
+    ref = CoalReference(scene.arm, scene.walls, scene.chest)
+    best, _ = ref.min_by_family(res.q)
+    return float(best.min()) - 0.01
+
+
+def step_cost(repeat: int = 5) -> tuple[float, float]:
+    """Median controller time per step (build + solve + check, us) of the thesis run with
+    the escape on (the default) and off, alternating ``repeat`` times (the thesis never
+    stalls, so the two differ only by what the escape costs a step)."""
+    th = ud.scenes.thesis()
+    out = {True: [], False: []}
+    for _ in range(repeat):
+        for esc in (True, False):
+            r = ud.QPController(th.arm, target=th.target, obstacles=th.walls, chest=th.chest,
+                                escape=esc).run(th.q_start)
+            out[esc].append(np.median(r.build_time + r.solve_time + r.check_time))
+    return 1e6 * float(np.median(out[True])), 1e6 * float(np.median(out[False]))
 
 
 def ompl_plan(checker, x0, xg, time_budget, step, seed):
@@ -174,7 +203,13 @@ def main(argv=None) -> None:
             continue
         scene, q_goal = hs
         target = scene.arm.fkm(q_goal)
-        status = "-" if args.no_controller else run_controller(scene, target)
+        status, esc = "-", None
+        if not args.no_controller:
+            status = run_controller(scene, target).status
+            t_run = time.perf_counter()
+            esc = run_controller(scene, target, escape=True)
+            t_run = time.perf_counter() - t_run
+            esc_margin = recorded_margin(scene, esc) if args.verify else None
         ctrl = ud.QPController(scene.arm, target=target, obstacles=scene.walls, chest=scene.chest)
         checker = PathChecker.from_controller(ctrl)
         res = plan(checker, scene.q_start, target, seed=seed, time_budget=args.budget,
@@ -185,7 +220,15 @@ def main(argv=None) -> None:
             o_ok, o_t = ompl_plan(checker, checker.space.reduce(scene.q_start), res.goals.x,
                                   args.budget, 0.8, seed)
         margin = verify(scene, res.path, 2e-3) if args.verify and res.success else None
-        rows.append((seed - 1, status, res, o_ok, o_t, margin))
+        rows.append((seed - 1, status, res, o_ok, o_t, margin, esc))
+        if esc is not None:
+            print(f"seed {seed - 1:3d}: default run (escape on) {esc.status:14s} after "
+                  f"{esc.steps} steps, {len(esc.escapes)} escapes, {t_run:.2f} s"
+                  + ("" if esc_margin is None else
+                     f"; recorded q min {1e3 * esc_margin:+.3f} mm (coal)")
+                  + ("" if esc.status == "converged" else f"; {esc.end_reason}"), flush=True)
+            if args.verify:
+                rows[-1] += (esc_margin,)
         print(f"seed {seed - 1:3d}: controller {status:14s} planner "
               f"{'ok' if res.success else res.reason:24s} {1e3 * res.time:7.1f} ms "
               f"(goals {1e3 * res.time_goals:5.1f}, search {1e3 * res.time_search:6.1f}, "
@@ -202,6 +245,24 @@ def main(argv=None) -> None:
           f"(of the {len(stuck)} the controller does not converge on: "
           f"{sum(r[2].success for r in stuck)}); failures: "
           + ", ".join(f"{r[2].reason} (seed {r[0]})" for r in rows if not r[2].success))
+    runs = [r[6] for r in rows if r[6] is not None]
+    if runs:
+        ok_e = sum(e.status == "converged" for e in runs)
+        print(f"default public API QPController(...).run(...): escape=False converges on "
+              f"{conv} of {n}, escape on (default) on {ok_e} of {len(runs)}; escapes per run "
+              f"median {np.median([len(e.escapes) for e in runs]):.0f}; plan time per escape "
+              f"median {1e3 * np.median([x.plan_time for e in runs for x in e.escapes] or [0]):.1f}"
+              f" ms; not converged: " + ", ".join(f"seed {r[0]} ({r[6].status}: "
+                                                  f"{r[6].end_reason})" for r in rows
+                                                  if r[6] is not None and r[6].status != "converged"))
+        if args.verify:
+            em = [r[7] for r in rows if len(r) > 7]
+            print(f"every recorded configuration of the default runs checked with coal: worst "
+                  f"distance - d_safe {1e3 * min(em):+.3f} mm; runs below -0.1 mm: "
+                  f"{sum(v < -1e-4 for v in em)}")
+        on, off = step_cost()
+        print(f"thesis step (build + solve + check, median): escape on {on:.1f} us, off "
+              f"{off:.1f} us ({100 * (on / off - 1):+.1f} %)")
     meas = [r[2].checks.get("measured", 0) for r in rows]
     print(f"measurements per plan (machine-independent): median {np.median(meas):.0f}, p95 "
           f"{np.percentile(meas, 95):.0f}; states refused by the overlap pre-check median "
