@@ -61,7 +61,8 @@ class QPController:
     tasks summed into the objective and the constraint families stacked as rows. The
     thesis's keyword form builds that list (:func:`~.thesis.thesis_setup`; every keyword
     below but arm, tasks, constraints, solver, K, damping, guarantee, guarantee_passes,
-    soft_weight and solver_options goes there, and an unknown one is a TypeError naming it).
+    soft_weight, solver_options and escape goes there, and an unknown one is a TypeError
+    naming it).
 
     Args:
         arm: the arm to drive.
@@ -108,10 +109,10 @@ class QPController:
                  constraints: Sequence[Constraint] | None = None, *, solver: str | None = None,
                  K: float = 2.0, damping: float = 1e-3, guarantee: bool = True,
                  guarantee_passes: int = 3, soft_weight: float = 1e6,
-                 solver_options: dict | None = None, escape: bool = True,
-                 **options: Any) -> None:
+                 solver_options: dict | None = None, **options: Any) -> None:
         if not isinstance(arm, Manipulator):
             raise TypeError(f"arm must be a Manipulator, got {type(arm).__name__}")
+        self.escape = as_flag(options.pop("escape", True), "escape")
         setup = thesis_setup(arm, tasks, constraints, **options)
         self.arm = arm
         self._set_tasks(setup.tasks)
@@ -131,7 +132,6 @@ class QPController:
             raise ValueError(f"guarantee_passes must be an integer >= 0, got {guarantee_passes!r}")
         self.guarantee_passes = int(guarantee_passes)
         self.soft_weight = as_gain(soft_weight, "soft_weight")
-        self.escape = as_flag(escape, "escape")
         self._set_constraints(setup)
         self.q_others = setup.q_others
         self.q_ref: np.ndarray | None = None

@@ -209,7 +209,7 @@ class EscapeRun:
             return why
         if self.failed is not None and (self.blocked or
                                         len(self.escapes) >= self.settings.max_escapes):
-            return f"{why}; {self.failed}"
+            return _ending(why, self.failed)
         if len(self.escapes) >= self.settings.max_escapes:
             return f"{why}; {len(self.escapes)} escapes tried"
         return self._plan(k, t, why)
@@ -232,9 +232,10 @@ class EscapeRun:
         self.escapes.append(rec)
         if not res.success:
             self._restore()
-            # a blocked pose stays blocked wherever the arm stands: no more plans
-            self.failed, self.blocked = _reason_text(res), res.reason == "target pose is blocked"
-            return f"{why}; {self.failed}"
+            # a blocked (or unreachable) pose stays so wherever the arm stands: no more plans
+            self.failed = _reason_text(res)
+            self.blocked = res.reason in ("target pose is blocked", "target pose is unreachable")
+            return _ending(why, self.failed)
         self.failed = None
         ref = PathReference(res.path, c.arm.velocity_limits, speed=s.speed, t0=float(t))
         if self.tracking is None:
@@ -279,6 +280,12 @@ class EscapeRun:
             ok[-1].reached = True
         res.escapes = list(self.escapes)
         return res
+
+
+def _ending(why: str, failed: str) -> str:
+    """The run's end reason: the stall, then why no escape was found (a target out of reach
+    is no local minimum an escape could leave: the stall alone, as without the escape)."""
+    return why if failed == "target pose is unreachable" else f"{why}; {failed}"
 
 
 def _reason_text(res: Any) -> str:
