@@ -37,6 +37,9 @@ __all__ = ["TrackingTask", "EscapeRun", "EscapeSettings", "escape_target", "MAX_
 
 #: How many escapes (plans) a run may start.
 MAX_ESCAPES = 3
+#: Inverse-kinematics seeds of a second try when every goal configuration collided (the
+#: first try's 32 seeds start near where the arm stalled; a clear one may lie farther).
+GOAL_SEEDS_BLOCKED = 128
 
 
 class EscapeSettings:
@@ -221,9 +224,11 @@ class EscapeRun:
             self.checker = PathChecker.from_controller(c)
         target, position_only = self.goal
         q = self.base.q.copy()
-        res = plan(self.checker, q, target=target, lock_setup=self.lock,
-                   seed=s.seed + len(self.escapes), time_budget=s.time_budget,
-                   max_nodes=s.max_nodes, position_only=position_only)
+        kw = dict(target=target, lock_setup=self.lock, seed=s.seed + len(self.escapes),
+                  time_budget=s.time_budget, max_nodes=s.max_nodes, position_only=position_only)
+        res = plan(self.checker, q, **kw)
+        if res.reason == "target pose is blocked":   # seeds near a stalled q: try far more
+            res = plan(self.checker, q, goal_seeds=GOAL_SEEDS_BLOCKED, **kw)
         rec = EscapeRecord(step=k, t=float(t), why=why, success=res.success,
                            reason=res.reason, plan_time=res.time, nodes=res.nodes,
                            length=res.length if res.success else float("nan"),
