@@ -15,6 +15,8 @@ from uaibot_davinci.control import (CollisionRows, Constraint, CouplingRows, Dis
                                     JointLimitRows, NoTask, PoseTask, PositionTask, PostureTask,
                                     QPController, SetupLockRows, Task, VelocityLimits)
 from uaibot_davinci.robots.distance_rows import SelfPairs, StaticObstacles
+from uaibot_davinci.control.escape import TrackingTask
+from uaibot_davinci.planning import PathReference
 
 H = 1e-6                     # the central difference's step (rad, m)
 
@@ -37,7 +39,17 @@ def scene():
 def _tasks(scene):
     arm = scene.arm
     return {PoseTask: PoseTask(scene.target), PositionTask: PositionTask(scene.target[:3, 3]),
-            PostureTask: PostureTask(arm.q0 + 0.1, joints=[0, 3, 5]), NoTask: NoTask()}
+            PostureTask: PostureTask(arm.q0 + 0.1, joints=[0, 3, 5]), NoTask: NoTask(),
+            TrackingTask: _tracking(scene)}
+
+
+def _tracking(scene):
+    """The escape's path tracking, at a time inside its path's first edge."""
+    q = scene.q_start
+    ref = PathReference(np.array([q, q + 0.2]), scene.arm.velocity_limits, speed=0.5)
+    task = TrackingTask(ref, scene.arm.n)
+    task.at(0.1, 0.03)
+    return task
 
 
 def _q(scene):

@@ -32,7 +32,7 @@ from ..validation import as_flag, as_gain
 from .._lazy import LazyModule
 from .constraints import Constraint, StepState, check_collision_families
 from .dispatch import CompiledFamilies
-from .escape import EscapeRun, escape_target
+from .escape import EscapeRun, can_escape
 from .guarantee import SLACK as GUARANTEE_SLACK
 from .guarantee import (GuaranteeReport, certify_path, enforce, enforce_measured,
                         measured_targets)
@@ -578,7 +578,7 @@ class QPController:
         limits = run_limits(dt, max_steps, stall_speed, stall_steps, progress_window,
                             progress_tol)
         self.reset(q)
-        if self.escape and escape_target(self.tasks) is not None:
+        if self.escape and can_escape(self):
             esc = EscapeRun(self, q)
             return esc.result(*run_loop(esc, limits, progress), limits)
         sim = ArmRun(self, q)

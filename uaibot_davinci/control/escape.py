@@ -28,13 +28,17 @@ from typing import Any
 import numpy as np
 
 from ..planning import PathChecker, PathReference, plan
-from .constraints import SetupLockRows
+from .constraints import (CollisionRows, CouplingRows, JointLimitRows, SetupLockRows,
+                          VelocityLimits)
 from .loop import ArmRun, RunLimits, StepOutcome
 from .results import EscapeRecord, RunResult
 from .tasks import PoseTask, PositionTask, Task, TaskStack
 
-__all__ = ["TrackingTask", "EscapeRun", "EscapeSettings", "escape_target", "MAX_ESCAPES"]
+__all__ = ["TrackingTask", "EscapeRun", "EscapeSettings", "escape_target", "can_escape",
+           "MAX_ESCAPES"]
 
+#: The row families a planned path honours (a run with any other family does not escape).
+PLANNED_ROWS = (CollisionRows, JointLimitRows, VelocityLimits, CouplingRows, SetupLockRows)
 #: How many escapes (plans) a run may start.
 MAX_ESCAPES = 3
 #: Inverse-kinematics seeds of a second try when every goal configuration collided (the
@@ -121,6 +125,16 @@ def escape_target(tasks: list[Task]) -> tuple[np.ndarray, bool] | None:
         T[:3, 3] = task.target
         return T, True
     return None
+
+
+def can_escape(ctrl: Any) -> bool:
+    """Whether a run of ``ctrl`` (a QPController) can escape: its first task is a fixed pose
+    or position (:func:`escape_target`), no obstacle moves (the planner plans among the
+    obstacles where they stand), and every row family is one the planner honours (collision
+    rows, joint and speed limits, couplings, the setup lock: a user's family might forbid
+    the motion a path needs, so a run with one stays reactive)."""
+    return (escape_target(list(ctrl.tasks)) is not None and not ctrl.distances.has_moving
+            and all(type(c) in PLANNED_ROWS for c in ctrl.constraints))
 
 
 class EscapeRun:
@@ -214,7 +228,7 @@ class EscapeRun:
                                         len(self.escapes) >= self.settings.max_escapes):
             return _ending(why, self.failed)
         if len(self.escapes) >= self.settings.max_escapes:
-            return f"{why}; {len(self.escapes)} escapes tried"
+            return why          # paths were found, none helped: the stall is the reason
         return self._plan(k, t, why)
 
     # -------------------------------------------------------------- the escape
