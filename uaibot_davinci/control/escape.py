@@ -30,12 +30,12 @@ import numpy as np
 from ..planning import PathChecker, PathReference, plan
 from .constraints import (CollisionRows, CouplingRows, JointLimitRows, SetupLockRows,
                           VelocityLimits)
-from .loop import ArmRun, RunLimits, StepOutcome
-from .results import EscapeRecord, RunResult
+from .loop import ArmRun, CartRun, RunLimits, StepOutcome
+from .results import EscapeRecord, MultiRunResult, RunResult
 from .tasks import PoseTask, PositionTask, Task, TaskStack
 
-__all__ = ["TrackingTask", "EscapeRun", "EscapeSettings", "escape_target", "can_escape",
-           "MAX_ESCAPES"]
+__all__ = ["TrackingTask", "EscapeRun", "CartEscapeRun", "EscapeSettings", "escape_target",
+           "can_escape", "cart_run", "MAX_ESCAPES"]
 
 #: The row families a planned path honours (a run with any other family does not escape).
 PLANNED_ROWS = (CollisionRows, JointLimitRows, VelocityLimits, CouplingRows, SetupLockRows)
@@ -174,17 +174,16 @@ class EscapeRun:
             return res, out
         c, q = self.ctrl, self.base.q
         res = c.step_from(q, dt, t)
-        r = np.concatenate([tk.value(c.arm, q) for tk in self.own_tasks]) \
-            if len(self.own_tasks) > 1 else self.own_tasks[0].value(c.arm, q)
+        r = self.own_value(q)
         self.base.record.add(k, q, res.qdot, r, res.min_dist, res.rows, res.violations)
         self.base.steps.add(res.n_rows, res.build_time, res.solve_time, res.check_time,
                             res.guarantee.alpha if res.guarantee is not None else 1.0,
                             res.softened, res.solver_status)
         done = self.own_stack.converged(r)
         if done:
-            self._finish(k, followed=False)
+            self.finish(k, followed=False)
         else:
-            self._follow(k, t)
+            self.follow(k, t, dt)
         # while escaping the run is tracking (no stall test): it ends only converged
         out = StepOutcome(res.found, res.solver_status, done, done,
                           c.distances.obstacles_moving, math.sqrt(float(r @ r)))
@@ -250,7 +249,7 @@ class EscapeRun:
                            else res.goals.best_clearance)
         self.escapes.append(rec)
         if not res.success:
-            self._restore()
+            self.restore()
             # a blocked (or unreachable) pose stays so wherever the arm stands: no more plans
             self.failed = _reason_text(res)
             self.blocked = res.reason in ("target pose is blocked", "target pose is unreachable")
@@ -264,27 +263,36 @@ class EscapeRun:
         self.tracking.at(t, self.last_dt)
         return None
 
-    def _follow(self, k: int, t: float) -> None:
-        """After step k at time t: hand back at the path's end, re-plan when lagging."""
+    def own_value(self, q: np.ndarray) -> np.ndarray:
+        """The arm's own tasks' stacked value at q (n,) (what the run records)."""
+        arm = self.ctrl.arm
+        if len(self.own_tasks) == 1:
+            return self.own_tasks[0].value(arm, q)
+        return np.concatenate([tk.value(arm, q) for tk in self.own_tasks])
+
+    def follow(self, k: int, t: float, dt: float) -> None:
+        """After step k (at time t, dt long): hand back at the path's end, re-plan when
+        lagging."""
         s, tr = self.settings, self.tracking
+        self.last_dt = dt
         err = float(np.max(np.abs(self.base.q - tr.q_ref)))
-        t_next = t + self.last_dt
+        t_next = t + dt
         if t_next >= tr.reference.times[-1]:
             end = float(np.max(np.abs(self.base.q - tr.reference.path[-1])))
             if end <= s.arrive or t_next >= tr.reference.times[-1] + 2.0:
-                self._finish(k, followed=end <= s.arrive)
+                self.finish(k, followed=end <= s.arrive)
         elif err > s.lag:
-            self._finish(k, followed=False)
+            self.finish(k, followed=False)
             if len(self.escapes) < s.max_escapes:
                 self._plan(k, t_next, "lagging")
 
-    def _finish(self, k: int, followed: bool) -> None:
+    def finish(self, k: int, followed: bool) -> None:
         rec = self.escapes[-1]
         rec.end_step = k
         rec.followed = followed
-        self._restore()
+        self.restore()
 
-    def _restore(self) -> None:
+    def restore(self) -> None:
         if self.tracking is not None:
             self.ctrl.swap_tasks(self.own_tasks)
             self.tracking = None
@@ -292,7 +300,7 @@ class EscapeRun:
     def result(self, status: str, reason: str, limits: RunLimits) -> RunResult:
         """The run's :class:`RunResult`, with its escapes (each says whether the goal was
         reached after it)."""
-        self._restore()
+        self.restore()
         res = self.base.record.result(status, reason, self.base.steps, limits.dt, self.base.q)
         ok = [e for e in self.escapes if e.success]
         if ok and status == "converged":
@@ -317,3 +325,114 @@ def _reason_text(res: Any) -> str:
     if res.reason == "no path within budget":
         return f"no path found within the budget ({res.nodes} nodes, {res.time:.2f} s)"
     return res.reason
+
+
+class CartEscapeRun:
+    """A cart's run with escapes (a :class:`~.loop.Simulation`): a :class:`~.loop.CartRun`
+    of ``ctrl`` (a MultiArmController) from ``qs``; on a stall the arm farthest from its
+    target among those that can escape plans among the walls, the chest and the other arms
+    where they stand (``PathChecker.from_controller`` with the arms before it added) and
+    follows its path; every arm goes on under the stacked QP with its arm-to-arm rows."""
+
+    def __init__(self, ctrl: Any, qs: list[np.ndarray],
+                 settings: EscapeSettings | None = None) -> None:
+        self.ctrl = ctrl
+        self.base = CartRun(ctrl, qs)
+        self.settings = settings or EscapeSettings()
+        cs = ctrl.controllers
+        self.arms = [EscapeRun(c, qs[i], self.settings) if can_escape(c) else None
+                     for i, c in enumerate(cs)]
+        self.active: int | None = None              # the arm escaping
+        self.fused: Any = None                      # the cart's fused build while off
+        self.last_r: list[np.ndarray] = []
+        self.last_dt = 0.0
+
+    def loop_step(self, k: int, t: float, dt: float) -> tuple[Any, StepOutcome]:
+        self.last_dt = dt
+        res, out = self.base.loop_step(k, t, dt)
+        self.last_r = list(res.r)
+        i = self.active
+        if i is None:
+            return res, out
+        run, q = self.arms[i], self.base.qs[i]
+        r = run.own_value(q)
+        self.base.arms[i].r[-1] = r                  # the arm's own task, not the tracking
+        self.last_r[i] = r
+        cs = self.ctrl.controllers
+        done = all(run.own_stack.converged(r) if j == i else c.converged(res.r[j])
+                   for j, c in enumerate(cs))
+        run.base.q = q
+        if done:
+            run.finish(k, followed=False)
+        else:
+            run.follow(k, t, dt)
+        if run.tracking is None:
+            self._escaping(None)
+        err = sum(math.sqrt(float(v @ v)) for v in self.last_r)
+        return res, StepOutcome(out.found, out.status, done, done, out.holding, err)
+
+    def advance(self, res: Any, dt: float) -> None:
+        self.base.advance(res, dt)
+
+    def speed(self, res: Any) -> float:
+        return self.base.speed(res)
+
+    def progress_line(self, k: int, res: Any) -> str:
+        return self.base.progress_line(k, res)
+
+    def stalled(self, k: int, t: float, why: str) -> str | None:
+        """As :meth:`EscapeRun.stalled`, for the arm farthest from its target of those that
+        can escape and have not converged."""
+        cs = self.ctrl.controllers
+        errs = [(math.sqrt(float(r @ r)), i) for i, r in enumerate(self.last_r)
+                if self.arms[i] is not None and not cs[i].converged(r)]
+        if not errs:
+            return why
+        i = max(errs)[1]
+        run = self.arms[i]
+        if run.checker is None:
+            arms = self.ctrl.arms
+            run.checker = PathChecker.from_controller(cs[i], more_arms=arms[:i])
+        qs = self.base.qs
+        run.checker.place_others([qs[j] for j in range(i + 1, len(qs))]
+                                 + [qs[j] for j in range(i)])
+        run.base.q = qs[i]
+        end = run.stalled(k, t, why)
+        if end is None:
+            self._escaping(i)
+        return end
+
+    def _escaping(self, i: int | None) -> None:
+        """Arm i escapes (None: none does). While one does, the cart's fused build (which
+        knows only pose tasks) is off: each arm's controller writes its own objective."""
+        c = self.ctrl
+        if i is not None and self.active is None:
+            self.fused = c.fused
+            c.fused = None
+        elif i is None and self.active is not None:
+            c.fused = self.fused
+        self.active = i
+
+    def result(self, status: str, reason: str, dt: float) -> MultiRunResult:
+        """The cart's :class:`MultiRunResult` (``dt``: the step, s), each arm's escapes in
+        its run."""
+        for a in self.arms:
+            if a is not None:
+                a.restore()
+        self._escaping(None)
+        res = self.base.result(status, reason, dt)
+        for i, a in enumerate(self.arms):
+            if a is not None:
+                ok = [e for e in a.escapes if e.success]
+                if ok and status == "converged":
+                    ok[-1].reached = True
+                res.runs[i].escapes = list(a.escapes)
+        return res
+
+
+def cart_run(ctrl: Any, qs: list[np.ndarray]) -> Any:
+    """The simulation of a cart's run: with escapes when its controllers have them on
+    (``escape=True``, the default), else the plain :class:`~.loop.CartRun`."""
+    if ctrl.controllers[0].escape and any(can_escape(c) for c in ctrl.controllers):
+        return CartEscapeRun(ctrl, qs)
+    return CartRun(ctrl, qs)

@@ -45,7 +45,8 @@ from ..validation import as_gain
 from .cart_objective import CartObjective
 from .controller import QPController
 from .guarantee import BISECTIONS, PATH_SLACK, SLACK, added_row_bounds, march, short_index
-from .loop import CartRun, run_limits, run_loop
+from .escape import cart_run
+from .loop import run_limits, run_loop
 from .qp import QPSolution, solve_qp
 from .results import MultiRunResult, MultiStepResult, QPProblem
 from .soften import VIOLATION_TOL, solve_softened
@@ -559,7 +560,7 @@ class MultiArmController:
         limits = run_limits(dt, max_steps, stall_speed, stall_steps, progress_window,
                             progress_tol)
         self._reset(qs)
-        sim = CartRun(self, qs)
+        sim = cart_run(self, qs)                       # with escapes (control.escape)
         status, reason = run_loop(sim, limits, progress)
         return sim.result(status, reason, limits.dt)
 

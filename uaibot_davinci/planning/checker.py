@@ -132,11 +132,14 @@ class PathChecker:
 
     @classmethod
     def from_controller(cls, ctrl: Any, margin: float = 0.002, mu: float = 0.25,
-                        mu_auto: float = 0.25, min_piece: float = 1e-4) -> "PathChecker":
+                        mu_auto: float = 0.25, min_piece: float = 1e-4,
+                        more_arms: Sequence[Any] = ()) -> "PathChecker":
         """The checker of what ``ctrl`` (a QPController) keeps apart: every family it writes
         collision rows for, at that row's d_safe, pruned at the planner's ``mu`` /
         ``mu_auto`` (walls and chest / self and other arms), the other arms at its
-        ``q_others``."""
+        ``q_others``; and ``more_arms``, arms the controller leaves to others' rows (a cart's
+        arms before it), at the d_safe of its arm rows, without the pairs its cart leaves out
+        (``place_others`` then takes its other arms first, these after)."""
         from ..control.constraints import CollisionRows
 
         rows = {c.name: c for c in ctrl.constraints if isinstance(c, CollisionRows)}
@@ -152,6 +155,10 @@ class PathChecker:
                 f = OtherArm(f.other, mu_auto, name=f.name, exclude=f.exclude)
             fams.append(f)
             dsafes.append(rows[f.name].d_safe)
+        arm_rows = [rows[f.name].d_safe for f in fams if type(f) is OtherArm]
+        for f in other_arm_families(ctrl.arm, list(more_arms), mu_auto):
+            fams.append(f)
+            dsafes.append(min(arm_rows, default=ctrl.d_safe))
         d_safe = min(dsafes, default=ctrl.d_safe)
         return cls(ctrl.arm, q_others=ctrl.q_others, d_safe=d_safe, margin=margin,
                    min_piece=min_piece, families=fams, d_safes=dsafes, tol=ctrl.distances.tol,
