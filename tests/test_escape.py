@@ -123,3 +123,31 @@ def test_tracking_task_follows_the_reference():
     fd = (ref.at(t + h)[0] - ref.at(t - h)[0]) / (2 * h)
     assert np.allclose(-tk.feedforward(), fd, atol=1e-6)
     assert not tk.converged(r)
+
+
+def test_four_arms_a_stuck_arm_plans_with_the_others_where_they_are():
+    """Four arms, a plate across arm 0's way to its target: the cart stalls, arm 0 (the
+    farthest from its target) plans among the walls, the chest and the other three arms
+    where they stand; its goal configurations all collide (the target lies among the other
+    arms), so the run ends local_minimum saying the target pose is blocked, on the same
+    trajectory as escape=False (a failed plan moves nothing), arm 0's escape in its run."""
+    sc = ud.scenes.four_arms()
+    arms = sc.davinci.arms
+    pa, pt = arms[0].fkm(sc.q_start[0])[:3, 3], sc.targets[0][:3, 3]
+    z = (pt - pa) / np.linalg.norm(pt - pa)
+    x = np.cross(z, [0.0, 0.0, 1.0])
+    x /= np.linalg.norm(x)
+    H = np.eye(4)
+    H[:3, 0], H[:3, 1], H[:3, 2], H[:3, 3] = x, np.cross(z, x), z, 0.5 * (pa + pt)
+    walls = list(sc.obstacles) + [ud.Box(H, 0.15, 0.15, 0.01)]
+    runs = [ud.MultiArmController(arms, sc.targets, obstacles=walls, chest=sc.chest,
+                                  arm_pairs_excluded=sc.davinci.arm_pairs_excluded,
+                                  escape=esc).run(sc.q_start) for esc in (False, True)]
+    bare, res = runs
+    assert bare.status == res.status == "local_minimum"
+    assert "the target pose is blocked" in res.end_reason
+    assert np.array_equal(bare.runs[0].q, res.runs[0].q)
+    e = res.runs[0].escapes
+    assert len(e) == 1 and not e[0].success and e[0].step == res.steps - 1
+    assert all(r.escapes == [] for r in res.runs[1:]) and all(r.escapes == [] for r in bare.runs)
+    assert res.summary()["arms"][0]["escapes"][0]["reason"] == "target pose is blocked"
