@@ -151,3 +151,4 @@ def test_four_arms_a_stuck_arm_plans_with_the_others_where_they_are():
     assert len(e) == 1 and not e[0].success and e[0].step == res.steps - 1
     assert all(r.escapes == [] for r in res.runs[1:]) and all(r.escapes == [] for r in bare.runs)
     assert res.summary()["arms"][0]["escapes"][0]["reason"] == "target pose is blocked"
+    assert "escape at step" in repr(res) and "escape at step" not in repr(bare)

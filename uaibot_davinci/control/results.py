@@ -393,6 +393,7 @@ class MultiRunResult:
             lines.append(f"  runs[{k}] {run.arm.name}: "
                          + ("no task" if err is None else f"final position error {err:.3g} m")
                          + (f"; closest {fams}" if fams else ""))
+            lines += [f"    {e.line()}" for e in run.escapes]
         return "\n".join(lines)
 
 
