@@ -127,7 +127,8 @@ class EscapeRecord:
         """One line of text."""
         head = f"escape at step {self.step} (t {self.t:.3g} s, {self.why}): "
         if not self.success:
-            return head + f"failed, {self.reason}; {self.nodes} nodes, {1e3 * self.plan_time:.1f} ms"
+            return (head + f"failed, {self.reason}; {self.nodes} nodes, "
+                    f"{1e3 * self.plan_time:.1f} ms")
         return (head + f"{len(self.path)} waypoints, length {self.length:.3g}, {self.nodes} "
                 f"nodes, {1e3 * self.plan_time:.1f} ms; "
                 + ("goal reached" if self.reached else
