@@ -365,6 +365,7 @@ class CartEscapeRun:
         if done:
             run.finish(k, followed=False)
         else:
+            self._place_others(i)                    # (a re-plan sees them where they are)
             run.follow(k, t, dt)
         if run.tracking is None:
             self._escaping(None)
@@ -393,14 +394,19 @@ class CartEscapeRun:
         if run.checker is None:
             arms = self.ctrl.arms
             run.checker = PathChecker.from_controller(cs[i], more_arms=arms[:i])
-        qs = self.base.qs
-        run.checker.place_others([qs[j] for j in range(i + 1, len(qs))]
-                                 + [qs[j] for j in range(i)])
-        run.base.q = qs[i]
+        self._place_others(i)
+        run.base.q = self.base.qs[i]
         end = run.stalled(k, t, why)
         if end is None:
             self._escaping(i)
         return end
+
+    def _place_others(self, i: int) -> None:
+        """Arm i's checker holds the other arms where they are (its later arms, then the
+        earlier ones: ``PathChecker.from_controller(more_arms=...)``)."""
+        qs = self.base.qs
+        self.arms[i].checker.place_others([qs[j] for j in range(i + 1, len(qs))]
+                                          + [qs[j] for j in range(i)])
 
     def _escaping(self, i: int | None) -> None:
         """Arm i escapes (None: none does). While one does, the cart's fused build (which
