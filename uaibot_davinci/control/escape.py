@@ -158,6 +158,9 @@ class EscapeRun:
         self.failed: str | None = None            # the last plan's failure in words
         self.blocked = False                      # ... and it was a blocked target pose
         self._k = 0
+        self._w = 1 << 30                         # the early test's window, steps (step 0)
+        self._early = self.settings.early
+        self.speed = self.base.speed              # ||qdot|| of a step (ArmRun's)
 
     @property
     def q(self) -> np.ndarray:
@@ -166,12 +169,21 @@ class EscapeRun:
 
     # -------------------------------------------------------------- the Simulation
     def loop_step(self, k: int, t: float, dt: float) -> tuple[Any, StepOutcome]:
+        if self.tracking is None:                 # (the common step: kept lean)
+            res, out = self.base.loop_step(k, t, dt)
+            b = self._best
+            if out.target_done and not out.holding:
+                err = out.error
+                b.append(err if not b or err < b[-1] else b[-1])
+            elif b:
+                b.clear()
+            self._k = k
+            if k == 0:
+                self.last_dt = dt
+                self._w = max(1, int(round(self.settings.window / dt)))
+            return res, out
         self.last_dt = dt
         self._k = k
-        if self.tracking is None:
-            res, out = self.base.loop_step(k, t, dt)
-            self._watch(out)
-            return res, out
         c, q = self.ctrl, self.base.q
         res = c.step_from(q, dt, t)
         r = self.own_value(q)
@@ -191,26 +203,12 @@ class EscapeRun:
 
     def advance(self, res: Any, dt: float) -> None:
         self.base.advance(res, dt)
-        if self._best and self._predicted(dt):
-            self._best.clear()
+        b, w = self._best, self._w
+        # the stall predicted (EscapeSettings.early), when an escape may still start
+        if len(b) > w and b[-1 - w] - b[-1] < self._early * b[-1 - w] \
+                and len(self.escapes) < self.settings.max_escapes and not self.blocked:
+            b.clear()
             self._plan(self._k, (self._k + 1) * dt, "slow progress")
-
-    def _watch(self, out: StepOutcome) -> None:
-        """The early stall test's history (a fixed target only)."""
-        if not out.target_done or out.holding or self.goal is None:
-            self._best.clear()
-            return
-        b = self._best
-        b.append(min(out.error, b[-1]) if b else out.error)
-
-    def _predicted(self, dt: float) -> bool:
-        """The run is stalling (see EscapeSettings.early), and an escape may still start."""
-        b, w = self._best, max(1, int(round(self.settings.window / dt)))
-        return (len(b) > w and b[-1 - w] - b[-1] < self.settings.early * b[-1 - w]
-                and len(self.escapes) < self.settings.max_escapes and not self.blocked)
-
-    def speed(self, res: Any) -> float:
-        return self.base.speed(res)
 
     def progress_line(self, k: int, res: Any) -> str:
         line = self.base.progress_line(k, res) if self.tracking is None else \
