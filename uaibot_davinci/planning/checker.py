@@ -140,9 +140,9 @@ class PathChecker:
         ``q_others``; and ``more_arms``, arms the controller leaves to others' rows (a cart's
         arms before it), at the d_safe of its arm rows, without the pairs its cart leaves out
         (``place_others`` then takes its other arms first, these after)."""
-        from ..control.constraints import CollisionRows
-
-        rows = {c.name: c for c in ctrl.constraints if isinstance(c, CollisionRows)}
+        # a collision family declares it (Constraint.compiled): read so, the planner needs no
+        # import of the control package (which imports the planner)
+        rows = {c.name: c for c in ctrl.constraints if getattr(c, "compiled", None) == "collision"}
         fams, dsafes = [], []
         for f in ctrl.distances.families:
             if f.name not in rows:
