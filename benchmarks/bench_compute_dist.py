@@ -10,7 +10,7 @@ with every configuration's DistanceRows built (``[batch[b] for b in range(len(ba
 what a caller that wants B separate results pays). Medians of ``--repeat`` runs, the three
 alternated so that the machine's noise falls on all of them alike; the ratios are loop /
 batch. The batch's rows equal the loop's bit for bit (checked here, and in
-tests/test_engine.py).
+tests/robots/test_distance_engine.py).
 
 Usage: python benchmarks/bench_compute_dist.py [--repeat 7] [--configs 1000]
 """

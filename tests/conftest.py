@@ -9,11 +9,21 @@ Tests that need them are skipped, saying so, when they are missing (in CI they f
 
 import json
 import os
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
-from _requirements import missing
+
+# Tests live by module (collision/, robots/, control/, planning/, render/, analysis/; the
+# package as a whole here). The helpers beside this file (_references, _geometry, ...) and the
+# few functions one test module lends another (the browser runner, the chain's finite
+# differences) are imported by name: every test folder is on the path, as this one is.
+for _folder in sorted(Path(__file__).resolve().parent.iterdir()):
+    if _folder.is_dir() and not _folder.name.startswith(("_", ".")):
+        sys.path.insert(0, str(_folder))
+
+from _requirements import missing  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ["UAIBOT_DAVINCI_SHARED"]) if os.environ.get("UAIBOT_DAVINCI_SHARED") \

@@ -6,7 +6,7 @@ form H = 2 sum_i w_i J_i^T J_i + damping I, f = 2 sum_i w_i K_i J_i^T r_i (a mov
 feedforward added to r_i as r_t / K_i), and every constraint family's own rows (3.18)
 stacked in order: inequalities G qdot <= h, equalities A qdot = b. The controller writes the
 same problem with compiled kernels (its joint and speed limits and setup lock as simple
-bounds, its collision rows from the distance kernel); ``tests/test_reference.py`` checks
+bounds, its collision rows from the distance kernel); ``tests/control/test_reference_assembly.py`` checks
 them equal family by family.
 """
 

@@ -5,7 +5,7 @@ configuration (the same rigid body, a relative pose fixed by the model, or a mot
 distance does not see, such as a cylinder turning about its own axis), or it is a shared part
 that touches or overlaps by design and can never come closer than that (the columns of two
 neighbouring arms, which only slide past each other along parallel vertical axes). Anything
-else gets a row. ``tests/test_exclusions.py`` checks every exclusion of the model data
+else gets a row. ``tests/robots/test_exclusions.py`` checks every exclusion of the model data
 against random configurations over the whole joint range; ``docs/method.md`` lists them.
 
 Two kinds of lists:

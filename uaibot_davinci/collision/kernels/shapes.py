@@ -38,10 +38,10 @@ distance of a point and its exact world AABB half extents. The dispatchers ``pro
 #      (the page's scale and its three.js geometry).
 #   8. interop.py: the conversion to and from UAIBot's objects (a type UAIBot lacks:
 #      refuse it, or approximate it, with a message).
-#   9. tests: tests/test_collision_registry.py runs over every registered type by itself;
+#   9. tests: tests/collision/test_primitive_registry.py runs over every registered type by itself;
 #      accuracy tests of its formulas against an independent truth (a closed-form
 #      projection, brute-force or SOCP distances, witnesses on the surfaces, depth never
-#      optimistic, AABB holds it: tests/test_capsule.py for the capsule).
+#      optimistic, AABB holds it: tests/collision/test_capsule.py for the capsule).
 
 from __future__ import annotations
 

@@ -126,7 +126,7 @@ def test_self_pairs_and_exclusions(scene):
 
 def test_chest_rows_leave_out_the_models_exclusions(scene):
     """Arm 1 leaves out only its column box against the tower (chest primitive 4): a pair
-    whose distance cannot change (tests/test_exclusions.py); every other pair has a row,
+    whose distance cannot change (tests/robots/test_exclusions.py); every other pair has a row,
     the column's other primitive and link 1's primitive 2 against the tower among them."""
     arm = scene.arm
     assert arm.chest_excluded == ((0, 0, 4),)

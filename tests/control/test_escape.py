@@ -17,7 +17,7 @@ import pytest
 import uaibot_davinci as ud
 from test_planning import TruePairs
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 from bench_escape import hard_scene  # noqa: E402
 
 D_SAFE = 0.01
