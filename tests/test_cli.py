@@ -51,6 +51,9 @@ def test_thesis_command_writes_both_runs(tmp_path, capsys):
     free = strict_json((root / "no_collision_rows" / "summary.json").read_text())
     # the printed distance is the summary's, rounded to 0.1 mm
     assert f"closest wall {all_rows['min_dist_external_m']:.4f} m" in lines[0]
+    # wall-clock time against simulated time, and what the error figure is
+    assert f"s wall for {all_rows['time_s']:.2f} s simulated" in lines[0]
+    assert f"final position error {all_rows['final_position_error_m']:.2e} m (norm)" in lines[0]
     assert re.search(r"closest wall -0\.\d{4} m", lines[1])      # inside a wall: its depth
     assert all_rows["status"] == free["status"] == "converged"
     assert all_rows["min_dist_external_m"] >= 0.009            # d_safe kept (within 1 mm)
@@ -78,6 +81,20 @@ def test_one_step_and_no_html(tmp_path, capsys):
     assert s["status"] == "max_steps" and s["steps"] == 1 and s["time_s"] == 0.001
     assert sorted(p.name for p in (tmp_path / "all_rows").iterdir()) == ["summary.json"]
     assert "max_steps after 1 steps" in out and "step    0" not in err
+
+
+def test_four_arms_command_says_each_arms_error_and_its_times(tmp_path, capsys):
+    assert main(["four-arms", "--out", str(tmp_path), "--max-steps", "3", "--no-html"]) == 0
+    out, _ = capsys.readouterr()
+    line = out.strip().splitlines()[0]
+    summary = strict_json((tmp_path / "arm_rows" / "summary.json").read_text())
+    assert line.startswith(f"[arm_rows] {summary['status']} after 3 steps")
+    assert "s wall for 0.09 s simulated" in line
+    errors = [a["final_position_error_m"] for a in summary["arms"]]
+    expected = ", ".join(f"arm {k} " + ("no task" if e is None else f"{e:.2e} m")
+                         for k, e in enumerate(errors))
+    assert f"final position errors {expected}; " in line
+    assert "no task" in line                 # the fourth arm only avoids
 
 
 def test_json_ready_rounds_and_never_writes_nan():

@@ -160,12 +160,27 @@ def _error(v: Any) -> str:
 def _result_line(name: str, s: dict[str, Any], wall: float, written: list[Path]) -> str:
     rows = s.get("rows") or {}
     rows_txt = (f"{rows['min']:.0f}/{rows['mean']:.0f}/{rows['max']:.0f}" if rows else "-")
-    return (f"[{name}] {s['status']} after {s['steps']} steps ({wall:.2f} s); "
-            f"final position error {_error(s.get('final_position_error_m'))}; "
+    return (f"[{name}] {s['status']} after {s['steps']} steps ({_times(wall, s)}); "
+            f"final position error {_error(s.get('final_position_error_m'))} (norm); "
             f"closest wall {_metres(s['min_dist_external_m'])}; "
             f"closest self {_metres(s['min_dist_self_m'])}; "
             f"rows min/mean/max {rows_txt}; {_escapes(s.get('escapes') or [])}"
             f"wrote {', '.join(str(w) for w in written)}")
+
+
+def _times(wall: float, s: dict[str, Any]) -> str:
+    """The run's wall-clock time against the time it simulates (steps x dt)."""
+    sim = s.get("time_s")
+    return f"{wall:.2f} s wall" + (f" for {sim:.2f} s simulated" if sim is not None else "")
+
+
+def _arm_errors(summary: dict[str, Any]) -> str:
+    """Each arm's final position error (norm), 'no task' for an arm that only avoids."""
+    parts = []
+    for k, a in enumerate(summary.get("arms") or []):
+        e = a.get("final_position_error_m")
+        parts.append(f"arm {k} " + ("no task" if e is None else _error(e)))
+    return "final position errors " + ", ".join(parts) + "; " if parts else ""
 
 
 def _escapes(escapes: list[dict[str, Any]]) -> str:
@@ -272,7 +287,9 @@ def _four_arms(args: argparse.Namespace) -> int:
                          meshes=args.meshes)
         pairs = summary["min_dist_arms_m"]
         closest = min((v for v in pairs.values() if v is not None), default=None)
-        print(f"[{name}] {summary['status']} after {summary['steps']} steps ({wall:.2f} s); "
+        sim = (summary.get("arms") or [{}])[0].get("time_s")
+        print(f"[{name}] {summary['status']} after {summary['steps']} steps "
+              f"({_times(wall, {'time_s': sim})}); {_arm_errors(summary)}"
               f"closest pair of arms {_metres(closest)}; wrote "
               f"{', '.join(str(w) for w in written)}", flush=True)
     _report_compiling()
