@@ -166,3 +166,26 @@ def test_a_run_of_zero_steps_renders_and_summarises(scene, tmp_path):
     ud.save_figures(res.figures(), tmp_path / "zero_plots.html")
     text = json.dumps(json_ready(res.summary()), allow_nan=False)   # the command's JSON
     assert json.loads(text)["steps"] == 0
+def test_a_start_in_degrees_is_refused_at_once_naming_the_joint_and_the_units():
+    """A start far outside the joint limits (degrees given for radians) is a ValueError that
+    says which joint, by how much and that angles are in radians; a start a little outside
+    its limits is still accepted (the joint-limit rows bring it back in)."""
+    scene = ud.scenes.thesis()
+    ctrl = ud.QPController(scene.arm, target=scene.target, obstacles=scene.walls)
+    q_deg = np.rad2deg(scene.q_start)
+    lo, hi = scene.arm.joint_limits.T
+    bad = int(np.flatnonzero(np.maximum(lo - q_deg, q_deg - hi) > hi - lo)[0])
+    with pytest.raises(ValueError, match=rf"q0\[{bad}\] = .* outside joint {bad}'s limits.*radians"):
+        ctrl.run(q_deg)
+    near = scene.q_start.copy()
+    i = int(np.flatnonzero(scene.arm.revolute)[-1])
+    near[i] = hi[i] + 0.01
+    assert ctrl.run(near, max_steps=2).steps == 2
+    four = ud.scenes.four_arms()
+    multi = ud.MultiArmController(four.davinci.arms, four.targets, obstacles=four.obstacles,
+                                  chest=four.chest)
+    qs = [q.copy() for q in four.q_start]
+    j = int(np.flatnonzero(four.davinci.arms[0].revolute)[0])
+    qs[0][j] += 166.0                            # a joint 166 rad off, as a typo gives
+    with pytest.raises(ValueError, match=rf"q0\[0\]\[{j}\] = .*radians"):
+        multi.run(qs)

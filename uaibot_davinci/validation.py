@@ -204,3 +204,21 @@ def as_size(value: Any, name: str) -> float:
         raise ValueError(f"{name} must lie in [{MIN_SIZE:g}, {MAX_SIZE:g}] m (sizes float64 "
                          f"distances cannot handle are refused), got {value!r}")
     return v
+
+
+def as_start(q: np.ndarray, limits: np.ndarray, revolute: np.ndarray, name: str = "q0"
+             ) -> np.ndarray:
+    """``q`` (n,), a run's start, refused where a joint is farther outside its ``limits``
+    (n, 2) than the width of its own range: the joint-limit rows bring a start a little
+    outside back in, but that far out it is a unit mistake (degrees for radians) or a wrong
+    joint order, and the run would only fail later. The ValueError names the joint, the
+    value, the distance to the range and the units (``revolute`` (n,) bool)."""
+    lo, hi = limits[:, 0], limits[:, 1]
+    out = np.maximum(lo - q, q - hi)
+    for i in np.flatnonzero(out > (hi - lo)).tolist():
+        unit = "rad" if revolute[i] else "m"
+        raise ValueError(
+            f"{name}[{i}] = {q[i]:.4g} {unit} is {out[i]:.4g} {unit} outside joint {i}'s "
+            f"limits [{lo[i]:.4g}, {hi[i]:.4g}] {unit}: angles are in radians "
+            "(np.deg2rad converts degrees), lengths in metres")
+    return q

@@ -9,12 +9,11 @@ progress (``"local_minimum"``), when a solve fails (``"solver_failed"``) or afte
 (``control.guarantee``); an infeasible step is solved with its collision rows softened
 (``control.soften``), and says which rows it violates.
 
-The controller is composed, as in mink: ``QPController(arm, tasks=[...],
-constraints=[...])``; the thesis's keywords (``target=``, ``obstacles=``, ``chest=``,
-``d_safe=``, ...) build that list (``control.thesis``). The pieces it is made of, each in
-its own module: the results (``control.results``), the solver arrays
-(``control.workspace``), the compiled path's families (``control.dispatch``), softening and
-blame (``control.soften``) and the loop (``control.loop``).
+Composed, as in mink: ``QPController(arm, tasks=[...], constraints=[...])``; the thesis's
+keywords (``target=``, ``obstacles=``, ``chest=``, ``d_safe=``, ...) build that list
+(``control.thesis``). Its pieces, each in its own module: results (``control.results``),
+solver arrays (``control.workspace``), the compiled path's families (``control.dispatch``),
+softening and blame (``control.soften``), the loop (``control.loop``).
 """
 
 from __future__ import annotations
@@ -28,7 +27,7 @@ from ..compile_clock import step_clock
 
 from ..robots.distance_rows import DistanceEngine
 from ..robots.manipulator import Manipulator
-from ..validation import as_flag, as_gain
+from ..validation import as_flag, as_gain, as_start
 from .._lazy import LazyModule
 from .constraints import Constraint, StepState, check_collision_families
 from .dispatch import CompiledFamilies
@@ -154,9 +153,8 @@ class QPController:
         self._set_tasks(list(tasks))
 
     def _set_constraints(self, setup: ControllerSetup) -> None:
-        """The distance engine over the setup's pair families, the constraint families (checked:
-        distinct names, known collision families, mu > d_safe), the compiled path's tables
-        and the solver arrays."""
+        """The distance engine over the setup's families, the constraint families (checked:
+        distinct names, known collision families, mu > d_safe), tables and solver arrays."""
         self.d_safe = setup.d_safe
         self.distances = DistanceEngine(self.arm, setup.families, setup.tol, setup.max_iter)
         rows = setup.constraints
@@ -187,8 +185,7 @@ class QPController:
         return bool(self.fast.collision)
 
     def __repr__(self) -> str:
-        """A few lines: arm, task, solver and gains, then each row family with its gains
-        (and the families only measured, without rows)."""
+        """A few lines: arm, task, solver, gains, each row family and its gains."""
         fams = {f.name: f for f in self.distances.families}
         lines = [f"QPController({self.arm.name!r}, task {type(self.task).__name__}, solver "
                  f"{self.solver!r}, K {self.K:g}, damping {self.damping:g}, guarantee "
@@ -227,6 +224,11 @@ class QPController:
         if q.ndim != 1:
             raise ValueError(f"{name} must have shape ({self.arm.n},), got shape {q.shape}")
         return q
+
+    def check_start(self, q: Any, name: str = "q0") -> np.ndarray:
+        """:meth:`check_configuration` for a run's start (refused as ``as_start`` says)."""
+        arm = self.arm
+        return as_start(self.check_configuration(q, name), arm.joint_limits, arm.revolute, name)
 
     def step(self, q: Any, dt: float = 0.03, t: float = 0.0) -> StepResult:
         """One control step at configuration q (n,), for a step of ``dt`` s (what the
@@ -574,7 +576,7 @@ class QPController:
             dt: time step, s (thesis 0.03).
             progress: True prints a progress line to stderr; a callable gets (step, result).
         """
-        q = self.check_configuration(q0, "q0").astype(np.float64).copy()
+        q = self.check_start(q0, "q0").astype(np.float64).copy()
         limits = run_limits(dt, max_steps, stall_speed, stall_steps, progress_window,
                             progress_tol)
         self.reset(q)

@@ -555,7 +555,7 @@ class MultiArmController:
         q0 = list(q0)
         if len(q0) != len(self.arms):
             raise ValueError(f"q0 must hold one configuration per arm ({len(self.arms)})")
-        qs = [c.check_configuration(q, f"q0[{k}]").astype(np.float64).copy()
+        qs = [c.check_start(q, f"q0[{k}]").astype(np.float64).copy()
               for k, (c, q) in enumerate(zip(self.controllers, q0))]
         limits = run_limits(dt, max_steps, stall_speed, stall_steps, progress_window,
                             progress_tol)
