@@ -232,3 +232,16 @@ def test_uaibots_default_red_is_not_carried_over():
     chosen = interop.from_uaibot(ub.Box(htm=np.eye(4), width=0.1, depth=0.1, height=0.1,
                                         color="blue"))
     assert chosen.color == "blue"
+
+
+def test_distance_takes_uaibot_primitives_as_the_controllers_do():
+    """ud.distance converts UAIBot's primitives at its edge (as QPController, compute_dist and
+    Simulation do): the same distance and witnesses as our own copies of them."""
+    box, cyl, ball = uaibot_objects()
+    for a, b in ((box, cyl), (cyl, ball), (ball, box)):
+        theirs = ud.distance(a, b)
+        ours = ud.distance(interop.from_uaibot(a), interop.from_uaibot(b))
+        assert theirs.distance == ours.distance
+        np.testing.assert_array_equal(theirs.point_a, ours.point_a)
+    with pytest.raises(TypeError, match="prim_b"):
+        ud.distance(interop.from_uaibot(box), ub.Frame(htm=np.matrix(np.eye(4))))

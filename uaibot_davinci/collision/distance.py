@@ -56,6 +56,7 @@ from .._lazy import LazyModule
 from ._checks import check_arrays, check_points
 from .options import DEFAULT_MAX_ITER, DEFAULT_TOL, check_options
 from .primitives import KINDS_TEXT, Primitive, PrimitiveArrays
+from .uaibot_objects import accept_uaibot
 
 __all__ = ["PairDistances", "DistanceResult", "distance_pairs", "distance"]
 
@@ -183,6 +184,7 @@ def distance(prim_a: Any, prim_b: Any, tol: float = DEFAULT_TOL,
     Returns:
         :class:`DistanceResult`; ``normal`` points from ``point_b`` to ``point_a``.
     """
+    prim_a, prim_b = accept_uaibot(prim_a, "prim_a"), accept_uaibot(prim_b, "prim_b")
     if not isinstance(prim_a, Primitive):
         raise TypeError(f"prim_a must be a Primitive ({KINDS_TEXT}), got {type(prim_a).__name__}")
     if not isinstance(prim_b, Primitive):

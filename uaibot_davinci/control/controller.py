@@ -65,11 +65,11 @@ class QPController:
 
     Args:
         arm: the arm to drive.
-        tasks: the tasks (:class:`Task`), or pass ``target=`` / ``task=``.
-        constraints: the row families (:class:`Constraint`): these rows and no others (the
-            keyword families are then only measured, reported in results).
-        target: (4, 4) target pose (a :class:`PoseTask`), or pass ``task=``.
-        obstacles: static obstacles (walls): primitives, a RigidBody, or None.
+        tasks: the tasks (:class:`Task`, e.g. PoseTask, PositionTask, PostureTask), or ``target=``.
+        constraints: the row families (:class:`Constraint`), these rows and no others.
+        target: the target pose (a :class:`PoseTask`): (4, 4); (T, 4, 4), a pose per step, or
+            a callable t -> (4, 4): a moving target, tracked with feedforward. Or ``task=``.
+        obstacles: primitives, a RigidBody, :class:`MovingObstacle` (a pose over time), a list.
         chest: the cart's chest (RigidBody), or None.
         other_arms: arms to avoid (held at ``q_others`` or their q0).
         solver_options: options handed to the solver on every solve.
@@ -97,9 +97,9 @@ class QPController:
         arm_pairs_excluded: the pairs between this arm and the other arms left without
             rows. None (default): the cart's own (``DaVinci.arm_pairs_excluded``, the columns
             of neighbouring arms, which touch by design) for the other arms of this arm's
-            cart, none otherwise; or a sequence of (link, primitive or None, other link,
-            primitive or None) for every other arm and/or (arm, link, primitive, other arm,
-            other link, primitive) with cart indices (``robots.exclusions``); ``()``: none.
+            cart, none otherwise; or (link, primitive or None, other link, primitive or None)
+            for every other arm and/or (arm, link, primitive, other arm, other link,
+            primitive) with cart indices (``robots.exclusions``); ``()``: none.
         escape: on a stall, plan a certified path and follow it (``control.escape``);
             False: the thesis's purely reactive controller.
     """
