@@ -22,6 +22,8 @@ from typing import Any, Protocol, Sequence, runtime_checkable
 
 import numpy as np
 
+from ..pose_errors import pose_error_series, pose_errors
+
 __all__ = ["ArmRun", "MultiRun", "pose_errors", "pose_error_series", "task_error"]
 
 
@@ -40,36 +42,6 @@ class MultiRun(Protocol):
     """Several arms' runs (``runs``), as the viewer reads them."""
 
     runs: Sequence[Any]
-
-
-def pose_errors(task_errors: dict) -> tuple[Any, Any]:
-    """The first pose-like task's errors among ``task_errors`` (``"<task>:<error>"`` -> a
-    value or a (T,) array): its ``position_m``, and its ``x/y/z_axis_deg`` stacked on the
-    last axis ((3,) or (T, 3)); None for what no task reports."""
-    pos = next((v for k, v in task_errors.items() if k.endswith(":position_m")), None)
-    task = next((k.split(":")[0] for k in task_errors if k.endswith(":x_axis_deg")), None)
-    axes = None if task is None else np.stack(
-        [np.asarray(task_errors[f"{task}:{a}_axis_deg"], dtype=float) for a in "xyz"], axis=-1)
-    return pos, axes
-
-
-def pose_error_series(res: Any) -> tuple[np.ndarray | None, np.ndarray | None]:
-    """(T,) position error (m) and largest axis angle (deg) of a run's first pose-like task:
-    from its recorded ``task_errors`` (:func:`pose_errors`), or, for a result without them,
-    from its r laid out as the thesis's pose task (3.1: position rows, then 1 - cos of the
-    three axis angles); None for what the run has not."""
-    errs = getattr(res, "task_errors", None) or {}
-    if errs:
-        pos, axes = pose_errors(errs)
-        return (None if pos is None else np.asarray(pos, dtype=float)), \
-            (None if axes is None else axes.max(axis=-1))
-    r = getattr(res, "r", None)
-    r = None if r is None else np.asarray(r, dtype=float)
-    if r is None or r.ndim != 2 or r.shape[1] < 3:
-        return None, None
-    ang = np.degrees(np.arccos(np.clip(1.0 - r[:, 3:6], -1.0, 1.0))).max(axis=1) \
-        if r.shape[1] >= 6 else None
-    return np.linalg.norm(r[:, :3], axis=1), ang
 
 
 def task_error(res: Any, steps: int) -> tuple[np.ndarray, bool]:
