@@ -104,18 +104,26 @@ def enforce(engine: Any, q: np.ndarray, dt: float, x: np.ndarray, step_dist: Any
             break
         x = sol.x
     # still short: keep the largest safe fraction of the step
-    lo, hi = 0.0, 1.0
-    for _ in range(BISECTIONS):
-        mid = 0.5 * (lo + hi)
-        if engine.compute_q(q + mid * dt * x, qp, check)[0].short:
-            hi = mid
-        else:
-            lo = mid
+    lo = safe_fraction(lambda s: engine.compute_q(q + s * dt * x, qp, check)[0].short)
     x = lo * x
     q_next = q + x * dt
     dist, F = engine.compute_q(q_next, qp, check, (-dt * x, PATH_SLACK, -1.0))
     return x, GuaranteeReport(n_pass, added, lo, dist.worst), (q_next, dist,
                                                                 engine.n_rows_written, F)
+
+
+def safe_fraction(short_at: Callable[[float], bool]) -> float:
+    """A safe fraction s in [0, 1] of a step that falls short at s = 1: bisection
+    (BISECTIONS halvings) on ``short_at(s)``, True where the step shortened to s still falls
+    short; the largest one only where safety is monotone along the step."""
+    lo, hi = 0.0, 1.0
+    for _ in range(BISECTIONS):
+        mid = 0.5 * (lo + hi)
+        if short_at(mid):
+            hi = mid
+        else:
+            lo = mid
+    return lo
 
 
 def _targets(engine: Any, cand: np.ndarray, d_ref: np.ndarray) -> np.ndarray:
@@ -281,11 +289,5 @@ def enforce_measured(measure: Callable[[np.ndarray], tuple[np.ndarray, np.ndarra
         if not sol.found:
             break
         x = sol.x
-    lo, hi = 0.0, 1.0
-    for _ in range(BISECTIONS):
-        mid = 0.5 * (lo + hi)
-        if (measure(q + mid * dt * x)[0] < targets).any():
-            hi = mid
-        else:
-            lo = mid
+    lo = safe_fraction(lambda s: bool((measure(q + s * dt * x)[0] < targets).any()))
     return lo * x, added, lo

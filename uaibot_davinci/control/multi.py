@@ -44,7 +44,8 @@ from ..robots.manipulator import Manipulator, RigidBody
 from ..validation import as_gain
 from .cart_objective import CartObjective
 from .controller import QPController
-from .guarantee import BISECTIONS, PATH_SLACK, SLACK, added_row_bounds, march, short_index
+from .guarantee import (PATH_SLACK, SLACK, added_row_bounds, march, safe_fraction,
+                        short_index)
 from .escape import cart_run
 from .loop import run_limits, run_loop
 from .qp import QPSolution, solve_qp
@@ -511,14 +512,9 @@ class MultiArmController:
                     break
                 x = re.x
             if short:      # still short: keep the largest safe fraction of the step
-                lo, hi = 0.0, 1.0
-                for _ in range(BISECTIONS):
-                    mid = 0.5 * (lo + hi)
-                    qm = [q + mid * dt * v for q, v in zip(qs, self._split(x))]
-                    if self._check(qm).short:
-                        hi = mid
-                    else:
-                        lo = mid
+                parts_x = self._split(x)
+                lo = safe_fraction(lambda s: self._check(
+                    [q + s * dt * v for q, v in zip(qs, parts_x)]).short)
                 x, alpha = lo * x, lo
                 q_next = [q + dt * v for q, v in zip(qs, self._split(x))]
                 self._ahead = self._check(q_next, x, dt)
