@@ -104,6 +104,20 @@ def _empty(n: int, equality: bool = False) -> Rows:
     return Rows(np.zeros((0, n)), np.zeros(0), equality)
 
 
+def distance_gains(eta: Any, d_safe: Any, recovery: Any) -> tuple[float, float, tuple]:
+    """A distance family's gains, checked: eta > 0, d_safe >= 0 (m), and ``recovery`` =
+    (v_min, v_max) in m/s with 0 <= v_min <= v_max (errors name each)."""
+    eta, d_safe = as_gain(eta, "eta"), as_gain(d_safe, "d_safe", allow_zero=True)
+    try:
+        v_min, v_max = recovery
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"recovery must be (v_min, v_max) in m/s, got {recovery!r}") from exc
+    v_min, v_max = as_gain(v_min, "recovery[0]", allow_zero=True), as_gain(v_max, "recovery[1]")
+    if v_min > v_max:
+        raise ValueError(f"recovery must have v_min <= v_max, got {recovery!r}")
+    return eta, d_safe, (v_min, v_max)
+
+
 class CollisionRows(Constraint):
     """-J_Psi qdot <= eta (Psi - d_safe) for the pairs of one distance family (3.8)-(3.9).
 
@@ -122,17 +136,7 @@ class CollisionRows(Constraint):
 
     def __init__(self, family: "PairFamily | str", eta: float = 0.5, d_safe: float = 0.01,
                  recovery: tuple[float, float] = (0.01, 0.05)) -> None:
-        self.eta = as_gain(eta, "eta")
-        self.d_safe = as_gain(d_safe, "d_safe", allow_zero=True)
-        try:
-            v_min, v_max = recovery
-        except (TypeError, ValueError) as exc:
-            raise TypeError(f"recovery must be (v_min, v_max) in m/s, got {recovery!r}") from exc
-        v_min = as_gain(v_min, "recovery[0]", allow_zero=True)
-        v_max = as_gain(v_max, "recovery[1]")
-        if v_min > v_max:
-            raise ValueError(f"recovery must have v_min <= v_max, got {recovery!r}")
-        self.recovery = (v_min, v_max)
+        self.eta, self.d_safe, self.recovery = distance_gains(eta, d_safe, recovery)
         if isinstance(family, PairFamily):
             self.family: PairFamily | str = family
             self.name = family.name
@@ -186,16 +190,7 @@ class DistanceConstraint(Constraint):
 
     def __init__(self, eta: float = 0.5, d_safe: float = 0.01,
                  recovery: tuple[float, float] = (0.01, 0.05), name: str = "distance") -> None:
-        self.eta = as_gain(eta, "eta")
-        self.d_safe = as_gain(d_safe, "d_safe", allow_zero=True)
-        try:
-            v_min, v_max = recovery
-        except (TypeError, ValueError) as exc:
-            raise TypeError(f"recovery must be (v_min, v_max) in m/s, got {recovery!r}") from exc
-        v_min, v_max = as_gain(v_min, "recovery[0]", allow_zero=True), as_gain(v_max, "recovery[1]")
-        if v_min > v_max:
-            raise ValueError(f"recovery must have v_min <= v_max, got {recovery!r}")
-        self.recovery = (v_min, v_max)
+        self.eta, self.d_safe, self.recovery = distance_gains(eta, d_safe, recovery)
         if not isinstance(name, str) or not name:
             raise TypeError(f"name must be a non-empty str, got {name!r}")
         self.name = name
