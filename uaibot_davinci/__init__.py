@@ -26,8 +26,8 @@ from .control.results import EscapeRecord
 from .planning import (GoalSet, JointSpace, PathChecker, PathReference, PlanResult,
                        goal_configurations, plan)
 from .render import Frame, Simulation, result_figures, save_figures
-from .robots import (Coupling, DaVinci, DHChain, LinkGeometry, Manipulator, MeshRef, RigidBody,
-                     create_davinci, load_model_data)
+from .robots import (Coupling, DaVinci, DHChain, Instrument, LinkGeometry, Manipulator, MeshRef,
+                     RigidBody, create_davinci, load_model_data)
 from .robots.distance_rows import (ArmDistances, DistanceEngine, DistanceRows, OtherArm,
                                     PairFamily, SelfPairs, StaticObstacles, StepDistances)
 from .spatial import S, axis_angle_error, inv_htm, rotx, roty, rotz, trn
@@ -40,7 +40,7 @@ __all__ = [
     # spatial maths
     "trn", "rotx", "roty", "rotz", "inv_htm", "S", "axis_angle_error", "is_htm", "as_htm",
     # robots
-    "DHChain", "Manipulator", "RigidBody", "LinkGeometry", "MeshRef", "Coupling", "DaVinci",
+    "DHChain", "Manipulator", "RigidBody", "LinkGeometry", "MeshRef", "Coupling", "Instrument", "DaVinci",
     "create_davinci", "load_model_data",
     # collision
     "Box", "Cylinder", "Ball", "Capsule", "MovingObstacle", "Primitive", "PrimitiveArrays", "pack", "project", "aabb",

@@ -4,7 +4,8 @@ from .chain import PRISMATIC, REVOLUTE, DHChain
 from .davinci import DaVinci, create_davinci, load_model_data
 from .body import RigidBody
 from .manipulator import Coupling, LinkGeometry, Manipulator
+from .instrument import Instrument
 from .mesh import MeshRef
 
 __all__ = ["DHChain", "REVOLUTE", "PRISMATIC", "Manipulator", "RigidBody", "LinkGeometry",
-           "MeshRef", "Coupling", "DaVinci", "create_davinci", "load_model_data"]
+           "MeshRef", "Coupling", "Instrument", "DaVinci", "create_davinci", "load_model_data"]

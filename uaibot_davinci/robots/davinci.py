@@ -18,6 +18,7 @@ import numpy as np
 
 from ..validation import as_htm
 from .exclusions import arm_pair_entries, pair_exclusions
+from .instrument import Instrument
 from .manipulator import (Coupling, LinkGeometry, Manipulator, MeshRef, RigidBody,
                           primitive_from_dict)
 
@@ -158,7 +159,17 @@ def _arm_from_data(d: dict, cart: np.ndarray) -> Manipulator:
         chest_excluded=d.get("chest_excluded", []),
         self_excluded_pairs=[tuple(x) for x in d.get("self_excluded_pairs", [])],
         velocity_limits=d.get("velocity_limits"),
+        instrument=_instrument(d),
     )
+
+
+def _instrument(d: dict) -> Instrument:
+    """The arm's instrument from its data, or (the thesis model, whose data has none) the
+    last link's z axis through its origin, the line the insertion joint slides along, with
+    a nominal remote centre (``Manipulator.rcm``)."""
+    if "instrument" in d:
+        return Instrument.from_dict(d["instrument"])
+    return Instrument(len(d["joint_types"]) - 1, np.zeros(3), np.array([0.0, 0.0, 1.0]))
 
 
 def create_davinci(htm: Any = None) -> DaVinci:

@@ -20,6 +20,7 @@ from ..collision.uaibot_objects import accept_uaibot
 from .body import RigidBody
 from .chain import DHChain
 from .exclusions import check_static_ranges, static_exclusions
+from .instrument import Instrument
 from ..validation import as_mu
 from .distance_rows import (DistanceEngine, DistanceRows, OtherArm, SelfPairs, StaticObstacles,
                             as_obstacle_arrays)
@@ -98,6 +99,8 @@ class Manipulator(DHChain):
         self_excluded_pairs: extra (link_i, link_j) pairs left out of self-collision rows.
         velocity_limits: (n,) largest joint speed, rad/s or m/s (default inf: none); the
             controller's velocity-limit bounds read them.
+        instrument: the :class:`~.instrument.Instrument` (shaft line, remote centre), or
+            None for an arm without one.
     """
 
     def __init__(self, *args: Any, links: Sequence[LinkGeometry] | None = None,
@@ -105,9 +108,19 @@ class Manipulator(DHChain):
                  couplings: Iterable[Coupling] = (),
                  chest_excluded: Iterable[tuple[int, int | None]] = (),
                  self_excluded_pairs: Iterable[tuple[int, int]] = (),
-                 velocity_limits: Any = None, **kwargs: Any) -> None:
+                 velocity_limits: Any = None, instrument: Instrument | None = None,
+                 **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         self.velocity_limits = velocity_limits
+        if instrument is not None:
+            if not isinstance(instrument, Instrument):
+                raise TypeError(f"instrument must be an Instrument or None, got {type(instrument).__name__}")
+            if not 0 <= instrument.shaft_link < self.n or (
+                    instrument.rcm_link is not None and not -1 <= instrument.rcm_link < self.n):
+                raise ValueError(f"instrument links must be joints of this {self.n}-joint arm, "
+                                 f"got shaft_link {instrument.shaft_link}, rcm_link {instrument.rcm_link}")
+        #: the instrument's shaft and remote centre (:class:`~.instrument.Instrument`) or None
+        self.instrument = instrument
         links = list(links) if links is not None else [LinkGeometry([], []) for _ in range(self.n)]
         if len(links) != self.n:
             raise ValueError(f"links must have {self.n} entries (one per joint), got {len(links)}")
@@ -269,6 +282,52 @@ class Manipulator(DHChain):
         F = self.frames(q)
         return [[F[i + 1] @ m.htm for m in geo.meshes] for i, geo in enumerate(self.links)]
 
+
+    # ---------------------------------------------------------- instrument
+    def _instrument(self) -> Instrument:
+        if self.instrument is None:
+            raise ValueError(f"arm {self.name!r} has no instrument (shaft and remote centre)")
+        return self.instrument
+
+    @property
+    def has_rcm(self) -> bool:
+        """True when the model pivots the shaft about a fixed remote centre (the dVRK
+        arms); False for an arm whose :meth:`rcm` is only nominal (the thesis model)."""
+        return self.instrument is not None and self.instrument.rcm_link is not None
+
+    def shaft_line(self, q: Any) -> tuple[np.ndarray, np.ndarray]:
+        """The instrument shaft at q (n,) in the world: (a point (3,), m; the unit
+        direction toward the tip (3,))."""
+        ins = self._instrument()
+        q = self.check_q(q)
+        if q.ndim != 1:
+            raise ValueError(f"q must have shape ({self.n},), got {q.shape}")
+        T = self.frames(q)[ins.shaft_link + 1]
+        return T[:3, :3] @ ins.shaft_point + T[:3, 3], T[:3, :3] @ ins.shaft_axis
+
+    def rcm(self, q: Any) -> np.ndarray:
+        """The remote centre of motion at q (n,): a (4, 4) world pose whose origin the
+        shaft passes through.
+
+        With :attr:`has_rcm` it is fixed in a link that only setup joints move. Otherwise
+        (the thesis model) it is nominal: where the tool tip would be with the insertion
+        joint (the last prismatic one) at its lower limit, the cannula's end, fixed in the link
+        before that joint. The thesis model's pitch does not pivot about it: the shaft leaves
+        it as the pitch moves (see ``docs/method.md``).
+        """
+        ins = self._instrument()
+        q = self.check_q(q)
+        if q.ndim != 1:
+            raise ValueError(f"q must have shape ({self.n},), got {q.shape}")
+        if ins.rcm_link is not None:
+            return self.frames(q)[ins.rcm_link + 1] @ ins.rcm_htm
+        prismatic = np.flatnonzero(np.asarray(self.joint_types) == 1)
+        k = int(prismatic[-1]) if prismatic.size else self.n - 1
+        retracted = q.copy()
+        retracted[k] = self.joint_limits[k, 0]
+        T = self.frames(q)[ins.shaft_link + 1].copy()
+        T[:3, 3] = self.fkm(retracted)[:3, 3]
+        return T
 
     # ---------------------------------------------------------- distances
     def _engine(self, key: tuple, make: Any) -> DistanceEngine:
