@@ -59,19 +59,22 @@ def test_as_positive_and_as_count_name_the_argument():
                                          (ud.Cylinder, ("radius", "height")),
                                          (ud.Ball, ("radius",))])
 def test_primitive_sizes_are_checked_and_named(kind, sizes):
+    full = {s: 0.5 for s in sizes}
     for size in sizes:
+        with pytest.raises(TypeError, match=f"^{size} must be given"):   # no silent 1 m default
+            kind(**{s: v for s, v in full.items() if s != size})
         for bad, err in (("0.1", TypeError), (True, TypeError), (None, TypeError),
                          (0.0, ValueError), (-0.1, ValueError), (np.nan, ValueError),
                          ([0.1, 0.2], ValueError)):
             with pytest.raises(err, match=f"^{size} must"):
-                kind(**{size: bad})
-        prim = kind(**{size: 0.25})
+                kind(**{**full, size: bad})
+        prim = kind(**{**full, size: 0.25})
         assert getattr(prim, size) == 0.25 and type(getattr(prim, size)) is float
         with pytest.raises(TypeError, match=f"^{size} must"):
             setattr(prim, size, "1")                     # the setters check the same way
         assert getattr(prim, size) == 0.25
     with pytest.raises(ValueError, match="htm"):
-        kind(htm=np.diag([2.0, 1, 1, 1]))
+        kind(htm=np.diag([2.0, 1, 1, 1]), **full)
 
 
 # ------------------------------------------------------------------ spatial

@@ -59,7 +59,7 @@ def test_uaibot_objects_are_recognised_by_their_module():
     inner = ub.Robot.create_davinci().list_of_objects[1].links[0].col_objects[0][0]
     assert type(inner).__module__ == "simobjects.box" and interop.is_uaibot_object(inner)
     assert isinstance(interop.from_uaibot(inner), ud.Box)
-    assert not interop.is_uaibot_object(ud.Box()) and not interop.is_uaibot_object(np.eye(4))
+    assert not interop.is_uaibot_object(ud.Box(width=1.0, depth=1.0, height=1.0)) and not interop.is_uaibot_object(np.eye(4))
 
 
 def test_from_uaibot_keeps_pose_sizes_colours_and_projects_like_uaibot(rng):
@@ -82,7 +82,7 @@ def test_from_uaibot_names_what_it_cannot_convert():
     with pytest.raises(TypeError, match=r"obstacles\[1\] must be a uaibot Box.*uaibot.Frame"):
         interop.from_uaibot(ub.Frame(), "obstacles[1]")
     with pytest.raises(TypeError, match="obj must be a uaibot Box"):
-        interop.from_uaibot(ud.Box())
+        interop.from_uaibot(ud.Box(width=1.0, depth=1.0, height=1.0))
 
 
 def test_accept_uaibot_converts_only_uaibot_primitives(scene):
@@ -150,7 +150,7 @@ def test_to_uaibot_round_trip(scene):
         np.testing.assert_allclose(back.htm, prim.htm, atol=1e-15)
         np.testing.assert_array_equal(back.half, prim.half)
         assert (back.color, back.opacity) == ("purple", 0.3)
-    assert interop.to_uaibot(ud.Ball(name="3rd ball")).name == "_3rd_ball"  # a valid uaibot name
+    assert interop.to_uaibot(ud.Ball(radius=1.0, name="3rd ball")).name == "_3rd_ball"  # a valid uaibot name
 
 
 def test_our_arm_i_is_uaibots_arm_i(rng):

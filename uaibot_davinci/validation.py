@@ -198,7 +198,11 @@ MAX_SIZE = 1e4
 
 def as_size(value: Any, name: str) -> float:
     """``value`` as a primitive's size in metres: a finite number in [MIN_SIZE, MAX_SIZE]
-    (``TypeError`` / ``ValueError`` naming the argument otherwise)."""
+    (``TypeError`` / ``ValueError`` naming the argument otherwise). A size has no default:
+    ``None`` (a size left out, as in ``Box()``) is refused rather than read as 1 m."""
+    if value is None:
+        raise TypeError(f"{name} must be given, in metres: primitives have no default size "
+                        f"(e.g. Box(width=0.1, depth=0.1, height=0.1), Ball(radius=0.05))")
     v = as_positive(value, name)
     if not MIN_SIZE <= v <= MAX_SIZE:
         raise ValueError(f"{name} must lie in [{MIN_SIZE:g}, {MAX_SIZE:g}] m (sizes float64 "

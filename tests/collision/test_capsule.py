@@ -130,9 +130,9 @@ def test_capsule_is_a_registered_primitive():
     (back,) = pack([cap]).to_objects()
     assert isinstance(back, Capsule) and (back.radius, back.height) == (0.05, 0.4)
     with pytest.raises(ValueError, match="radius"):
-        Capsule(radius=-1.0)
+        Capsule(radius=-1.0, height=0.4)
     with pytest.raises(ValueError, match="height"):
-        Capsule(height=float("nan"))
+        Capsule(radius=0.05, height=float("nan"))
     with pytest.raises(TypeError, match="radius"):
         Capsule(radius="thin")
 

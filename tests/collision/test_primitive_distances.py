@@ -339,12 +339,12 @@ def test_upper_bound_when_stopped_early(scene):
 def test_empty_and_validation():
     empty = distance_pairs(pack([]), pack([]))
     assert empty.dist.shape == (0,) and empty.point_a.shape == (0, 3)
-    a = pack([Box(), Ball()])
-    b = pack([Ball(), Cylinder()])
+    a = pack([Box(width=1.0, depth=1.0, height=1.0), Ball(radius=1.0)])
+    b = pack([Ball(radius=1.0), Cylinder(radius=1.0, height=1.0)])
     with pytest.raises(ValueError, match="b must have 2 rows"):
-        distance_pairs(a, pack([Ball()]))
+        distance_pairs(a, pack([Ball(radius=1.0)]))
     with pytest.raises(TypeError, match="PrimitiveArrays"):
-        distance_pairs([Box()], b)
+        distance_pairs([Box(width=1.0, depth=1.0, height=1.0)], b)
     with pytest.raises(ValueError, match=r"warm_a must have shape \(2, 3\)"):
         distance_pairs(a, b, warm_a=np.zeros(3))
     with pytest.raises(ValueError, match="warm_b"):
@@ -354,11 +354,11 @@ def test_empty_and_validation():
     with pytest.raises(ValueError, match="max_iter"):
         distance_pairs(a, b, max_iter=0)
     with pytest.raises(TypeError, match="prim_a"):
-        distance("box", Ball())
+        distance("box", Ball(radius=1.0))
     with pytest.raises(TypeError, match="prim_b"):
-        distance(Ball(), np.eye(4))
+        distance(Ball(radius=1.0), np.eye(4))
     with pytest.raises(ValueError, match="warm_start"):
-        distance(Ball(), Ball(), warm_start=np.zeros(2))
+        distance(Ball(radius=1.0), Ball(radius=1.0), warm_start=np.zeros(2))
 
 
 def test_projection_jacobians_equal_finite_differences():
@@ -515,12 +515,12 @@ def test_rotations_must_be_rigid():
 
 def test_tol_and_max_iter_validation():
     from uaibot_davinci.collision.options import DEFAULT_MAX_ITER, DEFAULT_TOL, TOL_FLOOR
-    a, b = pack([Box()]), pack([Ball(htm(np.eye(3), [2.0, 0, 0]), 0.1)])
+    a, b = pack([Box(width=1.0, depth=1.0, height=1.0)]), pack([Ball(htm(np.eye(3), [2.0, 0, 0]), 0.1)])
     for bad in (1e-13, 0.0, -1e-3, np.inf, np.nan, "x", True):
         with pytest.raises(ValueError, match="tol"):
             distance_pairs(a, b, tol=bad)
         with pytest.raises(ValueError, match="tol"):
-            distance(Box(), Ball(), tol=bad)
+            distance(Box(width=1.0, depth=1.0, height=1.0), Ball(radius=1.0), tol=bad)
     for bad in (0, -3, 1.5, True, "10"):
         with pytest.raises(ValueError, match="max_iter"):
             distance_pairs(a, b, max_iter=bad)

@@ -147,13 +147,13 @@ def test_cylinder_axis_points_are_finite_and_exact():
 
 
 def test_project_validates_inputs():
-    arr = pack([Box(), Ball()])
+    arr = pack([Box(width=1.0, depth=1.0, height=1.0), Ball(radius=1.0)])
     with pytest.raises(ValueError, match=r"points must have shape \(2, 3\)"):
         project(arr, np.zeros((3, 3)))
     with pytest.raises(ValueError, match="finite"):
         project(arr, np.full((2, 3), np.nan))
     with pytest.raises(TypeError, match="PrimitiveArrays"):
-        project([Box(), Ball()], np.zeros((2, 3)))
+        project([Box(width=1.0, depth=1.0, height=1.0), Ball(radius=1.0)], np.zeros((2, 3)))
     bad = PrimitiveArrays(np.array([5]), np.eye(3)[None], np.zeros((1, 3)), np.ones((1, 3)))
     with pytest.raises(ValueError, match="type codes"):
         project(bad, np.zeros((1, 3)))
@@ -161,7 +161,7 @@ def test_project_validates_inputs():
     with pytest.raises(ValueError, match=r"rot must have shape \(1, 3, 3\)"):
         project(bad, np.zeros((1, 3)))
     with pytest.raises(ValueError, match="points"):
-        Box().project(np.zeros((2, 2)))
+        Box(width=1.0, depth=1.0, height=1.0).project(np.zeros((2, 2)))
 
 
 # --- axis-aligned bounding boxes ---------------------------------------------------------------

@@ -116,11 +116,11 @@ def test_a_coarse_tol_is_refused_everywhere(scene):
 
 
 def test_max_iter_has_a_ceiling():
-    a, b = pack([Box()]), pack([Ball(np.eye(4), 0.1).moved(np.diag([1.0, 1, 1, 1]))])
+    a, b = pack([Box(width=1.0, depth=1.0, height=1.0)]), pack([Ball(np.eye(4), 0.1).moved(np.diag([1.0, 1, 1, 1]))])
     with pytest.raises(ValueError, match="^max_iter must be <="):
         distance_pairs(a, b, max_iter=MAX_ITER_CEIL + 1)
     with pytest.raises(ValueError, match="^max_iter must be <="):
-        ud.distance(Box(), Ball(), max_iter=10 ** 12)
+        ud.distance(Box(width=1.0, depth=1.0, height=1.0), Ball(radius=1.0), max_iter=10 ** 12)
     assert distance_pairs(a, b, max_iter=MAX_ITER_CEIL).intersecting[0]
 
 

@@ -51,7 +51,7 @@ def test_what_is_not_a_cart(davinci):
     assert not is_cart(arm) and not is_cart(davinci.chest)
     assert not is_cart(NS(arms=[], chest=davinci.chest))
     assert not is_cart(NS(arms=[arm, "not an arm"], chest=davinci.chest))
-    assert not is_cart(NS(arms=[arm], chest=ud.Box()))
+    assert not is_cart(NS(arms=[arm], chest=ud.Box(width=1.0, depth=1.0, height=1.0)))
     assert not is_cart(NS(arms=5, chest=davinci.chest))
     with pytest.raises(TypeError, match="cart"):
         Simulation([NS(arms=[arm], chest=None)])

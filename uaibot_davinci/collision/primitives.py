@@ -285,8 +285,8 @@ class Box(Primitive):
     kind = BOX
     shape_name = "box"
 
-    def __init__(self, htm: Any = None, width: float = 1.0, depth: float = 1.0,
-                 height: float = 1.0, name: str = "", *, color: str | None = None,
+    def __init__(self, htm: Any = None, width: float | None = None, depth: float | None = None,
+                 height: float | None = None, name: str = "", *, color: str | None = None,
                  opacity: float | None = None) -> None:
         self.htm = htm
         self.color, self.opacity = color, opacity
@@ -330,7 +330,7 @@ class Cylinder(Primitive):
     kind = CYLINDER
     shape_name = "cylinder"
 
-    def __init__(self, htm: Any = None, radius: float = 1.0, height: float = 1.0,
+    def __init__(self, htm: Any = None, radius: float | None = None, height: float | None = None,
                  name: str = "", *, color: str | None = None,
                  opacity: float | None = None) -> None:
         self.htm = htm
@@ -372,7 +372,7 @@ class Ball(Primitive):
     kind = BALL
     shape_name = "ball"
 
-    def __init__(self, htm: Any = None, radius: float = 1.0, name: str = "", *,
+    def __init__(self, htm: Any = None, radius: float | None = None, name: str = "", *,
                  color: str | None = None, opacity: float | None = None) -> None:
         self.htm = htm
         self.color, self.opacity = color, opacity
@@ -412,7 +412,7 @@ class Capsule(Primitive):
     kind = CAPSULE
     shape_name = "capsule"
 
-    def __init__(self, htm: Any = None, radius: float = 1.0, height: float = 1.0,
+    def __init__(self, htm: Any = None, radius: float | None = None, height: float | None = None,
                  name: str = "", *, color: str | None = None,
                  opacity: float | None = None) -> None:
         self.htm = htm
