@@ -230,10 +230,12 @@ def test_comparison_helpers(scene):
     assert rows[0]["min_wall_dist_m"] == pytest.approx(0.05)
     assert rows[1]["min_wall_dist_m"] is None
     assert rows[0]["min_wall_dist_true_m"] == pytest.approx(direct(arm, scene.walls, arm.q0))
-    table = analysis.comparison_table(runs)
+    table = analysis.comparison_table(runs, timing="mean")
     lines = table.splitlines()
     assert len(lines) == 4 and lines[2].startswith("| all | converged | 2 | 0.40000 (0.10000)")
     assert "22 / 83.0 / 144" in lines[2] and "| - |" in lines[3]
+    default = analysis.comparison_table(runs).splitlines()      # medians unless asked
+    assert "median" in default[0] and default[1:] != lines[1:]
     figs = analysis.comparison_figures(runs)
     assert set(figs) == {"distances", "task_error", "rows", "timing"}
     assert len(figs["distances"].data) == 4

@@ -71,13 +71,14 @@ def comparison_rows(runs: Mapping[str, Any], obstacles: Any = None) -> list[dict
 
 
 def comparison_table(runs: Mapping[str, Any], obstacles: Any = None,
-                     timing: str = "mean") -> str:
+                     timing: str = "median") -> str:
     """The comparison as a Markdown table (prints readably as plain text too).
 
     Columns: constraints, status, steps, build and solve time per step, their ratio, min wall
-    distance (m), rows min / mean / max. ``timing="median"``: the medians per step in ms (what
-    a step costs: the first steps load caches and weigh on a mean), the ratio of the medians;
-    ``"mean"``: mean (std) in s as the thesis's Table 2 prints them, the ratio of the means.
+    distance (m), rows min / mean / max. ``timing="median"`` (default): the medians per step
+    in ms (what a step costs: the first steps load caches and weigh on a mean), the ratio of
+    the medians; ``"mean"``: mean (std) in s as the thesis's Table 2 prints them, the ratio of
+    the means.
     Other args as :func:`comparison_rows`.
     """
     if timing not in ("mean", "median"):
