@@ -152,3 +152,70 @@ def test_four_arms_a_stuck_arm_plans_with_the_others_where_they_are():
     assert all(r.escapes == [] for r in res.runs[1:]) and all(r.escapes == [] for r in bare.runs)
     assert res.summary()["arms"][0]["escapes"][0]["reason"] == "target pose is blocked"
     assert "escape at step" in repr(res) and "escape at step" not in repr(bare)
+
+
+def _arm_to_arm_min(arms, qs, k, excluded):
+    """Smallest distance between arm k and every other arm at qs (one configuration per arm),
+    over every primitive pair but the cart's by-design exclusions (``ud.distance_pairs``)."""
+    worst = np.inf
+    Pk = arms[k].primitive_arrays(qs[k])
+    for j in range(len(arms)):
+        if j == k:
+            continue
+        skip = {(e[1], e[2], e[4], e[5]) if e[0] == k else (e[4], e[5], e[1], e[2])
+                for e in excluded if {e[0], e[3]} == {k, j}}
+        Pj = arms[j].primitive_arrays(qs[j])
+        ia, ib = [], []
+        for a in range(arms[k].n_primitives):
+            for b in range(arms[j].n_primitives):
+                la, pa = int(arms[k].primitive_link[a]), int(arms[k].primitive_index_in_link[a])
+                lb, pb = int(arms[j].primitive_link[b]), int(arms[j].primitive_index_in_link[b])
+                if any(s[0] == la and s[1] in (None, pa) and s[2] == lb and s[3] in (None, pb)
+                       for s in skip):
+                    continue
+                ia.append(a)
+                ib.append(b)
+        d = ud.distance_pairs(Pk.take(np.array(ia)), Pj.take(np.array(ib)), tol=1e-9).dist
+        worst = min(worst, float(d.min()))
+    return worst
+
+
+def test_four_arms_a_stuck_arm_escapes_and_the_cart_stays_clear():
+    """Four arms, arm 2 sent to a clear configuration behind a thin plate (4 mm) across its
+    tip's way, the other arms without a task: escape=False stalls in front of the plate;
+    the default run plans arm 2 around it (the other arms where they stand) and converges.
+    Every recorded configuration of arm 2 keeps the walls, the chest and itself at >= d_safe
+    - 0.1 mm and every other arm at >= d_safe - 0.1 mm (exact distances)."""
+    sc = ud.scenes.four_arms()
+    arms = sc.davinci.arms
+    k = 2
+    q_goal = sc.q_start[k].copy()
+    q_goal[arms[k].active_joints] = [1.347, -1.758, 0.018]
+    for c in arms[k].couplings:
+        q_goal[c.follower] = c.ratio * q_goal[c.leader]
+    target = arms[k].fkm(q_goal)
+    pa, pt = arms[k].fkm(sc.q_start[k])[:3, 3], target[:3, 3]
+    z = (pt - pa) / np.linalg.norm(pt - pa)
+    x = np.cross(z, [0.0, 0.0, 1.0])
+    x /= np.linalg.norm(x)
+    H = np.eye(4)
+    H[:3, 0], H[:3, 1], H[:3, 2], H[:3, 3] = x, np.cross(z, x), z, 0.5 * (pa + pt)
+    walls = list(sc.obstacles) + [ud.Box(H, 0.12, 0.12, 0.004, name="plate")]
+    targets = [None] * 4
+    targets[k] = target
+    bare, res = [ud.MultiArmController(arms, targets, obstacles=walls, chest=sc.chest,
+                                       escape=esc).run(sc.q_start) for esc in (False, True)]
+    assert bare.status == "local_minimum" and bare.runs[k].escapes == []
+    assert res.status == "converged", repr(res)
+    tip = arms[k].fkm(res.runs[k].q[-1])[:3, 3]
+    assert np.max(np.abs(tip - pt)) < 5e-4
+    e = res.runs[k].escapes
+    assert e and e[0].success and e[-1].reached
+    assert all(res.runs[j].escapes == [] for j in range(4) if j != k)
+    truth = TruePairs(arms[k], walls, sc.chest)
+    assert min(truth.minimum(q) for q in res.runs[k].q) >= D_SAFE - 1e-4
+    excluded = sc.davinci.arm_pairs_excluded
+    for i in range(0, res.steps + 1, 3):
+        qs = [r.q[min(i, len(r.q) - 1)] for r in res.runs]
+        assert _arm_to_arm_min(arms, qs, k, excluded) >= D_SAFE - 1e-4
+    assert "escape at step" in repr(res)
