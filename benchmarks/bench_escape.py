@@ -14,7 +14,10 @@ escape on; with ``--verify`` every recorded configuration checked with coal), wh
 the planner (``planning.plan`` from the start to the pose, the goal configurations from
 inverse kinematics) finds a certified path and how long it took, and OMPL's RRTConnect on
 the same problem (the same goal configurations, the same ``PathChecker`` as state validity
-checker and as motion validator: OMPL calls the certified edge check), in the same run.
+checker and as motion validator: OMPL calls the certified edge check), in the same run; and
+OMPL as it is used with a state checker alone: the same state check at points of each edge
+(its own motion validator, the resolution such that no point of the arm moves more than
+d_safe between two checked states), which samples edges rather than certifying them.
 
 With ``--verify`` every edge of every planned path is also checked with coal's exact signed
 distances (``bench_safety.CoalReference``: walls, chest, self) at points so close that no
@@ -125,10 +128,16 @@ def step_cost(repeat: int = 5) -> tuple[float, float]:
     return 1e6 * float(np.median(out[True])), 1e6 * float(np.median(out[False]))
 
 
-def ompl_plan(checker, x0, xg, time_budget, step, seed):
+def ompl_plan(checker, x0, xg, time_budget, step, seed, sampled_edges=None):
     """OMPL's RRTConnect on the checker's space (the same sampling box, range ``step``, the
     checker's state check and its certified edge check as the motion validator):
-    (success, seconds in solve)."""
+    (success, seconds in solve, path (m, k) or None).
+
+    ``sampled_edges``: a distance, m: OMPL's own motion validator instead (the checker's
+    state check at points of each edge, as OMPL is used with a state checker alone), its
+    resolution set so that no point of the arm moves more than that between two checked
+    states (the bound ``REACH`` |dq|_1 <= REACH sqrt(k) |dq|_2). Sampled edges are not
+    certified: ``--verify`` measures the paths it returns."""
     from ompl import base as ob, geometric as og, util as ou
 
     ou.setLogLevel(ou.LOG_NONE)
@@ -148,8 +157,12 @@ def ompl_plan(checker, x0, xg, time_budget, step, seed):
         def checkMotion(self, s1, s2, *args):
             return checker.edge_valid(np.array(s1[0:k]), np.array(s2[0:k]))
 
-    mv = Motion(si)
-    si.setMotionValidator(mv)
+    if sampled_edges is None:
+        mv = Motion(si)
+        si.setMotionValidator(mv)
+    else:
+        extent = float(np.linalg.norm(hi - lo))
+        si.setStateValidityCheckingResolution(float(sampled_edges) / (REACH * np.sqrt(k) * extent))
     si.setup()
     pdef = ob.ProblemDefinition(si)
 
@@ -173,7 +186,12 @@ def ompl_plan(checker, x0, xg, time_budget, step, seed):
     t0 = time.perf_counter()
     solved = planner.solve(float(time_budget))
     dt = time.perf_counter() - t0
-    return bool(solved) and pdef.hasExactSolution(), dt
+    ok = bool(solved) and pdef.hasExactSolution()
+    path = None
+    if ok:
+        g = pdef.getSolutionPath()
+        path = np.array([[g.getState(i)[j] for j in range(k)] for i in range(g.getStateCount())])
+    return ok, dt, path
 
 
 def main(argv=None) -> None:
@@ -214,13 +232,18 @@ def main(argv=None) -> None:
         checker = PathChecker.from_controller(ctrl)
         res = plan(checker, scene.q_start, target, seed=seed, time_budget=args.budget,
                    lazy=args.lazy)
-        o_ok, o_t = None, None
+        o_ok, o_t, s_ok, s_t, s_margin = None, None, None, None, None
         if have_ompl and res.goals is not None and res.goals.found:
             checker.reset(scene.q_start)
-            o_ok, o_t = ompl_plan(checker, checker.space.reduce(scene.q_start), res.goals.x,
-                                  args.budget, 0.8, seed)
+            x0 = checker.space.reduce(scene.q_start)
+            o_ok, o_t, _ = ompl_plan(checker, x0, res.goals.x, args.budget, 0.8, seed)
+            checker.reset(scene.q_start)
+            s_ok, s_t, s_path = ompl_plan(checker, x0, res.goals.x, args.budget, 0.8, seed,
+                                          sampled_edges=checker.d_safe)
+            if args.verify and s_ok:
+                s_margin = verify(scene, checker.space.full(s_path), 2e-3)
         margin = verify(scene, res.path, 2e-3) if args.verify and res.success else None
-        rows.append((seed - 1, status, res, o_ok, o_t, margin, esc))
+        rows.append((seed - 1, status, res, o_ok, o_t, margin, esc, (s_ok, s_t, s_margin)))
         if esc is not None:
             print(f"seed {seed - 1:3d}: default run (escape on) {esc.status:14s} after "
                   f"{esc.steps} steps, {len(esc.escapes)} escapes, {t_run:.2f} s"
@@ -233,7 +256,8 @@ def main(argv=None) -> None:
               f"{'ok' if res.success else res.reason:24s} {1e3 * res.time:7.1f} ms "
               f"(goals {1e3 * res.time_goals:5.1f}, search {1e3 * res.time_search:6.1f}, "
               f"shortcut {1e3 * res.time_shortcut:5.1f}) nodes {res.nodes:4d}"
-              + ("" if o_ok is None else f"  OMPL {'ok' if o_ok else 'fail'} {1e3 * o_t:7.1f} ms")
+              + ("" if o_ok is None else f"  OMPL {'ok' if o_ok else 'fail'} {1e3 * o_t:7.1f} ms"
+                 f" (sampled edges {'ok' if s_ok else 'fail'} {1e3 * s_t:7.1f} ms)")
               + ("" if margin is None else f"  path min {1e3 * margin:+.3f} mm"), flush=True)
     n = len(rows)
     conv = sum(r[1] == "converged" for r in rows)
@@ -256,7 +280,7 @@ def main(argv=None) -> None:
                                                   f"{r[6].end_reason})" for r in rows
                                                   if r[6] is not None and r[6].status != "converged"))
         if args.verify:
-            em = [r[7] for r in rows if len(r) > 7]
+            em = [r[8] for r in rows if len(r) > 8]
             print(f"every recorded configuration of the default runs checked with coal: worst "
                   f"distance - d_safe {1e3 * min(em):+.3f} mm; runs below -0.1 mm: "
                   f"{sum(v < -1e-4 for v in em)}")
@@ -286,6 +310,16 @@ def main(argv=None) -> None:
                   f"{1e3 * np.percentile(ot, 95):.1f} ms; ratio of medians (OMPL / ours, "
                   f"search + shortcut) {np.median(ot) / np.median(our):.2f}, (search alone) "
                   f"{np.median(ot) / np.median(srch):.2f}")
+            st = np.array([r[7][1] for r in oo])
+            sm = [r[7][2] for r in oo if r[7][2] is not None]
+            print(f"OMPL RRTConnect with the same state check and its own sampled edges (no "
+                  f"point moves > d_safe between checked states; not certified): solves "
+                  f"{sum(bool(r[7][0]) for r in oo)} of {len(oo)}; median {1e3 * np.median(st):.1f}"
+                  f" ms, p95 {1e3 * np.percentile(st, 95):.1f} ms; ratio of medians (OMPL / "
+                  f"ours, search + shortcut) {np.median(st) / np.median(our):.2f}"
+                  + ("" if not sm else f"; its paths checked with coal: worst distance - "
+                     f"d_safe {1e3 * min(sm):+.3f} mm, below -0.1 mm: "
+                     f"{sum(v < -1e-4 for v in sm)} of {len(sm)}"))
 
 
 if __name__ == "__main__":
