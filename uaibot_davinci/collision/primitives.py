@@ -324,11 +324,11 @@ class Box(Primitive):
         return f"{_fmt(self.width)} x {_fmt(self.depth)} x {_fmt(self.height)} m"
 
 
-class Cylinder(Primitive):
-    """Solid cylinder centred on ``htm``, axis along local z, full length ``height``, m."""
+class _RoundShape(Primitive):
+    """A primitive sized by a ``radius`` and a ``height`` along local z, centred on ``htm``
+    (the cylinder and the capsule): one constructor, one resize, one copy."""
 
-    kind = CYLINDER
-    shape_name = "cylinder"
+    kind = -1                                  # abstract: not a registered type
 
     def __init__(self, htm: Any = None, radius: float | None = None, height: float | None = None,
                  name: str = "", *, color: str | None = None,
@@ -348,22 +348,30 @@ class Cylinder(Primitive):
     radius = property(lambda self: self._size[0], lambda self, v: self._resize(0, v, "radius"),
                       doc="Radius, m.")
     height = property(lambda self: self._size[1], lambda self, v: self._resize(1, v, "height"),
-                      doc="Full length along local z, m.")
+                      doc="Length along local z, m (the cylinder's full length; the capsule's "
+                          "axis segment, its total length being height + 2 radius).")
 
     @classmethod
-    def from_packed(cls, htm: Any, half: np.ndarray) -> "Cylinder":
+    def from_packed(cls, htm: Any, half: np.ndarray) -> "_RoundShape":
         return cls(htm, half[0], 2.0 * half[2])
+
+    def moved(self, htm: Any) -> "_RoundShape":
+        return type(self)(as_htm(htm, "htm") @ self.htm, self.radius, self.height,
+                          self.name)._style_from(self)  # type: ignore[return-value]
+
+    def _size_text(self) -> str:
+        return f"r {_fmt(self.radius)} m, h {_fmt(self.height)} m"
+
+
+class Cylinder(_RoundShape):
+    """Solid cylinder centred on ``htm``, axis along local z, full length ``height``, m."""
+
+    kind = CYLINDER
+    shape_name = "cylinder"
 
     @staticmethod
     def bounding_radii(half: np.ndarray) -> np.ndarray:
         return np.sqrt(half[:, 0] ** 2 + half[:, 2] ** 2)
-
-    def moved(self, htm: Any) -> "Cylinder":
-        return Cylinder(as_htm(htm, "htm") @ self.htm, self.radius, self.height,
-                        self.name)._style_from(self)  # type: ignore[return-value]
-
-    def _size_text(self) -> str:
-        return f"r {_fmt(self.radius)} m, h {_fmt(self.height)} m"
 
 
 class Ball(Primitive):
@@ -405,48 +413,16 @@ class Ball(Primitive):
         return f"r {_fmt(self.radius)} m"
 
 
-class Capsule(Primitive):
+class Capsule(_RoundShape):
     """Capsule centred on ``htm``: the points within ``radius`` of the segment of length
     ``height`` along local z centred at the origin (total length ``height + 2 radius``), m."""
 
     kind = CAPSULE
     shape_name = "capsule"
 
-    def __init__(self, htm: Any = None, radius: float | None = None, height: float | None = None,
-                 name: str = "", *, color: str | None = None,
-                 opacity: float | None = None) -> None:
-        self.htm = htm
-        self.color, self.opacity = color, opacity
-        self._size = (as_size(radius, "radius"), as_size(height, "height"))
-        self._half = _frozen(np.array([self._size[0], self._size[0], self._size[1] / 2.0]))
-        self.name = str(name)
-
-    def _resize(self, i: int, value: Any, name: str) -> None:
-        size = list(self._size)
-        size[i] = as_size(value, name)
-        self._size = tuple(size)
-        self._half = _frozen(np.array([self._size[0], self._size[0], self._size[1] / 2.0]))
-
-    radius = property(lambda self: self._size[0], lambda self, v: self._resize(0, v, "radius"),
-                      doc="Radius (of the shaft and of the two end half-spheres), m.")
-    height = property(lambda self: self._size[1], lambda self, v: self._resize(1, v, "height"),
-                      doc="Length of the axis segment along local z (the total length is "
-                          "height + 2 radius), m.")
-
-    @classmethod
-    def from_packed(cls, htm: Any, half: np.ndarray) -> "Capsule":
-        return cls(htm, half[0], 2.0 * half[2])
-
     @staticmethod
     def bounding_radii(half: np.ndarray) -> np.ndarray:
         return half[:, 0] + half[:, 2]
-
-    def moved(self, htm: Any) -> "Capsule":
-        return Capsule(as_htm(htm, "htm") @ self.htm, self.radius, self.height,
-                       self.name)._style_from(self)  # type: ignore[return-value]
-
-    def _size_text(self) -> str:
-        return f"r {_fmt(self.radius)} m, h {_fmt(self.height)} m"
 
 
 assert sorted(_CLASSES) == list(range(N_TYPES)), "every registered type needs its class"
