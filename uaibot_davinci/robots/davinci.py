@@ -17,6 +17,7 @@ from typing import Any, Iterator
 import numpy as np
 
 from ..validation import as_htm
+from .dvrk import dvrk_parts
 from .exclusions import arm_pair_entries, pair_exclusions
 from .instrument import Instrument
 from .manipulator import (Coupling, LinkGeometry, Manipulator, MeshRef, RigidBody,
@@ -172,17 +173,28 @@ def _instrument(d: dict) -> Instrument:
     return Instrument(len(d["joint_types"]) - 1, np.zeros(3), np.array([0.0, 0.0, 1.0]))
 
 
-def create_davinci(htm: Any = None) -> DaVinci:
+def create_davinci(htm: Any = None, model: str = "thesis") -> DaVinci:
     """Build the da Vinci Si cart (four arms on their setup joints, plus the chest).
 
     Args:
         htm: (4, 4) world pose of the cart (default identity). It places everything: arm
             bases, chest, collision primitives and meshes.
+        model: ``"thesis"`` (default): the model the thesis used (upstream uaibot 1.2.7; its
+            arms have no remote centre of motion, see ``docs/method.md``). ``"dvrk"``: the
+            dVRK's published Si kinematics (``robots.dvrk``): PSM1-3 with the large needle
+            driver and the ECM, whose shafts pivot about their RCM by construction; no
+            meshes (the viewer draws the primitives).
 
     Returns:
-        A :class:`DaVinci` with ``arms[0..3]`` (10, 9, 9, 9 joints) and ``chest``.
+        A :class:`DaVinci` with ``arms[0..3]`` and ``chest``: thesis 10, 9, 9, 9 joints;
+        dvrk PSM1, PSM2, PSM3, ECM with 14, 14, 15, 10 joints.
     """
+    if not isinstance(model, str) or model not in ("thesis", "dvrk"):
+        raise ValueError(f"model must be 'thesis' or 'dvrk', got {model!r}")
     cart = np.eye(4) if htm is None else as_htm(htm, "htm")
+    if model == "dvrk":
+        arms, chest, excluded = dvrk_parts(cart)
+        return DaVinci(arms, chest, cart, excluded)
     data = load_model_data()
     arms = [_arm_from_data(a, cart) for a in data["arms"]]
     c = data["chest"]

@@ -41,6 +41,8 @@ class Instrument:
             computed instead, see :func:`closest_point_to_lines`).
         rcm_htm: (4, 4) the remote centre's pose in that frame (z along the shaft at the
             model's home configuration); required with ``rcm_link``.
+        jaw_limits: (2,) [min, max] opening of the instrument's jaw, rad, or None (no jaw).
+            The jaw is its own value, not a joint of the chain: it moves no link frame.
     """
 
     shaft_link: int
@@ -48,6 +50,7 @@ class Instrument:
     shaft_axis: np.ndarray
     rcm_link: int | None = None
     rcm_htm: np.ndarray | None = None
+    jaw_limits: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.shaft_link, bool) or not isinstance(self.shaft_link, (int, np.integer)):
@@ -70,17 +73,24 @@ class Instrument:
                 raise ValueError(f"rcm_link must be an int >= -1 or None, got {self.rcm_link!r}")
             object.__setattr__(self, "rcm_link", int(self.rcm_link))
             object.__setattr__(self, "rcm_htm", as_htm(self.rcm_htm, "rcm_htm").copy())
-        for a in (self.shaft_point, self.shaft_axis, self.rcm_htm):
+        if self.jaw_limits is not None:
+            jaw = as_finite_array(self.jaw_limits, "jaw_limits").reshape(-1)
+            if jaw.shape != (2,) or jaw[0] > jaw[1]:
+                raise ValueError(f"jaw_limits must be [min, max] with min <= max, got {jaw}")
+            object.__setattr__(self, "jaw_limits", jaw.copy())
+        for a in (self.shaft_point, self.shaft_axis, self.rcm_htm, self.jaw_limits):
             if a is not None:
                 a.setflags(write=False)
 
     @classmethod
     def from_dict(cls, d: dict) -> "Instrument":
         """From model data: keys ``shaft_link``, ``shaft_point``, ``shaft_axis`` and
-        optionally ``rcm_link`` and ``rcm_htm``."""
+        optionally ``rcm_link``, ``rcm_htm`` and ``jaw_limits``."""
         return cls(int(d["shaft_link"]), np.asarray(d["shaft_point"], dtype=np.float64),
                    np.asarray(d["shaft_axis"], dtype=np.float64), d.get("rcm_link"),
-                   None if d.get("rcm_htm") is None else np.asarray(d["rcm_htm"], dtype=np.float64))
+                   None if d.get("rcm_htm") is None else np.asarray(d["rcm_htm"], dtype=np.float64),
+                   None if d.get("jaw_limits") is None else np.asarray(d["jaw_limits"],
+                                                                      dtype=np.float64))
 
 
 def closest_point_to_lines(points: Any, directions: Any) -> tuple[np.ndarray, float]:

@@ -1,0 +1,764 @@
+"""Build ``uaibot_davinci/robots/data/dvrk_si.json``: the da Vinci Si cart after the dVRK's data.
+
+Development tool, not used at run time. It reads the public dVRK files (numbers only; no code
+or mesh is copied into the package):
+
+- ``sawIntuitiveResearchKit`` (a git mirror): ``share/kinematic/PSM_Si.json``, ``ECM_Si.json``
+  and ``share/tool/LARGE_NEEDLE_DRIVER_420006.json`` (modified DH, Craig:
+  T = Rx(alpha) Tx(A) Rz(theta) Tz(D) per row, the joint value plus ``offset`` added to theta
+  or D);
+- the Si setup joints: ``suj-si-jhu.json`` (DH, world_origin_to_SUJ, SUJ_tip_to_tool_origin)
+  and ``suj-si-simulated.json`` (simulated_position, the setup configuration used as q0);
+- ``dvrk-ros`` (a git mirror): ``dvrk_model/model/psm.base.urdf.xacro`` and
+  ``ecm.urdf.xacro`` for the layout of the parallelogram (pivot positions, mimic ratios), and
+  the link meshes (COLLADA / STL vertex arrays) to size collision boxes.
+
+Each arm becomes ONE serial chain (setup joints, then the arm), written in the library's
+standard DH. The parallelogram is walked through as a serial path of coupled joints
+(yaw link -> front pitch link -> bottom bar -> back pitch link -> top bar -> insertion link
+for a PSM; yaw link -> back link -> bar -> front link for the ECM), each pivot rotating by
++q or -q (the URDF's mimic ratios), with the bar offsets composed so that the loop closes
+exactly: the insertion link's frame equals the DH frame after the pitch joint for every
+pitch, so the shaft pivots about the RCM (the PSM base origin) by construction.
+
+Usage::
+
+    python tools/build_dvrk_data.py --saw PATH/TO/sawIntuitiveResearchKit.git \
+        --ros PATH/TO/dvrk-ros.git --suj PATH/TO/reference_dir
+
+or set DVRK_SAW_GIT, DVRK_ROS_GIT, DVRK_SUJ_DIR.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import struct
+import subprocess
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+DST = ROOT / "uaibot_davinci/robots/data/dvrk_si.json"
+COLLADA = "{http://www.collada.org/2005/11/COLLADASchema}"
+
+
+# ----------------------------------------------------------------------------- inputs
+def jsonc(text: str) -> dict:
+    """JSON with // and /* */ comments (the dVRK's files)."""
+    text = re.sub(r"/\*.*?\*/", "", text, flags=re.S)
+    text = re.sub(r"//[^\n]*", "", text)
+    return json.loads(text)
+
+
+def git_show(repo: str, path: str) -> bytes:
+    return subprocess.run(["git", "-C", repo, "show", f"HEAD:{path}"], check=True,
+                          capture_output=True).stdout
+
+
+def git_head(repo: str) -> str:
+    return subprocess.run(["git", "-C", repo, "rev-parse", "HEAD"], check=True,
+                          capture_output=True, text=True).stdout.strip()
+
+
+def xacro_joints(text: str) -> dict:
+    """name -> (parent, child, xyz (3,), rpy (3,), mimic multiplier or None) of a xacro."""
+    def num(s: str) -> float:
+        s = s.strip()
+        m = re.fullmatch(r"(-?)\$\{(.*)\}", s)
+        if m:
+            try:
+                v = float(eval(m.group(2), {"__builtins__": {}}, {"PI": np.pi}))  # noqa: S307
+            except NameError:                      # a macro parameter (the mount): unused
+                return float("nan")
+            return -v if m.group(1) else v
+        return float(s)
+
+    text = re.sub(r'xmlns:xacro="[^"]*"', "", text).replace("xacro:", "")
+    root = ET.fromstring(text)
+    out = {}
+    for j in root.iter("joint"):
+        o = j.find("origin")
+        m = j.find("mimic")
+        out[j.get("name")] = (j.find("parent").get("link"), j.find("child").get("link"),
+                              np.array([num(x) for x in o.get("xyz").split()]),
+                              np.array([num(x) for x in o.get("rpy").split()]),
+                              None if m is None else float(m.get("multiplier")))
+    return out
+
+
+def xacro_visuals(text: str) -> dict:
+    """link name -> (mesh file, xyz, rpy) of its first visual."""
+    text = re.sub(r'xmlns:xacro="[^"]*"', "", text).replace("xacro:", "")
+    root = ET.fromstring(text)
+    out = {}
+    for link in root.iter("link"):
+        v = link.find("visual")
+        if v is None:
+            continue
+        o = v.find("origin")
+        vals = []
+        for key in ("xyz", "rpy"):
+            vals.append(np.array([float(eval(x.replace("${", "(").replace("}", ")"),  # noqa: S307
+                                             {"__builtins__": {}}, {"PI": np.pi}))
+                                  for x in o.get(key).split()]))
+        out[link.get("name")] = (v.find("geometry/mesh").get("filename").split("/")[-1], *vals)
+    return out
+
+
+def mesh_vertices(data: bytes, name: str) -> np.ndarray:
+    """(k, 3) vertex positions of a COLLADA (.dae) or binary STL mesh, in its own units (m)."""
+    if name.lower().endswith(".stl"):
+        k = struct.unpack("<I", data[80:84])[0]
+        rec = np.frombuffer(data[84:84 + 50 * k], dtype=np.dtype(
+            [("n", "<3f4"), ("v", "<9f4"), ("a", "<u2")]))
+        return rec["v"].reshape(-1, 3).astype(np.float64)
+    root = ET.fromstring(data)
+    out = []
+    for mesh in root.iter(COLLADA + "mesh"):
+        src = mesh.find(COLLADA + "vertices").find(COLLADA + "input").get("source")[1:]
+        for s in mesh.findall(COLLADA + "source"):
+            if s.get("id") == src:
+                out.append(np.array(s.find(COLLADA + "float_array").text.split(),
+                                    dtype=np.float64).reshape(-1, 3))
+    return np.vstack(out)
+
+
+# ------------------------------------------------------------------------ transforms
+def rx(a):
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[1, 0, 0, 0], [0, c, -s, 0], [0, s, c, 0], [0, 0, 0, 1.0]])
+
+
+def ry(a):
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, 0, s, 0], [0, 1, 0, 0], [-s, 0, c, 0], [0, 0, 0, 1.0]])
+
+
+def rz(a):
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]])
+
+
+def tr(v):
+    T = np.eye(4)
+    T[:3, 3] = v
+    return T
+
+
+def rpy(v):
+    """URDF roll-pitch-yaw: Rz(yaw) Ry(pitch) Rx(roll)."""
+    return rz(v[2]) @ ry(v[1]) @ rx(v[0])
+
+
+def frame(d: dict) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = np.asarray(d["Rotation"], dtype=np.float64)
+    T[:3, 3] = d["Translation"]
+    return T
+
+
+# ---------------------------------------------------------------- a serial product
+class Product:
+    """A serial chain as a product C0 J0(q0) C1 J1(q1) ... J_{n-1} C_n: each J is Rz(q) or
+    Tz(q) about the z axis of the frame it starts from. Link i's frame is the one right after
+    J_i. ``pending`` collects the constant being built before the next joint."""
+
+    def __init__(self, start: np.ndarray) -> None:
+        self.consts: list[np.ndarray] = []
+        self.types: list[str] = []
+        self.names: list[str] = []
+        self.pending = start.copy()
+
+    def const(self, T: np.ndarray) -> None:
+        self.pending = self.pending @ T
+
+    def joint(self, kind: str, name: str) -> int:
+        self.consts.append(self.pending)
+        self.types.append(kind)
+        self.names.append(name)
+        self.pending = np.eye(4)
+        return len(self.types) - 1
+
+    def modified_row(self, row: dict, q_fixed: float | None = None, name: str = "") -> None:
+        """A dVRK modified-DH row: Rx(alpha) Tx(A) Rz(theta) Tz(D), q + offset on theta or D;
+        ``q_fixed`` makes it a constant (a passive setup link)."""
+        off = float(row.get("offset", 0.0))
+        self.const(rx(row["alpha"]) @ tr([row["A"], 0, 0]))
+        revolute = row["type"] == "revolute"
+        if q_fixed is not None:
+            q = q_fixed + off
+            self.const(rz(row["theta"] + (q if revolute else 0.0))
+                       @ tr([0, 0, row["D"] + (0.0 if revolute else q)]))
+        elif revolute:
+            self.const(rz(row["theta"] + off))
+            self.joint("R", name)
+            self.const(tr([0, 0, row["D"]]))
+        else:
+            self.const(rz(row["theta"]) @ tr([0, 0, row["D"] + off]))
+            self.joint("P", name)
+
+    def frames(self, q: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
+        """(link frames (n,), end frame) at q (n,)."""
+        T = np.eye(4)
+        out = []
+        for C, kind, qi in zip(self.consts, self.types, q):
+            T = T @ C @ (rz(qi) if kind == "R" else tr([0, 0, qi]))
+            out.append(T)
+        return out, T @ self.pending
+
+    def axes(self) -> list[np.ndarray]:
+        """The frame each joint moves about (its z axis) at q = 0."""
+        T = np.eye(4)
+        out = []
+        for C, kind in zip(self.consts, self.types):
+            out.append(T @ C)
+            T = T @ C
+        return out
+
+
+# ------------------------------------------------------------ standard DH rewrite
+def _next_frame(prev: np.ndarray, p: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """The standard-DH frame on the line (p, z) that follows ``prev`` (its z is the previous
+    joint's axis): x along the common normal from prev's z to the line (through prev's origin
+    when the two are parallel; z_prev x z when they meet)."""
+    o, z1, x_prev = prev[:3, 3], prev[:3, 2], prev[:3, 0]
+    c = np.cross(z1, z)
+    if np.linalg.norm(c) < 1e-9:                         # parallel: keep d = 0
+        w = p - o
+        x = w - (w @ z1) * z1
+        origin = o + x
+        x = x / np.linalg.norm(x) if np.linalg.norm(x) > 1e-12 else x_prev
+    else:
+        w = o - p
+        b, dd, e = z1 @ z, z1 @ w, z @ w
+        den = 1.0 - b * b
+        s, t = (b * e - dd) / den, (e - b * dd) / den
+        n = (p + t * z) - (o + s * z1)
+        x = c / np.linalg.norm(c)                  # the common normal's direction, exactly
+        if n @ x < 0:
+            x = -x
+        origin = o + s * z1 + (n @ x) * x          # on the line, to rounding
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, np.cross(z, x), z, origin
+    return T
+
+
+def standard_dh(prod: Product) -> dict:
+    """Rewrite a :class:`Product` as standard DH rows (the library's DHChain), with the
+    frames the rows give at q = 0 (to move link data from the product's link frames)."""
+    axes = prod.axes()
+    links0, end0 = prod.frames(np.zeros(len(prod.types)))
+    prev = axes[0]
+    rows, dh0 = [], []
+    for i in range(len(prod.types)):
+        nxt = axes[i + 1] if i + 1 < len(axes) else end0
+        D = _next_frame(prev, nxt[:3, 3], nxt[:3, 2])
+        rel = np.linalg.inv(prev) @ D
+        z1, x = np.array([0, 0, 1.0]), rel[:3, 0]
+        theta = np.arctan2(x[1], x[0])
+        d = rel[2, 3]
+        a = rel[:3, 3] @ x
+        alpha = np.arctan2(np.cross(z1, rel[:3, 2]) @ x, rel[2, 2])
+        rebuilt = rz(theta) @ tr([0, 0, d]) @ rx(alpha) @ tr([a, 0, 0])
+        assert np.abs(rebuilt - rel).max() < 1e-12, (i, rebuilt - rel)
+        rows.append((theta, d, alpha, a))
+        dh0.append(D)
+        prev = D
+    return {"rows": np.array(rows), "htm_base_0": axes[0],
+            "htm_n_eef": np.linalg.inv(dh0[-1]) @ end0, "dh0": dh0, "links0": links0}
+
+
+def dh_frames(rows: np.ndarray, types: list[str], base: np.ndarray, q: np.ndarray) -> list:
+    T = base.copy()
+    out = []
+    for (theta, d, alpha, a), kind, qi in zip(rows, types, q):
+        th, dd = (theta + qi, d) if kind == "R" else (theta, d + qi)
+        T = T @ rz(th) @ tr([0, 0, dd]) @ rx(alpha) @ tr([a, 0, 0])
+        out.append(T)
+    return out
+
+
+# ---------------------------------------------------------------- the arms as products
+class Arm(Product):
+    """A :class:`Product` that also records named bodies (URDF link frames, setup links):
+    ``marks[name] = (link, local)``, local relative to that link's product frame."""
+
+    def __init__(self, start: np.ndarray) -> None:
+        super().__init__(start)
+        self.marks: dict[str, tuple[int, np.ndarray]] = {}
+        self.roles: list[str] = []
+        self.couplings: list[tuple[int, int, float]] = []
+
+    def mark(self, name: str, extra: np.ndarray | None = None) -> None:
+        link = len(self.types) - 1
+        self.marks[name] = (link, self.pending @ (np.eye(4) if extra is None else extra))
+
+    def add(self, kind: str, name: str, role: str, leader: int | None = None,
+            ratio: float = 1.0) -> int:
+        i = self.joint(kind, name)
+        self.roles.append(role)
+        if leader is not None:
+            self.couplings.append((i, leader, ratio))
+        return i
+
+
+def setup_part(suj: dict, cart_to_suj: np.ndarray) -> Arm:
+    """The setup joints (SUJ) from the cart to the arm's base (its RCM frame): the dVRK's
+    world_origin_to_SUJ, the SUJ modified DH (passive rows fixed at 0, as the dVRK evaluates
+    them) and SUJ_tip_to_tool_origin."""
+    arm = Arm(cart_to_suj @ frame(suj["world_origin_to_SUJ"]))
+    rows = suj["DH"]["links"]
+    for k, row in enumerate(rows):
+        if row["mode"] == "active":
+            arm.const(rx(row["alpha"]) @ tr([row["A"], 0, 0]))
+            if row["type"] == "revolute":
+                arm.const(rz(row["theta"] + row["offset"]))
+                arm.add("R", f"suj{k + 1}", "setup")
+                arm.mark(f"suj{k + 1}")
+                arm.const(tr([0, 0, row["D"]]))
+            else:
+                arm.const(rz(row["theta"]) @ tr([0, 0, row["D"] + row["offset"]]))
+                arm.add("P", f"suj{k + 1}", "setup")
+                arm.mark(f"suj{k + 1}")
+        else:
+            arm.modified_row(row, q_fixed=0.0)
+    arm.mark("suj_tip")
+    arm.const(frame(suj["SUJ_tip_to_tool_origin"]))
+    arm.mark("rcm")
+    return arm
+
+
+def pitch_mechanism(arm: Arm, urdf: dict, psm: bool, yaw_name: str) -> dict:
+    """The parallelogram as a serial path of coupled pivots, closed exactly. Starts at P0,
+    the frame about whose z the published pitch turns (its origin is the RCM); ends at
+    P0 Rz(q_pitch), the DH frame after the pitch joint. Returns the closure data."""
+    J = {k.replace("${prefix}", ""): v for k, v in urdf.items()}
+    pitch = J["outer_pitch"]
+    Rpp = rpy(pitch[3])
+    inv = np.linalg.inv(Rpp)[:3, :3]
+    arm.mark(yaw_name, np.linalg.inv(Rpp))
+    if psm:
+        b, f = inv @ J["outer_pitch_1"][2], inv @ J["outer_pitch_2"][2]
+        v1, vt, u = J["outer_pitch_3"][2], J["outer_pitch_4"][2], J["outer_pitch_5"][2]
+        arm.const(tr(f))
+        lead = arm.add("R", "pitch_front", "active")
+        arm.mark("outer_pitch_front_link")
+        arm.const(tr(v1))
+        arm.add("R", "pitch_bottom", "coupled", lead, -1.0)
+        arm.mark("outer_pitch_bottom_link", tr(b - f))
+        arm.const(tr(b - f))
+        arm.add("R", "pitch_back", "coupled", lead, 1.0)
+        arm.mark("outer_pitch_back_link", tr(-v1))
+        arm.const(tr(vt - v1))
+        arm.add("R", "pitch_top", "coupled", lead, -1.0)
+        arm.mark("outer_pitch_top_link")
+        arm.const(tr(-b))                       # closure: the bar's offset is exactly -b
+        arm.add("R", "pitch_insertion_link", "coupled", lead, 1.0)
+        arm.mark("outer_insertion_link", tr(-vt + v1 + [0, 0, b[2] + u[2]]))
+        arm.const(tr(-vt))
+        names = {"outer_pitch_1": b, "outer_pitch_2": f}
+    else:
+        b, v1, u = inv @ J["outer_pitch_0"][2], J["outer_pitch_1"][2], J["outer_pitch_2"][2]
+        arm.const(tr(b))
+        lead = arm.add("R", "pitch_back", "active")
+        arm.mark("_pitch_link_1")
+        arm.const(tr(v1))
+        arm.add("R", "pitch_bar", "coupled", lead, -1.0)
+        arm.mark("_pitch_link_2")
+        arm.const(tr(-b))                       # closure: the bar's offset is exactly -b
+        arm.add("R", "pitch_front", "coupled", lead, 1.0)
+        arm.mark("_pitch_link_3", tr([0, 0, b[2] + u[2]]))
+        arm.const(tr(-v1))
+        names = {"outer_pitch_0": b}
+    # what the URDF's own (rounded) numbers would have given: the loop's gap in the plane
+    gap = float(np.linalg.norm((u + b)[:2]))
+    return {"pivots_in_pitch_frame": {k: v.tolist() for k, v in names.items()},
+            "urdf_bar_offset": u.tolist(), "exact_bar_offset": (-b).tolist(),
+            "urdf_loop_gap_m": gap}
+
+
+def psm_arm(suj: dict, cart_to_suj: np.ndarray, psm_dh: list, tool: dict,
+            urdf: dict) -> tuple[Arm, dict]:
+    """A PSM on its setup joints: yaw, the parallelogram (pitch), insertion, and the
+    instrument's roll, wrist pitch and wrist yaw, then the tooltip offset."""
+    arm = setup_part(suj, cart_to_suj)
+    yaw, pitch, ins = psm_dh
+    arm.const(rx(yaw["alpha"]) @ tr([yaw["A"], 0, 0]) @ rz(yaw["theta"] + yaw["offset"]))
+    arm.add("R", "yaw", "active")
+    arm.const(tr([0, 0, yaw["D"]]) @ rx(pitch["alpha"]) @ tr([pitch["A"], 0, 0])
+              @ rz(pitch["theta"] + pitch["offset"]))
+    closure = pitch_mechanism(arm, urdf, True, "outer_yaw_link")
+    arm.mark("outer_pitch_link")
+    arm.const(tr([0, 0, pitch["D"]]))
+    arm.const(rx(ins["alpha"]) @ tr([ins["A"], 0, 0]) @ rz(ins["theta"])
+              @ tr([0, 0, ins["D"] + ins["offset"]]))
+    arm.add("P", "insertion", "active")
+    arm.mark("tool_main_link")
+    rows = tool["DH"]["joints"]
+    for k, row in enumerate(rows):
+        arm.const(rx(row["alpha"]) @ tr([row["A"], 0, 0]) @ rz(row["theta"] + row["offset"]))
+        arm.add("R", row["name"], "active")
+        arm.mark(f"tool_{row['name']}")
+        arm.const(tr([0, 0, row["D"]]))
+        if k == 0:
+            arm.mark("tool_wrist_link")
+    arm.const(np.asarray(tool["tooltip_offset"], dtype=np.float64))
+    return arm, closure
+
+
+def ecm_arm(suj: dict, cart_to_suj: np.ndarray, ecm_dh: list, urdf: dict) -> tuple[Arm, dict]:
+    """The ECM on its setup joints: yaw, the parallelogram (pitch), insertion, roll; the end
+    frame is the endoscope's tip (the roll row's D)."""
+    arm = setup_part(suj, cart_to_suj)
+    yaw, pitch, ins, roll = ecm_dh
+    arm.const(rx(yaw["alpha"]) @ tr([yaw["A"], 0, 0]) @ rz(yaw["theta"] + yaw["offset"]))
+    arm.add("R", "yaw", "active")
+    arm.const(tr([0, 0, yaw["D"]]) @ rx(pitch["alpha"]) @ tr([pitch["A"], 0, 0])
+              @ rz(pitch["theta"] + pitch["offset"]))
+    closure = pitch_mechanism(arm, urdf, False, "_yaw_link")
+    arm.mark("_pitch_link")
+    arm.const(tr([0, 0, pitch["D"]]))
+    arm.const(rx(ins["alpha"]) @ tr([ins["A"], 0, 0]) @ rz(ins["theta"])
+              @ tr([0, 0, ins["D"] + ins["offset"]]))
+    arm.add("P", "insertion", "active")
+    arm.mark("_insertion_link")
+    arm.const(rx(roll["alpha"]) @ tr([roll["A"], 0, 0]) @ rz(roll["theta"] + roll["offset"]))
+    arm.add("R", "roll", "active")
+    arm.mark("_roll_link")
+    arm.const(tr([0, 0, roll["D"]]))
+    return arm, closure
+
+
+# ------------------------------------------------------------------ reference check
+def published_fk(suj: dict, q_suj: np.ndarray, rows: list, q_arm: np.ndarray,
+                 tail: np.ndarray, cart_to_suj: np.ndarray) -> np.ndarray:
+    """The dVRK's own composition, evaluated plainly: cart -> SUJ (modified DH) -> arm base
+    -> the arm's modified DH rows -> ``tail``."""
+    def mdh(row, q):
+        th, d = row["theta"], row["D"]
+        if row["type"] == "revolute":
+            th = th + q + row.get("offset", 0.0)
+        else:
+            d = d + q + row.get("offset", 0.0)
+        return rx(row["alpha"]) @ tr([row["A"], 0, 0]) @ rz(th) @ tr([0, 0, d])
+
+    T = cart_to_suj @ frame(suj["world_origin_to_SUJ"])
+    qs = list(q_suj)
+    for row in suj["DH"]["links"]:
+        T = T @ mdh(row, qs.pop(0) if row["mode"] == "active" else 0.0)
+    T = T @ frame(suj["SUJ_tip_to_tool_origin"])
+    for row, q in zip(rows, q_arm):
+        T = T @ mdh(row, q)
+    return T @ tail
+
+
+# ------------------------------------------------------------------------ primitives
+def fit_boxes(V: np.ndarray, max_boxes: int, bins: int = 24, margin: float = 0.002) -> list:
+    """Axis-aligned boxes (in V's frame) covering every vertex of V (k, 3): V is cut into
+    ``bins`` slabs along its longest extent and the slabs grouped into <= ``max_boxes``
+    consecutive runs that minimise the total volume (dynamic programming), each run's
+    bounding box grown by ``margin``. Returns [(centre (3,), size (3,))]."""
+    lo, hi = V.min(0), V.max(0)
+    ax = int(np.argmax(hi - lo))
+    edges = np.linspace(lo[ax], hi[ax], bins + 1)
+    which = np.clip(np.searchsorted(edges, V[:, ax], side="right") - 1, 0, bins - 1)
+    groups = [V[which == k] for k in range(bins)]
+
+    def box(i, j):                      # bounding box of slabs i..j-1
+        pts = [g for g in groups[i:j] if len(g)]
+        if not pts:
+            return None
+        P = np.vstack(pts)
+        b0, b1 = P.min(0), P.max(0)
+        b0[ax], b1[ax] = min(b0[ax], edges[i]), max(b1[ax], edges[j])   # no gap between runs
+        return b0 - margin, b1 + margin
+
+    def vol(b):
+        return 0.0 if b is None else float(np.prod(b[1] - b[0]))
+
+    best = {(0, 0): (0.0, [])}
+    for k in range(1, max_boxes + 1):
+        for j in range(1, bins + 1):
+            cands = [(best[(k - 1, i)][0] + vol(box(i, j)), best[(k - 1, i)][1] + [(i, j)])
+                     for i in range(j) if (k - 1, i) in best]
+            if cands:
+                best[(k, j)] = min(cands, key=lambda c: c[0])
+    runs = min((best[(k, bins)] for k in range(1, max_boxes + 1)), key=lambda c: c[0])[1]
+    out = []
+    for i, j in runs:
+        b = box(i, j)
+        if b is not None:
+            out.append(((b[0] + b[1]) / 2, b[1] - b[0]))
+    return out
+
+
+def box_along(p0, p1, w: float, h: float, up=(0.0, 0.0, 1.0), extend: float = 0.0):
+    """(pose (4, 4), size (3,)) of a box from p0 to p1 (its x), cross-section w (y) x h (z);
+    ``up`` fixes the roll; ``extend`` lengthens both ends."""
+    p0, p1 = np.asarray(p0, float), np.asarray(p1, float)
+    x = p1 - p0
+    L = float(np.linalg.norm(x))
+    x = x / L
+    z = np.asarray(up, float) - (np.asarray(up, float) @ x) * x
+    if np.linalg.norm(z) < 1e-9:
+        z = np.cross(x, [1.0, 0, 0]) if abs(x[0]) < 0.9 else np.cross(x, [0, 1.0, 0])
+    z = z / np.linalg.norm(z)
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, np.cross(z, x), z, (p0 + p1) / 2
+    return T, np.array([L + 2 * extend, w, h])
+
+
+def cylinder_along(p0, p1, r: float):
+    """(pose (4, 4), (radius, length)) of a cylinder with axis p0 -> p1 (its z)."""
+    T, size = box_along(p0, p1, 1.0, 1.0)
+    T = T @ np.array([[0, 0, 1, 0], [0, 1, 0, 0], [-1, 0, 0, 0], [0, 0, 0, 1.0]])  # x -> z
+    return T, (r, float(size[0]))
+
+
+def mesh_primitives(arm: Arm, visuals: dict, ros: str, folder: str, skip: set,
+                    max_boxes: dict, keep: dict | None = None) -> tuple[list, dict]:
+    """Boxes fitted to each URDF link mesh, as (mark, pose in the mark's frame, size, name),
+    and per body the vertices (in the mark's frame) for the coverage report."""
+    prims, clouds = [], {}
+    for link, (fname, xyz, rpy_) in visuals.items():
+        name = link.replace("${prefix}", "")
+        name = {"psm_base_link": "rcm"}.get(name, name)
+        if name in skip or name not in arm.marks:
+            continue
+        V = mesh_vertices(git_show(ros, f"dvrk_model/meshes/{folder}/{fname}"), fname)
+        if keep and name in keep:                  # a part of the mesh (the rest: our own)
+            V = V[keep[name](V)]
+        vis = tr(xyz) @ rpy(rpy_)
+        clouds[name] = V @ vis[:3, :3].T + vis[:3, 3]
+        for k, (c, size) in enumerate(fit_boxes(V, max_boxes.get(name, 3))):
+            prims.append((name, vis @ tr(c), ("box", *size), f"{name}_{k}"))
+    return prims, clouds
+
+
+def suj_primitives(arm: Arm, suj: dict) -> list:
+    """Setup links sized from the SUJ's DH lengths (no published meshes): the carriage on the
+    column, a vertical cylinder on each revolute axis (coaxial, so turning the joint turns it
+    about itself) and a box along each horizontal link."""
+    rows = [r for r in suj["DH"]["links"]]
+    active = [k for k, r in enumerate(rows) if r["mode"] == "active"]
+    out = [("suj1", tr([0, 0, -0.06]), ("box", 0.10, 0.10, 0.16), "carriage")]
+    for n, k in enumerate(active[1:], start=2):
+        D = rows[k]["D"]
+        if abs(D) > 1e-6:
+            T, (r, L) = cylinder_along([0, 0, min(0.0, D) - 0.04], [0, 0, max(0.0, D) + 0.04], 0.05)
+            out.append((f"suj{n}", T, ("cylinder", r, L), f"suj{n}_post"))
+        if k + 1 < len(rows) and rows[k + 1]["mode"] == "active":
+            T, size = box_along([0, 0, D], [rows[k + 1]["A"], 0, D], 0.09, 0.08, extend=0.05)
+            out.append((f"suj{n}", T, ("box", *size), f"suj{n}_arm"))
+    return out
+
+
+def as_prim(kind: tuple, T: np.ndarray, name: str) -> dict:
+    if kind[0] == "box":
+        return {"type": "box", "htm": T.tolist(), "width": float(kind[1]),
+                "depth": float(kind[2]), "height": float(kind[3]), "name": name}
+    return {"type": "cylinder", "htm": T.tolist(), "radius": float(kind[1]),
+            "height": float(kind[2]), "name": name}
+
+
+def instrument_primitives(psm: bool) -> list:
+    """The instrument, from its published dimensions: an 8 mm EndoWrist shaft (radius 4.2 mm)
+    from the housing to the wrist (the roll row's D, 0.467 m; on the roll link: it turns about
+    its own axis), the wrist's 9.1 mm link and the jaws; for the ECM the endoscope (radius
+    6 mm, the roll row's D, 0.3829 m)."""
+    if not psm:
+        T, (r, L) = cylinder_along([0, 0, 0.02], [0, 0, 0.3829], 0.006)
+        return [("_roll_link", T, ("cylinder", r, L), "endoscope")]
+    T, (r, L) = cylinder_along([0, 0, 0.06], [0, 0, 0.467 - 0.004], 0.0042)
+    Tw, (rw, Lw) = cylinder_along([-0.004, 0, 0], [0.0091 + 0.002, 0, 0], 0.0042)
+    Tj, sj = box_along([0, -0.002, 0], [0, 0.016, 0], 0.006, 0.004, up=(0, 0, 1.0))
+    return [("tool_roll", T, ("cylinder", r, L), "shaft"),
+            ("tool_wrist_pitch", Tw, ("cylinder", rw, Lw), "wrist"),
+            ("tool_wrist_yaw", Tj, ("box", *sj), "jaws")]
+
+
+def arm_data(name: str, arm: Arm, prims: list, limits: dict, q0_setup: list,
+             q0_arm: dict, speeds: dict, jaw: list | None) -> dict:
+    """One arm's entry of the data file, in the loader's layout (standard DH)."""
+    dh = standard_dh(arm)
+    n = len(arm.types)
+    # check the rewrite against the product at random configurations (couplings exact)
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        q = rng.uniform(-2, 2, n)
+        for f, lead, r in arm.couplings:
+            q[f] = r * q[lead]
+        L, E = arm.frames(q)
+        F = dh_frames(dh["rows"], arm.types, dh["htm_base_0"], q)
+        for i in range(n):
+            M = np.linalg.inv(dh["dh0"][i]) @ dh["links0"][i]
+            assert np.abs(F[i] @ M - L[i]).max() < 1e-12
+        assert np.abs(F[-1] @ dh["htm_n_eef"] - E).max() < 1e-12
+    links = [{"primitives": [], "meshes": []} for _ in range(n)]
+    for mark, T, kind, pname in prims:
+        li, local = arm.marks[mark]
+        M = np.linalg.inv(dh["dh0"][li]) @ dh["links0"][li] @ local @ T
+        links[li]["primitives"].append(as_prim(kind, M, pname))
+    lim, vel, q0 = [], [], []
+    lead_of = {f: (lead, r) for f, lead, r in arm.couplings}
+    setup = iter(q0_setup)
+    for i, (jn, role) in enumerate(zip(arm.names, arm.roles)):
+        if role == "coupled":
+            lead, r = lead_of[i]
+            lo, hi = sorted(r * np.array(limits[arm.names[lead]]))
+            lim.append([float(lo), float(hi)])
+            vel.append(speeds[arm.names[lead]])
+            q0.append(r * q0_arm[arm.names[lead]])
+        else:
+            key = jn if role == "active" else ("setup_P" if arm.types[i] == "P" else "setup_R")
+            lim.append([float(v) for v in limits[key]])
+            vel.append(speeds[key])
+            q0.append(float(next(setup)) if role == "setup" else q0_arm[jn])
+    s = max(i for i, r in enumerate(arm.roles) if r == "setup")
+    shaft = arm.names.index("roll")
+    Ms = np.linalg.inv(dh["dh0"][shaft]) @ dh["links0"][shaft]
+    # the RCM: the arm's base origin, fixed in the last setup link; z along the shaft at q0
+    Lq, _ = arm.frames(np.array(q0))
+    li, loc = arm.marks["rcm"]
+    B = Lq[li] @ loc
+    zs = Lq[shaft][:3, 2]
+    x = B[:3, 0] - (B[:3, 0] @ zs) * zs
+    x /= np.linalg.norm(x)
+    R = np.eye(4)
+    R[:3, 0], R[:3, 1], R[:3, 2], R[:3, 3] = x, np.cross(zs, x), zs, B[:3, 3]
+    Fq = dh_frames(dh["rows"], arm.types, dh["htm_base_0"], np.array(q0))
+    instrument = {"shaft_link": shaft, "shaft_point": Ms[:3, 3].tolist(),
+                  "shaft_axis": Ms[:3, 2].tolist(), "rcm_link": s,
+                  "rcm_htm": (np.linalg.inv(Fq[s]) @ R).tolist()}
+    if jaw is not None:
+        instrument["jaw_limits"] = [float(jaw[0]), float(jaw[1])]
+    return {
+        "name": name, "joint_names": arm.names, "joint_types": "".join(arm.types),
+        "dh": {k: dh["rows"][:, j].tolist() for j, k in enumerate(("theta", "d", "alpha", "a"))},
+        "htm": np.eye(4).tolist(), "htm_base_0": dh["htm_base_0"].tolist(),
+        "htm_n_eef": dh["htm_n_eef"].tolist(), "q0": [float(v) for v in q0],
+        "joint_limits": lim, "velocity_limits": [float(v) for v in vel],
+        "joint_roles": arm.roles,
+        "couplings": [{"follower": f, "leader": lead, "ratio": r} for f, lead, r in arm.couplings],
+        "chest_excluded": [], "self_excluded_pairs": [], "links": links,
+        "instrument": instrument,
+    }
+
+
+#: the chest: the column the four setup arms ride (between their axes, 56-67 mm clear of each;
+#: its top below the lowest setup-arm hub over the column's range) and the base on the floor.
+#: Not in the dVRK data (they publish no cart geometry): sized here.
+CHEST = [("column", [0.0, -0.075, 0.0], [0.28, 0.28, 1.1]),
+         ("base", [0.0, -0.15, -0.62], [0.70, 0.90, 0.16])]
+SETUP_LIMITS = {"setup_P": [0.0, 0.4], "setup_R": [-np.pi, np.pi]}
+SETUP_SPEEDS = {"setup_P": 0.2, "setup_R": 1.0}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--saw", default=os.environ.get("DVRK_SAW_GIT"),
+                    help="git dir of jhu-dvrk/sawIntuitiveResearchKit (or DVRK_SAW_GIT)")
+    ap.add_argument("--ros", default=os.environ.get("DVRK_ROS_GIT"),
+                    help="git dir of jhu-dvrk/dvrk-ros (or DVRK_ROS_GIT)")
+    ap.add_argument("--suj", default=os.environ.get("DVRK_SUJ_DIR"),
+                    help="folder with suj-si-jhu.json and suj-si-simulated.json (or DVRK_SUJ_DIR)")
+    ap.add_argument("--out", default=str(DST))
+    args = ap.parse_args()
+    if not (args.saw and args.ros and args.suj):
+        ap.error("give --saw, --ros and --suj (or the DVRK_* environment variables)")
+    saw, ros = args.saw, args.ros
+    psm = jsonc(git_show(saw, "share/kinematic/PSM_Si.json").decode())["DH"]["joints"]
+    ecm = jsonc(git_show(saw, "share/kinematic/ECM_Si.json").decode())["DH"]["links"]
+    tool = jsonc(git_show(saw, "share/tool/LARGE_NEEDLE_DRIVER_420006.json").decode())
+    sujs = {a["name"]: a for a in jsonc(Path(args.suj, "suj-si-jhu.json").read_text())["arms"]}
+    sim = {a["name"]: a["simulated_position"]
+           for a in jsonc(Path(args.suj, "suj-si-simulated.json").read_text())["arms"]}
+    psm_x = git_show(ros, "dvrk_model/model/psm.base.urdf.xacro").decode()
+    ecm_x = git_show(ros, "dvrk_model/model/ecm.urdf.xacro").decode()
+    up, vp = xacro_joints(psm_x), xacro_visuals(psm_x)
+    ue, ve = xacro_joints(ecm_x), xacro_visuals(ecm_x)
+
+    psm_lim = {r["name"]: [r["qmin"], r["qmax"]] for r in psm + tool["DH"]["joints"]}
+    psm_lim["pitch_front"] = psm_lim.pop("pitch")
+    ecm_lim = {r["name"]: [r["qmin"], r["qmax"]] for r in ecm}
+    ecm_lim["pitch_back"] = ecm_lim.pop("pitch")
+    # joint speeds: the dVRK's joint-trajectory maxima (mtsIntuitiveResearchKitPSM/ECM):
+    # PSM yaw, pitch 90 deg/s, insertion 0.2 m/s, the instrument's joints 3 x 360 deg/s;
+    # ECM 30 deg/s and 60 mm/s
+    d2r = np.pi / 180
+    psm_v = {"yaw": 90 * d2r, "pitch_front": 90 * d2r, "insertion": 0.2,
+             "roll": 1080 * d2r, "wrist_pitch": 1080 * d2r, "wrist_yaw": 1080 * d2r}
+    ecm_v = {"yaw": 30 * d2r, "pitch_back": 30 * d2r, "insertion": 0.06, "roll": 30 * d2r}
+    arms, closures, clouds_all = [], {}, {}
+    for name in ("PSM1", "PSM2", "PSM3", "ECM"):
+        is_psm = name != "ECM"
+        if is_psm:
+            arm, closures[name] = psm_arm(sujs[name], np.eye(4), psm, tool, up)
+            prims, clouds = mesh_primitives(
+                arm, vp, ros, "psm", {"tool_wrist_link", "tool_wrist_shaft_link"},
+                {"outer_yaw_link": 3, "rcm": 3, "outer_insertion_link": 3},
+                keep={"tool_main_link": lambda V: V[:, 2] < 0.02})
+            q0_arm = {"yaw": 0.0, "pitch_front": 0.0, "insertion": 0.12, "roll": 0.0,
+                      "wrist_pitch": 0.0, "wrist_yaw": 0.0}
+            lim, spd, jaw = psm_lim, psm_v, (tool["jaw"]["qmin"], tool["jaw"]["qmax"])
+        else:
+            arm, closures[name] = ecm_arm(sujs[name], np.eye(4), ecm, ue)
+            prims, clouds = mesh_primitives(arm, ve, ros, "ecm", {"_setup_link"}, {})
+            q0_arm = {"yaw": 0.0, "pitch_back": 0.0, "insertion": 0.1, "roll": 0.0}
+            lim, spd, jaw = ecm_lim, ecm_v, None
+        prims = suj_primitives(arm, sujs[name]) + prims + instrument_primitives(is_psm)
+        arms.append(arm_data(name, arm, prims, {**lim, **SETUP_LIMITS}, sim[name], q0_arm,
+                             {**spd, **SETUP_SPEEDS}, jaw))
+        clouds_all[name] = clouds
+    write(args.out, arms, closures, saw, ros)
+
+
+def write(out: str, arms: list, closures: dict, saw: str, ros: str) -> None:
+    chest = {"name": "chest", "htm": np.eye(4).tolist(), "meshes": [],
+             "primitives": [as_prim(("box", *size), tr(c), n) for n, c, size in CHEST]}
+    data = {
+        "model": "da Vinci Si patient-side cart after the dVRK (3 PSMs with the large needle "
+                 "driver 420006, 1 ECM, on the Si setup joints)",
+        "provenance": {
+            "kinematics": "jhu-dvrk/sawIntuitiveResearchKit share/kinematic/PSM_Si.json, "
+                          "ECM_Si.json, share/tool/LARGE_NEEDLE_DRIVER_420006.json (commit "
+                          f"{git_head(saw)}); setup joints: suj-si-jhu.json (DH, "
+                          "world_origin_to_SUJ, SUJ_tip_to_tool_origin) and "
+                          "suj-si-simulated.json (simulated_position = q0 of the setup joints)",
+            "parallelogram": "jhu-dvrk/dvrk-ros dvrk_model/model/psm.base.urdf.xacro and "
+                             f"ecm.urdf.xacro (commit {git_head(ros)}): pivot positions and "
+                             "mimic ratios; each loop's bar offset set to exactly -b (b: the "
+                             "first pivot in the pitch frame) so the loop closes for every pitch",
+            "closure": closures,
+            "collision": "boxes fitted (tools/build_dvrk_data.py fit_boxes) to the vertices of "
+                         "the dvrk-ros link meshes (Classic PSM / ECM; no Si meshes are "
+                         "published) in each URDF visual frame; setup links, instrument "
+                         "shaft, wrist, jaws, endoscope and the chest sized from published "
+                         "dimensions (SUJ DH lengths, 8 mm EndoWrist); no mesh is shipped",
+            "limits": "joint limits: qmin/qmax of the dVRK files (coupled joints: ratio x the "
+                      "pitch's); setup joints have none in the data: chosen [0, 0.4] m "
+                      "(column) and [-pi, pi] rad; speeds: the dVRK's joint-trajectory "
+                      "v_max (PSM 90 deg/s, 0.2 m/s, instrument 1080 deg/s; ECM 30 deg/s, "
+                      "60 mm/s), setup joints chosen 1 rad/s and 0.2 m/s",
+            "q0": "setup joints: simulated_position; arm: yaw 0, pitch 0, insertion 0.12 m "
+                  "(PSM) / 0.10 m (ECM), instrument joints 0",
+        },
+        "units": "metres, radians",
+        "dh_convention": "standard DH: T_i = Rz(theta_i [+q_i]) Tz(d_i [+q_i]) Rx(alpha_i) Tx(a_i)",
+        "meshes": "none (the viewer reads OBJ by URL; the dVRK publishes COLLADA/STL): the "
+                  "viewer draws the collision primitives",
+        "arm_pairs_excluded": [],
+        "arms": arms,
+        "chest": chest,
+    }
+    Path(out).write_text(json.dumps(data, indent=1) + "\n")
+    print(f"wrote {out} ({Path(out).stat().st_size} bytes)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,72 @@
+"""The da Vinci Si cart after the dVRK's published kinematics: arms that pivot at their RCM.
+
+All numbers live in ``data/dvrk_si.json``, built by ``tools/build_dvrk_data.py`` from the
+public dVRK files (see its ``provenance`` field): three PSMs with the large needle driver
+(yaw, pitch, insertion; the instrument's roll, wrist pitch, wrist yaw; the jaw as its own
+value) and the ECM (yaw, pitch, insertion, roll), each on its Si setup joints, each ONE serial
+chain in the library's standard DH. The parallelogram is walked through as coupled pivots
+(ratios +1 / -1, the URDF's mimic joints) whose offsets close the loop exactly, so every
+link of it carries its own primitives and the shaft pivots about the arm's remote centre
+(``Manipulator.rcm``, fixed in the last setup link) by construction.
+
+The dVRK publishes no OBJ meshes (the viewer reads OBJ by URL): these arms have none, and
+the viewer draws their collision primitives. Use it through
+``create_davinci(model="dvrk")``.
+"""
+
+from __future__ import annotations
+
+import json
+from functools import lru_cache
+from importlib import resources
+
+import numpy as np
+
+from .instrument import Instrument
+from .manipulator import Coupling, LinkGeometry, Manipulator, RigidBody, primitive_from_dict
+
+__all__ = ["load_dvrk_data", "dvrk_parts", "DVRK_ARM_NAMES"]
+
+#: the arms in cart order (``DaVinci.arms[i]``)
+DVRK_ARM_NAMES = ("PSM1", "PSM2", "PSM3", "ECM")
+
+
+@lru_cache(maxsize=1)
+def _text() -> str:
+    return resources.files("uaibot_davinci.robots").joinpath("data/dvrk_si.json").read_text()
+
+
+def load_dvrk_data() -> dict:
+    """The raw dVRK model data (a fresh copy of the package's JSON) as a dictionary."""
+    return json.loads(_text())
+
+
+def _arm(d: dict, cart: np.ndarray) -> Manipulator:
+    """One arm from its data entry, its mount placed at ``cart`` (4, 4) @ its ``htm``."""
+    links = [LinkGeometry(primitives=[primitive_from_dict(p, f"{d['name']} link {i} primitive {j}")
+                                      for j, p in enumerate(link["primitives"])], meshes=[])
+             for i, link in enumerate(d["links"])]
+    dh = d["dh"]
+    return Manipulator(
+        dh["theta"], dh["d"], dh["alpha"], dh["a"], d["joint_types"],
+        htm=cart @ np.asarray(d["htm"], dtype=np.float64), htm_base_0=d["htm_base_0"],
+        htm_n_eef=d["htm_n_eef"], joint_limits=d["joint_limits"], q0=d["q0"], name=d["name"],
+        links=links, joint_roles=d["joint_roles"],
+        couplings=[Coupling(int(c["follower"]), int(c["leader"]), float(c["ratio"]))
+                   for c in d["couplings"]],
+        chest_excluded=d["chest_excluded"],
+        self_excluded_pairs=[tuple(x) for x in d["self_excluded_pairs"]],
+        velocity_limits=d["velocity_limits"], instrument=Instrument.from_dict(d["instrument"]))
+
+
+def dvrk_parts(cart: np.ndarray) -> tuple[list[Manipulator], RigidBody, list]:
+    """The dVRK cart's parts placed at ``cart`` (4, 4, a checked pose): the four arms
+    (PSM1, PSM2, PSM3, ECM: 14, 14, 15 and 10 joints), the chest (column and base) and the
+    arm-to-arm exclusions of the data (``DaVinci.arm_pairs_excluded``)."""
+    data = load_dvrk_data()
+    arms = [_arm(a, cart) for a in data["arms"]]
+    c = data["chest"]
+    chest = RigidBody(c["name"], cart @ np.asarray(c["htm"], dtype=np.float64),
+                      primitives=[primitive_from_dict(p, f"chest primitive {j}")
+                                  for j, p in enumerate(c["primitives"])])
+    return arms, chest, data.get("arm_pairs_excluded", [])
