@@ -574,8 +574,8 @@ def instrument_primitives(psm: bool) -> list:
     if not psm:
         T, (r, L) = cylinder_along([0, 0, 0.02], [0, 0, 0.3829], 0.006)
         return [("_roll_link", T, ("cylinder", r, L), "endoscope")]
-    T, (r, L) = cylinder_along([0, 0, 0.06], [0, 0, 0.467 - 0.004], 0.0042)
-    Tw, (rw, Lw) = cylinder_along([-0.004, 0, 0], [0.0091 + 0.002, 0, 0], 0.0042)
+    T, (r, L) = cylinder_along([0, 0, 0.06], [0, 0, 0.467 - 0.016], 0.0042)
+    Tw, (rw, Lw) = cylinder_along([-0.016, 0, 0], [0.0091 + 0.002, 0, 0], 0.0042)
     Tj, sj = box_along([0, -0.002, 0], [0, 0.016, 0], 0.006, 0.004, up=(0, 0, 1.0))
     return [("tool_roll", T, ("cylinder", r, L), "shaft"),
             ("tool_wrist_pitch", Tw, ("cylinder", rw, Lw), "wrist"),
@@ -715,7 +715,42 @@ def main() -> None:
         arms.append(arm_data(name, arm, prims, {**lim, **SETUP_LIMITS}, sim[name], q0_arm,
                              {**spd, **SETUP_SPEEDS}, jaw))
         clouds_all[name] = clouds
+    for entry in arms:
+        mechanism_exclusions(entry)
     write(args.out, arms, closures, saw, ros)
+
+
+def mechanism_exclusions(entry: dict, samples: int = 400, clearance: float = 0.02) -> None:
+    """Fill an arm entry's exclusions. Chest: the carriage (link 0, primitive 0) slides along
+    the column's face and the first post (link 1, primitive 0) is coaxial with joint 1 (both
+    keep their distance to the column, chest primitive 0, over the whole range). Self: the
+    link pairs of the arm's own closed mechanism (from the last setup link to the end) whose
+    fitted boxes come within ``clearance`` somewhere over random active configurations: the
+    pivots and the sliding stage overlap by design (NOT a constant distance; see the docs)."""
+    import uaibot_davinci as ud                      # the library's own distances
+    from uaibot_davinci.collision import distance_pairs
+    from uaibot_davinci.robots.dvrk import arm_from_data
+    entry["chest_excluded"] = [[0, 0, 0], [1, 0, 0]]
+    arm = arm_from_data(entry, np.eye(4))
+    s = int(arm.setup_joints.max())
+    rng = np.random.default_rng(22)
+    lim, act = arm.joint_limits, arm.active_joints
+    Q = np.tile(arm.q0, (samples, 1))
+    Q[1:, act] = rng.uniform(lim[act, 0], lim[act, 1], (samples - 1, act.size))
+    for c in arm.couplings:
+        Q[:, c.follower] = c.ratio * Q[:, c.leader]
+    L = np.asarray(arm.primitive_link)
+    pairs = [(i, j) for i in range(len(L)) for j in range(len(L))
+             if L[i] >= s and L[j] >= L[i] + 2]
+    near = set()
+    for q in Q:
+        P = arm.primitive_arrays(q)
+        for i, j in pairs:
+            if (int(L[i]), int(L[j])) not in near and \
+                    distance_pairs(P.take([i]), P.take([j]), tol=1e-9).dist[0] < clearance:
+                near.add((int(L[i]), int(L[j])))
+    entry["self_excluded_pairs"] = sorted([list(p) for p in near])
+    del ud
 
 
 def write(out: str, arms: list, closures: dict, saw: str, ros: str) -> None:

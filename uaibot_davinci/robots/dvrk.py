@@ -25,7 +25,7 @@ import numpy as np
 from .instrument import Instrument
 from .manipulator import Coupling, LinkGeometry, Manipulator, RigidBody, primitive_from_dict
 
-__all__ = ["load_dvrk_data", "dvrk_parts", "DVRK_ARM_NAMES"]
+__all__ = ["load_dvrk_data", "dvrk_parts", "arm_from_data", "DVRK_ARM_NAMES"]
 
 #: the arms in cart order (``DaVinci.arms[i]``)
 DVRK_ARM_NAMES = ("PSM1", "PSM2", "PSM3", "ECM")
@@ -41,8 +41,8 @@ def load_dvrk_data() -> dict:
     return json.loads(_text())
 
 
-def _arm(d: dict, cart: np.ndarray) -> Manipulator:
-    """One arm from its data entry, its mount placed at ``cart`` (4, 4) @ its ``htm``."""
+def arm_from_data(d: dict, cart: np.ndarray) -> Manipulator:
+    """One arm from its data entry (an element of ``load_dvrk_data()["arms"]``), its mount placed at ``cart`` (4, 4) @ its ``htm``."""
     links = [LinkGeometry(primitives=[primitive_from_dict(p, f"{d['name']} link {i} primitive {j}")
                                       for j, p in enumerate(link["primitives"])], meshes=[])
              for i, link in enumerate(d["links"])]
@@ -64,7 +64,7 @@ def dvrk_parts(cart: np.ndarray) -> tuple[list[Manipulator], RigidBody, list]:
     (PSM1, PSM2, PSM3, ECM: 14, 14, 15 and 10 joints), the chest (column and base) and the
     arm-to-arm exclusions of the data (``DaVinci.arm_pairs_excluded``)."""
     data = load_dvrk_data()
-    arms = [_arm(a, cart) for a in data["arms"]]
+    arms = [arm_from_data(a, cart) for a in data["arms"]]
     c = data["chest"]
     chest = RigidBody(c["name"], cart @ np.asarray(c["htm"], dtype=np.float64),
                       primitives=[primitive_from_dict(p, f"chest primitive {j}")
