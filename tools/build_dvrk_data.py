@@ -717,7 +717,39 @@ def main() -> None:
         clouds_all[name] = clouds
     for entry in arms:
         mechanism_exclusions(entry)
+    clear_start(arms)
     write(args.out, arms, closures, saw, ros)
+
+
+def clear_start(entries: list, clearance: float = 0.04) -> None:
+    """Pick each arm's yaw and pitch in q0 so that the cart at q0 has no arm-to-arm pair
+    closer than ``clearance``: at the simulated setup the three RCMs are about 0.1-0.4 m
+    apart and with yaw = pitch = 0 the PSMs' parallelograms overlap. Greedy over a grid,
+    twice round the arms; the smallest change that clears wins."""
+    from uaibot_davinci.robots.dvrk import arm_from_data
+    arms = [arm_from_data(e, np.eye(4)) for e in entries]
+    q0 = [a.q0.copy() for a in arms]
+
+    def with_pitch(k, yaw, pitch):
+        a, q = arms[k], q0[k].copy()
+        q[a.active_joints[0]], q[a.active_joints[1]] = yaw, pitch
+        for c in a.couplings:
+            q[c.follower] = c.ratio * q[c.leader]
+        return q
+
+    def worst(k, q):
+        return min(float(np.min(arms[k].compute_dist_arm(arms[j], q, q0[j]).dist, initial=1.0))
+                   for j in range(len(arms)) if j != k)
+
+    grid = [(y, p) for y in np.linspace(-1.0, 1.0, 21) for p in np.linspace(-0.6, 0.6, 13)]
+    grid.sort(key=lambda yp: np.hypot(*yp))
+    for _ in range(2):
+        for k in range(len(entries)):
+            best = max(grid, key=lambda yp: (min(worst(k, with_pitch(k, *yp)), clearance),
+                                             -np.hypot(*yp)))
+            q0[k] = with_pitch(k, *best)
+    for e, q in zip(entries, q0):
+        e["q0"] = [float(v) for v in q]
 
 
 def mechanism_exclusions(entry: dict, samples: int = 400, clearance: float = 0.02) -> None:
@@ -780,8 +812,11 @@ def write(out: str, arms: list, closures: dict, saw: str, ros: str) -> None:
                       "(column) and [-pi, pi] rad; speeds: the dVRK's joint-trajectory "
                       "v_max (PSM 90 deg/s, 0.2 m/s, instrument 1080 deg/s; ECM 30 deg/s, "
                       "60 mm/s), setup joints chosen 1 rad/s and 0.2 m/s",
-            "q0": "setup joints: simulated_position; arm: yaw 0, pitch 0, insertion 0.12 m "
-                  "(PSM) / 0.10 m (ECM), instrument joints 0",
+            "q0": "setup joints: simulated_position; arm: insertion 0.12 m (PSM) / 0.10 m "
+                  "(ECM), instrument joints 0, each arm's yaw and pitch "
+                  "the smallest on a grid (tools/build_dvrk_data.py clear_start) that keeps "
+                  "every arm-to-arm pair >= 40 mm apart (at 0 the PSMs' parallelograms "
+                  "overlap)",
         },
         "units": "metres, radians",
         "dh_convention": "standard DH: T_i = Rz(theta_i [+q_i]) Tz(d_i [+q_i]) Rx(alpha_i) Tx(a_i)",
