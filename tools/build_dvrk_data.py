@@ -715,6 +715,7 @@ def main() -> None:
         arms.append(arm_data(name, arm, prims, {**lim, **SETUP_LIMITS}, sim[name], q0_arm,
                              {**spd, **SETUP_SPEEDS}, jaw))
         clouds_all[name] = clouds
+        report_coverage(name, prims, clouds)
     for entry in arms:
         mechanism_exclusions(entry)
     clear_start(arms)
@@ -750,6 +751,24 @@ def clear_start(entries: list, clearance: float = 0.04) -> None:
             q0[k] = with_pitch(k, *best)
     for e, q in zip(entries, q0):
         e["q0"] = [float(v) for v in q]
+
+
+def report_coverage(name: str, prims: list, clouds: dict) -> None:
+    """Print, per fitted mesh, the share of its vertices inside its own boxes (in the URDF
+    link frame) and the largest distance of a vertex outside them."""
+    for body, V in clouds.items():
+        inside = np.zeros(len(V), dtype=bool)
+        out = np.full(len(V), np.inf)
+        for mark, T, kind, _ in prims:
+            if mark != body or kind[0] != "box":
+                continue
+            L = (V - T[:3, 3]) @ T[:3, :3]
+            excess = np.maximum(np.abs(L) - np.asarray(kind[1:]) / 2, 0.0)
+            e = np.linalg.norm(excess, axis=1)
+            inside |= e == 0
+            out = np.minimum(out, e)
+        print(f"  {name} {body}: {len(V)} vertices, {100 * inside.mean():.1f} % inside, "
+              f"largest protrusion {1e3 * out.max():.1f} mm")
 
 
 def mechanism_exclusions(entry: dict, samples: int = 400, clearance: float = 0.02) -> None:
