@@ -283,3 +283,27 @@ def test_the_cart_in_the_multi_arm_controller(cart):
         assert np.abs(arm.rcm(qf) - arm.rcm(arm.q0)).max() < 1e-9
         pt, d = arm.shaft_line(qf)
         assert np.linalg.norm(np.cross(arm.rcm(qf)[:3, 3] - pt, d)) < 1e-7
+
+
+def test_the_cart_starts_clear(cart):
+    """At q0 (independent pairwise distances): every arm-to-arm pair >= 40 mm apart, every
+    self pair that has rows and every chest pair that has rows >= d_safe (0.01 m)."""
+    arms = list(cart.arms)
+    P = [a.primitive_arrays(a.q0) for a in arms]
+    for i in range(len(arms)):
+        for j in range(i + 1, len(arms)):
+            d = min(distance_pairs(P[i].take([a]), P[j].take([b]), tol=1e-9).dist[0]
+                    for a in range(len(P[i].kind)) for b in range(len(P[j].kind)))
+            assert d >= 0.04, (arms[i].name, arms[j].name, d)
+    chest = cart.chest.primitive_arrays()
+    for arm, Pa in zip(arms, P):
+        L = np.asarray(arm.primitive_link)
+        k = np.asarray(arm.primitive_index_in_link)
+        excl = set(map(tuple, arm.self_excluded_pairs))
+        for a in range(len(L)):
+            for b in range(len(L)):
+                if L[b] >= L[a] + 2 and (L[a], L[b]) not in excl:
+                    assert distance_pairs(Pa.take([a]), Pa.take([b]), tol=1e-9).dist[0] >= 0.01
+            for o in range(len(chest.kind)):
+                if (L[a], k[a], o) not in arm.chest_excluded:
+                    assert distance_pairs(Pa.take([a]), chest.take([o]), tol=1e-9).dist[0] >= 0.01
