@@ -307,3 +307,13 @@ def test_the_cart_starts_clear(cart):
             for o in range(len(chest.kind)):
                 if (L[a], k[a], o) not in arm.chest_excluded:
                     assert distance_pairs(Pa.take([a]), chest.take([o]), tol=1e-9).dist[0] >= 0.01
+
+
+def test_instrument_jaw_limits_are_checked():
+    from uaibot_davinci.robots.instrument import Instrument
+    ins = Instrument(0, np.zeros(3), [0, 0, 1.0], jaw_limits=[-0.3, 1.2])
+    assert np.allclose(ins.jaw_limits, [-0.3, 1.2]) and not ins.jaw_limits.flags.writeable
+    for bad in ([1.0, 0.0], [0.0, 1.0, 2.0], [0.0, np.nan]):
+        with pytest.raises(ValueError, match="jaw_limits"):
+            Instrument(0, np.zeros(3), [0, 0, 1.0], jaw_limits=bad)
+    assert Instrument(0, np.zeros(3), [0, 0, 1.0]).jaw_limits is None
