@@ -184,23 +184,14 @@ class Product:
         self.pending = np.eye(4)
         return len(self.types) - 1
 
-    def modified_row(self, row: dict, q_fixed: float | None = None, name: str = "") -> None:
-        """A dVRK modified-DH row: Rx(alpha) Tx(A) Rz(theta) Tz(D), q + offset on theta or D;
-        ``q_fixed`` makes it a constant (a passive setup link)."""
+    def fixed_row(self, row: dict) -> None:
+        """A passive modified-DH row at joint value 0 (as the dVRK evaluates the SUJ's last
+        two rows): Rx(alpha) Tx(A) Rz(theta) Tz(D), plus the row's offset."""
         off = float(row.get("offset", 0.0))
-        self.const(rx(row["alpha"]) @ tr([row["A"], 0, 0]))
         revolute = row["type"] == "revolute"
-        if q_fixed is not None:
-            q = q_fixed + off
-            self.const(rz(row["theta"] + (q if revolute else 0.0))
-                       @ tr([0, 0, row["D"] + (0.0 if revolute else q)]))
-        elif revolute:
-            self.const(rz(row["theta"] + off))
-            self.joint("R", name)
-            self.const(tr([0, 0, row["D"]]))
-        else:
-            self.const(rz(row["theta"]) @ tr([0, 0, row["D"] + off]))
-            self.joint("P", name)
+        self.const(rx(row["alpha"]) @ tr([row["A"], 0, 0])
+                   @ rz(row["theta"] + (off if revolute else 0.0))
+                   @ tr([0, 0, row["D"] + (0.0 if revolute else off)]))
 
     def frames(self, q: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
         """(link frames (n,), end frame) at q (n,)."""
@@ -326,7 +317,7 @@ def setup_part(suj: dict, cart_to_suj: np.ndarray) -> Arm:
                 arm.add("P", f"suj{k + 1}", "setup")
                 arm.mark(f"suj{k + 1}")
         else:
-            arm.modified_row(row, q_fixed=0.0)
+            arm.fixed_row(row)
     arm.mark("suj_tip")
     arm.const(frame(suj["SUJ_tip_to_tool_origin"]))
     arm.mark("rcm")
@@ -432,29 +423,6 @@ def ecm_arm(suj: dict, cart_to_suj: np.ndarray, ecm_dh: list, urdf: dict) -> tup
     arm.mark("_roll_link")
     arm.const(tr([0, 0, roll["D"]]))
     return arm, closure
-
-
-# ------------------------------------------------------------------ reference check
-def published_fk(suj: dict, q_suj: np.ndarray, rows: list, q_arm: np.ndarray,
-                 tail: np.ndarray, cart_to_suj: np.ndarray) -> np.ndarray:
-    """The dVRK's own composition, evaluated plainly: cart -> SUJ (modified DH) -> arm base
-    -> the arm's modified DH rows -> ``tail``."""
-    def mdh(row, q):
-        th, d = row["theta"], row["D"]
-        if row["type"] == "revolute":
-            th = th + q + row.get("offset", 0.0)
-        else:
-            d = d + q + row.get("offset", 0.0)
-        return rx(row["alpha"]) @ tr([row["A"], 0, 0]) @ rz(th) @ tr([0, 0, d])
-
-    T = cart_to_suj @ frame(suj["world_origin_to_SUJ"])
-    qs = list(q_suj)
-    for row in suj["DH"]["links"]:
-        T = T @ mdh(row, qs.pop(0) if row["mode"] == "active" else 0.0)
-    T = T @ frame(suj["SUJ_tip_to_tool_origin"])
-    for row, q in zip(rows, q_arm):
-        T = T @ mdh(row, q)
-    return T @ tail
 
 
 # ------------------------------------------------------------------------ primitives
@@ -778,8 +746,7 @@ def mechanism_exclusions(entry: dict, samples: int = 400, clearance: float = 0.0
     link pairs of the arm's own closed mechanism (from the last setup link to the end) whose
     fitted boxes come within ``clearance`` somewhere over random active configurations: the
     pivots and the sliding stage overlap by design (NOT a constant distance; see the docs)."""
-    import uaibot_davinci as ud                      # the library's own distances
-    from uaibot_davinci.collision import distance_pairs
+    from uaibot_davinci.collision import distance_pairs      # the library's own distances
     from uaibot_davinci.robots.dvrk import arm_from_data
     entry["chest_excluded"] = [[0, 0, 0], [1, 0, 0]]
     arm = arm_from_data(entry, np.eye(4))
@@ -801,7 +768,6 @@ def mechanism_exclusions(entry: dict, samples: int = 400, clearance: float = 0.0
                     distance_pairs(P.take([i]), P.take([j]), tol=1e-9).dist[0] < clearance:
                 near.add((int(L[i]), int(L[j])))
     entry["self_excluded_pairs"] = sorted([list(p) for p in near])
-    del ud
 
 
 def write(out: str, arms: list, closures: dict, saw: str, ros: str) -> None:
