@@ -42,7 +42,9 @@ def load_dvrk_data() -> dict:
 
 
 def arm_from_data(d: dict, cart: np.ndarray) -> Manipulator:
-    """One arm from its data entry (an element of ``load_dvrk_data()["arms"]``), its mount placed at ``cart`` (4, 4) @ its ``htm``."""
+    """One arm from its data entry (an element of ``load_dvrk_data()["arms"]``), its mount
+    placed at ``cart`` (4, 4) @ its ``htm``. The data are the package's own (checked when
+    built); ``cart`` is a pose the caller has checked."""
     links = [LinkGeometry(primitives=[primitive_from_dict(p, f"{d['name']} link {i} primitive {j}")
                                       for j, p in enumerate(link["primitives"])], meshes=[])
              for i, link in enumerate(d["links"])]
