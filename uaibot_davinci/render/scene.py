@@ -41,8 +41,6 @@ from __future__ import annotations
 import html as _html
 import json
 import warnings
-from functools import lru_cache
-from importlib import resources
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
@@ -57,6 +55,7 @@ from ._encoding import b64
 from ._threejs import THREEJS_LICENSE, threejs_source
 from .bodies import SceneBodies, mesh_entry
 from .highlights import MEASURE_DIST, measure_highlights
+from .options import as_camera, as_distance, asset, fill, is_cart
 from .results import task_error
 from .shapes import shapes_js
 from .style import AMBER, ARM_COLORS, IDLE_COLORS, RED
@@ -64,7 +63,6 @@ from .tracks import Track, as_witness
 
 __all__ = ["Frame", "Simulation", "is_cart", "AMBER", "RED", "MEASURE_DIST"]
 
-_VIEWS = ("front", "top", "side")
 
 
 class Frame:
@@ -123,76 +121,6 @@ class Frame:
             return f"Frame(arm={self.arm.name!r}, link={self.link}, size={self.size})"
         return f"Frame(origin={np.round(self.htm[:3, 3], 4).tolist()}, size={self.size})"
 
-
-def _as_camera(camera: Any) -> str | tuple[np.ndarray, np.ndarray] | None:
-    """None, a preset name or (eye (3,), target (3,)) finite and apart; errors name camera."""
-    if camera is None or (isinstance(camera, str) and camera == "auto"):
-        return None
-    if isinstance(camera, str):
-        if camera not in _VIEWS:
-            raise ValueError(f"camera must be None, 'auto', one of {', '.join(_VIEWS)} or "
-                             f"(eye, target), got {camera!r}")
-        return camera
-    if not isinstance(camera, (tuple, list)) or len(camera) != 2:
-        raise TypeError("camera must be None, a view name or a pair (eye (3,), target (3,)), "
-                        f"got {type(camera).__name__}")
-    try:
-        eye, target = (np.asarray(c, dtype=np.float64) for c in camera)
-    except (TypeError, ValueError):
-        raise TypeError("camera must be a pair (eye (3,), target (3,)) of numbers") from None
-    if eye.shape != (3,) or target.shape != (3,):
-        raise ValueError(f"camera must be (eye (3,), target (3,)), got shapes {eye.shape} and "
-                         f"{target.shape}")
-    if not (np.all(np.isfinite(eye)) and np.all(np.isfinite(target))):
-        raise ValueError("camera eye and target must be finite (m)")
-    if np.linalg.norm(eye - target) < 1e-6:
-        raise ValueError("camera eye and target must be apart (they are the same point)")
-    return eye, target
-
-
-def _as_distance(value: Any, name: str) -> float | None:
-    """None or a finite distance >= 0 m as a float; errors name the parameter."""
-    if value is None:
-        return None
-    if isinstance(value, (bool, str)) or not isinstance(value, (int, float, np.integer,
-                                                                np.floating)):
-        raise TypeError(f"{name} must be a distance in metres, got {type(value).__name__}")
-    value = float(value)
-    if not np.isfinite(value) or value < 0:
-        raise ValueError(f"{name} must be a finite distance >= 0 m, got {value!r}")
-    return value
-
-
-def is_cart(obj: Any) -> bool:
-    """Whether ``obj`` is drawn as a cart: it has ``arms`` (a non-empty sequence of
-    :class:`Manipulator`) and ``chest`` (a :class:`RigidBody`), as
-    :class:`~uaibot_davinci.robots.davinci.DaVinci` has; an optional ``arm_pairs_excluded``
-    (the pairs of arm links never measured against each other) is kept."""
-    if isinstance(obj, (Manipulator, RigidBody)):
-        return False
-    arms, chest = getattr(obj, "arms", None), getattr(obj, "chest", None)
-    if not isinstance(chest, RigidBody) or isinstance(arms, (str, bytes)):
-        return False
-    try:
-        arms = list(arms)
-    except TypeError:
-        return False
-    return bool(arms) and all(isinstance(a, Manipulator) for a in arms)
-
-
-def _fill(template: str, parts: dict[str, str]) -> str:
-    """``template`` with each placeholder key replaced (once, in order) by its text."""
-    for key, value in parts.items():
-        head, sep, tail = template.partition(key)
-        if not sep:
-            raise RuntimeError(f"viewer template lacks {key}")
-        template = head + value + tail
-    return template
-
-
-@lru_cache(maxsize=None)
-def _asset(name: str) -> str:
-    return resources.files("uaibot_davinci").joinpath("assets").joinpath(name).read_text(encoding="utf-8")
 
 
 class Simulation:
@@ -256,11 +184,11 @@ class Simulation:
             raise TypeError(f"title must be a string, got {type(title).__name__}")
         self.title = title
         self.autoplay, self.loop = as_flag(autoplay, "autoplay"), as_flag(loop, "loop")
-        self.camera = _as_camera(camera)
+        self.camera = as_camera(camera)
         self.highlight = as_flag(highlight, "highlight")
-        d_safe = _as_distance(d_safe, "d_safe")
+        d_safe = as_distance(d_safe, "d_safe")
         self.d_safe = d_safe
-        self.near_band = _as_distance(near_band, "near_band")
+        self.near_band = as_distance(near_band, "near_band")
         if near_band is not None and d_safe is not None and self.near_band < d_safe:
             raise ValueError(f"near_band must be >= d_safe ({d_safe:g} m), got {near_band!r}")
         if isinstance(height, bool) or not isinstance(height, (int, np.integer)) or height < 100:
@@ -558,14 +486,14 @@ class Simulation:
     def to_html(self) -> str:
         """The whole page as a string (three.js, viewer and data inlined)."""
         data = json.dumps(self.scene_data(), separators=(",", ":")).replace("</", "<\\/")
-        page = _asset("viewer.html")
+        page = asset("viewer.html")
         parts = {
             "/*@UD_TITLE@*/": _html.escape(self.title),
             "/*@UD_THREE@*/": threejs_source(),
-            "/*@UD_VIEWER@*/": _fill(_asset("viewer.js"), {"/*@UD_SHAPES@*/": shapes_js()}),
+            "/*@UD_VIEWER@*/": fill(asset("viewer.js"), {"/*@UD_SHAPES@*/": shapes_js()}),
             "/*@UD_DATA@*/": data,
         }
-        return _fill(page, parts)
+        return fill(page, parts)
 
     def save(self, path: str | Path) -> Path:
         """Write the page to ``path`` (one self-contained file, opens with no network).
