@@ -10,11 +10,16 @@ import numpy as np
 
 from .grid import grid_configurations
 
-__all__ = ["CSpaceMap", "maps_figure", "color_top", "axis_range", "map_traces"]
+__all__ = ["CSpaceMap", "maps_figure", "color_top", "axis_range", "map_traces", "as_paths",
+           "path_samples"]
 
 COLLISION_COLOR = "#d62728"
 PATH_COLOR = "#ff7f0e"
 DSAFE_COLOR = "#00d5ff"
+#: planned joint paths (an escape's): the viewer's colour for them (render.style.ESCAPE_COLOR)
+PLANNED_COLOR = "#00a3cc"
+#: samples per segment of a planned path drawn on a map (its wrap breaks fall right)
+PATH_SAMPLES = 24
 
 
 @dataclass(frozen=True)
@@ -104,7 +109,7 @@ class CSpaceMap:
                                     self.couplings)
 
     def figure(self, trajectory: Any = None, d_safe: float | None = None, zmax: float | None = None,
-               title: str | None = None, mark_q: bool = True) -> Any:
+               title: str | None = None, mark_q: bool = True, paths: Any = None) -> Any:
         """plotly heat map of the distance over the two joints.
 
         Args:
@@ -114,6 +119,11 @@ class CSpaceMap:
             zmax: top of the colour scale, m (default: the largest finite distance).
             title: figure title (default: arm, joints and the fixed configuration's role).
             mark_q: mark the configuration ``q`` (a star).
+            paths: planned joint paths drawn across the map (e.g. an escape's ``path``, or
+                ``[e.path for e in res.escapes if e.success]``): one (m, n) array, a list of
+                them, or a dict label -> (m, n). Each is drawn as the straight joint-space
+                segments between its waypoints (what the controller follows) projected on
+                the two mapped joints, its waypoints marked (see :func:`as_paths`).
 
         Returns:
             ``plotly.graph_objects.Figure``: x is joint j, y is joint i; collision cells
@@ -124,7 +134,7 @@ class CSpaceMap:
         fig = go.Figure()
         zmax = color_top([self]) if zmax is None else float(zmax)
         for tr in map_traces(self, trajectory, d_safe, zmax, coloraxis=None, legend=True,
-                              mark_q=mark_q):
+                              mark_q=mark_q, paths=as_paths(paths, self)):
             fig.add_trace(tr)
         # the width follows the page (no fixed width: no half-empty page); the legend sits
         # in the figure's bottom strip (container coordinates), below the x axis's tick
@@ -148,7 +158,8 @@ class CSpaceMap:
 
 def maps_figure(maps: Sequence[CSpaceMap], cols: int | None = None, trajectory: Any = None,
                 d_safe: float | None = None, zmax: float | None = None,
-                title: str = "Obstacle in configuration space: min distance over joint pairs") -> Any:
+                title: str = "Obstacle in configuration space: min distance over joint pairs",
+                paths: Any = None) -> Any:
     """Several maps as subplots sharing one colour scale (the thesis's Figure 28).
 
     Args:
@@ -159,6 +170,7 @@ def maps_figure(maps: Sequence[CSpaceMap], cols: int | None = None, trajectory: 
         d_safe: draw the contour dist = d_safe (m) on every map.
         zmax: top of the shared colour scale, m (default: the largest finite distance).
         title: figure title.
+        paths: planned joint paths drawn on every map (see :meth:`CSpaceMap.figure`).
 
     Returns:
         ``plotly.graph_objects.Figure``.
@@ -175,10 +187,11 @@ def maps_figure(maps: Sequence[CSpaceMap], cols: int | None = None, trajectory: 
     fig = make_subplots(rows=rows, cols=cols, horizontal_spacing=0.08, vertical_spacing=0.1,
                         subplot_titles=[f"q{m.joints[0] + 1} vs q{m.joints[1] + 1}" for m in maps])
     zmax = color_top(maps) if zmax is None else float(zmax)
+    planned = [as_paths(paths, m) for m in maps]
     for k, m in enumerate(maps):
         r, c = k // cols + 1, k % cols + 1
         for tr in map_traces(m, trajectory, d_safe, zmax, coloraxis="coloraxis",
-                              legend=(k == 0), mark_q=True):
+                              legend=(k == 0), mark_q=True, paths=planned[k]):
             fig.add_trace(tr, row=r, col=c)
         fig.update_xaxes(title_text=m.axis_title(1), range=axis_range(m, 1), row=r, col=c)
         fig.update_yaxes(title_text=m.axis_title(0), range=axis_range(m, 0), row=r, col=c)
@@ -219,9 +232,92 @@ def axis_range(m: CSpaceMap, which: int) -> list[float]:
     return [float(v[0] - h), float(v[-1] + h)]
 
 
+def as_paths(paths: Any, m: CSpaceMap) -> list[tuple[str, np.ndarray]]:
+    """[(label, (m, n) path)] from ``paths``: None (none), one (m, n) array, a list of them
+    or a dict label -> (m, n); each finite, m >= 1, with a column for both of ``m``'s joints.
+    Labels: "planned path" (one), "planned path 1", ... (several), or the dict's keys.
+
+    Raises:
+        TypeError / ValueError naming ``paths``."""
+    if paths is None:
+        return []
+    if isinstance(paths, dict):
+        items = [(str(k), v) for k, v in paths.items()]
+    elif isinstance(paths, np.ndarray) and paths.ndim == 2:
+        items = [("planned path", paths)]
+    elif isinstance(paths, (list, tuple)):
+        items = [(f"planned path {i + 1}" if len(paths) > 1 else "planned path", v)
+                 for i, v in enumerate(paths)]
+    else:
+        raise TypeError("paths must be None, an (m, n) array, a list of them or a dict "
+                        f"label -> (m, n), got {type(paths).__name__}")
+    need = max(m.joints) + 1
+    out = []
+    for label, v in items:
+        try:
+            P = np.asarray(v, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise TypeError(f"paths: {label!r} must be an (m, n) array of configurations") from None
+        if P.ndim != 2 or P.shape[0] < 1 or P.shape[1] < need:
+            raise ValueError(f"paths: {label!r} must have shape (m, n) with m >= 1 and n >= "
+                             f"{need} (the map's joints q{m.joints[0] + 1}, q{m.joints[1] + 1}), "
+                             f"got {P.shape}")
+        if not np.all(np.isfinite(P)):
+            raise ValueError(f"paths: {label!r} must be finite")
+        out.append((label, P))
+    return out
+
+
+def path_samples(path: np.ndarray, per_segment: int = PATH_SAMPLES) -> np.ndarray:
+    """(k, n) the straight joint-space segments between the waypoints of ``path`` (m, n),
+    ``per_segment`` samples each (the waypoints included, each once)."""
+    if len(path) < 2:
+        return path.copy()
+    s = np.arange(per_segment) / per_segment
+    dense = (path[:-1, None, :] + s[None, :, None] * np.diff(path, axis=0)[:, None, :])
+    return np.concatenate([dense.reshape(-1, path.shape[1]), path[-1:]])
+
+
+def _plot_line(m: CSpaceMap, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                       np.ndarray]:
+    """(x, y with NaN where a wrapped revolute joint jumps across the map, x, y unbroken)."""
+    x, y = m.axis_values(1), m.axis_values(0)
+    tx, ty = m.to_plot(Q)
+    span = [abs(x[-1] - x[0]), abs(y[-1] - y[0])]
+    jump = np.flatnonzero((np.abs(np.diff(tx)) > 0.5 * span[0]) |
+                          (np.abs(np.diff(ty)) > 0.5 * span[1])) + 1
+    return np.insert(tx, jump, np.nan), np.insert(ty, jump, np.nan), tx, ty
+
+
+def _path_traces(m: CSpaceMap, paths: list[tuple[str, np.ndarray]], legend: bool) -> list[Any]:
+    """Each planned path: its segments (a solid line) and waypoints (circles, the last a
+    diamond), in :data:`PLANNED_COLOR`."""
+    import plotly.graph_objects as go
+
+    out = []
+    for k, (label, P) in enumerate(paths):
+        lx, ly, _, _ = _plot_line(m, path_samples(P))
+        wx, wy = m.to_plot(P)
+        group = f"planned{k}"
+        out.append(go.Scatter(x=lx, y=ly, mode="lines", name=label, legendgroup=group,
+                              line=dict(color=PLANNED_COLOR, width=3), showlegend=legend,
+                              hoverinfo="skip"))
+        sym = ["circle"] * (len(P) - 1) + ["diamond"]
+        out.append(go.Scatter(x=wx, y=wy, mode="markers", name=f"{label}: waypoints",
+                              legendgroup=group, showlegend=False,
+                              text=[f"{label}: waypoint {i + 1} of {len(P)}" for i in range(len(P))],
+                              hovertemplate="%{text}<extra></extra>",
+                              marker=dict(symbol=sym, size=[8] * (len(P) - 1) + [12],
+                                          color=PLANNED_COLOR,
+                                          line=dict(color="white", width=1))))
+    return out
+
+
 def map_traces(m: CSpaceMap, trajectory: Any, d_safe: float | None, zmax: float,
-                coloraxis: str | None, legend: bool, mark_q: bool) -> list[Any]:
-    """Heat map, collision overlay, optional d_safe contour, q marker and trajectory."""
+                coloraxis: str | None, legend: bool, mark_q: bool,
+                paths: list[tuple[str, np.ndarray]] | None = None) -> list[Any]:
+    """Heat map, collision overlay, optional d_safe contour, q marker, trajectory and
+    planned paths (``paths`` from :func:`as_paths`)."""
     import plotly.graph_objects as go
 
     x, y = m.axis_values(1), m.axis_values(0)
@@ -252,12 +348,8 @@ def map_traces(m: CSpaceMap, trajectory: Any, d_safe: float | None, zmax: float,
                                  name=f"d = d_safe ({float(d_safe):g} m)", showlegend=legend,
                                  legendgroup="dsafe"))
     if trajectory is not None:
-        tx, ty = m.to_plot(trajectory)
-        # break the line where a wrapped revolute joint jumps across the map
-        span = [abs(x[-1] - x[0]), abs(y[-1] - y[0])]
-        jump = np.flatnonzero((np.abs(np.diff(tx)) > 0.5 * span[0]) |
-                              (np.abs(np.diff(ty)) > 0.5 * span[1])) + 1
-        lx, ly = np.insert(tx, jump, np.nan), np.insert(ty, jump, np.nan)
+        # broken where a wrapped revolute joint jumps across the map
+        lx, ly, tx, ty = _plot_line(m, np.atleast_2d(np.asarray(trajectory, dtype=np.float64)))
         traces.append(go.Scatter(x=lx, y=ly, mode="lines", line=dict(color=PATH_COLOR, width=3),
                                  name="trajectory (other joints move too)", showlegend=legend,
                                  legendgroup="traj"))
@@ -265,6 +357,7 @@ def map_traces(m: CSpaceMap, trajectory: Any, d_safe: float | None, zmax: float,
                                  marker=dict(symbol="x", size=11, color=PATH_COLOR,
                                              line=dict(color="black", width=1)),
                                  name="trajectory end", legendgroup="trajend"))
+    traces += _path_traces(m, paths or [], legend)
     if mark_q:
         qx, qy = m.to_plot(m.q)
         traces.append(go.Scatter(x=qx, y=qy, mode="markers", name="q (other joints fixed here)",

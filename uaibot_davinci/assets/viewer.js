@@ -20,7 +20,10 @@
    near band), data-ud-closest (per recorded arm: distance m, and the robot-side witness point
    in CSS px "d@x,y"), data-ud-family (per family "family:d@xa,ya,xb,yb", the segment's ends
    in CSS px), data-ud-marks (the slider's marks: family, frame, d, x px), data-ud-note (the mesh note),
-   data-ud-readout (its text), data-ud-camera (eye, target), data-ud-layout (boxes, px).
+   data-ud-readout (its text), data-ud-camera (eye, target), data-ud-layout (boxes, px),
+   data-ud-overlays (the drawn paths and marker groups: name, kind, points, colour),
+   data-ud-escapes (the escape bars under the slider: arm, index, frames f0..f1, x0..x1 px,
+   success, reached, shown), data-ud-escaping (the escape running in the shown frame, or "").
    window.udViewer.project([x, y, z]) gives CSS pixel coordinates of a world point. */
 (function () {
   "use strict";
@@ -310,6 +313,9 @@
       }
       if (errs.length) lines.push("<div class=row>task error: " + errs.join(" &middot; ") + "</div>");
     }
+    var escText = escapeLine(k);
+    if (escText) lines.push("<div class=row>" + escText + "</div>");
+    root.setAttribute("data-ud-escaping", activeEscape(k) ? String(activeEscape(k).index) : "");
     readout.innerHTML = lines.join("");
     root.setAttribute("data-ud-readout", readout.textContent);
   }
@@ -396,10 +402,23 @@
     });
   }
   function placeMarks() {   // over the slider's track, at each mark's frame
-    if (!marks.length) return;
     var s = slider.getBoundingClientRect(), thumb = 8, out = [];
+    function xAt(f) { return s.left + thumb + (s.width - 2 * thumb) * f / Math.max(1, nFrames - 1); }
+    if (escMarks.length) {
+      var esc = [], on = document.getElementById("ud-show-overlays").checked;
+      escMarks.forEach(function (m) {
+        var x0 = xAt(m.e.f0), x1 = Math.max(xAt(m.e.f1), x0 + 4);
+        m.el.style.left = Math.round(x0) + "px"; m.el.style.width = Math.round(x1 - x0) + "px";
+        m.el.style.top = Math.round(s.bottom + 1) + "px";
+        m.el.style.display = on ? "" : "none";
+        esc.push({ arm: m.e.arm, index: m.e.index, f0: m.e.f0, f1: m.e.f1, x0: +x0.toFixed(1), x1: +x1.toFixed(1),
+                   success: m.e.success, reached: m.e.reached, shown: on });
+      });
+      root.setAttribute("data-ud-escapes", JSON.stringify(esc));
+    }
+    if (!marks.length) return;
     marks.forEach(function (m) {
-      var x = s.left + thumb + (s.width - 2 * thumb) * m.r.frame / (nFrames - 1);
+      var x = xAt(m.r.frame);
       m.el.style.left = Math.round(x - 5) + "px";
       m.el.style.top = Math.round(s.top - 6) + "px";
       out.push({ family: m.r.family, frame: m.r.frame, d: m.r.d, x: +x.toFixed(1), best: m.el.className.indexOf("best") >= 0 });
@@ -419,6 +438,86 @@
     world.add(all); world.add(done);
     pathLines.push({ all: all, done: done });
   });
+
+  // ------------------------------------- overlays: paths, markers, a run's escapes
+  // D.overlays (render/overlays.py): static polylines (a tube of p.width m around a hairline;
+  // an escape's planned tool-tip path among them), groups of ball markers (p.size m across)
+  // and the escapes of the recorded runs (frames f0..f1), marked under the time slider
+  var OV = D.overlays || null, ovGroup = new THREE.Group(), ovPaths = [], ovPoints = [];
+  var escapes = OV ? OV.escapes || [] : [], escMarks = [];
+  if (OV) {
+    (OV.paths || []).forEach(function (p) {
+      var pts = arr(p.pts, "f4"), n = pts.length / 3, col = new THREE.Color(p.color), g = new THREE.Group();
+      var lg = new THREE.BufferGeometry();
+      lg.setAttribute("position", new THREE.BufferAttribute(pts, 3));
+      g.add(new THREE.Line(lg, new THREE.LineBasicMaterial({ color: col })));
+      if (p.width > 0) {
+        var curve = new THREE.CurvePath();
+        for (var i = 0; i + 1 < n; i++) {
+          var a = new THREE.Vector3(pts[3 * i], pts[3 * i + 1], pts[3 * i + 2]);
+          var b = new THREE.Vector3(pts[3 * i + 3], pts[3 * i + 4], pts[3 * i + 5]);
+          if (a.distanceToSquared(b) > 1e-14) curve.add(new THREE.LineCurve3(a, b));
+        }
+        if (curve.curves.length) {
+          var tube = new THREE.TubeGeometry(curve, Math.min(6000, 2 * curve.curves.length), p.width / 2, 8, false);
+          g.add(new THREE.Mesh(tube, new THREE.MeshBasicMaterial({ color: col })));
+        }
+      }
+      g.children.forEach(function (c) { c.frustumCulled = false; });
+      ovGroup.add(g);
+      ovPaths.push({ obj: g, p: p });
+    });
+    (OV.points || []).forEach(function (p) {
+      var pts = arr(p.pts, "f4"), n = pts.length / 3, r = p.size / 2;
+      var mat = new THREE.MeshPhongMaterial({ color: new THREE.Color(p.color), emissive: new THREE.Color(p.color), emissiveIntensity: 0.35 });
+      var im = new THREE.InstancedMesh(new THREE.SphereGeometry(1, 16, 10), mat, n), m4 = new THREE.Matrix4();
+      for (var i = 0; i < n; i++) {
+        m4.makeScale(r, r, r).setPosition(pts[3 * i], pts[3 * i + 1], pts[3 * i + 2]);
+        im.setMatrixAt(i, m4);
+      }
+      im.instanceMatrix.needsUpdate = true;
+      im.frustumCulled = false;
+      ovGroup.add(im);
+      ovPoints.push({ obj: im, p: p });
+    });
+    world.add(ovGroup);
+    document.getElementById("ud-overlays-label").style.display = "";
+    root.setAttribute("data-ud-overlays", JSON.stringify({
+      paths: ovPaths.map(function (e) { return { name: e.p.name, kind: e.p.kind, n: e.p.n, color: e.p.color, meshes: e.obj.children.length }; }),
+      points: ovPoints.map(function (e) { return { name: e.p.name, kind: e.p.kind, n: e.p.n, color: e.p.color }; }) }));
+  }
+  document.getElementById("ud-show-overlays").addEventListener("change", function (e) {
+    ovGroup.visible = e.target.checked; placeMarks(); dirty = true;
+  });
+  function activeEscape(k) {   // the escape (with a path) running at frame k, or null
+    for (var i = 0; i < escapes.length; i++) {
+      var e = escapes[i];
+      if (e.success && k >= e.f0 && k <= e.f1) return e;
+    }
+    return null;
+  }
+  function escapeLine(k) {     // the readout's line about the escapes
+    if (!escapes.length) return "";
+    var e = activeEscape(k);
+    if (e) return "<b>escaping</b>: " + e.text;
+    return "escapes: " + escapes.map(function (x) {
+      return x.index + (escapes.some(function (y) { return y.arm !== x.arm; }) ? " (" + x.arm + ")" : "") + " at " +
+             x.t0.toFixed(2) + (x.success ? "&ndash;" + x.t1.toFixed(2) + " s, " + (x.reached ? "goal reached" : "goal not reached") : " s, no path");
+    }).join(" &middot; ");
+  }
+  function buildEscapeMarks() {  // a bar under the slider per escape, from its start to its hand-back
+    var box = document.getElementById("ud-marks");
+    escapes.forEach(function (e) {
+      var m = document.createElement("div");
+      m.className = "ud-esc" + (e.success ? "" : " failed") + (e.reached ? " reached" : "");
+      m.style.background = e.success ? OV.escapeColor : "transparent";
+      m.style.borderColor = OV.escapeColor;
+      m.title = e.text.replace(/&ndash;/g, "-") + "; click to go to its start";
+      m.addEventListener("click", function () { setPlaying(false); showFrame(e.f0); simTime = times[current]; });
+      box.appendChild(m);
+      escMarks.push({ el: m, e: e });
+    });
+  }
 
   // ------------------------------------------------------------------ frames
   var current = -1;
@@ -801,6 +900,20 @@
                    AN.labels[AN.families.indexOf(best.family)] + " " + fmtDist(best.d) + " at " + times[best.frame].toFixed(2) + " s)</div>");
       }
     }
+    if (OV) {
+      var escPath = ovPaths.filter(function (e) { return e.p.kind === "escape"; });
+      if (escPath.length || escapes.length)
+        sw(OV.escapeColor, (escPath.length ? "planned tool-tip path of " + (escPath.length === 1 ? "the escape" : "each escape (" + escPath.length + ")") +
+           ", balls: its waypoints; " : "") + "bar under the slider: while " + (escapes.length === 1 ? "the escape" : "each escape") + " ran", true);
+      ovPaths.forEach(function (e) { if (e.p.kind !== "escape") sw(e.p.color, e.p.name || "path", true); });
+      ovPoints.forEach(function (e) { if (e.p.kind !== "waypoints") sw(e.p.color, (e.p.name || "points") + (e.p.n > 1 ? " (" + e.p.n + ")" : "")); });
+    }
+    var rcmBodies = D.bodies.filter(function (b) { return b.r === "rcm"; });
+    if (rcmBodies.length) {
+      sw(rcmBodies[0].c, "ball: remote centre of each arm" + (rcmBodies.some(function (b) { return /nominal/.test(b.n); }) ? " (nominal: this model does not pivot about it)" : ""));
+      var shaftBody = D.bodies.filter(function (b) { return b.r === "shaft"; })[0];
+      if (shaftBody) sw(shaftBody.c, "instrument shaft line", true);
+    }
     var axesText = '<span style="color:#e8459a">x</span> <span style="color:#1f9d3a">y</span> <span style="color:#2563eb">z</span>';
     items.push('<div class="item">' + (D.frames && D.frames.length ? "big axes: " + (D.frames.length === 1 ? D.frames[0].label : "frames (" + D.frames.length + ")") + " &middot; " : "") +
                (rec.length ? "small axes, ball, line: tool, tip, path" : "axes") + " (" + axesText + ")</div>");
@@ -861,6 +974,7 @@
   // ------------------------------------------------------------------ start
   camera.aspect = window.innerWidth / Math.max(1, window.innerHeight);
   buildMarks();
+  buildEscapeMarks();
   setView(startView());
   refreshAll();
   showFrame(0);

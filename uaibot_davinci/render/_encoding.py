@@ -39,7 +39,9 @@ def load_scene_data(html: str | Path) -> dict[str, Any]:
 
     Returns the page's JSON with the arrays decoded: ``t`` (F,), ``static`` (S, 3, 4),
     ``moving`` (F, M, 3, 4), per mesh ``vertices`` (v, 3) and ``faces`` (f, 3), and
-    ``witness`` as a list of F arrays (k, 2, 3) (empty when the page has none).
+    ``witness`` as a list of F arrays (k, 2, 3) (empty when the page has none), and each
+    overlay path's and marker group's ``points`` (k, 3) (``overlays``, None when the page has
+    none: see :mod:`.overlays`).
     """
     is_path = isinstance(html, Path) or "<" not in str(html)[:2000]
     text = Path(html).read_text(encoding="utf-8") if is_path else str(html)
@@ -60,6 +62,9 @@ def load_scene_data(html: str | Path) -> dict[str, Any]:
                 v = unb64(mesh["v"], "f4").reshape(-1, 3)
             mesh["vertices"] = v
             mesh["faces"] = unb64(mesh["f"], mesh["ft"]).reshape(-1, 3)
+    ov = data.get("overlays")
+    for item in (ov or {}).get("paths", []) + (ov or {}).get("points", []):
+        item["points"] = unb64(item["pts"], "f4").reshape(-1, 3)
     w = data.get("witness")
     if w:
         seg = unb64(w["seg"], "f4").reshape(-1, 2, 3)

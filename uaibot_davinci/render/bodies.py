@@ -17,8 +17,10 @@ import numpy as np
 
 from ..robots.manipulator import Manipulator, MeshRef, RigidBody
 from ._meshes import cluster_vertices, encode_mesh, load_mesh, mesh_file_name
+from .overlays import rcm_poses, shaft_poses
 from .shapes import shape_entry
-from .style import CHEST_COLOR, MESH_COLOR, OBSTACLE_COLOR, OBSTACLE_OPACITY, blend
+from .style import (CHEST_COLOR, MESH_COLOR, OBSTACLE_COLOR, OBSTACLE_OPACITY, RCM_COLOR,
+                    SHAFT_COLOR, blend)
 from .tracks import Track
 
 __all__ = ["Bodies", "SceneBodies", "mesh_entry", "CONST_TOL"]
@@ -156,6 +158,20 @@ class SceneBodies:
         for k, w in zip(frame_of, ew):
             if w is not None and len(w):
                 self.witness[int(k)].append(w)
+
+    def add_instrument(self, tr: Track, Q: np.ndarray) -> None:
+        """An arm's remote centre (a small ball at ``arm.rcm(q)``) and instrument shaft (a
+        thin cylinder along ``arm.shaft_line(q)``, ending at the tip) at the configurations
+        ``Q`` (F, n) or (1, n); nothing for an arm without an instrument."""
+        arm: Manipulator = tr.arm
+        if getattr(arm, "instrument", None) is None:
+            return
+        shaft, length = shaft_poses(arm, Q)
+        self.bodies.add(shaft, k="cylinder", s=[0.004, 0.004, length], c=SHAFT_COLOR, o=0.9,
+                        r="shaft", own=tr.label, n=f"{tr.label} instrument shaft")
+        self.bodies.add(rcm_poses(arm, Q), k="ball", s=[0.0125] * 3, c=RCM_COLOR, o=1.0,
+                        r="rcm", own=tr.label,
+                        n=f"{tr.label} remote centre" + ("" if arm.has_rcm else " (nominal)"))
 
     def add_rigid(self, body: RigidBody, style: dict[str, Any], is_chest: bool) -> None:
         """A rigid body's primitives (and meshes): a cart's chest, or else obstacles."""

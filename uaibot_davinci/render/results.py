@@ -11,6 +11,11 @@ One arm's run (:meth:`~.scene.Simulation.record`, :func:`~.figures.result_figure
 - optional: ``r`` (T, dim) the task error vector; ``task_errors`` a dict
   ``"<task>:<error>"`` -> (T,) (a pose task reports ``position_m`` and ``x_axis_deg``,
   ``y_axis_deg``, ``z_axis_deg``); ``d_safe`` m; ``witness`` T pairs (pa (k, 3), pb (k, 3)).
+- optional ``escapes``: the run's escapes from local minima, in order, each with ``t`` (s,
+  when it started, in the run's time), ``success`` (a path was found), ``path`` (m, n) the
+  planned joint path, ``end_step`` (the step it handed back after, -1: none), ``reached``,
+  ``followed``, ``why``, ``reason``, ``plan_time`` (s) and ``nodes``
+  (:class:`~uaibot_davinci.control.results.EscapeRecord` has them); ``dt`` s.
 
 Several arms: an object with ``runs`` (a sequence of one-arm runs) and optionally
 ``min_dist_arms`` (a mapping whose keys are pairs (i, j) of indices into ``runs``).

@@ -56,6 +56,7 @@ from ._threejs import THREEJS_LICENSE, threejs_source
 from .bodies import SceneBodies, mesh_entry
 from .highlights import MEASURE_DIST, measure_highlights
 from .options import as_camera, as_distance, asset, fill, is_cart
+from .overlays import Overlays
 from .results import task_error
 from .shapes import shapes_js
 from .style import AMBER, ARM_COLORS, IDLE_COLORS, RED
@@ -154,7 +155,16 @@ class Simulation:
         d_safe: the safety distance the readout compares with, m (>= 0); None: the recorded
             result's ``d_safe`` (0.01 m when it has none).
         near_band: pairs closer than this are amber, m (>= d_safe); None: 2 d_safe.
+        show_rcm: draw each arm's remote centre of motion (``arm.rcm(q)``, a small dark ball;
+            "nominal" in the legend for a model without one, ``arm.has_rcm`` False) and its
+            instrument shaft (a thin brown cylinder along ``arm.shaft_line(q)``, ending at the
+            tip), both moving with the arm.
         height: height of the Jupyter view, px.
+
+    A recorded run that escaped a local minimum (``res.escapes``) is drawn with each
+    escape's planned tool-tip path (cyan), its waypoints, and its span on the time slider
+    (see :meth:`record`); :meth:`add_path` and :meth:`add_points` draw other polylines and
+    markers.
     """
 
     def __init__(self, objects: Iterable[Any] = (), *, meshes: str | Path | None = None,
@@ -163,7 +173,7 @@ class Simulation:
                  title: str = "uaibot_davinci", autoplay: bool = False, loop: bool = False,
                  camera: str | tuple[Any, Any] | None = None, highlight: bool = True,
                  d_safe: float | None = None, near_band: float | None = None,
-                 height: int = 560) -> None:
+                 show_rcm: bool = False, height: int = 560) -> None:
         if meshes is not None and str(meshes) != "url":
             if not isinstance(meshes, (str, Path)):
                 raise TypeError(f"meshes must be None, 'url' or a folder path, got "
@@ -194,6 +204,8 @@ class Simulation:
         if isinstance(height, bool) or not isinstance(height, (int, np.integer)) or height < 100:
             raise ValueError(f"height must be a whole number of pixels >= 100, got {height!r}")
         self.height = int(height)
+        self.show_rcm = as_flag(show_rcm, "show_rcm")
+        self._overlays = Overlays()
         self._items: list[tuple[str, Any, dict[str, Any]]] = []
         self._tracks: dict[int, Track] = {}
         self._chests: set[int] = set()            # ids of the carts' chests (their own family)
@@ -252,6 +264,28 @@ class Simulation:
                             f"MovingObstacle or Frame, got {type(obj).__name__}")
         return self
 
+    def add_path(self, points: Any, color: str | None = None, *, width: float = 0.004,
+                 name: str = "") -> "Simulation":
+        """Draw a static polyline through ``points`` (k, 3), world m, k >= 2, e.g. a planned
+        or measured tool-tip path; returns self.
+
+        Args:
+            points: (k, 3) the polyline's vertices, in order.
+            color: ``"#rrggbb"``, ``"#rgb"`` or a CSS name; None: the escapes' cyan.
+            width: the tube's diameter, m (> 0), or 0 for a one-pixel line.
+            name: the legend's label.
+        """
+        self._overlays.add_path(points, color, width, name)
+        return self
+
+    def add_points(self, points: Any, color: str | None = None, size: float = 0.02, *,
+                   name: str = "") -> "Simulation":
+        """Draw static markers, balls of diameter ``size`` m (> 0) at ``points`` (k, 3) (or
+        one (3,)), world m, e.g. the ports of a laparoscopy or remote centres; ``color`` as
+        :meth:`add_path`'s, ``name`` the legend's label; returns self."""
+        self._overlays.add_points(points, color, size, name)
+        return self
+
     def _add_arm(self, arm: Manipulator, style: dict[str, Any]) -> None:
         if id(arm) in self._tracks:
             return
@@ -295,7 +329,7 @@ class Simulation:
         track.err.append(np.full((1, 2), np.nan))
 
     def record(self, res: Any, *, arm: Manipulator | None = None, witness: Sequence[Any] | None = None,
-               t_offset: float = 0.0) -> None:
+               t_offset: float = 0.0, escapes: bool = True) -> None:
         """All frames of a trajectory at once: ``res.arm``, ``res.t`` (T,), ``res.q`` (T, n).
 
         A :class:`~uaibot_davinci.control.multi.MultiRunResult` (``res.runs``) records every
@@ -308,13 +342,20 @@ class Simulation:
             witness: optional T pairs (pa (k, 3), pb (k, 3)) or None, one per step; defaults to
                 ``res.witness`` when present.
             t_offset: added to every time, s.
+            escapes: draw the run's escapes from local minima (``res.escapes``, see
+                :mod:`.results`): each found path as the tool tip along it (the joint path
+                followed waypoint to waypoint, the tip from ``arm.fkm``, at most 4 mm between
+                two points: :func:`~.overlays.tool_path`) with its waypoints, and over the
+                time slider each escape's span (from its start to its hand-back), whether it
+                reached the goal, in the legend and the readout.
         """
+        escapes = as_flag(escapes, "escapes")
         if arm is None and hasattr(res, "runs"):      # several arms (MultiRunResult)
             runs = list(res.runs)
             for run in runs:
                 self._track(getattr(run, "arm", None))   # every arm known before recording
             for run in runs:
-                self.record(run, t_offset=t_offset)
+                self.record(run, t_offset=t_offset, escapes=escapes)
             for i, j in getattr(res, "min_dist_arms", {}) or {}:
                 pair = (id(runs[int(i)].arm), id(runs[int(j)].arm))
                 if pair not in self._arm_pairs:
@@ -354,6 +395,8 @@ class Simulation:
         err, pose = task_error(res, t.shape[0])
         track.err.append(err)
         track.err_pose = track.err_pose or pose
+        if escapes:
+            self._overlays.add_escapes(track.label, track.arm, res, t, t_offset)
         d = getattr(res, "d_safe", None)
         if isinstance(d, (int, float, np.integer, np.floating)) and np.isfinite(d) and d >= 0:
             track.d_safe = float(d)
@@ -413,6 +456,8 @@ class Simulation:
                 tr = self._tracks[id(obj)]
                 Q = configs[tr.label] if tr.t else obj.q0[None, :]
                 layout.add_arm(tr, Q, palette.get(id(obj), IDLE_COLORS), style, self.eef_axes)
+                if self.show_rcm:
+                    layout.add_instrument(tr, Q)
             elif kind == "rigid":
                 layout.add_rigid(obj, style, id(obj) in self._chests)
             elif kind == "obstacle":
@@ -423,6 +468,7 @@ class Simulation:
                 tr = self._tracks.get(id(obj.arm)) if obj.arm is not None else None
                 Q = None if tr is None else (configs[tr.label] if tr.t else obj.arm.q0[None, :])
                 layout.add_frame(obj, style, None if Q is None else obj.poses(Q))
+        layout.focus += self._overlays.focus()     # the first view frames them too
         meshes = layout.meshes
         missing = [m["missing"] for m in meshes if "missing" in m]
         if missing:
@@ -469,6 +515,7 @@ class Simulation:
             },
             "license": THREEJS_LICENSE,
         }
+        data["overlays"] = self._overlays.page_data(layout.times)
         if analysis is not None:
             data["analysis"] = {k: v for k, v in analysis.items() if k != "near"}
         witness = layout.witness

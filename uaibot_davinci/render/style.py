@@ -6,8 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["ARM_COLORS", "IDLE_COLORS", "CHEST_COLOR", "OBSTACLE_COLOR", "OBSTACLE_OPACITY",
-           "MESH_COLOR", "AMBER",
-           "RED", "blend"]
+           "MESH_COLOR", "AMBER", "RED", "ESCAPE_COLOR", "RCM_COLOR", "SHAFT_COLOR", "blend"]
 
 #: arms that were recorded (controlled), one hue each (dark, light for alternate links); none
 #: is red or amber, which mean "penetration" and "closer than d_safe"
@@ -22,6 +21,12 @@ OBSTACLE_OPACITY = 0.38
 MESH_COLOR = "#d9dde3"
 AMBER = "#ffb000"   #: pairs closer than d_safe
 RED = "#e0101a"     #: pairs in penetration (signed distance < 0)
+#: a run's escapes from local minima: the planned tool-tip paths, their waypoints and their
+#: marks on the time slider (and the planned paths on a C-space map): a cyan no arm, axis,
+#: amber or red uses
+ESCAPE_COLOR = "#00a3cc"
+RCM_COLOR = "#101418"     #: each arm's remote centre of motion (``show_rcm``)
+SHAFT_COLOR = "#6b3e26"   #: the instrument shaft line (``show_rcm``)
 
 
 def blend(a: str, b: str, w: float) -> str:
