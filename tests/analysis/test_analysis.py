@@ -289,3 +289,55 @@ def test_map_figures_layout_as_drawn(scene, tmp_path, width):
             assert svg[0] - 0.5 <= box[0] and box[2] <= svg[2] + 0.5, (box, svg)   # not clipped
             assert svg[1] - 0.5 <= box[1] and box[3] <= svg[3] + 0.5, (box, svg)
         assert svg[1] <= legend[1] and legend[3] <= svg[3] + 0.5
+
+
+def test_map_draws_planned_paths(scene):
+    """``paths=``: each planned joint path's straight segments projected on the map's two
+    joints (checked against the segments evaluated here, wrap breaks included) and its
+    waypoints marked; labels from a dict; every subplot of maps_figure gets them; bad paths
+    are refused naming ``paths``."""
+    arm = scene.arm
+    m = analysis.cspace_distance_map(arm, scene.walls, scene.q_start, (3, 4), grid=(9, 9))
+    qa = scene.q_start.copy()
+    qb, qc = qa.copy(), qa.copy()
+    qb[3], qb[4] = 2.8, -1.0
+    qc[3], qc[4] = 3.6, -2.0                  # past +180 deg: wraps to the map's bottom
+    path = np.array([qa, qb, qc])
+    fig = m.figure(paths=[path])
+    names = [t.name for t in fig.data]
+    line = fig.data[names.index("planned path")]
+    marks = fig.data[names.index("planned path: waypoints")]
+    # the waypoints, in degrees, q5 on x and q4 on y, wrapped into [-180, 180)
+    wrap = lambda v: (np.degrees(v) + 180.0) % 360.0 - 180.0
+    np.testing.assert_allclose(marks.x, wrap(path[:, 4]))
+    np.testing.assert_allclose(marks.y, wrap(path[:, 3]))
+    assert list(marks.marker.symbol) == ["circle", "circle", "diamond"]
+    # the line: every point on one of the straight segments (after unwrapping), one break
+    x, y = np.asarray(line.x, dtype=float), np.asarray(line.y, dtype=float)
+    assert np.isnan(y).sum() == 1 and np.nanmax(y) <= 180 and np.nanmin(y) >= -180
+    ok = np.isfinite(x)
+    pts = np.stack([x[ok], y[ok]], axis=1)
+    segs = [(np.degrees(path[i, [4, 3]]), np.degrees(path[i + 1, [4, 3]])) for i in range(2)]
+    for p in pts:
+        best = np.inf
+        for a, b in segs:
+            for shift in (0.0, 360.0, -360.0):
+                q = p + [0.0, shift]
+                s = np.clip((q - a) @ (b - a) / ((b - a) @ (b - a)), 0, 1)
+                best = min(best, np.linalg.norm(q - (a + s * (b - a))))
+        assert best < 1e-9
+    assert len(pts) >= 2 * analysis.maps.PATH_SAMPLES
+    # a dict names them; maps_figure draws them on every map
+    fig2 = m.figure(paths={"escape 1": path, "escape 2": path[:2]})
+    assert {"escape 1", "escape 2"} <= {t.name for t in fig2.data}
+    maps = analysis.cspace_distance_maps(arm, scene.walls, scene.q_start, joints=[2, 3, 4], grid=5)
+    fig3 = analysis.maps_figure(maps, paths=path)
+    assert sum(t.name == "planned path" for t in fig3.data) == len(maps)
+    assert sum(t.name == "planned path" and t.showlegend for t in fig3.data) == 1
+    for bad, exc in ((np.zeros((3, 4)), ValueError), ("path", TypeError),
+                     ([np.full((2, arm.n), np.nan)], ValueError), ([np.zeros((0, arm.n))], ValueError),
+                     ([["a"] * arm.n], TypeError)):
+        with pytest.raises(exc, match="paths"):
+            m.figure(paths=bad)
+        with pytest.raises(exc, match="paths"):
+            analysis.maps_figure(maps, paths=bad)

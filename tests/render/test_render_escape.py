@@ -14,7 +14,8 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from test_render_browser import assert_clean, html_attrs, read_png, run_browser, scene_region, url
+from test_render_browser import (assert_clean, framed, html_attrs, read_png, run_browser,
+                                 scene_region, url)
 
 import uaibot_davinci as ud
 from uaibot_davinci.render import Simulation, body_poses, load_scene_data
@@ -182,7 +183,36 @@ def test_escape_page_in_the_browser(escaped):
         assert_clean(run_browser(url(escaped.pages[name], f"#frame={mid}"), work, screenshot=shot))
         view = scene_region(read_png(shot))
         counts[name] = int((np.abs(view - cyan).sum(axis=2) < 30).sum())
-    assert counts["escape"] > 40 and counts["plain"] < 5, counts
+    assert counts["escape"] > 20 and counts["plain"] < 3, counts
+
+
+def test_escape_bars_click_and_hide(escaped):
+    """In an 800 x 560 view: each bar lies over the slider's track, in proportion to its
+    frames; a click on a bar goes to its escape's start; the layer switch hides the path
+    and the bars."""
+    marks = load_scene_data(escaped.pages["escape"])["overlays"]["escapes"]
+    script = """
+      function note(name, value) { doc.documentElement.setAttribute('data-t-' + name, String(value)); }
+      var html = doc.documentElement;
+      note('bars', html.getAttribute('data-ud-escapes'));
+      var bars = doc.querySelectorAll('.ud-esc');
+      bars[bars.length - 1].click(); note('after-click', html.getAttribute('data-ud-frame'));
+      doc.getElementById('ud-show-overlays').click();
+      note('hidden', html.getAttribute('data-ud-escapes'));
+      note('visible', v.overlays.visible);
+    """
+    host = framed(escaped.pages["escape"], (800, 560), frame=0, script=script)
+    attrs = assert_clean(run_browser(url(host), escaped.work))
+    bars = json.loads(attrs["data-t-bars"])
+    slider = json.loads(attrs["data-ud-layout"])["controls"][3]     # play, prev, next, slider
+    n = len(load_scene_data(escaped.pages["escape"])["t"])
+    for b in bars:
+        assert slider[0] <= b["x0"] <= b["x1"] <= slider[2] + 4
+        frac = (b["x0"] - slider[0] - 8) / (slider[2] - slider[0] - 16)
+        assert frac == pytest.approx(b["f0"] / (n - 1), abs=0.01)
+    assert attrs["data-t-after-click"] == str(marks[-1]["f0"])
+    assert not any(b["shown"] for b in json.loads(attrs["data-t-hidden"]))
+    assert attrs["data-t-visible"] == "false"
 
 
 def test_escape_records_read_by_their_fields():

@@ -24,7 +24,8 @@
    data-ud-overlays (the drawn paths and marker groups: name, kind, points, colour),
    data-ud-escapes (the escape bars under the slider: arm, index, frames f0..f1, x0..x1 px,
    success, reached, shown), data-ud-escaping (the escape running in the shown frame, or "").
-   window.udViewer.project([x, y, z]) gives CSS pixel coordinates of a world point. */
+   window.udViewer.project([x, y, z]) gives CSS pixel coordinates of a world point; udViewer.overlays
+   is the group of the overlays (paths, markers).
 (function () {
   "use strict";
   var root = document.documentElement;
@@ -991,6 +992,7 @@
     root.setAttribute("data-ud-resources", String(res.length));
   });
   window.udViewer = { showFrame: showFrame, scene: scene, camera: camera, bodies: bodies, project: project,
+                      overlays: ovGroup,
                       view: function (name) { preset = name || null; userMoved = false; setView(name ? presetView(name) : startView()); },
                       play: function () { setPlaying(true); }, pause: function () { setPlaying(false); } };
 })();

@@ -259,9 +259,9 @@ class Overlays:
                 tips, _ = tool_path(arm, path)
                 if len(tips) >= 2:
                     index = len(self.paths)
-                    self.add_path(tips, ESCAPE_COLOR, 0.006,
+                    self.add_path(tips, ESCAPE_COLOR, 0.008,
                                   f"{label} escape {i}: planned tool-tip path", "escape")
-                self.add_points(arm.fkm(path)[:, :3, 3], ESCAPE_COLOR, 0.018,
+                self.add_points(arm.fkm(path)[:, :3, 3], ESCAPE_COLOR, 0.02,
                                 f"{label} escape {i}: waypoints", "waypoints")
             self.escapes.append(EscapeMark(
                 label, i, t0, t1, success, bool(getattr(rec, "reached", False)),
