@@ -25,7 +25,7 @@
    data-ud-escapes (the escape bars under the slider: arm, index, frames f0..f1, x0..x1 px,
    success, reached, shown), data-ud-escaping (the escape running in the shown frame, or "").
    window.udViewer.project([x, y, z]) gives CSS pixel coordinates of a world point; udViewer.overlays
-   is the group of the overlays (paths, markers).
+   is the group of the overlays (paths, markers). */
 (function () {
   "use strict";
   var root = document.documentElement;
