@@ -241,6 +241,16 @@ def test_escape_records_read_by_their_fields():
     assert [p["kind"] for p in ov["paths"]] == ["escape"]
     with pytest.raises(TypeError, match="escapes"):
         sim.record(res, escapes="yes")
+    # several arms (a MultiRunResult's runs): each arm's escapes under its own label
+    davinci = ud.create_davinci()
+    a0, a1 = davinci.arms[0], davinci.arms[1]
+    runs = [SimpleNamespace(arm=a0, t=res.t, q=np.tile(a0.q0, (T, 1)), dt=0.03, escapes=[fail]),
+            SimpleNamespace(arm=a1, t=res.t, q=q, dt=0.03, escapes=[run])]
+    cart = Simulation([davinci], highlight=False)
+    cart.record(SimpleNamespace(runs=runs, min_dist_arms={}))
+    marks = load_scene_data(cart.to_html())["overlays"]["escapes"]
+    assert [(m["arm"], m["success"]) for m in marks] == [(a0.name, False), (a1.name, True)]
+    assert marks[1]["text"].startswith(f"escape 1 of {a1.name}")
 
 
 # ------------------------------------------------------------------ add_path / add_points
