@@ -155,6 +155,11 @@
     }
     obj.matrixAutoUpdate = false;
     obj.userData.body = b;
+    if (b.r === "rcm" || b.r === "shaft") {   // the instrument sits inside its links: drawn on top
+      obj.material.depthTest = false; obj.material.transparent = true;
+      obj.renderOrder = 15;
+      obj.children.forEach(function (c) { c.visible = false; });   // no outline
+    }
     var entry = { obj: obj, b: b, slot: b.p[0] === 1 ? b.p[1] : -1, scale: new THREE.Vector3(b.s[0], b.s[1], b.s[2]), hl: 0 };
     if (entry.slot < 0) setPose(obj, staticPoses, 12 * b.p[1], entry.scale);
     else setPose(obj, movingPoses, 12 * entry.slot, entry.scale);   // frame 0
@@ -470,7 +475,9 @@
     });
     (OV.points || []).forEach(function (p) {
       var pts = arr(p.pts, "f4"), n = pts.length / 3, r = p.size / 2;
-      var mat = new THREE.MeshPhongMaterial({ color: new THREE.Color(p.color), emissive: new THREE.Color(p.color), emissiveIntensity: 0.35 });
+      // markers are drawn on top (a port inside the patient's body, a centre inside a link)
+      var mat = new THREE.MeshPhongMaterial({ color: new THREE.Color(p.color), emissive: new THREE.Color(p.color), emissiveIntensity: 0.35,
+                                              depthTest: false, transparent: true });
       var im = new THREE.InstancedMesh(new THREE.SphereGeometry(1, 16, 10), mat, n), m4 = new THREE.Matrix4();
       for (var i = 0; i < n; i++) {
         m4.makeScale(r, r, r).setPosition(pts[3 * i], pts[3 * i + 1], pts[3 * i + 2]);
@@ -478,6 +485,7 @@
       }
       im.instanceMatrix.needsUpdate = true;
       im.frustumCulled = false;
+      im.renderOrder = 16;
       ovGroup.add(im);
       ovPoints.push({ obj: im, p: p });
     });

@@ -167,9 +167,9 @@ class SceneBodies:
         if getattr(arm, "instrument", None) is None:
             return
         shaft, length = shaft_poses(arm, Q)
-        self.bodies.add(shaft, k="cylinder", s=[0.004, 0.004, length], c=SHAFT_COLOR, o=0.9,
+        self.bodies.add(shaft, k="cylinder", s=[0.005, 0.005, length], c=SHAFT_COLOR, o=0.9,
                         r="shaft", own=tr.label, n=f"{tr.label} instrument shaft")
-        self.bodies.add(rcm_poses(arm, Q), k="ball", s=[0.0125] * 3, c=RCM_COLOR, o=1.0,
+        self.bodies.add(rcm_poses(arm, Q), k="ball", s=[0.0125] * 3, c=RCM_COLOR, o=0.95,
                         r="rcm", own=tr.label,
                         n=f"{tr.label} remote centre" + ("" if arm.has_rcm else " (nominal)"))
 

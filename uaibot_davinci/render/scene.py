@@ -155,10 +155,10 @@ class Simulation:
         d_safe: the safety distance the readout compares with, m (>= 0); None: the recorded
             result's ``d_safe`` (0.01 m when it has none).
         near_band: pairs closer than this are amber, m (>= d_safe); None: 2 d_safe.
-        show_rcm: draw each arm's remote centre of motion (``arm.rcm(q)``, a small dark ball;
+        show_rcm: draw each arm's remote centre of motion (``arm.rcm(q)``, a small white ball;
             "nominal" in the legend for a model without one, ``arm.has_rcm`` False) and its
-            instrument shaft (a thin brown cylinder along ``arm.shaft_line(q)``, ending at the
-            tip), both moving with the arm.
+            instrument shaft (a thin black cylinder along ``arm.shaft_line(q)``, ending at the
+            tip), both moving with the arm and drawn on top of the links that hold them.
         height: height of the Jupyter view, px.
 
     A recorded run that escaped a local minimum (``res.escapes``) is drawn with each
@@ -282,7 +282,8 @@ class Simulation:
                    name: str = "") -> "Simulation":
         """Draw static markers, balls of diameter ``size`` m (> 0) at ``points`` (k, 3) (or
         one (3,)), world m, e.g. the ports of a laparoscopy or remote centres; ``color`` as
-        :meth:`add_path`'s, ``name`` the legend's label; returns self."""
+        :meth:`add_path`'s, ``name`` the legend's label; returns self. Markers are drawn on
+        top of the bodies (a port inside the patient's body stays in sight)."""
         self._overlays.add_points(points, color, size, name)
         return self
 

@@ -25,8 +25,8 @@ RED = "#e0101a"     #: pairs in penetration (signed distance < 0)
 #: marks on the time slider (and the planned paths on a C-space map): a cyan no arm, axis,
 #: amber or red uses
 ESCAPE_COLOR = "#00a3cc"
-RCM_COLOR = "#101418"     #: each arm's remote centre of motion (``show_rcm``)
-SHAFT_COLOR = "#6b3e26"   #: the instrument shaft line (``show_rcm``)
+RCM_COLOR = "#ffffff"     #: each arm's remote centre of motion (``show_rcm``): a white ball
+SHAFT_COLOR = "#101418"   #: the instrument shaft line (``show_rcm``), through the white ball
 
 
 def blend(a: str, b: str, w: float) -> str:
