@@ -14,7 +14,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from test_render_browser import (assert_clean, framed, html_attrs, read_png, run_browser,
+from test_render_browser import (assert_clean, framed, html_attrs, patch, read_png, run_browser,
                                  scene_region, url)
 
 import uaibot_davinci as ud
@@ -350,3 +350,27 @@ def test_show_rcm_moves_with_each_arm():
         np.testing.assert_allclose(c + 0.5 * length * z, p + ((tip - p) @ d) * d, atol=1e-5)
     with pytest.raises(TypeError, match="show_rcm"):
         Simulation([davinci], show_rcm="yes")
+
+
+def test_remote_centre_on_screen(tmp_path):
+    """In the browser, the pixels where the page's own camera projects arm.rcm(q) are the
+    white of the remote-centre ball (drawn on top of the links), and not without show_rcm."""
+    davinci = ud.create_davinci()
+    arm = davinci.arms[1]
+    q = arm.q0.copy()
+    q[8] += 0.08
+    r = arm.rcm(q)[:3, 3]
+    script = f"doc.documentElement.setAttribute('data-t-px', JSON.stringify(v.project({r.tolist()})));"
+    shots = {}
+    for show in (True, False):
+        sim = Simulation([davinci], show_rcm=show, highlight=False,
+                         camera=(r + np.array([0.35, -0.4, 0.25]), r))
+        sim.add_frame(0.0, arm, q)
+        host = framed(sim.save(tmp_path / f"rcm-{show}.html"), (640, 480), script=script)
+        attrs = assert_clean(run_browser(url(host), tmp_path / "runs"))
+        x, y = json.loads(attrs["data-t-px"])
+        shot = tmp_path / f"rcm-{show}.png"
+        run_browser(url(host), tmp_path / "runs", screenshot=shot)
+        shots[show] = patch(read_png(shot), x, y, r=1).astype(int)
+    assert (shots[True] > 235).all(), shots[True]
+    assert not (shots[False] > 235).all(), shots[False]
