@@ -1,5 +1,6 @@
 """A configuration-space map (:class:`CSpaceMap`) and its plotly figures: one map as a heat
-map, several sharing one colour scale (:func:`maps_figure`, the thesis's Figure 28)."""
+map, several sharing one colour scale (:func:`maps_figure`, the thesis's Figure 28), with a
+run's trajectory and planned joint paths (an escape's, ``paths=``) drawn across them."""
 
 from __future__ import annotations
 

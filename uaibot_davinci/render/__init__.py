@@ -8,6 +8,10 @@
   joints, constraint rows and timing per step, saved to one offline HTML;
   :func:`notebook_figures` makes a notebook's figures render in nbconvert HTML too, offline.
 - :func:`load_scene_data` / :func:`body_poses`: read the scene back from a saved page.
+- overlays (:mod:`.overlays`): :meth:`Simulation.add_path` / :meth:`Simulation.add_points`
+  draw static polylines and markers; a recorded run's escapes from local minima are drawn
+  (planned tool-tip path, waypoints, spans under the time slider); ``show_rcm=True`` draws
+  each arm's remote centre and instrument shaft.
 
 The rendering layer imports nothing of :mod:`uaibot_davinci.control`: it reads a control
 result by its fields (:mod:`.results` writes the protocol down), and draws any primitive whose
