@@ -279,6 +279,7 @@ def test_add_path_and_points_round_trip_and_are_validated():
         (lambda: sim.add_path(line, "notacolour"), ValueError, "color"),
         (lambda: sim.add_path(line, width=-0.01), ValueError, "width"),
         (lambda: sim.add_path(line, width="1"), TypeError, "width"),
+        (lambda: sim.add_path(line, width=False), TypeError, "width"),
         (lambda: sim.add_path(line, name=3), TypeError, "name"),
         (lambda: sim.add_points(np.zeros((2, 4))), ValueError, "points"),
         (lambda: sim.add_points(np.zeros((0, 3))), ValueError, "points"),

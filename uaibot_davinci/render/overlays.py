@@ -218,8 +218,10 @@ class Overlays:
     def add_path(self, points: Any, color: Any, width: Any, name: Any,
                  kind: str = "path") -> PathOverlay:
         """Check and keep a polyline (see :meth:`~.scene.Simulation.add_path`)."""
+        zero = isinstance(width, (int, float, np.integer, np.floating)) and \
+            not isinstance(width, bool) and width == 0
         item = PathOverlay(as_points(points, "points", 2), check_color(color, "color") or
-                           ESCAPE_COLOR, 0.0 if width == 0 else as_length(width, "width"),
+                           ESCAPE_COLOR, 0.0 if zero else as_length(width, "width"),
                            _as_name(name), kind)
         self.paths.append(item)
         return item
