@@ -9,6 +9,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from ..render.style import ESCAPE_COLOR
 from .grid import grid_configurations
 
 __all__ = ["CSpaceMap", "maps_figure", "color_top", "axis_range", "map_traces", "as_paths",
@@ -17,8 +18,8 @@ __all__ = ["CSpaceMap", "maps_figure", "color_top", "axis_range", "map_traces", 
 COLLISION_COLOR = "#d62728"
 PATH_COLOR = "#ff7f0e"
 DSAFE_COLOR = "#00d5ff"
-#: planned joint paths (an escape's): the viewer's colour for them (render.style.ESCAPE_COLOR)
-PLANNED_COLOR = "#00a3cc"
+#: planned joint paths (an escape's): the viewer's colour for them
+PLANNED_COLOR = ESCAPE_COLOR
 #: samples per segment of a planned path drawn on a map (its wrap breaks fall right)
 PATH_SAMPLES = 24
 
