@@ -41,8 +41,6 @@ from __future__ import annotations
 import html as _html
 import json
 import warnings
-from functools import lru_cache
-from importlib import resources
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
@@ -57,6 +55,8 @@ from ._encoding import b64
 from ._threejs import THREEJS_LICENSE, threejs_source
 from .bodies import SceneBodies, mesh_entry
 from .highlights import MEASURE_DIST, measure_highlights
+from .options import as_camera, as_distance, asset, fill, is_cart
+from .overlays import Overlays
 from .results import task_error
 from .shapes import shapes_js
 from .style import AMBER, ARM_COLORS, IDLE_COLORS, RED
@@ -64,7 +64,6 @@ from .tracks import Track, as_witness
 
 __all__ = ["Frame", "Simulation", "is_cart", "AMBER", "RED", "MEASURE_DIST"]
 
-_VIEWS = ("front", "top", "side")
 
 
 class Frame:
@@ -124,76 +123,6 @@ class Frame:
         return f"Frame(origin={np.round(self.htm[:3, 3], 4).tolist()}, size={self.size})"
 
 
-def _as_camera(camera: Any) -> str | tuple[np.ndarray, np.ndarray] | None:
-    """None, a preset name or (eye (3,), target (3,)) finite and apart; errors name camera."""
-    if camera is None or (isinstance(camera, str) and camera == "auto"):
-        return None
-    if isinstance(camera, str):
-        if camera not in _VIEWS:
-            raise ValueError(f"camera must be None, 'auto', one of {', '.join(_VIEWS)} or "
-                             f"(eye, target), got {camera!r}")
-        return camera
-    if not isinstance(camera, (tuple, list)) or len(camera) != 2:
-        raise TypeError("camera must be None, a view name or a pair (eye (3,), target (3,)), "
-                        f"got {type(camera).__name__}")
-    try:
-        eye, target = (np.asarray(c, dtype=np.float64) for c in camera)
-    except (TypeError, ValueError):
-        raise TypeError("camera must be a pair (eye (3,), target (3,)) of numbers") from None
-    if eye.shape != (3,) or target.shape != (3,):
-        raise ValueError(f"camera must be (eye (3,), target (3,)), got shapes {eye.shape} and "
-                         f"{target.shape}")
-    if not (np.all(np.isfinite(eye)) and np.all(np.isfinite(target))):
-        raise ValueError("camera eye and target must be finite (m)")
-    if np.linalg.norm(eye - target) < 1e-6:
-        raise ValueError("camera eye and target must be apart (they are the same point)")
-    return eye, target
-
-
-def _as_distance(value: Any, name: str) -> float | None:
-    """None or a finite distance >= 0 m as a float; errors name the parameter."""
-    if value is None:
-        return None
-    if isinstance(value, (bool, str)) or not isinstance(value, (int, float, np.integer,
-                                                                np.floating)):
-        raise TypeError(f"{name} must be a distance in metres, got {type(value).__name__}")
-    value = float(value)
-    if not np.isfinite(value) or value < 0:
-        raise ValueError(f"{name} must be a finite distance >= 0 m, got {value!r}")
-    return value
-
-
-def is_cart(obj: Any) -> bool:
-    """Whether ``obj`` is drawn as a cart: it has ``arms`` (a non-empty sequence of
-    :class:`Manipulator`) and ``chest`` (a :class:`RigidBody`), as
-    :class:`~uaibot_davinci.robots.davinci.DaVinci` has; an optional ``arm_pairs_excluded``
-    (the pairs of arm links never measured against each other) is kept."""
-    if isinstance(obj, (Manipulator, RigidBody)):
-        return False
-    arms, chest = getattr(obj, "arms", None), getattr(obj, "chest", None)
-    if not isinstance(chest, RigidBody) or isinstance(arms, (str, bytes)):
-        return False
-    try:
-        arms = list(arms)
-    except TypeError:
-        return False
-    return bool(arms) and all(isinstance(a, Manipulator) for a in arms)
-
-
-def _fill(template: str, parts: dict[str, str]) -> str:
-    """``template`` with each placeholder key replaced (once, in order) by its text."""
-    for key, value in parts.items():
-        head, sep, tail = template.partition(key)
-        if not sep:
-            raise RuntimeError(f"viewer template lacks {key}")
-        template = head + value + tail
-    return template
-
-
-@lru_cache(maxsize=None)
-def _asset(name: str) -> str:
-    return resources.files("uaibot_davinci").joinpath("assets").joinpath(name).read_text(encoding="utf-8")
-
 
 class Simulation:
     """An animation of robots, obstacles and frames, saved as one self-contained HTML file.
@@ -226,7 +155,16 @@ class Simulation:
         d_safe: the safety distance the readout compares with, m (>= 0); None: the recorded
             result's ``d_safe`` (0.01 m when it has none).
         near_band: pairs closer than this are amber, m (>= d_safe); None: 2 d_safe.
+        show_rcm: draw each arm's remote centre of motion (``arm.rcm(q)``, a small white ball;
+            "nominal" in the legend for a model without one, ``arm.has_rcm`` False) and its
+            instrument shaft (a thin black cylinder along ``arm.shaft_line(q)``, ending at the
+            tip), both moving with the arm and drawn on top of the links that hold them.
         height: height of the Jupyter view, px.
+
+    A recorded run that escaped a local minimum (``res.escapes``) is drawn with each
+    escape's planned tool-tip path (cyan), its waypoints, and its span on the time slider
+    (see :meth:`record`); :meth:`add_path` and :meth:`add_points` draw other polylines and
+    markers.
     """
 
     def __init__(self, objects: Iterable[Any] = (), *, meshes: str | Path | None = None,
@@ -235,7 +173,7 @@ class Simulation:
                  title: str = "uaibot_davinci", autoplay: bool = False, loop: bool = False,
                  camera: str | tuple[Any, Any] | None = None, highlight: bool = True,
                  d_safe: float | None = None, near_band: float | None = None,
-                 height: int = 560) -> None:
+                 show_rcm: bool = False, height: int = 560) -> None:
         if meshes is not None and str(meshes) != "url":
             if not isinstance(meshes, (str, Path)):
                 raise TypeError(f"meshes must be None, 'url' or a folder path, got "
@@ -256,16 +194,18 @@ class Simulation:
             raise TypeError(f"title must be a string, got {type(title).__name__}")
         self.title = title
         self.autoplay, self.loop = as_flag(autoplay, "autoplay"), as_flag(loop, "loop")
-        self.camera = _as_camera(camera)
+        self.camera = as_camera(camera)
         self.highlight = as_flag(highlight, "highlight")
-        d_safe = _as_distance(d_safe, "d_safe")
+        d_safe = as_distance(d_safe, "d_safe")
         self.d_safe = d_safe
-        self.near_band = _as_distance(near_band, "near_band")
+        self.near_band = as_distance(near_band, "near_band")
         if near_band is not None and d_safe is not None and self.near_band < d_safe:
             raise ValueError(f"near_band must be >= d_safe ({d_safe:g} m), got {near_band!r}")
         if isinstance(height, bool) or not isinstance(height, (int, np.integer)) or height < 100:
             raise ValueError(f"height must be a whole number of pixels >= 100, got {height!r}")
         self.height = int(height)
+        self.show_rcm = as_flag(show_rcm, "show_rcm")
+        self._overlays = Overlays()
         self._items: list[tuple[str, Any, dict[str, Any]]] = []
         self._tracks: dict[int, Track] = {}
         self._chests: set[int] = set()            # ids of the carts' chests (their own family)
@@ -324,6 +264,29 @@ class Simulation:
                             f"MovingObstacle or Frame, got {type(obj).__name__}")
         return self
 
+    def add_path(self, points: Any, color: str | None = None, *, width: float = 0.004,
+                 name: str = "") -> "Simulation":
+        """Draw a static polyline through ``points`` (k, 3), world m, k >= 2, e.g. a planned
+        or measured tool-tip path; returns self.
+
+        Args:
+            points: (k, 3) the polyline's vertices, in order.
+            color: ``"#rrggbb"``, ``"#rgb"`` or a CSS name; None: the escapes' cyan.
+            width: the tube's diameter, m (> 0), or 0 for a one-pixel line.
+            name: the legend's label.
+        """
+        self._overlays.add_path(points, color, width, name)
+        return self
+
+    def add_points(self, points: Any, color: str | None = None, size: float = 0.02, *,
+                   name: str = "") -> "Simulation":
+        """Draw static markers, balls of diameter ``size`` m (> 0) at ``points`` (k, 3) (or
+        one (3,)), world m, e.g. the ports of a laparoscopy or remote centres; ``color`` as
+        :meth:`add_path`'s, ``name`` the legend's label; returns self. Markers are drawn on
+        top of the bodies (a port inside the patient's body stays in sight)."""
+        self._overlays.add_points(points, color, size, name)
+        return self
+
     def _add_arm(self, arm: Manipulator, style: dict[str, Any]) -> None:
         if id(arm) in self._tracks:
             return
@@ -367,7 +330,7 @@ class Simulation:
         track.err.append(np.full((1, 2), np.nan))
 
     def record(self, res: Any, *, arm: Manipulator | None = None, witness: Sequence[Any] | None = None,
-               t_offset: float = 0.0) -> None:
+               t_offset: float = 0.0, escapes: bool = True) -> None:
         """All frames of a trajectory at once: ``res.arm``, ``res.t`` (T,), ``res.q`` (T, n).
 
         A :class:`~uaibot_davinci.control.multi.MultiRunResult` (``res.runs``) records every
@@ -380,13 +343,20 @@ class Simulation:
             witness: optional T pairs (pa (k, 3), pb (k, 3)) or None, one per step; defaults to
                 ``res.witness`` when present.
             t_offset: added to every time, s.
+            escapes: draw the run's escapes from local minima (``res.escapes``, see
+                :mod:`.results`): each found path as the tool tip along it (the joint path
+                followed waypoint to waypoint, the tip from ``arm.fkm``, at most 4 mm between
+                two points: :func:`~.overlays.tool_path`) with its waypoints, and over the
+                time slider each escape's span (from its start to its hand-back), whether it
+                reached the goal, in the legend and the readout.
         """
+        escapes = as_flag(escapes, "escapes")
         if arm is None and hasattr(res, "runs"):      # several arms (MultiRunResult)
             runs = list(res.runs)
             for run in runs:
                 self._track(getattr(run, "arm", None))   # every arm known before recording
             for run in runs:
-                self.record(run, t_offset=t_offset)
+                self.record(run, t_offset=t_offset, escapes=escapes)
             for i, j in getattr(res, "min_dist_arms", {}) or {}:
                 pair = (id(runs[int(i)].arm), id(runs[int(j)].arm))
                 if pair not in self._arm_pairs:
@@ -426,6 +396,8 @@ class Simulation:
         err, pose = task_error(res, t.shape[0])
         track.err.append(err)
         track.err_pose = track.err_pose or pose
+        if escapes:
+            self._overlays.add_escapes(track.label, track.arm, res, t, t_offset)
         d = getattr(res, "d_safe", None)
         if isinstance(d, (int, float, np.integer, np.floating)) and np.isfinite(d) and d >= 0:
             track.d_safe = float(d)
@@ -485,6 +457,8 @@ class Simulation:
                 tr = self._tracks[id(obj)]
                 Q = configs[tr.label] if tr.t else obj.q0[None, :]
                 layout.add_arm(tr, Q, palette.get(id(obj), IDLE_COLORS), style, self.eef_axes)
+                if self.show_rcm:
+                    layout.add_instrument(tr, Q)
             elif kind == "rigid":
                 layout.add_rigid(obj, style, id(obj) in self._chests)
             elif kind == "obstacle":
@@ -495,6 +469,7 @@ class Simulation:
                 tr = self._tracks.get(id(obj.arm)) if obj.arm is not None else None
                 Q = None if tr is None else (configs[tr.label] if tr.t else obj.arm.q0[None, :])
                 layout.add_frame(obj, style, None if Q is None else obj.poses(Q))
+        layout.focus += self._overlays.focus()     # the first view frames them too
         meshes = layout.meshes
         missing = [m["missing"] for m in meshes if "missing" in m]
         if missing:
@@ -541,6 +516,7 @@ class Simulation:
             },
             "license": THREEJS_LICENSE,
         }
+        data["overlays"] = self._overlays.page_data(layout.times)
         if analysis is not None:
             data["analysis"] = {k: v for k, v in analysis.items() if k != "near"}
         witness = layout.witness
@@ -558,14 +534,14 @@ class Simulation:
     def to_html(self) -> str:
         """The whole page as a string (three.js, viewer and data inlined)."""
         data = json.dumps(self.scene_data(), separators=(",", ":")).replace("</", "<\\/")
-        page = _asset("viewer.html")
+        page = asset("viewer.html")
         parts = {
             "/*@UD_TITLE@*/": _html.escape(self.title),
             "/*@UD_THREE@*/": threejs_source(),
-            "/*@UD_VIEWER@*/": _fill(_asset("viewer.js"), {"/*@UD_SHAPES@*/": shapes_js()}),
+            "/*@UD_VIEWER@*/": fill(asset("viewer.js"), {"/*@UD_SHAPES@*/": shapes_js()}),
             "/*@UD_DATA@*/": data,
         }
-        return _fill(page, parts)
+        return fill(page, parts)
 
     def save(self, path: str | Path) -> Path:
         """Write the page to ``path`` (one self-contained file, opens with no network).
