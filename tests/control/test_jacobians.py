@@ -16,6 +16,7 @@ from uaibot_davinci.control import (CollisionRows, Constraint, CouplingRows, Dis
                                     QPController, SetupLockRows, Task, VelocityLimits)
 from uaibot_davinci.robots.distance_rows import SelfPairs, StaticObstacles
 from uaibot_davinci.control.escape import TrackingTask
+from uaibot_davinci.control.port import PortConstraint, PortTipTask
 from uaibot_davinci.planning import PathReference
 
 H = 1e-6                     # the central difference's step (rad, m)
@@ -40,7 +41,23 @@ def _tasks(scene):
     arm = scene.arm
     return {PoseTask: PoseTask(scene.target), PositionTask: PositionTask(scene.target[:3, 3]),
             PostureTask: PostureTask(arm.q0 + 0.1, joints=[0, 3, 5]), NoTask: NoTask(),
-            TrackingTask: _tracking(scene)}
+            TrackingTask: _tracking(scene), PortTipTask: _port_tip(scene)}
+
+
+def _port_tip(scene):
+    """The tip to a moving target in a port's frame, at a time along its path."""
+    task = PortTipTask(lambda t: [0.01 * t, 0.02, 0.1 + 0.01 * t], port_htm=scene.target)
+    task.at(0.3, 0.03)
+    return task
+
+
+def _port(scene):
+    """A port 4 mm off the shaft line at the start, the shaft kept within 1 cm of it."""
+    arm, q = scene.arm, scene.q_start
+    p, u = arm.shaft_line(q)
+    off = np.cross(u, [0.0, 0.0, 1.0])
+    return PortConstraint(p + 0.1 * u + 0.004 * off / np.linalg.norm(off), eps=0.01, eta=0.6,
+                          margin=0.001)
 
 
 def _tracking(scene):
@@ -100,13 +117,13 @@ def _families(scene):
                                       0.01), CollisionRows(SelfPairs(0.25), 0.5, 0.01)],
         JointLimitRows: [JointLimitRows(0.8)], VelocityLimits: [VelocityLimits()],
         CouplingRows: [CouplingRows(0.3)], SetupLockRows: [SetupLockRows()],
-        _TipAboveBall: [ball],
+        _TipAboveBall: [ball], PortConstraint: [_port(scene)],
     }
 
 
 #: the gain each family's h carries (dh/dq = -gain G); None: h does not depend on q
 GAIN = {CollisionRows: "eta", JointLimitRows: "xi", CouplingRows: "sigma",
-        VelocityLimits: None, SetupLockRows: None, _TipAboveBall: "eta"}
+        VelocityLimits: None, SetupLockRows: None, _TipAboveBall: "eta", PortConstraint: "eta"}
 
 
 @pytest.mark.parametrize("cls", _concrete(Constraint) + [_TipAboveBall], ids=lambda k: k.__name__)

@@ -2,7 +2,8 @@
 
 - ``tasks``: what the objective drives to zero (PoseTask, PositionTask, PostureTask, NoTask);
 - ``constraints``: the row families (collision, joint and speed limits, couplings, setup
-  lock, a user's DistanceConstraint) and the step state they read;
+  lock, a user's DistanceConstraint) and the step state they read; ``port``: PortConstraint
+  (the instrument shaft kept at its port);
 - ``controller``: QPController (one arm), composed from tasks and constraints; ``thesis``:
   the thesis's keyword form as a factory of them; ``multi``: MultiArmController (a cart);
 - ``workspace`` (the solver arrays, the per-arm block), ``dispatch`` (which families the
@@ -15,6 +16,7 @@ from .constraints import (CollisionRows, Constraint, CouplingRows, DistanceConst
                           JointLimitRows, Rows, SetupLockRows, StepState, VelocityLimits)
 from .controller import QPController
 from .multi import MultiArmController
+from .port import PortConstraint
 from .qp import QPSolution, default_solver, objective, solve_qp
 from .reference import build_qp
 from .results import MultiRunResult, MultiStepResult, QPProblem, RunResult, StepResult
@@ -24,7 +26,7 @@ from .workspace import ArmBlock, QPWorkspace
 
 __all__ = ["Task", "PoseTask", "PositionTask", "PostureTask", "Constraint", "Rows", "StepState",
            "CollisionRows", "DistanceConstraint", "JointLimitRows", "VelocityLimits",
-           "CouplingRows", "SetupLockRows", "QPController", "QPProblem", "StepResult",
+           "CouplingRows", "SetupLockRows", "PortConstraint", "QPController", "QPProblem", "StepResult",
            "RunResult", "MultiArmController", "MultiRunResult", "MultiStepResult", "NoTask",
            "QPSolution", "objective", "solve_qp", "default_solver", "build_qp", "thesis_setup",
            "THESIS_KEYWORDS", "ControllerSetup", "ArmBlock", "QPWorkspace"]
