@@ -10,6 +10,9 @@ scene's start keeps every controlled pair at d_safe.
 :func:`four_arms` is the whole cart at work (three arms sent towards one point);
 :func:`random_four_arms` draws held-out four-arm scenes like it (random starts and targets in
 a shared workspace, every start clear); :func:`four_arm_clearance` measures a four-arm start.
+
+:func:`laparoscopy` (``scene_laparoscopy``) is a laparoscopy: a patient body with a port per
+arm, each arm's remote centre at its port, targets inside the body moving as a surgeon's hands.
 """
 
 from __future__ import annotations
@@ -23,10 +26,12 @@ import numpy as np
 from .collision.primitives import Box
 from .robots.davinci import DaVinci, create_davinci
 from .robots.manipulator import Manipulator, RigidBody
+from .scene_laparoscopy import LaparoscopyScene, laparoscopy
 from .spatial import rotx, roty, rotz, trn
 
 __all__ = ["Scene", "FourArmScene", "four_arms", "random_four_arms", "thesis", "random_thesis",
-           "start_is_clear", "four_arm_clearance", "THESIS_WALLS"]
+           "start_is_clear", "four_arm_clearance", "THESIS_WALLS", "LaparoscopyScene",
+           "laparoscopy"]
 
 #: (name, centre (m), width, depth, height) of the thesis's walls, before roty(-pi/2).
 THESIS_WALLS = (

@@ -1,0 +1,319 @@
+"""A laparoscopy on the patient-side cart: a patient body, a port per arm, targets inside.
+
+:func:`laparoscopy` builds it for either model of the cart (``create_davinci(model=...)``):
+
+- the **patient body** on a table, made of boxes: the abdominal cavity's floor (the back), its
+  four sides and the abdominal wall on top, the wall built of several boxes around a square
+  hole at each port (as the thesis's walls leave holes), so that the body's only openings are
+  the ports. Every part is an obstacle of every link (the instrument shaft included: it
+  passes through its hole, kept d_safe from the hole's edges by the collision rows);
+- a **port** per arm on the wall (a frame: origin at the wall's mid-thickness, z along the
+  shaft into the body), and the arm placed so that its remote centre ``arm.rcm(q)`` sits at
+  the port with the shaft pointing at its work site (:func:`port_ik`: Levenberg-Marquardt on
+  the public forward kinematics over the setup joints, and the active ones that aim the
+  shaft; several starts, the start with the most clearance kept; the residuals reported);
+- the **tasks**, in the port's frame, as a surgeon's hands move the tips at the console: a
+  slow smooth closed path around the work site (or a fixed point), the tool-tip position
+  (:class:`~.control.port.PortTipTask`) for an arm without a wrist (the thesis model's three
+  active joints), the tip's pose (:class:`~.control.tasks.PoseTask`, the orientation the
+  arm starts with, moving with the port frame) for an arm with one;
+- a :class:`~.control.port.PortConstraint` per arm (the shaft within ``eps`` of its port).
+  With the thesis model, which has no remote centre of motion, the setup joints stay free
+  (the port constraint takes the centre's place); with an exact one they are locked, as in
+  surgery.
+
+The result (:class:`LaparoscopyScene`) gives what a controller takes:
+``QPController(sc.cart.arms[k], **sc.controller_kwargs(k))`` or
+``MultiArmController(sc.port_arms, **sc.multi_kwargs())`` (or :meth:`LaparoscopyScene.controller`
+and :meth:`LaparoscopyScene.multi_controller`).
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from .control.controller import QPController
+from .control.multi import MultiArmController
+from .control.port import PortConstraint, PortTipTask, line_point_distance
+from .control.tasks import PoseTask
+from .robots.davinci import DaVinci, create_davinci
+from .port_placement import (CAVITY_HALF, HOLE_HALF, WALL, PatientBody, patient_body,
+                             place_arms, port_ik)
+from .spatial import trn
+from .validation import as_gain
+
+__all__ = ["LaparoscopyScene", "PatientBody", "laparoscopy", "port_ik", "patient_body",
+           "surgeon_path", "make_cart", "MODELS"]
+
+#: The cart models the scene knows (``create_davinci(model=...)``).
+MODELS = ("thesis", "dvrk")
+#: The thesis model's arms with a port: arm 2 stands 3.5 m across the cart, out of reach of
+#: a patient the other three can share; it stays at its q0 and only avoids.
+THESIS_PORT_ARMS = (0, 1, 3)
+#: Where the thesis model's patient lies: the centre of the abdominal wall's outer surface
+#: (world, m), in front of the cart, where the three arms can all aim down at it.
+THESIS_BODY_CENTRE = (1.0, -0.4, 0.5)
+#: The clearance the port constraints keep inside eps, m: a multi-arm step has no
+#: step-end check of a constraint's own distances, and this absorbs its rows' second-order
+#: error there (measured below 0.05 mm a step in the thesis scene).
+PORT_MARGIN = 2e-4
+#: The ports' spacing across the body, m.
+PORT_SPACING = 0.11
+#: The work site of a port: this deep below the wall (m), pulled toward the body's centre
+#: line by this fraction of the port's offset (the shafts converge, their tips stay apart).
+SITE_DEPTH = 0.09
+SITE_PULL = 0.3
+
+
+def make_cart(model: str = "thesis") -> DaVinci:
+    """The cart of ``model`` (one of :data:`MODELS`): ``create_davinci()`` for the thesis
+    model, ``create_davinci(model=...)`` otherwise; a model this build cannot make is a
+    ValueError that says so."""
+    if not isinstance(model, str):
+        raise TypeError(f"model must be a str, one of {MODELS}, got {type(model).__name__}")
+    if model not in MODELS:
+        raise ValueError(f"model must be one of {MODELS}, got {model!r}")
+    if model == "thesis":
+        return create_davinci()
+    if "model" not in inspect.signature(create_davinci).parameters:
+        raise ValueError(f"model {model!r} is not available in this build: create_davinci() "
+                         "makes only the thesis model (use model='thesis')")
+    try:
+        return create_davinci(model=model)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"model {model!r} is not available: {exc}") from exc
+
+
+# ---------------------------------------------------------------------------- the scene
+def surgeon_path(base: np.ndarray, amplitude: float, period: float,
+                 phase: float) -> Callable[[float], np.ndarray]:
+    """A surgeon's hand at the console, as the tip's target in the port's frame: a slow
+    smooth closed figure (a Lissajous 1:2 across the shaft, a gentle push along it) about
+    ``base`` (3,), ``amplitude`` m, ``period`` s, starting ``phase`` rad into it. It starts
+    at rest: the motion fades in over the first quarter period."""
+    w = 2 * math.pi / period
+
+    def at(t: float) -> np.ndarray:
+        s = min(1.0, t / (0.25 * period))
+        ramp = s * s * (3.0 - 2.0 * s)                 # smoothstep: no jump in velocity
+        a = w * t + phase
+        return base + ramp * amplitude * np.array([math.sin(a), 0.5 * math.sin(2 * a),
+                                                   0.5 * (1.0 - math.cos(a))])
+    return at
+
+
+@dataclass
+class LaparoscopyScene:
+    """A laparoscopy (see the module).
+
+    Attributes:
+        cart: the cart; model: its model's name. port_arms: the indices of the arms with a
+            port. q0: the start, one configuration per cart arm. body: the
+            :class:`PatientBody`; obstacles: its parts (every arm avoids them).
+        ports: arm index -> (4, 4) the port's frame (z into the body along the start's
+            shaft). targets: arm index -> callable t -> the tip's target in the world (3,)
+            or (4, 4). tasks: arm index -> the arm's tasks. port_constraints: arm index ->
+            its :class:`PortConstraint`. setup: arm index -> (|rcm - port| m, |u - u_site|,
+            start clearance m), the placement's residuals. lock_setup: whether the setup
+            joints are locked (exact remote centres). eps, d_safe: m.
+    """
+
+    cart: DaVinci
+    model: str
+    port_arms: tuple
+    q0: list
+    body: PatientBody
+    obstacles: list
+    ports: dict
+    targets: dict
+    tasks: dict
+    port_constraints: dict
+    setup: dict
+    lock_setup: bool
+    eps: float
+    d_safe: float
+    duration: float = 0.0
+    options: dict = field(default_factory=dict)
+
+    def _index(self, k: Any) -> int:
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k not in self.ports:
+            raise ValueError(f"arm index must be one of the ported arms {list(self.port_arms)}, "
+                             f"got {k!r}")
+        return int(k)
+
+    def controller_kwargs(self, k: int) -> dict:
+        """What ``QPController(cart.arms[k], **...)`` takes for arm k alone: its tasks, the
+        body, the chest, the other arms held at their starts, its port constraint
+        (``extra_constraints``), the setup lock and d_safe."""
+        k = self._index(k)
+        others = [i for i in range(len(self.cart.arms)) if i != k]
+        return dict(tasks=list(self.tasks[k]), obstacles=self.obstacles, chest=self.cart.chest,
+                    other_arms=[self.cart.arms[i] for i in others],
+                    q_others=[self.q0[i] for i in others],
+                    extra_constraints=[self.port_constraints[k]],
+                    lock_setup=self.lock_setup, d_safe=self.d_safe, **self.options)
+
+    def multi_kwargs(self) -> dict:
+        """What ``MultiArmController(cart.arms, **...)`` takes for the whole cart: every
+        ported arm's tasks (None for the others), the body, the chest, every port constraint
+        (each writes rows for its own arm only), the setup lock and d_safe."""
+        targets = [list(self.tasks[i]) if i in self.tasks else None
+                   for i in range(len(self.cart.arms))]
+        return dict(targets=targets, obstacles=self.obstacles, chest=self.cart.chest,
+                    extra_constraints=[self.port_constraints[i] for i in self.port_arms],
+                    lock_setup=self.lock_setup, d_safe=self.d_safe, **self.options)
+
+    def controller(self, k: int, **kw: Any) -> QPController:
+        """A :class:`~.control.controller.QPController` for arm k (``kw``: more of its
+        keywords)."""
+        return QPController(self.cart.arms[self._index(k)], **{**self.controller_kwargs(k), **kw})
+
+    def multi_controller(self, **kw: Any) -> MultiArmController:
+        """A :class:`~.control.multi.MultiArmController` for every arm of the cart."""
+        return MultiArmController(list(self.cart.arms), **{**self.multi_kwargs(), **kw})
+
+    def shaft_distance(self, k: int, q: Any) -> float:
+        """The distance (m) from arm k's port to its shaft line at q (n,)."""
+        p, u = self.cart.arms[self._index(k)].shaft_line(q)
+        return line_point_distance(p, u, self.ports[k][:3, 3])[0]
+
+
+#: Placements already solved, by the arguments that fix them (the search takes ~1 s per arm).
+_PLACED: dict = {}
+
+
+def _port_frame(port: np.ndarray, z: np.ndarray, x_hint: np.ndarray) -> np.ndarray:
+    """(4, 4) at ``port`` with z along ``z`` and x the part of ``x_hint`` across it."""
+    z = z / np.linalg.norm(z)
+    x = x_hint - (x_hint @ z) * z
+    x = x / np.linalg.norm(x)
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, np.cross(z, x), z, port
+    return T
+
+
+def _ported(cart: DaVinci, model: str, arms: Any) -> tuple[int, ...]:
+    if arms is None:
+        return THESIS_PORT_ARMS if model == "thesis" else tuple(range(len(cart.arms)))
+    if isinstance(arms, (str, bytes)) or not isinstance(arms, (list, tuple, np.ndarray)):
+        raise TypeError(f"arms must be a sequence of arm indices, got {type(arms).__name__}")
+    out = []
+    for k in arms:
+        if isinstance(k, (bool, np.bool_)) or not isinstance(k, (int, np.integer)):
+            raise TypeError(f"arms must hold arm indices (integers), got {k!r}")
+        if not 0 <= int(k) < len(cart.arms) or int(k) in out:
+            raise ValueError(f"arms must hold distinct arm indices in 0..{len(cart.arms) - 1}, "
+                             f"got {list(arms)!r}")
+        out.append(int(k))
+    if not out:
+        raise ValueError("arms must hold at least one arm index")
+    return tuple(out)
+
+
+def laparoscopy(model: str = "thesis", arms: Any = None, moving: bool = True,
+                eps: float = 0.005, d_safe: float = 0.01, amplitude: float = 0.012,
+                period: float = 20.0, body_centre: Any = None, seed: int = 0,
+                samples: int = 20000, starts: int = 40, order: Any = None) -> LaparoscopyScene:
+    """A laparoscopy on the cart of ``model`` (see the module).
+
+    Args:
+        model: ``"thesis"`` (the default) or ``"dvrk"`` (when this build has it).
+        arms: the indices of the arms with a port (default: the thesis model's 0, 1 and 3,
+            :data:`THESIS_PORT_ARMS`; every arm of another model).
+        moving: the targets move as a surgeon's hands (:func:`surgeon_path`); False: fixed
+            at each work site.
+        eps: how far (m) each shaft line may pass from its port; d_safe: the clearance, m,
+            the collision rows keep.
+        amplitude, period: the surgeon's motion, m and s.
+        body_centre: (3,) the centre of the abdominal wall's outer surface in the world, m
+            (default: :data:`THESIS_BODY_CENTRE` for the thesis model, else under the arms'
+            remote centres at q0).
+        seed, samples, starts: the placement search's random draws (the same scene for the
+            same arguments).
+        order: the ported arms in the order their ports lie across the body (along its y
+            axis), a permutation of ``arms``; default: as the arms' remote centres at q0
+            lie along it.
+
+    Returns:
+        A :class:`LaparoscopyScene`. Raises TypeError / ValueError naming an argument,
+        ValueError for a model this build lacks, RuntimeError when an arm cannot be placed.
+    """
+    cart = make_cart(model)
+    ported = _ported(cart, model, arms)
+    if not isinstance(moving, (bool, np.bool_)):
+        raise TypeError(f"moving must be True or False, got {moving!r}")
+    eps, d_safe = as_gain(eps, "eps"), as_gain(d_safe, "d_safe", allow_zero=True)
+    amplitude, period = as_gain(amplitude, "amplitude", allow_zero=True), as_gain(period, "period")
+    for name, v, lo in (("seed", seed, 0), ("samples", samples, 1), ("starts", starts, 0)):
+        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or v < lo:
+            raise ValueError(f"{name} must be an integer >= {lo}, got {v!r}")
+    if body_centre is None:
+        if model == "thesis":
+            centre = np.array(THESIS_BODY_CENTRE)
+        else:
+            R = np.array([cart.arms[k].rcm(cart.arms[k].q0)[:3, 3] for k in ported])
+            centre = np.array([R[:, 0].mean(), R[:, 1].mean(), R[:, 2].min()])
+    else:
+        centre = np.asarray(body_centre, dtype=float).reshape(-1)
+        if centre.shape != (3,) or not np.isfinite(centre).all():
+            raise ValueError(f"body_centre must be a finite point (3,), m, got {body_centre!r}")
+    T_body = trn(centre)
+    # the ports across the body (its y axis), in the order the arms stand along it
+    if order is None:
+        order = sorted(ported, key=lambda k: cart.arms[k].rcm(cart.arms[k].q0)[1, 3])
+    elif isinstance(order, (str, bytes)) or not isinstance(order, (list, tuple)) \
+            or sorted(int(k) for k in order) != sorted(ported):
+        raise ValueError(f"order must be a permutation of the ported arms {list(ported)}, "
+                         f"got {order!r}")
+    order = [int(k) for k in order]
+    ys = (np.arange(len(order)) - 0.5 * (len(order) - 1)) * PORT_SPACING
+    xy = {k: np.array([0.0, y]) for k, y in zip(order, ys)}
+    half = np.array(CAVITY_HALF, dtype=float)
+    half[1] = max(half[1], float(np.max(np.abs(ys))) + HOLE_HALF + 0.03)
+    body = patient_body(T_body, [xy[k] for k in ported], half)
+    obstacles = list(body.parts)
+    ports, sites, dirs = [], [], []
+    for i, k in enumerate(ported):
+        port = body.port_point(i)
+        x, y = (1.0 - SITE_PULL) * xy[k]
+        site = T_body[:3, 3] + [x, y, -0.5 * WALL - SITE_DEPTH]
+        ports.append(port)
+        sites.append(site)
+        dirs.append((site - port) / np.linalg.norm(site - port))
+    key = (model, ported, tuple(order), tuple(centre.tolist()), float(d_safe), int(seed),
+           int(samples), int(starts))
+    if key not in _PLACED:
+        _PLACED[key] = place_arms(cart, ported, ports, dirs, obstacles, d_safe, int(seed),
+                                   int(samples), int(starts))
+    q0, setup = _PLACED[key]
+    q0 = [q.copy() for q in q0]
+    frames, targets, tasks, cons = {}, {}, {}, {}
+    for i, (k, port, site, u) in enumerate(zip(ported, ports, sites, dirs)):
+        arm = cart.arms[k]
+        P = frames[k] = _port_frame(port, u, T_body[:3, 0])
+        base = np.array([0.0, 0.0, float(np.linalg.norm(site - port))])
+        local = surgeon_path(base, amplitude, period, 2 * math.pi * i / len(ported)) \
+            if moving else (lambda t, b=base: b)
+        cons[k] = PortConstraint(port, eps, arm=arm, margin=min(PORT_MARGIN, 0.5 * eps),
+                                 name=f"port:{arm.name}")
+        if len(arm.active_joints) >= 6:                     # a wrist: the tip's pose
+            R0 = P[:3, :3].T @ arm.fkm(q0[k])[:3, :3]
+
+            def pose(t: float, P=P, R0=R0, local=local) -> np.ndarray:
+                L = np.eye(4)
+                L[:3, :3], L[:3, 3] = R0, local(t)
+                return P @ L
+            targets[k] = pose
+            tasks[k] = [PoseTask(pose, name="tip_pose")]
+        else:
+            targets[k] = (lambda t, P=P, local=local: P[:3, :3] @ local(t) + P[:3, 3])
+            tasks[k] = [PortTipTask(local if moving else base, port_htm=P, name="tip")]
+    lock = all(cart.arms[k].has_rcm for k in ported)
+    return LaparoscopyScene(cart, model, ported, q0, body, obstacles, frames, targets, tasks,
+                            cons, dict(setup), lock, eps, d_safe,
+                            duration=period if moving else 0.0)
