@@ -1,5 +1,8 @@
 """Command line: ``uaibot-davinci thesis --out out/`` runs the thesis experiment both ways.
 
+(``four-arms`` runs the cart's four-arm scene, ``laparoscopy`` the laparoscopy scene, each
+with and without the rows that make the difference, writing the same files.)
+
 For each run (``all_rows``: every constraint family; ``no_collision_rows``: joint limits and
 coupling only, the thesis's comparison) it writes ``out/<run>/summary.json`` (status, steps,
 final errors, minimum distances, rows min/mean/max, build and solve time statistics) and, when
@@ -87,6 +90,16 @@ def _solver(text: str) -> str:
     return text
 
 
+def _arm_index(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an arm index, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be an arm index >= 0, got {text!r}")
+    return v
+
+
 def _mesh_folder(text: str) -> Path:
     path = Path(text).expanduser()
     if not path.is_dir():
@@ -123,7 +136,22 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
                        "the fourth only avoiding) twice: with arm-to-arm rows and without; "
                        "write summary.json, animation.html and plots.html per run.")
     _add_run_options(f, 500, "step cap, >= 1 (default 500)")
-    return parser, {"thesis": p, "four-arms": f}
+    lap = sub.add_parser("laparoscopy", help="run scenes.laparoscopy() with and without port "
+                         "constraints", description="Run scenes.laparoscopy() (a patient body, "
+                         "a port per arm, targets moving inside the body as a surgeon's hands) "
+                         "twice: with a port constraint per arm (ports) and without "
+                         "(no_ports); write summary.json (with each shaft's largest distance "
+                         "to its port and each tip's tracking error), animation.html and "
+                         "plots.html per run.")
+    _add_run_options(lap, 500, "step cap, >= 1 (default 500, 15 s at dt = 0.03 s)")
+    lap.add_argument("--model", choices=("thesis", "dvrk"), default="thesis",
+                     help="the cart's model (default thesis; dvrk when this build has it)")
+    lap.add_argument("--arm", type=_arm_index, default=None, metavar="K",
+                     help="drive only arm K (the others held at their starts); default: "
+                     "every arm together")
+    lap.add_argument("--fixed", action="store_true",
+                     help="fixed targets at the work sites instead of moving ones")
+    return parser, {"thesis": p, "four-arms": f, "laparoscopy": lap}
 
 
 # -------------------------------------------------------------------- the run
@@ -296,6 +324,74 @@ def _four_arms(args: argparse.Namespace) -> int:
     return 0
 
 
+def _port_report(scene: Any, runs: dict) -> dict[str, Any]:
+    """Per ported arm (keyed by its index): the largest distance (m) from its port to its
+    shaft line over the run's recorded steps, the tip's largest and median distance to its
+    (moving) target after the first 5 s, m."""
+    out: dict[str, Any] = {}
+    for k, run in runs.items():
+        arm = scene.cart.arms[k]
+        d = max(scene.shaft_distance(k, q) for q in run.q)
+        err = [float(((arm.fkm(q)[:3, 3] - _point(scene.targets[k](t))) ** 2).sum() ** 0.5)
+               for q, t in zip(run.q, run.t) if t >= 5.0]
+        err.sort()
+        out[str(k)] = {"max_shaft_to_port_m": d, "eps_m": scene.eps,
+                       "max_tip_error_after_5s_m": err[-1] if err else None,
+                       "median_tip_error_after_5s_m": err[len(err) // 2] if err else None}
+    return out
+
+
+def _point(target: Any) -> Any:
+    """A target's position: the point itself (3,) or a pose's (4, 4) origin."""
+    return target[:3, 3] if getattr(target, "shape", None) == (4, 4) else target
+
+
+def _laparoscopy(args: argparse.Namespace) -> int:
+    from .scene_laparoscopy import laparoscopy
+
+    out = Path(args.out)
+    scene = laparoscopy(model=args.model, moving=not args.fixed)
+    for name, ported in (("ports", True), ("no_ports", False)):
+        extra = {} if ported else {"extra_constraints": []}
+        if args.arm is None:
+            ctrl = scene.multi_controller(solver=args.solver, **extra)
+        else:
+            ctrl = scene.controller(args.arm, solver=args.solver, **extra)
+        what = "every arm" if args.arm is None else f"arm {args.arm}"
+        print(f"[{name}] {args.model} model, {what}, solver {ctrl.solver}, dt {args.dt:g} s, "
+              f"at most {args.max_steps} steps", file=sys.stderr, flush=True)
+        t0 = time.perf_counter()
+        q0 = scene.q0 if args.arm is None else scene.q0[args.arm]
+        res = ctrl.run(q0, dt=args.dt, max_steps=args.max_steps)
+        wall = time.perf_counter() - t0
+        runs = ({k: res.runs[k] for k in scene.port_arms} if args.arm is None
+                else {args.arm: res})
+        summary = json_ready({**res.summary(), "wall_clock_s": wall, "model": args.model,
+                              "ports": _port_report(scene, runs)})
+        cart = scene.cart
+
+        def objects(r: Any) -> list:
+            return [cart, *scene.obstacles,
+                    *(r.Frame(P, name=f"port {cart.arms[k].name}") for k, P in scene.ports.items())]
+
+        def figures(r: Any) -> dict[str, Any]:
+            return {f"arm {k}: {fig_name}": fig for k, run in runs.items() for fig_name, fig in
+                    r.result_figures(run, label=f"{name}, {run.arm.name}").items()}
+
+        written = _write(out / name, summary, not args.no_html, objects,
+                         res, figures,
+                         title=f"uaibot_davinci laparoscopy, {name}: "
+                         + ("with" if ported else "without") + " port constraints",
+                         meshes=args.meshes)
+        worst = max(v["max_shaft_to_port_m"] for v in summary["ports"].values())
+        print(f"[{name}] {summary['status']} after {summary['steps']} steps "
+              f"({wall:.2f} s wall); farthest shaft from its port {worst * 1e3:.3f} mm "
+              f"(eps {scene.eps * 1e3:g} mm); wrote {', '.join(str(w) for w in written)}",
+              flush=True)
+    _report_compiling()
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``uaibot-davinci`` command; returns the exit status."""
     parser, commands = _parser()
@@ -306,7 +402,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     problem = _check_out(Path(args.out))
     if problem is not None:
         sub.error(f"argument --out: cannot write to {args.out!r}: {problem}")
-    return {"thesis": _thesis, "four-arms": _four_arms}[args.command](args)
+    if args.command == "laparoscopy":
+        problem = _laparoscopy_problem(args)
+        if problem is not None:
+            sub.error(problem)
+    return {"thesis": _thesis, "four-arms": _four_arms,
+            "laparoscopy": _laparoscopy}[args.command](args)
+
+
+def _laparoscopy_problem(args: argparse.Namespace) -> str | None:
+    """None when the laparoscopy command's model and arm can run, else the reason (the
+    model missing from this build, an arm without a port)."""
+    from .scene_laparoscopy import THESIS_PORT_ARMS, make_cart
+
+    try:
+        cart = make_cart(args.model)
+    except ValueError as exc:
+        return f"argument --model: {exc}"
+    ported = THESIS_PORT_ARMS if args.model == "thesis" else tuple(range(len(cart.arms)))
+    if args.arm is not None and args.arm not in ported:
+        return f"argument --arm: arm {args.arm} has no port; the ported arms are {list(ported)}"
+    return None
 
 
 if __name__ == "__main__":  # pragma: no cover
