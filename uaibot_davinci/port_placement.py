@@ -69,6 +69,13 @@ class PatientBody:
             + self.htm[:3, 3]
         return T
 
+    @property
+    def cavity(self) -> Box:
+        """The cavity (the body's inside, open only through the ports) as a Box: no link but
+        an instrument's shaft may meet it."""
+        h = self.cavity_half
+        return Box(self.cavity_htm, 2 * h[0], 2 * h[1], 2 * h[2], name="cavity")
+
     def port_point(self, k: int) -> np.ndarray:
         """(3,) port k in the world: at the wall's mid-thickness."""
         x, y = self.ports_xy[k]

@@ -1,0 +1,197 @@
+"""scenes.laparoscopy(): each arm's remote centre at its port (residuals), a body closed but
+for the ports, and runs that keep every promise at every recorded step: each shaft within
+eps + 0.1 mm of its port (a point-to-line distance computed here from the frames), the body
+entered only through the ports (every arm primitive against every body part by brute force,
+``ud.distance``; only the instrument shaft inside the body's box), no pair of arms below
+d_safe - 0.1 mm; the moving targets tracked. And the CLI's ``laparoscopy`` command."""
+
+import inspect
+import json
+
+import numpy as np
+import pytest
+
+import uaibot_davinci as ud
+from uaibot_davinci.cli import main
+from uaibot_davinci.collision.primitives import Ball
+from uaibot_davinci.port_placement import NOMINAL_STANDOFF as STANDOFF
+
+TOL = 1e-4          # the promises' 0.1 mm
+
+
+def line_distance(arm, q, port):
+    """Port to the line through the shaft link's origin and the tool tip (thesis model)."""
+    a = arm.frames(q)[arm.instrument.shaft_link + 1][:3, 3]
+    u = arm.fkm(q)[:3, 3] - a
+    return float(np.linalg.norm(np.cross(np.asarray(port) - a, u)) / np.linalg.norm(u))
+
+
+def signed(res):
+    return -abs(res.distance) if res.intersecting else res.distance
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return ud.scenes.laparoscopy()
+
+
+def body_violations(sc, k, q):
+    """(smallest primitive-to-part distance, links of the primitives that meet the cavity)."""
+    arm = sc.cart.arms[k]
+    worst, inside = np.inf, set()
+    cavity = sc.body.cavity
+    for link, prims in enumerate(arm.primitives(q)):
+        for p in prims:
+            if signed(ud.distance(p, cavity)) <= 0.0:
+                inside.add(link)
+            for part in sc.obstacles:
+                worst = min(worst, signed(ud.distance(p, part)))
+    return worst, inside
+
+
+def test_each_remote_centre_is_placed_at_its_port(scene):
+    sc = scene
+    assert sc.model == "thesis" and sc.port_arms == (0, 1, 3) and not sc.lock_setup
+    for k in sc.port_arms:
+        arm, q, P = sc.cart.arms[k], sc.q0[k], sc.ports[k]
+        rp, ru, clear = sc.setup[k]
+        assert rp < 1e-9 and ru < 1e-9 and clear >= sc.d_safe
+        # independently: the shaft line through the port, along the port frame's z
+        assert line_distance(arm, q, P[:3, 3]) < 1e-9
+        tip = arm.fkm(q)[:3, 3]
+        a = arm.frames(q)[arm.instrument.shaft_link + 1][:3, 3]
+        np.testing.assert_allclose((tip - a) / np.linalg.norm(tip - a), P[:3, 2], atol=1e-9)
+        # the nominal centre (the retracted tip) stands off outside, the tip is inside
+        np.testing.assert_allclose(arm.rcm(q)[:3, 3], P[:3, 3] - STANDOFF * P[:3, 2], atol=1e-9)
+        assert sc.body.inside(tip[None])[0]
+        worst, inside = body_violations(sc, k, q)
+        assert worst >= sc.d_safe and inside == {arm.instrument.shaft_link}
+        assert arm.within_limits(q)
+
+
+def test_the_body_is_closed_but_for_a_hole_at_each_port(scene):
+    sc = scene
+    T, wall = sc.body.htm, sc.body.wall
+    for k in sc.port_arms:
+        ball = Ball(ud.spatial.trn(sc.ports[k][:3, 3]), 1e-4)
+        assert min(signed(ud.distance(ball, p)) for p in sc.obstacles) >= sc.body.hole_half - 1e-3
+    # points of the wall's mid-plane away from every hole are inside a part
+    rng = np.random.default_rng(0)
+    half = sc.body.cavity_half + wall
+    hits = 0
+    for _ in range(200):
+        xy = rng.uniform(-half[:2], half[:2])
+        if min(np.abs(xy - p).max() for p in sc.body.ports_xy) < sc.body.hole_half + 1e-3:
+            continue
+        point = T[:3, :3] @ [xy[0], xy[1], -0.5 * wall] + T[:3, 3]
+        ball = Ball(ud.spatial.trn(point), 1e-4)
+        assert min(signed(ud.distance(ball, p)) for p in sc.obstacles) <= 0.0
+        hits += 1
+    assert hits > 100
+
+
+def test_one_arm_tracks_a_surgeons_hand_through_its_port(scene):
+    """Arm 1 alone (the others held), its target moving as the surgeon's hand for 12 s."""
+    sc, k = scene, 1
+    arm = sc.cart.arms[k]
+    res = sc.controller(k).run(sc.q0[k], max_steps=400)
+    assert res.status == "max_steps" and res.steps == 400
+    port = sc.ports[k][:3, 3]
+    d = [line_distance(arm, q, port) for q in res.q]
+    assert max(d) <= sc.eps + TOL
+    for q in res.q[::8]:
+        worst, inside = body_violations(sc, k, q)
+        assert worst >= sc.d_safe - TOL
+        assert inside <= {arm.instrument.shaft_link}
+    err = [np.linalg.norm(arm.fkm(q)[:3, 3] - sc.targets[k](t)) for q, t in zip(res.q, res.t)
+           if t >= 5.0]
+    assert max(err) < 5e-3 and np.median(err) < 1e-3
+    tips = np.array([arm.fkm(q)[:3, 3] for q in res.q])
+    assert np.ptp(tips, axis=0).max() > 0.01              # the tip moved over a centimetre
+
+
+def _apart(sc, i, qi, j, qj):
+    """The smallest distance between arms i and j by brute force over their primitives,
+    without the cart's by-design exclusions."""
+    a, b = sc.cart.arms[i], sc.cart.arms[j]
+    skip = sc.cart.arm_pair_exclusions(a, b)
+    worst = np.inf
+    for la, pa in enumerate(a.primitives(qi)):
+        for ia, p in enumerate(pa):
+            for lb, pb in enumerate(b.primitives(qj)):
+                for ib, r in enumerate(pb):
+                    if any(la == e[0] and (e[1] is None or e[1] == ia) and lb == e[2]
+                           and (e[3] is None or e[3] == ib) for e in skip):
+                        continue
+                    worst = min(worst, signed(ud.distance(p, r)))
+    return worst
+
+
+def test_the_whole_cart_keeps_every_promise(scene):
+    sc = scene
+    res = sc.multi_controller().run(sc.q0, max_steps=300)
+    assert res.steps == 300 and not res.softened.any()
+    for k in sc.port_arms:
+        arm, run = sc.cart.arms[k], res.runs[k]
+        assert max(line_distance(arm, q, sc.ports[k][:3, 3]) for q in run.q) <= sc.eps + TOL
+        for q in run.q[::25]:
+            worst, inside = body_violations(sc, k, q)
+            assert worst >= sc.d_safe - TOL and inside <= {arm.instrument.shaft_link}
+    for pair, d in res.min_dist_arms.items():
+        assert d.min() >= sc.d_safe - TOL, pair
+    for step in range(0, 300, 60):
+        qs = [r.q[step] for r in res.runs]
+        for i in range(4):
+            for j in range(i + 1, 4):
+                assert _apart(sc, i, qs[i], j, qs[j]) >= sc.d_safe - TOL, (step, i, j)
+
+
+def test_the_dvrk_model_is_refused_cleanly_or_built():
+    if "model" not in inspect.signature(ud.create_davinci).parameters:
+        with pytest.raises(ValueError, match="dvrk.*not available"):
+            ud.scenes.laparoscopy(model="dvrk")
+        return
+    sc = ud.scenes.laparoscopy(model="dvrk")                  # pragma: no cover (dVRK merged)
+    for k in sc.port_arms:
+        assert sc.setup[k][0] < 1e-9
+        assert sc.shaft_distance(k, sc.q0[k]) < 1e-9
+
+
+@pytest.mark.parametrize("kw, err, word", [
+    (dict(model="xyz"), ValueError, "model"), (dict(model=3), TypeError, "model"),
+    (dict(arms=[7]), ValueError, "arms"), (dict(arms="01"), TypeError, "arms"),
+    (dict(arms=[1, 1]), ValueError, "arms"), (dict(arms=[]), ValueError, "arms"),
+    (dict(eps=0.0), ValueError, "eps"), (dict(moving="yes"), TypeError, "moving"),
+    (dict(period=0.0), ValueError, "period"), (dict(seed=-1), ValueError, "seed"),
+    (dict(body_centre=[0.0, 1.0]), ValueError, "body_centre"),
+    (dict(order=[0, 1]), ValueError, "order"),
+])
+def test_the_scenes_arguments_are_checked(kw, err, word):
+    with pytest.raises(err, match=word):
+        ud.scenes.laparoscopy(**kw)
+
+
+def test_the_cli_command_writes_both_runs(tmp_path, capsys):
+    assert main(["laparoscopy", "--out", str(tmp_path), "--max-steps", "20", "--no-html"]) == 0
+    out, err = capsys.readouterr()
+    lines = out.strip().splitlines()
+    assert [ln.split("]")[0] for ln in lines] == ["[ports", "[no_ports"]
+    assert "thesis model, every arm" in err
+    s = json.loads((tmp_path / "ports" / "summary.json").read_text())
+    assert s["steps"] == 20 and set(s["ports"]) == {"0", "1", "3"}
+    for v in s["ports"].values():
+        assert v["max_shaft_to_port_m"] <= v["eps_m"] + TOL
+    assert "farthest shaft from its port" in lines[0]
+
+
+@pytest.mark.parametrize("argv, word", [
+    (["--model", "dvrk"], "--model"), (["--arm", "2"], "--arm"), (["--arm", "x"], "--arm"),
+])
+def test_the_cli_refuses_in_one_line(tmp_path, capsys, argv, word):
+    if argv[:2] == ["--model", "dvrk"] and "model" in inspect.signature(ud.create_davinci).parameters:
+        pytest.skip("the dVRK model is merged")
+    with pytest.raises(SystemExit) as exc:
+        main(["laparoscopy", "--out", str(tmp_path), *argv])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("uaibot-davinci laparoscopy: error: argument " + word)
