@@ -29,6 +29,7 @@ SCRIPTS = {
                               "animation_no_collision_rows.html", "comparison.json"]),
     "05_cspace_maps.py": (["--grid", "24"], ["map_q5_q6.html", "maps.html",
                                              "map_chest_q2_q3.html", "maps.json"]),
+    "06_laparoscopy.py": (["--steps", "200"], ["animation.html", "plots.html", "summary.json"]),
 }
 
 

@@ -31,7 +31,7 @@ __all__ = ["PatientBody", "patient_body", "port_ik", "set_depth", "insertion_joi
 
 #: Body dimensions, m: the cavity's interior half sizes (x, y, z), the wall thickness, the
 #: half side of a port's hole, the table's size and thickness.
-CAVITY_HALF = (0.2, 0.17, 0.08)
+CAVITY_HALF = (0.2, 0.17, 0.11)
 WALL = 0.015
 HOLE_HALF = 0.04
 TABLE = (1.0, 0.6, 0.05)
