@@ -10,7 +10,7 @@ import pytest
 
 import uaibot_davinci as ud
 from uaibot_davinci.control import QPController, StepState
-from uaibot_davinci.control.port import PortConstraint, PortTipTask
+from uaibot_davinci.control.port import PortConstraint, PortTipTask, point_jacobian
 
 H = 1e-6
 
@@ -58,6 +58,17 @@ def test_the_distance_and_its_gradient_match_central_differences(scene):
             fd[i] = -(line_distance(arm, q + e, port) - line_distance(arm, q - e, port)) / (2 * H)
         np.testing.assert_allclose(grad[0], fd, atol=1e-7)
         assert np.abs(fd).max() > 1e-3                 # (the shaft's joints move it)
+
+
+def test_the_point_jacobian_is_the_chains(scene):
+    rng = np.random.default_rng(2)
+    for arm in scene.davinci.arms:
+        q = arm.q0 + 0.3 * rng.standard_normal(arm.n)
+        F = arm.frames(q)
+        for link in (arm.n - 1, arm.n // 2):
+            p = rng.standard_normal(3)
+            np.testing.assert_allclose(point_jacobian(F, arm.revolute, link, p),
+                                       arm.jac_point(q, link, p), atol=1e-14)
 
 
 def test_a_moving_ports_row_subtracts_its_rate(scene):

@@ -33,7 +33,7 @@ from ..validation import as_finite_array, as_gain, as_htm
 from .constraints import DistanceConstraint, Rows, StepState
 from .tasks import Task
 
-__all__ = ["PortConstraint", "PortTipTask", "line_point_distance"]
+__all__ = ["PortConstraint", "PortTipTask", "line_point_distance", "point_jacobian"]
 
 #: Below this distance (m) the shaft passes through the port: d's direction n is undefined
 #: there, and the row (far from binding: the clearance is eps) gets a zero gradient.
@@ -51,6 +51,25 @@ def line_point_distance(point: Any, direction: Any, port: Any) -> tuple[float, n
     u = u / np.linalg.norm(u)
     c = p + float((o - p) @ u) * u
     return float(np.linalg.norm(o - c)), c
+
+
+def point_jacobian(F: np.ndarray, revolute: np.ndarray, link: int, point: np.ndarray
+                   ) -> np.ndarray:
+    """(3, n) the Jacobian of the world point (3,) rigidly attached to ``link`` at the
+    configuration whose frames are F (n+1, 4, 4): column j is z_j x (point - o_j) for a
+    revolute joint, z_j for a prismatic one, zero past the link. The same numbers as
+    ``DHChain.jac_points_from_frames`` for one point (tested), written for one point: it
+    runs five times a step, where the batched form's generic cross product costs ~0.1 ms."""
+    Z = F[:-1, :3, 2]
+    r = point - F[:-1, :3, 3]
+    J = np.empty((3, Z.shape[0]))
+    J[0] = Z[:, 1] * r[:, 2] - Z[:, 2] * r[:, 1]
+    J[1] = Z[:, 2] * r[:, 0] - Z[:, 0] * r[:, 2]
+    J[2] = Z[:, 0] * r[:, 1] - Z[:, 1] * r[:, 0]
+    prismatic = ~revolute
+    J[:, prismatic] = Z[prismatic].T
+    J[:, link + 1:] = 0.0
+    return J
 
 
 def _as_port_point(value: Any, name: str) -> np.ndarray:
@@ -152,8 +171,7 @@ class PortConstraint(DistanceConstraint):
         v = o - c
         d = float(np.sqrt(v @ v))
         n = v / d if d > CENTRED else np.zeros(3)
-        J = arm.jac_points_from_frames(state.F, np.array([ins.shaft_link]), c[None, :])[0]
-        return d, n, J
+        return d, n, point_jacobian(state.F, arm.revolute, ins.shaft_link, c)
 
     def distance(self, state: StepState) -> tuple[np.ndarray, np.ndarray]:
         """The clearance eps - d (1,), m, and its gradient n^T J_c (1, n); nothing (0,) for
