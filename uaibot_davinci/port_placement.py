@@ -378,9 +378,10 @@ def place_arms(cart: DaVinci, ported: Sequence[int], ports: list, dirs: list,
         raise RuntimeError(f"laparoscopy: no placement of the arms at their ports keeps them "
                            f"d_safe = {d_safe} m apart (best {best[0]:.4f} m): move the body "
                            "(body_centre) or the ports (order)")
-    report = {}
+    report, sel = {}, best[1]
     for k in ported:
-        clear, q, rp, ru = cands[k][best[1][k]]
+        clear, q, rp, ru = cands[k][sel[k]]
         q0[k] = q
-        report[k] = (rp, ru, best[0])
+        report[k] = (rp, ru, min([clear] + [gap[(i, sel[i], j, sel[j])] for i, j in pairs
+                                            if k in (i, j)]))
     return q0, report

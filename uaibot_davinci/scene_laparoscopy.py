@@ -11,7 +11,11 @@
   shaft into the body), and the arm placed so that its remote centre ``arm.rcm(q)`` sits at
   the port with the shaft pointing at its work site (:func:`port_ik`: Levenberg-Marquardt on
   the public forward kinematics over the setup joints, and the active ones that aim the
-  shaft; several starts, the start with the most clearance kept; the residuals reported);
+  shaft; several starts per arm, the combination with the most clearance kept; the
+  residuals reported). An arm without an exact centre (the thesis model's is nominal: the
+  retracted tip, at the instrument holder's end) has it placed
+  ``port_placement.NOMINAL_STANDOFF`` outside the port along the shaft, so that the holder
+  stays clear of the wall; its shaft line passes through the port all the same;
 - the **tasks**, in the port's frame, as a surgeon's hands move the tips at the console: a
   slow smooth closed path around the work site (or a fixed point), the tool-tip position
   (:class:`~.control.port.PortTipTask`) for an arm without a wrist (the thesis model's three
@@ -24,15 +28,19 @@
 
 The result (:class:`LaparoscopyScene`) gives what a controller takes:
 ``QPController(sc.cart.arms[k], **sc.controller_kwargs(k))`` or
-``MultiArmController(sc.port_arms, **sc.multi_kwargs())`` (or :meth:`LaparoscopyScene.controller`
-and :meth:`LaparoscopyScene.multi_controller`).
+``MultiArmController(list(sc.cart.arms), **sc.multi_kwargs())`` (or
+:meth:`LaparoscopyScene.controller` and :meth:`LaparoscopyScene.multi_controller`). A
+multi-arm step checks the collision rows at its end but not a constraint's own distances
+(``MultiArmController`` has no ``enforce_measured``): there the port constraints keep a
+:data:`PORT_MARGIN` inside eps against their rows' second-order error.
 """
 
 from __future__ import annotations
 
+import copy
 import inspect
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Callable
 
 import numpy as np
@@ -118,9 +126,12 @@ class LaparoscopyScene:
         ports: arm index -> (4, 4) the port's frame (z into the body along the start's
             shaft). targets: arm index -> callable t -> the tip's target in the world (3,)
             or (4, 4). tasks: arm index -> the arm's tasks. port_constraints: arm index ->
-            its :class:`PortConstraint`. setup: arm index -> (|rcm - port| m, |u - u_site|,
-            start clearance m), the placement's residuals. lock_setup: whether the setup
-            joints are locked (exact remote centres). eps, d_safe: m.
+            its :class:`PortConstraint`. setup: arm index -> (the remote centre's distance to
+            its goal, m: the port, or the standoff point for a nominal centre; the shaft
+            direction's error |u - u_site|; the start's smallest clearance, m, over the
+            body, the chest, the arm itself and the other arms), the placement's residuals.
+            lock_setup: whether the setup joints are locked (exact remote centres). eps,
+            d_safe: m. period: the surgeon's motion's period, s (0: fixed targets).
     """
 
     cart: DaVinci
@@ -137,8 +148,7 @@ class LaparoscopyScene:
     lock_setup: bool
     eps: float
     d_safe: float
-    duration: float = 0.0
-    options: dict = field(default_factory=dict)
+    period: float = 0.0
 
     def _index(self, k: Any) -> int:
         if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k not in self.ports:
@@ -149,24 +159,27 @@ class LaparoscopyScene:
     def controller_kwargs(self, k: int) -> dict:
         """What ``QPController(cart.arms[k], **...)`` takes for arm k alone: its tasks, the
         body, the chest, the other arms held at their starts, its port constraint
-        (``extra_constraints``), the setup lock and d_safe."""
+        (``extra_constraints``), the setup lock and d_safe. The tasks are copies (a task
+        keeps its moving target's state), so that controllers made from one scene do not
+        share them."""
         k = self._index(k)
         others = [i for i in range(len(self.cart.arms)) if i != k]
-        return dict(tasks=list(self.tasks[k]), obstacles=self.obstacles, chest=self.cart.chest,
+        return dict(tasks=copy.deepcopy(list(self.tasks[k])), obstacles=self.obstacles, chest=self.cart.chest,
                     other_arms=[self.cart.arms[i] for i in others],
                     q_others=[self.q0[i] for i in others],
                     extra_constraints=[self.port_constraints[k]],
-                    lock_setup=self.lock_setup, d_safe=self.d_safe, **self.options)
+                    lock_setup=self.lock_setup, d_safe=self.d_safe)
 
     def multi_kwargs(self) -> dict:
         """What ``MultiArmController(cart.arms, **...)`` takes for the whole cart: every
         ported arm's tasks (None for the others), the body, the chest, every port constraint
-        (each writes rows for its own arm only), the setup lock and d_safe."""
-        targets = [list(self.tasks[i]) if i in self.tasks else None
+        (each writes rows for its own arm only), the setup lock and d_safe (tasks copied,
+        as :meth:`controller_kwargs`)."""
+        targets = [copy.deepcopy(list(self.tasks[i])) if i in self.tasks else None
                    for i in range(len(self.cart.arms))]
         return dict(targets=targets, obstacles=self.obstacles, chest=self.cart.chest,
                     extra_constraints=[self.port_constraints[i] for i in self.port_arms],
-                    lock_setup=self.lock_setup, d_safe=self.d_safe, **self.options)
+                    lock_setup=self.lock_setup, d_safe=self.d_safe)
 
     def controller(self, k: int, **kw: Any) -> QPController:
         """A :class:`~.control.controller.QPController` for arm k (``kw``: more of its
@@ -267,6 +280,7 @@ def laparoscopy(model: str = "thesis", arms: Any = None, moving: bool = True,
     if order is None:
         order = sorted(ported, key=lambda k: cart.arms[k].rcm(cart.arms[k].q0)[1, 3])
     elif isinstance(order, (str, bytes)) or not isinstance(order, (list, tuple)) \
+            or any(isinstance(k, bool) or not isinstance(k, (int, np.integer)) for k in order) \
             or sorted(int(k) for k in order) != sorted(ported):
         raise ValueError(f"order must be a permutation of the ported arms {list(ported)}, "
                          f"got {order!r}")
@@ -309,11 +323,11 @@ def laparoscopy(model: str = "thesis", arms: Any = None, moving: bool = True,
                 L[:3, :3], L[:3, 3] = R0, local(t)
                 return P @ L
             targets[k] = pose
-            tasks[k] = [PoseTask(pose, name="tip_pose")]
+            tasks[k] = [PoseTask(pose if moving else pose(0.0), name="tip_pose")]
         else:
             targets[k] = (lambda t, P=P, local=local: P[:3, :3] @ local(t) + P[:3, 3])
             tasks[k] = [PortTipTask(local if moving else base, port_htm=P, name="tip")]
     lock = all(cart.arms[k].has_rcm for k in ported)
     return LaparoscopyScene(cart, model, ported, q0, body, obstacles, frames, targets, tasks,
                             cons, dict(setup), lock, eps, d_safe,
-                            duration=period if moving else 0.0)
+                            period=period if moving else 0.0)
