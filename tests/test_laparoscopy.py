@@ -171,6 +171,38 @@ def test_the_scenes_arguments_are_checked(kw, err, word):
         ud.scenes.laparoscopy(**kw)
 
 
+@pytest.mark.parametrize("kw, err, word", [
+    (dict(port=[0.0, 0.0]), ValueError, "port"), (dict(direction=[0.0, 0.0, 0.0]), ValueError,
+                                                  "direction"),
+    (dict(weight=0.0), ValueError, "weight"), (dict(iters=0), ValueError, "iters"),
+    (dict(iters=2.5), TypeError, "iters"), (dict(joints=[0, 0]), ValueError, "joints"),
+    (dict(joints=[99]), ValueError, "joints"), (dict(tol=-1.0), ValueError, "tol"),
+])
+def test_port_iks_arguments_are_checked(kw, err, word):
+    from uaibot_davinci.port_placement import port_ik
+
+    arm = ud.create_davinci().arms[1]
+    args = {"port": [1.0, -0.4, 0.5], "direction": [0.0, 0.0, -1.0], **kw}
+    with pytest.raises(err, match=word):
+        port_ik(arm, arm.q0, args.pop("port"), **args)
+
+
+def test_port_ik_reaches_a_reachable_goal():
+    """A goal made from a known configuration: the remote centre and shaft direction of the
+    arm at q*, solved for from q0 over the setup and aiming joints."""
+    from uaibot_davinci.port_placement import port_ik
+
+    arm = ud.create_davinci().arms[1]
+    q_star = arm.q0.copy()
+    q_star[[1, 2, 4, 5]] += [0.2, -0.15, 0.1, 0.05]
+    q_star[[6, 7]] += 0.05                             # the followers copy the leader (q6)
+    goal, u = arm.rcm(q_star)[:3, 3], arm.shaft_line(q_star)[1]
+    q, rp, ru = port_ik(arm, arm.q0, goal, u)
+    assert rp < 1e-9 and ru < 1e-9
+    assert np.linalg.norm(arm.rcm(q)[:3, 3] - goal) < 1e-9
+    assert np.linalg.norm(arm.shaft_line(q)[1] - u) < 1e-9
+
+
 def test_the_cli_command_writes_both_runs(tmp_path, capsys):
     assert main(["laparoscopy", "--out", str(tmp_path), "--max-steps", "20", "--no-html"]) == 0
     out, err = capsys.readouterr()

@@ -23,7 +23,7 @@ from .collision.primitives import Box
 from .robots.davinci import DaVinci
 from .robots.manipulator import Manipulator
 from .spatial import trn
-from .validation import as_gain, as_htm
+from .validation import as_count, as_gain, as_htm, as_vector
 
 __all__ = ["PatientBody", "patient_body", "port_ik", "set_depth", "insertion_joint",
            "place_arms", "CAVITY_HALF", "WALL", "HOLE_HALF", "TABLE", "START_DEPTH",
@@ -193,16 +193,28 @@ def port_ik(arm: Manipulator, q: Any, port: Any, direction: Any = None,
     Returns:
         (q (n,), |rcm - port| m, |u - direction| (0 without a direction)).
     """
+    if not isinstance(arm, Manipulator):
+        raise TypeError(f"arm must be a Manipulator, got {type(arm).__name__}")
     q = arm.check_q(q, "q").astype(float).copy()
-    o = np.asarray(port, dtype=float).reshape(3)
-    u_des = None if direction is None else np.asarray(direction, float).reshape(3)
+    if q.shape != (arm.n,):
+        raise ValueError(f"q must have shape ({arm.n},), got {q.shape}")
+    o = as_vector(port, "port", 3)
+    u_des = None if direction is None else as_vector(direction, "direction", 3)
     if u_des is not None:
+        if not np.linalg.norm(u_des) > 1e-12:
+            raise ValueError("direction must be a nonzero vector")
         u_des = u_des / np.linalg.norm(u_des)
+    weight, tol = as_gain(weight, "weight"), as_gain(tol, "tol", allow_zero=True)
+    iters = as_count(iters, "iters", 1)
     if joints is None:
         joints = list(arm.setup_joints)
         if u_des is not None:
             ins = insertion_joint(arm)
             joints += [int(j) for j in arm.active_joints if int(j) != ins]
+    joints = list(joints)
+    if not joints or any(isinstance(j, bool) or not isinstance(j, (int, np.integer))
+                         or not 0 <= j < arm.n for j in joints) or len(set(joints)) != len(joints):
+        raise ValueError(f"joints must be distinct joint indices in 0..{arm.n - 1}, got {joints!r}")
     idx = np.array(sorted(int(j) for j in joints), dtype=np.int64)
     lim = arm.joint_limits[idx]
     ref = q.copy()
@@ -219,7 +231,7 @@ def port_ik(arm: Manipulator, q: Any, port: Any, direction: Any = None,
     x = q[idx].copy()
     r = residual(x)
     cost, lam, h = float(r @ r), 1e-3, 1e-7
-    for _ in range(int(iters)):
+    for _ in range(iters):
         if cost < tol:
             break
         J = np.empty((len(r), len(idx)))
@@ -246,6 +258,7 @@ def port_ik(arm: Manipulator, q: Any, port: Any, direction: Any = None,
 def set_depth(arm: Manipulator, q: np.ndarray, port: np.ndarray, depth: float) -> np.ndarray:
     """q with the insertion joint set so that the tool tip lies ``depth`` (m) along the shaft
     past ``port`` (the tip slides along the shaft linearly with it), within its limits."""
+    port, depth = as_vector(port, "port", 3), float(depth)
     k = insertion_joint(arm)
     u = arm.shaft_line(q)[1]
 

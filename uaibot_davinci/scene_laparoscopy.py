@@ -53,7 +53,7 @@ from .robots.davinci import DaVinci, create_davinci
 from .port_placement import (CAVITY_HALF, HOLE_HALF, WALL, PatientBody, patient_body,
                              place_arms, port_ik)
 from .spatial import trn
-from .validation import as_gain
+from .validation import as_count, as_gain, as_vector
 
 __all__ = ["LaparoscopyScene", "PatientBody", "laparoscopy", "port_ik", "patient_body",
            "surgeon_path", "make_cart", "MODELS"]
@@ -104,6 +104,10 @@ def surgeon_path(base: np.ndarray, amplitude: float, period: float,
     smooth closed figure (a Lissajous 1:2 across the shaft, a gentle push along it) about
     ``base`` (3,), ``amplitude`` m, ``period`` s, starting ``phase`` rad into it. It starts
     at rest: the motion fades in over the first quarter period."""
+    base = as_vector(base, "base", 3)
+    amplitude = as_gain(amplitude, "amplitude", allow_zero=True)
+    period = as_gain(period, "period")
+    phase = float(as_vector([phase], "phase", 1)[0])
     w = 2 * math.pi / period
 
     def at(t: float) -> np.ndarray:
@@ -262,9 +266,8 @@ def laparoscopy(model: str = "thesis", arms: Any = None, moving: bool = True,
         raise TypeError(f"moving must be True or False, got {moving!r}")
     eps, d_safe = as_gain(eps, "eps"), as_gain(d_safe, "d_safe", allow_zero=True)
     amplitude, period = as_gain(amplitude, "amplitude", allow_zero=True), as_gain(period, "period")
-    for name, v, lo in (("seed", seed, 0), ("samples", samples, 1), ("starts", starts, 0)):
-        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or v < lo:
-            raise ValueError(f"{name} must be an integer >= {lo}, got {v!r}")
+    seed, samples = as_count(seed, "seed"), as_count(samples, "samples", 1)
+    starts = as_count(starts, "starts")
     if body_centre is None:
         if model == "thesis":
             centre = np.array(THESIS_BODY_CENTRE)

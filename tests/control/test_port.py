@@ -163,3 +163,25 @@ def test_a_breathing_port_is_followed(scene):
     res = ctrl.run(q, dt=0.03, max_steps=250)
     d = [line_distance(arm, qk, port(t)) for qk, t in zip(res.q, res.t)]
     assert len(d) == 250 and max(d) <= eps + 1e-4
+
+
+@pytest.mark.parametrize("kw, err, word", [
+    (dict(target=np.zeros(2)), ValueError, "target"), (dict(target="x"), TypeError, "target"),
+    (dict(target=lambda t: np.zeros(4)), ValueError, "target"),
+    (dict(port_htm=np.ones((4, 4))), ValueError, "port_htm"),
+    (dict(pos_tol=0.0), ValueError, "pos_tol"), (dict(weight=-1.0), ValueError, "weight"),
+])
+def test_the_tip_tasks_arguments_are_checked(kw, err, word):
+    args = {"target": np.zeros(3), **kw}
+    with pytest.raises(err, match=word):
+        PortTipTask(args.pop("target"), **args)
+
+
+def test_the_tip_task_in_a_port_frame_feeds_its_targets_velocity_forward(scene):
+    """The target in the world is port_T p(t); the feedforward is minus its velocity."""
+    P = scene.target
+    task = PortTipTask(lambda t: [0.01 * t, 0.0, 0.1], port_htm=P)
+    task.at(2.0, 0.03)
+    np.testing.assert_allclose(task.target, P[:3, :3] @ [0.02, 0.0, 0.1] + P[:3, 3], atol=1e-15)
+    np.testing.assert_allclose(task.feedforward(), -P[:3, :3] @ [0.01, 0.0, 0.0], atol=1e-12)
+    assert task.moving and not task.target_done()
