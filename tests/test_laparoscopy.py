@@ -146,6 +146,22 @@ def test_the_whole_cart_keeps_every_promise(scene):
                 assert _apart(sc, i, qs[i], j, qs[j]) >= sc.d_safe - TOL, (step, i, j)
 
 
+def test_a_scene_with_the_ports_elsewhere_keeps_every_promise():
+    """The patient 14 cm away (another body centre) and another draw of the placement
+    search: every arm through its port, the promises as above on a run of the cart."""
+    sc = ud.scenes.laparoscopy(body_centre=(1.1, -0.3, 0.5), seed=1, period=12.0)
+    for k in sc.port_arms:
+        assert sc.setup[k][0] < 1e-9 and sc.setup[k][2] >= sc.d_safe
+    res = sc.multi_controller().run(sc.q0, max_steps=250)
+    for k in sc.port_arms:
+        arm, run = sc.cart.arms[k], res.runs[k]
+        assert max(line_distance(arm, q, sc.ports[k][:3, 3]) for q in run.q) <= sc.eps + TOL
+        for q in run.q[::50]:
+            worst, inside = body_violations(sc, k, q)
+            assert worst >= sc.d_safe - TOL and inside <= {arm.instrument.shaft_link}
+    assert min(d.min() for d in res.min_dist_arms.values()) >= sc.d_safe - TOL
+
+
 def test_the_dvrk_model_is_refused_cleanly_or_built():
     if "model" not in inspect.signature(ud.create_davinci).parameters:
         with pytest.raises(ValueError, match="dvrk.*not available"):

@@ -373,9 +373,12 @@ def place_arms(cart: DaVinci, ported: Sequence[int], ports: list, dirs: list,
             if clear >= d_safe and all(np.abs(q - c[1]).max() > 1e-3 for c in kept):
                 kept.append((clear, q, rp, ru))
         if not kept:
+            held = f" and the arms held at their q0 {idle}" if idle else ""
             raise RuntimeError(f"laparoscopy: arm {k} ({arms[k].name}) has no placement at "
                                f"its port {np.round(port, 3).tolist()} m clear of the body, "
-                               f"the chest and itself by d_safe = {d_safe} m")
+                               f"the chest, itself{held} by d_safe = {d_safe} m (its remote "
+                               "centre out of reach with the shaft aimed into the body, or "
+                               "an arm in the way: move the body or give the arms)")
         cands[k] = sorted(kept, key=lambda c: -c[0])[:KEEP]
     pairs = [(i, j) for n, i in enumerate(ported) for j in ported[n + 1:]]
     gap = {(i, a, j, b): apart(i, ci[1], j, cj[1]) for i, j in pairs

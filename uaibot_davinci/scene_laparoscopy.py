@@ -249,7 +249,10 @@ def laparoscopy(model: str = "thesis", arms: Any = None, moving: bool = True,
         amplitude, period: the surgeon's motion, m and s.
         body_centre: (3,) the centre of the abdominal wall's outer surface in the world, m
             (default: :data:`THESIS_BODY_CENTRE` for the thesis model, else under the arms'
-            remote centres at q0).
+            remote centres at q0). It must lie where every ported arm can aim its shaft down
+            into it: the thesis model's arm 0 reaches that only with its centre below about
+            0.55 m, and an arm without a port is held at its q0, which may stand in the way
+            (then a RuntimeError says which arm could not be placed).
         seed, samples, starts: the placement search's random draws (the same scene for the
             same arguments).
         order: the ported arms in the order their ports lie across the body (along its y
