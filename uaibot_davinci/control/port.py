@@ -126,6 +126,7 @@ class PortConstraint(DistanceConstraint):
                 raise ValueError(f"arm {arm.name!r} has no instrument (no shaft line to keep "
                                  "at a port)")
         self.arm = arm
+        self._last: tuple | None = None          # (state key, geometry): see geometry()
         if callable(port):
             self._port_fn: Callable[[float], Any] | None = port
             self.port_at(0.0)                       # checks what it returns now
@@ -157,7 +158,19 @@ class PortConstraint(DistanceConstraint):
     def geometry(self, state: StepState) -> tuple[float, np.ndarray, np.ndarray]:
         """(d, m; n (3,), the unit vector from the shaft line's closest point c to the port,
         zero when the line passes through it; J_c (3, n), the Jacobian of c as a point of
-        the shaft link) at the state's q and time."""
+        the shaft link) at the state's q and time. A step asks for the same state three
+        times (its row, the start of each of its two end checks): the last answer is kept,
+        keyed by the arm, its frames and the time (read-only arrays)."""
+        arm = state.arm
+        key = (id(arm), state.F.tobytes(), float(state.t))
+        last = self._last
+        if last is not None and last[0] == key:
+            return last[1]
+        out = self._geometry(state)
+        self._last = (key, out)
+        return out
+
+    def _geometry(self, state: StepState) -> tuple[float, np.ndarray, np.ndarray]:
         arm = state.arm
         ins = arm.instrument
         if ins is None:
@@ -171,7 +184,10 @@ class PortConstraint(DistanceConstraint):
         v = o - c
         d = float(np.sqrt(v @ v))
         n = v / d if d > CENTRED else np.zeros(3)
-        return d, n, point_jacobian(state.F, arm.revolute, ins.shaft_link, c)
+        J = point_jacobian(state.F, arm.revolute, ins.shaft_link, c)
+        n.setflags(write=False)
+        J.setflags(write=False)
+        return d, n, J
 
     def distance(self, state: StepState) -> tuple[np.ndarray, np.ndarray]:
         """The clearance eps - d (1,), m, and its gradient n^T J_c (1, n); nothing (0,) for
