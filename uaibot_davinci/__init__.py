@@ -22,6 +22,7 @@ from .control import (CollisionRows, Constraint, CouplingRows, DistanceConstrain
                       RunResult, SetupLockRows, StepResult, StepState, Task, VelocityLimits,
                       build_qp, default_solver, thesis_setup)
 from .control.escape import EscapeSettings, TrackingTask
+from .control.port import PortConstraint, PortTipTask
 from .control.results import EscapeRecord
 from .planning import (GoalSet, JointSpace, PathChecker, PathReference, PlanResult,
                        goal_configurations, plan)
@@ -52,6 +53,8 @@ __all__ = [
     "RunResult", "StepResult", "Task", "PoseTask", "PositionTask", "Constraint",
     "Rows", "CollisionRows", "JointLimitRows", "CouplingRows", "SetupLockRows", "default_solver",
     "StepState", "QPProblem", "PostureTask", "DistanceConstraint", "build_qp", "thesis_setup",
+    # the instrument at its port (issue 22)
+    "PortConstraint", "PortTipTask",
     # planning (issue 21)
     "PathChecker", "JointSpace", "GoalSet", "goal_configurations", "PlanResult", "plan",
     "PathReference", "EscapeRecord", "EscapeSettings", "TrackingTask",
