@@ -42,10 +42,10 @@ from ..robots.distance_rows import OtherArm
 from ..robots.exclusions import arm_pair_entries, pair_exclusions
 from ..robots.manipulator import Manipulator, RigidBody
 from ..validation import as_gain
+from .cart_check import CartMeasured, collision_rows
 from .cart_objective import CartObjective
 from .controller import QPController
-from .guarantee import (PATH_SLACK, SLACK, added_row_bounds, march, safe_fraction,
-                        short_index)
+from .guarantee import PATH_SLACK, SLACK, march, safe_fraction
 from .escape import cart_run
 from .loop import run_limits, run_loop
 from .qp import QPSolution, solve_qp
@@ -185,6 +185,9 @@ class MultiArmController:
         self._cols = [slice(int(a), int(b)) for a, b in zip(self._off[:-1], self._off[1:])]
         self._collision_on = any(c.collision_on for c in self.controllers)
         self._shapes = [(a.n,) for a in arms]
+        #: the arms' families that measure their own distances, checked at each step's end
+        #: as the collision families (``control.cart_check``; None: no arm has one)
+        self.measured = CartMeasured.make(self.controllers, self._off)
         self._targets_done = True           # every task's target still (the last step's)
 
     @property
@@ -396,28 +399,6 @@ class MultiArmController:
             sweep = (dqs, PATH_SLACK, -1.0)
         return self.cart.compute(qs, self._row_sets[1], (self._measured.d_cand, SLACK), sweep)
 
-    def _added_rows(self, x: np.ndarray, dt: float, parts: list, check: CartStep
-                    ) -> tuple[np.ndarray, np.ndarray]:
-        """The guarantee's rows (see ``control.guarantee``) for every pair a check found
-        short: -J(q+) qdot' <= (d(q+) - target - MARGIN)/dt - J(q+) qdot, with both arms'
-        blocks for a pair of arms."""
-        Gs, hs = [], []
-        for k, (c, part, d) in enumerate(zip(self.controllers, parts, check.distances)):
-            if not d.short:
-                continue
-            eng = c.distances
-            idx = short_index(eng, d, part[3].d_cand)
-            G = np.zeros((len(idx), self.n))
-            G[:, self._off[k]:self._off[k + 1]] = -d.jacobians()[idx]
-            slots = eng.other_slot(d.candidates()[0][idx])
-            jo = d.jacobians_other()[idx]
-            for o, j in enumerate(range(k + 1, len(self.arms))):   # the rows with arm j
-                rows = slots == o
-                G[rows, self._off[j]:self._off[j + 1]] = -jo[rows, :self.arms[j].n]
-            Gs.append(G)
-            hs.append(added_row_bounds(eng, d, part[3].d_cand, idx, dt) + G @ x)
-        return np.vstack(Gs), np.concatenate(hs)
-
     def _check_qs(self, qs: Sequence[Any]) -> list[np.ndarray]:
         """One checked configuration (n_i,) per arm (a float64 vector of the right length
         with finite entries passes as it is: the per-step path)."""
@@ -485,12 +466,16 @@ class MultiArmController:
             if softened:
                 violations = self._violations(excess)
         t2 = step_clock()
-        x, alpha, added = sol.x, 1.0, 0
+        x, alpha, added, extra = sol.x, 1.0, 0, None
+        passes = 0 if softened else self.controllers[0].guarantee_passes
+        user = None if self.measured is None or not (self.guarantee and sol.found) else \
+            self.measured.at(qs, self._measured.frames, t, dt)
+        if user is not None:      # the families' own distances: first (rows added), and last
+            x, extra, added, alpha = user.check(x, lambda G, h: self._solve(
+                sources + [self.qp.rows_source(G, h)], sol.x), passes)
         if self._moving:
             self._place_moving(1.0)                # the checks: where they will be
         if self.guarantee and sol.found and self._collision_on:
-            passes = 0 if softened else self.controllers[0].guarantee_passes
-            extra = None
             for n_pass in range(passes + 1):
                 q_next = [q + dt * v for q, v in zip(qs, self._split(x))]
                 check = self._check(q_next, x, dt)
@@ -500,14 +485,11 @@ class MultiArmController:
                     break
                 if n_pass == passes:
                     break
-                G, h = self._added_rows(x, dt, parts, check)
+                G, h = collision_rows(self.controllers, self._off, x, dt, parts, check)
                 extra = (G, h) if extra is None else (np.vstack([extra[0], G]),
                                                       np.concatenate([extra[1], h]))
                 added += len(h)
-                k = len(extra[1])
-                src = self.qp.source(extra[0], extra[1], np.full(k, -kernels.INF),
-                                     np.zeros(k, dtype=np.int32), 0, k, 0)
-                re = self._solve(sources + [src], x)
+                re = self._solve(sources + [self.qp.rows_source(*extra)], x)
                 if not re.found:
                     break
                 x = re.x
@@ -515,13 +497,18 @@ class MultiArmController:
                 parts_x = self._split(x)
                 lo = safe_fraction(lambda s: self._check(
                     [q + s * dt * v for q, v in zip(qs, parts_x)]).short)
-                x, alpha = lo * x, lo
+                x, alpha = lo * x, alpha * lo
                 q_next = [q + dt * v for q, v in zip(qs, self._split(x))]
                 self._ahead = self._check(q_next, x, dt)
             # the whole straight path of the step, every arm along its own
             frac = self._certify_path(qs, dt, x)
             if frac < 1.0:
                 x, alpha = frac * x, alpha * frac
+        if user is not None:
+            x, _, more, frac = user.check(x, None, 0)
+            added, alpha = added + more, alpha * frac
+            if frac < 1.0:
+                self._ahead = None               # (the check measured a longer step)
         if sol.found:
             self._x_prev = x
         self._ahead_versions = self._pose_versions()

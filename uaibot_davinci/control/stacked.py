@@ -154,6 +154,15 @@ class StackedQP:
         return RowSource(C, bu, bl, sense, int(off), int(m), int(col), C2, row_other,
                          other_col, other_n, soft, arm, k, int(base), int(space))
 
+    @staticmethod
+    def rows_source(G: np.ndarray, h: np.ndarray) -> RowSource:
+        """A :class:`RowSource` of inequality rows G x <= h (G (k, N) over every column, h
+        (k,)): rows a step's check adds."""
+        k = len(h)
+        return StackedQP.source(np.ascontiguousarray(G, dtype=np.float64),
+                                np.ascontiguousarray(h, dtype=np.float64),
+                                np.full(k, -kernels.INF), np.zeros(k, dtype=np.int32), 0, k, 0)
+
     def _gather(self, sources: list[RowSource], taken: list[np.ndarray], left: list[int],
                 x: np.ndarray, scale: float, margin: float, row: int, force: bool = False
                 ) -> int:
