@@ -80,10 +80,13 @@ class CartMeasured:
         self.controllers = controllers
         self.off = off
         self.N = int(off[-1])
-        #: (arm index, its families) for every arm with at least one
-        self.arms = [(k, fams) for k, fams in
-                     ((k, [f for f in c.fast.python if f.checks_distance])
-                      for k, c in enumerate(controllers)) if fams]
+        #: (arm index, its families) for every arm with at least one (a family that says
+        #: it writes no rows for an arm, ``applies_to(arm)`` False, is not measured there)
+        self.arms = []
+        for k, c in enumerate(controllers):
+            fams = [f for f in c.fast.python if f.checks_distance and _applies(f, c.arm)]
+            if fams:
+                self.arms.append((k, fams))
 
     @classmethod
     def make(cls, controllers: Sequence[Any], off: Sequence[int]) -> "CartMeasured | None":
@@ -169,3 +172,10 @@ class MeasuredStep:
         x, added, frac = enforce_measured(self.measure, self.q, self.dt, x, self.targets,
                                           add_rows, passes if solve is not None else 0)
         return x, held[0], added, frac
+
+
+def _applies(family: Any, arm: Any) -> bool:
+    """Whether ``family`` measures anything for ``arm``: its ``applies_to(arm)`` where it
+    has one (``port.PortConstraint``: its own arm only), else True."""
+    applies = getattr(family, "applies_to", None)
+    return True if applies is None else bool(applies(arm))
