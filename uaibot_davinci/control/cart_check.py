@@ -146,13 +146,20 @@ class MeasuredStep:
         self.q = np.concatenate(self.qs)
         self.t, self.dt = float(t), float(dt)
         self.targets = cart.targets(self.qs, frames, t, dt)
+        self._last: tuple | None = None          # (q, its measurement): see measure()
 
     def measure(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The distances (m,) and gradients (m, N) at the stacked q (N,), at the step's end
-        time."""
+        time. The step's last check asks again where the first ended when nothing changed
+        the step in between: the last measurement is kept (keyed by q's values)."""
+        last = self._last
+        if last is not None and np.array_equal(last[0], q):
+            return last[1]
         off = self.cart.off
         qs = [q[int(a):int(b)] for a, b in zip(off[:-1], off[1:])]
-        return self.cart.distances(qs, self.t + self.dt, self.dt)
+        out = self.cart.distances(qs, self.t + self.dt, self.dt)
+        self._last = (q.copy(), out)
+        return out
 
     def check(self, x: np.ndarray, solve: Callable[[np.ndarray, np.ndarray], Any] | None,
               passes: int, rows: tuple | None = None) -> tuple:
