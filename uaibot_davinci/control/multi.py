@@ -399,6 +399,12 @@ class MultiArmController:
             sweep = (dqs, PATH_SLACK, -1.0)
         return self.cart.compute(qs, self._row_sets[1], (self._measured.d_cand, SLACK), sweep)
 
+    def _added_rows(self, x: np.ndarray, dt: float, parts: list, check: CartStep
+                    ) -> tuple[np.ndarray, np.ndarray]:
+        """The guarantee's rows for every pair a check found short, both arms' blocks for a
+        pair of arms (``cart_check.collision_rows``)."""
+        return collision_rows(self.controllers, self._off, x, dt, parts, check)
+
     def _check_qs(self, qs: Sequence[Any]) -> list[np.ndarray]:
         """One checked configuration (n_i,) per arm (a float64 vector of the right length
         with finite entries passes as it is: the per-step path)."""
@@ -485,7 +491,7 @@ class MultiArmController:
                     break
                 if n_pass == passes:
                     break
-                G, h = collision_rows(self.controllers, self._off, x, dt, parts, check)
+                G, h = self._added_rows(x, dt, parts, check)
                 extra = (G, h) if extra is None else (np.vstack([extra[0], G]),
                                                       np.concatenate([extra[1], h]))
                 added += len(h)
