@@ -174,3 +174,26 @@ def test_a_cart_without_such_a_family_has_no_check_and_arguments_are_checked(car
         is None
     with pytest.raises(ValueError, match="off"):
         CartMeasured(ctrl.controllers, [0, 9])
+    with pytest.raises(ValueError, match="off"):
+        CartMeasured(ctrl.controllers, np.arange(5) * 3)
+
+
+class _Bad(DistanceConstraint):
+    """A family whose gradient has the wrong width, or whose count changes with q."""
+
+    def __init__(self, width=None, grow=False):
+        super().__init__(name="bad")
+        self.width, self.grow = width, grow
+
+    def distance(self, state):
+        m = 2 if self.grow and state.t > 0.0 else 1
+        return np.ones(m), np.zeros((m, self.width or state.arm.n))
+
+
+@pytest.mark.parametrize("kw, word", [(dict(width=2), "bad.*shape"),
+                                      (dict(grow=True), "same number")])
+def test_a_family_that_breaks_its_shapes_is_named(cart, kw, word):
+    a1 = cart.arms[1]
+    ctrl = ud.MultiArmController([a1], [None], chest=cart.chest, extra_constraints=[_Bad(**kw)])
+    with pytest.raises(ValueError, match=word):
+        ctrl.measured.at([a1.q0], [a1.frames(a1.q0)], 0.0, 0.1).measure(a1.q0)

@@ -77,6 +77,10 @@ class CartMeasured:
         if len(off) != len(controllers) + 1:
             raise ValueError(f"off must hold one column per arm and N ({len(controllers) + 1}"
                              f" entries), got {len(off)}")
+        sizes = [c.arm.n for c in controllers]
+        if off[0] != 0 or np.diff(off).tolist() != sizes:
+            raise ValueError(f"off must be 0 then the running sum of the arms' joints {sizes}, "
+                             f"got {off.tolist()}")
         self.controllers = controllers
         self.off = off
         self.N = int(off[-1])
@@ -117,8 +121,13 @@ class CartMeasured:
             for f in fams:
                 d, g = f.distance(state)
                 d = np.asarray(d, dtype=np.float64).reshape(-1)
+                g = np.asarray(g, dtype=np.float64)
+                if g.size != len(d) * (b - a):
+                    raise ValueError(f"constraint {f.name!r}: distance() gave {len(d)} "
+                                     f"distances and gradients of shape {g.shape}, not "
+                                     f"({len(d)}, {b - a})")
                 G = np.zeros((len(d), self.N))
-                G[:, a:b] = np.asarray(g, dtype=np.float64).reshape(len(d), b - a)
+                G[:, a:b] = g.reshape(len(d), b - a)
                 ds.append(d)
                 gs.append(G)
         return np.concatenate(ds), np.vstack(gs)
@@ -158,6 +167,11 @@ class MeasuredStep:
         off = self.cart.off
         qs = [q[int(a):int(b)] for a, b in zip(off[:-1], off[1:])]
         out = self.cart.distances(qs, self.t + self.dt, self.dt)
+        if len(out[0]) != len(self.targets):
+            names = [f.name for _, fams in self.cart.arms for f in fams]
+            raise ValueError(f"constraint families {names} gave {len(self.targets)} distances "
+                             f"where the step starts and {len(out[0])} at its end: distance() "
+                             "must give the same number at every q")
         self._last = (q.copy(), out)
         return out
 

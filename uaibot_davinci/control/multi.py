@@ -20,7 +20,9 @@ The stacked QP is solved with only the rows that can matter, exactly (``control.
 The step's result is checked against the true distances of every controlled pair at
 q + dt qdot (all arms moved) as for one arm (``control.guarantee``): rows added for the
 pairs that fall short, at most 3 re-solves, then the step shortened for all arms together;
-the check's measurement is the next step's rows. An infeasible QP is solved again with a
+the check's measurement is the next step's rows. Each arm's families that measure their own
+distances (``checks_distance``: a port's) are checked at q_k + dt qdot_k the same way,
+before and after it (``control.cart_check``). An infeasible QP is solved again with a
 slack on each collision row and names the pairs that gave way. Targets may be fixed, given
 per step or callables (moving targets, tracked with their velocity as feedforward), tasks or
 lists of tasks; an arm without a target only avoids.
@@ -81,7 +83,8 @@ class MultiArmController:
             indices (see ``robots.exclusions``); ``()`` gives every pair its rows (then the
             by-design overlaps make every step infeasible and softened).
         guarantee: check each step against the true distances and correct it where needed
-            (rows added and the QP solved again, then the step shortened), as for one arm.
+            (rows added and the QP solved again, then the step shortened), as for one arm:
+            the collision families' pairs and each arm's ``checks_distance`` families.
         **kwargs: gains and switches of :class:`QPController` (K, eta, eta_auto, d_safe, mu,
             mu_auto, xi, sigma, damping, velocity_limits, self_collision, lock_setup, solver,
             tol, max_iter, ...), the same for every arm.
