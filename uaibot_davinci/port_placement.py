@@ -42,8 +42,12 @@ START_DEPTH = 0.04
 NOMINAL_STANDOFF = 0.07
 #: How far below its remote centre (m) a placement's start may have a link (see _starts).
 STANDOFF_BELOW = 0.03
-#: The distinct placements per arm the combination search compares.
+#: The distinct placements per arm the combination search compares: an arm without an
+#: exact remote centre (the thesis model's), one with (the dVRK's: its large parallelograms
+#: fill the space over the patient, and the placement that leaves room for the others is
+#: often not among the ones with the most clearance of their own).
 KEEP = 6
+KEEP_EXACT = 40
 
 
 # ---------------------------------------------------------------------------- the body
@@ -285,12 +289,22 @@ def _clearance(arm: Manipulator, Q: np.ndarray, obstacles: list, chest: Any) -> 
     return np.minimum(d, arm.compute_dist_auto(Q).min_dist)
 
 
+def _first_checked_link(arm: Manipulator) -> int:
+    """The first link :func:`_starts` requires to stand above the remote centre: the arm
+    proper (from its first active joint) for an arm with an exact centre, whose setup
+    links may run below it (the dVRK's setup carriage slides on the column at the height of
+    the patient's wall, far from the body); every link for one without (the thesis model,
+    whose setup joints hang from above: its placements as they were)."""
+    return int(min(int(j) for j in arm.active_joints)) if arm.has_rcm else 0
+
+
 def _starts(arm: Manipulator, u_des: np.ndarray, rng: np.random.Generator,
             samples: int) -> np.ndarray:
     """(k, n) random configurations (``samples`` drawn over the setup joints and the active
     joints but the insertion) whose shaft points within 50 degrees of ``u_des``, whose other
-    links stand above the remote centre (their primitives' centres no more than
-    :data:`STANDOFF_BELOW` below it: the arm over the patient, not under the table) and
+    links (from :func:`_first_checked_link`) stand above the remote centre (their
+    primitives' centres no more than :data:`STANDOFF_BELOW` below it: the arm over the
+    patient, not under the table) and
     that keep 15 mm from themselves: where the placement's searches start."""
     ins = insertion_joint(arm)
     free = sorted({int(j) for j in arm.setup_joints}
@@ -309,7 +323,9 @@ def _starts(arm: Manipulator, u_des: np.ndarray, rng: np.random.Generator,
     if not len(Q):
         return Q
     P = arm.primitive_htm_from_frames(F)[:, :, 2, 3]              # (k, m) centres' heights
-    low = np.where(arm.primitive_link[None, :] < ins_.shaft_link, P, np.inf).min(axis=1)
+    first = _first_checked_link(arm)
+    mine = (arm.primitive_link >= first) & (arm.primitive_link < ins_.shaft_link)
+    low = np.where(mine[None, :], P, np.inf).min(axis=1)
     rz = np.array([arm.rcm(q)[2, 3] for q in Q])
     Q = Q[low > rz - STANDOFF_BELOW]
     if not len(Q):
@@ -351,7 +367,8 @@ def place_arms(cart: DaVinci, ported: Sequence[int], ports: list, dirs: list,
                 ) -> tuple[list[np.ndarray], dict]:
     """Every arm's start: the ported arms at their ports, the others at their q0. Each
     ported arm's distinct placements clear of the body, the chest, itself and the idle arms
-    by d_safe (:func:`_candidates`, the best :data:`KEEP` of them); of every combination,
+    by d_safe (:func:`_candidates`, the best :data:`KEEP` of them, :data:`KEEP_EXACT` for
+    an arm with an exact remote centre); of every combination,
     the one whose smallest clearance (those and every pair of ported arms) is largest.
     Returns (q per cart arm, arm index -> (position residual m, direction residual,
     clearance m))."""
@@ -379,25 +396,44 @@ def place_arms(cart: DaVinci, ported: Sequence[int], ports: list, dirs: list,
                                f"the chest, itself{held} by d_safe = {d_safe} m (its remote "
                                "centre out of reach with the shaft aimed into the body, or "
                                "an arm in the way: move the body or give the arms)")
-        cands[k] = sorted(kept, key=lambda c: -c[0])[:KEEP]
+        cands[k] = sorted(kept, key=lambda c: -c[0])[:KEEP_EXACT if arms[k].has_rcm else KEEP]
     pairs = [(i, j) for n, i in enumerate(ported) for j in ported[n + 1:]]
-    gap = {(i, a, j, b): apart(i, ci[1], j, cj[1]) for i, j in pairs
-           for a, ci in enumerate(cands[i]) for b, cj in enumerate(cands[j])}
-    best = None
-    for combo in np.ndindex(*[len(cands[k]) for k in ported]):
-        sel = dict(zip(ported, combo))
-        v = min([cands[k][sel[k]][0] for k in ported]
-                + [gap[(i, sel[i], j, sel[j])] for i, j in pairs])
-        if best is None or v > best[0]:
-            best = (v, sel)
-    if best[0] < d_safe:
+    gap = {}                                  # (i, j) -> (len(cands[i]), len(cands[j])) m
+    for i, j in pairs:
+        Qi = np.array([c[1] for c in cands[i]])
+        gap[(i, j)] = np.array([[apart(i, qi, j, cj[1]) for cj in cands[j]] for qi in Qi])
+    v, sel = _best_combination(ported, cands, gap)
+    if v < d_safe:
         raise RuntimeError(f"laparoscopy: no placement of the arms at their ports keeps them "
-                           f"d_safe = {d_safe} m apart (best {best[0]:.4f} m): move the body "
+                           f"d_safe = {d_safe} m apart (best {v:.4f} m): move the body "
                            "(body_centre) or the ports (order)")
-    report, sel = {}, best[1]
+    report = {}
     for k in ported:
         clear, q, rp, ru = cands[k][sel[k]]
         q0[k] = q
-        report[k] = (rp, ru, min([clear] + [gap[(i, sel[i], j, sel[j])] for i, j in pairs
-                                            if k in (i, j)]))
+        report[k] = (rp, ru, min([clear] + [float(gap[(i, j)][sel[i], sel[j]])
+                                            for i, j in pairs if k in (i, j)]))
     return q0, report
+
+
+def _best_combination(ported: Sequence[int], cands: dict, gap: dict) -> tuple[float, dict]:
+    """The combination of one candidate per ported arm whose smallest clearance (each
+    candidate's own, ``cands[k][a][0]``, and each pair's ``gap[(i, j)][a, b]``) is largest,
+    the first in index order among equals: (that clearance m, arm index -> candidate
+    index). Evaluated over the whole grid of combinations at once."""
+    shape = tuple(len(cands[k]) for k in ported)
+    axis = {k: n for n, k in enumerate(ported)}
+
+    def along(values: np.ndarray, axes: tuple) -> np.ndarray:
+        s = [1] * len(shape)
+        for a in axes:
+            s[a] = shape[a]
+        return np.asarray(values, dtype=float).reshape(s)
+    V = np.full(shape, np.inf)
+    for k in ported:
+        V = np.minimum(V, along([c[0] for c in cands[k]], (axis[k],)))
+    for (i, j), g in gap.items():
+        V = np.minimum(V, along(g, (axis[i], axis[j])))
+    flat = int(np.argmax(V))
+    idx = np.unravel_index(flat, shape)
+    return float(V.reshape(-1)[flat]), {k: int(idx[axis[k]]) for k in ported}

@@ -52,7 +52,7 @@ from .control.tasks import PoseTask
 from .robots.davinci import DaVinci, create_davinci
 from .port_placement import (CAVITY_HALF, HOLE_HALF, WALL, PatientBody, patient_body,
                              place_arms, port_ik)
-from .spatial import trn
+from .spatial import rotz, trn
 from .validation import as_count, as_gain, as_vector
 
 __all__ = ["LaparoscopyScene", "PatientBody", "laparoscopy", "port_ik", "patient_body",
@@ -66,12 +66,20 @@ THESIS_PORT_ARMS = (0, 1, 3)
 #: Where the thesis model's patient lies: the centre of the abdominal wall's outer surface
 #: (world, m), in front of the cart, where the three arms can all aim down at it.
 THESIS_BODY_CENTRE = (1.0, -0.4, 0.5)
+#: The body's yaw about the world z (rad) per model: its y axis, along which the ports lie,
+#: runs across the cart's front. The thesis model's arms stand along the world y; the dVRK's
+#: setup joints hold PSM1, the ECM, PSM2 and PSM3 side by side along the world x (their
+#: remote centres at q0 at x = -0.07, -0.03, 0.04 and 0.36 m), reaching out along y.
+BODY_YAW = {"thesis": 0.0, "dvrk": -0.5 * math.pi}
+#: The arms, by model, whose target stays at their work site while the others move: the
+#: endoscope, held (the surgeon moves the instruments; the camera is moved between them).
+HELD = {"dvrk": ("ECM",)}
 #: The clearance the port constraints keep inside eps, m: a multi-arm step has no
 #: step-end check of a constraint's own distances, and this absorbs its rows' second-order
 #: error there (measured below 0.05 mm a step in the thesis scene).
 PORT_MARGIN = 2e-4
-#: The ports' spacing across the body, m.
-PORT_SPACING = 0.11
+#: The ports' spacing across the body per model, m (the dVRK's parallelograms are wider).
+PORT_SPACING = {"thesis": 0.11, "dvrk": 0.12}
 #: The work site of a port: this deep below the wall (m), pulled toward the body's centre
 #: line by this fraction of the port's offset (the shafts converge, their tips stay apart).
 SITE_DEPTH = 0.09
@@ -281,17 +289,18 @@ def laparoscopy(model: str = "thesis", arms: Any = None, moving: bool = True,
         centre = np.asarray(body_centre, dtype=float).reshape(-1)
         if centre.shape != (3,) or not np.isfinite(centre).all():
             raise ValueError(f"body_centre must be a finite point (3,), m, got {body_centre!r}")
-    T_body = trn(centre)
+    T_body = trn(centre) @ rotz(BODY_YAW[model])
     # the ports across the body (its y axis), in the order the arms stand along it
     if order is None:
-        order = sorted(ported, key=lambda k: cart.arms[k].rcm(cart.arms[k].q0)[1, 3])
+        order = sorted(ported, key=lambda k: float(T_body[:3, 1]
+                                                   @ cart.arms[k].rcm(cart.arms[k].q0)[:3, 3]))
     elif isinstance(order, (str, bytes)) or not isinstance(order, (list, tuple)) \
             or any(isinstance(k, bool) or not isinstance(k, (int, np.integer)) for k in order) \
             or sorted(int(k) for k in order) != sorted(ported):
         raise ValueError(f"order must be a permutation of the ported arms {list(ported)}, "
                          f"got {order!r}")
     order = [int(k) for k in order]
-    ys = (np.arange(len(order)) - 0.5 * (len(order) - 1)) * PORT_SPACING
+    ys = (np.arange(len(order)) - 0.5 * (len(order) - 1)) * PORT_SPACING[model]
     xy = {k: np.array([0.0, y]) for k, y in zip(order, ys)}
     half = np.array(CAVITY_HALF, dtype=float)
     half[1] = max(half[1], float(np.max(np.abs(ys))) + HOLE_HALF + 0.03)
@@ -301,7 +310,7 @@ def laparoscopy(model: str = "thesis", arms: Any = None, moving: bool = True,
     for i, k in enumerate(ported):
         port = body.port_point(i)
         x, y = (1.0 - SITE_PULL) * xy[k]
-        site = T_body[:3, 3] + [x, y, -0.5 * WALL - SITE_DEPTH]
+        site = T_body[:3, :3] @ [x, y, -0.5 * WALL - SITE_DEPTH] + T_body[:3, 3]
         ports.append(port)
         sites.append(site)
         dirs.append((site - port) / np.linalg.norm(site - port))
@@ -316,12 +325,14 @@ def laparoscopy(model: str = "thesis", arms: Any = None, moving: bool = True,
     for i, (k, port, site, u) in enumerate(zip(ported, ports, sites, dirs)):
         arm = cart.arms[k]
         P = frames[k] = _port_frame(port, u, T_body[:3, 0])
-        base = np.array([0.0, 0.0, float(np.linalg.norm(site - port))])
+        wrist = len(arm.active_joints) >= 6
+        base = np.array([0.0, 0.0, float(np.linalg.norm(site - port))])    # the work site
+        moves = moving and arm.name not in HELD.get(model, ())
         local = surgeon_path(base, amplitude, period, 2 * math.pi * i / len(ported)) \
-            if moving else (lambda t, b=base: b)
+            if moves else (lambda t, b=base: b)
         cons[k] = PortConstraint(port, eps, arm=arm, margin=min(PORT_MARGIN, 0.5 * eps),
                                  name=f"port:{arm.name}")
-        if len(arm.active_joints) >= 6:                     # a wrist: the tip's pose
+        if wrist:                                           # the tip's pose
             R0 = P[:3, :3].T @ arm.fkm(q0[k])[:3, :3]
 
             def pose(t: float, P=P, R0=R0, local=local) -> np.ndarray:
@@ -329,10 +340,10 @@ def laparoscopy(model: str = "thesis", arms: Any = None, moving: bool = True,
                 L[:3, :3], L[:3, 3] = R0, local(t)
                 return P @ L
             targets[k] = pose
-            tasks[k] = [PoseTask(pose if moving else pose(0.0), name="tip_pose")]
+            tasks[k] = [PoseTask(pose if moves else pose(0.0), name="tip_pose")]
         else:
             targets[k] = (lambda t, P=P, local=local: P[:3, :3] @ local(t) + P[:3, 3])
-            tasks[k] = [PortTipTask(local if moving else base, port_htm=P, name="tip")]
+            tasks[k] = [PortTipTask(local if moves else base, port_htm=P, name="tip")]
     lock = all(cart.arms[k].has_rcm for k in ported)
     return LaparoscopyScene(cart, model, ported, q0, body, obstacles, frames, targets, tasks,
                             cons, dict(setup), lock, eps, d_safe,
