@@ -173,6 +173,113 @@ def test_the_dvrk_model_is_refused_cleanly_or_built():
         assert sc.shaft_distance(k, sc.q0[k]) < 1e-9
 
 
+# ---------------------------------------------------------------- the dVRK cart
+def roll_axis_distance(arm, q, port):
+    """Port to the instrument's roll axis (the shaft's own axis: the roll joint turns the
+    shaft about it), from the frames: the z axis of the frame the roll joint turns about
+    (standard DH), checked against the insertion's slide axis, which is the same line."""
+    F = arm.frames(q)
+    s = arm.instrument.shaft_link
+    a, u = F[s][:3, 3], F[s][:3, 2]
+    assert int(arm.joint_types[s]) == 0 and int(arm.joint_types[s - 1]) == 1
+    b, w = F[s - 1][:3, 3], F[s - 1][:3, 2]
+    assert np.linalg.norm(np.cross(u, w)) < 1e-9 and np.linalg.norm(np.cross(b - a, u)) < 1e-9
+    return float(np.linalg.norm(np.cross(np.asarray(port) - a, u)))
+
+
+def instrument_links(arm):
+    """The links that may enter the body: the shaft and what it carries (wrist, jaws)."""
+    return set(range(arm.instrument.shaft_link, arm.n))
+
+
+def angle(Ra, Rb):
+    return float(np.arccos(np.clip((np.trace(Ra.T @ Rb) - 1.0) / 2.0, -1.0, 1.0)))
+
+
+@pytest.fixture(scope="module")
+def dvrk():
+    if "model" not in inspect.signature(ud.create_davinci).parameters:
+        pytest.skip("this build has no dVRK model")
+    return ud.scenes.laparoscopy(model="dvrk")
+
+
+def test_dvrk_every_remote_centre_sits_at_its_port(dvrk):
+    sc = dvrk
+    assert sc.model == "dvrk" and sc.port_arms == (0, 1, 2, 3) and sc.lock_setup
+    for k in sc.port_arms:
+        arm, q, P = sc.cart.arms[k], sc.q0[k], sc.ports[k]
+        rp, ru, clear = sc.setup[k]
+        assert arm.has_rcm and rp < 1e-9 and ru < 1e-9 and clear >= sc.d_safe
+        assert np.linalg.norm(arm.rcm(q)[:3, 3] - P[:3, 3]) < 1e-9      # the RCM at the port
+        assert roll_axis_distance(arm, q, P[:3, 3]) < 1e-9
+        tip = arm.fkm(q)[:3, 3]
+        assert sc.body.inside(tip[None])[0]
+        worst, inside = body_violations(sc, k, q)
+        assert worst >= sc.d_safe and inside and inside <= instrument_links(arm)
+        assert arm.within_limits(q)
+    # the PSMs get the tip's pose (their wrist), the endoscope its tip's position
+    assert [type(sc.tasks[k][0]).__name__ for k in sc.port_arms] == ["PoseTask"] * 3 + ["PortTipTask"]
+
+
+def check_dvrk_run(sc, k, run, every):
+    """Every promise on arm k's run: the shaft on its port, the RCM still, the body entered
+    through the port only; returns the 6-D tracking errors after 5 s (m, rad)."""
+    arm, port = sc.cart.arms[k], sc.ports[k][:3, 3]
+    rcm0 = arm.rcm(run.q[0])[:3, 3]
+    assert max(roll_axis_distance(arm, q, port) for q in run.q) <= sc.eps + TOL
+    assert max(np.linalg.norm(arm.rcm(q)[:3, 3] - rcm0) for q in run.q) < 1e-9
+    assert np.abs(run.q[:, arm.setup_joints] - run.q[0, arm.setup_joints]).max() < 1e-12
+    for q in run.q[::every]:
+        worst, inside = body_violations(sc, k, q)
+        assert worst >= sc.d_safe - TOL and inside <= instrument_links(arm)
+    pos, ori = [], []
+    for q, t in zip(run.q, run.t):
+        if t >= 5.0:
+            T, G = arm.fkm(q), np.asarray(sc.targets[k](t))
+            if G.shape == (4, 4):
+                pos.append(np.linalg.norm(T[:3, 3] - G[:3, 3]))
+                ori.append(angle(T[:3, :3], G[:3, :3]))
+            else:
+                pos.append(np.linalg.norm(T[:3, 3] - G))
+    return np.array(pos), np.array(ori)
+
+
+def test_dvrk_one_psm_tracks_a_surgeons_hand_pivoting_at_its_port(dvrk):
+    """PSM2 alone (the others held), a 6-D target moving as the surgeon's hand for 10 s."""
+    sc, k = dvrk, 1
+    arm = sc.cart.arms[k]
+    res = sc.controller(k).run(sc.q0[k], max_steps=340)
+    assert res.status == "max_steps" and res.steps == 340
+    pos, ori = check_dvrk_run(sc, k, res, 10)
+    # the thesis's pose residual is flat at zero orientation error: a lag of about 1.5 deg
+    # while the shaft pivots; well inside the task's own 5 degrees
+    assert pos.max() < 3e-3 and np.median(pos) < 1.5e-3
+    assert ori.max() < np.deg2rad(3.0) and np.median(ori) < np.deg2rad(2.0)
+    tips = np.array([arm.fkm(q)[:3, 3] for q in res.q])
+    assert np.ptp(tips, axis=0).max() > 0.01              # the tip moved over a centimetre
+    for j in (0, 2, 3):                                   # the held arms, by brute force
+        for q in res.q[::40]:
+            assert _apart(sc, k, q, j, sc.q0[j]) >= sc.d_safe - TOL, j
+
+
+def test_dvrk_the_whole_cart_keeps_every_promise(dvrk):
+    sc = dvrk
+    res = sc.multi_controller().run(sc.q0, max_steps=250)
+    assert res.steps == 250 and not res.softened.any()
+    for k in sc.port_arms:
+        pos, ori = check_dvrk_run(sc, k, res.runs[k], 25)
+        assert pos.max() < 3e-3 and (not len(ori) or ori.max() < np.deg2rad(3.0))
+    ecm = res.runs[3]                                     # the endoscope, held at its site
+    assert np.ptp(ecm.q[-50:, ecm.arm.active_joints], axis=0).max() < 1e-3
+    for pair, d in res.min_dist_arms.items():
+        assert d.min() >= sc.d_safe - TOL, pair
+    for step in range(0, 250, 50):
+        qs = [r.q[step] for r in res.runs]
+        for i in range(4):
+            for j in range(i + 1, 4):
+                assert _apart(sc, i, qs[i], j, qs[j]) >= sc.d_safe - TOL, (step, i, j)
+
+
 @pytest.mark.parametrize("kw, err, word", [
     (dict(model="xyz"), ValueError, "model"), (dict(model=3), TypeError, "model"),
     (dict(arms=[7]), ValueError, "arms"), (dict(arms="01"), TypeError, "arms"),
@@ -230,6 +337,31 @@ def test_the_cli_command_writes_both_runs(tmp_path, capsys):
     for v in s["ports"].values():
         assert v["max_shaft_to_port_m"] <= v["eps_m"] + TOL
     assert "farthest shaft from its port" in lines[0]
+
+
+def test_the_cli_command_writes_the_same_files_for_the_dvrk_model(tmp_path, capsys):
+    if "model" not in inspect.signature(ud.create_davinci).parameters:
+        pytest.skip("this build has no dVRK model")
+    for model, steps in (("dvrk", "180"), ("thesis", "20")):     # the dVRK run past 5 s
+        argv = ["laparoscopy", "--model", model, "--out", str(tmp_path / model),
+                "--max-steps", steps, "--no-html"]
+        assert main(argv) == 0
+    out, err = capsys.readouterr()
+    assert "dvrk model, every arm" in err
+    assert [ln.split("]")[0] for ln in out.strip().splitlines()] == ["[ports", "[no_ports"] * 2
+    files = {m: sorted(p.relative_to(tmp_path / m).as_posix()
+                       for p in (tmp_path / m).rglob("*") if p.is_file())
+             for m in ("dvrk", "thesis")}
+    assert files["dvrk"] == files["thesis"] == ["no_ports/summary.json", "ports/summary.json"]
+    s = json.loads((tmp_path / "dvrk" / "ports" / "summary.json").read_text())
+    t = json.loads((tmp_path / "thesis" / "ports" / "summary.json").read_text())
+    assert s["steps"] == 180 and s["model"] == "dvrk" and set(s["ports"]) == {"0", "1", "2", "3"}
+    assert set(t) <= set(s)                              # every key the thesis run writes
+    for k, v in s["ports"].items():
+        assert v["max_shaft_to_port_m"] <= 1e-9           # exact RCMs, locked setup
+        assert ("max_tip_angle_error_after_5s_rad" in v) == (k != "3")   # PSMs: 6-D
+        assert v["max_tip_error_after_5s_m"] < 3e-3
+        assert k == "3" or v["max_tip_angle_error_after_5s_rad"] < np.deg2rad(3.0)
 
 
 @pytest.mark.parametrize("argv, word", [

@@ -327,17 +327,29 @@ def _four_arms(args: argparse.Namespace) -> int:
 def _port_report(scene: Any, runs: dict) -> dict[str, Any]:
     """Per ported arm (keyed by its index): the largest distance (m) from its port to its
     shaft line over the run's recorded steps, the tip's largest and median distance to its
-    (moving) target after the first 5 s, m."""
+    (moving) target after the first 5 s, m; for a pose target (an arm with a wrist) also
+    the tip orientation's largest and median angle to the target's, rad."""
     out: dict[str, Any] = {}
     for k, run in runs.items():
         arm = scene.cart.arms[k]
         d = max(scene.shaft_distance(k, q) for q in run.q)
-        err = [float(((arm.fkm(q)[:3, 3] - _point(scene.targets[k](t))) ** 2).sum() ** 0.5)
-               for q, t in zip(run.q, run.t) if t >= 5.0]
+        err, ang = [], []
+        for q, t in zip(run.q, run.t):
+            if t < 5.0:
+                continue
+            T, G = arm.fkm(q), scene.targets[k](t)
+            err.append(float(((T[:3, 3] - _point(G)) ** 2).sum() ** 0.5))
+            if getattr(G, "shape", None) == (4, 4):
+                c = 0.5 * (float((G[:3, :3] * T[:3, :3]).sum()) - 1.0)    # trace(G^T T)
+                ang.append(math.acos(min(1.0, max(-1.0, c))))
         err.sort()
+        ang.sort()
         out[str(k)] = {"max_shaft_to_port_m": d, "eps_m": scene.eps,
                        "max_tip_error_after_5s_m": err[-1] if err else None,
                        "median_tip_error_after_5s_m": err[len(err) // 2] if err else None}
+        if ang:
+            out[str(k)].update(max_tip_angle_error_after_5s_rad=ang[-1],
+                               median_tip_angle_error_after_5s_rad=ang[len(ang) // 2])
     return out
 
 
