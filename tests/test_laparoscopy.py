@@ -262,6 +262,24 @@ def test_dvrk_one_psm_tracks_a_surgeons_hand_pivoting_at_its_port(dvrk):
             assert _apart(sc, k, q, j, sc.q0[j]) >= sc.d_safe - TOL, j
 
 
+def test_dvrk_a_scene_with_the_ports_elsewhere_keeps_every_promise(dvrk):
+    """The patient 5 cm further from the cart and another draw of the placement search:
+    every RCM on its port, and the promises on a short run of the whole cart."""
+    centre = dvrk.body.htm[:3, 3] + [0.0, 0.05, 0.0]
+    sc = ud.scenes.laparoscopy(model="dvrk", body_centre=centre, seed=1)
+    for k in sc.port_arms:
+        arm = sc.cart.arms[k]
+        assert np.linalg.norm(arm.rcm(sc.q0[k])[:3, 3] - sc.ports[k][:3, 3]) < 1e-9
+        assert sc.setup[k][2] >= sc.d_safe
+    res = sc.multi_controller().run(sc.q0, max_steps=120)
+    for k in sc.port_arms:
+        check_dvrk_run(sc, k, res.runs[k], 60)
+    assert min(d.min() for d in res.min_dist_arms.values()) >= sc.d_safe - TOL
+    qs = [r.q[-1] for r in res.runs]
+    assert min(_apart(sc, i, qs[i], j, qs[j]) for i in range(4)
+               for j in range(i + 1, 4)) >= sc.d_safe - TOL
+
+
 def test_dvrk_the_whole_cart_keeps_every_promise(dvrk):
     sc = dvrk
     res = sc.multi_controller().run(sc.q0, max_steps=250)

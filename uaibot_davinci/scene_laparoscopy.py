@@ -16,6 +16,16 @@
   retracted tip, at the instrument holder's end) has it placed
   ``port_placement.NOMINAL_STANDOFF`` outside the port along the shaft, so that the holder
   stays clear of the wall; its shaft line passes through the port all the same;
+- **per model**: the thesis model's patient lies at :data:`THESIS_BODY_CENTRE`, its arms 0,
+  1 and 3 through ports in a row along the world y (arm 2, across the cart, stays at its q0
+  and only avoids). The dVRK cart's patient lies under the arms' remote centres at q0 (the
+  wall's outer surface at their mean x and y, at the lowest one's height), all four arms
+  through ports in a row across the cart's front (the world x: :data:`BODY_YAW`), PSM1, the
+  ECM, PSM2 and PSM3 side by side as their setup joints hold them, 0.13 m apart
+  (:data:`PORT_SPACING`); the setup joints are solved so that each exact remote centre sits
+  on its port (residual below 1e-9 m) and then locked. The endoscope (ECM) enters by its own
+  port too (its scope must, to see inside) and is held: its tip's target stays at its work
+  site (:data:`HELD`) while the PSMs move as the surgeon's hands;
 - the **tasks**, in the port's frame, as a surgeon's hands move the tips at the console: a
   slow smooth closed path around the work site (or a fixed point), the tool-tip position
   (:class:`~.control.port.PortTipTask`) for an arm without a wrist (the thesis model's three
@@ -79,7 +89,7 @@ HELD = {"dvrk": ("ECM",)}
 #: error there (measured below 0.05 mm a step in the thesis scene).
 PORT_MARGIN = 2e-4
 #: The ports' spacing across the body per model, m (the dVRK's parallelograms are wider).
-PORT_SPACING = {"thesis": 0.11, "dvrk": 0.12}
+PORT_SPACING = {"thesis": 0.11, "dvrk": 0.13}
 #: The work site of a port: this deep below the wall (m), pulled toward the body's centre
 #: line by this fraction of the port's offset (the shafts converge, their tips stay apart).
 SITE_DEPTH = 0.09
@@ -250,22 +260,24 @@ def laparoscopy(model: str = "thesis", arms: Any = None, moving: bool = True,
         model: ``"thesis"`` (the default) or ``"dvrk"`` (when this build has it).
         arms: the indices of the arms with a port (default: the thesis model's 0, 1 and 3,
             :data:`THESIS_PORT_ARMS`; every arm of another model).
-        moving: the targets move as a surgeon's hands (:func:`surgeon_path`); False: fixed
-            at each work site.
+        moving: the targets move as a surgeon's hands (:func:`surgeon_path`; a
+            :data:`HELD` arm's stays at its work site); False: fixed at each work site.
         eps: how far (m) each shaft line may pass from its port; d_safe: the clearance, m,
             the collision rows keep.
         amplitude, period: the surgeon's motion, m and s.
         body_centre: (3,) the centre of the abdominal wall's outer surface in the world, m
             (default: :data:`THESIS_BODY_CENTRE` for the thesis model, else under the arms'
-            remote centres at q0). It must lie where every ported arm can aim its shaft down
+            remote centres at q0: their mean x and y, the lowest one's z; the dVRK cart's
+            placements found also with the body 5 cm off that in x, y or z, and for other
+            seeds). It must lie where every ported arm can aim its shaft down
             into it: the thesis model's arm 0 reaches that only with its centre below about
             0.55 m, and an arm without a port is held at its q0, which may stand in the way
             (then a RuntimeError says which arm could not be placed).
         seed, samples, starts: the placement search's random draws (the same scene for the
             same arguments).
         order: the ported arms in the order their ports lie across the body (along its y
-            axis), a permutation of ``arms``; default: as the arms' remote centres at q0
-            lie along it.
+            axis: the world y for the thesis model, the world x for the dVRK's), a
+            permutation of ``arms``; default: as the arms' remote centres at q0 lie along it.
 
     Returns:
         A :class:`LaparoscopyScene`. Raises TypeError / ValueError naming an argument,
