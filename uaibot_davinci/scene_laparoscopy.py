@@ -39,10 +39,10 @@
 The result (:class:`LaparoscopyScene`) gives what a controller takes:
 ``QPController(sc.cart.arms[k], **sc.controller_kwargs(k))`` or
 ``MultiArmController(list(sc.cart.arms), **sc.multi_kwargs())`` (or
-:meth:`LaparoscopyScene.controller` and :meth:`LaparoscopyScene.multi_controller`). A
-multi-arm step checks the collision rows at its end but not a constraint's own distances
-(``MultiArmController`` has no ``enforce_measured``): there the port constraints keep a
-:data:`PORT_MARGIN` inside eps against their rows' second-order error.
+:meth:`LaparoscopyScene.controller` and :meth:`LaparoscopyScene.multi_controller`). Both
+controllers check the port constraints' true distances at every step's end (one arm:
+``guarantee.enforce_measured``; a cart: ``control.cart_check``), so each shaft stays within
+eps - :data:`PORT_MARGIN` + 1e-5 m of its port.
 """
 
 from __future__ import annotations
@@ -84,9 +84,8 @@ BODY_YAW = {"thesis": 0.0, "dvrk": -0.5 * math.pi}
 #: The arms, by model, whose target stays at their work site while the others move: the
 #: endoscope, held (the surgeon moves the instruments; the camera is moved between them).
 HELD = {"dvrk": ("ECM",)}
-#: The clearance the port constraints keep inside eps, m: a multi-arm step has no
-#: step-end check of a constraint's own distances, and this absorbs its rows' second-order
-#: error there (measured below 0.05 mm a step in the thesis scene).
+#: The clearance the port constraints keep inside eps, m (a little room, so that the step-end
+#: checks seldom have to shorten a step; the promise eps + 1e-5 m holds without it).
 PORT_MARGIN = 2e-4
 #: The ports' spacing across the body per model, m (the dVRK's parallelograms are wider).
 PORT_SPACING = {"thesis": 0.11, "dvrk": 0.13}
