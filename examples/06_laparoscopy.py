@@ -98,7 +98,10 @@ def main() -> None:
                                  *(ud.Frame(P, name=f"port {sc.cart.arms[k].name}")
                                    for k, P in sc.ports.items())],
                                 title=f"Laparoscopy ({model} model): "
-                                      f"{len(sc.port_arms)} arms through their ports")
+                                      f"{len(sc.port_arms)} arms through their ports",
+                                show_rcm=True)        # each arm's remote centre and shaft
+            sim.add_points(np.array([P[:3, 3] for P in sc.ports.values()]), "#ffb000",
+                           name="ports")
             sim.record(res)
             sim.save(out / "animation.html")
             figs = {f"{res.runs[k].arm.name}: {n}": f for k in sc.port_arms

@@ -5,7 +5,6 @@ entered only through the ports (every arm primitive against every body part by b
 ``ud.distance``; only the instrument shaft inside the body's box), no pair of arms below
 d_safe - 0.1 mm; the moving targets tracked. And the CLI's ``laparoscopy`` command."""
 
-import inspect
 import json
 
 import numpy as np
@@ -162,17 +161,6 @@ def test_a_scene_with_the_ports_elsewhere_keeps_every_promise():
     assert min(d.min() for d in res.min_dist_arms.values()) >= sc.d_safe - TOL
 
 
-def test_the_dvrk_model_is_refused_cleanly_or_built():
-    if "model" not in inspect.signature(ud.create_davinci).parameters:
-        with pytest.raises(ValueError, match="dvrk.*not available"):
-            ud.scenes.laparoscopy(model="dvrk")
-        return
-    sc = ud.scenes.laparoscopy(model="dvrk")                  # pragma: no cover (dVRK merged)
-    for k in sc.port_arms:
-        assert sc.setup[k][0] < 1e-9
-        assert sc.shaft_distance(k, sc.q0[k]) < 1e-9
-
-
 # ---------------------------------------------------------------- the dVRK cart
 def roll_axis_distance(arm, q, port):
     """Port to the instrument's roll axis (the shaft's own axis: the roll joint turns the
@@ -198,8 +186,6 @@ def angle(Ra, Rb):
 
 @pytest.fixture(scope="module")
 def dvrk():
-    if "model" not in inspect.signature(ud.create_davinci).parameters:
-        pytest.skip("this build has no dVRK model")
     return ud.scenes.laparoscopy(model="dvrk")
 
 
@@ -358,8 +344,6 @@ def test_the_cli_command_writes_both_runs(tmp_path, capsys):
 
 
 def test_the_cli_command_writes_the_same_files_for_the_dvrk_model(tmp_path, capsys):
-    if "model" not in inspect.signature(ud.create_davinci).parameters:
-        pytest.skip("this build has no dVRK model")
     for model, steps in (("dvrk", "180"), ("thesis", "20")):     # the dVRK run past 5 s
         argv = ["laparoscopy", "--model", model, "--out", str(tmp_path / model),
                 "--max-steps", steps, "--no-html"]
@@ -383,11 +367,9 @@ def test_the_cli_command_writes_the_same_files_for_the_dvrk_model(tmp_path, caps
 
 
 @pytest.mark.parametrize("argv, word", [
-    (["--model", "dvrk"], "--model"), (["--arm", "2"], "--arm"), (["--arm", "x"], "--arm"),
+    (["--model", "nope"], "--model"), (["--arm", "2"], "--arm"), (["--arm", "x"], "--arm"),
 ])
 def test_the_cli_refuses_in_one_line(tmp_path, capsys, argv, word):
-    if argv[:2] == ["--model", "dvrk"] and "model" in inspect.signature(ud.create_davinci).parameters:
-        pytest.skip("the dVRK model is merged")
     with pytest.raises(SystemExit) as exc:
         main(["laparoscopy", "--out", str(tmp_path), *argv])
     assert exc.value.code == 2

@@ -25,6 +25,8 @@ import time
 from pathlib import Path
 from typing import Any, Sequence
 
+import numpy as np
+
 __all__ = ["main", "json_ready", "SIGNIFICANT_DIGITS"]
 
 #: Significant digits kept in ``summary.json`` (timings are not repeatable beyond that).
@@ -224,14 +226,17 @@ def _escapes(escapes: list[dict[str, Any]]) -> str:
 
 def _write(folder: Path, summary: dict[str, Any], html: bool, objects: Any, res: Any,
            figures: Any, title: str = "uaibot_davinci results",
-           meshes: Path | None = None) -> list[Path]:
+           meshes: Path | None = None, show_rcm: bool = False,
+           markers: Sequence[tuple[Any, str, str]] = ()) -> list[Path]:
     """summary.json, and unless ``html`` is off the animation of ``res`` among
     ``objects(render)`` and the page of ``figures(render)`` (callables given the render
     module: rendering is imported only then, and a missing part only skips the pages),
     titled ``title`` (each run its own) with the run's status under it. The animation opens
     paused at step 0, framed on the moving arms and the targets, with the pairs closer than
     d_safe and in penetration highlighted; ``meshes``: a folder of the da Vinci's OBJ files
-    to embed (decimated and quantized: the thesis pages grow by about 0.75 MB)."""
+    to embed (decimated and quantized: the thesis pages grow by about 0.75 MB);
+    ``show_rcm``: draw each arm's remote centre and shaft; ``markers``: (points (k, 3),
+    colour, name) drawn as static balls."""
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
     written = [folder / "summary.json"]
@@ -243,7 +248,10 @@ def _write(folder: Path, summary: dict[str, Any], html: bool, objects: Any, res:
         print(f"  (no HTML: {exc})", file=sys.stderr)
         return written
     sim = render.Simulation(objects(render), title=title, meshes=meshes,
-                            mesh_decimate=None if meshes is None else 0.004, mesh_quantize=True)
+                            mesh_decimate=None if meshes is None else 0.004, mesh_quantize=True,
+                            show_rcm=show_rcm)
+    for points, color, name in markers:
+        sim.add_points(points, color, name=name)
     sim.record(res)
     return written + [sim.save(folder / "animation.html"),
                       render.save_figures(figures(render), folder / "plots.html", title=title,
@@ -394,7 +402,9 @@ def _laparoscopy(args: argparse.Namespace) -> int:
                          res, figures,
                          title=f"uaibot_davinci laparoscopy, {name}: "
                          + ("with" if ported else "without") + " port constraints",
-                         meshes=args.meshes)
+                         meshes=args.meshes, show_rcm=True,
+                         markers=[(np.array([P[:3, 3] for P in scene.ports.values()]),
+                                   "#ffb000", "ports")])
         worst = max(v["max_shaft_to_port_m"] for v in summary["ports"].values())
         print(f"[{name}] {summary['status']} after {summary['steps']} steps "
               f"({wall:.2f} s wall); farthest shaft from its port {worst * 1e3:.3f} mm "
