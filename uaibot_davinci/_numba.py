@@ -37,7 +37,8 @@ from pathlib import Path
 from typing import Any, Callable
 
 import numba
-from numba.core import caching
+from numba.core import caching, config, types
+from numba.core.registry import CPUDispatcher
 
 from .compile_clock import compile_seconds, compiling_ended, compiling_started
 
@@ -119,17 +120,37 @@ def cache_folder() -> Path | None:
     return Path(_CACHES[0].cache_path) if _CACHES else None
 
 
+class _Kernel(CPUDispatcher):
+    """numba's dispatcher, compiling a kernel called from another kernel for its arguments'
+    plain types only.
+
+    numba compiles a callee for the types its caller's type inference has so far, and those
+    can be literal: a variable that starts at 0 and grows in a loop is ``Literal[int](0)``
+    until the loop's type joins it, a module constant passed on is ``Literal[int](2)``. Each
+    literal signature was a full second compilation of the callee (and of its callees'
+    linking): engine_sweep, sweep_margin and cart_sweep_margin were each compiled twice in a
+    thesis step's first call, 4-5 s of CPU. The plain signature computes the same numbers."""
+
+    def get_call_template(self, args: Any, kws: Any) -> Any:
+        return super().get_call_template(tuple(types.unliteral(a) for a in args),
+                                         {k: types.unliteral(v) for k, v in kws.items()})
+
+
 def njit(fn: Callable[..., Any] | None = None, *, inline: str = "never") -> Any:
     """Compile ``fn`` with the project's settings (cached with the digest stamp, nogil, numpy
-    error model); ``@njit(inline="always")`` also inlines it into its compiled callers."""
+    error model, plain argument types: :class:`_Kernel`); ``@njit(inline="always")`` also
+    inlines it into its compiled callers."""
     if fn is None:
         return lambda f: njit(f, inline=inline)
-    disp = numba.njit(nogil=True, error_model="numpy", inline=inline)(fn)
-    if isinstance(disp, numba.core.dispatcher.Dispatcher):   # not with NUMBA_DISABLE_JIT=1
-        try:
-            cache = _KernelCache(fn)
-        except RuntimeError:       # no writable cache folder anywhere: compile every time
-            return disp
-        disp._cache = cache        # what numba's own enable_caching() sets (cache=True)
-        _CACHES.append(cache)
+    if config.DISABLE_JIT:
+        return fn
+    disp = _Kernel(py_func=fn, locals={},
+                   targetoptions={"nopython": True, "nogil": True, "error_model": "numpy",
+                                  "inline": inline})
+    try:
+        cache = _KernelCache(fn)
+    except RuntimeError:           # no writable cache folder anywhere: compile every time
+        return disp
+    disp._cache = cache            # what numba's own enable_caching() sets (cache=True)
+    _CACHES.append(cache)
     return disp

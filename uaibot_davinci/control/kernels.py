@@ -349,32 +349,43 @@ def cart_objective_rows(F, revolute, n_joints, cols, pose, eef, target, gain, we
     (``n_coup[k]``), sigma and which fixed families are on (``flags``). Returns the rows of
     the equality block."""
     K = n_joints.shape[0]
-    no_task = np.zeros((0, n_joints.max()))
+    n_max = n_joints.max()
+    # C-contiguous views and scratch (the layout a single arm's controller hands these
+    # kernels: with strided blocks numba compiled pose_objective, fixed_rows and their
+    # callees a second time, 2-3 s of a first four-arm step)
+    no_task = np.zeros(0)
     no_r = np.zeros(0)
+    Hs = np.empty(n_max * n_max)
     row = 0
     for k in range(K):
         nk = n_joints[k]
         a = cols[k]
-        Hk = H[a:a + nk, a:a + nk]
+        Hk = Hs[:nk * nk].reshape((nk, nk))
         fk = f[a:a + nk]
         if pose[k]:
+            Jk = J6[k].reshape(-1)[:6 * nk].reshape((6, nk))
+            Jrk = Jr6[k].reshape(-1)[:6 * nk].reshape((6, nk))
             pose_objective(F[k, :nk + 1], revolute[k, :nk], eef[k], target[k], gain[k],
-                           weight[k], damping, T[k], J6[k, :, :nk], r[k], Jr6[k, :, :nk], Hk,
-                           fk)
+                           weight[k], damping, T[k], Jk, r[k], Jrk, Hk, fk)
         else:
-            objective(no_task[:, :nk], no_r, gain[k], weight[k], damping, Hk, fk, False)
+            objective(no_task.reshape((0, nk)), no_r, gain[k], weight[k], damping, Hk, fk, False)
+        for i in range(nk):
+            for j in range(nk):
+                H[a + i, a + j] = Hk[i, j]
         nc = n_coup[k]
         m = fixed_rows(q[k, :nk], q_ref[k, :nk], lim[k, :nk], xi[k], v[k, :nk],
                        lock[k, :n_lock[k]], follower[k, :nc], leader[k, :nc], ratio[k, :nc],
                        sigma[k], flags[k], bl_k[k, :nk + nc], bu_k[k, :nk + nc],
-                       C_k[k, :nc, :nk], sense_k[k, :nk + nc], counts[k])
+                       C_k[k].reshape(-1)[:nc * nk].reshape((nc, nk)), sense_k[k, :nk + nc],
+                       counts[k])
         for j in range(nk):
             bl_x[a + j] = bl_k[k, j]
             bu_x[a + j] = bu_k[k, j]
             sense_x[a + j] = sense_k[k, j]
+        Ck = C_k[k].reshape(-1)
         for i in range(m):
             for j in range(nk):
-                C_eq[row, j] = C_k[k, i, j]
+                C_eq[row, j] = Ck[i * nk + j]
             row_arm[row] = k
             bu_eq[row] = bu_k[k, nk + i]
             bl_eq[row] = bl_k[k, nk + i]

@@ -426,7 +426,7 @@ class DistanceEngine:
         """Certified margin of the straight joint path q + t dq, t in [0, 1], over every pair
         of the families with rows: ``(worst, short)``, the smallest (lower bound of the
         distance along the path - target) and how many pairs are not certified (conservative
-        advancement, ``robots.kernels.sweep_margin``). A pair's target is its end-of-step
+        advancement, ``robots.kernels.engine_sweep``). A pair's target is its end-of-step
         target (``robots.kernels.check_target``: d_safe - ``slack``, or ``d_ref`` (P,), its
         distance where the step starts, when already closer) less ``path_slack`` m. ``F``
         (n+1, 4, 4) and ``dist``: the arm's frames and this engine's measurement at q (the

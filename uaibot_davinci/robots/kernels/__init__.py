@@ -25,7 +25,7 @@ from .motion import (SNAP, apart_bound, ball_radius, chain_motion, enough_bound,
                      pair_bound, path_target, snap_normal, sweep_gap, world_support)
 from .rows import distance_rows_step, engine_sweep, frames_rows_step
 from .tables import CART, ENGINE_CONST, ENGINE_STATE, v1, v2, v3, v4
-from .sweep import cart_sweep_margin, sweep_margin
+from .sweep import cart_sweep_margin
 
 __all__ = ['CART', 'ENGINE_CONST', 'ENGINE_STATE', 'place_cart', 'engine_sweep',
            'v1', 'v2', 'v3', 'v4', 'distance_rows_batch', 'measure_candidate',
@@ -39,4 +39,4 @@ __all__ = ['CART', 'ENGINE_CONST', 'ENGINE_STATE', 'place_cart', 'engine_sweep',
            'place_primitives', 'pose_task', 'SNAP', 'apart_bound', 'ball_radius',
            'chain_motion', 'enough_bound', 'max_of', 'pair_bound', 'path_target',
            'snap_normal', 'sweep_gap', 'world_support', 'distance_rows_step',
-           'frames_rows_step', 'cart_sweep_margin', 'sweep_margin']
+           'frames_rows_step', 'cart_sweep_margin']

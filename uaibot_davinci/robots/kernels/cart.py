@@ -149,12 +149,12 @@ def cart_rows_step(tf, i8, i4, tb, lay, F, fout, iout, C, C_other, row_arm, row_
     kind, half, rot = v1(i8, lay, C_KIND), v2(tf, lay, C_HALF), v3(tf, lay, C_ROT)
     pos, lo, hi = v2(tf, lay, C_POS), v2(tf, lay, C_LO), v2(tf, lay, C_HI)
     body, body_lo, body_hi = v1(i4, lay, C_BODY), v2(tf, lay, C_BODY_LO), v2(tf, lay, C_BODY_HI)
-    grp_start, grp_a, grp_b = v1(i4, lay, C_GRP_START), v1(i4, lay, C_GRP_A), v1(i4, lay,
+    grp_start, grp_a, grp_b = v1(i8, lay, C_GRP_START), v1(i8, lay, C_GRP_A), v1(i8, lay,
                                                                                  C_GRP_B)
-    grp_mu2, cand_a, cand_b = v1(tf, lay, C_GRP_MU2), v1(i4, lay, C_CAND_A), v1(i4, lay,
+    grp_mu2, cand_a, cand_b = v1(tf, lay, C_GRP_MU2), v1(i8, lay, C_CAND_A), v1(i8, lay,
                                                                               C_CAND_B)
     cand_mu2, cand_fam = v1(tf, lay, C_MU2), v1(i4, lay, C_FAM)
-    cand_self_link, cand_other_arm = v1(i4, lay, C_SELF_LINK), v1(i4, lay, C_OTHER_ARM)
+    cand_self_link, cand_other_arm = v1(i8, lay, C_SELF_LINK), v1(i8, lay, C_OTHER_ARM)
     cand_other_link, cand_labels = v1(i4, lay, C_OTHER_LINK), v2(i4, lay, C_LABELS)
     warm_last, warm_next = v2(tf, lay, C_WARM_LAST), v2(tf, lay, C_WARM_NEXT)
     warm_ran, fam_rows = v1(tb, lay, C_WARM_RAN), v1(tb, lay, C_FAM_ROWS)

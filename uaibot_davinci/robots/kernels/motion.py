@@ -16,7 +16,7 @@ from .bounds import check_target
 def chain_motion(q, dq, dh_d, dh_a, revolute, F, arm_link, arm_local, arm_radius, kind, half,
                  c_arm, r_arm, v_arm, w_arm, acc, reach, radius):
     """How each of an arm's m primitives moves along the joint path q + t dq, t in [0, 1],
-    seen from the frames F at q (:func:`sweep_margin`): its centre ``c_arm`` (m, 3) and
+    seen from the frames F at q (the path check, ``sweep``): its centre ``c_arm`` (m, 3) and
     rotation ``r_arm`` (m, 3, 3) at q and ``radius`` (m,) of a ball about its centre that
     holds it; and, for the motion the joints i .. n - 1 give it (the motion relative to link
     i - 1; i = 0: the whole motion), the velocity of its centre ``v_arm[:, i]`` and its
@@ -111,7 +111,7 @@ def chain_motion(q, dq, dh_d, dh_a, revolute, F, arm_link, arm_local, arm_radius
 
 
 #: A witness normal within this (sine of an angle) of a primitive's axis, or of the plane
-#: normal to it, is also tried snapped onto it (``sweep_margin``).
+#: normal to it, is also tried snapped onto it (the path check, ``sweep``).
 SNAP = 1e-2
 
 
@@ -129,7 +129,7 @@ def sweep_gap(n, ca, va, wa, Ra, kind_a, ha, cb, vb, wb, Rb, kind_b, hb):
     """(sep(0), min(sep(0), sep(1))) along the unit direction n of two primitives (centres
     c, rotations R, half sizes h, moved by v and turned by w to first order over the path;
     all tuples): sep(t) = min of n . x over side a - max of n . x over side b, the
-    primitives moved to first order (:func:`sweep_margin`)."""
+    primitives moved to first order (the path check, ``sweep``)."""
     n0, n1, n2 = n
     lo0 = n0 * ca[0] + n1 * ca[1] + n2 * ca[2]
     lo1 = lo0 + n0 * va[0] + n1 * va[1] + n2 * va[2]

@@ -51,7 +51,7 @@ from .bounds import (COL_DIST, COL_GAP, COL_JAC, COL_NORMAL, COL_POINT_A, COL_PO
                      ICOL_CONV, ICOL_INTER, ICOL_ITER, ICOL_LABELS, aabb_gap2, body_bounds,
                      check_margin, collision_bound, prune_group)
 from .kinematics import add_normal_row, dh_frames, place_primitives
-from .sweep import sweep_margin
+from .sweep import cart_sweep_margin
 from .tables import ENGINE_CONST, ENGINE_STATE, slot, v1, v2, v3, v4
 
 #: slot numbers of the engine's packed tables (``tables.ENGINE_CONST``, ``ENGINE_STATE``)
@@ -107,7 +107,7 @@ ES_FAM_DSAFE = slot(ENGINE_STATE, 'fam_dsafe')
 ES_FAM_VREC = slot(ENGINE_STATE, 'fam_vrec')
 
 
-@njit(inline="always")
+@njit
 def distance_rows_step(cf, ci, cb, clay, sf, si, sb, slay, F, fout, iout, rows_on, C, bu, bl,
                        sense, d_cand, d_ref, cand_dsafe, slack, tol, max_iter):
     """Broad phase, narrow phase and distance rows of one step of an engine (this module's
@@ -223,7 +223,9 @@ def frames_rows_step(cf, ci, cb, clay, sf, si, sb, slay, q, F, fout, iout, rows_
     given (else (0,)), the :func:`engine_sweep` ``(worst, short)`` of the path
     q + t sweep_dq from the pairs just measured (the step's path, walked backwards from its
     end), else ``(inf, 0)``. One entry for both, so that numba compiles (and LLVM
-    optimises) the row kernel once, not once per caller."""
+    optimises) the row kernel once, not once per caller; the row kernel is called, not
+    inlined (inlined, numba compiled it again in :func:`~.batch.distance_rows_batch`: 7 s of
+    a first run's CPU; called once per step, the call costs nothing measurable)."""
     if q.shape[0] > 0:
         dh_frames(v1(cf, clay, EC_THETA), v1(cf, clay, EC_D), v1(cf, clay, EC_COS_ALPHA),
                   v1(cf, clay, EC_SIN_ALPHA), v1(cf, clay, EC_A), v1(cb, clay, EC_REVOLUTE),
@@ -242,14 +244,38 @@ def frames_rows_step(cf, ci, cb, clay, sf, si, sb, slay, q, F, fout, iout, rows_
 @njit
 def engine_sweep(cf, ci, cb, clay, sf, si, sb, slay, q, dq, F, fout, iout, k, d_cand, d_ref,
                  cand_dsafe, slack, path_slack, pool_scale):
-    """:func:`~.sweep.sweep_margin` of an engine's packed tables: the path q + t dq from
-    its measurement at q (frames F, its k rows of ``fout`` / ``iout``, ``d_cand``)."""
-    return sweep_margin(
-        q, dq, v1(cf, clay, EC_D), v1(cf, clay, EC_A), v1(cb, clay, EC_REVOLUTE), F,
-        v1(ci, clay, EC_ARM_LINK), v3(cf, clay, EC_ARM_LOCAL), v1(cf, clay, EC_ARM_RADIUS),
-        v1(si, slay, ES_KIND), v2(sf, slay, ES_HALF), v3(sf, slay, ES_ROT),
-        v2(sf, slay, ES_POS), v2(sf, slay, ES_POOL_V), v2(sf, slay, ES_POOL_W),
-        v1(sf, slay, ES_POOL_ACC), v1(sf, slay, ES_POOL_REACH), v1(sf, slay, ES_POOL_RADIUS),
-        pool_scale, v1(ci, clay, EC_CAND_A), v1(ci, clay, EC_CAND_B),
-        v1(ci, clay, EC_SELF_LINK), v1(cf, clay, EC_MU2), cand_dsafe, d_ref, slack,
-        path_slack, d_cand, fout, iout, k, v1(ci, clay, EC_GRP_START), v1(ci, clay, EC_ROW_OF))
+    """The path check (``sweep``'s docstring) of one engine's arm: the path q + t dq from
+    its measurement at q (frames F (n + 1, 4, 4), its k rows of ``fout`` / ``iout``,
+    ``d_cand``); returns ``(worst, short)``, the smallest margin of the pairs it had to bound
+    closely (inf: every pair cleared at once) and how many pairs may come below their target
+    somewhere on the path. It is :func:`~.sweep.cart_sweep_margin` of a cart of this one arm
+    (its candidates in the groups of its engine; another arm's primitives are pool rows, held
+    still), called straight from here: a wrapper between them would be compiled, and its
+    callee optimised again, once more."""
+    n = q.shape[0]
+    arm_link = v1(ci, clay, EC_ARM_LINK)
+    m = arm_link.shape[0]
+    cand_a = v1(ci, clay, EC_CAND_A)
+    cand_mu2 = v1(cf, clay, EC_MU2)
+    grp_start = v1(ci, clay, EC_GRP_START)
+    P = cand_a.shape[0]
+    one = np.ones(1, dtype=np.int64)
+    none = np.full(P, -1, dtype=np.int64)
+    worst = np.empty(1)
+    short = np.zeros(1, dtype=np.int64)
+    no_bodies = np.zeros((1, 3))
+    cart_sweep_margin(
+        q.reshape((1, n)), dq.reshape((1, n)), one * n, v1(cf, clay, EC_D).reshape((1, n)),
+        v1(cf, clay, EC_A).reshape((1, n)), v1(cb, clay, EC_REVOLUTE).reshape((1, n)),
+        F.reshape((1, n + 1, 4, 4)), arm_link.reshape((1, m)),
+        v3(cf, clay, EC_ARM_LOCAL).reshape((1, m, 4, 4)), one * m,
+        v1(cf, clay, EC_ARM_RADIUS).reshape((1, m)), one * 0, v1(si, slay, ES_KIND),
+        v2(sf, slay, ES_HALF), v3(sf, slay, ES_ROT), v2(sf, slay, ES_POS),
+        v2(sf, slay, ES_POOL_V), v2(sf, slay, ES_POOL_W), v1(sf, slay, ES_POOL_ACC),
+        v1(sf, slay, ES_POOL_REACH), v1(sf, slay, ES_POOL_RADIUS), pool_scale,
+        np.array([0, P], dtype=np.int64), cand_a, v1(ci, clay, EC_CAND_B),
+        v1(ci, clay, EC_SELF_LINK), none, none, cand_mu2, cand_dsafe, d_ref, slack, path_slack,
+        d_cand, fout, iout, one * k, np.array([0, grp_start.shape[0] - 1], dtype=np.int64),
+        grp_start, none, none, cand_mu2, no_bodies, no_bodies, False, v1(ci, clay, EC_ROW_OF),
+        worst, short)
+    return worst[0], short[0]

@@ -1,15 +1,53 @@
 """The path check: a certified lower bound of every checked pair's distance along a straight
-joint path, for one arm (:func:`sweep_margin`) and for a cart (:func:`cart_sweep_margin`).
+joint path (:func:`cart_sweep_margin`), for a cart of K arms and for one arm (a cart of one:
+``rows.engine_sweep`` calls it with an engine's tables, so that both checks are one code
+and one compilation).
 
-:func:`cart_sweep_margin`: :func:`sweep_margin` of K arms moving together (a cart, as
-``cart.cart_rows_step`` measured them): arm k along q[k] + t dq[k] (padded (K, n_max) tables, frames F (K,
-n_max + 1, 4, 4)), every engine's candidates against the pairs just measured (engine
+:func:`cart_sweep_margin`: the check below of K arms moving together (a cart, as
+``cart.cart_rows_step`` measured them): arm k along q[k] + t dq[k] (padded (K, n_max)
+tables, frames F (K, n_max + 1, 4, 4)), every engine's candidates against the pairs just
+measured (engine
 k's rows ``cand_start[k] ..`` of ``fout`` / ``iout``, ``measured[k]`` of them). A pair
 with another arm (``cand_other_arm``) has that arm's primitive ``cand_other_prim`` move
 along that arm's own path. With ``fresh`` (the measurement is the cart's last: its
 bodies' AABBs ``body_lo``, ``body_hi`` are still there) a group of candidates pruned whole
 (``grp_*``, as ``cart_rows_step`` has them) is certified in one test. Per arm:
 ``worst`` margin and ``short`` pairs not certified.
+
+The check of one arm (K = 1: ``rows.engine_sweep``), a certified lower bound of every checked pair's distance along a straight joint path,
+minus its target: returns ``(worst, short)``, the smallest margin of the pairs it had to
+bound closely (inf: every pair cleared at once) and how many pairs may come below their
+target somewhere on the path (conservative advancement, docs/method.md).
+
+The path starts at q (n,), where the arm's frames are F (n + 1, 4, 4) and the pairs were
+measured (``d_cand`` (P,) per candidate, inf where pruned; the k rows of ``fout`` / ``iout``
+as :func:`~.rows.distance_rows_step` wrote them: candidate, unit normal from the other
+side to the arm, certified gap), and moves the joints
+by ``dq`` (n,) (q + t dq, t in [0, 1]). The other side of a pair that is not the arm's
+own is pool row ``cand_b``: it moves by ``pool_scale`` times ``pool_v`` (N, 3) and turns
+by ``pool_scale`` times ``pool_w`` (N, 3) (rad) over the path, its points accelerating
+by at most ``pool_scale^2 pool_acc`` (N,) and moving at most ``|pool_scale| pool_reach``
+(N,) (all zero for a still obstacle; the scale: the path's share of the obstacle's
+step, negative when the path runs back in time); ``pool_radius`` (N,): a ball about
+each pool row's centre that holds it. A pair with a finite
+``cand_dsafe`` (P,) must keep its step's target :func:`~.bounds.check_target` (``d_ref`` (P,): its
+distance where the step starts; a pair already closer than that keeps at least its own
+bound here, and one more than RECOVERY_BAND closer, recovering from an overlap, is held
+to "no worse" at the step's ends only) less ``path_slack``; the others are not checked.
+
+For a point a of an arm primitive on link L the path's velocity is
+a' = sum_j dq_j z_j x (a - o_j) (revolute; z_j for prismatic) and, with
+W_j = sum_{revolute k < j} |dq_k| and rho_j >= |a - o_j| along the path,
+|a''| <= A = sum_{revolute j} |dq_j| (2 W_j rho_j + V_j) + sum_{prismatic j} |dq_j| W_j,
+V_j = sum_{k >= j} |dq_k| (rho_k or 1) (so |a'| <= V_0). A measured pair with normal n
+then keeps, for every t, d(t) >= sep_n(t) >= min(sep_n^lin(0), sep_n^lin(1)) - (A_a +
+A_b) / 2: sep_n is the support-function gap of both primitives along n, which bounds
+the signed distance from below for any unit n, and sep_n^lin, the gap of the primitives
+moved to first order (concave in t: a minimum of affine functions), lies above its chord.
+A pruned pair's AABBs were at least mu apart, and the balls that hold its primitives as
+far as they are: d(t) >= max(mu, ball gap) - V_a - V_b.
+
+For one arm, another arm's primitives are pool rows, held still.
 """
 
 from __future__ import annotations
@@ -19,68 +57,6 @@ import numpy as np
 from ..._numba import njit
 from .bounds import COL_GAP, COL_NORMAL, ICOL_CAND, RECOVERY_BAND
 from .motion import apart_bound, chain_motion, enough_bound, max_of, pair_bound, path_target
-
-
-@njit
-def sweep_margin(q, dq, dh_d, dh_a, revolute, F, arm_link, arm_local, arm_radius, kind, half,
-                 rot, pos, pool_v, pool_w, pool_acc, pool_reach, pool_radius, pool_scale,
-                 cand_a, cand_b, cand_self_link, cand_mu2, cand_dsafe, d_ref, slack,
-                 path_slack, d_cand, fout, iout, k, grp_start, row_of):
-    """Certified lower bound of every checked pair's distance along a straight joint path,
-    minus its target: returns ``(worst, short)``, the smallest margin of the pairs it had to
-    bound closely (inf: every pair cleared at once) and how many pairs may come below their
-    target somewhere on the path (conservative advancement, docs/method.md).
-
-    The path starts at q (n,), where the arm's frames are F (n + 1, 4, 4) and the pairs were
-    measured (``d_cand`` (P,) per candidate, inf where pruned; the k rows of ``fout`` / ``iout``
-    as :func:`~.rows.distance_rows_step` wrote them: candidate, unit normal from the other
-    side to the arm, certified gap), and moves the joints
-    by ``dq`` (n,) (q + t dq, t in [0, 1]). The other side of a pair that is not the arm's
-    own is pool row ``cand_b``: it moves by ``pool_scale`` times ``pool_v`` (N, 3) and turns
-    by ``pool_scale`` times ``pool_w`` (N, 3) (rad) over the path, its points accelerating
-    by at most ``pool_scale^2 pool_acc`` (N,) and moving at most ``|pool_scale| pool_reach``
-    (N,) (all zero for a still obstacle; the scale: the path's share of the obstacle's
-    step, negative when the path runs back in time); ``pool_radius`` (N,): a ball about
-    each pool row's centre that holds it. A pair with a finite
-    ``cand_dsafe`` (P,) must keep its step's target :func:`check_target` (``d_ref`` (P,): its
-    distance where the step starts; a pair already closer than that keeps at least its own
-    bound here, and one more than RECOVERY_BAND closer, recovering from an overlap, is held
-    to "no worse" at the step's ends only) less ``path_slack``; the others are not checked.
-
-    For a point a of an arm primitive on link L the path's velocity is
-    a' = sum_j dq_j z_j x (a - o_j) (revolute; z_j for prismatic) and, with
-    W_j = sum_{revolute k < j} |dq_k| and rho_j >= |a - o_j| along the path,
-    |a''| <= A = sum_{revolute j} |dq_j| (2 W_j rho_j + V_j) + sum_{prismatic j} |dq_j| W_j,
-    V_j = sum_{k >= j} |dq_k| (rho_k or 1) (so |a'| <= V_0). A measured pair with normal n
-    then keeps, for every t, d(t) >= sep_n(t) >= min(sep_n^lin(0), sep_n^lin(1)) - (A_a +
-    A_b) / 2: sep_n is the support-function gap of both primitives along n, which bounds
-    the signed distance from below for any unit n, and sep_n^lin, the gap of the primitives
-    moved to first order (concave in t: a minimum of affine functions), lies above its chord.
-    A pruned pair's AABBs were at least mu apart, and the balls that hold its primitives as
-    far as they are: d(t) >= max(mu, ball gap) - V_a - V_b.
-
-    It is :func:`cart_sweep_margin` of a cart of this one arm (its candidates in the groups
-    ``grp_start`` (G + 1,) of its engine; another arm's primitives are pool rows, held
-    still), so that the two checks are one code.
-    """
-    n = q.shape[0]
-    m = arm_link.shape[0]
-    P = cand_a.shape[0]
-    one = np.ones(1, dtype=np.int64)
-    none = np.full(P, -1, dtype=np.int64)
-    worst = np.empty(1)
-    short = np.zeros(1, dtype=np.int64)
-    no_bodies = np.zeros((1, 3))
-    cart_sweep_margin(
-        q.reshape((1, n)), dq.reshape((1, n)), one * n, dh_d.reshape((1, n)),
-        dh_a.reshape((1, n)), revolute.reshape((1, n)), F.reshape((1, n + 1, 4, 4)),
-        arm_link.reshape((1, m)), arm_local.reshape((1, m, 4, 4)), one * m,
-        arm_radius.reshape((1, m)), one * 0, kind, half, rot, pos, pool_v, pool_w, pool_acc,
-        pool_reach, pool_radius, pool_scale, np.array([0, P], dtype=np.int64), cand_a, cand_b,
-        cand_self_link, none, none, cand_mu2, cand_dsafe, d_ref, slack, path_slack, d_cand,
-        fout, iout, one * k, np.array([0, grp_start.shape[0] - 1], dtype=np.int64), grp_start,
-        none, none, cand_mu2, no_bodies, no_bodies, False, row_of, worst, short)
-    return worst[0], short[0]
 
 
 @njit
@@ -123,7 +99,7 @@ def cart_sweep_margin(q, dq, n_joints, dh_d, dh_a, revolute, F, arm_link, arm_lo
                       d_ref, slack, path_slack, d_cand, fout, iout, measured, grp_range,
                       grp_start, grp_a, grp_b, grp_mu2, body_lo, body_hi, fresh, row_of,
                       worst, short):
-    """:func:`sweep_margin` of K arms moving together (this module's docstring)."""
+    """The path check of K arms moving together (this module's docstring)."""
     c_arm, r_arm, v_arm, w_arm, acc, reach, rad, far = arm_motions(
         q, dq, n_joints, dh_d, dh_a, revolute, F, arm_link, arm_local, n_prims, arm_radius,
         pool_start, kind, half, pool_reach, pool_scale)

@@ -45,9 +45,9 @@ CART = (
     # int64
     "n", "link", "m", "pool_start", "copy_dst", "copy_src", "copy_len", "grp_range",
     "cand_start", "kind", "counts", "measured", "rows", "short", "sweep_short", "row_of",
+    "grp_start", "grp_a", "grp_b", "cand_a", "cand_b", "self_link", "other_arm", "other_prim",
     # int32
-    "body", "grp_start", "grp_a", "grp_b", "cand_a", "cand_b", "fam", "self_link",
-    "other_arm", "other_link", "labels", "other_prim",
+    "body", "fam", "other_link", "labels",
     # bool
     "rev", "warm_ran", "fam_rows")
 
