@@ -136,17 +136,38 @@ class _Kernel(CPUDispatcher):
                                          {k: types.unliteral(v) for k, v in kws.items()})
 
 
-def njit(fn: Callable[..., Any] | None = None, *, inline: str = "never") -> Any:
+class _Internal(_Kernel):
+    """A kernel called from other kernels only (``@njit(internal=True)``): numba builds no
+    Python wrapper for it (the code that checks and unboxes each argument of a call from
+    Python: two thirds of a small helper's compile time, measured 70 -> 25 ms), and a call
+    from Python raises TypeError instead of reaching the missing wrapper."""
+
+    def add_overload(self, cres: Any) -> None:
+        # (numba's own also enters the overload in the table Python calls dispatch on)
+        self.overloads[tuple(cres.signature.args)] = cres
+
+    def _compile_for_args(self, *args: Any, **kws: Any) -> Any:
+        raise TypeError(f"{self.py_func.__name__} is called from compiled kernels only "
+                        "(@njit(internal=True))")
+
+
+def njit(fn: Callable[..., Any] | None = None, *, inline: str = "never",
+         internal: bool = False) -> Any:
     """Compile ``fn`` with the project's settings (cached with the digest stamp, nogil, numpy
     error model, plain argument types: :class:`_Kernel`); ``@njit(inline="always")`` also
-    inlines it into its compiled callers."""
+    inlines it into its compiled callers; ``@njit(internal=True)`` marks a helper that only
+    other kernels call (:class:`_Internal`: compiled without a Python wrapper). No kernel
+    gets the C-callable wrapper numba builds by default (``no_cfunc_wrapper``: nothing here
+    takes a kernel's address)."""
     if fn is None:
-        return lambda f: njit(f, inline=inline)
+        return lambda f: njit(f, inline=inline, internal=internal)
     if config.DISABLE_JIT:
         return fn
-    disp = _Kernel(py_func=fn, locals={},
-                   targetoptions={"nopython": True, "nogil": True, "error_model": "numpy",
-                                  "inline": inline})
+    options = {"nopython": True, "nogil": True, "error_model": "numpy", "inline": inline,
+               "no_cfunc_wrapper": True}
+    if internal:
+        options["no_cpython_wrapper"] = True
+    disp = (_Internal if internal else _Kernel)(py_func=fn, locals={}, targetoptions=options)
     try:
         cache = _KernelCache(fn)
     except RuntimeError:           # no writable cache folder anywhere: compile every time

@@ -79,7 +79,7 @@ def joint_limit_bounds(q, lim, xi, bl, bu):
     return count
 
 
-@njit
+@njit(internal=True)
 def velocity_bounds(v, bl, bu):
     """Clip the simple bounds to the speed limits [-v, v] (n,): a bound that asks for more
     than v (a joint outside its limits, pulled back) becomes v, so bl <= bu always; returns
@@ -93,7 +93,7 @@ def velocity_bounds(v, bl, bu):
     return count
 
 
-@njit
+@njit(internal=True)
 def no_bounds(n, bl, bu):
     """No simple bound on any of the n joints."""
     for i in range(n):
@@ -101,7 +101,7 @@ def no_bounds(n, bl, bu):
         bu[i] = INF
 
 
-@njit
+@njit(internal=True)
 def coupling_rows(q, q_ref, follower, leader, ratio, sigma, C, bu, bl, sense, row):
     """Parallelogram equalities (3.12)-(3.16) from row ``row`` on:
     qdot_f - r qdot_l = -sigma ((q_f - r q_l) - (q_ref_f - r q_ref_l)); returns the next row."""
@@ -120,7 +120,7 @@ def coupling_rows(q, q_ref, follower, leader, ratio, sigma, C, bu, bl, sense, ro
     return row
 
 
-@njit
+@njit(internal=True)
 def lock_bounds(joints, bl, bu, sense):
     """qdot_j = 0 for each of ``joints`` as simple bounds bl[j] = bu[j] = 0 (an equality to
     daqp: sense 5); returns the number of rows they stand for."""

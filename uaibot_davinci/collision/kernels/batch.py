@@ -46,7 +46,7 @@ def aabb_extent(kind, half, R, out):
     store3(out, extent(kind, vec3(half), mat9(R)))
 
 
-@njit
+@njit(internal=True)
 def to_local(rot, pos, x, out):
     """Local coordinates ``R^T (x - pos)`` of the world point ``x`` in frame (rot, pos)."""
     store3(out, mul_t(mat9(rot), sub(vec3(x), vec3(pos))))

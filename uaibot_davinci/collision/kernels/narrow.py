@@ -117,7 +117,7 @@ def _snap_normal(R, jac_b, jac_a, n):
     return n
 
 
-@njit
+@njit(internal=True)
 def _sweep(kind_a, half_a, kind_b, half_b, R, t, c, margin, u):
     """One alternating-projection sweep of a pair, in A's local frame, from ``u``
     (A-local): ``p = R u + t`` (B-local), ``v = P_B(p)``, ``q`` (v in A-local, on B) and
@@ -142,14 +142,14 @@ def _sweep(kind_a, half_a, kind_b, half_b, R, t, c, margin, u):
     return ub, lb, q, g, jac_b, jac_a
 
 
-@njit
+@njit(internal=True)
 def _sweep_jacobian(R, jac_b, jac_a):
     """Jacobian of the sweep map G(u) = P_A(R^T P_B(R u + t) + c) at a start whose sweep
     had the projection Jacobians ``jac_b``, ``jac_a``: ``J_A(q) R^T J_B(p) R``."""
     return matmul(jac_a, matmul(transpose(R), matmul(jac_b, R)))
 
 
-@njit
+@njit(internal=True)
 def _solve3(A, b):
     """``A^{-1} b`` for a 3x3 ``A`` by Cramer's rule (the Newton matrix ``(1 + mu) I - J``
     has eigenvalues >= mu > 0; a determinant below 1e-200 is clamped)."""
@@ -172,7 +172,7 @@ def _solve3(A, b):
             (c02 * b[0] + c12 * b[1] + c22 * b[2]) / det)
 
 
-@njit
+@njit(internal=True)
 def _newton_start(kind_a, half_a, R, u, g, jac_b, jac_a, mu, max_len):
     """Start of the Newton candidate from a state (start u, sweep result g = G(u), its
     projection Jacobians ``jac_b``, ``jac_a``): the damped step solving
@@ -188,7 +188,7 @@ def _newton_start(kind_a, half_a, R, u, g, jac_b, jac_a, mu, max_len):
                                      u[2] + scale * delta[2]))
 
 
-@njit
+@njit(internal=True)
 def _settled(ub, lb, tol, by_newton):
     """The stopping rule: the pair is closer than tol (intersecting), or its certified gap
     ``ub - max(lb, 0)`` is <= tol, <= NEWTON_TOL * tol when the best pair came from a
@@ -199,7 +199,7 @@ def _settled(ub, lb, tol, by_newton):
     return ub - max(lb, 0.0) <= (NEWTON_TOL * tol if by_newton else tol)
 
 
-@njit
+@njit(internal=True)
 def narrow_phase(kind_a, half_a, rot_a, pos_a, kind_b, half_b, rot_b, pos_b, u0, tol, max_iter):
     """:func:`pair_distance` on values: half sizes, centres and the start ``u0`` 3-tuples,
     rotations 9-tuples. Returns ``(dist, gap, iterations, converged, intersecting,

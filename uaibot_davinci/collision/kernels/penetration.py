@@ -42,7 +42,7 @@ CIRCLE_STARTS = 2
 CIRCLE_ANGLE_TOL = 1e-9
 
 
-@njit
+@njit(internal=True)
 def _sat_candidate(k, R, c):
     """Separating-axis candidate ``k`` (0..15), A-local, not normalised: A's axes (0-2), B's
     axes (3-5: row j of R is B's axis j in A's frame), their cross products e_i x b_j
@@ -62,7 +62,7 @@ def _sat_candidate(k, R, c):
     return -c[0], -c[1], -c[2]
 
 
-@njit
+@njit(internal=True)
 def _separation(kind_a, half_a, kind_b, half_b, R, c, n):
     """How far A (at the origin) must move along the unit direction ``n`` (A-local) to
     stop overlapping B (centre ``c``, axes R): ``t(n) = h_A(n) + h_B(R n) + n . c``. Every
@@ -70,7 +70,7 @@ def _separation(kind_a, half_a, kind_b, half_b, R, c, n):
     return support(kind_a, half_a, n) + support(kind_b, half_b, mul(R, n)) + dot(n, c)
 
 
-@njit
+@njit(internal=True)
 def _on_arc(p, q, a):
     """``cos(a) p + sin(a) q``: the point at angle ``a`` of the great circle through the
     orthonormal p, q."""
@@ -78,7 +78,7 @@ def _on_arc(p, q, a):
     return ca * p[0] + sa * q[0], ca * p[1] + sa * q[1], ca * p[2] + sa * q[2]
 
 
-@njit
+@njit(internal=True)
 def _arc_min(kind_a, half_a, kind_b, half_b, R, c, p, q, lo, hi):
     """Golden-section search for the smallest :func:`_separation` on the arc
     ``_on_arc(p, q, a)``, a in [lo, hi], down to CIRCLE_ANGLE_TOL radians. Returns (t, n)
@@ -105,7 +105,7 @@ def _arc_min(kind_a, half_a, kind_b, half_b, R, c, p, q, lo, hi):
     return t2, n2
 
 
-@njit
+@njit(internal=True)
 def _smallest(ts, k):
     """Indices (k,) of the k smallest entries of ``ts`` (k <= its length), ascending, ties
     in index order, NaNs never: a partial insertion sort (the searches need only their best
@@ -127,7 +127,7 @@ def _smallest(ts, k):
     return order
 
 
-@njit
+@njit(internal=True)
 def _kink_circle(kind_a, half_a, kind_b, half_b, R, c, axis):
     """Smallest :func:`_separation` on the great circle of the directions orthogonal to the
     unit ``axis`` (A-local): a box's support function has a kink where n is orthogonal to
@@ -151,7 +151,7 @@ def _kink_circle(kind_a, half_a, kind_b, half_b, R, c, axis):
     return best, n_best
 
 
-@njit
+@njit(internal=True)
 def _descend(kind_a, half_a, kind_b, half_b, R, c, n, t):
     """Local search for a smaller :func:`_separation` t from the unit direction n (t = t(n)):
     Newton's method on the sphere, for the smooth parts of t (two cylinders' rims, say).

@@ -57,14 +57,14 @@ UNKNOWN = "unknown primitive type code"
 
 # --- box: clip each local coordinate to [-half, half] -----------------------------------------
 
-@njit
+@njit(internal=True)
 def _box_project(h, x):
     """Closest point of the box to local ``x`` (tuples of 3)."""
     return (min(max(x[0], -h[0]), h[0]), min(max(x[1], -h[1]), h[1]),
             min(max(x[2], -h[2]), h[2]))
 
 
-@njit
+@njit(internal=True)
 def _box_project_jac(h, x):
     """:func:`_box_project` and its Jacobian ``J[3 i + j] = d out_i / d x_j`` (diagonal: 1
     on the coordinates strictly inside their slab, 0 on the clipped ones)."""
@@ -74,27 +74,27 @@ def _box_project_jac(h, x):
     return _box_project(h, x), (d0, 0.0, 0.0, 0.0, d1, 0.0, 0.0, 0.0, d2)
 
 
-@njit
+@njit(internal=True)
 def _box_support(h, n):
     """``max_{x in box} n . x = sum_i half_i |n_i|``."""
     return h[0] * abs(n[0]) + h[1] * abs(n[1]) + h[2] * abs(n[2])
 
 
-@njit
+@njit(internal=True)
 def _box_support_point(h, n):
     """A point of the box where ``n . x`` is largest: ``half_i sign(n_i)`` (the centre of
     the face or edge where n has zero components)."""
     return (h[0] * sign(n[0]), h[1] * sign(n[1]), h[2] * sign(n[2]))
 
 
-@njit
+@njit(internal=True)
 def _box_support_jac(h, n):
     """Jacobian of :func:`_box_support_point` in n: zero (the point is piecewise constant;
     its jumps, where some n_i = 0, are the support function's kinks)."""
     return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
-@njit
+@njit(internal=True)
 def _box_signed_distance(h, x):
     """Signed distance of the local point ``x`` to the box (negative inside) and the outward
     unit normal at the box's nearest boundary point. Outside: ``|x - P(x)|``; inside: minus
@@ -113,7 +113,7 @@ def _box_signed_distance(h, x):
     return -margin, (s if i == 0 else 0.0, s if i == 1 else 0.0, s if i == 2 else 0.0)
 
 
-@njit
+@njit(internal=True)
 def _box_extent(h, R):
     """World AABB half extents of the box with world rotation ``R`` (9-tuple): along world
     axis i the support function in the local direction R^T e_i (row i of R)."""
@@ -124,7 +124,7 @@ def _box_extent(h, R):
 
 # --- cylinder (axis local z): scale the radial part to the radius, clip z --------------------
 
-@njit
+@njit(internal=True)
 def _cylinder_project(h, x):
     """Closest point of the cylinder to local ``x``. A point on the axis has a zero radial
     part and keeps it (no 0/0)."""
@@ -134,7 +134,7 @@ def _cylinder_project(h, x):
     return x[0] * s, x[1] * s, min(max(x[2], -h[2]), h[2])
 
 
-@njit
+@njit(internal=True)
 def _cylinder_project_jac(h, x):
     """:func:`_cylinder_project` and its Jacobian: radially ``(r / rho)(I - x x^T / rho^2)``
     outside the radius, I inside; 1 or 0 along z."""
@@ -153,13 +153,13 @@ def _cylinder_project_jac(h, x):
     return (x[0], x[1], z), (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, dz)
 
 
-@njit
+@njit(internal=True)
 def _cylinder_support(h, n):
     """``r ||(n_x, n_y)|| + (h/2) |n_z|``."""
     return h[0] * math.sqrt(n[0] * n[0] + n[1] * n[1]) + h[2] * abs(n[2])
 
 
-@njit
+@njit(internal=True)
 def _cylinder_support_point(h, n):
     """A point of the cylinder where ``n . x`` is largest: the rim point along the radial
     part of n (the axis when n has none), on the cap n points to (mid-height if n_z = 0)."""
@@ -168,7 +168,7 @@ def _cylinder_support_point(h, n):
     return (n[0] * s, n[1] * s, h[2] * sign(n[2]))
 
 
-@njit
+@njit(internal=True)
 def _cylinder_support_jac(h, n):
     """Jacobian of :func:`_cylinder_support_point` in n: the rim point turns with the radial
     part m = n_xy / |n_xy|, ``(r / |n_xy|) (I - m m^T)`` on the local xy block, zero along
@@ -183,7 +183,7 @@ def _cylinder_support_jac(h, n):
             0.0, 0.0, 0.0)
 
 
-@njit
+@njit(internal=True)
 def _cylinder_signed_distance(h, x):
     """Signed distance of the local point ``x`` to the cylinder (negative inside) and the
     outward unit normal at its nearest boundary point. Outside: ``|x - P(x)|``; inside:
@@ -203,7 +203,7 @@ def _cylinder_signed_distance(h, x):
     return -cap, (0.0, 0.0, -1.0 if x[2] < 0.0 else 1.0)
 
 
-@njit
+@njit(internal=True)
 def _cylinder_extent(h, R):
     """World AABB half extents: ``r sqrt(R_i0^2 + R_i1^2) + (h/2) |R_i2|`` along axis i."""
     return (h[0] * math.sqrt(R[0] * R[0] + R[1] * R[1]) + h[2] * abs(R[2]),
@@ -213,7 +213,7 @@ def _cylinder_extent(h, R):
 
 # --- ball: scale the centre-to-point vector to the radius ------------------------------------
 
-@njit
+@njit(internal=True)
 def _ball_project(h, x):
     """Closest point of the ball to local ``x`` (the centre projects to itself)."""
     r = h[0]
@@ -222,7 +222,7 @@ def _ball_project(h, x):
     return x[0] * s, x[1] * s, x[2] * s
 
 
-@njit
+@njit(internal=True)
 def _ball_project_jac(h, x):
     """:func:`_ball_project` and its Jacobian ``(r / rho)(I - x x^T / rho^2)`` outside, I
     inside."""
@@ -238,13 +238,13 @@ def _ball_project_jac(h, x):
     return (x[0], x[1], x[2]), (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 
 
-@njit
+@njit(internal=True)
 def _ball_support(h, n):
     """``r ||n||``."""
     return h[0] * math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
 
 
-@njit
+@njit(internal=True)
 def _ball_support_point(h, n):
     """The point of the ball where ``n . x`` is largest: ``r n / |n|``."""
     rho = math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
@@ -252,7 +252,7 @@ def _ball_support_point(h, n):
     return (n[0] * s, n[1] * s, n[2] * s)
 
 
-@njit
+@njit(internal=True)
 def _ball_support_jac(h, n):
     """Jacobian of :func:`_ball_support_point` in n: ``(r / |n|) (I - m m^T)``, m = n / |n|."""
     rho = math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
@@ -265,7 +265,7 @@ def _ball_support_jac(h, n):
             -s * m2 * m0, -s * m2 * m1, s * (1.0 - m2 * m2))
 
 
-@njit
+@njit(internal=True)
 def _ball_signed_distance(h, x):
     """Signed distance of the local point ``x`` to the ball, ``|x| - r``, and the outward
     unit normal ``x / |x|`` (local z for the centre)."""
@@ -275,7 +275,7 @@ def _ball_signed_distance(h, x):
     return -h[0], (0.0, 0.0, 1.0)
 
 
-@njit
+@njit(internal=True)
 def _ball_extent(h, R):
     """World AABB half extents: the radius along every axis."""
     return h[0], h[0], h[0]
@@ -283,7 +283,7 @@ def _ball_extent(h, R):
 
 # --- capsule (axis local z): the points within r of the segment z in [-h/2, h/2] -------------
 
-@njit
+@njit(internal=True)
 def _capsule_project(h, x):
     """Closest point of the capsule to local ``x``: the closest point s of the segment (z
     clipped to [-h/2, h/2]), then the ball of radius r about s (a point within r of the
@@ -298,7 +298,7 @@ def _capsule_project(h, x):
     return x[0], x[1], x[2]
 
 
-@njit
+@njit(internal=True)
 def _capsule_project_jac(h, x):
     """:func:`_capsule_project` and its Jacobian: with d = x - s e_z (s the clipped z, ds/dz
     = 1 inside the segment's span, else 0), ``J = dz e_z e_z^T + B (I - dz e_z e_z^T)``,
@@ -319,13 +319,13 @@ def _capsule_project_jac(h, x):
     return (x[0], x[1], x[2]), (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 
 
-@njit
+@njit(internal=True)
 def _capsule_support(h, n):
     """``r ||n|| + (h/2) |n_z|`` (the segment's support plus the ball's)."""
     return h[0] * math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]) + h[2] * abs(n[2])
 
 
-@njit
+@njit(internal=True)
 def _capsule_support_point(h, n):
     """A point of the capsule where ``n . x`` is largest: ``r n / |n|`` on the end sphere n
     points to (the segment's middle if n_z = 0)."""
@@ -334,14 +334,14 @@ def _capsule_support_point(h, n):
     return (n[0] * s, n[1] * s, n[2] * s + h[2] * sign(n[2]))
 
 
-@njit
+@njit(internal=True)
 def _capsule_support_jac(h, n):
     """Jacobian of :func:`_capsule_support_point` in n: the ball's, ``(r / |n|)(I - m m^T)``
     (the end it is on changes only at n_z = 0, a kink)."""
     return _ball_support_jac(h, n)
 
 
-@njit
+@njit(internal=True)
 def _capsule_signed_distance(h, x):
     """Signed distance of the local point ``x`` to the capsule, ``|x - s| - r`` with s the
     closest point of its segment, and the outward unit normal ``(x - s) / |x - s|`` (local x
@@ -354,7 +354,7 @@ def _capsule_signed_distance(h, x):
     return -h[0], (1.0, 0.0, 0.0)
 
 
-@njit
+@njit(internal=True)
 def _capsule_extent(h, R):
     """World AABB half extents: ``r + (h/2) |R_i2|`` along axis i (the segment's extent plus
     the radius)."""
@@ -391,7 +391,7 @@ def project_jac(kind, h, x):
     raise ValueError(UNKNOWN)
 
 
-@njit
+@njit(internal=True)
 def support(kind, h, n):
     """Centred support function ``max_{x in P} n . x`` for a local direction ``n``."""
     if kind == BOX:
@@ -419,7 +419,7 @@ def support_point(kind, h, n):
     raise ValueError(UNKNOWN)
 
 
-@njit
+@njit(internal=True)
 def support_jac(kind, h, n):
     """Jacobian (9-tuple) of :func:`support_point` in the local direction ``n``: the
     Hessian of the support function, where it is smooth."""
@@ -449,7 +449,7 @@ def signed_distance(kind, h, x):
     raise ValueError(UNKNOWN)
 
 
-@njit
+@njit(internal=True)
 def extent(kind, h, R):
     """Exact world AABB half extents of a primitive with world rotation ``R`` (9-tuple)."""
     if kind == BOX:

@@ -42,7 +42,7 @@ def check_target(d_safe, d_ref, slack):
     return floor if d_ref >= floor else d_ref
 
 
-@njit(inline="always")
+@njit
 def check_margin(dist, gap, d_safe, d_ref, slack):
     """How far a pair at ``dist`` (certified to ``gap``) ends above its step's target
     (:func:`check_target`). Against the floor d_safe - slack the certified lower bound dist -
@@ -85,7 +85,7 @@ def aabb_gap2(lo, hi, a, b):
     return g2
 
 
-@njit(inline="always")
+@njit(internal=True)
 def body_bounds(lo, hi, body, p0, p1, body_lo, body_hi, b0, b1):
     """The AABB of bodies b0 .. b1 (``body_lo``, ``body_hi`` rows): the union of the AABBs
     of pool rows p0 .. p1 (row p belongs to body ``body[p]``)."""

@@ -104,7 +104,7 @@ C_REV = slot(CART, 'rev')
 C_WARM_RAN = slot(CART, 'warm_ran')
 C_FAM_ROWS = slot(CART, 'fam_rows')
 
-@njit
+@njit(internal=True)
 def place_cart(tf, i8, i4, tb, lay, F):
     """Every arm's frames (into F) and primitives (into its engine's pool rows) once, then
     the copies of them that other engines' pools hold (``copy_src`` -> ``copy_dst``,

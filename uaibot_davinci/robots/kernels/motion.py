@@ -1,5 +1,12 @@
 """How a chain's primitives move along a straight joint path, and the per-pair bounds of the
-path check (conservative advancement: ``sweep``)."""
+path check (conservative advancement: ``sweep``).
+
+These helpers are called, not inlined by numba (``@njit(inline="always")``): the per-pair
+ones take numbers and tuples (no array, so a call costs no reference counting; chain_motion
+takes arrays and runs once per arm), LLVM still inlines what is worth it when it links them
+into their caller, and numba compiles each once instead of once per call site (inlined,
+the path check's kernel took 3 s more to compile).
+"""
 
 from __future__ import annotations
 
@@ -12,7 +19,7 @@ from ...collision.kernels import support
 from ...collision.types import BALL, BOX, CAPSULE, CYLINDER
 from .bounds import check_target
 
-@njit(inline="always")
+@njit(internal=True)
 def chain_motion(q, dq, dh_d, dh_a, revolute, F, arm_link, arm_local, arm_radius, kind, half,
                  c_arm, r_arm, v_arm, w_arm, acc, reach, radius):
     """How each of an arm's m primitives moves along the joint path q + t dq, t in [0, 1],
@@ -115,7 +122,7 @@ def chain_motion(q, dq, dh_d, dh_a, revolute, F, arm_link, arm_local, arm_radius
 SNAP = 1e-2
 
 
-@njit(inline="always")
+@njit(internal=True)
 def world_support(kind, h, R, u0, u1, u2):
     """max over the centred primitive (type ``kind``, half sizes h, world rotation R, a
     row-major 9-tuple) of u . x for the world direction u: its local support at R^T u."""
@@ -124,7 +131,7 @@ def world_support(kind, h, R, u0, u1, u2):
                              R[2] * u0 + R[5] * u1 + R[8] * u2))
 
 
-@njit(inline="always")
+@njit(internal=True)
 def sweep_gap(n, ca, va, wa, Ra, kind_a, ha, cb, vb, wb, Rb, kind_b, hb):
     """(sep(0), min(sep(0), sep(1))) along the unit direction n of two primitives (centres
     c, rotations R, half sizes h, moved by v and turned by w to first order over the path;
@@ -144,7 +151,7 @@ def sweep_gap(n, ca, va, wa, Ra, kind_a, ha, cb, vb, wb, Rb, kind_b, hb):
     return lo0 - hi0, min(lo0 - hi0, lo1 - hi1)
 
 
-@njit(inline="always")
+@njit(internal=True)
 def snap_normal(n, Ra, kind_a, Rb, kind_b):
     """n (unit 3-tuple) made exactly parallel to a face normal it is within SNAP of, else
     exactly normal to the (at most two) edge directions it is nearly normal to: the frame
@@ -189,7 +196,7 @@ def snap_normal(n, Ra, kind_a, Rb, kind_b):
     return n0 / r, n1 / r, n2 / r
 
 
-@njit(inline="always")
+@njit(internal=True)
 def pair_bound(nrm, ca, Ra, va, wa, kind_a, ha, cb, Rb, vb, wb, kind_b, hb, acc, enough):
     """(gap now, lower bound along the path) of primitive a against primitive b (centres,
     rotations, velocities, half sizes: tuples; ``acc``: both sides' acceleration bounds
@@ -208,7 +215,7 @@ def pair_bound(nrm, ca, Ra, va, wa, kind_a, ha, cb, Rb, vb, wb, kind_b, hb, acc,
     return now, sep - 0.5 * acc
 
 
-@njit(inline="always")
+@njit(internal=True)
 def apart_bound(mu2, ca, ra, cb, rb):
     """A lower bound of the distance of a pair the broad phase pruned: its AABBs were at
     least mu apart (``mu2`` = mu^2), and the balls of radii ra, rb about its centres ca, cb
@@ -219,7 +226,7 @@ def apart_bound(mu2, ca, ra, cb, rb):
     return max(math.sqrt(mu2), math.sqrt(e0 * e0 + e1 * e1 + e2 * e2) - ra - rb)
 
 
-@njit(inline="always")
+@njit(internal=True)
 def ball_radius(kind, h0, h1, h2):
     """Radius of a ball about a primitive's centre that holds it (packed half sizes h)."""
     if kind == BOX:
@@ -231,7 +238,7 @@ def ball_radius(kind, h0, h1, h2):
     return h0
 
 
-@njit
+@njit(internal=True)
 def max_of(x):
     """The largest entry of x (k,), 0 if none is larger."""
     out = 0.0
@@ -241,7 +248,7 @@ def max_of(x):
     return out
 
 
-@njit(inline="always")
+@njit(internal=True)
 def enough_bound(d_safe, d_ref, slack, path_slack):
     """A bound that certifies a pair's path at once (:func:`path_target` without the bound
     of a recovering pair, which needs both normals: inf)."""
@@ -249,7 +256,7 @@ def enough_bound(d_safe, d_ref, slack, path_slack):
     return np.inf if target < d_safe - slack else target - path_slack
 
 
-@njit(inline="always")
+@njit(internal=True)
 def path_target(d_safe, d_ref, slack, path_slack, now):
     """What a pair's bound along a path must keep: its step's target (:func:`check_target`)
     less ``path_slack``; a pair already closer than d_safe - slack where the step starts

@@ -59,7 +59,7 @@ from .bounds import COL_GAP, COL_NORMAL, ICOL_CAND, RECOVERY_BAND
 from .motion import apart_bound, chain_motion, enough_bound, max_of, pair_bound, path_target
 
 
-@njit
+@njit(internal=True)
 def arm_motions(q, dq, n_joints, dh_d, dh_a, revolute, F, arm_link, arm_local, n_prims,
                 arm_radius, pool_start, kind, half, pool_reach, pool_scale):
     """:func:`~.motion.chain_motion` of every arm k of a cart (padded tables, as
