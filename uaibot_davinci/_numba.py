@@ -7,8 +7,17 @@ certificate's rounding margin assumes it), numpy's error model (a division by ze
 inf/NaN instead of raising inside a kernel).
 
 ``@njit(inline="always")`` also inlines a function into its compiled callers (numba's IR
-inlining): for the small helpers of a hot loop, so that the loop makes no calls; it costs
-compile time in every caller, so it is kept for tiny helpers only.
+inlining): for the small helpers of a hot loop that take arrays (a call with arrays costs
+reference counting per call), so that the loop makes no calls; it costs compile time in
+every caller, so it is kept for those only. A helper that takes numbers and tuples is
+called (LLVM still inlines it where that pays, when it links it into its caller).
+
+Compile time (what a first run on a machine pays, seconds of CPU): ``@njit(internal=True)``
+marks a helper that only other kernels call, compiled without numba's Python wrapper (most
+of a small helper's compile time); a callee is compiled for its arguments' plain types,
+never for the literal ones its caller's type inference may pass on first (each would be a
+second full compilation); and a kernel should be called with the same argument types
+(dtypes, C-contiguous views) from every caller, so that one compilation serves them all.
 
 The cache. numba keys a function's cache on its own source file, so a kernel that calls or
 inlines one from another file would keep running old code after that file changed. Here every

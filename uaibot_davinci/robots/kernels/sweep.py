@@ -6,18 +6,18 @@ and one compilation).
 :func:`cart_sweep_margin`: the check below of K arms moving together (a cart, as
 ``cart.cart_rows_step`` measured them): arm k along q[k] + t dq[k] (padded (K, n_max)
 tables, frames F (K, n_max + 1, 4, 4)), every engine's candidates against the pairs just
-measured (engine
-k's rows ``cand_start[k] ..`` of ``fout`` / ``iout``, ``measured[k]`` of them). A pair
-with another arm (``cand_other_arm``) has that arm's primitive ``cand_other_prim`` move
-along that arm's own path. With ``fresh`` (the measurement is the cart's last: its
-bodies' AABBs ``body_lo``, ``body_hi`` are still there) a group of candidates pruned whole
-(``grp_*``, as ``cart_rows_step`` has them) is certified in one test. Per arm:
-``worst`` margin and ``short`` pairs not certified.
+measured (engine k's rows ``cand_start[k] ..`` of ``fout`` / ``iout``, ``measured[k]`` of
+them). A pair with another arm (``cand_other_arm``) has that arm's primitive
+``cand_other_prim`` move along that arm's own path. With ``fresh`` (the measurement is the
+cart's last: its bodies' AABBs ``body_lo``, ``body_hi`` are still there) a group of
+candidates pruned whole (``grp_*``, as ``cart_rows_step`` has them) is certified in one
+test. Per arm: ``worst`` margin and ``short`` pairs not certified.
 
-The check of one arm (K = 1: ``rows.engine_sweep``), a certified lower bound of every checked pair's distance along a straight joint path,
-minus its target: returns ``(worst, short)``, the smallest margin of the pairs it had to
-bound closely (inf: every pair cleared at once) and how many pairs may come below their
-target somewhere on the path (conservative advancement, docs/method.md).
+The check of one arm (K = 1: ``rows.engine_sweep``), a certified lower bound of every
+checked pair's distance along a straight joint path, minus its target: returns ``(worst,
+short)``, the smallest margin of the pairs it had to bound closely (inf: every pair
+cleared at once) and how many pairs may come below their target somewhere on the path
+(conservative advancement, docs/method.md).
 
 The path starts at q (n,), where the arm's frames are F (n + 1, 4, 4) and the pairs were
 measured (``d_cand`` (P,) per candidate, inf where pruned; the k rows of ``fout`` / ``iout``
