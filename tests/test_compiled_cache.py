@@ -8,6 +8,7 @@ import subprocess
 import sys
 
 import numba
+import pytest
 
 import uaibot_davinci
 from uaibot_davinci import _numba
@@ -66,3 +67,62 @@ def test_a_first_steps_compilation_stays_out_of_its_recorded_times(tmp_path):
     compiling, slowest_step = map(float, out.stdout.split())
     assert compiling > 1.0
     assert slowest_step < 0.05 * compiling
+
+
+NEEDS_JIT = pytest.mark.skipif(numba.config.DISABLE_JIT, reason="compiles kernels")
+
+
+@NEEDS_JIT
+def test_a_callee_is_compiled_for_plain_argument_types_only():
+    """A kernel called with a literal (a constant, or a counter that starts at 0) is compiled
+    once, for the plain type; numba alone compiles it again for ``Literal[int](0)``."""
+    from numba.core import types
+
+    @_numba.njit
+    def callee(k):
+        return k + 1
+
+    @_numba.njit
+    def caller(n):
+        k = 0
+        for _ in range(n):
+            k = callee(k)
+        return callee(0) + callee(k) + k
+
+    @numba.njit
+    def plain_callee(k):
+        return k + 1
+
+    @numba.njit
+    def plain_caller(n):
+        return plain_callee(0) + n
+
+    assert caller(3) == 1 + 4 + 3
+    assert [tuple(s) for s in callee.signatures] == [(types.int64,)]
+    # the behaviour this avoids: numba's own dispatcher compiles the literal signature
+    assert plain_caller(2) == 3
+    assert any(isinstance(t, types.Literal) for s in plain_callee.signatures for t in s)
+
+
+@NEEDS_JIT
+def test_an_internal_helper_runs_inside_kernels_and_refuses_python_calls():
+    """``@njit(internal=True)``: compiled without numba's Python wrapper; kernels call it,
+    a call from Python raises TypeError (instead of reaching the missing wrapper)."""
+
+    @_numba.njit(internal=True)
+    def twice(x):
+        return 2.0 * x
+
+    @_numba.njit
+    def entry(x):
+        return twice(x) + 1.0
+
+    assert entry(1.5) == 4.0
+    assert len(twice.signatures) == 1
+    try:
+        twice(1.5)
+    except TypeError as e:
+        assert "internal=True" in str(e)
+    else:
+        raise AssertionError("a Python call of an internal helper must raise TypeError")
+    assert entry(2.5) == 6.0          # and kernels still call it afterwards
