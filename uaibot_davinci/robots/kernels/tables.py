@@ -2,7 +2,9 @@
 buffers and a layout, and takes its arrays back out by slot number.
 
 ``v1`` .. ``v4``: the view of slot s (1 to 4 dimensions) of a buffer, from the layout's row s
-(offset, then the shape). Slot numbers are positions in the tuples below, which the Python
+(offset, then the shape). They are called, not inlined by numba: a kernel entry takes
+some thirty views once per call, and inlined, each was compiled again in every entry (10 %
+of a first thesis step's compile time); called, the step's kernels measured no slower. Slot numbers are positions in the tuples below, which the Python
 side packs in the same order.
 
 - :data:`ENGINE_CONST`: a distance engine's fixed tables and scratch (float64, int64, bool
@@ -57,14 +59,14 @@ def slot(table: tuple, name: str) -> int:
     return table.index(name)
 
 
-@njit(inline="always")
+@njit(internal=True)
 def v1(buf, lay, s):
     """Slot s of ``buf`` as a 1-D view."""
     o = lay[s, 0]
     return buf[o:o + lay[s, 1]]
 
 
-@njit(inline="always")
+@njit(internal=True)
 def v2(buf, lay, s):
     """Slot s of ``buf`` as a 2-D view."""
     o = lay[s, 0]
@@ -72,7 +74,7 @@ def v2(buf, lay, s):
     return buf[o:o + n0 * n1].reshape((n0, n1))
 
 
-@njit(inline="always")
+@njit(internal=True)
 def v3(buf, lay, s):
     """Slot s of ``buf`` as a 3-D view."""
     o = lay[s, 0]
@@ -80,7 +82,7 @@ def v3(buf, lay, s):
     return buf[o:o + n0 * n1 * n2].reshape((n0, n1, n2))
 
 
-@njit(inline="always")
+@njit(internal=True)
 def v4(buf, lay, s):
     """Slot s of ``buf`` as a 4-D view."""
     o = lay[s, 0]
