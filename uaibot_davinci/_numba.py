@@ -7,8 +7,17 @@ certificate's rounding margin assumes it), numpy's error model (a division by ze
 inf/NaN instead of raising inside a kernel).
 
 ``@njit(inline="always")`` also inlines a function into its compiled callers (numba's IR
-inlining): for the small helpers of a hot loop, so that the loop makes no calls; it costs
-compile time in every caller, so it is kept for tiny helpers only.
+inlining): for the small helpers of a hot loop that take arrays (a call with arrays costs
+reference counting per call), so that the loop makes no calls; it costs compile time in
+every caller, so it is kept for those only. A helper that takes numbers and tuples is
+called (LLVM still inlines it where that pays, when it links it into its caller).
+
+Compile time (what a first run on a machine pays, seconds of CPU): ``@njit(internal=True)``
+marks a helper that only other kernels call, compiled without numba's Python wrapper (most
+of a small helper's compile time); a callee is compiled for its arguments' plain types,
+never for the literal ones its caller's type inference may pass on first (each would be a
+second full compilation); and a kernel should be called with the same argument types
+(dtypes, C-contiguous views) from every caller, so that one compilation serves them all.
 
 The cache. numba keys a function's cache on its own source file, so a kernel that calls or
 inlines one from another file would keep running old code after that file changed. Here every
@@ -37,7 +46,8 @@ from pathlib import Path
 from typing import Any, Callable
 
 import numba
-from numba.core import caching
+from numba.core import caching, config, types
+from numba.core.registry import CPUDispatcher
 
 from .compile_clock import compile_seconds, compiling_ended, compiling_started
 
@@ -119,17 +129,58 @@ def cache_folder() -> Path | None:
     return Path(_CACHES[0].cache_path) if _CACHES else None
 
 
-def njit(fn: Callable[..., Any] | None = None, *, inline: str = "never") -> Any:
+class _Kernel(CPUDispatcher):
+    """numba's dispatcher, compiling a kernel called from another kernel for its arguments'
+    plain types only.
+
+    numba compiles a callee for the types its caller's type inference has so far, and those
+    can be literal: a variable that starts at 0 and grows in a loop is ``Literal[int](0)``
+    until the loop's type joins it, a module constant passed on is ``Literal[int](2)``. Each
+    literal signature was a full second compilation of the callee (and of its callees'
+    linking): engine_sweep, sweep_margin and cart_sweep_margin were each compiled twice in a
+    thesis step's first call, 4-5 s of CPU. The plain signature computes the same numbers."""
+
+    def get_call_template(self, args: Any, kws: Any) -> Any:
+        return super().get_call_template(tuple(types.unliteral(a) for a in args),
+                                         {k: types.unliteral(v) for k, v in kws.items()})
+
+
+class _Internal(_Kernel):
+    """A kernel called from other kernels only (``@njit(internal=True)``): numba builds no
+    Python wrapper for it (the code that checks and unboxes each argument of a call from
+    Python: two thirds of a small helper's compile time, measured 70 -> 25 ms), and a call
+    from Python raises TypeError instead of reaching the missing wrapper."""
+
+    def add_overload(self, cres: Any) -> None:
+        # (numba's own also enters the overload in the table Python calls dispatch on)
+        self.overloads[tuple(cres.signature.args)] = cres
+
+    def _compile_for_args(self, *args: Any, **kws: Any) -> Any:
+        raise TypeError(f"{self.py_func.__name__} is called from compiled kernels only "
+                        "(@njit(internal=True))")
+
+
+def njit(fn: Callable[..., Any] | None = None, *, inline: str = "never",
+         internal: bool = False) -> Any:
     """Compile ``fn`` with the project's settings (cached with the digest stamp, nogil, numpy
-    error model); ``@njit(inline="always")`` also inlines it into its compiled callers."""
+    error model, plain argument types: :class:`_Kernel`); ``@njit(inline="always")`` also
+    inlines it into its compiled callers; ``@njit(internal=True)`` marks a helper that only
+    other kernels call (:class:`_Internal`: compiled without a Python wrapper). No kernel
+    gets the C-callable wrapper numba builds by default (``no_cfunc_wrapper``: nothing here
+    takes a kernel's address)."""
     if fn is None:
-        return lambda f: njit(f, inline=inline)
-    disp = numba.njit(nogil=True, error_model="numpy", inline=inline)(fn)
-    if isinstance(disp, numba.core.dispatcher.Dispatcher):   # not with NUMBA_DISABLE_JIT=1
-        try:
-            cache = _KernelCache(fn)
-        except RuntimeError:       # no writable cache folder anywhere: compile every time
-            return disp
-        disp._cache = cache        # what numba's own enable_caching() sets (cache=True)
-        _CACHES.append(cache)
+        return lambda f: njit(f, inline=inline, internal=internal)
+    if config.DISABLE_JIT:
+        return fn
+    options = {"nopython": True, "nogil": True, "error_model": "numpy", "inline": inline,
+               "no_cfunc_wrapper": True}
+    if internal:
+        options["no_cpython_wrapper"] = True
+    disp = (_Internal if internal else _Kernel)(py_func=fn, locals={}, targetoptions=options)
+    try:
+        cache = _KernelCache(fn)
+    except RuntimeError:           # no writable cache folder anywhere: compile every time
+        return disp
+    disp._cache = cache            # what numba's own enable_caching() sets (cache=True)
+    _CACHES.append(cache)
     return disp
