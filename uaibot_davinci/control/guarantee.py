@@ -24,7 +24,7 @@ fixed floor, which no run creeps below however long it presses against a wall.
    joint path q + s dt qdot, s in [0, 1], no pair comes below its target - PATH_SLACK
    (conservative advancement: lower bounds from the distances measured at points of the
    path and a bound on how far and how fast any point can move between them,
-   ``robots.kernels.sweep_margin``), measuring more points where it must, and shortens the
+   ``robots.kernels.engine_sweep``), measuring more points where it must, and shortens the
    step to the part it certified otherwise. A thin plate cannot be crossed inside a step.
 """
 
