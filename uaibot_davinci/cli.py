@@ -407,8 +407,9 @@ def _laparoscopy(args: argparse.Namespace) -> int:
                                    "#ffb000", "ports")])
         worst = max(v["max_shaft_to_port_m"] for v in summary["ports"].values())
         print(f"[{name}] {summary['status']} after {summary['steps']} steps "
-              f"({wall:.2f} s wall); farthest shaft from its port {worst * 1e3:.3f} mm "
-              f"(eps {scene.eps * 1e3:g} mm); wrote {', '.join(str(w) for w in written)}",
+              f"({wall:.2f} s wall); farthest shaft from its port "
+              + (f"{worst * 1e3:.3f} mm " if worst >= 1e-6 else f"{worst:.1e} m ")
+              + f"(eps {scene.eps * 1e3:g} mm); wrote {', '.join(str(w) for w in written)}",
               flush=True)
     _report_compiling()
     return 0
