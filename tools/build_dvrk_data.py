@@ -45,6 +45,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 DST = ROOT / "uaibot_davinci/robots/data/dvrk_si.json"
 COLLADA = "{http://www.collada.org/2005/11/COLLADASchema}"
+RAW = "https://raw.githubusercontent.com/jhu-dvrk/dvrk-ros"
 
 
 # ----------------------------------------------------------------------------- inputs
@@ -126,6 +127,54 @@ def mesh_vertices(data: bytes, name: str) -> np.ndarray:
                 out.append(np.array(s.find(COLLADA + "float_array").text.split(),
                                     dtype=np.float64).reshape(-1, 3))
     return np.vstack(out)
+
+
+def collada_frame(data: bytes) -> np.ndarray:
+    """The (4, 4) map a COLLADA reader that follows the format applies to the raw positions
+    (the viewer's parseCOLLADA: the up axis turned to z, the unit, the node transforms of the
+    scene's ``<instance_geometry>``). The dVRK's files say ``Y_UP`` while their raw positions
+    are already in the URDF visual frame (the boxes are fitted to them and cover the links):
+    the mesh's pose is composed with the inverse of this map. Requires one common node
+    transform for all instanced geometries and a rigid result (unit 1)."""
+    root = ET.fromstring(data)
+    asset = root.find(COLLADA + "asset")
+    unit = asset.find(COLLADA + "unit") if asset is not None else None
+    up = asset.findtext(COLLADA + "up_axis", "Y_UP").strip() if asset is not None else "Y_UP"
+    meter = float(unit.get("meter", "1")) if unit is not None else 1.0
+    U = {"Z_UP": np.eye(4), "Y_UP": rx(np.pi / 2), "X_UP": ry(-np.pi / 2)}[up]
+    found = []
+
+    def walk(node, T):
+        for child in node:
+            tag, vals = child.tag[len(COLLADA):], (child.text or "").split()
+            if tag == "translate":
+                T = T @ tr([float(v) for v in vals])
+            elif tag == "rotate":
+                ax = np.array([float(v) for v in vals[:3]])
+                n = np.linalg.norm(ax)
+                a = np.deg2rad(float(vals[3]))
+                if n > 0 and a != 0:
+                    k = ax / n
+                    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+                    R = np.eye(4)
+                    R[:3, :3] = np.eye(3) + np.sin(a) * K + (1 - np.cos(a)) * K @ K
+                    T = T @ R
+            elif tag == "matrix":
+                T = T @ np.array([float(v) for v in vals]).reshape(4, 4)
+            elif tag == "scale":
+                T = T @ np.diag([float(v) for v in vals] + [1.0])
+        for child in node:
+            if child.tag == COLLADA + "instance_geometry":
+                found.append(T)
+            elif child.tag == COLLADA + "node":
+                walk(child, T)
+
+    for scene in root.iter(COLLADA + "visual_scene"):
+        walk(scene, np.eye(4))
+    assert found and all(np.abs(T - found[0]).max() < 1e-9 for T in found), "node transforms"
+    M = U @ np.diag([meter] * 3 + [1.0]) @ found[0]
+    assert np.abs(M[:3, :3] @ M[:3, :3].T - np.eye(3)).max() < 1e-9, "not rigid"
+    return M
 
 
 # ------------------------------------------------------------------------ transforms
@@ -489,10 +538,13 @@ def cylinder_along(p0, p1, r: float):
 
 
 def mesh_primitives(arm: Arm, visuals: dict, ros: str, folder: str, skip: set,
-                    max_boxes: dict, keep: dict | None = None) -> tuple[list, dict]:
+                    max_boxes: dict, keep: dict | None = None) -> tuple[list, dict, list]:
     """Boxes fitted to each URDF link mesh, as (mark, pose in the mark's frame, size, name),
-    and per body the vertices (in the mark's frame) for the coverage report."""
-    prims, clouds = [], {}
+    per body the vertices (in the mark's frame) for the coverage report, and the viewer's
+    meshes (mark, pose in the mark's frame, public URL pinned to the mirror's commit) of the
+    COLLADA ones (the viewer reads OBJ and COLLADA, not STL: the ECM's STL meshes get none)."""
+    prims, clouds, meshes = [], {}, []
+    head = git_head(ros)
     for link, (fname, xyz, rpy_) in visuals.items():
         name = link.replace("${prefix}", "")
         name = {"psm_base_link": "rcm"}.get(name, name)
@@ -503,9 +555,13 @@ def mesh_primitives(arm: Arm, visuals: dict, ros: str, folder: str, skip: set,
             V = V[keep[name](V)]
         vis = tr(xyz) @ rpy(rpy_)
         clouds[name] = V @ vis[:3, :3].T + vis[:3, 3]
+        if fname.lower().endswith(".dae"):
+            data = git_show(ros, f"dvrk_model/meshes/{folder}/{fname}")
+            meshes.append((name, vis @ np.linalg.inv(collada_frame(data)),
+                           f"{RAW}/{head}/dvrk_model/meshes/{folder}/{fname}"))
         for k, (c, size) in enumerate(fit_boxes(V, max_boxes.get(name, 3))):
             prims.append((name, vis @ tr(c), ("box", *size), f"{name}_{k}"))
-    return prims, clouds
+    return prims, clouds, meshes
 
 
 def suj_primitives(arm: Arm, suj: dict) -> list:
@@ -551,8 +607,9 @@ def instrument_primitives(psm: bool) -> list:
 
 
 def arm_data(name: str, arm: Arm, prims: list, limits: dict, q0_setup: list,
-             q0_arm: dict, speeds: dict, jaw: list | None) -> dict:
-    """One arm's entry of the data file, in the loader's layout (standard DH)."""
+             q0_arm: dict, speeds: dict, jaw: list | None, meshes: list = ()) -> dict:
+    """One arm's entry of the data file, in the loader's layout (standard DH); ``meshes``
+    (mark, pose in the mark's frame, url) become the links' viewer meshes."""
     dh = standard_dh(arm)
     n = len(arm.types)
     # check the rewrite against the product at random configurations (couplings exact)
@@ -572,6 +629,10 @@ def arm_data(name: str, arm: Arm, prims: list, limits: dict, q0_setup: list,
         li, local = arm.marks[mark]
         M = np.linalg.inv(dh["dh0"][li]) @ dh["links0"][li] @ local @ T
         links[li]["primitives"].append(as_prim(kind, M, pname))
+    for mark, T, url in meshes:
+        li, local = arm.marks[mark]
+        M = np.linalg.inv(dh["dh0"][li]) @ dh["links0"][li] @ local @ T
+        links[li]["meshes"].append({"url": url, "htm": M.tolist(), "scale": 1.0})
     lim, vel, q0 = [], [], []
     lead_of = {f: (lead, r) for f, lead, r in arm.couplings}
     setup = iter(q0_setup)
@@ -667,7 +728,7 @@ def main() -> None:
         is_psm = name != "ECM"
         if is_psm:
             arm, closures[name] = psm_arm(sujs[name], np.eye(4), psm, tool, up)
-            prims, clouds = mesh_primitives(
+            prims, clouds, meshes = mesh_primitives(
                 arm, vp, ros, "psm", {"tool_wrist_link", "tool_wrist_shaft_link"},
                 {"outer_yaw_link": 3, "rcm": 3, "outer_insertion_link": 3},
                 keep={"tool_main_link": lambda V: V[:, 2] < 0.02})
@@ -676,12 +737,12 @@ def main() -> None:
             lim, spd, jaw = psm_lim, psm_v, (tool["jaw"]["qmin"], tool["jaw"]["qmax"])
         else:
             arm, closures[name] = ecm_arm(sujs[name], np.eye(4), ecm, ue)
-            prims, clouds = mesh_primitives(arm, ve, ros, "ecm", {"_setup_link"}, {})
+            prims, clouds, meshes = mesh_primitives(arm, ve, ros, "ecm", {"_setup_link"}, {})
             q0_arm = {"yaw": 0.0, "pitch_back": 0.0, "insertion": 0.1, "roll": 0.0}
             lim, spd, jaw = ecm_lim, ecm_v, None
         prims = suj_primitives(arm, sujs[name]) + prims + instrument_primitives(is_psm)
         arms.append(arm_data(name, arm, prims, {**lim, **SETUP_LIMITS}, sim[name], q0_arm,
-                             {**spd, **SETUP_SPEEDS}, jaw))
+                             {**spd, **SETUP_SPEEDS}, jaw, meshes))
         clouds_all[name] = clouds
         report_coverage(name, prims, clouds)
     for entry in arms:
@@ -805,8 +866,11 @@ def write(out: str, arms: list, closures: dict, saw: str, ros: str) -> None:
         },
         "units": "metres, radians",
         "dh_convention": "standard DH: T_i = Rz(theta_i [+q_i]) Tz(d_i [+q_i]) Rx(alpha_i) Tx(a_i)",
-        "meshes": "none (the viewer reads OBJ by URL; the dVRK publishes COLLADA/STL): the "
-                  "viewer draws the collision primitives",
+        "meshes": "the PSM links' COLLADA meshes of jhu-dvrk/dvrk-ros dvrk_model/meshes/psm by "
+                  f"public URL pinned to commit {git_head(ros)} (not shipped; poses: the "
+                  "URDF visual frames, composed with the inverse of each file's up-axis / "
+                  "node map, tools/build_dvrk_data.py collada_frame); the ECM's meshes are "
+                  "STL (the viewer reads OBJ and COLLADA): the viewer draws its primitives",
         "arm_pairs_excluded": [],
         "arms": arms,
         "chest": chest,
