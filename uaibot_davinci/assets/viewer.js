@@ -25,7 +25,9 @@
    data-ud-escapes (the escape bars under the slider: arm, index, frames f0..f1, x0..x1 px,
    success, reached, shown), data-ud-escaping (the escape running in the shown frame, or "").
    window.udViewer.project([x, y, z]) gives CSS pixel coordinates of a world point; udViewer.overlays
-   is the group of the overlays (paths, markers). */
+   is the group of the overlays (paths, markers); udViewer.meshArrays(text, url) parses a mesh
+   file's text as the page does ({pos: [x, y, z, ...], idx: [a, b, c, ...]}; OBJ, or COLLADA for
+   a .dae URL or XML text). Meshes by URL are fetched and read by extension (.obj, .dae). */
 (function () {
   "use strict";
   var root = document.documentElement;
@@ -555,7 +557,7 @@
   }
 
   // ------------------------------------------------------------------ meshes
-  function parseOBJ(text) {
+  function objArrays(text) {
     // the tiny subset we need: "v x y z" and "f a b c ..." (a = i, i/t, i//n, i/t/n; negative = relative)
     var v = [], idx = [], lines = text.split("\n");
     for (var i = 0; i < lines.length; i++) {
@@ -575,7 +577,117 @@
       }
     }
     if (!v.length || !idx.length) throw new Error("no vertices or faces in OBJ");
-    return geometryFrom(new Float32Array(v), v.length / 3 > 65535 ? new Uint32Array(idx) : new Uint16Array(idx));
+    return { pos: v, idx: idx };
+  }
+
+  // COLLADA (.dae): the positions and triangle indices of every <triangles> / <polylist>
+  // (polygons fanned into triangles) of each geometry the visual scene instances, with the
+  // node transforms (translate, rotate, matrix, scale, in document order) applied, then the
+  // asset's unit (metres) and up axis (turned to the library's z up: Y_UP by Rx(+90 deg),
+  // X_UP by Ry(-90 deg)). Materials, normals and texture coordinates are not read.
+  function kids(el, name) {
+    var out = [];
+    for (var c = el.firstElementChild; c; c = c.nextElementSibling) if (c.localName === name) out.push(c);
+    return out;
+  }
+  function nums(el) { var t = (el && el.textContent || "").trim(); return t ? t.split(/\s+/).map(Number) : []; }
+  function mul4(a, b) {           // row-major 4x4 product a b
+    var o = new Array(16);
+    for (var r = 0; r < 4; r++) for (var c = 0; c < 4; c++) {
+      o[4 * r + c] = a[4 * r] * b[c] + a[4 * r + 1] * b[4 + c] + a[4 * r + 2] * b[8 + c] + a[4 * r + 3] * b[12 + c];
+    }
+    return o;
+  }
+  var EYE4 = [1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1];
+  function nodeTransform(node, T) {
+    for (var c = node.firstElementChild; c; c = c.nextElementSibling) {
+      var v = nums(c), M = null;
+      if (c.localName === "translate") M = [1, 0, 0, v[0], 0, 1, 0, v[1], 0, 0, 1, v[2], 0, 0, 0, 1];
+      else if (c.localName === "scale") M = [v[0], 0, 0, 0, 0, v[1], 0, 0, 0, 0, v[2], 0, 0, 0, 0, 1];
+      else if (c.localName === "matrix") M = v;
+      else if (c.localName === "rotate") {
+        var n = Math.hypot(v[0], v[1], v[2]), a = v[3] * Math.PI / 180;
+        if (n > 0) {
+          var x = v[0] / n, y = v[1] / n, z = v[2] / n, cs = Math.cos(a), sn = Math.sin(a), k = 1 - cs;
+          M = [cs + x * x * k, x * y * k - z * sn, x * z * k + y * sn, 0,
+               y * x * k + z * sn, cs + y * y * k, y * z * k - x * sn, 0,
+               z * x * k - y * sn, z * y * k + x * sn, cs + z * z * k, 0, 0, 0, 0, 1];
+        }
+      }
+      if (M) T = mul4(T, M);
+    }
+    return T;
+  }
+  function colladaArrays(text) {
+    var doc = new DOMParser().parseFromString(text, "application/xml");
+    if (doc.getElementsByTagName("parsererror").length) throw new Error("COLLADA is not well-formed XML");
+    var byId = {};
+    var all = doc.getElementsByTagName("*");
+    for (var i = 0; i < all.length; i++) { var id = all[i].getAttribute("id"); if (id) byId[id] = all[i]; }
+    function ref(url) { return url && url.charAt(0) === "#" ? byId[url.slice(1)] : null; }
+    var asset = kids(doc.documentElement, "asset")[0];
+    var unit = asset && kids(asset, "unit")[0], up = asset && kids(asset, "up_axis")[0];
+    var s = unit && unit.getAttribute("meter") ? +unit.getAttribute("meter") : 1;
+    var axis = up ? up.textContent.trim() : "Y_UP";
+    var U = axis === "Z_UP" ? EYE4 : axis === "X_UP" ? [0, 0, -1, 0, 0, 1, 0, 0, 1, 0, 0, 0, 0, 0, 0, 1]
+                                                     : [1, 0, 0, 0, 0, 0, -1, 0, 0, 1, 0, 0, 0, 0, 0, 1];
+    var root = mul4(U, [s, 0, 0, 0, 0, s, 0, 0, 0, 0, s, 0, 0, 0, 0, 1]);
+    var pos = [], idx = [];
+    function addGeometry(geom, T) {
+      var mesh = geom && kids(geom, "mesh")[0];
+      if (!mesh) return;
+      var verts = kids(mesh, "vertices")[0], srcEl = null;
+      kids(verts, "input").forEach(function (inp) { if (inp.getAttribute("semantic") === "POSITION") srcEl = ref(inp.getAttribute("source")); });
+      var acc = srcEl && srcEl.getElementsByTagName("accessor")[0];
+      var stride = acc && acc.getAttribute("stride") ? +acc.getAttribute("stride") : 3;
+      var raw = nums(srcEl && kids(srcEl, "float_array")[0]), base = pos.length / 3;
+      for (var k = 0; k + 2 < raw.length; k += stride) {
+        var x = raw[k], y = raw[k + 1], z = raw[k + 2];
+        pos.push(T[0] * x + T[1] * y + T[2] * z + T[3], T[4] * x + T[5] * y + T[6] * z + T[7],
+                 T[8] * x + T[9] * y + T[10] * z + T[11]);
+      }
+      kids(mesh, "triangles").concat(kids(mesh, "polylist")).forEach(function (prim) {
+        var inputs = kids(prim, "input"), step = 0, off = 0;
+        inputs.forEach(function (inp) {
+          var o = +inp.getAttribute("offset");
+          step = Math.max(step, o + 1);
+          if (inp.getAttribute("semantic") === "VERTEX") off = o;
+        });
+        var p = nums(kids(prim, "p")[0]), counts = prim.localName === "polylist" ? nums(kids(prim, "vcount")[0]) : null;
+        var nPoly = counts ? counts.length : p.length / (3 * step), at = 0;
+        for (var f = 0; f < nPoly; f++) {
+          var nv = counts ? counts[f] : 3;
+          for (var t = 1; t + 1 < nv; t++) {
+            idx.push(base + p[(at) * step + off], base + p[(at + t) * step + off], base + p[(at + t + 1) * step + off]);
+          }
+          at += nv;
+        }
+      });
+    }
+    function walk(node, T) {
+      T = nodeTransform(node, T);
+      kids(node, "instance_geometry").forEach(function (g) { addGeometry(ref(g.getAttribute("url")), T); });
+      kids(node, "instance_node").forEach(function (n) { var m = ref(n.getAttribute("url")); if (m) walk(m, T); });
+      kids(node, "node").forEach(function (n) { walk(n, T); });
+    }
+    var scene = kids(doc.documentElement, "scene")[0];
+    var vs = scene && kids(scene, "instance_visual_scene")[0];
+    var visual = (vs && ref(vs.getAttribute("url"))) || doc.getElementsByTagName("visual_scene")[0];
+    if (visual) kids(visual, "node").forEach(function (n) { walk(n, root); });
+    else Array.prototype.forEach.call(doc.getElementsByTagName("geometry"), function (g) { addGeometry(g, root); });
+    if (!pos.length || !idx.length) throw new Error("no vertices or triangles in COLLADA");
+    return { pos: pos, idx: idx };
+  }
+  // a mesh file's text by its URL's extension (.dae: COLLADA, else OBJ); a URL without one
+  // (data:) by its content (XML: COLLADA)
+  function meshArrays(text, url) {
+    var path = String(url || "").split(/[?#]/)[0].toLowerCase();
+    var dae = /\.dae$/.test(path) || (!/\.obj$/.test(path) && /^\s*</.test(text));
+    return dae ? colladaArrays(text) : objArrays(text);
+  }
+  function parseMesh(text, url) {
+    var a = meshArrays(text, url);
+    return geometryFrom(new Float32Array(a.pos), a.pos.length / 3 > 65535 ? new Uint32Array(a.idx) : new Uint16Array(a.idx));
   }
   function geometryFrom(pos, index) {
     var g = new THREE.BufferGeometry();
@@ -644,7 +756,7 @@
         fetch(m.url).then(function (r) {
           if (!r.ok) throw new Error("HTTP " + r.status);
           return r.text();
-        }).then(function (text) { meshDone(i, parseOBJ(text)); })
+        }).then(function (text) { meshDone(i, parseMesh(text, m.url)); })
           .catch(function (err) {
             if (console.warn) console.warn("mesh " + m.url + " not loaded (" + err + "); drawing primitives");
             meshDone(i, null);
@@ -1000,7 +1112,7 @@
     root.setAttribute("data-ud-resources", String(res.length));
   });
   window.udViewer = { showFrame: showFrame, scene: scene, camera: camera, bodies: bodies, project: project,
-                      overlays: ovGroup,
+                      overlays: ovGroup, meshArrays: meshArrays,
                       view: function (name) { preset = name || null; userMoved = false; setView(name ? presetView(name) : startView()); },
                       play: function () { setPlaying(true); }, pause: function () { setPlaying(false); } };
 })();

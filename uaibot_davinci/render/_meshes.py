@@ -1,9 +1,14 @@
-"""Visual meshes for the page: read OBJ files from a local folder, optionally simplify them.
+"""Visual meshes for the page: read OBJ / COLLADA files from a local folder, optionally simplify.
 
 A :class:`~uaibot_davinci.robots.manipulator.MeshRef` names its file by a public URL; a local
 folder holds the same files under the URL's basename (``.../58.obj`` -> ``folder/58.obj``).
-Files are read with ``trimesh`` (duplicate vertices merged) and can be simplified by vertex
-clustering (all vertices in one grid cell become their mean; collapsed faces are dropped).
+OBJ files are read with ``trimesh`` (duplicate vertices merged). COLLADA (``.dae``, the dVRK's
+meshes) is read here with ``xml.etree`` (trimesh needs pycollada for it, which is not a
+dependency), by the same rules as the viewer's ``parseCOLLADA`` reading the same file by URL:
+the positions and triangles of every ``<triangles>`` / ``<polylist>`` of each geometry the
+visual scene instances, the node transforms applied, then the unit and the up axis (turned
+to z up). Meshes can be simplified by vertex clustering (all vertices in one grid cell become
+their mean; collapsed faces are dropped).
 """
 
 from __future__ import annotations
@@ -13,11 +18,17 @@ from pathlib import Path
 from typing import Any
 from urllib.parse import urlparse
 
+import xml.etree.ElementTree as ET
+
 import numpy as np
 
 from ._encoding import b64
 
-__all__ = ["mesh_file_name", "load_mesh", "cluster_vertices", "encode_mesh"]
+__all__ = ["mesh_file_name", "load_mesh", "read_collada", "cluster_vertices", "encode_mesh"]
+
+#: the up axes COLLADA allows, as the rotation that turns each to the library's z up
+_UP = {"Z_UP": np.eye(4), "Y_UP": np.array([[1.0, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]]),
+       "X_UP": np.array([[0.0, 0, -1, 0], [0, 1, 0, 0], [1, 0, 0, 0], [0, 0, 0, 1]])}
 
 
 def mesh_file_name(url: str) -> str:
@@ -28,20 +39,143 @@ def mesh_file_name(url: str) -> str:
     return name
 
 
+def _local(el: ET.Element) -> str:
+    return el.tag.rsplit("}", 1)[-1]
+
+
+def _kids(el: ET.Element, name: str) -> list[ET.Element]:
+    return [c for c in el if _local(c) == name]
+
+
+def _nums(el: ET.Element | None) -> np.ndarray:
+    return np.array((el.text or "").split() if el is not None else [], dtype=np.float64)
+
+
+def _node_transform(node: ET.Element, T: np.ndarray) -> np.ndarray:
+    """T composed with a node's transform elements, in document order (rotate: axis, degrees)."""
+    for c in node:
+        tag, v = _local(c), None
+        if tag in ("translate", "scale", "matrix", "rotate"):
+            v = _nums(c)
+        if tag == "translate":
+            M = np.eye(4)
+            M[:3, 3] = v[:3]
+        elif tag == "scale":
+            M = np.diag([*v[:3], 1.0])
+        elif tag == "matrix":
+            M = v[:16].reshape(4, 4)
+        elif tag == "rotate" and np.linalg.norm(v[:3]) > 0:
+            k, a = v[:3] / np.linalg.norm(v[:3]), np.deg2rad(v[3])
+            K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+            M = np.eye(4)
+            M[:3, :3] = np.eye(3) + np.sin(a) * K + (1 - np.cos(a)) * (K @ K)
+        else:
+            continue
+        T = T @ M
+    return T
+
+
+def read_collada(data: bytes | str) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (v, 3) float64 (metres, z up) and triangles (f, 3) int64 of a COLLADA document.
+
+    Every ``<triangles>`` and ``<polylist>`` (polygons fanned into triangles) of each geometry
+    that the scene's visual scene instances (through ``<node>`` / ``<instance_node>``), the
+    node transforms applied, then the asset's unit and up axis; without a visual scene,
+    every geometry untransformed. Each instance gets its own copy of the vertices. Raises
+    ValueError when the document is not XML or holds no triangles."""
+    try:
+        root = ET.fromstring(data)
+    except ET.ParseError as exc:
+        raise ValueError(f"COLLADA is not well-formed XML: {exc}") from None
+    by_id = {el.get("id"): el for el in root.iter() if el.get("id")}
+
+    def ref(url: str | None) -> ET.Element | None:
+        return by_id.get(url[1:]) if url and url.startswith("#") else None
+
+    asset = next(iter(_kids(root, "asset")), None)
+    unit = next(iter(_kids(asset, "unit")), None) if asset is not None else None
+    up = next(iter(_kids(asset, "up_axis")), None) if asset is not None else None
+    s = float(unit.get("meter", 1.0)) if unit is not None else 1.0
+    axis = up.text.strip() if up is not None and up.text else "Y_UP"
+    if axis not in _UP:
+        raise ValueError(f"COLLADA up_axis must be X_UP, Y_UP or Z_UP, got {axis!r}")
+    top = _UP[axis] @ np.diag([s, s, s, 1.0])
+    verts: list[np.ndarray] = []
+    faces: list[np.ndarray] = []
+    count = [0]
+
+    def add(geom: ET.Element | None, T: np.ndarray) -> None:
+        mesh = next(iter(_kids(geom, "mesh")), None) if geom is not None else None
+        if mesh is None:
+            return
+        src = None
+        for inp in _kids(_kids(mesh, "vertices")[0], "input"):
+            if inp.get("semantic") == "POSITION":
+                src = ref(inp.get("source"))
+        acc = next((e for e in src.iter() if _local(e) == "accessor"), None) if src is not None else None
+        stride = int(acc.get("stride", 3)) if acc is not None else 3
+        raw = _nums(next(iter(_kids(src, "float_array")), None) if src is not None else None)
+        P = raw[:len(raw) // stride * stride].reshape(-1, stride)[:, :3]
+        verts.append(P @ T[:3, :3].T + T[:3, 3])
+        for prim in _kids(mesh, "triangles") + _kids(mesh, "polylist"):
+            offs = [(int(i.get("offset", 0)), i.get("semantic")) for i in _kids(prim, "input")]
+            step = max(o for o, _ in offs) + 1
+            off = next(o for o, sem in offs if sem == "VERTEX")
+            p = _nums(next(iter(_kids(prim, "p")), None)).astype(np.int64)
+            vid = p[off::step]
+            nv = (_nums(_kids(prim, "vcount")[0]).astype(np.int64) if _local(prim) == "polylist"
+                  else np.full(len(vid) // 3, 3))
+            starts = np.concatenate([[0], np.cumsum(nv)[:-1]])
+            tris = [[vid[a], vid[a + t], vid[a + t + 1]] for a, n in zip(starts, nv)
+                    for t in range(1, n - 1)]
+            if tris:
+                faces.append(np.asarray(tris, dtype=np.int64) + count[0])
+        count[0] += len(P)
+
+    def walk(node: ET.Element, T: np.ndarray) -> None:
+        T = _node_transform(node, T)
+        for g in _kids(node, "instance_geometry"):
+            add(ref(g.get("url")), T)
+        for n in _kids(node, "instance_node"):
+            if ref(n.get("url")) is not None:
+                walk(ref(n.get("url")), T)
+        for n in _kids(node, "node"):
+            walk(n, T)
+
+    scene = next(iter(_kids(root, "scene")), None)
+    inst = next(iter(_kids(scene, "instance_visual_scene")), None) if scene is not None else None
+    visual = ref(inst.get("url")) if inst is not None else None
+    if visual is None:
+        visual = next((el for el in root.iter() if _local(el) == "visual_scene"), None)
+    if visual is not None:
+        for n in _kids(visual, "node"):
+            walk(n, top)
+    else:
+        for g in (el for el in root.iter() if _local(el) == "geometry"):
+            add(g, top)
+    if not faces:
+        raise ValueError("no vertices or triangles in COLLADA")
+    return np.vstack(verts), np.vstack(faces)
+
+
 @lru_cache(maxsize=256)
 def _load_cached(path: str, mtime_ns: int) -> tuple[np.ndarray, np.ndarray]:
-    import trimesh  # imported lazily: only the mesh options need it
+    if path.lower().endswith(".dae"):
+        v, f = read_collada(Path(path).read_bytes())
+    else:
+        import trimesh  # imported lazily: only the mesh options need it
 
-    mesh = trimesh.load(path, force="mesh")
-    v = np.asarray(mesh.vertices, dtype=np.float64)
-    f = np.asarray(mesh.faces, dtype=np.int64)
+        mesh = trimesh.load(path, force="mesh")
+        v = np.asarray(mesh.vertices, dtype=np.float64)
+        f = np.asarray(mesh.faces, dtype=np.int64)
     v.setflags(write=False)
     f.setflags(write=False)
     return v, f
 
 
 def load_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
-    """Vertices (v, 3) float64 and triangle indices (f, 3) of a mesh file (read once, cached)."""
+    """Vertices (v, 3) float64 and triangle indices (f, 3) of a mesh file (read once, cached):
+    ``.dae`` by :func:`read_collada`, anything else (OBJ) by trimesh."""
     p = Path(path)
     if not p.is_file():
         raise FileNotFoundError(f"mesh file not found: {p}")
