@@ -11,7 +11,9 @@ or mesh is copied into the package):
   and ``suj-si-simulated.json`` (simulated_position, the setup configuration used as q0);
 - ``dvrk-ros`` (a git mirror): ``dvrk_model/model/psm.base.urdf.xacro`` and
   ``ecm.urdf.xacro`` for the layout of the parallelogram (pivot positions, mimic ratios), and
-  the link meshes (COLLADA / STL vertex arrays) to size collision boxes.
+  the link meshes (COLLADA / STL vertex arrays) to size collision boxes; the PSM's COLLADA
+  meshes are also named, by public raw URL pinned to the mirror's commit, as the links'
+  viewer meshes (``links[i]["meshes"]``: url, htm in the link's DH frame, scale 1).
 
 Each arm becomes ONE serial chain (setup joints, then the arm), written in the library's
 standard DH. The parallelogram is walked through as a serial path of coupled joints
