@@ -123,7 +123,11 @@ def test_model_keyword(cart):
             create_davinci(model=bad)
     assert all(a.has_rcm for a in cart.arms)
     assert not any(a.has_rcm for a in create_davinci().arms)
-    assert "0 meshes" in repr(cart.arms[0])
+    data = ud.robots.dvrk.load_dvrk_data()["arms"]              # the data's meshes arrive
+    for arm, d in zip(cart.arms, data):
+        assert [len(g.meshes) for g in arm.links] == [len(x["meshes"]) for x in d["links"]]
+    assert all(sum(len(g.meshes) for g in a.links) > 0 for a in cart.arms[:3])   # PSMs: .dae
+    assert f"{sum(len(g.meshes) for g in cart.arms[0].links)} meshes" in repr(cart.arms[0])
 
 
 def test_forward_kinematics_equal_the_published_dh(cart):

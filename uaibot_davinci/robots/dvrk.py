@@ -9,9 +9,9 @@ chain in the library's standard DH. The parallelogram is walked through as coupl
 link of it carries its own primitives and the shaft pivots about the arm's remote centre
 (``Manipulator.rcm``, fixed in the last setup link) by construction.
 
-The dVRK publishes no OBJ meshes (the viewer reads OBJ by URL): these arms have none, and
-the viewer draws their collision primitives. Use it through
-``create_davinci(model="dvrk")``.
+The PSM links carry the dVRK's COLLADA meshes by public URL (pinned to a dvrk-ros commit;
+the viewer reads .dae as it reads OBJ); the ECM's are STL, which the viewer does not read, so
+it shows its collision primitives. Use it through ``create_davinci(model="dvrk")``.
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ import numpy as np
 
 from .instrument import Instrument
 from .manipulator import Coupling, LinkGeometry, Manipulator, RigidBody, primitive_from_dict
+from .mesh import MeshRef
 
 __all__ = ["load_dvrk_data", "dvrk_parts", "arm_from_data", "DVRK_ARM_NAMES"]
 
@@ -46,7 +47,11 @@ def arm_from_data(d: dict, cart: np.ndarray) -> Manipulator:
     placed at ``cart`` (4, 4) @ its ``htm``. The data are the package's own (checked when
     built); ``cart`` is a pose the caller has checked."""
     links = [LinkGeometry(primitives=[primitive_from_dict(p, f"{d['name']} link {i} primitive {j}")
-                                      for j, p in enumerate(link["primitives"])], meshes=[])
+                                      for j, p in enumerate(link["primitives"])],
+                          meshes=[MeshRef(url=str(m["url"]),
+                                          htm=np.asarray(m["htm"], dtype=np.float64),
+                                          scale=float(m.get("scale", 1.0)))
+                                  for m in link.get("meshes", [])])
              for i, link in enumerate(d["links"])]
     dh = d["dh"]
     return Manipulator(
