@@ -31,7 +31,7 @@ import numpy as np
 from ..robots.manipulator import Manipulator
 from ..validation import as_finite_array, as_gain, as_htm
 from .constraints import DistanceConstraint, Rows, StepState
-from .tasks import Task
+from .tasks import PositionTask
 
 __all__ = ["PortConstraint", "PortTipTask", "line_point_distance", "point_jacobian"]
 
@@ -228,14 +228,15 @@ def _as_tip_point(value: Any, name: str) -> np.ndarray:
     return _as_port_point(value, name)
 
 
-class PortTipTask(Task):
+class PortTipTask(PositionTask):
     """The tool tip to a target point given in a port's frame, fixed or moving: r = p_e -
     port_T p(t) (3,), J_r the tip's linear Jacobian.
 
     What a surgeon commands at the console, for an arm without a wrist (3 active joints: the
     tip position only): the target is where the master hand puts the tip, relative to the
     port the instrument enters by. A moving target is tracked with its velocity as
-    feedforward (r_t = -(p(t + dt) - p(t)) / dt), as :class:`~.tasks.PoseTask` does.
+    feedforward (r_t = -(p(t + dt) - p(t)) / dt), as :class:`~.tasks.PoseTask` does. The
+    error, Jacobian, reported errors and convergence are :class:`~.tasks.PositionTask`'s.
 
     Args:
         target: in the port's frame: (3,), a pose (4, 4) (its origin), or a callable
@@ -285,17 +286,3 @@ class PortTipTask(Task):
             return np.zeros(3)
         return -(self._next - self.target) / self._dt
 
-    def evaluate(self, arm: Manipulator, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        T, J = arm.eef_jacobian_from_frames(F)
-        return T[:3, 3] - self.target, J[:3]
-
-    def errors(self, r: np.ndarray) -> dict[str, float]:
-        """``position_m``: the tool tip's distance to the target, m."""
-        return {"position_m": float(np.sqrt(r @ r))}
-
-    def error_series(self, R: np.ndarray) -> dict[str, np.ndarray]:
-        R = np.asarray(R, dtype=float).reshape(-1, 3)
-        return {"position_m": np.sqrt(np.einsum("ij,ij->i", R, R))}
-
-    def converged(self, r: np.ndarray) -> bool:
-        return max(abs(v) for v in r.tolist()) < self.pos_tol
