@@ -25,9 +25,10 @@
    data-ud-escapes (the escape bars under the slider: arm, index, frames f0..f1, x0..x1 px,
    success, reached, shown), data-ud-escaping (the escape running in the shown frame, or "").
    window.udViewer.project([x, y, z]) gives CSS pixel coordinates of a world point; udViewer.overlays
-   is the group of the overlays (paths, markers); udViewer.meshArrays(text, url) parses a mesh
-   file's text as the page does ({pos: [x, y, z, ...], idx: [a, b, c, ...]}; OBJ, or COLLADA for
-   a .dae URL or XML text). Meshes by URL are fetched and read by extension (.obj, .dae). */
+   is the group of the overlays (paths, markers); udViewer.meshArrays(data, url) parses a mesh
+   file (text, or an ArrayBuffer) as the page does ({pos: [x, y, z, ...], idx: [a, b, c, ...]};
+   OBJ, COLLADA for a .dae URL or XML text, STL for a .stl URL or STL bytes). Meshes by URL are
+   fetched as bytes and read by extension (.obj, .dae, .stl), else by content. */
 (function () {
   "use strict";
   var root = document.documentElement;
@@ -678,15 +679,61 @@
     if (!pos.length || !idx.length) throw new Error("no vertices or triangles in COLLADA");
     return { pos: pos, idx: idx };
   }
-  // a mesh file's text by its URL's extension (.dae: COLLADA, else OBJ); a URL without one
-  // (data:) by its content (XML: COLLADA)
-  function meshArrays(text, url) {
-    var path = String(url || "").split(/[?#]/)[0].toLowerCase();
-    var dae = /\.dae$/.test(path) || (!/\.obj$/.test(path) && /^\s*</.test(text));
-    return dae ? colladaArrays(text) : objArrays(text);
+  // STL (.stl): binary when the length is exactly 84 + 50 x (the uint32 at byte 80; the
+  // dVRK's binary files begin with "solid" too), else ASCII ("vertex x y z" lines of each
+  // "outer loop ... endloop", a longer loop fanned). Corners with equal coordinates become one
+  // vertex, numbered in order of first appearance; triangles keep the file's order and winding;
+  // facet normals are not read; the numbers are metres (STL has no unit: the mesh's scale).
+  // The same rules as the Python reader (render/_meshes.py read_stl).
+  function isBinarySTL(buf) {
+    return buf.byteLength >= 84 && 84 + 50 * new DataView(buf).getUint32(80, true) === buf.byteLength;
   }
-  function parseMesh(text, url) {
-    var a = meshArrays(text, url);
+  function stlArrays(data) {
+    var pos = [], idx = [], seen = new Map();
+    function corner(x, y, z) {
+      var key = x + " " + y + " " + z, k = seen.get(key);
+      if (k === undefined) { k = pos.length / 3; seen.set(key, k); pos.push(x, y, z); }
+      idx.push(k);
+    }
+    if (typeof data !== "string" && isBinarySTL(data)) {
+      var dv = new DataView(data), n = dv.getUint32(80, true);
+      for (var t = 0; t < n; t++) {
+        for (var c = 0; c < 3; c++) {
+          var at = 84 + 50 * t + 12 + 12 * c;
+          corner(dv.getFloat32(at, true), dv.getFloat32(at + 4, true), dv.getFloat32(at + 8, true));
+        }
+      }
+    } else {
+      var text = typeof data === "string" ? data : new TextDecoder().decode(data);
+      if (!/^\s*solid/i.test(text) || /[\x00-\x08\x0e-\x1f]/.test(text)) throw new Error("STL is neither binary (84 + 50 bytes per triangle) nor ASCII ('solid')");
+      var loops = text.match(/outer\s+loop[\s\S]*?endloop/g) || [];
+      loops.forEach(function (loop) {
+        var re = /vertex\s+(\S+)\s+(\S+)\s+(\S+)/g, m, pts = [];
+        while ((m = re.exec(loop))) {
+          var p = [+m[1], +m[2], +m[3]];
+          if (isNaN(p[0]) || isNaN(p[1]) || isNaN(p[2])) throw new Error("ASCII STL has a vertex that is not three numbers");
+          pts.push(p);
+        }
+        for (var k = 1; k + 1 < pts.length; k++) [pts[0], pts[k], pts[k + 1]].forEach(function (q) { corner(q[0], q[1], q[2]); });
+      });
+    }
+    if (!idx.length) throw new Error("no triangles in STL");
+    return { pos: pos, idx: idx };
+  }
+  // a mesh file (text or an ArrayBuffer) by its URL's extension (.dae: COLLADA, .stl: STL, .obj:
+  // OBJ); a URL without one (data:) by its content (binary STL by its length, XML: COLLADA,
+  // "solid ... facet": ASCII STL, else OBJ)
+  function meshArrays(data, url) {
+    var path = String(url || "").split(/[?#]/)[0].toLowerCase();
+    var known = /\.(dae|obj|stl)$/.exec(path), kind = known && known[1];
+    if (!kind && typeof data !== "string" && isBinarySTL(data)) kind = "stl";
+    if (kind === "stl") return stlArrays(data);
+    var text = typeof data === "string" ? data : new TextDecoder().decode(data);
+    if (!kind) kind = /^\s*</.test(text) ? "dae" : /^\s*solid[\s\S]*\bfacet\b/i.test(text) ? "stl" : "obj";
+    return kind === "dae" ? colladaArrays(text) : kind === "stl" ? stlArrays(text) : objArrays(text);
+  }
+  function parseMesh(data, url) {
+    var a = meshArrays(data, url);
     return geometryFrom(new Float32Array(a.pos), a.pos.length / 3 > 65535 ? new Uint32Array(a.idx) : new Uint16Array(a.idx));
   }
   function geometryFrom(pos, index) {
@@ -755,8 +802,8 @@
       } else if (m.url && window.fetch) {
         fetch(m.url).then(function (r) {
           if (!r.ok) throw new Error("HTTP " + r.status);
-          return r.text();
-        }).then(function (text) { meshDone(i, parseMesh(text, m.url)); })
+          return r.arrayBuffer();
+        }).then(function (buf) { meshDone(i, parseMesh(buf, m.url)); })
           .catch(function (err) {
             if (console.warn) console.warn("mesh " + m.url + " not loaded (" + err + "); drawing primitives");
             meshDone(i, null);

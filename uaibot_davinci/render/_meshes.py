@@ -1,4 +1,4 @@
-"""Visual meshes for the page: read OBJ / COLLADA files from a local folder, optionally simplify.
+"""Visual meshes for the page: read OBJ / COLLADA / STL files from a local folder, optionally simplify.
 
 A :class:`~uaibot_davinci.robots.manipulator.MeshRef` names its file by a public URL; a local
 folder holds the same files under the URL's basename (``.../58.obj`` -> ``folder/58.obj``).
@@ -7,12 +7,14 @@ meshes) is read here with ``xml.etree`` (trimesh needs pycollada for it, which i
 dependency), by the same rules as the viewer's ``parseCOLLADA`` reading the same file by URL:
 the positions and triangles of every ``<triangles>`` / ``<polylist>`` of each geometry the
 visual scene instances, the node transforms applied, then the unit and the up axis (turned
-to z up). Meshes can be simplified by vertex clustering (all vertices in one grid cell become
+to z up). STL (``.stl``, the dVRK ECM's meshes) is read by :func:`read_stl`, binary or ASCII,
+by the same rules as the viewer's ``stlArrays``. Meshes can be simplified by vertex clustering (all vertices in one grid cell become
 their mean; collapsed faces are dropped).
 """
 
 from __future__ import annotations
 
+import re
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -24,11 +26,19 @@ import numpy as np
 
 from ._encoding import b64
 
-__all__ = ["mesh_file_name", "load_mesh", "read_collada", "cluster_vertices", "encode_mesh"]
+__all__ = ["mesh_file_name", "load_mesh", "read_collada", "read_stl", "cluster_vertices",
+           "encode_mesh"]
 
 #: the up axes COLLADA allows, as the rotation that turns each to the library's z up
 _UP = {"Z_UP": np.eye(4), "Y_UP": np.array([[1.0, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]]),
        "X_UP": np.array([[0.0, 0, -1, 0], [0, 1, 0, 0], [1, 0, 0, 0], [0, 0, 0, 1]])}
+
+#: one triangle of a binary STL: facet normal, three vertices (float32, little-endian), and a
+#: 16-bit attribute word
+_STL_RECORD = np.dtype([("n", "<f4", (3,)), ("v", "<f4", (9,)), ("attr", "<u2")])
+_STL_LOOP = re.compile(rb"outer\s+loop(.*?)endloop", re.S)
+_STL_VERTEX = re.compile(rb"vertex\s+(\S+)\s+(\S+)\s+(\S+)")
+_CONTROL = re.compile(rb"[\x00-\x08\x0e-\x1f]")     # bytes no ASCII STL holds
 
 
 def mesh_file_name(url: str) -> str:
@@ -158,10 +168,61 @@ def read_collada(data: bytes | str) -> tuple[np.ndarray, np.ndarray]:
     return np.vstack(verts), np.vstack(faces)
 
 
+def _stl_corners(data: bytes) -> np.ndarray:
+    """(t, 3, 3) float64: the three corners of each triangle of an STL file, in file order.
+
+    Binary when the length is exactly 84 + 50 * (the uint32 at byte 80): the dVRK's binary
+    files begin with ``solid`` too, so the header's text does not tell. Else ASCII: every
+    ``outer loop ... endloop`` block's ``vertex x y z`` lines (a loop of more than three
+    vertices fanned into triangles); a file with control bytes (a truncated binary) is
+    neither."""
+    if len(data) >= 84:
+        n = int.from_bytes(data[80:84], "little")
+        if len(data) == 84 + 50 * n:
+            rec = np.frombuffer(data, dtype=_STL_RECORD, count=n, offset=84)
+            return rec["v"].astype(np.float64).reshape(n, 3, 3)
+    if data.lstrip()[:5].lower() != b"solid" or _CONTROL.search(data):
+        raise ValueError("STL is neither binary (84 + 50 bytes per triangle) nor ASCII ('solid')")
+    tris = []
+    for loop in _STL_LOOP.findall(data):
+        try:
+            pts = [[float(x) for x in m] for m in _STL_VERTEX.findall(loop)]
+        except ValueError:
+            raise ValueError("ASCII STL has a vertex that is not three numbers") from None
+        tris += [[pts[0], pts[k], pts[k + 1]] for k in range(1, len(pts) - 1)]
+    return np.asarray(tris, dtype=np.float64).reshape(-1, 3, 3)
+
+
+def read_stl(data: bytes) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (v, 3) float64 and triangles (f, 3) int64 of an STL file (binary or ASCII).
+
+    STL stores each triangle's three corners (and a facet normal, not read: the page computes
+    its own from the corners, whose order STL makes counter-clockwise seen from outside).
+    Corners with exactly equal coordinates become one vertex, numbered in order of first
+    appearance, so that the page's index buffer stays small and the mesh can be simplified;
+    triangles keep the file's order and winding. STL has no unit: the numbers are taken as
+    metres (the dVRK's are), any other unit is the :class:`MeshRef`'s ``scale``. Raises
+    TypeError for anything but bytes, ValueError for a file that is not STL or holds no
+    triangle."""
+    if not isinstance(data, (bytes, bytearray, memoryview)):
+        raise TypeError(f"STL data must be bytes, got {type(data).__name__}")
+    corners = _stl_corners(bytes(data))
+    if corners.shape[0] == 0:
+        raise ValueError("no triangles in STL")
+    flat = corners.reshape(-1, 3)
+    uniq, first, inverse = np.unique(flat, axis=0, return_index=True, return_inverse=True)
+    order = np.argsort(first, kind="stable")
+    rank = np.empty(len(order), dtype=np.int64)
+    rank[order] = np.arange(len(order))
+    return uniq[order], rank[inverse.reshape(-1)].reshape(-1, 3)
+
+
 @lru_cache(maxsize=256)
 def _load_cached(path: str, mtime_ns: int) -> tuple[np.ndarray, np.ndarray]:
     if path.lower().endswith(".dae"):
         v, f = read_collada(Path(path).read_bytes())
+    elif path.lower().endswith(".stl"):
+        v, f = read_stl(Path(path).read_bytes())
     else:
         import trimesh  # imported lazily: only the mesh options need it
 
@@ -175,7 +236,8 @@ def _load_cached(path: str, mtime_ns: int) -> tuple[np.ndarray, np.ndarray]:
 
 def load_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     """Vertices (v, 3) float64 and triangle indices (f, 3) of a mesh file (read once, cached):
-    ``.dae`` by :func:`read_collada`, anything else (OBJ) by trimesh."""
+    ``.dae`` by :func:`read_collada`, ``.stl`` by :func:`read_stl`, anything else (OBJ) by
+    trimesh."""
     p = Path(path)
     if not p.is_file():
         raise FileNotFoundError(f"mesh file not found: {p}")
