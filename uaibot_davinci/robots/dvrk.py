@@ -9,9 +9,10 @@ chain in the library's standard DH. The parallelogram is walked through as coupl
 link of it carries its own primitives and the shaft pivots about the arm's remote centre
 (``Manipulator.rcm``, fixed in the last setup link) by construction.
 
-The PSM links carry the dVRK's COLLADA meshes by public URL (pinned to a dvrk-ros commit;
-the viewer reads .dae as it reads OBJ); the ECM's are STL, which the viewer does not read, so
-it shows its collision primitives. Use it through ``create_davinci(model="dvrk")``.
+The PSM links carry the dVRK's COLLADA meshes and the ECM links their STL meshes, by public
+URL (pinned to a dvrk-ros commit; the viewer reads .dae and .stl as it reads OBJ); the ECM's
+come from ``data/dvrk_ecm_meshes.json`` (``tools/ecm_meshes.py``). Use it through
+``create_davinci(model="dvrk")``.
 """
 
 from __future__ import annotations
@@ -32,14 +33,22 @@ __all__ = ["load_dvrk_data", "dvrk_parts", "arm_from_data", "DVRK_ARM_NAMES"]
 DVRK_ARM_NAMES = ("PSM1", "PSM2", "PSM3", "ECM")
 
 
-@lru_cache(maxsize=1)
-def _text() -> str:
-    return resources.files("uaibot_davinci.robots").joinpath("data/dvrk_si.json").read_text()
+@lru_cache(maxsize=2)
+def _text(name: str = "dvrk_si.json") -> str:
+    return resources.files("uaibot_davinci.robots").joinpath(f"data/{name}").read_text()
 
 
 def load_dvrk_data() -> dict:
-    """The raw dVRK model data (a fresh copy of the package's JSON) as a dictionary."""
-    return json.loads(_text())
+    """The raw dVRK model data (a fresh copy of the package's JSON) as a dictionary, the ECM
+    links' STL meshes (``data/dvrk_ecm_meshes.json``, by joint name) filled into links whose
+    mesh lists are empty."""
+    data = json.loads(_text())
+    extra = json.loads(_text("dvrk_ecm_meshes.json"))["arms"]
+    for arm in data["arms"]:
+        for name, link in zip(arm["joint_names"], arm["links"]):
+            if not link.get("meshes"):
+                link["meshes"] = extra.get(arm["name"], {}).get(name, [])
+    return data
 
 
 def arm_from_data(d: dict, cart: np.ndarray) -> Manipulator:
