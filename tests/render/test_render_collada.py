@@ -198,7 +198,7 @@ RAW = re.compile(r"^https://raw\.githubusercontent\.com/jhu-dvrk/dvrk-ros/([0-9a
 def test_dvrk_links_fitted_to_a_mesh_have_its_url():
     """Every PSM link whose boxes were fitted to a published mesh (primitive names
     ``<urdf link>_<k>``) has that mesh by a raw URL pinned to one dvrk-ros commit (the one
-    the provenance names); the ECM's meshes are STL, which the viewer does not read."""
+    the provenance names); the ECM's meshes are STL (test_render_stl.py checks them)."""
     data = load_dvrk_data()
     commits = set()
     n = 0
@@ -207,7 +207,6 @@ def test_dvrk_links_fitted_to_a_mesh_have_its_url():
             fitted = {re.sub(r"_\d+$", "", p["name"]) for p in link["primitives"]
                       if re.search(r"_\d+$", p["name"])}
             if arm["name"] == "ECM":
-                assert link["meshes"] == [], (arm["name"], i)
                 continue
             assert len(link["meshes"]) == len(fitted), (arm["name"], i, fitted)
             for m in link["meshes"]:
@@ -223,11 +222,12 @@ def test_dvrk_links_fitted_to_a_mesh_have_its_url():
 def test_dvrk_mesh_poses_are_rigid_and_agree_with_the_fitted_boxes():
     """Each mesh pose is a proper rigid transform, and since the files say Y_UP (turned to z
     up by the reader) while the boxes were fitted to the raw positions, the pose composed
-    with Rx(+90 deg) has the orientation of every box fitted to that mesh."""
+    with Rx(+90 deg) has the orientation of every box fitted to that mesh (the COLLADA
+    meshes; the ECM's STL ones: test_render_stl.py)."""
     up = rot([1, 0, 0], 90)
     for arm in load_dvrk_data()["arms"]:
         for link in arm["links"]:
-            for m in link["meshes"]:
+            for m in (m for m in link["meshes"] if m["url"].endswith(".dae")):
                 T = np.asarray(m["htm"])
                 assert T.shape == (4, 4) and np.allclose(T[3], [0, 0, 0, 1], atol=0)
                 R = T[:3, :3]
