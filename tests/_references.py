@@ -6,13 +6,52 @@ sharing no code with the library's kernels.
   2 linear + one 3-dimensional cone; ball: one 4-dimensional cone), by cvxopt;
 - :func:`support`, :func:`translation_to_separate`, :func:`brute_depth`,
   :func:`signed_distance`: support functions and a direction search for penetration depth;
-- :func:`sat_depth`: the exact penetration depth of two boxes (separating axes).
+- :func:`sat_depth`: the exact penetration depth of two boxes (separating axes);
+- :func:`random_pose`, :func:`random_primitive`: the random primitives the collision tests
+  draw; :func:`coal_geometry`: a primitive as the optional ``coal`` package's shape.
 """
 
 import numpy as np
 from cvxopt import matrix, solvers
 
-from uaibot_davinci.collision import Box, Cylinder
+from uaibot_davinci.collision import Ball, Box, Capsule, Cylinder
+
+from _geometry import rand_rot
+
+
+def random_pose(rng, p):
+    """(4, 4): a uniformly random rotation about the point p (3,)."""
+    H = np.eye(4)
+    H[:3, :3], H[:3, 3] = rand_rot(rng), p
+    return H
+
+
+def random_primitive(kind, rng, H):
+    """A primitive of ``kind`` ("box", "cylinder" or "cyl", "ball", "capsule") at pose H,
+    its sizes drawn uniformly in [0.02, 0.3] m (radii half that): three draws whatever the
+    kind, so that a sequence of pairs does not depend on the kinds."""
+    s = rng.uniform(0.02, 0.3, 3)
+    if kind == "box":
+        return Box(H, *s)
+    if kind in ("cylinder", "cyl"):
+        return Cylinder(H, s[0] / 2, s[1])
+    if kind == "ball":
+        return Ball(H, s[0] / 2)
+    if kind == "capsule":
+        return Capsule(H, s[0] / 2, s[1])
+    raise ValueError(f"unknown primitive kind {kind!r}")
+
+
+def coal_geometry(coal, p):
+    """The ``coal`` module's shape of a primitive (coal's cylinder and capsule are along z
+    with the full height, as ours)."""
+    if isinstance(p, Box):
+        return coal.Box(p.width, p.depth, p.height)
+    if isinstance(p, Cylinder):
+        return coal.Cylinder(p.radius, p.height)
+    if isinstance(p, Capsule):
+        return coal.Capsule(p.radius, p.height)
+    return coal.Sphere(p.radius)
 
 
 def _constraints(prim, off, nvar):

@@ -21,24 +21,7 @@ import pytest
 import uaibot_davinci as ud
 from uaibot_davinci.collision import Ball, Box, Capsule, Cylinder, aabb, pack, project
 
-from _geometry import rand_rot
-
-
-def _pose(rng, p):
-    H = np.eye(4)
-    H[:3, :3], H[:3, 3] = rand_rot(rng), p
-    return H
-
-
-def _make(kind, rng, H):
-    s = rng.uniform(0.02, 0.3, 3)
-    if kind == "box":
-        return Box(H, *s)
-    if kind == "cylinder":
-        return Cylinder(H, s[0] / 2, s[1])
-    if kind == "ball":
-        return Ball(H, s[0] / 2)
-    return Capsule(H, s[0] / 2, s[1])
+from _references import coal_geometry, random_pose, random_primitive
 
 
 # --- independent truths -----------------------------------------------------------------------
@@ -140,7 +123,7 @@ def test_capsule_is_a_registered_primitive():
 def test_projection_matches_the_closed_form():
     rng = np.random.default_rng(1)
     for _ in range(20):
-        cap = _make("capsule", rng, _pose(rng, rng.uniform(-0.2, 0.2, 3)))
+        cap = random_primitive("capsule", rng, random_pose(rng, rng.uniform(-0.2, 0.2, 3)))
         pts = cap.htm[:3, 3] + rng.normal(scale=0.3, size=(200, 3))
         truth = np.array([capsule_projection(cap, p) for p in pts])
         np.testing.assert_allclose(cap.project(pts), truth, atol=1e-14)
@@ -174,7 +157,7 @@ def test_projection_jacobian_equals_finite_differences():
 def test_aabb_holds_the_capsule_and_touches_it():
     rng = np.random.default_rng(3)
     for _ in range(20):
-        cap = _make("capsule", rng, _pose(rng, rng.uniform(-1, 1, 3)))
+        cap = random_primitive("capsule", rng, random_pose(rng, rng.uniform(-1, 1, 3)))
         lo, hi = cap.aabb()
         lo2, hi2 = aabb(pack([cap]))
         np.testing.assert_array_equal(lo, lo2[0])
@@ -206,8 +189,8 @@ KINDS = ["box", "cylinder", "ball", "capsule"]
 
 def separated_pair(kind, rng):
     while True:
-        a = _make("capsule", rng, _pose(rng, np.zeros(3)))
-        b = _make(kind, rng, _pose(rng, rng.uniform(-0.5, 0.5, 3)))
+        a = random_primitive("capsule", rng, random_pose(rng, np.zeros(3)))
+        b = random_primitive(kind, rng, random_pose(rng, rng.uniform(-0.5, 0.5, 3)))
         d = capsule_distance(a, b)
         if d > 1e-4:
             return a, b, d
@@ -246,15 +229,6 @@ def test_batched_distances_equal_single_calls():
 def test_distances_match_coal():
     coal = pytest.importorskip("coal")
 
-    def geom(p):
-        if isinstance(p, Box):
-            return coal.Box(p.width, p.depth, p.height)
-        if isinstance(p, Cylinder):
-            return coal.Cylinder(p.radius, p.height)
-        if isinstance(p, Capsule):
-            return coal.Capsule(p.radius, p.height)
-        return coal.Sphere(p.radius)
-
     rng = np.random.default_rng(30)
     for kind in KINDS:
         for _ in range(20):
@@ -262,7 +236,8 @@ def test_distances_match_coal():
             req = coal.DistanceRequest()
             req.gjk_tolerance = 1e-12
             tf = [coal.Transform3s(p.htm[:3, :3].copy(), p.htm[:3, 3].copy()) for p in (a, b)]
-            theirs = coal.distance(geom(a), tf[0], geom(b), tf[1], req, coal.DistanceResult())
+            theirs = coal.distance(coal_geometry(coal, a), tf[0], coal_geometry(coal, b), tf[1],
+                                   req, coal.DistanceResult())
             assert ud.distance(a, b).distance == pytest.approx(theirs, abs=1e-6)
 
 
@@ -272,8 +247,8 @@ def overlapping_pair(kind, rng):
     """A capsule overlapping ``kind`` with its axis segment outside it: the depth is then
     exactly r - dist(segment, other)."""
     while True:
-        a = _make("capsule", rng, _pose(rng, np.zeros(3)))
-        b = _make(kind, rng, _pose(rng, rng.uniform(-0.3, 0.3, 3)))
+        a = random_primitive("capsule", rng, random_pose(rng, np.zeros(3)))
+        b = random_primitive(kind, rng, random_pose(rng, rng.uniform(-0.3, 0.3, 3)))
         seg = segment_distance(a, b)[0]
         if 1e-3 < seg < a.radius - 1e-4:
             return a, b, a.radius - seg

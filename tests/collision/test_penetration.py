@@ -21,7 +21,7 @@ import pytest
 import uaibot_davinci as ud
 from uaibot_davinci.collision import Ball, Box, Cylinder
 
-from _geometry import rand_rot
+from _references import coal_geometry, random_pose, random_primitive
 
 
 # --- independent truths -----------------------------------------------------------------------
@@ -113,21 +113,6 @@ def ball_depth(pa, pb):
 
 # --- random pairs -----------------------------------------------------------------------------
 
-def _pose(rng, p):
-    H = np.eye(4)
-    H[:3, :3], H[:3, 3] = rand_rot(rng), p
-    return H
-
-
-def _make(kind, rng, H):
-    s = rng.uniform(0.02, 0.3, 3)
-    if kind == "box":
-        return Box(H, *s)
-    if kind == "cyl":
-        return Cylinder(H, s[0] / 2, s[1])
-    return Ball(H, s[0] / 2)
-
-
 def _trn(v):
     T = np.eye(4)
     T[:3, 3] = v
@@ -137,9 +122,9 @@ def _trn(v):
 def shallow_pair(ka, kb, rng, overlap):
     """A random pair moved into contact along its distance normal, then ``overlap`` further
     (its depth is then at most ``overlap``)."""
-    a = _make(ka, rng, _pose(rng, np.zeros(3)))
+    a = random_primitive(ka, rng, random_pose(rng, np.zeros(3)))
     v = rng.standard_normal(3)
-    b = _make(kb, rng, _pose(rng, v / np.linalg.norm(v)))
+    b = random_primitive(kb, rng, random_pose(rng, v / np.linalg.norm(v)))
     r = ud.distance(a, b, tol=1e-12, max_iter=100_000)
     return a, b.moved(_trn((r.distance + overlap) * r.normal))
 
@@ -147,8 +132,8 @@ def shallow_pair(ka, kb, rng, overlap):
 def deep_pair(ka, kb, rng):
     """A random pair whose centres are at most 0.15 m apart per axis, overlapping."""
     while True:
-        a = _make(ka, rng, _pose(rng, np.zeros(3)))
-        b = _make(kb, rng, _pose(rng, rng.uniform(-0.15, 0.15, 3)))
+        a = random_primitive(ka, rng, random_pose(rng, np.zeros(3)))
+        b = random_primitive(kb, rng, random_pose(rng, rng.uniform(-0.15, 0.15, 3)))
         if ud.distance(a, b).intersecting:
             return a, b
 
@@ -189,14 +174,14 @@ def test_ball_5_8_um_over_a_box_edge_or_vertex_is_exact():
     rng = np.random.default_rng(0)
     half = np.array([0.0155, 0.0287, 0.1228])
     for k in range(40):
-        box = Box(_pose(rng, rng.uniform(-0.1, 0.1, 3)), *(2 * half))
+        box = Box(random_pose(rng, rng.uniform(-0.1, 0.1, 3)), *(2 * half))
         s = rng.choice([-1.0, 1.0], 3)
         out = np.abs(rng.standard_normal(3)) * s          # into the vertex's octant
         corner = half * s
         if k % 2:                                         # over the edge along local z
             out[2], corner[2] = 0.0, rng.uniform(-half[2], half[2])
         out /= np.linalg.norm(out)
-        H = _pose(rng, box.htm[:3, :3] @ (corner + (0.0175 - 5.8e-6) * out) + box.htm[:3, 3])
+        H = random_pose(rng, box.htm[:3, :3] @ (corner + (0.0175 - 5.8e-6) * out) + box.htm[:3, 3])
         ball = Ball(H, 0.0175)
         for a, b in ((box, ball), (ball, box)):
             r = ud.distance(a, b)
@@ -281,19 +266,13 @@ def test_parallel_cylinders_50_nm_deep():
 def test_agrees_with_coal_or_the_bracket_proves_coal_wrong():
     coal = pytest.importorskip("coal")
 
-    def geom(p):
-        if isinstance(p, Box):
-            return coal.Box(p.width, p.depth, p.height)
-        if isinstance(p, Cylinder):
-            return coal.Cylinder(p.radius, p.height)
-        return coal.Sphere(p.radius)
-
     def coal_depth(a, b):
         req = coal.DistanceRequest()
         req.enable_signed_distance = True
         req.gjk_tolerance = req.epa_tolerance = 1e-12
         tf = [coal.Transform3s(p.htm[:3, :3].copy(), p.htm[:3, 3].copy()) for p in (a, b)]
-        return -coal.distance(geom(a), tf[0], geom(b), tf[1], req, coal.DistanceResult())
+        return -coal.distance(coal_geometry(coal, a), tf[0], coal_geometry(coal, b), tf[1],
+                              req, coal.DistanceResult())
 
     rng = np.random.default_rng(193)
     disagree = 0
