@@ -73,6 +73,19 @@ def _q(scene):
     return scene.q_start + 0.03 * np.random.default_rng(3).standard_normal(scene.arm.n)
 
 
+def _central_difference(f, q, shape):
+    """(m, n) central differences (step H) of f: (n,) -> (m,) at q (n,), each column from
+    f(q + H e_i) and f(q - H e_i), both checked to have ``shape`` (the same rows either side)."""
+    cols = []
+    for i in range(len(q)):
+        e = np.zeros(len(q))
+        e[i] = H
+        fp, fm = f(q + e), f(q - e)
+        assert fp.shape == fm.shape == shape
+        cols.append((fp - fm) / (2 * H))
+    return np.column_stack(cols)
+
+
 @pytest.mark.parametrize("cls", _concrete(Task), ids=lambda k: k.__name__)
 def test_every_tasks_jacobian_is_its_values_derivative(scene, cls):
     tasks = _tasks(scene)
@@ -80,11 +93,7 @@ def test_every_tasks_jacobian_is_its_values_derivative(scene, cls):
     task, arm, q = tasks[cls], scene.arm, _q(scene)
     J = task.jacobian(arm, q)
     assert J.shape == (task.dim, arm.n)
-    fd = np.zeros_like(J)
-    for i in range(arm.n):
-        e = np.zeros(arm.n)
-        e[i] = H
-        fd[:, i] = (task.value(arm, q + e) - task.value(arm, q - e)) / (2 * H)
+    fd = _central_difference(lambda x: task.value(arm, x), q, (task.dim,))
     np.testing.assert_allclose(J, fd, atol=1e-7)
     # and the state-based call the controller makes is the same
     ctrl = QPController(arm, tasks=[task], constraints=[])
@@ -93,9 +102,11 @@ def test_every_tasks_jacobian_is_its_values_derivative(scene, cls):
     np.testing.assert_allclose(Jr, J, atol=1e-15)
 
 
-class _TipAboveBall(DistanceConstraint):
-    """The tool tip's distance to a ball's surface (a port-like user family): d = |p - c| - R,
-    grad = (p - c)^T / |p - c| J_v."""
+class _TipBall(DistanceConstraint):
+    """The tool tip's signed distance to a ball's surface, ``side`` (+1: kept outside, -1:
+    kept inside) times d = |p - c| - R, grad = (p - c)^T / |p - c| J_v."""
+
+    side = 1.0
 
     def __init__(self, centre, radius, **kw):
         super().__init__(**kw)
@@ -105,7 +116,11 @@ class _TipAboveBall(DistanceConstraint):
         T, J = state.arm.eef_jacobian_from_frames(state.F)
         v = T[:3, 3] - self.centre
         n = np.linalg.norm(v)
-        return np.array([n - self.radius]), (v / n @ J[:3])[None, :]
+        return self.side * np.array([n - self.radius]), self.side * (v / n @ J[:3])[None, :]
+
+
+class _TipAboveBall(_TipBall):
+    """The tool tip kept outside a ball (a port-like user family): d = |p - c| - R."""
 
 
 def _families(scene):
@@ -141,30 +156,16 @@ def test_every_constraint_familys_rows_are_the_derivative_of_its_bounds(scene, c
             return fam.rows(ctrl.build(x).state).h
         rows = fam.rows(ctrl.build(q).state)
         assert len(rows) > 0, f"{fam.name}: no rows to check at this q"
-        fd = np.zeros((len(rows), arm.n))
-        for i in range(arm.n):
-            e = np.zeros(arm.n)
-            e[i] = H
-            hp, hm = h_at(q + e), h_at(q - e)
-            assert hp.shape == hm.shape == rows.h.shape      # the same pairs either side
-            fd[:, i] = (hp - hm) / (2 * H)
+        fd = _central_difference(h_at, q, rows.h.shape)      # the same pairs either side
         gain = 0.0 if GAIN[cls] is None else getattr(fam, GAIN[cls])
         np.testing.assert_allclose(fd, -gain * rows.G, atol=1e-7)
 
 
-class _TipInsideBall(DistanceConstraint):
+class _TipInsideBall(_TipBall):
     """The tool tip kept inside a ball (a workspace bound: concave, so its linearised row
     lets a long step cross it at second order): d = R - |p - c|."""
 
-    def __init__(self, centre, radius, **kw):
-        super().__init__(**kw)
-        self.centre, self.radius = np.asarray(centre, float), float(radius)
-
-    def distance(self, state):
-        T, J = state.arm.eef_jacobian_from_frames(state.F)
-        v = T[:3, 3] - self.centre
-        n = np.linalg.norm(v)
-        return np.array([self.radius - n]), (-(v / n) @ J[:3])[None, :]
+    side = -1.0
 
 
 @pytest.mark.parametrize("dt", [0.3, 0.5])
