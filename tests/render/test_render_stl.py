@@ -155,7 +155,7 @@ HARNESS = """
     if (m.length === 3 && +m[0] + +m[1] === +m[2]) {{
       var got = udViewer.bodies.filter(function (e) {{ return e.b.r === "mesh"; }}).map(function (e) {{
         var p = e.obj.geometry.getAttribute("position"), out = [];
-        if (!p) return {{ l: e.b.l, j: e.b.j, world: null }};
+        if (!p) return {{ l: e.b.l, j: e.b.j, visible: e.obj.visible, world: null }};
         var w = new THREE.Vector3();
         for (var i = 0; i < p.count; i++) {{
           w.fromBufferAttribute(p, i).applyMatrix4(e.obj.matrix); out.push(w.x, w.y, w.z);
@@ -179,20 +179,23 @@ def with_harness(page: Path) -> Path:
     return page
 
 
-def box_page(tmp_path: Path, mesh_url: str, meshes) -> Path:
-    body = RigidBody("box", np.eye(4), primitives=[ud.Box(ud.trn(CENTRE), *(2 * HALF))],
-                     meshes=[MeshRef(url=mesh_url, htm=np.eye(4))])
+def box_page(tmp_path: Path, mesh_urls: list[str], meshes) -> Path:
+    """A page of one box body per URL (each its own link group), with the harness."""
+    bodies = [RigidBody(f"box{k}", np.eye(4), primitives=[ud.Box(ud.trn(CENTRE), *(2 * HALF))],
+                        meshes=[MeshRef(url=u, htm=np.eye(4))]) for k, u in enumerate(mesh_urls)]
     n = len(list(tmp_path.glob("*.html")))
-    return with_harness(Simulation([body], meshes=meshes).save(tmp_path / f"page-{n}.html"))
+    return with_harness(Simulation(bodies, meshes=meshes).save(tmp_path / f"page-{n}.html"))
 
 
 def test_viewer_parses_stl_and_fetches_it_by_data_url(tmp_path):
     """The page's parser on the box, binary and ASCII, by extension and by content (the same
-    numbers as the Python reader), and a binary STL whose URL is a data: URL (offline-safe)
-    fetched, parsed and drawn where the truth says."""
+    numbers as the Python reader); a binary STL whose URL is a data: URL (offline-safe)
+    fetched, parsed and drawn where the truth says, and a truncated one beside it counted as
+    failed (its body keeps its primitive)."""
     tris, normals = box_triangles()
-    data_url = "data:model/stl;base64," + base64.b64encode(binary_stl(tris, normals)).decode()
-    run = run_browser(url(box_page(tmp_path, data_url, "url"), "#frame=0"), tmp_path / "work")
+    good = binary_stl(tris, normals)
+    urls = ["data:model/stl;base64," + base64.b64encode(b).decode() for b in (good, good[:-7])]
+    run = run_browser(url(box_page(tmp_path, urls, "url"), "#frame=0"), tmp_path / "work")
     attrs = assert_clean(run)
     v_py, f_py = read_stl(binary_stl(tris, normals))
     for key, a in json.loads(attrs["data-t-parsed"]).items():
@@ -201,18 +204,10 @@ def test_viewer_parses_stl_and_fetches_it_by_data_url(tmp_path):
         if key.startswith("binary"):                          # the same vertices, same order
             np.testing.assert_array_equal(v, v_py)
             np.testing.assert_array_equal(f, f_py)
-    assert attrs["data-ud-meshes"] == "1/0/1"
+    assert attrs["data-ud-meshes"] == "1/1/2"
     drawn = json.loads(attrs["data-t-drawn"])
-    assert len(drawn) == 1 and drawn[0]["visible"]
+    assert len(drawn) == 2 and drawn[0]["visible"] and not drawn[1]["visible"]
     np.testing.assert_allclose(np.reshape(drawn[0]["world"], (-1, 3)), v_py, atol=1e-6)
-
-
-def test_viewer_counts_a_broken_stl_as_failed(tmp_path):
-    bad = "data:model/stl;base64," + base64.b64encode(b"solid nothing here").decode()
-    run = run_browser(url(box_page(tmp_path, bad, "url"), "#frame=0"), tmp_path / "work")
-    attrs = assert_clean(run)
-    assert attrs["data-ud-meshes"] == "0/1/1"
-    assert "1 of 1 meshes could not be loaded" in attrs["data-ud-note"]
 
 
 # ------------------------------------------------------------------ the dVRK data
