@@ -7,8 +7,8 @@ header begins with ``solid`` as the dVRK's binary files do (so the reader cannot
 format by the header). The expected vertices are the corners, the expected triangles the
 written ones (compared as corner coordinates, so vertex numbering is free), the expected
 winding the written normals. trimesh reading the same bytes is a second, independent reader.
-The ECM's real files are read from a dvrk-ros git dir when ``DVRK_ROS_GIT`` names one (as for
-tools/build_dvrk_data.py); without it those tests are skipped.
+The dVRK's own ECM files are not on a test machine (the library links them by URL):
+``tools/check_ecm_meshes.py --ros <dvrk-ros git dir>`` checks them against the fitted boxes.
 """
 
 from __future__ import annotations
@@ -16,10 +16,8 @@ from __future__ import annotations
 import base64
 import io
 import json
-import os
 import re
 import struct
-import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -257,65 +255,6 @@ def ecm_arm():
     return next(a for a in ud.create_davinci(model="dvrk").arms if a.name == "ECM")
 
 
-def dvrk_ros_file(path: str) -> bytes:
-    repo = os.environ.get("DVRK_ROS_GIT")
-    if not repo:
-        pytest.skip("DVRK_ROS_GIT (a git dir of jhu-dvrk/dvrk-ros) not set: the dVRK's own "
-                    "mesh files are not on this machine")
-    return subprocess.run(["git", f"--git-dir={repo}", "show", f"HEAD:{path}"], check=True,
-                          capture_output=True).stdout
-
-
-def ecm_mesh_files(arm) -> dict[str, bytes]:
-    out = {}
-    for geo in arm.links:
-        for ref in geo.meshes:
-            path = re.sub(r"^.*/[0-9a-f]{40}/", "", ref.url)
-            out[mesh_file_name(ref.url)] = dvrk_ros_file(path)
-    return out
-
-
-def test_ecm_meshes_placed_by_the_library_lie_in_its_fitted_boxes():
-    """The dVRK's own STL files, read by read_stl (and by trimesh: the same triangles), placed
-    by the library (link frame at q, then the mesh pose) at q0 and at random active
-    configurations: every vertex lies inside the union of the boxes fitted to that link (the
-    boxes carry a 2 mm margin; 1e-9 m of rounding allowed)."""
-    import trimesh
-    arm = ecm_arm()
-    files = ecm_mesh_files(arm)
-    rng = np.random.default_rng(7)
-    Q = [arm.q0.copy()]
-    for _ in range(3):
-        q = arm.q0.copy()
-        act = arm.active_joints
-        q[act] = rng.uniform(arm.joint_limits[act, 0], arm.joint_limits[act, 1])
-        for c in arm.couplings:
-            q[c.follower] = c.ratio * q[c.leader]
-        Q.append(q)
-    checked = 0
-    for q in Q:
-        F = arm.frames(q[None])[0]
-        H = arm.primitive_htm_from_frames(F[None])[0]
-        for li, geo in enumerate(arm.links):
-            for ref in geo.meshes:
-                data = files[mesh_file_name(ref.url)]
-                v, f = read_stl(data)
-                tm = trimesh.load(io.BytesIO(data), file_type="stl", process=False)
-                np.testing.assert_allclose(v[f], tm.triangles, atol=0)
-                W = v @ (F[li + 1] @ ref.htm)[:3, :3].T + (F[li + 1] @ ref.htm)[:3, 3]
-                inside = np.zeros(len(W), dtype=bool)
-                for j in np.flatnonzero(np.asarray(arm.primitive_link) == li):
-                    p = geo.primitives[int(arm.primitive_index_in_link[j])]
-                    if not isinstance(p, ud.Box) or not re.search(r"_\d+$", p.name or ""):
-                        continue
-                    L = (W - H[j][:3, 3]) @ H[j][:3, :3]
-                    half = np.array([p.width, p.depth, p.height]) / 2
-                    inside |= np.all(np.abs(L) <= half + 1e-9, axis=1)
-                assert inside.all(), (li, ref.url, float(inside.mean()))
-                checked += 1
-    assert checked == 6 * len(Q)
-
-
 def ecm_page(tmp_path: Path, meshes) -> Path:
     n = len(list(tmp_path.glob("*.html")))
     return with_harness(Simulation([ecm_arm()], meshes=meshes).save(tmp_path / f"ecm-{n}.html"))
@@ -338,8 +277,8 @@ def check_drawn_ecm(attrs: dict, arm, folder: Path) -> None:
 
 def test_viewer_draws_the_ecm_meshes_from_a_folder(tmp_path):
     """The ECM's six STL meshes embedded from a local folder (stand-ins: a box per file, named
-    as the URLs name them, of a different size each) are drawn where the library places them;
-    with the dVRK's own files too when DVRK_ROS_GIT is set."""
+    as the URLs name them, of a different size each) are drawn where the library places them
+    (the dVRK's own files: ``tools/check_ecm_meshes.py``)."""
     arm = ecm_arm()
     folder = tmp_path / "stand-ins"
     folder.mkdir()
@@ -347,13 +286,6 @@ def test_viewer_draws_the_ecm_meshes_from_a_folder(tmp_path):
         (folder / name).write_bytes(binary_stl(*box_triangles(CENTRE * k, HALF * (1 + k / 4))))
     run = run_browser(url(ecm_page(tmp_path, folder), "#frame=0"), tmp_path / "work")
     check_drawn_ecm(assert_clean(run), arm, folder)
-    if os.environ.get("DVRK_ROS_GIT"):
-        real = tmp_path / "dvrk"
-        real.mkdir()
-        for name, data in ecm_mesh_files(arm).items():
-            (real / name).write_bytes(data)
-        run = run_browser(url(ecm_page(tmp_path, real), "#frame=0"), tmp_path / "work")
-        check_drawn_ecm(assert_clean(run), arm, real)
 
 
 def test_ecm_url_meshes_fall_back_offline(tmp_path):
