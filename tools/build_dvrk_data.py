@@ -753,11 +753,14 @@ def main() -> None:
     write(args.out, arms, closures, saw, ros)
 
 
-def clear_start(entries: list, clearance: float = 0.04) -> None:
+def clear_start(entries: list, clearance: float = 0.04, self_clearance: float = 0.01,
+                rounds: int = 4) -> None:
     """Pick each arm's yaw and pitch in q0 so that the cart at q0 has no arm-to-arm pair
-    closer than ``clearance``: at the simulated setup the three RCMs are about 0.1-0.4 m
-    apart and with yaw = pitch = 0 the PSMs' parallelograms overlap. Greedy over a grid,
-    twice round the arms; the smallest change that clears wins."""
+    closer than ``clearance`` and no self pair that has rows closer than ``self_clearance``
+    (d_safe): at the simulated setup the three RCMs are about 0.1-0.4 m apart and
+    with yaw = pitch = 0 the PSMs' parallelograms overlap. Greedy over a grid, round the arms;
+    among the (yaw, pitch) whose self pairs are clear, the smallest change that
+    clears the other arms wins (``rounds`` times round the arms, the ECM first)."""
     from uaibot_davinci.robots.dvrk import arm_from_data
     arms = [arm_from_data(e, np.eye(4)) for e in entries]
     q0 = [a.q0.copy() for a in arms]
@@ -773,12 +776,17 @@ def clear_start(entries: list, clearance: float = 0.04) -> None:
         return min(float(np.min(arms[k].compute_dist_arm(arms[j], q, q0[j]).dist, initial=1.0))
                    for j in range(len(arms)) if j != k)
 
+    def self_clear(k, q):
+        return float(np.min(arms[k].compute_dist_auto(q).dist, initial=1.0)) >= self_clearance
+
     grid = [(y, p) for y in np.linspace(-1.0, 1.0, 21) for p in np.linspace(-0.6, 0.6, 13)]
     grid.sort(key=lambda yp: np.hypot(*yp))
-    for _ in range(2):
-        for k in range(len(entries)):
-            best = max(grid, key=lambda yp: (min(worst(k, with_pitch(k, *yp)), clearance),
-                                             -np.hypot(*yp)))
+    ok = [[yp for yp in grid if self_clear(k, with_pitch(k, *yp))] for k in range(len(arms))]
+    ok_first = [k == len(arms) - 1 for k in range(len(arms))]     # the ECM first
+    for _ in range(rounds):
+        for k in sorted(range(len(entries)), key=lambda k: -ok_first[k]):
+            best = max(ok[k], key=lambda yp: (min(worst(k, with_pitch(k, *yp)), clearance),
+                                              -np.hypot(*yp)))
             q0[k] = with_pitch(k, *best)
     for e, q in zip(entries, q0):
         e["q0"] = [float(v) for v in q]
@@ -802,35 +810,132 @@ def report_coverage(name: str, prims: list, clouds: dict) -> None:
               f"largest protrusion {1e3 * out.max():.1f} mm")
 
 
-def mechanism_exclusions(entry: dict, samples: int = 400, clearance: float = 0.02) -> None:
-    """Fill an arm entry's exclusions. Chest: the carriage (link 0, primitive 0) slides along
-    the column's face and the first post (link 1, primitive 0) is coaxial with joint 1 (both
-    keep their distance to the column, chest primitive 0, over the whole range). Self: the
-    link pairs of the arm's own closed mechanism (from the last setup link to the end) whose
-    fitted boxes come within ``clearance`` somewhere over random active configurations: the
-    pivots and the sliding stage overlap by design (NOT a constant distance; see the docs)."""
+def point_depth(prim: dict, p: np.ndarray) -> float:
+    """How deep the point ``p`` (3,), in the link frame, lies inside a box or cylinder of the
+    data (``prim``, its ``htm`` in that frame): minus the point's signed distance, m."""
+    T = np.asarray(prim["htm"], dtype=np.float64)
+    loc = T[:3, :3].T @ (np.asarray(p, dtype=np.float64) - T[:3, 3])
+    if prim["type"] == "box":
+        e = np.abs(loc) - np.array([prim["width"], prim["depth"], prim["height"]]) / 2
+    else:
+        e = np.array([np.hypot(loc[0], loc[1]) - prim["radius"], abs(loc[2]) - prim["height"] / 2])
+    return float(-(np.linalg.norm(np.maximum(e, 0.0)) + min(e.max(), 0.0)))
+
+
+def pinned_point(entry: dict, F: np.ndarray, i: int, j: int, margin: float) -> dict | None:
+    """A point fixed in both link i's and link j's frames (the axis of a joint of the closed
+    loop the serial walk does not take) that lies at least ``margin`` inside a primitive of
+    each: the two links then touch at every configuration (a row could never be met). From
+    the link frames F (B, n+1, 4, 4) at B sampled configurations: the points a (link i),
+    b (link j) with F_i a = F_j b at every sample (least squares; a line when the two turn
+    about one axis), searched along that line for the deepest common point. None if none."""
+    Fi, Fj = F[:, i + 1], F[:, j + 1]
+    A = np.concatenate([np.hstack([Fi[k, :3, :3], -Fj[k, :3, :3]]) for k in range(len(F))])
+    y = np.concatenate([Fj[k, :3, 3] - Fi[k, :3, 3] for k in range(len(F))])
+    x = np.linalg.lstsq(A, y, rcond=None)[0]
+    if np.linalg.norm(A @ x - y) / np.sqrt(len(F)) > 1e-9:
+        return None                                     # no point is fixed in both
+    _, sv, Vt = np.linalg.svd(A)
+    line = Vt[-1] if sv[-1] < 1e-9 * sv[0] else np.zeros(6)
+    prims = [entry["links"][i]["primitives"], entry["links"][j]["primitives"]]
+    best = None
+    for t in np.linspace(-1.0, 1.0, 4001):              # 0.5 mm steps along the axis
+        a, b = x[:3] + t * line[:3], x[3:] + t * line[3:]
+        di = [point_depth(p, a) for p in prims[0]]
+        dj = [point_depth(p, b) for p in prims[1]]
+        depth = min(max(di), max(dj))
+        if best is None or depth > best[0]:
+            best = (depth, a, b, int(np.argmax(di)), int(np.argmax(dj)))
+    if best[0] < margin:
+        return None
+    depth, a, b, ki, kj = best
+    return {"links": [i, j], "kind": "pinned", "point": a.tolist(), "point_other": b.tolist(),
+            "primitives": [ki, kj], "depth_m": depth}
+
+
+def contact_sweep(arm, i: int, j: int, ia: list, ib: list, step: float = 1e-3) -> dict | None:
+    """Links i and j in contact at every configuration, certified, when their relative pose
+    is a pure translation driven by one joint (the joints between them all followers of one
+    leader, the relative rotation constant: the parallelogram's bars): over the leader's
+    range on a grid of ``step``, the deepest of their primitive pairs' overlaps is at least
+    ``depth`` everywhere; the signed distance of two convex bodies changes by at most their
+    relative translation, which moves at most ``speed`` x step between grid points, so
+    ``depth > speed x step / 2`` proves the overlap in between too. None when not so."""
+    from uaibot_davinci.collision import distance_pairs
+    lead = {c.follower: c.leader for c in arm.couplings}
+    leaders = {lead.get(k) for k in range(i + 1, j + 1)}
+    if len(leaders) != 1 or None in leaders:
+        return None
+    k = leaders.pop()
+    lo, hi = arm.joint_limits[k]
+    grid = np.linspace(lo, hi, int(np.ceil((hi - lo) / step)) + 1)
+    Q = np.tile(arm.q0, (len(grid), 1))
+    Q[:, k] = grid
+    for c in arm.couplings:
+        Q[:, c.follower] = c.ratio * Q[:, c.leader]
+    F = arm.frames(Q)
+    rel = np.linalg.inv(F[:, i + 1]) @ F[:, j + 1]
+    if np.abs(rel[:, :3, :3] - rel[0, :3, :3]).max() > 1e-12:
+        return None
+    h = float(grid[1] - grid[0])
+    speed = 1.01 * float(np.linalg.norm(np.diff(rel[:, :3, 3], axis=0), axis=1).max()) / h
+    depth = -max(float(distance_pairs(p.take(ia), p.take(ib), tol=1e-10).dist.min())
+                 for p in (arm.primitive_arrays(q) for q in Q))
+    if depth <= speed * h / 2:
+        return None
+    return {"links": [i, j], "kind": "contact", "leader": int(k), "depth_m": depth,
+            "speed_m_per_rad": speed, "step_rad": h}
+
+
+def mechanism_exclusions(entry: dict, samples: int = 400, margin: float = 0.001,
+                         d_safe: float = 0.01) -> None:
+    """Fill an arm entry's exclusions, by construction only. Chest: the carriage (link 0,
+    primitive 0) slides along the column's face and the first post (link 1, primitive 0) is
+    coaxial with joint 1 (both keep their distance to the column, chest primitive 0, over
+    the whole range). Self (``entry["self_exclusions"]`` says why each pair is left out):
+    over random configurations of every joint over its whole range, a link pair two or more
+    apart from the last setup link on is excluded when every one of its primitive pairs
+    keeps its distance ("constant") or when the two links are pinned together by a joint of
+    the closed loop (:func:`pinned_point`, "pinned"); a pair that is neither and is closer
+    than ``d_safe`` at EVERY sample could never be given a row that holds (the PSM's top and
+    bottom bars, 37.6 mm apart between their pivots on the back link): it stays excluded as
+    "open", named as such. Every other pair gets its rows."""
     from uaibot_davinci.collision import distance_pairs      # the library's own distances
     from uaibot_davinci.robots.dvrk import arm_from_data
     entry["chest_excluded"] = [[0, 0, 0], [1, 0, 0]]
+    entry["self_excluded_pairs"], entry["self_exclusions"] = [], []
     arm = arm_from_data(entry, np.eye(4))
     s = int(arm.setup_joints.max())
     rng = np.random.default_rng(22)
-    lim, act = arm.joint_limits, arm.active_joints
-    Q = np.tile(arm.q0, (samples, 1))
-    Q[1:, act] = rng.uniform(lim[act, 0], lim[act, 1], (samples - 1, act.size))
+    lim = arm.joint_limits
+    Q = rng.uniform(lim[:, 0], lim[:, 1], (samples, arm.n))
+    Q[0] = arm.q0
     for c in arm.couplings:
         Q[:, c.follower] = c.ratio * Q[:, c.leader]
+    F = arm.frames(Q)
     L = np.asarray(arm.primitive_link)
-    pairs = [(i, j) for i in range(len(L)) for j in range(len(L))
-             if L[i] >= s and L[j] >= L[i] + 2]
-    near = set()
-    for q in Q:
-        P = arm.primitive_arrays(q)
-        for i, j in pairs:
-            if (int(L[i]), int(L[j])) not in near and \
-                    distance_pairs(P.take([i]), P.take([j]), tol=1e-9).dist[0] < clearance:
-                near.add((int(L[i]), int(L[j])))
-    entry["self_excluded_pairs"] = sorted([list(p) for p in near])
+    P = [arm.primitive_arrays(q) for q in Q]
+    out = []
+    for i in range(s, arm.n):
+        for j in range(i + 2, arm.n):
+            ia, ib = [a for a in range(len(L)) for b in range(len(L)) if L[a] == i and L[b] == j], \
+                [b for a in range(len(L)) for b in range(len(L)) if L[a] == i and L[b] == j]
+            if not ia:
+                continue
+            D = np.array([distance_pairs(p.take(ia), p.take(ib), tol=1e-10).dist for p in P])
+            if np.ptp(D, axis=0).max() < 1e-9:
+                out.append({"links": [i, j], "kind": "constant"})
+                continue
+            pin = pinned_point(entry, F, i, j, margin)
+            if pin is not None:
+                out.append(pin)
+            elif (D.min(axis=1) < 0).all() and (swept := contact_sweep(arm, i, j, ia, ib)):
+                out.append(swept)
+            elif (D.min(axis=1) < d_safe).all():
+                out.append({"links": [i, j], "kind": "open", "min_m": float(D.min()),
+                            "max_m": float(D.min(axis=1).max())})
+    entry["self_exclusions"] = out
+    entry["self_excluded_pairs"] = [e["links"] for e in out]
 
 
 def write(out: str, arms: list, closures: dict, saw: str, ros: str) -> None:
@@ -864,7 +969,25 @@ def write(out: str, arms: list, closures: dict, saw: str, ros: str) -> None:
                   "(ECM), instrument joints 0, each arm's yaw and pitch "
                   "the smallest on a grid (tools/build_dvrk_data.py clear_start) that keeps "
                   "every arm-to-arm pair >= 40 mm apart (at 0 the PSMs' parallelograms "
-                  "overlap)",
+                  "overlap) and every self pair that has rows >= d_safe (10 mm)",
+            "exclusions": "by construction only (tools/build_dvrk_data.py "
+                          "mechanism_exclusions; each arm's self_exclusions says why, "
+                          "tests/robots/test_dvrk_exclusions.py proves it): a self pair "
+                          "(links two or more apart) is left without rows when every "
+                          "primitive pair keeps its distance (constant), when a point "
+                          "fixed in both links (a pivot of the closed loop the serial walk "
+                          "does not take) lies >= 1 mm inside a primitive of each "
+                          "(pinned: the links touch at every configuration), or when a "
+                          "pure translation driven by one joint keeps them overlapping "
+                          "over its whole range, certified on a grid with the bound on "
+                          "how far the translation moves between grid points (contact: "
+                          "the parallelogram's top and bottom bars); a row could never "
+                          "be met for any of these. One pair is none of them and is "
+                          "excluded as open: the ECM's roll-link rod in the front link's "
+                          "guide (links 7, 9), 1.1-4.5 mm apart along the whole travel, "
+                          "so below d_safe everywhere. Every other pair has rows; chest: "
+                          "the carriage and first post keep a constant distance to the "
+                          "column; arm to arm: none",
         },
         "units": "metres, radians",
         "dh_convention": "standard DH: T_i = Rz(theta_i [+q_i]) Tz(d_i [+q_i]) Rx(alpha_i) Tx(a_i)",
