@@ -887,25 +887,57 @@ def contact_sweep(arm, i: int, j: int, ia: list, ib: list, step: float = 1e-3) -
             "speed_m_per_rad": speed, "step_rad": h}
 
 
+#: The self pairs left without rows that are NOT by construction ("open"), by joint name
+#: (the link after that joint; "setup" is the last setup link), with why. The boxes are
+#: fitted to the Classic PSM / ECM meshes (no Si meshes are published), whose links sweep
+#: into each other over the Si's wider pitch range (-1.265 to 1.301 rad against the Classic
+#: URDF's +-0.785) at the steep pitches a port placement uses (PSM -0.9 to -1.25 rad, ECM
+#: about -1.1): there even the meshes come closer than d_safe, so a row would forbid the
+#: placement. A faithful Si self-collision model needs Si link geometry.
+OPEN_PAIRS = {
+    "PSM": {("setup", "pitch_bottom"): "the base against the bottom bar at steep negative "
+                                       "pitch; the Classic meshes come within 8 mm there",
+            ("setup", "pitch_back"): "the base against the back pitch link at steep negative "
+                                     "pitch; the Classic meshes come within 1 mm there",
+            ("setup", "pitch_top"): "the base against the top bar at steep negative pitch; "
+                                    "the Classic meshes come within 2-4 mm there",
+            ("yaw", "pitch_bottom"): "the yaw link against the bottom bar at steep negative "
+                                     "pitch; the Classic meshes come within 10 mm there",
+            ("yaw", "pitch_top"): "the yaw link against the top bar at steep negative pitch; "
+                                  "the Classic meshes come within 9 mm there"},
+    "ECM": {("yaw", "pitch_bar"): "the yaw link against the bar at steep negative pitch (the "
+                                  "fitted boxes overlap; the meshes stay 41 mm apart, so a "
+                                  "finer fit would let it have rows)",
+            ("pitch_bar", "insertion"): "the bar against the insertion stage at steep "
+                                        "negative pitch; the meshes come within 7 mm",
+            ("pitch_front", "roll"): "the roll link's rod in the front link's guide, 1.1 to "
+                                     "4.5 mm apart along the whole travel: below d_safe "
+                                     "everywhere, so no row could ever be met"},
+}
+
+
 def mechanism_exclusions(entry: dict, samples: int = 400, margin: float = 0.001,
                          d_safe: float = 0.01) -> None:
-    """Fill an arm entry's exclusions, by construction only. Chest: the carriage (link 0,
-    primitive 0) slides along the column's face and the first post (link 1, primitive 0) is
-    coaxial with joint 1 (both keep their distance to the column, chest primitive 0, over
-    the whole range). Self (``entry["self_exclusions"]`` says why each pair is left out):
-    over random configurations of every joint over its whole range, a link pair two or more
-    apart from the last setup link on is excluded when every one of its primitive pairs
-    keeps its distance ("constant") or when the two links are pinned together by a joint of
-    the closed loop (:func:`pinned_point`, "pinned"); a pair that is neither and is closer
-    than ``d_safe`` at EVERY sample could never be given a row that holds (the PSM's top and
-    bottom bars, 37.6 mm apart between their pivots on the back link): it stays excluded as
-    "open", named as such. Every other pair gets its rows."""
+    """Fill an arm entry's exclusions. Chest: the carriage (link 0, primitive 0) slides
+    along the column's face and the first post (link 1, primitive 0) is coaxial with joint
+    1 (both keep their distance to the column, chest primitive 0, over the whole range).
+    Self (``entry["self_exclusions"]`` says why each pair is left out): over random
+    configurations of every joint over its whole range, a link pair two or more apart from
+    the last setup link on is excluded by construction when every one of its primitive
+    pairs keeps its distance ("constant"), when the two links are pinned together by a joint
+    of the closed loop (:func:`pinned_point`, "pinned") or when they overlap over the whole
+    range of the one joint that moves them (:func:`contact_sweep`, "contact"): a row could
+    never be met. The pairs of :data:`OPEN_PAIRS` are excluded without such a proof
+    ("open", with the reason and their distance range); every other pair gets its rows,
+    and none of those is below ``d_safe`` at every sample (checked)."""
     from uaibot_davinci.collision import distance_pairs      # the library's own distances
     from uaibot_davinci.robots.dvrk import arm_from_data
     entry["chest_excluded"] = [[0, 0, 0], [1, 0, 0]]
     entry["self_excluded_pairs"], entry["self_exclusions"] = [], []
     arm = arm_from_data(entry, np.eye(4))
     s = int(arm.setup_joints.max())
+    names = ["setup" if k == s else n for k, n in enumerate(entry["joint_names"])]
+    open_pairs = OPEN_PAIRS["ECM" if entry["name"] == "ECM" else "PSM"]
     rng = np.random.default_rng(22)
     lim = arm.joint_limits
     Q = rng.uniform(lim[:, 0], lim[:, 1], (samples, arm.n))
@@ -918,8 +950,8 @@ def mechanism_exclusions(entry: dict, samples: int = 400, margin: float = 0.001,
     out = []
     for i in range(s, arm.n):
         for j in range(i + 2, arm.n):
-            ia, ib = [a for a in range(len(L)) for b in range(len(L)) if L[a] == i and L[b] == j], \
-                [b for a in range(len(L)) for b in range(len(L)) if L[a] == i and L[b] == j]
+            ia = [a for a in range(len(L)) for b in range(len(L)) if L[a] == i and L[b] == j]
+            ib = [b for a in range(len(L)) for b in range(len(L)) if L[a] == i and L[b] == j]
             if not ia:
                 continue
             D = np.array([distance_pairs(p.take(ia), p.take(ib), tol=1e-10).dist for p in P])
@@ -931,9 +963,13 @@ def mechanism_exclusions(entry: dict, samples: int = 400, margin: float = 0.001,
                 out.append(pin)
             elif (D.min(axis=1) < 0).all() and (swept := contact_sweep(arm, i, j, ia, ib)):
                 out.append(swept)
-            elif (D.min(axis=1) < d_safe).all():
-                out.append({"links": [i, j], "kind": "open", "min_m": float(D.min()),
-                            "max_m": float(D.min(axis=1).max())})
+            elif (names[i], names[j]) in open_pairs:
+                out.append({"links": [i, j], "kind": "open",
+                            "reason": open_pairs[(names[i], names[j])],
+                            "min_m": float(D.min()), "max_m": float(D.min(axis=1).max())})
+            else:
+                assert not (D.min(axis=1) < d_safe).all(), (entry["name"], i, j)
+    assert sum(e["kind"] == "open" for e in out) == len(open_pairs), entry["name"]
     entry["self_exclusions"] = out
     entry["self_excluded_pairs"] = [e["links"] for e in out]
 
@@ -970,7 +1006,8 @@ def write(out: str, arms: list, closures: dict, saw: str, ros: str) -> None:
                   "the smallest on a grid (tools/build_dvrk_data.py clear_start) that keeps "
                   "every arm-to-arm pair >= 40 mm apart (at 0 the PSMs' parallelograms "
                   "overlap) and every self pair that has rows >= d_safe (10 mm)",
-            "exclusions": "by construction only (tools/build_dvrk_data.py "
+            "exclusions": "by construction, with named exceptions "
+                          "(tools/build_dvrk_data.py "
                           "mechanism_exclusions; each arm's self_exclusions says why, "
                           "tests/robots/test_dvrk_exclusions.py proves it): a self pair "
                           "(links two or more apart) is left without rows when every "
@@ -982,11 +1019,16 @@ def write(out: str, arms: list, closures: dict, saw: str, ros: str) -> None:
                           "over its whole range, certified on a grid with the bound on "
                           "how far the translation moves between grid points (contact: "
                           "the parallelogram's top and bottom bars); a row could never "
-                          "be met for any of these. One pair is none of them and is "
-                          "excluded as open: the ECM's roll-link rod in the front link's "
-                          "guide (links 7, 9), 1.1-4.5 mm apart along the whole travel, "
-                          "so below d_safe everywhere. Every other pair has rows; chest: "
-                          "the carriage and first post keep a constant distance to the "
+                          "be met for any of these. Excluded without such a proof "
+                          "(open, each with its reason in self_exclusions): the PSM base "
+                          "against the back pitch link, the bottom and the top bar, the "
+                          "PSM yaw link against the bottom and the top bar, the ECM's yaw "
+                          "link - bar and bar - insertion stage: the Classic meshes the "
+                          "boxes are fitted to come closer than d_safe over the Si's wider "
+                          "pitch range, at the steep pitches a port placement uses (a row "
+                          "would forbid it); and the ECM's roll-link rod, 1.1-4.5 mm from "
+                          "its guide along the whole travel. Every other pair has rows; "
+                          "chest: the carriage and first post keep a constant distance to the "
                           "column; arm to arm: none",
         },
         "units": "metres, radians",
