@@ -732,7 +732,7 @@ def main() -> None:
             arm, closures[name] = psm_arm(sujs[name], np.eye(4), psm, tool, up)
             prims, clouds, meshes = mesh_primitives(
                 arm, vp, ros, "psm", {"tool_wrist_link", "tool_wrist_shaft_link"},
-                {"outer_yaw_link": 3, "rcm": 3, "outer_insertion_link": 3},
+                {"outer_yaw_link": 3, "rcm": 5, "outer_insertion_link": 3},
                 keep={"tool_main_link": lambda V: V[:, 2] < 0.02})
             q0_arm = {"yaw": 0.0, "pitch_front": 0.0, "insertion": 0.12, "roll": 0.0,
                       "wrist_pitch": 0.0, "wrist_yaw": 0.0}
@@ -887,6 +887,46 @@ def contact_sweep(arm, i: int, j: int, ia: list, ib: list, step: float = 1e-3) -
             "speed_m_per_rad": speed, "step_rad": h}
 
 
+def clear_sweep(arm, types: str, i: int, j: int, ia: list, ib: list, d_safe: float,
+                step: float = 2.5e-4) -> dict | None:
+    """Links i and j never closer than ``d_safe``, certified, when the joints between them
+    are one prismatic joint and revolute joints about the line it slides along, and link
+    j's primitives are cylinders on that line (the instrument's shaft in the insertion
+    link): the turns do not change any distance, so the distance is a function of the
+    slide alone; on a grid of ``step`` over its whole range the closest pair is at least
+    ``d_safe + step / 2`` (a slide by s moves every point by s, and a signed distance
+    changes by at most that). None when not so."""
+    from uaibot_davinci.collision import CYLINDER, distance_pairs
+    between = list(range(i + 1, j + 1))                 # joint r turns about frames[r]'s z
+    prism = [k for k in between if types[k] == "P"]
+    if len(prism) != 1 or len(between) < 2:
+        return None
+    k = prism[0]
+    q = arm.q0.copy()
+    F = arm.frames(q)
+    line_p, line_u = F[k][:3, 3], F[k][:3, 2]                      # the slide's line
+    P = arm.primitive_arrays(q)
+
+    def on_line(p, u):
+        w = p - line_p
+        return abs(abs(u @ line_u) - 1) < 1e-12 and np.linalg.norm(w - (w @ line_u) * line_u) < 1e-9
+
+    if not all(on_line(F[r][:3, 3], F[r][:3, 2]) for r in between if r != k):
+        return None
+    if not all(P.kind[b] == CYLINDER and on_line(P.pos[b], P.rot[b][:, 2]) for b in set(ib)):
+        return None
+    lo, hi = arm.joint_limits[k]
+    grid = np.linspace(lo, hi, int(np.ceil((hi - lo) / step)) + 1)
+    Q = np.tile(arm.q0, (len(grid), 1))
+    Q[:, k] = grid
+    low = min(float(distance_pairs(p.take(ia), p.take(ib), tol=1e-10).dist.min())
+              for p in (arm.primitive_arrays(x) for x in Q))
+    h = float(grid[1] - grid[0])
+    if low < d_safe + h / 2:
+        return None
+    return {"links": [i, j], "kind": "clear", "joint": int(k), "min_m": low, "step_m": h}
+
+
 #: The self pairs left without rows that are NOT by construction ("open"), by joint name
 #: (the link after that joint; "setup" is the last setup link), with why. The boxes are
 #: fitted to the Classic PSM / ECM meshes (no Si meshes are published), whose links sweep
@@ -904,7 +944,11 @@ OPEN_PAIRS = {
             ("yaw", "pitch_bottom"): "the yaw link against the bottom bar at steep negative "
                                      "pitch; the Classic meshes come within 10 mm there",
             ("yaw", "pitch_top"): "the yaw link against the top bar at steep negative pitch; "
-                                  "the Classic meshes come within 9 mm there"},
+                                  "the Classic meshes come within 9 mm there",
+            ("pitch_front", "pitch_back"): "the front and back pitch links (parallel, 90 mm "
+                                           "apart) nearly collinear at the ends of the range; "
+                                           "the Classic meshes come within 11 mm there, the "
+                                           "boxes' 2 mm margins put them below d_safe"},
     "ECM": {("yaw", "pitch_bar"): "the yaw link against the bar at steep negative pitch (the "
                                   "fitted boxes overlap; the meshes stay 41 mm apart, so a "
                                   "finer fit would let it have rows)",
@@ -962,6 +1006,8 @@ def mechanism_exclusions(entry: dict, samples: int = 400, margin: float = 0.001,
             if pin is not None:
                 out.append(pin)
             elif (D.min(axis=1) < 0).all() and (swept := contact_sweep(arm, i, j, ia, ib)):
+                out.append(swept)
+            elif (swept := clear_sweep(arm, entry["joint_types"], i, j, ia, ib, d_safe)):
                 out.append(swept)
             elif (names[i], names[j]) in open_pairs:
                 out.append({"links": [i, j], "kind": "open",
@@ -1022,7 +1068,8 @@ def write(out: str, arms: list, closures: dict, saw: str, ros: str) -> None:
                           "be met for any of these. Excluded without such a proof "
                           "(open, each with its reason in self_exclusions): the PSM base "
                           "against the back pitch link, the bottom and the top bar, the "
-                          "PSM yaw link against the bottom and the top bar, the ECM's yaw "
+                          "PSM yaw link against the bottom and the top bar, its front "
+                          "against its back pitch link, the ECM's yaw "
                           "link - bar and bar - insertion stage: the Classic meshes the "
                           "boxes are fitted to come closer than d_safe over the Si's wider "
                           "pitch range, at the steep pitches a port placement uses (a row "
