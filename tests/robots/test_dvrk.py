@@ -231,9 +231,9 @@ def test_chest_exclusions_keep_a_constant_distance(cart):
 
 def test_self_exclusions_are_inside_the_arm_mechanism(cart):
     """The self pairs left out are pairs of the arm's own closed mechanism (the last setup
-    link onward: base, yaw link, parallelogram, insertion stage, instrument), whose fitted
-    boxes meet at the pivots and along the sliding stage by design; every pair with a setup
-    link below the base, and every arm-to-arm pair, keeps its rows."""
+    link onward: base, yaw link, parallelogram, insertion stage, instrument; each with its
+    reason, proved in test_dvrk_exclusions.py); every pair with a setup link below the
+    base, and every arm-to-arm pair, keeps its rows."""
     for arm in cart.arms:
         s = int(arm.setup_joints.max())
         for i, j in arm.self_excluded_pairs:
