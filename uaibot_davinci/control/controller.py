@@ -168,6 +168,7 @@ class QPController:
         for c in fast.kernel_collision:
             self.distances.set_row_gains(c.family, c.eta, c.d_safe, c.recovery)
         self._fixed_counts = np.zeros(4, dtype=np.int64)
+        self._lim_ok: np.ndarray | None = None     # arm.joint_limits, when float64 contiguous
         self._no_speeds = np.zeros(self.arm.n)
         self._revolute = self.arm.kernel_arrays.revolute
         self._J6 = np.empty((6, self.arm.n))
@@ -316,7 +317,7 @@ class QPController:
         ws = self.workspace
         ahead, self._ahead = self._ahead, None
         if measured is not None or (ahead is not None and (
-                not kernels.same_vector(ahead[0], q)
+                ahead[0].tolist() != q.tolist()       # (their values: same_vector's test)
                 or self._ahead_version != self.distances.pose_version)):
             ahead = None                   # another configuration, or an obstacle moved
         # the guarantee measured this configuration last step: its frames, and (below) its
@@ -346,8 +347,11 @@ class QPController:
             dist, written = ahead[1], ahead[2]
         fast = self.fast
         lim = arm.joint_limits
-        if not (lim.dtype == np.float64 and lim.flags.c_contiguous):
-            lim = np.ascontiguousarray(lim, dtype=np.float64)
+        if lim is not self._lim_ok:                 # (the dtype test costs 1 us: once per array)
+            if lim.dtype == np.float64 and lim.flags.c_contiguous:
+                self._lim_ok = lim
+            else:
+                lim = np.ascontiguousarray(lim, dtype=np.float64)
         fo, le, ra = fast.coupling_arrays
         fixed = self._fixed_counts
         # (the gains and speeds read each step, as a user may change them; inline: hot path)

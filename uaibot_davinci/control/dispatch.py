@@ -70,6 +70,9 @@ class CompiledFamilies:
         self.fixed = (self.limits, self.speeds, self.lock, self.coupling)
         self.flags = np.array([c is not None for c in self.fixed], dtype=np.bool_)
         self._no_speeds = np.zeros(arm.n)
+        # (the names the per-step counts are keyed by, looked up once)
+        self._fixed_named = [(i, c.name) for i, c in enumerate(self.fixed) if c is not None]
+        self._collision_names = [c.name for c in self.collision]
 
     @property
     def xi(self) -> float:
@@ -88,11 +91,12 @@ class CompiledFamilies:
     def counts_into(self, counts: dict[str, int], fixed: np.ndarray) -> None:
         """The rows the fixed families stand for (``fixed`` (4,): limits, speeds, lock,
         coupling, as ``kernels.fixed_rows`` counts them) into ``counts`` by name."""
-        for c, k in zip(self.fixed, fixed.tolist()):
-            if c is not None:
-                counts[c.name] = k
+        k = fixed.tolist()
+        for i, name in self._fixed_named:
+            counts[name] = k[i]
 
     def collision_counts_into(self, counts: dict[str, int], dist: object) -> None:
         """The rows of each collision family at the step's distances into ``counts``."""
-        for c in self.collision:
-            counts[c.name] = dist.counts.get(c.name, 0)  # type: ignore[attr-defined]
+        by_family = dist.counts                           # type: ignore[attr-defined]
+        for name in self._collision_names:
+            counts[name] = by_family.get(name, 0)

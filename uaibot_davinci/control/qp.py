@@ -15,8 +15,7 @@ from __future__ import annotations
 
 import importlib.util
 import math
-from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -26,6 +25,8 @@ __all__ = ["QPSolution", "objective", "solve_qp", "solve_daqp", "default_solver"
 #: Fastest first, as measured on this controller's QPs (n = 9, 70-135 rows): daqp called
 #: directly ~15 us, through qpsolvers 40-70 us; quadprog 45-60 us; cvxopt 1.0-1.3 ms.
 SOLVER_PREFERENCE = ("daqp", "quadprog", "proxqp", "osqp", "cvxopt")
+#: builds a named tuple from its fields without the generated __new__ (the hot path's)
+_new_tuple = tuple.__new__
 #: What daqp takes as "no bound".
 _DAQP_INF = 1e30
 #: daqp's exit flags: 1 optimal, 2 soft optimal; below 1 a failure.
@@ -59,12 +60,12 @@ def default_solver() -> str:
     raise RuntimeError("no QP solver is installed (pip install daqp or cvxopt)")
 
 
-@dataclass(frozen=True)
-class QPSolution:
+class QPSolution(NamedTuple):
     """Outcome of one solve: ``x`` (n,) (zeros when not found), ``found``, and ``status``: the
     backend's own status string when it reports one, else "found" / "not found"; ``duals``:
     daqp's multiplier of each bound and row (0: inactive, < 0: at its lower bound), when the
-    backend gives them."""
+    backend gives them. (Immutable; a named tuple, built once per solve: 0.2 us where a frozen
+    dataclass took 1.2.)"""
 
     x: np.ndarray
     found: bool
@@ -139,21 +140,28 @@ def solve_daqp(H: np.ndarray, f: np.ndarray, C: np.ndarray, bu: np.ndarray, bl: 
                sense: np.ndarray, options: dict) -> QPSolution:
     """daqp on arrays already in its layout: ``bl <= (x, C x) <= bu`` (the first n entries
     the simple bounds, infinite at +-1e30), ``sense`` 5 on equality rows."""
-    global _daqp_solve
-    if _daqp_solve is None:
-        import daqp
-        _daqp_solve = daqp.solve
+    solve = _daqp_solve if _daqp_solve is not None else _load_daqp()
     try:
         # (no keyword arguments unless there are options: daqp's keyword path costs ~5 us)
-        x, fval, flag, info = _daqp_solve(H, f, C, bu, bl, sense, **options) if options \
-            else _daqp_solve(H, f, C, bu, bl, sense)
+        x, fval, flag, info = solve(H, f, C, bu, bl, sense, **options) if options \
+            else solve(H, f, C, bu, bl, sense)
     except Exception as exc:  # noqa: BLE001 - any backend error becomes a reported failure
         return QPSolution(np.zeros(f.shape[0]), False, f"error: {type(exc).__name__}: {exc}")
-    status = _DAQP_STATUS.get(flag, f"exitflag {flag}")
     # the objective 1/2 x'Hx + f'x is finite exactly when x is (H, f are): one float to test
+    if flag == 1 and math.isfinite(fval):
+        return _new_tuple(QPSolution, (x, True, "optimal", info.get("lam")))   # the hot path
+    status = _DAQP_STATUS.get(flag, f"exitflag {flag}")
     if flag < 1 or not math.isfinite(fval):
         return QPSolution(np.zeros(f.shape[0]), False, status)
     return QPSolution(x, True, status, info.get("lam"))
+
+
+def _load_daqp() -> Any:
+    """daqp.solve, imported on the first solve."""
+    global _daqp_solve
+    import daqp
+    _daqp_solve = daqp.solve
+    return _daqp_solve
 
 
 #: daqp.solve, imported on the first solve
