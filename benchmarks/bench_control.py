@@ -121,6 +121,9 @@ def _floor(t_step):
     print(f"floor (daqp): {float(floor):.1f} us per step = compiled kernels {float(kern):.1f} "
           f"+ daqp's own setup and solve {float(solve):.1f} (median over {n} steps) -> step / "
           f"floor = {t_step * 1e6 / float(floor):.2f}")
+    for line in out.stderr.splitlines():
+        if line.startswith("daqp's own reading"):
+            print(f"  ({line})")
 
 
 def _upstream(scene, res, t_ours):

@@ -6,8 +6,11 @@ call then replayed through a compiled harness, ``loop(args, 1)`` against ``loop(
 (the same dispatch, so their difference is the kernel's compiled time without numba's
 argument handling), from fresh copies each time (the kernels write into their state);
 daqp's part is what it reports itself (``setup_time + solve_time``: its C code, without its
-Python wrapper). The floor of a step is the sum over that step's calls; printed: the median
-over the steps.
+Python wrapper), each solve replayed the same way from fresh copies of its arguments (the
+median of ``repeat``; in the run itself, right after the deep copies of the kernels'
+arguments, daqp's own reading is up to twice as long: its data are out of cache, which a
+step that is not instrumented does not pay; that reading is printed too, on stderr). The
+floor of a step is the sum over that step's calls; printed: the median over the steps.
 
 Wrapping must happen before any controller touches the kernels (``LazyModule`` copies a
 module's namespace on first use), so run this in its own process:
@@ -17,6 +20,7 @@ module's namespace on first use), so run this in its own process:
 from __future__ import annotations
 
 import copy
+import sys
 import time
 
 import numpy as np
@@ -62,6 +66,17 @@ def kernel_seconds(kernel, args, repeat: int = 5) -> float:
     return float(np.median(out))
 
 
+def daqp_seconds(solve, args, repeat: int = 5) -> float:
+    """Median of daqp's own ``setup_time + solve_time`` over ``repeat`` solves of fresh copies
+    of ``args`` (the first solve warms the caches, as the step's own data are warm)."""
+    solve(*copy.deepcopy(args))
+    out = []
+    for _ in range(repeat):
+        info = solve(*copy.deepcopy(args))[3]
+        out.append(info["setup_time"] + info["solve_time"])
+    return float(np.median(out))
+
+
 def main() -> None:
     import daqp
     from numba.core.registry import CPUDispatcher
@@ -76,11 +91,12 @@ def main() -> None:
             if isinstance(getattr(mod, name), CPUDispatcher):
                 _wrap(mod, name, steps)
     solve = daqp.solve
-    daqp_times: list[tuple[int, float]] = []
+    daqp_times: list[tuple[int, float, tuple]] = []
 
     def daqp_solve(*args, **kw):
         out = solve(*args, **kw)
-        daqp_times.append((len(steps), out[3]["setup_time"] + out[3]["solve_time"]))
+        daqp_times.append((len(steps), out[3]["setup_time"] + out[3]["solve_time"],
+                           copy.deepcopy(args) if not kw else None))
         return out
     daqp.solve = daqp_solve
     scene = ud.scenes.thesis()
@@ -102,10 +118,14 @@ def main() -> None:
     per_call = [kernel_seconds(k, a) for k, a in steps]
     kern = [sum(per_call[marks[i]:marks[i + 1]]) for i in range(n_steps)]
     solve_of = [0.0] * n_steps
-    for at, t in daqp_times:
-        i = int(np.searchsorted(marks, at, side="right")) - 1
-        solve_of[min(max(i, 0), n_steps - 1)] += t
+    in_run = [0.0] * n_steps
+    for at, t, args in daqp_times:
+        i = min(max(int(np.searchsorted(marks, at, side="right")) - 1, 0), n_steps - 1)
+        in_run[i] += t
+        solve_of[i] += t if args is None else daqp_seconds(solve, args)
     floor = np.array(kern) + np.array(solve_of)
+    print(f"daqp's own reading in the instrumented run: {np.median(in_run) * 1e6:.1f} us per "
+          f"step (replayed: {np.median(solve_of) * 1e6:.1f})", file=sys.stderr)
     print(f"{np.median(floor) * 1e6:.1f} {np.median(kern) * 1e6:.1f} "
           f"{np.median(solve_of) * 1e6:.1f} {n_steps}")
 

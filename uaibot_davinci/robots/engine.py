@@ -268,6 +268,10 @@ class DistanceEngine:
              "rev_others", "rows_off"))
         self._cand_dsafe = self._no_check
         self._dh_seen = self.arm.kernel_dh
+        # (the kernels' output shapes: the candidates and the arm are fixed once built)
+        P = self._ca.shape[0]
+        self._out_shapes = ((P, self._width), (P, kernels.ICOL_LABELS + 4), P)
+        self._F_shape = (self.arm.n + 1, 4, 4)
         cf, ci, _, cb = const.buffers
         self._cargs = (cf, ci, cb, const.layout)
         state = Packed(kernels.ENGINE_STATE, {f: getattr(self, "_" + f) for f in STATE_FIELDS})
@@ -535,10 +539,11 @@ class DistanceEngine:
         """One compiled call (see :meth:`compute_frames`): (fout, iout, d_cand, rows
         measured, worst, short, sweep_short); with ``q`` the kernel first writes the frames at
         q into F, and with ``sweep`` (see :meth:`compute_q`) checks that path too."""
-        self._refresh_dh()
-        P = self._ca.shape[0]
-        fout = np.empty((P, self._width))
-        iout = np.empty((P, kernels.ICOL_LABELS + 4), dtype=np.int64)
+        if self.arm.kernel_dh is not self._dh_seen:
+            self._refresh_dh()
+        fout_shape, iout_shape, P = self._out_shapes
+        fout = np.empty(fout_shape)
+        iout = np.empty(iout_shape, dtype=np.int64)
         C, bu, bl, sense = self._no_qp if qp is None else qp
         d_cand = np.empty(P)
         d_ref, cand_dsafe, slack = check_arguments(check, d_cand, self._no_check,
@@ -560,7 +565,7 @@ class DistanceEngine:
         (n+1, 4, 4) at q. ``sweep``: ``(dq (n,), path_slack, obstacle_share)`` with a
         ``check``: also check the straight path q + t dq, t in [0, 1], from the pairs just
         measured, as :meth:`sweep_margin` does (the result's ``sweep_short``)."""
-        F = np.empty((self.arm.n + 1, 4, 4))
+        F = np.empty(self._F_shape)
         fout, iout, d_cand, k, worst, short, sweep_short = self._run(F, qp, check, q, sweep)
         return StepDistances(self, fout[:k], iout[:k], self._counts.tolist(),
                              self._mins.tolist(), d_cand, worst, short, sweep_short), F
