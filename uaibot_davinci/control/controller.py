@@ -30,13 +30,13 @@ from ..robots.manipulator import Manipulator
 from ..validation import as_flag, as_gain, as_start
 from .._lazy import LazyModule
 from .constraints import Constraint, StepState, check_collision_families
-from .dispatch import CompiledFamilies
+from .dispatch import CompiledFamilies, check_distinct
 from .escape import EscapeRun, can_escape
 from .guarantee import SLACK as GUARANTEE_SLACK
 from .guarantee import (GuaranteeReport, certify_path, enforce, enforce_measured,
                         measured_targets)
 from .loop import ArmRun, run_limits, run_loop
-from .qp import QPSolution, available_solvers, default_solver
+from .qp import QPSolution, available_solvers, daqp_installed, default_solver
 from .results import QPProblem, RunResult, StepResult, pose_error_series, pose_errors
 from .soften import (VIOLATION_TOL, conflicting_families, soften_collision_rows,
                      solve_softened)
@@ -118,7 +118,7 @@ class QPController:
         if solver is not None and not isinstance(solver, str):
             raise TypeError(f"solver must be a backend name (str), got {type(solver).__name__}")
         self.solver = default_solver() if solver is None else solver
-        if self.solver != "daqp" or not _daqp_installed():
+        if self.solver != "daqp" or not daqp_installed():
             names = available_solvers()
             if self.solver not in names:
                 raise ValueError(f"solver {self.solver!r} is not installed; available: {names}")
@@ -158,7 +158,7 @@ class QPController:
         self.d_safe = setup.d_safe
         self.distances = DistanceEngine(self.arm, setup.families, setup.tol, setup.max_iter)
         rows = setup.constraints
-        _distinct([c.name for c in rows], "constraint families", "(rows are counted per name)")
+        check_distinct([c.name for c in rows], "constraint families", "(rows are counted per name)")
         # a family name that matches none, or a mu not above d_safe, would leave pairs
         # without rows and without checks, silently: refused (errors name mu / mu_auto)
         check_collision_families(rows, self.distances.families, setup.mu_names)
@@ -591,14 +591,3 @@ class QPController:
         status, reason = run_loop(sim, limits, progress)
         return sim.record.result(status, reason, sim.steps, limits.dt, sim.q)
 
-
-def _distinct(names: list[str], what: str, why: str) -> None:
-    """ValueError when two of ``names`` are equal (they key the results)."""
-    for nm in names:
-        if names.count(nm) > 1:
-            raise ValueError(f"two {what} are named {nm!r}: give each a distinct name {why}")
-
-
-def _daqp_installed() -> bool:
-    import importlib.util
-    return importlib.util.find_spec("daqp") is not None

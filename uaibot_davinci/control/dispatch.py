@@ -18,7 +18,14 @@ import numpy as np
 from ..robots.manipulator import Manipulator
 from .constraints import CollisionRows, Constraint, CouplingRows, JointLimitRows, VelocityLimits
 
-__all__ = ["CompiledFamilies"]
+__all__ = ["CompiledFamilies", "check_distinct"]
+
+
+def check_distinct(names: list[str], what: str, why: str) -> None:
+    """ValueError when two of ``names`` are equal (they key the results)."""
+    for nm in names:
+        if names.count(nm) > 1:
+            raise ValueError(f"two {what} are named {nm!r}: give each a distinct name {why}")
 
 
 class CompiledFamilies:

@@ -20,7 +20,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 __all__ = ["QPSolution", "objective", "solve_qp", "solve_daqp", "default_solver", "available_solvers",
-           "SOLVER_PREFERENCE"]
+           "daqp_installed", "SOLVER_PREFERENCE"]
 
 #: Fastest first, as measured on this controller's QPs (n = 9, 70-135 rows): daqp called
 #: directly ~15 us, through qpsolvers 40-70 us; quadprog 45-60 us; cvxopt 1.0-1.3 ms.
@@ -34,7 +34,8 @@ _DAQP_STATUS = {1: "optimal", 2: "soft optimal", -1: "infeasible", -2: "cycling"
                 -3: "unbounded", -4: "iteration limit", -5: "nonconvex", -6: "initial point infeasible"}
 
 
-def _has_daqp() -> bool:
+def daqp_installed() -> bool:
+    """Whether daqp is installed (the default backend, called directly)."""
     return importlib.util.find_spec("daqp") is not None
 
 
@@ -42,14 +43,14 @@ def available_solvers() -> list[str]:
     """Installed backends: daqp (direct) and qpsolvers' list (imports qpsolvers)."""
     import qpsolvers
     names = list(qpsolvers.available_solvers)
-    if _has_daqp() and "daqp" not in names:
+    if daqp_installed() and "daqp" not in names:
         names.insert(0, "daqp")
     return names
 
 
 def default_solver() -> str:
     """The fastest installed backend of :data:`SOLVER_PREFERENCE` (daqp after ``pip install``)."""
-    if _has_daqp():
+    if daqp_installed():
         return "daqp"
     names = available_solvers()
     for name in SOLVER_PREFERENCE:
