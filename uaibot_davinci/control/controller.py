@@ -30,13 +30,13 @@ from ..robots.manipulator import Manipulator
 from ..validation import as_flag, as_gain, as_start
 from .._lazy import LazyModule
 from .constraints import Constraint, StepState, check_collision_families
-from .dispatch import CompiledFamilies
+from .dispatch import CompiledFamilies, check_distinct
 from .escape import EscapeRun, can_escape
 from .guarantee import SLACK as GUARANTEE_SLACK
 from .guarantee import (GuaranteeReport, certify_path, enforce, enforce_measured,
                         measured_targets)
 from .loop import ArmRun, run_limits, run_loop
-from .qp import QPSolution, available_solvers, default_solver
+from .qp import QPSolution, available_solvers, daqp_installed, default_solver
 from .results import QPProblem, RunResult, StepResult, pose_error_series, pose_errors
 from .soften import (VIOLATION_TOL, conflicting_families, soften_collision_rows,
                      solve_softened)
@@ -118,7 +118,7 @@ class QPController:
         if solver is not None and not isinstance(solver, str):
             raise TypeError(f"solver must be a backend name (str), got {type(solver).__name__}")
         self.solver = default_solver() if solver is None else solver
-        if self.solver != "daqp" or not _daqp_installed():
+        if self.solver != "daqp" or not daqp_installed():
             names = available_solvers()
             if self.solver not in names:
                 raise ValueError(f"solver {self.solver!r} is not installed; available: {names}")
@@ -158,7 +158,7 @@ class QPController:
         self.d_safe = setup.d_safe
         self.distances = DistanceEngine(self.arm, setup.families, setup.tol, setup.max_iter)
         rows = setup.constraints
-        _distinct([c.name for c in rows], "constraint families", "(rows are counted per name)")
+        check_distinct([c.name for c in rows], "constraint families", "(rows are counted per name)")
         # a family name that matches none, or a mu not above d_safe, would leave pairs
         # without rows and without checks, silently: refused (errors name mu / mu_auto)
         check_collision_families(rows, self.distances.families, setup.mu_names)
@@ -168,6 +168,7 @@ class QPController:
         for c in fast.kernel_collision:
             self.distances.set_row_gains(c.family, c.eta, c.d_safe, c.recovery)
         self._fixed_counts = np.zeros(4, dtype=np.int64)
+        self._lim_ok: np.ndarray | None = None     # arm.joint_limits, when float64 contiguous
         self._no_speeds = np.zeros(self.arm.n)
         self._revolute = self.arm.kernel_arrays.revolute
         self._J6 = np.empty((6, self.arm.n))
@@ -316,7 +317,7 @@ class QPController:
         ws = self.workspace
         ahead, self._ahead = self._ahead, None
         if measured is not None or (ahead is not None and (
-                not kernels.same_vector(ahead[0], q)
+                ahead[0].tolist() != q.tolist()       # (their values: same_vector's test)
                 or self._ahead_version != self.distances.pose_version)):
             ahead = None                   # another configuration, or an obstacle moved
         # the guarantee measured this configuration last step: its frames, and (below) its
@@ -346,8 +347,11 @@ class QPController:
             dist, written = ahead[1], ahead[2]
         fast = self.fast
         lim = arm.joint_limits
-        if not (lim.dtype == np.float64 and lim.flags.c_contiguous):
-            lim = np.ascontiguousarray(lim, dtype=np.float64)
+        if lim is not self._lim_ok:                 # (the dtype test costs 1 us: once per array)
+            if lim.dtype == np.float64 and lim.flags.c_contiguous:
+                self._lim_ok = lim
+            else:
+                lim = np.ascontiguousarray(lim, dtype=np.float64)
         fo, le, ra = fast.coupling_arrays
         fixed = self._fixed_counts
         # (the gains and speeds read each step, as a user may change them; inline: hot path)
@@ -587,14 +591,3 @@ class QPController:
         status, reason = run_loop(sim, limits, progress)
         return sim.record.result(status, reason, sim.steps, limits.dt, sim.q)
 
-
-def _distinct(names: list[str], what: str, why: str) -> None:
-    """ValueError when two of ``names`` are equal (they key the results)."""
-    for nm in names:
-        if names.count(nm) > 1:
-            raise ValueError(f"two {what} are named {nm!r}: give each a distinct name {why}")
-
-
-def _daqp_installed() -> bool:
-    import importlib.util
-    return importlib.util.find_spec("daqp") is not None
