@@ -131,7 +131,8 @@ def step_cost(repeat: int = 5) -> tuple[float, float]:
 def ompl_plan(checker, x0, xg, time_budget, step, seed, sampled_edges=None):
     """OMPL's RRTConnect on the checker's space (the same sampling box, range ``step``, the
     checker's state check and its certified edge check as the motion validator):
-    (success, seconds in solve, path (m, k) or None).
+    (success, seconds in solve, path (m, k) or None); ``ompl_plan.measured``: the
+    distance measurements the solve made (the checker's count).
 
     ``sampled_edges``: a distance, m: OMPL's own motion validator instead (the checker's
     state check at points of each edge, as OMPL is used with a state checker alone), its
@@ -183,15 +184,54 @@ def ompl_plan(checker, x0, xg, time_budget, step, seed, sampled_edges=None):
     planner.setProblemDefinition(pdef)
     planner.setup()
     ou.RNG.setSeed(int(seed) + 1)
+    m0 = checker.n_measured
     t0 = time.perf_counter()
     solved = planner.solve(float(time_budget))
     dt = time.perf_counter() - t0
+    ompl_plan.measured = checker.n_measured - m0
     ok = bool(solved) and pdef.hasExactSolution()
     path = None
     if ok:
         g = pdef.getSolutionPath()
         path = np.array([[g.getState(i)[j] for j in range(k)] for i in range(g.getStateCount())])
     return ok, dt, path
+
+
+def _ompl_summary(oo: list) -> None:
+    """The OMPL columns against ours on the same problems (rows with an OMPL run): (a) the
+    same certified edge check as its motion validator, (b) its own sampled edges."""
+    def pct(v):
+        return f"median {1e3 * np.median(v):6.1f} ms, p95 {1e3 * np.percentile(v, 95):6.1f} ms"
+
+    ours_s = np.array([r[2].time_search for r in oo])
+    ours_ss = np.array([r[2].time_search + r[2].time_shortcut for r in oo])
+    ours_m = [r[2].checks.get("measured", 0) for r in oo]
+    print(f"ours (same problems, goals given): search {pct(ours_s)}; search + shortcut "
+          f"{pct(ours_ss)}; measurements per plan (all phases) median {np.median(ours_m):.0f}, "
+          f"p95 {np.percentile(ours_m, 95):.0f}")
+    for name, ok, t, m in (
+            ("(a) OMPL RRTConnect, our certified edge check as motion validator",
+             [r[3] for r in oo], np.array([r[4] for r in oo]), [r[8][0] for r in oo]),
+            ("(b) OMPL RRTConnect, our state check + its sampled edges (no point moves > "
+             "d_safe between checked states; NOT certified)",
+             [r[7][0] for r in oo], np.array([r[7][1] for r in oo]), [r[8][1] for r in oo])):
+        print(f"{name}: solves {sum(bool(v) for v in ok)} of {len(oo)}; {pct(t)}; "
+              f"measurements per solve median {np.median(m):.0f}, p95 "
+              f"{np.percentile(m, 95):.0f}; ratio OMPL / ours: medians {np.median(t) / np.median(ours_s):.2f}"
+              f" (vs our search), {np.median(t) / np.median(ours_ss):.2f} (vs search + "
+              f"shortcut); p95 {np.percentile(t, 95) / np.percentile(ours_ss, 95):.2f} (vs "
+              f"search + shortcut)")
+    sm = [r[7][2] for r in oo if r[7][2] is not None]
+    if sm:
+        print(f"(b)'s paths checked with coal: worst distance - d_safe {1e3 * min(sm):+.3f} mm, "
+              f"below -0.1 mm: {sum(v < -1e-4 for v in sm)} of {len(sm)}")
+
+
+def _warm_up(scene, q_goal) -> None:
+    """Compile the kernels (numba's first calls) before anything is timed: one plan."""
+    target = scene.arm.fkm(q_goal)
+    ctrl = ud.QPController(scene.arm, target=target, obstacles=scene.walls, chest=scene.chest)
+    plan(PathChecker.from_controller(ctrl), scene.q_start, target, seed=0, time_budget=5.0)
 
 
 def main(argv=None) -> None:
@@ -214,12 +254,16 @@ def main(argv=None) -> None:
         print("OMPL is not installed (pip install ompl): its column is skipped")
     rows = []
     seed = args.seed0
+    warm = False
     while len(rows) < args.scenes:
         hs = hard_scene(seed)
         seed += 1
         if hs is None:
             continue
         scene, q_goal = hs
+        if not warm:
+            _warm_up(scene, q_goal)
+            warm = True
         target = scene.arm.fkm(q_goal)
         status, esc = "-", None
         if not args.no_controller:
@@ -232,18 +276,21 @@ def main(argv=None) -> None:
         checker = PathChecker.from_controller(ctrl)
         res = plan(checker, scene.q_start, target, seed=seed, time_budget=args.budget,
                    lazy=args.lazy)
-        o_ok, o_t, s_ok, s_t, s_margin = None, None, None, None, None
+        o_ok, o_t, s_ok, s_t, s_margin, o_m, s_m = (None,) * 7
         if have_ompl and res.goals is not None and res.goals.found:
             checker.reset(scene.q_start)
             x0 = checker.space.reduce(scene.q_start)
             o_ok, o_t, _ = ompl_plan(checker, x0, res.goals.x, args.budget, 0.8, seed)
+            o_m = ompl_plan.measured
             checker.reset(scene.q_start)
             s_ok, s_t, s_path = ompl_plan(checker, x0, res.goals.x, args.budget, 0.8, seed,
                                           sampled_edges=checker.d_safe)
+            s_m = ompl_plan.measured
             if args.verify and s_ok:
                 s_margin = verify(scene, checker.space.full(s_path), 2e-3)
         margin = verify(scene, res.path, 2e-3) if args.verify and res.success else None
-        rows.append((seed - 1, status, res, o_ok, o_t, margin, esc, (s_ok, s_t, s_margin)))
+        rows.append((seed - 1, status, res, o_ok, o_t, margin, esc, (s_ok, s_t, s_margin),
+                     (o_m, s_m)))
         if esc is not None:
             print(f"seed {seed - 1:3d}: default run (escape on) {esc.status:14s} after "
                   f"{esc.steps} steps, {len(esc.escapes)} escapes, {t_run:.2f} s"
@@ -255,9 +302,11 @@ def main(argv=None) -> None:
         print(f"seed {seed - 1:3d}: controller {status:14s} planner "
               f"{'ok' if res.success else res.reason:24s} {1e3 * res.time:7.1f} ms "
               f"(goals {1e3 * res.time_goals:5.1f}, search {1e3 * res.time_search:6.1f}, "
-              f"shortcut {1e3 * res.time_shortcut:5.1f}) nodes {res.nodes:4d}"
+              f"shortcut {1e3 * res.time_shortcut:5.1f}) nodes {res.nodes:4d} meas "
+              f"{res.checks.get('measured', 0):4d}"
               + ("" if o_ok is None else f"  OMPL {'ok' if o_ok else 'fail'} {1e3 * o_t:7.1f} ms"
-                 f" (sampled edges {'ok' if s_ok else 'fail'} {1e3 * s_t:7.1f} ms)")
+                 f" meas {o_m:4d} (sampled edges {'ok' if s_ok else 'fail'} {1e3 * s_t:7.1f} ms"
+                 f" meas {s_m:5d})")
               + ("" if margin is None else f"  path min {1e3 * margin:+.3f} mm"), flush=True)
     n = len(rows)
     conv = sum(r[1] == "converged" for r in rows)
@@ -280,7 +329,7 @@ def main(argv=None) -> None:
                                                   f"{r[6].end_reason})" for r in rows
                                                   if r[6] is not None and r[6].status != "converged"))
         if args.verify:
-            em = [r[8] for r in rows if len(r) > 8]
+            em = [r[9] for r in rows if len(r) > 9]
             print(f"every recorded configuration of the default runs checked with coal: worst "
                   f"distance - d_safe {1e3 * min(em):+.3f} mm; runs below -0.1 mm: "
                   f"{sum(v < -1e-4 for v in em)}")
@@ -302,25 +351,7 @@ def main(argv=None) -> None:
     if have_ompl:
         oo = [r for r in rows if r[3] is not None]
         if oo:
-            ot = np.array([r[4] for r in oo])
-            our = np.array([r[2].time_search + r[2].time_shortcut for r in oo])
-            srch = np.array([r[2].time_search for r in oo])
-            print(f"OMPL RRTConnect (same checker, same goals): solves {sum(r[3] for r in oo)} "
-                  f"of {len(oo)}; median {1e3 * np.median(ot):.1f} ms, p95 "
-                  f"{1e3 * np.percentile(ot, 95):.1f} ms; ratio of medians (OMPL / ours, "
-                  f"search + shortcut) {np.median(ot) / np.median(our):.2f}, (search alone) "
-                  f"{np.median(ot) / np.median(srch):.2f}")
-            st = np.array([r[7][1] for r in oo])
-            sm = [r[7][2] for r in oo if r[7][2] is not None]
-            print(f"OMPL RRTConnect with the same state check and its own sampled edges (no "
-                  f"point moves > d_safe between checked states; not certified): solves "
-                  f"{sum(bool(r[7][0]) for r in oo)} of {len(oo)}; median {1e3 * np.median(st):.1f}"
-                  f" ms, p95 {1e3 * np.percentile(st, 95):.1f} ms; ratio of medians (OMPL / "
-                  f"ours, search + shortcut) {np.median(st) / np.median(our):.2f}"
-                  + ("" if not sm else f"; its paths checked with coal: worst distance - "
-                     f"d_safe {1e3 * min(sm):+.3f} mm, below -0.1 mm: "
-                     f"{sum(v < -1e-4 for v in sm)} of {len(sm)}"))
-
+            _ompl_summary(oo)
 
 if __name__ == "__main__":
     main()

@@ -178,6 +178,8 @@ class PathChecker:
         joints are taken there (see :class:`JointSpace`), the pairs' targets measured there
         (a pair closer than d_safe - SLACK must not get closer); returns the space."""
         self.space = JointSpace(self.arm, q_start, lock_setup)
+        self._qlo = np.ascontiguousarray(self.space.limits[:, 0])
+        self._qhi = np.ascontiguousarray(self.space.limits[:, 1])
         self.engine.reset_warm_start()
         self._cache.clear()
         self._exempt: set = set()
@@ -209,12 +211,15 @@ class PathChecker:
         return self.space
 
     # ------------------------------------------------------------------ measurements
-    def _measure(self, x: np.ndarray, back: np.ndarray | None = None) -> tuple | None:
+    def _measure(self, x: np.ndarray, back: np.ndarray | None = None,
+                 inner: bool = False) -> tuple | None:
         """(q, StepDistances, frames, back certified) at planned joints x, or None when the
-        state misses a target or a limit; ``back`` (n,): also certify q + t back."""
+        state misses a target or a limit; ``back`` (n,): also certify q + t back.
+        ``inner``: x is a point of an edge between two states found valid, so it lies
+        within the limits (a box is convex) and their test is skipped."""
         sp = self._space()
         q = sp.full(x)
-        if not sp.within_limits(q):
+        if not inner and not (np.all(q >= self._qlo) and np.all(q <= self._qhi)):
             return None
         kind, rot, pos, half, _ = self._overlap
         if len(kind):
@@ -289,10 +294,16 @@ class PathChecker:
             return False
         return self.state_valid(sp.reduce(q))
 
-    def edge_valid(self, xa: Any, xb: Any) -> bool:
+    def edge_valid(self, xa: Any, xb: Any, budget: int | None = None) -> bool:
         """Whether the straight path from planned joints xa to xb (k,) is certified: both
         ends valid states and every point of the path keeps every pair at its target -
-        PATH_SLACK (see the module)."""
+        PATH_SLACK (see the module). ``budget``: at most this many points between the ends
+        are measured; an edge that would need more is reported not certified (refusing an
+        edge is always safe: a planner keeps what it has, e.g. a path's stretch that a
+        shortcut would have replaced)."""
+        if budget is not None and (isinstance(budget, bool) or
+                                   not isinstance(budget, (int, np.integer)) or budget < 0):
+            raise ValueError(f"budget must be None or an integer >= 0, got {budget!r}")
         xa = np.ascontiguousarray(xa, dtype=np.float64)
         xb = np.ascontiguousarray(xb, dtype=np.float64)
         ma = self._node(xa)
@@ -309,15 +320,17 @@ class PathChecker:
             back_ok = mb[3]
         else:
             back_ok = self._swept(mb, -half)
-        return self._certify(xa, ma, xb, mb, back_ok)
+        return self._certify(xa, ma, xb, mb, back_ok, -1 if budget is None else int(budget))
 
     def _certify(self, xa: np.ndarray, ma: tuple, xb: np.ndarray, mb: tuple,
-                 back_ok: bool) -> bool:
+                 back_ok: bool, budget: int = -1) -> bool:
         """Certify the piece xa -> xb from both measured ends (``back_ok``: the half at xb is
-        certified already), halving where needed (each middle measured). Breadth first:
-        every piece of one length before any shorter one, so that a point in collision is
-        found at the coarsest level that has one (a refused edge costs little)."""
+        certified already), halving where needed (each middle measured; at most ``budget``
+        middles, -1: no limit). Breadth first: every piece of one length before any
+        shorter one, so that a point in collision is found at the coarsest level that has
+        one (a refused edge costs little)."""
         pieces = deque([(xa, ma, xb, mb, None, back_ok)])
+        min_piece = self.min_piece
         while pieces:
             xa, ma, xb, mb, fwd, back = pieces.popleft()
             dq = mb[0] - ma[0]
@@ -325,11 +338,13 @@ class PathChecker:
                 back = self._swept(mb, -0.5 * dq)
             if back and (fwd if fwd is not None else self._swept(ma, 0.5 * dq)):
                 continue
-            if np.max(np.abs(dq)) < self.min_piece:
+            if budget == 0 or float(np.abs(dq).max()) < min_piece:
                 return False
+            budget -= 1
             xm = 0.5 * (xa + xb)
-            # the middle, with the first half of the right piece from there
-            mm = self._measure(xm, 0.25 * dq)
+            # the middle (inside the limits: between two valid states), with the first half
+            # of the right piece from there
+            mm = self._measure(xm, 0.25 * dq, inner=True)
             if mm is None:
                 return False
             pieces.append((xa, ma, xm, mm, None, None))

@@ -31,15 +31,16 @@ def path_length(X: np.ndarray, weights: np.ndarray) -> float:
 GREEDY_TRIES = 3
 
 
-def _greedy(checker: Any, X: list, deadline: float) -> list:
+def _greedy(checker: Any, X: list, deadline: float, budget: int | None) -> list:
     """From the start, join each kept waypoint to the farthest later one reachable by one
-    certified edge (tries the GREEDY_TRIES farthest, else the next waypoint)."""
+    certified edge (tries the GREEDY_TRIES farthest, else the next waypoint; ``budget``:
+    the most points measured between the ends of one try)."""
     out = [X[0]]
     i = 0
     while i < len(X) - 1 and time.perf_counter() < deadline:
         j = len(X) - 1
         tries = 0
-        while j > i + 1 and not checker.edge_valid(X[i], X[j]):
+        while j > i + 1 and not checker.edge_valid(X[i], X[j], budget):
             j -= 1
             tries += 1
             if tries >= GREEDY_TRIES or time.perf_counter() >= deadline:
@@ -52,21 +53,23 @@ def _greedy(checker: Any, X: list, deadline: float) -> list:
 
 
 def shortcut(checker: Any, X: np.ndarray, rng: Any, rounds: int = 16,
-             deadline: float = float("inf")) -> np.ndarray:
+             deadline: float = float("inf"), budget: int | None = None) -> np.ndarray:
     """The path X (m, k) (planned joints, every edge certified) shortened: a greedy pass,
     then ``rounds`` random attempts (``rng``: a numpy Generator), each kept only when its
-    edge is certified; stops at ``deadline`` (a time.perf_counter() value). Returns
+    edge is certified; stops at ``deadline`` (a time.perf_counter() value). ``budget``:
+    the most points an attempt measures between its ends (``PathChecker.edge_valid``): an
+    attempt that needs more is given up, the stretch kept (None: no limit). Returns
     (m', k), m' <= m, with the same ends."""
     P = [np.asarray(x, dtype=np.float64) for x in X]
     if len(P) <= 2:
         return np.array(P)
-    P = _greedy(checker, P, deadline)
+    P = _greedy(checker, P, deadline, budget)
     for _ in range(int(rounds)):
         if len(P) <= 2 or time.perf_counter() >= deadline:
             break
         i, j = sorted(rng.choice(len(P), 2, replace=False))
         if j - i < 2:
             continue
-        if checker.edge_valid(P[i], P[j]):
+        if checker.edge_valid(P[i], P[j], budget):
             P = P[:i + 1] + P[j:]
     return np.array(P)
