@@ -54,6 +54,9 @@ SLACK = 1e-5
 #: How far below its state target a pair may come along an edge (the step check's
 #: PATH_SLACK, m): the promise d_safe - 0.1 mm holds along every certified edge.
 PATH_SLACK = 5e-5
+#: How far below a pair's target or requirement the pre-check's bound must be before it
+#: refuses a state, m (well above the distances' tolerance: the engine would refuse it too).
+PRECHECK_TOL = 1e-6
 #: Measurements kept for reuse (a planner extends mostly from its newest nodes).
 CACHE = 512
 
@@ -122,6 +125,7 @@ class PathChecker:
             self.engine.set_row_gains(f, 1.0, ds)
         self._dsafe = self.engine.candidate_d_safe()
         self._overlap = _overlap_tables(arm, families)
+        self._pair_of = _static_pairs(self.engine, arm, families)
         self.n_rejected = 0
         self.q_others = q_others
         self.engine.place_others(q_others)
@@ -203,7 +207,26 @@ class PathChecker:
             kernels.overlap_pairs(self.arm.frames(self.space.q_ref), ka.link, ka.local,
                                   ka.kind, ka.half, kind, rot, pos, half, allowed, hits, True)
             self._allowed &= ~hits
+        self._below_target, self._below_req = self._thresholds(d0, ds)
         return self.space
+
+    def _thresholds(self, d0: np.ndarray, ds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(m, n_o) per arm primitive and static obstacle, what the pre-check
+        (``planning.kernels.closer_than``) compares: the pair's target (d_safe - SLACK, or
+        its start distance ``d0`` when closer) and its state requirement (with the
+        margin), each less PRECHECK_TOL; -inf where the pair is not tested (not in a
+        family with rows, excluded, or overlapping at the start: left to the engine)."""
+        cand, prim, obst = self._pair_of
+        allowed = self._allowed
+        out = []
+        tgt = np.where(d0[cand] >= ds[cand] - SLACK, ds[cand] - SLACK, d0[cand])
+        for v in (tgt, self._req[cand]):
+            v = np.where(np.isfinite(ds[cand]) & (tgt >= 0.0), v - PRECHECK_TOL, -np.inf)
+            below = np.full(allowed.shape, np.inf)
+            np.minimum.at(below, (prim, obst), v)
+            below[~allowed | ~np.isfinite(below)] = -np.inf
+            out.append(below)
+        return out[0], out[1]
 
     def _space(self) -> JointSpace:
         if self.space is None:
@@ -212,11 +235,13 @@ class PathChecker:
 
     # ------------------------------------------------------------------ measurements
     def _measure(self, x: np.ndarray, back: np.ndarray | None = None,
-                 inner: bool = False) -> tuple | None:
+                 inner: bool = False, margin: bool = True) -> tuple | None:
         """(q, StepDistances, frames, back certified) at planned joints x, or None when the
         state misses a target or a limit; ``back`` (n,): also certify q + t back.
         ``inner``: x is a point of an edge between two states found valid, so it lies
-        within the limits (a box is convex) and their test is skipped."""
+        within the limits (a box is convex) and their test is skipped; it must keep the
+        pairs' targets, not the margin, as must every state when ``margin`` is False (a
+        state without the margin is then not refused by the pre-check)."""
         sp = self._space()
         q = sp.full(x)
         if not inner and not (np.all(q >= self._qlo) and np.all(q <= self._qhi)):
@@ -224,10 +249,10 @@ class PathChecker:
         kind, rot, pos, half, _ = self._overlap
         if len(kind):
             ka = self.arm.kernel_arrays
-            if kernels.overlap_pairs(self.arm.frames(q), ka.link, ka.local, ka.kind, ka.half,
-                                     kind, rot, pos, half, self._allowed, self._allowed,
-                                     False):
-                self.n_rejected += 1          # surely inside an obstacle: no need to measure
+            below = self._below_req if margin and not inner else self._below_target
+            if kernels.closer_than(self.arm.frames(q), ka.link, ka.local, ka.kind, ka.half,
+                                   kind, rot, pos, half, below):
+                self.n_rejected += 1          # surely below its target: no need to measure
                 return None
         sweep = None if back is None else (back, PATH_SLACK, 0.0)
         dist, F = self.engine.compute_q(q, None, self._check, sweep)
@@ -248,11 +273,13 @@ class PathChecker:
 
     def _node(self, x: np.ndarray) -> tuple | None:
         """The measurement at x (cached, else measured), None when x is not valid."""
-        m = self._cache.get(x.tobytes())
+        key = x.tobytes()
+        m = self._cache.get(key)
         if m is not None:
             return m
-        m = self._measure(x)
-        if m is not None and (self._clear(m) or x.tobytes() in self._exempt):
+        exempt = key in self._exempt
+        m = self._measure(x, margin=not exempt)
+        if m is not None and (exempt or self._clear(m)):
             self._keep(x, m)
             return m
         return None
@@ -278,7 +305,7 @@ class PathChecker:
         keeps its target (a goal configuration with no clearance to spare: the target pose
         allows no more); returns whether it does."""
         x = np.ascontiguousarray(x, dtype=np.float64)
-        m = self._measure(x)
+        m = self._measure(x, margin=False)
         if m is None:
             return False
         self._exempt.add(x.tobytes())
@@ -311,10 +338,12 @@ class PathChecker:
             return False
         sp = self._space()
         half = 0.5 * (sp.full(xb) - ma[0])
-        mb = self._cache.get(xb.tobytes())
+        key = xb.tobytes()
+        mb = self._cache.get(key)
         if mb is None:
-            mb = self._measure(xb, -half)
-            if mb is None or not (self._clear(mb) or xb.tobytes() in self._exempt):
+            exempt = key in self._exempt
+            mb = self._measure(xb, -half, margin=not exempt)
+            if mb is None or not (exempt or self._clear(mb)):
                 return False
             self._keep(xb, mb[:3] + (True,))
             back_ok = mb[3]
@@ -401,3 +430,24 @@ def _overlap_tables(arm: Any, families: Sequence[PairFamily]) -> tuple:
     return (np.ascontiguousarray(np.concatenate(kinds), dtype=np.int64),
             np.ascontiguousarray(np.concatenate(rots)), np.ascontiguousarray(np.concatenate(poss)),
             np.ascontiguousarray(np.concatenate(halves)), np.ascontiguousarray(np.hstack(masks)))
+
+
+def _static_pairs(engine: DistanceEngine, arm: Any, families: Sequence[PairFamily]) -> tuple:
+    """(candidate, arm primitive, packed obstacle) (each (c,)) of every candidate pair of the
+    engine in a static family that ``_overlap_tables`` packs (its obstacles' offsets)."""
+    offset, at = {}, 0
+    for f in families:
+        if type(f) is StaticObstacles and len(f.primitives):
+            offset[f.name] = at
+            at += len(f.primitives)
+    prim = {(int(lk), int(ix)): p for p, (lk, ix) in
+            enumerate(zip(arm.primitive_link, arm.primitive_index_in_link))}
+    cand, ps, os_ = [], [], []
+    for c in range(engine.n_candidates):
+        d = engine.describe(c)
+        if d["family"] in offset:
+            cand.append(c)
+            ps.append(prim[(int(d["link"]), int(d["primitive"]))])
+            os_.append(offset[d["family"]] + int(d["obstacle"]))
+    return (np.array(cand, dtype=np.int64), np.array(ps, dtype=np.int64),
+            np.array(os_, dtype=np.int64))

@@ -14,7 +14,7 @@ from .._numba import njit
 from ..collision.types import BALL, BOX, CAPSULE, CYLINDER
 from ..robots.kernels import dh_frames, eef_jacobian
 
-__all__ = ["pose_error_into", "lm_solve", "overlap_pairs"]
+__all__ = ["pose_error_into", "lm_solve", "overlap_pairs", "closer_than"]
 
 
 @njit(inline="always")
@@ -219,6 +219,39 @@ def _point_gap(kind, R, c, h, x0, x1, x2):
     raise ValueError("unknown primitive type code")
 
 
+@njit(inline="always")
+def _balls(W, kind, h0, h1, h2):
+    """The balls inside one arm primitive (type ``kind``, packed half sizes h) placed at
+    its world pose W (4, 4), along its longest axis: (axis column, radius, half length of
+    the centres' segment, how many); a cylinder's radius, a box's smaller half sizes."""
+    if kind == BALL:                                # a ball: itself
+        ax, rad, length = 2, h0, 0.0
+    elif kind == CYLINDER:                          # along its axis
+        ax, rad = 2, h0
+        length = max(h2 - h0, 0.0)
+        rad = min(rad, h2) if h2 < h0 else rad
+    else:                                           # box: along its longest side
+        ax = 0
+        if h1 > h0 and h1 >= h2:
+            ax = 1
+        elif h2 > h0 and h2 > h1:
+            ax = 2
+        hs = (h0, h1, h2)
+        rad = min(hs[(ax + 1) % 3], hs[(ax + 2) % 3])
+        length = max(hs[ax] - rad, 0.0)
+    nb = 1 if length == 0.0 else min(MAX_BALLS, int(math.ceil(2.0 * length / rad)) + 1)
+    return ax, rad, length, nb
+
+
+@njit(inline="always")
+def _world(L, local, p, W):
+    """W (4, 4) = L @ local[p]: the world pose of arm primitive p on a link at L."""
+    for r in range(4):
+        for c in range(4):
+            W[r, c] = (L[r, 0] * local[p, 0, c] + L[r, 1] * local[p, 1, c]
+                       + L[r, 2] * local[p, 2, c] + L[r, 3] * local[p, 3, c])
+
+
 @njit
 def overlap_pairs(F, link, local, kind, half, o_kind, o_rot, o_pos, o_half, allowed, hits,
                   record):
@@ -234,28 +267,8 @@ def overlap_pairs(F, link, local, kind, half, o_kind, o_rot, o_pos, o_half, allo
     any_hit = False
     W = np.empty((4, 4))
     for p in range(m):
-        L = F[link[p] + 1]
-        for r in range(4):
-            for c in range(4):
-                W[r, c] = (L[r, 0] * local[p, 0, c] + L[r, 1] * local[p, 1, c]
-                           + L[r, 2] * local[p, 2, c] + L[r, 3] * local[p, 3, c])
-        h0, h1, h2 = half[p, 0], half[p, 1], half[p, 2]
-        if kind[p] == BALL:                         # a ball: itself
-            ax, rad, length = 2, h0, 0.0
-        elif kind[p] == CYLINDER:                   # along its axis
-            ax, rad = 2, h0
-            length = max(h2 - h0, 0.0)
-            rad = min(rad, h2) if h2 < h0 else rad
-        else:                                       # box: along its longest side
-            ax = 0
-            if h1 > h0 and h1 >= h2:
-                ax = 1
-            elif h2 > h0 and h2 > h1:
-                ax = 2
-            hs = (h0, h1, h2)
-            rad = min(hs[(ax + 1) % 3], hs[(ax + 2) % 3])
-            length = max(hs[ax] - rad, 0.0)
-        nb = 1 if length == 0.0 else min(MAX_BALLS, int(math.ceil(2.0 * length / rad)) + 1)
+        _world(F[link[p] + 1], local, p, W)
+        ax, rad, length, nb = _balls(W, kind[p], half[p, 0], half[p, 1], half[p, 2])
         for b in range(nb):
             s = 0.0 if nb == 1 else -length + 2.0 * length * b / (nb - 1)
             x0 = W[0, 3] + s * W[0, ax]
@@ -270,3 +283,37 @@ def overlap_pairs(F, link, local, kind, half, o_kind, o_rot, o_pos, o_half, allo
                         return True
                     hits[p, o] = True
     return any_hit
+
+
+@njit
+def closer_than(F, link, local, kind, half, o_kind, o_rot, o_pos, o_half, below):
+    """Whether, at the frames F (n+1, 4, 4), some arm primitive p (``arm.kernel_arrays``)
+    is surely closer to an obstacle o (packed ``o_*``) than ``below[p, o]`` (m, n_o), m
+    (-inf: the pair is not tested): a ball inside the primitive (as :func:`overlap_pairs`
+    places them) has its centre nearer to the obstacle than its radius + below[p, o]. The
+    primitive holds the ball, so the pair's signed distance is at most that ball's gap:
+    sound (a hit: the pair is truly closer than ``below``), a miss says nothing. With
+    ``below`` = 0 it is :func:`overlap_pairs`."""
+    m = link.shape[0]
+    n_o = o_kind.shape[0]
+    W = np.empty((4, 4))
+    for p in range(m):
+        top = -np.inf
+        for o in range(n_o):
+            top = max(top, below[p, o])
+        if top == -np.inf:
+            continue
+        _world(F[link[p] + 1], local, p, W)
+        ax, rad, length, nb = _balls(W, kind[p], half[p, 0], half[p, 1], half[p, 2])
+        for b in range(nb):
+            s = 0.0 if nb == 1 else -length + 2.0 * length * b / (nb - 1)
+            x0 = W[0, 3] + s * W[0, ax]
+            x1 = W[1, 3] + s * W[1, ax]
+            x2 = W[2, 3] + s * W[2, ax]
+            for o in range(n_o):
+                if below[p, o] == -np.inf:
+                    continue
+                if _point_gap(o_kind[o], o_rot[o], o_pos[o], o_half[o], x0, x1,
+                              x2) < rad + below[p, o]:
+                    return True
+    return False

@@ -49,7 +49,8 @@ class PlanResult:
         length: the path's length in the planner's metric (rad, prismatic joints weighted).
         length_raw: the search's path length before shortcutting.
         goals: the :class:`GoalSet` (None when goal configurations were given).
-        checks: the checker's counters (measurements, path bounds).
+        checks: the checker's counters (measurements, path bounds, states refused by its
+            pre-check) of this plan.
     """
 
     success: bool
@@ -216,6 +217,11 @@ def rrt_connect_lazy(checker: Any, x_start: np.ndarray, x_goals: np.ndarray, rng
     return None, ta.n + tb.n
 
 
+def _counts(checker: Any, base: dict) -> dict:
+    """The checker's counters since ``base`` (its stats() when the plan began)."""
+    return {k: v - base.get(k, 0) for k, v in checker.stats().items()}
+
+
 def _count(name: str, v: Any) -> int:
     if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
         raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
@@ -257,6 +263,7 @@ def plan(checker: Any, q_start: Any, target: Any = None, goals: Any = None,
         raise TypeError("give either a target pose or goal configurations (goals=)")
     rng = np.random.default_rng(seed)
     deadline = t0 + time_budget
+    base = checker.stats()
     space = checker.reset(q_start, lock_setup)
     n, k = space.n, space.k
     x0 = space.reduce(space.q_ref)
@@ -274,10 +281,10 @@ def plan(checker: Any, q_start: Any, target: Any = None, goals: Any = None,
     t1 = time.perf_counter()
     empty.goals, empty.time_goals = goal_set, t1 - t0
     if not len(xg):
-        empty.reason, empty.time, empty.checks = reason, t1 - t0, checker.stats()
+        empty.reason, empty.time, empty.checks = reason, t1 - t0, _counts(checker, base)
         return empty
     if not checker.state_valid(x0):
-        empty.reason, empty.time, empty.checks = START_INVALID, t1 - t0, checker.stats()
+        empty.reason, empty.time, empty.checks = START_INVALID, t1 - t0, _counts(checker, base)
         return empty
     X, nodes = None, 1 + len(xg)
     for g in xg:                                       # the straight way first
@@ -291,10 +298,10 @@ def plan(checker: Any, q_start: Any, target: Any = None, goals: Any = None,
     empty.time_search = t2 - t1
     if X is None:
         empty.reason, empty.nodes = NO_PATH, nodes
-        empty.time, empty.checks = t2 - t0, checker.stats()
+        empty.time, empty.checks = t2 - t0, _counts(checker, base)
         return empty
     raw = path_length(X, space.weights)
     X = shortcut(checker, X, rng, shortcut_rounds, deadline)
     t3 = time.perf_counter()
     return PlanResult(True, space.full(X), X, "", t3 - t0, nodes, path_length(X, space.weights),
-                      raw, t1 - t0, t2 - t1, t3 - t2, goal_set, checker.stats())
+                      raw, t1 - t0, t2 - t1, t3 - t2, goal_set, _counts(checker, base))
