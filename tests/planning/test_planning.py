@@ -335,3 +335,89 @@ def test_path_reference_moves_along_the_path_within_the_speed_limits(thesis):
         PathReference(P, v, speed=1.5)
     with pytest.raises(ValueError, match="velocity_limits"):
         PathReference(P, v[:3])
+
+
+def test_closer_than_precheck_refuses_only_states_truly_below_their_requirement(thesis):
+    """The pre-check with the states' requirement (d_safe + margin, or less for a pair
+    that starts closer) refuses a random state only when the dense reference finds a static
+    pair closer than that (and the engine's own clearance agrees that the state lacks the
+    margin); with the pairs' targets only when one is closer than d_safe - SLACK; it
+    refuses more states than the overlap test alone, and some of them at all."""
+    from uaibot_davinci.planning import kernels
+    from uaibot_davinci.planning.checker import PRECHECK_TOL, _overlap_tables
+
+    arm = thesis.arm
+    margin = 0.002
+    ch = PathChecker(arm, thesis.walls, chest=thesis.chest, d_safe=D_SAFE, margin=margin)
+    sp = ch.reset(thesis.q_start)
+    kind, rot, pos, half, allowed = _overlap_tables(arm, ch.engine.families)
+    truth = TruePairs(arm, thesis.walls, thesis.chest)
+    ka = arm.kernel_arrays
+    rng = np.random.default_rng(5)
+    lo, hi = sp.sampling_box(sp.reduce(thesis.q_start)[None])
+    near = below_target = overlaps = 0
+    for _ in range(120):
+        x = rng.uniform(lo, hi)
+        q = sp.full(x)
+        F = arm.frames(q)
+        args = (F, ka.link, ka.local, ka.kind, ka.half, kind, rot, pos, half)
+        if kernels.overlap_pairs(*args, allowed, allowed, False):
+            overlaps += 1
+        if kernels.closer_than(*args, ch._below_req):
+            near += 1
+            assert truth.minimum_static(q) < D_SAFE + margin - PRECHECK_TOL
+            assert ch.clearance(x) < margin
+        if kernels.closer_than(*args, ch._below_target):
+            below_target += 1
+            assert truth.minimum_static(q) < D_SAFE - SLACK - PRECHECK_TOL
+    assert near > overlaps >= 10 and near >= below_target >= overlaps
+
+
+def test_budgeted_edge_check_honours_its_budget_and_stays_certified(thesis):
+    """A clear edge that needs some middles measured: with no budget it is certified (and
+    the dense reference keeps d_safe - 0.1 mm along it); a budget smaller than what it
+    needs refuses it after at most that many middles (plus its far end); no budget ever
+    certifies the edge through the 2 mm plate, whose states at 0, 0.6 and 1 of the way are
+    valid: a check sampled at that resolution would pass it."""
+    arm, plate, qa, qb = _plate_scene(thesis, 0.4)
+    truth = TruePairs(arm, [plate], thesis.chest)
+    assert truth.along(qa, qb, 5e-4) < 0.0
+    ch = PathChecker(arm, [plate], chest=thesis.chest, d_safe=D_SAFE)
+    sp = ch.reset(qa)
+    xa, xb = sp.reduce(qa), sp.reduce(qb)
+    assert all(ch.state_valid(xa + s * (xb - xa)) for s in (0.0, 0.6, 1.0))
+    for budget in (0, 1, 3, 100, None):
+        assert not ch.edge_valid(xa, xb, budget)
+    # a clear edge: planned joint 1 turns by 0.5 rad (some middles needed)
+    xc = xa.copy()
+    xc[1] += 0.5
+    m0 = ch.n_measured
+    assert ch.edge_valid(xa, xc)
+    needed = ch.n_measured - m0 - 1              # less its far end
+    assert needed >= 2
+    assert truth.along(qa, sp.full(xc), 1e-3) >= D_SAFE - 1e-4
+    for budget in range(needed):
+        ch.reset(qa)
+        assert ch.state_valid(xa)
+        m0 = ch.n_measured
+        assert not ch.edge_valid(xa, xc, budget)
+        assert ch.n_measured - m0 <= budget + 1
+    ch.reset(qa)
+    assert ch.edge_valid(xa, xc, needed)
+    with pytest.raises(ValueError, match="budget"):
+        ch.edge_valid(xa, xc, -1)
+    with pytest.raises(ValueError, match="budget"):
+        ch.edge_valid(xa, xc, 1.5)
+
+
+def test_plan_counts_its_own_measurements_and_repeats_them(thesis):
+    """Two plans of one problem and seed on the same checker: the same path, and the same
+    counts of measurements (each plan's own, not the checker's since it was built)."""
+    arm, plate, qa, qb = _plate_scene(thesis)
+    ch = PathChecker(arm, [plate], chest=thesis.chest, d_safe=D_SAFE)
+    a = plan(ch, qa, goals=[qb], seed=3, time_budget=30.0)
+    b = plan(ch, qa, goals=[qb], seed=3, time_budget=30.0)
+    assert a.success and b.success
+    assert np.array_equal(a.path, b.path)
+    assert a.checks == b.checks and a.checks["measured"] > 0
+    assert ch.stats()["measured"] == 2 * a.checks["measured"]

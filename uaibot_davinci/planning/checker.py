@@ -131,6 +131,7 @@ class PathChecker:
         self.engine.place_others(q_others)
         self.space: JointSpace | None = None
         self._cache: OrderedDict = OrderedDict()
+        self._exempt: set = set()
         self.n_measured = 0
         self.n_swept = 0
 
