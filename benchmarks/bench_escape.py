@@ -217,8 +217,8 @@ def _ompl_summary(oo: list) -> None:
              [r[7][0] for r in oo], np.array([r[7][1] for r in oo]), [r[8][1] for r in oo])):
         print(f"{name}: solves {sum(bool(v) for v in ok)} of {len(oo)}; {pct(t)}; "
               f"measurements per solve median {np.median(m):.0f}, p95 "
-              f"{np.percentile(m, 95):.0f}; ratio OMPL / ours: medians {np.median(t) / np.median(ours_s):.2f}"
-              f" (vs our search), {np.median(t) / np.median(ours_ss):.2f} (vs search + "
+              f"{np.percentile(m, 95):.0f}; ratio OMPL / ours: medians "
+              f"{np.median(t) / np.median(ours_s):.2f} (vs our search), {np.median(t) / np.median(ours_ss):.2f} (vs search + "
               f"shortcut); p95 {np.percentile(t, 95) / np.percentile(ours_ss, 95):.2f} (vs "
               f"search + shortcut)")
     sm = [r[7][2] for r in oo if r[7][2] is not None]
