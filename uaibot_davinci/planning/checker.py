@@ -21,11 +21,15 @@ arms held where they are) and asks it what the controller's step check asks it
   (its middle measured) until it is, or until a piece is shorter than ``min_piece``
   (then the edge is refused). So a 2 mm plate between two clear ends is never skipped.
 
-Before a state is measured, a compiled pre-check (``planning.kernels.overlap_pairs``) looks
-for a ball inside one of the arm's primitives that reaches into a static obstacle: such a
-state surely overlaps it and is refused without measuring (a random state deep in a wall
-would cost the engine its penetration depths). The pre-check only ever refuses states the
-engine would refuse; pairs that overlap already at the start are left to the engine.
+Before a state is measured, a compiled pre-check (``planning.kernels.closer_than``) looks
+for a ball inside one of the arm's primitives whose gap to a static obstacle is smaller than
+that pair's requirement (its target for the points of an edge, its target with the margin
+for a new state), less PRECHECK_TOL: the pair is then surely closer than it may be (the
+primitive holds the ball), and the state is refused without measuring (a random state deep
+in a wall would cost the engine its penetration depths). The pre-check only ever refuses
+states whose true distances miss what the engine asks; pairs that overlap already at the
+start are left to the engine. An edge check may be given a budget of middles to measure
+(``edge_valid(..., budget)``): past it the edge is refused, which is always safe.
 
 The checks run in compiled kernels; this module only orders them.
 """
