@@ -21,11 +21,15 @@ arms held where they are) and asks it what the controller's step check asks it
   (its middle measured) until it is, or until a piece is shorter than ``min_piece``
   (then the edge is refused). So a 2 mm plate between two clear ends is never skipped.
 
-Before a state is measured, a compiled pre-check (``planning.kernels.overlap_pairs``) looks
-for a ball inside one of the arm's primitives that reaches into a static obstacle: such a
-state surely overlaps it and is refused without measuring (a random state deep in a wall
-would cost the engine its penetration depths). The pre-check only ever refuses states the
-engine would refuse; pairs that overlap already at the start are left to the engine.
+Before a state is measured, a compiled pre-check (``planning.kernels.closer_than``) looks
+for a ball inside one of the arm's primitives whose gap to a static obstacle is smaller than
+that pair's requirement (its target for the points of an edge, its target with the margin
+for a new state), less PRECHECK_TOL: the pair is then surely closer than it may be (the
+primitive holds the ball), and the state is refused without measuring (a random state deep
+in a wall would cost the engine its penetration depths). The pre-check only ever refuses
+states whose true distances miss what the engine asks; pairs that overlap already at the
+start are left to the engine. An edge check may be given a budget of middles to measure
+(``edge_valid(..., budget)``): past it the edge is refused, which is always safe.
 
 The checks run in compiled kernels; this module only orders them.
 """
@@ -54,6 +58,9 @@ SLACK = 1e-5
 #: How far below its state target a pair may come along an edge (the step check's
 #: PATH_SLACK, m): the promise d_safe - 0.1 mm holds along every certified edge.
 PATH_SLACK = 5e-5
+#: How far below a pair's target or requirement the pre-check's bound must be before it
+#: refuses a state, m (well above the distances' tolerance: the engine would refuse it too).
+PRECHECK_TOL = 1e-6
 #: Measurements kept for reuse (a planner extends mostly from its newest nodes).
 CACHE = 512
 
@@ -122,11 +129,13 @@ class PathChecker:
             self.engine.set_row_gains(f, 1.0, ds)
         self._dsafe = self.engine.candidate_d_safe()
         self._overlap = _overlap_tables(arm, families)
+        self._pair_of = _static_pairs(self.engine, arm, families)
         self.n_rejected = 0
         self.q_others = q_others
         self.engine.place_others(q_others)
         self.space: JointSpace | None = None
         self._cache: OrderedDict = OrderedDict()
+        self._exempt: set = set()
         self.n_measured = 0
         self.n_swept = 0
 
@@ -178,6 +187,8 @@ class PathChecker:
         joints are taken there (see :class:`JointSpace`), the pairs' targets measured there
         (a pair closer than d_safe - SLACK must not get closer); returns the space."""
         self.space = JointSpace(self.arm, q_start, lock_setup)
+        self._qlo = np.ascontiguousarray(self.space.limits[:, 0])
+        self._qhi = np.ascontiguousarray(self.space.limits[:, 1])
         self.engine.reset_warm_start()
         self._cache.clear()
         self._exempt: set = set()
@@ -201,7 +212,26 @@ class PathChecker:
             kernels.overlap_pairs(self.arm.frames(self.space.q_ref), ka.link, ka.local,
                                   ka.kind, ka.half, kind, rot, pos, half, allowed, hits, True)
             self._allowed &= ~hits
+        self._below_target, self._below_req = self._thresholds(d0, ds)
         return self.space
+
+    def _thresholds(self, d0: np.ndarray, ds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(m, n_o) per arm primitive and static obstacle, what the pre-check
+        (``planning.kernels.closer_than``) compares: the pair's target (d_safe - SLACK, or
+        its start distance ``d0`` when closer) and its state requirement (with the
+        margin), each less PRECHECK_TOL; -inf where the pair is not tested (not in a
+        family with rows, excluded, or overlapping at the start: left to the engine)."""
+        cand, prim, obst = self._pair_of
+        allowed = self._allowed
+        out = []
+        tgt = np.where(d0[cand] >= ds[cand] - SLACK, ds[cand] - SLACK, d0[cand])
+        for v in (tgt, self._req[cand]):
+            v = np.where(np.isfinite(ds[cand]) & (tgt >= 0.0), v - PRECHECK_TOL, -np.inf)
+            below = np.full(allowed.shape, np.inf)
+            np.minimum.at(below, (prim, obst), v)
+            below[~allowed | ~np.isfinite(below)] = -np.inf
+            out.append(below)
+        return out[0], out[1]
 
     def _space(self) -> JointSpace:
         if self.space is None:
@@ -209,20 +239,25 @@ class PathChecker:
         return self.space
 
     # ------------------------------------------------------------------ measurements
-    def _measure(self, x: np.ndarray, back: np.ndarray | None = None) -> tuple | None:
+    def _measure(self, x: np.ndarray, back: np.ndarray | None = None,
+                 inner: bool = False, margin: bool = True) -> tuple | None:
         """(q, StepDistances, frames, back certified) at planned joints x, or None when the
-        state misses a target or a limit; ``back`` (n,): also certify q + t back."""
+        state misses a target or a limit; ``back`` (n,): also certify q + t back.
+        ``inner``: x is a point of an edge between two states found valid, so it lies
+        within the limits (a box is convex) and their test is skipped; it must keep the
+        pairs' targets, not the margin, as must every state when ``margin`` is False (a
+        state without the margin is then not refused by the pre-check)."""
         sp = self._space()
         q = sp.full(x)
-        if not sp.within_limits(q):
+        if not inner and not (np.all(q >= self._qlo) and np.all(q <= self._qhi)):
             return None
         kind, rot, pos, half, _ = self._overlap
         if len(kind):
             ka = self.arm.kernel_arrays
-            if kernels.overlap_pairs(self.arm.frames(q), ka.link, ka.local, ka.kind, ka.half,
-                                     kind, rot, pos, half, self._allowed, self._allowed,
-                                     False):
-                self.n_rejected += 1          # surely inside an obstacle: no need to measure
+            below = self._below_req if margin and not inner else self._below_target
+            if kernels.closer_than(self.arm.frames(q), ka.link, ka.local, ka.kind, ka.half,
+                                   kind, rot, pos, half, below):
+                self.n_rejected += 1          # surely below its target: no need to measure
                 return None
         sweep = None if back is None else (back, PATH_SLACK, 0.0)
         dist, F = self.engine.compute_q(q, None, self._check, sweep)
@@ -243,11 +278,13 @@ class PathChecker:
 
     def _node(self, x: np.ndarray) -> tuple | None:
         """The measurement at x (cached, else measured), None when x is not valid."""
-        m = self._cache.get(x.tobytes())
+        key = x.tobytes()
+        m = self._cache.get(key)
         if m is not None:
             return m
-        m = self._measure(x)
-        if m is not None and (self._clear(m) or x.tobytes() in self._exempt):
+        exempt = key in self._exempt
+        m = self._measure(x, margin=not exempt)
+        if m is not None and (exempt or self._clear(m)):
             self._keep(x, m)
             return m
         return None
@@ -273,7 +310,7 @@ class PathChecker:
         keeps its target (a goal configuration with no clearance to spare: the target pose
         allows no more); returns whether it does."""
         x = np.ascontiguousarray(x, dtype=np.float64)
-        m = self._measure(x)
+        m = self._measure(x, margin=False)
         if m is None:
             return False
         self._exempt.add(x.tobytes())
@@ -289,10 +326,16 @@ class PathChecker:
             return False
         return self.state_valid(sp.reduce(q))
 
-    def edge_valid(self, xa: Any, xb: Any) -> bool:
+    def edge_valid(self, xa: Any, xb: Any, budget: int | None = None) -> bool:
         """Whether the straight path from planned joints xa to xb (k,) is certified: both
         ends valid states and every point of the path keeps every pair at its target -
-        PATH_SLACK (see the module)."""
+        PATH_SLACK (see the module). ``budget``: at most this many points between the ends
+        are measured; an edge that would need more is reported not certified (refusing an
+        edge is always safe: a planner keeps what it has, e.g. a path's stretch that a
+        shortcut would have replaced)."""
+        if budget is not None and (isinstance(budget, bool) or
+                                   not isinstance(budget, (int, np.integer)) or budget < 0):
+            raise ValueError(f"budget must be None or an integer >= 0, got {budget!r}")
         xa = np.ascontiguousarray(xa, dtype=np.float64)
         xb = np.ascontiguousarray(xb, dtype=np.float64)
         ma = self._node(xa)
@@ -300,24 +343,28 @@ class PathChecker:
             return False
         sp = self._space()
         half = 0.5 * (sp.full(xb) - ma[0])
-        mb = self._cache.get(xb.tobytes())
+        key = xb.tobytes()
+        mb = self._cache.get(key)
         if mb is None:
-            mb = self._measure(xb, -half)
-            if mb is None or not (self._clear(mb) or xb.tobytes() in self._exempt):
+            exempt = key in self._exempt
+            mb = self._measure(xb, -half, margin=not exempt)
+            if mb is None or not (exempt or self._clear(mb)):
                 return False
             self._keep(xb, mb[:3] + (True,))
             back_ok = mb[3]
         else:
             back_ok = self._swept(mb, -half)
-        return self._certify(xa, ma, xb, mb, back_ok)
+        return self._certify(xa, ma, xb, mb, back_ok, -1 if budget is None else int(budget))
 
     def _certify(self, xa: np.ndarray, ma: tuple, xb: np.ndarray, mb: tuple,
-                 back_ok: bool) -> bool:
+                 back_ok: bool, budget: int = -1) -> bool:
         """Certify the piece xa -> xb from both measured ends (``back_ok``: the half at xb is
-        certified already), halving where needed (each middle measured). Breadth first:
-        every piece of one length before any shorter one, so that a point in collision is
-        found at the coarsest level that has one (a refused edge costs little)."""
+        certified already), halving where needed (each middle measured; at most ``budget``
+        middles, -1: no limit). Breadth first: every piece of one length before any
+        shorter one, so that a point in collision is found at the coarsest level that has
+        one (a refused edge costs little)."""
         pieces = deque([(xa, ma, xb, mb, None, back_ok)])
+        min_piece = self.min_piece
         while pieces:
             xa, ma, xb, mb, fwd, back = pieces.popleft()
             dq = mb[0] - ma[0]
@@ -325,11 +372,13 @@ class PathChecker:
                 back = self._swept(mb, -0.5 * dq)
             if back and (fwd if fwd is not None else self._swept(ma, 0.5 * dq)):
                 continue
-            if np.max(np.abs(dq)) < self.min_piece:
+            if budget == 0 or float(np.abs(dq).max()) < min_piece:
                 return False
+            budget -= 1
             xm = 0.5 * (xa + xb)
-            # the middle, with the first half of the right piece from there
-            mm = self._measure(xm, 0.25 * dq)
+            # the middle (inside the limits: between two valid states), with the first half
+            # of the right piece from there
+            mm = self._measure(xm, 0.25 * dq, inner=True)
             if mm is None:
                 return False
             pieces.append((xa, ma, xm, mm, None, None))
@@ -386,3 +435,24 @@ def _overlap_tables(arm: Any, families: Sequence[PairFamily]) -> tuple:
     return (np.ascontiguousarray(np.concatenate(kinds), dtype=np.int64),
             np.ascontiguousarray(np.concatenate(rots)), np.ascontiguousarray(np.concatenate(poss)),
             np.ascontiguousarray(np.concatenate(halves)), np.ascontiguousarray(np.hstack(masks)))
+
+
+def _static_pairs(engine: DistanceEngine, arm: Any, families: Sequence[PairFamily]) -> tuple:
+    """(candidate, arm primitive, packed obstacle) (each (c,)) of every candidate pair of the
+    engine in a static family that ``_overlap_tables`` packs (its obstacles' offsets)."""
+    offset, at = {}, 0
+    for f in families:
+        if type(f) is StaticObstacles and len(f.primitives):
+            offset[f.name] = at
+            at += len(f.primitives)
+    prim = {(int(lk), int(ix)): p for p, (lk, ix) in
+            enumerate(zip(arm.primitive_link, arm.primitive_index_in_link))}
+    cand, ps, os_ = [], [], []
+    for c in range(engine.n_candidates):
+        d = engine.describe(c)
+        if d["family"] in offset:
+            cand.append(c)
+            ps.append(prim[(int(d["link"]), int(d["primitive"]))])
+            os_.append(offset[d["family"]] + int(d["obstacle"]))
+    return (np.array(cand, dtype=np.int64), np.array(ps, dtype=np.int64),
+            np.array(os_, dtype=np.int64))
