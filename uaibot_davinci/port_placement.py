@@ -333,69 +333,174 @@ def _starts(arm: Manipulator, u_des: np.ndarray, rng: np.random.Generator,
     return Q[arm.compute_dist_auto(Q).min_dist > 0.015]
 
 
+def _unreachable(arm: Manipulator, label: str, centre: np.ndarray, u_des: np.ndarray,
+                 tried: list) -> ValueError:
+    """The ValueError of a port no start reached: out of reach of the arm (its remote
+    centre alone, moved by the setup joints and the joints that aim the shaft, from the
+    starts that came nearest, misses it by the distance named), or within reach but not
+    with the shaft aimed into the body (the nearest aim's miss named, degrees)."""
+    tried = sorted(tried, key=lambda c: c[1] + 0.3 * c[2])[:5]
+    ins = insertion_joint(arm)
+    joints = sorted({int(j) for j in arm.setup_joints}
+                    | {int(j) for j in arm.active_joints if int(j) != ins})
+    rp = min(port_ik(arm, q, centre, joints=joints)[1] for q, _, _ in tried)
+    where = np.round(centre, 4).tolist()
+    what = "remote centre" if arm.has_rcm else "nominal remote centre (its retracted tip)"
+    if rp > 1e-6:
+        return ValueError(f"laparoscopy: {label} is out of reach of arm {arm.name!r}: its "
+                          f"{what} comes no closer than {rp * 1e3:.1f} mm to {where} m, "
+                          "where it must sit (move the port or the body toward the arm)")
+    q, rp, ru = tried[0]
+    ang = math.degrees(2.0 * math.asin(min(1.0, 0.5 * ru)))
+    return ValueError(f"laparoscopy: {label} is within reach of arm {arm.name!r}, but not "
+                      f"with its shaft aimed into the body: the nearest aim misses by "
+                      f"{ang:.1f} deg ({what} {rp * 1e3:.2f} mm off; move the port or its "
+                      "work site)")
+
+
 def _candidates(arm: Manipulator, port: np.ndarray, u_des: np.ndarray, obstacles: list,
                 chest: Any, rng: np.random.Generator, samples: int, starts: int,
-                ) -> list[tuple[float, np.ndarray, float, float]]:
+                label: str = "the port") -> list[tuple[float, np.ndarray, float, float]]:
     """Placements of one arm at its port, most clearance first: (clearance m, q, position
     residual m, direction residual), from :func:`port_ik` started at the arm's q0 and at
     the ``starts`` configurations of :func:`_starts` nearest to the goal. An arm without an
     exact remote centre (the thesis model's is the retracted tip, at the instrument
     holder's end) has it placed :data:`NOMINAL_STANDOFF` outside the port along the shaft,
-    the holder clear of the wall, the shaft line through the port all the same."""
+    the holder clear of the wall, the shaft line through the port all the same. Raises the
+    ValueError of :func:`_unreachable` (naming ``label``) when no start reaches the port."""
     centre = port if arm.has_rcm else port - NOMINAL_STANDOFF * u_des
     Q = _starts(arm, u_des, rng, samples)
     cost = np.array([np.linalg.norm(arm.rcm(q)[:3, 3] - centre)
                      + 0.3 * np.linalg.norm(arm.shaft_line(q)[1] - u_des) for q in Q])
-    out = []
+    out, tried = [], []
     for q in [arm.q0.copy()] + [Q[i] for i in np.argsort(cost)[:starts]]:
         q, rp, ru = port_ik(arm, q, centre, u_des)
         if rp > 1e-6 or ru > 1e-5:
+            tried.append((q, rp, ru))
             continue
         q = set_depth(arm, q, port, START_DEPTH)
         if not arm.within_limits(q):
             continue
         out.append((q, rp, ru))
     if not out:
+        if tried:
+            raise _unreachable(arm, label, centre, u_des, tried)
         return []
     clear = _clearance(arm, np.array([c[0] for c in out]), obstacles, chest)
     return sorted(((float(c), q, rp, ru) for c, (q, rp, ru) in zip(clear, out)),
                   key=lambda c: -c[0])
 
 
+def _apart(cart: DaVinci, i: int, qi: np.ndarray, j: int, qj: np.ndarray) -> np.ndarray:
+    """The smallest distance (m) between arms i at qi ((n,) or (B, n)) and j at qj (n,), the
+    cart's by-design exclusions left out: a float array () or (B,)."""
+    a, b = cart.arms[i], cart.arms[j]
+    return np.asarray(a.compute_dist_arm(b, qi, qj, exclude=cart.arm_pair_exclusions(a, b)
+                                         ).min_dist, dtype=float)
+
+
+def _park(cart: DaVinci, idle: list, raw: dict, obstacles: list, d_safe: float,
+          rng: np.random.Generator, samples: int) -> dict:
+    """Where to hold the arms without a port when their q0 is in the way (of the body or
+    of the ported arms' placements), as staff park an unused arm: arm index -> a
+    configuration with the instrument retracted (insertion at its lower limit), clear of the
+    body, the chest and itself by d_safe + 2 cm, the one that leaves the most room to the
+    ported arms' best placements (the smallest, over ported arms, of the largest distance
+    to any of its 10 best candidates) and to the arms parked before it."""
+    out: dict = {}
+    for i in idle:
+        arm = cart.arms[i]
+        ins = insertion_joint(arm)
+        free = sorted({int(j) for j in arm.setup_joints}
+                      | {int(j) for j in arm.active_joints if int(j) != ins})
+        lim = np.clip(arm.joint_limits[free], -np.pi, np.pi)
+        Q = np.repeat(arm.q0[None, :], max(samples // 10, 200), axis=0)
+        Q[:, free] = rng.uniform(lim[:, 0], lim[:, 1], (len(Q), len(free)))
+        Q[:, ins] = arm.joint_limits[ins, 0]
+        for q in Q:
+            _coupled(arm, q, arm.q0)
+        Q = Q[arm.within_limits(Q)]
+        Q = Q[_clearance(arm, Q, obstacles, cart.chest) >= d_safe + 0.02] if len(Q) else Q
+        if not len(Q):
+            continue                                   # held at q0: the search says why
+        room = np.full(len(Q), np.inf)
+        for k, cands in raw.items():
+            best = np.full(len(Q), -np.inf)
+            for c in cands[:10]:
+                best = np.maximum(best, _apart(cart, i, Q, k, c[1]))
+            room = np.minimum(room, best)
+        for j in idle:                       # the arms parked before it, the others held
+            if j != i:
+                room = np.minimum(room, _apart(cart, i, Q, j, out.get(j, cart.arms[j].q0)))
+        out[i] = Q[int(np.argmax(room))].copy()
+    return out
+
+
 def place_arms(cart: DaVinci, ported: Sequence[int], ports: list, dirs: list,
                 obstacles: list, d_safe: float, seed: int, samples: int, starts: int
                 ) -> tuple[list[np.ndarray], dict]:
-    """Every arm's start: the ported arms at their ports, the others at their q0. Each
-    ported arm's distinct placements clear of the body, the chest, itself and the idle arms
-    by d_safe (:func:`_candidates`, the best :data:`KEEP` of them, :data:`KEEP_EXACT` for
-    an arm with an exact remote centre); of every combination,
-    the one whose smallest clearance (those and every pair of ported arms) is largest.
-    Returns (q per cart arm, arm index -> (position residual m, direction residual,
-    clearance m))."""
+    """Every arm's start: the ported arms at their ports, the others at their q0, or, when
+    that is in the way (an arm without a port within d_safe of the body, or no placement of
+    the ported arms clear of it), parked (:func:`_park`). Each ported arm's distinct
+    placements clear of the body, the chest, itself and the idle arms by d_safe
+    (:func:`_candidates`, the best :data:`KEEP` of them, :data:`KEEP_EXACT` for an arm with
+    an exact remote centre); of every combination, the one whose smallest clearance (those
+    and every pair of ported arms) is largest. Returns (q per cart arm, arm index ->
+    (position residual m, direction residual, clearance m)). Raises ValueError for a port
+    out of reach of its arm (:func:`_unreachable`), RuntimeError when no placement is
+    clear."""
     arms = list(cart.arms)
     q0 = [a.q0.copy() for a in arms]
     rng = np.random.default_rng(seed)
     idle = [i for i in range(len(arms)) if i not in ported]
+    raw = {k: _candidates(arms[k], port, u, obstacles, cart.chest, rng, samples, starts,
+                          label=f"the port of arm {k} at {np.round(port, 4).tolist()} m")
+           for k, port, u in zip(ported, ports, dirs)}
+    near = [i for i in idle
+            if float(arms[i].compute_dist(obstacles, q0[i][None]).min_dist[0]) < d_safe]
+    if not near:
+        try:
+            return _combine(cart, ported, raw, q0, idle, d_safe, ports)
+        except RuntimeError:
+            if not idle:
+                raise
+    for i, q in _park(cart, idle, raw, obstacles, d_safe, rng, samples).items():
+        q0[i] = q
+    return _combine(cart, ported, raw, q0, idle, d_safe, ports, parked=True)
+
+
+def _combine(cart: DaVinci, ported: Sequence[int], raw: dict, q0: list, idle: list,
+             d_safe: float, ports: list, parked: bool = False
+             ) -> tuple[list[np.ndarray], dict]:
+    """:func:`place_arms`'s search over the candidates ``raw`` (arm index -> the list of
+    :func:`_candidates`) with the idle arms held at their ``q0`` (``ports``: the ported
+    arms' port points, for the messages)."""
+    arms = list(cart.arms)
+    q0 = [q.copy() for q in q0]
 
     def apart(i: int, qi: np.ndarray, j: int, qj: np.ndarray) -> float:
-        return float(arms[i].compute_dist_arm(arms[j], qi, qj,
-                                              exclude=cart.arm_pair_exclusions(arms[i], arms[j])
-                                              ).min_dist)
+        return float(_apart(cart, i, qi, j, qj))
+    held = (f" and the arms without a port {idle} " + ("parked out of the way" if parked
+                                                        else "held at their q0")) if idle else ""
+    for n, i in enumerate(idle):
+        for j in idle[n + 1:]:
+            if apart(i, q0[i], j, q0[j]) < d_safe:
+                raise RuntimeError(f"laparoscopy: the arms without a port {i} and {j} "
+                                   f"cannot be {'parked' if parked else 'held'} d_safe = "
+                                   f"{d_safe} m apart: give them ports")
     cands = {}
-    for k, port, u in zip(ported, ports, dirs):
+    for k, port in zip(ported, ports):
         kept: list = []
-        for clear, q, rp, ru in _candidates(arms[k], port, u, obstacles, cart.chest, rng,
-                                            samples, starts):
+        for clear, q, rp, ru in raw[k]:
             clear = min([clear] + [apart(k, q, j, q0[j]) for j in idle])
             if clear >= d_safe and all(np.abs(q - c[1]).max() > 1e-3 for c in kept):
                 kept.append((clear, q, rp, ru))
         if not kept:
-            held = f" and the arms held at their q0 {idle}" if idle else ""
             raise RuntimeError(f"laparoscopy: arm {k} ({arms[k].name}) has no placement at "
-                               f"its port {np.round(port, 3).tolist()} m clear of the body, "
-                               f"the chest, itself{held} by d_safe = {d_safe} m (its remote "
-                               "centre out of reach with the shaft aimed into the body, or "
-                               "an arm in the way: move the body or give the arms)")
+                               f"its port {np.round(port, 3).tolist()} m clear of the body, the chest, "
+                               f"itself{held} by "
+                               f"d_safe = {d_safe} m (an arm or the body in the way: move "
+                               "the body or give the arms)")
         cands[k] = sorted(kept, key=lambda c: -c[0])[:KEEP_EXACT if arms[k].has_rcm else KEEP]
     pairs = [(i, j) for n, i in enumerate(ported) for j in ported[n + 1:]]
     gap = {}                                  # (i, j) -> (len(cands[i]), len(cands[j])) m

@@ -29,8 +29,11 @@
 - the **tasks**, in the port's frame, as a surgeon's hands move the tips at the console: a
   slow smooth closed path around the work site (or a fixed point), the tool-tip position
   (:class:`~.control.port.PortTipTask`) for an arm without a wrist (the thesis model's three
-  active joints), the tip's pose (:class:`~.control.tasks.PoseTask`, the orientation the
-  arm starts with, moving with the port frame) for an arm with one;
+  active joints), the tip's pose for an arm with one (the orientation the arm starts with,
+  moving with the port frame), as a rotation vector
+  (:class:`~.control.tasks.AxisAnglePoseTask`: the thesis's axis rows, 1 - cos of each
+  axis's angle, are flat at zero error, and the dVRK's orientation lagged 1.5-2 degrees
+  while the shaft pivots; with the rotation vector it stays within 0.01 degree);
 - a :class:`~.control.port.PortConstraint` per arm (the shaft within ``eps`` of its port).
   With the thesis model, which has no remote centre of motion, the setup joints stay free
   (the port constraint takes the centre's place); with an exact one they are locked, as in
@@ -58,7 +61,7 @@ import numpy as np
 from .control.controller import QPController
 from .control.multi import MultiArmController
 from .control.port import PortConstraint, PortTipTask, line_point_distance
-from .control.tasks import PoseTask
+from .control.tasks import AxisAnglePoseTask
 from .robots.davinci import DaVinci, create_davinci
 from .port_placement import (CAVITY_HALF, HOLE_HALF, WALL, PatientBody, patient_body,
                              place_arms, port_ik)
@@ -249,10 +252,39 @@ def _ported(cart: DaVinci, model: str, arms: Any) -> tuple[int, ...]:
     return tuple(out)
 
 
+def _port_layout(cart: DaVinci, model: str, ported: tuple, T_body: np.ndarray, order: Any,
+                 ports_xy: Any) -> tuple[list[int], dict]:
+    """(the ported arms in the order their ports lie along the body's y, arm index -> its
+    port's (x, y) in the body frame, m): ``ports_xy`` as given (one row per ported arm), or
+    a row along the body's y, :data:`PORT_SPACING` apart, in ``order`` (default: as the
+    arms' remote centres at q0 lie along it)."""
+    if ports_xy is not None:
+        if order is not None:
+            raise ValueError("give order or ports_xy, not both (ports_xy places every port)")
+        P = np.asarray(ports_xy, dtype=float)
+        if P.shape != (len(ported), 2) or not np.isfinite(P).all():
+            raise ValueError(f"ports_xy must be ({len(ported)}, 2): one finite (x, y) in the "
+                             f"body frame, m, per ported arm {list(ported)}, got {ports_xy!r}")
+        xy = {k: P[i].copy() for i, k in enumerate(ported)}
+        return sorted(ported, key=lambda k: float(xy[k][1])), xy
+    if order is None:
+        order = sorted(ported, key=lambda k: float(T_body[:3, 1]
+                                                   @ cart.arms[k].rcm(cart.arms[k].q0)[:3, 3]))
+    elif isinstance(order, (str, bytes)) or not isinstance(order, (list, tuple)) \
+            or any(isinstance(k, bool) or not isinstance(k, (int, np.integer)) for k in order) \
+            or sorted(int(k) for k in order) != sorted(ported):
+        raise ValueError(f"order must be a permutation of the ported arms {list(ported)}, "
+                         f"got {order!r}")
+    order = [int(k) for k in order]
+    ys = (np.arange(len(order)) - 0.5 * (len(order) - 1)) * PORT_SPACING[model]
+    return order, {k: np.array([0.0, y]) for k, y in zip(order, ys)}
+
+
 def laparoscopy(model: str = "thesis", arms: Any = None, moving: bool = True,
                 eps: float = 0.005, d_safe: float = 0.01, amplitude: float = 0.012,
                 period: float = 20.0, body_centre: Any = None, seed: int = 0,
-                samples: int = 20000, starts: int = 40, order: Any = None) -> LaparoscopyScene:
+                samples: int = 20000, starts: int = 40, order: Any = None,
+                cavity_half: Any = None, ports_xy: Any = None) -> LaparoscopyScene:
     """A laparoscopy on the cart of ``model`` (see the module).
 
     Args:
@@ -277,10 +309,19 @@ def laparoscopy(model: str = "thesis", arms: Any = None, moving: bool = True,
         order: the ported arms in the order their ports lie across the body (along its y
             axis: the world y for the thesis model, the world x for the dVRK's), a
             permutation of ``arms``; default: as the arms' remote centres at q0 lie along it.
+        cavity_half: (3,) the cavity's interior half sizes, m (default
+            ``port_placement.CAVITY_HALF``, its y grown to hold the ports' row): a larger or
+            smaller patient.
+        ports_xy: (k, 2) each ported arm's port on the abdominal wall, in the order of
+            ``arms``, as (x, y) in the body frame, m (default: a row along its y,
+            :data:`PORT_SPACING` apart, in ``order``; not with ``order``): ports placed
+            elsewhere. Each hole must lie inside the wall and clear of the others.
 
     Returns:
         A :class:`LaparoscopyScene`. Raises TypeError / ValueError naming an argument,
-        ValueError for a model this build lacks, RuntimeError when an arm cannot be placed.
+        ValueError for a model this build lacks or a port out of reach of its arm's setup
+        joints (naming the port and by how much), RuntimeError when an arm cannot be placed
+        clear of the body and the other arms.
     """
     cart = make_cart(model)
     ported = _ported(cart, model, arms)
@@ -301,20 +342,14 @@ def laparoscopy(model: str = "thesis", arms: Any = None, moving: bool = True,
         if centre.shape != (3,) or not np.isfinite(centre).all():
             raise ValueError(f"body_centre must be a finite point (3,), m, got {body_centre!r}")
     T_body = trn(centre) @ rotz(BODY_YAW[model])
-    # the ports across the body (its y axis), in the order the arms stand along it
-    if order is None:
-        order = sorted(ported, key=lambda k: float(T_body[:3, 1]
-                                                   @ cart.arms[k].rcm(cart.arms[k].q0)[:3, 3]))
-    elif isinstance(order, (str, bytes)) or not isinstance(order, (list, tuple)) \
-            or any(isinstance(k, bool) or not isinstance(k, (int, np.integer)) for k in order) \
-            or sorted(int(k) for k in order) != sorted(ported):
-        raise ValueError(f"order must be a permutation of the ported arms {list(ported)}, "
-                         f"got {order!r}")
-    order = [int(k) for k in order]
-    ys = (np.arange(len(order)) - 0.5 * (len(order) - 1)) * PORT_SPACING[model]
-    xy = {k: np.array([0.0, y]) for k, y in zip(order, ys)}
-    half = np.array(CAVITY_HALF, dtype=float)
-    half[1] = max(half[1], float(np.max(np.abs(ys))) + HOLE_HALF + 0.03)
+    order, xy = _port_layout(cart, model, ported, T_body, order, ports_xy)
+    half = np.array(CAVITY_HALF if cavity_half is None else cavity_half, dtype=float).reshape(-1)
+    if half.shape != (3,) or not np.all(np.isfinite(half) & (half > 0)):
+        raise ValueError(f"cavity_half must be three positive half sizes (3,), m, got "
+                         f"{cavity_half!r}")
+    if cavity_half is None:
+        span = max(float(np.max(np.abs([v[1] for v in xy.values()]))), 0.0)
+        half[1] = max(half[1], span + HOLE_HALF + 0.03)
     body = patient_body(T_body, [xy[k] for k in ported], half)
     obstacles = list(body.parts)
     ports, sites, dirs = [], [], []
@@ -326,7 +361,8 @@ def laparoscopy(model: str = "thesis", arms: Any = None, moving: bool = True,
         sites.append(site)
         dirs.append((site - port) / np.linalg.norm(site - port))
     key = (model, ported, tuple(order), tuple(centre.tolist()), float(d_safe), int(seed),
-           int(samples), int(starts))
+           int(samples), int(starts), tuple(half.tolist()),
+           tuple(float(v) for k in ported for v in xy[k]))
     if key not in _PLACED:
         _PLACED[key] = place_arms(cart, ported, ports, dirs, obstacles, d_safe, int(seed),
                                    int(samples), int(starts))
@@ -351,7 +387,7 @@ def laparoscopy(model: str = "thesis", arms: Any = None, moving: bool = True,
                 L[:3, :3], L[:3, 3] = R0, local(t)
                 return P @ L
             targets[k] = pose
-            tasks[k] = [PoseTask(pose if moves else pose(0.0), name="tip_pose")]
+            tasks[k] = [AxisAnglePoseTask(pose if moves else pose(0.0), name="tip_pose")]
         else:
             targets[k] = (lambda t, P=P, local=local: P[:3, :3] @ local(t) + P[:3, 3])
             tasks[k] = [PortTipTask(local if moves else base, port_htm=P, name="tip")]

@@ -7,6 +7,9 @@ what its error means in plain numbers (:meth:`Task.errors`, recorded per step in
 so that several tasks and constraint families share one forward-kinematics call per step.
 
 - :class:`PoseTask`: thesis (3.1)-(3.2), target position and the three target axes.
+- :class:`AxisAnglePoseTask`: a target pose with the orientation error as a rotation vector
+  (axis x angle), linear in the angle: it converges with a wrist where (3.1)'s 1 - cos
+  residual, flat at zero, lets the orientation lag.
 - :class:`PositionTask`: the end-effector position only.
 - :class:`PostureTask`: keep joints near a reference configuration (reads q from the step's
   state, :meth:`Task.evaluate_state`).
@@ -29,7 +32,8 @@ from ..validation import as_gain, as_htm, as_vector
 #: the compiled kernels, imported on first use (numba loads then)
 kernels = LazyModule("uaibot_davinci.robots.kernels")
 
-__all__ = ["Task", "TaskStack", "NoTask", "PoseTask", "PositionTask", "PostureTask"]
+__all__ = ["Task", "TaskStack", "NoTask", "PoseTask", "AxisAnglePoseTask", "PositionTask",
+           "PostureTask", "rotation_vector"]
 
 
 class Task(ABC):
@@ -325,6 +329,95 @@ class PoseTask(Task):
         x, y, z, a, b, c = r.tolist()
         lim = 1.0 - math.cos(self.ang_tol)
         return max(abs(x), abs(y), abs(z)) < self.pos_tol and max(a, b, c) < lim
+
+
+def rotation_vector(R: np.ndarray) -> np.ndarray:
+    """The rotation vector (3,) of the rotation R (3, 3): its axis times its angle in
+    [0, pi] rad (the logarithm of SO(3)); stable near 0 and near pi."""
+    c = min(1.0, max(-1.0, 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)))
+    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    th = math.acos(c)
+    if th < 1e-6:
+        return 0.5 * (1.0 + th * th / 6.0) * w
+    if th < math.pi - 1e-4:
+        return (0.5 * th / math.sin(th)) * w
+    # near pi: the axis from the symmetric part, (R + R^T) / 2 = cos I + (1 - cos) a a^T,
+    # its sign from w = 2 sin(angle) a
+    B = (0.5 * (R + R.T) - c * np.eye(3)) / (1.0 - c)
+    i = int(np.argmax(np.diag(B)))
+    a = B[:, i] / math.sqrt(max(B[i, i], 1e-300))
+    if a @ w < 0.0:
+        a = -a
+    return th * a / np.linalg.norm(a)
+
+
+def _left_jacobian_inverse(phi: np.ndarray) -> np.ndarray:
+    """(3, 3) the inverse of SO(3)'s left Jacobian at the rotation vector phi (3,): the map
+    from a world angular velocity to d(phi)/dt of the rotation exp(phi)."""
+    th = float(np.linalg.norm(phi))
+    K = np.array([[0.0, -phi[2], phi[1]], [phi[2], 0.0, -phi[0]], [-phi[1], phi[0], 0.0]])
+    if th < 1e-4:
+        b = 1.0 / 12.0 + th * th / 720.0
+    else:
+        b = (1.0 - 0.5 * th / math.tan(0.5 * th)) / (th * th)
+    return np.eye(3) - 0.5 * K + b * (K @ K)
+
+
+class AxisAnglePoseTask(PoseTask):
+    """Reach a target pose with the orientation error as a rotation vector:
+    r = [p_e - p_tg; phi], phi = log(R_e R_tg^T) (world frame, |phi| the angle between the
+    two orientations), J_r = [J_v; Jl^-1(phi) J_w] (Jl: SO(3)'s left Jacobian, J_w the
+    end effector's world angular Jacobian), as mink's frame task (there in the body frame).
+
+    Why: (3.1)'s axis rows 1 - cos(angle) have zero slope at zero error, so once the
+    position rows take the arm's few joints (a wrist moving while the shaft pivots at its
+    port) the orientation is barely pulled back and lags; phi is linear in the angle, and
+    ``J qdot = -K r`` makes the angle decay as exp(-K t) about a fixed axis.
+
+    Args: as :class:`PoseTask`'s. ``ang_tol``: converged when the angle |phi| is below it
+    (rad; it bounds every axis's misalignment). A moving target's feedforward is
+    (r at the next step's target - r) / dt at the last evaluated pose, as PoseTask's.
+    Its errors are ``position_m`` and ``angle_deg`` (the whole rotation, degrees).
+    """
+
+    name = "pose"
+
+    def _residual(self, T: np.ndarray, target: np.ndarray) -> np.ndarray:
+        r = np.empty(6)
+        r[:3] = T[:3, 3] - target[:3, 3]
+        r[3:] = rotation_vector(T[:3, :3] @ target[:3, :3].T)
+        return r
+
+    def evaluate(self, arm: Manipulator, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        T, J = arm.eef_jacobian_from_frames(F)
+        self.eef_pose = T
+        r = self._residual(T, self.target)
+        Jr = np.empty_like(J)
+        Jr[:3] = J[:3]
+        Jr[3:] = _left_jacobian_inverse(r[3:]) @ J[3:]
+        return r, Jr
+
+    def feedforward(self) -> np.ndarray:
+        """r_t = (r at the next step's target - r) / dt at the last evaluated pose."""
+        if not self.moving:
+            return np.zeros(6)
+        T = self.eef_pose
+        return (self._residual(T, self._next) - self._residual(T, self.target)) / self._dt
+
+    def errors(self, r: np.ndarray) -> dict[str, float]:
+        """``position_m``: the tool tip's distance to the target, m; ``angle_deg``: the angle
+        of the rotation between the tip's and the target's orientations, degrees."""
+        return {"position_m": float(np.sqrt(r[:3] @ r[:3])),
+                "angle_deg": math.degrees(float(np.sqrt(r[3:] @ r[3:])))}
+
+    def error_series(self, R: np.ndarray) -> dict[str, np.ndarray]:
+        R = np.asarray(R, dtype=float).reshape(-1, 6)
+        return {"position_m": np.sqrt(np.einsum("ij,ij->i", R[:, :3], R[:, :3])),
+                "angle_deg": np.degrees(np.sqrt(np.einsum("ij,ij->i", R[:, 3:], R[:, 3:])))}
+
+    def converged(self, r: np.ndarray) -> bool:
+        return float(np.max(np.abs(r[:3]))) < self.pos_tol \
+            and float(np.sqrt(r[3:] @ r[3:])) < self.ang_tol
 
 
 class PositionTask(Task):
