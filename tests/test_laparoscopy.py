@@ -126,23 +126,39 @@ def _apart(sc, i, qi, j, qj):
     return worst
 
 
+def assert_cart_keeps_its_promises(sc, res, every, pair_every, check_arm):
+    """Every promise on a run of the whole cart, for either model: ``check_arm(sc, k, run,
+    every)`` on each ported arm (its shaft on its port at every step, the body entered
+    through its port only every ``every`` steps), every arm pair's recorded distance and,
+    by brute force every ``pair_every`` steps, every pair of arms at least d_safe - 0.1 mm
+    apart. Returns what check_arm returns, per ported arm."""
+    out = {k: check_arm(sc, k, res.runs[k], every) for k in sc.port_arms}
+    for pair, d in res.min_dist_arms.items():
+        assert d.min() >= sc.d_safe - TOL, pair
+    n = len(sc.cart.arms)
+    for step in range(0, res.steps, pair_every):
+        qs = [r.q[step] for r in res.runs]
+        for i in range(n):
+            for j in range(i + 1, n):
+                assert _apart(sc, i, qs[i], j, qs[j]) >= sc.d_safe - TOL, (step, i, j)
+    return out
+
+
+def check_thesis_run(sc, k, run, every):
+    """Arm k's shaft within eps + 0.1 mm of its port at every step (the line through the
+    shaft link's origin and the tip), the body entered through the port only."""
+    arm = sc.cart.arms[k]
+    assert max(line_distance(arm, q, sc.ports[k][:3, 3]) for q in run.q) <= sc.eps + TOL
+    for q in run.q[::every]:
+        worst, inside = body_violations(sc, k, q)
+        assert worst >= sc.d_safe - TOL and inside <= {arm.instrument.shaft_link}
+
+
 def test_the_whole_cart_keeps_every_promise(scene):
     sc = scene
     res = sc.multi_controller().run(sc.q0, max_steps=300)
     assert res.steps == 300 and not res.softened.any()
-    for k in sc.port_arms:
-        arm, run = sc.cart.arms[k], res.runs[k]
-        assert max(line_distance(arm, q, sc.ports[k][:3, 3]) for q in run.q) <= sc.eps + TOL
-        for q in run.q[::25]:
-            worst, inside = body_violations(sc, k, q)
-            assert worst >= sc.d_safe - TOL and inside <= {arm.instrument.shaft_link}
-    for pair, d in res.min_dist_arms.items():
-        assert d.min() >= sc.d_safe - TOL, pair
-    for step in range(0, 300, 60):
-        qs = [r.q[step] for r in res.runs]
-        for i in range(4):
-            for j in range(i + 1, 4):
-                assert _apart(sc, i, qs[i], j, qs[j]) >= sc.d_safe - TOL, (step, i, j)
+    assert_cart_keeps_its_promises(sc, res, 25, 60, check_thesis_run)
 
 
 def test_a_scene_with_the_ports_elsewhere_keeps_every_promise():
@@ -153,11 +169,7 @@ def test_a_scene_with_the_ports_elsewhere_keeps_every_promise():
         assert sc.setup[k][0] < 1e-9 and sc.setup[k][2] >= sc.d_safe
     res = sc.multi_controller().run(sc.q0, max_steps=250)
     for k in sc.port_arms:
-        arm, run = sc.cart.arms[k], res.runs[k]
-        assert max(line_distance(arm, q, sc.ports[k][:3, 3]) for q in run.q) <= sc.eps + TOL
-        for q in run.q[::50]:
-            worst, inside = body_violations(sc, k, q)
-            assert worst >= sc.d_safe - TOL and inside <= {arm.instrument.shaft_link}
+        check_thesis_run(sc, k, res.runs[k], 50)
     assert min(d.min() for d in res.min_dist_arms.values()) >= sc.d_safe - TOL
 
 
@@ -204,7 +216,11 @@ def test_dvrk_every_remote_centre_sits_at_its_port(dvrk):
         assert worst >= sc.d_safe and inside and inside <= instrument_links(arm)
         assert arm.within_limits(q)
     # the PSMs get the tip's pose (their wrist), the endoscope its tip's position
-    assert [type(sc.tasks[k][0]).__name__ for k in sc.port_arms] == ["PoseTask"] * 3 + ["PortTipTask"]
+    # (the pose as a rotation vector: AxisAnglePoseTask, a PoseTask whose orientation rows
+    # are linear in the angle)
+    assert [type(sc.tasks[k][0]).__name__ for k in sc.port_arms] == \
+        ["AxisAnglePoseTask"] * 3 + ["PortTipTask"]
+    assert all(isinstance(sc.tasks[k][0], ud.PoseTask) for k in sc.port_arms[:3])
 
 
 def check_dvrk_run(sc, k, run, every):
@@ -238,9 +254,10 @@ def test_dvrk_one_psm_tracks_a_surgeons_hand_pivoting_at_its_port(dvrk):
     assert res.status == "max_steps" and res.steps == 340
     pos, ori = check_dvrk_run(sc, k, res, 10)
     # the thesis's pose residual is flat at zero orientation error: a lag of about 1.5 deg
-    # while the shaft pivots; well inside the task's own 5 degrees
+    # while the shaft pivots; with the rotation vector the wrist keeps the orientation
     assert pos.max() < 3e-3 and np.median(pos) < 1.5e-3
     assert ori.max() < np.deg2rad(3.0) and np.median(ori) < np.deg2rad(2.0)
+    assert ori.max() < np.deg2rad(0.05)
     tips = np.array([arm.fkm(q)[:3, 3] for q in res.q])
     assert np.ptp(tips, axis=0).max() > 0.01              # the tip moved over a centimetre
     for j in (0, 2, 3):                                   # the held arms, by brute force
@@ -270,18 +287,73 @@ def test_dvrk_the_whole_cart_keeps_every_promise(dvrk):
     sc = dvrk
     res = sc.multi_controller().run(sc.q0, max_steps=250)
     assert res.steps == 250 and not res.softened.any()
-    for k in sc.port_arms:
-        pos, ori = check_dvrk_run(sc, k, res.runs[k], 25)
+    errs = assert_cart_keeps_its_promises(sc, res, 25, 50, check_dvrk_run)
+    for pos, ori in errs.values():
         assert pos.max() < 3e-3 and (not len(ori) or ori.max() < np.deg2rad(3.0))
     ecm = res.runs[3]                                     # the endoscope, held at its site
     assert np.ptp(ecm.q[-50:, ecm.arm.active_joints], axis=0).max() < 1e-3
-    for pair, d in res.min_dist_arms.items():
-        assert d.min() >= sc.d_safe - TOL, pair
-    for step in range(0, 250, 50):
-        qs = [r.q[step] for r in res.runs]
-        for i in range(4):
-            for j in range(i + 1, 4):
-                assert _apart(sc, i, qs[i], j, qs[j]) >= sc.d_safe - TOL, (step, i, j)
+
+
+@pytest.fixture(scope="module")
+def dvrk_012():
+    """PSM1, PSM2 and PSM3 through ports, the endoscope (ECM) without one: at its q0 it
+    stands over the patient between the PSMs' ports, so it is parked out of the way."""
+    return ud.scenes.laparoscopy(model="dvrk", arms=[0, 1, 2])
+
+
+def test_dvrk_a_subset_of_the_arms_is_placed_the_idle_endoscope_parked(dvrk_012):
+    sc = dvrk_012
+    assert sc.port_arms == (0, 1, 2) and sc.lock_setup
+    for k in sc.port_arms:
+        arm = sc.cart.arms[k]
+        assert np.linalg.norm(arm.rcm(sc.q0[k])[:3, 3] - sc.ports[k][:3, 3]) < 1e-9
+        assert roll_axis_distance(arm, sc.q0[k], sc.ports[k][:3, 3]) < 1e-9
+        assert sc.setup[k][2] >= sc.d_safe
+    ecm, q = sc.cart.arms[3], sc.q0[3]
+    assert np.abs(q - ecm.q0).max() > 0.1 and ecm.within_limits(q)       # parked
+    worst, inside = body_violations(sc, 3, q)
+    assert worst >= sc.d_safe and not inside
+    # at its q0 the endoscope would stand within d_safe of PSM1 placed at its port
+    assert _apart(sc, 0, sc.q0[0], 3, ecm.q0) < sc.d_safe
+    res = sc.multi_controller().run(sc.q0, max_steps=60)
+    assert_cart_keeps_its_promises(sc, res, 20, 30, check_dvrk_run)
+    assert np.abs(res.runs[3].q - q).max() < 1e-3             # the parked arm stays parked
+
+
+#: Layouts drawn by benchmarks/bench_laparoscopy.py (the patient moved and rescaled, the
+#: ports moved on the wall); every promise checked on a short run.
+LAYOUTS = {
+    "dvrk_123": dict(model="dvrk", arms=[1, 2, 3], body_centre=[0.099, 0.877, 0.357],
+                     cavity_half=[0.227, 0.219, 0.117], moving=True, seed=17,
+                     ports_xy=[[-0.054, 0.02], [-0.033, 0.159], [-0.029, -0.106]]),
+    "thesis_01": dict(model="thesis", arms=[0, 1], body_centre=[0.971, -0.377, 0.503],
+                      cavity_half=[0.207, 0.182, 0.125], moving=True, seed=3,
+                      ports_xy=[[-0.036, -0.09], [-0.038, 0.021]]),
+}
+
+
+@pytest.mark.parametrize("name", sorted(LAYOUTS))
+def test_a_random_layout_keeps_every_promise(name):
+    kw = LAYOUTS[name]
+    sc = ud.scenes.laparoscopy(**kw)
+    np.testing.assert_allclose(sc.body.ports_xy, kw["ports_xy"])
+    np.testing.assert_allclose(sc.body.cavity_half, kw["cavity_half"])
+    for i, k in enumerate(sc.port_arms):
+        T = sc.body.htm
+        want = T[:3, :3] @ [*kw["ports_xy"][i], -0.5 * sc.body.wall] + T[:3, 3]
+        np.testing.assert_allclose(sc.ports[k][:3, 3], want, atol=1e-12)
+        assert sc.setup[k][0] < 1e-9 and sc.setup[k][2] >= sc.d_safe
+    res = sc.multi_controller().run(sc.q0, max_steps=60)
+    check = check_dvrk_run if sc.model == "dvrk" else check_thesis_run
+    assert_cart_keeps_its_promises(sc, res, 20, 30, check)
+
+
+def test_a_port_out_of_reach_is_a_value_error_naming_it_and_by_how_much():
+    """The thesis model's arm 0 reaches its port only with the body's wall below about
+    0.55 m: 12 cm higher, its nominal centre falls short, and the error says by how much."""
+    with pytest.raises(ValueError, match=r"port of arm 0 at \[.*\] m is out of reach of arm "
+                                         r"'arm0'.* [0-9.]+ mm from"):
+        ud.scenes.laparoscopy(body_centre=(1.0, -0.4, 0.62), arms=[0, 1])
 
 
 @pytest.mark.parametrize("kw, err, word", [
@@ -292,6 +364,14 @@ def test_dvrk_the_whole_cart_keeps_every_promise(dvrk):
     (dict(period=0.0), ValueError, "period"), (dict(seed=-1), ValueError, "seed"),
     (dict(body_centre=[0.0, 1.0]), ValueError, "body_centre"),
     (dict(order=[0, 1]), ValueError, "order"),
+    (dict(cavity_half=[0.2, 0.1]), ValueError, "cavity_half"),
+    (dict(cavity_half=[0.2, -0.1, 0.1]), ValueError, "cavity_half"),
+    (dict(ports_xy=[[0.0, 0.0]]), ValueError, "ports_xy"),
+    (dict(ports_xy=[[0.0, 0.0], [0.0, 0.05], [0.0, 0.12]]), ValueError, "overlap"),
+    (dict(ports_xy=[[0.0, 0.0], [0.0, 0.12], [0.0, 0.3]], cavity_half=[0.2, 0.2, 0.1]),
+     ValueError, "inside the wall"),
+    (dict(ports_xy=[[0.0, -0.1], [0.0, 0.0], [0.0, 0.1]], order=[0, 1, 3]), ValueError,
+     "order or ports_xy"),
 ])
 def test_the_scenes_arguments_are_checked(kw, err, word):
     with pytest.raises(err, match=word):

@@ -48,6 +48,9 @@ STANDOFF_BELOW = 0.03
 #: often not among the ones with the most clearance of their own).
 KEEP = 6
 KEEP_EXACT = 40
+#: The parked configurations of an arm without a port that the search compares (drawn
+#: clear of the body; see _park).
+PARK_KEEP = 150
 
 
 # ---------------------------------------------------------------------------- the body
@@ -352,10 +355,11 @@ def _unreachable(arm: Manipulator, label: str, centre: np.ndarray, u_des: np.nda
                           "where it must sit (move the port or the body toward the arm)")
     q, rp, ru = tried[0]
     ang = math.degrees(2.0 * math.asin(min(1.0, 0.5 * ru)))
-    return ValueError(f"laparoscopy: {label} is within reach of arm {arm.name!r}, but not "
-                      f"with its shaft aimed into the body: the nearest aim misses by "
-                      f"{ang:.1f} deg ({what} {rp * 1e3:.2f} mm off; move the port or its "
-                      "work site)")
+    return ValueError(f"laparoscopy: {label} is out of reach of arm {arm.name!r} with its "
+                      f"shaft aimed into the body: the nearest placement leaves its {what} "
+                      f"{rp * 1e3:.1f} mm from {where} m, where it must sit, and the shaft "
+                      f"{ang:.1f} deg off its aim (the point alone is within reach, not with "
+                      "that aim: move the port or the body toward the arm)")
 
 
 def _candidates(arm: Manipulator, port: np.ndarray, u_des: np.ndarray, obstacles: list,
@@ -404,9 +408,10 @@ def _park(cart: DaVinci, idle: list, raw: dict, obstacles: list, d_safe: float,
     """Where to hold the arms without a port when their q0 is in the way (of the body or
     of the ported arms' placements), as staff park an unused arm: arm index -> a
     configuration with the instrument retracted (insertion at its lower limit), clear of the
-    body, the chest and itself by d_safe + 2 cm, the one that leaves the most room to the
-    ported arms' best placements (the smallest, over ported arms, of the largest distance
-    to any of its 10 best candidates) and to the arms parked before it."""
+    body, the chest and itself by d_safe + 2 cm (of the first :data:`PARK_KEEP` such
+    draws), the one that leaves the most room to the ported arms' best placements (the
+    smallest, over ported arms, of the largest distance to any of its 10 best candidates)
+    and to the other arms without a port (those parked before it, the rest at q0)."""
     out: dict = {}
     for i in idle:
         arm = cart.arms[i]
@@ -420,7 +425,8 @@ def _park(cart: DaVinci, idle: list, raw: dict, obstacles: list, d_safe: float,
         for q in Q:
             _coupled(arm, q, arm.q0)
         Q = Q[arm.within_limits(Q)]
-        Q = Q[_clearance(arm, Q, obstacles, cart.chest) >= d_safe + 0.02] if len(Q) else Q
+        Q = Q[_clearance(arm, Q, obstacles, cart.chest) >= d_safe + 0.02][:PARK_KEEP] \
+            if len(Q) else Q
         if not len(Q):
             continue                                   # held at q0: the search says why
         room = np.full(len(Q), np.inf)
