@@ -7,7 +7,9 @@ model (the default; arms 0, 1 and 3 have ports) has no remote centre of motion: 
 ``PortConstraint`` per arm keeps its shaft within eps of its port, which makes it pivot there
 as a laparoscopic arm must. With ``--model dvrk`` the three PSMs and the endoscope each have
 an exact remote centre, solved onto its port and locked there with the setup joints; the
-PSMs' wrists take the tip's pose, the endoscope is held. The run is made twice, with the
+PSMs' wrists take the tip's pose (as a rotation vector, ``AxisAnglePoseTask``: the
+orientation keeps within hundredths of a degree while the shaft pivots), the endoscope is
+held. The run is made twice, with the
 port constraints and without, to show what they do.
 
 Run:  python examples/06_laparoscopy.py [--model thesis|dvrk] [--out DIR] [--steps N]
@@ -89,10 +91,12 @@ def main() -> None:
               f"({1e3 * wall / res.steps:.2f} ms a step)")
         for arm, v in m.items():
             angle = "" if v["max_tip_angle_error_deg"] is None else \
-                f", orientation max {v['max_tip_angle_error_deg']:.2f} deg"
+                f", orientation max {v['max_tip_angle_error_deg']:.3f} deg"
+            tip = "no step after 5 s" if v["max_tip_error_mm"] is None else \
+                (f"tip error after 5 s max {v['max_tip_error_mm']:.2f} mm, median "
+                 f"{v['median_tip_error_mm']:.2f} mm{angle}")
             print(f"  {arm}: shaft at most {v['max_shaft_to_port_mm']:.3f} mm from its port; "
-                  f"tip error after 5 s max {v['max_tip_error_mm']:.2f} mm, median "
-                  f"{v['median_tip_error_mm']:.2f} mm{angle}")
+                  + tip)
         if name == "ports":
             sim = ud.Simulation([sc.cart, *sc.obstacles,
                                  *(ud.Frame(P, name=f"port {sc.cart.arms[k].name}")

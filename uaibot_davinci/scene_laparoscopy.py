@@ -302,8 +302,11 @@ def laparoscopy(model: str = "thesis", arms: Any = None, moving: bool = True,
             placements found also with the body 5 cm off that in x, y or z, and for other
             seeds). It must lie where every ported arm can aim its shaft down
             into it: the thesis model's arm 0 reaches that only with its centre below about
-            0.55 m, and an arm without a port is held at its q0, which may stand in the way
-            (then a RuntimeError says which arm could not be placed).
+            0.55 m (else a ValueError names the port and by how much it is out of reach).
+            An arm without a port is held at its q0, or, when that is in the way (within
+            d_safe of the body, or of every placement of the ported arms: the dVRK's ECM
+            at its q0 stands between the PSMs' ports), parked out of the way (its
+            instrument retracted, clear of the body; ``port_placement.place_arms``).
         seed, samples, starts: the placement search's random draws (the same scene for the
             same arguments).
         order: the ported arms in the order their ports lie across the body (along its y
