@@ -51,6 +51,9 @@ KEEP_EXACT = 40
 #: The parked configurations of an arm without a port that the search compares (drawn
 #: clear of the body; see _park).
 PARK_KEEP = 150
+#: When no combination of the placements found is clear, the search is made once more
+#: with this many times the starts (more distinct placements per arm to combine).
+RETRY_STARTS = 3
 
 
 # ---------------------------------------------------------------------------- the body
@@ -452,27 +455,36 @@ def place_arms(cart: DaVinci, ported: Sequence[int], ports: list, dirs: list,
     (:func:`_candidates`, the best :data:`KEEP` of them, :data:`KEEP_EXACT` for an arm with
     an exact remote centre); of every combination, the one whose smallest clearance (those
     and every pair of ported arms) is largest. Returns (q per cart arm, arm index ->
-    (position residual m, direction residual, clearance m)). Raises ValueError for a port
-    out of reach of its arm (:func:`_unreachable`), RuntimeError when no placement is
-    clear."""
+    (position residual m, direction residual, clearance m)). When no combination is clear,
+    the search is made once more with :data:`RETRY_STARTS` times the starts. Raises
+    ValueError for a port out of reach of its arm (:func:`_unreachable`), RuntimeError
+    when no placement is clear."""
     arms = list(cart.arms)
-    q0 = [a.q0.copy() for a in arms]
     rng = np.random.default_rng(seed)
     idle = [i for i in range(len(arms)) if i not in ported]
-    raw = {k: _candidates(arms[k], port, u, obstacles, cart.chest, rng, samples, starts,
-                          label=f"the port of arm {k} at {np.round(port, 4).tolist()} m")
-           for k, port, u in zip(ported, ports, dirs)}
     near = [i for i in idle
-            if float(arms[i].compute_dist(obstacles, q0[i][None]).min_dist[0]) < d_safe]
-    if not near:
-        try:
-            return _combine(cart, ported, raw, q0, idle, d_safe, ports)
-        except RuntimeError:
-            if not idle:
-                raise
-    for i, q in _park(cart, idle, raw, obstacles, d_safe, rng, samples).items():
-        q0[i] = q
-    return _combine(cart, ported, raw, q0, idle, d_safe, ports, parked=True)
+            if float(arms[i].compute_dist(obstacles, arms[i].q0[None]).min_dist[0]) < d_safe]
+    for attempt in range(2):                 # the second: RETRY_STARTS times the starts
+        q0 = [a.q0.copy() for a in arms]
+        n = starts if attempt == 0 else RETRY_STARTS * starts
+        raw = {k: _candidates(arms[k], port, u, obstacles, cart.chest, rng, samples, n,
+                              label=f"the port of arm {k} at {np.round(port, 4).tolist()} m")
+               for k, port, u in zip(ported, ports, dirs)}
+        if not near:
+            try:
+                return _combine(cart, ported, raw, q0, idle, d_safe, ports)
+            except RuntimeError:
+                if not idle and attempt:
+                    raise
+        if idle:
+            for i, q in _park(cart, idle, raw, obstacles, d_safe, rng, samples).items():
+                q0[i] = q
+            try:
+                return _combine(cart, ported, raw, q0, idle, d_safe, ports, parked=True)
+            except RuntimeError:
+                if attempt:
+                    raise
+    raise AssertionError("unreachable")                    # pragma: no cover
 
 
 def _combine(cart: DaVinci, ported: Sequence[int], raw: dict, q0: list, idle: list,
