@@ -123,5 +123,6 @@ def test_it_converges_with_the_wrist_through_the_controller(psm):
     assert np.linalg.norm(Tf[:3, 3] - G[:3, 3]) < 1e-4
     ang = [angle(psm.fkm(q)[:3, :3], G[:3, :3]) for q in res.q]
     assert ang[0] > np.deg2rad(5.0) and ang[20] < 0.8 * ang[0]
-    # the thesis's pose task, from the same start, for comparison: it is a PoseTask too
+    # a PoseTask to what reads one (an escape's target), but not the thesis's exact class:
+    # the controllers' fused thesis path (``type(task) is PoseTask``) does not take it
     assert isinstance(task, PoseTask) and type(task) is not PoseTask
