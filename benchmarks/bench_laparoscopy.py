@@ -63,7 +63,15 @@ def draw_case(rng, carts, model=None):
         + rng.uniform([-0.05, -0.05, -0.03], [0.05, 0.05, 0.03])
     half = np.array(CAVITY_HALF) * rng.uniform(0.85, 1.2, 3)
     n, sp = len(arms), PORT_SPACING[model]
-    ys = (np.arange(n) - 0.5 * (n - 1)) * sp + rng.uniform(-0.012, 0.012, n)
+    # the default row's slots (a thesis subset keeps its arms' slots in the full row)
+    full = len(SUBSETS[model][0]) if model == "thesis" else n
+    slots = (np.arange(full) - 0.5 * (full - 1)) * sp
+    if model == "thesis":
+        T0 = ud.spatial.rotz(0.0)
+        order = sorted(SUBSETS[model][0], key=lambda k: float(T0[:3, 1] @ carts[model].arms[k]
+                                                               .rcm(carts[model].arms[k].q0)[:3, 3]))
+        slots = np.array([slots[order.index(k)] for k in sorted(arms, key=order.index)])
+    ys = slots + rng.uniform(-0.012, 0.012, n)
     ys += rng.uniform(-0.03, 0.03)
     xs = rng.uniform(-0.04, 0.04) + rng.uniform(-0.015, 0.015, n)
     half[1] = max(half[1], float(np.abs(ys).max()) + HOLE_HALF + 0.02)

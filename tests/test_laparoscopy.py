@@ -320,6 +320,17 @@ def test_dvrk_a_subset_of_the_arms_is_placed_the_idle_endoscope_parked(dvrk_012)
     assert np.abs(res.runs[3].q - q).max() < 1e-3             # the parked arm stays parked
 
 
+def test_a_thesis_subset_keeps_its_arms_slots_in_the_row():
+    """Arms 1 and 3 alone: their ports where they are in the full row (squeezed together,
+    arm 3's port would be out of its reach), every promise on a short run."""
+    sc = ud.scenes.laparoscopy(arms=[1, 3])
+    np.testing.assert_allclose(sc.body.ports_xy, [[0.0, 0.0], [0.0, 0.11]], atol=1e-12)
+    for k in sc.port_arms:
+        assert sc.setup[k][0] < 1e-9 and sc.setup[k][2] >= sc.d_safe
+    res = sc.multi_controller().run(sc.q0, max_steps=40)
+    assert_cart_keeps_its_promises(sc, res, 20, 20, check_thesis_run)
+
+
 #: Layouts drawn by benchmarks/bench_laparoscopy.py (the patient moved and rescaled, the
 #: ports moved on the wall); every promise checked on a short run.
 LAYOUTS = {

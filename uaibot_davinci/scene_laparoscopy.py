@@ -257,7 +257,8 @@ def _port_layout(cart: DaVinci, model: str, ported: tuple, T_body: np.ndarray, o
     """(the ported arms in the order their ports lie along the body's y, arm index -> its
     port's (x, y) in the body frame, m): ``ports_xy`` as given (one row per ported arm), or
     a row along the body's y, :data:`PORT_SPACING` apart, in ``order`` (default: as the
-    arms' remote centres at q0 lie along it)."""
+    arms' remote centres at q0 lie along it; a subset of the thesis model's
+    :data:`THESIS_PORT_ARMS` keeps its arms' slots in their full row)."""
     if ports_xy is not None:
         if order is not None:
             raise ValueError("give order or ports_xy, not both (ports_xy places every port)")
@@ -267,9 +268,17 @@ def _port_layout(cart: DaVinci, model: str, ported: tuple, T_body: np.ndarray, o
                              f"body frame, m, per ported arm {list(ported)}, got {ports_xy!r}")
         xy = {k: P[i].copy() for i, k in enumerate(ported)}
         return sorted(ported, key=lambda k: float(xy[k][1])), xy
+    def along(k: int) -> float:
+        return float(T_body[:3, 1] @ cart.arms[k].rcm(cart.arms[k].q0)[:3, 3])
+    if order is None and model == "thesis" and set(ported) <= set(THESIS_PORT_ARMS):
+        # the thesis model's arms reach a port only near their own slot in the full row:
+        # a subset keeps its arms' slots (its row squeezed, an arm's port is out of reach)
+        full = sorted(THESIS_PORT_ARMS, key=along)
+        ys = (np.arange(len(full)) - 0.5 * (len(full) - 1)) * PORT_SPACING[model]
+        return [k for k in full if k in ported], \
+            {k: np.array([0.0, y]) for k, y in zip(full, ys) if k in ported}
     if order is None:
-        order = sorted(ported, key=lambda k: float(T_body[:3, 1]
-                                                   @ cart.arms[k].rcm(cart.arms[k].q0)[:3, 3]))
+        order = sorted(ported, key=along)
     elif isinstance(order, (str, bytes)) or not isinstance(order, (list, tuple)) \
             or any(isinstance(k, bool) or not isinstance(k, (int, np.integer)) for k in order) \
             or sorted(int(k) for k in order) != sorted(ported):
