@@ -44,6 +44,12 @@ def test_the_rotation_vector_inverts_the_exponential_map():
             np.testing.assert_allclose(got, phi, atol=1e-7 if th > 3.0 else 1e-10)
 
 
+def test_the_rotation_vectors_argument_is_checked():
+    for bad in (np.eye(4), np.full((3, 3), np.nan), [1.0, 2.0]):
+        with pytest.raises(ValueError, match="R must be"):
+            rotation_vector(bad)
+
+
 def test_the_jacobian_matches_central_differences(psm):
     rng = np.random.default_rng(5)
     for trial in range(4):

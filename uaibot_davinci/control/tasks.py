@@ -331,9 +331,18 @@ class PoseTask(Task):
         return max(abs(x), abs(y), abs(z)) < self.pos_tol and max(a, b, c) < lim
 
 
-def rotation_vector(R: np.ndarray) -> np.ndarray:
+def rotation_vector(R: Any) -> np.ndarray:
     """The rotation vector (3,) of the rotation R (3, 3): its axis times its angle in
-    [0, pi] rad (the logarithm of SO(3)); stable near 0 and near pi."""
+    [0, pi] rad (the logarithm of SO(3)); stable near 0 and near pi. Raises ValueError
+    for anything but a finite (3, 3) array."""
+    R = np.asarray(R, dtype=float)
+    if R.shape != (3, 3) or not np.isfinite(R).all():
+        raise ValueError(f"R must be a finite (3, 3) rotation matrix, got shape {R.shape}")
+    return _log(R)
+
+
+def _log(R: np.ndarray) -> np.ndarray:
+    """:func:`rotation_vector` of a (3, 3) float array, unchecked (the per-step path)."""
     c = min(1.0, max(-1.0, 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)))
     w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
     th = math.acos(c)
@@ -385,7 +394,7 @@ class AxisAnglePoseTask(PoseTask):
     def _residual(self, T: np.ndarray, target: np.ndarray) -> np.ndarray:
         r = np.empty(6)
         r[:3] = T[:3, 3] - target[:3, 3]
-        r[3:] = rotation_vector(T[:3, :3] @ target[:3, :3].T)
+        r[3:] = _log(T[:3, :3] @ target[:3, :3].T)
         return r
 
     def evaluate(self, arm: Manipulator, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
