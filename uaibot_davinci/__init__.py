@@ -23,6 +23,7 @@ from .control import (CollisionRows, Constraint, CouplingRows, DistanceConstrain
                       build_qp, default_solver, thesis_setup)
 from .control.escape import EscapeSettings, TrackingTask
 from .control.port import PortConstraint, PortTipTask
+from .control.tasks import AxisAnglePoseTask, rotation_vector
 from .control.results import EscapeRecord
 from .planning import (GoalSet, JointSpace, PathChecker, PathReference, PlanResult,
                        goal_configurations, plan)
@@ -54,7 +55,7 @@ __all__ = [
     "Rows", "CollisionRows", "JointLimitRows", "CouplingRows", "SetupLockRows", "default_solver",
     "StepState", "QPProblem", "PostureTask", "DistanceConstraint", "build_qp", "thesis_setup",
     # the instrument at its port (issue 22)
-    "PortConstraint", "PortTipTask",
+    "PortConstraint", "PortTipTask", "AxisAnglePoseTask", "rotation_vector",
     # planning (issue 21)
     "PathChecker", "JointSpace", "GoalSet", "goal_configurations", "PlanResult", "plan",
     "PathReference", "EscapeRecord", "EscapeSettings", "TrackingTask",

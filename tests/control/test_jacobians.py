@@ -17,6 +17,7 @@ from uaibot_davinci.control import (CollisionRows, Constraint, CouplingRows, Dis
 from uaibot_davinci.robots.distance_rows import SelfPairs, StaticObstacles
 from uaibot_davinci.control.escape import TrackingTask
 from uaibot_davinci.control.port import PortConstraint, PortTipTask
+from uaibot_davinci.control.tasks import AxisAnglePoseTask
 from uaibot_davinci.planning import PathReference
 
 H = 1e-6                     # the central difference's step (rad, m)
@@ -41,7 +42,8 @@ def _tasks(scene):
     arm = scene.arm
     return {PoseTask: PoseTask(scene.target), PositionTask: PositionTask(scene.target[:3, 3]),
             PostureTask: PostureTask(arm.q0 + 0.1, joints=[0, 3, 5]), NoTask: NoTask(),
-            TrackingTask: _tracking(scene), PortTipTask: _port_tip(scene)}
+            TrackingTask: _tracking(scene), PortTipTask: _port_tip(scene),
+            AxisAnglePoseTask: AxisAnglePoseTask(scene.target)}
 
 
 def _port_tip(scene):
