@@ -192,3 +192,33 @@ def test_a_start_in_degrees_is_refused_at_once_naming_the_joint_and_the_units():
     qs[0][j] += 166.0                            # a joint 166 rad off, as a typo gives
     with pytest.raises(ValueError, match=rf"q0\[0\]\[{j}\] = .*radians"):
         multi.run(qs)
+
+
+def test_a_page_is_saved_as_html_only(scene, tmp_path):
+    """``sim.save("x.png")`` used to write HTML into a .png (and a folder gave an OS error):
+    the path's suffix is checked and named, and nothing is written."""
+    sim = ud.Simulation([scene.davinci])
+    for bad in ("reach.png", "reach", "pages/"):
+        with pytest.raises(ValueError, match=r"^Simulation.save writes one HTML page: path must "
+                                             r"end in .html"):
+            sim.save(tmp_path / bad)
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(TypeError, match="^path must be a file name"):
+        sim.save(3)
+    assert sim.save(tmp_path / "reach.HTM").is_file()
+
+
+def test_a_simulation_of_one_object_and_a_record_of_the_wrong_thing(scene):
+    """``Simulation(davinci)`` (no list) draws the cart, as ``Simulation([davinci])`` does; a
+    string is refused naming ``objects``; ``record`` of a step or a summary names ``res``."""
+    one, listed = ud.Simulation(scene.davinci), ud.Simulation([scene.davinci])
+    assert repr(one) == repr(listed) and "arm3" in repr(one)
+    assert "items=1" in repr(ud.Simulation(scene.walls[0]))
+    with pytest.raises(TypeError, match="^objects must be a list"):
+        ud.Simulation("davinci")
+    ctrl = ud.QPController(scene.arm, target=scene.target, obstacles=scene.walls)
+    for bad in (ctrl.step(scene.q_start, 0.03), {"steps": 3}):
+        with pytest.raises(TypeError, match=rf"^res must be a run's result .*got "
+                                            rf"{type(bad).__name__}; .*add_frame"):
+            one.record(bad)
+    assert one.n_frames == 1

@@ -211,6 +211,12 @@ class Simulation:
         self._chests: set[int] = set()            # ids of the carts' chests (their own family)
         self._arm_excluded: dict[int, tuple] = {}  # arm id -> its cart's arm_pairs_excluded
         self._arm_pairs: list[tuple[int, int]] = []  # (arm id, arm id) pairs to measure
+        if isinstance(objects, (str, bytes)):
+            raise TypeError(f"objects must be a list of things to draw, e.g. [davinci, *walls], "
+                            f"got {type(objects).__name__}")
+        if (is_cart(objects) or is_uaibot_object(objects)
+                or isinstance(objects, (Manipulator, RigidBody, Primitive, MovingObstacle, Frame))):
+            objects = [objects]                   # Simulation(davinci): one thing to draw
         for obj in objects:
             self.add(obj)
 
@@ -362,6 +368,10 @@ class Simulation:
                 if pair not in self._arm_pairs:
                     self._arm_pairs.append(pair)
             return
+        if not (hasattr(res, "t") and hasattr(res, "q")):
+            raise TypeError(f"res must be a run's result (RunResult from ctrl.run, or "
+                            f"MultiRunResult), with .t and .q, got {type(res).__name__}; one "
+                            f"configuration is drawn with add_frame(t, arm, q)")
         arm = getattr(res, "arm", None) if arm is None else arm
         if arm is None:
             raise ValueError("record needs res.arm (a Manipulator) or arm=...")
@@ -546,9 +556,15 @@ class Simulation:
     def save(self, path: str | Path) -> Path:
         """Write the page to ``path`` (one self-contained file, opens with no network).
 
-        Missing parent folders are created. Returns the path.
+        Missing parent folders are created. Returns the path. ``path`` must end in ``.html``
+        or ``.htm`` (``ValueError`` naming the suffix otherwise: this writes no picture).
         """
+        if not isinstance(path, (str, Path)):
+            raise TypeError(f"path must be a file name (str or Path), got {type(path).__name__}")
         path = Path(path)
+        if path.suffix.lower() not in (".html", ".htm"):
+            raise ValueError(f"Simulation.save writes one HTML page: path must end in .html (or "
+                             f".htm), got the suffix {path.suffix or '(none)'!r} in {str(path)!r}")
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(self.to_html(), encoding="utf-8")
         return path
