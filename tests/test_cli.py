@@ -173,3 +173,28 @@ def test_the_installed_script_runs_and_rejects_bad_arguments(tmp_path):
     assert out.returncode == 0, out.stderr
     assert out.stdout.count("max_steps after 2 steps") == 2
     assert strict_json((tmp_path / "no_collision_rows" / "summary.json").read_text())["steps"] == 2
+
+
+def test_a_runs_wall_time_leaves_the_kernels_compilation_out(capsys):
+    """A first run on a machine compiles the kernels inside the run (seconds to minutes on
+    a busy machine): the result line's wall time leaves that out and says it apart, so that
+    '108 s wall for 8.1 s simulated' never reads as the controller's speed."""
+    import time
+
+    from uaibot_davinci import cli
+    from uaibot_davinci.compile_clock import compiling_ended, compiling_started
+
+    def run_that_compiles():
+        time.sleep(0.05)
+        compiling_started("a_kernel")
+        time.sleep(0.3)
+        compiling_ended()
+        return "res"
+
+    res, wall, comp = cli._timed(run_that_compiles)
+    assert res == "res" and 0.3 <= comp < 0.3 + 0.2 and 0.05 <= wall < 0.05 + 0.2
+    text = cli._times(wall, {"time_s": 8.1, "compile_s": comp})
+    assert re.fullmatch(r"0\.\d\d s wall for 8\.10 s simulated, plus 0\.\d s compiling "
+                        r"kernels \(once\)", text)
+    assert cli._times(0.07, {"time_s": 8.1, "compile_s": 0.0}) == "0.07 s wall for 8.10 s simulated"
+    assert "compiling a_kernel" in capsys.readouterr().err

@@ -167,6 +167,17 @@ def _report_compiling() -> None:
               "machine only: numba caches them)", file=sys.stderr, flush=True)
 
 
+def _timed(run: Any) -> tuple[Any, float, float]:
+    """``run()``'s result, its wall-clock time without the kernels' first compilation, and
+    the seconds it spent compiling them (0.0 with the kernels cached), s."""
+    from .compiled import compile_seconds
+
+    c0, t0 = compile_seconds(), time.perf_counter()
+    res = run()
+    compiling = compile_seconds() - c0
+    return res, time.perf_counter() - t0 - compiling, compiling
+
+
 def _check_out(out: Path) -> str | None:
     """None when ``out`` can be created and written to, else the reason."""
     try:
@@ -199,9 +210,12 @@ def _result_line(name: str, s: dict[str, Any], wall: float, written: list[Path])
 
 
 def _times(wall: float, s: dict[str, Any]) -> str:
-    """The run's wall-clock time against the time it simulates (steps x dt)."""
+    """The run's wall-clock time against the time it simulates (steps x dt), and the
+    kernels' compilation apart (``s["compile_s"]``: a first run on a machine only)."""
     sim = s.get("time_s")
-    return f"{wall:.2f} s wall" + (f" for {sim:.2f} s simulated" if sim is not None else "")
+    comp = s.get("compile_s") or 0.0
+    return (f"{wall:.2f} s wall" + (f" for {sim:.2f} s simulated" if sim is not None else "")
+            + (f", plus {comp:.1f} s compiling kernels (once)" if comp >= 0.05 else ""))
 
 
 def _arm_errors(summary: dict[str, Any]) -> str:
@@ -274,11 +288,10 @@ def _thesis(args: argparse.Namespace) -> int:
                             chest=scene.chest, solver=args.solver, **switches)
         print(f"[{name}] solver {ctrl.solver}, dt {args.dt:g} s, at most {args.max_steps} steps",
               file=sys.stderr, flush=True)
-        t0 = time.perf_counter()
-        res = ctrl.run(scene.q_start, dt=args.dt, max_steps=args.max_steps,
-                       progress=not args.quiet)
-        wall = time.perf_counter() - t0
-        summary = json_ready({**res.summary(), "wall_clock_s": wall})
+        res, wall, comp = _timed(lambda: ctrl.run(scene.q_start, dt=args.dt,
+                                                  max_steps=args.max_steps,
+                                                  progress=not args.quiet))
+        summary = json_ready({**res.summary(), "wall_clock_s": wall, "compile_s": comp})
         written = _write(out / name, summary, not args.no_html,
                          lambda r: [scene.davinci, *scene.walls,
                                     r.Frame(scene.target, name="target")], res,
@@ -303,10 +316,9 @@ def _four_arms(args: argparse.Namespace) -> int:
                                   arm_pairs_excluded=cart.arm_pairs_excluded)
         print(f"[{name}] four arms, solver {ctrl.solver}, dt {args.dt:g} s, at most "
               f"{args.max_steps} steps", file=sys.stderr, flush=True)
-        t0 = time.perf_counter()
-        res = ctrl.run(scene.q_start, dt=args.dt, max_steps=args.max_steps)
-        wall = time.perf_counter() - t0
-        summary = json_ready({**res.summary(), "wall_clock_s": wall})
+        res, wall, comp = _timed(lambda: ctrl.run(scene.q_start, dt=args.dt,
+                                                  max_steps=args.max_steps))
+        summary = json_ready({**res.summary(), "wall_clock_s": wall, "compile_s": comp})
 
         def objects(r: Any) -> list:
             return [cart, *scene.obstacles, *(r.Frame(T, name=f"target {cart.arms[k].name}")
@@ -325,7 +337,7 @@ def _four_arms(args: argparse.Namespace) -> int:
         closest = min((v for v in pairs.values() if v is not None), default=None)
         sim = (summary.get("arms") or [{}])[0].get("time_s")
         print(f"[{name}] {summary['status']} after {summary['steps']} steps "
-              f"({_times(wall, {'time_s': sim})}); {_arm_errors(summary)}"
+              f"({_times(wall, {'time_s': sim, 'compile_s': comp})}); {_arm_errors(summary)}"
               f"closest pair of arms {_metres(closest)}; wrote "
               f"{', '.join(str(w) for w in written)}", flush=True)
     _report_compiling()
@@ -380,13 +392,12 @@ def _laparoscopy(args: argparse.Namespace) -> int:
         what = "every arm" if args.arm is None else f"arm {args.arm}"
         print(f"[{name}] {args.model} model, {what}, solver {ctrl.solver}, dt {args.dt:g} s, "
               f"at most {args.max_steps} steps", file=sys.stderr, flush=True)
-        t0 = time.perf_counter()
         q0 = scene.q0 if args.arm is None else scene.q0[args.arm]
-        res = ctrl.run(q0, dt=args.dt, max_steps=args.max_steps)
-        wall = time.perf_counter() - t0
+        res, wall, comp = _timed(lambda: ctrl.run(q0, dt=args.dt, max_steps=args.max_steps))
         runs = ({k: res.runs[k] for k in scene.port_arms} if args.arm is None
                 else {args.arm: res})
-        summary = json_ready({**res.summary(), "wall_clock_s": wall, "model": args.model,
+        summary = json_ready({**res.summary(), "wall_clock_s": wall, "compile_s": comp,
+                              "model": args.model,
                               "ports": _port_report(scene, runs)})
         cart = scene.cart
 
@@ -407,7 +418,7 @@ def _laparoscopy(args: argparse.Namespace) -> int:
                                    "#ffb000", "ports")])
         worst = max(v["max_shaft_to_port_m"] for v in summary["ports"].values())
         print(f"[{name}] {summary['status']} after {summary['steps']} steps "
-              f"({wall:.2f} s wall); farthest shaft from its port "
+              f"({_times(wall, {'compile_s': comp})}); farthest shaft from its port "
               + (f"{worst * 1e3:.3f} mm " if worst >= 1e-6 else f"{worst:.1e} m ")
               + f"(eps {scene.eps * 1e3:g} mm); wrote {', '.join(str(w) for w in written)}",
               flush=True)
