@@ -198,3 +198,18 @@ def test_a_runs_wall_time_leaves_the_kernels_compilation_out(capsys):
                         r"kernels \(once\)", text)
     assert cli._times(0.07, {"time_s": 8.1, "compile_s": 0.0}) == "0.07 s wall for 8.10 s simulated"
     assert "compiling a_kernel" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, hint", [
+    (["--out", "out", "thesis"], "uaibot-davinci thesis --out out"),
+    (["--quiet", "four-arms"], "uaibot-davinci four-arms --quiet"),
+    (["--dt", "0.1"], "uaibot-davinci thesis --dt 0.1")])
+def test_an_option_before_the_command_says_where_it_goes(argv, hint, capsys):
+    """``uaibot-davinci --out out thesis`` read 'invalid choice: out': the option is named and
+    the command line it meant is shown."""
+    with pytest.raises(SystemExit) as exit_:
+        main(argv)
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert err.startswith(f"uaibot-davinci: error: {argv[0]} is an option of a command")
+    assert err.endswith(hint)

@@ -429,7 +429,14 @@ def _laparoscopy(args: argparse.Namespace) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``uaibot-davinci`` command; returns the exit status."""
     parser, commands = _parser()
-    args, extra = parser.parse_known_args(argv)
+    words = list(sys.argv[1:] if argv is None else argv)
+    first = next((i for i, w in enumerate(words) if w in commands), None)
+    early = [w for w in words[:first] if w.startswith("--") and w not in ("--help", "--version")]
+    if early:   # "uaibot-davinci --out out thesis": the options belong after the command
+        parser.error(f"{early[0]} is an option of a command: put it after the command, e.g. "
+                     f"uaibot-davinci {words[first] if first is not None else 'thesis'} "
+                     f"{' '.join(words[:first])}")
+    args, extra = parser.parse_known_args(words)
     sub = commands.get(args.command, parser)
     if extra:  # the command's own usage, not the top level's
         sub.error(f"unrecognized arguments: {' '.join(extra)}")
