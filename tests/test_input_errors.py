@@ -222,3 +222,27 @@ def test_a_simulation_of_one_object_and_a_record_of_the_wrong_thing(scene):
                                             rf"{type(bad).__name__}; .*add_frame"):
             one.record(bad)
     assert one.n_frames == 1
+
+
+def test_the_cart_for_an_arm_a_text_offset_and_a_figure_name_that_does_not_exist(scene):
+    """``sim.add_frame(t, davinci, q)`` said the 'arm DaVinci' was not part of the
+    Simulation; ``record(res, t_offset="1")`` was taken as 1 s; ``figs["distance"]`` (for
+    "distances") was a bare KeyError: each now names the argument (or the figures there are)."""
+    sim = ud.Simulation([scene.davinci])
+    with pytest.raises(TypeError, match=r"^arm must be one arm \(a Manipulator, e.g. "
+                                        r"davinci.arms\[1\]\), got the cart DaVinci"):
+        sim.add_frame(0.0, scene.davinci, scene.q_start)
+    res = ud.QPController(scene.arm, target=scene.target, obstacles=scene.walls).run(
+        scene.q_start, max_steps=2)
+    with pytest.raises(TypeError, match="^arm must be one arm"):
+        sim.record(res, arm=scene.davinci)
+    with pytest.raises(TypeError, match="^t_offset must be an array of real numbers"):
+        sim.record(res, t_offset="1")
+    with pytest.raises(ValueError, match="^t_offset must be a single time"):
+        sim.record(res, t_offset=[1.0, 2.0])
+    assert sim.n_frames == 1                       # nothing recorded by the refused calls
+    figs = res.figures()
+    with pytest.raises(KeyError, match=r"no figure 'distance'; this run's figures are "
+                                       r"task_error, distances, "):
+        figs["distance"]
+    assert figs.get("distance") is None and "distances" in figs

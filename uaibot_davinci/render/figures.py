@@ -50,6 +50,9 @@ class Figures(dict):
     def __repr__(self) -> str:
         return f"Figures({len(self)} plotly figures: {', '.join(self)})"
 
+    def __missing__(self, key: Any) -> Any:
+        raise KeyError(f"no figure {key!r}; this run's figures are {', '.join(self) or '(none)'}")
+
     def _ipython_display_(self) -> None:
         from IPython.display import display
 

@@ -50,7 +50,7 @@ from ..collision.moving import MovingObstacle
 from ..collision.primitives import Primitive, check_color, check_opacity
 from ..interop import from_uaibot, is_uaibot_object
 from ..robots.manipulator import Manipulator, MeshRef, RigidBody
-from ..validation import as_flag, as_htm
+from ..validation import as_finite_array, as_flag, as_htm
 from ._encoding import b64
 from ._threejs import THREEJS_LICENSE, threejs_source
 from .bodies import SceneBodies, mesh_entry
@@ -303,6 +303,9 @@ class Simulation:
 
     def _track(self, arm: Any) -> Track:
         track = self._tracks.get(id(arm))
+        if track is None and is_cart(arm):
+            raise TypeError(f"arm must be one arm (a Manipulator, e.g. davinci.arms[1]), got the "
+                            f"cart {type(arm).__name__}")
         if track is None:
             name = getattr(arm, "name", type(arm).__name__)
             raise ValueError(f"arm {name!r} is not part of this Simulation; add it (or the DaVinci "
@@ -376,7 +379,10 @@ class Simulation:
         if arm is None:
             raise ValueError("record needs res.arm (a Manipulator) or arm=...")
         track = self._track(arm)
-        t = np.asarray(getattr(res, "t", None), dtype=np.float64) + float(t_offset)
+        offset = as_finite_array(t_offset, "t_offset")
+        if offset.shape != ():
+            raise ValueError(f"t_offset must be a single time, s, got shape {offset.shape}")
+        t = np.asarray(getattr(res, "t", None), dtype=np.float64) + float(offset)
         q = track.arm.check_q(getattr(res, "q", None), "res.q")
         if t.ndim != 1 or q.ndim != 2 or q.shape[0] != t.shape[0]:
             raise ValueError(f"res.t must have shape (T,) and res.q shape (T, {track.arm.n}), got "
