@@ -158,13 +158,14 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
 
 # -------------------------------------------------------------------- the run
 def _report_compiling() -> None:
-    """One line on stderr when this process compiled kernels (a first run on this machine)."""
+    """One line on stderr when this process compiled kernels (a first run of an installation:
+    a new virtual environment, or another kind of CPU, compiles again)."""
     from .compiled import compile_seconds
 
     took = compile_seconds()
     if took > 0:
-        print(f"compiled the kernels this run needs in {took:.1f} s (first run on this "
-              "machine only: numba caches them)", file=sys.stderr, flush=True)
+        print(f"compiled the kernels this run needs in {took:.1f} s wall clock (once per "
+              "installation: numba caches them)", file=sys.stderr, flush=True)
 
 
 def _timed(run: Any) -> tuple[Any, float, float]:
@@ -211,7 +212,7 @@ def _result_line(name: str, s: dict[str, Any], wall: float, written: list[Path])
 
 def _times(wall: float, s: dict[str, Any]) -> str:
     """The run's wall-clock time against the time it simulates (steps x dt), and the
-    kernels' compilation apart (``s["compile_s"]``: a first run on a machine only)."""
+    kernels' compilation apart (``s["compile_s"]``: a first run of an installation only)."""
     sim = s.get("time_s")
     comp = s.get("compile_s") or 0.0
     return (f"{wall:.2f} s wall" + (f" for {sim:.2f} s simulated" if sim is not None else "")
