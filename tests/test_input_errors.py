@@ -246,3 +246,19 @@ def test_the_cart_for_an_arm_a_text_offset_and_a_figure_name_that_does_not_exist
                                        r"task_error, distances, "):
         figs["distance"]
     assert figs.get("distance") is None and "distances" in figs
+
+
+def test_a_list_in_the_list_distances_in_mm_and_a_frame_named_by_a_number(scene):
+    """``Simulation([davinci, walls])`` (no star) says to unpack; ``near_band=20`` or
+    ``d_safe=10`` (mm for m) are refused past the 0.3 m the page measures; a Frame's name
+    must be text."""
+    with pytest.raises(TypeError, match=r"a list inside the list: unpack it, e.g. "
+                                        r"Simulation\(\[davinci, \*walls\]\)"):
+        ud.Simulation([scene.davinci, scene.walls])
+    for what in ("near_band", "d_safe"):
+        with pytest.raises(ValueError, match=rf"^{what} must be at most 0.3 m .*in metres\), "
+                                             rf"got 20$"):
+            ud.Simulation([scene.davinci], **{what: 20})
+    assert ud.Simulation([scene.davinci], d_safe=0.3, near_band=0.3).near_band == 0.3
+    with pytest.raises(TypeError, match="^name must be a string, got int"):
+        ud.Frame(scene.target, name=3)

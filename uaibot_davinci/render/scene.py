@@ -107,7 +107,9 @@ class Frame:
         if not np.isfinite(size) or size <= 0:
             raise ValueError(f"size must be a positive length in metres, got {size!r}")
         self.size = size
-        self.name = str(name)
+        if not isinstance(name, str):
+            raise TypeError(f"name must be a string, got {type(name).__name__}")
+        self.name = name
         self.color = check_color(color, "color")
 
     def poses(self, Q: np.ndarray) -> np.ndarray:
@@ -199,6 +201,11 @@ class Simulation:
         d_safe = as_distance(d_safe, "d_safe")
         self.d_safe = d_safe
         self.near_band = as_distance(near_band, "near_band")
+        for what, value in (("d_safe", d_safe), ("near_band", self.near_band)):
+            if value is not None and value > MEASURE_DIST:   # e.g. 20 for 20 mm
+                raise ValueError(f"{what} must be at most {MEASURE_DIST:g} m (the page measures "
+                                 f"pairs within {MEASURE_DIST:g} m; distances are in metres), "
+                                 f"got {value:g}")
         if near_band is not None and d_safe is not None and self.near_band < d_safe:
             raise ValueError(f"near_band must be >= d_safe ({d_safe:g} m), got {near_band!r}")
         if isinstance(height, bool) or not isinstance(height, (int, np.integer)) or height < 100:
@@ -263,6 +270,9 @@ class Simulation:
                 raise ValueError(f"the frame rides on arm {obj.arm.name!r}, which is not part of "
                                  "this Simulation; add it (or the DaVinci that holds it) first")
             self._items.append(("frame", obj, style))
+        elif isinstance(obj, (list, tuple)):
+            raise TypeError("Simulation objects must be things to draw, got a list inside the "
+                            "list: unpack it, e.g. Simulation([davinci, *walls])")
         else:
             raise TypeError("Simulation objects must be a cart (an object with .arms, a "
                             "sequence of Manipulator, and .chest, a RigidBody, e.g. DaVinci), "
