@@ -38,7 +38,8 @@ def main() -> None:
     print(f"solver {ctrl.solver}; families {[c.name for c in ctrl.constraints]}")
     t0 = time.perf_counter()
     res = ctrl.run(scene.q_start, dt=0.03, max_steps=790)   # explicit Euler, thesis's dt
-    wall = time.perf_counter() - t0     # the run's wall-clock time (kernels already compiled)
+    wall = time.perf_counter() - t0     # the run's wall-clock time: a first run in a process
+    #                                     also loads the compiled kernels from numba's cache
 
     s = res.summary()
     print(f"{res.status} after {res.steps} steps: {wall:.2f} s wall for {s['time_s']:.2f} s "
