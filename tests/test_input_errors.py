@@ -262,3 +262,20 @@ def test_a_list_in_the_list_distances_in_mm_and_a_frame_named_by_a_number(scene)
     assert ud.Simulation([scene.davinci], d_safe=0.3, near_band=0.3).near_band == 0.3
     with pytest.raises(TypeError, match="^name must be a string, got int"):
         ud.Frame(scene.target, name=3)
+
+
+def test_pages_saved_to_a_home_path_and_mesh_decimate_as_text(scene, tmp_path, monkeypatch):
+    """``sim.save("~/reach.html")`` made a folder named '~' in the current folder: both
+    savers expand it as a shell would; ``mesh_decimate="0.004"`` was taken as a number."""
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    monkeypatch.chdir(tmp_path)
+    sim = ud.Simulation([scene.davinci])
+    assert sim.save("~/reach.html") == tmp_path / "home" / "reach.html"
+    res = SimpleNamespace(t=np.arange(5) * 0.1, q=np.zeros((5, 3)))
+    assert ud.save_figures(ud.result_figures(res), "~/plots.html") == tmp_path / "home" / "plots.html"
+    assert not (tmp_path / "~").exists()
+    with pytest.raises(TypeError, match="^mesh_decimate must be a positive real number, got str"):
+        ud.Simulation([scene.davinci], mesh_decimate="0.004")
+    for bad in (0.0, -0.004, np.nan):
+        with pytest.raises(ValueError, match="^mesh_decimate must"):
+            ud.Simulation([scene.davinci], mesh_decimate=bad)

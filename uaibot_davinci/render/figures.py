@@ -435,7 +435,7 @@ def save_figures(figs: Mapping[str, Any] | Iterable[Any], path: str | Path,
             "margin:0 auto 12px}h1{font-size:18px}.ud-desc{color:#444}</style>"
             f"<script>{get_plotlyjs()}</script></head><body><h1>{_html.escape(title)}</h1>{sub}"
             + "\n".join(body) + "</body></html>")
-    path = Path(path)
+    path = Path(path).expanduser()          # "~/plots.html" as a shell would read it
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(page, encoding="utf-8")
     return path

@@ -50,7 +50,7 @@ from ..collision.moving import MovingObstacle
 from ..collision.primitives import Primitive, check_color, check_opacity
 from ..interop import from_uaibot, is_uaibot_object
 from ..robots.manipulator import Manipulator, MeshRef, RigidBody
-from ..validation import as_finite_array, as_flag, as_htm
+from ..validation import as_finite_array, as_flag, as_htm, as_positive
 from ._encoding import b64
 from ._threejs import THREEJS_LICENSE, threejs_source
 from .bodies import SceneBodies, mesh_entry
@@ -187,9 +187,8 @@ class Simulation:
             meshes = folder
         self.meshes = meshes
         self.overlay = as_flag(overlay, "overlay")
-        self.mesh_decimate = None if mesh_decimate is None else float(mesh_decimate)
-        if self.mesh_decimate is not None and not self.mesh_decimate > 0:
-            raise ValueError(f"mesh_decimate must be a positive cell size in metres, got {mesh_decimate!r}")
+        self.mesh_decimate = None if mesh_decimate is None else \
+            as_positive(mesh_decimate, "mesh_decimate")      # a cell size, m
         self.mesh_quantize = as_flag(mesh_quantize, "mesh_quantize")
         self.eef_axes = as_flag(eef_axes, "eef_axes")
         if not isinstance(title, str):
@@ -577,7 +576,7 @@ class Simulation:
         """
         if not isinstance(path, (str, Path)):
             raise TypeError(f"path must be a file name (str or Path), got {type(path).__name__}")
-        path = Path(path)
+        path = Path(path).expanduser()      # "~/reach.html" as a shell would read it
         if path.suffix.lower() not in (".html", ".htm"):
             raise ValueError(f"Simulation.save writes one HTML page: path must end in .html (or "
                              f".htm), got the suffix {path.suffix or '(none)'!r} in {str(path)!r}")
