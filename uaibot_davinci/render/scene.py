@@ -133,7 +133,7 @@ class Simulation:
         objects: what to draw: a cart such as :class:`~uaibot_davinci.robots.davinci.DaVinci`
             (any object with ``arms``, Manipulators, and ``chest``, a RigidBody: see
             :func:`is_cart`), :class:`Manipulator`, :class:`RigidBody`, ``Box`` / ``Cylinder`` /
-            ``Ball`` obstacles and :class:`Frame` poses.
+            ``Ball`` obstacles and :class:`Frame` poses (a list; one of them alone too).
         meshes: ``None`` (draw the collision primitives), ``"url"`` (the page fetches each
             mesh's public URL; where that fails the link keeps its primitives and the page
             says so) or a folder holding the OBJ files under their URL basenames (embedded:
