@@ -192,3 +192,90 @@ def test_a_start_in_degrees_is_refused_at_once_naming_the_joint_and_the_units():
     qs[0][j] += 166.0                            # a joint 166 rad off, as a typo gives
     with pytest.raises(ValueError, match=rf"q0\[0\]\[{j}\] = .*radians"):
         multi.run(qs)
+
+
+def test_a_page_is_saved_as_html_only(scene, tmp_path):
+    """``sim.save("x.png")`` used to write HTML into a .png (and a folder gave an OS error):
+    the path's suffix is checked and named, and nothing is written."""
+    sim = ud.Simulation([scene.davinci])
+    for bad in ("reach.png", "reach", "pages/"):
+        with pytest.raises(ValueError, match=r"^Simulation.save writes one HTML page: path must "
+                                             r"end in .html"):
+            sim.save(tmp_path / bad)
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(TypeError, match="^path must be a file name"):
+        sim.save(3)
+    assert sim.save(tmp_path / "reach.HTM").is_file()
+
+
+def test_a_simulation_of_one_object_and_a_record_of_the_wrong_thing(scene):
+    """``Simulation(davinci)`` (no list) draws the cart, as ``Simulation([davinci])`` does; a
+    string is refused naming ``objects``; ``record`` of a step or a summary names ``res``."""
+    one, listed = ud.Simulation(scene.davinci), ud.Simulation([scene.davinci])
+    assert repr(one) == repr(listed) and "arm3" in repr(one)
+    assert "items=1" in repr(ud.Simulation(scene.walls[0]))
+    with pytest.raises(TypeError, match="^objects must be a list"):
+        ud.Simulation("davinci")
+    ctrl = ud.QPController(scene.arm, target=scene.target, obstacles=scene.walls)
+    for bad in (ctrl.step(scene.q_start, 0.03), {"steps": 3}):
+        with pytest.raises(TypeError, match=rf"^res must be a run's result .*got "
+                                            rf"{type(bad).__name__}; .*add_frame"):
+            one.record(bad)
+    assert one.n_frames == 1
+
+
+def test_the_cart_for_an_arm_a_text_offset_and_a_figure_name_that_does_not_exist(scene):
+    """``sim.add_frame(t, davinci, q)`` said the 'arm DaVinci' was not part of the
+    Simulation; ``record(res, t_offset="1")`` was taken as 1 s; ``figs["distance"]`` (for
+    "distances") was a bare KeyError: each now names the argument (or the figures there are)."""
+    sim = ud.Simulation([scene.davinci])
+    with pytest.raises(TypeError, match=r"^arm must be one arm \(a Manipulator, e.g. "
+                                        r"davinci.arms\[1\]\), got the cart DaVinci"):
+        sim.add_frame(0.0, scene.davinci, scene.q_start)
+    res = ud.QPController(scene.arm, target=scene.target, obstacles=scene.walls).run(
+        scene.q_start, max_steps=2)
+    with pytest.raises(TypeError, match="^arm must be one arm"):
+        sim.record(res, arm=scene.davinci)
+    with pytest.raises(TypeError, match="^t_offset must be an array of real numbers"):
+        sim.record(res, t_offset="1")
+    with pytest.raises(ValueError, match="^t_offset must be a single time"):
+        sim.record(res, t_offset=[1.0, 2.0])
+    assert sim.n_frames == 1                       # nothing recorded by the refused calls
+    figs = res.figures()
+    with pytest.raises(KeyError, match=r"no figure 'distance'; this run's figures are "
+                                       r"task_error, distances, "):
+        figs["distance"]
+    assert figs.get("distance") is None and "distances" in figs
+
+
+def test_a_list_in_the_list_distances_in_mm_and_a_frame_named_by_a_number(scene):
+    """``Simulation([davinci, walls])`` (no star) says to unpack; ``near_band=20`` or
+    ``d_safe=10`` (mm for m) are refused past the 0.3 m the page measures; a Frame's name
+    must be text."""
+    with pytest.raises(TypeError, match=r"a list inside the list: unpack it, e.g. "
+                                        r"Simulation\(\[davinci, \*walls\]\)"):
+        ud.Simulation([scene.davinci, scene.walls])
+    for what in ("near_band", "d_safe"):
+        with pytest.raises(ValueError, match=rf"^{what} must be at most 0.3 m .*in metres\), "
+                                             rf"got 20$"):
+            ud.Simulation([scene.davinci], **{what: 20})
+    assert ud.Simulation([scene.davinci], d_safe=0.3, near_band=0.3).near_band == 0.3
+    with pytest.raises(TypeError, match="^name must be a string, got int"):
+        ud.Frame(scene.target, name=3)
+
+
+def test_pages_saved_to_a_home_path_and_mesh_decimate_as_text(scene, tmp_path, monkeypatch):
+    """``sim.save("~/reach.html")`` made a folder named '~' in the current folder: both
+    savers expand it as a shell would; ``mesh_decimate="0.004"`` was taken as a number."""
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    monkeypatch.chdir(tmp_path)
+    sim = ud.Simulation([scene.davinci])
+    assert sim.save("~/reach.html") == tmp_path / "home" / "reach.html"
+    res = SimpleNamespace(t=np.arange(5) * 0.1, q=np.zeros((5, 3)))
+    assert ud.save_figures(ud.result_figures(res), "~/plots.html") == tmp_path / "home" / "plots.html"
+    assert not (tmp_path / "~").exists()
+    with pytest.raises(TypeError, match="^mesh_decimate must be a positive real number, got str"):
+        ud.Simulation([scene.davinci], mesh_decimate="0.004")
+    for bad in (0.0, -0.004, np.nan):
+        with pytest.raises(ValueError, match="^mesh_decimate must"):
+            ud.Simulation([scene.davinci], mesh_decimate=bad)

@@ -50,6 +50,9 @@ class Figures(dict):
     def __repr__(self) -> str:
         return f"Figures({len(self)} plotly figures: {', '.join(self)})"
 
+    def __missing__(self, key: Any) -> Any:
+        raise KeyError(f"no figure {key!r}; this run's figures are {', '.join(self) or '(none)'}")
+
     def _ipython_display_(self) -> None:
         from IPython.display import display
 
@@ -432,7 +435,7 @@ def save_figures(figs: Mapping[str, Any] | Iterable[Any], path: str | Path,
             "margin:0 auto 12px}h1{font-size:18px}.ud-desc{color:#444}</style>"
             f"<script>{get_plotlyjs()}</script></head><body><h1>{_html.escape(title)}</h1>{sub}"
             + "\n".join(body) + "</body></html>")
-    path = Path(path)
+    path = Path(path).expanduser()          # "~/plots.html" as a shell would read it
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(page, encoding="utf-8")
     return path

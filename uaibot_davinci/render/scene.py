@@ -50,7 +50,7 @@ from ..collision.moving import MovingObstacle
 from ..collision.primitives import Primitive, check_color, check_opacity
 from ..interop import from_uaibot, is_uaibot_object
 from ..robots.manipulator import Manipulator, MeshRef, RigidBody
-from ..validation import as_flag, as_htm
+from ..validation import as_finite_array, as_flag, as_htm, as_positive
 from ._encoding import b64
 from ._threejs import THREEJS_LICENSE, threejs_source
 from .bodies import SceneBodies, mesh_entry
@@ -107,7 +107,9 @@ class Frame:
         if not np.isfinite(size) or size <= 0:
             raise ValueError(f"size must be a positive length in metres, got {size!r}")
         self.size = size
-        self.name = str(name)
+        if not isinstance(name, str):
+            raise TypeError(f"name must be a string, got {type(name).__name__}")
+        self.name = name
         self.color = check_color(color, "color")
 
     def poses(self, Q: np.ndarray) -> np.ndarray:
@@ -131,7 +133,7 @@ class Simulation:
         objects: what to draw: a cart such as :class:`~uaibot_davinci.robots.davinci.DaVinci`
             (any object with ``arms``, Manipulators, and ``chest``, a RigidBody: see
             :func:`is_cart`), :class:`Manipulator`, :class:`RigidBody`, ``Box`` / ``Cylinder`` /
-            ``Ball`` obstacles and :class:`Frame` poses.
+            ``Ball`` obstacles and :class:`Frame` poses (a list; one of them alone too).
         meshes: ``None`` (draw the collision primitives), ``"url"`` (the page fetches each
             mesh's public URL; where that fails the link keeps its primitives and the page
             says so) or a folder holding the OBJ files under their URL basenames (embedded:
@@ -185,9 +187,8 @@ class Simulation:
             meshes = folder
         self.meshes = meshes
         self.overlay = as_flag(overlay, "overlay")
-        self.mesh_decimate = None if mesh_decimate is None else float(mesh_decimate)
-        if self.mesh_decimate is not None and not self.mesh_decimate > 0:
-            raise ValueError(f"mesh_decimate must be a positive cell size in metres, got {mesh_decimate!r}")
+        self.mesh_decimate = None if mesh_decimate is None else \
+            as_positive(mesh_decimate, "mesh_decimate")      # a cell size, m
         self.mesh_quantize = as_flag(mesh_quantize, "mesh_quantize")
         self.eef_axes = as_flag(eef_axes, "eef_axes")
         if not isinstance(title, str):
@@ -199,6 +200,11 @@ class Simulation:
         d_safe = as_distance(d_safe, "d_safe")
         self.d_safe = d_safe
         self.near_band = as_distance(near_band, "near_band")
+        for what, value in (("d_safe", d_safe), ("near_band", self.near_band)):
+            if value is not None and value > MEASURE_DIST:   # e.g. 20 for 20 mm
+                raise ValueError(f"{what} must be at most {MEASURE_DIST:g} m (the page measures "
+                                 f"pairs within {MEASURE_DIST:g} m; distances are in metres), "
+                                 f"got {value:g}")
         if near_band is not None and d_safe is not None and self.near_band < d_safe:
             raise ValueError(f"near_band must be >= d_safe ({d_safe:g} m), got {near_band!r}")
         if isinstance(height, bool) or not isinstance(height, (int, np.integer)) or height < 100:
@@ -211,6 +217,12 @@ class Simulation:
         self._chests: set[int] = set()            # ids of the carts' chests (their own family)
         self._arm_excluded: dict[int, tuple] = {}  # arm id -> its cart's arm_pairs_excluded
         self._arm_pairs: list[tuple[int, int]] = []  # (arm id, arm id) pairs to measure
+        if isinstance(objects, (str, bytes)):
+            raise TypeError(f"objects must be a list of things to draw, e.g. [davinci, *walls], "
+                            f"got {type(objects).__name__}")
+        if (is_cart(objects) or is_uaibot_object(objects)
+                or isinstance(objects, (Manipulator, RigidBody, Primitive, MovingObstacle, Frame))):
+            objects = [objects]                   # Simulation(davinci): one thing to draw
         for obj in objects:
             self.add(obj)
 
@@ -257,6 +269,9 @@ class Simulation:
                 raise ValueError(f"the frame rides on arm {obj.arm.name!r}, which is not part of "
                                  "this Simulation; add it (or the DaVinci that holds it) first")
             self._items.append(("frame", obj, style))
+        elif isinstance(obj, (list, tuple)):
+            raise TypeError("Simulation objects must be things to draw, got a list inside the "
+                            "list: unpack it, e.g. Simulation([davinci, *walls])")
         else:
             raise TypeError("Simulation objects must be a cart (an object with .arms, a "
                             "sequence of Manipulator, and .chest, a RigidBody, e.g. DaVinci), "
@@ -297,6 +312,9 @@ class Simulation:
 
     def _track(self, arm: Any) -> Track:
         track = self._tracks.get(id(arm))
+        if track is None and is_cart(arm):
+            raise TypeError(f"arm must be one arm (a Manipulator, e.g. davinci.arms[1]), got the "
+                            f"cart {type(arm).__name__}")
         if track is None:
             name = getattr(arm, "name", type(arm).__name__)
             raise ValueError(f"arm {name!r} is not part of this Simulation; add it (or the DaVinci "
@@ -362,11 +380,18 @@ class Simulation:
                 if pair not in self._arm_pairs:
                     self._arm_pairs.append(pair)
             return
+        if not (hasattr(res, "t") and hasattr(res, "q")):
+            raise TypeError(f"res must be a run's result (RunResult from ctrl.run, or "
+                            f"MultiRunResult), with .t and .q, got {type(res).__name__}; one "
+                            f"configuration is drawn with add_frame(t, arm, q)")
         arm = getattr(res, "arm", None) if arm is None else arm
         if arm is None:
             raise ValueError("record needs res.arm (a Manipulator) or arm=...")
         track = self._track(arm)
-        t = np.asarray(getattr(res, "t", None), dtype=np.float64) + float(t_offset)
+        offset = as_finite_array(t_offset, "t_offset")
+        if offset.shape != ():
+            raise ValueError(f"t_offset must be a single time, s, got shape {offset.shape}")
+        t = np.asarray(getattr(res, "t", None), dtype=np.float64) + float(offset)
         q = track.arm.check_q(getattr(res, "q", None), "res.q")
         if t.ndim != 1 or q.ndim != 2 or q.shape[0] != t.shape[0]:
             raise ValueError(f"res.t must have shape (T,) and res.q shape (T, {track.arm.n}), got "
@@ -546,9 +571,15 @@ class Simulation:
     def save(self, path: str | Path) -> Path:
         """Write the page to ``path`` (one self-contained file, opens with no network).
 
-        Missing parent folders are created. Returns the path.
+        Missing parent folders are created. Returns the path. ``path`` must end in ``.html``
+        or ``.htm`` (``ValueError`` naming the suffix otherwise: this writes no picture).
         """
-        path = Path(path)
+        if not isinstance(path, (str, Path)):
+            raise TypeError(f"path must be a file name (str or Path), got {type(path).__name__}")
+        path = Path(path).expanduser()      # "~/reach.html" as a shell would read it
+        if path.suffix.lower() not in (".html", ".htm"):
+            raise ValueError(f"Simulation.save writes one HTML page: path must end in .html (or "
+                             f".htm), got the suffix {path.suffix or '(none)'!r} in {str(path)!r}")
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(self.to_html(), encoding="utf-8")
         return path
