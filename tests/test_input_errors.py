@@ -279,3 +279,39 @@ def test_pages_saved_to_a_home_path_and_mesh_decimate_as_text(scene, tmp_path, m
     for bad in (0.0, -0.004, np.nan):
         with pytest.raises(ValueError, match="^mesh_decimate must"):
             ud.Simulation([scene.davinci], mesh_decimate=bad)
+
+
+def test_the_newcomers_last_traps_name_their_argument(scene):
+    """A text target, one constraint family without a list, progress="yes", the controller
+    where a path checker goes, a list of runs for the comparison table, one map or a number for
+    maps_figure, a text d_safe on a map, and a task error that is not recorded: each fails at
+    once naming what to pass (or, for one family, works as one task does)."""
+    from uaibot_davinci.analysis import comparison_table, cspace_distance_maps, maps_figure
+
+    arm = scene.arm
+    with pytest.raises(TypeError, match="^target must be an array of real numbers"):
+        ud.QPController(arm, target="target")
+    one = ud.QPController(arm, target=scene.target, constraints=ud.JointLimitRows())
+    assert [type(c).__name__ for c in one.constraints] == ["JointLimitRows"]
+    with pytest.raises(TypeError, match="^constraints must be a Constraint or a sequence"):
+        ud.QPController(arm, target=scene.target, constraints=3)
+    ctrl = ud.QPController(arm, target=scene.target)
+    with pytest.raises(TypeError, match=r"^progress must be True, False or a callable"):
+        ctrl.run(scene.q_start, max_steps=2, progress="yes")
+    with pytest.raises(TypeError, match=r"^checker must be a PathChecker \(from a controller: "
+                                        r"PathChecker.from_controller\(ctrl\)\)"):
+        ud.plan(ctrl, scene.q_start, target=scene.target)
+    res = ctrl.run(scene.q_start, max_steps=3)
+    with pytest.raises(TypeError, match=r"^runs must be a dict \{label: RunResult\}"):
+        comparison_table([res])
+    with pytest.raises(TypeError, match=r"^runs\['a'\] must be a RunResult, got int"):
+        comparison_table({"a": 1})
+    with pytest.raises(KeyError, match=r"'position': not a recorded series; this run has "
+                                       r"\['pose:position_m'"):
+        res.task_errors["position"]
+    m = cspace_distance_maps(arm, scene.walls, scene.q_start, joints=[(0, 1)], grid=(3, 3))[0]
+    assert len(maps_figure(m).data) >= 1                         # one map alone is drawn
+    with pytest.raises(TypeError, match="^maps must be a list of CSpaceMap, got int"):
+        maps_figure(5)
+    with pytest.raises(TypeError, match="^d_safe must be"):
+        m.figure(d_safe="0.01")

@@ -49,8 +49,13 @@ def comparison_rows(runs: Mapping[str, Any], obstacles: Any = None) -> list[dict
         distance recorded by the controller (m, None if nothing was within mu), rows
         min/mean/max, final position error (m).
     """
+    if not isinstance(runs, Mapping):
+        raise TypeError("runs must be a dict {label: RunResult}, e.g. {'all': res}, got "
+                        f"{type(runs).__name__}")
     out = []
     for label, res in runs.items():
+        if not hasattr(res, "build_time"):
+            raise TypeError(f"runs[{label!r}] must be a RunResult, got {type(res).__name__}")
         bm, bs = _stat(res.build_time)
         sm, ss = _stat(res.solve_time)
         ext = np.asarray(res.min_dist_external, dtype=float)

@@ -10,6 +10,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from ..render.style import ESCAPE_COLOR
+from ..validation import as_gain
 from .grid import grid_configurations
 
 __all__ = ["CSpaceMap", "maps_figure", "color_top", "axis_range", "map_traces", "as_paths",
@@ -179,6 +180,10 @@ def maps_figure(maps: Sequence[CSpaceMap], cols: int | None = None, trajectory: 
     """
     from plotly.subplots import make_subplots
 
+    if isinstance(maps, CSpaceMap):
+        maps = [maps]
+    elif not hasattr(maps, "__iter__") or isinstance(maps, (str, bytes)):
+        raise TypeError(f"maps must be a list of CSpaceMap, got {type(maps).__name__}")
     maps = list(maps)
     if not maps or not all(isinstance(m, CSpaceMap) for m in maps):
         raise ValueError("maps must be a non-empty list of CSpaceMap")
@@ -322,6 +327,8 @@ def map_traces(m: CSpaceMap, trajectory: Any, d_safe: float | None, zmax: float,
     planned paths (``paths`` from :func:`as_paths`)."""
     import plotly.graph_objects as go
 
+    if d_safe is not None:
+        d_safe = as_gain(d_safe, "d_safe")
     x, y = m.axis_values(1), m.axis_values(0)
     ux, uy = ("deg" if m.revolute[1] else "m"), ("deg" if m.revolute[0] else "m")
     z = np.where(np.isfinite(m.dist), m.dist, zmax)        # beyond max_dist: top colour

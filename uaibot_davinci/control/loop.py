@@ -95,6 +95,9 @@ def run_loop(sim: Simulation, limits: RunLimits,
     """Run ``sim`` until the run ends (see the module); returns (status, end_reason).
     ``progress``: True prints a line to stderr every 50 steps; a callable gets (step,
     result) after every step."""
+    if not callable(progress) and not isinstance(progress, (bool, np.bool_)):
+        raise TypeError("progress must be True, False or a callable (step, result), got "
+                        f"{type(progress).__name__}")
     dt = limits.dt
     status, reason, slow = "max_steps", "", 0
     best: list[float] = []                        # best task error so far, per step

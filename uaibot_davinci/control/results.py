@@ -136,6 +136,14 @@ class EscapeRecord:
                    "path followed" if self.followed else "goal not reached"))
 
 
+class NamedSeries(dict):
+    """A dict of named (T,) series whose missing key's KeyError lists the names it has (a
+    run's ``task_errors``: ``"<task>:<error>"``, e.g. ``"pose:position_m"``)."""
+
+    def __missing__(self, key: Any) -> Any:
+        raise KeyError(f"{key!r}: not a recorded series; this run has {sorted(self)}")
+
+
 @dataclass
 class RunResult:
     """A whole run; arrays over the T steps taken (step k starts at q[k], at time t[k]).
@@ -186,6 +194,10 @@ class RunResult:
     violations: list = field(default_factory=list)
     task_errors: dict[str, np.ndarray] = field(default_factory=dict)
     escapes: list = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.task_errors, NamedSeries):
+            self.task_errors = NamedSeries(self.task_errors)
 
     @property
     def steps(self) -> int:

@@ -27,7 +27,7 @@ from .._lazy import LazyModule
 
 from ..robots.manipulator import Manipulator
 from .constraints import StepState
-from ..validation import as_gain, as_htm, as_vector
+from ..validation import as_finite_array, as_gain, as_htm, as_vector
 
 #: the compiled kernels, imported on first use (numba loads then)
 kernels = LazyModule("uaibot_davinci.robots.kernels")
@@ -200,8 +200,7 @@ class TargetPath:
             self.fn = target
             self.fixed = as_htm(target(0.0), f"{name}(0)")
         else:
-            arr = np.asarray(target, dtype=np.float64) if not isinstance(target, np.matrix) \
-                else np.asarray(target)
+            arr = as_finite_array(target, name)
             if arr.ndim == 3:
                 if arr.shape[1:] != (4, 4) or arr.shape[0] < 1:
                     raise ValueError(f"{name} must be a (4, 4) pose, a (T, 4, 4) array of "

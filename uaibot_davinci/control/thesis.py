@@ -95,6 +95,11 @@ def _tasks(tasks: Any, task: Any, target: Any) -> list[Task]:
 
 
 def _checked_constraints(values: Any, what: str) -> list[Constraint]:
+    if isinstance(values, Constraint):
+        values = [values]                       # one family, as tasks= takes one task
+    elif isinstance(values, (str, bytes)) or not hasattr(values, "__iter__"):
+        raise TypeError(f"{what} must be a Constraint or a sequence of them, "
+                        f"got {type(values).__name__}")
     out = list(values)
     for i, c in enumerate(out):
         if not isinstance(c, Constraint):

@@ -253,6 +253,10 @@ def plan(checker: Any, q_start: Any, target: Any = None, goals: Any = None,
             returned is certified.
     """
     t0 = time.perf_counter()
+    if not (hasattr(checker, "reset") and hasattr(checker, "edge_valid")):
+        hint = (" (from a controller: PathChecker.from_controller(ctrl))"
+                if hasattr(checker, "step") else "")
+        raise TypeError(f"checker must be a PathChecker{hint}, got {type(checker).__name__}")
     time_budget = as_gain(time_budget, "time_budget")
     step = as_gain(step, "step")
     max_nodes = _count("max_nodes", max_nodes)
