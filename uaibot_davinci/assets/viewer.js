@@ -203,6 +203,7 @@
   // ------------------------------------------------ distances: highlights, closest pairs
   var C = D.colors || { amber: "#ffb000", red: "#e0101a" };
   var AMBER = new THREE.Color(C.amber), RED = new THREE.Color(C.red), CALM = new THREE.Color("#1b1f26");
+  var HALO = new THREE.Color("#ffffff");   // the light rim around a witness segment
   var AN = D.analysis, nArms = 0, nFam = 0, dist = null, cl = null, clD = null, err = null, famCl = null;
   var hlOff = null, hlCode = null, nearOff = null, nearBody = null, lit = [], closestGroup = null, famParts = [], band = 0;
   var tagBox = document.getElementById("ud-tags");
@@ -226,13 +227,23 @@
       pg.setAttribute("position", new THREE.BufferAttribute(ppos, 3));
       var pm = new THREE.PointsMaterial({ color: CALM, size: 9, sizeAttenuation: false, depthTest: false, transparent: true });
       var quad = new THREE.Mesh(qg, qm), pts = new THREE.Points(pg, pm);
+      // a light halo under the band and its ends, so that a short segment (a 40 mm gap seen
+      // from the default camera is ~10 px) stays visible against the dark instrument
+      var hg = new THREE.BufferGeometry(), hpos = new Float32Array(12);
+      hg.setAttribute("position", new THREE.BufferAttribute(hpos, 3));
+      hg.setIndex([0, 1, 2, 2, 1, 3]);
+      var halo = new THREE.Mesh(hg, new THREE.MeshBasicMaterial({ color: HALO, depthTest: false, transparent: true, side: THREE.DoubleSide }));
+      var haloPts = new THREE.Points(pg, new THREE.PointsMaterial({ color: HALO, size: 14, sizeAttenuation: false, depthTest: false, transparent: true }));
+      halo.renderOrder = haloPts.renderOrder = 19;
       quad.renderOrder = pts.renderOrder = 20;
-      quad.frustumCulled = pts.frustumCulled = false;
+      quad.frustumCulled = pts.frustumCulled = halo.frustumCulled = haloPts.frustumCulled = false;
+      closestGroup.add(halo); closestGroup.add(haloPts);
       closestGroup.add(quad); closestGroup.add(pts);
       var tag = document.createElement("span");
       tag.className = "ud-tag";
       tagBox.appendChild(tag);
-      famParts.push({ qpos: qpos, qg: qg, qm: qm, ppos: ppos, pg: pg, pm: pm, quad: quad, pts: pts, tag: tag });
+      famParts.push({ qpos: qpos, qg: qg, qm: qm, ppos: ppos, pg: pg, pm: pm, quad: quad, pts: pts, tag: tag,
+                     hpos: hpos, hg: hg, halo: halo, haloPts: haloPts });
     }
     world.add(closestGroup);
     document.getElementById("ud-highlight-label").style.display = "";
@@ -329,21 +340,26 @@
     root.setAttribute("data-ud-readout", readout.textContent);
   }
   var SEG_HALF_PX = 1.6;   // half the width of a witness segment on screen, CSS px
+  var HALO_HALF_PX = 3.2;  // half the width of its light halo, CSS px
   function pxSize(p) {     // world length of one CSS pixel at world point p (3)
     var dcam = camera.position.distanceTo(p);
     return 2 * dcam * Math.tan(camera.fov * Math.PI / 360) / Math.max(1, window.innerHeight);
   }
-  function placeSegment(c, A, B) {   // the band from A to B, facing the camera
+  function facingQuad(q, g, A, B, side, halfPx) {   // the quad of half width halfPx (CSS px)
+    var wa = halfPx * pxSize(A), wb = halfPx * pxSize(B);
+    [[A, wa], [A, -wa], [B, wb], [B, -wb]].forEach(function (v, i) {
+      q[3 * i] = v[0].x + side.x * v[1]; q[3 * i + 1] = v[0].y + side.y * v[1]; q[3 * i + 2] = v[0].z + side.z * v[1];
+    });
+    g.attributes.position.needsUpdate = true;
+    g.computeBoundingSphere();
+  }
+  function placeSegment(c, A, B) {   // the band from A to B, facing the camera, and its halo
     var dir = B.clone().sub(A), mid = A.clone().add(B).multiplyScalar(0.5);
     var side = dir.clone().cross(mid.clone().sub(camera.position));
     if (side.lengthSq() < 1e-18) side.set(1, 0, 0).cross(camera.position.clone().sub(mid));
     side.normalize();
-    var wa = SEG_HALF_PX * pxSize(A), wb = SEG_HALF_PX * pxSize(B), q = c.qpos;
-    [[A, wa], [A, -wa], [B, wb], [B, -wb]].forEach(function (v, i) {
-      q[3 * i] = v[0].x + side.x * v[1]; q[3 * i + 1] = v[0].y + side.y * v[1]; q[3 * i + 2] = v[0].z + side.z * v[1];
-    });
-    c.qg.attributes.position.needsUpdate = true;
-    c.qg.computeBoundingSphere();
+    facingQuad(c.qpos, c.qg, A, B, side, SEG_HALF_PX);
+    facingQuad(c.hpos, c.hg, A, B, side, HALO_HALF_PX);
     c.ppos.set([A.x, A.y, A.z, B.x, B.y, B.z]);
     c.pg.attributes.position.needsUpdate = true;
     c.pg.computeBoundingSphere();
@@ -360,7 +376,7 @@
     for (var f = 0; f < famParts.length; f++) {
       var c = famParts[f], df = dist[k * nFam + f], of = (k * nFam + f) * 6;
       var ok = on && isFinite(df) && !isNaN(famCl[of]);
-      c.quad.visible = c.pts.visible = ok;
+      c.quad.visible = c.pts.visible = c.halo.visible = c.haloPts.visible = ok;
       c.tag.style.display = ok ? "" : "none";
       if (!ok) { fam.push(AN.families[f] + ":none"); continue; }
       var A = new THREE.Vector3(famCl[of], famCl[of + 1], famCl[of + 2]);
