@@ -27,15 +27,21 @@ def pose_errors(task_errors: dict) -> tuple[Any, Any]:
 
 
 def pose_error_series(res: Any) -> tuple[np.ndarray | None, np.ndarray | None]:
-    """(T,) position error (m) and largest axis angle (deg) of a run's first pose-like task:
+    """(T,) position error (m) and largest axis angle (deg) of a run's first pose-like task
+    (for a task that reports the whole rotation's ``angle_deg`` instead, e.g.
+    :class:`~.control.tasks.AxisAnglePoseTask`, that angle: no axis turns by more):
     from its recorded ``task_errors`` (:func:`pose_errors`), or, for a result without them,
     from its r laid out as the thesis's pose task (3.1: position rows, then 1 - cos of the
     three axis angles); None for what the run has not."""
     errs = getattr(res, "task_errors", None) or {}
     if errs:
         pos, axes = pose_errors(errs)
-        return (None if pos is None else np.asarray(pos, dtype=float)), \
-            (None if axes is None else axes.max(axis=-1))
+        if axes is not None:
+            ang = axes.max(axis=-1)
+        else:                    # a rotation-vector task reports the whole rotation's angle
+            ang = next((np.asarray(v, dtype=float) for k, v in errs.items()
+                        if k.endswith(":angle_deg")), None)
+        return (None if pos is None else np.asarray(pos, dtype=float)), ang
     r = getattr(res, "r", None)
     r = None if r is None else np.asarray(r, dtype=float)
     if r is None or r.ndim != 2 or r.shape[1] < 3:

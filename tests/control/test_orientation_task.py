@@ -132,3 +132,21 @@ def test_it_converges_with_the_wrist_through_the_controller(psm):
     # a PoseTask to what reads one (an escape's target), but not the thesis's exact class:
     # the controllers' fused thesis path (``type(task) is PoseTask``) does not take it
     assert isinstance(task, PoseTask) and type(task) is not PoseTask
+
+
+def test_a_runs_figures_read_the_rotation_angle():
+    """The figures' and the viewer's pose error series (pose_error_series) read a rotation-
+    vector task's whole angle where a task reports no axis angles; axis angles, where a
+    task has them, stay what they read."""
+    from types import SimpleNamespace
+
+    from uaibot_davinci.pose_errors import pose_error_series
+
+    pos, ang = np.array([3e-3, 1e-3]), np.array([2.0, 0.5])
+    res = SimpleNamespace(task_errors={"tip:position_m": pos, "tip:angle_deg": ang})
+    p, a = pose_error_series(res)
+    np.testing.assert_array_equal(p, pos)
+    np.testing.assert_array_equal(a, ang)
+    axes = {f"pose:{c}_axis_deg": np.array([0.1, v]) for c, v in zip("xyz", (0.3, 0.2, 0.4))}
+    p, a = pose_error_series(SimpleNamespace(task_errors={"pose:position_m": pos, **axes}))
+    np.testing.assert_array_equal(a, [0.1, 0.4])
