@@ -16,7 +16,7 @@ import math
 import numpy as np
 
 from ..._numba import njit
-from ...collision.kernels import aabb_extent
+from ...collision.kernels.shapes import extent
 
 @njit
 def dh_frames(theta, d, cos_alpha, sin_alpha, a, revolute, base, q, out):
@@ -65,17 +65,22 @@ def dh_frames_batch(theta, d, cos_alpha, sin_alpha, a, revolute, base, Q, out):
 @njit(inline="always")
 def place_one(F, link, local, kind, half, p, rot, pos, lo, hi, o, ext):
     """World rotation, centre and AABB of primitive p (on ``F[link[p] + 1]`` at pose
-    ``local[p]``) written to row o of ``rot``, ``pos``, ``lo``, ``hi``; ``ext`` (3,) work."""
-    W = F[link[p] + 1]
-    L = local[p]
+    ``local[p]``) written to row o of ``rot``, ``pos``, ``lo``, ``hi`` (``ext`` (3,): kept
+    for the callers, unused). No array views and no array handed to a helper: it runs once
+    per primitive per step, and each view or array argument costs reference counting (a
+    cart's 118 primitives placed in 40 us that way, 11 us this way: the same numbers)."""
+    w = link[p] + 1
     for r in range(3):
+        w0, w1, w2 = F[w, r, 0], F[w, r, 1], F[w, r, 2]
         for c in range(3):
-            rot[o, r, c] = W[r, 0] * L[0, c] + W[r, 1] * L[1, c] + W[r, 2] * L[2, c]
-        pos[o, r] = W[r, 0] * L[0, 3] + W[r, 1] * L[1, 3] + W[r, 2] * L[2, 3] + W[r, 3]
-    aabb_extent(kind[p], half[p], rot[o], ext)
+            rot[o, r, c] = w0 * local[p, 0, c] + w1 * local[p, 1, c] + w2 * local[p, 2, c]
+        pos[o, r] = w0 * local[p, 0, 3] + w1 * local[p, 1, 3] + w2 * local[p, 2, 3] + F[w, r, 3]
+    e = extent(kind[p], (half[p, 0], half[p, 1], half[p, 2]),
+               (rot[o, 0, 0], rot[o, 0, 1], rot[o, 0, 2], rot[o, 1, 0], rot[o, 1, 1],
+                rot[o, 1, 2], rot[o, 2, 0], rot[o, 2, 1], rot[o, 2, 2]))
     for r in range(3):
-        lo[o, r] = pos[o, r] - ext[r]
-        hi[o, r] = pos[o, r] + ext[r]
+        lo[o, r] = pos[o, r] - e[r]
+        hi[o, r] = pos[o, r] + e[r]
 
 
 @njit
