@@ -97,6 +97,15 @@ class CartObjective:
         self.bu_eq = np.zeros(E)
         self.bl_eq = np.zeros(E)
         self.sense_eq = np.zeros(E, dtype=np.int32)
+        # per arm: which rows each family stands for (:meth:`row_counts`): (name, index
+        # into the arm's fixed counts (4,), then its engine's family counts, then a 0)
+        self._count_plan = []
+        for c in self.controllers:
+            names = c.distances.names
+            plan = [(f.name, j) for j, f in enumerate(c.fast.fixed) if f is not None]
+            plan += [(f.name, 4 + names.index(f.name) if f.name in names else 4 + len(names))
+                     for f in c.fast.collision]
+            self._count_plan.append(plan)
         # per arm: (controller, pose task?, the views _refresh copies into), made once
         self._refresh_views = [
             (c, bool(self.pose[k]), self.target[k], self.eef[k], self.lim[k, :a.n],
@@ -123,6 +132,15 @@ class CartObjective:
             weights.append(task.weight)
         self.gain[:] = gains
         self.weight[:] = weights
+
+    def row_counts(self, family_counts: Sequence[list]) -> list[dict[str, int]]:
+        """Per arm, its families' rows by name, as each arm's controller counts them
+        (``CompiledFamilies.counts_into`` then ``collision_counts_into``), from the last
+        :meth:`write` and ``family_counts``: per arm its engine's rows per family (the
+        step's measurement, in the engine's family order)."""
+        return [{name: vals[i] for name, i in plan} for plan, vals in
+                zip(self._count_plan, [f + c + [0] for f, c in
+                                       zip(self.counts.tolist(), family_counts)])]
 
     def write(self, qs: Sequence[np.ndarray], F: np.ndarray, revolute: np.ndarray, H: np.ndarray,
               f: np.ndarray, bl_x: np.ndarray, bu_x: np.ndarray, sense_x: np.ndarray

@@ -168,6 +168,7 @@ class MultiArmController:
         self.fused = CartObjective.make(self.controllers, cols)
         if self.fused is not None:
             fu = self.fused
+            self._pose_arms = fu.pose.tolist()
             self._eq_source = self.qp.source(fu.C_eq, fu.bu_eq, fu.bl_eq, fu.sense_eq, 0, 0,
                                              0, (None, None, cols, joints),
                                              row_arm=fu.row_arm)
@@ -269,15 +270,11 @@ class MultiArmController:
         bl_x, bu_x = st.bounds
         self._eq_rows, r = self.fused.write(qs, meas.F, self._revolute, st.H, st.f, bl_x,
                                              bu_x, st.sense)
-        parts = []
-        for k, (c, dist) in enumerate(zip(self.controllers, meas.distances)):
-            counts: dict[str, int] = {}
-            fast = c.fast
-            fast.counts_into(counts, self.fused.counts[k])
-            fast.collision_counts_into(counts, dist)
-            # (an ArmBlock built without its generated __new__: 0.3 us sooner per arm)
-            parts.append(_new_tuple(ArmBlock, (0, r[k] if self.fused.pose[k] else _NO_TASK,
-                                               counts, dist)))
+        # (an ArmBlock built without its generated __new__: 0.3 us sooner per arm)
+        parts = [_new_tuple(ArmBlock, (0, r[k] if pose else _NO_TASK, counts, dist))
+                 for k, (pose, counts, dist) in enumerate(zip(
+                     self._pose_arms, self.fused.row_counts(meas.family_counts),
+                     meas.distances))]
         return self._sources(parts, meas), parts
 
     def _problem(self, sources: list, r: np.ndarray) -> tuple[QPProblem, np.ndarray]:
@@ -347,14 +344,14 @@ class MultiArmController:
                              self._x_prev)
         return sol, (qp.G[soft] @ sol.x - qp.h[soft]) if sol.found else np.zeros(0)
 
-    def _certify_path(self, qs: list[np.ndarray], dt: float, x: np.ndarray) -> float:
-        """The fraction of the step x (N,) that the path check certifies for the whole cart
-        (``guarantee.march`` with ``CartRows.sweep``: every arm along q_k + s dt x_k while the
-        others move along theirs); the check kept (``_ahead``) is the one where it ends."""
+    def _certify_path(self, qs: list[np.ndarray], dt: float, xs: list[np.ndarray]) -> float:
+        """The fraction of the step xs (one (n_k,) per arm) that the path check certifies for
+        the whole cart (``guarantee.march`` with ``CartRows.sweep``: every arm along
+        q_k + s dt x_k while the others move along theirs); the check kept (``_ahead``) is
+        the one where it ends."""
         end = self._ahead
-        if end.sweep_short is not None and not end.sweep_short.any():
+        if end.n_sweep_short == 0:
             return 1.0                       # walked back from its end by the check itself
-        xs = self._split(x)
         d_ref = self._measured.d_cand
         dqs = np.zeros((len(self.arms), self.cart.max_joints))
 
@@ -393,12 +390,12 @@ class MultiArmController:
         over dt that ends there, also check its path back from there (``sweep_short``)."""
         sweep = None
         if x is not None:
-            # (one array for every check: the kernel only reads it, and each arm writes the
-            # same columns each time, so the padding stays zero)
+            # (one array for every check: the kernel only reads it, and each arm's entries
+            # are the same ones each time, so the padding stays zero)
             dqs = self._check_dqs
             if dqs is None:
                 dqs = self._check_dqs = np.zeros((len(self.arms), self.cart.max_joints))
-            _padded(self._split(x), -dt, dqs)
+            self.cart.scatter(-dt * x, dqs)
             sweep = (dqs, PATH_SLACK, -1.0)
         return self.cart.compute(qs, self._row_sets[1], (self._measured.d_cand, SLACK), sweep)
 
@@ -475,7 +472,7 @@ class MultiArmController:
             if softened:
                 violations = self._violations(excess)
         t2 = step_clock()
-        x, alpha, added, extra = sol.x, 1.0, 0, None
+        x, alpha, added, extra, xs = sol.x, 1.0, 0, None, None
         passes = 0 if softened else self.controllers[0].guarantee_passes
         user = None if self.measured is None or not (self.guarantee and sol.found) else \
             self.measured.at(qs, self._measured.frames, t, dt)
@@ -486,7 +483,8 @@ class MultiArmController:
             self._place_moving(1.0)                # the checks: where they will be
         if self.guarantee and sol.found and self._collision_on:
             for n_pass in range(passes + 1):
-                q_next = [q + dt * v for q, v in zip(qs, self._split(x))]
+                xs = self._split(x)
+                q_next = [q + dt * v for q, v in zip(qs, xs)]
                 check = self._check(q_next, x, dt)
                 short = check.short
                 if not short:
@@ -507,12 +505,14 @@ class MultiArmController:
                 lo = safe_fraction(lambda s: self._check(
                     [q + s * dt * v for q, v in zip(qs, parts_x)]).short)
                 x, alpha = lo * x, alpha * lo
-                q_next = [q + dt * v for q, v in zip(qs, self._split(x))]
+                xs = self._split(x)
+                q_next = [q + dt * v for q, v in zip(qs, xs)]
                 self._ahead = self._check(q_next, x, dt)
             # the whole straight path of the step, every arm along its own
-            frac = self._certify_path(qs, dt, x)
+            frac = self._certify_path(qs, dt, xs)
             if frac < 1.0:
                 x, alpha = frac * x, alpha * frac
+                xs = None
         if user is not None:
             x, _, more, frac = user.check(x, None, 0)
             added, alpha = added + more, alpha * frac
@@ -522,7 +522,8 @@ class MultiArmController:
             self._x_prev = x
         self._ahead_versions = self._pose_versions()
         t3 = step_clock()
-        xs = self._split(x)
+        if xs is None or user is not None:
+            xs = self._split(x)
         rs = [p[1] for p in parts]
         self._targets_done = done = all(c.target_done() for c in self.controllers)
         conv = done and all(c.converged(r) for c, r in zip(self.controllers, rs))

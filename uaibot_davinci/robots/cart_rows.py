@@ -32,21 +32,26 @@ kernels = LazyModule("uaibot_davinci.robots.kernels")
 
 __all__ = ["CartRows", "CartStep"]
 
+#: the row kernel's ``dqs`` when a measurement checks no path
+_NO_SWEEP = np.zeros((0, 0))
+
 
 @dataclass(slots=True)
 class CartStep:
     """One measurement of the cart: per arm its ``distances`` (a StepDistances), its
-    ``frames`` (n_k+1, 4, 4) and the collision ``rows`` it wrote (in arm order, from row 0 of
-    the stacked block: arm k's rows start at ``sum(rows[:k])``); ``n_rows`` in all,
-    ``d_cand`` (P,) every candidate's distance (the next check's reference), the check's
-    ``short`` pairs in all (0 without a check), the configurations measured and all the
-    frames, padded (``F`` (K, n_max + 1, 4, 4): ``frames[k]`` is ``F[k, :n_k + 1]``); the
-    kernel's outputs ``fout``, ``iout`` (P, ...) and the pairs ``measured`` per arm (K,), which
-    :meth:`CartRows.sweep` reads; ``sweep_short`` (K,): per arm, the pairs whose path the
-    check asked of it could not certify (None: not asked)."""
+    :attr:`frames` (n_k+1, 4, 4) and the collision ``rows`` it wrote (in arm order, from
+    row 0 of the stacked block: arm k's rows start at ``sum(rows[:k])``); ``n_rows`` in
+    all, ``d_cand`` (P,) every candidate's distance (the next check's reference), the
+    check's ``short`` pairs in all (0 without a check), the configurations measured and all
+    the frames, padded (``F`` (K, n_max + 1, 4, 4): ``frames[k]`` is ``F[k, :n_k + 1]``,
+    ``n_frames`` (K,) those counts); the kernel's outputs ``fout``, ``iout`` (P, ...) and the
+    pairs ``measured`` per arm (K,), which :meth:`CartRows.sweep` reads; ``sweep_short``
+    (K,): per arm, the pairs whose path the check asked of it could not certify (None: not
+    asked), ``n_sweep_short`` their sum (-1: not asked); ``family_counts``: per arm the
+    rows of each family of its engine (in the engine's order)."""
 
     distances: list
-    frames: list
+    n_frames: list
     rows: list
     n_rows: int
     d_cand: np.ndarray
@@ -57,6 +62,14 @@ class CartStep:
     iout: np.ndarray
     measured: np.ndarray
     sweep_short: np.ndarray | None = None
+    n_sweep_short: int = -1
+    family_counts: list | None = None
+
+    @property
+    def frames(self) -> list[np.ndarray]:
+        """Per arm its frames (n_k + 1, 4, 4): views of :attr:`F` (made when asked: most
+        steps read the padded array only)."""
+        return [self.F[k, :n] for k, n in enumerate(self.n_frames)]
 
 
 class CartRows:
@@ -116,6 +129,13 @@ class CartRows:
             self._local[k, :m[k]] = ka.local
         self._refresh_dh()
         self._q = np.zeros((K, n_max))
+        #: where each entry of the arms' vectors, one after the other, lies in a padded
+        #: (K, n_max) table (flat); and each column of the stacked qdot (``columns``)
+        rows = [k * n_max + np.arange(nk) for k, nk in enumerate(n.tolist())]
+        self._arm_index = np.concatenate(rows)
+        self._column_index = np.empty(self.N, dtype=np.int64)
+        for k, r in enumerate(rows):
+            self._column_index[self.columns[k]:self.columns[k] + len(r)] = r
         self._n_frames = n_max + 1
         self._frames_shape = (K, self._n_frames, 4, 4)
 
@@ -230,6 +250,9 @@ class CartRows:
                 setattr(self, attr.get(name) or "_" + name, packed.view(name))
         tf, t8, t4, tb = packed.buffers
         self._bufs = (tf, t8, t4, tb, packed.layout)
+        #: the kernel's counts, in one view each of the slots that lie end to end
+        self._int_span = _span(packed, ("counts", "measured", "rows", "short", "sweep_short"))
+        self._float_span = _span(packed, ("mins", "worst"))
 
     def _outputs(self, tabs: list) -> None:
         """The kernel's outputs, and how the result is cut per engine."""
@@ -245,15 +268,25 @@ class CartRows:
         self._sweep_short = np.zeros(K, dtype=np.int64)
         self._last: CartStep | None = None
         cs, fs = self._cand_start.tolist(), self._fam_start.tolist()
-        #: per engine: its candidates' and families' ranges, its fout width, its frames
-        self._slices = [(e, cs[k], cs[k + 1], fs[k], fs[k + 1], tabs[k].width,
-                         self.arms[k].n + 1) for k, e in enumerate(self.engines)]
+        #: per engine: its candidates' and families' ranges, its fout width; its frames
+        self._slices = [(e, cs[k], cs[k + 1], fs[k], fs[k + 1], tabs[k].width)
+                        for k, e in enumerate(self.engines)]
+        self._n_frames_of = [a.n + 1 for a in self.arms]
+        self._n_fam = int(self._fam_start[-1])
 
     @property
     def revolute(self) -> np.ndarray:
         """(K, n_max) bool: each arm's revolute joints, padded with False (the kernels'
         table; never to be modified)."""
         return self._rev
+
+    def scatter(self, x: np.ndarray, out: np.ndarray) -> None:
+        """The stacked vector x (N,) (arm k's entries from column ``columns[k]``) into
+        ``out`` (K, n_max) (C-contiguous), row k holding arm k's (the padding is left
+        alone)."""
+        if not out.flags.c_contiguous or out.shape != self._q.shape:
+            raise ValueError(f"out must be a C-contiguous {self._q.shape} array")
+        out.reshape(-1)[self._column_index] = x
 
     @property
     def max_joints(self) -> int:
@@ -293,9 +326,7 @@ class CartRows:
         path_slack, obstacle_share)`` with a check: also check the arms' paths from what was
         just measured, as :meth:`sweep` does (the result's ``sweep_short``)."""
         self._refresh_dh()
-        Q = self._q
-        for k, q in enumerate(qs):
-            Q[k, :q.shape[0]] = q
+        self._q.reshape(-1)[self._arm_index] = np.concatenate(qs)
         P = self._cand_a.shape[0]
         F = np.empty(self._frames_shape)
         fout = np.empty((P, self._width))
@@ -304,26 +335,29 @@ class CartRows:
         d_ref, cand_dsafe, slack = check_arguments(check, d_cand, self._no_check,
                                                    self._cand_dsafe)
         if sweep is None:
-            kernels.cart_rows_step(*self._bufs, F, fout, iout, *rows, d_cand, d_ref, cand_dsafe,
-                                   slack, self.tol, self.max_iter)
+            dqs, path_slack, share = _NO_SWEEP, 0.0, 0.0
+        elif check is None:
+            raise ValueError("sweep needs a check (its targets are the check's)")
         else:
-            kernels.cart_rows_step(*self._bufs, F, fout, iout, *rows, d_cand, d_ref, cand_dsafe,
-                                   slack, self.tol, self.max_iter)
             dqs, path_slack, share = sweep
-            self._sweep_core(Q, dqs, F, d_cand, fout, iout, self._measured, d_ref, slack,
-                             path_slack, share, True)
-        counts, mins = self._counts.tolist(), self._mins.tolist()
-        measured, written = self._measured.tolist(), self._rows.tolist()
-        worst, short = self._worst.tolist(), self._short.tolist()
-        dists, frames = [], []
-        for k, (e, c0, c1, f0, f1, w, nf) in enumerate(self._slices):
-            r1 = c0 + measured[k]
-            dists.append(StepDistances(e, fout[c0:r1, :w], iout[c0:r1], counts[f0:f1],
-                                       mins[f0:f1], d_cand[c0:c1], worst[k], short[k]))
-            frames.append(F[k, :nf])
-        step = CartStep(dists, frames, written, sum(written), d_cand, sum(short), list(qs), F,
-                        fout, iout, self._measured.copy(),
-                        None if sweep is None else self._sweep_short.copy())
+        kernels.cart_rows_step(*self._bufs, F, fout, iout, *rows, d_cand, d_ref, cand_dsafe,
+                               slack, self.tol, self.max_iter, dqs, path_slack, float(share))
+        # (what the kernel counted, in two reads: the slots lie end to end in their buffer)
+        ints, floats = self._int_span.tolist(), self._float_span.tolist()
+        nf, K = self._n_fam, len(self._slices)
+        counts, measured = ints[:nf], ints[nf:nf + K]
+        written, short = ints[nf + K:nf + 2 * K], ints[nf + 2 * K:nf + 3 * K]
+        mins, worst = floats[:nf], floats[nf:nf + K]
+        fam = [counts[f0:f1] for _, _, _, f0, f1, _ in self._slices]
+        dists = [StepDistances(e, fout[c0:c0 + measured[k], :w], iout[c0:c0 + measured[k]],
+                               fam[k], mins[f0:f1], d_cand[c0:c1], worst[k], short[k])
+                 for k, (e, c0, c1, f0, f1, w) in enumerate(self._slices)]
+        step = CartStep(dists, self._n_frames_of, written, sum(written), d_cand, sum(short),
+                        list(qs), F, fout, iout, np.array(measured, dtype=np.int64),
+                        family_counts=fam)
+        if sweep is not None:
+            swept = ints[nf + 3 * K:nf + 4 * K]
+            step.sweep_short, step.n_sweep_short = np.array(swept, dtype=np.int64), sum(swept)
         self._last = step                   # (its bodies' AABBs are the ones the pool holds)
         return step
 
@@ -362,3 +396,18 @@ class CartRows:
     def reset_warm_start(self) -> None:
         """Forget every engine's previous witness points."""
         self._warm_ran[:] = False
+
+
+def _span(packed: Packed, names: Sequence[str]) -> np.ndarray:
+    """One 1-D view of the slots ``names`` of ``packed``, which must lie end to end in one
+    buffer in that order (``tables.CART`` lists them so): read in one ``tolist``."""
+    views = [packed.view(n) for n in names]
+    base = views[0].__array_interface__["data"][0]
+    at = base
+    for v in views:
+        if v.__array_interface__["data"][0] != at or v.dtype != views[0].dtype:
+            raise ValueError(f"slots {names} must lie end to end in one buffer")
+        at += v.nbytes
+    buf = next(b for b in packed.buffers if b.dtype == views[0].dtype)
+    first = (base - buf.__array_interface__["data"][0]) // buf.itemsize
+    return buf[first:first + (at - base) // buf.itemsize]

@@ -1,6 +1,7 @@
-"""The row kernel of a cart: every arm's rows in one call (:func:`cart_rows_step`; the
-cart's path check is ``sweep.cart_sweep_margin``, called with the tables one by one:
-through a packed entry it ran at about twice its time).
+"""The row kernel of a cart: every arm's rows in one call (:func:`cart_rows_step`), and,
+in the same call when asked, the path check of the step that ends there
+(``sweep.cart_sweep_margin`` on the packed tables' views: one entry into compiled code per
+check instead of two, and the check reads what the rows just wrote while it is in cache).
 
 :func:`cart_rows_step` is :func:`~.rows.distance_rows_step` of K arms at once (a cart),
 each with its own engine, in one call: every arm's frames and primitives once, each
@@ -38,6 +39,7 @@ from .bounds import (COL_DIST, COL_GAP, COL_JAC, COL_NORMAL, COL_POINT_A, COL_PO
                      ICOL_CONV, ICOL_INTER, ICOL_ITER, ICOL_LABELS, aabb_gap2, body_bounds,
                      check_margin, collision_bound, prune_group)
 from .kinematics import add_normal_row, dh_frames, place_primitives
+from .sweep import cart_sweep_margin
 from .tables import CART, slot, v1, v2, v3, v4
 
 #: slot numbers of a cart's packed tables (``tables.CART``)
@@ -139,7 +141,21 @@ def place_cart(tf, i8, i4, tb, lay, F):
 
 @njit
 def cart_rows_step(tf, i8, i4, tb, lay, F, fout, iout, C, C_other, row_arm, row_other, row_key,
-                   bu, bl, sense, d_cand, d_ref, cand_dsafe, slack, tol, max_iter):
+                   bu, bl, sense, d_cand, d_ref, cand_dsafe, slack, tol, max_iter, dqs,
+                   path_slack, share):
+    """:func:`cart_rows`, then, when ``dqs`` (K, n_max) has rows (else (0, 0): none),
+    :func:`sweep_packed`: the path check of every arm k along q[k] + t dqs[k] from what
+    was just measured (one entry into compiled code for both)."""
+    cart_rows(tf, i8, i4, tb, lay, F, fout, iout, C, C_other, row_arm, row_other, row_key, bu,
+              bl, sense, d_cand, d_ref, cand_dsafe, slack, tol, max_iter)
+    if dqs.shape[0] > 0:
+        sweep_packed(tf, i8, i4, tb, lay, F, fout, iout, d_cand, d_ref, cand_dsafe, slack,
+                     path_slack, dqs, share)
+
+
+@njit(internal=True)
+def cart_rows(tf, i8, i4, tb, lay, F, fout, iout, C, C_other, row_arm, row_other, row_key, bu,
+              bl, sense, d_cand, d_ref, cand_dsafe, slack, tol, max_iter):
     """:func:`~.rows.distance_rows_step` of K arms at once (this module's docstring; its
     tables packed: float64, int64, int32, bool buffers and the layout of ``tables.CART``)."""
     n_joints, pool_start, cand_start = (v1(i8, lay, C_N), v1(i8, lay, C_POOL_START),
@@ -258,3 +274,26 @@ def cart_rows_step(tf, i8, i4, tb, lay, F, fout, iout, C, C_other, row_arm, row_
         rows[k] = nr - rows_before
         worst[k] = wk
         short[k] = sk
+
+
+@njit(internal=True)
+def sweep_packed(tf, i8, i4, tb, lay, F, fout, iout, d_cand, d_ref, cand_dsafe, slack,
+                 path_slack, dqs, share):
+    """``sweep.cart_sweep_margin`` of the measurement :func:`cart_rows_step` has just
+    written (its frames F, outputs ``fout``, ``iout``, ``d_cand``, the bodies' AABBs: fresh),
+    on the packed tables' views: every arm k along q[k] + t dqs[k] (``dqs`` (K, n_max)), the
+    targets (``d_ref``, ``cand_dsafe``, ``slack``) less ``path_slack``, the moving obstacles
+    making ``share`` of their step; per arm into the ``sweep_worst``, ``sweep_short`` slots."""
+    cart_sweep_margin(
+        v2(tf, lay, C_Q), dqs, v1(i8, lay, C_N), v2(tf, lay, C_D), v2(tf, lay, C_A),
+        v2(tb, lay, C_REV), F, v2(i8, lay, C_LINK), v4(tf, lay, C_LOCAL), v1(i8, lay, C_M),
+        v2(tf, lay, C_RADIUS), v1(i8, lay, C_POOL_START), v1(i8, lay, C_KIND),
+        v2(tf, lay, C_HALF), v3(tf, lay, C_ROT), v2(tf, lay, C_POS), v2(tf, lay, C_POOL_V),
+        v2(tf, lay, C_POOL_W), v1(tf, lay, C_POOL_ACC), v1(tf, lay, C_POOL_REACH),
+        v1(tf, lay, C_POOL_RADIUS), share, v1(i8, lay, C_CAND_START), v1(i8, lay, C_CAND_A),
+        v1(i8, lay, C_CAND_B), v1(i8, lay, C_SELF_LINK), v1(i8, lay, C_OTHER_ARM),
+        v1(i8, lay, C_OTHER_PRIM), v1(tf, lay, C_MU2), cand_dsafe, d_ref, slack, path_slack,
+        d_cand, fout, iout, v1(i8, lay, C_MEASURED), v1(i8, lay, C_GRP_RANGE),
+        v1(i8, lay, C_GRP_START), v1(i8, lay, C_GRP_A), v1(i8, lay, C_GRP_B),
+        v1(tf, lay, C_GRP_MU2), v2(tf, lay, C_BODY_LO), v2(tf, lay, C_BODY_HI), True,
+        v1(i8, lay, C_ROW_OF), v1(tf, lay, C_SWEEP_WORST), v1(i8, lay, C_SWEEP_SHORT))
