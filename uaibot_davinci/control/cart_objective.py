@@ -65,6 +65,8 @@ class CartObjective:
         self.J6 = np.zeros((K, 6, nm))
         self.Jr6 = np.zeros((K, 6, nm))
         self.q = np.zeros((K, nm))
+        #: where each arm's joints, one arm after the other, lie in ``q`` (flat)
+        self._q_index = np.concatenate([k * nm + np.arange(nk) for k, nk in enumerate(n.tolist())])
         self.q_ref = np.zeros((K, nm))
         self.lim = np.zeros((K, nm, 2))
         self.v = np.zeros((K, nm))
@@ -143,16 +145,16 @@ class CartObjective:
                                        zip(self.counts.tolist(), family_counts)])]
 
     def write(self, qs: Sequence[np.ndarray], F: np.ndarray, revolute: np.ndarray, H: np.ndarray,
-              f: np.ndarray, bl_x: np.ndarray, bu_x: np.ndarray, sense_x: np.ndarray
-              ) -> tuple[int, np.ndarray]:
+              f: np.ndarray, bl_x: np.ndarray, bu_x: np.ndarray, sense_x: np.ndarray,
+              q_all: np.ndarray | None = None) -> tuple[int, np.ndarray]:
         """Write the step at configurations ``qs`` (the frames ``F`` (K, n_max + 1, 4, 4),
         ``revolute`` (K, n_max) padded as the cart's) into the stacked H, f and simple
         bounds, and the arms' equalities into the block; returns (its rows, the pose tasks'
-        values (K, 6))."""
+        values (K, 6)). ``q_all``: the same configurations one arm after the other, when the
+        caller has them already."""
         self._refresh()
         Q = self.q
-        for k, q in enumerate(qs):
-            Q[k, :q.shape[0]] = q
+        Q.reshape(-1)[self._q_index] = np.concatenate(qs) if q_all is None else q_all
         r = np.zeros((len(qs), 6))
         rows = kernels.cart_objective_rows(
             F, revolute, self.n, self.cols, self.pose, self.eef, self.target, self.gain,

@@ -210,11 +210,12 @@ class MultiArmController:
         self._x_prev = np.zeros(self.n)
         self._ahead = None
 
-    def _measure(self, qs: list[np.ndarray]) -> CartStep:
-        """Every arm's distances, frames and collision rows at qs: the last check's when
-        every arm starts where it measured (its rows are then this step's), else measured."""
+    def _measure(self, qs: list[np.ndarray], q_all: np.ndarray) -> CartStep:
+        """Every arm's distances, frames and collision rows at qs (``q_all``: the same, one
+        arm after the other): the last check's when every arm starts where it measured (its
+        rows are then this step's), else measured."""
         ahead, self._ahead = self._ahead, None
-        if ahead is not None and all(kernels.same_vector(a, q) for a, q in zip(ahead.qs, qs)) \
+        if ahead is not None and kernels.same_vector(ahead.q_all, q_all) \
                 and self._ahead_versions == self._pose_versions():   # (no obstacle moved)
             self._row_sets.reverse()              # the check wrote into the spare set
             self._cart_sources.reverse()
@@ -250,11 +251,12 @@ class MultiArmController:
         cart's block; returns (row sources, per-arm parts (m, r, counts, distances))."""
         st = self.qp
         bl_x, bu_x = st.bounds
-        meas = self._measured = self._measure(qs)
+        q_all = np.concatenate(qs)
+        meas = self._measured = self._measure(qs, q_all)
         if self._moving and self._dt_now is not None:
             self._obstacle_speeds(meas)
         if self.fused is not None:
-            return self._assemble_fused(qs, meas)
+            return self._assemble_fused(qs, meas, q_all)
         parts = []
         for c, q, F, dist, cols in zip(self.controllers, qs, meas.frames, meas.distances,
                                        self._cols):
@@ -263,13 +265,14 @@ class MultiArmController:
             bl_x[cols], bu_x[cols], st.sense[cols] = c.workspace.simple_bounds
         return self._sources(parts, meas), parts
 
-    def _assemble_fused(self, qs: list[np.ndarray], meas: CartStep) -> tuple:
+    def _assemble_fused(self, qs: list[np.ndarray], meas: CartStep, q_all: np.ndarray
+                        ) -> tuple:
         """:meth:`_assemble` in one compiled call for every arm (``control.cart_objective``):
         the same QP as each arm's controller would write."""
         st = self.qp
         bl_x, bu_x = st.bounds
         self._eq_rows, r = self.fused.write(qs, meas.F, self._revolute, st.H, st.f, bl_x,
-                                             bu_x, st.sense)
+                                             bu_x, st.sense, q_all)
         # (an ArmBlock built without its generated __new__: 0.3 us sooner per arm)
         parts = [_new_tuple(ArmBlock, (0, r[k] if pose else _NO_TASK, counts, dist))
                  for k, (pose, counts, dist) in enumerate(zip(

@@ -48,7 +48,8 @@ class CartStep:
     pairs ``measured`` per arm (K,), which :meth:`CartRows.sweep` reads; ``sweep_short``
     (K,): per arm, the pairs whose path the check asked of it could not certify (None: not
     asked), ``n_sweep_short`` their sum (-1: not asked); ``family_counts``: per arm the
-    rows of each family of its engine (in the engine's order)."""
+    rows of each family of its engine (in the engine's order); ``q_all`` (N,): the
+    configurations measured, one arm after the other."""
 
     distances: list
     n_frames: list
@@ -64,6 +65,7 @@ class CartStep:
     sweep_short: np.ndarray | None = None
     n_sweep_short: int = -1
     family_counts: list | None = None
+    q_all: np.ndarray | None = None
 
     @property
     def frames(self) -> list[np.ndarray]:
@@ -326,7 +328,8 @@ class CartRows:
         path_slack, obstacle_share)`` with a check: also check the arms' paths from what was
         just measured, as :meth:`sweep` does (the result's ``sweep_short``)."""
         self._refresh_dh()
-        self._q.reshape(-1)[self._arm_index] = np.concatenate(qs)
+        q_all = np.concatenate(qs)
+        self._q.reshape(-1)[self._arm_index] = q_all
         P = self._cand_a.shape[0]
         F = np.empty(self._frames_shape)
         fout = np.empty((P, self._width))
@@ -354,7 +357,7 @@ class CartRows:
                  for k, (e, c0, c1, f0, f1, w) in enumerate(self._slices)]
         step = CartStep(dists, self._n_frames_of, written, sum(written), d_cand, sum(short),
                         list(qs), F, fout, iout, np.array(measured, dtype=np.int64),
-                        family_counts=fam)
+                        family_counts=fam, q_all=q_all)
         if sweep is not None:
             swept = ints[nf + 3 * K:nf + 4 * K]
             step.sweep_short, step.n_sweep_short = np.array(swept, dtype=np.int64), sum(swept)
