@@ -47,7 +47,8 @@ class CartStep:
     ``n_frames`` (K,) those counts); the kernel's outputs ``fout``, ``iout`` (P, ...) and the
     pairs ``measured`` per arm (K,), which :meth:`CartRows.sweep` reads; ``sweep_short``
     (K,): per arm, the pairs whose path the check asked of it could not certify (None: not
-    asked), ``n_sweep_short`` their sum (-1: not asked); ``family_counts``: per arm the
+    asked), ``n_sweep_short`` their sum (-1: not asked), ``sweep_worst`` (K,) per arm the
+    smallest margin it bounded closely (inf: none); ``family_counts``: per arm the
     rows of each family of its engine (in the engine's order); ``q_all`` (N,): the
     configurations measured, one arm after the other."""
 
@@ -64,6 +65,7 @@ class CartStep:
     measured: np.ndarray
     sweep_short: np.ndarray | None = None
     n_sweep_short: int = -1
+    sweep_worst: np.ndarray | None = None
     family_counts: list | None = None
     q_all: np.ndarray | None = None
 
@@ -361,6 +363,7 @@ class CartRows:
         if sweep is not None:
             swept = ints[nf + 3 * K:nf + 4 * K]
             step.sweep_short, step.n_sweep_short = np.array(swept, dtype=np.int64), sum(swept)
+            step.sweep_worst = self._sweep_worst.copy()
         self._last = step                   # (its bodies' AABBs are the ones the pool holds)
         return step
 
