@@ -386,9 +386,9 @@ class CartRows:
                     d_ref: np.ndarray, slack: float, path_slack: float, share: float,
                     fresh: bool) -> None:
         """``robots.kernels.cart_sweep_margin`` on the cart's tables (views of its buffers,
-        handed one by one: measured, a packed entry that took the cart's buffers and called
-        it ran this check at about twice its time, so the path check keeps the separate
-        arrays)."""
+        handed one by one) for a measurement given here (:meth:`sweep`: the march's pieces,
+        from any earlier measurement; the check's own sweep runs inside the row kernel's
+        call, ``robots.kernels.sweep_packed``, measured as fast: 19.0 against 19.5 us)."""
         kernels.cart_sweep_margin(
             Q, dqs, self._n, self._d, self._a, self._rev, F, self._link, self._local, self._m,
             self._radius, self._pool_start, self._kind, self._half, self._rot, self._pos,
