@@ -388,7 +388,7 @@ class CartRows:
         """``robots.kernels.cart_sweep_margin`` on the cart's tables (views of its buffers,
         handed one by one) for a measurement given here (:meth:`sweep`: the march's pieces,
         from any earlier measurement; the check's own sweep runs inside the row kernel's
-        call, ``robots.kernels.sweep_packed``, measured as fast: 19.0 against 19.5 us)."""
+        call, ``robots.kernels.cart.sweep_packed``, measured as fast: 19.0 against 19.5 us)."""
         kernels.cart_sweep_margin(
             Q, dqs, self._n, self._d, self._a, self._rev, F, self._link, self._local, self._m,
             self._radius, self._pool_start, self._kind, self._half, self._rot, self._pos,
