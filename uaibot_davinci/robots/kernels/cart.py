@@ -143,33 +143,17 @@ def place_cart(tf, i8, i4, tb, lay, F):
 def cart_rows_step(tf, i8, i4, tb, lay, F, fout, iout, C, C_other, row_arm, row_other, row_key,
                    bu, bl, sense, d_cand, d_ref, cand_dsafe, slack, tol, max_iter, dqs,
                    path_slack, share):
-    """:func:`cart_rows`, then, when ``dqs`` (K, n_max) has rows (else (0, 0): none),
-    :func:`sweep_packed`: the path check of every arm k along q[k] + t dqs[k] from what
-    was just measured (one entry into compiled code for both)."""
-    cart_rows(tf, i8, i4, tb, lay, F, fout, iout, C, C_other, row_arm, row_other, row_key, bu,
-              bl, sense, d_cand, d_ref, cand_dsafe, slack, tol, max_iter)
-    if dqs.shape[0] > 0:
-        sweep_packed(tf, i8, i4, tb, lay, F, fout, iout, d_cand, d_ref, cand_dsafe, slack,
-                     path_slack, dqs, share)
-
-
-@njit(internal=True)
-def cart_rows(tf, i8, i4, tb, lay, F, fout, iout, C, C_other, row_arm, row_other, row_key, bu,
-              bl, sense, d_cand, d_ref, cand_dsafe, slack, tol, max_iter):
-    """:func:`~.rows.distance_rows_step` of K arms at once (this module's docstring; its
-    tables packed: float64, int64, int32, bool buffers and the layout of ``tables.CART``)."""
-    n_joints, pool_start, cand_start = (v1(i8, lay, C_N), v1(i8, lay, C_POOL_START),
-                                        v1(i8, lay, C_CAND_START))
-    revolute, arm_link, grp_range = v2(tb, lay, C_REV), v2(i8, lay, C_LINK), v1(i8, lay,
-                                                                               C_GRP_RANGE)
+    """:func:`~.rows.distance_rows_step` of K arms at once (the module's docstring; tables
+    packed), then, if ``dqs`` has rows, the path check :func:`sweep_packed` from there."""
+    n_joints, pool_start = v1(i8, lay, C_N), v1(i8, lay, C_POOL_START)
+    cand_start, grp_range = v1(i8, lay, C_CAND_START), v1(i8, lay, C_GRP_RANGE)
+    revolute, arm_link = v2(tb, lay, C_REV), v2(i8, lay, C_LINK)
     kind, half, rot = v1(i8, lay, C_KIND), v2(tf, lay, C_HALF), v3(tf, lay, C_ROT)
     pos, lo, hi = v2(tf, lay, C_POS), v2(tf, lay, C_LO), v2(tf, lay, C_HI)
     body, body_lo, body_hi = v1(i4, lay, C_BODY), v2(tf, lay, C_BODY_LO), v2(tf, lay, C_BODY_HI)
-    grp_start, grp_a, grp_b = v1(i8, lay, C_GRP_START), v1(i8, lay, C_GRP_A), v1(i8, lay,
-                                                                                 C_GRP_B)
-    grp_mu2, cand_a, cand_b = v1(tf, lay, C_GRP_MU2), v1(i8, lay, C_CAND_A), v1(i8, lay,
-                                                                              C_CAND_B)
-    cand_mu2, cand_fam = v1(tf, lay, C_MU2), v1(i4, lay, C_FAM)
+    grp_a, grp_b, grp_mu2 = v1(i8, lay, C_GRP_A), v1(i8, lay, C_GRP_B), v1(tf, lay, C_GRP_MU2)
+    grp_start, cand_mu2 = v1(i8, lay, C_GRP_START), v1(tf, lay, C_MU2)
+    cand_a, cand_b, cand_fam = v1(i8, lay, C_CAND_A), v1(i8, lay, C_CAND_B), v1(i4, lay, C_FAM)
     cand_self_link, cand_other_arm = v1(i8, lay, C_SELF_LINK), v1(i8, lay, C_OTHER_ARM)
     cand_other_link, cand_labels = v1(i4, lay, C_OTHER_LINK), v2(i4, lay, C_LABELS)
     warm_last, warm_next = v2(tf, lay, C_WARM_LAST), v2(tf, lay, C_WARM_NEXT)
@@ -194,8 +178,7 @@ def cart_rows(tf, i8, i4, tb, lay, F, fout, iout, C, C_other, row_arm, row_other
         rows_before = nr
         wk = np.inf
         sk = 0
-        # the other arm of the group's family, and its views (made when it changes, never
-        # per pair: each view costs reference counting)
+        # the other arm and its views (made when it changes: a view costs reference counts)
         o_cur = -1
         Fo = F[0]
         rev_o = revolute[0, :n_joints[0]]
@@ -274,6 +257,9 @@ def cart_rows(tf, i8, i4, tb, lay, F, fout, iout, C, C_other, row_arm, row_other
         rows[k] = nr - rows_before
         worst[k] = wk
         short[k] = sk
+    if dqs.shape[0] > 0:     # (in this entry: a called row kernel is optimised twice)
+        sweep_packed(tf, i8, i4, tb, lay, F, fout, iout, d_cand, d_ref, cand_dsafe, slack,
+                     path_slack, dqs, share)
 
 
 @njit(internal=True)
