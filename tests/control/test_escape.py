@@ -219,3 +219,23 @@ def test_four_arms_a_stuck_arm_escapes_and_the_cart_stays_clear():
         qs = [r.q[min(i, len(r.q) - 1)] for r in res.runs]
         assert _arm_to_arm_min(arms, qs, k, excluded) >= D_SAFE - 1e-4
     assert "escape at step" in repr(res)
+
+
+def test_four_arms_without_arm_rows_escape_with_the_others_placed_where_they_are():
+    """Without arm-to-arm rows an arm's controller has no other-arm families, and the
+    escape's checker checks only the arms before it (``more_arms``): the stuck arm's plan
+    holds exactly those, where they are (this run raised "q_others must hold 1
+    configurations ... got 3" when the escape placed all three). The run ends; each escape's
+    checker holds the arms it names at the cart's configuration of that step."""
+    scene = ud.scenes.random_four_arms(4)
+    cart = scene.davinci
+    ctrl = ud.MultiArmController(cart.arms, scene.targets, obstacles=scene.obstacles,
+                                 chest=scene.chest, arm_rows=False,
+                                 arm_pairs_excluded=cart.arm_pairs_excluded)
+    res = ctrl.run(scene.q_start, dt=0.03, max_steps=300)
+    assert res.status in ("converged", "local_minimum", "max_steps")
+    escaped = [i for i, r in enumerate(res.runs) if r.escapes]
+    assert escaped, "the scene no longer stalls an arm: pick another seed"
+    for i in escaped:
+        checker = ud.PathChecker.from_controller(ctrl.controllers[i], more_arms=cart.arms[:i])
+        assert checker.other_arms == tuple(cart.arms[:i])

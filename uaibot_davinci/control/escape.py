@@ -400,11 +400,13 @@ class CartEscapeRun:
         return end
 
     def _place_others(self, i: int) -> None:
-        """Arm i's checker holds the other arms where they are (its later arms, then the
-        earlier ones: ``PathChecker.from_controller(more_arms=...)``)."""
-        qs = self.base.qs
-        self.arms[i].checker.place_others([qs[j] for j in range(i + 1, len(qs))]
-                                          + [qs[j] for j in range(i)])
+        """Arm i's checker holds the other arms it checks against where they are (which and
+        in what order: its ``other_arms``; without arm rows its controller has none of its
+        later arms, ``PathChecker.from_controller(more_arms=...)`` adds the earlier ones)."""
+        qs, arms = self.base.qs, self.ctrl.arms
+        where = {id(a): j for j, a in enumerate(arms)}
+        checker = self.arms[i].checker
+        checker.place_others([qs[where[id(a)]] for a in checker.other_arms])
 
     def _escaping(self, i: int | None) -> None:
         """Arm i escapes (None: none does). While one does, the cart's fused build (which

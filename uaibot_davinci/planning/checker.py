@@ -124,6 +124,8 @@ class PathChecker:
             raise ValueError(f"d_safes must hold one distance per family ({len(families)}), "
                              f"got {len(d_safes)}")
         self.arm = arm
+        #: the other arms it checks against, in the order :meth:`place_others` takes them
+        self.other_arms = tuple(f.other for f in families if isinstance(f, OtherArm))
         self.engine = DistanceEngine(arm, families, tol, max_iter)
         for f, ds in zip(families, d_safes):
             self.engine.set_row_gains(f, 1.0, ds)
