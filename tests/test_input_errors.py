@@ -282,8 +282,8 @@ def test_pages_saved_to_a_home_path_and_mesh_decimate_as_text(scene, tmp_path, m
 
 
 def test_the_newcomers_last_traps_name_their_argument(scene):
-    """A text target, one constraint family without a list, progress="yes", the controller
-    where a path checker goes, a list of runs for the comparison table, one map or a number for
+    """A text target, one constraint family without a list, progress="yes", arm_rows="yes",
+    the controller where a path checker goes, a list of runs for the comparison table, one map or a number for
     maps_figure, a text d_safe on a map, and a task error that is not recorded: each fails at
     once naming what to pass (or, for one family, works as one task does)."""
     from uaibot_davinci.analysis import comparison_table, cspace_distance_maps, maps_figure
@@ -309,6 +309,9 @@ def test_the_newcomers_last_traps_name_their_argument(scene):
     with pytest.raises(KeyError, match=r"'position': not a recorded series; this run has "
                                        r"\['pose:position_m'"):
         res.task_errors["position"]
+    cart = ud.create_davinci()
+    with pytest.raises(TypeError, match="^arm_rows must be True or False, got str"):
+        ud.MultiArmController(cart.arms, [a.fkm(a.q0) for a in cart.arms], arm_rows="yes")
     m = cspace_distance_maps(arm, scene.walls, scene.q_start, joints=[(0, 1)], grid=(3, 3))[0]
     assert len(maps_figure(m).data) >= 1                         # one map alone is drawn
     with pytest.raises(TypeError, match="^maps must be a list of CSpaceMap, got int"):

@@ -43,7 +43,7 @@ from ..robots.cart_rows import CartRows, CartStep
 from ..robots.distance_rows import OtherArm
 from ..robots.exclusions import arm_pair_entries, pair_exclusions
 from ..robots.manipulator import Manipulator, RigidBody
-from ..validation import as_gain
+from ..validation import as_flag, as_gain
 from .cart_check import CartMeasured, collision_rows
 from .cart_objective import CartObjective
 from .controller import QPController
@@ -113,7 +113,7 @@ class MultiArmController:
         # UAIBot's own primitives become ours here, once for every arm
         obstacles = accept_uaibot(obstacles, "obstacles")
         chest = accept_uaibot(chest, "chest")
-        self.arm_rows = bool(arm_rows)
+        self.arm_rows = as_flag(arm_rows, "arm_rows")
         arm_pairs_excluded = _pair_exclusions(arms, arm_pairs_excluded)
         self.guarantee = bool(guarantee)
         # each arm's controller measures, in its one compiled call per step, its walls,
