@@ -125,3 +125,15 @@ def test_multi_run_repr():
             assert "no task" in lines[2 + k]
         else:
             assert f"final position error {_final_position_error(run):.3g} m" in lines[2 + k]
+
+
+def test_laparoscopy_scene_repr_is_one_line():
+    """A laparoscopy scene as a cell's last line: its model, ported arms, targets, body and
+    gains on one line (its dataclass repr printed every pose and function)."""
+    sc = ud.scenes.laparoscopy(moving=False)
+    text = repr(sc)
+    assert "\n" not in text and len(text) < 250
+    names = [sc.cart.arms[k].name for k in sc.port_arms]
+    assert text == (f"LaparoscopyScene(model 'thesis', ports for {names}, fixed targets, "
+                    f"{len(sc.obstacles)} body parts, eps 0.005 m, d_safe 0.01 m, "
+                    f"lock_setup={sc.lock_setup})")

@@ -174,6 +174,13 @@ class LaparoscopyScene:
     d_safe: float
     period: float = 0.0
 
+    def __repr__(self) -> str:
+        names = [self.cart.arms[k].name for k in self.port_arms]
+        moving = f"moving (period {self.period:g} s)" if self.period else "fixed"
+        return (f"LaparoscopyScene(model {self.model!r}, ports for {names}, {moving} targets, "
+                f"{len(self.obstacles)} body parts, eps {self.eps:g} m, d_safe {self.d_safe:g} m, "
+                f"lock_setup={self.lock_setup})")
+
     def _index(self, k: Any) -> int:
         if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k not in self.ports:
             raise ValueError(f"arm index must be one of the ported arms {list(self.port_arms)}, "
