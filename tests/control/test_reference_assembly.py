@@ -2,8 +2,9 @@
 family by family: the objective of a pose task (one compiled call), of several tasks and
 of a posture task, the joint and speed limits and the setup lock (simple bounds), the
 couplings (equality rows), each collision family (the distance kernel's rows), a user's
-family; and the cart's fused build, arm by arm. Families reach the compiled path by what
-they declare (``Constraint.compiled_family``), so a subclass keeps it."""
+family; the thesis's comparison run without collision rows, step by step; and the cart's
+fused build, arm by arm. Families reach the compiled path by what they declare
+(``Constraint.compiled_family``), so a subclass keeps it."""
 
 import numpy as np
 import pytest
@@ -12,6 +13,9 @@ import uaibot_davinci as ud
 from uaibot_davinci.control import (CollisionRows, CouplingRows, JointLimitRows, PoseTask,
                                     PositionTask, PostureTask, QPController, Rows,
                                     SetupLockRows, VelocityLimits, build_qp)
+from uaibot_davinci.analysis import min_distance
+from uaibot_davinci.control.constraints import StepState
+from uaibot_davinci.control.qp import solve_qp
 from uaibot_davinci.robots.distance_rows import SelfPairs, StaticObstacles
 
 
@@ -193,3 +197,44 @@ def test_the_carts_fused_build_is_each_arms_plain_qp():
         np.testing.assert_allclose(qp.lb[col:col + n], one.lb, atol=1e-15)
         np.testing.assert_allclose(qp.ub[col:col + n], one.ub, atol=1e-15)
         col += n
+
+
+def _comparison_run(scene):
+    """The thesis's comparison run: joint limits, speed limits and couplings, no collision
+    rows (the walls, the chest and the arm itself still measured, and reported)."""
+    return QPController(scene.arm, target=scene.target, obstacles=scene.walls,
+                        chest=scene.chest, external=False, chest_rows=False,
+                        self_collision=False)
+
+
+def test_the_run_without_collision_rows_takes_the_compiled_path(scene):
+    ctrl = _comparison_run(scene)
+    assert not ctrl.collision_on and ctrl.fast.kernel_collision == []
+    assert ctrl.fast.python == []                         # nothing stacked from rows()
+    assert ctrl.fast.limits is not None and ctrl.fast.coupling is not None
+    assert ctrl.fast.speeds is not None
+
+
+def test_the_run_without_collision_rows_steps_as_the_plain_qp_says(scene):
+    """Every step of the comparison run (its build taking the distances measured at the
+    previous step's end) is the plain QP's solution at that step's q, and the distances it
+    reports are the true ones (every wall pair, unpruned)."""
+    arm, dt = scene.arm, 0.03
+    ctrl = _comparison_run(scene)
+    res = ctrl.run(scene.q_start, dt=dt, max_steps=40)
+    assert res.steps == 40 and set(res.rows_by_family) == {"joint_limits",
+                                                           "velocity_limits", "coupling"}
+    for k in range(res.steps):
+        q = res.q[k]
+        state = StepState(arm, q, arm.frames(q), scene.q_start, {}, dt, k * dt)
+        ref = build_qp(state, ctrl.tasks, ctrl.constraints, ctrl.K, ctrl.damping)
+        sol = solve_qp(ref.H, ref.f, ref.G, ref.h, ref.A, ref.b, "daqp")
+        assert sol.found
+        np.testing.assert_allclose(res.qdot[k], sol.x, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(res.r[k], ref.r, rtol=0, atol=1e-14)
+        if k + 1 < res.steps:
+            np.testing.assert_array_equal(res.q[k + 1], q + res.qdot[k] * dt)
+    near = np.isfinite(res.min_dist_by_family["external"])
+    assert near.any()
+    d_true = min_distance(arm, scene.walls, res.q[near])
+    np.testing.assert_allclose(res.min_dist_by_family["external"][near], d_true, atol=1e-6)

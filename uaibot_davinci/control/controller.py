@@ -480,6 +480,13 @@ class QPController:
             report = GuaranteeReport(0, added + more, alpha * frac, np.inf) if report is None \
                 else replace(report, added=report.added + added + more,
                              alpha=report.alpha * alpha * frac)
+        if not self.collision_on and sol.found and not moving:
+            # no check measured the step's end: measured here (reported; the next build
+            # takes it, as it takes the check's, so a build is its rows' alone: Table 2)
+            q_next = q + x * dt
+            end, F = self.distances.compute_q(q_next, self.workspace.spare[4])
+            self._ahead = (q_next, end, self.distances.n_rows_written, F)
+            self._ahead_version = self.distances.pose_version
         t3 = step_clock()
         return StepResult(
             qdot=x, r=r, converged=self.converged(r), found=sol.found,
