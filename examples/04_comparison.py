@@ -64,9 +64,9 @@ def main() -> None:
     print("\n" + table)
     print("\nthesis Table 2 (pure Python, mean (std) per step): all 0.32348 (0.02179) / 0.00209 "
           "(0.00045) s; joint limits + passive 0.00020 (0.00005) / 0.00109 (0.00044) s")
-    # with collision rows each step ends with a check of the true distances at its end, and
-    # the next step's build reuses that measurement (kinematics, distances, rows): its build
-    # is the smaller, and build + check is what the rows cost
+    # each step ends by measuring the distances at its end (with collision rows also checking
+    # the step against them), and the next step's build reuses that measurement (kinematics,
+    # distances): a build is its rows' assembly, and build + check is what a step's rows cost
     for label, res in results.items():
         b, c = np.median(res.build_time) * 1e3, np.median(res.check_time) * 1e3
         print(f"  {label}: check {c:.4f} ms/step (median); build + check {b + c:.4f} ms")

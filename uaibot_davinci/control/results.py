@@ -58,7 +58,8 @@ class StepResult:
         n_rows: total constraint rows; rows: rows per family name.
         min_dist: smallest distance per pair family (inf when no pair is within its mu).
         build_time, solve_time: seconds spent building the QP (task, distances, rows) and solving.
-        check_time: seconds spent checking the step against the true distances (the
+        check_time: seconds spent measuring the distances at the step's end (which the next
+            step's build reuses) and, with collision rows, checking the step against them (the
             guarantee, see ``control.guarantee``) and correcting it.
         guarantee: what that check did (:class:`GuaranteeReport`), None when it is off.
         softened: the QP was infeasible and was solved with slack on the collision rows.
@@ -162,7 +163,8 @@ class RunResult:
         build_time, solve_time: (T,) s.
         solver_status: per step, as the solver reported it.
         coupling_error: (T, c) drift of each parallelogram coupling, rad.
-        check_time: (T,) s spent checking each step against the true distances;
+        check_time: (T,) s spent measuring each step's end (the next build reuses it) and
+            checking the step against those distances;
             step_fraction: (T,) fraction of the solved step kept (< 1: shortened).
         softened: (T,) the step's QP was infeasible and solved with slack on the collision
             rows; violations: (step, dict) for every collision row such a step violated.
