@@ -219,14 +219,12 @@ class CartRows:
         self._cand_dsafe = cat([e.candidate_d_safe() for e in self.engines])
         self._no_check = np.full(len(self._cand_a), np.inf)
         self._row_of = np.empty(len(self._cand_a), dtype=np.int64)
-        # the per-candidate tables the row kernel alone reads in 32-bit integers (half the
-        # memory it streams); those the path check reads too in 64-bit ones, the types of
-        # an engine's own tables: the one-arm and the cart's check are then one compiled
-        # kernel (with int32 ones numba compiled cart_sweep_margin twice: 5 s of CPU)
-        for name in ("_body", "_fam", "_other_link", "_labels"):
-            setattr(self, name, np.ascontiguousarray(getattr(self, name), dtype=np.int32))
-        for name in ("_grp_start", "_grp_a", "_grp_b", "_cand_a", "_cand_b", "_self_link",
-                     "_other_arm", "_other_prim"):
+        # every per-candidate table in 64-bit integers, the types of an engine's own
+        # tables: the one-arm and the cart's pair loop (``kernels.pairs``) and path check
+        # are then one compiled kernel each (with int32 ones numba compiled a second copy
+        # of each: several seconds of a first run's CPU)
+        for name in ("_body", "_fam", "_other_link", "_labels", "_grp_start", "_grp_a",
+                     "_grp_b", "_cand_a", "_cand_b", "_self_link", "_other_arm", "_other_prim"):
             setattr(self, name, np.ascontiguousarray(getattr(self, name), dtype=np.int64))
 
     def _share(self) -> None:

@@ -34,11 +34,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..._numba import njit
-from ...collision.kernels import pair_distance_at
-from .bounds import (COL_DIST, COL_GAP, COL_JAC, COL_NORMAL, COL_POINT_A, COL_POINT_B, ICOL_CAND,
-                     ICOL_CONV, ICOL_INTER, ICOL_ITER, ICOL_LABELS, aabb_gap2, body_bounds,
-                     check_margin, collision_bound, prune_group)
-from .kinematics import add_normal_row, dh_frames, place_primitives
+from .bounds import COL_JAC, body_bounds
+from .kinematics import dh_frames, place_primitives
+from .pairs import pair_rows
 from .sweep import cart_sweep_margin
 from .tables import CART, slot, v1, v2, v3, v4
 
@@ -150,12 +148,12 @@ def cart_rows_step(tf, i8, i4, tb, lay, F, fout, iout, C, C_other, row_arm, row_
     revolute, arm_link = v2(tb, lay, C_REV), v2(i8, lay, C_LINK)
     kind, half, rot = v1(i8, lay, C_KIND), v2(tf, lay, C_HALF), v3(tf, lay, C_ROT)
     pos, lo, hi = v2(tf, lay, C_POS), v2(tf, lay, C_LO), v2(tf, lay, C_HI)
-    body, body_lo, body_hi = v1(i4, lay, C_BODY), v2(tf, lay, C_BODY_LO), v2(tf, lay, C_BODY_HI)
+    body, body_lo, body_hi = v1(i8, lay, C_BODY), v2(tf, lay, C_BODY_LO), v2(tf, lay, C_BODY_HI)
     grp_a, grp_b, grp_mu2 = v1(i8, lay, C_GRP_A), v1(i8, lay, C_GRP_B), v1(tf, lay, C_GRP_MU2)
     grp_start, cand_mu2 = v1(i8, lay, C_GRP_START), v1(tf, lay, C_MU2)
-    cand_a, cand_b, cand_fam = v1(i8, lay, C_CAND_A), v1(i8, lay, C_CAND_B), v1(i4, lay, C_FAM)
+    cand_a, cand_b, cand_fam = v1(i8, lay, C_CAND_A), v1(i8, lay, C_CAND_B), v1(i8, lay, C_FAM)
     cand_self_link, cand_other_arm = v1(i8, lay, C_SELF_LINK), v1(i8, lay, C_OTHER_ARM)
-    cand_other_link, cand_labels = v1(i4, lay, C_OTHER_LINK), v2(i4, lay, C_LABELS)
+    cand_other_link, cand_labels = v1(i8, lay, C_OTHER_LINK), v2(i8, lay, C_LABELS)
     warm_last, warm_next = v2(tf, lay, C_WARM_LAST), v2(tf, lay, C_WARM_NEXT)
     warm_ran, fam_rows = v1(tb, lay, C_WARM_RAN), v1(tb, lay, C_FAM_ROWS)
     fam_count, fam_min = v1(i8, lay, C_COUNTS), v1(tf, lay, C_MINS)
@@ -170,93 +168,18 @@ def cart_rows_step(tf, i8, i4, tb, lay, F, fout, iout, C, C_other, row_arm, row_
     nr = 0
     for k in range(n_joints.shape[0]):
         nk = n_joints[k]
-        p0 = pool_start[k]
         c0 = cand_start[k]
-        Fk = F[k]
-        rev = revolute[k, :nk]
-        row = c0
         rows_before = nr
-        wk = np.inf
-        sk = 0
-        # the other arm and its views (made when it changes: a view costs reference counts)
-        o_cur = -1
-        Fo = F[0]
-        rev_o = revolute[0, :n_joints[0]]
-        for g in range(grp_range[k], grp_range[k + 1]):
-            if aabb_gap2(body_lo, body_hi, grp_a[g], grp_b[g]) >= grp_mu2[g]:
-                prune_group(g, grp_start, warm_ran, d_cand)
-                continue
-            for c in range(grp_start[g], grp_start[g + 1]):
-                pa_ = cand_a[c]
-                pb_ = cand_b[c]
-                if aabb_gap2(lo, hi, pa_, pb_) >= cand_mu2[c]:
-                    warm_ran[c] = False
-                    d_cand[c] = np.inf
-                    continue
-                # as in distance_rows_step (written out: see there)
-                f = cand_fam[c]
-                dist, gap, it, conv, inter, pa, pb, nrm, ua = pair_distance_at(
-                    kind, half, rot, pos, pa_, pb_, warm_next, c, warm_ran[c], tol, max_iter)
-                for r in range(3):
-                    step = ua[r] - warm_last[c, r] if warm_ran[c] else 0.0
-                    warm_last[c, r] = ua[r]
-                    warm_next[c, r] = ua[r] + step
-                warm_ran[c] = True
-                d_cand[c] = dist
-                margin = np.inf
-                if cand_dsafe[c] < np.inf:
-                    margin = check_margin(dist, gap, cand_dsafe[c], d_ref[c], slack)
-                fout[row, COL_DIST] = dist
-                fout[row, COL_GAP] = gap
-                for r in range(3):
-                    fout[row, COL_POINT_A + r] = pa[r]
-                    fout[row, COL_POINT_B + r] = pb[r]
-                    fout[row, COL_NORMAL + r] = nrm[r]
-                for j in range(fout.shape[1] - COL_JAC):
-                    fout[row, COL_JAC + j] = 0.0
-                add_normal_row(Fk, rev, arm_link[k, pa_ - p0], pa, nrm, 1.0, fout, row, COL_JAC)
-                if cand_self_link[c] >= 0:
-                    add_normal_row(Fk, rev, cand_self_link[c], pb, nrm, -1.0, fout, row, COL_JAC)
-                iout[row, ICOL_CAND] = c - c0
-                iout[row, ICOL_ITER] = it
-                iout[row, ICOL_CONV] = 1 if conv else 0
-                iout[row, ICOL_INTER] = 1 if inter else 0
-                for r in range(4):
-                    iout[row, ICOL_LABELS + r] = cand_labels[r, c]
-                fam_count[f] += 1
-                if dist < fam_min[f]:
-                    fam_min[f] = dist
-                if margin < wk:
-                    wk = margin
-                if margin < 0.0:
-                    sk += 1
-                o = cand_other_arm[c]
-                if o >= 0:       # the other arm's block
-                    if o != o_cur:
-                        o_cur = o
-                        Fo = F[o]
-                        rev_o = revolute[o, :n_joints[o]]
-                    add_normal_row(Fo, rev_o, cand_other_link[c], pb, nrm, -1.0, fout, row,
-                                   COL_JAC + nk)
-                if fam_rows[f]:
-                    for j in range(nk):
-                        C[nr, j] = -fout[row, COL_JAC + j]
-                    row_arm[nr] = k
-                    row_other[nr] = o
-                    row_key[nr] = c
-                    if o >= 0:
-                        for j in range(n_joints[o]):
-                            C_other[nr, j] = -fout[row, COL_JAC + nk + j]
-                    bu[nr] = collision_bound(fam_gain[f], fam_dsafe[f], dist, fam_vrec[f, 0],
-                                             fam_vrec[f, 1])
-                    bl[nr] = -1e30
-                    sense[nr] = 0
-                    nr += 1
-                row += 1
+        row, nr, worst[k], short[k] = pair_rows(
+            grp_range[k], grp_range[k + 1], c0, c0, nr, 0, fout.shape[1] - COL_JAC, F[k],
+            revolute[k, :nk], arm_link[k], pool_start[k], F, revolute, n_joints, kind, half,
+            rot, pos, lo, hi, body_lo, body_hi, grp_start, grp_a, grp_b, grp_mu2, cand_a,
+            cand_b, cand_mu2, cand_fam, cand_self_link, cand_other_arm, cand_other_link,
+            cand_labels, warm_last, warm_next, warm_ran, fam_rows, fam_gain, fam_dsafe,
+            fam_vrec, fam_count, fam_min, fout, iout, C, True, C_other, row_arm, row_other,
+            row_key, k, bu, bl, sense, d_cand, d_ref, cand_dsafe, slack, tol, max_iter)
         measured[k] = row - c0
         rows[k] = nr - rows_before
-        worst[k] = wk
-        short[k] = sk
     if dqs.shape[0] > 0:     # (in this entry: a called row kernel is optimised twice)
         sweep_packed(tf, i8, i4, tb, lay, F, fout, iout, d_cand, d_ref, cand_dsafe, slack,
                      path_slack, dqs, share)

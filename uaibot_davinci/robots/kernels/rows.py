@@ -46,11 +46,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..._numba import njit
-from ...collision.kernels import pair_distance_at
-from .bounds import (COL_DIST, COL_GAP, COL_JAC, COL_NORMAL, COL_POINT_A, COL_POINT_B, ICOL_CAND,
-                     ICOL_CONV, ICOL_INTER, ICOL_ITER, ICOL_LABELS, aabb_gap2, body_bounds,
-                     check_margin, collision_bound, prune_group)
-from .kinematics import add_normal_row, dh_frames, place_primitives
+from .bounds import body_bounds
+from .kinematics import dh_frames, place_primitives
+from .pairs import pair_rows
 from .sweep import cart_sweep_margin
 from .tables import ENGINE_CONST, ENGINE_STATE, slot, v1, v2, v3, v4
 
@@ -143,72 +141,17 @@ def distance_rows_step(cf, ci, cb, clay, sf, si, sb, slay, F, fout, iout, rows_o
     body_bounds(lo, hi, body, 0, body.shape[0], body_lo, body_hi, 0, body_lo.shape[0])
     fam_count[:] = 0
     fam_min[:] = np.inf
-    k = 0
-    nr = 0
-    worst = np.inf
-    short = 0
-    for g in range(grp_a.shape[0]):
-        if aabb_gap2(body_lo, body_hi, grp_a[g], grp_b[g]) >= grp_mu2[g]:
-            prune_group(g, grp_start, warm_ran, d_cand)
-            continue
-        for c in range(grp_start[g], grp_start[g + 1]):
-            a = cand_a[c]
-            b = cand_b[c]
-            if aabb_gap2(lo, hi, a, b) >= cand_mu2[c]:
-                warm_ran[c] = False
-                d_cand[c] = np.inf
-                continue
-            # the pair's distance, its outputs and its row n^T (J_xa - J_xb) (3.4), written
-            # out here and in cart_rows_step: an inlined helper taking these arrays costs
-            # reference counting per pair (measured: 20 % of this kernel)
-            f = cand_fam[c]
-            dist, gap, it, conv, inter, pa, pb, nrm, ua = pair_distance_at(
-                kind, half, rot, pos, a, b, warm_next, c, warm_ran[c], tol, max_iter)
-            for r in range(3):
-                step = ua[r] - warm_last[c, r] if warm_ran[c] else 0.0
-                warm_last[c, r] = ua[r]
-                warm_next[c, r] = ua[r] + step
-            warm_ran[c] = True
-            d_cand[c] = dist
-            if cand_dsafe[c] < np.inf:
-                margin = check_margin(dist, gap, cand_dsafe[c], d_ref[c], slack)
-                if margin < worst:
-                    worst = margin
-                if margin < 0.0:
-                    short += 1
-            fout[k, COL_DIST] = dist
-            fout[k, COL_GAP] = gap
-            for r in range(3):
-                fout[k, COL_POINT_A + r] = pa[r]
-                fout[k, COL_POINT_B + r] = pb[r]
-                fout[k, COL_NORMAL + r] = nrm[r]
-            for j in range(n + n_other):
-                fout[k, COL_JAC + j] = 0.0
-            add_normal_row(F, revolute, arm_link[a], pa, nrm, 1.0, fout, k, COL_JAC)
-            if cand_self_link[c] >= 0:
-                add_normal_row(F, revolute, cand_self_link[c], pb, nrm, -1.0, fout, k, COL_JAC)
-            iout[k, ICOL_CAND] = c
-            iout[k, ICOL_ITER] = it
-            iout[k, ICOL_CONV] = 1 if conv else 0
-            iout[k, ICOL_INTER] = 1 if inter else 0
-            for r in range(4):
-                iout[k, ICOL_LABELS + r] = cand_labels[r, c]
-            fam_count[f] += 1
-            if dist < fam_min[f]:
-                fam_min[f] = dist
-            o = cand_other[c]
-            if o >= 0:       # the other arm's block
-                add_normal_row(F_others[o], rev_others[o], cand_other_link[c], pb, nrm, -1.0,
-                               fout, k, COL_JAC + n)
-            if fam_rows[f]:
-                for j in range(n):
-                    C[nr, j] = -fout[k, COL_JAC + j]
-                bu[n + nr] = collision_bound(fam_gain[f], fam_dsafe[f], dist, fam_vrec[f, 0],
-                                             fam_vrec[f, 1])
-                bl[n + nr] = -1e30
-                sense[n + nr] = 0
-                nr += 1
-            k += 1
+    # every other arm's block is n_other columns wide (its joints padded with False); a
+    # single arm writes no stacked rows (C stands in for their unused C_other)
+    n_others = np.full(F_others.shape[0], n_other, dtype=np.int64)
+    no_rows = np.empty(0, dtype=np.int64)
+    k, nr, worst, short = pair_rows(
+        0, grp_a.shape[0], 0, 0, 0, n, n + n_other, F, revolute, arm_link, 0, F_others,
+        rev_others, n_others, kind, half, rot, pos, lo, hi, body_lo, body_hi, grp_start, grp_a,
+        grp_b, grp_mu2, cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_other,
+        cand_other_link, cand_labels, warm_last, warm_next, warm_ran, fam_rows, fam_gain,
+        fam_dsafe, fam_vrec, fam_count, fam_min, fout, iout, C, False, C, no_rows, no_rows,
+        no_rows, 0, bu, bl, sense, d_cand, d_ref, cand_dsafe, slack, tol, max_iter)
     return k, nr, worst, short
 
 

@@ -48,8 +48,8 @@ CART = (
     "n", "link", "m", "pool_start", "copy_dst", "copy_src", "copy_len", "grp_range",
     "cand_start", "kind", "counts", "measured", "rows", "short", "sweep_short", "row_of",
     "grp_start", "grp_a", "grp_b", "cand_a", "cand_b", "self_link", "other_arm", "other_prim",
-    # int32
     "body", "fam", "other_link", "labels",
+    # int32: none (the buffer is there for the kernels' argument list)
     # bool
     "rev", "warm_ran", "fam_rows")
 
