@@ -12,7 +12,7 @@ from ..._numba import njit
 from ...collision.kernels import pair_distance
 from .kinematics import dh_frames, place_one
 from .rows import (EC_A, EC_BASE, EC_COS_ALPHA, EC_COUNTS, EC_D, EC_MINS, EC_NO_CHECK,
-                   EC_REVOLUTE, EC_SIN_ALPHA, EC_THETA, ES_WARM_RAN, distance_rows_step)
+                   EC_REVOLUTE, EC_SIN_ALPHA, EC_THETA, ES_WARM_RAN, frames_rows_step)
 from .tables import v1, v2
 
 @njit(inline="always")
@@ -132,14 +132,17 @@ def distance_rows_batch(cf, ci, cb, clay, sf, si, sb, slay, Q, fout, iout, fam_c
     no_check = v1(cf, clay, EC_NO_CHECK)
     n = revolute.shape[0]
     F = np.empty((n + 1, 4, 4))
+    none = np.empty(0)
     off = 0
     for b in range(Q.shape[0]):
         dh_frames(theta, d, cos_alpha, sin_alpha, a, revolute, base, Q[b], F)
         for c in range(warm_ran.shape[0]):
             warm_ran[c] = False
-        k, _, _, _ = distance_rows_step(cf, ci, cb, clay, sf, si, sb, slay, F, fout[off:],
-                                        iout[off:], False, C, bu, bl, sense, d_cand, d_cand,
-                                        no_check, 0.0, tol, max_iter)
+        # (the engine's step entry with F as it is and no path check: compiled once)
+        k, _, _, _, _, _ = frames_rows_step(cf, ci, cb, clay, sf, si, sb, slay, none, F,
+                                            fout[off:], iout[off:], False, C, bu, bl, sense,
+                                            d_cand, d_cand, no_check, 0.0, tol, max_iter, none,
+                                            1.0, 0.0)
         for f in range(counts_e.shape[0]):
             fam_count[b, f] = counts_e[f]
             fam_min[b, f] = mins_e[f]

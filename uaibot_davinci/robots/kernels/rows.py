@@ -106,14 +106,26 @@ ES_FAM_VREC = slot(ENGINE_STATE, 'fam_vrec')
 
 
 @njit
-def distance_rows_step(cf, ci, cb, clay, sf, si, sb, slay, F, fout, iout, rows_on, C, bu, bl,
-                       sense, d_cand, d_ref, cand_dsafe, slack, tol, max_iter):
-    """Broad phase, narrow phase and distance rows of one step of an engine (this module's
-    docstring says what and how); returns ``(k, rows, worst, short)``: the pairs measured,
-    the constraint rows written, and the guarantee's check. The engine's tables come packed
-    (``cf``, ``ci``, ``cb``: float64, int64 and bool buffers, layout ``clay``, slots
-    ``tables.ENGINE_CONST``; its state ``sf``, ``si``, ``sb``, ``slay``: ``ENGINE_STATE``);
-    ``rows_on``: write the collision rows of the families with rows (else none)."""
+def frames_rows_step(cf, ci, cb, clay, sf, si, sb, slay, q, F, fout, iout, rows_on, C, bu, bl,
+                     sense, d_cand, d_ref, cand_dsafe, slack, tol, max_iter, sweep_dq,
+                     pool_scale, path_slack):
+    """The engine's one per-step entry: :func:`dh_frames` of q into F (when q has the arm's
+    n joints; q of shape (0,): F already holds the frames), then broad phase, narrow phase
+    and distance rows there (:func:`distance_rows_step`: the step's start, and the
+    guarantee's check at its end: kinematics and distances in one call); returns
+    ``(k, rows, worst, short)`` (as there) and then, when ``sweep_dq`` (n,) is given (else
+    (0,)), the :func:`engine_sweep` ``(worst, short)`` of the path q + t sweep_dq from the
+    pairs just measured (the step's path, walked backwards from its end), else ``(inf, 0)``.
+
+    One entry for all of it, the pair loop called (``pairs.pair_rows``, the cart's too):
+    numba compiles, and LLVM optimises, each callee's code again in every library that
+    links it, so an entry between this one and the pair loop (``distance_rows_step`` as a
+    callee, 1-2 s of a first step's CPU) cost a level of that; ``distance_rows_step`` and
+    ``batch.distance_rows_batch`` call this one, compiled once."""
+    if q.shape[0] > 0:
+        dh_frames(v1(cf, clay, EC_THETA), v1(cf, clay, EC_D), v1(cf, clay, EC_COS_ALPHA),
+                  v1(cf, clay, EC_SIN_ALPHA), v1(cf, clay, EC_A), v1(cb, clay, EC_REVOLUTE),
+                  v2(cf, clay, EC_BASE), q, F)
     cand_a, cand_b = v1(ci, clay, EC_CAND_A), v1(ci, clay, EC_CAND_B)
     cand_mu2, cand_fam = v1(cf, clay, EC_MU2), v1(ci, clay, EC_FAM)
     cand_self_link, cand_other = v1(ci, clay, EC_SELF_LINK), v1(ci, clay, EC_OTHER)
@@ -152,36 +164,29 @@ def distance_rows_step(cf, ci, cb, clay, sf, si, sb, slay, F, fout, iout, rows_o
         cand_other_link, cand_labels, warm_last, warm_next, warm_ran, fam_rows, fam_gain,
         fam_dsafe, fam_vrec, fam_count, fam_min, fout, iout, C, False, C, no_rows, no_rows,
         no_rows, 0, bu, bl, sense, d_cand, d_ref, cand_dsafe, slack, tol, max_iter)
-    return k, nr, worst, short
-
-
-@njit
-def frames_rows_step(cf, ci, cb, clay, sf, si, sb, slay, q, F, fout, iout, rows_on, C, bu, bl,
-                     sense, d_cand, d_ref, cand_dsafe, slack, tol, max_iter, sweep_dq,
-                     pool_scale, path_slack):
-    """The engine's one per-step entry: :func:`dh_frames` of q into F (when q has the arm's
-    n joints; q of shape (0,): F already holds the frames), then :func:`distance_rows_step`
-    there (the step's start, and the guarantee's check at its end: kinematics and distances
-    in one call); returns its ``(k, rows, worst, short)`` and then, when ``sweep_dq`` (n,) is
-    given (else (0,)), the :func:`engine_sweep` ``(worst, short)`` of the path
-    q + t sweep_dq from the pairs just measured (the step's path, walked backwards from its
-    end), else ``(inf, 0)``. One entry for both, so that numba compiles (and LLVM
-    optimises) the row kernel once, not once per caller; the row kernel is called, not
-    inlined (inlined, numba compiled it again in :func:`~.batch.distance_rows_batch`: 7 s of
-    a first run's CPU; called once per step, the call costs nothing measurable)."""
-    if q.shape[0] > 0:
-        dh_frames(v1(cf, clay, EC_THETA), v1(cf, clay, EC_D), v1(cf, clay, EC_COS_ALPHA),
-                  v1(cf, clay, EC_SIN_ALPHA), v1(cf, clay, EC_A), v1(cb, clay, EC_REVOLUTE),
-                  v2(cf, clay, EC_BASE), q, F)
-    k, nr, worst, short = distance_rows_step(cf, ci, cb, clay, sf, si, sb, slay, F, fout, iout,
-                                             rows_on, C, bu, bl, sense, d_cand, d_ref,
-                                             cand_dsafe, slack, tol, max_iter)
     sw_worst, sw_short = np.inf, 0
     if sweep_dq.shape[0] > 0 and q.shape[0] > 0:
         sw_worst, sw_short = engine_sweep(cf, ci, cb, clay, sf, si, sb, slay, q, sweep_dq, F,
                                           fout, iout, k, d_cand, d_ref, cand_dsafe, slack,
                                           path_slack, pool_scale)
     return k, nr, worst, short, sw_worst, sw_short
+
+
+@njit
+def distance_rows_step(cf, ci, cb, clay, sf, si, sb, slay, F, fout, iout, rows_on, C, bu, bl,
+                       sense, d_cand, d_ref, cand_dsafe, slack, tol, max_iter):
+    """Broad phase, narrow phase and distance rows of one step of an engine at its frames
+    F (this module's docstring says what and how): :func:`frames_rows_step` without
+    kinematics and path check; returns ``(k, rows, worst, short)``: the pairs measured,
+    the constraint rows written, and the guarantee's check. The engine's tables come packed
+    (``cf``, ``ci``, ``cb``: float64, int64 and bool buffers, layout ``clay``, slots
+    ``tables.ENGINE_CONST``; its state ``sf``, ``si``, ``sb``, ``slay``: ``ENGINE_STATE``);
+    ``rows_on``: write the collision rows of the families with rows (else none)."""
+    none = np.empty(0)
+    k, nr, worst, short, _, _ = frames_rows_step(
+        cf, ci, cb, clay, sf, si, sb, slay, none, F, fout, iout, rows_on, C, bu, bl, sense,
+        d_cand, d_ref, cand_dsafe, slack, tol, max_iter, none, 1.0, 0.0)
+    return k, nr, worst, short
 
 
 @njit
