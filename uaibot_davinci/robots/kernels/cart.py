@@ -185,14 +185,16 @@ def cart_rows_step(tf, i8, i4, tb, lay, F, fout, iout, C, C_other, row_arm, row_
                      path_slack, dqs, share)
 
 
-@njit(internal=True)
+@njit(inline="always")
 def sweep_packed(tf, i8, i4, tb, lay, F, fout, iout, d_cand, d_ref, cand_dsafe, slack,
                  path_slack, dqs, share):
     """``sweep.cart_sweep_margin`` of the measurement :func:`cart_rows_step` has just
     written (its frames F, outputs ``fout``, ``iout``, ``d_cand``, the bodies' AABBs: fresh),
     on the packed tables' views: every arm k along q[k] + t dqs[k] (``dqs`` (K, n_max)), the
     targets (``d_ref``, ``cand_dsafe``, ``slack``) less ``path_slack``, the moving obstacles
-    making ``share`` of their step; per arm into the ``sweep_worst``, ``sweep_short`` slots."""
+    making ``share`` of their step; per arm into the ``sweep_worst``, ``sweep_short`` slots.
+    Inlined into :func:`cart_rows_step` (its one caller): called, its library (the whole
+    path check linked in) was optimised by LLVM once more, 0.6 s of a first four-arm step."""
     cart_sweep_margin(
         v2(tf, lay, C_Q), dqs, v1(i8, lay, C_N), v2(tf, lay, C_D), v2(tf, lay, C_A),
         v2(tb, lay, C_REV), F, v2(i8, lay, C_LINK), v4(tf, lay, C_LOCAL), v1(i8, lay, C_M),

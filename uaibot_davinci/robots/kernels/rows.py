@@ -166,9 +166,9 @@ def frames_rows_step(cf, ci, cb, clay, sf, si, sb, slay, q, F, fout, iout, rows_
         no_rows, 0, bu, bl, sense, d_cand, d_ref, cand_dsafe, slack, tol, max_iter)
     sw_worst, sw_short = np.inf, 0
     if sweep_dq.shape[0] > 0 and q.shape[0] > 0:
-        sw_worst, sw_short = engine_sweep(cf, ci, cb, clay, sf, si, sb, slay, q, sweep_dq, F,
-                                          fout, iout, k, d_cand, d_ref, cand_dsafe, slack,
-                                          path_slack, pool_scale)
+        sw_worst, sw_short = sweep_at(cf, ci, cb, clay, sf, si, sb, slay, q, sweep_dq, F,
+                                      fout, iout, k, d_cand, d_ref, cand_dsafe, slack,
+                                      path_slack, pool_scale)
     return k, nr, worst, short, sw_worst, sw_short
 
 
@@ -198,8 +198,18 @@ def engine_sweep(cf, ci, cb, clay, sf, si, sb, slay, q, dq, F, fout, iout, k, d_
     closely (inf: every pair cleared at once) and how many pairs may come below their target
     somewhere on the path. It is :func:`~.sweep.cart_sweep_margin` of a cart of this one arm
     (its candidates in the groups of its engine; another arm's primitives are pool rows, held
-    still), called straight from here: a wrapper between them would be compiled, and its
-    callee optimised again, once more."""
+    still): :func:`sweep_at`, the entry from Python (:func:`frames_rows_step` inlines the
+    same)."""
+    return sweep_at(cf, ci, cb, clay, sf, si, sb, slay, q, dq, F, fout, iout, k, d_cand, d_ref,
+                    cand_dsafe, slack, path_slack, pool_scale)
+
+
+@njit(inline="always")
+def sweep_at(cf, ci, cb, clay, sf, si, sb, slay, q, dq, F, fout, iout, k, d_cand, d_ref,
+             cand_dsafe, slack, path_slack, pool_scale):
+    """:func:`engine_sweep`'s body (arguments and result as there), inlined into both its
+    callers: called from :func:`frames_rows_step`, its library (the whole path check linked
+    in) was optimised by LLVM once more, about 1 s of a first step's CPU."""
     n = q.shape[0]
     arm_link = v1(ci, clay, EC_ARM_LINK)
     m = arm_link.shape[0]
