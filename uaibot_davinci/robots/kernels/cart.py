@@ -104,11 +104,12 @@ C_REV = slot(CART, 'rev')
 C_WARM_RAN = slot(CART, 'warm_ran')
 C_FAM_ROWS = slot(CART, 'fam_rows')
 
-@njit(internal=True)
+@njit(inline="always")
 def place_cart(tf, i8, i4, tb, lay, F):
     """Every arm's frames (into F) and primitives (into its engine's pool rows) once, then
     the copies of them that other engines' pools hold (``copy_src`` -> ``copy_dst``,
-    ``copy_len`` rows each): see :func:`cart_rows_step`."""
+    ``copy_len`` rows each): see :func:`cart_rows_step`, which inlines it (its one caller:
+    a library of its own was one more for LLVM to optimise)."""
     theta, d, a = v2(tf, lay, C_THETA), v2(tf, lay, C_D), v2(tf, lay, C_A)
     cos_alpha, sin_alpha = v2(tf, lay, C_COS_ALPHA), v2(tf, lay, C_SIN_ALPHA)
     revolute, base, q = v2(tb, lay, C_REV), v3(tf, lay, C_BASE), v2(tf, lay, C_Q)
