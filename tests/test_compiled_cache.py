@@ -126,3 +126,26 @@ def test_an_internal_helper_runs_inside_kernels_and_refuses_python_calls():
     else:
         raise AssertionError("a Python call of an internal helper must raise TypeError")
     assert entry(2.5) == 6.0          # and kernels still call it afterwards
+
+
+ONE_PAIR_LOOP = (
+    "import uaibot_davinci as ud; from uaibot_davinci.robots.kernels import cart, pairs, rows; "
+    "s = ud.scenes.thesis(); ud.QPController(s.arm, target=s.target, obstacles=s.walls, "
+    "chest=s.chest).run(s.q_start, max_steps=1); f = ud.scenes.four_arms(); "
+    "ud.MultiArmController(f.davinci.arms, f.targets, obstacles=f.obstacles, chest=f.chest)"
+    ".run(f.q_start, max_steps=1); "
+    "print(len(rows.frames_rows_step.signatures), len(cart.cart_rows_step.signatures), "
+    "len(pairs.pair_rows.signatures))")
+
+
+@NEEDS_JIT
+def test_the_one_arm_and_the_cart_row_kernels_compile_one_pair_loop(tmp_path):
+    """The cart's row kernel and an engine's own (``robots.kernels.pairs.pair_rows`` called
+    from both, the same argument types from both): with an empty cache, a thesis step (one
+    arm's engine) and a four-arm step (the cart) compile one pair loop (a second
+    specialisation, as with the cart's former int32 tables, would compile the whole loop
+    again)."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path), UAIBOT_DAVINCI_COMPILE_NOTICE="0")
+    out = subprocess.run([sys.executable, "-c", ONE_PAIR_LOOP], env=env, check=True,
+                         capture_output=True, text=True).stdout.split()
+    assert out == ["1", "1", "1"]

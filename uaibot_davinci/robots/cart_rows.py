@@ -5,8 +5,8 @@ measures (its walls, the chest, itself, the arms after it). Calling the engines 
 costs each call its own entry into compiled code and each arm its placement once per engine
 that sees it. :class:`CartRows` runs all the engines' candidates in one call
 (``robots.kernels.cart_rows_step``): every arm's frames and primitives once, then each
-engine's pairs, exactly as the engine's own kernel measures them (the same narrow phase and
-rows, written out in both kernels: see ``distance_rows_step``), and the collision rows of
+engine's pairs, exactly as the engine's own kernel measures them (the same compiled pair
+loop, ``robots.kernels.pairs.pair_rows``, in both kernels), and the collision rows of
 all arms written into one block of rows, each on its arm's columns and, with another arm,
 on that arm's too.
 

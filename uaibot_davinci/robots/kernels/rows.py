@@ -4,7 +4,8 @@ and the path check from its tables (:func:`engine_sweep`).
 
 :func:`distance_rows_step`: broad phase, narrow phase and distance rows of one step; it
 returns ``(k, rows, worst, short)``: the pairs measured, the constraint rows written, and
-the check below. (The arrays named here are the slots of the engine's packed tables.)
+the check below. (The arrays named here are the slots of the engine's packed tables.) The
+pair loop itself is ``pairs.pair_rows``, which the cart's kernel calls too.
 
 Candidates c (P of them, stored family by family) pair the arm's primitive
 ``cand_a[c]`` with the pool primitive ``cand_b[c]`` (pool: ``kind``, ``half``, ``rot``,
