@@ -5,8 +5,8 @@ measures (its walls, the chest, itself, the arms after it). Calling the engines 
 costs each call its own entry into compiled code and each arm its placement once per engine
 that sees it. :class:`CartRows` runs all the engines' candidates in one call
 (``robots.kernels.cart_rows_step``): every arm's frames and primitives once, then each
-engine's pairs, exactly as the engine's own kernel measures them (the same narrow phase and
-rows, written out in both kernels: see ``distance_rows_step``), and the collision rows of
+engine's pairs, exactly as the engine's own kernel measures them (the same compiled pair
+loop, ``robots.kernels.pairs.pair_rows``, in both kernels), and the collision rows of
 all arms written into one block of rows, each on its arm's columns and, with another arm,
 on that arm's too.
 
@@ -219,14 +219,12 @@ class CartRows:
         self._cand_dsafe = cat([e.candidate_d_safe() for e in self.engines])
         self._no_check = np.full(len(self._cand_a), np.inf)
         self._row_of = np.empty(len(self._cand_a), dtype=np.int64)
-        # the per-candidate tables the row kernel alone reads in 32-bit integers (half the
-        # memory it streams); those the path check reads too in 64-bit ones, the types of
-        # an engine's own tables: the one-arm and the cart's check are then one compiled
-        # kernel (with int32 ones numba compiled cart_sweep_margin twice: 5 s of CPU)
-        for name in ("_body", "_fam", "_other_link", "_labels"):
-            setattr(self, name, np.ascontiguousarray(getattr(self, name), dtype=np.int32))
-        for name in ("_grp_start", "_grp_a", "_grp_b", "_cand_a", "_cand_b", "_self_link",
-                     "_other_arm", "_other_prim"):
+        # every per-candidate table in 64-bit integers, the types of an engine's own
+        # tables: the one-arm and the cart's pair loop (``kernels.pairs``) and path check
+        # are then one compiled kernel each (with int32 ones numba compiled a second copy
+        # of each: several seconds of a first run's CPU)
+        for name in ("_body", "_fam", "_other_link", "_labels", "_grp_start", "_grp_a",
+                     "_grp_b", "_cand_a", "_cand_b", "_self_link", "_other_arm", "_other_prim"):
             setattr(self, name, np.ascontiguousarray(getattr(self, name), dtype=np.int64))
 
     def _share(self) -> None:

@@ -4,7 +4,8 @@ and the path check from its tables (:func:`engine_sweep`).
 
 :func:`distance_rows_step`: broad phase, narrow phase and distance rows of one step; it
 returns ``(k, rows, worst, short)``: the pairs measured, the constraint rows written, and
-the check below. (The arrays named here are the slots of the engine's packed tables.)
+the check below. (The arrays named here are the slots of the engine's packed tables.) The
+pair loop itself is ``pairs.pair_rows``, which the cart's kernel calls too.
 
 Candidates c (P of them, stored family by family) pair the arm's primitive
 ``cand_a[c]`` with the pool primitive ``cand_b[c]`` (pool: ``kind``, ``half``, ``rot``,
@@ -46,11 +47,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..._numba import njit
-from ...collision.kernels import pair_distance_at
-from .bounds import (COL_DIST, COL_GAP, COL_JAC, COL_NORMAL, COL_POINT_A, COL_POINT_B, ICOL_CAND,
-                     ICOL_CONV, ICOL_INTER, ICOL_ITER, ICOL_LABELS, aabb_gap2, body_bounds,
-                     check_margin, collision_bound, prune_group)
-from .kinematics import add_normal_row, dh_frames, place_primitives
+from .bounds import body_bounds
+from .kinematics import dh_frames, place_primitives
+from .pairs import pair_rows
 from .sweep import cart_sweep_margin
 from .tables import ENGINE_CONST, ENGINE_STATE, slot, v1, v2, v3, v4
 
@@ -108,14 +107,26 @@ ES_FAM_VREC = slot(ENGINE_STATE, 'fam_vrec')
 
 
 @njit
-def distance_rows_step(cf, ci, cb, clay, sf, si, sb, slay, F, fout, iout, rows_on, C, bu, bl,
-                       sense, d_cand, d_ref, cand_dsafe, slack, tol, max_iter):
-    """Broad phase, narrow phase and distance rows of one step of an engine (this module's
-    docstring says what and how); returns ``(k, rows, worst, short)``: the pairs measured,
-    the constraint rows written, and the guarantee's check. The engine's tables come packed
-    (``cf``, ``ci``, ``cb``: float64, int64 and bool buffers, layout ``clay``, slots
-    ``tables.ENGINE_CONST``; its state ``sf``, ``si``, ``sb``, ``slay``: ``ENGINE_STATE``);
-    ``rows_on``: write the collision rows of the families with rows (else none)."""
+def frames_rows_step(cf, ci, cb, clay, sf, si, sb, slay, q, F, fout, iout, rows_on, C, bu, bl,
+                     sense, d_cand, d_ref, cand_dsafe, slack, tol, max_iter, sweep_dq,
+                     pool_scale, path_slack):
+    """The engine's one per-step entry: :func:`dh_frames` of q into F (when q has the arm's
+    n joints; q of shape (0,): F already holds the frames), then broad phase, narrow phase
+    and distance rows there (:func:`distance_rows_step`: the step's start, and the
+    guarantee's check at its end: kinematics and distances in one call); returns
+    ``(k, rows, worst, short)`` (as there) and then, when ``sweep_dq`` (n,) is given (else
+    (0,)), the :func:`engine_sweep` ``(worst, short)`` of the path q + t sweep_dq from the
+    pairs just measured (the step's path, walked backwards from its end), else ``(inf, 0)``.
+
+    One entry for all of it, the pair loop called (``pairs.pair_rows``, the cart's too):
+    numba compiles, and LLVM optimises, each callee's code again in every library that
+    links it, so an entry between this one and the pair loop (``distance_rows_step`` as a
+    callee, 1-2 s of a first step's CPU) cost a level of that; ``distance_rows_step`` and
+    ``batch.distance_rows_batch`` call this one, compiled once."""
+    if q.shape[0] > 0:
+        dh_frames(v1(cf, clay, EC_THETA), v1(cf, clay, EC_D), v1(cf, clay, EC_COS_ALPHA),
+                  v1(cf, clay, EC_SIN_ALPHA), v1(cf, clay, EC_A), v1(cb, clay, EC_REVOLUTE),
+                  v2(cf, clay, EC_BASE), q, F)
     cand_a, cand_b = v1(ci, clay, EC_CAND_A), v1(ci, clay, EC_CAND_B)
     cand_mu2, cand_fam = v1(cf, clay, EC_MU2), v1(ci, clay, EC_FAM)
     cand_self_link, cand_other = v1(ci, clay, EC_SELF_LINK), v1(ci, clay, EC_OTHER)
@@ -143,102 +154,40 @@ def distance_rows_step(cf, ci, cb, clay, sf, si, sb, slay, F, fout, iout, rows_o
     body_bounds(lo, hi, body, 0, body.shape[0], body_lo, body_hi, 0, body_lo.shape[0])
     fam_count[:] = 0
     fam_min[:] = np.inf
-    k = 0
-    nr = 0
-    worst = np.inf
-    short = 0
-    for g in range(grp_a.shape[0]):
-        if aabb_gap2(body_lo, body_hi, grp_a[g], grp_b[g]) >= grp_mu2[g]:
-            prune_group(g, grp_start, warm_ran, d_cand)
-            continue
-        for c in range(grp_start[g], grp_start[g + 1]):
-            a = cand_a[c]
-            b = cand_b[c]
-            if aabb_gap2(lo, hi, a, b) >= cand_mu2[c]:
-                warm_ran[c] = False
-                d_cand[c] = np.inf
-                continue
-            # the pair's distance, its outputs and its row n^T (J_xa - J_xb) (3.4), written
-            # out here and in cart_rows_step: an inlined helper taking these arrays costs
-            # reference counting per pair (measured: 20 % of this kernel)
-            f = cand_fam[c]
-            dist, gap, it, conv, inter, pa, pb, nrm, ua = pair_distance_at(
-                kind, half, rot, pos, a, b, warm_next, c, warm_ran[c], tol, max_iter)
-            for r in range(3):
-                step = ua[r] - warm_last[c, r] if warm_ran[c] else 0.0
-                warm_last[c, r] = ua[r]
-                warm_next[c, r] = ua[r] + step
-            warm_ran[c] = True
-            d_cand[c] = dist
-            if cand_dsafe[c] < np.inf:
-                margin = check_margin(dist, gap, cand_dsafe[c], d_ref[c], slack)
-                if margin < worst:
-                    worst = margin
-                if margin < 0.0:
-                    short += 1
-            fout[k, COL_DIST] = dist
-            fout[k, COL_GAP] = gap
-            for r in range(3):
-                fout[k, COL_POINT_A + r] = pa[r]
-                fout[k, COL_POINT_B + r] = pb[r]
-                fout[k, COL_NORMAL + r] = nrm[r]
-            for j in range(n + n_other):
-                fout[k, COL_JAC + j] = 0.0
-            add_normal_row(F, revolute, arm_link[a], pa, nrm, 1.0, fout, k, COL_JAC)
-            if cand_self_link[c] >= 0:
-                add_normal_row(F, revolute, cand_self_link[c], pb, nrm, -1.0, fout, k, COL_JAC)
-            iout[k, ICOL_CAND] = c
-            iout[k, ICOL_ITER] = it
-            iout[k, ICOL_CONV] = 1 if conv else 0
-            iout[k, ICOL_INTER] = 1 if inter else 0
-            for r in range(4):
-                iout[k, ICOL_LABELS + r] = cand_labels[r, c]
-            fam_count[f] += 1
-            if dist < fam_min[f]:
-                fam_min[f] = dist
-            o = cand_other[c]
-            if o >= 0:       # the other arm's block
-                add_normal_row(F_others[o], rev_others[o], cand_other_link[c], pb, nrm, -1.0,
-                               fout, k, COL_JAC + n)
-            if fam_rows[f]:
-                for j in range(n):
-                    C[nr, j] = -fout[k, COL_JAC + j]
-                bu[n + nr] = collision_bound(fam_gain[f], fam_dsafe[f], dist, fam_vrec[f, 0],
-                                             fam_vrec[f, 1])
-                bl[n + nr] = -1e30
-                sense[n + nr] = 0
-                nr += 1
-            k += 1
-    return k, nr, worst, short
+    # every other arm's block is n_other columns wide (its joints padded with False); a
+    # single arm writes no stacked rows (C stands in for their unused C_other)
+    n_others = np.full(F_others.shape[0], n_other, dtype=np.int64)
+    no_rows = np.empty(0, dtype=np.int64)
+    k, nr, worst, short = pair_rows(
+        0, grp_a.shape[0], 0, 0, 0, n, n + n_other, F, revolute, arm_link, 0, F_others,
+        rev_others, n_others, kind, half, rot, pos, lo, hi, body_lo, body_hi, grp_start, grp_a,
+        grp_b, grp_mu2, cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_other,
+        cand_other_link, cand_labels, warm_last, warm_next, warm_ran, fam_rows, fam_gain,
+        fam_dsafe, fam_vrec, fam_count, fam_min, fout, iout, C, False, C, no_rows, no_rows,
+        no_rows, 0, bu, bl, sense, d_cand, d_ref, cand_dsafe, slack, tol, max_iter)
+    sw_worst, sw_short = np.inf, 0
+    if sweep_dq.shape[0] > 0 and q.shape[0] > 0:
+        sw_worst, sw_short = sweep_at(cf, ci, cb, clay, sf, si, sb, slay, q, sweep_dq, F,
+                                      fout, iout, k, d_cand, d_ref, cand_dsafe, slack,
+                                      path_slack, pool_scale)
+    return k, nr, worst, short, sw_worst, sw_short
 
 
 @njit
-def frames_rows_step(cf, ci, cb, clay, sf, si, sb, slay, q, F, fout, iout, rows_on, C, bu, bl,
-                     sense, d_cand, d_ref, cand_dsafe, slack, tol, max_iter, sweep_dq,
-                     pool_scale, path_slack):
-    """The engine's one per-step entry: :func:`dh_frames` of q into F (when q has the arm's
-    n joints; q of shape (0,): F already holds the frames), then :func:`distance_rows_step`
-    there (the step's start, and the guarantee's check at its end: kinematics and distances
-    in one call); returns its ``(k, rows, worst, short)`` and then, when ``sweep_dq`` (n,) is
-    given (else (0,)), the :func:`engine_sweep` ``(worst, short)`` of the path
-    q + t sweep_dq from the pairs just measured (the step's path, walked backwards from its
-    end), else ``(inf, 0)``. One entry for both, so that numba compiles (and LLVM
-    optimises) the row kernel once, not once per caller; the row kernel is called, not
-    inlined (inlined, numba compiled it again in :func:`~.batch.distance_rows_batch`: 7 s of
-    a first run's CPU; called once per step, the call costs nothing measurable)."""
-    if q.shape[0] > 0:
-        dh_frames(v1(cf, clay, EC_THETA), v1(cf, clay, EC_D), v1(cf, clay, EC_COS_ALPHA),
-                  v1(cf, clay, EC_SIN_ALPHA), v1(cf, clay, EC_A), v1(cb, clay, EC_REVOLUTE),
-                  v2(cf, clay, EC_BASE), q, F)
-    k, nr, worst, short = distance_rows_step(cf, ci, cb, clay, sf, si, sb, slay, F, fout, iout,
-                                             rows_on, C, bu, bl, sense, d_cand, d_ref,
-                                             cand_dsafe, slack, tol, max_iter)
-    sw_worst, sw_short = np.inf, 0
-    if sweep_dq.shape[0] > 0 and q.shape[0] > 0:
-        sw_worst, sw_short = engine_sweep(cf, ci, cb, clay, sf, si, sb, slay, q, sweep_dq, F,
-                                          fout, iout, k, d_cand, d_ref, cand_dsafe, slack,
-                                          path_slack, pool_scale)
-    return k, nr, worst, short, sw_worst, sw_short
+def distance_rows_step(cf, ci, cb, clay, sf, si, sb, slay, F, fout, iout, rows_on, C, bu, bl,
+                       sense, d_cand, d_ref, cand_dsafe, slack, tol, max_iter):
+    """Broad phase, narrow phase and distance rows of one step of an engine at its frames
+    F (this module's docstring says what and how): :func:`frames_rows_step` without
+    kinematics and path check; returns ``(k, rows, worst, short)``: the pairs measured,
+    the constraint rows written, and the guarantee's check. The engine's tables come packed
+    (``cf``, ``ci``, ``cb``: float64, int64 and bool buffers, layout ``clay``, slots
+    ``tables.ENGINE_CONST``; its state ``sf``, ``si``, ``sb``, ``slay``: ``ENGINE_STATE``);
+    ``rows_on``: write the collision rows of the families with rows (else none)."""
+    none = np.empty(0)
+    k, nr, worst, short, _, _ = frames_rows_step(
+        cf, ci, cb, clay, sf, si, sb, slay, none, F, fout, iout, rows_on, C, bu, bl, sense,
+        d_cand, d_ref, cand_dsafe, slack, tol, max_iter, none, 1.0, 0.0)
+    return k, nr, worst, short
 
 
 @njit
@@ -250,8 +199,18 @@ def engine_sweep(cf, ci, cb, clay, sf, si, sb, slay, q, dq, F, fout, iout, k, d_
     closely (inf: every pair cleared at once) and how many pairs may come below their target
     somewhere on the path. It is :func:`~.sweep.cart_sweep_margin` of a cart of this one arm
     (its candidates in the groups of its engine; another arm's primitives are pool rows, held
-    still), called straight from here: a wrapper between them would be compiled, and its
-    callee optimised again, once more."""
+    still): :func:`sweep_at`, the entry from Python (:func:`frames_rows_step` inlines the
+    same)."""
+    return sweep_at(cf, ci, cb, clay, sf, si, sb, slay, q, dq, F, fout, iout, k, d_cand, d_ref,
+                    cand_dsafe, slack, path_slack, pool_scale)
+
+
+@njit(inline="always")
+def sweep_at(cf, ci, cb, clay, sf, si, sb, slay, q, dq, F, fout, iout, k, d_cand, d_ref,
+             cand_dsafe, slack, path_slack, pool_scale):
+    """:func:`engine_sweep`'s body (arguments and result as there), inlined into both its
+    callers: called from :func:`frames_rows_step`, its library (the whole path check linked
+    in) was optimised by LLVM once more, about 1 s of a first step's CPU."""
     n = q.shape[0]
     arm_link = v1(ci, clay, EC_ARM_LINK)
     m = arm_link.shape[0]
