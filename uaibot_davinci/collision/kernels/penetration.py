@@ -260,7 +260,8 @@ def penetration(kind_a, half_a, kind_b, half_b, R, c, common):
             ns[j, 0], ns[j, 1], ns[j, 2] = sign * n[0], sign * n[1], sign * n[2]
             ts[j] = _separation(kind_a, half_a, kind_b, half_b, R, c, row3(ns, j))
     for j in range(32, m):
-        ns[j] = PENETRATION_SEEDS[j - 32]
+        for r in range(3):         # element stores: a row store compiles numba's shape-error path
+            ns[j, r] = PENETRATION_SEEDS[j - 32, r]
         ts[j] = _separation(kind_a, half_a, kind_b, half_b, R, c, row3(ns, j))
     order = _smallest(ts, max(PENETRATION_STARTS, 1))
     best, n_best = ts[order[0]], row3(ns, order[0])
