@@ -252,50 +252,19 @@ def _world(L, local, p, W):
                        + L[r, 2] * local[p, 2, c] + L[r, 3] * local[p, 3, c])
 
 
-@njit
-def overlap_pairs(F, link, local, kind, half, o_kind, o_rot, o_pos, o_half, allowed, hits,
-                  record):
-    """Whether, at the frames F (n+1, 4, 4), some arm primitive (``link``, ``local``,
-    ``kind``, ``half``: ``arm.kernel_arrays``) surely overlaps an obstacle o (packed
-    ``o_*``) of an ``allowed`` (m, n_o) pair: a ball inside the primitive (along its longest
-    axis; a cylinder's radius, a box's smaller half sizes) reaches into the obstacle
-    (its centre nearer to it than its radius). Sound: a hit is an overlap (a state no pair
-    target allows), a miss says nothing. With ``record`` every hit pair is written to
-    ``hits`` (m, n_o) and the search goes on; else it stops at the first."""
+@njit(internal=True)
+def _ball_hits(F, link, local, kind, half, o_kind, o_rot, o_pos, o_half, below, hits, record):
+    """Whether, at the frames F (n+1, 4, 4), some arm primitive p (``link``, ``local``,
+    ``kind``, ``half``: ``arm.kernel_arrays``) is surely closer to an obstacle o (packed
+    ``o_*``) than ``below[p, o]`` (m, n_o), m (-inf: the pair is not tested): a ball inside
+    the primitive (along its longest axis; a cylinder's radius, a box's smaller half sizes)
+    has its centre nearer to the obstacle than its radius + below[p, o]. The primitive holds
+    the ball, so the pair's signed distance is at most that ball's gap: sound (a hit: the
+    pair is truly closer than ``below``), a miss says nothing. With ``record`` every hit pair
+    is written to ``hits`` (m, n_o) and the search goes on; else it stops at the first."""
     m = link.shape[0]
     n_o = o_kind.shape[0]
     any_hit = False
-    W = np.empty((4, 4))
-    for p in range(m):
-        _world(F[link[p] + 1], local, p, W)
-        ax, rad, length, nb = _balls(W, kind[p], half[p, 0], half[p, 1], half[p, 2])
-        for b in range(nb):
-            s = 0.0 if nb == 1 else -length + 2.0 * length * b / (nb - 1)
-            x0 = W[0, 3] + s * W[0, ax]
-            x1 = W[1, 3] + s * W[1, ax]
-            x2 = W[2, 3] + s * W[2, ax]
-            for o in range(n_o):
-                if not allowed[p, o]:
-                    continue
-                if _point_gap(o_kind[o], o_rot[o], o_pos[o], o_half[o], x0, x1, x2) < rad:
-                    any_hit = True
-                    if not record:
-                        return True
-                    hits[p, o] = True
-    return any_hit
-
-
-@njit
-def closer_than(F, link, local, kind, half, o_kind, o_rot, o_pos, o_half, below):
-    """Whether, at the frames F (n+1, 4, 4), some arm primitive p (``arm.kernel_arrays``)
-    is surely closer to an obstacle o (packed ``o_*``) than ``below[p, o]`` (m, n_o), m
-    (-inf: the pair is not tested): a ball inside the primitive (as :func:`overlap_pairs`
-    places them) has its centre nearer to the obstacle than its radius + below[p, o]. The
-    primitive holds the ball, so the pair's signed distance is at most that ball's gap:
-    sound (a hit: the pair is truly closer than ``below``), a miss says nothing. With
-    ``below`` = 0 it is :func:`overlap_pairs`."""
-    m = link.shape[0]
-    n_o = o_kind.shape[0]
     W = np.empty((4, 4))
     for p in range(m):
         top = -np.inf
@@ -315,5 +284,31 @@ def closer_than(F, link, local, kind, half, o_kind, o_rot, o_pos, o_half, below)
                     continue
                 if _point_gap(o_kind[o], o_rot[o], o_pos[o], o_half[o], x0, x1,
                               x2) < rad + below[p, o]:
-                    return True
-    return False
+                    any_hit = True
+                    if not record:
+                        return True
+                    hits[p, o] = True
+    return any_hit
+
+
+@njit
+def overlap_pairs(F, link, local, kind, half, o_kind, o_rot, o_pos, o_half, allowed, hits,
+                  record):
+    """Whether, at the frames F (n+1, 4, 4), some arm primitive surely overlaps an obstacle
+    of an ``allowed`` (m, n_o) pair: :func:`_ball_hits` with ``below`` 0 on the allowed
+    pairs (a ball inside the primitive reaches into the obstacle). Sound: a hit is an
+    overlap (a state no pair target allows), a miss says nothing. With ``record`` every hit
+    pair is written to ``hits`` (m, n_o) and the search goes on; else it stops at the
+    first."""
+    below = np.where(allowed, 0.0, -np.inf)
+    return _ball_hits(F, link, local, kind, half, o_kind, o_rot, o_pos, o_half, below, hits,
+                      record)
+
+
+@njit
+def closer_than(F, link, local, kind, half, o_kind, o_rot, o_pos, o_half, below):
+    """Whether, at the frames F (n+1, 4, 4), some arm primitive p is surely closer to an
+    obstacle o than ``below[p, o]`` (m, n_o), m (-inf: the pair is not tested): see
+    :func:`_ball_hits` (sound: a hit is truly closer; a miss says nothing)."""
+    return _ball_hits(F, link, local, kind, half, o_kind, o_rot, o_pos, o_half, below,
+                      np.zeros((0, 0), dtype=np.bool_), False)
