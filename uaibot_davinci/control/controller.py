@@ -138,6 +138,8 @@ class QPController:
         self._t = 0.0                              # and when it starts (StepState.t)
         self._ahead: tuple | None = None    # (q_next, StepDistances, rows written, frames)
         self._ahead_version = -1            # the engine's pose_version when it was measured
+        self._taken: tuple = (None, None, 0.0)     # the last step's (q, qdot, dt)
+        self._check_rows: tuple = (0, None)        # the check's QP: (rows, task value)
 
     def _set_tasks(self, tasks: list[Task]) -> None:
         #: the tasks summed into the objective, with their stacked value's layout
@@ -147,6 +149,8 @@ class QPController:
         self.task = self.tasks[0]
         #: the tasks' stacked value's length (sum of their dims)
         self.task_dim = self.task_stack.dim
+        #: one fixed PoseTask: the objective in one compiled call (while its target stays)
+        self._pose_only = len(self.tasks) == 1 and type(self.task) is PoseTask
 
     def swap_tasks(self, tasks: Sequence[Task]) -> None:
         """Replace the objective's tasks (an escape's path tracking, then the task back)."""
@@ -165,6 +169,7 @@ class QPController:
         self.constraints = rows
         #: which families the compiled path writes (and its tables); the others: ``rows``
         self.fast = fast = CompiledFamilies(self.arm, rows)
+        self._collision_on = bool(fast.collision)
         for c in fast.kernel_collision:
             self.distances.set_row_gains(c.family, c.eta, c.d_safe, c.recovery)
         self._fixed_counts = np.zeros(4, dtype=np.int64)
@@ -175,7 +180,9 @@ class QPController:
         self._Jr6 = np.empty((6, self.arm.n))
         #: the solver arrays, two sets (the step's, and the check's at the next configuration)
         self.workspace = QPWorkspace(self.arm.n, fast.n_eq, fast.n_eq + self.distances.n_candidates)
-        self._ranges: dict[str, tuple[int, int]] = {}
+        self._n = self.arm.n
+        self._layout: tuple = (0, 0, {})          # the rows last written (row_ranges)
+        self._py_counts: dict[str, int] | None = None
         self._rows_written = 0
         #: the families whose own distances each step's end is checked against
         self._measured_families = [c for c in fast.python if c.checks_distance]
@@ -183,7 +190,7 @@ class QPController:
     @property
     def collision_on(self) -> bool:
         """Whether any collision family writes rows (the guarantee and softening apply)."""
-        return bool(self.fast.collision)
+        return self._collision_on
 
     def __repr__(self) -> str:
         """A few lines: arm, task, solver, gains, each row family and its gains."""
@@ -313,38 +320,54 @@ class QPController:
         caller has them; ``measured``: the step's distances when the caller measured them and
         wrote their collision rows elsewhere (a cart's step: ``robots.cart_rows``), F then
         required."""
+        m, r, dist = self._write(q, F, measured)
+        return _new_tuple(ArmBlock, (m, r, self.row_counts(dist), dist))
+
+    def row_counts(self, dist: Any) -> dict[str, int]:
+        """Rows per family name of the QP last written (:meth:`assemble`), ``dist`` its
+        distances: the fixed families', the collision families' and the Python families'."""
+        counts = self.fast.counts_of(self._fixed_counts, dist)
+        if self._py_counts:
+            counts.update(self._py_counts)
+        return counts
+
+    def row_ranges(self) -> dict[str, tuple[int, int]]:
+        """Where each family's rows lie among the rows of the QP last written (the coupling's,
+        "collision rows", then each Python family's that has rows): name -> (first, end)."""
+        fixed, written, python = self._layout
+        ranges = {} if self.fast.coupling is None else {self.fast.coupling.name: (0, fixed)}
+        ranges["collision rows"] = (fixed, fixed + written)
+        ranges.update(python)
+        return ranges
+
+    def _write(self, q: np.ndarray, F: np.ndarray | None = None, measured: Any = None
+               ) -> tuple[int, np.ndarray, Any]:
+        """:meth:`assemble` without the counts: (rows, task value r, distances)."""
         arm = self.arm
         ws = self.workspace
         ahead, self._ahead = self._ahead, None
-        if measured is not None or (ahead is not None and (
-                ahead[0].tolist() != q.tolist()       # (their values: same_vector's test)
-                or self._ahead_version != self.distances.pose_version)):
+        if ahead is not None and (measured is not None or (
+                ahead[0] is not q and ahead[0].tolist() != q.tolist())   # (same_vector's test)
+                or self._ahead_version != self.distances.pose_version):
             ahead = None                   # another configuration, or an obstacle moved
-        # the guarantee measured this configuration last step: its frames, and (below) its
-        # distances and rows, are this step's
+        dist, written = None, 0
         if ahead is not None:
-            F = ahead[3]
+            # the guarantee measured this configuration last step: its frames, distances
+            # and rows (written into the spare arrays: taken, and the rest written there)
+            F, dist, written = ahead[3], ahead[1], ahead[2]
+            ws.swap()
         elif F is None:
             F = arm.frames(q)
         self._frames = F                     # (n+1, 4, 4) at q: the step's kinematics, once
         task = self.task
-        fused_task = len(self.tasks) == 1 and type(task) is PoseTask and not task.moving
         r = None
-        if fused_task:
+        if self._pose_only and not task.moving:
             # the thesis's case, in one compiled call
             r = np.empty(6)
             kernels.pose_objective(F, self._revolute, arm.htm_n_eef, task.target,
                                    self.K if task.gain is None else task.gain, task.weight,
                                    self.damping, task.eef_pose, self._J6, r, self._Jr6,
                                    ws.H, ws.f)
-        counts: dict[str, int] = {}
-        ranges: dict[str, tuple[int, int]] = {}
-        dist, written = None, 0
-        if ahead is not None:
-            # it wrote into the spare arrays: take them (their collision rows are this
-            # step's) and write the rest there
-            ws.swap()
-            dist, written = ahead[1], ahead[2]
         fast = self.fast
         lim = arm.joint_limits
         if lim is not self._lim_ok:                 # (the dtype test costs 1 us: once per array)
@@ -352,18 +375,13 @@ class QPController:
                 self._lim_ok = lim
             else:
                 lim = np.ascontiguousarray(lim, dtype=np.float64)
-        fo, le, ra = fast.coupling_arrays
-        fixed = self._fixed_counts
         # (the gains and speeds read each step, as a user may change them; inline: hot path)
         limits, coupling, speeds = fast.limits, fast.coupling, fast.speeds
         row = kernels.fixed_rows(q, self.q_ref, lim, limits.xi if limits is not None else 0.0,
                                  speeds.speeds(arm) if speeds is not None else self._no_speeds,
-                                 fast.lock_joints, fo, le, ra,
+                                 fast.lock_joints, *fast.coupling_arrays,
                                  coupling.sigma if coupling is not None else 0.0, fast.flags,
-                                 ws.bl, ws.bu, ws.C, ws.sense, fixed)
-        fast.counts_into(counts, fixed)
-        if fast.coupling is not None:
-            ranges[fast.coupling.name] = (0, row)
+                                 ws.bl, ws.bu, ws.C, ws.sense, self._fixed_counts)
         if measured is not None:
             dist = measured
         elif dist is None:
@@ -374,19 +392,20 @@ class QPController:
             # rows against a moving obstacle: d' = n . (J qdot - v_obstacle)
             speeds = self.distances.obstacle_speeds(dist, self._dt)
             on = self.distances.has_rows(dist.candidates()[0])
-            ws.bu[arm.n + row:arm.n + row + written] -= speeds[on]
-        ranges["collision rows"] = (row, row + written)
-        row += written
-        fast.collision_counts_into(counts, dist)
+            ws.bu[self._n + row:self._n + row + written] -= speeds[on]
+        fixed, row = row, row + written
         state = None
         if r is None or fast.python:
             state = StepState(arm, q, F, self.q_ref, dist, self._dt, self._t)
         if r is None:
             r = self._objective(state)
+        python: dict[str, tuple[int, int]] = {}
+        self._py_counts = None
         if fast.python:
-            row = self._stack_python(state, row, counts, ranges)
-        self._ranges = ranges
-        return _new_tuple(ArmBlock, (row, r, counts, dist))   # (ArmBlock(...), 0.3 us sooner)
+            self._py_counts = {}
+            row = self._stack_python(state, row, self._py_counts, python)
+        self._layout = (fixed, written, python)
+        return row, r, dist
 
     def _objective(self, state: StepState) -> np.ndarray:
         """sum_i w_i ||J_i qdot + K_i r_i||^2 + damping ||qdot||^2 into the workspace's H, f;
@@ -449,11 +468,47 @@ class QPController:
         moving = self.distances.has_moving
         if moving:
             self.distances.set_motion(t, dt)        # at their poses at t, moving to t + dt
-        m, r, counts, dist = self.assemble(q)
+        m, r, dist = self._write(q)
         t1 = step_clock()
-        sol = self._solve(m, r)
+        sol = self.workspace.solve(m, r, self.solver, self.solver_options)
         softened, violations = False, ()
-        if not sol.found and not sol.status.startswith("error") and self.collision_on:
+        if not sol.found:
+            sol, softened, violations = self._infeasible(sol, m, r, dist)
+        t2 = step_clock()
+        report = None
+        x = sol.x
+        if sol.found:
+            if self.guarantee and (self._collision_on or self._measured_families):
+                x, report = self._checked(q, dt, x, m, r, dist, softened, moving)
+            if not self._collision_on and not moving:
+                # no check measured the step's end: measured here (reported; the next build
+                # takes it, as it takes the check's, so a build is its rows' alone: Table 2)
+                q_next = q + x * dt
+                end, F = self.distances.compute_q(q_next, self.workspace.spare[4])
+                self._ahead = (q_next, end, self.distances.n_rows_written, F)
+                self._ahead_version = self.distances.pose_version
+        t3 = step_clock()
+        self._taken = (q, x, dt)
+        counts = self.row_counts(dist)
+        return StepResult.of(x, r, self.converged(r), sol.found, sol.status,
+                             sum(counts.values()), counts, dist.min_dist, t1 - t0, t2 - t1,
+                             t3 - t2, report, softened, violations, dist)
+
+    def next_configuration(self, q: np.ndarray, qdot: np.ndarray, dt: float) -> np.ndarray:
+        """q + qdot dt (n,): the configuration after the step qdot (n,) from q (n,) over dt s;
+        the check's own array when that step is the one it measured (the same values: the
+        next step then knows its distances by identity)."""
+        ahead, taken = self._ahead, self._taken
+        if ahead is not None and taken[0] is q and taken[1] is qdot and taken[2] == dt:
+            return ahead[0]              # (every check measures q + x dt of the x it returns)
+        return q + qdot * dt
+
+    def _infeasible(self, sol: QPSolution, m: int, r: np.ndarray, dist: Any) -> tuple:
+        """A failed solve: solved with the collision rows softened when it was infeasible,
+        else (or if that fails too) the families in conflict named in its status. Returns
+        (solution, softened, violated rows)."""
+        softened, violations = False, ()
+        if not sol.status.startswith("error") and self._collision_on:
             sol, bad, excess = soften_collision_rows(
                 self.workspace, m, r, self.fast.n_eq, self._rows_written, self.soft_weight,
                 self.solver, self.solver_options)
@@ -461,39 +516,30 @@ class QPController:
             if softened:
                 violations = self.describe_rows(dist, bad, excess)
         if not sol.found and not sol.status.startswith("error"):
-            blame = conflicting_families(self.workspace, m, r, self._ranges, self.solver)
+            blame = conflicting_families(self.workspace, m, r, self.row_ranges(), self.solver)
             if blame:
                 sol = QPSolution(sol.x, False, f"{sol.status}; conflicting rows: "
                                                f"{', '.join(blame)}")
-        t2 = step_clock()
+        return sol, softened, violations
+
+    def _checked(self, q: np.ndarray, dt: float, x: np.ndarray, m: int, r: np.ndarray,
+                 dist: Any, softened: bool, moving: bool) -> tuple:
+        """The guarantee on the solved step x: the families' own distances first (rows
+        added), then the collision families', then the former again. Returns (x, report)."""
         report = None
-        x = sol.x
-        if self.guarantee and sol.found and self._measured_families:
+        if self._measured_families:
             # a family's own distances: checked first (rows added), and again at the end
             x, m, added, alpha = self._check_measured(q, dt, x, m, r, softened)
-        if self.guarantee and self.collision_on and sol.found:
+        if self._collision_on:
             x, report = self._guarantee(q, dt, x, m, r, dist, softened, moving)
-        if self.guarantee and sol.found and self._measured_families:
+        if self._measured_families:
             x, _, more, frac = self._check_measured(q, dt, x, m, r, True)
             if frac < 1.0:
                 self._ahead = None               # (the check measured a longer step)
             report = GuaranteeReport(0, added + more, alpha * frac, np.inf) if report is None \
                 else replace(report, added=report.added + added + more,
                              alpha=report.alpha * alpha * frac)
-        if not self.collision_on and sol.found and not moving:
-            # no check measured the step's end: measured here (reported; the next build
-            # takes it, as it takes the check's, so a build is its rows' alone: Table 2)
-            q_next = q + x * dt
-            end, F = self.distances.compute_q(q_next, self.workspace.spare[4])
-            self._ahead = (q_next, end, self.distances.n_rows_written, F)
-            self._ahead_version = self.distances.pose_version
-        t3 = step_clock()
-        return StepResult(
-            qdot=x, r=r, converged=self.converged(r), found=sol.found,
-            solver_status=sol.status, n_rows=sum(counts.values()), rows=counts,
-            min_dist=dist.min_dist, build_time=t1 - t0, solve_time=t2 - t1,
-            check_time=t3 - t2, guarantee=report, softened=softened, violations=violations,
-            distances=dist)
+        return x, report
 
     def _check_measured(self, q: np.ndarray, dt: float, x: np.ndarray, m: int, r: np.ndarray,
                         shorten_only: bool) -> tuple:
@@ -525,21 +571,18 @@ class QPController:
                    dist: Any, softened: bool, moving: bool) -> tuple:
         """The step x checked against the true distances at its end and along its path, and
         corrected (rows added and re-solved, or shortened): ``control.guarantee``."""
-        rows = [m]
         ws = self.workspace
-
-        def add_rows(G: np.ndarray, h: np.ndarray) -> QPSolution:
-            rows[0] = ws.append_rows(rows[0], G, h)
-            return self._solve(rows[0], r)
-
+        self._check_rows = (m, r)
         # (a softened step is only shortened: its QP has no solution to add rows to)
         if moving:
             self.distances.place_moving(1.0)   # the step's end: where they will be
-        x, report, self._ahead = enforce(self.distances, q, dt, x, dist, add_rows,
-                                         0 if softened else self.guarantee_passes,
-                                         ws.spare[4])
+        x, report, ahead = enforce(self.distances, q, dt, x, dist, self._add_rows,
+                                   0 if softened else self.guarantee_passes, ws.spare[4])
+        self._ahead = ahead
+        self._ahead_version = self.distances.pose_version
+        if ahead[1].sweep_short == 0:
+            return x, report          # its path certified by the check's own sweep
         # the whole straight path of the step, not only its end
-        ahead = self._ahead
         frac, meas = certify_path(self.distances, q, dt, x, (dist, self._frames),
                                   (ahead[1], ahead[3]), dist.d_cand, ws.spare[4])
         if moving and frac < 1.0:
@@ -558,6 +601,13 @@ class QPController:
             report = replace(report, alpha=report.alpha * frac)
         self._ahead_version = self.distances.pose_version
         return x, report
+
+    def _add_rows(self, G: np.ndarray, h: np.ndarray) -> QPSolution:
+        """The check's rows G qdot <= h appended to the step's QP, solved again."""
+        m, r = self._check_rows
+        m = self.workspace.append_rows(m, G, h)
+        self._check_rows = (m, r)
+        return self.workspace.solve(m, r, self.solver, self.solver_options)
 
     def step_from(self, q: np.ndarray, dt: float, t: float) -> StepResult:
         """One step from a checked configuration q (float (n,)), of ``dt`` s at time ``t`` s,

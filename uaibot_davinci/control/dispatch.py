@@ -80,6 +80,8 @@ class CompiledFamilies:
         # (the names the per-step counts are keyed by, looked up once)
         self._fixed_named = [(i, c.name) for i, c in enumerate(self.fixed) if c is not None]
         self._collision_names = [c.name for c in self.collision]
+        self._fixed_at = [i for i, _ in self._fixed_named]
+        self._count_names = tuple([nm for _, nm in self._fixed_named] + self._collision_names)
 
     @property
     def xi(self) -> float:
@@ -101,6 +103,16 @@ class CompiledFamilies:
         k = fixed.tolist()
         for i, name in self._fixed_named:
             counts[name] = k[i]
+
+    def counts_of(self, fixed: np.ndarray, dist: object) -> dict[str, int]:
+        """Rows per family name: the fixed families' (``fixed`` (4,), as in
+        :meth:`counts_into`), then the collision families' at the step's distances ``dist``
+        (as :meth:`collision_counts_into` writes them, in the same order)."""
+        k = fixed.tolist()
+        by_family = dist.counts                           # type: ignore[attr-defined]
+        get = by_family.get
+        return dict(zip(self._count_names, [k[i] for i in self._fixed_at]
+                        + [get(name, 0) for name in self._collision_names]))
 
     def collision_counts_into(self, counts: dict[str, int], dist: object) -> None:
         """The rows of each collision family at the step's distances into ``counts``."""

@@ -248,7 +248,7 @@ class ArmRun:
         return res, out
 
     def advance(self, res: Any, dt: float) -> None:
-        self.q = self.q + res.qdot * dt
+        self.q = self.ctrl.next_configuration(self.q, res.qdot, dt)     # q + qdot dt
 
     def speed(self, res: Any) -> float:
         return math.sqrt(float(res.qdot @ res.qdot))
