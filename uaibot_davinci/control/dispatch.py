@@ -11,7 +11,8 @@ the arms' into one call).
 
 from __future__ import annotations
 
-from typing import Sequence
+from operator import itemgetter
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -19,6 +20,14 @@ from ..robots.manipulator import Manipulator
 from .constraints import CollisionRows, Constraint, CouplingRows, JointLimitRows, VelocityLimits
 
 __all__ = ["CompiledFamilies", "check_distinct"]
+
+
+def _picker(idx: list[int]) -> Callable[[list], tuple]:
+    """A function of a list that returns its items at ``idx``, as a tuple."""
+    if len(idx) == 1:
+        i = idx[0]
+        return lambda v: (v[i],)
+    return itemgetter(*idx) if idx else (lambda v: ())
 
 
 def check_distinct(names: list[str], what: str, why: str) -> None:
@@ -80,8 +89,9 @@ class CompiledFamilies:
         # (the names the per-step counts are keyed by, looked up once)
         self._fixed_named = [(i, c.name) for i, c in enumerate(self.fixed) if c is not None]
         self._collision_names = [c.name for c in self.collision]
-        self._fixed_at = [i for i, _ in self._fixed_named]
         self._count_names = tuple([nm for _, nm in self._fixed_named] + self._collision_names)
+        self._pick: Callable[[list], tuple] | None = None
+        self._pick_for: tuple = ()
 
     @property
     def xi(self) -> float:
@@ -107,12 +117,19 @@ class CompiledFamilies:
     def counts_of(self, fixed: np.ndarray, dist: object) -> dict[str, int]:
         """Rows per family name: the fixed families' (``fixed`` (4,), as in
         :meth:`counts_into`), then the collision families' at the step's distances ``dist``
-        (as :meth:`collision_counts_into` writes them, in the same order)."""
-        k = fixed.tolist()
-        by_family = dist.counts                           # type: ignore[attr-defined]
-        get = by_family.get
-        return dict(zip(self._count_names, [k[i] for i in self._fixed_at]
-                        + [get(name, 0) for name in self._collision_names]))
+        (a StepDistances; as :meth:`collision_counts_into` writes them, in the same order)."""
+        names = dist.family_names                         # type: ignore[attr-defined]
+        if names is not self._pick_for:
+            # where each count sits in [fixed (4) | the distances' families | 0]
+            at = {nm: 4 + i for i, nm in enumerate(names)}
+            idx = [i for i, _ in self._fixed_named] + [at.get(nm, 4 + len(names))
+                                                       for nm in self._collision_names]
+            self._pick = _picker(idx)
+            self._pick_for = names
+        vals = fixed.tolist()
+        vals += dist.family_counts                        # type: ignore[attr-defined]
+        vals.append(0)
+        return dict(zip(self._count_names, self._pick(vals)))  # type: ignore[misc]
 
     def collision_counts_into(self, counts: dict[str, int], dist: object) -> None:
         """The rows of each collision family at the step's distances into ``counts``."""

@@ -56,7 +56,7 @@ PATH_SLACK = 5e-5
 PATH_MIN_PIECE = 1.0 / 64
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True)
 class GuaranteeReport:
     """What the check did in one step: ``passes`` re-solves with added rows, ``added`` rows
     in all, ``alpha`` the fraction of the step kept (1: none shortened), ``worst`` the
@@ -69,6 +69,20 @@ class GuaranteeReport:
     alpha: float
     worst: float
     path: bool = True
+
+    @classmethod
+    def of(cls, passes: int, added: int, alpha: float, worst: float,
+           path: bool = True) -> "GuaranteeReport":
+        """The same report without the generated ``__init__`` (a frozen dataclass's assigns
+        field by field): the check's per-step constructor."""
+        obj = _new_object(cls)
+        _set_attribute(obj, "__dict__", {"passes": passes, "added": added, "alpha": alpha,
+                                         "worst": worst, "path": path})
+        return obj
+
+
+_new_object = object.__new__
+_set_attribute = object.__setattr__
 
 
 def enforce(engine: Any, q: np.ndarray, dt: float, x: np.ndarray, step_dist: Any,
@@ -91,7 +105,7 @@ def enforce(engine: Any, q: np.ndarray, dt: float, x: np.ndarray, step_dist: Any
         q_next = q + x * dt
         dist, F = engine.compute_q(q_next, qp, check, (-dt * x, PATH_SLACK, -1.0))
         if not dist.short:
-            return x, GuaranteeReport(n_pass, added, 1.0, dist.worst), \
+            return x, GuaranteeReport.of(n_pass, added, 1.0, dist.worst), \
                 (q_next, dist, engine.n_rows_written, F)
         if n_pass == passes:
             break

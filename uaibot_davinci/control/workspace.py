@@ -63,6 +63,7 @@ class QPWorkspace:
         self.resize(m)
         #: the other set of row arrays (C, bu, bl, sense, views): see :meth:`swap`
         self.spare = self.buffers()
+        self._spare_firsts = self._firsts
         self.resize(m)
         #: the objective 1/2 x^T H x + f^T x; views into a stacked QP when several arms share
         #: one (:meth:`use_objective`)
@@ -93,6 +94,16 @@ class QPWorkspace:
         current = self.buffers()
         self.C, self.bu, self.bl, self.sense, self.views = self.spare
         self.spare = current
+        self._firsts, self._spare_firsts = self._spare_firsts, self._firsts
+
+    def first_rows(self, m: int) -> tuple:
+        """(C[:m], bu[:n + m], bl[:n + m], sense[:n + m]): the solver's view of the first m
+        rows of the current arrays (made once per row count: four slices cost 0.5 us)."""
+        views = self._firsts.get(m)
+        if views is None:
+            k = self.n + m
+            views = self._firsts[m] = (self.C[:m], self.bu[:k], self.bl[:k], self.sense[:k])
+        return views
 
     def resize(self, m: int) -> None:
         """New current row arrays for up to m rows (what they held is dropped)."""
@@ -102,6 +113,7 @@ class QPWorkspace:
         self.bu = np.zeros(n + m)
         self.bl = np.zeros(n + m)
         self.sense = np.zeros(n + m, dtype=np.int32)
+        self._firsts: dict[int, tuple] = {}       # first_rows, per row count
         e = self.n_eq
         #: (C, bu, bl, sense) from the first row after the equalities (the distance kernel's)
         self.views = (self.C[e:], self.bu[e:], self.bl[e:], self.sense[e:])
@@ -147,8 +159,6 @@ class QPWorkspace:
         """Solve the QP held in the arrays (m rows) with backend ``solver`` (daqp: its own
         layout, no copies; any other: :meth:`problem` through qpsolvers)."""
         if solver == "daqp":
-            n = self.n
-            return solve_daqp(self.H, self.f, self.C[:m], self.bu[:n + m], self.bl[:n + m],
-                              self.sense[:n + m], options)
+            return solve_daqp(self.H, self.f, *self.first_rows(m), options)
         qp = self.problem(m, r)
         return solve_qp(qp.H, qp.f, qp.G, qp.h, qp.A, qp.b, solver, qp.lb, qp.ub, **options)

@@ -16,7 +16,7 @@ import numpy as np
 from .._lazy import LazyModule
 from ..collision.moving import Motion, MovingObstacle
 from ..collision.options import DEFAULT_MAX_ITER, DEFAULT_TOL, check_options
-from .engine_tables import STATE_FIELDS, EngineState, EngineTables, ball_radii, check_arguments
+from .engine_tables import STATE_FIELDS, EngineState, EngineTables, ball_radii
 from .packing import DTYPES, Packed, views_of
 from .families import (OtherArm, PairFamily, SelfPairs, StaticObstacles, as_obstacle_arrays,
                        check_arm, moving_obstacles, other_configurations)
@@ -285,6 +285,8 @@ class DistanceEngine:
             setattr(self, "_" + name, view)
         sf, si, _, sb = buffers
         self._sargs = (sf, si, sb, np.ascontiguousarray(layout, dtype=np.int64))
+        #: the tables and the state, the first eight arguments of every engine kernel
+        self._tables = self._cargs + self._sargs
 
     def _refresh_dh(self) -> None:
         """Copy the arm's DH tables and base again when they changed (``set_dh``, a new
@@ -546,11 +548,16 @@ class DistanceEngine:
         iout = np.empty(iout_shape, dtype=np.int64)
         C, bu, bl, sense = self._no_qp if qp is None else qp
         d_cand = np.empty(P)
-        d_ref, cand_dsafe, slack = check_arguments(check, d_cand, self._no_check,
-                                                   self._cand_dsafe)
-        dq, path_slack, share = (self._no_sweep, 0.0, 0.0) if sweep is None else sweep
+        if check is None:               # (check_arguments, inline: the step's hot path)
+            d_ref, cand_dsafe, slack = d_cand, self._no_check, 0.0
+        else:
+            (d_ref, slack), cand_dsafe = check, self._cand_dsafe
+        if sweep is None:
+            dq, path_slack, share = self._no_sweep, 0.0, 0.0
+        else:
+            dq, path_slack, share = sweep
         k, self.n_rows_written, worst, short, _, sweep_short = kernels.frames_rows_step(
-            *self._cargs, *self._sargs, self._no_sweep if q is None else q, F, fout, iout,
+            *self._tables, self._no_sweep if q is None else q, F, fout, iout,
             qp is not None, C, bu, bl, sense, d_cand, d_ref, cand_dsafe, slack, self.tol,
             self.max_iter, dq, float(share), path_slack)
         if sweep is None or q is None:

@@ -176,6 +176,16 @@ class StepDistances(Mapping):
         return self._min_dist
 
     @property
+    def family_names(self) -> tuple[str, ...]:
+        """The families' names, in the engine's order (its own tuple)."""
+        return self._names
+
+    @property
+    def family_counts(self) -> list[int]:
+        """Rows of each family, in :attr:`family_names`' order (read-only by contract)."""
+        return self._counts
+
+    @property
     def counts(self) -> dict[str, int]:
         """Family name -> how many rows it has."""
         if self._count_map is None:
