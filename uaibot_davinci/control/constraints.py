@@ -290,6 +290,7 @@ class VelocityLimits(Constraint):
 
     name = "velocity_limits"
     compiled = "velocity_limits"
+    _checked: np.ndarray | None = None     # the speeds array last checked (speeds)
 
     def __init__(self, limits: Any = None) -> None:
         self.limits = None if limits is None else np.array(limits, dtype=np.float64).reshape(-1)
@@ -299,8 +300,11 @@ class VelocityLimits(Constraint):
     def speeds(self, arm: Manipulator) -> np.ndarray:
         """(n,) the limits this family applies to ``arm``."""
         v = arm.velocity_limits if self.limits is None else self.limits
+        if v is self._checked:            # (checked once per array: a step reads them)
+            return v
         if v.shape != (arm.n,):
             raise ValueError(f"velocity limits must have shape ({arm.n},), got {v.shape}")
+        self._checked = v
         return v
 
     def rows(self, state: StepState) -> Rows:

@@ -38,8 +38,7 @@ from .guarantee import (GuaranteeReport, certify_path, enforce, enforce_measured
 from .loop import ArmRun, run_limits, run_loop
 from .qp import QPSolution, available_solvers, daqp_installed, default_solver
 from .results import QPProblem, RunResult, StepResult, pose_error_series, pose_errors
-from .soften import (VIOLATION_TOL, conflicting_families, soften_collision_rows,
-                     solve_softened)
+from .soften import VIOLATION_TOL, describe_collision_rows, recover, solve_softened
 from .tasks import PoseTask, Task, TaskStack
 from .thesis import ControllerSetup, thesis_setup
 from .workspace import ArmBlock, QPWorkspace
@@ -183,7 +182,7 @@ class QPController:
         self._n = self.arm.n
         self._layout: tuple = (0, 0, {})          # the rows last written (row_ranges)
         self._py_counts: dict[str, int] | None = None
-        self._rows_written = 0
+        self.rows_written = 0                      #: collision rows the last build wrote
         #: the families whose own distances each step's end is checked against
         self._measured_families = [c for c in fast.python if c.checks_distance]
 
@@ -194,23 +193,10 @@ class QPController:
 
     def __repr__(self) -> str:
         """A few lines: arm, task, solver, gains, each row family and its gains."""
-        fams = {f.name: f for f in self.distances.families}
-        lines = [f"QPController({self.arm.name!r}, task {type(self.task).__name__}, solver "
-                 f"{self.solver!r}, K {self.K:g}, damping {self.damping:g}, guarantee "
-                 f"{'on' if self.guarantee else 'off'})"]
-        for c in self.constraints:
-            gains = [f"{k} {getattr(c, k):g}" for k in ("eta", "xi", "sigma")
-                     if isinstance(getattr(c, k, None), (int, float))]
-            if c in self.fast.collision:
-                gains.append(f"d_safe {c.d_safe:g} m")
-                fam = fams.get(c.name)
-                if fam is not None:
-                    gains.append(f"mu {fam.mu:g} m")
-            lines.append(f"  {c.name}" + (f": {', '.join(gains)}" if gains else ""))
-        rowless = [n for n in fams if n not in {c.name for c in self.fast.collision}]
-        if rowless:
-            lines.append(f"  measured, no rows: {', '.join(rowless)}")
-        return "\n".join(lines)
+        head = (f"QPController({self.arm.name!r}, task {type(self.task).__name__}, solver "
+                f"{self.solver!r}, K {self.K:g}, damping {self.damping:g}, guarantee "
+                f"{'on' if self.guarantee else 'off'})")
+        return "\n".join([head] + self.fast.describe(self.constraints, self.distances.families))
 
     def reset(self, q_ref: Any) -> None:
         """Start afresh: the couplings' offsets are measured at ``q_ref`` (n,); the other
@@ -295,23 +281,10 @@ class QPController:
         if self.q_ref is None:
             self.reset(q)
         block = self.assemble(q)
-        qp = self.workspace.problem(block.m, block.r)
         state = StepState(self.arm, q, self._frames, self.q_ref, block.distances, self._dt,
                           self._t)
-        Gs = [] if qp.G is None else [qp.G]
-        hs = [] if qp.h is None else [qp.h]
-        As = [] if qp.A is None else [qp.A]
-        bs = [] if qp.b is None else [qp.b]
-        for c in (self.fast.limits, self.fast.speeds, self.fast.lock):
-            if c is not None:
-                rw = c.rows(state)
-                (As if rw.equality else Gs).append(rw.G)
-                (bs if rw.equality else hs).append(rw.h)
-        G = np.vstack(Gs) if Gs else None
-        h = np.concatenate(hs) if hs else None
-        A = np.vstack(As) if As else None
-        b = np.concatenate(bs) if bs else None
-        return QPProblem(qp.H, qp.f, G, h, A, b, qp.r, qp.lb, qp.ub, state)
+        bounds = (self.fast.limits, self.fast.speeds, self.fast.lock)
+        return self.workspace.problem(block.m, block.r, state, [c for c in bounds if c is not None])
 
     def assemble(self, q: np.ndarray, F: np.ndarray | None = None, measured: Any = None
                  ) -> ArmBlock:
@@ -387,7 +360,7 @@ class QPController:
         elif dist is None:
             dist = self.distances.compute_frames(F, ws.views)
             written = self.distances.n_rows_written
-        self._rows_written = written
+        self.rows_written = written
         if written and self._dt is not None and self.distances.has_moving:
             # rows against a moving obstacle: d' = n . (J qdot - v_obstacle)
             speeds = self.distances.obstacle_speeds(dist, self._dt)
@@ -443,23 +416,11 @@ class QPController:
             row = self.workspace.append_rows(row, rw.G, rw.h, rw.equality)
         return row
 
-    def _solve(self, m: int, r: np.ndarray) -> QPSolution:
-        """Solve the QP held in the workspace (m rows)."""
-        return self.workspace.solve(m, r, self.solver, self.solver_options)
-
     def describe_rows(self, dist: Any, rows: np.ndarray, excess: np.ndarray) -> tuple:
         """The pairs behind collision rows ``rows`` (indices among the rows the distance
         kernel wrote at ``dist``), each a dict (family, link, primitive, obstacle,
         obstacle_link, distance (m), excess (m/s): ``excess`` (rows,) indexed by row)."""
-        eng = self.distances
-        cand, d = dist.candidates()
-        on = eng.has_rows(cand)
-        cand, d = cand[on], d[on]
-        out = []
-        for j in rows.tolist():
-            out.append({**eng.describe(int(cand[j])), "distance": float(d[j]),
-                        "excess": float(excess[j])})
-        return tuple(out)
+        return describe_collision_rows(self.distances, dist, rows, excess)
 
     # ------------------------------------------------------------------ one step
     def _step(self, q: np.ndarray, dt: float, t: float = 0.0) -> StepResult:
@@ -473,13 +434,15 @@ class QPController:
         sol = self.workspace.solve(m, r, self.solver, self.solver_options)
         softened, violations = False, ()
         if not sol.found:
-            sol, softened, violations = self._infeasible(sol, m, r, dist)
+            sol, softened, violations = recover(self, sol, m, r, dist)
         t2 = step_clock()
         report = None
         x = sol.x
         if sol.found:
-            if self.guarantee and (self._collision_on or self._measured_families):
+            if self.guarantee and self._measured_families:
                 x, report = self._checked(q, dt, x, m, r, dist, softened, moving)
+            elif self.guarantee and self._collision_on:
+                x, report = self._guarantee(q, dt, x, m, r, dist, softened, moving)
             if not self._collision_on and not moving:
                 # no check measured the step's end: measured here (reported; the next build
                 # takes it, as it takes the check's, so a build is its rows' alone: Table 2)
@@ -502,25 +465,6 @@ class QPController:
         if ahead is not None and taken[0] is q and taken[1] is qdot and taken[2] == dt:
             return ahead[0]              # (every check measures q + x dt of the x it returns)
         return q + qdot * dt
-
-    def _infeasible(self, sol: QPSolution, m: int, r: np.ndarray, dist: Any) -> tuple:
-        """A failed solve: solved with the collision rows softened when it was infeasible,
-        else (or if that fails too) the families in conflict named in its status. Returns
-        (solution, softened, violated rows)."""
-        softened, violations = False, ()
-        if not sol.status.startswith("error") and self._collision_on:
-            sol, bad, excess = soften_collision_rows(
-                self.workspace, m, r, self.fast.n_eq, self._rows_written, self.soft_weight,
-                self.solver, self.solver_options)
-            softened = sol.found
-            if softened:
-                violations = self.describe_rows(dist, bad, excess)
-        if not sol.found and not sol.status.startswith("error"):
-            blame = conflicting_families(self.workspace, m, r, self.row_ranges(), self.solver)
-            if blame:
-                sol = QPSolution(sol.x, False, f"{sol.status}; conflicting rows: "
-                                               f"{', '.join(blame)}")
-        return sol, softened, violations
 
     def _checked(self, q: np.ndarray, dt: float, x: np.ndarray, m: int, r: np.ndarray,
                  dist: Any, softened: bool, moving: bool) -> tuple:
@@ -561,7 +505,7 @@ class QPController:
 
         def add_rows(G: np.ndarray, h: np.ndarray) -> QPSolution:
             rows[0] = ws.append_rows(rows[0], G, h)
-            return self._solve(rows[0], r)
+            return self.workspace.solve(rows[0], r, self.solver, self.solver_options)
 
         passes = 0 if shorten_only else self.guarantee_passes
         x, added, frac = enforce_measured(measure, q, dt, x, targets, add_rows, passes)

@@ -93,6 +93,25 @@ class CompiledFamilies:
         self._pick: Callable[[list], tuple] | None = None
         self._pick_for: tuple = ()
 
+    def describe(self, constraints: Sequence[Constraint], families: Sequence) -> list[str]:
+        """A line per constraint family (its gains; a collision family's d_safe and mu, from
+        the engine's pair ``families``), and one naming the pair families without rows."""
+        fams = {f.name: f for f in families}
+        lines = []
+        for c in constraints:
+            gains = [f"{k} {getattr(c, k):g}" for k in ("eta", "xi", "sigma")
+                     if isinstance(getattr(c, k, None), (int, float))]
+            if c in self.collision:
+                gains.append(f"d_safe {c.d_safe:g} m")        # type: ignore[attr-defined]
+                fam = fams.get(c.name)
+                if fam is not None:
+                    gains.append(f"mu {fam.mu:g} m")
+            lines.append(f"  {c.name}" + (f": {', '.join(gains)}" if gains else ""))
+        rowless = [n for n in fams if n not in {c.name for c in self.collision}]
+        if rowless:
+            lines.append(f"  measured, no rows: {', '.join(rowless)}")
+        return lines
+
     @property
     def xi(self) -> float:
         """The joint limits' gain (0 without them)."""

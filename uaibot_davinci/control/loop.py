@@ -181,23 +181,34 @@ class ArmRecord:
         self.qdot: list[np.ndarray] = []
         self.r: list[np.ndarray] = []
         self.families = controller.distances.family_names
-        self.dist: dict[str, list[float]] = {k: [] for k in self.families}
-        self.rows: dict[str, list[int]] = {c.name: [] for c in controller.constraints}
+        self.row_families = [c.name for c in controller.constraints]
+        self.min_dists: list[dict] = []          # per step: family -> closest distance, m
+        self.counts: list[dict] = []             # per step: family -> rows
         self.violations: list[tuple[int, dict]] = []
 
     def add(self, k: int, q: np.ndarray, qdot: np.ndarray, r: np.ndarray, min_dist: dict,
             counts: dict, violations: Any) -> None:
         """Step k: from q (n,) at qdot (n,), task value r, the closest distance per family,
-        the rows per family, the rows it violated (softened)."""
+        the rows per family, the rows it violated (softened); the mappings are kept as
+        given (the series are made once, by :meth:`result`)."""
         self.q.append(q)
         self.qdot.append(qdot)
         self.r.append(r)
-        for name in self.families:
-            self.dist[name].append(min_dist.get(name, np.inf))
-        for name, v in self.rows.items():
-            v.append(counts.get(name, 0))
+        self.min_dists.append(min_dist)
+        self.counts.append(counts)
         if violations:
             self.violations += [(k, v) for v in violations]
+
+    @property
+    def dist(self) -> dict[str, list[float]]:
+        """Family name -> its closest distance at every step so far, m (inf: no pair)."""
+        inf = np.inf
+        return {k: [d.get(k, inf) for d in self.min_dists] for k in self.families}
+
+    @property
+    def rows(self) -> dict[str, list[int]]:
+        """Constraint family name -> its rows at every step so far."""
+        return {k: [c.get(k, 0) for c in self.counts] for k in self.row_families}
 
     def result(self, status: str, reason: str, steps: StepRecord, dt: float,
                q_final: np.ndarray, more_dist: dict | None = None) -> RunResult:
@@ -244,7 +255,7 @@ class ArmRun:
                        res.softened, res.solver_status)
         r = res.r
         out = StepOutcome(res.found, res.solver_status, res.converged, c.target_done(),
-                          c.distances.obstacles_moving, float(np.sqrt(r @ r)))
+                          c.distances.obstacles_moving, math.sqrt(float(r @ r)))
         return res, out
 
     def advance(self, res: Any, dt: float) -> None:

@@ -41,7 +41,7 @@ from .qp import QPSolution, solve_daqp, solve_qp
 from .results import QPProblem
 
 __all__ = ["solve_softened_daqp", "solve_softened", "soften_collision_rows",
-           "conflicting_families", "VIOLATION_TOL"]
+           "conflicting_families", "recover", "describe_collision_rows", "VIOLATION_TOL"]
 
 #: A softened collision row counts as violated when the step exceeds it by more than this,
 #: m/s (the slacks' finite weight lets other rows give way by about 1e-6 m/s).
@@ -260,3 +260,37 @@ def conflicting_families(ws: Any, m: int, r: np.ndarray, ranges: dict, solver: s
     if qp.lb is not None and solve_qp(qp.H, qp.f, qp.G, qp.h, qp.A, qp.b, solver).found:
         blame.append("bounds")
     return blame
+
+
+def recover(ctrl: Any, sol: QPSolution, m: int, r: np.ndarray, dist: Any) -> tuple:
+    """A failed solve of one arm's step (``ctrl``: its QPController, the QP of m rows and
+    task value r in its workspace, ``dist`` its distances): solved with the collision rows
+    softened when it was infeasible, else (or if that fails too) the families in conflict
+    named in its status. Returns (solution, softened, violated rows: ``describe_rows``)."""
+    softened, violations = False, ()
+    if not sol.status.startswith("error") and ctrl.collision_on:
+        sol, bad, excess = soften_collision_rows(
+            ctrl.workspace, m, r, ctrl.fast.n_eq, ctrl.rows_written, ctrl.soft_weight,
+            ctrl.solver, ctrl.solver_options)
+        softened = sol.found
+        if softened:
+            violations = ctrl.describe_rows(dist, bad, excess)
+    if not sol.found and not sol.status.startswith("error"):
+        blame = conflicting_families(ctrl.workspace, m, r, ctrl.row_ranges(), ctrl.solver)
+        if blame:
+            sol = QPSolution(sol.x, False, f"{sol.status}; conflicting rows: "
+                                           f"{', '.join(blame)}")
+    return sol, softened, violations
+
+
+def describe_collision_rows(engine: Any, dist: Any, rows: np.ndarray,
+                            excess: np.ndarray) -> tuple:
+    """The pairs behind collision rows ``rows`` (indices among the rows the distance
+    kernel wrote at ``dist``, a StepDistances of ``engine``), each a dict (family, link,
+    primitive, obstacle, obstacle_link, distance (m), excess (m/s): ``excess`` (rows,)
+    indexed by row)."""
+    cand, d = dist.candidates()
+    on = engine.has_rows(cand)
+    cand, d = cand[on], d[on]
+    return tuple({**engine.describe(int(cand[j])), "distance": float(d[j]),
+                  "excess": float(excess[j])} for j in rows.tolist())

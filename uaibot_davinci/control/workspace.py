@@ -18,7 +18,7 @@ it (``QPController.assemble``; ``MultiArmController`` stacks the arms' blocks).
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, Sequence
 
 import numpy as np
 
@@ -138,9 +138,27 @@ class QPWorkspace:
         """(m,) which of the first m rows are equalities."""
         return self.sense[self.n:self.n + m] == kernels.EQUALITY
 
-    def problem(self, m: int, r: np.ndarray) -> QPProblem:
+    def problem(self, m: int, r: np.ndarray, state: Any = None,
+                bound_families: Sequence = ()) -> QPProblem:
         """The QP held in the arrays (m rows) in qpsolvers' form (copies); r: the task value
-        it was built from."""
+        it was built from. With ``state`` (a StepState), ``G``, ``h`` (and ``A``, ``b``) end
+        with the rows each of ``bound_families`` (the families written as simple bounds)
+        gives there (its own ``rows``), and the problem keeps the state."""
+        qp = self._problem(m, r)
+        if state is None:
+            return qp
+        Gs, hs = [] if qp.G is None else [qp.G], [] if qp.h is None else [qp.h]
+        As, bs = [] if qp.A is None else [qp.A], [] if qp.b is None else [qp.b]
+        for c in bound_families:
+            rw = c.rows(state)
+            (As if rw.equality else Gs).append(rw.G)
+            (bs if rw.equality else hs).append(rw.h)
+        return QPProblem(qp.H, qp.f, np.vstack(Gs) if Gs else None,
+                         np.concatenate(hs) if hs else None, np.vstack(As) if As else None,
+                         np.concatenate(bs) if bs else None, qp.r, qp.lb, qp.ub, state)
+
+    def _problem(self, m: int, r: np.ndarray) -> QPProblem:
+        """:meth:`problem` of the arrays alone."""
         n = self.n
         eq = self.equalities(m)
         ineq = ~eq

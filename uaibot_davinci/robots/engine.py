@@ -284,9 +284,8 @@ class DistanceEngine:
         for name, view in zip(STATE_FIELDS, views_of(buffers, layout, own)):
             setattr(self, "_" + name, view)
         sf, si, _, sb = buffers
-        self._sargs = (sf, si, sb, np.ascontiguousarray(layout, dtype=np.int64))
-        #: the tables and the state, the first eight arguments of every engine kernel
-        self._tables = self._cargs + self._sargs
+        #: the tables and the state: the first eight arguments of every engine kernel
+        self._tables = self._cargs + (sf, si, sb, np.ascontiguousarray(layout, dtype=np.int64))
 
     def _refresh_dh(self) -> None:
         """Copy the arm's DH tables and base again when they changed (``set_dh``, a new
@@ -440,7 +439,7 @@ class DistanceEngine:
         ``obstacle_share`` of their step (:meth:`set_motion`) along the path (negative: back
         in time)."""
         fout, iout = dist.kernel_outputs
-        return kernels.engine_sweep(*self._cargs, *self._sargs, q, dq, F, fout, iout,
+        return kernels.engine_sweep(*self._tables, q, dq, F, fout, iout,
                                     len(fout), dist.d_cand, d_ref, self._cand_dsafe, slack,
                                     path_slack, float(obstacle_share))
 
@@ -548,14 +547,10 @@ class DistanceEngine:
         iout = np.empty(iout_shape, dtype=np.int64)
         C, bu, bl, sense = self._no_qp if qp is None else qp
         d_cand = np.empty(P)
-        if check is None:               # (check_arguments, inline: the step's hot path)
-            d_ref, cand_dsafe, slack = d_cand, self._no_check, 0.0
-        else:
-            (d_ref, slack), cand_dsafe = check, self._cand_dsafe
-        if sweep is None:
-            dq, path_slack, share = self._no_sweep, 0.0, 0.0
-        else:
-            dq, path_slack, share = sweep
+        # (check_arguments, inline: the step's hot path)
+        d_ref, cand_dsafe, slack = (d_cand, self._no_check, 0.0) if check is None else \
+            (check[0], self._cand_dsafe, check[1])
+        dq, path_slack, share = (self._no_sweep, 0.0, 0.0) if sweep is None else sweep
         k, self.n_rows_written, worst, short, _, sweep_short = kernels.frames_rows_step(
             *self._tables, self._no_sweep if q is None else q, F, fout, iout,
             qp is not None, C, bu, bl, sense, d_cand, d_ref, cand_dsafe, slack, self.tol,
@@ -598,7 +593,7 @@ class DistanceEngine:
         counts = np.empty(B, dtype=np.int64)
         C, bu, bl, sense = self._no_qp
         R = kernels.distance_rows_batch(
-            *self._cargs, *self._sargs, Q, fout, iout, np.empty((B, nf), dtype=np.int64),
+            *self._tables, Q, fout, iout, np.empty((B, nf), dtype=np.int64),
             np.empty((B, nf)), counts, C, bu, bl, sense, np.empty(P), self.tol, self.max_iter)
         offsets = np.zeros(B + 1, dtype=np.int64)
         np.cumsum(counts, out=offsets[1:])
