@@ -102,8 +102,7 @@ def enforce(engine: Any, q: np.ndarray, dt: float, x: np.ndarray, step_dist: Any
     added = 0
     n_pass = 0
     for n_pass in range(passes + 1):
-        q_next = q + x * dt
-        dist, F = engine.compute_q(q_next, qp, check, (-dt * x, PATH_SLACK, -1.0))
+        q_next, dist, F = _check_step(engine, q, x, dt, qp, check)
         if not dist.short:
             return x, GuaranteeReport.of(n_pass, added, 1.0, dist.worst), \
                 (q_next, dist, engine.n_rows_written, F)
@@ -120,10 +119,19 @@ def enforce(engine: Any, q: np.ndarray, dt: float, x: np.ndarray, step_dist: Any
     # still short: keep the largest safe fraction of the step
     lo = safe_fraction(lambda s: engine.compute_q(q + s * dt * x, qp, check)[0].short)
     x = lo * x
-    q_next = q + x * dt
-    dist, F = engine.compute_q(q_next, qp, check, (-dt * x, PATH_SLACK, -1.0))
+    q_next, dist, F = _check_step(engine, q, x, dt, qp, check)
     return x, GuaranteeReport(n_pass, added, lo, dist.worst), (q_next, dist,
                                                                 engine.n_rows_written, F)
+
+
+def _check_step(engine: Any, q: np.ndarray, x: np.ndarray, dt: float, qp: Any,
+                check: tuple) -> tuple:
+    """The check of the step x from q over dt: the distances at q + x dt with ``check``, and
+    the sweep of the path walked back from there; returns (q + x dt, distances, frames)."""
+    dq = x * -dt                     # -dt x (two numpy operations, not three: 1 us)
+    q_next = q - dq                  # q + x dt, bit for bit (IEEE: -(a b) = (-a) b exactly)
+    dist, F = engine.compute_q(q_next, qp, check, (dq, PATH_SLACK, -1.0))
+    return q_next, dist, F
 
 
 def safe_fraction(short_at: Callable[[float], bool]) -> float:
