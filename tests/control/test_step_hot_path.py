@@ -128,3 +128,24 @@ def test_run_records_match_the_steps():
         assert res.rows_by_family[c.name].tolist() == [s.rows.get(c.name, 0) for s in seen]
     assert res.q[1:].tolist() == [(q + s.qdot * 0.03).tolist()
                                   for q, s in zip(res.q[:-1], seen[:-1])]
+
+
+def test_step_measures_again_after_next_configuration_is_modified():
+    scene, ctrl = _controller()
+    q = scene.q_start.astype(float).copy()
+    ctrl.reset(q)
+    res = ctrl.step_from(q, 0.03, 0.0)
+    q_next = ctrl.next_configuration(q, res.qdot, 0.03)
+    q_orig = q_next.copy()
+    q_next[1] += 0.05                            # written in place (the docs say: don't)
+    out = ctrl.step(q_next)
+    fresh = ud.QPController(scene.arm, target=scene.target, obstacles=scene.walls,
+                            chest=scene.chest)
+    fresh.reset(q)
+    truth = fresh.distances.compute(q_next)
+    for name, d in truth.min_dist.items():
+        assert out.min_dist[name] == pytest.approx(d, abs=1e-7), name
+    # (the distances at the configuration before the change, which the check had measured,
+    # differ: a step that took them would fail the comparison above)
+    stale = fresh.distances.compute(q_orig).min_dist
+    assert any(abs(truth.min_dist[k] - stale[k]) > 1e-6 for k in stale)

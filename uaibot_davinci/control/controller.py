@@ -228,6 +228,8 @@ class QPController:
         """One control step at configuration q (n,), for a step of ``dt`` s (what the
         guarantee checks the result over) at time ``t`` s (where a moving target is). The
         first call fixes the coupling offsets."""
+        if self._ahead is not None and q is self._ahead[0]:
+            self._ahead = None       # (next_configuration's array: it may have been modified)
         q = self.check_configuration(q)
         dt = as_gain(dt, "dt")
         t = as_gain(t, "t", allow_zero=True)
@@ -460,7 +462,7 @@ class QPController:
     def next_configuration(self, q: np.ndarray, qdot: np.ndarray, dt: float) -> np.ndarray:
         """q + qdot dt (n,): the configuration after the step qdot (n,) from q (n,) over dt s;
         the check's own array when that step is the one it measured (the same values: the
-        next step then knows its distances by identity)."""
+        next :meth:`step_from` knows its distances by identity; read it, never write it)."""
         ahead, taken = self._ahead, self._taken
         if ahead is not None and taken[0] is q and taken[1] is qdot and taken[2] == dt:
             return ahead[0]              # (every check measures q + x dt of the x it returns)
