@@ -11,7 +11,8 @@ the arms' into one call).
 
 from __future__ import annotations
 
-from typing import Sequence
+from operator import itemgetter
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -19,6 +20,14 @@ from ..robots.manipulator import Manipulator
 from .constraints import CollisionRows, Constraint, CouplingRows, JointLimitRows, VelocityLimits
 
 __all__ = ["CompiledFamilies", "check_distinct"]
+
+
+def _picker(idx: list[int]) -> Callable[[list], tuple]:
+    """A function of a list that returns its items at ``idx``, as a tuple."""
+    if len(idx) == 1:
+        i = idx[0]
+        return lambda v: (v[i],)
+    return itemgetter(*idx) if idx else (lambda v: ())
 
 
 def check_distinct(names: list[str], what: str, why: str) -> None:
@@ -80,6 +89,28 @@ class CompiledFamilies:
         # (the names the per-step counts are keyed by, looked up once)
         self._fixed_named = [(i, c.name) for i, c in enumerate(self.fixed) if c is not None]
         self._collision_names = [c.name for c in self.collision]
+        self._count_names = tuple([nm for _, nm in self._fixed_named] + self._collision_names)
+        self._pick: Callable[[list], tuple] | None = None
+        self._pick_for: tuple = ()
+
+    def describe(self, constraints: Sequence[Constraint], families: Sequence) -> list[str]:
+        """A line per constraint family (its gains; a collision family's d_safe and mu, from
+        the engine's pair ``families``), and one naming the pair families without rows."""
+        fams = {f.name: f for f in families}
+        lines = []
+        for c in constraints:
+            gains = [f"{k} {getattr(c, k):g}" for k in ("eta", "xi", "sigma")
+                     if isinstance(getattr(c, k, None), (int, float))]
+            if c in self.collision:
+                gains.append(f"d_safe {c.d_safe:g} m")        # type: ignore[attr-defined]
+                fam = fams.get(c.name)
+                if fam is not None:
+                    gains.append(f"mu {fam.mu:g} m")
+            lines.append(f"  {c.name}" + (f": {', '.join(gains)}" if gains else ""))
+        rowless = [n for n in fams if n not in {c.name for c in self.collision}]
+        if rowless:
+            lines.append(f"  measured, no rows: {', '.join(rowless)}")
+        return lines
 
     @property
     def xi(self) -> float:
@@ -101,6 +132,23 @@ class CompiledFamilies:
         k = fixed.tolist()
         for i, name in self._fixed_named:
             counts[name] = k[i]
+
+    def counts_of(self, fixed: np.ndarray, dist: object) -> dict[str, int]:
+        """Rows per family name: the fixed families' (``fixed`` (4,), as in
+        :meth:`counts_into`), then the collision families' at the step's distances ``dist``
+        (a StepDistances; as :meth:`collision_counts_into` writes them, in the same order)."""
+        names = dist.family_names                         # type: ignore[attr-defined]
+        if names is not self._pick_for:
+            # where each count sits in [fixed (4) | the distances' families | 0]
+            at = {nm: 4 + i for i, nm in enumerate(names)}
+            idx = [i for i, _ in self._fixed_named] + [at.get(nm, 4 + len(names))
+                                                       for nm in self._collision_names]
+            self._pick = _picker(idx)
+            self._pick_for = names
+        vals = fixed.tolist()
+        vals += dist.family_counts                        # type: ignore[attr-defined]
+        vals.append(0)
+        return dict(zip(self._count_names, self._pick(vals)))  # type: ignore[misc]
 
     def collision_counts_into(self, counts: dict[str, int], dist: object) -> None:
         """The rows of each collision family at the step's distances into ``counts``."""
