@@ -160,3 +160,49 @@ def test_the_page_draws_it_where_it_is(scene):
     poses = loaded["moving"][:, mine[0]["p"][1]]            # (F, 3, 4)
     for k, t in enumerate(sim.times):
         np.testing.assert_allclose(poses[k], cube.htm_at(t, 0.1)[:3], atol=1e-6)
+
+
+def _outrun_scene():
+    """Arm 3 of the cart holding its pose, a cylinder coming at it at 9.3 cm/s for 3 s (the
+    held-out case where cutting steps toward standing still let it in 60 mm)."""
+    cart = ud.create_davinci()
+    arm = cart.arms[3]
+    R0 = np.array([[-0.45641971406307413, 0.35826006861622595, 0.8144512065493419],
+                   [-0.19286342637843523, 0.8537588312301921, -0.4836316334381222],
+                   [-0.8686108123781051, -0.3778168621588419, -0.32057709726101]])
+    start = np.array([1.1466215774931658, 0.23661190571320107, 1.3669668829353432])
+    u = np.array([-0.9742193840328037, -0.22533583160668663, -0.010970632108834779])
+
+    def pose(t):
+        H = np.eye(4)
+        H[:3, :3] = R0
+        H[:3, 3] = start - 0.0928 * min(max(t, 0.0), 2.96) * u
+        return H
+
+    cyl = ud.MovingObstacle(ud.Cylinder(np.eye(4), 0.0295, 0.0737), pose, name="cyl")
+    return cart, arm, cyl
+
+
+def test_an_obstacle_the_arm_cannot_outrun_is_reported_and_never_met_standing_still():
+    """Among moving obstacles a step whose end misses its target is not cut toward
+    standing still (no safer: the obstacle keeps coming): every step that ends below
+    d_safe - 0.1 mm against the true distance (and below where it started) is reported
+    softened, naming the obstacle's
+    family; no step is cut to nothing while the obstacle moves; and the run stays farther from the obstacle than an
+    arm standing still would (the truth: ud.distance on the placed primitives)."""
+    cart, arm, cyl = _outrun_scene()
+    dt = 0.2
+    res = ud.QPController(arm, target=arm.fkm(arm.q0), obstacles=[cyl],
+                          chest=cart.chest).run(arm.q0, dt=dt, max_steps=25)
+    Q = np.vstack([res.q, res.q_final[None]])
+    T = np.append(res.t, res.t[-1] + dt)
+    true = np.array([_true_min(arm, q, cyl, t, dt) for q, t in zip(Q, T)])
+    still = np.array([_true_min(arm, arm.q0, cyl, t, dt) for t in T])
+    assert still.min() < -0.02                       # the obstacle does reach a still arm
+    assert true.min() > still.min() + 0.02
+    moves = np.asarray(res.t) + dt <= 2.96
+    assert not np.any(np.asarray(res.step_fraction)[moves] == 0.0)
+    # (a pair already closer where a step starts is held to no worse: that step meets it)
+    for k in np.flatnonzero(true[1:] < np.minimum(D_SAFE - 1e-4, true[:-1] - 1e-6)):
+        assert res.softened[k], k
+        assert any(s == k and v["family"] == "external" for s, v in res.violations), k

@@ -445,6 +445,8 @@ class QPController:
                 x, report = self._checked(q, dt, x, m, r, dist, softened, moving)
             elif self.guarantee and self._collision_on:
                 x, report = self._guarantee(q, dt, x, m, r, dist, softened, moving)
+            if report is not None and report.missed:   # an obstacle the arm cannot outrun
+                softened, violations = True, tuple(violations) + report.missed
             if not self._collision_on and not moving:
                 # no check measured the step's end: measured here (reported; the next build
                 # takes it, as it takes the check's, so a build is its rows' alone: Table 2)

@@ -12,7 +12,11 @@ distance after the step can drop a few millimetres below that. So, after each so
    J(q+) qdot, and solve again (at most ``passes`` times);
 3. if pairs still fall short (or the re-solve fails), shorten the step: the largest
    alpha in [0, 1] (bisection on true distances) with every pair at its target at
-   q + alpha dt qdot, and command alpha qdot.
+   q + alpha dt qdot, and command alpha qdot. Among moving obstacles standing still is no
+   safer (the obstacle keeps coming): when even alpha = 0 falls short, no fraction can be
+   relied on, the fraction whose worst pair ends best is kept, and the report names the
+   pairs that miss their targets (the step is reported softened: an obstacle faster than
+   the arm can get away).
 
 A pair's target is d_safe - SLACK (1e-5 m), or its current distance when it is already
 closer than that (recovering pairs must not get worse, as measured); a clear pair meets the
@@ -37,7 +41,8 @@ import numpy as np
 
 from .._lazy import LazyModule
 
-__all__ = ["GuaranteeReport", "enforce", "enforce_measured", "measured_targets", "certify_path"]
+__all__ = ["GuaranteeReport", "enforce", "enforce_measured", "measured_targets", "certify_path",
+           "best_fraction", "missed_pairs"]
 
 #: the compiled row kernels, imported on first use
 robot_kernels = LazyModule("uaibot_davinci.robots.kernels")
@@ -62,13 +67,18 @@ class GuaranteeReport:
     in all, ``alpha`` the fraction of the step kept (1: none shortened), ``worst`` the
     smallest (true distance - target) at the commanded step's end, m (inf: no pair);
     ``path``: the step's whole straight path was certified (False only among moving
-    obstacles, where the step is kept rather than cut: see :func:`certify_path`)."""
+    obstacles, where the step is kept rather than cut: see :func:`certify_path`);
+    ``missed``: the pairs that end the step below their targets (only among moving
+    obstacles, when no fraction of the step meets them), each a dict as a softened step's
+    ``violations`` (family, link, primitive, obstacle, obstacle_link, distance (m), excess:
+    the shortfall per second of the step, m/s)."""
 
     passes: int
     added: int
     alpha: float
     worst: float
     path: bool = True
+    missed: tuple = ()
 
     @classmethod
     def of(cls, passes: int, added: int, alpha: float, worst: float,
@@ -116,12 +126,20 @@ def enforce(engine: Any, q: np.ndarray, dt: float, x: np.ndarray, step_dist: Any
         if not sol.found:
             break
         x = sol.x
-    # still short: keep the largest safe fraction of the step
-    lo = safe_fraction(lambda s: engine.compute_q(q + s * dt * x, qp, check)[0].short)
+    # still short: keep the largest safe fraction of the step (among moving obstacles, when
+    # standing still falls short too, the fraction that ends the worst pair best)
+    def at(s: float) -> Any:
+        return engine.compute_q(q + s * dt * x, qp, check)[0]
+
+    if engine.has_moving and at(0.0).short:
+        lo = best_fraction(lambda s: at(s).worst)
+    else:
+        lo = safe_fraction(lambda s: at(s).short)
     x = lo * x
     q_next, dist, F = _check_step(engine, q, x, dt, qp, check)
-    return x, GuaranteeReport(n_pass, added, lo, dist.worst), (q_next, dist,
-                                                                engine.n_rows_written, F)
+    missed = missed_pairs(engine, dist, step_dist.d_cand, dt) if dist.short else ()
+    return x, GuaranteeReport(n_pass, added, lo, dist.worst, missed=missed), \
+        (q_next, dist, engine.n_rows_written, F)
 
 
 def _check_step(engine: Any, q: np.ndarray, x: np.ndarray, dt: float, qp: Any,
@@ -146,6 +164,34 @@ def safe_fraction(short_at: Callable[[float], bool]) -> float:
         else:
             lo = mid
     return lo
+
+
+#: The fractions of a step :func:`best_fraction` compares (the longest first).
+FRACTIONS = tuple(k / 8.0 for k in range(8, -1, -1))
+
+
+def best_fraction(worst_at: Callable[[float], float]) -> float:
+    """The fraction s of a step among :data:`FRACTIONS` whose end leaves the worst pair
+    best (``worst_at(s)``: the smallest distance - target there): where no fraction meets
+    every target (an obstacle coming faster than the arm can leave), the step that loses
+    least rather than standing still."""
+    best, s_best = -np.inf, 1.0
+    for s in FRACTIONS:
+        w = worst_at(s)
+        if w > best:
+            best, s_best = w, s
+    return s_best
+
+
+def missed_pairs(engine: Any, dist: Any, d_ref: np.ndarray, dt: float) -> tuple:
+    """The pairs of a check ``dist`` that end below their targets (``d_ref``: the
+    distances where the step starts), each a dict (family, link, primitive, obstacle,
+    obstacle_link, distance (m), excess: the shortfall / dt, m/s), as a softened step's
+    violations."""
+    cand, d, target = _compared(engine, dist, d_ref)
+    return tuple({**engine.describe(int(cand[j])), "distance": float(d[j]),
+                  "excess": float((target[j] - d[j]) / dt)}
+                 for j in short_index(engine, dist, d_ref).tolist())
 
 
 def _targets(engine: Any, cand: np.ndarray, d_ref: np.ndarray) -> np.ndarray:
