@@ -136,7 +136,9 @@ def test_moving_obstacle_arguments_are_checked():
     with pytest.raises(TypeError, match="primitive"):
         ud.MovingObstacle("box", lambda t: np.eye(4))
     with pytest.raises(ValueError, match=r"\(T, 4, 4\)"):
-        ud.MovingObstacle(box, np.eye(4))
+        ud.MovingObstacle(box, np.zeros(4))
+    with pytest.raises(ValueError, match="pose"):                # one pose: a (4, 4) one
+        ud.MovingObstacle(box, np.eye(3))
     with pytest.raises(ValueError, match="rigid"):
         ud.MovingObstacle(box, np.full((3, 4, 4), 2.0))
     with pytest.raises(ValueError, match="pose"):
@@ -206,3 +208,51 @@ def test_an_obstacle_the_arm_cannot_outrun_is_reported_and_never_met_standing_st
     for k in np.flatnonzero(true[1:] < np.minimum(D_SAFE - 1e-4, true[:-1] - 1e-6)):
         assert res.softened[k], k
         assert any(s == k and v["family"] == "external" for s, v in res.violations), k
+
+
+def test_a_pose_the_user_sets_between_steps_carries_its_velocity(scene):
+    """A cube a user moves between steps (``MovingObstacle(box, pose0)`` then ``set_pose``,
+    as a tracker would) comes at the holding arm at 5 cm/s, dt 0.1: the rows take it to go on
+    with the twist between the last two poses the steps saw, so the arm keeps d_safe - 0.1 mm
+    against the true distance (ud.distance at the pose it really reaches), which a still
+    estimate does not (the held-out case: -17.5 mm)."""
+    arm, q = scene.arm, scene.q_start.copy()
+    tip = arm.fkm(q)[:3, 3]
+    start, u, speed, dt = tip + np.array([0.0, -0.08, 0.0]), np.array([0.0, 1.0, 0.0]), 0.05, 0.1
+    box = ud.MovingObstacle(ud.Box(np.eye(4), 0.04, 0.04, 0.04), ud.trn(start), name="cube")
+    ctrl = ud.QPController(arm, target=arm.fkm(q), obstacles=list(scene.walls) + [box],
+                           chest=scene.chest)
+    worst = np.inf
+    for k in range(50):
+        box.set_pose(ud.trn(start + speed * min(k * dt, 3.0) * u))
+        res = ctrl.step(q, dt, k * dt)
+        q = q + dt * res.qdot
+        reached = box.primitive.moved(ud.trn(start + speed * min((k + 1) * dt, 3.0) * u))
+        worst = min(worst, min(ud.distance(p, reached, tol=1e-10).distance
+                               for link in arm.primitives(q) for p in link))
+    assert worst >= D_SAFE - 1e-4
+    assert np.allclose(box.htm_at(2.0, dt)[:3, 3], start + speed * 2.0 * u)   # what step 20 saw
+
+
+def test_a_set_pose_goes_on_with_its_last_twist():
+    """The motion over a step of an obstacle moved by the user: from the last pose the steps
+    saw, on with the twist between the last two (closed form: centre on a line at the same
+    speed, the same turn per second); one pose: still; a pose(t) obstacle has no set_pose."""
+    H0 = ud.trn([0.1, 0.2, 0.3])
+    ob = ud.MovingObstacle(ud.Ball(np.eye(4), 0.02), H0)
+    a, b = ob.motion(0.0, 0.1)
+    assert np.array_equal(a, H0) and np.array_equal(b, H0)
+    H1 = np.eye(4)
+    c, s_ = np.cos(0.2), np.sin(0.2)
+    H1[:3, :3] = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])
+    H1[:3, 3] = [0.13, 0.2, 0.3]
+    ob.set_pose(H1)
+    a, b = ob.motion(0.5, 0.25)            # seen at t 0 and 0.5: 0.06 m/s, 0.4 rad/s
+    assert np.array_equal(a, H1)
+    assert np.allclose(b[:3, 3], [0.145, 0.2, 0.3], atol=1e-12)
+    c, s_ = np.cos(0.3), np.sin(0.3)
+    assert np.allclose(b[:3, :3], [[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]], atol=1e-12)
+    a2, b2 = ob.motion(0.5, 0.25)          # the same step asked again: the same motion
+    assert np.array_equal(a2, a) and np.array_equal(b2, b)
+    with pytest.raises(TypeError, match="set_pose"):
+        ud.MovingObstacle(ud.Ball(np.eye(4), 0.02), lambda t: H0).set_pose(H0)

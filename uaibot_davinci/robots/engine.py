@@ -358,7 +358,7 @@ class DistanceEngine:
         reads) recorded; see :meth:`place_moving`."""
         self._motions = []
         for row, mo in self._moving:
-            motion = Motion(mo.htm_at(t, dt), mo.htm_at(t + dt, dt))
+            motion = Motion(*mo.motion(t, dt))
             radius = float(np.linalg.norm(self._half[row]))
             turn = float(np.linalg.norm(motion.w))
             self._pool_v[row] = motion.dc
