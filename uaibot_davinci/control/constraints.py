@@ -32,7 +32,7 @@ robot_kernels = LazyModule("uaibot_davinci.robots.kernels")
 
 __all__ = ["Rows", "StepState", "Constraint", "CollisionRows", "DistanceConstraint",
            "JointLimitRows", "VelocityLimits", "CouplingRows", "SetupLockRows",
-           "check_collision_families"]
+           "check_collision_families", "check_mu_band", "BAND_SPEED"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -234,23 +234,63 @@ def check_collision_families(constraints: Sequence[Constraint], families: Sequen
     for c in constraints:
         if not isinstance(c, CollisionRows):
             continue
-        fam = c.family
-        if isinstance(fam, PairFamily):
-            found = next((f for f in families if f is fam), None)
-            if found is None:
-                raise ValueError(f"CollisionRows family {fam.name!r} is not one of this "
-                                 f"controller's distance families {names}: give it in "
-                                 "constraints=[...], whose families the controller measures")
-        else:
-            found = next((f for f in families if f.name == fam), None)
-            if found is None:
-                raise ValueError(f"CollisionRows family {fam!r} matches no family of this "
-                                 f"controller; the known names are {names}")
+        found = _family_of(c, families, names)
         if not found.mu > c.d_safe:
             what = (mu_names or {}).get(id(found), f"mu of family {found.name!r}")
             raise ValueError(f"{what} ({found.mu:g} m) must be larger than d_safe "
                              f"({c.d_safe:g} m) of the {found.name!r} rows: pairs between "
                              "mu and d_safe would get no row and no check")
+
+
+def _family_of(c: "CollisionRows", families: Sequence[PairFamily], names: list) -> PairFamily:
+    """The family of ``families`` the rows ``c`` refer to (the object, or its name)."""
+    fam = c.family
+    if isinstance(fam, PairFamily):
+        found = next((f for f in families if f is fam), None)
+        if found is None:
+            raise ValueError(f"CollisionRows family {fam.name!r} is not one of this "
+                             f"controller's distance families {names}: give it in "
+                             "constraints=[...], whose families the controller measures")
+    else:
+        found = next((f for f in families if f.name == fam), None)
+        if found is None:
+            raise ValueError(f"CollisionRows family {fam!r} matches no family of this "
+                             f"controller; the known names are {names}")
+    return found
+
+
+#: The speed (m/s) at which a point of the arm must be able to move relative to a pair its
+#: broad phase pruned (:func:`check_mu_band`).
+BAND_SPEED = 0.1
+
+
+def check_mu_band(constraints: Sequence[Constraint], families: Sequence[PairFamily],
+                  dt: float, mu_names: Mapping[int, str] | None = None) -> None:
+    """Refuse a pruning distance mu that leaves no room for a step of ``dt`` s.
+
+    A pair beyond mu is seen only through the band mu - d_safe: the step's path check
+    bounds its distance by mu less how far the two move, so a band thinner than what one
+    step travels cuts every step short and the arm stands frozen, silently (held out: mu
+    0.0101 and 0.012 m at dt 0.1 s with d_safe 0.01 m). mu must be at least d_safe plus
+    what a point of the arm moving at :data:`BAND_SPEED` travels in one step.
+
+    Raises:
+        ValueError: naming ``mu`` / ``mu_auto`` (or the family), the band and what dt needs.
+    """
+    names = [f.name for f in families]
+    for c in constraints:
+        if not isinstance(c, CollisionRows):
+            continue
+        found = _family_of(c, families, names)
+        need = c.d_safe + BAND_SPEED * dt
+        if found.mu < need:
+            what = (mu_names or {}).get(id(found), f"mu of family {found.name!r}")
+            raise ValueError(
+                f"{what} ({found.mu:g} m) leaves {1e3 * (found.mu - c.d_safe):.3g} mm above "
+                f"d_safe ({c.d_safe:g} m) of the {found.name!r} rows: a pair beyond mu is seen "
+                f"only through that band, too thin for a step of dt = {dt:g} s (the steps "
+                f"would be cut to nothing); give {what} >= {need:.4g} m (d_safe + "
+                f"{BAND_SPEED:g} m/s x dt) or a shorter dt")
 
 
 class JointLimitRows(Constraint):

@@ -24,12 +24,11 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from ..compile_clock import step_clock
-
 from ..robots.distance_rows import DistanceEngine
 from ..robots.manipulator import Manipulator
 from ..validation import as_flag, as_gain, as_start
 from .._lazy import LazyModule
-from .constraints import Constraint, StepState, check_collision_families
+from .constraints import Constraint, StepState, check_collision_families, check_mu_band
 from .dispatch import CompiledFamilies, check_distinct
 from .escape import EscapeRun, can_escape
 from .guarantee import SLACK as GUARANTEE_SLACK
@@ -162,10 +161,10 @@ class QPController:
         self.distances = DistanceEngine(self.arm, setup.families, setup.tol, setup.max_iter)
         rows = setup.constraints
         check_distinct([c.name for c in rows], "constraint families", "(rows are counted per name)")
-        # a family name that matches none, or a mu not above d_safe, would leave pairs
-        # without rows and without checks, silently: refused (errors name mu / mu_auto)
+        # a family name that matches none, or mu <= d_safe: pairs unguarded, silently: refused
         check_collision_families(rows, self.distances.families, setup.mu_names)
         self.constraints = rows
+        self._mu_names, self._band_dt = setup.mu_names, None   # (dt: the band's check)
         #: which families the compiled path writes (and its tables); the others: ``rows``
         self.fast = fast = CompiledFamilies(self.arm, rows)
         self._collision_on = bool(fast.collision)
@@ -244,6 +243,9 @@ class QPController:
         length the families read (``StepState.dt``)."""
         self._dt = dt
         self._t = t
+        if dt != self._band_dt:                    # (a mu too thin for this dt: refused)
+            check_mu_band(self.constraints, self.distances.families, dt, self._mu_names)
+            self._band_dt = dt
         self.task_stack.at(t, dt)
 
     def set_step_length(self, dt: float | None) -> None:
@@ -445,7 +447,7 @@ class QPController:
                 x, report = self._checked(q, dt, x, m, r, dist, softened, moving)
             elif self.guarantee and self._collision_on:
                 x, report = self._guarantee(q, dt, x, m, r, dist, softened, moving)
-            if report is not None and report.missed:   # an obstacle the arm cannot outrun
+            if report is not None and report.missed:  # (an obstacle the arm cannot outrun)
                 softened, violations = True, tuple(violations) + report.missed
             if not self._collision_on and not moving:
                 # no check measured the step's end: measured here (reported; the next build
