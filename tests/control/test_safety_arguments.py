@@ -188,3 +188,11 @@ def test_a_mu_band_too_thin_for_the_step_is_refused_when_the_step_is_known(scene
     ok = ud.QPController(scene.arm, target=scene.target, obstacles=scene.walls,
                          chest=scene.chest, mu=0.01 + 0.1 * dt + 1e-9)
     assert ok.step(scene.q_start, dt=dt).found
+
+
+def test_a_text_tol_and_bad_velocity_limits_are_refused_by_name():
+    a, b = Box(np.eye(4), 0.1, 0.1, 0.1), Ball(np.eye(4), 0.05).moved(ud.trn([0.3, 0.0, 0.0]))
+    with pytest.raises(ValueError, match="^tol .*text"):
+        ud.distance(a, b, tol="1e-7")
+    with pytest.raises(ValueError, match=r"^limits \(velocity limits\)"):
+        ud.VelocityLimits([1.0, -1.0])

@@ -43,8 +43,8 @@ def check_options(tol: Any, max_iter: Any) -> tuple[float, int]:
     """``(tol, max_iter)`` as ``(float, int)``: tol a number of metres in
     [TOL_FLOOR, TOL_CEIL], max_iter an integer in [1, MAX_ITER_CEIL]; ``ValueError`` naming
     the bad argument otherwise."""
-    if isinstance(tol, bool):
-        raise ValueError(f"tol must be a positive number, got {tol!r}")
+    if isinstance(tol, (bool, str, bytes)):
+        raise ValueError(f"tol must be a positive number (of metres, not text), got {tol!r}")
     try:
         tol_f = float(tol)
     except (TypeError, ValueError) as exc:
