@@ -8,8 +8,8 @@ import uaibot_davinci as ud
 from uaibot_davinci.analysis import min_distance
 from uaibot_davinci.collision import Ball, Box, distance_pairs, pack
 from uaibot_davinci.collision.options import MAX_ITER_CEIL, TOL_CEIL
-from uaibot_davinci.control.constraints import (CollisionRows, CouplingRows, JointLimitRows,
-                                                VelocityLimits)
+from uaibot_davinci.control.constraints import (BAND_SPEED, CollisionRows, CouplingRows,
+                                                JointLimitRows, VelocityLimits)
 from uaibot_davinci.control.tasks import PoseTask
 
 
@@ -176,17 +176,17 @@ def test_switches_must_be_booleans(scene, flag):
     ud.QPController(scene.arm, target=scene.target, **{flag: np.bool_(False)})
 
 
-@pytest.mark.parametrize("mu,dt", [(0.0101, 0.1), (0.012, 0.1), (0.0101, 0.03), (0.019, 0.1)])
+@pytest.mark.parametrize("mu,dt", [(0.0101, 0.1), (0.012, 0.1), (0.0101, 0.03), (0.0135, 0.1)])
 def test_a_mu_band_too_thin_for_the_step_is_refused_when_the_step_is_known(scene, mu, dt):
     """mu just above d_safe leaves a band a step cannot fit in (a pruned pair is certified
     only through it: every step was cut to nothing, the arm frozen, silently): refused at
-    the first step of that dt, naming mu and what it needs; d_safe + 0.1 m/s x dt passes."""
+    the first step of that dt, naming mu and what it needs; d_safe + BAND_SPEED x dt passes."""
     ctrl = ud.QPController(scene.arm, target=scene.target, obstacles=scene.walls,
                            chest=scene.chest, mu=mu)
     with pytest.raises(ValueError, match=r"^mu \(.*band.*dt = "):
         ctrl.step(scene.q_start, dt=dt)
     ok = ud.QPController(scene.arm, target=scene.target, obstacles=scene.walls,
-                         chest=scene.chest, mu=0.01 + 0.1 * dt + 1e-9)
+                         chest=scene.chest, mu=0.01 + BAND_SPEED * dt + 1e-9)
     assert ok.step(scene.q_start, dt=dt).found
 
 

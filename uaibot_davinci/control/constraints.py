@@ -260,8 +260,10 @@ def _family_of(c: "CollisionRows", families: Sequence[PairFamily], names: list) 
 
 
 #: The speed (m/s) at which a point of the arm must be able to move relative to a pair its
-#: broad phase pruned (:func:`check_mu_band`).
-BAND_SPEED = 0.1
+#: broad phase pruned (:func:`check_mu_band`): below it steps are cut to a crawl (held out,
+#: d_safe 0.01 m: bands of 0.1 and 2 mm at dt 0.1 s froze the arm, 10 mm at dt 0.1 and 0.2 s
+#: ran normally).
+BAND_SPEED = 0.04
 
 
 def check_mu_band(constraints: Sequence[Constraint], families: Sequence[PairFamily],

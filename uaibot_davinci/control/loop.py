@@ -2,7 +2,9 @@
 ``MultiArmController.run``).
 
 Each step: the controller's step at the current configuration, recorded; the run ends when
-every task converges (and no target or obstacle still moves), when a solve fails
+every task converges (and no target or obstacle still moves, and no collision family's
+closest pair is inside its d_safe: an arm an obstacle pushed in is recovering, not done),
+when a solve fails
 (``"solver_failed"``), when the task stops making progress (``"local_minimum"``: the arm is
 still, ||qdot|| < stall_speed for stall_steps steps, or the best task error so far improved
 by less than progress_tol (relative) over the last progress window while it moves), or after
@@ -23,6 +25,7 @@ from typing import Any, Callable, NamedTuple, Protocol
 import numpy as np
 
 from ..validation import as_gain
+from .constraints import CollisionRows
 from .results import MultiRunResult, RunResult
 
 __all__ = ["RunLimits", "StepOutcome", "Simulation", "ArmRecord", "StepRecord", "ArmRun", "CartRun",
@@ -236,6 +239,24 @@ class ArmRecord:
             softened=np.array(steps.softened, dtype=bool), violations=self.violations)
 
 
+#: How far inside d_safe a family's closest pair may be for a run to count as converged, m
+#: (the check's floor and the distances' tolerance are well within it).
+INSIDE_TOL = 1e-4
+
+
+def guarded_families(ctrl: Any) -> list[tuple[str, float]]:
+    """(family name, d_safe) of each collision family ``ctrl`` (a QPController) writes
+    rows for: a run is not converged while one of them is inside its d_safe."""
+    return [(c.family if isinstance(c.family, str) else c.family.name, c.d_safe)
+            for c in ctrl.constraints if isinstance(c, CollisionRows)]
+
+
+def inside(min_dist: dict, guarded: list[tuple[str, float]]) -> bool:
+    """Whether a step's closest pair of a guarded family (``min_dist``: name -> m) is
+    inside its d_safe by more than :data:`INSIDE_TOL`."""
+    return any(min_dist.get(name, np.inf) < d_safe - INSIDE_TOL for name, d_safe in guarded)
+
+
 class ArmRun:
     """One arm's run as the loop drives it (a :class:`Simulation`): ``ctrl``, a
     :class:`~.controller.QPController`, from configuration q (n,)."""
@@ -243,6 +264,7 @@ class ArmRun:
     def __init__(self, ctrl: Any, q: np.ndarray) -> None:
         self.ctrl = ctrl
         self.q = q
+        self.guarded = guarded_families(ctrl)
         self.record = ArmRecord(ctrl)
         self.steps = StepRecord()
 
@@ -254,7 +276,8 @@ class ArmRun:
                        res.guarantee.alpha if res.guarantee is not None else 1.0,
                        res.softened, res.solver_status)
         r = res.r
-        out = StepOutcome(res.found, res.solver_status, res.converged, c.target_done(),
+        done = res.converged and not inside(res.min_dist, self.guarded)
+        out = StepOutcome(res.found, res.solver_status, done, c.target_done(),
                           c.distances.obstacles_moving, math.sqrt(float(r @ r)))
         return res, out
 
@@ -279,6 +302,7 @@ class CartRun:
         self.ctrl = ctrl
         self.qs = qs
         self.arms = [ArmRecord(c) for c in ctrl.controllers]
+        self.guarded = [guarded_families(c) for c in ctrl.controllers]
         self.steps = StepRecord()
         self.pair_min: dict[tuple[int, int], list] = {key: [] for key in ctrl.pair_families}
 
@@ -295,8 +319,9 @@ class CartRun:
         # while an obstacle moves the run goes on: converged or stuck may not last
         holding = c.obstacles_moving
         err = sum(math.sqrt(float(r @ r)) for r in res.r)
-        return res, StepOutcome(res.found, res.status, res.converged, c.targets_done,
-                                holding, err)
+        done = res.converged and not any(inside(d.min_dist, g) for d, g in
+                                         zip(res.distances, self.guarded))
+        return res, StepOutcome(res.found, res.status, done, c.targets_done, holding, err)
 
     def advance(self, res: Any, dt: float) -> None:
         self.qs = [q + v * dt for q, v in zip(self.qs, res.qdot)]
