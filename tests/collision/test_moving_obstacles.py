@@ -256,3 +256,26 @@ def test_a_set_pose_goes_on_with_its_last_twist():
     assert np.array_equal(a2, a) and np.array_equal(b2, b)
     with pytest.raises(TypeError, match="set_pose"):
         ud.MovingObstacle(ud.Ball(np.eye(4), 0.02), lambda t: H0).set_pose(H0)
+
+
+def test_a_run_inside_d_safe_is_not_converged(scene):
+    """An arm whose tool starts 5 mm from a ball (inside d_safe) at its own target pose: its
+    pose task is done at once, but the run does not end converged while the pair is inside
+    d_safe (it recovers first, or ends otherwise); the truth is ud.distance at the run's
+    configurations."""
+    arm, q = scene.arm, scene.q_start
+    T = arm.fkm(q)
+    prims = [p for link in arm.primitives(q) for p in link]
+    lo, hi = 0.0, 0.2                      # the ball ahead of the tool's tip: 5 mm away
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        ball = ud.Ball(ud.trn(T[:3, 3] + mid * T[:3, 2]), 0.02)
+        lo, hi = (mid, hi) if min(ud.distance(p, ball).distance for p in prims) < 0.005 \
+            else (lo, mid)
+    res = ud.QPController(arm, target=arm.fkm(q), obstacles=[ball]).run(q, max_steps=200)
+    d = [min(ud.distance(p, ball).distance for link in arm.primitives(qk) for p in link)
+         for qk in (res.q[0], res.q_final)]
+    assert abs(d[0] - 0.005) < 1e-6
+    assert len(res.q) > 1
+    if res.status == "converged":
+        assert d[1] >= D_SAFE - 1e-4
