@@ -466,3 +466,17 @@ def test_the_cli_refuses_in_one_line(tmp_path, capsys, argv, word):
     assert exc.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].startswith("uaibot-davinci laparoscopy: error: argument " + word)
+
+
+def test_a_layout_without_a_clear_placement_is_a_value_error():
+    """Ports where the arms cannot be placed clear of each other (the held-out dVRK layout,
+    seed 7000 of the tester's): refused with a ValueError that says what to move (also a
+    RuntimeError, as it was)."""
+    rng = np.random.default_rng(7000)
+    base = (np.arange(4) - 1.5) * 0.13
+    ports_xy = np.column_stack([rng.uniform(-0.04, 0.04, 4), base + rng.uniform(-0.02, 0.02, 4)])
+    cavity = np.array([0.2, 0.17, 0.11]) * rng.uniform(0.85, 1.2, 3)
+    cavity[1] = max(cavity[1], abs(ports_xy[:, 1]).max() + 0.06)
+    with pytest.raises(ValueError, match="laparoscopy: .*move") as e:
+        ud.scenes.laparoscopy(model="dvrk", ports_xy=ports_xy, cavity_half=cavity, seed=7000)
+    assert isinstance(e.value, RuntimeError)

@@ -25,7 +25,8 @@ from .robots.manipulator import Manipulator
 from .spatial import trn
 from .validation import as_count, as_gain, as_htm, as_vector
 
-__all__ = ["PatientBody", "patient_body", "port_ik", "set_depth", "insertion_joint",
+__all__ = ["PlacementError", "PatientBody", "patient_body", "port_ik", "set_depth",
+           "insertion_joint",
            "place_arms", "CAVITY_HALF", "WALL", "HOLE_HALF", "TABLE", "START_DEPTH",
            "NOMINAL_STANDOFF"]
 
@@ -54,6 +55,12 @@ PARK_KEEP = 150
 #: When no combination of the placements found is clear, the search is made once more
 #: with this many times the starts (more distinct placements per arm to combine).
 RETRY_STARTS = 3
+
+
+class PlacementError(ValueError, RuntimeError):
+    """No placement of the arms at their ports is clear (an arm or the body in the way): a
+    ValueError, since the scene's arguments (the body, the ports) are what must change; also
+    a RuntimeError, what it was before."""
 
 
 # ---------------------------------------------------------------------------- the body
@@ -457,8 +464,8 @@ def place_arms(cart: DaVinci, ported: Sequence[int], ports: list, dirs: list,
     and every pair of ported arms) is largest. Returns (q per cart arm, arm index ->
     (position residual m, direction residual, clearance m)). When no combination is clear,
     the search is made once more with :data:`RETRY_STARTS` times the starts. Raises
-    ValueError for a port out of reach of its arm (:func:`_unreachable`), RuntimeError
-    when no placement is clear."""
+    ValueError for a port out of reach of its arm (:func:`_unreachable`),
+    :class:`PlacementError` (a ValueError) when no placement is clear."""
     arms = list(cart.arms)
     rng = np.random.default_rng(seed)
     idle = [i for i in range(len(arms)) if i not in ported]
@@ -473,7 +480,7 @@ def place_arms(cart: DaVinci, ported: Sequence[int], ports: list, dirs: list,
         if not near:
             try:
                 return _combine(cart, ported, raw, q0, idle, d_safe, ports)
-            except RuntimeError:
+            except PlacementError:
                 if not idle and attempt:
                     raise
         if idle:
@@ -481,7 +488,7 @@ def place_arms(cart: DaVinci, ported: Sequence[int], ports: list, dirs: list,
                 q0[i] = q
             try:
                 return _combine(cart, ported, raw, q0, idle, d_safe, ports, parked=True)
-            except RuntimeError:
+            except PlacementError:
                 if attempt:
                     raise
     raise AssertionError("unreachable")                    # pragma: no cover
@@ -503,7 +510,7 @@ def _combine(cart: DaVinci, ported: Sequence[int], raw: dict, q0: list, idle: li
     for n, i in enumerate(idle):
         for j in idle[n + 1:]:
             if apart(i, q0[i], j, q0[j]) < d_safe:
-                raise RuntimeError(f"laparoscopy: the arms without a port {i} and {j} "
+                raise PlacementError(f"laparoscopy: the arms without a port {i} and {j} "
                                    f"cannot be {'parked' if parked else 'held'} d_safe = "
                                    f"{d_safe} m apart: give them ports")
     cands = {}
@@ -514,7 +521,7 @@ def _combine(cart: DaVinci, ported: Sequence[int], raw: dict, q0: list, idle: li
             if clear >= d_safe and all(np.abs(q - c[1]).max() > 1e-3 for c in kept):
                 kept.append((clear, q, rp, ru))
         if not kept:
-            raise RuntimeError(f"laparoscopy: arm {k} ({arms[k].name}) has no placement at "
+            raise PlacementError(f"laparoscopy: arm {k} ({arms[k].name}) has no placement at "
                                f"its port {np.round(port, 3).tolist()} m clear of the body, the chest, "
                                f"itself{held} by "
                                f"d_safe = {d_safe} m (an arm or the body in the way: move "
@@ -527,7 +534,7 @@ def _combine(cart: DaVinci, ported: Sequence[int], raw: dict, q0: list, idle: li
         gap[(i, j)] = np.array([[apart(i, qi, j, cj[1]) for cj in cands[j]] for qi in Qi])
     v, sel = _best_combination(ported, cands, gap)
     if v < d_safe:
-        raise RuntimeError(f"laparoscopy: no placement of the arms at their ports keeps them "
+        raise PlacementError(f"laparoscopy: no placement of the arms at their ports keeps them "
                            f"d_safe = {d_safe} m apart (best {v:.4f} m): move the body "
                            "(body_centre) or the ports (order)")
     report = {}

@@ -339,8 +339,9 @@ def laparoscopy(model: str = "thesis", arms: Any = None, moving: bool = True,
     Returns:
         A :class:`LaparoscopyScene`. Raises TypeError / ValueError naming an argument,
         ValueError for a model this build lacks or a port out of reach of its arm's setup
-        joints (naming the port and by how much), RuntimeError when an arm cannot be placed
-        clear of the body and the other arms.
+        joints (naming the port and by how much), ``PlacementError`` (a ValueError, and a
+        RuntimeError as before) when an arm cannot be placed clear of the body and the
+        other arms.
     """
     cart = make_cart(model)
     ported = _ported(cart, model, arms)
