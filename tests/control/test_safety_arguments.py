@@ -196,3 +196,17 @@ def test_a_text_tol_and_bad_velocity_limits_are_refused_by_name():
         ud.distance(a, b, tol="1e-7")
     with pytest.raises(ValueError, match=r"^limits \(velocity limits\)"):
         ud.VelocityLimits([1.0, -1.0])
+
+
+def test_an_arm_pair_exclusion_naming_what_the_cart_lacks_is_refused():
+    """A 6-tuple exclusion naming an arm the cart does not have, or a primitive its link
+    lacks, is refused by name even where it would not apply (a typo would leave the pair it
+    meant with rows it was to be spared, or the reverse, silently)."""
+    cart = ud.create_davinci()
+    arms = cart.arms
+    with pytest.raises(ValueError, match=r"arm_pairs_excluded\[0\].*names arm 7.*4 arms"):
+        ud.MultiArmController(arms, [a.fkm(a.q0) for a in arms], chest=cart.chest,
+                              arm_pairs_excluded=[(0, 1, 0, 7, 1, 0)])
+    with pytest.raises(ValueError, match=r"arm_pairs_excluded\[0\].*primitive 99"):
+        ud.QPController(arms[1], target=arms[1].fkm(arms[1].q0), other_arms=[arms[2]],
+                        arm_pairs_excluded=[(0, 0, 0, 1, 0, 99)])

@@ -137,6 +137,23 @@ def cart_of(arm: Any, other: Any) -> tuple[Any, int, int] | None:
     return cart, i, j
 
 
+def _check_cart_entries(entries: tuple, cart: Any, name: str) -> None:
+    """Every 6-tuple of ``entries`` names arms of ``cart`` and links and primitives they
+    have, whether or not it applies to the pair at hand (a typo would otherwise leave the
+    pair it meant with its rows, silently); ValueError naming ``name``."""
+    arms = list(cart.arms)
+    for k, e in enumerate(entries):
+        if len(e) != 6:
+            continue
+        what = f"{name}[{k}] = {e!r}"
+        for a in (e[0], e[3]):
+            if a >= len(arms):
+                raise ValueError(f"{what} names arm {a}, but the cart has {len(arms)} arms "
+                                 f"(0..{len(arms) - 1})")
+        _check_link(arms[e[0]], e[1], e[2], what)
+        _check_link(arms[e[3]], e[4], e[5], what)
+
+
 def pair_exclusions(entries: tuple, arm: Any, other: Any, name: str = "arm_pairs_excluded"
                     ) -> tuple[tuple, ...]:
     """The ``(link, primitive, other link, other primitive)`` exclusions of :func:`arm_pair_entries`
@@ -153,6 +170,8 @@ def pair_exclusions(entries: tuple, arm: Any, other: Any, name: str = "arm_pairs
         else:
             if where is None:
                 where = cart_of(arm, other) or ()
+                if where:
+                    _check_cart_entries(entries, where[0], name)
             if not where:
                 continue
             _, i, j = where
