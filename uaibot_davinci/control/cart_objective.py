@@ -12,16 +12,21 @@ path.
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from collections.abc import Sequence as SequenceABC
+from typing import Any, Iterator, Sequence
 
 import numpy as np
 
 from .._lazy import LazyModule
 from .tasks import NoTask, PoseTask
+from .workspace import ArmBlock
 
 kernels = LazyModule("uaibot_davinci.control.kernels")
 
-__all__ = ["CartObjective"]
+__all__ = ["CartObjective", "FusedParts"]
+
+_NO_TASK = np.zeros(0)            # the value of an arm without a task
+_new_tuple = tuple.__new__
 
 
 def _fast(c: Any) -> bool:
@@ -54,6 +59,8 @@ class CartObjective:
         self.cols = np.ascontiguousarray(cols, dtype=np.int64)
         self.n = n
         self.pose = np.array([type(c.tasks[0]) is PoseTask for c in self.controllers])
+        #: the same, a list (read per arm from Python)
+        self.pose_list = self.pose.tolist()
         self.eef = np.zeros((K, 4, 4))
         self.target = np.zeros((K, 4, 4))
         self.gain = np.zeros(K)
@@ -135,14 +142,16 @@ class CartObjective:
         self.gain[:] = gains
         self.weight[:] = weights
 
-    def row_counts(self, family_counts: Sequence[list]) -> list[dict[str, int]]:
+    def row_counts(self, family_counts: Sequence[list], fixed: list | None = None
+                   ) -> list[dict[str, int]]:
         """Per arm, its families' rows by name, as each arm's controller counts them
         (``CompiledFamilies.counts_into`` then ``collision_counts_into``), from the last
-        :meth:`write` and ``family_counts``: per arm its engine's rows per family (the
-        step's measurement, in the engine's family order)."""
+        :meth:`write` (or ``fixed``: its counts (K, 4) as a list, taken then) and
+        ``family_counts``: per arm its engine's rows per family (the step's measurement, in
+        the engine's family order)."""
+        fixed = self.counts.tolist() if fixed is None else fixed
         return [{name: vals[i] for name, i in plan} for plan, vals in
-                zip(self._count_plan, [f + c + [0] for f, c in
-                                       zip(self.counts.tolist(), family_counts)])]
+                zip(self._count_plan, [f + c + [0] for f, c in zip(fixed, family_counts)])]
 
     def write(self, qs: Sequence[np.ndarray], F: np.ndarray, revolute: np.ndarray, H: np.ndarray,
               f: np.ndarray, bl_x: np.ndarray, bu_x: np.ndarray, sense_x: np.ndarray,
@@ -164,3 +173,45 @@ class CartObjective:
             self.bu_k, self.sense_k, self.C_k, self.C_eq, self.row_arm, self.bu_eq,
             self.bl_eq, self.sense_eq, self.counts)
         return rows, r
+
+
+class FusedParts(SequenceABC):
+    """Per arm the step's :class:`~.workspace.ArmBlock` ``(0, r, counts, distances)`` of a
+    fused build (:meth:`CartObjective.write`), made when first read: the step itself reads
+    them only where a check falls short; its result reads them all.
+
+    Args:
+        objective: the :class:`CartObjective` that wrote the step (its counts are taken
+            now: the next write overwrites them).
+        r: (K, 6) the pose tasks' values it returned.
+        measured: the step's ``robots.cart_rows.CartStep`` (its ``family_counts`` and
+            ``distances``).
+    """
+
+    __slots__ = ("_objective", "_r", "_measured", "_fixed", "_blocks")
+
+    def __init__(self, objective: CartObjective, r: np.ndarray, measured: Any) -> None:
+        self._objective, self._r, self._measured = objective, r, measured
+        self._fixed = objective.counts.tolist()
+        self._blocks: list | None = None
+
+    def _built(self) -> list:
+        blocks = self._blocks
+        if blocks is None:
+            fu, r, meas = self._objective, self._r, self._measured
+            # (an ArmBlock built without its generated __new__: 0.3 us sooner per arm)
+            blocks = self._blocks = [
+                _new_tuple(ArmBlock, (0, r[k] if pose else _NO_TASK, counts, dist))
+                for k, (pose, counts, dist) in enumerate(zip(
+                    fu.pose_list, fu.row_counts(meas.family_counts, self._fixed),
+                    meas.distances))]
+        return blocks
+
+    def __getitem__(self, k: Any) -> Any:
+        return self._built()[k]
+
+    def __len__(self) -> int:
+        return len(self._objective.pose_list)
+
+    def __iter__(self) -> Iterator:
+        return iter(self._built())

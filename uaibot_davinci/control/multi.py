@@ -45,7 +45,7 @@ from ..robots.exclusions import arm_pair_entries, pair_exclusions
 from ..robots.manipulator import Manipulator, RigidBody
 from ..validation import as_flag, as_gain
 from .cart_check import CartMeasured, collision_rows
-from .cart_objective import CartObjective
+from .cart_objective import CartObjective, FusedParts
 from .controller import QPController
 from .guarantee import PATH_SLACK, SLACK, march, safe_fraction
 from .escape import cart_run
@@ -55,13 +55,10 @@ from .results import MultiRunResult, MultiStepResult, QPProblem
 from .soften import VIOLATION_TOL, solve_softened
 from .stacked import StackedQP
 from .tasks import NoTask, PoseTask, Task
-from .workspace import ArmBlock
 
 __all__ = ["MultiArmController", "MultiRunResult", "MultiStepResult"]
 
 kernels = LazyModule("uaibot_davinci.control.kernels")
-_NO_TASK = np.zeros(0)            # the value of an arm without a task
-_new_tuple = tuple.__new__
 
 
 class MultiArmController:
@@ -168,7 +165,6 @@ class MultiArmController:
         self.fused = CartObjective.make(self.controllers, cols)
         if self.fused is not None:
             fu = self.fused
-            self._pose_arms = fu.pose.tolist()
             self._eq_source = self.qp.source(fu.C_eq, fu.bu_eq, fu.bl_eq, fu.sense_eq, 0, 0,
                                              0, (None, None, cols, joints),
                                              row_arm=fu.row_arm)
@@ -220,7 +216,7 @@ class MultiArmController:
             self._row_sets.reverse()              # the check wrote into the spare set
             self._cart_sources.reverse()
             return ahead
-        return self.cart.compute(qs, self._row_sets[0])
+        return self.cart.compute(qs, self._row_sets[0], q_all=q_all)
 
     def _sources(self, parts: list, meas: CartStep) -> list:
         """The row sources of the stacked QP: per arm, its equalities and any user family's
@@ -273,11 +269,7 @@ class MultiArmController:
         bl_x, bu_x = st.bounds
         self._eq_rows, r = self.fused.write(qs, meas.F, self._revolute, st.H, st.f, bl_x,
                                              bu_x, st.sense, q_all)
-        # (an ArmBlock built without its generated __new__: 0.3 us sooner per arm)
-        parts = [_new_tuple(ArmBlock, (0, r[k] if pose else _NO_TASK, counts, dist))
-                 for k, (pose, counts, dist) in enumerate(zip(
-                     self._pose_arms, self.fused.row_counts(meas.family_counts),
-                     meas.distances))]
+        parts = FusedParts(self.fused, r, meas)       # (each arm's ArmBlock when read)
         return self._sources(parts, meas), parts
 
     def _problem(self, sources: list, r: np.ndarray) -> tuple[QPProblem, np.ndarray]:
@@ -347,14 +339,15 @@ class MultiArmController:
                              self._x_prev)
         return sol, (qp.G[soft] @ sol.x - qp.h[soft]) if sol.found else np.zeros(0)
 
-    def _certify_path(self, qs: list[np.ndarray], dt: float, xs: list[np.ndarray]) -> float:
-        """The fraction of the step xs (one (n_k,) per arm) that the path check certifies for
+    def _certify_path(self, qs: list[np.ndarray], dt: float, x: np.ndarray) -> float:
+        """The fraction of the step x (N,) that the path check certifies for
         the whole cart (``guarantee.march`` with ``CartRows.sweep``: every arm along
         q_k + s dt x_k while the others move along theirs); the check kept (``_ahead``) is
         the one where it ends."""
         end = self._ahead
         if end.n_sweep_short == 0:
             return 1.0                       # walked back from its end by the check itself
+        xs = self._split(x)
         d_ref = self._measured.d_cand
         dqs = np.zeros((len(self.arms), self.cart.max_joints))
 
@@ -387,10 +380,11 @@ class MultiArmController:
         return frac
 
     def _check(self, qs: list[np.ndarray], x: np.ndarray | None = None,
-               dt: float = 0.0) -> CartStep:
+               dt: float = 0.0, q_all: np.ndarray | None = None) -> CartStep:
         """Measure every controlled pair at configurations qs into the spare rows, with the
         guarantee's targets (the step's distances where it starts); with the step x (N,)
-        over dt that ends there, also check its path back from there (``sweep_short``)."""
+        over dt that ends there, also check its path back from there (``sweep_short``);
+        ``q_all``: qs one arm after the other, when at hand."""
         sweep = None
         if x is not None:
             # (one array for every check: the kernel only reads it, and each arm's entries
@@ -400,7 +394,14 @@ class MultiArmController:
                 dqs = self._check_dqs = np.zeros((len(self.arms), self.cart.max_joints))
             self.cart.scatter(-dt * x, dqs)
             sweep = (dqs, PATH_SLACK, -1.0)
-        return self.cart.compute(qs, self._row_sets[1], (self._measured.d_cand, SLACK), sweep)
+        return self.cart.compute(qs, self._row_sets[1], (self._measured.d_cand, SLACK), sweep,
+                                 q_all)
+
+    def _check_end(self, x: np.ndarray, dt: float) -> CartStep:
+        """:meth:`_check` where the step x (N,) over dt ends, every arm at q_k + dt x_k (from
+        the stacked q where it starts: one operation, the same numbers as arm by arm)."""
+        q_end = self._measured.q_all + dt * x
+        return self._check(self._split(q_end), x, dt, q_end)
 
     def _added_rows(self, x: np.ndarray, dt: float, parts: list, check: CartStep
                     ) -> tuple[np.ndarray, np.ndarray]:
@@ -475,7 +476,7 @@ class MultiArmController:
             if softened:
                 violations = self._violations(excess)
         t2 = step_clock()
-        x, alpha, added, extra, xs = sol.x, 1.0, 0, None, None
+        x, alpha, added, extra = sol.x, 1.0, 0, None
         passes = 0 if softened else self.controllers[0].guarantee_passes
         user = None if self.measured is None or not (self.guarantee and sol.found) else \
             self.measured.at(qs, self._measured.frames, t, dt)
@@ -486,9 +487,7 @@ class MultiArmController:
             self._place_moving(1.0)                # the checks: where they will be
         if self.guarantee and sol.found and self._collision_on:
             for n_pass in range(passes + 1):
-                xs = self._split(x)
-                q_next = [q + dt * v for q, v in zip(qs, xs)]
-                check = self._check(q_next, x, dt)
+                check = self._check_end(x, dt)
                 short = check.short
                 if not short:
                     self._ahead = check
@@ -508,14 +507,11 @@ class MultiArmController:
                 lo = safe_fraction(lambda s: self._check(
                     [q + s * dt * v for q, v in zip(qs, parts_x)]).short)
                 x, alpha = lo * x, alpha * lo
-                xs = self._split(x)
-                q_next = [q + dt * v for q, v in zip(qs, xs)]
-                self._ahead = self._check(q_next, x, dt)
+                self._ahead = self._check_end(x, dt)
             # the whole straight path of the step, every arm along its own
-            frac = self._certify_path(qs, dt, xs)
+            frac = self._certify_path(qs, dt, x)
             if frac < 1.0:
                 x, alpha = frac * x, alpha * frac
-                xs = None
         if user is not None:
             x, _, more, frac = user.check(x, None, 0)
             added, alpha = added + more, alpha * frac
@@ -525,8 +521,7 @@ class MultiArmController:
             self._x_prev = x
         self._ahead_versions = self._pose_versions()
         t3 = step_clock()
-        if xs is None or user is not None:
-            xs = self._split(x)
+        xs = self._split(x)
         rs = [p[1] for p in parts]
         self._targets_done = done = all(c.target_done() for c in self.controllers)
         conv = done and all(c.converged(r) for c, r in zip(self.controllers, rs))

@@ -17,7 +17,6 @@ resets or moves (``reset_warm_start``, ``update_static``) is what the cart measu
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any, Sequence
 
 import numpy as np
@@ -25,7 +24,7 @@ import numpy as np
 from .._lazy import LazyModule
 from .engine import DistanceEngine
 from .step_rows import StepDistances
-from .engine_tables import STATE_FIELDS, EngineState, check_arguments
+from .engine_tables import STATE_FIELDS, EngineState
 from .packing import Packed
 
 kernels = LazyModule("uaibot_davinci.robots.kernels")
@@ -36,7 +35,6 @@ __all__ = ["CartRows", "CartStep"]
 _NO_SWEEP = np.zeros((0, 0))
 
 
-@dataclass(slots=True)
 class CartStep:
     """One measurement of the cart: per arm its ``distances`` (a StepDistances), its
     :attr:`frames` (n_k+1, 4, 4) and the collision ``rows`` it wrote (in arm order, from
@@ -50,30 +48,106 @@ class CartStep:
     asked), ``n_sweep_short`` their sum (-1: not asked), ``sweep_worst`` (K,) per arm the
     smallest margin it bounded closely (inf: none); ``family_counts``: per arm the
     rows of each family of its engine (in the engine's order); ``q_all`` (N,): the
-    configurations measured, one arm after the other."""
+    configurations measured, one arm after the other.
 
-    distances: list
-    n_frames: list
-    rows: list
-    n_rows: int
-    d_cand: np.ndarray
-    short: int
-    qs: list
-    F: np.ndarray
-    fout: np.ndarray
-    iout: np.ndarray
-    measured: np.ndarray
-    sweep_short: np.ndarray | None = None
-    n_sweep_short: int = -1
-    sweep_worst: np.ndarray | None = None
-    family_counts: list | None = None
-    q_all: np.ndarray | None = None
+    Made by :meth:`CartRows.compute` from what its kernel counted (two lists of numbers)
+    and the measurement's own arrays; the per-arm objects (``distances``, ``rows``,
+    ``family_counts``, ``measured``, ``sweep_short``) are built when first read (a step's
+    check is read for its sums only, unless it becomes the next step's measurement)."""
+
+    __slots__ = ("_cut", "_ints", "_floats", "n_rows", "d_cand", "short", "qs", "F", "fout",
+                 "iout", "q_all", "n_sweep_short", "sweep_worst", "_distances")
+
+    def __init__(self, cut: "_Cut", ints: list, floats: list, d_cand: np.ndarray, qs: list,
+                 F: np.ndarray, fout: np.ndarray, iout: np.ndarray, q_all: np.ndarray,
+                 sweep_worst: np.ndarray | None) -> None:
+        self._cut, self._ints, self._floats = cut, ints, floats
+        self.d_cand, self.qs, self.F, self.fout, self.iout, self.q_all = (d_cand, qs, F, fout,
+                                                                          iout, q_all)
+        self.n_rows = sum(ints[cut.rows])
+        self.short = sum(ints[cut.short])
+        self.n_sweep_short = -1 if sweep_worst is None else sum(ints[cut.swept])
+        self.sweep_worst = sweep_worst
+        self._distances: list | None = None
+
+    @property
+    def n_frames(self) -> list[int]:
+        """(K,) each arm's frames (n_k + 1)."""
+        return self._cut.n_frames
+
+    @property
+    def rows(self) -> list[int]:
+        """(K,) the collision rows each arm's engine wrote."""
+        return self._ints[self._cut.rows]
+
+    @property
+    def measured(self) -> np.ndarray:
+        """(K,) int64: the pairs each arm's engine measured (rows of ``fout`` from its
+        first candidate on)."""
+        return np.array(self._ints[self._cut.measured], dtype=np.int64)
+
+    @property
+    def sweep_short(self) -> np.ndarray | None:
+        """(K,) int64 per arm the pairs the asked path check could not certify (None: not
+        asked)."""
+        if self.sweep_worst is None:
+            return None
+        return np.array(self._ints[self._cut.swept], dtype=np.int64)
+
+    @property
+    def family_counts(self) -> list[list[int]]:
+        """Per arm the rows of each family of its engine, in the engine's order."""
+        counts = self._ints
+        return [counts[f0:f1] for f0, f1 in self._cut.families]
+
+    @property
+    def distances(self) -> list:
+        """Per arm its :class:`~.step_rows.StepDistances` (views of this measurement's
+        arrays; made on first read)."""
+        if self._distances is None:
+            self._distances = self._cut.distances(self)
+        return self._distances
 
     @property
     def frames(self) -> list[np.ndarray]:
         """Per arm its frames (n_k + 1, 4, 4): views of :attr:`F` (made when asked: most
         steps read the padded array only)."""
-        return [self.F[k, :n] for k, n in enumerate(self.n_frames)]
+        return [self.F[k, :n] for k, n in enumerate(self._cut.n_frames)]
+
+
+class _Cut:
+    """How a :class:`CartStep` cuts the kernel's counts and outputs per engine (made once
+    per :class:`CartRows`): slices of the counted integers (``counts``, ``measured``,
+    ``rows``, ``short``, ``sweep_short``, end to end) and floats (``mins``, ``worst``),
+    and per engine its candidates, families and output width."""
+
+    __slots__ = ("engines", "n_frames", "families", "measured", "rows", "short", "swept",
+                 "per_engine")
+
+    def __init__(self, engines: list, cand_start: list, fam_start: list, widths: list,
+                 n_frames: list) -> None:
+        K, nf = len(engines), fam_start[-1]
+        self.engines = engines
+        self.n_frames = n_frames
+        self.families = [(fam_start[k], fam_start[k + 1]) for k in range(K)]
+        self.measured = slice(nf, nf + K)
+        self.rows = slice(nf + K, nf + 2 * K)
+        self.short = slice(nf + 2 * K, nf + 3 * K)
+        self.swept = slice(nf + 3 * K, nf + 4 * K)
+        self.per_engine = [(e, cand_start[k], cand_start[k + 1], fam_start[k],
+                            fam_start[k + 1], widths[k], nf + k, nf + 2 * K + k)
+                           for k, e in enumerate(engines)]
+
+    def distances(self, step: CartStep) -> list:
+        """Per engine the :class:`StepDistances` of ``step``."""
+        ints, floats, nf = step._ints, step._floats, self.families[-1][1]
+        fout, iout, d_cand = step.fout, step.iout, step.d_cand
+        out = []
+        for k, (e, c0, c1, f0, f1, w, im, ish) in enumerate(self.per_engine):
+            m = ints[im]
+            out.append(StepDistances(e, fout[c0:c0 + m, :w], iout[c0:c0 + m], ints[f0:f1],
+                                     floats[f0:f1], d_cand[c0:c1], floats[nf + k], ints[ish]))
+        return out
 
 
 class CartRows:
@@ -250,6 +324,7 @@ class CartRows:
         for name in kernels.CART:
             if name not in copies:
                 setattr(self, attr.get(name) or "_" + name, packed.view(name))
+        self._q_flat = self._q.reshape(-1)            # (a view: q scattered into it)
         tf, t8, t4, tb = packed.buffers
         self._bufs = (tf, t8, t4, tb, packed.layout)
         #: the kernel's counts, in one view each of the slots that lie end to end
@@ -270,11 +345,12 @@ class CartRows:
         self._sweep_short = np.zeros(K, dtype=np.int64)
         self._last: CartStep | None = None
         cs, fs = self._cand_start.tolist(), self._fam_start.tolist()
-        #: per engine: its candidates' and families' ranges, its fout width; its frames
-        self._slices = [(e, cs[k], cs[k + 1], fs[k], fs[k + 1], tabs[k].width)
-                        for k, e in enumerate(self.engines)]
-        self._n_frames_of = [a.n + 1 for a in self.arms]
-        self._n_fam = int(self._fam_start[-1])
+        #: how a measurement is cut per engine (its candidates, families, fout width)
+        self._cut = _Cut(self.engines, cs, fs, [t.width for t in tabs],
+                         [a.n + 1 for a in self.arms])
+        P = int(self._cand_start[-1])
+        self._fout_shape = (P, self._width)
+        self._iout_shape = (P, kernels.ICOL_LABELS + 4)
 
     @property
     def revolute(self) -> np.ndarray:
@@ -315,7 +391,7 @@ class CartRows:
             self._dh_seen[k] = dh
 
     def compute(self, qs: Sequence[np.ndarray], rows: tuple, check: tuple | None = None,
-                sweep: tuple | None = None) -> CartStep:
+                sweep: tuple | None = None, q_all: np.ndarray | None = None) -> CartStep:
         """Measure every engine at configurations ``qs`` (one checked (n_k,) per arm).
 
         ``rows``: (C (M, n_max), C_other (M, n_max), row_arm, row_other, row_key, bu, bl,
@@ -326,17 +402,22 @@ class CartRows:
         slack)``, the guarantee's check against the distances ``d_ref`` where the step
         starts (see ``robots.kernels.distance_rows_step``); ``sweep``: ``(dqs (K, n_max),
         path_slack, obstacle_share)`` with a check: also check the arms' paths from what was
-        just measured, as :meth:`sweep` does (the result's ``sweep_short``)."""
+        just measured, as :meth:`sweep` does (the result's ``sweep_short``); ``q_all`` (N,):
+        the same configurations one arm after the other, when the caller has them (not
+        checked: the caller's promise)."""
         self._refresh_dh()
-        q_all = np.concatenate(qs)
-        self._q.reshape(-1)[self._arm_index] = q_all
-        P = self._cand_a.shape[0]
+        if q_all is None:
+            q_all = np.concatenate(qs)
+        self._q_flat[self._arm_index] = q_all
         F = np.empty(self._frames_shape)
-        fout = np.empty((P, self._width))
-        iout = np.empty((P, kernels.ICOL_LABELS + 4), dtype=np.int64)
-        d_cand = np.empty(P)
-        d_ref, cand_dsafe, slack = check_arguments(check, d_cand, self._no_check,
-                                                   self._cand_dsafe)
+        fout = np.empty(self._fout_shape)
+        iout = np.empty(self._iout_shape, dtype=np.int64)
+        d_cand = np.empty(self._fout_shape[0])
+        if check is None:
+            d_ref, cand_dsafe, slack = d_cand, self._no_check, 0.0
+        else:
+            d_ref, slack = check
+            cand_dsafe = self._cand_dsafe
         if sweep is None:
             dqs, path_slack, share = _NO_SWEEP, 0.0, 0.0
         elif check is None:
@@ -345,23 +426,11 @@ class CartRows:
             dqs, path_slack, share = sweep
         kernels.cart_rows_step(*self._bufs, F, fout, iout, *rows, d_cand, d_ref, cand_dsafe,
                                slack, self.tol, self.max_iter, dqs, path_slack, float(share))
-        # (what the kernel counted, in two reads: the slots lie end to end in their buffer)
-        ints, floats = self._int_span.tolist(), self._float_span.tolist()
-        nf, K = self._n_fam, len(self._slices)
-        counts, measured = ints[:nf], ints[nf:nf + K]
-        written, short = ints[nf + K:nf + 2 * K], ints[nf + 2 * K:nf + 3 * K]
-        mins, worst = floats[:nf], floats[nf:nf + K]
-        fam = [counts[f0:f1] for _, _, _, f0, f1, _ in self._slices]
-        dists = [StepDistances(e, fout[c0:c0 + measured[k], :w], iout[c0:c0 + measured[k]],
-                               fam[k], mins[f0:f1], d_cand[c0:c1], worst[k], short[k])
-                 for k, (e, c0, c1, f0, f1, w) in enumerate(self._slices)]
-        step = CartStep(dists, self._n_frames_of, written, sum(written), d_cand, sum(short),
-                        list(qs), F, fout, iout, np.array(measured, dtype=np.int64),
-                        family_counts=fam, q_all=q_all)
-        if sweep is not None:
-            swept = ints[nf + 3 * K:nf + 4 * K]
-            step.sweep_short, step.n_sweep_short = np.array(swept, dtype=np.int64), sum(swept)
-            step.sweep_worst = self._sweep_worst.copy()
+        # (what the kernel counted, in two reads: the slots lie end to end in their buffer;
+        # the per-arm objects are cut from them when read)
+        step = CartStep(self._cut, self._int_span.tolist(), self._float_span.tolist(), d_cand,
+                        list(qs), F, fout, iout, q_all,
+                        None if sweep is None else self._sweep_worst.copy())
         self._last = step                   # (its bodies' AABBs are the ones the pool holds)
         return step
 
