@@ -392,3 +392,68 @@ def cart_objective_rows(F, revolute, n_joints, cols, pose, eef, target, gain, we
             sense_eq[row] = sense_k[k, nk + i]
             row += 1
     return row
+
+
+@njit(internal=True)
+def _gather_cart(eye, bound_keys, Cs, bus, bls, ses, origin, taken, C1, row_arm1, cols, joints,
+                 bu1, bl1, sense1, m1, C2, C2o, row_other2, row_arm2, bu2, bl2, sense2, m2,
+                 keys2, key_base2, G3, h3, bl3, sense3, m3, x, scale, margin, row):
+    """``StackedQP._gather`` over a cart's sources in their order: the simple bounds of x
+    (identity rows, keys 0 .. N - 1), the equalities (rows of several arms, no keys), the
+    collision rows (rows of several arms, some with another arm's block, keyed from
+    ``key_base2``) and ``m3`` dense rows G3 x <= h3 (a check's; none when 0): the same calls
+    of :func:`gather_rows` as there (a source with no row left to gather is a no-op here,
+    skipped there). ``taken`` (N + m1 + m2 + m3,): the sources' flags one after the other.
+    Returns the next row."""
+    N = Cs.shape[1]
+    no_block = np.zeros((1, 0))
+    no_row = np.full(1, -1, dtype=np.int64)
+    no_arm = np.zeros(0, dtype=np.int64)
+    no_col = np.zeros(1, dtype=np.int64)
+    row = gather_rows(eye, no_block, no_row, no_arm, no_col, no_col, bus, bls, ses, 0, N, 0, x,
+                      scale, margin, False, taken[:N], Cs, bus, bls, ses, row, bound_keys, 0,
+                      origin)
+    a = N + m1
+    row = gather_rows(C1, no_block, no_row, row_arm1, cols, joints, bu1, bl1, sense1, 0, m1, 0,
+                      x, scale, margin, False, taken[N:a], Cs, bus, bls, ses, row, no_arm, 0,
+                      origin)
+    row = gather_rows(C2, C2o, row_other2, row_arm2, cols, joints, bu2, bl2, sense2, 0, m2, 0, x,
+                      scale, margin, False, taken[a:a + m2], Cs, bus, bls, ses, row, keys2,
+                      key_base2, origin)
+    if m3 > 0:
+        row = gather_rows(G3, no_block, no_row, no_arm, no_col, no_col, h3, bl3, sense3, 0, m3,
+                          0, x, scale, margin, False, taken[a + m2:a + m2 + m3], Cs, bus, bls,
+                          ses, row, no_arm, 0, origin)
+    return row
+
+
+@njit
+def cart_round(first, H, blocks, T, f, eye, bound_keys, Cs, bus, bls, ses, origin, Ct, ft, bt,
+               blt, st, side, last, n_last, lam, has_lam, u, x, taken, C1, row_arm1, cols,
+               joints, bu1, bl1, sense1, m1, C2, C2o, row_other2, row_arm2, bu2, bl2, sense2,
+               m2, keys2, key_base2, G3, h3, bl3, sense3, m3, scale, margin, row):
+    """One round of a cart's lazy solve in the H = I form (``StackedQP.solve_cart``), the
+    calls :meth:`StackedQP.solve` makes between two daqp solves, in the same order, in one
+    call. ``first``: T with T^T H T = I (:func:`unit_hessian`; -1 returned, nothing else
+    done, when H is not positive definite) and the rows x (N,) (the predicted step) brings
+    to ``scale`` of their bounds less ``margin``; else, after a solve that found u (N,)
+    (multipliers ``lam`` when ``has_lam``): its active rows recorded
+    (:func:`remember_active`), x = T u (:func:`from_unit`), the rows x violates gathered.
+    Then, when rows were gathered (always on the first round), the problem in u
+    (:func:`unit_problem`) and its warm start (:func:`warm_start`). Sources: see
+    :func:`_gather_cart`. Returns (the rows now, the keys recorded)."""
+    if first:
+        if not unit_hessian(H, blocks, T):
+            return -1, n_last
+    else:
+        if has_lam:
+            n_last = remember_active(origin, row, lam, st, side, last, n_last)
+        from_unit(T, blocks, u, x)
+    new = _gather_cart(eye, bound_keys, Cs, bus, bls, ses, origin, taken, C1, row_arm1, cols,
+                       joints, bu1, bl1, sense1, m1, C2, C2o, row_other2, row_arm2, bu2, bl2,
+                       sense2, m2, keys2, key_base2, G3, h3, bl3, sense3, m3, x, scale, margin,
+                       row)
+    if first or new != row:
+        unit_problem(T, blocks, f, Cs, new, bus, bls, ses, Ct, ft, bt, blt, st)
+        warm_start(origin, new, side, st)
+    return new, n_last

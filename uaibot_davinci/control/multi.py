@@ -138,7 +138,6 @@ class MultiArmController:
         self._revolute = np.zeros((len(arms), max(self.cart.max_joints, 1)), dtype=np.bool_)
         for k, a in enumerate(arms):
             self._revolute[k, :a.n] = a.kernel_arrays.revolute
-        self._check_dqs: np.ndarray | None = None     # (_check: the sweep's steps, reused)
         M, n_max = max(self.cart.n_candidates, 1), max(a.n for a in arms)
         self._row_sets = [(np.zeros((M, n_max)), np.zeros((M, n_max)),
                            np.zeros(M, dtype=np.int64), np.full(M, -1, dtype=np.int64),
@@ -310,6 +309,8 @@ class MultiArmController:
 
     def _solve(self, sources: list, x_pred: np.ndarray) -> QPSolution:
         if self.solver == "daqp":
+            if self.fused is not None and sources[0] is self._eq_source:
+                return self.qp.solve_cart(sources, x_pred)     # (one compiled call a round)
             return self.qp.solve(sources, x_pred)
         qp, _ = self._problem(sources, np.zeros(0))
         return solve_qp(qp.H, qp.f, qp.G, qp.h, qp.A, qp.b, self.solver, qp.lb, qp.ub,
@@ -379,29 +380,19 @@ class MultiArmController:
             self._ahead = self._check(at(frac) if frac > 0.0 else list(qs))
         return frac
 
-    def _check(self, qs: list[np.ndarray], x: np.ndarray | None = None,
-               dt: float = 0.0, q_all: np.ndarray | None = None) -> CartStep:
+    def _check(self, qs: list[np.ndarray]) -> CartStep:
         """Measure every controlled pair at configurations qs into the spare rows, with the
-        guarantee's targets (the step's distances where it starts); with the step x (N,)
-        over dt that ends there, also check its path back from there (``sweep_short``);
-        ``q_all``: qs one arm after the other, when at hand."""
-        sweep = None
-        if x is not None:
-            # (one array for every check: the kernel only reads it, and each arm's entries
-            # are the same ones each time, so the padding stays zero)
-            dqs = self._check_dqs
-            if dqs is None:
-                dqs = self._check_dqs = np.zeros((len(self.arms), self.cart.max_joints))
-            self.cart.scatter(-dt * x, dqs)
-            sweep = (dqs, PATH_SLACK, -1.0)
-        return self.cart.compute(qs, self._row_sets[1], (self._measured.d_cand, SLACK), sweep,
-                                 q_all)
+        guarantee's targets (the step's distances where it starts)."""
+        return self.cart.compute(qs, self._row_sets[1], (self._measured.d_cand, SLACK))
 
     def _check_end(self, x: np.ndarray, dt: float) -> CartStep:
-        """:meth:`_check` where the step x (N,) over dt ends, every arm at q_k + dt x_k (from
-        the stacked q where it starts: one operation, the same numbers as arm by arm)."""
-        q_end = self._measured.q_all + dt * x
-        return self._check(self._split(q_end), x, dt, q_end)
+        """:meth:`_check` where the step x (N,) over dt ends, every arm at q_k + dt x_k, and
+        its path back from there (``sweep_short``), in one compiled call
+        (``CartRows.compute_end``: the configurations from the stacked q where the step
+        starts, the same numbers as arm by arm)."""
+        meas = self._measured
+        return self.cart.compute_end(meas.q_all, x, dt, self._row_sets[1], (meas.d_cand, SLACK),
+                                     PATH_SLACK, -1.0)
 
     def _added_rows(self, x: np.ndarray, dt: float, parts: list, check: CartStep
                     ) -> tuple[np.ndarray, np.ndarray]:

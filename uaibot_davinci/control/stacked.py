@@ -81,6 +81,22 @@ _NO_BLOCK = np.zeros((1, 0))
 _NO_ROW = np.full(1, -1, dtype=np.int64)
 _NO_COL = np.zeros(1, dtype=np.int64)
 _NO_ARM = np.zeros(0, dtype=np.int64)
+_NO_LAM = np.zeros(0)
+_NO_DENSE = (np.zeros((0, 1)), np.zeros(0), np.zeros(0), np.zeros(0, dtype=np.int32), 0)
+
+
+def _cart_pair(a: RowSource, b: RowSource) -> bool:
+    """Whether a, b are a cart's equalities and collision rows (:meth:`StackedQP.solve_cart`):
+    both rows of several arms on the same arms' columns, bounds from 0; a without keys or
+    other arms' blocks."""
+    return not (a.keys.shape[0] or a.C2.shape[1] or a.off or b.off) and \
+        a.row_arm.shape[0] > 0 and b.row_arm.shape[0] > 0 and \
+        a.other_col is b.other_col and a.other_n is b.other_n
+
+
+def _dense(c: RowSource) -> bool:
+    """Whether c is a source of rows over every column (:meth:`StackedQP.rows_source`)."""
+    return not (c.keys.shape[0] or c.C2.shape[1] or c.off or c.col or c.row_arm.shape[0])
 
 
 class StackedQP:
@@ -221,6 +237,66 @@ class StackedQP:
                 self.bound_rows = int(np.count_nonzero(taken[0])) if unit else 0
                 self.rows = row - self.bound_rows
                 return sol
+
+    def solve_cart(self, sources: list[RowSource], x_pred: np.ndarray,
+                   options: dict | None = None) -> QPSolution:
+        """:meth:`solve` for a cart's sources: [its equalities, its collision rows] and
+        perhaps a source of rows over every column (a check's, :meth:`rows_source`), in
+        one compiled call per round (``kernels.cart_round``: the calls :meth:`solve` makes,
+        in the same order) instead of one per source and stage: the same solution to the
+        last bit. Other sources, or an H that is not block-diagonal positive definite,
+        take :meth:`solve`."""
+        n_src = len(sources)
+        if self.blocks is None or n_src not in (2, 3) or not _cart_pair(sources[0], sources[1]) \
+                or (n_src == 3 and not _dense(sources[2])):
+            return self.solve(sources, x_pred, options)
+        a, b = sources[0], sources[1]
+        if n_src == 3:
+            c = sources[2]
+            dense = (c.C, c.bu, c.bl, c.sense, c.m)
+        else:
+            dense = _NO_DENSE
+        N = self.N
+        total = N + a.m + b.m + dense[4]
+        self._ensure(total)
+        bounds = self._bounds()
+        space = max(N, b.key_base + b.key_space)
+        if space > self._side.shape[0]:          # (a larger key space: start afresh)
+            self._side = np.zeros(space, dtype=np.int8)
+            self._last = np.zeros(space, dtype=np.int64)
+            self._n_last = 0
+        taken = np.zeros(total, dtype=np.bool_)
+        head = (self.H, self.blocks, self._T, self.f, self._I, bounds.keys, self.C, self.bu,
+                self.bl, self.sense, self._origin, self._Ct, self._ft, self._bt, self._blt,
+                self._st, self._side, self._last)
+        tail = (taken, a.C, a.row_arm, a.other_col, a.other_n, a.bu, a.bl, a.sense, a.m, b.C,
+                b.C2, b.row_other, b.row_arm, b.bu, b.bl, b.sense, b.m, b.keys, b.key_base,
+                *dense)
+        cart_round = kernels.cart_round
+        row, _ = cart_round(True, *head, self._n_last, _NO_LAM, False, x_pred, x_pred, *tail,
+                            SCALE, MARGIN, 0)
+        if row < 0:
+            return self.solve(sources, x_pred, options)
+        opts = options or {}
+        Ct, bt, blt, st = self._Ct, self._bt, self._blt, self._st
+        self.solves = 0
+        while True:
+            sol = solve_daqp(self._I, self._ft, Ct[:row], bt[:row], blt[:row], st[:row], opts)
+            self.solves += 1
+            if not sol.found:
+                break
+            lam = sol.duals
+            x = np.empty(N)
+            before = row
+            row, self._n_last = cart_round(False, *head, self._n_last,
+                                           _NO_LAM if lam is None else lam, lam is not None,
+                                           sol.x, x, *tail, 1.0, -VIOLATION, row)
+            sol = QPSolution(x, True, sol.status)
+            if row == before:
+                break
+        self.bound_rows = int(np.count_nonzero(taken[:N]))
+        self.rows = row - self.bound_rows
+        return sol
 
     def _solve_unit(self, row: int, opts: dict) -> QPSolution:
         """daqp on the problem in u = T^-1 x (H = I: nothing to factor; the gathered bounds

@@ -31,8 +31,10 @@ kernels = LazyModule("uaibot_davinci.robots.kernels")
 
 __all__ = ["CartRows", "CartStep"]
 
-#: the row kernel's ``dqs`` when a measurement checks no path
+#: the row kernel's ``dqs`` when a measurement checks no path, and its step when it measures
+#: where it is
 _NO_SWEEP = np.zeros((0, 0))
+_NO_STEP = np.zeros(0)
 
 
 class CartStep:
@@ -55,20 +57,29 @@ class CartStep:
     ``family_counts``, ``measured``, ``sweep_short``) are built when first read (a step's
     check is read for its sums only, unless it becomes the next step's measurement)."""
 
-    __slots__ = ("_cut", "_ints", "_floats", "n_rows", "d_cand", "short", "qs", "F", "fout",
+    __slots__ = ("_cut", "_ints", "_floats", "n_rows", "d_cand", "short", "_qs", "F", "fout",
                  "iout", "q_all", "n_sweep_short", "sweep_worst", "_distances")
 
-    def __init__(self, cut: "_Cut", ints: list, floats: list, d_cand: np.ndarray, qs: list,
+    def __init__(self, cut: "_Cut", ints: list, floats: list, d_cand: np.ndarray,
+                 qs: list | None,
                  F: np.ndarray, fout: np.ndarray, iout: np.ndarray, q_all: np.ndarray,
                  sweep_worst: np.ndarray | None) -> None:
         self._cut, self._ints, self._floats = cut, ints, floats
-        self.d_cand, self.qs, self.F, self.fout, self.iout, self.q_all = (d_cand, qs, F, fout,
-                                                                          iout, q_all)
+        self.d_cand, self._qs, self.F, self.fout, self.iout, self.q_all = (d_cand, qs, F,
+                                                                           fout, iout, q_all)
         self.n_rows = sum(ints[cut.rows])
         self.short = sum(ints[cut.short])
         self.n_sweep_short = -1 if sweep_worst is None else sum(ints[cut.swept])
         self.sweep_worst = sweep_worst
         self._distances: list | None = None
+
+    @property
+    def qs(self) -> list[np.ndarray]:
+        """Per arm its configuration (n_k,) (views of :attr:`q_all` when the kernel wrote
+        them)."""
+        if self._qs is None:
+            self._qs = [self.q_all[a:b] for a, b in self._cut.columns]
+        return self._qs
 
     @property
     def n_frames(self) -> list[int]:
@@ -121,14 +132,16 @@ class _Cut:
     ``rows``, ``short``, ``sweep_short``, end to end) and floats (``mins``, ``worst``),
     and per engine its candidates, families and output width."""
 
-    __slots__ = ("engines", "n_frames", "families", "measured", "rows", "short", "swept",
-                 "per_engine")
+    __slots__ = ("engines", "n_frames", "columns", "families", "measured", "rows", "short",
+                 "swept", "per_engine")
 
     def __init__(self, engines: list, cand_start: list, fam_start: list, widths: list,
                  n_frames: list) -> None:
         K, nf = len(engines), fam_start[-1]
         self.engines = engines
         self.n_frames = n_frames
+        ends = np.cumsum([n - 1 for n in n_frames]).tolist()
+        self.columns = list(zip([0] + ends[:-1], ends))
         self.families = [(fam_start[k], fam_start[k + 1]) for k in range(K)]
         self.measured = slice(nf, nf + K)
         self.rows = slice(nf + K, nf + 2 * K)
@@ -324,7 +337,8 @@ class CartRows:
         for name in kernels.CART:
             if name not in copies:
                 setattr(self, attr.get(name) or "_" + name, packed.view(name))
-        self._q_flat = self._q.reshape(-1)            # (a view: q scattered into it)
+        #: the path check's steps (K, n_max) for :meth:`compute_end` (its padding stays 0)
+        self._dqs = np.zeros(self._q.shape)
         tf, t8, t4, tb = packed.buffers
         self._bufs = (tf, t8, t4, tb, packed.layout)
         #: the kernel's counts, in one view each of the slots that lie end to end
@@ -405,10 +419,33 @@ class CartRows:
         just measured, as :meth:`sweep` does (the result's ``sweep_short``); ``q_all`` (N,):
         the same configurations one arm after the other, when the caller has them (not
         checked: the caller's promise)."""
-        self._refresh_dh()
         if q_all is None:
             q_all = np.concatenate(qs)
-        self._q_flat[self._arm_index] = q_all
+        if sweep is None:
+            dqs, path_slack, share = _NO_SWEEP, 0.0, 0.0
+        elif check is None:
+            raise ValueError("sweep needs a check (its targets are the check's)")
+        else:
+            dqs, path_slack, share = sweep
+        return self._run(q_all, _NO_STEP, 0.0, _NO_STEP, list(qs), rows, check, dqs,
+                         path_slack, share)
+
+    def compute_end(self, q_start: np.ndarray, x: np.ndarray, dt: float, rows: tuple,
+                    check: tuple, path_slack: float, obstacle_share: float) -> CartStep:
+        """:meth:`compute` where the step x (N,) over ``dt`` s from ``q_start`` (N,) (the
+        arms one after the other) ends, q_start + dt x (the result's ``q_all``, its ``qs``
+        views of it), with the check ``check`` and the path check back to q_start
+        (``sweep``: dqs = -dt x, ``path_slack``, ``obstacle_share``), the configurations
+        and the path written by the kernel itself: the same numbers as computed here."""
+        q_end = np.empty(self.N)
+        return self._run(q_start, x, float(dt), q_end, None, rows, check, self._dqs,
+                         path_slack, obstacle_share)
+
+    def _run(self, q_all: np.ndarray, x: np.ndarray, dt: float, q_end: np.ndarray,
+             qs: list | None, rows: tuple, check: tuple | None, dqs: np.ndarray,
+             path_slack: float, share: float) -> CartStep:
+        """One call of the row kernel (see :meth:`compute`, :meth:`compute_end`)."""
+        self._refresh_dh()
         F = np.empty(self._frames_shape)
         fout = np.empty(self._fout_shape)
         iout = np.empty(self._iout_shape, dtype=np.int64)
@@ -418,19 +455,15 @@ class CartRows:
         else:
             d_ref, slack = check
             cand_dsafe = self._cand_dsafe
-        if sweep is None:
-            dqs, path_slack, share = _NO_SWEEP, 0.0, 0.0
-        elif check is None:
-            raise ValueError("sweep needs a check (its targets are the check's)")
-        else:
-            dqs, path_slack, share = sweep
-        kernels.cart_rows_step(*self._bufs, F, fout, iout, *rows, d_cand, d_ref, cand_dsafe,
-                               slack, self.tol, self.max_iter, dqs, path_slack, float(share))
+        kernels.cart_rows_step(*self._bufs, q_all, self._arm_index, x, dt, q_end, F, fout,
+                               iout, *rows, d_cand, d_ref, cand_dsafe, slack, self.tol,
+                               self.max_iter, dqs, path_slack, float(share))
         # (what the kernel counted, in two reads: the slots lie end to end in their buffer;
         # the per-arm objects are cut from them when read)
+        stepped = x.shape[0] > 0
         step = CartStep(self._cut, self._int_span.tolist(), self._float_span.tolist(), d_cand,
-                        list(qs), F, fout, iout, q_all,
-                        None if sweep is None else self._sweep_worst.copy())
+                        qs, F, fout, iout, q_end if stepped else q_all,
+                        None if dqs.shape[0] == 0 else self._sweep_worst.copy())
         self._last = step                   # (its bodies' AABBs are the ones the pool holds)
         return step
 
