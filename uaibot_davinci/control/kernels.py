@@ -428,10 +428,10 @@ def _gather_cart(eye, bound_keys, Cs, bus, bls, ses, origin, taken, C1, row_arm1
 
 
 @njit
-def cart_round(first, H, blocks, T, f, eye, bound_keys, Cs, bus, bls, ses, origin, Ct, ft, bt,
-               blt, st, side, last, n_last, lam, has_lam, u, x, taken, C1, row_arm1, cols,
-               joints, bu1, bl1, sense1, m1, C2, C2o, row_other2, row_arm2, bu2, bl2, sense2,
-               m2, keys2, key_base2, G3, h3, bl3, sense3, m3, scale, margin, row):
+def cart_round(first, lam, has_lam, u, x, taken, n_last, row, scale, margin, m1, m2, m3, G3,
+               h3, bl3, sense3, H, blocks, T, f, eye, bound_keys, Cs, bus, bls, ses, origin, Ct,
+               ft, bt, blt, st, side, last, C1, row_arm1, cols, joints, bu1, bl1, sense1, C2,
+               C2o, row_other2, row_arm2, bu2, bl2, sense2, keys2, key_base2):
     """One round of a cart's lazy solve in the H = I form (``StackedQP.solve_cart``), the
     calls :meth:`StackedQP.solve` makes between two daqp solves, in the same order, in one
     call. ``first``: T with T^T H T = I (:func:`unit_hessian`; -1 returned, nothing else

@@ -82,7 +82,7 @@ _NO_ROW = np.full(1, -1, dtype=np.int64)
 _NO_COL = np.zeros(1, dtype=np.int64)
 _NO_ARM = np.zeros(0, dtype=np.int64)
 _NO_LAM = np.zeros(0)
-_NO_DENSE = (np.zeros((0, 1)), np.zeros(0), np.zeros(0), np.zeros(0, dtype=np.int32), 0)
+_NO_DENSE = (0, np.zeros((0, 1)), np.zeros(0), np.zeros(0), np.zeros(0, dtype=np.int32))
 
 
 def _cart_pair(a: RowSource, b: RowSource) -> bool:
@@ -119,6 +119,9 @@ class StackedQP:
         self._side = np.zeros(0, dtype=np.int8)
         self._last = np.zeros(0, dtype=np.int64)
         self._n_last = 0
+        #: :meth:`solve_cart`'s arrays per collision source (by id), and the allocation they
+        #: belong to (bumped when the stacked arrays or the warm start's grow)
+        self._cart_fixed: dict[int, tuple] = {}
         #: rows of the sources gathered by the last solve, simple bounds gathered as rows
         #: (H = I form), and solves it took
         self.rows = 0
@@ -127,6 +130,7 @@ class StackedQP:
 
     def _alloc(self, M: int) -> None:
         N = self.N
+        self._gen = getattr(self, "_gen", 0) + 1       # (solve_cart's arrays are stale)
         self.C = np.zeros((M, N))
         self.bu = np.zeros(N + M)
         self.bl = np.zeros(N + M)
@@ -218,6 +222,7 @@ class StackedQP:
                 self._side = np.zeros(space, dtype=np.int8)
                 self._last = np.zeros(space, dtype=np.int64)
                 self._n_last = 0
+                self._gen += 1
         taken = [np.zeros(s.m, dtype=np.bool_) for s in sources]
         left = [s.m for s in sources]            # rows of each source not gathered yet
         row = self._gather(sources, taken, left, x_pred, SCALE, MARGIN, 0)
@@ -247,34 +252,40 @@ class StackedQP:
         last bit. Other sources, or an H that is not block-diagonal positive definite,
         take :meth:`solve`."""
         n_src = len(sources)
-        if self.blocks is None or n_src not in (2, 3) or not _cart_pair(sources[0], sources[1]) \
-                or (n_src == 3 and not _dense(sources[2])):
+        if n_src not in (2, 3):
             return self.solve(sources, x_pred, options)
         a, b = sources[0], sources[1]
+        # (the arrays of the call that stay from step to step, checked and gathered once per
+        # pair of sources and allocation: a cart's collision rows alternate between two)
+        fixed = self._cart_fixed.get(id(b))
+        if fixed is None or fixed[0] is not a or fixed[1] is not b or fixed[2] != self._gen:
+            if self.blocks is None or not _cart_pair(a, b):
+                return self.solve(sources, x_pred, options)
+            fixed = self._cart_fixed[id(b)] = (a, b, self._gen, self._cart_arrays(a, b))
         if n_src == 3:
             c = sources[2]
-            dense = (c.C, c.bu, c.bl, c.sense, c.m)
+            if not _dense(c):
+                return self.solve(sources, x_pred, options)
+            dense = (c.m, c.C, c.bu, c.bl, c.sense)
         else:
             dense = _NO_DENSE
         N = self.N
-        total = N + a.m + b.m + dense[4]
-        self._ensure(total)
-        bounds = self._bounds()
-        space = max(N, b.key_base + b.key_space)
-        if space > self._side.shape[0]:          # (a larger key space: start afresh)
-            self._side = np.zeros(space, dtype=np.int8)
-            self._last = np.zeros(space, dtype=np.int64)
-            self._n_last = 0
+        m1, m2 = a.m, b.m
+        total = N + m1 + m2 + dense[0]
+        if total > self.C.shape[0] or b.key_base + b.key_space > self._side.shape[0]:
+            self._ensure(total)
+            space = max(N, b.key_base + b.key_space)
+            if space > self._side.shape[0]:      # (a larger key space: start afresh)
+                self._side = np.zeros(space, dtype=np.int8)
+                self._last = np.zeros(space, dtype=np.int64)
+                self._n_last = 0
+            self._gen += 1
+            return self.solve_cart(sources, x_pred, options)
+        arrays = fixed[3]
         taken = np.zeros(total, dtype=np.bool_)
-        head = (self.H, self.blocks, self._T, self.f, self._I, bounds.keys, self.C, self.bu,
-                self.bl, self.sense, self._origin, self._Ct, self._ft, self._bt, self._blt,
-                self._st, self._side, self._last)
-        tail = (taken, a.C, a.row_arm, a.other_col, a.other_n, a.bu, a.bl, a.sense, a.m, b.C,
-                b.C2, b.row_other, b.row_arm, b.bu, b.bl, b.sense, b.m, b.keys, b.key_base,
-                *dense)
         cart_round = kernels.cart_round
-        row, _ = cart_round(True, *head, self._n_last, _NO_LAM, False, x_pred, x_pred, *tail,
-                            SCALE, MARGIN, 0)
+        row, _ = cart_round(True, _NO_LAM, False, x_pred, x_pred, taken, self._n_last, 0,
+                            SCALE, MARGIN, m1, m2, *dense, *arrays)
         if row < 0:
             return self.solve(sources, x_pred, options)
         opts = options or {}
@@ -288,15 +299,24 @@ class StackedQP:
             lam = sol.duals
             x = np.empty(N)
             before = row
-            row, self._n_last = cart_round(False, *head, self._n_last,
-                                           _NO_LAM if lam is None else lam, lam is not None,
-                                           sol.x, x, *tail, 1.0, -VIOLATION, row)
+            row, self._n_last = cart_round(False, _NO_LAM if lam is None else lam,
+                                           lam is not None, sol.x, x, taken, self._n_last, row,
+                                           1.0, -VIOLATION, m1, m2, *dense, *arrays)
             sol = QPSolution(x, True, sol.status)
             if row == before:
                 break
         self.bound_rows = int(np.count_nonzero(taken[:N]))
         self.rows = row - self.bound_rows
         return sol
+
+    def _cart_arrays(self, a: RowSource, b: RowSource) -> tuple:
+        """The arrays of ``kernels.cart_round`` that stay from step to step: the stacked
+        problem's, then the sources' (see :meth:`solve_cart`)."""
+        return (self.H, self.blocks, self._T, self.f, self._I, self._bounds().keys, self.C,
+                self.bu, self.bl, self.sense, self._origin, self._Ct, self._ft, self._bt,
+                self._blt, self._st, self._side, self._last, a.C, a.row_arm, a.other_col,
+                a.other_n, a.bu, a.bl, a.sense, b.C, b.C2, b.row_other, b.row_arm, b.bu, b.bl,
+                b.sense, b.keys, b.key_base)
 
     def _solve_unit(self, row: int, opts: dict) -> QPSolution:
         """daqp on the problem in u = T^-1 x (H = I: nothing to factor; the gathered bounds
