@@ -115,6 +115,13 @@ class CartObjective:
             plan += [(f.name, 4 + names.index(f.name) if f.name in names else 4 + len(names))
                      for f in c.fast.collision]
             self._count_plan.append(plan)
+        #: the kernel's arguments that stay the same objects from step to step
+        self._fixed = (self.n, self.cols, self.pose, self.eef, self.target, self.gain,
+                       self.weight, self.damping, self.T, self.J6, self.Jr6, self._q_index,
+                       self.q, self.q_ref, self.lim, self.xi, self.v, self.lock, self.n_lock,
+                       self.follower, self.leader, self.ratio, self.n_coup, self.sigma,
+                       self.flags, self.bl_k, self.bu_k, self.sense_k, self.C_k, self.C_eq,
+                       self.row_arm, self.bu_eq, self.bl_eq, self.sense_eq, self.counts)
         # per arm: (controller, pose task?, the views _refresh copies into), made once
         self._refresh_views = [
             (c, bool(self.pose[k]), self.target[k], self.eef[k], self.lim[k, :a.n],
@@ -158,20 +165,14 @@ class CartObjective:
               q_all: np.ndarray | None = None) -> tuple[int, np.ndarray]:
         """Write the step at configurations ``qs`` (the frames ``F`` (K, n_max + 1, 4, 4),
         ``revolute`` (K, n_max) padded as the cart's) into the stacked H, f and simple
-        bounds, and the arms' equalities into the block; returns (its rows, the pose tasks'
-        values (K, 6)). ``q_all``: the same configurations one arm after the other, when the
+        bounds (``bl_x``, ``bu_x``, ``sense_x``: their first N entries), and the arms'
+        equalities into the block; returns (its rows, the pose tasks' values (K, 6)). ``q_all``: the same configurations one arm after the other, when the
         caller has them already."""
         self._refresh()
-        Q = self.q
-        Q.reshape(-1)[self._q_index] = np.concatenate(qs) if q_all is None else q_all
         r = np.zeros((len(qs), 6))
         rows = kernels.cart_objective_rows(
-            F, revolute, self.n, self.cols, self.pose, self.eef, self.target, self.gain,
-            self.weight, self.damping, self.T, self.J6, r, self.Jr6, Q, self.q_ref, self.lim,
-            self.xi, self.v, self.lock, self.n_lock, self.follower, self.leader, self.ratio,
-            self.n_coup, self.sigma, self.flags, H, f, bl_x, bu_x, sense_x, self.bl_k,
-            self.bu_k, self.sense_k, self.C_k, self.C_eq, self.row_arm, self.bu_eq,
-            self.bl_eq, self.sense_eq, self.counts)
+            F, revolute, r, np.concatenate(qs) if q_all is None else q_all, H, f, bl_x, bu_x,
+            sense_x, *self._fixed)
         return rows, r
 
 

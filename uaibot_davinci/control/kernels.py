@@ -331,10 +331,11 @@ def from_unit(T, off, u, x):
 
 
 @njit
-def cart_objective_rows(F, revolute, n_joints, cols, pose, eef, target, gain, weight, damping,
-                        T, J6, r, Jr6, q, q_ref, lim, xi, v, lock, n_lock, follower, leader,
-                        ratio, n_coup, sigma, flags, H, f, bl_x, bu_x, sense_x, bl_k, bu_k,
-                        sense_k, C_k, C_eq, row_arm, bu_eq, bl_eq, sense_eq, counts):
+def cart_objective_rows(F, revolute, r, q_all, H, f, bl_x, bu_x, sense_x, n_joints, cols, pose,
+                        eef, target, gain, weight, damping, T, J6, Jr6, q_index, q, q_ref, lim,
+                        xi, v, lock, n_lock, follower, leader, ratio, n_coup, sigma, flags,
+                        bl_k, bu_k, sense_k, C_k, C_eq, row_arm, bu_eq, bl_eq, sense_eq,
+                        counts):
     """Each arm's objective and fixed rows of a cart's step in one call, as each arm's
     controller writes them (:func:`pose_objective` or, for an arm without a task, the
     damping alone through :func:`objective`; :func:`fixed_rows`), straight into the stacked
@@ -345,7 +346,8 @@ def cart_objective_rows(F, revolute, n_joints, cols, pose, eef, target, gain, we
     tasks' values. Per arm (padded to the largest): frames ``F`` (K, n_max + 1, 4, 4),
     ``revolute``, ``pose[k]`` (whether it has a pose task), ``eef``, ``target``, ``gain``,
     ``weight``, work arrays ``T``, ``J6``, ``Jr6``, ``bl_k``, ``bu_k``, ``sense_k``, ``C_k``;
-    q, q_ref, limits, xi, speeds, setup joints (``n_lock[k]`` of them), couplings
+    q (receives ``q_all`` (N,), the arms one after the other, entry i at flat position
+    ``q_index[i]``), q_ref, limits, xi, speeds, setup joints (``n_lock[k]`` of them), couplings
     (``n_coup[k]``), sigma and which fixed families are on (``flags``). Returns the rows of
     the equality block."""
     K = n_joints.shape[0]
@@ -356,6 +358,9 @@ def cart_objective_rows(F, revolute, n_joints, cols, pose, eef, target, gain, we
     no_task = np.zeros(0)
     no_r = np.zeros(0)
     Hs = np.empty(n_max * n_max)
+    qf = q.reshape(-1)
+    for i in range(q_all.shape[0]):
+        qf[q_index[i]] = q_all[i]
     row = 0
     for k in range(K):
         nk = n_joints[k]

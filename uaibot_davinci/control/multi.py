@@ -244,14 +244,14 @@ class MultiArmController:
         """Write the step's QP: each arm's objective block and simple bounds into the stacked
         arrays, its equalities into its controller's arrays, every collision row into the
         cart's block; returns (row sources, per-arm parts (m, r, counts, distances))."""
-        st = self.qp
-        bl_x, bu_x = st.bounds
         q_all = np.concatenate(qs)
         meas = self._measured = self._measure(qs, q_all)
         if self._moving and self._dt_now is not None:
             self._obstacle_speeds(meas)
         if self.fused is not None:
             return self._assemble_fused(qs, meas, q_all)
+        st = self.qp
+        bl_x, bu_x = st.bounds
         parts = []
         for c, q, F, dist, cols in zip(self.controllers, qs, meas.frames, meas.distances,
                                        self._cols):
@@ -265,9 +265,9 @@ class MultiArmController:
         """:meth:`_assemble` in one compiled call for every arm (``control.cart_objective``):
         the same QP as each arm's controller would write."""
         st = self.qp
-        bl_x, bu_x = st.bounds
-        self._eq_rows, r = self.fused.write(qs, meas.F, self._revolute, st.H, st.f, bl_x,
-                                             bu_x, st.sense, q_all)
+        # (the whole bound arrays: the kernel writes the simple bounds, their first N)
+        self._eq_rows, r = self.fused.write(qs, meas.F, self._revolute, st.H, st.f, st.bl,
+                                             st.bu, st.sense, q_all)
         parts = FusedParts(self.fused, r, meas)       # (each arm's ArmBlock when read)
         return self._sources(parts, meas), parts
 
@@ -380,19 +380,22 @@ class MultiArmController:
             self._ahead = self._check(at(frac) if frac > 0.0 else list(qs))
         return frac
 
-    def _check(self, qs: list[np.ndarray]) -> CartStep:
+    def _check(self, qs: list[np.ndarray], x: np.ndarray | None = None, dt: float = 0.0,
+               q_all: np.ndarray | None = None) -> CartStep:
         """Measure every controlled pair at configurations qs into the spare rows, with the
-        guarantee's targets (the step's distances where it starts)."""
-        return self.cart.compute(qs, self._row_sets[1], (self._measured.d_cand, SLACK))
+        guarantee's targets (the step's distances where it starts); with the step x (N,)
+        over dt that ends there, also check its path back from there (``sweep_short``:
+        written in the same compiled call, ``CartRows.compute(step=)``); ``q_all``: qs one
+        arm after the other, when at hand."""
+        sweep, step = (None, None) if x is None else ((None, PATH_SLACK, -1.0), (x, dt))
+        return self.cart.compute(qs, self._row_sets[1], (self._measured.d_cand, SLACK), sweep,
+                                 q_all, step)
 
     def _check_end(self, x: np.ndarray, dt: float) -> CartStep:
-        """:meth:`_check` where the step x (N,) over dt ends, every arm at q_k + dt x_k, and
-        its path back from there (``sweep_short``), in one compiled call
-        (``CartRows.compute_end``: the configurations from the stacked q where the step
-        starts, the same numbers as arm by arm)."""
-        meas = self._measured
-        return self.cart.compute_end(meas.q_all, x, dt, self._row_sets[1], (meas.d_cand, SLACK),
-                                     PATH_SLACK, -1.0)
+        """:meth:`_check` where the step x (N,) over dt ends, every arm at q_k + dt x_k (from
+        the stacked q where it starts: one operation, the same numbers as arm by arm)."""
+        q_end = self._measured.q_all + dt * x
+        return self._check(self._split(q_end), x, dt, q_end)
 
     def _added_rows(self, x: np.ndarray, dt: float, parts: list, check: CartStep
                     ) -> tuple[np.ndarray, np.ndarray]:

@@ -337,7 +337,7 @@ class CartRows:
         for name in kernels.CART:
             if name not in copies:
                 setattr(self, attr.get(name) or "_" + name, packed.view(name))
-        #: the path check's steps (K, n_max) for :meth:`compute_end` (its padding stays 0)
+        #: the path check's steps (K, n_max) of a ``compute(step=)`` (its padding stays 0)
         self._dqs = np.zeros(self._q.shape)
         tf, t8, t4, tb = packed.buffers
         self._bufs = (tf, t8, t4, tb, packed.layout)
@@ -405,7 +405,8 @@ class CartRows:
             self._dh_seen[k] = dh
 
     def compute(self, qs: Sequence[np.ndarray], rows: tuple, check: tuple | None = None,
-                sweep: tuple | None = None, q_all: np.ndarray | None = None) -> CartStep:
+                sweep: tuple | None = None, q_all: np.ndarray | None = None,
+                step: tuple | None = None) -> CartStep:
         """Measure every engine at configurations ``qs`` (one checked (n_k,) per arm).
 
         ``rows``: (C (M, n_max), C_other (M, n_max), row_arm, row_other, row_key, bu, bl,
@@ -418,7 +419,11 @@ class CartRows:
         path_slack, obstacle_share)`` with a check: also check the arms' paths from what was
         just measured, as :meth:`sweep` does (the result's ``sweep_short``); ``q_all`` (N,):
         the same configurations one arm after the other, when the caller has them (not
-        checked: the caller's promise)."""
+        checked: the caller's promise).
+
+        ``step`` = (x (N,), dt): qs is where the step x over dt s ends, and a sweep's dqs
+        is None: the path back, -dt x, written by the kernel (the same numbers as
+        ``-dt * x``)."""
         if q_all is None:
             q_all = np.concatenate(qs)
         if sweep is None:
@@ -427,24 +432,16 @@ class CartRows:
             raise ValueError("sweep needs a check (its targets are the check's)")
         else:
             dqs, path_slack, share = sweep
-        return self._run(q_all, _NO_STEP, 0.0, _NO_STEP, list(qs), rows, check, dqs,
-                         path_slack, share)
+        x, dt = (_NO_STEP, 0.0) if step is None else step
+        if dqs is None:
+            if step is None:
+                raise ValueError("a sweep's dqs may be None only with a step")
+            dqs = self._dqs
+        return self._run(q_all, x, float(dt), list(qs), rows, check, dqs, path_slack, share)
 
-    def compute_end(self, q_start: np.ndarray, x: np.ndarray, dt: float, rows: tuple,
-                    check: tuple, path_slack: float, obstacle_share: float) -> CartStep:
-        """:meth:`compute` where the step x (N,) over ``dt`` s from ``q_start`` (N,) (the
-        arms one after the other) ends, q_start + dt x (the result's ``q_all``, its ``qs``
-        views of it), with the check ``check`` and the path check back to q_start
-        (``sweep``: dqs = -dt x, ``path_slack``, ``obstacle_share``), the configurations
-        and the path written by the kernel itself: the same numbers as computed here."""
-        q_end = np.empty(self.N)
-        return self._run(q_start, x, float(dt), q_end, None, rows, check, self._dqs,
-                         path_slack, obstacle_share)
-
-    def _run(self, q_all: np.ndarray, x: np.ndarray, dt: float, q_end: np.ndarray,
-             qs: list | None, rows: tuple, check: tuple | None, dqs: np.ndarray,
-             path_slack: float, share: float) -> CartStep:
-        """One call of the row kernel (see :meth:`compute`, :meth:`compute_end`)."""
+    def _run(self, q_all: np.ndarray, x: np.ndarray, dt: float, qs: list, rows: tuple,
+             check: tuple | None, dqs: np.ndarray, path_slack: float, share: float) -> CartStep:
+        """One call of the row kernel (see :meth:`compute`)."""
         self._refresh_dh()
         F = np.empty(self._frames_shape)
         fout = np.empty(self._fout_shape)
@@ -455,14 +452,13 @@ class CartRows:
         else:
             d_ref, slack = check
             cand_dsafe = self._cand_dsafe
-        kernels.cart_rows_step(*self._bufs, q_all, self._arm_index, x, dt, q_end, F, fout,
-                               iout, *rows, d_cand, d_ref, cand_dsafe, slack, self.tol,
+        kernels.cart_rows_step(*self._bufs, q_all, self._arm_index, x, dt, F, fout, iout,
+                               *rows, d_cand, d_ref, cand_dsafe, slack, self.tol,
                                self.max_iter, dqs, path_slack, float(share))
         # (what the kernel counted, in two reads: the slots lie end to end in their buffer;
         # the per-arm objects are cut from them when read)
-        stepped = x.shape[0] > 0
         step = CartStep(self._cut, self._int_span.tolist(), self._float_span.tolist(), d_cand,
-                        qs, F, fout, iout, q_end if stepped else q_all,
+                        qs, F, fout, iout, q_all,
                         None if dqs.shape[0] == 0 else self._sweep_worst.copy())
         self._last = step                   # (its bodies' AABBs are the ones the pool holds)
         return step

@@ -139,12 +139,11 @@ def place_cart(tf, i8, i4, tb, lay, F):
 
 
 @njit(inline="always")
-def set_configurations(tf, lay, q_all, q_index, x, dt, q_end, dqs):
+def set_configurations(tf, lay, q_all, q_index, x, dt, dqs):
     """The arms' configurations into the packed ``q`` (K, n_max): ``q_all`` (N,), one arm
-    after the other, entry i at flat position ``q_index[i]``; with a step x (N,) (empty:
-    none) the arms where it ends instead, q_all + dt x (also into ``q_end`` (N,)), and
-    ``dqs`` (K, n_max) at the same places -dt x, the path back to q_all (the padding is left
-    alone). The same numbers as the same operations on whole arrays."""
+    after the other, entry i at flat position ``q_index[i]``; with a step x (N,) over dt
+    that ended there (empty: none), ``dqs`` (K, n_max) at the same places -dt x, the path
+    back (the padding is left alone; the same numbers as ``-dt * x``)."""
     q = v2(tf, lay, C_Q)
     n_max = q.shape[1]
     step = x.shape[0] > 0
@@ -153,24 +152,20 @@ def set_configurations(tf, lay, q_all, q_index, x, dt, q_end, dqs):
         f = q_index[i]
         k = f // n_max
         j = f - k * n_max
+        q[k, j] = q_all[i]
         if step:
-            v = q_all[i] + dt * x[i]
-            q_end[i] = v
-            q[k, j] = v
             dqs[k, j] = back * x[i]
-        else:
-            q[k, j] = q_all[i]
 
 
 @njit
-def cart_rows_step(tf, i8, i4, tb, lay, q_all, q_index, x, dt, q_end, F, fout, iout, C,
-                   C_other, row_arm, row_other, row_key, bu, bl, sense, d_cand, d_ref,
-                   cand_dsafe, slack, tol, max_iter, dqs, path_slack, share):
+def cart_rows_step(tf, i8, i4, tb, lay, q_all, q_index, x, dt, F, fout, iout, C, C_other,
+                   row_arm, row_other, row_key, bu, bl, sense, d_cand, d_ref, cand_dsafe,
+                   slack, tol, max_iter, dqs, path_slack, share):
     """:func:`~.rows.distance_rows_step` of K arms at once (the module's docstring; tables
-    packed) at the configurations :func:`set_configurations` writes (``q_all``, or with a
-    step ``x`` over ``dt``, where it ends), then, if ``dqs`` has rows, the path check
-    :func:`sweep_packed` from there."""
-    set_configurations(tf, lay, q_all, q_index, x, dt, q_end, dqs)
+    packed) at the configurations :func:`set_configurations` writes (``q_all``; with the
+    step ``x`` over ``dt`` that ends there, its path back into ``dqs``), then, if ``dqs``
+    has rows, the path check :func:`sweep_packed` from there."""
+    set_configurations(tf, lay, q_all, q_index, x, dt, dqs)
     n_joints, pool_start = v1(i8, lay, C_N), v1(i8, lay, C_POOL_START)
     cand_start, grp_range = v1(i8, lay, C_CAND_START), v1(i8, lay, C_GRP_RANGE)
     revolute, arm_link = v2(tb, lay, C_REV), v2(i8, lay, C_LINK)
