@@ -279,3 +279,24 @@ def test_a_run_inside_d_safe_is_not_converged(scene):
     assert len(res.q) > 1
     if res.status == "converged":
         assert d[1] >= D_SAFE - 1e-4
+
+
+def test_four_arms_report_an_obstacle_they_cannot_outrun_and_do_not_stand_still():
+    """The same cylinder coming at arm 3 with the whole cart under MultiArmController (the
+    four arms holding): the closest approach stays far better than a still arm's, and each
+    step that ends arm 3 below d_safe - 0.1 mm (and below where it started) is reported
+    softened in arm 3's run, naming the obstacle's family (held out: -43.8 mm, silent)."""
+    cart, arm, cyl = _outrun_scene()
+    dt = 0.2
+    res = ud.MultiArmController(cart.arms, [a.fkm(a.q0) for a in cart.arms], obstacles=[cyl],
+                                chest=cart.chest).run([a.q0 for a in cart.arms], dt=dt,
+                                                      max_steps=25)
+    run = res.runs[3]
+    Q = np.vstack([run.q, run.q_final[None]])
+    T = np.append(res.t, res.t[-1] + dt)
+    true = np.array([_true_min(arm, q, cyl, t, dt) for q, t in zip(Q, T)])
+    still = np.array([_true_min(arm, arm.q0, cyl, t, dt) for t in T])
+    assert true.min() > still.min() + 0.02
+    for k in np.flatnonzero(true[1:] < np.minimum(D_SAFE - 1e-4, true[:-1] - 1e-6)):
+        assert run.softened[k], k
+        assert any(s == k and v["family"] == "external" for s, v in run.violations), k

@@ -47,7 +47,7 @@ from ..validation import as_flag, as_gain
 from .cart_check import CartMeasured, collision_rows
 from .cart_objective import CartObjective, FusedParts
 from .controller import QPController
-from .guarantee import PATH_SLACK, SLACK, march, safe_fraction
+from .guarantee import PATH_SLACK, SLACK, best_fraction, march, missed_pairs, safe_fraction
 from .escape import cart_run
 from .loop import run_limits, run_loop
 from .qp import QPSolution, solve_qp
@@ -330,6 +330,13 @@ class MultiArmController:
             start += rows
         return out
 
+    def _missed(self, check: CartStep, dt: float, violations: list) -> list[list[dict]]:
+        """``violations`` with, per arm, the pairs the check ``check`` found below their
+        targets (``guarantee.missed_pairs``, against the step's start)."""
+        start = self._measured.distances
+        return [list(v) + list(missed_pairs(c.distances, d, d0.d_cand, dt)) for v, c, d, d0
+                in zip(violations, self.controllers, check.distances, start)]
+
     def _softened(self, sources: list) -> tuple[QPSolution, np.ndarray]:
         """The QP with a slack on each collision row (``controller.solve_softened``), and by
         how much its solution exceeds each collision row (G x - h, the rows in order)."""
@@ -498,10 +505,18 @@ class MultiArmController:
                 x = re.x
             if short:      # still short: keep the largest safe fraction of the step
                 parts_x = self._split(x)
-                lo = safe_fraction(lambda s: self._check(
-                    [q + s * dt * v for q, v in zip(qs, parts_x)]).short)
+
+                def at(s: float) -> CartStep:
+                    return self._check([q + s * dt * v for q, v in zip(qs, parts_x)])
+                # (among moving obstacles standing still is no safer: control.guarantee)
+                if self._moving and at(0.0).short:
+                    lo = best_fraction(lambda s: min(d.worst for d in at(s).distances))
+                else:
+                    lo = safe_fraction(lambda s: at(s).short)
                 x, alpha = lo * x, alpha * lo
                 self._ahead = self._check_end(x, dt)
+                if self._ahead.short:          # an obstacle the arms cannot outrun: named
+                    softened, violations = True, self._missed(self._ahead, dt, violations)
             # the whole straight path of the step, every arm along its own
             frac = self._certify_path(qs, dt, x)
             if frac < 1.0:
