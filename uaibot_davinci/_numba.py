@@ -31,6 +31,12 @@ stderr (``UAIBOT_DAVINCI_COMPILE_NOTICE=0`` silences it), and
 :mod:`uaibot_davinci.compile_clock` counts the time spent compiling in this process, so that
 a controller can keep it out of the build times it records.
 
+Code a normal run never executes can stay out of a kernel's first compilation:
+``with objmode(...)`` (numba's, re-exported here) runs a block in Python, so a kernel it
+calls is compiled the first time that block runs, not with the kernel around it (the
+narrow phase reaches an overlapping pair's penetration depth this way from the row
+kernels: ``collision.kernels.penetration.overlap_later``).
+
 ``NUMBA_DISABLE_JIT=1`` in the environment turns numba off: the same source then runs as
 plain Python, for teaching and for stepping through a kernel in a debugger.
 
@@ -46,12 +52,14 @@ from pathlib import Path
 from typing import Any, Callable
 
 import numba
+from numba import objmode
 from numba.core import caching, config, types
 from numba.core.registry import CPUDispatcher
 
 from .compile_clock import compile_seconds, compiling_ended, compiling_started
 
-__all__ = ["njit", "kernel_sources", "kernel_digest", "cache_folder", "compile_seconds"]
+__all__ = ["njit", "objmode", "kernel_sources", "kernel_digest", "cache_folder",
+           "compile_seconds"]
 
 _ROOT = Path(__file__).resolve().parent
 _MARK = "_numba import njit"
@@ -175,7 +183,10 @@ def njit(fn: Callable[..., Any] | None = None, *, inline: str = "never",
     options = {"nopython": True, "nogil": True, "error_model": "numpy", "inline": inline,
                "no_cfunc_wrapper": True}
     if internal:
+        # (nogil is the Python wrapper's: an internal kernel has none; with it, a block in
+        # objmode would warn that it holds the GIL)
         options["no_cpython_wrapper"] = True
+        del options["nogil"]
     disp = (_Internal if internal else _Kernel)(py_func=fn, locals={}, targetoptions=options)
     try:
         cache = _KernelCache(fn)

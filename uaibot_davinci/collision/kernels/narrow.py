@@ -4,8 +4,9 @@ projections.
 :func:`pair_distance` is alternating projections (``docs/method.md`` "Distances", thesis
 section 3.2.2) with a certified stopping rule and a safeguarded Newton acceleration; its
 docstring states the method. :func:`narrow_phase` does the work on values (tuples: see
-``algebra.py``) and :func:`pair_distance_at` is its entry for a compiled caller's loop over a
-pool of primitives. An overlapping pair's depth comes from ``penetration.py``.
+``algebra.py``; its iterations are :func:`approach`) and :func:`pair_distance_at` is its
+entry for a compiled caller's loop over a pool of primitives. An overlapping pair's depth
+comes from ``penetration.py``.
 """
 
 from __future__ import annotations
@@ -15,11 +16,11 @@ import math
 import numpy as np
 
 from ..._numba import njit
-from .algebra import (SAT_MIN, TINY, add, affine, affine_t, dot, mat9, mat9_at, mat_row,
+from .algebra import (SAT_MIN, TINY, affine, affine_t, dot, mat9, mat9_at, mat_row,
                       matmul, minus_along, mul, mul_t, norm, row3, store3, sub, transpose, unit,
                       vec3)
-from .penetration import penetration
-from .shapes import project, project_jac, support, support_point
+from .penetration import overlap_later, overlap_result
+from .shapes import project, project_jac, support
 
 #: Rounding margin of a dual lower bound, in units of S^2 (S: size of the pair plus the
 #: distance of its centres, see pair_distance): 4 eps.
@@ -43,11 +44,13 @@ NEWTON_TOL = 1e-2
 # are inlined into _sweep (@njit(inline="always")); the support function is called, compiled
 # once (inlined, it was compiled again at every one of its call sites, many of them in the
 # robots' path-check kernels; called, the step measured no slower).
-# _sweep itself is not inlined (three copies in narrow_phase: compile time), and neither is
-# narrow_phase: it is compiled once, here, and called by every entry (the batch loops, the
-# robots' row kernels through pair_distance_at), instead of being compiled again inside
-# each of them (numba's IR inlining repeats the whole compilation per caller: most of a cold
-# start's time).
+# _sweep itself is not inlined (three copies in approach: compile time), and neither is
+# approach, the iterations: it is compiled once, here, and called by every entry (the batch
+# loops through narrow_phase, the robots' row kernels through pair_distance_at), instead of
+# being compiled again inside each of them (numba's IR inlining repeats the whole
+# compilation per caller: most of a cold start's time). What follows the iterations (a few
+# lines: the distance, or an overlap's depth) is inlined: the row kernels reach the depth
+# through Python (penetration.overlap_later) and so do not compile the depth search.
 
 @njit(inline="always")
 def _lower_bound(kind_a, half_a, kind_b, half_b, R, c, n, margin):
@@ -199,11 +202,42 @@ def _settled(ub, lb, tol, by_newton):
     return ub - max(lb, 0.0) <= (NEWTON_TOL * tol if by_newton else tol)
 
 
-@njit(internal=True)
+@njit(inline="always")
 def narrow_phase(kind_a, half_a, rot_a, pos_a, kind_b, half_b, rot_b, pos_b, u0, tol, max_iter):
     """:func:`pair_distance` on values: half sizes, centres and the start ``u0`` 3-tuples,
     rotations 9-tuples. Returns ``(dist, gap, iterations, converged, intersecting,
-    point_a, point_b, normal, local_a)``."""
+    point_a, point_b, normal, local_a)``: :func:`approach`, then the pair's distance and
+    witnesses (:func:`clear_result`) or, for a pair closer than tol, its penetration depth
+    (signed: minus the depth, exact with a ball or for two boxes, an upper bound of it
+    otherwise, so never an optimistic distance; the witness points are A's deepest point
+    along -n and B's along +n: ``penetration.overlap_result``). ``local_a`` is the point
+    the projections reached on A (the next call's warm start)."""
+    R, c, ub, lb0, g, q, it = approach(kind_a, half_a, rot_a, pos_a, kind_b, half_b, rot_b,
+                                       pos_b, u0, tol, max_iter)
+    if ub <= tol:
+        dist, gap, n, pa, pb = overlap_result(kind_a, half_a, kind_b, half_b, R, c, g)
+    else:
+        dist, gap, n, pa, pb = clear_result(ub, lb0, g, q)
+    return (dist, gap, it, ub - lb0 <= tol, ub <= tol, affine(rot_a, pa, pos_a),
+            affine(rot_a, pb, pos_a), mul(rot_a, n), g)
+
+
+@njit(internal=True)
+def clear_result(ub, lb0, g, q):
+    """``(dist, gap, n, point_a, point_b)`` (A-local) of a pair the projections left apart:
+    its best pair (g, q) at distance ``ub``, certified to ``ub - lb0``, the unit normal
+    from q to g."""
+    return ub, ub - lb0, ((g[0] - q[0]) / ub, (g[1] - q[1]) / ub, (g[2] - q[2]) / ub), g, q
+
+
+@njit(internal=True)
+def approach(kind_a, half_a, rot_a, pos_a, kind_b, half_b, rot_b, pos_b, u0, tol, max_iter):
+    """The iterations of :func:`pair_distance` (its docstring states the method), on
+    values. Returns ``(R, c, best_ub, lb0, best_g, best_q, iterations)``: B's rotation
+    relative to A and its centre in A's frame, the closest pair's distance, the largest
+    lower bound (clipped at 0), the closest pair (g on A, q on B, A-local) and the
+    iterations used. Compiled once: the narrow phase's entries (:func:`narrow_phase`,
+    :func:`pair_distance_at`) call it."""
     # relative pose: x_B = R x_A + t; B's centre in A's frame c = -R^T t
     R = matmul(transpose(rot_b), rot_a)
     t = mul_t(rot_b, sub(pos_a, pos_b))
@@ -253,28 +287,7 @@ def narrow_phase(kind_a, half_a, rot_a, pos_a, kind_b, half_b, rot_b, pos_b, u0,
             u, g, jac_b, jac_a = u_p, g_p, jb_p, ja_p
             mu = min(MU_UP * mu, MU_MAX)
 
-    # results
-    lb0 = max(lb, 0.0)
-    intersecting = best_ub <= tol
-    converged = best_ub - lb0 <= tol
-    if intersecting:
-        # signed: minus the penetration depth (exact with a ball or for two boxes, an upper
-        # bound of the depth otherwise, so never an optimistic distance); the witness points
-        # are A's deepest point along -n and B's along +n: n . (point_b - point_a) = depth
-        depth, n, exact = penetration(kind_a, half_a, kind_b, half_b, R, c, best_g)
-        dist = -max(depth, 0.0)
-        gap = 0.0 if exact else np.inf
-        common = best_g                          # the next call's warm start
-        best_g = support_point(kind_a, half_a, (-n[0], -n[1], -n[2]))
-        best_q = add(c, mul_t(R, support_point(kind_b, half_b, mul(R, n))))
-    else:
-        dist = best_ub
-        gap = best_ub - lb0
-        n = ((best_g[0] - best_q[0]) / best_ub, (best_g[1] - best_q[1]) / best_ub,
-             (best_g[2] - best_q[2]) / best_ub)
-        common = best_g
-    return (dist, gap, iterations, converged, intersecting, affine(rot_a, best_g, pos_a),
-            affine(rot_a, best_q, pos_a), mul(rot_a, n), common)
+    return R, c, best_ub, max(lb, 0.0), best_g, best_q, iterations
 
 
 @njit
@@ -344,7 +357,22 @@ def pair_distance_at(kind, half, rot, pos, a, b, u0, row, has_u0, tol, max_iter)
     half, pos (N, 3), rot (N, 3, 3)), started from ``u0[row]`` (A-local) when ``has_u0``,
     for a compiled caller's loop: no array views (each would cost reference counting) and
     inlined into the caller. Returns ``(dist, gap, iterations, converged, intersecting,
-    point_a, point_b, normal, local_a)``, the last four 3-tuples (see pair_distance)."""
+    point_a, point_b, normal, local_a)``, the last four 3-tuples (see pair_distance).
+
+    :func:`narrow_phase` but for the depth of a pair closer than tol, which comes from
+    ``penetration.overlap_later``: the same numbers, computed by a kernel called through
+    Python, so that the row kernels (this function's callers) do not compile the depth
+    search; their pairs overlap only when an arm is inside something, and it is compiled
+    the first time that happens."""
     start = row3(u0, row) if has_u0 else (0.0, 0.0, 0.0)
-    return narrow_phase(kind[a], row3(half, a), mat9_at(rot, a), row3(pos, a), kind[b],
-                        row3(half, b), mat9_at(rot, b), row3(pos, b), start, tol, max_iter)
+    rot_a, pos_a = mat9_at(rot, a), row3(pos, a)
+    R, c, ub, lb0, g, q, it = approach(kind[a], row3(half, a), rot_a, pos_a, kind[b],
+                                       row3(half, b), mat9_at(rot, b), row3(pos, b), start,
+                                       tol, max_iter)
+    if ub <= tol:              # (the depth through Python: see the docstring)
+        dist, gap, n, pa, pb = overlap_later(kind[a], row3(half, a), kind[b], row3(half, b),
+                                             R, c, g)
+    else:
+        dist, gap, n, pa, pb = clear_result(ub, lb0, g, q)
+    return (dist, gap, it, ub - lb0 <= tol, ub <= tol, affine(rot_a, pa, pos_a),
+            affine(rot_a, pb, pos_a), mul(rot_a, n), g)

@@ -13,9 +13,9 @@ import math
 
 import numpy as np
 
-from ..._numba import njit
+from ..._numba import njit, objmode
 from ..types import BALL
-from .algebra import (SAT_MIN, TINY, dot, mat_row, matmul, mul, mul_t, norm, row3, sub,
+from .algebra import (SAT_MIN, TINY, add, dot, mat_row, matmul, mul, mul_t, norm, row3, sub,
                       tangent_basis, transpose, unit)
 from .shapes import (has_kink, is_polytope, signed_distance, support, support_jac,
                      support_point)
@@ -296,3 +296,29 @@ def penetration(kind_a, half_a, kind_b, half_b, R, c, common):
         if t < best:
             best, n_best = t, n
     return best, n_best, False
+
+
+@njit
+def overlap_result(kind_a, half_a, kind_b, half_b, R, c, common):
+    """What the narrow phase reports for a pair whose projections met at ``common``
+    (A-local; B at ``c`` with axes R, as in :func:`penetration`): ``(dist, gap, n, point_a,
+    point_b)``, the signed distance minus the depth (exact with a ball or for two boxes, an
+    upper bound of the depth otherwise, so never an optimistic distance), its certified gap
+    (0 for an exact depth, else inf), the A-local unit direction A leaves along, and A's
+    deepest point along -n and B's along +n (A-local): n . (point_b - point_a) = depth."""
+    depth, n, exact = penetration(kind_a, half_a, kind_b, half_b, R, c, common)
+    point_a = support_point(kind_a, half_a, (-n[0], -n[1], -n[2]))
+    point_b = add(c, mul_t(R, support_point(kind_b, half_b, mul(R, n))))
+    return -max(depth, 0.0), 0.0 if exact else np.inf, n, point_a, point_b
+
+
+@njit(internal=True)
+def overlap_later(kind_a, half_a, kind_b, half_b, R, c, common):
+    """:func:`overlap_result` called from Python (numba's ``objmode``): a kernel calling this
+    one does not compile the depth search; it is compiled the first time a pair overlaps.
+    The same numbers (the same compiled code), a Python call's cost per overlapping pair."""
+    with objmode(dist="float64", gap="float64", n="UniTuple(float64, 3)",
+                 point_a="UniTuple(float64, 3)", point_b="UniTuple(float64, 3)"):
+        dist, gap, n, point_a, point_b = overlap_result(kind_a, half_a, kind_b, half_b, R, c,
+                                                        common)
+    return dist, gap, n, point_a, point_b
