@@ -11,7 +11,7 @@ from ..._numba import njit
 RECOVERY_BAND = 1e-4
 
 
-@njit
+@njit(internal=True)
 def collision_bound(gain, d_safe, dist, v_min, v_max):
     """Right-hand side h of the collision row -J qdot <= h of a pair at ``dist`` (signed,
     m): the thesis's damper h = gain (dist - d_safe) (3.8)-(3.9) while the pair keeps
@@ -32,7 +32,7 @@ def collision_bounds(gain, d_safe, dist, v_min, v_max, out):
         out[i] = collision_bound(gain, d_safe, dist[i], v_min, v_max)
 
 
-@njit
+@njit(internal=True)
 def check_target(d_safe, d_ref, slack):
     """The distance a pair must keep at the end of a step: d_safe - slack, or, for a pair
     already closer than that where the step starts (``d_ref``), d_ref itself (no worse; a
@@ -42,7 +42,7 @@ def check_target(d_safe, d_ref, slack):
     return floor if d_ref >= floor else d_ref
 
 
-@njit
+@njit(internal=True)
 def check_margin(dist, gap, d_safe, d_ref, slack):
     """How far a pair at ``dist`` (certified to ``gap``) ends above its step's target
     (:func:`check_target`). Against the floor d_safe - slack the certified lower bound dist -

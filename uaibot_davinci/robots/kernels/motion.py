@@ -46,8 +46,10 @@ def chain_motion(q, dq, dh_d, dh_a, revolute, F, arm_link, arm_local, arm_radius
             still = False
             break
     # per-joint prefix of the turning speeds and the links' lengths along the path
-    w_pre = np.zeros(n + 1)
-    seg = np.empty(n)
+    scratch = np.empty(2 * n + 1)  # (one allocation, of the one signature the kernels use)
+    w_pre = scratch[:n + 1]
+    seg = scratch[n + 1:]
+    w_pre[0] = 0.0
     for j in range(n):
         w_pre[j + 1] = w_pre[j] + (abs(dq[j]) if revolute[j] else 0.0)
         if revolute[j]:

@@ -152,12 +152,17 @@ def frames_rows_step(cf, ci, cb, clay, sf, si, sb, slay, q, F, fout, iout, rows_
     # the arm's own primitives at F (pool rows 0 .. m; kind and half are the pool's)
     place_primitives(F, arm_link, arm_local, kind, half, rot, pos, lo, hi, 0)
     body_bounds(lo, hi, body, 0, body.shape[0], body_lo, body_hi, 0, body_lo.shape[0])
-    fam_count[:] = 0
-    fam_min[:] = np.inf
+    for f in range(fam_count.shape[0]):
+        fam_count[f] = 0
+        fam_min[f] = np.inf
     # every other arm's block is n_other columns wide (its joints padded with False); a
-    # single arm writes no stacked rows (C stands in for their unused C_other)
-    n_others = np.full(F_others.shape[0], n_other, dtype=np.int64)
-    no_rows = np.empty(0, dtype=np.int64)
+    # single arm writes no stacked rows (C stands in for their unused C_other). (Scratch
+    # from np.empty of an int64 length only, filled by loops: each other allocation's
+    # signature, np.full, np.zeros, np.ones, np.array, is one more compilation at first use.)
+    n_others = np.empty(F_others.shape[0], dtype=np.int64)
+    for o in range(n_others.shape[0]):
+        n_others[o] = n_other
+    no_rows = n_others[0:0]
     k, nr, worst, short = pair_rows(
         0, grp_a.shape[0], 0, 0, 0, n, n + n_other, F, revolute, arm_link, 0, F_others,
         rev_others, n_others, kind, half, rot, pos, lo, hi, body_lo, body_hi, grp_start, grp_a,
@@ -218,23 +223,33 @@ def sweep_at(cf, ci, cb, clay, sf, si, sb, slay, q, dq, F, fout, iout, k, d_cand
     cand_mu2 = v1(cf, clay, EC_MU2)
     grp_start = v1(ci, clay, EC_GRP_START)
     P = cand_a.shape[0]
-    one = np.ones(1, dtype=np.int64)
-    none = np.full(P, -1, dtype=np.int64)
-    worst = np.empty(1)
-    short = np.zeros(1, dtype=np.int64)
-    no_bodies = np.zeros((1, 3))
+    # the cart's per-arm tables for one arm, in one int64 scratch (np.empty of a length
+    # only, filled by loops: one allocation, and no other allocation's compilation):
+    # n_joints, n_prims, pool_start, measured, cand_start (2), grp_range (2), short, and
+    # P entries of -1 (no other arm)
+    iw = np.empty(P + 9, dtype=np.int64)
+    iw[0], iw[1], iw[2], iw[3] = n, m, 0, k
+    iw[4], iw[5], iw[6], iw[7], iw[8] = 0, P, 0, grp_start.shape[0] - 1, 0
+    for c in range(P):
+        iw[9 + c] = -1
+    none = iw[9:]
+    fw = np.empty(4)               # worst, and the (unread: not fresh) bodies' AABB
+    for r in range(4):
+        fw[r] = 0.0
+    worst = fw[0:1]
+    no_bodies = fw[1:4].reshape((1, 3))
     cart_sweep_margin(
-        q.reshape((1, n)), dq.reshape((1, n)), one * n, v1(cf, clay, EC_D).reshape((1, n)),
+        q.reshape((1, n)), dq.reshape((1, n)), iw[0:1], v1(cf, clay, EC_D).reshape((1, n)),
         v1(cf, clay, EC_A).reshape((1, n)), v1(cb, clay, EC_REVOLUTE).reshape((1, n)),
         F.reshape((1, n + 1, 4, 4)), arm_link.reshape((1, m)),
-        v3(cf, clay, EC_ARM_LOCAL).reshape((1, m, 4, 4)), one * m,
-        v1(cf, clay, EC_ARM_RADIUS).reshape((1, m)), one * 0, v1(si, slay, ES_KIND),
+        v3(cf, clay, EC_ARM_LOCAL).reshape((1, m, 4, 4)), iw[1:2],
+        v1(cf, clay, EC_ARM_RADIUS).reshape((1, m)), iw[2:3], v1(si, slay, ES_KIND),
         v2(sf, slay, ES_HALF), v3(sf, slay, ES_ROT), v2(sf, slay, ES_POS),
         v2(sf, slay, ES_POOL_V), v2(sf, slay, ES_POOL_W), v1(sf, slay, ES_POOL_ACC),
         v1(sf, slay, ES_POOL_REACH), v1(sf, slay, ES_POOL_RADIUS), pool_scale,
-        np.array([0, P], dtype=np.int64), cand_a, v1(ci, clay, EC_CAND_B),
+        iw[4:6], cand_a, v1(ci, clay, EC_CAND_B),
         v1(ci, clay, EC_SELF_LINK), none, none, cand_mu2, cand_dsafe, d_ref, slack, path_slack,
-        d_cand, fout, iout, one * k, np.array([0, grp_start.shape[0] - 1], dtype=np.int64),
+        d_cand, fout, iout, iw[3:4], iw[6:8],
         grp_start, none, none, cand_mu2, no_bodies, no_bodies, False, v1(ci, clay, EC_ROW_OF),
-        worst, short)
-    return worst[0], short[0]
+        worst, iw[8:9])
+    return worst[0], iw[8]

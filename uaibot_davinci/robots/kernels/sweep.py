@@ -69,13 +69,15 @@ def arm_motions(q, dq, n_joints, dh_d, dh_a, revolute, F, arm_link, arm_local, n
     K = n_joints.shape[0]
     m_max = arm_link.shape[1]
     n_max = q.shape[1]
-    c_arm = np.empty((K, m_max, 3))
-    r_arm = np.empty((K, m_max, 3, 3))
-    v_arm = np.empty((K, m_max, n_max + 1, 3))
-    w_arm = np.empty((K, m_max, n_max + 1, 3))
-    acc = np.empty((K, m_max, n_max + 1))
-    reach = np.empty((K, m_max, n_max + 1))
-    rad = np.empty((K, m_max))
+    # (np.empty of a length, reshaped: one allocation signature for all of them, each shape
+    # of its own would be one more compilation at first use)
+    c_arm = np.empty(K * m_max * 3).reshape((K, m_max, 3))
+    r_arm = np.empty(K * m_max * 9).reshape((K, m_max, 3, 3))
+    v_arm = np.empty(K * m_max * (n_max + 1) * 3).reshape((K, m_max, n_max + 1, 3))
+    w_arm = np.empty(K * m_max * (n_max + 1) * 3).reshape((K, m_max, n_max + 1, 3))
+    acc = np.empty(K * m_max * (n_max + 1)).reshape((K, m_max, n_max + 1))
+    reach = np.empty(K * m_max * (n_max + 1)).reshape((K, m_max, n_max + 1))
+    rad = np.empty(K * m_max).reshape((K, m_max))
     far = 0.0
     for k in range(K):
         nk = n_joints[k]
