@@ -149,3 +149,32 @@ def test_the_one_arm_and_the_cart_row_kernels_compile_one_pair_loop(tmp_path):
     out = subprocess.run([sys.executable, "-c", ONE_PAIR_LOOP], env=env, check=True,
                          capture_output=True, text=True).stdout.split()
     assert out == ["1", "1", "1"]
+
+
+NO_DEPTH_SEARCH = (
+    "import importlib, uaibot_davinci as ud; "
+    "p = importlib.import_module('uaibot_davinci.collision.kernels.penetration'); "
+    "s = ud.scenes.thesis(); ud.QPController(s.arm, target=s.target, obstacles=s.walls, "
+    "chest=s.chest).run(s.q_start, max_steps=1); "
+    "before = (len(p.penetration.signatures), len(p.overlap_result.signatures)); "
+    "shaft = s.arm.primitives(s.q_start)[8][1]; "
+    "ball = ud.Ball(shaft.htm, 0.005); "
+    "rows = s.arm.compute_dist([ball], s.q_start); "
+    "print(*before, len(p.overlap_result.signatures), repr(rows.min_dist), "
+    "repr(ud.distance(shaft, ball).distance))")
+
+
+@NEEDS_JIT
+def test_the_row_kernels_compile_the_depth_search_only_when_a_pair_overlaps(tmp_path):
+    """The row kernels reach an overlapping pair's depth through Python
+    (``penetration.overlap_later``): a first thesis step (no pair overlaps) compiles no
+    depth search; a pair inside (a 5 mm ball at the tool shaft's centre, 10 mm inside its
+    10 mm radius: depth 15 mm) compiles it then, and its row has the depth the primitive
+    distance (the depth search compiled in) gives, and the closed form."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path), UAIBOT_DAVINCI_COMPILE_NOTICE="0")
+    out = subprocess.run([sys.executable, "-c", NO_DEPTH_SEARCH], env=env, check=True,
+                         capture_output=True, text=True).stdout.split()
+    assert out[:3] == ["0", "0", "1"]
+    row, pair = float(out[3]), float(out[4])
+    assert row == pair
+    assert row == pytest.approx(-0.015, abs=1e-9)
