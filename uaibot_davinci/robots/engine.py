@@ -577,11 +577,13 @@ class DistanceEngine:
         fout, iout, _, k, _, _, _ = self._run(F, None, None)
         return family_rows_of(self, fout[:k], iout[:k], 0)
 
-    def batch_rows(self, Q: np.ndarray) -> DistanceRowsBatch:
+    def batch_rows(self, Q: np.ndarray, warm_start: bool = False) -> DistanceRowsBatch:
         """The rows of this engine's first family at every configuration Q (B, n), already
-        checked, each as if alone (no warm start from one to the next: the rows
-        :meth:`family_rows` gives at the arm's frames at Q[b], bit for bit), the other arms
-        where :meth:`set_others` put them, in one compiled call."""
+        checked, the other arms where :meth:`set_others` put them, in one compiled call
+        (``kernels.distance_rows_batch``): each configuration as if alone (the rows
+        :meth:`family_rows` gives at the arm's frames at Q[b], bit for bit), or with
+        ``warm_start`` each pair started from its witness point at Q[b - 1] (every distance
+        certified to tol all the same; see the kernel)."""
         self._refresh_dh()
         Q = np.ascontiguousarray(Q, dtype=np.float64)
         B, P = Q.shape[0], self._ca.shape[0]
@@ -592,7 +594,8 @@ class DistanceEngine:
         C, bu, bl, sense = self._no_qp
         R = kernels.distance_rows_batch(
             *self._cargs, *self._sargs, Q, fout, iout, np.empty((B, nf), dtype=np.int64),
-            np.empty((B, nf)), counts, C, bu, bl, sense, np.empty(P), self.tol, self.max_iter)
+            np.empty((B, nf)), counts, C, bu, bl, sense, np.empty(P), self.tol, self.max_iter,
+            bool(warm_start))
         offsets = np.zeros(B + 1, dtype=np.int64)
         np.cumsum(counts, out=offsets[1:])
         return DistanceRowsBatch(family_rows_of(self, fout[:R], iout[:R], 0), offsets)

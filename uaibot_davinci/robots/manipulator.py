@@ -21,7 +21,7 @@ from .body import RigidBody
 from .chain import DHChain
 from .exclusions import check_static_ranges, static_exclusions
 from .instrument import Instrument
-from ..validation import as_mu
+from ..validation import as_flag, as_mu
 from .distance_rows import (DistanceEngine, DistanceRows, OtherArm, SelfPairs, StaticObstacles,
                             as_obstacle_arrays)
 from .step_rows import DistanceRowsBatch
@@ -341,9 +341,11 @@ class Manipulator(DHChain):
         return eng
 
     def _rows(self, make: Any, key: tuple, q: Any, q_other: Any = None,
-              other: "Manipulator | None" = None) -> DistanceRows | DistanceRowsBatch:
+              other: "Manipulator | None" = None, warm_start: bool = False
+              ) -> DistanceRows | DistanceRowsBatch:
         """Rows of the engine's one family at q (n,), or of a batch (B, n) in one compiled
-        call (a :class:`~.step_rows.DistanceRowsBatch`)."""
+        call (a :class:`~.step_rows.DistanceRowsBatch`; ``warm_start``: see
+        :meth:`compute_dist`)."""
         q = self.check_q(q)
         eng = self._engine(key, make)
         if other is not None:
@@ -351,11 +353,11 @@ class Manipulator(DHChain):
         if q.ndim == 1:
             eng.reset_warm_start()
             return eng.family_rows(self.frames(q))
-        return eng.batch_rows(q)        # each q as if alone: the same rows as one call
+        return eng.batch_rows(q, warm_start)
 
     def compute_dist(self, obstacles: Any, q: Any, max_dist: float = np.inf,
-                     tol: float = DEFAULT_TOL, max_iter: int = DEFAULT_MAX_ITER
-                     ) -> DistanceRows | DistanceRowsBatch:
+                     tol: float = DEFAULT_TOL, max_iter: int = DEFAULT_MAX_ITER, *,
+                     warm_start: bool = False) -> DistanceRows | DistanceRowsBatch:
         """Distance rows between the arm at q and static ``obstacles`` (primitives, a
         RigidBody, packed arrays or a sequence; None or [] give no rows): only pairs whose
         AABB distance is below ``max_dist`` (m) get a row.
@@ -367,19 +369,33 @@ class Manipulator(DHChain):
         rows flat (``batch.rows``, ``batch.offsets`` (B + 1,), ``batch.min_dist`` (B,)). Calls
         in a loop reuse one engine (obstacles that moved since the last call are re-placed,
         not rebuilt).
+
+        ``warm_start`` (a batch only; a single call is always measured cold): start each
+        pair at Q[b] from its witness point at Q[b - 1], what a trajectory or a fine C-space
+        grid gains (about one alternating-projection sweep per pair instead of 1.3; Q[0] is
+        measured cold). Every distance is still certified to ``tol``, so it is within
+        ``tol`` of a single call's; a pair whose warm result is not certified (not
+        converged, or overlapping with a depth that is only an upper bound: a cylinder's)
+        is measured again cold and equals a single call's. Where the witness points are
+        not unique (parallel faces) the batch's may be other points of the same contact,
+        with their Jacobian rows. False (the default): every row equals a single call's,
+        bit for bit.
         """
         max_dist = as_mu(max_dist, "max_dist")
+        warm_start = as_flag(warm_start, "warm_start")
         obstacles = accept_uaibot(obstacles, "obstacles")     # UAIBot's objects, at the edge
-        return self._static_rows("external", obstacles, (), q, max_dist, tol, max_iter)
+        return self._static_rows("external", obstacles, (), q, max_dist, tol, max_iter,
+                                 warm_start)
 
     def _static_rows(self, name: str, obstacles: Any, exclude: tuple, q: Any, max_dist: float,
-                     tol: float, max_iter: int) -> DistanceRows | DistanceRowsBatch:
+                     tol: float, max_iter: int, warm_start: bool = False
+                     ) -> DistanceRows | DistanceRowsBatch:
         """compute_dist / compute_dist_chest: one cached engine per obstacle layout."""
         last = self._last_static.get(name)
         if last is not None and last[0] is obstacles and last[1] == (max_dist, tol, max_iter) \
                 and _unchanged(self._sources.get(last[3]), obstacles):
             eng = last[2]                              # the same objects as the last call
-            return self._rows(lambda: eng, last[3], q)
+            return self._rows(lambda: eng, last[3], q, warm_start=warm_start)
         ident = _identity(obstacles)
         obst = None
         if ident is None:                      # packed arrays or unknown: pack every call
@@ -399,50 +415,56 @@ class Manipulator(DHChain):
                               as_obstacle_arrays(obstacles) if obst is None else obst)
             self._sources[key] = ident
         self._last_static[name] = (obstacles, (max_dist, tol, max_iter), eng, key)
-        return self._rows(lambda: eng, key, q)
+        return self._rows(lambda: eng, key, q, warm_start=warm_start)
 
     def compute_dist_chest(self, chest: RigidBody, q: Any, max_dist: float = np.inf,
-                           tol: float = DEFAULT_TOL, max_iter: int = DEFAULT_MAX_ITER
-                           ) -> DistanceRows | DistanceRowsBatch:
+                           tol: float = DEFAULT_TOL, max_iter: int = DEFAULT_MAX_ITER, *,
+                           warm_start: bool = False) -> DistanceRows | DistanceRowsBatch:
         """Distance rows against the chest, leaving out the model's ``chest_excluded`` pairs
-        (q (n,) or a batch (B, n), as :meth:`compute_dist`)."""
+        (q (n,) or a batch (B, n), and ``warm_start``, as :meth:`compute_dist`)."""
         if not isinstance(chest, RigidBody):
             raise TypeError(f"chest must be a RigidBody (e.g. davinci.chest), got "
                             f"{type(chest).__name__}")
         max_dist = as_mu(max_dist, "max_dist")
+        warm_start = as_flag(warm_start, "warm_start")
         return self._static_rows("chest", chest, self.chest_excluded, q, max_dist, tol,
-                                 max_iter)
+                                 max_iter, warm_start)
 
     def compute_dist_auto(self, q: Any, max_dist: float = np.inf,
                           min_link_gap: int = 2, exclude_pairs: Iterable[tuple[int, int]] = (),
-                          tol: float = DEFAULT_TOL, max_iter: int = DEFAULT_MAX_ITER
-                          ) -> DistanceRows | DistanceRowsBatch:
+                          tol: float = DEFAULT_TOL, max_iter: int = DEFAULT_MAX_ITER, *,
+                          warm_start: bool = False) -> DistanceRows | DistanceRowsBatch:
         """Self-collision rows: links i and j >= i + ``min_link_gap``, minus the model's
-        ``self_excluded_pairs`` and ``exclude_pairs``; rows carry both links' Jacobians."""
+        ``self_excluded_pairs`` and ``exclude_pairs``; rows carry both links' Jacobians
+        (q (n,) or a batch (B, n), and ``warm_start``, as :meth:`compute_dist`)."""
         max_dist = as_mu(max_dist, "max_dist")
+        warm_start = as_flag(warm_start, "warm_start")
         excl = tuple(tuple(p) for p in exclude_pairs)
         key = ("self", float(max_dist), min_link_gap, excl, tol, max_iter)
         return self._rows(lambda: DistanceEngine(
-            self, [SelfPairs(max_dist, min_link_gap, excl)], tol, max_iter), key, q)
+            self, [SelfPairs(max_dist, min_link_gap, excl)], tol, max_iter), key, q,
+            warm_start=warm_start)
 
     def compute_dist_arm(self, other: "Manipulator", q: Any, q_other: Any,
                          max_dist: float = np.inf, tol: float = DEFAULT_TOL,
-                         max_iter: int = DEFAULT_MAX_ITER, exclude: Iterable[tuple] = ()
-                         ) -> DistanceRows | DistanceRowsBatch:
+                         max_iter: int = DEFAULT_MAX_ITER, exclude: Iterable[tuple] = (), *,
+                         warm_start: bool = False) -> DistanceRows | DistanceRowsBatch:
         """Rows between this arm at q and ``other`` at q_other (n_other,); ``jac_other`` holds
         the other arm's block d(dist)/dq_other. ``exclude``: (link, primitive or None, other
         link, primitive or None) pairs left out (e.g. ``cart.arm_pairs_excluded``, the pairs
-        that overlap by design, as the multi-arm controller leaves them out)."""
+        that overlap by design, as the multi-arm controller leaves them out). q (n,) or a
+        batch (B, n) against the one q_other, and ``warm_start``, as :meth:`compute_dist`."""
         if not isinstance(other, Manipulator) or other is self:
             raise TypeError("other must be another Manipulator")
         q_other = other.check_q(q_other, "q_other")
         if q_other.ndim != 1:
             raise ValueError(f"q_other must have shape ({other.n},), got shape {q_other.shape}")
         max_dist = as_mu(max_dist, "max_dist")
+        warm_start = as_flag(warm_start, "warm_start")
         fam = OtherArm(other, max_dist, exclude=exclude)       # checks the entries
         key = ("arm", id(other), float(max_dist), tol, max_iter, fam.exclude)
         return self._rows(lambda: DistanceEngine(self, [fam], tol, max_iter), key, q, q_other,
-                          other)
+                          other, warm_start)
 
 
 def _identity(obstacles: Any) -> tuple | None:
