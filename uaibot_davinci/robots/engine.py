@@ -579,11 +579,9 @@ class DistanceEngine:
 
     def batch_rows(self, Q: np.ndarray, warm_start: bool = False) -> DistanceRowsBatch:
         """The rows of this engine's first family at every configuration Q (B, n), already
-        checked, the other arms where :meth:`set_others` put them, in one compiled call
-        (``kernels.distance_rows_batch``): each configuration as if alone (the rows
-        :meth:`family_rows` gives at the arm's frames at Q[b], bit for bit), or with
-        ``warm_start`` each pair started from its witness point at Q[b - 1] (every distance
-        certified to tol all the same; see the kernel)."""
+        checked, in one compiled call, each as if alone (those :meth:`family_rows` gives at
+        Q[b], bit for bit) or, ``warm_start``, from Q[b - 1]'s witness points (certified to
+        tol all the same: ``kernels.distance_rows_batch``), the other arms as set."""
         self._refresh_dh()
         Q = np.ascontiguousarray(Q, dtype=np.float64)
         B, P = Q.shape[0], self._ca.shape[0]
