@@ -133,15 +133,16 @@ def distance_rows_batch(cf, ci, cb, clay, sf, si, sb, slay, Q, fout, iout, fam_c
     once for the batch and the pair loop (``pairs.pair_rows``) is called directly, not
     through the step's entry per configuration (measured: 0.7 us less per configuration,
     and the path check's code is not linked into this kernel).
+
     Configuration 0 is measured cold, as a single call. Then, with ``warm`` False, every
     configuration is too: its rows are those of a single call at Q[b], bit for bit. With
     ``warm`` True a pair measured at Q[b - 1] starts from its witness point there (in its
     own frame, no extrapolation: a grid's or a random batch's neighbours are not a
-    trajectory's), which a trajectory or a fine grid pays one sweep for where a cold start
-    pays 1.3 on average (a random batch gains less: 1.27); its distance is then certified
-    to ``tol`` as a cold one's is (so within ``tol`` of it), and a pair whose warm result is not certified (not converged,
-    or overlapping with a depth that is only an upper bound, which depends on the start)
-    is measured again cold: :func:`remeasure_cold`, its values those of a single call."""
+    trajectory's): on a path about one sweep per pair where a cold start takes 1.3 (a
+    random batch gains little: 1.27). Its distance is certified to ``tol`` as a cold one's
+    is (so within ``tol`` of it); a pair whose warm result is not certified (not converged,
+    or overlapping with a depth that is only an upper bound, which the start seeds) is
+    measured again cold (:func:`uncertified_groups`): its values are a single call's."""
     revolute = v1(cb, clay, EC_REVOLUTE)
     theta, d, a = v1(cf, clay, EC_THETA), v1(cf, clay, EC_D), v1(cf, clay, EC_A)
     cos_alpha, sin_alpha = v1(cf, clay, EC_COS_ALPHA), v1(cf, clay, EC_SIN_ALPHA)
@@ -172,6 +173,8 @@ def distance_rows_batch(cf, ci, cb, clay, sf, si, sb, slay, Q, fout, iout, fam_c
     F = np.empty((n + 1, 4, 4))
     P = cand_a.shape[0]
     started = np.zeros(P, dtype=np.bool_)        # the pair started warm (warm only)
+    redo_grp = np.empty(grp_a.shape[0], dtype=np.int64)   # groups measured again cold
+    redo_row = np.empty(grp_a.shape[0], dtype=np.int64)   # and their first rows
     off = 0
     for b in range(Q.shape[0]):
         dh_frames(theta, d, cos_alpha, sin_alpha, a, revolute, base, Q[b], F)
@@ -187,21 +190,34 @@ def distance_rows_batch(cf, ci, cb, clay, sf, si, sb, slay, Q, fout, iout, fam_c
         body_bounds(lo, hi, body, 0, body.shape[0], body_lo, body_hi, 0, body_lo.shape[0])
         fc[:] = 0
         fm[:] = np.inf
-        end, _, _, _ = pair_rows(
-            0, grp_a.shape[0], 0, off, 0, n, n + n_other, F, revolute, arm_link, 0, F_others,
-            rev_others, n_others, kind, half, rot, pos, lo, hi, body_lo, body_hi, grp_start,
-            grp_a, grp_b, grp_mu2, cand_a, cand_b, cand_mu2, cand_fam, cand_self_link,
-            cand_other, cand_other_link, cand_labels, warm_last, warm_next, warm_ran, rows_off,
-            fam_gain, fam_dsafe, fam_vrec, fc, fm, fout, iout, C, False, C, no_rows, no_rows,
-            no_rows, 0, bu, bl, sense, d_cand, no_check, no_check, 0.0, tol, max_iter)
-        if warm and b > 0:
-            remeasure_cold(off, end, started, F, revolute, arm_link, F_others, rev_others,
-                           n_others, kind, half, rot, pos, lo, hi, body_lo, body_hi,
-                           grp_start, grp_a, grp_b, grp_mu2, cand_a, cand_b, cand_mu2,
-                           cand_fam, cand_self_link, cand_other, cand_other_link, cand_labels,
-                           warm_last, warm_next, warm_ran, rows_off, fam_gain, fam_dsafe,
-                           fam_vrec, fc, fm, fout, iout, C, no_rows, bu, bl, sense, d_cand,
-                           no_check, tol, max_iter)
+        # pass -1 measures every group; passes 0 .. n_redo - 1 one uncertified group each,
+        # cold, into its own rows again (one call site of the pair loop: each one is
+        # another copy for LLVM to optimise, 1.4 s of the batch's first compile)
+        n_redo = 0
+        k = -1
+        end = off
+        while k < n_redo:
+            g0, g1, row = 0, grp_a.shape[0], off
+            if k >= 0:
+                g0, g1, row = redo_grp[k], redo_grp[k] + 1, redo_row[k]
+                for c in range(grp_start[g0], grp_start[g1]):
+                    warm_ran[c] = False
+            r, _, _, _ = pair_rows(
+                g0, g1, 0, row, 0, n, n + n_other, F, revolute, arm_link, 0, F_others,
+                rev_others, n_others, kind, half, rot, pos, lo, hi, body_lo, body_hi,
+                grp_start, grp_a, grp_b, grp_mu2, cand_a, cand_b, cand_mu2, cand_fam,
+                cand_self_link, cand_other, cand_other_link, cand_labels, warm_last,
+                warm_next, warm_ran, rows_off, fam_gain, fam_dsafe, fam_vrec, fc, fm, fout,
+                iout, C, False, C, no_rows, no_rows, no_rows, 0, bu, bl, sense, d_cand,
+                no_check, no_check, 0.0, tol, max_iter)
+            if k < 0:
+                end = r
+                if warm and b > 0:
+                    n_redo = uncertified_groups(off, end, started, grp_start, fout, iout,
+                                                redo_grp, redo_row)
+            k += 1
+        if n_redo > 0:
+            count_families(off, end, cand_fam, fout, iout, fc, fm)
         for f in range(fc.shape[0]):
             fam_count[b, f] = fc[f]
             fam_min[b, f] = fm[f]
@@ -211,44 +227,37 @@ def distance_rows_batch(cf, ci, cb, clay, sf, si, sb, slay, Q, fout, iout, fam_c
 
 
 @njit(internal=True)
-def remeasure_cold(r0, r1, started, F, revolute, arm_link, F_others, rev_others, n_others,
-                   kind, half, rot, pos, lo, hi, body_lo, body_hi, grp_start, grp_a, grp_b,
-                   grp_mu2, cand_a, cand_b, cand_mu2, cand_fam, cand_self_link, cand_other,
-                   cand_other_link, cand_labels, warm_last, warm_next, warm_ran, rows_off,
-                   fam_gain, fam_dsafe, fam_vrec, fc, fm, fout, iout, C, no_rows, bu, bl,
-                   sense, d_cand, no_check, tol, max_iter):
-    """Rows ``r0 .. r1`` of one configuration of :func:`distance_rows_batch` (warm), pair
-    loop ``pairs.pair_rows`` (candidates in group order, so a group's rows are contiguous):
-    every group with a warm-started pair whose result is not certified (not converged, or
-    overlapping with an inexact depth: gap inf) is measured again with its pairs cold, into
-    the same rows (the same poses: the same pairs survive pruning), and ``fc``, ``fm``
-    (rows and closest distance per family) are counted again from the rows."""
-    n = revolute.shape[0]
-    row = r0
+def uncertified_groups(r0, r1, started, grp_start, fout, iout, redo_grp, redo_row):
+    """The groups of rows ``r0 .. r1`` (one configuration of :func:`distance_rows_batch`;
+    the pair loop writes candidates in group order, so a group's rows are contiguous) with
+    a warm-started pair whose result is not certified: not converged, or overlapping with
+    an inexact depth (gap inf: an upper bound found by a search that the start seeds).
+    Writes each one and its first row to ``redo_grp``, ``redo_row``; returns how many."""
+    k = 0
     g = 0
+    row = r0
     while row < r1:
         c = iout[row, ICOL_CAND]
         while grp_start[g + 1] <= c:             # the group of candidate c
             g += 1
-        g_end = row
+        first = row
         redo = False
-        while g_end < r1 and iout[g_end, ICOL_CAND] < grp_start[g + 1]:
-            cc = iout[g_end, ICOL_CAND]
-            if started[cc] and (iout[g_end, ICOL_CONV] == 0 or not fout[g_end, COL_GAP] < np.inf):
+        while row < r1 and iout[row, ICOL_CAND] < grp_start[g + 1]:
+            if started[iout[row, ICOL_CAND]] and (iout[row, ICOL_CONV] == 0
+                                                  or not fout[row, COL_GAP] < np.inf):
                 redo = True
-            g_end += 1
+            row += 1
         if redo:
-            for cc in range(grp_start[g], grp_start[g + 1]):
-                warm_ran[cc] = False
-            pair_rows(g, g + 1, 0, row, 0, n, n + rev_others.shape[1], F, revolute, arm_link,
-                      0, F_others, rev_others, n_others, kind, half, rot, pos, lo, hi,
-                      body_lo, body_hi, grp_start, grp_a, grp_b, grp_mu2, cand_a, cand_b,
-                      cand_mu2, cand_fam, cand_self_link, cand_other, cand_other_link,
-                      cand_labels, warm_last, warm_next, warm_ran, rows_off, fam_gain,
-                      fam_dsafe, fam_vrec, fc, fm, fout, iout, C, False, C, no_rows, no_rows,
-                      no_rows, 0, bu, bl, sense, d_cand, no_check, no_check, 0.0, tol,
-                      max_iter)
-        row = g_end
+            redo_grp[k] = g
+            redo_row[k] = first
+            k += 1
+    return k
+
+
+@njit(internal=True)
+def count_families(r0, r1, cand_fam, fout, iout, fc, fm):
+    """Rows ``fc`` and closest distance ``fm`` per family of rows ``r0 .. r1``, counted
+    again (after a group was measured twice)."""
     fc[:] = 0
     fm[:] = np.inf
     for row in range(r0, r1):
