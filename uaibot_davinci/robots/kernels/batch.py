@@ -126,7 +126,8 @@ def distance_rows_batch(cf, ci, cb, clay, sf, si, sb, slay, Q, fout, iout, fam_c
     configuration Q (B, n) in one call: configuration b's rows go to ``fout`` / ``iout`` (at
     least B P rows) after those of the configurations before it; ``counts`` (B,) receives
     how many, ``fam_count``, ``fam_min`` (B, F) its rows and closest distance per family. No
-    collision rows are written and no check is made (every candidate's d_safe inf). Returns
+    collision rows are written and no check is made (every candidate's d_safe inf);
+    ``d_cand`` (P,): scratch (each candidate's distance at the last configuration). Returns
     the rows in all.
 
     The tables' views, the frames' array and the pair loop's constant arguments are made
@@ -179,7 +180,9 @@ def distance_rows_batch(cf, ci, cb, clay, sf, si, sb, slay, Q, fout, iout, fam_c
     for b in range(Q.shape[0]):
         dh_frames(theta, d, cos_alpha, sin_alpha, a, revolute, base, Q[b], F)
         for c in range(P):
-            if warm and b > 0 and warm_ran[c]:
+            # (an overlap at Q[b - 1] starts cold: its depth's search would need a cold
+            # pass again if it still overlaps)
+            if warm and b > 0 and warm_ran[c] and d_cand[c] > tol:
                 started[c] = True
                 for r in range(3):               # the witness at Q[b - 1], not predicted
                     warm_next[c, r] = warm_last[c, r]
