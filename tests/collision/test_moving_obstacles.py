@@ -136,7 +136,9 @@ def test_moving_obstacle_arguments_are_checked():
     with pytest.raises(TypeError, match="primitive"):
         ud.MovingObstacle("box", lambda t: np.eye(4))
     with pytest.raises(ValueError, match=r"\(T, 4, 4\)"):
-        ud.MovingObstacle(box, np.eye(4))
+        ud.MovingObstacle(box, np.zeros(4))
+    with pytest.raises(ValueError, match="pose"):                # one pose: a (4, 4) one
+        ud.MovingObstacle(box, np.eye(3))
     with pytest.raises(ValueError, match="rigid"):
         ud.MovingObstacle(box, np.full((3, 4, 4), 2.0))
     with pytest.raises(ValueError, match="pose"):
@@ -160,3 +162,120 @@ def test_the_page_draws_it_where_it_is(scene):
     poses = loaded["moving"][:, mine[0]["p"][1]]            # (F, 3, 4)
     for k, t in enumerate(sim.times):
         np.testing.assert_allclose(poses[k], cube.htm_at(t, 0.1)[:3], atol=1e-6)
+
+
+def _outrun_scene():
+    """Arm 3 of the cart holding its pose, a cylinder coming at it at 9.3 cm/s for 3 s (the
+    held-out case where cutting steps toward standing still let it in 60 mm)."""
+    cart = ud.create_davinci()
+    arm = cart.arms[3]
+    R0 = np.array([[-0.45641971406307413, 0.35826006861622595, 0.8144512065493419],
+                   [-0.19286342637843523, 0.8537588312301921, -0.4836316334381222],
+                   [-0.8686108123781051, -0.3778168621588419, -0.32057709726101]])
+    start = np.array([1.1466215774931658, 0.23661190571320107, 1.3669668829353432])
+    u = np.array([-0.9742193840328037, -0.22533583160668663, -0.010970632108834779])
+
+    def pose(t):
+        H = np.eye(4)
+        H[:3, :3] = R0
+        H[:3, 3] = start - 0.0928 * min(max(t, 0.0), 2.96) * u
+        return H
+
+    cyl = ud.MovingObstacle(ud.Cylinder(np.eye(4), 0.0295, 0.0737), pose, name="cyl")
+    return cart, arm, cyl
+
+
+def test_an_obstacle_the_arm_cannot_outrun_is_reported_and_never_met_standing_still():
+    """Among moving obstacles a step whose end misses its target is not cut toward
+    standing still (no safer: the obstacle keeps coming): every step that ends below
+    d_safe - 0.1 mm against the true distance (and below where it started) is reported
+    softened, naming the obstacle's
+    family; no step is cut to nothing while the obstacle moves; and the run stays farther from the obstacle than an
+    arm standing still would (the truth: ud.distance on the placed primitives)."""
+    cart, arm, cyl = _outrun_scene()
+    dt = 0.2
+    res = ud.QPController(arm, target=arm.fkm(arm.q0), obstacles=[cyl],
+                          chest=cart.chest).run(arm.q0, dt=dt, max_steps=25)
+    Q = np.vstack([res.q, res.q_final[None]])
+    T = np.append(res.t, res.t[-1] + dt)
+    true = np.array([_true_min(arm, q, cyl, t, dt) for q, t in zip(Q, T)])
+    still = np.array([_true_min(arm, arm.q0, cyl, t, dt) for t in T])
+    assert still.min() < -0.02                       # the obstacle does reach a still arm
+    assert true.min() > still.min() + 0.02
+    moves = np.asarray(res.t) + dt <= 2.96
+    assert not np.any(np.asarray(res.step_fraction)[moves] == 0.0)
+    # (a pair already closer where a step starts is held to no worse: that step meets it)
+    for k in np.flatnonzero(true[1:] < np.minimum(D_SAFE - 1e-4, true[:-1] - 1e-6)):
+        assert res.softened[k], k
+        assert any(s == k and v["family"] == "external" for s, v in res.violations), k
+
+
+def test_a_pose_the_user_sets_between_steps_carries_its_velocity(scene):
+    """A cube a user moves between steps (``MovingObstacle(box, pose0)`` then ``set_pose``,
+    as a tracker would) comes at the holding arm at 5 cm/s, dt 0.1: the rows take it to go on
+    with the twist between the last two poses the steps saw, so the arm keeps d_safe - 0.1 mm
+    against the true distance (ud.distance at the pose it really reaches), which a still
+    estimate does not (the held-out case: -17.5 mm)."""
+    arm, q = scene.arm, scene.q_start.copy()
+    tip = arm.fkm(q)[:3, 3]
+    start, u, speed, dt = tip + np.array([0.0, -0.08, 0.0]), np.array([0.0, 1.0, 0.0]), 0.05, 0.1
+    box = ud.MovingObstacle(ud.Box(np.eye(4), 0.04, 0.04, 0.04), ud.trn(start), name="cube")
+    ctrl = ud.QPController(arm, target=arm.fkm(q), obstacles=list(scene.walls) + [box],
+                           chest=scene.chest)
+    worst = np.inf
+    for k in range(50):
+        box.set_pose(ud.trn(start + speed * min(k * dt, 3.0) * u))
+        res = ctrl.step(q, dt, k * dt)
+        q = q + dt * res.qdot
+        reached = box.primitive.moved(ud.trn(start + speed * min((k + 1) * dt, 3.0) * u))
+        worst = min(worst, min(ud.distance(p, reached, tol=1e-10).distance
+                               for link in arm.primitives(q) for p in link))
+    assert worst >= D_SAFE - 1e-4
+    assert np.allclose(box.htm_at(2.0, dt)[:3, 3], start + speed * 2.0 * u)   # what step 20 saw
+
+
+def test_a_set_pose_goes_on_with_its_last_twist():
+    """The motion over a step of an obstacle moved by the user: from the last pose the steps
+    saw, on with the twist between the last two (closed form: centre on a line at the same
+    speed, the same turn per second); one pose: still; a pose(t) obstacle has no set_pose."""
+    H0 = ud.trn([0.1, 0.2, 0.3])
+    ob = ud.MovingObstacle(ud.Ball(np.eye(4), 0.02), H0)
+    a, b = ob.motion(0.0, 0.1)
+    assert np.array_equal(a, H0) and np.array_equal(b, H0)
+    H1 = np.eye(4)
+    c, s_ = np.cos(0.2), np.sin(0.2)
+    H1[:3, :3] = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])
+    H1[:3, 3] = [0.13, 0.2, 0.3]
+    ob.set_pose(H1)
+    a, b = ob.motion(0.5, 0.25)            # seen at t 0 and 0.5: 0.06 m/s, 0.4 rad/s
+    assert np.array_equal(a, H1)
+    assert np.allclose(b[:3, 3], [0.145, 0.2, 0.3], atol=1e-12)
+    c, s_ = np.cos(0.3), np.sin(0.3)
+    assert np.allclose(b[:3, :3], [[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]], atol=1e-12)
+    a2, b2 = ob.motion(0.5, 0.25)          # the same step asked again: the same motion
+    assert np.array_equal(a2, a) and np.array_equal(b2, b)
+    with pytest.raises(TypeError, match="set_pose"):
+        ud.MovingObstacle(ud.Ball(np.eye(4), 0.02), lambda t: H0).set_pose(H0)
+
+
+def test_a_run_inside_d_safe_is_not_converged(scene):
+    """An arm whose tool starts 5 mm from a ball (inside d_safe) at its own target pose: its
+    pose task is done at once, but the run does not end converged while the pair is inside
+    d_safe (it recovers first, or ends otherwise); the truth is ud.distance at the run's
+    configurations."""
+    arm, q = scene.arm, scene.q_start
+    T = arm.fkm(q)
+    prims = [p for link in arm.primitives(q) for p in link]
+    lo, hi = 0.0, 0.2                      # the ball ahead of the tool's tip: 5 mm away
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        ball = ud.Ball(ud.trn(T[:3, 3] + mid * T[:3, 2]), 0.02)
+        lo, hi = (mid, hi) if min(ud.distance(p, ball).distance for p in prims) < 0.005 \
+            else (lo, mid)
+    res = ud.QPController(arm, target=arm.fkm(q), obstacles=[ball]).run(q, max_steps=200)
+    d = [min(ud.distance(p, ball).distance for link in arm.primitives(qk) for p in link)
+         for qk in (res.q[0], res.q_final)]
+    assert abs(d[0] - 0.005) < 1e-6
+    assert len(res.q) > 1
+    if res.status == "converged":
+        assert d[1] >= D_SAFE - 1e-4

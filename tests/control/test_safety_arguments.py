@@ -8,8 +8,8 @@ import uaibot_davinci as ud
 from uaibot_davinci.analysis import min_distance
 from uaibot_davinci.collision import Ball, Box, distance_pairs, pack
 from uaibot_davinci.collision.options import MAX_ITER_CEIL, TOL_CEIL
-from uaibot_davinci.control.constraints import (CollisionRows, CouplingRows, JointLimitRows,
-                                                VelocityLimits)
+from uaibot_davinci.control.constraints import (BAND_SPEED, CollisionRows, CouplingRows,
+                                                JointLimitRows, VelocityLimits)
 from uaibot_davinci.control.tasks import PoseTask
 
 
@@ -174,3 +174,39 @@ def test_switches_must_be_booleans(scene, flag):
     with pytest.raises(TypeError, match=f"^{flag} must be True or False"):
         ud.QPController(scene.arm, target=scene.target, **{flag: "no"})
     ud.QPController(scene.arm, target=scene.target, **{flag: np.bool_(False)})
+
+
+@pytest.mark.parametrize("mu,dt", [(0.0101, 0.1), (0.012, 0.1), (0.0101, 0.03), (0.0135, 0.1)])
+def test_a_mu_band_too_thin_for_the_step_is_refused_when_the_step_is_known(scene, mu, dt):
+    """mu just above d_safe leaves a band a step cannot fit in (a pruned pair is certified
+    only through it: every step was cut to nothing, the arm frozen, silently): refused at
+    the first step of that dt, naming mu and what it needs; d_safe + BAND_SPEED x dt passes."""
+    ctrl = ud.QPController(scene.arm, target=scene.target, obstacles=scene.walls,
+                           chest=scene.chest, mu=mu)
+    with pytest.raises(ValueError, match=r"^mu \(.*band.*dt = "):
+        ctrl.step(scene.q_start, dt=dt)
+    ok = ud.QPController(scene.arm, target=scene.target, obstacles=scene.walls,
+                         chest=scene.chest, mu=0.01 + BAND_SPEED * dt + 1e-9)
+    assert ok.step(scene.q_start, dt=dt).found
+
+
+def test_a_text_tol_and_bad_velocity_limits_are_refused_by_name():
+    a, b = Box(np.eye(4), 0.1, 0.1, 0.1), Ball(np.eye(4), 0.05).moved(ud.trn([0.3, 0.0, 0.0]))
+    with pytest.raises(ValueError, match="^tol .*text"):
+        ud.distance(a, b, tol="1e-7")
+    with pytest.raises(ValueError, match=r"^limits \(velocity limits\)"):
+        ud.VelocityLimits([1.0, -1.0])
+
+
+def test_an_arm_pair_exclusion_naming_what_the_cart_lacks_is_refused():
+    """A 6-tuple exclusion naming an arm the cart does not have, or a primitive its link
+    lacks, is refused by name even where it would not apply (a typo would leave the pair it
+    meant with rows it was to be spared, or the reverse, silently)."""
+    cart = ud.create_davinci()
+    arms = cart.arms
+    with pytest.raises(ValueError, match=r"arm_pairs_excluded\[0\].*names arm 7.*4 arms"):
+        ud.MultiArmController(arms, [a.fkm(a.q0) for a in arms], chest=cart.chest,
+                              arm_pairs_excluded=[(0, 1, 0, 7, 1, 0)])
+    with pytest.raises(ValueError, match=r"arm_pairs_excluded\[0\].*primitive 99"):
+        ud.QPController(arms[1], target=arms[1].fkm(arms[1].q0), other_arms=[arms[2]],
+                        arm_pairs_excluded=[(0, 0, 0, 1, 0, 99)])

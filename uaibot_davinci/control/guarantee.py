@@ -12,7 +12,11 @@ distance after the step can drop a few millimetres below that. So, after each so
    J(q+) qdot, and solve again (at most ``passes`` times);
 3. if pairs still fall short (or the re-solve fails), shorten the step: the largest
    alpha in [0, 1] (bisection on true distances) with every pair at its target at
-   q + alpha dt qdot, and command alpha qdot.
+   q + alpha dt qdot, and command alpha qdot. Among moving obstacles standing still is no
+   safer (the obstacle keeps coming): when even alpha = 0 falls short, no fraction can be
+   relied on, the fraction whose worst pair ends best is kept, and the report names the
+   pairs that miss their targets (the step is reported softened: an obstacle faster than
+   the arm can get away).
 
 A pair's target is d_safe - SLACK (1e-5 m), or its current distance when it is already
 closer than that (recovering pairs must not get worse, as measured); a clear pair meets the
@@ -37,7 +41,8 @@ import numpy as np
 
 from .._lazy import LazyModule
 
-__all__ = ["GuaranteeReport", "enforce", "enforce_measured", "measured_targets", "certify_path"]
+__all__ = ["GuaranteeReport", "enforce", "enforce_measured", "measured_targets", "certify_path",
+           "best_fraction", "missed_pairs"]
 
 #: the compiled row kernels, imported on first use
 robot_kernels = LazyModule("uaibot_davinci.robots.kernels")
@@ -56,19 +61,38 @@ PATH_SLACK = 5e-5
 PATH_MIN_PIECE = 1.0 / 64
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True)
 class GuaranteeReport:
     """What the check did in one step: ``passes`` re-solves with added rows, ``added`` rows
     in all, ``alpha`` the fraction of the step kept (1: none shortened), ``worst`` the
     smallest (true distance - target) at the commanded step's end, m (inf: no pair);
     ``path``: the step's whole straight path was certified (False only among moving
-    obstacles, where the step is kept rather than cut: see :func:`certify_path`)."""
+    obstacles, where the step is kept rather than cut: see :func:`certify_path`);
+    ``missed``: the pairs that end the step below their targets (only among moving
+    obstacles, when no fraction of the step meets them), each a dict as a softened step's
+    ``violations`` (family, link, primitive, obstacle, obstacle_link, distance (m), excess:
+    the shortfall per second of the step, m/s)."""
 
     passes: int
     added: int
     alpha: float
     worst: float
     path: bool = True
+    missed: tuple = ()
+
+    @classmethod
+    def of(cls, passes: int, added: int, alpha: float, worst: float,
+           path: bool = True) -> "GuaranteeReport":
+        """The same report without the generated ``__init__`` (a frozen dataclass's assigns
+        field by field): the check's per-step constructor."""
+        obj = _new_object(cls)
+        _set_attribute(obj, "__dict__", {"passes": passes, "added": added, "alpha": alpha,
+                                         "worst": worst, "path": path})
+        return obj
+
+
+_new_object = object.__new__
+_set_attribute = object.__setattr__
 
 
 def enforce(engine: Any, q: np.ndarray, dt: float, x: np.ndarray, step_dist: Any,
@@ -88,10 +112,9 @@ def enforce(engine: Any, q: np.ndarray, dt: float, x: np.ndarray, step_dist: Any
     added = 0
     n_pass = 0
     for n_pass in range(passes + 1):
-        q_next = q + x * dt
-        dist, F = engine.compute_q(q_next, qp, check, (-dt * x, PATH_SLACK, -1.0))
+        q_next, dist, F = _check_step(engine, q, x, dt, qp, check)
         if not dist.short:
-            return x, GuaranteeReport(n_pass, added, 1.0, dist.worst), \
+            return x, GuaranteeReport.of(n_pass, added, 1.0, dist.worst), \
                 (q_next, dist, engine.n_rows_written, F)
         if n_pass == passes:
             break
@@ -103,13 +126,30 @@ def enforce(engine: Any, q: np.ndarray, dt: float, x: np.ndarray, step_dist: Any
         if not sol.found:
             break
         x = sol.x
-    # still short: keep the largest safe fraction of the step
-    lo = safe_fraction(lambda s: engine.compute_q(q + s * dt * x, qp, check)[0].short)
+    # still short: keep the largest safe fraction of the step (among moving obstacles, when
+    # standing still falls short too, the fraction that ends the worst pair best)
+    def at(s: float) -> Any:
+        return engine.compute_q(q + s * dt * x, qp, check)[0]
+
+    if engine.has_moving and at(0.0).short:
+        lo = best_fraction(lambda s: at(s).worst)
+    else:
+        lo = safe_fraction(lambda s: at(s).short)
     x = lo * x
-    q_next = q + x * dt
-    dist, F = engine.compute_q(q_next, qp, check, (-dt * x, PATH_SLACK, -1.0))
-    return x, GuaranteeReport(n_pass, added, lo, dist.worst), (q_next, dist,
-                                                                engine.n_rows_written, F)
+    q_next, dist, F = _check_step(engine, q, x, dt, qp, check)
+    missed = missed_pairs(engine, dist, step_dist.d_cand, dt) if dist.short else ()
+    return x, GuaranteeReport(n_pass, added, lo, dist.worst, missed=missed), \
+        (q_next, dist, engine.n_rows_written, F)
+
+
+def _check_step(engine: Any, q: np.ndarray, x: np.ndarray, dt: float, qp: Any,
+                check: tuple) -> tuple:
+    """The check of the step x from q over dt: the distances at q + x dt with ``check``, and
+    the sweep of the path walked back from there; returns (q + x dt, distances, frames)."""
+    dq = x * -dt                     # -dt x (two numpy operations, not three: 1 us)
+    q_next = q - dq                  # q + x dt, bit for bit (IEEE: -(a b) = (-a) b exactly)
+    dist, F = engine.compute_q(q_next, qp, check, (dq, PATH_SLACK, -1.0))
+    return q_next, dist, F
 
 
 def safe_fraction(short_at: Callable[[float], bool]) -> float:
@@ -124,6 +164,34 @@ def safe_fraction(short_at: Callable[[float], bool]) -> float:
         else:
             lo = mid
     return lo
+
+
+#: The fractions of a step :func:`best_fraction` compares (the longest first).
+FRACTIONS = tuple(k / 8.0 for k in range(8, -1, -1))
+
+
+def best_fraction(worst_at: Callable[[float], float]) -> float:
+    """The fraction s of a step among :data:`FRACTIONS` whose end leaves the worst pair
+    best (``worst_at(s)``: the smallest distance - target there): where no fraction meets
+    every target (an obstacle coming faster than the arm can leave), the step that loses
+    least rather than standing still."""
+    best, s_best = -np.inf, 1.0
+    for s in FRACTIONS:
+        w = worst_at(s)
+        if w > best:
+            best, s_best = w, s
+    return s_best
+
+
+def missed_pairs(engine: Any, dist: Any, d_ref: np.ndarray, dt: float) -> tuple:
+    """The pairs of a check ``dist`` that end below their targets (``d_ref``: the
+    distances where the step starts), each a dict (family, link, primitive, obstacle,
+    obstacle_link, distance (m), excess: the shortfall / dt, m/s), as a softened step's
+    violations."""
+    cand, d, target = _compared(engine, dist, d_ref)
+    return tuple({**engine.describe(int(cand[j])), "distance": float(d[j]),
+                  "excess": float((target[j] - d[j]) / dt)}
+                 for j in short_index(engine, dist, d_ref).tolist())
 
 
 def _targets(engine: Any, cand: np.ndarray, d_ref: np.ndarray) -> np.ndarray:

@@ -2,7 +2,9 @@
 ``MultiArmController.run``).
 
 Each step: the controller's step at the current configuration, recorded; the run ends when
-every task converges (and no target or obstacle still moves), when a solve fails
+every task converges (and no target or obstacle still moves, and no collision family's
+closest pair is inside its d_safe: an arm an obstacle pushed in is recovering, not done),
+when a solve fails
 (``"solver_failed"``), when the task stops making progress (``"local_minimum"``: the arm is
 still, ||qdot|| < stall_speed for stall_steps steps, or the best task error so far improved
 by less than progress_tol (relative) over the last progress window while it moves), or after
@@ -23,6 +25,7 @@ from typing import Any, Callable, NamedTuple, Protocol
 import numpy as np
 
 from ..validation import as_gain
+from .constraints import CollisionRows
 from .results import MultiRunResult, RunResult
 
 __all__ = ["RunLimits", "StepOutcome", "Simulation", "ArmRecord", "StepRecord", "ArmRun", "CartRun",
@@ -181,23 +184,34 @@ class ArmRecord:
         self.qdot: list[np.ndarray] = []
         self.r: list[np.ndarray] = []
         self.families = controller.distances.family_names
-        self.dist: dict[str, list[float]] = {k: [] for k in self.families}
-        self.rows: dict[str, list[int]] = {c.name: [] for c in controller.constraints}
+        self.row_families = [c.name for c in controller.constraints]
+        self.min_dists: list[dict] = []          # per step: family -> closest distance, m
+        self.counts: list[dict] = []             # per step: family -> rows
         self.violations: list[tuple[int, dict]] = []
 
     def add(self, k: int, q: np.ndarray, qdot: np.ndarray, r: np.ndarray, min_dist: dict,
             counts: dict, violations: Any) -> None:
         """Step k: from q (n,) at qdot (n,), task value r, the closest distance per family,
-        the rows per family, the rows it violated (softened)."""
+        the rows per family, the rows it violated (softened); the mappings are kept as
+        given (the series are made once, by :meth:`result`)."""
         self.q.append(q)
         self.qdot.append(qdot)
         self.r.append(r)
-        for name in self.families:
-            self.dist[name].append(min_dist.get(name, np.inf))
-        for name, v in self.rows.items():
-            v.append(counts.get(name, 0))
+        self.min_dists.append(min_dist)
+        self.counts.append(counts)
         if violations:
             self.violations += [(k, v) for v in violations]
+
+    @property
+    def dist(self) -> dict[str, list[float]]:
+        """Family name -> its closest distance at every step so far, m (inf: no pair)."""
+        inf = np.inf
+        return {k: [d.get(k, inf) for d in self.min_dists] for k in self.families}
+
+    @property
+    def rows(self) -> dict[str, list[int]]:
+        """Constraint family name -> its rows at every step so far."""
+        return {k: [c.get(k, 0) for c in self.counts] for k in self.row_families}
 
     def result(self, status: str, reason: str, steps: StepRecord, dt: float,
                q_final: np.ndarray, more_dist: dict | None = None) -> RunResult:
@@ -225,6 +239,24 @@ class ArmRecord:
             softened=np.array(steps.softened, dtype=bool), violations=self.violations)
 
 
+#: How far inside d_safe a family's closest pair may be for a run to count as converged, m
+#: (the check's floor and the distances' tolerance are well within it).
+INSIDE_TOL = 1e-4
+
+
+def guarded_families(ctrl: Any) -> list[tuple[str, float]]:
+    """(family name, d_safe) of each collision family ``ctrl`` (a QPController) writes
+    rows for: a run is not converged while one of them is inside its d_safe."""
+    return [(c.family if isinstance(c.family, str) else c.family.name, c.d_safe)
+            for c in ctrl.constraints if isinstance(c, CollisionRows)]
+
+
+def inside(min_dist: dict, guarded: list[tuple[str, float]]) -> bool:
+    """Whether a step's closest pair of a guarded family (``min_dist``: name -> m) is
+    inside its d_safe by more than :data:`INSIDE_TOL`."""
+    return any(min_dist.get(name, np.inf) < d_safe - INSIDE_TOL for name, d_safe in guarded)
+
+
 class ArmRun:
     """One arm's run as the loop drives it (a :class:`Simulation`): ``ctrl``, a
     :class:`~.controller.QPController`, from configuration q (n,)."""
@@ -232,6 +264,7 @@ class ArmRun:
     def __init__(self, ctrl: Any, q: np.ndarray) -> None:
         self.ctrl = ctrl
         self.q = q
+        self.guarded = guarded_families(ctrl)
         self.record = ArmRecord(ctrl)
         self.steps = StepRecord()
 
@@ -243,12 +276,13 @@ class ArmRun:
                        res.guarantee.alpha if res.guarantee is not None else 1.0,
                        res.softened, res.solver_status)
         r = res.r
-        out = StepOutcome(res.found, res.solver_status, res.converged, c.target_done(),
-                          c.distances.obstacles_moving, float(np.sqrt(r @ r)))
+        done = res.converged and not inside(res.min_dist, self.guarded)
+        out = StepOutcome(res.found, res.solver_status, done, c.target_done(),
+                          c.distances.obstacles_moving, math.sqrt(float(r @ r)))
         return res, out
 
     def advance(self, res: Any, dt: float) -> None:
-        self.q = self.q + res.qdot * dt
+        self.q = self.ctrl.next_configuration(self.q, res.qdot, dt)     # q + qdot dt
 
     def speed(self, res: Any) -> float:
         return math.sqrt(float(res.qdot @ res.qdot))
@@ -268,6 +302,7 @@ class CartRun:
         self.ctrl = ctrl
         self.qs = qs
         self.arms = [ArmRecord(c) for c in ctrl.controllers]
+        self.guarded = [guarded_families(c) for c in ctrl.controllers]
         self.steps = StepRecord()
         self.pair_min: dict[tuple[int, int], list] = {key: [] for key in ctrl.pair_families}
 
@@ -284,8 +319,9 @@ class CartRun:
         # while an obstacle moves the run goes on: converged or stuck may not last
         holding = c.obstacles_moving
         err = sum(math.sqrt(float(r @ r)) for r in res.r)
-        return res, StepOutcome(res.found, res.status, res.converged, c.targets_done,
-                                holding, err)
+        done = res.converged and not any(inside(d.min_dist, g) for d, g in
+                                         zip(res.distances, self.guarded))
+        return res, StepOutcome(res.found, res.status, done, c.targets_done, holding, err)
 
     def advance(self, res: Any, dt: float) -> None:
         self.qs = [q + v * dt for q, v in zip(self.qs, res.qdot)]
