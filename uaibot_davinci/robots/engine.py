@@ -580,10 +580,9 @@ class DistanceEngine:
         return family_rows_of(self, fout[:k], iout[:k], 0)
 
     def batch_rows(self, Q: np.ndarray, warm_start: bool = False) -> DistanceRowsBatch:
-        """The rows of this engine's first family at every configuration Q (B, n), already
-        checked, in one compiled call, each as if alone (those :meth:`family_rows` gives at
-        Q[b], bit for bit) or, ``warm_start``, from Q[b - 1]'s witness points (certified to
-        tol all the same: ``kernels.distance_rows_batch``), the other arms as set."""
+        """This engine's first family's rows at every configuration Q (B, n), checked, in one
+        compiled call: each as :meth:`family_rows` gives it, bit for bit, or (``warm_start``)
+        from Q[b - 1]'s witness points, certified to tol (``kernels.distance_rows_batch``)."""
         self._refresh_dh()
         Q = np.ascontiguousarray(Q, dtype=np.float64)
         B, P = Q.shape[0], self._ca.shape[0]

@@ -373,14 +373,15 @@ class Manipulator(DHChain):
         ``warm_start`` (a batch only; a single call is always measured cold): start each
         pair at Q[b] from its witness point at Q[b - 1], what a trajectory or a fine C-space
         grid gains (about one alternating-projection sweep per pair instead of 1.3; Q[0] is
-        measured cold; measured on a path at max_dist inf: 15 % less time), and a batch of
-        unrelated configurations does not (1.27 sweeps, no faster). Every distance is still certified to ``tol``, so it is within
-        ``tol`` of a single call's; a pair whose warm result is not certified (not
-        converged, or overlapping with a depth that is only an upper bound: a cylinder's)
-        is measured again cold and equals a single call's. Where the witness points are
-        not unique (parallel faces) the batch's may be other points of the same contact,
-        with their Jacobian rows. False (the default): every row equals a single call's,
-        bit for bit.
+        measured cold; measured on a path at max_dist inf: 15 % less time); a batch of
+        unrelated configurations does not (1.27 sweeps, no faster). Every distance is still
+        certified to ``tol``, so it is within ``tol`` of a single call's; a pair whose warm
+        result is not certified (not converged, or overlapping with a depth that is only an
+        upper bound: a cylinder's) is measured again cold and equals a single call's, and a
+        pair that overlapped at Q[b - 1] starts cold. Where the witness points are not
+        unique (parallel faces) the batch's may be other points of the same contact, with
+        their Jacobian rows. False (the default): every row equals a single call's, bit for
+        bit.
         """
         max_dist = as_mu(max_dist, "max_dist")
         warm_start = as_flag(warm_start, "warm_start")
