@@ -579,11 +579,10 @@ class DistanceEngine:
         fout, iout, _, k, _, _, _ = self._run(F, None, None)
         return family_rows_of(self, fout[:k], iout[:k], 0)
 
-    def batch_rows(self, Q: np.ndarray) -> DistanceRowsBatch:
-        """The rows of this engine's first family at every configuration Q (B, n), already
-        checked, each as if alone (no warm start from one to the next: the rows
-        :meth:`family_rows` gives at the arm's frames at Q[b], bit for bit), the other arms
-        where :meth:`set_others` put them, in one compiled call."""
+    def batch_rows(self, Q: np.ndarray, warm_start: bool = False) -> DistanceRowsBatch:
+        """This engine's first family's rows at every configuration Q (B, n), checked, in one
+        compiled call: each as :meth:`family_rows` gives it, bit for bit, or (``warm_start``)
+        from Q[b - 1]'s witness points, certified to tol (``kernels.distance_rows_batch``)."""
         self._refresh_dh()
         Q = np.ascontiguousarray(Q, dtype=np.float64)
         B, P = Q.shape[0], self._ca.shape[0]
@@ -594,7 +593,8 @@ class DistanceEngine:
         C, bu, bl, sense = self._no_qp
         R = kernels.distance_rows_batch(
             *self._tables, Q, fout, iout, np.empty((B, nf), dtype=np.int64),
-            np.empty((B, nf)), counts, C, bu, bl, sense, np.empty(P), self.tol, self.max_iter)
+            np.empty((B, nf)), counts, C, bu, bl, sense, np.empty(P), self.tol, self.max_iter,
+            bool(warm_start))
         offsets = np.zeros(B + 1, dtype=np.int64)
         np.cumsum(counts, out=offsets[1:])
         return DistanceRowsBatch(family_rows_of(self, fout[:R], iout[:R], 0), offsets)
