@@ -323,7 +323,10 @@ def main(argv=None) -> None:
         ok_e = sum(e.status == "converged" for e in runs)
         print(f"default public API QPController(...).run(...): escape=False converges on "
               f"{conv} of {n}, escape on (default) on {ok_e} of {len(runs)}; escapes per run "
-              f"median {np.median([len(e.escapes) for e in runs]):.0f}; plan time per escape "
+              f"median {np.median([len(e.escapes) for e in runs]):.0f} (all "
+              f"{sum(len(e.escapes) for e in runs)}); path length per escape median "
+              f"{np.median([x.length for e in runs for x in e.escapes if x.success] or [0]):.2f}"
+              f"; plan time per escape "
               f"median {1e3 * np.median([x.plan_time for e in runs for x in e.escapes] or [0]):.1f}"
               f" ms; not converged: " + ", ".join(f"seed {r[0]} ({r[6].status}: "
                                                   f"{r[6].end_reason})" for r in rows
