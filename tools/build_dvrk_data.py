@@ -477,13 +477,18 @@ def ecm_arm(suj: dict, cart_to_suj: np.ndarray, ecm_dh: list, urdf: dict) -> tup
 
 
 # ------------------------------------------------------------------------ primitives
-def fit_boxes(V: np.ndarray, max_boxes: int, bins: int = 24, margin: float = 0.002) -> list:
+def fit_boxes(V: np.ndarray, max_boxes: int, bins: int = 24, margin: float = 0.002,
+              coaxial: bool = False) -> list:
     """Axis-aligned boxes (in V's frame) covering every vertex of V (k, 3): V is cut into
     ``bins`` slabs along its longest extent and the slabs grouped into <= ``max_boxes``
     consecutive runs that minimise the total volume (dynamic programming), each run's
-    bounding box grown by ``margin``. Returns [(centre (3,), size (3,))]."""
+    bounding box grown by ``margin``. Returns [(centre (3,), size (3,))]. With ``coaxial``
+    the slabs are cut along z and each run is a cylinder on the z axis instead (radius: the
+    run's largest distance from the axis plus ``margin``): for a body that turns about its
+    own z (a roll link), whose distances then do not see the turn; returns
+    [(centre (3,), (radius, length))]."""
     lo, hi = V.min(0), V.max(0)
-    ax = int(np.argmax(hi - lo))
+    ax = 2 if coaxial else int(np.argmax(hi - lo))
     edges = np.linspace(lo[ax], hi[ax], bins + 1)
     which = np.clip(np.searchsorted(edges, V[:, ax], side="right") - 1, 0, bins - 1)
     groups = [V[which == k] for k in range(bins)]
@@ -495,10 +500,17 @@ def fit_boxes(V: np.ndarray, max_boxes: int, bins: int = 24, margin: float = 0.0
         P = np.vstack(pts)
         b0, b1 = P.min(0), P.max(0)
         b0[ax], b1[ax] = min(b0[ax], edges[i]), max(b1[ax], edges[j])   # no gap between runs
+        if coaxial:                     # the cylinder's bounding box, about the axis
+            r = float(np.hypot(P[:, 0], P[:, 1]).max())
+            b0[:2], b1[:2] = -r, r
         return b0 - margin, b1 + margin
 
     def vol(b):
-        return 0.0 if b is None else float(np.prod(b[1] - b[0]))
+        if b is None:
+            return 0.0
+        if coaxial:
+            return float(np.pi * ((b[1][0] - b[0][0]) / 2) ** 2 * (b[1][2] - b[0][2]))
+        return float(np.prod(b[1] - b[0]))
 
     best = {(0, 0): (0.0, [])}
     for k in range(1, max_boxes + 1):
@@ -512,7 +524,8 @@ def fit_boxes(V: np.ndarray, max_boxes: int, bins: int = 24, margin: float = 0.0
     for i, j in runs:
         b = box(i, j)
         if b is not None:
-            out.append(((b[0] + b[1]) / 2, b[1] - b[0]))
+            c, size = (b[0] + b[1]) / 2, b[1] - b[0]
+            out.append((c, (float(size[0]) / 2, float(size[2]))) if coaxial else (c, size))
     return out
 
 
@@ -540,11 +553,15 @@ def cylinder_along(p0, p1, r: float):
 
 
 def mesh_primitives(arm: Arm, visuals: dict, ros: str, folder: str, skip: set,
-                    max_boxes: dict, keep: dict | None = None) -> tuple[list, dict, list]:
+                    max_boxes: dict, keep: dict | None = None,
+                    coaxial: frozenset = frozenset()) -> tuple[list, dict, list]:
     """Boxes fitted to each URDF link mesh, as (mark, pose in the mark's frame, size, name),
     per body the vertices (in the mark's frame) for the coverage report, and the viewer's
     meshes (mark, pose in the mark's frame, public URL pinned to the mirror's commit) of the
-    COLLADA ones (the ECM's STL meshes are named by tools/ecm_meshes.py, in their own file)."""
+    COLLADA ones (the ECM's STL meshes are named by tools/ecm_meshes.py, in their own file).
+    The bodies named in ``coaxial`` (a link that turns about its own joint axis, the mark
+    frame's z, with a mesh round about it) get cylinders on that axis instead (fitted in the
+    mark's frame, so that the turn changes none of their distances)."""
     prims, clouds, meshes = [], {}, []
     head = git_head(ros)
     for link, (fname, xyz, rpy_) in visuals.items():
@@ -561,6 +578,11 @@ def mesh_primitives(arm: Arm, visuals: dict, ros: str, folder: str, skip: set,
             data = git_show(ros, f"dvrk_model/meshes/{folder}/{fname}")
             meshes.append((name, vis @ np.linalg.inv(collada_frame(data)),
                            f"{RAW}/{head}/dvrk_model/meshes/{folder}/{fname}"))
+        if name in coaxial:
+            for k, (c, (r, L)) in enumerate(fit_boxes(clouds[name], max_boxes.get(name, 3),
+                                                      coaxial=True)):
+                prims.append((name, tr(c), ("cylinder", r, L), f"{name}_{k}"))
+            continue
         for k, (c, size) in enumerate(fit_boxes(V, max_boxes.get(name, 3))):
             prims.append((name, vis @ tr(c), ("box", *size), f"{name}_{k}"))
     return prims, clouds, meshes
@@ -676,7 +698,8 @@ def arm_data(name: str, arm: Arm, prims: list, limits: dict, q0_setup: list,
         "joint_limits": lim, "velocity_limits": [float(v) for v in vel],
         "joint_roles": arm.roles,
         "couplings": [{"follower": f, "leader": lead, "ratio": r} for f, lead, r in arm.couplings],
-        "chest_excluded": [], "self_excluded_pairs": [], "links": links,
+        "chest_excluded": [], "self_excluded_pairs": [], "self_excluded_primitives": [],
+        "links": links,
         "instrument": instrument,
     }
 
@@ -739,7 +762,8 @@ def main() -> None:
             lim, spd, jaw = psm_lim, psm_v, (tool["jaw"]["qmin"], tool["jaw"]["qmax"])
         else:
             arm, closures[name] = ecm_arm(sujs[name], np.eye(4), ecm, ue)
-            prims, clouds, meshes = mesh_primitives(arm, ve, ros, "ecm", {"_setup_link"}, {})
+            prims, clouds, meshes = mesh_primitives(arm, ve, ros, "ecm", {"_setup_link"}, {},
+                                                    coaxial=frozenset({"_roll_link"}))
             q0_arm = {"yaw": 0.0, "pitch_back": 0.0, "insertion": 0.1, "roll": 0.0}
             lim, spd, jaw = ecm_lim, ecm_v, None
         prims = suj_primitives(arm, sujs[name]) + prims + instrument_primitives(is_psm)
@@ -798,11 +822,15 @@ def report_coverage(name: str, prims: list, clouds: dict) -> None:
     for body, V in clouds.items():
         inside = np.zeros(len(V), dtype=bool)
         out = np.full(len(V), np.inf)
-        for mark, T, kind, _ in prims:
-            if mark != body or kind[0] != "box":
-                continue
+        for mark, T, kind, pname in prims:
+            if mark != body or not re.search(r"_\d+$", pname):
+                continue                                 # only the primitives fitted to it
             L = (V - T[:3, 3]) @ T[:3, :3]
-            excess = np.maximum(np.abs(L) - np.asarray(kind[1:]) / 2, 0.0)
+            if kind[0] == "box":
+                excess = np.maximum(np.abs(L) - np.asarray(kind[1:]) / 2, 0.0)
+            else:
+                excess = np.maximum(np.stack([np.hypot(L[:, 0], L[:, 1]) - kind[1],
+                                              np.abs(L[:, 2]) - kind[2] / 2], 1), 0.0)
             e = np.linalg.norm(excess, axis=1)
             inside |= e == 0
             out = np.minimum(out, e)
@@ -822,19 +850,22 @@ def point_depth(prim: dict, p: np.ndarray) -> float:
     return float(-(np.linalg.norm(np.maximum(e, 0.0)) + min(e.max(), 0.0)))
 
 
-def pinned_point(entry: dict, F: np.ndarray, i: int, j: int, margin: float) -> dict | None:
-    """A point fixed in both link i's and link j's frames (the axis of a joint of the closed
-    loop the serial walk does not take) that lies at least ``margin`` inside a primitive of
-    each: the two links then touch at every configuration (a row could never be met). From
-    the link frames F (B, n+1, 4, 4) at B sampled configurations: the points a (link i),
-    b (link j) with F_i a = F_j b at every sample (least squares; a line when the two turn
-    about one axis), searched along that line for the deepest common point. None if none."""
+def pinned_points(entry: dict, F: np.ndarray, i: int, j: int, margin: float) -> dict:
+    """The primitive pairs pinned together: a point fixed in both link i's and link j's
+    frames (the axis of a joint of the closed loop the serial walk does not take) that lies
+    at least ``margin`` inside a primitive of each: those two primitives touch at every
+    configuration (a row could never be met). From the link frames F (B, n+1, 4, 4) at B
+    sampled configurations: the points a (link i), b (link j) with F_i a = F_j b at every
+    sample (least squares; a line when the two turn about one axis), searched along that
+    line for the deepest common point. Returns {(primitive of i, primitive of j): entry} for
+    every primitive pair of the two links that holds that point >= ``margin`` deep (empty
+    when there is no such point)."""
     Fi, Fj = F[:, i + 1], F[:, j + 1]
     A = np.concatenate([np.hstack([Fi[k, :3, :3], -Fj[k, :3, :3]]) for k in range(len(F))])
     y = np.concatenate([Fj[k, :3, 3] - Fi[k, :3, 3] for k in range(len(F))])
     x = np.linalg.lstsq(A, y, rcond=None)[0]
     if np.linalg.norm(A @ x - y) / np.sqrt(len(F)) > 1e-9:
-        return None                                     # no point is fixed in both
+        return {}                                       # no point is fixed in both
     _, sv, Vt = np.linalg.svd(A)
     line = Vt[-1] if sv[-1] < 1e-9 * sv[0] else np.zeros(6)
     prims = [entry["links"][i]["primitives"], entry["links"][j]["primitives"]]
@@ -845,12 +876,15 @@ def pinned_point(entry: dict, F: np.ndarray, i: int, j: int, margin: float) -> d
         dj = [point_depth(p, b) for p in prims[1]]
         depth = min(max(di), max(dj))
         if best is None or depth > best[0]:
-            best = (depth, a, b, int(np.argmax(di)), int(np.argmax(dj)))
+            best = (depth, a, b, di, dj)
     if best[0] < margin:
-        return None
-    depth, a, b, ki, kj = best
-    return {"links": [i, j], "kind": "pinned", "point": a.tolist(), "point_other": b.tolist(),
-            "primitives": [ki, kj], "depth_m": depth}
+        return {}
+    _, a, b, di, dj = best
+    return {(ki, kj): {"links": [i, j], "primitives": [ki, kj], "kind": "pinned",
+                       "point": a.tolist(), "point_other": b.tolist(),
+                       "depth_m": float(min(di[ki], dj[kj]))}
+            for ki in range(len(di)) for kj in range(len(dj))
+            if di[ki] >= margin and dj[kj] >= margin}
 
 
 def contact_sweep(arm, i: int, j: int, ia: list, ib: list, step: float = 1e-3) -> dict | None:
@@ -927,61 +961,32 @@ def clear_sweep(arm, types: str, i: int, j: int, ia: list, ib: list, d_safe: flo
     return {"links": [i, j], "kind": "clear", "joint": int(k), "min_m": low, "step_m": h}
 
 
-#: The self pairs left without rows that are NOT by construction ("open"), by joint name
-#: (the link after that joint; "setup" is the last setup link), with why. The boxes are
-#: fitted to the Classic PSM / ECM meshes (no Si meshes are published), whose links sweep
-#: into each other over the Si's wider pitch range (-1.265 to 1.301 rad against the Classic
-#: URDF's +-0.785) at the steep pitches a port placement uses (PSM -0.9 to -1.25 rad, ECM
-#: about -1.1): there even the meshes come closer than d_safe, so a row would forbid the
-#: placement. A faithful Si self-collision model needs Si link geometry.
-OPEN_PAIRS = {
-    "PSM": {("setup", "pitch_bottom"): "the base against the bottom bar at steep negative "
-                                       "pitch; the Classic meshes come within 8 mm there",
-            ("setup", "pitch_back"): "the base against the back pitch link at steep negative "
-                                     "pitch; the Classic meshes come within 1 mm there",
-            ("setup", "pitch_top"): "the base against the top bar at steep negative pitch; "
-                                    "the Classic meshes come within 2-4 mm there",
-            ("yaw", "pitch_bottom"): "the yaw link against the bottom bar at steep negative "
-                                     "pitch; the Classic meshes come within 10 mm there",
-            ("yaw", "pitch_top"): "the yaw link against the top bar at steep negative pitch; "
-                                  "the Classic meshes come within 9 mm there",
-            ("pitch_front", "pitch_back"): "the front and back pitch links (parallel, 90 mm "
-                                           "apart) nearly collinear at the ends of the range; "
-                                           "the Classic meshes come within 11 mm there, the "
-                                           "boxes' 2 mm margins put them below d_safe"},
-    "ECM": {("yaw", "pitch_bar"): "the yaw link against the bar at steep negative pitch (the "
-                                  "fitted boxes overlap; the meshes stay 41 mm apart, so a "
-                                  "finer fit would let it have rows)",
-            ("pitch_bar", "insertion"): "the bar against the insertion stage at steep "
-                                        "negative pitch; the meshes come within 7 mm",
-            ("pitch_front", "roll"): "the roll link's rod in the front link's guide, 1.1 to "
-                                     "4.5 mm apart along the whole travel: below d_safe "
-                                     "everywhere, so no row could ever be met"},
-}
-
-
 def mechanism_exclusions(entry: dict, samples: int = 400, margin: float = 0.001,
                          d_safe: float = 0.01) -> None:
     """Fill an arm entry's exclusions. Chest: the carriage (link 0, primitive 0) slides
     along the column's face and the first post (link 1, primitive 0) is coaxial with joint
     1 (both keep their distance to the column, chest primitive 0, over the whole range).
-    Self (``entry["self_exclusions"]`` says why each pair is left out): over random
-    configurations of every joint over its whole range, a link pair two or more apart from
-    the last setup link on is excluded by construction when every one of its primitive
-    pairs keeps its distance ("constant"), when the two links are pinned together by a joint
-    of the closed loop (:func:`pinned_point`, "pinned") or when they overlap over the whole
-    range of the one joint that moves them (:func:`contact_sweep`, "contact"): a row could
-    never be met. The pairs of :data:`OPEN_PAIRS` are excluded without such a proof
-    ("open", with the reason and their distance range); every other pair gets its rows,
-    and none of those is below ``d_safe`` at every sample (checked)."""
+    Self (``entry["self_exclusions"]`` says why each is left out), over random
+    configurations of every joint over its whole range, for the link pairs two or more
+    apart from the last setup link on: a whole link pair is excluded when every one of its
+    primitive pairs keeps its distance ("constant"), when a pure translation driven by one
+    joint keeps the two links overlapping over its whole range (:func:`contact_sweep`,
+    "contact": the parallelogram's top and bottom bars), or when they are never closer than
+    ``d_safe`` (:func:`clear_sweep`, "clear": the shaft in the insertion link); else only
+    single primitive pairs are ("primitives" in the entry): those that contain, >= ``margin``
+    deep, a point fixed in both links (:func:`pinned_points`, "pinned": a pivot of the closed
+    loop; they touch at every configuration) and those that keep their distance
+    ("constant": the ECM's rod and endoscope in the front link's guide); every other
+    primitive pair gets its rows (written ``self_excluded_primitives``; whole pairs
+    ``self_excluded_pairs``), and none of them is below ``d_safe`` at every sample
+    (checked: a row could be met)."""
     from uaibot_davinci.collision import distance_pairs      # the library's own distances
     from uaibot_davinci.robots.dvrk import arm_from_data
     entry["chest_excluded"] = [[0, 0, 0], [1, 0, 0]]
     entry["self_excluded_pairs"], entry["self_exclusions"] = [], []
+    entry["self_excluded_primitives"] = []
     arm = arm_from_data(entry, np.eye(4))
     s = int(arm.setup_joints.max())
-    names = ["setup" if k == s else n for k, n in enumerate(entry["joint_names"])]
-    open_pairs = OPEN_PAIRS["ECM" if entry["name"] == "ECM" else "PSM"]
     rng = np.random.default_rng(22)
     lim = arm.joint_limits
     Q = rng.uniform(lim[:, 0], lim[:, 1], (samples, arm.n))
@@ -990,6 +995,7 @@ def mechanism_exclusions(entry: dict, samples: int = 400, margin: float = 0.001,
         Q[:, c.follower] = c.ratio * Q[:, c.leader]
     F = arm.frames(Q)
     L = np.asarray(arm.primitive_link)
+    K = np.asarray(arm.primitive_index_in_link)
     P = [arm.primitive_arrays(q) for q in Q]
     out = []
     for i in range(s, arm.n):
@@ -999,25 +1005,30 @@ def mechanism_exclusions(entry: dict, samples: int = 400, margin: float = 0.001,
             if not ia:
                 continue
             D = np.array([distance_pairs(p.take(ia), p.take(ib), tol=1e-10).dist for p in P])
-            if np.ptp(D, axis=0).max() < 1e-9:
+            still = np.ptp(D, axis=0) < 1e-9
+            if still.all():
                 out.append({"links": [i, j], "kind": "constant"})
                 continue
-            pin = pinned_point(entry, F, i, j, margin)
-            if pin is not None:
-                out.append(pin)
-            elif (D.min(axis=1) < 0).all() and (swept := contact_sweep(arm, i, j, ia, ib)):
+            if (D.min(axis=1) < 0).all() and (swept := contact_sweep(arm, i, j, ia, ib)):
                 out.append(swept)
-            elif (swept := clear_sweep(arm, entry["joint_types"], i, j, ia, ib, d_safe)):
+                continue
+            if (swept := clear_sweep(arm, entry["joint_types"], i, j, ia, ib, d_safe)):
                 out.append(swept)
-            elif (names[i], names[j]) in open_pairs:
-                out.append({"links": [i, j], "kind": "open",
-                            "reason": open_pairs[(names[i], names[j])],
-                            "min_m": float(D.min()), "max_m": float(D.min(axis=1).max())})
-            else:
-                assert not (D.min(axis=1) < d_safe).all(), (entry["name"], i, j)
-    assert sum(e["kind"] == "open" for e in out) == len(open_pairs), entry["name"]
+                continue
+            pins = pinned_points(entry, F, i, j, margin)
+            for c, (a, b) in enumerate(zip(ia, ib)):
+                ka, kb = int(K[a]), int(K[b])
+                if (ka, kb) in pins:
+                    out.append(pins[(ka, kb)])
+                elif still[c]:
+                    out.append({"links": [i, j], "primitives": [ka, kb], "kind": "constant",
+                                "distance_m": float(D[0, c])})
+                else:
+                    assert not (D[:, c] < d_safe).all(), (entry["name"], i, j, ka, kb)
     entry["self_exclusions"] = out
-    entry["self_excluded_pairs"] = [e["links"] for e in out]
+    entry["self_excluded_pairs"] = [e["links"] for e in out if "primitives" not in e]
+    entry["self_excluded_primitives"] = [[e["links"][0], e["primitives"][0], e["links"][1],
+                                          e["primitives"][1]] for e in out if "primitives" in e]
 
 
 def write(out: str, arms: list, closures: dict, saw: str, ros: str) -> None:
@@ -1037,8 +1048,9 @@ def write(out: str, arms: list, closures: dict, saw: str, ros: str) -> None:
                              "mimic ratios; each loop's bar offset set to exactly -b (b: the "
                              "first pivot in the pitch frame) so the loop closes for every pitch",
             "closure": closures,
-            "collision": "boxes fitted (tools/build_dvrk_data.py fit_boxes) to the vertices of "
-                         "the dvrk-ros link meshes (Classic PSM / ECM; no Si meshes are "
+            "collision": "boxes fitted (tools/build_dvrk_data.py fit_boxes; the ECM's roll "
+                         "link: cylinders on the roll axis, its mesh being round about it) "
+                         "to the vertices of the dvrk-ros link meshes (Classic PSM / ECM; no Si meshes are "
                          "published) in each URDF visual frame; setup links, instrument "
                          "shaft, wrist, jaws, endoscope and the chest sized from published "
                          "dimensions (SUJ DH lengths, 8 mm EndoWrist); no mesh is shipped",
@@ -1052,31 +1064,28 @@ def write(out: str, arms: list, closures: dict, saw: str, ros: str) -> None:
                   "the smallest on a grid (tools/build_dvrk_data.py clear_start) that keeps "
                   "every arm-to-arm pair >= 40 mm apart (at 0 the PSMs' parallelograms "
                   "overlap) and every self pair that has rows >= d_safe (10 mm)",
-            "exclusions": "by construction, with named exceptions "
-                          "(tools/build_dvrk_data.py "
+            "exclusions": "by construction only (tools/build_dvrk_data.py "
                           "mechanism_exclusions; each arm's self_exclusions says why, "
-                          "tests/robots/test_dvrk_exclusions.py proves it): a self pair "
-                          "(links two or more apart) is left without rows when every "
-                          "primitive pair keeps its distance (constant), when a point "
+                          "tests/robots/test_dvrk_exclusions.py proves it): a whole self "
+                          "pair of links (two or more apart) is left without rows when every "
+                          "primitive pair keeps its distance (constant), when a pure "
+                          "translation driven by one joint keeps them overlapping over its "
+                          "whole range, certified on a grid with the bound on how far the "
+                          "translation moves between grid points (contact: the "
+                          "parallelogram's top and bottom bars), or when they are never "
+                          "within d_safe, certified the same way (clear: the shaft in the "
+                          "insertion link); else only single primitive pairs are "
+                          "(self_excluded_primitives): the two primitives that hold a point "
                           "fixed in both links (a pivot of the closed loop the serial walk "
-                          "does not take) lies >= 1 mm inside a primitive of each "
-                          "(pinned: the links touch at every configuration), or when a "
-                          "pure translation driven by one joint keeps them overlapping "
-                          "over its whole range, certified on a grid with the bound on "
-                          "how far the translation moves between grid points (contact: "
-                          "the parallelogram's top and bottom bars); a row could never "
-                          "be met for any of these. Excluded without such a proof "
-                          "(open, each with its reason in self_exclusions): the PSM base "
-                          "against the back pitch link, the bottom and the top bar, the "
-                          "PSM yaw link against the bottom and the top bar, its front "
-                          "against its back pitch link, the ECM's yaw "
-                          "link - bar and bar - insertion stage: the Classic meshes the "
-                          "boxes are fitted to come closer than d_safe over the Si's wider "
-                          "pitch range, at the steep pitches a port placement uses (a row "
-                          "would forbid it); and the ECM's roll-link rod, 1.1-4.5 mm from "
-                          "its guide along the whole travel. Every other pair has rows; "
-                          "chest: the carriage and first post keep a constant distance to the "
-                          "column; arm to arm: none",
+                          "does not take) >= 1 mm deep (pinned: they touch at every "
+                          "configuration), or a primitive pair that keeps its distance "
+                          "(constant: the ECM's rod and endoscope, cylinders on the roll "
+                          "axis, in the front link's guide). Every other primitive pair has "
+                          "rows, including the structurally close pairs of the mechanism "
+                          "(the PSM base against the pitch links, the ECM bar against the "
+                          "insertion stage...), which therefore bound the pitch where the "
+                          "fitted boxes come within d_safe; chest: the carriage and first "
+                          "post keep a constant distance to the column; arm to arm: none",
         },
         "units": "metres, radians",
         "dh_convention": "standard DH: T_i = Rz(theta_i [+q_i]) Tz(d_i [+q_i]) Rx(alpha_i) Tx(a_i)",

@@ -5,8 +5,8 @@ themselves are not on a test machine, so the suite checks the reader and the pos
 stand-ins (``tests/render/test_render_stl.py``). This tool reads the real files from a git dir
 of jhu-dvrk/dvrk-ros and checks that ``read_stl`` gives trimesh's triangles and that every
 vertex, placed by the library (link frame at q, then the mesh pose) at q0 and at random active
-configurations, lies inside the union of the boxes fitted to its link (they carry a 2 mm
-margin; 1e-9 m of rounding allowed). Exit status 0 when all hold::
+configurations, lies inside the union of the boxes fitted to its link (the roll link's: cylinders
+on its axis; they carry a 2 mm margin; 1e-9 m of rounding allowed). Exit status 0 when all hold::
 
     python tools/check_ecm_meshes.py --ros /path/to/dvrk-ros.git [--configs 3]
 """
@@ -57,11 +57,15 @@ def inside_fraction(arm, q: np.ndarray, li: int, ref, v: np.ndarray) -> float:
     geo = arm.links[li]
     for j in np.flatnonzero(np.asarray(arm.primitive_link) == li):
         p = geo.primitives[int(arm.primitive_index_in_link[j])]
-        if not isinstance(p, ud.Box) or not re.search(r"_\d+$", p.name or ""):
-            continue                                  # only the boxes fitted to the mesh
+        if not isinstance(p, (ud.Box, ud.Cylinder)) or not re.search(r"_\d+$", p.name or ""):
+            continue                    # only the boxes (roll link: cylinders) fitted to it
         L = (W - H[j][:3, 3]) @ H[j][:3, :3]
-        half = np.array([p.width, p.depth, p.height]) / 2
-        inside |= np.all(np.abs(L) <= half + 1e-9, axis=1)
+        if isinstance(p, ud.Box):
+            half = np.array([p.width, p.depth, p.height]) / 2
+            inside |= np.all(np.abs(L) <= half + 1e-9, axis=1)
+        else:                           # a cylinder on its z axis
+            inside |= ((np.hypot(L[:, 0], L[:, 1]) <= p.radius + 1e-9)
+                       & (np.abs(L[:, 2]) <= p.height / 2 + 1e-9))
     return float(inside.mean())
 
 

@@ -238,6 +238,8 @@ def test_self_exclusions_are_inside_the_arm_mechanism(cart):
         s = int(arm.setup_joints.max())
         for i, j in arm.self_excluded_pairs:
             assert s <= i < j < arm.n
+        for i, _, j, _ in getattr(arm, "self_excluded_primitives", ()):
+            assert s <= i < j < arm.n
     assert cart.arm_pairs_excluded == ()
 
 
@@ -304,9 +306,11 @@ def test_the_cart_starts_clear(cart):
         L = np.asarray(arm.primitive_link)
         k = np.asarray(arm.primitive_index_in_link)
         excl = set(map(tuple, arm.self_excluded_pairs))
+        single = set(map(tuple, getattr(arm, "self_excluded_primitives", ())))
         for a in range(len(L)):
             for b in range(len(L)):
-                if L[b] >= L[a] + 2 and (L[a], L[b]) not in excl:
+                if L[b] >= L[a] + 2 and (L[a], L[b]) not in excl \
+                        and (L[a], k[a], L[b], k[b]) not in single:
                     assert distance_pairs(Pa.take([a]), Pa.take([b]), tol=1e-9).dist[0] >= 0.01
             for o in range(len(chest.kind)):
                 if (L[a], k[a], o) not in arm.chest_excluded:

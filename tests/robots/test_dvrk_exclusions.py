@@ -1,13 +1,11 @@
-"""The dVRK model's self-collision exclusions (issue 19, item 3): each one has a reason.
+"""The dVRK model's self-collision exclusions (issue 19, item 3): each one is by construction.
 
-A self pair (link i, link j >= i + 2) of ``create_davinci(model="dvrk")`` is left without
-rows only with a reason the data state (``load_dvrk_data()["arms"][k]["self_exclusions"]``),
+A self pair of ``create_davinci(model="dvrk")`` (links i, j >= i + 2) is left without rows
+only with a reason the data state (``load_dvrk_data()["arms"][k]["self_exclusions"]``),
 proved here against the kinematics and exact distances, over random configurations of
-EVERY joint over its whole range (followers from their leaders):
+EVERY joint over its whole range (followers from their leaders). A whole link pair
+(``Manipulator.self_excluded_pairs``) is left out only when:
 
-- "pinned": a point fixed in both links' frames (on the axis of a joint of the closed loop
-  that the serial walk does not take) lies at least 1 mm inside a primitive of each, so the
-  two links touch at every configuration and a row could never be met;
 - "contact": the links' relative pose is a pure translation driven by one joint (the
   parallelogram's top and bottom bars); on a grid over that joint's whole range their
   deepest overlap is >= depth, and since a signed distance between convex bodies changes by
@@ -16,14 +14,22 @@ EVERY joint over its whole range (followers from their leaders):
 - "clear": the shaft in the insertion link: the joints between are the slide and a turn
   about the shaft's own axis (invisible to the distance), so the distance is a function of
   the slide; on a grid over its range it stays >= d_safe + step / 2, so never below d_safe
-  and a row could never act;
-- "constant": every primitive pair keeps its signed distance (ptp < 1e-9 m);
-- "open": NOT by construction, each named with its reason (the Classic meshes the boxes are
-  fitted to come closer than d_safe over the Si's pitch range at the pitches a port
-  placement uses; the ECM's rod 1.1-4.5 mm from its guide): the set is pinned down here so
-  that it cannot grow unseen, and each is shown to be neither constant nor clear.
+  and a row could never act.
 
-Every other pair of links two or more apart gets rows and starts clear of d_safe at q0.
+Else only single primitive pairs are (``self_excluded_primitives``, the entry's
+"primitives"); the link pair's other primitive pairs keep their rows:
+
+- "pinned": a point fixed in both links' frames (on the axis of a joint of the closed loop
+  that the serial walk does not take) lies at least 1 mm inside both primitives, so they
+  touch at every configuration and a row could never be met;
+- "constant": the ECM's rod and endoscope (cylinders on the roll axis) in the front link's
+  guide: the joints between slide along and turn about that axis, and over the whole slide
+  the box's extent along the axis stays within the cylinder's, so the distance is the box's
+  distance to the infinite cylinder, which neither joint changes (checked against an
+  independent box-to-line distance).
+
+No pair is excluded without such a proof ("open" is gone). Every other primitive pair of
+links two or more apart gets rows and starts clear of d_safe at q0.
 """
 
 import numpy as np
@@ -81,38 +87,75 @@ def signed_distance(arrays, k, p):
     return np.linalg.norm(np.maximum(e, 0.0)) + min(e.max(), 0.0)
 
 
-#: the open pairs, by the joint names of their links ("setup": the last setup link)
-OPEN = {"PSM": {("setup", "pitch_bottom"), ("setup", "pitch_back"), ("setup", "pitch_top"),
-                ("yaw", "pitch_bottom"), ("yaw", "pitch_top"), ("pitch_front", "pitch_back")},
-        "ECM": {("yaw", "pitch_bar"), ("pitch_bar", "insertion"), ("pitch_front", "roll")}}
-
-
 def test_every_exclusion_has_a_reason(cart, proofs):
-    """The data's reasons are exactly the arm's exclusions, every pair in the arm's own
-    mechanism (last setup link on); per PSM two pinned pivots, the bars in contact, the
-    shaft clear, and the named open pairs; the ECM only its named open pairs; the chest's
-    and the arm-to-arm rules unchanged."""
+    """The data's reasons are exactly the arm's exclusions (whole link pairs and single
+    primitive pairs), every pair in the arm's own mechanism (last setup link on); per PSM
+    the bars in contact and the shaft clear (whole pairs), the two pivots pinned (one
+    primitive pair each); the ECM three constant primitive pairs of its rod and endoscope in
+    the front link; no other kind; the arm-to-arm rules unchanged."""
     names = {a["name"]: a["joint_names"] for a in load_dvrk_data()["arms"]}
     for arm in cart.arms:
         got = proofs[arm.name]
-        assert [tuple(e["links"]) for e in got] == list(arm.self_excluded_pairs)
+        whole = [tuple(e["links"]) for e in got if "primitives" not in e]
+        single = [(e["links"][0], e["primitives"][0], e["links"][1], e["primitives"][1])
+                  for e in got if "primitives" in e]
+        assert whole == list(arm.self_excluded_pairs)
+        assert single == list(arm.self_excluded_primitives)
         s = int(arm.setup_joints.max())
         jn = ["setup" if k == s else n for k, n in enumerate(names[arm.name])]
         for e in got:
             i, j = e["links"]
             assert s <= i and j >= i + 2 and j < arm.n
-            assert e["kind"] in ("pinned", "contact", "clear", "constant", "open")
-        is_psm = arm.name != "ECM"
-        opened = {(jn[e["links"][0]], jn[e["links"][1]]) for e in got if e["kind"] == "open"}
-        assert opened == OPEN["PSM" if is_psm else "ECM"], (arm.name, opened)
-        assert all(isinstance(e.get("reason"), str) and e["reason"] for e in got
-                   if e["kind"] == "open")
-        proved = sorted(e["kind"] for e in got if e["kind"] != "open")
-        assert proved == (["clear", "contact", "pinned", "pinned"] if is_psm else []), proved
-        if is_psm:
-            pins = {(jn[e["links"][0]], jn[e["links"][1]]) for e in got if e["kind"] == "pinned"}
-            assert pins == {("yaw", "pitch_back"), ("pitch_bottom", "pitch_insertion_link")}
+        kinds = sorted((e["kind"], "primitives" in e) for e in got)
+        by_name = {(jn[e["links"][0]], jn[e["links"][1]], e["kind"]) for e in got}
+        if arm.name != "ECM":
+            assert kinds == [("clear", False), ("contact", False), ("pinned", True),
+                             ("pinned", True)], kinds
+            assert by_name == {("yaw", "pitch_back", "pinned"),
+                               ("pitch_bottom", "pitch_insertion_link", "pinned"),
+                               ("pitch_bottom", "pitch_top", "contact"),
+                               ("pitch_insertion_link", "roll", "clear")}, by_name
+        else:
+            assert kinds == [("constant", True)] * 3, kinds
+            assert by_name == {("pitch_front", "roll", "constant")}, by_name
     assert cart.arm_pairs_excluded == ()
+
+
+def test_single_primitive_exclusions_leave_the_other_pairs_their_rows(cart):
+    """SelfPairs leaves out exactly the excluded primitive pairs (the arm's and given ones,
+    either way round) and keeps the rest of their links' pairs; the (link, link) form still
+    removes a whole pair; bad entries are refused naming the argument."""
+    from uaibot_davinci.robots.families import SelfPairs
+    arm = cart.arms[0]
+    L, K = np.asarray(arm.primitive_link), np.asarray(arm.primitive_index_in_link)
+    ia, ib = SelfPairs().candidates(arm)
+    got = {(int(L[a]), int(K[a]), int(L[b]), int(K[b])) for a, b in zip(ia, ib)}
+    want = {(int(L[a]), int(K[a]), int(L[b]), int(K[b])) for a in range(len(L))
+            for b in range(a + 1, len(L)) if L[b] - L[a] >= 2
+            and (int(L[a]), int(L[b])) not in set(arm.self_excluded_pairs)
+            and (int(L[a]), int(K[a]), int(L[b]), int(K[b])) not in set(arm.self_excluded_primitives)}
+    assert got == want
+    i, pi, j, pj = arm.self_excluded_primitives[0]
+    assert any((x[0], x[2]) == (i, j) for x in got)            # the pair's others: rows
+    extra = next(x for x in sorted(got) if (x[0], x[2]) == (i, j))
+    ia, ib = SelfPairs(excluded=[(extra[2], extra[3], extra[0], extra[1])]).candidates(arm)
+    assert {(int(L[a]), int(K[a]), int(L[b]), int(K[b])) for a, b in zip(ia, ib)} \
+        == got - {extra}
+    ia, ib = SelfPairs(excluded=[(i, j)]).candidates(arm)
+    assert {(int(L[a]), int(K[a]), int(L[b]), int(K[b])) for a, b in zip(ia, ib)} \
+        == {x for x in got if (x[0], x[2]) != (i, j)}
+    for bad in ([(1, 2, 3)], [(1, -1, 3, 0)], [(1, 0.5, 3, 0)], [(1, None, 3, True)]):
+        with pytest.raises(ValueError, match=r"^excluded .* excluded\[0\]"):
+            SelfPairs(excluded=bad)
+    with pytest.raises(ValueError, match="^excluded"):
+        SelfPairs(excluded=[(i, 99, j, 0)]).candidates(arm)
+
+
+def _pair_index(arm, i, ki, j, kj):
+    L = np.asarray(arm.primitive_link)
+    K = np.asarray(arm.primitive_index_in_link)
+    return (int(np.flatnonzero((L == i) & (K == ki))[0]),
+            int(np.flatnonzero((L == j) & (K == kj))[0]))
 
 
 def test_pinned_pairs_touch_at_every_configuration(cart, proofs):
@@ -128,11 +171,7 @@ def test_pinned_pairs_touch_at_every_configuration(cart, proofs):
                 continue
             n_pinned += 1
             i, j = e["links"]
-            ki, kj = e["primitives"]
-            L = np.asarray(arm.primitive_link)
-            K = np.asarray(arm.primitive_index_in_link)
-            gi = int(np.flatnonzero((L == i) & (K == ki))[0])
-            gj = int(np.flatnonzero((L == j) & (K == kj))[0])
+            gi, gj = _pair_index(arm, i, e["primitives"][0], j, e["primitives"][1])
             a, b = np.r_[e["point"], 1.0], np.r_[e["point_other"], 1.0]
             Q = whole_range(arm, rng)
             F = arm.frames(Q)
@@ -242,34 +281,88 @@ def test_clear_pairs_stay_beyond_d_safe(cart, proofs):
     assert n == 3
 
 
-def test_constant_and_open_pairs(cart, proofs):
-    """A "constant" pair (none in this model today) keeps every primitive pair's distance to
-    1e-9 over 300 random whole-range configurations; every "open" pair does change its
-    distance and comes below d_safe (so it is neither constant nor clear: no proof, only
-    its named reason)."""
+def box_to_line(arrays, k, p, u):
+    """Distance (m) of box k of ``arrays`` to the line p + t u (u a unit vector): the
+    distance of a point to the box (closed form) is convex along the line, minimised by
+    golden-section search over |t| <= 2 m (independent of the library's distances)."""
+    def f(t):
+        loc = arrays.rot[k].T @ (p + t * u - arrays.pos[k])
+        return np.linalg.norm(np.maximum(np.abs(loc) - arrays.half[k], 0.0))
+    lo, hi, g = -2.0, 2.0, (np.sqrt(5) - 1) / 2
+    for _ in range(200):
+        a, b = hi - g * (hi - lo), lo + g * (hi - lo)
+        lo, hi = (lo, b) if f(a) < f(b) else (a, hi)
+    return f((lo + hi) / 2)
+
+
+def test_constant_primitive_pairs(cart, proofs):
+    """The rod and the endoscope in the ECM's front link: the link-j primitive is a
+    cylinder on the roll axis and every joint between slides along or turns about that
+    axis, so the turn changes nothing (random whole-range configurations give the distance
+    of their slide alone, 1e-9) and the axis moves along itself: the box's distance c to
+    the infinite cylinder (box-to-axis distance, independent, minus the radius) is the same
+    at every slide and a lower bound (the cylinder lies inside the infinite one). On a grid
+    of the slide's whole range the library's distance equals c (1e-6), and a slide by s
+    moves every point by s, so in between it is within [c, c + step / 2]: constant to
+    0.125 mm, and below d_safe (a row could never be met) or beyond it (never acts) with
+    that margin. The data's distance is c."""
     rng = np.random.default_rng(193)
+    n = 0
     for arm in cart.arms:
         for e in proofs[arm.name]:
-            if e["kind"] not in ("constant", "open"):
+            if e["kind"] != "constant":
                 continue
-            ia, ib = link_pairs(arm, *e["links"])
-            D = np.array([distance_pairs(arm.primitive_arrays(q).take(ia),
-                                         arm.primitive_arrays(q).take(ib), tol=1e-12).dist
-                          for q in whole_range(arm, rng)])
-            if e["kind"] == "constant":
-                assert np.ptp(D, axis=0).max() < 1e-9
-            else:
-                assert D.min() < D_SAFE and np.ptp(D, axis=0).max() > 1e-3
+            assert "primitives" in e
+            n += 1
+            i, j = e["links"]
+            ga, gb = _pair_index(arm, i, e["primitives"][0], j, e["primitives"][1])
+            F, P0 = arm.frames(arm.q0), arm.primitive_arrays(arm.q0)
+            p, u = F[j + 1][:3, 3], F[j + 1][:3, 2]                  # the roll axis
+            for r in range(i + 1, j + 1):                            # joints on the axis
+                w = F[r][:3, 3] - p
+                assert abs(abs(F[r][:3, 2] @ u) - 1) < 1e-12
+                assert np.linalg.norm(w - (w @ u) * u) < 1e-9
+            assert P0.kind[ga] == BOX and P0.kind[gb] == CYLINDER
+            w = P0.pos[gb] - p
+            assert abs(abs(P0.rot[gb][:, 2] @ u) - 1) < 1e-12
+            assert np.linalg.norm(w - (w @ u) * u) < 1e-9
+            k = [m for m in range(i + 1, j + 1) if arm.joint_types[m] == PRISMATIC]
+            assert len(k) == 1
+            k = k[0]
+            c = box_to_line(P0, ga, p, u) - P0.half[gb][0]
+            for q in whole_range(arm, rng, 100):                     # the turn is invisible
+                q1 = arm.q0.copy()
+                q1[k] = q[k]
+                d, d1 = (distance_pairs(arm.primitive_arrays(x).take([ga]),
+                                        arm.primitive_arrays(x).take([gb]), tol=1e-12).dist[0]
+                         for x in (q, q1))
+                assert abs(d - d1) < 1e-9
+            lo, hi = arm.joint_limits[k]
+            grid = np.linspace(lo, hi, int(np.ceil((hi - lo) / 2.5e-4)) + 1)
+            h = grid[1] - grid[0]
+            for x in grid:
+                q = arm.q0.copy()
+                q[k] = x
+                P = arm.primitive_arrays(q)
+                d = distance_pairs(P.take([ga]), P.take([gb]), tol=1e-12).dist[0]
+                assert abs(d - c) < 1e-6, (arm.name, e["primitives"], x, d, c)
+            assert c > 0 and (c + h / 2 < D_SAFE or c >= D_SAFE)
+            assert abs(c - e["distance_m"]) < 1e-6
+    assert n == 3
 
 
 def test_every_other_pair_has_rows_and_starts_clear(cart):
     """Self rows at q0 (no pruning): exactly the primitive pairs of links two or more apart
-    that are not in an excluded link pair (counted here), each >= d_safe."""
+    that are neither in an excluded link pair nor an excluded primitive pair (counted
+    here), each >= d_safe."""
     for arm in cart.arms:
         L = np.asarray(arm.primitive_link)
+        K = np.asarray(arm.primitive_index_in_link)
         excl = set(arm.self_excluded_pairs)
+        single = set(arm.self_excluded_primitives)
         want = {(a, b) for a in range(len(L)) for b in range(a + 1, len(L))
-                if L[b] - L[a] >= 2 and (int(L[a]), int(L[b])) not in excl}
+                if L[b] - L[a] >= 2 and (int(L[a]), int(L[b])) not in excl
+                and (int(L[a]), int(K[a]), int(L[b]), int(K[b])) not in single}
         rows = arm.compute_dist_auto(arm.q0)
         assert len(rows) == len(want), (arm.name, len(rows), len(want))
         assert float(np.min(rows.dist)) >= D_SAFE, (arm.name, float(np.min(rows.dist)))

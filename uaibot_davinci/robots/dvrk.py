@@ -32,6 +32,7 @@ from importlib import resources
 
 import numpy as np
 
+from .exclusions import self_pair_entries, self_pair_exclusions
 from .instrument import Instrument
 from .manipulator import Coupling, LinkGeometry, Manipulator, RigidBody, primitive_from_dict
 from .mesh import MeshRef
@@ -72,7 +73,7 @@ def arm_from_data(d: dict, cart: np.ndarray) -> Manipulator:
                                   for m in link.get("meshes", [])])
              for i, link in enumerate(d["links"])]
     dh = d["dh"]
-    return Manipulator(
+    arm = Manipulator(
         dh["theta"], dh["d"], dh["alpha"], dh["a"], d["joint_types"],
         htm=cart @ np.asarray(d["htm"], dtype=np.float64), htm_base_0=d["htm_base_0"],
         htm_n_eef=d["htm_n_eef"], joint_limits=d["joint_limits"], q0=d["q0"], name=d["name"],
@@ -82,6 +83,13 @@ def arm_from_data(d: dict, cart: np.ndarray) -> Manipulator:
         chest_excluded=d["chest_excluded"],
         self_excluded_pairs=[tuple(x) for x in d["self_excluded_pairs"]],
         velocity_limits=d["velocity_limits"], instrument=Instrument.from_dict(d["instrument"]))
+    #: (link, primitive, link, primitive): single primitive pairs without rows (the rest of
+    #: their links' pairs keep theirs; read by ``SelfPairs``)
+    arm.self_excluded_primitives = self_pair_exclusions(
+        self_pair_entries([tuple(x) for x in d.get("self_excluded_primitives", [])],
+                          f"{d['name']} self_excluded_primitives"), arm,
+        f"{d['name']} self_excluded_primitives")
+    return arm
 
 
 def dvrk_parts(cart: np.ndarray) -> tuple[list[Manipulator], RigidBody, list]:

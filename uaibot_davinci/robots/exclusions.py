@@ -15,6 +15,10 @@ Two kinds of lists:
   the primitive within the link (None: all of the link's) and the index of the obstacle
   primitive (None: every one). The older two-entry form ``(link, primitive or None)`` means
   every obstacle.
+- **self pairs** (``SelfPairs``' ``excluded``, an arm's ``self_excluded_pairs`` and
+  ``self_excluded_primitives``): ``(link, link)`` (every primitive pair of the two links) or
+  ``(link, primitive or None, link, primitive or None)``: one primitive pair of the two links
+  (the pair a pivot pins together), the others keeping their rows.
 - **arm pairs** (``arm_pairs_excluded``, ``OtherArm``'s ``exclude``): either
   ``(link, primitive or None, other link, other primitive or None)``, for every pair of arms
   it is given to (the first two entries on the arm whose engine measures the pair), or
@@ -29,8 +33,8 @@ from typing import Any, Iterable
 
 import numpy as np
 
-__all__ = ["static_exclusions", "check_static_ranges", "arm_pair_entries",
-           "pair_exclusions", "cart_of"]
+__all__ = ["static_exclusions", "check_static_ranges", "self_pair_entries",
+           "self_pair_exclusions", "arm_pair_entries", "pair_exclusions", "cart_of"]
 
 
 def _index(v: Any, name: str, none_ok: bool) -> int | None:
@@ -95,6 +99,51 @@ def check_static_ranges(entries: tuple, arm: Any, n_obstacles: int, name: str = 
         if obst is not None and obst >= n_obstacles:
             raise ValueError(f"{what}: obstacle {obst} is out of range ({n_obstacles} "
                              f"obstacle primitives)")
+
+
+def self_pair_entries(value: Any, name: str = "excluded") -> tuple[tuple, ...]:
+    """``value`` as self-pair entries: ``(link, link)`` pairs or ``(link, primitive or None,
+    link, primitive or None)`` 4-tuples, each kept in its form, of ints >= 0. TypeError when
+    ``value`` is not a sequence, ValueError naming ``name`` and the entry otherwise; ranges
+    are checked against an arm by :func:`self_pair_exclusions`."""
+    if isinstance(value, (str, bytes, dict)) or not isinstance(value, Iterable):
+        raise TypeError(f"{name} must be a sequence of (link, link) or (link, primitive, link, "
+                        f"primitive) entries, got {type(value).__name__}: {value!r}")
+    out = []
+    for i, e in enumerate(value):
+        ok = (not isinstance(e, (str, bytes)) and isinstance(e, (tuple, list, np.ndarray))
+              and len(e) in (2, 4))
+        if ok:
+            links = (e[0], e[1]) if len(e) == 2 else (e[0], e[2])
+            prims = () if len(e) == 2 else (e[1], e[3])
+            ok = all(not isinstance(v, (bool, np.bool_)) and isinstance(v, (int, np.integer))
+                     and v >= 0 for v in links)
+            ok = ok and all(v is None or (not isinstance(v, (bool, np.bool_))
+                                          and isinstance(v, (int, np.integer)) and v >= 0)
+                            for v in prims)
+        if not ok:
+            raise ValueError(f"{name} must hold (link, link) or (link, primitive, link, "
+                             f"primitive) entries of ints >= 0 (a primitive may be None), got "
+                             f"{name}[{i}] = {e!r}")
+        out.append(tuple(None if v is None else int(v) for v in e))
+    return tuple(out)
+
+
+def self_pair_exclusions(entries: Iterable[tuple], arm: Any, name: str = "excluded"
+                         ) -> tuple[tuple, ...]:
+    """Entries of :func:`self_pair_entries` as ``(link, primitive or None, link, primitive or
+    None)`` with the lower link first (a (link, link) pair: both primitives None), checked
+    against ``arm``: ValueError naming ``name`` when a link or primitive is not one of its."""
+    out = []
+    for k, e in enumerate(entries):
+        a, pa, b, pb = (e[0], None, e[1], None) if len(e) == 2 else tuple(e)
+        what = f"{name}[{k}] = {tuple(e)!r}"
+        if not (0 <= a < arm.n and 0 <= b < arm.n):
+            raise ValueError(f"{name}: links must lie in 0..{arm.n - 1}, got {tuple(e)!r}")
+        _check_link(arm, a, pa, what)
+        _check_link(arm, b, pb, what)
+        out.append((a, pa, b, pb) if a <= b else (b, pb, a, pa))
+    return tuple(out)
 
 
 def arm_pair_entries(value: Any, name: str = "arm_pairs_excluded") -> tuple[tuple, ...]:

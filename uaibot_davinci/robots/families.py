@@ -23,7 +23,8 @@ from ..collision.primitives import Primitive, PrimitiveArrays, pack
 from ..validation import as_mu
 from .body import RigidBody
 from .chain import DHChain
-from .exclusions import arm_pair_entries, check_static_ranges, pair_exclusions, static_exclusions
+from .exclusions import (arm_pair_entries, check_static_ranges, pair_exclusions,
+                         self_pair_entries, self_pair_exclusions, static_exclusions)
 
 __all__ = ["PairFamily", "StaticObstacles", "SelfPairs", "OtherArm", "as_obstacle_arrays",
            "moving_obstacles", "other_arm_families", "other_configurations", "check_arm",
@@ -107,25 +108,6 @@ def check_name(name: Any) -> str:
     return name
 
 
-def _link_pairs(value: Any, name: str) -> tuple[tuple[int, int], ...]:
-    """``value`` as (link, link) pairs of integers >= 0 (their range is checked against the
-    arm by :func:`_link_pair`); TypeError / ValueError naming ``name`` otherwise."""
-    if isinstance(value, (str, bytes, dict)) or not isinstance(value, Iterable):
-        raise TypeError(f"{name} must be a sequence of (link, link) pairs, got "
-                        f"{type(value).__name__}: {value!r}")
-    out = []
-    for i, pair in enumerate(value):
-        ok = (not isinstance(pair, (str, bytes)) and isinstance(pair, (tuple, list, np.ndarray))
-              and len(pair) == 2)
-        ok = ok and all(not isinstance(v, (bool, np.bool_)) and isinstance(v, (int, np.integer))
-                        and v >= 0 for v in pair)
-        if not ok:
-            raise ValueError(f"{name} must hold (link, link) pairs of ints >= 0, got "
-                             f"{name}[{i}] = {pair!r}")
-        out.append((int(pair[0]), int(pair[1])))
-    return tuple(out)
-
-
 class PairFamily:
     """Which primitive pairs one constraint family needs, pruned at ``mu`` (m).
 
@@ -189,28 +171,44 @@ class StaticObstacles(PairFamily):
 
 class SelfPairs(PairFamily):
     """The arm against itself: links i and j >= i + ``min_link_gap`` (adjacent links are kept
-    apart by the joint limits), leaving out the model's ``self_excluded_pairs`` and
-    ``excluded`` (link, link) pairs. ``mu``: the thesis's mu_auto, 0.25 m."""
+    apart by the joint limits), leaving out the model's ``self_excluded_pairs`` (link pairs),
+    its ``self_excluded_primitives`` ((link, primitive, link, primitive): one primitive pair
+    of two links, the pair a pivot pins together; an arm without the attribute has none) and
+    ``excluded`` (entries of either form, see ``robots.exclusions``). ``mu``: the thesis's
+    mu_auto, 0.25 m."""
 
     def __init__(self, mu: float = 0.25, min_link_gap: int = 2,
-                 excluded: Iterable[tuple[int, int]] = (), name: str = "self") -> None:
+                 excluded: Iterable[tuple] = (), name: str = "self") -> None:
         self.mu = as_mu(mu)
         if isinstance(min_link_gap, bool) or not isinstance(min_link_gap, (int, np.integer)) \
                 or min_link_gap < 1:
             raise ValueError(f"min_link_gap must be an integer >= 1, got {min_link_gap!r}")
         self.min_link_gap = int(min_link_gap)
-        self.excluded = _link_pairs(excluded, "excluded")
+        self.excluded = self_pair_entries(excluded, "excluded")
         self.name = check_name(name)
 
     def candidates(self, arm: Any) -> tuple[np.ndarray, np.ndarray]:
-        links = arm.primitive_link
-        excluded = {_link_pair(p, arm.n, "excluded")
-                    for p in list(arm.self_excluded_pairs) + list(self.excluded)}
+        links, index = arm.primitive_link, arm.primitive_index_in_link
+        entries = (list(arm.self_excluded_pairs)
+                   + list(getattr(arm, "self_excluded_primitives", ())) + list(self.excluded))
         ia, ib = np.triu_indices(arm.n_primitives, 1)
         keep = (links[ib] - links[ia]) >= self.min_link_gap
-        if excluded:
-            codes = [a * arm.n + b for a, b in excluded]
-            keep &= ~np.isin(links[ia] * arm.n + links[ib], codes)
+        whole, single = set(), []
+        for a, pa, b, pb in self_pair_exclusions(entries, arm, "excluded"):
+            if pa is None and pb is None:
+                whole.add(a * arm.n + b)
+            else:
+                single.append((a, pa, b, pb))
+        if whole:
+            keep &= ~np.isin(links[ia] * arm.n + links[ib], sorted(whole))
+        for a, pa, b, pb in single:
+            for (la, ka), (lb, kb) in (((a, pa), (b, pb)), ((b, pb), (a, pa))):
+                hit = (links[ia] == la) & (links[ib] == lb)
+                if ka is not None:
+                    hit &= index[ia] == ka
+                if kb is not None:
+                    hit &= index[ib] == kb
+                keep &= ~hit
         return ia[keep], ib[keep]
 
 
@@ -267,17 +265,6 @@ def other_arm_families(arm: Any, other_arms: Sequence[Any], mu: float,
         label = f"arm:{o.name}" if names.count(o.name) == 1 else f"arm:{o.name}#{k}"
         out.append(OtherArm(o, mu, name=label, exclude=exclude))
     return out
-
-
-def _link_pair(pair: Any, n_links: int, name: str) -> tuple[int, int]:
-    """A (link, link) pair as sorted ints, checked against the arm's n links."""
-    try:
-        a, b = (int(v) for v in pair)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must hold (link, link) pairs of ints, got {pair!r}") from exc
-    if not (0 <= a < n_links and 0 <= b < n_links):
-        raise ValueError(f"{name}: links must lie in 0..{n_links - 1}, got {pair!r}")
-    return (a, b) if a <= b else (b, a)
 
 
 def other_configurations(families: Sequence[OtherArm], q_others: Any) -> list[np.ndarray]:
