@@ -806,6 +806,15 @@ def clear_start(entries: list, clearance: float = 0.04, self_clearance: float = 
     grid = [(y, p) for y in np.linspace(-1.0, 1.0, 21) for p in np.linspace(-0.6, 0.6, 13)]
     grid.sort(key=lambda yp: np.hypot(*yp))
     ok = [[yp for yp in grid if self_clear(k, with_pitch(k, *yp))] for k in range(len(arms))]
+    for k, a in enumerate(arms):
+        if not ok[k]:
+            r = a.compute_dist_auto(with_pitch(k, 0.0, 0.0))
+            m = int(np.argmin(r.dist))
+            raise RuntimeError(f"{a.name}: no (yaw, pitch) on the grid keeps the self pairs "
+                               f">= {self_clearance} m; at 0, 0 "
+                               f"link {r.link[m]} primitive {r.primitive[m]} - link "
+                               f"{r.obstacle_link[m]} primitive {r.obstacle[m]}: "
+                               f"{r.dist[m]:.4f} m")
     ok_first = [k == len(arms) - 1 for k in range(len(arms))]     # the ECM first
     for _ in range(rounds):
         for k in sorted(range(len(entries)), key=lambda k: -ok_first[k]):
@@ -856,10 +865,10 @@ def pinned_points(entry: dict, F: np.ndarray, i: int, j: int, margin: float) -> 
     at least ``margin`` inside a primitive of each: those two primitives touch at every
     configuration (a row could never be met). From the link frames F (B, n+1, 4, 4) at B
     sampled configurations: the points a (link i), b (link j) with F_i a = F_j b at every
-    sample (least squares; a line when the two turn about one axis), searched along that
-    line for the deepest common point. Returns {(primitive of i, primitive of j): entry} for
-    every primitive pair of the two links that holds that point >= ``margin`` deep (empty
-    when there is no such point)."""
+    sample (least squares; a line when the two turn about one axis, every point of which is
+    fixed in both). Returns {(primitive of i, primitive of j): entry} for every primitive
+    pair of the two links that holds a point of that line (0.5 mm steps) >= ``margin`` deep
+    in both, with its deepest such point (empty when there is none)."""
     Fi, Fj = F[:, i + 1], F[:, j + 1]
     A = np.concatenate([np.hstack([Fi[k, :3, :3], -Fj[k, :3, :3]]) for k in range(len(F))])
     y = np.concatenate([Fj[k, :3, 3] - Fi[k, :3, 3] for k in range(len(F))])
@@ -869,22 +878,20 @@ def pinned_points(entry: dict, F: np.ndarray, i: int, j: int, margin: float) -> 
     _, sv, Vt = np.linalg.svd(A)
     line = Vt[-1] if sv[-1] < 1e-9 * sv[0] else np.zeros(6)
     prims = [entry["links"][i]["primitives"], entry["links"][j]["primitives"]]
-    best = None
-    for t in np.linspace(-1.0, 1.0, 4001):              # 0.5 mm steps along the axis
-        a, b = x[:3] + t * line[:3], x[3:] + t * line[3:]
-        di = [point_depth(p, a) for p in prims[0]]
-        dj = [point_depth(p, b) for p in prims[1]]
-        depth = min(max(di), max(dj))
-        if best is None or depth > best[0]:
-            best = (depth, a, b, di, dj)
-    if best[0] < margin:
-        return {}
-    _, a, b, di, dj = best
-    return {(ki, kj): {"links": [i, j], "primitives": [ki, kj], "kind": "pinned",
-                       "point": a.tolist(), "point_other": b.tolist(),
-                       "depth_m": float(min(di[ki], dj[kj]))}
-            for ki in range(len(di)) for kj in range(len(dj))
-            if di[ki] >= margin and dj[kj] >= margin}
+    ts = np.linspace(-1.0, 1.0, 4001)                   # 0.5 mm steps along the axis
+    A_, B_ = x[:3] + ts[:, None] * line[:3], x[3:] + ts[:, None] * line[3:]
+    di = np.array([[point_depth(p, a) for p in prims[0]] for a in A_])     # (T, ki)
+    dj = np.array([[point_depth(p, b) for p in prims[1]] for b in B_])     # (T, kj)
+    out = {}
+    for ki in range(di.shape[1]):
+        for kj in range(dj.shape[1]):
+            both = np.minimum(di[:, ki], dj[:, kj])
+            t = int(np.argmax(both))
+            if both[t] >= margin:
+                out[(ki, kj)] = {"links": [i, j], "primitives": [ki, kj], "kind": "pinned",
+                                 "point": A_[t].tolist(), "point_other": B_[t].tolist(),
+                                 "depth_m": float(both[t])}
+    return out
 
 
 def contact_sweep(arm, i: int, j: int, ia: list, ib: list, step: float = 1e-3) -> dict | None:
