@@ -968,6 +968,47 @@ def clear_sweep(arm, types: str, i: int, j: int, ia: list, ib: list, d_safe: flo
     return {"links": [i, j], "kind": "clear", "joint": int(k), "min_m": low, "step_m": h}
 
 
+#: The self pairs left without rows that are NOT by construction ("open"), by joint name
+#: (the link after that joint; "setup" is the last setup link), with why. The boxes are
+#: fitted to the Classic PSM / ECM meshes (no Si meshes are published), whose links sweep
+#: into each other over the Si's wider pitch range (-1.265 to 1.301 rad against the Classic
+#: URDF's +-0.785) at the steep pitches a port placement uses (PSM -0.9 to -1.25 rad, ECM
+#: about -1.1). Measured on the published triangles (coal), not the boxes: there the meshes
+#: themselves intersect or come closer than d_safe, so a row would forbid the placement
+#: (the default laparoscopy scene places PSM1 at pitch -1.213, where its base intersects the
+#: back link and both bars). A faithful Si self-collision model needs Si link geometry.
+OPEN_PAIRS = {
+    "PSM": {("setup", "pitch_bottom"): "the base against the bottom bar at steep negative "
+                                       "pitch: the Classic meshes 2.6 mm apart at pitch "
+                                       "-1.0, intersecting at -1.2",
+            ("setup", "pitch_back"): "the base against the back pitch link at steep negative "
+                                     "pitch: the Classic meshes intersect from pitch -1.0 "
+                                     "(yaw -1, 0 or 0.78)",
+            ("setup", "pitch_top"): "the base against the top bar at steep negative pitch: "
+                                    "the Classic meshes intersect from pitch -1.0 (yaw -1, "
+                                    "0 or 0.78), 3.8 mm apart at -0.8 (yaw -1)",
+            ("yaw", "pitch_bottom"): "the yaw link against the bottom bar at steep negative "
+                                     "pitch: the Classic meshes intersect below pitch -1.22 "
+                                     "and are >= 10 mm apart only above -1.07",
+            ("yaw", "pitch_top"): "the yaw link against the top bar at steep negative pitch: "
+                                  "the Classic meshes intersect at pitch -1.265 and are >= "
+                                  "10 mm apart only above -1.17",
+            ("pitch_front", "pitch_back"): "the front and back pitch links (parallel, 90 mm "
+                                           "apart) crossing at steep negative pitch: the "
+                                           "Classic meshes intersect below pitch -1.12 and "
+                                           "are >= 10 mm apart only above -0.97"},
+    "ECM": {("yaw", "pitch_bar"): "the yaw link against the bar at steep negative pitch (the "
+                                  "fitted boxes overlap, 2.9 mm inside at the default "
+                                  "laparoscopy scene's placement, pitch -1.073; the meshes "
+                                  "stay 28 mm apart there, so a finer fit would let it have "
+                                  "rows)",
+            ("pitch_bar", "insertion"): "the bar against the insertion stage at steep "
+                                        "negative pitch: the meshes 7.0 mm apart at the "
+                                        "default laparoscopy scene's placement (pitch "
+                                        "-1.073, insertion 0.039 m)"},
+}
+
+
 def mechanism_exclusions(entry: dict, samples: int = 400, margin: float = 0.001,
                          d_safe: float = 0.01) -> None:
     """Fill an arm entry's exclusions. Chest: the carriage (link 0, primitive 0) slides
@@ -976,17 +1017,17 @@ def mechanism_exclusions(entry: dict, samples: int = 400, margin: float = 0.001,
     Self (``entry["self_exclusions"]`` says why each is left out), over random
     configurations of every joint over its whole range, for the link pairs two or more
     apart from the last setup link on: a whole link pair is excluded when every one of its
-    primitive pairs keeps its distance ("constant"), when a pure translation driven by one
-    joint keeps the two links overlapping over its whole range (:func:`contact_sweep`,
-    "contact": the parallelogram's top and bottom bars), or when they are never closer than
-    ``d_safe`` (:func:`clear_sweep`, "clear": the shaft in the insertion link); else only
-    single primitive pairs are ("primitives" in the entry): those that contain, >= ``margin``
-    deep, a point fixed in both links (:func:`pinned_points`, "pinned": a pivot of the closed
-    loop; they touch at every configuration) and those that keep their distance
-    ("constant": the ECM's rod and endoscope in the front link's guide); every other
-    primitive pair gets its rows (written ``self_excluded_primitives``; whole pairs
-    ``self_excluded_pairs``), and none of them is below ``d_safe`` at every sample
-    (checked: a row could be met)."""
+    primitive pairs keeps its distance ("constant"), when the two links are pinned together
+    by a joint of the closed loop (:func:`pinned_points`, "pinned": the primitives that hold
+    a pivot touch at every configuration), when a pure translation driven by one joint keeps
+    them overlapping over its whole range (:func:`contact_sweep`, "contact"), or when they
+    are never closer than ``d_safe`` (:func:`clear_sweep`, "clear"); the pairs of
+    :data:`OPEN_PAIRS` are excluded without such a proof ("open", with the reason and their
+    distance range). Else single primitive pairs that keep their distance are
+    ("primitives" in the entry, "constant": the ECM's rod and endoscope in the front link's
+    guide; written ``self_excluded_primitives``, the whole pairs ``self_excluded_pairs``);
+    every other primitive pair gets its rows, and none of them is below ``d_safe`` at every
+    sample (checked: a row could be met)."""
     from uaibot_davinci.collision import distance_pairs      # the library's own distances
     from uaibot_davinci.robots.dvrk import arm_from_data
     entry["chest_excluded"] = [[0, 0, 0], [1, 0, 0]]
@@ -994,6 +1035,8 @@ def mechanism_exclusions(entry: dict, samples: int = 400, margin: float = 0.001,
     entry["self_excluded_primitives"] = []
     arm = arm_from_data(entry, np.eye(4))
     s = int(arm.setup_joints.max())
+    names = ["setup" if k == s else n for k, n in enumerate(entry["joint_names"])]
+    open_pairs = OPEN_PAIRS["ECM" if entry["name"] == "ECM" else "PSM"]
     rng = np.random.default_rng(22)
     lim = arm.joint_limits
     Q = rng.uniform(lim[:, 0], lim[:, 1], (samples, arm.n))
@@ -1016,22 +1059,27 @@ def mechanism_exclusions(entry: dict, samples: int = 400, margin: float = 0.001,
             if still.all():
                 out.append({"links": [i, j], "kind": "constant"})
                 continue
-            if (D.min(axis=1) < 0).all() and (swept := contact_sweep(arm, i, j, ia, ib)):
-                out.append(swept)
-                continue
-            if (swept := clear_sweep(arm, entry["joint_types"], i, j, ia, ib, d_safe)):
-                out.append(swept)
-                continue
             pins = pinned_points(entry, F, i, j, margin)
-            for c, (a, b) in enumerate(zip(ia, ib)):
-                ka, kb = int(K[a]), int(K[b])
-                if (ka, kb) in pins:
-                    out.append(pins[(ka, kb)])
-                elif still[c]:
-                    out.append({"links": [i, j], "primitives": [ka, kb], "kind": "constant",
-                                "distance_m": float(D[0, c])})
-                else:
-                    assert not (D[:, c] < d_safe).all(), (entry["name"], i, j, ka, kb)
+            if pins:                                      # the deepest pinned pair
+                pin = dict(max(pins.values(), key=lambda e: e["depth_m"]))
+                pin["pinned"] = pin.pop("primitives")
+                out.append(pin)
+            elif (D.min(axis=1) < 0).all() and (swept := contact_sweep(arm, i, j, ia, ib)):
+                out.append(swept)
+            elif (swept := clear_sweep(arm, entry["joint_types"], i, j, ia, ib, d_safe)):
+                out.append(swept)
+            elif (names[i], names[j]) in open_pairs:
+                out.append({"links": [i, j], "kind": "open",
+                            "reason": open_pairs[(names[i], names[j])],
+                            "min_m": float(D.min()), "max_m": float(D.min(axis=1).max())})
+            else:
+                for c, (a, b) in enumerate(zip(ia, ib)):
+                    if still[c]:
+                        out.append({"links": [i, j], "primitives": [int(K[a]), int(K[b])],
+                                    "kind": "constant", "distance_m": float(D[0, c])})
+                    else:
+                        assert not (D[:, c] < d_safe).all(), (entry["name"], i, j, K[a], K[b])
+    assert sum(e["kind"] == "open" for e in out) == len(open_pairs), entry["name"]
     entry["self_exclusions"] = out
     entry["self_excluded_pairs"] = [e["links"] for e in out if "primitives" not in e]
     entry["self_excluded_primitives"] = [[e["links"][0], e["primitives"][0], e["links"][1],
@@ -1071,28 +1119,36 @@ def write(out: str, arms: list, closures: dict, saw: str, ros: str) -> None:
                   "the smallest on a grid (tools/build_dvrk_data.py clear_start) that keeps "
                   "every arm-to-arm pair >= 40 mm apart (at 0 the PSMs' parallelograms "
                   "overlap) and every self pair that has rows >= d_safe (10 mm)",
-            "exclusions": "by construction only (tools/build_dvrk_data.py "
-                          "mechanism_exclusions; each arm's self_exclusions says why, "
-                          "tests/robots/test_dvrk_exclusions.py proves it): a whole self "
-                          "pair of links (two or more apart) is left without rows when every "
-                          "primitive pair keeps its distance (constant), when a pure "
-                          "translation driven by one joint keeps them overlapping over its "
-                          "whole range, certified on a grid with the bound on how far the "
-                          "translation moves between grid points (contact: the "
-                          "parallelogram's top and bottom bars), or when they are never "
-                          "within d_safe, certified the same way (clear: the shaft in the "
-                          "insertion link); else only single primitive pairs are "
-                          "(self_excluded_primitives): the two primitives that hold a point "
-                          "fixed in both links (a pivot of the closed loop the serial walk "
-                          "does not take) >= 1 mm deep (pinned: they touch at every "
-                          "configuration), or a primitive pair that keeps its distance "
+            "exclusions": "by construction, with named exceptions "
+                          "(tools/build_dvrk_data.py mechanism_exclusions; each arm's "
+                          "self_exclusions says why, tests/robots/test_dvrk_exclusions.py "
+                          "proves it): a whole self pair of links (two or more apart) is "
+                          "left without rows when every primitive pair keeps its distance "
+                          "(constant), when a point fixed in both links (a pivot of the "
+                          "closed loop the serial walk does not take) lies >= 1 mm inside a "
+                          "primitive of each (pinned: the links touch at every "
+                          "configuration), when a pure translation driven by one joint keeps "
+                          "them overlapping over its whole range, certified on a grid with "
+                          "the bound on how far the translation moves between grid points "
+                          "(contact: the parallelogram's top and bottom bars), or when they "
+                          "are never within d_safe, certified the same way (clear: the shaft "
+                          "in the insertion link); single primitive pairs "
+                          "(self_excluded_primitives) when they keep their distance "
                           "(constant: the ECM's rod and endoscope, cylinders on the roll "
-                          "axis, in the front link's guide). Every other primitive pair has "
-                          "rows, including the structurally close pairs of the mechanism "
-                          "(the PSM base against the pitch links, the ECM bar against the "
-                          "insertion stage...), which therefore bound the pitch where the "
-                          "fitted boxes come within d_safe; chest: the carriage and first "
-                          "post keep a constant distance to the column; arm to arm: none",
+                          "axis, in the front link's guide; the other primitive pairs of "
+                          "those links have rows). Excluded without such a proof (open, each "
+                          "with its reason in self_exclusions): the PSM base against the back "
+                          "pitch link, the bottom and the top bar, the PSM yaw link against "
+                          "the bottom and the top bar, its front against its back pitch "
+                          "link, the ECM's yaw link against its bar and the bar against its "
+                          "insertion stage: the Classic "
+                          "meshes the boxes are fitted to intersect or come closer than "
+                          "d_safe over the Si's wider pitch range, at the steep pitches a "
+                          "port placement uses (a row would forbid it; for the ECM's yaw "
+                          "link and bar only the coarse boxes do, the meshes stay 28 mm "
+                          "apart). Every other pair has "
+                          "rows; chest: the carriage and first post keep a constant distance "
+                          "to the column; arm to arm: none",
         },
         "units": "metres, radians",
         "dh_convention": "standard DH: T_i = Rz(theta_i [+q_i]) Tz(d_i [+q_i]) Rx(alpha_i) Tx(a_i)",

@@ -1,11 +1,14 @@
-"""The dVRK model's self-collision exclusions (issue 19, item 3): each one is by construction.
+"""The dVRK model's self-collision exclusions (issue 19, item 3): each one has a reason.
 
 A self pair of ``create_davinci(model="dvrk")`` (links i, j >= i + 2) is left without rows
 only with a reason the data state (``load_dvrk_data()["arms"][k]["self_exclusions"]``),
 proved here against the kinematics and exact distances, over random configurations of
-EVERY joint over its whole range (followers from their leaders). A whole link pair
-(``Manipulator.self_excluded_pairs``) is left out only when:
+EVERY joint over its whole range (followers from their leaders). Whole link pairs
+(``Manipulator.self_excluded_pairs``):
 
+- "pinned": a point fixed in both links' frames (on the axis of a joint of the closed loop
+  that the serial walk does not take) lies at least 1 mm inside a primitive of each, so the
+  two links touch at every configuration and a row could never be met;
 - "contact": the links' relative pose is a pure translation driven by one joint (the
   parallelogram's top and bottom bars); on a grid over that joint's whole range their
   deepest overlap is >= depth, and since a signed distance between convex bodies changes by
@@ -14,22 +17,23 @@ EVERY joint over its whole range (followers from their leaders). A whole link pa
 - "clear": the shaft in the insertion link: the joints between are the slide and a turn
   about the shaft's own axis (invisible to the distance), so the distance is a function of
   the slide; on a grid over its range it stays >= d_safe + step / 2, so never below d_safe
-  and a row could never act.
+  and a row could never act;
+- "open": NOT by construction, each named with its reason: the Classic meshes the boxes
+  are fitted to intersect or come closer than d_safe over the Si's pitch range, at the
+  steep pitches a port placement uses (a row would forbid the placement; for the ECM's yaw
+  link and bar only the coarse boxes do); the set is pinned down here so that it cannot
+  grow unseen, and each is shown to be neither constant nor clear.
 
-Else only single primitive pairs are (``self_excluded_primitives``, the entry's
-"primitives"); the link pair's other primitive pairs keep their rows:
+Single primitive pairs (``Manipulator.self_excluded_primitives``, the entry's "primitives";
+the link pair's other primitive pairs keep their rows):
 
-- "pinned": a point fixed in both links' frames (on the axis of a joint of the closed loop
-  that the serial walk does not take) lies at least 1 mm inside both primitives, so they
-  touch at every configuration and a row could never be met;
 - "constant": the ECM's rod and endoscope (cylinders on the roll axis) in the front link's
-  guide: the joints between slide along and turn about that axis, and over the whole slide
-  the box's extent along the axis stays within the cylinder's, so the distance is the box's
-  distance to the infinite cylinder, which neither joint changes (checked against an
-  independent box-to-line distance).
+  guide: the joints between slide along and turn about that axis, so the distance is the
+  box's distance to the infinite cylinder (a lower bound, the same at every slide), met at
+  every point of a grid of the slide, and within step / 2 of it in between.
 
-No pair is excluded without such a proof ("open" is gone). Every other primitive pair of
-links two or more apart gets rows and starts clear of d_safe at q0.
+Every other primitive pair of links two or more apart gets rows and starts clear of d_safe
+at q0.
 """
 
 import numpy as np
@@ -87,12 +91,18 @@ def signed_distance(arrays, k, p):
     return np.linalg.norm(np.maximum(e, 0.0)) + min(e.max(), 0.0)
 
 
+#: the open pairs, by the joint names of their links ("setup": the last setup link)
+OPEN = {"PSM": {("setup", "pitch_bottom"), ("setup", "pitch_back"), ("setup", "pitch_top"),
+                ("yaw", "pitch_bottom"), ("yaw", "pitch_top"), ("pitch_front", "pitch_back")},
+        "ECM": {("yaw", "pitch_bar"), ("pitch_bar", "insertion")}}
+
+
 def test_every_exclusion_has_a_reason(cart, proofs):
     """The data's reasons are exactly the arm's exclusions (whole link pairs and single
     primitive pairs), every pair in the arm's own mechanism (last setup link on); per PSM
-    the bars in contact and the shaft clear (whole pairs), the two pivots pinned (one
-    primitive pair each); the ECM three constant primitive pairs of its rod and endoscope in
-    the front link; no other kind; the arm-to-arm rules unchanged."""
+    two pinned pivots, the bars in contact, the shaft clear (whole pairs) and the named
+    open pairs; the ECM three constant primitive pairs of its rod and endoscope in the
+    front link and its two named open pairs; the arm-to-arm rules unchanged."""
     names = {a["name"]: a["joint_names"] for a in load_dvrk_data()["arms"]}
     for arm in cart.arms:
         got = proofs[arm.name]
@@ -106,11 +116,18 @@ def test_every_exclusion_has_a_reason(cart, proofs):
         for e in got:
             i, j = e["links"]
             assert s <= i and j >= i + 2 and j < arm.n
-        kinds = sorted((e["kind"], "primitives" in e) for e in got)
-        by_name = {(jn[e["links"][0]], jn[e["links"][1]], e["kind"]) for e in got}
-        if arm.name != "ECM":
-            assert kinds == [("clear", False), ("contact", False), ("pinned", True),
-                             ("pinned", True)], kinds
+            assert e["kind"] in ("pinned", "contact", "clear", "constant", "open")
+        is_psm = arm.name != "ECM"
+        opened = {(jn[e["links"][0]], jn[e["links"][1]]) for e in got if e["kind"] == "open"}
+        assert opened == OPEN["PSM" if is_psm else "ECM"], (arm.name, opened)
+        assert all(isinstance(e.get("reason"), str) and e["reason"] and "primitives" not in e
+                   for e in got if e["kind"] == "open")
+        kinds = sorted((e["kind"], "primitives" in e) for e in got if e["kind"] != "open")
+        by_name = {(jn[e["links"][0]], jn[e["links"][1]], e["kind"]) for e in got
+                   if e["kind"] != "open"}
+        if is_psm:
+            assert kinds == [("clear", False), ("contact", False), ("pinned", False),
+                             ("pinned", False)], kinds
             assert by_name == {("yaw", "pitch_back", "pinned"),
                                ("pitch_bottom", "pitch_insertion_link", "pinned"),
                                ("pitch_bottom", "pitch_top", "contact"),
@@ -126,7 +143,7 @@ def test_single_primitive_exclusions_leave_the_other_pairs_their_rows(cart):
     either way round) and keeps the rest of their links' pairs; the (link, link) form still
     removes a whole pair; bad entries are refused naming the argument."""
     from uaibot_davinci.robots.families import SelfPairs
-    arm = cart.arms[0]
+    arm = cart.arms[3]                                  # the ECM: single pairs in its data
     L, K = np.asarray(arm.primitive_link), np.asarray(arm.primitive_index_in_link)
     ia, ib = SelfPairs().candidates(arm)
     got = {(int(L[a]), int(K[a]), int(L[b]), int(K[b])) for a, b in zip(ia, ib)}
@@ -171,7 +188,7 @@ def test_pinned_pairs_touch_at_every_configuration(cart, proofs):
                 continue
             n_pinned += 1
             i, j = e["links"]
-            gi, gj = _pair_index(arm, i, e["primitives"][0], j, e["primitives"][1])
+            gi, gj = _pair_index(arm, i, e["pinned"][0], j, e["pinned"][1])
             a, b = np.r_[e["point"], 1.0], np.r_[e["point_other"], 1.0]
             Q = whole_range(arm, rng)
             F = arm.frames(Q)
@@ -349,6 +366,22 @@ def test_constant_primitive_pairs(cart, proofs):
             assert c > 0 and (c + h / 2 < D_SAFE or c >= D_SAFE)
             assert abs(c - e["distance_m"]) < 1e-6
     assert n == 3
+
+
+def test_open_pairs_are_neither_constant_nor_clear(cart, proofs):
+    """Every "open" pair (whole link pairs, named with their reason) does change its
+    distance and comes below d_safe over 300 random whole-range configurations: no proof,
+    pinned down by name in test_every_exclusion_has_a_reason so the set cannot grow."""
+    rng = np.random.default_rng(193)
+    for arm in cart.arms:
+        for e in proofs[arm.name]:
+            if e["kind"] != "open":
+                continue
+            ia, ib = link_pairs(arm, *e["links"])
+            D = np.array([distance_pairs(arm.primitive_arrays(q).take(ia),
+                                         arm.primitive_arrays(q).take(ib), tol=1e-12).dist
+                          for q in whole_range(arm, rng)])
+            assert D.min() < D_SAFE and np.ptp(D, axis=0).max() > 1e-3
 
 
 def test_every_other_pair_has_rows_and_starts_clear(cart):
