@@ -9,14 +9,17 @@ chain in the library's standard DH. The parallelogram is walked through as coupl
 link of it carries its own primitives and the shaft pivots about the arm's remote centre
 (``Manipulator.rcm``, fixed in the last setup link) by construction.
 
-Self pairs without rows (``Manipulator.self_excluded_pairs``) have a reason in the data
-(each arm's ``self_exclusions``, proved in ``tests/robots/test_dvrk_exclusions.py``):
-"pinned" (a point fixed in both links, on a pivot of the closed loop, lies >= 1 mm inside a
-primitive of each: they touch at every configuration), "contact" (the parallelogram's top
-and bottom bars, overlapping over the whole pitch range, certified), "clear" (the shaft in
-the insertion link, never within d_safe over the slide, certified) or "constant"; the
-"open" ones are named with why (the Classic meshes over the Si's wider pitch range, the
-ECM's rod in its guide): not by construction. See docs/method.md section 8.
+Self pairs without rows (``Manipulator.self_excluded_pairs``, whole link pairs, and
+``self_excluded_primitives``, single primitive pairs, which ``SelfPairs`` reads) have a
+reason in the data (each arm's ``self_exclusions``, proved in
+``tests/robots/test_dvrk_exclusions.py``): "pinned" (a point fixed in both links, on a pivot
+of the closed loop, lies >= 1 mm inside a primitive of each: they touch at every
+configuration), "contact" (the parallelogram's top and bottom bars, overlapping over the
+whole pitch range, certified), "clear" (the shaft in the insertion link, never within
+d_safe over the slide, certified) or "constant" (the ECM's rod and endoscope, cylinders on
+the roll axis, in the front link's guide: single primitive pairs); the "open" ones are named
+with why (the Classic meshes, which intersect or come within d_safe over the Si's wider
+pitch range): not by construction. See docs/method.md section 8.
 
 The PSM links carry the dVRK's COLLADA meshes and the ECM links their STL meshes, by public
 URL (pinned to a dvrk-ros commit; the viewer reads .dae and .stl as it reads OBJ); the ECM's
