@@ -561,7 +561,8 @@ def mesh_primitives(arm: Arm, visuals: dict, ros: str, folder: str, skip: set,
     COLLADA ones (the ECM's STL meshes are named by tools/ecm_meshes.py, in their own file).
     The bodies named in ``coaxial`` (a link that turns about its own joint axis, the mark
     frame's z, with a mesh round about it) get cylinders on that axis instead (fitted in the
-    mark's frame, so that the turn changes none of their distances)."""
+    mark's frame, so that the turn changes none of their distances; posed with the mesh
+    pose's orientation, a turn about that axis, as the boxes are)."""
     prims, clouds, meshes = [], {}, []
     head = git_head(ros)
     for link, (fname, xyz, rpy_) in visuals.items():
@@ -578,10 +579,13 @@ def mesh_primitives(arm: Arm, visuals: dict, ros: str, folder: str, skip: set,
             data = git_show(ros, f"dvrk_model/meshes/{folder}/{fname}")
             meshes.append((name, vis @ np.linalg.inv(collada_frame(data)),
                            f"{RAW}/{head}/dvrk_model/meshes/{folder}/{fname}"))
-        if name in coaxial:
+        if name in coaxial:             # the mesh pose's orientation: a turn about z
+            assert abs(abs(vis[2, 2]) - 1.0) < 1e-12, name
+            R = np.eye(4)
+            R[:3, :3] = vis[:3, :3]
             for k, (c, (r, L)) in enumerate(fit_boxes(clouds[name], max_boxes.get(name, 3),
                                                       coaxial=True)):
-                prims.append((name, tr(c), ("cylinder", r, L), f"{name}_{k}"))
+                prims.append((name, tr(c) @ R, ("cylinder", r, L), f"{name}_{k}"))
             continue
         for k, (c, size) in enumerate(fit_boxes(V, max_boxes.get(name, 3))):
             prims.append((name, vis @ tr(c), ("box", *size), f"{name}_{k}"))

@@ -122,9 +122,9 @@ def self_pair_entries(value: Any, name: str = "excluded") -> tuple[tuple, ...]:
                                           and isinstance(v, (int, np.integer)) and v >= 0)
                             for v in prims)
         if not ok:
-            raise ValueError(f"{name} must hold (link, link) or (link, primitive, link, "
-                             f"primitive) entries of ints >= 0 (a primitive may be None), got "
-                             f"{name}[{i}] = {e!r}")
+            raise ValueError(f"{name} must hold (link, link) pairs of ints >= 0 or (link, "
+                             f"primitive, link, primitive) entries (a primitive may be None), "
+                             f"got {name}[{i}] = {e!r}")
         out.append(tuple(None if v is None else int(v) for v in e))
     return tuple(out)
 
