@@ -477,13 +477,18 @@ def ecm_arm(suj: dict, cart_to_suj: np.ndarray, ecm_dh: list, urdf: dict) -> tup
 
 
 # ------------------------------------------------------------------------ primitives
-def fit_boxes(V: np.ndarray, max_boxes: int, bins: int = 24, margin: float = 0.002) -> list:
+def fit_boxes(V: np.ndarray, max_boxes: int, bins: int = 24, margin: float = 0.002,
+              coaxial: bool = False) -> list:
     """Axis-aligned boxes (in V's frame) covering every vertex of V (k, 3): V is cut into
     ``bins`` slabs along its longest extent and the slabs grouped into <= ``max_boxes``
     consecutive runs that minimise the total volume (dynamic programming), each run's
-    bounding box grown by ``margin``. Returns [(centre (3,), size (3,))]."""
+    bounding box grown by ``margin``. Returns [(centre (3,), size (3,))]. With ``coaxial``
+    the slabs are cut along z and each run is a cylinder on the z axis instead (radius: the
+    run's largest distance from the axis plus ``margin``): for a body that turns about its
+    own z (a roll link), whose distances then do not see the turn; returns
+    [(centre (3,), (radius, length))]."""
     lo, hi = V.min(0), V.max(0)
-    ax = int(np.argmax(hi - lo))
+    ax = 2 if coaxial else int(np.argmax(hi - lo))
     edges = np.linspace(lo[ax], hi[ax], bins + 1)
     which = np.clip(np.searchsorted(edges, V[:, ax], side="right") - 1, 0, bins - 1)
     groups = [V[which == k] for k in range(bins)]
@@ -495,10 +500,17 @@ def fit_boxes(V: np.ndarray, max_boxes: int, bins: int = 24, margin: float = 0.0
         P = np.vstack(pts)
         b0, b1 = P.min(0), P.max(0)
         b0[ax], b1[ax] = min(b0[ax], edges[i]), max(b1[ax], edges[j])   # no gap between runs
+        if coaxial:                     # the cylinder's bounding box, about the axis
+            r = float(np.hypot(P[:, 0], P[:, 1]).max())
+            b0[:2], b1[:2] = -r, r
         return b0 - margin, b1 + margin
 
     def vol(b):
-        return 0.0 if b is None else float(np.prod(b[1] - b[0]))
+        if b is None:
+            return 0.0
+        if coaxial:
+            return float(np.pi * ((b[1][0] - b[0][0]) / 2) ** 2 * (b[1][2] - b[0][2]))
+        return float(np.prod(b[1] - b[0]))
 
     best = {(0, 0): (0.0, [])}
     for k in range(1, max_boxes + 1):
@@ -512,7 +524,8 @@ def fit_boxes(V: np.ndarray, max_boxes: int, bins: int = 24, margin: float = 0.0
     for i, j in runs:
         b = box(i, j)
         if b is not None:
-            out.append(((b[0] + b[1]) / 2, b[1] - b[0]))
+            c, size = (b[0] + b[1]) / 2, b[1] - b[0]
+            out.append((c, (float(size[0]) / 2, float(size[2]))) if coaxial else (c, size))
     return out
 
 
@@ -540,11 +553,16 @@ def cylinder_along(p0, p1, r: float):
 
 
 def mesh_primitives(arm: Arm, visuals: dict, ros: str, folder: str, skip: set,
-                    max_boxes: dict, keep: dict | None = None) -> tuple[list, dict, list]:
+                    max_boxes: dict, keep: dict | None = None,
+                    coaxial: frozenset = frozenset()) -> tuple[list, dict, list]:
     """Boxes fitted to each URDF link mesh, as (mark, pose in the mark's frame, size, name),
     per body the vertices (in the mark's frame) for the coverage report, and the viewer's
     meshes (mark, pose in the mark's frame, public URL pinned to the mirror's commit) of the
-    COLLADA ones (the ECM's STL meshes are named by tools/ecm_meshes.py, in their own file)."""
+    COLLADA ones (the ECM's STL meshes are named by tools/ecm_meshes.py, in their own file).
+    The bodies named in ``coaxial`` (a link that turns about its own joint axis, the mark
+    frame's z, with a mesh round about it) get cylinders on that axis instead (fitted in the
+    mark's frame, so that the turn changes none of their distances; posed with the mesh
+    pose's orientation, a turn about that axis, as the boxes are)."""
     prims, clouds, meshes = [], {}, []
     head = git_head(ros)
     for link, (fname, xyz, rpy_) in visuals.items():
@@ -561,6 +579,14 @@ def mesh_primitives(arm: Arm, visuals: dict, ros: str, folder: str, skip: set,
             data = git_show(ros, f"dvrk_model/meshes/{folder}/{fname}")
             meshes.append((name, vis @ np.linalg.inv(collada_frame(data)),
                            f"{RAW}/{head}/dvrk_model/meshes/{folder}/{fname}"))
+        if name in coaxial:             # the mesh pose's orientation: a turn about z
+            assert abs(abs(vis[2, 2]) - 1.0) < 1e-12, name
+            R = np.eye(4)
+            R[:3, :3] = vis[:3, :3]
+            for k, (c, (r, L)) in enumerate(fit_boxes(clouds[name], max_boxes.get(name, 3),
+                                                      coaxial=True)):
+                prims.append((name, tr(c) @ R, ("cylinder", r, L), f"{name}_{k}"))
+            continue
         for k, (c, size) in enumerate(fit_boxes(V, max_boxes.get(name, 3))):
             prims.append((name, vis @ tr(c), ("box", *size), f"{name}_{k}"))
     return prims, clouds, meshes
@@ -676,7 +702,8 @@ def arm_data(name: str, arm: Arm, prims: list, limits: dict, q0_setup: list,
         "joint_limits": lim, "velocity_limits": [float(v) for v in vel],
         "joint_roles": arm.roles,
         "couplings": [{"follower": f, "leader": lead, "ratio": r} for f, lead, r in arm.couplings],
-        "chest_excluded": [], "self_excluded_pairs": [], "links": links,
+        "chest_excluded": [], "self_excluded_pairs": [], "self_excluded_primitives": [],
+        "links": links,
         "instrument": instrument,
     }
 
@@ -739,7 +766,8 @@ def main() -> None:
             lim, spd, jaw = psm_lim, psm_v, (tool["jaw"]["qmin"], tool["jaw"]["qmax"])
         else:
             arm, closures[name] = ecm_arm(sujs[name], np.eye(4), ecm, ue)
-            prims, clouds, meshes = mesh_primitives(arm, ve, ros, "ecm", {"_setup_link"}, {})
+            prims, clouds, meshes = mesh_primitives(arm, ve, ros, "ecm", {"_setup_link"}, {},
+                                                    coaxial=frozenset({"_roll_link"}))
             q0_arm = {"yaw": 0.0, "pitch_back": 0.0, "insertion": 0.1, "roll": 0.0}
             lim, spd, jaw = ecm_lim, ecm_v, None
         prims = suj_primitives(arm, sujs[name]) + prims + instrument_primitives(is_psm)
@@ -782,6 +810,15 @@ def clear_start(entries: list, clearance: float = 0.04, self_clearance: float = 
     grid = [(y, p) for y in np.linspace(-1.0, 1.0, 21) for p in np.linspace(-0.6, 0.6, 13)]
     grid.sort(key=lambda yp: np.hypot(*yp))
     ok = [[yp for yp in grid if self_clear(k, with_pitch(k, *yp))] for k in range(len(arms))]
+    for k, a in enumerate(arms):
+        if not ok[k]:
+            r = a.compute_dist_auto(with_pitch(k, 0.0, 0.0))
+            m = int(np.argmin(r.dist))
+            raise RuntimeError(f"{a.name}: no (yaw, pitch) on the grid keeps the self pairs "
+                               f">= {self_clearance} m; at 0, 0 "
+                               f"link {r.link[m]} primitive {r.primitive[m]} - link "
+                               f"{r.obstacle_link[m]} primitive {r.obstacle[m]}: "
+                               f"{r.dist[m]:.4f} m")
     ok_first = [k == len(arms) - 1 for k in range(len(arms))]     # the ECM first
     for _ in range(rounds):
         for k in sorted(range(len(entries)), key=lambda k: -ok_first[k]):
@@ -798,11 +835,15 @@ def report_coverage(name: str, prims: list, clouds: dict) -> None:
     for body, V in clouds.items():
         inside = np.zeros(len(V), dtype=bool)
         out = np.full(len(V), np.inf)
-        for mark, T, kind, _ in prims:
-            if mark != body or kind[0] != "box":
-                continue
+        for mark, T, kind, pname in prims:
+            if mark != body or not re.search(r"_\d+$", pname):
+                continue                                 # only the primitives fitted to it
             L = (V - T[:3, 3]) @ T[:3, :3]
-            excess = np.maximum(np.abs(L) - np.asarray(kind[1:]) / 2, 0.0)
+            if kind[0] == "box":
+                excess = np.maximum(np.abs(L) - np.asarray(kind[1:]) / 2, 0.0)
+            else:
+                excess = np.maximum(np.stack([np.hypot(L[:, 0], L[:, 1]) - kind[1],
+                                              np.abs(L[:, 2]) - kind[2] / 2], 1), 0.0)
             e = np.linalg.norm(excess, axis=1)
             inside |= e == 0
             out = np.minimum(out, e)
@@ -822,35 +863,39 @@ def point_depth(prim: dict, p: np.ndarray) -> float:
     return float(-(np.linalg.norm(np.maximum(e, 0.0)) + min(e.max(), 0.0)))
 
 
-def pinned_point(entry: dict, F: np.ndarray, i: int, j: int, margin: float) -> dict | None:
-    """A point fixed in both link i's and link j's frames (the axis of a joint of the closed
-    loop the serial walk does not take) that lies at least ``margin`` inside a primitive of
-    each: the two links then touch at every configuration (a row could never be met). From
-    the link frames F (B, n+1, 4, 4) at B sampled configurations: the points a (link i),
-    b (link j) with F_i a = F_j b at every sample (least squares; a line when the two turn
-    about one axis), searched along that line for the deepest common point. None if none."""
+def pinned_points(entry: dict, F: np.ndarray, i: int, j: int, margin: float) -> dict:
+    """The primitive pairs pinned together: a point fixed in both link i's and link j's
+    frames (the axis of a joint of the closed loop the serial walk does not take) that lies
+    at least ``margin`` inside a primitive of each: those two primitives touch at every
+    configuration (a row could never be met). From the link frames F (B, n+1, 4, 4) at B
+    sampled configurations: the points a (link i), b (link j) with F_i a = F_j b at every
+    sample (least squares; a line when the two turn about one axis, every point of which is
+    fixed in both). Returns {(primitive of i, primitive of j): entry} for every primitive
+    pair of the two links that holds a point of that line (0.5 mm steps) >= ``margin`` deep
+    in both, with its deepest such point (empty when there is none)."""
     Fi, Fj = F[:, i + 1], F[:, j + 1]
     A = np.concatenate([np.hstack([Fi[k, :3, :3], -Fj[k, :3, :3]]) for k in range(len(F))])
     y = np.concatenate([Fj[k, :3, 3] - Fi[k, :3, 3] for k in range(len(F))])
     x = np.linalg.lstsq(A, y, rcond=None)[0]
     if np.linalg.norm(A @ x - y) / np.sqrt(len(F)) > 1e-9:
-        return None                                     # no point is fixed in both
+        return {}                                       # no point is fixed in both
     _, sv, Vt = np.linalg.svd(A)
     line = Vt[-1] if sv[-1] < 1e-9 * sv[0] else np.zeros(6)
     prims = [entry["links"][i]["primitives"], entry["links"][j]["primitives"]]
-    best = None
-    for t in np.linspace(-1.0, 1.0, 4001):              # 0.5 mm steps along the axis
-        a, b = x[:3] + t * line[:3], x[3:] + t * line[3:]
-        di = [point_depth(p, a) for p in prims[0]]
-        dj = [point_depth(p, b) for p in prims[1]]
-        depth = min(max(di), max(dj))
-        if best is None or depth > best[0]:
-            best = (depth, a, b, int(np.argmax(di)), int(np.argmax(dj)))
-    if best[0] < margin:
-        return None
-    depth, a, b, ki, kj = best
-    return {"links": [i, j], "kind": "pinned", "point": a.tolist(), "point_other": b.tolist(),
-            "primitives": [ki, kj], "depth_m": depth}
+    ts = np.linspace(-1.0, 1.0, 4001)                   # 0.5 mm steps along the axis
+    A_, B_ = x[:3] + ts[:, None] * line[:3], x[3:] + ts[:, None] * line[3:]
+    di = np.array([[point_depth(p, a) for p in prims[0]] for a in A_])     # (T, ki)
+    dj = np.array([[point_depth(p, b) for p in prims[1]] for b in B_])     # (T, kj)
+    out = {}
+    for ki in range(di.shape[1]):
+        for kj in range(dj.shape[1]):
+            both = np.minimum(di[:, ki], dj[:, kj])
+            t = int(np.argmax(both))
+            if both[t] >= margin:
+                out[(ki, kj)] = {"links": [i, j], "primitives": [ki, kj], "kind": "pinned",
+                                 "point": A_[t].tolist(), "point_other": B_[t].tolist(),
+                                 "depth_m": float(both[t])}
+    return out
 
 
 def contact_sweep(arm, i: int, j: int, ia: list, ib: list, step: float = 1e-3) -> dict | None:
@@ -932,31 +977,39 @@ def clear_sweep(arm, types: str, i: int, j: int, ia: list, ib: list, d_safe: flo
 #: fitted to the Classic PSM / ECM meshes (no Si meshes are published), whose links sweep
 #: into each other over the Si's wider pitch range (-1.265 to 1.301 rad against the Classic
 #: URDF's +-0.785) at the steep pitches a port placement uses (PSM -0.9 to -1.25 rad, ECM
-#: about -1.1): there even the meshes come closer than d_safe, so a row would forbid the
-#: placement. A faithful Si self-collision model needs Si link geometry.
+#: about -1.1). Measured on the published triangles (coal), not the boxes: there the meshes
+#: themselves intersect or come closer than d_safe, so a row would forbid the placement
+#: (the default laparoscopy scene places PSM1 at pitch -1.213, where its base intersects the
+#: back link and both bars). A faithful Si self-collision model needs Si link geometry.
 OPEN_PAIRS = {
     "PSM": {("setup", "pitch_bottom"): "the base against the bottom bar at steep negative "
-                                       "pitch; the Classic meshes come within 8 mm there",
+                                       "pitch: the Classic meshes 2.6 mm apart at pitch "
+                                       "-1.0, intersecting at -1.2",
             ("setup", "pitch_back"): "the base against the back pitch link at steep negative "
-                                     "pitch; the Classic meshes come within 1 mm there",
-            ("setup", "pitch_top"): "the base against the top bar at steep negative pitch; "
-                                    "the Classic meshes come within 2-4 mm there",
+                                     "pitch: the Classic meshes intersect from pitch -1.0 "
+                                     "(yaw -1, 0 or 0.78)",
+            ("setup", "pitch_top"): "the base against the top bar at steep negative pitch: "
+                                    "the Classic meshes intersect from pitch -1.0 (yaw -1, "
+                                    "0 or 0.78), 3.8 mm apart at -0.8 (yaw -1)",
             ("yaw", "pitch_bottom"): "the yaw link against the bottom bar at steep negative "
-                                     "pitch; the Classic meshes come within 10 mm there",
-            ("yaw", "pitch_top"): "the yaw link against the top bar at steep negative pitch; "
-                                  "the Classic meshes come within 9 mm there",
+                                     "pitch: the Classic meshes intersect below pitch -1.22 "
+                                     "and are >= 10 mm apart only above -1.07",
+            ("yaw", "pitch_top"): "the yaw link against the top bar at steep negative pitch: "
+                                  "the Classic meshes intersect at pitch -1.265 and are >= "
+                                  "10 mm apart only above -1.17",
             ("pitch_front", "pitch_back"): "the front and back pitch links (parallel, 90 mm "
-                                           "apart) nearly collinear at the ends of the range; "
-                                           "the Classic meshes come within 11 mm there, the "
-                                           "boxes' 2 mm margins put them below d_safe"},
+                                           "apart) crossing at steep negative pitch: the "
+                                           "Classic meshes intersect below pitch -1.12 and "
+                                           "are >= 10 mm apart only above -0.97"},
     "ECM": {("yaw", "pitch_bar"): "the yaw link against the bar at steep negative pitch (the "
-                                  "fitted boxes overlap; the meshes stay 41 mm apart, so a "
-                                  "finer fit would let it have rows)",
+                                  "fitted boxes overlap, 2.9 mm inside at the default "
+                                  "laparoscopy scene's placement, pitch -1.073; the meshes "
+                                  "stay 28 mm apart there, so a finer fit would let it have "
+                                  "rows)",
             ("pitch_bar", "insertion"): "the bar against the insertion stage at steep "
-                                        "negative pitch; the meshes come within 7 mm",
-            ("pitch_front", "roll"): "the roll link's rod in the front link's guide, 1.1 to "
-                                     "4.5 mm apart along the whole travel: below d_safe "
-                                     "everywhere, so no row could ever be met"},
+                                        "negative pitch: the meshes 7.0 mm apart at the "
+                                        "default laparoscopy scene's placement (pitch "
+                                        "-1.073, insertion 0.039 m)"},
 }
 
 
@@ -965,19 +1018,25 @@ def mechanism_exclusions(entry: dict, samples: int = 400, margin: float = 0.001,
     """Fill an arm entry's exclusions. Chest: the carriage (link 0, primitive 0) slides
     along the column's face and the first post (link 1, primitive 0) is coaxial with joint
     1 (both keep their distance to the column, chest primitive 0, over the whole range).
-    Self (``entry["self_exclusions"]`` says why each pair is left out): over random
-    configurations of every joint over its whole range, a link pair two or more apart from
-    the last setup link on is excluded by construction when every one of its primitive
-    pairs keeps its distance ("constant"), when the two links are pinned together by a joint
-    of the closed loop (:func:`pinned_point`, "pinned") or when they overlap over the whole
-    range of the one joint that moves them (:func:`contact_sweep`, "contact"): a row could
-    never be met. The pairs of :data:`OPEN_PAIRS` are excluded without such a proof
-    ("open", with the reason and their distance range); every other pair gets its rows,
-    and none of those is below ``d_safe`` at every sample (checked)."""
+    Self (``entry["self_exclusions"]`` says why each is left out), over random
+    configurations of every joint over its whole range, for the link pairs two or more
+    apart from the last setup link on: a whole link pair is excluded when every one of its
+    primitive pairs keeps its distance ("constant"), when the two links are pinned together
+    by a joint of the closed loop (:func:`pinned_points`, "pinned": the primitives that hold
+    a pivot touch at every configuration), when a pure translation driven by one joint keeps
+    them overlapping over its whole range (:func:`contact_sweep`, "contact"), or when they
+    are never closer than ``d_safe`` (:func:`clear_sweep`, "clear"); the pairs of
+    :data:`OPEN_PAIRS` are excluded without such a proof ("open", with the reason and their
+    distance range). Else single primitive pairs that keep their distance are
+    ("primitives" in the entry, "constant": the ECM's rod and endoscope in the front link's
+    guide; written ``self_excluded_primitives``, the whole pairs ``self_excluded_pairs``);
+    every other primitive pair gets its rows, and none of them is below ``d_safe`` at every
+    sample (checked: a row could be met)."""
     from uaibot_davinci.collision import distance_pairs      # the library's own distances
     from uaibot_davinci.robots.dvrk import arm_from_data
     entry["chest_excluded"] = [[0, 0, 0], [1, 0, 0]]
     entry["self_excluded_pairs"], entry["self_exclusions"] = [], []
+    entry["self_excluded_primitives"] = []
     arm = arm_from_data(entry, np.eye(4))
     s = int(arm.setup_joints.max())
     names = ["setup" if k == s else n for k, n in enumerate(entry["joint_names"])]
@@ -990,6 +1049,7 @@ def mechanism_exclusions(entry: dict, samples: int = 400, margin: float = 0.001,
         Q[:, c.follower] = c.ratio * Q[:, c.leader]
     F = arm.frames(Q)
     L = np.asarray(arm.primitive_link)
+    K = np.asarray(arm.primitive_index_in_link)
     P = [arm.primitive_arrays(q) for q in Q]
     out = []
     for i in range(s, arm.n):
@@ -999,11 +1059,14 @@ def mechanism_exclusions(entry: dict, samples: int = 400, margin: float = 0.001,
             if not ia:
                 continue
             D = np.array([distance_pairs(p.take(ia), p.take(ib), tol=1e-10).dist for p in P])
-            if np.ptp(D, axis=0).max() < 1e-9:
+            still = np.ptp(D, axis=0) < 1e-9
+            if still.all():
                 out.append({"links": [i, j], "kind": "constant"})
                 continue
-            pin = pinned_point(entry, F, i, j, margin)
-            if pin is not None:
+            pins = pinned_points(entry, F, i, j, margin)
+            if pins:                                      # the deepest pinned pair
+                pin = dict(max(pins.values(), key=lambda e: e["depth_m"]))
+                pin["pinned"] = pin.pop("primitives")
                 out.append(pin)
             elif (D.min(axis=1) < 0).all() and (swept := contact_sweep(arm, i, j, ia, ib)):
                 out.append(swept)
@@ -1014,10 +1077,17 @@ def mechanism_exclusions(entry: dict, samples: int = 400, margin: float = 0.001,
                             "reason": open_pairs[(names[i], names[j])],
                             "min_m": float(D.min()), "max_m": float(D.min(axis=1).max())})
             else:
-                assert not (D.min(axis=1) < d_safe).all(), (entry["name"], i, j)
+                for c, (a, b) in enumerate(zip(ia, ib)):
+                    if still[c]:
+                        out.append({"links": [i, j], "primitives": [int(K[a]), int(K[b])],
+                                    "kind": "constant", "distance_m": float(D[0, c])})
+                    else:
+                        assert not (D[:, c] < d_safe).all(), (entry["name"], i, j, K[a], K[b])
     assert sum(e["kind"] == "open" for e in out) == len(open_pairs), entry["name"]
     entry["self_exclusions"] = out
-    entry["self_excluded_pairs"] = [e["links"] for e in out]
+    entry["self_excluded_pairs"] = [e["links"] for e in out if "primitives" not in e]
+    entry["self_excluded_primitives"] = [[e["links"][0], e["primitives"][0], e["links"][1],
+                                          e["primitives"][1]] for e in out if "primitives" in e]
 
 
 def write(out: str, arms: list, closures: dict, saw: str, ros: str) -> None:
@@ -1037,8 +1107,9 @@ def write(out: str, arms: list, closures: dict, saw: str, ros: str) -> None:
                              "mimic ratios; each loop's bar offset set to exactly -b (b: the "
                              "first pivot in the pitch frame) so the loop closes for every pitch",
             "closure": closures,
-            "collision": "boxes fitted (tools/build_dvrk_data.py fit_boxes) to the vertices of "
-                         "the dvrk-ros link meshes (Classic PSM / ECM; no Si meshes are "
+            "collision": "boxes fitted (tools/build_dvrk_data.py fit_boxes; the ECM's roll "
+                         "link: cylinders on the roll axis, its mesh being round about it) "
+                         "to the vertices of the dvrk-ros link meshes (Classic PSM / ECM; no Si meshes are "
                          "published) in each URDF visual frame; setup links, instrument "
                          "shaft, wrist, jaws, endoscope and the chest sized from published "
                          "dimensions (SUJ DH lengths, 8 mm EndoWrist); no mesh is shipped",
@@ -1053,30 +1124,35 @@ def write(out: str, arms: list, closures: dict, saw: str, ros: str) -> None:
                   "every arm-to-arm pair >= 40 mm apart (at 0 the PSMs' parallelograms "
                   "overlap) and every self pair that has rows >= d_safe (10 mm)",
             "exclusions": "by construction, with named exceptions "
-                          "(tools/build_dvrk_data.py "
-                          "mechanism_exclusions; each arm's self_exclusions says why, "
-                          "tests/robots/test_dvrk_exclusions.py proves it): a self pair "
-                          "(links two or more apart) is left without rows when every "
-                          "primitive pair keeps its distance (constant), when a point "
-                          "fixed in both links (a pivot of the closed loop the serial walk "
-                          "does not take) lies >= 1 mm inside a primitive of each "
-                          "(pinned: the links touch at every configuration), or when a "
-                          "pure translation driven by one joint keeps them overlapping "
-                          "over its whole range, certified on a grid with the bound on "
-                          "how far the translation moves between grid points (contact: "
-                          "the parallelogram's top and bottom bars); a row could never "
-                          "be met for any of these. Excluded without such a proof "
-                          "(open, each with its reason in self_exclusions): the PSM base "
-                          "against the back pitch link, the bottom and the top bar, the "
-                          "PSM yaw link against the bottom and the top bar, its front "
-                          "against its back pitch link, the ECM's yaw "
-                          "link - bar and bar - insertion stage: the Classic meshes the "
-                          "boxes are fitted to come closer than d_safe over the Si's wider "
-                          "pitch range, at the steep pitches a port placement uses (a row "
-                          "would forbid it); and the ECM's roll-link rod, 1.1-4.5 mm from "
-                          "its guide along the whole travel. Every other pair has rows; "
-                          "chest: the carriage and first post keep a constant distance to the "
-                          "column; arm to arm: none",
+                          "(tools/build_dvrk_data.py mechanism_exclusions; each arm's "
+                          "self_exclusions says why, tests/robots/test_dvrk_exclusions.py "
+                          "proves it): a whole self pair of links (two or more apart) is "
+                          "left without rows when every primitive pair keeps its distance "
+                          "(constant), when a point fixed in both links (a pivot of the "
+                          "closed loop the serial walk does not take) lies >= 1 mm inside a "
+                          "primitive of each (pinned: the links touch at every "
+                          "configuration), when a pure translation driven by one joint keeps "
+                          "them overlapping over its whole range, certified on a grid with "
+                          "the bound on how far the translation moves between grid points "
+                          "(contact: the parallelogram's top and bottom bars), or when they "
+                          "are never within d_safe, certified the same way (clear: the shaft "
+                          "in the insertion link); single primitive pairs "
+                          "(self_excluded_primitives) when they keep their distance "
+                          "(constant: the ECM's rod and endoscope, cylinders on the roll "
+                          "axis, in the front link's guide; the other primitive pairs of "
+                          "those links have rows). Excluded without such a proof (open, each "
+                          "with its reason in self_exclusions): the PSM base against the back "
+                          "pitch link, the bottom and the top bar, the PSM yaw link against "
+                          "the bottom and the top bar, its front against its back pitch "
+                          "link, the ECM's yaw link against its bar and the bar against its "
+                          "insertion stage: the Classic "
+                          "meshes the boxes are fitted to intersect or come closer than "
+                          "d_safe over the Si's wider pitch range, at the steep pitches a "
+                          "port placement uses (a row would forbid it; for the ECM's yaw "
+                          "link and bar only the coarse boxes do, the meshes stay 28 mm "
+                          "apart). Every other pair has "
+                          "rows; chest: the carriage and first post keep a constant distance "
+                          "to the column; arm to arm: none",
         },
         "units": "metres, radians",
         "dh_convention": "standard DH: T_i = Rz(theta_i [+q_i]) Tz(d_i [+q_i]) Rx(alpha_i) Tx(a_i)",

@@ -9,14 +9,17 @@ chain in the library's standard DH. The parallelogram is walked through as coupl
 link of it carries its own primitives and the shaft pivots about the arm's remote centre
 (``Manipulator.rcm``, fixed in the last setup link) by construction.
 
-Self pairs without rows (``Manipulator.self_excluded_pairs``) have a reason in the data
-(each arm's ``self_exclusions``, proved in ``tests/robots/test_dvrk_exclusions.py``):
-"pinned" (a point fixed in both links, on a pivot of the closed loop, lies >= 1 mm inside a
-primitive of each: they touch at every configuration), "contact" (the parallelogram's top
-and bottom bars, overlapping over the whole pitch range, certified), "clear" (the shaft in
-the insertion link, never within d_safe over the slide, certified) or "constant"; the
-"open" ones are named with why (the Classic meshes over the Si's wider pitch range, the
-ECM's rod in its guide): not by construction. See docs/method.md section 8.
+Self pairs without rows (``Manipulator.self_excluded_pairs``, whole link pairs, and
+``self_excluded_primitives``, single primitive pairs, which ``SelfPairs`` reads) have a
+reason in the data (each arm's ``self_exclusions``, proved in
+``tests/robots/test_dvrk_exclusions.py``): "pinned" (a point fixed in both links, on a pivot
+of the closed loop, lies >= 1 mm inside a primitive of each: they touch at every
+configuration), "contact" (the parallelogram's top and bottom bars, overlapping over the
+whole pitch range, certified), "clear" (the shaft in the insertion link, never within
+d_safe over the slide, certified) or "constant" (the ECM's rod and endoscope, cylinders on
+the roll axis, in the front link's guide: single primitive pairs); the "open" ones are named
+with why (the Classic meshes, which intersect or come within d_safe over the Si's wider
+pitch range): not by construction. See docs/method.md section 8.
 
 The PSM links carry the dVRK's COLLADA meshes and the ECM links their STL meshes, by public
 URL (pinned to a dvrk-ros commit; the viewer reads .dae and .stl as it reads OBJ); the ECM's
@@ -32,6 +35,7 @@ from importlib import resources
 
 import numpy as np
 
+from .exclusions import self_pair_entries, self_pair_exclusions
 from .instrument import Instrument
 from .manipulator import Coupling, LinkGeometry, Manipulator, RigidBody, primitive_from_dict
 from .mesh import MeshRef
@@ -72,7 +76,7 @@ def arm_from_data(d: dict, cart: np.ndarray) -> Manipulator:
                                   for m in link.get("meshes", [])])
              for i, link in enumerate(d["links"])]
     dh = d["dh"]
-    return Manipulator(
+    arm = Manipulator(
         dh["theta"], dh["d"], dh["alpha"], dh["a"], d["joint_types"],
         htm=cart @ np.asarray(d["htm"], dtype=np.float64), htm_base_0=d["htm_base_0"],
         htm_n_eef=d["htm_n_eef"], joint_limits=d["joint_limits"], q0=d["q0"], name=d["name"],
@@ -82,6 +86,13 @@ def arm_from_data(d: dict, cart: np.ndarray) -> Manipulator:
         chest_excluded=d["chest_excluded"],
         self_excluded_pairs=[tuple(x) for x in d["self_excluded_pairs"]],
         velocity_limits=d["velocity_limits"], instrument=Instrument.from_dict(d["instrument"]))
+    #: (link, primitive, link, primitive): single primitive pairs without rows (the rest of
+    #: their links' pairs keep theirs; read by ``SelfPairs``)
+    arm.self_excluded_primitives = self_pair_exclusions(
+        self_pair_entries([tuple(x) for x in d.get("self_excluded_primitives", [])],
+                          f"{d['name']} self_excluded_primitives"), arm,
+        f"{d['name']} self_excluded_primitives")
+    return arm
 
 
 def dvrk_parts(cart: np.ndarray) -> tuple[list[Manipulator], RigidBody, list]:
