@@ -194,7 +194,7 @@ def test_a_text_tol_and_bad_velocity_limits_are_refused_by_name():
     a, b = Box(np.eye(4), 0.1, 0.1, 0.1), Ball(np.eye(4), 0.05).moved(ud.trn([0.3, 0.0, 0.0]))
     with pytest.raises(ValueError, match="^tol .*text"):
         ud.distance(a, b, tol="1e-7")
-    with pytest.raises(ValueError, match=r"^limits \(velocity limits\)"):
+    with pytest.raises(ValueError, match=r"^velocity_limits \(VelocityLimits' limits\)"):
         ud.VelocityLimits([1.0, -1.0])
 
 

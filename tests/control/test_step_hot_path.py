@@ -114,7 +114,7 @@ def test_speed_limits_checked_again_for_a_new_array():
     fam = ud.control.VelocityLimits(np.full(arm.n, 2.0))
     assert fam.speeds(arm) is fam.speeds(arm)
     fam.limits = np.full(arm.n + 1, 2.0)         # a new array, of the wrong shape
-    with pytest.raises(ValueError, match="velocity limits"):
+    with pytest.raises(ValueError, match="velocity_limits"):
         fam.speeds(arm)
 
 

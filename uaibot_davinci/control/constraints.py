@@ -337,8 +337,8 @@ class VelocityLimits(Constraint):
     def __init__(self, limits: Any = None) -> None:
         self.limits = None if limits is None else np.array(limits, dtype=np.float64).reshape(-1)
         if self.limits is not None and (np.isnan(self.limits).any() or (self.limits <= 0).any()):
-            raise ValueError(f"limits (velocity limits) must be positive speeds (inf: none), "
-                             f"got {limits!r}")
+            raise ValueError(f"velocity_limits (VelocityLimits' limits) must be positive "
+                             f"speeds (inf: none), got {limits!r}")
 
     def speeds(self, arm: Manipulator) -> np.ndarray:
         """(n,) the limits this family applies to ``arm``."""
@@ -346,8 +346,8 @@ class VelocityLimits(Constraint):
         if v is self._checked:            # (checked once per array: a step reads them)
             return v
         if v.shape != (arm.n,):
-            raise ValueError(f"limits (velocity limits) must have shape ({arm.n},), got "
-                             f"{v.shape}")
+            raise ValueError(f"velocity_limits (VelocityLimits' limits) must have shape "
+                             f"({arm.n},), got {v.shape}")
         self._checked = v
         return v
 
