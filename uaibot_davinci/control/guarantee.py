@@ -42,7 +42,7 @@ import numpy as np
 from .._lazy import LazyModule
 
 __all__ = ["GuaranteeReport", "enforce", "enforce_measured", "measured_targets", "certify_path",
-           "best_fraction", "missed_pairs"]
+           "best_fraction", "kept_fraction", "missed_pairs"]
 
 #: the compiled row kernels, imported on first use
 robot_kernels = LazyModule("uaibot_davinci.robots.kernels")
@@ -128,13 +128,8 @@ def enforce(engine: Any, q: np.ndarray, dt: float, x: np.ndarray, step_dist: Any
         x = sol.x
     # still short: keep the largest safe fraction of the step (among moving obstacles, when
     # standing still falls short too, the fraction that ends the worst pair best)
-    def at(s: float) -> Any:
-        return engine.compute_q(q + s * dt * x, qp, check)[0]
-
-    if engine.has_moving and at(0.0).short:
-        lo = best_fraction(lambda s: at(s).worst)
-    else:
-        lo = safe_fraction(lambda s: at(s).short)
+    lo = kept_fraction(lambda s: engine.compute_q(q + s * dt * x, qp, check)[0],
+                       engine.has_moving)
     x = lo * x
     q_next, dist, F = _check_step(engine, q, x, dt, qp, check)
     missed = missed_pairs(engine, dist, step_dist.d_cand, dt) if dist.short else ()
@@ -181,6 +176,16 @@ def best_fraction(worst_at: Callable[[float], float]) -> float:
         if w > best:
             best, s_best = w, s
     return s_best
+
+
+def kept_fraction(at: Callable[[float], Any], moving: bool) -> float:
+    """The fraction of a step whose end falls short to keep (``at(s)``: the check at the
+    fraction s, its ``short`` and ``worst``): the largest safe one (:func:`safe_fraction`),
+    or, among moving obstacles (``moving``) when standing still falls short too, the one
+    whose worst pair ends best (:func:`best_fraction`)."""
+    if moving and at(0.0).short:
+        return best_fraction(lambda s: at(s).worst)
+    return safe_fraction(lambda s: at(s).short)
 
 
 def missed_pairs(engine: Any, dist: Any, d_ref: np.ndarray, dt: float) -> tuple:

@@ -247,8 +247,7 @@ INSIDE_TOL = 1e-4
 def guarded_families(ctrl: Any) -> list[tuple[str, float]]:
     """(family name, d_safe) of each collision family ``ctrl`` (a QPController) writes
     rows for: a run is not converged while one of them is inside its d_safe."""
-    return [(c.family if isinstance(c.family, str) else c.family.name, c.d_safe)
-            for c in ctrl.constraints if isinstance(c, CollisionRows)]
+    return [(c.name, c.d_safe) for c in ctrl.constraints if isinstance(c, CollisionRows)]
 
 
 def inside(min_dist: dict, guarded: list[tuple[str, float]]) -> bool:

@@ -47,7 +47,7 @@ from ..validation import as_flag, as_gain
 from .cart_check import CartMeasured, collision_rows
 from .cart_objective import CartObjective, FusedParts
 from .controller import QPController
-from .guarantee import PATH_SLACK, SLACK, best_fraction, march, missed_pairs, safe_fraction
+from .guarantee import PATH_SLACK, SLACK, kept_fraction, march, missed_pairs
 from .escape import cart_run
 from .loop import run_limits, run_loop
 from .qp import QPSolution, solve_qp
@@ -505,14 +505,8 @@ class MultiArmController:
                 x = re.x
             if short:      # still short: keep the largest safe fraction of the step
                 parts_x = self._split(x)
-
-                def at(s: float) -> CartStep:
-                    return self._check([q + s * dt * v for q, v in zip(qs, parts_x)])
-                # (among moving obstacles standing still is no safer: control.guarantee)
-                if self._moving and at(0.0).short:
-                    lo = best_fraction(lambda s: min(d.worst for d in at(s).distances))
-                else:
-                    lo = safe_fraction(lambda s: at(s).short)
+                lo = kept_fraction(lambda s: self._check(
+                    [q + s * dt * v for q, v in zip(qs, parts_x)]), self._moving)
                 x, alpha = lo * x, alpha * lo
                 self._ahead = self._check_end(x, dt)
                 if self._ahead.short:          # an obstacle the arms cannot outrun: named

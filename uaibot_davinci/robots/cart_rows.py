@@ -112,6 +112,11 @@ class CartStep:
         return [counts[f0:f1] for f0, f1 in self._cut.families]
 
     @property
+    def worst(self) -> float:
+        """The smallest (distance - target) of the check over every arm, m (inf: none)."""
+        return min((d.worst for d in self.distances), default=np.inf)
+
+    @property
     def distances(self) -> list:
         """Per arm its :class:`~.step_rows.StepDistances` (views of this measurement's
         arrays; made on first read)."""
